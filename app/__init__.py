@@ -1,0 +1,1 @@
+"""The Raycal application: main window, pipeline steps, sessions, jobs and the command line."""

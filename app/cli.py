@@ -1,0 +1,57 @@
+"""The ``raycal`` command line.
+
+Each sub-command lives in its own module under :mod:`app.commands` and exposes
+``register(subparsers)``, which adds its parser and sets ``func=run`` where
+``run(args) -> int``. A user mistake raises :class:`UserError`: it is printed as one
+line on stderr and the exit code is 2, never a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# Sub-command modules, in the order of the pipeline. Importing them must not import Qt.
+COMMANDS = (
+    "gui", "simulate", "detect", "import_matches", "calibrate", "compare", "export",
+    "undistort", "epipolar",
+)
+
+
+class UserError(Exception):
+    """Bad input from the user: a one-line reason, exit code 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="raycal", description="Calibrate any camera with generic imaging models.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        try:
+            mod = importlib.import_module(f"app.commands.{name}")
+        except ModuleNotFoundError as e:
+            if e.name != f"app.commands.{name}":
+                raise
+            continue  # a command not built yet is simply not offered
+        mod.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:  # bare `raycal` opens the workbench on the demo
+        args = parser.parse_args(["gui"])
+    try:
+        return int(args.func(args) or 0)
+    except UserError as e:
+        print(f"raycal {args.command}: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"raycal {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""One module per ``raycal`` sub-command (see :mod:`app.cli`)."""

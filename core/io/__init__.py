@@ -1,0 +1,1 @@
+"""Files: sessions, correspondences CSV, ray tables, model exports. Every write is atomic."""

@@ -1,0 +1,106 @@
+"""The match set: per image, pixels matched to target points, with review status.
+
+A :class:`MatchSet` is the data that flows from detection (``core.targets``) through
+review (edit commands, ``core.edits``) into calibration (``core.calib``).
+
+Synopsis::
+
+    ms = MatchSet(target=spec_string, image_size=(w, h))
+    ms.add_image(ImageMatches.new("img0", pixels, point_ids, points))
+    for im in ms.accepted():                 # images not rejected
+        px, X = im.active()                  # (M,2), (M,3) of points not rejected
+
+Status codes (per point and per image): ``AUTO`` (as detected / imported),
+``EDITED`` (changed by the user), ``REJECTED`` (excluded from calibration).
+One target point id may appear at several pixels of one image (a rig or a mirror
+system seen as one camera): nothing here assumes ids are unique within an image.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+AUTO, EDITED, REJECTED = 0, 1, 2
+STATUS_NAMES = {AUTO: "auto", EDITED: "edited", REJECTED: "rejected"}
+
+
+@dataclass
+class ImageMatches:
+    """Observations of one image (one target pose, "grid").
+
+    pixels: (N, 2) float64 (u, v) px; point_ids: (N,) int64 target point ids;
+    points: (N, 3) float64 target coordinates (target units, Z = 0 for planar targets);
+    point_status: (N,) int8 of AUTO/EDITED/REJECTED; status: image status (same codes);
+    detection: detector verdict (``ok``, ``partial``, ``no target``, ``unreadable``, …)
+    with ``reason``; ``path``: the image file, if any; ``quality``: detector figures
+    (coverage, sharpness, refinement residual …) as plain floats.
+    """
+
+    image_id: str
+    pixels: np.ndarray
+    point_ids: np.ndarray
+    points: np.ndarray
+    point_status: np.ndarray
+    status: int = AUTO
+    detection: str = "ok"
+    reason: str = ""
+    path: str | None = None
+    quality: dict = field(default_factory=dict)
+
+    @classmethod
+    def new(cls, image_id, pixels, point_ids, points, **kw) -> "ImageMatches":
+        px = np.asarray(pixels, float).reshape(-1, 2)
+        ids = np.asarray(point_ids, np.int64).reshape(-1)
+        X = np.asarray(points, float).reshape(-1, 3)
+        if not (len(px) == len(ids) == len(X)):
+            raise ValueError(f"image {image_id}: pixels, point_ids and points differ in length")
+        status = np.asarray(kw.pop("point_status", np.zeros(len(px))), np.int8).reshape(-1)
+        return cls(str(image_id), px, ids, X, status, **kw)
+
+    def __len__(self) -> int:
+        return len(self.pixels)
+
+    @property
+    def active_mask(self) -> np.ndarray:
+        return self.point_status != REJECTED
+
+    def active(self) -> tuple[np.ndarray, np.ndarray]:
+        """(pixels (M, 2), points (M, 3)) of the points not rejected."""
+        m = self.active_mask
+        return self.pixels[m], self.points[m]
+
+
+@dataclass
+class MatchSet:
+    """All images of a session, in insertion order (image ids are unique).
+
+    target: the target spec string (``chessboard:9x6:25mm`` …) or "" for imported data;
+    image_size: (width, height) px of the images, or None when unknown.
+    """
+
+    target: str = ""
+    image_size: tuple[int, int] | None = None
+    images: dict[str, ImageMatches] = field(default_factory=dict)
+
+    def add_image(self, im: ImageMatches) -> None:
+        if im.image_id in self.images:
+            raise ValueError(f"duplicate image id {im.image_id!r}")
+        self.images[im.image_id] = im
+
+    def __getitem__(self, image_id: str) -> ImageMatches:
+        return self.images[image_id]
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+    def ids(self) -> list[str]:
+        return list(self.images)
+
+    def accepted(self) -> list[ImageMatches]:
+        """Images usable for calibration: not rejected and with at least one active point."""
+        return [im for im in self.images.values()
+                if im.status != REJECTED and im.active_mask.any()]
+
+    def n_observations(self) -> int:
+        return int(sum(im.active_mask.sum() for im in self.accepted()))
