@@ -37,7 +37,7 @@ run: sysdeps $(STAMP)
 
 test: sysdeps $(STAMP)
 	$(VENV)/bin/lint-imports
-	QT_QPA_PLATFORM=offscreen $(PY) -m pytest
+	QT_QPA_PLATFORM=offscreen OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(PY) -m pytest
 
 screenshots: sysdeps $(STAMP)
 	xvfb-run -a -s "-screen 0 1600x1000x24" $(PY) -m app.screenshots docs/screenshots

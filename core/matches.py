@@ -23,6 +23,9 @@ import numpy as np
 
 AUTO, EDITED, REJECTED = 0, 1, 2
 STATUS_NAMES = {AUTO: "auto", EDITED: "edited", REJECTED: "rejected"}
+# per-point quality flags (bit mask in ImageMatches.point_flags)
+FLAG_REFINE_MOVED = 1       # sub-pixel refinement moved the detected point far
+FLAG_RESIDUAL_OUTLIER = 2   # after calibration: its residual is an outlier
 
 
 @dataclass
@@ -34,7 +37,8 @@ class ImageMatches:
     point_status: (N,) int8 of AUTO/EDITED/REJECTED; status: image status (same codes);
     detection: detector verdict (``ok``, ``partial``, ``no target``, ``unreadable``, …)
     with ``reason``; ``path``: the image file, if any; ``quality``: detector figures
-    (coverage, sharpness, refinement residual …) as plain floats.
+    (coverage, sharpness, refinement residual …) as plain floats;
+    point_flags: (N,) uint8 bit mask of FLAG_* quality flags (None → all zero).
     """
 
     image_id: str
@@ -47,6 +51,11 @@ class ImageMatches:
     reason: str = ""
     path: str | None = None
     quality: dict = field(default_factory=dict)
+    point_flags: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.point_flags is None:
+            self.point_flags = np.zeros(len(self.pixels), np.uint8)
 
     @classmethod
     def new(cls, image_id, pixels, point_ids, points, **kw) -> "ImageMatches":
@@ -56,7 +65,10 @@ class ImageMatches:
         if not (len(px) == len(ids) == len(X)):
             raise ValueError(f"image {image_id}: pixels, point_ids and points differ in length")
         status = np.asarray(kw.pop("point_status", np.zeros(len(px))), np.int8).reshape(-1)
-        return cls(str(image_id), px, ids, X, status, **kw)
+        flags = np.asarray(kw.pop("point_flags", np.zeros(len(px))), np.uint8).reshape(-1)
+        if not (len(status) == len(flags) == len(px)):
+            raise ValueError(f"image {image_id}: point_status/point_flags differ in length")
+        return cls(str(image_id), px, ids, X, status, point_flags=flags, **kw)
 
     def __len__(self) -> int:
         return len(self.pixels)
@@ -69,6 +81,33 @@ class ImageMatches:
         """(pixels (M, 2), points (M, 3)) of the points not rejected."""
         m = self.active_mask
         return self.pixels[m], self.points[m]
+
+    def copy(self) -> "ImageMatches":
+        """A deep copy (arrays and quality dict copied)."""
+        return ImageMatches(self.image_id, self.pixels.copy(), self.point_ids.copy(),
+                            self.points.copy(), self.point_status.copy(), self.status,
+                            self.detection, self.reason, self.path, dict(self.quality),
+                            self.point_flags.copy())
+
+    def same_as(self, other: "ImageMatches") -> bool:
+        """Bit-for-bit equality of every field (arrays compared with their dtypes)."""
+        def arr_eq(a, b):
+            a, b = np.asarray(a), np.asarray(b)
+            return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+        def val_eq(a, b):
+            if isinstance(a, float) and isinstance(b, float):
+                return np.array(a).tobytes() == np.array(b).tobytes()
+            return type(a) is type(b) and a == b
+
+        return (isinstance(other, ImageMatches)
+                and self.image_id == other.image_id and self.status == other.status
+                and self.detection == other.detection and self.reason == other.reason
+                and self.path == other.path
+                and all(arr_eq(getattr(self, n), getattr(other, n)) for n in
+                        ("pixels", "point_ids", "points", "point_status", "point_flags"))
+                and self.quality.keys() == other.quality.keys()
+                and all(val_eq(self.quality[k], other.quality[k]) for k in self.quality))
 
 
 @dataclass
@@ -93,6 +132,19 @@ class MatchSet:
 
     def __len__(self) -> int:
         return len(self.images)
+
+    def same_as(self, other: "MatchSet") -> bool:
+        """Bit-for-bit equality: target, image size, image order and every image."""
+        return (isinstance(other, MatchSet) and self.target == other.target
+                and self.image_size == other.image_size
+                and list(self.images) == list(other.images)
+                and all(a.same_as(b) for a, b in zip(self.images.values(),
+                                                      other.images.values())))
+
+    def copy(self) -> "MatchSet":
+        """A deep copy."""
+        return MatchSet(self.target, self.image_size,
+                        {k: im.copy() for k, im in self.images.items()})
 
     def ids(self) -> list[str]:
         return list(self.images)

@@ -1,0 +1,47 @@
+"""``raycal compare S [--report r.json]``: fit every applicable model, print the table."""
+from __future__ import annotations
+
+from app.cli import UserError
+from app.commands.calibrate import REPORT_COLUMNS
+from app.commands.common import (ProgressBar, format_table, open_session,
+                                 save_session_or_fail, write_report)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("compare", help="fit every applicable model and compare them")
+    p.add_argument("session", help="a NAME.raycal session")
+    p.add_argument("--report", help="write the comparison JSON here")
+    p.add_argument("--models", help="comma-separated subset of the models")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from core.calib.compare import MODELS, compare_models
+
+    session = open_session(args.session)
+    if not session.matches.accepted():
+        raise UserError(f"session {args.session} has no accepted image with points")
+    models = None
+    if args.models:
+        models = tuple(m.strip() for m in args.models.split(","))
+        bad = [m for m in models if m not in MODELS]
+        if bad:
+            raise UserError(f"unknown model(s) {', '.join(bad)}; choose from {', '.join(MODELS)}")
+    cmp = compare_models(session.matches, models, progress=ProgressBar("compare"))
+    if not cmp.rows:
+        reasons = "; ".join(f"{k}: {v}" for k, v in cmp.failed.items())
+        raise UserError(f"no model could be calibrated ({reasons})")
+    rows = [dict(r, model=r["model"] + (" ★" if r["model"] == cmp.recommended else ""))
+            for r in cmp.rows]
+    print(format_table(rows, REPORT_COLUMNS))
+    for name, why in cmp.failed.items():
+        print(f"{name}: failed: {why}")
+    print(f"recommended: {cmp.recommended} — {cmp.reason}")
+    for name, calib in cmp.calibrations.items():
+        session.calibrations[name] = calib.to_dict()
+    if cmp.recommended:
+        session.chosen = cmp.recommended
+    save_session_or_fail(args.session, session)
+    if args.report:
+        write_report(args.report, cmp.to_dict())
+    return 0

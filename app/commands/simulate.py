@@ -1,0 +1,189 @@
+"""``raycal simulate``: synthetic correspondences, ground truth and images for any camera type.
+
+    raycal simulate --camera fisheye --grids 8 --noise 0.3 --seed 1 -o sim/
+    raycal simulate --camera rig --grids 5 --noise 0.01 --dense -o sim_dense/
+
+Writes into DIR:
+
+* ``correspondences.csv`` — ``image,u,v,X,Y,Z,point_id``, one row per observation,
+  floats at full precision (the import format of ``raycal import-matches``);
+* ``ground_truth.json`` — the camera (``to_dict()``, type, kind, centre or axis), the
+  target, the true poses per image (``R``, ``t``: ``X = R X_target + t``), noise,
+  outlier flags (indices of outlier rows per image), mode and seed;
+* ``images/gridNN.png`` — the board rendered through the camera (by default, when
+  the renderer ``core.sim.render`` is available; ``--images`` requires it,
+  ``--no-images`` skips it).
+
+``--noise`` is σ in pixels for sparse observations, and in target units on the
+target coordinates with ``--dense`` (per-pixel matches, as coded patterns give).
+"""
+from __future__ import annotations
+
+import csv
+import importlib
+import importlib.util
+import json
+import os
+
+import numpy as np
+
+from app.cli import UserError
+
+DEFAULT_TARGET = "chessboard:9x6:1"
+
+
+def register(sub) -> None:
+    p = sub.add_parser("simulate", help="synthetic correspondences, ground truth and images")
+    p.add_argument("--camera", required=True, metavar="TYPE",
+                   help="camera type: pinhole, fisheye, parabolic, hyperbolic, spherical, "
+                        "spherical-axial, hyperbolic-offaxis, stereo, rig, pushbroom")
+    p.add_argument("--grids", default="6", metavar="N", help="number of target poses (6)")
+    p.add_argument("--noise", default="0", metavar="SIGMA",
+                   help="noise σ: px (sparse) or target units (--dense) (0)")
+    p.add_argument("--seed", default="0", metavar="K", help="random seed (0)")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--dense", action="store_true", help="per-pixel observations")
+    p.add_argument("--dense-step", default="8", metavar="PX",
+                   help="pixel spacing of the dense pixel set (8)")
+    p.add_argument("--outliers", default="0", metavar="F",
+                   help="fraction of outlier observations per image, sparse only (0)")
+    p.add_argument("--mode", default="general",
+                   help="poses: general, translation, rotation, coplanar, parallel, inplane")
+    p.add_argument("--target", default=DEFAULT_TARGET, metavar="SPEC",
+                   help=f"planar target spec ({DEFAULT_TARGET})")
+    p.add_argument("--size", default="640x480", metavar="WxH", help="image size (640x480)")
+    img = p.add_mutually_exclusive_group()
+    img.add_argument("--images", dest="images", action="store_const", const=True,
+                     help="render board images (needs core.sim.render)")
+    img.add_argument("--no-images", dest="images", action="store_const", const=False,
+                     help="do not render images")
+    p.set_defaults(func=run, images=None)
+
+
+def _number(text: str, what: str, kind=float, lo=None, hi=None, lo_open=False, hi_open=False):
+    try:
+        v = kind(text)
+    except (TypeError, ValueError):
+        raise UserError(f"{what} must be a{'n integer' if kind is int else ' number'}, "
+                        f"got {text!r}") from None
+    if kind is float and not np.isfinite(v):
+        raise UserError(f"{what} must be finite, got {text!r}")
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        raise UserError(f"{what} must be {'>' if lo_open else '>='} {lo}, got {text}")
+    if hi is not None and (v > hi or (hi_open and v == hi)):
+        raise UserError(f"{what} must be {'<' if hi_open else '<='} {hi}, got {text}")
+    return v
+
+
+def _size(text: str) -> tuple[int, int]:
+    parts = text.lower().split("x")
+    if len(parts) != 2:
+        raise UserError(f"--size must be WxH, got {text!r}")
+    w = _number(parts[0], "image width", int, lo=16)
+    h = _number(parts[1], "image height", int, lo=16)
+    return w, h
+
+
+def _renderer():
+    if importlib.util.find_spec("core.sim.render") is None:
+        return None
+    return importlib.import_module("core.sim.render").render_board
+
+
+def run(args) -> int:
+    from core.sim import (CAMERA_TYPES, MODES, PoseError, camera_geometry, make_camera,
+                          observe_dense, observe_sparse, random_poses)
+    from core.targets.targets import TargetError, parse_target
+
+    if args.camera not in CAMERA_TYPES:
+        raise UserError(f"unknown camera type {args.camera!r}; known: {', '.join(CAMERA_TYPES)}")
+    if args.mode not in MODES:
+        raise UserError(f"unknown pose mode {args.mode!r}; known: {', '.join(MODES)}")
+    grids = _number(args.grids, "--grids", int, lo=1, hi=500)
+    noise = _number(args.noise, "--noise", float, lo=0.0)
+    seed = _number(args.seed, "--seed", int, lo=0)
+    outliers = _number(args.outliers, "--outliers", float, lo=0.0, hi=1.0, hi_open=True)
+    step = _number(args.dense_step, "--dense-step", float, lo=0.0, lo_open=True)
+    size = _size(args.size)
+    if args.dense and outliers > 0:
+        raise UserError("--outliers applies to sparse observations, not --dense")
+    try:
+        target = parse_target(args.target)
+    except TargetError as e:
+        raise UserError(str(e)) from None
+    if not target.planar:
+        raise UserError(f"target {args.target} is not planar; simulate needs a planar target")
+    render = _renderer()
+    want_images = render is not None if args.images is None else args.images
+    if want_images and render is None:
+        raise UserError("--images needs the board renderer core.sim.render, not available")
+    if want_images and target.kind not in ("chessboard", "charuco"):
+        if args.images:
+            raise UserError(f"cannot render a {target.kind} target; use --no-images")
+        want_images = False
+    if os.path.exists(args.output) and not os.path.isdir(args.output):
+        raise UserError(f"output {args.output} exists and is not a folder")
+
+    try:
+        camera = make_camera(args.camera, image_size=size, seed=seed)
+        R, t = random_poses(camera, target.points, grids, seed=seed + 1, mode=args.mode)
+    except (PoseError, ValueError) as e:
+        raise UserError(str(e)) from None
+    if args.dense:
+        w, h = size
+        uu, vv = np.meshgrid(np.arange(0.0, w - 0.5, step), np.arange(0.0, h - 0.5, step))
+        pixels = np.column_stack([uu.ravel(), vv.ravel()])
+        lo, hi = target.points.min(axis=0), target.points.max(axis=0)
+        scene = observe_dense(camera, pixels, R, t, noise=noise, seed=seed + 2,
+                              extent=(lo[0], lo[1], hi[0], hi[1]), target=target.spec)
+    else:
+        scene = observe_sparse(camera, target.ids, target.points, R, t, noise_px=noise,
+                               outlier_fraction=outliers, seed=seed + 2, target=target.spec)
+
+    os.makedirs(args.output, exist_ok=True)
+    write_correspondences(os.path.join(args.output, "correspondences.csv"), scene)
+    geom = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
+            for k, v in camera_geometry(camera).items()}
+    truth = {
+        "camera_type": args.camera, "camera": camera.to_dict(), **geom,
+        "image_size": list(size), "target": target.spec, "mode": args.mode,
+        "dense": bool(args.dense), "noise": noise,
+        "noise_unit": "target" if args.dense else "px", "outlier_fraction": outliers,
+        "seed": seed,
+        "grids": [{"image": iid, "R": scene.R[k].tolist(), "t": scene.t[k].tolist(),
+                   "n_observations": int(len(scene.matches[iid])),
+                   "outliers": np.flatnonzero(scene.outlier[iid]).tolist()}
+                  for k, iid in enumerate(scene.image_ids())],
+    }
+    with open(os.path.join(args.output, "ground_truth.json"), "w") as f:
+        json.dump(truth, f, indent=1)
+    n_img = 0
+    if want_images:
+        import cv2
+
+        from app.commands.common import ProgressBar
+
+        bar = ProgressBar("render")
+        os.makedirs(os.path.join(args.output, "images"), exist_ok=True)
+        for k, iid in enumerate(scene.image_ids()):
+            image = render(camera, scene.R[k], scene.t[k], target, size, supersample=3,
+                           blur_sigma=0.5, noise_sigma=1.0, seed=seed + 3 + k)[0]
+            cv2.imwrite(os.path.join(args.output, "images", f"{iid}.png"), image)
+            n_img += 1
+            bar(k + 1, len(scene.image_ids()), iid)
+    n_obs = sum(len(scene.matches[i]) for i in scene.image_ids())
+    print(f"simulate: {args.camera} ({camera.kind}), {grids} grids, {n_obs} observations"
+          f"{f', {n_img} images' if n_img else ''} -> {args.output}")
+    return 0
+
+
+def write_correspondences(path: str, scene) -> None:
+    """The scene's observations as a correspondences CSV (full float precision)."""
+    with open(path, "w", newline="") as f:
+        wr = csv.writer(f)
+        wr.writerow(["image", "u", "v", "X", "Y", "Z", "point_id"])
+        for iid in scene.image_ids():
+            im = scene.matches[iid]
+            for (u, v), (X, Y, Z), pid in zip(im.pixels, im.points, im.point_ids):
+                wr.writerow([iid, repr(float(u)), repr(float(v)), repr(float(X)),
+                             repr(float(Y)), repr(float(Z)), int(pid)])

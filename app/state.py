@@ -1,0 +1,199 @@
+"""The session state of the workbench: the one place where the data changes.
+
+:class:`SessionState` holds what a :class:`core.io.session.Session` holds (the match
+set, the calibrations, the chosen model, settings) plus the file it came from, the
+undo stack of match edits and the "unsaved changes" flag. Views never change the
+data directly: they call presenters, which call the methods here, which emit the
+signals every step page listens to.
+
+Calibrations are kept as ``core`` objects (``Calibration``) in memory and converted
+with ``to_dict`` / ``from_dict`` only when the session is written or read.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from PySide6.QtCore import QObject, Signal
+from PySide6.QtGui import QUndoStack
+
+from core.io.session import Session, load_session, save_session
+from core.matches import MatchSet
+
+from app import corelink
+
+
+class SessionState(QObject):
+    """The open session.
+
+    Signals: ``matches_changed(image_id)`` (``""`` = the whole set), ``calibrations_changed``,
+    ``chosen_changed(name)``, ``dirty_changed(bool)``, ``path_changed(str)``,
+    ``reset`` (a different session was loaded: every page redraws).
+    """
+
+    matches_changed = Signal(str)
+    calibrations_changed = Signal()
+    chosen_changed = Signal(str)
+    dirty_changed = Signal(bool)
+    path_changed = Signal(str)
+    reset = Signal()
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.undo_stack = QUndoStack(self)
+        self.undo_stack.cleanChanged.connect(lambda _clean: self._emit_dirty())
+        self.matches = MatchSet()
+        self.image_paths: list[str] = []  # images loaded, detected or not
+        self.calibrations: dict = {}  # name -> Calibration (core object)
+        self.comparison = None  # core ComparisonReport or None
+        self.chosen: str | None = None
+        self.settings: dict = {}
+        self.path: str | None = None
+        self.title = "untitled"
+        self._other_dirty = False
+        self._was_dirty = False
+
+    # --- dirty tracking --------------------------------------------------------------
+    @property
+    def dirty(self) -> bool:
+        return self._other_dirty or not self.undo_stack.isClean()
+
+    def mark_dirty(self) -> None:
+        self._other_dirty = True
+        self._emit_dirty()
+
+    def _mark_clean(self) -> None:
+        self._other_dirty = False
+        self.undo_stack.setClean()
+        self._emit_dirty()
+
+    def _emit_dirty(self) -> None:
+        d = self.dirty
+        if d != self._was_dirty:
+            self._was_dirty = d
+            self.dirty_changed.emit(d)
+
+    # --- whole-session operations --------------------------------------------------------
+    def new(self, title: str = "untitled") -> None:
+        self.undo_stack.clear()
+        self.matches, self.image_paths = MatchSet(), []
+        self.calibrations, self.comparison, self.chosen = {}, None, None
+        self.settings, self.path, self.title = {}, None, title
+        self._mark_clean()
+        self.path_changed.emit("")
+        self.reset.emit()
+
+    def to_session(self) -> Session:
+        settings = dict(self.settings)
+        settings["image_paths"] = list(self.image_paths)
+        cal = {name: c.to_dict() for name, c in self.calibrations.items()}
+        if self.comparison is not None and hasattr(self.comparison, "to_dict"):
+            settings["comparison"] = self.comparison.to_dict()
+        return Session(matches=self.matches, calibrations=cal, chosen=self.chosen,
+                       settings=settings)
+
+    def load(self, path) -> list[str]:
+        """Replace the state by the session at ``path`` (SessionError if refused).
+
+        Returns one-line notes for the parts that could not be restored (a calibration
+        written by a model this build does not know, say); the rest loads.
+        """
+        s = load_session(path)
+        notes: list[str] = []
+        calibrations = {}
+        for name, d in (s.calibrations or {}).items():
+            try:
+                calibrations[name] = corelink.calibration_from_dict(d)
+            except corelink.Unavailable as e:
+                notes.append(f"calibration {name} not restored: {e}")
+            except (ValueError, KeyError, TypeError) as e:
+                notes.append(f"calibration {name} not restored: {e}")
+        settings = dict(s.settings or {})
+        comparison = None
+        if "comparison" in settings:
+            try:
+                comparison = corelink.comparison_from_dict(settings["comparison"], calibrations)
+            except (corelink.Unavailable, ValueError, KeyError, TypeError) as e:
+                notes.append(f"model comparison not restored: {e}")
+        self.undo_stack.clear()
+        self.matches = s.matches
+        paths = settings.pop("image_paths", None)
+        self.image_paths = list(paths) if paths else [
+            im.path for im in s.matches.images.values() if im.path]
+        self.calibrations = calibrations
+        self.comparison = comparison
+        self.chosen = s.chosen if s.chosen in calibrations else None
+        self.settings = settings
+        self.path = str(Path(path))
+        self.title = Path(path).stem
+        self._mark_clean()
+        self.path_changed.emit(self.path)
+        self.reset.emit()
+        return notes
+
+    def save(self, path=None) -> Path:
+        """Write the session atomically (to ``path`` or the current one)."""
+        target = path or self.path
+        if not target:
+            raise ValueError("the session has no file yet: use Save As")
+        folder = save_session(target, self.to_session())
+        self.path, self.title = str(folder), folder.stem
+        self._mark_clean()
+        self.path_changed.emit(self.path)
+        return folder
+
+    def write_copy(self, path) -> Path:
+        """Write the session to ``path`` without changing its file or its dirty flag (autosave)."""
+        return save_session(path, self.to_session())
+
+    # --- data changes (called by presenters) -----------------------------------------------
+    def set_images(self, paths: list[str]) -> None:
+        self.image_paths = list(dict.fromkeys(str(p) for p in paths))
+        self.mark_dirty()
+        self.matches_changed.emit("")
+
+    def set_matches(self, ms: MatchSet) -> None:
+        """A new detection result: edits of the old set can no longer be undone."""
+        self.undo_stack.clear()
+        self.matches = ms
+        self.calibrations, self.comparison, self.chosen = {}, None, None
+        self.mark_dirty()
+        self.matches_changed.emit("")
+        self.calibrations_changed.emit()
+        self.chosen_changed.emit("")
+
+    def notify_matches(self, image_id: str) -> None:
+        self.matches_changed.emit(image_id)
+
+    def set_calibration(self, name: str, calibration) -> None:
+        self.calibrations[name] = calibration
+        self.mark_dirty()
+        self.calibrations_changed.emit()
+
+    def set_comparison(self, report, calibrations: dict) -> None:
+        self.comparison = report
+        self.calibrations.update(calibrations)
+        self.mark_dirty()
+        self.calibrations_changed.emit()
+
+    def choose(self, name: str | None) -> None:
+        if name is not None and name not in self.calibrations:
+            raise ValueError(f"no calibration named {name!r}")
+        if name != self.chosen:
+            self.chosen = name
+            self.mark_dirty()
+            self.chosen_changed.emit(name or "")
+
+    def chosen_calibration(self):
+        """(name, Calibration) of the model in use: the chosen one, else the latest run."""
+        if self.chosen and self.chosen in self.calibrations:
+            return self.chosen, self.calibrations[self.chosen]
+        if self.calibrations:
+            name = list(self.calibrations)[-1]
+            return name, self.calibrations[name]
+        return None, None
+
+    def set_setting(self, key: str, value, dirty: bool = True) -> None:
+        if self.settings.get(key) != value:
+            self.settings[key] = value
+            if dirty:
+                self.mark_dirty()

@@ -1,0 +1,1 @@
+"""The pipeline steps of the workbench, one page (presenter + view) each."""

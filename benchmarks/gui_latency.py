@@ -1,0 +1,157 @@
+"""GUI latency: launch → window shown with the demo, and slider move → new perspective view painted.
+
+    python benchmarks/gui_latency.py [--launches 3] [--moves 8]
+
+Launch is timed from starting a fresh Python process until the main window, with
+the bundled demo loaded, has been painted (the child reports it), so interpreter
+start and imports count. The slider latency is timed in one process on the ROS
+fisheye demo (detected and calibrated first): ``setValue`` on the yaw slider until
+the view widget has painted the new image — for the parametric fisheye model
+(one full-quality render) and the generic central model (a coarse preview first,
+then the full view; both are reported). Runs offscreen unless a display is set.
+Prints a markdown table.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+CHILD = r"""
+import sys, time
+from PySide6.QtWidgets import QApplication
+from PySide6.QtCore import QTimer
+app = QApplication(sys.argv)
+from app.main_window import MainWindow, load_style
+load_style(app)
+win = MainWindow(interactive=False)
+win.open_demo()
+win.show()
+def check():
+    if win.isVisible() and win.windowHandle() is not None and win.windowHandle().isExposed():
+        app.processEvents()
+        print("shown", flush=True)
+        app.quit()
+    else:
+        QTimer.singleShot(5, check)
+QTimer.singleShot(0, check)
+app.exec()
+"""
+
+
+def launch_times(n: int) -> list[float]:
+    out = []
+    env = dict(os.environ)
+    for _ in range(n):
+        t0 = time.perf_counter()
+        p = subprocess.Popen([sys.executable, "-c", CHILD], cwd=ROOT, env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        line = p.stdout.readline()
+        t = time.perf_counter() - t0
+        p.wait(60)
+        if line.strip() == "shown":
+            out.append(t)
+    return out
+
+
+def slider_times(moves: int) -> dict:
+    from PySide6.QtCore import QEventLoop, QTimer
+    from PySide6.QtWidgets import QApplication
+
+    app = QApplication.instance() or QApplication(sys.argv)
+    from app.main_window import MainWindow
+
+    win = MainWindow(interactive=False)
+    win.resize(1500, 940)
+    win.show()
+    win.open_demo("ros_fisheye")
+
+    def idle():
+        loop = QEventLoop()
+        while win.runner.busy():
+            QTimer.singleShot(20, loop.quit)
+            loop.exec()
+
+    win.page["images"].detect()
+    idle()
+    cmp_page = win.page["comparison"]
+    cmp_page.set_models(("fisheye",), cv=False)
+    cmp_page.run()
+    idle()
+    win.page["chaining"].run()
+    idle()
+    persp = win.page["perspective"]
+    results = {}
+    for name in ("fisheye", "generic-central"):
+        win.state.choose(name)
+        win.go_to("perspective")
+        wait_until(app, persp.up_to_date, 120)
+        first, full = [], []
+        for k in range(moves):
+            yaw = 5 * (k + 1) * (-1) ** k
+            painted = []
+            conn = persp.look.painted.connect(lambda: painted.append(time.perf_counter()))
+            t0 = time.perf_counter()
+            persp.sliders["yaw"].setValue(yaw)
+            wait_until(app, lambda: persp.up_to_date() and persp.shown_request[3] == float(yaw)
+                       and painted and painted[-1] >= t0, 120)
+            persp.look.painted.disconnect(conn)
+            first.append(painted[0] - t0)
+            full.append(painted[-1] - t0)
+        results[name] = (first, full)
+    win.state._mark_clean()
+    win.close()
+    return results
+
+
+def wait_until(app, cond, timeout_s):
+    from PySide6.QtCore import QEventLoop, QTimer
+
+    t0 = time.monotonic()
+    loop = QEventLoop()
+    while not cond():
+        if time.monotonic() - t0 > timeout_s:
+            raise TimeoutError("the GUI did not get there in time")
+        QTimer.singleShot(5, loop.quit)
+        loop.exec()
+
+
+def row(what, model, values):
+    ms = sorted(v * 1000 for v in values)
+    p90 = ms[min(len(ms) - 1, int(round(0.9 * (len(ms) - 1))))]
+    return f"| {what} | {model} | {statistics.median(ms):.0f} | {p90:.0f} | {len(ms)} |"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--launches", type=int, default=3)
+    ap.add_argument("--moves", type=int, default=8)
+    args = ap.parse_args(argv)
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+    os.environ.setdefault("RAYCAL_HOME", str(Path(os.environ.get("TMPDIR", "/tmp")) / "raycal-bench-home"))
+    launches = launch_times(args.launches)
+    sliders = slider_times(args.moves)
+    print(f"platform: {os.environ.get('QT_QPA_PLATFORM') or 'display ' + os.environ.get('DISPLAY', '')}, "
+          f"{os.cpu_count()} cores, perspective view 640×480\n")
+    print("| measurement | model | median ms | p90 ms | n |")
+    print("| --- | --- | ---: | ---: | ---: |")
+    print(row("launch → window shown with the demo", "—", launches))
+    for name, (first, full) in sliders.items():
+        if name == "fisheye":
+            print(row("yaw slider → new view painted", name, full))
+        else:
+            print(row("yaw slider → coarse preview painted", name, first))
+            print(row("yaw slider → full view painted", name, full))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,174 @@
+"""Mixed-camera epipolar geometry: the papers' experiments (spec §6) rerun on synthetic data.
+
+    .venv/bin/python benchmarks/mixed_epipolar.py [--trials 200] [--b2-trials 8] [--seed 0]
+
+Prints markdown tables, side by side with the figures of [S] (Sturm, OMNIVIS 2002) and
+[B] (Barreto & Daniilidis, CVPR 2006), and the spec's indicative synthetic baselines:
+
+* S-1 persp + para 3×4 F from 20 points: residual, epipolar circles through both epipoles;
+* S-2 para self-calibration from a 7-point plane homography;
+* S-3 perspective focal length by calibration transfer;
+* B-1 [B] Table 1, null-space dimensions with both views 6-lifted;
+* B-2 para + division, LO-RANSAC two-step (54 inliers + 47 outliers), corner distortion;
+* estimation time per pair type (papers' linear solve, with Sampson refinement, RANSAC).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from core import epipolar as ep  # noqa: E402
+from core.epipolar import experiments as xp  # noqa: E402
+from core.epipolar.synthetic import (PAIR_TYPES, add_noise, add_outliers, pair_cameras,  # noqa: E402
+                                     sample_scene)
+
+SIGMAS = (0.0, 0.25, 0.5, 1.0)
+
+
+def med(vals):
+    return float(np.median(vals)) if len(vals) else float("nan")
+
+
+def fmt(x, nd=2):
+    if not np.isfinite(x):
+        return "–"
+    if x != 0 and (abs(x) < 10 ** -nd or abs(x) >= 1e5):
+        return f"{x:.1e}"
+    return f"{x:.{nd}f}"
+
+
+def s1(trials, rng):
+    print("\n### S-1 — persp + para 3×4 F from 20 points ([S] Fig. 2/3)\n")
+    print("| σ (px) | residual rms (px) | true epipoles → estimated circles, median / max (px) "
+          "| paper |")
+    print("|---|---|---|---|")
+    for s in SIGMAS:
+        rs = [xp.s1_trial(s, rng) for _ in range(trials)]
+        paper = "no number; circles meet in both epipoles" if s == 0 else ""
+        print(f"| {s} | {fmt(med([r['rms_px'] for r in rs]), 3)} | "
+              f"{fmt(med([r['epipole_to_circles_median_px'] for r in rs]), 3)} / "
+              f"{fmt(med([r['epipole_to_circles_px'] for r in rs]), 3)} | {paper} |")
+
+
+def s2(trials, rng):
+    print("\n### S-2 — para self-calibration from a 7-point plane homography ([S] §4.1)\n")
+    print("| σ (px) | x0 / y0 / r error, median (%) | same in px | r² < 0 | paper (real data) | spec baseline |")
+    print("|---|---|---|---|---|---|")
+    base = {0.0: "0 / 0 / 0 %, 0 fail", 0.25: "3.5 / 7.6 / 3.0 %, 7 % fail",
+            0.5: "7.1 / 14.5 / 6.3 %, 15 % fail", 1.0: "13.6 / 27.5 / 8.0 %, 29 % fail"}
+    for s in SIGMAS:
+        rs = [xp.s2_trial(s, rng) for _ in range(trials)]
+        ok = [r for r in rs if not r["failed"]]
+        pct = " / ".join(fmt(med([r[k] for r in ok]), 2) for k in ("x0_pct", "y0_pct", "r_pct"))
+        px = " / ".join(fmt(med([r[k] for r in ok]), 2) for k in ("x0_px", "y0_px", "r_px"))
+        fail = 100 * (1 - len(ok) / len(rs))
+        paper = "x0 2 %, y0 0.6 %, r 5 % (σ unknown, < 1 px)" if s == 0.5 else ""
+        print(f"| {s} | {pct} | {px} | {fail:.0f} % | {paper} | {base[s]} |")
+
+
+def s3(trials, rng):
+    print("\n### S-3 — perspective focal length by calibration transfer ([S] §4.3)\n")
+    print("| σ (px) | median \\|Δf\\|/f, papers' linear F (fail) | same, Sampson-refined F (fail) "
+          "| paper (real data) | spec baseline (linear) |")
+    print("|---|---|---|---|---|")
+    base = {0.0: "0 %", 0.25: "9.2 %", 0.5: "15.4 % (6 % fail)", 1.0: "28.3 % (18 % fail)"}
+    for s in SIGMAS:
+        rs = [xp.s3_trial(s, rng) for _ in range(trials)]
+        cells = []
+        for key in ("f_pct_linear", "f_pct"):
+            v = np.array([r[key] for r in rs])
+            cells.append(f"{fmt(med(v[np.isfinite(v)]), 2)} % ({100 * np.mean(~np.isfinite(v)):.0f} %)")
+        paper = "about 8 % (points < 1 px)" if s == 0.5 else ""
+        print(f"| {s} | {cells[0]} | {cells[1]} | {paper} | {base[s]} |")
+
+
+def b1():
+    print("\n### B-1 — [B] Table 1: dim null(Ψ), both views 6-lifted (ours / paper)\n")
+    paper = {"P-H": (9, 1, 3, 3), "Hyper": (1, 0, 0, 0), "Parab": (3, 0, 1, 1), "Dist": (3, 0, 1, 1)}
+    dims = xp.table1_null_dims(n=300, seed=0)
+    print("| | " + " | ".join(xp.TABLE1_SENSORS) + " |")
+    print("|---|" + "---|" * len(xp.TABLE1_SENSORS))
+    for a in xp.TABLE1_SENSORS:
+        cells = [f"{dims[(a, b)]} / {paper[a][j]}" for j, b in enumerate(xp.TABLE1_SENSORS)]
+        print(f"| **{a}** | " + " | ".join(cells) + " |")
+    same = all(dims[(a, b)] == paper[a][j] for a in xp.TABLE1_SENSORS
+               for j, b in enumerate(xp.TABLE1_SENSORS))
+    print(f"\nTable 1 reproduced exactly: {'yes' if same else 'NO'}.")
+
+
+def b2(trials, rng):
+    print("\n### B-2 — para + division, LO-RANSAC two-step, 54 inliers + 47 outliers ([B] §6)\n")
+    true = xp.true_corner_displacement()
+    print(f"Ground truth: ξ_d = {xp.B2_XI:.4e} px⁻², corner displacement {true:.1f} px "
+          f"(1280×853, centre at the image centre). Paper: 145.7 px, 54 of 101 inliers kept.\n")
+    print("| σ (px) | trials | corner displacement median [IQR] (px) | inliers kept (of 54 true) | "
+          "outliers accepted | spec baseline |")
+    print("|---|---|---|---|---|---|")
+    base = {0.0: "145.7", 0.5: "151.9 [131.3, 171.1]", 1.0: "168.9 [123.3, 226.9]"}
+    for s in (0.0, 0.5, 1.0):
+        rs = [xp.b2_trial(s, rng) for _ in range(trials)]
+        ok = [r for r in rs if not r["failed"]]
+        c = [r["corner_px"] for r in ok]
+        q = np.percentile(c, [25, 75]) if c else [np.nan, np.nan]
+        kept = med([r["true_inliers_kept"] for r in ok])
+        acc = med([r["inliers"] - r["true_inliers_kept"] for r in ok])
+        print(f"| {s} | {len(ok)}/{trials} | {fmt(med(c), 1)} [{fmt(q[0], 1)}, {fmt(q[1], 1)}] | "
+              f"{fmt(kept, 0)} | {fmt(acc, 0)} | {base[s]} |")
+
+
+def timing(rng, n=200):
+    print(f"\n### Estimation time per pair type (N = {n}, σ = 0.5 px; RANSAC: 30 % outliers, "
+          "hyperbolic pairs 10 %, threshold 1.5 px, confidence 0.99)\n")
+    print("| pair | F size | rank | min N | linear (papers) ms | rms px | linear + Sampson ms | rms px "
+          "| RANSAC s | iterations | inliers kept |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for k1, k2 in PAIR_TYPES:
+        c1, c2 = pair_cameras(k1, k2)
+        _, (p1, p2) = sample_scene([c1, c2], n, rng)
+        q1, q2 = add_noise(p1, 0.5, rng), add_noise(p2, 0.5, rng)
+        spec = ep.pair_spec(k1, k2)
+        row = [f"{k1} · {k2}", f"{spec.shape[0]}×{spec.shape[1]}", str(spec.rank), str(spec.min_n)]
+        for refine in (False, True):
+            t0 = time.perf_counter()
+            f = ep.estimate_fundamental(q1, q2, spec, refine=refine)
+            dt = time.perf_counter() - t0
+            rms = np.sqrt(np.mean(ep.epipolar_residuals(f, q1, q2)[2] ** 2))
+            row += [f"{1e3 * dt:.1f}", fmt(rms, 3)]
+        frac = 0.1 if spec.rank == 3 else 0.3
+        o1, o2, out = add_outliers(q1, q2, frac, rng, [c1.image_size, c2.image_size])
+        t0 = time.perf_counter()
+        res = ep.ransac_fundamental(o1, o2, spec, threshold=1.5, confidence=0.99, seed=0)
+        dt = time.perf_counter() - t0
+        row += [f"{dt:.2f}", str(res.iterations), f"{100 * res.inliers[~out].mean():.0f} %"]
+        print("| " + " | ".join(row) + " |")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--trials", type=int, default=200, help="trials per noise level (S-1..S-3)")
+    ap.add_argument("--b2-trials", type=int, default=8, help="trials per noise level (B-2)")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    print("## Mixed-camera epipolar geometry — synthetic reruns of [S] and [B]")
+    print("\nGeometry (spec §6): para r = 230 px, centre (512, 384), 1024×768; perspective "
+          "640×480, f = 800 px, 1.9 m from the para camera; scene depth 1–5 m; Gaussian noise σ "
+          f"on both images; medians over {args.trials} trials unless stated. Para mirror axis up, so "
+          "the scene is imaged near the horizon circle.")
+    b1()
+    s1(args.trials, rng)
+    s2(args.trials, rng)
+    s3(args.trials, rng)
+    b2(args.b2_trials, rng)
+    timing(rng)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

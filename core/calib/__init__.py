@@ -1,0 +1,49 @@
+"""Generic calibration (spec generic-imaging.md): linear tensor solutions, rays, poses.
+
+Linear building blocks (this part): per-pixel target points (``pixels``), the
+minimal-view linear solvers of central / axial / non-central cameras
+(``linear_central``, ``linear_axial``, ``linear_noncentral``, all returning a
+:class:`LinearResult`), ray fitting (``rays``), pose against rays (``pose``),
+RANSAC (``ransac``), normalisation and degeneracy checks.
+
+Synopsis::
+
+    from core.calib import build_pixel_table, noncentral_planar, fit_rays
+    table = build_pixel_table([(im.image_id, *im.active()) for im in matches.accepted()])
+    ps = table.common([0, 1, 2])
+    res = noncentral_planar(*table.Q[[0, 1, 2]][:, ps])
+    o, d, n = fit_rays(table, R_all, t_all, "noncentral")
+"""
+from core.calib.degeneracy import DegenerateConfiguration
+from core.calib.linear_axial import axial_3d, axial_planar, axial_planar_two_views
+from core.calib.linear_base import LinearResult
+from core.calib.linear_central import central_3d, central_planar
+from core.calib.linear_noncentral import noncentral_3d, noncentral_planar
+from core.calib.nullity import NullityReport, nullity_report
+from core.calib.pixels import PixelTable, build_pixel_table
+from core.calib.pose import pose_from_rays, pose_from_rays_ransac
+from core.calib.ransac import ransac
+from core.calib.rays import (fit_ray_axial, fit_ray_noncentral, fit_rays, fit_rays_central)
+
+__all__ = [
+    "DegenerateConfiguration", "LinearResult", "NullityReport", "PixelTable",
+    "axial_3d", "axial_planar", "axial_planar_two_views", "build_pixel_table",
+    "central_3d", "central_planar", "fit_ray_axial", "fit_ray_noncentral", "fit_rays",
+    "fit_rays_central", "noncentral_3d", "noncentral_planar", "nullity_report",
+    "pose_from_rays", "pose_from_rays_ransac", "ransac",
+]
+
+# complete calibration: result type, chaining, bundle adjustment, outliers (appended)
+from core.calib.bundle import (BundleError, BundleResult, RayCovariance, RayProblem,  # noqa: E402
+                               RayState, bundle_adjust, covariance, jacobian,
+                               reprojection_weights)
+from core.calib.chain import CalibrationError, calibrate_generic  # noqa: E402
+from core.calib.outliers import detect_outliers, flag_outliers, robust_sigma  # noqa: E402
+from core.calib.result import Calibration, ChainStep  # noqa: E402
+
+__all__ += [
+    "BundleError", "BundleResult", "Calibration", "CalibrationError", "ChainStep",
+    "RayCovariance", "RayProblem", "RayState", "bundle_adjust", "calibrate_generic",
+    "covariance", "detect_outliers", "flag_outliers", "jacobian", "reprojection_weights",
+    "robust_sigma",
+]

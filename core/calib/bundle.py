@@ -1,0 +1,674 @@
+"""Ray–point bundle adjustment of generic cameras (spec §5.5).
+
+The cost sums, over every observed (ray i, grid j) pair, the squared distance between
+the mapped grid point ``X_ij = R_j Q_ij + t_j`` and ray i. The closest point on the ray
+is eliminated in closed form, so each observation gives two residuals: the components
+of ``X_ij − o_i`` along two unit vectors ``e1_i, e2_i`` orthogonal to the direction
+``D_i`` (``(e1, e2, D)`` is the rotation ``U_i`` of the ray). The reference grid is fixed
+(the gauge).
+
+Unknowns, all as minimal local updates about the current estimate (re-based after
+each solve, so the Jacobian is exact at the optimum):
+
+* central: the centre O (3) and per ray 2 angles, ``U ← U Rx(a) Ry(b)``;
+* axial: the axis (2 for its point across the axis, 2 angles for its direction) and
+  per ray its position λ on the axis and 2 angles;
+* non-central: per ray 2 angles and 2 shifts of its origin across the ray, exactly
+  4 parameters per ray (a line has 4 degrees of freedom);
+* poses: per non-reference grid an so(3) increment, ``R ← exp([w]×) R``, and t.
+
+Optional per-observation weights (scalars or 2×2 matrices) turn the 3D residual into
+an approximate image residual: :func:`reprojection_weights` derives, from the ray
+field's local derivatives, the linear map from the ray–point offset to pixels, so
+the weighted problem is the first-order reprojection bundle adjustment (its
+residuals are in pixels and a robust loss scale ``f_scale`` is then in pixels).
+
+Synopsis::
+
+    prob = RayProblem.build(kind, ray_index, grid_index, points, n_rays, n_grids, ref)
+    sol = bundle_adjust(prob, state, loss="soft_l1", f_scale=1.0)
+    sol.state.directions, sol.state.R, sol.residuals  # (n_rays,3), (K,3,3), (M,2)
+    J = jacobian(prob, sol.state)                      # scipy.sparse (2M, p)
+    cov = covariance(prob, sol.state, sigma=0.5)       # marginal blocks
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import least_squares
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from core.jobs import Cancelled, is_cancelled
+
+KIND_RAY_PARAMS = {"central": 2, "axial": 3, "noncentral": 4}
+KIND_SHARED_PARAMS = {"central": 3, "axial": 4, "noncentral": 0}
+LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
+
+
+class BundleError(ValueError):
+    """The bundle adjustment cannot run on this data (one-line reason)."""
+
+
+# --- small rotation helpers -------------------------------------------------------------
+def _skew(v: np.ndarray) -> np.ndarray:
+    """(..., 3) -> (..., 3, 3) cross-product matrices."""
+    z = np.zeros(v.shape[:-1])
+    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
+                     np.stack([v[..., 2], z, -v[..., 0]], -1),
+                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+
+
+def _rx(a: np.ndarray) -> np.ndarray:
+    c, s, o, z = np.cos(a), np.sin(a), np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1),
+                     np.stack([z, s, c], -1)], -2)
+
+
+def _ry(b: np.ndarray) -> np.ndarray:
+    c, s, o, z = np.cos(b), np.sin(b), np.ones_like(b), np.zeros_like(b)
+    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1),
+                     np.stack([-s, z, c], -1)], -2)
+
+
+def _drx(a: np.ndarray) -> np.ndarray:
+    c, s, z = np.cos(a), np.sin(a), np.zeros_like(a)
+    return np.stack([np.stack([z, z, z], -1), np.stack([z, -s, -c], -1),
+                     np.stack([z, c, -s], -1)], -2)
+
+
+def _dry(b: np.ndarray) -> np.ndarray:
+    c, s, z = np.cos(b), np.sin(b), np.zeros_like(b)
+    return np.stack([np.stack([-s, z, c], -1), np.stack([z, z, z], -1),
+                     np.stack([-c, z, -s], -1)], -2)
+
+
+def frame_of(directions: np.ndarray) -> np.ndarray:
+    """(N, 3) unit directions -> (N, 3, 3) rotations U with U e3 = d (columns e1, e2, d)."""
+    d = np.asarray(directions, float)
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    helper = np.where((np.abs(d[:, 0]) < 0.9)[:, None], [1.0, 0, 0], [0, 1.0, 0])
+    e1 = np.cross(helper, d)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(d, e1)
+    return np.stack([e1, e2, d], axis=2)
+
+
+# --- problem and state ------------------------------------------------------------------
+@dataclass(frozen=True)
+class RayProblem:
+    """Observations of a ray–point bundle adjustment.
+
+    kind: "central" | "axial" | "noncentral";
+    ray_index: (M,) int, ray of each observation (0..n_rays-1);
+    grid_index: (M,) int, grid of each observation (0..n_grids-1);
+    points: (M, 3) target coordinates of the observed grid points (target units);
+    n_rays, n_grids: sizes; ref: index of the grid held fixed (gauge);
+    weights: None, (M,) scalars or (M, 2, 2) matrices applied to each residual pair.
+    """
+
+    kind: str
+    ray_index: np.ndarray
+    grid_index: np.ndarray
+    points: np.ndarray
+    n_rays: int
+    n_grids: int
+    ref: int = 0
+    weights: np.ndarray | None = None
+
+    @classmethod
+    def build(cls, kind, ray_index, grid_index, points, n_rays, n_grids, ref=0,
+              weights=None) -> "RayProblem":
+        if kind not in KIND_RAY_PARAMS:
+            raise BundleError(f"kind must be central, axial or noncentral, got {kind!r}")
+        ri = np.asarray(ray_index, np.int64).reshape(-1)
+        gi = np.asarray(grid_index, np.int64).reshape(-1)
+        Q = np.asarray(points, float).reshape(-1, 3)
+        if not (len(ri) == len(gi) == len(Q)):
+            raise BundleError("ray_index, grid_index and points differ in length")
+        if len(ri) == 0:
+            raise BundleError("no observations to adjust")
+        if not np.isfinite(Q).all():
+            raise BundleError("observed target points must be finite")
+        w = None if weights is None else np.asarray(weights, float)
+        return cls(kind, ri, gi, Q, int(n_rays), int(n_grids), int(ref), w)
+
+    @property
+    def n_obs(self) -> int:
+        return len(self.ray_index)
+
+    def with_weights(self, weights) -> "RayProblem":
+        return replace(self, weights=None if weights is None else np.asarray(weights, float))
+
+    def n_params(self) -> int:
+        """Free parameters: shared + rays × per-ray + 6 per non-reference grid."""
+        return (KIND_SHARED_PARAMS[self.kind] + self.n_rays * KIND_RAY_PARAMS[self.kind]
+                + 6 * (self.n_grids - 1))
+
+    def n_residuals(self) -> int:
+        return 2 * self.n_obs
+
+
+@dataclass(frozen=True)
+class RayState:
+    """Current estimate: rays in the model frame and grid poses.
+
+    origins (n_rays, 3), directions (n_rays, 3) unit; R (K, 3, 3), t (K, 3);
+    center (3,) for central, axis_point (3,), axis_dir (3,) unit for axial.
+    For central states every origin equals ``center``; for axial ones every origin
+    lies on the axis.
+    """
+
+    kind: str
+    origins: np.ndarray
+    directions: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    center: np.ndarray | None = None
+    axis_point: np.ndarray | None = None
+    axis_dir: np.ndarray | None = None
+
+    def mapped_points(self, prob: RayProblem) -> np.ndarray:
+        """(M, 3) observed points mapped into the model frame."""
+        R = self.R[prob.grid_index]
+        return np.einsum("mij,mj->mi", R, prob.points) + self.t[prob.grid_index]
+
+
+def ray_point_distances(prob: RayProblem, state: RayState) -> np.ndarray:
+    """(M,) distance of each mapped observation to its ray (target units)."""
+    X = state.mapped_points(prob)
+    y = X - state.origins[prob.ray_index]
+    d = state.directions[prob.ray_index]
+    perp = y - np.einsum("mi,mi->m", y, d)[:, None] * d
+    return np.linalg.norm(perp, axis=1)
+
+
+# --- parameterisation -----------------------------------------------------------------
+class _Param:
+    """Local parameterisation about a base state (x = 0 reproduces the base)."""
+
+    def __init__(self, prob: RayProblem, base: RayState):
+        self.prob, self.base, self.kind = prob, base, prob.kind
+        self.k = KIND_RAY_PARAMS[self.kind]
+        self.ns = KIND_SHARED_PARAMS[self.kind]
+        self.U = frame_of(base.directions)
+        self.free = np.array([g for g in range(prob.n_grids) if g != prob.ref], np.int64)
+        self.pose_slot = np.full(prob.n_grids, -1, np.int64)
+        self.pose_slot[self.free] = np.arange(len(self.free))
+        self.o_ray = self.ns
+        self.o_pose = self.ns + prob.n_rays * self.k
+        self.n = self.o_pose + 6 * len(self.free)
+        if self.kind == "axial":
+            ad = np.asarray(base.axis_dir, float)
+            self.Ua = frame_of(ad[None])[0]
+            ap = np.asarray(base.axis_point, float)
+            self.lam0 = (base.origins - ap) @ self.Ua[:, 2]
+            self.A0 = ap
+
+    def split(self, x):
+        shared = x[:self.ns]
+        rays = x[self.o_ray:self.o_pose].reshape(self.prob.n_rays, self.k)
+        poses = x[self.o_pose:].reshape(len(self.free), 6)
+        return shared, rays, poses
+
+    def state(self, x) -> RayState:
+        shared, rays, poses = self.split(x)
+        b = self.base
+        M = self.U @ _rx(rays[:, 0]) @ _ry(rays[:, 1])
+        D = M[:, :, 2]
+        R, t = b.R.copy(), b.t.copy()
+        if len(self.free):
+            R[self.free] = Rotation.from_rotvec(poses[:, :3]).as_matrix() @ b.R[self.free]
+            t[self.free] = b.t[self.free] + poses[:, 3:]
+        if self.kind == "central":
+            c = b.center + shared
+            return RayState("central", np.broadcast_to(c, D.shape).copy(), D, R, t, center=c)
+        if self.kind == "noncentral":
+            o = b.origins + self.U[:, :, 0] * rays[:, 2:3] + self.U[:, :, 1] * rays[:, 3:4]
+            return RayState("noncentral", o, D, R, t)
+        A = self.A0 + self.Ua[:, 0] * shared[0] + self.Ua[:, 1] * shared[1]
+        Da = self.Ua @ _rx(shared[2:3])[0] @ _ry(shared[3:4])[0][:, 2]
+        lam = self.lam0 + rays[:, 2]
+        o = A + lam[:, None] * Da
+        return RayState("axial", o, D, R, t, axis_point=A, axis_dir=Da)
+
+    def residuals_and_jac(self, x, want_jac: bool):
+        p = self.prob
+        shared, rays, _ = self.split(x)
+        st = self.state(x)
+        ri, gi = p.ray_index, p.grid_index
+        Ra, Rb = _rx(rays[:, 0]), _ry(rays[:, 1])
+        M = self.U @ Ra @ Rb                                      # (n_rays,3,3)
+        X = np.einsum("mij,mj->mi", st.R[gi], p.points) + st.t[gi]
+        y = X - st.origins[ri]
+        Mi = M[ri]
+        r = np.einsum("mik,mi->mk", Mi[:, :, :2], y)             # (M,2)
+        W = p.weights
+        if W is not None:
+            r = r * W[:, None] if W.ndim == 1 else np.einsum("mab,mb->ma", W, r)
+        if not want_jac:
+            return r, None
+        m = p.n_obs
+        B = Mi[:, :, :2].transpose(0, 2, 1)                       # (M,2,3) dr/dy
+        blocks, cols = [], []
+        # ray angles: r = (Rb^T Ra^T U^T y)[:2]
+        z = np.einsum("mji,mj->mi", self.U[ri], y)                # U^T y
+        Ra_i, Rb_i = Ra[ri], Rb[ri]
+        dA = _drx(rays[ri, 0])
+        dB = _dry(rays[ri, 1])
+        da = np.einsum("mji,mkj,mk->mi", Rb_i, dA, z)[:, :2]    # Rb^T dRa^T z
+        db = np.einsum("mji,mkj,mk->mi", dB, Ra_i, z)[:, :2]    # dRb^T Ra^T z
+        blocks += [da, db]
+        cols += [self.o_ray + ri * self.k, self.o_ray + ri * self.k + 1]
+        if self.kind == "central":
+            for c in range(3):
+                blocks.append(-B[:, :, c])
+                cols.append(np.full(m, c))
+        elif self.kind == "noncentral":
+            blocks.append(-np.einsum("mij,mj->mi", B, self.U[ri, :, 0]))
+            blocks.append(-np.einsum("mij,mj->mi", B, self.U[ri, :, 1]))
+            cols += [self.o_ray + ri * self.k + 2, self.o_ray + ri * self.k + 3]
+        else:
+            Da = st.axis_dir
+            lam = self.lam0 + rays[:, 2]
+            Rsa, Rsb = _rx(shared[2:3])[0], _ry(shared[3:4])[0]
+            dDa_a = self.Ua @ _drx(shared[2:3])[0] @ Rsb[:, 2]
+            dDa_b = self.Ua @ Rsa @ _dry(shared[3:4])[0][:, 2]
+            blocks.append(-B @ Da)
+            cols.append(self.o_ray + ri * self.k + 2)
+            for c, v in enumerate((self.Ua[:, 0], self.Ua[:, 1])):
+                blocks.append(-B @ v)
+                cols.append(np.full(m, c))
+            for c, v in ((2, dDa_a), (3, dDa_b)):
+                blocks.append(-(B @ v) * lam[ri][:, None])
+                cols.append(np.full(m, c))
+        slot = self.pose_slot[gi]
+        fr = slot >= 0
+        if fr.any():
+            RQ = np.einsum("mij,mj->mi", st.R[gi[fr]], p.points[fr])
+            dw = -B[fr] @ _skew(RQ)                                # (F,2,3)
+            for c in range(3):
+                blk = np.zeros((m, 2))
+                blk[fr] = dw[:, :, c]
+                blocks.append(blk)
+                cols.append(np.where(fr, self.o_pose + 6 * slot + c, -1))
+                blk = np.zeros((m, 2))
+                blk[fr] = B[fr][:, :, c]
+                blocks.append(blk)
+                cols.append(np.where(fr, self.o_pose + 6 * slot + 3 + c, -1))
+        vals = np.stack(blocks, axis=2)                            # (M,2,C)
+        if W is not None:
+            vals = vals * W[:, None, None] if W.ndim == 1 else np.einsum("mab,mbc->mac", W, vals)
+        colm = np.stack(cols, axis=1)                              # (M,C)
+        rows = np.arange(2 * m).reshape(m, 2)
+        R_ = np.broadcast_to(rows[:, :, None], vals.shape)
+        C_ = np.broadcast_to(colm[:, None, :], vals.shape)
+        keep = C_ >= 0
+        J = sp.csr_matrix((vals[keep], (R_[keep], C_[keep])), shape=(2 * m, self.n))
+        return r, J
+
+    def sparsity(self) -> sp.csr_matrix:
+        """Structure of the Jacobian (for ``least_squares(jac_sparsity=...)``)."""
+        _, J = self.residuals_and_jac(np.zeros(self.n), True)
+        S = J.copy()
+        S.data = np.ones_like(S.data)
+        return S
+
+
+# --- solving -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class BundleResult:
+    """state: refined RayState; residuals: (M, 2) weighted residuals at the optimum
+    (pixels when weights are reprojection weights, target units otherwise);
+    cost: ½Σr²; nfev: residual evaluations; success, message: from least_squares;
+    n_params, n_residuals: problem size."""
+
+    state: RayState
+    residuals: np.ndarray
+    cost: float
+    nfev: int
+    success: bool
+    message: str
+    n_params: int
+    n_residuals: int
+
+
+def check_problem(prob: RayProblem) -> None:
+    """Raise BundleError when some ray or grid is not determined by the observations."""
+    if prob.n_grids < 1 or not (0 <= prob.ref < prob.n_grids):
+        raise BundleError("reference grid index out of range")
+    counts = np.bincount(prob.ray_index, minlength=prob.n_rays)
+    if prob.kind != "central":
+        grids_per_ray = np.zeros(prob.n_rays, np.int64)
+        pairs = np.unique(np.column_stack([prob.ray_index, prob.grid_index]), axis=0)
+        np.add.at(grids_per_ray, pairs[:, 0], 1)
+        if (grids_per_ray < 2).any():
+            raise BundleError(f"{int((grids_per_ray < 2).sum())} rays have points from fewer "
+                              f"than 2 grids: too few grid points per ray for {prob.kind} "
+                              "bundle adjustment")
+    elif (counts < 1).any():
+        raise BundleError(f"{int((counts < 1).sum())} rays have no observation")
+    per_grid = np.bincount(prob.grid_index, minlength=prob.n_grids)
+    if (np.delete(per_grid, prob.ref) < 3).any():
+        raise BundleError("a grid has fewer than 3 observations on calibrated rays")
+
+
+def _loss_weights(sq: np.ndarray, loss: str, f_scale: float) -> tuple[np.ndarray, float]:
+    """IRLS weights ρ'(z) and cost ½ f² Σ ρ(z) for z = ‖r‖² / f² per observation (M,)."""
+    z = sq / f_scale ** 2
+    if loss == "linear":
+        return np.ones_like(z), 0.5 * float(np.sum(sq))
+    if loss == "soft_l1":
+        rho, w = 2.0 * (np.sqrt(1.0 + z) - 1.0), 1.0 / np.sqrt(1.0 + z)
+    elif loss == "huber":
+        big = z > 1.0
+        rho = np.where(big, 2.0 * np.sqrt(np.maximum(z, 1.0)) - 1.0, z)
+        w = np.where(big, 1.0 / np.sqrt(np.maximum(z, 1.0)), 1.0)
+    elif loss == "cauchy":
+        rho, w = np.log1p(z), 1.0 / (1.0 + z)
+    else:                                                     # arctan
+        rho, w = np.arctan(z), 1.0 / (1.0 + z ** 2)
+    return w, 0.5 * f_scale ** 2 * float(np.sum(rho))
+
+
+def _schur_step(par: "_Param", J: sp.csr_matrix, r: np.ndarray, lam: float):
+    """Damped Gauss–Newton step (H + λ diag H) δ = −Jᵀr with the ray blocks eliminated.
+
+    Each ray's k parameters couple only to the shared and pose parameters, so the
+    (k × k) ray blocks are inverted independently and the reduced system on the
+    g = shared + 6(K−1) global parameters is solved densely.
+    """
+    k, nr = par.k, par.prob.n_rays
+    ridx = par.o_ray + np.arange(nr * k)
+    gidx = np.concatenate([np.arange(par.ns), np.arange(par.o_pose, par.n)]).astype(np.int64)
+    Jc = J.tocsc()
+    Jr, Jg = Jc[:, ridx], Jc[:, gidx]
+    g_r, g_g = Jr.T @ r, Jg.T @ r
+    Hr = (Jr.T @ Jr).tocoo()
+    blocks = np.zeros((nr, k, k))
+    same = (Hr.row // k) == (Hr.col // k)
+    np.add.at(blocks, (Hr.row[same] // k, Hr.row[same] % k, Hr.col[same] % k), Hr.data[same])
+    dia = np.einsum("nii->ni", blocks)
+    blocks[:, np.arange(k), np.arange(k)] += lam * dia + 1e-12 * (dia.max() + 1e-300)
+    inv = np.linalg.inv(blocks)
+    Binv = sp.bsr_matrix((inv, np.arange(nr), np.arange(nr + 1)),
+                         shape=(nr * k, nr * k)).tocsr()
+    Hrg = (Jr.T @ Jg).tocsr()
+    Hgg = (Jg.T @ Jg).toarray()
+    Hgg[np.diag_indices_from(Hgg)] *= 1.0 + lam
+    Y = Binv @ Hrg                                            # (nr k, g) sparse
+    S = Hgg - (Hrg.T @ Y).toarray()
+    rhs = -(g_g - Hrg.T @ (Binv @ g_r))
+    if len(gidx):
+        try:
+            dg = np.linalg.solve(S, rhs)
+        except np.linalg.LinAlgError:
+            dg = np.linalg.lstsq(S, rhs, rcond=None)[0]
+    else:
+        dg = np.zeros(0)
+    dr = -(Binv @ (g_r + Hrg @ dg))
+    x = np.zeros(par.n)
+    x[ridx] = dr
+    x[gidx] = dg
+    return x
+
+
+def _lm(prob, state, loss, f_scale, max_iter, ftol, xtol, progress, cancel):
+    """Levenberg–Marquardt with Schur-complement steps, re-based at every accepted step
+    (so each increment starts at 0 and the Jacobian is exact), IRLS for robust losses."""
+    lam, nfev = 1e-4, 1
+    par = _Param(prob, state)
+    r, J = par.residuals_and_jac(np.zeros(par.n), True)
+    w, cost = _loss_weights(np.sum(r ** 2, axis=1), loss, f_scale)
+    message, success = "maximum number of iterations reached", False
+    for it in range(max_iter):
+        if is_cancelled(cancel):
+            raise Cancelled("cancelled")
+        if progress is not None:
+            progress(it, max_iter, "bundle adjustment")
+        sw = np.repeat(np.sqrt(w), 2)
+        Jw = sp.diags(sw) @ J
+        rw = (r.ravel() * sw)
+        improved = False
+        while lam < 1e12:
+            x = _schur_step(par, Jw, rw, lam)
+            cand = par.state(x)
+            par2 = _Param(prob, cand)
+            r2 = par2.residuals_and_jac(np.zeros(par2.n), False)[0]
+            nfev += 1
+            w2, cost2 = _loss_weights(np.sum(r2 ** 2, axis=1), loss, f_scale)
+            if np.isfinite(cost2) and cost2 <= cost:
+                improved = True
+                break
+            lam *= 8.0
+        if not improved:
+            message, success = "no further decrease of the cost", True
+            break
+        rel = (cost - cost2) / max(cost, 1e-300)
+        step = float(np.max(np.abs(x)))
+        state, par, cost, w = cand, par2, cost2, w2
+        r, J = par.residuals_and_jac(np.zeros(par.n), True)
+        lam = max(lam / 4.0, 1e-10)
+        if rel < ftol or step < xtol:
+            message, success = "converged", True
+            break
+    return state, r, nfev, success, message
+
+
+def bundle_adjust(prob: RayProblem, state: RayState, *, loss: str = "linear",
+                  f_scale: float = 1.0, max_nfev: int | None = None, ftol: float = 1e-10,
+                  xtol: float = 1e-10, gtol: float = 1e-10, solver: str = "schur",
+                  jac: str = "analytic", atol: float = 1e-13, progress=None,
+                  cancel=None) -> BundleResult:
+    """Refine rays and poses by minimising the ray–point cost.
+
+    prob: the observations; state: initial rays and poses (the reference grid's pose
+    is kept as given). loss: robust loss ("linear", "soft_l1", "huber", "cauchy",
+    "arctan") with scale ``f_scale`` (units of the weighted residual).
+    solver: "schur" (default) — Levenberg–Marquardt whose steps eliminate the ray
+    blocks exactly (Schur complement on the shared and pose parameters), the loss
+    applied to each observation's residual length by IRLS; "scipy" — scipy's
+    ``least_squares`` (trf, lsmr on the sparse Jacobian; the loss then applies per
+    residual coordinate), with jac "analytic" (sparse, exact) or "2-point" (finite
+    differences on the structure given as ``jac_sparsity``; slow, for checking).
+    max_nfev: iterations (schur) or residual evaluations (scipy), default 100.
+    atol: no iteration when the residual RMS is already below atol × max(1, |Q|max) (exact
+    data: the solution is kept as it is, bit for bit).
+    progress(done, total, message) is called per iteration / evaluation, and ``cancel``
+    is checked there (raises core.jobs.Cancelled).
+    Returns a BundleResult with the re-based state.
+    """
+    if loss not in LOSSES:
+        raise BundleError(f"loss must be one of {', '.join(LOSSES)}, got {loss!r}")
+    if state.kind != prob.kind:
+        raise BundleError(f"state kind {state.kind!r} does not match problem kind {prob.kind!r}")
+    check_problem(prob)
+    par = _Param(prob, state)
+    limit = max_nfev if max_nfev is not None else 100
+    x0 = np.zeros(par.n)
+    r0 = par.residuals_and_jac(x0, False)[0]
+    scale = max(1.0, float(np.abs(prob.points).max()))
+    if float(np.sqrt(np.mean(r0 ** 2))) <= atol * scale:
+        return BundleResult(state, r0, float(0.5 * np.sum(r0 ** 2)), 1, True,
+                            "residuals already at rounding level", par.n, 2 * prob.n_obs)
+    if solver == "schur":
+        new, res, nfev, ok, msg = _lm(prob, state, loss, f_scale, limit, ftol, xtol,
+                                      progress, cancel)
+        return BundleResult(new, res, float(0.5 * np.sum(res ** 2)), nfev, ok, msg, par.n,
+                            2 * prob.n_obs)
+    if solver != "scipy":
+        raise BundleError(f"solver must be 'schur' or 'scipy', got {solver!r}")
+    counter = {"n": 0}
+
+    def fun(x):
+        counter["n"] += 1
+        if is_cancelled(cancel):
+            raise Cancelled("cancelled")
+        if progress is not None:
+            progress(min(counter["n"], limit), limit, "bundle adjustment")
+        return par.residuals_and_jac(x, False)[0].ravel()
+
+    def jacf(x):
+        return par.residuals_and_jac(x, True)[1]
+
+    kw = dict(method="trf", loss=loss, f_scale=f_scale, ftol=ftol, xtol=xtol, gtol=gtol,
+              max_nfev=limit, x_scale="jac")
+    if jac == "analytic":
+        sol = least_squares(fun, x0, jac=jacf, tr_solver="lsmr", **kw)
+    elif jac == "2-point":
+        sol = least_squares(fun, x0, jac="2-point", jac_sparsity=par.sparsity(),
+                            tr_solver="lsmr", **kw)
+    else:
+        raise BundleError(f"jac must be 'analytic' or '2-point', got {jac!r}")
+    new = par.state(sol.x)
+    res = sol.fun.reshape(-1, 2)
+    return BundleResult(new, res, float(0.5 * res.ravel() @ res.ravel()), int(sol.nfev),
+                        bool(sol.success), str(sol.message), par.n, 2 * prob.n_obs)
+
+
+def residuals(prob: RayProblem, state: RayState) -> np.ndarray:
+    """(M, 2) (weighted) ray–point residuals of a state."""
+    return _Param(prob, state).residuals_and_jac(np.zeros(_Param(prob, state).n), False)[0]
+
+
+def jacobian(prob: RayProblem, state: RayState) -> sp.csr_matrix:
+    """Sparse (2M, p) Jacobian of the (weighted) residuals at ``state``.
+
+    Column order: shared (centre 3 | axis 4 | none), then n_rays blocks of
+    KIND_RAY_PARAMS[kind], then 6 per non-reference grid in grid order (so(3) increment,
+    then translation)."""
+    par = _Param(prob, state)
+    return par.residuals_and_jac(np.zeros(par.n), True)[1]
+
+
+@dataclass(frozen=True)
+class RayCovariance:
+    """Marginal covariances from the Gauss–Newton normal equations σ²(JᵀJ)⁻¹.
+
+    sigma: noise scale used (units of the weighted residual);
+    shared: (s, s) of the centre / axis parameters (s = 3, 4 or 0);
+    poses: (K-1, 6, 6) of each free grid (rotation vector, translation);
+    rays: (n_rays, k, k) of each ray's local parameters (see :func:`jacobian`);
+    global_: (g, g) joint covariance of shared + pose parameters;
+    frames: (n_rays, 3, 3) the rays' local frames U (e1, e2, D) at which the
+    parameters are defined: a ray's angle a tilts D towards −e2, b towards e1.
+    rank_deficient: True when the reduced normal equations were near-singular.
+    """
+
+    sigma: float
+    shared: np.ndarray
+    poses: np.ndarray
+    rays: np.ndarray
+    global_: np.ndarray
+    frames: np.ndarray
+    rank_deficient: bool
+
+    def direction_std_rad(self) -> np.ndarray:
+        """(n_rays,) RMS angular standard deviation of each ray direction (rad)."""
+        return np.sqrt(np.clip(self.rays[:, 0, 0] + self.rays[:, 1, 1], 0, None) / 2)
+
+
+def covariance(prob: RayProblem, state: RayState, sigma: float | None = None,
+               rtol: float = 1e-12) -> RayCovariance:
+    """Marginal covariances of the bundle-adjustment parameters at ``state``.
+
+    Ray blocks are eliminated by the Schur complement (each ray couples only to the
+    shared and pose parameters). sigma: observation noise in weighted-residual units
+    (None: estimated as sqrt(Σr² / (n − p))).
+    """
+    par = _Param(prob, state)
+    r, J = par.residuals_and_jac(np.zeros(par.n), True)
+    n, p = J.shape
+    if sigma is None:
+        sigma = float(np.sqrt(r.ravel() @ r.ravel() / max(n - p, 1)))
+    H = (J.T @ J).tocsr()
+    k, nr = par.k, prob.n_rays
+    ridx = par.o_ray + np.arange(nr * k)
+    gidx = np.concatenate([np.arange(par.ns), np.arange(par.o_pose, par.n)])
+    blocks = np.zeros((nr, k, k))
+    Hr = H[ridx][:, ridx].tocoo()
+    bi = Hr.row // k
+    same = bi == (Hr.col // k)
+    np.add.at(blocks, (bi[same], Hr.row[same] % k, Hr.col[same] % k), Hr.data[same])
+    eye = np.eye(k) * rtol * max(float(np.einsum("nii->n", blocks).max()), 1e-300)
+    inv_b = np.linalg.inv(blocks + eye)
+    Hrg = H[ridx][:, gidx].toarray().reshape(nr, k, len(gidx))
+    Hgg = H[gidx][:, gidx].toarray()
+    T = np.einsum("nij,njg->nig", inv_b, Hrg)                    # Hrr^-1 Hrg
+    S = Hgg - np.einsum("nki,nkg->ig", Hrg, T)
+    w, V = np.linalg.eigh(S)
+    floor = rtol * max(float(w.max()), 1e-300) if len(w) else 0.0
+    deficient = bool(len(w) and w.min() <= floor)
+    winv = np.zeros_like(w)
+    winv[w > floor] = 1.0 / w[w > floor]
+    Cg = (V * winv) @ V.T
+    Cr = inv_b + np.einsum("nig,gh,njh->nij", T, Cg, T)
+    s2 = sigma ** 2
+    ns = par.ns
+    poses = np.stack([Cg[ns + 6 * i: ns + 6 * i + 6, ns + 6 * i: ns + 6 * i + 6]
+                      for i in range(len(par.free))]) if len(par.free) else np.zeros((0, 6, 6))
+    return RayCovariance(float(sigma), s2 * Cg[:ns, :ns], s2 * poses, s2 * Cr, s2 * Cg,
+                         par.U, deficient)
+
+
+# --- reprojection weights -------------------------------------------------------------
+def ray_field_derivatives(pixels: np.ndarray, origins: np.ndarray, directions: np.ndarray,
+                          k: int = 9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Local derivatives of a ray field with respect to the pixel.
+
+    pixels (N, 2), origins (N, 3), directions (N, 3) unit. For each ray, a least-squares
+    affine fit over its k nearest calibrated pixels gives dO/d(u,v) and dD/d(u,v), both
+    (N, 3, 2); origins are first slid to the point of each ray nearest to ray i's origin
+    so that the freedom along a ray does not enter. Returns (dO, dD, ok (N,) bool); ok is
+    False where the neighbourhood is degenerate (collinear pixels).
+    """
+    px = np.asarray(pixels, float)
+    n = len(px)
+    k = min(k, n)
+    _, idx = cKDTree(px).query(px, k=k)
+    idx = idx.reshape(n, k)
+    dp = px[idx] - px[:, None, :]                                 # (N,k,2)
+    dd = directions[idx] - directions[:, None, :]
+    on = origins[idx]
+    # slide neighbour origins along their rays to the point nearest to origin i
+    s = np.einsum("nki,nki->nk", origins[:, None, :] - on, directions[idx])
+    do = on + s[:, :, None] * directions[idx] - origins[:, None, :]
+    A = np.einsum("nki,nkj->nij", dp, dp)
+    det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] ** 2
+    tr = A[:, 0, 0] + A[:, 1, 1]
+    ok = det > 1e-6 * tr ** 2
+    Ainv = np.zeros_like(A)
+    Ainv[ok] = np.linalg.inv(A[ok])
+    dD = np.einsum("nkc,nka,nab->ncb", dd, dp, Ainv)
+    dO = np.einsum("nkc,nka,nab->ncb", do, dp, Ainv)
+    return dO, dD, ok
+
+
+def reprojection_weights(prob: RayProblem, state: RayState, pixels: np.ndarray,
+                         k: int = 9) -> np.ndarray:
+    """(M, 2, 2) weights that map each observation's ray–point residual to pixels.
+
+    pixels: (n_rays, 2) the pixel of each ray. At the depth of the observed point along
+    its ray, a pixel step moves the ray by G = (I − DDᵀ)(dO + λ dD) (3×2); the residual
+    in the ray's (e1, e2) basis maps to pixels by (E^T G)^-1. Observations where the
+    field is degenerate get the median weight of their grid.
+    """
+    dO, dD, ok = ray_field_derivatives(pixels, state.origins, state.directions, k)
+    ri = prob.ray_index
+    X = state.mapped_points(prob)
+    D = state.directions[ri]
+    lam = np.einsum("mi,mi->m", X - state.origins[ri], D)
+    G = dO[ri] + lam[:, None, None] * dD[ri]                      # (M,3,2)
+    E = frame_of(state.directions)[ri][:, :, :2]                   # (M,3,2)
+    EG = np.einsum("mia,mib->mab", E, G)                           # (M,2,2)
+    det = EG[:, 0, 0] * EG[:, 1, 1] - EG[:, 0, 1] * EG[:, 1, 0]
+    good = ok[ri] & np.isfinite(det) & (np.abs(det) > 1e-300)
+    W = np.zeros_like(EG)
+    W[good] = np.linalg.inv(EG[good])
+    if not good.all():
+        scal = np.sqrt(np.abs(det[good])) if good.any() else np.ones(1)
+        med = 1.0 / float(np.median(scal))
+        W[~good] = med * np.eye(2)
+    return W

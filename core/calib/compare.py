@@ -1,0 +1,241 @@
+"""Model comparison and selection over one match set.
+
+Every applicable model — parametric (pinhole, fisheye, unified) and generic
+(central, axial, non-central) — is fitted to the same observations and measured
+the same way (ARCHITECTURE.md → report JSON): RMS, median, p95 and max
+reprojection error in pixels, ray–point RMS in target units, and the
+leave-images-out cross-validation RMS (BabelCalib's protocol: 5 folds, image i of
+the sorted ids in fold i mod 5; train on the other folds, fit only each test
+image's pose with the model frozen, pool √(Σ‖e‖²/N) over all test observations).
+
+The recommendation follows the thesis (§5.7): residuals always fall with a more
+general model, so selection is by cross-validation; among the models whose
+cross-validation RMS is within ``tolerance`` of the best, the simplest one is
+recommended (a slightly non-central camera whose central model predicts as well
+is central for every practical purpose, §5.6).
+
+Synopsis::
+
+    cmp = compare_models(matches, image_size=(w, h))
+    cmp.rows            # list of report dicts, one per model
+    cmp.recommended, cmp.reason
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from core.calib.parametric import (PARAMETRIC_MODELS, CalibrationFailed, Observations,
+                                   calibrate_parametric, refine_pose)
+from core.jobs import Cancelled, Reporter
+from core.matches import MatchSet
+
+GENERIC_MODELS = ("generic-central", "generic-axial", "generic-noncentral")
+#: All model names, simplest first (the order used to break near-ties).
+MODELS = PARAMETRIC_MODELS + GENERIC_MODELS
+FOLDS = 5
+
+
+def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), robust=False,
+              init=None, progress=None, cancel=None):
+    """Calibrate ``model`` (a name of :data:`MODELS`) → :class:`core.calib.result.Calibration`.
+
+    init: a calibration of the same model on more data, to warm-start parametric
+    refinements (cross-validation folds).
+    """
+    size = tuple(image_size or matches.image_size or ())
+    if model in PARAMETRIC_MODELS:
+        return calibrate_parametric(matches, model, image_size=size, exclude=exclude,
+                                    robust=robust, init_model=init and init.model,
+                                    progress=progress, cancel=cancel)
+    if model in GENERIC_MODELS:
+        from core.calib.chain import calibrate_generic
+
+        return calibrate_generic(matches, model.split("-", 1)[1], image_size=size,
+                                 exclude=exclude, robust=robust, progress=progress,
+                                 cancel=cancel)
+    raise ValueError(f"unknown model {model!r}; choose one of {', '.join(MODELS)}")
+
+
+# --- posing a test image with a frozen model -----------------------------------------------
+def _ray_point_pose(origins, directions, points, R, t):
+    """Refine a pose by the ray–point distance (spec §5.5), model fixed."""
+    from scipy.spatial.transform import Rotation
+
+    def res(v):
+        X = points @ Rotation.from_rotvec(v[:3]).as_matrix().T + v[3:] - origins
+        return (X - (X * directions).sum(1, keepdims=True) * directions).ravel()
+
+    v0 = np.concatenate([Rotation.from_matrix(R).as_rotvec(), t])
+    v = least_squares(res, v0, method="lm").x
+    return Rotation.from_rotvec(v[:3]).as_matrix(), v[3:]
+
+
+def pose_with_frozen_model(model, pixels: np.ndarray, points: np.ndarray):
+    """Pose (R, t) of one image's target against a calibrated model, model frozen.
+
+    Linear pose against the model's rays (central, axial or non-central, §7.3),
+    refined by the ray–point cost; parametric models are then refined by
+    reprojection. Raises CalibrationFailed when too few points have rays.
+    """
+    from core.calib.pose import pose_from_rays
+
+    o, d = model.unproject(pixels)
+    ok = np.isfinite(o).all(axis=1) & np.isfinite(d).all(axis=1)
+    if ok.sum() < 6:
+        raise CalibrationFailed("too few of the image's points lie where the model has rays")
+    R, t = pose_from_rays(o[ok], d[ok], points[ok], kind=model.kind)
+    R, t = _ray_point_pose(o[ok], d[ok], points[ok], R, t)
+    if model.name in PARAMETRIC_MODELS:
+        R, t = refine_pose(model, pixels, points, R, t)
+    return R, t
+
+
+def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int = FOLDS,
+                   init=None, progress=None, cancel=None) -> dict:
+    """Leave-images-out cross-validation of ``model``.
+
+    Returns ``{"cv_rms_px", "n_test", "n_unpredicted", "failed_folds"}``: the pooled
+    RMS over every test observation the model can predict; observations outside a
+    generic model's calibrated area (no ray) or of images that could not be posed
+    count in ``n_unpredicted`` and are reported, not silently dropped. ``init``: the
+    full-data calibration, used only to warm-start each fold's refinement.
+    """
+    ids = sorted(im.image_id for im in matches.accepted())
+    if len(ids) < folds:
+        folds = len(ids)
+    rep = Reporter(progress, cancel, total=folds)
+    sq, n, unpred, failed = 0.0, 0, 0, []
+    for f in range(folds):
+        test = [i for j, i in enumerate(ids) if j % folds == f]
+        train_exclude = set(test)
+        try:
+            calib = calibrate(matches, model, image_size=image_size, exclude=train_exclude,
+                              init=init, cancel=cancel)
+        except Cancelled:
+            raise
+        except ValueError as e:
+            failed.append(f"fold {f}: {e}")
+            unpred += sum(matches[i].active_mask.sum() for i in test)
+            rep.step(f"{model}: fold {f + 1}/{folds} failed")
+            continue
+        for i in test:
+            px, X = matches[i].active()
+            try:
+                R, t = pose_with_frozen_model(calib.model, px, X)
+            except (ValueError, np.linalg.LinAlgError):
+                unpred += len(px)
+                continue
+            e = calib.model.project(X @ R.T + t) - px
+            good = np.isfinite(e).all(axis=1)
+            unpred += int((~good).sum())
+            sq += float((e[good] ** 2).sum())
+            n += int(good.sum())
+        rep.step(f"{model}: fold {f + 1}/{folds}")
+    return {"cv_rms_px": float(np.sqrt(sq / n)) if n else float("nan"), "n_test": n,
+            "n_unpredicted": int(unpred), "failed_folds": failed}
+
+
+# --- reports ---------------------------------------------------------------------------------
+def n_params(calib) -> int:
+    """Number of free parameters of a calibration: model parameters + 6 per free pose."""
+    model = calib.model
+    k = len(calib.image_ids)
+    if hasattr(model, "params") and model.name in PARAMETRIC_MODELS:
+        return len(model.params()) + 6 * k
+    per_ray = {"central": 2, "axial": 3, "noncentral": 4}[model.kind]
+    gauge = {"central": 3, "axial": 4, "noncentral": 0}[model.kind]
+    return per_ray * len(model.pixels) + gauge + 6 * (k - 1)
+
+
+def model_report(name: str, calib, cv: dict | None = None) -> dict:
+    """The report dict of ARCHITECTURE.md for one calibrated model."""
+    model = calib.model
+    params = (dict(zip(model.param_names, map(float, model.params())))
+              if name in PARAMETRIC_MODELS else
+              {"n_rays": int(len(model.pixels)), "kind": model.kind})
+    rep = {"model": name, **calib.summary()}
+    rep.update(cv_rms_px=float("nan") if cv is None else cv["cv_rms_px"],
+               n_params=n_params(calib), params=params, warnings=list(calib.warnings))
+    if cv is not None:
+        rep["cv_unpredicted"] = cv["n_unpredicted"]
+        rep["warnings"] += cv["failed_folds"]
+        if cv["n_unpredicted"]:
+            rep["warnings"].append(f"cross-validation: {cv['n_unpredicted']} test observations "
+                                   "had no prediction (outside the calibrated area)")
+    return rep
+
+
+@dataclass
+class Comparison:
+    """rows: report dicts in :data:`MODELS` order; calibrations: name → Calibration;
+    failed: name → one-line reason; recommended / reason: the selection."""
+
+    rows: list[dict]
+    calibrations: dict
+    failed: dict = field(default_factory=dict)
+    recommended: str | None = None
+    reason: str = ""
+
+    def to_dict(self) -> dict:
+        return {"models": self.rows, "failed": self.failed,
+                "recommended": self.recommended, "reason": self.reason}
+
+
+def recommend(rows: list[dict], tolerance: float = 0.05) -> tuple[str | None, str]:
+    """Simplest model whose cross-validation RMS is within ``tolerance`` of the best."""
+    scored = [r for r in rows if np.isfinite(r["cv_rms_px"])]
+    if not scored:
+        return None, "no model could be cross-validated"
+    best = min(scored, key=lambda r: r["cv_rms_px"])
+    near = [r for r in scored if r["cv_rms_px"] <= best["cv_rms_px"] * (1 + tolerance)]
+    pick = min(near, key=lambda r: (MODELS.index(r["model"]), r["cv_rms_px"]))
+    if pick is best:
+        reason = (f"lowest cross-validation RMS ({best['cv_rms_px']:.3f} px) and no simpler "
+                  f"model within {tolerance:.0%} of it")
+    else:
+        reason = (f"cross-validation RMS {pick['cv_rms_px']:.3f} px, within {tolerance:.0%} of "
+                  f"the best ({best['model']}, {best['cv_rms_px']:.3f} px) with fewer "
+                  f"parameters ({pick['n_params']} vs {best['n_params']}): the extra "
+                  "generality only fits noise")
+    return pick["model"], reason
+
+
+def applicable_models(matches: MatchSet) -> tuple[str, ...]:
+    """Models worth fitting: generic models need at least 3 accepted images."""
+    n = len(matches.accepted())
+    return tuple(m for m in MODELS if m in PARAMETRIC_MODELS or n >= 3)
+
+
+def compare_models(matches: MatchSet, models=None, *, image_size=None, cv: bool = True,
+                   tolerance: float = 0.05, progress=None, cancel=None) -> Comparison:
+    """Fit and cross-validate every model of ``models`` (default: all applicable)."""
+    models = tuple(models or applicable_models(matches))
+    rep = Reporter(progress, cancel, total=len(models) * (1 + (FOLDS if cv else 0)))
+    rows, calibs, failed = [], {}, {}
+    for name in models:
+        t0 = time.perf_counter()
+        try:
+            calib = calibrate(matches, name, image_size=image_size, cancel=cancel)
+        except Cancelled:
+            raise
+        except (ValueError, np.linalg.LinAlgError) as e:
+            failed[name] = str(e).splitlines()[0] if str(e) else type(e).__name__
+            rep.step(f"{name} failed", n=1 + (FOLDS if cv else 0))
+            continue
+        rep.step(f"{name} calibrated in {time.perf_counter() - t0:.1f} s")
+        cvres = None
+        if cv:
+            def fold_progress(done, total, msg, _base=rep.done):
+                if rep.progress:
+                    rep.progress(_base + done, rep.total, msg)
+            cvres = cross_validate(matches, name, image_size=image_size, init=calib,
+                                   progress=fold_progress, cancel=cancel)
+            rep.done += FOLDS
+        rows.append(model_report(name, calib, cvres))
+        calibs[name] = calib
+    rec, reason = recommend(rows, tolerance) if cv else (None, "cross-validation not run")
+    return Comparison(rows, calibs, failed, rec, reason)

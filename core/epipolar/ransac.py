@@ -1,0 +1,235 @@
+"""Robust estimation: LO-RANSAC around the linear lifted-F estimator (spec §2.3, §5 step 5).
+
+The error of a correspondence is the combined distance to its epipolar curves in
+pixels (:func:`core.epipolar.curves.epipolar_residuals`); hypotheses are scored by the
+truncated quadratic (MSAC) cost. Hypotheses are the unconstrained linear solutions of
+minimal samples in one global normalisation (rank truncation of a noisy 4×4 / 6×6 would
+spoil them); each new best is refined by the full estimator (rank + Sampson refinement)
+on its inliers (local optimisation); the iteration count adapts to the inlier ratio;
+the result is the full estimate on the informative inliers (:func:`informative`).
+
+Synopsis::
+
+    res = ransac_fundamental(px1, px2, "para", "persp", threshold=1.5, seed=0)
+    res.fundamental, res.inliers, res.residuals, res.iterations
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.jobs import Reporter
+
+from .curves import epipolar_residuals
+from .errors import Degenerate, EpipolarError, TooFewCorrespondences
+from .estimate import (_AFFINE_ENTRIES, _FOUR_LIFT_PROXY, _check_pixels, design_matrix, estimate_fundamental,
+                       normalising_transform)
+from .fundamental import Fundamental, PairSpec, pair_spec
+from .lifting import lift, lift_transform
+
+
+@dataclass(frozen=True)
+class RansacResult:
+    """fundamental: refit on all inliers; inliers (N,) bool; residuals (N,) px (combined
+    epipolar distance under the final F); iterations run; converged: the requested
+    confidence was reached before ``max_iterations``."""
+
+    fundamental: Fundamental
+    inliers: np.ndarray
+    residuals: np.ndarray
+    iterations: int
+    threshold: float
+    converged: bool
+
+
+def _residuals(fund, p1, p2, lifted) -> np.ndarray:
+    e = epipolar_residuals(fund, p1, p2, lifted)[2]
+    return np.where(np.isfinite(e), e, np.inf)
+
+
+def informative(fund, p1, p2, lifted, inliers, factor: float = 10.0) -> np.ndarray:
+    """Inliers (N,) bool that constrain F, for refitting.
+
+    For a consistent match the ratio of its two curve distances d1/d2 = |∇2 c|/|∇1 c|
+    does not depend on the noise but only on where the match lies; it explodes next to
+    an epipole, where every curve passes and the other image's curve is undefined. A
+    wrong match there looks consistent and pins the epipole, so matches whose ratio is
+    ``factor`` times off the inliers' median are left out of the fit (not of the inliers).
+    """
+    d1, d2, _ = epipolar_residuals(fund, p1, p2, lifted)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lr = np.log(d1 / d2)
+    ok = inliers & np.isfinite(lr)
+    if ok.sum() < 3:
+        return inliers
+    med = np.median(lr[ok])
+    return ok & (np.abs(lr - med) <= np.log(factor)) | (inliers & (d1 == 0) & (d2 == 0))
+
+
+def leverage_outliers(p1, p2, spec, inliers, threshold, lifted, max_checks: int = 25) -> np.ndarray:
+    """(N,) bool: inliers that only fit because they steer the fit (leave-one-out test).
+
+    A wrong match far out in a lifted image (large |q|² entries) has a high leverage on
+    the linear fit, which then passes through it. For the inliers of highest leverage
+    (above three times the mean of the normalised design's hat-matrix diagonal), F is
+    refitted without the point; a point that is then farther than ``threshold`` from its
+    epipolar curves is flagged.
+    """
+    out = np.zeros(len(p1), bool)
+    idx = np.flatnonzero(inliers)
+    T1, T2 = normalising_transform(p1[idx]), normalising_transform(p2[idx])
+    L1, L2 = lift_transform(T1, spec.lift1), lift_transform(T2, spec.lift2)
+    A = design_matrix(lifted[0][idx] @ L1.T, lifted[1][idx] @ L2.T)
+    if spec.structure == "affine":
+        A = A[:, _AFFINE_ENTRIES]
+    m = A.shape[1]
+    if len(idx) <= m + 1:
+        return out
+    U = np.linalg.svd(A, full_matrices=False)[0]
+    h = (U[:, :m - 1] ** 2).sum(axis=1)
+    cand = np.argsort(-h)[:max_checks]
+    cand = cand[h[cand] > 3 * (m - 1) / len(idx)]
+    for k in cand:
+        keep = np.ones(len(idx), bool)
+        keep[k] = False
+        f = np.linalg.svd(A[keep], full_matrices=False)[2][-1]
+        if spec.structure == "affine":
+            full = np.zeros(9)
+            full[_AFFINE_ENTRIES] = f
+            f = full
+        Fk = Fundamental(L1.T @ f.reshape(spec.shape) @ L2, spec)
+        i = idx[k]
+        e = _residuals(Fk, p1[i:i + 1], p2[i:i + 1], (lifted[0][i:i + 1], lifted[1][i:i + 1]))
+        out[i] = e[0] >= threshold
+    return out
+
+
+def _ransac_by_proxy(p1, p2, spec, threshold, confidence, max_iterations, local_refits, seed,
+                     progress, cancel) -> RansacResult:
+    k1 = _FOUR_LIFT_PROXY.get(spec.kind1, spec.kind1)
+    k2 = _FOUR_LIFT_PROXY.get(spec.kind2, spec.kind2)
+    proxy = ransac_fundamental(p1, p2, k1, k2, threshold=4 * threshold, confidence=confidence,
+                               max_iterations=max_iterations, local_refits=local_refits,
+                               seed=seed, progress=progress, cancel=cancel)
+    lifted = (lift(p1, spec.lift1), lift(p2, spec.lift2))
+    inl, fund = proxy.inliers, None
+    for thr in (2 * threshold, threshold, threshold):  # shrink from the proxy's 4 thresholds
+        if inl.sum() < spec.min_n:
+            raise Degenerate(f"RANSAC found no consensus of {spec.min_n} correspondences for "
+                             f"{spec.name}")
+        use = informative(fund, p1, p2, lifted, inl) if fund is not None else inl
+        use &= ~leverage_outliers(p1, p2, spec, use, thr, lifted)
+        fund = estimate_fundamental(p1[use], p2[use], spec, check_degenerate=False)
+        e = _residuals(fund, p1, p2, lifted)
+        inl = e < thr
+    return RansacResult(fund, inl, e, proxy.iterations, float(threshold), proxy.converged)
+
+
+def required_iterations(inlier_ratio: float, sample_size: int, confidence: float) -> float:
+    """Iterations for drawing one all-inlier sample with probability ``confidence``."""
+    p = inlier_ratio ** sample_size
+    if p <= 0:
+        return np.inf
+    if p >= 1:
+        return 1.0
+    return np.log(1 - confidence) / np.log1p(-p)
+
+
+def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
+                       kind2: str | None = None, *, threshold: float = 1.0,
+                       confidence: float = 0.999, max_iterations: int = 20000,
+                       local_refits: int = 2, seed: int | None = 0, progress=None,
+                       cancel=None, use_proxy: bool = True) -> RansacResult:
+    """LO-RANSAC estimate of the lifted F of a pair of kinds from (N,2) + (N,2) pixels.
+
+    threshold: inlier bound on the combined epipolar distance (px). Calls
+    ``progress(done, max_iterations, message)`` every 50 iterations and raises
+    :class:`core.jobs.Cancelled` when ``cancel`` is set.
+
+    6-lifted para6 / division6 views (35-point minimal samples: 0.7³⁵ ≈ 4e-6) are
+    searched with their 4-lift proxy pair (15-point samples, 4× the threshold, exact for
+    division views, approximate for para views with skew or aspect ≠ 1); the 6-lift F is
+    then fitted on the proxy consensus and re-scored with ``threshold`` (``use_proxy``).
+    """
+    spec = kind1 if isinstance(kind1, PairSpec) else pair_spec(kind1, kind2)
+    p1, p2 = _check_pixels(px1, px2)
+    if use_proxy and (spec.kind1 in _FOUR_LIFT_PROXY or spec.kind2 in _FOUR_LIFT_PROXY):
+        return _ransac_by_proxy(p1, p2, spec, threshold, confidence, max_iterations,
+                                local_refits, seed, progress, cancel)
+    n, s = len(p1), spec.min_n
+    if n < s:
+        raise TooFewCorrespondences(f"{spec.name} needs at least {s} correspondences, got {n}")
+    if not threshold > 0:
+        raise ValueError("threshold must be positive")
+    rng = np.random.default_rng(seed)
+    lifted = (lift(p1, spec.lift1), lift(p2, spec.lift2))
+    t2 = threshold ** 2
+    # hypotheses: design rows in one global normalisation, computed once
+    T1, T2 = normalising_transform(p1), normalising_transform(p2)
+    L1, L2 = lift_transform(T1, spec.lift1), lift_transform(T2, spec.lift2)
+    A_all = design_matrix(lifted[0] @ L1.T, lifted[1] @ L2.T)
+    cols = _AFFINE_ENTRIES if spec.structure == "affine" else slice(None)
+    A_all = A_all[:, cols]
+
+    def score(fund):
+        e = _residuals(fund, p1, p2, lifted)
+        return np.minimum(e * e, t2).sum(), e < threshold
+
+    def hypothesis(idx):
+        f = np.linalg.svd(A_all[idx], full_matrices=True)[2][-1]
+        if spec.structure == "affine":
+            full = np.zeros(9)
+            full[_AFFINE_ENTRIES] = f
+            f = full
+        try:
+            return Fundamental(L1.T @ f.reshape(spec.shape) @ L2, spec)
+        except ValueError:
+            return None
+
+    def fit(idx, final=False):
+        # rank-3 (hyperbolic) refinement is slow: local optimisation stays linear there
+        quick = not final and spec.rank >= 3
+        try:
+            return estimate_fundamental(p1[idx], p2[idx], spec, check_degenerate=False,
+                                        refine=not quick, rank_constraint=not quick)
+        except (EpipolarError, np.linalg.LinAlgError, ValueError):
+            return None
+
+    rep = Reporter(progress, cancel, total=max_iterations)
+    best_cost, best_in, best_f = np.inf, None, None
+    bound, it = float(max_iterations), 0
+    while it < min(bound, max_iterations):
+        it += 1
+        if it % 50 == 0:
+            rep.done = it - 1
+            rep.step(f"RANSAC {spec.name}: {0 if best_in is None else int(best_in.sum())} inliers")
+        fund = hypothesis(rng.choice(n, s, replace=False))
+        if fund is None:
+            continue
+        cost, inl = score(fund)
+        if cost < best_cost:
+            for _ in range(local_refits):  # local optimisation on the consensus set
+                if inl.sum() <= s:
+                    break
+                ref = fit(np.flatnonzero(informative(fund, p1, p2, lifted, inl)))
+                if ref is None:
+                    break
+                c2, i2 = score(ref)
+                if c2 >= cost:
+                    break
+                fund, cost, inl = ref, c2, i2
+            best_cost, best_in, best_f = cost, inl, fund
+            bound = required_iterations(inl.mean(), s, confidence)
+    rep.check()
+    if best_in is None or best_in.sum() < s:
+        raise Degenerate(f"RANSAC found no consensus of {s} correspondences for {spec.name}")
+    use = informative(best_f, p1, p2, lifted, best_in)
+    use &= ~leverage_outliers(p1, p2, spec, use, threshold, lifted)
+    final = fit(np.flatnonzero(use), final=True) or best_f
+    e = _residuals(final, p1, p2, lifted)
+    inliers = e < threshold
+    if inliers.sum() < 0.9 * use.sum():  # the refit must not lose the consensus
+        final, e = best_f, _residuals(best_f, p1, p2, lifted)
+        inliers = e < threshold
+    return RansacResult(final, inliers, e, it, float(threshold), bool(it >= bound))

@@ -1,0 +1,155 @@
+"""The correspondences CSV: observations from any detector or structured-light setup.
+
+Synopsis::
+
+    ms = read_correspondences("matches.csv")       # MatchSet (CorrespondenceError if bad)
+    write_correspondences("out.csv", ms)           # atomic; floats written exactly (repr)
+
+Format: a header ``image,u,v,X,Y,Z`` and optionally ``point_id`` (any column order;
+other columns are ignored), then one row per observation: ``image`` a free
+identifier, ``(u, v)`` the pixel (origin at the centre of the top-left pixel),
+``(X, Y, Z)`` the target point in target units. Without ``point_id`` the distinct
+(X, Y, Z) are numbered 0, 1, … in order of first appearance.
+
+Images keep the order in which they first appear, observations the order of their
+rows. One target point may appear at several pixels of one image (a camera rig or
+a mirror system calibrated as one generic camera): such rows are kept. Malformed
+input raises :class:`CorrespondenceError` naming the file and line: missing
+columns, wrong column count, non-numbers, NaN or infinite values, a point_id with
+two different coordinates, and exact duplicate rows.
+"""
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import numpy as np
+
+from core.io.atomic import atomic_write_text
+from core.matches import REJECTED, ImageMatches, MatchSet
+
+COLUMNS = ("image", "u", "v", "X", "Y", "Z")
+HEADER = COLUMNS + ("point_id",)
+
+
+class CorrespondenceError(ValueError):
+    """A malformed correspondences CSV (one line naming the file and line)."""
+
+
+def read_correspondences(path) -> MatchSet:
+    """Read a correspondences CSV into a MatchSet (target "", image_size None).
+
+    Every image gets detection ``ok`` with reason ``imported from FILE``; points are
+    AUTO. Raises CorrespondenceError (file and line named) on malformed input.
+    """
+    path = Path(path)
+    name = path.name
+    try:
+        text = path.read_text("utf-8-sig")
+    except FileNotFoundError:
+        raise CorrespondenceError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise CorrespondenceError(f"{path}: cannot read ({e})") from None
+    reader = csv.reader(io.StringIO(text, newline=""))
+    header = next(reader, None)
+    while header is not None and not any(c.strip() for c in header):
+        header = next(reader, None)
+    if header is None:
+        raise CorrespondenceError(f"{name}: file is empty (expected the header "
+                                  f"{','.join(COLUMNS)}[,point_id])")
+    cols = [c.strip() for c in header]
+    hline = reader.line_num
+    dup = sorted({c for c in cols if c and cols.count(c) > 1})
+    if dup:
+        raise CorrespondenceError(f"{name} line {hline}: column {dup[0]!r} appears twice")
+    missing = [c for c in COLUMNS if c not in cols]
+    if missing:
+        raise CorrespondenceError(f"{name} line {hline}: missing column(s) {','.join(missing)} "
+                                  f"(header must have {','.join(COLUMNS)}[,point_id])")
+    at = {c: cols.index(c) for c in HEADER if c in cols}
+    has_id = "point_id" in at
+    per_image: dict[str, list] = {}
+    seen_rows: dict[tuple, int] = {}
+    id_xyz: dict[int, tuple[tuple, int]] = {}
+    xyz_id: dict[tuple, int] = {}
+    for row in reader:
+        line = reader.line_num
+        if not any(c.strip() for c in row):
+            continue
+        if len(row) != len(cols):
+            raise CorrespondenceError(f"{name} line {line}: expected {len(cols)} columns, "
+                                      f"got {len(row)}")
+        image = row[at["image"]].strip()
+        if not image:
+            raise CorrespondenceError(f"{name} line {line}: empty image identifier")
+        vals = []
+        for c in COLUMNS[1:]:
+            s = row[at[c]].strip()
+            try:
+                v = float(s)
+            except ValueError:
+                raise CorrespondenceError(f"{name} line {line}: {c} = {s!r} is not a "
+                                          f"number") from None
+            if not np.isfinite(v):
+                raise CorrespondenceError(f"{name} line {line}: {c} = {s} is not finite")
+            vals.append(v)
+        u, v, X, Y, Z = vals
+        xyz = (X, Y, Z)
+        if has_id:
+            s = row[at["point_id"]].strip()
+            try:
+                pid = int(s)
+            except ValueError:
+                raise CorrespondenceError(f"{name} line {line}: point_id = {s!r} is not an "
+                                          f"integer") from None
+            prev = id_xyz.get(pid)
+            if prev is None:
+                id_xyz[pid] = (xyz, line)
+            elif prev[0] != xyz:
+                raise CorrespondenceError(
+                    f"{name} line {line}: point_id {pid} has coordinates {xyz} but "
+                    f"{prev[0]} on line {prev[1]}")
+        else:
+            pid = xyz_id.setdefault(xyz, len(xyz_id))
+        key = (image, u, v, X, Y, Z, pid)
+        if key in seen_rows:
+            raise CorrespondenceError(f"{name} line {line}: exact duplicate of line "
+                                      f"{seen_rows[key]}")
+        seen_rows[key] = line
+        per_image.setdefault(image, []).append((u, v, X, Y, Z, pid))
+    if not per_image:
+        raise CorrespondenceError(f"{name}: no correspondences after the header")
+    ms = MatchSet(target="", image_size=None)
+    for image, rows in per_image.items():
+        a = np.array([r[:5] for r in rows], float)
+        ids = np.array([r[5] for r in rows], np.int64)
+        ms.add_image(ImageMatches.new(image, a[:, :2], ids, a[:, 2:5], detection="ok",
+                                      reason=f"imported from {name}"))
+    return ms
+
+
+def correspondences_text(ms: MatchSet, active_only: bool = True) -> str:
+    """The CSV text of ``ms`` (header ``image,u,v,X,Y,Z,point_id``, floats in repr form).
+
+    active_only: leave out rejected images and rejected points.
+    """
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(HEADER)
+    for im in ms.images.values():
+        if active_only and im.status == REJECTED:
+            continue
+        keep = im.active_mask if active_only else np.ones(len(im), bool)
+        for (u, v), (X, Y, Z), pid in zip(im.pixels[keep], im.points[keep], im.point_ids[keep]):
+            w.writerow([im.image_id, repr(float(u)), repr(float(v)), repr(float(X)),
+                        repr(float(Y)), repr(float(Z)), int(pid)])
+    return buf.getvalue()
+
+
+def write_correspondences(path, ms: MatchSet, active_only: bool = True) -> Path:
+    """Write ``ms`` as a correspondences CSV atomically; returns the path.
+
+    Reading the file back gives the same pixels, ids and coordinates bit for bit.
+    """
+    return atomic_write_text(path, correspondences_text(ms, active_only))

@@ -1,0 +1,316 @@
+"""Remap tables: from an output image's pixel rays to source pixels, applied with ``cv2.remap``.
+
+Every synthesised view in :mod:`core.synth` (pinhole views, panoramas, cube faces,
+fixed-depth views of non-central cameras) is a :class:`RemapTable`: for each output
+pixel ``(u, v)`` the source pixel ``(map_x, map_y)`` that sees the same scene point,
+found with the source model's ``project``. Synopsis::
+
+    table = map_from_points(model, (w, h), points_fn, step=1)   # points_fn(u, v) -> (N, 3)
+    view_img = table.apply(image, interpolation="bicubic", border="constant")
+
+``step > 1`` projects only every ``step``-th output pixel and interpolates the map
+in between (Catmull–Rom, separable, as sparse matrix products). Where the estimated
+interpolation error exceeds ``tol`` px, where the map jumps (the seam between two
+cameras of a rig) and near the edge of the model's field of view (where
+interpolation would mix defined and undefined nodes), it is redone from 4 times
+denser nodes and finally by projecting single pixels. ``DEFAULT_STEP`` is the usual
+choice; it keeps a 1280×720 map of a parametric model near 10 ms.
+
+The camera frame of a model (:func:`camera_frame`): centre at the optical centre, z
+along the ray of the image centre, x toward increasing u, y = z × x (down in the
+image). For parametric models it is the model frame itself.
+"""
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Callable
+
+import cv2
+import numpy as np
+from scipy import sparse
+
+from core.models.base import CameraModel, ParametricModel
+
+# Map sampling step (px) unless told otherwise: on smooth maps, Catmull–Rom
+# interpolation from nodes this far apart agrees with exact projection to ~1e-3 px
+# (benchmarks/synthesis.py), and it keeps search-based projection interactive.
+DEFAULT_STEP = 8
+DEFAULT_TOL = 0.01  # px: estimated interpolation error above which nodes are refined
+JUMP_PX = 1.0     # estimated interpolation error (px) taken as a discontinuity of the map
+
+INTERPOLATIONS = {"nearest": cv2.INTER_NEAREST, "bilinear": cv2.INTER_LINEAR,
+                  "bicubic": cv2.INTER_CUBIC, "lanczos": cv2.INTER_LANCZOS4}
+BORDERS = {"constant": cv2.BORDER_CONSTANT, "replicate": cv2.BORDER_REPLICATE,
+           "reflect": cv2.BORDER_REFLECT_101, "wrap": cv2.BORDER_WRAP}
+
+PointsFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+class SynthError(ValueError):
+    """A view cannot be synthesised as asked (one-line reason)."""
+
+
+@dataclass(frozen=True, eq=False)
+class RemapTable:
+    """Source-pixel lookup table of an output image.
+
+    map_x, map_y: (H, W) float32, source pixel (u, v) of each output pixel
+        (-1e6 where ``valid`` is False, so that ``cv2.remap`` samples the border).
+    valid: (H, W) bool, the output pixel's ray is imaged inside the source image.
+    """
+
+    map_x: np.ndarray
+    map_y: np.ndarray
+    valid: np.ndarray
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) of the output image."""
+        return (self.map_x.shape[1], self.map_x.shape[0])
+
+    def apply(self, image: np.ndarray, interpolation: str = "bilinear",
+              border: str = "constant", border_value: float = 0) -> np.ndarray:
+        """The output image: ``cv2.remap`` of ``image`` (H_src, W_src[, C]), any dtype
+        OpenCV remaps (uint8, uint16, float32, ...), same dtype and channels out.
+
+        interpolation: one of ``nearest``, ``bilinear``, ``bicubic``, ``lanczos``.
+        border: how source pixels outside the image are read (``constant``,
+        ``replicate``, ``reflect``, ``wrap``); output pixels whose ray the model does
+        not image at all are always ``border_value``.
+        """
+        if interpolation not in INTERPOLATIONS:
+            raise SynthError(f"unknown interpolation {interpolation!r}; "
+                             f"use one of {', '.join(INTERPOLATIONS)}")
+        if border not in BORDERS:
+            raise SynthError(f"unknown border mode {border!r}; use one of {', '.join(BORDERS)}")
+        img = np.asarray(image)
+        if img.ndim not in (2, 3) or img.size == 0:
+            raise SynthError(f"image must be (H, W) or (H, W, C), got shape {img.shape}")
+        out = cv2.remap(img, self.map_x, self.map_y, INTERPOLATIONS[interpolation],
+                        borderMode=BORDERS[border], borderValue=_scalar(border_value, img))
+        if border != "constant":
+            out[~self.valid] = border_value
+        return out
+
+
+def _scalar(value: float, img: np.ndarray):
+    channels = 1 if img.ndim == 2 else img.shape[2]
+    return (float(value),) * max(channels, 1) + (0.0,) * (4 - max(channels, 1))
+
+
+def map_from_points(model: CameraModel, size: tuple[int, int], points_fn: PointsFn,
+                    step: int = 1, tol: float = DEFAULT_TOL,
+                    project: Callable[[np.ndarray], np.ndarray] | None = None,
+                    edge: bool = True) -> RemapTable:
+    """Remap table of an output image of ``size = (W, H)``.
+
+    points_fn(u, v): output pixel coordinates (N,), (N,) -> (N, 3) scene points in
+        the model frame seen by those output pixels.
+    step: project every ``step``-th pixel and interpolate (see module docstring);
+    tol: where the estimated interpolation error exceeds it (px), denser nodes;
+    project: points (N, 3) -> source pixels (N, 2), default ``model.project``;
+    edge: redo the pixels near the edge of the field of view from denser nodes (else
+    they stay invalid, up to 2 ``step`` px wide).
+    """
+    project = model.project if project is None else project
+    w, h = int(size[0]), int(size[1])
+    if w <= 0 or h <= 0:
+        raise SynthError(f"output size must be positive, got {size!r}")
+    step = max(1, int(step))
+    if step == 1:
+        uu, vv = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+        src = project(points_fn(uu.ravel(), vv.ravel())).astype(np.float32)
+        map_x, map_y = src[:, 0].reshape(h, w), src[:, 1].reshape(h, w)
+    else:
+        map_x, map_y = _coarse_map(project, w, h, points_fn, step, float(tol), edge)
+    sw, sh = model.image_size
+    # NaN compares False: undefined rays are invalid too
+    ok = (map_x >= -0.5) & (map_x <= sw - 0.5) & (map_y >= -0.5) & (map_y <= sh - 0.5)
+    map_x[~ok] = -1e6
+    map_y[~ok] = -1e6
+    return RemapTable(np.ascontiguousarray(map_x), np.ascontiguousarray(map_y), ok)
+
+
+@lru_cache(maxsize=16)
+def _catmull_rom(n: int, step: int, pad: int) -> sparse.csr_matrix:
+    """(n, n_nodes) sparse matrix interpolating pixels 0..n-1 from nodes at pixels
+    ``(k - pad) * step`` (Catmull–Rom: exact for quadratics, C1)."""
+    s = np.arange(n) / step + pad
+    i0 = np.floor(s).astype(int)
+    t = (s - i0)[:, None]
+    wts = np.hstack([(-t ** 3 + 2 * t ** 2 - t) / 2, (3 * t ** 3 - 5 * t ** 2 + 2) / 2,
+                     (-3 * t ** 3 + 4 * t ** 2 + t) / 2, (t ** 3 - t ** 2) / 2])
+    cols = i0[:, None] + np.arange(-1, 3)[None, :]
+    rows = np.repeat(np.arange(n), 4)
+    n_nodes = -(-(n - 1) // step) + 1 + 2 * pad
+    m = sparse.csr_matrix((wts.ravel(), (rows, cols.ravel())), shape=(n, n_nodes))
+    m.eliminate_zeros()       # a zero weight must not read (and spread) a NaN node
+    return m
+
+
+def _cubic_error(coarse: np.ndarray) -> np.ndarray:
+    """(gh, gw) estimate of the Catmull–Rom interpolation error (px) around each node:
+    its largest error is about 1/50 of the third difference of the data; 1/32 is used."""
+    e = np.zeros(coarse.shape[:2])
+    with np.errstate(invalid="ignore"):
+        c = coarse
+        du = np.abs(c[:, 3:] - 3 * c[:, 2:-1] + 3 * c[:, 1:-2] - c[:, :-3]).max(axis=2)
+        dv = np.abs(c[3:] - 3 * c[2:-1] + 3 * c[1:-2] - c[:-3]).max(axis=2)
+    e[:, 1:-2] = np.fmax(e[:, 1:-2], np.nan_to_num(du))
+    e[:, 2:-1] = np.fmax(e[:, 2:-1], np.nan_to_num(du))
+    e[1:-2] = np.fmax(e[1:-2], np.nan_to_num(dv))
+    e[2:-1] = np.fmax(e[2:-1], np.nan_to_num(dv))
+    return e / 32.0
+
+
+def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
+                need=None) -> tuple[np.ndarray, np.ndarray]:
+    """(map_x, map_y) (h, w) float32 from nodes every ``step`` px, Catmull–Rom between.
+
+    need: (h, w) bool, the pixels wanted (None: all, the first level); others may stay
+    NaN. Pixels whose interpolation error is estimated above ``tol`` px (at the first
+    level; above ``JUMP_PX`` below it), and if ``edge`` pixels that read a NaN node
+    near the edge of the field of view, are redone from nodes 4 times denser; below
+    step 4 they are projected exactly.
+    """
+    pad = 2
+    gw, gh = -(-(w - 1) // step) + 1 + 2 * pad, -(-(h - 1) // step) + 1 + 2 * pad
+    cu, cv = np.meshgrid((np.arange(gw) - pad) * float(step), (np.arange(gh) - pad) * float(step))
+    coarse = np.full((gh, gw, 2), np.nan)
+    if need is None:
+        coarse[:] = project(points_fn(cu.ravel(), cv.ravel())).reshape(gh, gw, 2)
+    else:
+        nodes = np.zeros((gh, gw), np.uint8)
+        vv, uu = np.nonzero(need)
+        nodes[np.round(vv / step).astype(int) + pad, np.round(uu / step).astype(int) + pad] = 1
+        nodes = cv2.dilate(nodes, np.ones((5, 5), np.uint8)) > 0
+        coarse[nodes] = project(points_fn(cu[nodes], cv[nodes]))
+    Wu, Wv = _catmull_rom(w, step, pad), _catmull_rom(h, step, pad)
+    out = [np.asarray(Wv @ (Wu @ coarse[:, :, c].T).T, dtype=np.float32) for c in range(2)]
+    fin = np.isfinite(coarse).all(axis=2)
+    near = cv2.dilate(fin.astype(np.uint8), np.ones((5, 5), np.uint8))
+    iv = np.floor(np.arange(h) / step).astype(int) + pad
+    iu = np.floor(np.arange(w) / step).astype(int) + pad
+    redo = np.isnan(out[0]) & (near[iv][:, iu] > 0) if edge else np.zeros((h, w), bool)
+    # refine where the map is rough (at the first level; below it only where the map
+    # jumps, e.g. across the seam between two cameras of a rig)
+    limit = tol if need is None else JUMP_PX
+    rough = cv2.dilate((_cubic_error(coarse) > limit).astype(np.uint8), np.ones((3, 3), np.uint8))
+    redo |= rough[iv][:, iu] > 0
+    if need is not None:
+        redo &= need
+    if redo.any():
+        if step >= 4:
+            fx, fy = _coarse_map(project, w, h, points_fn, step // 4, tol, edge, redo)
+            out[0][redo], out[1][redo] = fx[redo], fy[redo]
+        else:
+            vv, uu = np.nonzero(redo)
+            q = project(points_fn(uu.astype(float), vv.astype(float)))
+            out[0][vv, uu], out[1][vv, uu] = q[:, 0], q[:, 1]
+    return out[0], out[1]
+
+
+# --- camera frame of a model -----------------------------------------------------------
+def camera_frame(model: CameraModel, samples: int = 33) -> tuple[np.ndarray, np.ndarray]:
+    """Optical centre and camera axes of a model, in the model frame.
+
+    Returns (center (3,), R (3, 3)) with ``X_model = center + R @ X_camera``: the
+    columns of R are the camera's x, y, z axes. Parametric models: (0, I). Others:
+    the point nearest (least squares) to rays sampled on a ``samples`` x ``samples``
+    pixel grid, z the ray of the image centre (or of the valid pixel nearest it),
+    x the component of d(ray)/du orthogonal to z.
+    """
+    if isinstance(model, ParametricModel):
+        return np.zeros(3), np.eye(3)
+    w, h = model.image_size
+    us = np.linspace(0, w - 1, samples)
+    vs = np.linspace(0, h - 1, samples)
+    uu, vv = np.meshgrid(us, vs)
+    o, d = model.unproject(np.column_stack([uu.ravel(), vv.ravel()]))
+    o, d = o.reshape(samples, samples, 3), d.reshape(samples, samples, 3)
+    fin = np.isfinite(o).all(axis=2) & np.isfinite(d).all(axis=2)
+    if fin.sum() < 3:
+        raise SynthError("the model has too few defined rays to find its camera frame")
+    given = getattr(model, "center", None)
+    center = (np.asarray(given, float) if given is not None
+              else nearest_point_to_rays(o[fin], d[fin]))
+    c = (w - 1) / 2.0, (h - 1) / 2.0
+    step_u = max((w - 1) / (samples - 1), 1e-9)
+    oc, dc = model.unproject(np.array([[c[0], c[1]], [c[0] + step_u, c[1]], [c[0] - step_u, c[1]]]))
+    if np.isfinite(dc).all():
+        z, dx = dc[0], dc[1] - dc[2]
+    else:
+        cand = np.argwhere(fin[:, :-1] & fin[:, 1:])
+        if len(cand) == 0:
+            raise SynthError("the model has no two neighbouring defined rays")
+        dist = (uu[cand[:, 0], cand[:, 1]] - c[0]) ** 2 + (vv[cand[:, 0], cand[:, 1]] - c[1]) ** 2
+        i, j = cand[np.argmin(dist)]
+        z, dx = d[i, j], d[i, j + 1] - d[i, j]
+    z = z / np.linalg.norm(z)
+    x = dx - (dx @ z) * z
+    x = x / np.linalg.norm(x)
+    return center, np.column_stack([x, np.cross(z, x), z])
+
+
+def nearest_point_to_rays(origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Point (3,) minimising the summed squared distance to rays (N, 3) + (N, 3) unit.
+
+    Solves ``Σ (I - d dᵀ) X = Σ (I - d dᵀ) o``; for rays through one point it is that
+    point. With (near-)parallel rays the system is singular and the minimum-norm
+    least-squares solution is returned.
+    """
+    d = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+    P = np.eye(3)[None] - d[:, :, None] * d[:, None, :]
+    A = P.sum(axis=0)
+    b = np.einsum("nij,nj->i", P, origins)
+    return np.linalg.lstsq(A, b, rcond=1e-12)[0]
+
+
+# --- cache ---------------------------------------------------------------------------
+class MapCache:
+    """Least-recently-used cache of remap tables keyed by (model, parameters).
+
+    The model is keyed by identity (models are immutable) and a reference to it is
+    kept with the entry, so an id is never reused while its entry lives. Safe to
+    share between threads (two threads may build the same entry once each).
+    """
+
+    def __init__(self, maxsize: int = 8):
+        self.maxsize = int(maxsize)
+        self._d: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, model, key, build: Callable[[], object]):
+        k = (id(model), key)
+        with self._lock:
+            hit = self._d.get(k)
+            if hit is not None and hit[0] is model:
+                self._d.move_to_end(k)
+                return hit[1]
+        value = build()
+        with self._lock:
+            self._d[k] = (model, value)
+            self._d.move_to_end(k)
+            while len(self._d) > self.maxsize:
+                self._d.popitem(last=False)
+        return value
+
+    def clear(self) -> None:
+        with self._lock:
+            self._d.clear()
+
+    def __len__(self) -> int:
+        return len(self._d)
+
+
+DEFAULT_CACHE = MapCache(maxsize=16)
+
+
+def model_frame(model: CameraModel) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`camera_frame`, cached in ``DEFAULT_CACHE`` for models without a closed form."""
+    if isinstance(model, ParametricModel):
+        return camera_frame(model)
+    return DEFAULT_CACHE.get(model, ("camera_frame",), lambda: camera_frame(model))

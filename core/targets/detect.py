@@ -1,0 +1,505 @@
+"""Finding a target in images: one image, or many in parallel over all cores.
+
+Synopsis::
+
+    from core.targets import parse_target, detect_image, detect_images, DetectOptions
+    board = parse_target("chessboard:9x6:25mm")
+    im = detect_image("img0.png", board)            # ImageMatches, im.detection == "ok" …
+    ms = detect_images(paths, board, progress=cb, cancel=event)   # MatchSet, all cores
+
+OpenCV does the work. A chessboard is tried, in order, with
+
+1. the classic ``findChessboardCorners`` (adaptive threshold) — fast, and it copes
+   well with the curved squares of fisheye and mirror images;
+2. ``findChessboardCornersSB`` (``CALIB_CB_EXHAUSTIVE | CALIB_CB_ACCURACY |
+   CALIB_CB_NORMALIZE_IMAGE``) — 10-50× slower, finds boards the classic one misses
+   (low contrast, blur, strong perspective);
+3. the classic detector on a 2× upscaled image (small boards; images up to
+   :data:`UPSCALE_MAX` px);
+4. locally rectified views (:mod:`core.targets.rectify`): perspective views of an
+   approximate equidistant fisheye, and an unwrapped panorama of a catadioptric ring;
+   corners found there are mapped back to the original image.
+
+Whichever finds the board, every corner is then refined by ``cornerSubPix`` in the
+original image with a window scaled to the local square size.
+
+ChArUco boards use ``cv2.aruco.CharucoDetector`` (partial views allowed, status
+``partial``), circle grids ``findCirclesGrid``. The first strategy that succeeds
+is kept; ``quality["method"]`` names it.
+
+Every image gets ``detection`` ∈ :data:`STATUSES` and a one-line ``reason``:
+``ok``, ``partial`` (some ChArUco corners), ``no target``, ``unreadable`` (missing,
+empty, truncated or undecodable file), ``too small`` (cannot hold the target),
+``error`` (an unexpected failure — the run goes on). Images without a usable
+detection are ``REJECTED`` and have no points.
+
+Quality (``ImageMatches.quality``, plain floats): ``n_points``; ``coverage`` (area of
+the points' convex hull / image area); ``sharpness_px`` (OpenCV's chessboard edge
+width, smaller is sharper; NaN for other targets); ``refine_rms_px`` and
+``refine_max_px`` (how far ``cornerSubPix`` moves the detected points); ``width``,
+``height``, ``time_s``, ``method``. The final corners are ``cornerSubPix``'s, except
+where it moved a point more than ``options.max_refine_shift``: that point keeps the
+detector's position and ``point_flags`` has :data:`core.matches.FLAG_REFINE_MOVED`.
+
+Corner order: ids follow the target (:mod:`core.targets.targets`). Of the labelings
+OpenCV may return for a grid (flips, and transposes for square grids), the one is
+kept whose black squares are the even ones and whose handedness matches the optics
+(``options.mirrored`` for a mirror that flips the image), so every image of a camera
+is labelled alike.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing as mp
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from core.jobs import Cancelled, Reporter, is_cancelled
+from core.matches import AUTO, FLAG_REFINE_MOVED, REJECTED, ImageMatches, MatchSet
+from core.targets.imageio import load_gray
+from core.targets.targets import Charuco, Chessboard, CircleGrid, Target
+
+STATUSES = ("ok", "partial", "no target", "unreadable", "too small", "error")
+USABLE = ("ok", "partial")
+
+
+@dataclass(frozen=True)
+class DetectOptions:
+    """Detector settings (all have sensible defaults).
+
+    fallbacks: try ``findChessboardCornersSB``, upscaling and rectified views when
+        the classic detector fails (chessboards; ChArUco and circles: upscaling and
+        clustering);
+    rectify: allow the rectified-view fallback (the slowest step);
+    mirrored: the optics mirror the image (a catadioptric camera with one mirror):
+        the board then appears with flipped handedness;
+    max_refine_shift: px; a point that ``cornerSubPix`` moves farther is flagged;
+    min_charuco_corners: fewer ChArUco corners than this is "no target";
+    sb_flags: flags for ``findChessboardCornersSB`` (None: EXHAUSTIVE|ACCURACY|NORMALIZE).
+    """
+
+    fallbacks: bool = True
+    rectify: bool = True
+    mirrored: bool = False
+    max_refine_shift: float = 1.0
+    min_charuco_corners: int = 6
+    sb_flags: int | None = None
+
+
+# --- one image ---------------------------------------------------------------------------
+def detect_image(source, target: Target, options: DetectOptions | None = None,
+                 image_id: str | None = None) -> ImageMatches:
+    """Detect ``target`` in one image (a path or an (H, W[, C]) array).
+
+    Returns ImageMatches with pixels (N, 2) px, point_ids (N,), points (N, 3) in
+    target units, ``detection``/``reason``, ``quality`` and ``point_flags``.
+    Never raises for a bad image: the failure is its status.
+    """
+    opts = options or DetectOptions()
+    path = None if isinstance(source, np.ndarray) else str(source)
+    iid = image_id if image_id is not None else (Path(path).name if path else "image")
+    t0 = time.perf_counter()
+    try:
+        gray, why = load_gray(source)
+        if gray is None:
+            return _failed(iid, path, "unreadable", why)
+        h, w = gray.shape
+        quality = {"width": float(w), "height": float(h)}
+        small = _too_small(gray.shape, target)
+        if small:
+            return _failed(iid, path, "too small", small, quality)
+        found = _detect(gray, target, opts)
+        quality["time_s"] = time.perf_counter() - t0
+        if found is None:
+            return _failed(iid, path, "no target", _not_found(target), quality)
+        ids, px, method = found
+        return _result(iid, path, gray, target, ids, px, method, opts, quality)
+    except (cv2.error, ValueError, MemoryError) as e:
+        msg = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
+        return _failed(iid, path, "error", f"detector failed: {msg}")
+
+
+def _failed(iid, path, status, reason, quality=None) -> ImageMatches:
+    return ImageMatches.new(iid, np.zeros((0, 2)), np.zeros(0), np.zeros((0, 3)),
+                            status=REJECTED, detection=status, reason=reason, path=path,
+                            quality=dict(quality or {}))
+
+
+def _not_found(target: Target) -> str:
+    if isinstance(target, Chessboard):
+        return f"no {target.cols}x{target.rows} chessboard found"
+    if isinstance(target, Charuco):
+        return (f"no {target.squares_x}x{target.squares_y} ChArUco board found "
+                f"({target.dictionary})")
+    if isinstance(target, CircleGrid):
+        return f"no {target.cols}x{target.rows} {'asymmetric ' * target.asymmetric}circle grid found"
+    return "no target found"
+
+
+def _too_small(shape, target: Target) -> str:
+    h, w = shape
+    if isinstance(target, (Chessboard, CircleGrid)):
+        n_small, n_big = sorted((target.cols + 1, target.rows + 1))
+    elif isinstance(target, Charuco):
+        n_small, n_big = sorted((target.squares_x, target.squares_y))
+    else:
+        return ""
+    px = 4  # a square (or cell) needs a few pixels to be found at all
+    lo, hi = sorted((w, h))
+    if lo < px * n_small or hi < px * n_big:
+        return f"image is {w}x{h} px, too small for a {target.spec} target"
+    return ""
+
+
+def _detect(gray, target, opts):
+    """(ids (N,), pixels (N, 2), method) or None."""
+    if isinstance(target, Chessboard):
+        return _detect_chessboard(gray, target, opts)
+    if isinstance(target, Charuco):
+        return _detect_charuco(gray, target, opts)
+    if isinstance(target, CircleGrid):
+        return _detect_circles(gray, target, opts)
+    raise ValueError(f"target {target.spec} has no image detector; import its "
+                     f"correspondences instead (raycal import-matches)")
+
+
+# --- chessboard -----------------------------------------------------------------------------
+UPSCALE_MAX = 1280  # px: larger images are not upscaled (cost grows with the area)
+SB_FLAGS = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
+CLASSIC_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+
+
+def find_chessboard(gray, size, sb_flags=SB_FLAGS, classic=True, refine=True, sb=True):
+    """Corners (C*R, 2) of a C×R chessboard in ``gray`` or None, and the method name.
+
+    The classic ``findChessboardCorners`` first (if ``classic``; + ``cornerSubPix``
+    if ``refine``), then ``findChessboardCornersSB`` (if ``sb``). Order as OpenCV
+    returns it (see :func:`canonical_grid`).
+    """
+    if classic:
+        ok, c = cv2.findChessboardCorners(gray, size, flags=CLASSIC_FLAGS)
+        if ok:
+            c = c.reshape(-1, 2).astype(float)
+            return (_subpix(gray, c, size) if refine else c), "classic"
+    if sb:
+        ok, c = cv2.findChessboardCornersSB(gray, size, flags=sb_flags)
+        if ok:
+            return c.reshape(-1, 2).astype(float), "sb"
+    return None, ""
+
+
+def _detect_chessboard(gray, target: Chessboard, opts):
+    size = target.pattern_size
+    flags = SB_FLAGS if opts.sb_flags is None else opts.sb_flags
+    px, method = find_chessboard(gray, size, flags, sb=opts.fallbacks, refine=False)
+    if px is None and opts.fallbacks:
+        h, w = gray.shape
+        if max(h, w) <= UPSCALE_MAX:
+            big = cv2.resize(gray, (2 * w, 2 * h), interpolation=cv2.INTER_CUBIC)
+            px, m = find_chessboard(big, size, sb=False)
+            if px is not None:
+                px, method = (px + 0.5) / 2.0 - 0.5, f"upscaled-{m}"
+        if px is None and opts.rectify:
+            from core.targets.rectify import find_chessboard_rectified
+
+            px, method = find_chessboard_rectified(gray, size)
+    if px is None:
+        return None
+    grid = canonical_grid(gray, px.reshape(size[1], size[0], 2), opts.mirrored, colours=True)
+    return target.ids.copy(), grid.reshape(-1, 2), method
+
+
+_CRIT = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
+
+
+def _spacing(px: np.ndarray, size) -> np.ndarray:
+    """(N,) distance of each grid point to its nearest grid neighbour (px)."""
+    c, r = size
+    g = px.reshape(r, c, 2)
+    big = np.full((r, c), np.inf)
+    dx = np.linalg.norm(np.diff(g, axis=1), axis=2)
+    dy = np.linalg.norm(np.diff(g, axis=0), axis=2)
+    big[:, :-1] = np.minimum(big[:, :-1], dx)
+    big[:, 1:] = np.minimum(big[:, 1:], dx)
+    big[:-1, :] = np.minimum(big[:-1, :], dy)
+    big[1:, :] = np.minimum(big[1:, :], dy)
+    return big.ravel()
+
+
+def _subpix_window(px: np.ndarray, size) -> int:
+    """Half-window for cornerSubPix: half the smallest corner spacing, 2 … 15 px.
+
+    (On rendered pinhole, fisheye and catadioptric views, half the spacing gave the
+    smallest errors of 1/2 … 1/5: median 0.06-0.07 px against 0.08-0.09 at 1/3.)"""
+    s = float(np.min(_spacing(px, size))) if size else 10.0
+    return int(np.clip(s / 2.0, 2, 15))
+
+
+def _subpix(gray, px: np.ndarray, size) -> np.ndarray:
+    win = _subpix_window(px, size)
+    c = cv2.cornerSubPix(gray, px.astype(np.float32).reshape(-1, 1, 2), (win, win), (-1, -1),
+                         _CRIT)
+    return c.reshape(-1, 2).astype(float)
+
+
+def canonical_grid(gray, grid: np.ndarray, mirrored: bool = False,
+                   colours: bool = True) -> np.ndarray:
+    """Relabel a detected (R, C, 2) grid so its order follows the target's convention.
+
+    Among the flips (and transposes when R == C) keeps the one whose even squares
+    (square (0, 0) lies between corners 0, 1, C, C+1) are the dark ones (if
+    ``colours``), then the one whose handedness in the image is ``mirrored``, then
+    the one with corner 0 nearest the image's top-left corner. Returns (R, C, 2).
+
+    A planar board relabelled by an in-plane flip is the same board turned over, so
+    every choice is geometrically valid; the rule only makes the labels consistent.
+    """
+    r, c = grid.shape[:2]
+    cands = [grid, grid[:, ::-1], grid[::-1, :], grid[::-1, ::-1]]
+    if r == c:
+        cands += [g.transpose(1, 0, 2) for g in cands]
+    best, best_key = grid, None
+    for g in cands:
+        colour_bad = bool(colours) and not _even_dark(gray, g)
+        hand_bad = (_handedness(g) < 0) != bool(mirrored)
+        # ties (a board symmetric under a half turn): corner 0 nearest the image's top left
+        key = (colour_bad, hand_bad, float(g[0, 0, 0] + g[0, 0, 1]))
+        if best_key is None or key < best_key:
+            best, best_key = g, key
+    return np.ascontiguousarray(best)
+
+
+def _handedness(g: np.ndarray) -> float:
+    """Median sign of (x step) × (y step) over the grid: > 0 for a non-mirrored view."""
+    a = g[:-1, 1:] - g[:-1, :-1]
+    b = g[1:, :-1] - g[:-1, :-1]
+    return float(np.median(np.sign(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])))
+
+
+def _even_dark(gray, g: np.ndarray) -> bool:
+    """True when squares (i + j) even of grid ``g`` are darker than the odd ones."""
+    centres = 0.25 * (g[:-1, :-1] + g[:-1, 1:] + g[1:, :-1] + g[1:, 1:])
+    j, i = np.mgrid[0:centres.shape[0], 0:centres.shape[1]]
+    vals = cv2.remap(gray.astype(np.float32), centres[..., 0].astype(np.float32),
+                     centres[..., 1].astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE)
+    even = (i + j) % 2 == 0
+    return bool(vals[even].mean() < vals[~even].mean())
+
+
+# --- ChArUco ------------------------------------------------------------------------------
+_BOARDS: dict[str, object] = {}
+
+
+def _charuco_detector(target: Charuco):
+    det = _BOARDS.get(target.spec)
+    if det is None:
+        cp = cv2.aruco.CharucoParameters()
+        cp.tryRefineMarkers = True
+        dp = cv2.aruco.DetectorParameters()
+        dp.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        det = cv2.aruco.CharucoDetector(target.board(), cp, dp)
+        _BOARDS[target.spec] = det
+    return det
+
+
+def _detect_charuco(gray, target: Charuco, opts):
+    det = _charuco_detector(target)
+    tries = [(gray, 1.0)]
+    h, w = gray.shape
+    if opts.fallbacks and max(h, w) <= UPSCALE_MAX:
+        tries.append((None, 2.0))
+    for img, scale in tries:
+        if img is None:
+            img = cv2.resize(gray, (int(w * scale), int(h * scale)), interpolation=cv2.INTER_CUBIC)
+        corners, ids, _, _ = det.detectBoard(img)
+        if ids is not None and len(ids) >= opts.min_charuco_corners:
+            px = corners.reshape(-1, 2).astype(float)
+            if scale != 1.0:
+                px = (px + 0.5) / scale - 0.5
+            ids = ids.reshape(-1).astype(np.int64)
+            order = np.argsort(ids)
+            return ids[order], px[order], "charuco" if scale == 1.0 else "upscaled-charuco"
+    return None
+
+
+# --- circle grids ------------------------------------------------------------------------------
+def _blob_detector(gray, n_points: int):
+    p = cv2.SimpleBlobDetector_Params()
+    h, w = gray.shape
+    p.minArea = 9.0
+    p.maxArea = float(max(p.minArea + 1.0, 0.5 * h * w / max(n_points, 1)))
+    p.filterByConvexity = False
+    p.minInertiaRatio = 0.05
+    return cv2.SimpleBlobDetector_create(p)
+
+
+def _detect_circles(gray, target: CircleGrid, opts):
+    size = target.pattern_size
+    base = cv2.CALIB_CB_ASYMMETRIC_GRID if target.asymmetric else cv2.CALIB_CB_SYMMETRIC_GRID
+    blobs = _blob_detector(gray, len(target))
+    variants = [(gray, base), (255 - gray, base)]
+    if opts.fallbacks:
+        variants += [(gray, base | cv2.CALIB_CB_CLUSTERING), (255 - gray, base | cv2.CALIB_CB_CLUSTERING)]
+    for img, flags in variants:
+        ok, c = cv2.findCirclesGrid(img, size, flags=flags, blobDetector=blobs)
+        if ok:
+            px = c.reshape(-1, 2).astype(float)
+            if not target.asymmetric:
+                px = canonical_grid(gray, px.reshape(size[1], size[0], 2), opts.mirrored,
+                                    colours=False).reshape(-1, 2)
+            return target.ids.copy(), px, "circles"
+    return None
+
+
+# --- result and quality -------------------------------------------------------------------------
+def _result(iid, path, gray, target, ids, px, method, opts, quality) -> ImageMatches:
+    h, w = gray.shape
+    n = len(ids)
+    flags = np.zeros(n, np.uint8)
+    if isinstance(target, (Chessboard, Charuco)) and n >= 2:
+        # the final corners of a chessboard are cornerSubPix's (measured more accurate
+        # than the detectors' own on rendered fisheye and mirror views); ChArUco keeps
+        # its detector's corners (a larger window would reach into the markers)
+        win = (_subpix_window(px, target.pattern_size) if isinstance(target, Chessboard)
+               else _charuco_window(px, ids, target))
+        ref = cv2.cornerSubPix(gray, px.astype(np.float32).reshape(-1, 1, 2), (win, win),
+                               (-1, -1), _CRIT).reshape(-1, 2).astype(float)
+        shift = np.linalg.norm(ref - px, axis=1)
+        quality["refine_rms_px"] = float(np.sqrt(np.mean(shift ** 2)))
+        quality["refine_max_px"] = float(shift.max())
+        far = shift > opts.max_refine_shift
+        flags[far] |= FLAG_REFINE_MOVED
+        px = np.where(far[:, None], px, ref)   # a far move is not trusted: keep the detector's
+    else:  # circle centres are not corners: no cornerSubPix check
+        quality["refine_rms_px"] = float("nan")
+        quality["refine_max_px"] = float("nan")
+    hull = cv2.convexHull(px.astype(np.float32).reshape(-1, 1, 2))
+    quality["coverage"] = float(cv2.contourArea(hull) / (w * h))
+    quality["n_points"] = float(n)
+    quality["sharpness_px"] = float("nan")
+    if isinstance(target, Chessboard):
+        try:
+            s, _ = cv2.estimateChessboardSharpness(gray, target.pattern_size,
+                                                   px.astype(np.float32).reshape(-1, 1, 2))
+            quality["sharpness_px"] = float(s[0])
+        except cv2.error:
+            pass
+    quality["method"] = method
+    status, reason = "ok", f"{n} points ({method})"
+    if isinstance(target, Charuco) and n < len(target):
+        status, reason = "partial", f"{n} of {len(target)} ChArUco corners ({method})"
+    if flags.any():
+        reason += f"; {int(np.count_nonzero(flags))} flagged"
+    return ImageMatches.new(iid, px, ids, target.points_of(ids), status=AUTO,
+                            detection=status, reason=reason, path=path, quality=quality,
+                            point_flags=flags)
+
+
+def _charuco_window(px, ids, target: Charuco) -> int:
+    """Half-window from the pixel distance between corners adjacent on the board."""
+    cols = target.squares_x - 1
+    pos = {int(i): k for k, i in enumerate(ids)}
+    d = [np.linalg.norm(px[pos[i]] - px[pos[i + 1]]) for i in pos
+         if (i + 1) in pos and (i % cols) != cols - 1]
+    d += [np.linalg.norm(px[pos[i]] - px[pos[i + cols]]) for i in pos if (i + cols) in pos]
+    s = float(np.min(d)) if d else 10.0
+    clear = 0.5 * (target.square - target.marker) / target.square  # corner-to-marker gap
+    return int(np.clip(s * min(clear, 1.0 / 3.0), 2, 11))
+
+
+# --- many images ------------------------------------------------------------------------------
+def _init_worker() -> None:
+    cv2.setNumThreads(1)
+
+
+def _task(args):
+    source, target, options, image_id = args
+    return detect_image(source, target, options, image_id)
+
+
+def image_ids_for(sources) -> list[str]:
+    """Short unique ids for images: file names, or paths when names repeat."""
+    names = [Path(s).name if not isinstance(s, np.ndarray) else f"image{k}"
+             for k, s in enumerate(sources)]
+    if len(set(names)) == len(names):
+        return names
+    return [str(s) if not isinstance(s, np.ndarray) else f"image{k}"
+            for k, s in enumerate(sources)]
+
+
+def detect_images(sources, target: Target, options: DetectOptions | None = None,
+                  progress=None, cancel=None, workers: int | None = None,
+                  image_ids=None) -> MatchSet:
+    """Detect ``target`` in every image, in parallel (``workers`` processes, default all cores).
+
+    sources: paths (or arrays); image_ids: their ids (default :func:`image_ids_for`).
+    Progress ``(done, total, "name: status")`` per finished image; ``cancel`` stops
+    the run (:class:`core.jobs.Cancelled`). Returns a MatchSet in input order with
+    ``target = target.spec`` and ``image_size`` = the most common size of the
+    readable images.
+    """
+    sources = list(sources)
+    opts = options or DetectOptions()
+    ids = list(image_ids) if image_ids is not None else image_ids_for(sources)
+    if len(ids) != len(sources) or len(set(ids)) != len(ids):
+        raise ValueError("image_ids must be unique, one per image")
+    if not isinstance(target, (Chessboard, Charuco, CircleGrid)):
+        raise ValueError(f"target {target.spec} has no image detector; import its "
+                         f"correspondences instead (raycal import-matches)")
+    rep = Reporter(progress, cancel, total=len(sources))
+    rep.check()
+    n_workers = max(1, min(workers or os.cpu_count() or 1, len(sources)))
+    results: dict[int, ImageMatches] = {}
+    if n_workers == 1:
+        for k, (s, iid) in enumerate(zip(sources, ids)):
+            results[k] = detect_image(s, target, opts, iid)
+            rep.step(f"{iid}: {results[k].detection}")
+    else:
+        ctx = mp.get_context("spawn")
+        with cf.ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker) as ex:
+            futs = {ex.submit(_task, (s, target, opts, iid)): k
+                    for k, (s, iid) in enumerate(zip(sources, ids))}
+            try:
+                pending = set(futs)
+                while pending:
+                    done, pending = cf.wait(pending, timeout=0.2,
+                                            return_when=cf.FIRST_COMPLETED)
+                    for f in done:
+                        k = futs[f]
+                        try:
+                            results[k] = f.result()
+                        except Exception as e:  # a crashed worker: that image only
+                            results[k] = _failed(ids[k], None if isinstance(
+                                sources[k], np.ndarray) else str(sources[k]), "error",
+                                f"detector failed: {type(e).__name__}: {e}")
+                        rep.step(f"{ids[k]}: {results[k].detection}")
+                    if is_cancelled(cancel):
+                        raise Cancelled("cancelled")
+            except BaseException:
+                ex.shutdown(wait=False, cancel_futures=True)
+                raise
+    ms = MatchSet(target=target.spec)
+    sizes: dict[tuple[int, int], int] = {}
+    for k in range(len(sources)):
+        im = results[k]
+        ms.add_image(im)
+        if "width" in im.quality:
+            wh = (int(im.quality["width"]), int(im.quality["height"]))
+            sizes[wh] = sizes.get(wh, 0) + 1
+    if sizes:
+        ms.image_size = max(sizes, key=sizes.get)
+    return ms
+
+
+def summary(ms: MatchSet) -> dict[str, int]:
+    """Number of images per detection status, in the order of :data:`STATUSES`."""
+    counts = {s: 0 for s in STATUSES}
+    for im in ms.images.values():
+        counts[im.detection] = counts.get(im.detection, 0) + 1
+    return {s: n for s, n in counts.items() if n}

@@ -1,0 +1,80 @@
+"""Background jobs: results, failures and cancellation arrive on the UI thread; the
+work itself never runs there; fast requests are coalesced to the newest."""
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+pytest.importorskip("pytestqt")
+
+from app.jobs import JobRunner, LatestOnly  # noqa: E402
+from core.jobs import Reporter  # noqa: E402
+
+
+def test_a_job_reports_progress_and_its_result_off_the_ui_thread(qtbot):
+    runner = JobRunner()
+    ui = threading.get_ident()
+    seen, done = [], []
+
+    def work(progress, cancel):
+        for i in range(3):
+            progress(i + 1, 3, f"item {i}")
+        return threading.get_ident()
+
+    job = runner.start("w", work, on_done=done.append, on_progress=lambda *a: seen.append(a))
+    qtbot.waitUntil(lambda: not runner.busy(), timeout=5000)
+    assert done and done[0] != ui
+    assert seen == [(1, 3, "item 0"), (2, 3, "item 1"), (3, 3, "item 2")]
+
+
+def test_a_failure_becomes_a_one_line_message(qtbot):
+    runner = JobRunner()
+    errors = []
+
+    def work(progress, cancel):
+        raise ValueError("image 3 has no target\nsecond line")
+
+    job = runner.start("w", work, on_error=errors.append)
+    qtbot.waitUntil(lambda: not runner.busy(), timeout=5000)
+    assert job.state == "failed"
+    assert errors == ["image 3 has no target"]
+
+
+def test_cancel_stops_a_core_loop(qtbot):
+    runner = JobRunner()
+    cancelled, finished = [], []
+
+    def work(progress, cancel):
+        rep = Reporter(progress, cancel, total=1000)
+        for _ in range(1000):
+            time.sleep(0.005)
+            rep.step("x")
+        return "all done"
+
+    job = runner.start("w", work, on_done=finished.append, on_cancel=lambda: cancelled.append(1))
+    qtbot.waitUntil(lambda: job.state == "running", timeout=5000)
+    job.cancel()
+    qtbot.waitUntil(lambda: not runner.busy(), timeout=5000)
+    assert job.state == "cancelled" and cancelled == [1] and finished == []
+
+
+def test_latest_only_runs_the_newest_pending_request(qtbot):
+    gate = threading.Event()
+    ran = []
+
+    def fn(req):
+        if req == 0:
+            gate.wait(5)
+        ran.append(req)
+        return req * 10
+
+    lo = LatestOnly(fn)
+    results = []
+    lo.done.connect(lambda req, res: results.append((req, res)))
+    for r in range(5):
+        lo.submit(r)
+    gate.set()
+    qtbot.waitUntil(lambda: not lo.busy(), timeout=5000)
+    assert ran == [0, 4] and results == [(0, 0), (4, 40)]

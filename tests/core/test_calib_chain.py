@@ -1,0 +1,195 @@
+"""Complete generic calibration by pose chaining (spec §5.1–§5.3, §5.6) on the simulator.
+
+Guards: exact recovery of rays and poses from noise-free per-pixel matches for every
+simulator camera type with its true kind; the added error of sparse chessboard corners
++ interpolation; the reprojection RMS against its statistical expectation under noise;
+ray errors shrinking as grids are added; the recorded chain (steps, reference, overlap,
+exclusion); the slightly-non-central pipeline; the result type's round trip.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from chain_scenes import dense_scene, errors, sparse_scene  # noqa: E402
+
+from core.calib.chain import CalibrationError, calibrate_generic, fit_axis  # noqa: E402
+from core.calib.degeneracy import DegenerateConfiguration  # noqa: E402
+from core.calib.result import Calibration  # noqa: E402
+from core.jobs import Cancelled  # noqa: E402
+
+# every simulator camera type whose true kind the generic chain calibrates exactly
+EXACT_TYPES = ["pinhole", "fisheye", "parabolic", "hyperbolic", "spherical", "spherical-axial",
+               "hyperbolic-offaxis", "stereo", "rig"]
+
+
+@pytest.mark.parametrize("ctype", EXACT_TYPES)
+def test_exact_recovery_per_pixel_matches(ctype):
+    step = 8 if ctype not in ("pinhole", "stereo", "rig") else 20
+    ms, truth = dense_scene(ctype, K=6, seed=0, min_views=2, step=step)
+    kind = truth["camera"].kind
+    cal = calibrate_generic(ms, kind, robust=False)
+    assert cal.kind == kind
+    assert cal.info["pipeline"] == f"linear {kind}"
+    e = errors(cal, ms, truth)
+    assert len(e["angle"]) > 100
+    assert e["angle"].max() < 1e-6                      # degrees
+    assert e["line"].max() < 1e-6 * 10.0               # target units (grid side 10)
+    assert e["rot"].max() < 1e-6 and e["trel"].max() < 1e-6
+    assert cal.rms_px() < 1e-6 and cal.ray_point_rms() < 1e-9
+    assert len(cal.image_ids) >= 5
+
+
+def test_pushbroom_has_no_linear_start():
+    """A linear pushbroom meets two lines (its track and a line at infinity): the axial
+    system has nullity 2, the non-central one more; the chain says so, never guesses."""
+    ms, _ = dense_scene("pushbroom", K=6, seed=0, min_views=2)
+    with pytest.raises((CalibrationError, DegenerateConfiguration), match="centre|nullity"):
+        calibrate_generic(ms, "axial", robust=False)
+
+
+def test_chain_steps_reference_and_exclusion():
+    ms, truth = dense_scene("pinhole", K=8, seed=1, min_views=1)
+    seen = []
+    cal = calibrate_generic(ms, "central", robust=False,
+                            progress=lambda d, t, m: seen.append((d, t, m)))
+    ids = ms.ids()
+    ov = cal.info["overlap"]
+    assert ov.shape == (8, 8) and np.array_equal(ov, ov.T)
+    assert cal.info["overlap_ids"] == ids
+    assert cal.info["reference"] == cal.info["suggested_reference"] == cal.image_ids[0]
+    np.testing.assert_allclose(cal.R[0], np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(cal.t[0], 0, atol=1e-12)
+    steps = cal.steps
+    assert steps[0].action == "init" and steps[0].index == 0
+    assert [s.index for s in steps] == list(range(len(steps)))
+    adds = [s for s in steps if s.action == "add"]
+    assert len(steps[0].grids_in) + len(adds) == 8
+    for s in adds:
+        assert s.grids_in[-1] == s.image_ids[0]
+        assert set(s.rms_per_grid) == set(s.grids_in)
+        assert max(s.rms_per_grid.values()) < 1e-9
+    assert steps[-1].reproj_rms_px is not None
+    assert seen and seen[-1][0] == seen[-1][1]
+    # removing a grid and re-running, and another reference
+    drop = cal.image_ids[3]
+    cal2 = calibrate_generic(ms, "central", robust=False, exclude=[drop], reference=ids[2])
+    assert drop not in cal2.image_ids and len(cal2.image_ids) == 7
+    assert cal2.image_ids[0] == ids[2] and cal2.info["reference"] == ids[2]
+    assert drop not in cal2.residuals_px
+    e = errors(cal2, ms, truth)
+    assert e["angle"].max() < 1e-6
+    with pytest.raises(CalibrationError, match="unknown"):
+        calibrate_generic(ms, "central", exclude=["nope"])
+    with pytest.raises(CalibrationError, match="reference"):
+        calibrate_generic(ms, "central", reference="nope")
+
+
+def test_cancel_stops_the_chain():
+    ms, _ = dense_scene("pinhole", K=6, seed=2)
+    calls = {"n": 0}
+
+    def cancel():
+        calls["n"] += 1
+        return calls["n"] > 3
+
+    with pytest.raises(Cancelled):
+        calibrate_generic(ms, "central", cancel=cancel)
+
+
+@pytest.mark.parametrize("ctype,max_median_deg", [("pinhole", 0.02), ("fisheye", 0.3)])
+def test_sparse_corners_interpolation_error(ctype, max_median_deg):
+    """Noise-free chessboard corners: rays at other grids' corners come from local
+    homography interpolation (spec §6); the error this adds is measured here."""
+    ms, truth = sparse_scene(ctype, K=8, seed=0)
+    cal = calibrate_generic(ms, "central", robust=False)
+    assert cal.info["pixel_mode"] == "interpolate"
+    e = errors(cal, ms, truth)
+    med, p95 = np.median(e["angle"]), np.percentile(e["angle"], 95)
+    print(f"\n{ctype} sparse corners: ray angle error median {med:.2e}°, p95 {p95:.2e}°, "
+          f"reprojection RMS {cal.rms_px():.3f} px, pose rot {e['rot'].max():.1e}")
+    assert 0 < med < max_median_deg
+    assert e["rot"].max() < 0.01
+    assert cal.rms_px() < 1.0
+
+
+@pytest.mark.parametrize("ctype", ["pinhole", "stereo", "rig"])
+def test_noise_rms_matches_statistical_expectation(ctype):
+    """σ = 0.5 px per coordinate, 12 grids, true kind: the per-coordinate reprojection
+    RMS is within 10% of σ·√(1 − p/n) (p: 2|3|4 per ray + shared + 6 per grid, n: 2 per
+    observation)."""
+    sigma = 0.5
+    ms, truth = dense_scene(ctype, K=12, seed=3, noise_px=sigma, min_views=3)
+    cal = calibrate_generic(ms, truth["camera"].kind, robust=False)
+    p, n = cal.info["n_params"], cal.info["n_residuals"]
+    expected = sigma * np.sqrt(1 - p / n)
+    per_coord = cal.rms_px() / np.sqrt(2)
+    print(f"\n{ctype}: per-coordinate RMS {per_coord:.4f} px, expected {expected:.4f} "
+          f"(p={p}, n={n})")
+    assert abs(per_coord / expected - 1) < 0.10
+
+
+def test_ray_errors_shrink_as_grids_are_added():
+    ms, truth = dense_scene("pinhole", K=16, seed=4, noise_px=0.5, min_views=1)
+    ids = ms.ids()
+    runs = []
+    for k in (4, 8, 16):
+        cal = calibrate_generic(ms, "central", robust=False, exclude=ids[k:])
+        e = errors(cal, ms, truth, align=True)
+        runs.append({tuple(p): a for p, a in zip(e["pixels"], e["angle"])})
+    common = set(runs[0]) & set(runs[1]) & set(runs[2])     # the rays of the first run
+    assert len(common) > 200
+    med = [float(np.median([r[p] for p in common])) for r in runs]
+    print(f"\nmedian ray angle error of the same {len(common)} rays for 4, 8, 16 grids: {med}")
+    assert med[0] > med[1] > med[2]
+    assert med[2] < 0.7 * med[0]
+
+
+def test_slightly_noncentral_request_uses_central_pipeline():
+    """Central data asked for as non-central: the linear system is ill-conditioned, so the
+    §5.6 pipeline runs (central init and chaining, then non-central BA)."""
+    ms, truth = dense_scene("fisheye", K=6, seed=0, min_views=3, step=8, noise_px=0.2)
+    cal = calibrate_generic(ms, "noncentral", robust=False)
+    assert cal.kind == "noncentral"
+    assert "§5.6" in cal.info["pipeline"]
+    assert any("ill-conditioned" in w or "failed" in w for w in cal.warnings)
+    e = errors(cal, ms, truth)
+    assert np.median(e["angle"]) < 0.5
+    assert cal.rms_px() < 0.5
+
+
+def test_fit_axis_recovers_a_line_met_by_rays():
+    rng = np.random.default_rng(0)
+    a, u = np.array([1.0, -2.0, 0.5]), np.array([0.3, 0.9, -0.2])
+    u /= np.linalg.norm(u)
+    o = a + rng.uniform(-3, 3, 50)[:, None] * u
+    d = rng.normal(size=(50, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o = o + rng.uniform(-2, 2, 50)[:, None] * d          # origins slid along the rays
+    p, ad = fit_axis(o, d)
+    assert abs(abs(ad @ u) - 1) < 1e-9
+    w = p - a
+    assert np.linalg.norm(w - (w @ u) * u) < 1e-8
+
+
+def test_calibration_result_round_trip():
+    ms, _ = dense_scene("stereo", K=5, seed=5, min_views=2, step=32)
+    cal = calibrate_generic(ms, "axial", robust=False)
+    d = cal.to_dict()
+    back = Calibration.from_dict(d)
+    assert back.image_ids == cal.image_ids and back.frame == "grid:0"
+    np.testing.assert_array_equal(back.R, cal.R)
+    np.testing.assert_array_equal(back.model.directions, cal.model.directions)
+    np.testing.assert_array_equal(back.model.axis_dir, cal.model.axis_dir)
+    assert back.steps == cal.steps
+    assert back.rms_px() == cal.rms_px() and back.p95_px() == cal.p95_px()
+    assert back.ray_point_rms() == cal.ray_point_rms()
+    s = cal.summary()
+    assert s["kind"] == "axial" and s["n_images"] == len(cal.image_ids) >= 4 \
+        and s["median_px"] <= s["p95_px"] \
+        <= s["max_px"]
+    assert any("mirror" in w for w in cal.warnings)

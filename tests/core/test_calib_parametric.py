@@ -1,0 +1,134 @@
+"""Parametric baselines (pinhole, Kannala–Brandt fisheye, unified) against simulator truth."""
+import numpy as np
+import pytest
+
+from core.calib.compare import compare_models, recommend
+from core.calib.parametric import CalibrationFailed, calibrate_parametric
+from core.calib.uncertainty import projection_covariance
+from core.matches import ImageMatches, MatchSet
+from core.sim import make_camera, planar_grid, random_poses
+
+
+def scene(camera, n_grids, noise=0.0, seed=0, grid=(9, 6), pitch=0.1):
+    """Sparse chessboard corners of n_grids random poses, as a MatchSet."""
+    ids, X = planar_grid(*grid, pitch)
+    R, t = random_poses(camera, X, n_grids, seed=seed, min_visible=1.0)
+    rng = np.random.default_rng(seed + 1000)
+    ms = MatchSet(target="sim", image_size=camera.image_size)
+    for k in range(n_grids):
+        q = camera.project(X @ R[k].T + t[k])
+        ok = np.isfinite(q).all(axis=1) & camera.in_image(q)
+        q = q + noise * rng.standard_normal(q.shape)
+        ms.add_image(ImageMatches.new(f"grid{k:02d}", q[ok], ids[ok], X[ok]))
+    return ms, R, t
+
+
+CASES = [("pinhole", "pinhole"), ("fisheye", "fisheye"), ("parabolic", "unified"),
+         ("hyperbolic", "unified")]
+
+
+@pytest.mark.parametrize("camera_type,model", CASES[:2])
+def test_noise_free_recovery_is_exact(camera_type, model):
+    cam = make_camera(camera_type, seed=3)
+    ms, R, t = scene(cam, 8, seed=3)
+    cal = calibrate_parametric(ms, model)
+    assert cal.rms_px() < 1e-6
+    names = cal.model.param_names
+    got = dict(zip(names, cal.model.params()))
+    want = dict(zip(cam.param_names, cam.params()))
+    for n in names:
+        assert got[n] == pytest.approx(want[n], rel=1e-6, abs=1e-7), n
+    for k in range(len(R)):
+        Rk, tk = cal.pose(f"grid{k:02d}")
+        assert np.abs(Rk - R[k]).max() < 1e-7 and np.abs(tk - t[k]).max() < 1e-7
+
+
+@pytest.mark.parametrize("camera_type", ["hyperbolic"])
+def test_unified_noise_free_fit_reproduces_the_projection(camera_type):
+    """ξ, focal length and k1 trade off along a flat valley (Mei's model): the
+    refinement (bounded to 300 evaluations) ends on the valley floor, so parameters
+    are not compared one by one (nor is the camera frame, which tilts with them)."""
+    cam = make_camera(camera_type, seed=3)
+    ms, R, t = scene(cam, 6, seed=3)
+    cal = calibrate_parametric(ms, "unified")
+    assert cal.rms_px() < 0.02
+    assert cal.p95_px() < 0.05
+
+
+@pytest.mark.parametrize("camera_type,model", [("pinhole", "pinhole"), ("fisheye", "fisheye")])
+def test_noise_rms_matches_statistical_expectation(camera_type, model):
+    sigma = 0.5
+    cam = make_camera(camera_type, seed=5)
+    ms, _, _ = scene(cam, 12, noise=sigma, seed=5)
+    cal = calibrate_parametric(ms, model)
+    n = 2 * cal.n_observations()
+    p = len(cal.model.params()) + 6 * len(cal.image_ids)
+    expected = sigma * np.sqrt(2 * (1 - p / n))  # RMS of the pixel distance
+    assert cal.rms_px() == pytest.approx(expected, rel=0.10)
+
+
+def test_pinhole_cannot_image_a_200_degree_fisheye_but_fisheye_can():
+    cam = make_camera("fisheye", seed=1)
+    ms, _, _ = scene(cam, 8, noise=0.2, seed=1)
+    fish = calibrate_parametric(ms, "fisheye")
+    assert fish.rms_px() < 0.35
+    try:
+        pin = calibrate_parametric(ms, "pinhole")
+    except CalibrationFailed:
+        return
+    assert pin.rms_px() > 3 * fish.rms_px()
+
+
+def test_comparison_recommends_the_simplest_adequate_model():
+    cam = make_camera("pinhole", seed=2)
+    ms, _, _ = scene(cam, 6, noise=0.3, seed=2)
+    cmp = compare_models(ms, ("pinhole", "fisheye", "unified"))
+    assert {r["model"] for r in cmp.rows} == {"pinhole", "fisheye", "unified"}
+    by = {r["model"]: r for r in cmp.rows}
+    for r in cmp.rows:
+        assert r["cv_rms_px"] >= r["rms_px"] * 0.9  # held-out error is not below the fit
+        assert r["n_observations"] == ms.n_observations()
+    assert cmp.recommended == "pinhole", cmp.reason
+    assert by["pinhole"]["cv_rms_px"] < 0.6
+
+
+def test_recommend_prefers_simpler_within_tolerance_and_says_why():
+    rows = [{"model": "generic-central", "cv_rms_px": 0.51, "n_params": 900},
+            {"model": "generic-noncentral", "cv_rms_px": 0.50, "n_params": 1800}]
+    name, reason = recommend(rows)
+    assert name == "generic-central" and "fewer parameters" in reason
+    rows[0]["cv_rms_px"] = 0.70
+    assert recommend(rows)[0] == "generic-noncentral"
+
+
+def test_uncertainty_map_agrees_with_monte_carlo():
+    """Spread of projections over 50 noise draws vs the predicted covariance (±20 %)."""
+    sigma = 0.5
+    cam = make_camera("pinhole", seed=7)
+    ids, X = planar_grid(8, 6, 0.1)
+    R, t = random_poses(cam, X, 6, seed=7, min_visible=1.0)
+    clean = [cam.project(X @ R[k].T + t[k]) for k in range(6)]
+    probe_px = np.array([[160.0, 120.0], [320.0, 240.0], [480.0, 330.0]])
+    o, d = cam.unproject(probe_px)
+    probe = o + d
+    rng = np.random.default_rng(0)
+    proj, predicted = [], []
+    for draw in range(50):
+        ms = MatchSet(target="sim", image_size=cam.image_size)
+        for k in range(6):
+            ms.add_image(ImageMatches.new(f"g{k}", clean[k] + sigma * rng.standard_normal(clean[k].shape), ids, X))
+        cal = calibrate_parametric(ms, "pinhole")
+        proj.append(cal.model.project(probe))
+        S = projection_covariance(cal.model, cal.info["covariance"], probe)
+        predicted.append(np.sqrt(np.trace(S, axis1=1, axis2=2)))
+    proj = np.array(proj)
+    mc = np.sqrt(((proj - proj.mean(axis=0)) ** 2).sum(axis=2).mean(axis=0))
+    pred = np.mean(predicted, axis=0)  # each draw's own prediction, averaged
+    np.testing.assert_allclose(mc, pred, rtol=0.2)
+
+
+def test_too_few_images_is_a_clear_error():
+    cam = make_camera("pinhole")
+    ms, _, _ = scene(cam, 1)
+    with pytest.raises(CalibrationFailed, match="at least 2 images"):
+        calibrate_parametric(ms, "pinhole")

@@ -1,0 +1,128 @@
+"""Detection on simulator renders with known corners: pinhole, fisheye beyond 180°, catadioptric.
+
+Guards: corner accuracy (median < 0.1 px, 95th percentile < 0.3 px on noise-free
+renders), detection of fully visible boards (≥ 90 %), the corner labelling
+convention (ids match the true corners, mirrored optics included), ChArUco
+partial views, and the rectified-view fallback on a board near a 220° fisheye rim.
+"""
+import numpy as np
+import pytest
+
+from core.models import FisheyeModel, PinholeModel, UnifiedModel
+from core.sim.render import board_corners, direction, facing_pose, render_board
+from core.targets import DetectOptions, detect_image, parse_target
+
+CAMERAS = {
+    # name: (camera, polar-angle range of the board centre (deg), distance range)
+    "pinhole": (PinholeModel(fx=500, fy=500, cx=319.5, cy=239.5, k1=-0.1,
+                             image_size=(640, 480)), (0, 25), (350, 650)),
+    "fisheye200": (FisheyeModel(fx=170, fy=170, cx=319.5, cy=319.5, k1=0.02,
+                                theta_max=np.radians(100), image_size=(640, 640)),
+                   (0, 98), (250, 450)),
+    "catadioptric": (UnifiedModel(xi=0.95, fx=140, fy=140, cx=319.5, cy=319.5,
+                                  image_size=(640, 640)), (70, 125), (250, 450)),
+}
+
+
+def visible_views(cam, angles, dists, board, n, seed, margin=6):
+    """n renders (image, true corners) with the whole board inside the image."""
+    rng = np.random.default_rng(seed)
+    w, h = cam.image_size
+    out = []
+    while len(out) < n:
+        R, t = facing_pose(board, direction(rng.uniform(*angles), rng.uniform(0, 360)),
+                           rng.uniform(*dists), rng.uniform(-35, 35, 3))
+        tc = board_corners(cam, R, t, board)       # cheap visibility test first
+        if (np.isnan(tc).any() or tc.min() < margin or tc[:, 0].max() > w - 1 - margin
+                or tc[:, 1].max() > h - 1 - margin):
+            continue
+        img, tc, _ = render_board(cam, R, t, board)
+        out.append((img, tc))
+    return out
+
+
+@pytest.mark.parametrize("camera", list(CAMERAS))
+def test_chessboard_corner_accuracy_and_rate(camera):
+    cam, angles, dists = CAMERAS[camera]
+    board = parse_target("chessboard:9x6:25mm")
+    views = visible_views(cam, angles, dists, board, 8, seed=11)
+    errors, found = [], 0
+    for img, tc in views:
+        im = detect_image(img, board, DetectOptions(rectify=False))
+        if im.detection != "ok":
+            continue
+        found += 1
+        np.testing.assert_array_equal(im.point_ids, board.ids)
+        errors.append(np.linalg.norm(im.pixels - tc[im.point_ids], axis=1))
+    e = np.concatenate(errors)
+    assert found >= 0.9 * len(views)
+    assert np.median(e) < 0.1
+    assert np.percentile(e, 95) < 0.3
+
+
+def test_charuco_ids_and_partial_view():
+    cam = CAMERAS["pinhole"][0]
+    board = parse_target("charuco:8x11:30mm:22mm:DICT_5X5_100")
+    R, t = facing_pose(board, direction(0, 0), 500, (15, -10, 5))
+    img, tc, _ = render_board(cam, R, t, board)
+    im = detect_image(img, board)
+    assert im.detection == "ok" and len(im) == len(board) == 70
+    e = np.linalg.norm(im.pixels - tc[im.point_ids], axis=1)
+    assert np.median(e) < 0.1 and np.percentile(e, 95) < 0.3
+    np.testing.assert_allclose(im.points, board.points[im.point_ids])
+    # shift the board so part of it leaves the image: a partial view with correct ids
+    img, tc, _ = render_board(cam, R, t + R @ np.array([200.0, 0, 0]), board)
+    im = detect_image(img, board)
+    visible = np.isfinite(tc).all(axis=1).sum()
+    assert im.detection == "partial" and 20 <= len(im) <= visible < 70
+    e = np.linalg.norm(im.pixels - tc[im.point_ids], axis=1)
+    assert np.median(e) < 0.1 and e.max() < 1.0
+
+
+@pytest.mark.parametrize("spec", ["chessboard:9x6:20mm", "chessboard:8x5:20mm"])
+def test_mirrored_optics_keep_labels_consistent(spec):
+    """A mirror flips the image; with ``mirrored`` the labels still follow the target.
+
+    (Boards with C + R odd: their colours fix the labels; an 8x6 board looks the same
+    after a half turn, so its labels are fixed only up to that turn.)"""
+    cam = CAMERAS["pinhole"][0]
+    board = parse_target(spec)
+    R, t = facing_pose(board, direction(0, 0), 420, (10, 20, 30))
+    img, tc, _ = render_board(cam, R, t, board)
+    flipped = np.ascontiguousarray(img[:, ::-1])
+    tc_flipped = tc.copy()
+    tc_flipped[:, 0] = img.shape[1] - 1 - tc[:, 0]
+    for image, truth, mirrored in ((img, tc, False), (flipped, tc_flipped, True)):
+        im = detect_image(image, board, DetectOptions(mirrored=mirrored))
+        assert im.detection == "ok"
+        e = np.linalg.norm(im.pixels - truth[im.point_ids], axis=1)
+        assert np.percentile(e, 95) < 0.3
+
+
+def test_rectified_views_rescue_board_near_fisheye_rim():
+    cam = FisheyeModel(fx=150, fy=150, cx=319.5, cy=319.5, theta_max=np.radians(110),
+                       image_size=(640, 640))
+    board = parse_target("chessboard:9x6:25mm")
+    R, t = facing_pose(board, direction(87, 185), 128, (-34, -13, -26))
+    img, tc, _ = render_board(cam, R, t, board)
+    assert np.isfinite(tc).all()
+    plain = detect_image(img, board, DetectOptions(rectify=False))
+    assert plain.detection == "no target"
+    im = detect_image(img, board)
+    assert im.detection == "ok" and im.quality["method"].startswith("rectified")
+    e = np.linalg.norm(im.pixels - tc[im.point_ids], axis=1)
+    assert np.median(e) < 0.15
+
+
+@pytest.mark.parametrize("spec", ["circles:7x5:15mm", "acircles:4x11:10mm"])
+def test_circle_grids(spec):
+    cam = CAMERAS["pinhole"][0]
+    board = parse_target(spec)
+    R, t = facing_pose(board, direction(5, 30), 450, (20, -15, 10))
+    img, tc, _ = render_board(cam, R, t, board)
+    im = detect_image(img, board)
+    assert im.detection == "ok" and len(im) == len(board)
+    # a circle grid looks the same after a half turn: compare up to that symmetry
+    e = min(np.linalg.norm(im.pixels - tc[im.point_ids], axis=1),
+            np.linalg.norm(im.pixels[::-1] - tc[im.point_ids], axis=1), key=np.median)
+    assert np.median(e) < 0.2 and e.max() < 0.5

@@ -1,0 +1,79 @@
+"""LO-RANSAC around the lifted-F estimators (issue 7 item 6): outlier rejection per pair
+type, with the error measured as a distance to the epipolar curves in pixels."""
+import threading
+
+import numpy as np
+import pytest
+
+from core import epipolar as ep
+from core.jobs import Cancelled
+from core.epipolar.synthetic import add_noise, add_outliers, pair_cameras, sample_scene
+
+SIGMA = 0.3
+
+
+def noisy_pair(k1, k2, n, frac, seed):
+    c1, c2 = pair_cameras(k1, k2)
+    rng = np.random.default_rng(seed)
+    _, (p1, p2) = sample_scene([c1, c2], n, rng)
+    q1, q2 = add_noise(p1, SIGMA, rng), add_noise(p2, SIGMA, rng)
+    q1, q2, out = add_outliers(q1, q2, frac, rng, [c1.image_size, c2.image_size])
+    return c1, c2, p1, p2, q1, q2, out
+
+
+def assert_consensus(res, q1, q2, out, p1, p2, clean_rms, accepted=0.1, kept=0.9):
+    """> ``kept`` of the true inliers kept, < ``accepted`` of the outliers accepted (random
+    points do fall on epipolar curves: 1–2 of 30 here), and the F explains the noise-free
+    correspondences to ``clean_rms`` px."""
+    assert np.mean(res.inliers[~out]) > kept
+    assert np.mean(res.inliers[out]) < accepted
+    e = ep.epipolar_residuals(res.fundamental, p1[~out], p2[~out])[2]
+    assert np.sqrt(np.mean(e ** 2)) < clean_rms
+
+
+# 30 % outliers for every pair type except the hyperbolic ones (35-point samples, below);
+# 6-lifted para6/division6 views are searched through their 4-lift proxy
+@pytest.mark.parametrize("k1,k2", [("persp", "persp"), ("affine", "affine"), ("persp", "affine"),
+                                   ("persp", "para"), ("affine", "para"), ("para", "para"),
+                                   ("persp", "division"), ("para", "division"),
+                                   ("division", "division"), ("persp", "para6"),
+                                   ("para", "persp"), ("persp", "division6"),
+                                   ("para6", "para6"), ("para6", "division6"),
+                                   ("division6", "division6")])
+def test_ransac_recovers_F_with_30_percent_outliers(k1, k2):
+    c1, c2, p1, p2, q1, q2, out = noisy_pair(k1, k2, 100, 0.3, 0)
+    res = ep.ransac_fundamental(q1, q2, k1, k2, threshold=3 * SIGMA, confidence=0.99, seed=1)
+    assert_consensus(res, q1, q2, out, p1, p2, clean_rms=SIGMA)
+
+
+# hyperbolic pairs have no smaller proxy: 35-point minimal samples, 0.7^35 ≈ 4e-6, so 30 %
+# outliers would need ~10^6 samples; shown here with 10 % outliers
+@pytest.mark.parametrize("k1,k2", [("persp", "hyper"), ("hyper", "persp")])
+def test_ransac_hyperbolic_35_point_samples_with_10_percent_outliers(k1, k2):
+    c1, c2, p1, p2, q1, q2, out = noisy_pair(k1, k2, 150, 0.1, 0)
+    res = ep.ransac_fundamental(q1, q2, k1, k2, threshold=4 * SIGMA, confidence=0.9, seed=1)
+    # hyperbolic refinement weakness (test_epipolar_fundamental): clean rms up to 4 σ
+    assert_consensus(res, q1, q2, out, p1, p2, clean_rms=4 * SIGMA, kept=0.85)
+
+
+def test_ransac_reports_progress_and_honours_cancel():
+    _, _, _, _, q1, q2, _ = noisy_pair("persp", "para", 100, 0.3, 0)
+    calls = []
+    res = ep.ransac_fundamental(q1, q2, "persp", "para", threshold=1.0, confidence=0.9999,
+                                progress=lambda d, t, m: calls.append((d, t, m)))
+    assert calls and all(t == 20000 for _, t, _ in calls) and "inliers" in calls[-1][2]
+    assert res.iterations >= calls[-1][0]
+    ev = threading.Event()
+    ev.set()
+    with pytest.raises(Cancelled):
+        ep.ransac_fundamental(q1, q2, "persp", "para", cancel=ev)
+
+
+def test_estimate_pair_api_for_the_gui():
+    c1, c2, p1, p2, q1, q2, out = noisy_pair("para", "persp", 80, 0.3, 2)
+    est = ep.estimate_pair(q1, q2, ("para", "persp"), ransac=True, threshold=1.0)
+    s = est.summary()
+    assert s["shape"] == [4, 3] and s["n"] == 80
+    assert abs(s["n_inliers"] - int((~out).sum())) <= 3
+    assert s["rms_px"] < 1.0
+    assert len(s["epipoles1"]) == 2 and len(s["epipoles2"]) == 1

@@ -1,0 +1,139 @@
+"""Small pyqtgraph plots: per-grid residual bars, singular-value spectrum, residual
+histogram and a matrix (overlap) view.
+
+All take plain arrays and draw; none computes anything beyond binning for display.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Qt
+
+BG = (30, 32, 36)
+
+
+class BarPlot(pg.PlotWidget):
+    """Bars with category labels (per-grid residuals); one bar may be highlighted."""
+
+    def __init__(self, title: str = "", ylabel: str = "RMS (px)", parent=None):
+        super().__init__(parent=parent, background=BG)
+        self.setTitle(title, color="#c8ccd4", size="10pt")
+        self.setLabel("left", ylabel)
+        self.showGrid(x=False, y=True, alpha=0.25)
+        self.setMenuEnabled(False)
+        self.values = np.zeros(0)
+        self.labels: list[str] = []
+
+    def set_bars(self, labels: list[str], values, highlight: set[int] = frozenset(),
+                 rgb=(80, 170, 255), highlight_rgb=(255, 176, 32)) -> None:
+        self.clear()
+        self.labels, self.values = list(labels), np.asarray(values, float)
+        x = np.arange(len(self.values))
+        brushes = [pg.mkBrush(*(highlight_rgb if i in highlight else rgb)) for i in x]
+        self.addItem(pg.BarGraphItem(x=x, height=np.nan_to_num(self.values), width=0.7,
+                                     brushes=brushes, pen=pg.mkPen(None)))
+        ax = self.getAxis("bottom")
+        step = max(1, (len(labels) + 9) // 10)
+        ax.setTicks([[(i, labels[i]) for i in range(0, len(labels), step)]])
+        if len(x):
+            self.setXRange(-0.6, len(x) - 0.4, padding=0)
+            top = np.nanmax(self.values) if np.isfinite(self.values).any() else 1.0
+            self.setYRange(0, max(top, 1e-6) * 1.15, padding=0)
+
+
+class SpectrumPlot(pg.PlotWidget):
+    """Singular values (log10 of σ/σ₁, largest first), the null-space part in red."""
+
+    def __init__(self, parent=None):
+        super().__init__(parent=parent, background=BG)
+        self.setTitle("singular values of the linear system", color="#c8ccd4", size="10pt")
+        self.setLabel("left", "log₁₀ σ / σ₁")
+        self.setLabel("bottom", "index")
+        self.showGrid(x=False, y=True, alpha=0.25)
+        self.setMenuEnabled(False)
+
+    def set_values(self, sv, nullity: int = 0) -> None:
+        self.clear()
+        s = np.sort(np.abs(np.asarray(sv, float)))[::-1]
+        if len(s) == 0 or not np.isfinite(s[0]) or s[0] <= 0:
+            return
+        rel = np.log10(np.maximum(s / s[0], 1e-17))
+        x = np.arange(1, len(rel) + 1)
+        self.plot(x, rel, pen=pg.mkPen((80, 170, 255), width=2), symbol="o", symbolSize=6,
+                  symbolBrush=(80, 170, 255))
+        if nullity > 0:
+            self.plot(x[-nullity:], rel[-nullity:], pen=None, symbol="o", symbolSize=10,
+                      symbolBrush=(230, 60, 60))
+        self.getAxis("bottom").setTicks([[(int(i), str(int(i))) for i in x[::max(1, len(x) // 10)]]])
+
+
+class HistogramPlot(pg.PlotWidget):
+    """Histogram of residual norms (px) with the RMS marked."""
+
+    def __init__(self, parent=None):
+        super().__init__(parent=parent, background=BG)
+        self.setTitle("residuals", color="#c8ccd4", size="10pt")
+        self.setLabel("left", "observations")
+        self.setLabel("bottom", "residual (px)")
+        self.showGrid(x=False, y=True, alpha=0.25)
+        self.setMenuEnabled(False)
+
+    def set_values(self, values, bins: int = 40) -> None:
+        self.clear()
+        v = np.asarray(values, float)
+        v = v[np.isfinite(v)]
+        if len(v) == 0:
+            return
+        hi = max(float(np.percentile(v, 99.5)), 1e-6)
+        counts, edges = np.histogram(np.clip(v, 0, hi), bins=bins, range=(0, hi))
+        self.plot(edges, counts, stepMode="center", fillLevel=0,
+                  brush=(80, 170, 255, 150), pen=pg.mkPen((80, 170, 255)))
+        rms = float(np.sqrt(np.mean(v ** 2)))
+        self.addItem(pg.InfiniteLine(rms, angle=90, pen=pg.mkPen((255, 176, 32), width=2),
+                                     label=f"RMS {rms:.3f}", labelOpts={"color": "#ffb020"}))
+
+
+class MatrixView(pg.GraphicsLayoutWidget):
+    """A square matrix as a heat map with row/column labels (grid overlap)."""
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.setBackground(BG)
+        self.plot = self.addPlot()
+        self.plot.setMenuEnabled(False)
+        self.plot.invertY(True)
+        self.plot.setAspectLocked(True)
+        self.plot.setTitle("grid overlap |B_i ∩ B_j|", color="#c8ccd4", size="10pt")
+        self.img = pg.ImageItem(axisOrder="row-major")
+        self.img.setColorMap(pg.colormap.get("viridis"))
+        self.plot.addItem(self.img)
+        self.marks: list = []
+        self.matrix = np.zeros((0, 0))
+
+    def set_matrix(self, m, labels: list[str], mark: int | None = None) -> None:
+        self.matrix = m = np.asarray(m, float)
+        for it in self.marks:
+            self.plot.removeItem(it)
+        self.marks = []
+        if m.size == 0:
+            self.img.clear()
+            return
+        vmax = np.nanmax(m) if np.isfinite(m).any() else 1.0
+        self.img.setImage(np.nan_to_num(m), levels=(0, max(vmax, 1e-9)))
+        self.img.setRect(-0.5, -0.5, m.shape[1], m.shape[0])
+        step = max(1, len(labels) // 14)
+        self.plot.getAxis("left").setTicks([[(i, f"{i}  {labels[i]}") for i in range(0, len(labels), step)]])
+        self.plot.getAxis("bottom").setTicks([[(i, str(i)) for i in range(0, len(labels), step)]])
+        if mark is not None and 0 <= mark < len(m):
+            pen = pg.mkPen((255, 176, 32), width=2)
+            for rect in ((mark - 0.5, -0.5, 1, len(m)), (-0.5, mark - 0.5, len(m), 1)):
+                r = pg.QtWidgets.QGraphicsRectItem(*rect)
+                r.setPen(pen)
+                r.setBrush(pg.mkBrush(None))
+                self.plot.addItem(r)
+                self.marks.append(r)
+        self.plot.setRange(xRange=(-0.5, m.shape[1] - 0.5), yRange=(-0.5, m.shape[0] - 0.5))
+        self.plot.getViewBox().setMouseEnabled(False, False)
+        self.plot.hideButtons()
+        self.img.setToolTip("rows/columns: grids; colour: shared image area")
+        self.setCursor(Qt.CursorShape.ArrowCursor)
