@@ -44,8 +44,7 @@ class Job(QRunnable):
     """One run of ``fn(progress, cancel)`` in the pool; signals arrive on the UI thread."""
 
     def __init__(self, name: str, fn):
-        super().__init__()
-        self.setAutoDelete(False)
+        super().__init__()  # auto-deleted by the pool once run() has returned
         self.name, self.fn = name, fn
         self.signals = JobSignals()
         self.cancel_event = threading.Event()
@@ -148,6 +147,7 @@ class LatestOnly(QObject):
         self._running: Job | None = None
         self._pending = None
         self._has_pending = False
+        self._alive: set[Job] = set()
 
     def submit(self, request) -> None:
         if self._running is not None:
@@ -160,14 +160,25 @@ class LatestOnly(QObject):
 
     def _launch(self, request) -> None:
         job = Job("render", lambda progress, cancel, r=request: (r, self.fn(r)))
-        job.signals.finished.connect(lambda res: self.done.emit(res[0], res[1]))
-        job.signals.failed.connect(self.failed.emit)
-        job.signals.ended.connect(self._ended)
+        job.signals.finished.connect(lambda res: self._finished(res[0], res[1]))
+        job.signals.failed.connect(self._failed)
+        # keep the runnable alive until its thread has left run()
+        self._alive.add(job)
+        job.signals.ended.connect(lambda j=job: self._alive.discard(j))
         self._running = job
         self.pool.start(job)
 
-    def _ended(self) -> None:
+    def _next(self) -> None:
+        """The run ended: start the newest waiting request, if any."""
         self._running = None
         if self._has_pending:
             req, self._pending, self._has_pending = self._pending, None, False
             self._launch(req)
+
+    def _finished(self, request, result) -> None:
+        self._next()
+        self.done.emit(request, result)  # busy() now tells whether a newer one runs
+
+    def _failed(self, message: str) -> None:
+        self._next()
+        self.failed.emit(message)

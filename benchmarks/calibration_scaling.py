@@ -22,8 +22,8 @@ import time
 
 import numpy as np
 
-from core.calib.bundle import RayProblem, RayState, bundle_adjust, reprojection_weights
-from core.calib.chain import calibrate_generic
+from core.calib.bundle import bundle_adjust
+from core.calib.chain import bundle_problem, calibrate_generic
 from core.matches import ImageMatches, MatchSet
 from core.sim import make_camera
 
@@ -60,21 +60,9 @@ def run(K: int, N: int):
     t0 = time.perf_counter()
     cal = calibrate_generic(ms, "central", bundle=False, robust=False)
     t_chain = time.perf_counter() - t0
-    # the final bundle adjustment on the chained result
-    m = cal.model
-    index = {tuple(p): i for i, p in enumerate(np.round(m.pixels, 6))}
-    ri, gi, Q = [], [], []
-    for slot, iid in enumerate(cal.image_ids):
-        im = ms[iid]
-        r = np.array([index.get(tuple(p), -1) for p in np.round(im.pixels, 6)])
-        ok = r >= 0
-        ri.append(r[ok]), gi.append(np.full(ok.sum(), slot)), Q.append(im.points[ok])
-    prob = RayProblem.build("central", np.concatenate(ri), np.concatenate(gi),
-                            np.concatenate(Q), len(m.pixels), len(cal.image_ids), 0)
-    st = RayState("central", np.asarray(m.origins), np.asarray(m.directions), cal.R, cal.t,
-                  center=np.asarray(m.center))
+    # the final bundle adjustment on the chained result (weights included in its time)
     t0 = time.perf_counter()
-    prob = prob.with_weights(reprojection_weights(prob, st, m.pixels))
+    prob, st, _ = bundle_problem(cal, ms, weights=True)
     sol = bundle_adjust(prob, st, max_nfev=30)
     t_ba = time.perf_counter() - t0
     per_coord = float(np.sqrt(np.mean(sol.residuals ** 2)))

@@ -13,8 +13,9 @@ refinement), and
 colour image with each map; and the largest differences (px) between Raycal's map
 and OpenCV's, between the step-8 and every-pixel maps, and between the generic
 model's map and the fisheye's exact map of the same view. Times are the best of
-``--repeat`` runs, in milliseconds; the generic model's one-off direction table
-(:mod:`core.synth.directions`) is timed apart.
+``--repeat`` runs, in milliseconds (wall clock, and for the two map builders also
+process CPU time, which a busy machine inflates less); the generic model's one-off
+direction table (:mod:`core.synth.directions`) is timed apart.
 """
 from __future__ import annotations
 
@@ -33,12 +34,18 @@ from core.synth.directions import direction_table
 SIZES = ((640, 480), (1280, 720), (1920, 1080))
 
 
+CPU = {}
+
+
 def best(fn, repeat: int) -> tuple[float, object]:
-    out, times = None, []
+    """(best wall-clock ms, result); the best CPU ms of the same runs goes to CPU[fn]."""
+    out, times, cpu = None, [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    CPU[fn] = 1e3 * min(cpu)
     return 1e3 * min(times), out
 
 
@@ -66,15 +73,17 @@ def main() -> None:
     rows = []
     for size in SIZES:
         view = PinholeView.make(size, fov=90)
-        t_fast, table = best(lambda: perspective_map(model, view, cache=None), args.repeat)
+        fast = lambda: perspective_map(model, view, cache=None)          # noqa: E731
+        t_fast, table = best(fast, args.repeat)
         t_exact, exact = best(lambda: perspective_map(model, view, step=1, cache=None),
                               args.repeat)
         t_gen, gtable = best(lambda: perspective_map(generic, view, cache=None),
                              max(1, args.repeat // 2))
         t_prev, _ = best(lambda: perspective_map(generic, view, step=32, tol=math.inf,
                                                  cache=None), args.repeat)
-        t_cv, (mx, my) = best(lambda: cv2.fisheye.initUndistortRectifyMap(
-            K, D, np.eye(3), view.K, size, cv2.CV_32FC1), args.repeat)
+        init = lambda: cv2.fisheye.initUndistortRectifyMap(                 # noqa: E731
+            K, D, np.eye(3), view.K, size, cv2.CV_32FC1)
+        t_cv, (mx, my) = best(init, args.repeat)
         t_rr, _ = best(lambda: table.apply(image, "bilinear"), args.repeat)
         t_rc, _ = best(lambda: cv2.remap(image, mx, my, cv2.INTER_LINEAR), args.repeat)
         v = exact.valid
@@ -87,16 +96,17 @@ def main() -> None:
         vg = same.valid & gtable.valid
         d_gen = max(np.abs(gtable.map_x - same.map_x)[vg].max(),
                     np.abs(gtable.map_y - same.map_y)[vg].max())
-        rows.append((f"{size[0]}×{size[1]}", t_fast, t_exact, t_gen, t_prev, t_cv, t_rr, t_rc,
-                     d_cv, d_ex, d_gen))
-    print("| output | Raycal map, fisheye (step 8) ms | Raycal map, every px ms "
+        rows.append((f"{size[0]}×{size[1]}", t_fast, CPU[fast], t_exact, t_gen, t_prev, t_cv,
+                     CPU[init], t_rr, t_rc, d_cv, d_ex, d_gen))
+    print("| output | Raycal map, fisheye (step 8) ms | same, CPU ms | Raycal map, every px ms "
           "| generic model map (step 8) ms | generic preview (step 32) ms "
-          "| cv2.fisheye.initUndistortRectifyMap ms | Raycal remap ms | cv2.remap ms "
-          "| max Δ vs OpenCV map px | max Δ step 8 vs every px | max Δ generic vs fisheye px |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "| cv2.fisheye.initUndistortRectifyMap ms | same, CPU ms | Raycal remap ms "
+          "| cv2.remap ms | max Δ vs OpenCV map px | max Δ step 8 vs every px "
+          "| max Δ generic vs fisheye px |")
+    print("|" + "---|" * 13)
     for r in rows:
-        print("| " + " | ".join([r[0]] + [f"{x:.1f}" for x in r[1:8]]
-                                + [f"{x:.2g}" for x in r[8:]]) + " |")
+        print("| " + " | ".join([r[0]] + [f"{x:.1f}" for x in r[1:10]]
+                                + [f"{x:.2g}" for x in r[10:]]) + " |")
     print(f"\nGeneric model: its direction table (built once, then cached) took {t_table:.0f} ms. "
           f"Load average while measuring: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores "
           "(wall-clock times grow with it).")

@@ -29,7 +29,7 @@ _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, _HERE)
 sys.path.insert(0, os.path.join(_HERE, "..", "tests", "core"))
 from calib_truth import facing_poses  # noqa: E402
-from chain_scenes import errors as chain_errors, to_model_frame  # noqa: E402
+from chain_scenes import errors as chain_errors  # noqa: E402
 
 from core.calib import (axial_planar, build_pixel_table, central_planar, fit_rays,  # noqa: E402
                         noncentral_planar)
@@ -52,7 +52,7 @@ SIGMA = 0.01 * PITCH          # default noise: 1 % of the pitch (spec §12: 0.1�
 class Section:
     """One experiment's output: title, setup line, markdown tables, notes, exactness checks.
 
-    tables: list of (caption, headers, rows); exact: list of (label, value, what) for the
+    tables: list of (caption, headers, rows); exact: list of (label, value) for the
     noise-free check table (value should be ~1e-9).
     """
 
@@ -278,7 +278,8 @@ def rig_scene(cam, seed, n_side, noise, depths=(12.0, 17.0, 23.0)):
 def e1(quick=False, sigma=SIGMA) -> Section:
     n_side = 30 if quick else 48
     sec = Section("E1", "Non-central calibration of a 3-camera rig (thesis §4.3.2, Table 4.5)",
-                  f"simulator `rig` (3 pinholes, non-collinear centres, tiles of a 640×480 image), "
+                  "simulator `rig` (3 pinholes, non-collinear centres, tiles of a 640×480 "
+                  "image), "
                   f"3 planar grids 24×24 units at 12–23 units, per-pixel matches on a "
                   f"{n_side}×{int(n_side * 0.75)} lattice, σ = {sigma / PITCH:.1%} pitch on the "
                   "grid coordinates; `noncentral_planar` (§2.3) vs per-camera plane-based "
@@ -316,18 +317,22 @@ def e1(quick=False, sigma=SIGMA) -> Section:
                   ("E1 generic vs truth: max translation error (% scene)", out["exact"][2]),
                   ("E1 generic vs truth: ray angle RMS (rad)", out["exact"][3]),
                   ("E1 generic vs truth: max centre error (% scene)", out["exact"][4]),
-                  ("E1 generic vs plane-based: largest table entry", max(max(r[1:]) for r in ex_rows))]
+                  ("E1 generic vs plane-based: largest table entry",
+                   max(max(r[1:]) for r in ex_rows))]
     sec.notes.append("Thesis figures are from real images (noise and detection error of a "
                      "real rig); ours scale with the chosen σ — the comparison is of metric and "
                      "order of magnitude, not of the exact values.")
+    sec.notes.append("Noise-free, the generic side is exact to ~1e-13; the generic-vs-plane-based "
+                     "entries stop at ~1e-7, the convergence of the plane-based baseline "
+                     "(OpenCV start + reprojection BA with free distortion).")
     return sec
 
 
 # --- E2 -----------------------------------------------------------------------------------------
-def synth_straightness(model, cam, centre, rng, n_lines=12, n_pts=40):
+def synth_straightness(model, cam, rng, n_lines=12, n_pts=40):
     """RMS deviation from straightness (% of segment length) of 3D segments seen by the
-    true camera and perspective-synthesised from ``model`` (virtual pinhole at ``centre``,
-    camera frame)."""
+    true camera and perspective-synthesised from ``model``'s ray directions (a virtual
+    pinhole at the centre, camera frame)."""
     w, h = cam.image_size
     devs = []
     tries = 0
@@ -356,7 +361,7 @@ def synth_straightness(model, cam, centre, rng, n_lines=12, n_pts=40):
             continue
         q = loc[:, :2] / loc[:, 2:3]
         c = q - q.mean(axis=0)
-        _, s, vt = np.linalg.svd(c, full_matrices=False)
+        vt = np.linalg.svd(c, full_matrices=False)[2]
         resid = c @ vt[1]
         length = np.ptp(c @ vt[0])
         devs.append(np.sqrt(np.mean(resid ** 2)) / length * 100)
@@ -389,8 +394,8 @@ def e2_run(typ, quick, sigma, seed=0):
     ot, dt = cam.unproject(D.table.pixels[has])
     truth = GenericModel(pixels=D.table.pixels[has], origins=ot, directions=dt, kind="central",
                          image_size=tuple(cam.image_size), center=np.zeros(3))
-    st = synth_straightness(model, cam, cc, np.random.default_rng(seed + 1))
-    st0 = synth_straightness(truth, cam, np.zeros(3), np.random.default_rng(seed + 1))
+    st = synth_straightness(model, cam, np.random.default_rng(seed + 1))
+    st0 = synth_straightness(truth, cam, np.random.default_rng(seed + 1))
     return dict(rays=int(has.sum()), common=len(ps), ang=ang, cen=cen, rot=rot, tr=tr,
                 gap=float(s[-1] / s[-2]), nullity=res.nullity, straight=st, straight0=st0)
 
@@ -399,7 +404,8 @@ def e2(quick=False, sigma=SIGMA) -> Section:
     sec = Section("E2", "Central calibration, pinhole and fisheye, 3 grids of different sizes "
                   "(thesis §5.4)",
                   "simulator `pinhole` (mild Brown distortion) and `fisheye` with fov 180°, "
-                  "k1 = 0 (equidistant); 3 grids of sides 1×, 2×, 4× (12.8, 25.6, 51.2 units) at "
+                  "k1 = 0 (equidistant); 3 grids of sides 1×, 2×, 4× (12.8, 25.6, 51.2 units) "
+                  "at "
                   "distances 1×, 2×, 4× (8, 16, 32 units), tilts 20–50°; per-pixel matches, "
                   f"σ = {sigma / PITCH:.1%} pitch; `central_planar` (§3.3) + rays through the "
                   "centre (§3.4). Straightness: 12 random 3D segments, imaged by the true "
@@ -476,7 +482,8 @@ def e3_camera(config: str, disparity: float):
         a, b = 5.0, 2.5
         c = np.hypot(a, b)
         # pinhole 5 units below the mirror tip on the axis, then moved across it
-        return make_camera("hyperbolic-offaxis", a=a, b=b, rim=5.0, offset=(disparity, 0.0, c + a - 5.0))
+        return make_camera("hyperbolic-offaxis", a=a, b=b, rim=5.0,
+                           offset=(disparity, 0.0, c + a - 5.0))
     f = 320 / 2 / np.tan(np.radians(30.0))
     centres = ((-40.0, 0.0, 0.0), (0.0, 0.0, 0.0), (40.0, disparity, 0.0))
     w = 640 // 3
@@ -503,7 +510,8 @@ def e3(quick=False) -> Section:
         disp = {k: v[:1] + v[2:5:2] for k, v in disp.items()}
     n_side = 30 if quick else 48
     sec = Section("E3", "Axial calibration in simulation vs disparity (thesis §6.6.1, Fig. 6.3d)",
-                  "no noise; `axial_planar` (§4.4 with the completion) on 3 per-pixel planar grids "
+                  "no noise; `axial_planar` (§4.4 with the completion) on 3 per-pixel planar "
+                  "grids "
                   f"({n_side}×{int(n_side * 0.75)} lattice); mean angle between true and "
                   "reconstructed rays (rays forced to meet the recovered axis). (a) sphere r = 1, "
                   "perspective camera 3 units from its centre (left half) + orthographic camera "
@@ -523,7 +531,7 @@ def e3(quick=False) -> Section:
             ps = D.table.common([0, 1, 2])
             try:
                 res = axial_planar(*D.table.Q[[0, 1, 2]][:, ps])
-                _, _, ang, _, d = linear_errors(res, D, ps, "axial")
+                d = linear_errors(res, D, ps, "axial")[4]
                 a = angle_rad(d[ps], D.d[ps])
                 mean = float(np.nanmean(a))
                 note = "; ".join(w for w in res.warnings if "fit" in w)[:80]
@@ -557,7 +565,7 @@ def axial_ransac(D: Dense, ps, threshold, seed=0):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        model, inl = ransac(len(ps), 12, fit, resid, threshold, seed=seed, max_iters=300)
+        inl = ransac(len(ps), 12, fit, resid, threshold, seed=seed, max_iters=300)[1]
     return fit(np.flatnonzero(inl)), inl
 
 
@@ -569,7 +577,8 @@ def e4(quick=False, sigma=0.1 * SIGMA) -> Section:
                   "simulator `stereo` (baseline 1, two tiles), 3 planar grids 24×24 units at "
                   f"5–10 units, per-pixel matches ({n_side}×{int(n_side * 0.75)} lattice), "
                   f"σ = {sigma / PITCH:.1%} pitch; `axial_planar` in RANSAC over 12-pixel "
-                  "samples (LO), rays fitted freely ('before the axis') and through the axis "
+                  "samples (LO; inlier bound 3 × the median residual of the all-pixel fit) "
+                  "reported beside the all-pixel solution used for the tables; rays fitted freely ('before the axis') and through the axis "
                   "('after'), axis points clustered into the two centres, then the axial bundle "
                   "adjustment (`calibrate_generic(…, \"axial\")`, reference grid 1); baseline: "
                   "per-camera plane-based calibration.")
@@ -578,19 +587,24 @@ def e4(quick=False, sigma=0.1 * SIGMA) -> Section:
     for tag, s in (("noisy", sigma), ("exact", 0.0)):
         D = rig_scene(cam, 1, n_side, s, depths=(5.0, 7.0, 10.0))
         ps = D.table.common([0, 1, 2])
+        # the linear axial solution on all common pixels (no outliers are planted) ...
+        res = axial_planar(*D.table.Q[[0, 1, 2]][:, ps])
+        r_all = pixel_residuals("axial", [D.table.Q[k][ps] for k in range(3)], res.R, res.t,
+                                axis=(res.axis_point, res.axis_dir))
+        # ... and inside RANSAC over 12-pixel samples (inlier bound: 3 × the median residual
+        # of the all-pixel fit, as the 12-pixel fits amplify the noise far beyond σ)
         try:
-            res, inl = axial_ransac(D, ps, threshold=max(30 * s, 1e-6))
-            ransac_note = "RANSAC (12-pixel samples)"
+            rres, inl = axial_ransac(D, ps, threshold=max(3 * float(np.median(r_all)), 1e-9))
+            tile = cam.tile_of(D.table.pixels[ps])
+            ransac = dict(inl=float(inl.mean()),
+                          share=[float(inl[tile == j].mean()) for j in range(2)],
+                          rot=max(rot_angle(rres.R[k], D.R[k]) for k in (1, 2)))
         except DegenerateConfiguration as e:
-            res = axial_planar(*D.table.Q[[0, 1, 2]][:, ps])
-            inl = np.ones(len(ps), bool)
-            ransac_note = f"RANSAC failed ({str(e)[:60]}); all pixels used"
-        sec.notes.append(f"{'noisy' if s else 'noise-free'} run: {ransac_note}")
-        psi = ps[inl]
+            ransac = dict(inl=float("nan"), share=[float("nan")] * 2, rot=float("nan"),
+                          fail=str(e)[:80])
+        psi = ps
         Qs = [D.table.Q[k][psi] for k in range(3)]
-        before = pixel_residuals("noncentral", Qs, res.R, res.t)
-        after = pixel_residuals("axial", Qs, res.R, res.t, axis=(res.axis_point, res.axis_dir))
-        # RMS over every point (pixel_residuals gives each pixel's largest distance):
+        # RMS over every point of the rays fitted freely / through the axis / the centres
         X = np.stack([Q @ res.R[k].T + res.t[k] for k, Q in enumerate(Qs)], axis=1)
 
         def rms_points(o, d):
@@ -605,9 +619,10 @@ def e4(quick=False, sigma=0.1 * SIGMA) -> Section:
         s_ax = (o2 - res.axis_point) @ res.axis_dir
         order = np.sort(s_ax)
         cut = order[int(np.argmax(np.diff(order)))] if len(order) > 1 else order[0]
-        cents = [res.axis_point + np.mean(s_ax[g]) * res.axis_dir for g in (s_ax <= cut, s_ax > cut)]
+        groups = (s_ax <= cut, s_ax > cut)
+        cents = [res.axis_point + np.mean(s_ax[g]) * res.axis_dir for g in groups]
         o3, d3 = np.empty_like(o2), np.empty_like(d2)
-        for g, c in zip((s_ax <= cut, s_ax > cut), cents):
+        for g, c in zip(groups, cents):
             d3[g], _ = fit_central(X[g], c)
             o3[g] = c
         ms = MatchSet(image_size=tuple(cam.image_size))
@@ -629,7 +644,7 @@ def e4(quick=False, sigma=0.1 * SIGMA) -> Section:
                         ba=cal.ray_point_rms() / D.scene * 100, rows=rows,
                         rot_lin=max(rot_angle(res.R[k], D.R[k]) for k in (1, 2)),
                         rot_ba=max(rot_angle(Rb[k], D.R[k]) for k in (1, 2)),
-                        inl=float(inl.mean()), _=(before, after))
+                        ransac=ransac)
     r = out["noisy"]
     sec.tables.append(("Table 6.5 (ray–point RMS, % scene):",
                        ["images", "rays thesis", "rays ours", "points thesis", "points ours",
@@ -637,11 +652,14 @@ def e4(quick=False, sigma=0.1 * SIGMA) -> Section:
                         "after axis ours"],
                        [[3, 481, r["n"], "3×481", f"3×{r['n']}", 0.04, r["before"], 0.07,
                          r["after"]]]))
-    sec.tables.append(("Further steps (ours): ray–point RMS, % scene:",
-                       ["RANSAC inlier fraction", "after axis", "rays through 2 clustered centres",
-                        "after axial BA", "max rot. err linear (rad)", "max rot. err BA (rad)"],
-                       [[r["inl"], r["after"], r["clustered"], r["ba"], r["rot_lin"],
-                         r["rot_ba"]]]))
+    rs = r["ransac"]
+    sec.tables.append(("Further steps (ours): ray–point RMS, % scene, and pose errors:",
+                       ["after axis", "rays through 2 clustered centres", "after axial BA",
+                        "max rot. err linear (rad)", "max rot. err BA (rad)",
+                        "RANSAC inlier fraction (cam 1 / cam 2)", "RANSAC max rot. err (rad)"],
+                       [[r["after"], r["clustered"], r["ba"], r["rot_lin"], r["rot_ba"],
+                         f"{fmt(rs['inl'])} ({fmt(rs['share'][0])} / {fmt(rs['share'][1])})",
+                         rs["rot"]]]))
     tab = []
     for th, ours in zip(THESIS_E4, r["rows"]):
         tab.append([th[0]] + [v for pair in zip(th[1:], ours[1:]) for v in pair])
@@ -659,9 +677,14 @@ def e4(quick=False, sigma=0.1 * SIGMA) -> Section:
                    max(max(x[1:]) for x in z["rows"]))]
     sec.notes.append("As in the thesis the RMS rises once the axis is imposed (the free line "
                      "fit absorbs noise).")
+    sec.notes.append("RANSAC: when its consensus falls to a part of the pixels, it is the pixels "
+                     "of mostly one camera — a single pinhole is central, a degenerate "
+                     "configuration for the axial solver that any model fits; with Gaussian "
+                     "noise only, the all-pixel solution is the one to use.")
     sec.notes.append("Noise level: the linear axial solver is fragile here (baseline 1 against "
                      "grids 5–23 units away, i.e. nearly central): with σ = 1 % pitch and grids "
-                     "at 12–23 units `axial_planar` fails (metric upgrade σ² ≤ 0); at σ = 0.1 % "
+                     "at 12–23 units `axial_planar` fails (metric upgrade σ² ≤ 0); at "
+                     "σ = 0.1 % "
                      "and 12–23 units its rotation error is 0.023 rad. Hence σ = 0.1 % pitch "
                      "and grids at 5–10 units in this section.")
     return sec
@@ -772,10 +795,12 @@ def e6(quick=False, sigma=SIGMA, cache=None) -> Section:
                   f"per-pixel matches of 10×10-unit grids on a lattice, σ = {sigma / PITCH:.1%} "
                   f"pitch; pinhole and rig: 3 grids; fisheye (200°), spherical mirror (r = 1, "
                   f"pinhole 3 units away) and hyperbolic mirror with the pinhole slightly off "
-                  f"the focus: {K} grids spread over the whole field, each overlapping its neighbours, chained; "
+                  f"the focus: {K} grids spread over the whole field, each overlapping its "
+                  "neighbours, chained; "
                   "`calibrate_generic` (linear start, pose chaining, ray–point and "
-                  "reprojection-weighted BA; robust=False); RMS = ray–point RMS after BA, "
-                  "% scene.")
+                  "reprojection-weighted BA; robust=False, as no outliers are planted — with "
+                  "robust=True the non-central runs flag ~20 % of these Gaussian-noise "
+                  "observations); RMS = ray–point RMS after BA, % scene.")
     rows, cals = [], {}
     for name, kind, im, rays, pts, rms in THESIS_E6:
         typ = SIM_OF.get(name)
@@ -786,13 +811,15 @@ def e6(quick=False, sigma=SIGMA, cache=None) -> Section:
         cal, msg, secs = run_chain(sc, "central" if kind == "C" else "noncentral")
         cals[(typ, kind)] = cal
         if cal is None:
-            rows.append([name, kind, im, len(sc.ms.ids()), rays, "—", pts, "—", rms, "—", msg])
+            rows.append([name, kind, im, len(sc.ms.ids()), rays, "—", pts, "—", rms, "—",
+                         msg])
             continue
         err = chain_errors(cal, sc.ms, sc.truth)
         rows.append([name, kind, im, len(cal.image_ids), rays, cal.info["n_rays"], pts,
                      cal.n_observations(), rms, cal.ray_point_rms() / sc.scene * 100,
                      f"{cal.info.get('pipeline', '')}; ray angle err median "
-                     f"{np.median(err['angle']):.2g}°, RMS {np.sqrt(np.mean(err['angle'] ** 2)):.2g}°; "
+                     f"{np.median(err['angle']):.2g}°, RMS "
+                     f"{np.sqrt(np.mean(err['angle'] ** 2)):.2g}°; "
                      f"{secs:.0f} s"])
     sec.tables.append(("", ["camera", "model", "images thesis", "images ours", "rays thesis",
                             "rays ours", "points thesis", "points ours", "RMS thesis (% scene)",
@@ -824,60 +851,70 @@ def circle_fit_rms(P: np.ndarray) -> float:
     return float(np.sqrt(np.mean(rad ** 2 + z ** 2)))
 
 
-def turntable(sc: ChainScene, cals: dict, n_pos: int, sigma: float, seed=0):
-    """Circle-fit RMS (% scene) of the turntable trajectories posed with the C and NC models."""
-    from core.calib.compare import pose_with_frozen_model
-
-    cam = sc.cam
-    # centre the turntable on the best-covered calibrated direction
+def turntable_centres(sc: ChainScene, n: int = 3, min_px: float = 120.0) -> np.ndarray:
+    """(n, 2) pixels seen by the most grids, at least ``min_px`` apart (turntable centres)."""
     cnt = {}
     for iid in sc.ms.ids():
         for p in np.round(sc.ms[iid].pixels, 6):
             cnt[tuple(p)] = cnt.get(tuple(p), 0) + 1
-    best = np.array(max(cnt, key=cnt.get))[None]
-    o, d = cam.unproject(best)
-    o, d = o[0], d[0]
-    centre = o + 11.0 * d
-    R0 = look_at(centre, o)                     # z (normal) toward the camera
-    R0 = np.column_stack([R0[:, 0], -R0[:, 1], R0[:, 2]])
-    R0 = np.column_stack([np.cross(R0[:, 1], R0[:, 2]), R0[:, 1], R0[:, 2]])
-    axis = R0[:, 1]
-    pivot = centre - 2.0 * R0[:, 2]
-    Rs, ts = [], []
-    for th in np.radians(np.linspace(-30.0, 30.0, n_pos)):
-        Q = rotation_about(axis, th)
-        Rs.append(Q @ R0)
-        ts.append(Q @ (centre - pivot) + pivot)
-    Rs, ts = np.array(Rs), np.array(ts)
+    ranked = sorted(cnt, key=lambda p: -cnt[p])
+    out = []
+    for p in ranked:
+        if all(np.hypot(p[0] - q[0], p[1] - q[1]) >= min_px for q in out):
+            out.append(p)
+        if len(out) == n:
+            break
+    return np.array(out)
+
+
+def turntable(sc: ChainScene, cals: dict, n_pos: int, sigma: float, seed=0, n_tables=3):
+    """Circle-fit RMS (% scene) of turntable trajectories posed with the C and NC models,
+    pooled over ``n_tables`` turntables centred on well-covered directions."""
+    from core.calib.compare import pose_with_frozen_model
+
+    cam = sc.cam
     _, pts = planar_grid(11, 11, PITCH)
     pts = pts - np.array([5.0, 5.0, 0.0])
-    scene = scene_size(np.vstack([pts @ Rk.T + tk for Rk, tk in zip(Rs, ts)]))
-    out = {}
-    for kind in ("C", "NC"):
-        cal = cals.get((sc.typ, kind))
-        if cal is None:
-            out[kind] = float("nan")
-            continue
-        mdl = cal.model
-        obs = observe_dense(cam, mdl.pixels, Rs, ts, noise=sigma, seed=seed,
-                            extent=(-sc.half, -sc.half, sc.half, sc.half))
-        traj = []
-        for iid in obs.image_ids():
-            im = obs.matches[iid]
-            if len(im) < 12:
+    sq = {"C": [], "NC": []}
+    posed_n = {"C": 0, "NC": 0}
+    for c_px in turntable_centres(sc, n_tables):
+        o, d = cam.unproject(c_px[None])
+        o, d = o[0], d[0]
+        centre = o + 11.0 * d
+        R0 = look_at(centre, o)                     # its z (the grid normal) toward the camera
+        axis = R0[:, 1]                             # the turntable axis: parallel to the grid
+        pivot = centre - 2.0 * R0[:, 2]             # ... 2 units behind it
+        Rs, ts = [], []
+        for th in np.radians(np.linspace(-30.0, 30.0, n_pos)):
+            Q = rotation_about(axis, th)
+            Rs.append(Q @ R0)
+            ts.append(Q @ (centre - pivot) + pivot)
+        Rs, ts = np.array(Rs), np.array(ts)
+        scene = scene_size(np.vstack([pts @ Rk.T + tk for Rk, tk in zip(Rs, ts)]))
+        for kind in ("C", "NC"):
+            cal = cals.get((sc.typ, kind))
+            if cal is None:
                 continue
-            try:
-                R, t = pose_with_frozen_model(mdl, im.pixels, im.points)
-            except ValueError:
+            mdl = cal.model
+            obs = observe_dense(cam, mdl.pixels, Rs, ts, noise=sigma, seed=seed,
+                                extent=(-sc.half, -sc.half, sc.half, sc.half))
+            traj = []
+            for iid in obs.image_ids():
+                im = obs.matches[iid]
+                if len(im) < 12:
+                    continue
+                try:
+                    R, t = pose_with_frozen_model(mdl, im.pixels, im.points)
+                except ValueError:
+                    continue
+                traj.append(pts @ R.T + t)
+            if len(traj) < 4:
                 continue
-            traj.append(pts @ R.T + t)
-        if len(traj) < 4:
-            out[kind] = float("nan")
-            continue
-        T = np.stack(traj, axis=1)                     # (points, positions, 3)
-        out[kind] = float(np.sqrt(np.mean([circle_fit_rms(T[i]) ** 2 for i in range(len(T))])))
-        out[kind] = out[kind] / scene * 100
-        out[kind + "_n"] = len(traj)
+            T = np.stack(traj, axis=1)                  # (points, positions, 3)
+            sq[kind] += [(circle_fit_rms(T[i]) / scene * 100) ** 2 for i in range(len(T))]
+            posed_n[kind] += len(traj)
+    out = {k: float(np.sqrt(np.mean(v))) if v else float("nan") for k, v in sq.items()}
+    out.update(C_n=posed_n["C"], NC_n=posed_n["NC"])
     return out
 
 
@@ -887,8 +924,9 @@ THESIS_E7 = [("Fisheye", "fisheye", 14, 0.64, 0.49), ("Spherical", "spherical", 
 
 def e7(quick=False, sigma=SIGMA, cache=None) -> Section:
     sec = Section("E7", "Turntable validation of central vs non-central (thesis §7.5, Table 7.4)",
-                  "the C and NC calibrations of E6; a grid on a turntable (axis in a line "
-                  "parallel to the grid, 2 units behind it, ±30°), per-pixel matches at the "
+                  "the C and NC calibrations of E6; 3 turntables (centred on the 3 best-covered "
+                  "directions, ≥ 120 px apart), each a grid rotating ±30° about an axis "
+                  "parallel to it, 2 units behind it, per-pixel matches at the "
                   f"calibrated pixels with σ = {sigma / PITCH:.1%} pitch, each position posed "
                   "with the frozen model (`pose_with_frozen_model`), a least-squares circle "
                   "fitted to each grid point's trajectory; RMS of the circle fits, % scene "
@@ -900,11 +938,13 @@ def e7(quick=False, sigma=SIGMA, cache=None) -> Section:
     for name, typ, n, c_th, nc_th in THESIS_E7:
         sc = cache["scenes"][typ]
         r = turntable(sc, cache["cals"], n, sigma)
-        rows.append([name, n, r.get("C_n", 0), c_th, r["C"], nc_th, r["NC"]])
+        rows.append([name, n, f"3 × {n} ({r['C_n']} / {r['NC_n']})", c_th, r["C"], nc_th,
+                     r["NC"]])
         if typ == "fisheye" and "exact_fisheye" in cache:
             cz = turntable(sc, cache["exact_fisheye"], n, 0.0)
             sec.exact.append(("E7 fisheye, noise-free C model: circle-fit RMS (% scene)", cz["C"]))
-    sec.tables.append(("", ["camera", "grids thesis", "grids ours (posed)", "central thesis",
+    sec.tables.append(("", ["camera", "grids thesis", "grids ours (posed C / NC)",
+                            "central thesis",
                             "central ours", "non-central thesis", "non-central ours"], rows))
     sec.notes.append("Thesis: NC better for fisheye and spherical, C better for the hyperbolic "
                      "camera (the text's remark is misplaced, spec [!]).")
@@ -966,7 +1006,7 @@ def e5(quick=False, sigma=SIGMA, cache=None) -> Section:
             sc = chain_scene("spherical", CHAIN_K[quick], 0, CHAIN_STEP[quick], s)
         r = e5_run(sc)
         if "fail" in r:
-            rows.append([s / PITCH, r["lin"], f"failed: {r['fail']}", "—", "—", "—", "—", "—"])
+            rows.append([s / PITCH, r["lin"], f"failed: {r['fail']}"] + ["—"] * 5)
             continue
         rows.append([s / PITCH, r["lin"], r["pipeline"], r["seg"], r["ax"], r["ang"], r["rms"],
                      f"{r['n']} / {r['rays']}"])
@@ -1035,7 +1075,8 @@ def e11(quick=False) -> Section:
          min_pixels_solver(noncentral_planar, "noncentral", True, 3), "solver"],
         ["2D central", 6, "—", "2D cameras not implemented"],
         ["central planar (per homography)", 4,
-         min_pixels_solver(central_planar, "central", True, 3, as_list=True), "solver, 3 grids (guard: 4)"],
+         min_pixels_solver(central_planar, "central", True, 3, as_list=True),
+         "solver, 3 grids (guard: 4)"],
         ["central 3D grid (V,W, 20 col.)", 10,
          min_pixels("central_3d", "central", False, 2, 1), "design nullity 1"],
         ["axial planar (triplets)", 12,
@@ -1109,7 +1150,7 @@ def e12(quick=False, noise_px=0.1) -> Section:
 def grid_line_straightness(model, pixels, point_ids, cols, rows_) -> float:
     """RMS deviation (% of length) of the rows and columns of a held-out grid, synthesised
     as a perspective view through ``model``'s rays (virtual pinhole at the centre)."""
-    o, d = model.unproject(pixels)
+    d = model.unproject(pixels)[1]
     ok = np.isfinite(d).all(axis=1)
     if ok.sum() < 10:
         return float("nan")

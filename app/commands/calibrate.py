@@ -22,7 +22,7 @@ def register(sub) -> None:
     p.add_argument("session", help="a NAME.raycal session")
     p.add_argument("--model", required=True, choices=MODELS)
     p.add_argument("--report", help="write the model's report JSON here")
-    p.add_argument("--robust", action="store_true", help="robust loss (soft L1) in the refinement")
+    p.add_argument("--robust", action="store_true", help="robust loss for parametric models (generic ones are always robust)")
     p.add_argument("--no-cv", action="store_true", help="skip the cross-validation")
     p.set_defaults(func=run)
 
@@ -35,7 +35,7 @@ def run(args) -> int:
     if not ms.accepted():
         raise UserError(f"session {args.session} has no accepted image with points")
     try:
-        calib = calibrate(ms, args.model, robust=args.robust,
+        calib = calibrate(ms, args.model, robust=args.robust or None,
                           progress=ProgressBar(f"calibrate {args.model}"))
         cv = None if args.no_cv else cross_validate(
             ms, args.model, init=calib, progress=ProgressBar("cross-validation"))

@@ -24,7 +24,7 @@ def row_of(name: str, cal) -> dict:
     s = cal.summary()
     return {"model": name, "kind": s.get("kind"), "rms_px": s.get("rms_px"),
             "median_px": s.get("median_px"), "p95_px": s.get("p95_px"), "cv_rms_px": None,
-            "params": s.get("params"), "time_s": s.get("time_s")}
+            "n_params": s.get("params"), "time_s": s.get("time_s")}
 
 
 class ComparisonPage(StepPage):
@@ -39,7 +39,7 @@ class ComparisonPage(StepPage):
         lay = QVBoxLayout(self.content)
         lay.setContentsMargins(0, 0, 0, 0)
         bar = QHBoxLayout()
-        self.run_btn = QPushButton("Compare all models")
+        self.run_btn = QPushButton("Compare models")
         self.run_btn.setObjectName("primary")
         self.cancel_btn = QPushButton("Cancel")
         self.cancel_btn.setEnabled(False)
@@ -142,7 +142,7 @@ class ComparisonPage(StepPage):
             for name, msg in (st.comparison.failed or {}).items():
                 parts.append(f"{name} failed: {msg}")
         else:
-            parts.append("Press <i>Compare all models</i> to fit and cross-validate every model "
+            parts.append("Press <i>Compare models</i> to fit and cross-validate every model "
                          "(5 folds) and get a recommendation.")
         if st.chosen:
             parts.append(f"In use: <b>{st.chosen}</b>")
@@ -213,6 +213,7 @@ class ComparisonPage(StepPage):
             self.cancel_btn.setEnabled(False)
             self.progress.setRange(0, 1)
             self.progress.setValue(1)
+            self.progress.setFormat("done")
             self.run_btn.setEnabled(True)
 
         def done(report):

@@ -37,13 +37,14 @@ __all__ = [
 from core.calib.bundle import (BundleError, BundleResult, RayCovariance, RayProblem,  # noqa: E402
                                RayState, bundle_adjust, covariance, jacobian,
                                reprojection_weights)
-from core.calib.chain import CalibrationError, calibrate_generic  # noqa: E402
+from core.calib.chain import CalibrationError, bundle_problem, calibrate_generic  # noqa: E402
 from core.calib.outliers import detect_outliers, flag_outliers, robust_sigma  # noqa: E402
 from core.calib.result import Calibration, ChainStep  # noqa: E402
 
 __all__ += [
     "BundleError", "BundleResult", "Calibration", "CalibrationError", "ChainStep",
-    "RayCovariance", "RayProblem", "RayState", "bundle_adjust", "calibrate_generic",
+    "RayCovariance", "RayProblem", "RayState", "bundle_adjust", "bundle_problem",
+    "calibrate_generic",
     "covariance", "detect_outliers", "flag_outliers", "jacobian", "reprojection_weights",
     "robust_sigma",
 ]

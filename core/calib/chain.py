@@ -62,6 +62,7 @@ MAX_INIT_GRIDS = 5         # central multi-grid initialisation (thesis: 4–5 im
 TRIPLE_CANDIDATES = 4      # most-overlapping grids tried for the axial / non-central triple
 GAP_ILL = 0.2              # smallest / second-smallest singular value above this: no gap
 CHAIN_BA_GROWTH = 1.5      # bundle-adjust again once the chain has grown by this factor
+MIN_OUTLIER_PX = 1e-3      # never call residuals below this an outlier (exact data)
 POOR_INIT_PX = 5.0         # a non-central / axial start fitting worse than this falls back
 
 
@@ -93,12 +94,15 @@ def suggest_reference(overlap: np.ndarray, areas: np.ndarray, min_common: int = 
     return int(np.lexsort((areas, tot, n_over))[-1])
 
 
-def _ray_point_rms_per_grid(table, R, t, origins, directions, grids) -> dict:
-    """{image id: ray–point RMS (target units)} of the posed grids on the calibrated rays."""
+def _ray_point_rms_per_grid(table, R, t, origins, directions, grids, seen=None) -> dict:
+    """{image id: ray–point RMS (target units)} of the posed grids on the calibrated rays.
+
+    seen: (K, P) bool observations to use (default ``table.seen``)."""
     out = {}
     has = np.isfinite(directions).all(axis=1)
+    seen = table.seen if seen is None else seen
     for k in grids:
-        m = table.seen[k] & has
+        m = seen[k] & has
         if not m.any():
             out[str(table.image_ids[k])] = float("nan")
             continue
@@ -304,6 +308,7 @@ class _Chain:
 
     def __init__(self, table, kind, planar, robust, rep):
         self.table, self.kind, self.planar, self.robust, self.rep = table, kind, planar, robust, rep
+        self.table_seen = table.seen
         K, P = table.Q.shape[:2]
         self.R = np.full((K, 3, 3), np.nan)
         self.t = np.full((K, 3), np.nan)
@@ -336,12 +341,12 @@ class _Chain:
         return PixelTable(self.table.pixels, Q, self.table.interpolated, self.table.image_ids)
 
     def seen(self):
-        return self.table.seen & ~self.drop
+        return self.table_seen & ~self.drop
 
     # recording ------------------------------------------------------------------------
     def record(self, action, ids, message, reproj=None):
-        rms = _ray_point_rms_per_grid(self._table_view(), self.R, self.t, self.origins,
-                                      self.directions, self.posed)
+        rms = _ray_point_rms_per_grid(self.table, self.R, self.t, self.origins,
+                                      self.directions, self.posed, self.seen())
         self.steps.append(ChainStep(
             len(self.steps), action, tuple(str(self.table.image_ids[k]) for k in ids),
             tuple(str(self.table.image_ids[k]) for k in self.posed), rms, reproj,
@@ -351,7 +356,7 @@ class _Chain:
     def problem(self, kind=None, weights=False, include_dropped=False):
         kind = kind or self.kind
         has = np.isfinite(self.directions).all(axis=1)
-        seen = self.table.seen if include_dropped else self.seen()
+        seen = self.table_seen if include_dropped else self.seen()
         rays = np.flatnonzero(has)
         ray_of = np.full(len(has), -1)
         ray_of[rays] = np.arange(len(rays))
@@ -468,6 +473,10 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
         ch.drop = _suspects(table, grids)
         info["n_suspects"] = int(ch.drop.sum())
     view = ch._table_view()
+    excluded = tuple(sorted({str(e) for e in exclude}))
+    if excluded:
+        ch.steps.append(ChainStep(0, "remove", excluded, (), {}, None, 0,
+                                  f"excluded by the user: {', '.join(excluded)}"))
     # 1. linear initialisation (with the §5.6 fallback for ill-conditioned non-central/axial)
     chain_kind = kind
     candidates = [k for k in range(K) if k != ref]
@@ -494,7 +503,7 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
             raise CalibrationError(info.get("init_error", "linear initialisation failed"))
         chain_kind = "central"
         group, lin = init
-        ch.steps.clear()
+        del ch.steps[1 if excluded else 0:]
         _start(ch, group, lin, chain_kind)
     info["pipeline"] = ("linear " + kind) if chain_kind == kind else \
         f"central init → central chaining → {kind} bundle adjustment (spec §5.6)"
@@ -540,6 +549,10 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
         rep.step(f"grid {ids[k]}")
         if bundle and len(ch.posed) >= CHAIN_BA_GROWTH * ch.last_ba_size:
             _chain_bundle(ch)
+    for k, why in unposable.items():
+        ch.steps.append(ChainStep(len(ch.steps), "remove", (ids[k],),
+                                  tuple(ids[j] for j in ch.posed), {}, None,
+                                  int(np.isfinite(ch.directions).all(axis=1).sum()), why))
     warnings += list(unposable.values())
 
     # 3. switch to the requested kind (§5.6) and final bundle adjustment
@@ -591,8 +604,8 @@ def _start(ch, group, lin, chain_kind):
 
 def _init_rms_px(ch, upp) -> float:
     """Largest per-grid ray–point RMS of the initial grids, in pixel equivalents."""
-    rms = _ray_point_rms_per_grid(ch._table_view(), ch.R, ch.t, ch.origins, ch.directions,
-                                  ch.posed)
+    rms = _ray_point_rms_per_grid(ch.table, ch.R, ch.t, ch.origins, ch.directions,
+                                  ch.posed, ch.seen())
     worst = max((v for v in rms.values() if np.isfinite(v)), default=np.inf)
     return float(worst / upp) if np.isfinite(upp) and upp > 0 else float(worst)
 
@@ -704,7 +717,7 @@ def _final_bundle(ch: _Chain, robust: bool):
             e = np.linalg.norm(residuals(pa, sta), axis=1)
             inl = ~ch.drop[obs_all[:, 0], obs_all[:, 1]]
             s = robust_sigma(e[inl])
-            bad = np.isfinite(e) & (e > THRESHOLD_K * s)
+            bad = np.isfinite(e) & (e > max(THRESHOLD_K * s, MIN_OUTLIER_PX))
             new = ch.drop.copy()                 # observations without a ray stay out
             new[obs_all[:, 0], obs_all[:, 1]] = bad
             if np.array_equal(new, ch.drop):
@@ -742,11 +755,11 @@ def _assemble(ch: _Chain, matches, grids, size, warnings, info, t_start, n_param
     pix_index = {tuple(p): i for i, p in enumerate(np.round(table.pixels, 6))}
     ids = [str(i) for i in table.image_ids]
     residuals_px, ray_point, outliers, used = {}, {}, {}, {}
+    todo = []                                   # (image id, rows, mapped points, pixels)
     for k in ch.posed:
         iid = ids[k]
         im = matches[iid]
         N = len(im)
-        r_px = np.full((N, 2), np.nan)
         rp = np.full(N, np.nan)
         out = np.zeros(N, bool)
         p_idx = np.array([pix_index.get(tuple(q), -1) for q in np.round(im.pixels, 6)],
@@ -759,13 +772,26 @@ def _assemble(ch: _Chain, matches, grids, size, warnings, info, t_start, n_param
             d = ch.directions[p_idx[on]]
             y = X[on] - o
             rp[on] = np.linalg.norm(y - np.einsum("ij,ij->i", y, d)[:, None] * d, axis=1)
-            r_px[on] = search_project(model.unproject, X[on], im.pixels[on], tol=1e-6) \
-                - im.pixels[on]
+            todo.append((iid, np.flatnonzero(on), X[on], im.pixels[on]))
         act = im.active_mask
         out[on] = ch.drop[k, p_idx[on]] & act[on]
-        residuals_px[iid], ray_point[iid] = r_px, rp
+        residuals_px[iid] = np.full((N, 2), np.nan)
+        ray_point[iid] = rp
         outliers[iid] = out
         used[iid] = act & on & ~out
+    if todo:                                    # one projection search for every image
+        X = np.concatenate([t[2] for t in todo])
+        px = np.concatenate([t[3] for t in todo])
+        r = search_project(model.unproject, X, px, tol=1e-6) - px
+        start = 0
+        for iid, rows, _, _ in todo:
+            residuals_px[iid][rows] = r[start:start + len(rows)]
+            start += len(rows)
+    if ch.kind != "central":
+        single = int((ch.seen()[ch.posed].sum(axis=0) == 1).sum())
+        if single:
+            warnings.append(f"{single} pixels are seen by a single grid: too few grid points "
+                            f"per ray for the {ch.kind} model, they get no ray")
     lost = sum(int((used[i] & ~np.isfinite(residuals_px[i]).all(axis=1)).sum()) for i in used)
     info["n_not_projected"] = lost
     info["n_rays"] = int(has.sum())
@@ -780,3 +806,35 @@ def _assemble(ch: _Chain, matches, grids, size, warnings, info, t_start, n_param
         ray_point=ray_point, outliers=outliers, steps=tuple(ch.steps),
         warnings=tuple(dict.fromkeys(warnings)), time_s=time.perf_counter() - t_start,
         info=info, used=used)
+
+
+def bundle_problem(cal: Calibration, matches: MatchSet, weights: bool = True):
+    """The final bundle-adjustment problem of a generic calibration, rebuilt for analysis.
+
+    Observations are the used (inlier) observations whose pixel is a calibrated pixel of
+    ``cal.model``; the state is the model's rays and the calibration's poses (reference
+    grid first, fixed). weights: reprojection weights (residuals in pixels).
+    Returns (RayProblem, RayState, ray_pixels (n_rays, 2)), ready for
+    :func:`core.calib.bundle.jacobian` / :func:`core.calib.bundle.covariance`.
+    """
+    m = cal.model
+    index = {tuple(p): i for i, p in enumerate(np.round(np.asarray(m.pixels), 6))}
+    ri, gi, Q = [], [], []
+    for slot, iid in enumerate(cal.image_ids):
+        im = matches[iid]
+        r = np.array([index.get(tuple(p), -1) for p in np.round(im.pixels, 6)], np.int64)
+        ok = (r >= 0) & np.asarray(cal.used.get(iid, im.active_mask), bool)
+        ri.append(r[ok])
+        gi.append(np.full(int(ok.sum()), slot))
+        Q.append(im.points[ok])
+    kind = m.kind
+    prob = RayProblem.build(kind, np.concatenate(ri), np.concatenate(gi), np.concatenate(Q),
+                            len(m.pixels), len(cal.image_ids), 0)
+    st = RayState(kind, np.asarray(m.origins, float), np.asarray(m.directions, float),
+                  np.asarray(cal.R, float), np.asarray(cal.t, float),
+                  center=None if m.center is None else np.asarray(m.center, float),
+                  axis_point=None if m.axis_point is None else np.asarray(m.axis_point, float),
+                  axis_dir=None if m.axis_dir is None else np.asarray(m.axis_dir, float))
+    if weights:
+        prob = prob.with_weights(reprojection_weights(prob, st, np.asarray(m.pixels, float)))
+    return prob, st, np.asarray(m.pixels, float)

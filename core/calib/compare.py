@@ -39,24 +39,25 @@ MODELS = PARAMETRIC_MODELS + GENERIC_MODELS
 FOLDS = 5
 
 
-def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), robust=False,
+def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), robust=None,
               init=None, progress=None, cancel=None):
     """Calibrate ``model`` (a name of :data:`MODELS`) → :class:`core.calib.result.Calibration`.
 
-    init: a calibration of the same model on more data, to warm-start parametric
-    refinements (cross-validation folds).
+    robust: robust loss and outlier rejection (None: the model's default — off for
+    parametric models, on for generic ones); init: a calibration of the same model on
+    more data, to warm-start parametric refinements (cross-validation folds).
     """
     size = tuple(image_size or matches.image_size or ())
     if model in PARAMETRIC_MODELS:
         return calibrate_parametric(matches, model, image_size=size, exclude=exclude,
-                                    robust=robust, init_model=init and init.model,
+                                    robust=bool(robust), init_model=init and init.model,
                                     progress=progress, cancel=cancel)
     if model in GENERIC_MODELS:
         from core.calib.chain import calibrate_generic
 
+        kw = {} if robust is None else {"robust": bool(robust)}
         return calibrate_generic(matches, model.split("-", 1)[1], image_size=size,
-                                 exclude=exclude, robust=robust, progress=progress,
-                                 cancel=cancel)
+                                 exclude=exclude, progress=progress, cancel=cancel, **kw)
     raise ValueError(f"unknown model {model!r}; choose one of {', '.join(MODELS)}")
 
 
@@ -94,6 +95,25 @@ def pose_with_frozen_model(model, pixels: np.ndarray, points: np.ndarray):
     return R, t
 
 
+def project_near(model, points: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """(N, 2) projections of model-frame points, each the image nearest to ``near``.
+
+    A rig or a mirror system may image one point at several pixels; the reprojection
+    error of an observation is measured to the image found by a local search started at
+    the observed pixel (generic models), falling back to the model's global search.
+    """
+    from core.models import GenericModel
+    from core.models.generic import search_project
+
+    if not isinstance(model, GenericModel):
+        return model.project(points)
+    q = search_project(model.unproject, points, near, tol=model.project_tol)
+    miss = ~np.isfinite(q).all(axis=1)
+    if miss.any():
+        q[miss] = model.project(points[miss])
+    return q
+
+
 def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int = FOLDS,
                    init=None, progress=None, cancel=None) -> dict:
     """Leave-images-out cross-validation of ``model``.
@@ -129,7 +149,7 @@ def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int
             except (ValueError, np.linalg.LinAlgError):
                 unpred += len(px)
                 continue
-            e = calib.model.project(X @ R.T + t) - px
+            e = project_near(calib.model, X @ R.T + t, px) - px
             good = np.isfinite(e).all(axis=1)
             unpred += int((~good).sum())
             sq += float((e[good] ** 2).sum())

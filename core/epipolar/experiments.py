@@ -131,7 +131,7 @@ def b2_trial(sigma: float, rng: np.random.Generator, n_in: int = 54, n_out: int 
     thr = threshold if threshold is not None else (3 * sigma if sigma > 0 else 1e-6)
     try:
         res = para_division_two_step(A, D, (div.cx, div.cy), ransac=True, threshold=thr,
-                                     seed=int(rng.integers(1 << 30)))
+                                     seed=int(rng.integers(1 << 30)), max_iterations=100000)
     except EpipolarError:
         return {"failed": True}
     return {"failed": False, "corner_px": res.corner_displacement(B2_SIZE),

@@ -76,19 +76,21 @@ def xi_from_fundamental(F: np.ndarray, centre, scale: float) -> tuple[float, np.
 
 def para_division_two_step(px_para: np.ndarray, px_div: np.ndarray, centre, *,
                            ransac: bool = False, threshold: float = 1.0, seed: int | None = 0,
-                           progress=None, cancel=None) -> ParaDivisionResult:
+                           max_iterations: int = 20000, progress=None,
+                           cancel=None) -> ParaDivisionResult:
     """Barreto's two-step para + radial distortion estimation (spec §5).
 
     px_para, px_div: (N,2) pixels of the para and division views; centre: the known
     distortion centre (2,) px. With ``ransac`` the 4×4 step runs in LO-RANSAC (minimal
-    sample 15) and the re-fit uses its inliers only.
+    sample 15; with half the matches wrong, as in [B], that takes ~50 000 samples, so
+    raise ``max_iterations``) and the re-fit uses its inliers only.
     """
     p1, p2 = _check_pixels(px_para, px_div)
     c = np.asarray(centre, float).reshape(2)
     spec = pair_spec("para", "division")
     if ransac:
         res = ransac_fundamental(p1, p2, spec, threshold=threshold, seed=seed,
-                                 progress=progress, cancel=cancel)
+                                 max_iterations=max_iterations, progress=progress, cancel=cancel)
         first, inl = res.fundamental, res.inliers
     else:
         first, inl = estimate_fundamental(p1, p2, spec, centre2=c), np.ones(len(p1), bool)

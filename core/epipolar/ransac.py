@@ -23,10 +23,10 @@ from core.jobs import Reporter
 
 from .curves import epipolar_residuals
 from .errors import Degenerate, EpipolarError, TooFewCorrespondences
-from .estimate import (_AFFINE_ENTRIES, _FOUR_LIFT_PROXY, _check_pixels, design_matrix, estimate_fundamental,
-                       normalising_transform)
+from .estimate import (_AFFINE_ENTRIES, _FOUR_LIFT_PROXY, _check_pixels, _lift_jacobian,
+                       design_matrix, estimate_fundamental, normalising_transform)
 from .fundamental import Fundamental, PairSpec, pair_spec
-from .lifting import lift, lift_transform
+from .lifting import homogeneous, lift, lift_homogeneous, lift_transform
 
 
 @dataclass(frozen=True)
@@ -143,9 +143,11 @@ def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
                        cancel=None, use_proxy: bool = True) -> RansacResult:
     """LO-RANSAC estimate of the lifted F of a pair of kinds from (N,2) + (N,2) pixels.
 
-    threshold: inlier bound on the combined epipolar distance (px). Calls
-    ``progress(done, max_iterations, message)`` every 50 iterations and raises
-    :class:`core.jobs.Cancelled` when ``cancel`` is set.
+    threshold: inlier bound on the epipolar distance (px). Hypotheses are drawn and
+    scored in batches of 64 (batched SVD; Sampson distance, the first-order form of the
+    combined curve distance); the final inliers and residuals use the exact curve
+    distances. Calls ``progress(done, max_iterations, message)`` after every batch and
+    raises :class:`core.jobs.Cancelled` when ``cancel`` is set.
 
     6-lifted para6 / division6 views (35-point minimal samples: 0.7³⁵ ≈ 4e-6) are
     searched with their 4-lift proxy pair (15-point samples, 4× the threshold, exact for
@@ -165,27 +167,34 @@ def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
     rng = np.random.default_rng(seed)
     lifted = (lift(p1, spec.lift1), lift(p2, spec.lift2))
     t2 = threshold ** 2
-    # hypotheses: design rows in one global normalisation, computed once
+    # hypotheses and their scores live in one global normalisation, computed once
     T1, T2 = normalising_transform(p1), normalising_transform(p2)
     L1, L2 = lift_transform(T1, spec.lift1), lift_transform(T2, spec.lift2)
-    A_all = design_matrix(lifted[0] @ L1.T, lifted[1] @ L2.T)
-    cols = _AFFINE_ENTRIES if spec.structure == "affine" else slice(None)
-    A_all = A_all[:, cols]
+    q1, q2 = homogeneous(p1) @ T1.T, homogeneous(p2) @ T2.T
+    l1, l2 = lift_homogeneous(q1, spec.lift1), lift_homogeneous(q2, spec.lift2)
+    J1, J2 = _lift_jacobian(q1, spec.lift1), _lift_jacobian(q2, spec.lift2)
+    A_all = design_matrix(l1, l2)
+    if spec.structure == "affine":
+        A_all = A_all[:, _AFFINE_ENTRIES]
+    m1, m2 = spec.shape
+
+    def batch_sampson(Fn):  # (B, m1, m2) -> (B, N) Sampson errors, px
+        u1 = np.einsum("bij,nj->bni", Fn, l2)
+        u2 = np.einsum("bij,ni->bnj", Fn, l1)
+        c = np.einsum("ni,bni->bn", l1, u1)
+        g1 = np.einsum("nik,bni->bnk", J1, u1) * T1[0, 0]
+        g2 = np.einsum("njk,bnj->bnk", J2, u2) * T2[0, 0]
+        den = np.sqrt((g1 ** 2).sum(-1) + (g2 ** 2).sum(-1))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            e = np.abs(c) / den
+        return np.where(np.isfinite(e), e, np.inf)
+
+    def normalised(fund):
+        return np.linalg.solve(L1.T, fund.F) @ np.linalg.inv(L2)
 
     def score(fund):
-        e = _residuals(fund, p1, p2, lifted)
+        e = batch_sampson(normalised(fund)[None])[0]
         return np.minimum(e * e, t2).sum(), e < threshold
-
-    def hypothesis(idx):
-        f = np.linalg.svd(A_all[idx], full_matrices=True)[2][-1]
-        if spec.structure == "affine":
-            full = np.zeros(9)
-            full[_AFFINE_ENTRIES] = f
-            f = full
-        try:
-            return Fundamental(L1.T @ f.reshape(spec.shape) @ L2, spec)
-        except ValueError:
-            return None
 
     def fit(idx, final=False):
         # rank-3 (hyperbolic) refinement is slow: local optimisation stays linear there
@@ -198,29 +207,40 @@ def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
 
     rep = Reporter(progress, cancel, total=max_iterations)
     best_cost, best_in, best_f = np.inf, None, None
-    bound, it = float(max_iterations), 0
+    bound, it, chunk = float(max_iterations), 0, 64
     while it < min(bound, max_iterations):
-        it += 1
-        if it % 50 == 0:
-            rep.done = it - 1
-            rep.step(f"RANSAC {spec.name}: {0 if best_in is None else int(best_in.sum())} inliers")
-        fund = hypothesis(rng.choice(n, s, replace=False))
-        if fund is None:
-            continue
-        cost, inl = score(fund)
-        if cost < best_cost:
-            for _ in range(local_refits):  # local optimisation on the consensus set
-                if inl.sum() <= s:
-                    break
-                ref = fit(np.flatnonzero(informative(fund, p1, p2, lifted, inl)))
-                if ref is None:
-                    break
-                c2, i2 = score(ref)
-                if c2 >= cost:
-                    break
-                fund, cost, inl = ref, c2, i2
-            best_cost, best_in, best_f = cost, inl, fund
-            bound = required_iterations(inl.mean(), s, confidence)
+        b = int(min(chunk, max_iterations - it, max(1.0, np.ceil(bound - it))))
+        idx = np.argsort(rng.random((b, n)), axis=1)[:, :s]
+        V = np.linalg.svd(A_all[idx], full_matrices=True)[2][:, -1, :]
+        if spec.structure == "affine":
+            full = np.zeros((b, 9))
+            full[:, _AFFINE_ENTRIES] = V
+            V = full
+        E = batch_sampson(V.reshape(b, m1, m2))
+        costs = np.minimum(E * E, t2).sum(axis=1)
+        it += b
+        k = int(np.argmin(costs))
+        if costs[k] < best_cost:
+            try:
+                fund = Fundamental(L1.T @ V[k].reshape(m1, m2) @ L2, spec)
+            except ValueError:
+                fund = None
+            if fund is not None:
+                cost, inl = costs[k], E[k] < threshold
+                for _ in range(local_refits):  # local optimisation on the consensus set
+                    if inl.sum() <= s:
+                        break
+                    ref = fit(np.flatnonzero(informative(fund, p1, p2, lifted, inl)))
+                    if ref is None:
+                        break
+                    c2, i2 = score(ref)
+                    if c2 >= cost:
+                        break
+                    fund, cost, inl = ref, c2, i2
+                best_cost, best_in, best_f = cost, inl, fund
+                bound = required_iterations(inl.mean(), s, confidence)
+        rep.done = it - b
+        rep.step(f"RANSAC {spec.name}: {0 if best_in is None else int(best_in.sum())} inliers", b)
     rep.check()
     if best_in is None or best_in.sum() < s:
         raise Degenerate(f"RANSAC found no consensus of {s} correspondences for {spec.name}")

@@ -125,8 +125,13 @@ def ray_table(calibration=None, *, model: CameraModel | None = None, R=None, t=N
     frame = frame or model_frame
     A, b = frame_transform(model, model_frame, frame, R, t)
 
+    same = frame == model_frame          # no arithmetic at all: the model's own numbers
+
     def pts(x):
-        return (x - b) @ A.T
+        return np.array(x, float) if same else (x - b) @ A.T
+
+    def vecs(x):
+        return np.array(x, float) if same else x @ A.T
 
     pixels = table_pixels(model, step)
     om = dm = None
@@ -139,8 +144,8 @@ def ray_table(calibration=None, *, model: CameraModel | None = None, R=None, t=N
     keep = np.isfinite(o).all(axis=1) & np.isfinite(d).all(axis=1)
     out = {
         "kind": np.array(model.kind), "frame": np.array(frame),
-        "pixels": pixels[keep], "origins": pts(o[keep]), "directions": d[keep] @ A.T,
-        "target_R": np.einsum("ij,kjl->kil", A, R) if len(R) else R,
+        "pixels": pixels[keep], "origins": pts(o[keep]), "directions": vecs(d[keep]),
+        "target_R": R.copy() if same or not len(R) else np.einsum("ij,kjl->kil", A, R),
         "target_t": pts(t), "target_ids": ids,
     }
     if model.kind == "central":
@@ -152,10 +157,10 @@ def ray_table(calibration=None, *, model: CameraModel | None = None, R=None, t=N
             raise RayTableError("an axial model without axis_point/axis_dir")
         ad = np.asarray(ad, float)
         out["axis_point"] = pts(np.asarray(ap, float))
-        out["axis_dir"] = A @ (ad / np.linalg.norm(ad))
+        out["axis_dir"] = vecs(ad / np.linalg.norm(ad))
     if dense:
         out["origin_map"] = pts(om)
-        out["direction_map"] = dm @ A.T
+        out["direction_map"] = vecs(dm)
     return out
 
 

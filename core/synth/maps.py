@@ -146,7 +146,8 @@ def _catmull_rom(n: int, step: int, pad: int) -> sparse.csr_matrix:
     cols = i0[:, None] + np.arange(-1, 3)[None, :]
     rows = np.repeat(np.arange(n), 4)
     n_nodes = -(-(n - 1) // step) + 1 + 2 * pad
-    m = sparse.csr_matrix((wts.ravel(), (rows, cols.ravel())), shape=(n, n_nodes))
+    m = sparse.csr_matrix((wts.ravel().astype(np.float32), (rows, cols.ravel())),
+                          shape=(n, n_nodes))
     m.eliminate_zeros()       # a zero weight must not read (and spread) a NaN node
     return m
 
@@ -189,20 +190,25 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
         nodes = cv2.dilate(nodes, np.ones((5, 5), np.uint8)) > 0
         coarse[nodes] = project(points_fn(cu[nodes], cv[nodes]))
     Wu, Wv = _catmull_rom(w, step, pad), _catmull_rom(h, step, pad)
-    out = [np.asarray(Wv @ (Wu @ coarse[:, :, c].T).T, dtype=np.float32) for c in range(2)]
+    # along u on the node rows (small), then along v to every pixel; float32 like the maps
+    c32 = coarse.astype(np.float32)
+    out = [Wv @ np.ascontiguousarray((Wu @ c32[:, :, c].T).T) for c in range(2)]
     fin = np.isfinite(coarse).all(axis=2)
-    near = cv2.dilate(fin.astype(np.uint8), np.ones((5, 5), np.uint8))
     iv = np.floor(np.arange(h) / step).astype(int) + pad
     iu = np.floor(np.arange(w) / step).astype(int) + pad
-    redo = np.isnan(out[0]) & (near[iv][:, iu] > 0) if edge else np.zeros((h, w), bool)
+    redo = None
+    if edge and not fin.all():
+        near = cv2.dilate(fin.astype(np.uint8), np.ones((5, 5), np.uint8))
+        redo = np.isnan(out[0]) & (near[iv][:, iu] > 0)
     # refine where the map is rough (at the first level; below it only where the map
     # jumps, e.g. across the seam between two cameras of a rig)
-    limit = tol if need is None else JUMP_PX
-    rough = cv2.dilate((_cubic_error(coarse) > limit).astype(np.uint8), np.ones((3, 3), np.uint8))
-    redo |= rough[iv][:, iu] > 0
-    if need is not None:
+    rough = _cubic_error(coarse) > (tol if need is None else JUMP_PX)
+    if rough.any():
+        rough = cv2.dilate(rough.astype(np.uint8), np.ones((3, 3), np.uint8))[iv][:, iu] > 0
+        redo = rough if redo is None else redo | rough
+    if redo is not None and need is not None:
         redo &= need
-    if redo.any():
+    if redo is not None and redo.any():
         if step >= 4:
             fx, fy = _coarse_map(project, w, h, points_fn, step // 4, tol, edge, redo)
             out[0][redo], out[1][redo] = fx[redo], fy[redo]

@@ -76,3 +76,15 @@ def test_a_bad_target_is_reported_with_the_cores_reason(win, spec, phrase):
     assert phrase in page.spec_error.text()
     page.detect()  # refused with the same reason, no job started
     assert not win.runner.busy()
+
+
+def test_detection_can_be_cancelled_and_leaves_the_session_unchanged(win, qtbot):
+    assert win.open_demo("omnidir_catadioptric")
+    page = win.page["images"]
+    page.detect()
+    assert page.cancel_btn.isEnabled()
+    page.cancel_btn.click()
+    qtbot.waitUntil(lambda: not win.runner.busy(), timeout=120_000)
+    assert len(win.state.matches) == 0  # no partial result
+    assert ("info", "detection cancelled") in win.messages
+    assert page.detect_btn.isEnabled() and not page.cancel_btn.isEnabled()

@@ -14,6 +14,8 @@ import pytest
 
 pytest.importorskip("pytestqt")
 
+from PySide6.QtCore import Qt  # noqa: E402
+
 from app.main_window import MainWindow  # noqa: E402
 from core.matches import AUTO, EDITED, REJECTED  # noqa: E402
 
@@ -84,9 +86,37 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     # the view shows the moved point, coloured as edited
     np.testing.assert_allclose(review.view.points.xy[7], moved)
 
-    # reject an image (keyboard shortcut path goes through the same method)
+    # delete a point, add it back at the same pixel, undo both
+    im1 = ms[ids[1]]
+    review.show_image(ids[1])
+    px, pid = im1.pixels[10].copy(), int(im1.point_ids[10])
+    review.view.select_point(10)
+    assert review.delete_selected()
+    assert len(ms[ids[1]]) == 47 and pid not in ms[ids[1]].point_ids
+    assert pid in review.missing_ids()
+    assert review.add_point(px[0], px[1], pid)
+    assert len(ms[ids[1]]) == 48 and pid in ms[ids[1]].point_ids
+    win.act_undo.trigger()
+    win.act_undo.trigger()
+    assert len(ms[ids[1]]) == 48
+    np.testing.assert_array_equal(ms[ids[1]].pixels[10], px)
+
+    # re-detect one image with other settings (background), undoable
+    job = review.redetect({"fallbacks": False, "rectify": False, "mirrored": False})
+    wait_idle(qtbot, win)
+    assert job.state == "done" and ms[ids[1]].detection == "ok" and len(ms[ids[1]]) == 48
+    assert win.act_undo.text().startswith("&Undo") or win.state.undo_stack.canUndo()
+    win.act_undo.trigger()  # back to the first detection
+    np.testing.assert_array_equal(ms[ids[1]].pixels[10], px)
+
+    # keyboard: next image, then reject (R) the last one
+    review.show_image(ids[0])
+    review.setFocus()
+    qtbot.keyClick(review, Qt.Key.Key_N)
+    assert review.current == ids[1]
     review.show_image(ids[-1])
-    assert review.reject_image()
+    review.thumbs.setFocus()
+    qtbot.keyClick(review.thumbs, Qt.Key.Key_R)
     assert ms[ids[-1]].status == REJECTED
     assert review.thumbs.items[ids[-1]].status == "rejected"
     assert len(ms.accepted()) == N_IMAGES - 1
@@ -110,6 +140,14 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     assert chain.view3d.last_image.std() > 5  # something was drawn
     assert chain.overlap.matrix.shape == (len(cal.info["overlap_ids"]),) * 2
     assert chain.warnings.count() >= 1
+
+    # the review now colours points by their residual under this calibration
+    win.go_to("review")
+    review.show_image(ids[0])
+    review.color_by.setCurrentIndex(review.color_by.findData("residual"))
+    res = review.residuals(ids[0])
+    assert res is not None and np.isfinite(res).sum() > 20
+    assert len({tuple(c) for c in review.view.points.rgb}) > 3  # a ramp, not 2 statuses
 
     # model comparison: fit the fisheye model (no cross-validation, for time), choose it
     cmp_page = win.page["comparison"]

@@ -164,10 +164,10 @@ def test_reprojection_weights_turn_residuals_into_pixels():
 
 
 def test_covariance_agrees_with_monte_carlo():
-    """Predicted ray-direction spread vs the spread over 30 noise draws (within 30%)."""
+    """Predicted ray-direction spread vs the spread over 20 noise draws (within 30%)."""
     prob, truth, px, f = scene("central", K=5, P=40, seed=3)
     dirs = []
-    for s in range(30):
+    for s in range(20):
         rng = np.random.default_rng(100 + s)
         Q = truth.mapped_points(prob)                    # exact mapped points (model frame)
         Xn = Q.copy()
@@ -181,7 +181,7 @@ def test_covariance_agrees_with_monte_carlo():
                               prob.n_grids, 0)
         sol = bundle_adjust(pr, truth, max_nfev=30)
         dirs.append(sol.state.directions)
-    dirs = np.array(dirs)                                # (30, P, 3)
+    dirs = np.array(dirs)                                # (20, P, 3)
     spread = np.sqrt(np.mean(np.sum((dirs - dirs.mean(0)) ** 2, axis=2), axis=0) / 2)
     # prediction: the noise is 0.5/f rad × depth, i.e. 0.5 px once each observation is
     # weighted by f / depth

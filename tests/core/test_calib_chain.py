@@ -17,7 +17,9 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from chain_scenes import dense_scene, errors, sparse_scene  # noqa: E402
 
-from core.calib.chain import CalibrationError, calibrate_generic, fit_axis  # noqa: E402
+from core.calib.bundle import covariance, residuals  # noqa: E402
+from core.calib.chain import (CalibrationError, bundle_problem, calibrate_generic,  # noqa: E402
+                              fit_axis)
 from core.calib.degeneracy import DegenerateConfiguration  # noqa: E402
 from core.calib.result import Calibration  # noqa: E402
 from core.jobs import Cancelled  # noqa: E402
@@ -42,6 +44,17 @@ def test_exact_recovery_per_pixel_matches(ctype):
     assert e["rot"].max() < 1e-6 and e["trel"].max() < 1e-6
     assert cal.rms_px() < 1e-6 and cal.ray_point_rms() < 1e-9
     assert len(cal.image_ids) >= 5
+
+
+@pytest.mark.parametrize("ctype", ["pinhole", "rig"])
+def test_exact_recovery_with_robust_defaults(ctype):
+    """The robust steps (suspect filter, RANSAC poses, robust loss, outlier rounds) leave
+    exact data exact and flag nothing."""
+    ms, truth = dense_scene(ctype, K=6, seed=0, min_views=2)
+    cal = calibrate_generic(ms, truth["camera"].kind)
+    e = errors(cal, ms, truth)
+    assert e["angle"].max() < 1e-6 and e["rot"].max() < 1e-6
+    assert cal.n_outliers() == 0
 
 
 def test_pushbroom_has_no_linear_start():
@@ -79,6 +92,8 @@ def test_chain_steps_reference_and_exclusion():
     drop = cal.image_ids[3]
     cal2 = calibrate_generic(ms, "central", robust=False, exclude=[drop], reference=ids[2])
     assert drop not in cal2.image_ids and len(cal2.image_ids) == 7
+    assert cal2.steps[0].action == "remove" and cal2.steps[0].image_ids == (drop,)
+    assert cal2.steps[1].action == "init"
     assert cal2.image_ids[0] == ids[2] and cal2.info["reference"] == ids[2]
     assert drop not in cal2.residuals_px
     e = errors(cal2, ms, truth)
@@ -131,6 +146,15 @@ def test_noise_rms_matches_statistical_expectation(ctype):
     print(f"\n{ctype}: per-coordinate RMS {per_coord:.4f} px, expected {expected:.4f} "
           f"(p={p}, n={n})")
     assert abs(per_coord / expected - 1) < 0.10
+    # the rebuilt BA problem: linearised pixel residuals agree with the projection search
+    # (to 1% central / axial; the interpolated non-central field differs by ~6%),
+    # and its covariance's noise estimate is the true σ
+    prob, st, _ = bundle_problem(cal, ms)
+    r = residuals(prob, st)
+    assert abs(np.sqrt(np.mean(r ** 2)) / per_coord - 1) < 0.10
+    cov = covariance(prob, st)
+    assert abs(cov.sigma / sigma - 1) < 0.10
+    assert np.all(np.isfinite(cov.direction_std_rad()))
 
 
 def test_ray_errors_shrink_as_grids_are_added():
@@ -160,6 +184,16 @@ def test_slightly_noncentral_request_uses_central_pipeline():
     e = errors(cal, ms, truth)
     assert np.median(e["angle"]) < 0.5
     assert cal.rms_px() < 0.5
+
+
+def test_spherical_mirror_calibrated_as_noncentral_is_exact():
+    """The spherical catadioptric camera (axial, nearly central) asked for as non-central:
+    the non-central linear system is ambiguous, the §5.6 pipeline recovers it exactly."""
+    ms, truth = dense_scene("spherical", K=6, seed=0, min_views=2, step=8)
+    cal = calibrate_generic(ms, "noncentral", robust=False)
+    assert cal.kind == "noncentral" and "§5.6" in cal.info["pipeline"]
+    e = errors(cal, ms, truth)
+    assert e["angle"].max() < 1e-6 and e["line"].max() < 1e-5 and e["rot"].max() < 1e-6
 
 
 def test_fit_axis_recovers_a_line_met_by_rays():

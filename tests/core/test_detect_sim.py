@@ -1,4 +1,5 @@
-"""Detection on simulator renders with known corners: pinhole, fisheye beyond 180°, catadioptric.
+"""Detection on simulator renders with known corners: pinhole, fisheye beyond 180°, catadioptric
+(the unified model, and a ray-traced spherical mirror: a non-central camera).
 
 Guards: corner accuracy (median < 0.1 px, 95th percentile < 0.3 px on noise-free
 renders), detection of fully visible boards (≥ 90 %), the corner labelling
@@ -8,20 +9,19 @@ partial views, and the rectified-view fallback on a board near a 220° fisheye r
 import numpy as np
 import pytest
 
-from core.models import FisheyeModel, PinholeModel, UnifiedModel
+from core.models import FisheyeModel
+from core.sim import make_camera
 from core.sim.render import board_corners, direction, facing_pose, render_board
 from core.targets import DetectOptions, detect_image, parse_target
 
 CAMERAS = {
-    # name: (camera, polar-angle range of the board centre (deg), distance range)
-    "pinhole": (PinholeModel(fx=500, fy=500, cx=319.5, cy=239.5, k1=-0.1,
-                             image_size=(640, 480)), (0, 25), (350, 650)),
-    "fisheye200": (FisheyeModel(fx=170, fy=170, cx=319.5, cy=319.5, k1=0.02,
-                                theta_max=np.radians(100), image_size=(640, 640)),
-                   (0, 98), (250, 450)),
-    "catadioptric": (UnifiedModel(xi=0.95, fx=140, fy=140, cx=319.5, cy=319.5,
-                                  image_size=(640, 640)), (70, 125), (250, 450)),
+    # name: (camera from the simulator, polar-angle range of the board centre (deg),
+    #        distance range (board units: 0.25 per square))
+    "pinhole": (make_camera("pinhole", (640, 480), seed=1), (0, 20), (4.0, 7.0)),
+    "fisheye200": (make_camera("fisheye", (640, 480), seed=1, fov_deg=200), (0, 98), (2.0, 4.5)),
+    "catadioptric": (make_camera("parabolic", (640, 480), seed=1), (40, 108), (2.0, 4.5)),
 }
+BOARD = "chessboard:9x6:0.25"
 
 
 def visible_views(cam, angles, dists, board, n, seed, margin=6):
@@ -44,7 +44,7 @@ def visible_views(cam, angles, dists, board, n, seed, margin=6):
 @pytest.mark.parametrize("camera", list(CAMERAS))
 def test_chessboard_corner_accuracy_and_rate(camera):
     cam, angles, dists = CAMERAS[camera]
-    board = parse_target("chessboard:9x6:25mm")
+    board = parse_target(BOARD)
     views = visible_views(cam, angles, dists, board, 8, seed=11)
     errors, found = [], 0
     for img, tc in views:
@@ -63,7 +63,7 @@ def test_chessboard_corner_accuracy_and_rate(camera):
 def test_charuco_ids_and_partial_view():
     cam = CAMERAS["pinhole"][0]
     board = parse_target("charuco:8x11:30mm:22mm:DICT_5X5_100")
-    R, t = facing_pose(board, direction(0, 0), 500, (15, -10, 5))
+    R, t = facing_pose(board, direction(0, 0), 500 * 0.9, (15, -10, 5))
     img, tc, _ = render_board(cam, R, t, board)
     im = detect_image(img, board)
     assert im.detection == "ok" and len(im) == len(board) == 70
@@ -87,7 +87,7 @@ def test_mirrored_optics_keep_labels_consistent(spec):
     after a half turn, so its labels are fixed only up to that turn.)"""
     cam = CAMERAS["pinhole"][0]
     board = parse_target(spec)
-    R, t = facing_pose(board, direction(0, 0), 420, (10, 20, 30))
+    R, t = facing_pose(board, direction(0, 0), 420 * 0.9, (10, 20, 30))
     img, tc, _ = render_board(cam, R, t, board)
     flipped = np.ascontiguousarray(img[:, ::-1])
     tc_flipped = tc.copy()
@@ -118,7 +118,7 @@ def test_rectified_views_rescue_board_near_fisheye_rim():
 def test_circle_grids(spec):
     cam = CAMERAS["pinhole"][0]
     board = parse_target(spec)
-    R, t = facing_pose(board, direction(5, 30), 450, (20, -15, 10))
+    R, t = facing_pose(board, direction(5, 30), 450 * 0.9, (20, -15, 10))
     img, tc, _ = render_board(cam, R, t, board)
     im = detect_image(img, board)
     assert im.detection == "ok" and len(im) == len(board)
@@ -126,3 +126,19 @@ def test_circle_grids(spec):
     e = min(np.linalg.norm(im.pixels - tc[im.point_ids], axis=1),
             np.linalg.norm(im.pixels[::-1] - tc[im.point_ids], axis=1), key=np.median)
     assert np.median(e) < 0.2 and e.max() < 0.5
+
+
+@pytest.mark.parametrize("pose", [((159, 147), 2.9, (-28, 15, 2)), ((175, 261), 2.9, (-13, -20, 28)),
+                                  ((122, 42), 3.1, (17, 7, 25))])
+def test_spherical_mirror_non_central(pose):
+    """A real mirror flips the image: with ``mirrored`` the ids match the truth exactly."""
+    cam = make_camera("spherical", (640, 480), seed=1)
+    assert cam.kind != "central"
+    board = parse_target(BOARD)
+    (theta, phi), dist, tilt = pose
+    R, t = facing_pose(board, direction(theta, phi), dist, tilt)
+    img, tc, _ = render_board(cam, R, t, board)
+    im = detect_image(img, board, DetectOptions(mirrored=True, rectify=False))
+    assert im.detection == "ok"
+    e = np.linalg.norm(im.pixels - tc[im.point_ids], axis=1)
+    assert np.median(e) < 0.1 and np.percentile(e, 95) < 0.3

@@ -75,14 +75,16 @@ def test_noisy_estimate_residual_within_20_percent_of_noise(k1, k2):
 @pytest.mark.parametrize("k1,k2", [("persp", "hyper"), ("hyper", "persp")])
 def test_noisy_hyperbolic_estimate_is_within_three_times_the_noise(k1, k2):
     # known weakness: the rank-3 6x6 refinement stops in a local minimum at 2-2.6 σ
-    # (the papers' linear estimate with SVD truncation is at 10 σ and more)
+    # (the papers' linear estimate with SVD truncation is much worse)
     sigma = 0.5
-    c1, c2, p1, p2 = scene(k1, k2, 300, 2)
+    c1, c2, p1, p2 = scene(k1, k2, 150, 2)
     rng = np.random.default_rng(3)
     q1, q2 = add_noise(p1, sigma, rng), add_noise(p2, sigma, rng)
     est = ep.estimate_fundamental(q1, q2, k1, k2)
     rms = np.sqrt(np.mean(ep.epipolar_residuals(est, q1, q2)[2] ** 2))
     assert 0.8 * sigma < rms < 3 * sigma
+    plain = ep.estimate_fundamental(q1, q2, k1, k2, refine=False)
+    assert np.sqrt(np.mean(ep.epipolar_residuals(plain, q1, q2)[2] ** 2)) > 1.5 * rms
 
 
 def test_papers_linear_estimator_without_refinement_is_far_off_for_4x4():

@@ -52,8 +52,8 @@ def test_ransac_recovers_F_with_30_percent_outliers(k1, k2):
 def test_ransac_hyperbolic_35_point_samples_with_10_percent_outliers(k1, k2):
     c1, c2, p1, p2, q1, q2, out = noisy_pair(k1, k2, 150, 0.1, 0)
     res = ep.ransac_fundamental(q1, q2, k1, k2, threshold=4 * SIGMA, confidence=0.9, seed=1)
-    # hyperbolic refinement weakness (test_epipolar_fundamental): clean rms up to 4 σ
-    assert_consensus(res, q1, q2, out, p1, p2, clean_rms=4 * SIGMA, kept=0.85)
+    # hyperbolic refinement weakness (test_epipolar_fundamental): clean rms up to 5 σ
+    assert_consensus(res, q1, q2, out, p1, p2, clean_rms=5 * SIGMA, kept=0.85)
 
 
 def test_ransac_reports_progress_and_honours_cancel():

@@ -29,11 +29,11 @@ def test_status_colours():
 
 
 ROWS = [{"model": "pinhole", "kind": "central", "rms_px": 0.6, "median_px": 0.5, "p95_px": 1.1,
-         "cv_rms_px": 0.77, "params": 69, "time_s": 4.4},
+         "cv_rms_px": 0.77, "n_params": 69, "time_s": 4.4},
         {"model": "fisheye", "kind": "central", "rms_px": 0.52, "median_px": 0.4, "p95_px": 0.9,
-         "cv_rms_px": 0.68, "params": 68, "time_s": 11.8},
+         "cv_rms_px": 0.68, "n_params": 68, "time_s": 11.8},
         {"model": "generic-central", "kind": "central", "rms_px": 0.2, "median_px": float("nan"),
-         "p95_px": 0.4, "cv_rms_px": None, "params": None, "time_s": 8.0}]
+         "p95_px": 0.4, "cv_rms_px": None, "n_params": None, "time_s": 8.0}]
 
 
 def test_model_table_marks_the_recommended_and_chosen_models(qtbot):
