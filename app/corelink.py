@@ -65,9 +65,6 @@ def edits():
 
 
 # --- calibration ----------------------------------------------------------------------------------
-GENERIC_KINDS = ("central", "axial", "noncentral")
-
-
 def calibrate(matches, model: str, exclude=(), progress=None, cancel=None, **options):
     """Calibrate one model by name (``generic-central``, ``fisheye`` …) → Calibration.
 

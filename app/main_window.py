@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from PySide6.QtCore import QSize, Qt, QTimer
-from PySide6.QtGui import QAction, QCloseEvent, QIcon, QKeySequence
+from PySide6.QtGui import QAction, QCloseEvent, QIcon, QKeySequence, QUndoGroup
 from PySide6.QtWidgets import (QApplication, QFileDialog, QHBoxLayout, QLabel, QListWidget,
                                QListWidgetItem, QMainWindow, QMessageBox, QProgressBar,
                                QPushButton, QStackedWidget, QWidget)
@@ -126,9 +126,18 @@ class MainWindow(QMainWindow):
         self.recent_menu.aboutToShow.connect(self._fill_recent)
 
         e = mb.addMenu("&Edit")
-        self.act_undo = self.state.undo_stack.createUndoAction(self, "&Undo")
+        # Undo/Redo act on the visible step's stack: the session's match edits, or a
+        # step's own (the mixed-camera pairs)
+        self.undo_group = QUndoGroup(self)
+        self.undo_group.addStack(self.state.undo_stack)
+        for p in self.pages:
+            stack = getattr(p, "undo_stack", None)
+            if stack is not None:
+                self.undo_group.addStack(stack)
+        self.undo_group.setActiveStack(self.state.undo_stack)
+        self.act_undo = self.undo_group.createUndoAction(self, "&Undo")
         self.act_undo.setShortcut(QKeySequence.StandardKey.Undo)
-        self.act_redo = self.state.undo_stack.createRedoAction(self, "&Redo")
+        self.act_redo = self.undo_group.createRedoAction(self, "&Redo")
         self.act_redo.setShortcuts([QKeySequence.StandardKey.Redo, QKeySequence("Ctrl+Shift+Z")])
         e.addAction(self.act_undo)
         e.addAction(self.act_redo)
@@ -218,6 +227,7 @@ class MainWindow(QMainWindow):
         if row >= 0:
             self.stack.setCurrentIndex(row)
             page = self.pages[row]
+            self.undo_group.setActiveStack(getattr(page, "undo_stack", None) or self.state.undo_stack)
             if page.key == "perspective":
                 page.request()
 

@@ -88,8 +88,9 @@ def drive(win, out: Path, demo_key: str | None = None) -> list[Path]:
         chain.run()
         wait_jobs(win)
         cal = chain.calibration()
-        if cal is not None and len(cal.steps) > 2:
-            chain.set_step(len(cal.steps) // 2)
+        adds = [s.index for s in cal.steps if s.action == "add"] if cal is not None else []
+        if adds:
+            chain.set_step(adds[-1])  # the last grid added by pose chaining
     shot("pose-chaining")
 
     cmp_page = win.page["comparison"]
@@ -118,6 +119,16 @@ def drive(win, out: Path, demo_key: str | None = None) -> list[Path]:
         exp.export()
         wait_jobs(win)
     shot("export")
+
+    mixed = win.page.get("mixed")
+    if mixed is not None:
+        win.go_to("mixed")
+        if mixed.open_demo_pair():
+            mixed.estimate_f()
+            t0 = time.monotonic()
+            while mixed.busy() and time.monotonic() - t0 < 300:
+                settle(100)
+        shot("mixed-cameras")
     return shots
 
 

@@ -51,6 +51,8 @@ class SessionState(QObject):
         self.title = "untitled"
         self._other_dirty = False
         self._was_dirty = False
+        self.revision = 0  # counts match-set changes (edits, detections)
+        self.calibrated_at: dict[str, int] = {}  # name -> revision it was computed on
 
     # --- dirty tracking --------------------------------------------------------------
     @property
@@ -78,6 +80,7 @@ class SessionState(QObject):
         self.matches, self.image_paths = MatchSet(), []
         self.calibrations, self.comparison, self.chosen = {}, None, None
         self.settings, self.path, self.title = {}, None, title
+        self.calibrated_at = {}
         self._mark_clean()
         self.path_changed.emit("")
         self.reset.emit()
@@ -120,6 +123,7 @@ class SessionState(QObject):
         self.image_paths = list(paths) if paths else [
             im.path for im in s.matches.images.values() if im.path]
         self.calibrations = calibrations
+        self.calibrated_at = {}
         self.comparison = comparison
         self.chosen = s.chosen if s.chosen in calibrations else None
         self.settings = settings
@@ -155,23 +159,33 @@ class SessionState(QObject):
         """A new detection result: edits of the old set can no longer be undone."""
         self.undo_stack.clear()
         self.matches = ms
+        self.revision += 1
         self.calibrations, self.comparison, self.chosen = {}, None, None
+        self.calibrated_at = {}
         self.mark_dirty()
         self.matches_changed.emit("")
         self.calibrations_changed.emit()
         self.chosen_changed.emit("")
 
     def notify_matches(self, image_id: str) -> None:
+        self.revision += 1
         self.matches_changed.emit(image_id)
 
-    def set_calibration(self, name: str, calibration) -> None:
+    def is_stale(self, name: str) -> bool:
+        """The matches changed since calibration ``name`` was computed."""
+        return name in self.calibrations and self.calibrated_at.get(name, self.revision) != self.revision
+
+    def set_calibration(self, name: str, calibration, revision: int | None = None) -> None:
         self.calibrations[name] = calibration
+        self.calibrated_at[name] = self.revision if revision is None else revision
         self.mark_dirty()
         self.calibrations_changed.emit()
 
-    def set_comparison(self, report, calibrations: dict) -> None:
+    def set_comparison(self, report, calibrations: dict, revision: int | None = None) -> None:
         self.comparison = report
         self.calibrations.update(calibrations)
+        for name in calibrations:
+            self.calibrated_at[name] = self.revision if revision is None else revision
         self.mark_dirty()
         self.calibrations_changed.emit()
 

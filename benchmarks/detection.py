@@ -9,9 +9,9 @@ Prints markdown tables:
    every OpenCV tutorial shows (``findChessboardCorners`` + ``cornerSubPix``, one
    thread), and which Raycal strategy found each board;
 2. simulator renders with known corners (pinhole, fisheye beyond 180°, catadioptric,
-   and boards near the rim of a 220° fisheye), board fully visible: detection rate
-   and corner error of the plain loop, of Raycal without fallbacks
-   (``findChessboardCornersSB`` + ``cornerSubPix``) and of full Raycal.
+   boards near the rim of a 220° fisheye, a ray-traced spherical mirror), board fully
+   visible: detection rate and corner error of the plain loop, of Raycal without
+   fallbacks (classic detector + adaptive ``cornerSubPix``) and of full Raycal.
 """
 from __future__ import annotations
 
@@ -27,7 +27,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core.models import FisheyeModel, PinholeModel, UnifiedModel  # noqa: E402
+from core.models import FisheyeModel  # noqa: E402
+from core.sim import make_camera  # noqa: E402
 from core.sim.render import board_corners, direction, facing_pose, render_board  # noqa: E402
 from core.targets import DetectOptions, detect_image, detect_images, parse_target  # noqa: E402
 
@@ -40,20 +41,20 @@ REAL = {
     "ocamcalib_mei_catadioptric": (8, 6), "ros_fisheye_mono_8x6": (8, 6),
     "urban_fisheye1": (8, 6), "urban_fisheye2": (8, 6),
 }
+BOARD = "chessboard:9x6:0.25"
 RENDERED = {
-    # name: (camera, polar angle range of the board centre (deg), distance range, tilt)
-    "pinhole": (PinholeModel(fx=500, fy=500, cx=319.5, cy=239.5, k1=-0.1,
-                             image_size=(640, 480)), (0, 25), (350, 650), 35),
-    "fisheye 200°": (FisheyeModel(fx=170, fy=170, cx=319.5, cy=319.5, k1=0.02,
-                                  theta_max=np.radians(100), image_size=(640, 640)),
-                     (0, 98), (250, 450), 35),
-    "catadioptric (unified ξ=0.95)": (UnifiedModel(xi=0.95, fx=140, fy=140, cx=319.5,
-                                                   cy=319.5, image_size=(640, 640)),
-                                      (70, 125), (250, 450), 35),
-    "fisheye 220°, near the rim": (FisheyeModel(fx=150, fy=150, cx=319.5, cy=319.5,
-                                                theta_max=np.radians(110),
-                                                image_size=(640, 640)),
-                                   (85, 108), (120, 220), 40),
+    # name: (camera, polar angle range of the board centre (deg), distance range,
+    #        tilt (deg), the optics mirror the image)
+    "pinhole": (make_camera("pinhole", (640, 480), seed=1), (0, 20), (4.0, 7.0), 35, False),
+    "fisheye 200°": (make_camera("fisheye", (640, 480), seed=1, fov_deg=200), (0, 98),
+                     (2.0, 4.5), 35, False),
+    "catadioptric (parabolic, unified ξ=1)": (make_camera("parabolic", (640, 480), seed=1),
+                                              (40, 108), (2.0, 4.5), 35, False),
+    "fisheye 220°, boards near the rim": (
+        FisheyeModel(fx=150, fy=150, cx=319.5, cy=319.5, theta_max=np.radians(110),
+                     image_size=(640, 640)), (85, 108), (1.2, 2.2), 40, False),
+    "spherical mirror (non-central, ray-traced)": (
+        make_camera("spherical", (640, 480), seed=1), (100, 180), (1.5, 4.0), 30, True),
 }
 
 
@@ -119,17 +120,18 @@ def rendered_views(cam, angles, dists, tilt, board, n, seed):
 
 
 def rendered_table(n_views):
-    board = parse_target("chessboard:9x6:25mm")
+    board = parse_target(BOARD)
     print(f"### Rendered views, board fully visible ({n_views} per camera, noise-free, "
           f"single thread)\n")
     print("| camera | detector | found | median err px | p95 err px | img/s | strategies |")
     print("|---|---|---|---|---|---|---|")
-    for name, (cam, angles, dists, tilt) in RENDERED.items():
+    for name, (cam, angles, dists, tilt, mirrored) in RENDERED.items():
         views = rendered_views(cam, angles, dists, tilt, board, n_views, seed=21)
         for label, run in (
                 ("plain OpenCV loop", lambda g: (plain_opencv(g, (9, 6)), "classic")),
-                ("Raycal, no fallbacks", lambda g: _rc(g, board, DetectOptions(fallbacks=False))),
-                ("Raycal", lambda g: _rc(g, board, DetectOptions()))):
+                ("Raycal, no fallbacks", lambda g: _rc(g, board, DetectOptions(
+                    fallbacks=False, mirrored=mirrored))),
+                ("Raycal", lambda g: _rc(g, board, DetectOptions(mirrored=mirrored)))):
             errs, meth = [], collections.Counter()
             t0 = time.perf_counter()
             for img, tc in views:

@@ -9,7 +9,8 @@ checks that every noise-free run is exact.
 Noise (spec §12): Gaussian, on the grid coordinates of the per-pixel matches, σ given
 in each section's setup line as a fraction of the grid pitch (pitch = 1 target unit).
 
-Run: .venv/bin/python benchmarks/thesis_experiments.py [--quick]
+Run: .venv/bin/python benchmarks/thesis_experiments.py [--quick] [--only E1 E11 ...]
+(full: about 80 s of CPU; --quick: about 25 s.)
 """
 from __future__ import annotations
 
@@ -578,7 +579,8 @@ def e4(quick=False, sigma=0.1 * SIGMA) -> Section:
                   f"5–10 units, per-pixel matches ({n_side}×{int(n_side * 0.75)} lattice), "
                   f"σ = {sigma / PITCH:.1%} pitch; `axial_planar` in RANSAC over 12-pixel "
                   "samples (LO; inlier bound 3 × the median residual of the all-pixel fit) "
-                  "reported beside the all-pixel solution used for the tables; rays fitted freely ('before the axis') and through the axis "
+                  "reported beside the all-pixel solution used for the tables; rays fitted "
+                  "freely ('before the axis') and through the axis "
                   "('after'), axis points clustered into the two centres, then the axial bundle "
                   "adjustment (`calibrate_generic(…, \"axial\")`, reference grid 1); baseline: "
                   "per-camera plane-based calibration.")
@@ -677,16 +679,25 @@ def e4(quick=False, sigma=0.1 * SIGMA) -> Section:
                    max(max(x[1:]) for x in z["rows"]))]
     sec.notes.append("As in the thesis the RMS rises once the axis is imposed (the free line "
                      "fit absorbs noise).")
-    sec.notes.append("RANSAC: when its consensus falls to a part of the pixels, it is the pixels "
-                     "of mostly one camera — a single pinhole is central, a degenerate "
-                     "configuration for the axial solver that any model fits; with Gaussian "
-                     "noise only, the all-pixel solution is the one to use.")
-    sec.notes.append("Noise level: the linear axial solver is fragile here (baseline 1 against "
-                     "grids 5–23 units away, i.e. nearly central): with σ = 1 % pitch and grids "
-                     "at 12–23 units `axial_planar` fails (metric upgrade σ² ≤ 0); at "
-                     "σ = 0.1 % "
-                     "and 12–23 units its rotation error is 0.023 rad. Hence σ = 0.1 % pitch "
-                     "and grids at 5–10 units in this section.")
+    if not rs["inl"] >= 0.9:
+        sec.notes.append("RANSAC over 12-pixel samples does not reach the all-pixel solution here: "
+                         "the minimal fits of this nearly central rig amplify the noise, and the "
+                         "consensus (LO, 3 rounds) stays at the fraction shown, spread evenly "
+                         "over both cameras, with a worse pose; as no outliers are planted, the "
+                         "tables use the all-pixel solution.")
+    far = []
+    for s in (SIGMA, 0.1 * SIGMA):
+        D = rig_scene(cam, 1, n_side, s)                 # grids at 12–23 units
+        ps = D.table.common([0, 1, 2])
+        try:
+            res = axial_planar(*D.table.Q[[0, 1, 2]][:, ps])
+            far.append(f"σ = {s / PITCH:.1%}: max rotation error "
+                       f"{max(rot_angle(res.R[k], D.R[k]) for k in (1, 2)):.2g} rad")
+        except ValueError as e:
+            far.append(f"σ = {s / PITCH:.1%}: refused ({str(e)[:60]})")
+    sec.notes.append("Noise level: the linear axial solver is fragile on this nearly central rig "
+                     "(baseline 1); with the grids at 12–23 units as in E1: " + "; ".join(far)
+                     + ". Hence σ = 0.1 % pitch and grids at 5–10 units in this section.")
     return sec
 
 
@@ -749,12 +760,12 @@ def chain_scene(typ, K, seed, step, sigma, half=5.0) -> ChainScene:
     return ChainScene(typ, cam, ms, {"R": R, "t": t, "camera": cam}, scene_size(X), px, half)
 
 
-def run_chain(sc: ChainScene, kind: str):
+def run_chain(sc: ChainScene, kind: str, robust: bool = False):
     from core.calib.chain import calibrate_generic
 
     t0 = time.perf_counter()
     try:
-        cal = calibrate_generic(sc.ms, kind, image_size=tuple(sc.cam.image_size), robust=False)
+        cal = calibrate_generic(sc.ms, kind, image_size=tuple(sc.cam.image_size), robust=robust)
     except ValueError as e:
         return None, f"failed: {str(e)[:90]}", time.perf_counter() - t0
     return cal, "", time.perf_counter() - t0
@@ -798,9 +809,8 @@ def e6(quick=False, sigma=SIGMA, cache=None) -> Section:
                   f"the focus: {K} grids spread over the whole field, each overlapping its "
                   "neighbours, chained; "
                   "`calibrate_generic` (linear start, pose chaining, ray–point and "
-                  "reprojection-weighted BA; robust=False, as no outliers are planted — with "
-                  "robust=True the non-central runs flag ~20 % of these Gaussian-noise "
-                  "observations); RMS = ray–point RMS after BA, % scene.")
+                  "reprojection-weighted BA; robust=False, as no outliers are planted); "
+                  "RMS = ray–point RMS after BA, % scene.")
     rows, cals = [], {}
     for name, kind, im, rays, pts, rms in THESIS_E6:
         typ = SIM_OF.get(name)
@@ -824,6 +834,14 @@ def e6(quick=False, sigma=SIGMA, cache=None) -> Section:
     sec.tables.append(("", ["camera", "model", "images thesis", "images ours", "rays thesis",
                             "rays ours", "points thesis", "points ours", "RMS thesis (% scene)",
                             "RMS ours (% scene)", "ours: pipeline, ray angle error, time"], rows))
+    cal_r, msg, _ = run_chain(scenes["fisheye"], "noncentral", robust=True)
+    if cal_r is None:
+        sec.notes.append(f"Fisheye NC with robust=True: {msg}")
+    else:
+        sec.notes.append(f"Fisheye NC with robust=True (outlier rejection on, no outliers "
+                         f"planted): {cal_r.n_outliers()} of "
+                         f"{cal_r.n_outliers() + cal_r.n_observations()} observations flagged "
+                         "— hence robust=False above.")
     sec.notes += ["Expected pattern (thesis): C ≈ NC for the fisheye and the near-focus "
                   "hyperbolic mirror, C ≫ NC for the spherical mirror.",
                   "NC always has the lower residual (it can overfit, spec §5.7); its ray "

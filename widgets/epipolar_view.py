@@ -148,8 +148,8 @@ class EpipolarPairView(QWidget):
         self._add(side, layer, item)
 
     def set_curves(self, side: int, polylines, kind: str = "line") -> None:
-        """Epipolar curve(s) in image ``side``: a list of (K, 2) polylines; a line pair's
-        first line (the forward one, when known) is solid, the second dashed."""
+        """Epipolar curve(s) in image ``side``: a list of (K, 2) polylines; for a line pair
+        (kind "line_pair", [B] eq. 31: forward and backward line) the second is dashed."""
         self.clear_layer(side, "curves")
         for k, P in enumerate(polylines):
             self.add_polyline(side, "curves", P, CURVE_RGB, width=2.2,

@@ -29,7 +29,8 @@ class Scene:
     grids: per pose, the target points (M_k, 3) mapped into the model frame;
     labels: one name per grid; highlight: indices of grids drawn in the accent colour;
     ray_starts / ray_ends: (N, 3) segment ends (ray origin → observed target point);
-    ray_values: (N,) residual (px) used for colour; center: (3,) or None.
+    ray_values: (N,) residual (px) used for colour; center: (3,) or None (central
+    models); axis: ((3,) point, (3,) unit direction) or None (axial models).
     """
 
     grids: list = field(default_factory=list)
@@ -39,6 +40,7 @@ class Scene:
     ray_ends: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     ray_values: np.ndarray = field(default_factory=lambda: np.zeros(0))
     center: np.ndarray | None = None
+    axis: tuple | None = None
 
 
 def gl_available() -> tuple[bool, str]:
@@ -103,6 +105,11 @@ def _populate(plotter, scene: Scene) -> None:
     if scene.center is not None and np.isfinite(scene.center).all():
         plotter.add_mesh(pv.Sphere(radius=_scale(scene) * 0.015, center=scene.center),
                          color=(0.9, 0.3, 0.3))
+    if scene.axis is not None:
+        p, d = (np.asarray(x, float) for x in scene.axis)
+        if np.isfinite(p).all() and np.isfinite(d).all():
+            h = _scale(scene)
+            plotter.add_mesh(pv.Line(p - h * d, p + h * d), color=(0.9, 0.3, 0.3), line_width=3)
     plotter.add_axes(color="white")
     plotter.reset_camera()
 

@@ -9,7 +9,20 @@ def register(sub) -> None:
                        help="build a session from a correspondences CSV (image,u,v,X,Y,Z[,point_id])")
     p.add_argument("csv", metavar="FILE.csv", help="correspondences CSV")
     p.add_argument("-o", "--output", required=True, metavar="S.raycal", help="session to write")
+    p.add_argument("--size", metavar="WxH",
+                   help="image size in pixels (needed by the parametric models); default: "
+                        "the smallest size holding every pixel")
     p.set_defaults(func=run)
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise UserError(f"--size must look like 1280x720, got {text!r}") from None
+    if w <= 0 or h <= 0:
+        raise UserError(f"--size must be positive, got {text!r}")
+    return w, h
 
 
 def run(args) -> int:
@@ -20,6 +33,15 @@ def run(args) -> int:
         ms = read_correspondences(args.csv)
     except CorrespondenceError as e:
         raise UserError(str(e)) from None
+    if args.size:
+        ms.image_size = parse_size(args.size)
+    elif ms.image_size is None and ms.images:
+        import numpy as np
+
+        top = np.max([im.pixels.max(axis=0) for im in ms.images.values() if len(im)], axis=0)
+        ms.image_size = (int(np.ceil(top[0] + 0.5)), int(np.ceil(top[1] + 0.5)))
+        print(f"image size not given: using {ms.image_size[0]}x{ms.image_size[1]}, the smallest "
+              "holding every pixel (pass --size for the real one)")
     try:
         folder = save_session(args.output, Session(matches=ms))
     except SessionError as e:

@@ -38,6 +38,8 @@ class StepPage(QWidget):
 
     key = ""
     title = ""
+    #: redraw from the state each time the page is shown (pages that skip per-point updates)
+    refresh_on_show = False
     status_changed = Signal()
 
     def __init__(self, ctx: Context, parent=None):
@@ -68,6 +70,11 @@ class StepPage(QWidget):
         self.stack.addWidget(self.content)
         self._empty_action = None
         self.empty_button.clicked.connect(self._run_empty_action)
+
+    def showEvent(self, ev):  # noqa: N802
+        super().showEvent(ev)
+        if self.refresh_on_show:
+            self.refresh()
 
     def show_empty(self, text: str, button: str | None = None, action=None) -> None:
         self.empty_label.setText(text)

@@ -67,16 +67,22 @@ def build_scene(cal, matches, grids_in=None, max_rays: int = 4000) -> Scene:
     else:
         a = b = np.zeros((0, 3))
         v = np.zeros(0)
-    center = None
-    if getattr(cal.model, "kind", "") == "central":
+    center = axis = None
+    kind = getattr(cal.model, "kind", "")
+    if kind == "central":
         c = getattr(cal.model, "center", None)
         center = np.zeros(3) if c is None else np.asarray(c, float)
-    return Scene(grids=grids, labels=[short(i) for i in ids], ray_starts=a, ray_ends=b, ray_values=v, center=center)
+    elif kind == "axial" and getattr(cal.model, "axis_point", None) is not None:
+        d = np.asarray(cal.model.axis_dir, float)
+        axis = (np.asarray(cal.model.axis_point, float), d / np.linalg.norm(d))
+    return Scene(grids=grids, labels=[short(i) for i in ids], ray_starts=a, ray_ends=b,
+                 ray_values=v, center=center, axis=axis)
 
 
 class ChainingPage(StepPage):
     key = "chaining"
     title = "Pose chaining"
+    refresh_on_show = True
 
     def __init__(self, ctx, parent=None):
         super().__init__(ctx, parent)
@@ -200,7 +206,7 @@ class ChainingPage(StepPage):
         self.model.currentIndexChanged.connect(self.refresh)
         ctx.state.reset.connect(self._reset)
         ctx.state.calibrations_changed.connect(self.refresh)
-        ctx.state.matches_changed.connect(lambda _i: self.refresh())
+        ctx.state.matches_changed.connect(lambda i: None if i else self.refresh())
         self.refresh()
 
     # --- state --------------------------------------------------------------------------------
@@ -263,7 +269,9 @@ class ChainingPage(StepPage):
         self.summary.setText(
             f"{self.model.currentText()}: {len(cal.image_ids)} grids posed, "
             f"reprojection RMS {cal.rms_px():.3f} px, ray–point RMS {cal.ray_point_rms():.4g}, "
-            f"{cal.time_s:.1f} s")
+            f"{cal.time_s:.1f} s"
+            + ("<br><span style='color:#ffcf70'>⚠ the matches changed since: press Calibrate "
+               "to update</span>" if self.ctx.state.is_stale(self.model_name()) else ""))
         self.steps.blockSignals(True)
         self.steps.clear()
         for s in cal.steps:
@@ -299,9 +307,18 @@ class ChainingPage(StepPage):
             return None
         return cal.steps[self.step_index]
 
+    def rms_at(self, cal, index: int) -> dict:
+        """Per-grid ray–point RMS after step ``index``: that step's figures, or the latest
+        step before it that recorded some (remove / outlier steps record none)."""
+        rms: dict = {}
+        for s in cal.steps[:index + 1]:
+            if s.rms_per_grid:
+                rms = dict(s.rms_per_grid)
+        return rms
+
     def _show_state(self, cal, step) -> None:
         grids_in = list(step.grids_in) if step is not None else list(cal.image_ids)
-        rms = dict(step.rms_per_grid) if step is not None else {}
+        rms = self.rms_at(cal, self.step_index) if step is not None else {}
         new = set(step.image_ids) if step is not None else set()
         self.bars.set_bars([short(g) for g in grids_in], [rms.get(g, np.nan) for g in grids_in],
                            highlight={i for i, g in enumerate(grids_in) if g in new})
@@ -313,7 +330,7 @@ class ChainingPage(StepPage):
     def _fill_grids(self, cal, step) -> None:
         ms = self.ctx.state.matches
         ids = [im.image_id for im in ms.accepted()]
-        rms = dict(step.rms_per_grid) if step is not None else {}
+        rms = self.rms_at(cal, self.step_index) if step is not None else {}
         self.grids.setRowCount(len(ids))
         for r, iid in enumerate(ids):
             used = iid not in self.excluded
@@ -377,11 +394,6 @@ class ChainingPage(StepPage):
             return None
         return self.grids.item(rows[0].row(), 0).data(Qt.ItemDataRole.UserRole)
 
-    def select_grid(self, image_id: str) -> None:
-        for r in range(self.grids.rowCount()):
-            if self.grids.item(r, 0).data(Qt.ItemDataRole.UserRole) == image_id:
-                self.grids.selectRow(r)
-
     def remove_selected(self):
         g = self.selected_grid()
         if g is None:
@@ -432,6 +444,8 @@ class ChainingPage(StepPage):
         self.progress.setRange(0, 0)
         self.summary.setText(f"Calibrating {self.model.currentText()}…")
 
+        revision = self.ctx.state.revision
+
         def work(progress, cancel):
             return corelink.calibrate(ms, name, exclude=exclude, progress=progress, cancel=cancel,
                                       flips=flips, reference=reference)
@@ -446,7 +460,7 @@ class ChainingPage(StepPage):
         def done(cal):
             end()
             self.step_index = -1
-            self.ctx.state.set_calibration(name, cal)
+            self.ctx.state.set_calibration(name, cal, revision)
             self.ctx.info(f"{name}: RMS {cal.rms_px():.3f} px over {len(cal.image_ids)} grids")
 
         def failed(msg):

@@ -30,6 +30,7 @@ def row_of(name: str, cal) -> dict:
 class ComparisonPage(StepPage):
     key = "comparison"
     title = "Model comparison"
+    refresh_on_show = True
 
     def __init__(self, ctx, cache: ImageCache, parent=None):
         super().__init__(ctx, parent)
@@ -110,7 +111,7 @@ class ComparisonPage(StepPage):
         ctx.state.reset.connect(self.refresh)
         ctx.state.calibrations_changed.connect(self.refresh)
         ctx.state.chosen_changed.connect(lambda _n: self.refresh())
-        ctx.state.matches_changed.connect(lambda _i: self.refresh())
+        ctx.state.matches_changed.connect(lambda i: None if i else self.refresh())
         self.refresh()
 
     def rows(self) -> list[dict]:
@@ -146,6 +147,11 @@ class ComparisonPage(StepPage):
                          "(5 folds) and get a recommendation.")
         if st.chosen:
             parts.append(f"In use: <b>{st.chosen}</b>")
+        stale = [n for n in st.calibrations if st.is_stale(n)]
+        if stale:
+            parts.append("<span style='color:#ffcf70'>⚠ the matches changed since "
+                         f"{', '.join(stale)} {'was' if len(stale) == 1 else 'were'} fitted: "
+                         "compare again to update</span>")
         self.reason.setText("<br>".join(parts))
         if self.table.selected_name():
             self.show_model(self.table.selected_name())
@@ -205,6 +211,8 @@ class ComparisonPage(StepPage):
         self.cancel_btn.setEnabled(True)
         self.progress.setRange(0, 0)
 
+        revision = self.ctx.state.revision
+
         def work(progress, cancel):
             return corelink.compare_models(ms, models, cv=cv, progress=progress, cancel=cancel)
 
@@ -218,7 +226,7 @@ class ComparisonPage(StepPage):
 
         def done(report):
             end()
-            self.ctx.state.set_comparison(report, dict(report.calibrations))
+            self.ctx.state.set_comparison(report, dict(report.calibrations), revision)
             self.ctx.info(f"compared {len(report.rows)} models; recommended: {report.recommended}")
 
         def failed(msg):

@@ -168,7 +168,7 @@ class ImagesPage(StepPage):
         self.cancel_btn.clicked.connect(self.cancel)
         self.empty_button.clicked.connect(self.open_folder_dialog)
         ctx.state.reset.connect(self.refresh_from_state)
-        ctx.state.matches_changed.connect(lambda _i: self.refresh_list())
+        ctx.state.matches_changed.connect(lambda i: None if i else self.refresh_list())
         self._target_changed()
         self.refresh_from_state()
 

@@ -168,6 +168,16 @@ def match_features(img1: np.ndarray, img2: np.ndarray, ratio: float = 0.75, prog
     return np.array([[*k1[i].pt, *k2[j].pt] for i, j in keep], float)
 
 
+def clip_to_disc(polylines, centre, radius: float) -> list[np.ndarray]:
+    """The parts (K, 2) of polylines that lie inside a disc (e.g. a para image's mirror rim)."""
+    out = []
+    for P in polylines:
+        inside = np.hypot(P[:, 0] - centre[0], P[:, 1] - centre[1]) <= radius
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(int), [0]])))
+        out += [P[a:b] for a, b in zip(edges[::2], edges[1::2]) if b - a >= 2]
+    return out
+
+
 class PairsEdit(QUndoCommand):
     """One edit of the correspondences: the whole table before and after (small arrays)."""
 
@@ -320,10 +330,6 @@ class MixedPage(StepPage):
         row.addWidget(self.cancel_btn)
         row.addWidget(self.progress, 1)
         fl.addLayout(row)
-        self.f_label = QLabel("No F yet.")
-        self.f_label.setWordWrap(True)
-        self.f_label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
-        fl.addWidget(self.f_label)
         pl.addWidget(fund)
 
         cal = QGroupBox("Calibration")
@@ -367,17 +373,14 @@ class MixedPage(StepPage):
         self.focal_btn = QPushButton("Transfer: perspective focal from the para camera")
         self.focal_btn.clicked.connect(self.transfer_focal)
         gl.addWidget(self.focal_btn)
-        self.cal_label = QLabel("")
-        self.cal_label.setWordWrap(True)
-        self.cal_label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
-        gl.addWidget(self.cal_label)
         pl.addWidget(cal)
         pl.addStretch(1)
 
         scroll = QScrollArea()
         scroll.setWidget(panel)
         scroll.setWidgetResizable(True)
-        scroll.setMinimumWidth(400)
+        scroll.setHorizontalScrollBarPolicy(Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        scroll.setMinimumWidth(410)
         split.addWidget(scroll)
         right = QWidget()
         rl = QVBoxLayout(right)
@@ -389,8 +392,20 @@ class MixedPage(StepPage):
         rl.addWidget(self.view, 1)
         self.pick_label = QLabel("")
         rl.addWidget(self.pick_label)
+        results = QHBoxLayout()
+        self.f_label, self.cal_label = QLabel("No F yet."), QLabel("")
+        for title, label in (("Fundamental matrix", self.f_label), ("Calibration", self.cal_label)):
+            box = QGroupBox(title)
+            bl = QVBoxLayout(box)
+            label.setWordWrap(True)
+            label.setAlignment(Qt.AlignmentFlag.AlignTop | Qt.AlignmentFlag.AlignLeft)
+            label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+            label.setMinimumHeight(118)
+            bl.addWidget(label)
+            results.addWidget(box, 1)
+        rl.addLayout(results)
         hint = QLabel("Green: inlier · red: outlier · blue: not estimated yet · yellow: epipolar "
-                      "curve (dashed: the backward line of a pair) · magenta ×: epipoles · dashed "
+                      "curve (solid + dashed: the two lines of a hyperbolic view's line pair) · magenta ×: epipoles · dashed "
                       "blue circle: para horizon (radius r) of the recovered intrinsics.")
         hint.setObjectName("hint")
         hint.setWordWrap(True)
@@ -411,7 +426,7 @@ class MixedPage(StepPage):
         s.setRange(lo, hi)
         s.setDecimals(2)
         s.setValue(value)
-        s.setMinimumWidth(78)
+        s.setMinimumWidth(72)
         return s
 
     # --- state ---------------------------------------------------------------------------------
@@ -533,6 +548,7 @@ class MixedPage(StepPage):
         specs = [info["planes"][k] for k in sorted(info.get("planes", {}), key=int)]
         if specs:
             self.targets_edit.setText(", ".join(specs))
+            self.targets_edit.setCursorPosition(0)
         self._fill_known_values()
         self.f_label.setText("No F yet: press Estimate F.")
         self.cal_label.setText("")
@@ -911,7 +927,11 @@ class MixedPage(StepPage):
         if size is None or self.estimate is None:
             return None
         curve = ep.epipolar_curve(self.estimate.fundamental, (u, v), source=side, image_size=size)
-        self.view.set_curves(other, curve.polylines, curve.kind)
+        polylines = curve.polylines
+        rim = (self.truth or {}).get("para") or {}
+        if other == self.para_side() and "rim_px" in rim:
+            polylines = clip_to_disc(polylines, (rim["x0"], rim["y0"]), rim["rim_px"])
+        self.view.set_curves(other, polylines, curve.kind)
         return curve
 
     # --- interaction ---------------------------------------------------------------------------
@@ -973,7 +993,7 @@ class MixedPage(StepPage):
         if self.estimate is not None:
             s = self.estimate.summary()
             return f"F {s['shape'][0]}×{s['shape'][1]} · RMS {s['rms_px']:.2f} px"
-        return f"{len(self.pairs)} pairs" if len(self.pairs) else ""
+        return f"{len(self.pairs)} pairs" if len(self.pairs) else "no pair yet"
 
     def gui_state(self) -> dict:
         if self.paths == [None, None]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from PySide6.QtCore import Qt, Signal
+from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (QComboBox, QFormLayout, QHBoxLayout, QLabel, QSlider, QSplitter,
                                QVBoxLayout, QWidget)
 
@@ -23,7 +23,7 @@ from widgets.look_view import LookView
 LIVE_SIZE = (640, 480)
 # Models that project by search (generic ones) first get a coarse preview while the
 # sliders move, then the full view once they rest.
-PREVIEW_STEP = 32
+PREVIEW_SIZE, PREVIEW_STEP = (160, 120), 16
 
 
 def footprint(table, samples: int = 64) -> np.ndarray:
@@ -42,14 +42,14 @@ def render(request):
     """Worker: (view image (H, W, 3) uint8, footprint (K, 2), valid fraction)."""
     model, image, fov, yaw, pitch, roll, size, step = request
     view = corelink.pinhole_view(size, fov, yaw, pitch, roll)
-    table = corelink.perspective_map(model, view, step, math.inf if step == PREVIEW_STEP else None)
+    preview = size == PREVIEW_SIZE and step == PREVIEW_STEP
+    table = corelink.perspective_map(model, view, step, math.inf if preview else None)
     return table.apply(image), footprint(table), float(table.valid.mean())
 
 
 class PerspectivePage(StepPage):
     key = "perspective"
     title = "Perspective views"
-    rendered = Signal()
 
     def __init__(self, ctx, cache: ImageCache, parent=None):
         super().__init__(ctx, parent)
@@ -201,13 +201,13 @@ class PerspectivePage(StepPage):
         self.ctx.state.set_setting("perspective", a, dirty=False)
         if not corelink.projects_in_closed_form(model):
             self._refine = full
-            self.renderer.submit(full[:7] + (PREVIEW_STEP,))
+            self.renderer.submit(full[:6] + (PREVIEW_SIZE, PREVIEW_STEP))
         else:
             self._refine = None
             self.renderer.submit(full)
 
     def _rendered(self, request, result) -> None:
-        preview = request[7] == PREVIEW_STEP
+        preview = request[6] == PREVIEW_SIZE and request[7] == PREVIEW_STEP
         if preview:
             if not self.renderer.busy() and self._refine is not None:
                 self.renderer.submit(self._refine)  # the sliders rest: the full view
@@ -223,7 +223,6 @@ class PerspectivePage(StepPage):
                               f" · {frac:.0%} of the view is imaged" + (" · refining…" if preview else ""))
         self.source.clear_lines()
         self.source.add_polyline(fp, rgb=(80, 170, 255), width=2.5)
-        self.rendered.emit()
 
     def _failed(self, message: str) -> None:
         self.look.set_image(None)

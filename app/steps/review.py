@@ -13,7 +13,7 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, 
 from app import corelink
 from app.images import ImageCache
 from app.steps.base import StepPage
-from app.undo import EditCommand
+from app.undo import push_edit
 from core.matches import EDITED, REJECTED, STATUS_NAMES
 from widgets.colors import residual_rgb, status_rgb
 from widgets.image_view import ImageView, Loupe
@@ -264,14 +264,10 @@ class ReviewPage(StepPage):
     def _push(self, make) -> bool:
         """Build a core edit with ``make(edits_module)`` and push it; False if refused."""
         try:
-            cmd = make(corelink.edits())
-        except corelink.Unavailable as e:
+            push_edit(self.ctx.state, make(corelink.edits()), self.current)
+        except (corelink.Unavailable, ValueError, KeyError, IndexError) as e:
             self.ctx.error(str(e))
             return False
-        except (ValueError, KeyError, IndexError) as e:
-            self.ctx.error(str(e))
-            return False
-        self.ctx.state.undo_stack.push(EditCommand(self.ctx.state, cmd, self.current))
         return True
 
     def move_point(self, index: int, u: float, v: float) -> bool:

@@ -373,46 +373,71 @@ def _loss_weights(sq: np.ndarray, loss: str, f_scale: float) -> tuple[np.ndarray
     return w, 0.5 * f_scale ** 2 * float(np.sum(rho))
 
 
-def _schur_step(par: "_Param", J: sp.csr_matrix, r: np.ndarray, lam: float):
-    """Damped Gauss–Newton step (H + λ diag H) δ = −Jᵀr with the ray blocks eliminated.
+class _Normal:
+    """Normal equations of one Gauss–Newton linearisation, split into ray blocks and the
+    global (shared + pose) parameters, for damped solves by the Schur complement.
 
-    Each ray's k parameters couple only to the shared and pose parameters, so the
-    (k × k) ray blocks are inverted independently and the reduced system on the
-    g = shared + 6(K−1) global parameters is solved densely.
+    Each ray's k parameters couple only to the global ones, so the (k × k) ray blocks
+    are inverted independently and the reduced system on the g = shared + 6(K−1) global
+    parameters is solved densely. Products are formed once per linearisation; each
+    damping λ only re-inverts the blocks and re-forms the reduced matrix.
     """
-    k, nr = par.k, par.prob.n_rays
-    ridx = par.o_ray + np.arange(nr * k)
-    gidx = np.concatenate([np.arange(par.ns), np.arange(par.o_pose, par.n)]).astype(np.int64)
-    Jc = J.tocsc()
-    Jr, Jg = Jc[:, ridx], Jc[:, gidx]
-    g_r, g_g = Jr.T @ r, Jg.T @ r
-    Hr = (Jr.T @ Jr).tocoo()
-    blocks = np.zeros((nr, k, k))
-    same = (Hr.row // k) == (Hr.col // k)
-    np.add.at(blocks, (Hr.row[same] // k, Hr.row[same] % k, Hr.col[same] % k), Hr.data[same])
-    dia = np.einsum("nii->ni", blocks)
-    blocks[:, np.arange(k), np.arange(k)] += lam * dia + 1e-12 * (dia.max() + 1e-300)
-    inv = np.linalg.inv(blocks)
-    Binv = sp.bsr_matrix((inv, np.arange(nr), np.arange(nr + 1)),
-                         shape=(nr * k, nr * k)).tocsr()
-    Hrg = (Jr.T @ Jg).tocsr()
-    Hgg = (Jg.T @ Jg).toarray()
-    Hgg[np.diag_indices_from(Hgg)] *= 1.0 + lam
-    Y = Binv @ Hrg                                            # (nr k, g) sparse
-    S = Hgg - (Hrg.T @ Y).toarray()
-    rhs = -(g_g - Hrg.T @ (Binv @ g_r))
-    if len(gidx):
-        try:
-            dg = np.linalg.solve(S, rhs)
-        except np.linalg.LinAlgError:
-            dg = np.linalg.lstsq(S, rhs, rcond=None)[0]
-    else:
-        dg = np.zeros(0)
-    dr = -(Binv @ (g_r + Hrg @ dg))
-    x = np.zeros(par.n)
-    x[ridx] = dr
-    x[gidx] = dg
-    return x
+
+    def __init__(self, par: "_Param", J: sp.csr_matrix, r: np.ndarray):
+        k, nr = par.k, par.prob.n_rays
+        self.k, self.nr, self.n = k, nr, par.n
+        self.ridx = par.o_ray + np.arange(nr * k)
+        self.gidx = np.concatenate([np.arange(par.ns), np.arange(par.o_pose, par.n)]
+                                   ).astype(np.int64)
+        Jc = J.tocsc()
+        Jr, Jg = Jc[:, self.ridx].tocsr(), Jc[:, self.gidx].tocsr()
+        self.g_r, self.g_g = Jr.T @ r, Jg.T @ r
+        Hr = (Jr.T @ Jr).tocoo()
+        blocks = np.zeros((nr, k, k))
+        same = (Hr.row // k) == (Hr.col // k)
+        np.add.at(blocks, (Hr.row[same] // k, Hr.row[same] % k, Hr.col[same] % k),
+                  Hr.data[same])
+        self.blocks = blocks
+        self.Hgg = (Jg.T @ Jg).toarray()
+        Hrg = (Jr.T @ Jg).tocsr()
+        self.dense = nr * k * len(self.gidx) <= 3e7
+        self.Hrg = Hrg.toarray().reshape(nr, k, len(self.gidx)) if self.dense else Hrg
+
+    def step(self, lam: float) -> np.ndarray:
+        """Solution δ (n,) of (H + λ diag H) δ = −Jᵀr (global part by dense solve)."""
+        k, nr = self.k, self.nr
+        blocks = self.blocks.copy()
+        dia = np.einsum("nii->ni", blocks)
+        blocks[:, np.arange(k), np.arange(k)] += lam * dia + 1e-12 * (dia.max() + 1e-300)
+        inv = np.linalg.inv(blocks)
+        Hgg = self.Hgg.copy()
+        Hgg[np.diag_indices_from(Hgg)] *= 1.0 + lam
+        g_r = self.g_r.reshape(nr, k)
+        if self.dense:
+            Y = np.einsum("nij,njg->nig", inv, self.Hrg)                 # B⁻¹ Hrg
+            S = Hgg - self.Hrg.reshape(nr * k, -1).T @ Y.reshape(nr * k, -1)
+            rhs = -(self.g_g - np.einsum("nig,ni->g", Y, g_r))
+        else:
+            Binv = sp.bsr_matrix((inv, np.arange(nr), np.arange(nr + 1)),
+                                 shape=(nr * k, nr * k)).tocsr()
+            Y = Binv @ self.Hrg
+            S = Hgg - (self.Hrg.T @ Y).toarray()
+            rhs = -(self.g_g - self.Hrg.T @ (Binv @ self.g_r))
+        if len(self.gidx):
+            try:
+                dg = np.linalg.solve(S, rhs)
+            except np.linalg.LinAlgError:
+                dg = np.linalg.lstsq(S, rhs, rcond=None)[0]
+        else:
+            dg = np.zeros(0)
+        if self.dense:
+            dr = -np.einsum("nij,nj->ni", inv, g_r + np.einsum("nig,g->ni", self.Hrg, dg))
+        else:
+            dr = -(Binv @ (self.g_r + self.Hrg @ dg)).reshape(nr, k)
+        x = np.zeros(self.n)
+        x[self.ridx] = dr.ravel()
+        x[self.gidx] = dg
+        return x
 
 
 def _lm(prob, state, loss, f_scale, max_iter, ftol, xtol, progress, cancel):
@@ -429,11 +454,10 @@ def _lm(prob, state, loss, f_scale, max_iter, ftol, xtol, progress, cancel):
         if progress is not None:
             progress(it, max_iter, "bundle adjustment")
         sw = np.repeat(np.sqrt(w), 2)
-        Jw = sp.diags(sw) @ J
-        rw = (r.ravel() * sw)
+        normal = _Normal(par, sp.diags(sw) @ J, r.ravel() * sw)
         improved = False
         while lam < 1e12:
-            x = _schur_step(par, Jw, rw, lam)
+            x = normal.step(lam)
             cand = par.state(x)
             par2 = _Param(prob, cand)
             r2 = par2.residuals_and_jac(np.zeros(par2.n), False)[0]

@@ -217,10 +217,11 @@ def recommend(rows: list[dict], tolerance: float = 0.05) -> tuple[str | None, st
         reason = (f"lowest cross-validation RMS ({best['cv_rms_px']:.3f} px) and no simpler "
                   f"model within {tolerance:.0%} of it")
     else:
+        simpler = (f"fewer parameters ({pick['n_params']} vs {best['n_params']})"
+                   if pick["n_params"] < best["n_params"] else "a simpler model")
         reason = (f"cross-validation RMS {pick['cv_rms_px']:.3f} px, within {tolerance:.0%} of "
-                  f"the best ({best['model']}, {best['cv_rms_px']:.3f} px) with fewer "
-                  f"parameters ({pick['n_params']} vs {best['n_params']}): the extra "
-                  "generality only fits noise")
+                  f"the best ({best['model']}, {best['cv_rms_px']:.3f} px) with {simpler}: "
+                  "the extra generality only fits noise")
     return pick["model"], reason
 
 

@@ -184,7 +184,8 @@ def render_board(camera, R, t, board: Target, image_size=None, supersample: int 
     step = max(1, chunk // (s * s))
     for k in range(0, len(us), step):
         pu, pv = us[k:k + step], vs[k:k + step]
-        sub = np.stack([(pu[:, None] + ou[None, :]).ravel(), (pv[:, None] + ov[None, :]).ravel()], 1)
+        sub = np.stack([(pu[:, None] + ou[None, :]).ravel(),
+                        (pv[:, None] + ov[None, :]).ravel()], axis=1)
         img[pv, pu] = shade(sub).reshape(len(pu), s * s).mean(1)
     if blur_sigma > 0:
         img = cv2.GaussianBlur(img, (0, 0), float(blur_sigma))

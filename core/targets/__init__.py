@@ -5,13 +5,12 @@
     ms = detect_images(paths, board, progress=cb, cancel=flag)   # MatchSet
 
 See :mod:`core.targets.targets` (spec strings, point layouts) and
-:mod:`core.targets.detect` (strategies, statuses, quality figures),
-:mod:`core.targets.quality` (residual-outlier flags after calibration).
+:mod:`core.targets.detect` (strategies, statuses, quality figures). Residual-outlier
+flags after calibration are set by :mod:`core.calib.outliers`.
 """
 from core.targets.detect import (STATUSES, USABLE, DetectOptions, canonical_grid,
                                  detect_image, detect_images, image_ids_for, summary)
 from core.targets.imageio import IMAGE_SUFFIXES, load_gray
-from core.targets.quality import mark_residual_outliers, outlier_threshold, residual_outliers
 from core.targets.targets import (Charuco, Chessboard, CircleGrid, PointTarget, Target,
                                   TargetError, charuco, chessboard, circle_grid, parse_target,
                                   point_target, read_point_target)
@@ -21,5 +20,4 @@ __all__ = [
     "image_ids_for", "summary", "IMAGE_SUFFIXES", "load_gray", "Charuco", "Chessboard",
     "CircleGrid", "PointTarget", "Target", "TargetError", "charuco", "chessboard",
     "circle_grid", "parse_target", "point_target", "read_point_target",
-    "mark_residual_outliers", "outlier_threshold", "residual_outliers",
 ]

@@ -53,6 +53,7 @@ import concurrent.futures as cf
 import multiprocessing as mp
 import os
 import time
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -137,7 +138,8 @@ def _not_found(target: Target) -> str:
         return (f"no {target.squares_x}x{target.squares_y} ChArUco board found "
                 f"({target.dictionary})")
     if isinstance(target, CircleGrid):
-        return f"no {target.cols}x{target.rows} {'asymmetric ' * target.asymmetric}circle grid found"
+        kind = "asymmetric circle grid" if target.asymmetric else "circle grid"
+        return f"no {target.cols}x{target.rows} {kind} found"
     return "no target found"
 
 
@@ -345,7 +347,8 @@ def _detect_circles(gray, target: CircleGrid, opts):
     blobs = _blob_detector(gray, len(target))
     variants = [(gray, base), (255 - gray, base)]
     if opts.fallbacks:
-        variants += [(gray, base | cv2.CALIB_CB_CLUSTERING), (255 - gray, base | cv2.CALIB_CB_CLUSTERING)]
+        clustering = base | cv2.CALIB_CB_CLUSTERING
+        variants += [(gray, clustering), (255 - gray, clustering)]
     for img, flags in variants:
         ok, c = cv2.findCirclesGrid(img, size, flags=flags, blobDetector=blobs)
         if ok:
@@ -418,6 +421,28 @@ def _init_worker() -> None:
     cv2.setNumThreads(1)
 
 
+_POOL: dict = {}
+
+
+def _pool(n_workers: int) -> cf.ProcessPoolExecutor:
+    """The process pool, kept between runs (starting workers costs ~1 s); "spawn"
+    workers, so it is safe from a GUI or any threaded process."""
+    ex = _POOL.get("ex")
+    if ex is None or _POOL.get("n") != n_workers:
+        _drop_pool()
+        ex = cf.ProcessPoolExecutor(n_workers, mp_context=mp.get_context("spawn"),
+                                    initializer=_init_worker)
+        _POOL.update(ex=ex, n=n_workers)
+    return ex
+
+
+def _drop_pool() -> None:
+    ex = _POOL.pop("ex", None)
+    _POOL.pop("n", None)
+    if ex is not None:
+        ex.shutdown(wait=False, cancel_futures=True)
+
+
 def _task(args):
     source, target, options, image_id = args
     return detect_image(source, target, options, image_id)
@@ -440,7 +465,8 @@ def detect_images(sources, target: Target, options: DetectOptions | None = None,
 
     sources: paths (or arrays); image_ids: their ids (default :func:`image_ids_for`).
     Progress ``(done, total, "name: status")`` per finished image; ``cancel`` stops
-    the run (:class:`core.jobs.Cancelled`). Returns a MatchSet in input order with
+    the run (:class:`core.jobs.Cancelled`; images not started are dropped). The
+    worker processes are kept for the next run. Returns a MatchSet in input order with
     ``target = target.spec`` and ``image_size`` = the most common size of the
     readable images.
     """
@@ -461,29 +487,30 @@ def detect_images(sources, target: Target, options: DetectOptions | None = None,
             results[k] = detect_image(s, target, opts, iid)
             rep.step(f"{iid}: {results[k].detection}")
     else:
-        ctx = mp.get_context("spawn")
-        with cf.ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker) as ex:
-            futs = {ex.submit(_task, (s, target, opts, iid)): k
-                    for k, (s, iid) in enumerate(zip(sources, ids))}
-            try:
-                pending = set(futs)
-                while pending:
-                    done, pending = cf.wait(pending, timeout=0.2,
-                                            return_when=cf.FIRST_COMPLETED)
-                    for f in done:
-                        k = futs[f]
-                        try:
-                            results[k] = f.result()
-                        except Exception as e:  # a crashed worker: that image only
-                            results[k] = _failed(ids[k], None if isinstance(
-                                sources[k], np.ndarray) else str(sources[k]), "error",
-                                f"detector failed: {type(e).__name__}: {e}")
-                        rep.step(f"{ids[k]}: {results[k].detection}")
-                    if is_cancelled(cancel):
-                        raise Cancelled("cancelled")
-            except BaseException:
-                ex.shutdown(wait=False, cancel_futures=True)
-                raise
+        ex = _pool(n_workers)
+        futs = {ex.submit(_task, (s, target, opts, iid)): k
+                for k, (s, iid) in enumerate(zip(sources, ids))}
+        try:
+            pending = set(futs)
+            while pending:
+                done, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
+                for f in done:
+                    k = futs[f]
+                    try:
+                        results[k] = f.result()
+                    except Exception as e:  # a crashed worker: that image only
+                        results[k] = _failed(ids[k], None if isinstance(
+                            sources[k], np.ndarray) else str(sources[k]), "error",
+                            f"detector failed: {type(e).__name__}: {e}")
+                        if isinstance(e, BrokenProcessPool):
+                            _drop_pool()
+                    rep.step(f"{ids[k]}: {results[k].detection}")
+                if is_cancelled(cancel):
+                    raise Cancelled("cancelled")
+        except BaseException:
+            for f in futs:
+                f.cancel()
+            raise
     ms = MatchSet(target=target.spec)
     sizes: dict[tuple[int, int], int] = {}
     for k in range(len(sources)):

@@ -1,12 +1,13 @@
 """Locally rectified views: finding chessboards OpenCV misses in fisheye and mirror images.
 
-    px, method = find_chessboard_rectified(gray, (9, 6))   # (54, 2) in the original image, or None
+    px, method = find_chessboard_rectified(gray, (9, 6))   # (54, 2) px in gray, or None
 
 The image is treated as an *approximate* equidistant fisheye (r = f θ around the
 centre of its bright image circle; no calibration is needed) and resampled into
 
 * perspective views (:data:`VIEW_FOV` wide) looking along the axis and along two
-  rings of 6 and 8 directions, 50° and 90° off the axis, where a board near the rim of a wide fisheye is nearly undistorted;
+  rings of 6 and 8 directions, 50° and 90° off the axis, where a board near the
+  rim of a wide fisheye is nearly undistorted;
 * a panorama that unwraps the image circle by azimuth (angle) and radius — the
   natural view of a catadioptric ring image, where boards wrap around the centre.
 
@@ -82,7 +83,7 @@ def _panorama_map(cu, cv, r_in, r_out, r_mid):
 
 
 def _views(gray: np.ndarray):
-    """Yield (name, mapping, view image) for every rectified view of ``gray``."""
+    """Yield (name, mapping view pixels → original pixels, (width, height)) per view."""
     h, w = gray.shape
     cu, cv, radius = image_circle(gray)
     border = radius < 0.5 * np.hypot(w, h) - 1
@@ -96,7 +97,8 @@ def _views(gray: np.ndarray):
     if border:
         r_mid = 0.6 * radius
         width = int(2 * np.pi * r_mid * 1.25)
-        yield "panorama", _panorama_map(cu, cv, 0.1 * radius, radius, r_mid), (width, int(0.9 * radius))
+        yield ("panorama", _panorama_map(cu, cv, 0.1 * radius, radius, r_mid),
+               (width, int(0.9 * radius)))
     for theta, phi in dirs:
         yield (f"view{np.degrees(theta):.0f}/{np.degrees(phi):.0f}",
                _perspective_map(fish, _rot_towards(theta, phi), fv, size), (size, size))
@@ -122,7 +124,7 @@ def find_chessboard_rectified(gray: np.ndarray, size) -> tuple[np.ndarray | None
     from core.targets.detect import find_chessboard
 
     h, w = gray.shape
-    for name, mapping, wh in _views(gray):
+    for _name, mapping, wh in _views(gray):
         view = _render(gray, mapping, wh)
         if not cv2.checkChessboard(view, size):
             continue

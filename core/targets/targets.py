@@ -26,8 +26,8 @@ SIZE is a positive number with an optional unit ``mm``, ``cm``, ``m``, ``in``
 
 Frames: a planar target lies in its plane Z = 0; point ids run row by row from the
 first corner (x right along a row, y down across rows). Chessboard colour
-convention: the square between corners 0, 1, C, C+1 is black (so the board's outer
-corner squares next to corner 0 is black too), which fixes the corner order.
+convention: the square between corners 0, 1, C, C+1 is black (and so is the outer
+square diagonally beyond corner 0); detection uses it to fix the corner order.
 """
 from __future__ import annotations
 

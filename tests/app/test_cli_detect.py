@@ -37,7 +37,7 @@ def test_detect_folder_writes_session_and_summary(folder, tmp_path, capsys):
     ms = load_session(out).matches
     assert ms.target == BOARD.spec and len(ms) == 5 and ms.image_size == (640, 480)
     assert len(ms.accepted()) == 2 and ms.n_observations() == 108
-    assert ms["shot0.png"].quality["method"] == "sb"
+    assert ms["shot0.png"].quality["method"] == "classic"
 
 
 def test_detect_none_found_exits_2(folder, tmp_path, capsys):

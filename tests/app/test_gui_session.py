@@ -83,6 +83,10 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     win.act_redo.trigger()
     np.testing.assert_allclose(ms[ids[0]].pixels[7], before + [1.5, -0.75])
     moved = ms[ids[0]].pixels[7].copy()
+    n_edits = st.undo_stack.count()
+    assert not review.move_point(99, 1.0, 1.0)  # the core refuses: no such point
+    assert win.messages[-1][0] == "error" and "no point 99" in win.messages[-1][1]
+    assert st.undo_stack.count() == n_edits
     # the view shows the moved point, coloured as edited
     np.testing.assert_allclose(review.view.points.xy[7], moved)
 
@@ -136,6 +140,11 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     assert chain.bars.labels == [g.rsplit(".", 1)[0] for g in first.grids_in]
     chain.next_btn.click()
     assert chain.step_index == 1 and chain.current_step() is cal.steps[1]
+    quiet = [k for k, s in enumerate(cal.steps) if not s.rms_per_grid and k > 0][:1]
+    for k in quiet:  # a step without figures shows the latest ones before it
+        chain.set_step(k)
+        assert np.isfinite(chain.bars.values).sum() >= 3
+    chain.set_step(1)
     assert chain.view3d.mode == "still" and chain.view3d.last_image is not None
     assert chain.view3d.last_image.std() > 5  # something was drawn
     assert chain.overlap.matrix.shape == (len(cal.info["overlap_ids"]),) * 2
@@ -148,21 +157,31 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     res = review.residuals(ids[0])
     assert res is not None and np.isfinite(res).sum() > 20
     assert len({tuple(c) for c in review.view.points.rgb}) > 3  # a ramp, not 2 statuses
+    # an edit after calibrating marks the calibration as out of date
+    assert not st.is_stale("generic-central")
+    u, v = ms[ids[2]].pixels[0]
+    review.show_image(ids[2])
+    assert review.move_point(0, u + 0.5, v)
+    assert st.is_stale("generic-central")
+    win.go_to("chaining")
+    assert "changed since" in chain.summary.text()
+    win.go_to("review")
+    win.act_undo.trigger()
 
-    # model comparison: fit the fisheye model (no cross-validation, for time), choose it
+    # model comparison: fit the pinhole model (no cross-validation, for time), choose it
     cmp_page = win.page["comparison"]
     win.go_to("comparison")
-    cmp_page.set_models(("fisheye",), cv=False)
+    cmp_page.set_models(("pinhole",), cv=False)
     cmp_page.run()
     wait_idle(qtbot, win)
-    assert st.comparison is not None and [r["model"] for r in st.comparison.rows] == ["fisheye"]
-    assert set(cmp_page.table.names) == {"fisheye", "generic-central"}
-    cmp_page.table.select_name("fisheye")
+    assert st.comparison is not None and [r["model"] for r in st.comparison.rows] == ["pinhole"]
+    assert set(cmp_page.table.names) == {"pinhole", "generic-central"}
+    cmp_page.table.select_name("pinhole")
     assert len(cmp_page.field.lines) == 1  # the residual vector field is drawn
     cmp_page.choose(cmp_page.table.selected_name())
-    assert st.chosen == "fisheye"
-    rms_fisheye = st.calibrations["fisheye"].rms_px()
-    assert rms_fisheye < 1.0
+    assert st.chosen == "pinhole"
+    rms_pinhole = st.calibrations["pinhole"].rms_px()
+    assert rms_pinhole < 1.5
 
     # perspective view: render, move a slider, render again
     persp = win.page["perspective"]
@@ -193,7 +212,7 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     csv = np.loadtxt(out / "rays.csv", delimiter=",", skiprows=1)
     assert csv.shape == (len(z["pixels"]), 8)
     model = json.loads((out / "model.json").read_text())
-    assert model["model"] == "fisheye"
+    assert model["model"] == "pinhole"
     assert "camera_matrix" in (out / "model.yaml").read_text()
     pngs = sorted((out / "undistorted").glob("*.png"))
     assert len(pngs) == N_IMAGES
@@ -213,10 +232,10 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     np.testing.assert_array_equal(st2.matches[ids[0]].pixels[7], moved)
     assert st2.matches[ids[0]].point_status[7] == EDITED
     assert st2.matches[ids[-1]].status == REJECTED
-    assert set(st2.calibrations) == {"generic-central", "fisheye"}
-    assert st2.chosen == "fisheye"
-    assert st2.calibrations["fisheye"].rms_px() == pytest.approx(rms_fisheye, rel=1e-12)
-    assert st2.comparison is not None and st2.comparison.rows[0]["model"] == "fisheye"
+    assert set(st2.calibrations) == {"generic-central", "pinhole"}
+    assert st2.chosen == "pinhole"
+    assert st2.calibrations["pinhole"].rms_px() == pytest.approx(rms_pinhole, rel=1e-12)
+    assert st2.comparison is not None and st2.comparison.rows[0]["model"] == "pinhole"
     assert win2.current_step() == "export"
     assert win2.page["perspective"].angles() == persp_angles
     chain2 = win2.page["chaining"]

@@ -58,7 +58,7 @@ def test_good_image_quality_figures(files):
     d, tc = files
     im = detect_image(d / "good.png", BOARD)
     q = im.quality
-    assert im.detection == "ok" and q["n_points"] == 54 and q["method"] == "sb"
+    assert im.detection == "ok" and q["n_points"] == 54 and q["method"] == "classic"
     hull = cv2.contourArea(cv2.convexHull(tc.astype(np.float32)))
     assert q["coverage"] == pytest.approx(hull / (640 * 480), rel=0.01)
     assert 0 < q["sharpness_px"] < 4 and q["refine_rms_px"] < 0.3

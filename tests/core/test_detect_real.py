@@ -12,14 +12,14 @@ DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 if not DATA.is_dir():
     DATA = Path("/work/shared/data")
 SETS = {  # folder: (board inner corners, images in this test, minimum Raycal finds)
-    "ccalib_omnidir_catadioptric": ((9, 6), 2, 2),
-    "ocamcalib_fisheye190": ((7, 6), 3, 3),
-    "ocamcalib_kaidan_catadioptric": ((11, 7), 2, 2),
-    "ocamcalib_ladybug_wide": ((8, 5), 2, 2),
+    "ccalib_omnidir_catadioptric": ((9, 6), 4, 4),
+    "ocamcalib_fisheye190": ((7, 6), 4, 4),
+    "ocamcalib_kaidan_catadioptric": ((11, 7), 4, 4),
+    "ocamcalib_ladybug_wide": ((8, 5), 4, 4),
     "ocamcalib_mei_catadioptric": ((8, 6), 2, 2),
-    "ros_fisheye_mono_8x6": ((8, 6), 2, 2),
-    "urban_fisheye1": ((8, 6), 3, 3),
-    "urban_fisheye2": ((8, 6), 2, 2),
+    "ros_fisheye_mono_8x6": ((8, 6), 4, 4),
+    "urban_fisheye1": ((8, 6), 4, 4),
+    "urban_fisheye2": ((8, 6), 4, 4),
 }
 
 

@@ -45,10 +45,10 @@ def visible_views(cam, angles, dists, board, n, seed, margin=6):
 def test_chessboard_corner_accuracy_and_rate(camera):
     cam, angles, dists = CAMERAS[camera]
     board = parse_target(BOARD)
-    views = visible_views(cam, angles, dists, board, 8, seed=11)
+    views = visible_views(cam, angles, dists, board, 12, seed=11)
     errors, found = [], 0
     for img, tc in views:
-        im = detect_image(img, board, DetectOptions(rectify=False))
+        im = detect_image(img, board)
         if im.detection != "ok":
             continue
         found += 1
@@ -103,7 +103,7 @@ def test_rectified_views_rescue_board_near_fisheye_rim():
     cam = FisheyeModel(fx=150, fy=150, cx=319.5, cy=319.5, theta_max=np.radians(110),
                        image_size=(640, 640))
     board = parse_target("chessboard:9x6:25mm")
-    R, t = facing_pose(board, direction(87, 185), 128, (-34, -13, -26))
+    R, t = facing_pose(board, direction(92, 54), 202, (-10, 38, 7))
     img, tc, _ = render_board(cam, R, t, board)
     assert np.isfinite(tc).all()
     plain = detect_image(img, board, DetectOptions(rectify=False))

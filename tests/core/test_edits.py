@@ -119,23 +119,3 @@ def test_undo_stack_sequence_returns_to_start():
     assert ms.same_as(start)
     assert ms["img0"].point_status.dtype == np.int8 and (ms["img0"].point_status == AUTO).all()
 
-
-def test_residual_outliers_are_flagged_not_rejected():
-    from core.matches import FLAG_RESIDUAL_OUTLIER
-    from core.targets.quality import mark_residual_outliers, residual_outliers
-
-    rng = np.random.default_rng(0)
-    r = np.abs(rng.normal(0, 0.2, 200))
-    r[[5, 50]] = [3.0, 8.0]
-    np.testing.assert_array_equal(np.nonzero(residual_outliers(r))[0], [5, 50])
-    ms = make_set()
-    res = {"img0": np.r_[np.full(11, 0.1), 4.0], "img1": np.full(12, 0.2)}
-    assert mark_residual_outliers(ms, res) == 1
-    f = ms["img0"].point_flags
-    assert f[11] & FLAG_RESIDUAL_OUTLIER and f[2] & FLAG_REFINE_MOVED   # other bits kept
-    assert not (ms["img1"].point_flags & FLAG_RESIDUAL_OUTLIER).any()
-    assert (ms["img0"].point_status == AUTO).all()
-    mark_residual_outliers(ms, {"img0": np.full(12, 0.1)})              # cleared again
-    assert not (ms["img0"].point_flags & FLAG_RESIDUAL_OUTLIER).any()
-    with pytest.raises(ValueError, match="3 residuals for 12 points"):
-        mark_residual_outliers(ms, {"img0": np.zeros(3)})

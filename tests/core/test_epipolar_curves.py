@@ -26,11 +26,11 @@ def test_circle_distance_is_exact_and_stable_for_huge_radii():
 def test_conic_distance_matches_dense_sampling_for_an_ellipse():
     C = np.diag([1 / 200.0 ** 2, 1 / 80.0 ** 2, -1.0])
     w = ep.lift_conic(C)
-    t = np.linspace(0, 2 * np.pi, 40001)
+    t = np.linspace(0, 2 * np.pi, 200001)  # spacing 0.005 px: brute force within 0.003 px
     curve = np.column_stack([200 * np.cos(t), 80 * np.sin(t)])
-    p = curve[rng.integers(0, len(t), 30)] + rng.normal(0, 2.0, (30, 2))
+    p = curve[rng.integers(0, len(t), 12)] + rng.normal(0, 2.0, (12, 2))
     brute = np.array([np.min(np.linalg.norm(curve - q, axis=1)) for q in p])
-    assert np.allclose(distance_to_conics(p, np.tile(w, (30, 1))), brute, atol=2e-3)
+    assert np.allclose(distance_to_conics(p, np.tile(w, (12, 1))), brute, atol=3e-3)
 
 
 def test_line_pair_split_recovers_both_lines():

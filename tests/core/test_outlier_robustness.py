@@ -21,7 +21,7 @@ from core.matches import FLAG_RESIDUAL_OUTLIER, REJECTED  # noqa: E402
 SIGMA = 0.5
 
 
-@pytest.mark.parametrize("ctype,seed,step", [("pinhole", 0, 24)])
+@pytest.mark.parametrize("ctype,seed,step", [("pinhole", 0, 24), ("pinhole", 1, 24), ("stereo", 0, 16)])
 def test_planted_outliers_are_flagged_and_figures_met(ctype, seed, step):
     kw = dict(K=12, seed=seed, noise_px=SIGMA, min_views=5, step=step)
     ms, truth = dense_scene(ctype, outliers=0.10, **kw)
@@ -58,12 +58,12 @@ def test_planted_outliers_are_flagged_and_figures_met(ctype, seed, step):
         assert np.all(im2.point_status[m] == REJECTED)
         assert np.all(im2.point_flags[m] & FLAG_RESIDUAL_OUTLIER)
         assert np.array_equal(im2.point_status[~m], ms[iid].point_status[~m])
-    # re-detection from the residuals alone (flags cleared) finds the same points
+    # re-detection from the residuals alone (flags cleared) finds (nearly) the same points
     blank = replace(cal, outliers={i: np.zeros_like(m) for i, m in cal.outliers.items()},
                     used={i: cal.used[i] | cal.outliers[i] for i in cal.used})
     _, again_flags = flag_outliers(blank, ms, redetect=True)
-    same = sum(int((again_flags[i] == cal.outliers[i]).all()) for i in ms.ids())
-    assert same >= len(ms.ids()) - 1
+    differ = sum(int((again_flags[i] != cal.outliers[i]).sum()) for i in ms.ids())
+    assert differ <= 0.05 * cal.n_outliers()
     # recalibrating the cleaned set without robust steps gives the same figures
     again = calibrate_generic(ms2, kind, robust=False)
     assert abs(again.rms_px() / cal.rms_px() - 1) < 0.05

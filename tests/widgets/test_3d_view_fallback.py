@@ -45,3 +45,18 @@ def test_empty_scene_renders(qtbot, monkeypatch):
     qtbot.addWidget(v)
     v.set_scene(Scene())
     assert v.last_image is not None
+
+
+def test_an_axial_scene_draws_its_axis(qtbot, monkeypatch):
+    monkeypatch.setenv("RAYCAL_NO_GL", "1")
+    v = RayPoseView()
+    qtbot.addWidget(v)
+    s = scene()
+    s.center = None
+    v.set_scene(s)
+    without = v.last_image.astype(int)
+    s.axis = (np.array([2.0, 1.5, 5.0]), np.array([0.0, 0.0, 1.0]))
+    v.set_scene(s)
+    red = (v.last_image[..., 0] > 180) & (v.last_image[..., 1] < 110) & (v.last_image[..., 2] < 110)
+    red_before = (without[..., 0] > 180) & (without[..., 1] < 110) & (without[..., 2] < 110)
+    assert red.sum() > red_before.sum() + 20  # the red axis line
