@@ -49,7 +49,7 @@ def run(types, seeds, grids, noise):
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=40)
-    ap.add_argument("--grids", type=int, default=8)
+    ap.add_argument("--grids", type=int, default=16)
     ap.add_argument("--noise", type=float, default=0.3)
     ap.add_argument("--types", default=",".join(DEFAULT_TYPES))
     a = ap.parse_args()

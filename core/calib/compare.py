@@ -100,7 +100,10 @@ def project_near(model, points: np.ndarray, near: np.ndarray) -> np.ndarray:
 
     A rig or a mirror system may image one point at several pixels; the reprojection
     error of an observation is measured to the image found by a local search started at
-    the observed pixel (generic models), falling back to the model's global search.
+    the observed pixel (generic models). Where that search leaves the calibrated area,
+    a central model (one image per point) falls back to its global search; an axial or
+    non-central one has no prediction there (NaN), since its global search may return
+    another camera's image of the point.
     """
     from core.models import GenericModel
     from core.models.generic import search_project
@@ -109,7 +112,7 @@ def project_near(model, points: np.ndarray, near: np.ndarray) -> np.ndarray:
         return model.project(points)
     q = search_project(model.unproject, points, near, tol=model.project_tol)
     miss = ~np.isfinite(q).all(axis=1)
-    if miss.any():
+    if miss.any() and model.kind == "central":
         q[miss] = model.project(points[miss])
     return q
 
