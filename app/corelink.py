@@ -142,6 +142,25 @@ def require_central(model) -> None:
     _get("core.synth.perspective", "require_central", "perspective views")(model)
 
 
+def depth_view_map(model, view, depth, surface="plane", center=None, step=None, tol=None):
+    """``core.synth.noncentral.depth_view_map``: a view of an axial or non-central model,
+    exact only for a scene on ``surface`` at ``depth``; None = the core's defaults."""
+    fn = _get("core.synth.noncentral", "depth_view_map", "views of non-central cameras")
+    kw = {} if tol is None else {"tol": tol}
+    return fn(model, view, depth, surface, center, step, **kw)
+
+
+def approximate_center(model):
+    """(3,) model-frame viewpoint of an axial or non-central model (its rays' nearest point)."""
+    return _get("core.synth.noncentral", "approximate_center", "views of non-central cameras")(model)
+
+
+def exactness_note(kind: str, surface: str, depth: float) -> str:
+    """The core's sentence saying a non-central view is exact only at that depth."""
+    note = _get("core.synth.noncentral", "EXACTNESS_NOTE", "views of non-central cameras")
+    return note.format(kind=kind, surface=surface, depth=depth)
+
+
 def ray_table(calibration, frame=None, dense=False, step=1):
     return _get("core.io.raytable", "ray_table", "ray-table export")(
         calibration, frame=frame, dense=dense, step=step)

@@ -128,6 +128,14 @@ def drive(win, out: Path, demo_key: str | None = None) -> list[Path]:
             t0 = time.monotonic()
             while mixed.busy() and time.monotonic() - t0 < 300:
                 settle(100)
+            if mixed.estimate is not None:
+                # the para self-calibration from the first plane's homography, then an
+                # inlier's epipolar circle through its match in the para image
+                mixed.calibrate_from_homography()
+                inliers = [k for k, ok in enumerate(mixed.estimate.inliers) if ok]
+                if inliers:
+                    u, v = mixed.pairs[inliers[len(inliers) // 2], 2:]
+                    mixed.show_curve(2, float(u), float(v))
         shot("mixed-cameras")
     return shots
 

@@ -2,17 +2,18 @@
 
 Run a generic calibration (central / axial / non-central) in the background, then
 step through its chain (which grids are in after each step, per-grid residual bars),
-remove a grid and re-run, flip a grid's side, and look at the poses and the ray
-bundle in 3D, the grid overlap with the suggested reference, the singular-value
+remove a grid and re-run, flip a grid's side (or, for planar grids, take the mirrored
+solution: camera on the −z side of the reference grid), and look at the poses and the
+ray bundle in 3D, the grid overlap with the suggested reference, the singular-value
 spectrum with its nullity verdict, and the warnings.
 """
 from __future__ import annotations
 
 import numpy as np
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import (QAbstractItemView, QComboBox, QHBoxLayout, QHeaderView, QLabel,
-                               QListWidget, QProgressBar, QPushButton, QSplitter, QTableWidget,
-                               QTableWidgetItem, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (QAbstractItemView, QCheckBox, QComboBox, QHBoxLayout, QHeaderView,
+                               QLabel, QListWidget, QProgressBar, QPushButton, QSplitter,
+                               QTableWidget, QTableWidgetItem, QVBoxLayout, QWidget)
 
 from app import corelink
 from app.steps.base import StepPage
@@ -90,6 +91,7 @@ class ChainingPage(StepPage):
         self.step_index = -1
         self.excluded: set[str] = set()
         self.flips: set[str] = set()
+        self.mirror = False
         self.reference: str | None = None
         lay = QHBoxLayout(self.content)
         lay.setContentsMargins(0, 0, 0, 0)
@@ -149,6 +151,10 @@ class ChainingPage(StepPage):
         self.flip_note.setObjectName("hint")
         self.flip_note.setWordWrap(True)
         ll.addWidget(self.flip_note)
+        self.mirror_box = QCheckBox("Mirror: camera on the −z side of the reference grid")
+        self.mirror_box.setToolTip("Planar grids have two mirror-image solutions (spec §1); "
+                                   "by default the camera is on the +z side of the reference grid")
+        ll.addWidget(self.mirror_box)
         split.addWidget(left)
 
         # 3D + residual bars
@@ -202,6 +208,7 @@ class ChainingPage(StepPage):
         self.remove_btn.clicked.connect(self.remove_selected)
         self.restore_btn.clicked.connect(self.use_all)
         self.flip_btn.clicked.connect(self.flip_selected)
+        self.mirror_box.toggled.connect(self.set_mirror)
         self.ref_btn.clicked.connect(self.reference_selected)
         self.model.currentIndexChanged.connect(self.refresh)
         ctx.state.reset.connect(self._reset)
@@ -220,6 +227,10 @@ class ChainingPage(StepPage):
         chain = self.ctx.state.settings.get("chain", {})
         self.excluded = set(chain.get("excluded", ()))
         self.flips = set(chain.get("flips", ()))
+        self.mirror = bool(chain.get("mirror", False))
+        self.mirror_box.blockSignals(True)
+        self.mirror_box.setChecked(self.mirror)
+        self.mirror_box.blockSignals(False)
         self.reference = chain.get("reference")
         i = self.model.findData(chain.get("model"))
         if i >= 0:
@@ -231,7 +242,22 @@ class ChainingPage(StepPage):
         self.ctx.state.set_setting("chain", {"model": self.model_name(),
                                              "excluded": sorted(self.excluded),
                                              "flips": sorted(self.flips),
+                                             "mirror": self.mirror,
                                              "reference": self.reference})
+
+    def _side_controls(self) -> None:
+        """Flip side / mirror: for a calibration of planar grids, when no job runs."""
+        can_flip = corelink.accepts(self.model_name(), "flips")
+        cal = self.calibration()
+        ready = cal is not None and bool(cal.info.get("planar", False)) and self.job is None
+        self.flip_btn.setEnabled(can_flip and ready)
+        self.flip_note.setText(
+            "Side of each grid: chosen by the same-half-ray rule; select a grid and flip it to "
+            "override it (flipped again, it returns to the automatic side)."
+            if can_flip else
+            "Side of each grid: chosen automatically by the same-half-ray rule "
+            "(this build's core takes no manual flips).")
+        self.mirror_box.setEnabled(corelink.accepts(self.model_name(), "mirror") and ready)
 
     def refresh(self) -> None:
         ms = self.ctx.state.matches
@@ -249,13 +275,7 @@ class ChainingPage(StepPage):
         self.show_content()
         self.run_btn.setEnabled(why is None and self.job is None)
         self.run_btn.setToolTip(why or "")
-        can_flip = corelink.accepts(self.model_name(), "flips")
-        self.flip_btn.setEnabled(can_flip)
-        self.flip_note.setText(
-            "Side of each grid: chosen by the same-half-ray rule; flip a grid to override it."
-            if can_flip else
-            "Side of each grid: chosen automatically by the same-half-ray rule "
-            "(this build's core takes no manual flips).")
+        self._side_controls()
         cal = self.calibration()
         if cal is None:
             self.summary.setText(why or f"Not calibrated yet with the {self.model.currentText()} "
@@ -430,17 +450,25 @@ class ChainingPage(StepPage):
         self._save_settings()
         return self.run()
 
+    def set_mirror(self, on: bool):
+        self.mirror = bool(on)
+        self._save_settings()
+        return self.run() if self.calibration() is not None else None
+
     def run(self):
         if self.job is not None:
             return None
         ms = self.ctx.state.matches
         name = self.model_name()
         exclude = tuple(sorted(self.excluded))
-        flips = tuple(sorted(self.flips))
+        flips = tuple(sorted(f for f in self.flips if f in ms.images))
+        mirror = self.mirror
         reference = self.reference if self.reference not in self.excluded else None
         self._save_settings()
         self.run_btn.setEnabled(False)
         self.cancel_btn.setEnabled(True)
+        self.flip_btn.setEnabled(False)
+        self.mirror_box.setEnabled(False)
         self.progress.setRange(0, 0)
         self.summary.setText(f"Calibrating {self.model.currentText()}…")
 
@@ -448,7 +476,7 @@ class ChainingPage(StepPage):
 
         def work(progress, cancel):
             return corelink.calibrate(ms, name, exclude=exclude, progress=progress, cancel=cancel,
-                                      flips=flips, reference=reference)
+                                      flips=flips, mirror=mirror, reference=reference)
 
         def end():
             self.job = None
@@ -456,6 +484,7 @@ class ChainingPage(StepPage):
             self.progress.setRange(0, 1)
             self.progress.setValue(1)
             self.run_btn.setEnabled(True)
+            self._side_controls()
 
         def done(cal):
             end()

@@ -38,7 +38,14 @@ Synopsis::
     cal.rms_px(); cal.steps; cal.info["reference"]
 
 Mirror convention (planar targets only, spec §1): the camera is on the +z side of the
-reference grid; stated in ``warnings``.
+reference grid, or on its −z side with ``mirror=True`` (the whole solution reflected
+through the reference grid's plane); stated in ``warnings``.
+
+Manual side flips (central chaining with planar grids, spec §3.3 step 5, §13 row 7):
+``flips`` lists grids that take the other solution after the automatic "same half-ray"
+choice — the pose reflected through the centre O, R' = R·diag(−1, −1, 1), t' = 2O − t,
+so each of its points moves to the other half-ray of its pixel's line. Flipping the
+reference grid is flipping every other grid (the reference stays the frame).
 """
 from __future__ import annotations
 
@@ -50,6 +57,7 @@ from scipy.optimize import least_squares
 
 from core.calib.bundle import (BundleError, RayProblem, RayState, bundle_adjust,
                                frame_of, reprojection_weights, residuals)
+from core.calib.linear_base import MIRROR, MIRROR_NOTE, mirror_poses
 from core.calib.outliers import THRESHOLD_K, robust_sigma
 from core.calib.result import Calibration, ChainStep
 from core.jobs import Reporter
@@ -64,6 +72,9 @@ GAP_ILL = 0.2              # smallest / second-smallest singular value above thi
 CHAIN_BA_GROWTH = 1.5      # bundle-adjust again once the chain has grown by this factor
 MIN_OUTLIER_PX = 1e-3      # never call residuals below this an outlier (exact data)
 POOR_INIT_PX = 5.0         # a non-central / axial start fitting worse than this falls back
+SIDE_FLIP = np.diag([-1.0, -1.0, 1.0])   # R·SIDE_FLIP: a planar grid point-reflected through 0
+MIRROR_NOTE_NEG = ("planar grids only: mirror ambiguity resolved by the convention "
+                   "'camera on the -z side of grid 0' (mirror option)")
 
 
 class CalibrationError(ValueError):
@@ -420,7 +431,8 @@ def _robust_scale(prob, st):
 
 def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, reference=None,
                       exclude=(), bundle: bool = True, robust: bool = True,
-                      pixel_mode: str = "auto", progress=None, cancel=None) -> Calibration:
+                      pixel_mode: str = "auto", flips: tuple[str, ...] = (),
+                      mirror: bool = False, progress=None, cancel=None) -> Calibration:
     """Complete generic calibration of a match set (see the module docstring).
 
     matches: images (grids) with pixel ↔ target point matches; kind: "central",
@@ -429,8 +441,12 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
     image ids left out (the GUI's "remove a grid and re-run"); bundle: run bundle
     adjustment (during the chain and at the end); robust: RANSAC poses, robust loss
     and outlier rejection; pixel_mode: "auto" | "exact" | "interpolate" (see
-    :func:`core.calib.pixels.build_pixel_table`); progress(done, total, message),
-    cancel: see core.jobs.
+    :func:`core.calib.pixels.build_pixel_table`); flips: image ids whose side the user
+    flips after the automatic same-half-ray choice (central chaining, planar grids;
+    the flipped grids are in ``info["flipped"]``, the steps' messages and a warning);
+    mirror: the mirror convention of planar data — False: camera on the +z side of the
+    reference grid, True: on its −z side (all poses and rays reflected through the
+    reference grid's plane); progress(done, total, message), cancel: see core.jobs.
     Returns a :class:`Calibration` in the reference grid's frame ("grid:0"), with a
     :class:`core.models.GenericModel`. Raises CalibrationError (or
     core.calib.degeneracy.DegenerateConfiguration) with a one-line reason.
@@ -468,6 +484,20 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
                   "planar": planar, "requested_kind": kind,
                   "pixel_mode": "interpolate" if table.interpolated.any() else "exact"}
 
+    flip_ids = {str(f) for f in flips}
+    unknown = flip_ids - set(matches.ids())
+    if unknown:
+        raise CalibrationError(f"cannot flip unknown image(s): {', '.join(sorted(unknown))}")
+    if flip_ids and not planar:
+        raise CalibrationError("side flips apply to planar grids only: a 3D target has no "
+                               "per-grid side ambiguity")
+    if mirror and not planar:
+        raise CalibrationError("the mirror option applies to planar grids only: a 3D target "
+                               "has no mirror ambiguity")
+    flip_set = {k for k in range(K)            # flipping the reference = flipping the others
+                if k != ref and ((ids[k] in flip_ids) != (ids[ref] in flip_ids))}
+    info["flips_requested"] = sorted(flip_ids & set(ids))
+    info["flipped"] = []
     ch = _Chain(table, kind, planar, robust, rep)
     if robust:                 # wrong matches kept out of the linear start (judged again later)
         ch.drop = _suspects(table, grids)
@@ -511,8 +541,14 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
     info["nullity"] = int(lin.nullity)
     info["init_method"] = lin.method
     warnings += [w for w in lin.warnings if w not in warnings]
+    if flip_set and chain_kind != "central":
+        raise CalibrationError(f"side flips apply to the central chaining; the {kind} linear "
+                               "initialisation has no per-grid side ambiguity")
+    flipped = _flip_sides(ch, [k for k in group if k in flip_set], info)
+    if flipped:
+        ch.refit_rays()
     ch.record("init", group, f"{lin.method} on {len(group)} grids "
-              f"({len(table.common(group))} common pixels)")
+              f"({len(table.common(group))} common pixels)" + flipped)
     if bundle:
         _chain_bundle(ch)
     rep.total = rep.done + 1 + (K - len(group)) + 3
@@ -544,8 +580,13 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
             continue
         ch.R[k], ch.t[k] = Rk, tk
         ch.posed.append(k)
+        flipped = ""
+        if flip_set:                  # the pose follows the rays, which flips may have turned
+            if not _on_automatic_side(ch, k, flip_set):
+                _flip_sides(ch, [k])
+            flipped = _flip_sides(ch, [k] if k in flip_set else [], info)
         ch.refit_rays()
-        ch.record("add", [k], f"posed on {n} known rays")
+        ch.record("add", [k], f"posed on {n} known rays" + flipped)
         rep.step(f"grid {ids[k]}")
         if bundle and len(ch.posed) >= CHAIN_BA_GROWTH * ch.last_ba_size:
             _chain_bundle(ch)
@@ -565,10 +606,65 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
         sol, prob = _final_bundle(ch, robust)
         n_params, n_res = sol.n_params, sol.n_residuals
     rep.step("bundle adjustment")
+    if info["flipped"]:
+        warnings.append("side forced by the user for grid(s) " + ", ".join(info["flipped"])
+                        + ": their points are on the other half-ray of the automatic choice")
+    if mirror:
+        _mirror(ch)
+        warnings[:] = [MIRROR_NOTE_NEG if w == MIRROR_NOTE else w for w in warnings]
+        if MIRROR_NOTE_NEG not in warnings:
+            warnings.append(MIRROR_NOTE_NEG)
+    info["mirror"] = bool(mirror)
     cal = _assemble(ch, matches, grids, size, warnings, info, t_start, n_params, n_res)
     rep.done = rep.total - 1
     rep.step("residuals")
     return cal
+
+
+def _flip_sides(ch: _Chain, grids, info=None) -> str:
+    """Reflect the poses of ``grids`` (indices) through the centre (the other half-ray
+    solution): R' = R·SIDE_FLIP, t' = 2O − t (the rays are not refit). With ``info``, the
+    grids are added to ``info["flipped"]``. Returns the step-message suffix ("" if none)."""
+    if not grids:
+        return ""
+    O = np.asarray(ch.center, float)
+    for k in grids:
+        ch.R[k] = ch.R[k] @ SIDE_FLIP
+        ch.t[k] = 2.0 * O - ch.t[k]
+    if info is None:
+        return ""
+    names = [str(ch.table.image_ids[k]) for k in grids]
+    info["flipped"] += names
+    return f"; side flipped by the user: {', '.join(names)}"
+
+
+def _on_automatic_side(ch: _Chain, k: int, flip_set) -> bool:
+    """Is the just-posed grid k on the half-rays of the other posed grids, the flipped
+    ones taken back to their automatic side (the same-half-ray rule, spec §3.3 step 5)?"""
+    O = np.asarray(ch.center, float)
+    seen = ch.seen()
+    p = np.flatnonzero(seen[k] & np.isfinite(ch.directions).all(axis=1))
+    toward = np.zeros((len(p), 3))
+    for j in ch.posed:
+        m = seen[j, p]
+        if j == k or not m.any():
+            continue
+        y = ch.table.Q[j, p[m]] @ ch.R[j].T + ch.t[j] - O
+        toward[m] += -y if j in flip_set else y
+    y = ch.table.Q[k, p] @ ch.R[k].T + ch.t[k] - O
+    return float(np.einsum("ij,ij->", y, toward)) >= 0.0
+
+
+def _mirror(ch: _Chain):
+    """Reflect the whole solution through the reference grid's plane z = 0 (spec §1):
+    R → M R M, t → M t, rays, centre and axis → M (·); the reference pose stays (I, 0)."""
+    ch.R, ch.t = mirror_poses(ch.R, ch.t)
+    ch.origins = ch.origins @ MIRROR
+    ch.directions = ch.directions @ MIRROR
+    if ch.center is not None:
+        ch.center = np.asarray(ch.center, float) @ MIRROR
+    if ch.axis is not None:
+        ch.axis = (ch.axis[0] @ MIRROR, ch.axis[1] @ MIRROR)
 
 
 def _suspects(table, grids) -> np.ndarray:
