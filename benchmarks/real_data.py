@@ -45,12 +45,19 @@ def opencv_rms(ms):
         pin = cv2.calibrateCamera(objs, imgs, size, None, None)[0]
     except cv2.error:
         pin = float("nan")
-    try:
-        flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
-        fish = cv2.fisheye.calibrate([o[:, None] for o in objs], [i[:, None] for i in imgs],
-                                     size, np.eye(3), np.zeros(4), flags=flags)[0]
-    except cv2.error:
-        fish = float("nan")
+    flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
+    fish = float("nan")
+    # OpenCV's own initialisation first, then (where it fails, as OpenCV 5 often does on
+    # wide views) an equidistant guess: focal = image height / π, centre of the image
+    w, h = size
+    K0 = np.array([[h / np.pi, 0, (w - 1) / 2], [0, h / np.pi, (h - 1) / 2], [0, 0, 1]])
+    for K, extra in ((np.eye(3), 0), (K0, cv2.fisheye.CALIB_USE_INTRINSIC_GUESS)):
+        try:
+            fish = cv2.fisheye.calibrate([o[:, None] for o in objs], [i[:, None] for i in imgs],
+                                         size, K, np.zeros(4), flags=flags | extra)[0]
+            break
+        except cv2.error:
+            continue
     return pin, fish
 
 
