@@ -28,8 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from core.calib.parametric import (PARAMETRIC_MODELS, CalibrationFailed, Observations,
-                                   calibrate_parametric, refine_pose)
+from core.calib.parametric import (PARAMETRIC_MODELS, CalibrationFailed, calibrate_parametric, refine_pose)
 from core.jobs import Cancelled, Reporter
 from core.matches import MatchSet
 

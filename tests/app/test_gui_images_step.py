@@ -12,7 +12,6 @@ from PySide6.QtGui import QDropEvent  # noqa: E402
 
 from app.demo import DEMO_DIR, demo_sets  # noqa: E402
 from app.main_window import MainWindow  # noqa: E402
-from app.steps.images import spec_string  # noqa: E402
 
 
 @pytest.fixture

@@ -23,7 +23,7 @@ def test_a_job_reports_progress_and_its_result_off_the_ui_thread(qtbot):
             progress(i + 1, 3, f"item {i}")
         return threading.get_ident()
 
-    job = runner.start("w", work, on_done=done.append, on_progress=lambda *a: seen.append(a))
+    runner.start("w", work, on_done=done.append, on_progress=lambda *a: seen.append(a))
     qtbot.waitUntil(lambda: not runner.busy(), timeout=5000)
     assert done and done[0] != ui
     assert seen == [(1, 3, "item 0"), (2, 3, "item 1"), (3, 3, "item 2")]
