@@ -10,8 +10,8 @@ Writes into DIR:
 * ``ground_truth.json`` — the camera (``to_dict()``, type, kind, centre or axis), the
   target, the true poses per image (``R``, ``t``: ``X = R X_target + t``), noise,
   outlier flags (indices of outlier rows per image), mode and seed;
-* ``images/gridNN.png`` — the board rendered through the camera (by default, when
-  the renderer ``core.sim.render`` is available; ``--images`` requires it,
+* ``images/gridNN.png`` — the board rendered through the camera by
+  ``core.sim.render`` (by default for chessboard and ChArUco targets;
   ``--no-images`` skips it).
 
 ``--noise`` is σ in pixels for sparse observations, and in target units on the
@@ -20,8 +20,6 @@ target coordinates with ``--dense`` (per-pixel matches, as coded patterns give).
 from __future__ import annotations
 
 import csv
-import importlib
-import importlib.util
 import json
 import os
 
@@ -54,7 +52,7 @@ def register(sub) -> None:
     p.add_argument("--size", default="640x480", metavar="WxH", help="image size (640x480)")
     img = p.add_mutually_exclusive_group()
     img.add_argument("--images", dest="images", action="store_const", const=True,
-                     help="render board images (needs core.sim.render)")
+                     help="render board images (the default for chessboard and ChArUco targets)")
     img.add_argument("--no-images", dest="images", action="store_const", const=False,
                      help="do not render images")
     p.set_defaults(func=run, images=None)
@@ -84,12 +82,6 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def _renderer():
-    if importlib.util.find_spec("core.sim.render") is None:
-        return None
-    return importlib.import_module("core.sim.render").render_board
-
-
 def run(args) -> int:
     from core.sim import (CAMERA_TYPES, MODES, PoseError, camera_geometry, make_camera,
                           observe_dense, observe_sparse, random_poses)
@@ -113,10 +105,9 @@ def run(args) -> int:
         raise UserError(str(e)) from None
     if not target.planar:
         raise UserError(f"target {args.target} is not planar; simulate needs a planar target")
-    render = _renderer()
-    want_images = render is not None if args.images is None else args.images
-    if want_images and render is None:
-        raise UserError("--images needs the board renderer core.sim.render, not available")
+    from core.sim.render import render_board as render
+
+    want_images = True if args.images is None else args.images
     if want_images and target.kind not in ("chessboard", "charuco"):
         if args.images:
             raise UserError(f"cannot render a {target.kind} target; use --no-images")

@@ -1,6 +1,5 @@
 """``raycal simulate`` writes correspondences, ground truth and images; bad input → exit 2."""
 import csv
-import importlib.util
 import json
 
 import numpy as np
@@ -69,8 +68,6 @@ def test_simulate_noise_outliers_and_dense(raycal, tmp_path):
     assert len(rows) > 10 and all(float(r[5]) == 0.0 for r in rows)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("core.sim.render") is None,
-                    reason="board renderer not available")
 def test_simulate_renders_images(raycal, tmp_path):
     import cv2
 
