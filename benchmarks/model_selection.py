@@ -27,7 +27,11 @@ DEFAULT_TYPES = ("pinhole", "fisheye", "parabolic", "hyperbolic", "stereo",
 
 
 def run(types, seeds, grids, noise):
-    rows = []
+    """Print the table row by row (each camera type's row as soon as it is done)."""
+    print(f"Generic model selection by cross-validation, {seeds} seeds, {grids} grids, "
+          f"σ = {noise} px (dense per-pixel matches)\n")
+    print("| camera | true kind | picked central | picked axial | picked noncentral | correct | s / seed |")
+    print("|---|---|---|---|---|---|---|", flush=True)
     for ctype in types:
         truth = camera_geometry(make_camera(ctype))["kind"]
         picks, t0 = Counter(), time.perf_counter()
@@ -35,15 +39,9 @@ def run(types, seeds, grids, noise):
             ms, _ = dense_scene(ctype, K=grids, seed=seed, noise_px=noise)
             cmp = compare_models(ms, GENERIC_MODELS)
             picks[cmp.recommended.split("-", 1)[1] if cmp.recommended else "none"] += 1
-        rows.append((ctype, truth, picks, (time.perf_counter() - t0) / seeds))
-    print(f"Generic model selection by cross-validation, {seeds} seeds, {grids} grids, "
-          f"σ = {noise} px (dense per-pixel matches)\n")
-    print("| camera | true kind | picked central | picked axial | picked noncentral | correct | s / seed |")
-    print("|---|---|---|---|---|---|---|")
-    for ctype, truth, picks, dt in rows:
-        ok = picks[truth] / seeds
+        dt = (time.perf_counter() - t0) / seeds
         print(f"| {ctype} | {truth} | {picks['central']} | {picks['axial']} | "
-              f"{picks['noncentral']} | {ok:.0%} | {dt:.1f} |")
+              f"{picks['noncentral']} | {picks[truth] / seeds:.0%} | {dt:.1f} |", flush=True)
 
 
 if __name__ == "__main__":
