@@ -26,9 +26,9 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import least_squares
 
-from core.calib.parametric import (PARAMETRIC_MODELS, CalibrationFailed, calibrate_parametric, refine_pose)
+from core.calib.parametric import (PARAMETRIC_MODELS, CalibrationFailed, calibrate_parametric,
+                                   refine_pose)
 from core.jobs import Cancelled, Reporter
 from core.matches import MatchSet
 
@@ -61,19 +61,6 @@ def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), rob
 
 
 # --- posing a test image with a frozen model -----------------------------------------------
-def _ray_point_pose(origins, directions, points, R, t):
-    """Refine a pose by the ray–point distance (spec §5.5), model fixed."""
-    from scipy.spatial.transform import Rotation
-
-    def res(v):
-        X = points @ Rotation.from_rotvec(v[:3]).as_matrix().T + v[3:] - origins
-        return (X - (X * directions).sum(1, keepdims=True) * directions).ravel()
-
-    v0 = np.concatenate([Rotation.from_matrix(R).as_rotvec(), t])
-    v = least_squares(res, v0, method="lm").x
-    return Rotation.from_rotvec(v[:3]).as_matrix(), v[3:]
-
-
 def pose_with_frozen_model(model, pixels: np.ndarray, points: np.ndarray):
     """Pose (R, t) of one image's target against a calibrated model, model frozen.
 
@@ -87,8 +74,7 @@ def pose_with_frozen_model(model, pixels: np.ndarray, points: np.ndarray):
     ok = np.isfinite(o).all(axis=1) & np.isfinite(d).all(axis=1)
     if ok.sum() < 6:
         raise CalibrationFailed("too few of the image's points lie where the model has rays")
-    R, t = pose_from_rays(o[ok], d[ok], points[ok], kind=model.kind)
-    R, t = _ray_point_pose(o[ok], d[ok], points[ok], R, t)
+    R, t = pose_from_rays(o[ok], d[ok], points[ok], kind=model.kind)  # ray–point refined
     if model.name in PARAMETRIC_MODELS:
         R, t = refine_pose(model, pixels, points, R, t)
     return R, t
