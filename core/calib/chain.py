@@ -50,6 +50,7 @@ reference grid is flipping every other grid (the reference stays the frame).
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -72,6 +73,7 @@ GAP_ILL = 0.2              # smallest / second-smallest singular value above thi
 CHAIN_BA_GROWTH = 1.5      # bundle-adjust again once the chain has grown by this factor
 MIN_OUTLIER_PX = 1e-3      # never call residuals below this an outlier (exact data)
 POOR_INIT_PX = 5.0         # a non-central / axial start fitting worse than this falls back
+SUSPECT_OUTLIERS = 0.05    # an axial / non-central run flagging more is re-run from central
 SIDE_FLIP = np.diag([-1.0, -1.0, 1.0])   # R·SIDE_FLIP: a planar grid point-reflected through 0
 MIRROR_NOTE_NEG = ("planar grids only: mirror ambiguity resolved by the convention "
                    "'camera on the -z side of grid 0' (mirror option)")
@@ -231,8 +233,6 @@ def _init_linear(table, kind, planar, ref, overlap, candidates, threshold=None):
 
 def _keep_posed(res, ok):
     """LinearResult restricted to the grids it posed."""
-    from dataclasses import replace
-
     return replace(res, R=res.R[ok], t=res.t[ok])
 
 
@@ -432,8 +432,16 @@ def _robust_scale(prob, st):
 def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, reference=None,
                       exclude=(), bundle: bool = True, robust: bool = True,
                       pixel_mode: str = "auto", flips: tuple[str, ...] = (),
-                      mirror: bool = False, progress=None, cancel=None) -> Calibration:
+                      mirror: bool = False, init: Calibration | None = None,
+                      progress=None, cancel=None) -> Calibration:
     """Complete generic calibration of a match set (see the module docstring).
+
+    Axial and non-central runs start from their linear solution; when that run ends
+    suspect (more than ``SUSPECT_OUTLIERS`` of the observations flagged, or the start
+    failed), the §5.6 pipeline (central start) is run too and the calibration with the
+    smaller median reprojection error over all observations is returned, with a warning
+    naming both. A noisy linear axial / non-central start can fit its three grids and
+    still lead the chain into a wrong basin.
 
     matches: images (grids) with pixel ↔ target point matches; kind: "central",
     "axial" or "noncentral"; image_size: (w, h) px (default ``matches.image_size``);
@@ -446,11 +454,71 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
     the flipped grids are in ``info["flipped"]``, the steps' messages and a warning);
     mirror: the mirror convention of planar data — False: camera on the +z side of the
     reference grid, True: on its −z side (all poses and rays reflected through the
-    reference grid's plane); progress(done, total, message), cancel: see core.jobs.
+    reference grid's plane); init: a calibration of the same kind on these grids and
+    more (a cross-validation fold's full-data fit): its poses replace the linear start
+    and the chaining, then the final bundle adjustment runs on these grids alone;
+    progress(done, total, message), cancel: see core.jobs.
     Returns a :class:`Calibration` in the reference grid's frame ("grid:0"), with a
     :class:`core.models.GenericModel`. Raises CalibrationError (or
     core.calib.degeneracy.DegenerateConfiguration) with a one-line reason.
     """
+    kw = dict(image_size=image_size, reference=reference, exclude=exclude, bundle=bundle,
+              robust=robust, pixel_mode=pixel_mode, flips=flips, mirror=mirror,
+              progress=progress, cancel=cancel)
+    if init is not None:
+        if flips or mirror:
+            raise CalibrationError("a warm start keeps the sides and the mirror convention of "
+                                   "its calibration: no flips or mirror with init")
+        try:
+            return _calibrate_once(matches, kind, "linear", warm=init, **kw)
+        except CalibrationError:
+            pass                       # the warm poses do not fit this subset: start afresh
+    if kind == "central" or flips:
+        return _calibrate_once(matches, kind, "linear", **kw)
+    t0 = time.perf_counter()
+    first, why = None, ""
+    try:
+        first = _calibrate_once(matches, kind, "linear", **kw)
+        frac = first.summary()["n_outliers"] / max(1, _n_active(matches, exclude))
+        if frac <= SUSPECT_OUTLIERS or first.info.get("pipeline", "").startswith("central"):
+            return first
+        why = f"{frac:.0%} of the observations flagged as outliers"
+    except CalibrationError as e:
+        why = str(e)
+    try:
+        second = _calibrate_once(matches, kind, "central", **kw)
+    except CalibrationError:
+        if first is None:
+            raise
+        return first
+    if first is not None and _median_error(first) <= _median_error(second):
+        return replace(first, time_s=time.perf_counter() - t0)
+    note = (f"the {kind} linear start led to a poor calibration ({why}"
+            + (f", median error {_median_error(first):.3g} px" if first is not None else "")
+            + f"); kept the central start (median {_median_error(second):.3g} px, spec §5.6)")
+    return replace(second, warnings=tuple(second.warnings) + (note,),
+                   time_s=time.perf_counter() - t0)
+
+
+def _n_active(matches: MatchSet, exclude) -> int:
+    excl = {str(e) for e in exclude}
+    return int(sum(im.active_mask.sum() for im in matches.accepted()
+                   if str(im.image_id) not in excl))
+
+
+def _median_error(cal: Calibration) -> float:
+    """Median reprojection error (px) over all observations, outliers included; an
+    observation without a prediction counts as infinitely wrong."""
+    e = np.concatenate([np.linalg.norm(r, axis=1) for r in cal.residuals_px.values()])
+    return float(np.median(np.where(np.isfinite(e), e, np.inf))) if len(e) else np.inf
+
+
+def _calibrate_once(matches: MatchSet, kind: str, start: str, *, image_size, reference,
+                    exclude, bundle, robust, pixel_mode, flips, mirror, progress,
+                    cancel, warm=None) -> Calibration:
+    """One run of the pipeline; start: "linear" (the kind's own linear solution, with
+    the §5.6 fallback when it is ill-conditioned) or "central" (the §5.6 pipeline);
+    warm: a Calibration of the same kind whose poses replace steps 3–4."""
     from core.calib.pixels import build_pixel_table
 
     t_start = time.perf_counter()
@@ -507,94 +575,108 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
     if excluded:
         ch.steps.append(ChainStep(0, "remove", excluded, (), {}, None, 0,
                                   f"excluded by the user: {', '.join(excluded)}"))
-    # 1. linear initialisation (with the §5.6 fallback for ill-conditioned non-central/axial)
-    chain_kind = kind
-    candidates = [k for k in range(K) if k != ref]
-    upp = units_per_pixel(grids)
-    info["units_per_px"] = upp
-    threshold = 3.0 * upp if robust and np.isfinite(upp) else None
-    init = _try_init(view, kind, planar, ref, overlap, candidates, warnings, info, threshold)
-    if init is None:
-        chain_kind = "central"
-        init = _try_init(view, "central", planar, ref, overlap, candidates, warnings, info,
-                         threshold)
+    if warm is not None:            # a fold of a cross-validation: start from the full fit
+        chain_kind = _warm_start(ch, warm, ref, kind)
+        info["pipeline"] = f"warm start → {kind} bundle adjustment"
+        ch.record("init", ch.posed, "warm start from the poses of a calibration on more data")
+    else:
+        # 1. linear initialisation (with the §5.6 fallback for ill-conditioned non-central/axial)
+        chain_kind = kind
+        candidates = [k for k in range(K) if k != ref]
+        upp = units_per_pixel(grids)
+        info["units_per_px"] = upp
+        threshold = 3.0 * upp if robust and np.isfinite(upp) else None
+        init = None
+        if start == "linear":
+            init = _try_init(view, kind, planar, ref, overlap, candidates, warnings, info,
+                             threshold)
         if init is None:
-            raise CalibrationError(info.get("init_error", "linear initialisation failed"))
-    group, lin = init
-    _start(ch, group, lin, chain_kind)
-    poor = _init_rms_px(ch, upp)
-    if chain_kind != "central" and poor > POOR_INIT_PX:
-        warnings.append(f"the {kind} linear initialisation fits its grids poorly (ray–point RMS "
-                        f"≈ {poor:.3g} px): outliers or near-degenerate data; using the central "
-                        f"initialisation and chaining, then {kind} bundle adjustment (spec §5.6)")
-        init = _try_init(view, "central", planar, ref, overlap, candidates, warnings, info,
-                         threshold)
-        if init is None:
-            raise CalibrationError(info.get("init_error", "linear initialisation failed"))
-        chain_kind = "central"
+            chain_kind = "central"
+            init = _try_init(view, "central", planar, ref, overlap, candidates, warnings, info,
+                             threshold)
+            if init is None:
+                raise CalibrationError(info.get("init_error", "linear initialisation failed"))
         group, lin = init
-        del ch.steps[1 if excluded else 0:]
         _start(ch, group, lin, chain_kind)
-    info["pipeline"] = ("linear " + kind) if chain_kind == kind else \
-        f"central init → central chaining → {kind} bundle adjustment (spec §5.6)"
-    info["singular_values"] = np.asarray(lin.singular_values, float)
-    info["nullity"] = int(lin.nullity)
-    info["init_method"] = lin.method
-    warnings += [w for w in lin.warnings if w not in warnings]
-    if flip_set and chain_kind != "central":
-        raise CalibrationError(f"side flips apply to the central chaining; the {kind} linear "
-                               "initialisation has no per-grid side ambiguity")
-    flipped = _flip_sides(ch, [k for k in group if k in flip_set], info)
-    if flipped:
-        ch.refit_rays()
-    ch.record("init", group, f"{lin.method} on {len(group)} grids "
-              f"({len(table.common(group))} common pixels)" + flipped)
-    if bundle:
-        _chain_bundle(ch)
-    rep.total = rep.done + 1 + (K - len(group)) + 3
-    rep.step("initialisation")
-
-    # 2. chaining
-    unposable: dict[int, str] = {}
-    while True:
-        rep.check()
-        has = np.isfinite(ch.directions).all(axis=1)
-        left = [k for k in range(K) if k not in ch.posed and k not in unposable]
-        if not left:
-            break
-        seen = ch.seen()
-        counts = np.array([(seen[k] & has).sum() for k in left])
-        j = int(np.argmax(counts))
-        k, n = left[j], int(counts[j])
-        if n < MIN_POSE[planar]:
-            for kk, nn in zip(left, counts):
-                unposable[kk] = (f"grid {ids[kk]} not posed: only {int(nn)} of its points "
-                                 f"lie on calibrated rays (at least {MIN_POSE[planar]} needed)")
-            break
-        p = np.flatnonzero(seen[k] & has)
-        try:
-            Rk, tk = _pose_grid(ch.origins[p], ch.directions[p], view.Q[k, p], ch.kind,
-                                _pose_threshold(grids[k], robust))
-        except ValueError as e:
-            unposable[k] = f"grid {ids[k]} not posed: {e}"
-            continue
-        ch.R[k], ch.t[k] = Rk, tk
-        ch.posed.append(k)
-        flipped = ""
-        if flip_set:                  # the pose follows the rays, which flips may have turned
-            if not _on_automatic_side(ch, k, flip_set):
-                _flip_sides(ch, [k])
-            flipped = _flip_sides(ch, [k] if k in flip_set else [], info)
-        ch.refit_rays()
-        ch.record("add", [k], f"posed on {n} known rays" + flipped)
-        rep.step(f"grid {ids[k]}")
-        if bundle and len(ch.posed) >= CHAIN_BA_GROWTH * ch.last_ba_size:
+        if chain_kind != "central":
+            _polish(ch)
+        poor = _init_rms_px(ch, upp)
+        if chain_kind != "central" and poor > POOR_INIT_PX:
+            warnings.append(f"the {kind} linear initialisation fits its grids poorly (ray–point RMS "
+                            f"≈ {poor:.3g} px): outliers or near-degenerate data; using the central "
+                            f"initialisation and chaining, then {kind} bundle adjustment (spec §5.6)")
+            init = _try_init(view, "central", planar, ref, overlap, candidates, warnings, info,
+                             threshold)
+            if init is None:
+                raise CalibrationError(info.get("init_error", "linear initialisation failed"))
+            chain_kind = "central"
+            group, lin = init
+            del ch.steps[1 if excluded else 0:]
+            _start(ch, group, lin, chain_kind)
+        info["pipeline"] = ("linear " + kind) if chain_kind == kind else \
+            f"central init → central chaining → {kind} bundle adjustment (spec §5.6)"
+        info["singular_values"] = np.asarray(lin.singular_values, float)
+        info["nullity"] = int(lin.nullity)
+        info["init_method"] = lin.method
+        if kind != "central":   # judged after the polish / the final BA: the linear fit's is moot
+            lin_warnings = [w for w in lin.warnings if "model poorly" not in w]
+        else:
+            lin_warnings = list(lin.warnings)
+        warnings += [w for w in lin_warnings if w not in warnings]
+        if flip_set and chain_kind != "central":
+            raise CalibrationError(f"side flips apply to the central chaining; the {kind} linear "
+                                   "initialisation has no per-grid side ambiguity")
+        flipped = _flip_sides(ch, [k for k in group if k in flip_set], info)
+        if flipped:
+            ch.refit_rays()
+        ch.record("init", group, f"{lin.method} on {len(group)} grids "
+                  f"({len(table.common(group))} common pixels)" + flipped)
+        if bundle:
             _chain_bundle(ch)
-    for k, why in unposable.items():
-        ch.steps.append(ChainStep(len(ch.steps), "remove", (ids[k],),
-                                  tuple(ids[j] for j in ch.posed), {}, None,
-                                  int(np.isfinite(ch.directions).all(axis=1).sum()), why))
-    warnings += list(unposable.values())
+        rep.total = rep.done + 1 + (K - len(group)) + 3
+        rep.step("initialisation")
+
+        # 2. chaining
+        unposable: dict[int, str] = {}
+        while True:
+            rep.check()
+            has = np.isfinite(ch.directions).all(axis=1)
+            left = [k for k in range(K) if k not in ch.posed and k not in unposable]
+            if not left:
+                break
+            seen = ch.seen()
+            counts = np.array([(seen[k] & has).sum() for k in left])
+            j = int(np.argmax(counts))
+            k, n = left[j], int(counts[j])
+            if n < MIN_POSE[planar]:
+                for kk, nn in zip(left, counts):
+                    unposable[kk] = (f"grid {ids[kk]} not posed: only {int(nn)} of its points "
+                                     f"lie on calibrated rays (at least {MIN_POSE[planar]} needed)")
+                break
+            p = np.flatnonzero(seen[k] & has)
+            try:
+                Rk, tk = _pose_grid(ch.origins[p], ch.directions[p], view.Q[k, p], ch.kind,
+                                    _pose_threshold(grids[k], robust))
+            except ValueError as e:
+                unposable[k] = f"grid {ids[k]} not posed: {e}"
+                continue
+            ch.R[k], ch.t[k] = Rk, tk
+            ch.posed.append(k)
+            flipped = ""
+            if flip_set:                  # the pose follows the rays, which flips may have turned
+                if not _on_automatic_side(ch, k, flip_set):
+                    _flip_sides(ch, [k])
+                flipped = _flip_sides(ch, [k] if k in flip_set else [], info)
+            ch.refit_rays()
+            ch.record("add", [k], f"posed on {n} known rays" + flipped)
+            rep.step(f"grid {ids[k]}")
+            if bundle and len(ch.posed) >= CHAIN_BA_GROWTH * ch.last_ba_size:
+                _chain_bundle(ch)
+        for k, why in unposable.items():
+            ch.steps.append(ChainStep(len(ch.steps), "remove", (ids[k],),
+                                      tuple(ids[j] for j in ch.posed), {}, None,
+                                      int(np.isfinite(ch.directions).all(axis=1).sum()), why))
+        warnings += list(unposable.values())
 
     # 3. switch to the requested kind (§5.6) and final bundle adjustment
     if chain_kind != kind:
@@ -683,6 +765,32 @@ def _suspects(table, grids) -> np.ndarray:
     return drop & table.seen
 
 
+def _warm_start(ch: _Chain, warm: Calibration, ref: int, kind: str) -> str:
+    """Set the chain to the poses of ``warm`` (a calibration of ``kind`` on a superset
+    of the grids), re-expressed in the frame of the reference grid ``ref``; rays refit.
+    Returns the chain kind. Raises CalibrationError when ``warm`` does not fit."""
+    if warm.kind != kind:
+        raise CalibrationError(f"warm start: a {warm.kind} calibration cannot start a {kind} one")
+    ids = [str(i) for i in ch.table.image_ids]
+    pose = {str(i): (R, t) for i, R, t in zip(warm.image_ids, warm.R, warm.t)}
+    if ids[ref] not in pose or sum(i in pose for i in ids) < 3:
+        raise CalibrationError("warm start: the calibration does not pose the reference "
+                               "grid and two others")
+    Rr, tr = pose[ids[ref]]
+    ch.posed = [ref] + [k for k in range(len(ids)) if k != ref and ids[k] in pose]
+    for k in ch.posed:
+        R, t = pose[ids[k]]
+        ch.R[k], ch.t[k] = Rr.T @ R, Rr.T @ (t - tr)
+    ch.kind = kind
+    m = warm.model
+    if kind == "central":
+        ch.center = Rr.T @ (np.asarray(m.center, float) - tr)
+    if kind == "axial":
+        ch.axis = (Rr.T @ (np.asarray(m.axis_point, float) - tr), Rr.T @ np.asarray(m.axis_dir, float))
+    ch.refit_rays()
+    return kind
+
+
 def _start(ch, group, lin, chain_kind):
     """Set the chain to a linear initialisation: poses of its grids, centre / axis, rays."""
     ch.kind = chain_kind
@@ -695,6 +803,16 @@ def _start(ch, group, lin, chain_kind):
     ch.axis = None
     if lin.axis_point is not None:
         ch.axis = (np.asarray(lin.axis_point, float), np.asarray(lin.axis_dir, float))
+    ch.refit_rays()
+
+
+def _polish(ch: _Chain):
+    """Ray–point bundle adjustment of the initial grids alone, before their fit is judged:
+    a noisy axial / non-central linear start is often biased but inside the basin."""
+    try:
+        ch.bundle(max_nfev=30)
+    except BundleError:
+        return
     ch.refit_rays()
 
 

@@ -44,7 +44,8 @@ def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), rob
 
     robust: robust loss and outlier rejection (None: the model's default — off for
     parametric models, on for generic ones); init: a calibration of the same model on
-    more data, to warm-start parametric refinements (cross-validation folds).
+    more data, to warm-start the refinement (cross-validation folds; a generic model
+    then starts from its poses instead of the linear solution and the chaining).
     """
     size = tuple(image_size or matches.image_size or ())
     if model in PARAMETRIC_MODELS:
@@ -56,7 +57,8 @@ def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), rob
 
         kw = {} if robust is None else {"robust": bool(robust)}
         return calibrate_generic(matches, model.split("-", 1)[1], image_size=size,
-                                 exclude=exclude, progress=progress, cancel=cancel, **kw)
+                                 exclude=exclude, init=init, progress=progress,
+                                 cancel=cancel, **kw)
     raise ValueError(f"unknown model {model!r}; choose one of {', '.join(MODELS)}")
 
 
@@ -65,16 +67,25 @@ def pose_with_frozen_model(model, pixels: np.ndarray, points: np.ndarray):
     """Pose (R, t) of one image's target against a calibrated model, model frozen.
 
     Linear pose against the model's rays (central, axial or non-central, §7.3),
-    refined by the ray–point cost; parametric models are then refined by
+    refined by the ray–point cost, then again with a Cauchy loss at twice the robust
+    spread of the ray–point distances: a few poor rays (a generic model's rays
+    interpolated across the seam between a rig's cameras, or fitted to two points)
+    must not tilt the pose of the whole image. Parametric models are then refined by
     reprojection. Raises CalibrationFailed when too few points have rays.
     """
-    from core.calib.pose import pose_from_rays
+    from core.calib.pose import pose_from_rays, ray_point_residuals
+    from core.calib.pose import refine_pose as refine_ray_pose
 
     o, d = model.unproject(pixels)
     ok = np.isfinite(o).all(axis=1) & np.isfinite(d).all(axis=1)
     if ok.sum() < 6:
         raise CalibrationFailed("too few of the image's points lie where the model has rays")
-    R, t = pose_from_rays(o[ok], d[ok], points[ok], kind=model.kind)  # ray–point refined
+    o, d, X = o[ok], d[ok], points[ok]
+    R, t = pose_from_rays(o, d, X, kind=model.kind)  # ray–point refined
+    r = np.linalg.norm(ray_point_residuals(R, t, o, d, X), axis=1)
+    spread = 1.4826 * float(np.median(r))
+    if spread > 0:
+        R, t, _ = refine_ray_pose(R, t, o, d, X, loss="cauchy", f_scale=2.0 * spread)
     if model.name in PARAMETRIC_MODELS:
         R, t = refine_pose(model, pixels, points, R, t)
     return R, t

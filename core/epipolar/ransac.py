@@ -24,9 +24,15 @@ from core.jobs import Reporter
 from .curves import epipolar_residuals
 from .errors import Degenerate, EpipolarError, TooFewCorrespondences
 from .estimate import (_AFFINE_ENTRIES, _FOUR_LIFT_PROXY, _check_pixels, _lift_jacobian,
-                       design_matrix, estimate_fundamental, normalising_transform)
+                       design_matrix, estimate_fundamental, fit_hyperbolic,
+                       normalising_transform)
 from .fundamental import Fundamental, PairSpec, pair_spec
 from .lifting import homogeneous, lift, lift_homogeneous, lift_transform
+
+#: kinds searched through a proxy with small samples: 6-lifted views through their 4-lift
+#: (exact for division views), hyperbolic views through a division-model 4-lift (the
+#: unified model's deviation from a pinhole is close to a division-model distortion)
+_PROXY = {**_FOUR_LIFT_PROXY, "hyper": "division"}
 
 
 @dataclass(frozen=True)
@@ -105,25 +111,70 @@ def leverage_outliers(p1, p2, spec, inliers, threshold, lifted, max_checks: int 
     return out
 
 
+def _fit_hyperbolic_robust(p1, p2, spec, use, threshold, lifted, factor: float = 10.0,
+                           candidates: int = 2, max_drops: int = 2):
+    """Structured persp · hyperbolic F on the matches ``use`` (N,) bool, without the wrong
+    matches it bends to.
+
+    With a few dozen matches in a narrow field of view, a direction of the 13 parameters
+    can rest on one far-out match, and a wrong match there is fitted exactly (the linear
+    leverage test, :func:`leverage_outliers`, sees nothing with 36 unknowns). So the
+    matches of largest leave-one-out residual ``r / (1 − h)`` (h: hat-matrix diagonal of
+    the structured fit) above ``factor`` × ``threshold`` px are left out in turn, and a
+    refit is kept when it lowers the truncated quadratic (MSAC) cost of all N matches in
+    the true curve distances: a correct match that alone fixes a direction is predicted
+    far off without it and raises that cost instead.
+    """
+    def msac(fund):
+        e = _residuals(fund, p1, p2, lifted)
+        return float(np.minimum(e * e, threshold ** 2).sum())
+
+    idx = np.flatnonzero(use)
+    fit = fit_hyperbolic(p1[idx], p2[idx], spec)
+    cost = msac(fit.fundamental)
+    for _ in range(max_drops):
+        loo = np.abs(fit.residuals) / np.maximum(1 - fit.leverage, 1e-12)
+        order = [k for k in np.argsort(-loo)[:candidates] if loo[k] > factor * threshold]
+        if not order or len(idx) - 1 <= spec.rank * sum(spec.shape):
+            break
+        trials = []
+        for k in order:
+            keep = np.delete(idx, k)
+            f2 = fit_hyperbolic(p1[keep], p2[keep], spec)
+            trials.append((msac(f2.fundamental), keep, f2))
+        c2, keep, f2 = min(trials, key=lambda t: t[0])
+        if c2 >= cost:
+            break
+        cost, idx, fit = c2, keep, f2
+    return fit.fundamental
+
+
 def _ransac_by_proxy(p1, p2, spec, threshold, confidence, max_iterations, local_refits, seed,
                      progress, cancel) -> RansacResult:
-    k1 = _FOUR_LIFT_PROXY.get(spec.kind1, spec.kind1)
-    k2 = _FOUR_LIFT_PROXY.get(spec.kind2, spec.kind2)
+    k1, k2 = _PROXY.get(spec.kind1, spec.kind1), _PROXY.get(spec.kind2, spec.kind2)
     proxy = ransac_fundamental(p1, p2, k1, k2, threshold=4 * threshold, confidence=confidence,
                                max_iterations=max_iterations, local_refits=local_refits,
                                seed=seed, progress=progress, cancel=cancel)
     lifted = (lift(p1, spec.lift1), lift(p2, spec.lift2))
-    inl, fund = proxy.inliers, None
+    inl, fund, best = proxy.inliers, None, None
     for thr in (2 * threshold, threshold, threshold):  # shrink from the proxy's 4 thresholds
         if inl.sum() < spec.min_n:
             raise Degenerate(f"RANSAC found no consensus of {spec.min_n} correspondences for "
                              f"{spec.name}")
         use = informative(fund, p1, p2, lifted, inl) if fund is not None else inl
-        use &= ~leverage_outliers(p1, p2, spec, use, thr, lifted)
-        fund = estimate_fundamental(p1[use], p2[use], spec, check_degenerate=False)
+        if spec.rank >= 3:
+            fund = _fit_hyperbolic_robust(p1, p2, spec, use, thr, lifted)
+        else:
+            use &= ~leverage_outliers(p1, p2, spec, use, thr, lifted)
+            fund = estimate_fundamental(p1[use], p2[use], spec, check_degenerate=False)
         e = _residuals(fund, p1, p2, lifted)
         inl = e < thr
-    return RansacResult(fund, inl, e, proxy.iterations, float(threshold), proxy.converged)
+        cost = float(np.minimum(e * e, threshold ** 2).sum())  # MSAC at the final threshold
+        if best is None or cost < best[0]:
+            best = (cost, fund, e)
+    _, fund, e = best
+    return RansacResult(fund, e < threshold, e, proxy.iterations, float(threshold),
+                        proxy.converged)
 
 
 def required_iterations(inlier_ratio: float, sample_size: int, confidence: float) -> float:
@@ -156,7 +207,7 @@ def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
     """
     spec = kind1 if isinstance(kind1, PairSpec) else pair_spec(kind1, kind2)
     p1, p2 = _check_pixels(px1, px2)
-    if use_proxy and (spec.kind1 in _FOUR_LIFT_PROXY or spec.kind2 in _FOUR_LIFT_PROXY):
+    if use_proxy and (spec.kind1 in _PROXY or spec.kind2 in _PROXY):
         return _ransac_by_proxy(p1, p2, spec, threshold, confidence, max_iterations,
                                 local_refits, seed, progress, cancel)
     n, s = len(p1), spec.min_n
