@@ -7,11 +7,12 @@ with the camera's true kind. Seeds run in ``--jobs`` processes; each camera type
 row is printed as soon as it is done (markdown).
 
     python benchmarks/model_selection.py [--seeds 40] [--types pinhole,stereo,rig] [--grids 12]
-                                         [--step-scale 1.0] [--jobs 2]
+                                         [--step-scale 1.0] [--jobs 2] [--log runs.jsonl]
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -31,17 +32,25 @@ DEFAULT_TYPES = ("pinhole", "fisheye", "parabolic", "hyperbolic", "stereo",
                  "spherical-axial", "rig", "hyperbolic-offaxis")
 
 
-def pick(ctype, seed, grids, noise, step_scale):
-    """(recommended kind or "none", seconds) for one seed."""
+def pick(ctype, seed, grids, noise, step_scale, log=None):
+    """(recommended kind or "none", seconds) for one seed; with ``log`` (a path) the
+    models' RMS, cross-validation RMS and parameter counts are appended as a JSON line."""
     t0 = time.perf_counter()
     step = max(1, round(DENSE_SETUP[ctype][0] * step_scale))
     ms, _ = dense_scene(ctype, K=grids, seed=seed, noise_px=noise, step=step)
     cmp = compare_models(ms, GENERIC_MODELS)
     kind = cmp.recommended.split("-", 1)[1] if cmp.recommended else "none"
+    if log:
+        rows = {r["model"]: {k: r[k] for k in ("rms_px", "cv_rms_px", "n_params",
+                                                "n_observations", "cv_unpredicted")}
+                for r in cmp.rows}
+        with open(log, "a") as f:
+            f.write(json.dumps({"camera": ctype, "seed": seed, "picked": kind, "rows": rows,
+                                "failed": cmp.failed}) + "\n")
     return kind, time.perf_counter() - t0
 
 
-def run(types, seeds, grids, noise, step_scale, jobs):
+def run(types, seeds, grids, noise, step_scale, jobs, log=None):
     print(f"Generic model selection by cross-validation, {seeds} seeds, {grids} grids, "
           f"σ = {noise} px (dense per-pixel matches, pixel step × {step_scale})\n")
     print("| camera | true kind | picked central | picked axial | picked noncentral | failed | "
@@ -51,7 +60,7 @@ def run(types, seeds, grids, noise, step_scale, jobs):
         for ctype in types:
             truth = camera_geometry(make_camera(ctype))["kind"]
             res = list(pool.map(pick, [ctype] * seeds, range(seeds), [grids] * seeds,
-                                [noise] * seeds, [step_scale] * seeds))
+                                [noise] * seeds, [step_scale] * seeds, [log] * seeds))
             picks = Counter(k for k, _ in res)
             dt = sum(t for _, t in res) / seeds
             print(f"| {ctype} | {truth} | {picks['central']} | {picks['axial']} | "
@@ -67,5 +76,6 @@ if __name__ == "__main__":
     ap.add_argument("--step-scale", type=float, default=1.0)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--types", default=",".join(DEFAULT_TYPES))
+    ap.add_argument("--log", help="append each seed's per-model figures to this JSON-lines file")
     a = ap.parse_args()
-    run(a.types.split(","), a.seeds, a.grids, a.noise, a.step_scale, a.jobs)
+    run(a.types.split(","), a.seeds, a.grids, a.noise, a.step_scale, a.jobs, a.log)

@@ -9,10 +9,13 @@ the sorted ids in fold i mod 5; train on the other folds, fit only each test
 image's pose with the model frozen, pool √(Σ‖e‖²/N) over all test observations).
 
 The recommendation follows the thesis (§5.7): residuals always fall with a more
-general model, so selection is by cross-validation; among the models whose
-cross-validation RMS is within ``tolerance`` of the best, the simplest one is
-recommended (a slightly non-central camera whose central model predicts as well
-is central for every practical purpose, §5.6).
+general model, so selection is by cross-validation. The models are compared on the
+test observations that every one of them predicts (``cv_common_rms_px``; a generic
+axial or non-central model has no ray where only one training grid was seen, and
+skipping those must not count in its favour); among the models whose RMS there is
+within ``tolerance`` of the best, the simplest one is recommended (a slightly
+non-central camera whose central model predicts as well is central for every
+practical purpose, §5.6).
 
 Synopsis::
 
@@ -67,8 +70,8 @@ def pose_with_frozen_model(model, pixels: np.ndarray, points: np.ndarray):
     """Pose (R, t) of one image's target against a calibrated model, model frozen.
 
     Linear pose against the model's rays (central, axial or non-central, §7.3),
-    refined by the ray–point cost, then again with a Cauchy loss at twice the robust
-    spread of the ray–point distances: a few poor rays (a generic model's rays
+    refined by the ray–point cost, then (three rounds) with a Cauchy loss at twice the
+    robust spread of the ray–point distances: a few poor rays (a generic model's rays
     interpolated across the seam between a rig's cameras, or fitted to two points)
     must not tilt the pose of the whole image. Parametric models are then refined by
     reprojection. Raises CalibrationFailed when too few points have rays.
@@ -82,9 +85,12 @@ def pose_with_frozen_model(model, pixels: np.ndarray, points: np.ndarray):
         raise CalibrationFailed("too few of the image's points lie where the model has rays")
     o, d, X = o[ok], d[ok], points[ok]
     R, t = pose_from_rays(o, d, X, kind=model.kind)  # ray–point refined
-    r = np.linalg.norm(ray_point_residuals(R, t, o, d, X), axis=1)
-    spread = 1.4826 * float(np.median(r))
-    if spread > 0:
+    size = float(np.ptp(X, axis=0).max()) or 1.0
+    for _ in range(3):                 # the spread shrinks as the pose leaves the bad rays
+        r = np.linalg.norm(ray_point_residuals(R, t, o, d, X), axis=1)
+        spread = 1.4826 * float(np.median(r))
+        if spread <= 1e-12 * size:     # exact data
+            break
         R, t, _ = refine_ray_pose(R, t, o, d, X, loss="cauchy", f_scale=2.0 * spread)
     if model.name in PARAMETRIC_MODELS:
         R, t = refine_pose(model, pixels, points, R, t)
@@ -117,28 +123,29 @@ def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int
                    init=None, progress=None, cancel=None) -> dict:
     """Leave-images-out cross-validation of ``model``.
 
-    Returns ``{"cv_rms_px", "n_test", "n_unpredicted", "failed_folds"}``: the pooled
-    RMS over every test observation the model can predict; observations outside a
+    Returns ``{"cv_rms_px", "n_test", "n_unpredicted", "failed_folds", "errors"}``: the
+    pooled RMS over every test observation the model can predict; observations outside a
     generic model's calibrated area (no ray) or of images that could not be posed
-    count in ``n_unpredicted`` and are reported, not silently dropped. ``init``: the
-    full-data calibration, used only to warm-start each fold's refinement.
+    count in ``n_unpredicted`` and are reported, not silently dropped; ``errors``: image
+    id → (N,) error length of each active observation (px), NaN where unpredicted.
+    ``init``: the full-data calibration, used only to warm-start each fold's refinement.
     """
     ids = sorted(im.image_id for im in matches.accepted())
     if len(ids) < folds:
         folds = len(ids)
     rep = Reporter(progress, cancel, total=folds)
-    sq, n, unpred, failed = 0.0, 0, 0, []
+    errors, failed = {}, []
     for f in range(folds):
         test = [i for j, i in enumerate(ids) if j % folds == f]
-        train_exclude = set(test)
+        for i in test:
+            errors[i] = np.full(int(matches[i].active_mask.sum()), np.nan)
         try:
-            calib = calibrate(matches, model, image_size=image_size, exclude=train_exclude,
+            calib = calibrate(matches, model, image_size=image_size, exclude=set(test),
                               init=init, cancel=cancel)
         except Cancelled:
             raise
         except ValueError as e:
             failed.append(f"fold {f}: {e}")
-            unpred += sum(matches[i].active_mask.sum() for i in test)
             rep.step(f"{model}: fold {f + 1}/{folds} failed")
             continue
         for i in test:
@@ -146,16 +153,31 @@ def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int
             try:
                 R, t = pose_with_frozen_model(calib.model, px, X)
             except (ValueError, np.linalg.LinAlgError):
-                unpred += len(px)
                 continue
-            e = project_near(calib.model, X @ R.T + t, px) - px
-            good = np.isfinite(e).all(axis=1)
-            unpred += int((~good).sum())
-            sq += float((e[good] ** 2).sum())
-            n += int(good.sum())
+            errors[i] = np.linalg.norm(project_near(calib.model, X @ R.T + t, px) - px, axis=1)
         rep.step(f"{model}: fold {f + 1}/{folds}")
-    return {"cv_rms_px": float(np.sqrt(sq / n)) if n else float("nan"), "n_test": n,
-            "n_unpredicted": int(unpred), "failed_folds": failed}
+    e = np.concatenate(list(errors.values())) if errors else np.zeros(0)
+    good = np.isfinite(e)
+    return {"cv_rms_px": float(np.sqrt(np.mean(e[good] ** 2))) if good.any() else float("nan"),
+            "n_test": int(good.sum()), "n_unpredicted": int((~good).sum()),
+            "failed_folds": failed, "errors": errors}
+
+
+def common_cv_rms(cvs: dict) -> dict:
+    """Cross-validation RMS of each model over the test observations that *every* model
+    predicts: name → px (NaN when they share none). cvs: name → :func:`cross_validate`
+    result. Models are compared on the same observations: a generic model without a ray
+    at a pixel seen by a single training grid is not credited with skipping it."""
+    if not cvs:
+        return {}
+    ids = next(iter(cvs.values()))["errors"].keys()
+    mask = {i: np.logical_and.reduce([np.isfinite(c["errors"][i]) for c in cvs.values()])
+            for i in ids}
+    out = {}
+    for name, c in cvs.items():
+        e = np.concatenate([c["errors"][i][mask[i]] for i in ids]) if ids else np.zeros(0)
+        out[name] = float(np.sqrt(np.mean(e ** 2))) if len(e) else float("nan")
+    return out
 
 
 # --- reports ---------------------------------------------------------------------------------
@@ -205,21 +227,28 @@ class Comparison:
 
 
 def recommend(rows: list[dict], tolerance: float = 0.05) -> tuple[str | None, str]:
-    """Simplest model whose cross-validation RMS is within ``tolerance`` of the best."""
+    """Simplest model whose cross-validation RMS is within ``tolerance`` of the best.
+
+    The RMS compared is ``cv_common_rms_px`` (every model on the same test observations)
+    when every row has it, else ``cv_rms_px``.
+    """
     scored = [r for r in rows if np.isfinite(r["cv_rms_px"])]
     if not scored:
         return None, "no model could be cross-validated"
-    best = min(scored, key=lambda r: r["cv_rms_px"])
-    near = [r for r in scored if r["cv_rms_px"] <= best["cv_rms_px"] * (1 + tolerance)]
-    pick = min(near, key=lambda r: (MODELS.index(r["model"]), r["cv_rms_px"]))
+    key = "cv_common_rms_px" if all(np.isfinite(r.get("cv_common_rms_px", np.nan))
+                                    for r in scored) else "cv_rms_px"
+    on = " on the test observations every model predicts" if key != "cv_rms_px" else ""
+    best = min(scored, key=lambda r: r[key])
+    near = [r for r in scored if r[key] <= best[key] * (1 + tolerance)]
+    pick = min(near, key=lambda r: (MODELS.index(r["model"]), r[key]))
     if pick is best:
-        reason = (f"lowest cross-validation RMS ({best['cv_rms_px']:.3f} px) and no simpler "
+        reason = (f"lowest cross-validation RMS{on} ({best[key]:.3f} px) and no simpler "
                   f"model within {tolerance:.0%} of it")
     else:
         simpler = (f"fewer parameters ({pick['n_params']} vs {best['n_params']})"
                    if pick["n_params"] < best["n_params"] else "a simpler model")
-        reason = (f"cross-validation RMS {pick['cv_rms_px']:.3f} px, within {tolerance:.0%} of "
-                  f"the best ({best['model']}, {best['cv_rms_px']:.3f} px) with {simpler}: "
+        reason = (f"cross-validation RMS{on} {pick[key]:.3f} px, within {tolerance:.0%} of "
+                  f"the best ({best['model']}, {best[key]:.3f} px) with {simpler}: "
                   "the extra generality only fits noise")
     return pick["model"], reason
 
@@ -235,7 +264,7 @@ def compare_models(matches: MatchSet, models=None, *, image_size=None, cv: bool 
     """Fit and cross-validate every model of ``models`` (default: all applicable)."""
     models = tuple(models or applicable_models(matches))
     rep = Reporter(progress, cancel, total=len(models) * (1 + (FOLDS if cv else 0)))
-    rows, calibs, failed = [], {}, {}
+    rows, calibs, failed, cvs = [], {}, {}, {}
     for name in models:
         t0 = time.perf_counter()
         try:
@@ -257,5 +286,11 @@ def compare_models(matches: MatchSet, models=None, *, image_size=None, cv: bool 
             rep.done += FOLDS
         rows.append(model_report(name, calib, cvres))
         calibs[name] = calib
+        if cvres is not None:
+            cvs[name] = cvres
+    common = common_cv_rms(cvs)
+    for r in rows:
+        if r["model"] in common:
+            r["cv_common_rms_px"] = common[r["model"]]
     rec, reason = recommend(rows, tolerance) if cv else (None, "cross-validation not run")
     return Comparison(rows, calibs, failed, rec, reason)

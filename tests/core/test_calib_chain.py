@@ -227,3 +227,35 @@ def test_calibration_result_round_trip():
         and s["median_px"] <= s["p95_px"] \
         <= s["max_px"]
     assert any("mirror" in w for w in cal.warnings)
+
+
+def test_poor_axial_linear_start_is_rerun_from_the_central_start():
+    """Stereo, σ 0.3 px, 16 grids, seed 1: the axial linear start fits its three grids
+    (after its polish) but leads the chain into a wrong basin (17 % of the observations
+    flagged); the §5.6 central start is run too and the better calibration kept."""
+    ms, _ = dense_scene("stereo", K=16, seed=1, noise_px=0.3)
+    cal = calibrate_generic(ms, "axial")
+    assert cal.kind == "axial"
+    assert any("kept the central start" in w for w in cal.warnings)
+    assert cal.info["pipeline"].startswith("central init")
+    # reprojection RMS at its statistical expectation σ√2·√(1 − p/n) (within 10 %)
+    n = 2 * cal.n_observations()
+    expected = 0.3 * np.sqrt(2) * np.sqrt(1 - cal.info["n_params"] / n)
+    assert 0.9 * expected < cal.rms_px() < 1.1 * expected
+    assert cal.n_outliers() < 0.02 * cal.n_observations()
+
+
+@pytest.mark.parametrize("ctype,kind", [("pinhole", "central"), ("rig", "noncentral")])
+def test_warm_start_from_a_calibration_on_more_grids(ctype, kind):
+    """A cross-validation fold: starting from the full calibration's poses gives the
+    calibration of the subset that a cold start gives."""
+    ms, _ = dense_scene(ctype, K=8, seed=2, noise_px=0.3)
+    full = calibrate_generic(ms, kind)
+    out = {full.image_ids[0], full.image_ids[5]}       # the full fit's reference among them
+    warm = calibrate_generic(ms, kind, exclude=out, init=full)
+    cold = calibrate_generic(ms, kind, exclude=out)
+    assert warm.info["pipeline"] == f"warm start → {kind} bundle adjustment"
+    assert set(warm.image_ids) == set(cold.image_ids) == set(ms.ids()) - out
+    assert warm.rms_px() == pytest.approx(cold.rms_px(), rel=0.01)
+    with pytest.raises(CalibrationError, match="no flips or mirror"):
+        calibrate_generic(ms, kind, exclude=out, init=full, mirror=True)

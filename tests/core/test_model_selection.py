@@ -26,3 +26,29 @@ def test_recommended_model_has_the_true_kind(ctype, grids, kind):
     for m in GENERIC_MODELS:
         if m != cmp.recommended:
             assert by[m]["cv_rms_px"] > by[cmp.recommended]["cv_rms_px"]
+
+
+def test_held_out_image_pose_ignores_a_few_wrong_rays():
+    """Cross-validation poses each test image against the frozen model; 10 % of its
+    points on wrong rays (a rig's seam, two-point rays) must not tilt the pose."""
+    import numpy as np
+
+    from core.calib.chain import calibrate_generic
+    from core.calib.compare import pose_with_frozen_model
+    from core.calib.pose import pose_from_rays
+
+    ms, _ = dense_scene("pinhole", K=6, seed=3)
+    cal = calibrate_generic(ms, "central", robust=False)
+    iid = cal.image_ids[2]
+    px, X = ms[iid].active()
+    k = list(cal.image_ids).index(iid)
+    bad = np.random.default_rng(0).random(len(X)) < 0.1
+    Xw = X.copy()
+    Xw[bad, :2] += 2.0                                   # 20 % of the grid side off
+    R, t = pose_with_frozen_model(cal.model, px, Xw)
+    o, d = cal.model.unproject(px)
+    R_ls, t_ls = pose_from_rays(o, d, Xw, kind="central")
+    err = np.linalg.norm(t - cal.t[k])
+    err_ls = np.linalg.norm(t_ls - cal.t[k])
+    assert err < 0.05 * err_ls and err < 1e-3 * np.linalg.norm(cal.t[k])
+    assert np.degrees(np.arccos(np.clip((np.trace(R.T @ cal.R[k]) - 1) / 2, -1, 1))) < 0.01
