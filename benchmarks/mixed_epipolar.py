@@ -1,6 +1,7 @@
 """Mixed-camera epipolar geometry: the papers' experiments (spec §6) rerun on synthetic data.
 
-    .venv/bin/python benchmarks/mixed_epipolar.py [--trials 200] [--b2-trials 8] [--seed 0]
+    .venv/bin/python benchmarks/mixed_epipolar.py [--trials 200] [--b2-trials 8]
+        [--hyper-trials 20] [--seed 0]
 
 Prints markdown tables, side by side with the figures of [S] (Sturm, OMNIVIS 2002) and
 [B] (Barreto & Daniilidis, CVPR 2006), and the spec's indicative synthetic baselines:
@@ -10,7 +11,8 @@ Prints markdown tables, side by side with the figures of [S] (Sturm, OMNIVIS 200
 * S-3 perspective focal length by calibration transfer;
 * B-1 [B] Table 1, null-space dimensions with both views 6-lifted;
 * B-2 para + division, LO-RANSAC two-step (54 inliers + 47 outliers), corner distortion;
-* estimation time per pair type (papers' linear solve, with Sampson refinement, RANSAC).
+* persp · hyperbolic rank-3 F: noisy residual against the noise level, RANSAC at 30 %;
+* estimation time per pair type (papers' linear solve, with refinement, RANSAC).
 """
 from __future__ import annotations
 
@@ -122,11 +124,52 @@ def b2(trials, rng):
               f"{fmt(kept, 0)} | {fmt(acc, 0)} | {base[s]} |")
 
 
+def hyper(trials, rng, n=150):
+    print(f"\n### Persp · hyperbolic 6×6 rank-3 F (eq. 31), N = {n}, {trials} scenes per row\n")
+    print("Issue 7 asks for a noisy residual within 20 % of the noise level (0.8–1.2 σ) and "
+          "RANSAC recovery with 30 % outliers. Residual = RMS of the combined curve distance "
+          "on the noisy matches (the true F gives ≈ 1.0 σ); clean = the same on the noise-free "
+          "matches. RANSAC: threshold 3σ, confidence 0.99, outliers replace image-2 points.\n")
+    print("| pair | σ (px) | true F rms/σ | linear (papers) rms/σ | structured rms/σ, median "
+          "[min, max] | clean rms/σ, median [max] | RANSAC 30 %: kept / accepted, median "
+          "| RANSAC clean rms/σ, median [max] |")
+    print("|---|---|---|---|---|---|---|---|")
+    for k1, k2 in (("persp", "hyper"), ("hyper", "persp")):
+        c1, c2 = pair_cameras(k1, k2)
+        truth = ep.fundamental_from_cameras(c1, c2, k1, k2)
+        for s in (0.25, 0.5, 1.0):
+            r = {k: [] for k in ("true", "lin", "est", "clean", "kept", "acc", "rclean")}
+            for _ in range(trials):
+                _, (p1, p2) = sample_scene([c1, c2], n, rng)
+                q1, q2 = add_noise(p1, s, rng), add_noise(p2, s, rng)
+
+                def rms(f, a, b):
+                    return np.sqrt(np.mean(ep.epipolar_residuals(f, a, b)[2] ** 2)) / s
+
+                est = ep.estimate_fundamental(q1, q2, k1, k2)
+                r["true"].append(rms(truth, q1, q2))
+                r["lin"].append(rms(ep.estimate_fundamental(q1, q2, k1, k2, refine=False), q1, q2))
+                r["est"].append(rms(est, q1, q2))
+                r["clean"].append(rms(est, p1, p2))
+                o1, o2, out = add_outliers(q1[:100], q2[:100], 0.3, rng,
+                                           [c1.image_size, c2.image_size])
+                res = ep.ransac_fundamental(o1, o2, k1, k2, threshold=3 * s, confidence=0.99,
+                                            seed=0)
+                r["kept"].append(100 * res.inliers[~out].mean())
+                r["acc"].append(100 * res.inliers[out].mean())
+                r["rclean"].append(rms(res.fundamental, p1[:100][~out], p2[:100][~out]))
+            print(f"| {k1} · {k2} | {s} | {fmt(med(r['true']))} | {fmt(med(r['lin']))} | "
+                  f"{fmt(med(r['est']))} [{fmt(min(r['est']))}, {fmt(max(r['est']))}] | "
+                  f"{fmt(med(r['clean']))} [{fmt(max(r['clean']))}] | "
+                  f"{fmt(med(r['kept']), 0)} % / {fmt(med(r['acc']), 0)} % | "
+                  f"{fmt(med(r['rclean']))} [{fmt(max(r['rclean']))}] |")
+
+
 def timing(rng, n=200):
     print(f"\n### Estimation time per pair type (N = {n}, σ = 0.5 px; RANSAC: 30 % outliers, "
-          "hyperbolic pairs 10 %, threshold 1.5 px, confidence 0.99)\n")
-    print("| pair | F size | rank | min N | linear (papers) ms | rms px | linear + Sampson ms | rms px "
-          "| RANSAC s | iterations | inliers kept |")
+          "threshold 1.5 px, confidence 0.99)\n")
+    print("| pair | F size | rank | min N | linear (papers) ms | rms px | linear + refinement ms "
+          "| rms px | RANSAC s | iterations | inliers kept |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for k1, k2 in PAIR_TYPES:
         c1, c2 = pair_cameras(k1, k2)
@@ -140,8 +183,7 @@ def timing(rng, n=200):
             dt = time.perf_counter() - t0
             rms = np.sqrt(np.mean(ep.epipolar_residuals(f, q1, q2)[2] ** 2))
             row += [f"{1e3 * dt:.1f}", fmt(rms, 3)]
-        frac = 0.1 if spec.rank == 3 else 0.3
-        o1, o2, out = add_outliers(q1, q2, frac, rng, [c1.image_size, c2.image_size])
+        o1, o2, out = add_outliers(q1, q2, 0.3, rng, [c1.image_size, c2.image_size])
         t0 = time.perf_counter()
         res = ep.ransac_fundamental(o1, o2, spec, threshold=1.5, confidence=0.99, seed=0)
         dt = time.perf_counter() - t0
@@ -153,6 +195,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--trials", type=int, default=200, help="trials per noise level (S-1..S-3)")
     ap.add_argument("--b2-trials", type=int, default=8, help="trials per noise level (B-2)")
+    ap.add_argument("--hyper-trials", type=int, default=20,
+                    help="scenes per noise level (persp · hyperbolic accuracy)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
@@ -166,6 +210,7 @@ def main(argv=None) -> int:
     s2(args.trials, rng)
     s3(args.trials, rng)
     b2(args.b2_trials, rng)
+    hyper(args.hyper_trials, rng)
     timing(rng)
     return 0
 

@@ -1006,6 +1006,7 @@ def _assemble(ch: _Chain, matches, grids, size, warnings, info, t_start, n_param
         if single:
             warnings.append(f"{single} pixels are seen by a single grid: too few grid points "
                             f"per ray for the {ch.kind} model, they get no ray")
+    warnings += _trust_warnings(ch, info)
     lost = sum(int((used[i] & ~np.isfinite(residuals_px[i]).all(axis=1)).sum()) for i in used)
     info["n_not_projected"] = lost
     info["n_rays"] = int(has.sum())
@@ -1020,6 +1021,36 @@ def _assemble(ch: _Chain, matches, grids, size, warnings, info, t_start, n_param
         ray_point=ray_point, outliers=outliers, steps=tuple(ch.steps),
         warnings=tuple(dict.fromkeys(warnings)), time_s=time.perf_counter() - t_start,
         info=info, used=used)
+
+
+def _trust_warnings(ch: _Chain, info: dict) -> list[str]:
+    """Spec §10.4 warnings 3, 4 and 11 on the final chain; the flagged pixels go to
+    ``info`` (``fixed_line_pixels``, ``short_spread_pixels``, ``minimal_ray_pixels``)."""
+    from core.calib import diagnostics as dg
+    from core.calib.rays import posed_points
+
+    out, ids, px = [], [str(i) for i in ch.table.image_ids], ch.table.pixels
+    if ch.planar and len(ch.posed) >= 2:
+        pairs, fl = dg.fixed_line_pairs(ch.R[ch.posed], ch.t[ch.posed], ch.table.Q[ch.posed],
+                                        [ids[k] for k in ch.posed])
+        if pairs:
+            names = ", ".join(f"{a}–{b}" for a, b in pairs[:3]) + (" …" if len(pairs) > 3 else "")
+            out.append(f"grid pair(s) {names} differ by a rotation about a line in the grid "
+                       f"plane: the {int(fl.sum())} pixels that see that line get no "
+                       "constraint from them")
+            info["fixed_line_pixels"] = px[fl]
+    X = posed_points(ch._table_view(), ch.R, ch.t, ch.posed)
+    short = dg.short_spread_rays(X, ch.origins, ch.directions)
+    n_rays = int(np.isfinite(ch.directions).all(axis=1).sum())
+    w = dg.spread_warning(short, n_rays, ch.kind)
+    if w:
+        out.append(w)
+        info["short_spread_pixels"] = px[short]
+    minimal, w = dg.minimal_rays(np.isfinite(X).all(axis=-1).sum(axis=1), ch.kind)
+    if w:
+        out.append(w)
+        info["minimal_ray_pixels"] = px[minimal]
+    return out
 
 
 def bundle_problem(cal: Calibration, matches: MatchSet, weights: bool = True):

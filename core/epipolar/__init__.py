@@ -23,7 +23,8 @@ from .curves import (EpipolarCurve, distance_to_curves, epipolar_curve, epipolar
                      epipoles, intersect_conics, split_line_pair)
 from .errors import (Degenerate, EpipolarError, NoBilinearForm, NoValidCamera,
                      TooFewCorrespondences, Underdetermined)
-from .estimate import estimate_fundamental, normalising_transform
+from .estimate import (HyperbolicFit, estimate_fundamental, fit_hyperbolic, hyper_fundamental,
+                       normalising_transform)
 from .fundamental import (Fundamental, PairSpec, essential, fundamental_from_cameras, pair_spec,
                           same_up_to_scale)
 from .homography import estimate_homography, plane_homography, transfer_points

@@ -5,10 +5,15 @@ lifted as T, T^ or Λ(T)), stack unit-norm rows ``kron(l1, l2)``, take the last 
 singular vector, reshape row-major, enforce the catalogue rank, denormalise with
 ``F = L1^T F_n L2``.
 
+Refinement (``refine=True``): Sampson LM over rank-r ``A B^T`` for the rank-2 pairs;
+for the rank-3 persp · hyperbolic pairs a fit over eq. 31's factors (G = K^{-T} E, ξ,
+H_c), started from a grid over the hyperbolic view's ξ, focal and principal point.
+
 Synopsis::
 
     fund = estimate_fundamental(px1, px2, "para", "persp")      # (N,2), (N,2) pixels
     fund.F            # (4,3): sturm4(px1) @ F @ px2_h ≈ 0
+    fit = fit_hyperbolic(px_persp, px_hyper, "persp", "hyper")  # F, G, ξ, H_c, leverage
 """
 from __future__ import annotations
 
@@ -83,6 +88,9 @@ def estimate_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec
     SVD truncation of a noisy linear estimate is far from the best rank-r matrix (tens
     of pixels), and this step brings the residual to the noise level. For para6 /
     division6 sides the 4-lift estimate, lifted by ``q^ = L x~``, is a second start.
+    Rank-3 persp · hyperbolic pairs (more than 36 points) are refined over the factors
+    of eq. 31 instead (:func:`fit_hyperbolic`): an arbitrary rank-3 6×6 matrix is no
+    valid F, and the Sampson-optimal one is far off (1.1–1.4 σ).
     rank_constraint=False returns the unconstrained linear solution (no rank enforcement,
     no refinement): RANSAC scores these, since a truncated 4×4 / 6×6 is much worse.
     """
@@ -262,13 +270,14 @@ def _rodrigues(w: np.ndarray) -> np.ndarray:
 
 class _HyperParams:
     """13 parameters of eq. 31 around a base: rotation increments of G's singular frames
-    (3 + 3), its second singular value (the first is 1), ξ, and H_c's five entries."""
+    (3 + 3), its second singular value (the first is 1), z with ξ = sin² z (so that
+    0 ≤ ξ ≤ 1, a hyperbolic, parabolic or perspective view), and H_c's five entries."""
 
     def __init__(self, G: np.ndarray, xi: float, H: np.ndarray):
         U, S, Vt = np.linalg.svd(G)
         self.U, self.V = U, Vt.T
         H = H / H[2, 2]
-        self.x0 = np.array([0, 0, 0, 0, 0, 0, S[1] / S[0], xi,
+        self.x0 = np.array([0, 0, 0, 0, 0, 0, S[1] / S[0], np.arcsin(np.sqrt(xi)),
                             H[0, 0], H[0, 1], H[0, 2], H[1, 1], H[1, 2]], float)
 
     def F_factors(self, x: np.ndarray):
@@ -282,7 +291,7 @@ class _HyperParams:
         H[..., 0, :] = x[..., 8:11]
         H[..., 1, 1:] = x[..., 11:13]
         H[..., 2, 2] = 1.0
-        return G, x[..., 7], H
+        return G, np.sin(x[..., 7]) ** 2, H
 
     def F(self, x: np.ndarray) -> np.ndarray:
         """(..., 6, 6) F of parameter vectors x (..., 13)."""
@@ -336,12 +345,14 @@ def _hyper_grid_starts(q1: np.ndarray, q2: np.ndarray, count: int) -> list:
 class HyperbolicFit:
     """A perspective · hyperbolic F fitted over the factors of eq. 31, in the pair's order.
 
-    fundamental: the (6,6) F; G (3,3) unit-norm ``K_y^{-T} E`` (pixels); xi and Hc (3,3),
-    ``Hc[2,2] = 1``, the hyperbolic view's mirror parameter and collineation (pixels) of
-    the fitted member — poorly determined when the view covers a narrow field (ξ trades
-    against the focal length), so a by-product rather than a calibration; residuals (N,)
-    signed Sampson errors (px); leverage (N,) diagonal of the hat matrix of the
-    13-parameter fit (mean 13/N; a match with leverage near 1 is fitted whatever it is).
+    fundamental: the (6,6) F; G (3,3) unit-norm ``K_y^{-T} E`` (pixels); xi (0 ≤ ξ ≤ 1)
+    and Hc (3,3), ``Hc[2,2] = 1``, the hyperbolic view's mirror parameter and collineation
+    (pixels). All exact on noise-free data; under noise ξ and Hc are poorly determined
+    when the view covers a narrow field (ξ trades against the focal length: on the demo
+    scene at σ = 0.5 px the fit ends near ξ = 1 with the same residual), so they are a
+    by-product, not a calibration. residuals (N,) signed Sampson errors (px); leverage
+    (N,) diagonal of the hat matrix of the 13-parameter fit (mean 13/N; a match of
+    leverage near 1 is fitted whatever it is).
     """
 
     fundamental: Fundamental
@@ -394,10 +405,11 @@ def _refine_hyperbolic(Fn, p1, p2, T1, T2, spec: PairSpec) -> np.ndarray:
 
     Rank-3 6×6 matrices (26 dof) are a much larger set than the valid F's (13 dof); away
     from it the perspective-side curve is no longer a line pair, and minimising the Sampson
-    or even the true curve distance over all rank-3 matrices stopped at 1.1–1.4 σ with a
-    far-off F. Here F = D~ Λ(G) Δ~_c(ξ)^T Λ(H)^{-1} (:func:`hyper_fundamental`) is fitted
-    directly (:func:`_fit_hyperbolic`): starts from a grid over (ξ, focal, principal
-    point) with G from the 8-point solve on the forward rays, then Levenberg–Marquardt.
+    or even the true curve distance over all rank-3 matrices ends at 1.1–1.4 σ with an F
+    far from the truth on the noise-free points. Here F = D~ Λ(G) Δ~_c(ξ)^T Λ(H)^{-1}
+    (:func:`hyper_fundamental`) is fitted directly (:func:`_fit_hyperbolic`): starts from
+    a grid over (ξ, focal, principal point) with G from the 8-point solve on the forward
+    rays, then Levenberg–Marquardt.
     The result, or the linear estimate when it has the smaller sum of squared curve
     distances (noise-free data, where the linear solve is exact), is returned.
     """

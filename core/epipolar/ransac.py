@@ -8,6 +8,11 @@ spoil them); each new best is refined by the full estimator (rank + Sampson refi
 on its inliers (local optimisation); the iteration count adapts to the inlier ratio;
 the result is the full estimate on the informative inliers (:func:`informative`).
 
+Pairs with 35-point linear samples (6-lifted para6 / division6 views, and the rank-3
+persp · hyperbolic pairs) are searched through a 4-lift proxy pair with small samples,
+then refitted with their own estimator on the proxy consensus and re-scored with the
+true curve distances (:func:`ransac_fundamental`).
+
 Synopsis::
 
     res = ransac_fundamental(px1, px2, "para", "persp", threshold=1.5, seed=0)
@@ -159,10 +164,12 @@ def _ransac_by_proxy(p1, p2, spec, threshold, confidence, max_iterations, local_
     inl, fund, best = proxy.inliers, None, None
     for thr in (2 * threshold, threshold, threshold):  # shrink from the proxy's 4 thresholds
         if inl.sum() < spec.min_n:
+            if best is not None:  # this round lost the consensus: keep the best so far
+                break
             raise Degenerate(f"RANSAC found no consensus of {spec.min_n} correspondences for "
                              f"{spec.name}")
         use = informative(fund, p1, p2, lifted, inl) if fund is not None else inl
-        if spec.rank >= 3:
+        if spec.rank >= 3 and use.sum() > spec.rank * sum(spec.shape):
             fund = _fit_hyperbolic_robust(p1, p2, spec, use, thr, lifted)
         else:
             use &= ~leverage_outliers(p1, p2, spec, use, thr, lifted)
@@ -204,6 +211,12 @@ def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
     searched with their 4-lift proxy pair (15-point samples, 4× the threshold, exact for
     division views, approximate for para views with skew or aspect ≠ 1); the 6-lift F is
     then fitted on the proxy consensus and re-scored with ``threshold`` (``use_proxy``).
+    Hyperbolic views likewise, with a division-model 4-lift proxy (persp · division,
+    11-point samples; the unified model's departure from a pinhole is close to a
+    division-model distortion, the proxy explains hyperbolic data to about the noise),
+    then the structured 6×6 fit of eq. 31 (:func:`core.epipolar.estimate.fit_hyperbolic`)
+    without the wrong matches it bends to (:func:`_fit_hyperbolic_robust`). Of the
+    refits at 2, 1 and 1 × ``threshold``, the one of least MSAC cost is returned.
     """
     spec = kind1 if isinstance(kind1, PairSpec) else pair_spec(kind1, kind2)
     p1, p2 = _check_pixels(px1, px2)

@@ -1,11 +1,14 @@
 """Lifted fundamental matrices of every catalogue pair (spec §2.2): ground truth, shape,
-rank, linear estimation (noise-free and noisy), and the pairs without a bilinear form."""
+rank, linear estimation (noise-free and noisy), the structured persp · hyperbolic fit, and
+the pairs without a bilinear form."""
 import numpy as np
 import pytest
 
 from core import epipolar as ep
-from core.epipolar.lifting import lift, skew
+from core.epipolar.estimate import fit_hyperbolic, hyper_fundamental
+from core.epipolar.lifting import conic_from_lifted, lift, skew
 from core.epipolar.synthetic import PAIR_TYPES, add_noise, pair_cameras, sample_scene
+
 
 def scene(k1, k2, n, seed):
     c1, c2 = pair_cameras(k1, k2)
@@ -58,33 +61,83 @@ def test_noise_free_linear_estimate_equals_ground_truth_up_to_scale(k1, k2):
         assert ep.same_up_to_scale(est.F, truth.F) < 1e-7
 
 
-@pytest.mark.parametrize("k1,k2", [p for p in PAIR_TYPES if "hyper" not in p])
-def test_noisy_estimate_residual_within_20_percent_of_noise(k1, k2):
+HYPER_PAIRS = [("persp", "hyper"), ("hyper", "persp")]
+# every pair on seed 2; the hyperbolic pairs (structured refinement over eq. 31's factors,
+# started from a grid) on two more scenes
+NOISY_CASES = [(k1, k2, 2) for k1, k2 in PAIR_TYPES] + [
+    (k1, k2, seed) for k1, k2 in HYPER_PAIRS for seed in (5, 7)]
+
+
+def rms(fund, q1, q2):
+    return np.sqrt(np.mean(ep.epipolar_residuals(fund, q1, q2)[2] ** 2))
+
+
+@pytest.mark.parametrize("k1,k2,seed", NOISY_CASES)
+def test_noisy_estimate_residual_within_20_percent_of_noise(k1, k2, seed):
     sigma = 0.5
-    c1, c2, p1, p2 = scene(k1, k2, 300, 2)
+    c1, c2, p1, p2 = scene(k1, k2, 300, seed)
     rng = np.random.default_rng(3)
     q1, q2 = add_noise(p1, sigma, rng), add_noise(p2, sigma, rng)
     est = ep.estimate_fundamental(q1, q2, k1, k2)
-    rms = np.sqrt(np.mean(ep.epipolar_residuals(est, q1, q2)[2] ** 2))
-    assert 0.8 * sigma < rms < 1.2 * sigma
+    assert 0.8 * sigma < rms(est, q1, q2) < 1.2 * sigma
     # and it is close to the truth on the clean points
-    clean = ep.epipolar_residuals(est, p1, p2)[2]
-    assert np.sqrt(np.mean(clean ** 2)) < 0.5 * sigma
+    assert rms(est, p1, p2) < 0.5 * sigma
 
 
-@pytest.mark.parametrize("k1,k2", [("persp", "hyper"), ("hyper", "persp")])
-def test_noisy_hyperbolic_estimate_is_within_three_times_the_noise(k1, k2):
-    # known weakness: the rank-3 6x6 refinement stops in a local minimum at 2-2.6 σ
-    # (the papers' linear estimate with SVD truncation is much worse)
+def test_hyperbolic_F_in_factored_form_equals_eq31():
+    # F = D~ Λ(K^-T E) Δ~_c^T Λ(H_c)^-1, the parametrisation the refinement fits
+    c_p, c_h, _, _ = scene("persp", "hyper", 10, 0)
+    G = np.linalg.inv(c_p.K).T @ ep.essential(c_h, c_p)
+    F = hyper_fundamental(G, c_h.xi, c_h.Hc)
+    assert ep.same_up_to_scale(F, ep.fundamental_from_cameras(c_p, c_h).F) < 1e-12
+    assert ep.same_up_to_scale(F, hyper_fundamental(3 * G, c_h.xi, 2 * c_h.Hc)) < 1e-12
+
+
+@pytest.mark.parametrize("k1,k2", HYPER_PAIRS)
+def test_structured_hyperbolic_fit_recovers_the_cameras_without_noise(k1, k2):
+    c1, c2, p1, p2 = scene(k1, k2, 120, 1)
+    c_p, c_h = (c1, c2) if k1 == "persp" else (c2, c1)
+    fit = fit_hyperbolic(p1, p2, k1, k2)
+    truth = ep.fundamental_from_cameras(c1, c2, k1, k2)
+    assert ep.same_up_to_scale(fit.fundamental.F, truth.F) < 1e-9
+    assert abs(fit.xi - c_h.xi) < 1e-8
+    assert np.allclose(fit.Hc, c_h.Hc, rtol=1e-8, atol=1e-6)
+    G = np.linalg.inv(c_p.K).T @ ep.essential(c_h, c_p)
+    assert ep.same_up_to_scale(fit.G, G) < 1e-8
+    assert np.max(np.abs(fit.residuals)) < 1e-8
+    assert fit.leverage.sum() == pytest.approx(13, abs=1e-6)  # trace of the hat matrix
+
+
+@pytest.mark.parametrize("k1,k2", HYPER_PAIRS)
+def test_hyperbolic_estimate_has_line_pair_curves_unlike_the_linear_one(k1, k2):
+    # why the structured refinement: the papers' linear estimate (SVD rank truncation) is
+    # not a valid persp·hyper F: its perspective-side curves are no line pairs, and it
+    # is much farther from the data
     sigma = 0.5
     c1, c2, p1, p2 = scene(k1, k2, 150, 2)
     rng = np.random.default_rng(3)
     q1, q2 = add_noise(p1, sigma, rng), add_noise(p2, sigma, rng)
     est = ep.estimate_fundamental(q1, q2, k1, k2)
-    rms = np.sqrt(np.mean(ep.epipolar_residuals(est, q1, q2)[2] ** 2))
-    assert 0.8 * sigma < rms < 3 * sigma
     plain = ep.estimate_fundamental(q1, q2, k1, k2, refine=False)
-    assert np.sqrt(np.mean(ep.epipolar_residuals(plain, q1, q2)[2] ** 2)) > 1.5 * rms
+
+    def flatness(fund):  # median |λ_min| / |λ_max| of the perspective-side conics
+        F, qp, qh = (fund.F, q1, q2) if k1 == "persp" else (fund.F.T, q2, q1)
+        Ti = np.linalg.inv(ep.normalising_transform(qp))  # conics in normalised units
+        C = [Ti.T @ conic_from_lifted(c) @ Ti for c in lift(qh, "veronese6") @ F.T]
+        w = np.sort(np.abs(np.linalg.eigvalsh(C)), axis=1)
+        return np.median(w[:, 0] / w[:, 2])
+
+    assert flatness(est) < 1e-9
+    assert flatness(plain) > 1e-5
+    assert rms(plain, q1, q2) > 1.5 * rms(est, q1, q2)
+
+
+def test_structured_hyperbolic_fit_refuses_other_pairs_and_too_few_points():
+    c1, c2, p1, p2 = scene("persp", "hyper", 40, 0)
+    with pytest.raises(ValueError, match="not a perspective"):
+        fit_hyperbolic(p1, p2, "persp", "para")
+    with pytest.raises(ep.TooFewCorrespondences, match="more than 36"):
+        fit_hyperbolic(p1[:36], p2[:36], "persp", "hyper")
 
 
 def test_papers_linear_estimator_without_refinement_is_far_off_for_4x4():

@@ -31,29 +31,31 @@ def assert_consensus(res, q1, q2, out, p1, p2, clean_rms, accepted=0.1, kept=0.9
     assert np.sqrt(np.mean(e ** 2)) < clean_rms
 
 
-# 30 % outliers for every pair type except the hyperbolic ones (35-point samples, below);
-# 6-lifted para6/division6 views are searched through their 4-lift proxy
+# 30 % outliers for every pair type; 6-lifted para6/division6 views are searched through
+# their 4-lift proxy, hyperbolic views through a division-model 4-lift proxy (11-point
+# samples instead of 35: 0.7^35 ≈ 4e-6 would need ~10^6 samples)
 @pytest.mark.parametrize("k1,k2", [("persp", "persp"), ("affine", "affine"), ("persp", "affine"),
                                    ("persp", "para"), ("affine", "para"), ("para", "para"),
                                    ("persp", "division"), ("para", "division"),
                                    ("division", "division"), ("persp", "para6"),
                                    ("para", "persp"), ("persp", "division6"),
                                    ("para6", "para6"), ("para6", "division6"),
-                                   ("division6", "division6")])
+                                   ("division6", "division6"), ("persp", "hyper"),
+                                   ("hyper", "persp")])
 def test_ransac_recovers_F_with_30_percent_outliers(k1, k2):
     c1, c2, p1, p2, q1, q2, out = noisy_pair(k1, k2, 100, 0.3, 0)
     res = ep.ransac_fundamental(q1, q2, k1, k2, threshold=3 * SIGMA, confidence=0.99, seed=1)
     assert_consensus(res, q1, q2, out, p1, p2, clean_rms=SIGMA)
 
 
-# hyperbolic pairs have no smaller proxy: 35-point minimal samples, 0.7^35 ≈ 4e-6, so 30 %
-# outliers would need ~10^6 samples; shown here with 10 % outliers
-@pytest.mark.parametrize("k1,k2", [("persp", "hyper"), ("hyper", "persp")])
-def test_ransac_hyperbolic_35_point_samples_with_10_percent_outliers(k1, k2):
-    c1, c2, p1, p2, q1, q2, out = noisy_pair(k1, k2, 150, 0.1, 0)
-    res = ep.ransac_fundamental(q1, q2, k1, k2, threshold=4 * SIGMA, confidence=0.9, seed=1)
-    # hyperbolic refinement weakness (test_epipolar_fundamental): clean rms up to 5 σ
-    assert_consensus(res, q1, q2, out, p1, p2, clean_rms=5 * SIGMA, kept=0.85)
+def test_ransac_hyperbolic_leaves_out_wrong_matches_the_structured_fit_bends_to():
+    # in this scene two wrong matches far out in the hyperbolic image lie within the proxy's
+    # threshold and the 13 parameters fit them exactly (leverage ≈ 1, clean rms 0.66 px);
+    # the leave-one-out test on the structured fit drops them
+    c1, c2, p1, p2, q1, q2, out = noisy_pair("persp", "hyper", 100, 0.3, 3)
+    res = ep.ransac_fundamental(q1, q2, "persp", "hyper", threshold=3 * SIGMA, confidence=0.99,
+                                seed=1)
+    assert_consensus(res, q1, q2, out, p1, p2, clean_rms=SIGMA)
 
 
 def test_ransac_reports_progress_and_honours_cancel():
