@@ -37,6 +37,7 @@ from core.calib import (axial_planar, build_pixel_table, central_planar, fit_ray
 from core.calib.degeneracy import NULLITY_TOL, DegenerateConfiguration  # noqa: E402
 from core.calib.linear_base import pixel_residuals  # noqa: E402
 from core.calib.nullity import spectrum  # noqa: E402
+from core.calib.pixels import collinear_table  # noqa: E402
 from core.calib.ransac import ransac  # noqa: E402
 from core.calib.rays import closest_point_to_lines, fit_central  # noqa: E402
 from core.matches import ImageMatches, MatchSet  # noqa: E402
@@ -1148,18 +1149,32 @@ def e12(quick=False, noise_px=0.1) -> Section:
                                    kind="central", image_size=tuple(cam.image_size),
                                    center=res.center)
                 vals.append(grid_line_straightness(mdl, held.pixels, held.point_ids, 14, 10))
+            # collinearity-regularised (spec §6): 3 rounds of re-interpolation + recalibration
+            tab = build_pixel_table(grids, mode="interpolate", order=2)
+            for _ in range(3):
+                res = central_planar(list(tab.Q))
+                tab = collinear_table(tab, grids, res.center, res.R, res.t)
+            res = central_planar(list(tab.Q))
+            o, d, _ = fit_rays(tab, res.R, res.t, "central", center=res.center)
+            has = np.isfinite(d).all(axis=1)
+            mdl = GenericModel(pixels=tab.pixels[has], origins=o[has], directions=d[has],
+                               kind="central", image_size=tuple(cam.image_size),
+                               center=res.center)
+            vals.append(grid_line_straightness(mdl, held.pixels, held.point_ids, 14, 10))
             # the floor: the exact rays at the same calibrated pixels
             ot, dt = cam.unproject(tab.pixels[has])
             truth = GenericModel(pixels=tab.pixels[has], origins=ot, directions=dt, kind="central",
                                  image_size=tuple(cam.image_size), center=np.zeros(3))
             floor = grid_line_straightness(truth, held.pixels, held.point_ids, 14, 10)
-            rows.append([typ, sig, "much straighter with collinearity", vals[0], vals[1], floor])
+            rows.append([typ, sig, "much straighter with collinearity", vals[0], vals[1],
+                         vals[2], floor])
     sec.tables.append(("", ["camera", "σ (px)", "thesis", "ours: order 1 (homography)",
-                            "ours: order 2 (quadratic)", "floor: exact rays (% length)"], rows))
-    sec.notes += ["The collinearity-regularised interpolation of spec §6 (global collinearity "
-                  "for central cameras, local for non-central) is **not implemented** in "
-                  "`core.calib.pixels`; order 1 vs order 2 is the nearest comparison available, "
-                  "so the thesis's 'with vs without collinearity' is not reproduced as such.",
+                            "ours: order 2 (quadratic)", "ours: with collinearity",
+                            "floor: exact rays (% length)"], rows))
+    sec.notes += ["'With collinearity': `core.calib.pixels.collinear_table` (spec §6, global "
+                  "collinearity for central cameras): the interpolated points re-derived from "
+                  "the centre and a direction field fitted over the features of all grids, "
+                  "3 rounds with recalibration. The local (non-central) variant is not built.",
                   "Straightness is in % of the synthesised line's length; noise-free runs are not "
                   "exact here by construction (the interpolation error is what is measured)."]
     return sec

@@ -280,3 +280,50 @@ def build_pixel_table(grids, mode: str = "auto", decimals: int = 6,
                 interp[k, rows] = True
             rep.step(f"grid {ids[k]}")
     return PixelTable(allpx, Q, interp, ids)
+
+
+def collinear_table(table: PixelTable, grids, center: np.ndarray, R: np.ndarray,
+                    t: np.ndarray, neighbours: int = 12) -> PixelTable:
+    """Collinearity-regularised interpolation for a central camera (spec §6, E12).
+
+    The plain interpolation (:func:`interpolate_grid`) works grid by grid in the image;
+    here every interpolated entry is re-derived from the calibrated geometry instead:
+    each feature of every grid gives a direction from the centre, ``unit(R_k Q + t_k − C)``,
+    at its pixel; the direction field is fitted at each table pixel by a local quadratic
+    over its ``neighbours`` nearest features of *all* grids, and the interpolated point
+    of grid k becomes the intersection of that ray with grid k's plane — so the points
+    of a pixel are collinear with the centre by construction (global collinearity).
+    Observed entries are kept as they are.
+
+    table: the interpolated PixelTable of ``grids`` (list of (id, pixels (N_k,2),
+    points (N_k,3)), the same order); center (3,), R (K,3,3), t (K,3): a central
+    calibration from that table (model frame). Returns a new PixelTable (same pixels,
+    entries; one whose ray misses the grid's plane becomes undefined). Iterate with a
+    recalibration for a fixed point.
+    """
+    C = np.asarray(center, float)
+    fpx = np.concatenate([np.asarray(g[1], float) for g in grids])
+    fd = np.concatenate([np.asarray(g[2], float) @ np.asarray(R[k]).T + t[k] - C
+                         for k, g in enumerate(grids)])
+    fd /= np.linalg.norm(fd, axis=1, keepdims=True)
+    k_nb = min(neighbours, len(fpx))
+    if k_nb < 6:
+        raise ValueError("collinear interpolation needs at least 6 features")
+    _, idx = cKDTree(fpx).query(table.pixels, k=k_nb)
+    rel = fpx[idx] - table.pixels[:, None, :]
+    scale = np.sqrt(np.mean(rel ** 2, 1))[:, None, :] + 1e-300
+    B = _quadratic_basis(rel / scale)                         # (P, k, 6)
+    G = np.einsum("pki,pkj->pij", B, B) + 1e-12 * np.eye(6)
+    d = np.linalg.solve(G, np.einsum("pki,pkj->pij", B, fd[idx]))[:, 0, :]
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    Q = table.Q.copy()
+    for k in range(len(grids)):
+        m = table.interpolated[k]
+        n = R[k][:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lam = ((t[k] - C) @ n) / (d[m] @ n)
+        q = (C + lam[:, None] * d[m] - t[k]) @ R[k]
+        q[:, 2] = 0.0
+        q[~(np.isfinite(lam) & (lam > 0))] = np.nan
+        Q[k, m] = q
+    return PixelTable(table.pixels, Q, table.interpolated, table.image_ids)

@@ -104,3 +104,31 @@ def test_common_and_index():
     assert tab.seen[0, ps].all() and tab.seen[2, ps].all()
     assert tab.index(grids[1][0]) == 1
     assert tab.planar
+
+
+@pytest.mark.parametrize("typ,gain", [("fisheye", 3.0), ("pinhole", 0.5)])
+def test_collinear_interpolation_of_a_central_camera(typ, gain):
+    """Spec §6 / E12: re-deriving the interpolated points from the calibrated centre and
+    a direction field fitted over the features of all grids (global collinearity), with
+    recalibration, cuts the fisheye's interpolation error ≥ 3× (the local homography
+    assumes a locally perspective view); on a pinhole, already near-exact, it stays within
+    2× of the plain error and far below a hundredth of a pitch."""
+    from core.calib.linear_central import central_planar
+    from core.calib.pixels import collinear_table
+
+    def err(tab):
+        e = []
+        for k in range(3):
+            m = tab.interpolated[k] & np.isfinite(tab.Q[k]).all(1)
+            e.append(np.linalg.norm(tab.Q[k][m] - true_plane_points(cam, tab.pixels[m],
+                                                                     R[k], t[k]), axis=1))
+        return float(np.sqrt(np.mean(np.concatenate(e) ** 2)))
+
+    grids, cam, R, t = sim_sparse(typ, K=3, seed=2)
+    tab = plain = build_pixel_table(grids, mode="interpolate")
+    for _ in range(3):
+        res = central_planar(list(tab.Q))
+        tab = collinear_table(tab, grids, res.center, res.R, res.t)
+    assert np.array_equal(np.isfinite(tab.Q).all(-1), np.isfinite(plain.Q).all(-1))
+    assert err(tab) < err(plain) / gain
+    assert err(tab) < 0.01
