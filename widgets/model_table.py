@@ -14,7 +14,8 @@ from PySide6.QtGui import QColor, QFont
 from PySide6.QtWidgets import QAbstractItemView, QHeaderView, QTableWidget, QTableWidgetItem
 
 COLUMNS = [("model", "model"), ("kind", "kind"), ("rms_px", "RMS px"), ("median_px", "median px"),
-           ("p95_px", "p95 px"), ("cv_rms_px", "CV RMS px"), ("n_params", "parameters"), ("time_s", "time s")]
+           ("p95_px", "p95 px"), ("cv_rms_px", "CV RMS px"), ("cv_common_rms_px", "CV common px"),
+           ("n_params", "parameters"), ("time_s", "time s")]
 
 
 def _fmt(key: str, v) -> str:

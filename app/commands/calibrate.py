@@ -10,7 +10,8 @@ from app.commands.common import (ProgressBar, format_table, open_session,
 REPORT_COLUMNS = [("model", "model", "s"), ("kind", "kind", "s"), ("rms_px", "RMS px", ".3f"),
                   ("median_px", "median px", ".3f"), ("p95_px", "p95 px", ".3f"),
                   ("max_px", "max px", ".3f"), ("ray_point_rms", "ray–point RMS", ".4g"),
-                  ("cv_rms_px", "CV RMS px", ".3f"), ("n_images", "images", "d"),
+                  ("cv_rms_px", "CV RMS px", ".3f"),
+                  ("cv_common_rms_px", "CV common px", ".3f"), ("n_images", "images", "d"),
                   ("n_observations", "obs", "d"), ("n_params", "params", "d"),
                   ("time_s", "time s", ".2f")]
 

@@ -101,6 +101,29 @@ def test_recommend_prefers_simpler_within_tolerance_and_says_why():
     assert recommend(rows)[0] == "generic-noncentral"
 
 
+def test_recommend_compares_the_models_on_their_common_test_observations():
+    """A model that skips the hard test observations is not credited for it: with the
+    common-observation RMS of every row, that one decides."""
+    import numpy as np
+
+    from core.calib.compare import common_cv_rms
+
+    nan = np.nan
+    cvs = {"generic-central": {"errors": {"a": np.array([0.4, 0.5, 2.0]), "b": np.array([0.5])}},
+           "generic-axial": {"errors": {"a": np.array([0.45, 0.55, nan]), "b": np.array([0.6])}}}
+    common = common_cv_rms(cvs)
+    assert common["generic-central"] == pytest.approx(np.sqrt((0.16 + 0.25 + 0.25) / 3))
+    assert common["generic-axial"] == pytest.approx(np.sqrt((0.2025 + 0.3025 + 0.36) / 3))
+    rows = [{"model": "generic-central", "cv_rms_px": 1.07, "n_params": 900,
+             "cv_common_rms_px": common["generic-central"]},
+            {"model": "generic-axial", "cv_rms_px": 0.54, "n_params": 1200,
+             "cv_common_rms_px": common["generic-axial"]}]
+    name, reason = recommend(rows)
+    assert name == "generic-central" and "every model predicts" in reason
+    del rows[1]["cv_common_rms_px"]           # not for every row: the plain CV RMS decides
+    assert recommend(rows)[0] == "generic-axial"
+
+
 def test_uncertainty_map_agrees_with_monte_carlo():
     """Spread of projections over 50 noise draws vs the predicted covariance (±20 %)."""
     sigma = 0.5
