@@ -928,8 +928,9 @@ def _final_bundle(ch: _Chain, robust: bool):
             s = _robust_scale(p2, st2)
             ch.bundle(weights=True, loss="soft_l1", f_scale=max(2.0 * s, 1e-12), max_nfev=50)
             pa, sta, _, obs_all = ch.problem(weights=True, include_dropped=True)
-            e = np.linalg.norm(residuals(pa, sta), axis=1)
             inl = ~ch.drop[obs_all[:, 0], obs_all[:, 1]]
+            e = _studentized(np.linalg.norm(residuals(pa, sta), axis=1), obs_all[:, 1], inl,
+                             ch.kind)
             s = robust_sigma(e[inl])
             bad = np.isfinite(e) & (e > max(THRESHOLD_K * s, MIN_OUTLIER_PX))
             new = ch.drop.copy()                 # observations without a ray stay out
@@ -948,6 +949,23 @@ def _final_bundle(ch: _Chain, robust: bool):
     ch.record("bundle", [], f"reprojection-weighted bundle adjustment ({sol.nfev} evaluations)",
               reproj=float(np.sqrt(np.mean(e ** 2))))
     return sol, prob
+
+
+RAY_DOF = {"central": 2, "axial": 3, "noncentral": 4}
+
+
+def _studentized(e: np.ndarray, pixel: np.ndarray, inlier: np.ndarray, kind: str) -> np.ndarray:
+    """Studentized residual lengths (M,): a ray fitted to few points pulls them in, so their
+    raw residuals understate the noise and a fixed k·σ̂ threshold flagged clean points of
+    non-central fits. With h = the ray's dof / (2 m), m the inlier observations of its
+    pixel (``pixel`` (M,) indices), an inlier's length is divided by √(1 − h) and a dropped
+    one's (judged against a ray fitted without it) by √(1 + h). An inlier whose ray has no
+    redundancy (h ≥ 1: a non-central ray on two points) gets NaN: it cannot be judged."""
+    m = np.bincount(pixel[inlier], minlength=int(pixel.max()) + 1 if len(pixel) else 0)[pixel]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = RAY_DOF[kind] / (2.0 * m)
+        return np.where(inlier, np.where(h < 1.0, e / np.sqrt(np.clip(1.0 - h, 1e-12, None)),
+                                         np.nan), e / np.sqrt(1.0 + h))
 
 
 # --- result assembly ---------------------------------------------------------------------------

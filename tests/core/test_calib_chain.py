@@ -245,17 +245,18 @@ def test_poor_axial_linear_start_is_rerun_from_the_central_start():
     assert cal.n_outliers() < 0.02 * cal.n_observations()
 
 
-@pytest.mark.parametrize("ctype,kind", [("pinhole", "central"), ("rig", "noncentral")])
-def test_warm_start_from_a_calibration_on_more_grids(ctype, kind):
+@pytest.mark.parametrize("ctype,kind,K", [("pinhole", "central", 10), ("rig", "noncentral", 16)])
+def test_warm_start_from_a_calibration_on_more_grids(ctype, kind, K):
     """A cross-validation fold: starting from the full calibration's poses gives the
-    calibration of the subset that a cold start gives."""
-    ms, _ = dense_scene(ctype, K=8, seed=2, noise_px=0.3)
-    full = calibrate_generic(ms, kind)
+    calibration of the subset that a cold start gives (pixels seen by ≥ 3 grids, so
+    that the non-central rays of the subset are still overdetermined)."""
+    ms, _ = dense_scene(ctype, K=K, seed=2, noise_px=0.3, min_views=3)
+    full = calibrate_generic(ms, kind, robust=False)
     out = {full.image_ids[0], full.image_ids[5]}       # the full fit's reference among them
-    warm = calibrate_generic(ms, kind, exclude=out, init=full)
-    cold = calibrate_generic(ms, kind, exclude=out)
+    warm = calibrate_generic(ms, kind, exclude=out, init=full, robust=False)
+    cold = calibrate_generic(ms, kind, exclude=out, robust=False)
     assert warm.info["pipeline"] == f"warm start → {kind} bundle adjustment"
     assert set(warm.image_ids) == set(cold.image_ids) == set(ms.ids()) - out
-    assert warm.rms_px() == pytest.approx(cold.rms_px(), rel=0.01)
+    assert warm.rms_px() == pytest.approx(cold.rms_px(), rel=0.002)
     with pytest.raises(CalibrationError, match="no flips or mirror"):
         calibrate_generic(ms, kind, exclude=out, init=full, mirror=True)
