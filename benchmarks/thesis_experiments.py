@@ -1136,10 +1136,15 @@ def e12(quick=False, noise_px=0.1) -> Section:
             grids = [(i, sc.matches[i].pixels, sc.matches[i].points) for i in sc.image_ids()[:3]]
             held = sc.matches[sc.image_ids()[3]]
             vals = []
-            for order in (1, 2):
+            # order 1, order 2, and order 2 collinearity-regularised (spec §6: 3 rounds of
+            # re-interpolation + recalibration)
+            for order, rounds in ((1, 0), (2, 0), (2, 3)):
                 tab = build_pixel_table(grids, mode="interpolate", order=order)
                 try:
                     res = central_planar(list(tab.Q))
+                    for _ in range(rounds):
+                        tab = collinear_table(tab, grids, res.center, res.R, res.t)
+                        res = central_planar(list(tab.Q))
                 except ValueError as e:
                     vals.append(f"failed: {str(e)[:40]}")
                     continue
@@ -1149,18 +1154,6 @@ def e12(quick=False, noise_px=0.1) -> Section:
                                    kind="central", image_size=tuple(cam.image_size),
                                    center=res.center)
                 vals.append(grid_line_straightness(mdl, held.pixels, held.point_ids, 14, 10))
-            # collinearity-regularised (spec §6): 3 rounds of re-interpolation + recalibration
-            tab = build_pixel_table(grids, mode="interpolate", order=2)
-            for _ in range(3):
-                res = central_planar(list(tab.Q))
-                tab = collinear_table(tab, grids, res.center, res.R, res.t)
-            res = central_planar(list(tab.Q))
-            o, d, _ = fit_rays(tab, res.R, res.t, "central", center=res.center)
-            has = np.isfinite(d).all(axis=1)
-            mdl = GenericModel(pixels=tab.pixels[has], origins=o[has], directions=d[has],
-                               kind="central", image_size=tuple(cam.image_size),
-                               center=res.center)
-            vals.append(grid_line_straightness(mdl, held.pixels, held.point_ids, 14, 10))
             # the floor: the exact rays at the same calibrated pixels
             ot, dt = cam.unproject(tab.pixels[has])
             truth = GenericModel(pixels=tab.pixels[has], origins=ot, directions=dt, kind="central",
