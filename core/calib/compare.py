@@ -39,6 +39,7 @@ GENERIC_MODELS = ("generic-central", "generic-axial", "generic-noncentral")
 #: All model names, simplest first (the order used to break near-ties).
 MODELS = PARAMETRIC_MODELS + GENERIC_MODELS
 FOLDS = 5
+MIN_SUPPORT = 3   # training images that must have seen a test observation's pixel
 
 
 def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), robust=None,
@@ -66,17 +67,21 @@ def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), rob
 
 
 # --- posing a test image with a frozen model -----------------------------------------------
-def pose_with_frozen_model(model, pixels: np.ndarray, points: np.ndarray):
+def pose_with_frozen_model(model, pixels: np.ndarray, points: np.ndarray,
+                           threshold: float | None = None):
     """Pose (R, t) of one image's target against a calibrated model, model frozen.
 
     Linear pose against the model's rays (central, axial or non-central, §7.3),
-    refined by the ray–point cost, then (three rounds) with a Cauchy loss at twice the
-    robust spread of the ray–point distances: a few poor rays (a generic model's rays
-    interpolated across the seam between a rig's cameras, or fitted to two points)
-    must not tilt the pose of the whole image. Parametric models are then refined by
-    reprojection. Raises CalibrationFailed when too few points have rays.
+    refined by the ray–point cost; a few poor rays (a generic model's rays interpolated
+    across the seam between a rig's cameras, or fitted to two points) must not tilt or
+    flip the pose of the whole image, so with ``threshold`` (ray–point distance in
+    target units, e.g. 3 × the training fit's ray–point RMS) the pose comes from
+    LO-RANSAC over minimal samples, and it is then refined with a Cauchy loss at that
+    scale (without: three Cauchy rounds at twice the robust spread of the distances).
+    Parametric models are then refined by reprojection. Raises CalibrationFailed when
+    too few points have rays.
     """
-    from core.calib.pose import pose_from_rays, ray_point_residuals
+    from core.calib.pose import pose_from_rays, pose_from_rays_ransac, ray_point_residuals
     from core.calib.pose import refine_pose as refine_ray_pose
 
     o, d = model.unproject(pixels)
@@ -84,17 +89,44 @@ def pose_with_frozen_model(model, pixels: np.ndarray, points: np.ndarray):
     if ok.sum() < 6:
         raise CalibrationFailed("too few of the image's points lie where the model has rays")
     o, d, X = o[ok], d[ok], points[ok]
-    R, t = pose_from_rays(o, d, X, kind=model.kind)  # ray–point refined
-    size = float(np.ptp(X, axis=0).max()) or 1.0
-    for _ in range(3):                 # the spread shrinks as the pose leaves the bad rays
-        r = np.linalg.norm(ray_point_residuals(R, t, o, d, X), axis=1)
-        spread = 1.4826 * float(np.median(r))
-        if spread <= 1e-12 * size:     # exact data
-            break
-        R, t, _ = refine_ray_pose(R, t, o, d, X, loss="cauchy", f_scale=2.0 * spread)
+    R = None
+    if threshold is not None and threshold > 0:
+        try:
+            R, t, _ = pose_from_rays_ransac(o, d, X, kind=model.kind, threshold=threshold)
+            R, t, _ = refine_ray_pose(R, t, o, d, X, loss="cauchy", f_scale=threshold)
+        except ValueError:
+            R = None                   # no consensus: the plain robust refinement below
+    if R is None:
+        R, t = pose_from_rays(o, d, X, kind=model.kind)  # ray–point refined
+        size = float(np.ptp(X, axis=0).max()) or 1.0
+        for _ in range(3):             # the spread shrinks as the pose leaves the bad rays
+            r = np.linalg.norm(ray_point_residuals(R, t, o, d, X), axis=1)
+            spread = 1.4826 * float(np.median(r))
+            if spread <= 1e-12 * size:  # exact data
+                break
+            R, t, _ = refine_ray_pose(R, t, o, d, X, loss="cauchy", f_scale=2.0 * spread)
     if model.name in PARAMETRIC_MODELS:
         R, t = refine_pose(model, pixels, points, R, t)
     return R, t
+
+
+def training_support(matches: MatchSet, train_ids, pixels: np.ndarray) -> np.ndarray:
+    """(N,) number of training images with an observation near each pixel (N, 2).
+
+    Near: within 0.75 × that image's median feature spacing — the same pixel for dense
+    (per-pixel) matches, anywhere inside the area a grid covers for sparse corners.
+    """
+    from scipy.spatial import cKDTree
+
+    count = np.zeros(len(pixels), int)
+    for i in train_ids:
+        px = matches[i].active()[0]
+        if len(px) < 2:
+            continue
+        tree = cKDTree(px)
+        spacing = float(np.median(tree.query(px, k=2)[0][:, 1]))
+        count += tree.query(pixels, k=1)[0] <= 0.75 * spacing
+    return count
 
 
 def project_near(model, points: np.ndarray, near: np.ndarray) -> np.ndarray:
@@ -123,20 +155,27 @@ def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int
                    init=None, progress=None, cancel=None) -> dict:
     """Leave-images-out cross-validation of ``model``.
 
-    Returns ``{"cv_rms_px", "n_test", "n_unpredicted", "failed_folds", "errors"}``: the
-    pooled RMS over every test observation the model can predict; observations outside a
-    generic model's calibrated area (no ray) or of images that could not be posed
-    count in ``n_unpredicted`` and are reported, not silently dropped; ``errors``: image
-    id → (N,) error length of each active observation (px), NaN where unpredicted.
-    ``init``: the full-data calibration, used only to warm-start each fold's refinement.
+    Returns ``{"cv_rms_px", "n_test", "n_unpredicted", "n_unsupported", "failed_folds",
+    "errors"}``: the pooled RMS over the test observations the model can predict and,
+    for a generic model, the training data support (seen near their pixel by at least
+    ``MIN_SUPPORT`` training images, :func:`training_support`: where fewer grids saw a
+    pixel, its ray rests on one or two points and the score would measure that instead
+    of the model; a parametric model is scored everywhere, and compared with generic
+    ones on their common observations, :func:`common_cv_rms`); observations outside a generic model's calibrated area (no ray) or of
+    images that could not be posed count in ``n_unpredicted``, the others left out in
+    ``n_unsupported`` — reported, not silently dropped; ``errors``: image id → (N,)
+    error length of each active observation (px), NaN where not scored. Each test image
+    is posed by LO-RANSAC at 3 × the training fit's ray–point RMS. ``init``: the
+    full-data calibration, used only to warm-start each fold's refinement.
     """
     ids = sorted(im.image_id for im in matches.accepted())
     if len(ids) < folds:
         folds = len(ids)
     rep = Reporter(progress, cancel, total=folds)
-    errors, failed = {}, []
+    errors, failed, unsupported = {}, [], 0
     for f in range(folds):
         test = [i for j, i in enumerate(ids) if j % folds == f]
+        train = [i for i in ids if i not in test]
         for i in test:
             errors[i] = np.full(int(matches[i].active_mask.sum()), np.nan)
         try:
@@ -148,19 +187,28 @@ def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int
             failed.append(f"fold {f}: {e}")
             rep.step(f"{model}: fold {f + 1}/{folds} failed")
             continue
+        rp = calib.ray_point_rms()
+        threshold = 3.0 * rp if np.isfinite(rp) and rp > 0 else None
         for i in test:
             px, X = matches[i].active()
+            supported = (training_support(matches, train, px) >= MIN_SUPPORT
+                         if model in GENERIC_MODELS else np.ones(len(px), bool))
+            unsupported += int((~supported).sum())
+            if supported.sum() < 6:
+                continue
             try:
-                R, t = pose_with_frozen_model(calib.model, px, X)
+                R, t = pose_with_frozen_model(calib.model, px[supported], X[supported],
+                                              threshold)
             except (ValueError, np.linalg.LinAlgError):
                 continue
-            errors[i] = np.linalg.norm(project_near(calib.model, X @ R.T + t, px) - px, axis=1)
+            e = np.linalg.norm(project_near(calib.model, X @ R.T + t, px) - px, axis=1)
+            errors[i] = np.where(supported, e, np.nan)
         rep.step(f"{model}: fold {f + 1}/{folds}")
     e = np.concatenate(list(errors.values())) if errors else np.zeros(0)
     good = np.isfinite(e)
     return {"cv_rms_px": float(np.sqrt(np.mean(e[good] ** 2))) if good.any() else float("nan"),
-            "n_test": int(good.sum()), "n_unpredicted": int((~good).sum()),
-            "failed_folds": failed, "errors": errors}
+            "n_test": int(good.sum()), "n_unpredicted": int((~good).sum()) - unsupported,
+            "n_unsupported": unsupported, "failed_folds": failed, "errors": errors}
 
 
 def common_cv_rms(cvs: dict) -> dict:
@@ -203,6 +251,7 @@ def model_report(name: str, calib, cv: dict | None = None) -> dict:
                n_params=n_params(calib), params=params, warnings=list(calib.warnings))
     if cv is not None:
         rep["cv_unpredicted"] = cv["n_unpredicted"]
+        rep["cv_unsupported"] = cv["n_unsupported"]
         rep["warnings"] += cv["failed_folds"]
         if cv["n_unpredicted"]:
             rep["warnings"].append(f"cross-validation: {cv['n_unpredicted']} test observations "

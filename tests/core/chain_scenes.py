@@ -56,9 +56,9 @@ DENSE_SETUP = {
     "rig": (20, (0.8, 1.6), 0.35), "pushbroom": (20, (0.8, 1.6), 0.35),
     "fisheye": (6, (0.4, 0.8), 0.3), "parabolic": (6, (0.4, 0.8), 0.3),
     "hyperbolic": (6, (0.4, 0.8), 0.3), "spherical": (6, (0.4, 0.8), 0.3),
-    # on-axis sphere: grids 1–4 mirror radii away, where its axial nature shows; at 4–8
-    # radii the central model predicts it as well (a slightly non-central camera, §5.6)
-    "spherical-axial": (6, (0.1, 0.4), 0.3), "hyperbolic-offaxis": (6, (0.4, 0.8), 0.3),
+    # on-axis sphere (radius 1): grids 0.5–3 units from the mirror, where its axial nature
+    # shows; at 4–8 the central model predicts it better (a slightly non-central camera, §5.6)
+    "spherical-axial": (6, (0.05, 0.3), 0.3), "hyperbolic-offaxis": (6, (0.4, 0.8), 0.3),
 }
 
 
