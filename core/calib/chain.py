@@ -31,6 +31,10 @@ ill-conditioned linear system (nullity > 1 or no singular-value gap, which is wh
 central or nearly central data give), the recommended pipeline runs instead: central
 initialisation → central chaining → the centre constraint dropped (each ray refit
 to its points; for axial, an axis fitted to those lines) → non-central (axial) BA.
+An axial / non-central linear start is first polished by a BA on its own grids; when
+its run still ends with many observations flagged, the §5.6 pipeline is run too and
+the better calibration kept. ``init`` (cross-validation folds) replaces the start and
+the chaining by the poses of a calibration on more grids.
 
 Synopsis::
 

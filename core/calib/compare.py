@@ -6,7 +6,9 @@ the same way (ARCHITECTURE.md → report JSON): RMS, median, p95 and max
 reprojection error in pixels, ray–point RMS in target units, and the
 leave-images-out cross-validation RMS (BabelCalib's protocol: 5 folds, image i of
 the sorted ids in fold i mod 5; train on the other folds, fit only each test
-image's pose with the model frozen, pool √(Σ‖e‖²/N) over all test observations).
+image's pose with the model frozen — LO-RANSAC against its rays — and pool
+√(Σ‖e‖²/N) over the test observations; a generic model is scored where at least
+``MIN_SUPPORT`` training images saw the pixel, see :func:`cross_validate`).
 
 The recommendation follows the thesis (§5.7): residuals always fall with a more
 general model, so selection is by cross-validation. The models are compared on the
