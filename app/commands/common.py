@@ -101,3 +101,14 @@ def format_table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
                 cells.append(format(v, fmt))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``--size WIDTHxHEIGHT`` → (w, h) px, both positive; UserError otherwise."""
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise UserError(f"--size must be WIDTHxHEIGHT, e.g. 1280x720, got {text!r}") from None
+    if w <= 0 or h <= 0:
+        raise UserError(f"--size must be positive, got {text!r}")
+    return w, h

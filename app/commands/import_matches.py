@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from app.cli import UserError
+from app.commands.common import parse_size
 
 
 def register(sub) -> None:
@@ -13,16 +14,6 @@ def register(sub) -> None:
                    help="image size in pixels (needed by the parametric models); default: "
                         "the smallest size holding every pixel")
     p.set_defaults(func=run)
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise UserError(f"--size must look like 1280x720, got {text!r}") from None
-    if w <= 0 or h <= 0:
-        raise UserError(f"--size must be positive, got {text!r}")
-    return w, h
 
 
 def run(args) -> int:

@@ -14,7 +14,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from app.cli import UserError
-from app.commands.common import ProgressBar, open_session
+from app.commands.common import ProgressBar, open_session, parse_size
 from app.commands.export import pick_calibration
 
 
@@ -55,16 +55,6 @@ def _numbers(text: str, n: int, what: str) -> list[float]:
     return vals
 
 
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise UserError(f"--size must be WIDTHxHEIGHT, e.g. 1280x720, got {text!r}") from None
-    if w <= 0 or h <= 0:
-        raise UserError(f"--size must be positive, got {text!r}")
-    return w, h
-
-
 def build_table(model, args):
     """The remap table and the view for the command's options."""
     from core.synth import PinholeView, SynthError, perspective_map
@@ -74,7 +64,7 @@ def build_table(model, args):
     look = _numbers(args.look_at, 2, "--look-at") if args.look_at else None
     fov = args.fov if args.fov is not None or args.focal is not None else 90.0
     try:
-        view = PinholeView.make(_size(args.size), fov=fov, focal=args.focal, yaw=yaw,
+        view = PinholeView.make(parse_size(args.size), fov=fov, focal=args.focal, yaw=yaw,
                                 pitch=pitch, roll=roll, look_at=look, model=model)
         if model.kind == "central":
             return perspective_map(model, view), view

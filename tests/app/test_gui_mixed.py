@@ -20,17 +20,6 @@ TRUTH = json.loads((DEMO_PAIR / "pair.json").read_text())["truth"]
 
 
 @pytest.fixture
-def win(qtbot, tmp_path, monkeypatch):
-    monkeypatch.setenv("RAYCAL_HOME", str(tmp_path / "home"))
-    w = MainWindow(interactive=False, autosave_ms=3_600_000)
-    qtbot.addWidget(w)
-    w.resize(1500, 940)
-    w.show()
-    qtbot.waitExposed(w)
-    return w
-
-
-@pytest.fixture
 def page(win):
     p = win.page["mixed"]
     assert not p.showing_content() and "demo pair" in p.empty_label.text()

@@ -11,7 +11,6 @@ import pytest
 
 pytest.importorskip("pytestqt")
 
-from app.main_window import MainWindow  # noqa: E402
 from app.steps.perspective import LIVE_SIZE  # noqa: E402
 from core.calib.result import Calibration  # noqa: E402
 from core.matches import ImageMatches, MatchSet  # noqa: E402
@@ -61,15 +60,10 @@ def session(tmp_path, model):
 
 
 @pytest.fixture
-def win(qtbot, tmp_path, monkeypatch):
-    monkeypatch.setenv("RAYCAL_HOME", str(tmp_path / "home"))
-    w = MainWindow(interactive=False, autosave_ms=3_600_000)
-    qtbot.addWidget(w)
-    w.resize(1500, 940)
-    w.show()
-    qtbot.waitExposed(w)
-    yield w
-    page = w.page["perspective"]
+def win(win, qtbot):
+    """The shared window (tests/app/conftest.py); the perspective renderer is let finish."""
+    yield win
+    page = win.page["perspective"]
     qtbot.waitUntil(lambda: not page.renderer.busy(), timeout=20_000)
 
 
