@@ -483,7 +483,7 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
     first, why = None, ""
     try:
         first = _calibrate_once(matches, kind, "linear", **kw)
-        frac = first.summary()["n_outliers"] / max(1, _n_active(matches, exclude))
+        frac = first.n_outliers() / max(1, _n_active(matches, exclude))
         if frac <= SUSPECT_OUTLIERS or first.info.get("pipeline", "").startswith("central"):
             return first
         why = f"{frac:.0%} of the observations flagged as outliers"

@@ -163,9 +163,10 @@ def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int
     ``MIN_SUPPORT`` training images, :func:`training_support`: where fewer grids saw a
     pixel, its ray rests on one or two points and the score would measure that instead
     of the model; a parametric model is scored everywhere, and compared with generic
-    ones on their common observations, :func:`common_cv_rms`); observations outside a generic model's calibrated area (no ray) or of
-    images that could not be posed count in ``n_unpredicted``, the others left out in
-    ``n_unsupported`` — reported, not silently dropped; ``errors``: image id → (N,)
+    ones on their common observations, :func:`common_cv_rms`); observations outside a
+    generic model's calibrated area (no ray) or of images that could not be posed count
+    in ``n_unpredicted``, the others left out in ``n_unsupported`` — reported, not
+    silently dropped; ``errors``: image id → (N,)
     error length of each active observation (px), NaN where not scored. Each test image
     is posed by LO-RANSAC at 3 × the training fit's ray–point RMS. ``init``: the
     full-data calibration, used only to warm-start each fold's refinement.
