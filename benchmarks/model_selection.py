@@ -29,7 +29,7 @@ from core.calib.compare import GENERIC_MODELS, compare_models  # noqa: E402
 from core.sim import camera_geometry, make_camera  # noqa: E402
 
 DEFAULT_TYPES = ("pinhole", "fisheye", "parabolic", "hyperbolic", "stereo",
-                 "spherical-axial", "rig", "hyperbolic-offaxis")
+                 "spherical-axial", "rig", "pushbroom", "hyperbolic-offaxis")
 
 
 def pick(ctype, seed, grids, noise, step_scale, log=None):
@@ -41,8 +41,9 @@ def pick(ctype, seed, grids, noise, step_scale, log=None):
     cmp = compare_models(ms, GENERIC_MODELS)
     kind = cmp.recommended.split("-", 1)[1] if cmp.recommended else "none"
     if log:
-        rows = {r["model"]: {k: r[k] for k in ("rms_px", "cv_rms_px", "n_params",
-                                                "n_observations", "cv_unpredicted")}
+        rows = {r["model"]: {k: r.get(k) for k in ("rms_px", "cv_rms_px", "cv_common_rms_px",
+                                                    "n_params", "n_observations",
+                                                    "cv_unpredicted")}
                 for r in cmp.rows}
         with open(log, "a") as f:
             f.write(json.dumps({"camera": ctype, "seed": seed, "picked": kind, "rows": rows,

@@ -392,7 +392,9 @@ class ChainingPage(StepPage):
         if cal is None:
             self.verdict.setText("")
         elif sv is None:
-            self.verdict.setText("the core recorded no linear-system spectrum for this model")
+            self.verdict.setText(f"no linear-system spectrum: {info.get('init_method', 'start')}"
+                                 f"<br>{info.get('pipeline', '')}" if "pushbroom" in info else
+                                 "the core recorded no linear-system spectrum for this model")
         elif verdict:
             look = {"near-central": "central (or nearly central)"}.get(verdict, verdict.replace("noncentral", "non-central"))
             self.verdict.setText(f"{kind} linear system, nullity {nullity}: data <b>look {look}</b>"

@@ -4,7 +4,8 @@ Linear building blocks (this part): per-pixel target points (``pixels``), the
 minimal-view linear solvers of central / axial / non-central cameras
 (``linear_central``, ``linear_axial``, ``linear_noncentral``, all returning a
 :class:`LinearResult`), ray fitting (``rays``), pose against rays (``pose``),
-RANSAC (``ransac``), normalisation and degeneracy checks.
+RANSAC (``ransac``), normalisation and degeneracy checks; the plane-based linear
+pushbroom (``pushbroom``), the start of a camera no linear solution of the thesis covers.
 
 Synopsis::
 
@@ -22,13 +23,14 @@ from core.calib.linear_noncentral import noncentral_3d, noncentral_planar
 from core.calib.nullity import NullityReport, nullity_report
 from core.calib.pixels import PixelTable, build_pixel_table
 from core.calib.pose import pose_from_rays, pose_from_rays_ransac
+from core.calib.pushbroom import PushbroomFit, calibrate_pushbroom
 from core.calib.ransac import ransac
 from core.calib.rays import (fit_ray_axial, fit_ray_noncentral, fit_rays, fit_rays_central)
 
 __all__ = [
-    "DegenerateConfiguration", "LinearResult", "NullityReport", "PixelTable",
+    "DegenerateConfiguration", "LinearResult", "NullityReport", "PixelTable", "PushbroomFit",
     "axial_3d", "axial_planar", "axial_planar_two_views", "build_pixel_table",
-    "central_3d", "central_planar", "fit_ray_axial", "fit_ray_noncentral", "fit_rays",
+    "calibrate_pushbroom", "central_3d", "central_planar", "fit_ray_axial", "fit_ray_noncentral", "fit_rays",
     "fit_rays_central", "noncentral_3d", "noncentral_planar", "nullity_report",
     "pose_from_rays", "pose_from_rays_ransac", "ransac",
 ]

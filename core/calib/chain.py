@@ -62,6 +62,7 @@ from scipy.optimize import least_squares
 
 from core.calib.bundle import (BundleError, RayProblem, RayState, bundle_adjust,
                                frame_of, reprojection_weights, residuals)
+from core.calib.degeneracy import DegenerateConfiguration
 from core.calib.linear_base import MIRROR, MIRROR_NOTE, mirror_poses
 from core.calib.outliers import THRESHOLD_K, robust_sigma
 from core.calib.result import Calibration, ChainStep
@@ -440,12 +441,15 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
                       progress=None, cancel=None) -> Calibration:
     """Complete generic calibration of a match set (see the module docstring).
 
-    Axial and non-central runs start from their linear solution; when that run ends
-    suspect (more than ``SUSPECT_OUTLIERS`` of the observations flagged, or the start
-    failed), the §5.6 pipeline (central start) is run too and the calibration with the
-    smaller median reprojection error over all observations is returned, with a warning
-    naming both. A noisy linear axial / non-central start can fit its three grids and
-    still lead the chain into a wrong basin.
+    Axial and non-central runs start from their linear solution — or, on planar grids
+    where one pixel coordinate is affine in the target coordinates, first from the
+    plane-based linear pushbroom (:mod:`core.calib.pushbroom`: its rays meet two lines,
+    and no linear start of the thesis exists for it); when a run ends suspect (more
+    than ``SUSPECT_OUTLIERS`` of the observations flagged, or the start failed), the
+    next start is run — the last one the §5.6 pipeline (central start) — and the
+    calibration with the smallest median reprojection error over all observations is
+    returned, with a warning naming the starts. A noisy linear axial / non-central
+    start can fit its three grids and still lead the chain into a wrong basin.
 
     matches: images (grids) with pixel ↔ target point matches; kind: "central",
     "axial" or "noncentral"; image_size: (w, h) px (default ``matches.image_size``);
@@ -480,28 +484,48 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
     if kind == "central" or flips:
         return _calibrate_once(matches, kind, "linear", **kw)
     t0 = time.perf_counter()
-    first, why = None, ""
-    try:
-        first = _calibrate_once(matches, kind, "linear", **kw)
-        frac = first.n_outliers() / max(1, _n_active(matches, exclude))
-        if frac <= SUSPECT_OUTLIERS or first.info.get("pipeline", "").startswith("central"):
-            return first
-        why = f"{frac:.0%} of the observations flagged as outliers"
-    except CalibrationError as e:
-        why = str(e)
-    try:
-        second = _calibrate_once(matches, kind, "central", **kw)
-    except CalibrationError:
-        if first is None:
-            raise
-        return first
-    if first is not None and _median_error(first) <= _median_error(second):
-        return replace(first, time_s=time.perf_counter() - t0)
-    note = (f"the {kind} linear start led to a poor calibration ({why}"
-            + (f", median error {_median_error(first):.3g} px" if first is not None else "")
-            + f"); kept the central start (median {_median_error(second):.3g} px, spec §5.6)")
-    return replace(second, warnings=tuple(second.warnings) + (note,),
+    starts = (["pushbroom"] if _looks_pushbroom(matches, exclude) else []) + ["linear", "central"]
+    tried, notes, error = [], [], None
+    for start in starts:
+        if start == "central" and any(c.info.get("pipeline", "").startswith("central")
+                                      for c, _ in tried):
+            continue                   # the linear start already fell back to it
+        try:
+            cal = _calibrate_once(matches, kind, start, **kw)
+        except (CalibrationError, DegenerateConfiguration) as e:
+            notes.append(f"the {kind} {start} start failed ({e})")
+            error = e
+            continue
+        frac = cal.n_outliers() / max(1, _n_active(matches, exclude))
+        if frac <= SUSPECT_OUTLIERS and not tried and not notes:
+            return cal
+        tried.append((cal, start))
+        if frac <= SUSPECT_OUTLIERS:
+            break
+        notes.append(f"the {kind} {start} start led to a poor calibration ({frac:.0%} of the "
+                     f"observations flagged as outliers, median error "
+                     f"{_median_error(cal):.3g} px)")
+    if not tried:
+        raise error
+    cal, start = min(tried, key=lambda c: _median_error(c[0]))
+    kept = [n for n in notes if not n.startswith(f"the {kind} {start} ")]
+    if kept:
+        kept.append(f"kept the {start} start (median error {_median_error(cal):.3g} px"
+                    + (", spec §5.6)" if start == "central" else ")"))
+    return replace(cal, warnings=tuple(cal.warnings) + tuple(kept),
                    time_s=time.perf_counter() - t0)
+
+
+def _looks_pushbroom(matches: MatchSet, exclude) -> bool:
+    """Planar grids on which one pixel coordinate is affine in the target coordinates:
+    a linear pushbroom's track (:func:`core.calib.pushbroom.track_coordinate`)."""
+    from core.calib.pushbroom import MIN_POINTS, track_coordinate
+
+    grids = _grids_of(matches, exclude)
+    if len(grids) < 3 or any(len(px) < MIN_POINTS or np.any(X[:, 2] != 0)
+                             for _, px, X in grids):
+        return False
+    return track_coordinate(grids) is not None
 
 
 def _n_active(matches: MatchSet, exclude) -> int:
@@ -521,8 +545,9 @@ def _calibrate_once(matches: MatchSet, kind: str, start: str, *, image_size, ref
                     exclude, bundle, robust, pixel_mode, flips, mirror, progress,
                     cancel, warm=None) -> Calibration:
     """One run of the pipeline; start: "linear" (the kind's own linear solution, with
-    the §5.6 fallback when it is ill-conditioned) or "central" (the §5.6 pipeline);
-    warm: a Calibration of the same kind whose poses replace steps 3–4."""
+    the §5.6 fallback when it is ill-conditioned), "central" (the §5.6 pipeline) or
+    "pushbroom" (:func:`_pushbroom_start`, every grid posed at once); warm: a
+    Calibration of the same kind whose poses replace steps 3–4."""
     from core.calib.pixels import build_pixel_table
 
     t_start = time.perf_counter()
@@ -583,6 +608,10 @@ def _calibrate_once(matches: MatchSet, kind: str, start: str, *, image_size, ref
         chain_kind = _warm_start(ch, warm, ref, kind)
         info["pipeline"] = f"warm start → {kind} bundle adjustment"
         ch.record("init", ch.posed, "warm start from the poses of a calibration on more data")
+    elif start == "pushbroom":
+        chain_kind = _pushbroom_start(ch, grids, ref, kind, info)
+        info["pipeline"] = f"linear pushbroom start → {kind} bundle adjustment"
+        ch.record("init", ch.posed, info["init_method"])
     else:
         # 1. linear initialisation (with the §5.6 fallback for ill-conditioned non-central/axial)
         chain_kind = kind
@@ -792,6 +821,41 @@ def _warm_start(ch: _Chain, warm: Calibration, ref: int, kind: str) -> str:
     if kind == "axial":
         ch.axis = (Rr.T @ (np.asarray(m.axis_point, float) - tr), Rr.T @ np.asarray(m.axis_dir, float))
     ch.refit_rays()
+    return kind
+
+
+def _pushbroom_start(ch: _Chain, grids, ref: int, kind: str, info: dict) -> str:
+    """Pose every grid by the plane-based linear pushbroom (:mod:`core.calib.pushbroom`),
+    in the reference grid's frame with the camera on its +z side; the axis is the
+    trajectory; rays refit as ``kind`` lines. Returns the chain kind. Raises
+    CalibrationError when the data are not a linear pushbroom."""
+    from core.calib.pushbroom import calibrate_pushbroom
+
+    if kind == "central":
+        raise CalibrationError("a linear pushbroom has no centre: calibrate it as axial")
+    try:
+        pb = calibrate_pushbroom(grids)
+    except DegenerateConfiguration as e:
+        raise CalibrationError(str(e)) from None
+    Rr, tr = pb.R[ref], pb.t[ref]
+    ch.R[:] = np.einsum("ji,kjl->kil", Rr, pb.R)
+    ch.t[:] = (pb.t - tr) @ Rr
+    ch.posed = list(range(len(grids)))
+    track = np.concatenate([px[:, pb.track] for _, px, _ in grids])
+    ch.axis = (-tr @ Rr, pb.axis_dir @ Rr)
+    ch.center = None
+    ch.kind = kind
+    if (float(np.median(track)) * pb.velocity - tr) @ Rr[:, 2] < 0:
+        _mirror(ch)                  # the camera (mid-track) on the +z side of the reference
+    if kind != "axial":
+        ch.axis = None
+    ch.refit_rays()
+    info.update(init_method=(f"linear pushbroom on {len(grids)} grids (track along "
+                             f"{'uv'[pb.track]}, fy {pb.fy:.4g} px, cy {pb.cy:.4g} px, "
+                             f"fit {pb.spread_px:.3g} px)"),
+                pushbroom={"track": "uv"[pb.track], "fy": pb.fy, "cy": pb.cy,
+                           "velocity": pb.velocity.tolist(), "spread_px": pb.spread_px},
+                verdict=kind)
     return kind
 
 

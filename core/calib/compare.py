@@ -14,7 +14,8 @@ The recommendation follows the thesis (§5.7): residuals always fall with a more
 general model, so selection is by cross-validation. The models are compared on the
 test observations that every one of them predicts (``cv_common_rms_px``; a generic
 axial or non-central model has no ray where only one training grid was seen, and
-skipping those must not count in its favour); among the models whose RMS there is
+skipping those must not count in its favour; each error capped at ``CV_CAP`` × the
+pooled median, so that a handful of gross predictions do not decide); among the models whose RMS there is
 within ``tolerance`` of the best, the simplest one is recommended (a slightly
 non-central camera whose central model predicts as well is central for every
 practical purpose, §5.6).
@@ -42,6 +43,7 @@ GENERIC_MODELS = ("generic-central", "generic-axial", "generic-noncentral")
 MODELS = PARAMETRIC_MODELS + GENERIC_MODELS
 FOLDS = 5
 MIN_SUPPORT = 3   # training images that must have seen a test observation's pixel
+CV_CAP = 5.0      # common-observation CV errors are capped at this × their median
 
 
 def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), robust=None,
@@ -218,17 +220,26 @@ def common_cv_rms(cvs: dict) -> dict:
     """Cross-validation RMS of each model over the test observations that *every* model
     predicts: name → px (NaN when they share none). cvs: name → :func:`cross_validate`
     result. Models are compared on the same observations: a generic model without a ray
-    at a pixel seen by a single training grid is not credited with skipping it."""
+    at a pixel seen by a single training grid is not credited with skipping it.
+
+    Each error is capped at ``CV_CAP`` × the median error over those observations (all
+    models pooled; ≈ 6 σ for Gaussian noise): a handful of gross predictions — an edge
+    pixel whose ray rests on three close points, a mismatched test point — would
+    otherwise decide between models that agree everywhere else, and still count as
+    the cap.
+    """
     if not cvs:
         return {}
     ids = next(iter(cvs.values()))["errors"].keys()
     mask = {i: np.logical_and.reduce([np.isfinite(c["errors"][i]) for c in cvs.values()])
             for i in ids}
-    out = {}
-    for name, c in cvs.items():
-        e = np.concatenate([c["errors"][i][mask[i]] for i in ids]) if ids else np.zeros(0)
-        out[name] = float(np.sqrt(np.mean(e ** 2))) if len(e) else float("nan")
-    return out
+    errs = {name: np.concatenate([c["errors"][i][mask[i]] for i in ids]) if ids else np.zeros(0)
+            for name, c in cvs.items()}
+    pooled = np.concatenate(list(errs.values()))
+    if not len(pooled):
+        return {name: float("nan") for name in cvs}
+    cap = CV_CAP * float(np.median(pooled))
+    return {name: float(np.sqrt(np.mean(np.minimum(e, cap) ** 2))) for name, e in errs.items()}
 
 
 # --- reports ---------------------------------------------------------------------------------

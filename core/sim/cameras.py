@@ -584,7 +584,9 @@ def make_camera(type: str, image_size=(640, 480), seed=None, **opts) -> CameraMo
     * hyperbolic-offaxis: ``a`` (1), ``b`` (1), ``rim`` (2), ``offset`` ((0.05, 0.02, 0));
     * stereo: ``baseline`` (1), ``fov_deg`` (60 per camera);
     * rig: ``spacing`` (2), ``fov_deg`` (60 per camera);
-    * pushbroom: ``length`` (16, the track), ``fov_deg`` (50, along a column).
+    * pushbroom: ``length`` (16, the track), ``fov_deg`` (50, along a column),
+      ``squint_deg`` (0: the track's angle to the imaged plane's normal, towards the
+      viewing direction).
     """
     if type not in CAMERA_TYPES:
         raise ValueError(f"unknown camera type {type!r}; known: {', '.join(CAMERA_TYPES)}")
@@ -682,7 +684,9 @@ def make_camera(type: str, image_size=(640, 480), seed=None, **opts) -> CameraMo
         length = jit(opt("length", 16.0), 0.03)
         fy = jit(h / 2 / math.tan(math.radians(opt("fov_deg", 50.0)) / 2), 0.03)
         cy = pp()[1]
-        cam = PushbroomCamera(fy, cy, (-length / 2, 0.0, 0.0), (length / w, 0.0, 0.0),
+        sq = math.radians(opt("squint_deg", 0.0))
+        step = np.array([math.cos(sq), 0.0, math.sin(sq)]) * length / w
+        cam = PushbroomCamera(fy, cy, tuple(-step * w / 2), tuple(step),
                               tuple(np.eye(3).ravel()), (w, h))
     if opts:
         raise ValueError(f"camera type {type!r} has no option(s) {', '.join(sorted(opts))}")

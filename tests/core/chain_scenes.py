@@ -63,12 +63,13 @@ DENSE_SETUP = {
 
 
 def dense_scene(ctype, K=6, seed=0, noise_px=0.0, outliers=0.0, min_views=1, step=None,
-                extent=10.0, size=(640, 480)):
-    """Per-pixel matches of K grids seen by simulator camera ``ctype``.
+                extent=10.0, size=(640, 480), camera_opts=None):
+    """Per-pixel matches of K grids seen by simulator camera ``ctype`` (``camera_opts``:
+    options of :func:`core.sim.make_camera`).
 
     Returns (MatchSet, truth dict with R, t (K,…) camera-frame poses, pixels (P,2), o, d
     (P,3) true rays, planted {image id: (N,) bool}, camera)."""
-    cam = make_camera(ctype, image_size=size, seed=seed)
+    cam = make_camera(ctype, image_size=size, seed=seed, **(camera_opts or {}))
     rng = np.random.default_rng(seed)
     st, dist, window = DENSE_SETUP[ctype]
     st = step or st

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from chain_scenes import dense_scene, errors, sparse_scene  # noqa: E402
+from chain_scenes import dense_scene, errors, sparse_scene, to_model_frame  # noqa: E402
 
 from core.calib.bundle import covariance, residuals  # noqa: E402
 from core.calib.chain import (CalibrationError, bundle_problem, calibrate_generic,  # noqa: E402
@@ -57,12 +57,23 @@ def test_exact_recovery_with_robust_defaults(ctype):
     assert cal.n_outliers() == 0
 
 
-def test_pushbroom_has_no_linear_start():
-    """A linear pushbroom meets two lines (its track and a line at infinity): the axial
-    system has nullity 2, the non-central one more; the chain says so, never guesses."""
-    ms, _ = dense_scene("pushbroom", K=6, seed=0, min_views=2)
-    with pytest.raises((CalibrationError, DegenerateConfiguration), match="centre|nullity"):
-        calibrate_generic(ms, "axial", robust=False)
+@pytest.mark.parametrize("kind", ["axial", "noncentral"])
+def test_pushbroom_from_its_plane_based_start(kind):
+    """A linear pushbroom meets two lines (its track and a line at infinity): no linear
+    start of the thesis exists (the axial system has nullity 2, tested in
+    test_calib_linear_sim), so the chain starts from the plane-based pushbroom and
+    recovers rays and poses exactly; the central model is refused with the reason."""
+    ms, truth = dense_scene("pushbroom", K=6, seed=0, min_views=2)
+    cal = calibrate_generic(ms, kind, robust=False)
+    assert cal.info["pipeline"] == f"linear pushbroom start → {kind} bundle adjustment"
+    assert "linear pushbroom on 6 grids (track along u" in cal.info["init_method"]
+    e = errors(cal, ms, truth)
+    assert len(e["angle"]) > 300
+    assert e["angle"].max() < 1e-6 and e["line"].max() < 1e-5
+    assert e["rot"].max() < 1e-6 and e["trel"].max() < 1e-6
+    if kind == "axial":
+        d = truth["camera"].axis_dir @ to_model_frame(cal, ms.ids(), truth["R"], truth["t"])[0]
+        assert abs(abs(cal.model.axis_dir @ d) - 1) < 1e-12
 
 
 def test_chain_steps_reference_and_exclusion():

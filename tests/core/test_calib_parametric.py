@@ -124,6 +124,24 @@ def test_recommend_compares_the_models_on_their_common_test_observations():
     assert recommend(rows)[0] == "generic-axial"
 
 
+def test_common_cv_rms_caps_a_few_gross_predictions():
+    """One gross prediction (an edge ray on three close points) does not outweigh 99
+    better ones: errors are capped at CV_CAP × the pooled median."""
+    import numpy as np
+
+    from core.calib.compare import CV_CAP, common_cv_rms
+
+    a = np.full(100, 0.5)
+    a[7] = 20.0
+    cvs = {"generic-axial": {"errors": {"g": a}},
+           "generic-noncentral": {"errors": {"g": np.full(100, 0.6)}}}
+    common = common_cv_rms(cvs)
+    cap = CV_CAP * 0.6                        # median of the pooled 200 errors
+    assert common["generic-axial"] == pytest.approx(np.sqrt((99 * 0.25 + cap ** 2) / 100))
+    assert common["generic-noncentral"] == pytest.approx(0.6)
+    assert common["generic-axial"] < common["generic-noncentral"] < np.sqrt(np.mean(a ** 2))
+
+
 def test_uncertainty_map_agrees_with_monte_carlo():
     """Spread of projections over 50 noise draws vs the predicted covariance (±20 %)."""
     sigma = 0.5

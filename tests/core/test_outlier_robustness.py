@@ -21,7 +21,8 @@ from core.matches import FLAG_RESIDUAL_OUTLIER, REJECTED  # noqa: E402
 SIGMA = 0.5
 
 
-@pytest.mark.parametrize("ctype,seed,step", [("pinhole", 0, 24), ("pinhole", 1, 24), ("stereo", 0, 16)])
+@pytest.mark.parametrize("ctype,seed,step", [("pinhole", 0, 24), ("pinhole", 1, 24), ("stereo", 0, 16),
+                                                ("pushbroom", 0, 16)])
 def test_planted_outliers_are_flagged_and_figures_met(ctype, seed, step):
     kw = dict(K=12, seed=seed, noise_px=SIGMA, min_views=5, step=step)
     ms, truth = dense_scene(ctype, outliers=0.10, **kw)
