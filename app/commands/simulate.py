@@ -6,7 +6,9 @@
 Writes into DIR:
 
 * ``correspondences.csv`` — ``image,u,v,X,Y,Z,point_id``, one row per observation,
-  floats at full precision (the import format of ``raycal import-matches``);
+  floats at full precision (the import format of ``raycal import-matches``); with
+  ``--dense`` without ``point_id``: a dense observation's id names its pixel, not a
+  target point, and the format's ``point_id`` is one target point in every image;
 * ``ground_truth.json`` — the camera (``to_dict()``, type, kind, centre or axis), the
   target, the true poses per image (``R``, ``t``: ``X = R X_target + t``), noise,
   outlier flags (indices of outlier rows per image), mode and seed;
@@ -132,7 +134,8 @@ def run(args) -> int:
                                outlier_fraction=outliers, seed=seed + 2, target=target.spec)
 
     os.makedirs(args.output, exist_ok=True)
-    write_correspondences(os.path.join(args.output, "correspondences.csv"), scene)
+    write_correspondences(os.path.join(args.output, "correspondences.csv"), scene,
+                          point_ids=not args.dense)
     geom = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
             for k, v in camera_geometry(camera).items()}
     truth = {
@@ -168,13 +171,14 @@ def run(args) -> int:
     return 0
 
 
-def write_correspondences(path: str, scene) -> None:
-    """The scene's observations as a correspondences CSV (full float precision)."""
+def write_correspondences(path: str, scene, point_ids: bool = True) -> None:
+    """The scene's observations as a correspondences CSV (full float precision);
+    ``point_ids``: write the target point ids (False for dense scenes)."""
     with open(path, "w", newline="") as f:
         wr = csv.writer(f)
-        wr.writerow(["image", "u", "v", "X", "Y", "Z", "point_id"])
+        wr.writerow(["image", "u", "v", "X", "Y", "Z"] + (["point_id"] if point_ids else []))
         for iid in scene.image_ids():
             im = scene.matches[iid]
             for (u, v), (X, Y, Z), pid in zip(im.pixels, im.points, im.point_ids):
                 wr.writerow([iid, repr(float(u)), repr(float(v)), repr(float(X)),
-                             repr(float(Y)), repr(float(Z)), int(pid)])
+                             repr(float(Y)), repr(float(Z))] + ([int(pid)] if point_ids else []))

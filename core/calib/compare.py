@@ -293,7 +293,8 @@ def recommend(rows: list[dict], tolerance: float = 0.05) -> tuple[str | None, st
     """Simplest model whose cross-validation RMS is within ``tolerance`` of the best.
 
     The RMS compared is ``cv_common_rms_px`` (every model on the same test observations)
-    when every row has it, else ``cv_rms_px``.
+    when every row has it, else ``cv_rms_px``. Models that could not be cross-validated
+    but fit at under half the recommended one's RMS are named in the reason.
     """
     scored = [r for r in rows if np.isfinite(r["cv_rms_px"])]
     if not scored:
@@ -313,6 +314,12 @@ def recommend(rows: list[dict], tolerance: float = 0.05) -> tuple[str | None, st
         reason = (f"cross-validation RMS{on} {pick[key]:.3f} px, within {tolerance:.0%} of "
                   f"the best ({best['model']}, {best[key]:.3f} px) with {simpler}: "
                   "the extra generality only fits noise")
+    better = [r for r in rows if not np.isfinite(r["cv_rms_px"])
+              and r.get("rms_px", np.inf) < 0.5 * pick.get("rms_px", np.inf)]
+    if better:
+        reason += ("; not cross-validated (too few grids see their pixels — add overlapping "
+                   "grids to test them): " + ", ".join(
+                       f"{r['model']} (RMS {r['rms_px']:.3g} px)" for r in better))
     return pick["model"], reason
 
 

@@ -64,8 +64,15 @@ def test_simulate_noise_outliers_and_dense(raycal, tmp_path):
     truth = json.loads((out / "ground_truth.json").read_text())
     assert truth["dense"] and truth["noise_unit"] == "target" and truth["mode"] == "translation"
     assert truth["grids"][0]["R"] == truth["grids"][1]["R"]
-    _, rows = read_csv(out / "correspondences.csv")
+    header, rows = read_csv(out / "correspondences.csv")
     assert len(rows) > 10 and all(float(r[5]) == 0.0 for r in rows)
+    # a dense observation's id names its pixel, not a target point: no point_id column,
+    # so that the file imports (one point_id is one target point in every image)
+    assert header == ["image", "u", "v", "X", "Y", "Z"]
+    from core.io.correspondences import read_correspondences
+
+    ms = read_correspondences(out / "correspondences.csv")
+    assert sum(len(im.active()[0]) for im in ms.accepted()) == len(rows)
 
 
 def test_simulate_renders_images(raycal, tmp_path):

@@ -101,6 +101,18 @@ def test_recommend_prefers_simpler_within_tolerance_and_says_why():
     assert recommend(rows)[0] == "generic-noncentral"
 
 
+def test_recommend_names_a_better_fit_it_could_not_cross_validate():
+    import numpy as np
+
+    rows = [{"model": "unified", "cv_rms_px": 3.5, "rms_px": 3.3, "n_params": 57},
+            {"model": "generic-axial", "cv_rms_px": np.nan, "rms_px": 0.2, "n_params": 262}]
+    name, reason = recommend(rows)
+    assert name == "unified"
+    assert "not cross-validated" in reason and "generic-axial (RMS 0.2 px)" in reason
+    rows[1]["rms_px"] = 2.0
+    assert "not cross-validated" not in recommend(rows)[1]
+
+
 def test_recommend_compares_the_models_on_their_common_test_observations():
     """A model that skips the hard test observations is not credited for it: with the
     common-observation RMS of every row, that one decides."""
