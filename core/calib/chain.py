@@ -444,12 +444,14 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
     Axial and non-central runs start from their linear solution — or, on planar grids
     where one pixel coordinate is affine in the target coordinates, first from the
     plane-based linear pushbroom (:mod:`core.calib.pushbroom`: its rays meet two lines,
-    and no linear start of the thesis exists for it); when a run ends suspect (more
-    than ``SUSPECT_OUTLIERS`` of the observations flagged, or the start failed), the
-    next start is run — the last one the §5.6 pipeline (central start) — and the
-    calibration with the smallest median reprojection error over all observations is
-    returned, with a warning naming the starts. A noisy linear axial / non-central
-    start can fit its three grids and still lead the chain into a wrong basin.
+    and no linear start of the thesis exists for it). When a run ends suspect (more
+    than ``SUSPECT_OUTLIERS`` of the observations flagged, or the start failed) or its
+    linear start fell back to the §5.6 pipeline (central initialisation and chaining),
+    the next start is run: the central initialisation with the chaining against the
+    requested kind's rays ("central-init": a stereo pair chained on one centre can end
+    in a wrong basin), then the §5.6 pipeline. The calibration with the smallest median
+    reprojection error over all observations is returned, with a warning naming the
+    starts when a suspect or failed one was passed over.
 
     matches: images (grids) with pixel ↔ target point matches; kind: "central",
     "axial" or "noncentral"; image_size: (w, h) px (default ``matches.image_size``);
@@ -484,11 +486,11 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
     if kind == "central" or flips:
         return _calibrate_once(matches, kind, "linear", **kw)
     t0 = time.perf_counter()
-    starts = (["pushbroom"] if _looks_pushbroom(matches, exclude) else []) + ["linear", "central"]
-    tried, notes, error = [], [], None
+    starts = ((["pushbroom"] if _looks_pushbroom(matches, exclude) else [])
+              + ["linear", "central-init", "central"])
+    tried, notes, error, fell_back = [], [], None, False
     for start in starts:
-        if start == "central" and any(c.info.get("pipeline", "").startswith("central")
-                                      for c, _ in tried):
+        if start == "central" and fell_back:
             continue                   # the linear start already fell back to it
         try:
             cal = _calibrate_once(matches, kind, start, **kw)
@@ -496,15 +498,16 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
             notes.append(f"the {kind} {start} start failed ({e})")
             error = e
             continue
-        frac = cal.n_outliers() / max(1, _n_active(matches, exclude))
-        if frac <= SUSPECT_OUTLIERS and not tried and not notes:
-            return cal
         tried.append((cal, start))
-        if frac <= SUSPECT_OUTLIERS:
+        frac = cal.n_outliers() / max(1, _n_active(matches, exclude))
+        if start == "linear":
+            fell_back = cal.info.get("pipeline", "").startswith("central")
+        if frac <= SUSPECT_OUTLIERS and not (start == "linear" and fell_back):
             break
-        notes.append(f"the {kind} {start} start led to a poor calibration ({frac:.0%} of the "
-                     f"observations flagged as outliers, median error "
-                     f"{_median_error(cal):.3g} px)")
+        if frac > SUSPECT_OUTLIERS:
+            notes.append(f"the {kind} {start} start led to a poor calibration ({frac:.0%} of "
+                         f"the observations flagged as outliers, median error "
+                         f"{_median_error(cal):.3g} px)")
     if not tried:
         raise error
     cal, start = min(tried, key=lambda c: _median_error(c[0]))
@@ -545,9 +548,11 @@ def _calibrate_once(matches: MatchSet, kind: str, start: str, *, image_size, ref
                     exclude, bundle, robust, pixel_mode, flips, mirror, progress,
                     cancel, warm=None) -> Calibration:
     """One run of the pipeline; start: "linear" (the kind's own linear solution, with
-    the §5.6 fallback when it is ill-conditioned), "central" (the §5.6 pipeline) or
-    "pushbroom" (:func:`_pushbroom_start`, every grid posed at once); warm: a
-    Calibration of the same kind whose poses replace steps 3–4."""
+    the §5.6 fallback when it is ill-conditioned), "central" (the §5.6 pipeline),
+    "central-init" (central initialisation, then the centre constraint dropped and the
+    chaining done with ``kind`` rays) or "pushbroom" (:func:`_pushbroom_start`, every
+    grid posed at once); warm: a Calibration of the same kind whose poses replace
+    steps 3–4."""
     from core.calib.pixels import build_pixel_table
 
     t_start = time.perf_counter()
@@ -619,17 +624,25 @@ def _calibrate_once(matches: MatchSet, kind: str, start: str, *, image_size, ref
         upp = units_per_pixel(grids)
         info["units_per_px"] = upp
         threshold = 3.0 * upp if robust and np.isfinite(upp) else None
-        init = None
+        init = ill = None
         if start == "linear":
             init = _try_init(view, kind, planar, ref, overlap, candidates, warnings, info,
                              threshold)
+            if init is not None and init[2]:
+                init, ill = None, init
         if init is None:
             chain_kind = "central"
-            init = _try_init(view, "central", planar, ref, overlap, candidates, warnings, info,
-                             threshold)
-            if init is None:
-                raise CalibrationError(info.get("init_error", "linear initialisation failed"))
-        group, lin = init
+            try:
+                init = _try_init(view, "central", planar, ref, overlap, candidates, warnings,
+                                 info, threshold)
+            except (CalibrationError, DegenerateConfiguration) as e:
+                if ill is None:
+                    raise
+                warnings.append(f"the central initialisation failed too ({e}): using the "
+                                f"ill-conditioned {kind} linear start")
+                init, chain_kind = ill, kind
+                info["verdict"] = kind
+        group, lin, _ = init
         _start(ch, group, lin, chain_kind)
         if chain_kind != "central":
             _polish(ch)
@@ -640,10 +653,8 @@ def _calibrate_once(matches: MatchSet, kind: str, start: str, *, image_size, ref
                             f"initialisation and chaining, then {kind} bundle adjustment (spec §5.6)")
             init = _try_init(view, "central", planar, ref, overlap, candidates, warnings, info,
                              threshold)
-            if init is None:
-                raise CalibrationError(info.get("init_error", "linear initialisation failed"))
             chain_kind = "central"
-            group, lin = init
+            group, lin, _ = init
             del ch.steps[1 if excluded else 0:]
             _start(ch, group, lin, chain_kind)
         info["pipeline"] = ("linear " + kind) if chain_kind == kind else \
@@ -666,6 +677,14 @@ def _calibrate_once(matches: MatchSet, kind: str, start: str, *, image_size, ref
                   f"({len(table.common(group))} common pixels)" + flipped)
         if bundle:
             _chain_bundle(ch)
+        if start == "central-init" and chain_kind == "central":
+            _switch_kind(ch, kind)   # chain against the requested kind's rays from here on
+            chain_kind = kind
+            info["pipeline"] = f"central init → {kind} chaining → {kind} bundle adjustment"
+            ch.record("bundle", [], f"centre constraint dropped after the initial grids: "
+                      f"rays refit as {kind} lines")
+            if bundle:
+                _chain_bundle(ch)
         rep.total = rep.done + 1 + (K - len(group)) + 3
         rep.step("initialisation")
 
@@ -901,8 +920,10 @@ def _pose_threshold(grid, robust):
 
 
 def _try_init(table, kind, planar, ref, overlap, candidates, warnings, info, threshold):
-    """Linear initialisation, or None when it is ill-conditioned / degenerate for a
-    non-central or axial request (the caller then falls back to central)."""
+    """Linear initialisation → (group, LinearResult, ill_conditioned), or None when it is
+    degenerate for a non-central or axial request; the caller falls back to central
+    when it is None or ill-conditioned (and back to the ill-conditioned one when the
+    central initialisation fails too)."""
     from core.calib.degeneracy import DegenerateConfiguration
 
     try:
@@ -925,10 +946,10 @@ def _try_init(table, kind, planar, ref, overlap, candidates, warnings, info, thr
             f"nearly central; using central initialisation and chaining, then {kind} "
             "bundle adjustment (spec §5.6)")
         info["verdict"] = "near-central"
-        return None
+        return group, res, True
     if kind != "central":
         info["verdict"] = kind
-    return group, res
+    return group, res, False
 
 
 def _chain_bundle(ch: _Chain):

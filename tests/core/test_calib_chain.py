@@ -243,17 +243,34 @@ def test_calibration_result_round_trip():
 def test_poor_axial_linear_start_is_rerun_from_the_central_start():
     """Stereo, σ 0.3 px, 16 grids, seed 1: the axial linear start fits its three grids
     (after its polish) but leads the chain into a wrong basin (17 % of the observations
-    flagged); the §5.6 central start is run too and the better calibration kept."""
+    flagged); the central initialisation with axial chaining is run too and the better
+    calibration kept."""
     ms, _ = dense_scene("stereo", K=16, seed=1, noise_px=0.3)
     cal = calibrate_generic(ms, "axial")
     assert cal.kind == "axial"
-    assert any("kept the central start" in w for w in cal.warnings)
+    assert any("kept the central-init start" in w for w in cal.warnings)
     assert cal.info["pipeline"].startswith("central init")
     # reprojection RMS at its statistical expectation σ√2·√(1 − p/n) (within 10 %)
     n = 2 * cal.n_observations()
     expected = 0.3 * np.sqrt(2) * np.sqrt(1 - cal.info["n_params"] / n)
     assert 0.9 * expected < cal.rms_px() < 1.1 * expected
     assert cal.n_outliers() < 0.02 * cal.n_observations()
+
+
+@pytest.mark.parametrize("seed", [4, 20])
+def test_stereo_chained_on_axial_rays_after_a_central_init(seed):
+    """Sparse stereo data (every 30 px, 12 grids, σ 0.3 px): the axial linear start fails
+    (metric upgrade) and the §5.6 chaining on one centre ends in a wrong basin (seed 4:
+    RMS 0.41 px; seed 20: 9 % flagged, 1.1° median ray error); chaining against axial
+    rays after the central initialisation reaches the noise (the truth-started fit)."""
+    ms, truth = dense_scene("stereo", K=12, seed=seed, noise_px=0.3, step=30)
+    cal = calibrate_generic(ms, "axial")
+    assert cal.info["pipeline"] == "central init → axial chaining → axial bundle adjustment"
+    n = 2 * cal.n_observations()
+    expected = 0.3 * np.sqrt(2) * np.sqrt(1 - cal.info["n_params"] / n)
+    assert 0.9 * expected < cal.rms_px() < 1.1 * expected
+    assert cal.n_outliers() < 0.01 * cal.n_observations()
+    assert np.median(errors(cal, ms, truth, align=True)["angle"]) < 0.25
 
 
 @pytest.mark.parametrize("ctype,kind,K", [("pinhole", "central", 10), ("rig", "noncentral", 16)])
