@@ -79,6 +79,7 @@ CHAIN_BA_GROWTH = 1.5      # bundle-adjust again once the chain has grown by thi
 MIN_OUTLIER_PX = 1e-3      # never call residuals below this an outlier (exact data)
 POOR_INIT_PX = 5.0         # a non-central / axial start fitting worse than this falls back
 SUSPECT_OUTLIERS = 0.05    # an axial / non-central run flagging more is re-run from central
+SUSPECT_PENALTY = 1.5      # a suspect run's median error counts this much more among the starts
 SIDE_FLIP = np.diag([-1.0, -1.0, 1.0])   # R·SIDE_FLIP: a planar grid point-reflected through 0
 MIRROR_NOTE_NEG = ("planar grids only: mirror ambiguity resolved by the convention "
                    "'camera on the -z side of grid 0' (mirror option)")
@@ -444,14 +445,14 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
     Axial and non-central runs start from their linear solution — or, on planar grids
     where one pixel coordinate is affine in the target coordinates, first from the
     plane-based linear pushbroom (:mod:`core.calib.pushbroom`: its rays meet two lines,
-    and no linear start of the thesis exists for it). When a run ends suspect (more
-    than ``SUSPECT_OUTLIERS`` of the observations flagged, or the start failed) or its
-    linear start fell back to the §5.6 pipeline (central initialisation and chaining),
-    the next start is run: the central initialisation with the chaining against the
-    requested kind's rays ("central-init": a stereo pair chained on one centre can end
-    in a wrong basin), then the §5.6 pipeline. The calibration with the smallest median
-    reprojection error over all observations is returned, with a warning naming the
-    starts when a suspect or failed one was passed over.
+    and no linear start of the thesis exists for it; a sound pushbroom run is kept).
+    The central initialisation with the chaining against the requested kind's rays
+    ("central-init") is always run too — a noisy linear start can fit its three grids
+    and still lead the chain into a wrong basin, and a stereo pair chained on one
+    centre (§5.6) can end in one — and the §5.6 pipeline when both are suspect (more
+    than ``SUSPECT_OUTLIERS`` of the observations flagged) or failed. The first start
+    is kept unless a later one's median reprojection error over all observations
+    (× ``SUSPECT_PENALTY`` when suspect) is clearly smaller, with a warning naming them.
 
     matches: images (grids) with pixel ↔ target point matches; kind: "central",
     "axial" or "noncentral"; image_size: (w, h) px (default ``matches.image_size``);
@@ -490,28 +491,40 @@ def calibrate_generic(matches: MatchSet, kind: str, *, image_size=None, referenc
               + ["linear", "central-init", "central"])
     tried, notes, error, fell_back = [], [], None, False
     for start in starts:
-        if start == "central" and fell_back:
-            continue                   # the linear start already fell back to it
+        if start == "central" and (fell_back or any(not bad for _, _, bad in tried)):
+            continue                   # the linear start fell back to it, or one is sound
         try:
             cal = _calibrate_once(matches, kind, start, **kw)
         except (CalibrationError, DegenerateConfiguration) as e:
-            notes.append(f"the {kind} {start} start failed ({e})")
+            notes.append((start, f"the {kind} {start} start failed ({e})"))
             error = e
             continue
-        tried.append((cal, start))
         frac = cal.n_outliers() / max(1, _n_active(matches, exclude))
+        tried.append((cal, start, frac > SUSPECT_OUTLIERS))
         if start == "linear":
             fell_back = cal.info.get("pipeline", "").startswith("central")
-        if frac <= SUSPECT_OUTLIERS and not (start == "linear" and fell_back):
-            break
         if frac > SUSPECT_OUTLIERS:
-            notes.append(f"the {kind} {start} start led to a poor calibration ({frac:.0%} of "
-                         f"the observations flagged as outliers, median error "
-                         f"{_median_error(cal):.3g} px)")
+            notes.append((start, f"the {kind} {start} start led to a poor calibration ({frac:.0%}"
+                          f" of the observations flagged as outliers, median error "
+                          f"{_median_error(cal):.3g} px)"))
+        elif start == "pushbroom":
+            break
     if not tried:
         raise error
-    cal, start = min(tried, key=lambda c: _median_error(c[0]))
-    kept = [n for n in notes if not n.startswith(f"the {kind} {start} ")]
+
+    def score(c):
+        return _median_error(c[0]) * (SUSPECT_PENALTY if c[2] else 1.0)
+
+    best = tried[0]
+    for c in tried[1:]:                # a later start must be clearly better
+        if score(c) < 0.9 * score(best) - 1e-9:
+            best = c
+    cal, start, _ = best
+    before = starts[:starts.index(start)]           # the starts passed over, in order
+    kept = [n for st, n in notes if st in before]
+    if best is not tried[0] and not any(st == tried[0][1] for st, _ in notes):
+        kept.append(f"the {kind} {tried[0][1]} start gave a median error of "
+                    f"{_median_error(tried[0][0]):.3g} px")
     if kept:
         kept.append(f"kept the {start} start (median error {_median_error(cal):.3g} px"
                     + (", spec §5.6)" if start == "central" else ")"))
