@@ -31,10 +31,14 @@ ill-conditioned linear system (nullity > 1 or no singular-value gap, which is wh
 central or nearly central data give), the recommended pipeline runs instead: central
 initialisation → central chaining → the centre constraint dropped (each ray refit
 to its points; for axial, an axis fitted to those lines) → non-central (axial) BA.
-An axial / non-central linear start is first polished by a BA on its own grids; when
-its run still ends with many observations flagged, the §5.6 pipeline is run too and
-the better calibration kept. ``init`` (cross-validation folds) replaces the start and
-the chaining by the poses of a calibration on more grids.
+An axial / non-central linear start is first polished by a BA on its own grids. Beside
+it, the central initialisation with the chaining against axial / non-central rays is
+always run (a stereo pair chained on one centre can end in a wrong basin), the §5.6
+pipeline too when both end with many observations flagged, and a later run is kept
+only when clearly better (:func:`calibrate_generic`). A linear pushbroom, whose rays
+meet two lines and which no linear solution of the thesis covers, starts from its
+plane-based parametric fit (:mod:`core.calib.pushbroom`). ``init`` (cross-validation
+folds) replaces the start and the chaining by the poses of a calibration on more grids.
 
 Synopsis::
 
