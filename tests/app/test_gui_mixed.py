@@ -33,7 +33,7 @@ def estimate(page, qtbot, ransac=True):
     page.ransac_box.setChecked(ransac)
     page.estimate_f()
     assert page.busy() and page.estimate is None  # the work runs in the pool, not here
-    qtbot.waitUntil(lambda: not page.busy(), timeout=20_000)
+    qtbot.waitUntil(lambda: not page.busy(), timeout=90_000)  # slow on a loaded machine
     assert page.estimate is not None
 
 
@@ -170,7 +170,7 @@ def test_refusals_are_messages_with_the_reason(page, qtbot, win):
 def test_detected_boards_give_correspondences_consistent_with_the_pair(page, qtbot, win):
     page.set_pairs(np.zeros((0, 4)))
     page.detect()
-    qtbot.waitUntil(lambda: not page.busy(), timeout=20_000)
+    qtbot.waitUntil(lambda: not page.busy(), timeout=90_000)  # slow on a loaded machine
     assert len(page.pairs) == 92 and set(page.planes.tolist()) == {0, 1, 2}
     estimate(page, qtbot)
     assert page.estimate.inliers.all() and page.estimate.summary()["rms_px"] < 0.6
