@@ -23,7 +23,7 @@ from core.sim import make_camera, planar_grid, random_poses
 def scene(cam, n, noise, seed):
     """n boards fully in view and in front (θ < 75°, where OpenCV's fisheye initialises)."""
     ids, X = planar_grid(9, 6, 0.1)
-    R, t = random_poses(cam, X, 4 * n, seed=seed, min_visible=1.0)
+    R, t = random_poses(cam, X, 4 * n, seed=seed, min_visible=1.0, max_tries=4000)
     rng = np.random.default_rng(seed)
     ms = MatchSet(target="sim", image_size=cam.image_size)
     for k in range(len(R)):
