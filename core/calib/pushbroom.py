@@ -12,15 +12,16 @@ imaged plane, y along the sensor line, z forward; velocity V per unit of track
 coordinate. A point X is imaged at track coordinate ``X_x / V_x`` and at
 ``fy · Xc_y / Xc_z + cy`` along the line, with ``Xc = X − (X_x / V_x) V``.
 
-Plane-based start (a Zhang-like closed form, derived here; V ⟂ imaged plane assumed,
-the refinement frees it). On grid k (points p̃ = (x, y, 1), pose [c1 c2 t] = rows
-r1, r2, r3): the track coordinate is affine, ``r1 = V_x a_k``, and the line coordinate a
-1D homography, ``(h_k; g_k) = μ_k [[fy, cy], [0, 1]] (r2; r3)``. With F_k the 2×2 block
-of (h_k; g_k) on (x, y), orthonormality of c1, c2 gives
-``F_k^-T (I − V_x² a a^T) F_k^-1 ∝ Ω`` for every grid, Ω = T^T diag(1/fy², 1) T,
-T = [[1, −cy], [0, 1]]: a 1D search for V_x² makes those matrices proportional, Ω then
-gives fy and cy, and each grid's pose follows. A Levenberg–Marquardt refinement of the
-5 intrinsic parameters (fy, cy, V) and the poses on the reprojection error follows.
+Plane-based start (a Zhang-like closed form, derived here). On grid k (points
+p̃ = (x, y, 1), pose [c1 c2 t] = rows r1, r2, r3): the track coordinate is affine,
+``r1 = V_x a_k``, and the line coordinate a 1D homography (h_k; g_k). With V ⟂ the
+imaged plane, ``(h_k; g_k) = μ_k [[fy, cy], [0, 1]] (r2; r3)``; with F_k the 2×2 block of
+(h_k; g_k) on (x, y), orthonormality of c1, c2 gives ``F_k^-T (I − V_x² a a^T) F_k^-1 ∝ Ω``
+for every grid, Ω = T^T diag(1/fy², 1) T, T = [[1, −cy], [0, 1]]: a 1D search for V_x²
+makes those matrices proportional, Ω then gives fy and cy. For any V the pose columns
+are ``c_i = a_i V + s_k (0, (h_i − cy g_i)/fy, g_i)``: their orthonormality is fitted over
+the 5 intrinsics (fy, cy, V) from that solution and from squinted starts, each grid's
+pose follows, and a refinement of intrinsics and poses on the reprojection error ends.
 
 Synopsis::
 
@@ -29,6 +30,7 @@ Synopsis::
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -193,16 +195,15 @@ def _closed_form(grids, track: int):
     starts = [] if base is None else [base]
     starts += [(f * spread, float(np.median(line)), 0.7 / norm_a.max()) for f in (0.5, 1, 2)]
     best = None
-    for fy, cy, vx in starts:
-        for ey in np.tan(np.radians([-40, 0, 40])):
-            for ez in np.tan(np.radians([-50, -25, 0, 25, 50])):
-                x0 = np.array([fy, cy, vx, ey * vx, ez * vx])
-                sol = least_squares(fun, x0, x_scale=np.abs(x0) + [1, spread, vx, vx, vx],
-                                    max_nfev=200)
-                if best is None or sol.cost < best.cost:
-                    best = sol
-                if best.cost < 1e-20:
-                    break
+    for (fy, cy, vx), ey, ez in itertools.product(starts, np.tan(np.radians([-40, 0, 40])),
+                                                  np.tan(np.radians([-50, -25, 0, 25, 50]))):
+        x0 = np.array([fy, cy, vx, ey * vx, ez * vx])
+        sol = least_squares(fun, x0, x_scale=np.abs(x0) + [1, spread, vx, vx, vx],
+                            max_nfev=200)
+        if best is None or sol.cost < best.cost:
+            best = sol
+        if best.cost < 1e-20:            # exact data: nothing left to find
+            break
     x = best.x
     if x[0] <= 0 or x[2] == 0:
         raise DegenerateConfiguration("pushbroom start: the grids admit no consistent "
