@@ -84,10 +84,10 @@ def drive(win, out: Path, demo_key: str | None = None) -> list[Path]:
 
     chain = win.page["chaining"]
     win.go_to("chaining")
-    if chain.showing_content() and chain.run_btn.isEnabled():
+    if chain.showing_content() and chain.run_control.run_btn.isEnabled():
         chain.run()
         wait_jobs(win)
-        cal = chain.calibration()
+        cal = chain.presenter.calibration()
         adds = [s.index for s in cal.steps if s.action == "add"] if cal is not None else []
         if adds:
             chain.set_step(adds[-1])  # the last grid added by pose chaining

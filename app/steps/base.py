@@ -1,10 +1,11 @@
-"""What every pipeline step page shares: the context it works in and its "what to do
-first" state.
+"""What every pipeline step shares: the context it works in, the page base of its view
+with the "what to do first" state, and the layout helpers of the views.
 
-A step page is a presenter plus its view: it listens to :class:`app.state.SessionState`,
-starts long work through :class:`app.jobs.JobRunner`, and shows either its content or,
-when it has nothing to show yet, one sentence saying what to do first (or why the
-step cannot run in this build).
+A step is a presenter (``app/steps/X/presenter.py``: state, core calls, background jobs
+through :class:`app.job_control.JobControl`, Qt signals; no widgets) plus a view
+(``app/steps/X/view.py``: a :class:`StepPage` that builds the widgets, forwards user
+input to the presenter and redraws from its state). The view shows either its content
+or, when it has nothing to show yet, one sentence saying what to do first.
 """
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ from dataclasses import dataclass
 from typing import Callable
 
 from PySide6.QtCore import Qt, Signal
-from PySide6.QtWidgets import (QLabel, QPushButton, QStackedWidget, QVBoxLayout, QWidget)
+from PySide6.QtWidgets import (QHBoxLayout, QLabel, QLayout, QPushButton, QStackedWidget,
+                               QVBoxLayout, QWidget)
 
 from app.jobs import JobRunner
 from app.state import SessionState
@@ -104,3 +106,34 @@ class StepPage(QWidget):
 
     def restore_gui_state(self, d: dict) -> None:
         """Apply :meth:`gui_state` output from a loaded session."""
+
+
+
+def _fill(lay, items) -> None:
+    for it in items:
+        if it is None:
+            lay.addStretch(1)
+        elif isinstance(it, tuple):
+            lay.addWidget(*it)
+        elif isinstance(it, QLayout):
+            lay.addLayout(it)
+        else:
+            lay.addWidget(it)
+
+
+def column(*items, margins: bool = False) -> tuple[QWidget, QVBoxLayout]:
+    """A widget with a vertical layout (no margins unless ``margins``) holding ``items``
+    in order: widgets, layouts, ``(widget, stretch)`` pairs, or ``None`` for a stretch."""
+    w = QWidget()
+    lay = QVBoxLayout(w)
+    if not margins:
+        lay.setContentsMargins(0, 0, 0, 0)
+    _fill(lay, items)
+    return w, lay
+
+
+def row(*items) -> QHBoxLayout:
+    """A horizontal layout of ``items`` (as :func:`column`)."""
+    lay = QHBoxLayout()
+    _fill(lay, items)
+    return lay

@@ -41,7 +41,7 @@ def page(qtbot, tmp_path, monkeypatch):
 def run_and_wait(qtbot, win, chain, action):
     before = win.state.calibrations.get("generic-central")
     action()
-    qtbot.waitUntil(lambda: chain.job is None and not win.runner.busy()
+    qtbot.waitUntil(lambda: chain.presenter.job is None and not win.runner.busy()
                     and win.state.calibrations.get("generic-central") is not before,
                     timeout=60_000)
     return win.state.calibrations["generic-central"]
@@ -63,7 +63,7 @@ def mapped(cal, ms, iid):
 def test_flip_button_reruns_with_the_grid_flipped(qtbot, page):
     win, chain = page
     ms = win.state.matches
-    assert chain.model_name() == "generic-central"
+    assert chain.presenter.model_name == "generic-central"
     assert not chain.flip_btn.isEnabled()              # nothing to flip before a calibration
     auto = run_and_wait(qtbot, win, chain, chain.run)
     assert chain.flip_btn.isEnabled() and chain.mirror_box.isEnabled()
@@ -71,7 +71,7 @@ def test_flip_button_reruns_with_the_grid_flipped(qtbot, page):
     select(chain, g)
     assert chain.selected_grid() == g
     cal = run_and_wait(qtbot, win, chain, chain.flip_btn.click)
-    assert cal.info["flipped"] == [g] and chain.flips == {g}
+    assert cal.info["flipped"] == [g] and chain.presenter.flips == {g}
     assert win.state.settings["chain"]["flips"] == [g]
     O = auto.model.center
     assert np.allclose(mapped(cal, ms, g), 2 * O - mapped(auto, ms, g), atol=1e-8)
@@ -82,7 +82,7 @@ def test_flip_button_reruns_with_the_grid_flipped(qtbot, page):
     # pressed again: back to the automatic side, the exact solution
     select(chain, g)
     back = run_and_wait(qtbot, win, chain, chain.flip_btn.click)
-    assert back.info["flipped"] == [] and chain.flips == set()
+    assert back.info["flipped"] == [] and chain.presenter.flips == set()
     assert np.allclose(mapped(back, ms, g), mapped(auto, ms, g), atol=1e-9)
     # the mirror toggle: every pose reflected through the reference grid's plane
     mir = run_and_wait(qtbot, win, chain, lambda: chain.mirror_box.setChecked(True))

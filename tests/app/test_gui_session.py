@@ -139,7 +139,7 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     first = cal.steps[0]
     assert chain.bars.labels == [g.rsplit(".", 1)[0] for g in first.grids_in]
     chain.next_btn.click()
-    assert chain.step_index == 1 and chain.current_step() is cal.steps[1]
+    assert chain.presenter.step_index == 1 and chain.presenter.current_step() is cal.steps[1]
     quiet = [k for k, s in enumerate(cal.steps) if not s.rms_per_grid and k > 0][:1]
     for k in quiet:  # a step without figures shows the latest ones before it
         chain.set_step(k)
@@ -239,5 +239,5 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     assert win2.current_step() == "export"
     assert win2.page["perspective"].angles() == persp_angles
     chain2 = win2.page["chaining"]
-    assert chain2.calibration() is not None and chain2.steps.count() == len(cal.steps)
+    assert chain2.presenter.calibration() is not None and chain2.steps.count() == len(cal.steps)
     assert not st2.dirty
