@@ -322,7 +322,7 @@ class MainWindow(QMainWindow):
         self._collect_gui_state()
         try:
             folder = self.state.save(path)
-        except (SessionError, ValueError) as e:
+        except SessionError as e:
             self.error(f"cannot save: {e}")
             return False
         paths.add_recent(str(folder))

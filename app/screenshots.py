@@ -30,7 +30,7 @@ def wait_jobs(win, timeout_s: float = 600.0) -> bool:
     """Process events until no job runs; False on timeout."""
     t0 = time.monotonic()
     settle(50)
-    while win.runner.busy() or win.page["perspective"].renderer.busy():
+    while win.runner.busy() or win.page["perspective"].presenter.renderer.busy():
         if time.monotonic() - t0 > timeout_s:
             return False
         settle(100)
@@ -73,7 +73,7 @@ def drive(win, out: Path, demo_key: str | None = None) -> list[Path]:
         review.reject_image()
     if ids:
         review.show_image(ids[min(2, len(ids) - 1)])
-        im = ms[review.current]
+        im = ms[review.presenter.current]
         k = min(5, len(im) - 1)
         u, v = im.pixels[k]
         review.move_point(k, u + 0.4, v - 0.3)
@@ -95,7 +95,7 @@ def drive(win, out: Path, demo_key: str | None = None) -> list[Path]:
 
     cmp_page = win.page["comparison"]
     win.go_to("comparison")
-    if cmp_page.showing_content() and cmp_page.run_btn.isEnabled():
+    if cmp_page.showing_content() and cmp_page.run_control.run_btn.isEnabled():
         cmp_page.run()
         wait_jobs(win)
     st = win.state

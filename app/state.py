@@ -16,10 +16,21 @@ from pathlib import Path
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QUndoStack
 
-from core.io.session import Session, load_session, save_session
+from core.calib.compare import Comparison
+from core.calib.result import Calibration
+from core.io.session import Session, SessionError, load_session, save_session
 from core.matches import MatchSet
+from core.models import ModelError
 
-from app import corelink
+
+def comparison_from_dict(d: dict, calibrations: dict) -> Comparison:
+    """Rebuild a ``Comparison`` from its ``to_dict()`` and the session's calibrations
+    (name → Calibration); rows whose calibration is missing keep their figures only."""
+    rows = list(d["models"])
+    return Comparison(rows=rows, calibrations={r["model"]: calibrations[r["model"]]
+                                               for r in rows if r["model"] in calibrations},
+                      failed=dict(d.get("failed") or {}), recommended=d.get("recommended"),
+                      reason=str(d.get("reason", "")))
 
 
 class SessionState(QObject):
@@ -103,19 +114,19 @@ class SessionState(QObject):
         s = load_session(path)
         notes: list[str] = []
         calibrations = {}
+        # Calibration.from_dict raises ModelError for a model it does not know and a plain
+        # ValueError for a malformed entry; KeyError / TypeError for missing or mistyped fields
         for name, d in (s.calibrations or {}).items():
             try:
-                calibrations[name] = corelink.calibration_from_dict(d)
-            except corelink.Unavailable as e:
-                notes.append(f"calibration {name} not restored: {e}")
-            except (ValueError, KeyError, TypeError) as e:
+                calibrations[name] = Calibration.from_dict(d)
+            except (ModelError, ValueError, KeyError, TypeError) as e:
                 notes.append(f"calibration {name} not restored: {e}")
         settings = dict(s.settings or {})
         comparison = None
         if "comparison" in settings:
             try:
-                comparison = corelink.comparison_from_dict(settings["comparison"], calibrations)
-            except (corelink.Unavailable, ValueError, KeyError, TypeError) as e:
+                comparison = comparison_from_dict(settings["comparison"], calibrations)
+            except (KeyError, TypeError) as e:
                 notes.append(f"model comparison not restored: {e}")
         self.undo_stack.clear()
         self.matches = s.matches
@@ -138,7 +149,7 @@ class SessionState(QObject):
         """Write the session atomically (to ``path`` or the current one)."""
         target = path or self.path
         if not target:
-            raise ValueError("the session has no file yet: use Save As")
+            raise SessionError("the session has no file yet: use Save As")
         folder = save_session(target, self.to_session())
         self.path, self.title = str(folder), folder.stem
         self._mark_clean()

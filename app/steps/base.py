@@ -109,7 +109,13 @@ class StepPage(QWidget):
 
 
 
-def _fill(lay, items) -> None:
+
+def fill(lay, *items, margins: bool = True):
+    """Add ``items`` to the layout ``lay`` in order — widgets, layouts, ``(widget,
+    stretch)`` pairs, or ``None`` for a stretch — and return it; ``margins=False``
+    removes its margins."""
+    if not margins:
+        lay.setContentsMargins(0, 0, 0, 0)
     for it in items:
         if it is None:
             lay.addStretch(1)
@@ -119,21 +125,16 @@ def _fill(lay, items) -> None:
             lay.addLayout(it)
         else:
             lay.addWidget(it)
+    return lay
 
 
 def column(*items, margins: bool = False) -> tuple[QWidget, QVBoxLayout]:
-    """A widget with a vertical layout (no margins unless ``margins``) holding ``items``
-    in order: widgets, layouts, ``(widget, stretch)`` pairs, or ``None`` for a stretch."""
+    """A widget with a vertical layout (no margins unless ``margins``) of ``items`` (as
+    :func:`fill`)."""
     w = QWidget()
-    lay = QVBoxLayout(w)
-    if not margins:
-        lay.setContentsMargins(0, 0, 0, 0)
-    _fill(lay, items)
-    return w, lay
+    return w, fill(QVBoxLayout(w), *items, margins=margins)
 
 
 def row(*items) -> QHBoxLayout:
-    """A horizontal layout of ``items`` (as :func:`column`)."""
-    lay = QHBoxLayout()
-    _fill(lay, items)
-    return lay
+    """A horizontal layout of ``items`` (as :func:`fill`)."""
+    return fill(QHBoxLayout(), *items)

@@ -81,9 +81,9 @@ def test_detection_can_be_cancelled_and_leaves_the_session_unchanged(win, qtbot)
     assert win.open_demo("omnidir_catadioptric")
     page = win.page["images"]
     page.detect()
-    assert page.cancel_btn.isEnabled()
-    page.cancel_btn.click()
+    assert page.run_control.cancel_btn.isEnabled()
+    page.run_control.cancel_btn.click()
     qtbot.waitUntil(lambda: not win.runner.busy(), timeout=120_000)
     assert len(win.state.matches) == 0  # no partial result
     assert ("info", "detection cancelled") in win.messages
-    assert page.detect_btn.isEnabled() and not page.cancel_btn.isEnabled()
+    assert page.run_control.run_btn.isEnabled() and not page.run_control.cancel_btn.isEnabled()

@@ -11,7 +11,7 @@ import pytest
 
 pytest.importorskip("pytestqt")
 
-from app.steps.perspective import LIVE_SIZE  # noqa: E402
+from app.steps.perspective.presenter import LIVE_SIZE  # noqa: E402
 from core.calib.result import Calibration  # noqa: E402
 from core.matches import ImageMatches, MatchSet  # noqa: E402
 from core.models.generic import GenericModel  # noqa: E402
@@ -64,7 +64,7 @@ def win(win, qtbot):
     """The shared window (tests/app/conftest.py); the perspective renderer is let finish."""
     yield win
     page = win.page["perspective"]
-    qtbot.waitUntil(lambda: not page.renderer.busy(), timeout=20_000)
+    qtbot.waitUntil(lambda: not page.presenter.renderer.busy(), timeout=20_000)
 
 
 def open_page(win, qtbot, tmp_path, model, name):
@@ -97,33 +97,33 @@ def test_noncentral_view_has_a_depth_control_and_says_where_it_is_exact(win, qtb
     page, img = open_page(win, qtbot, tmp_path, model, f"generic-{kind}")
     assert page.scene_row.isVisible() and page.note.isVisible()
     assert page.depth.value() == 0.0 and page.depth.text() == "median target distance"
-    assert page.shown_request is None  # the view is made in the worker, not in refresh()
-    qtbot.waitUntil(page.up_to_date, timeout=15_000)
+    assert page.presenter.shown_request is None  # the view is made in the worker, not in refresh()
+    qtbot.waitUntil(page.presenter.up_to_date, timeout=15_000)
     assert page.look.pixmap is not None and page.look.pixmap.width() == LIVE_SIZE[0]
 
     # the default: the median distance of the posed targets from the approximate centre
-    surface, depth = page.last_result[3]
+    surface, depth = page.presenter.last_result[3]
     assert surface == "plane" and depth == pytest.approx(15.0, abs=1e-9)
     assert page.depth.value() == pytest.approx(15.0, abs=1e-3)
     note = page.note.text()
     assert "exact only" in note and "plane at depth 15" in note
     assert note.startswith("Axial" if kind == "axial" else "Non-central")
     assert "plane at 15" in page.look.message
-    assert page.last_result[2] > 0.5  # most of the view is imaged
-    assert_same_image(page.last_result[0], expected_view(model, page, img, "plane", 15.0))
+    assert page.presenter.last_result[2] > 0.5  # most of the view is imaged
+    assert_same_image(page.presenter.last_result[0], expected_view(model, page, img, "plane", 15.0))
 
     # another surface and depth: a new view for them, and the note follows
     page.surface.setCurrentIndex(page.surface.findData("sphere"))
     page.depth.setValue(40.0)
-    qtbot.waitUntil(lambda: page.up_to_date() and page.last_result[3] == ("sphere", 40.0), timeout=15_000)
+    qtbot.waitUntil(lambda: page.presenter.up_to_date() and page.presenter.last_result[3] == ("sphere", 40.0), timeout=15_000)
     assert "sphere at depth 40" in page.note.text()
-    assert_same_image(page.last_result[0], expected_view(model, page, img, "sphere", 40.0))
+    assert_same_image(page.presenter.last_result[0], expected_view(model, page, img, "sphere", 40.0))
     assert page.gui_state()["surface"] == "sphere" and page.gui_state()["depth"] == 40.0
 
     # "Median" goes back to the default depth
     page.depth_reset.click()
-    qtbot.waitUntil(lambda: page.up_to_date() and page.last_result[3][1] != 40.0, timeout=15_000)
-    assert page.last_result[3] == ("sphere", pytest.approx(15.0, abs=1e-9))
+    qtbot.waitUntil(lambda: page.presenter.up_to_date() and page.presenter.last_result[3][1] != 40.0, timeout=15_000)
+    assert page.presenter.last_result[3] == ("sphere", pytest.approx(15.0, abs=1e-9))
     assert page.depth.value() == pytest.approx(15.0, abs=1e-3)
 
 
@@ -131,15 +131,15 @@ def test_central_model_keeps_the_plain_view(win, qtbot, tmp_path):
     model = make_camera("pinhole", image_size=SIZE, seed=0)
     page, _img = open_page(win, qtbot, tmp_path, model, "pinhole")
     assert not page.scene_row.isVisible() and not page.note.isVisible()
-    qtbot.waitUntil(page.up_to_date, timeout=15_000)
-    assert page.last_result[3] is None and page.shown_request.scene is None
+    qtbot.waitUntil(page.presenter.up_to_date, timeout=15_000)
+    assert page.presenter.last_result[3] is None and page.presenter.shown_request.scene is None
     assert "depth" not in page.look.message and page.look.pixmap is not None
 
 
 def test_default_depth_without_targets_scales_with_the_rig():
     """No posed targets: 100 × the RMS distance of the ray origins from the centre, so a rig
     twice as wide gets a scene twice as far; a single viewpoint falls back to 1."""
-    from app.steps.perspective import default_depth
+    from app.steps.perspective.presenter import default_depth
 
     m = generic_of("hyperbolic-offaxis")
     wide = GenericModel(m.pixels, 2.0 * m.origins, m.directions, SIZE, kind="noncentral")

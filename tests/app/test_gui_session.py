@@ -60,7 +60,7 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
 
     # detect in the background
     images.detect()
-    assert images.job is not None and not images.detect_btn.isEnabled()
+    assert images.presenter.control.busy() and not images.run_control.run_btn.isEnabled()
     wait_idle(qtbot, win)
     ms = st.matches
     assert len(ms) == N_IMAGES
@@ -97,8 +97,8 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     review.view.select_point(10)
     assert review.delete_selected()
     assert len(ms[ids[1]]) == 47 and pid not in ms[ids[1]].point_ids
-    assert pid in review.missing_ids()
-    assert review.add_point(px[0], px[1], pid)
+    assert pid in review.presenter.missing_ids()
+    assert review.presenter.add_point(px[0], px[1], pid)
     assert len(ms[ids[1]]) == 48 and pid in ms[ids[1]].point_ids
     win.act_undo.trigger()
     win.act_undo.trigger()
@@ -106,7 +106,7 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     np.testing.assert_array_equal(ms[ids[1]].pixels[10], px)
 
     # re-detect one image with other settings (background), undoable
-    job = review.redetect({"fallbacks": False, "rectify": False, "mirrored": False})
+    job = review.presenter.redetect({"fallbacks": False, "rectify": False, "mirrored": False})
     wait_idle(qtbot, win)
     assert job.state == "done" and ms[ids[1]].detection == "ok" and len(ms[ids[1]]) == 48
     assert win.act_undo.text().startswith("&Undo") or win.state.undo_stack.canUndo()
@@ -117,7 +117,7 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     review.show_image(ids[0])
     review.setFocus()
     qtbot.keyClick(review, Qt.Key.Key_N)
-    assert review.current == ids[1]
+    assert review.presenter.current == ids[1]
     review.show_image(ids[-1])
     review.thumbs.setFocus()
     qtbot.keyClick(review.thumbs, Qt.Key.Key_R)
@@ -154,7 +154,7 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     win.go_to("review")
     review.show_image(ids[0])
     review.color_by.setCurrentIndex(review.color_by.findData("residual"))
-    res = review.residuals(ids[0])
+    res = review.presenter.residuals(ids[0])
     assert res is not None and np.isfinite(res).sum() > 20
     assert len({tuple(c) for c in review.view.points.rgb}) > 3  # a ramp, not 2 statuses
     # an edit after calibrating marks the calibration as out of date
@@ -187,14 +187,14 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     persp = win.page["perspective"]
     win.go_to("perspective")
     assert persp.showing_content()
-    qtbot.waitUntil(persp.up_to_date, timeout=60_000)
-    first_view = persp.last_result[0].copy()
+    qtbot.waitUntil(persp.presenter.up_to_date, timeout=60_000)
+    first_view = persp.presenter.last_result[0].copy()
     persp.sliders["yaw"].setValue(25)
-    qtbot.waitUntil(lambda: persp.up_to_date() and persp.shown_request[3] == 25.0, timeout=60_000)
-    second_view = persp.last_result[0]
+    qtbot.waitUntil(lambda: persp.presenter.up_to_date() and persp.presenter.shown_request[3] == 25.0, timeout=60_000)
+    second_view = persp.presenter.last_result[0]
     assert first_view.shape == second_view.shape == (480, 640, 3)
     assert np.abs(first_view.astype(int) - second_view.astype(int)).mean() > 3
-    assert np.isfinite(persp.last_result[1]).any()  # footprint drawn on the source
+    assert np.isfinite(persp.presenter.last_result[1]).any()  # footprint drawn on the source
 
     # export rays (NPZ + CSV), the model (JSON + YAML) and undistorted images
     exp = win.page["export"]

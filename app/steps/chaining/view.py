@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import (QAbstractItemView, QCheckBox, QComboBox, QHeaderView, QLabel,
+from PySide6.QtWidgets import (QAbstractItemView, QCheckBox, QComboBox, QHBoxLayout, QHeaderView,
+                               QLabel,
                                QListWidget, QPushButton, QSplitter, QTableWidget,
                                QTableWidgetItem)
 
-from app.steps.base import StepPage, column, row
+from app.steps.base import StepPage, column, fill, row
 from app.steps.chaining.presenter import GENERIC, ChainingPresenter, diagnostics
 from app.steps.chaining.scene import short
 from widgets.plots import BarPlot, MatrixView, SpectrumPlot
@@ -38,9 +39,7 @@ class ChainingPage(StepPage):
         super().__init__(ctx, parent)
         self.presenter = p = ChainingPresenter(ctx, self)
         split = QSplitter()
-        lay = row(split)
-        lay.setContentsMargins(0, 0, 0, 0)
-        self.content.setLayout(lay)
+        fill(QHBoxLayout(self.content), split, margins=False)
         split.addWidget(self._build_controls())
         center = QSplitter(Qt.Orientation.Vertical)
         self.view3d = RayPoseView()

@@ -1,0 +1,186 @@
+"""Detection review, the state and the calls: the image on show, its residuals under
+the model in use, and every correction (move, delete, add, reject/restore,
+re-detect) as an undoable ``core.edits`` command on the session's undo stack.
+
+    p = ReviewPresenter(ctx)
+    p.set_current("img03.png")
+    p.move_point(7, 412.5, 230.25)      # False (and ctx.error) when the core refuses
+    p.redetect({"fallbacks": False, "rectify": False, "mirrored": False})
+"""
+from __future__ import annotations
+
+import numpy as np
+from PySide6.QtCore import QObject, Signal
+
+from app.job_control import JobControl
+from app.undo import push_edit
+from core.edits import (AddPoint, DeletePoint, EditError, MovePoint, RedetectImage, RejectImage,
+                        RestoreImage)
+from core.matches import EDITED, REJECTED, STATUS_NAMES
+from core.targets import DetectOptions, TargetError, detect_image, parse_target
+
+USABLE = ("ok", "partial")
+QUALITY = (("coverage", "coverage"), ("sharpness_px", "edge width px"),
+           ("refine_rms_px", "refinement RMS px"), ("method", "method"))
+
+
+def image_status(im) -> str:
+    """The review status of an image: auto / edited / rejected / failed."""
+    if im.detection not in USABLE and not len(im):
+        return "failed"
+    if im.status == REJECTED:
+        return "rejected"
+    if im.status == EDITED or (im.point_status == EDITED).any() or (im.point_status == REJECTED).any():
+        return "edited"
+    return "auto"
+
+
+class ReviewPresenter(QObject):
+    """Signals: ``image_requested(image_id)`` (a re-detection landed on another image than
+    the one on show: show it); the re-detection's own are those of ``control``."""
+
+    image_requested = Signal(str)
+
+    def __init__(self, ctx, parent=None):
+        super().__init__(parent)
+        self.ctx = ctx
+        self.control = JobControl(ctx.runner, self)
+        self.current: str | None = None
+        self.control.failed.connect(lambda m: self.ctx.error(f"re-detection failed: {m}"))
+
+    # --- state -------------------------------------------------------------------------------
+    def set_current(self, image_id: str | None) -> bool:
+        """Show ``image_id`` (None: none); True when it is another image than before."""
+        changed = image_id != self.current
+        self.current = image_id
+        return changed
+
+    def image(self):
+        """The ImageMatches on show, or None."""
+        return self.ctx.state.matches.images.get(self.current) if self.current is not None else None
+
+    def residuals(self, image_id: str) -> np.ndarray | None:
+        """(N,) residual lengths px of this image under the model in use, or None."""
+        _name, cal = self.ctx.state.chosen_calibration()
+        if cal is None or image_id not in getattr(cal, "residuals_px", {}):
+            return None
+        r = np.asarray(cal.residuals_px[image_id], float)
+        if len(r) != len(self.ctx.state.matches[image_id]):
+            return None
+        return np.linalg.norm(r, axis=1)
+
+    def describe(self, selected: int | None) -> list[str]:
+        """HTML lines on the image on show and its point ``selected``."""
+        im = self.image()
+        q = im.quality or {}
+        lines = [f"<b>{im.image_id}</b>", f"detection: {im.detection}" + (f" — {im.reason}" if im.reason else ""),
+                 f"status: {STATUS_NAMES.get(im.status, im.status)}",
+                 f"points: {int(im.active_mask.sum())} active of {len(im)}"]
+        for key, label in QUALITY:
+            if key in q:
+                v = q[key]
+                lines.append(f"{label}: {v:.3f}" if isinstance(v, float) else f"{label}: {v}")
+        res = self.residuals(im.image_id)
+        if res is not None:
+            ok = np.isfinite(res) & im.active_mask
+            if ok.any():
+                lines.append(f"residual RMS: {np.sqrt(np.mean(res[ok] ** 2)):.3f} px")
+        if selected is not None and selected < len(im):
+            u, v = im.pixels[selected]
+            lines.append(f"<br><b>point {selected}</b>: target id {int(im.point_ids[selected])}, "
+                         f"({u:.2f}, {v:.2f}) px, {STATUS_NAMES.get(int(im.point_status[selected]))}")
+            X = im.points[selected]
+            lines.append(f"target ({X[0]:g}, {X[1]:g}, {X[2]:g})")
+            if res is not None and np.isfinite(res[selected]):
+                lines.append(f"residual {res[selected]:.3f} px")
+        return lines
+
+    def missing_ids(self) -> list[int]:
+        """Target point ids not present (or rejected) in the current image."""
+        im = self.image()
+        try:
+            target = parse_target(self.ctx.state.matches.target)
+        except TargetError:
+            return []
+        have = set(int(i) for i in im.point_ids[im.active_mask])
+        return [int(i) for i in target.ids if int(i) not in have]
+
+    # --- edits ---------------------------------------------------------------------------------
+    def push(self, command, image_id: str | None = None) -> bool:
+        """Apply a core edit of ``image_id`` (default: the image on show) and push it;
+        False (and ctx.error) when the core refuses it."""
+        try:
+            push_edit(self.ctx.state, command, image_id or self.current)
+        except EditError as e:
+            self.ctx.error(str(e))
+            return False
+        return True
+
+    def move_point(self, index: int, u: float, v: float) -> bool:
+        return self.current is not None and self.push(MovePoint(self.current, index, (u, v)))
+
+    def delete_point(self, index: int) -> bool:
+        return self.current is not None and self.push(DeletePoint(self.current, index))
+
+    def add_point(self, u: float, v: float, point_id: int) -> bool:
+        if self.current is None:
+            return False
+        try:
+            X = parse_target(self.ctx.state.matches.target).points_of([point_id])[0]
+        except (TargetError, KeyError) as e:
+            self.ctx.error(str(e))
+            return False
+        return self.push(AddPoint(self.current, (u, v), point_id, X))
+
+    def rejected(self) -> bool:
+        im = self.image()
+        return im is not None and im.status == REJECTED
+
+    def reject_image(self) -> bool:
+        return self.current is not None and not self.rejected() and self.push(RejectImage(self.current))
+
+    def restore_image(self) -> bool:
+        return self.current is not None and self.rejected() and self.push(RestoreImage(self.current))
+
+    def toggle_reject(self) -> None:
+        if self.rejected():
+            self.restore_image()
+        else:
+            self.reject_image()
+
+    def redetect(self, options: dict):
+        """Re-detect the current image in the background with ``options``; returns the job."""
+        iid, im = self.current, self.image()
+        if not im.path:
+            self.ctx.error(f"{iid} has no image file to detect in")
+            return None
+        try:
+            target = parse_target(self.ctx.state.matches.target)
+        except TargetError as e:
+            self.ctx.error(str(e))
+            return None
+        opts, path = DetectOptions(**options), im.path
+
+        def work(progress, cancel):
+            progress(0, 1, f"re-detecting {iid}")
+            return detect_image(path, target, opts, image_id=iid)
+
+        job = self.control.start(f"Re-detecting {iid}", work)
+        if job is not None:
+            job.signals.finished.connect(lambda new_im: self._redetected(iid, new_im))
+        return job
+
+    def _redetected(self, iid: str, new_im) -> None:
+        if new_im.detection not in USABLE:
+            self.ctx.error(f"re-detection of {iid} found nothing: {new_im.reason or new_im.detection}")
+            return
+        if self.current != iid:
+            self.image_requested.emit(iid)
+        self.push(RedetectImage(iid, new_im), iid)
+        self.ctx.info(f"{iid} re-detected: {len(new_im)} points")
+
+    def badge(self) -> str:
+        ms = self.ctx.state.matches
+        if not ms.images:
+            return "nothing detected"
+        return f"{len(ms.accepted())}/{len(ms)} usable"

@@ -1,0 +1,243 @@
+"""Step 2 — Detection review: thumbnails by status, the image with its points, a loupe,
+and every correction (move, delete, add, reject/restore, re-detect) as an undoable
+``core.edits`` command on the session's QUndoStack — made by the
+:class:`ReviewPresenter`; this page draws and forwards the clicks and keys."""
+from __future__ import annotations
+
+import numpy as np
+from PySide6.QtCore import Qt
+from PySide6.QtGui import QKeySequence, QShortcut
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, QFormLayout,
+                               QHBoxLayout, QInputDialog, QLabel, QPushButton, QSplitter,
+                               QToolButton)
+
+from app.images import ImageCache
+from app.steps.base import StepPage, column, fill, row
+from app.steps.review.presenter import ReviewPresenter, image_status
+from core.matches import REJECTED
+from widgets.colors import residual_rgb, status_rgb
+from widgets.image_view import ImageView, Loupe
+from widgets.thumbnails import FILTERS, ThumbItem, ThumbnailList
+
+KEYS = ("<b>Keys</b>: ←/→ or P/N previous/next · A accept · R reject · "
+        "Del delete point · Ins add point · drag a point to move it · "
+        "Ctrl+Z / Ctrl+Shift+Z undo/redo")
+
+
+class RedetectDialog(QDialog):
+    """Other detector settings for one image."""
+
+    def __init__(self, options: dict, parent=None):
+        super().__init__(parent)
+        self.setWindowTitle("Re-detect this image")
+        form = QFormLayout(self)
+        self.fallbacks = QCheckBox("classic detector, upscaling and rectified views")
+        self.fallbacks.setChecked(bool(options.get("fallbacks", True)))
+        self.mirrored = QCheckBox("the optics mirror the image")
+        self.mirrored.setChecked(bool(options.get("mirrored", False)))
+        form.addRow("Fallbacks", self.fallbacks)
+        form.addRow("Mirror", self.mirrored)
+        bb = QDialogButtonBox(QDialogButtonBox.StandardButton.Ok | QDialogButtonBox.StandardButton.Cancel)
+        bb.accepted.connect(self.accept)
+        bb.rejected.connect(self.reject)
+        form.addRow(bb)
+
+    def options(self) -> dict:
+        f = self.fallbacks.isChecked()
+        return {"fallbacks": f, "rectify": f, "mirrored": self.mirrored.isChecked()}
+
+
+class ReviewPage(StepPage):
+    key = "review"
+    title = "Detection review"
+
+    def __init__(self, ctx, cache: ImageCache, parent=None):
+        super().__init__(ctx, parent)
+        self.cache = cache
+        self.presenter = p = ReviewPresenter(ctx, self)
+        split = QSplitter()
+        fill(QHBoxLayout(self.content), split, margins=False)
+        self.filter = QComboBox()
+        for f in FILTERS:
+            self.filter.addItem(f"show: {f}", f)
+        self.thumbs = ThumbnailList()
+        split.addWidget(column(self.filter, (self.thumbs, 1))[0])
+        split.addWidget(self._build_center())
+        self.loupe = Loupe(radius_px=9)
+        self.loupe.setMinimumSize(220, 220)
+        self.info = QLabel()
+        self.info.setWordWrap(True)
+        self.info.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.info.setAlignment(Qt.AlignmentFlag.AlignTop)
+        keys = QLabel(KEYS)
+        keys.setObjectName("hint")
+        keys.setWordWrap(True)
+        split.addWidget(column(QLabel("Loupe (follows the cursor)"), self.loupe, (self.info, 1), keys)[0])
+        split.setSizes([300, 780, 260])
+        self._connect()
+        self.refresh()
+
+    def _build_center(self):
+        self.color_by = QComboBox()
+        self.color_by.addItem("colour by status", "status")
+        self.color_by.addItem("colour by residual", "residual")
+        self.add_btn = QToolButton()
+        self.add_btn.setText("Add point")
+        self.add_btn.setCheckable(True)
+        self.add_btn.setToolTip("Click on the image to add a target point (Insert)")
+        self.delete_btn = QPushButton("Delete point")
+        self.delete_btn.setToolTip("Delete the selected point (Del)")
+        self.reject_btn = QPushButton("Reject image")
+        self.reject_btn.setToolTip("Reject (R) / restore (A) this image")
+        self.redetect_btn = QPushButton("Re-detect…")
+        self.view = ImageView()
+        bar = row(self.color_by, self.add_btn, self.delete_btn, self.reject_btn, self.redetect_btn, None)
+        return column(bar, (self.view, 1))[0]
+
+    def _connect(self) -> None:
+        p, st = self.presenter, self.ctx.state
+        self.filter.currentIndexChanged.connect(lambda: self.thumbs.set_filter(self.filter.currentData()))
+        self.thumbs.current_changed.connect(self.show_image)
+        self.color_by.currentIndexChanged.connect(lambda: self.redraw(keep_view=True))
+        self.view.point_moved.connect(self.move_point)
+        self.view.point_selected.connect(lambda _i: self._update_info())
+        self.view.add_requested.connect(self._add_requested)
+        self.view.hovered.connect(self.loupe.look_at)
+        self.add_btn.toggled.connect(self._set_add_mode)
+        self.delete_btn.clicked.connect(self.delete_selected)
+        self.reject_btn.clicked.connect(p.toggle_reject)
+        self.redetect_btn.clicked.connect(self.redetect_dialog)
+        for seq, fn in (("Right", lambda: self.thumbs.step(1)), ("N", lambda: self.thumbs.step(1)),
+                        ("Left", lambda: self.thumbs.step(-1)), ("P", lambda: self.thumbs.step(-1)),
+                        ("A", self.restore_image), ("R", self.reject_image),
+                        ("Delete", self.delete_selected), ("Backspace", self.delete_selected),
+                        ("Insert", self.add_btn.toggle)):
+            sc = QShortcut(QKeySequence(seq), self)
+            sc.setContext(Qt.ShortcutContext.WidgetWithChildrenShortcut)
+            sc.activated.connect(fn)
+        p.image_requested.connect(self.show_image)
+        st.reset.connect(self.refresh)
+        st.matches_changed.connect(self._matches_changed)
+        st.calibrations_changed.connect(lambda: self.redraw(keep_view=True))
+        st.chosen_changed.connect(lambda _n: self.redraw(keep_view=True))
+
+    # --- drawing ---------------------------------------------------------------------------
+    def _thumb_item(self, im) -> ThumbItem:
+        return ThumbItem(im.image_id, self.cache.thumb(im.path), im.detection,
+                         int(im.active_mask.sum()), image_status(im))
+
+    def refresh(self) -> None:
+        ms = self.ctx.state.matches
+        if not ms.images:
+            msg = ("Run detection first (step Images & target): open images, choose the target, "
+                   "then Detect." if self.ctx.state.image_paths else
+                   "Open images and detect the target first (step Images & target).")
+            self.show_empty(msg, "Go to Images & target", lambda: self.ctx.go_to("images"))
+            self.presenter.set_current(None)
+            return
+        self.show_content()
+        self.thumbs.set_items([self._thumb_item(im) for im in ms.images.values()])
+        if self.presenter.current not in ms.images:
+            self.presenter.set_current(None)
+        self.show_image(self.thumbs.current_id() or ms.ids()[0])
+        self.status_changed.emit()
+
+    def _matches_changed(self, image_id: str) -> None:
+        ms = self.ctx.state.matches
+        if not image_id or image_id not in ms.images:
+            self.refresh()
+            return
+        self.thumbs.update_item(self._thumb_item(ms[image_id]))
+        if image_id == self.presenter.current:
+            self.redraw(keep_view=True)
+        self.status_changed.emit()
+
+    def show_image(self, image_id: str) -> None:
+        if image_id not in self.ctx.state.matches.images:
+            return
+        changed = self.presenter.set_current(image_id)
+        if self.thumbs.current_id() != image_id:
+            self.thumbs.set_current(image_id)
+        img = self.cache.get(self.presenter.image().path)
+        self.view.set_image(img)
+        self.loupe.set_image(img)
+        if changed:
+            self.view.select_point(None)
+        self.redraw(keep_view=True)
+
+    def redraw(self, keep_view: bool = True) -> None:
+        im = self.presenter.image()
+        if im is None:
+            return
+        rgb = status_rgb(im.point_status)
+        res = self.presenter.residuals(im.image_id)
+        if self.color_by.currentData() == "residual" and res is not None:
+            rgb = residual_rgb(res)
+            rgb[im.point_status == REJECTED] = status_rgb(np.array([REJECTED]))[0]
+        self.view.set_points(im.pixels, rgb, editable=im.status != REJECTED)
+        self.loupe.set_points(im.pixels, rgb)
+        self.reject_btn.setText("Restore image" if im.status == REJECTED else "Reject image")
+        self._update_info()
+
+    def _update_info(self) -> None:
+        if self.presenter.image() is not None:
+            self.info.setText("<br>".join(self.presenter.describe(self.view.selected_point())))
+
+    # --- input -----------------------------------------------------------------------------
+    def move_point(self, index: int, u: float, v: float) -> bool:
+        ok = self.presenter.move_point(index, u, v)
+        if not ok and self.presenter.current is not None:
+            self.redraw()
+        return ok
+
+    def delete_selected(self) -> bool:
+        sel = self.view.selected_point()
+        if self.presenter.current is None or sel is None:
+            self.ctx.info("select a point first (click it)")
+            return False
+        ok = self.presenter.delete_point(sel)
+        if ok:
+            self.view.select_point(None)
+        return ok
+
+    def _set_add_mode(self, on: bool) -> None:
+        self.view.add_mode = on
+        self.view.setCursor(Qt.CursorShape.CrossCursor if on else Qt.CursorShape.ArrowCursor)
+
+    def _add_requested(self, u: float, v: float) -> None:
+        ids = self.presenter.missing_ids()
+        if not ids:
+            self.ctx.info("every target point is already in this image")
+            return
+        item, ok = QInputDialog.getItem(self, "Add point", f"Target point id at ({u:.1f}, {v:.1f})",
+                                        [str(i) for i in ids], 0, False)
+        if ok:
+            self.presenter.add_point(u, v, int(item))
+
+    def reject_image(self) -> bool:
+        return self.presenter.reject_image()
+
+    def restore_image(self) -> bool:
+        return self.presenter.restore_image()
+
+    def redetect_dialog(self) -> None:
+        if self.presenter.current is None:
+            return
+        dlg = RedetectDialog(self.ctx.state.settings.get("detect_options", {}), self)
+        if dlg.exec() == QDialog.DialogCode.Accepted:
+            self.presenter.redetect(dlg.options())
+
+    def badge(self) -> str:
+        return self.presenter.badge()
+
+    def gui_state(self) -> dict:
+        return {"image": self.presenter.current, "filter": self.filter.currentData(),
+                "color_by": self.color_by.currentData()}
+
+    def restore_gui_state(self, d: dict) -> None:
+        for combo, key in ((self.filter, "filter"), (self.color_by, "color_by")):
+            i = combo.findData(d.get(key))
+            if i >= 0:
+                combo.setCurrentIndex(i)
+        if d.get("image") in self.ctx.state.matches.images:
+            self.show_image(d["image"])
