@@ -39,7 +39,7 @@ def demo_sets() -> list[dict]:
     f = DEMO_DIR / "demo.json"
     try:
         sets = json.loads(f.read_text("utf-8"))["sets"]
-    except (OSError, ValueError, KeyError):
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError):
         return []
     return [s for s in sets if (DEMO_DIR / s["folder"]).is_dir()]
 

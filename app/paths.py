@@ -35,7 +35,7 @@ def recent_sessions() -> list[str]:
     f = home() / "recent.json"
     try:
         items = json.loads(f.read_text("utf-8"))
-    except (OSError, ValueError):
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
         return []
     return [p for p in items if isinstance(p, str) and Path(p).exists()][:MAX_RECENT]
 
@@ -72,7 +72,7 @@ def recovery_note() -> dict | None:
         return None
     try:
         note = json.loads(f.read_text("utf-8"))
-    except (OSError, ValueError):
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
         return None
     return note if isinstance(note, dict) else None
 

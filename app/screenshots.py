@@ -48,95 +48,111 @@ def grab(win, path: Path) -> None:
     print(f"saved {path}")
 
 
-def drive(win, out: Path, demo_key: str | None = None) -> list[Path]:
-    """Take the screenshots; returns the PNG paths in pipeline order."""
-    shots = []
-
-    def shot(name):
-        p = out / f"{len(shots) + 1:02d}-{name}.png"
-        grab(win, p)
-        shots.append(p)
-
-    win.open_demo(demo_key)
-    images = win.page["images"]
-    images.detect()
+def detect(win) -> None:
+    win.page["images"].detect()
     wait_jobs(win)
     win.go_to("images")
-    shot("images-and-target")
 
-    review = win.page["review"]
+
+def review(win) -> None:
+    """Reject the last image, move a point of the third and look at it in the loupe."""
+    page = win.page["review"]
     win.go_to("review")
     ms = win.state.matches
     ids = [im.image_id for im in ms.accepted()]
     if len(ids) > 4:
-        review.show_image(ids[-1])
-        review.reject_image()
+        page.show_image(ids[-1])
+        page.reject_image()
     if ids:
-        review.show_image(ids[min(2, len(ids) - 1)])
-        im = ms[review.presenter.current]
+        page.show_image(ids[min(2, len(ids) - 1)])
+        im = ms[page.presenter.current]
         k = min(5, len(im) - 1)
         u, v = im.pixels[k]
-        review.move_point(k, u + 0.4, v - 0.3)
-        review.view.select_point(k)
-        review.loupe.look_at(u + 0.4, v - 0.3)
-        review._update_info()
-    shot("detection-review")
+        page.move_point(k, u + 0.4, v - 0.3)
+        page.view.select_point(k)
+        page.loupe.look_at(u + 0.4, v - 0.3)
+        page._update_info()
 
-    chain = win.page["chaining"]
+
+def chain(win) -> None:
+    """Calibrate the generic central model; show the last grid added by pose chaining."""
+    page = win.page["chaining"]
     win.go_to("chaining")
-    if chain.showing_content() and chain.run_control.run_btn.isEnabled():
-        chain.run()
+    if page.showing_content() and page.run_control.run_btn.isEnabled():
+        page.run()
         wait_jobs(win)
-        cal = chain.presenter.calibration()
+        cal = page.presenter.calibration()
         adds = [s.index for s in cal.steps if s.action == "add"] if cal is not None else []
         if adds:
-            chain.set_step(adds[-1])  # the last grid added by pose chaining
-    shot("pose-chaining")
+            page.set_step(adds[-1])
 
-    cmp_page = win.page["comparison"]
+
+def compare(win) -> None:
+    """Compare the default models and use the recommended one."""
+    page = win.page["comparison"]
     win.go_to("comparison")
-    if cmp_page.showing_content() and cmp_page.run_control.run_btn.isEnabled():
-        cmp_page.run()
+    if page.showing_content() and page.run_control.run_btn.isEnabled():
+        page.run()
         wait_jobs(win)
     st = win.state
     pick = (st.comparison.recommended if st.comparison is not None else None) or st.chosen_calibration()[0]
     if pick:
-        cmp_page.table.select_name(pick)
-        cmp_page.choose(pick)
-    shot("model-comparison")
+        page.table.select_name(pick)
+        page.choose(pick)
 
-    persp = win.page["perspective"]
+
+def look_around(win) -> None:
+    page = win.page["perspective"]
     win.go_to("perspective")
-    if persp.showing_content():
-        persp.set_angles(fov=100, yaw=25, pitch=-10)
+    if page.showing_content():
+        page.set_angles(fov=100, yaw=25, pitch=-10)
         wait_jobs(win)
-    shot("perspective-views")
 
-    exp = win.page["export"]
+
+def export(win) -> None:
+    page = win.page["export"]
     win.go_to("export")
-    if exp.showing_content():
-        exp.folder.setText(tempfile.mkdtemp(prefix="raycal-export-"))
-        exp.export()
+    if page.showing_content():
+        page.folder.setText(tempfile.mkdtemp(prefix="raycal-export-"))
+        page.export()
         wait_jobs(win)
-    shot("export")
 
-    mixed = win.page.get("mixed")
-    if mixed is not None:
-        win.go_to("mixed")
-        if mixed.open_demo_pair():
-            mixed.estimate_f()
-            t0 = time.monotonic()
-            while mixed.busy() and time.monotonic() - t0 < 300:
-                settle(100)
-            if mixed.estimate is not None:
-                # the para self-calibration from the first plane's homography, then an
-                # inlier's epipolar circle through its match in the para image
-                mixed.calibrate_from_homography()
-                inliers = [k for k, ok in enumerate(mixed.estimate.inliers) if ok]
-                if inliers:
-                    u, v = mixed.pairs[inliers[len(inliers) // 2], 2:]
-                    mixed.show_curve(2, float(u), float(v))
-        shot("mixed-cameras")
+
+def mixed_pair(win) -> None:
+    """The demo pair: estimate F, self-calibrate the para camera from the first plane's
+    homography, then show an inlier's epipolar circle through its match."""
+    mixed = win.page["mixed"]
+    win.go_to("mixed")
+    if not mixed.open_demo_pair():
+        return
+    mixed.estimate_f()
+    t0 = time.monotonic()
+    while mixed.busy() and time.monotonic() - t0 < 300:
+        settle(100)
+    if mixed.estimate is not None:
+        mixed.calibrate_from_homography()
+        inliers = [k for k, ok in enumerate(mixed.estimate.inliers) if ok]
+        if inliers:
+            u, v = mixed.pairs[inliers[len(inliers) // 2], 2:]
+            mixed.show_curve(2, float(u), float(v))
+
+
+#: (file name, what to do before the screenshot), in pipeline order
+SHOTS = (("images-and-target", detect), ("detection-review", review), ("pose-chaining", chain),
+         ("model-comparison", compare), ("perspective-views", look_around), ("export", export),
+         ("mixed-cameras", mixed_pair))
+
+
+def drive(win, out: Path, demo_key: str | None = None) -> list[Path]:
+    """Take the screenshots; returns the PNG paths in pipeline order."""
+    win.open_demo(demo_key)
+    shots = []
+    for name, action in SHOTS:
+        if name == "mixed-cameras" and "mixed" not in win.page:
+            continue
+        action(win)
+        shots.append(out / f"{len(shots) + 1:02d}-{name}.png")
+        grab(win, shots[-1])
     return shots
 
 

@@ -16,8 +16,8 @@ from pathlib import Path
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QUndoStack
 
+from core.calib import Calibration, CalibrationError
 from core.calib.compare import Comparison
-from core.calib.result import Calibration
 from core.io.session import Session, SessionError, load_session, save_session
 from core.matches import MatchSet
 from core.models import ModelError
@@ -114,12 +114,10 @@ class SessionState(QObject):
         s = load_session(path)
         notes: list[str] = []
         calibrations = {}
-        # Calibration.from_dict raises ModelError for a model it does not know and a plain
-        # ValueError for a malformed entry; KeyError / TypeError for missing or mistyped fields
         for name, d in (s.calibrations or {}).items():
             try:
                 calibrations[name] = Calibration.from_dict(d)
-            except (ModelError, ValueError, KeyError, TypeError) as e:
+            except (CalibrationError, ModelError, KeyError, TypeError) as e:
                 notes.append(f"calibration {name} not restored: {e}")
         settings = dict(s.settings or {})
         comparison = None

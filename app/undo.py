@@ -33,6 +33,6 @@ class EditCommand(QUndoCommand):
 
 
 def push_edit(state: SessionState, command, image_id: str) -> None:
-    """Apply ``command`` to the match set and push it; ValueError (unchanged set) if refused."""
+    """Apply ``command`` to the match set and push it; ``core.edits.EditError`` (set unchanged) if refused."""
     command.apply(state.matches)
     state.undo_stack.push(EditCommand(state, command, image_id, applied=True))

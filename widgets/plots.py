@@ -12,15 +12,24 @@ from PySide6.QtCore import Qt
 BG = (30, 32, 36)
 
 
-class BarPlot(pg.PlotWidget):
+class _Plot(pg.PlotWidget):
+    """A dark plot with a small title, axis labels and horizontal grid lines."""
+
+    def __init__(self, title: str, left: str, bottom: str | None = None, parent=None):
+        super().__init__(parent=parent, background=BG)
+        self.setTitle(title, color="#c8ccd4", size="10pt")
+        self.setLabel("left", left)
+        if bottom is not None:
+            self.setLabel("bottom", bottom)
+        self.showGrid(x=False, y=True, alpha=0.25)
+        self.setMenuEnabled(False)
+
+
+class BarPlot(_Plot):
     """Bars with category labels (per-grid residuals); one bar may be highlighted."""
 
     def __init__(self, title: str = "", ylabel: str = "RMS (px)", parent=None):
-        super().__init__(parent=parent, background=BG)
-        self.setTitle(title, color="#c8ccd4", size="10pt")
-        self.setLabel("left", ylabel)
-        self.showGrid(x=False, y=True, alpha=0.25)
-        self.setMenuEnabled(False)
+        super().__init__(title, ylabel, parent=parent)
         self.values = np.zeros(0)
         self.labels: list[str] = []
 
@@ -41,16 +50,11 @@ class BarPlot(pg.PlotWidget):
             self.setYRange(0, max(top, 1e-6) * 1.15, padding=0)
 
 
-class SpectrumPlot(pg.PlotWidget):
+class SpectrumPlot(_Plot):
     """Singular values (log10 of σ/σ₁, largest first), the null-space part in red."""
 
     def __init__(self, parent=None):
-        super().__init__(parent=parent, background=BG)
-        self.setTitle("singular values of the linear system", color="#c8ccd4", size="10pt")
-        self.setLabel("left", "log₁₀ σ / σ₁")
-        self.setLabel("bottom", "index")
-        self.showGrid(x=False, y=True, alpha=0.25)
-        self.setMenuEnabled(False)
+        super().__init__("singular values of the linear system", "log₁₀ σ / σ₁", "index", parent)
 
     def set_values(self, sv, nullity: int = 0) -> None:
         self.clear()
@@ -67,16 +71,11 @@ class SpectrumPlot(pg.PlotWidget):
         self.getAxis("bottom").setTicks([[(int(i), str(int(i))) for i in x[::max(1, len(x) // 10)]]])
 
 
-class HistogramPlot(pg.PlotWidget):
+class HistogramPlot(_Plot):
     """Histogram of residual norms (px) with the RMS marked."""
 
     def __init__(self, parent=None):
-        super().__init__(parent=parent, background=BG)
-        self.setTitle("residuals", color="#c8ccd4", size="10pt")
-        self.setLabel("left", "observations")
-        self.setLabel("bottom", "residual (px)")
-        self.showGrid(x=False, y=True, alpha=0.25)
-        self.setMenuEnabled(False)
+        super().__init__("residuals", "observations", "residual (px)", parent)
 
     def set_values(self, values, bins: int = 40) -> None:
         self.clear()

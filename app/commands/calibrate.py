@@ -30,6 +30,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from core.calib.compare import calibrate, cross_validate, model_report
+    from core.errors import RaycalError
 
     session = open_session(args.session)
     ms = session.matches
@@ -40,7 +41,7 @@ def run(args) -> int:
                           progress=ProgressBar(f"calibrate {args.model}"))
         cv = None if args.no_cv else cross_validate(
             ms, args.model, init=calib, progress=ProgressBar("cross-validation"))
-    except ValueError as e:
+    except RaycalError as e:
         raise UserError(str(e).splitlines()[0]) from None
     report = model_report(args.model, calib, cv)
     session.calibrations[args.model] = calib.to_dict()

@@ -35,6 +35,7 @@ def register(sub) -> None:
 def pick_calibration(session, name: str | None, path):
     """The session's calibration ``name`` (default: chosen, or the only one)."""
     from core.calib.result import Calibration
+    from core.errors import RaycalError
 
     cals = session.calibrations
     if not cals:
@@ -49,7 +50,7 @@ def pick_calibration(session, name: str | None, path):
         raise UserError(f"session {path} has no calibration {name!r}; it has {', '.join(cals)}")
     try:
         return name, Calibration.from_dict(cals[name])
-    except ValueError as e:
+    except RaycalError as e:
         raise UserError(f"calibration {name!r} cannot be read: {e}") from None
 
 

@@ -84,10 +84,11 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def run(args) -> int:
-    from core.sim import (CAMERA_TYPES, MODES, PoseError, camera_geometry, make_camera,
-                          observe_dense, observe_sparse, random_poses)
-    from core.targets.targets import TargetError, parse_target
+def _checked_options(args):
+    """(grids, noise, seed, outliers, dense step, size, target) from the arguments;
+    UserError with a one-line reason for any bad one."""
+    from core.sim import CAMERA_TYPES, MODES
+    from core.targets import TargetError, parse_target
 
     if args.camera not in CAMERA_TYPES:
         raise UserError(f"unknown camera type {args.camera!r}; known: {', '.join(CAMERA_TYPES)}")
@@ -107,38 +108,41 @@ def run(args) -> int:
         raise UserError(str(e)) from None
     if not target.planar:
         raise UserError(f"target {args.target} is not planar; simulate needs a planar target")
-    from core.sim.render import render_board as render
+    return grids, noise, seed, outliers, step, size, target
 
-    want_images = True if args.images is None else args.images
-    if want_images and target.kind not in ("chessboard", "charuco"):
+
+def _wants_images(args, target) -> bool:
+    """Render board images? By default for chessboard and ChArUco targets."""
+    if args.images is None or args.images:
+        if target.kind in ("chessboard", "charuco"):
+            return True
         if args.images:
             raise UserError(f"cannot render a {target.kind} target; use --no-images")
-        want_images = False
-    if os.path.exists(args.output) and not os.path.isdir(args.output):
-        raise UserError(f"output {args.output} exists and is not a folder")
+    return False
 
-    try:
-        camera = make_camera(args.camera, image_size=size, seed=seed)
-        R, t = random_poses(camera, target.points, grids, seed=seed + 1, mode=args.mode)
-    except (PoseError, ValueError) as e:
-        raise UserError(str(e)) from None
-    if args.dense:
+
+def _observe(camera, R, t, target, size, noise, seed, outliers, step, dense: bool):
+    """The simulated scene: dense per-pixel matches every ``step`` px, or the target's
+    points seen with ``noise`` px and an ``outliers`` fraction of gross errors."""
+    from core.sim import observe_dense, observe_sparse
+
+    if dense:
         w, h = size
         uu, vv = np.meshgrid(np.arange(0.0, w - 0.5, step), np.arange(0.0, h - 0.5, step))
         pixels = np.column_stack([uu.ravel(), vv.ravel()])
         lo, hi = target.points.min(axis=0), target.points.max(axis=0)
-        scene = observe_dense(camera, pixels, R, t, noise=noise, seed=seed + 2,
-                              extent=(lo[0], lo[1], hi[0], hi[1]), target=target.spec)
-    else:
-        scene = observe_sparse(camera, target.ids, target.points, R, t, noise_px=noise,
-                               outlier_fraction=outliers, seed=seed + 2, target=target.spec)
+        return observe_dense(camera, pixels, R, t, noise=noise, seed=seed + 2,
+                             extent=(lo[0], lo[1], hi[0], hi[1]), target=target.spec)
+    return observe_sparse(camera, target.ids, target.points, R, t, noise_px=noise,
+                          outlier_fraction=outliers, seed=seed + 2, target=target.spec)
 
-    os.makedirs(args.output, exist_ok=True)
-    write_correspondences(os.path.join(args.output, "correspondences.csv"), scene,
-                          point_ids=not args.dense)
+
+def _ground_truth(args, camera, scene, target, size, noise, outliers, seed) -> dict:
+    from core.sim import camera_geometry
+
     geom = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
             for k, v in camera_geometry(camera).items()}
-    truth = {
+    return {
         "camera_type": args.camera, "camera": camera.to_dict(), **geom,
         "image_size": list(size), "target": target.spec, "mode": args.mode,
         "dense": bool(args.dense), "noise": noise,
@@ -149,22 +153,46 @@ def run(args) -> int:
                    "outliers": np.flatnonzero(scene.outlier[iid]).tolist()}
                   for k, iid in enumerate(scene.image_ids())],
     }
+
+
+def _render_images(folder: str, camera, scene, target, size, seed) -> int:
+    """Render every grid of ``scene`` into ``folder/images``; returns how many."""
+    import cv2
+
+    from app.commands.common import ProgressBar
+    from core.sim.render import render_board
+
+    bar = ProgressBar("render")
+    os.makedirs(os.path.join(folder, "images"), exist_ok=True)
+    ids = scene.image_ids()
+    for k, iid in enumerate(ids):
+        image = render_board(camera, scene.R[k], scene.t[k], target, size, supersample=3,
+                             blur_sigma=0.5, noise_sigma=1.0, seed=seed + 3 + k)[0]
+        cv2.imwrite(os.path.join(folder, "images", f"{iid}.png"), image)
+        bar(k + 1, len(ids), iid)
+    return len(ids)
+
+
+def run(args) -> int:
+    from core.models import ModelError
+    from core.sim import PoseError, make_camera, random_poses
+
+    grids, noise, seed, outliers, step, size, target = _checked_options(args)
+    want_images = _wants_images(args, target)
+    if os.path.exists(args.output) and not os.path.isdir(args.output):
+        raise UserError(f"output {args.output} exists and is not a folder")
+    try:
+        camera = make_camera(args.camera, image_size=size, seed=seed)
+        R, t = random_poses(camera, target.points, grids, seed=seed + 1, mode=args.mode)
+    except (PoseError, ModelError) as e:
+        raise UserError(str(e)) from None
+    scene = _observe(camera, R, t, target, size, noise, seed, outliers, step, args.dense)
+    os.makedirs(args.output, exist_ok=True)
+    write_correspondences(os.path.join(args.output, "correspondences.csv"), scene,
+                          point_ids=not args.dense)
     with open(os.path.join(args.output, "ground_truth.json"), "w") as f:
-        json.dump(truth, f, indent=1)
-    n_img = 0
-    if want_images:
-        import cv2
-
-        from app.commands.common import ProgressBar
-
-        bar = ProgressBar("render")
-        os.makedirs(os.path.join(args.output, "images"), exist_ok=True)
-        for k, iid in enumerate(scene.image_ids()):
-            image = render(camera, scene.R[k], scene.t[k], target, size, supersample=3,
-                           blur_sigma=0.5, noise_sigma=1.0, seed=seed + 3 + k)[0]
-            cv2.imwrite(os.path.join(args.output, "images", f"{iid}.png"), image)
-            n_img += 1
-            bar(k + 1, len(scene.image_ids()), iid)
+        json.dump(_ground_truth(args, camera, scene, target, size, noise, outliers, seed), f, indent=1)
+    n_img = _render_images(args.output, camera, scene, target, size, seed) if want_images else 0
     n_obs = sum(len(scene.matches[i]) for i in scene.image_ids())
     print(f"simulate: {args.camera} ({camera.kind}), {grids} grids, {n_obs} observations"
           f"{f', {n_img} images' if n_img else ''} -> {args.output}")
