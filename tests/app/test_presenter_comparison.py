@@ -1,0 +1,41 @@
+"""The model-comparison presenter without a window: its model list, the choice of
+models, a comparison run in the background and the rows it leaves in the session."""
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("pytestqt")
+
+from app.steps.comparison import ComparisonPresenter  # noqa: E402
+from app.steps.comparison.presenter import DEFAULT_MODELS  # noqa: E402
+from core.calib.compare import MODELS  # noqa: E402
+
+
+def test_the_model_list_is_the_cores_with_the_defaults_ticked(ctx):
+    p = ComparisonPresenter(ctx)
+    assert p.model_names == tuple(MODELS)
+    assert p.models == tuple(m for m in MODELS if m in DEFAULT_MODELS) and p.cv
+    p.set_models(("generic-central", "no-such-model", "pinhole"), cv=False)
+    assert p.models == ("pinhole", "generic-central") and not p.cv  # the core's order
+    p.set_models(())
+    assert p.run() is None and ctx.messages[-1] == ("error", "tick at least one model to compare")
+    assert not ctx.runner.busy()
+
+
+def test_a_comparison_run_fills_the_session_and_the_table(qtbot, ctx, sim_matches):
+    ms, _cam = sim_matches
+    ctx.state.set_matches(ms)
+    p = ComparisonPresenter(ctx)
+    p.set_models(("pinhole",), cv=False)
+    with qtbot.waitSignal(p.control.finished, timeout=120_000):
+        assert p.run() is not None
+    cmp = ctx.state.comparison
+    assert [r["model"] for r in cmp.rows] == ["pinhole"]
+    assert ctx.state.calibrations["pinhole"].rms_px() < 0.2  # 0.1 px noise per coordinate
+    assert [r["model"] for r in p.rows()] == ["pinhole"]
+    assert p.summary_lines()[0].startswith("Recommended:")
+    errors, pixels, vectors, path = p.residual_field("pinhole")
+    assert len(pixels) == len(vectors) == ms.n_observations() == len(errors) and path is None
+    assert p.residual_field("fisheye") is None
+    p.choose("pinhole")
+    assert ctx.state.chosen == "pinhole" and p.badge() == "using pinhole"
