@@ -13,8 +13,7 @@ from __future__ import annotations
 import numpy as np
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (QAbstractItemView, QCheckBox, QComboBox, QHBoxLayout, QHeaderView,
-                               QLabel,
-                               QListWidget, QPushButton, QSplitter, QTableWidget,
+                               QLabel, QListWidget, QPushButton, QSplitter, QTableWidget,
                                QTableWidgetItem)
 
 from app.steps.base import StepPage, column, fill, row
@@ -249,7 +248,8 @@ class ChainingPage(StepPage):
             text.append(f"suggested reference grid: <b>{short(sugg)}</b> (overlaps the most others; "
                         "framed in the matrix)")
         if ref is not None:
-            text.append(f"reference used: <b>{short(ref)}</b>" + (" (your choice)" if ref == d["chosen"] else ""))
+            text.append(f"reference used: <b>{short(ref)}</b>"
+                        + (" (your choice)" if ref == d["chosen"] else ""))
         self.reference_label.setText("<br>".join(text) if text else
                                      ("" if cal is None else "the core reported no overlap figures"))
         self.spectrum.set_values(d["sv"] if d["sv"] is not None else [], d["nullity"])

@@ -117,7 +117,8 @@ class ImagesPage(StepPage):
 
     def _build_detection(self) -> QGroupBox:
         det = QGroupBox("Detection")
-        self.fallbacks = QCheckBox("Try harder on distorted images (classic detector, upscaling, rectified views)")
+        self.fallbacks = QCheckBox("Try harder on distorted images (classic detector, upscaling, "
+                                   "rectified views)")
         self.fallbacks.setChecked(True)
         self.mirrored = QCheckBox("The optics mirror the image (catadioptric with one mirror)")
         self.run_control = RunControl("Detect target in all images", stacked=True, fmt="%v / %m",

@@ -73,7 +73,8 @@ class ReviewPresenter(QObject):
         """HTML lines on the image on show and its point ``selected``."""
         im = self.image()
         q = im.quality or {}
-        lines = [f"<b>{im.image_id}</b>", f"detection: {im.detection}" + (f" — {im.reason}" if im.reason else ""),
+        lines = [f"<b>{im.image_id}</b>",
+                 f"detection: {im.detection}" + (f" — {im.reason}" if im.reason else ""),
                  f"status: {STATUS_NAMES.get(im.status, im.status)}",
                  f"points: {int(im.active_mask.sum())} active of {len(im)}"]
         for key, label in QUALITY:
