@@ -41,7 +41,8 @@ def test_it_calibrates_in_the_background_and_announces_the_result(qtbot, ctx, pr
     assert p.set_step(0) == 0
     grids_in, rms, new, scene = p.step_state()
     assert grids_in == list(cal.steps[0].grids_in) and new == set(cal.steps[0].image_ids)
-    assert len(scene.grids) == len(grids_in) and scene.ray_starts.shape[1] == 3
+    assert len(scene["grids"]) == len(grids_in) and scene["ray_starts"].shape[1] == 3
+    assert {scene["labels"][k] for k in scene["highlight"]} == new  # the grids of this step
     assert rms == rms_at(cal, 0)
     rows = p.grid_rows()
     assert [r[0] for r in rows] == ctx.state.matches.ids() and all(r[1] for r in rows)
@@ -52,8 +53,8 @@ def test_settings_are_saved_and_come_back_with_the_session(ctx, presenter):
     p = presenter
     assert SIDE_OPTION_MODELS == {"generic-central", "generic-axial", "generic-noncentral"}
     p.set_model("generic-axial")
-    p.excluded, p.flips, p.mirror = {"g02"}, {"g01"}, True
-    p._save_settings()
+    p.excluded, p.flips = {"g02"}, {"g01"}
+    assert p.set_mirror(True) is None  # saved; nothing to re-run before a calibration
     chain = ctx.state.settings["chain"]
     assert chain == {"model": "generic-axial", "excluded": ["g02"], "flips": ["g01"],
                      "mirror": True, "reference": None}

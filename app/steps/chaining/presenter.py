@@ -16,7 +16,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from app.job_control import JobControl
-from app.steps.chaining.scene import build_scene
+from app.steps.chaining.scene import scene_fields
 from core.calib.chain import calibrate_generic
 
 GENERIC = (("generic-central", "generic central"), ("generic-axial", "generic axial"),
@@ -128,15 +128,14 @@ class ChainingPresenter(QObject):
         return cal.steps[self.step_index]
 
     def step_state(self):
-        """(grid ids in, per-grid ray–point RMS, ids new at this step, 3D scene) of the
-        step on show (every posed grid, no figures, when no step is)."""
+        """(grid ids in, per-grid ray–point RMS, ids new at this step, 3D scene fields
+        with ``highlight`` = indices of the new grids) of the step on show (every posed
+        grid, no figures, when no step is)."""
         cal, step = self.calibration(), self.current_step()
         grids_in = list(step.grids_in) if step is not None else list(cal.image_ids)
         rms = rms_at(cal, self.step_index) if step is not None else {}
         new = set(step.image_ids) if step is not None else set()
-        scene = build_scene(cal, self.ctx.state.matches, set(grids_in))
-        scene.highlight = {i for i, g in enumerate(scene.labels) if g in new}
-        return grids_in, rms, new, scene
+        return grids_in, rms, new, scene_fields(cal, self.ctx.state.matches, set(grids_in), new)
 
     def grid_rows(self) -> list[tuple[str, bool, bool, str | None, bool, bool]]:
         """One row per accepted image: (id, used, flipped, RMS text or None, is the

@@ -1,10 +1,9 @@
-"""The 3D scene of a generic calibration (posed grids and observed rays) and the short
-labels of its grids."""
+"""What the 3D view draws of a generic calibration — posed grids and observed rays, as
+plain arrays (the fields of ``widgets.view3d.Scene``) — and the short labels of its
+grids."""
 from __future__ import annotations
 
 import numpy as np
-
-from widgets.view3d import Scene
 
 
 def short(image_id: str) -> str:
@@ -39,12 +38,15 @@ def _rays(cal, matches, ids):
     return grids, np.vstack(starts), np.vstack(ends), np.concatenate(vals)
 
 
-def build_scene(cal, matches, grids_in=None, max_rays: int = 4000) -> Scene:
-    """The 3D scene of a calibration: posed grids and observed rays, coloured by residual.
+def scene_fields(cal, matches, grids_in=None, highlight=(), max_rays: int = 4000) -> dict:
+    """The 3D scene of a calibration: posed grids and observed rays, coloured by residual,
+    as the keyword arguments of ``widgets.view3d.Scene``.
 
-    grids_in: image ids to draw (default every posed grid); others are left out.
+    grids_in: image ids to draw (default every posed grid); others are left out;
+    highlight: image ids of the grids to draw in the accent colour.
     Ray segments go from the ray origin to the posed target point it observes (model
-    frame, target units); at most ``max_rays`` of them, evenly spread.
+    frame, target units); at most ``max_rays`` of them, evenly spread. center (3,) of a
+    central model, axis (point (3,), unit direction (3,)) of an axial one, else None.
     """
     ids = [i for i in cal.image_ids if grids_in is None or i in grids_in]
     grids, a, b, v = _rays(cal, matches, ids)
@@ -59,5 +61,6 @@ def build_scene(cal, matches, grids_in=None, max_rays: int = 4000) -> Scene:
     elif kind == "axial" and getattr(cal.model, "axis_point", None) is not None:
         d = np.asarray(cal.model.axis_dir, float)
         axis = (np.asarray(cal.model.axis_point, float), d / np.linalg.norm(d))
-    return Scene(grids=grids, labels=[short(i) for i in ids], ray_starts=a, ray_ends=b,
-                 ray_values=v, center=center, axis=axis)
+    return {"grids": grids, "labels": [short(i) for i in ids],
+            "highlight": {k for k, i in enumerate(ids) if i in set(highlight)},
+            "ray_starts": a, "ray_ends": b, "ray_values": v, "center": center, "axis": axis}

@@ -216,7 +216,7 @@ class ChainingPage(StepPage):
         grids_in, rms, new, scene = p.step_state()
         self.bars.set_bars([short(g) for g in grids_in], [rms.get(g, np.nan) for g in grids_in],
                            highlight={i for i, g in enumerate(grids_in) if g in new})
-        self.view3d.set_scene(scene)
+        self.view3d.set_scene(Scene(**scene))
         self._fill_grids()
 
     def _fill_grids(self) -> None:
