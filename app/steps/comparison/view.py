@@ -85,9 +85,10 @@ class ComparisonPage(StepPage):
     def _show_choice(self) -> None:
         """The check boxes show the presenter's models and cross-validation choice."""
         p = self.presenter
-        for n, cb in (*self.model_boxes.items(), ("", self.cv)):
+        ticks = [(cb, n in p.models) for n, cb in self.model_boxes.items()] + [(self.cv, p.cv)]
+        for cb, on in ticks:
             cb.blockSignals(True)
-            cb.setChecked(p.cv if cb is self.cv else n in p.models)
+            cb.setChecked(on)
             cb.blockSignals(False)
 
     def refresh(self) -> None:
