@@ -3,7 +3,8 @@
     view = EpipolarPairView()
     view.set_images(img1, img2)                         # (H, W[, 3]) uint8 each
     view.set_correspondences(px1, px2, rgb)             # (N, 2), (N, 2) px, (N, 3) uint8
-    view.set_curves(2, polylines, kind="circle")        # in image 2: list of (K, 2) px
+    view.set_curves(2, polylines, kind="circle",        # in image 2: list of (K, 2) px,
+                    clip=((400, 300), 360))             # the parts inside a disc only
     view.set_epipoles(1, pts)                           # (k, 2) px
     view.image_clicked.connect(lambda side, u, v: ...)  # a click on an image, not on a point
 
@@ -28,6 +29,18 @@ EPIPOLE_RGB = (255, 90, 200)     # epipoles
 QUERY_RGB = (80, 220, 255)       # the clicked point whose curve is drawn
 PENDING_RGB = (255, 255, 255)    # first click of a pair being added
 CALIB_RGB = (120, 200, 255)      # horizon circle, image centre
+
+
+def clip_to_disc(polylines, centre, radius: float) -> list[np.ndarray]:
+    """The runs (K, 2) px of each polyline whose vertices lie inside a disc (centre (2,) px,
+    radius px); runs of fewer than two vertices are dropped."""
+    out = []
+    for P in polylines:
+        P = np.asarray(P, float).reshape(-1, 2)
+        inside = np.hypot(P[:, 0] - centre[0], P[:, 1] - centre[1]) <= radius
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(int), [0]])))
+        out += [P[a:b] for a, b in zip(edges[::2], edges[1::2]) if b - a >= 2]
+    return out
 
 
 class EpipolarPairView(QWidget):
@@ -147,10 +160,14 @@ class EpipolarPairView(QWidget):
         item.setZValue(20)
         self._add(side, layer, item)
 
-    def set_curves(self, side: int, polylines, kind: str = "line") -> None:
+    def set_curves(self, side: int, polylines, kind: str = "line", clip=None) -> None:
         """Epipolar curve(s) in image ``side``: a list of (K, 2) polylines; for a line pair
-        (kind "line_pair", [B] eq. 31: forward and backward line) the second is dashed."""
+        (kind "line_pair", [B] eq. 31: forward and backward line) the second is dashed.
+        clip: ((u, v) centre, radius) px of a disc (a para image's mirror rim) outside
+        which the curves are not drawn, or None."""
         self.clear_layer(side, "curves")
+        if clip is not None:
+            polylines = clip_to_disc(polylines, *clip)
         for k, P in enumerate(polylines):
             self.add_polyline(side, "curves", P, CURVE_RGB, width=2.2,
                               dashed=(kind == "line_pair" and k > 0))
@@ -198,4 +215,4 @@ class EpipolarPairView(QWidget):
         return view.mapFromScene(view.vb.mapViewToScene(QPointF(u, v)))
 
 
-__all__ = ["EpipolarPairView", "CURVE_RGB", "EPIPOLE_RGB", "QUERY_RGB"]
+__all__ = ["EpipolarPairView", "clip_to_disc", "CURVE_RGB", "EPIPOLE_RGB", "QUERY_RGB"]

@@ -13,7 +13,6 @@ determines:
 """
 from __future__ import annotations
 
-import csv
 import json
 import os
 
@@ -53,32 +52,6 @@ def _floats(text: str, n: int, what: str) -> list[float]:
     if len(vals) != n or not all(np.isfinite(vals)):
         raise UserError(f"{what} must be {n} numbers separated by commas, got {text!r}")
     return vals
-
-
-def read_pair_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
-    """(N,2), (N,2) pixels from a CSV with columns u1,v1,u2,v2 (extra columns ignored)."""
-    if not os.path.isfile(path):
-        raise UserError(f"no such file: {path}")
-    try:
-        with open(path, newline="") as fh:
-            reader = csv.DictReader(fh)
-            cols = [c.strip() for c in (reader.fieldnames or [])]
-            missing = [c for c in ("u1", "v1", "u2", "v2") if c not in cols]
-            if missing:
-                raise UserError(f"{path}: header must contain u1,v1,u2,v2 (missing {','.join(missing)})")
-            rows = []
-            for i, row in enumerate(reader, start=2):
-                row = {k.strip(): v for k, v in row.items() if k is not None}
-                try:
-                    rows.append([float(row[c]) for c in ("u1", "v1", "u2", "v2")])
-                except (TypeError, ValueError):
-                    raise UserError(f"{path}: line {i}: u1,v1,u2,v2 must be numbers") from None
-    except (OSError, UnicodeDecodeError, csv.Error) as e:
-        raise UserError(f"cannot read {path}: {e}") from None
-    a = np.array(rows, float).reshape(-1, 4)
-    if not np.isfinite(a).all():
-        raise UserError(f"{path}: pixels must be finite numbers")
-    return a[:, :2], a[:, 2:]
 
 
 def _calibration(args, est, px1, px2) -> dict:
@@ -135,6 +108,7 @@ def _refusable(fn):
 
 def run(args) -> int:
     from core import epipolar as ep
+    from core.epipolar.pairfile import PairFileError, read_pairs
 
     parts = [k.strip() for k in args.cameras.split(",")]
     if len(parts) != 2 or any(k not in KINDS for k in parts):
@@ -142,7 +116,11 @@ def run(args) -> int:
                         f"got {args.cameras!r}")
     if not args.threshold > 0:
         raise UserError("--threshold must be positive")
-    px1, px2 = read_pair_csv(args.pair)
+    try:
+        pairs, _planes = read_pairs(args.pair)
+    except PairFileError as e:
+        raise UserError(str(e)) from None
+    px1, px2 = pairs[:, :2], pairs[:, 2:]
     try:
         est = ep.estimate_pair(px1, px2, tuple(parts), ransac=args.ransac,
                                threshold=args.threshold, seed=args.seed)

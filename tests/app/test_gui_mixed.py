@@ -14,7 +14,8 @@ pytest.importorskip("pytestqt")
 from PySide6.QtCore import QPoint, Qt  # noqa: E402
 
 from app.main_window import MainWindow  # noqa: E402
-from app.steps.mixed import DEMO_PAIR, read_pairs_csv  # noqa: E402
+from app.steps.mixed import DEMO_PAIR  # noqa: E402
+from core.epipolar.pairfile import read_pairs  # noqa: E402
 
 TRUTH = json.loads((DEMO_PAIR / "pair.json").read_text())["truth"]
 
@@ -30,7 +31,7 @@ def page(win):
 
 
 def estimate(page, qtbot, ransac=True):
-    page.ransac_box.setChecked(ransac)
+    page.fund.ransac_box.setChecked(ransac)
     page.estimate_f()
     assert page.busy() and page.estimate is None  # the work runs in the pool, not here
     qtbot.waitUntil(lambda: not page.busy(), timeout=90_000)  # slow on a loaded machine
@@ -57,9 +58,9 @@ def distance_to_polylines(p, polylines):
 
 
 def test_demo_pair_estimates_f_in_the_worker_and_flags_the_wrong_matches(page, qtbot):
-    pairs, planes = read_pairs_csv(DEMO_PAIR / "pairs.csv")
+    pairs, planes = read_pairs(DEMO_PAIR / "pairs.csv")
     assert len(page.pairs) == len(pairs) == 100 and (planes == -1).sum() == 8
-    assert "4×3" in page.spec_label.text()
+    assert "4×3" in page.cameras.spec_label.text()
     estimate(page, qtbot)
     est = page.estimate
     assert est.fundamental.F.shape == (4, 3)
@@ -83,7 +84,7 @@ def ep_markers(page, side):
 @pytest.mark.parametrize("side, kind", [(1, "line"), (2, "circle")])
 def test_a_click_draws_the_epipolar_curve_through_the_true_match(page, qtbot, side, kind):
     estimate(page, qtbot)
-    pairs, planes = read_pairs_csv(DEMO_PAIR / "pairs.csv")
+    pairs, planes = read_pairs(DEMO_PAIR / "pairs.csv")
     other = 3 - side
     for k in (3, 45, 80):
         assert planes[k] >= 0
@@ -91,8 +92,8 @@ def test_a_click_draws_the_epipolar_curve_through_the_true_match(page, qtbot, si
         # zoomed in, 1.2 px is well off the drawn point: the click lands on the image
         q = q + np.array([1.0, -0.6])
         click(qtbot, page, side, *q)
-        assert page.query is not None and page.query[0] == side
-        np.testing.assert_allclose(page.query[1:], q, atol=0.2)
+        assert page.presenter.query is not None and page.presenter.query[0] == side
+        np.testing.assert_allclose(page.presenter.query[1:], q, atol=0.2)
         curves = page.view.layer_polylines(other, "curves")
         assert curves, f"no curve drawn for pair {k}"
         assert kind in page.pick_label.text()
@@ -106,9 +107,9 @@ def test_a_click_draws_the_epipolar_curve_through_the_true_match(page, qtbot, si
 def test_add_move_and_delete_pairs_with_undo(page, qtbot):
     n = len(page.pairs)
     first = page.pairs[0].copy()
-    page.edit_radio.setChecked(True)
+    page.corr.edit_radio.setChecked(True)
     click(qtbot, page, 1, 200.0, 150.0)
-    assert page.pending is not None and len(page.pairs) == n
+    assert page.presenter.pending is not None and len(page.pairs) == n
     click(qtbot, page, 2, 100.0, 400.0)
     assert len(page.pairs) == n + 1
     np.testing.assert_allclose(page.pairs[-1], [200, 150, 100, 400], atol=0.2)
@@ -119,7 +120,7 @@ def test_add_move_and_delete_pairs_with_undo(page, qtbot):
     page.view.select(0)
     page.delete_selected()
     assert len(page.pairs) == n and not np.allclose(page.pairs[0], first)
-    page.move_point(2, 0, 10.0, 20.0)
+    page.presenter.move_point(2, 0, 10.0, 20.0)
     np.testing.assert_allclose(page.pairs[0, 2:], [10, 20])
     for _ in range(3):
         page.undo_stack.undo()
@@ -131,17 +132,17 @@ def test_add_move_and_delete_pairs_with_undo(page, qtbot):
 def test_self_calibration_and_transfer_recover_the_simulator_intrinsics(page, qtbot, win):
     estimate(page, qtbot)
     t = TRUTH["para"]
-    page.plane_box.setCurrentIndex(page.plane_box.findData(0))
+    page.calib.plane_box.setCurrentIndex(page.calib.plane_box.findData(0))
     page.calibrate_from_homography()
-    intr = page.para
+    intr = page.presenter.para
     assert abs(intr.r - t["r"]) < 0.02 * t["r"]
     assert np.hypot(intr.x0 - t["x0"], intr.y0 - t["y0"]) < 15
     assert "true 230.00" in page.cal_label.text()
     assert page.view.layers.get((1, "calibration"))  # the recovered horizon circle is drawn
-    page.cx0.setValue(t["x0"])
-    page.cy0.setValue(t["y0"])
+    page.calib.cx0.setValue(t["x0"])
+    page.calib.cy0.setValue(t["y0"])
     page.calibrate_from_centre()
-    assert abs(page.para.r - t["r"]) < 0.01 * t["r"]
+    assert abs(page.presenter.para.r - t["r"]) < 0.01 * t["r"]
     page.transfer_focal()
     f = float(page.cal_label.text().split("f = ")[1].split(" px")[0])
     assert abs(f - TRUTH["persp"]["f"]) < 0.06 * TRUTH["persp"]["f"]
@@ -154,12 +155,12 @@ def test_refusals_are_messages_with_the_reason(page, qtbot, win):
     page.calibrate_from_one_f()
     assert "undetermined" in page.cal_label.text() and "one-parameter family" in page.cal_label.text()
     assert win.messages[-1][1].startswith("refused: one fundamental matrix")
-    page.set_pairs(page.pairs[:5], np.zeros(5, int))
+    page.presenter.set_pairs(page.pairs[:5], np.zeros(5, int))
     page.calibrate_from_homography()
     assert "at least 6 points" in page.cal_label.text()
     page.set_kinds("para", "hyper")
-    assert "only with a perspective view" in page.spec_label.text()
-    assert not page.estimate_btn.isEnabled() and page.estimate is None
+    assert "only with a perspective view" in page.cameras.spec_label.text()
+    assert not page.fund.estimate_btn.isEnabled() and page.estimate is None
     page.estimate_f()
     assert win.messages[-1][0] == "error" and "hyperbolic" in win.messages[-1][1]
     page.set_kinds("persp", "persp")
@@ -168,16 +169,16 @@ def test_refusals_are_messages_with_the_reason(page, qtbot, win):
 
 
 def test_detected_boards_give_correspondences_consistent_with_the_pair(page, qtbot, win):
-    page.set_pairs(np.zeros((0, 4)))
+    page.presenter.set_pairs(np.zeros((0, 4)))
     page.detect()
     qtbot.waitUntil(lambda: not page.busy(), timeout=90_000)  # slow on a loaded machine
-    assert len(page.pairs) == 92 and set(page.planes.tolist()) == {0, 1, 2}
+    assert len(page.pairs) == 92 and set(page.presenter.planes.tolist()) == {0, 1, 2}
     estimate(page, qtbot)
     assert page.estimate.inliers.all() and page.estimate.summary()["rms_px"] < 0.6
 
 
 def test_the_pair_is_saved_with_the_session(page, win, qtbot, tmp_path):
-    page.delete_pair(0)
+    page.presenter.delete_pair(0)
     assert win.save_to(str(tmp_path / "s.raycal"))
     other = MainWindow(interactive=False, autosave_ms=3_600_000)
     qtbot.addWidget(other)
@@ -185,5 +186,5 @@ def test_the_pair_is_saved_with_the_session(page, win, qtbot, tmp_path):
     p2 = other.page["mixed"]
     assert p2.showing_content() and p2.kinds() == ("para", "persp")
     np.testing.assert_allclose(p2.pairs, page.pairs, atol=1e-4)
-    np.testing.assert_array_equal(p2.planes, page.planes)
+    np.testing.assert_array_equal(p2.presenter.planes, page.presenter.planes)
     assert p2.view.image_size(1) == (800, 600)
