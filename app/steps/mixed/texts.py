@@ -1,5 +1,6 @@
-"""The sentences the mixed-cameras step shows: F summaries, catalogue entries, pair
-descriptions and calibration figures against the truth (plain functions, Qt rich text)."""
+"""What the mixed-cameras step names and says: the camera kinds it offers, the status of
+a pair, and its sentences — F summaries, catalogue entries, pair descriptions,
+calibration figures against the truth (plain functions returning Qt rich text)."""
 from __future__ import annotations
 
 import re
