@@ -134,9 +134,8 @@ class MixedPage(StepPage):
         corr.redo_btn.clicked.connect(self.undo_stack.redo)
         self.undo_stack.canUndoChanged.connect(corr.undo_btn.setEnabled)
         self.undo_stack.canRedoChanged.connect(corr.redo_btn.setEnabled)
-        options = lambda *_a: p.set_options(fund.ransac_box.isChecked(), fund.threshold.value())
-        fund.ransac_box.toggled.connect(options)
-        fund.threshold.valueChanged.connect(options)
+        fund.ransac_box.toggled.connect(self._options_changed)
+        fund.threshold.valueChanged.connect(self._options_changed)
         fund.estimate_btn.clicked.connect(self.estimate_f)
         fund.cancel_btn.clicked.connect(p.cancel)
         cal.homog_btn.clicked.connect(self.calibrate_from_homography)
@@ -146,6 +145,9 @@ class MixedPage(StepPage):
         self.view.image_clicked.connect(self._image_clicked)
         self.view.pair_selected.connect(p.select_pair)
         self.view.point_moved.connect(p.move_point)
+
+    def _options_changed(self, *_value) -> None:
+        self.presenter.set_options(self.fund.ransac_box.isChecked(), self.fund.threshold.value())
 
     def _connect_presenter(self) -> None:
         """The presenter's announcements redraw the page."""
