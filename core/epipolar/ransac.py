@@ -4,9 +4,8 @@ The error of a correspondence is the combined distance to its epipolar curves in
 pixels (:func:`core.epipolar.curves.epipolar_residuals`); hypotheses are scored by the
 truncated quadratic (MSAC) cost. Hypotheses are the unconstrained linear solutions of
 minimal samples in one global normalisation (rank truncation of a noisy 4×4 / 6×6 would
-spoil them); each new best is refined by the full estimator (rank + Sampson refinement)
-on its inliers (local optimisation); the iteration count adapts to the inlier ratio;
-the result is the full estimate on the informative inliers (:func:`informative`).
+spoil them); each new best starts a local optimisation (:func:`local_optimisation`:
+linear fits of non-minimal samples of its consensus, refitted on their own); the iteration count adapts to the inlier ratio; the result is the full estimate on the informative inliers (:func:`informative`).
 
 Pairs with 35-point linear samples (6-lifted para6 / division6 views, and the rank-3
 persp · hyperbolic pairs) are searched through a 4-lift proxy pair with small samples,
@@ -154,11 +153,11 @@ def _fit_hyperbolic_robust(p1, p2, spec, use, threshold, lifted, factor: float =
     return fit.fundamental
 
 
-def _ransac_by_proxy(p1, p2, spec, threshold, confidence, max_iterations, local_refits, seed,
+def _ransac_by_proxy(p1, p2, spec, threshold, confidence, max_iterations, local_samples, seed,
                      progress, cancel) -> RansacResult:
     k1, k2 = _PROXY.get(spec.kind1, spec.kind1), _PROXY.get(spec.kind2, spec.kind2)
     proxy = ransac_fundamental(p1, p2, k1, k2, threshold=4 * threshold, confidence=confidence,
-                               max_iterations=max_iterations, local_refits=local_refits,
+                               max_iterations=max_iterations, local_samples=local_samples,
                                seed=seed, progress=progress, cancel=cancel)
     lifted = (lift(p1, spec.lift1), lift(p2, spec.lift2))
     inl, fund, best = proxy.inliers, None, None
@@ -184,6 +183,46 @@ def _ransac_by_proxy(p1, p2, spec, threshold, confidence, max_iterations, local_
                         proxy.converged)
 
 
+def local_optimisation(fund, cost, inliers, fit, score, rng, min_n: int, samples: int,
+                       informative_of, refits: int = 3):
+    """Chum's LO step of LO-RANSAC from a new best hypothesis → (fund, cost, inliers).
+
+    From its consensus, ``samples`` non-minimal samples (half the consensus, at most 4 ×
+    the minimal size ``min_n``) are fitted and each is refitted up to ``refits`` times on
+    its own informative consensus while its cost falls. A minimal sample's F lies near
+    one basin of the cost; the non-minimal fits explore that basin and escape a
+    consensus that a few wrong matches bend, which the refits alone keep.
+    ``fit(idx) -> Fundamental | None``, ``score(fund) -> (MSAC cost, (N,) inliers)``,
+    ``informative_of(fund, inliers) -> (N,) bool`` are the caller's estimator.
+    """
+    def refit(f, c, inl):
+        for _ in range(refits):
+            if inl.sum() <= min_n:
+                break
+            f2 = fit(np.flatnonzero(informative_of(f, inl)))
+            if f2 is None:
+                break
+            c2, i2 = score(f2)
+            if c2 >= c:
+                break
+            f, c, inl = f2, c2, i2
+        return f, c, inl
+
+    fund, cost, inliers = refit(fund, cost, inliers)
+    idx = np.flatnonzero(inliers)
+    k = min(len(idx) // 2, 4 * min_n)
+    if k <= min_n:
+        return fund, cost, inliers
+    for _ in range(samples):
+        f2 = fit(rng.choice(idx, k, replace=False))
+        if f2 is None:
+            continue
+        f2, c2, i2 = refit(f2, *score(f2))
+        if c2 < cost:
+            fund, cost, inliers = f2, c2, i2
+    return fund, cost, inliers
+
+
 def required_iterations(inlier_ratio: float, sample_size: int, confidence: float) -> float:
     """Iterations for drawing one all-inlier sample with probability ``confidence``."""
     p = inlier_ratio ** sample_size
@@ -197,7 +236,7 @@ def required_iterations(inlier_ratio: float, sample_size: int, confidence: float
 def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
                        kind2: str | None = None, *, threshold: float = 1.0,
                        confidence: float = 0.999, max_iterations: int = 20000,
-                       local_refits: int = 2, seed: int | None = 0, progress=None,
+                       local_samples: int = 15, seed: int | None = 0, progress=None,
                        cancel=None, use_proxy: bool = True) -> RansacResult:
     """LO-RANSAC estimate of the lifted F of a pair of kinds from (N,2) + (N,2) pixels.
 
@@ -222,7 +261,7 @@ def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
     p1, p2 = _check_pixels(px1, px2)
     if use_proxy and (spec.kind1 in _PROXY or spec.kind2 in _PROXY):
         return _ransac_by_proxy(p1, p2, spec, threshold, confidence, max_iterations,
-                                local_refits, seed, progress, cancel)
+                                local_samples, seed, progress, cancel)
     n, s = len(p1), spec.min_n
     if n < s:
         raise TooFewCorrespondences(f"{spec.name} needs at least {s} correspondences, got {n}")
@@ -261,13 +300,17 @@ def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
         return np.minimum(e * e, t2).sum(), e < threshold
 
     def fit(idx, final=False):
-        # rank-3 (hyperbolic) refinement is slow: local optimisation stays linear there
-        quick = not final and spec.rank >= 3
+        # local optimisation stays linear so that it is cheap (and unconstrained for the
+        # rank-3 hyperbolic pairs, whose constrained fit is slow); the final fit has the
+        # rank constraint and the Sampson refinement
         try:
             return estimate_fundamental(p1[idx], p2[idx], spec, check_degenerate=False,
-                                        refine=not quick, rank_constraint=not quick)
+                                        refine=final, rank_constraint=final or spec.rank < 3)
         except (EpipolarError, np.linalg.LinAlgError, ValueError):
             return None
+
+    def informative_of(fund, inl):
+        return informative(fund, p1, p2, lifted, inl)
 
     rep = Reporter(progress, cancel, total=max_iterations)
     best_cost, best_in, best_f = np.inf, None, None
@@ -291,16 +334,8 @@ def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
                 fund = None
             if fund is not None:
                 cost, inl = costs[k], E[k] < threshold
-                for _ in range(local_refits):  # local optimisation on the consensus set
-                    if inl.sum() <= s:
-                        break
-                    ref = fit(np.flatnonzero(informative(fund, p1, p2, lifted, inl)))
-                    if ref is None:
-                        break
-                    c2, i2 = score(ref)
-                    if c2 >= cost:
-                        break
-                    fund, cost, inl = ref, c2, i2
+                fund, cost, inl = local_optimisation(fund, cost, inl, fit, score, rng,
+                                                     s, local_samples, informative_of)
                 best_cost, best_in, best_f = cost, inl, fund
                 bound = required_iterations(inl.mean(), s, confidence)
         rep.done = it - b

@@ -79,3 +79,17 @@ def test_estimate_pair_api_for_the_gui():
     assert abs(s["n_inliers"] - int((~out).sum())) <= 3
     assert s["rms_px"] < 1.0
     assert len(s["epipoles1"]) == 2 and len(s["epipoles2"]) == 1
+
+
+@pytest.mark.parametrize("k1,k2", [("affine", "para"), ("persp", "para"), ("para", "para")])
+def test_ransac_consensus_holds_over_scenes_and_sampling_seeds(k1, k2):
+    # the claim of the test above, over 4 scenes × 2 sampling seeds: the search must not
+    # depend on one lucky draw (before the non-minimal local optimisation, 8 of 126 such
+    # runs stopped in a consensus that two wrong matches bend, and which runs failed
+    # changed with the BLAS kernels)
+    for scene in range(4):
+        c1, c2, p1, p2, q1, q2, out = noisy_pair(k1, k2, 100, 0.3, scene)
+        for seed in (1, 2):
+            res = ep.ransac_fundamental(q1, q2, k1, k2, threshold=3 * SIGMA, confidence=0.99,
+                                        seed=seed)
+            assert_consensus(res, q1, q2, out, p1, p2, clean_rms=SIGMA)
