@@ -223,6 +223,26 @@ def local_optimisation(fund, cost, inliers, fit, score, rng, min_n: int, samples
     return fund, cost, inliers
 
 
+def _final_fit(best_f, best_in, p1, p2, spec, threshold, lifted, fit, rounds: int = 3):
+    """The full estimate (rank, Sampson refinement) on the informative inliers of the
+    search's best, then refitted on its own inliers while the MSAC cost of the exact
+    curve distances falls → (fund, (N,) residuals px). A first fit that loses a tenth of
+    the consensus is refused (the search's best is kept)."""
+    t2 = threshold ** 2
+    fund, e, cost, inl = best_f, _residuals(best_f, p1, p2, lifted), np.inf, best_in
+    for k in range(rounds):
+        use = informative(fund, p1, p2, lifted, inl)
+        use &= ~leverage_outliers(p1, p2, spec, use, threshold, lifted)
+        f2 = fit(np.flatnonzero(use))
+        if f2 is None:
+            break
+        e2 = _residuals(f2, p1, p2, lifted)
+        c2 = float(np.minimum(e2 * e2, t2).sum())
+        if (k == 0 and (e2 < threshold).sum() < 0.9 * use.sum()) or c2 >= cost:
+            break
+        fund, e, cost, inl = f2, e2, c2, e2 < threshold
+    return fund, e
+
 def required_iterations(inlier_ratio: float, sample_size: int, confidence: float) -> float:
     """Iterations for drawing one all-inlier sample with probability ``confidence``."""
     p = inlier_ratio ** sample_size
@@ -343,12 +363,7 @@ def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
     rep.check()
     if best_in is None or best_in.sum() < s:
         raise Degenerate(f"RANSAC found no consensus of {s} correspondences for {spec.name}")
-    use = informative(best_f, p1, p2, lifted, best_in)
-    use &= ~leverage_outliers(p1, p2, spec, use, threshold, lifted)
-    final = fit(np.flatnonzero(use), final=True) or best_f
-    e = _residuals(final, p1, p2, lifted)
+    final, e = _final_fit(best_f, best_in, p1, p2, spec, threshold, lifted,
+                          lambda idx: fit(idx, final=True))
     inliers = e < threshold
-    if inliers.sum() < 0.9 * use.sum():  # the refit must not lose the consensus
-        final, e = best_f, _residuals(best_f, p1, p2, lifted)
-        inliers = e < threshold
     return RansacResult(final, inliers, e, it, float(threshold), bool(it >= bound))

@@ -7,9 +7,10 @@ from __future__ import annotations
 
 from PySide6.QtWidgets import (QButtonGroup, QCheckBox, QComboBox, QDoubleSpinBox,
                                QFormLayout, QGridLayout, QGroupBox, QHBoxLayout, QLabel,
-                               QLineEdit, QProgressBar, QPushButton, QRadioButton, QVBoxLayout)
+                               QLineEdit, QPushButton, QRadioButton, QVBoxLayout)
 
 from app.steps.mixed.texts import KINDS
+from widgets.run_control import RunControl
 
 
 def spin(lo: float, hi: float, value: float = 0.0) -> QDoubleSpinBox:
@@ -117,27 +118,9 @@ class FundamentalBox(QGroupBox):
         self.threshold.setSuffix(" px")
         self.threshold.setSingleStep(0.25)
         lay.addLayout(row_of(self.ransac_box, self.threshold, stretch=True))
-        self.estimate_btn = QPushButton("Estimate F")
-        self.estimate_btn.setObjectName("primary")
-        self.cancel_btn = QPushButton("Cancel")
-        self.cancel_btn.setEnabled(False)
-        self.progress = QProgressBar()
-        row = row_of(self.estimate_btn, self.cancel_btn)
-        row.addWidget(self.progress, 1)
-        lay.addLayout(row)
-        self.progress.setRange(0, 1)
-        self.progress.setValue(0)
-
-    def show_busy(self, busy: bool) -> None:
-        """A running job: an indefinite bar until it reports, Cancel enabled."""
-        self.progress.setRange(0, 0 if busy else 1)
-        self.progress.setValue(0 if busy else 1)
-        self.cancel_btn.setEnabled(busy)
-
-    def show_progress(self, done: int, total: int) -> None:
-        if total > 0:
-            self.progress.setRange(0, total)
-            self.progress.setValue(done)
+        self.run_control = RunControl("Estimate F")
+        self.estimate_btn = self.run_control.run_btn
+        lay.addWidget(self.run_control)
 
 
 class CalibrationBox(QGroupBox):

@@ -22,6 +22,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QUndoCommand, QUndoStack
 
+from app.job_control import JobControl
 from app.steps.mixed import calibration, texts
 from app.steps.mixed.saved import saved_pair
 from app.steps.mixed.texts import INLIER, KIND_LABEL, OUTLIER, UNKNOWN
@@ -80,7 +81,13 @@ class MixedPresenter(QObject):
         self.kinds: tuple[str, str] = ("persp", "persp")
         self.ransac, self.threshold = True, 1.5
         self.undo_stack = QUndoStack(self)
-        self.job = None
+        self.control = JobControl(runner, self)
+        self.control.busy_changed.connect(self.busy_changed)
+        self.control.progress.connect(self.progress)
+        self.control.finished.connect(lambda result: self._on_done(result))
+        self.control.failed.connect(self.failed)
+        self.control.cancelled.connect(lambda: self.info.emit(f"{self._job_name}: cancelled"))
+        self._on_done, self._job_name = (lambda result: None), ""
         self._forget()
         state.reset.connect(self.reset)
 
@@ -379,28 +386,19 @@ class MixedPresenter(QObject):
 
     # --- background work ---------------------------------------------------------------------
     def busy(self) -> bool:
-        return self.job is not None
+        return self.control.busy()
 
     def cancel(self) -> None:
-        if self.job is not None:
-            self.job.cancel()
+        self.control.cancel()
 
     def _run(self, name: str, fn, on_done) -> bool:
-        """Start ``fn(progress, cancel)`` in the pool; ``on_done(result)`` on the UI thread.
-        One job at a time: its progress, failure, cancellation and end are re-emitted."""
-        if self.job is not None:
+        """Start ``fn(progress, cancel)`` through the step's :class:`JobControl`;
+        ``on_done(result)`` on the UI thread. One job at a time."""
+        if self.control.busy():
             self.info.emit("wait for the running job (or cancel it)")
             return False
-
-        def ended() -> None:
-            self.job = None
-            self.busy_changed.emit(False)
-
-        self.job = self.runner.start(name, fn, on_done=on_done, on_error=self.failed.emit,
-                                     on_cancel=lambda: self.info.emit(f"{name}: cancelled"),
-                                     on_progress=self.progress.emit)
-        self.job.signals.ended.connect(ended)
-        self.busy_changed.emit(True)
+        self._on_done, self._job_name = on_done, name
+        self.control.start(name, fn)
         return True
 
     def _both_images(self) -> bool:

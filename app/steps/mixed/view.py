@@ -136,8 +136,8 @@ class MixedPage(StepPage):
         self.undo_stack.canRedoChanged.connect(corr.redo_btn.setEnabled)
         fund.ransac_box.toggled.connect(self._options_changed)
         fund.threshold.valueChanged.connect(self._options_changed)
-        fund.estimate_btn.clicked.connect(self.estimate_f)
-        fund.cancel_btn.clicked.connect(p.cancel)
+        fund.run_control.run_clicked.connect(self.estimate_f)
+        fund.run_control.bind(p.control)
         cal.homog_btn.clicked.connect(self.calibrate_from_homography)
         cal.centre_btn.clicked.connect(self.calibrate_from_centre)
         cal.one_f_btn.clicked.connect(self.calibrate_from_one_f)
@@ -160,7 +160,6 @@ class MixedPage(StepPage):
         p.calibrated.connect(self._show_calibration)
         p.inputs_suggested.connect(self._fill_inputs)
         p.busy_changed.connect(self._show_busy)
-        p.progress.connect(lambda done, total, _m: self.fund.show_progress(done, total))
         p.cleared.connect(self._cleared)
         p.info.connect(self.ctx.info)
         p.failed.connect(self.ctx.error)
@@ -302,7 +301,6 @@ class MixedPage(StepPage):
             self.corr.targets_edit.setCursorPosition(0)
 
     def _show_busy(self, busy: bool) -> None:
-        self.fund.show_busy(busy)
         self.corr.detect_btn.setEnabled(not busy)
         self.corr.sift_btn.setEnabled(not busy)
         self.fund.estimate_btn.setEnabled(not busy and self.presenter.spec_line()[1])
