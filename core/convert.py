@@ -31,6 +31,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
+from core.errors import RaycalError
 from core.jobs import Reporter
 from core.models import FisheyeModel, PinholeModel, UnifiedModel
 from core.models.base import CameraModel, ModelError, ParametricModel
@@ -42,7 +43,7 @@ BAD_PX = 1e3                  # residual for a point the trial model cannot proj
 MAX_NFEV = 100                # LM iterations (each also costs a finite-difference Jacobian)
 
 
-class ConversionError(ValueError):
+class ConversionError(RaycalError):
     """The conversion cannot be done (one-line reason)."""
 
 

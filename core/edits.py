@@ -23,10 +23,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.errors import RaycalError
 from core.matches import AUTO, EDITED, REJECTED, ImageMatches, MatchSet
 
 
-class EditError(ValueError):
+class EditError(RaycalError):
     """An edit that cannot be applied (unknown image, bad index …)."""
 
 

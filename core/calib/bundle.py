@@ -41,6 +41,8 @@ from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+from core.errors import RaycalError
+from core.geometry import skew
 from core.jobs import Cancelled, is_cancelled
 
 KIND_RAY_PARAMS = {"central": 2, "axial": 3, "noncentral": 4}
@@ -48,19 +50,11 @@ KIND_SHARED_PARAMS = {"central": 3, "axial": 4, "noncentral": 0}
 LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
 
 
-class BundleError(ValueError):
+class BundleError(RaycalError):
     """The bundle adjustment cannot run on this data (one-line reason)."""
 
 
 # --- small rotation helpers -------------------------------------------------------------
-def _skew(v: np.ndarray) -> np.ndarray:
-    """(..., 3) -> (..., 3, 3) cross-product matrices."""
-    z = np.zeros(v.shape[:-1])
-    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
-                     np.stack([v[..., 2], z, -v[..., 0]], -1),
-                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
-
-
 def _rx(a: np.ndarray) -> np.ndarray:
     c, s, o, z = np.cos(a), np.sin(a), np.ones_like(a), np.zeros_like(a)
     return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1),
@@ -288,7 +282,7 @@ class _Param:
         fr = slot >= 0
         if fr.any():
             RQ = np.einsum("mij,mj->mi", st.R[gi[fr]], p.points[fr])
-            dw = -B[fr] @ _skew(RQ)                                # (F,2,3)
+            dw = -B[fr] @ skew(RQ)                                # (F,2,3)
             for c in range(3):
                 blk = np.zeros((m, 2))
                 blk[fr] = dw[:, :, c]

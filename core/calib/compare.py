@@ -33,10 +33,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.calib.parametric import (PARAMETRIC_MODELS, CalibrationFailed, calibrate_parametric,
-                                   refine_pose)
+from scipy.spatial import cKDTree
+
+from core.calib.chain import calibrate_generic
+from core.calib.errors import CalibrationError
+from core.calib.parametric import PARAMETRIC_MODELS, calibrate_parametric
+from core.calib.pose import pose_from_model
+from core.errors import RaycalError
 from core.jobs import Cancelled, Reporter
 from core.matches import MatchSet
+from core.models import GenericModel
+from core.models.generic import search_project
 
 GENERIC_MODELS = ("generic-central", "generic-axial", "generic-noncentral")
 #: All model names, simplest first (the order used to break near-ties).
@@ -61,57 +68,26 @@ def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), rob
                                     robust=bool(robust), init_model=init and init.model,
                                     progress=progress, cancel=cancel)
     if model in GENERIC_MODELS:
-        from core.calib.chain import calibrate_generic
-
         kw = {} if robust is None else {"robust": bool(robust)}
         return calibrate_generic(matches, model.split("-", 1)[1], image_size=size,
                                  exclude=exclude, init=init, progress=progress,
                                  cancel=cancel, **kw)
-    raise ValueError(f"unknown model {model!r}; choose one of {', '.join(MODELS)}")
+    raise CalibrationError(f"unknown model {model!r}; choose one of {', '.join(MODELS)}")
 
 
 # --- posing a test image with a frozen model -----------------------------------------------
 def pose_with_frozen_model(model, pixels: np.ndarray, points: np.ndarray,
                            threshold: float | None = None):
-    """Pose (R, t) of one image's target against a calibrated model, model frozen.
-
-    Linear pose against the model's rays (central, axial or non-central, §7.3),
-    refined by the ray–point cost; a few poor rays (a generic model's rays interpolated
-    across the seam between a rig's cameras, or fitted to two points) must not tilt or
-    flip the pose of the whole image, so with ``threshold`` (ray–point distance in
-    target units, e.g. 3 × the training fit's ray–point RMS) the pose comes from
-    LO-RANSAC over minimal samples, and it is then refined with a Cauchy loss at that
-    scale (without: three Cauchy rounds at twice the robust spread of the distances).
-    Parametric models are then refined by reprojection. Raises CalibrationFailed when
-    too few points have rays.
+    """Pose (R, t) of one test image's target against a calibrated model, model frozen:
+    :func:`core.calib.pose.pose_from_model` with the "cauchy" policy — a few poor rays
+    (a generic model's rays interpolated across the seam between a rig's cameras, or
+    fitted to two points) must not tilt or flip the pose of the whole image; threshold:
+    ray–point distance in target units, e.g. 3 × the training fit's ray–point RMS.
+    Parametric models are then refined by reprojection. Raises CalibrationError when
+    fewer than 6 points have rays.
     """
-    from core.calib.pose import pose_from_rays, pose_from_rays_ransac, ray_point_residuals
-    from core.calib.pose import refine_pose as refine_ray_pose
-
-    o, d = model.unproject(pixels)
-    ok = np.isfinite(o).all(axis=1) & np.isfinite(d).all(axis=1)
-    if ok.sum() < 6:
-        raise CalibrationFailed("too few of the image's points lie where the model has rays")
-    o, d, X = o[ok], d[ok], points[ok]
-    R = None
-    if threshold is not None and threshold > 0:
-        try:
-            R, t, _ = pose_from_rays_ransac(o, d, X, kind=model.kind, threshold=threshold)
-            R, t, _ = refine_ray_pose(R, t, o, d, X, loss="cauchy", f_scale=threshold)
-        except ValueError:
-            R = None                   # no consensus: the plain robust refinement below
-    if R is None:
-        R, t = pose_from_rays(o, d, X, kind=model.kind)  # ray–point refined
-        size = float(np.ptp(X, axis=0).max()) or 1.0
-        for _ in range(3):             # the spread shrinks as the pose leaves the bad rays
-            r = np.linalg.norm(ray_point_residuals(R, t, o, d, X), axis=1)
-            spread = 1.4826 * float(np.median(r))
-            if spread <= 1e-12 * size:  # exact data
-                break
-            R, t, _ = refine_ray_pose(R, t, o, d, X, loss="cauchy", f_scale=2.0 * spread)
-    if model.name in PARAMETRIC_MODELS:
-        R, t = refine_pose(model, pixels, points, R, t)
-    return R, t
+    return pose_from_model(model, pixels, points, policy="cauchy", threshold=threshold,
+                           reproject=model.name in PARAMETRIC_MODELS)
 
 
 def training_support(matches: MatchSet, train_ids, pixels: np.ndarray) -> np.ndarray:
@@ -120,8 +96,6 @@ def training_support(matches: MatchSet, train_ids, pixels: np.ndarray) -> np.nda
     Near: within 0.75 × that image's median feature spacing — the same pixel for dense
     (per-pixel) matches, anywhere inside the area a grid covers for sparse corners.
     """
-    from scipy.spatial import cKDTree
-
     count = np.zeros(len(pixels), int)
     for i in train_ids:
         px = matches[i].active()[0]
@@ -143,9 +117,6 @@ def project_near(model, points: np.ndarray, near: np.ndarray) -> np.ndarray:
     non-central one has no prediction there (NaN), since its global search may return
     another camera's image of the point.
     """
-    from core.models import GenericModel
-    from core.models.generic import search_project
-
     if not isinstance(model, GenericModel):
         return model.project(points)
     q = search_project(model.unproject, points, near, tol=model.project_tol)
@@ -188,7 +159,7 @@ def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int
                               init=init, cancel=cancel)
         except Cancelled:
             raise
-        except ValueError as e:
+        except (RaycalError, np.linalg.LinAlgError) as e:
             failed.append(f"fold {f}: {e}")
             rep.step(f"{model}: fold {f + 1}/{folds} failed")
             continue
@@ -204,7 +175,7 @@ def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int
             try:
                 R, t = pose_with_frozen_model(calib.model, px[supported], X[supported],
                                               threshold)
-            except (ValueError, np.linalg.LinAlgError):
+            except (RaycalError, np.linalg.LinAlgError):
                 continue
             e = np.linalg.norm(project_near(calib.model, X @ R.T + t, px) - px, axis=1)
             errors[i] = np.where(supported, e, np.nan)
@@ -341,7 +312,7 @@ def compare_models(matches: MatchSet, models=None, *, image_size=None, cv: bool 
             calib = calibrate(matches, name, image_size=image_size, cancel=cancel)
         except Cancelled:
             raise
-        except (ValueError, np.linalg.LinAlgError) as e:
+        except (RaycalError, np.linalg.LinAlgError) as e:
             failed[name] = str(e).splitlines()[0] if str(e) else type(e).__name__
             rep.step(f"{name} failed", n=1 + (FOLDS if cv else 0))
             continue

@@ -14,13 +14,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.errors import RaycalError
+
 NULLITY_TOL = 1e-8          # singular value / largest one below which a direction is null
 GAP_WARN = 0.2              # smallest / second-smallest singular value above which the gap is small
 PARALLEL_DEG = 3.0          # grid normals closer than this (degrees) are "nearly parallel"
 PURE_ROTATION_DEG = 1.0     # all relative rotations below this: "pure translation"
 
 
-class DegenerateConfiguration(ValueError):
+class DegenerateConfiguration(RaycalError):
     """The data cannot determine the requested linear solution (one-line reason)."""
 
 

@@ -160,3 +160,18 @@ def local_inconsistency(pixels: np.ndarray, points: np.ndarray, k: int = 12,
     with np.errstate(invalid="ignore", divide="ignore"):
         e_px = err / scale
     return ok & np.isfinite(e_px) & (e_px > max_px)
+
+
+def suspects(table, grids) -> np.ndarray:
+    """(K, P) bool: observations of the pixel table (K grids × P pixels) at matches that
+    disagree with their image neighbours (:func:`local_inconsistency`); grids: the K
+    (image_id, pixels (N, 2), points (N, 3)) the table was built from."""
+    index = {tuple(p): i for i, p in enumerate(np.round(table.pixels, 6))}
+    drop = np.zeros(table.Q.shape[:2], bool)
+    for k, (_, px, X) in enumerate(grids):
+        bad = local_inconsistency(px, X)
+        if bad.any():
+            p = [index.get(tuple(q), -1) for q in np.round(px[bad], 6)]
+            p = np.array([i for i in p if i >= 0], np.int64)
+            drop[k, p] = True
+    return drop & table.seen

@@ -24,20 +24,22 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
+from scipy.sparse import coo_matrix, hstack
 
-from core.jobs import Reporter
+from core.calib import pose
+from core.calib.errors import CalibrationError
+from core.calib.pose import INVISIBLE_PX
+from core.calib.record import ParametricRecord
+from core.calib.result import Calibration
+from core.calib.uncertainty import parameter_covariance
+from core.errors import RaycalError
+from core.geometry import pose_vectors, poses_from_vectors
+from core.jobs import Cancelled, Reporter, is_cancelled
 from core.matches import MatchSet
 from core.models import FisheyeModel, PinholeModel, UnifiedModel
 from core.models.base import ModelError
 
 PARAMETRIC_MODELS = ("pinhole", "fisheye", "unified")
-#: Residual (px) given to an observation whose point the current model cannot image.
-INVISIBLE_PX = 1e3
-
-
-class CalibrationFailed(ValueError):
-    """A calibration could not be computed (one-line reason)."""
 
 
 @dataclass(frozen=True)
@@ -69,7 +71,7 @@ class Observations:
             idx.append(np.full(m.sum(), k))
             rows.append(np.flatnonzero(m))
         if not ids:
-            raise CalibrationFailed("no accepted image with points to calibrate from")
+            raise CalibrationError("no accepted image with points to calibrate from")
         return cls(tuple(ids), np.concatenate(px), np.concatenate(X),
                    np.concatenate(idx), np.concatenate(rows))
 
@@ -84,48 +86,12 @@ def transform(R: np.ndarray, t: np.ndarray, index: np.ndarray, X: np.ndarray) ->
     return np.einsum("nij,nj->ni", R[index], X) + t[index]
 
 
-def _pose_vector(R, t):
-    return np.concatenate([Rotation.from_matrix(R).as_rotvec(), t], axis=1)
-
-
-def _pose_from_vector(v):
-    v = v.reshape(-1, 6)
-    return Rotation.from_rotvec(v[:, :3]).as_matrix(), v[:, 3:].copy()
-
-
 def pose_from_model(model, pixels: np.ndarray, points: np.ndarray,
                     refine: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """Pose (R (3,3), t (3,)) of one target image seen by a frozen central model.
-
-    pixels (N,2) px, points (N,3) target coordinates. Linear pose against the
-    model's rays (homogeneous system for central rays, spec §7.3), then a
-    reprojection refinement with the model fixed. Raises CalibrationFailed when the
-    model has no ray for enough of the pixels.
-    """
-    from core.calib.pose import pose_from_rays
-
-    o, d = model.unproject(pixels)
-    ok = np.isfinite(d).all(axis=1)
-    if ok.sum() < 4:
-        raise CalibrationFailed("too few of the image's points lie where the model has rays")
-    R, t = pose_from_rays(o[ok], d[ok], points[ok], kind="central")
-    if refine:
-        R, t = refine_pose(model, pixels, points, R, t)
-    return R, t
-
-
-def refine_pose(model, pixels, points, R, t):
-    """Reprojection-error refinement of one pose with the model fixed."""
-    def res(v):
-        Rk, tk = _pose_from_vector(v)
-        q = model.project(points @ Rk[0].T + tk[0])
-        r = q - pixels
-        r[~np.isfinite(r)] = INVISIBLE_PX
-        return r.ravel()
-
-    sol = least_squares(res, _pose_vector(R[None], t[None]).ravel(), method="lm")
-    Rk, tk = _pose_from_vector(sol.x)
-    return Rk[0], tk[0]
+    """Pose (R (3,3), t (3,)) of one target image seen by a frozen central model:
+    :func:`core.calib.pose.pose_from_model` with the plain policy, at least 4 points on
+    rays, refined by reprojection when ``refine``. Raises CalibrationError."""
+    return pose.pose_from_model(model, pixels, points, min_points=4, reproject=refine)
 
 
 # --- initialisation -------------------------------------------------------------------
@@ -138,7 +104,7 @@ def _base_model(name: str, f: float, size) -> object:
         return FisheyeModel(fx=f, fy=f, cx=cx, cy=cy, k1=0.0, k2=0.0, k3=0.0, k4=0.0, image_size=size)
     if name == "unified":
         return UnifiedModel(xi=1.0, fx=f, fy=f, cx=cx, cy=cy, image_size=size)
-    raise ValueError(f"unknown parametric model {name!r}; choose one of {', '.join(PARAMETRIC_MODELS)}")
+    raise CalibrationError(f"unknown parametric model {name!r}; choose one of {', '.join(PARAMETRIC_MODELS)}")
 
 
 def _init_opencv_pinhole(obs: Observations, size):
@@ -177,12 +143,12 @@ def _init_by_focal_search(name: str, obs: Observations, size, n_probe: int = 3):
                 R, t = pose_from_model(model, px, X, refine=False)
                 e = np.linalg.norm(model.project(X @ R.T + t) - px, axis=1)
                 cost += np.median(np.where(np.isfinite(e), e, INVISIBLE_PX))
-        except (CalibrationFailed, np.linalg.LinAlgError, ValueError):
+        except (RaycalError, np.linalg.LinAlgError):
             continue
         if best is None or cost < best[0]:
             best = (cost, model)
     if best is None:
-        raise CalibrationFailed(f"could not initialise the {name} model: no focal length "
+        raise CalibrationError(f"could not initialise the {name} model: no focal length "
                                 "gave poses for the images")
     return best[1], *poses_for(best[1], obs)
 
@@ -204,16 +170,14 @@ def bundle_reprojection(model, obs: Observations, R, t, *, loss="linear", f_scal
     data converge to ~1e-12 px); ``max_nfev`` bounds the work in flat valleys such as
     the unified model's ξ–focal–k1 trade-off.
     """
-    from core.jobs import Cancelled, is_cancelled
-
     p0 = model.params()
     npar = 0 if fix_model else len(p0)
     K = len(obs.image_ids)
-    x0 = np.concatenate([p0[:npar], _pose_vector(R, t).ravel()])
+    x0 = np.concatenate([p0[:npar], pose_vectors(R, t).ravel()])
 
     def unpack(x):
         m = model if fix_model else model.with_params(x[:npar])
-        Rk, tk = _pose_from_vector(x[npar:])
+        Rk, tk = poses_from_vectors(x[npar:])
         return m, Rk, tk
 
     def residual(x):
@@ -256,8 +220,6 @@ def bundle_reprojection(model, obs: Observations, R, t, *, loss="linear", f_scal
             for j in range(6):
                 J[rows, cols_pose[obs_of_row] + j] = pose_cols[:, j]
             return J
-        from scipy.sparse import coo_matrix, hstack
-
         P = coo_matrix((pose_cols.ravel(), (np.repeat(rows, 6),
                         (cols_pose[obs_of_row][:, None] + np.arange(6)).ravel() - npar)),
                        shape=(2 * n, 6 * K))
@@ -306,28 +268,25 @@ def calibrate_parametric(matches: MatchSet, name: str, *, image_size=None, exclu
 
     Returns a :class:`core.calib.result.Calibration` in the camera frame with
     reprojection residuals per image, the parameter covariance and warnings in
-    ``info``/``warnings`` (see :mod:`core.calib.uncertainty`). ``init_model`` (a model
+    ``record``/``warnings`` (see :mod:`core.calib.uncertainty`). ``init_model`` (a model
     of the same class) replaces the initial search, e.g. for cross-validation folds.
     """
-    from core.calib.result import Calibration
-    from core.calib.uncertainty import parameter_covariance
-
     if name not in PARAMETRIC_MODELS:
-        raise ValueError(f"unknown parametric model {name!r}; choose one of {', '.join(PARAMETRIC_MODELS)}")
+        raise CalibrationError(f"unknown parametric model {name!r}; choose one of {', '.join(PARAMETRIC_MODELS)}")
     size = tuple(image_size or matches.image_size or ())
     if len(size) != 2:
-        raise CalibrationFailed("the image size is unknown; give image_size")
+        raise CalibrationError("the image size is unknown; give image_size")
     t0 = time.perf_counter()
     rep = Reporter(progress, cancel, total=2)
     obs = Observations.from_matches(matches, exclude)
     if len(obs.image_ids) < 2:
-        raise CalibrationFailed(f"{name} calibration needs at least 2 images, got {len(obs.image_ids)}")
+        raise CalibrationError(f"{name} calibration needs at least 2 images, got {len(obs.image_ids)}")
     loss, f_scale = ("soft_l1", 1.0) if robust else ("linear", 1.0)
     init = None
     if init_model is not None:
         try:
             init = (init_model, *poses_for(init_model, obs))
-        except (CalibrationFailed, np.linalg.LinAlgError, ValueError):
+        except (RaycalError, np.linalg.LinAlgError):
             init = None
     model, R, t, sol = fit_parametric(name, obs, size, init=init, loss=loss, f_scale=f_scale,
                                       reporter=rep)
@@ -345,8 +304,8 @@ def calibrate_parametric(matches: MatchSet, name: str, *, image_size=None, exclu
         outliers={i: np.zeros(sizes[i], bool) for i in obs.image_ids},
         used=_per_image(np.ones(len(obs.pixels), bool), obs, sizes),
         steps=(), warnings=tuple(warnings), time_s=time.perf_counter() - t0,
-        info={"covariance": cov.matrix, "sigma_px": cov.sigma, "n_params": len(model.params()),
-              "param_names": list(model.param_names)})
+        record=ParametricRecord(cov.matrix, cov.sigma, len(model.params()),
+                                tuple(model.param_names)))
 
 
 def _per_image(a: np.ndarray, obs: Observations, sizes: dict) -> dict:

@@ -16,10 +16,21 @@ planar target (≥ 5 points), 12 for a 3D one (≥ 6 points).
 The linear pose is orthonormalised and refined by the ray–point cost
 Σ ‖(I - B Bᵀ)(R Q + t - A)‖² (scipy least_squares).
 
+Robustness policies of :func:`pose_grid` / :func:`pose_from_model` (``POLICIES``):
+"plain" — the linear pose refined by the ray–point cost; "ransac" — LO-RANSAC over
+minimal samples (inlier ray–point distance ``threshold``, target units), refined on
+the inliers; "cauchy" — a few poor rays must not tilt or flip the pose: with
+``threshold``, LO-RANSAC, then a Cauchy-loss refinement on every point at that scale;
+without (or with no consensus), three Cauchy rounds at twice the robust spread of the
+distances. A pose from a frozen model (pixels → the model's rays) may then be refined
+by reprojection (:func:`refine_pose_pixels`), the model fixed.
+
 Synopsis::
 
     R, t = pose_from_rays(origins, directions, target_points, kind="central")
     R, t, inliers = pose_from_rays_ransac(o, d, Q, kind="noncentral", threshold=0.5, seed=0)
+    R, t = pose_grid(o, d, Q, "axial", policy="ransac", threshold=0.5)
+    R, t = pose_from_model(model, pixels, Q, policy="cauchy", reproject=True)
 """
 from __future__ import annotations
 
@@ -28,23 +39,22 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from core.calib.degeneracy import DegenerateConfiguration, null_space_svd, numerical_nullity
+from core.calib.errors import CalibrationError
 from core.calib.linear_base import pose_from_rt, project_so3
+from core.calib.ransac import ransac
 from core.calib.rays import closest_point_to_lines
+from core.errors import RaycalError
+from core.geometry import mad_sigma, pose_vectors, poses_from_vectors, skew
 
 COND_NEARLY_CENTRAL = 1e7
-
-
-def _skew(B: np.ndarray) -> np.ndarray:
-    """[B]× for each row of B (N, 3) → (N, 3, 3)."""
-    z = np.zeros(len(B))
-    return np.stack([np.stack([z, -B[:, 2], B[:, 1]], -1),
-                     np.stack([B[:, 2], z, -B[:, 0]], -1),
-                     np.stack([-B[:, 1], B[:, 0], z], -1)], 1)
+POLICIES = ("plain", "ransac", "cauchy")
+#: Residual (px) given to an observation whose point the current model cannot image.
+INVISIBLE_PX = 1e3
 
 
 def _design(Q: np.ndarray, B: np.ndarray, planar: bool) -> np.ndarray:
     """Rows (3N, 9 or 12) of [B]× (R Q + t) in the unknowns [r1, r2, (r3,) t] (column blocks)."""
-    S = _skew(B)
+    S = skew(B)
     cols = [S * Q[:, 0, None, None], S * Q[:, 1, None, None]]
     if not planar:
         cols.append(S * Q[:, 2, None, None])
@@ -63,7 +73,7 @@ def _unpack(x: np.ndarray, planar: bool):
 
 def _linear_noncentral(o, d, Q, planar):
     A = _design(Q, d, planar)
-    b = np.einsum("nij,nj->ni", _skew(d), o).reshape(-1)
+    b = np.einsum("nij,nj->ni", skew(d), o).reshape(-1)
     s = np.linalg.svd(A, compute_uv=False)
     cond = s[0] / max(s[-1], 1e-300)
     x, *_ = np.linalg.lstsq(A, b, rcond=None)
@@ -98,7 +108,7 @@ def ray_point_residuals(R, t, o, d, Q) -> np.ndarray:
     return w - np.einsum("ni,ni->n", w, d)[:, None] * d
 
 
-def refine_pose(R, t, o, d, Q, loss: str = "linear", f_scale: float = 1.0):
+def refine_pose_rays(R, t, o, d, Q, loss: str = "linear", f_scale: float = 1.0):
     """Ray–point refinement of one pose (scipy least_squares, rotation-vector increments).
 
     Returns (R, t, cost = RMS ray–point distance in target units).
@@ -118,7 +128,8 @@ def _prepare(origins, directions, target_points, planar):
     d = np.asarray(directions, float).reshape(-1, 3)
     Q = np.asarray(target_points, float).reshape(-1, 3)
     if not (len(o) == len(d) == len(Q)):
-        raise ValueError("pose_from_rays: origins, directions and target points differ in length")
+        raise DegenerateConfiguration("pose_from_rays: origins, directions and target points "
+                                      "differ in length")
     ok = np.isfinite(o).all(1) & np.isfinite(d).all(1) & np.isfinite(Q).all(1)
     o, d, Q = o[ok], d[ok] / np.linalg.norm(d[ok], axis=1, keepdims=True), Q[ok]
     if planar is None:
@@ -160,7 +171,7 @@ def pose_from_rays(origins, directions, target_points, kind: str = "noncentral",
     best = None
     for R, t in cands:
         if refine:
-            R, t, cost = refine_pose(R, t, o, d, Qc)
+            R, t, cost = refine_pose_rays(R, t, o, d, Qc)
         else:
             cost = float(np.sqrt(np.mean(np.sum(ray_point_residuals(R, t, o, d, Qc) ** 2, 1))))
         if best is None or cost < best[2]:
@@ -178,8 +189,6 @@ def pose_from_rays_ransac(origins, directions, target_points, kind: str = "nonce
     inliers (N,) bool over the given rows; NaN rows are never inliers).
     Raises DegenerateConfiguration when no sample gives enough inliers.
     """
-    from core.calib.ransac import ransac
-
     o_all = np.asarray(origins, float).reshape(-1, 3)
     d_all = np.asarray(directions, float).reshape(-1, 3)
     Q_all = np.asarray(target_points, float).reshape(-1, 3)
@@ -200,3 +209,73 @@ def pose_from_rays_ransac(origins, directions, target_points, kind: str = "nonce
     inliers = np.zeros(len(o_all), bool)
     inliers[np.flatnonzero(ok)[inl]] = True
     return model[0], model[1], inliers
+
+
+# --- one grid against rays, with a robustness policy ---------------------------------------
+def pose_grid(origins, directions, points, kind: str, *, policy: str = "plain",
+              threshold: float | None = None):
+    """Pose (R (3,3), t (3,)) of one grid against known rays, by a robustness ``policy``
+    of ``POLICIES`` (module docstring); origins, directions, points (N, 3) as in
+    :func:`pose_from_rays`; threshold: ray–point inlier distance (target units),
+    required by "ransac". Raises DegenerateConfiguration when the pose cannot be found."""
+    if policy == "plain":
+        return pose_from_rays(origins, directions, points, kind)
+    if policy == "ransac":
+        R, t, inl = pose_from_rays_ransac(origins, directions, points, kind, threshold=threshold)
+        R, t, _ = refine_pose_rays(R, t, origins[inl], directions[inl], points[inl])
+        return R, t
+    if policy != "cauchy":
+        raise ValueError(f"unknown pose policy {policy!r}; use one of {', '.join(POLICIES)}")
+    o, d, X = origins, directions, points
+    if threshold is not None and threshold > 0:
+        try:
+            R, t, _ = pose_from_rays_ransac(o, d, X, kind=kind, threshold=threshold)
+            return refine_pose_rays(R, t, o, d, X, loss="cauchy", f_scale=threshold)[:2]
+        except RaycalError:
+            pass                       # no consensus: the plain robust refinement below
+    R, t = pose_from_rays(o, d, X, kind=kind)  # ray–point refined
+    size = float(np.ptp(X, axis=0).max()) or 1.0
+    for _ in range(3):                 # the spread shrinks as the pose leaves the bad rays
+        spread = mad_sigma(np.linalg.norm(ray_point_residuals(R, t, o, d, X), axis=1))
+        if spread <= 1e-12 * size:     # exact data
+            break
+        R, t, _ = refine_pose_rays(R, t, o, d, X, loss="cauchy", f_scale=2.0 * spread)
+    return R, t
+
+
+# --- one image against a frozen model -------------------------------------------------------
+def pose_from_model(model, pixels: np.ndarray, points: np.ndarray, *, policy: str = "plain",
+                    threshold: float | None = None, min_points: int = 6,
+                    reproject: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Pose (R (3,3), t (3,)) of one image's target seen by a frozen model.
+
+    pixels (N, 2) px, points (N, 3) target coordinates; the pixels are unprojected to
+    the model's rays and the grid posed on them by :func:`pose_grid` (``policy``,
+    ``threshold``) with the model's kind; reproject: then refine by reprojection
+    (:func:`refine_pose_pixels`). Raises CalibrationError when fewer than
+    ``min_points`` of the pixels have rays.
+    """
+    o, d = model.unproject(pixels)
+    ok = np.isfinite(o).all(axis=1) & np.isfinite(d).all(axis=1)
+    if ok.sum() < min_points:
+        raise CalibrationError("too few of the image's points lie where the model has rays")
+    R, t = pose_grid(o[ok], d[ok], points[ok], model.kind, policy=policy, threshold=threshold)
+    if reproject:
+        R, t = refine_pose_pixels(model, pixels, points, R, t)
+    return R, t
+
+
+def refine_pose_pixels(model, pixels, points, R, t):
+    """Reprojection-error refinement of one pose (R (3,3), t (3,)) with the model fixed
+    (Levenberg–Marquardt on the pose vector); an unimageable point's residual is
+    ``INVISIBLE_PX``. Returns (R, t)."""
+    def res(v):
+        Rk, tk = poses_from_vectors(v)
+        q = model.project(points @ Rk[0].T + tk[0])
+        r = q - pixels
+        r[~np.isfinite(r)] = INVISIBLE_PX
+        return r.ravel()
+
+    sol = least_squares(res, pose_vectors(R[None], t[None]).ravel(), method="lm")
+    Rk, tk = poses_from_vectors(sol.x)
+    return Rk[0], tk[0]

@@ -39,6 +39,7 @@ from scipy.sparse import lil_matrix
 from scipy.spatial.transform import Rotation
 
 from core.calib.degeneracy import DegenerateConfiguration
+from core.geometry import mad_sigma
 
 TRACK_AFFINE_PX = 2.0   # robust spread (px) within which a fit counts as exact
 MIN_GRIDS, MIN_POINTS = 3, 8
@@ -84,7 +85,7 @@ def _affine_fit(px: np.ndarray, X: np.ndarray, j: int) -> tuple[np.ndarray, floa
     for _ in range(3):
         a, *_ = np.linalg.lstsq(A[keep], px[keep, j], rcond=None)
         r = np.abs(A @ a - px[:, j])
-        spread = 1.4826 * float(np.median(r))
+        spread = mad_sigma(r)
         keep = r <= max(3 * spread, 1e-9 * (1 + np.abs(px[:, j]).max()))
     return a, spread, keep
 
@@ -245,7 +246,7 @@ def _refine(grids, track, fy, cy, V, R, t):
     sol = least_squares(fun, x0, jac_sparsity=J, x_scale="jac", method="trf", max_nfev=100,
                         loss="soft_l1", f_scale=1.0)
     f, c, v, Rk, tk = unpack(sol.x)
-    return f, c, v, Rk, tk, 1.4826 * float(np.median(np.abs(sol.fun)))
+    return f, c, v, Rk, tk, mad_sigma(sol.fun)
 
 
 def calibrate_pushbroom(grids) -> PushbroomFit:

@@ -17,11 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.geometry import unit
+
 MIN_POINTS = {"central": 1, "axial": 2, "noncentral": 2}
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
 def _principal(S: np.ndarray) -> np.ndarray:
@@ -144,7 +142,7 @@ def fit_axial(X: np.ndarray, axis_point: np.ndarray, axis_dir: np.ndarray):
     Returns (origins on the axis (P,3), directions (P,3), n (P,)), NaN where n < 2.
     """
     A = np.asarray(axis_point, float)
-    D = _unit(np.asarray(axis_dir, float))
+    D = unit(np.asarray(axis_dir, float))
     n, c, S = _batch_stats(X)
     good = n >= 2
     du = np.full((len(X), 3), np.nan)

@@ -24,6 +24,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.calib.errors import CalibrationError
+from core.calib.record import ChainRecord, ParametricRecord, record_from_dict
+
 ACTIONS = ("init", "add", "bundle", "remove", "outliers")
 FRAMES = ("grid:0", "camera")
 
@@ -104,9 +107,9 @@ class Calibration:
     steps: the chaining history;
     warnings: one-line warnings (degeneracies, conventions applied, model advice);
     time_s: wall-clock time of the calibration;
-    info: free-form figures (``reference``, ``suggested_reference``, ``overlap``
-    (K,K) matrix with ``overlap_ids``, ``singular_values``, ``nullity``, ``verdict``,
-    ``n_params``, ``n_residuals`` …). Values are JSON-safe or numpy arrays.
+    record: what the run found besides the model (:mod:`core.calib.record`): a
+    ``ChainRecord`` (generic: reference grid, overlap, linear spectrum, verdict …), a
+    ``ParametricRecord`` (parameter covariance), or None.
     """
 
     model: object
@@ -120,10 +123,16 @@ class Calibration:
     steps: tuple[ChainStep, ...] = ()
     warnings: tuple[str, ...] = ()
     time_s: float = 0.0
-    info: dict = field(default_factory=dict)
+    record: ChainRecord | ParametricRecord | None = None
     used: dict = field(default_factory=dict)
 
     # --- access --------------------------------------------------------------------
+    @property
+    def info(self) -> dict:
+        """The record as the flat dict sessions and reports store (``record.to_dict()``;
+        empty without a record)."""
+        return {} if self.record is None else self.record.to_dict()
+
     @property
     def kind(self) -> str:
         return getattr(self.model, "kind", "central")
@@ -211,7 +220,7 @@ class Calibration:
             "steps": [s.to_dict() for s in self.steps],
             "warnings": list(self.warnings),
             "time_s": float(self.time_s),
-            "info": dict(self.info),
+            "info": self.info,
         }
 
     @classmethod
@@ -219,10 +228,10 @@ class Calibration:
         from core.models import model_from_dict
 
         if not isinstance(d, dict) or "model" not in d:
-            raise ValueError("calibration description must be a dict with a 'model' entry")
+            raise CalibrationError("calibration description must be a dict with a 'model' entry")
         frame = str(d.get("frame", "grid:0"))
         if frame not in FRAMES:
-            raise ValueError(f"unknown calibration frame {frame!r}; known: {', '.join(FRAMES)}")
+            raise CalibrationError(f"unknown calibration frame {frame!r}; known: {', '.join(FRAMES)}")
         ids = tuple(str(i) for i in d["image_ids"])
         R = np.asarray(d["R"], float).reshape(len(ids), 3, 3)
         t = np.asarray(d["t"], float).reshape(len(ids), 3)
@@ -238,5 +247,5 @@ class Calibration:
             steps=tuple(ChainStep.from_dict(s) for s in d.get("steps", ())),
             warnings=tuple(str(w) for w in d.get("warnings", ())),
             time_s=float(d.get("time_s", 0.0)),
-            info=dict(d.get("info", {})),
+            record=record_from_dict(d.get("info", {})),
         )

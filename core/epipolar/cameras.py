@@ -33,8 +33,10 @@ from typing import ClassVar
 
 import numpy as np
 
+from core.geometry import skew
+
 from .errors import EpipolarError
-from .lifting import check_lifting, homogeneous, lift, lift_collineation, skew
+from .lifting import check_lifting, homogeneous, lift, lift_collineation
 
 #: Sturm's frame and Barreto's frame differ by the sign of Z (spec §1.4).
 FLIP_Z = np.diag([1.0, 1.0, -1.0])

@@ -21,8 +21,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.geometry import skew
+
 from .fundamental import Fundamental
-from .lifting import conic_from_lifted, homogeneous, lift, skew
+from .lifting import conic_from_lifted, homogeneous, lift
 
 
 # --- distances ---------------------------------------------------------------------------

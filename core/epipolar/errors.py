@@ -1,8 +1,10 @@
 """Exceptions of :mod:`core.epipolar`: each is a ``ValueError`` with a one-line reason."""
 from __future__ import annotations
 
+from core.errors import RaycalError
 
-class EpipolarError(ValueError):
+
+class EpipolarError(RaycalError):
     """Base class of the refusals of core.epipolar."""
 
 

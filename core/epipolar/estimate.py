@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
+from core.geometry import rodrigues
+
 from .curves import epipolar_residuals
 from .errors import Degenerate, TooFewCorrespondences
 from .fundamental import Fundamental, PairSpec, pair_spec
@@ -256,18 +258,6 @@ def hyper_fundamental(G: np.ndarray, xi: float, Hc: np.ndarray) -> np.ndarray:
     return _hyper_F(np.asarray(G, float), xi, np.asarray(Hc, float))
 
 
-def _rodrigues(w: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of rotation vectors w (..., 3)."""
-    th = np.linalg.norm(w, axis=-1)[..., None, None]
-    K = np.zeros(w.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
-    K = K - np.swapaxes(K, -1, -2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        sa = np.where(th > 1e-12, np.sin(th) / th, 1.0)
-        ca = np.where(th > 1e-12, (1 - np.cos(th)) / th ** 2, 0.5)
-    return np.eye(3) + sa * K + ca * (K @ K)
-
-
 class _HyperParams:
     """13 parameters of eq. 31 around a base: rotation increments of G's singular frames
     (3 + 3), its second singular value (the first is 1), z with ξ = sin² z (so that
@@ -285,7 +275,7 @@ class _HyperParams:
         x = np.asarray(x, float)
         S = np.zeros(x.shape[:-1] + (3, 3))
         S[..., 0, 0], S[..., 1, 1] = 1.0, x[..., 6]
-        G = self.U @ _rodrigues(x[..., 0:3]) @ S @ np.swapaxes(self.V @ _rodrigues(x[..., 3:6]),
+        G = self.U @ rodrigues(x[..., 0:3]) @ S @ np.swapaxes(self.V @ rodrigues(x[..., 3:6]),
                                                                 -1, -2)
         H = np.zeros(x.shape[:-1] + (3, 3))
         H[..., 0, :] = x[..., 8:11]

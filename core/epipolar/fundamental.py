@@ -21,9 +21,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.geometry import skew
+
 from .cameras import KIND_LIFTING, Affine, Perspective, Unified, camera_kind, check_kind
 from .errors import NoBilinearForm
-from .lifting import D_TILDE, LIFT_DIM, lift_collineation, skew
+from .lifting import D_TILDE, LIFT_DIM, lift_collineation
 
 # dof of the catalogue (spec §2.2), keyed by the unordered pair of kinds.
 _DOF = {

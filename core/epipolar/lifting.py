@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.geometry import skew  # noqa: F401  (re-exported: [v]× of the lifted-camera code)
+
 LIFTINGS = ("plain", "sturm4", "veronese6")
 LIFT_DIM = {"plain": 3, "sturm4": 4, "veronese6": 6}
 
@@ -35,12 +37,6 @@ def check_lifting(lifting: str) -> str:
     if lifting not in LIFT_DIM:
         raise ValueError(f"unknown lifting {lifting!r}; use one of {', '.join(LIFTINGS)}")
     return lifting
-
-
-def skew(v: np.ndarray) -> np.ndarray:
-    """(3,3) matrix ``[v]x`` with ``[v]x w = v × w``."""
-    x, y, z = np.asarray(v, float).reshape(3)
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
 def homogeneous(pixels: np.ndarray) -> np.ndarray:

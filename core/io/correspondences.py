@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.errors import RaycalError
 from core.io.atomic import atomic_write_text
 from core.matches import REJECTED, ImageMatches, MatchSet
 
@@ -33,7 +34,7 @@ COLUMNS = ("image", "u", "v", "X", "Y", "Z")
 HEADER = COLUMNS + ("point_id",)
 
 
-class CorrespondenceError(ValueError):
+class CorrespondenceError(RaycalError):
     """A malformed correspondences CSV (one line naming the file and line)."""
 
 

@@ -30,6 +30,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from core.errors import RaycalError
 from core.models import FisheyeModel, PinholeModel, model_from_dict
 from core.models.base import CameraModel, ModelError
 
@@ -38,7 +39,7 @@ from .atomic import atomic_write_text
 YAML_MODELS = ("pinhole", "fisheye")
 
 
-class ModelFileError(ValueError):
+class ModelFileError(RaycalError):
     """A model file cannot be written or read as asked (one-line reason)."""
 
 

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.errors import RaycalError
 from core.models.base import CameraModel
 
 from .atomic import atomic_save_npz, atomic_write_text
@@ -44,7 +45,7 @@ from .atomic import atomic_save_npz, atomic_write_text
 CSV_HEADER = "u,v,ox,oy,oz,dx,dy,dz"
 
 
-class RayTableError(ValueError):
+class RayTableError(RaycalError):
     """A ray table cannot be made, written or read as asked (one-line reason)."""
 
 

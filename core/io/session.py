@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.errors import RaycalError
 from core.io.atomic import WriteError, atomic_save_npz, atomic_write_text
 from core.matches import ImageMatches, MatchSet
 
@@ -32,7 +33,7 @@ VERSION = 1
 SESSION_FILE = "session.json"
 
 
-class SessionError(ValueError):
+class SessionError(RaycalError):
     """A session cannot be read or written (one-line reason)."""
 
 

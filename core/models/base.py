@@ -23,10 +23,12 @@ from typing import ClassVar
 
 import numpy as np
 
+from core.errors import RaycalError
+
 KINDS = ("central", "axial", "noncentral")
 
 
-class ModelError(ValueError):
+class ModelError(RaycalError):
     """Invalid model parameters or a malformed model description (one-line reason)."""
 
 

@@ -53,6 +53,7 @@ from typing import ClassVar
 import numpy as np
 from scipy.spatial import cKDTree
 
+from core.geometry import rotation_about
 from core.models import FisheyeModel, PinholeModel, UnifiedModel
 from core.models.base import (CameraModel, ModelError, as_points, check_finite, check_image_size,
                               normalize, register)
@@ -77,13 +78,6 @@ def look_at(center, target, up=(0.0, -1.0, 0.0)) -> np.ndarray:
         y = alt - (alt @ z) * z
     y = normalize(y)
     return np.column_stack([np.cross(y, z), y, z])
-
-
-def rotation_about(axis, angle: float) -> np.ndarray:
-    """(3, 3) rotation by ``angle`` rad about ``axis`` (Rodrigues)."""
-    k = normalize(np.asarray(axis, float))
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
 
 
 def _vec3(name: str, v) -> tuple[float, float, float]:

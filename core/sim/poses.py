@@ -31,16 +31,18 @@ import math
 
 import numpy as np
 
+from core.errors import RaycalError
+from core.geometry import rotation_about
 from core.jobs import Reporter
 from core.models.base import CameraModel, normalize
 from core.models.generic import closest_point_to_rays
 
-from .cameras import camera_geometry, rotation_about
+from .cameras import camera_geometry
 
 MODES = ("general", "translation", "rotation", "coplanar", "parallel", "inplane")
 
 
-class PoseError(ValueError):
+class PoseError(RaycalError):
     """No pose satisfying the request was found (one-line reason)."""
 
 

@@ -32,6 +32,7 @@ import cv2
 import numpy as np
 from scipy import sparse
 
+from core.errors import RaycalError
 from core.models.base import CameraModel, ParametricModel
 
 # Map sampling step (px) unless told otherwise: on smooth maps, Catmull–Rom
@@ -49,7 +50,7 @@ BORDERS = {"constant": cv2.BORDER_CONSTANT, "replicate": cv2.BORDER_REPLICATE,
 PointsFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
-class SynthError(ValueError):
+class SynthError(RaycalError):
     """A view cannot be synthesised as asked (one-line reason)."""
 
 

@@ -38,10 +38,12 @@ from pathlib import Path
 
 import numpy as np
 
+from core.errors import RaycalError
+
 UNITS = ("mm", "cm", "m", "in")
 
 
-class TargetError(ValueError):
+class TargetError(RaycalError):
     """A malformed target spec or target file (one-line reason)."""
 
 

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from core.calib.compare import compare_models, recommend
-from core.calib.parametric import CalibrationFailed, calibrate_parametric
+from core.calib.errors import CalibrationError
+from core.calib.parametric import calibrate_parametric
 from core.calib.uncertainty import projection_covariance
 from core.matches import ImageMatches, MatchSet
 from core.sim import make_camera, planar_grid, random_poses
@@ -74,7 +75,7 @@ def test_pinhole_cannot_image_a_200_degree_fisheye_but_fisheye_can():
     assert fish.rms_px() < 0.35
     try:
         pin = calibrate_parametric(ms, "pinhole")
-    except CalibrationFailed:
+    except CalibrationError:
         return
     assert pin.rms_px() > 3 * fish.rms_px()
 
@@ -172,7 +173,7 @@ def test_uncertainty_map_agrees_with_monte_carlo():
             ms.add_image(ImageMatches.new(f"g{k}", clean[k] + sigma * rng.standard_normal(clean[k].shape), ids, X))
         cal = calibrate_parametric(ms, "pinhole")
         proj.append(cal.model.project(probe))
-        S = projection_covariance(cal.model, cal.info["covariance"], probe)
+        S = projection_covariance(cal.model, cal.record.covariance, probe)
         predicted.append(np.sqrt(np.trace(S, axis1=1, axis2=2)))
     proj = np.array(proj)
     mc = np.sqrt(((proj - proj.mean(axis=0)) ** 2).sum(axis=2).mean(axis=0))
@@ -183,5 +184,5 @@ def test_uncertainty_map_agrees_with_monte_carlo():
 def test_too_few_images_is_a_clear_error():
     cam = make_camera("pinhole")
     ms, _, _ = scene(cam, 1)
-    with pytest.raises(CalibrationFailed, match="at least 2 images"):
+    with pytest.raises(CalibrationError, match="at least 2 images"):
         calibrate_parametric(ms, "pinhole")

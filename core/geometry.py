@@ -1,0 +1,73 @@
+"""Small geometry helpers shared by every part of ``core`` (as mrcal's poseutils).
+
+Conventions: vectors are the last axis, so every function takes a stack ``(..., 3)``;
+rotation matrices act on column vectors, X' = R X; a rotation vector w (rad) is the
+axis times the angle; a pose vector is (w, t) (6,) with X_model = R(w) X_target + t.
+
+Synopsis::
+
+    S = skew(v)                   # (..., 3, 3), S @ x = v × x
+    R = rodrigues(w)              # (..., 3, 3) from rotation vectors (..., 3)
+    R = rotation_about(axis, a)   # (3, 3) by angle a (rad) about axis (3,)
+    d = unit(v)                   # (..., 3) unit rows
+    s = mad_sigma(r)              # 1.4826 · median |r|: σ of Gaussian residuals r
+    v = pose_vectors(R, t)        # (K, 6) from R (K, 3, 3), t (K, 3); poses_from_vectors back
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+MAD_TO_SIGMA = 1.4826      # σ of a Gaussian / its median absolute deviation
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrices (..., 3, 3) of vectors v (..., 3): skew(v) @ w = v × w."""
+    v = np.asarray(v, float)
+    z = np.zeros(v.shape[:-1])
+    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
+                     np.stack([v[..., 2], z, -v[..., 0]], -1),
+                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+
+
+def rodrigues(w: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of rotation vectors w (..., 3) (rad), smooth at 0."""
+    th = np.linalg.norm(w, axis=-1)[..., None, None]
+    K = np.zeros(w.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
+    K = K - np.swapaxes(K, -1, -2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sa = np.where(th > 1e-12, np.sin(th) / th, 1.0)
+        ca = np.where(th > 1e-12, (1 - np.cos(th)) / th ** 2, 0.5)
+    return np.eye(3) + sa * K + ca * (K @ K)
+
+
+def rotation_about(axis, angle: float) -> np.ndarray:
+    """(3, 3) rotation by ``angle`` rad about ``axis`` (3,) (any length > 0)."""
+    k = unit(np.asarray(axis, float))
+    K = skew(k)
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    """Vectors v (..., 3) scaled to unit length (zero rows give NaN)."""
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def mad_sigma(r: np.ndarray) -> float:
+    """Robust σ of residuals r (any shape): 1.4826 · median |r| (the per-coordinate
+    spread; :func:`core.calib.outliers.robust_sigma` is its analogue for 2D lengths)."""
+    return MAD_TO_SIGMA * float(np.median(np.abs(r)))
+
+
+def pose_vectors(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(K, 6) pose vectors (rotation vector, translation) of R (K, 3, 3), t (K, 3)."""
+    return np.concatenate([Rotation.from_matrix(R).as_rotvec(), t], axis=1)
+
+
+def poses_from_vectors(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R (K, 3, 3), t (K, 3)) of pose vectors v (K·6,) or (K, 6)."""
+    v = v.reshape(-1, 6)
+    return Rotation.from_rotvec(v[:, :3]).as_matrix(), v[:, 3:].copy()
