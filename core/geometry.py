@@ -12,6 +12,8 @@ Synopsis::
     d = unit(v)                   # (..., 3) unit rows
     s = mad_sigma(r)              # 1.4826 · median |r|: σ of Gaussian residuals r
     v = pose_vectors(R, t)        # (K, 6) from R (K, 3, 3), t (K, 3); poses_from_vectors back
+    U = frame_of(d)               # (N, 3, 3) ray frames (e1, e2, d) of unit directions (N, 3)
+    rot_x(a), rot_y(b)            # (..., 3, 3) elementary rotations; d_rot_x, d_rot_y their derivatives
 """
 from __future__ import annotations
 
@@ -71,3 +73,42 @@ def poses_from_vectors(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(R (K, 3, 3), t (K, 3)) of pose vectors v (K·6,) or (K, 6)."""
     v = v.reshape(-1, 6)
     return Rotation.from_rotvec(v[:, :3]).as_matrix(), v[:, 3:].copy()
+
+
+def rot_x(a: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations by angles a (...,) rad about x."""
+    c, s, o, z = np.cos(a), np.sin(a), np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1),
+                     np.stack([z, s, c], -1)], -2)
+
+
+def rot_y(b: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations by angles b (...,) rad about y."""
+    c, s, o, z = np.cos(b), np.sin(b), np.ones_like(b), np.zeros_like(b)
+    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1),
+                     np.stack([-s, z, c], -1)], -2)
+
+
+def d_rot_x(a: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) derivatives d rot_x / da."""
+    c, s, z = np.cos(a), np.sin(a), np.zeros_like(a)
+    return np.stack([np.stack([z, z, z], -1), np.stack([z, -s, -c], -1),
+                     np.stack([z, c, -s], -1)], -2)
+
+
+def d_rot_y(b: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) derivatives d rot_y / db."""
+    c, s, z = np.cos(b), np.sin(b), np.zeros_like(b)
+    return np.stack([np.stack([-s, z, c], -1), np.stack([z, z, z], -1),
+                     np.stack([-c, z, -s], -1)], -2)
+
+
+def frame_of(directions: np.ndarray) -> np.ndarray:
+    """(N, 3) unit directions -> (N, 3, 3) rotations U with U e3 = d (columns e1, e2, d)."""
+    d = np.asarray(directions, float)
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    helper = np.where((np.abs(d[:, 0]) < 0.9)[:, None], [1.0, 0, 0], [0, 1.0, 0])
+    e1 = np.cross(helper, d)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(d, e1)
+    return np.stack([e1, e2, d], axis=2)

@@ -20,7 +20,7 @@ Synopsis::
     cal = calibrate_generic(matches, "axial", image_size=(w, h))
 """
 from core.calib.bundle import (BundleError, BundleResult, RayCovariance, RayProblem, RayState,
-                               bundle_adjust, covariance, jacobian, reprojection_weights)
+                               bundle_adjust, covariance, jacobian)
 from core.calib.chain import bundle_problem, calibrate_generic
 from core.calib.degeneracy import DegenerateConfiguration
 from core.calib.errors import CalibrationError
@@ -37,6 +37,7 @@ from core.calib.pushbroom import PushbroomFit, calibrate_pushbroom
 from core.calib.ransac import ransac
 from core.calib.rays import fit_ray_axial, fit_ray_noncentral, fit_rays, fit_rays_central
 from core.calib.record import ChainRecord, ParametricRecord
+from core.calib.reprojection import reprojection_weights
 from core.calib.result import Calibration, ChainStep
 
 __all__ = [

@@ -17,8 +17,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import least_squares
 
-from core.calib.bundle import frame_of
 from core.calib.errors import CalibrationError
+from core.geometry import frame_of
 
 
 def _axis_candidates(A: np.ndarray) -> list[np.ndarray]:

@@ -18,7 +18,7 @@ each solve, so the Jacobian is exact at the optimum):
 * poses: per non-reference grid an so(3) increment, ``R ← exp([w]×) R``, and t.
 
 Optional per-observation weights (scalars or 2×2 matrices) turn the 3D residual into
-an approximate image residual: :func:`reprojection_weights` derives, from the ray
+an approximate image residual: :func:`core.calib.reprojection.reprojection_weights` derives, from the ray
 field's local derivatives, the linear map from the ray–point offset to pixels, so
 the weighted problem is the first-order reprojection bundle adjustment (its
 residuals are in pixels and a robust loss scale ``f_scale`` is then in pixels).
@@ -38,11 +38,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import least_squares
-from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from core.errors import RaycalError
-from core.geometry import skew
+from core.geometry import d_rot_x, d_rot_y, frame_of, rot_x, rot_y, skew
 from core.jobs import Cancelled, is_cancelled
 
 KIND_RAY_PARAMS = {"central": 2, "axial": 3, "noncentral": 4}
@@ -52,42 +51,6 @@ LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
 
 class BundleError(RaycalError):
     """The bundle adjustment cannot run on this data (one-line reason)."""
-
-
-# --- small rotation helpers -------------------------------------------------------------
-def _rx(a: np.ndarray) -> np.ndarray:
-    c, s, o, z = np.cos(a), np.sin(a), np.ones_like(a), np.zeros_like(a)
-    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1),
-                     np.stack([z, s, c], -1)], -2)
-
-
-def _ry(b: np.ndarray) -> np.ndarray:
-    c, s, o, z = np.cos(b), np.sin(b), np.ones_like(b), np.zeros_like(b)
-    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1),
-                     np.stack([-s, z, c], -1)], -2)
-
-
-def _drx(a: np.ndarray) -> np.ndarray:
-    c, s, z = np.cos(a), np.sin(a), np.zeros_like(a)
-    return np.stack([np.stack([z, z, z], -1), np.stack([z, -s, -c], -1),
-                     np.stack([z, c, -s], -1)], -2)
-
-
-def _dry(b: np.ndarray) -> np.ndarray:
-    c, s, z = np.cos(b), np.sin(b), np.zeros_like(b)
-    return np.stack([np.stack([-s, z, c], -1), np.stack([z, z, z], -1),
-                     np.stack([-c, z, -s], -1)], -2)
-
-
-def frame_of(directions: np.ndarray) -> np.ndarray:
-    """(N, 3) unit directions -> (N, 3, 3) rotations U with U e3 = d (columns e1, e2, d)."""
-    d = np.asarray(directions, float)
-    d = d / np.linalg.norm(d, axis=1, keepdims=True)
-    helper = np.where((np.abs(d[:, 0]) < 0.9)[:, None], [1.0, 0, 0], [0, 1.0, 0])
-    e1 = np.cross(helper, d)
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    e2 = np.cross(d, e1)
-    return np.stack([e1, e2, d], axis=2)
 
 
 # --- problem and state ------------------------------------------------------------------
@@ -210,7 +173,7 @@ class _Param:
     def state(self, x) -> RayState:
         shared, rays, poses = self.split(x)
         b = self.base
-        M = self.U @ _rx(rays[:, 0]) @ _ry(rays[:, 1])
+        M = self.U @ rot_x(rays[:, 0]) @ rot_y(rays[:, 1])
         D = M[:, :, 2]
         R, t = b.R.copy(), b.t.copy()
         if len(self.free):
@@ -223,7 +186,7 @@ class _Param:
             o = b.origins + self.U[:, :, 0] * rays[:, 2:3] + self.U[:, :, 1] * rays[:, 3:4]
             return RayState("noncentral", o, D, R, t)
         A = self.A0 + self.Ua[:, 0] * shared[0] + self.Ua[:, 1] * shared[1]
-        Da = self.Ua @ _rx(shared[2:3])[0] @ _ry(shared[3:4])[0][:, 2]
+        Da = self.Ua @ rot_x(shared[2:3])[0] @ rot_y(shared[3:4])[0][:, 2]
         lam = self.lam0 + rays[:, 2]
         o = A + lam[:, None] * Da
         return RayState("axial", o, D, R, t, axis_point=A, axis_dir=Da)
@@ -233,7 +196,7 @@ class _Param:
         shared, rays, _ = self.split(x)
         st = self.state(x)
         ri, gi = p.ray_index, p.grid_index
-        Ra, Rb = _rx(rays[:, 0]), _ry(rays[:, 1])
+        Ra, Rb = rot_x(rays[:, 0]), rot_y(rays[:, 1])
         M = self.U @ Ra @ Rb                                      # (n_rays,3,3)
         X = np.einsum("mij,mj->mi", st.R[gi], p.points) + st.t[gi]
         y = X - st.origins[ri]
@@ -250,8 +213,8 @@ class _Param:
         # ray angles: r = (Rb^T Ra^T U^T y)[:2]
         z = np.einsum("mji,mj->mi", self.U[ri], y)                # U^T y
         Ra_i, Rb_i = Ra[ri], Rb[ri]
-        dA = _drx(rays[ri, 0])
-        dB = _dry(rays[ri, 1])
+        dA = d_rot_x(rays[ri, 0])
+        dB = d_rot_y(rays[ri, 1])
         da = np.einsum("mji,mkj,mk->mi", Rb_i, dA, z)[:, :2]    # Rb^T dRa^T z
         db = np.einsum("mji,mkj,mk->mi", dB, Ra_i, z)[:, :2]    # dRb^T Ra^T z
         blocks += [da, db]
@@ -267,9 +230,9 @@ class _Param:
         else:
             Da = st.axis_dir
             lam = self.lam0 + rays[:, 2]
-            Rsa, Rsb = _rx(shared[2:3])[0], _ry(shared[3:4])[0]
-            dDa_a = self.Ua @ _drx(shared[2:3])[0] @ Rsb[:, 2]
-            dDa_b = self.Ua @ Rsa @ _dry(shared[3:4])[0][:, 2]
+            Rsa, Rsb = rot_x(shared[2:3])[0], rot_y(shared[3:4])[0]
+            dDa_a = self.Ua @ d_rot_x(shared[2:3])[0] @ Rsb[:, 2]
+            dDa_b = self.Ua @ Rsa @ d_rot_y(shared[3:4])[0][:, 2]
             blocks.append(-B @ Da)
             cols.append(self.o_ray + ri * self.k + 2)
             for c, v in enumerate((self.Ua[:, 0], self.Ua[:, 1])):
@@ -629,64 +592,3 @@ def covariance(prob: RayProblem, state: RayState, sigma: float | None = None,
                       for i in range(len(par.free))]) if len(par.free) else np.zeros((0, 6, 6))
     return RayCovariance(float(sigma), s2 * Cg[:ns, :ns], s2 * poses, s2 * Cr, s2 * Cg,
                          par.U, deficient)
-
-
-# --- reprojection weights -------------------------------------------------------------
-def ray_field_derivatives(pixels: np.ndarray, origins: np.ndarray, directions: np.ndarray,
-                          k: int = 9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Local derivatives of a ray field with respect to the pixel.
-
-    pixels (N, 2), origins (N, 3), directions (N, 3) unit. For each ray, a least-squares
-    affine fit over its k nearest calibrated pixels gives dO/d(u,v) and dD/d(u,v), both
-    (N, 3, 2); origins are first slid to the point of each ray nearest to ray i's origin
-    so that the freedom along a ray does not enter. Returns (dO, dD, ok (N,) bool); ok is
-    False where the neighbourhood is degenerate (collinear pixels).
-    """
-    px = np.asarray(pixels, float)
-    n = len(px)
-    k = min(k, n)
-    _, idx = cKDTree(px).query(px, k=k)
-    idx = idx.reshape(n, k)
-    dp = px[idx] - px[:, None, :]                                 # (N,k,2)
-    dd = directions[idx] - directions[:, None, :]
-    on = origins[idx]
-    # slide neighbour origins along their rays to the point nearest to origin i
-    s = np.einsum("nki,nki->nk", origins[:, None, :] - on, directions[idx])
-    do = on + s[:, :, None] * directions[idx] - origins[:, None, :]
-    A = np.einsum("nki,nkj->nij", dp, dp)
-    det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] ** 2
-    tr = A[:, 0, 0] + A[:, 1, 1]
-    ok = det > 1e-6 * tr ** 2
-    Ainv = np.zeros_like(A)
-    Ainv[ok] = np.linalg.inv(A[ok])
-    dD = np.einsum("nkc,nka,nab->ncb", dd, dp, Ainv)
-    dO = np.einsum("nkc,nka,nab->ncb", do, dp, Ainv)
-    return dO, dD, ok
-
-
-def reprojection_weights(prob: RayProblem, state: RayState, pixels: np.ndarray,
-                         k: int = 9) -> np.ndarray:
-    """(M, 2, 2) weights that map each observation's ray–point residual to pixels.
-
-    pixels: (n_rays, 2) the pixel of each ray. At the depth of the observed point along
-    its ray, a pixel step moves the ray by G = (I − DDᵀ)(dO + λ dD) (3×2); the residual
-    in the ray's (e1, e2) basis maps to pixels by (E^T G)^-1. Observations where the
-    field is degenerate get the median weight of their grid.
-    """
-    dO, dD, ok = ray_field_derivatives(pixels, state.origins, state.directions, k)
-    ri = prob.ray_index
-    X = state.mapped_points(prob)
-    D = state.directions[ri]
-    lam = np.einsum("mi,mi->m", X - state.origins[ri], D)
-    G = dO[ri] + lam[:, None, None] * dD[ri]                      # (M,3,2)
-    E = frame_of(state.directions)[ri][:, :, :2]                   # (M,3,2)
-    EG = np.einsum("mia,mib->mab", E, G)                           # (M,2,2)
-    det = EG[:, 0, 0] * EG[:, 1, 1] - EG[:, 0, 1] * EG[:, 1, 0]
-    good = ok[ri] & np.isfinite(det) & (np.abs(det) > 1e-300)
-    W = np.zeros_like(EG)
-    W[good] = np.linalg.inv(EG[good])
-    if not good.all():
-        scal = np.sqrt(np.abs(det[good])) if good.any() else np.ones(1)
-        med = 1.0 / float(np.median(scal))
-        W[~good] = med * np.eye(2)
-    return W

@@ -48,7 +48,7 @@ from dataclasses import replace
 import numpy as np
 
 from core.calib.axis import fit_axis
-from core.calib.bundle import RayProblem, RayState, reprojection_weights
+from core.calib.bundle import RayProblem, RayState
 from core.calib.chain_state import ChainState
 from core.calib.degeneracy import DegenerateConfiguration
 from core.calib.errors import CalibrationError
@@ -59,6 +59,7 @@ from core.calib.outliers import suspects
 from core.calib.overlap import hull_areas, overlap_matrix, suggest_reference, units_per_pixel
 from core.calib.pixels import build_pixel_table
 from core.calib.pushbroom import MIN_POINTS, track_coordinate
+from core.calib.reprojection import reprojection_weights
 from core.calib.result import Calibration
 from core.calib.sides import SIDE_FLIP, apply_mirror, side_flip_set
 from core.calib.starts import linear_start, pushbroom_start, warm_start

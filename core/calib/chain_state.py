@@ -22,9 +22,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.calib.bundle import RayProblem, RayState, bundle_adjust, reprojection_weights
+from core.calib.bundle import RayProblem, RayState, bundle_adjust
 from core.calib.pixels import PixelTable
 from core.calib.rays import fit_rays
+from core.calib.reprojection import reprojection_weights
 from core.calib.result import ChainStep
 
 

@@ -122,101 +122,119 @@ def random_poses(camera: CameraModel, target_points: np.ndarray, n: int, seed=No
         raise PoseError(f"need at least one pose, got {n}")
     if not 0.0 < min_visible <= 1.0:
         raise PoseError(f"min_visible must be in (0, 1], got {min_visible}")
-    P = np.asarray(target_points, float)
-    rng = np.random.default_rng(seed)
-    centre = P.mean(axis=0)
-    extent = float(np.linalg.norm(P.max(axis=0) - P.min(axis=0)))
-    dmin, dmax = (1.0 * extent, 2.5 * extent) if distance is None else map(float, distance)
-    planar = bool(np.all(P[:, 2] == 0.0))
-    check = P if len(P) <= 60 else P[np.linspace(0, len(P) - 1, 60).round().astype(int)]
-    spx, so, sd = _ray_samples(camera)
-    used_px: list[np.ndarray] = []
-
-    def seen(R, t) -> bool:
-        normal = R[:, 2] if planar else None
-        if visible_mask(camera, check @ R.T + t, normal).mean() < min_visible:
-            return False
-        return visible_mask(camera, P @ R.T + t, normal).mean() >= min_visible
-
-    def pick_ray(allowed=None):
-        cand = np.arange(len(spx)) if allowed is None else np.flatnonzero(allowed)
-        if len(cand) == 0:
-            return None
-        idx = cand[rng.integers(len(cand), size=6)]
-        if used_px:
-            dist = np.min(np.linalg.norm(spx[idx][:, None] - np.array(used_px)[None], axis=2), axis=1)
-            idx = idx[[int(np.argmax(dist))]]
-        j = int(idx[0])
-        return spx[j], so[j], sd[j]
-
-    def general():
-        for _ in range(max_tries):
-            px, o, d = pick_ray()
-            R = _tilted_frame(rng, d, tilt_deg)
-            t = o + rng.uniform(dmin, dmax) * d - R @ centre
-            if seen(R, t):
-                used_px.append(px)
-                return R, t
-        raise PoseError(f"no pose found where the camera sees {min_visible:.0%} of the target")
-
+    draw = _PoseDraw(camera, np.asarray(target_points, float), np.random.default_rng(seed),
+                     min_visible, tilt_deg, distance, max_tries)
     rep = Reporter(progress, cancel, total=n)
     rep.check()
     Rs, ts = [], []
-    R0, t0 = general()
+    R0, t0 = draw.general()
     Rs.append(R0)
     ts.append(t0)
     rep.step("pose 0")
-    n0 = R0[:, 2]
-    off0 = float(n0 @ (R0 @ centre + t0))          # plane of the first grid: n0 · X = off0
     piv = (default_pivot(camera) if pivot is None else np.asarray(pivot, float)) \
         if mode == "rotation" else None
     offsets: list[float] = []
-
-    def degenerate():
-        for _ in range(max_tries):
-            px = None
-            if mode == "rotation":
-                ang = math.radians(rng.uniform(min(5.0, max_angle_deg), max_angle_deg))
-                Q = rotation_about(rng.normal(size=3), ang)
-                R, t = Q @ R0, Q @ (t0 - piv) + piv
-            elif mode == "translation":
-                # rays reaching the printed side of a grid of orientation R0
-                pick = pick_ray(sd @ n0 < -0.1 if planar else None)
-                if pick is None:
-                    break
-                px, o, d = pick
-                R, t = R0, o + rng.uniform(dmin, dmax) * d - R0 @ centre
-            else:  # a plane: the first one (coplanar, inplane) or a parallel one
-                off = off0
-                if mode == "parallel":
-                    off = off0 + rng.uniform(-0.5, 0.5) * extent
-                    if min(abs(off - x) for x in offsets + [off0]) < 0.05 * extent:
-                        continue
-                den = sd @ n0
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    lam = (off - so @ n0) / den
-                # rays meeting the plane from its printed side, at a usable distance
-                pick = pick_ray((den < -0.1) & (lam >= 0.5 * dmin) & (lam <= 1.5 * dmax))
-                if pick is None:
-                    continue
-                px, o, d = pick
-                lam_k = (off - o @ n0) / float(d @ n0)
-                R = R0 if mode == "inplane" else \
-                    R0 @ rotation_about((0, 0, 1), rng.uniform(0, 2 * math.pi))
-                t = o + lam_k * d - R @ centre
-                t = t - (n0 @ (R @ centre + t) - off) * n0      # exactly in the plane
-            if seen(R, t):
-                if mode == "parallel":
-                    offsets.append(float(n0 @ (R @ centre + t)))
-                if px is not None:
-                    used_px.append(px)
-                return R, t
-        raise PoseError(f"no {mode} pose found where the camera sees "
-                        f"{min_visible:.0%} of the target")
-
     for k in range(1, n):
-        R, t = general() if mode == "general" else degenerate()
+        R, t = draw.general() if mode == "general" else \
+            _degenerate_pose(draw, mode, R0, t0, piv, max_angle_deg, offsets)
         Rs.append(R)
         ts.append(t)
         rep.step(f"pose {k}")
     return np.array(Rs), np.array(ts)
+
+
+class _PoseDraw:
+    """The random draw of poses of one target (points P (N, 3)) that a camera sees:
+    viewing rays sampled over the image, spread apart (``used_px``)."""
+
+    def __init__(self, camera, P, rng, min_visible, tilt_deg, distance, max_tries):
+        self.camera, self.P, self.rng = camera, P, rng
+        self.min_visible, self.tilt_deg, self.max_tries = min_visible, tilt_deg, max_tries
+        self.centre = P.mean(axis=0)
+        self.extent = float(np.linalg.norm(P.max(axis=0) - P.min(axis=0)))
+        self.dmin, self.dmax = ((1.0 * self.extent, 2.5 * self.extent) if distance is None
+                                else map(float, distance))
+        self.planar = bool(np.all(P[:, 2] == 0.0))
+        self.check = P if len(P) <= 60 else P[np.linspace(0, len(P) - 1, 60).round().astype(int)]
+        self.spx, self.so, self.sd = _ray_samples(camera)
+        self.used_px: list[np.ndarray] = []
+
+    def seen(self, R, t) -> bool:
+        normal = R[:, 2] if self.planar else None
+        if visible_mask(self.camera, self.check @ R.T + t, normal).mean() < self.min_visible:
+            return False
+        return visible_mask(self.camera, self.P @ R.T + t, normal).mean() >= self.min_visible
+
+    def pick_ray(self, allowed=None):
+        """(pixel, origin, direction) of a sampled ray (among ``allowed``), the farthest
+        of 6 draws from the pixels used so far; None when none is allowed."""
+        spx = self.spx
+        cand = np.arange(len(spx)) if allowed is None else np.flatnonzero(allowed)
+        if len(cand) == 0:
+            return None
+        idx = cand[self.rng.integers(len(cand), size=6)]
+        if self.used_px:
+            dist = np.min(np.linalg.norm(spx[idx][:, None] - np.array(self.used_px)[None],
+                                         axis=2), axis=1)
+            idx = idx[[int(np.argmax(dist))]]
+        j = int(idx[0])
+        return spx[j], self.so[j], self.sd[j]
+
+    def general(self):
+        """A tilted pose along a random viewing ray."""
+        for _ in range(self.max_tries):
+            px, o, d = self.pick_ray()
+            R = _tilted_frame(self.rng, d, self.tilt_deg)
+            t = o + self.rng.uniform(self.dmin, self.dmax) * d - R @ self.centre
+            if self.seen(R, t):
+                self.used_px.append(px)
+                return R, t
+        raise PoseError(f"no pose found where the camera sees {self.min_visible:.0%} of the target")
+
+
+def _degenerate_pose(draw: _PoseDraw, mode, R0, t0, piv, max_angle_deg, offsets):
+    """A pose related to the first one (R0, t0) as ``mode`` asks (module docstring);
+    offsets: plane offsets of the parallel poses so far (appended to)."""
+    rng, centre, extent, sd, so = draw.rng, draw.centre, draw.extent, draw.sd, draw.so
+    n0 = R0[:, 2]
+    off0 = float(n0 @ (R0 @ centre + t0))          # plane of the first grid: n0 · X = off0
+    for _ in range(draw.max_tries):
+        px = None
+        if mode == "rotation":
+            ang = math.radians(rng.uniform(min(5.0, max_angle_deg), max_angle_deg))
+            Q = rotation_about(rng.normal(size=3), ang)
+            R, t = Q @ R0, Q @ (t0 - piv) + piv
+        elif mode == "translation":
+            # rays reaching the printed side of a grid of orientation R0
+            pick = draw.pick_ray(sd @ n0 < -0.1 if draw.planar else None)
+            if pick is None:
+                break
+            px, o, d = pick
+            R, t = R0, o + rng.uniform(draw.dmin, draw.dmax) * d - R0 @ centre
+        else:  # a plane: the first one (coplanar, inplane) or a parallel one
+            off = off0
+            if mode == "parallel":
+                off = off0 + rng.uniform(-0.5, 0.5) * extent
+                if min(abs(off - x) for x in offsets + [off0]) < 0.05 * extent:
+                    continue
+            den = sd @ n0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lam = (off - so @ n0) / den
+            # rays meeting the plane from its printed side, at a usable distance
+            pick = draw.pick_ray((den < -0.1) & (lam >= 0.5 * draw.dmin) & (lam <= 1.5 * draw.dmax))
+            if pick is None:
+                continue
+            px, o, d = pick
+            lam_k = (off - o @ n0) / float(d @ n0)
+            R = R0 if mode == "inplane" else \
+                R0 @ rotation_about((0, 0, 1), rng.uniform(0, 2 * math.pi))
+            t = o + lam_k * d - R @ centre
+            t = t - (n0 @ (R @ centre + t) - off) * n0      # exactly in the plane
+        if draw.seen(R, t):
+            if mode == "parallel":
+                offsets.append(float(n0 @ (R @ centre + t)))
+            if px is not None:
+                draw.used_px.append(px)
+            return R, t
+    raise PoseError(f"no {mode} pose found where the camera sees "
+                    f"{draw.min_visible:.0%} of the target")

@@ -12,7 +12,8 @@ from scipy.spatial.transform import Rotation
 
 from core.calib import bundle as B
 from core.calib.bundle import (BundleError, RayProblem, RayState, bundle_adjust, covariance,
-                               jacobian, ray_point_distances, reprojection_weights, residuals)
+                               jacobian, ray_point_distances, residuals)
+from core.calib.reprojection import reprojection_weights
 from core.jobs import Cancelled
 
 KINDS = ["central", "axial", "noncentral"]
