@@ -88,6 +88,21 @@ def dlt_homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     return H / np.linalg.norm(H)
 
 
+def _centre_from_omega(w: np.ndarray, what: str) -> np.ndarray:
+    """The centre O (3,) encoded by the ω null vector w (4,) (spec §3.3), O_z > 0 (the
+    mirror convention). Raises DegenerateConfiguration when it is not real."""
+    if w[0] < 0:
+        w = -w
+    if abs(w[0]) < 1e-12:
+        raise DegenerateConfiguration(f"{what}: ω is degenerate (w1 = 0): grids nearly parallel")
+    O1, O2 = -w[1] / w[0], -w[2] / w[0]
+    O3sq = w[3] / w[0] - O1 ** 2 - O2 ** 2
+    if O3sq <= 0:
+        raise DegenerateConfiguration(
+            f"{what}: no real centre (O_z² = {O3sq:.3g} ≤ 0): data not central or degenerate poses")
+    return np.array([O1, O2, np.sqrt(O3sq)])
+
+
 def central_planar(Qs: list[np.ndarray], threshold: float | None = None) -> LinearResult:
     """Central calibration from m ≥ 3 views of a planar grid (spec §3.3).
 
@@ -139,16 +154,7 @@ def central_planar(Qs: list[np.ndarray], threshold: float | None = None) -> Line
     A = A / np.linalg.norm(A, axis=1, keepdims=True)
     w, s, nullity, w_warns = solve_null_vector(A, what)
     warns += w_warns
-    if w[0] < 0:
-        w = -w
-    if abs(w[0]) < 1e-12:
-        raise DegenerateConfiguration(f"{what}: ω is degenerate (w1 = 0): grids nearly parallel")
-    O1, O2 = -w[1] / w[0], -w[2] / w[0]
-    O3sq = w[3] / w[0] - O1 ** 2 - O2 ** 2
-    if O3sq <= 0:
-        raise DegenerateConfiguration(
-            f"{what}: no real centre (O_z² = {O3sq:.3g} ≤ 0): data not central or degenerate poses")
-    O = np.array([O1, O2, np.sqrt(O3sq)])       # mirror convention: O_z > 0
+    O = _centre_from_omega(w, what)
     warns.append(MIRROR_NOTE)
     Minv = np.linalg.inv(virtual_K(O) @ RV)
     K = len(Qn)

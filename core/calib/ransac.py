@@ -4,7 +4,8 @@ Synopsis::
 
     model, inliers = ransac(n, sample_size, fit, residuals, threshold, seed=0)
 
-``fit(indices) -> model`` may raise ValueError (a degenerate sample: skipped);
+``fit(indices) -> model`` may raise a RaycalError or a LinAlgError (a degenerate
+sample: skipped);
 ``residuals(model) -> (n,)`` distances in the threshold's units. Each new best
 model is locally optimised (LO): refitted on its inliers until the inlier set
 stops growing. The number of iterations adapts to the inlier ratio.
@@ -14,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from core.calib.degeneracy import DegenerateConfiguration
+from core.errors import RaycalError
 
 
 def ransac(n: int, sample_size: int, fit, residuals, threshold: float, seed: int = 0,
@@ -46,7 +48,7 @@ def ransac(n: int, sample_size: int, fit, residuals, threshold: float, seed: int
         try:
             model = fit(idx)
             cost, inl = evaluate(model)
-        except (ValueError, np.linalg.LinAlgError):
+        except (RaycalError, np.linalg.LinAlgError):
             continue
         if cost >= best_cost:
             continue
@@ -56,7 +58,7 @@ def ransac(n: int, sample_size: int, fit, residuals, threshold: float, seed: int
             try:
                 m2 = fit(np.flatnonzero(inl))
                 c2, inl2 = evaluate(m2)
-            except (ValueError, np.linalg.LinAlgError):
+            except (RaycalError, np.linalg.LinAlgError):
                 break
             if c2 >= cost:
                 break

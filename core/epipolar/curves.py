@@ -23,6 +23,7 @@ import numpy as np
 
 from core.geometry import skew
 
+from .errors import Degenerate
 from .fundamental import Fundamental
 from .lifting import conic_from_lifted, homogeneous, lift
 
@@ -128,7 +129,7 @@ def split_line_pair(C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     i = int(np.argmax(np.abs(np.diag(B))))
     scale = np.abs(C).max() ** 2
     if B[i, i] > 1e-12 * scale:
-        raise ValueError("conic is not a pair of real lines")
+        raise Degenerate("conic is not a pair of real lines")
     if B[i, i] > -1e-14 * scale:  # a double line: C = l l^T
         w, V = np.linalg.eigh(C)
         k = int(np.argmax(np.abs(w)))
@@ -176,7 +177,7 @@ def intersect_conics(C1: np.ndarray, C2: np.ndarray) -> np.ndarray:
     for mu in _real_roots(cubic, 1e-9):
         try:
             lines = split_line_pair(C1 + mu * C2)
-        except ValueError:
+        except Degenerate:
             continue
         for ln in lines:
             pts.extend(intersect_line_conic(ln, C1))
@@ -383,7 +384,7 @@ def curve_polylines(coeffs: np.ndarray, lifting: str, image_size, n: int = 1001,
         wv[np.argmin(np.abs(wv))] = 0.0
         try:
             l1, l2 = split_line_pair((V * wv) @ V.T)
-        except ValueError:
+        except Degenerate:
             return "conic", []
         return "line_pair", _clip_line(l1, w, h) + _clip_line(l2, w, h)
     samples, closed = _conic_samples(C, w, h, n)

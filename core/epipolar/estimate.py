@@ -25,7 +25,7 @@ from scipy.optimize import least_squares
 from core.geometry import rodrigues
 
 from .curves import epipolar_residuals
-from .errors import Degenerate, TooFewCorrespondences
+from .errors import Degenerate, EpipolarError, TooFewCorrespondences
 from .fundamental import Fundamental, PairSpec, pair_spec
 from .lifting import D_TILDE, L_6TO4, homogeneous, lift, lift_homogeneous, lift_transform
 
@@ -414,7 +414,7 @@ def _refine_hyperbolic(Fn, p1, p2, T1, T2, spec: PairSpec) -> np.ndarray:
     def cost(F):
         try:
             e = epipolar_residuals(Fundamental(L1.T @ F @ L2, pspec), p1, p2, lifted)[2]
-        except ValueError:
+        except EpipolarError:
             return np.inf
         return float(np.sum(np.where(np.isfinite(e), e, _NAN_PENALTY_PX) ** 2))
 

@@ -24,7 +24,7 @@ import numpy as np
 from core.geometry import skew
 
 from .cameras import KIND_LIFTING, Affine, Perspective, Unified, camera_kind, check_kind
-from .errors import NoBilinearForm
+from .errors import Degenerate, NoBilinearForm
 from .lifting import D_TILDE, LIFT_DIM, lift_collineation
 
 # dof of the catalogue (spec §2.2), keyed by the unordered pair of kinds.
@@ -134,7 +134,7 @@ def normalize_matrix(F: np.ndarray) -> np.ndarray:
     F = np.asarray(F, float)
     n = np.linalg.norm(F)
     if not n > 0 or not np.isfinite(n):
-        raise ValueError("matrix is zero or not finite")
+        raise Degenerate("matrix is zero or not finite")
     F = F / n
     return F if F.flat[np.argmax(np.abs(F))] > 0 else -F
 

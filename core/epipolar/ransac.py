@@ -194,6 +194,58 @@ def required_iterations(inlier_ratio: float, sample_size: int, confidence: float
     return np.log(1 - confidence) / np.log1p(-p)
 
 
+class _Hypotheses:
+    """A pair's correspondences in one global normalisation, computed once, so that
+    batches of hypotheses F (in normalised coordinates) are scored by their Sampson
+    distances (px) and consensus sets refit (:func:`estimate_fundamental`).
+
+    p1, p2: (N, 2) px; spec: the pair; threshold: inlier bound (px). lifted: the lifted
+    pixels; A_all: (N, m1·m2) design matrix in normalised coordinates; L1, L2: the
+    lifted normalising transforms."""
+
+    def __init__(self, p1, p2, spec: PairSpec, threshold: float):
+        self.p1, self.p2, self.spec, self.threshold = p1, p2, spec, threshold
+        self.lifted = (lift(p1, spec.lift1), lift(p2, spec.lift2))
+        self.t2 = threshold ** 2
+        self.T1, self.T2 = T1, T2 = normalising_transform(p1), normalising_transform(p2)
+        self.L1, self.L2 = lift_transform(T1, spec.lift1), lift_transform(T2, spec.lift2)
+        q1, q2 = homogeneous(p1) @ T1.T, homogeneous(p2) @ T2.T
+        self.l1, self.l2 = lift_homogeneous(q1, spec.lift1), lift_homogeneous(q2, spec.lift2)
+        self.J1, self.J2 = _lift_jacobian(q1, spec.lift1), _lift_jacobian(q2, spec.lift2)
+        A_all = design_matrix(self.l1, self.l2)
+        self.A_all = A_all[:, _AFFINE_ENTRIES] if spec.structure == "affine" else A_all
+
+    def sampson(self, Fn):
+        """(B, m1, m2) normalised hypotheses -> (B, N) Sampson errors, px (inf if undefined)."""
+        l1, l2, J1, J2 = self.l1, self.l2, self.J1, self.J2
+        u1 = np.einsum("bij,nj->bni", Fn, l2)
+        u2 = np.einsum("bij,ni->bnj", Fn, l1)
+        c = np.einsum("ni,bni->bn", l1, u1)
+        g1 = np.einsum("nik,bni->bnk", J1, u1) * self.T1[0, 0]
+        g2 = np.einsum("njk,bnj->bnk", J2, u2) * self.T2[0, 0]
+        den = np.sqrt((g1 ** 2).sum(-1) + (g2 ** 2).sum(-1))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            e = np.abs(c) / den
+        return np.where(np.isfinite(e), e, np.inf)
+
+    def score(self, fund):
+        """(MSAC cost, inliers (N,) bool) of a Fundamental in pixel coordinates."""
+        Fn = np.linalg.solve(self.L1.T, fund.F) @ np.linalg.inv(self.L2)
+        e = self.sampson(Fn[None])[0]
+        return np.minimum(e * e, self.t2).sum(), e < self.threshold
+
+    def fit(self, idx, final=False):
+        """The F of the correspondences ``idx``, or None when they are degenerate."""
+        # rank-3 (hyperbolic) refinement is slow: local optimisation stays linear there
+        quick = not final and self.spec.rank >= 3
+        try:
+            return estimate_fundamental(self.p1[idx], self.p2[idx], self.spec,
+                                        check_degenerate=False, refine=not quick,
+                                        rank_constraint=not quick)
+        except (EpipolarError, np.linalg.LinAlgError):
+            return None
+
+
 def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
                        kind2: str | None = None, *, threshold: float = 1.0,
                        confidence: float = 0.999, max_iterations: int = 20000,
@@ -229,46 +281,8 @@ def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
     if not threshold > 0:
         raise ValueError("threshold must be positive")
     rng = np.random.default_rng(seed)
-    lifted = (lift(p1, spec.lift1), lift(p2, spec.lift2))
-    t2 = threshold ** 2
-    # hypotheses and their scores live in one global normalisation, computed once
-    T1, T2 = normalising_transform(p1), normalising_transform(p2)
-    L1, L2 = lift_transform(T1, spec.lift1), lift_transform(T2, spec.lift2)
-    q1, q2 = homogeneous(p1) @ T1.T, homogeneous(p2) @ T2.T
-    l1, l2 = lift_homogeneous(q1, spec.lift1), lift_homogeneous(q2, spec.lift2)
-    J1, J2 = _lift_jacobian(q1, spec.lift1), _lift_jacobian(q2, spec.lift2)
-    A_all = design_matrix(l1, l2)
-    if spec.structure == "affine":
-        A_all = A_all[:, _AFFINE_ENTRIES]
-    m1, m2 = spec.shape
-
-    def batch_sampson(Fn):  # (B, m1, m2) -> (B, N) Sampson errors, px
-        u1 = np.einsum("bij,nj->bni", Fn, l2)
-        u2 = np.einsum("bij,ni->bnj", Fn, l1)
-        c = np.einsum("ni,bni->bn", l1, u1)
-        g1 = np.einsum("nik,bni->bnk", J1, u1) * T1[0, 0]
-        g2 = np.einsum("njk,bnj->bnk", J2, u2) * T2[0, 0]
-        den = np.sqrt((g1 ** 2).sum(-1) + (g2 ** 2).sum(-1))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            e = np.abs(c) / den
-        return np.where(np.isfinite(e), e, np.inf)
-
-    def normalised(fund):
-        return np.linalg.solve(L1.T, fund.F) @ np.linalg.inv(L2)
-
-    def score(fund):
-        e = batch_sampson(normalised(fund)[None])[0]
-        return np.minimum(e * e, t2).sum(), e < threshold
-
-    def fit(idx, final=False):
-        # rank-3 (hyperbolic) refinement is slow: local optimisation stays linear there
-        quick = not final and spec.rank >= 3
-        try:
-            return estimate_fundamental(p1[idx], p2[idx], spec, check_degenerate=False,
-                                        refine=not quick, rank_constraint=not quick)
-        except (EpipolarError, np.linalg.LinAlgError, ValueError):
-            return None
-
+    hyp = _Hypotheses(p1, p2, spec, threshold)
+    A_all, (m1, m2), L1, L2 = hyp.A_all, spec.shape, hyp.L1, hyp.L2
     rep = Reporter(progress, cancel, total=max_iterations)
     best_cost, best_in, best_f = np.inf, None, None
     bound, it, chunk = float(max_iterations), 0, 64
@@ -280,27 +294,18 @@ def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
             full = np.zeros((b, 9))
             full[:, _AFFINE_ENTRIES] = V
             V = full
-        E = batch_sampson(V.reshape(b, m1, m2))
-        costs = np.minimum(E * E, t2).sum(axis=1)
+        E = hyp.sampson(V.reshape(b, m1, m2))
+        costs = np.minimum(E * E, hyp.t2).sum(axis=1)
         it += b
         k = int(np.argmin(costs))
         if costs[k] < best_cost:
             try:
                 fund = Fundamental(L1.T @ V[k].reshape(m1, m2) @ L2, spec)
-            except ValueError:
+            except EpipolarError:
                 fund = None
             if fund is not None:
-                cost, inl = costs[k], E[k] < threshold
-                for _ in range(local_refits):  # local optimisation on the consensus set
-                    if inl.sum() <= s:
-                        break
-                    ref = fit(np.flatnonzero(informative(fund, p1, p2, lifted, inl)))
-                    if ref is None:
-                        break
-                    c2, i2 = score(ref)
-                    if c2 >= cost:
-                        break
-                    fund, cost, inl = ref, c2, i2
+                fund, cost, inl = _local_optimise(hyp, fund, costs[k], E[k] < threshold,
+                                                  local_refits)
                 best_cost, best_in, best_f = cost, inl, fund
                 bound = required_iterations(inl.mean(), s, confidence)
         rep.done = it - b
@@ -308,12 +313,38 @@ def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
     rep.check()
     if best_in is None or best_in.sum() < s:
         raise Degenerate(f"RANSAC found no consensus of {s} correspondences for {spec.name}")
+    final, inliers, e = _final_fit(hyp, best_f, best_in)
+    return RansacResult(final, inliers, e, it, float(threshold), bool(it >= bound))
+
+
+def _local_optimise(hyp: _Hypotheses, fund, cost, inl, rounds: int):
+    """LO on the consensus set: refit on the informative inliers while the MSAC cost
+    falls. Returns (Fundamental, cost, inliers (N,) bool)."""
+    p1, p2, lifted = hyp.p1, hyp.p2, hyp.lifted
+    for _ in range(rounds):
+        if inl.sum() <= hyp.spec.min_n:
+            break
+        ref = hyp.fit(np.flatnonzero(informative(fund, p1, p2, lifted, inl)))
+        if ref is None:
+            break
+        c2, i2 = hyp.score(ref)
+        if c2 >= cost:
+            break
+        fund, cost, inl = ref, c2, i2
+    return fund, cost, inl
+
+
+def _final_fit(hyp: _Hypotheses, best_f, best_in):
+    """The full estimate on the informative, low-leverage inliers of the best hypothesis
+    (kept only if it keeps 90 % of them) → (Fundamental, inliers (N,), exact curve
+    distances (N,) px)."""
+    p1, p2, lifted, threshold = hyp.p1, hyp.p2, hyp.lifted, hyp.threshold
     use = informative(best_f, p1, p2, lifted, best_in)
-    use &= ~leverage_outliers(p1, p2, spec, use, threshold, lifted)
-    final = fit(np.flatnonzero(use), final=True) or best_f
+    use &= ~leverage_outliers(p1, p2, hyp.spec, use, threshold, lifted)
+    final = hyp.fit(np.flatnonzero(use), final=True) or best_f
     e = _residuals(final, p1, p2, lifted)
     inliers = e < threshold
     if inliers.sum() < 0.9 * use.sum():  # the refit must not lose the consensus
         final, e = best_f, _residuals(best_f, p1, p2, lifted)
         inliers = e < threshold
-    return RansacResult(final, inliers, e, it, float(threshold), bool(it >= bound))
+    return final, inliers, e

@@ -38,21 +38,9 @@ class CorrespondenceError(RaycalError):
     """A malformed correspondences CSV (one line naming the file and line)."""
 
 
-def read_correspondences(path) -> MatchSet:
-    """Read a correspondences CSV into a MatchSet (target "", image_size None).
-
-    Every image gets detection ``ok`` with reason ``imported from FILE``; points are
-    AUTO. Raises CorrespondenceError (file and line named) on malformed input.
-    """
-    path = Path(path)
-    name = path.name
-    try:
-        text = path.read_text("utf-8-sig")
-    except FileNotFoundError:
-        raise CorrespondenceError(f"{path}: file not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise CorrespondenceError(f"{path}: cannot read ({e})") from None
-    reader = csv.reader(io.StringIO(text, newline=""))
+def _read_header(reader, name: str) -> tuple[list[str], dict[str, int]]:
+    """The header's columns and the index of each known column; blank lines skipped.
+    Raises CorrespondenceError for an empty file, duplicate or missing columns."""
     header = next(reader, None)
     while header is not None and not any(c.strip() for c in header):
         header = next(reader, None)
@@ -68,7 +56,40 @@ def read_correspondences(path) -> MatchSet:
     if missing:
         raise CorrespondenceError(f"{name} line {hline}: missing column(s) {','.join(missing)} "
                                   f"(header must have {','.join(COLUMNS)}[,point_id])")
-    at = {c: cols.index(c) for c in HEADER if c in cols}
+    return cols, {c: cols.index(c) for c in HEADER if c in cols}
+
+
+def _numbers(row: list[str], at: dict[str, int], where: str) -> list[float]:
+    """The finite numbers u, v, X, Y, Z of one row; where: "FILE line N" for errors."""
+    vals = []
+    for c in COLUMNS[1:]:
+        s = row[at[c]].strip()
+        try:
+            v = float(s)
+        except ValueError:
+            raise CorrespondenceError(f"{where}: {c} = {s!r} is not a number") from None
+        if not np.isfinite(v):
+            raise CorrespondenceError(f"{where}: {c} = {s} is not finite")
+        vals.append(v)
+    return vals
+
+
+def read_correspondences(path) -> MatchSet:
+    """Read a correspondences CSV into a MatchSet (target "", image_size None).
+
+    Every image gets detection ``ok`` with reason ``imported from FILE``; points are
+    AUTO. Raises CorrespondenceError (file and line named) on malformed input.
+    """
+    path = Path(path)
+    name = path.name
+    try:
+        text = path.read_text("utf-8-sig")
+    except FileNotFoundError:
+        raise CorrespondenceError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise CorrespondenceError(f"{path}: cannot read ({e})") from None
+    reader = csv.reader(io.StringIO(text, newline=""))
+    cols, at = _read_header(reader, name)
     has_id = "point_id" in at
     per_image: dict[str, list] = {}
     seen_rows: dict[tuple, int] = {}
@@ -84,18 +105,7 @@ def read_correspondences(path) -> MatchSet:
         image = row[at["image"]].strip()
         if not image:
             raise CorrespondenceError(f"{name} line {line}: empty image identifier")
-        vals = []
-        for c in COLUMNS[1:]:
-            s = row[at[c]].strip()
-            try:
-                v = float(s)
-            except ValueError:
-                raise CorrespondenceError(f"{name} line {line}: {c} = {s!r} is not a "
-                                          f"number") from None
-            if not np.isfinite(v):
-                raise CorrespondenceError(f"{name} line {line}: {c} = {s} is not finite")
-            vals.append(v)
-        u, v, X, Y, Z = vals
+        u, v, X, Y, Z = _numbers(row, at, f"{name} line {line}")
         xyz = (X, Y, Z)
         if has_id:
             s = row[at["point_id"]].strip()

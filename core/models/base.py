@@ -110,7 +110,7 @@ def as_points(a: np.ndarray, dim: int, what: str) -> np.ndarray:
     if arr.ndim == 1 and arr.shape[0] == dim:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != dim:
-        raise ValueError(f"{what} must have shape (N, {dim}), got {np.shape(a)}")
+        raise ModelError(f"{what} must have shape (N, {dim}), got {np.shape(a)}")
     return arr
 
 

@@ -106,6 +106,30 @@ def local_gradients(pixels: np.ndarray, values: np.ndarray, k: int = 24) -> np.n
     return np.stack([coef[:, 0, :], coef[:, 1, :]], axis=-1) / s[:, :, None]
 
 
+def _fd_jacobian(resid, pa: np.ndarray, Xa: np.ndarray, ra: np.ndarray, step: float):
+    """(J (M, 3, 2), live (M,) bool) of resid(pixels, points) at pixels pa (M, 2): central
+    differences, one-sided where only one side is defined; live: a side is defined."""
+    J = np.empty((len(pa), 3, 2))
+    live = np.ones(len(pa), bool)
+    for k in range(2):
+        e = np.zeros(2)
+        e[k] = step
+        rp, rm = resid(pa + e, Xa), resid(pa - e, Xa)
+        fp, fm = np.isfinite(rp).all(axis=1), np.isfinite(rm).all(axis=1)
+        J[:, :, k] = np.where((fp & fm)[:, None], (rp - rm) / (2 * step),
+                              np.where(fp[:, None], (rp - ra) / step, (ra - rm) / step))
+        live &= fp | fm
+    return J, live
+
+
+def _solve_2x2(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(M, 2) solutions of the 2×2 systems A (M, 2, 2) x = b (M, 2) by Cramer's rule."""
+    det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.column_stack([(A[:, 1, 1] * b[:, 0] - A[:, 0, 1] * b[:, 1]) / det,
+                                (A[:, 0, 0] * b[:, 1] - A[:, 1, 0] * b[:, 0]) / det])
+
+
 def search_project(ray_fn: RayFn, points: np.ndarray, start: np.ndarray, *,
                    tol: float = 1e-7, max_iter: int = 60, step: float = 1e-3) -> np.ndarray:
     """Pixels whose rays pass through ``points``, by Levenberg–Marquardt on (u, v).
@@ -137,16 +161,7 @@ def search_project(ray_fn: RayFn, points: np.ndarray, start: np.ndarray, *,
         if len(act) == 0:
             break
         pa, Xa, ra = p[act], X[act], r[act]
-        J = np.empty((len(act), 3, 2))
-        live = np.ones(len(act), bool)
-        for k in range(2):
-            e = np.zeros(2)
-            e[k] = step
-            rp, rm = resid(pa + e, Xa), resid(pa - e, Xa)
-            fp, fm = np.isfinite(rp).all(axis=1), np.isfinite(rm).all(axis=1)
-            J[:, :, k] = np.where((fp & fm)[:, None], (rp - rm) / (2 * step),
-                                  np.where(fp[:, None], (rp - ra) / step, (ra - rm) / step))
-            live &= fp | fm
+        J, live = _fd_jacobian(resid, pa, Xa, ra, step)
         JtJ = np.einsum("nki,nkj->nij", J, J)
         Jtr = np.einsum("nki,nk->ni", J, ra)
         cost = np.einsum("ni,ni->n", ra, ra)
@@ -159,12 +174,7 @@ def search_project(ray_fn: RayFn, points: np.ndarray, start: np.ndarray, *,
             if len(todo) == 0:
                 break
             A = JtJ[todo] + (mu[act[todo]][:, None] * scale[todo])[:, :, None] * np.eye(2)
-            det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
-            b = -Jtr[todo]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                delta = np.column_stack([(A[:, 1, 1] * b[:, 0] - A[:, 0, 1] * b[:, 1]) / det,
-                                         (A[:, 0, 0] * b[:, 1] - A[:, 1, 0] * b[:, 0]) / det])
-            delta *= shrink[todo, None]
+            delta = _solve_2x2(A, -Jtr[todo]) * shrink[todo, None]
             cand = pa[todo] + delta
             fin = np.isfinite(cand).all(axis=1)
             rc = np.full((len(todo), 3), np.nan)
@@ -236,7 +246,7 @@ class GenericModel(CameraModel):
             px = as_points(self.pixels, 2, "pixels").copy()
             o = as_points(self.origins, 3, "origins").copy()
             d = as_points(self.directions, 3, "directions").copy()
-        except ValueError as e:
+        except ModelError as e:
             raise ModelError(str(e)) from None
         if not (len(px) == len(o) == len(d)):
             raise ModelError("pixels, origins and directions must have the same length")
