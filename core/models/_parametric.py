@@ -100,6 +100,21 @@ class FieldModel(ParametricModel):
                              f"({', '.join(self.param_names)}), got {v.shape[0]}")
         return dataclasses.replace(self, **{n: float(x) for n, x in zip(self.param_names, v)})
 
+    # for the models with a focal length (fx, fy) px and principal point (cx, cy) px
+    def _to_pixels(self, xd: np.ndarray, yd: np.ndarray, ok: np.ndarray) -> np.ndarray:
+        """(N, 2) pixels of distorted normalised coordinates xd, yd (N,); NaN where not ok."""
+        uv = np.stack([self.fx * xd + self.cx, self.fy * yd + self.cy], axis=1)
+        uv[~ok] = np.nan
+        return uv
+
+    def _from_pixels(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distorted normalised coordinates (xd, yd) (N,) of pixels (N, 2); NaN outside
+        the image."""
+        q = as_points(pixels, 2, "pixels")
+        inside = self.in_image(q)
+        return (np.where(inside, (q[:, 0] - self.cx) / self.fx, np.nan),
+                np.where(inside, (q[:, 1] - self.cy) / self.fy, np.nan))
+
 
 def smallest_positive_root(coeffs: list[float], scale: float = 1e4) -> float:
     """Smallest s > 0 where the polynomial ``p(s) = sum(c_i s**i)`` stops being positive.

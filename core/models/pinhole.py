@@ -36,7 +36,7 @@ from typing import ClassVar
 import numpy as np
 
 from ._parametric import FieldModel, quiet, scaled_points, smallest_positive_root, solve_increasing
-from .base import ModelError, as_points, normalize, register
+from .base import ModelError, normalize, register
 
 UNDISTORT_TOL = 1e-12      # residual of the distortion map at the solution, normalised units
 
@@ -180,9 +180,7 @@ class PinholeModel(FieldModel):
         x, y = P[:, 0] / zs, P[:, 1] / zs
         xd, yd, det = brown_distort(x, y, self.k1, self.k2, self.k3, self.p1, self.p2)
         ok = front & (np.hypot(x, y) < self.r_max) & (det > 0)
-        uv = np.stack([self.fx * xd + self.cx, self.fy * yd + self.cy], axis=1)
-        uv[~ok] = np.nan
-        return uv
+        return self._to_pixels(xd, yd, ok)
 
     @quiet
     def unproject(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -190,10 +188,7 @@ class PinholeModel(FieldModel):
 
         NaN rows outside the image or outside the valid domain.
         """
-        q = as_points(pixels, 2, "pixels")
-        inside = self.in_image(q)
-        xd = np.where(inside, (q[:, 0] - self.cx) / self.fx, np.nan)
-        yd = np.where(inside, (q[:, 1] - self.cy) / self.fy, np.nan)
+        xd, yd = self._from_pixels(pixels)
         x, y = brown_undistort(xd, yd, self.k1, self.k2, self.k3, self.p1, self.p2, self.r_max)
         d = normalize(np.stack([x, y, np.ones_like(x)], axis=1))
         o = np.where(np.isfinite(d), 0.0, np.nan)

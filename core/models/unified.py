@@ -40,7 +40,7 @@ from typing import ClassVar
 import numpy as np
 
 from ._parametric import FieldModel, quiet, scaled_points
-from .base import ModelError, as_points, normalize, register
+from .base import ModelError, normalize, register
 from .pinhole import brown_distort, brown_radius_limit, brown_undistort
 
 XI_MAX = 2.0
@@ -102,9 +102,7 @@ class UnifiedModel(FieldModel):
         x, y = sx / den, sy / den
         xd, yd, det = brown_distort(x, y, self.k1, self.k2, 0.0, self.p1, self.p2)
         ok &= (np.hypot(x, y) < self.r_max) & (det > 0)
-        uv = np.stack([self.fx * xd + self.cx, self.fy * yd + self.cy], axis=1)
-        uv[~ok] = np.nan
-        return uv
+        return self._to_pixels(xd, yd, ok)
 
     @quiet
     def unproject(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -112,10 +110,7 @@ class UnifiedModel(FieldModel):
 
         NaN rows outside the image or outside the valid domain.
         """
-        q = as_points(pixels, 2, "pixels")
-        inside = self.in_image(q)
-        xd = np.where(inside, (q[:, 0] - self.cx) / self.fx, np.nan)
-        yd = np.where(inside, (q[:, 1] - self.cy) / self.fy, np.nan)
+        xd, yd = self._from_pixels(pixels)
         x, y = brown_undistort(xd, yd, self.k1, self.k2, 0.0, self.p1, self.p2, self.r_max)
         r2 = x * x + y * y
         xi = self.xi
