@@ -20,6 +20,7 @@ Synopsis::
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from core.matches import FLAG_RESIDUAL_OUTLIER, REJECTED, MatchSet
 
@@ -131,8 +132,6 @@ def local_inconsistency(pixels: np.ndarray, points: np.ndarray, k: int = 12,
     n = len(px)
     if n < k + 1:
         return np.zeros(n, bool)
-    from scipy.spatial import cKDTree
-
     _, nb = cKDTree(px).query(px, k=k + 1)
     nb = nb[:, 1:]
     dp = px[nb] - px[:, None, :]

@@ -26,6 +26,9 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
+from core.calib.errors import CalibrationError
+from core.jobs import Reporter
+
 MODES = ("auto", "exact", "interpolate")
 
 
@@ -256,10 +259,8 @@ def build_pixel_table(grids, mode: str = "auto", decimals: int = 6,
     "interpolate". progress/cancel: see core.jobs (one step per grid).
     Returns a PixelTable with the grids in the given order.
     """
-    from core.jobs import Reporter
-
     if mode not in MODES:
-        raise ValueError(f"unknown pixel-table mode {mode!r} (one of {', '.join(MODES)})")
+        raise CalibrationError(f"unknown pixel-table mode {mode!r} (one of {', '.join(MODES)})")
     ids = np.array([str(g[0]) for g in grids])
     if mode == "auto":
         mode = "exact" if coincident_fraction(grids, decimals) >= 0.5 else "interpolate"

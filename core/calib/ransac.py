@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.calib import linear_axial, linear_central, linear_noncentral
 from core.calib.degeneracy import DegenerateConfiguration
+from core.calib.linear_base import pixel_residuals
 from core.errors import RaycalError
 
 
@@ -88,8 +90,6 @@ def linear_residuals(result, Qs) -> np.ndarray:
     """Per-pixel ray–point distance (P,) (target units) of grids Qs (each (P,3)) under a
     LinearResult: the largest distance of a pixel's posed points from its fitted ray;
     NaN where a pixel is not seen by every posed grid."""
-    from core.calib.linear_base import pixel_residuals
-
     posed = np.isfinite(result.t).all(1)
     Qp = [np.asarray(Q, float) for Q, ok in zip(Qs, posed) if ok]
     rows = np.isfinite(np.stack(Qp)).all(axis=(0, 2))
@@ -112,8 +112,6 @@ def linear_ransac(method: str, Qs, threshold: float, seed: int = 0, sample_size:
     RANSAC homographies (threshold in grid-0 target units) instead.
     Returns (LinearResult refitted on the inliers, inliers (P,) bool).
     """
-    from core.calib import linear_axial, linear_central, linear_noncentral
-
     solvers = {"noncentral_planar": linear_noncentral.noncentral_planar,
                "noncentral_3d": linear_noncentral.noncentral_3d,
                "axial_planar": linear_axial.axial_planar, "axial_3d": linear_axial.axial_3d,

@@ -26,6 +26,7 @@ import numpy as np
 
 from core.calib.errors import CalibrationError
 from core.calib.record import ChainRecord, ParametricRecord, record_from_dict
+from core.models import model_from_dict
 
 ACTIONS = ("init", "add", "bundle", "remove", "outliers")
 FRAMES = ("grid:0", "camera")
@@ -225,8 +226,6 @@ class Calibration:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Calibration":
-        from core.models import model_from_dict
-
         if not isinstance(d, dict) or "model" not in d:
             raise CalibrationError("calibration description must be a dict with a 'model' entry")
         frame = str(d.get("frame", "grid:0"))

@@ -1,4 +1,5 @@
-"""Exceptions of :mod:`core.epipolar`: each is a ``ValueError`` with a one-line reason."""
+"""Exceptions of :mod:`core.epipolar`: each is a :class:`core.errors.RaycalError` with a
+one-line reason."""
 from __future__ import annotations
 
 from core.errors import RaycalError

@@ -39,6 +39,7 @@ import numpy as np
 
 from core.errors import RaycalError
 from core.models.base import CameraModel
+from core.synth.maps import camera_frame
 
 from .atomic import atomic_save_npz, atomic_write_text
 
@@ -67,7 +68,6 @@ def frame_transform(model: CameraModel, model_frame: str, frame: str, R: np.ndar
     if frame == "camera":
         if model.kind != "central":
             raise RayTableError(f"frame camera needs a central model; this one is {model.kind}")
-        from core.synth.maps import camera_frame
 
         c, Rc = camera_frame(model)
         return Rc.T, c
