@@ -2,7 +2,7 @@
 
 Each function takes the calibration's posed data and returns the pixels it flags plus a
 one-line warning (or ``None``), so the chain can add the warning and keep the pixels in
-``info`` for the GUI to show:
+its record (:class:`core.calib.record.ChainRecord`) for the GUI to show:
 
 * :func:`fixed_line_pairs` (warning 3): two grid poses related by a rotation about an
   axis lying in the grid's plane share that line of target points at the same 3D place,
