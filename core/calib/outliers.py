@@ -20,6 +20,7 @@ Synopsis::
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from core.matches import FLAG_RESIDUAL_OUTLIER, REJECTED, MatchSet
 
@@ -131,8 +132,6 @@ def local_inconsistency(pixels: np.ndarray, points: np.ndarray, k: int = 12,
     n = len(px)
     if n < k + 1:
         return np.zeros(n, bool)
-    from scipy.spatial import cKDTree
-
     _, nb = cKDTree(px).query(px, k=k + 1)
     nb = nb[:, 1:]
     dp = px[nb] - px[:, None, :]
@@ -160,3 +159,18 @@ def local_inconsistency(pixels: np.ndarray, points: np.ndarray, k: int = 12,
     with np.errstate(invalid="ignore", divide="ignore"):
         e_px = err / scale
     return ok & np.isfinite(e_px) & (e_px > max_px)
+
+
+def suspects(table, grids) -> np.ndarray:
+    """(K, P) bool: observations of the pixel table (K grids × P pixels) at matches that
+    disagree with their image neighbours (:func:`local_inconsistency`); grids: the K
+    (image_id, pixels (N, 2), points (N, 3)) the table was built from."""
+    index = {tuple(p): i for i, p in enumerate(np.round(table.pixels, 6))}
+    drop = np.zeros(table.Q.shape[:2], bool)
+    for k, (_, px, X) in enumerate(grids):
+        bad = local_inconsistency(px, X)
+        if bad.any():
+            p = [index.get(tuple(q), -1) for q in np.round(px[bad], 6)]
+            p = np.array([i for i in p if i >= 0], np.int64)
+            drop[k, p] = True
+    return drop & table.seen

@@ -243,6 +243,65 @@ def _final_fit(best_f, best_in, p1, p2, spec, threshold, lifted, fit, rounds: in
         fund, e, cost, inl = f2, e2, c2, e2 < threshold
     return fund, e
 
+
+class _Hypotheses:
+    """A pair's correspondences in one global normalisation, computed once, so that
+    batches of hypotheses F (in normalised coordinates) are scored by their Sampson
+    distances (px) and consensus sets refit (:func:`estimate_fundamental`).
+
+    p1, p2: (N, 2) px; spec: the pair; threshold: inlier bound (px). lifted: the lifted
+    pixels; A_all: (N, m1·m2) design matrix in normalised coordinates; L1, L2: the
+    lifted normalising transforms."""
+
+    def __init__(self, p1, p2, spec: PairSpec, threshold: float):
+        self.p1, self.p2, self.spec, self.threshold = p1, p2, spec, threshold
+        self.lifted = (lift(p1, spec.lift1), lift(p2, spec.lift2))
+        self.t2 = threshold ** 2
+        self.T1, self.T2 = T1, T2 = normalising_transform(p1), normalising_transform(p2)
+        self.L1, self.L2 = lift_transform(T1, spec.lift1), lift_transform(T2, spec.lift2)
+        q1, q2 = homogeneous(p1) @ T1.T, homogeneous(p2) @ T2.T
+        self.l1, self.l2 = lift_homogeneous(q1, spec.lift1), lift_homogeneous(q2, spec.lift2)
+        self.J1, self.J2 = _lift_jacobian(q1, spec.lift1), _lift_jacobian(q2, spec.lift2)
+        A_all = design_matrix(self.l1, self.l2)
+        self.A_all = A_all[:, _AFFINE_ENTRIES] if spec.structure == "affine" else A_all
+
+    def sampson(self, Fn):
+        """(B, m1, m2) normalised hypotheses -> (B, N) Sampson errors, px (inf if undefined)."""
+        l1, l2, J1, J2 = self.l1, self.l2, self.J1, self.J2
+        u1 = np.einsum("bij,nj->bni", Fn, l2)
+        u2 = np.einsum("bij,ni->bnj", Fn, l1)
+        c = np.einsum("ni,bni->bn", l1, u1)
+        g1 = np.einsum("nik,bni->bnk", J1, u1) * self.T1[0, 0]
+        g2 = np.einsum("njk,bnj->bnk", J2, u2) * self.T2[0, 0]
+        den = np.sqrt((g1 ** 2).sum(-1) + (g2 ** 2).sum(-1))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            e = np.abs(c) / den
+        return np.where(np.isfinite(e), e, np.inf)
+
+    def score(self, fund):
+        """(MSAC cost, inliers (N,) bool) of a Fundamental in pixel coordinates."""
+        Fn = np.linalg.solve(self.L1.T, fund.F) @ np.linalg.inv(self.L2)
+        e = self.sampson(Fn[None])[0]
+        return np.minimum(e * e, self.t2).sum(), e < self.threshold
+
+    def fit(self, idx, final=False):
+        """The F of the correspondences ``idx``, or None when they are degenerate.
+
+        Local optimisation stays linear so that it is cheap (and unconstrained for the
+        rank-3 hyperbolic pairs, whose constrained fit is slow); the final fit has the
+        rank constraint and the Sampson refinement."""
+        try:
+            return estimate_fundamental(self.p1[idx], self.p2[idx], self.spec,
+                                        check_degenerate=False, refine=final,
+                                        rank_constraint=final or self.spec.rank < 3)
+        except (EpipolarError, np.linalg.LinAlgError):
+            return None
+
+    def informative(self, fund, inl):
+        """(N,) bool: the inliers ``inl`` that constrain ``fund`` (:func:`informative`)."""
+        return informative(fund, self.p1, self.p2, self.lifted, inl)
+
+
 def required_iterations(inlier_ratio: float, sample_size: int, confidence: float) -> float:
     """Iterations for drawing one all-inlier sample with probability ``confidence``."""
     p = inlier_ratio ** sample_size
@@ -288,50 +347,8 @@ def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
     if not threshold > 0:
         raise ValueError("threshold must be positive")
     rng = np.random.default_rng(seed)
-    lifted = (lift(p1, spec.lift1), lift(p2, spec.lift2))
-    t2 = threshold ** 2
-    # hypotheses and their scores live in one global normalisation, computed once
-    T1, T2 = normalising_transform(p1), normalising_transform(p2)
-    L1, L2 = lift_transform(T1, spec.lift1), lift_transform(T2, spec.lift2)
-    q1, q2 = homogeneous(p1) @ T1.T, homogeneous(p2) @ T2.T
-    l1, l2 = lift_homogeneous(q1, spec.lift1), lift_homogeneous(q2, spec.lift2)
-    J1, J2 = _lift_jacobian(q1, spec.lift1), _lift_jacobian(q2, spec.lift2)
-    A_all = design_matrix(l1, l2)
-    if spec.structure == "affine":
-        A_all = A_all[:, _AFFINE_ENTRIES]
-    m1, m2 = spec.shape
-
-    def batch_sampson(Fn):  # (B, m1, m2) -> (B, N) Sampson errors, px
-        u1 = np.einsum("bij,nj->bni", Fn, l2)
-        u2 = np.einsum("bij,ni->bnj", Fn, l1)
-        c = np.einsum("ni,bni->bn", l1, u1)
-        g1 = np.einsum("nik,bni->bnk", J1, u1) * T1[0, 0]
-        g2 = np.einsum("njk,bnj->bnk", J2, u2) * T2[0, 0]
-        den = np.sqrt((g1 ** 2).sum(-1) + (g2 ** 2).sum(-1))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            e = np.abs(c) / den
-        return np.where(np.isfinite(e), e, np.inf)
-
-    def normalised(fund):
-        return np.linalg.solve(L1.T, fund.F) @ np.linalg.inv(L2)
-
-    def score(fund):
-        e = batch_sampson(normalised(fund)[None])[0]
-        return np.minimum(e * e, t2).sum(), e < threshold
-
-    def fit(idx, final=False):
-        # local optimisation stays linear so that it is cheap (and unconstrained for the
-        # rank-3 hyperbolic pairs, whose constrained fit is slow); the final fit has the
-        # rank constraint and the Sampson refinement
-        try:
-            return estimate_fundamental(p1[idx], p2[idx], spec, check_degenerate=False,
-                                        refine=final, rank_constraint=final or spec.rank < 3)
-        except (EpipolarError, np.linalg.LinAlgError, ValueError):
-            return None
-
-    def informative_of(fund, inl):
-        return informative(fund, p1, p2, lifted, inl)
-
+    hyp = _Hypotheses(p1, p2, spec, threshold)
+    A_all, (m1, m2), L1, L2 = hyp.A_all, spec.shape, hyp.L1, hyp.L2
     rep = Reporter(progress, cancel, total=max_iterations)
     best_cost, best_in, best_f = np.inf, None, None
     bound, it, chunk = float(max_iterations), 0, 64
@@ -343,19 +360,19 @@ def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
             full = np.zeros((b, 9))
             full[:, _AFFINE_ENTRIES] = V
             V = full
-        E = batch_sampson(V.reshape(b, m1, m2))
-        costs = np.minimum(E * E, t2).sum(axis=1)
+        E = hyp.sampson(V.reshape(b, m1, m2))
+        costs = np.minimum(E * E, hyp.t2).sum(axis=1)
         it += b
         k = int(np.argmin(costs))
         if costs[k] < best_cost:
             try:
                 fund = Fundamental(L1.T @ V[k].reshape(m1, m2) @ L2, spec)
-            except ValueError:
+            except EpipolarError:
                 fund = None
             if fund is not None:
                 cost, inl = costs[k], E[k] < threshold
-                fund, cost, inl = local_optimisation(fund, cost, inl, fit, score, rng,
-                                                     s, local_samples, informative_of)
+                fund, cost, inl = local_optimisation(fund, cost, inl, hyp.fit, hyp.score,
+                                                     rng, s, local_samples, hyp.informative)
                 best_cost, best_in, best_f = cost, inl, fund
                 bound = required_iterations(inl.mean(), s, confidence)
         rep.done = it - b
@@ -363,7 +380,7 @@ def ransac_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec,
     rep.check()
     if best_in is None or best_in.sum() < s:
         raise Degenerate(f"RANSAC found no consensus of {s} correspondences for {spec.name}")
-    final, e = _final_fit(best_f, best_in, p1, p2, spec, threshold, lifted,
-                          lambda idx: fit(idx, final=True))
+    final, e = _final_fit(best_f, best_in, p1, p2, spec, threshold, hyp.lifted,
+                          lambda idx: hyp.fit(idx, final=True))
     inliers = e < threshold
     return RansacResult(final, inliers, e, it, float(threshold), bool(it >= bound))

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.errors import RaycalError
 from core.io.atomic import atomic_write_text
 from core.matches import REJECTED, ImageMatches, MatchSet
 
@@ -33,8 +34,44 @@ COLUMNS = ("image", "u", "v", "X", "Y", "Z")
 HEADER = COLUMNS + ("point_id",)
 
 
-class CorrespondenceError(ValueError):
+class CorrespondenceError(RaycalError):
     """A malformed correspondences CSV (one line naming the file and line)."""
+
+
+def _read_header(reader, name: str) -> tuple[list[str], dict[str, int]]:
+    """The header's columns and the index of each known column; blank lines skipped.
+    Raises CorrespondenceError for an empty file, duplicate or missing columns."""
+    header = next(reader, None)
+    while header is not None and not any(c.strip() for c in header):
+        header = next(reader, None)
+    if header is None:
+        raise CorrespondenceError(f"{name}: file is empty (expected the header "
+                                  f"{','.join(COLUMNS)}[,point_id])")
+    cols = [c.strip() for c in header]
+    hline = reader.line_num
+    dup = sorted({c for c in cols if c and cols.count(c) > 1})
+    if dup:
+        raise CorrespondenceError(f"{name} line {hline}: column {dup[0]!r} appears twice")
+    missing = [c for c in COLUMNS if c not in cols]
+    if missing:
+        raise CorrespondenceError(f"{name} line {hline}: missing column(s) {','.join(missing)} "
+                                  f"(header must have {','.join(COLUMNS)}[,point_id])")
+    return cols, {c: cols.index(c) for c in HEADER if c in cols}
+
+
+def _numbers(row: list[str], at: dict[str, int], where: str) -> list[float]:
+    """The finite numbers u, v, X, Y, Z of one row; where: "FILE line N" for errors."""
+    vals = []
+    for c in COLUMNS[1:]:
+        s = row[at[c]].strip()
+        try:
+            v = float(s)
+        except ValueError:
+            raise CorrespondenceError(f"{where}: {c} = {s!r} is not a number") from None
+        if not np.isfinite(v):
+            raise CorrespondenceError(f"{where}: {c} = {s} is not finite")
+        vals.append(v)
+    return vals
 
 
 def read_correspondences(path) -> MatchSet:
@@ -52,22 +89,7 @@ def read_correspondences(path) -> MatchSet:
     except (OSError, UnicodeDecodeError) as e:
         raise CorrespondenceError(f"{path}: cannot read ({e})") from None
     reader = csv.reader(io.StringIO(text, newline=""))
-    header = next(reader, None)
-    while header is not None and not any(c.strip() for c in header):
-        header = next(reader, None)
-    if header is None:
-        raise CorrespondenceError(f"{name}: file is empty (expected the header "
-                                  f"{','.join(COLUMNS)}[,point_id])")
-    cols = [c.strip() for c in header]
-    hline = reader.line_num
-    dup = sorted({c for c in cols if c and cols.count(c) > 1})
-    if dup:
-        raise CorrespondenceError(f"{name} line {hline}: column {dup[0]!r} appears twice")
-    missing = [c for c in COLUMNS if c not in cols]
-    if missing:
-        raise CorrespondenceError(f"{name} line {hline}: missing column(s) {','.join(missing)} "
-                                  f"(header must have {','.join(COLUMNS)}[,point_id])")
-    at = {c: cols.index(c) for c in HEADER if c in cols}
+    cols, at = _read_header(reader, name)
     has_id = "point_id" in at
     per_image: dict[str, list] = {}
     seen_rows: dict[tuple, int] = {}
@@ -83,18 +105,7 @@ def read_correspondences(path) -> MatchSet:
         image = row[at["image"]].strip()
         if not image:
             raise CorrespondenceError(f"{name} line {line}: empty image identifier")
-        vals = []
-        for c in COLUMNS[1:]:
-            s = row[at[c]].strip()
-            try:
-                v = float(s)
-            except ValueError:
-                raise CorrespondenceError(f"{name} line {line}: {c} = {s!r} is not a "
-                                          f"number") from None
-            if not np.isfinite(v):
-                raise CorrespondenceError(f"{name} line {line}: {c} = {s} is not finite")
-            vals.append(v)
-        u, v, X, Y, Z = vals
+        u, v, X, Y, Z = _numbers(row, at, f"{name} line {line}")
         xyz = (X, Y, Z)
         if has_id:
             s = row[at["point_id"]].strip()
