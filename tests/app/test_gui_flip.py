@@ -7,9 +7,6 @@ side. The mirror toggle re-runs with every pose reflected through the reference 
 """
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -18,9 +15,7 @@ pytest.importorskip("pytestqt")
 from PySide6.QtCore import Qt  # noqa: E402
 
 from app.main_window import MainWindow  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "core"))
-from chain_scenes import dense_scene  # noqa: E402
+from core.sim.scenes import dense_scene  # noqa: E402
 
 
 @pytest.fixture

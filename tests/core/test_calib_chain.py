@@ -8,21 +8,16 @@ exclusion); the slightly-non-central pipeline; the result type's round trip.
 """
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-from chain_scenes import dense_scene, errors, sparse_scene, to_model_frame  # noqa: E402
-
-from core.calib.bundle import covariance, residuals  # noqa: E402
-from core.calib.chain import (CalibrationError, bundle_problem, calibrate_generic,  # noqa: E402
+from core.calib.bundle import covariance, residuals
+from core.calib.chain import (CalibrationError, bundle_problem, calibrate_generic,
                               fit_axis)
-from core.calib.degeneracy import DegenerateConfiguration  # noqa: E402
-from core.calib.result import Calibration  # noqa: E402
-from core.jobs import Cancelled  # noqa: E402
+from core.calib.degeneracy import DegenerateConfiguration
+from core.calib.result import Calibration
+from core.jobs import Cancelled
+from core.sim.scenes import dense_scene, errors, sparse_scene, to_model_frame
 
 # every simulator camera type whose true kind the generic chain calibrates exactly
 EXACT_TYPES = ["pinhole", "fisheye", "parabolic", "hyperbolic", "spherical", "spherical-axial",

@@ -1,19 +1,15 @@
 """The places where the thesis is misprinted or incomplete ([!] / [I] of the spec):
 each test fails if the corrected form is replaced by the printed one."""
-import os
-import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(__file__))
-from calib_truth import make_truth, pose_errors  # noqa: E402
-
-from core.calib import axial_planar, central_planar, noncentral_planar, pose_from_rays  # noqa: E402
-from core.calib.degeneracy import solve_null_vector  # noqa: E402
-from core.calib.linear_central import RV, dlt_homography, virtual_K  # noqa: E402
-from core.calib.linear_noncentral import extract_planar, noncentral_planar_design  # noqa: E402
-from core.calib.normalize import Normalization  # noqa: E402
-from core.calib.pose import _linear_noncentral  # noqa: E402
+from core.calib import axial_planar, central_planar, noncentral_planar, pose_from_rays
+from core.calib.degeneracy import solve_null_vector
+from core.calib.linear_central import RV, dlt_homography, virtual_K
+from core.calib.linear_noncentral import extract_planar, noncentral_planar_design
+from core.calib.normalize import Normalization
+from core.calib.pose import _linear_noncentral
+from core.sim.truth import make_truth, pose_errors
 
 
 def test_planar_central_is_plane_based_calibration():

@@ -1,17 +1,12 @@
 """Spec §10.4 trust warnings 3, 4 and 11 (core.calib.diagnostics) and their use by the chain."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).parent))
-from chain_scenes import dense_scene  # noqa: E402
-
-from core.calib import diagnostics as dg  # noqa: E402
-from core.calib.chain import calibrate_generic  # noqa: E402
-from core.sim.poses import rotation_about  # noqa: E402
+from core.calib import diagnostics as dg
+from core.calib.chain import calibrate_generic
+from core.sim.poses import rotation_about
+from core.sim.scenes import dense_scene
 
 
 def _grid_points(n=11, side=10.0):

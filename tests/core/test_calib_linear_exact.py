@@ -1,21 +1,17 @@
 """Noise-free per-pixel data → exact recovery by every linear solver (spec §2–§4).
 
-Ground truth from tests/core/calib_truth.py (rays of central, axial, stereo, rig and
+Ground truth from core/sim/truth.py (rays of central, axial, stereo, rig and
 generic non-central cameras intersected with grids). Required: ray angle error
 < 1e-6°, pose error < 1e-6 relative.
 """
-import os
-import sys
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, os.path.dirname(__file__))
-from calib_truth import line_distance, make_truth, pose_errors, ray_angle_deg  # noqa: E402
-
-from core.calib import (axial_3d, axial_planar, central_3d, central_planar, fit_rays,  # noqa: E402
+from core.calib import (axial_3d, axial_planar, central_3d, central_planar, fit_rays,
                         noncentral_3d, noncentral_planar)
-from core.calib.pixels import PixelTable  # noqa: E402
+from core.calib.pixels import PixelTable
+from core.sim.truth import line_distance, make_truth, pose_errors, ray_angle_deg
 
 CASES = [
     # solver, camera kind, planar, grids

@@ -7,17 +7,13 @@ mirror cameras (nearly central, spec §4.5), whose simulated rays are themselves
 exact to ~3e-7° (ray tracing) and whose linear axial solution is ill-conditioned:
 < 3e-6° there.
 """
-import os
-import sys
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, os.path.dirname(__file__))
-from calib_truth import pose_errors, ray_angle_deg, sim_dense  # noqa: E402
-
-from core.calib import (DegenerateConfiguration, axial_planar, central_planar,  # noqa: E402
+from core.calib import (DegenerateConfiguration, axial_planar, central_planar,
                         fit_rays, noncentral_planar)
+from core.sim.truth import pose_errors, ray_angle_deg, sim_dense
 
 TYPES = ["pinhole", "fisheye", "parabolic", "hyperbolic", "spherical", "spherical-axial",
          "hyperbolic-offaxis", "stereo", "rig"]

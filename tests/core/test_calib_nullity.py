@@ -5,19 +5,15 @@ for non-central / axial / central data; single T1: 1 / 2 / 5) and Table A.1 entr
 the spec's author reproduced (NC-3D single tensor 21 / 18 / 17 on C / A / NC planar
 data and 5 on central 3D data; C-3D single tensor 7 on C-planar, 6 on A- and NC-planar).
 """
-import os
-import sys
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, os.path.dirname(__file__))
-from calib_truth import make_truth  # noqa: E402
-
-from core.calib import nullity_report  # noqa: E402
-from core.calib.degeneracy import NULLITY_TOL  # noqa: E402
-from core.calib.nullity import spectrum  # noqa: E402
-from core.calib.pixels import PixelTable  # noqa: E402
+from core.calib import nullity_report
+from core.calib.degeneracy import NULLITY_TOL
+from core.calib.nullity import spectrum
+from core.calib.pixels import PixelTable
+from core.sim.truth import make_truth
 
 CASES = [
     ("noncentral_planar", True, {"noncentral": 1, "rig": 1, "stereo": 3, "axial": 3, "central": 8}),

@@ -1,16 +1,12 @@
 """Per-pixel target points (spec §6): exact grouping of dense matches, and the
 interpolation of sparse features by local homographies inside each grid's region."""
-import os
-import sys
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, os.path.dirname(__file__))
-from calib_truth import sim_dense, sim_sparse, true_plane_points  # noqa: E402
-
-from core.calib import build_pixel_table  # noqa: E402
-from core.calib.pixels import interpolate_grid  # noqa: E402
+from core.calib import build_pixel_table
+from core.calib.pixels import interpolate_grid
+from core.sim.truth import sim_dense, sim_sparse, true_plane_points
 
 
 def interpolation_errors(typ, order, seeds=(0, 1)):

@@ -1,17 +1,13 @@
 """Pose of a grid against calibrated rays (spec §7.3): linear (inhomogeneous for
 non-central rays, homogeneous null vector for central rays), ray–point refinement,
 RANSAC."""
-import os
-import sys
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, os.path.dirname(__file__))
-from calib_truth import make_truth  # noqa: E402
-
-from core.calib import DegenerateConfiguration, pose_from_rays, pose_from_rays_ransac  # noqa: E402
-from core.calib.pose import ray_point_residuals  # noqa: E402
+from core.calib import DegenerateConfiguration, pose_from_rays, pose_from_rays_ransac
+from core.calib.pose import ray_point_residuals
+from core.sim.truth import make_truth
 
 CAMS = [("central", "central"), ("axial", "axial"), ("stereo", "axial"), ("rig", "noncentral"),
         ("noncentral", "noncentral")]

@@ -6,17 +6,12 @@ refusals (not a pushbroom, too few grids, a 3D target).
 """
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-from chain_scenes import dense_scene  # noqa: E402
-
-from core.calib.degeneracy import DegenerateConfiguration  # noqa: E402
-from core.calib.pushbroom import calibrate_pushbroom, track_coordinate  # noqa: E402
+from core.calib.degeneracy import DegenerateConfiguration
+from core.calib.pushbroom import calibrate_pushbroom, track_coordinate
+from core.sim.scenes import dense_scene
 
 
 def grids_of(ms, swap=False):

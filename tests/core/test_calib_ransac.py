@@ -1,16 +1,12 @@
 """Linear solvers inside LO-RANSAC (spec §4.5, issue item 6): 10% wrong matches do not
 spoil the initialisation, and the flagged pixels are the planted ones."""
-import os
-import sys
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, os.path.dirname(__file__))
-from calib_truth import make_truth, pose_errors  # noqa: E402
-
-from core.calib import DegenerateConfiguration, ransac  # noqa: E402
-from core.calib.ransac import linear_ransac  # noqa: E402
+from core.calib import DegenerateConfiguration, ransac
+from core.calib.ransac import linear_ransac
+from core.sim.truth import make_truth, pose_errors
 
 
 @pytest.mark.parametrize("method,camera,planar,K", [

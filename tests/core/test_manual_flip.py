@@ -8,16 +8,11 @@ every pose through the reference grid's plane, still fitting every ray exactly.
 """
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from core.calib.chain import SIDE_FLIP, CalibrationError, calibrate_generic
-
-sys.path.insert(0, str(Path(__file__).parent))
-from chain_scenes import dense_scene  # noqa: E402
+from core.sim.scenes import dense_scene
 
 M = np.diag([1.0, 1.0, -1.0])
 

@@ -4,18 +4,14 @@ With planar grids only, reflecting the solution through grid 0's plane is anothe
 exact solution; Raycal's convention is "camera on the +z side of grid 0" (the side
 the printed face points to; the simulator shows grids from that side too).
 """
-import os
-import sys
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, os.path.dirname(__file__))
-from calib_truth import make_truth, pose_errors  # noqa: E402
-
-from core.calib import axial_planar, central_planar, noncentral_planar  # noqa: E402
-from core.calib.linear_base import MIRROR_NOTE, mirror_poses, rays_reference_point  # noqa: E402
-from core.calib.ransac import linear_residuals  # noqa: E402
+from core.calib import axial_planar, central_planar, noncentral_planar
+from core.calib.linear_base import MIRROR_NOTE, mirror_poses, rays_reference_point
+from core.calib.ransac import linear_residuals
+from core.sim.truth import make_truth, pose_errors
 
 SOLVERS = [(central_planar, "central"), (noncentral_planar, "rig"), (axial_planar, "stereo")]
 

@@ -1,13 +1,13 @@
 """Model selection by cross-validation recommends the camera's true kind.
 
-Dense per-pixel scenes (tests/core/chain_scenes.py) with σ = 0.3 px; the three generic
+Dense per-pixel scenes (core/sim/scenes.py) with σ = 0.3 px; the three generic
 models are fitted and cross-validated (5 folds); the sweep over 40 seeds and every
 camera type is benchmarks/model_selection.py.
 """
 import pytest
 
-from chain_scenes import dense_scene
 from core.calib.compare import GENERIC_MODELS, compare_models
+from core.sim.scenes import dense_scene
 
 
 @pytest.mark.parametrize("ctype,grids,kind", [("pinhole", 8, "central"),

@@ -3,20 +3,16 @@ robust calibration flags them, the noise-only figures are met and the flagged po
 the planted ones; the flags are written back to a copy of the match set."""
 from __future__ import annotations
 
-import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-from chain_scenes import dense_scene, errors  # noqa: E402
-
-from core.calib.chain import calibrate_generic  # noqa: E402
-from core.calib.outliers import (detect_outliers, flag_outliers,  # noqa: E402
+from core.calib.chain import calibrate_generic
+from core.calib.outliers import (detect_outliers, flag_outliers,
                                  local_inconsistency, robust_sigma)
-from core.matches import FLAG_RESIDUAL_OUTLIER, REJECTED  # noqa: E402
+from core.matches import FLAG_RESIDUAL_OUTLIER, REJECTED
+from core.sim.scenes import dense_scene, errors
 
 SIGMA = 0.5
 

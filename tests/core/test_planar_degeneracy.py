@@ -1,18 +1,14 @@
 """Each degenerate configuration named by the spec (§2.4, §10.2, §10.4) gives its
 error or warning — never a silent wrong answer."""
-import os
-import sys
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-sys.path.insert(0, os.path.dirname(__file__))
-from calib_truth import grid_pose, make_truth, pose_errors  # noqa: E402
-
-from core.calib import (DegenerateConfiguration, axial_3d, axial_planar,  # noqa: E402
+from core.calib import (DegenerateConfiguration, axial_3d, axial_planar,
                         axial_planar_two_views, central_3d, central_planar, noncentral_3d,
                         noncentral_planar)
+from core.sim.truth import grid_pose, make_truth, pose_errors
 
 
 def rz(deg):

@@ -1,4 +1,4 @@
-"""Ground truth for the linear-calibration tests: exact per-pixel matches.
+"""Ground truth for the linear-calibration tests and benchmarks: exact per-pixel matches.
 
 Rays of a central, axial or non-central camera (camera frame, looking along +z)
 are intersected with planar grids or cut at random depths (3D targets), so that
@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
+from core.errors import RaycalError
 
 
 @dataclass
@@ -61,7 +63,7 @@ def camera_rays(kind, n, rng, half_fov_deg=35.0):
     elif kind == "noncentral":
         o = rng.uniform(-0.3, 0.3, (n, 3))
     else:
-        raise ValueError(kind)
+        raise RaycalError(f"unknown ray-truth camera kind {kind!r}")
     return o, d, extra
 
 

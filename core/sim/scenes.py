@@ -1,4 +1,5 @@
-"""Simulated scenes for the complete-calibration tests (chain, bundle adjustment, outliers).
+"""Simulated scenes for the complete-calibration tests and benchmarks (chain, bundle
+adjustment, outliers).
 
 Grids face a simulator camera (core.sim.make_camera) from a window of its image, so
 they overlap as the chaining needs. Dense ("per pixel") mode: for a fixed pixel set,
