@@ -18,19 +18,16 @@ from __future__ import annotations
 import argparse
 import collections
 import os
-import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from core.models import FisheyeModel  # noqa: E402
-from core.sim import make_camera  # noqa: E402
-from core.sim.render import board_corners, direction, facing_pose, render_board  # noqa: E402
-from core.targets import DetectOptions, detect_image, detect_images, parse_target  # noqa: E402
+from core.models import FisheyeModel
+from core.sim import make_camera
+from core.sim.render import board_corners, direction, facing_pose, render_board
+from core.targets import DetectOptions, detect_image, detect_images, parse_target
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 if not DATA.is_dir():

@@ -1,29 +1,25 @@
 """Linear building blocks of generic calibration on the simulator: markdown tables of
 
 1. the error that interpolating sparse features adds to per-pixel target points
-   (spec §6; plain 4-point homography vs. the quadratic-corrected local warp);
+   (docs/algorithms.md §6; plain 4-point homography vs. the quadratic-corrected local warp);
 2. exact recovery of the linear solvers of each camera type's true kind from
-   noise-free per-pixel matches (spec §2–§4);
-3. the nullities of the linear systems on each class of data (E11, spec §5.7, §10.1).
+   noise-free per-pixel matches (docs/algorithms.md §2–§4);
+3. the nullities of the linear systems on each class of data (E11, docs/algorithms.md §5.7,
+   §10.1).
 
 Run: .venv/bin/python benchmarks/linear_calibration.py
 """
 from __future__ import annotations
 
-import os
-import sys
-
 import numpy as np
 from scipy.spatial import cKDTree
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests", "core"))
-from calib_truth import (make_truth, pose_errors, ray_angle_deg, sim_dense,  # noqa: E402
-                         sim_sparse, true_plane_points)
-
-from core.calib import axial_planar, build_pixel_table, central_planar, fit_rays  # noqa: E402
-from core.calib import noncentral_planar  # noqa: E402
-from core.calib.degeneracy import NULLITY_TOL  # noqa: E402
-from core.calib.nullity import spectrum  # noqa: E402
+from core.calib import axial_planar, build_pixel_table, central_planar, fit_rays
+from core.calib import noncentral_planar
+from core.calib.degeneracy import NULLITY_TOL
+from core.calib.nullity import spectrum
+from core.sim.truth import (make_truth, pose_errors, ray_angle_deg, sim_dense, sim_sparse,
+                            true_plane_points)
 
 SEEDS = (0, 1, 2)
 

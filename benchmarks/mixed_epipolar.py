@@ -1,10 +1,12 @@
-"""Mixed-camera epipolar geometry: the papers' experiments (spec §6) rerun on synthetic data.
+"""Mixed-camera epipolar geometry: the papers' experiments (docs/epipolar.md §6) rerun on
+synthetic data.
 
     .venv/bin/python benchmarks/mixed_epipolar.py [--trials 200] [--b2-trials 8]
         [--hyper-trials 20] [--seed 0]
 
 Prints markdown tables, side by side with the figures of [S] (Sturm, OMNIVIS 2002) and
-[B] (Barreto & Daniilidis, CVPR 2006), and the spec's indicative synthetic baselines:
+[B] (Barreto & Daniilidis, CVPR 2006), and the indicative synthetic baselines of
+docs/epipolar.md §6 ("spec baseline"):
 
 * S-1 persp + para 3×4 F from 20 points: residual, epipolar circles through both epipoles;
 * S-2 para self-calibration from a 7-point plane homography;
@@ -19,15 +21,12 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from core import epipolar as ep  # noqa: E402
-from core.epipolar import experiments as xp  # noqa: E402
-from core.epipolar.synthetic import (PAIR_TYPES, add_noise, add_outliers, pair_cameras,  # noqa: E402
+from core import epipolar as ep
+from core.epipolar import experiments as xp
+from core.epipolar.synthetic import (PAIR_TYPES, add_noise, add_outliers, pair_cameras,
                                      sample_scene)
 
 SIGMAS = (0.0, 0.25, 0.5, 1.0)
@@ -201,8 +200,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     print("## Mixed-camera epipolar geometry — synthetic reruns of [S] and [B]")
-    print("\nGeometry (spec §6): para r = 230 px, centre (512, 384), 1024×768; perspective "
-          "640×480, f = 800 px, 1.9 m from the para camera; scene depth 1–5 m; Gaussian noise σ "
+    print("\nGeometry (docs/epipolar.md §6): para r = 230 px, centre (512, 384), 1024×768; "
+          "perspective 640×480, f = 800 px, 1.9 m from the para camera; scene depth 1–5 m; "
+          "Gaussian noise σ "
           f"on both images; medians over {args.trials} trials unless stated. Para mirror axis up, so "
           "the scene is imaged near the horizon circle.")
     b1()

@@ -14,19 +14,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "core"))
-
-from chain_scenes import DENSE_SETUP, dense_scene  # noqa: E402  (the tests' scene builder)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")     # before numpy is imported
 
 from core.calib.compare import GENERIC_MODELS, compare_models  # noqa: E402
 from core.sim import camera_geometry, make_camera  # noqa: E402
+from core.sim.scenes import DENSE_SETUP, dense_scene  # noqa: E402
 
 DEFAULT_TYPES = ("pinhole", "fisheye", "parabolic", "hyperbolic", "stereo",
                  "spherical-axial", "rig", "pushbroom", "hyperbolic-offaxis")
