@@ -1,4 +1,4 @@
-"""Pose-chaining page: the "Flip side" button and the mirror toggle (spec §13 row 7).
+"""Pose-chaining page: the "Flip side" button and the mirror toggle (docs/algorithms.md §13 row 7).
 
 After a generic central calibration of planar grids, the button is enabled; pressing it
 with a grid selected re-runs the calibration in the background with that grid flipped

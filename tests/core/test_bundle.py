@@ -1,4 +1,4 @@
-"""Ray–point bundle adjustment (spec §5.5): Jacobians, convergence, robust loss,
+"""Ray–point bundle adjustment (docs/algorithms.md §5.5): Jacobians, convergence, robust loss,
 reprojection weights and covariance, on small exact scenes built here.
 
 Each scene: rays of a central / axial / non-central camera (camera frame = model frame of

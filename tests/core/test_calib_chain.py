@@ -1,4 +1,5 @@
-"""Complete generic calibration by pose chaining (spec §5.1–§5.3, §5.6) on the simulator.
+"""Complete generic calibration by pose chaining (docs/algorithms.md §5.1–§5.3, §5.6) on the
+simulator.
 
 Guards: exact recovery of rays and poses from noise-free per-pixel matches for every
 simulator camera type with its true kind; the added error of sparse chessboard corners
@@ -125,7 +126,7 @@ def test_cancel_stops_the_chain():
 @pytest.mark.parametrize("ctype,max_median_deg", [("pinhole", 0.02), ("fisheye", 0.3)])
 def test_sparse_corners_interpolation_error(ctype, max_median_deg):
     """Noise-free chessboard corners: rays at other grids' corners come from local
-    homography interpolation (spec §6); the error this adds is measured here."""
+    homography interpolation (docs/algorithms.md §6); the error this adds is measured here."""
     ms, truth = sparse_scene(ctype, K=8, seed=0)
     cal = calibrate_generic(ms, "central", robust=False)
     assert cal.info["pixel_mode"] == "interpolate"

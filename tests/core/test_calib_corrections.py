@@ -1,5 +1,5 @@
-"""The places where the thesis is misprinted or incomplete ([!] / [I] of the spec):
-each test fails if the corrected form is replaced by the printed one."""
+"""The places where the thesis is misprinted or incomplete (the corrections and reformulations
+of docs/algorithms.md): each test fails if the corrected form is replaced by the printed one."""
 
 import numpy as np
 
@@ -13,8 +13,9 @@ from core.sim.truth import make_truth, pose_errors
 
 
 def test_planar_central_is_plane_based_calibration():
-    """Spec §3.3 [I]: H_0y ~ K_v R_v [r1 r2 t-O] with K_v = [[Oz,0,Ox],[0,Oz,Oy],[0,0,1]],
-    R_v = diag(1,1,-1): a virtual pinhole of focal length O_z."""
+    """docs/algorithms.md §3.3 (reformulation): H_0y ~ K_v R_v [r1 r2 t-O] with
+    K_v = [[Oz,0,Ox],[0,Oz,Oy],[0,0,1]], R_v = diag(1,1,-1): a virtual pinhole of focal
+    length O_z."""
     tr = make_truth("central", K=3, n=100, seed=0)
     O = tr.center
     for y in (1, 2):
@@ -29,8 +30,9 @@ def test_planar_central_is_plane_based_calibration():
 
 
 def test_noncentral_planar_affine_ambiguity_removed_by_orthonormality():
-    """Spec §2.3 [I]: the null vector fixes the motion only up to A = [[1,0,α1],[0,1,α2],[0,0,σ]];
-    the data cannot remove it (collinearity is affine-invariant), orthonormality does."""
+    """docs/algorithms.md §2.3 (reformulation): the null vector fixes the motion only up to
+    A = [[1,0,α1],[0,1,α2],[0,0,σ]]; the data cannot remove it (collinearity is
+    affine-invariant), orthonormality does."""
     tr = make_truth("rig", K=3, n=150, seed=1)
     norm = Normalization.fit(list(tr.Q))
     Qn = norm.apply(list(tr.Q))
@@ -47,8 +49,9 @@ def test_noncentral_planar_affine_ambiguity_removed_by_orthonormality():
 
 
 def test_axial_planar_completion_recovers_the_eliminated_coefficient():
-    """Spec §4.4 [I]: after the coplanarity elimination, u = λ t'_3 solves six quadratics;
-    the poses and the axis then follow exactly (the thesis leaves this step out)."""
+    """docs/algorithms.md §4.4 (completion): after the coplanarity elimination, u = λ t'_3
+    solves six quadratics; the poses and the axis then follow exactly (the thesis leaves
+    this step out)."""
     for seed in range(3):
         tr = make_truth("axial", K=3, n=150, seed=seed)
         res = axial_planar(*tr.Q)
@@ -57,8 +60,8 @@ def test_axial_planar_completion_recovers_the_eliminated_coefficient():
 
 
 def test_homogeneous_pose_system_for_central_rays():
-    """Spec §7.3 [I]: with central rays the pose system is homogeneous in (r1, r2, t-O);
-    solving it as inhomogeneous is meaningless, the null vector is exact."""
+    """docs/algorithms.md §7.3 (reformulation): with central rays the pose system is homogeneous
+    in (r1, r2, t-O); solving it as inhomogeneous is meaningless, the null vector is exact."""
     tr = make_truth("central", K=3, n=80, seed=2)
     o = np.broadcast_to(tr.center, tr.d.shape)
     R_bad, t_bad, cond = _linear_noncentral(o, tr.d, tr.Q[2], planar=True)

@@ -1,4 +1,5 @@
-"""Spec §10.4 trust warnings 3, 4 and 11 (core.calib.diagnostics) and their use by the chain."""
+"""docs/algorithms.md §10.4 trust warnings 3, 4 and 11 (core.calib.diagnostics) and their use
+by the chain."""
 from __future__ import annotations
 
 import numpy as np

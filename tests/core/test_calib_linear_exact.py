@@ -1,4 +1,5 @@
-"""Noise-free per-pixel data → exact recovery by every linear solver (spec §2–§4).
+"""Noise-free per-pixel data → exact recovery by every linear solver (docs/algorithms.md
+§2–§4).
 
 Ground truth from core/sim/truth.py (rays of central, axial, stereo, rig and
 generic non-central cameras intersected with grids). Required: ray angle error

@@ -1,9 +1,9 @@
 """Every simulator camera type, per-pixel (dense) noise-free matches, 3 overlapping
 grids → the linear solver of the camera's true kind recovers poses and rays exactly;
-the solvers of the more general kinds refuse with the rank verdict (spec §5.7).
+the solvers of the more general kinds refuse with the rank verdict (docs/algorithms.md §5.7).
 
 Tolerances: pose error < 1e-6 relative; ray angle < 1e-6°, except the two spherical
-mirror cameras (nearly central, spec §4.5), whose simulated rays are themselves only
+mirror cameras (nearly central, docs/algorithms.md §4.5), whose simulated rays are themselves only
 exact to ~3e-7° (ray tracing) and whose linear axial solution is ill-conditioned:
 < 3e-6° there.
 """

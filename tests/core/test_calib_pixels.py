@@ -1,4 +1,4 @@
-"""Per-pixel target points (spec §6): exact grouping of dense matches, and the
+"""Per-pixel target points (docs/algorithms.md §6): exact grouping of dense matches, and the
 interpolation of sparse features by local homographies inside each grid's region."""
 
 import numpy as np
@@ -104,8 +104,8 @@ def test_common_and_index():
 
 @pytest.mark.parametrize("typ,gain", [("fisheye", 3.0), ("pinhole", 0.5)])
 def test_collinear_interpolation_of_a_central_camera(typ, gain):
-    """Spec §6 / E12: re-deriving the interpolated points from the calibrated centre and
-    a direction field fitted over the features of all grids (global collinearity), with
+    """docs/algorithms.md §6 / E12: re-deriving the interpolated points from the calibrated
+    centre and a direction field fitted over the features of all grids (global collinearity), with
     recalibration, cuts the fisheye's interpolation error ≥ 3× (the local homography
     assumes a locally perspective view); on a pinhole, already near-exact, it stays within
     2× of the plain error and far below a hundredth of a pitch."""

@@ -1,4 +1,4 @@
-"""Pose of a grid against calibrated rays (spec §7.3): linear (inhomogeneous for
+"""Pose of a grid against calibrated rays (docs/algorithms.md §7.3): linear (inhomogeneous for
 non-central rays, homogeneous null vector for central rays), ray–point refinement,
 RANSAC."""
 

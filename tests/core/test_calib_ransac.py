@@ -1,5 +1,5 @@
-"""Linear solvers inside LO-RANSAC (spec §4.5, issue item 6): 10% wrong matches do not
-spoil the initialisation, and the flagged pixels are the planted ones."""
+"""Linear solvers inside LO-RANSAC (docs/algorithms.md §4.5, issue item 6): 10% wrong matches
+do not spoil the initialisation, and the flagged pixels are the planted ones."""
 
 import numpy as np
 import pytest

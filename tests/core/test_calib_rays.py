@@ -1,4 +1,5 @@
-"""Ray fitting from posed grid points (spec §3.4, §4.5, §5.4) and the PixelTable version."""
+"""Ray fitting from posed grid points (docs/algorithms.md §3.4, §4.5, §5.4) and the PixelTable
+version."""
 import numpy as np
 
 from core.calib import fit_ray_axial, fit_ray_noncentral, fit_rays, fit_rays_central

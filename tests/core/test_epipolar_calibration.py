@@ -1,5 +1,6 @@
 """Plane homographies, para self-calibration, calibration transfer and radial distortion
-from a para · division pair (spec §4, §5): exact on noise-free data, refusals with reasons."""
+from a para · division pair (docs/epipolar.md §4, §5): exact on noise-free data, refusals with
+reasons."""
 import dataclasses
 
 import numpy as np
@@ -35,7 +36,7 @@ def test_plane_homography_maps_para_points_and_has_n_c_as_null_vector():
     assert np.abs(ep.transfer_points(H, PARA.project(X), "sturm4") - PERSP.project(X)).max() < 1e-8
     v = np.linalg.svd(H)[2][-1]
     assert ep.same_up_to_scale(v[:, None], PARA.null_vector()[:, None]) < 1e-10
-    # F ~ [e_p]x H for any plane (spec §4.1)
+    # F ~ [e_p]x H for any plane (docs/epipolar.md §4.1)
     e = PERSP.K @ PERSP.R @ (PARA.center - PERSP.center)
     F = ep.fundamental_from_cameras(PERSP, PARA).F
     assert ep.same_up_to_scale(ep.lifting.skew(e) @ H, F) < 1e-10
@@ -86,7 +87,7 @@ def test_one_fundamental_matrix_is_refused_with_the_reason():
     with pytest.raises(ep.Underdetermined):
         ep.para_from_fundamentals([(F, "right")])
     # the ambiguity is real: another point of F's null line is a valid para camera too,
-    # and F is exactly "essential" for it (spec §4.3)
+    # and F is exactly "essential" for it (docs/epipolar.md §4.3)
     N = np.linalg.svd(F)[2][-2:].T
     n = PARA.null_vector() / np.linalg.norm(PARA.null_vector())
     w = N.T @ n

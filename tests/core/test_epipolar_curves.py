@@ -1,4 +1,4 @@
-"""Epipolar curves in pixels (spec §2.4): distances to lines/circles/conics, epipoles,
+"""Epipolar curves in pixels (docs/epipolar.md §2.4): distances to lines/circles/conics, epipoles,
 line-pair splitting, and the clipped polylines a GUI draws for a clicked pixel."""
 import numpy as np
 import pytest

@@ -1,5 +1,5 @@
-"""Lifted fundamental matrices of every catalogue pair (spec §2.2): ground truth, shape,
-rank, linear estimation (noise-free and noisy), the structured persp · hyperbolic fit, and
+"""Lifted fundamental matrices of every catalogue pair (docs/epipolar.md §2.2): ground truth,
+shape, rank, linear estimation (noise-free and noisy), the structured persp · hyperbolic fit, and
 the pairs without a bilinear form."""
 import numpy as np
 import pytest
@@ -16,7 +16,7 @@ def scene(k1, k2, n, seed):
     return c1, c2, p1, p2
 
 
-SHAPES = {  # spec §2.2: (size, rank)
+SHAPES = {  # docs/epipolar.md §2.2: (size, rank)
     ("persp", "persp"): ((3, 3), 2), ("affine", "affine"): ((3, 3), 2),
     ("persp", "affine"): ((3, 3), 2), ("persp", "para"): ((3, 4), 2),
     ("affine", "para"): ((3, 4), 2), ("para", "para"): ((4, 4), 2),

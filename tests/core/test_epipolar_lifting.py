@@ -1,5 +1,5 @@
-"""Lifted coordinates (spec §1.6): Sturm's 4-lift, Barreto's Veronese map Γ, lifted conics,
-lines, envelopes and collineations, with the reconstructed eq. 19 transformation rules."""
+"""Lifted coordinates (docs/epipolar.md §1.6): Sturm's 4-lift, Barreto's Veronese map Γ, lifted
+conics, lines, envelopes and collineations, with the reconstructed eq. 19 transformation rules."""
 import numpy as np
 import pytest
 

@@ -1,4 +1,4 @@
-"""One test per misprint of the papers that the spec lists (§8): each checks the corrected
+"""One test per misprint of the papers listed in docs/epipolar.md §8: each checks the corrected
 formula and, where the printed one is well-formed, that the printed one fails."""
 import numpy as np
 import pytest

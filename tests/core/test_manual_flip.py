@@ -1,5 +1,5 @@
-"""Manual side flips and the mirror option of the generic calibration (spec §3.3 step 5,
-§13 row 7, §1 "Mirror ambiguity"): core.calib.chain.calibrate_generic(flips=, mirror=).
+"""Manual side flips and the mirror option of the generic calibration (docs/algorithms.md §3.3
+step 5, §13 row 7, §1 "Mirror ambiguity"): core.calib.chain.calibrate_generic(flips=, mirror=).
 
 Noise-free dense central scene: the automatic solution is exact, so a flipped grid must
 be exactly that solution's pose reflected through the centre (its points on the other

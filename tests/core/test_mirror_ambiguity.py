@@ -1,4 +1,5 @@
-"""Planar mirror ambiguity (spec §1 [I]) and the per-grid side ambiguity (spec §3.3 step 5).
+"""Planar mirror ambiguity (docs/algorithms.md §1) and the per-grid side ambiguity
+(docs/algorithms.md §3.3 step 5).
 
 With planar grids only, reflecting the solution through grid 0's plane is another
 exact solution; Raycal's convention is "camera on the +z side of grid 0" (the side

@@ -286,8 +286,8 @@ def test_unified_special_cases():
 
 # --- para-catadioptric and division: liftings, frames, equivalence ----------------------------
 def test_para_matches_mirror_simulation_and_sturm_frame():
-    # Sturm's physical model (spec §1.3): mirror Z = m(X²+Y²) − 1/(4m), focus at the origin,
-    # orthographic camera (u, v) = ((kX + t1)/d, (kY + t2)/d). The viewpoint → mirror-point
+    # Sturm's physical model (docs/epipolar.md §1.3): mirror Z = m(X²+Y²) − 1/(4m), focus at the
+    # origin, orthographic camera (u, v) = ((kX + t1)/d, (kY + t2)/d). The viewpoint → mirror-point
     # ray in Sturm's frame is the mirror point itself; our frame flips Z.
     mm, k, dd, t1, t2 = 0.8, 350.0, 1.3, 820.0, 610.0
     cam = ParaCatadioptricModel(r=k / (2 * mm * dd), x0=t1 / dd, y0=t2 / dd, image_size=(1280, 960))
@@ -327,7 +327,7 @@ def test_lift_matrix_back_projects_sturm_lift(cls_args):
     ray = (B @ sturm_lift(q).T).T
     ray /= np.linalg.norm(ray, axis=1, keepdims=True)
     np.testing.assert_allclose(ray[ok], d[ok], atol=1e-12)        # parallel with positive sign
-    # spec eq. 10 (para) / §1.6 (division): the right null vector
+    # docs/epipolar.md §1.3 eq. 10 (para) / §1.6 (division): the right null vector
     if cls is ParaCatadioptricModel:
         n = np.array([m.r ** 2 + m.x0 ** 2 + m.y0 ** 2, m.x0, m.y0, 1.0])
     else:
@@ -350,7 +350,8 @@ def test_division_forward_map_is_the_spec_formula():
     m = DivisionModel(cx=600.0, cy=500.0, f=450.0, xi_d=-8e-7, image_size=(1280, 960))
     rng = np.random.default_rng(4)
     X = random_directions(rng, 300, math.radians(80))
-    # spec §1.5: ð(x) ~ (x, y, (z + sqrt(z² − 4ξ(x²+y²)))/2) applied to K x, K = diag(f, f, 1)
+    # docs/epipolar.md §1.5: ð(x) ~ (x, y, (z + sqrt(z² − 4ξ(x²+y²)))/2) applied to K x,
+    # K = diag(f, f, 1)
     x, y, z = m.f * X[:, 0], m.f * X[:, 1], X[:, 2]
     w = (z + np.sqrt(z ** 2 - 4 * m.xi_d * (x ** 2 + y ** 2))) / 2
     np.testing.assert_allclose(m.project(X), np.column_stack([x / w + 600.0, y / w + 500.0]),

@@ -1,4 +1,4 @@
-"""Each degenerate configuration named by the spec (§2.4, §10.2, §10.4) gives its
+"""Each degenerate configuration named by docs/algorithms.md (§2.4, §10.2, §10.4) gives its
 error or warning — never a silent wrong answer."""
 
 import numpy as np
