@@ -55,6 +55,7 @@ def mapped(cal, ms, iid):
     return ms[iid].points @ cal.R[j].T + cal.t[j]
 
 
+@pytest.mark.slow
 def test_flip_button_reruns_with_the_grid_flipped(qtbot, page):
     win, chain = page
     ms = win.state.matches

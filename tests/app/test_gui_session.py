@@ -44,6 +44,7 @@ def make_window(qtbot, tmp_path, monkeypatch):
         w.runner.wait(30_000)
 
 
+@pytest.mark.slow
 def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     win = make_window()
     st = win.state

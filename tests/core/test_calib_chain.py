@@ -236,6 +236,7 @@ def test_calibration_result_round_trip():
     assert any("mirror" in w for w in cal.warnings)
 
 
+@pytest.mark.slow
 def test_poor_axial_linear_start_is_rerun_from_the_central_start():
     """Stereo, σ 0.3 px, 16 grids, seed 1: the axial linear start fits its three grids
     (after its polish) but leads the chain into a wrong basin (17 % of the observations
@@ -253,6 +254,7 @@ def test_poor_axial_linear_start_is_rerun_from_the_central_start():
     assert cal.n_outliers() < 0.02 * cal.n_observations()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [4, 20])
 def test_stereo_chained_on_axial_rays_after_a_central_init(seed):
     """Sparse stereo data (every 30 px, 12 grids, σ 0.3 px): the axial linear start fails

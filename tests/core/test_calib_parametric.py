@@ -79,6 +79,7 @@ def test_pinhole_cannot_image_a_200_degree_fisheye_but_fisheye_can():
     assert pin.rms_px() > 3 * fish.rms_px()
 
 
+@pytest.mark.slow
 def test_comparison_recommends_the_simplest_adequate_model():
     cam = make_camera("pinhole", seed=2)
     ms, _, _ = scene(cam, 6, noise=0.3, seed=2)
@@ -154,6 +155,7 @@ def test_common_cv_rms_caps_a_few_gross_predictions():
     assert common["generic-axial"] < common["generic-noncentral"] < np.sqrt(np.mean(a ** 2))
 
 
+@pytest.mark.slow
 def test_uncertainty_map_agrees_with_monte_carlo():
     """Spread of projections over 50 noise draws vs the predicted covariance (±20 %)."""
     sigma = 0.5

@@ -69,6 +69,7 @@ def test_what_the_conversion_costs_is_reported():
     assert "80°" in text and "large fit error" in text
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("target", ["pinhole", "fisheye"])
 def test_noncentral_rig_to_central_reports_a_large_error_and_why(target):
     conv = convert_model(make_camera("rig", image_size=(480, 240)), target, max_samples=600)

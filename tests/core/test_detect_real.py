@@ -53,6 +53,7 @@ def detected():
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not DATA.is_dir(), reason="shared real data not present")
 @pytest.mark.parametrize("folder", list(SETS))
 def test_raycal_finds_at_least_what_opencv_finds(detected, folder):

@@ -41,6 +41,7 @@ def visible_views(cam, angles, dists, board, n, seed, margin=6):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("camera", list(CAMERAS))
 def test_chessboard_corner_accuracy_and_rate(camera):
     cam, angles, dists = CAMERAS[camera]
@@ -99,6 +100,7 @@ def test_mirrored_optics_keep_labels_consistent(spec):
         assert np.percentile(e, 95) < 0.3
 
 
+@pytest.mark.slow
 def test_rectified_views_rescue_board_near_fisheye_rim():
     cam = FisheyeModel(fx=150, fy=150, cx=319.5, cy=319.5, theta_max=np.radians(110),
                        image_size=(640, 640))

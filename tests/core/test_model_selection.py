@@ -10,6 +10,7 @@ from core.calib.compare import GENERIC_MODELS, compare_models
 from core.sim.scenes import dense_scene
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ctype,grids,kind", [("pinhole", 8, "central"),
                                               ("stereo", 8, "axial"),
                                               ("rig", 16, "noncentral")])

@@ -17,6 +17,7 @@ from core.sim.scenes import dense_scene, errors
 SIGMA = 0.5
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ctype,seed,step", [("pinhole", 0, 24), ("pinhole", 1, 24), ("stereo", 0, 16),
                                                 ("pushbroom", 0, 16)])
 def test_planted_outliers_are_flagged_and_figures_met(ctype, seed, step):
