@@ -90,6 +90,7 @@ def assert_same_image(got, want):
     assert got.shape == want.shape and (diff > 2).mean() < 0.002, (diff > 2).mean()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ctype, kind", [("hyperbolic-offaxis", "noncentral"), ("spherical-axial", "axial")])
 def test_noncentral_view_has_a_depth_control_and_says_where_it_is_exact(win, qtbot, tmp_path, ctype, kind):
     model = generic_of(ctype)

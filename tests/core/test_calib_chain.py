@@ -139,6 +139,7 @@ def test_sparse_corners_interpolation_error(ctype, max_median_deg):
     assert cal.rms_px() < 1.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ctype", ["pinhole", "stereo", "rig"])
 def test_noise_rms_matches_statistical_expectation(ctype):
     """σ = 0.5 px per coordinate, 12 grids, true kind: the per-coordinate reprojection
@@ -164,6 +165,7 @@ def test_noise_rms_matches_statistical_expectation(ctype):
     assert np.all(np.isfinite(cov.direction_std_rad()))
 
 
+@pytest.mark.slow
 def test_ray_errors_shrink_as_grids_are_added():
     ms, truth = dense_scene("pinhole", K=16, seed=4, noise_px=0.5, min_views=1)
     ids = ms.ids()
@@ -271,6 +273,7 @@ def test_stereo_chained_on_axial_rays_after_a_central_init(seed):
     assert np.median(errors(cal, ms, truth, align=True)["angle"]) < 0.25
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ctype,kind,K", [("pinhole", "central", 10), ("rig", "noncentral", 16)])
 def test_warm_start_from_a_calibration_on_more_grids(ctype, kind, K):
     """A cross-validation fold: starting from the full calibration's poses gives the

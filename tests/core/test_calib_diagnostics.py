@@ -3,6 +3,7 @@ by the chain."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from core.calib import diagnostics as dg
 from core.calib.chain import calibrate_generic
@@ -57,6 +58,7 @@ def test_minimal_noncentral_rays_flagged():
     assert dg.minimal_rays(n, "axial")[1] is None
 
 
+@pytest.mark.slow
 def test_chain_warns_of_minimal_rays_and_keeps_the_pixels():
     """Four grids of a rig: the pixels seen by two grids have exactly determined rays."""
     ms, _ = dense_scene("rig", K=4, seed=0, min_views=2)

@@ -43,6 +43,7 @@ def test_noise_free_recovery_is_exact(camera_type, model):
         assert np.abs(Rk - R[k]).max() < 1e-7 and np.abs(tk - t[k]).max() < 1e-7
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("camera_type", ["hyperbolic"])
 def test_unified_noise_free_fit_reproduces_the_projection(camera_type):
     """ξ, focal length and k1 trade off along a flat valley (Mei's model): the
@@ -67,6 +68,7 @@ def test_noise_rms_matches_statistical_expectation(camera_type, model):
     assert cal.rms_px() == pytest.approx(expected, rel=0.10)
 
 
+@pytest.mark.slow
 def test_pinhole_cannot_image_a_200_degree_fisheye_but_fisheye_can():
     cam = make_camera("fisheye", seed=1)
     ms, _, _ = scene(cam, 8, noise=0.2, seed=1)

@@ -52,6 +52,7 @@ def test_noise_degrades_gracefully():
     assert np.abs(pb.R - R).max() < 0.01
 
 
+@pytest.mark.slow
 def test_track_along_v_and_wrong_matches():
     """The track may be either pixel axis; 10 % of the matches moved 5–50 px change the
     fit by no more than the noise."""

@@ -48,6 +48,7 @@ def test_ransac_recovers_F_with_30_percent_outliers(k1, k2):
     assert_consensus(res, q1, q2, out, p1, p2, clean_rms=SIGMA)
 
 
+@pytest.mark.slow
 def test_ransac_hyperbolic_leaves_out_wrong_matches_the_structured_fit_bends_to():
     # in this scene two wrong matches far out in the hyperbolic image lie within the proxy's
     # threshold and the 13 parameters fit them exactly (leverage ≈ 1, clean rms 0.66 px);
