@@ -1,4 +1,4 @@
-"""Pose-chaining page: the "Flip side" button and the mirror toggle (spec §13 row 7).
+"""Pose-chaining page: the "Flip side" button and the mirror toggle (docs/algorithms.md §13 row 7).
 
 After a generic central calibration of planar grids, the button is enabled; pressing it
 with a grid selected re-runs the calibration in the background with that grid flipped
@@ -6,9 +6,6 @@ with a grid selected re-runs the calibration in the background with that grid fl
 side. The mirror toggle re-runs with every pose reflected through the reference plane.
 """
 from __future__ import annotations
-
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,9 +15,7 @@ pytest.importorskip("pytestqt")
 from PySide6.QtCore import Qt  # noqa: E402
 
 from app.main_window import MainWindow  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "core"))
-from chain_scenes import dense_scene  # noqa: E402
+from core.sim.scenes import dense_scene  # noqa: E402
 
 
 @pytest.fixture
@@ -60,6 +55,7 @@ def mapped(cal, ms, iid):
     return ms[iid].points @ cal.R[j].T + cal.t[j]
 
 
+@pytest.mark.slow
 def test_flip_button_reruns_with_the_grid_flipped(qtbot, page):
     win, chain = page
     ms = win.state.matches

@@ -1,4 +1,5 @@
-"""Complete generic calibration by pose chaining (spec §5.1–§5.3, §5.6) on the simulator.
+"""Complete generic calibration by pose chaining (docs/algorithms.md §5.1–§5.3, §5.6) on the
+simulator.
 
 Guards: exact recovery of rays and poses from noise-free per-pixel matches for every
 simulator camera type with its true kind; the added error of sparse chessboard corners
@@ -8,21 +9,16 @@ exclusion); the slightly-non-central pipeline; the result type's round trip.
 """
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-from chain_scenes import dense_scene, errors, sparse_scene, to_model_frame  # noqa: E402
-
-from core.calib.bundle import covariance, residuals  # noqa: E402
-from core.calib.chain import (CalibrationError, bundle_problem, calibrate_generic,  # noqa: E402
+from core.calib.bundle import covariance, residuals
+from core.calib.chain import (CalibrationError, bundle_problem, calibrate_generic,
                               fit_axis)
-from core.calib.degeneracy import DegenerateConfiguration  # noqa: E402
-from core.calib.result import Calibration  # noqa: E402
-from core.jobs import Cancelled  # noqa: E402
+from core.calib.degeneracy import DegenerateConfiguration
+from core.calib.result import Calibration
+from core.jobs import Cancelled
+from core.sim.scenes import dense_scene, errors, sparse_scene, to_model_frame
 
 # every simulator camera type whose true kind the generic chain calibrates exactly
 EXACT_TYPES = ["pinhole", "fisheye", "parabolic", "hyperbolic", "spherical", "spherical-axial",
@@ -130,7 +126,7 @@ def test_cancel_stops_the_chain():
 @pytest.mark.parametrize("ctype,max_median_deg", [("pinhole", 0.02), ("fisheye", 0.3)])
 def test_sparse_corners_interpolation_error(ctype, max_median_deg):
     """Noise-free chessboard corners: rays at other grids' corners come from local
-    homography interpolation (spec §6); the error this adds is measured here."""
+    homography interpolation (docs/algorithms.md §6); the error this adds is measured here."""
     ms, truth = sparse_scene(ctype, K=8, seed=0)
     cal = calibrate_generic(ms, "central", robust=False)
     assert cal.info["pixel_mode"] == "interpolate"
@@ -143,6 +139,7 @@ def test_sparse_corners_interpolation_error(ctype, max_median_deg):
     assert cal.rms_px() < 1.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ctype", ["pinhole", "stereo", "rig"])
 def test_noise_rms_matches_statistical_expectation(ctype):
     """σ = 0.5 px per coordinate, 12 grids, true kind: the per-coordinate reprojection
@@ -168,6 +165,7 @@ def test_noise_rms_matches_statistical_expectation(ctype):
     assert np.all(np.isfinite(cov.direction_std_rad()))
 
 
+@pytest.mark.slow
 def test_ray_errors_shrink_as_grids_are_added():
     ms, truth = dense_scene("pinhole", K=16, seed=4, noise_px=0.5, min_views=1)
     ids = ms.ids()
@@ -240,6 +238,7 @@ def test_calibration_result_round_trip():
     assert any("mirror" in w for w in cal.warnings)
 
 
+@pytest.mark.slow
 def test_poor_axial_linear_start_is_rerun_from_the_central_start():
     """Stereo, σ 0.3 px, 16 grids, seed 1: the axial linear start fits its three grids
     (after its polish) but leads the chain into a wrong basin (17 % of the observations
@@ -257,6 +256,7 @@ def test_poor_axial_linear_start_is_rerun_from_the_central_start():
     assert cal.n_outliers() < 0.02 * cal.n_observations()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [4, 20])
 def test_stereo_chained_on_axial_rays_after_a_central_init(seed):
     """Sparse stereo data (every 30 px, 12 grids, σ 0.3 px): the axial linear start fails
@@ -273,6 +273,7 @@ def test_stereo_chained_on_axial_rays_after_a_central_init(seed):
     assert np.median(errors(cal, ms, truth, align=True)["angle"]) < 0.25
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ctype,kind,K", [("pinhole", "central", 10), ("rig", "noncentral", 16)])
 def test_warm_start_from_a_calibration_on_more_grids(ctype, kind, K):
     """A cross-validation fold: starting from the full calibration's poses gives the

@@ -1,17 +1,14 @@
-"""Spec §10.4 trust warnings 3, 4 and 11 (core.calib.diagnostics) and their use by the chain."""
+"""docs/algorithms.md §10.4 trust warnings 3, 4 and 11 (core.calib.diagnostics) and their use
+by the chain."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
+import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-from chain_scenes import dense_scene  # noqa: E402
-
-from core.calib import diagnostics as dg  # noqa: E402
-from core.calib.chain import calibrate_generic  # noqa: E402
-from core.sim.poses import rotation_about  # noqa: E402
+from core.calib import diagnostics as dg
+from core.calib.chain import calibrate_generic
+from core.sim.poses import rotation_about
+from core.sim.scenes import dense_scene
 
 
 def _grid_points(n=11, side=10.0):
@@ -61,6 +58,7 @@ def test_minimal_noncentral_rays_flagged():
     assert dg.minimal_rays(n, "axial")[1] is None
 
 
+@pytest.mark.slow
 def test_chain_warns_of_minimal_rays_and_keeps_the_pixels():
     """Four grids of a rig: the pixels seen by two grids have exactly determined rays."""
     ms, _ = dense_scene("rig", K=4, seed=0, min_views=2)

@@ -1,23 +1,19 @@
 """Every simulator camera type, per-pixel (dense) noise-free matches, 3 overlapping
 grids → the linear solver of the camera's true kind recovers poses and rays exactly;
-the solvers of the more general kinds refuse with the rank verdict (spec §5.7).
+the solvers of the more general kinds refuse with the rank verdict (docs/algorithms.md §5.7).
 
 Tolerances: pose error < 1e-6 relative; ray angle < 1e-6°, except the two spherical
-mirror cameras (nearly central, spec §4.5), whose simulated rays are themselves only
+mirror cameras (nearly central, docs/algorithms.md §4.5), whose simulated rays are themselves only
 exact to ~3e-7° (ray tracing) and whose linear axial solution is ill-conditioned:
 < 3e-6° there.
 """
-import os
-import sys
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, os.path.dirname(__file__))
-from calib_truth import pose_errors, ray_angle_deg, sim_dense  # noqa: E402
-
-from core.calib import (DegenerateConfiguration, axial_planar, central_planar,  # noqa: E402
+from core.calib import (DegenerateConfiguration, axial_planar, central_planar,
                         fit_rays, noncentral_planar)
+from core.sim.truth import pose_errors, ray_angle_deg, sim_dense
 
 TYPES = ["pinhole", "fisheye", "parabolic", "hyperbolic", "spherical", "spherical-axial",
          "hyperbolic-offaxis", "stereo", "rig"]

@@ -44,6 +44,7 @@ def test_noise_free_recovery_is_exact(camera_type, model):
         assert np.abs(Rk - R[k]).max() < 1e-7 and np.abs(tk - t[k]).max() < 1e-7
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("camera_type", ["hyperbolic"])
 def test_unified_noise_free_fit_reproduces_the_projection(camera_type):
     """ξ, focal length and k1 trade off along a flat valley (Mei's model): the
@@ -68,6 +69,7 @@ def test_noise_rms_matches_statistical_expectation(camera_type, model):
     assert cal.rms_px() == pytest.approx(expected, rel=0.10)
 
 
+@pytest.mark.slow
 def test_pinhole_cannot_image_a_200_degree_fisheye_but_fisheye_can():
     cam = make_camera("fisheye", seed=1)
     ms, _, _ = scene(cam, 8, noise=0.2, seed=1)
@@ -80,6 +82,7 @@ def test_pinhole_cannot_image_a_200_degree_fisheye_but_fisheye_can():
     assert pin.rms_px() > 3 * fish.rms_px()
 
 
+@pytest.mark.slow
 def test_comparison_recommends_the_simplest_adequate_model():
     cam = make_camera("pinhole", seed=2)
     ms, _, _ = scene(cam, 6, noise=0.3, seed=2)
@@ -155,6 +158,7 @@ def test_common_cv_rms_caps_a_few_gross_predictions():
     assert common["generic-axial"] < common["generic-noncentral"] < np.sqrt(np.mean(a ** 2))
 
 
+@pytest.mark.slow
 def test_uncertainty_map_agrees_with_monte_carlo():
     """Spread of projections over 50 noise draws vs the predicted covariance (±20 %)."""
     sigma = 0.5

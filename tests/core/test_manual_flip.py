@@ -1,5 +1,5 @@
-"""Manual side flips and the mirror option of the generic calibration (spec §3.3 step 5,
-§13 row 7, §1 "Mirror ambiguity"): core.calib.chain.calibrate_generic(flips=, mirror=).
+"""Manual side flips and the mirror option of the generic calibration (docs/algorithms.md §3.3
+step 5, §13 row 7, §1 "Mirror ambiguity"): core.calib.chain.calibrate_generic(flips=, mirror=).
 
 Noise-free dense central scene: the automatic solution is exact, so a flipped grid must
 be exactly that solution's pose reflected through the centre (its points on the other
@@ -8,16 +8,11 @@ every pose through the reference grid's plane, still fitting every ray exactly.
 """
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from core.calib.chain import SIDE_FLIP, CalibrationError, calibrate_generic
-
-sys.path.insert(0, str(Path(__file__).parent))
-from chain_scenes import dense_scene  # noqa: E402
+from core.sim.scenes import dense_scene
 
 M = np.diag([1.0, 1.0, -1.0])
 
