@@ -1,0 +1,307 @@
+"""Self-calibration of a radially symmetric camera from views of an unknown plane (spec §9).
+
+Synopsis::
+
+    pairs = [ViewPair(p0, p1), ViewPair(p0b, p2)]           # matches (N, 2) px, image i ↔ j
+    fit = calibrate_at(pairs, centre=(511.5, 383.5), opts=RadialOptions(kind="central"))
+    fit.profile.radii_px, fit.profile.r, fit.profile.d         # the cones, circle by circle
+    res = self_calibrate_radial(pairs, (1024, 768), RadialOptions())   # radial_centre
+    model = profile_model(res.fit.profile, res.fit.centre, (1024, 768), focal_px=300)
+
+Pipeline at one candidate distortion centre (:func:`calibrate_at`): every pair is used in
+both directions (each image once as the reference, whose distortion circles carry the
+linear systems); per circle, Σ by RANSAC over 5-match samples
+(:mod:`.radial_circles`); the common scale on (b23, b13); K = [K_pair1→2 K_pair2→1 …]
+over the circles every direction has; its singular values decide the rank; central: the
+radii are K's first left singular vector (one scale); non-central: the refinement of
+:mod:`.radial_factor`. The distortion centre search is :mod:`.radial_centre`.
+
+Units: pixels px; cones (r, d) in the thesis frame of each camera (see
+:mod:`.radial_geometry`), central radii with d = 1 and an arbitrary common scale.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import SelfCalibrationError
+from .radial_circles import CircleFit, CircleOptions, Polar, bin_circles, circle_residuals, polar, \
+    solve_circle, stack_circles
+from .radial_factor import Block, central_radii, check_rank, left_basis, refine_noncentral
+from .radial_pose import fit_homography, motions_from_homography, ray_directions, transfer_px
+from .radial_profile import Profile
+
+KIND_CHOICES = ("central", "noncentral")
+
+
+def _clean_matches(a, b) -> tuple[np.ndarray, np.ndarray]:
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    if a.ndim != 2 or a.shape[1:] != (2,) or a.shape != b.shape:
+        raise SelfCalibrationError(f"a view pair needs two (N, 2) arrays of matches, got "
+                                   f"{np.shape(a)} and {np.shape(b)}")
+    ok = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
+    return a[ok], b[ok]
+
+
+@dataclass(frozen=True)
+class ViewPair:
+    """Matches between two views of the plane: ``first[k]`` ↔ ``second[k]``, (N, 2) px.
+
+    Both directions are used: the first view as the reference (its distortion circles
+    carry the systems), then the second. Dense matching computes one field per
+    direction (every pixel of one image matched into the other); pass the second
+    direction's matches as ``back_first`` ↔ ``back_second`` (points of the second view
+    on its own pixel grid); without them, the same matches serve both directions.
+    """
+
+    first: np.ndarray
+    second: np.ndarray
+    back_first: np.ndarray | None = None
+    back_second: np.ndarray | None = None
+
+    def __post_init__(self):
+        a, b = _clean_matches(self.first, self.second)
+        object.__setattr__(self, "first", a)
+        object.__setattr__(self, "second", b)
+        if (self.back_first is None) != (self.back_second is None):
+            raise SelfCalibrationError("back_first and back_second go together")
+        if self.back_first is None:
+            object.__setattr__(self, "back_first", a)
+            object.__setattr__(self, "back_second", b)
+        else:
+            a, b = _clean_matches(self.back_first, self.back_second)
+            object.__setattr__(self, "back_first", a)
+            object.__setattr__(self, "back_second", b)
+
+    def directions(self) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+        """((reference, other) with the first view as reference, the same for the second)."""
+        return (self.first, self.second), (self.back_second, self.back_first)
+
+
+@dataclass(frozen=True)
+class RadialOptions:
+    """kind: ``central`` or ``noncentral``; ring_width: px, width of a distortion circle
+    (a ring of the reference radius); min_matches: matches a circle needs (≥ 5); aspect:
+    known pixel aspect ratio γ (v offsets are divided by it); rank_tol, rank_gap: K has
+    rank 2 when s2/s1 > rank_tol and s2 > rank_gap · s3; circles: the per-circle RANSAC options."""
+
+    kind: str = "central"
+    ring_width: float = 2.0
+    min_matches: int = 8
+    aspect: float = 1.0
+    rank_tol: float = 1e-6
+    rank_gap: float = 10.0
+    circles: CircleOptions = field(default_factory=CircleOptions)
+
+    def __post_init__(self):
+        if self.kind not in KIND_CHOICES:
+            raise SelfCalibrationError(f"kind must be one of {', '.join(KIND_CHOICES)}, got {self.kind!r}")
+        if self.min_matches < 5:
+            raise SelfCalibrationError(f"a circle needs at least 5 matches, got min_matches={self.min_matches}")
+        if not (self.ring_width > 0 and self.aspect > 0):
+            raise SelfCalibrationError("ring_width and aspect must be positive")
+
+
+@dataclass(frozen=True)
+class DirectedCircles:
+    """One direction of a pair: which view is the reference, the matches' polar
+    coordinates, and per used circle (ring index → indices into the matches, fit)."""
+
+    pair: int
+    reverse: bool
+    pol: Polar
+    rings: dict[int, np.ndarray]
+    fits: dict[int, CircleFit]
+
+
+@dataclass(frozen=True)
+class RadialFit:
+    """The calibration at one centre.
+
+    centre (2,) px; profile: the cones; K (n, 4 × directions); singular_values of K;
+    directions: per direction its circles; score: px, the centre-search score (truncated
+    RMS of the azimuth residuals of the rank-constrained K and, central, of the
+    homography transfer); rms_px: RMS azimuth residual of the inliers; warnings.
+    """
+
+    centre: np.ndarray
+    profile: Profile
+    K: np.ndarray
+    singular_values: np.ndarray
+    directions: tuple[DirectedCircles, ...]
+    score: float
+    rms_px: float
+    warnings: tuple[str, ...] = ()
+
+
+def _directed(pairs: list[ViewPair], centre, opts: RadialOptions) -> list[DirectedCircles]:
+    out = []
+    for k, pr in enumerate(pairs):
+        for reverse, (ref, oth) in zip((False, True), pr.directions()):
+            pol = polar(ref, oth, centre, opts.aspect)
+            groups = bin_circles(pol.r_ref, opts.ring_width, opts.min_matches)
+            rings, fits = {}, {}
+            for g in groups:
+                ring = int(np.floor(pol.r_ref[g[0]] / opts.ring_width))
+                fit = solve_circle(pol.alpha[g], pol.beta[g], pol.r_other[g], opts.circles)
+                if fit.inliers.sum() >= 5:
+                    rings[ring], fits[ring] = g, fit
+            out.append(DirectedCircles(k, reverse, pol, rings, fits))
+    return out
+
+
+def _truncated_rms(e: np.ndarray, cap: float) -> float:
+    """√mean(min(e, cap)²) over the finite errors (px); ``cap`` when there are none."""
+    e = np.asarray(e, float)
+    e = e[np.isfinite(e)]
+    return float(np.sqrt(np.mean(np.minimum(e, cap) ** 2))) if len(e) else cap
+
+
+def calibrate_at(pairs: list[ViewPair], centre, opts: RadialOptions = RadialOptions(),
+                 resolve: bool = True) -> RadialFit:
+    """Self-calibrate with the distortion centre fixed at ``centre`` (u, v) px.
+
+    resolve: False skips the non-central refinement (the score needs only K); the
+    profile is then the central one.
+
+    Raises SelfCalibrationError on degenerate input, with the reason: no view pair, too
+    few circles with ≥ ``min_matches`` matches, a degenerate motion (b13 = b23 = 0, or K of
+    rank 1 for the non-central model).
+    """
+    if not pairs:
+        raise SelfCalibrationError("radially symmetric self-calibration needs at least one view pair")
+    centre = np.asarray(centre, float).reshape(2)
+    dirs = _directed(pairs, centre, opts)
+    common = sorted(set.intersection(*(set(d.rings) for d in dirs)))
+    need = 3 if opts.kind == "central" else 6
+    if len(common) < need:
+        counts = [len(d.rings) for d in dirs]
+        raise SelfCalibrationError(
+            f"only {len(common)} distortion circles have at least {opts.min_matches} matches in every "
+            f"direction of every view pair (per direction: {counts}); need {need} — add matches, "
+            "widen ring_width or lower min_matches")
+    blocks_K, tails = [], []
+    for d in dirs:
+        Kb, b, _ = stack_circles([d.fits[r].sigma for r in common])
+        blocks_K.append(Kb)
+        tails.append(b)
+    K = np.hstack(blocks_K)
+    s = np.linalg.svd(K, compute_uv=False)
+    warnings = []
+    w = check_rank(s, opts.kind, opts.rank_tol, opts.rank_gap)
+    if w:
+        warnings.append(w)
+    radii_px = np.array([np.mean(np.concatenate([d.pol.r_ref[d.rings[r]] for d in dirs])) for r in common])
+    rc = central_radii(K)
+    # rank-constrained reconstruction of every circle's Σ: the azimuth score
+    u, sv, vt = np.linalg.svd(K, full_matrices=False)
+    rank = 1 if opts.kind == "central" else 2
+    K_hat = (u[:, :rank] * sv[:rank]) @ vt[:rank]
+    az = []
+    for j, d in enumerate(dirs):
+        for i, ring in enumerate(common):
+            sig = np.concatenate([K_hat[i, 4 * j:4 * j + 4], tails[j]])
+            g = d.rings[ring]
+            az.append(circle_residuals(sig, d.pol.alpha[g], d.pol.beta[g], d.pol.r_other[g]))
+    az = np.concatenate(az)
+    cap = 3.0 * opts.circles.threshold_px
+    inl = az <= opts.circles.threshold_px
+    rms = float(np.sqrt(np.mean(az[inl] ** 2))) if inl.any() else float("nan")
+    profile = Profile.central(radii_px, rc)
+    if opts.kind == "central":
+        score = np.hypot(_truncated_rms(az, cap), _truncated_rms(_central_transfer(dirs, common, profile), cap))
+    else:
+        score = _truncated_rms(az, cap)
+        if resolve:
+            profile = _noncentral(dirs, common, radii_px, K, rc, len(pairs))
+    return RadialFit(centre, profile, K, s, tuple(dirs), float(score), rms, tuple(warnings))
+
+
+def _block_matches(d: DirectedCircles, common: list[int]) -> tuple[Polar, np.ndarray, np.ndarray]:
+    """The inlier matches of a direction on the common circles: polar, circle labels, indices."""
+    idx, lab = [], []
+    for i, ring in enumerate(common):
+        g = d.rings[ring][d.fits[ring].inliers]
+        idx.append(g)
+        lab.append(np.full(len(g), i))
+    idx = np.concatenate(idx)
+    p = d.pol
+    return Polar(p.r_ref[idx], p.beta[idx], p.r_other[idx], p.alpha[idx]), np.concatenate(lab), idx
+
+
+def _central_transfer(dirs: list[DirectedCircles], common: list[int], profile: Profile) -> np.ndarray:
+    """Homography transfer errors (px) of every inlier match, per direction (spec §9.4's
+    second minor, through the plane-induced homography of the central profile)."""
+    out = []
+    for d in dirs:
+        pol, _, _ = _block_matches(d, common)
+        e_ref = ray_directions(profile.r_of(pol.r_ref), pol.beta)
+        e_oth = ray_directions(profile.r_of(pol.r_other), pol.alpha)
+        ok = np.isfinite(e_oth).all(axis=1) & np.isfinite(e_ref).all(axis=1)
+        if ok.sum() < 8:
+            continue
+        H = fit_homography(e_ref[ok], e_oth[ok])
+        scale = float(np.median(profile.radii_px / np.abs(profile.r)))
+        out.append(transfer_px(H, pol, profile.r_of, scale))
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def _subsample(block: Block, m: int, seed: int = 0) -> Block:
+    """At most ``m`` matches of a block (for the multi-start of the refinement)."""
+    if len(block.label) <= m:
+        return block
+    idx = np.sort(np.random.default_rng(seed).choice(len(block.label), m, replace=False))
+    p = block.pol
+    pol = Polar(p.r_ref[idx], p.beta[idx], p.r_other[idx], p.alpha[idx])
+    return Block(block.pair, block.reverse, pol, block.label[idx])
+
+
+def _in_front(plane: np.ndarray, e_ref: np.ndarray) -> bool:
+    """Most central rays (0, 0, 1) + λ e, λ > 0, meet the plane (A, B, C) · X = 1."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = (1.0 - plane[2]) / (e_ref @ plane)
+    return bool(np.mean(lam > 0) > 0.5)
+
+
+FOCAL_STARTS = tuple(s * 3.0 ** k for k in range(0, 5) for s in (1.0, -1.0))
+
+
+def _noncentral(dirs, common, radii_px, K, rc, n_pairs) -> Profile:
+    """Non-central cones: starts from the central solution at several slope scales
+    ("focal lengths", :data:`FOCAL_STARTS`; central data cannot fix it, non-central data
+    can, weakly) and homography decompositions, each refined briefly on a subsample;
+    the best is refined on every match (:func:`~.radial_factor.refine_noncentral`)."""
+    blocks = []
+    for d in dirs:
+        pol, lab, _ = _block_matches(d, common)
+        blocks.append(Block(d.pair, d.reverse, pol, lab))
+    small = [_subsample(b, 200) for b in blocks]
+    U2 = left_basis(K)
+    c = 1.0 / np.abs(U2[:, 0]).max()
+    best = None
+    for f in FOCAL_STARTS:
+        central = Profile.central(radii_px, rc * f)
+        starts = []
+        for k in range(n_pairs):
+            fwd = next(b for b in blocks if b.pair == k and not b.reverse)
+            e_ref = ray_directions(central.r_of(fwd.pol.r_ref), fwd.pol.beta)
+            e_oth = ray_directions(central.r_of(fwd.pol.r_other), fwd.pol.alpha)
+            ok = np.isfinite(e_oth).all(axis=1) & np.isfinite(e_ref).all(axis=1)
+            if ok.sum() < 8:
+                raise SelfCalibrationError(f"view pair {k}: too few matches inside the calibrated radii")
+            cands = motions_from_homography(fit_homography(e_ref[ok], e_oth[ok]), 10.0)
+            starts.append([m for m in cands if _in_front(m[2], e_ref[ok])] or cands)
+        for j in range(max(len(s) for s in starts)):
+            motions = [s[j % len(s)] for s in starts]
+            X0 = np.array([[f * c, c], [0.01 * f * c, 0.0]])
+            rho, dd, mo, rms = refine_noncentral(small, U2, motions, X0, max_nfev=60)
+            if np.isfinite(rms) and (best is None or rms < best[0]):
+                best = (rms, mo, rho, dd)
+    if best is None:
+        raise SelfCalibrationError("the non-central refinement found no start")
+    _, mo, rho, dd = best
+    X = np.linalg.lstsq(U2, np.column_stack([rho, rho * dd]), rcond=None)[0]
+    rho, dd, _, _ = refine_noncentral(blocks, U2, mo, X, max_nfev=400)
+    return Profile.noncentral(radii_px, rho, dd)

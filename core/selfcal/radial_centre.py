@@ -1,0 +1,137 @@
+"""The distortion-centre search and the whole self-calibration (spec §9.4).
+
+Synopsis::
+
+    res = self_calibrate_radial(pairs, (1024, 768), RadialOptions(kind="central"))
+    res.fit.centre, res.fit.profile            # the calibration at the chosen centre
+    res.search.centres, res.search.scores      # every candidate scored: a heat map
+    initial_centre((1024, 768))                # image centre; or a mirror-boundary conic's
+
+Search [T + I]: start at the image centre (fisheye, pinhole) or at the centre of the
+mirror-boundary conic (catadioptric: :func:`boundary_centre`); score a square grid of
+candidates by :attr:`RadialFit.score` (eq. 10.2 on the rank-constrained K, and for the
+central model also the plane homography, i.e. the second minor eq. 10.4); move to the
+best one and refine the grid step (``steps``, px) until the finest step. A candidate
+where the calibration fails (too few circles) scores +inf. The non-central model is
+searched with its K scores only and resolved once, at the chosen centre.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..jobs import Reporter
+from .errors import SelfCalibrationError
+from .radial import RadialFit, RadialOptions, ViewPair, calibrate_at
+
+
+@dataclass(frozen=True)
+class CentreSearch:
+    """Every scored candidate: centres (M, 2) px, scores (M,) px (inf: failed), level
+    (M,) the grid level (0 = coarsest); ``converged``: the best centre is not on the
+    border of the finest grid."""
+
+    centres: np.ndarray
+    scores: np.ndarray
+    level: np.ndarray
+    converged: bool
+
+
+@dataclass(frozen=True)
+class RadialResult:
+    """fit: the calibration at the chosen centre; search: the centre search (None when
+    the centre was given); warnings: fit's and the search's (§10.4 item 13)."""
+
+    fit: RadialFit
+    search: CentreSearch | None
+    warnings: tuple[str, ...]
+
+
+def initial_centre(image_size) -> np.ndarray:
+    """The image centre ((w - 1) / 2, (h - 1) / 2) px."""
+    w, h = image_size
+    return np.array([(w - 1) / 2.0, (h - 1) / 2.0])
+
+
+def boundary_centre(image: np.ndarray, threshold: int = 10) -> np.ndarray:
+    """Centre (2,) px of the ellipse fitted to the boundary of the bright image area of a
+    catadioptric (or fisheye) image: the image of the mirror rim. image: (H, W) uint8."""
+    mask = (np.asarray(image) > threshold).astype(np.uint8)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        raise SelfCalibrationError("no bright area: the mirror boundary cannot be found")
+    c = max(contours, key=len)
+    if len(c) < 5:
+        raise SelfCalibrationError("the mirror boundary has too few points for a conic")
+    (u, v), _, _ = cv2.fitEllipse(c)
+    return np.array([u, v], float)
+
+
+def _score(pairs, centre, opts) -> float:
+    """The score of one candidate centre; +inf where the calibration is refused."""
+    try:
+        return calibrate_at(pairs, centre, opts, resolve=False).score
+    except SelfCalibrationError:
+        return float("inf")
+
+
+def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOptions(),
+                  steps=(16.0, 4.0, 1.0), half_width: int = 2, progress=None, cancel=None) -> CentreSearch:
+    """Coarse-to-fine grid search of the distortion centre around ``start`` (u, v) px.
+
+    Each level scores (2 half_width + 1)² candidates spaced ``step`` px about the current
+    best, then moves to the best; levels use ``steps`` in order.
+    progress(done, total, message) and cancel (an Event-like with ``is_set``) as in core.jobs.
+    """
+    rep = Reporter(progress, cancel, total=len(steps) * (2 * half_width + 1) ** 2)
+    best = np.asarray(start, float)
+    centres, scores, levels = [], [], []
+    seen: dict[tuple[float, float], float] = {}
+    grid_centre = best
+    for lev, step in enumerate(steps):
+        grid_centre = best
+        offs = np.arange(-half_width, half_width + 1) * step
+        for dv in offs:
+            for du in offs:
+                rep.check()
+                c = best + (du, dv)
+                key = (round(c[0], 6), round(c[1], 6))
+                if key not in seen:
+                    seen[key] = _score(pairs, c, opts)
+                centres.append(c)
+                scores.append(seen[key])
+                levels.append(lev)
+                rep.step(f"distortion centre: level {lev + 1}/{len(steps)}")
+        lv = np.array(levels) == lev
+        k = int(np.argmin(np.where(lv, scores, np.inf)))
+        if not np.isfinite(scores[k]):
+            raise SelfCalibrationError("no candidate distortion centre gives a calibration: "
+                                       "too few matches per circle anywhere")
+        best = centres[k]
+    converged = bool(np.all(np.abs(best - grid_centre) < half_width * steps[-1] - 1e-9))
+    return CentreSearch(np.array(centres), np.array(scores), np.array(levels), converged)
+
+
+def self_calibrate_radial(pairs: list[ViewPair], image_size, opts: RadialOptions = RadialOptions(),
+                          centre=None, start=None, steps=(16.0, 4.0, 1.0), progress=None,
+                          cancel=None) -> RadialResult:
+    """Self-calibrate: search the distortion centre (unless ``centre`` is given) from
+    ``start`` (default: the image centre), then calibrate there.
+
+    Raises SelfCalibrationError on degenerate input (see :func:`calibrate_at`).
+    """
+    if centre is not None:
+        fit = calibrate_at(pairs, centre, opts)
+        return RadialResult(fit, None, fit.warnings)
+    start = initial_centre(image_size) if start is None else np.asarray(start, float)
+    search = search_centre(pairs, start, opts, steps, progress=progress, cancel=cancel)
+    k = int(np.argmin(np.where(search.level == search.level.max(), search.scores, np.inf)))
+    fit = calibrate_at(pairs, search.centres[k], opts)
+    warnings = list(fit.warnings)
+    if not search.converged:
+        warnings.append("the distortion-centre search did not converge (best centre on the "
+                        "border of the finest grid)")
+    return RadialResult(fit, search, tuple(warnings))
+

@@ -1,0 +1,163 @@
+"""Factorisation K = L M and its resolution (spec §9.3 steps 3–5, §9.5).
+
+``K`` stacks, column-wise, one (n, 4) block per directed view pair (circles of the
+pair's reference image, rows in a common circle order); all blocks share L, whose rows
+are (r_i / d_i, r_i)::
+
+    s = np.linalg.svd(K, compute_uv=False)            # rank: k_rank(s, ...)
+    r = central_radii(K)                               # (n,) central: rank 1, up to scale
+    rho, d, motions, rms = refine_noncentral(blocks, U2, motions0, X0)   # rank 2
+
+Non-central resolution [I]. On two views, eq. 10.2 of one direction leaves L = U₂ X
+with a 4-dof X undetermined (the thesis's open question). Using *both* directions of
+each pair (the reverse pair's motion is the inverse motion, its circles the same
+circles) leaves only the two gauges of a radially symmetric camera: a global scale and
+a shift of the frame along the axis, which act as X → X G and keep every ray's slope
+ρ = r / d. So ρ_i is recovered exactly and the vertices d_i up to ``d → s d + δ``.
+The refinement is Levenberg–Marquardt on the normalised eq. 10.2 residuals of all
+blocks over X and every pair's (R, t, plane), started from the
+spec's approximate fix (vertices coincide, radii as the central profile: X of rank
+one, opened by a small second-vector weight) with each pair's motion from the central
+plane homography (:mod:`.radial_pose`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from .errors import SelfCalibrationError
+from .radial_circles import Polar
+from .radial_geometry import azimuth_rows, coupled_variables
+
+
+@dataclass(frozen=True)
+class Block:
+    """One directed view pair: matches on the circles of its reference image.
+
+    pair: index of the (undirected) view pair; reverse: True when the reference image is
+    the pair's second view (its motion is the inverse of the pair's); pol: the matches'
+    polar coordinates; label: (m,) circle index of each match; rows (m, 6): Γ's rows.
+    """
+
+    pair: int
+    reverse: bool
+    pol: Polar
+    label: np.ndarray
+    rows: np.ndarray = field(init=False, repr=False)
+    cos_sin_beta: tuple = field(init=False, repr=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "rows", azimuth_rows(self.pol.alpha, self.pol.beta))
+        object.__setattr__(self, "cos_sin_beta", (np.cos(self.pol.beta), np.sin(self.pol.beta)))
+
+
+def central_radii(K: np.ndarray) -> np.ndarray:
+    """Cone radii (n,) of a central camera from K (rank 1): the first left singular
+    vector, signed so that most radii are positive, scaled to max |r| = 1."""
+    u = np.linalg.svd(K, full_matrices=False)[0][:, 0]
+    if np.sum(u) < 0:
+        u = -u
+    return u / np.abs(u).max()
+
+
+def left_basis(K: np.ndarray) -> np.ndarray:
+    """U₂ (n, 2): K's two left singular vectors (the column space of L), the first
+    signed so that its entries sum to a positive number."""
+    u = np.linalg.svd(K, full_matrices=False)[0][:, :2].copy()
+    if np.sum(u[:, 0]) < 0:
+        u[:, 0] = -u[:, 0]
+    return u
+
+
+def directed_motion(R: np.ndarray, t: np.ndarray, plane: np.ndarray, reverse: bool):
+    """(R, t, plane) of a pair, or of its reverse: ``X_ref = Rᵀ (X_other - t)`` and the
+    plane in the other camera's frame."""
+    if not reverse:
+        return R, t, plane
+    return R.T, -R.T @ t, R @ plane / (1.0 + plane @ (R.T @ t))
+
+
+def block_residuals(block: Block, motion, rho: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Normalised eq. 10.2 residuals (m,) of a block: the sine of each match's azimuth
+    error, for cones (ρ_i = r_i / d_i, d_i) and the pair's motion (R, t, plane)."""
+    R, t, plane = directed_motion(*motion, block.reverse)
+    a, b = coupled_variables(R, t, plane)
+    lab = block.label
+    r = (rho * d)[lab]
+    k = rho[lab][:, None] * np.array([a[1, 0], a[1, 1], a[0, 0], a[0, 1]]) \
+        + r[:, None] * np.array([b[1, 0], b[1, 1], b[0, 0], b[0, 1]])      # (m, 4)
+    rows = block.rows
+    num = np.einsum("ij,ij->i", rows[:, :4], k) + rows[:, 4] * b[1, 2] + rows[:, 5] * b[0, 2]
+    cb, sb = block.cos_sin_beta
+    X = cb * k[:, 2] + sb * k[:, 3] + b[0, 2]
+    Y = cb * k[:, 0] + sb * k[:, 1] + b[1, 2]
+    return num / np.hypot(X, Y)
+
+
+def _cones(U2: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Slopes ρ and vertices d (n,) of L = U₂ X (rows (ρ_i, r_i), r_i = ρ_i d_i)."""
+    L = U2 @ X.reshape(2, 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return L[:, 0], L[:, 1] / L[:, 0]
+
+
+def _unpack(x: np.ndarray, n_pairs: int):
+    motions = []
+    for k in range(n_pairs):
+        p = x[4 + 9 * k:13 + 9 * k]
+        motions.append((Rotation.from_rotvec(p[:3]).as_matrix(), p[3:6], p[6:9]))
+    return x[:4], motions
+
+
+def refine_noncentral(blocks: list[Block], U2: np.ndarray, motions: list, X: np.ndarray,
+                      max_nfev: int = 200) -> tuple[np.ndarray, np.ndarray, list, float]:
+    """Levenberg–Marquardt on all blocks' normalised eq. 10.2 over X and the motions.
+
+    U2: (n, 2) K's two left singular vectors; the cones are L = U₂ X, X (2, 2).
+    motions: per pair (R, t, plane) initial. The two gauges (global scale, axial shift)
+    are left free (LM's damping handles them; fixing them by penalties stalls it).
+    Returns (ρ (n,), d (n,) normalised to d_0 = 1, motions, rms of the residuals).
+    """
+    n_pairs = len(motions)
+    x0 = np.concatenate([np.ravel(X)] + [np.concatenate([Rotation.from_matrix(R).as_rotvec(), t, pl])
+                                        for R, t, pl in motions])
+
+    def fun(x):
+        Xm, mo = _unpack(x, n_pairs)
+        rho, d = _cones(U2, Xm)
+        res = np.concatenate([block_residuals(b, mo[b.pair], rho, d) for b in blocks])
+        return np.nan_to_num(res, nan=1.0)
+
+    sol = least_squares(fun, x0, method="lm", x_scale="jac", xtol=1e-15, ftol=1e-15, gtol=1e-15,
+                        max_nfev=max_nfev)
+    Xm, mo = _unpack(sol.x, n_pairs)
+    rho, d = _cones(U2, Xm)
+    return rho, d / d[0], mo, float(np.sqrt(np.mean(sol.fun ** 2)))
+
+
+def k_rank(s: np.ndarray, rel_tol: float, gap: float) -> int:
+    """Rank (1 or 2) of K from its singular values s: 2 when s2/s1 > rel_tol and
+    s2 > gap · s3 (a clear step after the second value), else 1."""
+    s = np.asarray(s, float) / s[0]
+    if len(s) < 2:
+        return 1
+    s3 = s[2] if len(s) > 2 else 0.0
+    return 2 if s[1] > rel_tol and s[1] > gap * s3 else 1
+
+
+def check_rank(s: np.ndarray, kind: str, rel_tol: float, gap: float) -> str | None:
+    """A warning (§10.4 item 13) when K's rank contradicts a central ``kind``, else None;
+    raises SelfCalibrationError when a non-central ``kind`` meets a rank-1 K."""
+    rank = k_rank(s, rel_tol, gap)
+    ratio = s[1] / s[0] if len(s) > 1 else 0.0
+    if kind == "central" and rank == 2:
+        return f"K has rank 2 (s2/s1 = {ratio:.2g}): the data look non-central"
+    if kind == "noncentral" and rank == 1:
+        raise SelfCalibrationError(
+            f"K has rank 1 (s2/s1 = {ratio:.2g}): the cones (r, d) cannot be separated — the "
+            "camera is central, or the motion is a pure translation parallel to a "
+            "fronto-parallel plane; use the central model")
+    return None
