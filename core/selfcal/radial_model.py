@@ -5,7 +5,7 @@ Synopsis::
 
     model = profile_model(profile, centre, (1024, 768), focal_px=300.0)  # GenericModel
     o, d = model.unproject(pixels)                   # usable by every downstream step
-    map_u, map_v = undistortion_maps(profile, centre, (1024, 768), focal_px=300.0)
+    map_u, map_v = undistortion_maps(profile.with_focal(300.0), centre, (1024, 768), focal_px=300.0)
     undistorted = cv2.remap(image, map_u, map_v, cv2.INTER_LINEAR)
 
 Model frame: camera-like — x right, y down (the image axes), z forward along the
@@ -74,18 +74,15 @@ def undistortion_maps(profile: Profile, centre, image_size, focal_px: float, out
     """Remap tables (H', W') float32 for ``cv2.remap``: the pinhole image of focal
     ``focal_px`` centred on the output, each pixel moved from (r̆ cos θ, r̆ sin θ) to
     (r cos θ, r sin θ) (spec §9.6). Non-central profiles use the ray slopes r / d (an
-    approximate centre: no exact correction exists). NaN (→ -1) outside the circles."""
-    prof = _scaled(profile, focal_px) if profile.kind == "central" else profile
+    approximate centre: no exact correction exists). The profile's own scale is used
+    (fix a central one first, e.g. ``profile.with_focal(f)``); -1 outside the circles."""
     w, h = out_size if out_size is not None else image_size
     u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
     x = (u - (w - 1) / 2) / focal_px
     y = (v - (h - 1) / 2) / focal_px
     rho = np.hypot(x, y)
     th = np.arctan2(y, x)
-    slope = prof.slope
-    order = np.argsort(slope)
-    rr = np.interp(rho.ravel(), np.concatenate([[0.0], slope[order]]),
-                   np.concatenate([[0.0], prof.radii_px[order]]), right=np.nan).reshape(rho.shape)
+    rr = Profile.central(profile.radii_px, profile.slope).radius_of(rho)
     c = np.asarray(centre, float)
     mu = c[0] + rr * np.cos(th)
     mv = c[1] + aspect * rr * np.sin(th)
