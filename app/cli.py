@@ -14,7 +14,7 @@ import sys
 # Sub-command modules, in the order of the pipeline. Importing them must not import Qt.
 COMMANDS = (
     "gui", "simulate", "detect", "import_matches", "calibrate", "compare", "export",
-    "undistort", "epipolar",
+    "undistort", "epipolar", "selfcal",
 )
 
 

@@ -34,13 +34,14 @@ from app.steps.export import ExportPage
 from app.steps.images import ImagesPage
 from app.steps.mixed import MixedPage
 from app.steps.perspective import PerspectivePage
+from app.steps.radial import RadialPage
 from app.steps.review import ReviewPage
 from core.io.session import SessionError
 
 RESOURCES = Path(__file__).resolve().parent.parent / "resources"
 STEP_ICONS = {"images": "images", "review": "review", "chaining": "chain",
               "comparison": "compare", "perspective": "perspective", "export": "export",
-              "mixed": "mixed"}
+              "mixed": "mixed", "radial": "compare"}
 
 
 def load_style(app: QApplication) -> None:
@@ -61,7 +62,7 @@ class MainWindow(QMainWindow):
         self.setWindowIcon(QIcon(str(RESOURCES / "icons" / "raycal.svg")))
         ctx = Context(self.state, self.runner, self.info, self.error, self.go_to)
         self.pages = [ImagesPage(ctx, self.cache), ReviewPage(ctx, self.cache), ChainingPage(ctx),
-                      ComparisonPage(ctx, self.cache), PerspectivePage(ctx, self.cache),
+                      ComparisonPage(ctx, self.cache), RadialPage(ctx), PerspectivePage(ctx, self.cache),
                       ExportPage(ctx, self.cache), MixedPage(ctx)]
         self.page = {p.key: p for p in self.pages}
 

@@ -122,8 +122,11 @@ class RadialFit:
 
     centre (2,) px; profile: the cones; K (n, 4 × directions); singular_values of K;
     directions: per direction its circles; score: px, the centre-search score (truncated
-    RMS of the azimuth residuals of the rank-constrained K and, central, of the
-    homography transfer); rms_px: RMS azimuth residual of the inliers; warnings.
+    RMS of the azimuth residuals, eq. 10.2, of the rank-constrained K); rms_px: RMS
+    azimuth residual of the inliers; transfer_px: central, the truncated RMS transfer
+    error of the plane homography between the profile's rays (eq. 10.2 and the second
+    minor eq. 10.4 together; NaN when non-central) — a diagnostic, not in the score:
+    its interpolation error between circles dominates it near the optimum; warnings.
     """
 
     centre: np.ndarray
@@ -133,6 +136,7 @@ class RadialFit:
     directions: tuple[DirectedCircles, ...]
     score: float
     rms_px: float
+    transfer_px: float
     warnings: tuple[str, ...] = ()
 
 
@@ -210,13 +214,13 @@ def calibrate_at(pairs: list[ViewPair], centre, opts: RadialOptions = RadialOpti
     inl = az <= opts.circles.threshold_px
     rms = float(np.sqrt(np.mean(az[inl] ** 2))) if inl.any() else float("nan")
     profile = Profile.central(radii_px, rc)
+    score = _truncated_rms(az, cap)
+    transfer = float("nan")
     if opts.kind == "central":
-        score = np.hypot(_truncated_rms(az, cap), _truncated_rms(_central_transfer(dirs, common, profile), cap))
-    else:
-        score = _truncated_rms(az, cap)
-        if resolve:
-            profile = _noncentral(dirs, common, radii_px, K, rc, len(pairs))
-    return RadialFit(centre, profile, K, s, tuple(dirs), float(score), rms, tuple(warnings))
+        transfer = _truncated_rms(_central_transfer(dirs, common, profile), cap)
+    elif resolve:
+        profile = _noncentral(dirs, common, radii_px, K, rc, len(pairs))
+    return RadialFit(centre, profile, K, s, tuple(dirs), float(score), rms, transfer, tuple(warnings))
 
 
 def _block_matches(d: DirectedCircles, common: list[int]) -> tuple[Polar, np.ndarray, np.ndarray]:

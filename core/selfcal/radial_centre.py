@@ -9,8 +9,8 @@ Synopsis::
 
 Search [T + I]: start at the image centre (fisheye, pinhole) or at the centre of the
 mirror-boundary conic (catadioptric: :func:`boundary_centre`); score a square grid of
-candidates by :attr:`RadialFit.score` (eq. 10.2 on the rank-constrained K, and for the
-central model also the plane homography, i.e. the second minor eq. 10.4); move to the
+candidates by :attr:`RadialFit.score` (eq. 10.2 on the rank-constrained K; the second
+minor, eq. 10.4, is reported as ``transfer_px``, see :class:`RadialFit`); move to the
 best one and refine the grid step (``steps``, px) until the finest step. A candidate
 where the calibration fails (too few circles) scores +inf. The non-central model is
 searched with its K scores only and resolved once, at the chosen centre.

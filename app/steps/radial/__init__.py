@@ -1,0 +1,5 @@
+"""The "Radial self-calibration" step (spec §13 row 11): presenter + view."""
+from .presenter import RadialPresenter
+from .view import RadialPage
+
+__all__ = ["RadialPresenter", "RadialPage"]

@@ -1,0 +1,65 @@
+"""Step "Radial self-calibration": the simulated demo self-calibrated in the worker (the
+true centre found, circles with inliers drawn, K's spectrum, the heat map and the radius
+profile shown), a dragged centre re-calibrated there, and Cancel."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pytestqt")
+
+from core.sim.plane_views import radial_camera, true_cones  # noqa: E402
+
+
+@pytest.fixture
+def page(win):
+    p = win.page["radial"]
+    assert not p.showing_content() and "simulated demo" in p.empty_label.text()
+    win.go_to("radial")
+    p.presenter.load_demo()
+    assert p.showing_content()
+    return p
+
+
+def run(page, qtbot):
+    page.run_button.click()
+    assert page.cancel_button.isEnabled()                    # the work runs in the pool
+    qtbot.waitUntil(lambda: page.presenter.job is None, timeout=300_000)
+
+
+def test_demo_is_self_calibrated_in_the_background(page, qtbot, win):
+    run(page, qtbot)
+    res = page.presenter.result
+    assert res is not None and not win.messages
+    cam, fr = radial_camera("fisheye", (640, 480), (3.0, -2.0))
+    assert np.abs(res.fit.centre - fr.centre).max() < 1e-9
+    r_true, _ = true_cones(cam, fr, res.fit.profile.radii_px)
+    est = res.fit.profile.r
+    s = (est @ r_true) / (est @ est)
+    err = np.degrees(np.arctan(s * est) - np.arctan(r_true))
+    assert np.abs(err).max() < 1e-6
+    assert len(page.canvas.lines) >= 4                          # distortion circles drawn
+    assert len(page.scatter_in.data) > 50                       # their RANSAC inliers
+    assert page.centre.isVisible()
+    assert page.heat_img.image is not None and page.heat_img.image.shape == (5, 5)
+    assert "rank 1" in page.verdict.text()
+    assert len(page.profile.getPlotItem().listDataItems()) == 1
+    assert "circles" in page.badge()
+
+
+def test_dragged_centre_is_recalibrated_there(page, qtbot):
+    run(page, qtbot)
+    c = page.presenter.result.fit.centre
+    page.centre.setPos(float(c[0] + 2), float(c[1] - 1))
+    page.centre.sigPositionChangeFinished.emit(page.centre)
+    qtbot.waitUntil(lambda: page.presenter.job is None, timeout=120_000)
+    assert np.allclose(page.presenter.result.fit.centre, c + (2, -1))
+    assert page.presenter.result.search is not None             # the map is kept
+
+
+def test_cancel_stops_the_search(page, qtbot, win):
+    page.run_button.click()
+    page.cancel_button.click()
+    qtbot.waitUntil(lambda: page.presenter.job is None, timeout=120_000)
+    assert page.presenter.result is None
+    assert any("cancelled" in m for _, m in win.messages)
