@@ -1,17 +1,23 @@
-"""Detection benchmark: Raycal against a plain single-threaded OpenCV loop.
+"""Detection benchmark: Raycal's corners against OpenCV's (speed, accuracy, boards found).
 
-    .venv/bin/python benchmarks/detection.py [--views 12] [--workers N]
+    .venv/bin/python benchmarks/detection.py [--views 6] [--workers N] [--sets a,b]
+                                             [--skip-speed] [--skip-accuracy] [--skip-rendered]
 
 Prints markdown tables:
 
-1. the real image sets of ../shared/data (boards from their READMEs): images per
-   second and boards found, Raycal (``detect_images``, all cores) against the loop
-   every OpenCV tutorial shows (``findChessboardCorners`` + ``cornerSubPix``, one
-   thread), and which Raycal strategy found each board;
-2. simulator renders with known corners (pinhole, fisheye beyond 180°, catadioptric,
-   boards near the rim of a 220° fisheye, a ray-traced spherical mirror), board fully
-   visible: detection rate and corner error of the plain loop, of Raycal without
-   fallbacks (classic detector + adaptive ``cornerSubPix``) and of full Raycal.
+1. speed on the real image sets of ../shared/data (boards from their READMEs; the
+   random-pattern set ccalib_multicam_randompattern has no chessboard and is left out):
+   images per second and boards found, Raycal (``detect_images``, all cores) against
+   the loop every OpenCV tutorial shows (``findChessboardCorners`` + ``cornerSubPix``,
+   one thread) and against :func:`sb_loop` (one thread);
+2. accuracy on the real sets, on the images both Raycal and :func:`sb_loop` find:
+   in-sample and 5-fold cross-validated RMS of the same OpenCV model
+   (``cv2.fisheye.calibrate`` with RECOMPUTE_EXTRINSIC | FIX_SKEW, or
+   ``cv2.calibrateCamera`` for the narrow lens) and of Raycal's recommended model
+   (``compare_models`` on Raycal's corners), fitted on each corner set;
+3. simulator renders with known corners (pinhole, fisheye beyond 180°, catadioptric;
+   clean, blurred, noisy), board fully visible: boards found, corner error RMS and
+   p99 of each detector, and Raycal's RMS over SB's on the views SB finds.
 """
 from __future__ import annotations
 
@@ -24,38 +30,42 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from scipy.optimize import least_squares
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from core.models import FisheyeModel  # noqa: E402
+from core.calib.compare import compare_models  # noqa: E402
+from core.matches import ImageMatches, MatchSet  # noqa: E402
 from core.sim import make_camera  # noqa: E402
 from core.sim.render import board_corners, direction, facing_pose, render_board  # noqa: E402
-from core.targets import DetectOptions, detect_image, detect_images, parse_target  # noqa: E402
+from core.targets import detect_image, detect_images, parse_target  # noqa: E402
+from core.targets.chessboard import canonical_grid  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 if not DATA.is_dir():
     DATA = Path("/work/shared/data")
-REAL = {
-    "ccalib_omnidir_catadioptric": (9, 6), "ocamcalib_fisheye190": (7, 6),
-    "ocamcalib_kaidan_catadioptric": (11, 7), "ocamcalib_ladybug_wide": (8, 5),
-    "ocamcalib_mei_catadioptric": (8, 6), "ros_fisheye_mono_8x6": (8, 6),
-    "urban_fisheye1": (8, 6), "urban_fisheye2": (8, 6),
+REAL = {  # folder: (inner corners, OpenCV model)
+    "ccalib_omnidir_catadioptric": ((9, 6), "fisheye"),
+    "ocamcalib_fisheye190": ((7, 6), "fisheye"),
+    "ocamcalib_kaidan_catadioptric": ((11, 7), "fisheye"),
+    "ocamcalib_ladybug_wide": ((8, 5), "pinhole"),
+    "ocamcalib_mei_catadioptric": ((8, 6), "fisheye"),
+    "ros_fisheye_mono_8x6": ((8, 6), "fisheye"),
+    "urban_fisheye1": ((8, 6), "fisheye"),
+    "urban_fisheye2": ((8, 6), "fisheye"),
 }
 BOARD = "chessboard:9x6:0.25"
-RENDERED = {
-    # name: (camera, polar angle range of the board centre (deg), distance range,
-    #        tilt (deg), the optics mirror the image)
-    "pinhole": (make_camera("pinhole", (640, 480), seed=1), (0, 20), (4.0, 7.0), 35, False),
+CAMERAS = {  # name: (camera, polar angle range of the board centre (deg), distance range)
+    "pinhole": (make_camera("pinhole", (640, 480), seed=1), (0, 20), (4.0, 7.0)),
     "fisheye 200°": (make_camera("fisheye", (640, 480), seed=1, fov_deg=200), (0, 98),
-                     (2.0, 4.5), 35, False),
-    "catadioptric (parabolic, unified ξ=1)": (make_camera("parabolic", (640, 480), seed=1),
-                                              (40, 108), (2.0, 4.5), 35, False),
-    "fisheye 220°, boards near the rim": (
-        FisheyeModel(fx=150, fy=150, cx=319.5, cy=319.5, theta_max=np.radians(110),
-                     image_size=(640, 640)), (85, 108), (1.2, 2.2), 40, False),
-    "spherical mirror (non-central, ray-traced)": (
-        make_camera("spherical", (640, 480), seed=1), (100, 180), (1.5, 4.0), 30, True),
+                     (2.0, 4.5)),
+    "catadioptric (parabolic)": (make_camera("parabolic", (640, 480), seed=1), (40, 108),
+                                 (2.0, 4.5)),
 }
+CONDITIONS = {"clean": (0.0, 0.0), "blur σ 1.5 px": (1.5, 0.0), "noise σ 4": (0.0, 4.0),
+              "blur 1 + noise 3": (1.0, 3.0)}   # (blur sigma px, noise sigma grey levels)
+FOLDS = 5
+_TERM = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
 
 
 def plain_opencv(gray, size):
@@ -64,112 +74,245 @@ def plain_opencv(gray, size):
         gray, size, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
     if not ok:
         return None
-    c = cv2.cornerSubPix(gray, c, (5, 5), (-1, -1),
-                         (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01))
-    return c.reshape(-1, 2).astype(float)
+    return cv2.cornerSubPix(gray, c, (5, 5), (-1, -1), _TERM).reshape(-1, 2).astype(float)
 
 
-def real_table(workers):
-    rows, methods_all = [], collections.Counter()
+def sb_loop(gray, size):
+    """OpenCV at its most accurate: ``findChessboardCornersSB`` (EXHAUSTIVE | ACCURACY),
+    the tutorial loop where it fails. (C*R, 2) corners or None."""
+    ok, c = cv2.findChessboardCornersSB(gray, size,
+                                        flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY)
+    return c.reshape(-1, 2).astype(float) if ok else plain_opencv(gray, size)
+
+
+def _labelled(gray, px, size):
+    """OpenCV's corners in the target's labelling (as Raycal's), (C*R, 2)."""
+    return canonical_grid(gray, px.reshape(size[1], size[0], 2)).reshape(-1, 2)
+
+
+# --- real sets: speed ---------------------------------------------------------------------
+def _paths(folder):
+    return sorted((DATA / folder / "images").iterdir())
+
+
+def speed_table(sets, workers):
+    print(f"### Speed on the real sets (Raycal: {workers} worker processes; OpenCV loops: "
+          "one thread)\n")
+    print("| set | images | tutorial loop found | img/s | SB loop found | img/s | Raycal found "
+          "| img/s |")
+    print("|---|---|---|---|---|---|---|---|")
     tot = collections.Counter()
-    for folder, size in REAL.items():
-        paths = sorted((DATA / folder / "images").iterdir())
+    for folder in sets:
+        size, _ = REAL[folder]
+        paths = _paths(folder)
+        grays = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in paths]
         cv2.setNumThreads(1)
-        t0 = time.perf_counter()
-        n_cv = sum(plain_opencv(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE), size) is not None
-                   for p in paths)
-        t_cv = time.perf_counter() - t0
+        row = {}
+        for name, fn in (("cv", plain_opencv), ("sb", sb_loop)):
+            t0 = time.perf_counter()
+            row[name] = sum(fn(g, size) is not None for g in grays)
+            row["t_" + name] = time.perf_counter() - t0
         cv2.setNumThreads(-1)
         t0 = time.perf_counter()
         ms = detect_images(paths, parse_target(f"chessboard:{size[0]}x{size[1]}:1"),
                            workers=workers)
-        t_rc = time.perf_counter() - t0
-        ok = [im for im in ms.images.values() if im.detection == "ok"]
-        meth = collections.Counter(im.quality["method"] for im in ok)
-        methods_all.update(meth)
+        row["t_rc"] = time.perf_counter() - t0
+        row["rc"] = sum(im.detection == "ok" for im in ms.images.values())
         n = len(paths)
-        tot.update({"n": n, "cv": n_cv, "rc": len(ok), "t_cv": t_cv, "t_rc": t_rc})
-        rows.append(f"| {folder} | {size[0]}x{size[1]} | {n} | {n_cv} ({100 * n_cv / n:.0f} %) "
-                    f"| {n / t_cv:.1f} | {len(ok)} ({100 * len(ok) / n:.0f} %) | {n / t_rc:.1f} "
-                    f"| {', '.join(f'{k} {v}' for k, v in sorted(meth.items()))} |")
-    print(f"### Real image sets (Raycal with {workers} worker processes; OpenCV loop single-threaded)\n")
-    print("| set | board | images | OpenCV found | OpenCV img/s | Raycal found | Raycal img/s "
-          "| Raycal strategy that found it |")
+        tot.update(row | {"n": n})
+        print(f"| {folder} | {n} | {row['cv']} | {n / row['t_cv']:.1f} | {row['sb']} | "
+              f"{n / row['t_sb']:.1f} | {row['rc']} | {n / row['t_rc']:.1f} |")
+    n = tot["n"]
+    print(f"| **all** | {n} | {tot['cv']} | {n / tot['t_cv']:.1f} | {tot['sb']} | "
+          f"{n / tot['t_sb']:.1f} | {tot['rc']} | {n / tot['t_rc']:.1f} |\n")
+
+
+# --- real sets: accuracy ------------------------------------------------------------------
+_FISH_FLAGS = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
+
+
+def opencv_fit(objs, imgs, wh, model):
+    """(in-sample RMS px, (K, D)) of OpenCV's ``model`` ("fisheye"/"pinhole"), or (NaN, None).
+
+    The fisheye fit starts from OpenCV's own initialisation, then (where that fails)
+    from an equidistant guess: focal = image height / π, centre of the image."""
+    if model == "pinhole":
+        rms, K, d, _, _ = cv2.calibrateCamera([o.astype(np.float32) for o in objs],
+                                              [i.astype(np.float32) for i in imgs], wh, None, None)
+        return rms, (K, d)
+    w, h = wh
+    K0 = np.array([[h / np.pi, 0, (w - 1) / 2], [0, h / np.pi, (h - 1) / 2], [0, 0, 1]])
+    for K, extra in ((np.eye(3), 0), (K0, cv2.fisheye.CALIB_USE_INTRINSIC_GUESS)):
+        try:
+            rms, K, d, _, _ = cv2.fisheye.calibrate(
+                [o[:, None] for o in objs], [i[:, None] for i in imgs], wh, K.copy(),
+                np.zeros(4), flags=_FISH_FLAGS | extra)
+            return rms, (K, d)
+        except cv2.error:
+            continue
+    return float("nan"), None
+
+
+def opencv_test_residuals(model, intrinsics, X, px):
+    """(N, 2) px residuals of one held-out image, its pose fitted with intrinsics frozen."""
+    K, d = intrinsics
+    if model == "pinhole":
+        _, rv, tv = cv2.solvePnP(X, px, K, d)
+        return cv2.projectPoints(X, rv, tv, K, d)[0].reshape(-1, 2) - px
+    un = cv2.fisheye.undistortPoints(px.reshape(-1, 1, 2), K, d).reshape(-1, 2)
+    _, rv, tv = cv2.solvePnP(X, un, np.eye(3), None)
+
+    def res(x):
+        return (cv2.fisheye.projectPoints(X.reshape(-1, 1, 3), x[:3], x[3:], K, d)[0]
+                .reshape(-1, 2) - px).ravel()
+    return res(least_squares(res, np.r_[rv.ravel(), tv.ravel()], method="lm").x).reshape(-1, 2)
+
+
+def opencv_rms_cv(objs, imgs, wh, model):
+    """(in-sample RMS, 5-fold CV RMS) px of OpenCV's ``model``; CV folds = image index mod 5."""
+    rms, _ = opencv_fit(objs, imgs, wh, model)
+    errs = []
+    for f in range(FOLDS):
+        train = [k for k in range(len(objs)) if k % FOLDS != f]
+        _, fit = opencv_fit([objs[k] for k in train], [imgs[k] for k in train], wh, model)
+        if fit is None or np.isnan(rms):
+            return rms, float("nan")
+        errs += [opencv_test_residuals(model, fit, objs[k], imgs[k])
+                 for k in range(len(objs)) if k % FOLDS == f]
+    e = np.concatenate(errs)
+    return rms, float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))
+
+
+def _corner_sets(folder):
+    """({image: Raycal corners}, {image: SB-loop corners}, X (N, 3), image size (w, h))."""
+    size, _ = REAL[folder]
+    target = parse_target(f"chessboard:{size[0]}x{size[1]}:1")
+    ms = detect_images(_paths(folder), target)
+    rc = {k: im.pixels for k, im in ms.images.items() if im.detection == "ok"}
+    sb = {}
+    for p in _paths(folder):
+        g = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        c = sb_loop(g, size)
+        if c is not None:
+            sb[p.name] = _labelled(g, c, size)
+    return rc, sb, target.points, ms.image_size
+
+
+def _raycal_rows(corners, X, wh, models):
+    ms = MatchSet(target="chessboard", image_size=tuple(wh))
+    for k, px in corners.items():
+        ms.add_image(ImageMatches.new(k, px, np.arange(len(X)), X))
+    cmp = compare_models(ms, models)
+    return cmp.recommended, {r["model"]: (r["rms_px"], r["cv_rms_px"]) for r in cmp.rows}
+
+
+def accuracy_table(sets, raycal_models):
+    print("### Accuracy on the real sets: the same model fitted on each corner set "
+          "(images both detectors find), RMS / 5-fold CV RMS px\n")
+    print("| set | images | OpenCV model | on SB's corners | on Raycal's | Raycal's model "
+          "| on SB's corners | on Raycal's |")
     print("|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        print(r)
-    print(f"| **all** | | {tot['n']} | {tot['cv']} ({100 * tot['cv'] / tot['n']:.0f} %) | "
-          f"{tot['n'] / tot['t_cv']:.1f} | {tot['rc']} ({100 * tot['rc'] / tot['n']:.0f} %) | "
-          f"{tot['n'] / tot['t_rc']:.1f} | "
-          f"{', '.join(f'{k} {v}' for k, v in sorted(methods_all.items()))} |\n")
+    for folder in sets:
+        size, model = REAL[folder]
+        rc, sb, X, wh = _corner_sets(folder)
+        common = [k for k in rc if k in sb]
+        cols = []
+        for corners in (sb, rc):
+            cols.append(opencv_rms_cv([X] * len(common), [corners[k] for k in common], wh, model))
+        line = f"| {folder} | {len(common)} | {model} | " + " | ".join(
+            "failed" if np.isnan(a) else f"{a:.3f} / {b:.3f}" for a, b in cols)
+        if raycal_models:
+            models = raycal_models if model != "pinhole" else ("pinhole", "fisheye")
+            rec, rows_rc = _raycal_rows({k: rc[k] for k in common}, X, wh, models)
+            _, rows_sb = _raycal_rows({k: sb[k] for k in common}, X, wh, (rec,))
+            line += f" | {rec} | " + " | ".join(
+                f"{r[rec][0]:.3f} / {r[rec][1]:.3f}" for r in (rows_sb, rows_rc))
+        print(line + " |", flush=True)
+    print()
 
 
-def rendered_views(cam, angles, dists, tilt, board, n, seed):
+# --- simulator renders ----------------------------------------------------------------------
+def rendered_views(cam, angles, dists, board, n, seed, blur=0.0, noise=0.0):
+    """n renders (image, true corners (N, 2) px) with the board fully inside the image."""
     rng = np.random.default_rng(seed)
     w, h = cam.image_size
     out = []
     while len(out) < n:
         R, t = facing_pose(board, direction(rng.uniform(*angles), rng.uniform(0, 360)),
-                           rng.uniform(*dists), rng.uniform(-tilt, tilt, 3))
+                           rng.uniform(*dists), rng.uniform(-35, 35, 3))
         tc = board_corners(cam, R, t, board)
         if (np.isnan(tc).any() or tc.min() < 6 or tc[:, 0].max() > w - 7
                 or tc[:, 1].max() > h - 7):
             continue
-        out.append((render_board(cam, R, t, board)[0], tc))
+        img = render_board(cam, R, t, board, blur_sigma=blur, noise_sigma=noise,
+                           seed=int(rng.integers(1 << 30)))[0]
+        out.append((img, tc))
     return out
+
+
+def _detectors(board):
+    size = board.pattern_size
+
+    def raycal(g):
+        im = detect_image(g, board)
+        return im.pixels if im.detection == "ok" else None
+    return {"tutorial loop": lambda g: _opt(plain_opencv(g, size), g, size),
+            "SB loop": lambda g: _opt(sb_loop(g, size), g, size),
+            "Raycal": raycal}
+
+
+def _opt(px, gray, size):
+    return None if px is None else _labelled(gray, px, size)
 
 
 def rendered_table(n_views):
     board = parse_target(BOARD)
-    print(f"### Rendered views, board fully visible ({n_views} per camera, noise-free, "
-          f"single thread)\n")
-    print("| camera | detector | found | median err px | p95 err px | img/s | strategies |")
-    print("|---|---|---|---|---|---|---|")
-    for name, (cam, angles, dists, tilt, mirrored) in RENDERED.items():
-        views = rendered_views(cam, angles, dists, tilt, board, n_views, seed=21)
-        for label, run in (
-                ("plain OpenCV loop", lambda g: (plain_opencv(g, (9, 6)), "classic")),
-                ("Raycal, no fallbacks", lambda g: _rc(g, board, DetectOptions(
-                    fallbacks=False, mirrored=mirrored))),
-                ("Raycal", lambda g: _rc(g, board, DetectOptions(mirrored=mirrored)))):
-            errs, meth = [], collections.Counter()
-            t0 = time.perf_counter()
+    print(f"### Simulator renders, board fully visible ({n_views} per camera and condition, "
+          "one thread): boards found, corner error RMS / p99 px\n")
+    dets = _detectors(board)
+    print("| camera | condition | " + " | ".join(dets) + " | Raycal RMS / SB RMS (SB's views) |")
+    print("|---|---|" + "---|" * (len(dets) + 1))
+    for cname, (cam, angles, dists) in CAMERAS.items():
+        for cond, (blur, noise) in CONDITIONS.items():
+            views = rendered_views(cam, angles, dists, board, n_views, 21, blur, noise)
+            errs = {k: [] for k in dets}
             for img, tc in views:
-                px, m = run(img)
-                if px is None:
-                    continue
-                meth[m] += 1
-                if label.startswith("plain"):   # OpenCV's order: best of the grid's flips
-                    g = px.reshape(6, 9, 2)
-                    errs.append(min((np.linalg.norm(f.reshape(-1, 2) - tc, axis=1) for f in
-                                     (g, g[::-1], g[:, ::-1], g[::-1, ::-1])), key=np.median))
-                else:                           # Raycal's ids must match the truth as they are
-                    errs.append(np.linalg.norm(px - tc, axis=1))
-            dt = time.perf_counter() - t0
-            e = np.concatenate(errs) if errs else np.array([np.nan])
-            print(f"| {name} | {label} | {len(errs)}/{len(views)} | {np.median(e):.3f} | "
-                  f"{np.percentile(e, 95):.3f} | {len(views) / dt:.1f} | "
-                  f"{', '.join(f'{k} {v}' for k, v in sorted(meth.items()))} |")
+                for k, fn in dets.items():
+                    px = fn(img)
+                    errs[k].append(None if px is None else np.linalg.norm(px - tc, axis=1))
+            cells = []
+            for k in dets:
+                found = [e for e in errs[k] if e is not None]
+                e = np.concatenate(found) if found else np.array([np.nan])
+                cells.append(f"{len(found)}/{len(views)}: {np.sqrt(np.mean(e ** 2)):.3f} / "
+                             f"{np.percentile(e, 99):.3f}")
+            both = [(a, b) for a, b in zip(errs["Raycal"], errs["SB loop"])
+                    if a is not None and b is not None]
+            ratio = (np.sqrt(np.mean(np.concatenate([a for a, _ in both]) ** 2))
+                     / np.sqrt(np.mean(np.concatenate([b for _, b in both]) ** 2))
+                     if both else float("nan"))
+            print(f"| {cname} | {cond} | " + " | ".join(cells) + f" | {ratio:.2f} |", flush=True)
     print()
-
-
-def _rc(gray, board, opts):
-    im = detect_image(gray, board, opts)
-    if im.detection != "ok":
-        return None, ""
-    return im.pixels, im.quality["method"]
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--views", type=int, default=12, help="rendered views per camera")
+    ap.add_argument("--views", type=int, default=6, help="renders per camera and condition")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    ap.add_argument("--skip-real", action="store_true")
+    ap.add_argument("--sets", default=",".join(REAL), help="real sets (comma-separated)")
+    ap.add_argument("--raycal-models", default="fisheye,unified",
+                    help="models Raycal recommends from ('' to skip; pinhole,fisheye for the "
+                         "narrow lens)")
+    ap.add_argument("--skip-speed", action="store_true")
+    ap.add_argument("--skip-accuracy", action="store_true")
     ap.add_argument("--skip-rendered", action="store_true")
     a = ap.parse_args()
+    sets = [s for s in a.sets.split(",") if s]
     print(f"OpenCV {cv2.__version__}, {os.cpu_count()} cores\n")
-    if not a.skip_real and DATA.is_dir():
-        real_table(a.workers)
+    if DATA.is_dir() and not a.skip_speed:
+        speed_table(sets, a.workers)
+    if DATA.is_dir() and not a.skip_accuracy:
+        accuracy_table(sets, tuple(m for m in a.raycal_models.split(",") if m))
     if not a.skip_rendered:
         rendered_table(a.views)
 

@@ -50,7 +50,7 @@ def _pixel(pixel) -> np.ndarray:
     return p
 
 
-_ROW_FIELDS = ("pixels", "point_ids", "points", "point_status", "point_flags")
+_ROW_FIELDS = ("pixels", "point_ids", "points", "point_status", "point_flags", "sigma_px")
 
 
 class Command:
@@ -194,7 +194,7 @@ class AddPoint(Command):
             raise EditError(f"target coordinates must be three finite numbers, got {self.point!r}")
         self._old = tuple(getattr(im, f) for f in _ROW_FIELDS)
         rows = (p[None], np.array([int(self.point_id)], np.int64), X[None],
-                np.array([EDITED], np.int8), np.zeros(1, np.uint8))
+                np.array([EDITED], np.int8), np.zeros(1, np.uint8), np.full(1, np.nan))
         for f, a, r in zip(_ROW_FIELDS, self._old, rows):
             setattr(im, f, np.concatenate([a, r.astype(a.dtype)], axis=0))
 

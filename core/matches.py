@@ -21,11 +21,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.errors import RaycalError
+
 AUTO, EDITED, REJECTED = 0, 1, 2
 STATUS_NAMES = {AUTO: "auto", EDITED: "edited", REJECTED: "rejected"}
 # per-point quality flags (bit mask in ImageMatches.point_flags)
 FLAG_REFINE_MOVED = 1       # sub-pixel refinement moved the detected point far
 FLAG_RESIDUAL_OUTLIER = 2   # after calibration: its residual is an outlier
+FLAG_UNSTABLE = 4           # sub-pixel refinement unstable (no convergence, an edge, a far move)
+# observation weights (observation_weights): 1/sigma normalised to median 1, clipped here
+WEIGHT_RANGE = (0.25, 2.0)
+
+
+class MatchError(RaycalError):
+    """Inconsistent observations (array lengths, duplicate image ids)."""
 
 
 @dataclass
@@ -38,7 +47,9 @@ class ImageMatches:
     detection: detector verdict (``ok``, ``partial``, ``no target``, ``unreadable``, …)
     with ``reason``; ``path``: the image file, if any; ``quality``: detector figures
     (coverage, sharpness, refinement residual …) as plain floats;
-    point_flags: (N,) uint8 bit mask of FLAG_* quality flags (None → all zero).
+    point_flags: (N,) uint8 bit mask of FLAG_* quality flags (None → all zero);
+    sigma_px: (N,) float64 standard error of each detected pixel (px, RMS per axis),
+    NaN where unknown (imported, hand-placed, non-chessboard targets; None → all NaN).
     """
 
     image_id: str
@@ -52,10 +63,13 @@ class ImageMatches:
     path: str | None = None
     quality: dict = field(default_factory=dict)
     point_flags: np.ndarray | None = None
+    sigma_px: np.ndarray | None = None
 
     def __post_init__(self):
         if self.point_flags is None:
             self.point_flags = np.zeros(len(self.pixels), np.uint8)
+        if self.sigma_px is None:
+            self.sigma_px = np.full(len(self.pixels), np.nan)
 
     @classmethod
     def new(cls, image_id, pixels, point_ids, points, **kw) -> "ImageMatches":
@@ -63,12 +77,14 @@ class ImageMatches:
         ids = np.asarray(point_ids, np.int64).reshape(-1)
         X = np.asarray(points, float).reshape(-1, 3)
         if not (len(px) == len(ids) == len(X)):
-            raise ValueError(f"image {image_id}: pixels, point_ids and points differ in length")
+            raise MatchError(f"image {image_id}: pixels, point_ids and points differ in length")
         status = np.asarray(kw.pop("point_status", np.zeros(len(px))), np.int8).reshape(-1)
         flags = np.asarray(kw.pop("point_flags", np.zeros(len(px))), np.uint8).reshape(-1)
-        if not (len(status) == len(flags) == len(px)):
-            raise ValueError(f"image {image_id}: point_status/point_flags differ in length")
-        return cls(str(image_id), px, ids, X, status, point_flags=flags, **kw)
+        sigma = np.asarray(kw.pop("sigma_px", np.full(len(px), np.nan)), float).reshape(-1)
+        if not (len(status) == len(flags) == len(sigma) == len(px)):
+            raise MatchError(f"image {image_id}: point_status/point_flags/sigma_px differ in "
+                             "length")
+        return cls(str(image_id), px, ids, X, status, point_flags=flags, sigma_px=sigma, **kw)
 
     def __len__(self) -> int:
         return len(self.pixels)
@@ -87,7 +103,7 @@ class ImageMatches:
         return ImageMatches(self.image_id, self.pixels.copy(), self.point_ids.copy(),
                             self.points.copy(), self.point_status.copy(), self.status,
                             self.detection, self.reason, self.path, dict(self.quality),
-                            self.point_flags.copy())
+                            self.point_flags.copy(), self.sigma_px.copy())
 
     def same_as(self, other: "ImageMatches") -> bool:
         """Bit-for-bit equality of every field (arrays compared with their dtypes)."""
@@ -105,7 +121,8 @@ class ImageMatches:
                 and self.detection == other.detection and self.reason == other.reason
                 and self.path == other.path
                 and all(arr_eq(getattr(self, n), getattr(other, n)) for n in
-                        ("pixels", "point_ids", "points", "point_status", "point_flags"))
+                        ("pixels", "point_ids", "points", "point_status", "point_flags",
+                         "sigma_px"))
                 and self.quality.keys() == other.quality.keys()
                 and all(val_eq(self.quality[k], other.quality[k]) for k in self.quality))
 
@@ -124,7 +141,7 @@ class MatchSet:
 
     def add_image(self, im: ImageMatches) -> None:
         if im.image_id in self.images:
-            raise ValueError(f"duplicate image id {im.image_id!r}")
+            raise MatchError(f"duplicate image id {im.image_id!r}")
         self.images[im.image_id] = im
 
     def __getitem__(self, image_id: str) -> ImageMatches:
@@ -156,3 +173,24 @@ class MatchSet:
 
     def n_observations(self) -> int:
         return int(sum(im.active_mask.sum() for im in self.accepted()))
+
+
+def observation_weights(im: ImageMatches) -> np.ndarray:
+    """(N,) weights of an image's observations for a weighted bundle adjustment.
+
+    A weight multiplies the observation's pixel residual (so its squared cost is
+    scaled by weight²). Rule: ``median(σ) / σ`` over the image's AUTO points with a
+    known ``sigma_px``, clipped to :data:`WEIGHT_RANGE`; 1 where σ is unknown (NaN)
+    and for EDITED points (the user placed or restored them); 0 for REJECTED points
+    and for AUTO points flagged :data:`FLAG_UNSTABLE`.
+    """
+    n = len(im)
+    w = np.ones(n)
+    sigma = np.asarray(im.sigma_px, float)
+    auto = im.point_status == AUTO
+    known = auto & np.isfinite(sigma) & (sigma > 0) & ((im.point_flags & FLAG_UNSTABLE) == 0)
+    if known.any():
+        w[known] = np.clip(np.median(sigma[known]) / sigma[known], *WEIGHT_RANGE)
+    w[auto & ((im.point_flags & FLAG_UNSTABLE) != 0)] = 0.0
+    w[im.point_status == REJECTED] = 0.0
+    return w

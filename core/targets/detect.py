@@ -60,10 +60,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from core.errors import RaycalError
 from core.jobs import Cancelled, Reporter, is_cancelled
-from core.matches import AUTO, FLAG_REFINE_MOVED, REJECTED, ImageMatches, MatchSet
+from core.matches import (AUTO, FLAG_REFINE_MOVED, FLAG_UNSTABLE, REJECTED, ImageMatches,
+                          MatchSet)
+from core.targets.chessboard import SB_FLAGS, SUBPIX_CRITERIA, canonical_grid, find_chessboard
 from core.targets.imageio import load_gray
-from core.targets.targets import Charuco, Chessboard, CircleGrid, Target
+from core.targets.rectify import find_chessboard_rectified
+from core.targets.refine import refine_grid
+from core.targets.targets import Charuco, Chessboard, CircleGrid, Target, TargetError
 
 STATUSES = ("ok", "partial", "no target", "unreadable", "too small", "error")
 USABLE = ("ok", "partial")
@@ -120,7 +125,7 @@ def detect_image(source, target: Target, options: DetectOptions | None = None,
             return _failed(iid, path, "no target", _not_found(target), quality)
         ids, px, method = found
         return _result(iid, path, gray, target, ids, px, method, opts, quality)
-    except (cv2.error, ValueError, MemoryError) as e:
+    except (cv2.error, RaycalError, MemoryError) as e:
         msg = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
         return _failed(iid, path, "error", f"detector failed: {msg}")
 
@@ -166,33 +171,12 @@ def _detect(gray, target, opts):
         return _detect_charuco(gray, target, opts)
     if isinstance(target, CircleGrid):
         return _detect_circles(gray, target, opts)
-    raise ValueError(f"target {target.spec} has no image detector; import its "
+    raise TargetError(f"target {target.spec} has no image detector; import its "
                      f"correspondences instead (raycal import-matches)")
 
 
 # --- chessboard -----------------------------------------------------------------------------
 UPSCALE_MAX = 1280  # px: larger images are not upscaled (cost grows with the area)
-SB_FLAGS = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
-CLASSIC_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
-
-
-def find_chessboard(gray, size, sb_flags=SB_FLAGS, classic=True, refine=True, sb=True):
-    """Corners (C*R, 2) of a C×R chessboard in ``gray`` or None, and the method name.
-
-    The classic ``findChessboardCorners`` first (if ``classic``; + ``cornerSubPix``
-    if ``refine``), then ``findChessboardCornersSB`` (if ``sb``). Order as OpenCV
-    returns it (see :func:`canonical_grid`).
-    """
-    if classic:
-        ok, c = cv2.findChessboardCorners(gray, size, flags=CLASSIC_FLAGS)
-        if ok:
-            c = c.reshape(-1, 2).astype(float)
-            return (_subpix(gray, c, size) if refine else c), "classic"
-    if sb:
-        ok, c = cv2.findChessboardCornersSB(gray, size, flags=sb_flags)
-        if ok:
-            return c.reshape(-1, 2).astype(float), "sb"
-    return None, ""
 
 
 def _detect_chessboard(gray, target: Chessboard, opts):
@@ -207,91 +191,11 @@ def _detect_chessboard(gray, target: Chessboard, opts):
             if px is not None:
                 px, method = (px + 0.5) / 2.0 - 0.5, f"upscaled-{m}"
         if px is None and opts.rectify:
-            from core.targets.rectify import find_chessboard_rectified
-
             px, method = find_chessboard_rectified(gray, size)
     if px is None:
         return None
     grid = canonical_grid(gray, px.reshape(size[1], size[0], 2), opts.mirrored, colours=True)
     return target.ids.copy(), grid.reshape(-1, 2), method
-
-
-_CRIT = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
-
-
-def _spacing(px: np.ndarray, size) -> np.ndarray:
-    """(N,) distance of each grid point to its nearest grid neighbour (px)."""
-    c, r = size
-    g = px.reshape(r, c, 2)
-    big = np.full((r, c), np.inf)
-    dx = np.linalg.norm(np.diff(g, axis=1), axis=2)
-    dy = np.linalg.norm(np.diff(g, axis=0), axis=2)
-    big[:, :-1] = np.minimum(big[:, :-1], dx)
-    big[:, 1:] = np.minimum(big[:, 1:], dx)
-    big[:-1, :] = np.minimum(big[:-1, :], dy)
-    big[1:, :] = np.minimum(big[1:, :], dy)
-    return big.ravel()
-
-
-def _subpix_window(px: np.ndarray, size) -> int:
-    """Half-window for cornerSubPix: half the smallest corner spacing, 2 … 15 px.
-
-    (On rendered pinhole, fisheye and catadioptric views, half the spacing gave the
-    smallest errors of 1/2 … 1/5: median 0.06-0.07 px against 0.08-0.09 at 1/3.)"""
-    s = float(np.min(_spacing(px, size))) if size else 10.0
-    return int(np.clip(s / 2.0, 2, 15))
-
-
-def _subpix(gray, px: np.ndarray, size) -> np.ndarray:
-    win = _subpix_window(px, size)
-    c = cv2.cornerSubPix(gray, px.astype(np.float32).reshape(-1, 1, 2), (win, win), (-1, -1),
-                         _CRIT)
-    return c.reshape(-1, 2).astype(float)
-
-
-def canonical_grid(gray, grid: np.ndarray, mirrored: bool = False,
-                   colours: bool = True) -> np.ndarray:
-    """Relabel a detected (R, C, 2) grid so its order follows the target's convention.
-
-    Among the flips (and transposes when R == C) keeps the one whose even squares
-    (square (0, 0) lies between corners 0, 1, C, C+1) are the dark ones (if
-    ``colours``), then the one whose handedness in the image is ``mirrored``, then
-    the one with corner 0 nearest the image's top-left corner. Returns (R, C, 2).
-
-    A planar board relabelled by an in-plane flip is the same board turned over, so
-    every choice is geometrically valid; the rule only makes the labels consistent.
-    """
-    r, c = grid.shape[:2]
-    cands = [grid, grid[:, ::-1], grid[::-1, :], grid[::-1, ::-1]]
-    if r == c:
-        cands += [g.transpose(1, 0, 2) for g in cands]
-    best, best_key = grid, None
-    for g in cands:
-        colour_bad = bool(colours) and not _even_dark(gray, g)
-        hand_bad = (_handedness(g) < 0) != bool(mirrored)
-        # ties (a board symmetric under a half turn): corner 0 nearest the image's top left
-        key = (colour_bad, hand_bad, float(g[0, 0, 0] + g[0, 0, 1]))
-        if best_key is None or key < best_key:
-            best, best_key = g, key
-    return np.ascontiguousarray(best)
-
-
-def _handedness(g: np.ndarray) -> float:
-    """Median sign of (x step) × (y step) over the grid: > 0 for a non-mirrored view."""
-    a = g[:-1, 1:] - g[:-1, :-1]
-    b = g[1:, :-1] - g[:-1, :-1]
-    return float(np.median(np.sign(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])))
-
-
-def _even_dark(gray, g: np.ndarray) -> bool:
-    """True when squares (i + j) even of grid ``g`` are darker than the odd ones."""
-    centres = 0.25 * (g[:-1, :-1] + g[:-1, 1:] + g[1:, :-1] + g[1:, 1:])
-    j, i = np.mgrid[0:centres.shape[0], 0:centres.shape[1]]
-    vals = cv2.remap(gray.astype(np.float32), centres[..., 0].astype(np.float32),
-                     centres[..., 1].astype(np.float32), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_REPLICATE)
-    even = (i + j) % 2 == 0
-    return bool(vals[even].mean() < vals[~even].mean())
 
 
 # --- ChArUco ------------------------------------------------------------------------------
@@ -364,24 +268,7 @@ def _detect_circles(gray, target: CircleGrid, opts):
 def _result(iid, path, gray, target, ids, px, method, opts, quality) -> ImageMatches:
     h, w = gray.shape
     n = len(ids)
-    flags = np.zeros(n, np.uint8)
-    if isinstance(target, (Chessboard, Charuco)) and n >= 2:
-        # the final corners of a chessboard are cornerSubPix's (measured more accurate
-        # than the detectors' own on rendered fisheye and mirror views); ChArUco keeps
-        # its detector's corners (a larger window would reach into the markers)
-        win = (_subpix_window(px, target.pattern_size) if isinstance(target, Chessboard)
-               else _charuco_window(px, ids, target))
-        ref = cv2.cornerSubPix(gray, px.astype(np.float32).reshape(-1, 1, 2), (win, win),
-                               (-1, -1), _CRIT).reshape(-1, 2).astype(float)
-        shift = np.linalg.norm(ref - px, axis=1)
-        quality["refine_rms_px"] = float(np.sqrt(np.mean(shift ** 2)))
-        quality["refine_max_px"] = float(shift.max())
-        far = shift > opts.max_refine_shift
-        flags[far] |= FLAG_REFINE_MOVED
-        px = np.where(far[:, None], px, ref)   # a far move is not trusted: keep the detector's
-    else:  # circle centres are not corners: no cornerSubPix check
-        quality["refine_rms_px"] = float("nan")
-        quality["refine_max_px"] = float("nan")
+    px, flags, sigma = _refine(gray, target, ids, px, opts, quality)
     hull = cv2.convexHull(px.astype(np.float32).reshape(-1, 1, 2))
     quality["coverage"] = float(cv2.contourArea(hull) / (w * h))
     quality["n_points"] = float(n)
@@ -401,7 +288,39 @@ def _result(iid, path, gray, target, ids, px, method, opts, quality) -> ImageMat
         reason += f"; {int(np.count_nonzero(flags))} flagged"
     return ImageMatches.new(iid, px, ids, target.points_of(ids), status=AUTO,
                             detection=status, reason=reason, path=path, quality=quality,
-                            point_flags=flags)
+                            point_flags=flags, sigma_px=sigma)
+
+
+def _refine(gray, target, ids, px, opts, quality):
+    """Sub-pixel corners: (pixels (N, 2), point_flags (N,), sigma_px (N,)).
+
+    A chessboard's corners are refined in locally rectified patches
+    (:func:`core.targets.refine.refine_grid`: an uncertainty per corner, unstable
+    ones flagged :data:`FLAG_UNSTABLE`); ChArUco's by ``cornerSubPix`` in a window
+    clear of the markers, a point moved more than ``opts.max_refine_shift`` keeping
+    the detector's position (:data:`FLAG_REFINE_MOVED`); circle centres as found.
+    Sets ``refine_rms_px``/``refine_max_px`` (how far the corners moved) and
+    ``n_unstable`` in ``quality``."""
+    n = len(ids)
+    flags = np.zeros(n, np.uint8)
+    sigma = np.full(n, np.nan)
+    shift = np.full(n, np.nan)
+    if isinstance(target, Chessboard):
+        ref = refine_grid(gray, px.reshape(target.rows, target.cols, 2))
+        px, sigma, shift = ref.pixels, ref.sigma_px, ref.moved_px
+        flags[ref.unstable] |= FLAG_UNSTABLE
+    elif isinstance(target, Charuco) and n >= 2:
+        win = _charuco_window(px, ids, target)
+        ref = cv2.cornerSubPix(gray, px.astype(np.float32).reshape(-1, 1, 2), (win, win),
+                               (-1, -1), SUBPIX_CRITERIA).reshape(-1, 2).astype(float)
+        shift = np.linalg.norm(ref - px, axis=1)
+        far = shift > opts.max_refine_shift
+        flags[far] |= FLAG_REFINE_MOVED
+        px = np.where(far[:, None], px, ref)   # a far move is not trusted: keep the detector's
+    quality["refine_rms_px"] = float(np.sqrt(np.mean(shift ** 2))) if n else float("nan")
+    quality["refine_max_px"] = float(np.max(shift)) if n else float("nan")
+    quality["n_unstable"] = float(np.count_nonzero(flags & FLAG_UNSTABLE))
+    return px, flags, sigma
 
 
 def _charuco_window(px, ids, target: Charuco) -> int:
@@ -474,9 +393,9 @@ def detect_images(sources, target: Target, options: DetectOptions | None = None,
     opts = options or DetectOptions()
     ids = list(image_ids) if image_ids is not None else image_ids_for(sources)
     if len(ids) != len(sources) or len(set(ids)) != len(ids):
-        raise ValueError("image_ids must be unique, one per image")
+        raise RaycalError("image_ids must be unique, one per image")
     if not isinstance(target, (Chessboard, Charuco, CircleGrid)):
-        raise ValueError(f"target {target.spec} has no image detector; import its "
+        raise TargetError(f"target {target.spec} has no image detector; import its "
                          f"correspondences instead (raycal import-matches)")
     rep = Reporter(progress, cancel, total=len(sources))
     rep.check()

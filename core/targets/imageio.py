@@ -13,6 +13,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from core.errors import RaycalError
+
+
+class ImageError(RaycalError):
+    """An array that is not an image (one-line reason)."""
+
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm", ".pnm",
                   ".webp", ".jp2", ".exr", ".hdr")
 
@@ -26,7 +32,7 @@ def to_gray8(img: np.ndarray) -> np.ndarray:
         a = cv2.cvtColor(np.ascontiguousarray(a[:, :, :3]).astype(
             a.dtype if a.dtype in (np.uint8, np.uint16) else np.float32), cv2.COLOR_BGR2GRAY)
     if a.ndim != 2:
-        raise ValueError(f"an image must be (H, W) or (H, W, 1|3|4), got shape {np.shape(img)}")
+        raise ImageError(f"an image must be (H, W) or (H, W, 1|3|4), got shape {np.shape(img)}")
     if a.dtype == np.uint8:
         return np.ascontiguousarray(a)
     if a.dtype == np.uint16:
@@ -52,7 +58,7 @@ def load_gray(source) -> tuple[np.ndarray | None, str]:
     if isinstance(source, np.ndarray):
         try:
             return to_gray8(source), ""
-        except ValueError as e:
+        except ImageError as e:
             return None, str(e)
     path = Path(source)
     if not path.exists():

@@ -22,6 +22,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from core.targets.chessboard import find_chessboard
+
 VIEW_FOV = 120.0  # degrees: field of view of each perspective view
 
 
@@ -121,8 +123,6 @@ def find_chessboard_rectified(gray: np.ndarray, size) -> tuple[np.ndarray | None
     Only views that pass OpenCV's fast ``checkChessboard`` test are searched, with
     the classic detector, then ``findChessboardCornersSB`` (:data:`VIEW_SB_FLAGS`).
     """
-    from core.targets.detect import find_chessboard
-
     h, w = gray.shape
     for _name, mapping, wh in _views(gray):
         view = _render(gray, mapping, wh)

@@ -38,10 +38,12 @@ from pathlib import Path
 
 import numpy as np
 
+from core.errors import RaycalError
+
 UNITS = ("mm", "cm", "m", "in")
 
 
-class TargetError(ValueError):
+class TargetError(RaycalError):
     """A malformed target spec or target file (one-line reason)."""
 
 
@@ -281,7 +283,7 @@ _KINDS = {
 def parse_target(spec: str) -> Target:
     """Build a :class:`Target` from its spec string (see the module docstring).
 
-    Raises :class:`TargetError` (a ValueError) with a one-line reason on a bad spec.
+    Raises :class:`TargetError` (a RaycalError) with a one-line reason on a bad spec.
     """
     if not isinstance(spec, str) or not spec.strip():
         raise TargetError("empty target spec; use e.g. chessboard:9x6:25mm")

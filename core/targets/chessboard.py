@@ -1,0 +1,110 @@
+"""Finding a chessboard with OpenCV and labelling its corners (the leaf both
+:mod:`core.targets.detect` and :mod:`core.targets.rectify` build on).
+
+    px, method = find_chessboard(gray, (9, 6))              # (54, 2) px or None, "classic"/"sb"
+    grid = canonical_grid(gray, px.reshape(6, 9, 2))        # (6, 9, 2), the target's labelling
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+SB_FLAGS = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
+CLASSIC_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+
+
+def find_chessboard(gray, size, sb_flags=SB_FLAGS, classic=True, refine=True, sb=True):
+    """Corners (C*R, 2) of a C×R chessboard in ``gray`` or None, and the method name.
+
+    The classic ``findChessboardCorners`` first (if ``classic``; + ``cornerSubPix``
+    if ``refine``), then ``findChessboardCornersSB`` (if ``sb``). Order as OpenCV
+    returns it (see :func:`canonical_grid`).
+    """
+    if classic:
+        ok, c = cv2.findChessboardCorners(gray, size, flags=CLASSIC_FLAGS)
+        if ok:
+            c = c.reshape(-1, 2).astype(float)
+            return (_subpix(gray, c, size) if refine else c), "classic"
+    if sb:
+        ok, c = cv2.findChessboardCornersSB(gray, size, flags=sb_flags)
+        if ok:
+            return c.reshape(-1, 2).astype(float), "sb"
+    return None, ""
+
+
+SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
+
+
+def _spacing(px: np.ndarray, size) -> np.ndarray:
+    """(N,) distance of each grid point to its nearest grid neighbour (px)."""
+    c, r = size
+    g = px.reshape(r, c, 2)
+    big = np.full((r, c), np.inf)
+    dx = np.linalg.norm(np.diff(g, axis=1), axis=2)
+    dy = np.linalg.norm(np.diff(g, axis=0), axis=2)
+    big[:, :-1] = np.minimum(big[:, :-1], dx)
+    big[:, 1:] = np.minimum(big[:, 1:], dx)
+    big[:-1, :] = np.minimum(big[:-1, :], dy)
+    big[1:, :] = np.minimum(big[1:, :], dy)
+    return big.ravel()
+
+
+def _subpix_window(px: np.ndarray, size) -> int:
+    """Half-window for cornerSubPix: half the smallest corner spacing, 2 … 15 px.
+
+    (On rendered pinhole, fisheye and catadioptric views, half the spacing gave the
+    smallest errors of 1/2 … 1/5: median 0.06-0.07 px against 0.08-0.09 at 1/3.)"""
+    s = float(np.min(_spacing(px, size))) if size else 10.0
+    return int(np.clip(s / 2.0, 2, 15))
+
+
+def _subpix(gray, px: np.ndarray, size) -> np.ndarray:
+    win = _subpix_window(px, size)
+    c = cv2.cornerSubPix(gray, px.astype(np.float32).reshape(-1, 1, 2), (win, win), (-1, -1),
+                         SUBPIX_CRITERIA)
+    return c.reshape(-1, 2).astype(float)
+
+
+def canonical_grid(gray, grid: np.ndarray, mirrored: bool = False,
+                   colours: bool = True) -> np.ndarray:
+    """Relabel a detected (R, C, 2) grid so its order follows the target's convention.
+
+    Among the flips (and transposes when R == C) keeps the one whose even squares
+    (square (0, 0) lies between corners 0, 1, C, C+1) are the dark ones (if
+    ``colours``), then the one whose handedness in the image is ``mirrored``, then
+    the one with corner 0 nearest the image's top-left corner. Returns (R, C, 2).
+
+    A planar board relabelled by an in-plane flip is the same board turned over, so
+    every choice is geometrically valid; the rule only makes the labels consistent.
+    """
+    r, c = grid.shape[:2]
+    cands = [grid, grid[:, ::-1], grid[::-1, :], grid[::-1, ::-1]]
+    if r == c:
+        cands += [g.transpose(1, 0, 2) for g in cands]
+    best, best_key = grid, None
+    for g in cands:
+        colour_bad = bool(colours) and not _even_dark(gray, g)
+        hand_bad = (_handedness(g) < 0) != bool(mirrored)
+        # ties (a board symmetric under a half turn): corner 0 nearest the image's top left
+        key = (colour_bad, hand_bad, float(g[0, 0, 0] + g[0, 0, 1]))
+        if best_key is None or key < best_key:
+            best, best_key = g, key
+    return np.ascontiguousarray(best)
+
+
+def _handedness(g: np.ndarray) -> float:
+    """Median sign of (x step) × (y step) over the grid: > 0 for a non-mirrored view."""
+    a = g[:-1, 1:] - g[:-1, :-1]
+    b = g[1:, :-1] - g[:-1, :-1]
+    return float(np.median(np.sign(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])))
+
+
+def _even_dark(gray, g: np.ndarray) -> bool:
+    """True when squares (i + j) even of grid ``g`` are darker than the odd ones."""
+    centres = 0.25 * (g[:-1, :-1] + g[:-1, 1:] + g[1:, :-1] + g[1:, 1:])
+    j, i = np.mgrid[0:centres.shape[0], 0:centres.shape[1]]
+    vals = cv2.remap(gray.astype(np.float32), centres[..., 0].astype(np.float32),
+                     centres[..., 1].astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE)
+    even = (i + j) % 2 == 0
+    return bool(vals[even].mean() < vals[~even].mean())

@@ -1,0 +1,209 @@
+"""Sub-pixel chessboard corners refined in locally rectified patches, with an uncertainty.
+
+    ref = refine_grid(gray, grid)       # grid (R, C, 2) px, as a finder returns it
+    ref.pixels (R*C, 2) px, ref.sigma_px (R*C,) px, ref.unstable (R*C,) bool
+
+Each corner is refined in the frame of the board around it: the homography
+``H`` from board-local coordinates (the corner at (0, 0), its grid neighbours at
+integer offsets, 1 = one square) to image pixels is fitted to the corner and its
+up to 8 neighbours, so the local perspective and most of the lens distortion are
+undone and the square edges through the corner are straight in the patch. The
+patch (``S`` samples per square, S ≈ the image's square size in px) is resampled
+from the image through ``H``, and the corner ``q`` is the point every edge pixel's
+gradient is orthogonal to — the condition ``cornerSubPix`` solves,
+``Σ w g gᵀ (p − q) = 0`` over patch pixels ``p`` with gradients ``g`` and a
+Gaussian weight ``w`` — solved by iterating from the current estimate and
+resampling. The refined corners give new homographies and the refinement is
+repeated (:data:`OUTER`). ``q`` maps back to the image through ``H``.
+
+Uncertainty: the image noise σₙ (:func:`image_noise`) propagated through that
+solution: a gradient error δ moves the condition by ``Σ w g (p − q)ᵀ δ``, so
+``cov(q) = σ_g² A⁻¹ (Σ w² |p − q|² g gᵀ) A⁻¹`` with ``A = Σ w g gᵀ`` and σ_g² = σₙ²/2
+(central differences), mapped to image pixels by the Jacobian of ``H``;
+``sigma_px`` is its RMS per axis, with :data:`SIGMA_FLOOR` added in quadrature.
+Low contrast, blur and noise raise it.
+A corner is ``unstable`` when the solve did not converge, moved more than
+:data:`MAX_MOVE` of a square from where it started, or the patch is an edge rather
+than a corner (``A``'s eigenvalue ratio below :data:`MIN_ISOTROPY`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+OUTER = 2            # homography refits
+INNER = 10           # iterations per homography (stop when every step < 0.01 patch px)
+STEP_TOL = 0.05      # patch px: a corner whose last step is larger has not converged
+HALF = 0.45          # half-window, in squares (neighbour corners are 1 square away)
+MAX_MOVE = 0.4       # squares: a corner moving farther is unstable
+MIN_ISOTROPY = 0.05  # min/max eigenvalue of Σ w g gᵀ below this: an edge, not a corner
+WEIGHT_SIGMA = 0.7   # Gaussian pixel weight: sigma as a fraction of the half-window
+SIGMA_FLOOR = 0.03   # px: the refinement's own error on noise-free renders, added in quadrature
+S_RANGE = (12, 96)   # samples per square (patch px per square), from the image's scale
+
+
+@dataclass(frozen=True)
+class Refined:
+    """Refined corners of one grid, row-major like the input grid.
+
+    pixels: (N, 2) px; sigma_px: (N,) px, RMS per axis of the corner's standard error;
+    unstable: (N,) bool (see the module docstring); moved_px: (N,) px from the input.
+    """
+
+    pixels: np.ndarray
+    sigma_px: np.ndarray
+    unstable: np.ndarray
+    moved_px: np.ndarray
+
+
+def _neighbour_offsets(rows: int, cols: int):
+    """For each corner: (N, 9) indices of its 3×3 neighbours (−1 where off the grid)
+    and (9, 2) their board offsets (dx = column step, dy = row step)."""
+    dy, dx = np.mgrid[-1:2, -1:2]
+    off = np.stack([dx.ravel(), dy.ravel()], 1).astype(float)
+    r, c = np.mgrid[0:rows, 0:cols]
+    rr = r.ravel()[:, None] + dy.ravel()[None, :]
+    cc = c.ravel()[:, None] + dx.ravel()[None, :]
+    ok = (rr >= 0) & (rr < rows) & (cc >= 0) & (cc < cols)
+    return np.where(ok, rr * cols + cc, -1), off
+
+
+def local_homographies(px: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """(N, 3, 3) homographies board-local coordinates → image px, one per corner.
+
+    px: (R*C, 2) corners, row-major. Each is the least-squares DLT fit to the corner
+    and its grid neighbours (4 to 9 points), in coordinates centred on the corner and
+    scaled by the local spacing for conditioning."""
+    nb, off = _neighbour_offsets(rows, cols)
+    n = len(px)
+    valid = nb >= 0
+    p = px[np.where(valid, nb, 0)] - px[:, None, :]                  # (N, 9, 2)
+    scale = np.sqrt(np.sum(np.where(valid[..., None], p ** 2, 0), (1, 2))
+                    / np.maximum(valid.sum(1) - 1, 1))               # (N,) ≈ spacing
+    p = p / scale[:, None, None]
+    x, y = off[None, :, 0].repeat(n, 0), off[None, :, 1].repeat(n, 0)
+    u, v = p[..., 0], p[..., 1]
+    one, zero = np.ones_like(x), np.zeros_like(x)
+    r1 = np.stack([x, y, one, zero, zero, zero, -u * x, -u * y, -u], -1)
+    r2 = np.stack([zero, zero, zero, x, y, one, -v * x, -v * y, -v], -1)
+    M = np.concatenate([r1, r2], 1) * np.concatenate([valid, valid], 1)[..., None]
+    _, _, vt = np.linalg.svd(M)
+    Hn = vt[:, -1].reshape(n, 3, 3)
+    T = np.zeros((n, 3, 3))
+    T[:, 0, 0] = T[:, 1, 1] = scale
+    T[:, :2, 2] = px
+    T[:, 2, 2] = 1.0
+    H = T @ Hn
+    return H / H[:, 2:3, 2:3]
+
+
+def _apply(H: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Board-local (N, ..., 2) → image px (N, ..., 2) through per-corner H (N, 3, 3)."""
+    sh = xy.shape
+    q = xy.reshape(len(H), -1, 2)
+    w = H[:, None, 2, 0] * q[..., 0] + H[:, None, 2, 1] * q[..., 1] + H[:, None, 2, 2]
+    u = (H[:, None, 0, 0] * q[..., 0] + H[:, None, 0, 1] * q[..., 1] + H[:, None, 0, 2]) / w
+    v = (H[:, None, 1, 0] * q[..., 0] + H[:, None, 1, 1] * q[..., 1] + H[:, None, 1, 2]) / w
+    return np.stack([u, v], -1).reshape(sh)
+
+
+def _jacobian(H: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(N, 2, 2) d(image px)/d(board-local) of H (N, 3, 3) at xy (N, 2)."""
+    x, y = xy[:, 0], xy[:, 1]
+    w = H[:, 2, 0] * x + H[:, 2, 1] * y + H[:, 2, 2]
+    uv = _apply(H, xy)
+    J = np.empty((len(H), 2, 2))
+    for i in range(2):
+        J[:, i, 0] = (H[:, i, 0] - uv[:, i] * H[:, 2, 0]) / w
+        J[:, i, 1] = (H[:, i, 1] - uv[:, i] * H[:, 2, 1]) / w
+    return J
+
+
+def _scale(px: np.ndarray, rows: int, cols: int) -> int:
+    """Samples per square: the median distance between grid neighbours, clipped."""
+    g = px.reshape(rows, cols, 2)
+    d = np.concatenate([np.linalg.norm(np.diff(g, axis=1), axis=2).ravel(),
+                        np.linalg.norm(np.diff(g, axis=0), axis=2).ravel()])
+    return int(np.clip(np.median(d), *S_RANGE))
+
+
+def _solve(img: np.ndarray, H: np.ndarray, s: int):
+    """Gradient-orthogonality corner of each patch through H (N, 3, 3).
+
+    Returns (c (N, 2) board-local corner, cov (N, 2, 2) in patch px² per unit gradient
+    noise variance, converged (N,), isotropy (N,))."""
+    n = len(H)
+    k = int(np.ceil(HALF * s))
+    t = np.arange(-k - 1, k + 2, dtype=float)                       # one extra for gradients
+    gy, gx = np.meshgrid(t, t, indexing="ij")
+    wgt = np.exp(-0.5 * (gx ** 2 + gy ** 2) / (WEIGHT_SIGMA * k) ** 2)[1:-1, 1:-1]
+    c = np.zeros((n, 2))
+    for _ in range(INNER):
+        xy = c[:, None, None, :] + np.stack([gx, gy], -1)[None] / s  # (N, P, P, 2)
+        m = _apply(H, xy).astype(np.float32)
+        patch = cv2.remap(img, m[..., 0].reshape(n * len(t), -1),
+                          m[..., 1].reshape(n * len(t), -1), cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE).reshape(n, len(t), len(t))
+        ix = 0.5 * (patch[:, 1:-1, 2:] - patch[:, 1:-1, :-2])
+        iy = 0.5 * (patch[:, 2:, 1:-1] - patch[:, :-2, 1:-1])
+        px_, py_ = gx[1:-1, 1:-1], gy[1:-1, 1:-1]                     # offsets from c (patch px)
+        a11 = np.einsum("pq,npq->n", wgt, ix * ix)
+        a12 = np.einsum("pq,npq->n", wgt, ix * iy)
+        a22 = np.einsum("pq,npq->n", wgt, iy * iy)
+        b1 = np.einsum("pq,npq->n", wgt, ix * ix * px_ + ix * iy * py_)
+        b2 = np.einsum("pq,npq->n", wgt, ix * iy * px_ + iy * iy * py_)
+        det = a11 * a22 - a12 ** 2
+        ok = det > 1e-9 * np.maximum(a11 + a22, 1e-12) ** 2
+        safe = np.where(ok, det, 1.0)
+        q = np.stack([(a22 * b1 - a12 * b2) / safe, (a11 * b2 - a12 * b1) / safe], 1)
+        q = np.where(ok[:, None], q, 0.0)
+        c = c + q / s
+        step = np.linalg.norm(q, axis=1)
+        if (step < 0.01).all():
+            break
+    r2 = (wgt ** 2 * ((px_ - q[:, 0, None, None]) ** 2 + (py_ - q[:, 1, None, None]) ** 2))
+    B = np.stack([np.einsum("npq,npq->n", r2, ix * ix), np.einsum("npq,npq->n", r2, ix * iy),
+                  np.einsum("npq,npq->n", r2, ix * iy), np.einsum("npq,npq->n", r2, iy * iy)],
+                 1).reshape(n, 2, 2)
+    A = np.stack([a11, a12, a12, a22], 1).reshape(n, 2, 2)
+    Ainv = np.linalg.inv(np.where(ok[:, None, None], A, np.eye(2)))
+    cov = Ainv @ B @ Ainv
+    tr, dt = a11 + a22, np.maximum(det, 0.0)
+    disc = np.sqrt(np.maximum(tr ** 2 / 4 - dt, 0.0))
+    iso = np.where(ok, (tr / 2 - disc) / np.maximum(tr / 2 + disc, 1e-12), 0.0)
+    return c, cov, (step < STEP_TOL) & ok, iso
+
+
+def image_noise(img: np.ndarray) -> float:
+    """Standard deviation of the image noise (grey levels), Immerkær's estimator (the mean
+    absolute response to a Laplacian difference mask that cancels smooth structure),
+    at least the quantisation noise 1/√12."""
+    m = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+    r = cv2.filter2D(np.asarray(img, np.float32), -1, m)[1:-1, 1:-1]
+    return max(float(np.sqrt(np.pi / 2) / 6 * np.mean(np.abs(r))), 12 ** -0.5)
+
+
+def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
+    """Refine a detected chessboard grid (R, C, 2) px (R, C ≥ 2) in ``gray`` (H, W).
+
+    See the module docstring for the method, the uncertainty and the unstable rule."""
+    rows, cols = grid.shape[:2]
+    start = grid.reshape(-1, 2).astype(float)
+    img = np.ascontiguousarray(gray, dtype=np.float32)
+    s = _scale(start, rows, cols)
+    px = start.copy()
+    for _ in range(OUTER):
+        H = local_homographies(px, rows, cols)
+        c, cov, conv, iso = _solve(img, H, s)
+        px = _apply(H, c[:, None, :])[:, 0]
+    H0 = local_homographies(start, rows, cols)
+    moved = np.linalg.norm(px - start, axis=1)
+    spacing = np.linalg.norm(_jacobian(H0, np.zeros((len(px), 2))), axis=1).min(1)
+    J = _jacobian(H, c) / s
+    cov_px = (0.5 * image_noise(img) ** 2) * (J @ cov @ J.transpose(0, 2, 1))
+    sigma = np.sqrt(np.maximum(0.5 * np.trace(cov_px, axis1=1, axis2=2), 0.0) + SIGMA_FLOOR ** 2)
+    unstable = (~conv) | (moved > MAX_MOVE * spacing) | (iso < MIN_ISOTROPY) | ~np.isfinite(px).all(1)
+    px = np.where(np.isfinite(px), px, start)
+    return Refined(px, sigma, unstable, moved)

@@ -1,0 +1,96 @@
+"""Corner refinement in locally rectified patches (core.targets.refine): the local
+homographies are exact for a projective grid; corners started up to 2 px off (the
+classic finder's tail) converge to the truth on pinhole and beyond-180° fisheye renders,
+blurred and noisy; the per-corner sigma tracks the image noise; an edge is unstable."""
+import cv2
+import numpy as np
+import pytest
+
+from core.matches import FLAG_UNSTABLE
+from core.sim import make_camera
+from core.sim.render import board_corners, direction, facing_pose, render_board
+from core.targets import detect_image, parse_target
+from core.targets.refine import local_homographies, refine_grid
+
+BOARD = parse_target("chessboard:9x6:0.25")
+CAMERAS = {
+    "pinhole": (make_camera("pinhole", (640, 480), seed=1), 10.0, 5.0),
+    "fisheye200": (make_camera("fisheye", (640, 480), seed=1, fov_deg=200), 70.0, 3.0),
+}
+
+
+def render(camera, noise=0.0, blur=0.0, seed=3):
+    """(image, true corners (R, C, 2) px) of a tilted board fully in view."""
+    cam, theta, dist = CAMERAS[camera]
+    R, t = facing_pose(BOARD, direction(theta, 30.0), dist, (20.0, -15.0, 10.0))
+    tc = board_corners(cam, R, t, BOARD)
+    assert np.isfinite(tc).all()
+    img = render_board(cam, R, t, BOARD, blur_sigma=blur, noise_sigma=noise, seed=seed)[0]
+    return img, tc.reshape(BOARD.rows, BOARD.cols, 2)
+
+
+def test_local_homographies_are_exact_on_a_projective_grid():
+    H_true = np.array([[30.0, 4.0, 100.0], [-3.0, 25.0, 80.0], [1e-3, 2e-3, 1.0]])
+    r, c = np.mgrid[0:5, 0:7]
+    xy = np.stack([c.ravel(), r.ravel(), np.ones(35)], 1) @ H_true.T
+    px = xy[:, :2] / xy[:, 2:]
+    H = local_homographies(px, 5, 7)
+    for k in (0, 9, 34):           # a grid corner, an inner corner, the last corner
+        for dx, dy in ((0, 0), (0.5, -0.25), (-1, 1)):
+            q = H[k] @ np.array([dx, dy, 1.0])
+            x0, y0 = k % 7, k // 7
+            p = H_true @ np.array([x0 + dx, y0 + dy, 1.0])
+            np.testing.assert_allclose(q[:2] / q[2], p[:2] / p[2], atol=1e-6)
+
+
+@pytest.mark.parametrize("camera", list(CAMERAS))
+@pytest.mark.parametrize("noise,blur", [(0.0, 0.0), (4.0, 0.0), (2.0, 1.5)])
+def test_far_starting_points_converge(camera, noise, blur):
+    img, tc = render(camera, noise, blur)
+    rng = np.random.default_rng(0)
+    start = tc + rng.uniform(-2.0, 2.0, tc.shape)       # classic corners can be 2-4 px off
+    ref = refine_grid(img, start)
+    err = np.linalg.norm(ref.pixels - tc.reshape(-1, 2), axis=1)
+    assert np.sqrt(np.mean(err ** 2)) < 0.12, err.max()
+    assert err.max() < 0.4
+    assert not ref.unstable.any()
+    assert ref.pixels.shape == (54, 2) and ref.sigma_px.shape == (54,)
+
+
+def test_sigma_grows_with_noise_and_predicts_the_error():
+    sig, err = {}, {}
+    for noise in (0.0, 8.0):
+        img, tc = render("pinhole", noise)
+        ref = refine_grid(img, tc + 0.5)
+        sig[noise] = np.median(ref.sigma_px)
+        err[noise] = np.sqrt(np.mean(np.sum((ref.pixels - tc.reshape(-1, 2)) ** 2, 1) / 2))
+    assert sig[8.0] > 2.0 * sig[0.0]
+    assert 0.3 < err[8.0] / sig[8.0] < 3.0        # an honest standard error, per axis
+
+
+def test_a_corner_on_a_plain_edge_is_unstable():
+    img = np.full((200, 200), 200, np.uint8)
+    img[:, 100:] = 40                                  # a vertical edge, no corners
+    r, c = np.mgrid[0:3, 0:3]
+    grid = np.stack([70.0 + 30 * c, 70.0 + 30 * r], -1)
+    ref = refine_grid(img, grid)
+    assert ref.unstable[4]                             # the centre one sits on the edge
+
+
+def test_detect_image_stores_sigma_and_flags():
+    img, tc = render("fisheye200", noise=2.0)
+    im = detect_image(img, BOARD)
+    assert im.detection == "ok"
+    assert np.isfinite(im.sigma_px).all() and (im.sigma_px > 0).all()
+    assert np.median(im.sigma_px) < 0.1
+    assert not (im.point_flags & FLAG_UNSTABLE).any() and im.quality["n_unstable"] == 0
+    err = np.linalg.norm(im.pixels - tc.reshape(-1, 2), axis=1)
+    assert np.sqrt(np.mean(err ** 2)) < 0.12
+
+
+def test_charuco_keeps_unknown_sigma():
+    board = parse_target("charuco:7x5:4cm:3cm:DICT_4X4_50")
+    img = board.board().generateImage((700, 500), marginSize=20)
+    im = detect_image(cv2.GaussianBlur(img, (0, 0), 1.0), board)
+    assert im.detection in ("ok", "partial")
+    assert np.isnan(im.sigma_px).all() and len(im.sigma_px) == len(im)
