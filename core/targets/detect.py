@@ -20,8 +20,13 @@ OpenCV does the work. A chessboard is tried, in order, with
    approximate equidistant fisheye, and an unwrapped panorama of a catadioptric ring;
    corners found there are mapped back to the original image.
 
-Whichever finds the board, every corner is then refined by ``cornerSubPix`` in the
-original image with a window scaled to the local square size.
+Whichever finds the board, its corners are then refined in the original image in
+locally rectified patches (:mod:`core.targets.refine`), each with a standard error
+``sigma_px``; corners whose refinement is unstable are flagged
+:data:`core.matches.FLAG_UNSTABLE` (weight 0 in :func:`core.matches.observation_weights`).
+On the real sets this brings the calibration RMS below that of OpenCV's
+``findChessboardCornersSB`` corners at the classic finder's speed
+(``benchmarks/detection.py``).
 
 ChArUco boards use ``cv2.aruco.CharucoDetector`` (partial views allowed, status
 ``partial``), circle grids ``findCirclesGrid``. The first strategy that succeeds
@@ -36,10 +41,10 @@ detection are ``REJECTED`` and have no points.
 Quality (``ImageMatches.quality``, plain floats): ``n_points``; ``coverage`` (area of
 the points' convex hull / image area); ``sharpness_px`` (OpenCV's chessboard edge
 width, smaller is sharper; NaN for other targets); ``refine_rms_px`` and
-``refine_max_px`` (how far ``cornerSubPix`` moves the detected points); ``width``,
-``height``, ``time_s``, ``method``. The final corners are ``cornerSubPix``'s, except
-where it moved a point more than ``options.max_refine_shift``: that point keeps the
-detector's position and ``point_flags`` has :data:`core.matches.FLAG_REFINE_MOVED`.
+``refine_max_px`` (how far the refinement moved the detected points); ``n_unstable``;
+``width``, ``height``, ``time_s``, ``method``. ChArUco corners are ``cornerSubPix``'s,
+except where it moved a point more than ``options.max_refine_shift``: that point keeps
+the detector's position and ``point_flags`` has :data:`core.matches.FLAG_REFINE_MOVED`.
 
 Corner order: ids follow the target (:mod:`core.targets.targets`). Of the labelings
 OpenCV may return for a grid (flips, and transposes for square grids), the one is
@@ -84,7 +89,8 @@ class DetectOptions:
     rectify: allow the rectified-view fallback (the slowest step);
     mirrored: the optics mirror the image (a catadioptric camera with one mirror):
         the board then appears with flipped handedness;
-    max_refine_shift: px; a point that ``cornerSubPix`` moves farther is flagged;
+    max_refine_shift: px; a ChArUco corner that ``cornerSubPix`` moves farther is
+        flagged and keeps the detector's position (chessboards: see ``refine``);
     min_charuco_corners: fewer ChArUco corners than this is "no target";
     sb_flags: flags for ``findChessboardCornersSB`` (None: EXHAUSTIVE|ACCURACY|NORMALIZE).
     """
@@ -177,14 +183,22 @@ def _detect(gray, target, opts):
 
 # --- chessboard -----------------------------------------------------------------------------
 UPSCALE_MAX = 1280  # px: larger images are not upscaled (cost grows with the area)
+HALF_RES_MIN = 1000  # px: larger images are searched at half resolution first (4× faster)
 
 
 def _detect_chessboard(gray, target: Chessboard, opts):
     size = target.pattern_size
     flags = SB_FLAGS if opts.sb_flags is None else opts.sb_flags
-    px, method = find_chessboard(gray, size, flags, sb=opts.fallbacks, refine=False)
+    px, method = None, ""
+    h, w = gray.shape
+    if max(h, w) >= HALF_RES_MIN:   # find at half resolution: the refinement starts from it
+        small = cv2.resize(gray, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+        q, _ = find_chessboard(small, size, sb=False, refine=False)
+        if q is not None:
+            px, method = (q + 0.5) * np.array([w / (w // 2), h / (h // 2)]) - 0.5, "classic"
+    if px is None:
+        px, method = find_chessboard(gray, size, flags, sb=opts.fallbacks, refine=False)
     if px is None and opts.fallbacks:
-        h, w = gray.shape
         if max(h, w) <= UPSCALE_MAX:
             big = cv2.resize(gray, (2 * w, 2 * h), interpolation=cv2.INTER_CUBIC)
             px, m = find_chessboard(big, size, sb=False)

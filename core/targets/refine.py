@@ -41,7 +41,7 @@ MAX_MOVE = 0.4       # squares: a corner moving farther is unstable
 MIN_ISOTROPY = 0.05  # min/max eigenvalue of Σ w g gᵀ below this: an edge, not a corner
 WEIGHT_SIGMA = 0.7   # Gaussian pixel weight: sigma as a fraction of the half-window
 SIGMA_FLOOR = 0.03   # px: the refinement's own error on noise-free renders, added in quadrature
-S_RANGE = (12, 96)   # samples per square (patch px per square), from the image's scale
+S_RANGE = (12, 40)   # samples per square (patch px per square), from the image's scale
 
 
 @dataclass(frozen=True)
@@ -129,50 +129,81 @@ def _scale(px: np.ndarray, rows: int, cols: int) -> int:
     return int(np.clip(np.median(d), *S_RANGE))
 
 
-def _solve(img: np.ndarray, H: np.ndarray, s: int):
-    """Gradient-orthogonality corner of each patch through H (N, 3, 3).
+def _patch_map(H, c, off, s):
+    """(n·M, M, 2) float32 image px of the samples c + off / s (board-local) through H."""
+    x = (c[:, None, None, 0] + off[None, ..., 0] / s).astype(np.float32)
+    y = (c[:, None, None, 1] + off[None, ..., 1] / s).astype(np.float32)
+    h = H.astype(np.float32)[:, None, None]
+    w = h[..., 2, 0] * x + h[..., 2, 1] * y + h[..., 2, 2]
+    m = np.empty(x.shape + (2,), np.float32)
+    m[..., 0] = (h[..., 0, 0] * x + h[..., 0, 1] * y + h[..., 0, 2]) / w
+    m[..., 1] = (h[..., 1, 0] * x + h[..., 1, 1] * y + h[..., 1, 2]) / w
+    return m.reshape(-1, off.shape[1], 2)
+
+
+def _weights(off, k):
+    """(P², 7) columns w, w x, w y, w²|p|², w² x, w² y, w² over the inner patch pixels p."""
+    x, y = off[1:-1, 1:-1, 0].ravel(), off[1:-1, 1:-1, 1].ravel()
+    w = np.exp(-0.5 * (x ** 2 + y ** 2) / (WEIGHT_SIGMA * k) ** 2)
+    w2 = w ** 2
+    return np.stack([w, w * x, w * y, w2 * (x ** 2 + y ** 2), w2 * x, w2 * y, w2], 1)
+
+
+def _moments(img, H, c, off, s, W):
+    """One gradient-orthogonality step for patches through H (n, 3, 3) centred on c (n, 2).
+
+    off: (M, M, 2) sample offsets (patch px, one ring more than the P×P inner pixels);
+    W: :func:`_weights`. Returns (step q (n, 2) patch px, A = Σ w g gᵀ (n, 2, 2),
+    B = Σ w² |p − q|² g gᵀ (n, 2, 2), solvable (n,))."""
+    n, m1 = len(H), off.shape[0]
+    patch = cv2.remap(img, _patch_map(H, c, off, s), None, cv2.INTER_LINEAR,
+                      borderMode=cv2.BORDER_REPLICATE).reshape(n, m1, m1)
+    ix = 0.5 * (patch[:, 1:-1, 2:] - patch[:, 1:-1, :-2]).reshape(n, -1)
+    iy = 0.5 * (patch[:, 2:, 1:-1] - patch[:, :-2, 1:-1]).reshape(n, -1)
+    gg = np.stack([ix * ix, ix * iy, iy * iy], 1).astype(np.float64)   # (n, 3, P²)
+    G = gg @ W                                                        # (n, 3, 7)
+    a11, a12, a22 = G[:, 0, 0], G[:, 1, 0], G[:, 2, 0]
+    b1 = G[:, 0, 1] + G[:, 1, 2]
+    b2 = G[:, 1, 1] + G[:, 2, 2]
+    det = a11 * a22 - a12 ** 2
+    ok = det > 1e-9 * np.maximum(a11 + a22, 1e-12) ** 2
+    safe = np.where(ok, det, 1.0)
+    q = np.where(ok[:, None], np.stack([(a22 * b1 - a12 * b2) / safe,
+                                        (a11 * b2 - a12 * b1) / safe], 1), 0.0)
+    Bk = (G[..., 3] - 2 * q[:, 0, None] * G[..., 4] - 2 * q[:, 1, None] * G[..., 5]
+          + np.sum(q ** 2, 1)[:, None] * G[..., 6])                   # (n, 3)
+    A = np.stack([a11, a12, a12, a22], 1).reshape(n, 2, 2)
+    B = np.stack([Bk[:, 0], Bk[:, 1], Bk[:, 1], Bk[:, 2]], 1).reshape(n, 2, 2)
+    return q, A, B, ok
+
+
+def _solve(img: np.ndarray, H: np.ndarray, s: int, c0: np.ndarray):
+    """Gradient-orthogonality corner of each patch through H (N, 3, 3), iterating each
+    corner from c0 (N, 2) board-local until its step is below 0.01 patch px (at most
+    :data:`INNER` times).
 
     Returns (c (N, 2) board-local corner, cov (N, 2, 2) in patch px² per unit gradient
     noise variance, converged (N,), isotropy (N,))."""
     n = len(H)
     k = int(np.ceil(HALF * s))
-    t = np.arange(-k - 1, k + 2, dtype=float)                       # one extra for gradients
+    t = np.arange(-k - 1, k + 2, dtype=np.float32)                  # one extra for gradients
     gy, gx = np.meshgrid(t, t, indexing="ij")
-    wgt = np.exp(-0.5 * (gx ** 2 + gy ** 2) / (WEIGHT_SIGMA * k) ** 2)[1:-1, 1:-1]
-    c = np.zeros((n, 2))
+    off = np.stack([gx, gy], -1)
+    W = _weights(off.astype(np.float64), k)
+    c, step = c0.copy(), np.full(n, np.inf)
+    A, B, ok = np.tile(np.eye(2), (n, 1, 1)), np.zeros((n, 2, 2)), np.zeros(n, bool)
+    active = np.arange(n)
     for _ in range(INNER):
-        xy = c[:, None, None, :] + np.stack([gx, gy], -1)[None] / s  # (N, P, P, 2)
-        m = _apply(H, xy).astype(np.float32)
-        patch = cv2.remap(img, m[..., 0].reshape(n * len(t), -1),
-                          m[..., 1].reshape(n * len(t), -1), cv2.INTER_LINEAR,
-                          borderMode=cv2.BORDER_REPLICATE).reshape(n, len(t), len(t))
-        ix = 0.5 * (patch[:, 1:-1, 2:] - patch[:, 1:-1, :-2])
-        iy = 0.5 * (patch[:, 2:, 1:-1] - patch[:, :-2, 1:-1])
-        px_, py_ = gx[1:-1, 1:-1], gy[1:-1, 1:-1]                     # offsets from c (patch px)
-        a11 = np.einsum("pq,npq->n", wgt, ix * ix)
-        a12 = np.einsum("pq,npq->n", wgt, ix * iy)
-        a22 = np.einsum("pq,npq->n", wgt, iy * iy)
-        b1 = np.einsum("pq,npq->n", wgt, ix * ix * px_ + ix * iy * py_)
-        b2 = np.einsum("pq,npq->n", wgt, ix * iy * px_ + iy * iy * py_)
-        det = a11 * a22 - a12 ** 2
-        ok = det > 1e-9 * np.maximum(a11 + a22, 1e-12) ** 2
-        safe = np.where(ok, det, 1.0)
-        q = np.stack([(a22 * b1 - a12 * b2) / safe, (a11 * b2 - a12 * b1) / safe], 1)
-        q = np.where(ok[:, None], q, 0.0)
-        c = c + q / s
-        step = np.linalg.norm(q, axis=1)
-        if (step < 0.01).all():
+        q, A[active], B[active], ok[active] = _moments(img, H[active], c[active], off, s, W)
+        c[active] += q / s
+        step[active] = np.linalg.norm(q, axis=1)
+        active = active[step[active] >= 0.01]
+        if not len(active):
             break
-    r2 = (wgt ** 2 * ((px_ - q[:, 0, None, None]) ** 2 + (py_ - q[:, 1, None, None]) ** 2))
-    B = np.stack([np.einsum("npq,npq->n", r2, ix * ix), np.einsum("npq,npq->n", r2, ix * iy),
-                  np.einsum("npq,npq->n", r2, ix * iy), np.einsum("npq,npq->n", r2, iy * iy)],
-                 1).reshape(n, 2, 2)
-    A = np.stack([a11, a12, a12, a22], 1).reshape(n, 2, 2)
     Ainv = np.linalg.inv(np.where(ok[:, None, None], A, np.eye(2)))
     cov = Ainv @ B @ Ainv
-    tr, dt = a11 + a22, np.maximum(det, 0.0)
-    disc = np.sqrt(np.maximum(tr ** 2 / 4 - dt, 0.0))
-    iso = np.where(ok, (tr / 2 - disc) / np.maximum(tr / 2 + disc, 1e-12), 0.0)
+    ev = np.linalg.eigvalsh(A)
+    iso = np.where(ok, ev[:, 0] / np.maximum(ev[:, 1], 1e-12), 0.0)
     return c, cov, (step < STEP_TOL) & ok, iso
 
 
@@ -196,12 +227,13 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     px = start.copy()
     for _ in range(OUTER):
         H = local_homographies(px, rows, cols)
-        c, cov, conv, iso = _solve(img, H, s)
+        c0 = _apply(np.linalg.inv(H), px[:, None, :])[:, 0]    # the estimate, board-local
+        c, cov, conv, iso = _solve(img, H, s, c0)
         px = _apply(H, c[:, None, :])[:, 0]
-    H0 = local_homographies(start, rows, cols)
     moved = np.linalg.norm(px - start, axis=1)
-    spacing = np.linalg.norm(_jacobian(H0, np.zeros((len(px), 2))), axis=1).min(1)
-    J = _jacobian(H, c) / s
+    J = _jacobian(H, c)
+    spacing = np.linalg.norm(J, axis=1).min(1)              # px per square at the corner
+    J = J / s
     cov_px = (0.5 * image_noise(img) ** 2) * (J @ cov @ J.transpose(0, 2, 1))
     sigma = np.sqrt(np.maximum(0.5 * np.trace(cov_px, axis1=1, axis2=2), 0.0) + SIGMA_FLOOR ** 2)
     unstable = (~conv) | (moved > MAX_MOVE * spacing) | (iso < MIN_ISOTROPY) | ~np.isfinite(px).all(1)

@@ -1,12 +1,14 @@
 """Real image sets (../shared/data, boards from each README): Raycal finds at least as
 many boards as a plain OpenCV loop (findChessboardCorners + cornerSubPix) on the same
-images. A subset per set keeps the test fast; benchmarks/detection.py runs them all."""
+images, and its corners calibrate no worse than those of findChessboardCornersSB.
+A subset per set keeps the test fast; benchmarks/detection.py runs them all."""
 from pathlib import Path
 
 import cv2
+import numpy as np
 import pytest
 
-from core.targets import detect_images, parse_target
+from core.targets import canonical_grid, detect_images, parse_target
 
 DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 if not DATA.is_dir():
@@ -63,3 +65,42 @@ def test_raycal_finds_at_least_what_opencv_finds(detected, folder):
     assert len(found) >= minimum
     for im in found:
         assert len(im) == c * r and im.quality["coverage"] > 0.005
+
+
+def fisheye_rms(corner_sets, X, size) -> float:
+    """In-sample RMS px of OpenCV's fisheye calibration (RECOMPUTE_EXTRINSIC | FIX_SKEW):
+    OpenCV's own start, else an equidistant guess (focal = height / π, image centre)."""
+    flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
+    w, h = size
+    K0 = np.array([[h / np.pi, 0, (w - 1) / 2], [0, h / np.pi, (h - 1) / 2], [0, 0, 1]])
+    for K, extra in ((np.eye(3), 0), (K0, cv2.fisheye.CALIB_USE_INTRINSIC_GUESS)):
+        try:
+            return cv2.fisheye.calibrate([X.reshape(-1, 1, 3)] * len(corner_sets),
+                                         [q.reshape(-1, 1, 2) for q in corner_sets], size, K,
+                                         np.zeros(4), flags=flags | extra)[0]
+        except cv2.error:
+            continue
+    raise AssertionError("OpenCV's fisheye calibration failed from both starts")
+
+
+@pytest.mark.skipif(not DATA.is_dir(), reason="shared real data not present")
+def test_corners_calibrate_at_least_as_well_as_opencv_sb():
+    """The same fisheye calibration fits Raycal's corners no worse than those of
+    findChessboardCornersSB (EXHAUSTIVE | ACCURACY), on the images both find."""
+    folder = "ros_fisheye_mono_8x6"
+    (c, r), _, _ = SETS[folder]
+    paths = subset(folder, 24)
+    board = parse_target(f"chessboard:{c}x{r}:1")
+    ms = detect_images(paths, board, workers=1)
+    ours, sb = [], []
+    for p in paths:
+        g = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        ok, corners = cv2.findChessboardCornersSB(
+            g, (c, r), flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY)
+        im = ms[p.name]
+        if ok and im.detection == "ok":
+            ours.append(im.pixels)
+            sb.append(canonical_grid(g, corners.reshape(r, c, 2).astype(float)).reshape(-1, 2))
+    assert len(ours) >= 15
+    size = ms.image_size
+    assert fisheye_rms(ours, board.points, size) <= fisheye_rms(sb, board.points, size)
