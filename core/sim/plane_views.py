@@ -9,6 +9,7 @@ Synopsis::
     ref, other = dense_matches(views, 1, step=8)                    # a pixel grid in view 0
     r, d = true_cones(cam, frame, radii)                            # (M,), (M,) thesis frame
     img = render_plane(views, 0)                                    # (H, W) uint8
+    cam, frame, views, pairs = circle_scene("sphere")               # ready-made ViewPairs
 
 Cameras (:data:`RADIAL_TYPES`), all symmetric about their distortion centre:
 
@@ -27,11 +28,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from ..models import FisheyeModel, PinholeModel
 from ..models.base import CameraModel
+from ..selfcal import ViewPair
 from .cameras import MirrorCamera, look_at, rotation_about
 
 RADIAL_TYPES = ("fisheye", "pinhole", "sphere")
@@ -243,3 +246,22 @@ def render_plane(views: PlaneViews, j: int, period: float = 6.0) -> np.ndarray:
            + tex[y1, x0] * (1 - fx) * fy + tex[y1, x1] * fx * fy)
     out = np.where(ok, 30 + 200 * val, 0.0)
     return out.reshape(h, w).round().astype(np.uint8)
+
+
+@lru_cache(maxsize=None)
+def circle_scene(kind: str, offset=(3.0, -2.0), n_views: int = 2, motion: str = "general",
+                 step: float = 12.0, per_circle: int = 16, seed: int = 1,
+                 image_size=(1024, 768)):
+    """(camera, frame, views, pairs) of a ``kind`` camera whose distortion centre is
+    ``offset`` px from the image centre: exact-circle matches in both directions of the
+    view pairs (0, j), j ≥ 1, on circles of radii 21, 21 + step, … < 290 px, as a tuple of
+    :class:`core.selfcal.ViewPair`."""
+    cam, fr = radial_camera(kind, image_size, offset)
+    views = plane_views(cam, fr, n_views, seed=seed, motion=motion)
+    radii = np.arange(20.0, 290.0, step) + 1.0
+    pairs = []
+    for j in range(1, n_views):
+        p, q = circle_matches(views, j, radii, per_circle, seed=seed, ref=0)
+        p2, q2 = circle_matches(views, 0, radii, per_circle, seed=seed + 1, ref=j)
+        pairs.append(ViewPair(p, q, q2, p2))
+    return cam, fr, views, tuple(pairs)

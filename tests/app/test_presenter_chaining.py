@@ -2,9 +2,6 @@
 match set in the background, announces the result and keeps its settings."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
 
 pytest.importorskip("pytestqt")
@@ -12,8 +9,7 @@ pytest.importorskip("pytestqt")
 from app.steps.chaining import ChainingPresenter  # noqa: E402
 from app.steps.chaining.presenter import SIDE_OPTION_MODELS, rms_at  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).parents[1] / "core"))
-from chain_scenes import dense_scene  # noqa: E402
+from core.sim.scenes import dense_scene  # noqa: E402
 
 
 @pytest.fixture

@@ -1,16 +1,13 @@
 """Radially symmetric self-calibration (spec §9) on simulated planes: exact recovery."""
-import os
-import sys
-
 import numpy as np
 import pytest
 
 from core.selfcal import (CircleOptions, Profile, RadialOptions, SelfCalibrationError, ViewPair,
                           calibrate_at, profile_model, self_calibrate_radial, undistortion_maps)
+from core.sim.plane_views import circle_scene as scene
 from core.sim.plane_views import true_cones
 
-sys.path.insert(0, os.path.dirname(__file__))
-from selfcal_radial_scenes import SIZE, scene  # noqa: E402
+SIZE = (1024, 768)
 
 
 def _scale_fit(est, truth):
