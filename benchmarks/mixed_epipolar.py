@@ -6,7 +6,7 @@ synthetic data.
 
 Prints markdown tables, side by side with the figures of [S] (Sturm, OMNIVIS 2002) and
 [B] (Barreto & Daniilidis, CVPR 2006), and the indicative synthetic baselines of
-docs/epipolar.md §6 ("spec baseline"):
+docs/epipolar.md §6 ("docs baseline"):
 
 * S-1 persp + para 3×4 F from 20 points: residual, epipolar circles through both epipoles;
 * S-2 para self-calibration from a 7-point plane homography;
@@ -59,7 +59,7 @@ def s1(trials, rng):
 
 def s2(trials, rng):
     print("\n### S-2 — para self-calibration from a 7-point plane homography ([S] §4.1)\n")
-    print("| σ (px) | x0 / y0 / r error, median (%) | same in px | r² < 0 | paper (real data) | spec baseline |")
+    print("| σ (px) | x0 / y0 / r error, median (%) | same in px | r² < 0 | paper (real data) | docs baseline |")
     print("|---|---|---|---|---|---|")
     base = {0.0: "0 / 0 / 0 %, 0 fail", 0.25: "3.5 / 7.6 / 3.0 %, 7 % fail",
             0.5: "7.1 / 14.5 / 6.3 %, 15 % fail", 1.0: "13.6 / 27.5 / 8.0 %, 29 % fail"}
@@ -76,7 +76,7 @@ def s2(trials, rng):
 def s3(trials, rng):
     print("\n### S-3 — perspective focal length by calibration transfer ([S] §4.3)\n")
     print("| σ (px) | median \\|Δf\\|/f, papers' linear F (fail) | same, Sampson-refined F (fail) "
-          "| paper (real data) | spec baseline (linear) |")
+          "| paper (real data) | docs baseline (linear) |")
     print("|---|---|---|---|---|")
     base = {0.0: "0 %", 0.25: "9.2 %", 0.5: "15.4 % (6 % fail)", 1.0: "28.3 % (18 % fail)"}
     for s in SIGMAS:
@@ -100,7 +100,7 @@ def b1():
         print(f"| **{a}** | " + " | ".join(cells) + " |")
     same = all(dims[(a, b)] == paper[a][j] for a in xp.TABLE1_SENSORS
                for j, b in enumerate(xp.TABLE1_SENSORS))
-    print(f"\nTable 1 reproduced exactly: {'yes' if same else 'NO'}.")
+    print(f"\n[B] Table 1 reproduced exactly: {'yes' if same else 'NO'}.")
 
 
 def b2(trials, rng):
@@ -109,7 +109,7 @@ def b2(trials, rng):
     print(f"Ground truth: ξ_d = {xp.B2_XI:.4e} px⁻², corner displacement {true:.1f} px "
           f"(1280×853, centre at the image centre). Paper: 145.7 px, 54 of 101 inliers kept.\n")
     print("| σ (px) | trials | corner displacement median [IQR] (px) | inliers kept (of 54 true) | "
-          "outliers accepted | spec baseline |")
+          "outliers accepted | docs baseline |")
     print("|---|---|---|---|---|---|")
     base = {0.0: "145.7", 0.5: "151.9 [131.3, 171.1]", 1.0: "168.9 [123.3, 226.9]"}
     for s in (0.0, 0.5, 1.0):

@@ -1,4 +1,4 @@
-"""Radially symmetric self-calibration (spec §9, experiment E10): prints markdown tables.
+"""Radially symmetric self-calibration (docs/algorithms.md §9, experiment E10): markdown tables.
 
     PYTHONPATH=. python benchmarks/selfcal_radial.py [--skip-real]
 

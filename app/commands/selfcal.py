@@ -1,5 +1,6 @@
 """``raycal selfcal IMAGES... --motion planar-radial [--centre U,V] --report r.json -o model.json``:
-self-calibrate a radially symmetric camera from views of an unknown plane (spec §9)."""
+self-calibrate a radially symmetric camera from views of an unknown plane
+(docs/algorithms.md §9)."""
 from __future__ import annotations
 
 import json
@@ -14,7 +15,8 @@ def register(sub) -> None:
     p = sub.add_parser("selfcal", help="self-calibrate from views of an unknown plane (no target)")
     p.add_argument("images", nargs="+", help="two or more images of one plane, same camera")
     p.add_argument("--motion", choices=MOTIONS, default="planar-radial",
-                   help="planar-radial: radially symmetric camera, views of a plane (spec §9)")
+                   help="planar-radial: radially symmetric camera, views of a plane "
+                        "(docs/algorithms.md §9)")
     p.add_argument("--kind", choices=("central", "noncentral"), default="central")
     p.add_argument("--centre", help="distortion centre U,V px (default: searched from the image centre)")
     p.add_argument("--focal", type=float, help="central scale: focal length px near the centre "

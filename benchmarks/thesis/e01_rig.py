@@ -21,9 +21,9 @@ def e1(quick=False, sigma=SIGMA) -> Section:
                   "image), "
                   f"3 planar grids 24×24 units at 12–23 units, per-pixel matches on a "
                   f"{n_side}×{int(n_side * 0.75)} lattice, σ = {sigma / PITCH:.1%} pitch on the "
-                  "grid coordinates; `noncentral_planar` (§2.3) vs per-camera plane-based "
-                  "pinhole calibration (`calibrate_parametric(…, \"pinhole\")` per tile); grid 1 "
-                  "fixes the frame in both.")
+                  "grid coordinates; `noncentral_planar` (algorithms.md §2.3) vs per-camera "
+                  "plane-based pinhole calibration (`calibrate_parametric(…, \"pinhole\")` per "
+                  "tile); grid 1 fixes the frame in both.")
     cam = make_camera("rig", seed=0)
     out = {}
     for tag, s in (("noisy", sigma), ("exact", 0.0)):

@@ -89,10 +89,10 @@ def e2(quick=False, sigma=SIGMA) -> Section:
                   "k1 = 0 (equidistant); 3 grids of sides 1×, 2×, 4× (12.8, 25.6, 51.2 units) "
                   "at "
                   "distances 1×, 2×, 4× (8, 16, 32 units), tilts 20–50°; per-pixel matches, "
-                  f"σ = {sigma / PITCH:.1%} pitch; `central_planar` (§3.3) + rays through the "
-                  "centre (§3.4). Straightness: 12 random 3D segments, imaged by the true "
-                  "camera, perspective-synthesised through the calibrated rays (interpolated "
-                  "between calibrated pixels).")
+                  f"σ = {sigma / PITCH:.1%} pitch; `central_planar` (algorithms.md §3.3) + "
+                  "rays through the centre (§3.4). Straightness: 12 random 3D segments, "
+                  "imaged by the true camera, perspective-synthesised through the calibrated "
+                  "rays (interpolated between calibrated pixels).")
     rows, exact = [], []
     for typ in ("pinhole", "fisheye"):
         r = e2_run(typ, quick, sigma)

@@ -49,8 +49,8 @@ def e3(quick=False) -> Section:
         disp = {k: v[:1] + v[2:5:2] for k, v in disp.items()}
     n_side = 30 if quick else 48
     sec = Section("E3", "Axial calibration in simulation vs disparity (thesis §6.6.1, Fig. 6.3d)",
-                  "no noise; `axial_planar` (§4.4 with the completion) on 3 per-pixel planar "
-                  "grids "
+                  "no noise; `axial_planar` (algorithms.md §4.4 with the completion) on 3 "
+                  "per-pixel planar grids "
                   f"({n_side}×{int(n_side * 0.75)} lattice); mean angle between true and "
                   "reconstructed rays (rays forced to meet the recovered axis). (a) sphere r = 1, "
                   "perspective camera 3 units from its centre (left half) + orthographic camera "

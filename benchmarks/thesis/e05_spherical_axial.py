@@ -1,5 +1,5 @@
 """E5: the spherical catadioptric camera calibrated as axial (thesis §6.6.3): the linear
-axial solver alone, then the complete axial pipeline (central start, §5.6)."""
+axial solver alone, then the complete axial pipeline (central start, docs/algorithms.md §5.6)."""
 from __future__ import annotations
 
 import numpy as np
@@ -54,8 +54,8 @@ def e5(quick=False, sigma=SIGMA, cache=None) -> Section:
                   f"cap axis), {CHAIN_K[quick]} grids over the field as in E6, per-pixel matches, "
                   "σ = 0, 0.1 % and 1 % pitch; (1) `axial_planar` alone on the best-overlapping "
                   "triple; (2) `calibrate_generic(…, \"axial\")`, which detects the "
-                  "ill-conditioning and runs the §5.6 pipeline (central start, central chaining, "
-                  "axis fit to the freed rays, axial BA).")
+                  "ill-conditioning and runs the algorithms.md §5.6 pipeline (central start, "
+                  "central chaining, axis fit to the freed rays, axial BA).")
     rows = []
     for s in (0.0, 0.1 * sigma, sigma):
         sc = None

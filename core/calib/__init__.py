@@ -1,4 +1,4 @@
-"""Calibration (spec generic-imaging.md): linear tensor solutions, rays, poses, the
+"""Calibration (docs/algorithms.md): linear tensor solutions, rays, poses, the
 complete generic calibration and its result.
 
 Linear building blocks: per-pixel target points (``pixels``), the minimal-view linear

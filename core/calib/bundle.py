@@ -1,4 +1,4 @@
-"""Ray–point bundle adjustment of generic cameras (spec §5.5).
+"""Ray–point bundle adjustment of generic cameras (docs/algorithms.md §5.5).
 
 The cost sums, over every observed (ray i, grid j) pair, the squared distance between
 the mapped grid point ``X_ij = R_j Q_ij + t_j`` and ray i. The closest point on the ray

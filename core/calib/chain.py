@@ -1,8 +1,8 @@
-"""Complete generic calibration with many grids (spec §5.1–§5.3, §5.6): the pipeline.
+"""Complete generic calibration with many grids: the pipeline (docs/algorithms.md §5.1–§5.6).
 
 Pipeline, each step recorded as a :class:`core.calib.result.ChainStep` so the GUI can replay it:
 
-1. **Pixel table** (spec §6): the grids' matches grouped at identical pixels (dense
+1. **Pixel table** (docs/algorithms.md §6): the grids' matches grouped at identical pixels (dense
    matches) or interpolated at the union of the feature pixels (sparse corners),
    :func:`core.calib.pixels.build_pixel_table`.
 2. **Reference grid** (§5.1, :mod:`core.calib.overlap`): the grid overlapping the most
@@ -160,7 +160,7 @@ def _choose_start(matches: MatchSet, kind: str, opts: ChainOptions, progress, ca
                     f"{_median_error(tried[0][0]):.3g} px")
     if kept:
         kept.append(f"kept the {start} start (median error {_median_error(cal):.3g} px"
-                    + (", spec §5.6)" if start == "central" else ")"))
+                    + (", docs/algorithms.md §5.6)" if start == "central" else ")"))
     return replace(cal, warnings=tuple(cal.warnings) + tuple(kept),
                    time_s=time.perf_counter() - t0)
 

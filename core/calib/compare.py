@@ -10,15 +10,15 @@ image's pose with the model frozen — LO-RANSAC against its rays — and pool
 √(Σ‖e‖²/N) over the test observations; a generic model is scored where at least
 ``MIN_SUPPORT`` training images saw the pixel, see :func:`cross_validate`).
 
-The recommendation follows the thesis (§5.7): residuals always fall with a more
-general model, so selection is by cross-validation. The models are compared on the
+The recommendation follows the thesis (docs/algorithms.md §5.7): residuals always fall with
+a more general model, so selection is by cross-validation. The models are compared on the
 test observations that every one of them predicts (``cv_common_rms_px``; a generic
 axial or non-central model has no ray where only one training grid was seen, and
 skipping those must not count in its favour; each error capped at ``CV_CAP`` × the
 pooled median, so that a handful of gross predictions do not decide); among the models whose RMS there is
 within ``tolerance`` of the best, the simplest one is recommended (a slightly
 non-central camera whose central model predicts as well is central for every
-practical purpose, §5.6).
+practical purpose, docs/algorithms.md §5.6).
 
 Synopsis::
 

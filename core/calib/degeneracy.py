@@ -1,8 +1,8 @@
-"""Degenerate configurations of the linear calibration steps (spec §2.4, §10).
+"""Degenerate configurations of the linear calibration steps (docs/algorithms.md §2.4, §10).
 
 A linear solver either returns a result (possibly with warnings in
 ``LinearResult.warnings``) or raises :class:`DegenerateConfiguration` with a
-one-line reason; it never returns a silent wrong answer (spec §10.4).
+one-line reason; it never returns a silent wrong answer (docs/algorithms.md §10.4).
 
 Synopsis::
 
@@ -64,14 +64,14 @@ def null_space_svd(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def solve_null_vector(A: np.ndarray, what: str, expected_nullity: int = 1,
                       verdicts: dict[int, str] | None = None, equilibrate: bool = True):
-    """Null vector of the design matrix A (m, n), with the nullity check of spec §10.4 (5).
+    """Null vector of the design matrix A (m, n), with the nullity check (algorithms.md §10.4 (5)).
 
     equilibrate: scale the columns of A to unit norm first (a diagonal change of
     unknowns; the null vector is mapped back), which keeps the numerical rank
     meaningful when the data terms differ in magnitude.
     Returns (c (n,) unit, s (n,), nullity, warnings). Raises DegenerateConfiguration
     when the numerical nullity exceeds ``expected_nullity``; ``verdicts`` maps a
-    nullity to the reading of spec §5.7 / §10.1 quoted in the reason
+    nullity to the reading of docs/algorithms.md §5.7 / §10.1 quoted in the reason
     (e.g. {8: "data look central"}).
     """
     if not np.all(np.isfinite(A)):
@@ -101,7 +101,7 @@ def inplane_motion(Q0: np.ndarray, Qk: np.ndarray, tol: float = 1e-6) -> bool:
 
     Q0, Qk: (P, 3) planar target coordinates (Z = 0) of the same pixels. A rigid 2D
     motion maps one onto the other exactly: the two grids give identical 3D points
-    (spec §2.4), hence no constraint. tol is relative to the grid extent.
+    (docs/algorithms.md §2.4), hence no constraint. tol is relative to the grid extent.
     """
     a, b = Q0[:, :2], Qk[:, :2]
     ca, cb = a.mean(0), b.mean(0)
@@ -115,7 +115,7 @@ def inplane_motion(Q0: np.ndarray, Qk: np.ndarray, tol: float = 1e-6) -> bool:
 
 
 def check_inplane(Qs: list[np.ndarray], what: str) -> None:
-    """Raise when a planar grid is another one moved within the same plane (spec §10.4 (2))."""
+    """Raise when a planar grid is another one moved within its plane (algorithms.md §10.4 (2))."""
     for i in range(len(Qs)):
         for j in range(i + 1, len(Qs)):
             if inplane_motion(Qs[i], Qs[j]):
@@ -131,7 +131,7 @@ def rotation_angle_deg(R: np.ndarray) -> float:
 
 
 def pose_warnings(R: np.ndarray, t: np.ndarray, planar: bool, what: str = "") -> list[str]:
-    """Warnings of spec §10.4 (1), (6), (7) read off recovered grid poses.
+    """Warnings of docs/algorithms.md §10.4 (1), (6), (7) read off recovered grid poses.
 
     R (K, 3, 3), t (K, 3): poses in the grid-0 frame. planar: the targets are planar.
     Flags nearly parallel planar grids, pure translations and pure rotations about
@@ -161,5 +161,5 @@ def pose_warnings(R: np.ndarray, t: np.ndarray, planar: bool, what: str = "") ->
         spread = np.linalg.norm(t - t.mean(0)) + 1e-300
         if res < 1e-3 * spread and max(rel) >= PURE_ROTATION_DEG:
             warns.append(f"{pre}the grids only rotate about one point: use a restricted-motion "
-                         "algorithm (spec §10.2)")
+                         "algorithm (docs/algorithms.md §10.2)")
     return warns

@@ -1,4 +1,4 @@
-"""Trust warnings on a finished generic calibration (spec §10.4, warnings 3, 4 and 11).
+"""Trust warnings on a finished generic calibration (docs/algorithms.md §10.4, warnings 3, 4, 11).
 
 Each function takes the calibration's posed data and returns the pixels it flags plus a
 one-line warning (or ``None``), so the chain can add the warning and keep the pixels in

@@ -1,7 +1,7 @@
 """The finish of a generic calibration: final bundle adjustment, outliers, the result.
 
-Final bundle adjustment (spec §5.5, :mod:`core.calib.bundle`): a ray–point BA over all
-posed grids, cost Σ ‖(I − d dᵀ)(R_k Q + t_k − o)‖² (target units), then the
+Final bundle adjustment (docs/algorithms.md §5.5, :mod:`core.calib.bundle`): a ray–point BA over
+all posed grids, cost Σ ‖(I − d dᵀ)(R_k Q + t_k − o)‖² (target units), then the
 reprojection-weighted BA, whose residuals are first-order pixel errors. With
 ``robust``, each round solves with a soft-L1 loss (scale 2σ̂), re-judges every
 observation, the removed ones included, against the new solution by its studentized
@@ -13,7 +13,7 @@ rounds). The last solve always uses the plain quadratic loss.
 Assembly: the chain's rays become a :class:`core.models.GenericModel` (pixels (n, 2),
 origins, directions (n, 3) in the reference grid's frame "grid:0"), every observation
 of every posed image gets its ray–point distance and its reprojection residual (one
-projection search for all), the trust warnings (spec §10.4) are added, and the
+projection search for all), the trust warnings (docs/algorithms.md §10.4) are added, and the
 :class:`core.calib.result.Calibration` is returned with its
 :class:`core.calib.record.ChainRecord`.
 
@@ -185,7 +185,7 @@ def assemble(ch: ChainState, matches, size, t_start: float, n_params, n_res) -> 
 
 
 def _trust_warnings(ch: ChainState) -> list[str]:
-    """Spec §10.4 warnings 3, 4 and 11 on the final chain; the flagged pixels go to
+    """docs/algorithms.md §10.4 warnings 3, 4 and 11 on the final chain; the flagged pixels go to
     ``ch.notes`` (``fixed_line_pixels``, ``short_spread_pixels``, ``minimal_ray_pixels``)."""
     out, ids, px = [], ch.ids, ch.table.pixels
     if ch.planar and len(ch.posed) >= 2:

@@ -1,7 +1,7 @@
-"""Growing the chain (spec §5.2–§5.3): pose the unused grids one by one on the known rays.
+"""Growing the chain (docs/algorithms.md §5.2–§5.3): pose the unused grids one by one on known rays.
 
 Repeatedly, the unused grid with the most points on calibrated rays is posed against
-them (generic pose, spec §7.3, refined by the ray–point cost; LO-RANSAC with
+them (generic pose, docs/algorithms.md §7.3, refined by the ray–point cost; LO-RANSAC with
 ``robust``, :func:`core.calib.pose.pose_grid`), then every ray is refit from all its
 posed points (through the centre / meeting the axis / free line). A pixel gets a ray
 as soon as it has 1 (central) or 2 (axial, non-central) posed points. A ray–point
@@ -9,7 +9,7 @@ bundle adjustment (:mod:`core.calib.bundle`) runs after the start and whenever t
 chain has grown by ``CHAIN_BA_GROWTH`` since the last one; with ``robust`` it uses a
 soft-L1 loss at 3 σ̂ of the current residuals.
 
-Dropping the centre constraint (spec §5.6 step 3, :func:`switch_kind`): the rays are
+Dropping the centre constraint (docs/algorithms.md §5.6 step 3, :func:`switch_kind`): the rays are
 refit as free lines and, for an axial request, an axis is fitted to them
 (:func:`core.calib.axis.fit_axis`) and the rays refit to meet it.
 
@@ -70,7 +70,7 @@ def chain_bundle(ch: ChainState):
 
 
 def switch_kind(ch: ChainState, kind: str):
-    """Drop the centre constraint (spec §5.6 step 3): lines refit, axis fitted for axial."""
+    """Drop the centre constraint (algorithms.md §5.6 step 3): lines refit, axis fit if axial."""
     ch.kind = "noncentral"
     ch.center = None
     ch.refit_rays("noncentral")

@@ -1,14 +1,14 @@
-"""Axial cameras: every ray meets one line, the camera axis (spec §4).
+"""Axial cameras: every ray meets one line, the camera axis (docs/algorithms.md §4).
 
-* Two views (spec §4.2): the line joining Q and P'Q' cuts the axis L, a bilinear
+* Two views (docs/algorithms.md §4.2): the line joining Q and P'Q' cuts the axis L, a bilinear
   4×4 tensor F = [L]× [[R', t'], [0, 1]]. For planar grids F reduces to a 3×3
   rank-2 "fundamental matrix" of 7 dof, fewer than the 10 unknowns (4 axis +
   6 pose): two planar views cannot calibrate an axial camera
   (:func:`axial_planar_two_views` refuses with that reason).
-* Three views of a 3D target (spec §4.2–4.3, :func:`axial_3d`): the axis in each
+* Three views of a 3D target (docs/algorithms.md §4.2–4.3, :func:`axial_3d`): the axis in each
   grid frame from F_01, F_02; the rotations about the axis from F up to the sign
   choices, which the collinearity residual fixes; t3', t3'' linearly.
-* Three views of planar grids (spec §4.4 with the [I] completion,
+* Three views of planar grids (docs/algorithms.md §4.4 with its completion,
   :func:`axial_planar`): axis intersections from F_01, F_02; coordinates shifted so
   the axis passes through the origins; the coplanarity form α eliminates one
   coefficient; the reduced tensors give a unique null vector; the unknown
@@ -43,7 +43,7 @@ TWO_VIEW_REASON = ("two planar views cannot calibrate an axial camera: the 3×3 
 
 
 def two_view_tensor(Q0, Q1, planar: bool, what: str):
-    """Axial two-view tensor F with Q0ᵀ F Q1 = 0 (spec §4.2).
+    """Axial two-view tensor F with Q0ᵀ F Q1 = 0 (docs/algorithms.md §4.2).
 
     Q0, Q1: (P, 3) normalised coordinates. planar → 3×3 on (x, y, 1), rank 2
     enforced; else 4×4 on (x, y, z, 1). Returns (F, singular values, nullity, warnings).
@@ -65,7 +65,7 @@ def two_view_tensor(Q0, Q1, planar: bool, what: str):
 
 
 def axial_planar_two_views(Q0, Q1):
-    """Refuse: two planar views do not determine an axial camera (spec §4.2).
+    """Refuse: two planar views do not determine an axial camera (docs/algorithms.md §4.2).
 
     Always raises DegenerateConfiguration with the reason (7 dof < 10 unknowns),
     so that callers (GUI, CLI) report it instead of attempting a calibration.
@@ -89,7 +89,7 @@ def _axis_intersections(F01, F02, what):
 
 
 def _quadratic_coeffs(a0, b0, c4, m, kappa, e):
-    """The 3 quadratics p(u) = p2 u² + p1 u + p0 of one row block (spec §4.4 completion).
+    """The 3 quadratics p(u) = p2 u² + p1 u + p0 of one row block (algorithms.md §4.4 completion).
 
     m: 3×3 block (j, k ∈ {x, y, 1}); entries (j,k) with j,k < 2 other than e hold the
     modified coefficients A_jk = m_jk - κ_jk m_e; kappa: 2×2 κ = α/α_e; e: eliminated (j, k).
@@ -110,7 +110,7 @@ def _quadratic_coeffs(a0, b0, c4, m, kappa, e):
 
 
 def axial_planar(Q0, Q1, Q2) -> LinearResult:
-    """Axial calibration from three views of a planar grid (spec §4.4 with the [I] completion).
+    """Axial calibration from three views of a planar grid (docs/algorithms.md §4.4, completed).
 
     Q0, Q1, Q2: (P, 3) target coordinates (Z = 0) at the same P pixels (NaN rows
     dropped); P ≥ 12. Returns a LinearResult(kind="axial") with the axis
@@ -136,7 +136,7 @@ def axial_planar(Q0, Q1, Q2) -> LinearResult:
 
 
 def _axial_planar_from_tensors(Qn, F01, F02, what):
-    """Steps 1–4 of spec §4.4 (+ [I] completion) for given two-view tensors F01, F02.
+    """Steps 1–4 of docs/algorithms.md §4.4 and its completion, for two-view tensors F01, F02.
 
     Qn: the 3 normalised grids. Returns normalised (R (3,3,3), t (3,3), axis (point,
     direction), singular values, nullity, warnings) before the mirror convention.
@@ -229,7 +229,7 @@ def _rotation_candidates(G):
 
 
 def axial_3d(Q0, Q1, Q2) -> LinearResult:
-    """Axial calibration from three views of a 3D target (spec §4.2–4.3).
+    """Axial calibration from three views of a 3D target (docs/algorithms.md §4.2–4.3).
 
     Q0, Q1, Q2: (P, 3) 3D target coordinates at the same P pixels (NaN rows
     dropped), P ≥ 15. Returns a LinearResult(kind="axial") with the axis through

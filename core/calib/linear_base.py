@@ -1,12 +1,12 @@
 """Shared pieces of the linear (tensor) solvers: the result type, input preparation,
 the affine correction of planar solutions and the mirror convention.
 
-Mirror convention (spec §1, [I]): with planar grids only, reflecting the whole
+Mirror convention (docs/algorithms.md §1): with planar grids only, reflecting the whole
 solution through the plane of grid 0 is another exact solution. Raycal picks the
 one with **the camera on the +z side of grid 0** (the side the printed face of
 the target points to): for central cameras the centre has O_z > 0; for axial and
 non-central cameras the point nearest to all rays (the "natural origin" of
-spec §1) has z > 0. The chosen convention is stated in ``LinearResult.warnings``.
+docs/algorithms.md §1) has z > 0. The chosen convention is stated in ``LinearResult.warnings``.
 """
 from __future__ import annotations
 
@@ -35,10 +35,10 @@ class LinearResult:
     units, ``X = R[k] @ Q + t[k]``; center (3,) for central results, axis_point /
     axis_dir (3,) (unit) for axial ones, else None; singular_values: (n,) of the
     main normalised linear system, descending; nullity: its numerical null-space
-    dimension (1 for a unique solution); warnings: one-line notes (spec §10.4);
+    dimension (1 for a unique solution); warnings: one-line notes (docs/algorithms.md §10.4);
     residual_rms: RMS distance (target units) of the common pixels' posed points
     from their rays fitted under this model kind — large when the data do not fit
-    the kind ("no solution" of spec §10.1) or contain outliers.
+    the kind ("no solution" of docs/algorithms.md §10.1) or contain outliers.
     """
 
     kind: str
@@ -85,7 +85,7 @@ def check_planar(Qs: list[np.ndarray], what: str, planar: bool) -> None:
 
 
 def affine_correction(Pt: list[np.ndarray], what: str):
-    """Metric upgrade of planar solutions known up to an affine map (spec §2.3 step 4).
+    """Metric upgrade of planar solutions known up to an affine map (algorithms.md §2.3 step 4).
 
     Pt: list of 3×3 matrices P̃ = [r1 r2 t] (columns) of the grids other than grid 0,
     true ones being A P̃ with A = [[1,0,α1],[0,1,α2],[0,0,σ]]. Orthonormality of
@@ -97,8 +97,8 @@ def affine_correction(Pt: list[np.ndarray], what: str):
         if np.linalg.norm(P[2, :2]) < AFFINE_TOL * np.linalg.norm(P[2]):
             raise DegenerateConfiguration(
                 f"{what}: grid {k} is parallel to grid 0 (e.g. pure translation): the scale "
-                "along the grid normal is not determined by collinearity (spec §10.2); tilt "
-                "the grids differently")
+                "along the grid normal is not determined by collinearity "
+                "(docs/algorithms.md §10.2); tilt the grids differently")
     rows, rhs = [], []
     for P in Pt:
         for g, h, v in ((0, 0, 1.0), (1, 1, 1.0), (0, 1, 0.0)):
@@ -112,7 +112,8 @@ def affine_correction(Pt: list[np.ndarray], what: str):
     if sv[-1] < AFFINE_TOL * sv[0]:
         raise DegenerateConfiguration(
             f"{what}: the grids other than grid 0 are parallel to each other: the scale along "
-            "their normal is not determined by collinearity (spec §10.2); tilt them differently")
+            "their normal is not determined by collinearity (docs/algorithms.md §10.2); tilt them "
+            "differently")
     sol, *_ = np.linalg.lstsq(M, np.array(rhs), rcond=None)
     a1, a2, s33 = sol
     sig2 = s33 - a1 ** 2 - a2 ** 2

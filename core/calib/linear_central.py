@@ -1,6 +1,6 @@
-"""Central cameras from planar grids (≥ 3 views) and from a 3D target (2 views) (spec §3).
+"""Central cameras from planar grids (≥ 3 views) and a 3D target (2 views) (docs/algorithms.md §3).
 
-Planar grids (spec §3.3, the [I] clean equivalent): the bifocal tensors of the
+Planar grids (docs/algorithms.md §3.3, the exact reformulation): the bifocal tensors of the
 thesis are the rows of the plane-to-plane homography H_0y that carries grid-y
 coordinates to grid-0 coordinates by central projection through the centre O.
 In the grid-0 frame this is a virtual pinhole with focal length O_z, principal
@@ -18,7 +18,7 @@ Synopsis::
 
     res = central_planar([Q0, Q1, Q2, ...])   # (P, 3) each, NaN where a grid does not see p
     res.center, res.R, res.t
-    res = central_3d(Q0, Q1)                  # two views of a 3D target (spec §3.2)
+    res = central_3d(Q0, Q1)                  # two views of a 3D target (docs/algorithms.md §3.2)
 """
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ PARALLEL_TOL = 1e-6
 
 
 def virtual_K(O: np.ndarray) -> np.ndarray:
-    """K_v (3,3) of the virtual pinhole of spec §3.3 for the centre O (3,) in the grid-0 frame."""
+    """K_v (3,3) of the virtual pinhole (algorithms.md §3.3) for the centre O (3,), grid-0 frame."""
     return np.array([[O[2], 0.0, O[0]], [0.0, O[2], O[1]], [0.0, 0.0, 1.0]])
 
 
@@ -89,8 +89,8 @@ def dlt_homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
 
 
 def _centre_from_omega(w: np.ndarray, what: str) -> np.ndarray:
-    """The centre O (3,) encoded by the ω null vector w (4,) (spec §3.3), O_z > 0 (the
-    mirror convention). Raises DegenerateConfiguration when it is not real."""
+    """The centre O (3,) encoded by the ω null vector w (4,) (docs/algorithms.md §3.3), O_z > 0
+    (the mirror convention). Raises DegenerateConfiguration when it is not real."""
     if w[0] < 0:
         w = -w
     if abs(w[0]) < 1e-12:
@@ -104,7 +104,7 @@ def _centre_from_omega(w: np.ndarray, what: str) -> np.ndarray:
 
 
 def central_planar(Qs: list[np.ndarray], threshold: float | None = None) -> LinearResult:
-    """Central calibration from m ≥ 3 views of a planar grid (spec §3.3).
+    """Central calibration from m ≥ 3 views of a planar grid (docs/algorithms.md §3.3).
 
     Qs: list of m arrays (P, 3), the target coordinates (Z = 0) grid k shows at
     pixel p, NaN where grid k does not see p. Grid 0 is the reference; each grid y
@@ -182,7 +182,7 @@ def central_planar(Qs: list[np.ndarray], threshold: float | None = None) -> Line
 
 
 def central_3d_design(Q0, Q1) -> np.ndarray:
-    """Design matrix (2P, 20) of the two-view central 3D tensors V and W (spec §3.2).
+    """Design matrix (2P, 20) of the two-view central 3D tensors V and W (docs/algorithms.md §3.2).
 
     Unknowns: [R'_3·, t'3-O3 | -R'_2·, O2-t'2, O3R'_2·-O2R'_3·, O3t'2-O2t'3 |
     -R'_1·, O1-t'1, O3R'_1·-O1R'_3·, O3t'1-O1t'3].
@@ -197,11 +197,12 @@ def central_3d_design(Q0, Q1) -> np.ndarray:
 
 
 def central_3d(Q0, Q1) -> LinearResult:
-    """Central calibration from two views of a 3D target (spec §3.2).
+    """Central calibration from two views of a 3D target (docs/algorithms.md §3.2).
 
     Q0, Q1: (P, 3) 3D target coordinates seen at the same P pixels (NaN rows
     dropped), P ≥ 10. R' from the joint null vector (sign by det R' = +1); the
-    centre O by least squares from the six Q4Q'_j coefficients ([I] robust route);
+    centre O by least squares from the six Q4Q'_j coefficients (the robust route of
+    docs/algorithms.md §3.2);
     t' from the Q_aQ'_4 coefficients.
     Returns a LinearResult(kind="central", center=O); raises DegenerateConfiguration.
     """

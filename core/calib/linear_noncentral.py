@@ -1,4 +1,4 @@
-"""Non-central cameras from three views of a calibration object (spec §2).
+"""Non-central cameras from three views of a calibration object (docs/algorithms.md §2).
 
 A pixel sees Q on grid 0, Q' on grid 1 and Q'' on grid 2; mapped into the model
 frame they are collinear. The vanishing 3×3 minors of the 4×3 matrix
@@ -25,7 +25,7 @@ from core.calib.linear_base import (LinearResult, affine_correction, apply_mirro
                                     check_planar, common_rows, finish, pose_from_rt, project_so3)
 from core.calib.normalize import Normalization
 
-# nullities of the joint systems on special data (spec §5.7; the same for the joint
+# nullities of the joint systems on special data (docs/algorithms.md §5.7; the same for the joint
 # 53-column V,W system of a 3D target, measured)
 PLANAR_VERDICTS = {3: "data look axial (or a two-camera rig): use the axial model",
                    8: "data look central: use the central model"}
@@ -43,7 +43,7 @@ def _planar_blocks(Q0, Q1, Q2):
 
 
 def noncentral_planar_design(Q0, Q1, Q2, which: str = "joint") -> np.ndarray:
-    """Design matrix of the planar non-central tensors (spec §2.3).
+    """Design matrix of the planar non-central tensors (docs/algorithms.md §2.3).
 
     Q0, Q1, Q2: (P, 3) planar coordinates (normalised) of the same pixels.
     which: "joint" → the stacked T1, T2, T4 system, (3P, 23), unknowns
@@ -72,7 +72,7 @@ def _solve_xy(m: np.ndarray, a: np.ndarray, b: np.ndarray):
 
 
 def extract_planar(c: np.ndarray, what: str):
-    """Motions of grids 1, 2 from the joint null vector c (23,) (spec §2.3, [I] cleaner route).
+    """Motions of grids 1, 2 from the joint null vector c (23,) (docs/algorithms.md §2.3, reformed).
 
     Returns the normalised poses (R (3,3,3), t (3,3)) with σ > 0 (mirror not yet fixed)
     and the affine matrix A.
@@ -103,7 +103,7 @@ def extract_planar(c: np.ndarray, what: str):
 
 
 def noncentral_planar(Q0, Q1, Q2) -> LinearResult:
-    """Non-central calibration from three views of a planar grid (spec §2.3).
+    """Non-central calibration from three views of a planar grid (docs/algorithms.md §2.3).
 
     Q0, Q1, Q2: (P, 3) target coordinates (Z = 0) that grids 0, 1, 2 show at the
     same P pixels (rows with NaN are dropped); P ≥ 11, hundreds in practice.
@@ -139,7 +139,7 @@ def _homog(Q):
 
 
 def noncentral_3d_design(Q0, Q1, Q2, which: str = "joint") -> np.ndarray:
-    """Design matrix of the 3D-target non-central tensors (spec §2.2, compact rule).
+    """Design matrix of the 3D-target non-central tensors (docs/algorithms.md §2.2, compact rule).
 
     Q0, Q1, Q2: (P, 3) (normalised). which: "V" → the single 30-column tensor
     M_23 (P, 30), unknowns [R'_3·, -R''_3·, t'3-t''3 | -R'_2·, R''_2·, -(t'2-t''2) |
@@ -193,13 +193,13 @@ def extract_3d(c: np.ndarray):
 
 
 def noncentral_3d(Q0, Q1, Q2) -> LinearResult:
-    """Non-central calibration from three views of a 3D target (spec §2.2).
+    """Non-central calibration from three views of a 3D target (docs/algorithms.md §2.2).
 
     Q0, Q1, Q2: (P, 3) 3D target coordinates seen at the same P pixels (NaN rows
     dropped); P ≥ 27. The two minors V = M_23 and W = M_13 are estimated jointly
     (53 coupled variables at one common scale); rotations come from their R blocks
     (sign by det R' = +1, projected onto SO(3)), translations from the 15 linear
-    equations of spec §2.2 step 4. No mirror ambiguity with a 3D target.
+    equations of docs/algorithms.md §2.2 step 4. No mirror ambiguity with a 3D target.
     Returns a LinearResult(kind="noncentral"); raises DegenerateConfiguration.
     """
     what = "non-central 3D"

@@ -1,4 +1,4 @@
-"""Normalisation of target coordinates before any linear system (spec §0, [I]).
+"""Normalisation of target coordinates before any linear system (docs/algorithms.md §0).
 
 Each grid's coordinates are centred on their own centroid (one translation per
 grid) and all grids are divided by **one common** scale, so that the RMS distance

@@ -1,4 +1,4 @@
-"""Rank test for model selection (spec §5.7, §10.1): singular-value spectra of the
+"""Rank test for model selection (docs/algorithms.md §5.7, §10.1): singular-value spectra of the
 linear systems and the verdict "looks central / axial / non-central".
 
 The non-central planar system has nullity 1 on non-central data, 3 on axial data

@@ -1,6 +1,6 @@
 """Geometry of a pixel table: which grids see the same pixels, and the reference grid.
 
-The reference grid (spec §5.1) is the one overlapping the most others (ties: the
+The reference grid (docs/algorithms.md §5.1) is the one overlapping the most others (ties: the
 largest image area B_i, the convex hull of its matched pixels); the overlap matrix
 |B_i ∩ B_j| counts the pixels seen by both grids i and j.
 

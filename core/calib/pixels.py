@@ -1,4 +1,4 @@
-"""Matching target points to common pixels (spec §6).
+"""Matching target points to common pixels (docs/algorithms.md §6).
 
 The linear solutions need, for one pixel, the target point it sees on each of
 several grids. Dense matches (coded patterns, structured light, the
@@ -171,12 +171,12 @@ def _quadratic_basis(x: np.ndarray) -> np.ndarray:
 def interpolate_grid(pixels: np.ndarray, points: np.ndarray, query: np.ndarray,
                      margin: float | None = None, neighbours: int = 10, order: int = 2,
                      max_misfit: float = 0.5) -> np.ndarray:
-    """Target coordinates of one planar grid at query pixels (spec §6).
+    """Target coordinates of one planar grid at query pixels (docs/algorithms.md §6).
 
     pixels (N, 2) / points (N, 3): the grid's features; query (Q, 2) px.
     Each query inside B_k — the convex hull of the features shrunk by ``margin`` px
     (default: half the median feature spacing) — gets the image of the homography
-    of its 4 nearest features with no 3 collinear (spec §6). order=2 adds a
+    of its 4 nearest features with no 3 collinear (docs/algorithms.md §6). order=2 adds a
     quadratic correction fitted to the homography's misfit at the ``neighbours``
     nearest features (a smooth local warp, exact where the map is a homography;
     it lowers the error of distorting lenses several times); order=1 is the plain
@@ -285,7 +285,7 @@ def build_pixel_table(grids, mode: str = "auto", decimals: int = 6,
 
 def collinear_table(table: PixelTable, grids, center: np.ndarray, R: np.ndarray,
                     t: np.ndarray, neighbours: int = 12) -> PixelTable:
-    """Collinearity-regularised interpolation for a central camera (spec §6, E12).
+    """Collinearity-regularised interpolation for a central camera (docs/algorithms.md §6, E12).
 
     The plain interpolation (:func:`interpolate_grid`) works grid by grid in the image;
     here every interpolated entry is re-derived from the calibrated geometry instead:

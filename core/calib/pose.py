@@ -1,4 +1,4 @@
-"""Pose of a known object against calibrated rays (spec §7.3; used by chaining, §5.2).
+"""Pose of a known object against calibrated rays (docs/algorithms.md §7.3; chaining: §5.2).
 
 A target point X = R Q + t must lie on its pixel's ray (A, B):
 [B]× (R Q + t) = [B]× A — linear in (R, t): 9 unknowns (r1, r2, t) for a

@@ -1,6 +1,6 @@
 """Plane-based calibration of a linear pushbroom camera: the start of its generic model.
 
-A linear pushbroom (spec §11, Gupta–Hartley) is a 1D perspective camera translating
+A linear pushbroom (docs/algorithms.md §11, Gupta–Hartley) is a 1D perspective camera translating
 along a line: every ray meets the trajectory and a line at infinity, so the linear
 axial system has two solutions and the axial tensors stay ambiguous even with the
 right one (:data:`core.calib.linear_axial.F_VERDICTS`); no linear start of the thesis

@@ -102,7 +102,7 @@ def linear_residuals(result, Qs) -> np.ndarray:
 
 def linear_ransac(method: str, Qs, threshold: float, seed: int = 0, sample_size: int | None = None,
                   max_iters: int = 300, confidence: float = 0.999):
-    """A linear solver inside LO-RANSAC over pixels (spec §4.5), scored by ray–point distance.
+    """A linear solver inside LO-RANSAC over pixels (docs/algorithms.md §4.5), ray–point scored.
 
     method: "noncentral_planar", "noncentral_3d", "axial_planar", "axial_3d",
     "central_3d" or "central_planar"; Qs: the grids' target coordinates (each (P,3),

@@ -1,4 +1,4 @@
-"""Rays from the posed grid points seen by each pixel (spec §3.4, §4.5, §5.4).
+"""Rays from the posed grid points seen by each pixel (docs/algorithms.md §3.4, §4.5, §5.4).
 
 Synopsis::
 
@@ -11,7 +11,7 @@ Frames: all points and rays are in the model frame (grid 0). Directions are unit
 and point from the origin toward the grid points (``X = o + λ d``, λ > 0).
 Origins: the centre (central), the ray's point on the axis (axial), the ray's
 point closest to a reference point (non-central; by default the point nearest to
-all rays, the "natural origin" of spec §1).
+all rays, the "natural origin" of docs/algorithms.md §1).
 """
 from __future__ import annotations
 
@@ -49,7 +49,7 @@ def _orient(d: np.ndarray, o: np.ndarray, X: np.ndarray) -> np.ndarray:
 def closest_point_to_lines(o: np.ndarray, d: np.ndarray) -> np.ndarray:
     """Point minimising the summed squared distance to lines (o (N,3), unit d (N,3)).
 
-    Spec §7.2 mid-point; NaN rows are ignored. Returns (3,), NaN when the lines are
+    docs/algorithms.md §7.2 mid-point; NaN rows are ignored. Returns (3,), NaN when the lines are
     all parallel (the system is singular).
     """
     ok = np.isfinite(o).all(1) & np.isfinite(d).all(1)
@@ -64,7 +64,7 @@ def closest_point_to_lines(o: np.ndarray, d: np.ndarray) -> np.ndarray:
 
 
 def fit_lines(X: np.ndarray, ref: np.ndarray | None = None):
-    """Batched non-central line fit (spec §5.4).
+    """Batched non-central line fit (docs/algorithms.md §5.4).
 
     X: (P, M, 3) points of each of P pixels, NaN rows where a grid does not see it.
     ref: (3,) reference point, or None for the point nearest to all fitted lines.
@@ -88,7 +88,7 @@ def fit_lines(X: np.ndarray, ref: np.ndarray | None = None):
 
 
 def fit_ray_noncentral(points: np.ndarray, ref: np.ndarray | None = None):
-    """Line through ≥ 2 points (M, 3): centroid + principal direction (spec §5.4).
+    """Line through ≥ 2 points (M, 3): centroid + principal direction (docs/algorithms.md §5.4).
 
     Returns (o (3,), d (3,) unit). With ref (3,), o is the line's point closest to
     ref and d points away from it toward the points; without, o is the centroid and
@@ -106,7 +106,7 @@ def fit_ray_noncentral(points: np.ndarray, ref: np.ndarray | None = None):
 
 
 def fit_central(X: np.ndarray, center: np.ndarray):
-    """Batched rays through the centre (spec §3.4).
+    """Batched rays through the centre (docs/algorithms.md §3.4).
 
     X: (P, M, 3) with NaN rows; center (3,). Returns (directions (P,3), n (P,)),
     NaN where a pixel has no point. D is the principal eigenvector of
@@ -134,7 +134,7 @@ def fit_rays_central(center: np.ndarray, groups: list[np.ndarray]) -> np.ndarray
 
 
 def fit_axial(X: np.ndarray, axis_point: np.ndarray, axis_dir: np.ndarray):
-    """Batched rays forced to meet the axis (spec §4.5).
+    """Batched rays forced to meet the axis (docs/algorithms.md §4.5).
 
     The unconstrained line is fitted first; its point nearest the axis is projected
     onto the axis, and the direction is refitted through that axis point.
@@ -192,7 +192,7 @@ def posed_points(table, R: np.ndarray, t: np.ndarray, grids=None) -> np.ndarray:
 
 
 def fit_rays(table, R, t, kind: str, center=None, axis=None, grids=None, ref=None):
-    """Rays of every pixel of a PixelTable from its posed grid points (spec §5.3–§5.4).
+    """Rays of every pixel of a PixelTable from its posed grid points (algorithms.md §5.3–§5.4).
 
     table: core.calib.pixels.PixelTable (K grids, P pixels); R (K,3,3), t (K,3) grid
     poses in the model frame (NaN rows for grids not posed); kind: "central",

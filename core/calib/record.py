@@ -46,7 +46,7 @@ class ChainRecord:
     singular value of the axial / non-central start; init_error: why the requested
     kind's linear start failed; singular_values (n,), nullity: the start's spectrum;
     linear_singular_values, linear_nullity: the requested kind's own ill-conditioned
-    system when the run fell back to central (spec §5.6); verdict: "central",
+    system when the run fell back to central (docs/algorithms.md §5.6); verdict: "central",
     "near-central", "axial", "noncentral"; units_per_px: target units per pixel;
     pushbroom: the pushbroom start's fit (track, fy, cy, velocity, spread_px);
     n_suspects: observations kept out of the start as locally inconsistent;

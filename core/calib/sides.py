@@ -1,4 +1,6 @@
-"""Sides and mirror of a generic calibration on planar grids (spec §1, §3.3 step 5, §13 row 7).
+"""Sides and mirror of a generic calibration on planar grids.
+
+References: docs/algorithms.md §1, §3.3 step 5, §13 row 7.
 
 Mirror convention: the camera is on the +z side of the reference grid, or on its −z
 side with ``mirror=True`` — the whole solution reflected through the reference grid's
@@ -69,7 +71,7 @@ def flip_sides(ch: ChainState, grids, log: bool = False) -> str:
 
 def on_automatic_side(ch: ChainState, k: int, flip_set) -> bool:
     """Is the just-posed grid k on the half-rays of the other posed grids, the flipped
-    ones taken back to their automatic side (the same-half-ray rule, spec §3.3 step 5)?"""
+    ones taken back to their automatic side (the same-half-ray rule, algorithms.md §3.3 step 5)?"""
     O = np.asarray(ch.center, float)
     seen = ch.seen()
     p = np.flatnonzero(seen[k] & ch.has_ray())

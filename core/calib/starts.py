@@ -1,12 +1,12 @@
 """The starts of a generic calibration: the first poses and rays the chain grows from.
 
-* **linear** (spec §5.1): central — the plane-based multi-grid solution over the
+* **linear** (docs/algorithms.md §5.1): central — the plane-based multi-grid solution over the
   reference grid and the grids overlapping it most (4–5 grids, as in the thesis);
   axial / non-central — the best-conditioned triple (the reference and the pair,
   among the most overlapping grids, whose linear system has the clearest singular-value
   gap), polished by a ray–point bundle adjustment on its own grids. An ill-conditioned
   or poorly fitting axial / non-central start (nullity > 1, no gap, ray–point RMS above
-  ``POOR_INIT_PX``) falls back to the central one (spec §5.6).
+  ``POOR_INIT_PX``) falls back to the central one (docs/algorithms.md §5.6).
 * **pushbroom** (:mod:`core.calib.pushbroom`): every grid posed at once by the
   plane-based linear pushbroom, whose rays meet two lines.
 * **warm**: the poses of a calibration of the same kind on more grids (a
@@ -145,7 +145,7 @@ def _try_init(ch: ChainState, table, kind, ref, overlap, candidates, threshold):
             f"the {kind} linear system is ill-conditioned (nullity {res.nullity}, smallest/"
             f"second singular value {gap(res.singular_values):.2g}): data look central or "
             f"nearly central; using central initialisation and chaining, then {kind} "
-            "bundle adjustment (spec §5.6)")
+            "bundle adjustment (docs/algorithms.md §5.6)")
         ch.notes["verdict"] = "near-central"
         return group, res, True
     if kind != "central":
@@ -223,7 +223,8 @@ def linear_start(ch: ChainState, view, kind: str, start: str, ref: int, overlap,
         ch.warnings.append(
             f"the {kind} linear initialisation fits its grids poorly (ray–point RMS "
             f"≈ {poor:.3g} px): outliers or near-degenerate data; using the central "
-            f"initialisation and chaining, then {kind} bundle adjustment (spec §5.6)")
+            f"initialisation and chaining, then {kind} bundle adjustment "
+            "(docs/algorithms.md §5.6)")
         group, lin, _ = _try_init(ch, view, "central", ref, overlap, candidates, threshold)
         chain_kind = "central"
         del ch.steps[n_steps:]
@@ -235,7 +236,7 @@ def linear_start(ch: ChainState, view, kind: str, start: str, ref: int, overlap,
 def _note_linear(ch: ChainState, kind, chain_kind, lin):
     """The start's figures into ``ch.notes``, its warnings into ``ch.warnings``."""
     ch.notes["pipeline"] = ("linear " + kind) if chain_kind == kind else \
-        f"central init → central chaining → {kind} bundle adjustment (spec §5.6)"
+        f"central init → central chaining → {kind} bundle adjustment (docs/algorithms.md §5.6)"
     ch.notes["singular_values"] = np.asarray(lin.singular_values, float)
     ch.notes["nullity"] = int(lin.nullity)
     ch.notes["init_method"] = lin.method

@@ -1,4 +1,4 @@
-"""Mixed-camera epipolar geometry on lifted coordinates (spec ``mixed-epipolar.md``).
+"""Mixed-camera epipolar geometry on lifted coordinates (docs/epipolar.md).
 
 Perspective, affine, para-catadioptric, hyperbolic and division-model cameras in any
 mixture the papers treat: Sturm's 4-vector and Barreto's 6-vector liftings, lifted

@@ -1,6 +1,6 @@
 """Small camera descriptions for mixed epipolar geometry, with their lifted back-projections.
 
-Spec: ``mixed-epipolar.md`` §1. Every camera has a world-to-camera rotation ``R``
+See docs/epipolar.md §1. Every camera has a world-to-camera rotation ``R``
 (3,3) and its centre ``center`` (3,) in world coordinates, so that a world point X
 is ``x = R (X − center)`` in the camera frame (z forward, x right, y down). This is
 Sturm's parameterisation (R, t = centre); the rotation and translation of the
@@ -38,7 +38,7 @@ from core.geometry import skew
 from .errors import EpipolarError
 from .lifting import check_lifting, homogeneous, lift, lift_collineation
 
-#: Sturm's frame and Barreto's frame differ by the sign of Z (spec §1.4).
+#: Sturm's frame and Barreto's frame differ by the sign of Z (docs/epipolar.md §1.4).
 FLIP_Z = np.diag([1.0, 1.0, -1.0])
 
 #: Θ^T (3,6), para back-projection on calibrated 6-lifted points (eq. 26, corrected).
@@ -416,7 +416,7 @@ class Unified(_Camera):
 
     def back_matrix(self, lifting: str) -> np.ndarray:
         raise EpipolarError("a hyperbolic view has no linear back-projection: its spurious "
-                            "root x− depends on the image point (spec §1.6)")
+                            "root x− depends on the image point (docs/epipolar.md §1.6)")
 
     def plucker(self, lifting: str) -> np.ndarray:
         return self.back_matrix(lifting)

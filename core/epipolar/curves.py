@@ -1,6 +1,6 @@
 """Epipolar curves (lines, circles, conics), epipoles, and distances to curves in pixels.
 
-Spec §2.4. A curve in an image is the vector ``c = F @ l2`` (in image 1) or
+docs/epipolar.md §2.4. A curve in an image is the vector ``c = F @ l2`` (in image 1) or
 ``c = F.T @ l1`` (in image 2), read according to that image's lifting:
 
 * plain (3,): the line ``c1 u + c2 v + c3 = 0``;
@@ -116,7 +116,7 @@ def epipolar_residuals(fund: Fundamental, px1: np.ndarray, px2: np.ndarray, lift
 
 # --- conic helpers -----------------------------------------------------------------------
 def split_line_pair(C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Split a degenerate (rank ≤ 2) conic C (3,3) into its two lines (3,) each (spec §2.4).
+    """Split a degenerate (rank ≤ 2) conic C (3,3) into its two lines (3,) (docs/epipolar.md §2.4).
 
     ``B = adj(C)``; i = argmax |B_ii| (B_ii < 0 for real lines); ``p = B[:, i]/sqrt(−B_ii)``;
     ``D = C + [p]x``; the lines are row a and column b of D at its largest entry.

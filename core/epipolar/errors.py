@@ -10,7 +10,7 @@ class EpipolarError(RaycalError):
 
 
 class NoBilinearForm(EpipolarError):
-    """The camera pair has no lifted bilinear epipolar constraint (spec §2.2)."""
+    """The camera pair has no lifted bilinear epipolar constraint (docs/epipolar.md §2.2)."""
 
 
 class TooFewCorrespondences(EpipolarError):

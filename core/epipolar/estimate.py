@@ -1,4 +1,4 @@
-"""Linear estimation of lifted fundamental matrices (spec §2.3).
+"""Linear estimation of lifted fundamental matrices (docs/epipolar.md §2.3).
 
 Recipe: lift both images, normalise each (similarity to centroid, mean distance √2,
 lifted as T, T^ or Λ(T)), stack unit-norm rows ``kron(l1, l2)``, take the last right
@@ -76,11 +76,11 @@ def estimate_fundamental(px1: np.ndarray, px2: np.ndarray, kind1: str | PairSpec
                          kind2: str | None = None, *, centre1=None, centre2=None,
                          check_degenerate: bool = True, refine: bool = True,
                          rank_constraint: bool = True) -> Fundamental:
-    """Linear estimate of the lifted F of a pair (spec §2.3).
+    """Linear estimate of the lifted F of a pair (docs/epipolar.md §2.3).
 
     px1, px2: (N,2) pixels of images 1 and 2; kind1, kind2: camera kinds (or a
     :class:`PairSpec` as kind1). centre1/centre2: optional (2,) normalisation centres (the
-    known distortion centre of a division view, spec §2.3 step 2).
+    known distortion centre of a division view, docs/epipolar.md §2.3 step 2).
     Raises :class:`TooFewCorrespondences` below ``spec.min_n`` and :class:`Degenerate`
     when the design matrix has a null space of dimension > 1 (noise-free degenerate data).
 

@@ -1,4 +1,4 @@
-"""The papers' experiments (spec §6) as synthetic single trials, for benchmarks and tests.
+"""The papers' experiments (docs/epipolar.md §6) as synthetic single trials (benchmarks, tests).
 
 Each ``*_trial`` draws one synthetic instance with Gaussian pixel noise ``sigma`` on both
 images and returns plain numbers; ``benchmarks/mixed_epipolar.py`` aggregates medians.

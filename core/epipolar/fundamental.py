@@ -1,12 +1,12 @@
 """Lifted fundamental matrices of every camera pair, and their construction from known cameras.
 
-Spec: ``mixed-epipolar.md`` §2. Convention used everywhere in core.epipolar: for
+See docs/epipolar.md §2. Convention used everywhere in core.epipolar: for
 image 1 (left) and image 2 (right) with lifted coordinates l1 (m1,) and l2 (m2,),
 
     l1^T F l2 = 0,      F (m1, m2)
 
 and a correspondence gives the design row ``kron(l1, l2)`` for the **row-major**
-flattening of F (``F.reshape(-1)``). The spec's "persp · para" (3×4) is kinds
+flattening of F (``F.reshape(-1)``). The "persp · para" (3×4) of docs/epipolar.md (3×4) is kinds
 ``("persp", "para")``; ``("para", "persp")`` is its transpose (4×3).
 
 Synopsis::
@@ -27,7 +27,7 @@ from .cameras import KIND_LIFTING, Affine, Perspective, Unified, camera_kind, ch
 from .errors import Degenerate, NoBilinearForm
 from .lifting import D_TILDE, LIFT_DIM, lift_collineation
 
-# dof of the catalogue (spec §2.2), keyed by the unordered pair of kinds.
+# dof of the catalogue (docs/epipolar.md §2.2), keyed by the unordered pair of kinds.
 _DOF = {
     frozenset(["persp"]): 7, frozenset(["affine"]): 4, frozenset(["persp", "affine"]): 7,
     frozenset(["persp", "para"]): 9, frozenset(["affine", "para"]): 9, frozenset(["para"]): 9,
@@ -49,9 +49,9 @@ _SOURCE = {
 
 @dataclass(frozen=True)
 class PairSpec:
-    """What the catalogue (spec §2.2) says about a pair of camera kinds.
+    """What the catalogue (docs/epipolar.md §2.2) says about a pair of camera kinds.
 
-    lift1/lift2: liftings of image 1/2; shape (m1, m2); rank; dof (None when the spec
+    lift1/lift2: liftings of image 1/2; shape (m1, m2); rank; dof (None when docs/epipolar.md
     gives none); min_n: correspondences of the plain linear solve; structure: "generic"
     or "affine" (zero upper-left 2×2 block); source: the paper and equation.
     """
@@ -73,7 +73,7 @@ class PairSpec:
 
 
 def pair_spec(kind1: str, kind2: str) -> PairSpec:
-    """The catalogue entry of a pair of camera kinds (spec §2.2).
+    """The catalogue entry of a pair of camera kinds (docs/epipolar.md §2.2).
 
     Kinds: persp, affine, para (4-lift), para6 (6-lift, general H_c), division
     (4-lift), division6 (6-lift), hyper (0 < ξ < 1). Raises :class:`NoBilinearForm` for
@@ -196,7 +196,7 @@ def persp_hyper_F(cam_y: Perspective, cam_x: Unified) -> np.ndarray:
 
 def sturm_persp_para_F(K_p: np.ndarray, R_p: np.ndarray, t_p: np.ndarray, R_c: np.ndarray,
                        t_c: np.ndarray, B_c: np.ndarray) -> np.ndarray:
-    """Sturm's 3×4 persp · para F, corrected (spec §2.2, §8):
+    """Sturm's 3×4 persp · para F, corrected (docs/epipolar.md §2.2, §8):
     ``K_p^{-T} [R_p (t_c − t_p)]x R_p R_c^T B_c`` (the printed extra K_p is wrong).
 
     R_*, t_* are world-to-camera rotations and centres; B_c (3,4) the para back-projection

@@ -1,4 +1,4 @@
-"""Plane homographies between mixed views: lifted source -> plain target (spec §4.1).
+"""Plane homographies between mixed views: lifted source -> plain target (docs/epipolar.md §4.1).
 
 For a scene plane ``n^T X + d = 0``, a source camera with a linear lifted
 back-projection (para 4-lift, division, perspective …) and a target with a linear
@@ -34,7 +34,7 @@ def plane_homography(src, dst, n: np.ndarray, d: float, lifting: str | None = No
 
 
 def estimate_homography(px_src: np.ndarray, px_dst: np.ndarray, lifting: str) -> np.ndarray:
-    """DLT estimate of the (3, m) homography ``q_dst ~ H lift(q_src)`` (spec §4.1).
+    """DLT estimate of the (3, m) homography ``q_dst ~ H lift(q_src)`` (docs/epipolar.md §4.1).
 
     Each pair gives ``[0, −w l^T, v l^T]`` and ``[w l^T, 0, −u l^T]``; normalised with T
     (target) and the lifted T (source); ``H = T_dst^{-1} H_n L_src``. Needs

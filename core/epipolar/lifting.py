@@ -1,6 +1,6 @@
 """Lifted image coordinates: Sturm's 4-vector and Barreto's 6-vector Veronese map.
 
-Spec: ``mixed-epipolar.md`` §1.6. Image points are homogeneous 3-vectors ``q``
+See docs/epipolar.md §1.6. Image points are homogeneous 3-vectors ``q``
 (pixels, ``q3 = 1`` for finite points).
 
 * Sturm's lifting (``"sturm4"``): ``q^ = (q1²+q2², q1 q3, q2 q3, q3²)``.
@@ -26,7 +26,7 @@ LIFT_DIM = {"plain": 3, "sturm4": 4, "veronese6": 6}
 #: ``D~ = diag(1,2,1,2,2,1)`` (Barreto eq. 12).
 D_TILDE = np.diag([1.0, 2.0, 1.0, 2.0, 2.0, 1.0])
 
-#: ``q^ = L x~`` (spec §1.6, relation between the liftings), (4, 6).
+#: ``q^ = L x~`` (docs/epipolar.md §1.6, relation between the liftings), (4, 6).
 L_6TO4 = np.array([[1, 0, 1, 0, 0, 0],
                    [0, 0, 0, 1, 0, 0],
                    [0, 0, 0, 0, 1, 0],
@@ -53,7 +53,7 @@ def sturm_lift(q: np.ndarray) -> np.ndarray:
 
 
 def gamma(x: np.ndarray, xb: np.ndarray) -> np.ndarray:
-    """Barreto's symmetric bilinear operator Γ (eq. 6, 4th entry corrected, spec §8).
+    """Barreto's symmetric bilinear operator Γ (eq. 6, 4th entry corrected, docs/epipolar.md §8).
 
     x, xb: (N,3) or (3,). Returns (N,6) (or (6,) for 1-D inputs)::
 
@@ -132,7 +132,7 @@ def lift_collineation(H: np.ndarray) -> np.ndarray:
 
 
 def sturm_lift_similarity(s: float, cx: float, cy: float) -> np.ndarray:
-    """T^ (4,4) induced on q^ by the similarity ``q' = s (q − c)`` (spec §1.6)."""
+    """T^ (4,4) induced on q^ by the similarity ``q' = s (q − c)`` (docs/epipolar.md §1.6)."""
     s2 = s * s
     return np.array([[s2, -2 * s2 * cx, -2 * s2 * cy, s2 * (cx * cx + cy * cy)],
                      [0.0, s, 0.0, -s * cx],

@@ -1,4 +1,4 @@
-"""Trifocal and quadrifocal relations of mixed central views (Sturm §3.4, spec §3).
+"""Trifocal and quadrifocal relations of mixed central views (Sturm §3.4, docs/epipolar.md §3).
 
 For n views of one point, the joint matrix M (3n × (n+4)) acting on
 ``(1, λ_1 … λ_n, −Q)`` stacks, per view, the rows ``[c_i | D_i (own column) | I]``

@@ -1,4 +1,4 @@
-"""Radial distortion from a para · division pair: Barreto's two-step estimator (spec §5).
+"""Radial distortion from a para · division pair: Barreto's two-step estimator (epipolar.md §5).
 
 A para view (left, 4-lift, skewless with unit aspect) and a division-model view
 (right, 4-lift, known distortion centre): ``q^_para^T F q^_div = 0``, F (4,4) rank 2,
@@ -54,7 +54,9 @@ class ParaDivisionResult:
 
 
 def xi_from_fundamental(F: np.ndarray, centre, scale: float) -> tuple[float, np.ndarray]:
-    """ξ_d (px⁻²) and the undistorted epipole (2,) px from a 4×4 para · division F (spec §5 step 3).
+    """ξ_d (px⁻²) and the undistorted epipole (2,) px from a 4×4 para · division F.
+
+    docs/epipolar.md §5 step 3.
 
     centre (2,): distortion centre; scale: isotropic scale s of the normalised frame.
     """
@@ -78,7 +80,7 @@ def para_division_two_step(px_para: np.ndarray, px_div: np.ndarray, centre, *,
                            ransac: bool = False, threshold: float = 1.0, seed: int | None = 0,
                            max_iterations: int = 20000, progress=None,
                            cancel=None) -> ParaDivisionResult:
-    """Barreto's two-step para + radial distortion estimation (spec §5).
+    """Barreto's two-step para + radial distortion estimation (docs/epipolar.md §5).
 
     px_para, px_div: (N,2) pixels of the para and division views; centre: the known
     distortion centre (2,) px. With ``ransac`` the 4×4 step runs in LO-RANSAC (minimal

@@ -1,4 +1,6 @@
-"""Robust estimation: LO-RANSAC around the linear lifted-F estimator (spec §2.3, §5 step 5).
+"""Robust estimation: LO-RANSAC around the linear lifted-F estimator.
+
+References: docs/epipolar.md §2.3, §5 step 5.
 
 The error of a correspondence is the combined distance to its epipolar curves in
 pixels (:func:`core.epipolar.curves.epipolar_residuals`); hypotheses are scored by the

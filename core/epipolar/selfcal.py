@@ -1,4 +1,6 @@
-"""Self-calibration of a para-catadioptric camera from plane homographies and F's (spec §4.2–4.3, 4.5).
+"""Self-calibration of a para-catadioptric camera from plane homographies and F's.
+
+References: docs/epipolar.md §4.2, §4.3, §4.5.
 
 Everything reads the calibration vector ``n_c = (r² + x0² + y0², x0, y0, 1)``
 (Sturm eq. 10), the null vector of the para back-projection B_c:
@@ -105,7 +107,7 @@ def para_from_fundamentals(fundamentals) -> ParaIntrinsics:
 
 
 def para_from_fundamental_and_centre(F: np.ndarray, side: str, x0: float, y0: float) -> ParaIntrinsics:
-    """Para intrinsics from one F and a known image centre (x0, y0) (spec §4.3, derived).
+    """Para intrinsics from one F and a known image centre (x0, y0) (epipolar.md §4.3, derived).
 
     Solves ``(N w)_2 = x0 (N w)_4``, ``(N w)_3 = y0 (N w)_4`` in the least-squares sense.
     """
@@ -118,7 +120,7 @@ def para_from_fundamental_and_centre(F: np.ndarray, side: str, x0: float, y0: fl
 
 
 def para_from_same_camera(F: np.ndarray) -> ParaIntrinsics:
-    """Intrinsics shared by both views of a 4×4 para · para F (spec §4.3, derived):
+    """Intrinsics shared by both views of a 4×4 para · para F (docs/epipolar.md §4.3, derived):
     n_c is the intersection of its left and right null spaces (null vector of [N_r, −N_l])."""
     F = np.asarray(F, float)
     if F.shape != (4, 4):
@@ -130,7 +132,7 @@ def para_from_same_camera(F: np.ndarray) -> ParaIntrinsics:
 
 def calibrate_para(*, homography: np.ndarray | None = None, fundamentals=(),
                    centre=None, same_camera_F: np.ndarray | None = None) -> ParaIntrinsics:
-    """Para intrinsics by whichever route the inputs allow (spec §4.5); refuses one F alone.
+    """Para intrinsics by whichever route the inputs allow (epipolar.md §4.5); refuses one F alone.
 
     homography: 3×4 plane homography para -> perspective; fundamentals: sequence of
     ``(F, side)``; centre: known image centre (x0, y0) used with one F; same_camera_F:

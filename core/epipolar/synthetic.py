@@ -1,8 +1,8 @@
 """Synthetic scenes for mixed camera pairs: ground-truth cameras and correspondences.
 
 Used by the tests and ``benchmarks/mixed_epipolar.py``; the default geometry is the
-spec's (§6, indicative baselines): para r = 230 px, centre (512, 384) in a 1024×768
-image; perspective 640×480, f = 800, about 2 m from the para camera; scene depth 1–5 m.
+one of docs/epipolar.md §6 (indicative baselines): para r = 230 px, centre (512, 384) in a
+1024×768 image; perspective 640×480, f = 800, about 2 m from the para camera; scene depth 1–5 m.
 
 Synopsis::
 
@@ -17,7 +17,7 @@ import numpy as np
 
 from .cameras import Affine, Division, Para, Perspective, Unified
 
-#: Every pair type of the catalogue (spec §2.2) that has a bilinear form, as kinds.
+#: Every pair type of the catalogue (docs/epipolar.md §2.2) that has a bilinear form, as kinds.
 PAIR_TYPES = (
     ("persp", "persp"), ("affine", "affine"), ("persp", "affine"), ("persp", "para"),
     ("affine", "para"), ("para", "para"), ("persp", "para6"), ("persp", "division"),

@@ -1,4 +1,6 @@
-"""Calibration transfer between a para-catadioptric and a perspective camera (spec §4.4–4.6).
+"""Calibration transfer between a para-catadioptric and a perspective camera.
+
+References: docs/epipolar.md §4.4–§4.6.
 
 * :func:`focal_from_para`: the focal length of the perspective camera from a 3×4 F
   and a calibrated para camera (Sturm §4.3, Kruppa equations in SVD form).
@@ -57,7 +59,7 @@ def focal_from_para(F: np.ndarray, para: ParaIntrinsics, K_known: np.ndarray | N
 
 def essential_from_fundamental(F: np.ndarray, K_p: np.ndarray, para: ParaIntrinsics,
                                para_side: str = "right") -> np.ndarray:
-    """Essential matrix between rays ``E = K_p^T F B^+`` (3,3), unit norm (spec §4.6):
+    """Essential matrix between rays ``E = K_p^T F B^+`` (3,3), unit norm (docs/epipolar.md §4.6):
     ``d_persp^T E d_para = 0`` for camera-frame rays (Barreto frame on the para side)."""
     F = _persp_left(F, para_side)
     E = np.asarray(K_p, float).T @ F @ np.linalg.pinv(para_back_matrix(para))

@@ -1,4 +1,4 @@
-"""Division model of radial distortion (mixed-epipolar spec §1.5, Barreto–Daniilidis).
+"""Division model of radial distortion (docs/epipolar.md §1.5, Barreto–Daniilidis).
 
 Synopsis::
 
@@ -19,10 +19,10 @@ the ray turns behind the camera (z < 0), so a barrel division camera sees every
 direction except -z (a field of view beyond 180°; the ray angle is monotonic in
 |d| for ξ_d ≤ 0). For ξ_d > 0 (pincushion) the valid domain is ``|d| < 1/√ξ_d``,
 where the ray angle stops increasing. The forward map is the smaller root of
-``ξ_d f s ρ² - c ρ + f s = 0`` (ρ = |d|, s = √(X²+Y²), c = Z), i.e. spec's
-``ð(x) ~ (x, y, (z + √(z² − 4ξ_d(x²+y²)))/2)`` in stable form.
+``ξ_d f s ρ² - c ρ + f s = 0`` (ρ = |d|, s = √(X²+Y²), c = Z), i.e. [B]'s
+``ð(x) ~ (x, y, (z + √(z² − 4ξ_d(x²+y²)))/2)`` in stable form (docs/epipolar.md §1.5).
 
-Para ≡ division (spec §1.5): ``ParaCatadioptricModel(r, x0, y0)`` casts exactly the
+Para ≡ division (docs/epipolar.md §1.5): ``ParaCatadioptricModel(r, x0, y0)`` casts exactly the
 same rays (same sign, in this frame) as ``DivisionModel(x0, y0, f=r/2, xi_d=-1/r²)``.
 
 ``project`` returns NaN outside the domain (no clipping to the image rectangle);
@@ -41,7 +41,7 @@ from .base import ModelError, as_points, normalize, register
 
 
 def sturm_lift(pixels: np.ndarray) -> np.ndarray:
-    """Sturm's 4-lift of image points (spec §1.3 eq. 4) with q3 = 1.
+    """Sturm's 4-lift of image points ([S] eq. 4, docs/epipolar.md §1.3) with q3 = 1.
 
     pixels: (N, 2) (u, v). Returns (N, 4) rows ``(u² + v², u, v, 1)``.
     """
@@ -110,7 +110,7 @@ class DivisionModel(FieldModel):
     def lift_matrix(self) -> np.ndarray:
         """(3, 4) B with ray direction ``~ B @ (u²+v², u, v, 1)`` (positive scale), this frame.
 
-        ``B = diag(1/f, 1/f, 1) @ B_d`` with spec §1.6's
+        ``B = diag(1/f, 1/f, 1) @ B_d`` with the division back-projection of docs/epipolar.md §1.6,
         ``B_d = [[0,1,0,−cx],[0,0,1,−cy],[ξ_d, −2ξ_d cx, −2ξ_d cy, 1+ξ_d(cx²+cy²)]]``.
         """
         cx, cy, xi = self.cx, self.cy, self.xi_d

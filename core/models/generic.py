@@ -1,6 +1,6 @@
 """The generic imaging model: a ray field known at calibrated image points.
 
-A :class:`GenericModel` holds one ray per calibrated pixel (thesis §1: the
+A :class:`GenericModel` holds one ray per calibrated pixel (docs/algorithms.md §1: the
 pixel → ray table) and interpolates smoothly between them::
 
     model = GenericModel(pixels, origins, directions, image_size=(640, 480),

@@ -1,4 +1,4 @@
-"""Para-catadioptric camera (parabolic mirror + orthographic camera), mixed-epipolar spec §1.3–1.4.
+"""Para-catadioptric camera (parabolic mirror + orthographic camera), docs/epipolar.md §1.3–1.4.
 
 Synopsis::
 
@@ -11,7 +11,7 @@ Parameters (Sturm's effective intrinsics): ``r`` px, the radius of the image of 
 horizon (directions at 90° from the mirror axis); ``(x0, y0)`` px, the image of the
 mirror axis.
 
-Frame (Barreto's convention, spec §1.4 last bullet): centre at the mirror's focus,
+Frame (Barreto's convention, docs/epipolar.md §1.4 last bullet): centre at the mirror's focus,
 optical axis +z pointing into the scene at the image centre, x right, y down — the
 camera frame of every other model here. For a point ``D`` in that frame
 
@@ -21,7 +21,7 @@ and the back-projection of a pixel with offset ``d = (u - x0, v - y0)`` is
 
     direction ~ (2 r d_x, 2 r d_y, r² - |d|²)                (positive scale)
 
-Sturm's frame (spec §1.3) differs only by the sign of Z (his image centre looks
+Sturm's frame (docs/epipolar.md §1.3) differs only by the sign of Z (his image centre looks
 along -Z): ``D_Sturm = diag(1, 1, -1) D_here`` and ``lift_matrix() = diag(1, 1, -1) B_c``
 with Sturm's ``B_c``. The camera sees every direction except -z (the blind spot behind
 the mirror, which images at infinity): a field of view beyond 180° (|d| > r are
@@ -29,7 +29,7 @@ directions behind the camera, z < 0). Every pixel inside the image is valid.
 ``project`` returns NaN only for X = 0 and the -z direction; it does not clip to
 the image rectangle (use :meth:`in_image`).
 
-Equivalence (spec §1.5): the same rays as
+Equivalence (docs/epipolar.md §1.5): the same rays as
 ``DivisionModel(x0, y0, f=r/2, xi_d=-1/r²)`` — see :meth:`as_division`.
 """
 from __future__ import annotations
@@ -97,9 +97,10 @@ class ParaCatadioptricModel(FieldModel):
         """(3, 4) back-projection on Sturm's 4-lift, in this model's frame.
 
         ``direction ~ B @ (u² + v², u, v, 1)`` with a positive scale;
-        ``B = diag(1, 1, -1) @ B_c`` where ``B_c`` is Sturm's eq. 5 (spec §1.3):
+        ``B = diag(1, 1, -1) @ B_c`` where ``B_c`` is Sturm's eq. 5 (docs/epipolar.md §1.3):
         ``[[0, 2r, 0, -2r x0], [0, 0, 2r, -2r y0], [-1, 2x0, 2y0, r² - x0² - y0²]]``.
-        Its right null vector is ``(r² + x0² + y0², x0, y0, 1)`` (spec eq. 10).
+        Its right null vector is ``(r² + x0² + y0², x0, y0, 1)``
+        ([S] eq. 10, docs/epipolar.md §1.3).
         """
         r, x0, y0 = self.r, self.x0, self.y0
         return np.array([[0.0, 2 * r, 0.0, -2 * r * x0],

@@ -1,6 +1,6 @@
 """Self-calibration: camera rays from image matches alone, no known target.
 
-Radially symmetric cameras from views of an unknown plane (spec §9)::
+Radially symmetric cameras from views of an unknown plane (docs/algorithms.md §9)::
 
     from core.selfcal import ViewPair, RadialOptions, self_calibrate_radial, profile_model
     res = self_calibrate_radial([ViewPair(p0, p1)], (1024, 768), RadialOptions(kind="central"))

@@ -1,4 +1,6 @@
-"""Self-calibration of a radially symmetric camera from views of an unknown plane (spec §9).
+"""Self-calibration of a radially symmetric camera from views of an unknown plane.
+
+Reference: docs/algorithms.md §9.
 
 Synopsis::
 
@@ -236,8 +238,9 @@ def _block_matches(d: DirectedCircles, common: list[int]) -> tuple[Polar, np.nda
 
 
 def _central_transfer(dirs: list[DirectedCircles], common: list[int], profile: Profile) -> np.ndarray:
-    """Homography transfer errors (px) of every inlier match, per direction (spec §9.4's
-    second minor, through the plane-induced homography of the central profile)."""
+    """Homography transfer errors (px) of every inlier match, per direction
+    (docs/algorithms.md §9.4's second minor, through the plane-induced homography of the central
+    profile)."""
     out = []
     for d in dirs:
         pol, _, _ = _block_matches(d, common)

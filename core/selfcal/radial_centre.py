@@ -1,4 +1,4 @@
-"""The distortion-centre search and the whole self-calibration (spec §9.4).
+"""The distortion-centre search and the whole self-calibration (docs/algorithms.md §9.4).
 
 Synopsis::
 
@@ -7,8 +7,8 @@ Synopsis::
     res.search.centres, res.search.scores      # every candidate scored: a heat map
     initial_centre((1024, 768))                # image centre; or a mirror-boundary conic's
 
-Search [T + I]: start at the image centre (fisheye, pinhole) or at the centre of the
-mirror-boundary conic (catadioptric: :func:`boundary_centre`); score a square grid of
+Search (docs/algorithms.md §9.4): start at the image centre (fisheye, pinhole) or at the centre of
+the mirror-boundary conic (catadioptric: :func:`boundary_centre`); score a square grid of
 candidates by :attr:`RadialFit.score` (eq. 10.2 on the rank-constrained K; the second
 minor, eq. 10.4, is reported as ``transfer_px``, see :class:`RadialFit`); move to the
 best one and refine the grid step (``steps``, px) until the finest step. A candidate

@@ -1,4 +1,6 @@
-"""Per-circle linear systems of radially symmetric self-calibration (spec §9.3 steps 1–2).
+"""Per-circle linear systems of radially symmetric self-calibration.
+
+Reference: docs/algorithms.md §9.3 steps 1–2.
 
 Synopsis::
 

@@ -1,4 +1,4 @@
-"""Factorisation K = L M and its resolution (spec §9.3 steps 3–5, §9.5).
+"""Factorisation K = L M and its resolution (docs/algorithms.md §9.3 steps 3–5, §9.5).
 
 ``K`` stacks, column-wise, one (n, 4) block per directed view pair (circles of the
 pair's reference image, rows in a common circle order); all blocks share L, whose rows
@@ -8,17 +8,17 @@ are (r_i / d_i, r_i)::
     r = central_radii(K)                               # (n,) central: rank 1, up to scale
     rho, d, motions, rms = refine_noncentral(blocks, U2, motions0, X0)   # rank 2
 
-Non-central resolution [I]. On two views, eq. 10.2 of one direction leaves L = U₂ X
-with a 4-dof X undetermined (the thesis's open question). Using *both* directions of
-each pair (the reverse pair's motion is the inverse motion, its circles the same
-circles) leaves only the two gauges of a radially symmetric camera: a global scale and
-a shift of the frame along the axis, which act as X → X G and keep every ray's slope
-ρ = r / d. So ρ_i is recovered exactly and the vertices d_i up to ``d → s d + δ``.
-The refinement is Levenberg–Marquardt on the normalised eq. 10.2 residuals of all
-blocks over X and every pair's (R, t, plane), started from the
-spec's approximate fix (vertices coincide, radii as the central profile: X of rank
-one, opened by a small second-vector weight) with each pair's motion from the central
-plane homography (:mod:`.radial_pose`).
+Non-central resolution (Raycal's, docs/algorithms.md §9.3 step 4). On two views, thesis
+eq. 10.2 of one direction leaves L = U₂ X with a 4-dof X undetermined (the thesis's open
+question). Using *both* directions of each pair (the reverse pair's motion is the
+inverse motion, its circles the same circles) leaves only the two gauges of a radially
+symmetric camera: a global scale and a shift of the frame along the axis, which act as
+X → X G and keep every ray's slope ρ = r / d. So ρ_i is recovered exactly and the
+vertices d_i up to ``d → s d + δ``. The refinement is Levenberg–Marquardt on the
+normalised eq. 10.2 residuals of all blocks over X and every pair's (R, t, plane),
+started from the thesis's approximate fix (vertices coincide, radii as the central
+profile: X of rank one, opened by a small second-vector weight) with each pair's motion
+from the central plane homography (:mod:`.radial_pose`).
 """
 from __future__ import annotations
 

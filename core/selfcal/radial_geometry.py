@@ -1,4 +1,4 @@
-"""Geometry of a radially symmetric camera viewing a plane (spec §9.1–§9.2, re-derived).
+"""Geometry of a radially symmetric camera viewing a plane (algorithms.md §9.1–§9.2, re-derived).
 
 Frame of each camera (the thesis's): the z axis is the symmetry (optical) axis; the
 pixel at polar angle θ on distortion circle r̆ sees the line through the cone vertex
@@ -57,7 +57,7 @@ def plane_point(r2, d2, beta, plane) -> np.ndarray:
 
 
 def azimuth_rows(alpha, beta) -> np.ndarray:
-    """Rows (N, 6) of Γ acting on Σ = (k21, k22, k11, k12, b23, b13) (spec §9.3)."""
+    """Rows (N, 6) of Γ acting on Σ = (k21, k22, k11, k12, b23, b13) (algorithms.md §9.3)."""
     ca, sa, cb, sb = np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta)
     return np.stack([ca * cb, ca * sb, -sa * cb, -sa * sb, ca, -sa], axis=-1)
 

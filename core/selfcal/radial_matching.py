@@ -1,4 +1,4 @@
-"""Dense matches between two views of a plane, for self-calibration (spec §9.3 input).
+"""Dense matches between two views of a plane, for self-calibration (algorithms.md §9.3 input).
 
 Synopsis::
 

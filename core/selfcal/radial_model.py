@@ -1,5 +1,5 @@
 """The self-calibrated radially symmetric camera as a CameraModel, and its distortion
-correction (spec §9.6).
+correction (docs/algorithms.md §9.6).
 
 Synopsis::
 
@@ -13,8 +13,8 @@ symmetry axis; thesis frame (x, y, z) ↦ (x, y, d_0 - z). Central: every ray st
 the origin with direction (r cos θ, r sin θ, 1); non-central: the ray of circle r̆
 starts at its vertex (0, 0, d_0 - d) on the axis, direction (r cos θ, r sin θ, d) —
 a generic *axial* model (every ray meets the axis z). The central scale is fixed by
-``focal_px`` (the profile's free scale, spec §9.3 step 5): r ≈ r̆ / focal_px near the
-centre. Pixels beyond the outermost circle are not calibrated (NaN rays).
+``focal_px`` (the profile's free scale, docs/algorithms.md §9.3 step 5): r ≈ r̆ / focal_px near
+the centre. Pixels beyond the outermost circle are not calibrated (NaN rays).
 """
 from __future__ import annotations
 
@@ -73,8 +73,8 @@ def undistortion_maps(profile: Profile, centre, image_size, focal_px: float, out
                       aspect: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Remap tables (H', W') float32 for ``cv2.remap``: the pinhole image of focal
     ``focal_px`` centred on the output, each pixel moved from (r̆ cos θ, r̆ sin θ) to
-    (r cos θ, r sin θ) (spec §9.6). Non-central profiles use the ray slopes r / d (an
-    approximate centre: no exact correction exists). The profile's own scale is used
+    (r cos θ, r sin θ) (docs/algorithms.md §9.6). Non-central profiles use the ray slopes r / d
+    (an approximate centre: no exact correction exists). The profile's own scale is used
     (fix a central one first, e.g. ``profile.with_focal(f)``); -1 outside the circles."""
     w, h = out_size if out_size is not None else image_size
     u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))

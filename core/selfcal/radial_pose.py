@@ -1,4 +1,4 @@
-"""The plane-induced homography of a central radially symmetric camera (spec §9.4, [I]).
+"""The plane-induced homography of a central radially symmetric camera (docs/algorithms.md §9.4).
 
 Once a central profile r(r̆) is known (up to its scale), a match's two pixels have
 ray directions ``e = (r cos θ, r sin θ, -1)`` from the centre (0, 0, 1) of the thesis

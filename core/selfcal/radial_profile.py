@@ -1,4 +1,4 @@
-"""The recovered cones of a radially symmetric camera, circle by circle (spec §9.1).
+"""The recovered cones of a radially symmetric camera, circle by circle (docs/algorithms.md §9.1).
 
 Synopsis::
 

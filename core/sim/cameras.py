@@ -1,4 +1,4 @@
-"""Simulated cameras: every camera type of the generic-imaging spec, with exact rays.
+"""Simulated cameras: every camera type of docs/algorithms.md §1, with exact rays.
 
     from core.sim import make_camera, CAMERA_TYPES
     cam = make_camera("spherical", image_size=(640, 480), seed=3)
@@ -6,7 +6,7 @@
     px = cam.project(points)            # closed form, or by search; NaN if not imaged
     camera_geometry(cam)                # {"kind": ..., "center": ...} / axis
 
-Types (:data:`CAMERA_TYPES`) and their true kind (spec §1, Table 6.4):
+Types (:data:`CAMERA_TYPES`) and their true kind (docs/algorithms.md §1, §4.6; thesis Table 6.4):
 
 ============================  ======================================================  ==========
 type                          camera                                                  kind

@@ -15,7 +15,7 @@ Dense mode (as coded structured-light patterns give): for a fixed set of pixels,
 each planar grid k contributes the point its plane shows at each pixel — the ray
 meets the plane ``X = R_k (x, y, 0) + t_k`` from its printed side inside
 ``extent`` — in target coordinates, with Gaussian noise of σ = ``noise`` target units
-on x and y (spec §12). Point ids are the indices of the pixels, so one id names the
+on x and y (docs/algorithms.md §12). Point ids are the indices of the pixels, so one id names the
 same pixel in every grid.
 """
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Views of an unknown textured plane by radially symmetric cameras, with ground truth
-(for the radially symmetric self-calibration of spec §9).
+(for the radially symmetric self-calibration of docs/algorithms.md §9).
 
 Synopsis::
 

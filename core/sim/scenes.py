@@ -58,7 +58,8 @@ DENSE_SETUP = {
     "fisheye": (6, (0.4, 0.8), 0.3), "parabolic": (6, (0.4, 0.8), 0.3),
     "hyperbolic": (6, (0.4, 0.8), 0.3), "spherical": (6, (0.4, 0.8), 0.3),
     # on-axis sphere (radius 1): grids 0.5–3 units from the mirror, where its axial nature
-    # shows; at 4–8 the central model predicts it better (a slightly non-central camera, §5.6)
+    # shows; at 4–8 the central model predicts it better (a slightly non-central camera,
+    # docs/algorithms.md §5.6)
     "spherical-axial": (6, (0.05, 0.3), 0.3), "hyperbolic-offaxis": (6, (0.4, 0.8), 0.3),
 }
 

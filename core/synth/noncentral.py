@@ -1,7 +1,7 @@
 """Views of axial and non-central cameras, exact only at one chosen scene depth.
 
 A non-central camera has no single viewpoint, so no image warp turns it into a
-pinhole image of an arbitrary scene (spec §9.6: "no exact correction exists").
+pinhole image of an arbitrary scene (docs/algorithms.md §9.6: "no exact correction exists").
 What is possible: put a virtual camera at an approximate centre ``C`` (by default the
 point nearest to all rays), choose the surface the scene is assumed to lie on, and
 for each output pixel intersect its ray from ``C`` with that surface and project the

@@ -1,4 +1,4 @@
-"""Virtual pinhole views of a central camera (thesis §3.5, spec §9.6: distortion correction).
+"""Virtual pinhole views of a central camera (docs/algorithms.md §3.5; distortion correction: §9.6).
 
 A virtual pinhole camera at the model's optical centre, with chosen size, field of
 view (or focal length) and orientation, sees the scene along rays; each output

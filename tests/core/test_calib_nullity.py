@@ -2,7 +2,7 @@
 §10.1).
 
 Reference values: docs/algorithms.md §5.7 (joint 23-column planar non-central system: 1 / 3 / 8
-for non-central / axial / central data; single T1: 1 / 2 / 5) and Table A.1 entries
+for non-central / axial / central data; single T1: 1 / 2 / 5) and thesis Table A.1 entries
 reproduced for docs/algorithms.md §10.1 (NC-3D single tensor 21 / 18 / 17 on C / A / NC planar
 data and 5 on central 3D data; C-3D single tensor 7 on C-planar, 6 on A- and NC-planar).
 """

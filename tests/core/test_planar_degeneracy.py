@@ -128,7 +128,7 @@ def test_nullity_above_one_names_the_simpler_model(solver, camera, verdict):
     (central_planar, "rig", True), (central_3d, "noncentral", False),
     (axial_3d, "noncentral", False)])
 def test_data_of_a_more_general_kind_flagged(solver, camera, planar):
-    """Non-central data in a central/axial solver: no exact solution ("NS" of Table A.1)."""
+    """Non-central data in a central/axial solver: no exact solution ("NS" of thesis Table A.1)."""
     tr = make_truth(camera, K=3, n=150, planar=planar, seed=5)
     args = [list(tr.Q)] if solver is central_planar else tr.Q[:2] if solver is central_3d else tr.Q
     try:

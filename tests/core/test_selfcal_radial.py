@@ -1,4 +1,4 @@
-"""Radially symmetric self-calibration (spec §9) on simulated planes: exact recovery."""
+"""Radially symmetric self-calibration (docs/algorithms.md §9) on simulated planes: exact."""
 import numpy as np
 import pytest
 

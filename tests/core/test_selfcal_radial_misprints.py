@@ -1,4 +1,4 @@
-"""The misprints of the thesis flagged by spec §9.2 and §9.4 ([!]): each test shows the
+"""The misprints of the thesis corrected in docs/algorithms.md §9.2 and §9.4: each test shows the
 corrected form holds exactly on simulated data and the printed form does not."""
 import numpy as np
 from scipy.optimize import brentq

@@ -106,7 +106,8 @@ class ChainingPage(StepPage):
         self.flip_note.setObjectName("hint")
         self.flip_note.setWordWrap(True)
         self.mirror_box = QCheckBox("Mirror: camera on the −z side of the reference grid")
-        self.mirror_box.setToolTip("Planar grids have two mirror-image solutions (spec §1); "
+        self.mirror_box.setToolTip("Planar grids have two mirror-image solutions "
+                                   "(docs/algorithms.md §1); "
                                    "by default the camera is on the +z side of the reference grid")
         left, _lay = column(self.run_control, self.summary,
                             row(self.prev_btn, self.next_btn, self.all_btn),

@@ -40,7 +40,7 @@ def _para_side_name(para_side: int) -> str:
 
 def from_homography(kinds: tuple[str, str], pairs: np.ndarray, use: np.ndarray, plane,
                     truth: dict | None) -> Outcome:
-    """Para intrinsics from the 3×4 homography of one plane's pairs (spec §4.1–4.2).
+    """Para intrinsics from the 3×4 homography of one plane's pairs (docs/epipolar.md §4.1–4.2).
 
     pairs: (N, 4) px; use: (N,) bool, the pairs of ``plane`` to fit (inliers of F).
     """
@@ -89,7 +89,7 @@ def from_one_f(estimate, para_side: int | None, truth: dict | None) -> Outcome:
 
 def focal_transfer(estimate, kinds: tuple[str, str], para: tuple[float, float, float],
                    principal: tuple[float, float], truth: dict | None) -> Outcome:
-    """Perspective focal length px from F and the calibrated para camera (spec §4.4).
+    """Perspective focal length px from F and the calibrated para camera (docs/epipolar.md §4.4).
 
     para: (r, x0, y0) px; principal: (cx, cy) px, the known part of K.
     """

@@ -1,6 +1,6 @@
 """Step "Mixed cameras": epipolar geometry of two images taken by different kinds of camera.
 
-Spec ``mixed-epipolar.md`` §7. Load an image pair and choose each camera's kind
+See docs/epipolar.md §7. Load an image pair and choose each camera's kind
 (perspective, affine, para-catadioptric, hyperbolic, division distortion); the
 catalogue entry of the pair (size and lifting of F, rank, dof, minimum count) is shown
 at once, and a pair without a bilinear form is refused with the reason. Import

@@ -1,4 +1,4 @@
-"""The "Radial self-calibration" step (spec §13 row 11): presenter + view."""
+"""The "Radial self-calibration" step (docs/algorithms.md §13 row 11): presenter + view."""
 from .presenter import RadialPresenter
 from .view import RadialPage
 
