@@ -53,7 +53,9 @@ def test_resave_leaves_one_sidecar_and_no_temporaries(tmp_path):
     for _ in range(3):
         folder = save_session(tmp_path / "b.raycal", Session(ms))
     names = sorted(p.name for p in folder.iterdir())
-    assert len(names) == 2 and names[1] == "session.json" and names[0].startswith("arrays-")
+    # the lock file stays (removing a lock file races with its next user)
+    assert len(names) == 3 and names[0] == ".lock" and names[2] == "session.json"
+    assert names[1].startswith("arrays-")
 
 
 def test_newer_version_is_refused(tmp_path):
