@@ -34,6 +34,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import struct
 import threading
 import time
 import uuid
@@ -510,6 +511,14 @@ def _read_tree(folder: Path):
     return raw, tree
 
 
+# What numpy's and zipfile's readers raise for a damaged archive (an encrypted or
+# "newer version" member raises RuntimeError / NotImplementedError, a header that
+# claims a huge array MemoryError).
+_SIDECAR_ERRORS = (OSError, ValueError, EOFError, KeyError, TypeError, IndexError,
+                   NotImplementedError, RuntimeError, MemoryError, zipfile.BadZipFile,
+                   zlib.error, struct.error)
+
+
 def _read_arrays(folder: Path, name) -> dict:
     if not isinstance(name, str) or not _SIDECAR.fullmatch(name):
         raise _Corrupt("its array sidecar name is not valid")
@@ -517,15 +526,14 @@ def _read_arrays(folder: Path, name) -> dict:
         z = np.load(folder / name, allow_pickle=False)
     except FileNotFoundError:
         raise _Corrupt(f"its array file {name} is missing") from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+    except _SIDECAR_ERRORS as e:
         raise _Corrupt(f"cannot read its arrays ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
     if not isinstance(z, np.lib.npyio.NpzFile):
         raise _Corrupt(f"its array file {name} is not an NPZ archive")
     try:
         with z:
             return {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError, KeyError, TypeError, NotImplementedError,
-            zipfile.BadZipFile, zlib.error, RuntimeError) as e:
+    except _SIDECAR_ERRORS as e:
         raise _Corrupt(f"cannot read its arrays ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
 
 
