@@ -54,4 +54,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # ``python -m app.cli``: run the imported module's main, so that the commands'
+    # ``from app.cli import UserError`` is the class this main catches (not a copy
+    # belonging to ``__main__``, which would turn every user error into a traceback)
+    from app.cli import main as _main
+
+    sys.exit(_main())

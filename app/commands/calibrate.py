@@ -4,8 +4,8 @@ from __future__ import annotations
 import sys
 
 from app.cli import UserError
-from app.commands.common import (ProgressBar, format_table, open_session,
-                                 save_session_or_fail, write_report)
+from app.commands.common import (ProgressBar, check_report_path, format_table, open_session,
+                                 update_session_or_fail, write_report)
 
 REPORT_COLUMNS = [("model", "model", "s"), ("kind", "kind", "s"), ("rms_px", "RMS px", ".3f"),
                   ("median_px", "median px", ".3f"), ("p95_px", "p95 px", ".3f"),
@@ -28,10 +28,49 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def cv_summary(cv: dict) -> dict:
+    """What a session keeps of a cross-validation (the per-observation errors are not)."""
+    return {k: cv[k] for k in ("cv_rms_px", "n_test", "n_unpredicted", "n_unsupported",
+                               "failed_folds") if k in cv}
+
+
+def store_calibration(path, name: str, calib, matches) -> str:
+    """Add ``calib`` as ``name`` to the session as it is on disk now (under its lock);
+    returns the id that marks this fit. Refused when the session's matches are no longer
+    the ones the fit used (another command replaced them meanwhile)."""
+    import uuid
+
+    fit_id = uuid.uuid4().hex
+
+    def add(s):
+        if not s.matches.same_as(matches):
+            raise UserError(f"the matches of session {path} changed while {name} was being "
+                            "calibrated; the calibration is not stored (run calibrate again)")
+        d = calib.to_dict()
+        d["fit_id"] = fit_id
+        s.calibrations[name] = d
+        s.chosen = s.chosen if s.chosen in s.calibrations else name
+    update_session_or_fail(path, add)
+    return fit_id
+
+
+def store_cv(path, name: str, fit_id: str, cv: dict) -> bool:
+    """Add the cross-validation to the stored fit ``fit_id``; False when that fit was
+    replaced meanwhile (another calibrate of the same model)."""
+    def add(s):
+        d = s.calibrations.get(name)
+        if not isinstance(d, dict) or d.get("fit_id") != fit_id:
+            return False
+        d["cv"] = cv_summary(cv)
+        return True
+    return update_session_or_fail(path, add)
+
+
 def run(args) -> int:
     from core.calib.compare import calibrate, cross_validate, model_report
     from core.errors import RaycalError
 
+    check_report_path(args.report)
     session = open_session(args.session)
     ms = session.matches
     if not ms.accepted():
@@ -39,14 +78,25 @@ def run(args) -> int:
     try:
         calib = calibrate(ms, args.model, robust=args.robust or None,
                           progress=ProgressBar(f"calibrate {args.model}"))
-        cv = None if args.no_cv else cross_validate(
-            ms, args.model, init=calib, progress=ProgressBar("cross-validation"))
     except RaycalError as e:
         raise UserError(str(e).splitlines()[0]) from None
+    # the fit is stored before the cross-validation: a cancel or timeout there keeps it
+    fit_id = store_calibration(args.session, args.model, calib, ms)
+    cv = None
+    if not args.no_cv:
+        try:
+            cv = cross_validate(ms, args.model, init=calib, progress=ProgressBar("cross-validation"))
+        except RaycalError as e:
+            raise UserError(f"the {args.model} fit is stored, its cross-validation failed: "
+                            f"{str(e).splitlines()[0]}") from None
+        except KeyboardInterrupt:
+            print(f"raycal calibrate: the {args.model} fit is stored without its "
+                  "cross-validation", file=sys.stderr)
+            raise
+        if not store_cv(args.session, args.model, fit_id, cv):
+            print(f"warning: the {args.model} calibration of {args.session} was replaced while "
+                  "cross-validating; its cross-validation is not stored", file=sys.stderr)
     report = model_report(args.model, calib, cv)
-    session.calibrations[args.model] = calib.to_dict()
-    session.chosen = session.chosen or args.model
-    save_session_or_fail(args.session, session)
     print(format_table([report], REPORT_COLUMNS))
     for w in report["warnings"]:
         print(f"warning: {w}", file=sys.stderr)

@@ -53,6 +53,44 @@ def open_session(path):
         raise UserError(str(e)) from None
 
 
+def refuse_existing(path, force: bool) -> None:
+    """Before the work: an existing session at ``path`` is kept unless ``--force`` (the
+    save checks again under the session's lock)."""
+    from core.io.session import SESSION_FILE, session_folder
+
+    folder = session_folder(path)
+    if not force and (folder / SESSION_FILE).exists():
+        raise UserError(f"session {folder} exists; pass --force to replace it "
+                        "(its matches and calibrations are lost)")
+
+
+def check_report_path(path) -> None:
+    """Before the work: ``--report PATH`` must be a file in an existing, writable folder."""
+    import os
+    from pathlib import Path
+
+    if path is None:
+        return
+    p = Path(path)
+    folder = p.parent if str(p.parent) else Path(".")
+    if p.is_dir():
+        raise UserError(f"--report {path}: it is a folder")
+    if not folder.is_dir():
+        raise UserError(f"--report {path}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise UserError(f"--report {path}: not writable")
+
+
+def update_session_or_fail(path, change):
+    """Read-modify-write of the session under its lock (UserError on failure)."""
+    from core.io.session import SessionError, update_session
+
+    try:
+        return update_session(path, change)
+    except SessionError as e:
+        raise UserError(str(e)) from None
+
+
 def save_session_or_fail(path, session):
     from core.io.session import SessionError, save_session
 

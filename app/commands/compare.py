@@ -3,8 +3,8 @@ from __future__ import annotations
 
 from app.cli import UserError
 from app.commands.calibrate import REPORT_COLUMNS
-from app.commands.common import (ProgressBar, format_table, open_session,
-                                 save_session_or_fail, write_report)
+from app.commands.common import (ProgressBar, check_report_path, format_table, open_session,
+                                 update_session_or_fail, write_report)
 
 
 def register(sub) -> None:
@@ -18,6 +18,7 @@ def register(sub) -> None:
 def run(args) -> int:
     from core.calib.compare import MODELS, compare_models
 
+    check_report_path(args.report)
     session = open_session(args.session)
     if not session.matches.accepted():
         raise UserError(f"session {args.session} has no accepted image with points")
@@ -37,11 +38,15 @@ def run(args) -> int:
     for name, why in cmp.failed.items():
         print(f"{name}: failed: {why}")
     print(f"recommended: {cmp.recommended} — {cmp.reason}")
-    for name, calib in cmp.calibrations.items():
-        session.calibrations[name] = calib.to_dict()
-    if cmp.recommended:
-        session.chosen = cmp.recommended
-    save_session_or_fail(args.session, session)
+    def add(s):  # to the session as it is on disk now, under its lock
+        if not s.matches.same_as(session.matches):
+            raise UserError(f"the matches of session {args.session} changed while comparing; "
+                            "the calibrations are not stored (run compare again)")
+        for name, calib in cmp.calibrations.items():
+            s.calibrations[name] = calib.to_dict()
+        if cmp.recommended:
+            s.chosen = cmp.recommended
+    update_session_or_fail(args.session, add)
     if args.report:
         write_report(args.report, cmp.to_dict())
     return 0

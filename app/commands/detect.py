@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 from app.cli import UserError
+from app.commands.common import refuse_existing
 
 
 def register(sub) -> None:
@@ -22,6 +23,8 @@ def register(sub) -> None:
                    help="target spec, e.g. chessboard:9x6:25mm, "
                         "charuco:8x11:30mm:22mm:DICT_5X5_100, circles:4x11:20mm")
     p.add_argument("-o", "--output", required=True, metavar="S.raycal", help="session to write")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing session at S.raycal (its calibrations are lost)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="parallel processes (default: all cores)")
     p.add_argument("--mirrored", action="store_true",
@@ -89,6 +92,7 @@ def run(args) -> int:
                         f"use raycal import-matches")
     if args.workers is not None and args.workers < 1:
         raise UserError("--workers must be at least 1")
+    refuse_existing(args.output, args.force)
     paths = expand_images(args.images)
     opts = DetectOptions(fallbacks=not args.no_fallbacks, mirrored=args.mirrored)
     t0 = time.monotonic()
@@ -107,7 +111,8 @@ def run(args) -> int:
     try:
         folder = save_session(args.output, Session(matches=ms, settings={
             "target": target.spec, "detect": {"fallbacks": opts.fallbacks,
-                                              "mirrored": opts.mirrored}}))
+                                              "mirrored": opts.mirrored}}),
+                              overwrite=args.force)
     except SessionError as e:
         raise UserError(str(e)) from None
     print(f"session written to {folder}")

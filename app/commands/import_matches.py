@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from app.cli import UserError
-from app.commands.common import parse_size
+from app.commands.common import parse_size, refuse_existing
 
 
 def register(sub) -> None:
@@ -10,6 +10,8 @@ def register(sub) -> None:
                        help="build a session from a correspondences CSV (image,u,v,X,Y,Z[,point_id])")
     p.add_argument("csv", metavar="FILE.csv", help="correspondences CSV")
     p.add_argument("-o", "--output", required=True, metavar="S.raycal", help="session to write")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing session at S.raycal (its calibrations are lost)")
     p.add_argument("--size", metavar="WxH",
                    help="image size in pixels (needed by the parametric models); default: "
                         "the smallest size holding every pixel")
@@ -20,6 +22,7 @@ def run(args) -> int:
     from core.io.correspondences import CorrespondenceError, read_correspondences
     from core.io.session import Session, SessionError, save_session
 
+    refuse_existing(args.output, args.force)
     try:
         ms = read_correspondences(args.csv)
     except CorrespondenceError as e:
@@ -34,7 +37,7 @@ def run(args) -> int:
         print(f"image size not given: using {ms.image_size[0]}x{ms.image_size[1]}, the smallest "
               "holding every pixel (pass --size for the real one)")
     try:
-        folder = save_session(args.output, Session(matches=ms))
+        folder = save_session(args.output, Session(matches=ms), overwrite=args.force)
     except SessionError as e:
         raise UserError(str(e)) from None
     print(f"{len(ms)} images, {ms.n_observations()} observations; session written to {folder}")
