@@ -23,6 +23,11 @@ from core.matches import MatchSet
 from core.models import ModelError
 
 
+def _one_line(e: Exception) -> str:
+    text = str(e).strip()
+    return text.splitlines()[0] if text else type(e).__name__
+
+
 def comparison_from_dict(d: dict, calibrations: dict) -> Comparison:
     """Rebuild a ``Comparison`` from its ``to_dict()`` and the session's calibrations
     (name → Calibration); rows whose calibration is missing keep their figures only."""
@@ -117,15 +122,16 @@ class SessionState(QObject):
         for name, d in (s.calibrations or {}).items():
             try:
                 calibrations[name] = Calibration.from_dict(d)
-            except (CalibrationError, ModelError, KeyError, TypeError) as e:
-                notes.append(f"calibration {name} not restored: {e}")
+            except (CalibrationError, ModelError, KeyError, TypeError, ValueError,
+                    AttributeError, IndexError) as e:  # a damaged or foreign description
+                notes.append(f"calibration {name} not restored: {_one_line(e)}")
         settings = dict(s.settings or {})
         comparison = None
         if "comparison" in settings:
             try:
                 comparison = comparison_from_dict(settings["comparison"], calibrations)
-            except (KeyError, TypeError) as e:
-                notes.append(f"model comparison not restored: {e}")
+            except (KeyError, TypeError, ValueError, AttributeError, IndexError) as e:
+                notes.append(f"model comparison not restored: {_one_line(e)}")
         self.undo_stack.clear()
         self.matches = s.matches
         paths = settings.pop("image_paths", None)

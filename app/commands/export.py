@@ -50,8 +50,9 @@ def pick_calibration(session, name: str | None, path):
         raise UserError(f"session {path} has no calibration {name!r}; it has {', '.join(cals)}")
     try:
         return name, Calibration.from_dict(cals[name])
-    except RaycalError as e:
-        raise UserError(f"calibration {name!r} cannot be read: {e}") from None
+    except (RaycalError, KeyError, TypeError, ValueError, AttributeError, IndexError) as e:
+        why = (str(e).strip().splitlines() or [type(e).__name__])[0]
+        raise UserError(f"calibration {name!r} cannot be read: {why}") from None
 
 
 def run(args) -> int:

@@ -164,3 +164,13 @@ def test_python_dash_m_app_cli_gives_one_line_errors(tmp_path):
                        env=dict(os.environ, PYTHONPATH=str(root)), timeout=120)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "not a Raycal session" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_export_of_a_damaged_calibration_is_one_line(tmp_path, sim_matches, capsys):
+    ms, _ = sim_matches
+    s = save_session(tmp_path / "X", Session(ms, calibrations={"pinhole": {
+        "model": {"model": "pinhole"}, "image_ids": ["a"], "R": "not numbers", "t": [0, 0, 0]}},
+        chosen="pinhole"))
+    assert main(["export", str(s), "--rays", str(tmp_path / "r.npz")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot be read" in err and len(err.strip().splitlines()) == 1

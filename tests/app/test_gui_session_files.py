@@ -49,7 +49,10 @@ def test_title_shows_unsaved_changes_and_save_clears_it(make_window, tmp_path):
 
 @pytest.mark.parametrize("damage, phrase", [
     ("garbage", "corrupt"), ("newer", "newer Raycal"), ("no arrays", "corrupt"),
-    ("missing", "not a Raycal session")])
+    ("missing", "not a Raycal session"), ("truncated arrays", "corrupt"),
+    ("matches null", "corrupt"), ("calibrations list", "corrupt"),
+    ("chosen list", "corrupt"), ("image_size strings", "image_size"),
+    ("version true", "version")])
 def test_bad_sessions_are_refused_with_a_message(make_window, tmp_path, damage, phrase):
     folder = small_session(tmp_path / "s.raycal")
     f = folder / "session.json"
@@ -62,8 +65,21 @@ def test_bad_sessions_are_refused_with_a_message(make_window, tmp_path, damage, 
     elif damage == "no arrays":
         for p in folder.glob("arrays-*.npz"):
             p.unlink()
-    else:
+    elif damage == "truncated arrays":
+        side = next(folder.glob("arrays-*.npz"))
+        side.write_bytes(side.read_bytes()[:100])
+    elif damage == "missing":
         f.unlink()
+    else:
+        tree = json.loads(f.read_text())
+        key, value = {"matches null": ("matches", None), "calibrations list": ("calibrations", []),
+                      "chosen list": ("chosen", ["pinhole"]), "version true": ("version", True),
+                      "image_size strings": (None, ["64", "48"])}[damage]
+        if key is None:
+            tree["matches"]["image_size"] = value
+        else:
+            tree[key] = value
+        f.write_text(json.dumps(tree))
     win = make_window()
     win.open_demo("ros_fisheye")
     before = list(win.state.image_paths)
@@ -101,3 +117,54 @@ def test_a_clean_close_leaves_no_recovery_file(make_window, tmp_path):
     win.state.save()
     win.close()
     assert paths.recovery_note() is None
+
+
+def test_a_damaged_calibration_is_a_note_and_the_rest_opens(make_window, tmp_path):
+    folder = small_session(tmp_path / "c.raycal")
+    f = folder / "session.json"
+    tree = json.loads(f.read_text())
+    tree["calibrations"] = {"pinhole": {"model": {"model": "pinhole"}, "image_ids": ["img0"],
+                                        "R": "not numbers", "t": [0, 0, 0]}}
+    f.write_text(json.dumps(tree))
+    win = make_window()
+    assert win.open_session(str(folder))
+    errors = [t for k, t in win.messages if k == "error"]
+    assert any("calibration pinhole not restored" in t and "\n" not in t for t in errors)
+    assert win.state.matches.ids() == ["img0", "img1", "img2"] and win.state.calibrations == {}
+
+
+def test_saving_a_session_another_process_holds_is_a_message(make_window, tmp_path,
+                                                             monkeypatch):
+    import os
+    import subprocess
+    import sys
+    import textwrap
+    from pathlib import Path
+
+    import core.io.session as session_mod
+
+    folder = small_session(tmp_path / "h.raycal")
+    win = make_window()
+    assert win.open_session(str(folder))
+    win.state.set_images(["/data/x.png"])
+    root = Path(__file__).resolve().parents[2]
+    hold = textwrap.dedent("""
+        import sys
+        from core.io.session import session_lock
+        with session_lock(sys.argv[1]):
+            print("held", flush=True)
+            sys.stdin.readline()
+    """)
+    p = subprocess.Popen([sys.executable, "-c", hold, str(folder)], stdin=subprocess.PIPE,
+                         stdout=subprocess.PIPE, text=True, cwd=root,
+                         env=dict(os.environ, PYTHONPATH=str(root)))
+    try:
+        assert p.stdout.readline().strip() == "held"
+        monkeypatch.setattr(session_mod, "LOCK_TIMEOUT", 0.3)
+        assert not win.save()
+        kind, text = win.messages[-1]
+        assert kind == "error" and f"in use by process {p.pid}" in text
+        assert win.isWindowModified()  # the unsaved work is still marked unsaved
+    finally:
+        p.communicate("\n", timeout=30)
+    assert win.save() and not win.isWindowModified()
