@@ -250,6 +250,8 @@ def _tree_to_matches(tree, folder: Path) -> MatchSet:
 # --- the lock ---------------------------------------------------------------------------------
 _guard = threading.Lock()
 _held: dict[str, list] = {}  # folder key → [RLock, fd or None, depth]
+if hasattr(os, "register_at_fork"):  # a forked child holds none of its parent's locks
+    os.register_at_fork(after_in_child=_held.clear)
 
 
 def _try_lock(fd: int) -> bool:
