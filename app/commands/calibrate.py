@@ -85,7 +85,8 @@ def run(args) -> int:
     cv = None
     if not args.no_cv:
         try:
-            cv = cross_validate(ms, args.model, init=calib, progress=ProgressBar("cross-validation"))
+            cv = cross_validate(ms, args.model, init=calib,
+                                progress=ProgressBar("cross-validation"))
         except RaycalError as e:
             raise UserError(f"the {args.model} fit is stored, its cross-validation failed: "
                             f"{str(e).splitlines()[0]}") from None

@@ -521,6 +521,11 @@ _SIDECAR_ERRORS = (OSError, ValueError, EOFError, KeyError, TypeError, IndexErro
                    zlib.error, struct.error)
 
 
+def _why(e: Exception) -> str:
+    text = str(e).strip()
+    return text.splitlines()[0] if text else type(e).__name__
+
+
 def _read_arrays(folder: Path, name) -> dict:
     if not isinstance(name, str) or not _SIDECAR.fullmatch(name):
         raise _Corrupt("its array sidecar name is not valid")
@@ -529,14 +534,14 @@ def _read_arrays(folder: Path, name) -> dict:
     except FileNotFoundError:
         raise _Corrupt(f"its array file {name} is missing") from None
     except _SIDECAR_ERRORS as e:
-        raise _Corrupt(f"cannot read its arrays ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
+        raise _Corrupt(f"cannot read its arrays ({_why(e)})") from None
     if not isinstance(z, np.lib.npyio.NpzFile):
         raise _Corrupt(f"its array file {name} is not an NPZ archive")
     try:
         with z:
             return {k: z[k] for k in z.files}
     except _SIDECAR_ERRORS as e:
-        raise _Corrupt(f"cannot read its arrays ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
+        raise _Corrupt(f"cannot read its arrays ({_why(e)})") from None
 
 
 def _load(folder: Path) -> Session:
