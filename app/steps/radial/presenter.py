@@ -23,14 +23,14 @@ DEMO_SIZE = (640, 480)
 
 def _demo():
     """(reference image, [ViewPair], true centre): a simulated fisheye 3 px off-centre,
-    matches on 26 distortion circles of each view (both directions)."""
+    matches on 42 distortion circles of each view (both directions)."""
     from core.sim.plane_views import circle_matches, plane_views, radial_camera, render_plane
 
     cam, fr = radial_camera("fisheye", DEMO_SIZE, (3.0, -2.0))
     views = plane_views(cam, fr, 2, seed=2, tilt_deg=20.0)
-    radii = np.arange(12.0, 220.0, 8.0) + 1.0
-    p, q = circle_matches(views, 1, radii, 24, seed=1)
-    p2, q2 = circle_matches(views, 0, radii, 24, seed=2, ref=1)
+    radii = np.arange(12.0, 220.0, 5.0) + 1.0
+    p, q = circle_matches(views, 1, radii, 16, seed=1)
+    p2, q2 = circle_matches(views, 0, radii, 16, seed=2, ref=1)
     return render_plane(views, 0), [ViewPair(p, q, q2, p2)], fr.centre
 
 

@@ -32,7 +32,7 @@ def _plot(title: str, left: str, bottom: str) -> pg.PlotWidget:
 
 class RadialPage(StepPage):
     key = "radial"
-    title = "Radial self-calibration (views of an unknown plane)"
+    title = "Radial self-calibration"
 
     def __init__(self, ctx, parent=None):
         super().__init__(ctx, parent)
@@ -59,8 +59,8 @@ class RadialPage(StepPage):
         lay.addWidget(self.summary)
         grid = QGridLayout()
         self.canvas = ImageCanvas()
-        self.scatter_in = pg.ScatterPlotItem(size=4, pen=None, brush=(90, 220, 120))
-        self.scatter_out = pg.ScatterPlotItem(size=5, pen=None, brush=(240, 70, 60))
+        self.scatter_in = pg.ScatterPlotItem(size=7, pen=pg.mkPen((20, 60, 20)), brush=(110, 240, 120))
+        self.scatter_out = pg.ScatterPlotItem(size=8, pen=pg.mkPen((60, 10, 10)), brush=(250, 70, 60))
         self.canvas.vb.addItem(self.scatter_in)
         self.canvas.vb.addItem(self.scatter_out)
         self.centre = pg.TargetItem(movable=True, size=16, pen=pg.mkPen((255, 210, 60), width=2))
@@ -120,10 +120,15 @@ class RadialPage(StepPage):
     def _progress(self, done: int, total: int, message: str) -> None:
         self.progress.setMaximum(max(total, 1))
         self.progress.setValue(done)
-        self.progress.setFormat(f"{message} %v/%m")
+        self.progress.setFormat("%p%")
+        self.progress.setToolTip(message)
 
     # --- display ------------------------------------------------------------------------
     def refresh(self) -> None:
+        self._draw()
+        self.status_changed.emit()
+
+    def _draw(self) -> None:
         p = self.presenter
         if not p.has_input():
             self.show_empty("Radially symmetric self-calibration needs two or more images of one "
@@ -173,4 +178,6 @@ class RadialPage(StepPage):
 
     def badge(self) -> str:
         f = self.presenter.result
-        return "" if f is None else f"{len(f.fit.profile.radii_px)} circles"
+        if f is None:
+            return "views of a plane" if self.presenter.has_input() else "no plane views"
+        return f"{len(f.fit.profile.radii_px)} circles"
