@@ -137,10 +137,20 @@ def mixed_pair(win) -> None:
             mixed.show_curve(2, float(u), float(v))
 
 
+def radial_selfcal(win) -> None:
+    """The simulated fisheye's two plane views self-calibrated: circles with their RANSAC
+    inliers, the centre-search map, K's singular values and the radius profile."""
+    page = win.page["radial"]
+    win.go_to("radial")
+    page.presenter.load_demo()
+    page.presenter.run()
+    wait_jobs(win)
+
+
 #: (file name, what to do before the screenshot), in pipeline order
 SHOTS = (("images-and-target", detect), ("detection-review", review), ("pose-chaining", chain),
          ("model-comparison", compare), ("perspective-views", look_around), ("export", export),
-         ("mixed-cameras", mixed_pair))
+         ("mixed-cameras", mixed_pair), ("radial-selfcal", radial_selfcal))
 
 
 def drive(win, out: Path, demo_key: str | None = None) -> list[Path]:
@@ -148,7 +158,8 @@ def drive(win, out: Path, demo_key: str | None = None) -> list[Path]:
     win.open_demo(demo_key)
     shots = []
     for name, action in SHOTS:
-        if name == "mixed-cameras" and "mixed" not in win.page:
+        page = {"mixed-cameras": "mixed", "radial-selfcal": "radial"}.get(name)
+        if page is not None and page not in win.page:
             continue
         action(win)
         shots.append(out / f"{len(shots) + 1:02d}-{name}.png")

@@ -1,6 +1,8 @@
 """Step "Radial self-calibration": the simulated demo self-calibrated in the worker (the
 true centre found, circles with inliers drawn, K's spectrum, the heat map and the radius
-profile shown), a dragged centre re-calibrated there, and Cancel."""
+profile shown), a dragged centre re-calibrated there, Cancel, and bad input refused
+with its reason. Run / Cancel / progress are the shared RunControl bound to the
+presenter's JobControl."""
 from __future__ import annotations
 
 import numpy as np
@@ -22,9 +24,11 @@ def page(win):
 
 
 def run(page, qtbot):
-    page.run_button.click()
-    assert page.cancel_button.isEnabled()                    # the work runs in the pool
+    rc = page.run_control
+    rc.run_btn.click()
+    assert rc.cancel_btn.isEnabled() and not rc.run_btn.isEnabled()   # the work runs in the pool
     qtbot.waitUntil(lambda: page.presenter.job is None, timeout=300_000)
+    assert rc.run_btn.isEnabled() and not rc.cancel_btn.isEnabled()
 
 
 def test_demo_is_self_calibrated_in_the_background(page, qtbot, win):
@@ -58,8 +62,30 @@ def test_dragged_centre_is_recalibrated_there(page, qtbot):
 
 
 def test_cancel_stops_the_search(page, qtbot, win):
-    page.run_button.click()
-    page.cancel_button.click()
+    page.run_control.run_btn.click()
+    page.run_control.cancel_btn.click()
     qtbot.waitUntil(lambda: page.presenter.job is None, timeout=120_000)
     assert page.presenter.result is None
-    assert any("cancelled" in m for _, m in win.messages)
+    assert "cancelled" in page.summary.text()
+    assert not [m for level, m in win.messages if level == "error"]    # no error box
+    assert page.run_control.run_btn.isEnabled()
+
+
+def test_images_of_different_sizes_are_refused_with_the_reason(win, qtbot, tmp_path):
+    import cv2
+
+    page = win.page["radial"]
+    win.go_to("radial")
+    rng = np.random.default_rng(0)
+    paths = []
+    for k, (w, h) in enumerate(((160, 120), (200, 150))):
+        paths.append(str(tmp_path / f"v{k}.png"))
+        cv2.imwrite(paths[-1], rng.integers(0, 255, (h, w), dtype=np.uint8))
+    page.presenter.use_images(paths)
+    assert page.showing_content()
+    page.run_control.run_btn.click()
+    qtbot.waitUntil(lambda: page.presenter.job is None, timeout=60_000)
+    assert page.presenter.result is None
+    errors = [m for level, m in win.messages if level == "error"]
+    assert len(errors) == 1 and "differ in size" in errors[0] and "\n" not in errors[0]
+    assert "differ in size" in page.summary.text()

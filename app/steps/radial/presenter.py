@@ -7,14 +7,17 @@
     pres.set_centre(u, v)             # re-calibrate at a dragged centre (background)
     pres.result, pres.image           # the RadialResult, the reference image (H, W) uint8
 
-Signals: ``changed`` (new result or input), ``busy(bool)``, ``progress(done, total,
-message)``, ``failed(message)``. No widgets here.
+Signals: ``changed`` (new result or input); the run's ``busy_changed(bool)`` /
+``progress(done, total, message)`` / ``finished`` / ``failed(message)`` / ``cancelled``
+are those of ``control`` (a :class:`app.job_control.JobControl`, shared by all steps).
+A failed run is also reported through ``ctx.error``. No widgets here.
 """
 from __future__ import annotations
 
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 
+from app.job_control import JobControl
 from core.selfcal import RadialOptions, RadialResult, ViewPair, calibrate_at, self_calibrate_radial
 from core.selfcal.radial_factor import k_rank
 
@@ -36,9 +39,6 @@ def _demo():
 
 class RadialPresenter(QObject):
     changed = Signal()
-    busy = Signal(bool)
-    progress = Signal(int, int, str)
-    failed = Signal(str)
 
     def __init__(self, ctx, parent=None):
         super().__init__(parent)
@@ -48,8 +48,14 @@ class RadialPresenter(QObject):
         self.pairs: list[ViewPair] = []
         self.paths: list[str] = []
         self.result = None
-        self.job = None
         self.source = ""
+        self.control = JobControl(ctx.runner, self)
+        self.control.finished.connect(self._done)
+        self.control.failed.connect(lambda m: self.ctx.error(f"radial self-calibration failed: {m}"))
+
+    @property
+    def job(self):
+        return self.control.job
 
     # --- input ------------------------------------------------------------------------
     def load_demo(self) -> None:
@@ -113,29 +119,14 @@ class RadialPresenter(QObject):
         self._start("Radial self-calibration at the chosen centre", work)
 
     def cancel(self) -> None:
-        if self.job is not None:
-            self.job.cancel()
+        self.control.cancel()
 
     def _start(self, name, work) -> None:
-        self.busy.emit(True)
-        self.job = self.ctx.runner.start(name, work, on_done=self._done, on_error=self._error,
-                                         on_cancel=self._cancelled, on_progress=self.progress.emit)
+        self.control.start(name, work)
 
     def _done(self, out) -> None:
-        self.job = None
         self.pairs, self.result = out
-        self.busy.emit(False)
         self.changed.emit()
-
-    def _error(self, message: str) -> None:
-        self.job = None
-        self.busy.emit(False)
-        self.failed.emit(message)
-
-    def _cancelled(self) -> None:
-        self.job = None
-        self.busy.emit(False)
-        self.failed.emit("cancelled")
 
     # --- derived display data ------------------------------------------------------------
     def circles_to_draw(self, n: int = 8) -> list[tuple[float, np.ndarray, np.ndarray]]:

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtWidgets import (QComboBox, QGridLayout, QHBoxLayout, QLabel, QProgressBar, QPushButton,
-                               QVBoxLayout)
+from PySide6.QtWidgets import QComboBox, QGridLayout, QHBoxLayout, QLabel, QPushButton, QVBoxLayout
 
 from app.steps.base import StepPage
 from app.steps.radial.presenter import RadialPresenter
 from widgets.image_view import ImageCanvas
 from widgets.plots import SpectrumPlot
+from widgets.run_control import RunControl
 
 BG = (24, 26, 30)
 
@@ -41,16 +41,11 @@ class RadialPage(StepPage):
         bar = QHBoxLayout()
         self.kind = QComboBox()
         self.kind.addItems(["central", "noncentral"])
-        self.run_button = QPushButton("Self-calibrate")
-        self.run_button.setObjectName("primary")
-        self.cancel_button = QPushButton("Cancel")
-        self.cancel_button.setEnabled(False)
+        self.run_control = RunControl("Self-calibrate", fmt="{message} %p%")
+        self.run_control.progress.setMinimumWidth(280)
         self.demo_button = QPushButton("Load simulated demo")
-        self.progress = QProgressBar()
-        self.progress.setMaximumWidth(260)
         self.source = QLabel()
-        for w in (QLabel("model"), self.kind, self.run_button, self.cancel_button, self.progress,
-                  self.demo_button, self.source):
+        for w in (QLabel("model"), self.kind, self.run_control, self.demo_button, self.source):
             bar.addWidget(w)
         bar.addStretch(1)
         lay.addLayout(bar)
@@ -89,14 +84,14 @@ class RadialPage(StepPage):
 
         p = self.presenter
         self.kind.currentTextChanged.connect(p.set_kind)
-        self.run_button.clicked.connect(p.run)
-        self.cancel_button.clicked.connect(p.cancel)
+        self.run_control.run_clicked.connect(p.run)
+        self.run_control.bind(p.control)
         self.demo_button.clicked.connect(p.load_demo)
         self.centre.sigPositionChangeFinished.connect(self._centre_dragged)
         p.changed.connect(self.refresh)
-        p.busy.connect(self._busy)
-        p.progress.connect(self._progress)
-        p.failed.connect(ctx.error)
+        p.control.busy_changed.connect(self._busy)
+        p.control.failed.connect(lambda m: self.summary.setText(f"Self-calibration failed: {m}"))
+        p.control.cancelled.connect(lambda: self.summary.setText("Self-calibration cancelled."))
         ctx.state.matches_changed.connect(self._state_changed)
         ctx.state.reset.connect(self._state_changed)
         self.refresh()
@@ -111,17 +106,9 @@ class RadialPage(StepPage):
         self.presenter.set_centre(float(pos.x()), float(pos.y()))
 
     def _busy(self, on: bool) -> None:
-        self.run_button.setEnabled(not on)
-        self.cancel_button.setEnabled(on)
         self.demo_button.setEnabled(not on)
-        if not on:
-            self.progress.setValue(self.progress.maximum())
-
-    def _progress(self, done: int, total: int, message: str) -> None:
-        self.progress.setMaximum(max(total, 1))
-        self.progress.setValue(done)
-        self.progress.setFormat("%p%")
-        self.progress.setToolTip(message)
+        self.kind.setEnabled(not on)
+        self.centre.movable = not on
 
     # --- display ------------------------------------------------------------------------
     def refresh(self) -> None:
