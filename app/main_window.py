@@ -41,7 +41,7 @@ from core.io.session import SessionError
 RESOURCES = Path(__file__).resolve().parent.parent / "resources"
 STEP_ICONS = {"images": "images", "review": "review", "chaining": "chain",
               "comparison": "compare", "perspective": "perspective", "export": "export",
-              "mixed": "mixed", "radial": "compare"}
+              "mixed": "mixed", "radial": "radial"}
 
 
 def load_style(app: QApplication) -> None:

@@ -171,9 +171,11 @@ class RadialPresenter(QObject):
         if self.result is None:
             return ""
         f = self.result.fit
+        per = np.array([len(fit.inliers) for d in f.directions for fit in d.fits.values()])
         n = sum(int(fit.inliers.sum()) for d in f.directions for fit in d.fits.values())
-        tot = sum(len(fit.inliers) for d in f.directions for fit in d.fits.values())
         w = "; ".join(self.result.warnings)
-        return (f"centre ({f.centre[0]:.1f}, {f.centre[1]:.1f}) px · {len(f.profile.radii_px)} circles · "
-                f"RANSAC inliers {n}/{tot} · azimuth RMS {f.rms_px:.3f} px" + (f" · ⚠ {w}" if w else ""))
+        return (f"centre ({f.centre[0]:.1f}, {f.centre[1]:.1f}) px · {len(f.profile.radii_px)} circles, "
+                f"{per.min()}–{int(np.median(per))}–{per.max()} matches per circle (min–median–max) · "
+                f"RANSAC inliers {n}/{per.sum()} · azimuth RMS {f.rms_px:.3f} px"
+                + (f" · ⚠ {w}" if w else ""))
 
