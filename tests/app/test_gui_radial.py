@@ -89,3 +89,28 @@ def test_images_of_different_sizes_are_refused_with_the_reason(win, qtbot, tmp_p
     errors = [m for level, m in win.messages if level == "error"]
     assert len(errors) == 1 and "differ in size" in errors[0] and "\n" not in errors[0]
     assert "differ in size" in page.summary.text()
+
+
+def test_noncentral_sphere_shows_rank_two_and_the_vertex_profile(win, qtbot):
+    """A spherical mirror (simulated, exact-circle matches): the non-central model gives
+    K of rank 2, exact slopes r/d, and the page plots d(r̆) beside r(r̆)."""
+    from core.sim.plane_views import circle_scene, render_plane
+
+    cam, fr, views, pairs = circle_scene("sphere", step=24.0)
+    page = win.page["radial"]
+    win.go_to("radial")
+    p = page.presenter
+    p.image, p.pairs, p.result, p.source = render_plane(views, 0), list(pairs), None, "sphere"
+    p.changed.emit()
+    page.kind.setCurrentText("noncentral")
+    c = fr.centre
+    p.set_centre(float(c[0]), float(c[1]))         # at the true centre: no search
+    qtbot.waitUntil(lambda: p.job is None, timeout=300_000)
+    res = p.result
+    assert res is not None and not [m for level, m in win.messages if level == "error"]
+    r_true, d_true = true_cones(cam, fr, res.fit.profile.radii_px)
+    sl = r_true / d_true
+    sign = np.sign(res.fit.profile.slope @ sl)
+    assert np.abs(sign * res.fit.profile.slope - sl).max() < 1e-6 * np.abs(sl).max()
+    assert "rank 2" in page.verdict.text()
+    assert len(page.profile.getPlotItem().listDataItems()) == 2      # r(r̆) and d(r̆)
