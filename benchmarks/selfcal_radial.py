@@ -1,20 +1,27 @@
-"""Radially symmetric self-calibration (spec §9, experiment E10): prints markdown tables.
+"""Radially symmetric self-calibration (docs/algorithms.md §9, experiment E10; thesis
+ch. 10): prints markdown tables.
 
-    PYTHONPATH=. python benchmarks/selfcal_radial.py [--skip-real]
+    PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/selfcal_radial.py
+        [--skip-real | --only-real] [--set NAME] [--pairs N]
 
 1. Distortion-centre sensitivity (thesis §10.5: centres misplaced by 25 and 50 px on a
-   1024×768 image fail visibly): a simulated fisheye, two views of a plane, dense
-   matches on a pixel grid (not on exact circles), calibrated at the true centre and at
-   centres misplaced by 0…50 px; the ray-angle error of the recovered profile (the
-   scale fixed by least squares on tan θ), in degrees.
+   1024×768 image fail visibly), as a curve: a simulated fisheye, two views of a plane,
+   dense matches on a pixel grid (not on exact circles), calibrated at the true centre
+   and at centres misplaced by 0…50 px; the ray-angle error of the recovered profile
+   (the scale fixed by least squares on tan θ), in degrees.
 2. E10 analogue: the centre search from the image centre, profile errors, the rank of
-   K for the central fisheye and the non-central spherical mirror, with and without
-   0.1 px match noise.
-3. Real check, no target geometry used: chessboard corners of
-   /work/shared/data/ros_fisheye_mono_8x6 matched between image pairs *by their ids
-   only*, densified by piecewise-cubic interpolation (the thesis's sparse matches →
-   interpolation), self-calibrated; compared with the grid calibration ("fisheye") of the
-   same images: ray angles from the axis, in degrees, after the scale is fixed.
+   K for the central fisheye (with and without 0.1 px match noise) and the non-central
+   spherical mirror; then the thesis's E10 figures side by side with ours.
+3. Real check, no target geometry used: chessboard corners of a fisheye set
+   (ros_fisheye_mono_8x6) and a catadioptric set (ocamcalib_mei_catadioptric) matched
+   between image pairs *by their ids only*, densified by piecewise-cubic interpolation
+   (the thesis's sparse matches → interpolation), self-calibrated (the search starts at
+   the image centre, or at the mirror rim's conic for the catadioptric set); compared
+   with the grid calibration (OpenCV-style "fisheye", Mei's "unified") of the same
+   images: ray angles from the axis, in degrees, after the scale is fixed. The pairs
+   are the reference (most corners) with the views whose board covers most of the
+   reference board's radius range (a circle is used only where both have matches); the
+   densification error is each corner predicted from the others by the interpolant.
 """
 from __future__ import annotations
 
@@ -23,14 +30,19 @@ import glob
 import os
 import time
 
+import cv2
 import numpy as np
 
-from core.selfcal import RadialOptions, ViewPair, calibrate_at, self_calibrate_radial
+from core.errors import RaycalError
+from core.selfcal import RadialOptions, ViewPair, boundary_centre, calibrate_at, self_calibrate_radial
 from core.selfcal.radial_matching import densify_sparse
 from core.sim.plane_views import circle_matches, dense_matches, plane_views, radial_camera, true_cones
 
 SIZE = (1024, 768)
 DATA = "/work/shared/data"
+#: (data set, target, grid-calibration model): a fisheye and a catadioptric set
+REAL_SETS = (("ros_fisheye_mono_8x6", "chessboard:8x6:1", "fisheye", "image"),
+             ("ocamcalib_mei_catadioptric", "chessboard:8x6:1", "unified", "boundary"))
 
 
 def angle_errors_deg(radii_px, r_est, r_true) -> np.ndarray:
@@ -50,60 +62,108 @@ def dense_pair(views, noise=0.0, seed=0, step=5.0):
     return ViewPair(p, q, q2, p2)
 
 
-def centre_sensitivity() -> None:
+def centre_sensitivity() -> dict:
+    """The error curve against the centre offset; returns {offset: (rms, max)} (deg)."""
     cam, fr = radial_camera("fisheye", SIZE)
     views = plane_views(cam, fr, 2, seed=1)
     pair = dense_pair(views)
     print("### Distortion-centre sensitivity (fisheye 1024×768, dense matches, noise-free)\n")
-    print("| centre offset (px) | circles | s2/s1 of K | azimuth RMS (px) | ray-angle RMS (deg) | max (deg) |")
-    print("|---|---|---|---|---|---|")
-    for off in (0, 5, 10, 25, 50):
+    print("Calibrated at centres misplaced along (0.8, 0.6) by the offset; the ray-angle error "
+          "of the recovered profile after the scale is fixed; the bar is the max error.\n")
+    print("| centre offset (px) | circles | s2/s1 of K | search score (px) | azimuth RMS (px) "
+          "| ray-angle RMS (deg) | max (deg) | max error |")
+    print("|---|---|---|---|---|---|---|---|")
+    curve = {}
+    for off in (0, 2, 5, 10, 15, 25, 35, 50):
         c = fr.centre + off * np.array([0.8, 0.6])
         fit = calibrate_at([pair], c, RadialOptions(kind="central", ring_width=2.0))
         r_true, _ = true_cones(cam, fr, fit.profile.radii_px)
         e = angle_errors_deg(fit.profile.radii_px, fit.profile.r, r_true)
         s = fit.singular_values
-        print(f"| {off} | {len(fit.profile.radii_px)} | {s[1] / s[0]:.2e} | {fit.rms_px:.3f} | "
-              f"{np.sqrt(np.mean(e ** 2)):.3f} | {np.abs(e).max():.3f} |")
+        rms, mx = float(np.sqrt(np.mean(e ** 2))), float(np.abs(e).max())
+        curve[off] = (rms, mx)
+        bar = "█" * int(round(min(mx, 20.0)))
+        print(f"| {off} | {len(fit.profile.radii_px)} | {s[1] / s[0]:.2e} | {fit.score:.3f} | "
+              f"{fit.rms_px:.3f} | {rms:.3f} | {mx:.3f} | {bar} |")
     print()
+    return curve
 
 
-def e10() -> None:
+def _central_row(kind, noise, views, cam, fr):
+    pair = dense_pair(views, noise)
+    res = self_calibrate_radial([pair], SIZE, RadialOptions(kind="central"), steps=(4.0, 2.0, 1.0))
+    fit = res.fit
+    r_true, _ = true_cones(cam, fr, fit.profile.radii_px)
+    e = angle_errors_deg(fit.profile.radii_px, fit.profile.r, r_true)
+    err = f"ray angle RMS {np.sqrt(np.mean(e ** 2)):.3f}°, max {np.abs(e).max():.3f}°"
+    return fit, len(pair.first) + len(pair.back_first), err, None
+
+
+def _noncentral_row(views, cam, fr):
+    radii = np.arange(20.0, 290.0, 12.0) + 1.0
+    p, q = circle_matches(views, 1, radii, 16, seed=1)
+    p2, q2 = circle_matches(views, 0, radii, 16, seed=2, ref=1)
+    fit = calibrate_at([ViewPair(p, q, q2, p2)], fr.centre, RadialOptions(kind="noncentral"))
+    r_true, d_true = true_cones(cam, fr, fit.profile.radii_px)
+    sl = r_true / d_true
+    sign = np.sign(fit.profile.slope @ sl)                 # the z → −z gauge of the profile
+    e = np.abs(sign * fit.profile.slope - sl) / np.abs(sl).max()
+    dn, dt = fit.profile.d - fit.profile.d[0], d_true - d_true[0]
+    ev = np.abs(dn / dn[-1] - dt / dt[-1]).max()
+    err = (f"slope r/d max rel. error {e.max():.1e}, vertices (up to scale and shift) "
+           f"{ev:.1e} (centre given)")
+    span = float((d_true.max() - d_true.min()) / np.abs(d_true).mean())
+    return fit, len(p) + len(p2), err, span
+
+
+def e10() -> dict:
     print("### E10 analogue (1024×768)\n")
     print("| camera | model | matches | noise (px) | centre error (px) | s2/s1 | s3/s2 | profile error | time (s) |")
     print("|---|---|---|---|---|---|---|---|---|")
+    out = {}
     for kind, model, noise in (("fisheye", "central", 0.0), ("fisheye", "central", 0.1),
                                ("sphere", "noncentral", 0.0)):
         cam, fr = radial_camera(kind, SIZE, (6.0, -4.0))
         views = plane_views(cam, fr, 2, seed=1)
         t0 = time.perf_counter()
         if model == "central":
-            pair = dense_pair(views, noise)
-            res = self_calibrate_radial([pair], SIZE, RadialOptions(kind=model), steps=(4.0, 2.0, 1.0))
-            fit = res.fit
-            r_true, _ = true_cones(cam, fr, fit.profile.radii_px)
-            e = angle_errors_deg(fit.profile.radii_px, fit.profile.r, r_true)
-            err = f"ray angle RMS {np.sqrt(np.mean(e ** 2)):.3f}°, max {np.abs(e).max():.3f}°"
-            n = len(pair.first) + len(pair.back_first)
+            fit, n, err, span = _central_row(kind, noise, views, cam, fr)
         else:
-            radii = np.arange(20.0, 290.0, 12.0) + 1.0
-            p, q = circle_matches(views, 1, radii, 16, seed=1)
-            p2, q2 = circle_matches(views, 0, radii, 16, seed=2, ref=1)
-            pair = ViewPair(p, q, q2, p2)
-            fit = calibrate_at([pair], fr.centre, RadialOptions(kind=model))
-            r_true, d_true = true_cones(cam, fr, fit.profile.radii_px)
-            sl = r_true / d_true
-            e = np.abs(fit.profile.slope - sl) / np.abs(sl).max()
-            err = f"slope r/d max rel. error {e.max():.1e} (centre given)"
-            n = len(p) + len(p2)
+            fit, n, err, span = _noncentral_row(views, cam, fr)
         s = fit.singular_values
         cerr = np.linalg.norm(fit.centre - fr.centre)
+        out[(kind, noise)] = dict(fit=fit, n=n, span=span, cerr=cerr)
         print(f"| {kind} | {model} | {n} | {noise} | {cerr:.2f} | {s[1] / s[0]:.2e} | {s[2] / s[1]:.2e} | "
               f"{err} | {time.perf_counter() - t0:.1f} |")
     print()
+    return out
 
 
-def real_check(name: str, spec: str, model: str, n_pairs: int = 6) -> None:
+def thesis_side_by_side(curve: dict, rows: dict) -> None:
+    """E10's figures of the thesis (§10.5; no numbers beyond these are given) next to ours."""
+    fe, sp = rows[("fisheye", 0.0)], rows[("sphere", 0.0)]
+    per = [len(f.inliers) for d in fe["fit"].directions for f in d.fits.values()]
+    s = sp["fit"].singular_values
+    print("### E10: the thesis (§10.5) side by side\n")
+    print("| item | thesis | here (simulation) |")
+    print("|---|---|---|")
+    print(f"| matches on the plane | 270 Harris/NCC matches (Fig. 10.2) | {fe['n']} dense matches "
+          f"(fisheye), {sp['n']} on circles (sphere) |")
+    print(f"| matches per circle | 5, RANSAC | RANSAC over 5-match samples; ≥ 8 per circle kept, "
+          f"{min(per)}–{int(np.median(per))}–{max(per)} (min–median–max, fisheye) |")
+    for off in (25, 50):
+        print(f"| centre misplaced by {off} px | visible failure (ring artifacts, exploding outer radii) "
+              f"| ray-angle error RMS {curve[off][0]:.2f}°, max {curve[off][1]:.2f}° "
+              f"(true centre: {curve[0][0]:.3f}° / {curve[0][1]:.3f}°) |")
+    print(f"| centre search from the image centre | grid search, no error figure | "
+          f"{fe['cerr']:.2f} px (noise-free), {rows[('fisheye', 0.1)]['cerr']:.2f} px (0.1 px noise) |")
+    print(f"| spherical catadioptric, rank of K | 2 | 2 (s2/s1 {s[1] / s[0]:.1e}, s3/s2 {s[2] / s[1]:.1e}) |")
+    print(f"| vertices of the non-central cones | closely spaced on the axis | spread "
+          f"{sp['span']:.2f} of the mean vertex distance (true), recovered up to the §9.3 gauge |")
+    print()
+
+
+def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str = "image") -> None:
     from core.calib.compare import calibrate
     from core.targets import detect_images, parse_target
 
@@ -113,25 +173,60 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6) -> None:
     size = tuple(ms.image_size)
     grid = calibrate(ms, model)
     ref = max(ids, key=lambda i: len(ms[i].pixels))
-    others = sorted((i for i in ids if i != ref), key=lambda i: -len(ms[i].pixels))[:n_pairs]
-    pairs = []
+    c0 = _start_centre(ms[ref].path, size, start_at)
+    others = sorted((i for i in ids if i != ref),                  # circles need both boards
+                    key=lambda i: -_radial_overlap(ms[ref].pixels, ms[i].pixels, c0))[:n_pairs]
+    pairs, loo = [], []
     a = ms[ref]
     for j in others:
         b = ms[j]
         common, ia, ib = np.intersect1d(a.point_ids, b.point_ids, return_indices=True)
         if len(common) >= 12:
             pairs.append(densify_sparse(a.pixels[ia], b.pixels[ib], step=3.0))
+            loo.append(_leave_one_out(a.pixels[ia], b.pixels[ib]))
     t0 = time.perf_counter()
     opts = RadialOptions(kind="central", ring_width=4.0, min_matches=12)
-    res = self_calibrate_radial(pairs, size, opts, steps=(8.0, 2.0))
+    res = self_calibrate_radial(pairs, size, opts, start=c0, steps=(8.0, 2.0))
     t_search = time.perf_counter() - t0
     c_grid = np.array([grid.model.cx, grid.model.cy])
     print(f"### Real check: {name} ({len(ids)} images, {len(pairs)} pairs with image {ref}, target geometry unused)\n")
-    for label, fit in (("centre searched from the image centre", res.fit),
+    e = np.concatenate(loo)
+    print(f"Grid calibration ({model}) RMS {grid.rms_px():.3f} px. Densification error (each corner "
+          f"predicted from the others by the interpolant, px): median {np.nanmedian(e):.2f}, "
+          f"90 % {np.nanpercentile(e, 90):.2f}.\n")
+    where = "the mirror rim's conic" if start_at == "boundary" else "the image centre"
+    for label, fit in ((f"centre searched from {where}", res.fit),
                        ("centre fixed at the grid calibration's principal point",
                         calibrate_at(pairs, c_grid, opts))):
         _report_real(label, fit, grid, model, pairs, c_grid)
     print(f"Centre search and calibration: {t_search:.0f} s.\n")
+
+
+def _start_centre(path: str, size, start_at: str) -> np.ndarray:
+    """The search's start: the image centre, or the mirror rim's conic (catadioptric, §9.4)."""
+    if start_at == "boundary":
+        return boundary_centre(cv2.imread(path, cv2.IMREAD_GRAYSCALE))
+    return (np.asarray(size, float) - 1) / 2
+
+
+def _radial_overlap(a: np.ndarray, b: np.ndarray, c0: np.ndarray) -> float:
+    """px: the overlap of the two boards' image-radius ranges about c0 (a circle is used
+    only where both views have matches, in both directions)."""
+    ra, rb = np.linalg.norm(a - c0, axis=1), np.linalg.norm(b - c0, axis=1)
+    return float(min(ra.max(), rb.max()) - max(ra.min(), rb.min()))
+
+
+def _leave_one_out(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) px: each sparse match's partner in b predicted from the other matches by the
+    piecewise-cubic interpolant of densify_sparse (NaN outside their hull)."""
+    from scipy.interpolate import CloughTocher2DInterpolator
+
+    out = np.full(len(a), np.nan)
+    for k in range(len(a)):
+        keep = np.arange(len(a)) != k
+        q = CloughTocher2DInterpolator(a[keep], b[keep])(a[k:k + 1])[0]
+        out[k] = np.linalg.norm(q - b[k])
+    return out
 
 
 def _report_real(label, fit, grid, model, pairs, c_grid) -> None:
@@ -171,12 +266,19 @@ def main() -> None:
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--only-real", action="store_true")
     ap.add_argument("--pairs", type=int, default=3, help="real check: image pairs with the reference")
+    ap.add_argument("--set", action="append", help="real check: only this data set (repeatable)")
     args = ap.parse_args()
     if not args.only_real:
-        centre_sensitivity()
-        e10()
+        curve = centre_sensitivity()
+        thesis_side_by_side(curve, e10())
     if not args.skip_real:
-        real_check("ros_fisheye_mono_8x6", "chessboard:8x6:1", "fisheye", n_pairs=args.pairs)
+        for name, spec, model, start_at in REAL_SETS:
+            if args.set and name not in args.set:
+                continue
+            try:
+                real_check(name, spec, model, n_pairs=args.pairs, start_at=start_at)
+            except RaycalError as e:
+                print(f"### Real check: {name}\n\nFailed: {e}\n")
 
 
 if __name__ == "__main__":
