@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtWidgets import (QComboBox, QGridLayout, QHBoxLayout, QLabel, QProgressBar, QPushButton,
-                               QVBoxLayout)
+from PySide6.QtWidgets import QComboBox, QGridLayout, QHBoxLayout, QLabel, QPushButton, QVBoxLayout
 
 from app.steps.base import StepPage
 from app.steps.radial.presenter import RadialPresenter
 from widgets.image_view import ImageCanvas
 from widgets.plots import SpectrumPlot
+from widgets.run_control import RunControl
 
 BG = (24, 26, 30)
 
@@ -32,7 +32,7 @@ def _plot(title: str, left: str, bottom: str) -> pg.PlotWidget:
 
 class RadialPage(StepPage):
     key = "radial"
-    title = "Radial self-calibration (views of an unknown plane)"
+    title = "Radial self-calibration"
 
     def __init__(self, ctx, parent=None):
         super().__init__(ctx, parent)
@@ -41,16 +41,11 @@ class RadialPage(StepPage):
         bar = QHBoxLayout()
         self.kind = QComboBox()
         self.kind.addItems(["central", "noncentral"])
-        self.run_button = QPushButton("Self-calibrate")
-        self.run_button.setObjectName("primary")
-        self.cancel_button = QPushButton("Cancel")
-        self.cancel_button.setEnabled(False)
+        self.run_control = RunControl("Self-calibrate", fmt="{message} %p%")
+        self.run_control.progress.setMinimumWidth(280)
         self.demo_button = QPushButton("Load simulated demo")
-        self.progress = QProgressBar()
-        self.progress.setMaximumWidth(260)
         self.source = QLabel()
-        for w in (QLabel("model"), self.kind, self.run_button, self.cancel_button, self.progress,
-                  self.demo_button, self.source):
+        for w in (QLabel("model"), self.kind, self.run_control, self.demo_button, self.source):
             bar.addWidget(w)
         bar.addStretch(1)
         lay.addLayout(bar)
@@ -59,8 +54,8 @@ class RadialPage(StepPage):
         lay.addWidget(self.summary)
         grid = QGridLayout()
         self.canvas = ImageCanvas()
-        self.scatter_in = pg.ScatterPlotItem(size=4, pen=None, brush=(90, 220, 120))
-        self.scatter_out = pg.ScatterPlotItem(size=5, pen=None, brush=(240, 70, 60))
+        self.scatter_in = pg.ScatterPlotItem(size=7, pen=pg.mkPen((20, 60, 20)), brush=(110, 240, 120))
+        self.scatter_out = pg.ScatterPlotItem(size=8, pen=pg.mkPen((60, 10, 10)), brush=(250, 70, 60))
         self.canvas.vb.addItem(self.scatter_in)
         self.canvas.vb.addItem(self.scatter_out)
         self.centre = pg.TargetItem(movable=True, size=16, pen=pg.mkPen((255, 210, 60), width=2))
@@ -89,14 +84,14 @@ class RadialPage(StepPage):
 
         p = self.presenter
         self.kind.currentTextChanged.connect(p.set_kind)
-        self.run_button.clicked.connect(p.run)
-        self.cancel_button.clicked.connect(p.cancel)
+        self.run_control.run_clicked.connect(p.run)
+        self.run_control.bind(p.control)
         self.demo_button.clicked.connect(p.load_demo)
         self.centre.sigPositionChangeFinished.connect(self._centre_dragged)
         p.changed.connect(self.refresh)
-        p.busy.connect(self._busy)
-        p.progress.connect(self._progress)
-        p.failed.connect(ctx.error)
+        p.control.busy_changed.connect(self._busy)
+        p.control.failed.connect(lambda m: self.summary.setText(f"Self-calibration failed: {m}"))
+        p.control.cancelled.connect(lambda: self.summary.setText("Self-calibration cancelled."))
         ctx.state.matches_changed.connect(self._state_changed)
         ctx.state.reset.connect(self._state_changed)
         self.refresh()
@@ -111,19 +106,16 @@ class RadialPage(StepPage):
         self.presenter.set_centre(float(pos.x()), float(pos.y()))
 
     def _busy(self, on: bool) -> None:
-        self.run_button.setEnabled(not on)
-        self.cancel_button.setEnabled(on)
         self.demo_button.setEnabled(not on)
-        if not on:
-            self.progress.setValue(self.progress.maximum())
-
-    def _progress(self, done: int, total: int, message: str) -> None:
-        self.progress.setMaximum(max(total, 1))
-        self.progress.setValue(done)
-        self.progress.setFormat(f"{message} %v/%m")
+        self.kind.setEnabled(not on)
+        self.centre.movable = not on
 
     # --- display ------------------------------------------------------------------------
     def refresh(self) -> None:
+        self._draw()
+        self.status_changed.emit()
+
+    def _draw(self) -> None:
         p = self.presenter
         if not p.has_input():
             self.show_empty("Radially symmetric self-calibration needs two or more images of one "
@@ -173,4 +165,6 @@ class RadialPage(StepPage):
 
     def badge(self) -> str:
         f = self.presenter.result
-        return "" if f is None else f"{len(f.fit.profile.radii_px)} circles"
+        if f is None:
+            return "views of a plane" if self.presenter.has_input() else "no plane views"
+        return f"{len(f.fit.profile.radii_px)} circles"
