@@ -19,6 +19,7 @@ import numpy as np
 
 from core.errors import RaycalError
 from core.io.atomic import atomic_write_bytes
+from core.limits import MAX_PIXEL_COORD
 
 COLUMNS = ("u1", "v1", "u2", "v2")
 
@@ -43,6 +44,9 @@ def read_pairs(path) -> tuple[np.ndarray, np.ndarray]:
     pairs = np.array(rows, float).reshape(-1, 4)
     if not np.isfinite(pairs).all():
         raise PairFileError(f"{path}: pixels must be finite numbers")
+    if (np.abs(pairs) > MAX_PIXEL_COORD).any():
+        raise PairFileError(f"{path}: a pixel is beyond any image (|u|, |v| at most "
+                            f"{MAX_PIXEL_COORD:g} px)")
     return pairs, np.array(planes, int)
 
 
@@ -61,9 +65,13 @@ def _parse(reader: csv.DictReader, path) -> tuple[list[list[float]], list[int]]:
             raise PairFileError(f"{path}: line {line}: u1,v1,u2,v2 must be numbers") from None
         cell = (row.get("plane") or "").strip()
         try:
-            planes.append(int(float(cell)) if cell else -1)
+            plane = int(float(cell)) if cell else -1
         except (ValueError, OverflowError):
             raise PairFileError(f"{path}: line {line}: plane must be an integer") from None
+        if not -1 <= plane <= 2**31 - 1:
+            raise PairFileError(f"{path}: line {line}: plane must be -1 (none) or a label "
+                                f"0 … {2**31 - 1}, got {cell}")
+        planes.append(plane)
     return rows, planes
 
 

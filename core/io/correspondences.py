@@ -15,8 +15,10 @@ Images keep the order in which they first appear, observations the order of thei
 rows. One target point may appear at several pixels of one image (a camera rig or
 a mirror system calibrated as one generic camera): such rows are kept. Malformed
 input raises :class:`CorrespondenceError` naming the file and line: missing
-columns, wrong column count, non-numbers, NaN or infinite values, a point_id with
-two different coordinates, and exact duplicate rows.
+columns, wrong column count, non-numbers, NaN or infinite values, pixels beyond
+``MAX_PIXEL_COORD`` (or outside the image when its size is given), coordinates beyond
+``MAX_TARGET_EXTENT``, a point_id outside int64, a point_id with two different
+coordinates, and exact duplicate rows.
 """
 from __future__ import annotations
 
@@ -28,9 +30,11 @@ import numpy as np
 
 from core.errors import RaycalError
 from core.io.atomic import atomic_write_text
+from core.limits import MAX_PIXEL_COORD, MAX_TARGET_EXTENT
 from core.matches import REJECTED, ImageMatches, MatchSet
 
 COLUMNS = ("image", "u", "v", "X", "Y", "Z")
+_INT64 = (-2**63, 2**63 - 1)
 HEADER = COLUMNS + ("point_id",)
 
 
@@ -70,15 +74,25 @@ def _numbers(row: list[str], at: dict[str, int], where: str) -> list[float]:
             raise CorrespondenceError(f"{where}: {c} = {s!r} is not a number") from None
         if not np.isfinite(v):
             raise CorrespondenceError(f"{where}: {c} = {s} is not finite")
+        if c in ("u", "v") and abs(v) > MAX_PIXEL_COORD:
+            raise CorrespondenceError(f"{where}: {c} = {s} is beyond any image "
+                                      f"(|{c}| at most {MAX_PIXEL_COORD:g} px)")
+        if c in ("X", "Y", "Z") and abs(v) > MAX_TARGET_EXTENT:
+            raise CorrespondenceError(f"{where}: {c} = {s} is too large "
+                                      f"(|{c}| at most {MAX_TARGET_EXTENT:g} target units)")
         vals.append(v)
     return vals
 
 
-def read_correspondences(path) -> MatchSet:
-    """Read a correspondences CSV into a MatchSet (target "", image_size None).
+def read_correspondences(path, image_size=None) -> MatchSet:
+    """Read a correspondences CSV into a MatchSet (target "", image_size as given).
 
     Every image gets detection ``ok`` with reason ``imported from FILE``; points are
-    AUTO. Raises CorrespondenceError (file and line named) on malformed input.
+    AUTO. image_size: ``(w, h)``; when given, a pixel outside the image rectangle
+    ``[-1/2, w - 1/2] x [-1/2, h - 1/2]`` is refused. Raises CorrespondenceError (file and
+    line named) on malformed input, including pixels beyond ``MAX_PIXEL_COORD``,
+    coordinates beyond ``MAX_TARGET_EXTENT`` and a point_id outside int64
+    (:mod:`core.limits`).
     """
     path = Path(path)
     name = path.name
@@ -106,6 +120,10 @@ def read_correspondences(path) -> MatchSet:
         if not image:
             raise CorrespondenceError(f"{name} line {line}: empty image identifier")
         u, v, X, Y, Z = _numbers(row, at, f"{name} line {line}")
+        if image_size is not None and not (-0.5 <= u <= image_size[0] - 0.5
+                                           and -0.5 <= v <= image_size[1] - 0.5):
+            raise CorrespondenceError(f"{name} line {line}: pixel ({u:g}, {v:g}) is outside "
+                                      f"the {image_size[0]}x{image_size[1]} image")
         xyz = (X, Y, Z)
         if has_id:
             s = row[at["point_id"]].strip()
@@ -114,6 +132,9 @@ def read_correspondences(path) -> MatchSet:
             except ValueError:
                 raise CorrespondenceError(f"{name} line {line}: point_id = {s!r} is not an "
                                           f"integer") from None
+            if not _INT64[0] <= pid <= _INT64[1]:
+                raise CorrespondenceError(f"{name} line {line}: point_id = {s} is out of "
+                                          "range (a 64-bit integer)")
             prev = id_xyz.get(pid)
             if prev is None:
                 id_xyz[pid] = (xyz, line)
@@ -131,7 +152,7 @@ def read_correspondences(path) -> MatchSet:
         per_image.setdefault(image, []).append((u, v, X, Y, Z, pid))
     if not per_image:
         raise CorrespondenceError(f"{name}: no correspondences after the header")
-    ms = MatchSet(target="", image_size=None)
+    ms = MatchSet(target="", image_size=None if image_size is None else tuple(image_size))
     for image, rows in per_image.items():
         a = np.array([r[:5] for r in rows], float)
         ids = np.array([r[5] for r in rows], np.int64)

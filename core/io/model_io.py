@@ -7,7 +7,8 @@ Synopsis::
     save_model("cameras.txt", model)       # pinhole / fisheye: COLMAP camera line
     model = load_model("cam.yaml")         # any of the three back into a CameraModel
 
-OpenCV YAML (read with ``cv2.FileStorage``): ``model`` (``pinhole`` or ``fisheye``),
+OpenCV YAML (written with ``cv2.FileStorage``, read by :mod:`core.io.cvyaml`, which
+refuses malformed text where ``cv2.FileStorage`` may crash): ``model`` (``pinhole`` or ``fisheye``),
 ``camera_matrix`` (3x3), ``distortion_coefficients`` (1x5 ``k1 k2 p1 p2 k3`` for
 pinhole, as ``cv2.calibrateCamera``; 1x4 ``k1..k4`` for fisheye, as
 ``cv2.fisheye.calibrate``), ``image_size`` (1x2: width, height); for a fisheye
@@ -35,6 +36,7 @@ from core.models import FisheyeModel, PinholeModel, model_from_dict
 from core.models.base import CameraModel, ModelError
 
 from .atomic import atomic_write_text
+from .cvyaml import CvYamlError, read_cv_yaml
 
 YAML_MODELS = ("pinhole", "fisheye")
 
@@ -139,24 +141,34 @@ def load_model(path, camera_id: int | None = None) -> CameraModel:
 
 
 def _parse_yaml(text: str) -> CameraModel:
+    # read in Python (core/io/cvyaml.py): cv2.FileStorage can abort the process on
+    # malformed input
     try:
-        fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
-    except cv2.error:
-        raise ModelFileError("not an OpenCV FileStorage YAML file") from None
-    try:
-        K = fs.getNode("camera_matrix").mat()
-        D = fs.getNode("distortion_coefficients").mat()
-        S = fs.getNode("image_size").mat()
-        name = fs.getNode("model").string() or ("fisheye" if D is not None and D.size == 4
-                                                else "pinhole")
-        tnode = fs.getNode("theta_max")
-        theta_max = None if tnode.empty() else float(tnode.real())
-    finally:
-        fs.release()
+        doc = read_cv_yaml(text)
+    except CvYamlError as e:
+        raise ModelFileError(f"not an OpenCV FileStorage YAML camera file: {e}") from None
+    K, D, S = (doc.get(k) for k in ("camera_matrix", "distortion_coefficients", "image_size"))
+    for key, value in (("camera_matrix", K), ("distortion_coefficients", D), ("image_size", S)):
+        if value is not None and not isinstance(value, np.ndarray):
+            raise ModelFileError(f"{key} must be an OpenCV matrix (!!opencv-matrix)")
+    name = doc.get("model")
+    if name is not None and not isinstance(name, str):
+        raise ModelFileError("model must be a string (pinhole or fisheye)")
+    name = name or ("fisheye" if D is not None and D.size == 4 else "pinhole")
+    theta_max = doc.get("theta_max")
+    if theta_max is not None and (isinstance(theta_max, str) or not math.isfinite(theta_max)):
+        raise ModelFileError("theta_max must be a finite number (radians)")
+    theta_max = None if theta_max is None else float(theta_max)
     if K is None or K.shape != (3, 3) or D is None or S is None or S.size != 2:
         raise ModelFileError("needs camera_matrix (3x3), distortion_coefficients and image_size")
+    K, D, S = (np.asarray(a, float) for a in (K, D, S))
+    if not (np.isfinite(K).all() and np.isfinite(D).all() and np.isfinite(S).all()):
+        raise ModelFileError("camera_matrix, distortion_coefficients and image_size must be "
+                             "finite")
     if K[0, 1] != 0:
         raise ModelFileError("a camera matrix with skew is not supported")
+    if (S != np.round(S)).any() or (S <= 0).any() or (S > 2**31 - 1).any():
+        raise ModelFileError(f"image_size must be two positive integers, got {S.ravel().tolist()}")
     size = tuple(int(x) for x in S.ravel())
     D = D.ravel().astype(float)
     intr = dict(fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]),

@@ -33,6 +33,8 @@ from __future__ import annotations
 
 import io
 import re
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -197,29 +199,114 @@ def load_ray_table(path) -> dict:
 
     ``.npz`` -> the same dict (strings as 0-d arrays); ``.csv`` -> ``pixels``,
     ``origins``, ``directions`` (N rows as written). Raises RayTableError with the
-    reason on a missing or malformed file."""
+    reason on a missing, unreadable or malformed file: a damaged archive, a missing
+    entry, an entry of the wrong shape or type, or a CSV that is not UTF-8 text of
+    8 numbers per row."""
     path = Path(path)
     if not path.is_file():
         raise RayTableError(f"ray table {path} does not exist")
     ext = path.suffix.lower()
     if ext == ".npz":
         try:
-            with np.load(path, allow_pickle=False) as z:
-                return {k: z[k] for k in z.files}
-        except (OSError, ValueError) as e:
-            raise RayTableError(f"ray table {path} is not a readable NPZ file: {e}") from None
+            z = np.load(path, allow_pickle=False)
+            if not isinstance(z, np.lib.npyio.NpzFile):
+                raise RayTableError(f"ray table {path} is a single array, not an NPZ archive")
+            with z:
+                table = {k: z[k] for k in z.files}
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error,
+                NotImplementedError) as e:
+            if isinstance(e, RayTableError):
+                raise
+            reason = (str(e).splitlines() or [type(e).__name__])[0][:200]
+            raise RayTableError(f"ray table {path} is not a readable NPZ file: {reason}") from None
+        problem = _npz_problem(table)
+        if problem:
+            raise RayTableError(f"ray table {path}: {problem}")
+        return table
     if ext == ".csv":
-        with open(path, encoding="utf-8") as f:
-            header = f.readline().strip()
-            if header != CSV_HEADER:
-                raise RayTableError(f"ray table {path}: header must be {CSV_HEADER!r}, "
-                                    f"got {header!r}")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as e:
+            raise RayTableError(f"ray table {path} cannot be read as UTF-8 text: {e}") from None
+        lines = text.splitlines()
+        header = lines[0].strip() if lines else ""
+        if header != CSV_HEADER:
+            raise RayTableError(f"ray table {path}: header must be {CSV_HEADER!r}, "
+                                f"got {header[:60]!r}")
+        rows = []
+        for lineno, line in enumerate(lines[1:], 2):
+            if not line.strip():
+                continue
+            cells = line.split(",")
+            if len(cells) != 8:
+                raise RayTableError(f"ray table {path} line {lineno}: rows must have 8 values, "
+                                    f"got {len(cells)}")
             try:
-                a = np.loadtxt(f, delimiter=",", ndmin=2)
-            except ValueError as e:
-                raise RayTableError(f"ray table {path}: {e}") from None
-        if a.size and a.shape[1] != 8:
-            raise RayTableError(f"ray table {path}: rows must have 8 values, got {a.shape[1]}")
-        a = a.reshape(-1, 8)
+                rows.append([float(c) for c in cells])
+            except ValueError:
+                raise RayTableError(f"ray table {path} line {lineno}: a value is not a "
+                                    "number") from None
+        a = np.array(rows, float).reshape(-1, 8)
         return {"pixels": a[:, :2], "origins": a[:, 2:5], "directions": a[:, 5:8]}
     raise RayTableError(f"ray table {path}: use a .npz or .csv file name")
+
+
+_KINDS = ("central", "axial", "noncentral")
+
+
+def _npz_problem(t: dict) -> str | None:
+    """Why ``t`` (the arrays of an NPZ) is not a ray table (see the module docstring),
+    or None."""
+    def text(key):
+        a = t.get(key)
+        return a.item() if isinstance(a, np.ndarray) and a.shape == () and a.dtype.kind == "U" \
+            else None
+
+    def numeric(key, shape):
+        a = t.get(key)
+        if a is None:
+            return f"missing entry {key!r}"
+        if a.dtype.kind not in "fiu" or a.ndim != len(shape) or any(
+                n is not None and m != n for m, n in zip(a.shape, shape)):
+            want = "(" + ", ".join("N" if n is None else str(n) for n in shape) + ")"
+            return f"{key} must be a numeric array of shape {want}, got {a.dtype} {a.shape}"
+        return None
+
+    for key in ("kind", "frame"):
+        if key not in t:
+            return f"missing entry {key!r}"
+        if text(key) is None:
+            return f"{key} must be a string"
+    if text("kind") not in _KINDS:
+        return f"kind must be one of {', '.join(_KINDS)}, got {text('kind')!r}"
+    for key, shape in (("pixels", (None, 2)), ("origins", (None, 3)),
+                       ("directions", (None, 3)), ("target_R", (None, 3, 3)),
+                       ("target_t", (None, 3))):
+        problem = numeric(key, shape)
+        if problem:
+            return problem
+    ids = t.get("target_ids")
+    if ids is None:
+        return "missing entry 'target_ids'"
+    if ids.ndim != 1 or (ids.dtype.kind not in "Uiu" and len(ids)):
+        return f"target_ids must be a 1-D array of names, got {ids.dtype} {ids.shape}"
+    if not len(t["pixels"]) == len(t["origins"]) == len(t["directions"]):
+        return "pixels, origins and directions must have the same number of rows"
+    if not len(t["target_R"]) == len(t["target_t"]) == len(ids):
+        return "target_R, target_t and target_ids must have the same length"
+    extra = {"central": (("center", (3,)),),
+             "axial": (("axis_point", (3,)), ("axis_dir", (3,)))}.get(text("kind"), ())
+    for key, shape in extra:
+        problem = numeric(key, shape)
+        if problem:
+            return problem
+    if ("origin_map" in t) != ("direction_map" in t):
+        return "origin_map and direction_map come together"
+    if "origin_map" in t:
+        for key in ("origin_map", "direction_map"):
+            problem = numeric(key, (None, None, 3))
+            if problem:
+                return problem
+        if t["origin_map"].shape != t["direction_map"].shape:
+            return "origin_map and direction_map must have the same shape"
+    return None

@@ -106,7 +106,10 @@ class ParametricModel(CameraModel):
 
 def as_points(a: np.ndarray, dim: int, what: str) -> np.ndarray:
     """Validate and reshape an array of ``dim``-vectors to (N, dim) float64."""
-    arr = np.asarray(a, dtype=float)
+    try:
+        arr = np.asarray(a, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ModelError(f"{what} must be an array of numbers") from None
     if arr.ndim == 1 and arr.shape[0] == dim:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != dim:
@@ -124,8 +127,8 @@ def normalize(v: np.ndarray) -> np.ndarray:
 def check_image_size(size) -> tuple[int, int]:
     try:
         w, h = (int(x) for x in size)
-    except (TypeError, ValueError):
-        raise ModelError(f"image_size must be (width, height), got {size!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise ModelError(f"image_size must be (width, height), got {size!r:.60}") from None
     if w <= 0 or h <= 0:
         raise ModelError(f"image_size must be positive, got {size!r}")
     return (w, h)
@@ -158,7 +161,7 @@ def model_from_dict(d: dict) -> CameraModel:
     """Rebuild any registered model from its :meth:`CameraModel.to_dict` output."""
     if not isinstance(d, dict) or "model" not in d:
         raise ModelError("model description must be a dict with a 'model' entry")
-    cls = _REGISTRY.get(d["model"])
+    cls = _REGISTRY.get(d["model"]) if isinstance(d["model"], str) else None
     if cls is None:
         raise ModelError(f"unknown model {d['model']!r}; known: {', '.join(sorted(_REGISTRY))}")
     return cls.from_dict(d)

@@ -208,6 +208,29 @@ def search_project(ray_fn: RayFn, points: np.ndarray, start: np.ndarray, *,
     return out
 
 
+def _floats(value, name: str):
+    """A description's array of numbers as float64 (None stays None); ModelError if not."""
+    if value is None:
+        return None
+    try:
+        return np.array(value, float)
+    except (TypeError, ValueError, OverflowError):
+        raise ModelError(f"{name} must be an array of numbers") from None
+
+
+def _real(value, name: str, optional: bool = True):
+    """A description's number as a float (None stays None if ``optional``); ModelError
+    if not one."""
+    if value is None and optional:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ModelError(f"{name} must be a number, got {value!r:.40}")
+    try:
+        return float(value)
+    except OverflowError:
+        raise ModelError(f"{name} is out of range") from None
+
+
 @register
 @dataclass(frozen=True, eq=False)
 class GenericModel(CameraModel):
@@ -475,9 +498,15 @@ class GenericModel(CameraModel):
                    if k not in d]
         if missing:
             raise ModelError(f"generic model description lacks {', '.join(missing)}")
-        return cls(pixels=np.array(d["pixels"], float), origins=np.array(d["origins"], float),
-                   directions=np.array(d["directions"], float), kind=d["kind"],
+        if not isinstance(d["kind"], str):
+            raise ModelError(f"kind must be one of {', '.join(KINDS)}")
+        if not isinstance(d["image_size"], (list, tuple)):
+            raise ModelError(f"image_size must be [width, height], got {d['image_size']!r:.40}")
+        return cls(pixels=_floats(d["pixels"], "pixels"), origins=_floats(d["origins"], "origins"),
+                   directions=_floats(d["directions"], "directions"), kind=d["kind"],
                    image_size=tuple(d["image_size"]),
-                   center=d.get("center"), axis_point=d.get("axis_point"),
-                   axis_dir=d.get("axis_dir"), max_edge=d.get("max_edge"),
-                   project_tol=d.get("project_tol", 1e-7))
+                   center=_floats(d.get("center"), "center"),
+                   axis_point=_floats(d.get("axis_point"), "axis_point"),
+                   axis_dir=_floats(d.get("axis_dir"), "axis_dir"),
+                   max_edge=_real(d.get("max_edge"), "max_edge"),
+                   project_tol=_real(d.get("project_tol", 1e-7), "project_tol", optional=False))

@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from core.errors import RaycalError
+from core.limits import MAX_TARGET_EXTENT, MAX_TARGET_POINTS
 
 UNITS = ("mm", "cm", "m", "in")
 
@@ -152,7 +153,7 @@ class PointTarget(Target):
 def chessboard(cols: int, rows: int, square: float, unit: str = "") -> Chessboard:
     """Chessboard target; points (cols*rows, 3) at (i*square, j*square, 0), id j*cols + i."""
     _check_grid(cols, rows, "chessboard corners", minimum=2)
-    _check_size(square, "square size")
+    _check_size(square, "square size", max(cols, rows))
     j, i = np.mgrid[0:rows, 0:cols]
     pts = np.stack([i.ravel() * square, j.ravel() * square, np.zeros(i.size)], axis=1)
     spec = f"chessboard:{cols}x{rows}:{_fmt(square)}{unit}"
@@ -166,8 +167,8 @@ def charuco(squares_x: int, squares_y: int, square: float, marker: float,
     import cv2
 
     _check_grid(squares_x, squares_y, "ChArUco squares", minimum=3)
-    _check_size(square, "square size")
-    _check_size(marker, "marker size")
+    _check_size(square, "square size", max(squares_x, squares_y))
+    _check_size(marker, "marker size", max(squares_x, squares_y))
     if not marker < square:
         raise TargetError(f"ChArUco marker size {_fmt(marker)} must be smaller than the "
                           f"square size {_fmt(square)}")
@@ -195,7 +196,7 @@ def circle_grid(cols: int, rows: int, spacing: float, asymmetric: bool = False,
                 unit: str = "") -> CircleGrid:
     """Circle-grid target in OpenCV's point order (row by row)."""
     _check_grid(cols, rows, "circle grid", minimum=2)
-    _check_size(spacing, "circle spacing")
+    _check_size(spacing, "circle spacing", 2 * max(cols, rows))
     j, i = np.mgrid[0:rows, 0:cols]          # j: row, i: column
     x = (2 * i + j % 2) if asymmetric else i
     pts = np.stack([x.ravel() * spacing, j.ravel() * spacing, np.zeros(i.size)], axis=1)
@@ -350,11 +351,20 @@ def _size(text: str, spec: str, what: str) -> tuple[float, str]:
 def _check_grid(a: int, b: int, what: str, minimum: int) -> None:
     if int(a) != a or int(b) != b or a < minimum or b < minimum:
         raise TargetError(f"{what} must be at least {minimum}x{minimum}, got {a}x{b}")
+    if a * b > MAX_TARGET_POINTS:
+        raise TargetError(f"{what} {a}x{b} is too large: at most {MAX_TARGET_POINTS} points "
+                          "(core/limits.py)")
 
 
-def _check_size(v: float, what: str) -> None:
+def _check_size(v: float, what: str, cells: int = 1) -> None:
+    """A positive finite size; ``cells`` of it (the target's extent) at most
+    MAX_TARGET_EXTENT target units."""
     if not (np.isfinite(v) and v > 0):
         raise TargetError(f"{what} must be a positive number, got {v}")
+    if v * max(cells, 1) > MAX_TARGET_EXTENT:
+        raise TargetError(f"{what} {v:g} is too large: the target would span "
+                          f"{v * max(cells, 1):.3g} units, at most {MAX_TARGET_EXTENT:g} "
+                          "(core/limits.py)")
 
 
 def _fmt(x: float) -> str:
