@@ -141,12 +141,18 @@ def format_table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
     return "\n".join(lines)
 
 
-def parse_size(text: str) -> tuple[int, int]:
-    """``--size WIDTHxHEIGHT`` → (w, h) px, both positive; UserError otherwise."""
+def parse_size(text: str, what: str = "--size") -> tuple[int, int]:
+    """``--size WIDTHxHEIGHT`` → (w, h) px, both positive and within the image limits
+    of :mod:`core.limits`; UserError otherwise."""
+    from core.limits import LimitError, check_image_size
+
     try:
         w, h = (int(x) for x in text.lower().split("x"))
     except ValueError:
-        raise UserError(f"--size must be WIDTHxHEIGHT, e.g. 1280x720, got {text!r}") from None
+        raise UserError(f"{what} must be WIDTHxHEIGHT, e.g. 1280x720, got {text!r}") from None
     if w <= 0 or h <= 0:
-        raise UserError(f"--size must be positive, got {text!r}")
-    return w, h
+        raise UserError(f"{what} must be positive, got {text!r}")
+    try:
+        return check_image_size((w, h), what)
+    except LimitError as e:
+        raise UserError(str(e)) from None

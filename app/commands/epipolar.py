@@ -13,12 +13,10 @@ determines:
 """
 from __future__ import annotations
 
-import json
-import os
-
 import numpy as np
 
 from app.cli import UserError
+from app.commands.common import write_report
 
 KINDS = ("persp", "affine", "para", "para6", "division", "division6", "hyper")
 
@@ -52,6 +50,30 @@ def _floats(text: str, n: int, what: str) -> list[float]:
     if len(vals) != n or not all(np.isfinite(vals)):
         raise UserError(f"{what} must be {n} numbers separated by commas, got {text!r}")
     return vals
+
+
+def _check_options(args) -> None:
+    """Every numeric option is checked before the work, whether or not the camera pair
+    uses it: a typo is a one-line error, never silently ignored."""
+    import math
+
+    from app.commands.common import check_report_path, parse_size
+
+    if not (math.isfinite(args.threshold) and args.threshold > 0):
+        raise UserError("--threshold must be positive")
+    if args.para:
+        r, _, _ = _floats(args.para, 3, "--para")
+        if not r > 0:
+            raise UserError(f"--para: the radius R must be positive, got {args.para!r}")
+    if args.principal:
+        _floats(args.principal, 2, "--principal")
+    if args.centre:
+        _floats(args.centre, 2, "--centre")
+    if args.distortion_centre:
+        _floats(args.distortion_centre, 2, "--distortion-centre")
+    if args.image_size:
+        parse_size(args.image_size, "--image-size")
+    check_report_path(args.report)
 
 
 def _calibration(args, est, px1, px2) -> dict:
@@ -114,8 +136,7 @@ def run(args) -> int:
     if len(parts) != 2 or any(k not in KINDS for k in parts):
         raise UserError(f"--cameras must be two of {', '.join(KINDS)}, e.g. para,persp; "
                         f"got {args.cameras!r}")
-    if not args.threshold > 0:
-        raise UserError("--threshold must be positive")
+    _check_options(args)
     try:
         pairs, _planes = read_pairs(args.pair)
     except PairFileError as e:
@@ -151,11 +172,5 @@ def run(args) -> int:
         report = dict(s, cameras=parts, ransac=bool(args.ransac), threshold=args.threshold,
                       inliers=est.inliers.tolist(), residuals_px=est.residuals.tolist(),
                       calibration=calib)
-        tmp = args.report + ".tmp"
-        try:
-            with open(tmp, "w") as fh:
-                json.dump(report, fh, indent=1, allow_nan=True)
-            os.replace(tmp, args.report)
-        except OSError as e:
-            raise UserError(f"cannot write {args.report}: {e}") from None
+        write_report(args.report, report)      # atomic; NaN and inf become null
     return 0

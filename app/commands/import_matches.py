@@ -22,18 +22,28 @@ def run(args) -> int:
     from core.io.correspondences import CorrespondenceError, read_correspondences
     from core.io.session import Session, SessionError, save_session
 
+    from core.limits import LimitError, check_image_size
+
     refuse_existing(args.output, args.force)
+    size = parse_size(args.size) if args.size else None
     try:
-        ms = read_correspondences(args.csv)
+        ms = read_correspondences(args.csv, image_size=size)
     except CorrespondenceError as e:
         raise UserError(str(e)) from None
-    if args.size:
-        ms.image_size = parse_size(args.size)
-    elif ms.image_size is None and ms.images:
+    if ms.image_size is None and ms.images:
         import numpy as np
 
-        top = np.max([im.pixels.max(axis=0) for im in ms.images.values() if len(im)], axis=0)
-        ms.image_size = (int(np.ceil(top[0] + 0.5)), int(np.ceil(top[1] + 0.5)))
+        pix = np.concatenate([im.pixels for im in ms.images.values() if len(im)])
+        if (pix < -0.5).any():
+            raise UserError(f"{args.csv}: negative pixels (min u {pix[:, 0].min():g}, min v "
+                            f"{pix[:, 1].min():g}): every pixel must lie in the image "
+                            "rectangle, which starts at -0.5")
+        top = pix.max(axis=0)
+        ms.image_size = (max(1, int(np.ceil(top[0] + 0.5))), max(1, int(np.ceil(top[1] + 0.5))))
+        try:
+            check_image_size(ms.image_size, "the image size implied by the pixels")
+        except LimitError as e:
+            raise UserError(f"{args.csv}: {e}; pass --size") from None
         print(f"image size not given: using {ms.image_size[0]}x{ms.image_size[1]}, the smallest "
               "holding every pixel (pass --size for the real one)")
     try:

@@ -79,14 +79,20 @@ def _size(text: str) -> tuple[int, int]:
     parts = text.lower().split("x")
     if len(parts) != 2:
         raise UserError(f"--size must be WxH, got {text!r}")
+    from core.limits import LimitError, check_image_size
+
     w = _number(parts[0], "image width", int, lo=16)
     h = _number(parts[1], "image height", int, lo=16)
-    return w, h
+    try:
+        return check_image_size((w, h), "--size")
+    except LimitError as e:
+        raise UserError(str(e)) from None
 
 
 def _checked_options(args):
     """(grids, noise, seed, outliers, dense step, size, target) from the arguments;
     UserError with a one-line reason for any bad one."""
+    from core.limits import MAX_NOISE, MAX_SIM_OBSERVATIONS, LimitError, check_count
     from core.sim import CAMERA_TYPES, MODES
     from core.targets import TargetError, parse_target
 
@@ -102,13 +108,34 @@ def _checked_options(args):
     size = _size(args.size)
     if args.dense and outliers > 0:
         raise UserError("--outliers applies to sparse observations, not --dense")
+    if noise > MAX_NOISE:
+        raise UserError(f"--noise {noise:g} is too large: at most {MAX_NOISE:g} "
+                        "(core/limits.py)")
+    per_grid = _dense_count(size, step) if args.dense else None
     try:
         target = parse_target(args.target)
     except TargetError as e:
         raise UserError(str(e)) from None
     if not target.planar:
         raise UserError(f"target {args.target} is not planar; simulate needs a planar target")
+    try:
+        if per_grid is not None:
+            check_count(per_grid * grids, MAX_SIM_OBSERVATIONS,
+                        f"dense observations ({grids} grids x {per_grid} pixels at "
+                        f"--dense-step {step:g})")
+        else:
+            check_count(len(target.points) * grids, MAX_SIM_OBSERVATIONS,
+                        f"observations ({grids} grids x {len(target.points)} target points)")
+    except LimitError as e:
+        raise UserError(str(e)) from None
     return grids, noise, seed, outliers, step, size, target
+
+
+def _dense_count(size, step: float) -> int:
+    """How many pixels the dense set of one grid has (as ``_observe`` builds it),
+    computed without building it."""
+    w, h = size
+    return int(np.ceil((w - 0.5) / step)) * int(np.ceil((h - 0.5) / step))
 
 
 def _wants_images(args, target) -> bool:
@@ -187,6 +214,11 @@ def run(args) -> int:
     except (PoseError, ModelError) as e:
         raise UserError(str(e)) from None
     scene = _observe(camera, R, t, target, size, noise, seed, outliers, step, args.dense)
+    for iid in scene.image_ids():
+        im = scene.matches[iid]
+        if not (np.isfinite(im.pixels).all() and np.isfinite(im.points).all()):
+            raise UserError(f"the simulated observations of {iid} are not finite "
+                            f"(--noise {noise:g} too large for this scene?)")
     os.makedirs(args.output, exist_ok=True)
     write_correspondences(os.path.join(args.output, "correspondences.csv"), scene,
                           point_ids=not args.dense)

@@ -46,13 +46,26 @@ def register(sub) -> None:
 
 
 def _numbers(text: str, n: int, what: str) -> list[float]:
+    """``n`` finite comma-separated numbers; UserError otherwise."""
+    import math
+
     try:
         vals = [float(x) for x in text.split(",")]
     except ValueError:
         vals = []
-    if len(vals) != n:
-        raise UserError(f"{what} must be {n} comma-separated numbers, got {text!r}")
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise UserError(f"{what} must be {n} comma-separated finite numbers, got {text!r}")
     return vals
+
+
+def _finite_options(args) -> None:
+    """--fov, --focal and --depth, when given, are finite numbers."""
+    import math
+
+    for name in ("fov", "focal", "depth"):
+        v = getattr(args, name)
+        if v is not None and not math.isfinite(v):
+            raise UserError(f"--{name} must be a finite number, got {v}")
 
 
 def build_table(model, args):
@@ -84,6 +97,11 @@ def run(args) -> int:
 
     from core.io.atomic import WriteError, atomic_save_npz
 
+    _finite_options(args)
+    parse_size(args.size)                          # before any work: a bad or huge size
+    _numbers(args.orientation, 3, "--orientation")
+    if args.look_at:
+        _numbers(args.look_at, 2, "--look-at")
     session = open_session(args.session)
     _, cal = pick_calibration(session, args.calibration, args.session)
     model = cal.model
