@@ -39,8 +39,8 @@ def run_strategy(loader, strategy, examples: int, seed: int) -> tuple[collection
         except Exception as e:                          # noqa: BLE001 - counted, reported
             counts["other"] += 1
             if len(others) < 5:
-                others.append(f"{type(e).__name__}: {str(e).splitlines()[0][:120] if str(e) else ''}"
-                              f" on {bytes(data[:60])!r}")
+                first = (str(e).splitlines() or [""])[0][:120]
+                others.append(f"{type(e).__name__}: {first} on {bytes(data[:60])!r}")
 
     hypothesis.seed(seed)(one)()
     return counts, others
