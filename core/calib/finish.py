@@ -31,6 +31,7 @@ import numpy as np
 from core.calib import diagnostics as dg
 from core.calib.bundle import residuals
 from core.calib.chain_state import ChainState
+from core.calib.determinacy import redundancy_warning
 from core.calib.errors import CalibrationError
 from core.calib.grow import robust_scale
 from core.calib.outliers import THRESHOLD_K, robust_sigma
@@ -171,6 +172,10 @@ def assemble(ch: ChainState, matches, size, t_start: float, n_params, n_res) -> 
             ch.warnings.append(f"{single} pixels are seen by a single grid: too few grid "
                                f"points per ray for the {ch.kind} model, they get no ray")
     ch.warnings += _trust_warnings(ch)
+    n_measured = 2 * sum(int(u.sum()) for u in used.values())
+    few = None if n_params is None else redundancy_warning(n_measured, n_params,
+                                                           f"{ch.kind} bundle adjustment")
+    ch.warnings += [few] if few else []
     lost = sum(int((used[i] & ~np.isfinite(residuals_px[i]).all(axis=1)).sum()) for i in used)
     ids, order = ch.ids, list(ch.posed)
     record = ChainRecord(**ch.notes, n_not_projected=lost, n_rays=int(ch.has_ray().sum()),

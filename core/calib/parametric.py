@@ -27,6 +27,7 @@ from scipy.optimize import least_squares
 from scipy.sparse import coo_matrix, hstack
 
 from core.calib import pose
+from core.calib.determinacy import parametric_warnings
 from core.calib.errors import CalibrationError
 from core.calib.pose import INVISIBLE_PX
 from core.calib.record import ParametricRecord
@@ -293,6 +294,8 @@ def calibrate_parametric(matches: MatchSet, name: str, *, image_size=None, exclu
     res = reprojection_residuals(model, obs, R, t)
     cov = parameter_covariance(sol, n_model=len(model.params()))
     warnings = list(cov.warnings(model.param_names))
+    warnings += parametric_warnings(model, R, t, obs.points, cov.std(), size,
+                                    n_residuals=sol.fun.size, n_params=sol.x.size)
     n_bad = int((~np.isfinite(res).all(axis=1)).sum())
     if n_bad:
         warnings.append(f"{n_bad} observations fall outside the {name} model's valid domain")
