@@ -39,3 +39,22 @@ def test_a_comparison_run_fills_the_session_and_the_table(qtbot, ctx, sim_matche
     assert p.residual_field("fisheye") is None
     p.choose("pinhole")
     assert ctx.state.chosen == "pinhole" and p.badge() == "using pinhole"
+
+
+def test_degenerate_configuration_warnings_are_shown(qtbot, ctx):
+    """All boards parallel: the pinhole fit's degeneracy warning, naming the undetermined
+    intrinsics, is among the sentences under the table (issue #19)."""
+    from core.sim import make_camera, observe_sparse, planar_grid, random_poses
+
+    cam = make_camera("pinhole", image_size=(640, 480), seed=1)
+    ids, pts = planar_grid(9, 6, 1.0)
+    R, t = random_poses(cam, pts, 6, seed=2, mode="parallel")
+    ms = observe_sparse(cam, ids, pts, R, t, noise_px=0.3, seed=3, target="chessboard:9x6:1").matches
+    ctx.state.set_matches(ms)
+    p = ComparisonPresenter(ctx)
+    p.set_models(("pinhole",), cv=False)
+    with qtbot.waitSignal(p.control.finished, timeout=120_000):
+        assert p.run() is not None
+    lines = [x for x in p.summary_lines() if "degenerate configuration" in x]
+    assert len(lines) == 1 and "pinhole" in lines[0] and "parallel" in lines[0]
+    assert "fx ±" in lines[0]

@@ -9,6 +9,8 @@ table rows and the residuals of the selected model.
 """
 from __future__ import annotations
 
+import html
+
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 
@@ -70,6 +72,7 @@ class ComparisonPresenter(QObject):
         else:
             parts.append("Press <i>Compare models</i> to fit and cross-validate every model "
                          "(5 folds) and get a recommendation.")
+        parts += self.warning_lines()
         if st.chosen:
             parts.append(f"In use: <b>{st.chosen}</b>")
         stale = [n for n in st.calibrations if st.is_stale(n)]
@@ -78,6 +81,16 @@ class ComparisonPresenter(QObject):
                          f"{', '.join(stale)} {'was' if len(stale) == 1 else 'were'} fitted: "
                          "compare again to update</span>")
         return parts
+
+    def warning_lines(self) -> list[str]:
+        """One line per warning of every calibration (degenerate configurations,
+        undetermined parameters, too little data: docs/algorithms.md §10.4), the
+        recommended model's first."""
+        st = self.ctx.state
+        rec = st.comparison.recommended if st.comparison is not None else None
+        names = sorted(st.calibrations, key=lambda n: n != rec)
+        return [f"<span style='color:#ffcf70'>⚠ {html.escape(n)}: {html.escape(w)}</span>"
+                for n in names for w in st.calibrations[n].warnings]
 
     def residual_field(self, name: str | None):
         """(residual lengths px (N,), observed pixels (M, 2), residual vectors px (M, 2),
