@@ -164,6 +164,27 @@ def _observe(camera, R, t, target, size, noise, seed, outliers, step, dense: boo
                           outlier_fraction=outliers, seed=seed + 2, target=target.spec)
 
 
+def _in_image(scene, size):
+    """The scene without the observations that noise or an outlier displacement moved off
+    the sensor (a detector cannot report them, and ``import-matches --size`` refuses them)."""
+    from dataclasses import replace
+
+    from core.matches import ImageMatches, MatchSet
+
+    w, h = size
+    ms = MatchSet(target=scene.matches.target, image_size=scene.matches.image_size)
+    per_image = {k: {} for k in ("outlier", "true_pixels", "true_points", "true_origins",
+                                 "true_directions")}
+    for iid in scene.image_ids():
+        im = scene.matches[iid]
+        u, v = im.pixels[:, 0], im.pixels[:, 1]
+        keep = (u >= -0.5) & (u <= w - 0.5) & (v >= -0.5) & (v <= h - 0.5)
+        ms.add_image(ImageMatches.new(iid, im.pixels[keep], im.point_ids[keep], im.points[keep]))
+        for k, d in per_image.items():
+            d[iid] = getattr(scene, k)[iid][keep]
+    return replace(scene, matches=ms, **per_image)
+
+
 def _ground_truth(args, camera, scene, target, size, noise, outliers, seed) -> dict:
     from core.sim import camera_geometry
 
@@ -213,7 +234,8 @@ def run(args) -> int:
         R, t = random_poses(camera, target.points, grids, seed=seed + 1, mode=args.mode)
     except (PoseError, ModelError) as e:
         raise UserError(str(e)) from None
-    scene = _observe(camera, R, t, target, size, noise, seed, outliers, step, args.dense)
+    scene = _in_image(_observe(camera, R, t, target, size, noise, seed, outliers, step,
+                               args.dense), size)
     for iid in scene.image_ids():
         im = scene.matches[iid]
         if not (np.isfinite(im.pixels).all() and np.isfinite(im.points).all()):

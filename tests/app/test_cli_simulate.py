@@ -55,8 +55,13 @@ def test_simulate_noise_outliers_and_dense(raycal, tmp_path):
                    "--outliers", "0.1", "--seed", "1", "-o", str(out), "--no-images"]) == 0
     truth = json.loads((out / "ground_truth.json").read_text())
     assert truth["noise"] == 0.5 and truth["noise_unit"] == "px"
+    # 10 % of each grid's observations are displaced; those moved off the sensor are
+    # dropped with the noisy points that left it, so a grid keeps at most its share
     for g in truth["grids"]:
-        assert len(g["outliers"]) == round(0.1 * g["n_observations"])
+        n_out, n = len(g["outliers"]), g["n_observations"]
+        assert 0 < n_out <= round(0.1 * n / 0.9) + 1 and n_out >= 0.5 * 0.1 * n
+    _, rows = read_csv(out / "correspondences.csv")
+    assert all(-0.5 <= float(r[1]) <= 639.5 and -0.5 <= float(r[2]) <= 479.5 for r in rows)
     out = tmp_path / "dense"
     assert raycal(["simulate", "--camera", "spherical", "--grids", "2", "--noise", "0.01",
                    "--dense", "--dense-step", "10", "-o", str(out), "--no-images",
