@@ -50,6 +50,15 @@ def load_style(app: QApplication) -> None:
         app.setStyleSheet(qss.read_text("utf-8"))
 
 
+def unique_keys(keys) -> list[QKeySequence]:
+    """``keys`` without repeats (in order), and without empty sequences."""
+    out: list[QKeySequence] = []
+    for k in keys:
+        if not k.isEmpty() and k not in out:
+            out.append(k)
+    return out
+
+
 class MainWindow(QMainWindow):
     def __init__(self, interactive: bool = True, autosave_ms: int = 60_000):
         super().__init__()
@@ -139,7 +148,10 @@ class MainWindow(QMainWindow):
         self.act_undo = self.undo_group.createUndoAction(self, "&Undo")
         self.act_undo.setShortcut(QKeySequence.StandardKey.Undo)
         self.act_redo = self.undo_group.createRedoAction(self, "&Redo")
-        self.act_redo.setShortcuts([QKeySequence.StandardKey.Redo, QKeySequence("Ctrl+Shift+Z")])
+        # the platform's Redo keys plus Ctrl+Shift+Z, each once: the X11 scheme's Redo already
+        # is Ctrl+Shift+Z, and a sequence registered twice is an ambiguous shortcut (no redo)
+        self.act_redo.setShortcuts(unique_keys(QKeySequence.keyBindings(QKeySequence.StandardKey.Redo)
+                                               + [QKeySequence("Ctrl+Shift+Z")]))
         e.addAction(self.act_undo)
         e.addAction(self.act_redo)
 
