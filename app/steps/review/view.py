@@ -159,7 +159,9 @@ class ReviewPage(StepPage):
         if self.thumbs.current_id() != image_id:
             self.thumbs.set_current(image_id)
         img = self.cache.get(self.presenter.image().path)
-        self.view.set_image(img)
+        # keep the zoom for sub-pixel work: the view resets only to a new image size (a drag or
+        # an undo rebuilds the thumbnails, which shows the same image again)
+        self.view.set_image(img, keep_view=True)
         self.loupe.set_image(img)
         if changed:
             self.view.select_point(None)
