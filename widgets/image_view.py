@@ -97,7 +97,7 @@ class ImageCanvas(pg.GraphicsLayoutWidget):
         self.vb = self.addViewBox(lockAspect=True, invertY=True, enableMenu=False)
         self.image_item = pg.ImageItem(axisOrder="row-major")
         self.vb.addItem(self.image_item)
-        self.lines: list[pg.PlotCurveItem] = []
+        self.lines: list = []  # PlotCurveItems and the scale bars' TextItems
         self.image_shape: tuple[int, int] | None = None
 
     def set_image(self, img: np.ndarray | None, keep_view: bool = False) -> None:
@@ -114,6 +114,7 @@ class ImageCanvas(pg.GraphicsLayoutWidget):
         self.image_shape = shape
 
     def clear_lines(self) -> None:
+        """Remove the polylines, vectors and scale bars."""
         for item in self.lines:
             self.vb.removeItem(item)
         self.lines = []
@@ -144,6 +145,38 @@ class ImageCanvas(pg.GraphicsLayoutWidget):
         seg = np.empty((2 * ok.sum(), 2))
         seg[0::2], seg[1::2] = o[ok], o[ok] + v[ok]
         self.add_polyline(seg, rgb=rgb, width=width, pairs=True)
+
+    def add_arrows(self, origins: np.ndarray, vectors: np.ndarray, rgb=(255, 90, 60),
+                   scale: float = 1.0, width: float = 1.5, head: float = 0.3) -> None:
+        """:meth:`add_vectors` with an arrowhead (two barbs, ``head`` × the drawn length) on each."""
+        o = np.asarray(origins, float).reshape(-1, 2)
+        v = np.asarray(vectors, float).reshape(-1, 2) * scale
+        self.add_vectors(o, v, rgb=rgb, width=width)
+        ok = np.isfinite(o).all(1) & np.isfinite(v).all(1)
+        tip, back = o[ok] + v[ok], -v[ok] * head
+        barbs = []
+        for ang in (0.45, -0.45):
+            c, s_ = np.cos(ang), np.sin(ang)
+            barbs.append(np.c_[back[:, 0] * c - back[:, 1] * s_, back[:, 0] * s_ + back[:, 1] * c])
+        seg = np.empty((4 * len(tip), 2))
+        seg[0::4], seg[1::4], seg[2::4], seg[3::4] = tip, tip + barbs[0], tip, tip + barbs[1]
+        self.add_polyline(seg, rgb=rgb, width=width, pairs=True)
+
+    def add_scale_bar(self, length: float, text: str, rgb=(255, 255, 255)) -> None:
+        """A bar ``length`` image px long near the bottom-left corner of the image, labelled
+        ``text`` (a legend for drawn vectors); removed with the other lines."""
+        if self.image_shape is None:
+            return
+        h, w = self.image_shape
+        x0, y0 = 0.04 * w, 0.94 * h
+        self.add_polyline(np.array([[x0, y0], [x0 + length, y0]]), rgb=rgb, width=3, closed=False)
+        for x in (x0, x0 + length):
+            self.add_polyline(np.array([[x, y0 - 0.012 * h], [x, y0 + 0.012 * h]]), rgb=rgb,
+                              width=2, closed=False)
+        label = pg.TextItem(text, color=rgb, anchor=(0, 1), fill=pg.mkBrush(0, 0, 0, 150))
+        label.setPos(x0, y0 - 0.015 * h)
+        self.vb.addItem(label)
+        self.lines.append(label)
 
 
 class ImageView(ImageCanvas):

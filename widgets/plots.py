@@ -23,6 +23,8 @@ class _Plot(pg.PlotWidget):
             self.setLabel("bottom", bottom)
         self.showGrid(x=False, y=True, alpha=0.25)
         self.setMenuEnabled(False)
+        for side in ("left", "bottom"):  # the labels carry their units: no "(x0.001)" rescaling
+            self.getAxis(side).enableAutoSIPrefix(False)
 
 
 class BarPlot(_Plot):

@@ -178,7 +178,7 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     assert st.comparison is not None and [r["model"] for r in st.comparison.rows] == ["pinhole"]
     assert set(cmp_page.table.names) == {"pinhole", "generic-central"}
     cmp_page.table.select_name("pinhole")
-    assert len(cmp_page.field.lines) == 1  # the residual vector field is drawn
+    assert len(cmp_page.field.lines) > 2  # the residual arrows, their heads and the scale bar
     cmp_page.choose(cmp_page.table.selected_name())
     assert st.chosen == "pinhole"
     rms_pinhole = st.calibrations["pinhole"].rms_px()

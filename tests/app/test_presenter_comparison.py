@@ -34,8 +34,13 @@ def test_a_comparison_run_fills_the_session_and_the_table(qtbot, ctx, sim_matche
     assert ctx.state.calibrations["pinhole"].rms_px() < 0.2  # 0.1 px noise per coordinate
     assert [r["model"] for r in p.rows()] == ["pinhole"]
     assert p.summary_lines()[0].startswith("Recommended:")
-    errors, pixels, vectors, path = p.residual_field("pinhole")
-    assert len(pixels) == len(vectors) == ms.n_observations() == len(errors) and path is None
+    errors, pixels, vectors, path, iid = p.residual_field("pinhole")
+    assert len(errors) == ms.n_observations() and path is None  # every observation's length
+    assert p.residual_images("pinhole") == ms.ids() and iid == ms.ids()[0]
+    assert len(pixels) == len(vectors) == len(ms[iid])  # the vectors of one image
+    last = ms.ids()[-1]
+    _e, pixels, _v, _p, iid = p.residual_field("pinhole", last)
+    assert iid == last and len(pixels) == len(ms[last])
     assert p.residual_field("fisheye") is None
     p.choose("pinhole")
     assert ctx.state.chosen == "pinhole" and p.badge() == "using pinhole"

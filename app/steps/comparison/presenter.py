@@ -79,25 +79,27 @@ class ComparisonPresenter(QObject):
                          "compare again to update</span>")
         return parts
 
-    def residual_field(self, name: str | None):
-        """(residual lengths px (N,), observed pixels (M, 2), residual vectors px (M, 2),
-        path of the first accepted image or None) of calibration ``name``; None when
-        there is no such calibration."""
+    def residual_images(self, name: str | None) -> list[str]:
+        """The images with residuals under calibration ``name`` (in the set's order)."""
+        cal = self.ctx.state.calibrations.get(name) if name else None
+        if cal is None:
+            return []
+        return [iid for iid in self.ctx.state.matches.ids() if iid in cal.residuals_px]
+
+    def residual_field(self, name: str | None, image_id: str | None = None):
+        """(residual lengths px of every observation (N,), observed pixels (M, 2) and
+        residual vectors px (M, 2) of image ``image_id`` (None: the first with residuals),
+        that image's path or None, its id); None when there is no such calibration."""
         cal = self.ctx.state.calibrations.get(name) if name else None
         if cal is None:
             return None
-        ms = self.ctx.state.matches
-        first = next((im for im in ms.accepted() if im.path), None)
-        origins, vecs = [], []
-        for iid, r in cal.residuals_px.items():
-            if iid not in ms.images:
-                continue
-            used = np.asarray(cal.used.get(iid, np.ones(len(r), bool)), bool)
-            origins.append(ms[iid].pixels[used])
-            vecs.append(np.asarray(r, float)[used])
-        pixels = np.vstack(origins) if origins else np.zeros((0, 2))
-        vectors = np.vstack(vecs) if vecs else np.zeros((0, 2))
-        return cal.pixel_errors(), pixels, vectors, first.path if first is not None else None
+        ids = self.residual_images(name)
+        iid = image_id if image_id in ids else (ids[0] if ids else None)
+        if iid is None:
+            return cal.pixel_errors(), np.zeros((0, 2)), np.zeros((0, 2)), None, None
+        im, r = self.ctx.state.matches[iid], np.asarray(cal.residuals_px[iid], float)
+        used = np.asarray(cal.used.get(iid, np.ones(len(r), bool)), bool)
+        return cal.pixel_errors(), im.pixels[used], r[used], im.path, iid
 
     def choose(self, name: str | None) -> None:
         if not name:

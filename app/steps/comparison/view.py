@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QLabel, QPushButton, QSplitter,
-                               QVBoxLayout)
+from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QLabel, QPushButton,
+                               QSplitter, QVBoxLayout)
 
 from app.images import ImageCache
 from app.steps.base import StepPage, column, fill, row
@@ -16,6 +16,14 @@ from widgets.image_view import ImageCanvas
 from widgets.model_table import ModelTable
 from widgets.plots import HistogramPlot
 from widgets.run_control import RunControl
+
+
+def nice_length(x: float) -> float:
+    """The largest 1, 2 or 5 × 10^k not above ``x`` (> 0): a scale bar's length."""
+    if not np.isfinite(x) or x <= 0:
+        return 1.0
+    e = 10.0 ** np.floor(np.log10(x))
+    return float(max(m * e for m in (1, 2, 5) if m * e <= x * (1 + 1e-9)))
 
 
 class ComparisonPage(StepPage):
@@ -58,6 +66,7 @@ class ComparisonPage(StepPage):
         p.changed.connect(self._show_choice)
         self.table.model_selected.connect(self.show_model)
         self.scale.valueChanged.connect(lambda: self.show_model(self.selected))
+        self.field_image.currentIndexChanged.connect(lambda: self.show_model(self.selected))
         ctx.state.reset.connect(self.refresh)
         ctx.state.calibrations_changed.connect(self.refresh)
         ctx.state.chosen_changed.connect(lambda _n: self.refresh())
@@ -73,9 +82,12 @@ class ComparisonPage(StepPage):
         self.scale = QDoubleSpinBox()
         self.scale.setRange(1, 1000)
         self.scale.setValue(20)
+        self.field_image = QComboBox()
+        self.field_image.setToolTip("the image whose residual vectors are drawn")
+        self.field_image.setMinimumContentsLength(14)
         self.field = ImageCanvas()
-        bottom.addWidget(column(row((self.field_title, 1), QLabel("arrow scale ×"), self.scale),
-                                (self.field, 1))[0])
+        bar = row(QLabel("image"), self.field_image, QLabel("arrow scale ×"), self.scale, None)
+        bottom.addWidget(column(bar, self.field_title, (self.field, 1))[0])
         bottom.setSizes([500, 700])
         return bottom
 
@@ -108,22 +120,39 @@ class ComparisonPage(StepPage):
 
     def show_model(self, name: str | None) -> None:
         self.selected = name
-        field = self.presenter.residual_field(name)
+        self._fill_images(name)
+        field = self.presenter.residual_field(name, self.field_image.currentData())
         if field is None:
             self.hist.clear()
             self.field.clear_lines()
             self.field_title.setText("no residuals for this model (run the comparison)")
             return
-        errors, pixels, vectors, path = field
+        errors, pixels, vectors, path, iid = field
         self.hist.set_values(errors)
-        self.hist.setTitle(f"{name}: reprojection residuals", color="#c8ccd4", size="10pt")
+        self.hist.setTitle(f"{name}: reprojection residuals, every image", color="#c8ccd4", size="10pt")
         img = self.cache.get(path) if path is not None else None
         self.field.set_image(None if img is None else (img * 0.45).astype(np.uint8), keep_view=True)
         self.field.clear_lines()
+        k = self.scale.value()
         if len(pixels):
-            self.field.add_vectors(pixels, vectors, scale=self.scale.value())
-        self.field_title.setText(f"{name}: residual vectors (×{self.scale.value():g}) at every "
-                                 "observation, over the first image")
+            self.field.add_arrows(pixels, vectors, scale=k)
+            w = self.field.image_shape[1] if self.field.image_shape else 1000
+            bar = nice_length(0.12 * w / k)
+            self.field.add_scale_bar(bar * k, f"{bar:g} px residual (arrows ×{k:g})")
+        self.field_title.setText(f"{name}: residual vectors of {iid or 'no image'} (×{k:g}), "
+                                 f"{len(pixels)} observations")
+
+    def _fill_images(self, name: str | None) -> None:
+        """The image chooser lists the images with residuals under ``name``; keeps the choice."""
+        ids, keep = self.presenter.residual_images(name), self.field_image.currentData()
+        if ids == [self.field_image.itemData(i) for i in range(self.field_image.count())]:
+            return
+        self.field_image.blockSignals(True)
+        self.field_image.clear()
+        for iid in ids:
+            self.field_image.addItem(iid, iid)
+        self.field_image.setCurrentIndex(max(0, ids.index(keep)) if keep in ids else 0)
+        self.field_image.blockSignals(False)
 
     # --- input -----------------------------------------------------------------------------
     def choose(self, name: str | None) -> None:
