@@ -25,6 +25,37 @@ class _Plot(pg.PlotWidget):
         self.setMenuEnabled(False)
         for side in ("left", "bottom"):  # the labels carry their units: no "(x0.001)" rescaling
             self.getAxis(side).enableAutoSIPrefix(False)
+        self.message = ""
+
+    def show_message(self, text: str) -> None:
+        """An empty plot: no axes, ``text`` in the middle (instead of empty −0.5…0.5 axes)."""
+        self.reset()
+        self.message = text
+        self.message_item = _message(self.getPlotItem(), text)
+
+    def reset(self) -> None:
+        """Remove every item, the message too, and show the axes again (``clear`` is the
+        plot item's own, bound on the instance by pg.PlotWidget)."""
+        self.getPlotItem().clear()
+        self.message = ""
+        for side in ("left", "bottom"):
+            self.getPlotItem().showAxis(side)
+
+
+def _message(plot: pg.PlotItem, text: str) -> pg.TextItem:
+    """Hide ``plot``'s axes and put ``text`` at the centre of a fixed 0…1 view."""
+    for side in ("left", "bottom"):
+        plot.hideAxis(side)
+    item = pg.TextItem(text, color="#8a909c", anchor=(0.5, 0.5))
+    plot.addItem(item)
+    item.setPos(0.5, 0.5)
+    plot.setRange(xRange=(0, 1), yRange=(0, 1), padding=0)
+    return item
+
+
+def tick_step(n: int, most: int) -> int:
+    """Every how many of ``n`` category labels to write so that at most ``most`` show."""
+    return max(1, -(-n // most))
 
 
 class BarPlot(_Plot):
@@ -37,14 +68,14 @@ class BarPlot(_Plot):
 
     def set_bars(self, labels: list[str], values, highlight: set[int] = frozenset(),
                  rgb=(80, 170, 255), highlight_rgb=(255, 176, 32)) -> None:
-        self.clear()
+        self.reset()
         self.labels, self.values = list(labels), np.asarray(values, float)
         x = np.arange(len(self.values))
         brushes = [pg.mkBrush(*(highlight_rgb if i in highlight else rgb)) for i in x]
         self.addItem(pg.BarGraphItem(x=x, height=np.nan_to_num(self.values), width=0.7,
                                      brushes=brushes, pen=pg.mkPen(None)))
         ax = self.getAxis("bottom")
-        step = max(1, (len(labels) + 9) // 10)
+        step = tick_step(len(labels), max(2, int(self.width() / 70)))  # ~70 px per label
         ax.setTicks([[(i, labels[i]) for i in range(0, len(labels), step)]])
         if len(x):
             self.setXRange(-0.6, len(x) - 0.4, padding=0)
@@ -59,7 +90,7 @@ class SpectrumPlot(_Plot):
         super().__init__("singular values of the linear system", "log₁₀ σ / σ₁", "index", parent)
 
     def set_values(self, sv, nullity: int = 0) -> None:
-        self.clear()
+        self.reset()
         s = np.sort(np.abs(np.asarray(sv, float)))[::-1]
         if len(s) == 0 or not np.isfinite(s[0]) or s[0] <= 0:
             return
@@ -80,7 +111,7 @@ class HistogramPlot(_Plot):
         super().__init__("residuals", "observations", "residual (px)", parent)
 
     def set_values(self, values, bins: int = 40) -> None:
-        self.clear()
+        self.reset()
         v = np.asarray(values, float)
         v = v[np.isfinite(v)]
         if len(v) == 0:
@@ -110,21 +141,35 @@ class MatrixView(pg.GraphicsLayoutWidget):
         self.plot.addItem(self.img)
         self.marks: list = []
         self.matrix = np.zeros((0, 0))
+        self.message = ""
+
+    def show_message(self, text: str) -> None:
+        """No matrix: ``text`` in the middle, no axes."""
+        self.set_matrix(np.zeros((0, 0)), [])
+        self.message = text
+        self.marks.append(_message(self.plot, text))
 
     def set_matrix(self, m, labels: list[str], mark: int | None = None) -> None:
+        """``labels``: one per row; with many rows only every few are written, and the
+        left axis shows the labels only while they fit (else the row numbers)."""
         self.matrix = m = np.asarray(m, float)
+        self.message = ""
         for it in self.marks:
             self.plot.removeItem(it)
         self.marks = []
+        for side in ("left", "bottom"):
+            self.plot.showAxis(side)
         if m.size == 0:
             self.img.clear()
             return
         vmax = np.nanmax(m) if np.isfinite(m).any() else 1.0
         self.img.setImage(np.nan_to_num(m), levels=(0, max(vmax, 1e-9)))
         self.img.setRect(-0.5, -0.5, m.shape[1], m.shape[0])
-        step = max(1, len(labels) // 14)
-        self.plot.getAxis("left").setTicks([[(i, f"{i}  {labels[i]}") for i in range(0, len(labels), step)]])
-        self.plot.getAxis("bottom").setTicks([[(i, str(i)) for i in range(0, len(labels), step)]])
+        step = tick_step(len(labels), max(2, int(self.height() / 22)))  # ~22 px per text row
+        names = len(labels) <= 12
+        self.plot.getAxis("left").setTicks([[(i, f"{i + 1}  {labels[i]}" if names else str(i + 1))
+                                             for i in range(0, len(labels), step)]])
+        self.plot.getAxis("bottom").setTicks([[(i, str(i + 1)) for i in range(0, len(labels), step)]])
         if mark is not None and 0 <= mark < len(m):
             pen = pg.mkPen((255, 176, 32), width=2)
             for rect in ((mark - 0.5, -0.5, 1, len(m)), (-0.5, mark - 0.5, len(m), 1)):

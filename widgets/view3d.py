@@ -83,7 +83,7 @@ def _populate(plotter, scene: Scene) -> None:
                 plotter.add_mesh(hull, color=color, opacity=0.25)
             except (RuntimeError, ValueError):
                 pass
-        if k < len(scene.labels):
+        if k < len(scene.labels) and str(scene.labels[k]):
             plotter.add_point_labels(pts.mean(0, keepdims=True), [str(scene.labels[k])],
                                      font_size=10, text_color="white", shape_opacity=0.0,
                                      show_points=False, always_visible=True)

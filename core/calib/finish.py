@@ -41,6 +41,8 @@ from core.models import GenericModel
 from core.models.generic import search_project
 
 MIN_OUTLIER_PX = 1e-3      # never call residuals below this an outlier (exact data)
+POOR_FIT_PX = 1.0          # final reprojection RMS (inliers) above which the model kind fits poorly
+LINEAR_FIT_NOTE = "model poorly"  # in the linear start's fit warning (core.calib.linear_base)
 RAY_DOF = {"central": 2, "axial": 3, "noncentral": 4}
 
 
@@ -170,6 +172,7 @@ def assemble(ch: ChainState, matches, size, t_start: float, n_params, n_res) -> 
         if single:
             ch.warnings.append(f"{single} pixels are seen by a single grid: too few grid "
                                f"points per ray for the {ch.kind} model, they get no ray")
+    ch.warnings = fit_warnings(ch.warnings, _inlier_rms(residuals_px, used, outliers), ch.kind)
     ch.warnings += _trust_warnings(ch)
     lost = sum(int((used[i] & ~np.isfinite(residuals_px[i]).all(axis=1)).sum()) for i in used)
     ids, order = ch.ids, list(ch.posed)
@@ -182,6 +185,34 @@ def assemble(ch: ChainState, matches, size, t_start: float, n_params, n_res) -> 
         ray_point=ray_point, outliers=outliers, steps=tuple(ch.steps),
         warnings=tuple(dict.fromkeys(ch.warnings)), time_s=time.perf_counter() - t_start,
         record=record, used=used)
+
+
+def _inlier_rms(residuals_px: dict, used: dict, outliers: dict) -> float:
+    """Reprojection RMS (px) of the used, non-outlier observations with a residual."""
+    e = [np.asarray(r, float)[np.asarray(used[i], bool) & ~np.asarray(outliers[i], bool)]
+         for i, r in residuals_px.items()]
+    e = np.concatenate(e) if e else np.zeros((0, 2))
+    e = e[np.isfinite(e).all(axis=1)]
+    return float(np.sqrt(np.mean(np.sum(e ** 2, axis=1)))) if len(e) else float("nan")
+
+
+def fit_warnings(warnings: list[str], final_rms_px: float, kind: str) -> list[str]:
+    """The linear start's "the data fit the … model poorly" warnings judged by the final fit.
+
+    The linear start solves from a few grids without any bundle adjustment: its ray–point
+    RMS above 1 % of the grid size says little once the final bundle adjustment fits.
+    Rule: such a warning is kept only when the final reprojection RMS of the inliers is
+    above POOR_FIT_PX (1 px), and then it says that RMS; otherwise it is dropped.
+    """
+    poor = not np.isfinite(final_rms_px) or final_rms_px > POOR_FIT_PX
+    out = []
+    for w in warnings:
+        if LINEAR_FIT_NOTE not in w:
+            out.append(w)
+        elif poor:
+            out.append(f"{w}; after the bundle adjustment the {kind} model still fits at "
+                       f"{final_rms_px:.3g} px RMS (above {POOR_FIT_PX:g} px)")
+    return out
 
 
 def _trust_warnings(ch: ChainState) -> list[str]:

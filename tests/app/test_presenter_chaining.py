@@ -36,7 +36,8 @@ def test_it_calibrates_in_the_background_and_announces_the_result(qtbot, ctx, pr
     assert p.set_step(99) == last and p.current_step() is cal.steps[last]
     assert p.set_step(0) == 0
     grids_in, rms, new, scene = p.step_state()
-    assert grids_in == list(cal.steps[0].grids_in) and new == set(cal.steps[0].image_ids)
+    assert grids_in == p.table_order(cal.steps[0].grids_in)  # the grid table's order
+    assert set(grids_in) == set(cal.steps[0].grids_in) and new == set(cal.steps[0].image_ids)
     assert len(scene["grids"]) == len(grids_in) and scene["ray_starts"].shape[1] == 3
     assert {scene["labels"][k] for k in scene["highlight"]} == new  # the grids of this step
     assert rms == rms_at(cal, 0)

@@ -16,7 +16,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from app.job_control import JobControl
-from app.steps.chaining.scene import scene_fields
+from app.steps.chaining.scene import scene_fields, short
 from core.calib.chain import calibrate_generic
 
 GENERIC = (("generic-central", "generic central"), ("generic-axial", "generic axial"),
@@ -128,14 +128,29 @@ class ChainingPresenter(QObject):
         return cal.steps[self.step_index]
 
     def step_state(self):
-        """(grid ids in, per-grid ray–point RMS, ids new at this step, 3D scene fields
-        with ``highlight`` = indices of the new grids) of the step on show (every posed
-        grid, no figures, when no step is)."""
+        """(grid ids in, in the grid table's order, per-grid ray–point RMS, ids new at this
+        step, 3D scene fields with ``highlight`` = indices of the new grids) of the step on
+        show (every posed grid, no figures, when no step is)."""
         cal, step = self.calibration(), self.current_step()
-        grids_in = list(step.grids_in) if step is not None else list(cal.image_ids)
+        grids_in = self.table_order(step.grids_in if step is not None else cal.image_ids)
         rms = rms_at(cal, self.step_index) if step is not None else {}
         new = set(step.image_ids) if step is not None else set()
-        return grids_in, rms, new, scene_fields(cal, self.ctx.state.matches, set(grids_in), new)
+        labels = self.grid_labels()
+        return grids_in, rms, new, scene_fields(cal, self.ctx.state.matches, set(grids_in), new,
+                                                labels=labels)
+
+    def table_order(self, ids) -> list[str]:
+        """``ids`` in the order of the grid table (the match set's)."""
+        pos = {iid: k for k, iid in enumerate(self.ctx.state.matches.ids())}
+        return sorted((str(i) for i in ids), key=lambda i: pos.get(i, len(pos)))
+
+    def grid_labels(self, most_names: int = 12) -> dict[str, str]:
+        """Image id -> its label in the plots: the short name while there are at most
+        ``most_names`` grids in the table, else its row number there (1-based)."""
+        ids = [r[0] for r in self.grid_rows()]
+        if len(ids) <= most_names:
+            return {iid: short(iid) for iid in ids}
+        return {iid: str(k + 1) for k, iid in enumerate(ids)}
 
     def grid_rows(self) -> list[tuple[str, bool, bool, str | None, bool, bool]]:
         """One row per accepted image: (id, used, flipped, RMS text or None, is the

@@ -38,12 +38,14 @@ def _rays(cal, matches, ids):
     return grids, np.vstack(starts), np.vstack(ends), np.concatenate(vals)
 
 
-def scene_fields(cal, matches, grids_in=None, highlight=(), max_rays: int = 4000) -> dict:
+def scene_fields(cal, matches, grids_in=None, highlight=(), max_rays: int = 4000,
+                 labels: dict | None = None) -> dict:
     """The 3D scene of a calibration: posed grids and observed rays, coloured by residual,
     as the keyword arguments of ``widgets.view3d.Scene``.
 
     grids_in: image ids to draw (default every posed grid); others are left out;
-    highlight: image ids of the grids to draw in the accent colour.
+    highlight: image ids of the grids to draw in the accent colour; labels: image id ->
+    its label (default the short name).
     Ray segments go from the ray origin to the posed target point it observes (model
     frame, target units); at most ``max_rays`` of them, evenly spread. center (3,) of a
     central model, axis (point (3,), unit direction (3,)) of an axial one, else None.
@@ -61,6 +63,7 @@ def scene_fields(cal, matches, grids_in=None, highlight=(), max_rays: int = 4000
     elif kind == "axial" and getattr(cal.model, "axis_point", None) is not None:
         d = np.asarray(cal.model.axis_dir, float)
         axis = (np.asarray(cal.model.axis_point, float), d / np.linalg.norm(d))
-    return {"grids": grids, "labels": [short(i) for i in ids],
+    names = labels if labels is not None else {}
+    return {"grids": grids, "labels": [names.get(i, short(i)) for i in ids],
             "highlight": {k for k, i in enumerate(ids) if i in set(highlight)},
             "ray_starts": a, "ray_ends": b, "ray_values": v, "center": center, "axis": axis}

@@ -170,21 +170,23 @@ class ChainingPage(StepPage):
                                      "model: press Calibrate.")
             self.steps.clear()
             self.view3d.set_scene(Scene())
-            self.bars.set_bars([], [])
+            self.bars.show_message(f"no calibration yet ({self.model_label()}): press Calibrate")
             self._fill_grids()
             self._fill_diagnostics()
             return
         if p.job is None:
             self.summary.setText(
-                f"{self.model_label()}: {len(cal.image_ids)} grids posed, "
-                f"reprojection RMS {cal.rms_px():.3f} px, ray–point RMS {cal.ray_point_rms():.4g}, "
-                f"{cal.time_s:.1f} s"
+                f"{self.model_label()}: {len(cal.image_ids)} grids posed, final reprojection "
+                f"RMS {cal.rms_px():.3f} px (each point projected through the calibrated model, "
+                f"outliers left out), ray–point RMS {cal.ray_point_rms():.4g}, "
+                f"{cal.time_s:.1f} s. A step's “bundle ≈ … px” is the bundle adjustment's own "
+                "first-order figure (ray–point residuals scaled to pixels), so it differs a little"
                 + ("<br><span style='color:#ffcf70'>⚠ the matches changed since: press Calibrate "
                    "to update</span>" if p.stale() else ""))
         self.steps.blockSignals(True)
         self.steps.clear()
         for s in cal.steps:
-            rms = f" · {s.reproj_rms_px:.3f} px" if s.reproj_rms_px is not None else ""
+            rms = (f" · bundle ≈ {s.reproj_rms_px:.3f} px" if s.reproj_rms_px is not None else "")
             grids = ", ".join(short(i) for i in s.image_ids)
             self.steps.addItem(display(f"{s.index}. {s.action}{': ' + grids if grids else ''}{rms}"
                                        f"\n   {s.message}"))
@@ -215,7 +217,9 @@ class ChainingPage(StepPage):
             self.prev_btn.setEnabled(index > 0)
             self.next_btn.setEnabled(index < len(cal.steps) - 1)
         grids_in, rms, new, scene = p.step_state()
-        self.bars.set_bars([short(g) for g in grids_in], [rms.get(g, np.nan) for g in grids_in],
+        labels = p.grid_labels()
+        self.bars.set_bars([labels.get(g, short(g)) for g in grids_in],
+                           [rms.get(g, np.nan) for g in grids_in],
                            highlight={i for i, g in enumerate(grids_in) if g in new})
         self.view3d.set_scene(Scene(**scene))
         self._fill_grids()
@@ -223,6 +227,8 @@ class ChainingPage(StepPage):
     def _fill_grids(self) -> None:
         rows = self.presenter.grid_rows()
         self.grids.setRowCount(len(rows))
+        # the plots label grids by these row numbers when there are many
+        self.grids.verticalHeader().setVisible(len(rows) > 12)
         for r, (iid, used, flipped, rms, is_ref, posed) in enumerate(rows):
             cells = [short(iid) + (" (reference)" if is_ref else ""), "yes" if used else "removed",
                      "flipped" if flipped else "", rms if rms is not None else
@@ -240,10 +246,13 @@ class ChainingPage(StepPage):
         d = diagnostics(cal, p.model_name, p.reference)
         ids, sugg, ref = d["ids"], d["suggested"], d["reference"]
         if d["overlap"] is not None:
-            self.overlap.set_matrix(d["overlap"], [short(i) for i in ids],
+            order = [ids.index(i) for i in p.table_order(ids)]  # the grid table's order
+            ids, m = [ids[k] for k in order], d["overlap"][np.ix_(order, order)]
+            names = p.grid_labels()
+            self.overlap.set_matrix(m, [names.get(i, short(i)) for i in ids],
                                     ids.index(sugg) if sugg in ids else None)
         else:
-            self.overlap.set_matrix(np.zeros((0, 0)), [])
+            self.overlap.show_message("grid overlap: after a calibration")
         text = []
         if sugg is not None:
             text.append(f"suggested reference grid: <b>{short(sugg)}</b> (overlaps the most others; "
@@ -253,7 +262,11 @@ class ChainingPage(StepPage):
                         + (" (your choice)" if ref == d["chosen"] else ""))
         self.reference_label.setText("<br>".join(text) if text else
                                      ("" if cal is None else "the core reported no overlap figures"))
-        self.spectrum.set_values(d["sv"] if d["sv"] is not None else [], d["nullity"])
+        if d["sv"] is not None:
+            self.spectrum.set_values(d["sv"], d["nullity"])
+        else:
+            self.spectrum.show_message("singular values: after a calibration" if cal is None
+                                       else "no linear-system spectrum for this model")
         self.verdict.setText(d["verdict"])
         self.warnings.clear()
         for w in d["warnings"]:

@@ -123,7 +123,7 @@ class ComparisonPage(StepPage):
         self._fill_images(name)
         field = self.presenter.residual_field(name, self.field_image.currentData())
         if field is None:
-            self.hist.clear()
+            self.hist.reset()
             self.field.clear_lines()
             self.field_title.setText("no residuals for this model (run the comparison)")
             return
