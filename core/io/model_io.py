@@ -76,7 +76,7 @@ def model_yaml(model: CameraModel) -> str:
 
 def colmap_line(model: CameraModel, camera_id: int = 1) -> str:
     """One COLMAP ``cameras.txt`` data line for a pinhole or fisheye model."""
-    _require(model, "a COLMAP camera")
+    _require(model, "COLMAP camera")
     w, h = model.image_size
     head = [model.fx, model.fy, model.cx + 0.5, model.cy + 0.5]
     if model.name == "fisheye":

@@ -4,7 +4,8 @@ background (ray tables, the model, undistorted images), keep the log.
     p = ExportPresenter(ctx, cache.get)
     p.export({"folder": "out", "rays": True, "ray_formats": ["npz"], "frame": "grid:0",
               "dense": False, "step": 8, "model_formats": ["json"], "undistort": False,
-              "images": [], "fov": 100.0, "size": [800, 600]})
+              "images": [], "fov": 100.0, "size": [800, 600],
+              "yaw": 0.0, "pitch": 0.0, "roll": 0.0})   # degrees; 0: the camera's own view
     p.last_log                     # one line per file once the job has finished
 
 Each file is written atomically by ``core.io``; a file that cannot be made is
@@ -77,7 +78,10 @@ def run_export(cal, matches, cache_get, opts: dict, progress=None, cancel=None) 
             else:
                 if view is None:
                     require_central(cal.model)
-                    view = PinholeView.make(tuple(opts["size"]), fov=opts["fov"], yaw=0.0, pitch=0.0)
+                    view = PinholeView.make(tuple(opts["size"]), fov=opts["fov"],
+                                            yaw=float(opts.get("yaw", 0.0)),
+                                            pitch=float(opts.get("pitch", 0.0)),
+                                            roll=float(opts.get("roll", 0.0)))
                 src = matches[iid]
                 img = cache_get(src.path)
                 if img is None:
@@ -134,6 +138,14 @@ class ExportPresenter(QObject):
         return (f"Exporting the <b>{name}</b> model."
                 + ("" if simple else " YAML and COLMAP hold only pinhole and fisheye "
                    "models; for this one they will be skipped."))
+
+    def view_angles(self) -> dict | None:
+        """The Perspective views step's current orientation (degrees: fov, yaw, pitch,
+        roll), or None before it showed a view."""
+        a = self.ctx.state.settings.get("perspective")
+        if not isinstance(a, dict) or not all(k in a for k in ("fov", "yaw", "pitch", "roll")):
+            return None
+        return {k: float(a[k]) for k in ("fov", "yaw", "pitch", "roll")}
 
     def image_ids(self) -> list[str]:
         """Ids of the images with a file (those that can be undistorted)."""

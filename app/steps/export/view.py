@@ -19,6 +19,7 @@ from widgets.run_control import RunControl
 class ExportPage(StepPage):
     key = "export"
     title = "Export"
+    refresh_on_show = True  # the Perspective views' orientation may have changed
 
     def __init__(self, ctx, cache: ImageCache, parent=None):
         super().__init__(ctx, parent)
@@ -103,14 +104,37 @@ class ExportPage(StepPage):
         for sb, v in ((self.width_, 800), (self.height_, 600)):
             sb.setRange(16, 8192)
             sb.setValue(v)
+        self.use_view = QCheckBox("look the way Perspective views looks")
+        self.use_view.setToolTip("undistort to the yaw, pitch, roll and field of view chosen in "
+                                 "the Perspective views step (else: the camera's own direction)")
+        self.view_note = QLabel()
+        self.view_note.setObjectName("hint")
         self.images = QListWidget()
         self.images.setSelectionMode(QAbstractItemView.SelectionMode.ExtendedSelection)
+        self.use_view.toggled.connect(self._show_view)
         ul.addRow(self.undistort)
+        ul.addRow("Direction", self.use_view)
+        ul.addRow("", self.view_note)
         ul.addRow("Images", row(self.all_images, self.sel_images))
         ul.addRow("Field of view", self.fov)
         ul.addRow("Size", row(self.width_, QLabel("×"), self.height_))
         ul.addRow(self.images)
         return und
+
+    def _show_view(self) -> None:
+        """The orientation line under the check box; FOV taken from the view when ticked."""
+        a = self.presenter.view_angles()
+        self.use_view.setEnabled(a is not None)
+        if a is None:
+            self.use_view.setChecked(False)
+            self.view_note.setText("yaw = pitch = roll = 0 (open Perspective views to choose)")
+            return
+        if self.use_view.isChecked():
+            self.fov.setValue(int(round(a["fov"])))
+            self.view_note.setText(f"yaw {a['yaw']:.0f}°, pitch {a['pitch']:.0f}°, "
+                                   f"roll {a['roll']:.0f}°, FOV {a['fov']:.0f}°")
+        else:
+            self.view_note.setText("yaw = pitch = roll = 0: the camera's own direction")
 
     def _browse(self) -> None:
         d = QFileDialog.getExistingDirectory(self, "Export into folder", self.folder.text())
@@ -142,6 +166,7 @@ class ExportPage(StepPage):
         if not central:
             self.undistort.setChecked(False)
             self.undistort.setToolTip("a non-central model has no single viewpoint to undistort to")
+        self._show_view()
         keep_sel = {it.data(Qt.ItemDataRole.UserRole) for it in self.images.selectedItems()}
         self.images.clear()
         for iid in self.presenter.image_ids():
@@ -155,7 +180,10 @@ class ExportPage(StepPage):
             ids = [self.images.item(i).data(Qt.ItemDataRole.UserRole) for i in range(self.images.count())]
         else:
             ids = [it.data(Qt.ItemDataRole.UserRole) for it in self.images.selectedItems()]
+        a = self.presenter.view_angles() if self.use_view.isChecked() else None
+        turn = {k: (a[k] if a else 0.0) for k in ("yaw", "pitch", "roll")}
         return {
+            **turn,
             "folder": self.folder.text(), "rays": self.rays.isChecked(),
             "ray_formats": [f for f, w in (("npz", self.npz), ("csv", self.csv)) if w.isChecked()],
             "frame": self.frame.currentData(), "dense": self.dense.isChecked(),
