@@ -17,8 +17,9 @@ denser nodes and finally by projecting single pixels. ``DEFAULT_STEP`` is the us
 choice; it keeps a 1280×720 map of a parametric model near 10 ms.
 
 The camera frame of a model (:func:`camera_frame`): centre at the optical centre, z
-along the ray of the image centre, x toward increasing u, y = z × x (down in the
-image). For parametric models it is the model frame itself.
+along the ray of the image centre (or the mean viewing direction), x toward increasing
+u, y toward increasing v (down in the image) — a reflection of the model frame for a
+mirror-image solution. For parametric models it is the model frame itself.
 """
 from __future__ import annotations
 
@@ -225,41 +226,55 @@ def camera_frame(model: CameraModel, samples: int = 33) -> tuple[np.ndarray, np.
     """Optical centre and camera axes of a model, in the model frame.
 
     Returns (center (3,), R (3, 3)) with ``X_model = center + R @ X_camera``: the
-    columns of R are the camera's x, y, z axes. Parametric models: (0, I). Others:
-    the point nearest (least squares) to rays sampled on a ``samples`` x ``samples``
-    pixel grid, z the ray of the image centre (or of the valid pixel nearest it),
-    x the component of d(ray)/du orthogonal to z.
+    columns of R are the camera's x (image right), y (image down) and z (forward) axes.
+    Parametric models: (0, I). Others: the point nearest (least squares) to rays sampled
+    on a ``samples`` x ``samples`` pixel grid; z the ray of the image centre (when it is
+    not calibrated: the mean viewing direction of the sampled rays); x and y the
+    changes of the ray with u and with v, made orthogonal to z (and y to x).
+
+    R is a rotation when the model has the camera's handedness; for a mirror-image
+    solution (planar grids: the camera put on the wrong side of the reference grid) it
+    is a reflection, so that a view along R still shows what the camera saw, upright
+    and unmirrored.
     """
     if isinstance(model, ParametricModel):
         return np.zeros(3), np.eye(3)
     w, h = model.image_size
-    us = np.linspace(0, w - 1, samples)
-    vs = np.linspace(0, h - 1, samples)
-    uu, vv = np.meshgrid(us, vs)
-    o, d = model.unproject(np.column_stack([uu.ravel(), vv.ravel()]))
-    o, d = o.reshape(samples, samples, 3), d.reshape(samples, samples, 3)
-    fin = np.isfinite(o).all(axis=2) & np.isfinite(d).all(axis=2)
+    uu, vv = np.meshgrid(np.linspace(0, w - 1, samples), np.linspace(0, h - 1, samples))
+    px = np.column_stack([uu.ravel(), vv.ravel()])
+    o, d = model.unproject(px)
+    fin = np.isfinite(o).all(axis=1) & np.isfinite(d).all(axis=1)
     if fin.sum() < 3:
         raise SynthError("the model has too few defined rays to find its camera frame")
     given = getattr(model, "center", None)
     center = (np.asarray(given, float) if given is not None
               else nearest_point_to_rays(o[fin], d[fin]))
-    c = (w - 1) / 2.0, (h - 1) / 2.0
-    step_u = max((w - 1) / (samples - 1), 1e-9)
-    oc, dc = model.unproject(np.array([[c[0], c[1]], [c[0] + step_u, c[1]], [c[0] - step_u, c[1]]]))
-    if np.isfinite(dc).all():
-        z, dx = dc[0], dc[1] - dc[2]
-    else:
-        cand = np.argwhere(fin[:, :-1] & fin[:, 1:])
-        if len(cand) == 0:
-            raise SynthError("the model has no two neighbouring defined rays")
-        dist = (uu[cand[:, 0], cand[:, 1]] - c[0]) ** 2 + (vv[cand[:, 0], cand[:, 1]] - c[1]) ** 2
-        i, j = cand[np.argmin(dist)]
-        z, dx = d[i, j], d[i, j + 1] - d[i, j]
+    z, du, dv = _centre_ray_and_slopes(model, px[fin], d[fin], max((w - 1) / (samples - 1), 1e-9))
     z = z / np.linalg.norm(z)
-    x = dx - (dx @ z) * z
+    x = du - (du @ z) * z
     x = x / np.linalg.norm(x)
-    return center, np.column_stack([x, np.cross(z, x), z])
+    y = dv - (dv @ z) * z - (dv @ x) * x
+    n = np.linalg.norm(y)
+    y = np.cross(z, x) if not np.isfinite(n) or n < 1e-12 else y / n
+    return center, np.column_stack([x, y, z])
+
+
+def _centre_ray_and_slopes(model, px, d, step):
+    """(direction at the image centre, its change per pixel along u, along v): by central
+    differences when the centre and its four neighbours are calibrated, else the mean
+    of the sampled unit directions ``d`` (at pixels ``px``) and a least-squares linear
+    fit of them over the pixels."""
+    w, h = model.image_size
+    c = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
+    offs = np.array([[0, 0], [step, 0], [-step, 0], [0, step], [0, -step]])
+    _o, dc = model.unproject(c + offs)
+    if np.isfinite(dc).all():
+        dc = dc / np.linalg.norm(dc, axis=1, keepdims=True)
+        return dc[0], dc[1] - dc[2], dc[3] - dc[4]
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    A = np.column_stack([np.ones(len(px)), px - px.mean(axis=0)])
+    coef, *_ = np.linalg.lstsq(A, d, rcond=None)
+    return d.mean(axis=0), coef[1], coef[2]
 
 
 def nearest_point_to_rays(origins: np.ndarray, directions: np.ndarray) -> np.ndarray:

@@ -176,11 +176,10 @@ class ChainingPage(StepPage):
             return
         if p.job is None:
             self.summary.setText(
-                f"{self.model_label()}: {len(cal.image_ids)} grids posed, final reprojection "
-                f"RMS {cal.rms_px():.3f} px (each point projected through the calibrated model, "
-                f"outliers left out), ray–point RMS {cal.ray_point_rms():.4g}, "
-                f"{cal.time_s:.1f} s. A step's “bundle ≈ … px” is the bundle adjustment's own "
-                "first-order figure (ray–point residuals scaled to pixels), so it differs a little"
+                f"{self.model_label()}: {len(cal.image_ids)} grids posed · final reprojection "
+                f"RMS <b>{cal.rms_px():.3f} px</b> (through the model, outliers left out; a "
+                "step's “bundle ≈” is the bundle's first-order figure) · ray–point RMS "
+                f"{cal.ray_point_rms():.4g} · {cal.time_s:.1f} s"
                 + ("<br><span style='color:#ffcf70'>⚠ the matches changed since: press Calibrate "
                    "to update</span>" if p.stale() else ""))
         self.steps.blockSignals(True)
