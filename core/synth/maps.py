@@ -98,6 +98,34 @@ class RemapTable:
         return out
 
 
+#: the two tones (RGB, 0-255) of the hatch over the part of a view a model does not image
+UNIMAGED_RGB = ((92, 70, 128), (58, 46, 82))
+
+
+def mark_unimaged(image: np.ndarray, valid: np.ndarray, period: int = 8) -> np.ndarray:
+    """A copy of a view ``image`` (H, W[, C]) whose pixels where ``valid`` (H, W) is False
+    — rays the model does not image: uncalibrated, or outside the source image — are
+    hatched in two violet tones (:data:`UNIMAGED_RGB`; their grey levels for a grey
+    image), never plain black, so that they do not read as dark scenery."""
+    img = np.array(image, copy=True)
+    bad = ~np.asarray(valid, bool)
+    if not bad.any():
+        return img
+    h, w = bad.shape
+    vv, uu = np.mgrid[0:h, 0:w]
+    stripe = ((uu + vv) // max(1, period // 2)) % 2 == 0
+    scale = (np.iinfo(img.dtype).max / 255.0 if np.issubdtype(img.dtype, np.integer) else 1 / 255.0)
+    for tone, where in zip(UNIMAGED_RGB, (stripe, ~stripe)):
+        m = bad & where
+        rgb = np.asarray(tone, float) * scale
+        if img.ndim == 3 and img.shape[2] >= 3:
+            img[m, :3] = rgb.astype(img.dtype)
+            img[m, 3:] = np.asarray(255 * scale).astype(img.dtype)  # opaque alpha, if any
+        else:
+            img[m] = np.asarray(rgb @ [0.299, 0.587, 0.114]).astype(img.dtype)
+    return img
+
+
 def _scalar(value: float, img: np.ndarray):
     channels = 1 if img.ndim == 2 else img.shape[2]
     return (float(value),) * max(channels, 1) + (0.0,) * (4 - max(channels, 1))

@@ -1,5 +1,6 @@
 """Export page: undistorted images can look the way the Perspective views step looks (its
-yaw, pitch, roll and FOV), and a model file that cannot be made says so in plain words."""
+yaw, pitch, roll and FOV), their part not imaged is hatched and its fraction logged, and a
+model file that cannot be made says so in plain words."""
 from __future__ import annotations
 
 import cv2
@@ -10,7 +11,7 @@ pytest.importorskip("pytestqt")
 
 from app.steps.export.presenter import run_export  # noqa: E402
 from core.calib.compare import calibrate  # noqa: E402
-from core.synth import PinholeView, undistort_image  # noqa: E402
+from core.synth import UNIMAGED_RGB, PinholeView, perspective_map, undistort_image  # noqa: E402
 
 
 def test_the_export_takes_the_perspective_views_orientation(qtbot, win, sim_matches, tmp_path):
@@ -43,10 +44,17 @@ def test_the_export_takes_the_perspective_views_orientation(qtbot, win, sim_matc
     assert log[0].startswith("wrote")
     got = cv2.imread(str(tmp_path / "out" / "undistorted" / f"{ms.ids()[0]}.png"))[..., ::-1]
     cal = win.state.calibrations["pinhole"]
-    want = undistort_image(cal.model, img, PinholeView.make((160, 120), fov=60, yaw=30, pitch=-10, roll=5))
+    view = PinholeView.make((160, 120), fov=60, yaw=30, pitch=-10, roll=5)
+    want = undistort_image(cal.model, img, view)
     straight = undistort_image(cal.model, img, PinholeView.make((160, 120), fov=60))
-    assert np.abs(got.astype(int) - want.astype(int)).mean() < 1.0
-    assert np.abs(got.astype(int) - straight.astype(int)).mean() > 10.0
+    ok = perspective_map(cal.model, view).valid
+    assert 0.3 < ok.mean() < 1.0  # looking 30° right: part of the view is off the image
+    assert np.abs(got[ok].astype(int) - want[ok].astype(int)).mean() < 1.0
+    assert np.abs(got[ok].astype(int) - straight[ok].astype(int)).mean() > 10.0
+    # the part not imaged is hatched in the two tones, not black, and the log says how much
+    tones = {tuple(c) for c in got[~ok].reshape(-1, 3)}
+    assert tones == {tuple(t) for t in UNIMAGED_RGB}
+    assert f"({ok.mean():.0%} of the view imaged; the rest hatched)" in log[0]
 
 
 def test_colmap_refusal_reads_well(tmp_path):

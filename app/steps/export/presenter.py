@@ -5,7 +5,8 @@ background (ray tables, the model, undistorted images), keep the log.
     p.export({"folder": "out", "rays": True, "ray_formats": ["npz"], "frame": "grid:0",
               "dense": False, "step": 8, "model_formats": ["json"], "undistort": False,
               "images": [], "fov": 100.0, "size": [800, 600],
-              "yaw": 0.0, "pitch": 0.0, "roll": 0.0})   # degrees; 0: the camera's own view
+              "yaw": 0.0, "pitch": 0.0, "roll": 0.0,    # degrees; 0: the camera's own view
+              "shade": True})    # hatch the part of a view the model does not image
     p.last_log                     # one line per file once the job has finished
 
 Each file is written atomically by ``core.io``; a file that cannot be made is
@@ -24,7 +25,7 @@ from core.io.model_io import ModelFileError, save_model
 from core.io.raytable import RayTableError, ray_table, save_ray_table
 from core.jobs import Reporter
 from core.models import ModelError
-from core.synth import PinholeView, SynthError, undistort_image
+from core.synth import PinholeView, SynthError, mark_unimaged, perspective_map
 from core.synth.perspective import require_central
 
 MODEL_FILES = {"json": "model.json", "yaml": "model.yaml", "colmap": "cameras.txt"}
@@ -53,6 +54,24 @@ def write_image(path: Path, image_rgb) -> None:
     atomic_write_bytes(path, buf.tobytes())
 
 
+def export_view(opts: dict) -> PinholeView:
+    """The virtual pinhole camera of the undistorted images of ``opts``."""
+    return PinholeView.make(tuple(opts["size"]), fov=opts["fov"], yaw=float(opts.get("yaw", 0.0)),
+                            pitch=float(opts.get("pitch", 0.0)), roll=float(opts.get("roll", 0.0)))
+
+
+def write_undistorted(path: Path, remap, image, source: str | None, shade: bool) -> str:
+    """Write ``image`` seen through ``remap``, the part the model does not image hatched
+    when ``shade``; returns the log's note on the imaged fraction."""
+    if image is None:
+        raise FileNotFoundError(f"cannot read {source}")
+    path.parent.mkdir(exist_ok=True)
+    out = remap.apply(image)
+    write_image(path, mark_unimaged(out, remap.valid) if shade else out)
+    return (f" ({remap.valid.mean():.0%} of the view imaged"
+            + ("; the rest hatched)" if shade else ")"))
+
+
 def run_export(cal, matches, cache_get, opts: dict, progress=None, cancel=None) -> list[str]:
     """Write the planned files into ``opts['folder']``; returns one line per file.
 
@@ -63,10 +82,10 @@ def run_export(cal, matches, cache_get, opts: dict, progress=None, cancel=None) 
     folder.mkdir(parents=True, exist_ok=True)
     plan = plan_export(opts)
     rep = Reporter(progress, cancel, total=len(plan))
-    log, table, view = [], None, None
+    log, table, remap = [], None, None
     for kind, name, iid in plan:
         rep.check()
-        path = folder / name
+        path, note = folder / name, ""
         try:
             if kind == "rays":
                 if table is None:
@@ -76,19 +95,12 @@ def run_export(cal, matches, cache_get, opts: dict, progress=None, cancel=None) 
             elif kind == "model":
                 save_model(path, cal.model)
             else:
-                if view is None:
+                if remap is None:
                     require_central(cal.model)
-                    view = PinholeView.make(tuple(opts["size"]), fov=opts["fov"],
-                                            yaw=float(opts.get("yaw", 0.0)),
-                                            pitch=float(opts.get("pitch", 0.0)),
-                                            roll=float(opts.get("roll", 0.0)))
-                src = matches[iid]
-                img = cache_get(src.path)
-                if img is None:
-                    raise FileNotFoundError(f"cannot read {src.path}")
-                path.parent.mkdir(exist_ok=True)
-                write_image(path, undistort_image(cal.model, img, view))
-            log.append(f"wrote {path}")
+                    remap = perspective_map(cal.model, export_view(opts))
+                note = write_undistorted(path, remap, cache_get(matches[iid].path),
+                                         matches[iid].path, opts.get("shade", True))
+            log.append(f"wrote {path}{note}")
         except (RayTableError, ModelFileError, ModelError, SynthError, OSError, KeyError) as e:
             log.append(f"skipped {name}: {str(e).splitlines()[0] if str(e) else type(e).__name__}")
         rep.step(name)

@@ -109,12 +109,17 @@ class ExportPage(StepPage):
                                  "the Perspective views step (else: the camera's own direction)")
         self.view_note = QLabel()
         self.view_note.setObjectName("hint")
+        self.shade = QCheckBox("hatch the part the model does not image (not black)")
+        self.shade.setChecked(True)
+        self.shade.setToolTip("a generic model images only where grids were seen; the log "
+                              "gives each view's imaged fraction")
         self.images = QListWidget()
         self.images.setSelectionMode(QAbstractItemView.SelectionMode.ExtendedSelection)
         self.use_view.toggled.connect(self._show_view)
         ul.addRow(self.undistort)
         ul.addRow("Direction", self.use_view)
         ul.addRow("", self.view_note)
+        ul.addRow("Not imaged", self.shade)
         ul.addRow("Images", row(self.all_images, self.sel_images))
         ul.addRow("Field of view", self.fov)
         ul.addRow("Size", row(self.width_, QLabel("×"), self.height_))
@@ -191,7 +196,7 @@ class ExportPage(StepPage):
             "model_formats": [f for f, w in (("json", self.json), ("yaml", self.yaml),
                                              ("colmap", self.colmap)) if w.isChecked()],
             "undistort": self.undistort.isChecked() and self.undistort.isEnabled(),
-            "images": ids, "fov": float(self.fov.value()),
+            "images": ids, "fov": float(self.fov.value()), "shade": self.shade.isChecked(),
             "size": [self.width_.value(), self.height_.value()],
         }
 

@@ -21,7 +21,7 @@ from PySide6.QtCore import QObject, Signal
 
 from app.jobs import LatestOnly
 from core.models import ParametricModel
-from core.synth import (EXACTNESS_NOTE, PinholeView, SynthError, approximate_center,
+from core.synth import (EXACTNESS_NOTE, PinholeView, SynthError, approximate_center, mark_unimaged,
                         depth_view_map, perspective_map)
 from core.synth.perspective import require_central
 
@@ -89,7 +89,8 @@ def footprint(table, samples: int = 64) -> np.ndarray:
 
 
 def render(request: ViewRequest):
-    """Worker: (view image (H, W, 3) uint8, footprint (K, 2), valid fraction, scene):
+    """Worker: (view image (H, W, 3) uint8, the part not imaged hatched, footprint
+    (K, 2), imaged fraction, scene):
     scene is None for a central model, else the (surface, depth) the view is exact for."""
     r = request
     view = PinholeView.make(r.size, fov=r.fov, yaw=r.yaw, pitch=r.pitch, roll=r.roll)
@@ -103,7 +104,16 @@ def render(request: ViewRequest):
             depth = default_depth(r.model, center, targets)
         table = depth_view_map(r.model, view, depth, surface, center, r.step, **tol)
         scene = (surface, float(depth))
-    return table.apply(r.image), footprint(table), float(table.valid.mean()), scene
+    # the part the model does not image is hatched, not black (it is no dark scenery)
+    return (mark_unimaged(table.apply(r.image), table.valid), footprint(table),
+            float(table.valid.mean()), scene)
+
+
+def unimaged_reason(model) -> str:
+    """Why part of a view of ``model`` is not imaged: the words under the view."""
+    if isinstance(model, ParametricModel):
+        return "outside the source image"
+    return "not calibrated (no grid was seen there) or outside the image"
 
 
 def exactness_note(kind: str, surface: str, depth: float) -> str:

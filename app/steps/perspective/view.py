@@ -16,7 +16,7 @@ from PySide6.QtWidgets import (QAbstractSpinBox, QComboBox, QDoubleSpinBox, QFor
 from app.images import ImageCache
 from app.steps.base import StepPage, column, fill, row
 from app.steps.perspective.presenter import (KIND_NAMES, LIVE_SIZE, PerspectivePresenter,
-                                             exactness_note)
+                                             exactness_note, unimaged_reason)
 from widgets.image_view import ImageCanvas
 from widgets.look_view import LookView
 
@@ -200,6 +200,7 @@ class PerspectivePage(StepPage):
             where = f" · {surface} at {depth:g}"
         self.look.set_message(f"FOV {r.fov:.0f}° · yaw {r.yaw:.0f}° · pitch {r.pitch:.0f}° · "
                               f"roll {r.roll:.0f}°{where} · {frac:.0%} of the view is imaged"
+                              + (f" (hatched: {unimaged_reason(r.model)})" if frac < 1 else "")
                               + (" · refining…" if r.is_preview() else ""))
         self.source.clear_lines()
         self.source.add_polyline(fp, rgb=(80, 170, 255), width=2.5)
