@@ -27,7 +27,7 @@ def test_the_uncalibrated_part_is_hatched_and_counted(qtbot, win, tmp_path):
     page.set_angles(fov=60, yaw=0, pitch=0, roll=0)
     qtbot.waitUntil(lambda: page.presenter.up_to_date() and "FOV 60°" in page.look.message, timeout=60_000)
     view = page.presenter.last_result[0]  # the image on show
-    assert "of the view is imaged (hatched: not calibrated" in page.look.message
+    assert "of the view is imaged (hatched: not calibrated, no grid seen there)" in page.look.message
     frac = float(page.look.message.split("% of the view")[0].split("·")[-1])
     assert 1 <= frac < 99
     tones = {tuple(c) for c in view.reshape(-1, 3)}

@@ -112,8 +112,8 @@ def render(request: ViewRequest):
 def unimaged_reason(model) -> str:
     """Why part of a view of ``model`` is not imaged: the words under the view."""
     if isinstance(model, ParametricModel):
-        return "outside the source image"
-    return "not calibrated (no grid was seen there) or outside the image"
+        return "off the source image"
+    return "not calibrated, no grid seen there"
 
 
 def exactness_note(kind: str, surface: str, depth: float) -> str:
