@@ -37,6 +37,7 @@ class _Plot(pg.PlotWidget):
         """Remove every item, the message too, and show the axes again (``clear`` is the
         plot item's own, bound on the instance by pg.PlotWidget)."""
         self.getPlotItem().clear()
+        self.getPlotItem().enableAutoRange()  # a message fixed the range at 0…1
         self.message = ""
         for side in ("left", "bottom"):
             self.getPlotItem().showAxis(side)
@@ -169,7 +170,8 @@ class MatrixView(pg.GraphicsLayoutWidget):
         names = len(labels) <= 12
         self.plot.getAxis("left").setTicks([[(i, f"{i + 1}  {labels[i]}" if names else str(i + 1))
                                              for i in range(0, len(labels), step)]])
-        self.plot.getAxis("bottom").setTicks([[(i, str(i + 1)) for i in range(0, len(labels), step)]])
+        across = tick_step(len(labels), max(2, int(self.width() / 34)))  # ~34 px per number
+        self.plot.getAxis("bottom").setTicks([[(i, str(i + 1)) for i in range(0, len(labels), across)]])
         if mark is not None and 0 <= mark < len(m):
             pen = pg.mkPen((255, 176, 32), width=2)
             for rect in ((mark - 0.5, -0.5, 1, len(m)), (-0.5, mark - 0.5, len(m), 1)):

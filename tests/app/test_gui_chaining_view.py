@@ -37,7 +37,7 @@ def test_before_a_run_the_plots_say_so(chain):
     assert page.spectrum.message and page.overlap.message
 
 
-def test_24_grids_labelled_by_row_number_without_crowding(chain):
+def test_24_grids_labelled_by_row_number_without_crowding(qtbot, chain):
     win, page = chain
     p, ids = page.presenter, win.state.matches.ids()
     labels = p.grid_labels()
@@ -50,6 +50,14 @@ def test_24_grids_labelled_by_row_number_without_crowding(chain):
     left = page.overlap.plot.getAxis("left")._tickLevels[0]
     assert all(text.strip().isdigit() for _pos, text in left)  # numbers, no names
     assert 2 <= len(left) <= max(2, page.overlap.height() // 22)
+    bottom = page.overlap.plot.getAxis("bottom")._tickLevels[0]
+    assert 2 <= len(bottom) <= max(2, page.overlap.width() // 34)
+    # a message, then values: the plot ranges over the values again, not the message's 0…1
+    page.spectrum.show_message("after a calibration")
+    page.spectrum.set_values([1.0, 0.1, 1e-3])
+    qtbot.wait(20)
+    (_x0, _x1), (y0, y1) = page.spectrum.getViewBox().viewRange()
+    assert y0 < -2.5 and y1 >= 0
 
 
 @pytest.fixture
