@@ -64,7 +64,7 @@ from core.calib.result import Calibration
 from core.calib.sides import SIDE_FLIP, apply_mirror, side_flip_set
 from core.calib.starts import linear_start, pushbroom_start, warm_start
 from core.jobs import Reporter
-from core.matches import MatchSet
+from core.matches import MatchSet, observation_weights
 
 __all__ = ["KINDS", "SIDE_FLIP", "CalibrationError", "ChainOptions", "bundle_problem",
            "calibrate_generic", "fit_axis", "hull_areas", "overlap_matrix",
@@ -174,9 +174,24 @@ def _grids_of(matches: MatchSet, exclude) -> list:
     for im in matches.accepted():
         if im.image_id in excl:
             continue
-        px, X = im.active()
-        grids.append((im.image_id, px, X))
+        m = im.active_mask & (observation_weights(im) > 0)   # unstable corners left out
+        grids.append((im.image_id, im.pixels[m], im.points[m]))
     return grids
+
+
+def _table_weights(table, matches: MatchSet, decimals: int = 6) -> np.ndarray:
+    """(K, P) weight of each table entry: :func:`core.matches.observation_weights` of the
+    grid's own corner at that pixel (docs/algorithms.md §6.1), 1 for interpolated entries."""
+    W = np.ones(table.Q.shape[:2])
+    lookup = {tuple(p): i for i, p in enumerate(np.round(table.pixels, decimals))}
+    for k, iid in enumerate(table.image_ids):
+        im = matches[str(iid)]
+        w = observation_weights(im)
+        for q, wi in zip(np.round(im.pixels, decimals), w):
+            p = lookup.get(tuple(q))
+            if p is not None and wi > 0 and not table.interpolated[k, p]:
+                W[k, p] = wi
+    return W
 
 
 def _looks_pushbroom(matches: MatchSet, exclude) -> bool:
@@ -229,6 +244,7 @@ def _prepare(matches: MatchSet, kind: str, opts: ChainOptions, progress, cancel)
     else:
         ref = ids.index(str(opts.reference))
     ch = ChainState(table, kind, table.planar, opts.robust, rep)
+    ch.obs_weight = _table_weights(table, matches)
     ch.notes.update(reference=ids[ref], suggested_reference=ids[suggested], overlap=overlap,
                     overlap_ids=tuple(ids), areas_px2=areas, planar=table.planar,
                     requested_kind=kind, mirror=bool(opts.mirror),

@@ -71,6 +71,7 @@ class ChainState:
         self.origins = np.full((P, 3), np.nan)
         self.directions = np.full((P, 3), np.nan)
         self.drop = np.zeros((K, P), bool)     # observations removed as outliers
+        self.obs_weight = np.ones((K, P))      # per-observation weights (docs/algorithms.md §6.1)
         self.steps: list[ChainStep] = []
         self.last_ba_size = 0
         self.notes: dict = {}
@@ -142,9 +143,11 @@ class ChainState:
                       self.t[self.posed], center=self.center,
                       axis_point=None if self.axis is None else self.axis[0],
                       axis_dir=None if self.axis is None else self.axis[1])
+        obs = np.concatenate(obs)
         if weights:
-            prob = prob.with_weights(reprojection_weights(prob, st, self.table.pixels[rays]))
-        return prob, st, rays, np.concatenate(obs)
+            W = reprojection_weights(prob, st, self.table.pixels[rays])
+            prob = prob.with_weights(W * self.obs_weight[obs[:, 0], obs[:, 1]][:, None, None])
+        return prob, st, rays, obs
 
     def adopt(self, st: RayState, rays):
         self.origins[:] = np.nan

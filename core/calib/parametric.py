@@ -35,7 +35,7 @@ from core.calib.uncertainty import parameter_covariance
 from core.errors import RaycalError
 from core.geometry import pose_vectors, poses_from_vectors
 from core.jobs import Cancelled, Reporter, is_cancelled
-from core.matches import MatchSet
+from core.matches import MatchSet, observation_weights
 from core.models import FisheyeModel, PinholeModel, UnifiedModel
 from core.models.base import ModelError
 
@@ -48,7 +48,8 @@ class Observations:
 
     image_ids: (K,) ids; pixels (N, 2) px; points (N, 3) target coordinates;
     image_index (N,) index into image_ids; rows (N,) index of the point inside its
-    ImageMatches (so results can be written back).
+    ImageMatches (so results can be written back); weights (N,) multiply each
+    observation's pixel residual (None: all 1).
     """
 
     image_ids: tuple[str, ...]
@@ -56,24 +57,35 @@ class Observations:
     points: np.ndarray
     image_index: np.ndarray
     rows: np.ndarray
+    weights: np.ndarray | None = None
 
     @classmethod
-    def from_matches(cls, matches: MatchSet, exclude=()) -> "Observations":
-        ids, px, X, idx, rows = [], [], [], [], []
+    def from_matches(cls, matches: MatchSet, exclude=(), weighted: bool = True) -> "Observations":
+        """The accepted images' active observations. weighted: each observation carries
+        :func:`core.matches.observation_weights` (1/σ relative to the image's median σ,
+        1 where σ is unknown); the corners that rule gives weight 0 (refinement unstable)
+        are left out of the fit. weighted=False: every active observation, weight 1."""
+        ids, px, X, idx, rows, ws = [], [], [], [], [], []
         for im in matches.accepted():
             if im.image_id in exclude:
                 continue
-            m = im.active_mask
+            w = observation_weights(im) if weighted else np.ones(len(im))
+            m = im.active_mask & (w > 0)
+            if not m.any():
+                continue
             k = len(ids)
             ids.append(im.image_id)
             px.append(im.pixels[m])
             X.append(im.points[m])
             idx.append(np.full(m.sum(), k))
             rows.append(np.flatnonzero(m))
+            ws.append(w[m])
         if not ids:
             raise CalibrationError("no accepted image with points to calibrate from")
+        w = np.concatenate(ws)
         return cls(tuple(ids), np.concatenate(px), np.concatenate(X),
-                   np.concatenate(idx), np.concatenate(rows))
+                   np.concatenate(idx), np.concatenate(rows),
+                   None if np.all(w == 1.0) else w)
 
     def of(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         m = self.image_index == k
@@ -162,7 +174,8 @@ def poses_for(model, obs: Observations) -> tuple[np.ndarray, np.ndarray]:
 # --- bundle adjustment -------------------------------------------------------------------
 def bundle_reprojection(model, obs: Observations, R, t, *, loss="linear", f_scale=1.0,
                         fix_model=False, max_nfev=300, cancel=None):
-    """Minimise Σ‖project(R_k X + t_k) − q‖² over model parameters and poses.
+    """Minimise Σ w²‖project(R_k X + t_k) − q‖² over model parameters and poses
+    (w: ``obs.weights``, 1 when None).
 
     Returns (model, R (K,3,3), t (K,3), scipy result). The Jacobian is sparse: each
     observation depends on the model parameters and on its own image's 6 pose
@@ -180,6 +193,8 @@ def bundle_reprojection(model, obs: Observations, R, t, *, loss="linear", f_scal
         Rk, tk = poses_from_vectors(x[npar:])
         return m, Rk, tk
 
+    w = None if obs.weights is None else np.asarray(obs.weights, float)[:, None]
+
     def residual(x):
         if is_cancelled(cancel):
             raise Cancelled("cancelled")
@@ -189,7 +204,7 @@ def bundle_reprojection(model, obs: Observations, R, t, *, loss="linear", f_scal
             return np.full(2 * len(obs.pixels), INVISIBLE_PX)
         r = m.project(transform(Rk, tk, obs.image_index, obs.points)) - obs.pixels
         r[~np.isfinite(r)] = INVISIBLE_PX
-        return r.ravel()
+        return (r if w is None else r * w).ravel()
 
     n = len(obs.pixels)
     cols_pose = npar + 6 * obs.image_index          # (n,) first pose column of each obs
@@ -263,13 +278,16 @@ def fit_parametric(name: str, obs: Observations, size, *, init=None, loss="linea
 
 
 def calibrate_parametric(matches: MatchSet, name: str, *, image_size=None, exclude=(),
-                         robust: bool = False, init_model=None, progress=None, cancel=None):
+                         robust: bool = False, init_model=None, weighted: bool = True,
+                         progress=None, cancel=None):
     """Fit parametric model ``name`` ("pinhole", "fisheye", "unified") to a match set.
 
     Returns a :class:`core.calib.result.Calibration` in the camera frame with
     reprojection residuals per image, the parameter covariance and warnings in
     ``record``/``warnings`` (see :mod:`core.calib.uncertainty`). ``init_model`` (a model
     of the same class) replaces the initial search, e.g. for cross-validation folds.
+    weighted: residuals weighted by the corners' uncertainty, unstable corners left out
+    (:meth:`Observations.from_matches`; the rule: docs/algorithms.md, "Corner uncertainty").
     """
     if name not in PARAMETRIC_MODELS:
         raise CalibrationError(f"unknown parametric model {name!r}; choose one of {', '.join(PARAMETRIC_MODELS)}")
@@ -278,7 +296,7 @@ def calibrate_parametric(matches: MatchSet, name: str, *, image_size=None, exclu
         raise CalibrationError("the image size is unknown; give image_size")
     t0 = time.perf_counter()
     rep = Reporter(progress, cancel, total=2)
-    obs = Observations.from_matches(matches, exclude)
+    obs = Observations.from_matches(matches, exclude, weighted)
     if len(obs.image_ids) < 2:
         raise CalibrationError(f"{name} calibration needs at least 2 images, got {len(obs.image_ids)}")
     loss, f_scale = ("soft_l1", 1.0) if robust else ("linear", 1.0)
