@@ -9,6 +9,7 @@ from core.matches import AUTO, EDITED, REJECTED
 STATUS_RGB = {AUTO: (64, 200, 96), EDITED: (255, 176, 32), REJECTED: (230, 60, 60)}
 FAILED_RGB = (140, 140, 150)
 SELECTED_RGB = (80, 170, 255)
+UNSTABLE_RGB = (235, 60, 235)   # ring of a corner whose refinement was unstable
 ACCENT_RGB = (80, 170, 255)
 
 # A perceptual blue -> yellow -> red ramp (control points of a viridis-like map, then red).

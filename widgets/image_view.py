@@ -17,7 +17,7 @@ import pyqtgraph as pg
 from PySide6.QtCore import QPointF, Qt, Signal
 from PySide6.QtWidgets import QVBoxLayout, QWidget
 
-from widgets.colors import SELECTED_RGB
+from widgets.colors import SELECTED_RGB, UNSTABLE_RGB
 
 pg.setConfigOptions(antialias=True)
 
@@ -32,13 +32,16 @@ class PointsItem(pg.ScatterPlotItem):
         self.rgb = np.zeros((0, 3), np.uint8)
         self.editable = False
         self.selected: int | None = None
+        self.marked = np.zeros(0, bool)    # drawn apart: a square with an UNSTABLE_RGB ring
         self._drag: int | None = None
         self._offset = QPointF(0, 0)
         self.sigClicked.connect(self._clicked)
 
-    def set_points(self, xy, rgb, editable: bool) -> None:
+    def set_points(self, xy, rgb, editable: bool, marked=None) -> None:
         self.xy = np.asarray(xy, float).reshape(-1, 2).copy()
         self.rgb = np.asarray(rgb, np.uint8).reshape(-1, 3)
+        self.marked = (np.zeros(len(self.xy), bool) if marked is None
+                       else np.asarray(marked, bool).reshape(-1))
         self.editable = editable
         if self.selected is not None and self.selected >= len(self.xy):
             self.selected = None
@@ -49,13 +52,16 @@ class PointsItem(pg.ScatterPlotItem):
         self._redraw()
 
     def _redraw(self) -> None:
-        pens, brushes, sizes = [], [], []
+        pens, brushes, sizes, symbols = [], [], [], []
         for i, c in enumerate(self.rgb):
-            sel = i == self.selected
-            pens.append(pg.mkPen(SELECTED_RGB if sel else (15, 15, 15), width=2.5 if sel else 1))
+            sel, mark = i == self.selected, bool(self.marked[i])
+            edge = SELECTED_RGB if sel else UNSTABLE_RGB if mark else (15, 15, 15)
+            pens.append(pg.mkPen(edge, width=2.5 if sel or mark else 1))
             brushes.append(pg.mkBrush(*c, 220))
-            sizes.append(13 if sel else 9)
-        self.setData(pos=self.xy, pen=pens, brush=brushes, size=sizes, data=np.arange(len(self.xy)))
+            sizes.append(13 if sel or mark else 9)
+            symbols.append("s" if mark else "o")
+        self.setData(pos=self.xy, pen=pens, brush=brushes, size=sizes, symbol=symbols,
+                     data=np.arange(len(self.xy)))
 
     def _clicked(self, _item, points, _ev) -> None:
         if len(points):
@@ -167,8 +173,9 @@ class ImageView(ImageCanvas):
         self.scene().sigMouseMoved.connect(self._moved)
         self.scene().sigMouseClicked.connect(self._clicked)
 
-    def set_points(self, pixels, rgb, editable: bool = True) -> None:
-        self.points.set_points(pixels, rgb, editable)
+    def set_points(self, pixels, rgb, editable: bool = True, marked=None) -> None:
+        """marked: (N,) bool points drawn apart (the Review's unstable corners)."""
+        self.points.set_points(pixels, rgb, editable, marked)
 
     def select_point(self, index: int | None) -> None:
         self.points.select(index)

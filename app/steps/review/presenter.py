@@ -16,7 +16,7 @@ from app.job_control import JobControl
 from app.undo import push_edit
 from core.edits import (AddPoint, DeletePoint, EditError, MovePoint, RedetectImage, RejectImage,
                         RestoreImage)
-from core.matches import EDITED, REJECTED, STATUS_NAMES
+from core.matches import AUTO, EDITED, FLAG_UNSTABLE, REJECTED, STATUS_NAMES
 from core.targets import DetectOptions, TargetError, detect_image, parse_target
 
 USABLE = ("ok", "partial")
@@ -59,6 +59,17 @@ class ReviewPresenter(QObject):
         """The ImageMatches on show, or None."""
         return self.ctx.state.matches.images.get(self.current) if self.current is not None else None
 
+    @staticmethod
+    def unstable(im) -> np.ndarray:
+        """(N,) bool: detected corners whose refinement was unstable and that are left
+        out of calibration (weight 0, docs/algorithms.md §6.1) until the user moves or
+        restores them."""
+        return ((np.asarray(im.point_flags) & FLAG_UNSTABLE) != 0) & (im.point_status == AUTO)
+
+    def n_unstable(self) -> int:
+        """Unstable corners over the images calibration uses."""
+        return int(sum(self.unstable(im).sum() for im in self.ctx.state.matches.accepted()))
+
     def residuals(self, image_id: str) -> np.ndarray | None:
         """(N,) residual lengths px of this image under the model in use, or None."""
         _name, cal = self.ctx.state.chosen_calibration()
@@ -81,6 +92,9 @@ class ReviewPresenter(QObject):
             if key in q:
                 v = q[key]
                 lines.append(f"{label}: {v:.3f}" if isinstance(v, float) else f"{label}: {v}")
+        unstable = self.unstable(im)
+        if unstable.any():
+            lines.append(f"unstable corners: {int(unstable.sum())} (left out of calibration)")
         res = self.residuals(im.image_id)
         if res is not None:
             ok = np.isfinite(res) & im.active_mask
@@ -92,6 +106,11 @@ class ReviewPresenter(QObject):
                          f"({u:.2f}, {v:.2f}) px, {STATUS_NAMES.get(int(im.point_status[selected]))}")
             X = im.points[selected]
             lines.append(f"target ({X[0]:g}, {X[1]:g}, {X[2]:g})")
+            sig = float(im.sigma_px[selected])
+            if np.isfinite(sig):
+                lines.append(f"corner σ {sig:.3f} px")
+            if unstable[selected]:
+                lines.append("refinement unstable: left out of calibration (move it to use it)")
             if res is not None and np.isfinite(res[selected]):
                 lines.append(f"residual {res[selected]:.3f} px")
         return lines
@@ -184,4 +203,5 @@ class ReviewPresenter(QObject):
         ms = self.ctx.state.matches
         if not ms.images:
             return "nothing detected"
-        return f"{len(ms.accepted())}/{len(ms)} usable"
+        n = self.n_unstable()
+        return f"{len(ms.accepted())}/{len(ms)} usable" + (f", {n} unstable corners" if n else "")

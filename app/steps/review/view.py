@@ -21,7 +21,8 @@ from widgets.thumbnails import FILTERS, ThumbItem, ThumbnailList
 
 KEYS = ("<b>Keys</b>: ←/→ or P/N previous/next · A accept · R reject · "
         "Del delete point · Ins add point · drag a point to move it · "
-        "Ctrl+Z / Ctrl+Shift+Z undo/redo")
+        "Ctrl+Z / Ctrl+Shift+Z undo/redo<br>Magenta squares: corners whose refinement "
+        "was unstable, left out of calibration until moved")
 
 
 class RedetectDialog(QDialog):
@@ -174,7 +175,8 @@ class ReviewPage(StepPage):
         if self.color_by.currentData() == "residual" and res is not None:
             rgb = residual_rgb(res)
             rgb[im.point_status == REJECTED] = status_rgb(np.array([REJECTED]))[0]
-        self.view.set_points(im.pixels, rgb, editable=im.status != REJECTED)
+        self.view.set_points(im.pixels, rgb, editable=im.status != REJECTED,
+                             marked=self.presenter.unstable(im))
         self.loupe.set_points(im.pixels, rgb)
         self.reject_btn.setText("Restore image" if im.status == REJECTED else "Reject image")
         self._update_info()
