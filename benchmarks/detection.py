@@ -17,7 +17,8 @@ Prints markdown tables:
    (``compare_models`` on Raycal's corners), fitted on each corner set;
 3. simulator renders with known corners (pinhole, fisheye beyond 180°, catadioptric;
    clean, blurred, noisy), board fully visible: boards found, corner error RMS and
-   p99 of each detector, and Raycal's RMS over SB's on the views SB finds.
+   p99 of each detector (Raycal also on its stable corners: calibration leaves the
+   unstable ones out), and Raycal's RMS over SB's on the views SB finds.
 """
 from __future__ import annotations
 
@@ -32,7 +33,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from core.calib.compare import compare_models
-from core.matches import ImageMatches, MatchSet
+from core.matches import FLAG_UNSTABLE, ImageMatches, MatchSet
 from core.sim import make_camera
 from core.sim.render import board_corners, direction, facing_pose, render_board
 from core.targets import detect_image, detect_images, parse_target
@@ -128,26 +129,34 @@ def speed_table(sets, workers):
 _FISH_FLAGS = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
 
 
-def opencv_fit(objs, imgs, wh, model):
+def opencv_fit(objs, imgs, wh, model, guess=None):
     """(in-sample RMS px, (K, D)) of OpenCV's ``model`` ("fisheye"/"pinhole"), or (NaN, None).
 
-    The fisheye fit starts from OpenCV's own initialisation, then (where that fails)
-    from an equidistant guess: focal = image height / π, centre of the image."""
+    The fisheye fit is run from OpenCV's own initialisation, from an equidistant guess
+    (focal = image height / π, centre of the image) and from ``guess`` (K, D) if given
+    (the full-data fit, for a cross-validation fold); the lowest RMS is kept: one start
+    alone sometimes ends in a poor local minimum, or OpenCV's extrinsic re-initialisation
+    throws, on a fold."""
     if model == "pinhole":
         rms, K, d, _, _ = cv2.calibrateCamera([o.astype(np.float32) for o in objs],
                                               [i.astype(np.float32) for i in imgs], wh, None, None)
         return rms, (K, d)
     w, h = wh
     K0 = np.array([[h / np.pi, 0, (w - 1) / 2], [0, h / np.pi, (h - 1) / 2], [0, 0, 1]])
-    for K, extra in ((np.eye(3), 0), (K0, cv2.fisheye.CALIB_USE_INTRINSIC_GUESS)):
+    best = (float("nan"), None)
+    starts = [(np.eye(3), np.zeros(4), 0), (K0, np.zeros(4), cv2.fisheye.CALIB_USE_INTRINSIC_GUESS)]
+    if guess is not None:
+        starts.append((guess[0], np.ravel(guess[1]), cv2.fisheye.CALIB_USE_INTRINSIC_GUESS))
+    for K, d0, extra in starts:
         try:
             rms, K, d, _, _ = cv2.fisheye.calibrate(
                 [o[:, None] for o in objs], [i[:, None] for i in imgs], wh, K.copy(),
-                np.zeros(4), flags=_FISH_FLAGS | extra)
-            return rms, (K, d)
+                d0.copy(), flags=_FISH_FLAGS | extra)
         except cv2.error:
             continue
-    return float("nan"), None
+        if best[1] is None or rms < best[0]:
+            best = (rms, (K, d))
+    return best
 
 
 def opencv_test_residuals(model, intrinsics, X, px):
@@ -167,11 +176,12 @@ def opencv_test_residuals(model, intrinsics, X, px):
 
 def opencv_rms_cv(objs, imgs, wh, model):
     """(in-sample RMS, 5-fold CV RMS) px of OpenCV's ``model``; CV folds = image index mod 5."""
-    rms, _ = opencv_fit(objs, imgs, wh, model)
+    rms, full = opencv_fit(objs, imgs, wh, model)
     errs = []
     for f in range(FOLDS):
         train = [k for k in range(len(objs)) if k % FOLDS != f]
-        _, fit = opencv_fit([objs[k] for k in train], [imgs[k] for k in train], wh, model)
+        _, fit = opencv_fit([objs[k] for k in train], [imgs[k] for k in train], wh, model,
+                            full)
         if fit is None or np.isnan(rms):
             return rms, float("nan")
         errs += [opencv_test_residuals(model, fit, objs[k], imgs[k])
@@ -181,11 +191,11 @@ def opencv_rms_cv(objs, imgs, wh, model):
 
 
 def _corner_sets(folder):
-    """({image: Raycal corners}, {image: SB-loop corners}, X (N, 3), image size (w, h))."""
+    """({image: Raycal's ImageMatches}, {image: SB-loop corners}, X (N, 3), image size)."""
     size, _ = REAL[folder]
     target = parse_target(f"chessboard:{size[0]}x{size[1]}:1")
     ms = detect_images(_paths(folder), target)
-    rc = {k: im.pixels for k, im in ms.images.items() if im.detection == "ok"}
+    rc = {k: im for k, im in ms.images.items() if im.detection == "ok"}
     sb = {}
     for p in _paths(folder):
         g = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
@@ -196,16 +206,22 @@ def _corner_sets(folder):
 
 
 def _raycal_rows(corners, X, wh, models):
+    """Raycal's recommended model and {model: (RMS, CV RMS)}; corners: {image: (N, 2)
+    px} (no uncertainty) or {image: ImageMatches} (Raycal's, fitted with its weights)."""
     ms = MatchSet(target="chessboard", image_size=tuple(wh))
-    for k, px in corners.items():
-        ms.add_image(ImageMatches.new(k, px, np.arange(len(X)), X))
+    for k, c in corners.items():
+        ms.add_image(c.copy() if isinstance(c, ImageMatches)
+                     else ImageMatches.new(k, c, np.arange(len(X)), X))
     cmp = compare_models(ms, models)
     return cmp.recommended, {r["model"]: (r["rms_px"], r["cv_rms_px"]) for r in cmp.rows}
 
 
 def accuracy_table(sets, raycal_models):
     print("### Accuracy on the real sets: the same model fitted on each corner set "
-          "(images both detectors find), RMS / 5-fold CV RMS px\n")
+          "(images both detectors find; in brackets Raycal's corners flagged unstable), "
+          "RMS / 5-fold CV RMS px. OpenCV's fits use every corner; Raycal's model on "
+          "Raycal's corners uses their weights (unstable ones left out of the fit, still "
+          "scored in CV)\n")
     print("| set | images | OpenCV model | on SB's corners | on Raycal's | Raycal's model "
           "| on SB's corners | on Raycal's |")
     print("|---|---|---|---|---|---|---|---|")
@@ -214,9 +230,10 @@ def accuracy_table(sets, raycal_models):
         rc, sb, X, wh = _corner_sets(folder)
         common = [k for k in rc if k in sb]
         cols = []
-        for corners in (sb, rc):
+        n_unstable = sum(int(((rc[k].point_flags & FLAG_UNSTABLE) != 0).sum()) for k in common)
+        for corners in (sb, {k: im.pixels for k, im in rc.items()}):
             cols.append(opencv_rms_cv([X] * len(common), [corners[k] for k in common], wh, model))
-        line = f"| {folder} | {len(common)} | {model} | " + " | ".join(
+        line = f"| {folder} | {len(common)} ({n_unstable}) | {model} | " + " | ".join(
             "failed" if np.isnan(a) else f"{a:.3f} / {b:.3f}" for a, b in cols)
         if raycal_models:
             models = raycal_models if model != "pinhole" else ("pinhole", "fisheye")
@@ -252,7 +269,7 @@ def _detectors(board):
 
     def raycal(g):
         im = detect_image(g, board)
-        return im.pixels if im.detection == "ok" else None
+        return (im.pixels, (im.point_flags & FLAG_UNSTABLE) != 0) if im.detection == "ok" else None
     return {"tutorial loop": lambda g: _opt(plain_opencv(g, size), g, size),
             "SB loop": lambda g: _opt(sb_loop(g, size), g, size),
             "Raycal": raycal}
@@ -262,33 +279,47 @@ def _opt(px, gray, size):
     return None if px is None else _labelled(gray, px, size)
 
 
+def _rms(es):
+    return float(np.sqrt(np.mean(np.concatenate(es) ** 2)))
+
+
+def _cell(errs, n):
+    found = [e for e in errs if e is not None]
+    e = np.concatenate(found) if found else np.array([np.nan])
+    return f"{len(found)}/{n}: {np.sqrt(np.mean(e ** 2)):.3f} / {np.percentile(e, 99):.3f}"
+
+
 def rendered_table(n_views):
     board = parse_target(BOARD)
     print(f"### Simulator renders, board fully visible ({n_views} per camera and condition, "
           "one thread): boards found, corner error RMS / p99 px\n")
     dets = _detectors(board)
-    print("| camera | condition | " + " | ".join(dets) + " | Raycal RMS / SB RMS (SB's views) |")
-    print("|---|---|" + "---|" * (len(dets) + 1))
+    print("| camera | condition | " + " | ".join(dets) + " | Raycal, stable corners (unstable) "
+          "| Raycal RMS / SB RMS (SB's views): all, stable |")
+    print("|---|---|" + "---|" * (len(dets) + 2))
     for cname, (cam, angles, dists) in CAMERAS.items():
         for cond, (blur, noise) in CONDITIONS.items():
             views = rendered_views(cam, angles, dists, board, n_views, 21, blur, noise)
             errs = {k: [] for k in dets}
+            stable = []
             for img, tc in views:
                 for k, fn in dets.items():
                     px = fn(img)
+                    if k == "Raycal":
+                        stable.append(None if px is None else ~px[1])
+                        px = None if px is None else px[0]
                     errs[k].append(None if px is None else np.linalg.norm(px - tc, axis=1))
-            cells = []
-            for k in dets:
-                found = [e for e in errs[k] if e is not None]
-                e = np.concatenate(found) if found else np.array([np.nan])
-                cells.append(f"{len(found)}/{len(views)}: {np.sqrt(np.mean(e ** 2)):.3f} / "
-                             f"{np.percentile(e, 99):.3f}")
-            both = [(a, b) for a, b in zip(errs["Raycal"], errs["SB loop"])
-                    if a is not None and b is not None]
-            ratio = (np.sqrt(np.mean(np.concatenate([a for a, _ in both]) ** 2))
-                     / np.sqrt(np.mean(np.concatenate([b for _, b in both]) ** 2))
-                     if both else float("nan"))
-            print(f"| {cname} | {cond} | " + " | ".join(cells) + f" | {ratio:.2f} |", flush=True)
+            errs["stable"] = [None if e is None else e[m] for e, m in zip(errs["Raycal"], stable)]
+            cells = [_cell(errs[k], len(views)) for k in (*dets, "stable")]
+            cells[-1] += f" ({sum(int((~m).sum()) for m in stable if m is not None)})"
+            ratios = []
+            for k in ("Raycal", "stable"):
+                both = [(a, b[m]) for a, b, m in zip(errs[k], errs["SB loop"], stable)
+                        if a is not None and b is not None]
+                ratios.append(f"{_rms([a for a, _ in both]) / _rms([b for _, b in both]):.2f}"
+                              if both else "nan")
+            print(f"| {cname} | {cond} | " + " | ".join(cells) + f" | {', '.join(ratios)} |",
+                  flush=True)
     print()
 
 

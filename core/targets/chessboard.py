@@ -24,7 +24,7 @@ def find_chessboard(gray, size, sb_flags=SB_FLAGS, classic=True, refine=True, sb
         ok, c = cv2.findChessboardCorners(gray, size, flags=CLASSIC_FLAGS)
         if ok:
             c = c.reshape(-1, 2).astype(float)
-            return (_subpix(gray, c, size) if refine else c), "classic"
+            return (subpix(gray, c, size) if refine else c), "classic"
     if sb:
         ok, c = cv2.findChessboardCornersSB(gray, size, flags=sb_flags)
         if ok:
@@ -58,7 +58,8 @@ def _subpix_window(px: np.ndarray, size) -> int:
     return int(np.clip(s / 2.0, 2, 15))
 
 
-def _subpix(gray, px: np.ndarray, size) -> np.ndarray:
+def subpix(gray, px: np.ndarray, size) -> np.ndarray:
+    """``cornerSubPix`` of corners (C*R, 2) of a C×R grid, window :func:`_subpix_window`."""
     win = _subpix_window(px, size)
     c = cv2.cornerSubPix(gray, px.astype(np.float32).reshape(-1, 1, 2), (win, win), (-1, -1),
                          SUBPIX_CRITERIA)

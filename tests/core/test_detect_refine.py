@@ -94,3 +94,23 @@ def test_charuco_keeps_unknown_sigma():
     im = detect_image(cv2.GaussianBlur(img, (0, 0), 1.0), board)
     assert im.detection in ("ok", "partial")
     assert np.isnan(im.sigma_px).all() and len(im.sigma_px) == len(im)
+
+
+@pytest.mark.parametrize("camera", list(CAMERAS))
+def test_a_runaway_corner_is_reset_and_spares_its_neighbours(camera):
+    """One start half a square off along the diagonal (a square's centre) is flagged
+    unstable, and its 8 neighbours, whose homographies it enters, still converge to the
+    truth."""
+    img, tc = render(camera, 2.0, 0.5)
+    start = tc.copy()
+    r, c = 2, 4
+    start[r, c] = 0.5 * (tc[r, c] + tc[r + 1, c + 1])
+    ref = refine_grid(img, start)
+    k = r * BOARD.cols + c
+    assert ref.unstable[k]
+    err = np.linalg.norm(ref.pixels - tc.reshape(-1, 2), axis=1).reshape(tc.shape[:2])
+    near = np.zeros(tc.shape[:2], bool)
+    near[r - 1:r + 2, c - 1:c + 2] = True
+    near[r, c] = False
+    assert err[near].max() < 0.3, err[near]
+    assert not ref.unstable.reshape(tc.shape[:2])[near].any()
