@@ -24,9 +24,9 @@ Whichever finds the board, its corners are then refined in the original image in
 locally rectified patches (:mod:`core.targets.refine`), each with a standard error
 ``sigma_px``; corners whose refinement is unstable are flagged
 :data:`core.matches.FLAG_UNSTABLE` (weight 0 in :func:`core.matches.observation_weights`).
-On the real sets this brings the calibration RMS below that of OpenCV's
-``findChessboardCornersSB`` corners at the classic finder's speed
-(``benchmarks/detection.py``).
+On the real sets where OpenCV's model fits, this brings the calibration RMS to or
+below that of OpenCV's ``findChessboardCornersSB`` corners; the refinement costs
+about 10-30 ms per image (``benchmarks/detection.py``).
 
 ChArUco boards use ``cv2.aruco.CharucoDetector`` (partial views allowed, status
 ``partial``), circle grids ``findCirclesGrid``. The first strategy that succeeds
