@@ -20,6 +20,11 @@ OpenCV does the work. A chessboard is tried, in order, with
    approximate equidistant fisheye, and an unwrapped panorama of a catadioptric ring;
    corners found there are mapped back to the original image.
 
+Images of at least :data:`HALF_RES_MIN` px are searched by the classic finder at half
+resolution first (its corners then get ``cornerSubPix`` at full resolution); where
+that grid's refinement leaves unstable corners, the search is repeated at full
+resolution and the grid with fewer unstable corners kept.
+
 Whichever finds the board, its corners are then refined in the original image in
 locally rectified patches (:mod:`core.targets.refine`), each with a standard error
 ``sigma_px``; corners whose refinement is unstable are flagged
@@ -69,7 +74,8 @@ from core.errors import RaycalError
 from core.jobs import Cancelled, Reporter, is_cancelled
 from core.matches import (AUTO, FLAG_REFINE_MOVED, FLAG_UNSTABLE, REJECTED, ImageMatches,
                           MatchSet)
-from core.targets.chessboard import SB_FLAGS, SUBPIX_CRITERIA, canonical_grid, find_chessboard
+from core.targets.chessboard import (SB_FLAGS, SUBPIX_CRITERIA, canonical_grid, find_chessboard,
+                                     subpix)
 from core.targets.imageio import load_gray
 from core.targets.rectify import find_chessboard_rectified
 from core.targets.refine import refine_grid
@@ -130,7 +136,17 @@ def detect_image(source, target: Target, options: DetectOptions | None = None,
         if found is None:
             return _failed(iid, path, "no target", _not_found(target), quality)
         ids, px, method = found
-        return _result(iid, path, gray, target, ids, px, method, opts, quality)
+        base = dict(quality)
+        im = _result(iid, path, gray, target, ids, px, method, opts, quality)
+        if (isinstance(target, Chessboard) and im.quality["n_unstable"]
+                and max(h, w) >= HALF_RES_MIN):
+            # unstable corners after the half-resolution shortcut: search at full resolution
+            again = _detect_chessboard(gray, target, opts, half_res=False)
+            if again is not None:
+                im2 = _result(iid, path, gray, target, *again, opts, base)
+                if im2.quality["n_unstable"] < im.quality["n_unstable"]:
+                    im = im2
+        return im
     except (cv2.error, RaycalError, MemoryError) as e:
         msg = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
         return _failed(iid, path, "error", f"detector failed: {msg}")
@@ -186,18 +202,22 @@ UPSCALE_MAX = 1280  # px: larger images are not upscaled (cost grows with the ar
 HALF_RES_MIN = 1000  # px: larger images are searched at half resolution first (4× faster)
 
 
-def _detect_chessboard(gray, target: Chessboard, opts):
+def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True):
     size = target.pattern_size
     flags = SB_FLAGS if opts.sb_flags is None else opts.sb_flags
     px, method = None, ""
     h, w = gray.shape
-    if max(h, w) >= HALF_RES_MIN:   # find at half resolution: the refinement starts from it
+    # the classic finder's corners can be several px off (up to ~half a square at half
+    # resolution, near a fisheye's rim): cornerSubPix at full resolution brings them into
+    # the basin of the patch refinement (core.targets.refine), which then starts from them
+    if half_res and max(h, w) >= HALF_RES_MIN:   # find at half resolution
         small = cv2.resize(gray, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
         q, _ = find_chessboard(small, size, sb=False, refine=False)
         if q is not None:
-            px, method = (q + 0.5) * np.array([w / (w // 2), h / (h // 2)]) - 0.5, "classic"
+            px = (q + 0.5) * np.array([w / (w // 2), h / (h // 2)]) - 0.5
+            px, method = subpix(gray, px, size), "classic"
     if px is None:
-        px, method = find_chessboard(gray, size, flags, sb=opts.fallbacks, refine=False)
+        px, method = find_chessboard(gray, size, flags, sb=opts.fallbacks)
     if px is None and opts.fallbacks:
         if max(h, w) <= UPSCALE_MAX:
             big = cv2.resize(gray, (2 * w, 2 * h), interpolation=cv2.INTER_CUBIC)
