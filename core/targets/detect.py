@@ -207,9 +207,10 @@ def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True):
     flags = SB_FLAGS if opts.sb_flags is None else opts.sb_flags
     px, method = None, ""
     h, w = gray.shape
-    # the classic finder's corners can be several px off (up to ~half a square at half
-    # resolution, near a fisheye's rim): cornerSubPix at full resolution brings them into
-    # the basin of the patch refinement (core.targets.refine), which then starts from them
+    # the half-resolution finder's corners can be several px off near a fisheye's rim:
+    # cornerSubPix at full resolution brings them into the basin of the patch refinement
+    # (core.targets.refine). (Full-resolution corners are refined as found: a cornerSubPix
+    # start there raised ros_fisheye_mono_8x6's RMS from 0.470 to 0.487 px.)
     if half_res and max(h, w) >= HALF_RES_MIN:   # find at half resolution
         small = cv2.resize(gray, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
         q, _ = find_chessboard(small, size, sb=False, refine=False)
@@ -217,7 +218,7 @@ def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True):
             px = (q + 0.5) * np.array([w / (w // 2), h / (h // 2)]) - 0.5
             px, method = subpix(gray, px, size), "classic"
     if px is None:
-        px, method = find_chessboard(gray, size, flags, sb=opts.fallbacks)
+        px, method = find_chessboard(gray, size, flags, sb=opts.fallbacks, refine=False)
     if px is None and opts.fallbacks:
         if max(h, w) <= UPSCALE_MAX:
             big = cv2.resize(gray, (2 * w, 2 * h), interpolation=cv2.INTER_CUBIC)

@@ -23,10 +23,8 @@ solution: a gradient error δ moves the condition by ``Σ w g (p − q)ᵀ δ``,
 ``sigma_px`` is its RMS per axis, with :data:`SIGMA_FLOOR` added in quadrature.
 Low contrast, blur and noise raise it.
 A corner is ``unstable`` when the solve did not converge, moved more than
-:data:`MAX_MOVE` of a square (its nearest grid neighbour's distance in the finder's
-grid) from where it started, or the patch is an edge rather than a corner (``A``'s
-eigenvalue ratio below :data:`MIN_ISOTROPY`); it then gets OpenCV's ``cornerSubPix``
-from the finder's position (window: half the grid's smallest spacing), and a corner that ran away is reset before the next homographies are fitted.
+:data:`MAX_MOVE` of a square from where it started, or the patch is an edge rather
+than a corner (``A``'s eigenvalue ratio below :data:`MIN_ISOTROPY`).
 """
 from __future__ import annotations
 
@@ -34,8 +32,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-
-from core.targets.chessboard import subpix
 
 OUTER = 2            # homography refits
 INNER = 10           # iterations per homography (stop when every step < 0.01 patch px)
@@ -53,8 +49,7 @@ class Refined:
     """Refined corners of one grid, row-major like the input grid.
 
     pixels: (N, 2) px; sigma_px: (N,) px, RMS per axis of the corner's standard error;
-    unstable: (N,) bool (see the module docstring); moved_px: (N,) px the refinement
-    moved each corner from the input (tried to, for an unstable corner, which keeps it).
+    unstable: (N,) bool (see the module docstring); moved_px: (N,) px from the input.
     """
 
     pixels: np.ndarray
@@ -229,36 +224,18 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     start = grid.reshape(-1, 2).astype(float)
     img = np.ascontiguousarray(gray, dtype=np.float32)
     s = _scale(start, rows, cols)
-    limit = MAX_MOVE * _start_spacing(start, rows, cols)   # px, from the finder's grid
     px = start.copy()
     for _ in range(OUTER):
         H = local_homographies(px, rows, cols)
         c0 = _apply(np.linalg.inv(H), px[:, None, :])[:, 0]    # the estimate, board-local
         c, cov, conv, iso = _solve(img, H, s, c0)
-        new = _apply(H, c[:, None, :])[:, 0]
-        bad = ~np.isfinite(new).all(1) | (np.linalg.norm(new - start, axis=1) > limit)
-        # a run-away corner goes back to the finder's position before the next
-        # homographies are fitted, so it does not bend its neighbours' patches
-        px = np.where(bad[:, None], start, new)
+        px = _apply(H, c[:, None, :])[:, 0]
+    moved = np.linalg.norm(px - start, axis=1)
     J = _jacobian(H, c)
+    spacing = np.linalg.norm(J, axis=1).min(1)              # px per square at the corner
     J = J / s
     cov_px = (0.5 * image_noise(img) ** 2) * (J @ cov @ J.transpose(0, 2, 1))
     sigma = np.sqrt(np.maximum(0.5 * np.trace(cov_px, axis1=1, axis2=2), 0.0) + SIGMA_FLOOR ** 2)
-    unstable = (~conv) | bad | (iso < MIN_ISOTROPY)
-    if unstable.any():        # a failed refinement: OpenCV's cornerSubPix from the finder's corner
-        fb = subpix(gray, start, (cols, rows))[unstable]
-        px[unstable] = np.where(np.isfinite(fb).all(1)[:, None], fb, start[unstable])
-    return Refined(px, sigma, unstable, np.linalg.norm(new - start, axis=1))
-
-
-def _start_spacing(px: np.ndarray, rows: int, cols: int) -> np.ndarray:
-    """(N,) distance (px) of each corner of the finder's grid to its nearest grid neighbour."""
-    g = px.reshape(rows, cols, 2)
-    near = np.full((rows, cols), np.inf)
-    dx = np.linalg.norm(np.diff(g, axis=1), axis=2)
-    dy = np.linalg.norm(np.diff(g, axis=0), axis=2)
-    near[:, :-1] = np.minimum(near[:, :-1], dx)
-    near[:, 1:] = np.minimum(near[:, 1:], dx)
-    near[:-1] = np.minimum(near[:-1], dy)
-    near[1:] = np.minimum(near[1:], dy)
-    return near.ravel()
+    unstable = (~conv) | (moved > MAX_MOVE * spacing) | (iso < MIN_ISOTROPY) | ~np.isfinite(px).all(1)
+    px = np.where(np.isfinite(px), px, start)
+    return Refined(px, sigma, unstable, moved)
