@@ -205,8 +205,10 @@ def _closed_form(grids, track: int):
             best = sol
         if best.cost < 1e-20:            # exact data: nothing left to find
             break
-    x = best.x
-    if x[0] <= 0 or x[2] == 0:
+    x = best.x.copy()
+    if x[0] < 0:  # (fy, V_y) → (−fy, −V_y) mirrors every pose in y at the same cost
+        x[0], x[3] = -x[0], -x[3]
+    if x[0] == 0 or x[2] == 0:
         raise DegenerateConfiguration("pushbroom start: the grids admit no consistent "
                                       "focal length (not a linear pushbroom, or grids too alike)")
     c1, c2, t = _columns(x, a, HG)
