@@ -37,7 +37,9 @@ def pick(ctype, seed, grids, noise, step_scale, log=None):
     cmp = compare_models(ms, GENERIC_MODELS)
     kind = cmp.recommended.split("-", 1)[1] if cmp.recommended else "none"
     if log:
-        rows = {r["model"]: {k: r.get(k) for k in ("rms_px", "cv_rms_px", "cv_common_rms_px",
+        rows = {r["model"]: {k: r.get(k) for k in ("rms_px", "cv_rms_px", "cv_coverage",
+                                                    "cv_failed_folds",
+                                                    "cv_common_capped_rms_px",
                                                     "n_params", "n_observations",
                                                     "cv_unpredicted")}
                 for r in cmp.rows}

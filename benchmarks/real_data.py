@@ -79,14 +79,17 @@ def main():
         cmp = compare_models(ms, tuple(a.models.split(",")), cv=not a.no_cv)
         print(f"\n### {name}: {n_ok}/{len(paths)} boards detected in {t_det:.1f} s, "
               f"image {ms.image_size[0]}×{ms.image_size[1]}\n")
-        print("| model | kind | RMS px | median px | p95 px | CV RMS px | params | time s |")
-        print("|---|---|---|---|---|---|---|---|")
+        print("| model | kind | RMS px | median px | p95 px | CV RMS px | CV coverage | "
+              "failed folds | params | time s |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
         for r in cmp.rows:
             mark = " ★" if r["model"] == cmp.recommended else ""
+            cover, nf = r.get("cv_coverage", float("nan")), r.get("cv_failed_folds", "")
             print(f"| {r['model']}{mark} | {r['kind']} | {r['rms_px']:.3f} | {r['median_px']:.3f} | "
-                  f"{r['p95_px']:.3f} | {r['cv_rms_px']:.3f} | {r['n_params']} | {r['time_s']:.1f} |")
-        print(f"| OpenCV calibrateCamera | central | {pin:.3f} | | | | | |")
-        print(f"| OpenCV fisheye.calibrate | central | {fish:.3f} | | | | | |")
+                  f"{r['p95_px']:.3f} | {r['cv_rms_px']:.3f} | {cover:.1%} | {nf} | "
+                  f"{r['n_params']} | {r['time_s']:.1f} |")
+        print(f"| OpenCV calibrateCamera | central | {pin:.3f} | | | | | | | |")
+        print(f"| OpenCV fisheye.calibrate | central | {fish:.3f} | | | | | | | |")
         for m, why in cmp.failed.items():
             print(f"\n{m} failed: {why}")
         print(f"\nrecommended: {cmp.recommended} — {cmp.reason}")

@@ -10,8 +10,8 @@ from app.commands.common import (ProgressBar, check_report_path, format_table, o
 REPORT_COLUMNS = [("model", "model", "s"), ("kind", "kind", "s"), ("rms_px", "RMS px", ".3f"),
                   ("median_px", "median px", ".3f"), ("p95_px", "p95 px", ".3f"),
                   ("max_px", "max px", ".3f"), ("ray_point_rms", "ray–point RMS", ".4g"),
-                  ("cv_rms_px", "CV RMS px", ".3f"),
-                  ("cv_common_rms_px", "CV common px", ".3f"), ("n_images", "images", "d"),
+                  ("cv_rms_px", "CV RMS px", ".3f"), ("cv_coverage", "CV coverage", ".1%"),
+                  ("cv_failed_folds", "failed folds", "d"), ("n_images", "images", "d"),
                   ("n_observations", "obs", "d"), ("n_params", "params", "d"),
                   ("time_s", "time s", ".2f")]
 
@@ -30,8 +30,8 @@ def register(sub) -> None:
 
 def cv_summary(cv: dict) -> dict:
     """What a session keeps of a cross-validation (the per-observation errors are not)."""
-    return {k: cv[k] for k in ("cv_rms_px", "n_test", "n_unpredicted", "n_unsupported",
-                               "failed_folds") if k in cv}
+    return {k: cv[k] for k in ("cv_rms_px", "cv_coverage", "cv_penalty_px", "n_test",
+                               "n_unpredicted", "n_unsupported", "failed_folds") if k in cv}
 
 
 def store_calibration(path, name: str, calib, matches) -> str:
@@ -85,8 +85,7 @@ def run(args) -> int:
     cv = None
     if not args.no_cv:
         try:
-            cv = cross_validate(ms, args.model, init=calib,
-                                progress=ProgressBar("cross-validation"))
+            cv = cross_validate(ms, args.model, progress=ProgressBar("cross-validation"))
         except RaycalError as e:
             raise UserError(f"the {args.model} fit is stored, its cross-validation failed: "
                             f"{str(e).splitlines()[0]}") from None

@@ -5,26 +5,30 @@ Every applicable model — parametric (pinhole, fisheye, unified) and generic
 the same way (ARCHITECTURE.md → report JSON): RMS, median, p95 and max
 reprojection error in pixels, ray–point RMS in target units, and the
 leave-images-out cross-validation RMS (BabelCalib's protocol: 5 folds, image i of
-the sorted ids in fold i mod 5; train on the other folds, fit only each test
-image's pose with the model frozen — LO-RANSAC against its rays — and pool
-√(Σ‖e‖²/N) over the test observations; a generic model is scored where at least
-``MIN_SUPPORT`` training images saw the pixel, see :func:`cross_validate`).
+the sorted ids in fold i mod 5; calibrate on the other folds alone, from their own
+start; fit only each test image's pose with the model frozen — LO-RANSAC against its
+rays — and pool √(Σ‖e‖²/N) over every test observation, none rejected).
+
+An observation the model cannot predict (outside a generic model's calibrated area, an
+image that could not be posed, every observation of a fold that failed) counts at the
+stated penalty ``CV_CAP`` × the median predicted error (``cv_penalty_px``); the report
+gives per model ``cv_coverage`` (fraction of the test observations predicted) and
+``cv_failed_folds``.
 
 The recommendation follows the thesis (docs/algorithms.md §5.7): residuals always fall with
-a more general model, so selection is by cross-validation. The models are compared on the
-test observations that every one of them predicts (``cv_common_rms_px``; a generic
-axial or non-central model has no ray where only one training grid was seen, and
-skipping those must not count in its favour; each error capped at ``CV_CAP`` × the
-pooled median, so that a handful of gross predictions do not decide); among the models whose RMS there is
-within ``tolerance`` of the best, the simplest one is recommended (a slightly
-non-central camera whose central model predicts as well is central for every
-practical purpose, docs/algorithms.md §5.6).
+a more general model, so selection is by cross-validation. A model with a failed fold or
+a coverage under ``MIN_COVERAGE`` is never recommended (:func:`ineligible`, the reason
+says so); among the others, the simplest whose ``cv_rms_px`` is within ``tolerance`` of
+the best is recommended (a slightly non-central camera whose central model predicts as
+well is central for every practical purpose, docs/algorithms.md §5.6). A secondary
+figure, ``cv_common_capped_rms_px`` (the RMS over the test observations every model
+predicts, each error capped, :func:`common_cv_rms`), is reported for diagnosis only.
 
 Synopsis::
 
     cmp = compare_models(matches, image_size=(w, h))
     cmp.rows            # list of report dicts, one per model
-    cmp.recommended, cmp.reason
+    cmp.recommended, cmp.reason, cmp.ineligible
 """
 from __future__ import annotations
 
@@ -50,7 +54,9 @@ GENERIC_MODELS = ("generic-central", "generic-axial", "generic-noncentral")
 MODELS = PARAMETRIC_MODELS + GENERIC_MODELS
 FOLDS = 5
 MIN_SUPPORT = 3   # training images that must have seen a test observation's pixel
-CV_CAP = 5.0      # common-observation CV errors are capped at this × their median
+CV_CAP = 5.0      # a test observation without a prediction counts as this × the median error
+MIN_COVERAGE = 0.99   # a model predicting fewer of the test observations is not recommended
+OVERFIT_RATIO = 2.0   # CV RMS above this × the training RMS: the "overfits" warning
 
 
 def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), robust=None,
@@ -58,9 +64,10 @@ def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), rob
     """Calibrate ``model`` (a name of :data:`MODELS`) → :class:`core.calib.result.Calibration`.
 
     robust: robust loss and outlier rejection (None: the model's default — off for
-    parametric models, on for generic ones); init: a calibration of the same model on
-    more data, to warm-start the refinement (cross-validation folds; a generic model
-    then starts from its poses instead of the linear solution and the chaining).
+    parametric models, on for generic ones); init: a calibration of the same model to
+    warm-start the refinement (a generic model then starts from its poses instead of the
+    linear solution and the chaining). Cross-validation folds never pass one: a fit
+    that saw the held-out images would leak them into the fold.
     """
     size = tuple(image_size or matches.image_size or ())
     if model in PARAMETRIC_MODELS:
@@ -126,27 +133,69 @@ def project_near(model, points: np.ndarray, near: np.ndarray) -> np.ndarray:
     return q
 
 
-def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int = FOLDS,
-                   init=None, progress=None, cancel=None) -> dict:
-    """Leave-images-out cross-validation of ``model``.
+def fold_errors(matches: MatchSet, model: str, calib, train, image_id) -> tuple[np.ndarray, int]:
+    """((N,) error length (px) of each active observation of held-out image ``image_id``
+    under the fold's calibration ``calib``, NaN where the model has no prediction; the
+    number of those observations a generic model's training images support too thinly).
 
-    Returns ``{"cv_rms_px", "n_test", "n_unpredicted", "n_unsupported", "failed_folds",
-    "errors"}``: the pooled RMS over the test observations the model can predict and,
-    for a generic model, the training data support (seen near their pixel by at least
-    ``MIN_SUPPORT`` training images, :func:`training_support`: where fewer grids saw a
-    pixel, its ray rests on one or two points and the score would measure that instead
-    of the model; a parametric model is scored everywhere, and compared with generic
-    ones on their common observations, :func:`common_cv_rms`); observations outside a
-    generic model's calibrated area (no ray) or of images that could not be posed count
-    in ``n_unpredicted``, the others left out in ``n_unsupported`` — reported, not
-    silently dropped; ``errors``: image id → (N,)
-    error length of each active observation (px), NaN where not scored. Each test image
-    is posed by LO-RANSAC at 3 × the training fit's ray–point RMS. ``init``: the
-    full-data calibration, used only to warm-start each fold's refinement.
+    The pose is fitted with the model frozen (:func:`pose_with_frozen_model`, LO-RANSAC
+    at 3 × the training fit's ray–point RMS) to the observations whose pixel at least
+    ``MIN_SUPPORT`` training images saw (generic models; all of them when fewer than 6
+    are); every observation is then scored. All NaN when the image cannot be posed.
+    """
+    px, X = matches[image_id].active()
+    e = np.full(len(px), np.nan)
+    rp = calib.ray_point_rms()
+    threshold = 3.0 * rp if np.isfinite(rp) and rp > 0 else None
+    use = (training_support(matches, train, px) >= MIN_SUPPORT
+           if model in GENERIC_MODELS else np.ones(len(px), bool))
+    thin = int((~use).sum())
+    if use.sum() < 6:
+        use = np.ones(len(px), bool)
+    try:
+        R, t = pose_with_frozen_model(calib.model, px[use], X[use], threshold)
+    except (RaycalError, np.linalg.LinAlgError):
+        return e, thin
+    q = project_near(calib.model, X @ R.T + t, px)
+    ok = np.isfinite(q).all(axis=1)
+    e[ok] = np.linalg.norm(q[ok] - px[ok], axis=1)
+    return e, thin
+
+
+def cv_score(errors: dict) -> dict:
+    """The protocol's figures from ``errors`` (image id → (N,) error px, NaN = no
+    prediction): ``cv_rms_px`` = √(Σ e² / N) over *every* test observation, none
+    rejected, each one without a prediction (outside the calibrated area, an image that
+    could not be posed, a failed fold) counted at ``cv_penalty_px`` = ``CV_CAP`` × the
+    median of the predicted errors; ``cv_coverage``: fraction predicted; NaN RMS when
+    none is."""
+    e = np.concatenate([np.asarray(v, float) for v in errors.values()]) if errors else np.zeros(0)
+    good = np.isfinite(e)
+    if not good.any():
+        return {"cv_rms_px": float("nan"), "cv_coverage": 0.0, "cv_penalty_px": float("nan"),
+                "n_test": int(len(e)), "n_unpredicted": int(len(e))}
+    penalty = CV_CAP * float(np.median(e[good]))
+    scored = np.where(good, e, penalty)
+    return {"cv_rms_px": float(np.sqrt(np.mean(scored ** 2))),
+            "cv_coverage": float(good.mean()), "cv_penalty_px": penalty,
+            "n_test": int(len(e)), "n_unpredicted": int((~good).sum())}
+
+
+def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int = FOLDS,
+                   progress=None, cancel=None) -> dict:
+    """Leave-images-out cross-validation of ``model`` (ARCHITECTURE.md's protocol).
+
+    Each fold is calibrated from its training images alone, from its own start (nothing
+    computed with the held-out images reaches it); each held-out image is then posed with
+    the model frozen and every one of its observations scored (:func:`fold_errors`).
+    Returns :func:`cv_score`'s figures and ``"failed_folds"`` (one line per fold that
+    could not be calibrated: its test observations count as unpredicted),
+    ``"n_unsupported"`` (test observations of a generic model whose pixel fewer than
+    ``MIN_SUPPORT`` training images saw: scored, but left out of the pose fit) and
+    ``"errors"`` (image id → (N,) error px of each active observation, NaN where none).
     """
     ids = sorted(im.image_id for im in matches.accepted())
-    if len(ids) < folds:
-        folds = len(ids)
+    folds = min(folds, len(ids))
     rep = Reporter(progress, cancel, total=folds)
     errors, failed, unsupported = {}, [], 0
     for f in range(folds):
@@ -156,48 +205,29 @@ def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int
             errors[i] = np.full(int(matches[i].active_mask.sum()), np.nan)
         try:
             calib = calibrate(matches, model, image_size=image_size, exclude=set(test),
-                              init=init, cancel=cancel)
+                              cancel=cancel)
         except Cancelled:
             raise
         except (RaycalError, np.linalg.LinAlgError) as e:
-            failed.append(f"fold {f}: {e}")
+            failed.append(f"cross-validation fold {f + 1} of {folds} failed: "
+                          f"{str(e).splitlines()[0] if str(e) else type(e).__name__}")
             rep.step(f"{model}: fold {f + 1}/{folds} failed")
             continue
-        rp = calib.ray_point_rms()
-        threshold = 3.0 * rp if np.isfinite(rp) and rp > 0 else None
         for i in test:
-            px, X = matches[i].active()
-            supported = (training_support(matches, train, px) >= MIN_SUPPORT
-                         if model in GENERIC_MODELS else np.ones(len(px), bool))
-            unsupported += int((~supported).sum())
-            if supported.sum() < 6:
-                continue
-            try:
-                R, t = pose_with_frozen_model(calib.model, px[supported], X[supported],
-                                              threshold)
-            except (RaycalError, np.linalg.LinAlgError):
-                continue
-            e = np.linalg.norm(project_near(calib.model, X @ R.T + t, px) - px, axis=1)
-            errors[i] = np.where(supported, e, np.nan)
+            errors[i], thin = fold_errors(matches, model, calib, train, i)
+            unsupported += thin
         rep.step(f"{model}: fold {f + 1}/{folds}")
-    e = np.concatenate(list(errors.values())) if errors else np.zeros(0)
-    good = np.isfinite(e)
-    return {"cv_rms_px": float(np.sqrt(np.mean(e[good] ** 2))) if good.any() else float("nan"),
-            "n_test": int(good.sum()), "n_unpredicted": int((~good).sum()) - unsupported,
-            "n_unsupported": unsupported, "failed_folds": failed, "errors": errors}
+    return {**cv_score(errors), "n_unsupported": unsupported, "failed_folds": failed,
+            "errors": errors}
 
 
 def common_cv_rms(cvs: dict) -> dict:
-    """Cross-validation RMS of each model over the test observations that *every* model
-    predicts: name → px (NaN when they share none). cvs: name → :func:`cross_validate`
-    result. Models are compared on the same observations: a generic model without a ray
-    at a pixel seen by a single training grid is not credited with skipping it.
-
-    Each error is capped at ``CV_CAP`` × the median error over those observations (all
-    models pooled; ≈ 6 σ for Gaussian noise): a handful of gross predictions — an edge
-    pixel whose ray rests on three close points, a mismatched test point — would
-    otherwise decide between models that agree everywhere else, and still count as
-    the cap.
+    """The secondary, diagnostic figure ``cv_common_capped_rms_px``: each model's RMS
+    over the test observations that *every* model predicts, each error capped at
+    ``CV_CAP`` × their pooled median (all models; ≈ 6 σ for Gaussian noise): name → px
+    (NaN when they share none). cvs: name → :func:`cross_validate` result. It shows how
+    the models compare where all of them predict and without a few gross errors; it is
+    not the protocol's figure and never decides the recommendation alone.
     """
     if not cvs:
         return {}
@@ -225,8 +255,19 @@ def n_params(calib) -> int:
     return per_ray * len(model.pixels) + gauge + 6 * (k - 1)
 
 
+def overfit_warning(rms_px: float, cv_rms_px: float) -> str | None:
+    """The warning when the held-out error exceeds ``OVERFIT_RATIO`` × the training one."""
+    if np.isfinite(rms_px) and np.isfinite(cv_rms_px) and cv_rms_px > OVERFIT_RATIO * rms_px:
+        return (f"overfits: more data or a coarser model (cross-validation RMS "
+                f"{cv_rms_px:.3g} px is over {OVERFIT_RATIO:g} × the training RMS "
+                f"{rms_px:.3g} px)")
+    return None
+
+
 def model_report(name: str, calib, cv: dict | None = None) -> dict:
-    """The report dict of ARCHITECTURE.md for one calibrated model."""
+    """The report dict of ARCHITECTURE.md for one calibrated model; with a
+    cross-validation also ``cv_coverage``, ``cv_failed_folds``, ``cv_penalty_px``,
+    ``cv_unpredicted`` and ``cv_unsupported`` (see :func:`cross_validate`)."""
     model = calib.model
     params = (dict(zip(model.param_names, map(float, model.params())))
               if name in PARAMETRIC_MODELS else
@@ -234,57 +275,86 @@ def model_report(name: str, calib, cv: dict | None = None) -> dict:
     rep = {"model": name, **calib.summary()}
     rep.update(cv_rms_px=float("nan") if cv is None else cv["cv_rms_px"],
                n_params=n_params(calib), params=params, warnings=list(calib.warnings))
-    if cv is not None:
-        rep["cv_unpredicted"] = cv["n_unpredicted"]
-        rep["cv_unsupported"] = cv["n_unsupported"]
-        rep["warnings"] += cv["failed_folds"]
-        if cv["n_unpredicted"]:
-            rep["warnings"].append(f"cross-validation: {cv['n_unpredicted']} test observations "
-                                   "had no prediction (outside the calibrated area)")
+    if cv is None:
+        return rep
+    rep.update(cv_coverage=cv["cv_coverage"], cv_failed_folds=len(cv["failed_folds"]),
+               cv_penalty_px=cv["cv_penalty_px"], cv_unpredicted=cv["n_unpredicted"],
+               cv_unsupported=cv["n_unsupported"])
+    rep["warnings"] += cv["failed_folds"]
+    if cv["n_unpredicted"]:
+        rep["warnings"].append(
+            f"cross-validation: {cv['n_unpredicted']} of {cv['n_test']} test observations had "
+            f"no prediction (outside the calibrated area, an image that could not be posed or "
+            f"a failed fold); each counts as {cv['cv_penalty_px']:.3g} px in the CV RMS")
+    over = overfit_warning(rep.get("rms_px", np.nan), cv["cv_rms_px"])
+    if over:
+        rep["warnings"].append(over)
     return rep
 
 
 @dataclass
 class Comparison:
     """rows: report dicts in :data:`MODELS` order; calibrations: name → Calibration;
-    failed: name → one-line reason; recommended / reason: the selection."""
+    failed: name → one-line reason; recommended / reason: the selection; ineligible:
+    name → why a cross-validated model may not be recommended (:func:`ineligible`)."""
 
     rows: list[dict]
     calibrations: dict
     failed: dict = field(default_factory=dict)
     recommended: str | None = None
     reason: str = ""
+    ineligible: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
-        return {"models": self.rows, "failed": self.failed,
-                "recommended": self.recommended, "reason": self.reason}
+        return {"models": self.rows, "failed": self.failed, "recommended": self.recommended,
+                "reason": self.reason, "ineligible": self.ineligible}
+
+
+def ineligible(row: dict) -> str | None:
+    """Why a report row may not be recommended, or None: it was not cross-validated, a
+    fold failed, or it predicts under ``MIN_COVERAGE`` of the test observations."""
+    if not np.isfinite(row.get("cv_rms_px", np.nan)):
+        return "not cross-validated"
+    failed = row.get("cv_failed_folds")
+    if failed is None or failed > 0:
+        return (f"{failed} of {FOLDS} cross-validation folds failed" if failed
+                else "no cross-validation fold count")
+    cover = row.get("cv_coverage")
+    if cover is None or not cover >= MIN_COVERAGE:
+        return (f"predicts only {100 * cover:.1f} % of the test observations (needs "
+                f"{100 * MIN_COVERAGE:g} %)" if cover is not None else "no coverage figure")
+    return None
 
 
 def recommend(rows: list[dict], tolerance: float = 0.05) -> tuple[str | None, str]:
-    """Simplest model whose cross-validation RMS is within ``tolerance`` of the best.
+    """Simplest eligible model whose ``cv_rms_px`` (the protocol's figure, every test
+    observation) is within ``tolerance`` of the best eligible one's.
 
-    The RMS compared is ``cv_common_rms_px`` (every model on the same test observations)
-    when every row has it, else ``cv_rms_px``. Models that could not be cross-validated
-    but fit at under half the recommended one's RMS are named in the reason.
+    A model is eligible unless :func:`ineligible` says otherwise; the reason names the
+    cross-validated models left out and why, and the models that could not be
+    cross-validated but fit at under half the recommended one's RMS.
     """
-    scored = [r for r in rows if np.isfinite(r["cv_rms_px"])]
+    why = {r["model"]: ineligible(r) for r in rows}
+    scored = [r for r in rows if why[r["model"]] is None]
+    left_out = "; ".join(f"{r['model']} {why[r['model']]}" for r in rows
+                         if why[r["model"]] and np.isfinite(r.get("cv_rms_px", np.nan)))
     if not scored:
-        return None, "no model could be cross-validated"
-    key = "cv_common_rms_px" if all(np.isfinite(r.get("cv_common_rms_px", np.nan))
-                                    for r in scored) else "cv_rms_px"
-    on = " on the test observations every model predicts" if key != "cv_rms_px" else ""
-    best = min(scored, key=lambda r: r[key])
-    near = [r for r in scored if r[key] <= best[key] * (1 + tolerance)]
-    pick = min(near, key=lambda r: (MODELS.index(r["model"]), r[key]))
+        return None, ("no model is recommended: " + (left_out or "no model could be "
+                                                     "cross-validated"))
+    best = min(scored, key=lambda r: r["cv_rms_px"])
+    near = [r for r in scored if r["cv_rms_px"] <= best["cv_rms_px"] * (1 + tolerance)]
+    pick = min(near, key=lambda r: (MODELS.index(r["model"]), r["cv_rms_px"]))
     if pick is best:
-        reason = (f"lowest cross-validation RMS{on} ({best[key]:.3f} px) and no simpler "
+        reason = (f"lowest cross-validation RMS ({best['cv_rms_px']:.3f} px) and no simpler "
                   f"model within {tolerance:.0%} of it")
     else:
         simpler = (f"fewer parameters ({pick['n_params']} vs {best['n_params']})"
                    if pick["n_params"] < best["n_params"] else "a simpler model")
-        reason = (f"cross-validation RMS{on} {pick[key]:.3f} px, within {tolerance:.0%} of "
-                  f"the best ({best['model']}, {best[key]:.3f} px) with {simpler}: "
+        reason = (f"cross-validation RMS {pick['cv_rms_px']:.3f} px, within {tolerance:.0%} "
+                  f"of the best ({best['model']}, {best['cv_rms_px']:.3f} px) with {simpler}: "
                   "the extra generality only fits noise")
+    if left_out:
+        reason += f"; not eligible: {left_out}"
     better = [r for r in rows if not np.isfinite(r["cv_rms_px"])
               and r.get("rms_px", np.inf) < 0.5 * pick.get("rms_px", np.inf)]
     if better:
@@ -302,7 +372,8 @@ def applicable_models(matches: MatchSet) -> tuple[str, ...]:
 
 def compare_models(matches: MatchSet, models=None, *, image_size=None, cv: bool = True,
                    tolerance: float = 0.05, progress=None, cancel=None) -> Comparison:
-    """Fit and cross-validate every model of ``models`` (default: all applicable)."""
+    """Fit and cross-validate every model of ``models`` (default: all applicable); the
+    folds calibrate from their training images alone (:func:`cross_validate`)."""
     models = tuple(models or applicable_models(matches))
     rep = Reporter(progress, cancel, total=len(models) * (1 + (FOLDS if cv else 0)))
     rows, calibs, failed, cvs = [], {}, {}, {}
@@ -322,16 +393,18 @@ def compare_models(matches: MatchSet, models=None, *, image_size=None, cv: bool 
             def fold_progress(done, total, msg, _base=rep.done):
                 if rep.progress:
                     rep.progress(_base + done, rep.total, msg)
-            cvres = cross_validate(matches, name, image_size=image_size, init=calib,
+            cvres = cross_validate(matches, name, image_size=image_size,
                                    progress=fold_progress, cancel=cancel)
             rep.done += FOLDS
+            cvs[name] = cvres
         rows.append(model_report(name, calib, cvres))
         calibs[name] = calib
-        if cvres is not None:
-            cvs[name] = cvres
     common = common_cv_rms(cvs)
     for r in rows:
         if r["model"] in common:
-            r["cv_common_rms_px"] = common[r["model"]]
-    rec, reason = recommend(rows, tolerance) if cv else (None, "cross-validation not run")
-    return Comparison(rows, calibs, failed, rec, reason)
+            r["cv_common_capped_rms_px"] = common[r["model"]]
+    if not cv:
+        return Comparison(rows, calibs, failed, None, "cross-validation not run")
+    rec, reason = recommend(rows, tolerance)
+    out = {r["model"]: ineligible(r) for r in rows}
+    return Comparison(rows, calibs, failed, rec, reason, {k: v for k, v in out.items() if v})

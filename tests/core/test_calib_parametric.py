@@ -96,9 +96,14 @@ def test_comparison_recommends_the_simplest_adequate_model():
     assert by["pinhole"]["cv_rms_px"] < 0.6
 
 
+def cv_row(model, cv, n_params, **kw):
+    """A cross-validated report row: every fold calibrated, every test observation predicted."""
+    return {"model": model, "cv_rms_px": cv, "n_params": n_params, "cv_coverage": 1.0,
+            "cv_failed_folds": 0, **kw}
+
+
 def test_recommend_prefers_simpler_within_tolerance_and_says_why():
-    rows = [{"model": "generic-central", "cv_rms_px": 0.51, "n_params": 900},
-            {"model": "generic-noncentral", "cv_rms_px": 0.50, "n_params": 1800}]
+    rows = [cv_row("generic-central", 0.51, 900), cv_row("generic-noncentral", 0.50, 1800)]
     name, reason = recommend(rows)
     assert name == "generic-central" and "fewer parameters" in reason
     rows[0]["cv_rms_px"] = 0.70
@@ -108,7 +113,7 @@ def test_recommend_prefers_simpler_within_tolerance_and_says_why():
 def test_recommend_names_a_better_fit_it_could_not_cross_validate():
     import numpy as np
 
-    rows = [{"model": "unified", "cv_rms_px": 3.5, "rms_px": 3.3, "n_params": 57},
+    rows = [cv_row("unified", 3.5, 57, rms_px=3.3),
             {"model": "generic-axial", "cv_rms_px": np.nan, "rms_px": 0.2, "n_params": 262}]
     name, reason = recommend(rows)
     assert name == "unified"
@@ -117,27 +122,24 @@ def test_recommend_names_a_better_fit_it_could_not_cross_validate():
     assert "not cross-validated" not in recommend(rows)[1]
 
 
-def test_recommend_compares_the_models_on_their_common_test_observations():
-    """A model that skips the hard test observations is not credited for it: with the
-    common-observation RMS of every row, that one decides."""
+def test_a_model_skipping_the_hard_test_observations_is_not_credited():
+    """The axial model has no prediction for the worst observation: it counts at the
+    penalty in its cv_rms_px, and with 3 of 4 predicted it is not eligible."""
     import numpy as np
 
-    from core.calib.compare import common_cv_rms
+    from core.calib.compare import CV_CAP, cv_score
 
     nan = np.nan
-    cvs = {"generic-central": {"errors": {"a": np.array([0.4, 0.5, 2.0]), "b": np.array([0.5])}},
-           "generic-axial": {"errors": {"a": np.array([0.45, 0.55, nan]), "b": np.array([0.6])}}}
-    common = common_cv_rms(cvs)
-    assert common["generic-central"] == pytest.approx(np.sqrt((0.16 + 0.25 + 0.25) / 3))
-    assert common["generic-axial"] == pytest.approx(np.sqrt((0.2025 + 0.3025 + 0.36) / 3))
-    rows = [{"model": "generic-central", "cv_rms_px": 1.07, "n_params": 900,
-             "cv_common_rms_px": common["generic-central"]},
-            {"model": "generic-axial", "cv_rms_px": 0.54, "n_params": 1200,
-             "cv_common_rms_px": common["generic-axial"]}]
+    central = cv_score({"a": np.array([0.4, 0.5, 2.0]), "b": np.array([0.5])})
+    axial = cv_score({"a": np.array([0.45, 0.55, nan]), "b": np.array([0.6])})
+    assert axial["cv_coverage"] == pytest.approx(0.75) and central["cv_coverage"] == 1.0
+    assert axial["cv_penalty_px"] == pytest.approx(CV_CAP * 0.55)
+    assert axial["cv_rms_px"] > central["cv_rms_px"]
+    rows = [cv_row("generic-central", central["cv_rms_px"], 900),
+            cv_row("generic-axial", axial["cv_rms_px"] / 10, 1200,
+                   cv_coverage=axial["cv_coverage"])]
     name, reason = recommend(rows)
-    assert name == "generic-central" and "every model predicts" in reason
-    del rows[1]["cv_common_rms_px"]           # not for every row: the plain CV RMS decides
-    assert recommend(rows)[0] == "generic-axial"
+    assert name == "generic-central" and "generic-axial predicts only 75.0 %" in reason
 
 
 def test_common_cv_rms_caps_a_few_gross_predictions():
