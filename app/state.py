@@ -35,11 +35,18 @@ def comparison_from_dict(d: dict, calibrations: dict) -> Comparison:
     return Comparison(rows=rows, calibrations={r["model"]: calibrations[r["model"]]
                                                for r in rows if r["model"] in calibrations},
                       failed=dict(d.get("failed") or {}), recommended=d.get("recommended"),
-                      reason=str(d.get("reason", "")))
+                      reason=str(d.get("reason", "")),
+                      ineligible=dict(d.get("ineligible") or {}))
 
 
 class SessionState(QObject):
     """The open session.
+
+    The model in use (``chosen``) is always explicit, never "whichever was computed
+    last": the user's choice (:meth:`choose`) stays until the user chooses another;
+    without one, a comparison makes its recommended model the one in use, and a single
+    calibration computed while none is in use becomes it (``chosen_by`` says which:
+    "user", "recommended" or "first").
 
     Signals: ``matches_changed(image_id)`` (``""`` = the whole set), ``calibrations_changed``,
     ``chosen_changed(name)``, ``dirty_changed(bool)``, ``path_changed(str)``,
@@ -62,6 +69,7 @@ class SessionState(QObject):
         self.calibrations: dict = {}  # name -> Calibration (core object)
         self.comparison = None  # core ComparisonReport or None
         self.chosen: str | None = None
+        self.chosen_by: str | None = None  # "user", "recommended", "first" (see the class)
         self.settings: dict = {}
         self.path: str | None = None
         self.title = "untitled"
@@ -95,6 +103,7 @@ class SessionState(QObject):
         self.undo_stack.clear()
         self.matches, self.image_paths = MatchSet(), []
         self.calibrations, self.comparison, self.chosen = {}, None, None
+        self.chosen_by = None
         self.settings, self.path, self.title = {}, None, title
         self.calibrated_at = {}
         self._mark_clean()
@@ -104,6 +113,8 @@ class SessionState(QObject):
     def to_session(self) -> Session:
         settings = dict(self.settings)
         settings["image_paths"] = list(self.image_paths)
+        if self.chosen:
+            settings["chosen_by"] = self.chosen_by or "user"
         cal = {name: c.to_dict() for name, c in self.calibrations.items()}
         if self.comparison is not None and hasattr(self.comparison, "to_dict"):
             settings["comparison"] = self.comparison.to_dict()
@@ -140,7 +151,12 @@ class SessionState(QObject):
         self.calibrations = calibrations
         self.calibrated_at = {}
         self.comparison = comparison
+        chosen_by = settings.pop("chosen_by", "user")
         self.chosen = s.chosen if s.chosen in calibrations else None
+        self.chosen_by = (chosen_by if chosen_by in ("user", "recommended", "first") else "user"
+                          ) if self.chosen else None
+        if self.chosen is None and comparison is not None and comparison.recommended in calibrations:
+            self.chosen, self.chosen_by = comparison.recommended, "recommended"
         self.settings = settings
         self.path = str(Path(path))
         self.title = Path(path).stem
@@ -176,6 +192,7 @@ class SessionState(QObject):
         self.matches = ms
         self.revision += 1
         self.calibrations, self.comparison, self.chosen = {}, None, None
+        self.chosen_by = None
         self.calibrated_at = {}
         self.mark_dirty()
         self.matches_changed.emit("")
@@ -191,34 +208,47 @@ class SessionState(QObject):
         return name in self.calibrations and self.calibrated_at.get(name, self.revision) != self.revision
 
     def set_calibration(self, name: str, calibration, revision: int | None = None) -> None:
+        """Store a calibration; it becomes the model in use only when none is."""
         self.calibrations[name] = calibration
         self.calibrated_at[name] = self.revision if revision is None else revision
         self.mark_dirty()
         self.calibrations_changed.emit()
+        if self.chosen not in self.calibrations:
+            self._set_chosen(name, "first")
 
     def set_comparison(self, report, calibrations: dict, revision: int | None = None) -> None:
+        """Store a comparison and its calibrations; its recommended model becomes the one
+        in use unless the user chose another that is still calibrated."""
         self.comparison = report
         self.calibrations.update(calibrations)
         for name in calibrations:
             self.calibrated_at[name] = self.revision if revision is None else revision
         self.mark_dirty()
         self.calibrations_changed.emit()
+        rec = getattr(report, "recommended", None)
+        user_keeps = self.chosen_by == "user" and self.chosen in self.calibrations
+        if rec in self.calibrations and not user_keeps:
+            self._set_chosen(rec, "recommended")
+        elif self.chosen not in self.calibrations:
+            self._set_chosen(None, None)
 
     def choose(self, name: str | None) -> None:
+        """The user's choice of the model in use (None: none)."""
         if name is not None and name not in self.calibrations:
             raise ValueError(f"no calibration named {name!r}")
-        if name != self.chosen:
-            self.chosen = name
+        self._set_chosen(name, "user" if name else None)
+
+    def _set_chosen(self, name: str | None, by: str | None) -> None:
+        changed = name != self.chosen
+        self.chosen, self.chosen_by = name, by
+        if changed:
             self.mark_dirty()
             self.chosen_changed.emit(name or "")
 
     def chosen_calibration(self):
-        """(name, Calibration) of the model in use: the chosen one, else the latest run."""
+        """(name, Calibration) of the model in use (``chosen``), (None, None) when none is."""
         if self.chosen and self.chosen in self.calibrations:
             return self.chosen, self.calibrations[self.chosen]
-        if self.calibrations:
-            name = list(self.calibrations)[-1]
-            return name, self.calibrations[name]
         return None, None
 
     def set_setting(self, key: str, value, dirty: bool = True) -> None:

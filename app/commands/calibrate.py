@@ -49,7 +49,10 @@ def store_calibration(path, name: str, calib, matches) -> str:
         d = calib.to_dict()
         d["fit_id"] = fit_id
         s.calibrations[name] = d
-        s.chosen = s.chosen if s.chosen in s.calibrations else name
+        if s.chosen not in s.calibrations:     # none in use: this one (app.state's rule)
+            s.chosen = name
+            s.settings = {**(s.settings if isinstance(s.settings, dict) else {}),
+                          "chosen_by": "first"}
     update_session_or_fail(path, add)
     return fit_id
 

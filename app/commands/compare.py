@@ -37,6 +37,10 @@ def run(args) -> int:
     print(format_table(rows, REPORT_COLUMNS))
     for name, why in cmp.failed.items():
         print(f"{name}: failed: {why}")
+    for r in cmp.rows:
+        for w in r["warnings"]:
+            if w.startswith("overfits"):
+                print(f"{r['model']}: warning: {w}")
     print(f"recommended: {cmp.recommended} — {cmp.reason}")
     def add(s):  # to the session as it is on disk now, under its lock
         if not s.matches.same_as(session.matches):
@@ -44,8 +48,11 @@ def run(args) -> int:
                             "the calibrations are not stored (run compare again)")
         for name, calib in cmp.calibrations.items():
             s.calibrations[name] = calib.to_dict()
-        if cmp.recommended:
+        settings = s.settings if isinstance(s.settings, dict) else {}
+        user_keeps = settings.get("chosen_by", "user") == "user" and s.chosen in s.calibrations
+        if cmp.recommended and not user_keeps:  # the model in use: app.state's rule
             s.chosen = cmp.recommended
+            s.settings = {**settings, "chosen_by": "recommended"}
     update_session_or_fail(args.session, add)
     if args.report:
         write_report(args.report, cmp.to_dict())

@@ -74,3 +74,28 @@ def test_look_view_reports_drags_as_fractions_of_the_view(qtbot):
     dx = sum(g[0] for g in got)
     dy = sum(g[1] for g in got)
     assert dx == pytest.approx(40 / 400, abs=1e-6) and dy == pytest.approx(-30 / 300, abs=1e-6)
+
+
+def test_model_table_has_one_cv_figure_with_coverage_failed_folds_and_warnings(qtbot):
+    """The protocol's CV RMS is the one CV column; coverage and failed folds beside it;
+    the capped common-observation figure only in the CV cell's tooltip, named as such;
+    an ineligible or overfitting model is marked."""
+    from widgets.model_table import COLUMNS
+
+    rows = [dict(ROWS[0], cv_coverage=0.95, cv_failed_folds=0, cv_penalty_px=2.5,
+                 cv_common_capped_rms_px=0.41, warnings=[]),
+            dict(ROWS[1], cv_coverage=1.0, cv_failed_folds=0, cv_penalty_px=2.0,
+                 warnings=["overfits: more data or a coarser model (…)"])]
+    t = ModelTable()
+    qtbot.addWidget(t)
+    t.set_rows(rows, recommended="fisheye", chosen="fisheye")
+    keys = [k for k, _ in COLUMNS]
+    cv_cols = [k for k in keys if k.startswith("cv_") and k.endswith("_px")]
+    assert cv_cols == ["cv_rms_px"]
+    j = keys.index("cv_rms_px")
+    assert keys[j + 1:j + 3] == ["cv_coverage", "cv_failed_folds"]
+    assert t.item(0, j + 1).text() == "95.0 %" and t.item(0, j + 2).text() == "0"
+    tip = t.item(0, j).toolTip()
+    assert "0.410" in tip and "capped" in tip and "not used alone" in tip and "2.500" in tip
+    assert "not eligible" in t.item(0, 0).text() and "95.0 %" in t.item(0, 0).toolTip()
+    assert "overfits" in t.item(1, 0).text() and "not eligible" not in t.item(1, 0).text()

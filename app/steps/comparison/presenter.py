@@ -67,11 +67,23 @@ class ComparisonPresenter(QObject):
                          f"{st.comparison.reason}")
             for name, msg in (st.comparison.failed or {}).items():
                 parts.append(f"{name} failed: {msg}")
+            for name, why in (getattr(st.comparison, "ineligible", None) or {}).items():
+                parts.append(f"<span style='color:#ffcf70'>⚠ {name} is not recommended: "
+                             f"{why}</span>")
+            for r in st.comparison.rows:
+                over = [w for w in r.get("warnings") or () if str(w).startswith("overfits")]
+                if over:
+                    parts.append(f"<span style='color:#ffcf70'>⚠ {r['model']} {over[0]}</span>")
         else:
             parts.append("Press <i>Compare models</i> to fit and cross-validate every model "
                          "(5 folds) and get a recommendation.")
         if st.chosen:
-            parts.append(f"In use: <b>{st.chosen}</b>")
+            how = {"user": "your choice", "recommended": "the recommended model",
+                   "first": "the only model calibrated when none was in use"}.get(st.chosen_by, "")
+            parts.append(f"In use: <b>{st.chosen}</b>" + (f" ({how})" if how else ""))
+        elif st.calibrations:
+            parts.append("In use: <b>none</b> — select a model and press "
+                         "<i>Use the selected model</i>")
         stale = [n for n in st.calibrations if st.is_stale(n)]
         if stale:
             parts.append("<span style='color:#ffcf70'>⚠ the matches changed since "
