@@ -155,8 +155,9 @@ class SessionState(QObject):
         self.chosen = s.chosen if s.chosen in calibrations else None
         self.chosen_by = (chosen_by if chosen_by in ("user", "recommended", "first") else "user"
                           ) if self.chosen else None
-        if self.chosen is None and comparison is not None and comparison.recommended in calibrations:
-            self.chosen, self.chosen_by = comparison.recommended, "recommended"
+        rec = comparison.recommended if comparison is not None else None
+        if self.chosen is None and rec in calibrations:
+            self.chosen, self.chosen_by = rec, "recommended"
         self.settings = settings
         self.path = str(Path(path))
         self.title = Path(path).stem
