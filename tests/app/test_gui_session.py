@@ -138,7 +138,9 @@ def test_whole_session_on_the_demo(make_window, qtbot, tmp_path):
     assert len(cal.steps) >= 2 and cal.steps[0].action == "init"
     chain.set_step(0)
     first = cal.steps[0]
-    assert chain.bars.labels == [g.rsplit(".", 1)[0] for g in first.grids_in]
+    # the bars are the step's grids, in the grid table's order
+    assert chain.bars.labels == [g.rsplit(".", 1)[0]
+                                 for g in chain.presenter.table_order(first.grids_in)]
     chain.next_btn.click()
     assert chain.presenter.step_index == 1 and chain.presenter.current_step() is cal.steps[1]
     quiet = [k for k, s in enumerate(cal.steps) if not s.rms_per_grid and k > 0][:1]
