@@ -1,4 +1,4 @@
-"""Model selection by cross-validation recommends the camera's true kind.
+"""Model selection by cross-validation ranks the camera's true kind first.
 
 Dense per-pixel scenes (core/sim/scenes.py) with σ = 0.3 px; the three generic
 models are fitted and cross-validated (5 folds); the sweep over 40 seeds and every
