@@ -24,7 +24,14 @@ solution: a gradient error δ moves the condition by ``Σ w g (p − q)ᵀ δ``,
 Low contrast, blur and noise raise it.
 A corner is ``unstable`` when the solve did not converge, moved more than
 :data:`MAX_MOVE` of a square from where it started, or the patch is an edge rather
-than a corner (``A``'s eigenvalue ratio below :data:`MIN_ISOTROPY`).
+than a corner (``A``'s eigenvalue ratio below :data:`MIN_ISOTROPY`). The square is
+measured on the finder's grid (the shorter side of the unit steps of the homography
+fitted to the starting points at the corner), not on the refined one: a corner that
+ran into a neighbouring corner or edge drags its own and its neighbours' refitted
+homographies with it, which can make the refined squares as large as the run. A
+corner that ran away keeps its starting point in ``pixels`` (``moved_px`` is still
+the run) and its starting point, not the run, enters its neighbours' refitted
+homographies.
 """
 from __future__ import annotations
 
@@ -119,6 +126,11 @@ def _jacobian(H: np.ndarray, xy: np.ndarray) -> np.ndarray:
         J[:, i, 0] = (H[:, i, 0] - uv[:, i] * H[:, 2, 0]) / w
         J[:, i, 1] = (H[:, i, 1] - uv[:, i] * H[:, 2, 1]) / w
     return J
+
+
+def _spacing(H: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(N,) px per square at board-local xy (N, 2): the shorter of H's two unit steps."""
+    return np.linalg.norm(_jacobian(H, xy), axis=1).min(1)
 
 
 def _scale(px: np.ndarray, rows: int, cols: int) -> int:
@@ -224,18 +236,20 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     start = grid.reshape(-1, 2).astype(float)
     img = np.ascontiguousarray(gray, dtype=np.float32)
     s = _scale(start, rows, cols)
-    px = start.copy()
-    for _ in range(OUTER):
-        H = local_homographies(px, rows, cols)
+    H = local_homographies(start, rows, cols)
+    limit = MAX_MOVE * _spacing(H, np.zeros((len(H), 2)))   # px, from the finder's grid
+    px, fit = start.copy(), start
+    for it in range(OUTER):
+        if it:
+            H = local_homographies(fit, rows, cols)
         c0 = _apply(np.linalg.inv(H), px[:, None, :])[:, 0]    # the estimate, board-local
         c, cov, conv, iso = _solve(img, H, s, c0)
         px = _apply(H, c[:, None, :])[:, 0]
-    moved = np.linalg.norm(px - start, axis=1)
-    J = _jacobian(H, c)
-    spacing = np.linalg.norm(J, axis=1).min(1)              # px per square at the corner
-    J = J / s
+        moved = np.linalg.norm(px - start, axis=1)
+        ran = ~(moved <= limit)                    # a runaway (or NaN): not a neighbour to fit
+        fit = np.where(ran[:, None], start, px)
+    J = _jacobian(H, c) / s
     cov_px = (0.5 * image_noise(img) ** 2) * (J @ cov @ J.transpose(0, 2, 1))
     sigma = np.sqrt(np.maximum(0.5 * np.trace(cov_px, axis1=1, axis2=2), 0.0) + SIGMA_FLOOR ** 2)
-    unstable = (~conv) | (moved > MAX_MOVE * spacing) | (iso < MIN_ISOTROPY) | ~np.isfinite(px).all(1)
-    px = np.where(np.isfinite(px), px, start)
-    return Refined(px, sigma, unstable, moved)
+    unstable = (~conv) | ran | (iso < MIN_ISOTROPY)
+    return Refined(fit, sigma, unstable, moved)

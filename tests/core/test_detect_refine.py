@@ -114,3 +114,32 @@ def test_a_runaway_corner_is_reset_and_spares_its_neighbours(camera):
     near[r, c] = False
     assert err[near].max() < 0.3, err[near]
     assert not ref.unstable.reshape(tc.shape[:2])[near].any()
+
+
+@pytest.mark.parametrize("camera", list(CAMERAS))
+def test_a_corner_drawn_off_the_board_is_flagged_and_keeps_its_start(camera):
+    """A strong X-junction painted half a square diagonally outside the board's first
+    corner pulls that corner off: it is flagged unstable, and if it ran farther than
+    MAX_MOVE of the finder's square it keeps its starting point; the rest of the board
+    (clean) has no flags."""
+    img, tc = render(camera, 2.0, 0.5)
+    p0, p1, p2 = tc[0, 0], tc[0, 1], tc[1, 0]
+    sq = min(np.linalg.norm(p1 - p0), np.linalg.norm(p2 - p0))
+    at = p0 - 0.5 * ((p1 - p0) + (p2 - p0))
+    yy, xx = np.mgrid[0:img.shape[0], 0:img.shape[1]]
+    disc = np.hypot(xx - at[0], yy - at[1]) < 0.6 * sq
+    img = img.copy()
+    img[disc] = np.where((xx - at[0] > 0) ^ (yy - at[1] > 0), 30, 220)[disc]
+    ref = refine_grid(cv2.GaussianBlur(img, (0, 0), 1.0), tc)
+    assert ref.unstable[0]
+    assert not ref.unstable[1:].any()
+    err = np.linalg.norm(ref.pixels - tc.reshape(-1, 2), axis=1)
+    assert err[1:].max() < 0.3
+    if ref.moved_px[0] > 0.4 * sq:
+        np.testing.assert_allclose(ref.pixels[0], tc[0, 0])
+
+
+def test_a_clean_board_has_no_flags():
+    for camera in CAMERAS:
+        img, tc = render(camera)
+        assert not refine_grid(img, tc + 0.3).unstable.any()
