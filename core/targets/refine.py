@@ -96,7 +96,7 @@ def local_homographies(px: np.ndarray, rows: int, cols: int) -> np.ndarray:
     r1 = np.stack([x, y, one, zero, zero, zero, -u * x, -u * y, -u], -1)
     r2 = np.stack([zero, zero, zero, x, y, one, -v * x, -v * y, -v], -1)
     M = np.concatenate([r1, r2], 1) * np.concatenate([valid, valid], 1)[..., None]
-    _, _, vt = np.linalg.svd(M)
+    _, _, vt = np.linalg.svd(M, full_matrices=False)     # (N, 9, 9): U's 18 columns unused
     Hn = vt[:, -1].reshape(n, 3, 3)
     T = np.zeros((n, 3, 3))
     T[:, 0, 0] = T[:, 1, 1] = scale
@@ -225,7 +225,8 @@ def image_noise(img: np.ndarray) -> float:
     at least the quantisation noise 1/√12."""
     m = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
     r = cv2.filter2D(np.asarray(img, np.float32), -1, m)[1:-1, 1:-1]
-    return max(float(np.sqrt(np.pi / 2) / 6 * np.mean(np.abs(r))), 12 ** -0.5)
+    mean_abs = cv2.norm(r, cv2.NORM_L1) / r.size
+    return max(float(np.sqrt(np.pi / 2) / 6 * mean_abs), 12 ** -0.5)
 
 
 def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
