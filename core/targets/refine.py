@@ -142,15 +142,29 @@ def _scale(px: np.ndarray, rows: int, cols: int) -> int:
 
 
 def _patch_map(H, c, off, s):
-    """(n·M, M, 2) float32 image px of the samples c + off / s (board-local) through H."""
-    x = (c[:, None, None, 0] + off[None, ..., 0] / s).astype(np.float32)
-    y = (c[:, None, None, 1] + off[None, ..., 1] / s).astype(np.float32)
+    """(n·M, M, 2) float32 image px of the samples c + off / s (board-local) through H.
+
+    float32 arithmetic (cv2.remap's map type) written into preallocated arrays: the
+    products, sums and quotients are those of the plain expressions, without their
+    temporaries."""
+    n, m1 = len(H), off.shape[0]
+    x = np.empty((n, m1, m1), np.float32)
+    y = np.empty_like(x)
+    np.add(c[:, None, None, 0], off[None, ..., 0] / s, out=x, casting="unsafe")
+    np.add(c[:, None, None, 1], off[None, ..., 1] / s, out=y, casting="unsafe")
     h = H.astype(np.float32)[:, None, None]
-    w = h[..., 2, 0] * x + h[..., 2, 1] * y + h[..., 2, 2]
+    w, t = np.empty_like(x), np.empty_like(x)
     m = np.empty(x.shape + (2,), np.float32)
-    m[..., 0] = (h[..., 0, 0] * x + h[..., 0, 1] * y + h[..., 0, 2]) / w
-    m[..., 1] = (h[..., 1, 0] * x + h[..., 1, 1] * y + h[..., 1, 2]) / w
-    return m.reshape(-1, off.shape[1], 2)
+    np.multiply(h[..., 2, 0], x, out=w)
+    w += np.multiply(h[..., 2, 1], y, out=t)
+    w += h[..., 2, 2]
+    for i in range(2):
+        u = m[..., i]
+        np.multiply(h[..., i, 0], x, out=u)
+        u += np.multiply(h[..., i, 1], y, out=t)
+        u += h[..., i, 2]
+        u /= w
+    return m.reshape(-1, m1, 2)
 
 
 def _weights(off, k):
@@ -172,7 +186,9 @@ def _moments(img, H, c, off, s, W):
                       borderMode=cv2.BORDER_REPLICATE).reshape(n, m1, m1)
     ix = 0.5 * (patch[:, 1:-1, 2:] - patch[:, 1:-1, :-2]).reshape(n, -1)
     iy = 0.5 * (patch[:, 2:, 1:-1] - patch[:, :-2, 1:-1]).reshape(n, -1)
-    gg = np.stack([ix * ix, ix * iy, iy * iy], 1).astype(np.float64)   # (n, 3, P²)
+    gg = np.empty((n, 3, ix.shape[1]))                                # (n, 3, P²)
+    for j, (a, b) in enumerate(((ix, ix), (ix, iy), (iy, iy))):
+        np.multiply(a, b, out=gg[:, j], dtype=np.float32, casting="unsafe")
     G = gg @ W                                                        # (n, 3, 7)
     a11, a12, a22 = G[:, 0, 0], G[:, 1, 0], G[:, 2, 0]
     b1 = G[:, 0, 1] + G[:, 1, 2]
