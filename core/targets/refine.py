@@ -24,7 +24,14 @@ solution: a gradient error δ moves the condition by ``Σ w g (p − q)ᵀ δ``,
 Low contrast, blur and noise raise it.
 A corner is ``unstable`` when the solve did not converge, moved more than
 :data:`MAX_MOVE` of a square from where it started, or the patch is an edge rather
-than a corner (``A``'s eigenvalue ratio below :data:`MIN_ISOTROPY`).
+than a corner (``A``'s eigenvalue ratio below :data:`MIN_ISOTROPY`). The square is
+measured on the finder's grid (the shorter side of the unit steps of the homography
+fitted to the starting points at the corner), not on the refined one: a corner that
+ran into a neighbouring corner or edge drags its own and its neighbours' refitted
+homographies with it, which can make the refined squares as large as the run. A
+corner that ran away keeps its starting point in ``pixels`` (``moved_px`` is still
+the run) and its starting point, not the run, enters its neighbours' refitted
+homographies.
 """
 from __future__ import annotations
 
@@ -89,7 +96,7 @@ def local_homographies(px: np.ndarray, rows: int, cols: int) -> np.ndarray:
     r1 = np.stack([x, y, one, zero, zero, zero, -u * x, -u * y, -u], -1)
     r2 = np.stack([zero, zero, zero, x, y, one, -v * x, -v * y, -v], -1)
     M = np.concatenate([r1, r2], 1) * np.concatenate([valid, valid], 1)[..., None]
-    _, _, vt = np.linalg.svd(M)
+    _, _, vt = np.linalg.svd(M, full_matrices=False)     # (N, 9, 9): U's 18 columns unused
     Hn = vt[:, -1].reshape(n, 3, 3)
     T = np.zeros((n, 3, 3))
     T[:, 0, 0] = T[:, 1, 1] = scale
@@ -121,6 +128,11 @@ def _jacobian(H: np.ndarray, xy: np.ndarray) -> np.ndarray:
     return J
 
 
+def _spacing(H: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(N,) px per square at board-local xy (N, 2): the shorter of H's two unit steps."""
+    return np.linalg.norm(_jacobian(H, xy), axis=1).min(1)
+
+
 def _scale(px: np.ndarray, rows: int, cols: int) -> int:
     """Samples per square: the median distance between grid neighbours, clipped."""
     g = px.reshape(rows, cols, 2)
@@ -130,15 +142,29 @@ def _scale(px: np.ndarray, rows: int, cols: int) -> int:
 
 
 def _patch_map(H, c, off, s):
-    """(n·M, M, 2) float32 image px of the samples c + off / s (board-local) through H."""
-    x = (c[:, None, None, 0] + off[None, ..., 0] / s).astype(np.float32)
-    y = (c[:, None, None, 1] + off[None, ..., 1] / s).astype(np.float32)
+    """(n·M, M, 2) float32 image px of the samples c + off / s (board-local) through H.
+
+    float32 arithmetic (cv2.remap's map type) written into preallocated arrays: the
+    products, sums and quotients are those of the plain expressions, without their
+    temporaries."""
+    n, m1 = len(H), off.shape[0]
+    x = np.empty((n, m1, m1), np.float32)
+    y = np.empty_like(x)
+    np.add(c[:, None, None, 0], off[None, ..., 0] / s, out=x, casting="unsafe")
+    np.add(c[:, None, None, 1], off[None, ..., 1] / s, out=y, casting="unsafe")
     h = H.astype(np.float32)[:, None, None]
-    w = h[..., 2, 0] * x + h[..., 2, 1] * y + h[..., 2, 2]
+    w, t = np.empty_like(x), np.empty_like(x)
     m = np.empty(x.shape + (2,), np.float32)
-    m[..., 0] = (h[..., 0, 0] * x + h[..., 0, 1] * y + h[..., 0, 2]) / w
-    m[..., 1] = (h[..., 1, 0] * x + h[..., 1, 1] * y + h[..., 1, 2]) / w
-    return m.reshape(-1, off.shape[1], 2)
+    np.multiply(h[..., 2, 0], x, out=w)
+    w += np.multiply(h[..., 2, 1], y, out=t)
+    w += h[..., 2, 2]
+    for i in range(2):
+        u = m[..., i]
+        np.multiply(h[..., i, 0], x, out=u)
+        u += np.multiply(h[..., i, 1], y, out=t)
+        u += h[..., i, 2]
+        u /= w
+    return m.reshape(-1, m1, 2)
 
 
 def _weights(off, k):
@@ -160,7 +186,9 @@ def _moments(img, H, c, off, s, W):
                       borderMode=cv2.BORDER_REPLICATE).reshape(n, m1, m1)
     ix = 0.5 * (patch[:, 1:-1, 2:] - patch[:, 1:-1, :-2]).reshape(n, -1)
     iy = 0.5 * (patch[:, 2:, 1:-1] - patch[:, :-2, 1:-1]).reshape(n, -1)
-    gg = np.stack([ix * ix, ix * iy, iy * iy], 1).astype(np.float64)   # (n, 3, P²)
+    gg = np.empty((n, 3, ix.shape[1]))                                # (n, 3, P²)
+    for j, (a, b) in enumerate(((ix, ix), (ix, iy), (iy, iy))):
+        np.multiply(a, b, out=gg[:, j], dtype=np.float32, casting="unsafe")
     G = gg @ W                                                        # (n, 3, 7)
     a11, a12, a22 = G[:, 0, 0], G[:, 1, 0], G[:, 2, 0]
     b1 = G[:, 0, 1] + G[:, 1, 2]
@@ -213,7 +241,8 @@ def image_noise(img: np.ndarray) -> float:
     at least the quantisation noise 1/√12."""
     m = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
     r = cv2.filter2D(np.asarray(img, np.float32), -1, m)[1:-1, 1:-1]
-    return max(float(np.sqrt(np.pi / 2) / 6 * np.mean(np.abs(r))), 12 ** -0.5)
+    mean_abs = cv2.norm(r, cv2.NORM_L1) / r.size
+    return max(float(np.sqrt(np.pi / 2) / 6 * mean_abs), 12 ** -0.5)
 
 
 def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
@@ -224,18 +253,20 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     start = grid.reshape(-1, 2).astype(float)
     img = np.ascontiguousarray(gray, dtype=np.float32)
     s = _scale(start, rows, cols)
-    px = start.copy()
-    for _ in range(OUTER):
-        H = local_homographies(px, rows, cols)
+    H = local_homographies(start, rows, cols)
+    limit = MAX_MOVE * _spacing(H, np.zeros((len(H), 2)))   # px, from the finder's grid
+    px, fit = start.copy(), start
+    for it in range(OUTER):
+        if it:
+            H = local_homographies(fit, rows, cols)
         c0 = _apply(np.linalg.inv(H), px[:, None, :])[:, 0]    # the estimate, board-local
         c, cov, conv, iso = _solve(img, H, s, c0)
         px = _apply(H, c[:, None, :])[:, 0]
-    moved = np.linalg.norm(px - start, axis=1)
-    J = _jacobian(H, c)
-    spacing = np.linalg.norm(J, axis=1).min(1)              # px per square at the corner
-    J = J / s
+        moved = np.linalg.norm(px - start, axis=1)
+        ran = ~(moved <= limit)                    # a runaway (or NaN): not a neighbour to fit
+        fit = np.where(ran[:, None], start, px)
+    J = _jacobian(H, c) / s
     cov_px = (0.5 * image_noise(img) ** 2) * (J @ cov @ J.transpose(0, 2, 1))
     sigma = np.sqrt(np.maximum(0.5 * np.trace(cov_px, axis1=1, axis2=2), 0.0) + SIGMA_FLOOR ** 2)
-    unstable = (~conv) | (moved > MAX_MOVE * spacing) | (iso < MIN_ISOTROPY) | ~np.isfinite(px).all(1)
-    px = np.where(np.isfinite(px), px, start)
-    return Refined(px, sigma, unstable, moved)
+    unstable = (~conv) | ran | (iso < MIN_ISOTROPY)
+    return Refined(fit, sigma, unstable, moved)
