@@ -188,3 +188,41 @@ def test_the_pair_is_saved_with_the_session(page, win, qtbot, tmp_path):
     np.testing.assert_allclose(p2.pairs, page.pairs, atol=1e-4)
     np.testing.assert_array_equal(p2.presenter.planes, page.presenter.planes)
     assert p2.view.image_size(1) == (800, 600)
+
+
+def test_everything_the_step_holds_is_saved_with_the_session(page, win, qtbot, tmp_path):
+    """Issue #14 defect 8: the F estimate, the calibration results and every typed value
+    (board specs, para parameters, centre, principal point, RANSAC options) come back."""
+    estimate(page, qtbot)
+    cal = page.calib
+    page.corr.targets_edit.setText("chessboard:5x4:30mm, circles:4x11:20mm")
+    for s, v in zip((cal.cx0, cal.cy0), (401.5, 299.25)):
+        s.setValue(v)
+    page.calibrate_from_centre()
+    for s, v in zip((cal.pr, cal.px0, cal.py0, cal.kcx, cal.kcy),
+                    (231.5, 398.25, 301.75, 320.25, 240.75)):
+        s.setValue(v)
+    page.transfer_focal()
+    page.fund.threshold.setValue(2.25)
+    page.fund.ransac_box.setChecked(False)
+    text, para, est = page.cal_label.text(), page.presenter.para, page.estimate
+    assert "f = " in text
+    assert win.save_to(str(tmp_path / "s.raycal"))
+    other = MainWindow(interactive=False, autosave_ms=3_600_000)
+    qtbot.addWidget(other)
+    assert other.open_session(str(tmp_path / "s.raycal"), ask=False)
+    p2 = other.page["mixed"]
+    c2 = p2.calib
+    assert p2.corr.specs() == ["chessboard:5x4:30mm", "circles:4x11:20mm"]
+    assert (c2.cx0.value(), c2.cy0.value()) == (401.5, 299.25)
+    assert c2.para() == (231.5, 398.25, 301.75) and c2.principal() == (320.25, 240.75)
+    assert not p2.fund.ransac_box.isChecked() and p2.fund.threshold.value() == 2.25
+    assert (p2.presenter.ransac, p2.presenter.threshold) == (False, 2.25)
+    assert p2.estimate is not None and not p2.presenter.stale
+    np.testing.assert_allclose(p2.estimate.fundamental.F, est.fundamental.F, atol=1e-12)
+    np.testing.assert_array_equal(p2.estimate.inliers, est.inliers)
+    assert p2.estimate.summary()["rms_px"] == pytest.approx(est.summary()["rms_px"])
+    assert "92 / 100 inliers" in p2.f_label.text() and "RMS" in p2.badge()
+    assert (p2.presenter.status == page.presenter.status).all()
+    assert p2.presenter.para == para
+    assert p2.cal_label.text() == text

@@ -152,3 +152,28 @@ def test_gui_state_round_trip_and_malformed_state_is_ignored(demo, tmp_path):
     assert not other.import_pairs(tmp_path / "none.csv")
     p.state.reset.emit()
     assert p.paths == [None, None] and len(p.pairs) == 0 and p.gui_state() == {}
+
+
+def test_saved_results_round_trip_and_a_malformed_one_is_ignored_whole(demo, qtbot):
+    p, rec = demo
+    estimate(p, qtbot)
+    p.calibrate_from_centre(TRUTH["para"]["x0"], TRUTH["para"]["y0"])
+    d = json.loads(json.dumps(p.gui_state({"para": (1, 2, 3), "targets": ["chessboard:5x4:30mm"]})))
+    assert d["version"] == 2
+    other = MixedPresenter(SessionState(), JobRunner())
+    got = []
+    other.inputs_suggested.connect(got.append)
+    other.restore_gui_state(d)
+    np.testing.assert_allclose(other.estimate.fundamental.F, p.estimate.fundamental.F)
+    assert other.para == p.para and other.calibration_text == p.calibration_text
+    assert got[-1] == {"para": (1.0, 2.0, 3.0), "targets": ["chessboard:5x4:30mm"]}
+    bad_estimate = json.loads(json.dumps(d))
+    bad_estimate["results"]["estimate"]["F"] = [[1, 2], [3, 4]]
+    for bad in (dict(d, version=3), bad_estimate, dict(d, inputs={"para": [1, 2]}),
+                dict(d, results={"para": "x"})):
+        fresh = MixedPresenter(SessionState(), JobRunner())
+        notes = []
+        fresh.info.connect(notes.append)
+        fresh.restore_gui_state(bad)
+        assert fresh.estimate is None and len(fresh.pairs) == 0 and fresh.para is None
+        assert "saved state is ignored" in notes[-1]

@@ -24,7 +24,8 @@ from PySide6.QtGui import QUndoCommand, QUndoStack
 
 from app.job_control import JobControl
 from app.steps.mixed import calibration, texts
-from app.steps.mixed.saved import saved_pair
+from app.steps.mixed.saved import VERSION as SAVED_VERSION
+from app.steps.mixed.saved import estimate_dict, saved_pair
 from app.steps.mixed.texts import INLIER, KIND_LABEL, OUTLIER, UNKNOWN
 from core import epipolar as ep
 from core.epipolar.matching import detect_board_pairs, match_sift
@@ -513,17 +514,30 @@ class MixedPresenter(QObject):
                                               self.truth))
 
     # --- session -------------------------------------------------------------------------------
-    def gui_state(self) -> dict:
+    def gui_state(self, inputs: dict | None = None) -> dict:
+        """Everything the step holds as plain JSON (``saved.py``); inputs: the values the
+        user typed (keys ``targets``, ``centre``, ``para``, ``principal``)."""
         if self.paths == [None, None]:
             return {}
-        return {"images": self.paths, "kinds": list(self.kinds),
+        cal = self.calibration_text
+        results = {"estimate": None if self.estimate is None else estimate_dict(self.estimate),
+                   "stale": self.stale, "f_hint": self.f_hint,
+                   "para": None if self.para is None else [self.para.r, self.para.x0,
+                                                            self.para.y0],
+                   "calibration": [cal[0], bool(cal[1])]}
+        inputs = {k: [float(x) for x in v] if k != "targets" else list(v)
+                  for k, v in (inputs or {}).items()}
+        return {"version": SAVED_VERSION, "images": self.paths, "kinds": list(self.kinds),
                 "pairs": self.pairs.round(4).tolist(), "planes": self.planes.tolist(),
-                "ransac": self.ransac, "threshold": self.threshold}
+                "ransac": self.ransac, "threshold": self.threshold, "inputs": inputs,
+                "results": results, "truth": self.truth}
 
     def restore_gui_state(self, d: dict) -> None:
-        """Bring back a pair saved by :meth:`gui_state` (a malformed one is ignored)."""
-        saved = saved_pair(d, KIND_LABEL)
+        """Bring back a step saved by :meth:`gui_state` (a malformed one is ignored, with a
+        note); the typed values come back through ``inputs_suggested``."""
+        saved, why = saved_pair(d, KIND_LABEL)
         if saved is None:
+            self.info.emit(f"Mixed cameras: the saved state is ignored ({why})")
             return
         self.set_kinds(*saved.kinds)
         for side, p in zip((1, 2), saved.images):
@@ -532,8 +546,21 @@ class MixedPresenter(QObject):
         self.ransac, self.threshold = saved.ransac, saved.threshold
         self.undo_stack.clear()
         self.pairs, self.planes = saved.pairs, saved.planes
-        self.status, self.resid = np.zeros(len(self.pairs), np.int8), np.full(len(self.pairs), np.nan)
+        self._clear_estimate()
+        self.truth, self.f_hint = saved.truth, saved.f_hint or self.f_hint
+        if saved.estimate is not None:
+            est = saved.estimate
+            self.estimate = est
+            self.stale = saved.stale or len(est.inliers) != len(self.pairs)
+            if not self.stale:
+                self.status = np.where(est.inliers, INLIER, OUTLIER).astype(np.int8)
+                self.resid = np.asarray(est.residuals, float)
+        self.para = saved.para
+        self._note_calibration(*saved.calibration)
+        if saved.inputs:
+            self.inputs_suggested.emit(saved.inputs)
         self.changed.emit()
+        self.overlay_changed.emit()
 
     def reset(self) -> None:
         """A different session: forget the pair (restore_gui_state brings a saved one back)."""

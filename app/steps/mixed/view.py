@@ -315,10 +315,17 @@ class MixedPage(StepPage):
         return self.presenter.badge()
 
     def gui_state(self) -> dict:
-        return self.presenter.gui_state()
+        cal = self.calib
+        return self.presenter.gui_state({
+            "targets": self.corr.specs(), "centre": (cal.cx0.value(), cal.cy0.value()),
+            "para": cal.para(), "principal": cal.principal()})
 
     def restore_gui_state(self, d: dict) -> None:
         self.presenter.restore_gui_state(d)
         ransac, threshold = self.presenter.ransac, self.presenter.threshold
+        for w in (self.fund.ransac_box, self.fund.threshold):
+            w.blockSignals(True)
         self.fund.ransac_box.setChecked(ransac)
         self.fund.threshold.setValue(threshold)
+        for w in (self.fund.ransac_box, self.fund.threshold):
+            w.blockSignals(False)
