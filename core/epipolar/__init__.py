@@ -38,7 +38,7 @@ from .ransac import RansacResult, ransac_fundamental
 from .selfcal import (ParaIntrinsics, calibrate_para, intrinsics_from_null_vector,
                       para_from_fundamental_and_centre, para_from_fundamentals,
                       para_from_homography, para_from_same_camera)
-from .transfer import essential_from_fundamental, focal_from_para
+from .transfer import essential_from_fundamental, focal_from_para, focal_sensitivity
 
 import types as _types
 

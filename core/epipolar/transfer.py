@@ -57,6 +57,28 @@ def focal_from_para(F: np.ndarray, para: ParaIntrinsics, K_known: np.ndarray | N
     return float(np.sqrt(f2))
 
 
+def focal_sensitivity(F: np.ndarray, para: ParaIntrinsics, K_known: np.ndarray | None = None,
+                      para_side: str = "right") -> np.ndarray:
+    """Relative change of :func:`focal_from_para` per pixel of r, x0, y0 (3,), by central
+    differences of ±1 px; inf where a shifted para calibration gives no focal length.
+
+    The transfer solves one Kruppa equation exactly, so it has no residual to show a bad
+    input; this is its conditioning: with a para calibration good to δ px, f is good to
+    about ``δ · ‖sensitivity‖`` (relative).
+    """
+    f = focal_from_para(F, para, K_known, para_side)
+    p = np.array([para.r, para.x0, para.y0], float)
+    out = np.full(3, np.inf)
+    for i, d in enumerate(np.eye(3)):
+        try:
+            hi = focal_from_para(F, ParaIntrinsics(*(p + d)), K_known, para_side)
+            lo = focal_from_para(F, ParaIntrinsics(*(p - d)), K_known, para_side)
+        except NoValidCamera:
+            continue
+        out[i] = (hi - lo) / (2.0 * f)
+    return out
+
+
 def essential_from_fundamental(F: np.ndarray, K_p: np.ndarray, para: ParaIntrinsics,
                                para_side: str = "right") -> np.ndarray:
     """Essential matrix between rays ``E = K_p^T F B^+`` (3,3), unit norm (docs/epipolar.md §4.6):

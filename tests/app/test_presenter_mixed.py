@@ -177,3 +177,31 @@ def test_saved_results_round_trip_and_a_malformed_one_is_ignored_whole(demo, qtb
         fresh.restore_gui_state(bad)
         assert fresh.estimate is None and len(fresh.pairs) == 0 and fresh.para is None
         assert "saved state is ignored" in notes[-1]
+
+
+def test_transfer_warns_when_f_is_ill_conditioned(demo, qtbot):
+    """Issue #14 defect 8: on the demo the para from plane 0's homography (centre ~11 px off)
+    transfers to f ≈ 730 px for a true 500 — and 1 px of para error moves f by ~4.5 %: warned.
+    With the same calibration routes well conditioned (exact simulated pair): no warning."""
+    p, rec = demo
+    estimate(p, qtbot)
+    p.calibrate_from_homography(0)
+    p.transfer_focal((p.para.r, p.para.x0, p.para.y0), (TRUTH["persp"]["cx"], TRUTH["persp"]["cy"]))
+    text = rec.last("calibrated")
+    f = float(text.split("f = ")[1].split(" px")[0])
+    assert abs(f / TRUTH["persp"]["f"] - 1) > 0.3 and "unreliable" in text
+
+
+def test_transfer_on_an_exact_well_conditioned_pair_has_no_warning():
+    from types import SimpleNamespace
+
+    from app.steps.mixed import calibration
+    from core import epipolar as ep
+    from core.epipolar.synthetic import demo_cameras
+    cams = demo_cameras()
+    para, persp = cams["para"], cams["persp"]
+    est = SimpleNamespace(fundamental=ep.fundamental_from_cameras(persp, para))
+    out = calibration.focal_transfer(est, ("persp", "para"), (para.r, para.x0, para.y0),
+                                     (320.0, 240.0), {"persp": {"f": 800.0}})
+    assert not out.refused and "unreliable" not in out.text
+    assert abs(float(out.text.split("f = ")[1].split(" px")[0]) - 800.0) < 0.01

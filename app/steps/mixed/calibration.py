@@ -106,5 +106,24 @@ def focal_transfer(estimate, kinds: tuple[str, str], para: tuple[float, float, f
     except ep.EpipolarError as e:
         return _refused(str(e))
     t = ((truth or {}).get("persp") or {}).get("f")
+    sens = ep.focal_sensitivity(estimate.fundamental.F, intr, K_known,
+                                para_side="left" if kinds[0] == "para" else "right")
     return Outcome(f"<b>Perspective focal from the para camera</b> (r {intr.r:.2f}, "
-                   f"centre ({intr.x0:.2f}, {intr.y0:.2f}))<br>" + vs_truth("f", f, t))
+                   f"centre ({intr.x0:.2f}, {intr.y0:.2f}))<br>" + vs_truth("f", f, t)
+                   + _sensitivity_warning(sens))
+
+
+SENSITIVITY_LIMIT = 0.01  # relative change of f per px of the para calibration
+
+
+def _sensitivity_warning(sens: np.ndarray) -> str:
+    """A warning when 1 px of error in (r, x0, y0) moves f by more than 1 % (‖∂f/∂p‖ / f):
+    the para calibration routes are good to a few px, so f is then unreliable."""
+    s = float(np.linalg.norm(sens))
+    if s <= SENSITIVITY_LIMIT:
+        return ""
+    per_px = "without bound" if not np.isfinite(s) else f"by {100 * s:.1f} %"
+    return ("<br><span style='color:#ffb347'>⚠ unreliable: 1 px of error in the para "
+            f"calibration (r, x0, y0) moves f {per_px}; a para calibration good to a few px "
+            "leaves f uncertain by tens of % (this pair's geometry is ill-conditioned for "
+            "the transfer)</span>")
