@@ -152,3 +152,56 @@ def test_gui_state_round_trip_and_malformed_state_is_ignored(demo, tmp_path):
     assert not other.import_pairs(tmp_path / "none.csv")
     p.state.reset.emit()
     assert p.paths == [None, None] and len(p.pairs) == 0 and p.gui_state() == {}
+
+
+def test_saved_results_round_trip_and_a_malformed_one_is_ignored_whole(demo, qtbot):
+    p, rec = demo
+    estimate(p, qtbot)
+    p.calibrate_from_centre(TRUTH["para"]["x0"], TRUTH["para"]["y0"])
+    d = json.loads(json.dumps(p.gui_state({"para": (1, 2, 3), "targets": ["chessboard:5x4:30mm"]})))
+    assert d["version"] == 2
+    other = MixedPresenter(SessionState(), JobRunner())
+    got = []
+    other.inputs_suggested.connect(got.append)
+    other.restore_gui_state(d)
+    np.testing.assert_allclose(other.estimate.fundamental.F, p.estimate.fundamental.F)
+    assert other.para == p.para and other.calibration_text == p.calibration_text
+    assert got[-1] == {"para": (1.0, 2.0, 3.0), "targets": ["chessboard:5x4:30mm"]}
+    bad_estimate = json.loads(json.dumps(d))
+    bad_estimate["results"]["estimate"]["F"] = [[1, 2], [3, 4]]
+    for bad in (dict(d, version=3), bad_estimate, dict(d, inputs={"para": [1, 2]}),
+                dict(d, results={"para": "x"})):
+        fresh = MixedPresenter(SessionState(), JobRunner())
+        notes = []
+        fresh.info.connect(notes.append)
+        fresh.restore_gui_state(bad)
+        assert fresh.estimate is None and len(fresh.pairs) == 0 and fresh.para is None
+        assert "saved state is ignored" in notes[-1]
+
+
+def test_transfer_warns_when_f_is_ill_conditioned(demo, qtbot):
+    """Issue #14 defect 8: on the demo the para from plane 0's homography (centre ~11 px off)
+    transfers to f ≈ 730 px for a true 500 — and 1 px of para error moves f by ~4.5 %: warned.
+    With the same calibration routes well conditioned (exact simulated pair): no warning."""
+    p, rec = demo
+    estimate(p, qtbot)
+    p.calibrate_from_homography(0)
+    p.transfer_focal((p.para.r, p.para.x0, p.para.y0), (TRUTH["persp"]["cx"], TRUTH["persp"]["cy"]))
+    text = rec.last("calibrated")
+    f = float(text.split("f = ")[1].split(" px")[0])
+    assert abs(f / TRUTH["persp"]["f"] - 1) > 0.3 and "unreliable" in text
+
+
+def test_transfer_on_an_exact_well_conditioned_pair_has_no_warning():
+    from types import SimpleNamespace
+
+    from app.steps.mixed import calibration
+    from core import epipolar as ep
+    from core.epipolar.synthetic import demo_cameras
+    cams = demo_cameras()
+    para, persp = cams["para"], cams["persp"]
+    est = SimpleNamespace(fundamental=ep.fundamental_from_cameras(persp, para))
+    out = calibration.focal_transfer(est, ("persp", "para"), (para.r, para.x0, para.y0),
+                                     (320.0, 240.0), {"persp": {"f": 800.0}})
+    assert not out.refused and "unreliable" not in out.text
+    assert abs(float(out.text.split("f = ")[1].split(" px")[0]) - 800.0) < 0.01
