@@ -29,8 +29,9 @@ measured on the finder's grid (the shorter side of the unit steps of the homogra
 fitted to the starting points at the corner), not on the refined one: a corner that
 ran into a neighbouring corner or edge drags its own and its neighbours' refitted
 homographies with it, which can make the refined squares as large as the run. A
-corner that ran away keeps its starting point in ``pixels`` (``moved_px`` is still
-the run) and its starting point, not the run, enters its neighbours' refitted
+corner that ran away keeps its refined position in ``pixels`` (flagged: the fits leave
+it out, Review shows it; a run can also be a correction of a finder's corner half a
+square off), and its starting point, not the run, enters its neighbours' refitted
 homographies.
 """
 from __future__ import annotations
@@ -269,4 +270,4 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     cov_px = (0.5 * image_noise(img) ** 2) * (J @ cov @ J.transpose(0, 2, 1))
     sigma = np.sqrt(np.maximum(0.5 * np.trace(cov_px, axis1=1, axis2=2), 0.0) + SIGMA_FLOOR ** 2)
     unstable = (~conv) | ran | (iso < MIN_ISOTROPY)
-    return Refined(fit, sigma, unstable, moved)
+    return Refined(np.where(np.isfinite(px), px, start), sigma, unstable, moved)

@@ -117,11 +117,11 @@ def test_a_runaway_corner_is_reset_and_spares_its_neighbours(camera):
 
 
 @pytest.mark.parametrize("camera", list(CAMERAS))
-def test_a_corner_drawn_off_the_board_is_flagged_and_keeps_its_start(camera):
+def test_a_corner_drawn_off_the_board_is_flagged_and_spares_the_rest(camera):
     """A strong X-junction painted half a square diagonally outside the board's first
-    corner pulls that corner off: it is flagged unstable, and if it ran farther than
-    MAX_MOVE of the finder's square it keeps its starting point; the rest of the board
-    (clean) has no flags."""
+    corner pulls that corner off: it is flagged unstable, and the rest of the board
+    (clean, its homographies refitted without the runaway) has no flags and stays
+    accurate."""
     img, tc = render(camera, 2.0, 0.5)
     p0, p1, p2 = tc[0, 0], tc[0, 1], tc[1, 0]
     sq = min(np.linalg.norm(p1 - p0), np.linalg.norm(p2 - p0))
@@ -135,8 +135,6 @@ def test_a_corner_drawn_off_the_board_is_flagged_and_keeps_its_start(camera):
     assert not ref.unstable[1:].any()
     err = np.linalg.norm(ref.pixels - tc.reshape(-1, 2), axis=1)
     assert err[1:].max() < 0.3
-    if ref.moved_px[0] > 0.4 * sq:
-        np.testing.assert_allclose(ref.pixels[0], tc[0, 0])
 
 
 def test_a_clean_board_has_no_flags():
