@@ -10,12 +10,21 @@ STATUS_RGB = {AUTO: (64, 200, 96), EDITED: (255, 176, 32), REJECTED: (230, 60, 6
 FAILED_RGB = (140, 140, 150)
 SELECTED_RGB = (80, 170, 255)
 UNSTABLE_RGB = (235, 60, 235)   # ring of a corner whose refinement was unstable
+FLAGGED_RGB = (255, 40, 40)     # ring of a residual outlier flagged by a calibration
 ACCENT_RGB = (80, 170, 255)
 
 # A perceptual blue -> yellow -> red ramp (control points of a viridis-like map, then red).
 _RAMP = np.array([
     [68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37], [240, 60, 40],
 ], float)
+
+
+def residual_vmax(values: np.ndarray) -> float:
+    """The top of :func:`residual_rgb`'s scale by default: the 95th percentile of the finite
+    values (1.0 without any), at least 1e-9."""
+    v = np.asarray(values, float).reshape(-1)
+    v = v[np.isfinite(v)]
+    return max(float(np.percentile(v, 95)) if v.size else 1.0, 1e-9)
 
 
 def residual_rgb(values: np.ndarray, vmax: float | None = None) -> np.ndarray:
@@ -25,9 +34,7 @@ def residual_rgb(values: np.ndarray, vmax: float | None = None) -> np.ndarray:
     """
     v = np.asarray(values, float).reshape(-1)
     finite = np.isfinite(v)
-    if vmax is None:
-        vmax = float(np.percentile(v[finite], 95)) if finite.any() else 1.0
-    vmax = max(vmax, 1e-9)
+    vmax = residual_vmax(v) if vmax is None else max(vmax, 1e-9)
     x = np.clip(np.where(finite, v, 0.0) / vmax, 0, 1) * (len(_RAMP) - 1)
     i = np.minimum(np.floor(x).astype(int), len(_RAMP) - 2)
     f = (x - i)[:, None]

@@ -17,7 +17,7 @@ import pyqtgraph as pg
 from PySide6.QtCore import QPointF, Qt, Signal
 from PySide6.QtWidgets import QVBoxLayout, QWidget
 
-from widgets.colors import SELECTED_RGB, UNSTABLE_RGB
+from widgets.colors import FLAGGED_RGB, SELECTED_RGB, UNSTABLE_RGB
 
 pg.setConfigOptions(antialias=True)
 
@@ -33,15 +33,17 @@ class PointsItem(pg.ScatterPlotItem):
         self.editable = False
         self.selected: int | None = None
         self.marked = np.zeros(0, bool)    # drawn apart: a square with an UNSTABLE_RGB ring
+        self.flagged = np.zeros(0, bool)   # drawn apart: a thick FLAGGED_RGB ring
         self._drag: int | None = None
         self._offset = QPointF(0, 0)
         self.sigClicked.connect(self._clicked)
 
-    def set_points(self, xy, rgb, editable: bool, marked=None) -> None:
+    def set_points(self, xy, rgb, editable: bool, marked=None, flagged=None) -> None:
         self.xy = np.asarray(xy, float).reshape(-1, 2).copy()
         self.rgb = np.asarray(rgb, np.uint8).reshape(-1, 3)
-        self.marked = (np.zeros(len(self.xy), bool) if marked is None
-                       else np.asarray(marked, bool).reshape(-1))
+        n = len(self.xy)
+        self.marked = np.zeros(n, bool) if marked is None else np.asarray(marked, bool).reshape(-1)
+        self.flagged = np.zeros(n, bool) if flagged is None else np.asarray(flagged, bool).reshape(-1)
         self.editable = editable
         if self.selected is not None and self.selected >= len(self.xy):
             self.selected = None
@@ -54,11 +56,12 @@ class PointsItem(pg.ScatterPlotItem):
     def _redraw(self) -> None:
         pens, brushes, sizes, symbols = [], [], [], []
         for i, c in enumerate(self.rgb):
-            sel, mark = i == self.selected, bool(self.marked[i])
-            edge = SELECTED_RGB if sel else UNSTABLE_RGB if mark else (15, 15, 15)
-            pens.append(pg.mkPen(edge, width=2.5 if sel or mark else 1))
+            sel, mark, flag = i == self.selected, bool(self.marked[i]), bool(self.flagged[i])
+            edge = (SELECTED_RGB if sel else FLAGGED_RGB if flag else UNSTABLE_RGB if mark
+                    else (15, 15, 15))
+            pens.append(pg.mkPen(edge, width=3 if flag else 2.5 if sel or mark else 1))
             brushes.append(pg.mkBrush(*c, 220))
-            sizes.append(13 if sel or mark else 9)
+            sizes.append(15 if flag else 13 if sel or mark else 9)
             symbols.append("s" if mark else "o")
         self.setData(pos=self.xy, pen=pens, brush=brushes, size=sizes, symbol=symbols,
                      data=np.arange(len(self.xy)))
@@ -206,9 +209,16 @@ class ImageView(ImageCanvas):
         self.scene().sigMouseMoved.connect(self._moved)
         self.scene().sigMouseClicked.connect(self._clicked)
 
-    def set_points(self, pixels, rgb, editable: bool = True, marked=None) -> None:
-        """marked: (N,) bool points drawn apart (the Review's unstable corners)."""
-        self.points.set_points(pixels, rgb, editable, marked)
+    def set_points(self, pixels, rgb, editable: bool = True, marked=None, flagged=None) -> None:
+        """marked: (N,) bool points drawn as squares (the Review's unstable corners);
+        flagged: (N,) bool points drawn with a thick red ring (residual outliers)."""
+        self.points.set_points(pixels, rgb, editable, marked, flagged)
+
+    def center_on(self, u: float, v: float) -> None:
+        """Pan (keeping the zoom) so that pixel (u, v) is in the middle of the view."""
+        (x0, x1), (y0, y1) = self.vb.viewRange()
+        hw, hh = (x1 - x0) / 2, (y1 - y0) / 2
+        self.vb.setRange(xRange=(u - hw, u + hw), yRange=(v - hh, v + hh), padding=0)
 
     def select_point(self, index: int | None) -> None:
         self.points.select(index)

@@ -2,7 +2,7 @@
 
     lst = ThumbnailList()
     lst.set_items([ThumbItem("img0", thumb_rgb, "ok", 48, "auto"), ...])
-    lst.set_filter("rejected")            # "all" or one of the item statuses
+    lst.set_filter("rejected")            # "all", one of the item statuses, or "flagged"
     lst.current_changed.connect(lambda image_id: ...)
 """
 from __future__ import annotations
@@ -18,18 +18,22 @@ STATUS_COLORS = {
     "auto": QColor(64, 200, 96), "edited": QColor(255, 176, 32),
     "rejected": QColor(230, 60, 60), "failed": QColor(140, 140, 150),
 }
-FILTERS = ("all", "auto", "edited", "rejected", "failed")
+FILTERS = ("all", "auto", "edited", "rejected", "failed", "flagged")
+#: what the filter box says for a filter (default: the filter's name)
+FILTER_LABELS = {"flagged": "images with flagged points"}
 
 
 @dataclass
 class ThumbItem:
-    """One image: id, thumbnail (h, w) or (h, w, 3) uint8, detector verdict, points, status."""
+    """One image: id, thumbnail (h, w) or (h, w, 3) uint8, detector verdict, points, status,
+    and its points flagged as residual outliers by the calibration in use."""
 
     image_id: str
     thumb: np.ndarray | None
     detection: str
     n_points: int
     status: str  # auto / edited / rejected / failed
+    n_flagged: int = 0
 
 
 def to_qimage(img: np.ndarray) -> QImage:
@@ -123,9 +127,11 @@ class ThumbnailList(QListWidget):
         self.blockSignals(True)
         self.clear()
         for it in self.items.values():
-            if self.filter != "all" and it.status != self.filter:
+            if not self._shown(it):
                 continue
             text = f"{it.image_id}\n{it.n_points} points · {it.status}"
+            if it.n_flagged:
+                text += f" · {it.n_flagged} flagged"
             if it.detection not in ("ok", ""):
                 text += f"\n{it.detection}"
             row = QListWidgetItem(self._icon(it), text)
@@ -139,6 +145,11 @@ class ThumbnailList(QListWidget):
             self.setCurrentRow(0)
         elif keep != self.current_id():
             self._current(self.currentItem(), None)
+
+    def _shown(self, it: ThumbItem) -> bool:
+        if self.filter == "flagged":
+            return it.n_flagged > 0
+        return self.filter == "all" or it.status == self.filter
 
     def _current(self, item, _prev) -> None:
         if item is not None:

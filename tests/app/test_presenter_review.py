@@ -59,5 +59,5 @@ def test_residuals_follow_the_model_in_use(ctx, presenter):
     res = p.residuals(p.current)
     assert res.shape == (len(p.image()),) and np.sqrt(np.mean(res ** 2)) < 0.3  # 0.1 px noise
     lines = p.describe(2)
-    assert lines[0] == f"<b>{p.current}</b>" and any(x.startswith("residual RMS") for x in lines)
+    assert lines[0] == f"<b>{p.current}</b>" and any(x.startswith("this image: RMS") for x in lines)
     assert any(x.startswith("<br><b>point 2</b>") for x in lines)

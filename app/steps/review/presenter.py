@@ -16,7 +16,8 @@ from app.job_control import JobControl
 from app.undo import push_edit
 from core.edits import (AddPoint, DeletePoint, EditError, MovePoint, RedetectImage, RejectImage,
                         RestoreImage)
-from core.matches import AUTO, EDITED, FLAG_UNSTABLE, REJECTED, STATUS_NAMES
+from core.matches import (AUTO, EDITED, FLAG_RESIDUAL_OUTLIER, FLAG_UNSTABLE, REJECTED,
+                          STATUS_NAMES)
 from core.targets import DetectOptions, TargetError, detect_image, parse_target
 
 USABLE = ("ok", "partial")
@@ -70,6 +71,52 @@ class ReviewPresenter(QObject):
         """Unstable corners over the images calibration uses."""
         return int(sum(self.unstable(im).sum() for im in self.ctx.state.matches.accepted()))
 
+    def flagged(self, im) -> np.ndarray:
+        """(N,) bool: points flagged as residual outliers (``core.calib.outliers``): by the
+        calibration of the model in use (left out of its final fit) or, in the match set,
+        by the ``FLAG_RESIDUAL_OUTLIER`` bit."""
+        f = (np.asarray(im.point_flags) & FLAG_RESIDUAL_OUTLIER) != 0
+        _name, cal = self.ctx.state.chosen_calibration()
+        o = getattr(cal, "outliers", {}).get(im.image_id) if cal is not None else None
+        if o is not None and len(o) == len(im):
+            f = f | np.asarray(o, bool).reshape(-1)
+        return f
+
+    def n_flagged(self, image_id: str | None = None) -> int:
+        """Flagged points of one image, or over every image (None)."""
+        ms = self.ctx.state.matches
+        ims = [ms[image_id]] if image_id is not None else ms.images.values()
+        return int(sum(self.flagged(im).sum() for im in ims))
+
+    def next_flagged(self, after: int | None, step: int = 1) -> int | None:
+        """The index of the flagged point of the image on show after (``step`` = -1: before)
+        point ``after``, cycling; None when the image has none."""
+        im = self.image()
+        idx = np.flatnonzero(self.flagged(im)) if im is not None else np.zeros(0, int)
+        if not len(idx):
+            return None
+        if after is None:
+            return int(idx[0] if step > 0 else idx[-1])
+        later = idx[idx > after] if step > 0 else idx[idx < after][::-1]
+        return int(later[0]) if len(later) else int(idx[0] if step > 0 else idx[-1])
+
+    def rms_lines(self, image_id: str) -> list[str]:
+        """The residual RMS figures, each saying what it is: of this image with and without
+        its flagged outliers, and the model's summary figure over all its images."""
+        name, cal = self.ctx.state.chosen_calibration()
+        if cal is None or self.residuals(image_id) is None:
+            return []
+        k = int(np.asarray(cal.outliers.get(image_id, []), bool).sum())
+        inl = cal.rms_px(image_ids=[image_id])
+        lines = [f"<br><b>residuals under {name}</b> (the model in use, {cal.kind})",
+                 f"this image: RMS {inl:.3f} px" + (" without its flagged outliers" if k else "")]
+        if k:
+            lines.append(f"this image with its {k} flagged: RMS "
+                         f"{cal.rms_px(image_ids=[image_id], include_outliers=True):.3f} px")
+        lines.append(f"all {len(cal.residuals_px)} images, flagged left out: RMS "
+                     f"{cal.rms_px():.3f} px (the summary figure of Pose chaining / Comparison)")
+        return lines
+
     def residuals(self, image_id: str) -> np.ndarray | None:
         """(N,) residual lengths px of this image under the model in use, or None."""
         _name, cal = self.ctx.state.chosen_calibration()
@@ -95,11 +142,12 @@ class ReviewPresenter(QObject):
         unstable = self.unstable(im)
         if unstable.any():
             lines.append(f"unstable corners: {int(unstable.sum())} (left out of calibration)")
+        flagged = self.flagged(im)
+        if flagged.any():
+            lines.append(f"<span style='color:#ff5050'>flagged: {int(flagged.sum())} residual "
+                         "outliers</span> (red rings; F steps through them)")
         res = self.residuals(im.image_id)
-        if res is not None:
-            ok = np.isfinite(res) & im.active_mask
-            if ok.any():
-                lines.append(f"residual RMS: {np.sqrt(np.mean(res[ok] ** 2)):.3f} px")
+        lines += self.rms_lines(im.image_id)
         if selected is not None and selected < len(im):
             u, v = im.pixels[selected]
             lines.append(f"<br><b>point {selected}</b>: target id {int(im.point_ids[selected])}, "
@@ -111,6 +159,8 @@ class ReviewPresenter(QObject):
                 lines.append(f"corner σ {sig:.3f} px")
             if unstable[selected]:
                 lines.append("refinement unstable: left out of calibration (move it to use it)")
+            if flagged[selected]:
+                lines.append("flagged residual outlier: left out of the model's final fit")
             if res is not None and np.isfinite(res[selected]):
                 lines.append(f"residual {res[selected]:.3f} px")
         return lines
@@ -203,5 +253,6 @@ class ReviewPresenter(QObject):
         ms = self.ctx.state.matches
         if not ms.images:
             return "nothing detected"
-        n = self.n_unstable()
-        return f"{len(ms.accepted())}/{len(ms)} usable" + (f", {n} unstable corners" if n else "")
+        n, k = self.n_unstable(), self.n_flagged()
+        return (f"{len(ms.accepted())}/{len(ms)} usable" + (f", {n} unstable corners" if n else "")
+                + (f", {k} flagged" if k else ""))

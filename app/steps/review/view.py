@@ -15,14 +15,18 @@ from app.images import ImageCache
 from app.steps.base import StepPage, column, fill, row
 from app.steps.review.presenter import ReviewPresenter, image_status
 from core.matches import REJECTED
-from widgets.colors import residual_rgb, status_rgb
+from widgets.colorbar import ColorBar
+from widgets.colors import residual_rgb, residual_vmax, status_rgb
 from widgets.image_view import ImageView, Loupe
-from widgets.thumbnails import FILTERS, ThumbItem, ThumbnailList
+from widgets.thumbnails import FILTER_LABELS, FILTERS, ThumbItem, ThumbnailList
 
 KEYS = ("<b>Keys</b>: ←/→ or P/N previous/next · A accept · R reject · "
+        "F / Shift+F next / previous flagged point · "
         "Del delete point · Ins add point · drag a point to move it · "
         "Ctrl+Z / Ctrl+Shift+Z undo/redo<br>Magenta squares: corners whose refinement "
-        "was unstable, left out of calibration until moved")
+        "was unstable, left out of calibration until moved<br>"
+        "<span style='color:#ff5050'>Red rings</span>: residual outliers flagged by the "
+        "calibration of the model in use, left out of its final fit")
 
 
 class RedetectDialog(QDialog):
@@ -60,7 +64,7 @@ class ReviewPage(StepPage):
         fill(QHBoxLayout(self.content), split, margins=False)
         self.filter = QComboBox()
         for f in FILTERS:
-            self.filter.addItem(f"show: {f}", f)
+            self.filter.addItem(f"show: {FILTER_LABELS.get(f, f)}", f)
         self.thumbs = ThumbnailList()
         split.addWidget(column(self.filter, (self.thumbs, 1))[0])
         split.addWidget(self._build_center())
@@ -91,9 +95,15 @@ class ReviewPage(StepPage):
         self.reject_btn = QPushButton("Reject image")
         self.reject_btn.setToolTip("Reject (R) / restore (A) this image")
         self.redetect_btn = QPushButton("Re-detect…")
+        self.next_flagged_btn = QPushButton("Next flagged")
+        self.next_flagged_btn.setToolTip("Select the next residual outlier of this image (F; "
+                                         "Shift+F: the previous one)")
         self.view = ImageView()
-        bar = row(self.color_by, self.add_btn, self.delete_btn, self.reject_btn, self.redetect_btn, None)
-        return column(bar, (self.view, 1))[0]
+        self.colorbar = ColorBar()
+        self.colorbar.setVisible(False)
+        bar = row(self.color_by, self.add_btn, self.delete_btn, self.reject_btn, self.redetect_btn,
+                  self.next_flagged_btn, None)
+        return column(bar, (self.view, 1), self.colorbar)[0]
 
     def _connect(self) -> None:
         p, st = self.presenter, self.ctx.state
@@ -108,24 +118,35 @@ class ReviewPage(StepPage):
         self.delete_btn.clicked.connect(self.delete_selected)
         self.reject_btn.clicked.connect(p.toggle_reject)
         self.redetect_btn.clicked.connect(self.redetect_dialog)
+        self.next_flagged_btn.clicked.connect(lambda: self.step_flagged(1))
         for seq, fn in (("Right", lambda: self.thumbs.step(1)), ("N", lambda: self.thumbs.step(1)),
                         ("Left", lambda: self.thumbs.step(-1)), ("P", lambda: self.thumbs.step(-1)),
                         ("A", self.restore_image), ("R", self.reject_image),
                         ("Delete", self.delete_selected), ("Backspace", self.delete_selected),
-                        ("Insert", self.add_btn.toggle)):
+                        ("Insert", self.add_btn.toggle), ("F", lambda: self.step_flagged(1)),
+                        ("Shift+F", lambda: self.step_flagged(-1))):
             sc = QShortcut(QKeySequence(seq), self)
             sc.setContext(Qt.ShortcutContext.WidgetWithChildrenShortcut)
             sc.activated.connect(fn)
         p.image_requested.connect(self.show_image)
         st.reset.connect(self.refresh)
         st.matches_changed.connect(self._matches_changed)
-        st.calibrations_changed.connect(lambda: self.redraw(keep_view=True))
-        st.chosen_changed.connect(lambda _n: self.redraw(keep_view=True))
+        st.calibrations_changed.connect(self._calibration_changed)
+        st.chosen_changed.connect(lambda _n: self._calibration_changed())
 
     # --- drawing ---------------------------------------------------------------------------
     def _thumb_item(self, im) -> ThumbItem:
         return ThumbItem(im.image_id, self.cache.thumb(im.path), im.detection,
-                         int(im.active_mask.sum()), image_status(im))
+                         int(im.active_mask.sum()), image_status(im),
+                         int(self.presenter.flagged(im).sum()))
+
+    def _calibration_changed(self) -> None:
+        """The flagged points follow the model in use: recount them, redraw."""
+        ms = self.ctx.state.matches
+        if ms.images and self.showing_content():
+            self.thumbs.set_items([self._thumb_item(im) for im in ms.images.values()])
+        self.redraw(keep_view=True)
+        self.status_changed.emit()
 
     def refresh(self) -> None:
         ms = self.ctx.state.matches
@@ -174,11 +195,19 @@ class ReviewPage(StepPage):
             return
         rgb = status_rgb(im.point_status)
         res = self.presenter.residuals(im.image_id)
-        if self.color_by.currentData() == "residual" and res is not None:
-            rgb = residual_rgb(res)
+        by_residual = self.color_by.currentData() == "residual" and res is not None
+        if by_residual:
+            vmax = residual_vmax(res)
+            rgb = residual_rgb(res, vmax)
             rgb[im.point_status == REJECTED] = status_rgb(np.array([REJECTED]))[0]
+            self.colorbar.set_range(vmax, "residual px")
+        self.colorbar.setVisible(by_residual)
+        flagged = self.presenter.flagged(im)
         self.view.set_points(im.pixels, rgb, editable=im.status != REJECTED,
-                             marked=self.presenter.unstable(im))
+                             marked=self.presenter.unstable(im), flagged=flagged)
+        self.next_flagged_btn.setEnabled(bool(flagged.any()))
+        self.next_flagged_btn.setText(f"Next flagged ({int(flagged.sum())})" if flagged.any()
+                                      else "Next flagged")
         self.loupe.set_points(im.pixels, rgb)
         self.reject_btn.setText("Restore image" if im.status == REJECTED else "Reject image")
         self._update_info()
@@ -188,6 +217,21 @@ class ReviewPage(StepPage):
             self.info.setText("<br>".join(self.presenter.describe(self.view.selected_point())))
 
     # --- input -----------------------------------------------------------------------------
+    def step_flagged(self, step: int = 1) -> int | None:
+        """Select (and centre the view on) the next (``step`` -1: previous) flagged point of
+        the image on show; its index, or None when it has none."""
+        i = self.presenter.next_flagged(self.view.selected_point(), step)
+        if i is None:
+            if self.presenter.current is not None:
+                self.ctx.info("no flagged points in this image (show: images with flagged points)")
+            return None
+        u, v = self.presenter.image().pixels[i]
+        self.view.select_point(i)
+        self.view.center_on(float(u), float(v))
+        self.loupe.look_at(float(u), float(v))
+        self._update_info()
+        return i
+
     def move_point(self, index: int, u: float, v: float) -> bool:
         ok = self.presenter.move_point(index, u, v)
         if not ok and self.presenter.current is not None:
