@@ -106,7 +106,14 @@ def test_rms_figures_say_what_they_are(page):
     text = "<br>".join(page.presenter.describe(None))
     n0 = len(page.presenter.image())
     with_out = np.sqrt((3 * 3.0 ** 2 + (n0 - 3) * 0.2 ** 2) / n0)
-    assert "residuals under pinhole" in text and "the model in use" in text
-    assert "this image: RMS 0.200 px without its flagged outliers" in text
-    assert f"this image with its 3 flagged: RMS {with_out:.3f} px" in text
+    assert "residuals under pinhole</b> (the model in use)" in text
+    assert f"this image: RMS 0.200 px without its 3 flagged, {with_out:.3f} px with them" in text
     assert "all 6 images, flagged left out: RMS 0.200 px" in text
+
+
+def test_other_models_figures_are_named_apart(page, ctx):
+    other = _calibration(ctx.state.matches)
+    ctx.state.set_calibration("generic-central", other)
+    assert ctx.state.chosen == "pinhole"
+    text = "<br>".join(page.presenter.describe(None))
+    assert "other models, all images (not drawn): generic-central 0.200 px (4 flagged)" in text

@@ -108,14 +108,25 @@ class ReviewPresenter(QObject):
             return []
         k = int(np.asarray(cal.outliers.get(image_id, []), bool).sum())
         inl = cal.rms_px(image_ids=[image_id])
-        lines = [f"<br><b>residuals under {name}</b> (the model in use, {cal.kind})",
-                 f"this image: RMS {inl:.3f} px" + (" without its flagged outliers" if k else "")]
+        this = f"this image: RMS {inl:.3f} px"
         if k:
-            lines.append(f"this image with its {k} flagged: RMS "
-                         f"{cal.rms_px(image_ids=[image_id], include_outliers=True):.3f} px")
-        lines.append(f"all {len(cal.residuals_px)} images, flagged left out: RMS "
-                     f"{cal.rms_px():.3f} px (the summary figure of Pose chaining / Comparison)")
-        return lines
+            this += (f" without its {k} flagged, "
+                     f"{cal.rms_px(image_ids=[image_id], include_outliers=True):.3f} px with them")
+        return [f"<br><b>residuals under {name}</b> (the model in use)", this,
+                f"all {len(cal.residuals_px)} images, flagged left out: RMS {cal.rms_px():.3f} px "
+                "(the summary figure of Pose chaining / Comparison)"] + self.other_models_lines()
+
+    def other_models_lines(self) -> list[str]:
+        """The summary figure (and flagged count) of each calibrated model that is not the
+        one in use (Pose chaining's badge shows the generic model's, say): not drawn here."""
+        name, _cal = self.ctx.state.chosen_calibration()
+        parts = []
+        for other, c in self.ctx.state.calibrations.items():
+            if other != name and hasattr(c, "rms_px"):
+                k = c.n_outliers()
+                parts.append(f"{other} {c.rms_px():.3f} px" + (f" ({k} flagged)" if k else ""))
+        return ([f"<span style='color:#9aa0a6'>other models, all images (not drawn): "
+                 f"{', '.join(parts)}</span>"] if parts else [])
 
     def residuals(self, image_id: str) -> np.ndarray | None:
         """(N,) residual lengths px of this image under the model in use, or None."""

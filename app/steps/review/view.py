@@ -8,8 +8,8 @@ import numpy as np
 from PySide6.QtCore import Qt
 from PySide6.QtGui import QKeySequence, QShortcut
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, QFormLayout,
-                               QHBoxLayout, QInputDialog, QLabel, QPushButton, QSplitter,
-                               QToolButton)
+                               QFrame, QHBoxLayout, QInputDialog, QLabel, QPushButton,
+                               QScrollArea, QSplitter, QToolButton)
 
 from app.images import ImageCache
 from app.steps.base import StepPage, column, fill, row
@@ -77,7 +77,11 @@ class ReviewPage(StepPage):
         keys = QLabel(KEYS)
         keys.setObjectName("hint")
         keys.setWordWrap(True)
-        split.addWidget(column(QLabel("Loupe (follows the cursor)"), self.loupe, (self.info, 1), keys)[0])
+        info_scroll = QScrollArea()   # the description grows with flagged points and models
+        info_scroll.setWidgetResizable(True)
+        info_scroll.setFrameShape(QFrame.Shape.NoFrame)
+        info_scroll.setWidget(self.info)
+        split.addWidget(column(QLabel("Loupe (follows the cursor)"), self.loupe, (info_scroll, 1), keys)[0])
         split.setSizes([300, 780, 260])
         self._connect()
         self.refresh()
