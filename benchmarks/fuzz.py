@@ -1,4 +1,4 @@
-"""Fuzzing the file loaders at length: the strategies of ``tests/core/loader_fuzz.py``
+"""Fuzzing the file loaders at length: the strategies of ``benchmarks/fuzz_strategies.py``
 with many more examples than the test suite runs.
 
     PYTHONPATH=. .venv/bin/python benchmarks/fuzz.py [--examples 5000] [--seed 0]
@@ -16,14 +16,11 @@ import argparse
 import collections
 import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "core"))
+import hypothesis
+from hypothesis import HealthCheck, Phase, given, settings
 
-import hypothesis  # noqa: E402
-from hypothesis import HealthCheck, Phase, given, settings  # noqa: E402
-
-import loader_fuzz  # noqa: E402
+import fuzz_strategies as loader_fuzz
 
 
 def run_strategy(loader, strategy, examples: int, seed: int) -> tuple[collections.Counter, list]:

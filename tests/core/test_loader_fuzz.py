@@ -1,6 +1,7 @@
-"""Fuzzing the file loaders (strategies in loader_fuzz.py, shared with benchmarks/fuzz.py):
-whatever bytes or well-typed-but-wrong documents a file holds, each loader returns its
-result or raises its one error type with a one-line reason — never another exception."""
+"""Fuzzing the file loaders (strategies in benchmarks/fuzz_strategies.py, shared with
+benchmarks/fuzz.py): whatever bytes or well-typed-but-wrong documents a file holds, each
+loader returns its result or raises its one error type with a one-line reason — never
+another exception."""
 from __future__ import annotations
 
 import pytest
@@ -8,7 +9,7 @@ import pytest
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 
-import loader_fuzz  # noqa: E402
+from fuzzing import strategies as loader_fuzz  # noqa: E402
 
 FUZZ = settings(max_examples=150, derandomize=True, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,

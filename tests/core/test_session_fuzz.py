@@ -18,6 +18,7 @@ from hypothesis import strategies as st  # noqa: E402
 
 from core.io.session import Session, SessionError, load_session, save_session  # noqa: E402
 from core.matches import ImageMatches, MatchSet  # noqa: E402
+from fuzzing import strategies  # noqa: E402
 
 FUZZ = settings(max_examples=200, derandomize=True, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
@@ -59,12 +60,7 @@ def _load(doc: bytes, side: bytes, name=None):
         shutil.rmtree(d, ignore_errors=True)
 
 
-json_values = st.recursive(
-    st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats(allow_nan=True)
-    | st.text(max_size=8),
-    lambda kids: st.lists(kids, max_size=4) | st.dictionaries(st.text(max_size=6), kids,
-                                                              max_size=4),
-    max_leaves=12)
+json_values = strategies.json_values
 
 # Paths into the valid document whose value a test replaces.
 PATHS = [("version",), ("arrays",), ("matches",), ("calibrations",), ("chosen",), ("settings",),

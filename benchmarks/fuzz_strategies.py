@@ -1,6 +1,7 @@
 """Fuzzing the file loaders: strategies and one-shot checks shared by
-``tests/core/test_loader_fuzz.py`` (bounded, derandomised) and ``benchmarks/fuzz.py``
-(many more examples, a table of outcomes).
+``tests/core/test_loader_fuzz.py`` and ``tests/core/test_session_fuzz.py`` (bounded,
+derandomised; they load this file by its path) and ``benchmarks/fuzz.py`` (many more
+examples, a table of outcomes).
 
 Each loader has a ``check`` that writes one document to a file and loads it: it returns
 ``"accepted"`` when the loader returns its result, ``"refused"`` when it raises its one
