@@ -33,6 +33,7 @@ from .radial_circles import CircleFit, CircleOptions, Polar, bin_circles, circle
 from .radial_factor import Block, central_radii, check_rank, left_basis, refine_noncentral
 from .radial_pose import fit_homography, motions_from_homography, ray_directions, transfer_px
 from .radial_profile import Profile
+from .radial_refine import RefinedCentral
 
 KIND_CHOICES = ("central", "noncentral")
 
@@ -87,7 +88,9 @@ class RadialOptions:
     """kind: ``central`` or ``noncentral``; ring_width: px, width of a distortion circle
     (a ring of the reference radius); min_matches: matches a circle needs (≥ 5); aspect:
     known pixel aspect ratio γ (v offsets are divided by it); rank_tol, rank_gap: K has
-    rank 2 when s2/s1 > rank_tol and s2 > rank_gap · s3; circles: the per-circle RANSAC options."""
+    rank 2 when s2/s1 > rank_tol and s2 > rank_gap · s3; circles: the per-circle RANSAC
+    options; refine: central, refine the centre and the profile on every match after the
+    factorisation (:mod:`.radial_refine`; done by :func:`~.radial_centre.self_calibrate_radial`)."""
 
     kind: str = "central"
     ring_width: float = 2.0
@@ -96,6 +99,7 @@ class RadialOptions:
     rank_tol: float = 1e-6
     rank_gap: float = 10.0
     circles: CircleOptions = field(default_factory=CircleOptions)
+    refine: bool = True
 
     def __post_init__(self):
         if self.kind not in KIND_CHOICES:
@@ -128,7 +132,10 @@ class RadialFit:
     azimuth residual of the inliers; transfer_px: central, the truncated RMS transfer
     error of the plane homography between the profile's rays (eq. 10.2 and the second
     minor eq. 10.4 together; NaN when non-central) — a diagnostic, not in the score:
-    its interpolation error between circles dominates it near the optimum; warnings.
+    its interpolation error between circles dominates it near the optimum; warnings;
+    refinement: the joint refinement (:class:`~.radial_refine.RefinedCentral`) whose
+    centre and profile this fit carries, or None (K, singular_values, directions, score
+    and rms_px are the factorisation's, at the centre the search chose).
     """
 
     centre: np.ndarray
@@ -140,6 +147,7 @@ class RadialFit:
     rms_px: float
     transfer_px: float
     warnings: tuple[str, ...] = ()
+    refinement: "RefinedCentral | None" = None
 
 
 def _directed(pairs: list[ViewPair], centre, opts: RadialOptions) -> list[DirectedCircles]:

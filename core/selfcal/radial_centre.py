@@ -13,11 +13,13 @@ candidates by :attr:`RadialFit.score` (eq. 10.2 on the rank-constrained K; the s
 minor, eq. 10.4, is reported as ``transfer_px``, see :class:`RadialFit`); move to the
 best one and refine the grid step (``steps``, px) until the finest step. A candidate
 where the calibration fails (too few circles) scores +inf. The non-central model is
-searched with its K scores only and resolved once, at the chosen centre.
+searched with its K scores only and resolved once, at the chosen centre. The central
+model is then refined from the chosen centre on every match, the centre with it
+(:func:`refined`, :mod:`.radial_refine`); a centre given by the user is held.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -25,6 +27,7 @@ import numpy as np
 from ..jobs import Reporter
 from .errors import SelfCalibrationError
 from .radial import RadialFit, RadialOptions, ViewPair, calibrate_at
+from .radial_refine import refine_central
 
 
 @dataclass(frozen=True)
@@ -114,6 +117,18 @@ def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOpti
     return CentreSearch(np.array(centres), np.array(scores), np.array(levels), converged)
 
 
+def refined(pairs: list[ViewPair], fit: RadialFit, opts: RadialOptions, fix_centre: bool = False) -> RadialFit:
+    """``fit`` with the centre (unless ``fix_centre``) and the profile of the joint
+    refinement (:func:`~.radial_refine.refine_central`), when ``opts`` asks for it and
+    the model is central; transfer_px becomes the refinement's RMS transfer error."""
+    if opts.kind != "central" or not opts.refine:
+        return fit
+    counts = [sum(len(d.rings[r]) for d in fit.directions) for r in sorted(set.intersection(
+        *(set(d.rings) for d in fit.directions)))]
+    ref = refine_central(pairs, fit.profile, fit.centre, counts, opts.aspect, fix_centre)
+    return replace(fit, centre=ref.centre, profile=ref.profile, transfer_px=ref.rms_px, refinement=ref)
+
+
 def self_calibrate_radial(pairs: list[ViewPair], image_size, opts: RadialOptions = RadialOptions(),
                           centre=None, start=None, steps=(16.0, 4.0, 1.0), progress=None,
                           cancel=None) -> RadialResult:
@@ -123,12 +138,12 @@ def self_calibrate_radial(pairs: list[ViewPair], image_size, opts: RadialOptions
     Raises SelfCalibrationError on degenerate input (see :func:`calibrate_at`).
     """
     if centre is not None:
-        fit = calibrate_at(pairs, centre, opts)
+        fit = refined(pairs, calibrate_at(pairs, centre, opts), opts, fix_centre=True)
         return RadialResult(fit, None, fit.warnings)
     start = initial_centre(image_size) if start is None else np.asarray(start, float)
     search = search_centre(pairs, start, opts, steps, progress=progress, cancel=cancel)
     k = int(np.argmin(np.where(search.level == search.level.max(), search.scores, np.inf)))
-    fit = calibrate_at(pairs, search.centres[k], opts)
+    fit = refined(pairs, calibrate_at(pairs, search.centres[k], opts), opts)
     warnings = list(fit.warnings)
     if not search.converged:
         warnings.append("the distortion-centre search did not converge (best centre on the "

@@ -36,12 +36,15 @@ def test_demo_is_self_calibrated_in_the_background(page, qtbot, win):
     res = page.presenter.result
     assert res is not None and not win.messages
     cam, fr = radial_camera("fisheye", (640, 480), (3.0, -2.0))
-    assert np.abs(res.fit.centre - fr.centre).max() < 1e-9
+    # exact matches: the factorisation is exact; the joint refinement's smooth profile
+    # (16 knots) moves the centre and the rays by its interpolation error only
+    assert np.abs(res.fit.centre - fr.centre).max() < 0.01
     r_true, _ = true_cones(cam, fr, res.fit.profile.radii_px)
     est = res.fit.profile.r
     s = (est @ r_true) / (est @ est)
     err = np.degrees(np.arctan(s * est) - np.arctan(r_true))
-    assert np.abs(err).max() < 1e-6
+    assert np.abs(err).max() < 0.05
+    assert "refined on" in page.summary.text()
     assert len(page.canvas.lines) >= 4                          # distortion circles drawn
     assert len(page.scatter_in.data) > 50                       # their RANSAC inliers
     assert page.centre.isVisible()

@@ -18,7 +18,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from app.job_control import JobControl
-from core.selfcal import RadialOptions, RadialResult, ViewPair, calibrate_at, self_calibrate_radial
+from core.selfcal import RadialOptions, RadialResult, ViewPair, self_calibrate_radial
 from core.selfcal.radial_factor import k_rank
 
 DEMO_SIZE = (640, 480)
@@ -111,10 +111,10 @@ class RadialPresenter(QObject):
         if not self.pairs or self.job is not None:
             return
         opts = RadialOptions(kind=self.kind)
-        pairs, old = self.pairs, self.result
+        pairs, old, size = self.pairs, self.result, self.image_size()
 
         def work(progress, cancel):
-            fit = calibrate_at(pairs, (u, v), opts)
+            fit = self_calibrate_radial(pairs, size, opts, centre=(u, v)).fit
             return pairs, RadialResult(fit, old.search if old else None, fit.warnings)
         self._start("Radial self-calibration at the chosen centre", work)
 
@@ -174,8 +174,11 @@ class RadialPresenter(QObject):
         per = np.array([len(fit.inliers) for d in f.directions for fit in d.fits.values()])
         n = sum(int(fit.inliers.sum()) for d in f.directions for fit in d.fits.values())
         w = "; ".join(self.result.warnings)
+        r = f.refinement
+        refined = (f" · refined on {r.n_matches} matches: transfer RMS {r.rms_px:.3f} px "
+                   f"({100 * r.inlier_fraction:.0f} % within 3 px)" if r is not None else "")
         return (f"centre ({f.centre[0]:.1f}, {f.centre[1]:.1f}) px · {len(f.profile.radii_px)} circles, "
                 f"{per.min()}–{int(np.median(per))}–{per.max()} matches per circle (min–median–max) · "
-                f"RANSAC inliers {n}/{per.sum()} · azimuth RMS {f.rms_px:.3f} px"
-                + (f" · ⚠ {w}" if w else ""))
+                f"RANSAC inliers {n}/{per.sum()} · azimuth RMS {f.rms_px:.3f} px (factorisation)"
+                + refined + (f" · ⚠ {w}" if w else ""))
 

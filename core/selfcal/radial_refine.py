@@ -1,0 +1,264 @@
+"""The central self-calibration refined on every match (after the factorisation of §9.3).
+
+Reference: docs/algorithms.md §9.3 (step 5) and §9.4 — the spec leaves the non-linear
+refinement as an option ([I]); this is it for the central model.
+
+Why: the factorisation estimates each circle's cone from that circle's matches alone,
+through the azimuth equation (eq. 10.2) only. With partial or interpolated matches (a
+chessboard covers a small sector of most circles) its K is far from rank 1 and the
+radii, one per circle, are noisy. The refinement fits jointly, on the matches of every
+view pair:
+
+* the distortion centre c (2,) px;
+* the ray angles θ (cone radius r = tan θ, d = 1) at ``N_KNOTS`` image radii evenly
+  spaced up to the outermost circle (a smooth profile needs no knot per circle; the
+  angle, unlike tan θ, stays smooth up to 90°), increasing by construction —
+  log-slopes δ_k with θ_k = θ_{k-1} + e^{δ_k} (r̆_k - r̆_{k-1}), θ_0 = 0 at r̆ = 0 —
+  interpolated by a cubic spline (θ'' = 0 at the centre, θ being odd in r̆);
+* one plane homography per view pair, H (3, 3): rays of the first view → rays of the
+  second (``e2 ~ H e1``, ray directions of :func:`~.radial_pose.ray_directions`).
+
+The residual of a match is its transfer error in the second image, px, to first order:
+on the undistorted plane, the radial error divided by the profile's slope r'(r̆₂) and
+the tangential error times r̆₂ / r₂. It is invariant to the profile's free scale (the
+"focal length", §9.3 step 5), which a weak prior on mean(δ) fixes; soft-L1 loss.
+
+Starts (the refinement is local): the factorisation's radii made monotone by a weighted
+odd cubic r = a r̆ + b r̆³, and equidistant profiles θ = θ_max r̆ / r̆_n over a range
+of fields of view; each is refined briefly on a subsample, the best on all.
+
+Synopsis::
+
+    ref = refine_central(pairs, fit, opts)        # RefinedCentral
+    ref.centre, ref.profile, ref.homographies, ref.rms_px, ref.n_matches
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.optimize import least_squares
+
+from .errors import SelfCalibrationError
+from .radial_pose import fit_homography, ray_directions
+from .radial_profile import Profile
+
+#: Fields of view (deg, half-angle at the outermost circle) of the equidistant starts.
+EQUIDISTANT_STARTS_DEG = (20.0, 45.0, 70.0, 85.0)
+N_KNOTS = 16
+MAX_MATCHES = 2000          # per view pair and direction in the final fit
+START_MATCHES = 300         # per view pair and direction in the brief start fits
+LOSS_SCALE_PX = 1.0         # soft-L1 scale
+BEHIND_PX = 1e3             # residual of a match whose transferred ray points away
+
+
+@dataclass(frozen=True)
+class RefinedCentral:
+    """centre (2,) px; profile: central, cone radii at the factorisation's circle radii
+    up to the free scale; homographies (P, 3, 3) first → second view;
+    rms_px: RMS transfer error in the second image of the matches within 3 × the loss
+    scale; inlier_fraction: their share; n_matches: matches used; start: which start won."""
+
+    centre: np.ndarray
+    profile: Profile
+    homographies: np.ndarray
+    rms_px: float
+    inlier_fraction: float
+    n_matches: int
+    start: str
+
+
+@dataclass
+class _Matches:
+    """Matches of all pairs, (N, 2) px in the first and second view of their pair; the
+    polar coordinates of both about the last centre asked for (the finite differences
+    of the profile and homography parameters reuse them)."""
+
+    first: np.ndarray
+    second: np.ndarray
+    pair: np.ndarray
+    _polar_at: tuple = ()
+    _polar: tuple = ()
+
+    def polar(self, centre: np.ndarray, aspect: float) -> tuple[np.ndarray, ...]:
+        """(r̆1, θ1, r̆2, θ2) (N,) each, px and rad, about ``centre``."""
+        key = (float(centre[0]), float(centre[1]), aspect)
+        if key != self._polar_at:
+            self._polar = _polar(self.first, centre, aspect) + _polar(self.second, centre, aspect)
+            self._polar_at = key
+        return self._polar
+
+
+def _gather(pairs, radii_max: float, centre, cap: int, seed: int) -> _Matches:
+    """Both directions of every pair as first → second matches within ``radii_max`` of
+    the centre in both views, at most ``cap`` per pair and direction."""
+    rng = np.random.default_rng(seed)
+    c = np.asarray(centre, float)
+    a_all, b_all, k_all = [], [], []
+    for k, pr in enumerate(pairs):
+        for a, b in ((pr.first, pr.second), (pr.back_first, pr.back_second)):
+            ok = (np.linalg.norm(a - c, axis=1) < radii_max) & (np.linalg.norm(b - c, axis=1) < radii_max)
+            idx = np.flatnonzero(ok)
+            if len(idx) > cap:
+                idx = np.sort(rng.choice(idx, cap, replace=False))
+            a_all.append(a[idx])
+            b_all.append(b[idx])
+            k_all.append(np.full(len(idx), k))
+    return _Matches(np.concatenate(a_all), np.concatenate(b_all), np.concatenate(k_all))
+
+
+def _polar(px: np.ndarray, centre: np.ndarray, aspect: float) -> tuple[np.ndarray, np.ndarray]:
+    d = px - centre
+    d[:, 1] /= aspect
+    return np.hypot(d[:, 0], d[:, 1]), np.arctan2(d[:, 1], d[:, 0])
+
+
+def _angles(knots: np.ndarray, delta: np.ndarray) -> CubicSpline:
+    """θ(r̆) rad: the cubic spline through (0, 0) and the knots, θ'' = 0 at the centre
+    (θ is odd in r̆)."""
+    th = np.concatenate([[0.0], np.cumsum(np.exp(delta) * np.diff(np.concatenate([[0.0], knots])))])
+    return CubicSpline(np.concatenate([[0.0], knots]), th, bc_type=((2, 0.0), "not-a-knot"))
+
+
+def _unpack(x: np.ndarray, n_knots: int, n_pairs: int, centre=None):
+    """(centre, δ, H) from the parameters; a given ``centre`` is held (not in x)."""
+    if centre is not None:
+        x = np.concatenate([centre, x])
+    return x[:2], x[2:2 + n_knots], x[2 + n_knots:].reshape(n_pairs, 3, 3)
+
+
+def _residuals(x, m: _Matches, knots, n_pairs, aspect, delta_ref, prior_w, fixed=None) -> np.ndarray:
+    c, delta, H = _unpack(x, len(knots), n_pairs, fixed)
+    f = _angles(knots, delta)
+    r1, t1, r2, t2 = m.polar(c, aspect)
+    th2 = f(r2)
+    rho1, rho2 = np.tan(f(r1)), np.tan(th2)
+    slope2 = f(r2, 1) / np.cos(th2) ** 2                             # d tan θ / d r̆
+    h = np.einsum("nij,nj->ni", H[m.pair], ray_directions(rho1, t1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = -h[:, :2] / h[:, 2:3]
+        c2, s2 = np.cos(t2), np.sin(t2)
+        du, dv = u[:, 0] - rho2 * c2, u[:, 1] - rho2 * s2
+        radial = (du * c2 + dv * s2) / slope2
+        tangential = (-du * s2 + dv * c2) * np.where(rho2 > 0, r2 / rho2, 1.0 / slope2)
+    bad = ~(h[:, 2] < 0) | ~np.isfinite(radial) | ~np.isfinite(tangential)
+    radial[bad] = BEHIND_PX
+    tangential[bad] = BEHIND_PX
+    norms = np.linalg.norm(H.reshape(n_pairs, 9), axis=1) - 1.0   # each H's scale is free
+    return np.concatenate([radial, tangential, [prior_w * (delta.mean() - delta_ref)], norms])
+
+
+def _jacobian(x, m: _Matches, knots, n_pairs, aspect, delta_ref, prior_w, fixed=None) -> np.ndarray:
+    """Forward differences, dense; each data residual depends on its own pair's H only,
+    so the 9 entries of every pair's H are stepped together (9 evaluations, not 9 P)."""
+    args = (m, knots, n_pairs, aspect, delta_ref, prior_w, fixed)
+    f0 = _residuals(x, *args)
+    J = np.empty((len(f0), len(x)))
+    h = np.sqrt(np.finfo(float).eps) * np.maximum(1.0, np.abs(x))
+    head = len(x) - 9 * n_pairs
+    for j in range(head):
+        xp = x.copy()
+        xp[j] += h[j]
+        J[:, j] = (_residuals(xp, *args) - f0) / h[j]
+    row_pair = np.concatenate([m.pair, m.pair, [-1], np.arange(n_pairs)])  # -1: the prior
+    rows = np.flatnonzero(row_pair >= 0)
+    J[:, head:] = 0.0
+    for j in range(9):
+        cols = head + 9 * np.arange(n_pairs) + j
+        xp = x.copy()
+        xp[cols] += h[cols]
+        c = cols[row_pair[rows]]
+        J[rows, c] = (_residuals(xp, *args) - f0)[rows] / h[c]
+    return J
+
+
+def _fit(x0, m: _Matches, knots, n_pairs, aspect, max_nfev, fix_centre: bool) -> tuple[np.ndarray, float]:
+    """Least squares from the full parameter vector x0 (centre first); returns the full
+    solution and its cost."""
+    delta_ref = float(_unpack(x0, len(knots), n_pairs)[1].mean())
+    fixed = x0[:2] if fix_centre else None
+    args = (m, knots, n_pairs, aspect, delta_ref, float(np.sqrt(len(m.pair))), fixed)
+    sol = least_squares(_residuals, x0[2:] if fix_centre else x0, args=args, loss="soft_l1",
+                        f_scale=LOSS_SCALE_PX, max_nfev=max_nfev, x_scale="jac", method="trf",
+                        jac=_jacobian, ftol=1e-12, xtol=1e-12)
+    return (np.concatenate([x0[:2], sol.x]) if fix_centre else sol.x), float(sol.cost)
+
+
+def _start_homographies(m: _Matches, c, knots, delta, n_pairs, aspect) -> np.ndarray | None:
+    f = _angles(knots, delta)
+    out = []
+    for k in range(n_pairs):
+        sel = m.pair == k
+        if sel.sum() < 8:
+            return None
+        r1, t1 = _polar(m.first[sel], c, aspect)
+        r2, t2 = _polar(m.second[sel], c, aspect)
+        e1 = ray_directions(np.tan(f(r1)), t1)
+        H = fit_homography(e1, ray_directions(np.tan(f(r2)), t2))
+        e = e1 @ H.T
+        out.append(H if np.mean(e[:, 2] < 0) >= 0.5 else -H)     # rays keep pointing forward
+    return np.array(out)
+
+
+def _starts(fit_profile: Profile, knots: np.ndarray, weights: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    """(name, log-slopes δ at the knots) of every start (see the module docstring)."""
+    R = fit_profile.radii_px
+    seg = np.diff(np.concatenate([[0.0], knots]))
+    out = []
+    A = np.column_stack([R, R ** 3]) * np.sqrt(weights)[:, None]
+    a, b = np.linalg.lstsq(A, fit_profile.r * np.sqrt(weights), rcond=None)[0]
+    if a < 0:
+        a, b = -a, -b
+    inc = np.diff(np.concatenate([[0.0], np.arctan(a * knots + b * knots ** 3)]))
+    if np.all(inc > 0):
+        out.append(("factorisation (odd cubic)", np.log(inc / seg)))
+    for deg in EQUIDISTANT_STARTS_DEG:
+        out.append((f"equidistant {deg:.0f}°", np.full(len(knots), np.log(np.radians(deg) / knots[-1]))))
+    return out
+
+
+def refine_central(pairs, profile: Profile, centre, circle_counts=None, aspect: float = 1.0,
+                   fix_centre: bool = False, seed: int = 0) -> RefinedCentral:
+    """Refine a central factorisation (``profile`` at ``centre``) on every match of
+    ``pairs`` (list of :class:`~.radial.ViewPair`); circle_counts (n,): matches per
+    circle, the weights of the odd-cubic start (default equal); fix_centre: hold the
+    distortion centre (a centre the user chose).
+
+    Raises SelfCalibrationError when no start gives a finite fit or a pair has fewer
+    than 8 matches inside the outermost circle.
+    """
+    if profile.kind != "central":
+        raise SelfCalibrationError("the refinement is for a central profile")
+    radii = np.asarray(profile.radii_px, float)
+    if len(radii) < 3:
+        raise SelfCalibrationError("the refinement needs at least 3 circles")
+    knots = radii[-1] * np.arange(1, N_KNOTS + 1) / N_KNOTS
+    c0 = np.asarray(centre, float)
+    w = np.ones(len(radii)) if circle_counts is None else np.asarray(circle_counts, float)
+    n = len(pairs)
+    small = _gather(pairs, knots[-1], c0, START_MATCHES, seed)
+    best = None
+    for name, delta in _starts(profile, knots, w):
+        H = _start_homographies(small, c0, knots, delta, n, aspect)
+        if H is None:
+            raise SelfCalibrationError("a view pair has fewer than 8 matches inside the outermost circle")
+        x, cost = _fit(np.concatenate([c0, delta, H.ravel()]), small, knots, n, aspect, 20, fix_centre)
+        if np.isfinite(cost) and (best is None or cost < best[1]):
+            best = (x, cost, name)
+    if best is None:
+        raise SelfCalibrationError("the central refinement found no start")
+    full = _gather(pairs, knots[-1], c0, MAX_MATCHES, seed)
+    x, _ = _fit(best[0], full, knots, n, aspect, 200, fix_centre)
+    return _result(x, full, knots, radii, n, aspect, best[2])
+
+
+def _result(x, m: _Matches, knots, radii, n_pairs, aspect, start: str) -> RefinedCentral:
+    c, delta, H = _unpack(x, len(knots), n_pairs)
+    res = _residuals(x, m, knots, n_pairs, aspect, 0.0, 0.0)[:2 * len(m.pair)]
+    e = np.hypot(res[:len(m.pair)], res[len(m.pair):])
+    inl = e < 3 * LOSS_SCALE_PX
+    rms = float(np.sqrt(np.mean(e[inl] ** 2))) if inl.any() else float("nan")
+    r = np.tan(_angles(knots, delta)(radii))
+    return RefinedCentral(c.copy(), Profile.central(radii, r), H.copy(), rms, float(inl.mean()),
+                          len(m.pair), start)
