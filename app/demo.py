@@ -19,8 +19,9 @@ import json
 import sys
 from pathlib import Path
 
-RESOURCES = Path(__file__).resolve().parent.parent / "resources"
-DEMO_DIR = RESOURCES / "demo"
+import resources
+
+DEMO_DIR = resources.path("demo")
 DEFAULT_SET = "ros_fisheye"
 
 # (key, source folder in the shared data, images to take, scale, target spec, title, camera)

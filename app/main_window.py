@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
 from PySide6.QtCore import QSize, QTimer
 from PySide6.QtGui import QAction, QCloseEvent, QIcon, QKeySequence, QUndoGroup
@@ -23,6 +22,7 @@ from PySide6.QtWidgets import (QApplication, QFileDialog, QHBoxLayout, QLabel, Q
                                QListWidgetItem, QMainWindow, QMessageBox, QProgressBar,
                                QPushButton, QStackedWidget, QWidget)
 
+import resources
 from app import demo, paths
 from app.images import ImageCache
 from app.jobs import JobRunner
@@ -38,14 +38,13 @@ from app.steps.radial import RadialPage
 from app.steps.review import ReviewPage
 from core.io.session import SessionError
 
-RESOURCES = Path(__file__).resolve().parent.parent / "resources"
 STEP_ICONS = {"images": "images", "review": "review", "chaining": "chain",
               "comparison": "compare", "perspective": "perspective", "export": "export",
               "mixed": "mixed", "radial": "radial"}
 
 
 def load_style(app: QApplication) -> None:
-    qss = RESOURCES / "style.qss"
+    qss = resources.path("style.qss")
     if qss.is_file():
         app.setStyleSheet(qss.read_text("utf-8"))
 
@@ -68,7 +67,7 @@ class MainWindow(QMainWindow):
         self.runner = JobRunner(self)
         self.cache = ImageCache()
         self.resize(1500, 940)
-        self.setWindowIcon(QIcon(str(RESOURCES / "icons" / "raycal.svg")))
+        self.setWindowIcon(QIcon(str(resources.path("icons", "raycal.svg"))))
         ctx = Context(self.state, self.runner, self.info, self.error, self.go_to)
         self.pages = [ImagesPage(ctx, self.cache), ReviewPage(ctx, self.cache), ChainingPage(ctx),
                       ComparisonPage(ctx, self.cache), RadialPage(ctx), PerspectivePage(ctx, self.cache),
@@ -85,7 +84,7 @@ class MainWindow(QMainWindow):
         self.sidebar.setIconSize(QSize(26, 26))
         self.stack = QStackedWidget()
         for k, p in enumerate(self.pages):
-            icon = QIcon(str(RESOURCES / "icons" / f"{STEP_ICONS[p.key]}.svg"))
+            icon = QIcon(str(resources.path("icons", f"{STEP_ICONS[p.key]}.svg")))
             item = QListWidgetItem(icon, "")
             item.setSizeHint(QSize(220, 58))
             self.sidebar.addItem(item)

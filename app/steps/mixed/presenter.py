@@ -22,6 +22,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QUndoCommand, QUndoStack
 
+import resources
 from app.job_control import JobControl
 from app.steps.mixed import calibration, texts
 from app.steps.mixed.saved import VERSION as SAVED_VERSION
@@ -31,7 +32,7 @@ from core import epipolar as ep
 from core.epipolar.matching import detect_board_pairs, match_sift
 from core.epipolar.pairfile import PairFileError, read_pairs, write_pairs
 
-DEMO_PAIR = Path(__file__).resolve().parents[3] / "resources" / "demo" / "mixed"
+DEMO_PAIR = resources.path("demo", "mixed")
 
 
 class PairsEdit(QUndoCommand):
