@@ -11,6 +11,8 @@ import argparse
 import importlib
 import sys
 
+from app import __version__
+
 # Sub-command modules, in the order of the pipeline. Importing them must not import Qt.
 COMMANDS = (
     "gui", "simulate", "detect", "import_matches", "calibrate", "compare", "export",
@@ -25,6 +27,10 @@ class UserError(Exception):
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="raycal", description="Calibrate any camera with generic imaging models.")
+    parser.add_argument("--version", action="version", version=f"raycal {__version__}")
+    parser.add_argument("--self-test", action="store_true",
+                        help="check this installation (offscreen window, a simulated "
+                             "calibration, a perspective view) and exit 0, or 1 naming the failure")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         try:
@@ -41,7 +47,11 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.command is None:  # bare `raycal` opens the workbench on the demo
+    if args.self_test:
+        from app.selftest import run
+
+        return run()
+    if args.command is None:  # bare `raycal` opens the workbench (its welcome page)
         args = parser.parse_args(["gui"])
     try:
         return int(args.func(args) or 0)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 
 from PySide6.QtCore import QSize, QTimer
 from PySide6.QtGui import QAction, QCloseEvent, QIcon, QKeySequence, QUndoGroup
@@ -36,6 +37,7 @@ from app.steps.mixed import MixedPage
 from app.steps.perspective import PerspectivePage
 from app.steps.radial import RadialPage
 from app.steps.review import ReviewPage
+from app.welcome import WelcomePage
 from core.io.session import SessionError
 
 STEP_ICONS = {"images": "images", "review": "review", "chaining": "chain",
@@ -92,7 +94,13 @@ class MainWindow(QMainWindow):
             p.status_changed.connect(self.update_sidebar)
         lay.addWidget(self.sidebar)
         lay.addWidget(self.stack, 1)
-        self.setCentralWidget(central)
+        self.welcome = WelcomePage()
+        self._connect_welcome()
+        self.screens = QStackedWidget()
+        self.screens.addWidget(central)
+        self.screens.addWidget(self.welcome)
+        self.setCentralWidget(self.screens)
+        self.workbench = central
         self.sidebar.currentRowChanged.connect(self._step_selected)
 
         self._build_menus()
@@ -103,6 +111,7 @@ class MainWindow(QMainWindow):
             sig.connect(self.update_sidebar)
         self.state.matches_changed.connect(lambda _i: self.update_sidebar())
         self.state.reset.connect(self._restore_gui_state)
+        self.state.reset.connect(self.show_workbench)
         self.runner.started.connect(self._job_started)
         self.runner.ended.connect(self._job_ended)
         self.autosave_timer = QTimer(self)
@@ -120,9 +129,11 @@ class MainWindow(QMainWindow):
         self.act_new = f.addAction("&New session", self.new_session, QKeySequence.StandardKey.New)
         self.act_open = f.addAction("&Open session…", self.open_dialog, QKeySequence.StandardKey.Open)
         self.recent_menu = f.addMenu("Open &recent")
+        self.act_welcome = f.addAction("&Welcome page", self.show_welcome)
         self.demo_menu = f.addMenu("Open &demo")
         for s in demo.demo_sets():
             self.demo_menu.addAction(s["title"], lambda k=s["key"]: self.open_demo(k))
+        self.act_import = f.addAction("&Import matches…", self.import_matches_dialog)
         f.addSeparator()
         self.act_add = f.addAction("Add &images…", lambda: self.page["images"].add_files_dialog())
         self.act_folder = f.addAction("Add images from &folder…",
@@ -198,12 +209,15 @@ class MainWindow(QMainWindow):
 
     def _fill_recent(self) -> None:
         self.recent_menu.clear()
-        items = paths.recent_sessions()
+        notes: list[str] = []
+        items = paths.recent_sessions(notes)
+        for n in notes:
+            self.info(n)
         if not items:
             a = self.recent_menu.addAction("(no recent sessions)")
             a.setEnabled(False)
         for p in items:
-            self.recent_menu.addAction(p, lambda q=p: self.open_session(q))
+            self.recent_menu.addAction(p, lambda q=p: self.open_recent(q))
 
     def _about(self) -> None:
         QMessageBox.about(self, "About Raycal",
@@ -301,6 +315,81 @@ class MainWindow(QMainWindow):
         self.info(f"demo opened: {s['title']} — press Detect to find the {s['target']} target")
         return True
 
+    # --- welcome page ------------------------------------------------------------------------------
+    def _connect_welcome(self) -> None:
+        w = self.welcome
+        w.demo_requested.connect(self.open_demo)
+        w.folder_requested.connect(self.open_folder_dialog)
+        w.import_requested.connect(self.import_matches_dialog)
+        w.session_requested.connect(self.open_dialog)
+        w.recent_requested.connect(self.open_recent)
+        w.new_requested.connect(self.new_session)
+
+    def show_welcome(self, notes: list[str] | None = None) -> None:
+        """The welcome page in place of the steps (re-read recent sessions, ``notes`` shown)."""
+        self.welcome.refresh(notes)
+        self.screens.setCurrentWidget(self.welcome)
+
+    def show_workbench(self) -> None:
+        self.screens.setCurrentWidget(self.workbench)
+
+    def welcome_shown(self) -> bool:
+        return self.screens.currentWidget() is self.welcome
+
+    def open_recent(self, path: str) -> bool:
+        """Open a recent session; one that cannot be opened is dropped from the list."""
+        if not self.maybe_save():
+            return False
+        if self.open_session(path, ask=False):
+            return True
+        paths.remove_recent(path)
+        note = f"dropped {path} from the recent sessions: it cannot be opened"
+        self.info(note)
+        if self.welcome_shown():
+            self.welcome.refresh([note])
+        return False
+
+    def open_folder_dialog(self) -> None:
+        d = QFileDialog.getExistingDirectory(self, "Open a folder of images")
+        if d:
+            self.open_image_folder(d)
+
+    def open_image_folder(self, folder: str) -> bool:
+        """A new session on the images of ``folder``, at the Images & target step."""
+        if not self.maybe_save():
+            return False
+        self.state.new(title=Path(folder).name or "untitled")
+        self.go_to("images")
+        n = self.page["images"].add_paths([folder])
+        if not n:
+            self.error(f"no images found in {folder}")
+        return bool(n)
+
+    def import_matches_dialog(self) -> None:
+        f, _ = QFileDialog.getOpenFileName(self, "Import matches", "",
+                                           "Correspondences (*.csv);;All files (*)")
+        if f:
+            self.import_matches(f)
+
+    def import_matches(self, csv: str) -> bool:
+        """A new session on the matches of correspondences CSV ``csv`` (image,u,v,X,Y,Z[,point_id])."""
+        from app.cli import UserError
+        from app.commands.import_matches import read_matches
+
+        try:
+            ms, note = read_matches(csv)
+        except UserError as e:
+            self.error(f"cannot import the matches: {e}")
+            return False
+        if not self.maybe_save():
+            return False
+        self.state.new(title=Path(csv).stem)
+        self.state.set_matches(ms)
+        self.go_to("review")
+        self.info(f"imported {ms.n_observations()} observations in {len(ms)} images from "
+                  f"{Path(csv).name}" + (f"; {note}" if note else ""))
+        return True
+
     def open_dialog(self) -> None:
         d = QFileDialog.getExistingDirectory(self, "Open a session (a NAME.raycal folder)")
         if d:
@@ -394,7 +483,9 @@ class MainWindow(QMainWindow):
         ev.accept()
 
 
-def launch(session: str | None = None) -> int:
+def launch(session: str | None = None, demo_key: str | None = None) -> int:
+    """Run the workbench: the recovery copy after a crash, else ``session``, else the demo
+    set ``demo_key``, else (or when the session cannot be opened) the welcome page."""
     app = QApplication.instance() or QApplication(sys.argv)
     app.setApplicationName("Raycal")
     app.setOrganizationName("Raycal")
@@ -404,7 +495,10 @@ def launch(session: str | None = None) -> int:
     if not win.offer_recovery():
         if session:
             if not win.open_session(session, ask=False):
-                win.open_demo()
+                win.show_welcome([f"the session {session} could not be opened"])
+        elif demo_key is not None:
+            if not win.open_demo(demo_key or None):
+                win.show_welcome()
         else:
-            win.open_demo()
+            win.show_welcome()
     return app.exec()

@@ -1,10 +1,11 @@
 """Where the workbench keeps its own files: recent sessions and the crash-recovery copy.
 
 The folder is ``$RAYCAL_HOME`` when set (tests point it at a temporary folder),
-else the platform's application-data folder. Recovery: while a session has unsaved
-changes, the window writes a copy to ``recovery/autosave.raycal`` with a note
-``recovery/recovery.json`` saying which session it belongs to and when it was
-written; a clean exit removes both, so finding them at start means a crash.
+else the platform's application-data folder (``QStandardPaths``). Recent sessions:
+``recent.json``, a list of session folder paths, newest first. Recovery: while a
+session has unsaved changes, the window writes a copy to ``recovery/autosave.raycal``
+with a note ``recovery/recovery.json`` saying which session it belongs to and when it
+was written; a clean exit removes both, so finding them at start means a crash.
 """
 from __future__ import annotations
 
@@ -31,23 +32,58 @@ def home() -> Path:
     return p
 
 
-def recent_sessions() -> list[str]:
-    f = home() / "recent.json"
+def _write_recent(items: list[str]) -> None:
     try:
-        items = json.loads(f.read_text("utf-8"))
+        atomic_write_text(home() / "recent.json", json.dumps(items[:MAX_RECENT], indent=1))
+    except WriteError:
+        pass
+
+
+def recent_sessions(notes: list[str] | None = None) -> list[str]:
+    """The recent sessions, newest first, that are still session folders on disk.
+
+    Entries that are gone, are not sessions or are not paths at all are dropped from
+    the list (for good), each with a one-line reason appended to ``notes``; so is an
+    unreadable list as a whole.
+    """
+    f = home() / "recent.json"
+    dropped: list[str] = []
+    try:
+        items = json.loads(f.read_text("utf-8")) if f.exists() else []
     except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-        return []
-    return [p for p in items if isinstance(p, str) and Path(p).exists()][:MAX_RECENT]
+        items = None
+    if not isinstance(items, list):
+        items = []
+        dropped.append(f"the list of recent sessions ({f}) was unreadable: it starts anew")
+    keep = []
+    for p in items:
+        if not isinstance(p, str) or not p:
+            dropped.append(f"dropped a corrupt entry of the recent sessions: {p!r}")
+        elif not Path(p).exists():
+            dropped.append(f"dropped a recent session that no longer exists: {p}")
+        elif not (Path(p) / "session.json").is_file():
+            dropped.append(f"dropped a recent entry that is not a session: {p}")
+        elif p not in keep:
+            keep.append(p)
+    if dropped:
+        _write_recent(keep)
+    if notes is not None:
+        notes.extend(dropped)
+    return keep[:MAX_RECENT]
 
 
 def add_recent(path: str) -> list[str]:
     p = str(Path(path).resolve())
     items = [p] + [q for q in recent_sessions() if q != p]
-    try:
-        atomic_write_text(home() / "recent.json", json.dumps(items[:MAX_RECENT], indent=1))
-    except WriteError:
-        pass
+    _write_recent(items)
     return items[:MAX_RECENT]
+
+
+def remove_recent(path: str) -> list[str]:
+    """Drop ``path`` from the recent sessions; returns the list left."""
+    items = [q for q in recent_sessions() if q != path]
+    _write_recent(items)
+    return items
 
 
 def recovery_folder() -> Path:

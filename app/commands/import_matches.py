@@ -18,34 +18,43 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
-    from core.io.correspondences import CorrespondenceError, read_correspondences
-    from core.io.session import Session, SessionError, save_session
+def read_matches(csv, size=None):
+    """The MatchSet of correspondences file ``csv`` and a note (or None) when its image
+    size was not given (``size`` (W, H) px) and is taken as the smallest holding every
+    pixel; :class:`UserError` with a one-line reason on bad input."""
+    import numpy as np
 
+    from core.io.correspondences import CorrespondenceError, read_correspondences
     from core.limits import LimitError, check_image_size
 
-    refuse_existing(args.output, args.force)
-    size = parse_size(args.size) if args.size else None
     try:
-        ms = read_correspondences(args.csv, image_size=size)
+        ms = read_correspondences(csv, image_size=size)
     except CorrespondenceError as e:
         raise UserError(str(e)) from None
-    if ms.image_size is None and ms.images:
-        import numpy as np
+    if ms.image_size is not None or not ms.images:
+        return ms, None
+    pix = np.concatenate([im.pixels for im in ms.images.values() if len(im)])
+    if (pix < -0.5).any():
+        raise UserError(f"{csv}: negative pixels (min u {pix[:, 0].min():g}, min v "
+                        f"{pix[:, 1].min():g}): every pixel must lie in the image "
+                        "rectangle, which starts at -0.5")
+    top = pix.max(axis=0)
+    ms.image_size = (max(1, int(np.ceil(top[0] + 0.5))), max(1, int(np.ceil(top[1] + 0.5))))
+    try:
+        check_image_size(ms.image_size, "the image size implied by the pixels")
+    except LimitError as e:
+        raise UserError(f"{csv}: {e}; pass --size") from None
+    return ms, (f"image size not given: using {ms.image_size[0]}x{ms.image_size[1]}, the "
+                "smallest holding every pixel (pass --size for the real one)")
 
-        pix = np.concatenate([im.pixels for im in ms.images.values() if len(im)])
-        if (pix < -0.5).any():
-            raise UserError(f"{args.csv}: negative pixels (min u {pix[:, 0].min():g}, min v "
-                            f"{pix[:, 1].min():g}): every pixel must lie in the image "
-                            "rectangle, which starts at -0.5")
-        top = pix.max(axis=0)
-        ms.image_size = (max(1, int(np.ceil(top[0] + 0.5))), max(1, int(np.ceil(top[1] + 0.5))))
-        try:
-            check_image_size(ms.image_size, "the image size implied by the pixels")
-        except LimitError as e:
-            raise UserError(f"{args.csv}: {e}; pass --size") from None
-        print(f"image size not given: using {ms.image_size[0]}x{ms.image_size[1]}, the smallest "
-              "holding every pixel (pass --size for the real one)")
+
+def run(args) -> int:
+    from core.io.session import Session, SessionError, save_session
+
+    refuse_existing(args.output, args.force)
+    ms, note = read_matches(args.csv, parse_size(args.size) if args.size else None)
+    if note:
+        print(note)
     try:
         folder = save_session(args.output, Session(matches=ms), overwrite=args.force)
     except SessionError as e:
