@@ -1,6 +1,8 @@
-# Raycal: `make run` opens the workbench on the bundled demo; `make test` runs every test.
+# Raycal: `make run` opens the workbench (its welcome page offers the bundled demo);
+# `make test` runs every test, the installed wheel's self-test included.
 # Both create .venv when it is missing and install what they need (Python packages
 # into .venv; the few Debian packages the GUI needs, only where absent).
+# `make wheel` builds dist/raycal-*.whl; `make installer` the desktop bundle dist/raycal/.
 
 PYTHON ?= python3
 VENV   := .venv
@@ -12,7 +14,9 @@ APT_PKGS := libgl1 libegl1 libgl1-mesa-dri libglx-mesa0 libxkbcommon-x11-0 libdb
             libfontconfig1 libxcb-cursor0 libxcb-icccm4 libxcb-keysyms1 libxcb-image0 \
             libxcb-render-util0 libxcb-xinerama0 libxcb-shape0 xvfb xauth
 
-.PHONY: run test sysdeps venv screenshots bench clean
+WHEEL_DIR := build/wheel
+
+.PHONY: run test wheel wheel-test installer sysdeps venv screenshots bench clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -35,9 +39,30 @@ run: sysdeps $(STAMP)
 	else echo "no display found: running the workbench on a virtual screen (xvfb-run)"; \
 	  xvfb-run -a -s "-screen 0 1600x1000x24" $(VENV)/bin/raycal; fi
 
-test: sysdeps $(STAMP)
+# the import contracts, the wheel installed outside the source tree and its self-test,
+# then pytest (tests/installer checks that wheel's contents against resources/)
+test: sysdeps $(STAMP) wheel-test
 	$(VENV)/bin/lint-imports
-	QT_QPA_PLATFORM=offscreen OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(PY) -m pytest
+	RAYCAL_WHEEL=$$(ls $(WHEEL_DIR)/raycal-*.whl) QT_QPA_PLATFORM=offscreen OPENBLAS_NUM_THREADS=1 \
+	  OMP_NUM_THREADS=1 $(PY) -m pytest
+
+# the wheel (sdist and wheel in dist/, as a release would be built)
+wheel: $(STAMP)
+	$(PY) -m build --outdir dist .
+
+# a wheel for the test only (build/wheel/), installed into a fresh venv under /tmp whose
+# dependencies come from .venv (installer/try_wheel.sh), then `raycal --self-test` there
+wheel-test: $(STAMP)
+	rm -rf $(WHEEL_DIR) && mkdir -p $(WHEEL_DIR)
+	$(PY) -m build --wheel --outdir $(WHEEL_DIR) . > $(WHEEL_DIR)/build.log 2>&1 \
+	  || { cat $(WHEEL_DIR)/build.log; exit 1; }
+	OPENBLAS_NUM_THREADS=1 bash installer/try_wheel.sh $(WHEEL_DIR)/raycal-*.whl $(VENV)
+
+# the PyInstaller one-folder desktop bundle dist/raycal/ (installer/README.md)
+installer: sysdeps $(STAMP)
+	$(PY) -m pip install --quiet pyinstaller
+	$(PY) -m PyInstaller --noconfirm --distpath dist --workpath build/pyinstaller installer/raycal.spec
+	QT_QPA_PLATFORM=offscreen dist/raycal/raycal --self-test
 
 screenshots: sysdeps $(STAMP)
 	xvfb-run -a -s "-screen 0 1600x1000x24" $(PY) -m app.screenshots docs/screenshots
@@ -46,4 +71,4 @@ bench: $(STAMP)
 	@for b in benchmarks/*.py; do echo "## $$b"; $(PY) $$b || exit 1; done
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache
+	rm -rf $(VENV) build dist *.egg-info .pytest_cache

@@ -471,6 +471,22 @@ class MainWindow(QMainWindow):
         self.info("recovered the unsaved work; save it to keep it")
         return True
 
+    def start(self, session: str | None = None, demo_key: str | None = None) -> str:
+        """What a start opens: the recovery copy after a crash, else ``session``, else demo
+        set ``demo_key`` ("" the default set), else (or when that fails) the welcome page.
+        Returns "recovery", "session", "demo" or "welcome"."""
+        if self.offer_recovery():
+            return "recovery"
+        if session:
+            if self.open_session(session, ask=False):
+                return "session"
+            self.show_welcome([f"the session {session} could not be opened"])
+            return "welcome"
+        if demo_key is not None and self.open_demo(demo_key or None):
+            return "demo"
+        self.show_welcome()
+        return "welcome"
+
     def closeEvent(self, ev: QCloseEvent) -> None:  # noqa: N802
         if not self.maybe_save():
             ev.ignore()
@@ -484,21 +500,12 @@ class MainWindow(QMainWindow):
 
 
 def launch(session: str | None = None, demo_key: str | None = None) -> int:
-    """Run the workbench: the recovery copy after a crash, else ``session``, else the demo
-    set ``demo_key``, else (or when the session cannot be opened) the welcome page."""
+    """Run the workbench (what it opens on: :meth:`MainWindow.start`)."""
     app = QApplication.instance() or QApplication(sys.argv)
     app.setApplicationName("Raycal")
     app.setOrganizationName("Raycal")
     load_style(app)
     win = MainWindow()
     win.show()
-    if not win.offer_recovery():
-        if session:
-            if not win.open_session(session, ask=False):
-                win.show_welcome([f"the session {session} could not be opened"])
-        elif demo_key is not None:
-            if not win.open_demo(demo_key or None):
-                win.show_welcome()
-        else:
-            win.show_welcome()
+    win.start(session, demo_key)
     return app.exec()
