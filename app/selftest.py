@@ -107,7 +107,7 @@ def check_calibration(ctx: dict) -> str:
 
 def check_perspective(ctx: dict) -> str:
     """A perspective view of a rendered board through the fitted model is a true pinhole
-    image: the board's corners found in it fit one homography to < 0.5 px."""
+    image: the corners found in it lie where that pinhole camera sees the board (< 0.5 px)."""
     import cv2
 
     from core.sim.render import render_board
@@ -115,19 +115,22 @@ def check_perspective(ctx: dict) -> str:
 
     cam, model, board = ctx["camera"], ctx["model"], ctx["board"]
     image, corners, _ids = render_board(cam, ctx["R"], ctx["t"], board, blur_sigma=0.6)
-    centre = np.nanmean(corners, axis=0)
-    view = PinholeView.make((640, 480), fov=100, look_at=tuple(centre), model=model)
+    view = PinholeView.make((640, 480), fov=100, look_at=tuple(np.nanmean(corners, axis=0)),
+                            model=model)
     out = undistort_image(model, image, view, interpolation="bicubic")
     found, pts = cv2.findChessboardCornersSB(out, board.pattern_size)
     if not found:
         raise RuntimeError("the board is not found in the perspective view")
-    pts = pts.reshape(-1, 2)
-    H, _mask = cv2.findHomography(board.points[:, :2], pts, 0)
-    fit = cv2.perspectiveTransform(board.points[None, :, :2], H)[0]
-    rms = float(np.sqrt(((fit - pts) ** 2).sum(axis=1).mean()))
-    if not rms < 0.5:
-        raise ArithmeticError(f"the view is not a pinhole image: homography RMS {rms:.2f} px")
-    return f"{out.shape[1]}x{out.shape[0]} view, board corners on a homography to {rms:.2f} px"
+    x = (board.points @ ctx["R"].T + ctx["t"]) @ np.asarray(view.R)  # view frame
+    truth = np.column_stack([view.fx * x[:, 0] / x[:, 2] + view.cx,
+                             view.fy * x[:, 1] / x[:, 2] + view.cy])
+    cols, rows = board.pattern_size
+    grid = pts.reshape(rows, cols, 2)  # the finder may start at any corner of the board
+    err = min(float(np.sqrt(((grid[::a, ::b].reshape(-1, 2) - truth) ** 2).sum(axis=1).mean()))
+              for a in (1, -1) for b in (1, -1))
+    if not err < 0.5:
+        raise ArithmeticError(f"the view is not the pinhole image: corners off by {err:.2f} px RMS")
+    return f"{out.shape[1]}x{out.shape[0]} view, board corners where a pinhole sees them ({err:.2f} px RMS)"
 
 
 CHECKS = (("installation", check_installation), ("resources", check_resources),
