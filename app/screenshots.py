@@ -1,4 +1,5 @@
-"""Screenshots of every pipeline step with the demo loaded: ``python -m app.screenshots OUTDIR``.
+"""Screenshots of the welcome page and of every pipeline step with the demo loaded:
+``python -m app.screenshots OUTDIR [--welcome-only]``.
 
 Runs the real window (under Xvfb on a headless machine:
 ``xvfb-run -a -s "-screen 0 1600x1000x24" python -m app.screenshots docs/screenshots``),
@@ -153,6 +154,21 @@ SHOTS = (("images-and-target", detect), ("detection-review", review), ("pose-cha
          ("mixed-cameras", mixed_pair), ("radial-selfcal", radial_selfcal))
 
 
+def welcome(win, out: Path) -> Path:
+    """The welcome page, with two recent sessions (saved empty ones) in its list."""
+    from app import paths
+
+    folder = Path(tempfile.mkdtemp(prefix="raycal-recent-"))
+    for name in ("rig-calibration", "fisheye-lab"):
+        win.state.new(title=name)
+        paths.add_recent(str(win.state.save(folder / f"{name}.raycal")))
+    win.state.new()
+    win.show_welcome()
+    shot = out / "00-welcome.png"
+    grab(win, shot)
+    return shot
+
+
 def drive(win, out: Path, demo_key: str | None = None) -> list[Path]:
     """Take the screenshots; returns the PNG paths in pipeline order."""
     win.open_demo(demo_key)
@@ -171,6 +187,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m app.screenshots")
     ap.add_argument("outdir")
     ap.add_argument("--demo", default=None, help="demo set key (default: the first)")
+    ap.add_argument("--welcome-only", action="store_true", help="only the welcome page")
     args = ap.parse_args(argv)
     out = Path(args.outdir)
     out.mkdir(parents=True, exist_ok=True)
@@ -184,7 +201,9 @@ def main(argv=None) -> int:
     win.move(0, 0)
     win.show()
     settle(500)
-    drive(win, out, args.demo)
+    welcome(win, out)
+    if not args.welcome_only:
+        drive(win, out, args.demo)
     win.state.mark_dirty()
     win.state._mark_clean()
     win.close()

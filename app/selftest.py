@@ -154,13 +154,14 @@ def run(out=print) -> int:
     t0 = time.perf_counter()
     try:
         for name, check in CHECKS:
+            t = time.perf_counter()
             try:
                 detail = check(ctx)
             except Exception as e:  # noqa: BLE001 - the self-test reports any failure
                 out(f"FAIL {name}: {type(e).__name__}: {e}")
                 out(f"self-test failed: {name}")
                 return 1
-            out(f"ok   {name}: {detail}")
+            out(f"ok   {name}: {detail} [{time.perf_counter() - t:.1f} s]")
     finally:
         _close(ctx)
         home.cleanup()

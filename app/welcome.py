@@ -91,6 +91,7 @@ class WelcomePage(QWidget):
         lay.addWidget(QLabel("<h2>Recent sessions</h2>"))
         self.recent = QListWidget()
         self.recent.setObjectName("welcome_recent")
+        self.recent.setSpacing(4)
         self.recent.itemActivated.connect(self._recent_activated)
         lay.addWidget(self.recent, 1)
         self.note = QLabel()
