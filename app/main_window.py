@@ -1,8 +1,13 @@
 """The workbench main window: the pipeline steps in a sidebar, sessions, undo, jobs.
 
-    win = MainWindow()                 # empty session
+    win = MainWindow()                 # empty session, the steps shown
     win.open_demo()                    # or win.open_session("S.raycal")
+    win.start()                        # or what a start opens: recovery, session, welcome page
     win.show()
+
+The welcome page (:mod:`app.welcome`) takes the steps' place until a session is
+started from it (any ``state.reset``: the demo, a folder of images, imported
+matches, a session, a recent one); File → Welcome page shows it again.
 
 Steps, in the order of the work: Images & target → Detection review → Pose
 chaining → Model comparison → Perspective views → Export. The title shows the
