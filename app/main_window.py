@@ -1,8 +1,13 @@
 """The workbench main window: the pipeline steps in a sidebar, sessions, undo, jobs.
 
-    win = MainWindow()                 # empty session
+    win = MainWindow()                 # empty session, the steps shown
     win.open_demo()                    # or win.open_session("S.raycal")
+    win.start()                        # or what a start opens: recovery, session, welcome page
     win.show()
+
+The welcome page (:mod:`app.welcome`) takes the steps' place until a session is
+started from it (any ``state.reset``: the demo, a folder of images, imported
+matches, a session, a recent one); File → Welcome page shows it again.
 
 Steps, in the order of the work: Images & target → Detection review → Pose
 chaining → Model comparison → Perspective views → Export. The title shows the
@@ -23,6 +28,7 @@ from PySide6.QtWidgets import (QApplication, QFileDialog, QHBoxLayout, QLabel, Q
                                QListWidgetItem, QMainWindow, QMessageBox, QProgressBar,
                                QPushButton, QStackedWidget, QWidget)
 
+import resources
 from app import demo, paths
 from app.images import ImageCache
 from app.jobs import JobRunner
@@ -36,16 +42,16 @@ from app.steps.mixed import MixedPage
 from app.steps.perspective import PerspectivePage
 from app.steps.radial import RadialPage
 from app.steps.review import ReviewPage
+from app.welcome import WelcomePage
 from core.io.session import SessionError
 
-RESOURCES = Path(__file__).resolve().parent.parent / "resources"
 STEP_ICONS = {"images": "images", "review": "review", "chaining": "chain",
               "comparison": "compare", "perspective": "perspective", "export": "export",
               "mixed": "mixed", "radial": "radial"}
 
 
 def load_style(app: QApplication) -> None:
-    qss = RESOURCES / "style.qss"
+    qss = resources.path("style.qss")
     if qss.is_file():
         app.setStyleSheet(qss.read_text("utf-8"))
 
@@ -68,7 +74,7 @@ class MainWindow(QMainWindow):
         self.runner = JobRunner(self)
         self.cache = ImageCache()
         self.resize(1500, 940)
-        self.setWindowIcon(QIcon(str(RESOURCES / "icons" / "raycal.svg")))
+        self.setWindowIcon(QIcon(str(resources.path("icons", "raycal.svg"))))
         ctx = Context(self.state, self.runner, self.info, self.error, self.go_to)
         self.pages = [ImagesPage(ctx, self.cache), ReviewPage(ctx, self.cache), ChainingPage(ctx),
                       ComparisonPage(ctx, self.cache), RadialPage(ctx), PerspectivePage(ctx, self.cache),
@@ -85,7 +91,7 @@ class MainWindow(QMainWindow):
         self.sidebar.setIconSize(QSize(26, 26))
         self.stack = QStackedWidget()
         for k, p in enumerate(self.pages):
-            icon = QIcon(str(RESOURCES / "icons" / f"{STEP_ICONS[p.key]}.svg"))
+            icon = QIcon(str(resources.path("icons", f"{STEP_ICONS[p.key]}.svg")))
             item = QListWidgetItem(icon, "")
             item.setSizeHint(QSize(220, 58))
             self.sidebar.addItem(item)
@@ -93,7 +99,13 @@ class MainWindow(QMainWindow):
             p.status_changed.connect(self.update_sidebar)
         lay.addWidget(self.sidebar)
         lay.addWidget(self.stack, 1)
-        self.setCentralWidget(central)
+        self.welcome = WelcomePage()
+        self._connect_welcome()
+        self.screens = QStackedWidget()
+        self.screens.addWidget(central)
+        self.screens.addWidget(self.welcome)
+        self.setCentralWidget(self.screens)
+        self.workbench = central
         self.sidebar.currentRowChanged.connect(self._step_selected)
 
         self._build_menus()
@@ -104,6 +116,7 @@ class MainWindow(QMainWindow):
             sig.connect(self.update_sidebar)
         self.state.matches_changed.connect(lambda _i: self.update_sidebar())
         self.state.reset.connect(self._restore_gui_state)
+        self.state.reset.connect(self.show_workbench)
         self.runner.started.connect(self._job_started)
         self.runner.ended.connect(self._job_ended)
         self.autosave_timer = QTimer(self)
@@ -121,9 +134,11 @@ class MainWindow(QMainWindow):
         self.act_new = f.addAction("&New session", self.new_session, QKeySequence.StandardKey.New)
         self.act_open = f.addAction("&Open session…", self.open_dialog, QKeySequence.StandardKey.Open)
         self.recent_menu = f.addMenu("Open &recent")
+        self.act_welcome = f.addAction("&Welcome page", self.show_welcome)
         self.demo_menu = f.addMenu("Open &demo")
         for s in demo.demo_sets():
             self.demo_menu.addAction(s["title"], lambda k=s["key"]: self.open_demo(k))
+        self.act_import = f.addAction("&Import matches…", self.import_matches_dialog)
         f.addSeparator()
         self.act_add = f.addAction("Add &images…", lambda: self.page["images"].add_files_dialog())
         self.act_folder = f.addAction("Add images from &folder…",
@@ -199,12 +214,15 @@ class MainWindow(QMainWindow):
 
     def _fill_recent(self) -> None:
         self.recent_menu.clear()
-        items = paths.recent_sessions()
+        notes: list[str] = []
+        items = paths.recent_sessions(notes)
+        for n in notes:
+            self.info(n)
         if not items:
             a = self.recent_menu.addAction("(no recent sessions)")
             a.setEnabled(False)
         for p in items:
-            self.recent_menu.addAction(p, lambda q=p: self.open_session(q))
+            self.recent_menu.addAction(p, lambda q=p: self.open_recent(q))
 
     def _about(self) -> None:
         QMessageBox.about(self, "About Raycal",
@@ -302,6 +320,81 @@ class MainWindow(QMainWindow):
         self.info(f"demo opened: {s['title']} — press Detect to find the {s['target']} target")
         return True
 
+    # --- welcome page ------------------------------------------------------------------------------
+    def _connect_welcome(self) -> None:
+        w = self.welcome
+        w.demo_requested.connect(self.open_demo)
+        w.folder_requested.connect(self.open_folder_dialog)
+        w.import_requested.connect(self.import_matches_dialog)
+        w.session_requested.connect(self.open_dialog)
+        w.recent_requested.connect(self.open_recent)
+        w.new_requested.connect(self.new_session)
+
+    def show_welcome(self, notes: list[str] | None = None) -> None:
+        """The welcome page in place of the steps (re-read recent sessions, ``notes`` shown)."""
+        self.welcome.refresh(notes)
+        self.screens.setCurrentWidget(self.welcome)
+
+    def show_workbench(self) -> None:
+        self.screens.setCurrentWidget(self.workbench)
+
+    def welcome_shown(self) -> bool:
+        return self.screens.currentWidget() is self.welcome
+
+    def open_recent(self, path: str) -> bool:
+        """Open a recent session; one that cannot be opened is dropped from the list."""
+        if not self.maybe_save():
+            return False
+        if self.open_session(path, ask=False):
+            return True
+        paths.remove_recent(path)
+        note = f"dropped {path} from the recent sessions: it cannot be opened"
+        self.info(note)
+        if self.welcome_shown():
+            self.welcome.refresh([note])
+        return False
+
+    def open_folder_dialog(self) -> None:
+        d = QFileDialog.getExistingDirectory(self, "Open a folder of images")
+        if d:
+            self.open_image_folder(d)
+
+    def open_image_folder(self, folder: str) -> bool:
+        """A new session on the images of ``folder``, at the Images & target step."""
+        if not self.maybe_save():
+            return False
+        self.state.new(title=Path(folder).name or "untitled")
+        self.go_to("images")
+        n = self.page["images"].add_paths([folder])
+        if not n:
+            self.error(f"no images found in {folder}")
+        return bool(n)
+
+    def import_matches_dialog(self) -> None:
+        f, _ = QFileDialog.getOpenFileName(self, "Import matches", "",
+                                           "Correspondences (*.csv);;All files (*)")
+        if f:
+            self.import_matches(f)
+
+    def import_matches(self, csv: str) -> bool:
+        """A new session on the matches of correspondences CSV ``csv`` (image,u,v,X,Y,Z[,point_id])."""
+        from app.cli import UserError
+        from app.commands.import_matches import read_matches
+
+        try:
+            ms, note = read_matches(csv)
+        except UserError as e:
+            self.error(f"cannot import the matches: {e}")
+            return False
+        if not self.maybe_save():
+            return False
+        self.state.new(title=Path(csv).stem)
+        self.state.set_matches(ms)
+        self.go_to("review")
+        self.info(f"imported {ms.n_observations()} observations in {len(ms)} images from "
+                  f"{Path(csv).name}" + (f"; {note}" if note else ""))
+        return True
+
     def open_dialog(self) -> None:
         d = QFileDialog.getExistingDirectory(self, "Open a session (a NAME.raycal folder)")
         if d:
@@ -383,6 +476,22 @@ class MainWindow(QMainWindow):
         self.info("recovered the unsaved work; save it to keep it")
         return True
 
+    def start(self, session: str | None = None, demo_key: str | None = None) -> str:
+        """What a start opens: the recovery copy after a crash, else ``session``, else demo
+        set ``demo_key`` ("" the default set), else (or when that fails) the welcome page.
+        Returns "recovery", "session", "demo" or "welcome"."""
+        if self.offer_recovery():
+            return "recovery"
+        if session:
+            if self.open_session(session, ask=False):
+                return "session"
+            self.show_welcome([f"the session {session} could not be opened"])
+            return "welcome"
+        if demo_key is not None and self.open_demo(demo_key or None):
+            return "demo"
+        self.show_welcome()
+        return "welcome"
+
     def closeEvent(self, ev: QCloseEvent) -> None:  # noqa: N802
         if not self.maybe_save():
             ev.ignore()
@@ -395,17 +504,13 @@ class MainWindow(QMainWindow):
         ev.accept()
 
 
-def launch(session: str | None = None) -> int:
+def launch(session: str | None = None, demo_key: str | None = None) -> int:
+    """Run the workbench (what it opens on: :meth:`MainWindow.start`)."""
     app = QApplication.instance() or QApplication(sys.argv)
     app.setApplicationName("Raycal")
     app.setOrganizationName("Raycal")
     load_style(app)
     win = MainWindow()
     win.show()
-    if not win.offer_recovery():
-        if session:
-            if not win.open_session(session, ask=False):
-                win.open_demo()
-        else:
-            win.open_demo()
+    win.start(session, demo_key)
     return app.exec()
