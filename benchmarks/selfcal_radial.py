@@ -18,7 +18,13 @@ ch. 10): prints markdown tables.
    (the thesis's sparse matches → interpolation), self-calibrated (the search starts at
    the image centre, or at the mirror rim's conic for the catadioptric set); compared
    with the grid calibration (OpenCV-style "fisheye", Mei's "unified") of the same
-   images: ray angles from the axis, in degrees, after the scale is fixed. The pairs
+   images: ray angles from the axis, in degrees, after the scale is fixed, circle by
+   circle (the grid model's angle averaged around each circle of the self-calibrated
+   centre) and pixel by pixel (the angle between the two rays of each pixel inside the
+   outermost circle: it also sees a misplaced centre). Three variants: the thesis's
+   factorisation at the searched centre; the same refined jointly on every match
+   (core/selfcal/radial_refine.py, the centre refined too); the refinement with the
+   centre held at the grid calibration's principal point. The pairs
    are the reference (most corners) with the views whose board covers most of the
    reference board's radius range (a circle is used only where both have matches); the
    densification error is each corner predicted from the others by the interpolant.
@@ -29,17 +35,23 @@ import argparse
 import glob
 import os
 import time
+from dataclasses import replace
+from pathlib import Path
 
 import cv2
 import numpy as np
 
 from core.errors import RaycalError
-from core.selfcal import RadialOptions, ViewPair, boundary_centre, calibrate_at, self_calibrate_radial
+from scipy.optimize import minimize_scalar
+
+from core.selfcal import Profile, RadialOptions, ViewPair, boundary_centre, calibrate_at, rays_of_pixels, \
+    self_calibrate_radial
+from core.selfcal.radial_centre import refined
 from core.selfcal.radial_matching import densify_sparse
 from core.sim.plane_views import circle_matches, dense_matches, plane_views, radial_camera, true_cones
 
 SIZE = (1024, 768)
-DATA = "/work/shared/data"
+DATA = str(Path(__file__).resolve().parents[2] / "shared" / "data")
 #: (data set, target, grid-calibration model): a fisheye and a catadioptric set
 REAL_SETS = (("ros_fisheye_mono_8x6", "chessboard:8x6:1", "fisheye", "image"),
              ("ocamcalib_mei_catadioptric", "chessboard:8x6:1", "unified", "boundary"))
@@ -185,9 +197,12 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
             pairs.append(densify_sparse(a.pixels[ia], b.pixels[ib], step=3.0))
             loo.append(_leave_one_out(a.pixels[ia], b.pixels[ib]))
     t0 = time.perf_counter()
-    opts = RadialOptions(kind="central", ring_width=4.0, min_matches=12)
+    opts = RadialOptions(kind="central", ring_width=4.0, min_matches=12, refine=False)
     res = self_calibrate_radial(pairs, size, opts, start=c0, steps=(8.0, 2.0))
     t_search = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    fit_ref = refined(pairs, res.fit, replace(opts, refine=True))
+    t_refine = time.perf_counter() - t0
     c_grid = np.array([grid.model.cx, grid.model.cy])
     print(f"### Real check: {name} ({len(ids)} images, {len(pairs)} pairs with image {ref}, target geometry unused)\n")
     e = np.concatenate(loo)
@@ -195,11 +210,13 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
           f"predicted from the others by the interpolant, px): median {np.nanmedian(e):.2f}, "
           f"90 % {np.nanpercentile(e, 90):.2f}.\n")
     where = "the mirror rim's conic" if start_at == "boundary" else "the image centre"
-    for label, fit in ((f"centre searched from {where}", res.fit),
-                       ("centre fixed at the grid calibration's principal point",
-                        calibrate_at(pairs, c_grid, opts))):
-        _report_real(label, fit, grid, model, pairs, c_grid)
-    print(f"Centre search and calibration: {t_search:.0f} s.\n")
+    held = self_calibrate_radial(pairs, size, replace(opts, refine=True), centre=c_grid).fit
+    for label, fit in ((f"factorisation, centre searched from {where}", res.fit),
+                       ("factorisation + joint refinement (centre refined)", fit_ref),
+                       ("factorisation + joint refinement, centre held at the grid calibration's "
+                        "principal point", held)):
+        _report_real(label, fit, grid, model, pairs, c_grid, size)
+    print(f"Centre search and factorisation: {t_search:.0f} s; joint refinement: {t_refine:.0f} s.\n")
 
 
 def _start_centre(path: str, size, start_at: str) -> np.ndarray:
@@ -229,7 +246,27 @@ def _leave_one_out(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def _report_real(label, fit, grid, model, pairs, c_grid) -> None:
+def _pixel_angles(fit, grid_model, size, step: float = 16.0) -> np.ndarray:
+    """(M,) deg: the angle between the self-calibrated ray (its free scale fitted) and
+    the grid calibration's ray of each pixel of a ``step`` px lattice inside the
+    outermost circle (both in camera frames, z along the axis)."""
+    w, h = size
+    u, v = np.meshgrid(np.arange(0.0, w, step), np.arange(0.0, h, step))
+    px = np.column_stack([u.ravel(), v.ravel()])
+    _, dg = grid_model.unproject(px)
+
+    def angles(log_s):
+        prof = Profile.central(fit.profile.radii_px, fit.profile.r * np.exp(log_s))
+        _, ds = rays_of_pixels(prof, fit.centre, px)
+        cos = np.clip(np.einsum("ij,ij->i", ds, dg), -1.0, 1.0)
+        a = np.degrees(np.arccos(cos))
+        return a[np.isfinite(a)]
+
+    best = minimize_scalar(lambda ls: float(np.mean(angles(ls) ** 2)), bounds=(-5.0, 5.0), method="bounded")
+    return angles(best.x)
+
+
+def _report_real(label, fit, grid, model, pairs, c_grid, size) -> None:
     # the grid calibration's ray angle from its axis at pixels centre + r̆ (cos θ, sin θ)
     th = np.linspace(-np.pi, np.pi, 24, endpoint=False)
     rad = fit.profile.radii_px
@@ -250,6 +287,14 @@ def _report_real(label, fit, grid, model, pairs, c_grid) -> None:
     print(f"| azimuth RMS of the inliers (px) | {fit.rms_px:.3f} |")
     print(f"| ray angle vs grid calibration, RMS / max (deg) | {np.sqrt(np.nanmean(e ** 2)):.3f} / {np.nanmax(np.abs(e)):.3f} |")
     print(f"| grid model's own angle spread around a circle, median (deg) | {np.nanmedian(spread):.3f} |")
+    if fit.profile.kind == "central":
+        a = _pixel_angles(fit, grid.model, size)
+        print(f"| ray angle vs grid calibration pixel by pixel, RMS / max (deg) | "
+              f"{np.sqrt(np.mean(a ** 2)):.3f} / {a.max():.3f} ({len(a)} pixels) |")
+    if fit.refinement is not None:
+        r = fit.refinement
+        print(f"| joint refinement: transfer RMS (px), matches within 3 px, start | "
+              f"{r.rms_px:.3f}, {100 * r.inlier_fraction:.1f} % of {r.n_matches}, {r.start} |")
     print()
     print("| r̆ (px) | grid angle (deg) | self-cal angle (deg) | difference (deg) |")
     print("|---|---|---|---|")
@@ -265,7 +310,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--only-real", action="store_true")
-    ap.add_argument("--pairs", type=int, default=3, help="real check: image pairs with the reference")
+    ap.add_argument("--pairs", type=int, default=8, help="real check: image pairs with the reference")
     ap.add_argument("--set", action="append", help="real check: only this data set (repeatable)")
     args = ap.parse_args()
     if not args.only_real:

@@ -47,7 +47,8 @@ from .radial_profile import Profile
 #: Fields of view (deg, half-angle at the outermost circle) of the equidistant starts.
 EQUIDISTANT_STARTS_DEG = (20.0, 45.0, 70.0, 85.0)
 N_KNOTS = 16
-MAX_MATCHES = 2000          # per view pair and direction in the final fit
+MAX_MATCHES = 2000          # per view pair and direction in the final fit …
+MAX_TOTAL = 40000           # … and over all of them
 START_MATCHES = 300         # per view pair and direction in the brief start fits
 LOSS_SCALE_PX = 1.0         # soft-L1 scale
 BEHIND_PX = 1e3             # residual of a match whose transferred ray points away
@@ -203,7 +204,7 @@ def _start_homographies(m: _Matches, c, knots, delta, n_pairs, aspect) -> np.nda
 
 def _starts(fit_profile: Profile, knots: np.ndarray, weights: np.ndarray) -> list[tuple[str, np.ndarray]]:
     """(name, log-slopes δ at the knots) of every start (see the module docstring)."""
-    R = fit_profile.radii_px
+    R = fit_profile.radii_px                        # the factorisation's circles
     seg = np.diff(np.concatenate([[0.0], knots]))
     out = []
     A = np.column_stack([R, R ** 3]) * np.sqrt(weights)[:, None]
@@ -219,11 +220,14 @@ def _starts(fit_profile: Profile, knots: np.ndarray, weights: np.ndarray) -> lis
 
 
 def refine_central(pairs, profile: Profile, centre, circle_counts=None, aspect: float = 1.0,
-                   fix_centre: bool = False, seed: int = 0) -> RefinedCentral:
+                   fix_centre: bool = False, radius_px: float | None = None, seed: int = 0) -> RefinedCentral:
     """Refine a central factorisation (``profile`` at ``centre``) on every match of
-    ``pairs`` (list of :class:`~.radial.ViewPair`); circle_counts (n,): matches per
-    circle, the weights of the odd-cubic start (default equal); fix_centre: hold the
-    distortion centre (a centre the user chose).
+    ``pairs`` (list of :class:`~.radial.ViewPair`, not only those the factorisation
+    used); circle_counts (n,): matches per circle, the weights of the odd-cubic start
+    (default equal); fix_centre: hold the distortion centre (a centre the user chose);
+    radius_px: the outermost knot (default: the factorisation's outermost circle) —
+    matches beyond it are not used, and the profile is returned at the factorisation's
+    radii and at the knots beyond them.
 
     Raises SelfCalibrationError when no start gives a finite fit or a pair has fewer
     than 8 matches inside the outermost circle.
@@ -233,9 +237,11 @@ def refine_central(pairs, profile: Profile, centre, circle_counts=None, aspect: 
     radii = np.asarray(profile.radii_px, float)
     if len(radii) < 3:
         raise SelfCalibrationError("the refinement needs at least 3 circles")
-    knots = radii[-1] * np.arange(1, N_KNOTS + 1) / N_KNOTS
+    outer = radii[-1] if radius_px is None else max(float(radius_px), radii[-1])
+    knots = outer * np.arange(1, N_KNOTS + 1) / N_KNOTS
+    radii = np.concatenate([radii, knots[knots > radii[-1]]])
     c0 = np.asarray(centre, float)
-    w = np.ones(len(radii)) if circle_counts is None else np.asarray(circle_counts, float)
+    w = np.ones(len(profile.radii_px)) if circle_counts is None else np.asarray(circle_counts, float)
     n = len(pairs)
     small = _gather(pairs, knots[-1], c0, START_MATCHES, seed)
     best = None
@@ -248,7 +254,7 @@ def refine_central(pairs, profile: Profile, centre, circle_counts=None, aspect: 
             best = (x, cost, name)
     if best is None:
         raise SelfCalibrationError("the central refinement found no start")
-    full = _gather(pairs, knots[-1], c0, MAX_MATCHES, seed)
+    full = _gather(pairs, knots[-1], c0, max(START_MATCHES, min(MAX_MATCHES, MAX_TOTAL // (2 * n))), seed)
     x, _ = _fit(best[0], full, knots, n, aspect, 200, fix_centre)
     return _result(x, full, knots, radii, n, aspect, best[2])
 
