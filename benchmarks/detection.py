@@ -1,15 +1,18 @@
 """Detection benchmark: Raycal's corners against OpenCV's (speed, accuracy, boards found).
 
-    .venv/bin/python benchmarks/detection.py [--views 6] [--workers N] [--sets a,b]
-                                             [--skip-speed] [--skip-accuracy] [--skip-rendered]
+    .venv/bin/python benchmarks/detection.py [--views 6] [--workers N] [--repeats R]
+                                             [--sets a,b] [--skip-speed] [--skip-accuracy]
+                                             [--skip-rendered]
 
 Prints markdown tables:
 
 1. speed on the real image sets of ../shared/data (boards from their READMEs; the
    random-pattern set ccalib_multicam_randompattern has no chessboard and is left out):
-   images per second and boards found, Raycal (``detect_images``, all cores) against
-   the loop every OpenCV tutorial shows (``findChessboardCorners`` + ``cornerSubPix``,
-   one thread) and against :func:`sb_loop` (one thread);
+   boards found and images per second (decoding included) of the plain one-process
+   OpenCV loop — ``findChessboardCorners`` + ``cornerSubPix`` or
+   ``findChessboardCornersSB``, whichever finds more boards (the faster on a tie),
+   OpenCV's default threads — and of Raycal (``detect_images``) with 1 and ``--workers``
+   processes, with the ratio of Raycal's images per second to the loop's;
 2. accuracy on the real sets, on the images both Raycal and :func:`sb_loop` find:
    in-sample and 5-fold cross-validated RMS of the same OpenCV model
    (``cv2.fisheye.calibrate`` with RECOMPUTE_EXTRINSIC | FIX_SKEW, or
@@ -93,36 +96,81 @@ def _paths(folder):
     return sorted((DATA / folder / "images").iterdir())
 
 
-def speed_table(sets, workers):
-    print(f"### Speed on the real sets (Raycal: {workers} worker processes; OpenCV loops: "
-          "one thread)\n")
-    print("| set | images | tutorial loop found | img/s | SB loop found | img/s | Raycal found "
-          "| img/s |")
-    print("|---|---|---|---|---|---|---|---|")
+def opencv_loop(paths, size, find):
+    """(boards found, img/s) of the plain one-process loop: ``cv2.imread`` and ``find``
+    per image, OpenCV's default threads."""
+    t0 = time.perf_counter()
+    n = sum(find(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE), size) is not None for p in paths)
+    return n, len(paths) / (time.perf_counter() - t0)
+
+
+def sb_only(gray, size):
+    """``findChessboardCornersSB`` (EXHAUSTIVE | ACCURACY) alone: (C*R, 2) or None."""
+    ok, c = cv2.findChessboardCornersSB(gray, size,
+                                        flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY)
+    return c.reshape(-1, 2) if ok else None
+
+
+def raycal_run(paths, size, workers):
+    """(boards found, img/s) of ``detect_images`` with ``workers`` processes."""
+    t0 = time.perf_counter()
+    ms = detect_images(paths, parse_target(f"chessboard:{size[0]}x{size[1]}:1"),
+                       workers=workers)
+    dt = time.perf_counter() - t0
+    return sum(im.detection == "ok" for im in ms.images.values()), len(paths) / dt
+
+
+def start_pool(workers) -> float:
+    """Seconds to start Raycal's worker processes (kept between runs, as in the GUI)."""
+    if workers < 2:
+        return 0.0
+    t0 = time.perf_counter()
+    detect_images([np.zeros((60, 80), np.uint8)] * workers, parse_target(BOARD),
+                  workers=workers)
+    return time.perf_counter() - t0
+
+
+def speed_row(folder, workers, repeats):
+    """One set's figures, each the best img/s of ``repeats`` interleaved runs. The
+    reference loop is the one of :func:`plain_opencv` (classic + cornerSubPix) and
+    :func:`sb_only` that finds more boards; on a tie, the faster one."""
+    size, _ = REAL[folder]
+    paths = _paths(folder)
+    runs = collections.defaultdict(list)
+    for _ in range(repeats):
+        runs["classic"].append(opencv_loop(paths, size, plain_opencv))
+        runs["SB"].append(opencv_loop(paths, size, sb_only))
+        for w in sorted({1, workers}):
+            runs[w].append(raycal_run(paths, size, w))
+    best = {k: (v[0][0], max(r[1] for r in v)) for k, v in runs.items()}
+    ref = max(("classic", "SB"), key=lambda k: best[k])
+    return len(paths), ref, best
+
+
+def speed_table(sets, workers, repeats=1):
+    print(f"### Speed on the real sets: images per second (decoding included), best of "
+          f"{repeats}; reference = the plain one-process OpenCV loop (classic + cornerSubPix, "
+          "or findChessboardCornersSB, whichever finds more boards, the faster on a tie; "
+          "default OpenCV threads); ratio = Raycal's img/s / the reference's\n")
+    print(f"Raycal's worker processes started in {start_pool(workers):.2f} s (once; kept "
+          "between runs, not in the figures)\n")
+    ws = sorted({1, workers})
+    print("| set | images | reference loop: found | img/s | "
+          + " | ".join(f"Raycal {w} worker{'s' * (w > 1)}: found | img/s | ratio" for w in ws)
+          + " |")
+    print("|---|---|---|---|" + "---|---|---|" * len(ws))
     tot = collections.Counter()
     for folder in sets:
-        size, _ = REAL[folder]
-        paths = _paths(folder)
-        grays = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in paths]
-        cv2.setNumThreads(1)
-        row = {}
-        for name, fn in (("cv", plain_opencv), ("sb", sb_loop)):
-            t0 = time.perf_counter()
-            row[name] = sum(fn(g, size) is not None for g in grays)
-            row["t_" + name] = time.perf_counter() - t0
-        cv2.setNumThreads(-1)
-        t0 = time.perf_counter()
-        ms = detect_images(paths, parse_target(f"chessboard:{size[0]}x{size[1]}:1"),
-                           workers=workers)
-        row["t_rc"] = time.perf_counter() - t0
-        row["rc"] = sum(im.detection == "ok" for im in ms.images.values())
-        n = len(paths)
-        tot.update(row | {"n": n})
-        print(f"| {folder} | {n} | {row['cv']} | {n / row['t_cv']:.1f} | {row['sb']} | "
-              f"{n / row['t_sb']:.1f} | {row['rc']} | {n / row['t_rc']:.1f} |")
+        n, ref, best = speed_row(folder, workers, repeats)
+        tot.update({"n": n, "ref": best[ref][0], "t_ref": n / best[ref][1]}
+                   | {f"f{w}": best[w][0] for w in ws} | {f"t{w}": n / best[w][1] for w in ws})
+        print(f"| {folder} | {n} | {ref} {best[ref][0]} | {best[ref][1]:.1f} | " + " | ".join(
+            f"{best[w][0]} | {best[w][1]:.1f} | {best[w][1] / best[ref][1]:.2f}" for w in ws)
+            + " |", flush=True)
     n = tot["n"]
-    print(f"| **all** | {n} | {tot['cv']} | {n / tot['t_cv']:.1f} | {tot['sb']} | "
-          f"{n / tot['t_sb']:.1f} | {tot['rc']} | {n / tot['t_rc']:.1f} |\n")
+    print(f"| **all** | {n} | {tot['ref']} | {n / tot['t_ref']:.1f} | " + " | ".join(
+        f"{tot[f'f{w}']} | {n / tot[f't{w}']:.1f} | {tot['t_ref'] / tot[f't{w}']:.2f}"
+        for w in ws) + " |\n")
 
 
 # --- real sets: accuracy ------------------------------------------------------------------
@@ -327,6 +375,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--views", type=int, default=6, help="renders per camera and condition")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--repeats", type=int, default=1, help="speed: best of this many runs")
     ap.add_argument("--sets", default=",".join(REAL), help="real sets (comma-separated)")
     ap.add_argument("--raycal-models", default="fisheye,unified",
                     help="models Raycal recommends from ('' to skip; pinhole,fisheye for the "
@@ -338,7 +387,7 @@ def main():
     sets = [s for s in a.sets.split(",") if s]
     print(f"OpenCV {cv2.__version__}, {os.cpu_count()} cores\n")
     if DATA.is_dir() and not a.skip_speed:
-        speed_table(sets, a.workers)
+        speed_table(sets, a.workers, a.repeats)
     if DATA.is_dir() and not a.skip_accuracy:
         accuracy_table(sets, tuple(m for m in a.raycal_models.split(",") if m))
     if not a.skip_rendered:

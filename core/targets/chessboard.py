@@ -79,12 +79,17 @@ def canonical_grid(gray, grid: np.ndarray, mirrored: bool = False,
     every choice is geometrically valid; the rule only makes the labels consistent.
     """
     r, c = grid.shape[:2]
-    cands = [grid, grid[:, ::-1], grid[::-1, :], grid[::-1, ::-1]]
+    # square (j, i) of a relabelled grid is a square of the grid flipped alike: the
+    # squares' grey levels are sampled once and flipped with the corners
+    lum = _square_means(gray, grid) if colours else np.zeros((r - 1, c - 1))
+    whole, back = slice(None), slice(None, None, -1)
+    cands = [(grid[f], lum[f]) for f in ((whole, whole), (whole, back), (back, whole),
+                                         (back, back))]
     if r == c:
-        cands += [g.transpose(1, 0, 2) for g in cands]
+        cands += [(g.transpose(1, 0, 2), v.T) for g, v in cands]
     best, best_key = grid, None
-    for g in cands:
-        colour_bad = bool(colours) and not _even_dark(gray, g)
+    for g, v in cands:
+        colour_bad = bool(colours) and not _even_dark(v)
         hand_bad = (_handedness(g) < 0) != bool(mirrored)
         # ties (a board symmetric under a half turn): corner 0 nearest the image's top left
         key = (colour_bad, hand_bad, float(g[0, 0, 0] + g[0, 0, 1]))
@@ -100,12 +105,16 @@ def _handedness(g: np.ndarray) -> float:
     return float(np.median(np.sign(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])))
 
 
-def _even_dark(gray, g: np.ndarray) -> bool:
-    """True when squares (i + j) even of grid ``g`` are darker than the odd ones."""
+def _square_means(gray, g: np.ndarray) -> np.ndarray:
+    """(R-1, C-1) grey level at the centre of each square of grid ``g`` (R, C, 2)
+    (bilinear, in the image's own type: no full-image conversion)."""
     centres = 0.25 * (g[:-1, :-1] + g[:-1, 1:] + g[1:, :-1] + g[1:, 1:])
-    j, i = np.mgrid[0:centres.shape[0], 0:centres.shape[1]]
-    vals = cv2.remap(gray.astype(np.float32), centres[..., 0].astype(np.float32),
-                     centres[..., 1].astype(np.float32), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_REPLICATE)
+    return cv2.remap(gray, centres[..., 0].astype(np.float32), centres[..., 1].astype(np.float32),
+                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(float)
+
+
+def _even_dark(lum: np.ndarray) -> bool:
+    """True when squares (i + j) even of the (R-1, C-1) square grey levels are the darker."""
+    j, i = np.mgrid[0:lum.shape[0], 0:lum.shape[1]]
     even = (i + j) % 2 == 0
-    return bool(vals[even].mean() < vals[~even].mean())
+    return bool(lum[even].mean() < lum[~even].mean())

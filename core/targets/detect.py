@@ -69,6 +69,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from core.errors import RaycalError
 from core.jobs import Cancelled, Reporter, is_cancelled
@@ -372,7 +373,10 @@ def _charuco_window(px, ids, target: Charuco) -> int:
 
 # --- many images ------------------------------------------------------------------------------
 def _init_worker() -> None:
+    """One OpenCV and one BLAS thread per worker: the workers are the parallelism (more
+    threads per worker only oversubscribe the cores on these small problems)."""
     cv2.setNumThreads(1)
+    threadpool_limits(1)
 
 
 _POOL: dict = {}
