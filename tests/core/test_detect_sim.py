@@ -144,3 +144,30 @@ def test_spherical_mirror_non_central(pose):
     assert im.detection == "ok"
     e = np.linalg.norm(im.pixels - tc[im.point_ids], axis=1)
     assert np.median(e) < 0.1 and np.percentile(e, 95) < 0.3
+
+
+def test_one_and_two_workers_give_identical_results():
+    """The worker processes (one OpenCV and one BLAS thread each) return what the
+    calling process computes: corners, sigmas, flags, statuses and quality figures."""
+    from core.targets import detect_images
+    board = parse_target(BOARD)
+    imgs = []
+    for k, camera in enumerate(("fisheye200", "catadioptric")):
+        cam, angles, dists = CAMERAS[camera]
+        for img, _ in visible_views(cam, angles, dists, board, 2, seed=30 + k):
+            noisy = img.astype(float) + np.random.default_rng(k).normal(0, 3, img.shape)
+            imgs.append(np.clip(noisy, 0, 255).astype(np.uint8))
+    imgs.append(np.full((480, 640), 128, np.uint8))          # no target
+    one = detect_images(imgs, board, DetectOptions(rectify=False), workers=1)
+    two = detect_images(imgs, board, DetectOptions(rectify=False), workers=2)
+    assert one.ids() == two.ids()
+    assert sum(im.detection == "ok" for im in one.images.values()) >= 3
+    for a, b in zip(one.images.values(), two.images.values()):
+        assert (a.detection, a.reason) == (b.detection, b.reason)
+        np.testing.assert_array_equal(a.pixels, b.pixels)
+        np.testing.assert_array_equal(a.sigma_px, b.sigma_px)
+        np.testing.assert_array_equal(a.point_flags, b.point_flags)
+        qa, qb = ({k: v for k, v in q.items() if k != "time_s"} for q in (a.quality, b.quality))
+        assert qa.keys() == qb.keys()
+        np.testing.assert_array_equal([qa[k] for k in qa if k != "method"],
+                                      [qb[k] for k in qa if k != "method"])
