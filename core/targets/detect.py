@@ -441,9 +441,10 @@ def detect_images(sources, target: Target, options: DetectOptions | None = None,
     n_workers = max(1, min(workers or os.cpu_count() or 1, len(sources)))
     results: dict[int, ImageMatches] = {}
     if n_workers == 1:
-        for k, (s, iid) in enumerate(zip(sources, ids)):
-            results[k] = detect_image(s, target, opts, iid)
-            rep.step(f"{iid}: {results[k].detection}")
+        with threadpool_limits(1):   # small BLAS problems: threads only add overhead
+            for k, (s, iid) in enumerate(zip(sources, ids)):
+                results[k] = detect_image(s, target, opts, iid)
+                rep.step(f"{iid}: {results[k].detection}")
     else:
         ex = _pool(n_workers)
         futs = {ex.submit(_task, (s, target, opts, iid)): k
