@@ -96,12 +96,33 @@ def _paths(folder):
     return sorted((DATA / folder / "images").iterdir())
 
 
+def _cpu_s() -> float:
+    """CPU seconds of this process and of Raycal's worker processes (Linux: /proc; NaN
+    elsewhere). On a shared machine they measure the work where wall time measures the load."""
+    from core.targets import detect as det
+    total = time.process_time()
+    ex = det._POOL.get("ex")
+    for pid in getattr(ex, "_processes", None) or {}:
+        try:
+            f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            return float("nan")
+        total += (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+    return total
+
+
+def _timed(fn):
+    """(fn(), wall s, CPU s)."""
+    t0, c0 = time.perf_counter(), _cpu_s()
+    out = fn()
+    return out, time.perf_counter() - t0, _cpu_s() - c0
+
+
 def opencv_loop(paths, size, find):
-    """(boards found, img/s) of the plain one-process loop: ``cv2.imread`` and ``find``
-    per image, OpenCV's default threads."""
-    t0 = time.perf_counter()
-    n = sum(find(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE), size) is not None for p in paths)
-    return n, len(paths) / (time.perf_counter() - t0)
+    """(boards found, wall s, CPU s) of the plain one-process loop: ``cv2.imread`` and
+    ``find`` per image, OpenCV's default threads."""
+    return _timed(lambda: sum(find(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE), size) is not None
+                              for p in paths))
 
 
 def sb_only(gray, size):
@@ -112,12 +133,10 @@ def sb_only(gray, size):
 
 
 def raycal_run(paths, size, workers):
-    """(boards found, img/s) of ``detect_images`` with ``workers`` processes."""
-    t0 = time.perf_counter()
-    ms = detect_images(paths, parse_target(f"chessboard:{size[0]}x{size[1]}:1"),
-                       workers=workers)
-    dt = time.perf_counter() - t0
-    return sum(im.detection == "ok" for im in ms.images.values()), len(paths) / dt
+    """(boards found, wall s, CPU s) of ``detect_images`` with ``workers`` processes."""
+    target = parse_target(f"chessboard:{size[0]}x{size[1]}:1")
+    return _timed(lambda: sum(im.detection == "ok" for im in detect_images(
+        paths, target, workers=workers).images.values()))
 
 
 def start_pool(workers) -> float:
@@ -131,9 +150,10 @@ def start_pool(workers) -> float:
 
 
 def speed_row(folder, workers, repeats):
-    """One set's figures, each the best img/s of ``repeats`` interleaved runs. The
-    reference loop is the one of :func:`plain_opencv` (classic + cornerSubPix) and
-    :func:`sb_only` that finds more boards; on a tie, the faster one."""
+    """One set: (images, reference name, {run: (found, best wall s, best CPU s)}) over
+    ``repeats`` interleaved runs. The reference loop is the one of :func:`plain_opencv`
+    (classic + cornerSubPix) and :func:`sb_only` that finds more boards; on a tie, the
+    faster one."""
     size, _ = REAL[folder]
     paths = _paths(folder)
     runs = collections.defaultdict(list)
@@ -142,35 +162,51 @@ def speed_row(folder, workers, repeats):
         runs["SB"].append(opencv_loop(paths, size, sb_only))
         for w in sorted({1, workers}):
             runs[w].append(raycal_run(paths, size, w))
-    best = {k: (v[0][0], max(r[1] for r in v)) for k, v in runs.items()}
-    ref = max(("classic", "SB"), key=lambda k: best[k])
+    best = {k: (v[0][0], min(r[1] for r in v), min(r[2] for r in v)) for k, v in runs.items()}
+    ref = max(("classic", "SB"), key=lambda k: (best[k][0], -best[k][1]))
     return len(paths), ref, best
 
 
 def speed_table(sets, workers, repeats=1):
+    ws = sorted({1, workers})
     print(f"### Speed on the real sets: images per second (decoding included), best of "
           f"{repeats}; reference = the plain one-process OpenCV loop (classic + cornerSubPix, "
           "or findChessboardCornersSB, whichever finds more boards, the faster on a tie; "
-          "default OpenCV threads); ratio = Raycal's img/s / the reference's\n")
+          "default OpenCV threads); ratio = Raycal's img/s / the reference's. CPU ms/img: "
+          "all processes' CPU time per image; 'CPU-bound ratio' = min(workers, cores) × "
+          "reference CPU / Raycal CPU: the ratio on free cores if the loop's wall time is its "
+          "CPU time, the figure a loaded shared machine's wall clock cannot show\n")
     print(f"Raycal's worker processes started in {start_pool(workers):.2f} s (once; kept "
           "between runs, not in the figures)\n")
-    ws = sorted({1, workers})
-    print("| set | images | reference loop: found | img/s | "
-          + " | ".join(f"Raycal {w} worker{'s' * (w > 1)}: found | img/s | ratio" for w in ws)
-          + " |")
-    print("|---|---|---|---|" + "---|---|---|" * len(ws))
-    tot = collections.Counter()
+    print("| set | images | reference: found | img/s | CPU ms/img | " + " | ".join(
+        f"Raycal {w}: found | img/s | ratio | CPU ms/img" for w in ws)
+        + f" | CPU-bound ratio, {workers} workers |")
+    print("|---|---|---|---|---|" + "---|---|---|---|" * len(ws) + "---|")
+    tot = collections.defaultdict(float)
     for folder in sets:
         n, ref, best = speed_row(folder, workers, repeats)
-        tot.update({"n": n, "ref": best[ref][0], "t_ref": n / best[ref][1]}
-                   | {f"f{w}": best[w][0] for w in ws} | {f"t{w}": n / best[w][1] for w in ws})
-        print(f"| {folder} | {n} | {ref} {best[ref][0]} | {best[ref][1]:.1f} | " + " | ".join(
-            f"{best[w][0]} | {best[w][1]:.1f} | {best[w][1] / best[ref][1]:.2f}" for w in ws)
-            + " |", flush=True)
-    n = tot["n"]
-    print(f"| **all** | {n} | {tot['ref']} | {n / tot['t_ref']:.1f} | " + " | ".join(
-        f"{tot[f'f{w}']} | {n / tot[f't{w}']:.1f} | {tot['t_ref'] / tot[f't{w}']:.2f}"
-        for w in ws) + " |\n")
+        for key, k in [("ref", ref)] + [(w, w) for w in ws]:
+            for j, part in enumerate(("found", "wall", "cpu")):
+                tot[(key, part)] += best[k][j]
+        tot["n"] += n
+        _speed_line(folder, n, f"{ref} ", {"ref": best[ref]} | {w: best[w] for w in ws},
+                    ws, workers)
+    _speed_line("**all**", int(tot["n"]), "", {k: tuple(tot[(k, p)] for p in (
+        "found", "wall", "cpu")) for k in ["ref"] + ws}, ws, workers)
+    print()
+
+
+def _speed_line(name, n, ref_name, figs, ws, workers):
+    """One table row from figs {"ref"|workers: (found, wall s, CPU s)}."""
+    ref = figs["ref"]
+    cells = [f"{ref_name}{int(ref[0])}", f"{n / ref[1]:.1f}", f"{1e3 * ref[2] / n:.0f}"]
+    for w in ws:
+        f = figs[w]
+        cells += [f"{int(f[0])}", f"{n / f[1]:.1f}", f"{ref[1] / f[1]:.2f}",
+                  f"{1e3 * f[2] / n:.0f}"]
+    cores = min(workers, os.cpu_count() or 1)
+    cells.append(f"{cores * ref[2] / figs[workers][2]:.2f}")
+    print(f"| {name} | {n} | " + " | ".join(cells) + " |", flush=True)
 
 
 # --- real sets: accuracy ------------------------------------------------------------------

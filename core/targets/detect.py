@@ -6,6 +6,7 @@ Synopsis::
     board = parse_target("chessboard:9x6:25mm")
     im = detect_image("img0.png", board)            # ImageMatches, im.detection == "ok" …
     ms = detect_images(paths, board, progress=cb, cancel=event)   # MatchSet, all cores
+    start_workers()                                   # ahead of a run: workers start now
 
 OpenCV does the work. A chessboard is tried, in order, with
 
@@ -392,6 +393,17 @@ def _pool(n_workers: int) -> cf.ProcessPoolExecutor:
                                     initializer=_init_worker)
         _POOL.update(ex=ex, n=n_workers)
     return ex
+
+
+def start_workers(workers: int | None = None) -> None:
+    """Start :func:`detect_images`' worker processes now (``workers``, default all cores):
+    they import in the background, so the next run with that many workers does not wait
+    for them (~1 s). No-op when they are running or for one worker."""
+    n = max(1, workers or os.cpu_count() or 1)
+    if n > 1:
+        ex = _pool(n)
+        for _ in range(n):     # workers are spawned on demand: one trivial task each
+            ex.submit(int)
 
 
 def _drop_pool() -> None:

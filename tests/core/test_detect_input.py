@@ -109,3 +109,18 @@ def test_point_target_cannot_be_detected(tmp_path):
     f.write_text("point_id,X,Y,Z\n0,0,0,0\n1,1,0,0\n")
     with pytest.raises(ValueError, match="no image detector"):
         detect_images([tmp_path / "x.png"], parse_target(f"points:{f}"))
+
+
+def test_started_workers_serve_the_next_run(files):
+    """start_workers() spawns the pool ahead; a run with as many workers reuses it."""
+    from core.targets import detect as det
+    from core.targets import start_workers
+    d, _ = files
+    start_workers(2)
+    pool = det._POOL["ex"]
+    ms = detect_images([d / "good.png", d / "blank.png"], BOARD, DetectOptions(rectify=False),
+                       workers=2)
+    assert det._POOL["ex"] is pool
+    assert summary(ms) == {"ok": 1, "no target": 1}
+    start_workers(1)                                         # one worker: nothing to start
+    assert det._POOL["ex"] is pool

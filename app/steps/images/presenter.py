@@ -16,7 +16,8 @@ from PySide6.QtCore import QObject
 
 from app.images import IMAGE_SUFFIXES, image_files
 from app.job_control import JobControl
-from core.targets import DetectOptions, TargetError, detect_images, parse_target
+from core.targets import (DetectOptions, TargetError, detect_images, parse_target,
+                          start_workers)
 
 _SPEC = re.compile(r"^(\w+):(\d+)x(\d+):([\d.]+)([a-z]*)(?::([\d.]+)([a-z]*))?(?::(\w+))?")
 
@@ -99,6 +100,7 @@ class ImagesPresenter(QObject):
             self.ctx.error("no image files there (PNG, JPEG, BMP, TIFF, PGM …)")
             return 0
         self.ctx.state.set_images(self.ctx.state.image_paths + new)
+        start_workers()     # detection is next: its worker processes start meanwhile
         self.ctx.info(f"added {len(new)} images")
         return len(new)
 
