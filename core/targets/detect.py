@@ -149,7 +149,7 @@ def detect_image(source, target: Target, options: DetectOptions | None = None,
                 if im2.quality["n_unstable"] < im.quality["n_unstable"]:
                     im = im2
         return im
-    except (cv2.error, RaycalError, MemoryError) as e:
+    except (cv2.error, RaycalError, MemoryError, np.linalg.LinAlgError) as e:
         msg = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
         return _failed(iid, path, "error", f"detector failed: {msg}")
 

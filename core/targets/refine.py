@@ -100,7 +100,10 @@ def local_homographies(px: np.ndarray, rows: int, cols: int) -> np.ndarray:
     # h₃₃ = 1 (the corner maps to the origin of the centred coordinates, so h₃₃ ≠ 0):
     # the normal equations of the other 8 (N, 8, 8), 10× faster than an SVD of M
     MtM = M.transpose(0, 2, 1) @ M
-    h8 = np.linalg.solve(MtM[:, :8, :8], -MtM[:, :8, 8:])[..., 0]
+    try:
+        h8 = np.linalg.solve(MtM[:, :8, :8], -MtM[:, :8, 8:])[..., 0]
+    except np.linalg.LinAlgError:   # a degenerate neighbourhood (coincident corners)
+        h8 = (np.linalg.pinv(MtM[:, :8, :8]) @ -MtM[:, :8, 8:])[..., 0]
     Hn = np.concatenate([h8, np.ones((n, 1))], 1).reshape(n, 3, 3)
     T = np.zeros((n, 3, 3))
     T[:, 0, 0] = T[:, 1, 1] = scale
