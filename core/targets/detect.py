@@ -6,6 +6,7 @@ Synopsis::
     board = parse_target("chessboard:9x6:25mm")
     im = detect_image("img0.png", board)            # ImageMatches, im.detection == "ok" …
     ms = detect_images(paths, board, progress=cb, cancel=event)   # MatchSet, all cores
+    start_workers()                                   # ahead of a run: workers start now
 
 OpenCV does the work. A chessboard is tried, in order, with
 
@@ -69,6 +70,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from core.errors import RaycalError
 from core.jobs import Cancelled, Reporter, is_cancelled
@@ -147,7 +149,7 @@ def detect_image(source, target: Target, options: DetectOptions | None = None,
                 if im2.quality["n_unstable"] < im.quality["n_unstable"]:
                     im = im2
         return im
-    except (cv2.error, RaycalError, MemoryError) as e:
+    except (cv2.error, RaycalError, MemoryError, np.linalg.LinAlgError) as e:
         msg = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
         return _failed(iid, path, "error", f"detector failed: {msg}")
 
@@ -372,7 +374,10 @@ def _charuco_window(px, ids, target: Charuco) -> int:
 
 # --- many images ------------------------------------------------------------------------------
 def _init_worker() -> None:
+    """One OpenCV and one BLAS thread per worker: the workers are the parallelism (more
+    threads per worker only oversubscribe the cores on these small problems)."""
     cv2.setNumThreads(1)
+    threadpool_limits(1)
 
 
 _POOL: dict = {}
@@ -388,6 +393,17 @@ def _pool(n_workers: int) -> cf.ProcessPoolExecutor:
                                     initializer=_init_worker)
         _POOL.update(ex=ex, n=n_workers)
     return ex
+
+
+def start_workers(workers: int | None = None) -> None:
+    """Start :func:`detect_images`' worker processes now (``workers``, default all cores):
+    they import in the background, so the next run with that many workers does not wait
+    for them (~1 s). No-op when they are running or for one worker."""
+    n = max(1, workers or os.cpu_count() or 1)
+    if n > 1:
+        ex = _pool(n)
+        for _ in range(n):     # workers are spawned on demand: one trivial task each
+            ex.submit(int)
 
 
 def _drop_pool() -> None:
@@ -437,9 +453,10 @@ def detect_images(sources, target: Target, options: DetectOptions | None = None,
     n_workers = max(1, min(workers or os.cpu_count() or 1, len(sources)))
     results: dict[int, ImageMatches] = {}
     if n_workers == 1:
-        for k, (s, iid) in enumerate(zip(sources, ids)):
-            results[k] = detect_image(s, target, opts, iid)
-            rep.step(f"{iid}: {results[k].detection}")
+        with threadpool_limits(1):   # small BLAS problems: threads only add overhead
+            for k, (s, iid) in enumerate(zip(sources, ids)):
+                results[k] = detect_image(s, target, opts, iid)
+                rep.step(f"{iid}: {results[k].detection}")
     else:
         ex = _pool(n_workers)
         futs = {ex.submit(_task, (s, target, opts, iid)): k
