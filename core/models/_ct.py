@@ -25,7 +25,22 @@ from scipy.spatial import Delaunay
 QUAD = np.array([e for e in itertools.product(range(3), repeat=3) if sum(e) == 2])
 QMULT = np.array([2 // (math.factorial(j) * math.factorial(k) * math.factorial(l))
                   for j, k, l in QUAD], float)
-CHUNK = 1 << 16
+CHUNK = 16384
+
+
+def barycentric_transforms(points: np.ndarray, simplices: np.ndarray) -> np.ndarray:
+    """(T, 3, 2) affine maps to barycentric coordinates, laid out as scipy's
+    ``Delaunay.transform``: ``[:, :2]`` inverts the matrix of columns (p0 - p2, p1 - p2),
+    ``[:, 2]`` is p2; NaN for degenerate triangles."""
+    p = points[simplices]                                            # (T, 3, 2)
+    a, c = p[:, 0, 0] - p[:, 2, 0], p[:, 0, 1] - p[:, 2, 1]          # column p0 - p2
+    b, d = p[:, 1, 0] - p[:, 2, 0], p[:, 1, 1] - p[:, 2, 1]          # column p1 - p2
+    det = a * d - b * c
+    scale = np.maximum(np.abs(a) + np.abs(c), 1e-300) * np.maximum(np.abs(b) + np.abs(d), 1e-300)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.stack([np.stack([d, -b], axis=1), np.stack([-c, a], axis=1)], axis=1) / det[:, None, None]
+    inv[np.abs(det) <= np.finfo(float).eps * scale] = np.nan
+    return np.concatenate([inv, p[:, 2][:, None, :]], axis=1)
 
 
 def _ordinates(tri: Delaunay, f: np.ndarray, df: np.ndarray) -> dict:

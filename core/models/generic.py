@@ -41,16 +41,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Callable, ClassVar
+from typing import ClassVar
 
 import numpy as np
 from scipy.interpolate import CloughTocher2DInterpolator
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
+from ._ct import CTPatches, barycentric_transforms
+from ._inverse import CentralInverse
+from ._search import normalized_with_jacobian, search_project
 from .base import KINDS, CameraModel, ModelError, as_points, check_image_size, normalize, register
 
-RayFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
-
+__all__ = ["GenericModel", "search_project", "closest_point_to_rays", "local_gradients",
+           "barycentric_transforms"]
 
 def closest_point_to_rays(origins: np.ndarray, directions: np.ndarray) -> np.ndarray | None:
     """Least-squares point nearest to all lines ``o + λ d``: (3,) or None when ill-posed.
@@ -65,21 +68,6 @@ def closest_point_to_rays(origins: np.ndarray, directions: np.ndarray) -> np.nda
     if w[0] <= 1e-9 * max(w[-1], 1e-300):
         return None
     return np.linalg.solve(A, b)
-
-
-def barycentric_transforms(points: np.ndarray, simplices: np.ndarray) -> np.ndarray:
-    """(T, 3, 2) affine maps to barycentric coordinates, laid out as scipy's
-    ``Delaunay.transform``: ``[:, :2]`` inverts the matrix of columns (p0 - p2, p1 - p2),
-    ``[:, 2]`` is p2; NaN for degenerate triangles."""
-    p = points[simplices]                                            # (T, 3, 2)
-    a, c = p[:, 0, 0] - p[:, 2, 0], p[:, 0, 1] - p[:, 2, 1]          # column p0 - p2
-    b, d = p[:, 1, 0] - p[:, 2, 0], p[:, 1, 1] - p[:, 2, 1]          # column p1 - p2
-    det = a * d - b * c
-    scale = np.maximum(np.abs(a) + np.abs(c), 1e-300) * np.maximum(np.abs(b) + np.abs(d), 1e-300)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = np.stack([np.stack([d, -b], axis=1), np.stack([-c, a], axis=1)], axis=1) / det[:, None, None]
-    inv[np.abs(det) <= np.finfo(float).eps * scale] = np.nan
-    return np.concatenate([inv, p[:, 2][:, None, :]], axis=1)
 
 
 def local_gradients(pixels: np.ndarray, values: np.ndarray, k: int = 24) -> np.ndarray:
@@ -104,108 +92,6 @@ def local_gradients(pixels: np.ndarray, values: np.ndarray, k: int = 24) -> np.n
     b = values[idx] - values[:, None, :]                             # (N, k-1, C)
     coef = np.linalg.pinv(A, rcond=1e-10) @ b                        # (N, m, C)
     return np.stack([coef[:, 0, :], coef[:, 1, :]], axis=-1) / s[:, :, None]
-
-
-def _fd_jacobian(resid, pa: np.ndarray, Xa: np.ndarray, ra: np.ndarray, step: float):
-    """(J (M, 3, 2), live (M,) bool) of resid(pixels, points) at pixels pa (M, 2): central
-    differences, one-sided where only one side is defined; live: a side is defined."""
-    J = np.empty((len(pa), 3, 2))
-    live = np.ones(len(pa), bool)
-    for k in range(2):
-        e = np.zeros(2)
-        e[k] = step
-        rp, rm = resid(pa + e, Xa), resid(pa - e, Xa)
-        fp, fm = np.isfinite(rp).all(axis=1), np.isfinite(rm).all(axis=1)
-        J[:, :, k] = np.where((fp & fm)[:, None], (rp - rm) / (2 * step),
-                              np.where(fp[:, None], (rp - ra) / step, (ra - rm) / step))
-        live &= fp | fm
-    return J, live
-
-
-def _solve_2x2(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(M, 2) solutions of the 2×2 systems A (M, 2, 2) x = b (M, 2) by Cramer's rule."""
-    det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.column_stack([(A[:, 1, 1] * b[:, 0] - A[:, 0, 1] * b[:, 1]) / det,
-                                (A[:, 0, 0] * b[:, 1] - A[:, 1, 0] * b[:, 0]) / det])
-
-
-def search_project(ray_fn: RayFn, points: np.ndarray, start: np.ndarray, *,
-                   tol: float = 1e-7, max_iter: int = 60, step: float = 1e-3) -> np.ndarray:
-    """Pixels whose rays pass through ``points``, by Levenberg–Marquardt on (u, v).
-
-    ray_fn: pixels (M, 2) -> (origins (M, 3), unit directions (M, 3)), NaN where undefined.
-    points: (N, 3) in the model frame; start: (N, 2) initial pixels (NaN rows are skipped).
-    Minimises r(u, v) = normalize(X - o) - d (3,), i.e. the angle, in radians, between
-    the ray and the direction from its origin to X (0 only when X is on the ray, in front).
-    step: finite-difference step in pixels (central differences, one-sided at the border
-    of the defined area).
-    Returns pixels (N, 2); NaN where the search did not reach |r| < tol.
-    """
-    X = np.asarray(points, float)
-    p = np.array(start, float)
-    n = len(X)
-    out = np.full((n, 2), np.nan)
-
-    def resid(px: np.ndarray, Xs: np.ndarray) -> np.ndarray:
-        o, d = ray_fn(px)
-        return normalize(Xs - o) - d
-
-    act = np.flatnonzero(np.isfinite(p).all(axis=1))
-    r = np.full((n, 3), np.nan)
-    if len(act):
-        r[act] = resid(p[act], X[act])
-    act = act[np.isfinite(r[act]).all(axis=1)]
-    mu = np.full(n, 1e-8)
-    for it in range(max_iter):
-        if len(act) == 0:
-            break
-        pa, Xa, ra = p[act], X[act], r[act]
-        J, live = _fd_jacobian(resid, pa, Xa, ra, step)
-        JtJ = np.einsum("nki,nkj->nij", J, J)
-        Jtr = np.einsum("nki,nk->ni", J, ra)
-        cost = np.einsum("ni,ni->n", ra, ra)
-        scale = np.einsum("nii->ni", JtJ) + 1e-300
-        moved = np.zeros(len(act), bool)
-        converged = cost < 1e-30
-        shrink = np.ones(len(act))
-        for _trial in range(10):
-            todo = np.flatnonzero(live & ~moved & ~converged)
-            if len(todo) == 0:
-                break
-            A = JtJ[todo] + (mu[act[todo]][:, None] * scale[todo])[:, :, None] * np.eye(2)
-            delta = _solve_2x2(A, -Jtr[todo]) * shrink[todo, None]
-            cand = pa[todo] + delta
-            fin = np.isfinite(cand).all(axis=1)
-            rc = np.full((len(todo), 3), np.nan)
-            if fin.any():
-                rc[fin] = resid(cand[fin], Xa[todo[fin]])
-            cc = np.einsum("ni,ni->n", rc, rc)
-            defined = np.isfinite(cc)
-            good = defined & (cc <= cost[todo])
-            gi = todo[good]
-            p[act[gi]], r[act[gi]] = cand[good], rc[good]
-            mu[act[gi]] = np.maximum(mu[act[gi]] * 0.1, 1e-12)
-            moved[gi] = True
-            # converged: tiny step or zero residual; or stalled (at the border of the
-            # defined area, or no ray through the point): after a few iterations, a
-            # step that no longer decreases the cost by 1 %
-            stall = 1e-12 if it < 6 else 1e-2
-            converged[gi] |= ((np.abs(delta[good]).max(axis=1) < 1e-11) | (cc[good] < 1e-30)
-                              | (cost[gi] - cc[good] <= stall * cost[gi]))
-            # a step leaving the defined area is shortened; a step that does not
-            # decrease the cost is damped
-            left = todo[~defined]
-            shrink[left] *= 0.3
-            worse = todo[defined & ~good]
-            mu[act[worse]] *= 10.0
-            live[left] &= shrink[left] > 1e-6
-            live[worse] &= mu[act[worse]] < 1e10
-        act = act[live & moved & ~converged]
-    err = np.linalg.norm(r, axis=1)
-    good = np.isfinite(err) & (err < tol)
-    out[good] = p[good]
-    return out
 
 
 def _floats(value, name: str):
@@ -410,6 +296,59 @@ class GenericModel(CameraModel):
             return a + v[:, :1] * e, normalize(v[:, 1:4])
         return v[:, :3].copy(), normalize(v[:, 3:6])
 
+    @cached_property
+    def _ct(self) -> CTPatches:
+        """The interpolant of ``_interp`` with analytic gradients, triangle by triangle."""
+        return CTPatches(self._tri, self._values, self._interp.grad)
+
+    @cached_property
+    def _inverse(self) -> CentralInverse:
+        """Direction → pixel table of a central model (built on its first projection)."""
+        return CentralInverse(self)
+
+    def _ray_jacobians(self, pixels: np.ndarray):
+        """(origins, unit directions (M, 3), their derivatives d/d(u, v) (M, 3, 2)) at
+        pixels (M, 2); NaN outside the calibrated area."""
+        n = len(pixels)
+        o, d = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+        do, dd = np.full((n, 3, 2), np.nan), np.full((n, 3, 2), np.nan)
+        m = self.in_area(pixels)
+        if m.any():
+            f, df = self._ct.evaluate(pixels[m], self._tri.find_simplex(pixels[m]))
+            if self.kind == "central":
+                o[m], do[m] = self.center, 0.0
+                v, dv = f, df
+            elif self.kind == "axial":
+                a, e = self._axis
+                o[m] = a + f[:, :1] * e
+                do[m] = e[None, :, None] * df[:, None, 0, :]
+                v, dv = f[:, 1:4], df[:, 1:4]
+            else:
+                o[m], do[m], v, dv = f[:, :3], df[:, :3], f[:, 3:6], df[:, 3:6]
+            d[m], dd[m] = normalized_with_jacobian(v, dv)
+        return o, d, do, dd
+
+    def _direction_residual(self, px: np.ndarray, s: np.ndarray, dirs: np.ndarray):
+        """Central models: (d(px) - dirs (M, 3), d d / d(u, v) (M, 3, 2)) at pixels px
+        (M, 2) in area triangles s (M,), for unit directions dirs (M, 3)."""
+        d, dd = normalized_with_jacobian(*self._ct.evaluate(px, s))
+        return d - dirs, dd
+
+    def _search(self, X: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """:func:`search_project` of points X (M, 3) from pixels start (M, 2), analytic Jacobians."""
+        return search_project(lambda p: self._ray_jacobians(p)[:2], X, start,
+                              tol=self.project_tol, ray_jac=self._ray_jacobians)
+
+    @cached_property
+    def _miss_bound(self) -> tuple[float, float]:
+        """(largest chord between the unit directions, largest distance between the
+        origins, of two calibrated rays joined by an edge of the calibrated area)."""
+        o, d = self._rays_at_nodes
+        s = self._tri.simplices[self._simplex_ok]
+        e = np.concatenate([s[:, [0, 1]], s[:, [1, 2]], s[:, [2, 0]]])
+        return (float(np.linalg.norm(d[e[:, 0]] - d[e[:, 1]], axis=1).max(initial=0.0)),
+                float(np.linalg.norm(o[e[:, 0]] - o[e[:, 1]], axis=1).max(initial=0.0)))
+
     # --- the CameraModel interface -----------------------------------------------------
     def in_area(self, pixels: np.ndarray) -> np.ndarray:
         """(N,) bool: pixel lies in the calibrated area (where the model is defined)."""
@@ -431,29 +370,41 @@ class GenericModel(CameraModel):
         return o, d
 
     def project(self, points: np.ndarray) -> np.ndarray:
-        """Pixels (N, 2) of points (N, 3) by search; NaN for points not imaged in the area.
+        """Pixels (N, 2) of points (N, 3); NaN for points not imaged in the area.
 
-        The search starts at the calibrated ray nearest to the point (in angle); if it
-        fails, again from the second and third nearest.
+        Central: looked up in the inverse table (:class:`._inverse.CentralInverse`)
+        and refined by Gauss–Newton; the few that do not converge there are searched
+        from their table start. Axial and non-central: searched (analytic Jacobians)
+        from the calibrated ray passing closest to the point, then the second and
+        third closest; a point no calibrated ray passes near is rejected at once.
         """
         X = as_points(points, 3, "points")
         out = np.full((len(X), 2), np.nan)
         todo = np.flatnonzero(np.isfinite(X).all(axis=1))
         if len(todo) == 0:
             return out
+        if self.kind == "central":
+            px, start = self._inverse.project(X[todo])
+            out[todo] = px
+            retry = np.isnan(px[:, 0]) & np.isfinite(start).all(axis=1)
+            if retry.any():
+                out[todo[retry]] = self._search(X[todo[retry]], start[retry])
+            return out
         starts = self._nearest_pixels(X[todo])                       # (M, 3, 2)
         for j in range(starts.shape[1]):
-            res = search_project(self.unproject, X[todo], starts[:, j], tol=self.project_tol)
+            res = self._search(X[todo], starts[:, j])
             ok = np.isfinite(res).all(axis=1)
             out[todo[ok]] = res[ok]
-            todo, starts = todo[~ok], starts[~ok]
+            live = ~ok & np.isfinite(starts[:, j, 0])
+            todo, starts = todo[live], starts[live]
             if len(todo) == 0:
                 break
         return out
 
     def _nearest_pixels(self, X: np.ndarray, k: int = 12, n_best: int = 3) -> np.ndarray:
         """(M, n_best, 2) start pixels of the calibrated rays passing closest (in angle)
-        to each point, best first."""
+        to each point, best first; NaN for points that even the closest misses by more
+        than 3 times what two neighbouring rays differ by (outside the field of view)."""
         o, d = self._rays_at_nodes
         k = min(k, len(o))
         n_best = min(n_best, k)
@@ -462,7 +413,13 @@ class GenericModel(CameraModel):
         err = np.linalg.norm(normalize(X[:, None, :] - o[idx]) - d[idx], axis=2)
         order = np.argsort(err, axis=1)[:, :n_best]
         best = np.take_along_axis(idx, order, axis=1)
-        return self._start_pixels[best]
+        chord, gap = self._miss_bound
+        dist = np.linalg.norm(X - o[best[:, 0]], axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            far = np.take_along_axis(err, order[:, :1], axis=1)[:, 0] > 3 * (chord + gap / dist) + 1e-9
+        out = self._start_pixels[best]
+        out[far] = np.nan
+        return out
 
     @cached_property
     def _start_pixels(self) -> np.ndarray:

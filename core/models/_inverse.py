@@ -1,0 +1,232 @@
+"""Projection of a central generic model by an inverse table (direction → pixel).
+
+The forward map pixel → direction is known everywhere in the calibrated area; its
+inverse is built by scattering it: the rays of a dense pixel lattice of the area
+(plus the calibrated pixels and points along the area's border) are placed on a
+stereographic chart of the unit sphere about a central direction (so fields of
+view beyond 180° stay in one chart), triangulated there, and resampled onto a
+regular grid of the chart. A point is looked up in that grid (bilinear), refined by
+Gauss–Newton on the model's own Clough–Tocher interpolant with its analytic
+gradient, and accepted when its ray passes within the model's ``project_tol``;
+a direction whose grid cell has no node in or near the triangulated area is
+rejected at once::
+
+    inv = CentralInverse(model)        # built lazily, cached on the model
+    px, start = inv.project(X)         # (N, 3) -> (N, 2) NaN where not imaged, (N, 2) starts
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import Delaunay
+
+from ._ct import barycentric_transforms
+from ._search import solve_2x2
+
+LATTICE_POINTS = 12000   # pixels of the forward lattice (the pixel step follows from it)
+GRID_NODES = 250000      # cap of the chart grid's size
+NEAR_NODES = 2.0         # a start is taken from a valid node at most this many nodes away
+ITERATIONS = 8           # Gauss–Newton iterations at most
+# px: a Gauss–Newton step this small is the last (the next would be ~ its square / the
+# map's scale of variation, far below 1e-6 px)
+STEP_DONE = 1e-4
+HALVINGS = 4             # a step leaving the calibrated area is halved this many times
+
+
+def chart_frame(d: np.ndarray, px: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation whose third column is the chart's centre: of the mean of unit
+    directions d (N, 3) and the direction at the pixel nearest to the centroid of
+    their pixels px (N, 2), the one farthest from the directions' widest angle (a
+    camera seeing beyond 180° has a mean direction pointing backwards)."""
+    mean = d.mean(axis=0)
+    cands = [d[np.argmin(np.linalg.norm(px - px.mean(axis=0), axis=1))]]
+    if np.linalg.norm(mean) > 1e-6:
+        cands.append(mean / np.linalg.norm(mean))
+    z = max(cands, key=lambda c: float((d @ c).min()))
+    a = np.eye(3)[np.argmin(np.abs(z))]
+    x = np.cross(a, z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def stereographic(d: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """(N, 2) stereographic chart of unit directions d (N, 3) about R's third column
+    (from its antipode); NaN for the antipode itself."""
+    e = d @ R
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(e[:, 2] > -1 + 1e-12, 1.0 / (1.0 + e[:, 2]), np.nan)
+    return e[:, :2] * s[:, None]
+
+
+def _border_points(model, step: float) -> np.ndarray:
+    """(K, 2) pixels every ``step`` px along the edges of the calibrated area's border."""
+    tri, ok = model._tri, model._simplex_ok
+    s, nb = tri.simplices, tri.neighbors
+    edges = []
+    for k in range(3):
+        out = ok & ((nb[:, k] < 0) | ~ok[np.maximum(nb[:, k], 0)])
+        edges.append(s[out][:, [(k + 1) % 3, (k + 2) % 3]])
+    e = np.concatenate(edges)
+    a, b = model.pixels[e[:, 0]], model.pixels[e[:, 1]]
+    n = np.maximum(np.ceil(np.linalg.norm(b - a, axis=1) / step).astype(int), 1)
+    t = np.concatenate([np.arange(k) / k for k in n])
+    return np.repeat(a, n, axis=0) + t[:, None] * np.repeat(b - a, n, axis=0)
+
+
+class CentralInverse:
+    """The inverse table of a central :class:`~core.models.generic.GenericModel`.
+
+    R (3, 3): chart frame; q0 (2,), h: the grid's origin and node spacing in chart
+    units; pix (Gv, Gu, 2): source pixel of each node (NaN off the triangulated
+    area); tri_id (Gv, Gu): a pixel triangle near it (walk start); near (Gv, Gu):
+    flat index of the nearest valid node within ``NEAR_NODES``, -1 if none.
+    """
+
+    def __init__(self, model):
+        self.model = model
+        px = self._samples(model)
+        s = model._tri.find_simplex(px)
+        f, _ = model._ct.evaluate(px, s)
+        d = f / np.linalg.norm(f, axis=1, keepdims=True)
+        self.R = chart_frame(d, px)
+        q = stereographic(d, self.R)
+        fin = np.isfinite(q).all(axis=1)
+        px, s, q = px[fin], s[fin], q[fin]
+        qt = Delaunay(q)
+        good = self._good_triangles(model, px, q, qt.simplices)
+        self._grid(q, px, s, qt.simplices[good])
+
+    @staticmethod
+    def _samples(model) -> np.ndarray:
+        """(N, 2) lattice pixels in the area, the area's calibrated pixels and border points."""
+        lo, hi = model.pixels.min(axis=0), model.pixels.max(axis=0)
+        step = max(float(np.sqrt(np.prod(hi - lo) / LATTICE_POINTS)), 1e-3)
+        uu, vv = np.meshgrid(np.arange(lo[0], hi[0] + step, step), np.arange(lo[1], hi[1] + step, step))
+        lat = np.column_stack([uu.ravel(), vv.ravel()])
+        nodes = np.unique(model._tri.simplices[model._simplex_ok])
+        px = np.concatenate([lat[model.in_area(lat)], model.pixels[nodes], _border_points(model, step)])
+        px = px[model.in_area(px)]
+        return np.unique(px, axis=0)
+
+    @staticmethod
+    def _good_triangles(model, px, q, tris) -> np.ndarray:
+        """(T,) bool: chart triangles that image a triangle of the area without a fold
+        (same orientation as most) and no edge longer than the area's edge limit."""
+        P, Q = px[tris], q[tris]
+        cross = lambda A: ((A[:, 1, 0] - A[:, 0, 0]) * (A[:, 2, 1] - A[:, 0, 1])  # noqa: E731
+                           - (A[:, 1, 1] - A[:, 0, 1]) * (A[:, 2, 0] - A[:, 0, 0]))
+        orient = np.sign(cross(P) * cross(Q))
+        longest = np.max([np.linalg.norm(P[:, i] - P[:, (i + 1) % 3], axis=1) for i in range(3)], axis=0)
+        main = 1.0 if (orient > 0).sum() >= (orient < 0).sum() else -1.0
+        ok = (orient == main) & (longest <= model._edge_limit)
+        return ok & model.in_area(P.mean(axis=1))
+
+    def _grid(self, q, px, s, tris) -> None:
+        """Scatter the good chart triangles onto a regular grid (barycentric pixels)."""
+        Q = q[tris]
+        edge = np.median(np.linalg.norm(Q[:, 1] - Q[:, 0], axis=1)) if len(Q) else 1.0
+        lo, hi = q.min(axis=0), q.max(axis=0)
+        h = max(float(edge), float(np.sqrt(np.prod(hi - lo + 1e-12) / GRID_NODES)), 1e-12)
+        self.q0, self.h = lo - 2 * h, h
+        gu, gv = (np.ceil((hi - lo) / h).astype(int) + 5)
+        self.pix = np.full((gv, gu, 2), np.nan)
+        self.tri_id = np.full((gv, gu), -1, np.intp)
+        G = (Q - self.q0) / h                                        # (T, 3, 2) grid units
+        i0, i1 = np.ceil(G.min(axis=1)).astype(int), np.floor(G.max(axis=1)).astype(int)
+        nu, nv = np.maximum(i1 - i0 + 1, 0).T
+        cnt = nu * nv
+        t = np.repeat(np.arange(len(G)), cnt)
+        k = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        iu, iv = i0[t, 0] + k % nu[t], i0[t, 1] + k // nu[t]
+        B = barycentric_transforms(G.reshape(-1, 2), np.arange(3 * len(G)).reshape(-1, 3))[t]
+        r = np.column_stack([iu, iv]) - B[:, 2]
+        b = np.column_stack([B[:, 0, 0] * r[:, 0] + B[:, 0, 1] * r[:, 1],
+                             B[:, 1, 0] * r[:, 0] + B[:, 1, 1] * r[:, 1]])
+        bc = np.column_stack([b, 1 - b.sum(axis=1)])
+        inside = (bc >= -1e-12).all(axis=1)
+        t, iu, iv, bc = t[inside], iu[inside], iv[inside], bc[inside]
+        self.pix[iv, iu] = np.einsum("kj,kjc->kc", bc, px[tris[t]])
+        self.tri_id[iv, iu] = s[tris[t, 0]]
+        invalid = ~np.isfinite(self.pix[:, :, 0])
+        dist, (jv, ju) = ndimage.distance_transform_edt(invalid, return_indices=True)
+        self.near = np.where(dist <= NEAR_NODES, jv * gu + ju, -1)
+
+    def start(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(start pixels (N, 2), triangle guesses (N,)) of unit directions (N, 3): bilinear
+        in the grid where the cell's 4 nodes are valid, else the nearest valid node;
+        NaN (and -1) where no valid node is near: not imaged."""
+        g = (stereographic(dirs, self.R) - self.q0) / self.h
+        gv, gu = self.pix.shape[:2]
+        out = np.full((len(dirs), 2), np.nan)
+        tid = np.full(len(dirs), -1, np.intp)
+        ok = np.isfinite(g).all(axis=1) & (g[:, 0] >= 0) & (g[:, 0] < gu - 1) \
+            & (g[:, 1] >= 0) & (g[:, 1] < gv - 1)
+        idx = np.flatnonzero(ok)
+        iu, iv = np.floor(g[idx, 0]).astype(int), np.floor(g[idx, 1]).astype(int)
+        fu, fv = (g[idx, 0] - iu)[:, None], (g[idx, 1] - iv)[:, None]
+        P = self.pix
+        out[idx] = ((1 - fv) * ((1 - fu) * P[iv, iu] + fu * P[iv, iu + 1])
+                    + fv * ((1 - fu) * P[iv + 1, iu] + fu * P[iv + 1, iu + 1]))
+        ru, rv = np.rint(g[idx, 0]).astype(int), np.rint(g[idx, 1]).astype(int)
+        near = self.near[rv, ru]
+        tid[idx] = np.where(near >= 0, self.tri_id.ravel()[np.maximum(near, 0)], -1)
+        gap = idx[~np.isfinite(out[idx, 0]) & (near >= 0)]
+        out[gap] = P.reshape(-1, 2)[self.near[np.rint(g[gap, 1]).astype(int),
+                                              np.rint(g[gap, 0]).astype(int)]]
+        return out, tid
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(pixels (N, 2), starts (N, 2)) of model-frame points (N, 3). Pixels: NaN where
+        not imaged. Starts, for a search where Gauss–Newton did not converge inside the
+        area: NaN where the point was rejected (no table node near; or its steps,
+        halved ``HALVINGS`` times, kept leaving the calibrated area)."""
+        m = self.model
+        w = points - m.center
+        dirs = w / np.linalg.norm(w, axis=1, keepdims=True)
+        start, s = self.start(dirs)
+        p, out = start.copy(), np.full(start.shape, np.nan)
+        act = np.flatnonzero(np.isfinite(p).all(axis=1))
+        s[act] = m._ct.locate(p[act], s[act])
+        act = act[self._inside(s[act])]      # a start outside (a concave area): searched
+        for _ in range(ITERATIONS):
+            if len(act) == 0:
+                break
+            r, J = m._direction_residual(p[act], s[act], dirs[act])
+            step = gauss_newton_step(J, r)
+            done = ((np.abs(step).max(axis=1) < STEP_DONE)
+                    & (np.einsum("ij,ij->i", r, r) < m.project_tol ** 2))
+            out[act[done]] = p[act[done]] + step[done]
+            keep = ~done & np.isfinite(step).all(axis=1)
+            act, step = act[keep], step[keep]
+            moved = self._advance(p, s, act, step)
+            start[act[~moved]] = np.nan
+            act = act[moved]
+        hit = np.flatnonzero(np.isfinite(out[:, 0]))               # the last step stays inside?
+        out[hit[~self._inside(m._ct.locate(out[hit], s[hit]))]] = np.nan
+        return out, start
+
+    def _inside(self, s: np.ndarray) -> np.ndarray:
+        """(M,) bool: triangles s (M,) (-1: none) belong to the calibrated area."""
+        return (s >= 0) & self.model._simplex_ok[np.maximum(s, 0)]
+
+    def _advance(self, p, s, act, step) -> np.ndarray:
+        """Move pixels p[act] (in triangles s[act]) by ``step`` (M, 2), halved up to
+        ``HALVINGS`` times while the move leaves the calibrated area; (M,) bool: moved."""
+        moved = np.zeros(len(act), bool)
+        todo = np.arange(len(act))
+        for _ in range(HALVINGS + 1):
+            cand = p[act[todo]] + step[todo]
+            t = self.model._ct.locate(cand, s[act[todo]])
+            ok = self._inside(t)
+            p[act[todo[ok]]], s[act[todo[ok]]] = cand[ok], t[ok]
+            moved[todo[ok]] = True
+            todo = todo[~ok]
+            step[todo] *= 0.5
+            if len(todo) == 0:
+                break
+        return moved
+
+
+def gauss_newton_step(J: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """(M, 2) steps minimising |r + J δ|: J (M, 3, 2), r (M, 3); NaN where singular."""
+    return solve_2x2(np.einsum("nki,nkj->nij", J, J), -np.einsum("nki,nk->ni", J, r))
