@@ -148,8 +148,9 @@ class CTPatches:
     def locate(self, px: np.ndarray, guess: np.ndarray, walk: int = 8,
                eps: float = 1e-10) -> np.ndarray:
         """(M,) triangle containing each pixel (M, 2), -1 outside the triangulation:
-        a walk of up to ``walk`` steps from ``guess`` (M,) (-1: none), then scipy's
-        search for the points not reached."""
+        a walk of up to ``walk`` steps from ``guess`` (M,) (-1: none) toward the point
+        (leaving through a hull edge proves it outside: the hull is convex), then
+        scipy's search for the points not reached."""
         s = np.where(guess >= 0, guess, 0).astype(np.intp)
         todo = np.flatnonzero(np.isfinite(px).all(axis=1))
         out = np.full(len(px), -1, np.intp)
@@ -160,13 +161,10 @@ class CTPatches:
             worst = np.argmin(b, axis=1)
             inside = b[np.arange(len(todo)), worst] >= -eps
             out[todo[inside]] = s[todo[inside]]
-            todo = todo[~inside]
-            nxt = self._nb[s[todo], worst[~inside]]
-            off = nxt < 0                        # stepped off the hull: leave it to scipy
-            s[todo[~off]] = nxt[~off]
-            todo = np.concatenate([todo[~off], todo[off]])
-            if off.all():
-                break
+            todo, worst = todo[~inside], worst[~inside]
+            nxt = self._nb[s[todo], worst]
+            todo, nxt = todo[nxt >= 0], nxt[nxt >= 0]
+            s[todo] = nxt
         if len(todo):
             out[todo] = self.tri.find_simplex(px[todo])
         return out

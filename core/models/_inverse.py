@@ -144,42 +144,65 @@ class CentralInverse:
                              B[:, 1, 0] * r[:, 0] + B[:, 1, 1] * r[:, 1]])
         bc = np.column_stack([b, 1 - b.sum(axis=1)])
         inside = (bc >= -1e-12).all(axis=1)
-        t, iu, iv, bc = t[inside], iu[inside], iv[inside], bc[inside]
-        self.pix[iv, iu] = np.einsum("kj,kjc->kc", bc, px[tris[t]])
+        t, iu, iv, bc, B = t[inside], iu[inside], iv[inside], bc[inside], B[inside]
+        P = px[tris[t]]                                              # (K, 3, 2)
+        self.pix[iv, iu] = np.einsum("kj,kjc->kc", bc, P)
+        self.jac = np.full((gv, gu, 2, 2), np.nan)
+        self.jac[iv, iu] = np.stack([P[:, 0] - P[:, 2], P[:, 1] - P[:, 2]], axis=2) @ B[:, :2]
         self.tri_id[iv, iu] = s[tris[t, 0]]
         invalid = ~np.isfinite(self.pix[:, :, 0])
         dist, (jv, ju) = ndimage.distance_transform_edt(invalid, return_indices=True)
         self.near = np.where(dist <= NEAR_NODES, jv * gu + ju, -1)
 
-    def start(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(start pixels (N, 2), triangle guesses (N,)) of unit directions (N, 3): bilinear
-        in the grid where the cell's 4 nodes are valid, else the nearest valid node;
-        NaN (and -1) where no valid node is near: not imaged."""
+    def _cells(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(grid coordinates (N, 2), (N,) bool: inside the grid) of unit directions (N, 3)."""
         g = (stereographic(dirs, self.R) - self.q0) / self.h
         gv, gu = self.pix.shape[:2]
+        with np.errstate(invalid="ignore"):
+            ok = (g[:, 0] >= 0) & (g[:, 0] < gu - 1) & (g[:, 1] >= 0) & (g[:, 1] < gv - 1)
+        return g, ok
+
+    def node_start(self, dirs: np.ndarray, extrapolate: bool = False):
+        """(pixels (N, 2), triangle guesses (N,)) of the valid node nearest to each unit
+        direction (N, 3), within ``NEAR_NODES`` nodes, NaN (and -1) where there is none;
+        ``extrapolate``: moved to first order (the node's chart triangle) to the direction."""
+        g, ok = self._cells(dirs)
+        near = np.full(len(dirs), -1, np.intp)
+        near[ok] = self.near[np.rint(g[ok, 1]).astype(int), np.rint(g[ok, 0]).astype(int)]
+        k = np.maximum(near, 0)
+        px = np.where((near >= 0)[:, None], self.pix.reshape(-1, 2)[k], np.nan)
+        if extrapolate:
+            gu = self.pix.shape[1]
+            dg = g - np.column_stack([k % gu, k // gu])
+            px = px + np.einsum("nij,nj->ni", self.jac.reshape(-1, 2, 2)[k], dg)
+        return px, np.where(near >= 0, self.tri_id.ravel()[k], -1)
+
+    def start(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(start pixels (N, 2), triangle guesses (N,)) of unit directions (N, 3): bilinear
+        in the grid where the cell's 4 nodes are valid, else extrapolated from the nearest
+        valid node; NaN (and -1) where no valid node is near: not imaged."""
+        g, ok = self._cells(dirs)
         out = np.full((len(dirs), 2), np.nan)
         tid = np.full(len(dirs), -1, np.intp)
-        ok = np.isfinite(g).all(axis=1) & (g[:, 0] >= 0) & (g[:, 0] < gu - 1) \
-            & (g[:, 1] >= 0) & (g[:, 1] < gv - 1)
         idx = np.flatnonzero(ok)
         iu, iv = np.floor(g[idx, 0]).astype(int), np.floor(g[idx, 1]).astype(int)
         fu, fv = (g[idx, 0] - iu)[:, None], (g[idx, 1] - iv)[:, None]
         P = self.pix
         out[idx] = ((1 - fv) * ((1 - fu) * P[iv, iu] + fu * P[iv, iu + 1])
                     + fv * ((1 - fu) * P[iv + 1, iu] + fu * P[iv + 1, iu + 1]))
-        ru, rv = np.rint(g[idx, 0]).astype(int), np.rint(g[idx, 1]).astype(int)
-        near = self.near[rv, ru]
-        tid[idx] = np.where(near >= 0, self.tri_id.ravel()[np.maximum(near, 0)], -1)
-        gap = idx[~np.isfinite(out[idx, 0]) & (near >= 0)]
-        out[gap] = P.reshape(-1, 2)[self.near[np.rint(g[gap, 1]).astype(int),
-                                              np.rint(g[gap, 0]).astype(int)]]
+        tid[idx] = self.tri_id[iv, iu]
+        gap = np.flatnonzero(~np.isfinite(out[:, 0]) | (tid < 0))
+        out[gap], tid[gap] = self.node_start(dirs[gap], extrapolate=True)
         return out, tid
 
-    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def project(self, points: np.ndarray, step_done: float = STEP_DONE):
         """(pixels (N, 2), starts (N, 2)) of model-frame points (N, 3). Pixels: NaN where
-        not imaged. Starts, for a search where Gauss–Newton did not converge inside the
-        area: NaN where the point was rejected (no table node near; or its steps,
-        halved ``HALVINGS`` times, kept leaving the calibrated area)."""
+        not imaged; a Gauss–Newton step shorter than ``step_done`` px is the last (its
+        pixel is then off by about its square over the map's scale of variation). Starts, for a search where Gauss–Newton did not converge inside the
+        area: NaN where the point was rejected: no table node near; or a step, halved
+        ``HALVINGS`` times, still left the calibrated area; or two steps had to be cut
+        short at the area's border (or one, and it did not converge): its pixel lies
+        beyond the border."""
         m = self.model
         w = points - m.center
         dirs = w / np.linalg.norm(w, axis=1, keepdims=True)
@@ -187,20 +210,26 @@ class CentralInverse:
         p, out = start.copy(), np.full(start.shape, np.nan)
         act = np.flatnonzero(np.isfinite(p).all(axis=1))
         s[act] = m._ct.locate(p[act], s[act])
-        act = act[self._inside(s[act])]      # a start outside (a concave area): searched
+        out_start = act[~self._inside(s[act])]   # bilinear across the area's border
+        p[out_start], s[out_start] = self.node_start(dirs[out_start])
+        start[out_start] = p[out_start]
+        pressed = np.zeros(len(p), int)
         for _ in range(ITERATIONS):
             if len(act) == 0:
                 break
             r, J = m._direction_residual(p[act], s[act], dirs[act])
             step = gauss_newton_step(J, r)
-            done = ((np.abs(step).max(axis=1) < STEP_DONE)
-                    & (np.einsum("ij,ij->i", r, r) < m.project_tol ** 2))
+            left = r + np.einsum("mij,mj->mi", J, step)              # predicted residual
+            done = ((np.abs(step).max(axis=1) < step_done)
+                    & (np.einsum("ij,ij->i", left, left) < m.project_tol ** 2))
             out[act[done]] = p[act[done]] + step[done]
             keep = ~done & np.isfinite(step).all(axis=1)
             act, step = act[keep], step[keep]
-            moved = self._advance(p, s, act, step)
+            moved, halved = self._advance(p, s, act, step)
+            pressed[act[halved]] += 1              # a step cut short at the area's border
             start[act[~moved]] = np.nan
-            act = act[moved]
+            act = act[moved & (pressed[act] < 2)]
+        start[pressed >= 1] = np.nan               # not converged: its pixel is beyond the border
         hit = np.flatnonzero(np.isfinite(out[:, 0]))               # the last step stays inside?
         out[hit[~self._inside(m._ct.locate(out[hit], s[hit]))]] = np.nan
         return out, start
@@ -211,8 +240,9 @@ class CentralInverse:
 
     def _advance(self, p, s, act, step) -> np.ndarray:
         """Move pixels p[act] (in triangles s[act]) by ``step`` (M, 2), halved up to
-        ``HALVINGS`` times while the move leaves the calibrated area; (M,) bool: moved."""
-        moved = np.zeros(len(act), bool)
+        ``HALVINGS`` times while the move leaves the calibrated area; (M,) bool: moved,
+        (M,) bool: the step was halved."""
+        moved, halved = np.zeros(len(act), bool), np.zeros(len(act), bool)
         todo = np.arange(len(act))
         for _ in range(HALVINGS + 1):
             cand = p[act[todo]] + step[todo]
@@ -222,9 +252,10 @@ class CentralInverse:
             moved[todo[ok]] = True
             todo = todo[~ok]
             step[todo] *= 0.5
+            halved[todo] = True
             if len(todo) == 0:
                 break
-        return moved
+        return moved, halved
 
 
 def gauss_newton_step(J: np.ndarray, r: np.ndarray) -> np.ndarray:

@@ -48,7 +48,7 @@ from scipy.interpolate import CloughTocher2DInterpolator
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from ._ct import CTPatches, barycentric_transforms
-from ._inverse import CentralInverse
+from ._inverse import STEP_DONE, CentralInverse
 from ._search import normalized_with_jacobian, search_project
 from .base import KINDS, CameraModel, ModelError, as_points, check_image_size, normalize, register
 
@@ -369,7 +369,7 @@ class GenericModel(CameraModel):
             o[m], d[m] = self._rays_from_values(self._interp(p[m]))
         return o, d
 
-    def project(self, points: np.ndarray) -> np.ndarray:
+    def project(self, points: np.ndarray, step_done: float = STEP_DONE) -> np.ndarray:
         """Pixels (N, 2) of points (N, 3); NaN for points not imaged in the area.
 
         Central: looked up in the inverse table (:class:`._inverse.CentralInverse`)
@@ -377,6 +377,8 @@ class GenericModel(CameraModel):
         from their table start. Axial and non-central: searched (analytic Jacobians)
         from the calibrated ray passing closest to the point, then the second and
         third closest; a point no calibrated ray passes near is rejected at once.
+        step_done (px, central models): Gauss–Newton stops after a step this short; the
+        default leaves ~1e-10 px, 1e-2 (for remap tables) ~1e-6 px and fewer iterations.
         """
         X = as_points(points, 3, "points")
         out = np.full((len(X), 2), np.nan)
@@ -384,7 +386,7 @@ class GenericModel(CameraModel):
         if len(todo) == 0:
             return out
         if self.kind == "central":
-            px, start = self._inverse.project(X[todo])
+            px, start = self._inverse.project(X[todo], step_done)
             out[todo] = px
             retry = np.isnan(px[:, 0]) & np.isfinite(start).all(axis=1)
             if retry.any():

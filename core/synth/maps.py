@@ -187,9 +187,9 @@ def _cubic_error(coarse: np.ndarray) -> np.ndarray:
     its largest error is about 1/50 of the third difference of the data; 1/32 is used."""
     e = np.zeros(coarse.shape[:2])
     with np.errstate(invalid="ignore"):
-        c = coarse
-        du = np.abs(c[:, 3:] - 3 * c[:, 2:-1] + 3 * c[:, 1:-2] - c[:, :-3]).max(axis=2)
-        dv = np.abs(c[3:] - 3 * c[2:-1] + 3 * c[1:-2] - c[:-3]).max(axis=2)
+        # per channel, then the larger (a max over the last axis of 2 is a slow strided reduction)
+        du, dv = (np.maximum(*[np.abs(np.diff(coarse[:, :, k], 3, axis=a)) for k in range(2)])
+                  for a in (1, 0))
     e[:, 1:-2] = np.fmax(e[:, 1:-2], np.nan_to_num(du))
     e[:, 2:-1] = np.fmax(e[:, 2:-1], np.nan_to_num(du))
     e[1:-2] = np.fmax(e[1:-2], np.nan_to_num(dv))

@@ -25,14 +25,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
 from core.models.base import CameraModel, ParametricModel
+from core.models.generic import GenericModel
 
 from .directions import direction_table
 from .maps import (DEFAULT_CACHE, DEFAULT_STEP, DEFAULT_TOL, MapCache, RemapTable, SynthError,
                    map_from_points, model_frame)
+
+# px: a generic model's Gauss–Newton projection stops after a step this short in views
+# (its pixels are then off by ~1e-6 px, far below the maps' DEFAULT_TOL)
+VIEW_STEP_DONE = 1e-2
 
 
 def rotation_ypr(yaw: float, pitch: float, roll: float) -> np.ndarray:
@@ -152,13 +158,17 @@ def require_central(model: CameraModel) -> None:
 def direction_map(model: CameraModel, size, directions_fn, step: int | None = None,
                   tol: float = DEFAULT_TOL) -> RemapTable:
     """Remap table of any central view given by ``directions_fn(u, v) -> (N, 3)``
-    (directions in the model's camera frame, any length) of output pixels. Models
-    without a closed-form projection are looked up in their (cached)
+    (directions in the model's camera frame, any length) of output pixels. Parametric
+    models project in closed form and generic models by their inverse table
+    (:mod:`core.models._inverse`); other models are looked up in their (cached)
     :class:`~core.synth.directions.DirectionTable`."""
     require_central(model)
     center, Rc = model_frame(model)
     step = DEFAULT_STEP if step is None else int(step)
-    project = None if isinstance(model, ParametricModel) else direction_table(model).project
+    if isinstance(model, GenericModel):
+        project = partial(model.project, step_done=VIEW_STEP_DONE)
+    else:
+        project = None if isinstance(model, ParametricModel) else direction_table(model).project
     return map_from_points(model, size, lambda u, v: center + directions_fn(u, v) @ Rc.T,
                            step, tol, project)
 
