@@ -2,7 +2,7 @@
 
 The forward map pixel → direction is known everywhere in the calibrated area; its
 inverse is built by scattering it: the rays of a dense pixel lattice of the area
-(plus the calibrated pixels and points along the area's border) are placed on a
+(plus points along the area's border) are placed on a
 stereographic chart of the unit sphere about a central direction (so fields of
 view beyond 180° stay in one chart), triangulated there, and resampled onto a
 regular grid of the chart. A point is looked up in that grid (bilinear), refined by
@@ -98,13 +98,12 @@ class CentralInverse:
 
     @staticmethod
     def _samples(model) -> np.ndarray:
-        """(N, 2) lattice pixels in the area, the area's calibrated pixels and border points."""
+        """(N, 2) lattice pixels in the area and points along its border (with its corners)."""
         lo, hi = model.pixels.min(axis=0), model.pixels.max(axis=0)
         step = max(float(np.sqrt(np.prod(hi - lo) / LATTICE_POINTS)), 1e-3)
         uu, vv = np.meshgrid(np.arange(lo[0], hi[0] + step, step), np.arange(lo[1], hi[1] + step, step))
         lat = np.column_stack([uu.ravel(), vv.ravel()])
-        nodes = np.unique(model._tri.simplices[model._simplex_ok])
-        px = np.concatenate([lat[model.in_area(lat)], model.pixels[nodes], _border_points(model, step)])
+        px = np.concatenate([lat[model.in_area(lat)], _border_points(model, step)])
         px = px[model.in_area(px)]
         return np.unique(px, axis=0)
 
@@ -205,7 +204,8 @@ class CentralInverse:
         beyond the border."""
         m = self.model
         w = points - m.center
-        dirs = w / np.linalg.norm(w, axis=1, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            dirs = w / np.linalg.norm(w, axis=1, keepdims=True)         # NaN at the centre
         start, s = self.start(dirs)
         p, out = start.copy(), np.full(start.shape, np.nan)
         act = np.flatnonzero(np.isfinite(p).all(axis=1))

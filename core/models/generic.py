@@ -340,14 +340,18 @@ class GenericModel(CameraModel):
                               tol=self.project_tol, ray_jac=self._ray_jacobians)
 
     @cached_property
-    def _miss_bound(self) -> tuple[float, float]:
-        """(largest chord between the unit directions, largest distance between the
-        origins, of two calibrated rays joined by an edge of the calibrated area)."""
+    def _miss_bound(self) -> tuple[np.ndarray, np.ndarray]:
+        """((N,) largest chord between the unit direction of each calibrated ray and
+        those of its neighbours along edges of the calibrated area, (N,) the same for
+        the distance between their origins)."""
         o, d = self._rays_at_nodes
         s = self._tri.simplices[self._simplex_ok]
         e = np.concatenate([s[:, [0, 1]], s[:, [1, 2]], s[:, [2, 0]]])
-        return (float(np.linalg.norm(d[e[:, 0]] - d[e[:, 1]], axis=1).max(initial=0.0)),
-                float(np.linalg.norm(o[e[:, 0]] - o[e[:, 1]], axis=1).max(initial=0.0)))
+        chord, gap = np.zeros(len(o)), np.zeros(len(o))
+        for a, b in ((0, 1), (1, 0)):
+            np.maximum.at(chord, e[:, a], np.linalg.norm(d[e[:, a]] - d[e[:, b]], axis=1))
+            np.maximum.at(gap, e[:, a], np.linalg.norm(o[e[:, a]] - o[e[:, b]], axis=1))
+        return chord, gap
 
     # --- the CameraModel interface -----------------------------------------------------
     def in_area(self, pixels: np.ndarray) -> np.ndarray:
@@ -406,7 +410,8 @@ class GenericModel(CameraModel):
     def _nearest_pixels(self, X: np.ndarray, k: int = 12, n_best: int = 3) -> np.ndarray:
         """(M, n_best, 2) start pixels of the calibrated rays passing closest (in angle)
         to each point, best first; NaN for points that even the closest misses by more
-        than 3 times what two neighbouring rays differ by (outside the field of view)."""
+        than 3 times what it differs by from its neighbouring rays (outside the field of
+        view: the ray through a point seen lies between the calibrated rays around it)."""
         o, d = self._rays_at_nodes
         k = min(k, len(o))
         n_best = min(n_best, k)
@@ -415,10 +420,14 @@ class GenericModel(CameraModel):
         err = np.linalg.norm(normalize(X[:, None, :] - o[idx]) - d[idx], axis=2)
         order = np.argsort(err, axis=1)[:, :n_best]
         best = np.take_along_axis(idx, order, axis=1)
-        chord, gap = self._miss_bound
+        chord, gap = (b[best[:, 0]] for b in self._miss_bound)
+        # the candidates are the rays nearest in direction seen from the reference point:
+        # parallax of the origins' spread about it, as seen from the point, is allowed for
+        spread = float(np.linalg.norm(o - self._ref_point, axis=1).max())
         dist = np.linalg.norm(X - o[best[:, 0]], axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
-            far = np.take_along_axis(err, order[:, :1], axis=1)[:, 0] > 3 * (chord + gap / dist) + 1e-9
+            bound = 3 * (chord + (gap + spread) / dist) + 1e-9
+            far = np.take_along_axis(err, order[:, :1], axis=1)[:, 0] > bound
         out = self._start_pixels[best]
         out[far] = np.nan
         return out
