@@ -381,8 +381,9 @@ class GenericModel(CameraModel):
         from their table start. Axial and non-central: searched (analytic Jacobians)
         from the calibrated ray passing closest to the point, then the second and
         third closest; a point no calibrated ray passes near is rejected at once.
-        step_done (px, central models): Gauss–Newton stops after a step this short; the
-        default leaves ~1e-10 px, 1e-2 (for remap tables) ~1e-6 px and fewer iterations.
+        step_done (px, central models): Gauss–Newton stops after a step this short (the
+        error left is ~ its square over the map's scale of variation): the default
+        leaves ~1e-10 px; remap tables take 0.05 (< 1e-3 px) and fewer iterations.
         """
         X = as_points(points, 3, "points")
         out = np.full((len(X), 2), np.nan)

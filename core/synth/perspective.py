@@ -37,8 +37,9 @@ from .maps import (DEFAULT_CACHE, DEFAULT_STEP, DEFAULT_TOL, MapCache, RemapTabl
                    map_from_points, model_frame)
 
 # px: a generic model's Gauss–Newton projection stops after a step this short in views
-# (its pixels are then off by ~1e-6 px, far below the maps' DEFAULT_TOL)
-VIEW_STEP_DONE = 1e-2
+# (the next would be ~ its square over the map's scale of variation: < 1e-3 px even on
+# a 200° fisheye's rim, typically ~1e-5 px; the maps' DEFAULT_TOL is 1e-2 px)
+VIEW_STEP_DONE = 0.05
 
 
 def rotation_ypr(yaw: float, pitch: float, roll: float) -> np.ndarray:

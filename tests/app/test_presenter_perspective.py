@@ -36,3 +36,26 @@ def test_a_request_is_rendered_and_announced(qtbot, ctx, sim_matches):
 def test_the_note_of_a_noncentral_view():
     note = exactness_note("axial", "plane", 15.0)
     assert note.startswith("Axial camera") and "plane at depth 15" in note and note.endswith(".")
+
+
+def test_central_generic_models_render_the_full_view_at_once():
+    """Parametric and central generic models (inverse table) skip the coarse preview;
+    axial and non-central generic models (search) get it."""
+    from app.steps.perspective.presenter import renders_at_once
+    from core.models import GenericModel
+    from core.sim import camera_geometry, make_camera
+
+    def generic(kind):
+        cam = make_camera(kind)
+        uu, vv = np.meshgrid(np.linspace(0, 639, 20), np.linspace(0, 479, 15))
+        px = np.column_stack([uu.ravel(), vv.ravel()])
+        o, d = cam.unproject(px)
+        ok = np.isfinite(d).all(axis=1)
+        g = camera_geometry(cam)
+        return GenericModel(px[ok], o[ok], d[ok], cam.image_size, kind=g["kind"],
+                            center=g.get("center"), axis_point=g.get("axis_point"),
+                            axis_dir=g.get("axis_dir"))
+
+    assert renders_at_once(make_camera("fisheye")) and renders_at_once(generic("fisheye"))
+    assert not renders_at_once(generic("spherical-axial"))
+    assert not renders_at_once(generic("hyperbolic-offaxis"))

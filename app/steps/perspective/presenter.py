@@ -1,7 +1,9 @@
 """Perspective views, the state and the calls: the chosen model's virtual pinhole
 view, rendered in a worker through ``core.synth`` (only the newest request runs, so a
-dragged slider never queues up); a model that projects by search first gets a coarse
-preview, then the full view once the sliders rest.
+dragged slider never queues up); a model that projects by search (an axial or
+non-central generic model) first gets a coarse preview, then the full view once the
+sliders rest. Parametric models and central generic models (an inverse table) render
+the full view at once.
 
 An axial or non-central model has no single viewpoint: its view is synthesised from
 an approximate centre for a scene on a chosen plane or sphere at a chosen distance
@@ -20,7 +22,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from app.jobs import LatestOnly
-from core.models import ParametricModel
+from core.models import GenericModel, ParametricModel
 from core.synth import (EXACTNESS_NOTE, PinholeView, SynthError, approximate_center, mark_unimaged,
                         depth_view_map, perspective_map)
 from core.synth.perspective import require_central
@@ -47,6 +49,12 @@ class ViewRequest(NamedTuple):
 
     def is_preview(self) -> bool:
         return self.size == PREVIEW_SIZE and self.step == PREVIEW_STEP
+
+
+def renders_at_once(model) -> bool:
+    """The model's full view is quick (closed-form or inverse-table projection)."""
+    return isinstance(model, ParametricModel) or (isinstance(model, GenericModel)
+                                                  and model.kind == "central")
 
 
 def target_centres(calibration, matches) -> np.ndarray:
@@ -186,7 +194,7 @@ class PerspectivePresenter(QObject):
                            angles["roll"], LIVE_SIZE, None, self.scene(surface, depth))
         self.last_request = full
         self.ctx.state.set_setting("perspective", dict(angles), dirty=False)
-        if isinstance(model, ParametricModel):
+        if renders_at_once(model):
             self._refine = None
             self.renderer.submit(full)
         else:
