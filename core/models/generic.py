@@ -6,7 +6,7 @@ pixel → ray table) and interpolates smoothly between them::
     model = GenericModel(pixels, origins, directions, image_size=(640, 480),
                          kind="central", center=c)
     o, d = model.unproject(px)        # (M, 2) -> (M, 3), (M, 3); NaN outside the area
-    px = model.project(X)             # (M, 3) -> (M, 2); by search, NaN if not imaged
+    px = model.project(X)             # (M, 3) -> (M, 2); NaN if not imaged
 
 Interpolation
     A Clough–Tocher interpolant (piecewise cubic, C1, exact at the data points)
@@ -31,11 +31,18 @@ Calibrated area (where the model is defined)
     ``project`` NaN pixels: the model never extrapolates.
 
 Projection
-    :func:`search_project`: start at the calibrated ray nearest to the point
-    (in angle seen from a reference point), then Levenberg–Marquardt on (u, v)
-    minimising ``normalize(X - o(u, v)) - d(u, v)`` (the angle between the ray
-    and the direction from its origin to X). A point is NaN when the best ray
-    still misses it by more than ``project_tol`` radians or lies outside the area.
+    Both ways minimise ``normalize(X - o(u, v)) - d(u, v)`` (the angle between the ray
+    and the direction from its origin to X) over (u, v) with the interpolant's
+    analytic gradient (:mod:`._ct`); a point is NaN when the ray found still misses
+    it by more than ``project_tol`` radians or lies outside the area.
+
+    * central: an inverse table (:mod:`._inverse`, built on the first projection)
+      gives the start, Gauss–Newton refines it; directions with no table node near
+      are rejected at once;
+    * axial, non-central: :func:`search_project` (Levenberg–Marquardt) from the
+      calibrated ray passing closest to the point, then the second and third;
+      a point that even the closest misses by far more than neighbouring calibrated
+      rays differ is rejected at once.
 """
 from __future__ import annotations
 
