@@ -30,7 +30,7 @@ ITERATIONS = 8           # Gauss–Newton iterations at most
 # px: a Gauss–Newton step this small is the last (the next would be ~ its square / the
 # map's scale of variation, far below 1e-6 px)
 STEP_DONE = 1e-4
-HALVINGS = 4             # a step leaving the calibrated area is halved this many times
+HALVINGS = 2             # a step leaving the calibrated area is halved this many times
 
 
 def chart_frame(d: np.ndarray, px: np.ndarray) -> np.ndarray:

@@ -380,7 +380,8 @@ class GenericModel(CameraModel):
             o[m], d[m] = self._rays_from_values(self._interp(p[m]))
         return o, d
 
-    def project(self, points: np.ndarray, step_done: float = STEP_DONE) -> np.ndarray:
+    def project(self, points: np.ndarray, step_done: float = STEP_DONE,
+                fallback: bool = True) -> np.ndarray:
         """Pixels (N, 2) of points (N, 3); NaN for points not imaged in the area.
 
         Central: looked up in the inverse table (:class:`._inverse.CentralInverse`)
@@ -391,6 +392,8 @@ class GenericModel(CameraModel):
         step_done (px, central models): Gauss–Newton stops after a step this short (the
         error left is ~ its square over the map's scale of variation): the default
         leaves ~1e-10 px; remap tables take 0.05 (< 1e-3 px) and fewer iterations.
+        fallback (central models): search the rare points whose Gauss–Newton did not
+        converge inside the area (False: leave them NaN; for remap tables).
         """
         X = as_points(points, 3, "points")
         out = np.full((len(X), 2), np.nan)
@@ -400,7 +403,7 @@ class GenericModel(CameraModel):
         if self.kind == "central":
             px, start = self._inverse.project(X[todo], step_done)
             out[todo] = px
-            retry = np.isnan(px[:, 0]) & np.isfinite(start).all(axis=1)
+            retry = np.isnan(px[:, 0]) & np.isfinite(start).all(axis=1) & fallback
             if retry.any():
                 out[todo[retry]] = self._search(X[todo[retry]], start[retry])
             return out

@@ -167,7 +167,7 @@ def direction_map(model: CameraModel, size, directions_fn, step: int | None = No
     center, Rc = model_frame(model)
     step = DEFAULT_STEP if step is None else int(step)
     if isinstance(model, GenericModel):
-        project = partial(model.project, step_done=VIEW_STEP_DONE)
+        project = partial(model.project, step_done=VIEW_STEP_DONE, fallback=False)
     else:
         project = None if isinstance(model, ParametricModel) else direction_table(model).project
     return map_from_points(model, size, lambda u, v: center + directions_fn(u, v) @ Rc.T,
