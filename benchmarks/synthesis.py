@@ -6,8 +6,8 @@ One Kannala–Brandt fisheye (1280×960 source image, k1..k4 ≠ 0) and a 90° p
 view at 640×480, 1280×720 and 1920×1080. For each size: the time to build the
 remap table with ``core.synth.perspective_map`` (default: nodes every 8 px,
 Catmull–Rom between, refined where rough; and ``step=1``, every pixel projected),
-the same for a generic model of that fisheye (looked up in its direction table,
-which is built once by search; also a quick preview, nodes every 32 px without
+the same for a generic model of that fisheye (projected through its inverse table,
+built on its first projection; also a quick preview, nodes every 32 px without
 refinement), and
 ``cv2.fisheye.initUndistortRectifyMap``; the time of one bilinear ``cv2.remap`` of a
 colour image with each map; and the largest differences (px) between Raycal's map
@@ -15,7 +15,7 @@ and OpenCV's, between the step-8 and every-pixel maps, and between the generic
 model's map and the fisheye's exact map of the same view. Times are the best of
 ``--repeat`` runs, in milliseconds (wall clock, and for the two map builders also
 process CPU time, which a busy machine inflates less); the generic model's one-off
-direction table (:mod:`core.synth.directions`) is timed apart.
+inverse table (:mod:`core.models._inverse`) is timed apart.
 """
 from __future__ import annotations
 
@@ -29,7 +29,6 @@ import numpy as np
 
 from core.models import FisheyeModel, GenericModel
 from core.synth import PinholeView, camera_frame, perspective_map
-from core.synth.directions import direction_table
 
 SIZES = ((640, 480), (1280, 720), (1920, 1080))
 
@@ -63,7 +62,7 @@ def main() -> None:
                            center=np.zeros(3))
     generic.unproject(px[:10])                       # build its interpolator once
     t0 = time.perf_counter()
-    direction_table(generic)                         # built once per model, then cached
+    generic.project(np.array([[0.0, 0.0, 1.0]]))     # its inverse table, built once
     t_table = 1e3 * (time.perf_counter() - t0)
     image = np.random.default_rng(0).integers(0, 256, (960, 1280, 3), dtype=np.uint8)
     K, D = model.camera_matrix(), model.dist_coeffs()
@@ -107,7 +106,7 @@ def main() -> None:
     for r in rows:
         print("| " + " | ".join([r[0]] + [f"{x:.1f}" for x in r[1:10]]
                                 + [f"{x:.2g}" for x in r[10:]]) + " |")
-    print(f"\nGeneric model: its direction table (built once, then cached) took {t_table:.0f} ms. "
+    print(f"\nGeneric model: its inverse table (built once, then cached) took {t_table:.0f} ms. "
           f"Load average while measuring: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores "
           "(wall-clock times grow with it).")
 
