@@ -195,9 +195,11 @@ class CentralInverse:
         return out, tid
 
     def project(self, points: np.ndarray, step_done: float = STEP_DONE):
-        """(pixels (N, 2), starts (N, 2)) of model-frame points (N, 3). Pixels: NaN where
-        not imaged; a Gauss–Newton step shorter than ``step_done`` px is the last (its
-        pixel is then off by about its square over the map's scale of variation). Starts, for a search where Gauss–Newton did not converge inside the
+        """(pixels (N, 2), starts (N, 2)) of model-frame points (N, 3).
+
+        Pixels: NaN where not imaged; a Gauss–Newton step shorter than ``step_done`` px
+        is the last (the pixel is then off by about its square over the map's scale of
+        variation). Starts, for a search where Gauss–Newton did not converge inside the
         area: NaN where the point was rejected: no table node near; or a step, halved
         ``HALVINGS`` times, still left the calibrated area; or two steps had to be cut
         short at the area's border (or one, and it did not converge): its pixel lies
@@ -213,6 +215,8 @@ class CentralInverse:
         out_start = act[~self._inside(s[act])]   # bilinear across the area's border
         p[out_start], s[out_start] = self.node_start(dirs[out_start])
         start[out_start] = p[out_start]
+        s[out_start] = m._ct.locate(p[out_start], s[out_start])
+        act = act[self._inside(s[act])]          # a node outside (a concave area): searched
         pressed = np.zeros(len(p), int)
         for _ in range(ITERATIONS):
             if len(act) == 0:
@@ -238,7 +242,7 @@ class CentralInverse:
         """(M,) bool: triangles s (M,) (-1: none) belong to the calibrated area."""
         return (s >= 0) & self.model._simplex_ok[np.maximum(s, 0)]
 
-    def _advance(self, p, s, act, step) -> np.ndarray:
+    def _advance(self, p, s, act, step) -> tuple[np.ndarray, np.ndarray]:
         """Move pixels p[act] (in triangles s[act]) by ``step`` (M, 2), halved up to
         ``HALVINGS`` times while the move leaves the calibrated area; (M,) bool: moved,
         (M,) bool: the step was halved."""
