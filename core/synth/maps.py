@@ -111,9 +111,7 @@ def mark_unimaged(image: np.ndarray, valid: np.ndarray, period: int = 8) -> np.n
     bad = ~np.asarray(valid, bool)
     if not bad.any():
         return img
-    h, w = bad.shape
-    vv, uu = np.mgrid[0:h, 0:w]
-    stripe = ((uu + vv) // max(1, period // 2)) % 2 == 0
+    stripe = _stripes(*bad.shape, period)
     scale = (np.iinfo(img.dtype).max / 255.0 if np.issubdtype(img.dtype, np.integer) else 1 / 255.0)
     for tone, where in zip(UNIMAGED_RGB, (stripe, ~stripe)):
         m = bad & where
@@ -124,6 +122,15 @@ def mark_unimaged(image: np.ndarray, valid: np.ndarray, period: int = 8) -> np.n
         else:
             img[m] = np.asarray(rgb @ [0.299, 0.587, 0.114]).astype(img.dtype)
     return img
+
+
+@lru_cache(maxsize=4)
+def _stripes(h: int, w: int, period: int) -> np.ndarray:
+    """(h, w) bool: the first tone's diagonal stripes of the hatch (read only)."""
+    vv, uu = np.mgrid[0:h, 0:w]
+    out = ((uu + vv) // max(1, period // 2)) % 2 == 0
+    out.flags.writeable = False
+    return out
 
 
 def _scalar(value: float, img: np.ndarray):
