@@ -111,9 +111,7 @@ def mark_unimaged(image: np.ndarray, valid: np.ndarray, period: int = 8) -> np.n
     bad = ~np.asarray(valid, bool)
     if not bad.any():
         return img
-    h, w = bad.shape
-    vv, uu = np.mgrid[0:h, 0:w]
-    stripe = ((uu + vv) // max(1, period // 2)) % 2 == 0
+    stripe = _stripes(*bad.shape, period)
     scale = (np.iinfo(img.dtype).max / 255.0 if np.issubdtype(img.dtype, np.integer) else 1 / 255.0)
     for tone, where in zip(UNIMAGED_RGB, (stripe, ~stripe)):
         m = bad & where
@@ -124,6 +122,15 @@ def mark_unimaged(image: np.ndarray, valid: np.ndarray, period: int = 8) -> np.n
         else:
             img[m] = np.asarray(rgb @ [0.299, 0.587, 0.114]).astype(img.dtype)
     return img
+
+
+@lru_cache(maxsize=4)
+def _stripes(h: int, w: int, period: int) -> np.ndarray:
+    """(h, w) bool: the first tone's diagonal stripes of the hatch (read only)."""
+    vv, uu = np.mgrid[0:h, 0:w]
+    out = ((uu + vv) // max(1, period // 2)) % 2 == 0
+    out.flags.writeable = False
+    return out
 
 
 def _scalar(value: float, img: np.ndarray):
@@ -187,9 +194,9 @@ def _cubic_error(coarse: np.ndarray) -> np.ndarray:
     its largest error is about 1/50 of the third difference of the data; 1/32 is used."""
     e = np.zeros(coarse.shape[:2])
     with np.errstate(invalid="ignore"):
-        c = coarse
-        du = np.abs(c[:, 3:] - 3 * c[:, 2:-1] + 3 * c[:, 1:-2] - c[:, :-3]).max(axis=2)
-        dv = np.abs(c[3:] - 3 * c[2:-1] + 3 * c[1:-2] - c[:-3]).max(axis=2)
+        # per channel, then the larger (a max over the last axis of 2 is a slow strided reduction)
+        du, dv = (np.maximum(*[np.abs(np.diff(coarse[:, :, k], 3, axis=a)) for k in range(2)])
+                  for a in (1, 0))
     e[:, 1:-2] = np.fmax(e[:, 1:-2], np.nan_to_num(du))
     e[:, 2:-1] = np.fmax(e[:, 2:-1], np.nan_to_num(du))
     e[1:-2] = np.fmax(e[1:-2], np.nan_to_num(dv))
