@@ -22,9 +22,10 @@ ch. 10): prints markdown tables.
    circle (the grid model's angle averaged around each circle of the self-calibrated
    centre) and pixel by pixel (the angle between the two rays of each pixel inside the
    outermost circle: it also sees a misplaced centre). Three variants: the thesis's
-   factorisation at the searched centre; the same refined jointly on every match
-   (core/selfcal/radial_refine.py, the centre refined too); the refinement with the
-   centre held at the grid calibration's principal point. The pairs
+   factorisation at the searched centre; the same refined jointly
+   (core/selfcal/radial_refine.py, the centre refined too) on the matches of every
+   image with the next; that refinement with the centre held at the grid calibration's
+   principal point. The factorisation's pairs
    are the reference (most corners) with the views whose board covers most of the
    reference board's radius range (a circle is used only where both have matches); the
    densification error is each corner predicted from the others by the interpolant.
@@ -200,8 +201,9 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
     opts = RadialOptions(kind="central", ring_width=4.0, min_matches=12, refine=False)
     res = self_calibrate_radial(pairs, size, opts, start=c0, steps=(8.0, 2.0))
     t_search = time.perf_counter() - t0
+    chain = _consecutive_pairs(ms, ids)
     t0 = time.perf_counter()
-    fit_ref = refined(pairs, res.fit, replace(opts, refine=True))
+    fit_ref = refined(chain, res.fit, replace(opts, refine=True))
     t_refine = time.perf_counter() - t0
     c_grid = np.array([grid.model.cx, grid.model.cy])
     print(f"### Real check: {name} ({len(ids)} images, {len(pairs)} pairs with image {ref}, target geometry unused)\n")
@@ -210,13 +212,25 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
           f"predicted from the others by the interpolant, px): median {np.nanmedian(e):.2f}, "
           f"90 % {np.nanpercentile(e, 90):.2f}.\n")
     where = "the mirror rim's conic" if start_at == "boundary" else "the image centre"
-    held = self_calibrate_radial(pairs, size, replace(opts, refine=True), centre=c_grid).fit
+    held = refined(chain, calibrate_at(pairs, c_grid, opts), replace(opts, refine=True), fix_centre=True)
     for label, fit in ((f"factorisation, centre searched from {where}", res.fit),
-                       ("factorisation + joint refinement (centre refined)", fit_ref),
+                       (f"factorisation + joint refinement on {len(chain)} consecutive pairs (centre "
+                        "refined)", fit_ref),
                        ("factorisation + joint refinement, centre held at the grid calibration's "
                         "principal point", held)):
         _report_real(label, fit, grid, model, pairs, c_grid, size)
     print(f"Centre search and factorisation: {t_search:.0f} s; joint refinement: {t_refine:.0f} s.\n")
+
+
+def _consecutive_pairs(ms, ids) -> list[ViewPair]:
+    """Every image with the next one (ids in order), matched by corner ids and densified:
+    the refinement, unlike the factorisation, needs no circles common to all pairs."""
+    out = []
+    for i, j in zip(ids[:-1], ids[1:]):
+        common, ia, ib = np.intersect1d(ms[i].point_ids, ms[j].point_ids, return_indices=True)
+        if len(common) >= 12:
+            out.append(densify_sparse(ms[i].pixels[ia], ms[j].pixels[ib], step=4.0))
+    return out
 
 
 def _start_centre(path: str, size, start_at: str) -> np.ndarray:

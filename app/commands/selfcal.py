@@ -23,6 +23,9 @@ def register(sub) -> None:
                    "(default: half the image width)")
     p.add_argument("--step", type=float, default=6.0, help="dense-match grid pitch, px")
     p.add_argument("--ring-width", type=float, default=2.0, help="distortion-circle width, px")
+    p.add_argument("--refine", action="store_true",
+                   help="central: refine the centre and the profile jointly on every match after the "
+                        "factorisation (best on sparse, interpolated matches such as chessboard corners)")
     p.add_argument("--report", help="write the JSON report here")
     p.add_argument("-o", "--output", required=True, help="the model JSON")
     p.set_defaults(func=run)
@@ -57,7 +60,7 @@ def run(args) -> int:
     centre = _centre(args.centre) if args.centre else None
     try:
         pairs = [dense_pair(imgs[0], im, step=args.step) for im in imgs[1:]]
-        opts = RadialOptions(kind=args.kind, ring_width=args.ring_width)
+        opts = RadialOptions(kind=args.kind, ring_width=args.ring_width, refine=args.refine)
         res = self_calibrate_radial(pairs, (w, h), opts, centre=centre, progress=ProgressBar("selfcal"))
         focal = args.focal if args.focal else w / 2.0
         model = profile_model(res.fit.profile, res.fit.centre, (w, h),

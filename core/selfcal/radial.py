@@ -90,7 +90,10 @@ class RadialOptions:
     known pixel aspect ratio γ (v offsets are divided by it); rank_tol, rank_gap: K has
     rank 2 when s2/s1 > rank_tol and s2 > rank_gap · s3; circles: the per-circle RANSAC
     options; refine: central, refine the centre and the profile on every match after the
-    factorisation (:mod:`.radial_refine`; done by :func:`~.radial_centre.self_calibrate_radial`)."""
+    factorisation (:mod:`.radial_refine`; done by :func:`~.radial_centre.self_calibrate_radial`).
+    Off by default: on sparse chessboard matches it is far better than the factorisation
+    alone (benchmarks/selfcal_radial.py), on one pair of dense DIS matches of a rendered
+    plane it is worse (their radial errors, which eq. 10.2 ignores, bias it)."""
 
     kind: str = "central"
     ring_width: float = 2.0
@@ -99,7 +102,7 @@ class RadialOptions:
     rank_tol: float = 1e-6
     rank_gap: float = 10.0
     circles: CircleOptions = field(default_factory=CircleOptions)
-    refine: bool = True
+    refine: bool = False
 
     def __post_init__(self):
         if self.kind not in KIND_CHOICES:

@@ -119,13 +119,18 @@ def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOpti
 
 def refined(pairs: list[ViewPair], fit: RadialFit, opts: RadialOptions, fix_centre: bool = False) -> RadialFit:
     """``fit`` with the centre (unless ``fix_centre``) and the profile of the joint
-    refinement (:func:`~.radial_refine.refine_central`), when ``opts`` asks for it and
-    the model is central; transfer_px becomes the refinement's RMS transfer error."""
+    refinement (:func:`~.radial_refine.refine_central`) on every match of ``pairs``,
+    when ``opts`` asks for it and the model is central. The profile reaches the 99th
+    percentile of the matches' distances from the centre (where the matches are, not
+    only the factorisation's circles); transfer_px becomes the refinement's RMS
+    transfer error."""
     if opts.kind != "central" or not opts.refine:
         return fit
-    counts = [sum(len(d.rings[r]) for d in fit.directions) for r in sorted(set.intersection(
-        *(set(d.rings) for d in fit.directions)))]
-    ref = refine_central(pairs, fit.profile, fit.centre, counts, opts.aspect, fix_centre)
+    common = sorted(set.intersection(*(set(d.rings) for d in fit.directions)))
+    counts = [sum(len(d.rings[r]) for d in fit.directions) for r in common]
+    pts = np.vstack([x for p in pairs for x in (p.first, p.second, p.back_first, p.back_second)])
+    reach = float(np.percentile(np.linalg.norm(pts - fit.centre, axis=1), 99))
+    ref = refine_central(pairs, fit.profile, fit.centre, counts, opts.aspect, fix_centre, reach)
     return replace(fit, centre=ref.centre, profile=ref.profile, transfer_px=ref.rms_px, refinement=ref)
 
 

@@ -36,15 +36,12 @@ def test_demo_is_self_calibrated_in_the_background(page, qtbot, win):
     res = page.presenter.result
     assert res is not None and not win.messages
     cam, fr = radial_camera("fisheye", (640, 480), (3.0, -2.0))
-    # exact matches: the factorisation is exact; the joint refinement's smooth profile
-    # (16 knots) moves the centre and the rays by its interpolation error only
-    assert np.abs(res.fit.centre - fr.centre).max() < 0.01
+    assert np.abs(res.fit.centre - fr.centre).max() < 1e-9
     r_true, _ = true_cones(cam, fr, res.fit.profile.radii_px)
     est = res.fit.profile.r
     s = (est @ r_true) / (est @ est)
     err = np.degrees(np.arctan(s * est) - np.arctan(r_true))
-    assert np.abs(err).max() < 0.05
-    assert "refined on" in page.summary.text()
+    assert np.abs(err).max() < 1e-6
     assert len(page.canvas.lines) >= 4                          # distortion circles drawn
     assert len(page.scatter_in.data) > 50                       # their RANSAC inliers
     assert page.centre.isVisible()
@@ -52,6 +49,17 @@ def test_demo_is_self_calibrated_in_the_background(page, qtbot, win):
     assert "rank 1" in page.verdict.text()
     assert len(page.profile.getPlotItem().listDataItems()) == 1
     assert "circles" in page.badge()
+
+
+def test_joint_refinement_is_offered_and_reported(page, qtbot):
+    page.refine.setChecked(True)
+    run(page, qtbot)
+    fit = page.presenter.result.fit
+    cam, fr = radial_camera("fisheye", (640, 480), (3.0, -2.0))
+    # exact matches: the refinement's smooth profile (16 knots) leaves only its
+    # interpolation error
+    assert fit.refinement is not None and np.abs(fit.centre - fr.centre).max() < 0.01
+    assert "refined on" in page.summary.text()
 
 
 def test_dragged_centre_is_recalibrated_there(page, qtbot):

@@ -11,7 +11,7 @@ from core.selfcal.radial_refine import refine_central
 from core.sim.plane_views import dense_matches, plane_views, radial_camera, true_cones
 
 SIZE = (1024, 768)
-OPTS = RadialOptions(kind="central", ring_width=4.0, min_matches=12)
+OPTS = RadialOptions(kind="central", ring_width=4.0, min_matches=12, refine=True)
 
 
 def _pairs(kind, noise=0.0, seed=1, step=14.0):

@@ -44,6 +44,7 @@ class RadialPresenter(QObject):
         super().__init__(parent)
         self.ctx = ctx
         self.kind = "central"
+        self.refine = False     # central: the joint refinement after the factorisation
         self.image: np.ndarray | None = None
         self.pairs: list[ViewPair] = []
         self.paths: list[str] = []
@@ -73,6 +74,9 @@ class RadialPresenter(QObject):
     def set_kind(self, kind: str) -> None:
         self.kind = kind
 
+    def set_refine(self, on: bool) -> None:
+        self.refine = bool(on)
+
     def has_input(self) -> bool:
         return bool(self.pairs) or len(self.paths) >= 2
 
@@ -97,7 +101,7 @@ class RadialPresenter(QObject):
     def run(self) -> None:
         if not self.has_input() or self.job is not None:
             return
-        opts = RadialOptions(kind=self.kind)
+        opts = RadialOptions(kind=self.kind, refine=self.refine)
         size = self.image_size()
 
         def work(progress, cancel):
@@ -110,7 +114,7 @@ class RadialPresenter(QObject):
         """Re-calibrate at a user-chosen centre (the search map is kept)."""
         if not self.pairs or self.job is not None:
             return
-        opts = RadialOptions(kind=self.kind)
+        opts = RadialOptions(kind=self.kind, refine=self.refine)
         pairs, old, size = self.pairs, self.result, self.image_size()
 
         def work(progress, cancel):

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6.QtWidgets import QComboBox, QGridLayout, QHBoxLayout, QLabel, QPushButton, QVBoxLayout
+from PySide6.QtWidgets import QCheckBox, QComboBox, QGridLayout, QHBoxLayout, QLabel, QPushButton, QVBoxLayout
 
 from app.steps.base import StepPage
 from app.steps.radial.presenter import RadialPresenter
@@ -41,11 +41,15 @@ class RadialPage(StepPage):
         bar = QHBoxLayout()
         self.kind = QComboBox()
         self.kind.addItems(["central", "noncentral"])
+        self.refine = QCheckBox("refine jointly")
+        self.refine.setToolTip("Central: after the factorisation, fit the distortion centre, a smooth "
+                               "profile and each pair's plane homography on every match (best on "
+                               "sparse, interpolated matches such as chessboard corners)")
         self.run_control = RunControl("Self-calibrate", fmt="{message} %p%")
         self.run_control.progress.setMinimumWidth(280)
         self.demo_button = QPushButton("Load simulated demo")
         self.source = QLabel()
-        for w in (QLabel("model"), self.kind, self.run_control, self.demo_button, self.source):
+        for w in (QLabel("model"), self.kind, self.refine, self.run_control, self.demo_button, self.source):
             bar.addWidget(w)
         bar.addStretch(1)
         lay.addLayout(bar)
@@ -84,6 +88,7 @@ class RadialPage(StepPage):
 
         p = self.presenter
         self.kind.currentTextChanged.connect(p.set_kind)
+        self.refine.toggled.connect(p.set_refine)
         self.run_control.run_clicked.connect(p.run)
         self.run_control.bind(p.control)
         self.demo_button.clicked.connect(p.load_demo)
@@ -108,6 +113,7 @@ class RadialPage(StepPage):
     def _busy(self, on: bool) -> None:
         self.demo_button.setEnabled(not on)
         self.kind.setEnabled(not on)
+        self.refine.setEnabled(not on)
         self.centre.movable = not on
 
     # --- display ------------------------------------------------------------------------
