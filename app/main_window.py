@@ -30,6 +30,7 @@ from app.state import SessionState
 from app.steps.base import Context
 from app.steps.chaining import ChainingPage
 from app.steps.comparison import ComparisonPage
+from app.steps.diagnostics import DiagnosticsPage
 from app.steps.export import ExportPage
 from app.steps.images import ImagesPage
 from app.steps.mixed import MixedPage
@@ -40,7 +41,7 @@ from core.io.session import SessionError
 
 RESOURCES = Path(__file__).resolve().parent.parent / "resources"
 STEP_ICONS = {"images": "images", "review": "review", "chaining": "chain",
-              "comparison": "compare", "perspective": "perspective", "export": "export",
+              "comparison": "compare", "diagnostics": "diagnostics", "perspective": "perspective", "export": "export",
               "mixed": "mixed", "radial": "radial"}
 
 
@@ -71,9 +72,10 @@ class MainWindow(QMainWindow):
         self.setWindowIcon(QIcon(str(RESOURCES / "icons" / "raycal.svg")))
         ctx = Context(self.state, self.runner, self.info, self.error, self.go_to)
         self.pages = [ImagesPage(ctx, self.cache), ReviewPage(ctx, self.cache), ChainingPage(ctx),
-                      ComparisonPage(ctx, self.cache), RadialPage(ctx), PerspectivePage(ctx, self.cache),
+                      ComparisonPage(ctx, self.cache), DiagnosticsPage(ctx), RadialPage(ctx), PerspectivePage(ctx, self.cache),
                       ExportPage(ctx, self.cache), MixedPage(ctx)]
         self.page = {p.key: p for p in self.pages}
+        self.page["diagnostics"].presenter.open_image.connect(self.page["review"].show_image)
 
         central = QWidget()
         lay = QHBoxLayout(central)

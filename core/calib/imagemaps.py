@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -184,3 +185,20 @@ def projection_difference(model_a, model_b, step: int = 16,
     q = model_b.project(X)
     diff[both] = np.linalg.norm(q - pix[both], axis=1)
     return ProjectionDiff(u, v, diff.reshape(uu.shape), R, distance)
+
+
+def calibrated_outline(model, step: int = 8) -> tuple[float, list[np.ndarray]]:
+    """(fraction of the image where ``model`` has a ray, outlines of that area as closed
+    polylines (K, 2) px), from samples every ``step`` px (outlines accurate to a step)."""
+    w, h = model.image_size
+    u, v = np.arange(step / 2, w, step), np.arange(step / 2, h, step)
+    uu, vv = np.meshgrid(u, v)
+    pix = np.column_stack([uu.ravel(), vv.ravel()])
+    if hasattr(model, "in_area"):
+        ok = model.in_area(pix)
+    else:
+        ok = np.isfinite(model.unproject(pix)[1]).all(axis=1)
+    mask = ok.reshape(uu.shape).astype(np.uint8)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    lines = [np.column_stack([u[c[:, 0, 0]], v[c[:, 0, 1]]]) for c in contours if len(c) >= 3]
+    return float(ok.mean()), lines

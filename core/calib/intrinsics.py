@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.calib.errors import CalibrationError
+from core.calib.imagemaps import calibrated_outline
 from core.calib.record import ParametricRecord
 
 #: sample spacing (px) of the calibrated-area fraction
@@ -82,17 +83,6 @@ def _fov_deg(directions: np.ndarray) -> float:
     return float(2 * np.degrees(np.arccos(np.clip((d @ (m / np.linalg.norm(m))).min(), -1, 1))))
 
 
-def area_fraction(model, step: int = AREA_STEP) -> float:
-    """Fraction of the image (sampled every ``step`` px) where ``model`` has a ray."""
-    w, h = model.image_size
-    uu, vv = np.meshgrid(np.arange(step / 2, w, step), np.arange(step / 2, h, step))
-    pix = np.column_stack([uu.ravel(), vv.ravel()])
-    if hasattr(model, "in_area"):
-        return float(np.mean(model.in_area(pix)))
-    _o, d = model.unproject(pix)
-    return float(np.mean(np.isfinite(d).all(axis=1)))
-
-
 def generic_summary(model) -> GenericSummary:
     """The summary of a generic model (``core.models.GenericModel``): kind, rays,
     centre or axis, field of view and calibrated area."""
@@ -105,7 +95,7 @@ def generic_summary(model) -> GenericSummary:
     center = np.asarray(model.center, float) if model.kind == "central" else None
     return GenericSummary(model.kind, len(model.pixels), center, axis,
                           _fov_deg(np.asarray(model.directions, float)),
-                          area_fraction(model))
+                          calibrated_outline(model, AREA_STEP)[0])
 
 
 def per_image_rms(cal, image_ids=None) -> dict:

@@ -131,3 +131,18 @@ def test_difference_map_zero_for_a_rotated_copy_and_linear_for_a_focal_change():
     assert np.allclose(dd.diff_px, 0.01 * r, atol=1e-6)
     with pytest.raises(CalibrationError, match="image sizes"):
         projection_difference(a, PinholeModel(fx=400, fy=400, cx=0, cy=0, image_size=(64, 48)))
+
+
+def test_calibrated_outline_encloses_the_fisheye_image_circle():
+    from core.calib.imagemaps import calibrated_outline
+    cam = make_camera("fisheye", seed=0)
+    uu, vv = np.meshgrid(np.arange(4, 640, 8.0), np.arange(4, 480, 8.0))
+    pix = np.column_stack([uu.ravel(), vv.ravel()])
+    o, d = cam.unproject(pix)
+    ok = np.isfinite(d).all(axis=1)
+    g = GenericModel(pix[ok], o[ok], d[ok], cam.image_size, kind="central", center=np.zeros(3))
+    frac, lines = calibrated_outline(g, step=8)
+    assert frac == pytest.approx(ok.mean(), abs=0.03) and len(lines) == 1
+    r = np.linalg.norm(lines[0] - lines[0].mean(axis=0), axis=1)
+    assert r.std() < 0.05 * r.mean()                  # a circle
+    assert calibrated_outline(PinholeModel(fx=400, fy=400, cx=320, cy=240, image_size=(640, 480)))[0] == 1.0

@@ -1,0 +1,200 @@
+"""Calibration diagnostics, the state and the calls: the model's parameters with their
+standard errors (or a generic model's summary), the per-image error chart and its
+threshold rejection (one undoable edit), the binned residual map, the detections'
+coverage, and the uncertainty and difference maps (computed in the background).
+
+    p = DiagnosticsPresenter(ctx)
+    p.set_model("fisheye")              # default: the model in use
+    p.parameter_rows()                  # [(name, value, std, unit), ...]
+    p.reject_above(0.5)                 # the images over 0.5 px, rejected as one undo step
+    p.compute_maps("pinhole")           # a JobControl job: uncertainty + difference maps
+"""
+from __future__ import annotations
+
+import numpy as np
+from PySide6.QtCore import QObject, Signal
+
+from app.job_control import JobControl
+from app.undo import push_edit
+from core.calib.errors import CalibrationError
+from core.calib.imagemaps import (binned_residuals, calibrated_outline, coverage,
+                                  projection_difference)
+from core.calib.intrinsics import generic_summary, parameter_table, per_image_rms, worst_images
+from core.calib.record import ParametricRecord
+from core.calib.uncertainty import projection_uncertainty
+from core.edits import EditError, RejectImage
+from core.matches import REJECTED
+
+PX_PARAMS = {"fx", "fy", "cx", "cy", "f", "x0", "y0", "r"}
+MAP_STEP_PX = 16
+
+
+def unit_of(name: str) -> str:
+    return "px" if name in PX_PARAMS else ""
+
+
+class DiagnosticsPresenter(QObject):
+    """Signals: ``changed`` (another model chosen here), ``open_image(image_id)`` (show it in
+    Review); the maps job's are those of ``control`` (``finished(dict)`` …)."""
+
+    changed = Signal()
+    open_image = Signal(str)
+
+    def __init__(self, ctx, parent=None):
+        super().__init__(parent)
+        self.ctx = ctx
+        self.name: str | None = None
+        self.maps: dict = {}
+        self.control = JobControl(ctx.runner, self)
+        self.control.finished.connect(self._maps_done)
+        self.control.failed.connect(lambda m: self.ctx.error(f"maps failed: {m}"))
+
+    # --- the model shown ------------------------------------------------------------------
+    def model_names(self) -> list[str]:
+        return list(self.ctx.state.calibrations)
+
+    def calibration(self):
+        """(name, Calibration) shown: the one chosen here, else the model in use."""
+        st = self.ctx.state
+        if self.name in st.calibrations:
+            return self.name, st.calibrations[self.name]
+        return st.chosen_calibration()
+
+    def set_model(self, name: str | None) -> None:
+        if name != self.name:
+            self.name = name
+            self.maps = {}
+            self.changed.emit()
+
+    # --- intrinsics ------------------------------------------------------------------------
+    def parameter_rows(self) -> list[tuple]:
+        """(name, value, std, unit) of a parametric model; [] for a generic one."""
+        _n, cal = self.calibration()
+        if cal is None or not getattr(cal.model, "param_names", ()):
+            return []
+        return [(r.name, r.value, r.std, unit_of(r.name)) for r in parameter_table(cal)]
+
+    def summary_lines(self) -> list[str]:
+        """Lines on the shown model: fit figures, σ, and a generic model's summary."""
+        name, cal = self.calibration()
+        if cal is None:
+            return []
+        lines = [f"<b>{name}</b> ({cal.kind}): RMS {cal.rms_px():.3f} px over "
+                 f"{cal.n_observations()} observations of {len(cal.image_ids)} images"]
+        if isinstance(cal.record, ParametricRecord):
+            lines.append(f"noise σ {cal.record.sigma_px:.3f} px (from the residuals); standard "
+                         "errors are √diag σ²(JᵀJ)⁻¹, poses marginalised")
+        elif getattr(cal.model, "param_names", ()):
+            lines.append("no covariance recorded: standard errors unknown (calibrate again)")
+        if hasattr(cal.model, "directions"):
+            s = generic_summary(cal.model)
+            where = (f"centre ({', '.join(f'{x:.4g}' for x in s.center)})" if s.center is not None
+                     else f"axis through ({', '.join(f'{x:.4g}' for x in s.axis[0])}) along "
+                          f"({', '.join(f'{x:.3f}' for x in s.axis[1])})" if s.axis is not None
+                     else "no common centre or axis")
+            lines += [f"generic {s.kind} model: {s.n_rays} calibrated rays, {where} "
+                      f"(frame {cal.frame}, target units)",
+                      f"field of view {s.fov_deg:.1f}°; calibrated area "
+                      f"{100 * s.area_fraction:.1f} % of the image"]
+        return lines
+
+    # --- per-image errors --------------------------------------------------------------
+    def per_image(self) -> tuple[list[str], list[float], set[str]]:
+        """(image ids in the set's order, RMS px under the shown model, ids rejected since)."""
+        _n, cal = self.calibration()
+        if cal is None:
+            return [], [], set()
+        ms = self.ctx.state.matches
+        rms = per_image_rms(cal, [i for i in ms.ids() if i in cal.residuals_px])
+        rejected = {i for i in rms if ms[i].status == REJECTED}
+        return list(rms), list(rms.values()), rejected
+
+    def reject_above(self, threshold_px: float) -> list[str]:
+        """Reject every accepted image whose RMS exceeds ``threshold_px``, as one undo step;
+        the ids rejected (worst first)."""
+        ids, rms, rejected = self.per_image()
+        try:
+            worst = [i for i in worst_images(dict(zip(ids, rms)), threshold_px) if i not in rejected]
+        except CalibrationError as e:
+            self.ctx.error(str(e))
+            return []
+        if not worst:
+            self.ctx.info(f"no image above {threshold_px:.3f} px")
+            return []
+        stack = self.ctx.state.undo_stack
+        stack.beginMacro(f"reject {len(worst)} image(s) above {threshold_px:.3f} px")
+        try:
+            for iid in worst:
+                push_edit(self.ctx.state, RejectImage(iid), iid)
+        except EditError as e:
+            self.ctx.error(str(e))
+        finally:
+            stack.endMacro()
+        self.ctx.info(f"rejected {len(worst)} image(s) above {threshold_px:.3f} px "
+                      "(Ctrl+Z undoes it); calibrate again to update the model")
+        return worst
+
+    # --- maps over the image ---------------------------------------------------------------
+    def residual_map(self, cell_px: float):
+        """(BinnedResiduals of every used observation under the shown model, model name)."""
+        name, cal = self.calibration()
+        if cal is None:
+            return None, None
+        ms, P, R = self.ctx.state.matches, [], []
+        for iid, r in cal.residuals_px.items():
+            if iid in ms.images and len(r) == len(ms[iid]):   # not a calibration of other matches
+                n = len(r)
+                used = (np.asarray(cal.used.get(iid, np.ones(n, bool)), bool)
+                        & ~np.asarray(cal.outliers.get(iid, np.zeros(n, bool)), bool))
+                P.append(ms[iid].pixels[used])
+                R.append(np.asarray(r, float)[used])
+        size = cal.model.image_size
+        if not P:
+            return binned_residuals(np.zeros((0, 2)), np.zeros((0, 2)), size, cell_px), name
+        return binned_residuals(np.vstack(P), np.vstack(R), size, cell_px), name
+
+    def coverage(self, cell_px: float):
+        """(Coverage of the accepted images' active detections, the image size, the shown
+        model's calibrated-area outlines (list of (K, 2) px) and fraction or None)."""
+        ms = self.ctx.state.matches
+        size = tuple(ms.image_size or ())
+        if len(size) != 2:
+            return None
+        ims = ms.accepted()
+        pix = np.vstack([im.pixels[im.active_mask] for im in ims]) if ims else np.zeros((0, 2))
+        _n, cal = self.calibration()
+        outline = calibrated_outline(cal.model) if cal is not None else None
+        return coverage(pix, size, cell_px), size, outline
+
+    def compute_maps(self, other: str | None):
+        """In the background: the shown model's projection uncertainty (a parametric model
+        with a covariance) and its difference from model ``other`` (None: none)."""
+        name, cal = self.calibration()
+        if cal is None:
+            return None
+        cal_b = self.ctx.state.calibrations.get(other) if other and other != name else None
+
+        def work(progress, cancel):
+            out = {"model": name, "other": other if cal_b is not None else None}
+            progress(0, 2, "projection uncertainty")
+            if isinstance(cal.record, ParametricRecord):
+                out["uncertainty"] = projection_uncertainty(cal.model, cal.record.covariance,
+                                                            step=MAP_STEP_PX)
+            if cal_b is not None and not cancel.is_set():
+                progress(1, 2, f"difference {name} − {other}")
+                out["difference"] = projection_difference(cal.model, cal_b.model, step=MAP_STEP_PX)
+            progress(2, 2, "done")
+            return out
+
+        return self.control.start(f"Maps of {name}", work)
+
+    def _maps_done(self, maps: dict) -> None:
+        if maps.get("model") == self.calibration()[0]:
+            self.maps = maps
+            self.changed.emit()
+
+    def request_image(self, image_id: str) -> None:
+        """Open ``image_id`` in Detection review."""
+        if image_id in self.ctx.state.matches.images:
+            self.open_image.emit(image_id)
+            self.ctx.go_to("review")

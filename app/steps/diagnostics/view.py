@@ -1,0 +1,247 @@
+"""Step 5 — Calibration diagnostics: what a calibration engineer checks before trusting a
+model — its parameters with standard errors (or a generic model's summary), the
+per-image error chart (click a bar: the image in Review; reject the images over a
+threshold, undoable), the binned residual map, the detections' coverage with the
+empty-corner warning, and the projection uncertainty and difference maps. The state
+and the calls are the :class:`DiagnosticsPresenter`'s; this page draws them."""
+from __future__ import annotations
+
+import numpy as np
+from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QLabel, QPushButton, QSplitter,
+                               QTabWidget, QVBoxLayout)
+
+from app.steps.base import StepPage, column, fill, row
+from app.steps.comparison.view import nice_length
+from app.steps.diagnostics.presenter import DiagnosticsPresenter
+from widgets.error_chart import ErrorChart
+from widgets.image_map import ImageMap
+from widgets.parameter_table import ParameterTable
+from widgets.run_control import RunControl
+
+CORNER_HINT = ("add views with the board in the image corners: a model fitted without them "
+               "extrapolates there")
+
+
+def spin(lo: float, hi: float, value: float, step: float, decimals: int, suffix: str) -> QDoubleSpinBox:
+    s = QDoubleSpinBox()
+    s.setRange(lo, hi)
+    s.setDecimals(decimals)
+    s.setSingleStep(step)
+    s.setValue(value)
+    s.setSuffix(suffix)
+    return s
+
+
+class DiagnosticsPage(StepPage):
+    key = "diagnostics"
+    title = "Calibration diagnostics"
+    refresh_on_show = True
+
+    def __init__(self, ctx, parent=None):
+        super().__init__(ctx, parent)
+        self.presenter = p = DiagnosticsPresenter(ctx, self)
+        self.model = QComboBox()
+        self.model.setMinimumContentsLength(16)
+        self.tabs = QTabWidget()
+        self.tabs.addTab(self._build_intrinsics(), "Intrinsics")
+        self.tabs.addTab(self._build_errors(), "Per-image errors")
+        self.tabs.addTab(self._build_residuals(), "Residual map")
+        self.tabs.addTab(self._build_coverage(), "Coverage")
+        self.tabs.addTab(self._build_maps(), "Uncertainty / difference")
+        fill(QVBoxLayout(self.content), row(QLabel("model:"), self.model, None), (self.tabs, 1),
+             margins=False)
+        self.model.currentIndexChanged.connect(lambda: p.set_model(self.model.currentData()))
+        p.changed.connect(self.redraw)
+        for sig in (ctx.state.reset, ctx.state.calibrations_changed):
+            sig.connect(self.refresh)
+        ctx.state.chosen_changed.connect(lambda _n: self.refresh())
+        ctx.state.matches_changed.connect(lambda _i: self.redraw())
+        self.refresh()
+
+    # --- building --------------------------------------------------------------------------
+    def _build_intrinsics(self):
+        self.summary = QLabel()
+        self.summary.setWordWrap(True)
+        self.params = ParameterTable()
+        return column(self.summary, (self.params, 1))[0]
+
+    def _build_errors(self):
+        self.chart = ErrorChart()
+        self.threshold = spin(0.0, 1000.0, 1.0, 0.05, 3, " px")
+        self.reject_btn = QPushButton("Reject the images above")
+        self.reject_btn.setToolTip("reject every image whose RMS is over the threshold "
+                                   "(one edit: Ctrl+Z restores them)")
+        hint = QLabel("click a bar to open its image in Detection review · drag the dashed line "
+                      "to set the threshold")
+        hint.setObjectName("hint")
+        self.chart.bar_clicked.connect(self.presenter.request_image)
+        self.chart.threshold_changed.connect(self._threshold_dragged)
+        self.threshold.valueChanged.connect(lambda v: self.chart.set_threshold(v))
+        self.reject_btn.clicked.connect(lambda: self.presenter.reject_above(self.threshold.value()))
+        bar = row(QLabel("threshold"), self.threshold, self.reject_btn, None, hint)
+        return column((self.chart, 1), bar)[0]
+
+    def _build_residuals(self):
+        self.resmap = ImageMap("mean residual per cell", cmap="inferno")
+        self.res_cell = spin(10, 400, 50, 10, 0, " px cells")
+        self.res_cell.valueChanged.connect(self.redraw)
+        return column(row(QLabel("binned over"), self.res_cell, None), (self.resmap, 1))[0]
+
+    def _build_coverage(self):
+        self.covmap = ImageMap("detections over the sensor", cmap="viridis")
+        self.cov_cell = spin(10, 400, 40, 10, 0, " px cells")
+        self.cov_cell.valueChanged.connect(self.redraw)
+        return column(row(QLabel("counted in"), self.cov_cell, None), (self.covmap, 1))[0]
+
+    def _build_maps(self):
+        self.other = QComboBox()
+        self.other.setMinimumContentsLength(16)
+        self.run_control = RunControl("Compute maps", fmt="{message}", done_text="done")
+        self.run_control.row.insertWidget(0, QLabel("difference with"))
+        self.run_control.row.insertWidget(1, self.other)
+        self.run_control.bind(self.presenter.control)
+        self.run_control.run_clicked.connect(self.compute_maps)
+        self.uncmap = ImageMap("projection uncertainty", cmap="plasma")
+        self.diffmap = ImageMap("projection difference", cmap="magma")
+        split = QSplitter()
+        split.addWidget(self.uncmap)
+        split.addWidget(self.diffmap)
+        return column(self.run_control, (split, 1))[0]
+
+    # --- drawing ---------------------------------------------------------------------------
+    def refresh(self) -> None:
+        st = self.ctx.state
+        if not st.calibrations:
+            self.show_empty("Calibrate a model first (Pose chaining or Model comparison); its "
+                            "diagnostics are shown here.", "Go to Model comparison",
+                            lambda: self.ctx.go_to("comparison"))
+            return
+        self.show_content()
+        names, shown = self.presenter.model_names(), self.presenter.calibration()[0]
+        for combo, keep in ((self.model, shown), (self.other, self.other.currentData())):
+            combo.blockSignals(True)
+            combo.clear()
+            for n in names:
+                combo.addItem(n + (" (in use)" if n == st.chosen else ""), n)
+            combo.setCurrentIndex(max(0, combo.findData(keep)))
+            combo.blockSignals(False)
+        if self.other.count() > 1 and self.other.currentData() == shown:
+            self.other.setCurrentIndex(1 if self.other.currentIndex() == 0 else 0)
+        self.presenter.set_model(self.model.currentData())
+        self.redraw()
+
+    def redraw(self) -> None:
+        if not self.showing_content() or self.presenter.calibration()[1] is None:
+            return
+        self._draw_intrinsics()
+        self._draw_errors()
+        self._draw_residuals()
+        self._draw_coverage()
+        self._draw_maps()
+        self.status_changed.emit()
+
+    def _draw_intrinsics(self) -> None:
+        self.summary.setText("<br>".join(self.presenter.summary_lines()))
+        rows = self.presenter.parameter_rows()
+        self.params.set_rows(rows)
+        self.params.setVisible(bool(rows))
+
+    def _draw_errors(self) -> None:
+        ids, rms, rejected = self.presenter.per_image()
+        self.chart.set_errors(ids, rms, rejected)
+        self.threshold.blockSignals(True)
+        self.threshold.setValue(self.chart.threshold)
+        self.threshold.blockSignals(False)
+
+    def _threshold_dragged(self, px: float) -> None:
+        self.threshold.blockSignals(True)
+        self.threshold.setValue(px)
+        self.threshold.blockSignals(False)
+
+    def _draw_residuals(self) -> None:
+        b, name = self.presenter.residual_map(self.res_cell.value())
+        m = self.resmap
+        m.clear()
+        m.set_sensor(self.presenter.calibration()[1].model.image_size)
+        mag = b.magnitude()
+        m.set_map(mag, b.grid.u_edges, b.grid.v_edges, "mean residual (px)")
+        fin = mag[np.isfinite(mag)]
+        top = float(np.percentile(fin, 95)) if fin.size else 1.0
+        scale = 0.45 * self.res_cell.value() / max(top, 1e-9)
+        uc, vc = b.grid.centres()
+        uu, vv = np.meshgrid(uc, vc)
+        bar = nice_length(top)
+        m.add_arrows(np.column_stack([uu.ravel(), vv.ravel()]), b.mean.reshape(-1, 2), scale,
+                     f"{bar:g} px mean residual", bar)
+        m.set_title(f"{name}: mean residual vector per {self.res_cell.value():g} px cell "
+                    f"(cells with ≥ {b.min_count} observations; projected − observed)")
+
+    def _draw_coverage(self) -> None:
+        m = self.covmap
+        m.clear()
+        got = self.presenter.coverage(self.cov_cell.value())
+        if got is None:
+            return
+        c, size, outline = got
+        m.set_sensor(size)
+        counts = c.counts.astype(float)
+        counts[counts == 0] = np.nan
+        m.set_map(counts, c.grid.u_edges, c.grid.v_edges, "detections per cell")
+        title = (f"{int(c.counts.sum())} detections; {100 * c.covered:.0f} % of the "
+                 f"{self.cov_cell.value():g} px cells observed")
+        if outline is not None:
+            frac, lines = outline
+            for ln in lines:
+                m.add_outline(ln, rgb=(255, 255, 255), width=2)
+            title += f"; white: the calibrated area ({100 * frac:.0f} % of the image)"
+        m.set_title(title)
+        m.set_note(f"⚠ {c.warning} — {CORNER_HINT}" if c.warning else None)
+
+    def _draw_maps(self) -> None:
+        maps, name = self.presenter.maps, self.presenter.calibration()[0]
+        self.uncmap.clear()
+        self.diffmap.clear()
+        size = self.presenter.calibration()[1].model.image_size
+        for m in (self.uncmap, self.diffmap):
+            m.set_sensor(size)
+        u = maps.get("uncertainty")
+        if u is not None:
+            self.uncmap.set_map(u.std_px, *_edges(u.u, u.v), "σ projection (px)")
+            self.uncmap.set_title(f"{name}: projection uncertainty at 1 unit (mrcal's "
+                                  f"show-projection-uncertainty), median {np.nanmedian(u.std_px):.3f} px")
+        else:
+            self.uncmap.set_title(f"{name}: projection uncertainty")
+            self.uncmap.set_note("press Compute maps" if not maps else
+                                 "no parameter covariance for this model (generic ray tables "
+                                 "and old sessions record none)")
+        d = maps.get("difference")
+        if d is not None:
+            self.diffmap.set_map(d.diff_px, *_edges(d.u, d.v), "difference (px)")
+            self.diffmap.set_title(f"{name} − {maps['other']}: projection difference (rays "
+                                   f"at infinity, frames aligned), median {np.nanmedian(d.diff_px):.3f} px")
+        else:
+            self.diffmap.set_title("projection difference")
+            self.diffmap.set_note("choose another calibrated model and press Compute maps")
+
+    # --- input -----------------------------------------------------------------------------
+    def compute_maps(self):
+        return self.presenter.compute_maps(self.other.currentData())
+
+    def badge(self) -> str:
+        name, cal = self.presenter.calibration()
+        return f"{name} {cal.rms_px():.3f} px" if cal is not None else "no model"
+
+    def gui_state(self) -> dict:
+        return {"tab": self.tabs.currentIndex(), "threshold": self.threshold.value()}
+
+    def restore_gui_state(self, d: dict) -> None:
+        if isinstance(d.get("tab"), int):
+            self.tabs.setCurrentIndex(d["tab"])
+        if isinstance(d.get("threshold"), (int, float)):
+            self.threshold.setValue(float(d["threshold"]))
+
+
+def _edges(u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cell edges (n+1,) around evenly spaced sample centres u (n,), v (m,)."""
+    du, dv = (u[1] - u[0]) if len(u) > 1 else 1.0, (v[1] - v[0]) if len(v) > 1 else 1.0
+    return np.append(u - du / 2, u[-1] + du / 2), np.append(v - dv / 2, v[-1] + dv / 2)
