@@ -101,6 +101,35 @@ def compare(win) -> None:
         page.choose(pick)
 
 
+#: (file name, tab of the diagnostics step), saved after the comparison
+DIAGNOSTICS = (("diagnostics-intrinsics", 0), ("diagnostics-per-image-errors", 1),
+               ("diagnostics-residual-map", 2), ("diagnostics-coverage", 3),
+               ("diagnostics-uncertainty-difference", 4))
+
+
+def diagnostics(win, out: Path) -> list[Path]:
+    """Every tab of the diagnostics step on the model in use; the maps against another
+    calibrated model (the generic one when there is one)."""
+    page = win.page["diagnostics"]
+    win.go_to("diagnostics")
+    if not page.showing_content():
+        return []
+    names = page.presenter.model_names()
+    shown = page.presenter.calibration()[0]
+    others = [n for n in names if n != shown]
+    if others:
+        pick = next((n for n in others if n.startswith("generic")), others[0])
+        page.other.setCurrentIndex(page.other.findData(pick))
+    page.compute_maps()
+    wait_jobs(win)
+    shots = []
+    for name, tab in DIAGNOSTICS:
+        page.tabs.setCurrentIndex(tab)
+        shots.append(out / f"{name}.png")
+        grab(win, shots[-1])
+    return shots
+
+
 def look_around(win) -> None:
     page = win.page["perspective"]
     win.go_to("perspective")
@@ -154,9 +183,10 @@ SHOTS = (("images-and-target", detect), ("detection-review", review), ("pose-cha
 
 
 def drive(win, out: Path, demo_key: str | None = None) -> list[Path]:
-    """Take the screenshots; returns the PNG paths in pipeline order."""
+    """Take the screenshots; returns the PNG paths in pipeline order, then the
+    diagnostics step's (one per tab, not numbered)."""
     win.open_demo(demo_key)
-    shots = []
+    shots, extra = [], []
     for name, action in SHOTS:
         page = {"mixed-cameras": "mixed", "radial-selfcal": "radial"}.get(name)
         if page is not None and page not in win.page:
@@ -164,7 +194,9 @@ def drive(win, out: Path, demo_key: str | None = None) -> list[Path]:
         action(win)
         shots.append(out / f"{len(shots) + 1:02d}-{name}.png")
         grab(win, shots[-1])
-    return shots
+        if name == "model-comparison":
+            extra += diagnostics(win, out)
+    return shots + extra
 
 
 def main(argv=None) -> int:

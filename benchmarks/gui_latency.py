@@ -8,7 +8,9 @@ start and imports count. The slider latency is timed in one process on the ROS
 fisheye demo (detected and calibrated first): ``setValue`` on the yaw slider until
 the view widget has painted the new image — for the parametric fisheye model
 (one full-quality render) and the generic central model (a coarse preview first,
-then the full view; both are reported). Runs offscreen unless a display is set.
+then the full view; both are reported). Then, on the diagnostics step: choosing the
+model in use (fisheye ↔ generic central) until every page has redrawn, and a click on
+a per-image error bar until Review shows that image. Runs offscreen unless a display is set.
 Prints a markdown table.
 """
 from __future__ import annotations
@@ -105,9 +107,39 @@ def slider_times(moves: int) -> dict:
             first.append(painted[0] - t0)
             full.append(painted[-1] - t0)
         results[name] = (first, full)
+    extra = diagnostics_times(app, win, moves)
     win.state._mark_clean()
     win.close()
-    return results
+    return results, extra
+
+
+def diagnostics_times(app, win, moves: int) -> dict:
+    """On the diagnostics step: choosing the other model until every page has redrawn
+    (the events drained), and a click on a per-image bar until Review shows that image."""
+    from PySide6.QtCore import Qt
+    from PySide6.QtTest import QTest
+
+    page, review = win.page["diagnostics"], win.page["review"]
+    switch, click = [], []
+    names = ("fisheye", "generic-central")
+    for k in range(moves):
+        win.go_to("diagnostics")
+        page.tabs.setCurrentIndex(1)
+        app.processEvents()
+        t0 = time.perf_counter()
+        win.state.choose(names[k % 2])
+        app.processEvents()
+        switch.append(time.perf_counter() - t0)
+        iid = page.chart.ids[k % len(page.chart.ids)]
+        review.show_image(page.chart.ids[(k + 1) % len(page.chart.ids)])
+        win.go_to("diagnostics")
+        app.processEvents()
+        t0 = time.perf_counter()
+        QTest.mouseClick(page.chart.viewport(), Qt.MouseButton.LeftButton, pos=page.chart.bar_position(iid))
+        wait_until(app, lambda: win.current_step() == "review" and review.presenter.current == iid, 30)
+        app.processEvents()
+        click.append(time.perf_counter() - t0)
+    return {"switch": switch, "click": click}
 
 
 def wait_until(app, cond, timeout_s):
@@ -137,7 +169,7 @@ def main(argv=None) -> int:
         os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     os.environ.setdefault("RAYCAL_HOME", str(Path(os.environ.get("TMPDIR", "/tmp")) / "raycal-bench-home"))
     launches = launch_times(args.launches)
-    sliders = slider_times(args.moves)
+    sliders, extra = slider_times(args.moves)
     print(f"platform: {os.environ.get('QT_QPA_PLATFORM') or 'display ' + os.environ.get('DISPLAY', '')}, "
           f"{os.cpu_count()} cores, perspective view 640×480\n")
     print("| measurement | model | median ms | p90 ms | n |")
@@ -149,6 +181,9 @@ def main(argv=None) -> int:
         else:
             print(row("yaw slider → coarse preview painted", name, first))
             print(row("yaw slider → full view painted", name, full))
+    print(row("choose the model in use → every page redrawn", "fisheye ↔ generic-central",
+              extra["switch"]))
+    print(row("per-image error bar click → its image in Review", "—", extra["click"]))
     return 0
 
 

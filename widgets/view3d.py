@@ -15,7 +15,7 @@ import os
 from dataclasses import dataclass, field
 
 import numpy as np
-from PySide6.QtCore import Qt
+from PySide6.QtCore import Qt, Signal
 from PySide6.QtGui import QPixmap
 from PySide6.QtWidgets import QLabel, QSizePolicy, QVBoxLayout, QWidget
 
@@ -30,7 +30,9 @@ class Scene:
     labels: one name per grid; highlight: indices of grids drawn in the accent colour;
     ray_starts / ray_ends: (N, 3) segment ends (ray origin → observed target point);
     ray_values: (N,) residual (px) used for colour; center: (3,) or None (central
-    models); axis: ((3,) point, (3,) unit direction) or None (axial models).
+    models); axis: ((3,) point, (3,) unit direction) or None (axial models);
+    frustum: ((K, 3) origins, (K, 3) ends) of the rays through the edge of the
+    calibrated area, drawn as a camera frustum, or None.
     """
 
     grids: list = field(default_factory=list)
@@ -41,6 +43,17 @@ class Scene:
     ray_values: np.ndarray = field(default_factory=lambda: np.zeros(0))
     center: np.ndarray | None = None
     axis: tuple | None = None
+    frustum: tuple | None = None
+
+    def grid_centres(self) -> np.ndarray:
+        """(K, 3) mean point of each grid (NaN for an empty one)."""
+        out = np.full((len(self.grids), 3), np.nan)
+        for k, g in enumerate(self.grids):
+            g = np.asarray(g, float).reshape(-1, 3)
+            g = g[np.isfinite(g).all(1)]
+            if len(g):
+                out[k] = g.mean(axis=0)
+        return out
 
 
 def gl_available() -> tuple[bool, str]:
@@ -110,8 +123,38 @@ def _populate(plotter, scene: Scene) -> None:
         if np.isfinite(p).all() and np.isfinite(d).all():
             h = _scale(scene)
             plotter.add_mesh(pv.Line(p - h * d, p + h * d), color=(0.9, 0.3, 0.3), line_width=3)
+    _add_frustum(plotter, scene)
     plotter.add_axes(color="white")
     plotter.reset_camera()
+
+
+def _add_frustum(plotter, scene: Scene) -> None:
+    """The rays through the calibrated area's edge and their far outline, in red."""
+    import pyvista as pv
+
+    if scene.frustum is None or not len(scene.frustum[0]):
+        return
+    o, e = (np.asarray(x, float) for x in scene.frustum)
+    n = len(o)
+    pts = np.vstack([o, e])
+    rays = np.column_stack([np.full(n, 2), np.arange(n), n + np.arange(n)]).ravel()
+    rim = np.concatenate([[n + 1], n + np.arange(n), [n]])
+    plotter.add_mesh(pv.PolyData(pts, lines=np.concatenate([rays, rim])), color=(0.95, 0.35, 0.3),
+                     line_width=2)
+
+
+def display_points(plotter, points: np.ndarray) -> np.ndarray:
+    """(N, 2) window pixels (x right, y down) of world points (N, 3) in ``plotter``'s view."""
+    ren = plotter.renderer
+    h = plotter.window_size[1]
+    out = np.full((len(points), 2), np.nan)
+    for k, X in enumerate(np.asarray(points, float)):
+        if np.isfinite(X).all():
+            ren.SetWorldPoint(*X, 1.0)
+            ren.WorldToDisplay()
+            x, y, _z = ren.GetDisplayPoint()
+            out[k] = (x, h - y)
+    return out
 
 
 def _scale(scene: Scene) -> float:
@@ -123,20 +166,28 @@ def _scale(scene: Scene) -> float:
     return float(np.ptp(allp, axis=0).max()) if len(allp) else 1.0
 
 
-def render_offscreen(scene: Scene, size=(900, 640)) -> np.ndarray:
-    """An RGB image (H, W, 3) uint8 of ``scene`` rendered without a window."""
+def render_offscreen(scene: Scene, size=(900, 640)) -> tuple[np.ndarray, np.ndarray]:
+    """(RGB image (H, W, 3) uint8 of ``scene`` rendered without a window, (K, 2) image
+    pixels of its grids' centres)."""
     import pyvista as pv
 
     plotter = pv.Plotter(off_screen=True, window_size=list(size))
     try:
         _populate(plotter, scene)
-        return np.asarray(plotter.screenshot(return_img=True))
+        img = np.asarray(plotter.screenshot(return_img=True))
+        return img, display_points(plotter, scene.grid_centres())
     finally:
         plotter.close()
 
 
 class RayPoseView(QWidget):
-    """Interactive 3D view when OpenGL is there, an off-screen still with a note otherwise."""
+    """Interactive 3D view when OpenGL is there, an off-screen still with a note otherwise.
+
+    Signal ``grid_clicked(index)``: a click landed nearest to that grid's centre (within
+    ``PICK_PX`` window pixels), in either mode."""
+
+    grid_clicked = Signal(int)
+    PICK_PX = 40
 
     def __init__(self, parent=None, interactive: bool | None = None):
         super().__init__(parent)
@@ -166,10 +217,14 @@ class RayPoseView(QWidget):
             self.still.setAlignment(Qt.AlignmentFlag.AlignCenter)
             self.still.setSizePolicy(QSizePolicy.Policy.Ignored, QSizePolicy.Policy.Ignored)
             self.still.setMinimumSize(200, 150)
+            self.still.mousePressEvent = self._still_clicked
             lay.addWidget(self.still, 1)
         else:
             self.mode = "interactive"
         self.last_image: np.ndarray | None = None
+        self.grid_px = np.zeros((0, 2))   # still mode: the grids' centres in the image
+        if self.plotter is not None:
+            self.plotter.track_click_position(self._picked, side="left")
 
     def set_scene(self, scene: Scene) -> None:
         self.scene = scene
@@ -180,11 +235,43 @@ class RayPoseView(QWidget):
             return
         w, h = max(self.still.width(), 480), max(self.still.height(), 360)
         try:
-            self.last_image = render_offscreen(scene, size=(w, h))
+            self.last_image, self.grid_px = render_offscreen(scene, size=(w, h))
         except Exception as e:  # a broken VTK install must not take the window down
             self.still.setText(f"3D rendering is unavailable here ({type(e).__name__}: {e})")
             return
         self.still.setPixmap(QPixmap.fromImage(to_qimage(self.last_image)))
+
+    def nearest_grid(self, xy, centres_px: np.ndarray) -> int | None:
+        """The grid whose centre (window px) is nearest ``xy``, within PICK_PX; None else."""
+        if not len(centres_px) or not np.isfinite(centres_px).any():
+            return None
+        dist = np.linalg.norm(np.nan_to_num(centres_px, nan=1e9) - np.asarray(xy, float), axis=1)
+        k = int(np.argmin(dist))
+        return k if dist[k] <= self.PICK_PX else None
+
+    def still_position(self, k: int):
+        """The label position (QPoint) of grid ``k``'s centre on the still render."""
+        from PySide6.QtCore import QPoint
+        pm = self.still.pixmap()
+        dx, dy = (self.still.width() - pm.width()) / 2, (self.still.height() - pm.height()) / 2
+        x, y = self.grid_px[k]
+        return QPoint(int(round(x + dx)), int(round(y + dy)))
+
+    def _still_clicked(self, ev) -> None:
+        pm = self.still.pixmap()
+        if pm is None or pm.isNull():
+            return
+        dx, dy = (self.still.width() - pm.width()) / 2, (self.still.height() - pm.height()) / 2
+        k = self.nearest_grid((ev.position().x() - dx, ev.position().y() - dy), self.grid_px)
+        if k is not None:
+            self.grid_clicked.emit(k)
+
+    def _picked(self, world) -> None:
+        """Interactive mode: the clicked world point, compared in window pixels."""
+        centres = display_points(self.plotter, self.scene.grid_centres())
+        k = self.nearest_grid(display_points(self.plotter, np.asarray([world]))[0], centres)
+        if k is not None:
+            self.grid_clicked.emit(k)
 
     def close_view(self) -> None:
         if self.plotter is not None:

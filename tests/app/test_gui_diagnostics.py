@@ -152,3 +152,30 @@ def test_uncertainty_and_difference_maps_are_computed_in_the_background(page, da
     got = page.diffmap.values
     assert np.allclose(got[np.isfinite(got)], d.diff_px[np.isfinite(d.diff_px)], atol=1e-6)
     assert page.uncmap.note.isHidden() and page.diffmap.note.isHidden()
+
+
+def test_3d_view_frustum_centring_and_click_a_board(page, data, win, qtbot):
+    ms, _cam, cals = data
+    cal = cals["pinhole"]
+    page.tabs.setCurrentIndex(page.tabs.count() - 1)
+    qtbot.wait(50)
+    sc = page.view3d.scene
+    assert page.grid_ids == list(cal.image_ids) and len(sc.grids) == len(cal.image_ids)
+    o, e = sc.frustum
+    assert np.allclose(o, 0) and len(o) >= 4                     # the pinhole's centre
+    q = cal.model.project(e)
+    assert np.isfinite(q).all() and np.abs(np.minimum(q, np.subtract(ms.image_size, 1) - q).min(axis=1)).max() < 9
+    R, t = cal.pose(page.grid_ids[2])
+    assert np.allclose(sc.grids[2], ms[page.grid_ids[2]].points @ R.T + t)   # camera frame
+    page.centred.setCurrentIndex(page.centred.findData("board"))
+    sc = page.view3d.scene
+    assert np.allclose(sc.grids[0], ms[page.grid_ids[0]].points, atol=1e-9)  # board frame
+    R0, t0 = cal.pose(page.grid_ids[0])
+    assert np.allclose(sc.center, -R0.T @ t0)                     # the camera seen from board 0
+    px = page.view3d.grid_px
+    gap = np.array([np.min(np.delete(np.linalg.norm(px - px[k], axis=1), k)) for k in range(len(px))])
+    k = int(np.argmax(gap))
+    assert gap[k] > 10
+    qtbot.mouseClick(page.view3d.still, Qt.MouseButton.LeftButton, pos=page.view3d.still_position(k))
+    qtbot.waitUntil(lambda: win.current_step() == "review", timeout=3_000)
+    assert win.page["review"].presenter.current == page.grid_ids[k]

@@ -146,3 +146,20 @@ def test_calibrated_outline_encloses_the_fisheye_image_circle():
     r = np.linalg.norm(lines[0] - lines[0].mean(axis=0), axis=1)
     assert r.std() < 0.05 * r.mean()                  # a circle
     assert calibrated_outline(PinholeModel(fx=400, fy=400, cx=320, cy=240, image_size=(640, 480)))[0] == 1.0
+
+
+def test_frustum_rays_pass_through_the_image_border_and_board_frame_inverts_the_pose():
+    from core.calib.frustum import frustum, into_frame
+    cam = PinholeModel(fx=400, fy=400, cx=319.5, cy=239.5, image_size=(640, 480))
+    o, e = frustum(cam, depth=2.0)
+    assert len(o) >= 4 and np.allclose(o, 0)
+    assert np.allclose(np.linalg.norm(e, axis=1), 2.0)
+    q = cam.project(e)
+    on_border = np.minimum.reduce([q[:, 0], 639 - q[:, 0], q[:, 1], 479 - q[:, 1]])
+    assert np.all(np.abs(on_border) < 8.5)          # within a sample step of the border
+    R = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    t = np.array([0.1, -0.2, 1.5])
+    X = np.random.default_rng(0).normal(size=(10, 3))
+    assert np.allclose(into_frame(X @ R.T + t, R, t), X)
+    with pytest.raises(CalibrationError, match="depth"):
+        frustum(cam, depth=0)

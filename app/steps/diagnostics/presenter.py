@@ -1,7 +1,8 @@
 """Calibration diagnostics, the state and the calls: the model's parameters with their
 standard errors (or a generic model's summary), the per-image error chart and its
 threshold rejection (one undoable edit), the binned residual map, the detections'
-coverage, and the uncertainty and difference maps (computed in the background).
+coverage, the uncertainty and difference maps (computed in the background), and the
+3D scene (boards, rays, frustum) camera- or board-centred.
 
     p = DiagnosticsPresenter(ctx)
     p.set_model("fisheye")              # default: the model in use
@@ -15,7 +16,9 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from app.job_control import JobControl
+from app.steps.chaining.scene import scene_fields
 from app.undo import push_edit
+from core.calib.frustum import frustum, into_frame
 from core.calib.errors import CalibrationError
 from core.calib.imagemaps import (binned_residuals, calibrated_outline, coverage,
                                   projection_difference)
@@ -24,6 +27,7 @@ from core.calib.record import ParametricRecord
 from core.calib.uncertainty import projection_uncertainty
 from core.edits import EditError, RejectImage
 from core.matches import REJECTED
+from core.synth.maps import camera_frame
 
 PX_PARAMS = {"fx", "fy", "cx", "cy", "f", "x0", "y0", "r"}
 MAP_STEP_PX = 16
@@ -192,6 +196,33 @@ class DiagnosticsPresenter(QObject):
         if maps.get("model") == self.calibration()[0]:
             self.maps = maps
             self.changed.emit()
+
+    def scene3d(self, centred: str = "camera") -> tuple[dict, list[str]]:
+        """(the fields of ``widgets.view3d.Scene``, the image id of each grid): posed boards,
+        observed rays and the frustum of the shown model, in its camera frame
+        (``centred`` "camera") or in the first posed board's frame ("board")."""
+        _n, cal = self.calibration()
+        ms = self.ctx.state.matches
+        ids = [i for i in cal.image_ids if i in ms.images]
+        f = scene_fields(cal, ms, grids_in=set(ids), max_rays=1500)
+        pts = [g for g in f["grids"] if len(g)]
+        centre0, R0 = camera_frame(cal.model)
+        depth = 0.6 * float(np.median([np.linalg.norm(g.mean(axis=0) - centre0) for g in pts])) if pts else 1.0
+        try:
+            f["frustum"] = frustum(cal.model, depth)
+        except CalibrationError:
+            f["frustum"] = None
+        R, t = cal.pose(ids[0]) if centred == "board" and ids else (R0, centre0)
+        f["grids"] = [into_frame(g, R, t) for g in f["grids"]]
+        for key in ("ray_starts", "ray_ends"):
+            f[key] = into_frame(f[key], R, t)
+        if f["center"] is not None:
+            f["center"] = into_frame(f["center"], R, t)[0]
+        if f["axis"] is not None:
+            f["axis"] = (into_frame(f["axis"][0], R, t)[0], np.asarray(f["axis"][1]) @ R)
+        if f["frustum"] is not None:
+            f["frustum"] = tuple(into_frame(x, R, t) for x in f["frustum"])
+        return f, ids
 
     def request_image(self, image_id: str) -> None:
         """Open ``image_id`` in Detection review."""

@@ -2,7 +2,8 @@
 model — its parameters with standard errors (or a generic model's summary), the
 per-image error chart (click a bar: the image in Review; reject the images over a
 threshold, undoable), the binned residual map, the detections' coverage with the
-empty-corner warning, and the projection uncertainty and difference maps. The state
+empty-corner warning, the projection uncertainty and difference maps, and the 3D view
+(frustum, camera- or board-centred; click a board to open its image). The state
 and the calls are the :class:`DiagnosticsPresenter`'s; this page draws them."""
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from widgets.error_chart import ErrorChart
 from widgets.image_map import ImageMap
 from widgets.parameter_table import ParameterTable
 from widgets.run_control import RunControl
+from widgets.view3d import RayPoseView, Scene
 
 CORNER_HINT = ("add views with the board in the image corners: a model fitted without them "
                "extrapolates there")
@@ -48,6 +50,8 @@ class DiagnosticsPage(StepPage):
         self.tabs.addTab(self._build_residuals(), "Residual map")
         self.tabs.addTab(self._build_coverage(), "Coverage")
         self.tabs.addTab(self._build_maps(), "Uncertainty / difference")
+        self.tabs.addTab(self._build_3d(), "3D view")
+        self.tabs.currentChanged.connect(lambda _i: self._draw_3d())
         fill(QVBoxLayout(self.content), row(QLabel("model:"), self.model, None), (self.tabs, 1),
              margins=False)
         self.model.currentIndexChanged.connect(lambda: p.set_model(self.model.currentData()))
@@ -108,6 +112,19 @@ class DiagnosticsPage(StepPage):
         split.addWidget(self.diffmap)
         return column(self.run_control, (split, 1))[0]
 
+    def _build_3d(self):
+        self.centred = QComboBox()
+        self.centred.addItem("camera-centred (the camera at the origin)", "camera")
+        self.centred.addItem("board-centred (the first board at the origin)", "board")
+        self.view3d = RayPoseView()
+        self.grid_ids: list[str] = []
+        hint = QLabel("click a board to open its image in Detection review · red: the frustum "
+                      "(rays through the edge of the calibrated area)")
+        hint.setObjectName("hint")
+        self.centred.currentIndexChanged.connect(lambda _i: self._draw_3d())
+        self.view3d.grid_clicked.connect(lambda k: self.presenter.request_image(self.grid_ids[k]))
+        return column(row(self.centred, None, hint), (self.view3d, 1))[0]
+
     # --- drawing ---------------------------------------------------------------------------
     def refresh(self) -> None:
         st = self.ctx.state
@@ -138,6 +155,7 @@ class DiagnosticsPage(StepPage):
         self._draw_residuals()
         self._draw_coverage()
         self._draw_maps()
+        self._draw_3d()
         self.status_changed.emit()
 
     def _draw_intrinsics(self) -> None:
@@ -222,6 +240,13 @@ class DiagnosticsPage(StepPage):
         else:
             self.diffmap.set_title("projection difference")
             self.diffmap.set_note("choose another calibrated model and press Compute maps")
+
+    def _draw_3d(self) -> None:
+        """The 3D scene, drawn only while its tab is on show (a render takes a while)."""
+        if self.tabs.currentIndex() != self.tabs.count() - 1 or self.presenter.calibration()[1] is None:
+            return
+        fields, self.grid_ids = self.presenter.scene3d(self.centred.currentData())
+        self.view3d.set_scene(Scene(**fields))
 
     # --- input -----------------------------------------------------------------------------
     def compute_maps(self):
