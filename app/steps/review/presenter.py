@@ -13,14 +13,19 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 
 from app.job_control import JobControl
+from app.jobs import LatestOnly
+from app.steps.perspective.presenter import ViewRequest, render
 from app.undo import push_edit
 from core.edits import (AddPoint, DeletePoint, EditError, MovePoint, RedetectImage, RejectImage,
                         RestoreImage)
 from core.matches import (AUTO, EDITED, FLAG_RESIDUAL_OUTLIER, FLAG_UNSTABLE, REJECTED,
                           STATUS_NAMES)
+from core.models import ParametricModel
 from core.targets import DetectOptions, TargetError, detect_image, parse_target
 
 USABLE = ("ok", "partial")
+PREVIEW_FOV, PREVIEW_SIZE = 100.0, (400, 300)   # the undistorted preview: deg, (w, h) px
+PREVIEW_STEP = 8                                 # px: a model that projects by search
 QUALITY = (("coverage", "coverage"), ("sharpness_px", "edge width px"),
            ("refine_rms_px", "refinement RMS px"), ("method", "method"))
 
@@ -41,11 +46,16 @@ class ReviewPresenter(QObject):
     the one on show: show it); the re-detection's own are those of ``control``."""
 
     image_requested = Signal(str)
+    preview_ready = Signal(str, object)
 
     def __init__(self, ctx, parent=None):
         super().__init__(parent)
         self.ctx = ctx
         self.control = JobControl(ctx.runner, self)
+        self.previewer = LatestOnly(render, self)
+        self.previewer.done.connect(self._previewed)
+        self.previewer.failed.connect(lambda m: self.ctx.info(f"no undistorted preview: {m}"))
+        self._preview: tuple | None = None   # (request, image id) last asked for
         self.current: str | None = None
         self.control.failed.connect(lambda m: self.ctx.error(f"re-detection failed: {m}"))
 
@@ -175,6 +185,25 @@ class ReviewPresenter(QObject):
             if res is not None and np.isfinite(res[selected]):
                 lines.append(f"residual {res[selected]:.3f} px")
         return lines
+
+    def request_preview(self, image) -> str:
+        """Render the image on show undistorted (a PREVIEW_FOV° pinhole view straight
+        ahead of the model in use) in the background; "" when asked, else why not.
+        ``preview_ready(image_id, rgb (H, W, 3) uint8)`` follows."""
+        name, cal = self.ctx.state.chosen_calibration()
+        if cal is None or image is None or self.current is None:
+            return "no model in use yet: calibrate one first"
+        if cal.kind != "central":
+            return f"{name} is {cal.kind}: its views are in Perspective views (a scene depth)"
+        step = None if isinstance(cal.model, ParametricModel) else PREVIEW_STEP
+        req = ViewRequest(cal.model, image, PREVIEW_FOV, 0.0, 0.0, 0.0, PREVIEW_SIZE, step)
+        self._preview = (req, self.current)
+        self.previewer.submit(req)
+        return ""
+
+    def _previewed(self, request, result) -> None:
+        if self._preview is not None and request is self._preview[0]:
+            self.preview_ready.emit(self._preview[1], result[0])
 
     def missing_ids(self) -> list[int]:
         """Target point ids not present (or rejected) in the current image."""

@@ -6,19 +6,19 @@ from __future__ import annotations
 
 import numpy as np
 from PySide6.QtCore import Qt
-from PySide6.QtGui import QKeySequence, QShortcut
+from PySide6.QtGui import QKeySequence, QPixmap, QShortcut
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, QFormLayout,
                                QFrame, QHBoxLayout, QInputDialog, QLabel, QPushButton,
                                QScrollArea, QSplitter, QToolButton)
 
 from app.images import ImageCache
 from app.steps.base import StepPage, column, fill, row
-from app.steps.review.presenter import ReviewPresenter, image_status
+from app.steps.review.presenter import PREVIEW_FOV, ReviewPresenter, image_status
 from core.matches import REJECTED
 from widgets.colorbar import ColorBar
 from widgets.colors import residual_rgb, residual_vmax, status_rgb
 from widgets.image_view import ImageView, Loupe
-from widgets.thumbnails import FILTER_LABELS, FILTERS, ThumbItem, ThumbnailList
+from widgets.thumbnails import FILTER_LABELS, FILTERS, ThumbItem, ThumbnailList, to_qimage
 
 KEYS = ("<b>Keys</b>: ←/→ or P/N previous/next · A accept · R reject · "
         "F / Shift+F next / previous flagged point · "
@@ -81,7 +81,13 @@ class ReviewPage(StepPage):
         info_scroll.setWidgetResizable(True)
         info_scroll.setFrameShape(QFrame.Shape.NoFrame)
         info_scroll.setWidget(self.info)
-        split.addWidget(column(QLabel("Loupe (follows the cursor)"), self.loupe, (info_scroll, 1), keys)[0])
+        self.preview = QLabel()
+        self.preview.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.preview.setMinimumSize(240, 180)
+        self.preview.setWordWrap(True)
+        self.preview.hide()
+        split.addWidget(column(QLabel("Loupe (follows the cursor)"), self.loupe, self.preview,
+                               (info_scroll, 1), keys)[0])
         split.setSizes([300, 780, 260])
         self._connect()
         self.refresh()
@@ -99,6 +105,9 @@ class ReviewPage(StepPage):
         self.reject_btn = QPushButton("Reject image")
         self.reject_btn.setToolTip("Reject (R) / restore (A) this image")
         self.redetect_btn = QPushButton("Re-detect…")
+        self.undistort = QCheckBox("Undistorted preview")
+        self.undistort.setToolTip(f"the image on show through the model in use: a "
+                                  f"{PREVIEW_FOV:g}° pinhole view straight ahead (beside the loupe)")
         self.next_flagged_btn = QPushButton("Next flagged")
         self.next_flagged_btn.setToolTip("Select the next residual outlier of this image (F; "
                                          "Shift+F: the previous one)")
@@ -106,7 +115,7 @@ class ReviewPage(StepPage):
         self.colorbar = ColorBar()
         self.colorbar.setVisible(False)
         bar = row(self.color_by, self.add_btn, self.delete_btn, self.reject_btn, self.redetect_btn,
-                  self.next_flagged_btn, None)
+                  self.next_flagged_btn, self.undistort, None)
         return column(bar, (self.view, 1), self.colorbar)[0]
 
     def _connect(self) -> None:
@@ -133,6 +142,8 @@ class ReviewPage(StepPage):
             sc.setContext(Qt.ShortcutContext.WidgetWithChildrenShortcut)
             sc.activated.connect(fn)
         p.image_requested.connect(self.show_image)
+        p.preview_ready.connect(self._show_preview)
+        self.undistort.toggled.connect(lambda _on: self.update_preview())
         st.reset.connect(self.refresh)
         st.matches_changed.connect(self._matches_changed)
         st.calibrations_changed.connect(self._calibration_changed)
@@ -150,7 +161,30 @@ class ReviewPage(StepPage):
         if ms.images and self.showing_content():
             self.thumbs.set_items([self._thumb_item(im) for im in ms.images.values()])
         self.redraw(keep_view=True)
+        self.update_preview()
         self.status_changed.emit()
+
+    def update_preview(self) -> None:
+        """Ask for the undistorted preview of the image on show (when ticked)."""
+        self.preview.setVisible(self.undistort.isChecked())
+        im = self.presenter.image()
+        if not self.undistort.isChecked() or im is None:
+            return
+        why = self.presenter.request_preview(self.cache.get(im.path) if im.path else None)
+        if why:
+            self.preview.setPixmap(QPixmap())
+            self.preview.setText(why)
+        else:
+            self.preview.setToolTip(f"{im.image_id} undistorted under "
+                                    f"{self.ctx.state.chosen or 'the model in use'}")
+
+    def _show_preview(self, image_id: str, rgb) -> None:
+        if image_id != self.presenter.current or not self.undistort.isChecked():
+            return
+        pm = QPixmap.fromImage(to_qimage(rgb))
+        self.preview.setPixmap(pm.scaled(self.preview.width(), self.preview.height(),
+                                         Qt.AspectRatioMode.KeepAspectRatio,
+                                         Qt.TransformationMode.SmoothTransformation))
 
     def refresh(self) -> None:
         ms = self.ctx.state.matches
@@ -191,6 +225,7 @@ class ReviewPage(StepPage):
         self.loupe.set_image(img)
         if changed:
             self.view.select_point(None)
+            self.update_preview()
         self.redraw(keep_view=True)
 
     def redraw(self, keep_view: bool = True) -> None:
