@@ -179,3 +179,24 @@ def test_3d_view_frustum_centring_and_click_a_board(page, data, win, qtbot):
     qtbot.mouseClick(page.view3d.still, Qt.MouseButton.LeftButton, pos=page.view3d.still_position(k))
     qtbot.waitUntil(lambda: win.current_step() == "review", timeout=3_000)
     assert win.page["review"].presenter.current == page.grid_ids[k]
+
+
+def test_coverage_in_images_and_review_follows_the_edits(page, win, data):
+    st = win.state
+
+    def want():
+        pix = np.vstack([im.pixels[im.active_mask] for im in st.matches.accepted()])
+        return coverage(pix, st.matches.image_size, 40).counts
+
+    images, review = win.page["images"], win.page["review"]
+    win.go_to("images")
+    images.left.setCurrentWidget(images.coverage)
+    assert np.allclose(np.nan_to_num(images.coverage.map.values), want())
+    assert "calibrated area (100 % of the image)" in images.coverage.map.plot.titleLabel.text
+    win.go_to("review")
+    review.center.setCurrentWidget(review.coverage)
+    before = np.nan_to_num(review.coverage.map.values).sum()
+    review.show_image(BAD)
+    review.reject_image()
+    after = np.nan_to_num(review.coverage.map.values)
+    assert np.allclose(after, want()) and after.sum() == before - len(st.matches[BAD])

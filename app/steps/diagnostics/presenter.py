@@ -17,11 +17,11 @@ from PySide6.QtCore import QObject, Signal
 
 from app.job_control import JobControl
 from app.steps.chaining.scene import scene_fields
+from app.steps.coverage import detections_coverage
 from app.undo import push_edit
 from core.calib.frustum import frustum, into_frame
 from core.calib.errors import CalibrationError
-from core.calib.imagemaps import (binned_residuals, calibrated_outline, coverage,
-                                  projection_difference)
+from core.calib.imagemaps import binned_residuals, projection_difference
 from core.calib.intrinsics import generic_summary, parameter_table, per_image_rms, worst_images
 from core.calib.record import ParametricRecord
 from core.calib.uncertainty import projection_uncertainty
@@ -158,17 +158,8 @@ class DiagnosticsPresenter(QObject):
         return binned_residuals(np.vstack(P), np.vstack(R), size, cell_px), name
 
     def coverage(self, cell_px: float):
-        """(Coverage of the accepted images' active detections, the image size, the shown
-        model's calibrated-area outlines (list of (K, 2) px) and fraction or None)."""
-        ms = self.ctx.state.matches
-        size = tuple(ms.image_size or ())
-        if len(size) != 2:
-            return None
-        ims = ms.accepted()
-        pix = np.vstack([im.pixels[im.active_mask] for im in ims]) if ims else np.zeros((0, 2))
-        _n, cal = self.calibration()
-        outline = calibrated_outline(cal.model) if cal is not None else None
-        return coverage(pix, size, cell_px), size, outline
+        """The CoverageView of the accepted detections with the shown model's calibrated area."""
+        return detections_coverage(self.ctx.state.matches, self.calibration()[1], cell_px)
 
     def compute_maps(self, other: str | None):
         """In the background: the shown model's projection uncertainty (a parametric model

@@ -13,16 +13,13 @@ from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QLabel, QPushButton, Q
 
 from app.steps.base import StepPage, column, fill, row
 from app.steps.comparison.view import nice_length
+from app.steps.coverage_view import CoveragePanel
 from app.steps.diagnostics.presenter import DiagnosticsPresenter
 from widgets.error_chart import ErrorChart
 from widgets.image_map import ImageMap
 from widgets.parameter_table import ParameterTable
 from widgets.run_control import RunControl
 from widgets.view3d import RayPoseView, Scene
-
-CORNER_HINT = ("add views with the board in the image corners: a model fitted without them "
-               "extrapolates there")
-
 
 def spin(lo: float, hi: float, value: float, step: float, decimals: int, suffix: str) -> QDoubleSpinBox:
     s = QDoubleSpinBox()
@@ -92,10 +89,10 @@ class DiagnosticsPage(StepPage):
         return column(row(QLabel("binned over"), self.res_cell, None), (self.resmap, 1))[0]
 
     def _build_coverage(self):
-        self.covmap = ImageMap("detections over the sensor", cmap="viridis")
-        self.cov_cell = spin(10, 400, 40, 10, 0, " px cells")
+        self.coverage = CoveragePanel()
+        self.covmap, self.cov_cell = self.coverage.map, self.coverage.cell
         self.cov_cell.valueChanged.connect(self.redraw)
-        return column(row(QLabel("counted in"), self.cov_cell, None), (self.covmap, 1))[0]
+        return self.coverage
 
     def _build_maps(self):
         self.other = QComboBox()
@@ -195,25 +192,7 @@ class DiagnosticsPage(StepPage):
                     f"(cells with ≥ {b.min_count} observations; projected − observed)")
 
     def _draw_coverage(self) -> None:
-        m = self.covmap
-        m.clear()
-        got = self.presenter.coverage(self.cov_cell.value())
-        if got is None:
-            return
-        c, size, outline = got
-        m.set_sensor(size)
-        counts = c.counts.astype(float)
-        counts[counts == 0] = np.nan
-        m.set_map(counts, c.grid.u_edges, c.grid.v_edges, "detections per cell")
-        title = (f"{int(c.counts.sum())} detections; {100 * c.covered:.0f} % of the "
-                 f"{self.cov_cell.value():g} px cells observed")
-        if outline is not None:
-            frac, lines = outline
-            for ln in lines:
-                m.add_outline(ln, rgb=(255, 255, 255), width=2)
-            title += f"; white: the calibrated area ({100 * frac:.0f} % of the image)"
-        m.set_title(title)
-        m.set_note(f"⚠ {c.warning} — {CORNER_HINT}" if c.warning else None)
+        self.coverage.show_coverage(self.presenter.coverage(self.cov_cell.value()))
 
     def _draw_maps(self) -> None:
         maps, name = self.presenter.maps, self.presenter.calibration()[0]

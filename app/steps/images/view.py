@@ -1,5 +1,6 @@
 """Step 1 — Images & target: open images (folder, files, drag-and-drop), choose and
-preview the target, run detection in the background (progress, cancel). The session's
+preview the target, run detection in the background (progress, cancel); the coverage
+tab maps the detections over the sensor. The session's
 images, the target check and the detection are the :class:`ImagesPresenter`'s."""
 from __future__ import annotations
 
@@ -9,10 +10,13 @@ from PySide6.QtCore import QSize, Qt
 from PySide6.QtGui import QIcon, QPixmap
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog, QFormLayout,
                                QGroupBox, QHBoxLayout, QLabel, QLineEdit, QListWidget,
-                               QListWidgetItem, QPushButton, QSpinBox, QSplitter, QVBoxLayout)
+                               QListWidgetItem, QPushButton, QSpinBox, QSplitter, QTabWidget,
+                               QVBoxLayout)
 
 from app.images import IMAGE_SUFFIXES, ImageCache
 from app.steps.base import StepPage, column, fill, row
+from app.steps.coverage import detections_coverage
+from app.steps.coverage_view import CoveragePanel
 from app.steps.images.presenter import (ImagesPresenter, detection_summary, spec_fields,
                                         spec_string)
 from widgets.run_control import RunControl
@@ -36,7 +40,11 @@ class ImagesPage(StepPage):
         self.setAcceptDrops(True)
         split = QSplitter()
         fill(QHBoxLayout(self.content), split, margins=False)
-        split.addWidget(self._build_images())
+        self.left = QTabWidget()
+        self.left.addTab(self._build_images(), "Images")
+        self.coverage = CoveragePanel()
+        self.left.addTab(self.coverage, "Coverage")
+        split.addWidget(self.left)
         self.preview = TargetPreview()
         split.addWidget(column(self._build_target(), (self.preview, 1), self._build_detection())[0])
         split.setSizes([640, 460])
@@ -56,9 +64,21 @@ class ImagesPage(StepPage):
             "Detection cancelled; the previous results are unchanged."))
         self.empty_button.clicked.connect(self.open_folder_dialog)
         ctx.state.reset.connect(self.refresh_from_state)
+        for sig in (ctx.state.matches_changed, ctx.state.chosen_changed):
+            sig.connect(lambda _x: self.draw_coverage())
+        ctx.state.calibrations_changed.connect(self.draw_coverage)
+        self.coverage.cell.valueChanged.connect(self.draw_coverage)
+        self.left.currentChanged.connect(lambda _i: self.draw_coverage())
         ctx.state.matches_changed.connect(lambda i: None if i else self.refresh_list())
         self._target_changed()
         self.refresh_from_state()
+
+    def draw_coverage(self) -> None:
+        """The detections' coverage with the model in use's calibrated area (on show only)."""
+        if self.left.currentWidget() is self.coverage:
+            st = self.ctx.state
+            self.coverage.show_coverage(detections_coverage(st.matches, st.chosen_calibration()[1],
+                                                            self.coverage.cell.value()))
 
     def _build_images(self):
         self.count_label = QLabel()

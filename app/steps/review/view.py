@@ -9,10 +9,12 @@ from PySide6.QtCore import Qt
 from PySide6.QtGui import QKeySequence, QPixmap, QShortcut
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, QFormLayout,
                                QFrame, QHBoxLayout, QInputDialog, QLabel, QPushButton,
-                               QScrollArea, QSplitter, QToolButton)
+                               QScrollArea, QSplitter, QTabWidget, QToolButton)
 
 from app.images import ImageCache
 from app.steps.base import StepPage, column, fill, row
+from app.steps.coverage import detections_coverage
+from app.steps.coverage_view import CoveragePanel
 from app.steps.review.presenter import PREVIEW_FOV, ReviewPresenter, image_status
 from core.matches import REJECTED
 from widgets.colorbar import ColorBar
@@ -116,7 +118,21 @@ class ReviewPage(StepPage):
         self.colorbar.setVisible(False)
         bar = row(self.color_by, self.add_btn, self.delete_btn, self.reject_btn, self.redetect_btn,
                   self.next_flagged_btn, self.undistort, None)
-        return column(bar, (self.view, 1), self.colorbar)[0]
+        self.center = QTabWidget()
+        self.center.addTab(column((self.view, 1), self.colorbar)[0], "Image")
+        self.coverage = CoveragePanel()
+        self.center.addTab(self.coverage, "Coverage (all images)")
+        self.center.currentChanged.connect(lambda _i: self.draw_coverage())
+        self.coverage.cell.valueChanged.connect(self.draw_coverage)
+        return column(bar, (self.center, 1))[0]
+
+    def draw_coverage(self) -> None:
+        """Every accepted detection over the sensor with the model in use's calibrated area
+        (drawn while on show)."""
+        if self.center.currentWidget() is self.coverage:
+            st = self.ctx.state
+            self.coverage.show_coverage(detections_coverage(st.matches, st.chosen_calibration()[1],
+                                                            self.coverage.cell.value()))
 
     def _connect(self) -> None:
         p, st = self.presenter, self.ctx.state
@@ -162,6 +178,7 @@ class ReviewPage(StepPage):
             self.thumbs.set_items([self._thumb_item(im) for im in ms.images.values()])
         self.redraw(keep_view=True)
         self.update_preview()
+        self.draw_coverage()
         self.status_changed.emit()
 
     def update_preview(self) -> None:
@@ -200,6 +217,7 @@ class ReviewPage(StepPage):
         if self.presenter.current not in ms.images:
             self.presenter.set_current(None)
         self.show_image(self.thumbs.current_id() or ms.ids()[0])
+        self.draw_coverage()
         self.status_changed.emit()
 
     def _matches_changed(self, image_id: str) -> None:
@@ -208,6 +226,7 @@ class ReviewPage(StepPage):
             self.refresh()
             return
         self.thumbs.update_item(self._thumb_item(ms[image_id]))
+        self.draw_coverage()
         if image_id == self.presenter.current:
             self.redraw(keep_view=True)
         self.status_changed.emit()
