@@ -104,7 +104,7 @@ def compare(win) -> None:
 #: (file name, tab of the diagnostics step), saved after the comparison
 DIAGNOSTICS = (("diagnostics-intrinsics", 0), ("diagnostics-per-image-errors", 1),
                ("diagnostics-residual-map", 2), ("diagnostics-coverage", 3),
-               ("diagnostics-uncertainty-difference", 4))
+               ("diagnostics-uncertainty-difference", 4), ("diagnostics-3d-view", 5))
 
 
 def diagnostics(win, out: Path) -> list[Path]:
@@ -127,6 +127,25 @@ def diagnostics(win, out: Path) -> list[Path]:
         page.tabs.setCurrentIndex(tab)
         shots.append(out / f"{name}.png")
         grab(win, shots[-1])
+    return shots + review_extras(win, out)
+
+
+def review_extras(win, out: Path) -> list[Path]:
+    """Review with the undistorted preview and then its coverage tab, the images' coverage."""
+    review = win.page["review"]
+    win.go_to("review")
+    review.undistort.setChecked(True)
+    wait_jobs(win)
+    t0 = time.monotonic()
+    while review.presenter.previewer.busy() and time.monotonic() - t0 < 120:
+        settle(100)
+    shots = [out / "review-undistorted-preview.png"]
+    grab(win, shots[-1])
+    review.center.setCurrentWidget(review.coverage)
+    shots.append(out / "review-coverage.png")
+    grab(win, shots[-1])
+    review.center.setCurrentIndex(0)
+    review.undistort.setChecked(False)
     return shots
 
 

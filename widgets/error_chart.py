@@ -52,6 +52,13 @@ class ErrorChart(BarPlot):
         self.addItem(self.line)
         self.line.setValue(self.threshold)
         self._label_threshold()
+        self._fit_range()
+
+    def _fit_range(self) -> None:
+        """Bars and the threshold line both in view."""
+        fin = self.values[np.isfinite(self.values)]
+        top = max(float(fin.max()) if fin.size else 0.0, self.threshold if np.isfinite(self.threshold) else 0.0)
+        self.setYRange(0, max(top, 1e-6) * 1.15, padding=0)
 
     def _recolour(self) -> None:
         colours = [EXCLUDED if i in self.excluded else OVER if v > self.threshold else NORMAL
@@ -71,6 +78,7 @@ class ErrorChart(BarPlot):
         self.line.setValue(self.threshold)
         self._recolour()
         self._label_threshold()
+        self._fit_range()
         self.threshold_changed.emit(self.threshold)
 
     def above(self) -> list[str]:

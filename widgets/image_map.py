@@ -83,9 +83,7 @@ class ImageMap(QWidget):
         fin = v[np.isfinite(v)]
         top = float(vmax) if vmax is not None else (float(np.percentile(fin, 98)) if fin.size else 1.0)
         top = top if np.isfinite(top) and top > 0 else 1.0
-        rgba = self.cmap.map(np.clip(np.nan_to_num(v) / top, 0, 1), mode="byte")
-        rgba[..., 3] = np.where(np.isfinite(v), 235, 0)
-        self.image.setImage(rgba, autoLevels=False)
+        self.image.setImage(v, autoLevels=False, levels=(0.0, top))   # NaN: transparent
         u0, u1, v0, v1 = float(u_edges[0]), float(u_edges[-1]), float(v_edges[0]), float(v_edges[-1])
         self.image.setRect(u0, v0, u1 - u0, v1 - v0)
         self.bar.setLevels((0.0, top))

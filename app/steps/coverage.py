@@ -15,11 +15,13 @@ from core.calib.imagemaps import Coverage, calibrated_outline, coverage
 
 class CoverageView(NamedTuple):
     """coverage: the accepted images' active detections per cell; image_size (w, h) px;
-    outline: (fraction of the image calibrated, outlines (K, 2) px) of a model, or None."""
+    outline: (fraction of the image calibrated, outlines (K, 2) px) of a model, or None;
+    pixels (N, 2): the detections."""
 
     coverage: Coverage
     image_size: tuple
     outline: tuple | None
+    pixels: np.ndarray
 
 
 def detections_coverage(matches, cal, cell_px: float) -> CoverageView | None:
@@ -31,4 +33,4 @@ def detections_coverage(matches, cal, cell_px: float) -> CoverageView | None:
     ims = matches.accepted()
     pix = np.vstack([im.pixels[im.active_mask] for im in ims]) if ims else np.zeros((0, 2))
     outline = calibrated_outline(cal.model) if cal is not None else None
-    return CoverageView(coverage(pix, size, cell_px), size, outline)
+    return CoverageView(coverage(pix, size, cell_px), size, outline, pix)

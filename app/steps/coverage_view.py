@@ -40,12 +40,13 @@ class CoveragePanel(QWidget):
         counts = c.counts.astype(float)
         counts[counts == 0] = np.nan
         m.set_map(counts, c.grid.u_edges, c.grid.v_edges, "detections per cell")
-        title = (f"{int(c.counts.sum())} detections; {100 * c.covered:.0f} % of the "
+        m.add_points(got.pixels, rgb=(255, 255, 255), size=2.5)
+        title = (f"{int(c.counts.sum())} detections (dots); {100 * c.covered:.0f} % of the "
                  f"{self.cell.value():g} px cells observed")
         if got.outline is not None:
             frac, lines = got.outline
             for ln in lines:
-                m.add_outline(ln, rgb=(255, 255, 255), width=2)
-            title += f"; white: the calibrated area ({100 * frac:.0f} % of the image)"
+                m.add_outline(ln, rgb=(255, 90, 60), width=2)
+            title += f"; red line: the calibrated area ({100 * frac:.0f} % of the image)"
         m.set_title(title)
         m.set_note(f"⚠ {c.warning} — {CORNER_HINT}" if c.warning else None)

@@ -192,7 +192,7 @@ def test_coverage_in_images_and_review_follows_the_edits(page, win, data):
     win.go_to("images")
     images.left.setCurrentWidget(images.coverage)
     assert np.allclose(np.nan_to_num(images.coverage.map.values), want())
-    assert "calibrated area (100 % of the image)" in images.coverage.map.plot.titleLabel.text
+    assert "the calibrated area (100 % of the image)" in images.coverage.map.plot.titleLabel.text
     win.go_to("review")
     review.center.setCurrentWidget(review.coverage)
     before = np.nan_to_num(review.coverage.map.values).sum()

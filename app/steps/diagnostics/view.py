@@ -8,6 +8,7 @@ and the calls are the :class:`DiagnosticsPresenter`'s; this page draws them."""
 from __future__ import annotations
 
 import numpy as np
+from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (QComboBox, QDoubleSpinBox, QLabel, QPushButton, QSplitter,
                                QTabWidget, QVBoxLayout)
 
@@ -21,6 +22,13 @@ from widgets.parameter_table import ParameterTable
 from widgets.run_control import RunControl
 from widgets.view3d import RayPoseView, Scene
 
+MAPS_HINT = ("Left: the RMS displacement √trace Σ of where the model projects the ray of each "
+             "pixel, from its parameter covariance (poses marginalised; mrcal's "
+             "show-projection-uncertainty). Right: how far the other model projects the same "
+             "ray, after the rotation that best aligns the two models' frames, rays compared "
+             "at infinity (mrcal's show-projection-diff).")
+
+
 def spin(lo: float, hi: float, value: float, step: float, decimals: int, suffix: str) -> QDoubleSpinBox:
     s = QDoubleSpinBox()
     s.setRange(lo, hi)
@@ -33,7 +41,7 @@ def spin(lo: float, hi: float, value: float, step: float, decimals: int, suffix:
 
 class DiagnosticsPage(StepPage):
     key = "diagnostics"
-    title = "Calibration diagnostics"
+    title = "Diagnostics"
     refresh_on_show = True
 
     def __init__(self, ctx, parent=None):
@@ -55,7 +63,7 @@ class DiagnosticsPage(StepPage):
         p.changed.connect(self.redraw)
         for sig in (ctx.state.reset, ctx.state.calibrations_changed):
             sig.connect(self.refresh)
-        ctx.state.chosen_changed.connect(lambda _n: self.refresh())
+        ctx.state.chosen_changed.connect(lambda _n: (p.set_model(None), self.refresh()))
         ctx.state.matches_changed.connect(lambda _i: self.redraw())
         self.refresh()
 
@@ -63,8 +71,9 @@ class DiagnosticsPage(StepPage):
     def _build_intrinsics(self):
         self.summary = QLabel()
         self.summary.setWordWrap(True)
+        self.summary.setAlignment(Qt.AlignmentFlag.AlignTop)
         self.params = ParameterTable()
-        return column(self.summary, (self.params, 1))[0]
+        return column(self.summary, (self.params, 1), None)[0]
 
     def _build_errors(self):
         self.chart = ErrorChart()
@@ -107,7 +116,10 @@ class DiagnosticsPage(StepPage):
         split = QSplitter()
         split.addWidget(self.uncmap)
         split.addWidget(self.diffmap)
-        return column(self.run_control, (split, 1))[0]
+        hint = QLabel(MAPS_HINT)
+        hint.setObjectName("hint")
+        hint.setWordWrap(True)
+        return column(self.run_control, hint, (split, 1))[0]
 
     def _build_3d(self):
         self.centred = QComboBox()
@@ -141,7 +153,6 @@ class DiagnosticsPage(StepPage):
             combo.blockSignals(False)
         if self.other.count() > 1 and self.other.currentData() == shown:
             self.other.setCurrentIndex(1 if self.other.currentIndex() == 0 else 0)
-        self.presenter.set_model(self.model.currentData())
         self.redraw()
 
     def redraw(self) -> None:
@@ -203,9 +214,9 @@ class DiagnosticsPage(StepPage):
             m.set_sensor(size)
         u = maps.get("uncertainty")
         if u is not None:
-            self.uncmap.set_map(u.std_px, *_edges(u.u, u.v), "σ projection (px)")
-            self.uncmap.set_title(f"{name}: projection uncertainty at 1 unit (mrcal's "
-                                  f"show-projection-uncertainty), median {np.nanmedian(u.std_px):.3f} px")
+            self.uncmap.set_map(u.std_px, *_edges(u.u, u.v), "σ of the projection (px)")
+            self.uncmap.set_title(f"{name}: projection uncertainty, median "
+                                  f"{np.nanmedian(u.std_px):.3f} px")
         else:
             self.uncmap.set_title(f"{name}: projection uncertainty")
             self.uncmap.set_note("press Compute maps" if not maps else
@@ -213,9 +224,9 @@ class DiagnosticsPage(StepPage):
                                  "and old sessions record none)")
         d = maps.get("difference")
         if d is not None:
-            self.diffmap.set_map(d.diff_px, *_edges(d.u, d.v), "difference (px)")
-            self.diffmap.set_title(f"{name} − {maps['other']}: projection difference (rays "
-                                   f"at infinity, frames aligned), median {np.nanmedian(d.diff_px):.3f} px")
+            self.diffmap.set_map(d.diff_px, *_edges(d.u, d.v), "projection difference (px)")
+            self.diffmap.set_title(f"{name} − {maps['other']}: projection difference, median "
+                                   f"{np.nanmedian(d.diff_px):.3f} px")
         else:
             self.diffmap.set_title("projection difference")
             self.diffmap.set_note("choose another calibrated model and press Compute maps")
@@ -233,7 +244,7 @@ class DiagnosticsPage(StepPage):
 
     def badge(self) -> str:
         name, cal = self.presenter.calibration()
-        return f"{name} {cal.rms_px():.3f} px" if cal is not None else "no model"
+        return f"{name}" if cal is not None else "no model yet"
 
     def gui_state(self) -> dict:
         return {"tab": self.tabs.currentIndex(), "threshold": self.threshold.value()}
