@@ -14,7 +14,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Signal
 
-from widgets.plots import BarPlot
+from widgets.plots import BarPlot, tick_step
 
 NORMAL, OVER, EXCLUDED = (80, 170, 255), (235, 80, 70), (110, 114, 122)
 
@@ -53,6 +53,12 @@ class ErrorChart(BarPlot):
         self.line.setValue(self.threshold)
         self._label_threshold()
         self._fit_range()
+
+    def resizeEvent(self, ev):  # noqa: N802 (Qt override): as many labels as now fit
+        super().resizeEvent(ev)
+        if getattr(self, "labels", None):   # resized during construction too
+            step = tick_step(len(self.labels), max(2, int(self.width() / 70)))
+            self.getAxis("bottom").setTicks([[(i, self.labels[i]) for i in range(0, len(self.labels), step)]])
 
     def _fit_range(self) -> None:
         """Bars and the threshold line both in view."""

@@ -41,6 +41,7 @@ class ImageMap(QWidget):
         self.plot.addItem(self.image)
         self.cmap = pg.colormap.get(cmap)
         self.bar = pg.ColorBarItem(values=(0, 1), colorMap=self.cmap, interactive=False, width=14)
+        self.bar.axis.enableAutoSIPrefix(False)   # the legend reads in its unit, unscaled
         self.bar.setImageItem(self.image, insert_in=self.plot)
         self.note = QLabel()
         self.note.setWordWrap(True)
@@ -88,7 +89,6 @@ class ImageMap(QWidget):
         self.image.setRect(u0, v0, u1 - u0, v1 - v0)
         self.bar.setLevels((0.0, top))
         self.bar.axis.setLabel(unit)
-        self.bar.axis.enableAutoSIPrefix(False)
 
     def _add(self, item):
         self.plot.addItem(item)

@@ -32,7 +32,8 @@ class Scene:
     ray_values: (N,) residual (px) used for colour; center: (3,) or None (central
     models); axis: ((3,) point, (3,) unit direction) or None (axial models);
     frustum: ((K, 3) origins, (K, 3) ends) of the rays through the edge of the
-    calibrated area, drawn as a camera frustum, or None.
+    calibrated area, drawn as a camera frustum, and optionally a third item, the (2, 3)
+    segment of the viewing direction (or None); or None.
     """
 
     grids: list = field(default_factory=list)
@@ -129,12 +130,16 @@ def _populate(plotter, scene: Scene) -> None:
 
 
 def _add_frustum(plotter, scene: Scene) -> None:
-    """The rays through the calibrated area's edge and their far outline, in red."""
+    """The rays through the calibrated area's edge and their far outline in red, the
+    viewing direction in orange."""
     import pyvista as pv
 
     if scene.frustum is None or not len(scene.frustum[0]):
         return
-    o, e = (np.asarray(x, float) for x in scene.frustum)
+    if len(scene.frustum) > 2 and scene.frustum[2] is not None:
+        a, b = np.asarray(scene.frustum[2], float)
+        plotter.add_mesh(pv.Line(a, b), color=(1.0, 0.69, 0.13), line_width=4)
+    o, e = (np.asarray(x, float) for x in scene.frustum[:2])
     n = len(o)
     pts = np.vstack([o, e])
     rays = np.column_stack([np.full(n, 2), np.arange(n), n + np.arange(n)]).ravel()

@@ -4,6 +4,7 @@ its calibrated area, for any model) and the posed boards, camera- or board-centr
 Synopsis::
 
     o, e = frustum(cal.model, depth=0.5)          # (K, 3) ray origins, (K, 3) ends, model frame
+    seg = centre_ray(cal.model, depth=0.5)        # (2, 3): the viewing direction
     Xb = into_frame(X, *cal.pose("img3"))         # model-frame points into board img3's frame
 
 Frames: a calibration's model frame (``cal.frame``: the camera for parametric models,
@@ -35,6 +36,16 @@ def frustum(model, depth: float, step: int = 8) -> tuple[np.ndarray, np.ndarray]
     o, d = model.unproject(line)
     ok = np.isfinite(o).all(axis=1) & np.isfinite(d).all(axis=1)
     return o[ok], o[ok] + depth * d[ok]
+
+
+def centre_ray(model, depth: float) -> np.ndarray | None:
+    """(2, 3) the ray of the image centre from its origin to ``depth`` (the viewing
+    direction a frustum is drawn around), or None where the model has no ray there."""
+    w, h = model.image_size
+    o, d = model.unproject(np.array([[(w - 1) / 2.0, (h - 1) / 2.0]]))
+    if not (np.isfinite(o).all() and np.isfinite(d).all()):
+        return None
+    return np.vstack([o, o + depth * d])
 
 
 def into_frame(points, R, t) -> np.ndarray:

@@ -22,7 +22,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from core.calib.errors import CalibrationError
 
@@ -141,7 +140,7 @@ def coverage(pixels, image_size, cell_px: float = 40.0,
 class ProjectionDiff:
     """u (W',), v (H',) sample pixels; diff_px (H', W'): distance between a pixel and
     where model b projects model a's ray through it (NaN where either model has no
-    ray there); rotation (3, 3): the a → b frame rotation that was fitted;
+    ray there); rotation (3, 3): the a → b frame rotation (or reflection) fitted;
     distance: where the rays were compared (None: at infinity)."""
 
     u: np.ndarray
@@ -151,13 +150,22 @@ class ProjectionDiff:
     distance: float | None
 
 
+def best_orthogonal(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(3, 3) orthogonal Q minimising Σ‖Q aᵢ − bᵢ‖² over the rows of a, b (N, 3): a
+    rotation, or a reflection when b is a's mirror image (a generic model solved on the
+    wrong side of its reference board, docs/algorithms.md)."""
+    U, _s, Vt = np.linalg.svd(b.T @ a)
+    return U @ Vt
+
+
 def projection_difference(model_a, model_b, step: int = 16,
                           distance: float | None = None) -> ProjectionDiff:
     """Projection difference between two models of the same image size.
 
-    Rays of a at sample pixels every ``step`` px are rotated into b's frame by the
-    rotation that best aligns a's directions to b's at the same pixels (the models'
-    frames differ: a generic model's is a board's), then projected by b. distance
+    Rays of a at sample pixels every ``step`` px are turned into b's frame by the
+    orthogonal transform that best aligns a's directions to b's at the same pixels
+    (:func:`best_orthogonal`; the models' frames differ: a generic model's is a
+    board's), then projected by b. distance
     None compares directions (central models); a number compares the points at that
     distance along each ray (the models' length unit), needed for non-central models.
     """
@@ -175,8 +183,7 @@ def projection_difference(model_a, model_b, step: int = 16,
     both = np.isfinite(da).all(axis=1) & np.isfinite(db).all(axis=1)
     if both.sum() < 3:
         raise CalibrationError("the two models share fewer than 3 calibrated sample pixels")
-    rot, _ = Rotation.align_vectors(db[both], da[both])
-    R = rot.as_matrix()
+    R = best_orthogonal(da[both], db[both])
     if distance is None:
         X = ob[both] + 1e6 * np.linalg.norm(ob[both], axis=1, keepdims=True).clip(1.0) * (da[both] @ R.T)
     else:

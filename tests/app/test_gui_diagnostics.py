@@ -161,8 +161,10 @@ def test_3d_view_frustum_centring_and_click_a_board(page, data, win, qtbot):
     qtbot.wait(50)
     sc = page.view3d.scene
     assert page.grid_ids == list(cal.image_ids) and len(sc.grids) == len(cal.image_ids)
-    o, e = sc.frustum
+    o, e, forward = sc.frustum
     assert np.allclose(o, 0) and len(o) >= 4                     # the pinhole's centre
+    w, h = ms.image_size
+    assert np.allclose(cal.model.project(forward[1:]), [[(w - 1) / 2, (h - 1) / 2]], atol=1e-6)
     q = cal.model.project(e)
     assert np.isfinite(q).all() and np.abs(np.minimum(q, np.subtract(ms.image_size, 1) - q).min(axis=1)).max() < 9
     R, t = cal.pose(page.grid_ids[2])

@@ -124,6 +124,10 @@ def test_difference_map_zero_for_a_rotated_copy_and_linear_for_a_focal_change():
     diff = projection_difference(cam, g, step=40)
     assert np.allclose(diff.rotation, R, atol=1e-4)
     assert np.nanmax(diff.diff_px) < 0.05 and np.isfinite(diff.diff_px).mean() > 0.5
+    M = np.diag([1.0, 1.0, -1.0]) @ R                # a mirror-image solution
+    gm = GenericModel(pix[ok], o[ok], d[ok] @ M.T, cam.image_size, kind="central", center=np.zeros(3))
+    dm = projection_difference(cam, gm, step=40)
+    assert np.allclose(dm.rotation, M, atol=1e-4) and np.nanmax(dm.diff_px) < 0.05
     a = PinholeModel(fx=400, fy=400, cx=320, cy=240, image_size=(640, 480))
     b = PinholeModel(fx=404, fy=404, cx=320, cy=240, image_size=(640, 480))
     dd = projection_difference(a, b, step=32)

@@ -19,7 +19,7 @@ from app.job_control import JobControl
 from app.steps.chaining.scene import scene_fields
 from app.steps.coverage import detections_coverage
 from app.undo import push_edit
-from core.calib.frustum import frustum, into_frame
+from core.calib.frustum import centre_ray, frustum, into_frame
 from core.calib.errors import CalibrationError
 from core.calib.imagemaps import binned_residuals, projection_difference
 from core.calib.intrinsics import generic_summary, parameter_table, per_image_rms, worst_images
@@ -200,7 +200,7 @@ class DiagnosticsPresenter(QObject):
         centre0, R0 = camera_frame(cal.model)
         depth = 0.6 * float(np.median([np.linalg.norm(g.mean(axis=0) - centre0) for g in pts])) if pts else 1.0
         try:
-            f["frustum"] = frustum(cal.model, depth)
+            f["frustum"] = (*frustum(cal.model, depth), centre_ray(cal.model, 1.5 * depth))
         except CalibrationError:
             f["frustum"] = None
         R, t = cal.pose(ids[0]) if centred == "board" and ids else (R0, centre0)
@@ -212,7 +212,7 @@ class DiagnosticsPresenter(QObject):
         if f["axis"] is not None:
             f["axis"] = (into_frame(f["axis"][0], R, t)[0], np.asarray(f["axis"][1]) @ R)
         if f["frustum"] is not None:
-            f["frustum"] = tuple(into_frame(x, R, t) for x in f["frustum"])
+            f["frustum"] = tuple(None if x is None else into_frame(x, R, t) for x in f["frustum"])
         return f, ids
 
     def request_image(self, image_id: str) -> None:

@@ -83,12 +83,16 @@ class ReviewPage(StepPage):
         info_scroll.setWidgetResizable(True)
         info_scroll.setFrameShape(QFrame.Shape.NoFrame)
         info_scroll.setWidget(self.info)
+        self.undistort = QCheckBox("Undistorted preview (model in use)")
+        self.undistort.setToolTip(f"the image on show through the model in use: a "
+                                  f"{PREVIEW_FOV:g}° pinhole view straight ahead")
         self.preview = QLabel()
         self.preview.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.preview.setMinimumSize(240, 180)
         self.preview.setWordWrap(True)
         self.preview.hide()
-        split.addWidget(column(QLabel("Loupe (follows the cursor)"), self.loupe, self.preview,
+        split.addWidget(column(QLabel("Loupe (follows the cursor)"), self.loupe, self.undistort,
+                               self.preview,
                                (info_scroll, 1), keys)[0])
         split.setSizes([300, 780, 260])
         self._connect()
@@ -107,9 +111,6 @@ class ReviewPage(StepPage):
         self.reject_btn = QPushButton("Reject image")
         self.reject_btn.setToolTip("Reject (R) / restore (A) this image")
         self.redetect_btn = QPushButton("Re-detect…")
-        self.undistort = QCheckBox("Undistorted preview")
-        self.undistort.setToolTip(f"the image on show through the model in use: a "
-                                  f"{PREVIEW_FOV:g}° pinhole view straight ahead (beside the loupe)")
         self.next_flagged_btn = QPushButton("Next flagged")
         self.next_flagged_btn.setToolTip("Select the next residual outlier of this image (F; "
                                          "Shift+F: the previous one)")
@@ -117,7 +118,7 @@ class ReviewPage(StepPage):
         self.colorbar = ColorBar()
         self.colorbar.setVisible(False)
         bar = row(self.color_by, self.add_btn, self.delete_btn, self.reject_btn, self.redetect_btn,
-                  self.next_flagged_btn, self.undistort, None)
+                  self.next_flagged_btn, None)
         self.center = QTabWidget()
         self.center.addTab(column((self.view, 1), self.colorbar)[0], "Image")
         self.coverage = CoveragePanel()
