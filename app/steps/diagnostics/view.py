@@ -25,7 +25,7 @@ from widgets.view3d import RayPoseView, Scene
 MAPS_HINT = ("Left: the RMS displacement √trace Σ of where the model projects the ray of each "
              "pixel, from its parameter covariance (poses marginalised; mrcal's "
              "show-projection-uncertainty). Right: how far the other model projects the same "
-             "ray, after the rotation that best aligns the two models' frames, rays compared "
+             "ray, after the rotation (or reflection) that best aligns the two models' frames, rays compared "
              "at infinity (mrcal's show-projection-diff).")
 
 
