@@ -25,8 +25,8 @@ from widgets.view3d import RayPoseView, Scene
 MAPS_HINT = ("Left: the RMS displacement √trace Σ of where the model projects the ray of each "
              "pixel, from its parameter covariance (poses marginalised; mrcal's "
              "show-projection-uncertainty). Right: how far the other model projects the same "
-             "ray, after the rotation (or reflection) that best aligns the two models' frames, rays compared "
-             "at infinity (mrcal's show-projection-diff).")
+             "ray, after the rotation (or reflection) that best aligns the two models' frames, "
+             "rays compared at infinity (mrcal's show-projection-diff).")
 
 
 def spin(lo: float, hi: float, value: float, step: float, decimals: int, suffix: str) -> QDoubleSpinBox:
