@@ -127,6 +127,16 @@ def diagnostics(win, out: Path) -> list[Path]:
         page.tabs.setCurrentIndex(tab)
         shots.append(out / f"{name}.png")
         grab(win, shots[-1])
+    generic = next((n for n in names if n.startswith("generic")), None)
+    if generic is not None:   # a generic model's summary and its ray bundle, board-centred
+        page.model.setCurrentIndex(page.model.findData(generic))
+        for name, tab in (("diagnostics-intrinsics-generic", 0), ("diagnostics-3d-view-generic", 5)):
+            page.centred.setCurrentIndex(page.centred.findData("board"))
+            page.tabs.setCurrentIndex(tab)
+            shots.append(out / f"{name}.png")
+            grab(win, shots[-1])
+        page.centred.setCurrentIndex(0)
+        page.model.setCurrentIndex(page.model.findData(shown))
     return shots + review_extras(win, out)
 
 

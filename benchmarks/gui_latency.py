@@ -93,7 +93,7 @@ def slider_times(moves: int) -> dict:
     for name in ("fisheye", "generic-central"):
         win.state.choose(name)
         win.go_to("perspective")
-        wait_until(app, persp.up_to_date, 120)
+        wait_until(app, persp.presenter.up_to_date, 120)
         first, full = [], []
         for k in range(moves):
             yaw = 5 * (k + 1) * (-1) ** k
@@ -101,7 +101,7 @@ def slider_times(moves: int) -> dict:
             conn = persp.look.painted.connect(lambda: painted.append(time.perf_counter()))
             t0 = time.perf_counter()
             persp.sliders["yaw"].setValue(yaw)
-            wait_until(app, lambda: persp.up_to_date() and persp.shown_request[3] == float(yaw)
+            wait_until(app, lambda: persp.presenter.up_to_date() and persp.presenter.shown_request[3] == float(yaw)
                        and painted and painted[-1] >= t0, 120)
             persp.look.painted.disconnect(conn)
             first.append(painted[0] - t0)

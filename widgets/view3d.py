@@ -33,7 +33,8 @@ class Scene:
     models); axis: ((3,) point, (3,) unit direction) or None (axial models);
     frustum: ((K, 3) origins, (K, 3) ends) of the rays through the edge of the
     calibrated area, drawn as a camera frustum, and optionally a third item, the (2, 3)
-    segment of the viewing direction (or None); or None.
+    segment of the viewing direction (or None); or None; camera: (position, focal point,
+    view-up) (3,) each of the viewer, or None for pyvista's default view of everything.
     """
 
     grids: list = field(default_factory=list)
@@ -45,6 +46,7 @@ class Scene:
     center: np.ndarray | None = None
     axis: tuple | None = None
     frustum: tuple | None = None
+    camera: tuple | None = None
 
     def grid_centres(self) -> np.ndarray:
         """(K, 3) mean point of each grid (NaN for an empty one)."""
@@ -127,6 +129,9 @@ def _populate(plotter, scene: Scene) -> None:
     _add_frustum(plotter, scene)
     plotter.add_axes(color="white")
     plotter.reset_camera()
+    if scene.camera is not None:
+        plotter.camera_position = [tuple(map(float, v)) for v in scene.camera]
+        plotter.reset_camera_clipping_range()
 
 
 def _add_frustum(plotter, scene: Scene) -> None:

@@ -213,6 +213,9 @@ class DiagnosticsPresenter(QObject):
             f["axis"] = (into_frame(f["axis"][0], R, t)[0], np.asarray(f["axis"][1]) @ R)
         if f["frustum"] is not None:
             f["frustum"] = tuple(None if x is None else into_frame(x, R, t) for x in f["frustum"])
+        # camera-centred: seen from behind and above the camera, image up (−y) up
+        f["camera"] = (np.array([0.0, -0.8, -1.6]) * depth, np.array([0.0, 0.0, depth]),
+                       np.array([0.0, -1.0, 0.0])) if centred == "camera" else None
         return f, ids
 
     def request_image(self, image_id: str) -> None:
