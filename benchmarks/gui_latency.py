@@ -101,7 +101,8 @@ def slider_times(moves: int) -> dict:
             conn = persp.look.painted.connect(lambda: painted.append(time.perf_counter()))
             t0 = time.perf_counter()
             persp.sliders["yaw"].setValue(yaw)
-            wait_until(app, lambda: persp.presenter.up_to_date() and persp.presenter.shown_request[3] == float(yaw)
+            pp = persp.presenter
+            wait_until(app, lambda: pp.up_to_date() and pp.shown_request[3] == float(yaw)
                        and painted and painted[-1] >= t0, 120)
             persp.look.painted.disconnect(conn)
             first.append(painted[0] - t0)
