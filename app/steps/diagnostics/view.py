@@ -156,7 +156,9 @@ class DiagnosticsPage(StepPage):
         self.redraw()
 
     def redraw(self) -> None:
-        if not self.showing_content() or self.presenter.calibration()[1] is None:
+        """Draw every tab from the presenter (a hidden page redraws when shown)."""
+        if (not self.isVisible() or not self.showing_content()
+                or self.presenter.calibration()[1] is None):
             return
         self._draw_intrinsics()
         self._draw_errors()
