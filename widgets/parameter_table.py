@@ -12,13 +12,16 @@ from PySide6.QtWidgets import QAbstractItemView, QHeaderView, QTableWidget, QTab
 HEADERS = ("parameter", "value", "standard error", "unit")
 
 
-def fmt(v: float) -> str:
-    """Six significant digits, or '—' for NaN."""
+def fmt(v) -> str:
+    """Six significant digits, '—' for NaN; a text as it is."""
+    if isinstance(v, str):
+        return v
     return "—" if not np.isfinite(v) else f"{v:.6g}"
 
 
 class ParameterTable(QTableWidget):
-    """Rows of (name, value, std, unit); a NaN std reads '—' (not recorded)."""
+    """Rows of (name, value (a number or a text), std, unit); a NaN std reads '—' (not
+    recorded)."""
 
     def __init__(self, parent=None):
         super().__init__(0, len(HEADERS), parent)

@@ -70,7 +70,11 @@ def test_a_generic_model_gets_its_summary(page, data):
     page.model.setCurrentIndex(page.model.findData("generic-central"))
     text = page.summary.text()
     assert f"{len(pix)} calibrated rays" in text and "centre (0, 0, 0)" in text
-    assert "calibrated area 100.0 %" in text and not page.params.isVisible()
+    assert "calibrated area 100.0 %" in text
+    cells = {page.params.cell_text(k, 0): page.params.cell_text(k, 1) for k in range(page.params.rowCount())}
+    assert cells["kind"] == "central" and int(cells["calibrated rays"]) == len(pix)
+    assert float(cells["centre x"]) == 0 and float(cells["calibrated area"]) == pytest.approx(100)
+    assert page.params.cell_text(0, 2) == "—"
 
 
 def test_the_error_chart_shows_the_per_image_rms_and_a_click_opens_review(page, data, win, qtbot):

@@ -72,9 +72,19 @@ class DiagnosticsPresenter(QObject):
 
     # --- intrinsics ------------------------------------------------------------------------
     def parameter_rows(self) -> list[tuple]:
-        """(name, value, std, unit) of a parametric model; [] for a generic one."""
+        """(name, value, std, unit) of a parametric model's parameters; of a generic
+        model, its summary figures (std NaN: a ray table records no covariance)."""
         _n, cal = self.calibration()
-        if cal is None or not getattr(cal.model, "param_names", ()):
+        if cal is None:
+            return []
+        if hasattr(cal.model, "directions"):
+            s, nan = generic_summary(cal.model), float("nan")
+            rows = [("kind", s.kind, nan, ""), ("calibrated rays", float(s.n_rays), nan, "")]
+            if s.center is not None:
+                rows += [(f"centre {a}", float(x), nan, "target units") for a, x in zip("xyz", s.center)]
+            return rows + [("field of view", s.fov_deg, nan, "°"),
+                           ("calibrated area", 100 * s.area_fraction, nan, "% of the image")]
+        if not getattr(cal.model, "param_names", ()):
             return []
         return [(r.name, r.value, r.std, unit_of(r.name)) for r in parameter_table(cal)]
 
@@ -214,7 +224,7 @@ class DiagnosticsPresenter(QObject):
         if f["frustum"] is not None:
             f["frustum"] = tuple(None if x is None else into_frame(x, R, t) for x in f["frustum"])
         # camera-centred: seen from behind and above the camera, image up (−y) up
-        f["camera"] = (np.array([0.0, -0.8, -1.6]) * depth, np.array([0.0, 0.0, depth]),
+        f["camera"] = (np.array([0.0, -2.5, -5.0]) * depth, np.array([0.0, 0.0, depth]),
                        np.array([0.0, -1.0, 0.0])) if centred == "camera" else None
         return f, ids
 
