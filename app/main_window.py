@@ -41,8 +41,8 @@ from core.io.session import SessionError
 
 RESOURCES = Path(__file__).resolve().parent.parent / "resources"
 STEP_ICONS = {"images": "images", "review": "review", "chaining": "chain",
-              "comparison": "compare", "diagnostics": "diagnostics", "perspective": "perspective", "export": "export",
-              "mixed": "mixed", "radial": "radial"}
+              "comparison": "compare", "perspective": "perspective", "export": "export",
+              "mixed": "mixed", "radial": "radial", "diagnostics": "diagnostics"}
 
 
 def load_style(app: QApplication) -> None:
@@ -72,7 +72,8 @@ class MainWindow(QMainWindow):
         self.setWindowIcon(QIcon(str(RESOURCES / "icons" / "raycal.svg")))
         ctx = Context(self.state, self.runner, self.info, self.error, self.go_to)
         self.pages = [ImagesPage(ctx, self.cache), ReviewPage(ctx, self.cache), ChainingPage(ctx),
-                      ComparisonPage(ctx, self.cache), DiagnosticsPage(ctx), RadialPage(ctx), PerspectivePage(ctx, self.cache),
+                      ComparisonPage(ctx, self.cache), DiagnosticsPage(ctx),
+                      RadialPage(ctx), PerspectivePage(ctx, self.cache),
                       ExportPage(ctx, self.cache), MixedPage(ctx)]
         self.page = {p.key: p for p in self.pages}
         self.page["diagnostics"].presenter.open_image.connect(self.page["review"].show_image)
