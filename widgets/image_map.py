@@ -77,7 +77,8 @@ class ImageMap(QWidget):
         self.set_note(None)
 
     def set_map(self, values, u_edges, v_edges, unit: str, vmax: float | None = None) -> None:
-        """Cells (ny, nx) of ``values`` between the edges (nx+1,), (ny+1,) px; NaN cells are
+        """Cells (ny, nx) of ``values`` between evenly spaced edges (nx+1,), (ny+1,) px (the
+        last may be cut short); NaN cells are
         transparent; the legend reads 0 … vmax (default: the 98th percentile) in ``unit``."""
         v = np.asarray(values, float)
         self.values, self.unit = v, unit
@@ -85,8 +86,10 @@ class ImageMap(QWidget):
         top = float(vmax) if vmax is not None else (float(np.percentile(fin, 98)) if fin.size else 1.0)
         top = top if np.isfinite(top) and top > 0 else 1.0
         self.image.setImage(v, autoLevels=False, levels=(0.0, top))   # NaN: transparent
-        u0, u1, v0, v1 = float(u_edges[0]), float(u_edges[-1]), float(v_edges[0]), float(v_edges[-1])
-        self.image.setRect(u0, v0, u1 - u0, v1 - v0)
+        # an ImageItem's cells are uniform: the first cell's size for all (a last row or
+        # column cut at the image border is drawn whole, past the sensor's edge)
+        du, dv = float(u_edges[1] - u_edges[0]), float(v_edges[1] - v_edges[0])
+        self.image.setRect(float(u_edges[0]), float(v_edges[0]), du * v.shape[1], dv * v.shape[0])
         self.bar.setLevels((0.0, top))
         self.bar.axis.setLabel(unit)
 

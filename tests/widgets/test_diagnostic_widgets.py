@@ -33,6 +33,11 @@ def test_image_map_legend_reads_the_values_unscaled(qtbot):
     v = np.array([[0.1, np.nan], [0.3, 0.5]])
     m.set_map(v, np.array([0, 320, 640.0]), np.array([0, 240, 480.0]), "px", vmax=0.5)
     assert m.bar.levels() == (0.0, 0.5)
+    r = m.image.mapRectToParent(m.image.boundingRect())       # cells of 320 x 240 px
+    assert (r.left(), r.top(), r.width(), r.height()) == pytest.approx((0, 0, 640, 480))
+    m.set_map(v, np.array([-0.5, 49.5, 52.5]), np.array([-0.5, 49.5, 60.5]), "px")
+    r = m.image.mapRectToParent(m.image.boundingRect())       # a cut last cell drawn whole
+    assert (r.left(), r.width(), r.height()) == pytest.approx((-0.5, 100, 100))
     assert m.bar.axis.autoSIPrefixScale == 1.0
     m.set_note("warn")
     assert not m.note.isHidden()
