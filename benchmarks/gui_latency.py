@@ -7,11 +7,14 @@ the bundled demo loaded, has been painted (the child reports it), so interpreter
 start and imports count. The slider latency is timed in one process on the ROS
 fisheye demo (detected and calibrated first): ``setValue`` on the yaw slider until
 the view widget has painted the new image — for the parametric fisheye model
-(one full-quality render) and the generic central model (a coarse preview first,
-then the full view; both are reported). Then, on the diagnostics step: choosing the
-model in use (fisheye ↔ generic central) until every page has redrawn, and a click on
-a per-image error bar until Review shows that image. Runs offscreen unless a display is set.
+and the generic central model (each one full-quality render; a model that projects by
+search would get a coarse preview first: the first paint and the full view are both
+reported). Runs offscreen unless a display is set.
 Prints a markdown table.
+
+Then, on the diagnostics step: choosing the model in use (fisheye ↔ generic central)
+until every page has redrawn, and a click on a per-image error bar until Review shows
+that image.
 """
 from __future__ import annotations
 
@@ -89,11 +92,12 @@ def slider_times(moves: int) -> dict:
     win.page["chaining"].run()
     idle()
     persp = win.page["perspective"]
+    pres = persp.presenter
     results = {}
     for name in ("fisheye", "generic-central"):
         win.state.choose(name)
         win.go_to("perspective")
-        wait_until(app, persp.presenter.up_to_date, 120)
+        wait_until(app, pres.up_to_date, 120)
         first, full = [], []
         for k in range(moves):
             yaw = 5 * (k + 1) * (-1) ** k
@@ -101,8 +105,7 @@ def slider_times(moves: int) -> dict:
             conn = persp.look.painted.connect(lambda: painted.append(time.perf_counter()))
             t0 = time.perf_counter()
             persp.sliders["yaw"].setValue(yaw)
-            pp = persp.presenter
-            wait_until(app, lambda: pp.up_to_date() and pp.shown_request[3] == float(yaw)
+            wait_until(app, lambda: pres.up_to_date() and pres.shown_request[3] == float(yaw)
                        and painted and painted[-1] >= t0, 120)
             persp.look.painted.disconnect(conn)
             first.append(painted[0] - t0)
@@ -136,8 +139,10 @@ def diagnostics_times(app, win, moves: int) -> dict:
         win.go_to("diagnostics")
         app.processEvents()
         t0 = time.perf_counter()
-        QTest.mouseClick(page.chart.viewport(), Qt.MouseButton.LeftButton, pos=page.chart.bar_position(iid))
-        wait_until(app, lambda: win.current_step() == "review" and review.presenter.current == iid, 30)
+        QTest.mouseClick(page.chart.viewport(), Qt.MouseButton.LeftButton,
+                         pos=page.chart.bar_position(iid))
+        wait_until(app, lambda: win.current_step() == "review" and review.presenter.current == iid,
+                   30)
         app.processEvents()
         click.append(time.perf_counter() - t0)
     return {"switch": switch, "click": click}
@@ -180,11 +185,14 @@ def main(argv=None) -> int:
         if name == "fisheye":
             print(row("yaw slider → new view painted", name, full))
         else:
-            print(row("yaw slider → coarse preview painted", name, first))
+            print(row("yaw slider → first paint (a coarse preview if any)", name, first))
             print(row("yaw slider → full view painted", name, full))
     print(row("choose the model in use → every page redrawn", "fisheye ↔ generic-central",
               extra["switch"]))
     print(row("per-image error bar click → its image in Review", "—", extra["click"]))
+    ratio = statistics.median(sliders["generic-central"][1]) / statistics.median(sliders["fisheye"][1])
+    print(f"\ngeneric-central / fisheye full view (median, same run): {ratio:.2f}×; "
+          f"load average {os.getloadavg()[0]:.1f}")
     return 0
 
 
