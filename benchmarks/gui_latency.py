@@ -181,15 +181,15 @@ def main(argv=None) -> int:
     print("| measurement | model | median ms | p90 ms | n |")
     print("| --- | --- | ---: | ---: | ---: |")
     print(row("launch → window shown with the demo", "—", launches))
+    print(row("choose the model in use → every page redrawn", "fisheye ↔ generic-central",
+              extra["switch"]))
+    print(row("per-image error bar click → its image in Review", "—", extra["click"]))
     for name, (first, full) in sliders.items():
         if name == "fisheye":
             print(row("yaw slider → new view painted", name, full))
         else:
             print(row("yaw slider → first paint (a coarse preview if any)", name, first))
             print(row("yaw slider → full view painted", name, full))
-    print(row("choose the model in use → every page redrawn", "fisheye ↔ generic-central",
-              extra["switch"]))
-    print(row("per-image error bar click → its image in Review", "—", extra["click"]))
     ratio = statistics.median(sliders["generic-central"][1]) / statistics.median(sliders["fisheye"][1])
     print(f"\ngeneric-central / fisheye full view (median, same run): {ratio:.2f}×; "
           f"load average {os.getloadavg()[0]:.1f}")
