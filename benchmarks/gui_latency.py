@@ -11,6 +11,10 @@ and the generic central model (each one full-quality render; a model that projec
 search would get a coarse preview first: the first paint and the full view are both
 reported). Runs offscreen unless a display is set.
 Prints a markdown table.
+
+Then, on the diagnostics step: choosing the model in use (fisheye ↔ generic central)
+until every page has redrawn, and a click on a per-image error bar until Review shows
+that image.
 """
 from __future__ import annotations
 
@@ -107,9 +111,41 @@ def slider_times(moves: int) -> dict:
             first.append(painted[0] - t0)
             full.append(painted[-1] - t0)
         results[name] = (first, full)
+    extra = diagnostics_times(app, win, moves)
     win.state._mark_clean()
     win.close()
-    return results
+    return results, extra
+
+
+def diagnostics_times(app, win, moves: int) -> dict:
+    """On the diagnostics step: choosing the other model until every page has redrawn
+    (the events drained), and a click on a per-image bar until Review shows that image."""
+    from PySide6.QtCore import Qt
+    from PySide6.QtTest import QTest
+
+    page, review = win.page["diagnostics"], win.page["review"]
+    switch, click = [], []
+    names = ("fisheye", "generic-central")
+    for k in range(moves):
+        win.go_to("diagnostics")
+        page.tabs.setCurrentIndex(1)
+        app.processEvents()
+        t0 = time.perf_counter()
+        win.state.choose(names[k % 2])
+        app.processEvents()
+        switch.append(time.perf_counter() - t0)
+        iid = page.chart.ids[k % len(page.chart.ids)]
+        review.show_image(page.chart.ids[(k + 1) % len(page.chart.ids)])
+        win.go_to("diagnostics")
+        app.processEvents()
+        t0 = time.perf_counter()
+        QTest.mouseClick(page.chart.viewport(), Qt.MouseButton.LeftButton,
+                         pos=page.chart.bar_position(iid))
+        wait_until(app, lambda: win.current_step() == "review" and review.presenter.current == iid,
+                   30)
+        app.processEvents()
+        click.append(time.perf_counter() - t0)
+    return {"switch": switch, "click": click}
 
 
 def wait_until(app, cond, timeout_s):
@@ -139,12 +175,15 @@ def main(argv=None) -> int:
         os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
     os.environ.setdefault("RAYCAL_HOME", str(Path(os.environ.get("TMPDIR", "/tmp")) / "raycal-bench-home"))
     launches = launch_times(args.launches)
-    sliders = slider_times(args.moves)
+    sliders, extra = slider_times(args.moves)
     print(f"platform: {os.environ.get('QT_QPA_PLATFORM') or 'display ' + os.environ.get('DISPLAY', '')}, "
           f"{os.cpu_count()} cores, perspective view 640×480\n")
     print("| measurement | model | median ms | p90 ms | n |")
     print("| --- | --- | ---: | ---: | ---: |")
     print(row("launch → window shown with the demo", "—", launches))
+    print(row("choose the model in use → every page redrawn", "fisheye ↔ generic-central",
+              extra["switch"]))
+    print(row("per-image error bar click → its image in Review", "—", extra["click"]))
     for name, (first, full) in sliders.items():
         if name == "fisheye":
             print(row("yaw slider → new view painted", name, full))
