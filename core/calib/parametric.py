@@ -23,19 +23,17 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.sparse import coo_matrix, hstack
 
 from core.calib import pose
 from core.calib.determinacy import parametric_warnings
 from core.calib.errors import CalibrationError
+from core.calib.lm import LMFit, levenberg_marquardt
 from core.calib.pose import INVISIBLE_PX
 from core.calib.record import ParametricRecord
 from core.calib.result import Calibration
-from core.calib.uncertainty import parameter_covariance
+from core.calib.uncertainty import schur_covariance
 from core.errors import RaycalError
-from core.geometry import pose_vectors, poses_from_vectors
-from core.jobs import Cancelled, Reporter, is_cancelled
+from core.jobs import Reporter
 from core.matches import MatchSet, observation_weights
 from core.models import FisheyeModel, PinholeModel, UnifiedModel
 from core.models.base import ModelError
@@ -99,16 +97,8 @@ def transform(R: np.ndarray, t: np.ndarray, index: np.ndarray, X: np.ndarray) ->
     return np.einsum("nij,nj->ni", R[index], X) + t[index]
 
 
-def pose_from_model(model, pixels: np.ndarray, points: np.ndarray,
-                    refine: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """Pose (R (3,3), t (3,)) of one target image seen by a frozen central model:
-    :func:`core.calib.pose.pose_from_model` with the plain policy, at least 4 points on
-    rays, refined by reprojection when ``refine``. Raises CalibrationError."""
-    return pose.pose_from_model(model, pixels, points, min_points=4, reproject=refine)
-
-
 # --- initialisation -------------------------------------------------------------------
-def _base_model(name: str, f: float, size) -> object:
+def _base_model(name: str, f: float, size, xi: float = 1.0) -> object:
     w, h = size
     cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
     if name == "pinhole":
@@ -116,7 +106,7 @@ def _base_model(name: str, f: float, size) -> object:
     if name == "fisheye":
         return FisheyeModel(fx=f, fy=f, cx=cx, cy=cy, k1=0.0, k2=0.0, k3=0.0, k4=0.0, image_size=size)
     if name == "unified":
-        return UnifiedModel(xi=1.0, fx=f, fy=f, cx=cx, cy=cy, image_size=size)
+        return UnifiedModel(xi=xi, fx=f, fy=f, cx=cx, cy=cy, image_size=size)
     raise CalibrationError(f"unknown parametric model {name!r}; choose one of {', '.join(PARAMETRIC_MODELS)}")
 
 
@@ -140,112 +130,70 @@ def _init_opencv_pinhole(obs: Observations, size):
     return model, R, t
 
 
-def _init_by_focal_search(name: str, obs: Observations, size, n_probe: int = 3):
-    """Distortion-free model; focal from a log-spaced search scored on the ``n_probe``
-    images with the most points, then every image posed against the best model's rays."""
-    w, h = size
+#: ξ values of the unified model's start scan: ellipse/hyperbola, parabola, wide fisheye
+XI_STARTS = (0.5, 1.0, 1.5)
+
+
+def scan_starts(name: str, obs: Observations, size, n_probe: int = 3) -> list:
+    """Distortion-free starts [(score px, model)], best first: focal lengths log-spaced
+    over 0.15–3 × the image size (and for the unified model ξ over :data:`XI_STARTS`),
+    each scored by the summed median reprojection error of the ``n_probe`` images
+    with the most points, posed linearly on the model's rays."""
     counts = np.bincount(obs.image_index, minlength=len(obs.image_ids))
-    probe = np.argsort(-counts)[:n_probe]
-    best = None
-    for f in np.geomspace(0.15, 3.0, 12) * max(w, h):
-        model = _base_model(name, f, size)
-        cost = 0.0
-        try:
-            for k in probe:
-                px, X = obs.of(k)
-                R, t = pose_from_model(model, px, X, refine=False)
-                e = np.linalg.norm(model.project(X @ R.T + t) - px, axis=1)
-                cost += np.median(np.where(np.isfinite(e), e, INVISIBLE_PX))
-        except (RaycalError, np.linalg.LinAlgError):
-            continue
-        if best is None or cost < best[0]:
-            best = (cost, model)
-    if best is None:
+    probe = [obs.of(k) for k in np.argsort(-counts)[:n_probe]]
+    px = np.concatenate([p for p, _ in probe])
+    xis = XI_STARTS if name == "unified" else (1.0,)
+    starts = []
+    for xi in xis:
+        for f in np.geomspace(0.15, 3.0, 12) * max(size):
+            model = _base_model(name, f, size, xi)
+            o, d = model.unproject(px)
+            cost, at = 0.0, 0
+            try:
+                for q, X in probe:
+                    sl = slice(at, at + len(q))
+                    at += len(q)
+                    R, t = _linear_pose(o[sl], d[sl], X)
+                    e = np.linalg.norm(model.project(X @ R.T + t) - q, axis=1)
+                    cost += np.median(np.where(np.isfinite(e), e, INVISIBLE_PX))
+            except (RaycalError, np.linalg.LinAlgError):
+                continue
+            starts.append((cost, xi, model))
+    if not starts:
         raise CalibrationError(f"could not initialise the {name} model: no focal length "
                                 "gave poses for the images")
-    return best[1], *poses_for(best[1], obs)
+    starts.sort(key=lambda s: s[0])
+    return [(c, m) for c, _, m in starts]
+
+
+def _linear_pose(o, d, X):
+    ok = np.isfinite(d).all(axis=1)
+    if ok.sum() < 4:
+        raise CalibrationError("too few of the image's points lie where the model has rays")
+    return pose.pose_from_rays(o[ok], d[ok], X[ok], "central", refine=False)
 
 
 def poses_for(model, obs: Observations) -> tuple[np.ndarray, np.ndarray]:
-    """Every image of ``obs`` posed against a frozen model: R (K,3,3), t (K,3)."""
-    poses = [pose_from_model(model, *obs.of(k), refine=False) for k in range(len(obs.image_ids))]
+    """Every image of ``obs`` posed linearly against a frozen model's rays: R (K,3,3),
+    t (K,3). Raises CalibrationError (or another RaycalError) when one cannot be."""
+    o, d = model.unproject(obs.pixels)
+    poses = [_linear_pose(o[m], d[m], obs.points[m])
+             for m in (obs.image_index == k for k in range(len(obs.image_ids)))]
     return np.stack([p[0] for p in poses]), np.stack([p[1] for p in poses])
 
 
 # --- bundle adjustment -------------------------------------------------------------------
 def bundle_reprojection(model, obs: Observations, R, t, *, loss="linear", f_scale=1.0,
-                        fix_model=False, max_nfev=300, cancel=None):
+                        fix_model=False, max_iter=300, cancel=None) -> LMFit:
     """Minimise Σ w²‖project(R_k X + t_k) − q‖² over model parameters and poses
-    (w: ``obs.weights``, 1 when None).
-
-    Returns (model, R (K,3,3), t (K,3), scipy result). The Jacobian is sparse: each
-    observation depends on the model parameters and on its own image's 6 pose
-    parameters. ``fix_model`` refines the poses only. Tolerances are tight (noise-free
-    data converge to ~1e-12 px); ``max_nfev`` bounds the work in flat valleys such as
-    the unified model's ξ–focal–k1 trade-off.
-    """
-    p0 = model.params()
-    npar = 0 if fix_model else len(p0)
-    K = len(obs.image_ids)
-    x0 = np.concatenate([p0[:npar], pose_vectors(R, t).ravel()])
-
-    def unpack(x):
-        m = model if fix_model else model.with_params(x[:npar])
-        Rk, tk = poses_from_vectors(x[npar:])
-        return m, Rk, tk
-
-    w = None if obs.weights is None else np.asarray(obs.weights, float)[:, None]
-
-    def residual(x):
-        if is_cancelled(cancel):
-            raise Cancelled("cancelled")
-        try:
-            m, Rk, tk = unpack(x)
-        except ModelError:
-            return np.full(2 * len(obs.pixels), INVISIBLE_PX)
-        r = m.project(transform(Rk, tk, obs.image_index, obs.points)) - obs.pixels
-        r[~np.isfinite(r)] = INVISIBLE_PX
-        return (r if w is None else r * w).ravel()
-
-    n = len(obs.pixels)
-    cols_pose = npar + 6 * obs.image_index          # (n,) first pose column of each obs
-    dense = 2 * n * (npar + 6 * K) <= 2e7
-
-    def jac(x, r0=None):
-        """Forward differences: one evaluation per model parameter, six for all poses
-        at once (each observation depends on one pose only)."""
-        r0 = residual(x) if r0 is None else r0
-        blocks = []
-        for i in range(npar):
-            h = 1e-7 * max(abs(x[i]), 1e-2)
-            xi = x.copy()
-            xi[i] += h
-            blocks.append((residual(xi) - r0) / h)
-        pose_cols = np.empty((2 * n, 6))
-        for j in range(6):
-            h = 1e-7 * max(np.abs(x[npar + j::6]).max(), 1e-2) if K else 1e-7
-            xj = x.copy()
-            xj[npar + j::6] += h
-            pose_cols[:, j] = (residual(xj) - r0) / h
-        rows = np.arange(2 * n)
-        obs_of_row = rows // 2
-        if dense:
-            J = np.zeros((2 * n, npar + 6 * K))
-            if npar:
-                J[:, :npar] = np.column_stack(blocks)
-            for j in range(6):
-                J[rows, cols_pose[obs_of_row] + j] = pose_cols[:, j]
-            return J
-        P = coo_matrix((pose_cols.ravel(), (np.repeat(rows, 6),
-                        (cols_pose[obs_of_row][:, None] + np.arange(6)).ravel() - npar)),
-                       shape=(2 * n, 6 * K))
-        return hstack([np.column_stack(blocks), P]).tocsr() if npar else P.tocsr()
-
-    sol = least_squares(residual, x0, jac=jac, method="trf", loss=loss, f_scale=f_scale,
-                        x_scale="jac", max_nfev=max_nfev, tr_solver="exact" if dense else "lsmr",
-                        ftol=1e-12, xtol=1e-12, gtol=1e-12)
-    m, Rk, tk = unpack(sol.x)
-    return m, Rk, tk, sol
+    (w: ``obs.weights``, 1 when None) by :func:`core.calib.lm.levenberg_marquardt`
+    (analytic Jacobians, Schur complement on the model parameters). ``fix_model``
+    refines the poses only. Tolerances are tight (noise-free data converge to ~1e-12
+    px); ``max_iter`` bounds the work in flat valleys such as the unified model's
+    ξ–focal–k1 trade-off."""
+    return levenberg_marquardt(model, obs.pixels, obs.points, obs.image_index, R, t,
+                               weights=obs.weights, loss=loss, f_scale=f_scale,
+                               fix_model=fix_model, max_iter=max_iter, cancel=cancel)
 
 
 def reprojection_residuals(model, obs: Observations, R, t) -> np.ndarray:
@@ -253,29 +201,55 @@ def reprojection_residuals(model, obs: Observations, R, t) -> np.ndarray:
     return model.project(transform(R, t, obs.image_index, obs.points)) - obs.pixels
 
 
-def initialise(name: str, obs: Observations, size):
-    """(model, R, t) initial guess for parametric model ``name``."""
+def initialise(name: str, obs: Observations, size) -> list:
+    """Starts [(model, R, t)] for parametric model ``name``: OpenCV's calibration for a
+    pinhole camera on a planar target, else the best of :func:`scan_starts` — for the
+    unified model the best of each ξ of :data:`XI_STARTS` (its ξ–focal–k1 valley has
+    several basins)."""
     if name == "pinhole":
         got = _init_opencv_pinhole(obs, size)
         if got is not None:
-            return got
-    return _init_by_focal_search(name, obs, size)
+            return [got]
+    picked, seen = [], set()
+    for _, model in scan_starts(name, obs, size):
+        key = getattr(model, "xi", None)
+        if key in seen:
+            continue
+        try:
+            picked.append((model, *poses_for(model, obs)))
+            seen.add(key)
+        except (RaycalError, np.linalg.LinAlgError):
+            continue
+    if not picked:
+        raise CalibrationError(f"could not initialise the {name} model: no start posed "
+                                "every image")
+    return picked
+
+
+#: iterations each start of a multi-start fit gets before the best one is finished
+RESTART_ITERS = 30
 
 
 def fit_parametric(name: str, obs: Observations, size, *, init=None, loss="linear",
-                   f_scale=1.0, reporter: Reporter | None = None):
-    """Initialise and refine; returns (model, R, t, scipy result)."""
-    model, R, t = init if init is not None else initialise(name, obs, size)
+                   f_scale=1.0, reporter: Reporter | None = None) -> LMFit:
+    """Initialise (``init``: one start (model, R, t), else :func:`initialise`) and refine:
+    the poses alone first (cheap, robust), then everything; with several starts each is
+    refined for :data:`RESTART_ITERS` iterations and the lowest cost finished."""
+    starts = [init] if init is not None else initialise(name, obs, size)
     if reporter:
         reporter.step(f"{name}: initialised")
-    # first the poses alone (cheap, robust), then everything
-    model, R, t, _ = bundle_reprojection(model, obs, R, t, fix_model=True, loss=loss,
-                                         f_scale=f_scale, cancel=reporter and reporter.cancel)
-    model, R, t, sol = bundle_reprojection(model, obs, R, t, loss=loss, f_scale=f_scale,
-                                           cancel=reporter and reporter.cancel)
+    kw = dict(loss=loss, f_scale=f_scale, cancel=reporter and reporter.cancel)
+    fits = []
+    for model, R, t in starts:
+        posed = bundle_reprojection(model, obs, R, t, fix_model=True, **kw)
+        fits.append(bundle_reprojection(posed.model, obs, posed.R, posed.t,
+                                        max_iter=300 if len(starts) == 1 else RESTART_ITERS, **kw))
+    fit = min(fits, key=lambda f: f.cost)
+    if len(starts) > 1:
+        fit = bundle_reprojection(fit.model, obs, fit.R, fit.t, **kw)
     if reporter:
         reporter.step(f"{name}: bundle adjustment done")
-    return model, R, t, sol
+    return fit
 
 
 def calibrate_parametric(matches: MatchSet, name: str, *, image_size=None, exclude=(),
@@ -307,13 +281,14 @@ def calibrate_parametric(matches: MatchSet, name: str, *, image_size=None, exclu
             init = (init_model, *poses_for(init_model, obs))
         except (RaycalError, np.linalg.LinAlgError):
             init = None
-    model, R, t, sol = fit_parametric(name, obs, size, init=init, loss=loss, f_scale=f_scale,
-                                      reporter=rep)
+    fit = fit_parametric(name, obs, size, init=init, loss=loss, f_scale=f_scale, reporter=rep)
+    model, R, t = fit.model, fit.R, fit.t
     res = reprojection_residuals(model, obs, R, t)
-    cov = parameter_covariance(sol, n_model=len(model.params()))
+    n_params = len(model.params()) + 6 * len(obs.image_ids)
+    cov = schur_covariance(fit.schur, _weighted_rss(res, obs), fit.n_res - n_params)
     warnings = list(cov.warnings(model.param_names))
     warnings += parametric_warnings(model, R, t, obs.points, cov.std(), size,
-                                    n_residuals=sol.fun.size, n_params=sol.x.size)
+                                    n_residuals=fit.n_res, n_params=n_params)
     n_bad = int((~np.isfinite(res).all(axis=1)).sum())
     if n_bad:
         warnings.append(f"{n_bad} observations fall outside the {name} model's valid domain")
@@ -327,6 +302,14 @@ def calibrate_parametric(matches: MatchSet, name: str, *, image_size=None, exclu
         steps=(), warnings=tuple(warnings), time_s=time.perf_counter() - t0,
         record=ParametricRecord(cov.matrix, cov.sigma, len(model.params()),
                                 tuple(model.param_names)))
+
+
+def _weighted_rss(res: np.ndarray, obs: Observations) -> float:
+    """Σ of the squared weighted residual entries (px²), INVISIBLE_PX where NaN."""
+    r = np.where(np.isfinite(res), res, INVISIBLE_PX)
+    if obs.weights is not None:
+        r = r * obs.weights[:, None]
+    return float(np.sum(r * r))
 
 
 def _per_image(a: np.ndarray, obs: Observations, sizes: dict) -> dict:

@@ -10,7 +10,7 @@ do not determine: they are named in the warnings.
 
 Synopsis::
 
-    cov = parameter_covariance(sol, n_model=len(model.params()))
+    cov = schur_covariance(fit.schur, rss, dof)   # poses eliminated
     umap = projection_uncertainty(model, cov.matrix, step=40, distance=1.0)
     umap.std_px   # (H', W') expected pixel displacement RMS, NaN outside the model
 """
@@ -45,18 +45,17 @@ class Covariance:
         return [f"parameters not determined by the data (near-singular normal equations): {bad}"]
 
 
-def parameter_covariance(sol, n_model: int) -> Covariance:
-    """Covariance of the first ``n_model`` parameters of a scipy least_squares result.
+def schur_covariance(S: np.ndarray, rss: float, dof: int) -> Covariance:
+    """Covariance of the model parameters from the reduced normal matrix S (P, P) of a
+    bundle adjustment (poses eliminated by the Schur complement, so σ²S⁻¹ is their
+    marginal covariance); rss: Σ of the squared residual entries (px²), dof: entries
+    minus parameters (poses included)."""
+    return _covariance(S, rss / max(dof, 1))
 
-    sol: the ``OptimizeResult`` (``jac`` sparse or dense, ``fun``); noise σ is estimated
-    as √(Σr² / (n − p)) with r the residual entries (px), so it is per coordinate.
-    """
-    J = sol.jac.toarray() if hasattr(sol.jac, "toarray") else np.asarray(sol.jac)
-    r = np.asarray(sol.fun)
-    n, p = J.shape
-    dof = max(n - p, 1)
-    sigma2 = float(r @ r) / dof
-    JtJ = J.T @ J
+
+def _covariance(JtJ: np.ndarray, sigma2: float) -> Covariance:
+    """σ² (JᵀJ)⁺ on the diagonally scaled matrix; near-singular directions dropped and
+    the parameters they load on named."""
     scale = np.sqrt(np.clip(np.diag(JtJ), 1e-300, None))
     A = JtJ / np.outer(scale, scale)
     w, V = np.linalg.eigh(A)
@@ -64,12 +63,10 @@ def parameter_covariance(sol, n_model: int) -> Covariance:
     keep = w > SINGULAR_RTOL * w[-1]
     Ainv = (V[:, keep] / w[keep]) @ V[:, keep].T
     cov = sigma2 * Ainv / np.outer(scale, scale)
-    poorly = []
-    for i in range(n_model):
-        # a parameter is undetermined when a dropped direction loads on it
-        if (~keep).any() and np.max(np.abs(V[i, ~keep])) > 0.1:
-            poorly.append(i)
-    return Covariance(cov[:n_model, :n_model], float(np.sqrt(sigma2)), rel, tuple(poorly))
+    # a parameter is undetermined when a dropped direction loads on it
+    poorly = tuple(i for i in range(len(A))
+                   if (~keep).any() and np.max(np.abs(V[i, ~keep])) > 0.1)
+    return Covariance(cov, float(np.sqrt(sigma2)), rel, poorly)
 
 
 @dataclass(frozen=True)

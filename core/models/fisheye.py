@@ -24,6 +24,7 @@ from r by safeguarded Newton iterations to 1e-14 rad.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import ClassVar, Optional
@@ -36,6 +37,7 @@ from .base import ModelError, as_points, register
 THETA_TOL = 1e-14      # rad
 
 
+@functools.lru_cache(maxsize=256)
 def kb_theta_limit(k1: float, k2: float, k3: float, k4: float) -> float:
     """First θ where ``θ (1 + k1 θ² + … + k4 θ⁸)`` stops increasing, capped at π.
 
@@ -94,6 +96,35 @@ class FisheyeModel(FieldModel):
         return 1 + t2 * (3 * self.k1 + t2 * (5 * self.k2 + t2 * (7 * self.k3 + t2 * 9 * self.k4)))
 
     # --- geometry -------------------------------------------------------------------
+    @quiet
+    def project_jacobian(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pixels (N, 2) of finite points (N, 3) (as :meth:`project`, NaN outside the
+        domain), ∂pixels/∂points (N, 2, 3) px per unit and ∂pixels/∂params (N, 2, 8) in
+        :attr:`param_names` order."""
+        P = np.asarray(points, dtype=float)
+        uv = self.project(P)
+        X, Y, Z = P[:, 0], P[:, 1], P[:, 2]
+        rho = np.hypot(X, Y)
+        n2 = rho * rho + Z * Z
+        theta = np.arctan2(rho, Z)
+        on_axis = rho == 0
+        c = np.where(on_axis, 1.0, X / np.where(on_axis, 1.0, rho))     # cos φ, sin φ
+        s = np.where(on_axis, 0.0, Y / np.where(on_axis, 1.0, rho))
+        q = np.where(on_axis, 1.0 / Z, self._r(theta) / np.where(on_axis, 1.0, rho))   # r / ρ
+        dr = self._dr(theta) / n2
+        # ∂(x_d, y_d)/∂P with x_d = r(θ) cos φ, y_d = r(θ) sin φ
+        J = np.stack([dr * Z * c * c + q * s * s, (dr * Z - q) * c * s, -dr * rho * c,
+                      (dr * Z - q) * c * s, dr * Z * s * s + q * c * c, -dr * rho * s],
+                     axis=1).reshape(-1, 2, 3)
+        JX = np.array([self.fx, self.fy])[None, :, None] * J
+        t2 = theta * theta
+        powers = theta[:, None] * t2[:, None] ** np.arange(1, 5)          # θ³, θ⁵, θ⁷, θ⁹
+        Jp = np.zeros((len(P), 2, 8))
+        Jp[:, 0, 0], Jp[:, 1, 1] = (uv[:, 0] - self.cx) / self.fx, (uv[:, 1] - self.cy) / self.fy
+        Jp[:, 0, 2] = Jp[:, 1, 3] = 1.0
+        Jp[:, 0, 4:], Jp[:, 1, 4:] = self.fx * c[:, None] * powers, self.fy * s[:, None] * powers
+        return uv, JX, Jp
+
     @quiet
     def project(self, points: np.ndarray) -> np.ndarray:
         """points (N, 3) camera frame -> pixels (N, 2); NaN where θ ≥ theta_limit or X = 0."""

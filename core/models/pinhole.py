@@ -29,6 +29,7 @@ residual below 1e-12 in normalised coordinates (not OpenCV's fixed 5 iterations)
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import ClassVar
@@ -41,6 +42,7 @@ from .base import ModelError, normalize, register
 UNDISTORT_TOL = 1e-12      # residual of the distortion map at the solution, normalised units
 
 
+@functools.lru_cache(maxsize=256)
 def brown_radius_limit(k1: float, k2: float, k3: float = 0.0) -> float:
     """First normalised radius where ``r (1 + k1 r² + k2 r⁴ + k3 r⁶)`` stops increasing.
 
@@ -63,6 +65,25 @@ def brown_distort(x: np.ndarray, y: np.ndarray, k1: float, k2: float, k3: float,
     yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
     a, b, c, d = _brown_jacobian(x, y, radial, r2, k1, k2, k3, p1, p2)
     return xd, yd, a * d - b * c
+
+
+def brown_param_jacobian(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Derivatives of (x_d, y_d) w.r.t. (k1, k2, k3, p1, p2) at x, y (N,): two (N, 5)."""
+    r2 = x * x + y * y
+    r4 = r2 * r2
+    xy2 = 2 * x * y
+    dx = np.stack([x * r2, x * r4, x * r4 * r2, xy2, r2 + 2 * x * x], axis=1)
+    dy = np.stack([y * r2, y * r4, y * r4 * r2, r2 + 2 * y * y, xy2], axis=1)
+    return dx, dy
+
+
+def brown_point_jacobian(x, y, k1, k2, k3, p1, p2) -> tuple[np.ndarray, ...]:
+    """(x_d, y_d) (N,) and their Jacobian (a, b, c, d) = ∂(x_d, y_d)/∂(x, y) (N,) each."""
+    r2 = x * x + y * y
+    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    return (xd, yd, *_brown_jacobian(x, y, radial, r2, k1, k2, k3, p1, p2))
 
 
 def _brown_jacobian(x, y, radial, r2, k1, k2, k3, p1, p2):
@@ -168,6 +189,28 @@ class PinholeModel(FieldModel):
     def r_max(self) -> float:
         """Normalised radius where the radial distortion stops being monotonic (or inf)."""
         return brown_radius_limit(self.k1, self.k2, self.k3)
+
+    @quiet
+    def project_jacobian(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pixels (N, 2) of finite points (N, 3) (as :meth:`project`, NaN outside the
+        domain), ∂pixels/∂points (N, 2, 3) px per unit and ∂pixels/∂params (N, 2, 9) in
+        :attr:`param_names` order."""
+        P = np.asarray(points, dtype=float)
+        uv = self.project(P)
+        iz = 1.0 / np.where(P[:, 2] > 0, P[:, 2], 1.0)
+        x, y = P[:, 0] * iz, P[:, 1] * iz
+        xd, yd, a, b, c, d = brown_point_jacobian(x, y, self.k1, self.k2, self.k3, self.p1, self.p2)
+        dxy = np.zeros((len(P), 2, 3))               # ∂(x, y)/∂P
+        dxy[:, 0, 0] = dxy[:, 1, 1] = iz
+        dxy[:, 0, 2], dxy[:, 1, 2] = -x * iz, -y * iz
+        f = np.array([self.fx, self.fy])[None, :, None]
+        JX = f * (np.stack([a, b, c, d], axis=1).reshape(-1, 2, 2) @ dxy)
+        dkx, dky = brown_param_jacobian(x, y)
+        Jp = np.zeros((len(P), 2, 9))
+        Jp[:, 0, 0], Jp[:, 1, 1], Jp[:, 0, 2], Jp[:, 1, 3] = xd, yd, 1.0, 1.0
+        Jp[:, 0, 4:] = self.fx * dkx[:, [0, 1, 3, 4, 2]]
+        Jp[:, 1, 4:] = self.fy * dky[:, [0, 1, 3, 4, 2]]
+        return uv, JX, Jp
 
     # --- geometry -------------------------------------------------------------------
     @quiet

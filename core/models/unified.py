@@ -41,7 +41,8 @@ import numpy as np
 
 from ._parametric import FieldModel, quiet, scaled_points
 from .base import ModelError, normalize, register
-from .pinhole import brown_distort, brown_radius_limit, brown_undistort
+from .pinhole import (brown_distort, brown_param_jacobian, brown_point_jacobian, brown_radius_limit,
+                      brown_undistort)
 
 XI_MAX = 2.0
 COS_MARGIN = 1e-9
@@ -89,6 +90,35 @@ class UnifiedModel(FieldModel):
         return -self.xi if self.xi <= 1 else -1.0 / self.xi
 
     # --- geometry -------------------------------------------------------------------
+    @quiet
+    def project_jacobian(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pixels (N, 2) of finite points (N, 3) (as :meth:`project`, NaN outside the
+        domain), ∂pixels/∂points (N, 2, 3) px per unit and ∂pixels/∂params (N, 2, 9) in
+        :attr:`param_names` order. Uses (x, y) = (X, Y) / (Z + ξ|X|)."""
+        P = np.asarray(points, dtype=float)
+        uv = self.project(P)
+        n = np.linalg.norm(P, axis=1)
+        D = P[:, 2] + self.xi * n
+        D = np.where(D > 0, D, 1.0)
+        x, y = P[:, 0] / D, P[:, 1] / D
+        # ∂D/∂P = ξ P/|X| + e_z;  ∂x/∂P = e_x / D − x ∂D/∂P / D
+        dD = self.xi * P / np.where(n > 0, n, 1.0)[:, None]
+        dD[:, 2] += 1.0
+        dxy = -np.stack([x, y], axis=1)[:, :, None] * dD[:, None, :] / D[:, None, None]
+        dxy[:, 0, 0] += 1.0 / D
+        dxy[:, 1, 1] += 1.0 / D
+        xd, yd, a, b, c, d = brown_point_jacobian(x, y, self.k1, self.k2, 0.0, self.p1, self.p2)
+        A = np.stack([a, b, c, d], axis=1).reshape(-1, 2, 2)
+        f = np.array([self.fx, self.fy])[None, :, None]
+        JX = f * (A @ dxy)
+        dkx, dky = brown_param_jacobian(x, y)
+        Jp = np.zeros((len(P), 2, 9))
+        Jp[:, :, 0] = f[:, :, 0] * (A @ (-np.stack([x, y], axis=1) * (n / D)[:, None])[:, :, None])[:, :, 0]
+        Jp[:, 0, 1], Jp[:, 1, 2], Jp[:, 0, 3], Jp[:, 1, 4] = xd, yd, 1.0, 1.0
+        Jp[:, 0, 5:] = self.fx * dkx[:, [0, 1, 3, 4]]
+        Jp[:, 1, 5:] = self.fy * dky[:, [0, 1, 3, 4]]
+        return uv, JX, Jp
+
     @quiet
     def project(self, points: np.ndarray) -> np.ndarray:
         """points (N, 3) camera frame -> pixels (N, 2); NaN outside the valid domain."""
