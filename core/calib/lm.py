@@ -43,14 +43,6 @@ class LMFit:
     schur: np.ndarray
 
 
-def _skew_rows(v: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) cross-product matrices [v]ₓ of v (N, 3)."""
-    S = np.zeros(v.shape[:1] + (3, 3))
-    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
-    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
-    return S
-
-
 class _Problem:
     """Residuals and block normal equations of one data set; obs sorted by image."""
 
@@ -61,6 +53,7 @@ class _Problem:
         self.fix_model = fix_model
         self.K = int(image_index.max()) + 1
         self.starts = np.searchsorted(image_index, np.arange(self.K))
+        self.ends = np.append(self.starts[1:], len(image_index))
 
     def residuals(self, model, R, t, jacobians: bool):
         RX = np.einsum("nij,nj->ni", R[self.idx], self.X)
@@ -84,41 +77,50 @@ class _Problem:
         return cost, (1 + z) ** -0.25
 
     def normal(self, model, R, t):
-        """(cost, U (P,P), W (K,P,6), V (K,6,6), gc (P,), gk (K,6)) at a state."""
+        """(cost, U (P,P), W (K,P,6), V (K,6,6), gc (P,), gk (K,6)) at a state; U, W, gc
+        are None when the model is fixed."""
         r, bad, RX, JX, Jp = self.residuals(model, R, t, True)
         cost, sw = self.robust(r)
-        Jpose = np.concatenate([-JX @ _skew_rows(RX), JX], axis=2)       # (N, 2, 6)
-        scale = np.where(bad, 0.0, 1.0)[:, None, None]
+        # ∂/∂δ of (exp([δ]ₓ) R) X at δ = 0 is −[R X]ₓ: row a of JX gives (R X) × a
+        blocks = [np.cross(RX[:, None, :], JX), JX]
+        if not self.fix_model:
+            blocks.insert(0, np.where(np.isfinite(Jp), Jp, 0.0))
+        J = np.concatenate(blocks, axis=2)                             # (N, 2, P + 6)
+        scale = np.where(bad, 0.0, 1.0)[:, None]
         if self.w is not None:
-            scale = scale * self.w[:, :, None]
+            scale = scale * self.w
         if sw is not None:
-            r = r * sw
-            scale = scale * sw[:, :, None]
-        Jpose = Jpose * scale
-        V = np.add.reduceat(np.einsum("nri,nrj->nij", Jpose, Jpose), self.starts)
-        gk = np.add.reduceat(np.einsum("nri,nr->ni", Jpose, r), self.starts)
+            r, scale = r * sw, scale * sw
+        J = (J * scale[:, :, None]).reshape(2 * len(r), -1)
+        r = r.ravel()
+        n = J.shape[1]
+        M = np.empty((self.K, n, n))
+        g = np.empty((self.K, n))
+        for k, (a, b) in enumerate(zip(2 * self.starts, 2 * self.ends)):
+            M[k] = J[a:b].T @ J[a:b]
+            g[k] = J[a:b].T @ r[a:b]
+        P = n - 6
+        V, gk = M[:, P:, P:], g[:, P:]
         if self.fix_model:
             return cost, None, None, V, None, gk
-        Jp = Jp * scale
-        Jp[~np.isfinite(Jp)] = 0.0
-        U = np.einsum("nri,nrj->ij", Jp, Jp)
-        W = np.add.reduceat(np.einsum("nri,nrj->nij", Jp, Jpose), self.starts)
-        return cost, U, W, V, Jp.reshape(-1, Jp.shape[2]).T @ r.ravel(), gk
+        return cost, M[:, :P, :P].sum(0), M[:, :P, P:], V, g[:, :P].sum(0), gk
 
 
 def _schur(U, W, V, gc, gk, lam):
-    """Damped steps (δθ (P,), δposes (K, 6)) and the undamped Schur complement."""
-    Vd = V + lam * np.einsum("kii->ki", V)[:, :, None] * np.eye(6) + 1e-12 * np.eye(6)
-    Vi = np.linalg.inv(Vd)
+    """Damped steps (δθ (P,), δposes (K, 6)), the decrease of the linear model they
+    predict, and the undamped Schur complement S (P, P)."""
+    Dv = np.einsum("kii->ki", V) + 1e-12
+    Vi = np.linalg.inv(V + lam * Dv[:, :, None] * np.eye(6))
     if U is None:
-        return None, -np.einsum("kij,kj->ki", Vi, gk), None
+        dk = -np.einsum("kij,kj->ki", Vi, gk)
+        return None, dk, 0.5 * float(np.sum(lam * Dv * dk * dk - gk * dk)), None
     WVi = W @ Vi                                                       # (K, P, 6)
     S = U - np.einsum("kpi,kqi->pq", WVi, W)
-    Sd = S + lam * np.diag(np.diag(U)) + 1e-12 * np.eye(len(U))
-    rhs = -(gc - np.einsum("kpi,ki->p", WVi, gk))
-    dc = np.linalg.solve(Sd, rhs)
+    Du = np.diag(U) + 1e-12
+    dc = np.linalg.solve(S + lam * np.diag(Du), -(gc - np.einsum("kpi,ki->p", WVi, gk)))
     dk = -np.einsum("kij,kj->ki", Vi, gk + np.einsum("kpi,p->ki", W, dc))
-    return dc, dk, S
+    pred = 0.5 * float(np.sum(lam * Dv * dk * dk - gk * dk) + np.sum(lam * Du * dc * dc - gc * dc))
+    return dc, dk, pred, S
 
 
 def _step(model, R, t, dc, dk):
@@ -128,7 +130,7 @@ def _step(model, R, t, dc, dk):
 
 def levenberg_marquardt(model, pixels, points, image_index, R, t, *, weights=None,
                         loss="linear", f_scale=1.0, fix_model=False, max_iter=200,
-                        ftol=1e-12, xtol=1e-12, cancel=None) -> LMFit:
+                        ftol=1e-10, xtol=1e-12, cancel=None) -> LMFit:
     """Refine ``model`` and poses R (K,3,3), t (K,3) on observations pixels (N,2) of
     target points (N,3) in image ``image_index`` (N,) (non-decreasing, every image
     0..K-1 present). loss: "linear" or "soft_l1" (scale ``f_scale`` px). Stops when a
@@ -144,7 +146,7 @@ def levenberg_marquardt(model, pixels, points, image_index, R, t, *, weights=Non
         if is_cancelled(cancel):
             raise Cancelled("cancelled")
         nit += 1
-        dc, dk, S = _schur(*blocks, lam)
+        dc, dk, pred, S = _schur(*blocks, lam)
         try:
             m2, R2, t2 = _step(model, R, t, dc, dk)
             cost2 = prob.robust(prob.residuals(m2, R2, t2, False)[0])[0]
@@ -155,7 +157,8 @@ def levenberg_marquardt(model, pixels, points, image_index, R, t, *, weights=Non
             if lam > 1e12:
                 break
             continue
-        lam, nu = max(lam / 3, 1e-15), 2.0
+        gain = (cost - cost2) / pred if pred > 0 else 1.0          # Nielsen's update
+        lam, nu = max(lam * max(1 / 3, 1 - (2 * gain - 1) ** 3), 1e-15), 2.0
         step = np.linalg.norm(dk) if dc is None else np.hypot(np.linalg.norm(dk), np.linalg.norm(dc))
         ref = np.sqrt(np.sum(t2 * t2) + R2.shape[0] + (0 if dc is None else np.sum(m2.params() ** 2)))
         done = cost - cost2 <= ftol * cost or step <= xtol * (xtol + ref)
@@ -164,6 +167,6 @@ def levenberg_marquardt(model, pixels, points, image_index, R, t, *, weights=Non
         if done:
             break
     if not fix_model:
-        S = _schur(*blocks, 0.0)[2]
+        S = _schur(*blocks, 0.0)[3]
     return LMFit(model, R, t, cost, 2 * len(pixels), nit,
                  np.zeros((0, 0)) if fix_model else S)

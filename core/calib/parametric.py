@@ -110,23 +110,27 @@ def _base_model(name: str, f: float, size, xi: float = 1.0) -> object:
     raise CalibrationError(f"unknown parametric model {name!r}; choose one of {', '.join(PARAMETRIC_MODELS)}")
 
 
-def _init_opencv_pinhole(obs: Observations, size):
+def _init_zhang_pinhole(obs: Observations, size):
+    """Distortion-free pinhole start on a planar target (Z = 0): Zhang's closed-form
+    camera matrix from the boards' homographies (``cv2.initCameraMatrix2D``), each
+    board posed by IPPE (``cv2.solvePnP``). None when it does not apply."""
     if not np.allclose(obs.points[:, 2], 0.0):
         return None
-    objs = [obs.of(k)[1].astype(np.float32) for k in range(len(obs.image_ids))]
-    imgs = [obs.of(k)[0].astype(np.float32) for k in range(len(obs.image_ids))]
-    if min(len(o) for o in objs) < 6:
+    views = [obs.of(k) for k in range(len(obs.image_ids))]
+    if min(len(q) for q, _ in views) < 6:
         return None
+    objs = [X.astype(np.float32) for _, X in views]
+    imgs = [q.astype(np.float32) for q, _ in views]
     try:
-        _, K, dist, rvecs, tvecs = cv2.calibrateCamera(objs, imgs, tuple(size), None, None)
-    except cv2.error:
+        K = cv2.initCameraMatrix2D(objs, imgs, tuple(size))
+        model = PinholeModel.from_opencv(K, None, size)
+        poses = [cv2.solvePnP(X, q, K, None, flags=cv2.SOLVEPNP_IPPE) for X, q in zip(objs, imgs)]
+    except (cv2.error, ModelError):
         return None
-    try:
-        model = PinholeModel.from_opencv(K, dist.ravel(), size)
-    except ModelError:
+    if not all(p[0] for p in poses):
         return None
-    R = np.stack([cv2.Rodrigues(r)[0] for r in rvecs])
-    t = np.stack([tv.ravel() for tv in tvecs]).astype(float)
+    R = np.stack([cv2.Rodrigues(p[1])[0] for p in poses])
+    t = np.stack([p[2].ravel() for p in poses]).astype(float)
     return model, R, t
 
 
@@ -145,7 +149,7 @@ def scan_starts(name: str, obs: Observations, size, n_probe: int = 3) -> list:
     xis = XI_STARTS if name == "unified" else (1.0,)
     starts = []
     for xi in xis:
-        for f in np.geomspace(0.15, 3.0, 12) * max(size):
+        for f in np.geomspace(0.15, 3.0, 8) * max(size):
             model = _base_model(name, f, size, xi)
             o, d = model.unproject(px)
             cost, at = 0.0, 0
@@ -201,15 +205,16 @@ def reprojection_residuals(model, obs: Observations, R, t) -> np.ndarray:
     return model.project(transform(R, t, obs.image_index, obs.points)) - obs.pixels
 
 
-def initialise(name: str, obs: Observations, size) -> list:
-    """Starts [(model, R, t)] for parametric model ``name``: OpenCV's calibration for a
-    pinhole camera on a planar target, else the best of :func:`scan_starts` — for the
+def initialise(name: str, obs: Observations, size) -> tuple[list, bool]:
+    """(starts [(model, R, t)], whether their poses are already reprojection poses) for
+    parametric model ``name``: Zhang's for a pinhole
+    camera on a planar target, else the best of :func:`scan_starts` — for the
     unified model the best of each ξ of :data:`XI_STARTS` (its ξ–focal–k1 valley has
     several basins)."""
     if name == "pinhole":
-        got = _init_opencv_pinhole(obs, size)
+        got = _init_zhang_pinhole(obs, size)
         if got is not None:
-            return [got]
+            return [got], True
     picked, seen = [], set()
     for _, model in scan_starts(name, obs, size):
         key = getattr(model, "xi", None)
@@ -223,26 +228,31 @@ def initialise(name: str, obs: Observations, size) -> list:
     if not picked:
         raise CalibrationError(f"could not initialise the {name} model: no start posed "
                                 "every image")
-    return picked
+    return picked, False
 
 
 #: iterations each start of a multi-start fit gets before the best one is finished
-RESTART_ITERS = 30
+RESTART_ITERS = 15
+#: iterations of the poses-only refinement that precedes the full one
+POSE_ITERS = 5
 
 
 def fit_parametric(name: str, obs: Observations, size, *, init=None, loss="linear",
                    f_scale=1.0, reporter: Reporter | None = None) -> LMFit:
     """Initialise (``init``: one start (model, R, t), else :func:`initialise`) and refine:
-    the poses alone first (cheap, robust), then everything; with several starts each is
+    the poses alone first unless the start's are reprojection poses (:data:`POSE_ITERS`
+    iterations, cheap, robust), then everything; with several starts each is
     refined for :data:`RESTART_ITERS` iterations and the lowest cost finished."""
-    starts = [init] if init is not None else initialise(name, obs, size)
+    starts, posed = ([init], False) if init is not None else initialise(name, obs, size)
     if reporter:
         reporter.step(f"{name}: initialised")
     kw = dict(loss=loss, f_scale=f_scale, cancel=reporter and reporter.cancel)
     fits = []
     for model, R, t in starts:
-        posed = bundle_reprojection(model, obs, R, t, fix_model=True, **kw)
-        fits.append(bundle_reprojection(posed.model, obs, posed.R, posed.t,
+        if not posed:
+            fit = bundle_reprojection(model, obs, R, t, fix_model=True, max_iter=POSE_ITERS, **kw)
+            R, t = fit.R, fit.t
+        fits.append(bundle_reprojection(model, obs, R, t,
                                         max_iter=300 if len(starts) == 1 else RESTART_ITERS, **kw))
     fit = min(fits, key=lambda f: f.cost)
     if len(starts) > 1:

@@ -116,6 +116,14 @@ class FieldModel(ParametricModel):
                 np.where(inside, (q[:, 1] - self.cy) / self.fy, np.nan))
 
 
+@functools.lru_cache(maxsize=4)
+def _base_grid(scale: float) -> np.ndarray:
+    """The dense and log-spaced sample points of (0, scale] (read only)."""
+    g = np.concatenate([np.linspace(0.0, scale, 4097)[1:], np.geomspace(scale * 1e-12, scale, 600)])
+    g.setflags(write=False)
+    return g
+
+
 def smallest_positive_root(coeffs: list[float], scale: float = 1e4) -> float:
     """Smallest s > 0 where the polynomial ``p(s) = sum(c_i s**i)`` stops being positive.
 
@@ -129,6 +137,8 @@ def smallest_positive_root(coeffs: list[float], scale: float = 1e4) -> float:
     the root of a polynomial tending to -inf is found by doubling.
     """
     c = np.asarray(coeffs, dtype=float)
+    if c[0] > 0 and np.all(c[1:] >= 0):
+        return math.inf                     # p(s) ≥ c0 > 0 for every s > 0
     poly = np.polynomial.Polynomial(c)
     cands = []
     with np.errstate(all="ignore"):
@@ -142,9 +152,7 @@ def smallest_positive_root(coeffs: list[float], scale: float = 1e4) -> float:
                 z = np.polynomial.Polynomial(z).roots()
                 z = z[np.isfinite(z) & (np.abs(np.imag(z)) <= 1e-9 * (1 + np.abs(z)))].real
                 cands.extend(z[z > 0])
-        grid = np.unique(np.concatenate([np.linspace(0.0, scale, 4097)[1:],
-                                         np.geomspace(scale * 1e-12, scale, 600),
-                                         np.asarray(cands, dtype=float)]))
+        grid = np.unique(np.concatenate([_base_grid(scale), np.asarray(cands, dtype=float)]))
         vals = poly(grid)
 
         def p(s):
