@@ -17,7 +17,7 @@ REPORT_COLUMNS = [("model", "model", "s"), ("kind", "kind", "s"), ("rms_px", "RM
 
 
 def register(sub) -> None:
-    from core.calib.compare import MODELS
+    from core.calib.names import MODELS
 
     p = sub.add_parser("calibrate", help="calibrate one model and store it in the session")
     p.add_argument("session", help="a NAME.raycal session")

@@ -16,7 +16,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from core.calib.compare import MODELS, compare_models
+    from core.calib.names import MODELS
+    from core.calib.compare import compare_models
 
     check_report_path(args.report)
     session = open_session(args.session)

@@ -19,26 +19,26 @@ Synopsis::
     o, d, n = fit_rays(table, R_all, t_all, "noncentral")
     cal = calibrate_generic(matches, "axial", image_size=(w, h))
 """
-from core.calib.bundle import (BundleError, BundleResult, RayCovariance, RayProblem, RayState,
-                               bundle_adjust, covariance, jacobian)
-from core.calib.chain import bundle_problem, calibrate_generic
-from core.calib.degeneracy import DegenerateConfiguration
-from core.calib.errors import CalibrationError
-from core.calib.linear_axial import axial_3d, axial_planar, axial_planar_two_views
-from core.calib.linear_base import LinearResult
-from core.calib.linear_central import central_3d, central_planar
-from core.calib.linear_noncentral import noncentral_3d, noncentral_planar
-from core.calib.nullity import NullityReport, nullity_report
-from core.calib.options import ChainOptions
-from core.calib.outliers import detect_outliers, flag_outliers, robust_sigma
-from core.calib.pixels import PixelTable, build_pixel_table
-from core.calib.pose import pose_from_rays, pose_from_rays_ransac
-from core.calib.pushbroom import PushbroomFit, calibrate_pushbroom
-from core.calib.ransac import ransac
-from core.calib.rays import fit_ray_axial, fit_ray_noncentral, fit_rays, fit_rays_central
-from core.calib.record import ChainRecord, ParametricRecord
-from core.calib.reprojection import reprojection_weights
-from core.calib.result import Calibration, ChainStep
+#: public name → the submodule that defines it (imported on first use, PEP 562, so
+#: that ``import core.calib.parametric`` does not load the generic pipeline)
+_WHERE = {
+    "BundleError": "bundle", "BundleResult": "bundle", "Calibration": "result",
+    "CalibrationError": "errors", "ChainOptions": "options", "ChainRecord": "record",
+    "ChainStep": "result", "DegenerateConfiguration": "degeneracy",
+    "LinearResult": "linear_base", "NullityReport": "nullity", "ParametricRecord": "record",
+    "PixelTable": "pixels", "PushbroomFit": "pushbroom", "RayCovariance": "bundle",
+    "RayProblem": "bundle", "RayState": "bundle", "axial_3d": "linear_axial",
+    "axial_planar": "linear_axial", "axial_planar_two_views": "linear_axial",
+    "build_pixel_table": "pixels", "bundle_adjust": "bundle", "bundle_problem": "chain",
+    "calibrate_generic": "chain", "calibrate_pushbroom": "pushbroom",
+    "central_3d": "linear_central", "central_planar": "linear_central", "covariance": "bundle",
+    "detect_outliers": "outliers", "fit_ray_axial": "rays", "fit_ray_noncentral": "rays",
+    "fit_rays": "rays", "fit_rays_central": "rays", "flag_outliers": "outliers",
+    "jacobian": "bundle", "noncentral_3d": "linear_noncentral",
+    "noncentral_planar": "linear_noncentral", "nullity_report": "nullity",
+    "pose_from_rays": "pose", "pose_from_rays_ransac": "pose", "ransac": "ransac",
+    "reprojection_weights": "reprojection", "robust_sigma": "outliers",
+}
 
 __all__ = [
     "BundleError", "BundleResult", "Calibration", "CalibrationError", "ChainOptions",
@@ -51,3 +51,17 @@ __all__ = [
     "noncentral_3d", "noncentral_planar", "nullity_report", "pose_from_rays",
     "pose_from_rays_ransac", "ransac", "reprojection_weights", "robust_sigma",
 ]
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_WHERE))

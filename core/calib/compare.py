@@ -39,9 +39,9 @@ import numpy as np
 
 from scipy.spatial import cKDTree
 
-from core.calib.chain import calibrate_generic
 from core.calib.errors import CalibrationError
-from core.calib.parametric import PARAMETRIC_MODELS, calibrate_parametric
+from core.calib.names import GENERIC_MODELS, MODELS, PARAMETRIC_MODELS
+from core.calib.parametric import calibrate_parametric
 from core.calib.pose import pose_from_model
 from core.errors import RaycalError
 from core.jobs import Cancelled, Reporter
@@ -49,9 +49,6 @@ from core.matches import MatchSet
 from core.models import GenericModel
 from core.models.generic import search_project
 
-GENERIC_MODELS = ("generic-central", "generic-axial", "generic-noncentral")
-#: All model names, simplest first (the order used to break near-ties).
-MODELS = PARAMETRIC_MODELS + GENERIC_MODELS
 FOLDS = 5
 MIN_SUPPORT = 3   # training images that must have seen a test observation's pixel
 CV_CAP = 5.0      # a test observation without a prediction counts as this × the median error
@@ -75,6 +72,8 @@ def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), rob
                                     robust=bool(robust), init_model=init and init.model,
                                     progress=progress, cancel=cancel)
     if model in GENERIC_MODELS:
+        from core.calib.chain import calibrate_generic     # the generic pipeline, on demand
+
         kw = {} if robust is None else {"robust": bool(robust)}
         return calibrate_generic(matches, model.split("-", 1)[1], image_size=size,
                                  exclude=exclude, init=init, progress=progress,

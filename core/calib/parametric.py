@@ -18,6 +18,7 @@ Frames: the model frame is the camera frame (centre at the origin, z forward);
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -28,6 +29,7 @@ from core.calib import pose
 from core.calib.determinacy import parametric_warnings
 from core.calib.errors import CalibrationError
 from core.calib.lm import LMFit, levenberg_marquardt
+from core.calib.names import PARAMETRIC_MODELS
 from core.calib.pose import INVISIBLE_PX
 from core.calib.record import ParametricRecord
 from core.calib.result import Calibration
@@ -37,8 +39,8 @@ from core.jobs import Reporter
 from core.matches import MatchSet, observation_weights
 from core.models import FisheyeModel, PinholeModel, UnifiedModel
 from core.models.base import ModelError
+from core.threads import blas_threads
 
-PARAMETRIC_MODELS = ("pinhole", "fisheye", "unified")
 
 
 @dataclass(frozen=True)
@@ -186,6 +188,42 @@ def poses_for(model, obs: Observations) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([p[0] for p in poses]), np.stack([p[1] for p in poses])
 
 
+class GammaUnified:
+    """A unified model seen by the optimiser through γ = f / (1 + ξ) instead of f.
+
+    Along Mei's ξ–focal valley the image near the axis keeps f / (1 + ξ): with γ in
+    place of (fx, fy) a step in ξ no longer drags the focal lengths, so the valley's
+    main direction becomes a coordinate axis. params(): (ξ, γx, γy, cx, cy, k1, k2,
+    p1, p2); project / project_jacobian as the wrapped model's, the Jacobian mapped
+    by the chain rule.
+    """
+
+    def __init__(self, model: UnifiedModel):
+        self.model = model
+
+    def params(self) -> np.ndarray:
+        p = self.model.params().copy()
+        p[1:3] /= 1.0 + p[0]
+        return p
+
+    def with_params(self, v) -> "GammaUnified":
+        p = np.array(v, dtype=float)
+        p[1:3] *= 1.0 + p[0]
+        return GammaUnified(self.model.with_params(p))
+
+    def project(self, points):
+        return self.model.project(points)
+
+    def project_jacobian(self, points):
+        uv, JX, Jp = self.model.project_jacobian(points)
+        xi = self.model.xi
+        g = np.array([self.model.fx, self.model.fy]) / (1.0 + xi)
+        Jq = Jp.copy()
+        Jq[:, :, 0] += Jp[:, :, 1:3] @ g             # ∂f/∂ξ = γ at fixed γ
+        Jq[:, :, 1:3] *= 1.0 + xi
+        return uv, JX, Jq
+
+
 # --- bundle adjustment -------------------------------------------------------------------
 def bundle_reprojection(model, obs: Observations, R, t, *, loss="linear", f_scale=1.0,
                         fix_model=False, max_iter=300, cancel=None) -> LMFit:
@@ -195,9 +233,12 @@ def bundle_reprojection(model, obs: Observations, R, t, *, loss="linear", f_scal
     refines the poses only. Tolerances are tight (noise-free data converge to ~1e-12
     px); ``max_iter`` bounds the work in flat valleys such as the unified model's
     ξ–focal–k1 trade-off."""
-    return levenberg_marquardt(model, obs.pixels, obs.points, obs.image_index, R, t,
-                               weights=obs.weights, loss=loss, f_scale=f_scale,
-                               fix_model=fix_model, max_iter=max_iter, cancel=cancel)
+    wrap = isinstance(model, UnifiedModel)
+    fit = levenberg_marquardt(GammaUnified(model) if wrap else model, obs.pixels, obs.points,
+                              obs.image_index, R, t, weights=obs.weights, loss=loss,
+                              f_scale=f_scale, fix_model=fix_model, max_iter=max_iter,
+                              cancel=cancel)
+    return dataclasses.replace(fit, model=fit.model.model) if wrap else fit
 
 
 def reprojection_residuals(model, obs: Observations, R, t) -> np.ndarray:
@@ -232,7 +273,7 @@ def initialise(name: str, obs: Observations, size) -> tuple[list, bool]:
 
 
 #: iterations each start of a multi-start fit gets before the best one is finished
-RESTART_ITERS = 15
+RESTART_ITERS = 100
 #: iterations of the poses-only refinement that precedes the full one
 POSE_ITERS = 5
 
@@ -291,7 +332,9 @@ def calibrate_parametric(matches: MatchSet, name: str, *, image_size=None, exclu
             init = (init_model, *poses_for(init_model, obs))
         except (RaycalError, np.linalg.LinAlgError):
             init = None
-    fit = fit_parametric(name, obs, size, init=init, loss=loss, f_scale=f_scale, reporter=rep)
+    with blas_threads(9 + 6 * len(obs.image_ids)):        # ≤ 9 intrinsics, 6 per pose
+        fit = fit_parametric(name, obs, size, init=init, loss=loss, f_scale=f_scale,
+                             reporter=rep)
     model, R, t = fit.model, fit.R, fit.t
     res = reprojection_residuals(model, obs, R, t)
     n_params = len(model.params()) + 6 * len(obs.image_ids)

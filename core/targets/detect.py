@@ -80,6 +80,7 @@ from core.targets.imageio import load_gray
 from core.targets.rectify import find_chessboard_rectified
 from core.targets.refine import refine_grid
 from core.targets.targets import Charuco, Chessboard, CircleGrid, Target, TargetError
+from core.threads import one_thread_per_worker
 
 STATUSES = ("ok", "partial", "no target", "unreadable", "too small", "error")
 USABLE = ("ok", "partial")
@@ -373,6 +374,7 @@ def _charuco_window(px, ids, target: Charuco) -> int:
 # --- many images ------------------------------------------------------------------------------
 def _init_worker() -> None:
     cv2.setNumThreads(1)
+    one_thread_per_worker()
 
 
 _POOL: dict = {}
