@@ -203,7 +203,7 @@ def main():
     a = ap.parse_args()
     work = Path(a.work or tempfile.mkdtemp(prefix="raycal-paramspeed-"))
     work.mkdir(parents=True, exist_ok=True)
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    env = {"PYTHONPATH": str(Path(__file__).resolve().parents[1]), **os.environ}
     data = []
     for name in a.sets.split(","):
         kind = SETS[name][0]

@@ -57,6 +57,46 @@ def test_unified_noise_free_fit_reproduces_the_projection(camera_type):
     assert cal.p95_px() < 0.05
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("xi", [0.6, 1.5])
+def test_unified_recovers_a_xi_far_from_the_parabolic_start(xi):
+    """Noise-free unified data with a ξ that a start at ξ = 1 misses (it ends in the
+    ξ–focal–k1 valley at 1.5 px for ξ = 1.5, at 0.03 px for ξ = 0.6): the ξ scan of the
+    start and the refinement of each start recover the camera exactly."""
+    fov = min(220.0, 2 * np.degrees(np.arccos(-min(xi, 1 / xi))) - 10)
+    cam = make_camera("hyperbolic", seed=3, xi=xi, fov_deg=fov)
+    ms, R, t = scene(cam, 8, seed=3)
+    cal = calibrate_parametric(ms, "unified")
+    assert cal.rms_px() < 1e-6
+    got = dict(zip(cal.model.param_names, cal.model.params()))
+    for n, want in zip(cam.param_names, cam.params()):
+        assert got[n] == pytest.approx(want, rel=1e-6, abs=1e-7), n
+
+
+def test_lm_jacobians_match_finite_differences():
+    """The analytic ∂pixels/∂points and ∂pixels/∂params the bundle adjustment uses."""
+    rng = np.random.default_rng(4)
+    P = rng.normal(size=(40, 3)) * [0.5, 0.5, 0.2] + [0, 0, 1.5]
+    cams = [make_camera("pinhole", seed=2, k3=0.001, p1=0.001, p2=-0.002),
+            make_camera("fisheye", seed=2, fov_deg=170.0),
+            make_camera("hyperbolic", seed=2).with_params(
+                [0.8, 300, 305, 320, 240, -0.05, 0.01, 0.001, -0.001])]
+    for cam in cams:
+        uv, JX, Jp = cam.project_jacobian(P)
+        assert np.allclose(uv, cam.project(P), equal_nan=True)
+        ok = np.isfinite(uv).all(axis=1)
+        assert ok.sum() > 30
+        h = 1e-6
+        nX = np.stack([(cam.project(P + h * e) - cam.project(P - h * e)) / (2 * h)
+                       for e in np.eye(3)], axis=-1)
+        p0 = cam.params()
+        steps = h * np.maximum(1.0, np.abs(p0))
+        nP = np.stack([(cam.with_params(p0 + s * e).project(P) - cam.with_params(p0 - s * e)
+                        .project(P)) / (2 * s) for s, e in zip(steps, np.eye(len(p0)))], axis=-1)
+        assert np.allclose(JX[ok], nX[ok], rtol=1e-5, atol=1e-5 * np.abs(nX[ok]).max()), cam.name
+        assert np.allclose(Jp[ok], nP[ok], rtol=1e-5, atol=1e-5 * np.abs(nP[ok]).max()), cam.name
+
+
 @pytest.mark.parametrize("camera_type,model", [("pinhole", "pinhole"), ("fisheye", "fisheye")])
 def test_noise_rms_matches_statistical_expectation(camera_type, model):
     sigma = 0.5
