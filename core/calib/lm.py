@@ -21,11 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from core.calib.errors import CalibrationError
+from core.calib.pose import INVISIBLE_PX
 from core.jobs import Cancelled, is_cancelled
 from core.models.base import ModelError
-
-#: residual (px) given to an observation the model cannot image, as the old fit did
-INVISIBLE_PX = 1e3
 
 
 @dataclass(frozen=True)
@@ -137,16 +136,16 @@ def levenberg_marquardt(model, pixels, points, image_index, R, t, *, weights=Non
     step lowers the cost by less than ``ftol`` relatively, moves the parameters by less
     than ``xtol`` relatively, or after ``max_iter`` iterations."""
     if np.any(np.diff(image_index) < 0):
-        raise ValueError("image_index must be sorted")
+        raise CalibrationError("levenberg_marquardt: observations must be grouped by image")
     prob = _Problem(np.asarray(pixels, float), np.asarray(points, float),
                     np.asarray(image_index), weights, loss, f_scale, fix_model)
     cost, *blocks = prob.normal(model, R, t)
-    lam, nu, nit, S = 1e-3, 2.0, 0, None
+    lam, nu, nit = 1e-3, 2.0, 0
     while nit < max_iter:
         if is_cancelled(cancel):
             raise Cancelled("cancelled")
         nit += 1
-        dc, dk, pred, S = _schur(*blocks, lam)
+        dc, dk, pred, _ = _schur(*blocks, lam)
         try:
             m2, R2, t2 = _step(model, R, t, dc, dk)
             cost2 = prob.robust(prob.residuals(m2, R2, t2, False)[0])[0]
@@ -162,11 +161,9 @@ def levenberg_marquardt(model, pixels, points, image_index, R, t, *, weights=Non
         step = np.linalg.norm(dk) if dc is None else np.hypot(np.linalg.norm(dk), np.linalg.norm(dc))
         ref = np.sqrt(np.sum(t2 * t2) + R2.shape[0] + (0 if dc is None else np.sum(m2.params() ** 2)))
         done = cost - cost2 <= ftol * cost or step <= xtol * (xtol + ref)
-        model, R, t, cost = m2, R2, t2, cost2
+        model, R, t = m2, R2, t2
         cost, *blocks = prob.normal(model, R, t)
         if done:
             break
-    if not fix_model:
-        S = _schur(*blocks, 0.0)[3]
-    return LMFit(model, R, t, cost, 2 * len(pixels), nit,
-                 np.zeros((0, 0)) if fix_model else S)
+    S = np.zeros((0, 0)) if fix_model else _schur(*blocks, 0.0)[3]
+    return LMFit(model, R, t, cost, 2 * len(pixels), nit, S)
