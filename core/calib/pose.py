@@ -35,7 +35,6 @@ Synopsis::
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from core.calib.degeneracy import DegenerateConfiguration, null_space_svd, numerical_nullity
@@ -113,6 +112,8 @@ def refine_pose_rays(R, t, o, d, Q, loss: str = "linear", f_scale: float = 1.0):
 
     Returns (R, t, cost = RMS ray–point distance in target units).
     """
+    from scipy.optimize import least_squares      # loads slowly: only when a pose is refined
+
     def fun(v):
         Rk = Rotation.from_rotvec(v[:3]).as_matrix() @ R
         return ray_point_residuals(Rk, v[3:] + t, o, d, Q).ravel()
@@ -269,6 +270,8 @@ def refine_pose_pixels(model, pixels, points, R, t):
     """Reprojection-error refinement of one pose (R (3,3), t (3,)) with the model fixed
     (Levenberg–Marquardt on the pose vector); an unimageable point's residual is
     ``INVISIBLE_PX``. Returns (R, t)."""
+    from scipy.optimize import least_squares
+
     def res(v):
         Rk, tk = poses_from_vectors(v)
         q = model.project(points @ Rk[0].T + tk[0])

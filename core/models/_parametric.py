@@ -18,7 +18,6 @@ import numbers
 from typing import Callable, ClassVar
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .base import ModelError, ParametricModel, as_points, check_image_size
 
@@ -139,6 +138,8 @@ def smallest_positive_root(coeffs: list[float], scale: float = 1e4) -> float:
     c = np.asarray(coeffs, dtype=float)
     if c[0] > 0 and np.all(c[1:] >= 0):
         return math.inf                     # p(s) ≥ c0 > 0 for every s > 0
+    from scipy.optimize import brentq      # scipy.optimize loads slowly: only when needed
+
     poly = np.polynomial.Polynomial(c)
     cands = []
     with np.errstate(all="ignore"):

@@ -44,7 +44,6 @@ from functools import cached_property
 from typing import Callable, ClassVar
 
 import numpy as np
-from scipy.interpolate import CloughTocher2DInterpolator
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from .base import KINDS, CameraModel, ModelError, as_points, check_image_size, normalize, register
@@ -383,7 +382,9 @@ class GenericModel(CameraModel):
         return np.column_stack([o, d])
 
     @cached_property
-    def _interp(self) -> CloughTocher2DInterpolator:
+    def _interp(self):
+        from scipy.interpolate import CloughTocher2DInterpolator   # heavy: on first use
+
         ip = CloughTocher2DInterpolator(self._tri, self._values, fill_value=np.nan)
         # Replace scipy's curvature-minimising gradient estimate (O(h^2) accurate) by
         # local cubic least-squares fits: an order of magnitude more accurate rays.
