@@ -105,9 +105,8 @@ def session_for(name: str, work: Path) -> Path:
     if SETS[name][1] is None:
         save_session(path, Session(matches=sim_pinhole()))
     else:
-        subprocess.run([sys.executable, "-m", "app.cli", "detect", str(DATA / name / "images"),
-                        "--target", f"chessboard:{SETS[name][1]}:1mm", "-o", str(path)],
-                       check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        wall([sys.executable, "-m", "app.cli", "detect", str(DATA / name / "images"),
+              "--target", f"chessboard:{SETS[name][1]}:1mm", "-o", str(path.resolve())])
     return path
 
 
@@ -137,8 +136,11 @@ def best_of(fn, repeat: int) -> float:
 
 
 def wall(cmd, env=None) -> float:
+    """Wall time (s) of a command run outside the repository (``-m`` would otherwise
+    import the current folder's code, not PYTHONPATH's)."""
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
+                   cwd=tempfile.gettempdir())
     return time.perf_counter() - t0
 
 
@@ -201,7 +203,7 @@ def main():
     ap.add_argument("--no-cli", action="store_true")
     ap.add_argument("--no-busy", action="store_true")
     a = ap.parse_args()
-    work = Path(a.work or tempfile.mkdtemp(prefix="raycal-paramspeed-"))
+    work = Path(a.work or tempfile.mkdtemp(prefix="raycal-paramspeed-")).resolve()
     work.mkdir(parents=True, exist_ok=True)
     env = {"PYTHONPATH": str(Path(__file__).resolve().parents[1]), **os.environ}
     data = []
