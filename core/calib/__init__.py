@@ -19,6 +19,10 @@ Synopsis::
     o, d, n = fit_rays(table, R_all, t_all, "noncentral")
     cal = calibrate_generic(matches, "axial", image_size=(w, h))
 """
+# ``ransac`` names a submodule too: importing that submodule would bind the module to the
+# package attribute and hide the function from __getattr__, so the function is bound now
+from core.calib.ransac import ransac  # light: numpy and the linear solvers
+
 #: public name → the submodule that defines it (imported on first use, PEP 562, so
 #: that ``import core.calib.parametric`` does not load the generic pipeline)
 _WHERE = {
@@ -36,7 +40,7 @@ _WHERE = {
     "fit_rays": "rays", "fit_rays_central": "rays", "flag_outliers": "outliers",
     "jacobian": "bundle", "noncentral_3d": "linear_noncentral",
     "noncentral_planar": "linear_noncentral", "nullity_report": "nullity",
-    "pose_from_rays": "pose", "pose_from_rays_ransac": "pose", "ransac": "ransac",
+    "pose_from_rays": "pose", "pose_from_rays_ransac": "pose",
     "reprojection_weights": "reprojection", "robust_sigma": "outliers",
 }
 
