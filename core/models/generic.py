@@ -51,7 +51,6 @@ from functools import cached_property
 from typing import ClassVar
 
 import numpy as np
-from scipy.interpolate import CloughTocher2DInterpolator
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from ._ct import CTPatches, barycentric_transforms
@@ -276,7 +275,9 @@ class GenericModel(CameraModel):
         return np.column_stack([o, d])
 
     @cached_property
-    def _interp(self) -> CloughTocher2DInterpolator:
+    def _interp(self):
+        from scipy.interpolate import CloughTocher2DInterpolator   # heavy: on first use
+
         ip = CloughTocher2DInterpolator(self._tri, self._values, fill_value=np.nan)
         # Replace scipy's curvature-minimising gradient estimate (O(h^2) accurate) by
         # local cubic least-squares fits: an order of magnitude more accurate rays.

@@ -82,6 +82,7 @@ from core.targets.imageio import load_gray
 from core.targets.rectify import find_chessboard_rectified
 from core.targets.refine import refine_grid
 from core.targets.targets import Charuco, Chessboard, CircleGrid, Target, TargetError
+from core.threads import one_thread_per_worker
 
 STATUSES = ("ok", "partial", "no target", "unreadable", "too small", "error")
 USABLE = ("ok", "partial")
@@ -377,7 +378,7 @@ def _init_worker() -> None:
     """One OpenCV and one BLAS thread per worker: the workers are the parallelism (more
     threads per worker only oversubscribe the cores on these small problems)."""
     cv2.setNumThreads(1)
-    threadpool_limits(1)
+    one_thread_per_worker()
 
 
 _POOL: dict = {}
