@@ -44,10 +44,10 @@ from core.calib.errors import CalibrationError
 from core.calib.parametric import PARAMETRIC_MODELS, calibrate_parametric
 from core.calib.pose import pose_from_model
 from core.errors import RaycalError
-from core.jobs import Cancelled, Reporter
 from core.matches import MatchSet
 from core.models import GenericModel
 from core.models.generic import search_project
+from core.pool import run_jobs
 
 GENERIC_MODELS = ("generic-central", "generic-axial", "generic-noncentral")
 #: All model names, simplest first (the order used to break near-ties).
@@ -181,44 +181,103 @@ def cv_score(errors: dict) -> dict:
             "n_test": int(len(e)), "n_unpredicted": int((~good).sum())}
 
 
+def fold_split(ids, folds: int, f: int) -> tuple[list, list]:
+    """(test ids, training ids) of fold ``f``: image i of the sorted ``ids`` in fold i mod
+    ``folds``."""
+    test = [i for j, i in enumerate(ids) if j % folds == f]
+    return test, [i for i in ids if i not in test]
+
+
+def _first_line(e: BaseException) -> str:
+    return str(e).splitlines()[0] if str(e) else type(e).__name__
+
+
+def _fit_job(matches, model, image_size, cancel) -> dict:
+    """The fit of ``model`` on every image → {"calib": Calibration | None, "failed":
+    one-line reason | None, "calib_s": seconds}."""
+    t0 = time.perf_counter()
+    try:
+        calib, why = calibrate(matches, model, image_size=image_size, cancel=cancel), None
+    except (RaycalError, np.linalg.LinAlgError) as e:
+        calib, why = None, _first_line(e)
+    return {"calib": calib, "failed": why, "calib_s": time.perf_counter() - t0}
+
+
+def _fold_job(matches, model, image_size, f, folds, cancel) -> dict:
+    """Fold ``f`` of ``folds``: calibrated from its training images alone, each held-out
+    image then scored (:func:`fold_errors`) → {"errors": image id → (N,) px (all NaN
+    when the fold failed), "unsupported": count, "failed": line | None, "calib_s",
+    "test_s": seconds}."""
+    test, train = fold_split(sorted(im.image_id for im in matches.accepted()), folds, f)
+    errors = {i: np.full(int(matches[i].active_mask.sum()), np.nan) for i in test}
+    out = {"errors": errors, "unsupported": 0, "failed": None, "test_s": 0.0}
+    t0 = time.perf_counter()
+    try:
+        calib = calibrate(matches, model, image_size=image_size, exclude=tuple(test),
+                          cancel=cancel)
+    except (RaycalError, np.linalg.LinAlgError) as e:
+        out.update(failed=f"cross-validation fold {f + 1} of {folds} failed: {_first_line(e)}",
+                   calib_s=time.perf_counter() - t0)
+        return out
+    t1 = time.perf_counter()
+    for i in test:
+        errors[i], thin = fold_errors(matches, model, calib, train, i)
+        out["unsupported"] += thin
+    out.update(calib_s=t1 - t0, test_s=time.perf_counter() - t1)
+    return out
+
+
+def _job(job: tuple, cancel=None) -> dict:
+    """One work item of a comparison, run by :func:`core.pool.run_jobs` (in a worker
+    process or here): ("fit", matches, model, image_size) or ("fold", matches, model,
+    image_size, f, folds)."""
+    if job[0] == "fit":
+        return _fit_job(*job[1:], cancel)
+    return _fold_job(*job[1:], cancel)
+
+
+def _describe(job: tuple, res: dict) -> str:
+    model = job[2]
+    if job[0] == "fit":
+        return (f"{model} failed" if res["failed"] else
+                f"{model} calibrated in {res['calib_s']:.1f} s")
+    return f"{model}: fold {job[4] + 1}/{job[5]}" + (" failed" if res["failed"] else "")
+
+
+def _cv_summary(fold_results: list[dict]) -> dict:
+    """:func:`cross_validate`'s result from the folds' :func:`_fold_job` results."""
+    errors = {i: e for r in fold_results for i, e in r["errors"].items()}
+    failed = [r["failed"] for r in fold_results if r["failed"]]
+    return {**cv_score(errors), "n_unsupported": sum(r["unsupported"] for r in fold_results),
+            "failed_folds": failed, "errors": dict(sorted(errors.items())),
+            "fold_times_s": [(r["calib_s"], r["test_s"]) for r in fold_results]}
+
+
+def _fold_jobs(matches, model, image_size, folds) -> list[tuple]:
+    folds = min(folds, len(matches.accepted()))
+    return [("fold", matches, model, image_size, f, folds) for f in range(folds)]
+
+
 def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int = FOLDS,
-                   progress=None, cancel=None) -> dict:
+                   progress=None, cancel=None, workers: int | None = None) -> dict:
     """Leave-images-out cross-validation of ``model`` (ARCHITECTURE.md's protocol).
 
     Each fold is calibrated from its training images alone, from its own start (nothing
     computed with the held-out images reaches it); each held-out image is then posed with
     the model frozen and every one of its observations scored (:func:`fold_errors`).
+    The folds run in ``workers`` processes (:func:`core.pool.run_jobs`; the figures do
+    not depend on their number).
     Returns :func:`cv_score`'s figures and ``"failed_folds"`` (one line per fold that
     could not be calibrated: its test observations count as unpredicted),
     ``"n_unsupported"`` (test observations of a generic model whose pixel fewer than
-    ``MIN_SUPPORT`` training images saw: scored, but left out of the pose fit) and
-    ``"errors"`` (image id → (N,) error px of each active observation, NaN where none).
+    ``MIN_SUPPORT`` training images saw: scored, but left out of the pose fit),
+    ``"errors"`` (image id → (N,) error px of each active observation, NaN where none)
+    and ``"fold_times_s"`` (per fold: calibration and test-pose seconds).
     """
-    ids = sorted(im.image_id for im in matches.accepted())
-    folds = min(folds, len(ids))
-    rep = Reporter(progress, cancel, total=folds)
-    errors, failed, unsupported = {}, [], 0
-    for f in range(folds):
-        test = [i for j, i in enumerate(ids) if j % folds == f]
-        train = [i for i in ids if i not in test]
-        for i in test:
-            errors[i] = np.full(int(matches[i].active_mask.sum()), np.nan)
-        try:
-            calib = calibrate(matches, model, image_size=image_size, exclude=set(test),
-                              cancel=cancel)
-        except Cancelled:
-            raise
-        except (RaycalError, np.linalg.LinAlgError) as e:
-            failed.append(f"cross-validation fold {f + 1} of {folds} failed: "
-                          f"{str(e).splitlines()[0] if str(e) else type(e).__name__}")
-            rep.step(f"{model}: fold {f + 1}/{folds} failed")
-            continue
-        for i in test:
-            errors[i], thin = fold_errors(matches, model, calib, train, i)
-            unsupported += thin
-        rep.step(f"{model}: fold {f + 1}/{folds}")
-    return {**cv_score(errors), "n_unsupported": unsupported, "failed_folds": failed,
-            "errors": errors}
+    jobs = _fold_jobs(matches, model, image_size, folds)
+    res = run_jobs(_job, jobs, workers=workers, progress=progress, cancel=cancel,
+                   describe=_describe)
+    return _cv_summary(res)
 
 
 def common_cv_rms(cvs: dict) -> dict:
@@ -296,7 +355,8 @@ def model_report(name: str, calib, cv: dict | None = None) -> dict:
 class Comparison:
     """rows: report dicts in :data:`MODELS` order; calibrations: name → Calibration;
     failed: name → one-line reason; recommended / reason: the selection; ineligible:
-    name → why a cross-validated model may not be recommended (:func:`ineligible`)."""
+    name → why a cross-validated model may not be recommended (:func:`ineligible`);
+    timings: name → seconds of its fit and of each fold (:func:`compare_models`)."""
 
     rows: list[dict]
     calibrations: dict
@@ -304,6 +364,7 @@ class Comparison:
     recommended: str | None = None
     reason: str = ""
     ineligible: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {"models": self.rows, "failed": self.failed, "recommended": self.recommended,
@@ -370,41 +431,52 @@ def applicable_models(matches: MatchSet) -> tuple[str, ...]:
     return tuple(m for m in MODELS if m in PARAMETRIC_MODELS or n >= 3)
 
 
+#: Submission order of the work items, slowest models first (the cores stay busy).
+COST_ORDER = GENERIC_MODELS[::-1] + PARAMETRIC_MODELS[::-1]
+
+
 def compare_models(matches: MatchSet, models=None, *, image_size=None, cv: bool = True,
-                   tolerance: float = 0.05, progress=None, cancel=None) -> Comparison:
+                   tolerance: float = 0.05, progress=None, cancel=None,
+                   workers: int | None = None) -> Comparison:
     """Fit and cross-validate every model of ``models`` (default: all applicable); the
-    folds calibrate from their training images alone (:func:`cross_validate`)."""
+    folds calibrate from their training images alone (:func:`cross_validate`).
+
+    Every (model, fit on all images | fold) pair is one work item, run in ``workers``
+    processes (default: all cores; 1: in this process) by :func:`core.pool.run_jobs`;
+    the result does not depend on their number. A model whose fit on all images fails
+    is reported in ``failed`` and its folds are dropped. ``timings``: name →
+    {"fit_s": seconds, "folds_s": [(calibration s, test-pose s) per fold]}.
+    """
     models = tuple(models or applicable_models(matches))
-    rep = Reporter(progress, cancel, total=len(models) * (1 + (FOLDS if cv else 0)))
-    rows, calibs, failed, cvs = [], {}, {}, {}
+    jobs = []
+    for name in sorted(models, key=lambda m: COST_ORDER.index(m) if m in COST_ORDER else -1):
+        jobs.append(("fit", matches, name, image_size))
+        jobs += _fold_jobs(matches, name, image_size, FOLDS) if cv else []
+    res = run_jobs(_job, jobs, workers=workers, progress=progress, cancel=cancel,
+                   describe=_describe)
+    fits = {j[2]: r for j, r in zip(jobs, res) if j[0] == "fit"}
+    folds = {name: [r for j, r in zip(jobs, res) if j[0] == "fold" and j[2] == name]
+             for name in models}
+    rows, calibs, failed, cvs, timings = [], {}, {}, {}, {}
     for name in models:
-        t0 = time.perf_counter()
-        try:
-            calib = calibrate(matches, name, image_size=image_size, cancel=cancel)
-        except Cancelled:
-            raise
-        except (RaycalError, np.linalg.LinAlgError) as e:
-            failed[name] = str(e).splitlines()[0] if str(e) else type(e).__name__
-            rep.step(f"{name} failed", n=1 + (FOLDS if cv else 0))
+        if fits[name]["failed"]:
+            failed[name] = fits[name]["failed"]
             continue
-        rep.step(f"{name} calibrated in {time.perf_counter() - t0:.1f} s")
-        cvres = None
+        cvres = _cv_summary(folds[name]) if cv else None
         if cv:
-            def fold_progress(done, total, msg, _base=rep.done):
-                if rep.progress:
-                    rep.progress(_base + done, rep.total, msg)
-            cvres = cross_validate(matches, name, image_size=image_size,
-                                   progress=fold_progress, cancel=cancel)
-            rep.done += FOLDS
             cvs[name] = cvres
-        rows.append(model_report(name, calib, cvres))
-        calibs[name] = calib
+        timings[name] = {"fit_s": fits[name]["calib_s"],
+                         "folds_s": cvres["fold_times_s"] if cv else []}
+        calibs[name] = fits[name]["calib"]
+        rows.append(model_report(name, calibs[name], cvres))
     common = common_cv_rms(cvs)
     for r in rows:
         if r["model"] in common:
             r["cv_common_capped_rms_px"] = common[r["model"]]
     if not cv:
-        return Comparison(rows, calibs, failed, None, "cross-validation not run")
+        return Comparison(rows, calibs, failed, None, "cross-validation not run",
+                          timings=timings)
     rec, reason = recommend(rows, tolerance)
     out = {r["model"]: ineligible(r) for r in rows}
-    return Comparison(rows, calibs, failed, rec, reason, {k: v for k, v in out.items() if v})
+    return Comparison(rows, calibs, failed, rec, reason, {k: v for k, v in out.items() if v},
+                      timings)

@@ -46,7 +46,7 @@ def test_a_model_that_fails_a_fold_is_not_recommended(ms, monkeypatch):
         return real(matches, model, **kw)
 
     monkeypatch.setattr(compare, "calibrate", calibrate)
-    cmp = compare_models(ms, ("pinhole", "fisheye"))
+    cmp = compare_models(ms, ("pinhole", "fisheye"), workers=1)   # patched here
     assert cmp.recommended == "fisheye", cmp.reason
     by = {r["model"]: r for r in cmp.rows}
     assert by["pinhole"]["cv_failed_folds"] == 1 and by["fisheye"]["cv_failed_folds"] == 0
@@ -70,7 +70,7 @@ def test_a_model_that_predicts_only_the_centre_is_not_recommended(ms, monkeypatc
         return q
 
     monkeypatch.setattr(compare, "project_near", project_near)
-    cmp = compare_models(ms, ("pinhole", "fisheye"))
+    cmp = compare_models(ms, ("pinhole", "fisheye"), workers=1)   # patched here
     assert cmp.recommended == "fisheye", cmp.reason
     by = {r["model"]: r for r in cmp.rows}
     assert by["pinhole"]["cv_coverage"] < MIN_COVERAGE <= by["fisheye"]["cv_coverage"]
@@ -101,7 +101,7 @@ def test_folds_are_independent_of_their_test_images(ms, monkeypatch):
             return cal
 
         monkeypatch.setattr(compare, "calibrate", calibrate)
-        compare_models(matches, ("pinhole",))
+        compare_models(matches, ("pinhole",), workers=1)   # patched here
         return folds
 
     a, b = run(ms), run(other)
