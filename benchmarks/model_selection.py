@@ -34,7 +34,7 @@ def pick(ctype, seed, grids, noise, step_scale, log=None):
     t0 = time.perf_counter()
     step = max(1, round(DENSE_SETUP[ctype][0] * step_scale))
     ms, _ = dense_scene(ctype, K=grids, seed=seed, noise_px=noise, step=step)
-    cmp = compare_models(ms, GENERIC_MODELS)
+    cmp = compare_models(ms, GENERIC_MODELS, workers=1)    # the seeds run in parallel
     kind = cmp.recommended.split("-", 1)[1] if cmp.recommended else "none"
     if log:
         rows = {r["model"]: {k: r.get(k) for k in ("rms_px", "cv_rms_px", "cv_coverage",

@@ -38,8 +38,19 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def one_thread():
+    """Limit every loaded BLAS to one thread (numpy, scipy and OpenCV each bring an
+    OpenBLAS; scipy's is loaded here first so that it is limited too): a context manager,
+    or in effect for good when not used as one."""
+    import scipy.linalg  # noqa: F401
+
+    return threadpool_limits(1)
+
+
 def _init_worker() -> None:
-    threadpool_limits(1)
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"          # a BLAS loaded later in this worker
+    one_thread()
     cv2.setNumThreads(1)
 
 
@@ -85,7 +96,7 @@ def run_jobs(fn, items, *, workers: int | None = None, progress=None, cancel=Non
     say = describe or (lambda item, result: "")
     if n == 1:
         out = []
-        with threadpool_limits(1):
+        with one_thread():
             for it in items:
                 out.append(fn(it, cancel))
                 rep.step(say(it, out[-1]))

@@ -9,6 +9,7 @@ import pytest
 
 from core.calib.compare import FOLDS, compare_models, cross_validate
 from core.jobs import Cancelled
+from core.pool import drop_pool
 from core.sim.scenes import sparse_scene
 
 MODELS = ("pinhole", "generic-central")
@@ -66,6 +67,7 @@ def test_cancel_stops_the_workers_at_once(ms):
     worker): they are killed, no item is reported after the cancel, no worker is left."""
     import multiprocessing as mp
 
+    drop_pool()                       # the workers counted below are this run's
     cancel, seen, pids = threading.Event(), [], []
 
     def watch():
