@@ -8,7 +8,8 @@ For each set: ``compare_models`` with 1 worker (this process) and with all cores
 (worker processes), wall times; per model and per fold the calibration and test-pose
 seconds of the 1-worker run; and OpenCV's own 5-fold loop on the same corners and folds
 (cv2.calibrateCamera / cv2.fisheye.calibrate on the training images, solvePnP on each
-test image), the reference of the same run. Markdown on stdout.
+test image; OpenCV and BLAS on one thread, as in each Raycal worker), the reference of
+the same run. Markdown on stdout.
 
     python benchmarks/compare_speed.py [--sets ros24,ros13,sim46] [--models pinhole,...]
                                        [--workers 1,2]
@@ -23,7 +24,7 @@ import cv2
 import numpy as np
 
 from core.calib.compare import FOLDS, MODELS, compare_models, fold_split
-from core.pool import default_workers
+from core.pool import default_workers, one_thread
 from core.sim.scenes import sparse_scene
 from core.targets import detect_images, parse_target
 from core.targets.imageio import IMAGE_SUFFIXES
@@ -55,15 +56,24 @@ def _corners(ms, ids):
     return objs, imgs
 
 
+def fisheye_calibrate(objs, imgs, size):
+    """cv2.fisheye.calibrate → (K, D): OpenCV's own start, then where it fails (as OpenCV
+    5 often does on wide views) an equidistant guess (focal = height / π, centred)."""
+    flags = cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
+    w, h = size
+    K0 = np.array([[h / np.pi, 0, (w - 1) / 2], [0, h / np.pi, (h - 1) / 2], [0, 0, 1]])
+    try:
+        return cv2.fisheye.calibrate(objs, imgs, size, np.eye(3), np.zeros(4), flags=flags)[1:3]
+    except cv2.error:
+        return cv2.fisheye.calibrate(objs, imgs, size, K0, np.zeros(4),
+                                     flags=flags | cv2.fisheye.CALIB_USE_INTRINSIC_GUESS)[1:3]
+
+
 def opencv_cv(ms, model: str) -> tuple[float, float, float]:
     """OpenCV's 5-fold loop → (calibration s, test-pose s, CV RMS px over every test
     corner, none rejected); NaN RMS on failure."""
     ids = sorted(im.image_id for im in ms.accepted())
     size, t_cal, t_test, sq, n = tuple(ms.image_size), 0.0, 0.0, 0.0, 0
-    flags = (cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW
-             | cv2.fisheye.CALIB_USE_INTRINSIC_GUESS)
-    w, h = size      # OpenCV 5's own fisheye start fails on this wide view: equidistant guess
-    K0 = np.array([[h / np.pi, 0, (w - 1) / 2], [0, h / np.pi, (h - 1) / 2], [0, 0, 1]])
     for f in range(FOLDS):
         test, train = fold_split(ids, FOLDS, f)
         objs, imgs = _corners(ms, train)
@@ -74,8 +84,7 @@ def opencv_cv(ms, model: str) -> tuple[float, float, float]:
                                               [i.astype(np.float32) for i in imgs],
                                               size, None, None)[1:3]
             else:
-                K, dist = cv2.fisheye.calibrate(objs, imgs, size, K0.copy(), np.zeros(4),
-                                                flags=flags)[1:3]
+                K, dist = fisheye_calibrate(objs, imgs, size)
         except cv2.error:
             return time.perf_counter() - t0, float("nan"), float("nan")
         t1 = time.perf_counter()
@@ -135,6 +144,8 @@ def main():
     models = tuple(a.models.split(","))
     workers = sorted({int(w) for w in a.workers.split(",")})
     cache: dict = {}
+    cv2.setNumThreads(1)               # OpenCV's loop on one core, as each Raycal worker
+    one_thread()
     print("# Model comparison speed (5-fold cross-validation)")
     for s in a.sets.split(","):
         ms = {"ros13": lambda: real_set(13, cache), "ros24": lambda: real_set(None, cache),

@@ -28,6 +28,10 @@ from core.calib.rays import fit_rays
 from core.calib.reprojection import reprojection_weights
 from core.calib.result import ChainStep
 
+#: Relative cost decrease at which the intermediate bundle adjustments (during the chain,
+#: the robust outlier rounds) stop: each is refined by a later one, the last solves of
+#: :func:`core.calib.finish.final_bundle` run to the default 1e-10.
+ROUGH_FTOL = 1e-6
 
 def ray_point_rms_per_grid(table, R, t, origins, directions, grids, seen=None) -> dict:
     """{image id: ray–point RMS (target units)} of the posed grids on the calibrated rays.
@@ -161,9 +165,13 @@ class ChainState:
         if st.kind == "axial":
             self.axis = (np.asarray(st.axis_point, float), np.asarray(st.axis_dir, float))
 
-    def bundle(self, kind=None, weights=False, loss="linear", f_scale=1.0, max_nfev=50):
+    def bundle(self, kind=None, weights=False, loss="linear", f_scale=1.0, max_nfev=50,
+               ftol=1e-10):
+        """Bundle-adjust the posed grids and adopt the result; ftol: relative decrease
+        of the cost below which it stops (:data:`ROUGH_FTOL` for the intermediate
+        solves that a final one refines)."""
         prob, st, rays, obs = self.problem(kind, weights)
         sol = bundle_adjust(prob, st, loss=loss, f_scale=f_scale, max_nfev=max_nfev,
-                            cancel=self.rep.cancel)
+                            ftol=ftol, cancel=self.rep.cancel)
         self.adopt(sol.state, rays)
         return sol, prob, rays, obs

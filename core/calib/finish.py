@@ -30,7 +30,7 @@ import numpy as np
 
 from core.calib import diagnostics as dg
 from core.calib.bundle import residuals
-from core.calib.chain_state import ChainState
+from core.calib.chain_state import ROUGH_FTOL, ChainState
 from core.calib.determinacy import redundancy_warning
 from core.calib.errors import CalibrationError
 from core.calib.grow import robust_scale
@@ -66,7 +66,8 @@ def _judge_outliers(ch: ChainState) -> bool:
     unchanged (the rounds stop)."""
     p2, st2, _, _ = ch.problem(weights=True)
     s = robust_scale(p2, st2)
-    ch.bundle(weights=True, loss="soft_l1", f_scale=max(2.0 * s, 1e-12), max_nfev=50)
+    ch.bundle(weights=True, loss="soft_l1", f_scale=max(2.0 * s, 1e-12), max_nfev=50,
+              ftol=ROUGH_FTOL)
     pa, sta, _, obs_all = ch.problem(weights=True, include_dropped=True)
     inl = ~ch.drop[obs_all[:, 0], obs_all[:, 1]]
     e = studentized(np.linalg.norm(residuals(pa, sta), axis=1), obs_all[:, 1], inl, ch.kind)
@@ -93,7 +94,7 @@ def final_bundle(ch: ChainState, robust: bool):
         s0 = robust_scale(p0, st0)
         if np.isfinite(s0) and s0 > 0:
             loss, fs = "soft_l1", 3.0 * s0
-    ch.bundle(loss=loss, f_scale=fs, max_nfev=50)
+    ch.bundle(loss=loss, f_scale=fs, max_nfev=50, ftol=ROUGH_FTOL)
     ch.log_step("bundle", [], "ray–point bundle adjustment (all grids)")
     if robust:
         for _round in range(4):

@@ -27,7 +27,7 @@ import numpy as np
 
 from core.calib.axis import fit_axis
 from core.calib.bundle import BundleError, residuals
-from core.calib.chain_state import ChainState
+from core.calib.chain_state import ROUGH_FTOL, ChainState
 from core.calib.errors import CalibrationError
 from core.calib.outliers import robust_sigma
 from core.calib.overlap import units_per_pixel
@@ -58,7 +58,7 @@ def chain_bundle(ch: ChainState):
             s = robust_scale(prob, st)
             if np.isfinite(s) and s > 0:
                 loss, fs = "soft_l1", 3.0 * s
-        sol, _, _, _ = ch.bundle(loss=loss, f_scale=fs, max_nfev=30)
+        sol, _, _, _ = ch.bundle(loss=loss, f_scale=fs, max_nfev=30, ftol=ROUGH_FTOL)
     except BundleError as e:
         ch.steps.append(ChainStep(len(ch.steps), "bundle", (), tuple(ch.ids[k] for k in ch.posed),
                                   {}, None, 0, f"bundle adjustment skipped: {e}"))
