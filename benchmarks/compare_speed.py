@@ -6,7 +6,8 @@ is no real 13-image 9×6 pinhole set here: the 13-image subset stands for it.
 
 For each set: ``compare_models`` with 1 worker (this process) and with all cores
 (worker processes), wall times; per model and per fold the calibration and test-pose
-seconds of the 1-worker run; and OpenCV's own 5-fold loop on the same corners and folds
+CPU seconds of the 1-worker run (the cost of each item, whatever else the shared
+machine runs); and OpenCV's own 5-fold loop on the same corners and folds
 (cv2.calibrateCamera / cv2.fisheye.calibrate on the training images, solvePnP on each
 test image; OpenCV and BLAS on one thread, as in each Raycal worker), the reference of
 the same run. Markdown on stdout.
@@ -70,14 +71,14 @@ def fisheye_calibrate(objs, imgs, size):
 
 
 def opencv_cv(ms, model: str) -> tuple[float, float, float]:
-    """OpenCV's 5-fold loop → (calibration s, test-pose s, CV RMS px over every test
+    """OpenCV's 5-fold loop → (calibration, test-pose CPU s, CV RMS px over every test
     corner, none rejected); NaN RMS on failure."""
     ids = sorted(im.image_id for im in ms.accepted())
     size, t_cal, t_test, sq, n = tuple(ms.image_size), 0.0, 0.0, 0.0, 0
     for f in range(FOLDS):
         test, train = fold_split(ids, FOLDS, f)
         objs, imgs = _corners(ms, train)
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         try:
             if model == "pinhole":
                 K, dist = cv2.calibrateCamera([o.astype(np.float32) for o in objs],
@@ -86,8 +87,8 @@ def opencv_cv(ms, model: str) -> tuple[float, float, float]:
             else:
                 K, dist = fisheye_calibrate(objs, imgs, size)
         except cv2.error:
-            return time.perf_counter() - t0, float("nan"), float("nan")
-        t1 = time.perf_counter()
+            return time.thread_time() - t0, float("nan"), float("nan")
+        t1 = time.thread_time()
         for o, i in zip(*_corners(ms, test)):
             if model == "pinhole":
                 _, rv, tv = cv2.solvePnP(o, i, K, dist)
@@ -97,7 +98,7 @@ def opencv_cv(ms, model: str) -> tuple[float, float, float]:
                 q = cv2.fisheye.projectPoints(o, rv, tv, K, dist)[0]
             sq += float(np.sum((q - i) ** 2))
             n += len(o)
-        t_cal, t_test = t_cal + t1 - t0, t_test + time.perf_counter() - t1
+        t_cal, t_test = t_cal + t1 - t0, t_test + time.thread_time() - t1
     return t_cal, t_test, float(np.sqrt(sq / max(n, 1)))
 
 
@@ -112,8 +113,9 @@ def report(name, ms, models, workers):
     cmp = runs[min(workers)][0]
     print(f"\n### {name}: {len(ms.accepted())} images, {ms.n_observations()} corners, "
           f"{default_workers()} cores\n")
-    print("| model | fit s | " + " | ".join(f"fold {f + 1} cal / test s" for f in range(FOLDS))
-          + " | CV total s | CV RMS px |")
+    print("| model | fit CPU s | " + " | ".join(f"fold {f + 1} cal / test CPU s"
+                                                for f in range(FOLDS))
+          + " | CV total CPU s | CV RMS px |")
     print("|---|---|" + "---|" * FOLDS + "---|---|")
     rows = {r["model"]: r for r in cmp.rows}
     for m in models:
@@ -130,9 +132,12 @@ def report(name, ms, models, workers):
         print(f"| OpenCV {m} (5-fold loop) | – | " + " | ".join("" for _ in range(FOLDS))
               + f" | {c + t:.2f} (cal {c:.2f}, test {t:.2f}) | {rms:.3f} |")
     opencv = sum(c + t for c, t, _ in ref.values())
-    print("\n| workers | wall s | × OpenCV's two 5-fold loops |\n|---|---|---|")
+    cpu = sum(tm["fit_s"] + sum(c + t for c, t in tm["folds_s"]) for tm in cmp.timings.values())
+    print(f"\nCPU: every item {cpu:.1f} s, OpenCV's two 5-fold loops {opencv:.2f} s "
+          f"(× {cpu / opencv:.0f})\n")
+    print("| workers | wall s | × the 1-worker wall |\n|---|---|---|")
     for w, (_, wall) in runs.items():
-        print(f"| {w} | {wall:.1f} | {wall / opencv:.0f} |")
+        print(f"| {w} | {wall:.1f} | {wall / runs[min(workers)][1]:.2f} |")
 
 
 def main():

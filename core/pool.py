@@ -95,11 +95,15 @@ def run_jobs(fn, items, *, workers: int | None = None, progress=None, cancel=Non
     n = max(1, min(int(workers or default_workers()), len(items) or 1))
     say = describe or (lambda item, result: "")
     if n == 1:
-        out = []
-        with one_thread():
-            for it in items:
-                out.append(fn(it, cancel))
-                rep.step(say(it, out[-1]))
+        out, cv_threads = [], cv2.getNumThreads()
+        cv2.setNumThreads(1)
+        try:
+            with one_thread():
+                for it in items:
+                    out.append(fn(it, cancel))
+                    rep.step(say(it, out[-1]))
+        finally:
+            cv2.setNumThreads(cv_threads)
         return out
     ex = _pool(n)
     futs = {ex.submit(fn, it, None): k for k, it in enumerate(items)}

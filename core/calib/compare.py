@@ -194,36 +194,36 @@ def _first_line(e: BaseException) -> str:
 
 def _fit_job(matches, model, image_size, cancel) -> dict:
     """The fit of ``model`` on every image → {"calib": Calibration | None, "failed":
-    one-line reason | None, "calib_s": seconds}."""
-    t0 = time.perf_counter()
+    one-line reason | None, "calib_s": CPU seconds of this thread (BLAS runs in it)}."""
+    t0 = time.thread_time()
     try:
         calib, why = calibrate(matches, model, image_size=image_size, cancel=cancel), None
     except (RaycalError, np.linalg.LinAlgError) as e:
         calib, why = None, _first_line(e)
-    return {"calib": calib, "failed": why, "calib_s": time.perf_counter() - t0}
+    return {"calib": calib, "failed": why, "calib_s": time.thread_time() - t0}
 
 
 def _fold_job(matches, model, image_size, f, folds, cancel) -> dict:
     """Fold ``f`` of ``folds``: calibrated from its training images alone, each held-out
     image then scored (:func:`fold_errors`) → {"errors": image id → (N,) px (all NaN
     when the fold failed), "unsupported": count, "failed": line | None, "calib_s",
-    "test_s": seconds}."""
+    "test_s": CPU seconds of this thread}."""
     test, train = fold_split(sorted(im.image_id for im in matches.accepted()), folds, f)
     errors = {i: np.full(int(matches[i].active_mask.sum()), np.nan) for i in test}
     out = {"errors": errors, "unsupported": 0, "failed": None, "test_s": 0.0}
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     try:
         calib = calibrate(matches, model, image_size=image_size, exclude=tuple(test),
                           cancel=cancel)
     except (RaycalError, np.linalg.LinAlgError) as e:
         out.update(failed=f"cross-validation fold {f + 1} of {folds} failed: {_first_line(e)}",
-                   calib_s=time.perf_counter() - t0)
+                   calib_s=time.thread_time() - t0)
         return out
-    t1 = time.perf_counter()
+    t1 = time.thread_time()
     for i in test:
         errors[i], thin = fold_errors(matches, model, calib, train, i)
         out["unsupported"] += thin
-    out.update(calib_s=t1 - t0, test_s=time.perf_counter() - t1)
+    out.update(calib_s=t1 - t0, test_s=time.thread_time() - t1)
     return out
 
 
@@ -272,7 +272,7 @@ def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int
     ``"n_unsupported"`` (test observations of a generic model whose pixel fewer than
     ``MIN_SUPPORT`` training images saw: scored, but left out of the pose fit),
     ``"errors"`` (image id → (N,) error px of each active observation, NaN where none)
-    and ``"fold_times_s"`` (per fold: calibration and test-pose seconds).
+    and ``"fold_times_s"`` (per fold: calibration and test-pose CPU seconds).
     """
     jobs = _fold_jobs(matches, model, image_size, folds)
     res = run_jobs(_job, jobs, workers=workers, progress=progress, cancel=cancel,
@@ -445,7 +445,8 @@ def compare_models(matches: MatchSet, models=None, *, image_size=None, cv: bool 
     processes (default: all cores; 1: in this process) by :func:`core.pool.run_jobs`;
     the result does not depend on their number. A model whose fit on all images fails
     is reported in ``failed`` and its folds are dropped. ``timings``: name →
-    {"fit_s": seconds, "folds_s": [(calibration s, test-pose s) per fold]}.
+    {"fit_s": CPU seconds, "folds_s": [(calibration, test-pose CPU s) per fold]} (CPU
+    time: the cost of an item, whatever else the machine runs).
     """
     models = tuple(models or applicable_models(matches))
     jobs = []
