@@ -4,7 +4,7 @@ Every worker is a "spawn" process (safe from a GUI thread or any threaded proces
 whose BLAS and OpenCV use one thread each: small problems solved side by side on all
 cores instead of one problem's threads oversubscribing them. The pool is kept between
 runs (starting a worker costs about a second of imports) and dropped on cancel, on a
-crashed worker and at exit. With one worker the items run in this process, under the
+crashed worker and at exit; a worker whose parent is killed exits. With one worker the items run in this process, under the
 same one-thread limits, so results do not depend on the number of workers.
 
     from core.pool import run_jobs
@@ -18,8 +18,11 @@ effect at once and leaves no process behind.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import importlib
 import multiprocessing as mp
 import os
+import threading
+import time
 
 import cv2
 from threadpoolctl import threadpool_limits
@@ -27,6 +30,7 @@ from threadpoolctl import threadpool_limits
 from core.jobs import Cancelled, Reporter, is_cancelled
 
 POLL_S = 0.1        # how often the parent checks the cancel flag while items run
+PARENT_POLL_S = 0.5  # how often a worker checks that its parent is alive
 _POOL: dict = {}
 
 
@@ -42,9 +46,16 @@ def one_thread():
     """Limit every loaded BLAS to one thread (numpy, scipy and OpenCV each bring an
     OpenBLAS; scipy's is loaded here first so that it is limited too): a context manager,
     or in effect for good when not used as one."""
-    import scipy.linalg  # noqa: F401
-
+    importlib.import_module("scipy.linalg")
     return threadpool_limits(1)
+
+
+def _exit_with_parent(parent: int) -> None:
+    """A worker whose parent died (killed, not shut down) exits instead of finishing its
+    item as an orphan."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
 
 
 def _init_worker() -> None:
@@ -52,6 +63,7 @@ def _init_worker() -> None:
         os.environ[var] = "1"          # a BLAS loaded later in this worker
     one_thread()
     cv2.setNumThreads(1)
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
 
 
 def _pool(n_workers: int) -> cf.ProcessPoolExecutor:

@@ -63,3 +63,30 @@ def test_degenerate_configuration_warnings_are_shown(qtbot, ctx):
     lines = [x for x in p.summary_lines() if "degenerate configuration" in x]
     assert len(lines) == 1 and "pinhole" in lines[0] and "parallel" in lines[0]
     assert "fx ±" in lines[0]
+
+
+def test_a_cross_validated_run_uses_the_worker_processes_and_cancels_at_once(qtbot, ctx,
+                                                                           sim_matches):
+    """The GUI's Compare runs the core's parallel path (worker processes, started from
+    the job's thread); Cancel ends the run with its workers, the session untouched."""
+    import multiprocessing as mp
+
+    from core.pool import drop_pool
+
+    ms, _cam = sim_matches
+    ctx.state.set_matches(ms)
+    drop_pool()
+    before = set(mp.active_children())         # another pool's workers (detection) stay
+
+    def workers():
+        return set(mp.active_children()) - before
+
+    p = ComparisonPresenter(ctx)
+    p.set_models(("generic-central", "generic-noncentral"), cv=True)
+    with qtbot.waitSignal(p.control.cancelled, timeout=120_000):
+        assert p.run() is not None
+        qtbot.waitUntil(lambda: len(workers()) == 2, timeout=60_000)
+        p.control.cancel()
+    assert not workers()
+    assert ctx.state.comparison is None and not ctx.state.calibrations
+    assert not p.control.busy()

@@ -55,11 +55,16 @@ def test_cross_validate_alone_matches_the_comparison(ms):
 
 
 def alive(pid):
+    """The process exists and is not a zombie (an orphan's end, not yet reaped by init)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    return True
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return True
 
 
 def test_cancel_stops_the_workers_at_once(ms):
@@ -68,11 +73,12 @@ def test_cancel_stops_the_workers_at_once(ms):
     import multiprocessing as mp
 
     drop_pool()                       # the workers counted below are this run's
+    before = set(mp.active_children())  # another pool's (detection) stay
     cancel, seen, pids = threading.Event(), [], []
 
     def watch():
         while not cancel.is_set():
-            kids = mp.active_children()
+            kids = set(mp.active_children()) - before
             if len(kids) == 2:
                 pids.extend(p.pid for p in kids)
                 cancel.set()
@@ -84,7 +90,7 @@ def test_cancel_stops_the_workers_at_once(ms):
                        progress=lambda d, t, m: seen.append(d), cancel=cancel)
     assert len(seen) < 3 * (1 + FOLDS)
     assert len(set(pids)) == 2 and not any(alive(p) for p in pids)
-    assert not mp.active_children()
+    assert not set(mp.active_children()) - before
 
 
 def test_a_cancel_before_the_start_runs_nothing(ms):
@@ -92,3 +98,35 @@ def test_a_cancel_before_the_start_runs_nothing(ms):
     cancel.set()
     with pytest.raises(Cancelled):
         compare_models(ms, MODELS, workers=2, cancel=cancel)
+
+
+KILLED_PARENT = """
+import multiprocessing as mp, os, signal, sys, threading, time
+from core.calib.compare import compare_models
+from core.sim.scenes import sparse_scene
+ms = sparse_scene("fisheye", K=6, seed=1, noise_px=0.3, cols=8, rows=6)[0]
+def kill_when_running():
+    while len(mp.active_children()) < 2:
+        time.sleep(0.05)
+    print(" ".join(str(p.pid) for p in mp.active_children()), flush=True)
+    os.kill(os.getpid(), signal.SIGKILL)
+threading.Thread(target=kill_when_running, daemon=True).start()
+compare_models(ms, ("generic-noncentral", "generic-axial"), workers=2)
+"""
+
+
+def test_workers_exit_when_their_parent_is_killed(tmp_path):
+    """A killed comparison (no shutdown, no cancel) leaves no orphan worker behind."""
+    import subprocess
+    import sys
+    import time
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    out = subprocess.run([sys.executable, "-c", KILLED_PARENT], capture_output=True,
+                         text=True, env=env, cwd=tmp_path, timeout=300).stdout
+    pids = [int(p) for p in out.split()]
+    assert len(pids) == 2
+    deadline = time.monotonic() + 60           # generous: a loaded machine
+    while any(alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(alive(p) for p in pids)
