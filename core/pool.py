@@ -51,19 +51,19 @@ def one_thread():
 
 
 def _exit_with_parent(parent: int) -> None:
-    """A worker whose parent died (killed, not shut down) exits instead of finishing its
-    item as an orphan."""
+    """A worker whose parent (pid ``parent``) died — killed, not shut down, maybe while
+    this worker was still starting — exits instead of finishing its item as an orphan."""
     while os.getppid() == parent:
         time.sleep(PARENT_POLL_S)
     os._exit(1)
 
 
-def _init_worker() -> None:
+def _init_worker(parent: int) -> None:
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"          # a BLAS loaded later in this worker
     one_thread()
     cv2.setNumThreads(1)
-    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True).start()
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
 
 
 def _pool(n_workers: int) -> cf.ProcessPoolExecutor:
@@ -71,7 +71,7 @@ def _pool(n_workers: int) -> cf.ProcessPoolExecutor:
     if ex is None or _POOL.get("n") != n_workers:
         drop_pool()
         ex = cf.ProcessPoolExecutor(n_workers, mp_context=mp.get_context("spawn"),
-                                    initializer=_init_worker)
+                                    initializer=_init_worker, initargs=(os.getpid(),))
         _POOL.update(ex=ex, n=n_workers)
     return ex
 
