@@ -86,8 +86,8 @@ def opencv_cv(ms, model: str) -> tuple[float, float, float]:
                                               size, None, None)[1:3]
             else:
                 K, dist = fisheye_calibrate(objs, imgs, size)
-        except cv2.error:
-            return time.thread_time() - t0, float("nan"), float("nan")
+        except cv2.error:              # OpenCV failed this fold: no CV figure
+            return t_cal + time.thread_time() - t0, t_test, float("nan")
         t1 = time.thread_time()
         for o, i in zip(*_corners(ms, test)):
             if model == "pinhole":
@@ -130,7 +130,8 @@ def report(name, ms, models, workers):
     ref = {m: opencv_cv(ms, m) for m in ("pinhole", "fisheye")}
     for m, (c, t, rms) in ref.items():
         print(f"| OpenCV {m} (5-fold loop) | – | " + " | ".join("" for _ in range(FOLDS))
-              + f" | {c + t:.2f} (cal {c:.2f}, test {t:.2f}) | {rms:.3f} |")
+              + f" | {c + t:.2f} (cal {c:.2f}, test {t:.2f}) | "
+              + (f"{rms:.3f} |" if np.isfinite(rms) else "failed (cv2.error) |"))
     opencv = sum(c + t for c, t, _ in ref.values())
     cpu = sum(tm["fit_s"] + sum(c + t for c, t in tm["folds_s"]) for tm in cmp.timings.values())
     print(f"\nCPU: every item {cpu:.1f} s, OpenCV's two 5-fold loops {opencv:.2f} s "
