@@ -146,10 +146,45 @@ class ParametricRecord:
                    int(d["n_params"]), _ids(d["param_names"]))
 
 
-def record_from_dict(d: dict) -> ChainRecord | ParametricRecord | None:
+@dataclass(frozen=True)
+class SplineRecord:
+    """Figures of a smooth-model fit (:func:`core.calib.spline.calibrate_spline`).
+
+    start: the parametric model it started from, start_rms_px its RMS; knots: (nx, ny)
+    control points; cv_curve: knots across x → inner cross-validation RMS px (empty when
+    the knots were given); smoothness: the curvature weight; n_params / n_residuals: size
+    of the bundle adjustment.
+    """
+
+    start: str
+    start_rms_px: float
+    knots: tuple[int, int]
+    cv_curve: dict
+    smoothness: float
+    n_params: int
+    n_residuals: int
+
+    def to_dict(self) -> dict:
+        return {"spline_start": self.start, "start_rms_px": self.start_rms_px,
+                "knots": list(self.knots),
+                "cv_curve": {str(k): float(v) for k, v in self.cv_curve.items()},
+                "smoothness": self.smoothness, "n_params": self.n_params,
+                "n_residuals": self.n_residuals}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SplineRecord":
+        return cls(str(d["spline_start"]), float(d["start_rms_px"]),
+                   tuple(int(k) for k in d["knots"]),
+                   {int(k): float(v) for k, v in d["cv_curve"].items()},
+                   float(d["smoothness"]), int(d["n_params"]), int(d["n_residuals"]))
+
+
+def record_from_dict(d: dict) -> ChainRecord | ParametricRecord | SplineRecord | None:
     """The record a ``to_dict()`` gave (None for an empty dict)."""
     if not d:
         return None
     if "covariance" in d:
         return ParametricRecord.from_dict(d)
+    if "spline_start" in d:
+        return SplineRecord.from_dict(d)
     return ChainRecord.from_dict(d)

@@ -10,9 +10,10 @@ from .unified import UnifiedModel
 from .division import DivisionModel
 from .paracata import ParaCatadioptricModel
 from .generic import GenericModel
+from .spline import SplineModel
 
 __all__ = [
     "KINDS", "CameraModel", "ModelError", "ParametricModel", "model_from_dict", "register",
     "registered_models", "PinholeModel", "FisheyeModel", "UnifiedModel", "DivisionModel",
-    "ParaCatadioptricModel", "GenericModel",
+    "ParaCatadioptricModel", "GenericModel", "SplineModel",
 ]

@@ -1,0 +1,218 @@
+"""Calibration of the smooth central generic model (:class:`core.models.SplineModel`).
+
+Pipeline (docs/algorithms.md, "Smooth generic models"):
+
+1. start: the parametric models of ``STARTS`` fitted by reprojection bundle adjustment
+   (:func:`core.calib.parametric.fit_parametric`); the one with the lowest RMS is kept
+   (the thesis's linear pipeline is not used: it cannot start on several real sets);
+2. the spline: a stereographic base with the start's principal point and best-fitting
+   focal lengths; a domain covering the start's rays of the image border and of every
+   observation (5 % margin); control points by regularised linear least squares to the
+   start's projection over the image (:func:`spline_from_model`);
+3. the knot count across x (ny follows from the domain's aspect): the simplest of
+   ``KNOT_CHOICES`` whose ``INNER_FOLDS``-fold leave-images-out RMS on the training
+   images is within ``KNOT_TOLERANCE`` of the best (each fold refined on its own
+   images from the start, each held-out image posed with the fold's model frozen),
+   unless given; the curve is kept in the record;
+4. the bundle adjustment of :mod:`core.calib.spline_bundle` on every image.
+
+Synopsis::
+
+    calib = calibrate_spline(matches, image_size=(w, h))        # knots=None: by CV
+    calib.model, calib.record.cv_curve, calib.record.knots
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.linalg import lsqr
+
+from core.calib.errors import CalibrationError
+from core.calib.parametric import (Observations, _per_image, _ray_point, fit_parametric,
+                                   reprojection_residuals)
+from core.calib.pose import pose_from_model
+from core.calib.record import SplineRecord
+from core.calib.result import Calibration
+from core.calib.spline_bundle import SMOOTHNESS, bundle_spline, regulariser
+from core.errors import RaycalError
+from core.jobs import Cancelled, Reporter
+from core.models.spline import MIN_KNOTS, SplineModel, stereographic
+
+STARTS = ("fisheye", "unified", "pinhole")
+KNOT_CHOICES = (4, 6, 9, 13, 19)
+INNER_FOLDS = 3
+KNOT_TOLERANCE = 0.01
+MARGIN = 0.05
+FIT_SMOOTHNESS = 1e-6
+CV_PENALTY = 5.0        # an unposed held-out image counts at this × the median error
+
+
+def _start_samples(start, size, obs_pixels) -> tuple[np.ndarray, np.ndarray]:
+    """(pixels (M, 2), stereographic q (M, 2)) of a grid over the image, its border and
+    the observed pixels, where the start model has rays."""
+    w, h = size
+    gu, gv = np.meshgrid(np.linspace(-0.5, w - 0.5, 81), np.linspace(-0.5, h - 0.5, 61))
+    px = np.concatenate([np.column_stack([gu.ravel(), gv.ravel()]), obs_pixels])
+    q = stereographic(start.unproject(px)[1])
+    ok = np.isfinite(q).all(axis=1)
+    if ok.sum() < 16:
+        raise CalibrationError("the start model has too few rays over the image to fit a spline")
+    return px[ok], q[ok]
+
+
+def spline_from_model(start, size, nx: int, obs_pixels=np.zeros((0, 2))) -> SplineModel:
+    """A SplineModel with ``nx`` control points across x approximating central model
+    ``start`` (any with unproject) over the image of ``size`` (w, h) px (step 2); the
+    curvature penalty is ``FIT_SMOOTHNESS`` here, only to fill the domain's corners
+    that no image pixel reaches."""
+    if int(nx) < MIN_KNOTS:
+        raise CalibrationError(f"the spline needs at least {MIN_KNOTS} knots across, got {nx}")
+    px, q = _start_samples(start, size, np.asarray(obs_pixels, float).reshape(-1, 2))
+    c = np.array([getattr(start, "cx", (size[0] - 1) / 2), getattr(start, "cy", (size[1] - 1) / 2)])
+    f = ((px - c) * q).sum(axis=0) / (q * q).sum(axis=0)
+    if not np.all(f > 0):
+        raise CalibrationError("the start model's rays give no positive base focal length")
+    lo, hi = q.min(axis=0), q.max(axis=0)
+    pad = MARGIN * (hi - lo)
+    lo, hi = lo - pad, hi + pad
+    ny = max(MIN_KNOTS, int(round(3 + (nx - 3) * (hi[1] - lo[1]) * f[1]
+                                  / ((hi[0] - lo[0]) * f[0]))))
+    base = SplineModel(f[0], f[1], c[0], c[1], (lo[0], hi[0], lo[1], hi[1]),
+                       np.zeros((ny, nx, 2)), size)
+    index, wts, _, _ = base.patch(q)
+    D = sparse.csr_matrix((wts.ravel(), (np.repeat(np.arange(len(q)), 16), index.ravel())),
+                          shape=(len(q), nx * ny))
+    A = sparse.kron(D, sparse.eye(2))
+    b = (px - (f * q + c)).ravel()
+    A = sparse.vstack([A, regulariser(nx, ny, FIT_SMOOTHNESS)])
+    b = np.concatenate([b, np.zeros(A.shape[0] - b.size)])
+    sol = lsqr(A.tocsr(), b, atol=1e-12, btol=1e-12, iter_lim=20000)[0]
+    return base.with_coeffs(sol.reshape(ny, nx, 2))
+
+
+def fit_start(obs: Observations, size, starts=STARTS, reporter=None):
+    """(name, model, R, t, RMS px) of the best parametric start (step 1)."""
+    best, errors = None, []
+    for name in starts:
+        try:
+            model, R, t, _ = fit_parametric(name, obs, size, reporter=reporter)
+        except Cancelled:
+            raise
+        except (RaycalError, np.linalg.LinAlgError) as e:
+            errors.append(f"{name}: {str(e).splitlines()[0] if str(e) else type(e).__name__}")
+            continue
+        r = reprojection_residuals(model, obs, R, t)
+        rms = float(np.sqrt(np.mean(np.where(np.isfinite(r), r, 1e3) ** 2) * 2))
+        if best is None or rms < best[4]:
+            best = (name, model, R, t, rms)
+    if best is None:
+        raise CalibrationError("no parametric start for the spline model: " + "; ".join(errors))
+    return best
+
+
+def held_out_errors(model, obs: Observations, k: int) -> np.ndarray:
+    """(n,) reprojection error lengths (px) of image k of ``obs`` posed with ``model``
+    frozen (reprojection-refined); NaN when the image cannot be posed."""
+    px, X = obs.of(k)
+    try:
+        R, t = pose_from_model(model, px, X, min_points=4, reproject=True)
+    except (RaycalError, np.linalg.LinAlgError):
+        return np.full(len(px), np.nan)
+    return np.linalg.norm(model.project(X @ R.T + t) - px, axis=1)
+
+
+def pooled_rms(errors: np.ndarray) -> float:
+    """RMS of error lengths, NaN (unpredicted) counted at ``CV_PENALTY`` × the median."""
+    good = np.isfinite(errors)
+    if not good.any():
+        return float("inf")
+    e = np.where(good, errors, CV_PENALTY * np.median(errors[good]))
+    return float(np.sqrt(np.mean(e ** 2)))
+
+
+def subset(obs: Observations, keep: np.ndarray) -> Observations:
+    """The observations of the images ``keep`` (indices into obs.image_ids), re-indexed."""
+    m = np.isin(obs.image_index, keep)
+    remap = np.full(len(obs.image_ids), -1)
+    remap[keep] = np.arange(len(keep))
+    return Observations(tuple(obs.image_ids[i] for i in keep), obs.pixels[m], obs.points[m],
+                        remap[obs.image_index[m]], obs.rows[m],
+                        None if obs.weights is None else obs.weights[m])
+
+
+def knot_curve(start, R, t, obs: Observations, size, choices=KNOT_CHOICES,
+               folds: int = INNER_FOLDS, smoothness: float = SMOOTHNESS, reporter=None):
+    """{nx: leave-images-out RMS px on ``obs``} (step 3): each fold's spline starts from
+    ``start`` and its poses R, t, is refined on the fold's training images, and poses
+    each held-out image with the model frozen."""
+    K = len(obs.image_ids)
+    folds = min(folds, K)
+    curve = {}
+    for nx in choices:
+        errs = []
+        for f in range(folds):
+            test = np.arange(f, K, folds)
+            train = np.setdiff1d(np.arange(K), test)
+            sub = subset(obs, train)
+            m0 = spline_from_model(start, size, nx, sub.pixels)
+            m = bundle_spline(m0, sub, R[train], t[train], smoothness=smoothness, max_nfev=40,
+                              cancel=reporter and reporter.cancel)[0]
+            errs += [held_out_errors(m, obs, k) for k in test]
+        curve[int(nx)] = pooled_rms(np.concatenate(errs))
+        if reporter:
+            reporter.step(f"spline: {nx} knots, inner CV RMS {curve[int(nx)]:.3f} px")
+    return curve
+
+
+def pick_knots(curve: dict, tolerance: float = KNOT_TOLERANCE) -> int:
+    """The fewest knots whose CV RMS is within ``tolerance`` of the lowest."""
+    best = min(curve.values())
+    return min(n for n, v in curve.items() if v <= best * (1 + tolerance))
+
+
+def calibrate_spline(matches, *, image_size=None, exclude=(), knots: int | None = None,
+                     smoothness: float = SMOOTHNESS, starts=STARTS, progress=None,
+                     cancel=None) -> Calibration:
+    """Fit the smooth central model to a match set (module docstring).
+
+    knots: control points across x (None: chosen by cross-validation on the images
+    used, :data:`KNOT_CHOICES`); smoothness: the curvature weight
+    (:mod:`core.calib.spline_bundle`). Returns a Calibration in the camera frame with a
+    :class:`core.calib.record.SplineRecord`. Raises CalibrationError.
+    """
+    size = tuple(image_size or matches.image_size or ())
+    if len(size) != 2:
+        raise CalibrationError("the image size is unknown; give image_size")
+    if knots is not None and (int(knots) != knots or knots < MIN_KNOTS):
+        raise CalibrationError(f"spline knots must be an integer ≥ {MIN_KNOTS}, got {knots!r}")
+    t0 = time.perf_counter()
+    obs = Observations.from_matches(matches, exclude)
+    if len(obs.image_ids) < 3:
+        raise CalibrationError(f"the spline model needs at least 3 images, got {len(obs.image_ids)}")
+    choices = (int(knots),) if knots is not None else KNOT_CHOICES
+    rep = Reporter(progress, cancel, total=len(starts) * 2 + (len(choices) if knots is None else 0) + 1)
+    name, start, R, t, start_rms = fit_start(obs, size, starts, rep)
+    curve = (knot_curve(start, R, t, obs, size, choices, smoothness=smoothness, reporter=rep)
+             if knots is None else {})
+    nx = pick_knots(curve) if knots is None else int(knots)
+    m0 = spline_from_model(start, size, nx, obs.pixels)
+    model, R, t, sol = bundle_spline(m0, obs, R, t, smoothness=smoothness, cancel=cancel)
+    rep.step(f"spline: {nx} knots refined")
+    res = reprojection_residuals(model, obs, R, t)
+    warnings = []
+    n_bad = int((~np.isfinite(res).all(axis=1)).sum())
+    if n_bad:
+        warnings.append(f"{n_bad} observations fall outside the spline model's domain")
+    sizes = {im.image_id: len(im) for im in matches.images.values()}
+    record = SplineRecord(start=name, start_rms_px=start_rms, knots=model.knots,
+                          cv_curve=curve, smoothness=float(smoothness),
+                          n_params=int(sol.x.size), n_residuals=int(sol.fun.size))
+    return Calibration(
+        model=model, frame="camera", image_ids=obs.image_ids, R=R, t=t,
+        residuals_px=_per_image(res, obs, sizes),
+        ray_point=_per_image(_ray_point(model, obs, R, t), obs, sizes),
+        outliers={i: np.zeros(sizes[i], bool) for i in obs.image_ids},
+        used=_per_image(np.ones(len(obs.pixels), bool), obs, sizes),
+        warnings=tuple(warnings), time_s=time.perf_counter() - t0, record=record)

@@ -1,0 +1,129 @@
+"""Reprojection bundle adjustment of a :class:`core.models.SplineModel`.
+
+Unknowns: the spline's control points (ny, nx, 2) px and one pose (rotation vector,
+translation) per image; the stereographic base (fx, fy, cx, cy) and the domain stay
+fixed. Residuals (scipy ``least_squares``, sparse analytic Jacobian: each observation
+touches its 4×4 control points and its own pose):
+
+* w (project(R_k X + t_k) − q) per observation, px (w: ``obs.weights``);
+* ``√smoothness · (n_x − 3) · D²(C − C₀)``: second differences of the control points'
+  departure from the start C₀ along x and y, px (the curvature integral in units of the
+  domain, so the penalty does not depend on the knot count); areas no data reaches keep
+  the start's (the parametric fit's) shape;
+* ``ridge · (C − C₀)``, px, tiny: fixes the exact gauge (a rotation about the optical
+  axis absorbed by the spline's linear part).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+from scipy.optimize import least_squares
+
+from core.calib.pose import INVISIBLE_PX
+from core.geometry import pose_vectors, poses_from_vectors, skew
+from core.jobs import Cancelled, is_cancelled
+
+SMOOTHNESS = 0.1
+RIDGE = 1e-3
+#: Jacobians up to this many entries are solved densely (exact trust-region steps).
+DENSE_ENTRIES = 4e6
+
+
+def second_differences(nx: int, ny: int) -> sparse.csr_matrix:
+    """(m, nx·ny) second differences along x and y of a (ny, nx) grid, flattened C-order."""
+    def d2(n):
+        return sparse.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(n - 2, n))
+    return sparse.vstack([sparse.kron(sparse.eye(ny), d2(nx)),
+                          sparse.kron(d2(ny), sparse.eye(nx))]).tocsr()
+
+
+def regulariser(nx: int, ny: int, smoothness: float = SMOOTHNESS) -> sparse.csr_matrix:
+    """Rows acting on the flattened (ny, nx, 2) control points (module docstring)."""
+    curv = np.sqrt(smoothness) * (nx - 3) * second_differences(nx, ny)
+    grid = sparse.vstack([curv, RIDGE * sparse.eye(nx * ny)])
+    return sparse.kron(grid, sparse.eye(2)).tocsr()
+
+
+def left_jacobian(w: np.ndarray) -> np.ndarray:
+    """(K, 3, 3) left Jacobians of SO(3) at rotation vectors w (K, 3):
+    d(R(w) X)/dw = −[R X]× J_l(w)."""
+    th = np.linalg.norm(w, axis=1)
+    S = skew(w)
+    small = th < 1e-8
+    ths = np.where(small, 1.0, th)
+    a = np.where(small, 0.5, (1 - np.cos(ths)) / ths ** 2)
+    b = np.where(small, 1.0 / 6.0, (ths - np.sin(ths)) / ths ** 3)
+    return np.eye(3) + a[:, None, None] * S + b[:, None, None] * (S @ S)
+
+
+class SplineProblem:
+    """Residuals and Jacobian of the bundle adjustment over x = [coeffs.ravel(), poses (K·6)].
+
+    model: the start SplineModel (its coeffs are C₀); obs: Observations; smoothness:
+    the curvature weight (module docstring).
+    """
+
+    def __init__(self, model, obs, smoothness: float = SMOOTHNESS, cancel=None):
+        self.model, self.obs, self.cancel = model, obs, cancel
+        self.c0 = model.coeffs.ravel().copy()
+        self.nc = self.c0.size
+        self.reg = regulariser(*model.knots, smoothness)
+        self.w = (np.ones(len(obs.pixels)) if obs.weights is None
+                  else np.asarray(obs.weights, float))
+
+    def unpack(self, x):
+        Rk, tk = poses_from_vectors(x[self.nc:])
+        return self.model.with_coeffs(x[:self.nc]), Rk, tk
+
+    def _points(self, x):
+        Rk, tk = poses_from_vectors(x[self.nc:])
+        k = self.obs.image_index
+        RX = np.einsum("nij,nj->ni", Rk[k], self.obs.points)
+        return RX, RX + tk[k]
+
+    def residual(self, x) -> np.ndarray:
+        if is_cancelled(self.cancel):
+            raise Cancelled("cancelled")
+        m = self.model.with_coeffs(x[:self.nc])
+        r = m.project(self._points(x)[1]) - self.obs.pixels
+        r[~np.isfinite(r)] = INVISIBLE_PX
+        return np.concatenate([(r * self.w[:, None]).ravel(), self.reg @ (x[:self.nc] - self.c0)])
+
+    def jacobian(self, x) -> sparse.csr_matrix:
+        m = self.model.with_coeffs(x[:self.nc])
+        RX, P = self._points(x)
+        _, Jp, index, wts = m.project_jacobian(P)
+        n, k = len(P), self.obs.image_index
+        Jl = left_jacobian(x[self.nc:].reshape(-1, 6)[:, :3])
+        dP = np.concatenate([-skew(RX) @ Jl[k], np.broadcast_to(np.eye(3), (n, 3, 3))], axis=2)
+        Jpose = (Jp @ dP) * self.w[:, None, None]                          # (n, 2, 6)
+        rows = np.arange(2 * n).reshape(n, 2)
+        cr = np.repeat(rows[:, :, None], 16, axis=2)                        # (n, 2, 16)
+        cc = 2 * index[:, None, :] + np.arange(2)[None, :, None]
+        cv = np.repeat((wts * self.w[:, None])[:, None, :], 2, axis=1)
+        pr = np.repeat(rows[:, :, None], 6, axis=2)
+        pc = np.broadcast_to((self.nc + 6 * k)[:, None, None] + np.arange(6), (n, 2, 6))
+        data = sparse.csr_matrix(
+            (np.concatenate([cv.ravel(), Jpose.ravel()]),
+             (np.concatenate([cr.ravel(), pr.ravel()]), np.concatenate([cc.ravel(), pc.ravel()]))),
+            shape=(2 * n, x.size))
+        reg = sparse.hstack([self.reg, sparse.csr_matrix((self.reg.shape[0], x.size - self.nc))])
+        return sparse.vstack([data, reg]).tocsr()
+
+
+def bundle_spline(model, obs, R, t, *, smoothness: float = SMOOTHNESS, max_nfev: int = 100,
+                  cancel=None):
+    """Refine the control points and poses (module docstring) from the start ``model``
+    (C₀) and poses R (K, 3, 3), t (K, 3). Returns (model, R, t, scipy result). The
+    sparse Jacobian is solved exactly when it is small (``DENSE_ENTRIES``), else by
+    LSMR."""
+    prob = SplineProblem(model, obs, smoothness, cancel)
+    x0 = np.concatenate([prob.c0, pose_vectors(R, t).ravel()])
+    n_rows = 2 * len(obs.pixels) + prob.reg.shape[0]
+    dense = n_rows * x0.size <= DENSE_ENTRIES
+    jac = (lambda x: prob.jacobian(x).toarray()) if dense else prob.jacobian
+    sol = least_squares(prob.residual, x0, jac=jac, method="trf", x_scale="jac",
+                        tr_solver="exact" if dense else "lsmr", max_nfev=max_nfev,
+                        ftol=1e-10, xtol=1e-10, gtol=1e-10)
+    m, Rk, tk = prob.unpack(sol.x)
+    return m, Rk, tk, sol

@@ -1,0 +1,240 @@
+"""Smooth central generic model: a stereographic base plus a cubic B-spline correction.
+
+The splined model of mrcal and the central generic model of Schöps et al. (CVPR 2020):
+a smooth field of ray directions over the image, with analytic derivatives.
+
+Synopsis::
+
+    m = SplineModel(fx=300, fy=300, cx=639.5, cy=479.5, domain=(-2, 2, -1.5, 1.5),
+                    coeffs=np.zeros((12, 16, 2)), image_size=(1280, 960))
+    pixels = m.project(points)                      # (N, 3) -> (N, 2), analytic
+    origins, directions = m.unproject(pixels)       # (N, 2) -> (N, 3), (N, 3), Newton
+
+Model (camera frame: centre at the origin, z forward, x right, y down). A direction
+``P = (x, y, z)`` has stereographic coordinates ``q = 2 (x, y) / (|P| + z)``
+(``|q| = 2 tan(θ/2)``, θ the angle from the optical axis, defined up to θ < π). Its pixel is
+
+    (u, v) = (fx q_x + cx, fy q_y + cy) + Δ(q)
+
+where Δ (px) is a uniform tensor-product cubic B-spline with control points
+``coeffs`` (ny, nx, 2) over the rectangle ``domain = (x0, x1, y0, y1)`` of q
+(nx − 3 intervals across x, ny − 3 across y). ``project`` returns NaN outside the
+domain or for θ ≥ π; ``unproject`` returns NaN outside the image and solves the
+2×2 system by Newton's method with the analytic Jacobian, to 1e-9 px.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from .base import CameraModel, ModelError, as_points, check_finite, check_image_size, register
+
+NEWTON_TOL_PX = 1e-9
+NEWTON_ITERATIONS = 30
+MIN_KNOTS = 4
+
+
+def bspline_basis(s: np.ndarray, n: int):
+    """Uniform cubic B-spline basis at knot coordinates s (N,) in [0, n − 3].
+
+    Returns (k (N,) int: first of the 4 control points, w (N, 4) weights, dw (N, 4)
+    their derivatives with respect to s).
+    """
+    k = np.clip(np.floor(s), 0, n - 4).astype(np.intp)
+    t = s - k
+    t2, u = t * t, 1.0 - t
+    w = np.stack([u * u * u, 3 * t2 * t - 6 * t2 + 4, -3 * t2 * t + 3 * t2 + 3 * t + 1,
+                  t2 * t], axis=-1) / 6.0
+    dw = np.stack([-u * u, 3 * t2 - 4 * t, -3 * t2 + 2 * t + 1, t2], axis=-1) / 2.0
+    return k, w, dw
+
+
+def stereographic(P: np.ndarray, jacobian: bool = False):
+    """Stereographic coordinates q (N, 2) of directions P (N, 3) (any length), NaN at
+    θ ≥ π; with ``jacobian`` also dq/dP (N, 2, 3)."""
+    n = np.linalg.norm(P, axis=1)
+    den = n + P[:, 2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        den = np.where(den > 1e-12 * np.maximum(n, 1e-300), den, np.nan)
+        q = 2.0 * P[:, :2] / den[:, None]
+        if not jacobian:
+            return q
+        dden = P / n[:, None]                           # d|P|/dP
+        dden[:, 2] += 1.0
+        J = -q[:, :, None] * dden[:, None, :] / den[:, None, None]
+    J[:, 0, 0] += 2.0 / den
+    J[:, 1, 1] += 2.0 / den
+    return q, J
+
+
+def from_stereographic(q: np.ndarray) -> np.ndarray:
+    """Unit directions (N, 3) of stereographic coordinates q (N, 2)."""
+    r2 = (q * q).sum(axis=1)
+    return np.column_stack([4.0 * q, 4.0 - r2]) / (4.0 + r2)[:, None]
+
+
+@register
+@dataclass(frozen=True, eq=False)
+class SplineModel(CameraModel):
+    """Central model: stereographic base (fx, fy, cx, cy px) + B-spline correction (px).
+
+    domain: (x0, x1, y0, y1), the rectangle of stereographic coordinates the spline
+    covers (x0 < x1, y0 < y1); coeffs: (ny, nx, 2) control points in px, nx, ny ≥ 4;
+    image_size: (width, height) px.
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    domain: tuple
+    coeffs: np.ndarray
+    image_size: tuple
+
+    name: ClassVar[str] = "spline-central"
+    kind: ClassVar[str] = "central"
+
+    def __post_init__(self):
+        check_finite(fx=self.fx, fy=self.fy, cx=self.cx, cy=self.cy, domain=self.domain,
+                     coeffs=self.coeffs)
+        object.__setattr__(self, "image_size", check_image_size(self.image_size))
+        if self.fx <= 0 or self.fy <= 0:
+            raise ModelError(f"spline base focal lengths must be positive, got {self.fx}, {self.fy}")
+        dom = tuple(float(x) for x in np.asarray(self.domain, float).ravel())
+        if len(dom) != 4 or not (dom[0] < dom[1] and dom[2] < dom[3]):
+            raise ModelError(f"spline domain must be (x0, x1, y0, y1) with x0 < x1, y0 < y1, got {self.domain!r}")
+        c = np.array(self.coeffs, float)
+        if c.ndim != 3 or c.shape[2] != 2 or min(c.shape[:2]) < MIN_KNOTS:
+            raise ModelError(f"spline coeffs must have shape (ny, nx, 2) with nx, ny ≥ "
+                             f"{MIN_KNOTS}, got {np.shape(self.coeffs)}")
+        c.setflags(write=False)
+        object.__setattr__(self, "domain", dom)
+        object.__setattr__(self, "coeffs", c)
+
+    # --- the spline -----------------------------------------------------------------
+    @property
+    def knots(self) -> tuple[int, int]:
+        """(nx, ny): control points across x and y."""
+        return self.coeffs.shape[1], self.coeffs.shape[0]
+
+    @property
+    def spacing(self) -> tuple[float, float]:
+        """(hx, hy): knot spacing in stereographic units."""
+        nx, ny = self.knots
+        x0, x1, y0, y1 = self.domain
+        return (x1 - x0) / (nx - 3), (y1 - y0) / (ny - 3)
+
+    def knot_coordinates(self, q: np.ndarray):
+        """(sx, sy, inside): q (N, 2) in knot units, and whether it lies in the domain."""
+        nx, ny = self.knots
+        hx, hy = self.spacing
+        sx = (q[:, 0] - self.domain[0]) / hx
+        sy = (q[:, 1] - self.domain[2]) / hy
+        with np.errstate(invalid="ignore"):
+            inside = (sx >= 0) & (sx <= nx - 3) & (sy >= 0) & (sy <= ny - 3)
+        return np.where(inside, sx, 0.0), np.where(inside, sy, 0.0), inside
+
+    def patch(self, q: np.ndarray):
+        """Control points and weights of q (N, 2): (index (N, 16) into the flattened
+        (ny·nx) grid, weights (N, 16), d weights / dq (N, 16, 2), inside (N,))."""
+        nx, ny = self.knots
+        hx, hy = self.spacing
+        sx, sy, inside = self.knot_coordinates(q)
+        kx, wx, dwx = bspline_basis(sx, nx)
+        ky, wy, dwy = bspline_basis(sy, ny)
+        ar = np.arange(4)
+        index = ((ky[:, None] + ar)[:, :, None] * nx + (kx[:, None] + ar)[:, None, :])
+        w = wy[:, :, None] * wx[:, None, :]
+        dw = np.stack([wy[:, :, None] * dwx[:, None, :] / hx,
+                       dwy[:, :, None] * wx[:, None, :] / hy], axis=-1)
+        n = len(q)
+        return index.reshape(n, 16), w.reshape(n, 16), dw.reshape(n, 16, 2), inside
+
+    def _pixels_of_q(self, q: np.ndarray, jacobian: bool = False):
+        """Pixels (N, 2) of stereographic q (N, 2), NaN outside the domain; with
+        ``jacobian`` also d pixel / dq (N, 2, 2) and the patch (index, weights)."""
+        index, w, dw, inside = self.patch(q)
+        C = self.coeffs.reshape(-1, 2)[index]                        # (N, 16, 2)
+        px = np.column_stack([self.fx * q[:, 0] + self.cx, self.fy * q[:, 1] + self.cy])
+        px += np.einsum("nk,nkc->nc", w, C)
+        px[~inside] = np.nan
+        if not jacobian:
+            return px
+        J = np.einsum("nkc,nkd->ncd", C, dw)
+        J[:, 0, 0] += self.fx
+        J[:, 1, 1] += self.fy
+        return px, J, index, w
+
+    # --- geometry -----------------------------------------------------------------
+    def project(self, points: np.ndarray) -> np.ndarray:
+        P = as_points(points, 3, "points")
+        out = np.full((len(P), 2), np.nan)
+        for a in range(0, len(P), 1 << 17):       # bounded temporaries
+            q = stereographic(P[a:a + (1 << 17)])
+            ok = np.isfinite(q).all(axis=1)
+            out[a:a + len(q)][ok] = self._pixels_of_q(q[ok])
+        return out
+
+    def project_jacobian(self, points: np.ndarray):
+        """For bundle adjustment: (pixels (N, 2), d pixel / d point (N, 2, 3), patch
+        index (N, 16) and weights (N, 16): d pixel / d coeffs[index] = weight · I₂).
+        Rows outside the domain are NaN (weights 0)."""
+        P = as_points(points, 3, "points")
+        q, Jq = stereographic(P, jacobian=True)
+        ok = np.isfinite(q).all(axis=1)
+        q = np.where(ok[:, None], q, self.domain[0] - 1.0)       # outside: NaN below
+        px, Jpx, index, w = self._pixels_of_q(q, jacobian=True)
+        J = np.einsum("ncd,nde->nce", Jpx, np.nan_to_num(Jq))
+        bad = ~np.isfinite(px).all(axis=1)
+        J[bad], w[bad] = 0.0, 0.0
+        return px, J, index, w
+
+    def unproject(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = as_points(pixels, 2, "pixels")
+        f, c = np.array([self.fx, self.fy]), np.array([self.cx, self.cy])
+        q = (p - c) / f
+        done = ~self.in_image(p)
+        q[done] = np.nan
+        for _ in range(NEWTON_ITERATIONS):
+            act = np.flatnonzero(~done)
+            if not len(act):
+                break
+            px, J, _, _ = self._pixels_of_q(q[act], jacobian=True)
+            g = px - p[act]
+            conv = np.abs(g).max(axis=1) < NEWTON_TOL_PX
+            det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                step = np.column_stack([J[:, 1, 1] * g[:, 0] - J[:, 0, 1] * g[:, 1],
+                                        J[:, 0, 0] * g[:, 1] - J[:, 1, 0] * g[:, 0]]) / det[:, None]
+            lost = ~np.isfinite(step).all(axis=1) & ~conv
+            q[act[~conv]] -= step[~conv]
+            q[act[lost]] = np.nan
+            done[act[conv | lost]] = True
+        q[~done] = np.nan                         # no convergence
+        d = from_stereographic(q)
+        return np.where(np.isfinite(d), 0.0, np.nan), d
+
+    # --- parameters ----------------------------------------------------------------
+    def with_coeffs(self, coeffs: np.ndarray) -> "SplineModel":
+        """Copy with control points ``coeffs`` (ny, nx, 2) px."""
+        return SplineModel(self.fx, self.fy, self.cx, self.cy, self.domain,
+                           np.asarray(coeffs, float).reshape(self.coeffs.shape), self.image_size)
+
+    def to_dict(self) -> dict:
+        return {"model": self.name, "image_size": list(self.image_size),
+                "fx": float(self.fx), "fy": float(self.fy), "cx": float(self.cx),
+                "cy": float(self.cy), "domain": list(self.domain),
+                "coeffs": self.coeffs.tolist()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SplineModel":
+        try:
+            return cls(float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]),
+                       tuple(d["domain"]), np.asarray(d["coeffs"], float),
+                       tuple(d["image_size"]))
+        except ModelError:
+            raise
+        except (KeyError, TypeError, ValueError) as e:
+            raise ModelError(f"bad {cls.name} model description: {type(e).__name__} {e}") from None
