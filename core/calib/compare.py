@@ -43,6 +43,7 @@ from core.calib.chain import calibrate_generic
 from core.calib.errors import CalibrationError
 from core.calib.parametric import PARAMETRIC_MODELS, calibrate_parametric
 from core.calib.pose import pose_from_model
+from core.calib.spline import calibrate_spline
 from core.errors import RaycalError
 from core.jobs import Cancelled, Reporter
 from core.matches import MatchSet
@@ -50,8 +51,9 @@ from core.models import GenericModel
 from core.models.generic import search_project
 
 GENERIC_MODELS = ("generic-central", "generic-axial", "generic-noncentral")
+SMOOTH_MODELS = ("spline-central",)
 #: All model names, simplest first (the order used to break near-ties).
-MODELS = PARAMETRIC_MODELS + GENERIC_MODELS
+MODELS = PARAMETRIC_MODELS + SMOOTH_MODELS + GENERIC_MODELS
 FOLDS = 5
 MIN_SUPPORT = 3   # training images that must have seen a test observation's pixel
 CV_CAP = 5.0      # a test observation without a prediction counts as this × the median error
@@ -74,6 +76,9 @@ def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), rob
         return calibrate_parametric(matches, model, image_size=size, exclude=exclude,
                                     robust=bool(robust), init_model=init and init.model,
                                     progress=progress, cancel=cancel)
+    if model in SMOOTH_MODELS:
+        return calibrate_spline(matches, image_size=size, exclude=exclude, progress=progress,
+                                cancel=cancel)
     if model in GENERIC_MODELS:
         kw = {} if robust is None else {"robust": bool(robust)}
         return calibrate_generic(matches, model.split("-", 1)[1], image_size=size,
@@ -94,7 +99,7 @@ def pose_with_frozen_model(model, pixels: np.ndarray, points: np.ndarray,
     fewer than 6 points have rays.
     """
     return pose_from_model(model, pixels, points, policy="cauchy", threshold=threshold,
-                           reproject=model.name in PARAMETRIC_MODELS)
+                           reproject=model.name in PARAMETRIC_MODELS + SMOOTH_MODELS)
 
 
 def training_support(matches: MatchSet, train_ids, pixels: np.ndarray) -> np.ndarray:
@@ -250,6 +255,8 @@ def n_params(calib) -> int:
     k = len(calib.image_ids)
     if hasattr(model, "params") and model.name in PARAMETRIC_MODELS:
         return len(model.params()) + 6 * k
+    if model.name in SMOOTH_MODELS:
+        return int(model.coeffs.size) + 6 * k
     per_ray = {"central": 2, "axial": 3, "noncentral": 4}[model.kind]
     gauge = {"central": 3, "axial": 4, "noncentral": 0}[model.kind]
     return per_ray * len(model.pixels) + gauge + 6 * (k - 1)
@@ -269,9 +276,14 @@ def model_report(name: str, calib, cv: dict | None = None) -> dict:
     cross-validation also ``cv_coverage``, ``cv_failed_folds``, ``cv_penalty_px``,
     ``cv_unpredicted`` and ``cv_unsupported`` (see :func:`cross_validate`)."""
     model = calib.model
-    params = (dict(zip(model.param_names, map(float, model.params())))
-              if name in PARAMETRIC_MODELS else
-              {"n_rays": int(len(model.pixels)), "kind": model.kind})
+    if name in PARAMETRIC_MODELS:
+        params = dict(zip(model.param_names, map(float, model.params())))
+    elif name in SMOOTH_MODELS:
+        params = {"knots": list(model.knots), "kind": model.kind,
+                  "knot_cv_curve": calib.info.get("cv_curve", {}),
+                  "start": calib.info.get("spline_start")}
+    else:
+        params = {"n_rays": int(len(model.pixels)), "kind": model.kind}
     rep = {"model": name, **calib.summary()}
     rep.update(cv_rms_px=float("nan") if cv is None else cv["cv_rms_px"],
                n_params=n_params(calib), params=params, warnings=list(calib.warnings))

@@ -146,23 +146,28 @@ def knot_curve(start, R, t, obs: Observations, size, choices=KNOT_CHOICES,
                folds: int = INNER_FOLDS, smoothness: float = SMOOTHNESS, reporter=None):
     """{nx: leave-images-out RMS px on ``obs``} (step 3): each fold's spline starts from
     ``start`` and its poses R, t, is refined on the fold's training images, and poses
-    each held-out image with the model frozen."""
+    each held-out image with the model frozen. The choices are tried in increasing order
+    and the search stops at the first that does not lower the best RMS by more than
+    ``KNOT_TOLERANCE`` (finer grids then only cost time)."""
     K = len(obs.image_ids)
     folds = min(folds, K)
     curve = {}
-    for nx in choices:
+    for nx in sorted(choices):
         errs = []
         for f in range(folds):
             test = np.arange(f, K, folds)
             train = np.setdiff1d(np.arange(K), test)
             sub = subset(obs, train)
             m0 = spline_from_model(start, size, nx, sub.pixels)
-            m = bundle_spline(m0, sub, R[train], t[train], smoothness=smoothness, max_nfev=40,
+            m = bundle_spline(m0, sub, R[train], t[train], smoothness=smoothness, max_nfev=20,
                               cancel=reporter and reporter.cancel)[0]
             errs += [held_out_errors(m, obs, k) for k in test]
+        best = min(curve.values(), default=np.inf)
         curve[int(nx)] = pooled_rms(np.concatenate(errs))
         if reporter:
             reporter.step(f"spline: {nx} knots, inner CV RMS {curve[int(nx)]:.3f} px")
+        if curve[int(nx)] >= best * (1 - KNOT_TOLERANCE):
+            break
     return curve
 
 

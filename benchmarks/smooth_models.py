@@ -1,0 +1,148 @@
+"""The smooth central generic model (spline-central) against the parametric models.
+
+1. Real sets of ../shared/data (chessboards, the boards of benchmarks/real_data.py):
+   ``compare_models`` (5-fold leave-images-out CV, the protocol of core.calib.compare)
+   over the parametric models and spline-central — RMS, CV RMS, coverage, knots — and
+   the goal of issue #13: spline CV RMS within 2 % of the best parametric one, ≥ 10 %
+   lower on the catadioptric sets.
+2. Simulator (core.sim cameras, 14 training + 6 held-out chessboards, σ 0.3 px): the
+   held-out RMS of the spline and of the true family (each held-out board posed with the
+   model frozen), and the spline's ray angle errors against the truth over the image.
+3. project speed: points/s of the spline and of the fisheye model in the same run.
+
+    python benchmarks/smooth_models.py [--sets a,b] [--sim fisheye,pinhole] [--no-real]
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from benchmarks.real_data import DATA, SETS
+from core.calib.compare import PARAMETRIC_MODELS, compare_models, pose_with_frozen_model
+from core.calib.parametric import calibrate_parametric
+from core.calib.spline import calibrate_spline
+from core.sim import make_camera, observe_sparse, planar_grid, random_poses
+from core.targets import detect_images, parse_target
+from core.targets.imageio import IMAGE_SUFFIXES
+
+CATADIOPTRIC = ("ccalib_omnidir_catadioptric", "ocamcalib_kaidan_catadioptric",
+                "ocamcalib_mei_catadioptric")
+SIM_FAMILY = {"pinhole": "pinhole", "fisheye": "fisheye", "hyperbolic": "unified",
+              "parabolic": "unified"}
+
+
+def real_set(name: str) -> tuple[list[dict], str]:
+    """Rows of compare_models on one set and its goal line."""
+    folder = DATA / name / "images"
+    paths = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    ms = detect_images(paths, parse_target(SETS[name]))
+    cmp = compare_models(ms, PARAMETRIC_MODELS + ("spline-central",))
+    rows = {r["model"]: r for r in cmp.rows}
+    par = [r for m, r in rows.items() if m in PARAMETRIC_MODELS and np.isfinite(r["cv_rms_px"])]
+    best = min(par, key=lambda r: r["cv_rms_px"]) if par else None
+    sp = rows.get("spline-central")
+    if best is None or sp is None:
+        return cmp.rows, f"| {name} | – | – | – | not measured ({cmp.failed}) |"
+    ratio = sp["cv_rms_px"] / best["cv_rms_px"]
+    goal = 0.90 if name in CATADIOPTRIC else 1.02
+    return cmp.rows, (f"| {name} | {best['model']} {best['cv_rms_px']:.3f} | "
+                      f"{sp['cv_rms_px']:.3f} | {ratio:.3f} | "
+                      f"{'met' if ratio <= goal else 'NOT met'} (≤ {goal:.2f}) |")
+
+
+def held_out_rms(model, ms, test) -> float:
+    e = []
+    for i in test:
+        px, X = ms[i].active()
+        R, t = pose_with_frozen_model(model, px, X)
+        e.append(np.linalg.norm(model.project(X @ R.T + t) - px, axis=1))
+    e = np.concatenate(e)
+    return float(np.sqrt(np.mean(np.where(np.isfinite(e), e, 1e3) ** 2)))
+
+
+def ray_angles(model, truth) -> np.ndarray:
+    """Angles (mrad) between the model's and the true rays over a pixel grid, after the
+    rotation that best aligns them (the camera frame is fixed only up to a rotation)."""
+    w, h = truth.image_size
+    g = np.stack(np.meshgrid(np.linspace(0, w - 1, 64), np.linspace(0, h - 1, 48)), -1).reshape(-1, 2)
+    d0, d1 = truth.unproject(g)[1], model.unproject(g)[1]
+    ok = np.isfinite(d0).all(1) & np.isfinite(d1).all(1)
+    U, _, Vt = np.linalg.svd(d1[ok].T @ d0[ok])
+    Rot = U @ np.diag([1, 1, np.linalg.det(U @ Vt)]) @ Vt
+    d1 = d1[ok] @ Rot
+    return 1e3 * np.arctan2(np.linalg.norm(np.cross(d1, d0[ok]), axis=1), (d1 * d0[ok]).sum(1))
+
+
+def sim_row(kind: str, seed: int = 1) -> str:
+    cam = make_camera(kind, image_size=(640, 480), seed=seed)
+    ids, pts = planar_grid(9, 6, 1.0)
+    R, t = random_poses(cam, pts, 20, seed=seed)
+    ms = observe_sparse(cam, ids, pts, R, t, noise_px=0.3, seed=seed).matches
+    test = sorted(im.image_id for im in ms.accepted())[14:]
+    sp = calibrate_spline(ms, exclude=test)
+    true = calibrate_parametric(ms, SIM_FAMILY[kind], exclude=test)
+    a, b = held_out_rms(sp.model, ms, test), held_out_rms(true.model, ms, test)
+    ang = ray_angles(sp.model, cam)
+    return (f"| {kind} | {sp.model.knots[0]}×{sp.model.knots[1]} | {sp.rms_px():.3f} | {a:.3f} | "
+            f"{SIM_FAMILY[kind]} {b:.3f} | {a / b:.3f} | {np.median(ang):.3f} | "
+            f"{np.percentile(ang, 95):.3f} | {ang.max():.3f} |")
+
+
+def speed() -> str:
+    fish = make_camera("fisheye", image_size=(640, 480), seed=1)
+    ids, pts = planar_grid(9, 6, 1.0)
+    R, t = random_poses(fish, pts, 14, seed=1)
+    ms = observe_sparse(fish, ids, pts, R, t, noise_px=0.3, seed=1).matches
+    sp = calibrate_spline(ms, knots=13).model
+    w, h = fish.image_size
+    rng = np.random.default_rng(0)
+    P = fish.unproject(rng.uniform([0, 0], [w - 1, h - 1], (1_000_000, 2)))[1]
+    P = P[np.isfinite(P).all(1)]
+    out = []
+    for name, m in (("fisheye", fish), ("spline-central", sp)):
+        best = min(_timed(m.project, P) for _ in range(3))
+        out.append((name, len(P) / best))
+    return "\n".join(f"| {n} | {r / 1e6:.2f} M points/s | {r / out[0][1]:.2f} |" for n, r in out)
+
+
+def _timed(f, x) -> float:
+    t0 = time.perf_counter()
+    f(x)
+    return time.perf_counter() - t0
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sets", default=",".join(SETS))
+    ap.add_argument("--sim", default="fisheye,pinhole,hyperbolic")
+    ap.add_argument("--no-real", action="store_true")
+    a = ap.parse_args()
+    print("## project speed (1 M points, best of 3)\n\n| model | rate | × fisheye |\n|---|---|---|")
+    print(speed(), flush=True)
+    print("\n## simulator, 14 training + 6 held-out boards, σ 0.3 px\n")
+    print("| camera | knots | spline RMS px | spline held-out px | true family held-out px | "
+          "ratio | angle median mrad | p95 | max |\n|---|---|---|---|---|---|---|---|---|")
+    for kind in filter(None, a.sim.split(",")):
+        print(sim_row(kind), flush=True)
+    if a.no_real:
+        return
+    goals = []
+    print("\n## real sets\n\n| set | model | RMS px | CV RMS px | coverage | failed folds | "
+          "knots (CV curve) |\n|---|---|---|---|---|---|---|")
+    for name in a.sets.split(","):
+        rows, goal = real_set(name)
+        goals.append(goal)
+        for r in rows:
+            knots = (f"{r['params']['knots']} {r['params']['knot_cv_curve']}"
+                     if r["model"] == "spline-central" else "")
+            print(f"| {name} | {r['model']} | {r['rms_px']:.3f} | {r['cv_rms_px']:.3f} | "
+                  f"{r.get('cv_coverage', float('nan')):.1%} | {r.get('cv_failed_folds', '')} | "
+                  f"{knots} |", flush=True)
+    print("\n| set | best parametric CV px | spline CV px | ratio | goal |\n|---|---|---|---|---|")
+    print("\n".join(goals))
+
+
+if __name__ == "__main__":
+    main()
