@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
+from scipy.ndimage import map_coordinates
 
 from .base import CameraModel, ModelError, as_points, check_finite, check_image_size, register
 
@@ -154,14 +155,22 @@ class SplineModel(CameraModel):
 
     def _pixels_of_q(self, q: np.ndarray, jacobian: bool = False):
         """Pixels (N, 2) of stereographic q (N, 2), NaN outside the domain; with
-        ``jacobian`` also d pixel / dq (N, 2, 2) and the patch (index, weights)."""
+        ``jacobian`` also d pixel / dq (N, 2, 2) and the patch (index, weights).
+        Values alone are evaluated by ``scipy.ndimage.map_coordinates`` (its cubic
+        B-spline at knot coordinate s + 1 is this basis at s)."""
+        px = np.column_stack([self.fx * q[:, 0] + self.cx, self.fy * q[:, 1] + self.cy])
+        if not jacobian:
+            sx, sy, inside = self.knot_coordinates(q)
+            at = np.stack([sy + 1.0, sx + 1.0])
+            for c in range(2):
+                px[:, c] += map_coordinates(self.coeffs[:, :, c], at, order=3,
+                                            prefilter=False, mode="nearest")
+            px[~inside] = np.nan
+            return px
         index, w, dw, inside = self.patch(q)
         C = self.coeffs.reshape(-1, 2)[index]                        # (N, 16, 2)
-        px = np.column_stack([self.fx * q[:, 0] + self.cx, self.fy * q[:, 1] + self.cy])
         px += np.einsum("nk,nkc->nc", w, C)
         px[~inside] = np.nan
-        if not jacobian:
-            return px
         J = np.einsum("nkc,nkd->ncd", C, dw)
         J[:, 0, 0] += self.fx
         J[:, 1, 1] += self.fy

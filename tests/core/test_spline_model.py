@@ -1,0 +1,122 @@
+"""SplineModel: projection, its analytic Jacobian, unprojection, files, bad input."""
+import numpy as np
+import pytest
+
+from core.io.model_io import load_model, save_model
+from core.models import ModelError, SplineModel, model_from_dict
+from core.models.spline import stereographic
+
+
+def smooth_model(seed=0, amplitude=3.0) -> SplineModel:
+    """A 640×480 camera: stereographic base f = 200 px plus a random smooth correction."""
+    rng = np.random.default_rng(seed)
+    c = amplitude * rng.normal(size=(9, 11, 2))
+    return SplineModel(200.0, 205.0, 320.0, 240.0, (-1.9, 1.9, -1.5, 1.5), c, (640, 480))
+
+
+def image_points(m, n=2000, seed=1):
+    w, h = m.image_size
+    return np.random.default_rng(seed).uniform([0, 0], [w - 1, h - 1], (n, 2))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_unproject_then_project_returns_the_pixels(seed):
+    m = smooth_model(seed)
+    px = image_points(m, seed=seed)
+    o, d = m.unproject(px)
+    ok = np.isfinite(d).all(axis=1)
+    assert ok.mean() > 0.99
+    assert np.allclose(o[ok], 0.0) and np.allclose(np.linalg.norm(d[ok], axis=1), 1.0)
+    depth = np.random.default_rng(seed).uniform(0.5, 20.0, ok.sum())[:, None]
+    assert np.abs(m.project(d[ok] * depth) - px[ok]).max() < 1e-6
+
+
+def test_project_then_unproject_returns_the_rays():
+    m = smooth_model()
+    d = m.unproject(image_points(m))[1]
+    d = d[np.isfinite(d).all(axis=1)]
+    back = m.unproject(m.project(3.0 * d))[1]
+    assert np.abs(back - d).max() < 1e-8
+
+
+def test_zero_correction_is_the_stereographic_camera():
+    m = smooth_model(amplitude=0.0)
+    theta = np.radians(np.array([0.0, 20.0, 60.0]))
+    P = np.column_stack([np.sin(theta), np.zeros(3), np.cos(theta)])
+    u = m.project(P)[:, 0]
+    assert np.allclose(u, 320.0 + 200.0 * 2 * np.tan(theta / 2), atol=1e-9)
+
+
+def test_projection_jacobian_matches_finite_differences():
+    m = smooth_model()
+    d = m.unproject(image_points(m, 50))[1]
+    P = 4.0 * d[np.isfinite(d).all(axis=1)]
+    px, J, index, w = m.project_jacobian(P)
+    assert np.abs(px - m.project(P)).max() < 1e-9          # both evaluation paths agree
+    assert np.allclose(w.sum(axis=1), 1.0)
+    h = 1e-6
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = h
+        fd = (m.project(P + e) - m.project(P - e)) / (2 * h)
+        assert np.abs(fd - J[:, :, k]).max() < 1e-5 * max(1.0, np.abs(J).max())
+    # the control-point derivative: moving one control point moves the pixel by its weight
+    c = m.coeffs.copy()
+    c.reshape(-1, 2)[index[0, 5], 1] += 1.0
+    moved = m.with_coeffs(c).project(P[:1]) - px[:1]
+    assert np.allclose(moved, [[0.0, w[0, 5]]], atol=1e-9)
+
+
+def test_outside_the_domain_and_behind_is_nan():
+    m = smooth_model()
+    P = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, -1.0], [0.0, 0.0, -1.0]])
+    px = m.project(P)
+    assert np.isfinite(px[0]).all() and np.isnan(px[1:]).all()
+    assert np.isnan(m.unproject(np.array([[-5.0, 10.0], [700.0, 10.0]]))[1]).all()
+
+
+def test_stereographic_inverse():
+    rng = np.random.default_rng(3)
+    P = rng.normal(size=(100, 3))
+    P[:, 2] = np.abs(P[:, 2])
+    q = stereographic(P)
+    r = np.linalg.norm(q, axis=1)
+    theta = np.arctan2(np.linalg.norm(P[:, :2], axis=1), P[:, 2])
+    assert np.allclose(r, 2 * np.tan(theta / 2))
+
+
+def test_json_round_trip_is_exact(tmp_path):
+    m = smooth_model()
+    path = save_model(tmp_path / "cam.json", m)
+    back = load_model(path)
+    assert isinstance(back, SplineModel) and back.to_dict() == m.to_dict()
+    px = image_points(m, 100)
+    assert np.array_equal(back.unproject(px)[1], m.unproject(px)[1], equal_nan=True)
+    assert model_from_dict(m.to_dict()).knots == (11, 9)
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"coeffs": np.zeros((3, 11, 2))}, "coeffs must have shape"),
+    ({"coeffs": np.zeros((9, 11))}, "coeffs must have shape"),
+    ({"domain": (1.0, -1.0, -1.0, 1.0)}, "domain"),
+    ({"domain": (1.0, 2.0)}, "domain"),
+    ({"fx": -1.0}, "focal"),
+    ({"cx": float("nan")}, "cx"),
+    ({"image_size": (0, 480)}, "image_size"),
+])
+def test_bad_parameters_are_refused(change, match):
+    d = dict(fx=200.0, fy=200.0, cx=320.0, cy=240.0, domain=(-1, 1, -1, 1),
+             coeffs=np.zeros((9, 11, 2)), image_size=(640, 480))
+    d.update(change)
+    with pytest.raises(ModelError, match=match):
+        SplineModel(**d)
+
+
+def test_bad_descriptions_are_refused():
+    d = smooth_model().to_dict()
+    del d["coeffs"]
+    with pytest.raises(ModelError, match="spline-central"):
+        model_from_dict(d)
+    with pytest.raises(ModelError, match="points"):
+        smooth_model().project(np.zeros((4, 2)))
+
