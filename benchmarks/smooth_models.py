@@ -7,7 +7,8 @@
    lower on the catadioptric sets.
 2. Simulator (core.sim cameras, 14 training + 6 held-out chessboards, σ 0.3 px): the
    held-out RMS of the spline and of the true family (each held-out board posed with the
-   model frozen), and the spline's ray angle errors against the truth over the image.
+   model frozen), and the spline's ray angle errors against the truth at every board
+   corner (the calibrated area), after the best aligning rotation.
 3. project speed: points/s of the spline and of the fisheye model in the same run.
 
     python benchmarks/smooth_models.py [--sets a,b] [--sim fisheye,pinhole] [--no-real]
@@ -62,12 +63,11 @@ def held_out_rms(model, ms, test) -> float:
     return float(np.sqrt(np.mean(np.where(np.isfinite(e), e, 1e3) ** 2)))
 
 
-def ray_angles(model, truth) -> np.ndarray:
-    """Angles (mrad) between the model's and the true rays over a pixel grid, after the
-    rotation that best aligns them (the camera frame is fixed only up to a rotation)."""
-    w, h = truth.image_size
-    g = np.stack(np.meshgrid(np.linspace(0, w - 1, 64), np.linspace(0, h - 1, 48)), -1).reshape(-1, 2)
-    d0, d1 = truth.unproject(g)[1], model.unproject(g)[1]
+def ray_angles(model, truth, pixels) -> np.ndarray:
+    """Angles (mrad) between the model's and the true rays at ``pixels`` (N, 2) (the
+    held-out boards' corners: the calibrated area), after the rotation that best aligns
+    them (the camera frame is fixed only up to a rotation)."""
+    d0, d1 = truth.unproject(pixels)[1], model.unproject(pixels)[1]
     ok = np.isfinite(d0).all(1) & np.isfinite(d1).all(1)
     U, _, Vt = np.linalg.svd(d1[ok].T @ d0[ok])
     Rot = U @ np.diag([1, 1, np.linalg.det(U @ Vt)]) @ Vt
@@ -84,7 +84,7 @@ def sim_row(kind: str, seed: int = 1) -> str:
     sp = calibrate_spline(ms, exclude=test)
     true = calibrate_parametric(ms, SIM_FAMILY[kind], exclude=test)
     a, b = held_out_rms(sp.model, ms, test), held_out_rms(true.model, ms, test)
-    ang = ray_angles(sp.model, cam)
+    ang = ray_angles(sp.model, cam, np.concatenate([ms[i].active()[0] for i in ms.ids()]))
     return (f"| {kind} | {sp.model.knots[0]}×{sp.model.knots[1]} | {sp.rms_px():.3f} | {a:.3f} | "
             f"{SIM_FAMILY[kind]} {b:.3f} | {a / b:.3f} | {np.median(ang):.3f} | "
             f"{np.percentile(ang, 95):.3f} | {ang.max():.3f} |")

@@ -5,8 +5,8 @@ Pipeline (docs/algorithms.md, "Smooth generic models"):
 1. start: the parametric models of ``STARTS`` fitted by reprojection bundle adjustment
    (:func:`core.calib.parametric.fit_parametric`); the one with the lowest RMS is kept
    (the thesis's linear pipeline is not used: it cannot start on several real sets);
-2. the spline: a stereographic base with the start's principal point and best-fitting
-   focal lengths; a domain covering the start's rays of the image border and of every
+2. the spline: a unified-sphere base (ξ, focal lengths) fitted to the start's rays,
+   with its principal point; a domain covering the start's rays of the image border and of every
    observation (5 % margin); control points by regularised linear least squares to the
    start's projection over the image (:func:`spline_from_model`);
 3. the knot count across x (ny follows from the domain's aspect): the simplest of
@@ -38,28 +38,53 @@ from core.calib.result import Calibration
 from core.calib.spline_bundle import SMOOTHNESS, bundle_spline, regulariser
 from core.errors import RaycalError
 from core.jobs import Cancelled, Reporter
-from core.models.spline import MIN_KNOTS, SplineModel, stereographic
+from core.models.spline import MIN_KNOTS, SplineModel, base_coordinates
 
 STARTS = ("fisheye", "unified", "pinhole")
 KNOT_CHOICES = (4, 6, 9, 13, 19)
 INNER_FOLDS = 3
 KNOT_TOLERANCE = 0.01
 MARGIN = 0.05
+ANGLE_MARGIN = 1.1
+XI_GRID = np.linspace(0.0, 3.0, 31)
 FIT_SMOOTHNESS = 1e-6
 CV_PENALTY = 5.0        # an unposed held-out image counts at this × the median error
 
 
 def _start_samples(start, size, obs_pixels) -> tuple[np.ndarray, np.ndarray]:
-    """(pixels (M, 2), stereographic q (M, 2)) of a grid over the image, its border and
-    the observed pixels, where the start model has rays."""
+    """(pixels (M, 2), unit directions (M, 3)) of a grid over the image and of the
+    observed pixels, where the start model has rays no further from the axis than
+    ``ANGLE_MARGIN`` × the widest observed ray (a start extrapolated far beyond the data
+    would stretch the domain and waste the knots)."""
     w, h = size
     gu, gv = np.meshgrid(np.linspace(-0.5, w - 0.5, 81), np.linspace(-0.5, h - 0.5, 61))
     px = np.concatenate([np.column_stack([gu.ravel(), gv.ravel()]), obs_pixels])
-    q = stereographic(start.unproject(px)[1])
-    ok = np.isfinite(q).all(axis=1)
+    d = start.unproject(px)[1]
+    ok = np.isfinite(d).all(axis=1)
+    theta = np.arccos(np.clip(d[:, 2], -1.0, 1.0))
+    seen = theta[len(px) - len(obs_pixels):]
+    if len(seen) and np.isfinite(seen).any():
+        ok &= theta <= min(0.95 * np.pi, ANGLE_MARGIN * np.nanmax(seen))
     if ok.sum() < 16:
         raise CalibrationError("the start model has too few rays over the image to fit a spline")
-    return px[ok], q[ok]
+    return px[ok], d[ok]
+
+
+def fit_base(px: np.ndarray, d: np.ndarray, c: np.ndarray) -> tuple[float, np.ndarray]:
+    """(ξ, (fx, fy)) of the unified base closest to pixels px (M, 2) of directions
+    d (M, 3) with principal point c (2,): ξ over ``XI_GRID``, f in closed form."""
+    best = None
+    for xi in XI_GRID:
+        q = base_coordinates(d, xi)
+        if not np.isfinite(q).all():
+            continue
+        f = ((px - c) * q).sum(axis=0) / (q * q).sum(axis=0)
+        cost = float(((px - c - f * q) ** 2).sum())
+        if np.all(f > 0) and (best is None or cost < best[0]):
+            best = (cost, float(xi), f)
+    if best is None:
+        raise CalibrationError("the start model's rays fit no spline base")
+    return best[1], best[2]
 
 
 def spline_from_model(start, size, nx: int, obs_pixels=np.zeros((0, 2))) -> SplineModel:
@@ -69,25 +94,22 @@ def spline_from_model(start, size, nx: int, obs_pixels=np.zeros((0, 2))) -> Spli
     that no image pixel reaches."""
     if int(nx) < MIN_KNOTS:
         raise CalibrationError(f"the spline needs at least {MIN_KNOTS} knots across, got {nx}")
-    px, q = _start_samples(start, size, np.asarray(obs_pixels, float).reshape(-1, 2))
+    px, d = _start_samples(start, size, np.asarray(obs_pixels, float).reshape(-1, 2))
     c = np.array([getattr(start, "cx", (size[0] - 1) / 2), getattr(start, "cy", (size[1] - 1) / 2)])
-    f = ((px - c) * q).sum(axis=0) / (q * q).sum(axis=0)
-    if not np.all(f > 0):
-        raise CalibrationError("the start model's rays give no positive base focal length")
+    xi, f = fit_base(px, d, c)
+    q = base_coordinates(d, xi)
     lo, hi = q.min(axis=0), q.max(axis=0)
     pad = MARGIN * (hi - lo)
     lo, hi = lo - pad, hi + pad
     ny = max(MIN_KNOTS, int(round(3 + (nx - 3) * (hi[1] - lo[1]) * f[1]
                                   / ((hi[0] - lo[0]) * f[0]))))
-    base = SplineModel(f[0], f[1], c[0], c[1], (lo[0], hi[0], lo[1], hi[1]),
+    base = SplineModel(f[0], f[1], c[0], c[1], xi, (lo[0], hi[0], lo[1], hi[1]),
                        np.zeros((ny, nx, 2)), size)
     index, wts, _, _ = base.patch(q)
     D = sparse.csr_matrix((wts.ravel(), (np.repeat(np.arange(len(q)), 16), index.ravel())),
                           shape=(len(q), nx * ny))
-    A = sparse.kron(D, sparse.eye(2))
-    b = (px - (f * q + c)).ravel()
-    A = sparse.vstack([A, regulariser(nx, ny, FIT_SMOOTHNESS)])
-    b = np.concatenate([b, np.zeros(A.shape[0] - b.size)])
+    A = sparse.vstack([sparse.kron(D, sparse.eye(2)), regulariser(nx, ny, FIT_SMOOTHNESS)])
+    b = np.concatenate([(px - (f * q + c)).ravel(), np.zeros(A.shape[0] - 2 * len(q))])
     sol = lsqr(A.tocsr(), b, atol=1e-12, btol=1e-12, iter_lim=20000)[0]
     return base.with_coeffs(sol.reshape(ny, nx, 2))
 

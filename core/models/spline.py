@@ -1,25 +1,29 @@
-"""Smooth central generic model: a stereographic base plus a cubic B-spline correction.
+"""Smooth central generic model: a unified-sphere base plus a cubic B-spline correction.
 
 The splined model of mrcal and the central generic model of Schöps et al. (CVPR 2020):
 a smooth field of ray directions over the image, with analytic derivatives.
 
 Synopsis::
 
-    m = SplineModel(fx=300, fy=300, cx=639.5, cy=479.5, domain=(-2, 2, -1.5, 1.5),
+    m = SplineModel(fx=300, fy=300, cx=639.5, cy=479.5, xi=1.0, domain=(-2, 2, -1.5, 1.5),
                     coeffs=np.zeros((12, 16, 2)), image_size=(1280, 960))
     pixels = m.project(points)                      # (N, 3) -> (N, 2), analytic
     origins, directions = m.unproject(pixels)       # (N, 2) -> (N, 3), (N, 3), Newton
 
 Model (camera frame: centre at the origin, z forward, x right, y down). A direction
-``P = (x, y, z)`` has stereographic coordinates ``q = 2 (x, y) / (|P| + z)``
-(``|q| = 2 tan(θ/2)``, θ the angle from the optical axis, defined up to θ < π). Its pixel is
+``P = (x, y, z)`` at angle θ from the optical axis has base coordinates
+``q = (x, y) / (z + ξ |P|)`` (the unified sphere model: ξ = 0 pinhole, ξ = 1
+stereographic, ξ > 1 closer to an equidistant fisheye; one-to-one for cos θ > −ξ,
+or > −1/ξ when ξ > 1). Its pixel is
 
     (u, v) = (fx q_x + cx, fy q_y + cy) + Δ(q)
 
 where Δ (px) is a uniform tensor-product cubic B-spline with control points
 ``coeffs`` (ny, nx, 2) over the rectangle ``domain = (x0, x1, y0, y1)`` of q
-(nx − 3 intervals across x, ny − 3 across y). ``project`` returns NaN outside the
-domain or for θ ≥ π; ``unproject`` returns NaN outside the image and solves the
+(nx − 3 intervals across x, ny − 3 across y). The base (fx, fy, cx, cy, ξ) only sets
+the coordinates the spline works in; the spline carries the calibration. ``project``
+returns NaN outside the domain or the base's one-to-one range; ``unproject`` returns
+NaN outside the image and solves the
 2×2 system by Newton's method with the analytic Jacobian, to 1e-9 px.
 """
 from __future__ import annotations
@@ -52,36 +56,41 @@ def bspline_basis(s: np.ndarray, n: int):
     return k, w, dw
 
 
-def stereographic(P: np.ndarray, jacobian: bool = False):
-    """Stereographic coordinates q (N, 2) of directions P (N, 3) (any length), NaN at
-    θ ≥ π; with ``jacobian`` also dq/dP (N, 2, 3)."""
+def base_coordinates(P: np.ndarray, xi: float, jacobian: bool = False):
+    """Unified-sphere coordinates q = (x, y) / (z + ξ |P|) (N, 2) of directions P (N, 3)
+    (any length); NaN where the mapping is not one-to-one (cos θ ≤ −ξ, or ≤ −1/ξ when
+    ξ > 1); with ``jacobian`` also dq/dP (N, 2, 3)."""
     n = np.linalg.norm(P, axis=1)
-    den = n + P[:, 2]
     with np.errstate(invalid="ignore", divide="ignore"):
-        den = np.where(den > 1e-12 * np.maximum(n, 1e-300), den, np.nan)
-        q = 2.0 * P[:, :2] / den[:, None]
+        cos = P[:, 2] / n
+        limit = -xi if xi <= 1 else -1.0 / xi
+        den = np.where(cos > limit + 1e-12, P[:, 2] + xi * n, np.nan)
+        q = P[:, :2] / den[:, None]
         if not jacobian:
             return q
-        dden = P / n[:, None]                           # d|P|/dP
+        dden = xi * P / n[:, None]                      # d(z + ξ|P|)/dP
         dden[:, 2] += 1.0
         J = -q[:, :, None] * dden[:, None, :] / den[:, None, None]
-    J[:, 0, 0] += 2.0 / den
-    J[:, 1, 1] += 2.0 / den
+    J[:, 0, 0] += 1.0 / den
+    J[:, 1, 1] += 1.0 / den
     return q, J
 
 
-def from_stereographic(q: np.ndarray) -> np.ndarray:
-    """Unit directions (N, 3) of stereographic coordinates q (N, 2)."""
+def from_base(q: np.ndarray, xi: float) -> np.ndarray:
+    """Unit directions (N, 3) of unified-sphere coordinates q (N, 2); NaN beyond the
+    largest radius (ξ > 1)."""
     r2 = (q * q).sum(axis=1)
-    return np.column_stack([4.0 * q, 4.0 - r2]) / (4.0 + r2)[:, None]
+    with np.errstate(invalid="ignore"):
+        eta = (xi + np.sqrt(1.0 + (1.0 - xi * xi) * r2)) / (1.0 + r2)
+    return np.column_stack([eta[:, None] * q, eta - xi])
 
 
 @register
 @dataclass(frozen=True, eq=False)
 class SplineModel(CameraModel):
-    """Central model: stereographic base (fx, fy, cx, cy px) + B-spline correction (px).
+    """Central model: unified base (fx, fy, cx, cy px, ξ ≥ 0) + B-spline correction (px).
 
-    domain: (x0, x1, y0, y1), the rectangle of stereographic coordinates the spline
+    domain: (x0, x1, y0, y1), the rectangle of base coordinates q the spline
     covers (x0 < x1, y0 < y1); coeffs: (ny, nx, 2) control points in px, nx, ny ≥ 4;
     image_size: (width, height) px.
     """
@@ -90,6 +99,7 @@ class SplineModel(CameraModel):
     fy: float
     cx: float
     cy: float
+    xi: float
     domain: tuple
     coeffs: np.ndarray
     image_size: tuple
@@ -98,11 +108,13 @@ class SplineModel(CameraModel):
     kind: ClassVar[str] = "central"
 
     def __post_init__(self):
-        check_finite(fx=self.fx, fy=self.fy, cx=self.cx, cy=self.cy, domain=self.domain,
-                     coeffs=self.coeffs)
+        check_finite(fx=self.fx, fy=self.fy, cx=self.cx, cy=self.cy, xi=self.xi,
+                     domain=self.domain, coeffs=self.coeffs)
         object.__setattr__(self, "image_size", check_image_size(self.image_size))
         if self.fx <= 0 or self.fy <= 0:
             raise ModelError(f"spline base focal lengths must be positive, got {self.fx}, {self.fy}")
+        if self.xi < 0:
+            raise ModelError(f"spline base xi must be ≥ 0, got {self.xi}")
         dom = tuple(float(x) for x in np.asarray(self.domain, float).ravel())
         if len(dom) != 4 or not (dom[0] < dom[1] and dom[2] < dom[3]):
             raise ModelError(f"spline domain must be (x0, x1, y0, y1) with x0 < x1, y0 < y1, got {self.domain!r}")
@@ -122,7 +134,7 @@ class SplineModel(CameraModel):
 
     @property
     def spacing(self) -> tuple[float, float]:
-        """(hx, hy): knot spacing in stereographic units."""
+        """(hx, hy): knot spacing in base coordinates."""
         nx, ny = self.knots
         x0, x1, y0, y1 = self.domain
         return (x1 - x0) / (nx - 3), (y1 - y0) / (ny - 3)
@@ -154,7 +166,7 @@ class SplineModel(CameraModel):
         return index.reshape(n, 16), w.reshape(n, 16), dw.reshape(n, 16, 2), inside
 
     def _pixels_of_q(self, q: np.ndarray, jacobian: bool = False):
-        """Pixels (N, 2) of stereographic q (N, 2), NaN outside the domain; with
+        """Pixels (N, 2) of base coordinates q (N, 2), NaN outside the domain; with
         ``jacobian`` also d pixel / dq (N, 2, 2) and the patch (index, weights).
         Values alone are evaluated by ``scipy.ndimage.map_coordinates`` (its cubic
         B-spline at knot coordinate s + 1 is this basis at s)."""
@@ -181,7 +193,7 @@ class SplineModel(CameraModel):
         P = as_points(points, 3, "points")
         out = np.full((len(P), 2), np.nan)
         for a in range(0, len(P), 1 << 17):       # bounded temporaries
-            q = stereographic(P[a:a + (1 << 17)])
+            q = base_coordinates(P[a:a + (1 << 17)], self.xi)
             ok = np.isfinite(q).all(axis=1)
             out[a:a + len(q)][ok] = self._pixels_of_q(q[ok])
         return out
@@ -191,7 +203,7 @@ class SplineModel(CameraModel):
         index (N, 16) and weights (N, 16): d pixel / d coeffs[index] = weight · I₂).
         Rows outside the domain are NaN (weights 0)."""
         P = as_points(points, 3, "points")
-        q, Jq = stereographic(P, jacobian=True)
+        q, Jq = base_coordinates(P, self.xi, jacobian=True)
         ok = np.isfinite(q).all(axis=1)
         q = np.where(ok[:, None], q, self.domain[0] - 1.0)       # outside: NaN below
         px, Jpx, index, w = self._pixels_of_q(q, jacobian=True)
@@ -222,26 +234,26 @@ class SplineModel(CameraModel):
             q[act[lost]] = np.nan
             done[act[conv | lost]] = True
         q[~done] = np.nan                         # no convergence
-        d = from_stereographic(q)
+        d = from_base(q, self.xi)
         return np.where(np.isfinite(d), 0.0, np.nan), d
 
     # --- parameters ----------------------------------------------------------------
     def with_coeffs(self, coeffs: np.ndarray) -> "SplineModel":
         """Copy with control points ``coeffs`` (ny, nx, 2) px."""
-        return SplineModel(self.fx, self.fy, self.cx, self.cy, self.domain,
+        return SplineModel(self.fx, self.fy, self.cx, self.cy, self.xi, self.domain,
                            np.asarray(coeffs, float).reshape(self.coeffs.shape), self.image_size)
 
     def to_dict(self) -> dict:
         return {"model": self.name, "image_size": list(self.image_size),
                 "fx": float(self.fx), "fy": float(self.fy), "cx": float(self.cx),
-                "cy": float(self.cy), "domain": list(self.domain),
+                "cy": float(self.cy), "xi": float(self.xi), "domain": list(self.domain),
                 "coeffs": self.coeffs.tolist()}
 
     @classmethod
     def from_dict(cls, d: dict) -> "SplineModel":
         try:
             return cls(float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]),
-                       tuple(d["domain"]), np.asarray(d["coeffs"], float),
+                       float(d["xi"]), tuple(d["domain"]), np.asarray(d["coeffs"], float),
                        tuple(d["image_size"]))
         except ModelError:
             raise

@@ -1,0 +1,143 @@
+"""Calibration of the smooth central model against the simulator's ground truth."""
+import numpy as np
+import pytest
+
+from core.calib.compare import MODELS, calibrate, n_params, pose_with_frozen_model
+from core.calib.errors import CalibrationError
+from core.calib.parametric import Observations, reprojection_residuals
+from core.calib.result import Calibration
+from core.calib.spline import calibrate_spline, knot_curve, pick_knots, spline_from_model
+from core.calib.spline_bundle import SplineProblem, bundle_spline
+from core.sim import make_camera, observe_sparse, planar_grid, random_poses
+
+
+def scene(kind="fisheye", noise=0.0, n=12, seed=1):
+    cam = make_camera(kind, image_size=(640, 480), seed=seed)
+    ids, pts = planar_grid(9, 6, 1.0)
+    R, t = random_poses(cam, pts, n, seed=seed)
+    return cam, observe_sparse(cam, ids, pts, R, t, noise_px=noise, seed=seed).matches
+
+
+def aligned_angles(model, truth, ms) -> np.ndarray:
+    """Ray angle errors (rad) at every board corner of ``ms`` (the calibrated area),
+    after the rotation that best aligns the rays (the frame is fixed up to one)."""
+    g = np.concatenate([ms[i].active()[0] for i in ms.ids()])
+    d0, d1 = truth.unproject(g)[1], model.unproject(g)[1]
+    ok = np.isfinite(d0).all(1) & np.isfinite(d1).all(1)
+    assert ok.mean() > 0.99
+    U, _, Vt = np.linalg.svd(d1[ok].T @ d0[ok])
+    d1 = d1[ok] @ (U @ np.diag([1, 1, np.linalg.det(U @ Vt)]) @ Vt)
+    return np.arctan2(np.linalg.norm(np.cross(d1, d0[ok]), axis=1), (d1 * d0[ok]).sum(1))
+
+
+def held_out(model, ms, test):
+    e = []
+    for i in test:
+        px, X = ms[i].active()
+        R, t = pose_with_frozen_model(model, px, X)
+        e.append(np.linalg.norm(model.project(X @ R.T + t) - px, axis=1))
+    return float(np.sqrt(np.mean(np.concatenate(e) ** 2)))
+
+
+@pytest.fixture(scope="module")
+def exact():
+    cam, ms = scene()
+    return cam, ms, calibrate_spline(ms, knots=13, starts=("unified",))
+
+
+def test_noise_free_smooth_camera_is_recovered(exact):
+    """A Kannala–Brandt fisheye (200°) is not a spline, but a smooth one: from a poor
+    start (the unified model) the fit reaches its rays to a small fraction of a pixel."""
+    cam, ms, cal = exact
+    assert cal.record.start == "unified" and cal.model.knots[0] == 13
+    assert cal.rms_px() < 0.05              # 1 px ≈ 7.6 mrad here
+    assert np.median(aligned_angles(cal.model, cam, ms)) < 3e-4
+    assert len(cal.image_ids) == len(ms.accepted())
+
+
+def test_spline_data_is_recovered_exactly():
+    """Data from a spline model itself: the bundle adjustment started from perturbed
+    control points and poses returns to the truth."""
+    fish, _ = scene()
+    truth = spline_from_model(fish, fish.image_size, 7)
+    ids, pts = planar_grid(9, 6, 1.0)
+    R, t = random_poses(fish, pts, 12, seed=2)
+    ms = observe_sparse(truth, ids, pts, R, t, seed=2).matches
+    obs = Observations.from_matches(ms)
+    rng = np.random.default_rng(0)
+    start = truth.with_coeffs(truth.coeffs + rng.normal(0, 0.5, truth.coeffs.shape))
+    k = [int(i[4:]) for i in obs.image_ids]
+    m, R1, t1, _ = bundle_spline(start, obs, R[k], t[k] + rng.normal(0, 0.01, (len(k), 3)),
+                                 smoothness=0.0)
+    e = np.linalg.norm(reprojection_residuals(m, obs, R1, t1), axis=1)
+    assert np.sqrt(np.mean(e ** 2)) < 1e-4
+    assert np.median(aligned_angles(m, truth, ms)) < 2e-5      # 1 px ≈ 7.6 mrad here
+
+
+def test_noise_is_handled_gracefully():
+    """σ 0.3 px: training RMS ≈ σ √2 (less the parameters), held-out RMS within 10 % of
+    the true family's fit, ray errors at most twice that fit's."""
+    cam, ms = scene(noise=0.3, n=16, seed=3)
+    test = sorted(im.image_id for im in ms.accepted())[12:]
+    cal = calibrate_spline(ms, knots=9, exclude=test, starts=("fisheye",))
+    true = calibrate(ms, "fisheye", exclude=test)
+    assert 0.3 < cal.rms_px() < 0.45
+    assert held_out(cal.model, ms, test) < 1.1 * held_out(true.model, ms, test)
+    own = np.median(aligned_angles(true.model, cam, ms))
+    assert np.median(aligned_angles(cal.model, cam, ms)) < 2 * own + 1e-3
+
+
+def test_jacobian_matches_finite_differences():
+    cam, ms = scene(noise=0.3, n=4)
+    obs = Observations.from_matches(ms)
+    m = spline_from_model(cam, cam.image_size, 6, obs.pixels)
+    cal = calibrate(ms, "fisheye")
+    prob = SplineProblem(m, obs)
+    rng = np.random.default_rng(0)
+    from core.geometry import pose_vectors
+    x = np.concatenate([prob.c0 + rng.normal(0, 0.5, prob.c0.size),
+                        pose_vectors(cal.R, cal.t).ravel()])
+    J = prob.jacobian(x).toarray()
+    fd = np.empty_like(J)
+    for j in range(x.size):
+        h = 1e-6 * max(1.0, abs(x[j]))
+        e = np.zeros_like(x)
+        e[j] = h
+        fd[:, j] = (prob.residual(x + e) - prob.residual(x - e)) / (2 * h)
+    assert np.abs(J - fd).max() < 1e-4 * np.abs(fd).max()
+    structure = prob.jacobian(x)
+    assert structure.nnz <= 2 * len(obs.pixels) * 22 + prob.reg.nnz     # 16 + 6 per row
+
+
+def test_knots_by_cross_validation():
+    cam, ms = scene(noise=0.3, n=9, seed=4)
+    obs = Observations.from_matches(ms)
+    cal = calibrate(ms, "fisheye")
+    curve = knot_curve(cal.model, cal.R, cal.t, obs, cam.image_size, choices=(4, 7))
+    assert set(curve) <= {4, 7} and 4 in curve
+    assert all(np.isfinite(v) and v > 0.2 for v in curve.values())
+    assert pick_knots({4: 1.0, 7: 0.995, 10: 0.9}) == 10
+    assert pick_knots({4: 1.0, 7: 0.995}) == 4
+
+
+def test_comparison_offers_the_spline_and_its_record_round_trips(exact):
+    _, ms, cal = exact
+    assert "spline-central" in MODELS
+    assert n_params(cal) == cal.model.coeffs.size + 6 * len(cal.image_ids)
+    back = Calibration.from_dict(cal.to_dict())
+    assert back.model.to_dict() == cal.model.to_dict()
+    assert back.record == cal.record
+
+
+@pytest.mark.parametrize("kw, match", [({"knots": 2}, "knots"), ({"knots": 5.5}, "knots")])
+def test_bad_requests_are_refused(exact, kw, match):
+    _, ms, _ = exact
+    with pytest.raises(CalibrationError, match=match):
+        calibrate_spline(ms, **kw)
+
+
+def test_too_few_images_are_refused():
+    _, ms = scene(n=4)
+    keep = sorted(im.image_id for im in ms.accepted())[:2]
+    with pytest.raises(CalibrationError, match="at least 3 images"):
+        calibrate_spline(ms, knots=5, exclude=set(ms.ids()) - set(keep))
