@@ -1,6 +1,7 @@
 """Model comparison and selection over one match set.
 
-Every applicable model — parametric (pinhole, fisheye, unified) and generic
+Every applicable model — parametric (pinhole, fisheye, unified), the smooth central
+generic model (spline-central, :mod:`core.calib.spline`) and the per-pixel generic ones
 (central, axial, non-central) — is fitted to the same observations and measured
 the same way (ARCHITECTURE.md → report JSON): RMS, median, p95 and max
 reprojection error in pixels, ray–point RMS in target units, and the
@@ -69,7 +70,9 @@ def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), rob
     parametric models, on for generic ones); init: a calibration of the same model to
     warm-start the refinement (a generic model then starts from its poses instead of the
     linear solution and the chaining). Cross-validation folds never pass one: a fit
-    that saw the held-out images would leak them into the fold.
+    that saw the held-out images would leak them into the fold. The smooth model takes
+    neither (it starts from its own parametric fit and chooses its knots on the images
+    it is given).
     """
     size = tuple(image_size or matches.image_size or ())
     if model in PARAMETRIC_MODELS:
