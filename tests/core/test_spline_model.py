@@ -4,14 +4,15 @@ import pytest
 
 from core.io.model_io import load_model, save_model
 from core.models import ModelError, SplineModel, model_from_dict
-from core.models.spline import stereographic
+from core.models.spline import base_coordinates, from_base
 
 
 def smooth_model(seed=0, amplitude=3.0) -> SplineModel:
-    """A 640×480 camera: stereographic base f = 200 px plus a random smooth correction."""
+    """A 640×480 camera: stereographic base (ξ = 1, f = 400 px) plus a random smooth
+    correction."""
     rng = np.random.default_rng(seed)
     c = amplitude * rng.normal(size=(9, 11, 2))
-    return SplineModel(200.0, 205.0, 320.0, 240.0, (-1.9, 1.9, -1.5, 1.5), c, (640, 480))
+    return SplineModel(400.0, 410.0, 320.0, 240.0, 1.0, (-0.95, 0.95, -0.75, 0.75), c, (640, 480))
 
 
 def image_points(m, n=2000, seed=1):
@@ -44,7 +45,7 @@ def test_zero_correction_is_the_stereographic_camera():
     theta = np.radians(np.array([0.0, 20.0, 60.0]))
     P = np.column_stack([np.sin(theta), np.zeros(3), np.cos(theta)])
     u = m.project(P)[:, 0]
-    assert np.allclose(u, 320.0 + 200.0 * 2 * np.tan(theta / 2), atol=1e-9)
+    assert np.allclose(u, 320.0 + 400.0 * np.tan(theta / 2), atol=1e-9)
 
 
 def test_projection_jacobian_matches_finite_differences():
@@ -75,14 +76,18 @@ def test_outside_the_domain_and_behind_is_nan():
     assert np.isnan(m.unproject(np.array([[-5.0, 10.0], [700.0, 10.0]]))[1]).all()
 
 
-def test_stereographic_inverse():
+@pytest.mark.parametrize("xi", [0.0, 0.6, 1.0, 1.8])
+def test_base_coordinates_and_their_inverse(xi):
     rng = np.random.default_rng(3)
-    P = rng.normal(size=(100, 3))
-    P[:, 2] = np.abs(P[:, 2])
-    q = stereographic(P)
-    r = np.linalg.norm(q, axis=1)
-    theta = np.arctan2(np.linalg.norm(P[:, :2], axis=1), P[:, 2])
-    assert np.allclose(r, 2 * np.tan(theta / 2))
+    theta = rng.uniform(0.0, np.radians(100.0 if xi >= 1 else 60.0), 200)
+    phi = rng.uniform(-np.pi, np.pi, 200)
+    d = np.column_stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
+    q, J = base_coordinates(3.0 * d, xi, jacobian=True)
+    assert np.allclose(np.linalg.norm(q, axis=1), np.sin(theta) / (np.cos(theta) + xi))
+    assert np.allclose(from_base(q, xi), d, atol=1e-12)
+    e = np.array([0.0, 1e-6, 0.0])
+    fd = (base_coordinates(3.0 * d + e, xi) - base_coordinates(3.0 * d - e, xi)) / 2e-6
+    assert np.allclose(fd, J[:, :, 1], atol=1e-6)
 
 
 def test_json_round_trip_is_exact(tmp_path):
@@ -101,11 +106,12 @@ def test_json_round_trip_is_exact(tmp_path):
     ({"domain": (1.0, -1.0, -1.0, 1.0)}, "domain"),
     ({"domain": (1.0, 2.0)}, "domain"),
     ({"fx": -1.0}, "focal"),
+    ({"xi": -0.5}, "xi"),
     ({"cx": float("nan")}, "cx"),
     ({"image_size": (0, 480)}, "image_size"),
 ])
 def test_bad_parameters_are_refused(change, match):
-    d = dict(fx=200.0, fy=200.0, cx=320.0, cy=240.0, domain=(-1, 1, -1, 1),
+    d = dict(fx=200.0, fy=200.0, cx=320.0, cy=240.0, xi=1.0, domain=(-1, 1, -1, 1),
              coeffs=np.zeros((9, 11, 2)), image_size=(640, 480))
     d.update(change)
     with pytest.raises(ModelError, match=match):
