@@ -60,7 +60,7 @@ def base_coordinates(P: np.ndarray, xi: float, jacobian: bool = False):
     """Unified-sphere coordinates q = (x, y) / (z + ξ |P|) (N, 2) of directions P (N, 3)
     (any length); NaN where the mapping is not one-to-one (cos θ ≤ −ξ, or ≤ −1/ξ when
     ξ > 1); with ``jacobian`` also dq/dP (N, 2, 3)."""
-    n = np.linalg.norm(P, axis=1)
+    n = np.sqrt(np.einsum("ij,ij->i", P, P))
     with np.errstate(invalid="ignore", divide="ignore"):
         cos = P[:, 2] / n
         limit = -xi if xi <= 1 else -1.0 / xi
@@ -191,11 +191,9 @@ class SplineModel(CameraModel):
     # --- geometry -----------------------------------------------------------------
     def project(self, points: np.ndarray) -> np.ndarray:
         P = as_points(points, 3, "points")
-        out = np.full((len(P), 2), np.nan)
-        for a in range(0, len(P), 1 << 17):       # bounded temporaries
-            q = base_coordinates(P[a:a + (1 << 17)], self.xi)
-            ok = np.isfinite(q).all(axis=1)
-            out[a:a + len(q)][ok] = self._pixels_of_q(q[ok])
+        out = np.empty((len(P), 2))
+        for a in range(0, len(P), 1 << 17):       # bounded temporaries; NaN q stay NaN
+            out[a:a + (1 << 17)] = self._pixels_of_q(base_coordinates(P[a:a + (1 << 17)], self.xi))
         return out
 
     def project_jacobian(self, points: np.ndarray):
