@@ -8,6 +8,7 @@ from core.calib.parametric import Observations, reprojection_residuals
 from core.calib.result import Calibration
 from core.calib.spline import calibrate_spline, knot_curve, pick_knots, spline_from_model
 from core.calib.spline_bundle import SplineProblem, bundle_spline
+from core.geometry import pose_vectors
 from core.sim import make_camera, observe_sparse, planar_grid, random_poses
 
 
@@ -94,7 +95,6 @@ def test_jacobian_matches_finite_differences():
     cal = calibrate(ms, "fisheye")
     prob = SplineProblem(m, obs)
     rng = np.random.default_rng(0)
-    from core.geometry import pose_vectors
     x = np.concatenate([prob.c0 + rng.normal(0, 0.5, prob.c0.size),
                         pose_vectors(cal.R, cal.t).ravel()])
     J = prob.jacobian(x).toarray()
@@ -105,8 +105,7 @@ def test_jacobian_matches_finite_differences():
         e[j] = h
         fd[:, j] = (prob.residual(x + e) - prob.residual(x - e)) / (2 * h)
     assert np.abs(J - fd).max() < 1e-4 * np.abs(fd).max()
-    structure = prob.jacobian(x)
-    assert structure.nnz <= 2 * len(obs.pixels) * 22 + prob.reg.nnz     # 16 + 6 per row
+    assert prob.jacobian(x).nnz <= 2 * len(obs.pixels) * 22 + prob.reg.nnz     # 16 + 6 per row
 
 
 def test_knots_by_cross_validation():
