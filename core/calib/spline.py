@@ -5,10 +5,10 @@ Pipeline (docs/algorithms.md, "Smooth generic models"):
 1. start: the parametric models of ``STARTS`` fitted by reprojection bundle adjustment
    (:func:`core.calib.parametric.fit_parametric`); the one with the lowest RMS is kept
    (the thesis's linear pipeline is not used: it cannot start on several real sets);
-2. the spline: a unified-sphere base (ξ, focal lengths) fitted to the start's rays,
-   with its principal point; a domain covering the start's rays of the image border and of every
-   observation (5 % margin); control points by regularised linear least squares to the
-   start's projection over the image (:func:`spline_from_model`);
+2. the spline: the start as its base, zero correction; its coordinates' ξ fitted to
+   the start's rays (:func:`fit_base`); a domain covering the start's rays of the
+   image and of every observation out to 1.1 × the widest observed angle (5 % margin)
+   (:func:`spline_from_model`);
 3. the knot count across x (ny follows from the domain's aspect): the simplest of
    ``KNOT_CHOICES`` whose ``INNER_FOLDS``-fold leave-images-out RMS on the training
    images is within ``KNOT_TOLERANCE`` of the best (each fold refined on its own
@@ -26,8 +26,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy import sparse
-from scipy.sparse.linalg import lsqr
 
 from core.calib.errors import CalibrationError
 from core.calib.parametric import (Observations, _per_image, _ray_point, fit_parametric,
@@ -35,7 +33,7 @@ from core.calib.parametric import (Observations, _per_image, _ray_point, fit_par
 from core.calib.pose import pose_from_model
 from core.calib.record import SplineRecord
 from core.calib.result import Calibration
-from core.calib.spline_bundle import SMOOTHNESS, bundle_spline, regulariser
+from core.calib.spline_bundle import SMOOTHNESS, bundle_spline
 from core.errors import RaycalError
 from core.jobs import Cancelled, Reporter
 from core.models.spline import MIN_KNOTS, SplineModel, base_coordinates
@@ -47,7 +45,6 @@ KNOT_TOLERANCE = 0.01
 MARGIN = 0.05
 ANGLE_MARGIN = 1.1
 XI_GRID = np.linspace(0.0, 3.0, 31)
-FIT_SMOOTHNESS = 1e-6
 CV_PENALTY = 5.0        # an unposed held-out image counts at this × the median error
 
 
@@ -71,8 +68,10 @@ def _start_samples(start, size, obs_pixels) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fit_base(px: np.ndarray, d: np.ndarray, c: np.ndarray) -> tuple[float, np.ndarray]:
-    """(ξ, (fx, fy)) of the unified base closest to pixels px (M, 2) of directions
-    d (M, 3) with principal point c (2,): ξ over ``XI_GRID``, f in closed form."""
+    """(ξ, (fx, fy)) of the unified camera closest to pixels px (M, 2) of directions
+    d (M, 3) with principal point c (2,) (ξ over ``XI_GRID``, f in closed form): the
+    spline coordinates then grow like the pixel radius, so uniform knots are uniform
+    over the image."""
     best = None
     for xi in XI_GRID:
         q = base_coordinates(d, xi)
@@ -88,10 +87,8 @@ def fit_base(px: np.ndarray, d: np.ndarray, c: np.ndarray) -> tuple[float, np.nd
 
 
 def spline_from_model(start, size, nx: int, obs_pixels=np.zeros((0, 2))) -> SplineModel:
-    """A SplineModel with ``nx`` control points across x approximating central model
-    ``start`` (any with unproject) over the image of ``size`` (w, h) px (step 2); the
-    curvature penalty is ``FIT_SMOOTHNESS`` here, only to fill the domain's corners
-    that no image pixel reaches."""
+    """The SplineModel equal to central model ``start`` (zero correction) with ``nx``
+    control points across x, over the image of ``size`` (w, h) px (step 2)."""
     if int(nx) < MIN_KNOTS:
         raise CalibrationError(f"the spline needs at least {MIN_KNOTS} knots across, got {nx}")
     px, d = _start_samples(start, size, np.asarray(obs_pixels, float).reshape(-1, 2))
@@ -103,15 +100,7 @@ def spline_from_model(start, size, nx: int, obs_pixels=np.zeros((0, 2))) -> Spli
     lo, hi = lo - pad, hi + pad
     ny = max(MIN_KNOTS, int(round(3 + (nx - 3) * (hi[1] - lo[1]) * f[1]
                                   / ((hi[0] - lo[0]) * f[0]))))
-    base = SplineModel(f[0], f[1], c[0], c[1], xi, (lo[0], hi[0], lo[1], hi[1]),
-                       np.zeros((ny, nx, 2)), size)
-    index, wts, _, _ = base.patch(q)
-    D = sparse.csr_matrix((wts.ravel(), (np.repeat(np.arange(len(q)), 16), index.ravel())),
-                          shape=(len(q), nx * ny))
-    A = sparse.vstack([sparse.kron(D, sparse.eye(2)), regulariser(nx, ny, FIT_SMOOTHNESS)])
-    b = np.concatenate([(px - (f * q + c)).ravel(), np.zeros(A.shape[0] - 2 * len(q))])
-    sol = lsqr(A.tocsr(), b, atol=1e-12, btol=1e-12, iter_lim=20000)[0]
-    return base.with_coeffs(sol.reshape(ny, nx, 2))
+    return SplineModel(start, xi, (lo[0], hi[0], lo[1], hi[1]), np.zeros((ny, int(nx), 2)), size)
 
 
 def fit_start(obs: Observations, size, starts=STARTS, reporter=None):

@@ -1,15 +1,14 @@
 """Reprojection bundle adjustment of a :class:`core.models.SplineModel`.
 
 Unknowns: the spline's control points (ny, nx, 2) px and one pose (rotation vector,
-translation) per image; the stereographic base (fx, fy, cx, cy) and the domain stay
-fixed. Residuals (scipy ``least_squares``, sparse analytic Jacobian: each observation
+translation) per image; the parametric base, ξ and the domain stay fixed. Residuals (scipy ``least_squares``, sparse analytic Jacobian: each observation
 touches its 4×4 control points and its own pose):
 
 * w (project(R_k X + t_k) − q) per observation, px (w: ``obs.weights``);
 * ``√smoothness · (n_x − 3) · D²(C − C₀)``: second differences of the control points'
   departure from the start C₀ along x and y, px (the curvature integral in units of the
-  domain, so the penalty does not depend on the knot count); areas no data reaches keep
-  the start's (the parametric fit's) shape;
+  domain, so the penalty does not depend on the knot count); C₀ = 0 for a fresh spline,
+  so areas no data reaches keep the base's (the parametric fit's) shape;
 * ``ridge · (C − C₀)``, px, tiny: fixes the exact gauge (a rotation about the optical
   axis absorbed by the spline's linear part).
 """

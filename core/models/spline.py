@@ -1,30 +1,31 @@
-"""Smooth central generic model: a unified-sphere base plus a cubic B-spline correction.
+"""Smooth central generic model: a parametric base plus a cubic B-spline correction.
 
 The splined model of mrcal and the central generic model of Schöps et al. (CVPR 2020):
 a smooth field of ray directions over the image, with analytic derivatives.
 
 Synopsis::
 
-    m = SplineModel(fx=300, fy=300, cx=639.5, cy=479.5, xi=1.0, domain=(-2, 2, -1.5, 1.5),
+    m = SplineModel(base=FisheyeModel(...), xi=1.5, domain=(-1, 1, -0.8, 0.8),
                     coeffs=np.zeros((12, 16, 2)), image_size=(1280, 960))
-    pixels = m.project(points)                      # (N, 3) -> (N, 2), analytic
+    pixels = m.project(points)                      # (N, 3) -> (N, 2), closed form
     origins, directions = m.unproject(pixels)       # (N, 2) -> (N, 3), (N, 3), Newton
 
 Model (camera frame: centre at the origin, z forward, x right, y down). A direction
-``P = (x, y, z)`` at angle θ from the optical axis has base coordinates
-``q = (x, y) / (z + ξ |P|)`` (the unified sphere model: ξ = 0 pinhole, ξ = 1
+``P = (x, y, z)`` at angle θ from the optical axis has spline coordinates
+``q = (x, y) / (z + ξ |P|)`` (the unified sphere's: ξ = 0 pinhole, ξ = 1
 stereographic, ξ > 1 closer to an equidistant fisheye; one-to-one for cos θ > −ξ,
-or > −1/ξ when ξ > 1). Its pixel is
+or > −1/ξ when ξ > 1; ξ is chosen so that q grows like the pixel radius). Its pixel is
 
-    (u, v) = (fx q_x + cx, fy q_y + cy) + Δ(q)
+    (u, v) = base.project(P) + Δ(q)
 
-where Δ (px) is a uniform tensor-product cubic B-spline with control points
-``coeffs`` (ny, nx, 2) over the rectangle ``domain = (x0, x1, y0, y1)`` of q
-(nx − 3 intervals across x, ny − 3 across y). The base (fx, fy, cx, cy, ξ) only sets
-the coordinates the spline works in; the spline carries the calibration. ``project``
-returns NaN outside the domain or the base's one-to-one range; ``unproject`` returns
-NaN outside the image and solves the
-2×2 system by Newton's method with the analytic Jacobian, to 1e-9 px.
+where ``base`` is a central parametric model (the fit the calibration started from) and
+Δ (px) a uniform tensor-product cubic B-spline with control points ``coeffs``
+(ny, nx, 2) over the rectangle ``domain = (x0, x1, y0, y1)`` of q (nx − 3 intervals
+across x, ny − 3 across y): zero control points are the base itself. ``project``
+returns NaN outside the domain and where the base does; ``unproject`` returns NaN
+outside the image and solves the 2×2 system in q by Newton's method, from the base's
+ray, with the Jacobian of the spline analytic and the base's by central differences,
+to 1e-9 px.
 """
 from __future__ import annotations
 
@@ -34,7 +35,8 @@ from typing import ClassVar
 import numpy as np
 from scipy.ndimage import map_coordinates
 
-from .base import CameraModel, ModelError, as_points, check_finite, check_image_size, register
+from .base import (CameraModel, ModelError, as_points, check_finite, check_image_size,
+                   model_from_dict, register)
 
 NEWTON_TOL_PX = 1e-9
 NEWTON_ITERATIONS = 30
@@ -88,17 +90,14 @@ def from_base(q: np.ndarray, xi: float) -> np.ndarray:
 @register
 @dataclass(frozen=True, eq=False)
 class SplineModel(CameraModel):
-    """Central model: unified base (fx, fy, cx, cy px, ξ ≥ 0) + B-spline correction (px).
+    """Central model: parametric ``base`` + B-spline correction (px) in coordinates q(ξ).
 
-    domain: (x0, x1, y0, y1), the rectangle of base coordinates q the spline
-    covers (x0 < x1, y0 < y1); coeffs: (ny, nx, 2) control points in px, nx, ny ≥ 4;
-    image_size: (width, height) px.
+    base: a central CameraModel; xi ≥ 0: the spline coordinates' ξ; domain:
+    (x0, x1, y0, y1), the rectangle of q the spline covers (x0 < x1, y0 < y1); coeffs:
+    (ny, nx, 2) control points in px, nx, ny ≥ 4; image_size: (width, height) px.
     """
 
-    fx: float
-    fy: float
-    cx: float
-    cy: float
+    base: CameraModel
     xi: float
     domain: tuple
     coeffs: np.ndarray
@@ -108,13 +107,12 @@ class SplineModel(CameraModel):
     kind: ClassVar[str] = "central"
 
     def __post_init__(self):
-        check_finite(fx=self.fx, fy=self.fy, cx=self.cx, cy=self.cy, xi=self.xi,
-                     domain=self.domain, coeffs=self.coeffs)
+        if not isinstance(self.base, CameraModel) or self.base.kind != "central":
+            raise ModelError(f"spline base must be a central camera model, got {type(self.base).__name__}")
+        check_finite(xi=self.xi, domain=self.domain, coeffs=self.coeffs)
         object.__setattr__(self, "image_size", check_image_size(self.image_size))
-        if self.fx <= 0 or self.fy <= 0:
-            raise ModelError(f"spline base focal lengths must be positive, got {self.fx}, {self.fy}")
         if self.xi < 0:
-            raise ModelError(f"spline base xi must be ≥ 0, got {self.xi}")
+            raise ModelError(f"spline xi must be ≥ 0, got {self.xi}")
         dom = tuple(float(x) for x in np.asarray(self.domain, float).ravel())
         if len(dom) != 4 or not (dom[0] < dom[1] and dom[2] < dom[3]):
             raise ModelError(f"spline domain must be (x0, x1, y0, y1) with x0 < x1, y0 < y1, got {self.domain!r}")
@@ -165,62 +163,79 @@ class SplineModel(CameraModel):
         n = len(q)
         return index.reshape(n, 16), w.reshape(n, 16), dw.reshape(n, 16, 2), inside
 
-    def _pixels_of_q(self, q: np.ndarray, jacobian: bool = False):
-        """Pixels (N, 2) of base coordinates q (N, 2), NaN outside the domain; with
-        ``jacobian`` also d pixel / dq (N, 2, 2) and the patch (index, weights).
-        Values alone are evaluated by ``scipy.ndimage.map_coordinates`` (its cubic
-        B-spline at knot coordinate s + 1 is this basis at s)."""
-        px = np.column_stack([self.fx * q[:, 0] + self.cx, self.fy * q[:, 1] + self.cy])
+    def correction(self, q: np.ndarray, jacobian: bool = False):
+        """Δ(q) (N, 2) px, NaN outside the domain; with ``jacobian`` also dΔ/dq
+        (N, 2, 2) and the patch (index, weights). Values alone are evaluated by
+        ``scipy.ndimage.map_coordinates`` (its cubic B-spline at knot coordinate s + 1 is
+        this basis at s)."""
         if not jacobian:
             sx, sy, inside = self.knot_coordinates(q)
             at = np.stack([sy + 1.0, sx + 1.0])
-            for c in range(2):
-                px[:, c] += map_coordinates(self.coeffs[:, :, c], at, order=3,
-                                            prefilter=False, mode="nearest")
-            px[~inside] = np.nan
-            return px
+            out = np.column_stack([map_coordinates(self.coeffs[:, :, c], at, order=3,
+                                                   prefilter=False, mode="nearest")
+                                   for c in range(2)])
+            out[~inside] = np.nan
+            return out
         index, w, dw, inside = self.patch(q)
         C = self.coeffs.reshape(-1, 2)[index]                        # (N, 16, 2)
-        px += np.einsum("nk,nkc->nc", w, C)
-        px[~inside] = np.nan
-        J = np.einsum("nkc,nkd->ncd", C, dw)
-        J[:, 0, 0] += self.fx
-        J[:, 1, 1] += self.fy
-        return px, J, index, w
+        out = np.einsum("nk,nkc->nc", w, C)
+        out[~inside] = np.nan
+        return out, np.einsum("nkc,nkd->ncd", C, dw), index, w
+
+    def _base_jacobian(self, P: np.ndarray) -> np.ndarray:
+        """d base.project / dP (N, 2, 3) by central differences (the base is fixed)."""
+        h = 1e-6 * np.maximum(np.linalg.norm(P, axis=1), 1e-12)[:, None]
+        cols = []
+        for k in range(3):
+            e = np.zeros(3)
+            e[k] = 1.0
+            cols.append((self.base.project(P + h * e) - self.base.project(P - h * e)) / (2 * h))
+        return np.stack(cols, axis=-1)
 
     # --- geometry -----------------------------------------------------------------
     def project(self, points: np.ndarray) -> np.ndarray:
         P = as_points(points, 3, "points")
         out = np.empty((len(P), 2))
-        for a in range(0, len(P), 1 << 17):       # bounded temporaries; NaN q stay NaN
-            out[a:a + (1 << 17)] = self._pixels_of_q(base_coordinates(P[a:a + (1 << 17)], self.xi))
+        for a in range(0, len(P), 1 << 17):       # bounded temporaries; NaN rows stay NaN
+            Pa = P[a:a + (1 << 17)]
+            out[a:a + len(Pa)] = self.base.project(Pa) + self.correction(base_coordinates(Pa, self.xi))
         return out
 
     def project_jacobian(self, points: np.ndarray):
         """For bundle adjustment: (pixels (N, 2), d pixel / d point (N, 2, 3), patch
         index (N, 16) and weights (N, 16): d pixel / d coeffs[index] = weight · I₂).
-        Rows outside the domain are NaN (weights 0)."""
+        Rows the model cannot image are NaN with zero derivatives."""
         P = as_points(points, 3, "points")
         q, Jq = base_coordinates(P, self.xi, jacobian=True)
         ok = np.isfinite(q).all(axis=1)
         q = np.where(ok[:, None], q, self.domain[0] - 1.0)       # outside: NaN below
-        px, Jpx, index, w = self._pixels_of_q(q, jacobian=True)
-        J = np.einsum("ncd,nde->nce", Jpx, np.nan_to_num(Jq))
-        bad = ~np.isfinite(px).all(axis=1)
-        J[bad], w[bad] = 0.0, 0.0
+        dpx, Jd, index, w = self.correction(q, jacobian=True)
+        px = self.base.project(P) + dpx
+        J = self._base_jacobian(P) + np.einsum("ncd,nde->nce", Jd, np.nan_to_num(Jq))
+        bad = ~np.isfinite(px).all(axis=1) | ~np.isfinite(J).all(axis=(1, 2))
+        px[bad], J[bad], w[bad] = np.nan, 0.0, 0.0
         return px, J, index, w
+
+    def _pixels_of_q(self, q: np.ndarray):
+        """(pixels (N, 2), d pixel / dq (N, 2, 2)) of spline coordinates q (N, 2)."""
+        P = from_base(q, self.xi)
+        dpx, Jd, _, _ = self.correction(q, jacobian=True)
+        h = 1e-7
+        Jb = np.stack([(self.base.project(from_base(q + h * e, self.xi))
+                        - self.base.project(from_base(q - h * e, self.xi))) / (2 * h)
+                       for e in np.eye(2)], axis=-1)
+        return self.base.project(P) + dpx, Jb + Jd
 
     def unproject(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         p = as_points(pixels, 2, "pixels")
-        f, c = np.array([self.fx, self.fy]), np.array([self.cx, self.cy])
-        q = (p - c) / f
-        done = ~self.in_image(p)
+        q = base_coordinates(self.base.unproject(p)[1], self.xi)
+        done = ~self.in_image(p) | ~np.isfinite(q).all(axis=1)
         q[done] = np.nan
         for _ in range(NEWTON_ITERATIONS):
             act = np.flatnonzero(~done)
             if not len(act):
                 break
-            px, J, _, _ = self._pixels_of_q(q[act], jacobian=True)
+            px, J = self._pixels_of_q(q[act])
             g = px - p[act]
             conv = np.abs(g).max(axis=1) < NEWTON_TOL_PX
             det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
@@ -238,21 +253,19 @@ class SplineModel(CameraModel):
     # --- parameters ----------------------------------------------------------------
     def with_coeffs(self, coeffs: np.ndarray) -> "SplineModel":
         """Copy with control points ``coeffs`` (ny, nx, 2) px."""
-        return SplineModel(self.fx, self.fy, self.cx, self.cy, self.xi, self.domain,
+        return SplineModel(self.base, self.xi, self.domain,
                            np.asarray(coeffs, float).reshape(self.coeffs.shape), self.image_size)
 
     def to_dict(self) -> dict:
         return {"model": self.name, "image_size": list(self.image_size),
-                "fx": float(self.fx), "fy": float(self.fy), "cx": float(self.cx),
-                "cy": float(self.cy), "xi": float(self.xi), "domain": list(self.domain),
-                "coeffs": self.coeffs.tolist()}
+                "base": self.base.to_dict(), "xi": float(self.xi),
+                "domain": list(self.domain), "coeffs": self.coeffs.tolist()}
 
     @classmethod
     def from_dict(cls, d: dict) -> "SplineModel":
         try:
-            return cls(float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]),
-                       float(d["xi"]), tuple(d["domain"]), np.asarray(d["coeffs"], float),
-                       tuple(d["image_size"]))
+            return cls(model_from_dict(d["base"]), float(d["xi"]), tuple(d["domain"]),
+                       np.asarray(d["coeffs"], float), tuple(d["image_size"]))
         except ModelError:
             raise
         except (KeyError, TypeError, ValueError) as e:
