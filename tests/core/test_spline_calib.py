@@ -60,12 +60,13 @@ def test_spline_data_is_recovered_exactly():
     """Data from a spline model itself: the bundle adjustment started from perturbed
     control points and poses returns to the truth."""
     fish, _ = scene()
+    rng = np.random.default_rng(0)
     truth = spline_from_model(fish, fish.image_size, 7)
+    truth = truth.with_coeffs(rng.normal(0, 2.0, truth.coeffs.shape))
     ids, pts = planar_grid(9, 6, 1.0)
     R, t = random_poses(fish, pts, 12, seed=2)
     ms = observe_sparse(truth, ids, pts, R, t, seed=2).matches
     obs = Observations.from_matches(ms)
-    rng = np.random.default_rng(0)
     start = truth.with_coeffs(truth.coeffs + rng.normal(0, 0.5, truth.coeffs.shape))
     k = [int(i[4:]) for i in obs.image_ids]
     m, R1, t1, _ = bundle_spline(start, obs, R[k], t[k] + rng.normal(0, 0.01, (len(k), 3)),

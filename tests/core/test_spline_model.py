@@ -3,16 +3,19 @@ import numpy as np
 import pytest
 
 from core.io.model_io import load_model, save_model
-from core.models import ModelError, SplineModel, model_from_dict
+from core.models import FisheyeModel, ModelError, SplineModel, model_from_dict
 from core.models.spline import base_coordinates, from_base
 
 
+BASE = FisheyeModel(fx=300.0, fy=305.0, cx=320.0, cy=240.0, k1=0.02, image_size=(640, 480))
+
+
 def smooth_model(seed=0, amplitude=3.0) -> SplineModel:
-    """A 640×480 camera: stereographic base (ξ = 1, f = 400 px) plus a random smooth
-    correction."""
+    """A 640×480 camera: a fisheye base plus a random smooth correction over
+    stereographic coordinates (ξ = 1)."""
     rng = np.random.default_rng(seed)
     c = amplitude * rng.normal(size=(9, 11, 2))
-    return SplineModel(400.0, 410.0, 320.0, 240.0, 1.0, (-0.95, 0.95, -0.75, 0.75), c, (640, 480))
+    return SplineModel(BASE, 1.0, (-0.95, 0.95, -0.75, 0.75), c, (640, 480))
 
 
 def image_points(m, n=2000, seed=1):
@@ -40,12 +43,11 @@ def test_project_then_unproject_returns_the_rays():
     assert np.abs(back - d).max() < 1e-8
 
 
-def test_zero_correction_is_the_stereographic_camera():
+def test_zero_correction_is_the_base():
     m = smooth_model(amplitude=0.0)
-    theta = np.radians(np.array([0.0, 20.0, 60.0]))
-    P = np.column_stack([np.sin(theta), np.zeros(3), np.cos(theta)])
-    u = m.project(P)[:, 0]
-    assert np.allclose(u, 320.0 + 400.0 * np.tan(theta / 2), atol=1e-9)
+    d = m.unproject(image_points(m, 200))[1]
+    assert np.abs(m.project(d) - BASE.project(d)).max() < 1e-9
+    assert np.abs(d - BASE.unproject(image_points(m, 200))[1]).max() < 1e-9
 
 
 def test_projection_jacobian_matches_finite_differences():
@@ -105,13 +107,13 @@ def test_json_round_trip_is_exact(tmp_path):
     ({"coeffs": np.zeros((9, 11))}, "coeffs must have shape"),
     ({"domain": (1.0, -1.0, -1.0, 1.0)}, "domain"),
     ({"domain": (1.0, 2.0)}, "domain"),
-    ({"fx": -1.0}, "focal"),
+    ({"base": "fisheye"}, "base"),
     ({"xi": -0.5}, "xi"),
-    ({"cx": float("nan")}, "cx"),
+    ({"xi": float("nan")}, "xi"),
     ({"image_size": (0, 480)}, "image_size"),
 ])
 def test_bad_parameters_are_refused(change, match):
-    d = dict(fx=200.0, fy=200.0, cx=320.0, cy=240.0, xi=1.0, domain=(-1, 1, -1, 1),
+    d = dict(base=BASE, xi=1.0, domain=(-1, 1, -1, 1),
              coeffs=np.zeros((9, 11, 2)), image_size=(640, 480))
     d.update(change)
     with pytest.raises(ModelError, match=match):
