@@ -1,6 +1,7 @@
 """Model comparison and selection over one match set.
 
-Every applicable model — parametric (pinhole, fisheye, unified) and generic
+Every applicable model — parametric (pinhole, fisheye, unified), the smooth central
+generic model (spline-central, :mod:`core.calib.spline`) and the per-pixel generic ones
 (central, axial, non-central) — is fitted to the same observations and measured
 the same way (ARCHITECTURE.md → report JSON): RMS, median, p95 and max
 reprojection error in pixels, ray–point RMS in target units, and the
@@ -40,9 +41,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from core.calib.errors import CalibrationError
-from core.calib.names import GENERIC_MODELS, MODELS, PARAMETRIC_MODELS
+from core.calib.names import GENERIC_MODELS, MODELS, PARAMETRIC_MODELS, SMOOTH_MODELS
 from core.calib.parametric import calibrate_parametric
 from core.calib.pose import pose_from_model
+from core.calib.spline import calibrate_spline
 from core.errors import RaycalError
 from core.matches import MatchSet
 from core.models import GenericModel
@@ -64,13 +66,18 @@ def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), rob
     parametric models, on for generic ones); init: a calibration of the same model to
     warm-start the refinement (a generic model then starts from its poses instead of the
     linear solution and the chaining). Cross-validation folds never pass one: a fit
-    that saw the held-out images would leak them into the fold.
+    that saw the held-out images would leak them into the fold. The smooth model takes
+    neither (it starts from its own parametric fit and chooses its knots on the images
+    it is given).
     """
     size = tuple(image_size or matches.image_size or ())
     if model in PARAMETRIC_MODELS:
         return calibrate_parametric(matches, model, image_size=size, exclude=exclude,
                                     robust=bool(robust), init_model=init and init.model,
                                     progress=progress, cancel=cancel)
+    if model in SMOOTH_MODELS:
+        return calibrate_spline(matches, image_size=size, exclude=exclude, progress=progress,
+                                cancel=cancel)
     if model in GENERIC_MODELS:
         from core.calib.chain import calibrate_generic     # the generic pipeline, on demand
 
@@ -93,7 +100,7 @@ def pose_with_frozen_model(model, pixels: np.ndarray, points: np.ndarray,
     fewer than 6 points have rays.
     """
     return pose_from_model(model, pixels, points, policy="cauchy", threshold=threshold,
-                           reproject=model.name in PARAMETRIC_MODELS)
+                           reproject=model.name in PARAMETRIC_MODELS + SMOOTH_MODELS)
 
 
 def training_support(matches: MatchSet, train_ids, pixels: np.ndarray) -> np.ndarray:
@@ -308,6 +315,8 @@ def n_params(calib) -> int:
     k = len(calib.image_ids)
     if hasattr(model, "params") and model.name in PARAMETRIC_MODELS:
         return len(model.params()) + 6 * k
+    if model.name in SMOOTH_MODELS:
+        return int(model.coeffs.size) + 6 * k
     per_ray = {"central": 2, "axial": 3, "noncentral": 4}[model.kind]
     gauge = {"central": 3, "axial": 4, "noncentral": 0}[model.kind]
     return per_ray * len(model.pixels) + gauge + 6 * (k - 1)
@@ -327,9 +336,14 @@ def model_report(name: str, calib, cv: dict | None = None) -> dict:
     cross-validation also ``cv_coverage``, ``cv_failed_folds``, ``cv_penalty_px``,
     ``cv_unpredicted`` and ``cv_unsupported`` (see :func:`cross_validate`)."""
     model = calib.model
-    params = (dict(zip(model.param_names, map(float, model.params())))
-              if name in PARAMETRIC_MODELS else
-              {"n_rays": int(len(model.pixels)), "kind": model.kind})
+    if name in PARAMETRIC_MODELS:
+        params = dict(zip(model.param_names, map(float, model.params())))
+    elif name in SMOOTH_MODELS:
+        params = {"knots": list(model.knots), "kind": model.kind,
+                  "knot_cv_curve": calib.info.get("cv_curve", {}),
+                  "start": calib.info.get("spline_start")}
+    else:
+        params = {"n_rays": int(len(model.pixels)), "kind": model.kind}
     rep = {"model": name, **calib.summary()}
     rep.update(cv_rms_px=float("nan") if cv is None else cv["cv_rms_px"],
                n_params=n_params(calib), params=params, warnings=list(calib.warnings))

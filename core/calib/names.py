@@ -2,6 +2,7 @@
 (the command line builds its parsers from them)."""
 
 PARAMETRIC_MODELS = ("pinhole", "fisheye", "unified")
+SMOOTH_MODELS = ("spline-central",)
 GENERIC_MODELS = ("generic-central", "generic-axial", "generic-noncentral")
 #: every model, simplest first (the order used to break near-ties)
-MODELS = PARAMETRIC_MODELS + GENERIC_MODELS
+MODELS = PARAMETRIC_MODELS + SMOOTH_MODELS + GENERIC_MODELS
