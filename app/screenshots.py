@@ -1,5 +1,6 @@
 """Screenshots of the welcome page and of every pipeline step with the demo loaded:
-``python -m app.screenshots OUTDIR [--welcome-only]``.
+``python -m app.screenshots OUTDIR [--welcome-only]``, or with a folder of images
+instead of the demo: ``--folder DIR --target chessboard:8x6:1``.
 
 Runs the real window (under Xvfb on a headless machine:
 ``xvfb-run -a -s "-screen 0 1600x1000x24" python -m app.screenshots docs/screenshots``),
@@ -227,10 +228,17 @@ def welcome(win, out: Path) -> Path:
     return shot
 
 
-def drive(win, out: Path, demo_key: str | None = None) -> list[Path]:
-    """Take the screenshots; returns the PNG paths in pipeline order, then the
-    diagnostics step's (one per tab, not numbered)."""
-    win.open_demo(demo_key)
+def drive(win, out: Path, demo_key: str | None = None, folder: str | None = None,
+          target: str | None = None) -> list[Path]:
+    """Take the screenshots (of the demo, or of the images of ``folder`` with the
+    ``target`` spec); returns the PNG paths in pipeline order, then the diagnostics
+    step's (one per tab, not numbered)."""
+    if folder is not None:
+        win.open_image_folder(folder)
+        win.page["images"].presenter.set_target(target)
+        win.page["images"].refresh_from_state()
+    else:
+        win.open_demo(demo_key)
     shots, extra = [], []
     for name, action in SHOTS:
         page = {"mixed-cameras": "mixed", "radial-selfcal": "radial"}.get(name)
@@ -249,7 +257,11 @@ def main(argv=None) -> int:
     ap.add_argument("outdir")
     ap.add_argument("--demo", default=None, help="demo set key (default: the first)")
     ap.add_argument("--welcome-only", action="store_true", help="only the welcome page")
+    ap.add_argument("--folder", help="a folder of images instead of the demo (with --target)")
+    ap.add_argument("--target", help="the folder's target spec, e.g. chessboard:8x6:1")
     args = ap.parse_args(argv)
+    if (args.folder is None) != (args.target is None):
+        ap.error("--folder and --target go together")
     out = Path(args.outdir)
     out.mkdir(parents=True, exist_ok=True)
     os.environ.setdefault("RAYCAL_HOME", tempfile.mkdtemp(prefix="raycal-home-"))
@@ -264,7 +276,7 @@ def main(argv=None) -> int:
     settle(500)
     welcome(win, out)
     if not args.welcome_only:
-        drive(win, out, args.demo)
+        drive(win, out, args.demo, args.folder, args.target)
     win.state.mark_dirty()
     win.state._mark_clean()
     win.close()

@@ -29,9 +29,12 @@ from core.calib.reprojection import reprojection_weights
 from core.calib.result import ChainStep
 
 #: Relative cost decrease at which the intermediate bundle adjustments (during the chain,
-#: the robust outlier rounds) stop: each is refined by a later one, the last solves of
-#: :func:`core.calib.finish.final_bundle` run to the default 1e-10.
+#: the first all-grid solve) stop: each is refined by a later one, the last solves of
+#: :func:`core.calib.finish.final_bundle` run to the default 1e-10. The robust outlier
+#: rounds do not use it: they judge each observation by residuals that must be converged
+#: (stopped early on sparse stereo data they kept a wrong basin, test_calib_chain).
 ROUGH_FTOL = 1e-6
+
 
 def ray_point_rms_per_grid(table, R, t, origins, directions, grids, seen=None) -> dict:
     """{image id: ray–point RMS (target units)} of the posed grids on the calibrated rays.

@@ -66,8 +66,7 @@ def _judge_outliers(ch: ChainState) -> bool:
     unchanged (the rounds stop)."""
     p2, st2, _, _ = ch.problem(weights=True)
     s = robust_scale(p2, st2)
-    ch.bundle(weights=True, loss="soft_l1", f_scale=max(2.0 * s, 1e-12), max_nfev=50,
-              ftol=ROUGH_FTOL)
+    ch.bundle(weights=True, loss="soft_l1", f_scale=max(2.0 * s, 1e-12), max_nfev=50)
     pa, sta, _, obs_all = ch.problem(weights=True, include_dropped=True)
     inl = ~ch.drop[obs_all[:, 0], obs_all[:, 1]]
     e = studentized(np.linalg.norm(residuals(pa, sta), axis=1), obs_all[:, 1], inl, ch.kind)

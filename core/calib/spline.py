@@ -108,7 +108,8 @@ def fit_start(obs: Observations, size, starts=STARTS, reporter=None):
     best, errors = None, []
     for name in starts:
         try:
-            model, R, t, _ = fit_parametric(name, obs, size, reporter=reporter)
+            fit = fit_parametric(name, obs, size, reporter=reporter)
+            model, R, t = fit.model, fit.R, fit.t
         except Cancelled:
             raise
         except (RaycalError, np.linalg.LinAlgError) as e:
