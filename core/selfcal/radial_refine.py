@@ -11,8 +11,9 @@ view pair:
 
 * the distortion centre c (2,) px;
 * the ray angles θ (cone radius r = tan θ, d = 1) at ``N_KNOTS`` image radii evenly
-  spaced up to the outermost circle (a smooth profile needs no knot per circle; the
-  angle, unlike tan θ, stays smooth up to 90°), increasing by construction —
+  spaced up to the outermost circle or further (``radius_px``; a smooth profile needs
+  no knot per circle, and the angle, unlike tan θ, stays smooth up to 90°),
+  increasing at the knots by construction —
   log-slopes δ_k with θ_k = θ_{k-1} + e^{δ_k} (r̆_k - r̆_{k-1}), θ_0 = 0 at r̆ = 0 —
   interpolated by a cubic spline (θ'' = 0 at the centre, θ being odd in r̆);
 * one plane homography per view pair, H (3, 3): rays of the first view → rays of the
