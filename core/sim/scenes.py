@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from core.matches import ImageMatches, MatchSet
-from core.sim import make_camera, observe_sparse, planar_grid
+from core.sim import make_camera, observe_sparse, planar_grid, random_poses
 
 
 def _rot(axis, ang):
@@ -124,6 +124,22 @@ def dense_scene(ctype, K=6, seed=0, noise_px=0.0, outliers=0.0, min_views=1, ste
         ms.add_image(ImageMatches.new(iid, pk[fin], np.flatnonzero(m)[fin], qk[fin]))
         planted[iid] = pl[fin]
     return ms, {"R": R, "t": t, "pixels": px, "o": o, "d": d, "planted": planted, "camera": cam}
+
+
+def random_board_scene(camera, n_grids, noise=0.0, seed=0, grid=(9, 6), pitch=0.1):
+    """(MatchSet, R (K, 3, 3), t (K, 3)): the corners of a ``grid`` chessboard (``pitch``
+    apart) at n_grids random poses fully in view of ``camera``, in-image corners only,
+    σ = ``noise`` px."""
+    ids, X = planar_grid(*grid, pitch)
+    R, t = random_poses(camera, X, n_grids, seed=seed, min_visible=1.0)
+    rng = np.random.default_rng(seed + 1000)
+    ms = MatchSet(target="sim", image_size=camera.image_size)
+    for k in range(n_grids):
+        q = camera.project(X @ R[k].T + t[k])
+        ok = np.isfinite(q).all(axis=1) & camera.in_image(q)
+        q = q + noise * rng.standard_normal(q.shape)
+        ms.add_image(ImageMatches.new(f"grid{k:02d}", q[ok], ids[ok], X[ok]))
+    return ms, R, t
 
 
 def sparse_scene(ctype, K=6, seed=0, noise_px=0.0, cols=12, rows=9, extent=10.0,

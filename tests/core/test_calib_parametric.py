@@ -8,20 +8,10 @@ from core.calib.parametric import calibrate_parametric
 from core.calib.uncertainty import projection_covariance
 from core.matches import ImageMatches, MatchSet
 from core.sim import make_camera, planar_grid, random_poses
+from core.sim.scenes import random_board_scene
 
 
-def scene(camera, n_grids, noise=0.0, seed=0, grid=(9, 6), pitch=0.1):
-    """Sparse chessboard corners of n_grids random poses, as a MatchSet."""
-    ids, X = planar_grid(*grid, pitch)
-    R, t = random_poses(camera, X, n_grids, seed=seed, min_visible=1.0)
-    rng = np.random.default_rng(seed + 1000)
-    ms = MatchSet(target="sim", image_size=camera.image_size)
-    for k in range(n_grids):
-        q = camera.project(X @ R[k].T + t[k])
-        ok = np.isfinite(q).all(axis=1) & camera.in_image(q)
-        q = q + noise * rng.standard_normal(q.shape)
-        ms.add_image(ImageMatches.new(f"grid{k:02d}", q[ok], ids[ok], X[ok]))
-    return ms, R, t
+scene = random_board_scene
 
 
 CASES = [("pinhole", "pinhole"), ("fisheye", "fisheye"), ("parabolic", "unified"),

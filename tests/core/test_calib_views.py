@@ -8,23 +8,14 @@ from core.calib.imagemaps import binned_residuals, coverage, projection_differen
 from core.calib.intrinsics import (generic_summary, parameter_table, per_image_rms,
                                    worst_images)
 from core.calib.parametric import calibrate_parametric
-from core.matches import ImageMatches, MatchSet
 from core.models import GenericModel
 from core.models.pinhole import PinholeModel
-from core.sim import make_camera, planar_grid, random_poses
+from core.sim import make_camera
+from core.sim.scenes import random_board_scene
 
 
 def scene(camera, n_grids, noise=0.0, seed=0):
-    ids, X = planar_grid(9, 6, 0.1)
-    R, t = random_poses(camera, X, n_grids, seed=seed, min_visible=1.0)
-    rng = np.random.default_rng(seed + 1000)
-    ms = MatchSet(target="sim", image_size=camera.image_size)
-    for k in range(n_grids):
-        q = camera.project(X @ R[k].T + t[k])
-        ok = np.isfinite(q).all(axis=1) & camera.in_image(q)
-        ms.add_image(ImageMatches.new(f"grid{k:02d}", q[ok] + noise * rng.standard_normal(q[ok].shape),
-                                      ids[ok], X[ok]))
-    return ms
+    return random_board_scene(camera, n_grids, noise, seed)[0]
 
 
 def test_parameters_exact_without_noise_and_standard_errors_vanish():
