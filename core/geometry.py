@@ -8,6 +8,7 @@ Synopsis::
 
     S = skew(v)                   # (..., 3, 3), S @ x = v × x
     R = rodrigues(w)              # (..., 3, 3) from rotation vectors (..., 3)
+    w = rotation_vector(R)        # (..., 3) its inverse, angle in [0, π]
     R = rotation_about(axis, a)   # (3, 3) by angle a (rad) about axis (3,)
     d = unit(v)                   # (..., 3) unit rows
     s = mad_sigma(r)              # 1.4826 · median |r|: σ of Gaussian residuals r
@@ -20,7 +21,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 MAD_TO_SIGMA = 1.4826      # σ of a Gaussian / its median absolute deviation
 
@@ -46,6 +46,43 @@ def rodrigues(w: np.ndarray) -> np.ndarray:
     return np.eye(3) + sa * K + ca * (K @ K)
 
 
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors (..., 3) (rad, angle in [0, π]) of rotation matrices R (..., 3, 3).
+
+    Through the unit quaternion, taken from the largest of the trace and the diagonal
+    (Markley's choice), so it is accurate at every angle, π included; a slightly
+    non-orthonormal R gives the vector of a nearby rotation.
+    """
+    R = np.asarray(R, float)
+    tr = np.trace(R, axis1=-2, axis2=-1)
+    d = np.diagonal(R, axis1=-2, axis2=-1)
+    cand = np.concatenate([d, tr[..., None]], axis=-1)          # (..., 4)
+    k = np.argmax(cand, axis=-1)
+    q = np.empty(R.shape[:-2] + (4,))                           # (x, y, z, w)
+    for i in range(3):
+        j, m = (i + 1) % 3, (i + 2) % 3
+        sel = k == i
+        qi = q[sel]
+        qi[:, i] = 1 - tr[sel] + 2 * R[sel][:, i, i]
+        qi[:, j] = R[sel][:, j, i] + R[sel][:, i, j]
+        qi[:, m] = R[sel][:, m, i] + R[sel][:, i, m]
+        qi[:, 3] = R[sel][:, m, j] - R[sel][:, j, m]
+        q[sel] = qi
+    sel = k == 3
+    qw = q[sel]
+    qw[:, 0] = R[sel][:, 2, 1] - R[sel][:, 1, 2]
+    qw[:, 1] = R[sel][:, 0, 2] - R[sel][:, 2, 0]
+    qw[:, 2] = R[sel][:, 1, 0] - R[sel][:, 0, 1]
+    qw[:, 3] = 1 + tr[sel]
+    q[sel] = qw
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    q = np.where(q[..., 3:] < 0, -q, q)                         # w ≥ 0: angle ≤ π
+    n = np.linalg.norm(q[..., :3], axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(n > 1e-12, 2 * np.arctan2(n, q[..., 3]) / n, 2 / q[..., 3])
+    return q[..., :3] * scale[..., None]
+
+
 def rotation_about(axis, angle: float) -> np.ndarray:
     """(3, 3) rotation by ``angle`` rad about ``axis`` (3,) (any length > 0)."""
     k = unit(np.asarray(axis, float))
@@ -66,13 +103,13 @@ def mad_sigma(r: np.ndarray) -> float:
 
 def pose_vectors(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     """(K, 6) pose vectors (rotation vector, translation) of R (K, 3, 3), t (K, 3)."""
-    return np.concatenate([Rotation.from_matrix(R).as_rotvec(), t], axis=1)
+    return np.concatenate([rotation_vector(R), t], axis=1)
 
 
 def poses_from_vectors(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(R (K, 3, 3), t (K, 3)) of pose vectors v (K·6,) or (K, 6)."""
     v = v.reshape(-1, 6)
-    return Rotation.from_rotvec(v[:, :3]).as_matrix(), v[:, 3:].copy()
+    return rodrigues(v[:, :3]), v[:, 3:].copy()
 
 
 def rot_x(a: np.ndarray) -> np.ndarray:

@@ -1,5 +1,5 @@
 """Small pyqtgraph plots: per-grid residual bars, singular-value spectrum, residual
-histogram and a matrix (overlap) view.
+histogram, a cross-validation curve and a matrix (overlap) view.
 
 All take plain arrays and draw; none computes anything beyond binning for display.
 """
@@ -124,6 +124,29 @@ class HistogramPlot(_Plot):
         rms = float(np.sqrt(np.mean(v ** 2)))
         self.addItem(pg.InfiniteLine(rms, angle=90, pen=pg.mkPen((255, 176, 32), width=2),
                                      label=f"RMS {rms:.3f}", labelOpts={"color": "#ffb020"}))
+
+
+class CurvePlot(_Plot):
+    """A score against a model size (the smooth model's inner CV RMS against its knots),
+    the chosen size marked."""
+
+    def __init__(self, title: str = "", left: str = "", bottom: str = "", parent=None):
+        super().__init__(title, left, bottom, parent)
+
+    def set_curve(self, x, y, chosen=None) -> None:
+        self.reset()
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        if len(x) == 0:
+            return
+        self.plot(x, y, pen=pg.mkPen((80, 170, 255), width=2), symbol="o", symbolSize=7,
+                  symbolBrush=(80, 170, 255))
+        if chosen is not None and chosen in x:
+            yc = float(y[list(x).index(chosen)])
+            self.plot([chosen], [yc], pen=None, symbol="o", symbolSize=13,
+                      symbolBrush=(255, 176, 32))
+            self.addItem(pg.InfiniteLine(chosen, angle=90, pen=pg.mkPen((255, 176, 32), width=1),
+                                         label=f"chosen {chosen:g}", labelOpts={"color": "#ffb020"}))
+        self.getAxis("bottom").setTicks([[(float(v), f"{v:g}") for v in x]])
 
 
 class MatrixView(pg.GraphicsLayoutWidget):

@@ -38,17 +38,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scipy.spatial import cKDTree
 
 from core.calib.errors import CalibrationError
 from core.calib.names import GENERIC_MODELS, MODELS, PARAMETRIC_MODELS, SMOOTH_MODELS
 from core.calib.parametric import calibrate_parametric
 from core.calib.pose import pose_from_model
-from core.calib.spline import calibrate_spline
 from core.errors import RaycalError
 from core.matches import MatchSet
-from core.models import GenericModel
-from core.models.generic import search_project
 from core.pool import run_jobs
 
 FOLDS = 5
@@ -76,6 +72,8 @@ def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), rob
                                     robust=bool(robust), init_model=init and init.model,
                                     progress=progress, cancel=cancel)
     if model in SMOOTH_MODELS:
+        from core.calib.spline import calibrate_spline     # scipy's sparse solver, on demand
+
         return calibrate_spline(matches, image_size=size, exclude=exclude, progress=progress,
                                 cancel=cancel)
     if model in GENERIC_MODELS:
@@ -109,6 +107,8 @@ def training_support(matches: MatchSet, train_ids, pixels: np.ndarray) -> np.nda
     Near: within 0.75 × that image's median feature spacing — the same pixel for dense
     (per-pixel) matches, anywhere inside the area a grid covers for sparse corners.
     """
+    from scipy.spatial import cKDTree
+
     count = np.zeros(len(pixels), int)
     for i in train_ids:
         px = matches[i].active()[0]
@@ -130,8 +130,10 @@ def project_near(model, points: np.ndarray, near: np.ndarray) -> np.ndarray:
     non-central one has no prediction there (NaN), since its global search may return
     another camera's image of the point.
     """
-    if not isinstance(model, GenericModel):
+    if model.name != "generic":
         return model.project(points)
+    from core.models.generic import search_project
+
     q = search_project(model.unproject, points, near, tol=model.project_tol)
     miss = ~np.isfinite(q).all(axis=1)
     if miss.any() and model.kind == "central":

@@ -19,9 +19,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from core.calib.errors import CalibrationError
+from core.geometry import rodrigues
 from core.calib.pose import INVISIBLE_PX
 from core.jobs import Cancelled, is_cancelled
 from core.models.base import ModelError
@@ -124,7 +124,7 @@ def _schur(U, W, V, gc, gk, lam):
 
 def _step(model, R, t, dc, dk):
     m = model if dc is None else model.with_params(model.params() + dc)
-    return m, Rotation.from_rotvec(dk[:, :3]).as_matrix() @ R, t + dk[:, 3:]
+    return m, rodrigues(dk[:, :3]) @ R, t + dk[:, 3:]
 
 
 def levenberg_marquardt(model, pixels, points, image_index, R, t, *, weights=None,

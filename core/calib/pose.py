@@ -35,7 +35,6 @@ Synopsis::
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from core.calib.degeneracy import DegenerateConfiguration, null_space_svd, numerical_nullity
 from core.calib.errors import CalibrationError
@@ -43,7 +42,7 @@ from core.calib.linear_base import pose_from_rt, project_so3
 from core.calib.ransac import ransac
 from core.calib.rays import closest_point_to_lines
 from core.errors import RaycalError
-from core.geometry import mad_sigma, pose_vectors, poses_from_vectors, skew
+from core.geometry import mad_sigma, pose_vectors, poses_from_vectors, rodrigues, skew
 
 COND_NEARLY_CENTRAL = 1e7
 POLICIES = ("plain", "ransac", "cauchy")
@@ -115,10 +114,10 @@ def refine_pose_rays(R, t, o, d, Q, loss: str = "linear", f_scale: float = 1.0):
     from scipy.optimize import least_squares      # loads slowly: only when a pose is refined
 
     def fun(v):
-        Rk = Rotation.from_rotvec(v[:3]).as_matrix() @ R
+        Rk = rodrigues(v[:3]) @ R
         return ray_point_residuals(Rk, v[3:] + t, o, d, Q).ravel()
     sol = least_squares(fun, np.zeros(6), loss=loss, f_scale=f_scale, x_scale="jac")
-    Rn = Rotation.from_rotvec(sol.x[:3]).as_matrix() @ R
+    Rn = rodrigues(sol.x[:3]) @ R
     tn = t + sol.x[3:]
     rms = float(np.sqrt(np.mean(np.sum(ray_point_residuals(Rn, tn, o, d, Q) ** 2, 1))))
     return Rn, tn, rms

@@ -132,14 +132,13 @@ def smallest_positive_root(coeffs: list[float], scale: float = 1e4) -> float:
     Robust to coefficients of wildly different size (where companion-matrix roots
     lose the small roots): p is evaluated on a dense grid of [0, scale] joined with
     the real roots of p and p' (a negative dip has a minimum there), the first
-    non-positive value is bracketed and refined by Brent's method; beyond ``scale``
+    non-positive value is bracketed and refined by bisection to a relative 1e-15 (a
+    plain loop: scipy.optimize takes half a second to import); beyond ``scale``
     the root of a polynomial tending to -inf is found by doubling.
     """
     c = np.asarray(coeffs, dtype=float)
     if c[0] > 0 and np.all(c[1:] >= 0):
         return math.inf                     # p(s) ≥ c0 > 0 for every s > 0
-    from scipy.optimize import brentq      # scipy.optimize loads slowly: only when needed
-
     poly = np.polynomial.Polynomial(c)
     cands = []
     with np.errstate(all="ignore"):
@@ -165,7 +164,7 @@ def smallest_positive_root(coeffs: list[float], scale: float = 1e4) -> float:
             lo = grid[i - 1] if i > 0 else 0.0
             if vals[i] == 0 or lo == grid[i]:
                 return float(grid[i])
-            return brentq(p, lo, grid[i], xtol=1e-300, rtol=1e-15, maxiter=2000)
+            return _bisect(p, lo, grid[i])
         lead = np.trim_zeros(c, "b")[-1]
         if lead > 0:
             return math.inf
@@ -174,7 +173,20 @@ def smallest_positive_root(coeffs: list[float], scale: float = 1e4) -> float:
             lo, hi = hi, 2 * hi
             if not math.isfinite(hi):
                 return math.inf
-        return brentq(p, lo, hi, xtol=1e-300, rtol=1e-15, maxiter=2000)
+        return _bisect(p, lo, hi)
+
+
+def _bisect(p: Callable[[float], float], lo: float, hi: float) -> float:
+    """The sign change of p in [lo, hi] (p(lo) > 0 ≥ p(hi)), to a relative 1e-15."""
+    while hi - lo > 1e-15 * hi:
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if p(mid) > 0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 def solve_increasing(g: Callable[[np.ndarray], np.ndarray], dg: Callable[[np.ndarray], np.ndarray],

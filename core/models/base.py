@@ -19,6 +19,7 @@ it returns NaN rows; it never extrapolates silently.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from importlib import import_module
 from typing import ClassVar
 
 import numpy as np
@@ -147,6 +148,9 @@ def check_finite(**values) -> None:
 
 # --- registry ------------------------------------------------------------------------
 _REGISTRY: dict[str, type[CameraModel]] = {}
+#: models whose module is imported on first use (they need scipy's spatial and
+#: interpolation code, which a parametric-only script or command never loads)
+_LAZY = {"generic": "core.models.generic", "spline-central": "core.models.spline"}
 
 
 def register(cls: type[CameraModel]) -> type[CameraModel]:
@@ -161,11 +165,14 @@ def model_from_dict(d: dict) -> CameraModel:
     """Rebuild any registered model from its :meth:`CameraModel.to_dict` output."""
     if not isinstance(d, dict) or "model" not in d:
         raise ModelError("model description must be a dict with a 'model' entry")
-    cls = _REGISTRY.get(d["model"]) if isinstance(d["model"], str) else None
+    name = d["model"] if isinstance(d["model"], str) else None
+    if name in _LAZY and name not in _REGISTRY:
+        import_module(_LAZY[name])
+    cls = _REGISTRY.get(name)
     if cls is None:
-        raise ModelError(f"unknown model {d['model']!r}; known: {', '.join(sorted(_REGISTRY))}")
+        raise ModelError(f"unknown model {d['model']!r}; known: {', '.join(registered_models())}")
     return cls.from_dict(d)
 
 
 def registered_models() -> tuple[str, ...]:
-    return tuple(sorted(_REGISTRY))
+    return tuple(sorted(set(_REGISTRY) | set(_LAZY)))

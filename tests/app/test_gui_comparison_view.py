@@ -59,3 +59,28 @@ def test_residual_field_shows_one_chosen_image_with_heads_and_scale_bar(qtbot, c
     bar = curves[2]
     value = float(texts[0].toPlainText().split()[0])
     assert abs((bar.xData[1] - bar.xData[0]) - value * page.scale.value()) < 1e-6 * page.scale.value()
+
+
+def test_the_smooth_models_knot_curve_is_shown_only_for_it(qtbot, compared):
+    import dataclasses
+
+    from core.calib.record import SplineRecord
+
+    win, page = compared
+    assert page.knots.isHidden()                        # pinhole: no knots to choose
+    cal = win.state.calibrations["pinhole"]
+    curve = {4: 0.52, 7: 0.431, 10: 0.428, 13: 0.45}
+    record = SplineRecord("fisheye", 0.5, (10, 8), curve, 1e-3, 200, 900)
+    win.state.set_calibration("spline-central", dataclasses.replace(cal, record=record))
+    page.table.select_name("spline-central")
+    qtbot.waitUntil(lambda: page.selected == "spline-central", timeout=5000)
+    assert not page.knots.isHidden()
+    assert "10 × 8 control points" in page.knots.plotItem.titleLabel.text
+    line = page.knots.plotItem.listDataItems()[0]
+    np.testing.assert_array_equal(line.xData, [4, 7, 10, 13])
+    np.testing.assert_allclose(line.yData, [0.52, 0.431, 0.428, 0.45])
+    marks = [it for it in page.knots.plotItem.items if isinstance(it, pg.InfiniteLine)]
+    assert [m.value() for m in marks] == [10]
+    page.table.select_name("pinhole")
+    qtbot.waitUntil(lambda: page.selected == "pinhole", timeout=5000)
+    assert page.knots.isHidden()

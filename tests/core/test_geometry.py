@@ -4,8 +4,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from core.geometry import (d_rot_x, d_rot_y, frame_of, mad_sigma, pose_vectors,
-                           poses_from_vectors, rodrigues, rot_x, rot_y, rotation_about, skew,
-                           unit)
+                           poses_from_vectors, rodrigues, rot_x, rot_y, rotation_about,
+                           rotation_vector, skew, unit)
 
 
 def test_skew_is_the_cross_product():
@@ -48,6 +48,28 @@ def test_pose_vectors_round_trip():
     R2, t2 = poses_from_vectors(pose_vectors(R, t).ravel())
     np.testing.assert_allclose(R2, R, atol=1e-12)
     np.testing.assert_allclose(t2, t, atol=0)
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-10, 1e-4, 1.0, 3.0, np.pi - 1e-7, np.pi])
+def test_rotation_vector_inverts_rodrigues_at_every_angle(angle):
+    rng = np.random.default_rng(5)
+    w = angle * unit(rng.normal(size=(50, 3)))
+    got = rotation_vector(rodrigues(w))
+    if angle < np.pi - 1e-3:
+        np.testing.assert_allclose(got, w, atol=1e-12)
+    else:                                   # ±w are the same rotation at π
+        np.testing.assert_allclose(np.linalg.norm(got, axis=1), angle, atol=1e-9)
+        np.testing.assert_allclose(np.abs(np.einsum("ni,ni->n", unit(got), unit(w))), 1, atol=1e-9)
+    np.testing.assert_allclose(rodrigues(got), rodrigues(w), atol=1e-12)
+    np.testing.assert_allclose(rotation_vector(rodrigues(w[0])), got[0], atol=1e-15)
+
+
+def test_rotation_vector_of_a_perturbed_matrix_is_a_nearby_rotation():
+    rng = np.random.default_rng(6)
+    w = 1.3 * unit(rng.normal(size=(20, 3)))
+    R = rodrigues(w) + 1e-6 * rng.normal(size=(20, 3, 3))
+    np.testing.assert_allclose(rotation_vector(R), w, atol=1e-5)
+    np.testing.assert_allclose(rotation_vector(R), Rotation.from_matrix(R).as_rotvec(), atol=1e-5)
 
 
 def test_mad_sigma_of_gaussian_residuals():

@@ -126,6 +126,18 @@ class ComparisonPresenter(QObject):
         used = np.asarray(cal.used.get(iid, np.ones(len(r), bool)), bool)
         return cal.pixel_errors(), im.pixels[used], r[used], im.path, iid
 
+    def knot_curve(self, name: str | None):
+        """The smooth model's choice of size: (knots across (n,), inner CV RMS px (n,), the
+        control points chosen (nx, ny)); None for other models or when the knots were
+        given, not chosen."""
+        cal = self.ctx.state.calibrations.get(name) if name else None
+        curve = getattr(getattr(cal, "record", None), "cv_curve", None)
+        if not curve:
+            return None
+        knots = sorted(curve)
+        return (np.array(knots, float), np.array([curve[k] for k in knots], float),
+                tuple(int(k) for k in cal.record.knots))
+
     def choose(self, name: str | None) -> None:
         if not name:
             self.ctx.info("select a model in the table first")

@@ -12,9 +12,10 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QLabel, QPu
 from app.images import ImageCache
 from app.steps.base import StepPage, column, fill, row
 from app.steps.comparison.presenter import ComparisonPresenter
+from core.calib.spline import KNOT_TOLERANCE
 from widgets.image_view import ImageCanvas
 from widgets.model_table import ModelTable
-from widgets.plots import HistogramPlot
+from widgets.plots import CurvePlot, HistogramPlot
 from widgets.run_control import RunControl
 
 
@@ -77,7 +78,11 @@ class ComparisonPage(StepPage):
         """Bottom half: the histogram and the residual vector field."""
         bottom = QSplitter()
         self.hist = HistogramPlot()
-        bottom.addWidget(self.hist)
+        self.knots = CurvePlot("", "inner CV RMS (px)", "knots across the image")
+        self.knots.setToolTip("the cross-validation on the training images that chose the "
+                              "spline's control-point spacing: the fewest knots whose CV RMS "
+                              f"is within {KNOT_TOLERANCE:.0%} of the lowest")
+        bottom.addWidget(column((self.hist, 1), (self.knots, 1))[0])
         self.field_title = QLabel("residual vectors over the image")
         self.scale = QDoubleSpinBox()
         self.scale.setRange(1, 1000)
@@ -121,6 +126,13 @@ class ComparisonPage(StepPage):
     def show_model(self, name: str | None) -> None:
         self.selected = name
         self._fill_images(name)
+        curve = self.presenter.knot_curve(name)
+        self.knots.setVisible(curve is not None)
+        if curve is not None:
+            x, y, (nx, ny) = curve
+            self.knots.set_curve(x, y, nx)
+            self.knots.setTitle(f"{name}: {nx} × {ny} control points, chosen by cross-validation",
+                                color="#c8ccd4", size="10pt")
         field = self.presenter.residual_field(name, self.field_image.currentData())
         if field is None:
             self.hist.reset()
