@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import SelfCalibrationError
+
 MOTION_KINDS = ("rotation", "translation")
 CURVE_FORMS = ("ellipse", "spline", "line")
 
@@ -31,11 +33,27 @@ class CurveFit:
     all pixels / rad), ``"line"`` (params: a point (u, v) and a unit direction) or
     ``"spline"`` (params: (m, 2) control points of a periodic or open smoothing spline,
     in pixels). rms: distance of the curve's pixels to the fitted form, pixels.
+    knots: a spline's knot vector (m + 4,) (cubic; scipy's ``tck = (knots,
+    [params[:, 0], params[:, 1]], 3)``, parameter in [0, 1]); None for the other forms.
     """
 
     form: str
     params: np.ndarray
     rms: float
+    knots: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.form not in CURVE_FORMS:
+            raise SelfCalibrationError(f"unknown curve form {self.form!r}; known: {', '.join(CURVE_FORMS)}")
+        p = np.asarray(self.params, float)
+        size = {"ellipse": 5, "line": 4}.get(self.form)
+        ok = p.size == size if size else (p.ndim == 2 and p.shape[1] == 2 and self.knots is not None)
+        if not ok or not np.isfinite(p).all():
+            raise SelfCalibrationError(f"{self.form} fit parameters have the wrong shape {p.shape} or are "
+                                       "not finite (a spline needs (m, 2) control points and knots)")
+        object.__setattr__(self, "params", p if self.form == "spline" else p.ravel())
+        if self.knots is not None:
+            object.__setattr__(self, "knots", np.asarray(self.knots, float))
 
 
 @dataclass(frozen=True)
@@ -62,6 +80,14 @@ class FlowCurve:
     fit: CurveFit | None = None
     edited: bool = False
 
+    def __post_init__(self):
+        p = np.asarray(self.pixels, float)
+        if p.ndim != 2 or p.shape[1] != 2 or len(p) < 2 or not np.isfinite(p).all():
+            raise SelfCalibrationError(f"a flow curve needs (n ≥ 2, 2) finite pixels, got shape {p.shape}")
+        object.__setattr__(self, "pixels", p)
+        if self.hop_count is not None and not (np.isfinite(self.hop_count) and self.hop_count > 1):
+            raise SelfCalibrationError(f"a hop count must be a finite number > 1, got {self.hop_count}")
+
 
 @dataclass(frozen=True)
 class MotionFlow:
@@ -80,3 +106,15 @@ class MotionFlow:
     curves: tuple[FlowCurve, ...]
     centre: np.ndarray | None = None
     theta: float | None = None
+
+    def __post_init__(self):
+        if self.kind not in MOTION_KINDS:
+            raise SelfCalibrationError(f"unknown motion kind {self.kind!r}; known: {', '.join(MOTION_KINDS)}")
+        object.__setattr__(self, "curves", tuple(self.curves))
+        if self.centre is not None:
+            c = np.asarray(self.centre, float).ravel()
+            if c.shape != (2,) or not np.isfinite(c).all():
+                raise SelfCalibrationError(f"a motion's centre pixel must be 2 finite numbers, got {self.centre!r}")
+            object.__setattr__(self, "centre", c)
+        if self.theta is not None and not (np.isfinite(self.theta) and 0 < self.theta <= np.pi):
+            raise SelfCalibrationError(f"a rotation angle per hop must be in (0, π] rad, got {self.theta}")

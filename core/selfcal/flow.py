@@ -1,0 +1,299 @@
+"""Flow curves of one motion from its image sequence (docs/algorithms.md §8).
+
+Synopsis::
+
+    from core.selfcal.flow import motion_flow
+    rot1 = motion_flow(images, "rotation", "rot1")       # MotionFlow: curves, centre, theta
+    flows = step_flows(images)                            # checked dense flows of pairs (0, k)
+    chains = hop_chains(starts, [f.forward for f in flows], close=True)
+
+**Input.** ``images``: K ≥ 2 frames (grey or BGR, one size) of one motion taken at a
+constant step (the same rotation angle, or the same translation direction, between
+consecutive frames). Frame pair (0, k) is then a k-step motion; its DIS flow
+(:func:`.matching.two_way_flow`) is kept where it is forward–backward consistent
+(``fb_tol`` px) and the image is textured (:class:`StepFlow`, NaN elsewhere). A pure
+rotation's flow is the same between any two frames k steps apart, so these k-step flows
+apply at every hop.
+
+**Hop chains.** From a start pixel p₀, p_{j} = p_{j−1} + F₁(p_{j−1}) (F_k: the k-step
+flow, bilinearly interpolated). *Fusion* (rotations): p_j is the consensus of the estimates
+p_{j−k} + F_k(p_{j−k}), k = 1 … m (m = min(K − 1, ``max_fused``)): the mean of the
+largest group within ``FUSE_AGREE`` px of one of them (large motions defeat DIS, and a
+wrong flow can still be forward–backward consistent, so a lone estimate is dropped),
+which cuts the drift of long chains and rejects single bad hops. Translations: the depth changes from hop to hop, so the k-step
+flows do not predict hops; they *densify* the curve instead (the points p_n + F_k(p_n),
+ordered along the chain; the curve is then no longer a hop chain, ``hops=False``).
+A chain stops where the flow is unknown (untextured, inconsistent, out of the image),
+where hops shrink below ``MIN_HOP`` px, or after ``max_hops``. Open chains are extended
+backwards with the backward flows.
+
+**Closed curves.** A rotation chain closes when, having turned by 1.5π–2.5π, its hop
+j−1 → j crosses the line through p₀ normal to the first hop, within half a hop of p₀;
+the hop count is N = j − 1 + t, t ∈ [0, 1) the crossing's position on that last hop
+(the interpolated last hop), and Θ =
+2π / N per hop, averaged over every closed chain after dropping counts more than
+3 robust σ from the median (:func:`theta_from_hop_counts`).
+
+**Centre pixel.** The flow's fixed point (:func:`.flow_centre.flow_fixed_point`: an
+affine fit of F₁ about its smallest value, iterated). When the flow does not
+vanish in the textured area: for a rotation, the common centre of the closed curves'
+ellipses extrapolated to zero size (ellipse centres drift ∝ size² from the axis pixel
+for a pinhole), for a translation the least-squares intersection of the curves' lines
+near it (the focus of expansion); None outside the image.
+
+**Fits.** :func:`.flow_fit.fit_curve` (ellipse / line / spline by its rule). Curves
+shorter than ``MIN_PIXELS`` are dropped, and so is a curve whose start pixel lies within
+``step / 4`` px of a longer curve (two starts on one flow curve).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.jobs import Reporter
+
+from .errors import SelfCalibrationError
+from .flow_curves import MOTION_KINDS, FlowCurve, MotionFlow
+from .flow_centre import flow_fixed_point, rotation_centre, translation_centre
+from .flow_fit import fit_curve
+from .matching import check_pair, flow_at, grid_pixels, two_way_flow, valid_area
+
+MIN_HOP = 0.02            # px: a chain whose hops are shorter has converged (a fixed point)
+FUSE_AGREE = 1.0          # px: a k-step estimate further from the one-step one is a mismatch
+MIN_PIXELS = 6            # pixels of the shortest curve kept (enough for every fit)
+
+
+@dataclass(frozen=True)
+class StepFlow:
+    """The checked dense flows of frame pair (0, k): forward (frame 0 → k) and backward
+    (k → 0), (H, W, 2) float32 px, NaN where inconsistent or untextured."""
+
+    k: int
+    forward: np.ndarray
+    backward: np.ndarray
+
+
+@dataclass(frozen=True)
+class Chain:
+    """A hop chain: pixels (n, 2) from its start; hop_count: N of a closed chain, else None."""
+
+    pixels: np.ndarray
+    hop_count: float | None = None
+
+
+def check_images(images) -> list[np.ndarray]:
+    """The frames of a sequence as grey uint8 (H, W), at least two, all one size."""
+    frames = list(images)
+    if len(frames) < 2:
+        raise SelfCalibrationError(f"a motion needs at least 2 frames, got {len(frames)}")
+    return [check_pair(frames[0], f)[1] for f in frames]
+
+
+def checked_flow(a: np.ndarray, f_ab: np.ndarray, f_ba: np.ndarray, fb_tol: float) -> np.ndarray:
+    """f_ab (H, W, 2) with NaN where a is not textured or the round trip misses by ≥ fb_tol px."""
+    h, w = a.shape
+    u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    p = np.column_stack([u.ravel(), v.ravel()])
+    q = p + f_ab.reshape(-1, 2)
+    fb = np.linalg.norm(q + flow_at(f_ba, q) - p, axis=1)
+    bad = ~(fb < fb_tol) | ~valid_area(a, margin=2).ravel()
+    out = f_ab.reshape(-1, 2).copy()
+    out[bad] = np.nan
+    return out.reshape(h, w, 2)
+
+
+def step_flows(images, fb_tol: float = 0.5, max_fused: int = 4, reporter: Reporter | None = None) -> list[StepFlow]:
+    """Checked flows of pairs (0, k), k = 1 … min(K − 1, max_fused)."""
+    frames = check_images(images)
+    if not (np.isfinite(fb_tol) and fb_tol > 0) or int(max_fused) < 1:
+        raise SelfCalibrationError("fb_tol must be > 0 px and max_fused ≥ 1")
+    out = []
+    for k in range(1, min(len(frames) - 1, int(max_fused)) + 1):
+        f, b = two_way_flow(frames[0], frames[k])
+        out.append(StepFlow(k, checked_flow(frames[0], f, b, fb_tol), checked_flow(frames[k], b, f, fb_tol)))
+        if reporter is not None:
+            reporter.step(f"flow of frames 0 → {k}")
+    if np.isfinite(out[0].forward[..., 0]).mean() < 0.01:
+        raise SelfCalibrationError("no consistent flow between frames 0 and 1: no texture, or the motion is too large")
+    return out
+
+
+def _fused_step(P: np.ndarray, j: int, flows) -> np.ndarray:
+    """Hop j of chains P (M, ≥ j, 2) from the estimates P[:, j−k] + F_k(P[:, j−k]): the
+    mean of the largest group within ``FUSE_AGREE`` px of one of them (ties: the fewest
+    steps); NaN when the one-step estimate is unknown."""
+    E = np.stack([P[:, j - k] + flow_at(F, P[:, j - k]) for k, F in enumerate(flows[:j], 1)])
+    near = np.linalg.norm(E[:, None] - E[None], axis=3) <= FUSE_AGREE         # (m, m, M)
+    best = np.argmax(near.sum(axis=1), axis=0)                                  # (M,)
+    w = near[best, :, np.arange(len(best))].T.astype(float)                     # (m, M)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.nansum(np.where(w[..., None] > 0, E, 0.0), axis=0) / w.sum(axis=0)[:, None]
+    out[~np.isfinite(E[0]).all(axis=1)] = np.nan
+    return out
+
+
+def _closing(p0, d0, a, b, turned, hop0):
+    """(closed (M,) bool, t (M,)) for the hop a → b of each chain: it crosses the line
+    through p₀ (M, 2) normal to the first hop d₀ (M, 2) forwards, at t ∈ [0, 1) of the
+    hop, within half a first hop of p₀, after turning by 1.5π–2.5π."""
+    n = d0 / np.maximum(np.linalg.norm(d0, axis=1, keepdims=True), 1e-18)
+    sa, sb = np.einsum("ij,ij->i", a - p0, n), np.einsum("ij,ij->i", b - p0, n)
+    cross = (sa < 0) & (sb >= 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(cross, sa / (sa - sb), 0.0)
+    near = np.linalg.norm(a + t[:, None] * (b - a) - p0, axis=1) <= 0.5 * hop0
+    return cross & near & (np.abs(turned) >= 1.5 * np.pi), t
+
+
+def hop_chains(starts, flows, max_hops: int = 2000, close: bool = False, fuse: bool = True) -> list[Chain]:
+    """Hop chains from start pixels (M, 2) through k-step flows ``flows`` [F₁, F₂, …]
+    (each (H, W, 2)); fused (mean of the k-step estimates) when ``fuse``, else F₁ only.
+    close: detect closed chains (rotations) and stop them there."""
+    if not 1 <= int(max_hops) <= 100000:
+        raise SelfCalibrationError(f"max_hops must be in 1 … 100000, got {max_hops}")
+    flows = list(flows) if fuse else list(flows)[:1]
+    starts = np.asarray(starts, float).reshape(-1, 2)
+    M, J = len(starts), int(max_hops)
+    P = np.full((M, J + 1, 2), np.nan)
+    P[:, 0] = starts
+    alive = np.isfinite(starts).all(axis=1)
+    counts = np.full(M, np.nan)
+    turned, hop0 = np.zeros(M), np.zeros(M)
+    last = np.zeros(M, int)
+    for j in range(1, J + 1):
+        idx = np.flatnonzero(alive)
+        if len(idx) == 0:
+            break
+        nxt = _fused_step(P[idx, :j], j, flows)
+        hop = np.linalg.norm(nxt - P[idx, j - 1], axis=1)
+        ok = np.isfinite(hop) & (hop >= MIN_HOP)
+        P[idx[ok], j] = nxt[ok]
+        last[idx[ok]] = j
+        alive[idx[~ok]] = False
+        idx, nxt = idx[ok], nxt[ok]
+        if j == 1:
+            hop0[idx] = hop[ok]
+        elif close and len(idx):
+            d0, d1 = P[idx, j - 1] - P[idx, j - 2], nxt - P[idx, j - 1]
+            turned[idx] += np.arctan2(d0[:, 0] * d1[:, 1] - d0[:, 1] * d1[:, 0], np.einsum("ij,ij->i", d0, d1))
+            shut, t = _closing(P[idx, 0], P[idx, 1] - P[idx, 0], P[idx, j - 1], nxt, turned[idx], hop0[idx])
+            counts[idx[shut]] = j - 1 + t[shut]
+            alive[idx[shut]] = False
+            alive[idx[np.abs(turned[idx]) > 2.5 * np.pi]] = False
+    return [Chain(P[i, :last[i] + 1], None if np.isnan(counts[i]) else float(counts[i])) for i in range(M)]
+
+
+def theta_from_hop_counts(counts) -> float | None:
+    """Θ = 2π / N averaged over hop counts N, without those > 3 robust σ from the median."""
+    n = np.asarray([c for c in counts if c is not None], float)
+    if len(n) == 0:
+        return None
+    med = np.median(n)
+    sigma = 1.4826 * np.median(np.abs(n - med))
+    keep = np.abs(n - med) <= 3 * sigma + 1e-9 * med
+    return float(np.mean(2 * np.pi / n[keep]))
+
+
+def _arc_param(poly: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """(m,) position of points (m, 2) along a polyline (n ≥ 2, 2): segment index + the
+    fraction along the nearest segment (extrapolated beyond the ends)."""
+    a, d = poly[:-1], np.diff(poly, axis=0)
+    rel = pts[:, None, :] - a[None]
+    t = np.einsum("mnk,nk->mn", rel, d) / np.maximum(np.einsum("nk,nk->n", d, d), 1e-18)
+    tc = np.clip(t, 0, 1)
+    dist = np.linalg.norm(rel - tc[..., None] * d[None], axis=2)
+    i = np.argmin(dist, axis=1)
+    ti = t[np.arange(len(pts)), i]
+    ti = np.where((i == 0) & (ti < 0), ti, np.where((i == len(d) - 1) & (ti > 1), ti, np.clip(ti, 0, 1)))
+    return i + ti
+
+
+def _densify(pixels: np.ndarray, flows) -> np.ndarray:
+    """A translation curve with the k-step (k ≥ 2) matches of its pixels, ordered along it."""
+    extra = [pixels + flow_at(F, pixels) for F in flows[1:]]
+    pts = np.vstack([pixels, *extra])
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    return pts[np.argsort(_arc_param(pixels, pts), kind="stable")]
+
+
+def _assemble(kind: str, name: str, fwd: list[Chain], bwd: dict, flows) -> list[FlowCurve]:
+    """One curve per start: a closed chain, or backward + forward chains (densified for
+    translations with several k-step flows)."""
+    out = []
+    for i, f in enumerate(fwd):
+        if f.hop_count is not None:
+            out.append(FlowCurve(f.pixels[:-1], name, closed=True, hop_count=f.hop_count))
+            continue
+        px = np.vstack([bwd[i].pixels[:0:-1], f.pixels])
+        if len(px) < MIN_PIXELS:
+            continue
+        dense = kind == "translation" and len(flows) > 1
+        out.append(FlowCurve(_densify(px, flows) if dense else px, name, hops=not dense))
+    return [c for c in out if len(c.pixels) >= MIN_PIXELS]
+
+
+def _distinct(curves: list[FlowCurve], min_sep: float) -> list[FlowCurve]:
+    """Closed and long curves first; a curve whose first hop-chain start lies within
+    min_sep px of a kept curve is a duplicate."""
+    order = sorted(range(len(curves)), key=lambda i: (not curves[i].closed, -len(curves[i].pixels)))
+    kept: list[FlowCurve] = []
+    starts = [c.pixels[0] for c in curves]
+    for i in order:
+        p = starts[i]
+        if all(np.min(np.abs(_arc_distance(k.pixels, p))) > min_sep for k in kept):
+            kept.append(curves[i])
+    return kept
+
+
+def _arc_distance(poly: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Distances (n − 1,) of pixel p (2,) to the segments of a polyline (n, 2)."""
+    a, d = poly[:-1], np.diff(poly, axis=0)
+    t = np.clip(np.einsum("nk,nk->n", p - a, d) / np.maximum(np.einsum("nk,nk->n", d, d), 1e-18), 0, 1)
+    return np.linalg.norm(a + t[:, None] * d - p, axis=1)
+
+
+def _fitted(curve: FlowCurve, kind: str, form, tol: float) -> FlowCurve:
+    try:
+        fit = fit_curve(curve.pixels, kind, curve.closed, form=form, tol=tol)
+    except SelfCalibrationError:
+        fit = None
+    return FlowCurve(curve.pixels, curve.motion, curve.hops, curve.closed, curve.hop_count, fit, curve.edited)
+
+
+def motion_flow(images, kind: str, name: str, *, step: float = 24.0, fb_tol: float = 0.5, max_fused: int = 4,
+                max_hops: int = 2000, form: str | None = None, fit_tol: float = 0.5, progress=None,
+                cancel=None) -> MotionFlow:
+    """The flow curves of one motion from its frames (module docstring).
+
+    kind: "rotation" or "translation"; name: the motion's name (each curve's ``motion``).
+    step: pitch, px, of the start pixels' grid. fb_tol: forward–backward tolerance, px.
+    max_fused: k-step flows used (pairs (0, 1) … (0, max_fused)). form: force one fitted
+    form (else the rule of :mod:`.flow_fit`, with its ``tol`` = fit_tol px).
+    progress(done, total, message) and cancel as in :mod:`core.jobs`.
+    """
+    if kind not in MOTION_KINDS:
+        raise SelfCalibrationError(f"unknown motion kind {kind!r}; known: {', '.join(MOTION_KINDS)}")
+    if not isinstance(name, str) or not name:
+        raise SelfCalibrationError("a motion needs a non-empty name")
+    frames = check_images(images)
+    rep = Reporter(progress, cancel, total=min(len(frames) - 1, max(int(max_fused), 1)) + 2)
+    flows = step_flows(frames, fb_tol, max_fused, rep)
+    fwd_f, bwd_f = [f.forward for f in flows], [f.backward for f in flows]
+    starts = grid_pixels(frames[0].shape, step, np.isfinite(fwd_f[0]).all(axis=2))
+    rot = kind == "rotation"
+    fwd = hop_chains(starts, fwd_f, max_hops, close=rot, fuse=rot)
+    open_ = [i for i, c in enumerate(fwd) if c.hop_count is None]
+    bwd = dict(zip(open_, hop_chains(starts[open_], bwd_f, max_hops, fuse=rot)))
+    curves = _distinct(_assemble(kind, name, fwd, bwd, fwd_f), step / 4)
+    if not curves:
+        raise SelfCalibrationError("no flow curves: the flow is unknown almost everywhere (no texture?)")
+    rep.step("hop chains")
+    h, w = frames[0].shape
+    centre = flow_fixed_point(fwd_f[0])
+    if centre is None:
+        centre = rotation_centre(curves) if rot else translation_centre(curves, (w, h))
+    curves = [_fitted(c, kind, form, fit_tol) for c in curves]
+    rep.step("curve fits")
+    theta = theta_from_hop_counts([c.hop_count for c in fwd]) if rot else None
+    return MotionFlow(name, kind, tuple(curves), centre, theta)
