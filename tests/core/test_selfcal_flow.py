@@ -158,3 +158,15 @@ def test_bad_input_is_refused_with_one_line_reasons():
         with pytest.raises(SelfCalibrationError) as err:
             case()
         assert isinstance(err.value, RaycalError) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_image_noise_degrades_gracefully(seed):
+    cam = make_camera("fisheye", SIZE, seed=seed)
+    seq = render_sequence(cam, SCENE, Motion.rotation(AXIS, ANGLE), 3, noise_sigma=4.0, seed=seed)
+    mf = motion_flow(seq.images, "rotation", "rot1", step=16.0)
+    assert abs(mf.theta / ANGLE - 1) < 2 * THETA_TOL
+    assert np.linalg.norm(mf.centre - cam.project(AXIS[None] / np.linalg.norm(AXIS))[0]) < 2 * CENTRE_TOL
+    e = np.concatenate([np.linalg.norm(c.pixels[1:] - _truth(cam, c.pixels[:-1], 1), axis=1)
+                        for c in mf.curves if c.hops])
+    assert np.percentile(e, 95) < 2 * HOP_TOL
