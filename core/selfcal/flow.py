@@ -20,9 +20,10 @@ flow, bilinearly interpolated). *Fusion* (rotations): p_j is the consensus of th
 p_{j−k} + F_k(p_{j−k}), k = 1 … m (m = min(K − 1, ``max_fused``)): the mean of the
 largest group within ``FUSE_AGREE`` px of one of them (large motions defeat DIS, and a
 wrong flow can still be forward–backward consistent, so a lone estimate is dropped),
-which cuts the drift of long chains and rejects single bad hops. Translations: the depth changes from hop to hop, so the k-step
-flows do not predict hops; they *densify* the curve instead (the points p_n + F_k(p_n),
-ordered along the chain; the curve is then no longer a hop chain, ``hops=False``).
+which cuts the drift of long chains and rejects single bad hops. Translations: the
+depth changes from hop to hop, so the k-step flows do not predict hops; they *densify*
+the curve instead (the points p_n + F_k(p_n), ordered along the chain; the curve is then
+no longer a hop chain, ``hops=False``).
 A chain stops where the flow is unknown (untextured, inconsistent, out of the image),
 where hops shrink below ``MIN_HOP`` px, or after ``max_hops``. Open chains are extended
 backwards with the backward flows.
@@ -119,11 +120,12 @@ def step_flows(images, fb_tol: float = 0.5, max_fused: int = 4, reporter: Report
     return out
 
 
-def _fused_step(P: np.ndarray, j: int, flows) -> np.ndarray:
-    """Hop j of chains P (M, ≥ j, 2) from the estimates P[:, j−k] + F_k(P[:, j−k]): the
-    mean of the largest group within ``FUSE_AGREE`` px of one of them (ties: the fewest
-    steps); NaN when the one-step estimate is unknown."""
-    E = np.stack([P[:, j - k] + flow_at(F, P[:, j - k]) for k, F in enumerate(flows[:j], 1)])
+def _fused_step(recent: np.ndarray, flows) -> np.ndarray:
+    """The next hop of chains whose last m pixels are recent (M, m, 2), from the estimates
+    recent[:, −k] + F_k(recent[:, −k]), k = 1 … m: the mean of the largest group within
+    ``FUSE_AGREE`` px of one of them (ties: the fewest steps); NaN when the one-step
+    estimate is unknown."""
+    E = np.stack([recent[:, -k] + flow_at(F, recent[:, -k]) for k, F in enumerate(flows[:recent.shape[1]], 1)])
     near = np.linalg.norm(E[:, None] - E[None], axis=3) <= FUSE_AGREE         # (m, m, M)
     best = np.argmax(near.sum(axis=1), axis=0)                                  # (M,)
     w = near[best, :, np.arange(len(best))].T.astype(float)                     # (m, M)
@@ -165,7 +167,7 @@ def hop_chains(starts, flows, max_hops: int = 2000, close: bool = False, fuse: b
         idx = np.flatnonzero(alive)
         if len(idx) == 0:
             break
-        nxt = _fused_step(P[idx, :j], j, flows)
+        nxt = _fused_step(P[idx, max(0, j - len(flows)):j], flows)
         hop = np.linalg.norm(nxt - P[idx, j - 1], axis=1)
         ok = np.isfinite(hop) & (hop >= MIN_HOP)
         P[idx[ok], j] = nxt[ok]
@@ -217,32 +219,31 @@ def _densify(pixels: np.ndarray, flows) -> np.ndarray:
     return pts[np.argsort(_arc_param(pixels, pts), kind="stable")]
 
 
-def _assemble(kind: str, name: str, fwd: list[Chain], bwd: dict, flows) -> list[FlowCurve]:
-    """One curve per start: a closed chain, or backward + forward chains (densified for
-    translations with several k-step flows)."""
+def _assemble(kind: str, name: str, fwd: list[Chain], bwd: dict, flows) -> list[tuple[FlowCurve, np.ndarray]]:
+    """(curve, its start pixel) per start: a closed chain, or backward + forward chains
+    (densified for translations with several k-step flows)."""
     out = []
     for i, f in enumerate(fwd):
         if f.hop_count is not None:
-            out.append(FlowCurve(f.pixels[:-1], name, closed=True, hop_count=f.hop_count))
+            out.append((FlowCurve(f.pixels[:-1], name, closed=True, hop_count=f.hop_count), f.pixels[0]))
             continue
         px = np.vstack([bwd[i].pixels[:0:-1], f.pixels])
         if len(px) < MIN_PIXELS:
             continue
         dense = kind == "translation" and len(flows) > 1
-        out.append(FlowCurve(_densify(px, flows) if dense else px, name, hops=not dense))
-    return [c for c in out if len(c.pixels) >= MIN_PIXELS]
+        out.append((FlowCurve(_densify(px, flows) if dense else px, name, hops=not dense), f.pixels[0]))
+    return out
 
 
-def _distinct(curves: list[FlowCurve], min_sep: float) -> list[FlowCurve]:
-    """Closed and long curves first; a curve whose first hop-chain start lies within
-    min_sep px of a kept curve is a duplicate."""
-    order = sorted(range(len(curves)), key=lambda i: (not curves[i].closed, -len(curves[i].pixels)))
+def _distinct(curves: list[tuple[FlowCurve, np.ndarray]], min_sep: float) -> list[FlowCurve]:
+    """The curves without duplicates: closed and long curves first, a curve whose start
+    pixel lies within min_sep px of a kept curve is dropped."""
+    order = sorted(range(len(curves)), key=lambda i: (not curves[i][0].closed, -len(curves[i][0].pixels)))
     kept: list[FlowCurve] = []
-    starts = [c.pixels[0] for c in curves]
     for i in order:
-        p = starts[i]
-        if all(np.min(np.abs(_arc_distance(k.pixels, p))) > min_sep for k in kept):
-            kept.append(curves[i])
+        curve, start = curves[i]
+        if all(np.min(_arc_distance(k.pixels, start)) > min_sep for k in kept):
+            kept.append(curve)
     return kept
 
 
@@ -293,6 +294,8 @@ def motion_flow(images, kind: str, name: str, *, step: float = 24.0, fb_tol: flo
     centre = flow_fixed_point(fwd_f[0])
     if centre is None:
         centre = rotation_centre(curves) if rot else translation_centre(curves, (w, h))
+    if centre is not None and not (-0.5 <= centre[0] <= w - 0.5 and -0.5 <= centre[1] <= h - 0.5):
+        centre = None
     curves = [_fitted(c, kind, form, fit_tol) for c in curves]
     rep.step("curve fits")
     theta = theta_from_hop_counts([c.hop_count for c in fwd]) if rot else None
