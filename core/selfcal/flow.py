@@ -150,7 +150,8 @@ def _closing(p0, d0, a, b, turned, hop0):
 
 def hop_chains(starts, flows, max_hops: int = 2000, close: bool = False, fuse: bool = True) -> list[Chain]:
     """Hop chains from start pixels (M, 2) through k-step flows ``flows`` [F₁, F₂, …]
-    (each (H, W, 2)); fused (mean of the k-step estimates) when ``fuse``, else F₁ only.
+    (each (H, W, 2)); fused (the consensus of the k-step estimates, module docstring)
+    when ``fuse``, else F₁ only.
     close: detect closed chains (rotations) and stop them there."""
     if not 1 <= int(max_hops) <= 100000:
         raise SelfCalibrationError(f"max_hops must be in 1 … 100000, got {max_hops}")
