@@ -24,7 +24,9 @@ which cuts the drift of long chains and rejects single bad hops. Translations: t
 depth changes from hop to hop, so the k-step flows do not predict hops; they *densify*
 the curve instead (the points p_n + F_k(p_n), ordered along the chain; the curve is then
 no longer a hop chain, ``hops=False``).
-A chain stops where the flow is unknown (untextured, inconsistent, out of the image),
+Gaps of the flow (untextured or inconsistent areas) up to ``fill_px`` across are
+bridged by interpolation (rotations; :func:`fill_gaps`). A chain stops where the flow
+is unknown (untextured, inconsistent), where it leaves the image,
 where hops shrink below ``MIN_HOP`` px, or after ``max_hops``. Open chains are extended
 backwards with the backward flows.
 
@@ -50,6 +52,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from core.jobs import Reporter
@@ -68,11 +71,13 @@ MIN_PIXELS = 6            # pixels of the shortest curve kept (enough for every 
 @dataclass(frozen=True)
 class StepFlow:
     """The checked dense flows of frame pair (0, k): forward (frame 0 → k) and backward
-    (k → 0), (H, W, 2) float32 px, NaN where inconsistent or untextured."""
+    (k → 0), (H, W, 2) float32 px, NaN where inconsistent or untextured and not filled;
+    measured: (H, W) bool, the forward flow was matched there (not filled)."""
 
     k: int
     forward: np.ndarray
     backward: np.ndarray
+    measured: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -104,15 +109,36 @@ def checked_flow(a: np.ndarray, f_ab: np.ndarray, f_ba: np.ndarray, fb_tol: floa
     return out.reshape(h, w, 2)
 
 
-def step_flows(images, fb_tol: float = 0.5, max_fused: int = 4, reporter: Reporter | None = None) -> list[StepFlow]:
-    """Checked flows of pairs (0, k), k = 1 … min(K − 1, max_fused)."""
+def fill_gaps(flow: np.ndarray, img: np.ndarray, gap_px: float) -> np.ndarray:
+    """flow (H, W, 2) with its unknown pixels within about gap_px / 2 of known ones filled
+    by normalised Gaussian convolution (σ = gap_px / 2), where img is not dark (a pixel
+    outside a lens's image circle has no ray to move)."""
+    if gap_px <= 0:
+        return flow
+    ok = np.isfinite(flow).all(axis=2)
+    sigma = gap_px / 2
+    weight = cv2.GaussianBlur(ok.astype(np.float32), (0, 0), sigma)
+    total = cv2.GaussianBlur(np.where(ok[..., None], flow, 0).astype(np.float32), (0, 0), sigma)
+    fill = ~ok & (weight > 0.1) & valid_area(img, min_contrast=0.0, margin=2)
+    out = flow.copy()
+    out[fill] = total[fill] / weight[fill, None]
+    return out
+
+
+def step_flows(images, fb_tol: float = 0.5, max_fused: int = 4, fill_px: float = 0.0,
+               reporter: Reporter | None = None) -> list[StepFlow]:
+    """Checked flows of pairs (0, k), k = 1 … min(K − 1, max_fused), with gaps up to
+    about fill_px filled (:func:`fill_gaps`)."""
     frames = check_images(images)
-    if not (np.isfinite(fb_tol) and fb_tol > 0) or int(max_fused) < 1:
-        raise SelfCalibrationError("fb_tol must be > 0 px and max_fused ≥ 1")
+    if not (np.isfinite(fb_tol) and fb_tol > 0) or int(max_fused) < 1 or not 0 <= fill_px <= 1000:
+        raise SelfCalibrationError("fb_tol must be > 0 px, max_fused ≥ 1 and fill_px in [0, 1000] px")
     out = []
     for k in range(1, min(len(frames) - 1, int(max_fused)) + 1):
         f, b = two_way_flow(frames[0], frames[k])
-        out.append(StepFlow(k, checked_flow(frames[0], f, b, fb_tol), checked_flow(frames[k], b, f, fb_tol)))
+        fwd = checked_flow(frames[0], f, b, fb_tol)
+        out.append(StepFlow(k, fill_gaps(fwd, frames[0], fill_px),
+                            fill_gaps(checked_flow(frames[k], b, f, fb_tol), frames[k], fill_px),
+                            np.isfinite(fwd).all(axis=2)))
         if reporter is not None:
             reporter.step(f"flow of frames 0 → {k}")
     if np.isfinite(out[0].forward[..., 0]).mean() < 0.01:
@@ -158,6 +184,7 @@ def hop_chains(starts, flows, max_hops: int = 2000, close: bool = False, fuse: b
     flows = list(flows) if fuse else list(flows)[:1]
     starts = np.asarray(starts, float).reshape(-1, 2)
     M, J = len(starts), int(max_hops)
+    size = np.array(flows[0].shape[1::-1], float)                 # (W, H)
     P = np.full((M, J + 1, 2), np.nan)
     P[:, 0] = starts
     alive = np.isfinite(starts).all(axis=1)
@@ -170,7 +197,7 @@ def hop_chains(starts, flows, max_hops: int = 2000, close: bool = False, fuse: b
             break
         nxt = _fused_step(P[idx, max(0, j - len(flows)):j], flows)
         hop = np.linalg.norm(nxt - P[idx, j - 1], axis=1)
-        ok = np.isfinite(hop) & (hop >= MIN_HOP)
+        ok = np.isfinite(hop) & (hop >= MIN_HOP) & (nxt >= -0.5).all(axis=1) & (nxt <= size - 0.5).all(axis=1)
         P[idx[ok], j] = nxt[ok]
         last[idx[ok]] = j
         alive[idx[~ok]] = False
@@ -264,13 +291,15 @@ def _fitted(curve: FlowCurve, kind: str, form, tol: float) -> FlowCurve:
 
 
 def motion_flow(images, kind: str, name: str, *, step: float = 24.0, fb_tol: float = 0.5, max_fused: int = 4,
-                max_hops: int = 2000, form: str | None = None, fit_tol: float = 0.5, progress=None,
-                cancel=None) -> MotionFlow:
+                fill_px: float | None = None, max_hops: int = 2000, form: str | None = None,
+                fit_tol: float = 0.5, progress=None, cancel=None) -> MotionFlow:
     """The flow curves of one motion from its frames (module docstring).
 
     kind: "rotation" or "translation"; name: the motion's name (each curve's ``motion``).
     step: pitch, px, of the start pixels' grid. fb_tol: forward–backward tolerance, px.
-    max_fused: k-step flows used (pairs (0, 1) … (0, max_fused)). form: force one fitted
+    max_fused: k-step flows used (pairs (0, 1) … (0, max_fused)). fill_px: flow gaps
+    bridged (:func:`fill_gaps`; default 16 px for rotations, whose flow is smooth, 0 for
+    translations, whose flow jumps at depth edges). form: force one fitted
     form (else the rule of :mod:`.flow_fit`, with its ``tol`` = fit_tol px).
     progress(done, total, message) and cancel as in :mod:`core.jobs`.
     """
@@ -280,10 +309,10 @@ def motion_flow(images, kind: str, name: str, *, step: float = 24.0, fb_tol: flo
         raise SelfCalibrationError("a motion needs a non-empty name")
     frames = check_images(images)
     rep = Reporter(progress, cancel, total=min(len(frames) - 1, max(int(max_fused), 1)) + 2)
-    flows = step_flows(frames, fb_tol, max_fused, rep)
+    rot = kind == "rotation"
+    flows = step_flows(frames, fb_tol, max_fused, (16.0 if rot else 0.0) if fill_px is None else fill_px, rep)
     fwd_f, bwd_f = [f.forward for f in flows], [f.backward for f in flows]
     starts = grid_pixels(frames[0].shape, step, np.isfinite(fwd_f[0]).all(axis=2))
-    rot = kind == "rotation"
     fwd = hop_chains(starts, fwd_f, max_hops, close=rot, fuse=rot)
     open_ = [i for i, c in enumerate(fwd) if c.hop_count is None]
     bwd = dict(zip(open_, hop_chains(starts[open_], bwd_f, max_hops, fuse=rot)))
@@ -292,7 +321,8 @@ def motion_flow(images, kind: str, name: str, *, step: float = 24.0, fb_tol: flo
         raise SelfCalibrationError("no flow curves: the flow is unknown almost everywhere (no texture?)")
     rep.step("hop chains")
     h, w = frames[0].shape
-    centre = flow_fixed_point(fwd_f[0])
+    centre = flow_fixed_point(np.where(flows[0].measured[..., None], fwd_f[0], np.nan),
+                              expanding=None if rot else True)
     if centre is None:
         centre = rotation_centre(curves) if rot else translation_centre(curves, (w, h))
     if centre is not None and not (-0.5 <= centre[0] <= w - 0.5 and -0.5 <= centre[1] <= h - 0.5):

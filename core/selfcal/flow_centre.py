@@ -8,9 +8,10 @@ Synopsis::
 
 A rotation's centre pixel is where its axis pierces the image, a translation's is its
 focus of expansion: in both the flow vanishes. :func:`flow_fixed_point` fits an affine
-flow F(p) ≈ A (p − c) within ``radius`` px of the smallest flow and moves c to its zero,
-three times; it gives None when the zero lies outside the textured area (farther than
-``radius`` from the nearest known flow). The curve-based fall-backs are for that case.
+flow F(p) ≈ A (p − c) within ``radius`` px of a small flow and moves c to its zero,
+three times, from a few seeds; it gives None when the zero lies outside the textured area
+(farther than ``radius`` from the nearest known flow). The curve-based fall-backs are
+for that case.
 """
 from __future__ import annotations
 
@@ -20,16 +21,37 @@ from .flow_curves import FlowCurve
 from .flow_fit import fit_ellipse, fit_line
 
 
-def flow_fixed_point(flow: np.ndarray, radius: float = 16.0, iters: int = 3) -> np.ndarray | None:
-    """(2,) pixel where the dense flow (H, W, 2) (NaN: unknown) vanishes, or None."""
-    h, w = flow.shape[:2]
+def flow_fixed_point(flow: np.ndarray, radius: float = 16.0, iters: int = 3, expanding: bool | None = None,
+                     seeds: int = 3) -> np.ndarray | None:
+    """(2,) pixel where the dense flow (H, W, 2) (NaN: unknown) vanishes, or None.
+
+    Tried from the ``seeds`` smallest flows at least 2 · radius apart. expanding: True
+    keeps only a fixed point the flow leaves (a focus of expansion: trace A > 0), False
+    only one it enters (a focus of contraction); a translation seen beyond 180° has both.
+    """
     ok = np.isfinite(flow).all(axis=2)
     if ok.sum() < 20:
         return None
     v, u = np.nonzero(ok)
     f = flow[v, u].astype(float)
     p = np.column_stack([u, v]).astype(float)
-    c = p[np.argmin(np.linalg.norm(f, axis=1))]
+    tried: list[np.ndarray] = []
+    for i in np.argsort(np.linalg.norm(f, axis=1)):
+        if len(tried) >= seeds:
+            break
+        if any(np.linalg.norm(p[i] - t) < 2 * radius for t in tried):
+            continue
+        tried.append(p[i])
+        found = _affine_zero(p, f, p[i], radius, iters, flow.shape[:2])
+        if found is not None and (expanding is None or (np.trace(found[1]) > 0) == expanding):
+            return found[0]
+    return None
+
+
+def _affine_zero(p, f, c, radius, iters, shape):
+    """(zero c (2,), A (2, 2)) of the affine flow fitted within radius of c, moved to its
+    zero ``iters`` times; None if it leaves the known flow or the image."""
+    h, w = shape
     for _ in range(iters):
         near = np.linalg.norm(p - c, axis=1) <= radius
         if near.sum() < 20:
@@ -44,7 +66,7 @@ def flow_fixed_point(flow: np.ndarray, radius: float = 16.0, iters: int = 3) -> 
             return None
     if np.min(np.linalg.norm(p - c, axis=1)) > radius / 2 or not (-0.5 <= c[0] <= w - 0.5 and -0.5 <= c[1] <= h - 0.5):
         return None
-    return c
+    return c, A
 
 
 def rotation_centre(curves: list[FlowCurve]) -> np.ndarray | None:

@@ -170,3 +170,15 @@ def test_image_noise_degrades_gracefully(seed):
     e = np.concatenate([np.linalg.norm(c.pixels[1:] - _truth(cam, c.pixels[:-1], 1), axis=1)
                         for c in mf.curves if c.hops])
     assert np.percentile(e, 95) < 2 * HOP_TOL
+
+
+def test_a_sideways_translation_seen_beyond_180_degrees_gives_its_focus_of_expansion():
+    """Both the focus of expansion and that of contraction are in the image; the flow
+    leaves the first one."""
+    cam = make_camera("fisheye", SIZE, seed=3)
+    t = np.array([1.0, 0.1, 0.05])
+    seq = render_sequence(cam, SCENE, Motion.translation(t, 0.1), 2)
+    foe, foc = cam.project(np.array([t, -t]))
+    assert np.isfinite([foe, foc]).all()
+    mf = motion_flow(seq.images, "translation", "side", step=20.0)
+    assert np.linalg.norm(mf.centre - foe) < 3.0
