@@ -27,7 +27,8 @@ no longer a hop chain, ``hops=False``).
 Gaps of the flow (untextured or inconsistent areas) up to ``fill_px`` across are
 bridged by interpolation (rotations; :func:`fill_gaps`). A chain stops where the flow
 is unknown (untextured, inconsistent), where it leaves the image,
-where hops shrink below ``MIN_HOP`` px, or after ``max_hops``. Open chains are extended
+where hops shrink below ``MIN_HOP`` px (``MIN_HOP_TRANSLATION`` for translations), or
+after ``max_hops``. Open chains are extended
 backwards with the backward flows.
 
 **Closed curves.** A rotation chain closes when, having turned by 1.5π–2.5π, its hop
@@ -64,6 +65,7 @@ from .flow_fit import fit_curve
 from .matching import check_pair, flow_at, grid_pixels, two_way_flow, valid_area
 
 MIN_HOP = 0.02            # px: a chain whose hops are shorter has converged (a fixed point)
+MIN_HOP_TRANSLATION = 0.25  # px: the same for translations (hops shrink slowly towards the FOE)
 FUSE_AGREE = 1.0          # px: a k-step estimate further from the one-step one is a mismatch
 MIN_PIXELS = 6            # pixels of the shortest curve kept (enough for every fit)
 
@@ -174,11 +176,12 @@ def _closing(p0, d0, a, b, turned, hop0):
     return cross & near & (np.abs(turned) >= 1.5 * np.pi), t
 
 
-def hop_chains(starts, flows, max_hops: int = 2000, close: bool = False, fuse: bool = True) -> list[Chain]:
+def hop_chains(starts, flows, max_hops: int = 2000, close: bool = False, fuse: bool = True,
+               min_hop: float = MIN_HOP) -> list[Chain]:
     """Hop chains from start pixels (M, 2) through k-step flows ``flows`` [F₁, F₂, …]
     (each (H, W, 2)); fused (the consensus of the k-step estimates, module docstring)
-    when ``fuse``, else F₁ only.
-    close: detect closed chains (rotations) and stop them there."""
+    when ``fuse``, else F₁ only. close: detect closed chains (rotations) and stop them
+    there. A chain also stops at a hop shorter than min_hop px."""
     if not 1 <= int(max_hops) <= 100000:
         raise SelfCalibrationError(f"max_hops must be in 1 … 100000, got {max_hops}")
     flows = list(flows) if fuse else list(flows)[:1]
@@ -197,7 +200,7 @@ def hop_chains(starts, flows, max_hops: int = 2000, close: bool = False, fuse: b
             break
         nxt = _fused_step(P[idx, max(0, j - len(flows)):j], flows)
         hop = np.linalg.norm(nxt - P[idx, j - 1], axis=1)
-        ok = np.isfinite(hop) & (hop >= MIN_HOP) & (nxt >= -0.5).all(axis=1) & (nxt <= size - 0.5).all(axis=1)
+        ok = np.isfinite(hop) & (hop >= min_hop) & (nxt >= -0.5).all(axis=1) & (nxt <= size - 0.5).all(axis=1)
         P[idx[ok], j] = nxt[ok]
         last[idx[ok]] = j
         alive[idx[~ok]] = False
@@ -247,39 +250,33 @@ def _densify(pixels: np.ndarray, flows) -> np.ndarray:
     return pts[np.argsort(_arc_param(pixels, pts), kind="stable")]
 
 
-def _assemble(kind: str, name: str, fwd: list[Chain], bwd: dict, flows) -> list[tuple[FlowCurve, np.ndarray]]:
-    """(curve, its start pixel) per start: a closed chain, or backward + forward chains
-    (densified for translations with several k-step flows)."""
+def _assemble(name: str, fwd: list[Chain], bwd: dict) -> list[tuple[FlowCurve, np.ndarray]]:
+    """(curve, its start pixel) per start: a closed chain, or backward + forward chains."""
     out = []
     for i, f in enumerate(fwd):
         if f.hop_count is not None:
             out.append((FlowCurve(f.pixels[:-1], name, closed=True, hop_count=f.hop_count), f.pixels[0]))
             continue
         px = np.vstack([bwd[i].pixels[:0:-1], f.pixels])
-        if len(px) < MIN_PIXELS:
-            continue
-        dense = kind == "translation" and len(flows) > 1
-        out.append((FlowCurve(_densify(px, flows) if dense else px, name, hops=not dense), f.pixels[0]))
+        if len(px) >= MIN_PIXELS:
+            out.append((FlowCurve(px, name), f.pixels[0]))
     return out
 
 
 def _distinct(curves: list[tuple[FlowCurve, np.ndarray]], min_sep: float) -> list[FlowCurve]:
     """The curves without duplicates: closed and long curves first, a curve whose start
-    pixel lies within min_sep px of a kept curve is dropped."""
+    pixel lies within min_sep px of a kept curve's polyline is dropped."""
     order = sorted(range(len(curves)), key=lambda i: (not curves[i][0].closed, -len(curves[i][0].pixels)))
     kept: list[FlowCurve] = []
+    a = d = np.zeros((0, 2))                       # the kept polylines' segments: starts, vectors
     for i in order:
-        curve, start = curves[i]
-        if all(np.min(_arc_distance(k.pixels, start)) > min_sep for k in kept):
-            kept.append(curve)
+        curve, p = curves[i]
+        t = np.clip(np.einsum("nk,nk->n", p - a, d) / np.maximum(np.einsum("nk,nk->n", d, d), 1e-18), 0, 1)
+        if len(a) and np.min(np.linalg.norm(a + t[:, None] * d - p, axis=1)) <= min_sep:
+            continue
+        kept.append(curve)
+        a, d = np.vstack([a, curve.pixels[:-1]]), np.vstack([d, np.diff(curve.pixels, axis=0)])
     return kept
-
-
-def _arc_distance(poly: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Distances (n − 1,) of pixel p (2,) to the segments of a polyline (n, 2)."""
-    a, d = poly[:-1], np.diff(poly, axis=0)
-    t = np.clip(np.einsum("nk,nk->n", p - a, d) / np.maximum(np.einsum("nk,nk->n", d, d), 1e-18), 0, 1)
-    return np.linalg.norm(a + t[:, None] * d - p, axis=1)
 
 
 def _fitted(curve: FlowCurve, kind: str, form, tol: float) -> FlowCurve:
@@ -313,10 +310,13 @@ def motion_flow(images, kind: str, name: str, *, step: float = 24.0, fb_tol: flo
     flows = step_flows(frames, fb_tol, max_fused, (16.0 if rot else 0.0) if fill_px is None else fill_px, rep)
     fwd_f, bwd_f = [f.forward for f in flows], [f.backward for f in flows]
     starts = grid_pixels(frames[0].shape, step, np.isfinite(fwd_f[0]).all(axis=2))
-    fwd = hop_chains(starts, fwd_f, max_hops, close=rot, fuse=rot)
+    min_hop = MIN_HOP if rot else MIN_HOP_TRANSLATION
+    fwd = hop_chains(starts, fwd_f, max_hops, close=rot, fuse=rot, min_hop=min_hop)
     open_ = [i for i, c in enumerate(fwd) if c.hop_count is None]
-    bwd = dict(zip(open_, hop_chains(starts[open_], bwd_f, max_hops, fuse=rot)))
-    curves = _distinct(_assemble(kind, name, fwd, bwd, fwd_f), step / 4)
+    bwd = dict(zip(open_, hop_chains(starts[open_], bwd_f, max_hops, close=rot, fuse=rot, min_hop=min_hop)))
+    curves = _distinct(_assemble(name, fwd, bwd), step / 4)
+    if not rot and len(fwd_f) > 1:
+        curves = [FlowCurve(_densify(c.pixels, fwd_f), name, hops=False) for c in curves]
     if not curves:
         raise SelfCalibrationError("no flow curves: the flow is unknown almost everywhere (no texture?)")
     rep.step("hop chains")

@@ -85,7 +85,7 @@ def test_a_centre_in_an_untextured_area_comes_from_the_closed_curves():
     images[:, np.hypot(u - axis_px[0], v - axis_px[1]) < 25] = 128
     flows = step_flows(images)
     assert flow_fixed_point(flows[0].forward) is None
-    mf = motion_flow(images, "rotation", "rot1", step=12.0)
+    mf = motion_flow(images, "rotation", "rot1", step=16.0)
     assert sum(c.closed for c in mf.curves) >= 3
     assert np.linalg.norm(mf.centre - axis_px) < 1.5
     assert np.linalg.norm(rotation_centre(list(mf.curves)) - axis_px) < 1.5
