@@ -91,8 +91,9 @@ class TexturedScene:
         object.__setattr__(self, "half_size", h)
         if len(c) != 3 or len(h) != 3 or not np.isfinite(c + h).all():
             raise SceneError("scene centre and half_size must be 3 finite numbers each")
-        if min(h) <= 0 or min(h) > 1e4 or max(h) / self.finest > 1e4:
-            raise SceneError(f"scene half_size {h} must be positive and at most 10⁴ × finest")
+        if min(h) <= 0 or not 0 < self.finest < np.inf or max(h) / self.finest > 250:
+            raise SceneError(f"scene half_size {h} must be positive and at most 250 × finest "
+                             "(the textures' memory)")
         if not 0 <= self.relief < 0.25 * min(h):
             raise SceneError(f"relief {self.relief} must be in [0, a quarter of the smallest half-size)")
         if not 0 < self.finest < self.coarsest or self.relief_wavelength <= 0:

@@ -144,6 +144,7 @@ def test_bad_input_is_refused_with_one_line_reasons():
         lambda: Motion.rotation((0, 0, 0), 0.1),
         lambda: TexturedScene(half_size=(1, 1, -1)),
         lambda: TexturedScene(relief=5.0),
+        lambda: TexturedScene(finest=0.001),
         lambda: rotation_resample(pin, np.zeros((10, 10), np.uint8), np.eye(3)),
         lambda: rotation_resample(pin, np.zeros(SIZE[::-1], np.uint8), 2 * np.eye(3)),
         lambda: plane_translation_resample(pin, np.zeros(SIZE[::-1], np.uint8), ((0, 0, 1), 1.0), (0, 0, 2)),
