@@ -12,7 +12,8 @@ model frame into the world, X_world = R[v] X_v + t[v]. Lengths in scene units (t
 is 8 × 5 × 6). Camera names: any of :data:`core.sim.CAMERA_TYPES`, plus the aliases of
 :data:`ALIASES` ("noncentral": an off-axis hyperbolic mirror, far enough off the focus to be
 generic; "axial": a spherical mirror; "catadioptric": a parabolic mirror). "stereo" and "rig"
-are one camera each (two / three pinholes imaging into tiles of one image).
+are one camera each (two / three pinholes imaging into tiles of one image); each point is
+imaged by one of the sub-cameras that see it, at random (or, with ``rig_matches="within"``, always in the same sub-camera).
 
 Each view looks at the scene centre along its mean ray direction, from about 18 units, the
 views spread over ``spread_deg`` around the vertical axis. Visibility is the camera's field of
@@ -127,10 +128,21 @@ def _viewing(model) -> tuple[np.ndarray, np.ndarray]:
     return o[ok].mean(0), unit(d[ok].mean(0))
 
 
-def _project(model, X: np.ndarray) -> np.ndarray:
+def _project(model, X: np.ndarray, rng, within) -> np.ndarray:
     """(N, 2) pixels of points X (N, 3) (model frame), NaN where not imaged or where the
-    pixel's ray misses the point (a failed projection search)."""
-    px = model.project(X)
+    pixel's ray misses the point (a failed projection search). A multi-pinhole camera
+    images point n in sub-camera ``within[n]`` (mod their number; unseen if it does not
+    see it), or with ``within=None`` in one of those that see it, at random."""
+    if hasattr(model, "project_all"):                  # a rig: one of its sub-cameras
+        allp = model.project_all(X)
+        seen = np.isfinite(allp).all(2)
+        if within is None:
+            pick = np.argmax(seen * rng.uniform(0.5, 1.0, seen.shape), axis=1)
+        else:
+            pick = within % allp.shape[1]
+        px = allp[np.arange(len(X)), pick]
+    else:
+        px = model.project(X)
     px[~model.in_image(px)] = np.nan
     o, d = model.unproject(px)
     w = X - o
@@ -153,16 +165,21 @@ def _pose(model, k: int, n: int, spread_deg: float, dist: float, rng):
 
 def sfm_scene(cameras=("pinhole", "fisheye"), scene: str = "house", n_points: int = 60,
               noise_px: float = 0.0, seed: int = 0, spread_deg: float = 40.0,
-              distance: float = 18.0) -> SfmScene:
+              distance: float = 18.0, rig_matches: str = "any") -> SfmScene:
     """Simulated SfM views with ground truth (module docstring).
 
-    cameras: one camera name per view (≥ 2); scene: "house" (8 corners + ``n_points``
+    cameras: one camera name per view (≥ 2; views of the same name are one camera moved); scene: "house" (8 corners + ``n_points``
     spread over 4 walls and the roof) or "cloud" (``n_points`` uniform in the house's box);
     noise_px: pixel noise σ (px); spread_deg: the views' angular spread about the scene;
-    distance: views' distance from the scene centre (scene units).
+    distance: views' distance from the scene centre (scene units); rig_matches: "any"
+    (a stereo / rig view images each point in a random sub-camera that sees it) or
+    "within" (point n always in the same sub-camera index, the spec's "correspondences
+    within each sub-camera").
     """
     if len(cameras) < 2:
         raise RaycalError("an SfM scene needs at least 2 views")
+    if rig_matches not in ("any", "within"):
+        raise RaycalError(f"rig_matches must be 'any' or 'within', got {rig_matches!r}")
     if scene not in SCENES:
         raise RaycalError(f"unknown SfM scene {scene!r}; known: {', '.join(SCENES)}")
     if not (n_points >= 5 and noise_px >= 0 and math.isfinite(noise_px)):
@@ -173,13 +190,15 @@ def sfm_scene(cameras=("pinhole", "fisheye"), scene: str = "house", n_points: in
     else:
         P = rng.uniform(-0.5, 0.5, (n_points, 3)) * HOUSE
         planes, perp, corners = np.full(n_points, -1), (), np.zeros(0, int)
-    models = tuple(_camera(c, seed + v) for v, c in enumerate(cameras))
+    first = {c: v for v, c in reversed(list(enumerate(cameras)))}
+    models = tuple(_camera(c, seed + first[c]) for c in cameras)  # a repeated name: one camera moved
     poses = [_pose(m, k, len(models), spread_deg, distance, rng) for k, m in enumerate(models)]
     R0, t0 = poses[0]
     R = np.stack([R0.T @ Rv for Rv, _ in poses])              # into view 0's frame
     t = np.stack([R0.T @ (tv - t0) for _, tv in poses])
     Pw = (P - t0) @ R0
-    true_px = np.stack([_project(m, (Pw - t[v]) @ R[v]) for v, m in enumerate(models)])
+    within = rng.integers(0, 6, len(P)) if rig_matches == "within" else None
+    true_px = np.stack([_project(m, (Pw - t[v]) @ R[v], rng, within) for v, m in enumerate(models)])
     noisy = true_px + noise_px * rng.standard_normal(true_px.shape)
     for v, m in enumerate(models):
         noisy[v][~m.in_image(noisy[v])] = np.nan
