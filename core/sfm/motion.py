@@ -42,7 +42,8 @@ from .triangulate import midpoint
 NULL_TOL = 1e-8             # singular value / largest one below which a direction is null
 CENTRAL_TOL = 1e-9          # ray–centre distance / scale below which a camera is central
 MAD_SIGMA = 1.4826          # σ of a Gaussian / its median absolute deviation
-DEFAULT_THRESHOLD = 0.05    # first-pass inlier bound (rad) when none is given
+DEFAULT_THRESHOLD = 0.02    # first-pass inlier bound (rad) when none is given
+SCALE_WARN = 0.1            # relative standard error of |t| above which a warning is given
 PURE_ROTATION = 0.9         # share of inliers that a pure rotation explains → degenerate
 
 
@@ -142,23 +143,27 @@ def _signed_residuals(R, t, o1, d1, o2, d2) -> np.ndarray:
     return np.einsum("ij,ij->i", O2 - o1, n) / np.maximum(depth, 1e-9)
 
 
-def refine(R, t, o1, d1, o2, d2):
-    """(R, t) refined by least squares on the signed ray–ray residual (non-central pairs)."""
+def refine(R, t, o1, d1, o2, d2, max_nfev: int | None = None, tol: float = 1e-14):
+    """(R, t) refined by least squares on the signed ray–ray residual (for central pairs the
+    cost does not depend on |t|, which the caller normalises);
+    max_nfev, tol: scipy's evaluation budget and tolerances (a quick refinement of samples)."""
     def fun(v):
         return _signed_residuals(Rotation.from_rotvec(v[:3]).as_matrix() @ R, t + v[3:],
                                  o1, d1, o2, d2)
-    sol = least_squares(fun, np.zeros(6), x_scale="jac", xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    sol = least_squares(fun, np.zeros(6), x_scale="jac", xtol=tol, ftol=tol, gtol=tol,
+                        max_nfev=max_nfev)
     return Rotation.from_rotvec(sol.x[:3]).as_matrix() @ R, t + sol.x[3:]
 
 
 # --- solvers (conditioned frames) --------------------------------------------------------------
-def _linear(A: np.ndarray):
-    """[(R, t)] from the null vector of rows A; SfmError when it holds no rotation."""
+def _linear(A: np.ndarray, *rays):
+    """[(R, t)] from the null vector of rows A, refined on ``rays`` (o1, d1, o2, d2) if
+    given; SfmError when the null vector holds no rotation."""
     _, _, Vt = nullity(A)
     R, t, quality = extract(Vt[-1])
     if quality < 0.5:
         raise SfmError("the null vector of the generalised system holds no rotation")
-    return [(R, t)]
+    return [refine(R, t, *rays, max_nfev=60, tol=1e-12) if rays else (R, t)]
 
 
 def _essential(o1, d1, o2, d2):
@@ -172,13 +177,17 @@ def _essential(o1, d1, o2, d2):
     return [cands[int(np.argmax(front))]]
 
 
-def translation_with_scale(R, o1, d1, o2, d2) -> np.ndarray:
-    """t (3,) for fixed R from d1ᵀ[t]×R d2 = −(d1ᵀ R m2 + m1ᵀ R d2) (linear least squares)."""
+def _t_system(R, o1, d1, o2, d2):
+    """Rows A (N, 3), b (N,) of A t = b: d1ᵀ[t]×R d2 = −(d1ᵀ R m2 + m1ᵀ R d2)."""
     a1, m1 = plucker(o1, d1)
     a2, m2 = plucker(o2, d2)
     v = a2 @ R.T
-    A = np.cross(v, a1)
-    b = -(np.einsum("ij,ij->i", a1, m2 @ R.T) + np.einsum("ij,ij->i", m1, v))
+    return np.cross(v, a1), -(np.einsum("ij,ij->i", a1, m2 @ R.T) + np.einsum("ij,ij->i", m1, v))
+
+
+def translation_with_scale(R, o1, d1, o2, d2) -> np.ndarray:
+    """t (3,) for fixed R from d1ᵀ[t]×R d2 = −(d1ᵀ R m2 + m1ᵀ R d2) (linear least squares)."""
+    A, b = _t_system(R, o1, d1, o2, d2)
     s = np.linalg.svd(A, compute_uv=False)
     if s[-1] <= 1e-9 * s[0]:
         raise SfmError("the translation's scale is not determined by these rays")
@@ -187,10 +196,11 @@ def translation_with_scale(R, o1, d1, o2, d2) -> np.ndarray:
 
 def _central_approx(o1, d1, o2, d2):
     """[(R, t)]: R from the essential matrix of the directions (each camera taken as central
-    at its conditioned origin), t linearly with scale, both refined on the ray–ray residual."""
+    at its conditioned origin), t linearly with scale; beyond a minimal sample both are
+    refined on the ray–ray residual."""
     (R, _), = _essential(np.zeros_like(o1), d1, np.zeros_like(o2), d2)
     t = translation_with_scale(R, o1, d1, o2, d2)
-    return [refine(R, t, o1, d1, o2, d2)]
+    return [refine(R, t, o1, d1, o2, d2, max_nfev=60, tol=1e-12) if len(o1) > 8 else (R, t)]
 
 
 # --- conditioning and the decision ------------------------------------------------------------
@@ -238,7 +248,8 @@ def relative_motion(o1, d1, o2, d2, *, central=(None, None), ransac=True, thresh
     o1, d1, o2, d2: (N, 3) rays of the N matches in each camera's model frame (rows with
     NaN are ignored); central: per camera True / False / None = detect from the rays;
     ransac: robust estimation (else all rows are inliers); threshold: inlier bound on the
-    angular residual (rad), None = a first pass at 0.05 rad then 3 robust σ of its inliers;
+    angular residual (rad), None = a first pass at 0.02 rad, then 3 robust σ of the
+    inliers' residuals over three refits;
     method: "17" or "26". Raises SfmError on too few rays, a pure rotation between central
     cameras, or an undetermined translation.
     """
@@ -260,18 +271,33 @@ def relative_motion(o1, d1, o2, d2, *, central=(None, None), ransac=True, thresh
         raise SfmError(f"relative motion ({name}): {len(o1)} matched rays, at least {size} needed")
     fit = {"essential": lambda i: _essential(p1[i], d1[i], p2[i], d2[i]),
            "central-approx": lambda i: _central_approx(p1[i], d1[i], p2[i], d2[i])
-           }.get(name, lambda i: _linear(A[i]))
+           }.get(name, lambda i: _linear(A[i], *((p1[i], d1[i], p2[i], d2[i]) if len(i) > size
+                                                  else ())))
     res = lambda m: angular_residuals(*m, p1, d1, p2, d2)     # noqa: E731
-    (R, t), inl = _robust(len(p1), size, fit, res, threshold, seed, max_iters, ransac)
-    if name != "essential":
-        R, t = refine(R, t, p1[inl], d1[inl], p2[inl], d2[inl])
-    warns = _warnings(name, k, R, t, p1, d1, p2, d2, inl, cen1 and cen2)
+    try:
+        (R, t), inl = _robust(len(p1), size, fit, res, threshold, seed, max_iters, ransac)
+    except SfmError:
+        if name not in ("17", "26"):
+            raise
+        inl = np.zeros(len(p1), bool)
+    if name in ("17", "26") and inl.mean() < 0.5:     # noise swamps the linear solver?
+        fit = lambda i: _central_approx(p1[i], d1[i], p2[i], d2[i])      # noqa: E731
+        try:
+            (R2, t2), inl2 = _robust(len(p1), 8, fit, res, threshold, seed, max_iters, ransac)
+        except SfmError:
+            if not inl.any():
+                raise
+        else:
+            if inl2.sum() > inl.sum():
+                (R, t), inl, name = (R2, t2), inl2, "central-approx"
+    R, t = refine(R, t, p1[inl], d1[inl], p2[inl], d2[inl])
     exact = bool(np.median(res((R, t))[inl]) <= 1e-8)
     base = scale * t if name != "essential" else t / np.linalg.norm(t)
     inliers = np.zeros(len(valid), bool)
     inliers[np.flatnonzero(valid)[inl]] = True
-    # noise lifts the solution's own null direction: count it back
-    null = k if exact else k + 1
+    k = nullity(generalized_system(p1[inl], d1[inl], p2[inl], d2[inl], "17"))[0]
+    null = k if exact else k + 1        # noise lifts the motion's own null direction
+    warns = _warnings(name, null, R, t, p1, d1, p2, d2, inl, cen1 and cen2)
     return RelativeMotion(R, c1 - R @ c2 + base, not (cen1 and cen2), null, name, inliers,
                           warns)
 
@@ -284,22 +310,50 @@ def _robust(n, size, fit, res, threshold, seed, max_iters, robust):
     if not (np.isfinite(th) and th > 0):
         raise SfmError(f"relative motion: the threshold must be > 0 rad, got {threshold}")
     model, inl = ransac(n, size, fit, res, th, seed=seed, max_iters=max_iters)
-    if threshold is None:                       # adapt the bound to the inliers' spread
+    for _ in range(3):              # refit on the inliers; adapt the bound to their spread
         r = res(model)
-        th = float(np.clip(3 * MAD_SIGMA * np.median(r[inl]), 1e-6, DEFAULT_THRESHOLD))
-        inl = r < th
-        if inl.sum() > size:
-            model = fit(np.flatnonzero(inl))[0]
-            inl = res(model) < th
+        if threshold is None and inl.any():
+            th = float(np.clip(3 * MAD_SIGMA * np.median(r[inl]), 1e-6, DEFAULT_THRESHOLD))
+        keep = r < th
+        if keep.sum() <= size:
+            break
+        try:
+            m2 = fit(np.flatnonzero(keep))[0]
+        except SfmError:
+            break
+        inl2 = res(m2) < th
+        if inl2.sum() < keep.sum() and np.array_equal(inl2, inl):
+            break
+        model, inl = (m2, inl2) if inl2.sum() >= min(keep.sum(), inl.sum()) else (model, keep)
+    if inl.sum() <= size:
+        raise SfmError(f"relative motion: only {int(inl.sum())} inliers, more than {size} needed")
     return model, inl
+
+
+def _scale_uncertainty(R, t, o1, d1, o2, d2) -> float:
+    """Relative standard error of |t| from the t-linear system at the estimate (R, t)."""
+    A, b = _t_system(R, o1, d1, o2, d2)
+    dof = max(len(A) - 3, 1)
+    var = float(np.sum((A @ t - b) ** 2)) / dof
+    try:
+        cov = var * np.linalg.inv(A.T @ A)
+    except np.linalg.LinAlgError:
+        return np.inf
+    u = t / max(np.linalg.norm(t), 1e-300)
+    return float(np.sqrt(max(u @ cov @ u, 0.0)) / max(np.linalg.norm(t), 1e-300))
 
 
 def _warnings(name, k, R, t, p1, d1, p2, d2, inl, both_central) -> tuple[str, ...]:
     """Degeneracy report; SfmError for a pure rotation between central cameras."""
     out = []
     if name == "central-approx":
-        out.append(f"the 17-point system has {k} null directions beyond the motion's: R from "
-                   "the central approximation, t linear with scale, refined")
+        out.append(f"the 17-point system has nullity {k} on these rays (or noise swamps it): "
+                   "R from the central approximation, t linear with scale, refined")
+    if not both_central:
+        err = _scale_uncertainty(R, t, p1[inl], d1[inl], p2[inl], d2[inl])
+        if err > SCALE_WARN:
+            out.append(f"the translation's scale is poorly determined (±{100 * err:.0f} %): "
+                       "the cameras are nearly central for this scene")
     if both_central:
         out.append("both cameras central: the translation's scale is unknown (|baseline| = 1)")
         U, _, Vt = np.linalg.svd(d1[inl].T @ d2[inl])
