@@ -90,7 +90,8 @@ def nullity(A: np.ndarray, tol: float = NULL_TOL) -> tuple[int, np.ndarray, np.n
     return int(np.sum(s <= tol * max(s[0], 1e-300))), s, Vt
 
 
-def _so3(M: np.ndarray) -> np.ndarray:
+def project_so3(M: np.ndarray) -> np.ndarray:
+    """Nearest rotation (3, 3) to a 3×3 matrix (SVD, det +1)."""
     U, _, Vt = np.linalg.svd(M)
     return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
 
@@ -104,7 +105,7 @@ def extract(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     Rb = sum(blocks) / len(blocks)
     if np.linalg.det(Rb) < 0:
         E, Rb, blocks = -E, -Rb, [-b for b in blocks]
-    R = _so3(Rb)
+    R = project_so3(Rb)
     lam = np.trace(R.T @ sum(blocks)) / sum(np.sum(b * b) for b in blocks)
     S = lam * E @ R.T
     t = 0.5 * np.array([S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1]])
