@@ -167,15 +167,19 @@ def _linear(A: np.ndarray, *rays):
     return [refine(R, t, *rays, max_nfev=60, tol=1e-12) if rays else (R, t)]
 
 
-def _essential(o1, d1, o2, d2):
+def _essential(o1, d1, o2, d2, refined: bool = False):
     """[(R, t)] of the 8-point essential matrix on directions, |t| = 1, the decomposition
-    with the most rays of positive depth on both half-rays (origins at the centres)."""
+    with the most rays of positive depth on both half-rays (origins at the centres);
+    refined: then refined on the ray–ray residual."""
     M = (d1[:, :, None] * d2[:, None, :]).reshape(len(d1), 9)
     E = np.linalg.svd(M)[2][-1].reshape(3, 3)
     Ra, Rb, tc = cv2.decomposeEssentialMat(E)
     cands = [(Rk, s * tc.ravel()) for Rk in (Ra, Rb) for s in (1.0, -1.0)]
     front = [np.isfinite(angular_residuals(Rk, tk, o1, d1, o2, d2)).sum() for Rk, tk in cands]
-    return [cands[int(np.argmax(front))]]
+    R, t = cands[int(np.argmax(front))]
+    if refined:
+        R, t = refine(R, t, o1, d1, o2, d2, max_nfev=60, tol=1e-12)
+    return [(R, t / np.linalg.norm(t))]
 
 
 def _t_system(R, o1, d1, o2, d2):
@@ -268,30 +272,36 @@ def relative_motion(o1, d1, o2, d2, *, central=(None, None), ransac=True, thresh
     A = generalized_system(p1, d1, p2, d2, method)
     name, k = _choose(generalized_system(p1, d1, p2, d2, "17"), cen1 and cen2, method)
     size = {"17": 17, "26": 26}.get(name, 8)
+    if name == "essential":
+        _check_rotation(d1, d2, DEFAULT_THRESHOLD if threshold is None else float(threshold))
     if len(o1) < size:
         raise SfmError(f"relative motion ({name}): {len(o1)} matched rays, at least {size} needed")
-    fit = {"essential": lambda i: _essential(p1[i], d1[i], p2[i], d2[i]),
+    fit = {"essential": lambda i: _essential(p1[i], d1[i], p2[i], d2[i], refined=len(i) > 8),
            "central-approx": lambda i: _central_approx(p1[i], d1[i], p2[i], d2[i])
            }.get(name, lambda i: _linear(A[i], *((p1[i], d1[i], p2[i], d2[i]) if len(i) > size
                                                   else ())))
     res = lambda m: angular_residuals(*m, p1, d1, p2, d2)     # noqa: E731
     try:
-        (R, t), inl = _robust(len(p1), size, fit, res, threshold, seed, max_iters, ransac)
+        (R, t), inl, th = _robust(len(p1), size, fit, res, threshold, seed, max_iters, ransac)
     except SfmError:
         if name not in ("17", "26"):
             raise
-        inl = np.zeros(len(p1), bool)
+        inl, th = np.zeros(len(p1), bool), np.inf
     if name in ("17", "26") and inl.mean() < 0.5:     # noise swamps the linear solver?
         fit = lambda i: _central_approx(p1[i], d1[i], p2[i], d2[i])      # noqa: E731
         try:
-            (R2, t2), inl2 = _robust(len(p1), 8, fit, res, threshold, seed, max_iters, ransac)
+            (R2, t2), inl2, th2 = _robust(len(p1), 8, fit, res, threshold, seed, max_iters,
+                                          ransac)
         except SfmError:
             if not inl.any():
                 raise
         else:
             if inl2.sum() > inl.sum():
-                (R, t), inl, name = (R2, t2), inl2, "central-approx"
+                (R, t), inl, th, name = (R2, t2), inl2, th2, "central-approx"
     R, t = refine(R, t, p1[inl], d1[inl], p2[inl], d2[inl])
+    final = res((R, t)) < th
+    if final.sum() >= inl.sum():
+        inl = final
     exact = bool(np.median(res((R, t))[inl]) <= 1e-8)
     base = scale * t if name != "essential" else t / np.linalg.norm(t)
     inliers = np.zeros(len(valid), bool)
@@ -304,9 +314,10 @@ def relative_motion(o1, d1, o2, d2, *, central=(None, None), ransac=True, thresh
 
 
 def _robust(n, size, fit, res, threshold, seed, max_iters, robust):
-    """((R, t), inliers (n,) bool): RANSAC (module docstring) or one fit on every row."""
+    """((R, t), inliers (n,) bool, final threshold): RANSAC (module docstring) or one fit on
+    every row (threshold inf)."""
     if not robust:
-        return fit(np.arange(n))[0], np.ones(n, bool)
+        return fit(np.arange(n))[0], np.ones(n, bool), np.inf
     th = DEFAULT_THRESHOLD if threshold is None else float(threshold)
     if not (np.isfinite(th) and th > 0):
         raise SfmError(f"relative motion: the threshold must be > 0 rad, got {threshold}")
@@ -328,7 +339,7 @@ def _robust(n, size, fit, res, threshold, seed, max_iters, robust):
         model, inl = (m2, inl2) if inl2.sum() >= min(keep.sum(), inl.sum()) else (model, keep)
     if inl.sum() <= size:
         raise SfmError(f"relative motion: only {int(inl.sum())} inliers, more than {size} needed")
-    return model, inl
+    return model, inl, th
 
 
 def _scale_uncertainty(R, t, o1, d1, o2, d2) -> float:
@@ -344,8 +355,17 @@ def _scale_uncertainty(R, t, o1, d1, o2, d2) -> float:
     return float(np.sqrt(max(u @ cov @ u, 0.0)) / max(np.linalg.norm(t), 1e-300))
 
 
+def _check_rotation(d1, d2, threshold) -> None:
+    """SfmError when ≥ ``PURE_ROTATION`` of the directions fit a pure rotation within half
+    the threshold (rad): between central cameras the translation is then undetermined."""
+    ang = np.linalg.norm(d1 - d2 @ project_so3(d1.T @ d2).T, axis=1)
+    if np.mean(ang <= 0.5 * threshold) >= PURE_ROTATION:
+        raise SfmError("relative motion: the rays fit a pure rotation; the translation "
+                       "between the central cameras is not determined")
+
+
 def _warnings(name, k, R, t, p1, d1, p2, d2, inl, both_central) -> tuple[str, ...]:
-    """Degeneracy report; SfmError for a pure rotation between central cameras."""
+    """Degeneracy report (warning strings)."""
     out = []
     if name == "central-approx":
         out.append(f"the 17-point system has nullity {k} on these rays (or noise swamps it): "
@@ -357,13 +377,6 @@ def _warnings(name, k, R, t, p1, d1, p2, d2, inl, both_central) -> tuple[str, ..
                        "the cameras are nearly central for this scene")
     if both_central:
         out.append("both cameras central: the translation's scale is unknown (|baseline| = 1)")
-        U, _, Vt = np.linalg.svd(d1[inl].T @ d2[inl])
-        Rr = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-        ang = np.linalg.norm(d1[inl] - d2[inl] @ Rr.T, axis=1)
-        r = angular_residuals(R, t, p1[inl], d1[inl], p2[inl], d2[inl])
-        if np.mean(ang <= 3 * np.maximum(np.median(r[np.isfinite(r)]), 1e-9)) >= PURE_ROTATION:
-            raise SfmError("relative motion: the rays fit a pure rotation; the translation "
-                           "between the central cameras is not determined")
     if inl.mean() < 0.5:
         out.append(f"only {inl.sum()} of {len(inl)} matches are inliers")
     return tuple(out)
