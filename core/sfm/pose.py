@@ -8,9 +8,9 @@ A target point X = R Q + t must lie on its ray (A, B), rays in the camera's mode
   Hidden variable λ1: the resultant in λ2 of the (1,2) and (2,3) equations, then its
   resultant in λ3 with the (1,3) one, is a univariate polynomial of degree 8 in λ1; it is
   sampled at 9 Chebyshev nodes (each value a product over the conjugate roots of the
-  monic quadratics), interpolated exactly and solved by ``np.roots``. Each real root gives
-  λ2, λ3 by back-substitution and the pose by Kabsch (proper rotation) of Q onto the three
-  ray points. Up to 8 poses; RANSAC keeps the one that the other points confirm (no
+  monic quadratics), interpolated exactly and solved (``Chebyshev.roots``). Each real root
+  gives λ2, λ3 by back-substitution, polished by Newton steps on the three equations, and
+  the pose by Kabsch (proper rotation) of Q onto the three ray points. Up to 8 poses; RANSAC keeps the one that the other points confirm (no
   "in front of the camera" test: it does not carry over to non-central rays).
 * **Linear pose for many points** (:func:`pose_from_rays`): [B]× (R Q + t) = [B]× A is
   linear in (r1, r2, t) for a planar target (9 unknowns, ≥ 5 points), in (R, t) for a 3D
@@ -243,11 +243,10 @@ def _resultant(eq, l1: float) -> float:
     eq12 of eq23(r, s) (products over conjugate roots: real)."""
     r = np.roots([1.0, *_in_j(eq[0, 1], l1)]).astype(complex)
     s = np.roots([1.0, *_in_j(eq[0, 2], l1)]).astype(complex)
-    c, b2, b3, k = eq[1, 2]
     val = 1.0 + 0j
     for ri in r:
         for si in s:
-            val *= ri * ri - 2 * c * ri * si + si * si + 2 * ri * b2 - 2 * si * b3 + k
+            val *= _depth_eq(eq[1, 2], ri, si)
     return float(val.real)
 
 
@@ -266,22 +265,42 @@ def pose_p3r(origins, directions, target_points) -> list[tuple[np.ndarray, np.nd
     cheb = np.polynomial.Chebyshev.fit(nodes, [_resultant(eq, x) for x in nodes], 8,
                                        domain=[-L, L])
     roots = cheb.roots()
-    roots = roots[np.abs(roots.imag) <= 1e-6 * L].real
+    roots = roots[np.abs(roots.imag) <= 1e-3 * L].real
     poses = []
     for l1 in roots:
-        l2s = np.roots([1.0, *_in_j(eq[0, 1], l1)])
-        l3s = np.roots([1.0, *_in_j(eq[0, 2], l1)])
-        best = min(((abs(_eq23(eq[1, 2], l2, l3)), l2, l3) for l2 in l2s for l3 in l3s),
-                   key=lambda x: x[0])
-        l2, l3 = best[1].real, best[2].real
-        P = A + np.array([l1, l2, l3])[:, None] * B
-        poses.append(_kabsch(Q, P))
+        l2s = np.roots([1.0, *_in_j(eq[0, 1], l1)]).real
+        l3s = np.roots([1.0, *_in_j(eq[0, 2], l1)]).real
+        _, l2, l3 = min(((abs(_depth_eq(eq[1, 2], a, b)), a, b) for a in l2s for b in l3s),
+                        key=lambda x: x[0])
+        lam, res = _polish(eq, np.array([l1, l2, l3]))
+        if res <= 1e-6 * (1.0 + np.abs(eq[0, 1][3]) + np.abs(eq[1, 2][3])):
+            poses.append(_kabsch(Q, A + lam[:, None] * B))
     return poses
 
 
-def _eq23(q, l2, l3):
-    c, b2, b3, k = q
-    return l2 * l2 - 2 * c * l2 * l3 + l3 * l3 + 2 * l2 * b2 - 2 * l3 * b3 + k
+def _polish(eq, lam: np.ndarray, steps: int = 8):
+    """Newton steps on the three depth equations; returns (λ (3,), max |equation|)."""
+    pairs = ((0, 1), (0, 2), (1, 2))
+
+    def value(x):
+        return np.array([_depth_eq(eq[i, j], x[i], x[j]) for i, j in pairs])
+    for _ in range(steps):
+        J = np.zeros((3, 3))
+        for r, (i, j) in enumerate(pairs):
+            c, bi, bj, _ = eq[i, j]
+            J[r, i] = 2 * lam[i] - 2 * c * lam[j] + 2 * bi
+            J[r, j] = 2 * lam[j] - 2 * c * lam[i] - 2 * bj
+        try:
+            lam = lam - np.linalg.solve(J, value(lam))
+        except np.linalg.LinAlgError:
+            break
+    return lam, float(np.abs(value(lam)).max())
+
+
+def _depth_eq(q, li, lj):
+    """Value of the (i, j) depth equation at depths li, lj (real or complex)."""
+    c, bi, bj, k = q
+    return li * li - 2 * c * li * lj + lj * lj + 2 * li * bi - 2 * lj * bj + k
 
 
 def pose_p3r_ransac(origins, directions, target_points, threshold: float, seed: int = 0,

@@ -8,7 +8,8 @@ Mid-point: P = C⁻¹ Σ (I − B Bᵀ) A with C = Σ (I − B Bᵀ) over the ra
 direction) that see the point (NaN rows = not seen). A point with fewer than 2 rays, or
 with cond(C) above ``max_cond`` (nearly parallel rays), is NaN with ok False.
 ``optimal=True`` then minimises the ray–point cost Σ ‖(I − B Bᵀ)(P − A)‖² weighted by the
-inverse squared depth (the angular error) by a few vectorised Gauss–Newton steps.
+inverse squared depth (the angular error): a few vectorised Gauss–Newton steps with the
+depths frozen per step, each of which is a weighted mid-point.
 """
 from __future__ import annotations
 
@@ -88,8 +89,8 @@ def triangulate(origins, directions, *, optimal: bool = True, max_cond: float = 
 
 
 def _refine(P, o, d, seen, iterations):
-    """Gauss–Newton on Σ ‖(I − d dᵀ)(P − o)‖² / depth² (depth = d·(P − o), fixed per step);
-    the cost is quadratic for fixed weights, so each step is one weighted mid-point."""
+    """Steps on Σ ‖(I − d dᵀ)(P − o)‖² / depth² (depth = d·(P − o), frozen per step: the
+    cost is then quadratic, its minimum one weighted mid-point)."""
     for _ in range(iterations):
         depth = np.einsum("nkj,nkj->nk", P[:, None] - o, d)
         w = np.where(seen & (depth > 0), 1.0 / np.maximum(depth, 1e-12) ** 2, 0.0)
