@@ -33,7 +33,6 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from core.geometry import skew
 
 from .errors import SfmError
 from .ransac import ransac
