@@ -31,7 +31,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
+
+from core.geometry import rodrigues
 
 
 from .errors import SfmError
@@ -134,25 +135,37 @@ def angular_residuals(R, t, o1, d1, o2, d2) -> np.ndarray:
     return np.where(ok, gap / np.where(ok, 0.5 * (l1 + l2), 1.0), np.inf)
 
 
-def _signed_residuals(R, t, o1, d1, o2, d2) -> np.ndarray:
-    """(N,) signed ray–ray distance along d1 × R d2 over the mean depth (smooth)."""
-    O2, D2, den, l1, l2 = _closest(R, t, o1, d1, o2, d2)
+def _signed_batch(Rs, ts, o1, d1, o2, d2) -> np.ndarray:
+    """(K, N) signed ray–ray distances along d1 × R d2 over the mean depth, for K poses
+    Rs (K, 3, 3), ts (K, 3) at once (smooth in the pose)."""
+    O2 = np.einsum("kij,nj->kni", Rs, o2) + ts[:, None]
+    D2 = np.einsum("kij,nj->kni", Rs, d2)
+    w = O2 - o1
+    c = np.einsum("nj,knj->kn", d1, D2)
+    a, b = np.einsum("knj,nj->kn", w, d1), np.einsum("knj,knj->kn", w, D2)
+    den = np.maximum(1.0 - c * c, 1e-12)
+    depth = 0.5 * (np.abs(a - c * b) + np.abs(c * a - b)) / den
     n = np.cross(d1, D2)
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-    depth = np.nan_to_num(0.5 * (np.abs(l1) + np.abs(l2)), nan=1.0, posinf=1.0)
-    return np.einsum("ij,ij->i", O2 - o1, n) / np.maximum(depth, 1e-9)
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    return np.einsum("knj,knj->kn", w, n) / np.maximum(depth, 1e-9)
 
 
-def refine(R, t, o1, d1, o2, d2, max_nfev: int | None = None, tol: float = 1e-14):
-    """(R, t) refined by least squares on the signed ray–ray residual (for central pairs the
-    cost does not depend on |t|, which the caller normalises);
-    max_nfev, tol: scipy's evaluation budget and tolerances (a quick refinement of samples)."""
-    def fun(v):
-        return _signed_residuals(Rotation.from_rotvec(v[:3]).as_matrix() @ R, t + v[3:],
-                                 o1, d1, o2, d2)
-    sol = least_squares(fun, np.zeros(6), x_scale="jac", xtol=tol, ftol=tol, gtol=tol,
+def refine(R, t, o1, d1, o2, d2, max_nfev: int = 50, tol: float = 1e-10):
+    """(R, t) refined by Levenberg–Marquardt on the signed ray–ray residual (increments: a
+    rotation vector and a translation; the Jacobian by batched forward differences). For
+    central pairs the cost does not depend on |t|, which the caller normalises."""
+    step = 1e-7 * np.vstack([np.zeros(6), np.eye(6)])
+
+    def residuals(V):
+        return _signed_batch(rodrigues(V[:, :3]) @ R, t + V[:, 3:], o1, d1, o2, d2)
+
+    def jac(v):
+        r = residuals(v + step)
+        return ((r[1:] - r[0]) / 1e-7).T
+
+    sol = least_squares(lambda v: residuals(v[None])[0], np.zeros(6), jac=jac, method="lm", xtol=tol, ftol=tol, gtol=tol,
                         max_nfev=max_nfev)
-    return Rotation.from_rotvec(sol.x[:3]).as_matrix() @ R, t + sol.x[3:]
+    return rodrigues(sol.x[:3]) @ R, t + sol.x[3:]
 
 
 # --- solvers (conditioned frames) --------------------------------------------------------------
@@ -163,7 +176,7 @@ def _linear(A: np.ndarray, *rays):
     R, t, quality = extract(Vt[-1])
     if quality < 0.5:
         raise SfmError("the null vector of the generalised system holds no rotation")
-    return [refine(R, t, *rays, max_nfev=60, tol=1e-12) if rays else (R, t)]
+    return [refine(R, t, *rays) if rays else (R, t)]
 
 
 def _essential(o1, d1, o2, d2, refined: bool = False):
@@ -177,7 +190,7 @@ def _essential(o1, d1, o2, d2, refined: bool = False):
     front = [np.isfinite(angular_residuals(Rk, tk, o1, d1, o2, d2)).sum() for Rk, tk in cands]
     R, t = cands[int(np.argmax(front))]
     if refined:
-        R, t = refine(R, t, o1, d1, o2, d2, max_nfev=60, tol=1e-12)
+        R, t = refine(R, t, o1, d1, o2, d2)
     return [(R, t / np.linalg.norm(t))]
 
 
@@ -204,7 +217,7 @@ def _central_approx(o1, d1, o2, d2):
     refined on the ray–ray residual."""
     (R, _), = _essential(np.zeros_like(o1), d1, np.zeros_like(o2), d2)
     t = translation_with_scale(R, o1, d1, o2, d2)
-    return [refine(R, t, o1, d1, o2, d2, max_nfev=60, tol=1e-12) if len(o1) > 8 else (R, t)]
+    return [refine(R, t, o1, d1, o2, d2) if len(o1) > 8 else (R, t)]
 
 
 # --- conditioning and the decision ------------------------------------------------------------
