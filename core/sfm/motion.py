@@ -26,7 +26,7 @@ both scaled by one common factor; the motion is mapped back.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -42,7 +42,8 @@ from .triangulate import midpoint
 NULL_TOL = 1e-8             # singular value / largest one below which a direction is null
 CENTRAL_TOL = 1e-9          # ray–centre distance / scale below which a camera is central
 MAD_SIGMA = 1.4826          # σ of a Gaussian / its median absolute deviation
-DEFAULT_THRESHOLD = 0.02    # first-pass inlier bound (rad) when none is given
+DEFAULT_THRESHOLD = 0.02    # first-pass inlier bound (rad) when none is given ...
+WIDENED = (DEFAULT_THRESHOLD, 0.05, 0.125)  # ... widened while no consensus forms
 SCALE_WARN = 0.1            # relative standard error of |t| above which a warning is given
 PURE_ROTATION = 0.9         # share of inliers that a pure rotation explains → degenerate
 
@@ -150,22 +151,42 @@ def _signed_batch(Rs, ts, o1, d1, o2, d2) -> np.ndarray:
     return np.einsum("knj,knj->kn", w, n) / np.maximum(depth, 1e-9)
 
 
+_STEP = 1e-7 * np.vstack([np.zeros(6), np.eye(6)])      # forward-difference increments
+
+
+def _increments(R, t, V, o1, d1, o2, d2) -> np.ndarray:
+    """(K, N) signed residuals at the poses (rodrigues(V[:, :3]) R, t + V[:, 3:])."""
+    return _signed_batch(rodrigues(V[:, :3]) @ R, t + V[:, 3:], o1, d1, o2, d2)
+
+
+def _jacobian(R, t, v, *rays) -> tuple[np.ndarray, np.ndarray]:
+    """(residuals (N,), Jacobian (N, 6)) at increment v (6,) by batched forward differences."""
+    r = _increments(R, t, v + _STEP, *rays)
+    return r[0], ((r[1:] - r[0]) / _STEP[1, 0]).T
+
+
 def refine(R, t, o1, d1, o2, d2, max_nfev: int = 50, tol: float = 1e-10):
     """(R, t) refined by Levenberg–Marquardt on the signed ray–ray residual (increments: a
-    rotation vector and a translation; the Jacobian by batched forward differences). For
-    central pairs the cost does not depend on |t|, which the caller normalises."""
-    step = 1e-7 * np.vstack([np.zeros(6), np.eye(6)])
-
-    def residuals(V):
-        return _signed_batch(rodrigues(V[:, :3]) @ R, t + V[:, 3:], o1, d1, o2, d2)
-
-    def jac(v):
-        r = residuals(v + step)
-        return ((r[1:] - r[0]) / 1e-7).T
-
-    sol = least_squares(lambda v: residuals(v[None])[0], np.zeros(6), jac=jac, method="lm", xtol=tol, ftol=tol, gtol=tol,
-                        max_nfev=max_nfev)
+    rotation vector and a translation). For central pairs the cost does not depend on |t|,
+    which the caller normalises."""
+    rays = (o1, d1, o2, d2)
+    sol = least_squares(lambda v: _increments(R, t, v[None], *rays)[0], np.zeros(6),
+                        jac=lambda v: _jacobian(R, t, v, *rays)[1], method="lm", xtol=tol,
+                        ftol=tol, gtol=tol, max_nfev=max_nfev)
     return rodrigues(sol.x[:3]) @ R, t + sol.x[3:]
+
+
+def scale_uncertainty(R, t, o1, d1, o2, d2) -> float:
+    """Relative standard error of |t| at (R, t): σ² (JᵀJ)⁻¹ of the ray–ray residuals, σ² their
+    variance; large when the cost hardly depends on the scale (nearly central cameras)."""
+    r, J = _jacobian(R, t, np.zeros(6), o1, d1, o2, d2)
+    var = float(r @ r) / max(len(r) - 6, 1)
+    try:
+        C = var * np.linalg.inv(J.T @ J)
+    except np.linalg.LinAlgError:
+        return np.inf
+    u = t / max(np.linalg.norm(t), 1e-300)
+    return float(np.sqrt(max(u @ C[3:, 3:] @ u, 0.0)) / max(np.linalg.norm(t), 1e-300))
 
 
 # --- solvers (conditioned frames) --------------------------------------------------------------
@@ -213,8 +234,8 @@ def translation_with_scale(R, o1, d1, o2, d2) -> np.ndarray:
 
 def _central_approx(o1, d1, o2, d2):
     """[(R, t)]: R from the essential matrix of the directions (each camera taken as central
-    at its conditioned origin), t linearly with scale; beyond a minimal sample both are
-    refined on the ray–ray residual."""
+    at its conditioned origin), t linearly with scale from the full constraint; beyond a
+    minimal sample both are refined on the ray–ray residual."""
     (R, _), = _essential(np.zeros_like(o1), d1, np.zeros_like(o2), d2)
     t = translation_with_scale(R, o1, d1, o2, d2)
     return [refine(R, t, o1, d1, o2, d2) if len(o1) > 8 else (R, t)]
@@ -234,16 +255,16 @@ def _rows(o1, d1, o2, d2):
 
 
 def _centre(o, d, central):
-    """(point nearest to all rays (3,), RMS ray distance from it, central?)."""
+    """(point nearest to all rays (3,), RMS distance of the origins from it (0 if central),
+    central?)."""
     c = midpoint(o[None], d[None])[0]
     if not np.isfinite(c).all():
         c = o.mean(0)
     w = o - c
     dist = np.linalg.norm(w - np.einsum("ij,ij->i", w, d)[:, None] * d, axis=1)
-    spread = float(np.sqrt(np.mean(dist ** 2)))
     if central is None:
         central = bool(dist.max() <= CENTRAL_TOL * (1.0 + np.abs(o).max()))
-    return c, (0.0 if central else spread), bool(central)
+    return c, (0.0 if central else float(np.sqrt(np.mean(np.sum(w ** 2, 1))))), bool(central)
 
 
 def _choose(A, both_central: bool, method: str):
@@ -259,20 +280,42 @@ def _choose(A, both_central: bool, method: str):
 
 
 def relative_motion(o1, d1, o2, d2, *, central=(None, None), ransac=True, threshold=None,
-                    seed=0, method: str = "17", max_iters: int = 2000) -> RelativeMotion:
+                    seed=0, method: str = "17", max_iters: int = 1000) -> RelativeMotion:
     """Pose (R, t) of camera 2 in camera 1 (X1 = R X2 + t) from matched rays (module docstring).
 
     o1, d1, o2, d2: (N, 3) rays of the N matches in each camera's model frame (rows with
     NaN are ignored); central: per camera True / False / None = detect from the rays;
     ransac: robust estimation (else all rows are inliers); threshold: inlier bound on the
-    angular residual (rad), None = a first pass at 0.02 rad, then 3 robust σ of the
-    inliers' residuals over three refits;
+    angular residual (rad), None = a first pass at 0.02 rad (0.05,
+    then 0.125 while no consensus forms), then 3 robust σ of the inliers' residuals over
+    three refits;
     method: "17" or "26". Raises SfmError on too few rays, a pure rotation between central
     cameras, or an undetermined translation.
     """
-    valid, (o1, d1, o2, d2) = _rows(o1, d1, o2, d2)
-    if len(o1) < 8:
-        raise SfmError(f"relative motion: {len(o1)} matched rays, at least 8 needed")
+    valid, rays = _rows(o1, d1, o2, d2)
+    if len(rays[0]) < 8:
+        raise SfmError(f"relative motion: {len(rays[0])} matched rays, at least 8 needed")
+    opts = dict(ransac=ransac, threshold=threshold, seed=seed, method=method,
+                max_iters=max_iters)
+    try:
+        m = _motion(*rays, central, **opts)
+    except SfmError as e:
+        if tuple(central) == (True, True) or not ransac:
+            raise
+        try:
+            m = _motion(*rays, (True, True), **opts)        # the last resort: as central
+        except SfmError:
+            raise e from None
+        m = replace(m, warnings=m.warnings + (
+            f"no consensus as non-central cameras ({e}); solved as central cameras: "
+            "the direction of t only",))
+    inliers = np.zeros(len(valid), bool)
+    inliers[np.flatnonzero(valid)[m.inliers]] = True
+    return replace(m, inliers=inliers)
+
+
+def _motion(o1, d1, o2, d2, central, *, ransac, threshold, seed, method, max_iters):
+    """:func:`relative_motion` on finite rows with unit directions (inliers over them)."""
     c1, s1, cen1 = _centre(o1, d1, central[0])
     c2, s2, cen2 = _centre(o2, d2, central[1])
     scale = float(np.hypot(s1, s2)) or 1.0
@@ -293,8 +336,13 @@ def relative_motion(o1, d1, o2, d2, *, central=(None, None), ransac=True, thresh
            }.get(name, lambda i: _linear(A[i], *((p1[i], d1[i], p2[i], d2[i]) if len(i) > size
                                                   else ())))
     res = lambda m: angular_residuals(*m, p1, d1, p2, d2)     # noqa: E731
+
+    def polish(m, i):
+        R, t = refine(*m, p1[i], d1[i], p2[i], d2[i])
+        return (R, t / np.linalg.norm(t)) if name == "essential" else (R, t)
     try:
-        (R, t), inl, th = _robust(len(p1), size, fit, res, threshold, seed, max_iters, ransac)
+        (R, t), inl, th = _robust(len(p1), size, fit, res, threshold, seed, max_iters, ransac,
+                                  polish)
     except SfmError:
         if name not in ("17", "26"):
             raise
@@ -303,7 +351,7 @@ def relative_motion(o1, d1, o2, d2, *, central=(None, None), ransac=True, thresh
         fit = lambda i: _central_approx(p1[i], d1[i], p2[i], d2[i])      # noqa: E731
         try:
             (R2, t2), inl2, th2 = _robust(len(p1), 8, fit, res, threshold, seed, max_iters,
-                                          ransac)
+                                          ransac, polish)
         except SfmError:
             if not inl.any():
                 raise
@@ -314,37 +362,46 @@ def relative_motion(o1, d1, o2, d2, *, central=(None, None), ransac=True, thresh
     final = res((R, t)) < th
     if final.sum() >= inl.sum():
         inl = final
+    for bound in (WIDENED[-1], 0.5, np.inf):   # a consensus of one sub-camera only (a
+        wide = res((R, t)) < bound              # central pair: any scale fits) grows here
+        if wide.sum() <= inl.sum():
+            continue
+        R2, t2 = polish((R, t), np.flatnonzero(wide))
+        inl2 = res((R2, t2)) < th
+        if inl2.sum() > inl.sum():
+            R, t, inl = R2, t2, inl2
+            break
     exact = bool(np.median(res((R, t))[inl]) <= 1e-8)
     base = scale * t if name != "essential" else t / np.linalg.norm(t)
-    inliers = np.zeros(len(valid), bool)
-    inliers[np.flatnonzero(valid)[inl]] = True
     k = nullity(generalized_system(p1[inl], d1[inl], p2[inl], d2[inl], "17"))[0]
     null = k if exact else k + 1        # noise lifts the motion's own null direction
     warns = _warnings(name, null, R, t, p1, d1, p2, d2, inl, cen1 and cen2)
-    return RelativeMotion(R, c1 - R @ c2 + base, not (cen1 and cen2), null, name, inliers,
-                          warns)
+    return RelativeMotion(R, c1 - R @ c2 + base, not (cen1 and cen2), null, name, inl, warns)
 
 
-def _robust(n, size, fit, res, threshold, seed, max_iters, robust):
+def _robust(n, size, fit, res, threshold, seed, max_iters, robust, polish):
     """((R, t), inliers (n,) bool, final threshold): RANSAC (module docstring) or one fit on
     every row (threshold inf)."""
     if not robust:
         return fit(np.arange(n))[0], np.ones(n, bool), np.inf
-    th = DEFAULT_THRESHOLD if threshold is None else float(threshold)
-    if not (np.isfinite(th) and th > 0):
+    if threshold is not None and not (np.isfinite(threshold) and threshold > 0):
         raise SfmError(f"relative motion: the threshold must be > 0 rad, got {threshold}")
-    model, inl = ransac(n, size, fit, res, th, seed=seed, max_iters=max_iters)
+    for i, th in enumerate(WIDENED if threshold is None else (float(threshold),)):
+        try:
+            model, inl = ransac(n, size, fit, res, th, seed=seed, polish=polish,
+                                max_iters=max_iters if i == 0 else max_iters // 10)
+            break
+        except SfmError:
+            if threshold is not None or th == WIDENED[-1]:
+                raise
     for _ in range(3):              # refit on the inliers; adapt the bound to their spread
         r = res(model)
         if threshold is None and inl.any():
-            th = float(np.clip(3 * MAD_SIGMA * np.median(r[inl]), 1e-6, DEFAULT_THRESHOLD))
+            th = float(np.clip(3 * MAD_SIGMA * np.median(r[inl]), 1e-6, WIDENED[-1]))
         keep = r < th
         if keep.sum() <= size:
             break
-        try:
-            m2 = fit(np.flatnonzero(keep))[0]
-        except SfmError:
-            break
+        m2 = polish(model, np.flatnonzero(keep))
         inl2 = res(m2) < th
         if inl2.sum() < keep.sum() and np.array_equal(inl2, inl):
             break
@@ -352,19 +409,6 @@ def _robust(n, size, fit, res, threshold, seed, max_iters, robust):
     if inl.sum() <= size:
         raise SfmError(f"relative motion: only {int(inl.sum())} inliers, more than {size} needed")
     return model, inl, th
-
-
-def _scale_uncertainty(R, t, o1, d1, o2, d2) -> float:
-    """Relative standard error of |t| from the t-linear system at the estimate (R, t)."""
-    A, b = _t_system(R, o1, d1, o2, d2)
-    dof = max(len(A) - 3, 1)
-    var = float(np.sum((A @ t - b) ** 2)) / dof
-    try:
-        cov = var * np.linalg.inv(A.T @ A)
-    except np.linalg.LinAlgError:
-        return np.inf
-    u = t / max(np.linalg.norm(t), 1e-300)
-    return float(np.sqrt(max(u @ cov @ u, 0.0)) / max(np.linalg.norm(t), 1e-300))
 
 
 def _check_rotation(d1, d2, threshold) -> None:
@@ -383,7 +427,7 @@ def _warnings(name, k, R, t, p1, d1, p2, d2, inl, both_central) -> tuple[str, ..
         out.append(f"the 17-point system has nullity {k} on these rays (or noise swamps it): "
                    "R from the central approximation, t linear with scale, refined")
     if not both_central:
-        err = _scale_uncertainty(R, t, p1[inl], d1[inl], p2[inl], d2[inl])
+        err = scale_uncertainty(R, t, p1[inl], d1[inl], p2[inl], d2[inl])
         if err > SCALE_WARN:
             out.append(f"the translation's scale is poorly determined (±{100 * err:.0f} %): "
                        "the cameras are nearly central for this scene")

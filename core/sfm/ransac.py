@@ -36,12 +36,13 @@ def _best_of(models, residuals, th2):
     return best
 
 
-def _local(best, size, fit, residuals, th2, rounds):
+def _local(best, size, fit, residuals, th2, rounds, polish):
     for _ in range(rounds):
         if best[1].sum() <= size:
             break
+        idx = np.flatnonzero(best[1])
         try:
-            cand = _best_of(fit(np.flatnonzero(best[1])), residuals, th2)
+            cand = _best_of([polish(best[2], idx)] if polish else fit(idx), residuals, th2)
         except (RaycalError, np.linalg.LinAlgError):
             break
         if cand is None or cand[0] >= best[0]:
@@ -52,10 +53,12 @@ def _local(best, size, fit, residuals, th2, rounds):
 
 def ransac(n: int, size: int, fit, residuals, threshold: float, seed: int = 0,
            max_iters: int = 2000, confidence: float = 0.999, min_inliers: int | None = None,
-           lo_rounds: int = 4):
+           lo_rounds: int = 4, polish=None):
     """(best model, inliers (n,) bool) over n items with minimal samples of ``size`` items.
 
-    Raises SfmError when n < size or no model reaches ``min_inliers`` (default size + 1).
+    polish(model, indices) -> model: the local optimisation's refit from the current model
+    (default: ``fit`` on the inliers). Raises SfmError when n < size or no model reaches
+    ``min_inliers`` (default size + 1).
     """
     if n < size:
         raise SfmError(f"RANSAC: {n} correspondences, at least {size} needed")
@@ -70,7 +73,7 @@ def ransac(n: int, size: int, fit, residuals, threshold: float, seed: int = 0,
             continue
         if cand is None or (best is not None and cand[0] >= best[0]):
             continue
-        best = _local(cand, size, fit, residuals, th2, lo_rounds)
+        best = _local(cand, size, fit, residuals, th2, lo_rounds, polish)
         w = best[1].mean()
         if w >= 1.0:
             break

@@ -143,3 +143,14 @@ def test_a_minimal_sample_of_17_rays_is_exact_and_a_bad_threshold_is_refused():
     assert eR < 1e-7 and et < 1e-7
     with pytest.raises(SfmError, match="threshold"):
         relative_motion(o1, d1, o2, d2, threshold=-1.0)
+
+
+@pytest.mark.parametrize("cameras", [("noncentral", "pinhole"), ("axial", "pinhole")])
+def test_nearly_central_cameras_with_noise_warn_that_the_scale_is_not_determined(cameras):
+    # the house covers a small part of the mirrors: their rays nearly meet in one point
+    for seed in (0, 1):
+        sc, *rays = _pair(cameras, noise_px=0.3, seed=seed, n_points=100)
+        m = relative_motion(*rays)
+        assert any("scale is poorly determined" in w or "direction of t only" in w
+                   for w in m.warnings), m.warnings
+        assert np.degrees(Rotation.from_matrix(m.R @ sc.R[1].T).magnitude()) < 5.0
