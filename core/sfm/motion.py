@@ -17,9 +17,19 @@ Rays L = (d; m), m = o × d, meet iff d1ᵀ E d2 + d1ᵀ R m2 + m1ᵀ R d2 = 0, 
   central approximation (each camera's point nearest to all its rays), then t linearly with
   its scale from the full constraint, d1ᵀ[t]×R d2 = −(d1ᵀ R m2 + m1ᵀ R d2), and (R, t)
   refined on the ray–ray residual.
-* Everything runs inside RANSAC (:mod:`.ransac`): samples of 17 / 26 / 8 rays; the residual
-  is angular: the distance between the two rays at their closest points divided by the
-  mean depth of those points (rad; infinite behind either camera or for parallel rays).
+  When noise swamps the 17-point solver (under half the rays consistent) the central
+  approximation is tried too and the better consensus kept; when no consensus forms for
+  non-central cameras (nearly central ones under noise), they are solved as central (the
+  direction of t only), with a warning.
+* Everything runs inside LO-RANSAC (:mod:`.ransac`): samples of 17 / 26 / 8 rays, local
+  optimisation by the refinement; the residual is angular: the distance between the two
+  rays at their closest points divided by the mean depth of those points (rad; infinite
+  behind either camera or for parallel rays). Without a threshold: 0.02 rad, widened to
+  0.05 and 0.125 while no consensus forms, then 3 robust σ of the inliers' residuals.
+* Warnings: the fallback taken, an unknown scale (two central cameras), a poorly
+  determined scale (relative standard error of |t| from the refinement's Jacobian above
+  ``SCALE_WARN``), few inliers. Errors (SfmError): fewer than 8 rays, a pure rotation
+  between central cameras, no consensus.
 
 Frames are conditioned first: each camera's origin moved to its rays' nearest point and
 both scaled by one common factor; the motion is mapped back.
@@ -33,7 +43,6 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from core.geometry import rodrigues
-
 
 from .errors import SfmError
 from .ransac import ransac
@@ -358,19 +367,7 @@ def _motion(o1, d1, o2, d2, central, *, ransac, threshold, seed, method, max_ite
         else:
             if inl2.sum() > inl.sum():
                 (R, t), inl, th, name = (R2, t2), inl2, th2, "central-approx"
-    R, t = refine(R, t, p1[inl], d1[inl], p2[inl], d2[inl])
-    final = res((R, t)) < th
-    if final.sum() >= inl.sum():
-        inl = final
-    for bound in (WIDENED[-1], 0.5, np.inf):   # a consensus of one sub-camera only (a
-        wide = res((R, t)) < bound              # central pair: any scale fits) grows here
-        if wide.sum() <= inl.sum():
-            continue
-        R2, t2 = polish((R, t), np.flatnonzero(wide))
-        inl2 = res((R2, t2)) < th
-        if inl2.sum() > inl.sum():
-            R, t, inl = R2, t2, inl2
-            break
+    (R, t), inl = _grow((R, t), inl, th, res, polish)
     exact = bool(np.median(res((R, t))[inl]) <= 1e-8)
     base = scale * t if name != "essential" else t / np.linalg.norm(t)
     k = nullity(generalized_system(p1[inl], d1[inl], p2[inl], d2[inl], "17"))[0]
@@ -403,12 +400,34 @@ def _robust(n, size, fit, res, threshold, seed, max_iters, robust, polish):
             break
         m2 = polish(model, np.flatnonzero(keep))
         inl2 = res(m2) < th
-        if inl2.sum() < keep.sum() and np.array_equal(inl2, inl):
+        if inl2.sum() < keep.sum():
+            inl = keep
             break
-        model, inl = (m2, inl2) if inl2.sum() >= min(keep.sum(), inl.sum()) else (model, keep)
+        model, inl = m2, inl2
+        if np.array_equal(inl2, keep):
+            break
     if inl.sum() <= size:
         raise SfmError(f"relative motion: only {int(inl.sum())} inliers, more than {size} needed")
     return model, inl, th
+
+
+def _grow(model, inl, th, res, polish):
+    """(model, inliers) after a final polish on the inliers and, if that leaves rows within
+    a wider bound unexplained, a polish on those: a consensus of one sub-camera only (a
+    central pair, which any scale fits) grows there into the whole camera's."""
+    model = polish(model, np.flatnonzero(inl))
+    final = res(model) < th
+    if final.sum() >= inl.sum():
+        inl = final
+    for bound in (WIDENED[-1], 0.5, np.inf):
+        wide = res(model) < bound
+        if wide.sum() <= inl.sum():
+            continue
+        m2 = polish(model, np.flatnonzero(wide))
+        inl2 = res(m2) < th
+        if inl2.sum() > inl.sum():
+            return m2, inl2
+    return model, inl
 
 
 def _check_rotation(d1, d2, threshold) -> None:
