@@ -10,8 +10,9 @@ A target point X = R Q + t must lie on its ray (A, B), rays in the camera's mode
   sampled at 9 Chebyshev nodes (each value a product over the conjugate roots of the
   monic quadratics), interpolated exactly and solved (``Chebyshev.roots``). Each real root
   gives λ2, λ3 by back-substitution, polished by Newton steps on the three equations, and
-  the pose by Kabsch (proper rotation) of Q onto the three ray points. Up to 8 poses; RANSAC keeps the one that the other points confirm (no
-  "in front of the camera" test: it does not carry over to non-central rays).
+  the pose by Kabsch (proper rotation) of Q onto the three ray points. Up to 8 poses;
+  RANSAC keeps the one that the other points confirm (no "in front of the camera" test:
+  it does not carry over to non-central rays).
 * **Linear pose for many points** (:func:`pose_from_rays`): [B]× (R Q + t) = [B]× A is
   linear in (r1, r2, t) for a planar target (9 unknowns, ≥ 5 points), in (R, t) for a 3D
   one (12 unknowns, ≥ 6 points). Non-central (and axial) rays: inhomogeneous, metric pose.

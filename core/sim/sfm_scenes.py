@@ -13,7 +13,8 @@ is 8 × 5 × 6). Camera names: any of :data:`core.sim.CAMERA_TYPES`, plus the al
 :data:`ALIASES` ("noncentral": an off-axis hyperbolic mirror, far enough off the focus to be
 generic; "axial": a spherical mirror; "catadioptric": a parabolic mirror). "stereo" and "rig"
 are one camera each (two / three pinholes imaging into tiles of one image); each point is
-imaged by one of the sub-cameras that see it, at random (or, with ``rig_matches="within"``, always in the same sub-camera).
+imaged by one of the sub-cameras that see it, at random (or, with
+``rig_matches="within"``, always in the same sub-camera).
 
 Each view looks at the scene centre along its mean ray direction, from about 18 units, the
 views spread over ``spread_deg`` around the vertical axis. Visibility is the camera's field of
@@ -168,8 +169,9 @@ def sfm_scene(cameras=("pinhole", "fisheye"), scene: str = "house", n_points: in
               distance: float = 18.0, rig_matches: str = "any") -> SfmScene:
     """Simulated SfM views with ground truth (module docstring).
 
-    cameras: one camera name per view (≥ 2; views of the same name are one camera moved); scene: "house" (8 corners + ``n_points``
-    spread over 4 walls and the roof) or "cloud" (``n_points`` uniform in the house's box);
+    cameras: one camera name per view (≥ 2; views of the same name are one camera moved);
+    scene: "house" (8 corners + ``n_points`` spread over 4 walls and the roof) or "cloud"
+    (``n_points`` uniform in the house's box);
     noise_px: pixel noise σ (px); spread_deg: the views' angular spread about the scene;
     distance: views' distance from the scene centre (scene units); rig_matches: "any"
     (a stereo / rig view images each point in a random sub-camera that sees it) or
@@ -191,14 +193,15 @@ def sfm_scene(cameras=("pinhole", "fisheye"), scene: str = "house", n_points: in
         P = rng.uniform(-0.5, 0.5, (n_points, 3)) * HOUSE
         planes, perp, corners = np.full(n_points, -1), (), np.zeros(0, int)
     first = {c: v for v, c in reversed(list(enumerate(cameras)))}
-    models = tuple(_camera(c, seed + first[c]) for c in cameras)  # a repeated name: one camera moved
+    models = tuple(_camera(c, seed + first[c]) for c in cameras)   # a repeated name: one camera
     poses = [_pose(m, k, len(models), spread_deg, distance, rng) for k, m in enumerate(models)]
     R0, t0 = poses[0]
     R = np.stack([R0.T @ Rv for Rv, _ in poses])              # into view 0's frame
     t = np.stack([R0.T @ (tv - t0) for _, tv in poses])
     Pw = (P - t0) @ R0
     within = rng.integers(0, 6, len(P)) if rig_matches == "within" else None
-    true_px = np.stack([_project(m, (Pw - t[v]) @ R[v], rng, within) for v, m in enumerate(models)])
+    true_px = np.stack([_project(m, (Pw - t[v]) @ R[v], rng, within)
+                        for v, m in enumerate(models)])
     noisy = true_px + noise_px * rng.standard_normal(true_px.shape)
     for v, m in enumerate(models):
         noisy[v][~m.in_image(noisy[v])] = np.nan

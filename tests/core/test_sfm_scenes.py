@@ -20,8 +20,8 @@ def test_true_rays_pass_through_the_points_in_each_view(cameras):
     assert sc.R.shape == (V, 3, 3) and sc.t.shape == (V, 3) and sc.pixels.shape == (V, N, 2)
     np.testing.assert_allclose(sc.R[0], np.eye(3), atol=1e-12)
     np.testing.assert_allclose(sc.t[0], 0, atol=1e-12)
-    np.testing.assert_allclose(sc.R @ np.swapaxes(sc.R, 1, 2), np.broadcast_to(np.eye(3), sc.R.shape),
-                               atol=1e-12)
+    np.testing.assert_allclose(sc.R @ np.swapaxes(sc.R, 1, 2),
+                               np.broadcast_to(np.eye(3), sc.R.shape), atol=1e-12)
     assert np.all(np.linalg.det(sc.R) > 0)
     for v in range(V):
         seen = sc.seen[v]
