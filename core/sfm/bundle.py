@@ -1,0 +1,277 @@
+"""Ray–point bundle adjustment for structure from motion (spec §7.4).
+
+Observation m says that point ``C[point[m]]`` (world frame) lies on the ray
+``(A[m], B[m])`` of view ``view[m]`` (that view's model frame). With the view's pose
+``X_world = R_v X_v + t_v`` the point in the view's frame is ``y = R_vᵀ (C − t_v)`` and the
+residual is its offset from the ray across the ray, ``Eᵀ (y − A)`` (2,), ``E`` two unit
+vectors orthogonal to ``B``: its norm is ``‖(I − R B Bᵀ Rᵀ)(C − R A − t)‖`` of the spec.
+The calibration is fixed.
+
+Unknowns: per view v ≥ 1 a rotation vector ``w`` (``R_v = exp([w]×) R_v⁰``) and ``t_v``;
+per point ``C`` (3). Gauge: view 0 is fixed (the world frame). Scale: with
+``fix_scale=True`` (two central cameras: the scale is not observable) ``‖t_1‖`` is held
+at its start value, ``t_1 = ‖t_1⁰‖ · unit(u⁰ + P δ)`` with 2 unknowns δ on the tangent
+plane of the unit start direction ``u⁰`` (P (3, 2) its basis).
+
+The Jacobian is analytic and sparse (per observation: the 6 pose columns of its view and
+the 3 of its point); scipy ``least_squares`` (TRF) solves with it, dense when the problem
+is small and by LSMR on the sparse matrix otherwise. The cost history is recorded
+without callbacks: TRF evaluates the Jacobian once at the start and once after every
+accepted step, so the Jacobian function records ½Σ‖r‖² at each of its calls;
+``history[k]`` is the cost after k accepted steps and ``iterations = len(history) − 1``.
+
+Synopsis::
+
+    res = ray_point_ba(view, point, A, B, R, t, C, fix_scale=True, loss="huber", f_scale=0.05)
+    res.R, res.t, res.points, res.history, res.iterations, res.rms
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import least_squares
+
+from core.geometry import frame_of, rodrigues, skew
+from core.jobs import Cancelled, is_cancelled
+
+from .errors import SfmError
+
+LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
+DENSE_LIMIT = 3000          # parameters up to which the TRF step is solved densely
+
+# residual(y (M, 3)) -> (r (M, 2), dr/dy (M, 2, 3)): the per-observation cost in the view frame
+ResidualFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class BundleResult:
+    """A bundle adjustment's outcome.
+
+    R (V, 3, 3), t (V, 3): view poses (view frame → world); points (P, 3) world;
+    history (iterations + 1,): ½Σ‖r‖² at the start and after each accepted step;
+    iterations: accepted steps; rms, rms_start: √(Σ‖r_m‖²/M) at the end and start
+    (target units for ray–point, synthetic-image units for re-projection); residuals (M, 2);
+    nfev: residual evaluations; method: "ray-point" or "reprojection"; success, message:
+    from least_squares.
+    """
+
+    R: np.ndarray
+    t: np.ndarray
+    points: np.ndarray
+    history: np.ndarray
+    iterations: int
+    rms: float
+    rms_start: float
+    residuals: np.ndarray
+    nfev: int
+    method: str
+    success: bool
+    message: str
+
+    def summary(self) -> dict:
+        """JSON-safe figures: method, iterations, rms, rms_start, history, nfev."""
+        return {"method": self.method, "iterations": int(self.iterations),
+                "rms": float(self.rms), "rms_start": float(self.rms_start),
+                "history": [float(c) for c in self.history], "nfev": int(self.nfev)}
+
+
+def d_rodrigues(w: np.ndarray) -> np.ndarray:
+    """(3, 3, 3) derivatives ∂exp([w]×)/∂w_i (first axis i) of a rotation vector w (3,)
+    (Gallego & Yezzi 2015: (w_i [w]× + [w × (I − R) e_i]×) R / ‖w‖²; [e_i]× at w = 0)."""
+    th2 = float(w @ w)
+    E = np.eye(3)
+    if th2 < 1e-16:
+        return skew(E)
+    R = rodrigues(w)
+    out = [(w[i] * skew(w) + skew(np.cross(w, (E - R)[:, i]))) @ R / th2 for i in range(3)]
+    return np.stack(out)
+
+
+class PoseLayout:
+    """Parameter vector (poses of views 1.., then points) and its Jacobian structure.
+
+    R0 (V, 3, 3), t0 (V, 3): start poses; n_points: P; fix_scale: hold ‖t_1‖ (see the
+    module docstring). Layout: per view v ≥ 1, 3 rotation then 3 (or, for view 1 with
+    fix_scale, 2) translation unknowns; then 3 per point.
+    """
+
+    def __init__(self, R0: np.ndarray, t0: np.ndarray, n_points: int, fix_scale: bool):
+        self.R0, self.t0 = np.asarray(R0, float), np.asarray(t0, float)
+        self.V, self.P = len(self.R0), int(n_points)
+        self.fix_scale = bool(fix_scale) and self.V > 1
+        if self.fix_scale:
+            s = float(np.linalg.norm(self.t0[1]))
+            if not s > 0:
+                raise SfmError("the scale cannot be fixed: view 1 starts at the origin")
+            self.s, self.u0 = s, self.t0[1] / s
+            self.Pt = frame_of(self.u0[None])[0][:, :2]
+        widths = [0] + [6] * (self.V - 1)
+        if self.fix_scale:
+            widths[1] = 5
+        self.width = np.array(widths)
+        self.offset = np.concatenate([[0], np.cumsum(widths)])[:-1]
+        self.n_pose = int(np.sum(widths))
+        self.n = self.n_pose + 3 * self.P
+
+    def x0(self, points: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.zeros(self.n_pose), np.asarray(points, float).ravel()])
+
+    def unpack(self, x: np.ndarray):
+        """R (V, 3, 3), t (V, 3), C (P, 3), dR (V, 3, 3, 3) = ∂R_v/∂w_i, dt1 (3, 2) or None."""
+        R, t = self.R0.copy(), self.t0.copy()
+        dR = np.zeros((self.V, 3, 3, 3))
+        dt1 = None
+        for v in range(1, self.V):
+            o = self.offset[v]
+            w = x[o:o + 3]
+            R[v] = rodrigues(w) @ self.R0[v]
+            dR[v] = d_rodrigues(w) @ self.R0[v]
+            if v == 1 and self.fix_scale:
+                q = self.u0 + self.Pt @ x[o + 3:o + 5]
+                n = np.linalg.norm(q)
+                u = q / n
+                t[v] = self.s * u
+                dt1 = self.s * (np.eye(3) - np.outer(u, u)) / n @ self.Pt
+            else:
+                t[v] = x[o + 3:o + 6]
+        return R, t, x[self.n_pose:].reshape(self.P, 3), dR, dt1
+
+    def view_points(self, x: np.ndarray, view: np.ndarray, point: np.ndarray):
+        """Points in their view frames y (M, 3) and ∂y/∂(pose (M, 3, 6), point (M, 3, 3))."""
+        R, t, C, dR, dt1 = self.unpack(x)
+        Rt = np.transpose(R[view], (0, 2, 1))
+        diff = C[point] - t[view]
+        y = np.einsum("mij,mj->mi", Rt, diff)
+        d_pose = np.zeros((len(view), 3, 6))
+        d_pose[:, :, :3] = np.einsum("mkji,mj->mik", dR[view], diff)
+        d_pose[:, :, 3:] = -Rt
+        if dt1 is not None:
+            one = view == 1
+            d_pose[one, :, 3:5] = -Rt[one] @ dt1
+            d_pose[one, :, 5] = 0.0
+        return y, d_pose, Rt
+
+    def jacobian(self, view: np.ndarray, point: np.ndarray, G: np.ndarray,
+                 d_pose: np.ndarray, d_point: np.ndarray) -> sp.csr_matrix:
+        """Sparse (2M, n) Jacobian from dr/dy G (M, 2, 3) and the chain blocks."""
+        M = len(view)
+        Jp = G @ d_pose                                          # (M, 2, 6)
+        Jc = G @ d_point                                         # (M, 2, 3)
+        rows2 = np.arange(2 * M).reshape(M, 2, 1)
+        pc = self.n_pose + 3 * point[:, None] + np.arange(3)     # (M, 3)
+        rows = [np.broadcast_to(rows2, (M, 2, 3)).ravel()]
+        cols = [np.broadcast_to(pc[:, None, :], (M, 2, 3)).ravel()]
+        vals = [Jc.ravel()]
+        posed = view > 0
+        if posed.any():
+            wd = self.width[view[posed]]
+            k = np.arange(6)
+            keep = k[None, :] < wd[:, None]                      # (Mp, 6)
+            pcol = self.offset[view[posed]][:, None] + k[None, :]
+            rr = np.broadcast_to(rows2[posed], (posed.sum(), 2, 6))
+            cc = np.broadcast_to(pcol[:, None, :], rr.shape)
+            mask = np.broadcast_to(keep[:, None, :], rr.shape)
+            rows.append(rr[mask])
+            cols.append(cc[mask])
+            vals.append(Jp[posed][mask])
+        return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                             shape=(2 * M, self.n))
+
+
+def check_observations(view, point, R, t, points) -> tuple[np.ndarray, np.ndarray]:
+    """Validated int index arrays (M,), (M,); SfmError on a bad shape or index."""
+    view, point = np.asarray(view), np.asarray(point)
+    V, P = len(R), len(points)
+    if np.shape(R) != (V, 3, 3) or np.shape(t) != (V, 3) or np.shape(points) != (P, 3):
+        raise SfmError("poses must be (V, 3, 3), (V, 3) and points (P, 3)")
+    if view.ndim != 1 or view.shape != point.shape or len(view) == 0:
+        raise SfmError("view and point must be non-empty index arrays of one length (M,)")
+    if not (np.issubdtype(view.dtype, np.integer) and np.issubdtype(point.dtype, np.integer)):
+        raise SfmError("view and point indices must be integers")
+    if view.min() < 0 or view.max() >= V or point.min() < 0 or point.max() >= P:
+        raise SfmError("an observation's view or point index is out of range")
+    if V < 2:
+        raise SfmError("bundle adjustment needs at least 2 views")
+    if not (np.isfinite(R).all() and np.isfinite(t).all() and np.isfinite(points).all()):
+        raise SfmError("start poses and points must be finite")
+    return view.astype(np.int64), point.astype(np.int64)
+
+
+def solve(layout: PoseLayout, view, point, points, residual: ResidualFn, method: str, *,
+          loss: str = "linear", f_scale: float = 1.0, max_iter: int = 200,
+          tol: float = 1e-12, cancel=None) -> BundleResult:
+    """Minimise Σ ρ(‖residual(y_m)‖²) over poses and points (see the module docstring)."""
+    if loss not in LOSSES:
+        raise SfmError(f"unknown loss {loss!r}; known: {', '.join(LOSSES)}")
+    cache: dict = {}
+    history: list[float] = []
+
+    def evaluate(x):
+        if cache.get("x") is not None and np.array_equal(cache["x"], x):
+            return cache["r"], cache["parts"]
+        if is_cancelled(cancel):
+            raise Cancelled("cancelled")
+        y, d_pose, d_point = layout.view_points(x, view, point)
+        r, G = residual(y)
+        cache.update(x=x.copy(), r=r, parts=(G, d_pose, d_point))
+        return r, cache["parts"]
+
+    def fun(x):
+        return evaluate(x)[0].ravel()
+
+    def jac(x):
+        r, (G, d_pose, d_point) = evaluate(x)
+        history.append(0.5 * float(np.sum(r ** 2)))
+        J = layout.jacobian(view, point, G, d_pose, d_point)
+        return J.toarray() if layout.n <= DENSE_LIMIT else J
+
+    x0 = layout.x0(points)
+    r0 = evaluate(x0)[0]
+    if not np.isfinite(r0).all():
+        raise SfmError(f"{method} bundle adjustment: the start has non-finite residuals")
+    sol = least_squares(fun, x0, jac=jac, method="trf", loss=loss, f_scale=f_scale,
+                        x_scale="jac", ftol=tol, xtol=tol, gtol=tol, max_nfev=max_iter,
+                        tr_solver="exact" if layout.n <= DENSE_LIMIT else "lsmr")
+    r = evaluate(sol.x)[0]
+    R, t, C, _, _ = layout.unpack(sol.x)
+    rms = lambda e: float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))  # noqa: E731
+    return BundleResult(R=R, t=t, points=C.copy(), history=np.array(history),
+                        iterations=len(history) - 1, rms=rms(r), rms_start=rms(r0),
+                        residuals=r, nfev=int(sol.nfev), method=method,
+                        success=bool(sol.success), message=str(sol.message))
+
+
+def ray_point_residual(origins: np.ndarray, directions: np.ndarray) -> ResidualFn:
+    """The ray–point residual Eᵀ(y − A) (M, 2) of rays A, B (M, 3) in the view frames."""
+    E = frame_of(directions)[:, :, :2]
+    Et = np.transpose(E, (0, 2, 1))
+    A = np.asarray(origins, float)
+
+    def residual(y):
+        return np.einsum("mij,mj->mi", Et, y - A), Et
+
+    return residual
+
+
+def ray_point_ba(view, point, origins, directions, R, t, points, *, fix_scale: bool = False,
+                 loss: str = "linear", f_scale: float = 1.0, max_iter: int = 200,
+                 cancel=None) -> BundleResult:
+    """Ray–point bundle adjustment (spec §7.4), calibration fixed.
+
+    view, point: (M,) int observation indices; origins, directions: (M, 3) the observed
+    rays in their view's model frame (unit directions); R (V, 3, 3), t (V, 3): start poses
+    (view frame → world, view 0 is kept); points (P, 3): start points, world frame;
+    fix_scale: hold ‖t_1‖ (two central cameras); loss, f_scale: scipy's robust loss and
+    its scale (target units); max_iter: residual evaluations at most.
+    """
+    view, point = check_observations(view, point, R, t, points)
+    A, B = np.asarray(origins, float), np.asarray(directions, float)
+    if A.shape != (len(view), 3) or B.shape != A.shape or not (np.isfinite(A).all()
+                                                                and np.isfinite(B).all()):
+        raise SfmError("origins and directions must be finite (M, 3) arrays")
+    layout = PoseLayout(R, t, len(points), fix_scale)
+    return solve(layout, view, point, points, ray_point_residual(A, B), "ray-point",
+                 loss=loss, f_scale=f_scale, max_iter=max_iter, cancel=cancel)

@@ -1,0 +1,96 @@
+"""Ray–point bundle adjustment for SfM (core/sfm/bundle.py, spec §7.4)."""
+import numpy as np
+import pytest
+from sfm_rays import perturbed, ray_scene
+
+from core.sfm.bundle import PoseLayout, d_rodrigues, ray_point_ba, ray_point_residual
+from core.sfm.errors import SfmError
+from core.geometry import rodrigues
+
+
+def _fd_jacobian(layout, view, point, residual, x, h=1e-6):
+    def f(z):
+        y = layout.view_points(z, view, point)[0]
+        return residual(y)[0].ravel()
+    J = np.zeros((2 * len(view), layout.n))
+    for k in range(layout.n):
+        e = np.zeros(layout.n)
+        e[k] = h
+        J[:, k] = (f(x + e) - f(x - e)) / (2 * h)
+    return J
+
+
+@pytest.mark.parametrize("fix_scale", [False, True])
+def test_analytic_jacobian_matches_finite_differences(fix_scale):
+    sc = ray_scene(("stereo", "central", "oblique"), n_points=6, seed=3)
+    R, t, C = perturbed(sc)
+    layout = PoseLayout(R, t, len(C), fix_scale)
+    rng = np.random.default_rng(0)
+    x = layout.x0(C) + np.concatenate([rng.normal(0, 0.2, layout.n_pose),
+                                       np.zeros(3 * len(C))])
+    res = ray_point_residual(sc.origins, sc.directions)
+    y, d_pose, d_point = layout.view_points(x, sc.view, sc.point)
+    J = layout.jacobian(sc.view, sc.point, res(y)[1], d_pose, d_point).toarray()
+    Jn = _fd_jacobian(layout, sc.view, sc.point, res, x)
+    assert np.abs(J - Jn).max() < 1e-6 * max(1.0, np.abs(Jn).max())
+
+
+def test_d_rodrigues_matches_finite_differences():
+    for w in (np.array([0.3, -0.2, 0.5]), np.zeros(3), np.array([1e-9, 0, 0])):
+        num = np.stack([(rodrigues(w + e) - rodrigues(w - e)) / 2e-6 for e in np.eye(3) * 1e-6])
+        assert np.abs(d_rodrigues(w) - num).max() < 1e-6
+
+
+@pytest.mark.parametrize("kinds", [("stereo", "central"), ("oblique", "oblique", "central"),
+                                   ("stereo", "stereo")])
+def test_exact_recovery_from_perturbed_start_noncentral(kinds):
+    sc = ray_scene(kinds, n_points=25, seed=1)
+    for seed in (1, 2):
+        R, t, C = perturbed(sc, seed=seed)
+        res = ray_point_ba(sc.view, sc.point, sc.origins, sc.directions, R, t, C)
+        assert np.abs(res.points - sc.points).max() < 1e-6
+        assert np.abs(res.R - sc.R).max() < 1e-8 and np.abs(res.t - sc.t).max() < 1e-6
+        assert res.rms < 1e-8 < res.rms_start
+        assert res.iterations == len(res.history) - 1 >= 1
+        assert np.all(np.diff(res.history) <= 1e-12 * res.history[0])
+
+
+def test_exact_recovery_central_pair_up_to_the_fixed_scale():
+    sc = ray_scene(("central", "central", "central"), n_points=25, seed=2)
+    R, t, C = perturbed(sc, seed=4)
+    res = ray_point_ba(sc.view, sc.point, sc.origins, sc.directions, R, t, C, fix_scale=True)
+    s = np.linalg.norm(t[1]) / np.linalg.norm(sc.t[1])
+    assert np.linalg.norm(res.t[1]) == pytest.approx(np.linalg.norm(t[1]), rel=1e-12)
+    assert np.abs(res.points - s * sc.points).max() < 1e-6
+    assert np.abs(res.t - s * sc.t).max() < 1e-6 and np.abs(res.R - sc.R).max() < 1e-8
+    assert res.rms < 1e-8
+
+
+def test_noise_improves_start_and_robust_loss_runs():
+    errs = []
+    for seed in range(3):
+        sc = ray_scene(("stereo", "oblique"), n_points=40, noise=2e-3, seed=seed)
+        R, t, C = perturbed(sc, seed=seed + 5)
+        res = ray_point_ba(sc.view, sc.point, sc.origins, sc.directions, R, t, C, loss="huber",
+                           f_scale=0.05)
+        best = ray_point_ba(sc.view, sc.point, sc.origins, sc.directions, sc.R, sc.t, sc.points,
+                            loss="huber", f_scale=0.05)
+        e0 = np.sqrt(np.mean(np.sum((C - sc.points) ** 2, 1)))
+        e1 = np.sqrt(np.mean(np.sum((res.points - sc.points) ** 2, 1)))
+        errs.append((e0, e1))
+        assert res.rms < res.rms_start and 1e-4 < res.rms < 0.1
+        assert np.abs(res.points - best.points).max() < 1e-4      # the optimum near the truth
+    assert all(e1 < 0.6 * e0 for e0, e1 in errs)
+
+
+def test_bad_input_is_refused():
+    sc = ray_scene(("central", "central"), n_points=5)
+    R, t, C = perturbed(sc)
+    with pytest.raises(SfmError, match="out of range"):
+        ray_point_ba(sc.view + 1, sc.point, sc.origins, sc.directions, R, t, C)
+    with pytest.raises(SfmError, match="finite"):
+        ray_point_ba(sc.view, sc.point, sc.origins * np.nan, sc.directions, R, t, C)
+    with pytest.raises(SfmError, match="loss"):
+        ray_point_ba(sc.view, sc.point, sc.origins, sc.directions, R, t, C, loss="l3")
+    with pytest.raises(SfmError, match="2 views"):
+        ray_point_ba(sc.view[:5], sc.point[:5], sc.origins[:5], sc.directions[:5], R[:1], t[:1], C)
