@@ -233,7 +233,7 @@ def solve(layout: PoseLayout, view, point, points, residual: ResidualFn, method:
     if not np.isfinite(r0).all():
         raise SfmError(f"{method} bundle adjustment: the start has non-finite residuals")
     sol = least_squares(fun, x0, jac=jac, method="trf", loss=loss, f_scale=f_scale,
-                        x_scale="jac", ftol=tol, xtol=tol, gtol=tol, max_nfev=max_iter,
+                        x_scale=1.0, ftol=tol, xtol=tol, gtol=tol, max_nfev=max_iter,
                         tr_solver="exact" if layout.n <= DENSE_LIMIT else "lsmr")
     r = evaluate(sol.x)[0]
     R, t, C, _, _ = layout.unpack(sol.x)
