@@ -7,7 +7,8 @@ residual is its offset from the ray across the ray, ``Eᵀ (y − A)`` (2,), ``E
 vectors orthogonal to ``B``: its norm is ``‖(I − R B Bᵀ Rᵀ)(C − R A − t)‖`` of the spec.
 The calibration is fixed.
 
-Unknowns: per view v ≥ 1 a rotation vector ``w`` (``R_v = exp([w]×) R_v⁰``) and ``t_v``;
+Unknowns: per view v ≥ 1 a rotation vector ``w`` (``R_v = exp([w]×) R_v⁰``) and a shift
+``δ`` (``t_v = t_v⁰ + δ``), both 0 at the start;
 per point ``C`` (3). Gauge: view 0 is fixed (the world frame). Scale: with
 ``fix_scale=True`` (two central cameras: the scale is not observable) ``‖t_1‖`` is held
 at its start value, ``t_1 = ‖t_1⁰‖ · unit(u⁰ + P δ)`` with 2 unknowns δ on the tangent
@@ -136,7 +137,7 @@ class PoseLayout:
                 t[v] = self.s * u
                 dt1 = self.s * (np.eye(3) - np.outer(u, u)) / n @ self.Pt
             else:
-                t[v] = x[o + 3:o + 6]
+                t[v] = self.t0[v] + x[o + 3:o + 6]
         return R, t, x[self.n_pose:].reshape(self.P, 3), dR, dt1
 
     def view_points(self, x: np.ndarray, view: np.ndarray, point: np.ndarray):

@@ -87,7 +87,8 @@ def cluster_rays(origins: np.ndarray, directions: np.ndarray, *, bins: int = 40,
 
     origins, directions: (N, 3) rays, unit directions, one frame; bins: voxels per side;
     min_rays: smallest cluster (default max(5, 2 % of N)); tol: largest ray–centre
-    distance in a cluster (default a tenth of a voxel).
+    distance in a cluster (default 3·10⁻⁴ × the extent of the rays' feet and origins:
+    rays that meet only approximately, as in a caustic, stay single-ray clusters).
     """
     o, d = np.asarray(origins, float), np.asarray(directions, float)
     if o.ndim != 2 or o.shape[1:] != (3,) or d.shape != o.shape or len(o) < 2:
@@ -104,7 +105,7 @@ def cluster_rays(origins: np.ndarray, directions: np.ndarray, *, bins: int = 40,
     if span <= 1e-9 * (1.0 + float(np.abs(pts).max())):
         return RayClusters(np.zeros(n, np.int64), c0[None], 0.0)
     voxel = 1.5 * span / bins
-    tol = 0.1 * voxel if tol is None else float(tol)
+    tol = 3e-4 * span if tol is None else float(tol)
     lo = pts.min(0) - 0.25 * span
     ray, cell = _votes(o, d, lo, voxel, bins)
     counts = np.bincount(cell, minlength=bins ** 3)
