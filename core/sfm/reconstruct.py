@@ -17,7 +17,9 @@ ends it:
 
 Frames: the world is view 0's model frame; ``R[v], t[v]`` map view v's model frame into
 it (``X = R X_v + t``). When both cameras of the first pair are central the scale is
-unknown: ``‖t_1‖ = 1`` and the BAs hold it (``scale_known`` False). The ray–point BA holds
+unknown: ``‖t_1‖ = 1`` and the BAs hold it (``scale_known`` False) unless a further view
+is non-central: its pose is then a similarity (pose and scale, refined on its rays) and
+the world is rescaled to metric. The ray–point BA holds
 ``‖t_1‖`` at its linear value in every case: its cost is a sum of metric distances, which
 falls with the square of the scene's scale, so where a rig observes the scale only
 weakly (a stereo rig's point seen by one of its cameras) it shrinks the scene towards the
@@ -37,9 +39,11 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
+from scipy.optimize import least_squares
 
 from core.calib.pose import pose_from_rays
 from core.errors import RaycalError
+from core.geometry import rodrigues
 from core.jobs import Reporter
 from core.models.base import CameraModel
 
@@ -89,8 +93,10 @@ class Reconstruction:
     point_ids (P,): the tracks' ids; n_obs (P,): observations per point used; linear_R,
     linear_t, linear_points: the start before bundle adjustment; motion: the first
     pair's :class:`RelativeMotion` (nullity, method, warnings: the degeneracy report);
-    bundles: name → :class:`BundleResult`; used (M,) bool: observations in the
-    reconstruction; warnings: what else went wrong.
+    scale_known: lengths are metric (a non-central camera observed them);
+    bundles: name → :class:`BundleResult` (their points are those of ``adjusted`` (P,)
+    bool, see :meth:`points_of`); used (M,) bool: observations in the reconstruction;
+    warnings: what else went wrong.
     """
 
     R: np.ndarray
@@ -103,13 +109,22 @@ class Reconstruction:
     linear_t: np.ndarray
     linear_points: np.ndarray
     motion: RelativeMotion
+    scale_known: bool
     used: np.ndarray
     bundles: dict = field(default_factory=dict)
+    adjusted: np.ndarray | None = None
     warnings: tuple[str, ...] = ()
 
-    @property
-    def scale_known(self) -> bool:
-        return bool(self.motion.scale_known)
+    def points_of(self, name: str) -> np.ndarray:
+        """(P, 3) points of one bundle adjustment (``"linear"`` for the start), NaN for
+        points it did not adjust."""
+        if name == "linear":
+            return self.linear_points
+        if name not in self.bundles:
+            raise SfmError(f"no bundle adjustment {name!r}; ran: {', '.join(self.bundles)}")
+        out = np.full_like(self.points, np.nan)
+        out[self.adjusted] = self.bundles[name].points
+        return out
 
     def report(self) -> dict:
         """JSON-safe summary: sizes, poses, the degeneracy report, BA histories."""
@@ -172,7 +187,8 @@ def _pair_rays(obs: _Obs, a: int, b: int):
 
 
 def _first_pair(models, obs: _Obs, seed: int) -> tuple[RelativeMotion, np.ndarray]:
-    """The relative motion of views 0 and 1 and the points it rejects (P,) bool."""
+    """The relative motion of views 0 and 1 and the points it rejects (P,) bool (none when
+    fewer than MIN_MATCHES points are inliers: the BA then starts from every match)."""
     ia, ib = _pair_rays(obs, 0, 1)
     if len(np.unique(obs.point[ia])) < MIN_MATCHES:
         raise SfmError(f"views 0 and 1 share {len(np.unique(obs.point[ia]))} matched points, "
@@ -183,6 +199,8 @@ def _first_pair(models, obs: _Obs, seed: int) -> tuple[RelativeMotion, np.ndarra
     P = len(obs.ids)
     good = np.zeros(P, bool)
     good[obs.point[ia][motion.inliers]] = True
+    if good.sum() < MIN_MATCHES:                # no usable consensus: keep every match
+        return motion, np.zeros(P, bool)
     shared = np.zeros(P, bool)
     shared[obs.point[ia]] = True
     return motion, shared & ~good
@@ -204,22 +222,40 @@ def _triangulate(obs: _Obs, R, t, use: np.ndarray, P: int):
     return np.where(tri.ok[:, None], tri.points, np.nan)
 
 
-def _pose_view(model, obs: _Obs, v: int, X: np.ndarray):
-    """Pose (R, t) of view v (view frame → world) from its rays of triangulated points."""
+def _similarity(o, d, X, R, t):
+    """(R, t, s) minimising Σ ‖(I − d dᵀ)(s R X + t − o)‖² from (R, t), s = 1: a non-central
+    view's rays fix the scale of points X known up to scale."""
+    def fun(x):
+        Y = np.exp(x[6]) * (X @ (rodrigues(x[:3]) @ R).T) + t + x[3:6] - o
+        return (Y - np.sum(Y * d, axis=1, keepdims=True) * d).ravel()
+    sol = least_squares(fun, np.zeros(7), x_scale="jac")
+    return rodrigues(sol.x[:3]) @ R, t + sol.x[3:6], float(np.exp(sol.x[6]))
+
+
+def _pose_view(model, obs: _Obs, v: int, X: np.ndarray, scale_free: bool):
+    """Pose (R, t) of view v (view frame → world) from its rays of triangulated points, and
+    the factor s (1, or where the world's scale is free and the view is non-central, the
+    scale its rays give the world: X_metric = s X)."""
     rows = np.flatnonzero(obs.ok & (obs.view == v) & np.isfinite(X[obs.point]).all(1))
     if len(np.unique(obs.point[rows])) < MIN_POSE_POINTS:
         raise SfmError(f"view {v} sees {len(np.unique(obs.point[rows]))} triangulated points, "
                        f"at least {MIN_POSE_POINTS} needed")
-    kind = "central" if model.kind == "central" else "noncentral"
+    central = model.kind == "central"
+    o, d, Q = obs.A[rows], obs.B[rows], X[obs.point[rows]]
     try:
-        Ro, to = pose_from_rays(obs.A[rows], obs.B[rows], X[obs.point[rows]], kind, planar=False)
+        Ro, to = pose_from_rays(o, d, Q, "central" if central or scale_free else "noncentral",
+                                planar=False)
     except RaycalError as e:
         raise SfmError(f"view {v}: {e}") from None
-    return Ro.T, -Ro.T @ to
+    s = 1.0
+    if scale_free and not central:
+        Ro, to, s = _similarity(o, d, Q, Ro, to)
+    return Ro.T, -Ro.T @ to, s
 
 
 def _linear(models, obs: _Obs, seed: int, rep: Reporter):
-    """Linear start: poses (V, 3, 3), (V, 3), registered (V,), points (P, 3), motion, warnings."""
+    """Linear start: poses (V, 3, 3), (V, 3), registered (V,), points (P, 3), motion,
+    scale_known, warnings."""
     V, P = len(models), len(obs.ids)
     motion, rejected = _first_pair(models, obs, seed)
     rep.step("relative motion")
@@ -229,18 +265,21 @@ def _linear(models, obs: _Obs, seed: int, rep: Reporter):
     registered[:2] = True
     use = obs.ok & ~rejected[obs.point]
     X = _triangulate(obs, R, t, use & np.isin(obs.view, [0, 1]), P)
-    warnings = []
+    warnings, scale_known = [], bool(motion.scale_known)
     for v in range(2, V):
         try:
-            R[v], t[v] = _pose_view(models[v], obs, v, X)
-            registered[v] = True
+            R[v], t[v], s = _pose_view(models[v], obs, v, X, not scale_known)
         except SfmError as e:
             warnings.append(f"{e}: view {v} left out")
+        else:
+            registered[v] = True
+            if models[v].kind != "central" and not scale_known:
+                X, t[:v], scale_known = s * X, s * t[:v], True
         rep.step(f"pose of view {v}")
     if V > 2:
         X = _triangulate(obs, R, t, use & registered[obs.view], P)
     rep.step("triangulation")
-    return R, t, registered, X, motion, warnings
+    return R, t, registered, X, motion, scale_known, warnings
 
 
 def _adjust(models, obs, R, t, X, used, mode, scale_free, loss, f_scale, cancel, rep):
@@ -284,18 +323,19 @@ def reconstruct(models: Sequence[CameraModel], tracks: Tracks, *, ba: str = "ray
     n_ba = {"both": 2, "none": 0}.get(ba, 1)
     rep = Reporter(progress, cancel, total=2 + max(len(models) - 2, 0) + n_ba)
     rep.check()
-    R, t, registered, X, motion, warnings = _linear(models, obs, seed, rep)
+    R, t, registered, X, motion, scale_known, warnings = _linear(models, obs, seed, rep)
     if (~obs.ok).any():
         warnings.insert(0, f"{int((~obs.ok).sum())} observations have no ray and are ignored")
     used = obs.ok & registered[obs.view] & np.isfinite(X[obs.point]).all(1)
     if np.isfinite(X).all(1).sum() < MIN_POSE_POINTS:
         raise SfmError("fewer than 6 points could be triangulated")
-    bundles, Rf, tf, Xf = {}, R.copy(), t.copy(), X.copy()
+    bundles, Rf, tf, Xf, adjusted = {}, R.copy(), t.copy(), X.copy(), None
     if n_ba:
-        bundles, views, keep = _adjust(models, obs, R, t, X, used, ba, not motion.scale_known,
+        bundles, views, keep = _adjust(models, obs, R, t, X, used, ba, not scale_known,
                                        loss, f_scale, cancel, rep)
         final = bundles["reprojection" if ba != "ray-point" else "ray-point"]
         Rf[views], tf[views], Xf[keep] = final.R, final.t, final.points
+        adjusted = np.isin(np.arange(len(X)), keep)
     n_obs = np.bincount(obs.point[used], minlength=len(obs.ids))
-    return Reconstruction(Rf, tf, Xf, obs.ids, n_obs, registered, R, t, X, motion, used,
-                          bundles, tuple(warnings))
+    return Reconstruction(Rf, tf, Xf, obs.ids, n_obs, registered, R, t, X, motion, scale_known,
+                          used, bundles, adjusted, tuple(warnings))
