@@ -15,6 +15,11 @@ ends it:
   reconstruction keeps the re-projection result, the ray–point one is in ``bundles``;
 * ``"none"``: the linear reconstruction.
 
+Two central cameras start from OpenCV's five-point solver (:mod:`.five_point`) where the
+8-point motion fails or fits the matches worse (median angular residual): on a planar
+scene the 8-point system is degenerate. Two views of a plane remain ambiguous (two
+motions fit exactly); a third view resolves it.
+
 Frames: the world is view 0's model frame; ``R[v], t[v]`` map view v's model frame into
 it (``X = R X_v + t``). When both cameras of the first pair are central the scale is
 unknown: ``‖t_1‖ = 1`` and the BAs hold it (``scale_known`` False) unless a further view
@@ -49,13 +54,15 @@ from core.models.base import CameraModel
 
 from .bundle import BundleResult, ray_point_ba
 from .errors import SfmError
-from .motion import RelativeMotion, relative_motion
+from .five_point import five_point_motion
+from .motion import RelativeMotion, angular_residuals, relative_motion
 from .reprojection_ba import cluster_views, reprojection_ba
 from .triangulate import triangulate
 
 BA_MODES = ("ray-point", "reprojection", "both", "none")
 MIN_MATCHES = 8             # rays of the first pair (the 8-point fallback's sample)
 MIN_POSE_POINTS = 6         # triangulated points a further view must see
+PLANAR = 0.01               # flatness below which two central views of the points are ambiguous
 
 
 @dataclass(frozen=True)
@@ -186,16 +193,43 @@ def _pair_rays(obs: _Obs, a: int, b: int):
     return np.repeat(ra, n), rb[order[np.repeat(lo, n) + offset]]
 
 
+def _flatness(X: np.ndarray) -> float:
+    """RMS distance of the finite points X (P, 3) to their best plane / their RMS spread."""
+    Y = X[np.isfinite(X).all(1)]
+    sv = np.linalg.svd(Y - Y.mean(0), compute_uv=False)
+    return float(sv[-1] / np.sqrt(np.sum(sv ** 2)))
+
+
+def _median_residual(motion: RelativeMotion, rays) -> float:
+    """Median angular ray–ray residual (rad) of a motion over the matched rays."""
+    return float(np.median(angular_residuals(motion.R, motion.t, *rays)))
+
+
 def _first_pair(models, obs: _Obs, seed: int) -> tuple[RelativeMotion, np.ndarray]:
     """The relative motion of views 0 and 1 and the points it rejects (P,) bool (none when
-    fewer than MIN_MATCHES points are inliers: the BA then starts from every match)."""
+    fewer than MIN_MATCHES points are inliers: the BA then starts from every match). For
+    two central cameras, OpenCV's five-point motion replaces the 8-point one when that
+    fails or has a larger median angular residual (a planar scene)."""
     ia, ib = _pair_rays(obs, 0, 1)
     if len(np.unique(obs.point[ia])) < MIN_MATCHES:
         raise SfmError(f"views 0 and 1 share {len(np.unique(obs.point[ia]))} matched points, "
                        f"at least {MIN_MATCHES} needed")
     central = tuple(models[v].kind == "central" for v in (0, 1))
-    motion = relative_motion(obs.A[ia], obs.B[ia], obs.A[ib], obs.B[ib], central=central,
-                             seed=seed)
+    rays = (obs.A[ia], obs.B[ia], obs.A[ib], obs.B[ib])
+    try:
+        motion = relative_motion(*rays, central=central, seed=seed)
+    except SfmError as e:
+        if not all(central):
+            raise
+        alt = five_point_motion(*rays, seed=seed, warnings=(str(e),))
+        if alt is None:
+            raise
+        motion = alt
+    if all(central) and motion.method == "essential":
+        alt = five_point_motion(*rays, seed=seed, nullity=motion.nullity,
+                                warnings=motion.warnings)
+        if alt is not None and _median_residual(alt, rays) < _median_residual(motion, rays):
+            motion = alt
     P = len(obs.ids)
     good = np.zeros(P, bool)
     good[obs.point[ia][motion.inliers]] = True
@@ -336,6 +370,10 @@ def reconstruct(models: Sequence[CameraModel], tracks: Tracks, *, ba: str = "ray
         final = bundles["reprojection" if ba != "ray-point" else "ray-point"]
         Rf[views], tf[views], Xf[keep] = final.R, final.t, final.points
         adjusted = np.isin(np.arange(len(X)), keep)
+    if registered.sum() == 2 and all(models[v].kind == "central" for v in (0, 1)) \
+            and _flatness(Xf) < PLANAR:
+        warnings.append("the points are nearly coplanar and seen by two central views: two "
+                        "motions fit a plane exactly; add a view or off-plane points")
     n_obs = np.bincount(obs.point[used], minlength=len(obs.ids))
     return Reconstruction(Rf, tf, Xf, obs.ids, n_obs, registered, R, t, X, motion, scale_known,
                           used, bundles, adjusted, tuple(warnings))

@@ -103,3 +103,21 @@ def test_bad_input():
         Tracks(tr.view, tr.point[:-1], tr.pixel)
     with pytest.raises(SfmError, match="integers"):
         Tracks(tr.view.astype(float), tr.point, tr.pixel)
+
+
+def _wall(sc, label=0):
+    v, p = np.nonzero(sc.seen & (sc.planes == label)[None])
+    return Tracks(v, p, sc.pixels[v, p])
+
+
+def test_planar_scene_central_views_five_point_and_ambiguity_warning():
+    sc = sfm_scene(("pinhole", "fisheye", "pinhole"), scene="house", n_points=100, seed=4)
+    tr = _wall(sc)
+    two = np.isin(tr.view, [0, 1])
+    rec2 = reconstruct(sc.models[:2], Tracks(tr.view[two], tr.point[two], tr.pixel[two]))
+    assert rec2.motion.method == "five-point"
+    assert any("coplanar" in w for w in rec2.warnings)
+    rec3 = reconstruct(sc.models, tr, ba="ray-point")        # a third view: one solution
+    assert not any("coplanar" in w for w in rec3.warnings)
+    assert _shape_error(rec3.points, sc.points[rec3.point_ids]) < 1e-4
+    assert np.abs(rec3.R - sc.R).max() < 1e-5

@@ -1,0 +1,51 @@
+"""Relative motion of two central cameras by OpenCV's five-point essential matrix.
+
+The 8-point essential matrix of spec §7.1 (two central cameras) is degenerate when the
+scene is planar — a chessboard seen from two poses gives a 3-dimensional null space and
+no consensus — while the five-point solver is not. :func:`five_point_motion` runs
+``cv2.findEssentialMat`` (RANSAC) and ``cv2.recoverPose`` on the rays pointing into the
+front half-space of both cameras (direction z > ``MIN_Z``), as normalised image points
+(x/z, y/z) about each camera's centre; the reconstruction pipeline uses it where the
+8-point motion fails or fits worse. Convention as :func:`core.sfm.motion.relative_motion`:
+X1 = R X2 + t, ‖t_centres‖ = 1.
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .motion import RelativeMotion
+
+MIN_Z = 0.1                 # rays closer than ~84° to the optical axis are used
+MIN_RAYS = 8
+
+
+def five_point_motion(o1, d1, o2, d2, *, threshold: float = 2e-3, seed: int = 0,
+                      nullity: int = -1, warnings=()) -> RelativeMotion | None:
+    """RelativeMotion of two central cameras from matched rays (N, 3) each (model frames,
+    all origins at the camera's centre), or None with fewer than 8 usable rays or no
+    decomposition in front of both cameras. threshold: RANSAC bound on the normalised
+    image distance (≈ rad); nullity, warnings: carried into the result."""
+    o1, d1, o2, d2 = (np.asarray(a, float) for a in (o1, d1, o2, d2))
+    front = (d1[:, 2] > MIN_Z) & (d2[:, 2] > MIN_Z) & np.isfinite(d1).all(1) & \
+        np.isfinite(d2).all(1)
+    if front.sum() < MIN_RAYS:
+        return None
+    x1 = d1[front, :2] / d1[front, 2:]
+    x2 = d2[front, :2] / d2[front, 2:]
+    cv2.setRNGSeed(int(seed))
+    E, mask = cv2.findEssentialMat(x1, x2, np.eye(3), method=cv2.RANSAC, prob=0.999,
+                                   threshold=float(threshold))
+    if E is None or E.shape != (3, 3):
+        return None
+    n, R21, t21, mask = cv2.recoverPose(E, x1, x2, np.eye(3), mask=mask)
+    if n < MIN_RAYS:
+        return None
+    c1, c2 = o1[front].mean(0), o2[front].mean(0)
+    R = R21.T
+    t = c1 - R @ c2 - R @ t21.ravel() / np.linalg.norm(t21)
+    inliers = np.zeros(len(d1), bool)
+    inliers[np.flatnonzero(front)[mask.ravel() > 0]] = True
+    return RelativeMotion(R, t, False, int(nullity), "five-point", inliers,
+                          tuple(warnings) + (f"8-point essential matrix failed or fitted worse: "
+                                             f"OpenCV's five-point solver on {int(n)} rays",))
