@@ -18,7 +18,8 @@ ends it:
 Two central cameras start from OpenCV's five-point solver (:mod:`.five_point`) where the
 8-point motion fails or fits the matches worse (median angular residual): on a planar
 scene the 8-point system is degenerate. Two views of a plane remain ambiguous (two
-motions fit exactly); a third view resolves it.
+motions fit exactly); a third view resolves it. Other pairs whose linear motion fails or
+has no consensus try the same solver on the central approximation, t with its scale.
 
 Frames: the world is view 0's model frame; ``R[v], t[v]`` map view v's model frame into
 it (``X = R X_v + t``). When both cameras of the first pair are central the scale is
@@ -54,7 +55,7 @@ from core.models.base import CameraModel
 
 from .bundle import BundleResult, ray_point_ba
 from .errors import SfmError
-from .five_point import five_point_motion
+from .five_point import five_point_motion, five_point_with_scale
 from .motion import RelativeMotion, angular_residuals, relative_motion
 from .reprojection_ba import cluster_views, reprojection_ba
 from .triangulate import triangulate
@@ -62,6 +63,8 @@ from .triangulate import triangulate
 BA_MODES = ("ray-point", "reprojection", "both", "none")
 MIN_MATCHES = 8             # rays of the first pair (the 8-point fallback's sample)
 MIN_POSE_POINTS = 6         # triangulated points a further view must see
+OUTLIER_FACTOR = 10.0       # triangulated points off a ray by more × the median angle are dropped
+PLANAR_POSE = 1e-3          # flatness below which a view is posed against the points' plane
 PLANAR = 0.01               # flatness below which two central views of the points are ambiguous
 
 
@@ -208,26 +211,25 @@ def _median_residual(motion: RelativeMotion, rays) -> float:
 def _first_pair(models, obs: _Obs, seed: int) -> tuple[RelativeMotion, np.ndarray]:
     """The relative motion of views 0 and 1 and the points it rejects (P,) bool (none when
     fewer than MIN_MATCHES points are inliers: the BA then starts from every match). For
-    two central cameras, OpenCV's five-point motion replaces the 8-point one when that
-    fails or has a larger median angular residual (a planar scene)."""
+    two central cameras OpenCV's five-point motion replaces the 8-point one when that
+    fails or has a larger median angular residual (a planar scene); for other pairs the
+    five-point motion with t's scale does where the linear motion fails or has no
+    consensus, if it fits better."""
     ia, ib = _pair_rays(obs, 0, 1)
     if len(np.unique(obs.point[ia])) < MIN_MATCHES:
         raise SfmError(f"views 0 and 1 share {len(np.unique(obs.point[ia]))} matched points, "
                        f"at least {MIN_MATCHES} needed")
     central = tuple(models[v].kind == "central" for v in (0, 1))
     rays = (obs.A[ia], obs.B[ia], obs.A[ib], obs.B[ib])
+    alternative = five_point_motion if all(central) else five_point_with_scale
     try:
         motion = relative_motion(*rays, central=central, seed=seed)
     except SfmError as e:
-        if not all(central):
+        motion = alternative(*rays, seed=seed, warnings=(str(e),))
+        if motion is None:
             raise
-        alt = five_point_motion(*rays, seed=seed, warnings=(str(e),))
-        if alt is None:
-            raise
-        motion = alt
-    if all(central) and motion.method == "essential":
-        alt = five_point_motion(*rays, seed=seed, nullity=motion.nullity,
-                                warnings=motion.warnings)
+    if motion.method == "essential" or motion.inliers.sum() < MIN_MATCHES:
+        alt = alternative(*rays, seed=seed, nullity=motion.nullity, warnings=motion.warnings)
         if alt is not None and _median_residual(alt, rays) < _median_residual(motion, rays):
             motion = alt
     P = len(obs.ids)
@@ -241,7 +243,8 @@ def _first_pair(models, obs: _Obs, seed: int) -> tuple[RelativeMotion, np.ndarra
 
 
 def _triangulate(obs: _Obs, R, t, use: np.ndarray, P: int):
-    """World points (P, 3) (NaN where < 2 rays or ill-conditioned) from the used rows."""
+    """World points (P, 3) from the used rows; NaN where < 2 rays, ill-conditioned, behind a
+    ray or off a ray by more than OUTLIER_FACTOR × the median angle (distance / depth)."""
     rows = np.flatnonzero(use)
     v, p = obs.view[rows], obs.point[rows]
     order = np.lexsort((v, p))
@@ -253,7 +256,16 @@ def _triangulate(obs: _Obs, R, t, use: np.ndarray, P: int):
     O[p, slot] = np.einsum("mij,mj->mi", Rv, obs.A[rows]) + tv
     D[p, slot] = np.einsum("mij,mj->mi", Rv, obs.B[rows])
     tri = triangulate(O, D)
-    return np.where(tri.ok[:, None], tri.points, np.nan)
+    X = np.where(tri.ok[:, None], tri.points, np.nan)
+    w = X[p] - O[p, slot]
+    depth = np.einsum("mi,mi->m", w, D[p, slot])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        angle = np.linalg.norm(w - depth[:, None] * D[p, slot], axis=1) / depth
+    seen = np.isfinite(angle)
+    bound = max(OUTLIER_FACTOR * float(np.median(angle[seen])), 1e-9) if seen.any() else 0.0
+    bad = np.unique(p[seen & ((depth <= 0) | (angle > bound))])
+    X[bad] = np.nan
+    return X
 
 
 def _similarity(o, d, X, R, t):
@@ -276,11 +288,21 @@ def _pose_view(model, obs: _Obs, v: int, X: np.ndarray, scale_free: bool):
                        f"at least {MIN_POSE_POINTS} needed")
     central = model.kind == "central"
     o, d, Q = obs.A[rows], obs.B[rows], X[obs.point[rows]]
+    c = Q.mean(0)
+    F = np.linalg.svd(Q - c)[2]                     # rows: the points' principal axes
+    F[2] *= np.linalg.det(F)
+    planar = _flatness(Q) < PLANAR_POSE             # pose the plane's frame as a planar target
+    Qp = (Q - c) @ F.T if planar else Q - c
+    if planar:
+        Qp[:, 2] = 0.0
     try:
-        Ro, to = pose_from_rays(o, d, Q, "central" if central or scale_free else "noncentral",
-                                planar=False)
+        Ro, to = pose_from_rays(o, d, Qp, "central" if central or scale_free else "noncentral",
+                                planar=planar)
     except RaycalError as e:
         raise SfmError(f"view {v}: {e}") from None
+    if planar:
+        Ro = Ro @ F
+    to = to - Ro @ c
     s = 1.0
     if scale_free and not central:
         Ro, to, s = _similarity(o, d, Q, Ro, to)
