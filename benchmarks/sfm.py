@@ -228,7 +228,8 @@ def section_opencv(seeds: int, noise: float, repeats: int = 5) -> None:
         for k, ba in (("linear", "none"), ("ray-point", "ray-point"),
                       ("reprojection", "reprojection")):
             rec, t = _timed(lambda: reconstruct(sc.models, tr, ba=ba, seed=seed), repeats)
-            rows[k]["err"].append(distance_error(rec.points, sc.points[rec.point_ids]))
+            ok = np.isfinite(rec.points).all(1)
+            rows[k]["err"].append(distance_error(rec.points[ok], sc.points[rec.point_ids][ok]))
             rows[k]["t"].append(t / t_cv)
     print("| pipeline | error % (mean) | error % (max) | time / OpenCV's (median) |")
     print("|---|---|---|---|")
@@ -274,12 +275,15 @@ def real_group(ms, model_name: str, views) -> dict:
                                                      np.concatenate(X)), ba="both")
     where = {int(p): i for i, p in enumerate(ims[0].point_ids)}
     Q = ims[0].points[[where[int(p)] for p in rec.point_ids]]
-    out = {"views": views, "method": rec.motion.method, "n": len(Q),
+    out = {"views": views, "method": rec.motion.method,
+           "n": f"{int(np.isfinite(rec.points).all(1).sum())}/{len(Q)}",
            "planar_warning": any("coplanar" in w for w in rec.warnings)}
     for m in METHODS:
         Pm = rec.points_of(m)
-        out[m] = (distance_error(Pm, Q), 100 * plane_fit(Pm)[1] / scene_size(Pm),
-                  board_orthogonality(Pm, Q),
+        ok = np.isfinite(Pm).all(1)
+        Pm, Qm = Pm[ok], Q[ok]
+        out[m] = (distance_error(Pm, Qm), 100 * plane_fit(Pm)[1] / scene_size(Pm),
+                  board_orthogonality(Pm, Qm),
                   rec.bundles[m].iterations if m in rec.bundles else 0)
     return out
 

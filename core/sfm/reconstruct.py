@@ -65,7 +65,7 @@ MIN_MATCHES = 8             # rays of the first pair (the 8-point fallback's sam
 MIN_POSE_POINTS = 6         # triangulated points a further view must see
 OUTLIER_FACTOR = 10.0       # triangulated points off a ray by more × the median angle are dropped
 PLANAR_POSE = 1e-3          # flatness below which a view is posed against the points' plane
-PLANAR = 0.01               # flatness below which two central views of the points are ambiguous
+PLANAR = 0.05               # flatness below which two central views of the points are ambiguous
 
 
 @dataclass(frozen=True)
