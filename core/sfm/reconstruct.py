@@ -53,7 +53,7 @@ from core.geometry import rodrigues
 from core.jobs import Reporter
 from core.models.base import CameraModel
 
-from .bundle import BundleResult, ray_point_ba
+from .bundle import ray_point_ba
 from .errors import SfmError
 from .five_point import five_point_motion, five_point_with_scale
 from .motion import RelativeMotion, angular_residuals, relative_motion

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 from sfm_rays import perturbed, ray_scene
 
-from core.geometry import rodrigues
 from core.sfm.bundle import PoseLayout, ray_point_ba
 from core.sfm.clusters import cluster_rays, image_frame, plane_normal
 from core.sfm.errors import SfmError
