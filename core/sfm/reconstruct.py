@@ -47,8 +47,6 @@ from typing import Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
-from core.calib.pose import pose_from_rays
-from core.errors import RaycalError
 from core.geometry import rodrigues
 from core.jobs import Reporter
 from core.models.base import CameraModel
@@ -57,6 +55,7 @@ from .bundle import ray_point_ba
 from .errors import SfmError
 from .five_point import five_point_motion, five_point_with_scale
 from .motion import RelativeMotion, angular_residuals, relative_motion
+from .pose import pose_from_rays
 from .reprojection_ba import cluster_views, reprojection_ba
 from .triangulate import triangulate
 
@@ -298,7 +297,7 @@ def _pose_view(model, obs: _Obs, v: int, X: np.ndarray, scale_free: bool):
     try:
         Ro, to = pose_from_rays(o, d, Qp, "central" if central or scale_free else "noncentral",
                                 planar=planar)
-    except RaycalError as e:
+    except SfmError as e:
         raise SfmError(f"view {v}: {e}") from None
     if planar:
         Ro = Ro @ F
