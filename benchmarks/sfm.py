@@ -85,16 +85,24 @@ def scene_size(P: np.ndarray) -> float:
     return float(np.sqrt(((P[:, None] - P[None]) ** 2).sum(-1)).max())
 
 
+def _fits(P: np.ndarray, planes: np.ndarray) -> dict:
+    """Plane label → plane fit of its points, for the labels with ≥ 4 points."""
+    return {k: plane_fit(P[planes == k]) for k in np.unique(planes[planes >= 0])
+            if (planes == k).sum() >= 4}
+
+
 def planarity(P: np.ndarray, planes: np.ndarray) -> float:
     """Mean over the labelled planes of their plane-fit residual, % of the scene size."""
-    res = [plane_fit(P[planes == k])[1] for k in np.unique(planes[planes >= 0])]
+    res = [r for _, r in _fits(P, planes).values()]
     return 100.0 * float(np.mean(res)) / scene_size(P)
 
 
 def orthogonality(P: np.ndarray, planes: np.ndarray, perpendicular) -> float:
-    """Mean |angle − 90°| (degrees) between the normals of the perpendicular plane pairs."""
-    n = {k: plane_fit(P[planes == k])[0] for k in np.unique(planes[planes >= 0])}
-    ang = [np.degrees(np.arccos(min(1.0, abs(float(n[a] @ n[b]))))) for a, b in perpendicular]
+    """Mean |angle − 90°| (degrees) between the normals of the perpendicular plane pairs
+    (those whose planes both have ≥ 4 points)."""
+    n = {k: f[0] for k, f in _fits(P, planes).items()}
+    ang = [np.degrees(np.arccos(min(1.0, abs(float(n[a] @ n[b])))))
+           for a, b in perpendicular if a in n and b in n]
     return float(np.mean(np.abs(90.0 - np.array(ang))))
 
 

@@ -30,6 +30,7 @@ from .motion import RelativeMotion, angular_residuals, refine, translation_with_
 MIN_Z = 0.1                 # rays closer than ~84° to the optical axis are used
 MIN_RAYS = 8
 LOOSE = 1e-2                # first RANSAC bound (normalised image distance)
+PLANE_SHARE = 0.9           # share of the front rays a homography must explain: a plane
 
 
 def five_point_motion(o1, d1, o2, d2, *, threshold: float | None = None, seed: int = 0,
@@ -91,3 +92,35 @@ def five_point_with_scale(o1, d1, o2, d2, *, seed: int = 0, nullity: int = -1,
     return replace(m, t=t, scale_known=True, method="five-point+scale", warnings=tuple(
         warnings) + ("linear motion without consensus: R from OpenCV's five-point solver on "
                      "the central approximation, t linearly with scale",))
+
+
+def plane_motions(o1, d1, o2, d2, *, seed: int = 0, warnings=()) -> list[RelativeMotion]:
+    """The motions of two central cameras that explain their rays by a plane: the
+    decompositions (``cv2.decomposeHomographyMat``) of the RANSAC homography of the front
+    rays' normalised image points with every point in front of both cameras — the two
+    interpretations two views of a plane admit. Same conventions as
+    :func:`five_point_motion`; an empty list where no homography explains ``PLANE_SHARE``
+    of the front rays (the scene is not a plane)."""
+    o1, d1, o2, d2 = (np.asarray(a, float) for a in (o1, d1, o2, d2))
+    front = (d1[:, 2] > MIN_Z) & (d2[:, 2] > MIN_Z)
+    if front.sum() < MIN_RAYS:
+        return []
+    x1, x2 = d1[front, :2] / d1[front, 2:], d2[front, :2] / d2[front, 2:]
+    cv2.setRNGSeed(int(seed))
+    H, mask = cv2.findHomography(x1, x2, cv2.RANSAC, LOOSE)
+    if H is None or mask.mean() < PLANE_SHARE:
+        return []
+    c1, c2 = o1[front].mean(0), o2[front].mean(0)
+    out = []
+    for R21, t21, _ in zip(*cv2.decomposeHomographyMat(H, np.eye(3))[1:]):
+        n = np.linalg.norm(t21)
+        if not n > 0:
+            continue
+        R = R21.T
+        t = c1 - R @ c2 - R @ t21.ravel() / n
+        r = angular_residuals(R, t, o1, d1, o2, d2)
+        inl = r <= min(3 * MAD_TO_SIGMA * float(np.median(r)), LOOSE)
+        if np.isfinite(r[front][mask.ravel() > 0]).all():
+            out.append(RelativeMotion(R, t, False, -1, "plane", inl, tuple(warnings) + (
+                "a plane's homography: one of the motions two views of a plane admit",)))
+    return out

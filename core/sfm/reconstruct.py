@@ -1,12 +1,11 @@
 """The structure-from-motion pipeline for calibrated cameras of any kind (spec §7).
 
-Matched observations (:class:`Tracks`) are turned into rays by each view's model; the
-first two views give the relative motion (:func:`core.sfm.motion.relative_motion`, its
-degeneracy check and fallbacks, RANSAC); their common points are triangulated; every
-further view is posed from the rays of its already triangulated points (the linear pose
-of a known object, refined on the ray–point cost) and all points are triangulated again
-from every registered view (mid-point, then the optimal refinement); bundle adjustment
-ends it:
+Matched observations (:class:`Tracks`) are turned into rays by each view's model and
+the linear start is built (:mod:`.start`: the first pair's motion — the generalised
+essential matrix with its degeneracy check and fallbacks, OpenCV's five-point solver and
+a plane's two motions for central pairs — further views posed from the rays of the
+triangulated points, triangulation from every registered view); bundle adjustment ends
+it:
 
 * ``"ray-point"``: :func:`core.sfm.bundle.ray_point_ba`;
 * ``"reprojection"``: :func:`core.sfm.reprojection_ba.reprojection_ba`, the rays of each
@@ -15,18 +14,14 @@ ends it:
   reconstruction keeps the re-projection result, the ray–point one is in ``bundles``;
 * ``"none"``: the linear reconstruction.
 
-Two central cameras start from OpenCV's five-point solver (:mod:`.five_point`) where the
-8-point motion fails or fits the matches worse (median angular residual): on a planar
-scene the 8-point system is degenerate. Two views of a plane remain ambiguous (two
-motions fit exactly); a third view resolves it. Other pairs whose linear motion fails or
-has no consensus try the same solver on the central approximation, t with its scale.
+Two views of a plane by central cameras fit two motions exactly: the reconstruction
+warns (a third view tells them apart).
 
 Frames: the world is view 0's model frame; ``R[v], t[v]`` map view v's model frame into
 it (``X = R X_v + t``). When both cameras of the first pair are central the scale is
 unknown: ``‖t_1‖ = 1`` and the BAs hold it (``scale_known`` False) unless a further view
 is non-central: its pose is then a similarity (pose and scale, refined on its rays) and
-the world is rescaled to metric. The ray–point BA holds
-``‖t_1‖`` at its linear value in every case: its cost is a sum of metric distances, which
+the world is rescaled to metric. The ray–point BA holds ``‖t_1‖`` at its linear value in every case: its cost is a sum of metric distances, which
 falls with the square of the scene's scale, so where a rig observes the scale only
 weakly (a stereo rig's point seen by one of its cameras) it shrinks the scene towards the
 cameras (seen on E8's stereo + fisheye pair: ‖t_1‖ 12.7 → 0.11). The re-projection BA's
@@ -45,25 +40,17 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from scipy.optimize import least_squares
 
-from core.geometry import rodrigues
 from core.jobs import Reporter
 from core.models.base import CameraModel
 
 from .bundle import ray_point_ba
 from .errors import SfmError
-from .five_point import five_point_motion, five_point_with_scale
-from .motion import RelativeMotion, angular_residuals, relative_motion
-from .pose import pose_from_rays
+from .motion import RelativeMotion
 from .reprojection_ba import cluster_views, reprojection_ba
-from .triangulate import triangulate
+from .start import MIN_POSE_POINTS, flatness, linear_start, observation_rays
 
 BA_MODES = ("ray-point", "reprojection", "both", "none")
-MIN_MATCHES = 8             # rays of the first pair (the 8-point fallback's sample)
-MIN_POSE_POINTS = 6         # triangulated points a further view must see
-OUTLIER_FACTOR = 10.0       # triangulated points off a ray by more × the median angle are dropped
-PLANAR_POSE = 1e-3          # flatness below which a view is posed against the points' plane
 PLANAR = 0.05               # flatness below which two central views of the points are ambiguous
 
 
@@ -152,191 +139,6 @@ class Reconstruction:
         }
 
 
-@dataclass
-class _Obs:
-    """Observations as rays: view, point (dense 0..P-1), A, B (M, 3) model frames, ok."""
-
-    view: np.ndarray
-    point: np.ndarray
-    A: np.ndarray
-    B: np.ndarray
-    ok: np.ndarray
-    ids: np.ndarray
-
-
-def _rays(models: Sequence[CameraModel], tracks: Tracks) -> _Obs:
-    if len(models) < 2:
-        raise SfmError(f"reconstruction needs at least 2 views, got {len(models)}")
-    for i, m in enumerate(models):
-        if not isinstance(m, CameraModel):
-            raise SfmError(f"view {i}: unknown camera model {type(m).__name__}")
-    V, M = len(models), len(tracks.view)
-    if M == 0 or tracks.view.min() < 0 or tracks.view.max() >= V:
-        raise SfmError(f"tracks: no observations, or a view index outside 0..{V - 1}")
-    A, B = np.full((M, 3), np.nan), np.full((M, 3), np.nan)
-    for v in range(V):
-        sel = tracks.view == v
-        if sel.any():
-            A[sel], B[sel] = models[v].unproject(tracks.pixel[sel])
-    ok = np.isfinite(A).all(1) & np.isfinite(B).all(1)
-    ids, point = np.unique(tracks.point, return_inverse=True)
-    return _Obs(tracks.view, point, A, B, ok, ids)
-
-
-def _pair_rays(obs: _Obs, a: int, b: int):
-    """Every (ray in a, ray in b) pair of one point: (ia (K,), ib (K,)) observation rows."""
-    ra = np.flatnonzero(obs.ok & (obs.view == a))
-    rb = np.flatnonzero(obs.ok & (obs.view == b))
-    pa, pb = obs.point[ra], obs.point[rb]
-    order = np.argsort(pb, kind="stable")
-    lo, hi = np.searchsorted(pb[order], pa, "left"), np.searchsorted(pb[order], pa, "right")
-    n = hi - lo
-    offset = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
-    return np.repeat(ra, n), rb[order[np.repeat(lo, n) + offset]]
-
-
-def _flatness(X: np.ndarray) -> float:
-    """RMS distance of the finite points X (P, 3) to their best plane / their RMS spread."""
-    Y = X[np.isfinite(X).all(1)]
-    sv = np.linalg.svd(Y - Y.mean(0), compute_uv=False)
-    return float(sv[-1] / np.sqrt(np.sum(sv ** 2)))
-
-
-def _median_residual(motion: RelativeMotion, rays) -> float:
-    """Median angular ray–ray residual (rad) of a motion over the matched rays."""
-    return float(np.median(angular_residuals(motion.R, motion.t, *rays)))
-
-
-def _first_pair(models, obs: _Obs, seed: int) -> tuple[RelativeMotion, np.ndarray]:
-    """The relative motion of views 0 and 1 and the points it rejects (P,) bool (none when
-    fewer than MIN_MATCHES points are inliers: the BA then starts from every match). For
-    two central cameras OpenCV's five-point motion replaces the 8-point one when that
-    fails or has a larger median angular residual (a planar scene); for other pairs the
-    five-point motion with t's scale does where the linear motion fails or has no
-    consensus, if it fits better."""
-    ia, ib = _pair_rays(obs, 0, 1)
-    if len(np.unique(obs.point[ia])) < MIN_MATCHES:
-        raise SfmError(f"views 0 and 1 share {len(np.unique(obs.point[ia]))} matched points, "
-                       f"at least {MIN_MATCHES} needed")
-    central = tuple(models[v].kind == "central" for v in (0, 1))
-    rays = (obs.A[ia], obs.B[ia], obs.A[ib], obs.B[ib])
-    alternative = five_point_motion if all(central) else five_point_with_scale
-    try:
-        motion = relative_motion(*rays, central=central, seed=seed)
-    except SfmError as e:
-        motion = alternative(*rays, seed=seed, warnings=(str(e),))
-        if motion is None:
-            raise
-    if motion.method == "essential" or motion.inliers.sum() < MIN_MATCHES:
-        alt = alternative(*rays, seed=seed, nullity=motion.nullity, warnings=motion.warnings)
-        if alt is not None and _median_residual(alt, rays) < _median_residual(motion, rays):
-            motion = alt
-    P = len(obs.ids)
-    good = np.zeros(P, bool)
-    good[obs.point[ia][motion.inliers]] = True
-    if good.sum() < MIN_MATCHES:                # no usable consensus: keep every match
-        return motion, np.zeros(P, bool)
-    shared = np.zeros(P, bool)
-    shared[obs.point[ia]] = True
-    return motion, shared & ~good
-
-
-def _triangulate(obs: _Obs, R, t, use: np.ndarray, P: int):
-    """World points (P, 3) from the used rows; NaN where < 2 rays, ill-conditioned, behind a
-    ray or off a ray by more than OUTLIER_FACTOR × the median angle (distance / depth)."""
-    rows = np.flatnonzero(use)
-    v, p = obs.view[rows], obs.point[rows]
-    order = np.lexsort((v, p))
-    rows, p = rows[order], p[order]
-    slot = np.arange(len(rows)) - np.searchsorted(p, p, "left")
-    K = int(slot.max()) + 1 if len(rows) else 1
-    O, D = np.full((P, K, 3), np.nan), np.full((P, K, 3), np.nan)
-    Rv, tv = R[obs.view[rows]], t[obs.view[rows]]
-    O[p, slot] = np.einsum("mij,mj->mi", Rv, obs.A[rows]) + tv
-    D[p, slot] = np.einsum("mij,mj->mi", Rv, obs.B[rows])
-    tri = triangulate(O, D)
-    X = np.where(tri.ok[:, None], tri.points, np.nan)
-    w = X[p] - O[p, slot]
-    depth = np.einsum("mi,mi->m", w, D[p, slot])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        angle = np.linalg.norm(w - depth[:, None] * D[p, slot], axis=1) / depth
-    seen = np.isfinite(angle)
-    bound = max(OUTLIER_FACTOR * float(np.median(angle[seen])), 1e-9) if seen.any() else 0.0
-    bad = np.unique(p[seen & ((depth <= 0) | (angle > bound))])
-    X[bad] = np.nan
-    return X
-
-
-def _similarity(o, d, X, R, t):
-    """(R, t, s) minimising Σ ‖(I − d dᵀ)(s R X + t − o)‖² from (R, t), s = 1: a non-central
-    view's rays fix the scale of points X known up to scale."""
-    def fun(x):
-        Y = np.exp(x[6]) * (X @ (rodrigues(x[:3]) @ R).T) + t + x[3:6] - o
-        return (Y - np.sum(Y * d, axis=1, keepdims=True) * d).ravel()
-    sol = least_squares(fun, np.zeros(7), x_scale="jac")
-    return rodrigues(sol.x[:3]) @ R, t + sol.x[3:6], float(np.exp(sol.x[6]))
-
-
-def _pose_view(model, obs: _Obs, v: int, X: np.ndarray, scale_free: bool):
-    """Pose (R, t) of view v (view frame → world) from its rays of triangulated points, and
-    the factor s (1, or where the world's scale is free and the view is non-central, the
-    scale its rays give the world: X_metric = s X)."""
-    rows = np.flatnonzero(obs.ok & (obs.view == v) & np.isfinite(X[obs.point]).all(1))
-    if len(np.unique(obs.point[rows])) < MIN_POSE_POINTS:
-        raise SfmError(f"view {v} sees {len(np.unique(obs.point[rows]))} triangulated points, "
-                       f"at least {MIN_POSE_POINTS} needed")
-    central = model.kind == "central"
-    o, d, Q = obs.A[rows], obs.B[rows], X[obs.point[rows]]
-    c = Q.mean(0)
-    F = np.linalg.svd(Q - c)[2]                     # rows: the points' principal axes
-    F[2] *= np.linalg.det(F)
-    planar = _flatness(Q) < PLANAR_POSE             # pose the plane's frame as a planar target
-    Qp = (Q - c) @ F.T if planar else Q - c
-    if planar:
-        Qp[:, 2] = 0.0
-    try:
-        Ro, to = pose_from_rays(o, d, Qp, "central" if central or scale_free else "noncentral",
-                                planar=planar)
-    except SfmError as e:
-        raise SfmError(f"view {v}: {e}") from None
-    if planar:
-        Ro = Ro @ F
-    to = to - Ro @ c
-    s = 1.0
-    if scale_free and not central:
-        Ro, to, s = _similarity(o, d, Q, Ro, to)
-    return Ro.T, -Ro.T @ to, s
-
-
-def _linear(models, obs: _Obs, seed: int, rep: Reporter):
-    """Linear start: poses (V, 3, 3), (V, 3), registered (V,), points (P, 3), motion,
-    scale_known, warnings."""
-    V, P = len(models), len(obs.ids)
-    motion, rejected = _first_pair(models, obs, seed)
-    rep.step("relative motion")
-    R, t = np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan)
-    R[0], t[0], R[1], t[1] = np.eye(3), np.zeros(3), motion.R, motion.t
-    registered = np.zeros(V, bool)
-    registered[:2] = True
-    use = obs.ok & ~rejected[obs.point]
-    X = _triangulate(obs, R, t, use & np.isin(obs.view, [0, 1]), P)
-    warnings, scale_known = [], bool(motion.scale_known)
-    for v in range(2, V):
-        try:
-            R[v], t[v], s = _pose_view(models[v], obs, v, X, not scale_known)
-        except SfmError as e:
-            warnings.append(f"{e}: view {v} left out")
-        else:
-            registered[v] = True
-            if models[v].kind != "central" and not scale_known:
-                X, t[:v], scale_known = s * X, s * t[:v], True
-        rep.step(f"pose of view {v}")
-    if V > 2:
-        X = _triangulate(obs, R, t, use & registered[obs.view], P)
-    rep.step("triangulation")
-    return R, t, registered, X, motion, scale_known, warnings
-
-
 def _adjust(models, obs, R, t, X, used, mode, scale_free, loss, f_scale, cancel, rep):
     """Bundle adjustments of ``mode`` from the linear start: name → BundleResult."""
     views = np.flatnonzero(np.isfinite(R).all((1, 2)))
@@ -374,14 +176,17 @@ def reconstruct(models: Sequence[CameraModel], tracks: Tracks, *, ba: str = "ray
         raise SfmError(f"unknown bundle adjustment {ba!r}; known: {', '.join(BA_MODES)}")
     if not isinstance(tracks, Tracks):
         raise SfmError("tracks must be a Tracks(view, point, pixel)")
-    obs = _rays(models, tracks)
+    obs = observation_rays(models, tracks.view, tracks.point, tracks.pixel)
     n_ba = {"both": 2, "none": 0}.get(ba, 1)
-    rep = Reporter(progress, cancel, total=2 + max(len(models) - 2, 0) + n_ba)
+    rep = Reporter(progress, cancel, total=1 + n_ba)
     rep.check()
-    R, t, registered, X, motion, scale_known, warnings = _linear(models, obs, seed, rep)
+    start = linear_start(models, obs, seed)
+    rep.step("linear start: motion, poses, triangulation")
+    R, t, registered, X = start.R, start.t, start.registered, start.points
+    motion, scale_known, warnings = start.motion, start.scale_known, list(start.warnings)
     if (~obs.ok).any():
         warnings.insert(0, f"{int((~obs.ok).sum())} observations have no ray and are ignored")
-    used = obs.ok & registered[obs.view] & np.isfinite(X[obs.point]).all(1)
+    used = start.use & registered[obs.view] & np.isfinite(X[obs.point]).all(1)
     if np.isfinite(X).all(1).sum() < MIN_POSE_POINTS:
         raise SfmError("fewer than 6 points could be triangulated")
     bundles, Rf, tf, Xf, adjusted = {}, R.copy(), t.copy(), X.copy(), None
@@ -392,7 +197,7 @@ def reconstruct(models: Sequence[CameraModel], tracks: Tracks, *, ba: str = "ray
         Rf[views], tf[views], Xf[keep] = final.R, final.t, final.points
         adjusted = np.isin(np.arange(len(X)), keep)
     if registered.sum() == 2 and all(models[v].kind == "central" for v in (0, 1)) \
-            and _flatness(Xf) < PLANAR:
+            and flatness(Xf) < PLANAR:
         warnings.append("the points are nearly coplanar and seen by two central views: two "
                         "motions fit a plane exactly; add a view or off-plane points")
     n_obs = np.bincount(obs.point[used], minlength=len(obs.ids))

@@ -121,3 +121,17 @@ def test_planar_scene_central_views_five_point_and_ambiguity_warning():
     assert not any("coplanar" in w for w in rec3.warnings)
     assert _shape_error(rec3.points, sc.points[rec3.point_ids]) < 1e-4
     assert np.abs(rec3.R - sc.R).max() < 1e-5
+
+
+def test_plane_motions_hold_the_true_motion_and_reject_a_non_planar_scene():
+    from core.sfm.five_point import plane_motions
+    sc = sfm_scene(("pinhole", "fisheye"), scene="house", n_points=100, seed=5)
+    both = sc.seen[0] & sc.seen[1]
+    wall = both & (sc.planes == 0)
+    rays = [a for v in (0, 1) for a in sc.models[v].unproject(sc.pixels[v][wall])]
+    cands = plane_motions(*rays)
+    assert 1 <= len(cands) <= 4 and all(c.method == "plane" for c in cands)
+    u = sc.t[1] / np.linalg.norm(sc.t[1])
+    assert min(np.abs(c.R - sc.R[1]).max() + np.linalg.norm(c.t - u) for c in cands) < 1e-6
+    rays = [a for v in (0, 1) for a in sc.models[v].unproject(sc.pixels[v][both])]
+    assert plane_motions(*rays) == []
