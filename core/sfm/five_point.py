@@ -3,9 +3,10 @@
 The 8-point essential matrix of spec §7.1 (two central cameras) is degenerate when the
 scene is planar — a chessboard seen from two poses gives a 3-dimensional null space and
 no consensus — while the five-point solver is not. :func:`five_point_motion` runs
-``cv2.findEssentialMat`` (RANSAC) and ``cv2.recoverPose`` on the rays pointing into the
+``cv2.findEssentialMat`` (USAC) and ``cv2.recoverPose`` on the rays pointing into the
 front half-space of both cameras (direction z > ``MIN_Z``), as normalised image points
-(x/z, y/z) about each camera's centre; the reconstruction pipeline uses it where the
+(x/z, y/z) about each camera's centre (OpenCV's USAC with local optimisation, which
+polishes the model on its inliers); the reconstruction pipeline uses it where the
 8-point motion fails or fits worse. Convention as :func:`core.sfm.motion.relative_motion`:
 X1 = R X2 + t, ‖t_centres‖ = 1.
 
@@ -25,7 +26,7 @@ from core.geometry import MAD_TO_SIGMA
 
 from .clusters import closest_point
 from .errors import SfmError
-from .motion import RelativeMotion, angular_residuals, refine, translation_with_scale
+from .motion import RelativeMotion, angular_residuals, translation_with_scale
 
 MIN_Z = 0.1                 # rays closer than ~84° to the optical axis are used
 MIN_RAYS = 8
@@ -38,10 +39,9 @@ def five_point_motion(o1, d1, o2, d2, *, threshold: float | None = None, seed: i
     """RelativeMotion of two central cameras from matched rays (N, 3) each (model frames,
     all origins at the camera's centre), or None with fewer than 8 usable rays or no
     decomposition in front of both cameras. threshold: RANSAC bound on the normalised
-    image distance (≈ rad); None: a pass at ``LOOSE``, (R, t) refined on its inliers
-    (:func:`core.sfm.motion.refine`), then the inliers within 3 robust σ of the angular
-    residuals (:func:`core.sfm.motion.angular_residuals`), at most ``LOOSE``. nullity,
-    warnings: carried into the result."""
+    image distance (≈ rad); None: a pass at ``LOOSE``, then the inliers within 3 robust σ
+    of the angular residuals (:func:`core.sfm.motion.angular_residuals`), at most
+    ``LOOSE``. nullity, warnings: carried into the result."""
     o1, d1, o2, d2 = (np.asarray(a, float) for a in (o1, d1, o2, d2))
     front = (d1[:, 2] > MIN_Z) & (d2[:, 2] > MIN_Z) & np.isfinite(d1).all(1) & \
         np.isfinite(d2).all(1)
@@ -50,7 +50,7 @@ def five_point_motion(o1, d1, o2, d2, *, threshold: float | None = None, seed: i
     x1 = d1[front, :2] / d1[front, 2:]
     x2 = d2[front, :2] / d2[front, 2:]
     cv2.setRNGSeed(int(seed))
-    E, mask = cv2.findEssentialMat(x1, x2, np.eye(3), method=cv2.RANSAC, prob=0.999,
+    E, mask = cv2.findEssentialMat(x1, x2, np.eye(3), method=cv2.USAC_ACCURATE, prob=0.999,
                                    threshold=float(threshold or LOOSE))
     if E is None or E.shape != (3, 3):
         return None
@@ -63,9 +63,6 @@ def five_point_motion(o1, d1, o2, d2, *, threshold: float | None = None, seed: i
     inliers = np.zeros(len(d1), bool)
     inliers[np.flatnonzero(front)[mask.ravel() > 0]] = True
     if threshold is None:
-        R, t = refine(R, t, o1[inliers], d1[inliers], o2[inliers], d2[inliers])
-        base = t - (c1 - R @ c2)
-        t = c1 - R @ c2 + base / np.linalg.norm(base)
         r = angular_residuals(R, t, o1, d1, o2, d2)
         bound = min(3 * MAD_TO_SIGMA * float(np.median(r[inliers])), LOOSE)
         inliers = r <= max(bound, 1e-12)
@@ -96,7 +93,7 @@ def five_point_with_scale(o1, d1, o2, d2, *, seed: int = 0, nullity: int = -1,
 
 def plane_motions(o1, d1, o2, d2, *, seed: int = 0, warnings=()) -> list[RelativeMotion]:
     """The motions of two central cameras that explain their rays by a plane: the
-    decompositions (``cv2.decomposeHomographyMat``) of the RANSAC homography of the front
+    decompositions (``cv2.decomposeHomographyMat``) of the USAC homography of the front
     rays' normalised image points with every point in front of both cameras — the two
     interpretations two views of a plane admit. Same conventions as
     :func:`five_point_motion`; an empty list where no homography explains ``PLANE_SHARE``
@@ -107,7 +104,7 @@ def plane_motions(o1, d1, o2, d2, *, seed: int = 0, warnings=()) -> list[Relativ
         return []
     x1, x2 = d1[front, :2] / d1[front, 2:], d2[front, :2] / d2[front, 2:]
     cv2.setRNGSeed(int(seed))
-    H, mask = cv2.findHomography(x1, x2, cv2.RANSAC, LOOSE)
+    H, mask = cv2.findHomography(x1, x2, cv2.USAC_ACCURATE, LOOSE)
     if H is None or mask.mean() < PLANE_SHARE:
         return []
     c1, c2 = o1[front].mean(0), o2[front].mean(0)
