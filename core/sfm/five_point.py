@@ -31,7 +31,7 @@ from .motion import RelativeMotion, angular_residuals, translation_with_scale
 MIN_Z = 0.1                 # rays closer than ~84° to the optical axis are used
 MIN_RAYS = 8
 LOOSE = 1e-2                # first RANSAC bound (normalised image distance)
-PLANE_SHARE = 0.9           # share of the front rays a homography must explain: a plane
+PLANE_SHARE = 0.5           # share of the front rays a homography must explain: a plane
 
 
 def five_point_motion(o1, d1, o2, d2, *, threshold: float | None = None, seed: int = 0,
