@@ -91,7 +91,8 @@ def five_point_with_scale(o1, d1, o2, d2, *, seed: int = 0, nullity: int = -1,
                      "the central approximation, t linearly with scale",))
 
 
-def plane_motions(o1, d1, o2, d2, *, seed: int = 0, warnings=()) -> list[RelativeMotion]:
+def plane_motions(o1, d1, o2, d2, *, seed: int = 0, nullity: int = -1,
+                  warnings=()) -> list[RelativeMotion]:
     """The motions of two central cameras that explain their rays by a plane: the
     decompositions (``cv2.decomposeHomographyMat``) of the USAC homography of the front
     rays' normalised image points with every point in front of both cameras — the two
@@ -118,6 +119,6 @@ def plane_motions(o1, d1, o2, d2, *, seed: int = 0, warnings=()) -> list[Relativ
         r = angular_residuals(R, t, o1, d1, o2, d2)
         inl = r <= min(3 * MAD_TO_SIGMA * float(np.median(r)), LOOSE)
         if np.isfinite(r[front][mask.ravel() > 0]).all():
-            out.append(RelativeMotion(R, t, False, -1, "plane", inl, tuple(warnings) + (
+            out.append(RelativeMotion(R, t, False, int(nullity), "plane", inl, tuple(warnings) + (
                 "a plane's homography: one of the motions two views of a plane admit",)))
     return out

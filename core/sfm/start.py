@@ -202,7 +202,7 @@ def motion_candidates(models, obs: Observations, seed: int):
     null = cands[0].nullity if cands else -1
     if all(central):
         cands += [five_point_motion(*rays, seed=seed, nullity=null, warnings=notes)]
-        cands += plane_motions(*rays, seed=seed, warnings=notes)
+        cands += plane_motions(*rays, seed=seed, nullity=null, warnings=notes)
     elif not cands or cands[0].inliers.sum() < MIN_MATCHES:
         cands.append(five_point_with_scale(*rays, seed=seed, nullity=null, warnings=notes))
     cands = [m for m in cands if m is not None]
