@@ -5,7 +5,8 @@ Observation m says that point ``C[point[m]]`` (world frame) lies on the ray
 ``X_world = R_v X_v + t_v`` the point in the view's frame is ``y = R_vᵀ (C − t_v)`` and the
 residual is its offset from the ray across the ray, ``Eᵀ (y − A)`` (2,), ``E`` two unit
 vectors orthogonal to ``B``: its norm is ``‖(I − R B Bᵀ Rᵀ)(C − R A − t)‖`` of the spec.
-The calibration is fixed.
+The calibration is fixed, or (``refine_rays``) every ray seen from two views or more
+is refined as a line (4 unknowns, :func:`refined_ray_residual`).
 
 Unknowns: per view v ≥ 1 a rotation vector ``w`` (``R_v = exp([w]×) R_v⁰``) and a shift
 ``δ`` (``t_v = t_v⁰ + δ``), both 0 at the start;
@@ -28,14 +29,14 @@ Synopsis::
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import least_squares
 
-from core.geometry import frame_of, rodrigues, skew
+from core.geometry import d_rot_x, d_rot_y, frame_of, rodrigues, rot_x, rot_y, skew
 from core.jobs import Cancelled, is_cancelled
 
 from .errors import SfmError
@@ -43,8 +44,10 @@ from .errors import SfmError
 LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
 DENSE_LIMIT = 3000          # parameters up to which the TRF step is solved densely
 
-# residual(y (M, 3)) -> (r (M, 2), dr/dy (M, 2, 3)): the per-observation cost in the view frame
-ResidualFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+# residual(y (M, 3), extra unknowns (k,)) -> (r (M, 2), dr/dy (M, 2, 3), None or (dr/d extra
+# (M, 2, q), their indices (M, q) into the extra unknowns, -1 for none)): the per-observation
+# cost in the view frame
+ResidualFn = Callable[[np.ndarray, np.ndarray], tuple]
 
 
 @dataclass(frozen=True)
@@ -56,7 +59,8 @@ class BundleResult:
     iterations: accepted steps; rms, rms_start: √(Σ‖r_m‖²/M) at the end and start
     (target units for ray–point, synthetic-image units for re-projection); residuals (M, 2);
     nfev: residual evaluations; method: "ray-point" or "reprojection"; success, message:
-    from least_squares.
+    from least_squares; ray_origins, ray_directions (K, 3): the rays per ray id after their
+    refinement (``refine_rays``), else None.
     """
 
     R: np.ndarray
@@ -71,6 +75,8 @@ class BundleResult:
     method: str
     success: bool
     message: str
+    ray_origins: np.ndarray | None = None
+    ray_directions: np.ndarray | None = None
 
     def summary(self) -> dict:
         """JSON-safe figures: method, iterations, rms, rms_start, history, nfev."""
@@ -95,12 +101,15 @@ class PoseLayout:
     """Parameter vector (poses of views 1.., then points) and its Jacobian structure.
 
     R0 (V, 3, 3), t0 (V, 3): start poses; n_points: P; fix_scale: hold ‖t_1‖ (see the
-    module docstring). Layout: per view v ≥ 1, 3 rotation then 3 (or, for view 1 with
-    fix_scale, 2) translation unknowns; then 3 per point.
+    module docstring); n_extra: unknowns after the points (refined rays). Layout: per view
+    v ≥ 1, 3 rotation then 3 (or, for view 1 with fix_scale, 2) translation unknowns; then
+    3 per point; then the extra ones.
     """
 
-    def __init__(self, R0: np.ndarray, t0: np.ndarray, n_points: int, fix_scale: bool):
+    def __init__(self, R0: np.ndarray, t0: np.ndarray, n_points: int, fix_scale: bool,
+                 n_extra: int = 0):
         self.R0, self.t0 = np.asarray(R0, float), np.asarray(t0, float)
+        self.n_extra = int(n_extra)
         self.V, self.P = len(self.R0), int(n_points)
         self.fix_scale = bool(fix_scale) and self.V > 1
         if self.fix_scale:
@@ -115,10 +124,15 @@ class PoseLayout:
         self.width = np.array(widths)
         self.offset = np.concatenate([[0], np.cumsum(widths)])[:-1]
         self.n_pose = int(np.sum(widths))
-        self.n = self.n_pose + 3 * self.P
+        self.n = self.n_pose + 3 * self.P + self.n_extra
 
     def x0(self, points: np.ndarray) -> np.ndarray:
-        return np.concatenate([np.zeros(self.n_pose), np.asarray(points, float).ravel()])
+        return np.concatenate([np.zeros(self.n_pose), np.asarray(points, float).ravel(),
+                               np.zeros(self.n_extra)])
+
+    def extra(self, x: np.ndarray) -> np.ndarray:
+        """The extra unknowns (n_extra,) (refined rays), after the points."""
+        return x[self.n_pose + 3 * self.P:]
 
     def unpack(self, x: np.ndarray):
         """R (V, 3, 3), t (V, 3), C (P, 3), dR (V, 3, 3, 3) = ∂R_v/∂w_i, dt1 (3, 2) or None."""
@@ -138,7 +152,7 @@ class PoseLayout:
                 dt1 = self.s * (np.eye(3) - np.outer(u, u)) / n @ self.Pt
             else:
                 t[v] = self.t0[v] + x[o + 3:o + 6]
-        return R, t, x[self.n_pose:].reshape(self.P, 3), dR, dt1
+        return R, t, x[self.n_pose:self.n_pose + 3 * self.P].reshape(self.P, 3), dR, dt1
 
     def view_points(self, x: np.ndarray, view: np.ndarray, point: np.ndarray):
         """Points in their view frames y (M, 3) and ∂y/∂(pose (M, 3, 6), point (M, 3, 3))."""
@@ -156,8 +170,9 @@ class PoseLayout:
         return y, d_pose, Rt
 
     def jacobian(self, view: np.ndarray, point: np.ndarray, G: np.ndarray,
-                 d_pose: np.ndarray, d_point: np.ndarray) -> sp.csr_matrix:
-        """Sparse (2M, n) Jacobian from dr/dy G (M, 2, 3) and the chain blocks."""
+                 d_pose: np.ndarray, d_point: np.ndarray, extra=None) -> sp.csr_matrix:
+        """Sparse (2M, n) Jacobian from dr/dy G (M, 2, 3), the chain blocks and the extra
+        unknowns' block (see ResidualFn)."""
         M = len(view)
         Jp = G @ d_pose                                          # (M, 2, 6)
         Jc = G @ d_point                                         # (M, 2, 3)
@@ -178,6 +193,14 @@ class PoseLayout:
             rows.append(rr[mask])
             cols.append(cc[mask])
             vals.append(Jp[posed][mask])
+        if extra is not None:
+            Je, ce = extra
+            rr = np.broadcast_to(rows2, (M, 2, ce.shape[1]))
+            cc = np.broadcast_to(ce[:, None, :], rr.shape)
+            mask = cc >= 0
+            rows.append(rr[mask])
+            cols.append(self.n_pose + 3 * self.P + cc[mask])
+            vals.append(Je[mask])
         return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                              shape=(2 * M, self.n))
 
@@ -216,17 +239,17 @@ def solve(layout: PoseLayout, view, point, points, residual: ResidualFn, method:
         if is_cancelled(cancel):
             raise Cancelled("cancelled")
         y, d_pose, d_point = layout.view_points(x, view, point)
-        r, G = residual(y)
-        cache.update(x=x.copy(), r=r, parts=(G, d_pose, d_point))
+        r, G, extra = residual(y, layout.extra(x))
+        cache.update(x=x.copy(), r=r, parts=(G, d_pose, d_point, extra))
         return r, cache["parts"]
 
     def fun(x):
         return evaluate(x)[0].ravel()
 
     def jac(x):
-        r, (G, d_pose, d_point) = evaluate(x)
+        r, parts = evaluate(x)
         history.append(0.5 * float(np.sum(r ** 2)))
-        J = layout.jacobian(view, point, G, d_pose, d_point)
+        J = layout.jacobian(view, point, *parts)
         return J.toarray() if layout.n <= DENSE_LIMIT else J
 
     x0 = layout.x0(points)
@@ -239,10 +262,13 @@ def solve(layout: PoseLayout, view, point, points, residual: ResidualFn, method:
     r = evaluate(sol.x)[0]
     R, t, C, _, _ = layout.unpack(sol.x)
     rms = lambda e: float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))  # noqa: E731
-    return BundleResult(R=R, t=t, points=C.copy(), history=np.array(history),
-                        iterations=len(history) - 1, rms=rms(r), rms_start=rms(r0),
-                        residuals=r, nfev=int(sol.nfev), method=method,
-                        success=bool(sol.success), message=str(sol.message))
+    res = BundleResult(R=R, t=t, points=C.copy(), history=np.array(history),
+                       iterations=len(history) - 1, rms=rms(r), rms_start=rms(r0),
+                       residuals=r, nfev=int(sol.nfev), method=method,
+                       success=bool(sol.success), message=str(sol.message))
+    rays = getattr(residual, "rays", None)
+    return res if rays is None else replace(res, **dict(zip(
+        ("ray_origins", "ray_directions"), rays(layout.extra(sol.x)))))
 
 
 def ray_point_residual(origins: np.ndarray, directions: np.ndarray) -> ResidualFn:
@@ -251,28 +277,86 @@ def ray_point_residual(origins: np.ndarray, directions: np.ndarray) -> ResidualF
     Et = np.transpose(E, (0, 2, 1))
     A = np.asarray(origins, float)
 
-    def residual(y):
-        return np.einsum("mij,mj->mi", Et, y - A), Et
+    def residual(y, _extra=None):
+        return np.einsum("mij,mj->mi", Et, y - A), Et, None
 
     return residual
 
 
+def refined_ray_residual(origins, directions, ray, view) -> tuple[ResidualFn, int]:
+    """The ray–point residual with the rays seen from ≥ 2 views refined, and its number of
+    extra unknowns.
+
+    ray (M,) int: the ray of each observation (one id = one pixel of one camera; its
+    observations must carry the same origin and direction). A refined ray keeps 4
+    unknowns, as a line has 4 degrees of freedom (spec §5.5): with U = (e1, e2, B) its
+    start frame, ``U ← U Rx(a) Ry(b)`` and its origin shifted across it,
+    ``A ← A + s1 e1 + s2 e2``. The residual's ``rays(extra)`` gives the rays (origins
+    (K, 3), unit directions (K, 3)) per distinct ray id in increasing order.
+    """
+    A, B, ray = np.asarray(origins, float), np.asarray(directions, float), np.asarray(ray)
+    if ray.shape != (len(A),) or not np.issubdtype(ray.dtype, np.integer):
+        raise SfmError("ray must give an integer ray id per observation (M,)")
+    ids, inv = np.unique(ray, return_inverse=True)
+    first = np.unique(inv, return_index=True)[1]
+    A0, U = A[first], frame_of(B[first])
+    if not (np.allclose(A, A0[inv], atol=1e-12) and np.allclose(B, B[first][inv], atol=1e-12)):
+        raise SfmError("observations of one ray id must share its origin and direction")
+    pairs = np.unique(np.column_stack([inv, view]), axis=0)
+    refined = np.bincount(pairs[:, 0], minlength=len(ids)) >= 2
+    slot = np.full(len(ids), -1)
+    slot[refined] = np.arange(refined.sum())
+    k = slot[inv]
+    cols = np.where(k[:, None] >= 0, 4 * k[:, None] + np.arange(4), -1)
+
+    def lines(xe):
+        p = np.zeros((len(ids), 4))
+        p[refined] = xe.reshape(-1, 4)
+        F = U @ rot_x(p[:, 0]) @ rot_y(p[:, 1])
+        return p, F, A0 + np.einsum("kij,kj->ki", U[:, :, :2], p[:, 2:])
+
+    def residual(y, xe):
+        p, F, Ao = lines(xe)
+        Et = np.transpose(F[inv][:, :, :2], (0, 2, 1))
+        w = y - Ao[inv]
+        Je = np.zeros((len(y), 2, 4))
+        dF = (U @ d_rot_x(p[:, 0]) @ rot_y(p[:, 1]), U @ rot_x(p[:, 0]) @ d_rot_y(p[:, 1]))
+        for j, D in enumerate(dF):
+            Je[:, :, j] = np.einsum("mji,mj->mi", D[inv][:, :, :2], w)
+        Je[:, :, 2:] = -Et @ U[inv][:, :, :2]
+        return np.einsum("mij,mj->mi", Et, w), Et, (Je, cols)
+
+    def rays(xe):
+        _, F, Ao = lines(xe)
+        return Ao, F[:, :, 2]
+
+    residual.rays = rays
+    return residual, 4 * int(refined.sum())
+
+
 def ray_point_ba(view, point, origins, directions, R, t, points, *, fix_scale: bool = False,
-                 loss: str = "linear", f_scale: float = 1.0, max_iter: int = 200,
-                 cancel=None) -> BundleResult:
-    """Ray–point bundle adjustment (spec §7.4), calibration fixed.
+                 ray=None, refine_rays: bool = False, loss: str = "linear",
+                 f_scale: float = 1.0, max_iter: int = 200, cancel=None) -> BundleResult:
+    """Ray–point bundle adjustment (spec §7.4), the calibration fixed or refined.
 
     view, point: (M,) int observation indices; origins, directions: (M, 3) the observed
     rays in their view's model frame (unit directions); R (V, 3, 3), t (V, 3): start poses
     (view frame → world, view 0 is kept); points (P, 3): start points, world frame;
-    fix_scale: hold ‖t_1‖ (two central cameras); loss, f_scale: scipy's robust loss and
-    its scale (target units); max_iter: residual evaluations at most.
+    fix_scale: hold ‖t_1‖ (two central cameras); ray (M,) int and refine_rays: refine
+    each ray seen from ≥ 2 views (:func:`refined_ray_residual`; the result's
+    ray_origins / ray_directions); loss, f_scale: scipy's robust loss and its scale
+    (target units); max_iter: residual evaluations at most.
     """
     view, point = check_observations(view, point, R, t, points)
     A, B = np.asarray(origins, float), np.asarray(directions, float)
     if A.shape != (len(view), 3) or B.shape != A.shape or not (np.isfinite(A).all()
                                                                 and np.isfinite(B).all()):
         raise SfmError("origins and directions must be finite (M, 3) arrays")
-    layout = PoseLayout(R, t, len(points), fix_scale)
-    return solve(layout, view, point, points, ray_point_residual(A, B), "ray-point",
+    residual, n_extra = ray_point_residual(A, B), 0
+    if refine_rays:
+        if ray is None:
+            raise SfmError("refine_rays needs the ray id of every observation")
+        residual, n_extra = refined_ray_residual(A, B, ray, view)
+    layout = PoseLayout(R, t, len(points), fix_scale, n_extra)
+    return solve(layout, view, point, points, residual, "ray-point",
                  loss=loss, f_scale=f_scale, max_iter=max_iter, cancel=cancel)

@@ -103,8 +103,8 @@ def reprojection_residual(origins, directions, oc: ObservationClusters, f: float
     p = f * L[:, :2] / L[:, 2:]
     ray_point = ray_point_residual(origins, directions)
 
-    def residual(y):
-        r, G = ray_point(y)
+    def residual(y, _extra=None):
+        r, G, _ = ray_point(y)
         r, G = r.copy(), G.copy()
         Y = np.einsum("mij,mj->mi", F, y[on] - O)
         z = Y[:, 2:]
@@ -113,7 +113,7 @@ def reprojection_residual(origins, directions, oc: ObservationClusters, f: float
         dq[:, 0, 0] = dq[:, 1, 1] = 1.0
         dq[:, :, 2] = -Y[:, :2] / z
         G[on] = (f / z)[:, :, None] * dq @ F
-        return r, G
+        return r, G, None
 
     return residual
 

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 from sfm_rays import perturbed, ray_scene
 
-from core.sfm.bundle import PoseLayout, d_rodrigues, ray_point_ba, ray_point_residual
+from core.sfm.bundle import (PoseLayout, d_rodrigues, ray_point_ba, ray_point_residual,
+                             refined_ray_residual)
 from core.sfm.errors import SfmError
 from core.geometry import rodrigues
 
@@ -94,3 +95,66 @@ def test_bad_input_is_refused():
         ray_point_ba(sc.view, sc.point, sc.origins, sc.directions, R, t, C, loss="l3")
     with pytest.raises(SfmError, match="2 views"):
         ray_point_ba(sc.view[:5], sc.point[:5], sc.origins[:5], sc.directions[:5], R[:1], t[:1], C)
+
+
+def _calibration_rays(sc, n_rays=6, seed=7):
+    """The scene's observations (fixed rays, ids 1000+) plus n_rays camera rays (ids 0..)
+    each seen from the 3 views at a point of its own, which the other two views see through
+    exact fixed rays. Returns observations, true lines (origins, directions), points."""
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(-0.2, 0.2, (n_rays, 3))
+    b = rng.normal(0, 0.15, (n_rays, 3)) + [0, 0, 1]
+    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    C = [sc.points]
+    view, point, A, B, ray = [sc.view], [sc.point], [sc.origins], [sc.directions], \
+        [1000 + np.arange(len(sc.view))]
+    nid, fixed = len(sc.points), 1000 + len(sc.view)
+    for k in range(n_rays):
+        for v in range(3):
+            X = sc.R[v] @ (a[k] + rng.uniform(9, 13) * b[k]) + sc.t[v]
+            C.append(X[None])
+            view.append([v]), point.append([nid]), A.append(a[k][None]), B.append(b[k][None])
+            ray.append([k])
+            for u in {0, 1, 2} - {v}:
+                y = (X - sc.t[u]) @ sc.R[u]
+                view.append([u]), point.append([nid]), A.append(np.zeros((1, 3)))
+                B.append((y / np.linalg.norm(y))[None]), ray.append([fixed])
+                fixed += 1
+            nid += 1
+    cat = np.concatenate
+    return (cat(view), cat(point), cat(A), cat(B), cat(ray)), (a, b), np.vstack(C)
+
+
+def test_refined_rays_jacobian_and_exact_recovery_of_perturbed_rays():
+    sc = ray_scene(("stereo", "stereo", "stereo"), n_points=20, seed=8)
+    (view, point, A, B, ray), (a, b), C = _calibration_rays(sc)
+    cal = ray < 1000
+    rng = np.random.default_rng(3)
+    dA, dB = rng.normal(0, 0.02, (len(a), 3)), rng.normal(0, 0.01, (len(a), 3))
+    A, B = A.copy(), B.copy()
+    A[cal] += dA[ray[cal]]
+    B[cal] = (B[cal] + dB[ray[cal]]) / np.linalg.norm(B[cal] + dB[ray[cal]], axis=1,
+                                                      keepdims=True)
+    R0, t0, _ = perturbed(sc, rot=0.01, trans=0.1, seed=4)
+    C0 = C + rng.normal(0, 0.1, C.shape)
+    res, n_extra = refined_ray_residual(A, B, ray, view)
+    assert n_extra == 4 * len(a)
+    layout = PoseLayout(R0, t0, len(C), False, n_extra)
+    x = layout.x0(C0) + rng.normal(0, 0.01, layout.n)
+    y, d_pose, d_point = layout.view_points(x, view, point)
+    r, G, extra = res(y, layout.extra(x))
+    J = layout.jacobian(view, point, G, d_pose, d_point, extra).toarray()
+    f = lambda z: res(layout.view_points(z, view, point)[0], layout.extra(z))[0].ravel()  # noqa: E731
+    Jn = np.column_stack([(f(x + e) - f(x - e)) / 2e-6 for e in np.eye(layout.n) * 1e-6])
+    assert np.abs(J - Jn).max() < 1e-6 * np.abs(Jn).max()
+    fixed = ray_point_ba(view, point, A, B, R0, t0, C0)
+    assert fixed.rms > 1e-3 and fixed.ray_origins is None
+    out = ray_point_ba(view, point, A, B, R0, t0, C0, ray=ray, refine_rays=True)
+    assert out.rms < 1e-9
+    assert np.abs(out.points - C).max() < 1e-6 and np.abs(out.t - sc.t).max() < 1e-6
+    d = out.ray_directions[:len(a)]
+    assert np.abs(np.abs(np.sum(d * b, axis=1)) - 1).max() < 1e-10
+    w = out.ray_origins[:len(a)] - a
+    assert np.linalg.norm(w - np.sum(w * b, axis=1, keepdims=True) * b, axis=1).max() < 1e-6
+    with pytest.raises(SfmError, match="ray id"):
+        ray_point_ba(view, point, A, B, R0, t0, C0, refine_rays=True)
