@@ -9,7 +9,7 @@ it:
 
 * ``"ray-point"``: :func:`core.sfm.bundle.ray_point_ba`;
 * ``"reprojection"``: :func:`core.sfm.reprojection_ba.reprojection_ba`, the rays of each
-  camera (views sharing one model object share it) clustered into central clusters;
+  camera (views with equal models share one) clustered into central clusters;
 * ``"both"``: both from the same linear start, side by side (experiment E8); the
   reconstruction keeps the re-projection result, the ray–point one is in ``bundles``;
 * ``"none"``: the linear reconstruction.
@@ -139,8 +139,31 @@ class Reconstruction:
         }
 
 
-def _adjust(models, obs, R, t, X, used, mode, scale_free, loss, f_scale, cancel, rep):
-    """Bundle adjustments of ``mode`` from the linear start: name → BundleResult."""
+def _same(a: CameraModel, b: CameraModel) -> bool:
+    if a is b:
+        return True
+    try:
+        return bool(a == b)
+    except (TypeError, ValueError):            # array fields without an elementwise bool
+        return False
+
+
+def camera_groups(models: Sequence[CameraModel]) -> np.ndarray:
+    """(V,) int: per view the first view with an equal model (views of one camera)."""
+    return np.array([next(k for k in range(v + 1) if _same(models[k], m))
+                     for v, m in enumerate(models)])
+
+
+def _ray_ids(models, view: np.ndarray, pixel: np.ndarray) -> np.ndarray:
+    """(M,) ray id per observation: one per pixel of one camera."""
+    cam = camera_groups(models)[view].astype(float)
+    return np.unique(np.column_stack([cam, pixel]), axis=0, return_inverse=True)[1].ravel()
+
+
+def _adjust(models, obs, R, t, X, used, mode, scale_free, loss, f_scale, cancel, rep,
+            ray=None):
+    """Bundle adjustments of ``mode`` from the linear start: name → BundleResult; ray (M,)
+    ray ids to refine the rays in the ray–point BA, or None."""
     views = np.flatnonzero(np.isfinite(R).all((1, 2)))
     vmap = np.full(len(R), -1)
     vmap[views] = np.arange(len(views))
@@ -153,24 +176,26 @@ def _adjust(models, obs, R, t, X, used, mode, scale_free, loss, f_scale, cancel,
     opts = dict(loss=loss, f_scale=f_scale, cancel=cancel)
     out = {}
     if mode in ("ray-point", "both"):
-        out["ray-point"] = ray_point_ba(*args, fix_scale=True, **opts)
+        out["ray-point"] = ray_point_ba(*args, fix_scale=True, refine_rays=ray is not None,
+                                        ray=None if ray is None else ray[rows], **opts)
         rep.step("ray-point bundle adjustment")
     if mode in ("reprojection", "both"):
-        first = {id(models[u]): k for k, u in reversed(list(enumerate(views)))}
-        groups = np.array([first[id(models[u])] for u in views])
-        oc = cluster_views(v, obs.A[rows], obs.B[rows], groups)
+        oc = cluster_views(v, obs.A[rows], obs.B[rows], camera_groups(models)[views])
         out["reprojection"] = reprojection_ba(*args, clusters=oc, fix_scale=scale_free, **opts)
         rep.step("re-projection bundle adjustment")
     return out, views, keep
 
 
 def reconstruct(models: Sequence[CameraModel], tracks: Tracks, *, ba: str = "ray-point",
-                loss: str = "linear", f_scale: float = 1.0, seed: int = 0, progress=None,
-                cancel=None) -> Reconstruction:
+                loss: str = "linear", f_scale: float = 1.0, refine_rays: bool = False,
+                seed: int = 0, progress=None, cancel=None) -> Reconstruction:
     """Reconstruct the scene and the views' poses from matched observations (module
     docstring). models: one calibrated model per view (views may share one); tracks:
     the matches; ba: one of :data:`BA_MODES`; loss, f_scale: the BAs' robust loss and
-    its scale; seed: RANSAC's. Raises SfmError on bad input or too few matches.
+    its scale; refine_rays: the ray–point BA refines every ray (a pixel of one camera:
+    views with equal models) seen from two views or more (``bundles["ray-point"]``
+    .ray_origins, .ray_directions);
+    seed: RANSAC's. Raises SfmError on bad input or too few matches.
     """
     if ba not in BA_MODES:
         raise SfmError(f"unknown bundle adjustment {ba!r}; known: {', '.join(BA_MODES)}")
@@ -191,8 +216,9 @@ def reconstruct(models: Sequence[CameraModel], tracks: Tracks, *, ba: str = "ray
         raise SfmError("fewer than 6 points could be triangulated")
     bundles, Rf, tf, Xf, adjusted = {}, R.copy(), t.copy(), X.copy(), None
     if n_ba:
+        ray = _ray_ids(models, tracks.view, tracks.pixel) if refine_rays else None
         bundles, views, keep = _adjust(models, obs, R, t, X, used, ba, not scale_known,
-                                       loss, f_scale, cancel, rep)
+                                       loss, f_scale, cancel, rep, ray)
         final = bundles["reprojection" if ba != "ray-point" else "ray-point"]
         Rf[views], tf[views], Xf[keep] = final.R, final.t, final.points
         adjusted = np.isin(np.arange(len(X)), keep)

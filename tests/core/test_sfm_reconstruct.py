@@ -135,3 +135,18 @@ def test_plane_motions_hold_the_true_motion_and_reject_a_non_planar_scene():
     assert min(np.abs(c.R - sc.R[1]).max() + np.linalg.norm(c.t - u) for c in cands) < 1e-5
     rays = [a for v in (0, 1) for a in sc.models[v].unproject(sc.pixels[v][both])]
     assert plane_motions(*rays) == []
+
+
+def test_refine_rays_in_the_pipeline():
+    """Plumbing: one ray per pixel of one model object; without pixels shared by two views
+    nothing is refined and the result is the calibration-fixed one."""
+    sc = sfm_scene(("stereo", "fisheye", "fisheye"), scene="house", n_points=50, seed=6)
+    tr = _tracks(sc)
+    assert sc.models[1] == sc.models[2]
+    rec = reconstruct(sc.models, tr, ba="ray-point", refine_rays=True)
+    plain = reconstruct(sc.models, tr, ba="ray-point")
+    b = rec.bundles["ray-point"]
+    cams = np.minimum(tr.view, 1)[rec.used]
+    assert len(b.ray_origins) == len(np.unique(np.column_stack([cams, tr.pixel[rec.used]]),
+                                               axis=0))
+    assert b.rms < 1e-8 and np.abs(rec.points - plain.points).max() < 1e-9
