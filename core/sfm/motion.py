@@ -31,9 +31,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
-from core.geometry import skew
+from core.geometry import rodrigues
+
 
 from .errors import SfmError
 from .ransac import ransac
@@ -135,25 +135,37 @@ def angular_residuals(R, t, o1, d1, o2, d2) -> np.ndarray:
     return np.where(ok, gap / np.where(ok, 0.5 * (l1 + l2), 1.0), np.inf)
 
 
-def _signed_residuals(R, t, o1, d1, o2, d2) -> np.ndarray:
-    """(N,) signed ray–ray distance along d1 × R d2 over the mean depth (smooth)."""
-    O2, D2, den, l1, l2 = _closest(R, t, o1, d1, o2, d2)
+def _signed_batch(Rs, ts, o1, d1, o2, d2) -> np.ndarray:
+    """(K, N) signed ray–ray distances along d1 × R d2 over the mean depth, for K poses
+    Rs (K, 3, 3), ts (K, 3) at once (smooth in the pose)."""
+    O2 = np.einsum("kij,nj->kni", Rs, o2) + ts[:, None]
+    D2 = np.einsum("kij,nj->kni", Rs, d2)
+    w = O2 - o1
+    c = np.einsum("nj,knj->kn", d1, D2)
+    a, b = np.einsum("knj,nj->kn", w, d1), np.einsum("knj,knj->kn", w, D2)
+    den = np.maximum(1.0 - c * c, 1e-12)
+    depth = 0.5 * (np.abs(a - c * b) + np.abs(c * a - b)) / den
     n = np.cross(d1, D2)
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-    depth = np.nan_to_num(0.5 * (np.abs(l1) + np.abs(l2)), nan=1.0, posinf=1.0)
-    return np.einsum("ij,ij->i", O2 - o1, n) / np.maximum(depth, 1e-9)
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    return np.einsum("knj,knj->kn", w, n) / np.maximum(depth, 1e-9)
 
 
-def refine(R, t, o1, d1, o2, d2, max_nfev: int | None = None, tol: float = 1e-14):
-    """(R, t) refined by least squares on the signed ray–ray residual (for central pairs the
-    cost does not depend on |t|, which the caller normalises);
-    max_nfev, tol: scipy's evaluation budget and tolerances (a quick refinement of samples)."""
-    def fun(v):
-        return _signed_residuals(Rotation.from_rotvec(v[:3]).as_matrix() @ R, t + v[3:],
-                                 o1, d1, o2, d2)
-    sol = least_squares(fun, np.zeros(6), x_scale="jac", xtol=tol, ftol=tol, gtol=tol,
+def refine(R, t, o1, d1, o2, d2, max_nfev: int = 50, tol: float = 1e-10):
+    """(R, t) refined by Levenberg–Marquardt on the signed ray–ray residual (increments: a
+    rotation vector and a translation; the Jacobian by batched forward differences). For
+    central pairs the cost does not depend on |t|, which the caller normalises."""
+    step = 1e-7 * np.vstack([np.zeros(6), np.eye(6)])
+
+    def residuals(V):
+        return _signed_batch(rodrigues(V[:, :3]) @ R, t + V[:, 3:], o1, d1, o2, d2)
+
+    def jac(v):
+        r = residuals(v + step)
+        return ((r[1:] - r[0]) / 1e-7).T
+
+    sol = least_squares(lambda v: residuals(v[None])[0], np.zeros(6), jac=jac, method="lm", xtol=tol, ftol=tol, gtol=tol,
                         max_nfev=max_nfev)
-    return Rotation.from_rotvec(sol.x[:3]).as_matrix() @ R, t + sol.x[3:]
+    return rodrigues(sol.x[:3]) @ R, t + sol.x[3:]
 
 
 # --- solvers (conditioned frames) --------------------------------------------------------------
@@ -164,18 +176,22 @@ def _linear(A: np.ndarray, *rays):
     R, t, quality = extract(Vt[-1])
     if quality < 0.5:
         raise SfmError("the null vector of the generalised system holds no rotation")
-    return [refine(R, t, *rays, max_nfev=60, tol=1e-12) if rays else (R, t)]
+    return [refine(R, t, *rays) if rays else (R, t)]
 
 
-def _essential(o1, d1, o2, d2):
+def _essential(o1, d1, o2, d2, refined: bool = False):
     """[(R, t)] of the 8-point essential matrix on directions, |t| = 1, the decomposition
-    with the most rays of positive depth on both half-rays (origins at the centres)."""
+    with the most rays of positive depth on both half-rays (origins at the centres);
+    refined: then refined on the ray–ray residual."""
     M = (d1[:, :, None] * d2[:, None, :]).reshape(len(d1), 9)
     E = np.linalg.svd(M)[2][-1].reshape(3, 3)
     Ra, Rb, tc = cv2.decomposeEssentialMat(E)
     cands = [(Rk, s * tc.ravel()) for Rk in (Ra, Rb) for s in (1.0, -1.0)]
     front = [np.isfinite(angular_residuals(Rk, tk, o1, d1, o2, d2)).sum() for Rk, tk in cands]
-    return [cands[int(np.argmax(front))]]
+    R, t = cands[int(np.argmax(front))]
+    if refined:
+        R, t = refine(R, t, o1, d1, o2, d2)
+    return [(R, t / np.linalg.norm(t))]
 
 
 def _t_system(R, o1, d1, o2, d2):
@@ -201,7 +217,7 @@ def _central_approx(o1, d1, o2, d2):
     refined on the ray–ray residual."""
     (R, _), = _essential(np.zeros_like(o1), d1, np.zeros_like(o2), d2)
     t = translation_with_scale(R, o1, d1, o2, d2)
-    return [refine(R, t, o1, d1, o2, d2, max_nfev=60, tol=1e-12) if len(o1) > 8 else (R, t)]
+    return [refine(R, t, o1, d1, o2, d2) if len(o1) > 8 else (R, t)]
 
 
 # --- conditioning and the decision ------------------------------------------------------------
@@ -268,30 +284,36 @@ def relative_motion(o1, d1, o2, d2, *, central=(None, None), ransac=True, thresh
     A = generalized_system(p1, d1, p2, d2, method)
     name, k = _choose(generalized_system(p1, d1, p2, d2, "17"), cen1 and cen2, method)
     size = {"17": 17, "26": 26}.get(name, 8)
+    if name == "essential":
+        _check_rotation(d1, d2, DEFAULT_THRESHOLD if threshold is None else float(threshold))
     if len(o1) < size:
         raise SfmError(f"relative motion ({name}): {len(o1)} matched rays, at least {size} needed")
-    fit = {"essential": lambda i: _essential(p1[i], d1[i], p2[i], d2[i]),
+    fit = {"essential": lambda i: _essential(p1[i], d1[i], p2[i], d2[i], refined=len(i) > 8),
            "central-approx": lambda i: _central_approx(p1[i], d1[i], p2[i], d2[i])
            }.get(name, lambda i: _linear(A[i], *((p1[i], d1[i], p2[i], d2[i]) if len(i) > size
                                                   else ())))
     res = lambda m: angular_residuals(*m, p1, d1, p2, d2)     # noqa: E731
     try:
-        (R, t), inl = _robust(len(p1), size, fit, res, threshold, seed, max_iters, ransac)
+        (R, t), inl, th = _robust(len(p1), size, fit, res, threshold, seed, max_iters, ransac)
     except SfmError:
         if name not in ("17", "26"):
             raise
-        inl = np.zeros(len(p1), bool)
+        inl, th = np.zeros(len(p1), bool), np.inf
     if name in ("17", "26") and inl.mean() < 0.5:     # noise swamps the linear solver?
         fit = lambda i: _central_approx(p1[i], d1[i], p2[i], d2[i])      # noqa: E731
         try:
-            (R2, t2), inl2 = _robust(len(p1), 8, fit, res, threshold, seed, max_iters, ransac)
+            (R2, t2), inl2, th2 = _robust(len(p1), 8, fit, res, threshold, seed, max_iters,
+                                          ransac)
         except SfmError:
             if not inl.any():
                 raise
         else:
             if inl2.sum() > inl.sum():
-                (R, t), inl, name = (R2, t2), inl2, "central-approx"
+                (R, t), inl, th, name = (R2, t2), inl2, th2, "central-approx"
     R, t = refine(R, t, p1[inl], d1[inl], p2[inl], d2[inl])
+    final = res((R, t)) < th
+    if final.sum() >= inl.sum():
+        inl = final
     exact = bool(np.median(res((R, t))[inl]) <= 1e-8)
     base = scale * t if name != "essential" else t / np.linalg.norm(t)
     inliers = np.zeros(len(valid), bool)
@@ -304,9 +326,10 @@ def relative_motion(o1, d1, o2, d2, *, central=(None, None), ransac=True, thresh
 
 
 def _robust(n, size, fit, res, threshold, seed, max_iters, robust):
-    """((R, t), inliers (n,) bool): RANSAC (module docstring) or one fit on every row."""
+    """((R, t), inliers (n,) bool, final threshold): RANSAC (module docstring) or one fit on
+    every row (threshold inf)."""
     if not robust:
-        return fit(np.arange(n))[0], np.ones(n, bool)
+        return fit(np.arange(n))[0], np.ones(n, bool), np.inf
     th = DEFAULT_THRESHOLD if threshold is None else float(threshold)
     if not (np.isfinite(th) and th > 0):
         raise SfmError(f"relative motion: the threshold must be > 0 rad, got {threshold}")
@@ -328,7 +351,7 @@ def _robust(n, size, fit, res, threshold, seed, max_iters, robust):
         model, inl = (m2, inl2) if inl2.sum() >= min(keep.sum(), inl.sum()) else (model, keep)
     if inl.sum() <= size:
         raise SfmError(f"relative motion: only {int(inl.sum())} inliers, more than {size} needed")
-    return model, inl
+    return model, inl, th
 
 
 def _scale_uncertainty(R, t, o1, d1, o2, d2) -> float:
@@ -344,8 +367,17 @@ def _scale_uncertainty(R, t, o1, d1, o2, d2) -> float:
     return float(np.sqrt(max(u @ cov @ u, 0.0)) / max(np.linalg.norm(t), 1e-300))
 
 
+def _check_rotation(d1, d2, threshold) -> None:
+    """SfmError when ≥ ``PURE_ROTATION`` of the directions fit a pure rotation within half
+    the threshold (rad): between central cameras the translation is then undetermined."""
+    ang = np.linalg.norm(d1 - d2 @ project_so3(d1.T @ d2).T, axis=1)
+    if np.mean(ang <= 0.5 * threshold) >= PURE_ROTATION:
+        raise SfmError("relative motion: the rays fit a pure rotation; the translation "
+                       "between the central cameras is not determined")
+
+
 def _warnings(name, k, R, t, p1, d1, p2, d2, inl, both_central) -> tuple[str, ...]:
-    """Degeneracy report; SfmError for a pure rotation between central cameras."""
+    """Degeneracy report (warning strings)."""
     out = []
     if name == "central-approx":
         out.append(f"the 17-point system has nullity {k} on these rays (or noise swamps it): "
@@ -357,13 +389,6 @@ def _warnings(name, k, R, t, p1, d1, p2, d2, inl, both_central) -> tuple[str, ..
                        "the cameras are nearly central for this scene")
     if both_central:
         out.append("both cameras central: the translation's scale is unknown (|baseline| = 1)")
-        U, _, Vt = np.linalg.svd(d1[inl].T @ d2[inl])
-        Rr = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-        ang = np.linalg.norm(d1[inl] - d2[inl] @ Rr.T, axis=1)
-        r = angular_residuals(R, t, p1[inl], d1[inl], p2[inl], d2[inl])
-        if np.mean(ang <= 3 * np.maximum(np.median(r[np.isfinite(r)]), 1e-9)) >= PURE_ROTATION:
-            raise SfmError("relative motion: the rays fit a pure rotation; the translation "
-                           "between the central cameras is not determined")
     if inl.mean() < 0.5:
         out.append(f"only {inl.sum()} of {len(inl)} matches are inliers")
     return tuple(out)
