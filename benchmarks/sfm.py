@@ -25,8 +25,8 @@ Prints markdown tables:
   planarity (% of the board's size) and the orthogonality of its rows and columns
   (degrees).
 
-Errors follow spec §7.5: both point sets scaled to unit sum of squared distances to
-their centroid; relative distance errors over all point pairs.
+Errors follow spec §7.5 (:mod:`core.sfm.evaluate`): both point sets scaled to unit sum of
+squared distances to their centroid; relative distance errors over all point pairs.
 """
 from __future__ import annotations
 
@@ -38,6 +38,7 @@ import cv2
 import numpy as np
 
 from core.sfm.bundle import ray_point_ba
+from core.sfm.evaluate import orthogonality, planarity, relative_distance_error, scene_size
 from core.sfm.reconstruct import Tracks, reconstruct
 from core.sfm.reprojection_ba import reprojection_ba
 from core.sim.sfm_scenes import sfm_scene
@@ -59,51 +60,22 @@ METHODS = ("linear", "ray-point", "reprojection")
 OPTIMA = ("ray-point from truth", "reprojection from truth")
 
 
-# --- evaluation (spec §7.5) --------------------------------------------------------------------
-def normalised(P: np.ndarray) -> np.ndarray:
-    """Points (N, 3) centred and scaled to unit sum of squared distances to the centroid."""
-    Q = P - P.mean(0)
-    return Q / np.sqrt(np.sum(Q ** 2))
+# --- evaluation (spec §7.5, core.sfm.evaluate) -------------------------------------------------
+def wall_planarity(P: np.ndarray, planes: np.ndarray) -> float:
+    """Mean over the labelled planes (≥ 4 points) of their plane-fit residual, % of the
+    scene size."""
+    size = scene_size(P)
+    return float(np.mean([planarity(P[planes == k], size) for k in _walls(planes)]))
 
 
-def distance_error(P: np.ndarray, T: np.ndarray) -> float:
-    """Mean relative distance error (%) of points P against T (N, 3), both normalised."""
-    i, j = np.triu_indices(len(P), 1)
-    dP = np.linalg.norm(normalised(P)[i] - normalised(P)[j], axis=1)
-    dT = np.linalg.norm(normalised(T)[i] - normalised(T)[j], axis=1)
-    return 100.0 * float(np.mean(np.abs(dP - dT) / dT))
+def wall_orthogonality(P: np.ndarray, planes: np.ndarray, perpendicular) -> float:
+    """Mean |angle − 90°| (degrees) of the perpendicular plane pairs (both ≥ 4 points)."""
+    walls = set(_walls(planes))
+    return orthogonality(P, planes, [(a, b) for a, b in perpendicular if {a, b} <= walls])
 
 
-def plane_fit(P: np.ndarray) -> tuple[np.ndarray, float]:
-    """(unit normal (3,), mean absolute residual) of the least-squares plane of P (N, 3)."""
-    Q = P - P.mean(0)
-    n = np.linalg.svd(Q)[2][-1]
-    return n, float(np.mean(np.abs(Q @ n)))
-
-
-def scene_size(P: np.ndarray) -> float:
-    return float(np.sqrt(((P[:, None] - P[None]) ** 2).sum(-1)).max())
-
-
-def _fits(P: np.ndarray, planes: np.ndarray) -> dict:
-    """Plane label → plane fit of its points, for the labels with ≥ 4 points."""
-    return {k: plane_fit(P[planes == k]) for k in np.unique(planes[planes >= 0])
-            if (planes == k).sum() >= 4}
-
-
-def planarity(P: np.ndarray, planes: np.ndarray) -> float:
-    """Mean over the labelled planes of their plane-fit residual, % of the scene size."""
-    res = [r for _, r in _fits(P, planes).values()]
-    return 100.0 * float(np.mean(res)) / scene_size(P)
-
-
-def orthogonality(P: np.ndarray, planes: np.ndarray, perpendicular) -> float:
-    """Mean |angle − 90°| (degrees) between the normals of the perpendicular plane pairs
-    (those whose planes both have ≥ 4 points)."""
-    n = {k: f[0] for k, f in _fits(P, planes).items()}
-    ang = [np.degrees(np.arccos(min(1.0, abs(float(n[a] @ n[b])))))
-           for a, b in perpendicular if a in n and b in n]
-    return float(np.mean(np.abs(90.0 - np.array(ang))))
+def _walls(planes: np.ndarray) -> list[int]:
+    return [int(k) for k in np.unique(planes[planes >= 0]) if (planes == k).sum() >= 4]
 
 
 def tracks_of(sc) -> Tracks:
@@ -132,10 +104,11 @@ def e8_case(cams, seeds: int, noise: float) -> dict:
             ok = np.isfinite(P).all(1)
             b = optimum.get(m) or rec.bundles.get(m)
             out[m]["it"].append(b.iterations if b is not None else 0)
-            out[m]["err"].append(distance_error(P[ok], T[ok]))
-            out[m]["plan"].append(planarity(P[ok], labels[ok]) - planarity(T[ok], labels[ok]))
-            out[m]["orth"].append(orthogonality(P[ok], labels[ok], sc.perpendicular)
-                                  - orthogonality(T[ok], labels[ok], sc.perpendicular))
+            out[m]["err"].append(relative_distance_error(P[ok], T[ok]))
+            out[m]["plan"].append(wall_planarity(P[ok], labels[ok])
+                                  - wall_planarity(T[ok], labels[ok]))
+            out[m]["orth"].append(wall_orthogonality(P[ok], labels[ok], sc.perpendicular)
+                                  - wall_orthogonality(T[ok], labels[ok], sc.perpendicular))
     return out
 
 
@@ -231,13 +204,14 @@ def section_opencv(seeds: int, noise: float, repeats: int = 5) -> None:
         tr, both = common_tracks(sc)
         T = sc.points[both]
         X, t_cv = _timed(lambda: opencv_points(sc.models, sc.pixels[:, both]), repeats)
-        rows["OpenCV"]["err"].append(distance_error(X, T))
+        rows["OpenCV"]["err"].append(relative_distance_error(X, T))
         rows["OpenCV"]["t"].append(t_cv)
         for k, ba in (("linear", "none"), ("ray-point", "ray-point"),
                       ("reprojection", "reprojection")):
             rec, t = _timed(lambda: reconstruct(sc.models, tr, ba=ba, seed=seed), repeats)
             ok = np.isfinite(rec.points).all(1)
-            rows[k]["err"].append(distance_error(rec.points[ok], sc.points[rec.point_ids][ok]))
+            rows[k]["err"].append(relative_distance_error(rec.points[ok],
+                                                          sc.points[rec.point_ids][ok]))
             rows[k]["t"].append(t / t_cv)
     print("| pipeline | error % (mean) | error % (max) | time / OpenCV's (median) |")
     print("|---|---|---|---|")
@@ -290,8 +264,7 @@ def real_group(ms, model_name: str, views) -> dict:
         Pm = rec.points_of(m)
         ok = np.isfinite(Pm).all(1)
         Pm, Qm = Pm[ok], Q[ok]
-        out[m] = (distance_error(Pm, Qm), 100 * plane_fit(Pm)[1] / scene_size(Pm),
-                  board_orthogonality(Pm, Qm),
+        out[m] = (relative_distance_error(Pm, Qm), planarity(Pm), board_orthogonality(Pm, Qm),
                   rec.bundles[m].iterations if m in rec.bundles else 0)
     return out
 

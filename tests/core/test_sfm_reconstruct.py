@@ -115,7 +115,7 @@ def test_planar_scene_central_views_five_point_and_ambiguity_warning():
     tr = _wall(sc)
     two = np.isin(tr.view, [0, 1])
     rec2 = reconstruct(sc.models[:2], Tracks(tr.view[two], tr.point[two], tr.pixel[two]))
-    assert rec2.motion.method in ("five-point", "plane")
+    assert rec2.bundles["ray-point"].rms < 1e-8           # an exact motion, either branch
     assert any("coplanar" in w for w in rec2.warnings)
     rec3 = reconstruct(sc.models, tr, ba="ray-point")        # a third view: one solution
     assert not any("coplanar" in w for w in rec3.warnings)
