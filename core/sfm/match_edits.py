@@ -18,13 +18,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from core.errors import RaycalError
+from core.sfm.errors import SfmError
 
 AUTO, OUTLIER, MANUAL = 0, 1, 2
 STATUS_NAMES = {AUTO: "auto", OUTLIER: "outlier", MANUAL: "manual"}
 
 
-class MatchEditError(RaycalError):
+class MatchEditError(SfmError):
     """An edit the matches refuse (an index out of range, a non-finite pixel)."""
 
 

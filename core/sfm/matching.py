@@ -7,8 +7,11 @@
 SIFT features are matched by :func:`core.epipolar.matching.match_sift` (Lowe's ratio test
 both ways, mutual best only). Each match becomes a pair of rays (``unproject`` of both
 models); :func:`core.sfm.motion.relative_motion` estimates the motion in RANSAC
-(``X1 = R X2 + t``), and a match is kept when its rays nearly meet under that motion:
-its residual (:func:`ray_residuals`, pixels) is at most ``threshold_px``. Matches whose
+(``X1 = R X2 + t``; inlier bound ``RANSAC_SLACK`` × ``threshold_px`` × the median
+:func:`pixel_angle`) and is refitted on its inliers without RANSAC; a match is kept when
+its rays nearly meet under that motion: its residual (:func:`ray_residuals`, pixels) is
+at most ``threshold_px``. The motion is refitted on the kept matches and the matches
+re-flagged until the kept set no longer changes (at most ``REFITS`` fits). Matches whose
 pixel has no ray are outliers with an infinite residual.
 """
 from __future__ import annotations
@@ -17,12 +20,15 @@ import numpy as np
 
 from core.epipolar.matching import match_sift
 from core.jobs import Reporter
+from core.sfm.errors import SfmError
 from core.sfm.match_edits import AUTO, OUTLIER, PairMatches
 from core.sfm.motion import relative_motion
 
 #: a match is kept when its residual is at most this many pixels (default of the filter)
 THRESHOLD_PX = 2.0
 MIN_MATCHES = 8
+REFITS = 5        # refits of the motion on the kept matches at most
+RANSAC_SLACK = 2  # RANSAC's angular bound: this many times threshold_px × the pixel angle
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -89,7 +95,8 @@ def ray_residuals(model1, model2, px1, px2, R, t) -> np.ndarray:
 def filter_matches(model1, model2, px1, px2, *, views=(0, 1), threshold_px: float = THRESHOLD_PX,
                    seed: int = 0):
     """(PairMatches, RelativeMotion): matches px1 (N, 2) ↔ px2 (N, 2) of ``views`` flagged
-    AUTO (residual ≤ threshold_px) or OUTLIER, and the RANSAC motion (X1 = R X2 + t).
+    AUTO (residual ≤ threshold_px) or OUTLIER, and the motion (X1 = R X2 + t) last fitted
+    (its ``inliers`` refer to the rows it was fitted on; the flags are the matches' status).
 
     Raises ``core.sfm.errors.SfmError`` (from the motion) when fewer than the motion needs
     have rays, or no motion is found."""
@@ -98,9 +105,22 @@ def filter_matches(model1, model2, px1, px2, *, views=(0, 1), threshold_px: floa
     o1, d1 = model1.unproject(px1)
     o2, d2 = model2.unproject(px2)
     ok = np.isfinite(o1).all(1) & np.isfinite(d1).all(1) & np.isfinite(o2).all(1) & np.isfinite(d2).all(1)
-    motion = relative_motion(o1[ok], d1[ok], o2[ok], d2[ok], ransac=True, seed=seed)
+    ifov = np.nanmedian(np.concatenate([pixel_angle(model1, px1[ok]), pixel_angle(model2, px2[ok])]))
+    bound = RANSAC_SLACK * threshold_px * float(ifov) if np.isfinite(ifov) and ifov > 0 else None
+    motion = relative_motion(o1[ok], d1[ok], o2[ok], d2[ok], ransac=True, seed=seed, threshold=bound)
+    keep = np.zeros(len(px1), bool)
+    keep[np.flatnonzero(ok)[motion.inliers]] = True
     res = np.full(len(px1), np.inf)
-    res[ok] = ray_residuals(model1, model2, px1[ok], px2[ok], motion.R, motion.t)
+    for _ in range(REFITS):     # the motion of every kept match, until the kept set is stable
+        if keep.sum() >= MIN_MATCHES:
+            try:
+                motion = relative_motion(o1[keep], d1[keep], o2[keep], d2[keep], ransac=False)
+            except SfmError:
+                pass                 # keep the last motion
+        res[ok] = ray_residuals(model1, model2, px1[ok], px2[ok], motion.R, motion.t)
+        if np.array_equal(res <= threshold_px, keep):
+            break
+        keep = res <= threshold_px
     status = np.where(res <= threshold_px, AUTO, OUTLIER).astype(np.int8)
     return PairMatches.from_pixels(views, px1, px2, status, res), motion
 

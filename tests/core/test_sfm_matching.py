@@ -59,16 +59,17 @@ def test_points_behind_a_camera_and_pixels_without_rays_are_infinite():
     assert np.isinf(res[0])
 
 
-@pytest.mark.parametrize("types", [("pinhole", "pinhole"), ("pinhole", "fisheye")])
-def test_filter_keeps_the_true_matches_and_rejects_the_outliers(types):
-    c1, c2, p1, p2 = pair(*types, n=200)
-    rng = np.random.default_rng(7)
+@pytest.mark.parametrize("types", [("pinhole", "pinhole"), ("pinhole", "fisheye"), ("stereo", "pinhole")])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_filter_keeps_the_true_matches_and_rejects_the_outliers(types, seed):
+    c1, c2, p1, p2 = pair(*types, n=200, seed=seed)
+    rng = np.random.default_rng(7 + seed)
     bad = rng.choice(len(p2), 50, replace=False)
     p2 = p2.copy()
     w, h = c2.image_size
     p2[bad] = rng.uniform([0, 0], [w - 1, h - 1], size=(50, 2))
     p1 = p1 + rng.normal(scale=0.3, size=p1.shape)           # pixel noise, graceful
-    m, motion = filter_matches(c1, c2, p1, p2, views=(3, 5), seed=1)
+    m, motion = filter_matches(c1, c2, p1, p2, views=(3, 5), seed=seed)
     truth = np.ones(len(p1), bool)
     truth[bad] = False
     assert m.views == (3, 5) and len(m) == len(p1)
@@ -78,6 +79,8 @@ def test_filter_keeps_the_true_matches_and_rejects_the_outliers(types):
     assert ang < 0.5
     cos = motion.t @ MOTION_T / np.linalg.norm(motion.t) / np.linalg.norm(MOTION_T)
     assert cos > 0.99
+    if motion.scale_known:                                   # a non-central camera: metric
+        assert np.linalg.norm(motion.t) == pytest.approx(np.linalg.norm(MOTION_T), rel=0.05)
 
 
 def test_tracks_join_the_matches_of_three_views_and_drop_conflicts():
