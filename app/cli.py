@@ -16,7 +16,7 @@ from app import __version__
 # Sub-command modules, in the order of the pipeline. Importing them must not import Qt.
 COMMANDS = (
     "gui", "simulate", "detect", "import_matches", "calibrate", "compare", "export",
-    "undistort", "epipolar", "selfcal",
+    "undistort", "epipolar", "selfcal", "sfm",
 )
 
 

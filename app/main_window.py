@@ -43,12 +43,13 @@ from app.steps.mixed import MixedPage
 from app.steps.perspective import PerspectivePage
 from app.steps.radial import RadialPage
 from app.steps.review import ReviewPage
+from app.steps.sfm.view import SfmPage
 from app.welcome import WelcomePage
 from core.io.session import SessionError
 
 STEP_ICONS = {"images": "images", "review": "review", "chaining": "chain",
               "comparison": "compare", "perspective": "perspective", "export": "export",
-              "mixed": "mixed", "radial": "radial", "diagnostics": "diagnostics"}
+              "mixed": "mixed", "radial": "radial", "diagnostics": "diagnostics", "sfm": "sfm"}
 
 
 def load_style(app: QApplication) -> None:
@@ -79,7 +80,7 @@ class MainWindow(QMainWindow):
         ctx = Context(self.state, self.runner, self.info, self.error, self.go_to)
         self.pages = [ImagesPage(ctx, self.cache), ReviewPage(ctx, self.cache), ChainingPage(ctx),
                       ComparisonPage(ctx, self.cache), DiagnosticsPage(ctx),
-                      RadialPage(ctx), PerspectivePage(ctx, self.cache),
+                      RadialPage(ctx), SfmPage(ctx), PerspectivePage(ctx, self.cache),
                       ExportPage(ctx, self.cache), MixedPage(ctx)]
         self.page = {p.key: p for p in self.pages}
         self.page["diagnostics"].presenter.open_image.connect(self.page["review"].show_image)

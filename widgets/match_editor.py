@@ -32,6 +32,7 @@ SELECTED_RGB = (80, 170, 255)
 PENDING_RGB = (255, 255, 255)
 GAP = 0.04        # space between the images, fraction of image a's width
 MAX_LABELS = 400  # matches numbered when there are at most this many
+LINE_ALPHA = 110  # opacity (0–255) of the lines joining unselected matches
 
 
 class _Points(pg.ScatterPlotItem):
@@ -121,7 +122,8 @@ class MatchEditor(pg.GraphicsLayoutWidget):
         self.items = [pg.ImageItem(axisOrder="row-major"), pg.ImageItem(axisOrder="row-major")]
         for it in self.items:
             self.vb.addItem(it)
-        self.lines = {k: pg.PlotCurveItem(pen=pg.mkPen(rgb, width=1.2)) for k, rgb in STATUS_RGB.items()}
+        self.lines = {k: pg.PlotCurveItem(pen=pg.mkPen(*rgb, LINE_ALPHA, width=1.2))
+                      for k, rgb in STATUS_RGB.items()}
         self.lines["selected"] = pg.PlotCurveItem(pen=pg.mkPen(SELECTED_RGB, width=2.5))
         for it in self.lines.values():
             self.vb.addItem(it)

@@ -1,0 +1,90 @@
+"""The work of structure from motion shared by the step and ``raycal sfm`` (no Qt, no CLI):
+cameras from files, matching every pair of images, the poses and report documents.
+
+    model, what = load_camera("S.raycal")          # or a model JSON / YAML / cameras.txt
+    pairs = match_all(images, models, ratio=0.75, threshold=2.0, seed=0)
+    poses = poses_dict(rec, models); report = sfm_report(rec, models, tracks, pairs)
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from app.steps.sfm.figures import reprojection_px
+from core.errors import RaycalError
+
+
+class CameraFileError(RaycalError):
+    """A camera file that cannot be used: missing, malformed, or a session without a model."""
+
+
+def load_camera(path) -> tuple[object, str]:
+    """(CameraModel, "name: what") of a session folder (its model in use, or its only
+    calibration) or a model file; CameraFileError with the reason otherwise."""
+    from core.calib.result import Calibration
+    from core.io.model_io import load_model
+    from core.io.session import SESSION_FILE, load_session
+
+    p = Path(path)
+    if p.is_dir() or p.name == SESSION_FILE:
+        folder = p.parent if p.name == SESSION_FILE else p
+        session = load_session(folder)
+        cals = session.calibrations
+        name = session.chosen if session.chosen in cals else (next(iter(cals)) if len(cals) == 1
+                                                               else None)
+        if name is None:
+            why = "no calibration" if not cals else "several calibrations and none in use"
+            raise CameraFileError(f"session {folder} has {why}")
+        try:
+            return Calibration.from_dict(cals[name]).model, f"{folder.name}: {name}"
+        except (RaycalError, KeyError, TypeError, ValueError, AttributeError, IndexError) as e:
+            raise CameraFileError(f"calibration {name!r} of {folder} cannot be read: {e}") from None
+    model = load_model(p)
+    return model, f"{p.name}: {model.name}"
+
+
+def match_all(images, models, ratio, threshold, seed, progress=None, cancel=None):
+    """PairMatches of every pair of images (i < j): SIFT, then the epipolar filter. A pair
+    that cannot be matched is left out; SfmError (naming why) when none can."""
+    from core.epipolar.matching import MatchingError
+    from core.jobs import Reporter
+    from core.sfm.errors import SfmError
+    from core.sfm.matching import match_images
+
+    todo = [(i, j) for i in range(len(images)) for j in range(i + 1, len(images))]
+    rep = Reporter(progress, cancel, total=len(todo))
+    pairs, why = [], []
+    for i, j in todo:
+        try:
+            m, _ = match_images(images[i], images[j], models[i], models[j], views=(i, j),
+                                ratio=ratio, threshold_px=threshold, seed=seed, cancel=cancel)
+            pairs.append(m)
+        except (MatchingError, SfmError) as e:
+            why.append(f"images {i} and {j}: {str(e).splitlines()[0]}")
+        rep.step(f"images {i} and {j}")
+    if not pairs:
+        raise SfmError("no pair of images could be matched (" + "; ".join(why) + ")")
+    return pairs
+
+
+def poses_dict(rec, models) -> dict:
+    """The poses file: per view, R (3, 3) and t (3,) view → world, or null when not posed."""
+    return {"frame": "view 0's model frame; X_world = R X_view + t",
+            "scale_known": bool(rec.scale_known),
+            "views": [{"view": v, "model": m.name, "kind": m.kind,
+                       "registered": bool(rec.registered[v]),
+                       "R": rec.R[v].tolist() if rec.registered[v] else None,
+                       "t": rec.t[v].tolist() if rec.registered[v] else None}
+                      for v, m in enumerate(models)]}
+
+
+def sfm_report(rec, models, tracks, pairs) -> dict:
+    """report.json: the reconstruction's report() plus the matches per pair and the
+    re-projection RMS (px) of the final points over the used observations."""
+    r = rec.report()
+    err = reprojection_px(rec, models, tracks)
+    r["matches"] = [{"views": list(m.views), **m.counts()} for m in pairs]
+    err = err[np.isfinite(err)]
+    r["reprojection_rms_px"] = float(np.sqrt(np.mean(err ** 2))) if len(err) else None
+    return r
