@@ -99,7 +99,7 @@ class SfmPresenter(QObject):
             progress(0, 1, "rendering the simulated pair")
             return [View(img, model, f"simulated {name}", f"simulator: {name} (true model)")
                     for (img, model, _R, _t), name in zip(demo_views(), ("pinhole", "fisheye"))]
-        self._on_done = self._set_views
+        self._on_done = self.set_views
         self.control.start("Rendering the simulated pair", work)
 
     def set_images(self, paths) -> None:
@@ -114,10 +114,11 @@ class SfmPresenter(QObject):
                 raise RaycalError(f"image {p} cannot be read")
             model = cal.model if cal is not None else None
             views.append(View(img, model, Path(p).name, f"session: {name}" if cal else "no camera"))
-        self._set_views(views)
+        self.set_views(views)
 
-    def _set_views(self, views: list[View]) -> None:
-        self.views = views
+    def set_views(self, views: list[View]) -> None:
+        """Start over with ``views`` (images with their cameras): no matches, no result."""
+        self.views = list(views)
         self.pairs = {}
         self.pair = (0, 1)
         self.undo_stack.clear()
@@ -183,6 +184,14 @@ class SfmPresenter(QObject):
         else:
             self.changed.emit()
 
+    def set_pair_matches(self, m: PairMatches, text: str = "Set matches") -> None:
+        """Replace the matches of the pair ``m.views`` (an undoable edit) and show that pair."""
+        a, b = m.views
+        if not (0 <= a < b < len(self.views)):
+            raise RaycalError(f"matches of views {a} and {b}: the views are 0 to {len(self.views) - 1}, "
+                              "the first one lower")
+        self._edit(text, m)
+
     def add_match(self, ua: float, va: float, ub: float, vb: float) -> None:
         self._edit("Add match", edits.add_match(self.matches(), (ua, va), (ub, vb)))
 
@@ -247,7 +256,7 @@ class SfmPresenter(QObject):
     def _session_changed(self) -> None:
         if self.control.busy():
             self.control.cancel()
-        self._set_views([])
+        self.set_views([])
 
     # --- results ------------------------------------------------------------------------------
     def report(self) -> dict:
