@@ -17,6 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 from PySide6.QtCore import QEventLoop, QTimer
 from PySide6.QtWidgets import QApplication
 
@@ -207,10 +208,53 @@ def radial_selfcal(win) -> None:
     wait_jobs(win)
 
 
+def structure_from_motion(win) -> None:
+    """The simulated pinhole + fisheye room corner: SIFT matches filtered by the epipolar
+    constraint, one match added by hand and one rejected, both bundle adjustments; subsets
+    A (back wall) and B (side wall) chosen by rectangles in the pinhole image and measured."""
+    page = win.page["sfm"]
+    win.go_to("sfm")
+    p, ed = page.presenter, page.editor
+    p.load_demo()
+    wait_jobs(win)
+    p.match()
+    wait_jobs(win)
+    if not p.pairs:
+        return
+    from app.steps.sfm.demo import POSES
+    X = np.array([[1.5, -2.5, 14.0]])                  # a point of the back wall: its true pixels
+    (ua, va), = p.views[0].model.project(X)
+    (ub, vb), = p.views[1].model.project((X - POSES[1][1]) @ POSES[1][0])
+    p.add_match(ua, va, ub, vb)
+    p.set_outliers([3], True)
+    page.ba_combo.setCurrentText("both")
+    p.reconstruct()
+    wait_jobs(win)
+    for key, rect in (("A", (160, 130, 500, 350)), ("B", (0, 40, 120, 440))):
+        ed.select_rect(*rect)
+        page.subset_btn[key].click()
+    ed.set_selection([len(p.matches()) - 1])
+    page.measure()
+    page.tabs.setCurrentIndex(0)
+
+
+def sfm_extras(win, out: Path) -> list[Path]:
+    """The Structure-from-motion step's other tabs: the degeneracy report, the measures."""
+    page = win.page["sfm"]
+    shots = []
+    for name, tab in (("structure-from-motion-report", 1), ("structure-from-motion-measure", 2)):
+        page.tabs.setCurrentIndex(tab)
+        shots.append(out / f"{name}.png")
+        grab(win, shots[-1])
+    page.tabs.setCurrentIndex(0)
+    return shots
+
+
 #: (file name, what to do before the screenshot), in pipeline order
 SHOTS = (("images-and-target", detect), ("detection-review", review), ("pose-chaining", chain),
          ("model-comparison", compare), ("perspective-views", look_around), ("export", export),
-         ("mixed-cameras", mixed_pair), ("radial-selfcal", radial_selfcal))
+         ("mixed-cameras", mixed_pair), ("radial-selfcal", radial_selfcal),
+         ("structure-from-motion", structure_from_motion))
 
 
 def welcome(win, out: Path) -> Path:
@@ -229,10 +273,11 @@ def welcome(win, out: Path) -> Path:
 
 
 def drive(win, out: Path, demo_key: str | None = None, folder: str | None = None,
-          target: str | None = None) -> list[Path]:
+          target: str | None = None, only: str | None = None) -> list[Path]:
     """Take the screenshots (of the demo, or of the images of ``folder`` with the
     ``target`` spec); returns the PNG paths in pipeline order, then the diagnostics
-    step's (one per tab, not numbered)."""
+    step's (one per tab, not numbered). ``only``: the one shot of that name (and its
+    extras), numbered as in the full run."""
     if folder is not None:
         win.open_image_folder(folder)
         win.page["images"].presenter.set_target(target)
@@ -240,15 +285,18 @@ def drive(win, out: Path, demo_key: str | None = None, folder: str | None = None
     else:
         win.open_demo(demo_key)
     shots, extra = [], []
-    for name, action in SHOTS:
-        page = {"mixed-cameras": "mixed", "radial-selfcal": "radial"}.get(name)
-        if page is not None and page not in win.page:
+    for number, (name, action) in enumerate(SHOTS, 1):
+        page = {"mixed-cameras": "mixed", "radial-selfcal": "radial",
+                "structure-from-motion": "sfm"}.get(name)
+        if (page is not None and page not in win.page) or only not in (None, name):
             continue
         action(win)
-        shots.append(out / f"{len(shots) + 1:02d}-{name}.png")
+        shots.append(out / f"{number:02d}-{name}.png")
         grab(win, shots[-1])
         if name == "model-comparison":
             extra += diagnostics(win, out)
+        if name == "structure-from-motion":
+            extra += sfm_extras(win, out)
     return shots + extra
 
 
@@ -259,6 +307,8 @@ def main(argv=None) -> int:
     ap.add_argument("--welcome-only", action="store_true", help="only the welcome page")
     ap.add_argument("--folder", help="a folder of images instead of the demo (with --target)")
     ap.add_argument("--target", help="the folder's target spec, e.g. chessboard:8x6:1")
+    ap.add_argument("--only", choices=[name for name, _ in SHOTS],
+                    help="only this step's screenshot(s), e.g. structure-from-motion")
     args = ap.parse_args(argv)
     if (args.folder is None) != (args.target is None):
         ap.error("--folder and --target go together")
@@ -274,9 +324,10 @@ def main(argv=None) -> int:
     win.move(0, 0)
     win.show()
     settle(500)
-    welcome(win, out)
+    if args.only is None:
+        welcome(win, out)
     if not args.welcome_only:
-        drive(win, out, args.demo, args.folder, args.target)
+        drive(win, out, args.demo, args.folder, args.target, args.only)
     win.state.mark_dirty()
     win.state._mark_clean()
     win.close()

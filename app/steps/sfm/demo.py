@@ -34,6 +34,9 @@ PLANES = (Plane((-6.0, -4.0, 14.0), (12.0, 0.0, 0.0), (0.0, 8.0, 0.0), 1),
           Plane((-6.0, -4.0, 6.0), (0.0, 0.0, 8.0), (0.0, 8.0, 0.0), 2),
           Plane((-6.0, 4.0, 6.0), (12.0, 0.0, 0.0), (0.0, 0.0, 8.0), 3))
 TEXTURE_PX = 1024
+#: the views' poses (view → world)
+POSES = ((np.eye(3), np.zeros(3)),
+         (rotation_about(np.array([0.0, 1.0, 0.0]), np.radians(-12.0)), np.array([2.5, -0.5, 3.0])))
 
 
 def texture(seed: int, size: int = TEXTURE_PX) -> np.ndarray:
@@ -79,10 +82,8 @@ def demo_views(cameras=("pinhole", "fisheye"), sizes=((640, 480), (1280, 960))):
     origin looking along +z, view 1 moved 2.5 right, 0.5 up and 3 forward, turned 12°
     towards the corner; ``sizes``: (width, height) px of each view's camera (the fisheye's
     200° need more pixels for the same detail)."""
-    poses = [(np.eye(3), np.zeros(3)),
-             (rotation_about(np.array([0.0, 1.0, 0.0]), np.radians(-12.0)), np.array([2.5, -0.5, 3.0]))]
     out = []
-    for k, (name, size, (R, t)) in enumerate(zip(cameras, sizes, poses)):
+    for k, (name, size, (R, t)) in enumerate(zip(cameras, sizes, POSES)):
         model = make_camera(name, image_size=size, seed=k + 1)
         out.append((render_planes(model, R, t), model, R, t))
     return out

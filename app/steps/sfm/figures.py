@@ -34,6 +34,13 @@ def reprojection_px(rec, models, tracks) -> np.ndarray:
     return out
 
 
+def reprojection_rms(rec, models, tracks) -> float | None:
+    """RMS (px) of :func:`reprojection_px` over the observations that have one, or None."""
+    err = reprojection_px(rec, models, tracks)
+    err = err[np.isfinite(err)]
+    return float(np.sqrt(np.mean(err ** 2))) if len(err) else None
+
+
 def observation_rays(rec, models, tracks):
     """(starts (K, 3), ends (K, 3), values (K,)): for every used observation, the segment
     from its ray's origin (world) to its reconstructed point, and its re-projection error
@@ -82,6 +89,19 @@ def scene_size(points: np.ndarray) -> float:
         except QhullError:                  # a flat or degenerate set: every point
             pass
     return float(pdist(p).max()) if len(p) >= 2 else 0.0
+
+
+def format_rows(rows) -> str:
+    """Rows as the text :func:`parse_rows` reads, runs written as ranges: "0-20, 25"."""
+    rows = sorted({int(r) for r in rows})
+    runs, start = [], None
+    for k, r in enumerate(rows):
+        if start is None:
+            start = r
+        if k + 1 == len(rows) or rows[k + 1] != r + 1:
+            runs.append(f"{start}-{r}" if r > start else f"{r}")
+            start = None
+    return ", ".join(runs)
 
 
 def parse_rows(text: str, n: int) -> np.ndarray:

@@ -263,6 +263,12 @@ class SfmPresenter(QObject):
         """The reconstruction's report (core.sfm.reconstruct.Reconstruction.report), {} without."""
         return {} if self.result is None else self.result[0].report()
 
+    def rms_px(self) -> float | None:
+        """Re-projection RMS (px) of the final points over the used observations, or None."""
+        if self.result is None:
+            return None
+        return figures.reprojection_rms(self.result[0], [v.model for v in self.views], self.result[1])
+
     def histories(self) -> dict[str, np.ndarray]:
         """BA name → cost per iteration (½Σ‖r‖², start and each accepted step)."""
         if self.result is None:

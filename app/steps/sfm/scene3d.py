@@ -5,7 +5,7 @@
     view.show_reconstruction(Recon3D(points=P, frusta=[(o, e), ...], labels=[...], ...))
 
 Everything in the world frame (view 0's model frame), scene units. The viewer looks from
-behind and above the cameras at the points (y is down in the model frames).
+above and behind the cameras at the points (y is down in the model frames).
 """
 from __future__ import annotations
 
@@ -91,7 +91,7 @@ def populate(plotter, r: Recon3D) -> None:
         eye = np.nanmean(r.positions, 0)
         back = eye - focus
         up = np.array([0.0, -1.0, 0.0])      # the model frames' y points down
-        pos = focus + 1.8 * back + 0.6 * np.linalg.norm(back) * up
+        pos = focus + 1.4 * back + 1.1 * np.linalg.norm(back) * up
         plotter.camera_position = [tuple(pos), tuple(focus), tuple(up)]
         plotter.reset_camera()        # keeps the direction, fits everything
 

@@ -17,8 +17,9 @@ def counts_line(m, missing: str, stale: bool) -> str:
     return text + (" · changed since the reconstruction: press Reconstruct" if stale else "")
 
 
-def report_html(report: dict, views) -> str:
-    """The degeneracy report of a reconstruction's ``report()`` (rich text)."""
+def report_html(report: dict, views, rms_px: float | None = None) -> str:
+    """The degeneracy report of a reconstruction's ``report()`` (rich text); rms_px: the
+    re-projection RMS (px) of the final points over the used observations."""
     if not report:
         return "No reconstruction yet: match the images, then press Reconstruct."
     mo = report["motion"]
@@ -28,9 +29,12 @@ def report_html(report: dict, views) -> str:
             f"system <b>{mo['nullity']}</b>, {mo['inliers']} RANSAC inliers",
             "scale: " + ("metric (a non-central camera)" if report["scale_known"]
                          else "unknown (two central cameras: the baseline is 1)")]
+    units = {"ray-point": "scene units", "reprojection": "synthetic-image units"}
     for name, b in report.get("bundles", {}).items():
         rows.append(f"{escape(name)} BA: {b['iterations']} iterations, RMS {b['rms_start']:.4g} → "
-                    f"{b['rms']:.4g}")
+                    f"{b['rms']:.4g} {units.get(name, '')}")
+    if rms_px is not None:
+        rows.append(f"re-projection error of the final points: RMS {rms_px:.3f} px")
     for k, v in enumerate(views):
         if not report["registered"][k]:
             rows.append(f"view {k} ({escape(v.name)}) could not be posed")

@@ -13,11 +13,12 @@ from __future__ import annotations
 import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import Qt
-from PySide6.QtWidgets import (QAbstractItemView, QComboBox, QFileDialog, QGroupBox, QHBoxLayout,
+from PySide6.QtWidgets import (QAbstractItemView, QComboBox, QFileDialog, QGroupBox,
                                QLabel, QLineEdit, QPushButton, QSplitter, QTableWidget,
                                QTableWidgetItem, QTabWidget, QVBoxLayout, QWidget)
 
 from app.steps.base import StepPage, column, row
+from app.steps.sfm.figures import format_rows
 from app.steps.sfm.presenter import BA_CHOICES, SfmPresenter
 from app.steps.sfm.scene3d import Recon3D, SfmView3D
 from app.steps.sfm.texts import counts_line, report_html
@@ -220,7 +221,7 @@ class SfmPage(StepPage):
     # --- subsets ------------------------------------------------------------------------------
     def _subset_from_selection(self, key: str) -> None:
         rows = self.presenter.point_rows_of_matches(self.editor.selected)
-        self.subset_edit[key].setText(", ".join(str(int(r)) for r in rows))
+        self.subset_edit[key].setText(format_rows(rows))
 
     def measure(self) -> None:
         self._guard(self.presenter.measure_text_subsets, self.subset_edit["A"].text(),
@@ -262,7 +263,7 @@ class SfmPage(StepPage):
 
     def _draw_result(self) -> None:
         p = self.presenter
-        self.report.setText(report_html(p.report(), p.views))
+        self.report.setText(report_html(p.report(), p.views, p.rms_px()))
         self.cost.clear()
         for name, h in p.histories().items():
             if len(h) and h[0] > 0:

@@ -9,9 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
-from app.steps.sfm.figures import reprojection_px
+from app.steps.sfm.figures import reprojection_rms
 from core.errors import RaycalError
 
 
@@ -83,8 +81,6 @@ def sfm_report(rec, models, tracks, pairs) -> dict:
     """report.json: the reconstruction's report() plus the matches per pair and the
     re-projection RMS (px) of the final points over the used observations."""
     r = rec.report()
-    err = reprojection_px(rec, models, tracks)
     r["matches"] = [{"views": list(m.views), **m.counts()} for m in pairs]
-    err = err[np.isfinite(err)]
-    r["reprojection_rms_px"] = float(np.sqrt(np.mean(err ** 2))) if len(err) else None
+    r["reprojection_rms_px"] = reprojection_rms(rec, models, tracks)
     return r
