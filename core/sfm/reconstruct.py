@@ -1,12 +1,11 @@
 """The structure-from-motion pipeline for calibrated cameras of any kind (spec §7).
 
-Matched observations (:class:`Tracks`) are turned into rays by each view's model; the
-first two views give the relative motion (:func:`core.sfm.motion.relative_motion`, its
-degeneracy check and fallbacks, RANSAC); their common points are triangulated; every
-further view is posed from the rays of its already triangulated points (the linear pose
-of a known object, refined on the ray–point cost) and all points are triangulated again
-from every registered view (mid-point, then the optimal refinement); bundle adjustment
-ends it:
+Matched observations (:class:`Tracks`) are turned into rays by each view's model and
+the linear start is built (:mod:`.start`: the first pair's motion — the generalised
+essential matrix with its degeneracy check and fallbacks, OpenCV's five-point solver and
+a plane's two motions for central pairs — further views posed from the rays of the
+triangulated points, triangulation from every registered view); bundle adjustment ends
+it:
 
 * ``"ray-point"``: :func:`core.sfm.bundle.ray_point_ba`;
 * ``"reprojection"``: :func:`core.sfm.reprojection_ba.reprojection_ba`, the rays of each
@@ -15,10 +14,14 @@ ends it:
   reconstruction keeps the re-projection result, the ray–point one is in ``bundles``;
 * ``"none"``: the linear reconstruction.
 
+Two views of a plane by central cameras fit two motions exactly: the reconstruction
+warns (a third view tells them apart).
+
 Frames: the world is view 0's model frame; ``R[v], t[v]`` map view v's model frame into
 it (``X = R X_v + t``). When both cameras of the first pair are central the scale is
-unknown: ``‖t_1‖ = 1`` and the BAs hold it (``scale_known`` False). The ray–point BA holds
-``‖t_1‖`` at its linear value in every case: its cost is a sum of metric distances, which
+unknown: ``‖t_1‖ = 1`` and the BAs hold it (``scale_known`` False) unless a further view
+is non-central: its pose is then a similarity (pose and scale, refined on its rays) and
+the world is rescaled to metric. The ray–point BA holds ``‖t_1‖`` at its linear value in every case: its cost is a sum of metric distances, which
 falls with the square of the scene's scale, so where a rig observes the scale only
 weakly (a stereo rig's point seen by one of its cameras) it shrinks the scene towards the
 cameras (seen on E8's stereo + fisheye pair: ‖t_1‖ 12.7 → 0.11). The re-projection BA's
@@ -38,20 +41,17 @@ from typing import Sequence
 
 import numpy as np
 
-from core.calib.pose import pose_from_rays
-from core.errors import RaycalError
 from core.jobs import Reporter
 from core.models.base import CameraModel
 
-from .bundle import BundleResult, ray_point_ba
+from .bundle import ray_point_ba
 from .errors import SfmError
-from .motion import RelativeMotion, relative_motion
+from .motion import RelativeMotion
 from .reprojection_ba import cluster_views, reprojection_ba
-from .triangulate import triangulate
+from .start import MIN_POSE_POINTS, flatness, linear_start, observation_rays
 
 BA_MODES = ("ray-point", "reprojection", "both", "none")
-MIN_MATCHES = 8             # rays of the first pair (the 8-point fallback's sample)
-MIN_POSE_POINTS = 6         # triangulated points a further view must see
+PLANAR = 0.05               # flatness below which two central views of the points are ambiguous
 
 
 @dataclass(frozen=True)
@@ -89,8 +89,10 @@ class Reconstruction:
     point_ids (P,): the tracks' ids; n_obs (P,): observations per point used; linear_R,
     linear_t, linear_points: the start before bundle adjustment; motion: the first
     pair's :class:`RelativeMotion` (nullity, method, warnings: the degeneracy report);
-    bundles: name → :class:`BundleResult`; used (M,) bool: observations in the
-    reconstruction; warnings: what else went wrong.
+    scale_known: lengths are metric (a non-central camera observed them);
+    bundles: name → :class:`BundleResult` (their points are those of ``adjusted`` (P,)
+    bool, see :meth:`points_of`); used (M,) bool: observations in the reconstruction;
+    warnings: what else went wrong.
     """
 
     R: np.ndarray
@@ -103,13 +105,22 @@ class Reconstruction:
     linear_t: np.ndarray
     linear_points: np.ndarray
     motion: RelativeMotion
+    scale_known: bool
     used: np.ndarray
     bundles: dict = field(default_factory=dict)
+    adjusted: np.ndarray | None = None
     warnings: tuple[str, ...] = ()
 
-    @property
-    def scale_known(self) -> bool:
-        return bool(self.motion.scale_known)
+    def points_of(self, name: str) -> np.ndarray:
+        """(P, 3) points of one bundle adjustment (``"linear"`` for the start), NaN for
+        points it did not adjust."""
+        if name == "linear":
+            return self.linear_points
+        if name not in self.bundles:
+            raise SfmError(f"no bundle adjustment {name!r}; ran: {', '.join(self.bundles)}")
+        out = np.full_like(self.points, np.nan)
+        out[self.adjusted] = self.bundles[name].points
+        return out
 
     def report(self) -> dict:
         """JSON-safe summary: sizes, poses, the degeneracy report, BA histories."""
@@ -126,121 +137,6 @@ class Reconstruction:
             "bundles": {k: b.summary() for k, b in self.bundles.items()},
             "warnings": list(self.warnings),
         }
-
-
-@dataclass
-class _Obs:
-    """Observations as rays: view, point (dense 0..P-1), A, B (M, 3) model frames, ok."""
-
-    view: np.ndarray
-    point: np.ndarray
-    A: np.ndarray
-    B: np.ndarray
-    ok: np.ndarray
-    ids: np.ndarray
-
-
-def _rays(models: Sequence[CameraModel], tracks: Tracks) -> _Obs:
-    if len(models) < 2:
-        raise SfmError(f"reconstruction needs at least 2 views, got {len(models)}")
-    for i, m in enumerate(models):
-        if not isinstance(m, CameraModel):
-            raise SfmError(f"view {i}: unknown camera model {type(m).__name__}")
-    V, M = len(models), len(tracks.view)
-    if M == 0 or tracks.view.min() < 0 or tracks.view.max() >= V:
-        raise SfmError(f"tracks: no observations, or a view index outside 0..{V - 1}")
-    A, B = np.full((M, 3), np.nan), np.full((M, 3), np.nan)
-    for v in range(V):
-        sel = tracks.view == v
-        if sel.any():
-            A[sel], B[sel] = models[v].unproject(tracks.pixel[sel])
-    ok = np.isfinite(A).all(1) & np.isfinite(B).all(1)
-    ids, point = np.unique(tracks.point, return_inverse=True)
-    return _Obs(tracks.view, point, A, B, ok, ids)
-
-
-def _pair_rays(obs: _Obs, a: int, b: int):
-    """Every (ray in a, ray in b) pair of one point: (ia (K,), ib (K,)) observation rows."""
-    ra = np.flatnonzero(obs.ok & (obs.view == a))
-    rb = np.flatnonzero(obs.ok & (obs.view == b))
-    pa, pb = obs.point[ra], obs.point[rb]
-    order = np.argsort(pb, kind="stable")
-    lo, hi = np.searchsorted(pb[order], pa, "left"), np.searchsorted(pb[order], pa, "right")
-    n = hi - lo
-    offset = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
-    return np.repeat(ra, n), rb[order[np.repeat(lo, n) + offset]]
-
-
-def _first_pair(models, obs: _Obs, seed: int) -> tuple[RelativeMotion, np.ndarray]:
-    """The relative motion of views 0 and 1 and the points it rejects (P,) bool."""
-    ia, ib = _pair_rays(obs, 0, 1)
-    if len(np.unique(obs.point[ia])) < MIN_MATCHES:
-        raise SfmError(f"views 0 and 1 share {len(np.unique(obs.point[ia]))} matched points, "
-                       f"at least {MIN_MATCHES} needed")
-    central = tuple(models[v].kind == "central" for v in (0, 1))
-    motion = relative_motion(obs.A[ia], obs.B[ia], obs.A[ib], obs.B[ib], central=central,
-                             seed=seed)
-    P = len(obs.ids)
-    good = np.zeros(P, bool)
-    good[obs.point[ia][motion.inliers]] = True
-    shared = np.zeros(P, bool)
-    shared[obs.point[ia]] = True
-    return motion, shared & ~good
-
-
-def _triangulate(obs: _Obs, R, t, use: np.ndarray, P: int):
-    """World points (P, 3) (NaN where < 2 rays or ill-conditioned) from the used rows."""
-    rows = np.flatnonzero(use)
-    v, p = obs.view[rows], obs.point[rows]
-    order = np.lexsort((v, p))
-    rows, p = rows[order], p[order]
-    slot = np.arange(len(rows)) - np.searchsorted(p, p, "left")
-    K = int(slot.max()) + 1 if len(rows) else 1
-    O, D = np.full((P, K, 3), np.nan), np.full((P, K, 3), np.nan)
-    Rv, tv = R[obs.view[rows]], t[obs.view[rows]]
-    O[p, slot] = np.einsum("mij,mj->mi", Rv, obs.A[rows]) + tv
-    D[p, slot] = np.einsum("mij,mj->mi", Rv, obs.B[rows])
-    tri = triangulate(O, D)
-    return np.where(tri.ok[:, None], tri.points, np.nan)
-
-
-def _pose_view(model, obs: _Obs, v: int, X: np.ndarray):
-    """Pose (R, t) of view v (view frame → world) from its rays of triangulated points."""
-    rows = np.flatnonzero(obs.ok & (obs.view == v) & np.isfinite(X[obs.point]).all(1))
-    if len(np.unique(obs.point[rows])) < MIN_POSE_POINTS:
-        raise SfmError(f"view {v} sees {len(np.unique(obs.point[rows]))} triangulated points, "
-                       f"at least {MIN_POSE_POINTS} needed")
-    kind = "central" if model.kind == "central" else "noncentral"
-    try:
-        Ro, to = pose_from_rays(obs.A[rows], obs.B[rows], X[obs.point[rows]], kind, planar=False)
-    except RaycalError as e:
-        raise SfmError(f"view {v}: {e}") from None
-    return Ro.T, -Ro.T @ to
-
-
-def _linear(models, obs: _Obs, seed: int, rep: Reporter):
-    """Linear start: poses (V, 3, 3), (V, 3), registered (V,), points (P, 3), motion, warnings."""
-    V, P = len(models), len(obs.ids)
-    motion, rejected = _first_pair(models, obs, seed)
-    rep.step("relative motion")
-    R, t = np.full((V, 3, 3), np.nan), np.full((V, 3), np.nan)
-    R[0], t[0], R[1], t[1] = np.eye(3), np.zeros(3), motion.R, motion.t
-    registered = np.zeros(V, bool)
-    registered[:2] = True
-    use = obs.ok & ~rejected[obs.point]
-    X = _triangulate(obs, R, t, use & np.isin(obs.view, [0, 1]), P)
-    warnings = []
-    for v in range(2, V):
-        try:
-            R[v], t[v] = _pose_view(models[v], obs, v, X)
-            registered[v] = True
-        except SfmError as e:
-            warnings.append(f"{e}: view {v} left out")
-        rep.step(f"pose of view {v}")
-    if V > 2:
-        X = _triangulate(obs, R, t, use & registered[obs.view], P)
-    rep.step("triangulation")
-    return R, t, registered, X, motion, warnings
 
 
 def _adjust(models, obs, R, t, X, used, mode, scale_free, loss, f_scale, cancel, rep):
@@ -280,22 +176,30 @@ def reconstruct(models: Sequence[CameraModel], tracks: Tracks, *, ba: str = "ray
         raise SfmError(f"unknown bundle adjustment {ba!r}; known: {', '.join(BA_MODES)}")
     if not isinstance(tracks, Tracks):
         raise SfmError("tracks must be a Tracks(view, point, pixel)")
-    obs = _rays(models, tracks)
+    obs = observation_rays(models, tracks.view, tracks.point, tracks.pixel)
     n_ba = {"both": 2, "none": 0}.get(ba, 1)
-    rep = Reporter(progress, cancel, total=2 + max(len(models) - 2, 0) + n_ba)
+    rep = Reporter(progress, cancel, total=1 + n_ba)
     rep.check()
-    R, t, registered, X, motion, warnings = _linear(models, obs, seed, rep)
+    start = linear_start(models, obs, seed)
+    rep.step("linear start: motion, poses, triangulation")
+    R, t, registered, X = start.R, start.t, start.registered, start.points
+    motion, scale_known, warnings = start.motion, start.scale_known, list(start.warnings)
     if (~obs.ok).any():
         warnings.insert(0, f"{int((~obs.ok).sum())} observations have no ray and are ignored")
-    used = obs.ok & registered[obs.view] & np.isfinite(X[obs.point]).all(1)
+    used = start.use & registered[obs.view] & np.isfinite(X[obs.point]).all(1)
     if np.isfinite(X).all(1).sum() < MIN_POSE_POINTS:
         raise SfmError("fewer than 6 points could be triangulated")
-    bundles, Rf, tf, Xf = {}, R.copy(), t.copy(), X.copy()
+    bundles, Rf, tf, Xf, adjusted = {}, R.copy(), t.copy(), X.copy(), None
     if n_ba:
-        bundles, views, keep = _adjust(models, obs, R, t, X, used, ba, not motion.scale_known,
+        bundles, views, keep = _adjust(models, obs, R, t, X, used, ba, not scale_known,
                                        loss, f_scale, cancel, rep)
         final = bundles["reprojection" if ba != "ray-point" else "ray-point"]
         Rf[views], tf[views], Xf[keep] = final.R, final.t, final.points
+        adjusted = np.isin(np.arange(len(X)), keep)
+    if registered.sum() == 2 and all(models[v].kind == "central" for v in (0, 1)) \
+            and flatness(Xf) < PLANAR:
+        warnings.append("the points are nearly coplanar and seen by two central views: two "
+                        "motions fit a plane exactly; add a view or off-plane points")
     n_obs = np.bincount(obs.point[used], minlength=len(obs.ids))
-    return Reconstruction(Rf, tf, Xf, obs.ids, n_obs, registered, R, t, X, motion, used,
-                          bundles, tuple(warnings))
+    return Reconstruction(Rf, tf, Xf, obs.ids, n_obs, registered, R, t, X, motion, scale_known,
+                          used, bundles, adjusted, tuple(warnings))
