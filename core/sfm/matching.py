@@ -7,8 +7,8 @@
 SIFT features are matched by :func:`core.epipolar.matching.match_sift` (Lowe's ratio test
 both ways, mutual best only). Each match becomes a pair of rays (``unproject`` of both
 models); :func:`core.sfm.motion.relative_motion` estimates the motion in RANSAC
-(``X1 = R X2 + t``; inlier bound ``RANSAC_SLACK`` × ``threshold_px`` × the median
-:func:`pixel_angle`) and is refitted on its inliers without RANSAC; a match is kept when
+(``X1 = R X2 + t``, its own adaptive inlier bound) and is refitted on its inliers
+without RANSAC; a match is kept when
 its rays nearly meet under that motion: its residual (:func:`ray_residuals`, pixels) is
 at most ``threshold_px``. The motion is refitted on the kept matches and the matches
 re-flagged until the kept set no longer changes (at most ``REFITS`` fits). Matches whose
@@ -28,7 +28,6 @@ from core.sfm.motion import relative_motion
 THRESHOLD_PX = 2.0
 MIN_MATCHES = 8
 REFITS = 5        # refits of the motion on the kept matches at most
-RANSAC_SLACK = 2  # RANSAC's angular bound: this many times threshold_px × the pixel angle
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -105,9 +104,7 @@ def filter_matches(model1, model2, px1, px2, *, views=(0, 1), threshold_px: floa
     o1, d1 = model1.unproject(px1)
     o2, d2 = model2.unproject(px2)
     ok = np.isfinite(o1).all(1) & np.isfinite(d1).all(1) & np.isfinite(o2).all(1) & np.isfinite(d2).all(1)
-    ifov = np.nanmedian(np.concatenate([pixel_angle(model1, px1[ok]), pixel_angle(model2, px2[ok])]))
-    bound = RANSAC_SLACK * threshold_px * float(ifov) if np.isfinite(ifov) and ifov > 0 else None
-    motion = relative_motion(o1[ok], d1[ok], o2[ok], d2[ok], ransac=True, seed=seed, threshold=bound)
+    motion = relative_motion(o1[ok], d1[ok], o2[ok], d2[ok], ransac=True, seed=seed)
     keep = np.zeros(len(px1), bool)
     keep[np.flatnonzero(ok)[motion.inliers]] = True
     res = np.full(len(px1), np.inf)

@@ -69,28 +69,6 @@ def view_positions(rec, models, tracks) -> np.ndarray:
     return out
 
 
-def plane_fit(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(unit normal (3,), |distance| (N,) of each point) of the least-squares plane of
-    points (N, 3), N ≥ 3."""
-    c = points - points.mean(axis=0)
-    normal = np.linalg.svd(c, full_matrices=False)[2][-1]
-    return normal, np.abs(c @ normal)
-
-
-def scene_size(points: np.ndarray) -> float:
-    """The largest distance between two of the points (N, 3) (spec §7.5's "scene size")."""
-    from scipy.spatial import ConvexHull, QhullError
-    from scipy.spatial.distance import pdist
-
-    p = points[np.isfinite(points).all(1)]
-    if len(p) > 50:
-        try:
-            p = p[ConvexHull(p).vertices]   # the farthest pair is among the hull's vertices
-        except QhullError:                  # a flat or degenerate set: every point
-            pass
-    return float(pdist(p).max()) if len(p) >= 2 else 0.0
-
-
 def format_rows(rows) -> str:
     """Rows as the text :func:`parse_rows` reads, runs written as ranges: "0-20, 25"."""
     rows = sorted({int(r) for r in rows})

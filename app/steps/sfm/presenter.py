@@ -175,7 +175,6 @@ class SfmPresenter(QObject):
         """Every pair's matches; ``pair``: an edit of that pair only (shown, the rest kept)."""
         self.pairs = dict(pairs)
         self.stale = self.result is not None
-        self.ctx.state.mark_dirty()
         if pair is not None and pair != self.pair:
             self.pair = pair
             self.changed.emit()
@@ -247,7 +246,6 @@ class SfmPresenter(QObject):
 
     def _reconstructed(self, out) -> None:
         self.result, self.stale, self.subsets = out, False, {}
-        self.ctx.state.mark_dirty()
         self.changed.emit()
 
     def _drop_result(self) -> None:
@@ -281,7 +279,8 @@ class SfmPresenter(QObject):
         rec, tracks = self.result
         models = [v.model for v in self.views]
         points = rec.points[np.isfinite(rec.points).all(1)]
-        depth = FRUSTUM_DEPTH * max(figures.scene_size(points), 1e-9)
+        from core.sfm.evaluate import scene_size
+        depth = FRUSTUM_DEPTH * (scene_size(points) if len(points) >= 2 else 1.0)
         return {"points": points, "frusta": figures.view_frusta(rec, models, depth),
                 "labels": [f"{k}: {v.name}" for k, v in enumerate(self.views)],
                 "positions": figures.view_positions(rec, models, tracks),
@@ -305,36 +304,38 @@ class SfmPresenter(QObject):
         return np.unique(rows[np.isfinite(rec.points[rows]).all(1)]) if len(rows) else rows
 
     def measure_text_subsets(self, text_a: str, text_b: str) -> None:
-        """Planarity of subsets A and B (rows of the reconstructed points, "0-20, 25"), and
-        the deviation from 90° of the angle between their planes; ``measured(text)``.
-        RaycalError (one line) for a bad list or a subset of fewer than 3 points."""
+        """Planarity (``core.sfm.evaluate``, % of the whole reconstruction's size) of subsets A
+        and B (rows of the reconstructed points, "0-20, 25") and the deviation from 90° of the
+        angle between their planes; ``measured(text)``. RaycalError (one line) for a bad
+        list or a subset that has no plane."""
+        from core.sfm import evaluate
         if self.result is None:
             raise RaycalError("reconstruct first: the subsets are rows of the reconstructed points")
         points = self.result[0].points
-        size = figures.scene_size(points)
-        lines, normals = [], []
-        self.subsets = {}
+        size = evaluate.scene_size(points)
+        subsets = {}
         for name, text in (("A", text_a), ("B", text_b)):
-            if not text.strip():
-                continue
-            try:
-                rows = figures.parse_rows(text, len(points))
-            except ValueError as e:
-                raise RaycalError(f"subset {name}: {e}") from None
-            p = points[rows]
-            p = p[np.isfinite(p).all(1)]
-            if len(p) < 3:
-                raise RaycalError(f"subset {name} has {len(p)} reconstructed points; a plane needs 3")
-            n, dist = figures.plane_fit(p)
-            normals.append(n)
-            self.subsets[name] = rows
-            lines.append(f"{name}: {len(p)} points, planarity {100 * dist.mean() / size:.3f} % of "
-                         f"the scene size (max {100 * dist.max() / size:.3f} %)")
-        if not lines:
+            if text.strip():
+                try:
+                    rows = figures.parse_rows(text, len(points))
+                except ValueError as e:
+                    raise RaycalError(f"subset {name}: {e}") from None
+                subsets[name] = rows[np.isfinite(points[rows]).all(1)]
+        if not subsets:
             raise RaycalError("give subset A (and B): point numbers, or select matches and press A ←")
-        if len(normals) == 2:
-            ang = np.degrees(np.arccos(np.clip(abs(normals[0] @ normals[1]), 0.0, 1.0)))
-            lines.append(f"angle between the planes {ang:.2f}°: orthogonality error {abs(90 - ang):.2f}°")
+        lines = []
+        for name, rows in subsets.items():
+            try:
+                flat = evaluate.planarity(points[rows], size)
+            except RaycalError as e:
+                raise RaycalError(f"subset {name}: {e}") from None
+            lines.append(f"{name}: {len(rows)} points, planarity {flat:.3f} % of the scene size")
+        if len(subsets) == 2:
+            a, b = subsets["A"], subsets["B"]
+            err = evaluate.orthogonality(np.vstack([points[a], points[b]]),
+                                         np.r_[np.zeros(len(a), int), np.ones(len(b), int)], [(0, 1)])
+            lines.append(f"planes A and B: orthogonality error {err:.2f}° (|angle − 90°|)")
+        self.subsets = subsets
         self.measured.emit("\n".join(lines))
         self.result_changed.emit()
 
