@@ -23,10 +23,10 @@ def angle_deg(R):
     return np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)))
 
 
-@pytest.fixture(params=[0.3])
+@pytest.fixture(params=[(("pinhole", "fisheye"), 0.3)])
 def scene(request):
-    return sfm_scene(("pinhole", "fisheye"), scene="house", n_points=80, noise_px=request.param,
-                     seed=3)
+    cameras, noise = request.param
+    return sfm_scene(cameras, scene="house", n_points=80, noise_px=noise, seed=3)
 
 
 @pytest.fixture
@@ -59,7 +59,8 @@ def reconstruct(page, qtbot):
 TOLERANCE = {0.0: (1e-4, 1e-6), 0.3: (5.0, 0.05)}     # rotation (deg), relative distances
 
 
-@pytest.mark.parametrize("scene", [0.0, 0.3], indirect=True)
+@pytest.mark.parametrize("scene", [(("pinhole", "fisheye"), 0.0), (("pinhole", "fisheye"), 0.3),
+                                   (("stereo", "fisheye"), 0.0)], indirect=True)
 def test_reconstruction_recovers_the_motion_and_the_shape(page, qtbot, win, scene):
     reconstruct(page, qtbot)
     assert not [m for m in win.messages if m[0] == "error"]
@@ -68,6 +69,10 @@ def test_reconstruction_recovers_the_motion_and_the_shape(page, qtbot, win, scen
     assert angle_deg(rec.R[1] @ scene.R[1].T) < rot
     t_true = scene.t[1] / np.linalg.norm(scene.t[1])
     assert rec.t[1] @ t_true / np.linalg.norm(rec.t[1]) > np.cos(np.radians(3 * rot))
+    central = all(m.kind == "central" for m in scene.models)
+    assert rec.scale_known is not central
+    if not central:                              # a non-central camera: the metric baseline
+        assert np.linalg.norm(rec.t[1]) == pytest.approx(np.linalg.norm(scene.t[1]), rel=1e-4)
     # the shape up to scale (two central cameras): pairwise distances
     rows = np.searchsorted(rec.point_ids, np.arange(len(page.scene_index)))
     P, T = rec.points[rows], scene.points[page.scene_index]
