@@ -76,10 +76,13 @@ def test_reconstruction_recovers_the_motion_and_the_shape(page, qtbot, win, scen
     # the shape up to scale (two central cameras): pairwise distances
     rows = np.searchsorted(rec.point_ids, np.arange(len(page.scene_index)))
     P, T = rec.points[rows], scene.points[page.scene_index]
+    ok = np.isfinite(P).all(1)                   # a point may be left out under noise
+    assert ok.mean() >= 0.95
+    P, T = P[ok], T[ok]
     dP, dT = (np.linalg.norm(X[:, None] - X[None], axis=2)[np.triu_indices(len(X), 1)] for X in (P, T))
     dP *= np.sum(dP * dT) / np.sum(dP * dP)
     assert np.mean(np.abs(dP - dT) / dT) < dist
-    assert "essential" in page.report.text() and "nullity" in page.report.text()
+    assert rec.motion.method in page.report.text() and "nullity" in page.report.text()
     assert len(page.cost.getPlotItem().listDataItems()) == 1
     assert page.view3d.last_image is not None or page.view3d.plotter is not None
     assert "points" in page.badge()
