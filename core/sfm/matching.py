@@ -1,12 +1,12 @@
 """Matches between images of calibrated cameras, filtered by the generic epipolar constraint.
 
-    m, motion = match_images(img1, img2, model1, model2)   # SIFT, ratio test, mutual, rays
-    m, motion = filter_matches(model1, model2, px1, px2)   # the filter alone, on given pixels
+    m, motion = filter_matches(model1, model2, px1, px2)   # pixel matches (N, 2) ↔ (N, 2)
     view, point, pixel = tracks_from_pairs([m01, m12, m02])  # arrays of core.sfm Tracks
 
-SIFT features are matched by :func:`core.epipolar.matching.match_sift` (Lowe's ratio test
-both ways, mutual best only). Each match becomes a pair of rays (``unproject`` of both
-models); :func:`core.sfm.motion.relative_motion` estimates the motion in RANSAC
+The pixel matches come from anywhere: SIFT (``app.steps.sfm.work.match_pair``: Lowe's
+ratio test both ways, mutual best only, by ``core.epipolar.matching.match_sift``, a layer
+above this package), board corners by id, or a hand-made list. Each match becomes a pair
+of rays (``unproject`` of both models); :func:`core.sfm.motion.relative_motion` estimates the motion in RANSAC
 (``X1 = R X2 + t``, its own adaptive inlier bound) and is refitted on its inliers
 without RANSAC; a match is kept when
 its rays nearly meet under that motion: its residual (:func:`ray_residuals`, pixels) is
@@ -21,8 +21,6 @@ from dataclasses import replace
 
 import numpy as np
 
-from core.epipolar.matching import match_sift
-from core.jobs import Reporter
 from core.sfm.errors import SfmError
 from core.sfm.match_edits import AUTO, OUTLIER, PairMatches
 from core.sfm.motion import relative_motion
@@ -140,24 +138,6 @@ def filter_matches(model1, model2, px1, px2, *, views=(0, 1), threshold_px: floa
         keep = res <= threshold_px
     status = np.where(res <= threshold_px, AUTO, OUTLIER).astype(np.int8)
     return PairMatches.from_pixels(views, px1, px2, status, res), motion
-
-
-def match_images(image1, image2, model1, model2, *, views=(0, 1), ratio: float = 0.75,
-                 n_features: int = 4000, threshold_px: float = THRESHOLD_PX, seed: int = 0,
-                 progress=None, cancel=None):
-    """(PairMatches, RelativeMotion) of two images (H, W) grey or (H, W, 3) uint8 taken by
-    ``model1`` and ``model2``: SIFT matches, then :func:`filter_matches`.
-
-    Raises ``core.epipolar.matching.MatchingError`` when SIFT finds no match."""
-    rep = Reporter(progress, cancel, total=4)
-    sift_progress = None if progress is None else (lambda d, _n, msg: progress(d, 4, msg))
-    pairs = match_sift(image1, image2, ratio=ratio, n_features=n_features,
-                       progress=sift_progress, cancel=cancel)
-    rep.done = 3
-    out = filter_matches(model1, model2, pairs[:, :2], pairs[:, 2:], views=views,
-                         threshold_px=threshold_px, seed=seed)
-    rep.step(f"{int(out[0].used().sum())} of {len(pairs)} matches meet the epipolar constraint")
-    return out
 
 
 def tracks_from_pairs(pairs, min_views: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
