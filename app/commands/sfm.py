@@ -13,7 +13,6 @@ from __future__ import annotations
 from pathlib import Path
 
 from app.cli import UserError
-from app.steps.sfm.work import load_camera, match_all, poses_dict, sfm_report
 from core.errors import RaycalError
 
 
@@ -35,6 +34,8 @@ def register(sub) -> None:
 def _inputs(args):
     """(models, images): one model per image, grey images (H, W) uint8; UserError when bad."""
     import cv2
+
+    from app.steps.sfm.work import load_camera
 
     if len(args.images) < 2:
         raise UserError("--images needs two or more images")
@@ -65,6 +66,7 @@ def run(args) -> int:
     from core.io.atomic import WriteError
     import numpy as np
 
+    from app.steps.sfm.work import match_all, poses_dict, sfm_report
     from core.io.ply import write_ply
     from core.sfm.matching import tracks_from_pairs
     from core.sfm.reconstruct import Tracks, reconstruct
