@@ -1,0 +1,143 @@
+"""Exact flow curves of a central camera under pure rotations and translations.
+
+Ground truth for the self-calibration solvers (docs/algorithms.md §8) without images::
+
+    from core.sim import make_camera
+    from core.sim.flow_truth import meridian, rotation_flow, translation_flow
+    cam = make_camera("fisheye", seed=0)
+    rot = rotation_flow(cam, axis=(0, 0, 1), theta=np.radians(5),
+                        starts=meridian((0, 0, 1), np.radians([5, 10, 20]), toward=(1, 0, 0)))
+    tr = translation_flow(cam, direction=(1, 0, 0), through=meridian((0, 0, 1), ...))
+
+Frames: directions are in the camera's model frame (centre at the origin); the camera
+must be central. A rotation hop turns a ray by +theta about ``axis`` (right-handed), so
+a hop chain p → p′ → p″ is the image of R(axis, kθ) d₀, k = 0, 1, …; the centre pixel is
+the image of ``axis``. A translational flow curve is the half great circle from the
+direction of motion t to −t through a given direction (the plane of t and that ray),
+sampled every ``step`` rad; its centre is the focus of expansion, the image of t.
+Pixels not imaged by the camera end a curve: only the contiguous imaged run through the
+start direction is kept. Pixel noise σ (px, Gaussian, per coordinate) is optional.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from core.geometry import rotation_about, unit
+from core.models.base import CameraModel, ModelError
+from core.selfcal.flow_curves import FlowCurve, MotionFlow
+
+
+def meridian(axis, angles, toward) -> np.ndarray:
+    """(M, 3) unit directions at the given angles (rad) from ``axis`` (3,), in the half
+    plane of ``axis`` and ``toward`` (3,), not parallel to axis."""
+    a = unit(np.asarray(axis, float))
+    b = np.asarray(toward, float) - (np.asarray(toward, float) @ a) * a
+    if np.linalg.norm(b) < 1e-12:
+        raise ModelError("meridian: toward is parallel to the axis")
+    b = unit(b)
+    ang = np.atleast_1d(np.asarray(angles, float))
+    return np.cos(ang)[:, None] * a + np.sin(ang)[:, None] * b
+
+
+def _pixels(camera: CameraModel, dirs: np.ndarray) -> np.ndarray:
+    """Pixels (n, 2) of unit directions (n, 3); NaN outside the image or where the
+    camera's ray there is not the direction (a fold of the distortion)."""
+    px = camera.project(np.asarray(dirs, float))
+    ok = camera.in_image(px)
+    if ok.any():
+        _, back = camera.unproject(px[ok])
+        ok[ok] = np.einsum("ij,ij->i", unit(back), dirs[ok]) > 1 - 1e-12
+    px[~ok] = np.nan
+    return px
+
+
+def _imaged_run(px: np.ndarray, i0: int) -> slice:
+    """The contiguous run of finite rows of px (n, 2) containing row i0 (empty if not)."""
+    ok = np.isfinite(px).all(axis=1)
+    if not ok[i0]:
+        return slice(i0, i0)
+    lo, hi = i0, i0 + 1
+    while lo > 0 and ok[lo - 1]:
+        lo -= 1
+    while hi < len(px) and ok[hi]:
+        hi += 1
+    return slice(lo, hi)
+
+
+def _noisy(px: np.ndarray, sigma: float, rng) -> np.ndarray:
+    return px + rng.normal(0.0, sigma, px.shape) if sigma > 0 else px
+
+
+def _check_central(camera: CameraModel) -> None:
+    if camera.kind != "central":
+        raise ModelError(f"flow truth needs a central camera, got a {camera.kind} one")
+
+
+def rotation_flow(camera: CameraModel, axis, theta: float, starts, *, name: str = "rot",
+                  noise_px: float = 0.0, seed=None, min_pixels: int = 3) -> MotionFlow:
+    """The hop chains of a rotation by ``theta`` rad per hop about ``axis`` (3,) through
+    the centre, one per start direction (M, 3).
+
+    A chain whose full turn is imaged is closed: its pixels are k = 0 … ⌈2π/θ⌉ − 1 and
+    ``hop_count`` = 2π/θ exactly. Otherwise it is open, the imaged run of k through 0
+    (in increasing k). Chains with fewer than ``min_pixels`` pixels are left out.
+    centre: the image of ``axis`` (None when not imaged); ``theta`` is set.
+    """
+    _check_central(camera)
+    if not (np.isfinite(theta) and 0 < abs(theta) < math.pi):
+        raise ModelError(f"rotation angle per hop must be in (0, π) rad, got {theta!r}")
+    rng = np.random.default_rng(seed)
+    a = unit(np.asarray(axis, float))
+    n_turn = 2 * math.pi / abs(theta)
+    kmax = int(math.ceil(n_turn))
+    ks = np.arange(-kmax, kmax + 1)
+    rots = np.stack([rotation_about(a, k * theta) for k in ks])          # (K, 3, 3)
+    curves = []
+    for d0 in unit(np.asarray(starts, float).reshape(-1, 3)):
+        px = _pixels(camera, rots @ d0)                                  # (K, 2)
+        full = px[kmax:kmax + kmax]
+        if np.isfinite(full).all() and kmax > 2:
+            curves.append(FlowCurve(_noisy(full, noise_px, rng), name, hops=True, closed=True,
+                                    hop_count=n_turn))
+            continue
+        run = px[_imaged_run(px, kmax)]
+        if len(run) >= min_pixels:
+            curves.append(FlowCurve(_noisy(run, noise_px, rng), name, hops=True))
+    centre = _pixels(camera, a[None])[0]
+    centre = _noisy(centre[None], noise_px, rng)[0] if np.isfinite(centre).all() else None
+    return MotionFlow(name, "rotation", tuple(curves), centre=centre, theta=abs(theta))
+
+
+def translation_flow(camera: CameraModel, direction, through, *, name: str = "trans",
+                     step: float = math.radians(0.5), noise_px: float = 0.0, seed=None,
+                     min_pixels: int = 3) -> MotionFlow:
+    """The flow curves of a translation along ``direction`` (3,): for each direction of
+    ``through`` (M, 3), the half great circle from t to −t through it, sampled every
+    ``step`` rad (plus the through direction itself), ordered from the FOE outwards.
+
+    The curves are sampled, not hop chains (``hops=False``). centre: the focus of
+    expansion, the image of t (None when not imaged).
+    """
+    _check_central(camera)
+    if not (np.isfinite(step) and 0 < step < 0.5):
+        raise ModelError(f"sampling step must be in (0, 0.5) rad, got {step!r}")
+    rng = np.random.default_rng(seed)
+    t = unit(np.asarray(direction, float))
+    grid = np.arange(step, math.pi, step)
+    curves = []
+    for y in unit(np.asarray(through, float).reshape(-1, 3)):
+        e = y - (y @ t) * t
+        if np.linalg.norm(e) < 1e-9:
+            raise ModelError("a through direction is parallel to the translation")
+        e = unit(e)
+        psi_y = math.atan2(y @ e, y @ t)
+        psi = np.sort(np.append(grid[np.abs(grid - psi_y) > step / 4], psi_y))
+        px = _pixels(camera, np.cos(psi)[:, None] * t + np.sin(psi)[:, None] * e)
+        run = px[_imaged_run(px, int(np.searchsorted(psi, psi_y)))]
+        if len(run) >= min_pixels:
+            curves.append(FlowCurve(_noisy(run, noise_px, rng), name, hops=False))
+    foe = _pixels(camera, t[None])[0]
+    foe = _noisy(foe[None], noise_px, rng)[0] if np.isfinite(foe).all() else None
+    return MotionFlow(name, "translation", tuple(curves), centre=foe)
