@@ -1,0 +1,165 @@
+"""Flow curves as smooth parametric curves: interpolation, crossings, nearest points.
+
+The solvers of docs/algorithms.md §8 intersect flow curves of different motions
+("a pixel lying on 2 flow curves") and read the hop parameter at the crossing::
+
+    a = CurveSpline.of(curve)                 # hop index k for hop chains, else chord length
+    st = crossings(a, b)                      # (m, 2) parameters (s on a, t on b)
+    px = a(st[:, 0])                          # (m, 2) crossing pixels
+    s, dist = a.nearest(point)                # closest parameter, signed distance (px)
+
+Interpolation is a quintic B-spline through the curve's pixels (scipy
+``make_interp_spline``; lower degree for short curves). A closed hop chain of hop count
+N is extended periodically (pixel k is also pixel k ± N), so it interpolates across the
+closure. Crossings are found on the polylines (segment tests) and refined by Newton's
+method on the splines; nearest points likewise.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import BSpline, make_interp_spline
+from scipy.spatial import cKDTree
+
+from .flow_curves import FlowCurve
+
+_NEWTON_STEPS = 12
+
+
+@dataclass(frozen=True)
+class CurveSpline:
+    """A flow curve as a spline C(t) → (u, v) px over t ∈ [lo, hi].
+
+    t: hop index for hop chains (``hops``), else cumulative chord length in px.
+    period: the hop count of a closed hop chain (C(t + period) = C(t)), else None.
+    step: parameter step of :meth:`polyline` (1/4 hop, or 2 px of chord).
+    """
+
+    spline: BSpline
+    lo: float
+    hi: float
+    period: float | None
+    step: float
+
+    @classmethod
+    def of(cls, curve: FlowCurve) -> "CurveSpline":
+        """The spline of a flow curve (≥ 2 pixels)."""
+        px = np.asarray(curve.pixels, float)
+        if curve.hops:
+            t = np.arange(len(px), dtype=float)
+        else:
+            t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(px, axis=0), axis=1))])
+        period = None
+        if curve.closed and curve.hops and curve.hop_count:
+            period = float(curve.hop_count)
+            n = len(px)
+            t = np.concatenate([t - period, t, t + period])
+            px = np.concatenate([px, px, px])
+            keep = (t >= -min(6, n)) & (t <= period + min(6, n))
+            t, px = t[keep], px[keep]
+        order = np.argsort(t)
+        t, px = t[order], px[order]
+        keep = np.concatenate([[True], np.diff(t) > 1e-9])
+        t, px = t[keep], px[keep]
+        deg = min(5, len(t) - 1)
+        deg -= deg % 2 == 0 and deg > 1
+        spl = make_interp_spline(t, px, k=deg)
+        lo, hi = (0.0, period) if period is not None else (float(t[0]), float(t[-1]))
+        return cls(spl, lo, hi, period, 0.25 if curve.hops else 2.0)
+
+    def __call__(self, t) -> np.ndarray:
+        return self.spline(np.asarray(t, float))
+
+    def tangent(self, t) -> np.ndarray:
+        return self.spline.derivative()(np.asarray(t, float))
+
+    def polyline(self, step: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(parameters (n,), pixels (n, 2)) sampling the curve (a closed one once around
+        and a little beyond); ``step`` in parameter units (default: ``self.step``)."""
+        span = self.hi - self.lo
+        lo, hi = (self.lo - 0.05 * span, self.hi + 0.05 * span) if self.period else (self.lo, self.hi)
+        step = self.step if step is None else step
+        n = max(int(np.ceil((hi - lo) / step)) + 1, 2)
+        t = np.linspace(lo, hi, n)
+        return t, self(t)
+
+    def wrap(self, t: np.ndarray) -> np.ndarray:
+        """Parameters folded into [lo, hi) for a closed curve (unchanged otherwise)."""
+        t = np.asarray(t, float)
+        return t if self.period is None else np.mod(t - self.lo, self.period) + self.lo
+
+    def inside(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, float)
+        return np.ones(t.shape, bool) if self.period is not None else (t >= self.lo) & (t <= self.hi)
+
+    def nearest(self, point) -> tuple[float, float]:
+        """(parameter of the curve point nearest to ``point`` (2,), signed distance px:
+        positive to the left of the curve's direction in (u, v))."""
+        p = np.asarray(point, float)
+        t, px = self.polyline()
+        s = float(t[np.argmin(np.linalg.norm(px - p, axis=1))])
+        d2 = self.spline.derivative(2)
+        for _ in range(_NEWTON_STEPS):
+            r, g, gg = self(s) - p, self.tangent(s), d2(s)
+            den = g @ g + r @ gg
+            if den <= 0:
+                break
+            s = float(np.clip(s - (r @ g) / den, *(t[0], t[-1])))
+        r, g = p - self(s), self.tangent(s)
+        return s, float(np.sign(g[0] * r[1] - g[1] * r[0]) * np.linalg.norm(r))
+
+
+def _segment_hits(pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
+    """(m, 2) fractional indices (i + a, j + b) where segment i of polyline pa (n, 2)
+    crosses segment j of polyline pb (k, 2)."""
+    ma, mb = (pa[1:] + pa[:-1]) / 2, (pb[1:] + pb[:-1]) / 2
+    ra = np.linalg.norm(np.diff(pa, axis=0), axis=1).max() / 2
+    rb = np.linalg.norm(np.diff(pb, axis=0), axis=1).max() / 2
+    near = cKDTree(ma).query_ball_tree(cKDTree(mb), ra + rb + 1e-9)
+    i = np.repeat(np.arange(len(near)), [len(x) for x in near])
+    if len(i) == 0:
+        return np.zeros((0, 2))
+    j = np.concatenate([np.asarray(x, int) for x in near if x])
+    da, db = pa[i + 1] - pa[i], pb[j + 1] - pb[j]
+    w = pb[j] - pa[i]
+    den = da[:, 0] * db[:, 1] - da[:, 1] * db[:, 0]
+    ok = np.abs(den) > 1e-300
+    a = np.where(ok, (w[:, 0] * db[:, 1] - w[:, 1] * db[:, 0]) / np.where(ok, den, 1), -1)
+    b = np.where(ok, (w[:, 0] * da[:, 1] - w[:, 1] * da[:, 0]) / np.where(ok, den, 1), -1)
+    hit = ok & (a >= 0) & (a < 1) & (b >= 0) & (b < 1)
+    return np.column_stack([i[hit] + a[hit], j[hit] + b[hit]])
+
+
+def crossings(a: CurveSpline, b: CurveSpline) -> np.ndarray:
+    """(m, 2) parameters (s, t) with a(s) = b(t): every crossing of the two curves,
+    refined by Newton's method; a closed curve's parameter is folded into one turn."""
+    ta, pa = a.polyline()
+    tb, pb = b.polyline()
+    hits = _segment_hits(pa, pb)
+    if len(hits) == 0:
+        return np.zeros((0, 2))
+    s = np.interp(hits[:, 0], np.arange(len(ta)), ta)
+    t = np.interp(hits[:, 1], np.arange(len(tb)), tb)
+    for _ in range(_NEWTON_STEPS):
+        r = a(s) - b(t)
+        ga, gb = a.tangent(s), -b.tangent(t)
+        det = ga[:, 0] * gb[:, 1] - ga[:, 1] * gb[:, 0]
+        det = np.where(np.abs(det) > 1e-300, det, 1e-300)
+        s = s - (r[:, 0] * gb[:, 1] - r[:, 1] * gb[:, 0]) / det
+        t = t - (ga[:, 0] * r[:, 1] - ga[:, 1] * r[:, 0]) / det
+    ok = a.inside(s) & b.inside(t) & (np.linalg.norm(a(s) - b(t), axis=1) < 1e-6)
+    st = np.column_stack([a.wrap(s[ok]), b.wrap(t[ok])])
+    return _distinct(st, a, b)
+
+
+def _distinct(st: np.ndarray, a: CurveSpline, b: CurveSpline) -> np.ndarray:
+    """Crossings with duplicates (the overlap of a closed curve's polyline) removed."""
+    if len(st) < 2:
+        return st
+    px = a(st[:, 0])
+    keep = np.ones(len(st), bool)
+    for i, j in sorted(cKDTree(px).query_pairs(1e-4)):
+        if keep[i]:
+            keep[j] = False
+    return st[keep]

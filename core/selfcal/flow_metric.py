@@ -1,0 +1,249 @@
+"""Two rotations + one translation → metric rays (docs/algorithms.md §8, §9.5.2 of the
+thesis): the practical algorithm of generic self-calibration of a central camera.
+
+    res = solve_metric(rot1, rot2, [trans])          # MotionFlow's
+    res.pixels, res.directions                       # (N, 2) px, (N, 3) unit, frame below
+    res.alpha, res.theta1, res.theta2, res.h, res.d  # rad, rad, rad, π₁ units
+
+Steps (:mod:`.flow_plane` does 1–3): (1) rotation 1's hop chains are concentric circles
+on π₁ (z = h, orthogonal to axis 1), angle Θ₁ per hop; (2) their radii and offset angles
+from the chords the translational curves (straight lines on π₁) cut on them; (3) d, the
+π₁ radius at p₂, the centre pixel of rotation 2; (4) the rotation-2 curve through p₁ is
+an ellipse on π₁ with major semi-axis r_a, and tan²α = 1 − d/r_a, h = d / tan α
+(the corrected relation; the thesis's printed one has a spurious factor 2); (5) every
+rotation-1 pixel's ray is the direction to (r cos φ, r sin φ, h); a rotation-2 hop pixel
+outside the rotation-1 curves lies on its axis-2 cone, Θ₂ per hop away from the crossings
+of its chain with the rotation-1 circles, whose rays step 5 gave.
+
+Frame: the optical centre at the origin, z along axis 1, x, y following the image axes
+u, v around p₁ (a right-handed camera-like frame); the rays are determined up to a
+rotation about z, i.e. up to a global rotation.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from scipy.spatial import Delaunay
+
+from ..geometry import rotation_about, unit
+from .errors import SelfCalibrationError
+from .flow_crossings import CurveSpline, crossings
+from .flow_curves import MotionFlow
+from .flow_plane import Circles, fit_circles, image_sense, locate, wrap
+
+#: farthest (px) the rotation-2 curve used for the ellipse may pass from p₁
+THROUGH_TOL_PX = 2.0
+
+
+@dataclass(frozen=True)
+class MetricFlowResult:
+    """Rays of the metric algorithm. pixels (N, 2), directions (N, 3) unit (frame: module
+    docstring); alpha: angle between the axes, theta1, theta2: rotation per hop (rad);
+    h, d: π₁ distance and inter-axis distance (units of the reference circle's radius);
+    residuals: per step; warnings: reasons the result may be poor."""
+
+    pixels: np.ndarray
+    directions: np.ndarray
+    alpha: float
+    theta1: float
+    theta2: float | None
+    h: float
+    d: float
+    residuals: dict = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+
+
+def alpha_h_from_ellipse(r_a: float, d: float) -> tuple[float, float]:
+    """(α rad, h) from the major semi-axis r_a of the rotation-2 ellipse through axis 1 and
+    the inter-axis distance d on π₁: 2 r_a = h tan 2α and d = h tan α give
+    tan²α = 1 − d / r_a, h = d / tan α."""
+    t2 = 1.0 - d / r_a
+    if not (r_a > 0 and d > 0 and t2 > 0):
+        raise SelfCalibrationError(f"the rotation-2 ellipse (semi-axis {r_a:.4g}) is inconsistent "
+                                   f"with the inter-axis distance {d:.4g} on π₁")
+    ta = math.sqrt(t2)
+    return math.atan(ta), d / ta
+
+
+def fit_ellipse(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Algebraic conic fit (SVD null vector) of π₁ points (m ≥ 5, 2): (centre (2,),
+    semi-axes (2,) major first, RMS of the algebraic distance over the gradient ≈ the
+    geometric residual). SelfCalibrationError unless an ellipse."""
+    s = float(np.sqrt(np.mean(np.sum(points ** 2, axis=1)))) or 1.0
+    x, y = (points / s).T
+    M = np.column_stack([x * x, x * y, y * y, x, y, np.ones_like(x)])
+    a, b, c, d, e, f = np.linalg.svd(M)[2][-1]
+    A = np.array([[a, b / 2], [b / 2, c]])
+    g = np.array([d, e]) / 2
+    if np.linalg.det(A) <= 0:
+        raise SelfCalibrationError("the rotation-2 flow curve through p₁ is not an ellipse on π₁ "
+                                   "(inter-axis angle ≥ 45°?)")
+    centre = -np.linalg.solve(A, g)
+    k = g @ np.linalg.solve(A, g) - f
+    lam = np.linalg.eigvalsh(A)
+    axes = np.sqrt(k / lam)
+    if not np.isfinite(axes).all():
+        raise SelfCalibrationError("the rotation-2 flow curve through p₁ is not an ellipse on π₁")
+    grad = np.column_stack([2 * a * x + b * y + d, b * x + 2 * c * y + e])
+    res = (M @ np.array([a, b, c, d, e, f])) / np.maximum(np.linalg.norm(grad, axis=1), 1e-300)
+    return centre * s, np.sort(axes)[::-1] * s, float(np.sqrt(np.mean(res ** 2)) * s)
+
+
+def _theta(flow: MotionFlow) -> float | None:
+    """Θ of a rotation: its own, else the mean of 2π / hop count of the closed chains."""
+    if flow.theta is not None:
+        return float(flow.theta)
+    n = [c.hop_count for c in flow.curves if c.closed and c.hop_count]
+    return float(np.mean(2 * np.pi / np.asarray(n))) if n else None
+
+
+def _rotation1(rot1: MotionFlow, lines: list[CurveSpline]) -> tuple[Circles, list[int]]:
+    """Steps 1–2: (circles of rotation 1's hop chains, indices of those chains)."""
+    idx = [i for i, c in enumerate(rot1.curves) if c.hops and len(c.pixels) >= 3]
+    closed = [rot1.curves[i] for i in idx if rot1.curves[i].closed]
+    theta = _theta(rot1)
+    if not closed or theta is None:
+        raise SelfCalibrationError("rotation 1 has no closed flow curve: Θ₁ is unknown")
+    inner = min(closed, key=lambda c: np.linalg.norm(c.pixels - rot1.centre, axis=1).mean())
+    splines = [CurveSpline.of(rot1.curves[i]) for i in idx]
+    return fit_circles(splines, lines, theta, image_sense(inner.pixels)), idx
+
+
+def _through_p1(rot2: MotionFlow, p1: np.ndarray) -> tuple[CurveSpline, float]:
+    """(the rotation-2 curve passing nearest to p₁, its distance px)."""
+    best = None
+    for c in rot2.curves:
+        if len(c.pixels) < 4:
+            continue
+        sp = CurveSpline.of(c)
+        k, dist = sp.nearest(p1)
+        if sp.period is None and not (sp.lo <= k <= sp.hi):
+            continue
+        if best is None or abs(dist) < best[1]:
+            best = (sp, abs(dist))
+    if best is None or best[1] > THROUGH_TOL_PX:
+        raise SelfCalibrationError("no rotation-2 flow curve passes through p₁, the centre pixel "
+                                   "of rotation 1 (needed for α and h)")
+    return best
+
+
+def _on_circles(circ: Circles, sp: CurveSpline) -> tuple[np.ndarray, np.ndarray]:
+    """Crossings of a curve with the known rotation-1 circles: (its parameters (m,),
+    π₁ points (m, 2))."""
+    ts, pts = [], []
+    for i in circ.known:
+        st = crossings(circ.splines[i], sp)
+        if len(st):
+            ts.append(st[:, 1])
+            pts.append(circ.point(i, st[:, 0]))
+    if not ts:
+        return np.zeros(0), np.zeros((0, 2))
+    return np.concatenate(ts), np.concatenate(pts)
+
+
+def _alpha_h(circ: Circles, rot2: MotionFlow, p1, p2) -> tuple[float, float, float, float, dict, list]:
+    """Steps 3–4: (α, h, d, φ₂, residuals, warnings)."""
+    q2 = locate(circ, p2)
+    d, phi2 = float(np.hypot(*q2)), float(math.atan2(q2[1], q2[0]))
+    sp, gap = _through_p1(rot2, p1)
+    warn = [] if gap < 0.1 else [f"the rotation-2 flow curve nearest to p₁ passes {gap:.2f} px away"]
+    _, pts = _on_circles(circ, sp)
+    if len(pts) < 5:
+        raise SelfCalibrationError(f"the rotation-2 flow curve through p₁ crosses the rotation-1 "
+                                   f"circles only {len(pts)} times (5 needed for its ellipse)")
+    _, axes, rms = fit_ellipse(np.vstack([pts, np.zeros((1, 2))]))
+    alpha, h = alpha_h_from_ellipse(float(axes[0]), d)
+    return alpha, h, d, phi2, {"ellipse_rms": rms, "through_p1_px": gap}, warn
+
+
+def _rays(points: np.ndarray, h: float) -> np.ndarray:
+    return unit(np.column_stack([points, np.full(len(points), h)]))
+
+
+def _signed_angle(a: np.ndarray, b: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    return np.arctan2(np.cross(a, b) @ axis, np.einsum("ij,ij->i", a, b) - (a @ axis) * (b @ axis))
+
+
+def _outside(circ: Circles, rot2: MotionFlow, a2: np.ndarray, h: float, hull: Delaunay,
+             theta2: float | None) -> tuple[np.ndarray, np.ndarray, float | None, float]:
+    """Step 5 beyond the rotation-1 circles: rotation-2 hop pixels outside their hull,
+    each ray turned about axis 2 from its chain's crossings with the circles by Θ₂ per
+    hop. (pixels (m, 2), directions (m, 3), signed Θ₂ (None without two crossings on a
+    chain), RMS spread of the turned rays rad)."""
+    chains = []
+    steps = []
+    for c in rot2.curves:
+        if not c.hops or len(c.pixels) < 3:
+            continue
+        sp = CurveSpline.of(c)
+        k, pts = _on_circles(circ, sp)
+        if len(k) == 0:
+            continue
+        o = np.argsort(k)
+        k, rays = k[o], _rays(pts[o], h)
+        if len(k) >= 2:
+            steps.append(_signed_angle(rays[:-1], rays[1:], a2) / np.diff(k))
+        chains.append((c, k, rays))
+    if not steps:
+        return np.zeros((0, 2)), np.zeros((0, 3)), None, 0.0
+    est = float(np.median(np.concatenate(steps)))
+    step = math.copysign(theta2, est) if theta2 is not None else est
+    px_out, d_out, spread = [], [], []
+    for c, k, rays in chains:
+        ks = np.arange(len(c.pixels), dtype=float)
+        out = hull.find_simplex(c.pixels) < 0
+        if not out.any():
+            continue
+        turned = np.stack([np.einsum("mij,j->mi", _rotations(a2, step * (ks[out] - kc)), r)
+                           for kc, r in zip(k, rays)])                        # (c, m, 3)
+        mean = unit(turned.mean(axis=0))
+        spread.append(np.arccos(np.clip(np.einsum("cmi,mi->cm", turned, mean), -1, 1)).ravel())
+        px_out.append(c.pixels[out])
+        d_out.append(mean)
+    if not px_out:
+        return np.zeros((0, 2)), np.zeros((0, 3)), step, 0.0
+    sp_all = np.concatenate(spread)
+    return np.vstack(px_out), np.vstack(d_out), step, float(np.sqrt(np.mean(sp_all ** 2)))
+
+
+def _rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    return np.stack([rotation_about(axis, a) for a in np.atleast_1d(angles)])
+
+
+def solve_metric(rot1: MotionFlow, rot2: MotionFlow, translations: Sequence[MotionFlow],
+                 rep=None) -> MetricFlowResult:
+    """The metric rays from rotation 1 (≥ 1 closed hop chain, centre pixel p₁), rotation 2
+    (centre pixel p₂ inside rotation 1's curves, a flow curve through p₁) and the
+    translational curves (any number of translations). rep: a core.jobs.Reporter or None.
+    SelfCalibrationError (one line) when a step cannot proceed."""
+    lines = [CurveSpline.of(c) for t in translations for c in t.curves if len(c.pixels) >= 3]
+    circ, idx = _rotation1(rot1, lines)
+    if rep is not None:
+        rep.step("rotation 1: circles, radii and offsets")
+    p1, p2 = np.asarray(rot1.centre, float), np.asarray(rot2.centre, float)
+    alpha, h, d, phi2, res, warn = _alpha_h(circ, rot2, p1, p2)
+    if rep is not None:
+        rep.step("α and h from the rotation-2 ellipse")
+    px, dirs = [p1[None]], [np.array([[0.0, 0.0, 1.0]])]
+    for i in circ.known:
+        pix = np.asarray(rot1.curves[idx[i]].pixels, float)
+        px.append(pix)
+        dirs.append(_rays(circ.point(i, np.arange(len(pix))), h))
+    inner_px = np.vstack(px)
+    a2 = unit(np.array([d * math.cos(phi2), d * math.sin(phi2), h]))
+    out_px, out_d, step2, spread = _outside(circ, rot2, a2, h, Delaunay(inner_px), _theta(rot2))
+    if rep is not None:
+        rep.step("rays outside the rotation-1 curves")
+    res.update({"radii_log_rms": circ.chord_rms[0], "offsets_rms_rad": circ.chord_rms[1],
+                "axis2_spread_rad": spread, "theta1_spread_rad": _theta_spread(rot1)})
+    return MetricFlowResult(np.vstack([inner_px, out_px]), np.vstack(dirs + [out_d]), alpha,
+                            circ.theta, None if step2 is None else abs(step2), h, d, res,
+                            tuple(warn))
+
+
+def _theta_spread(rot: MotionFlow) -> float:
+    n = [c.hop_count for c in rot.curves if c.closed and c.hop_count]
+    return float(np.std(2 * np.pi / np.asarray(n))) if len(n) > 1 else 0.0

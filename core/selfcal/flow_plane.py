@@ -1,0 +1,175 @@
+"""Rotation 1's flow curves on the plane π₁ (docs/algorithms.md §8, metric algorithm,
+steps 1–3): concentric circles, their radii and offset angles from translational chords,
+and the π₁ position of any point on them.
+
+π₁ is the plane z = h orthogonal to axis 1 (the ray of the centre pixel p₁, +z); its
+coordinates are in units of the reference circle's radius (r_ref = 1), so that h is
+found later (step 4). The point of rotation-1 chain i at hop parameter k is
+r_i (cos φ, sin φ) with φ = φ_i + σ k Θ₁; σ = ±1 makes the frame x, y, z follow the image
+axes u, v and the viewing direction around p₁ (right-handed, as the camera frame).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import breadth_first_order, connected_components
+
+from .errors import SelfCalibrationError
+from .flow_crossings import CurveSpline, crossings
+
+# chords closer than this to a diameter (rad) fix no radius ratio; shorter ones are tangent
+_CHORD_MAX, _CHORD_MIN = np.pi - 0.05, 0.02
+
+
+def wrap(a):
+    """Angles folded into (−π, π]."""
+    return np.pi - np.mod(np.pi - np.asarray(a, float), 2 * np.pi)
+
+
+@dataclass(frozen=True)
+class Circles:
+    """Rotation 1's hop chains as circles on π₁.
+
+    splines: one per chain; theta: Θ₁ rad per hop; sense: σ; radius (n,), offset (n,):
+    r_i and φ_i (NaN for chains no chord reaches); chord_rms: residuals of the radius
+    (log r) and offset (rad) systems.
+    """
+
+    splines: tuple[CurveSpline, ...]
+    theta: float
+    sense: float
+    radius: np.ndarray
+    offset: np.ndarray
+    chord_rms: tuple[float, float]
+
+    def angle(self, i: int, k) -> np.ndarray:
+        """φ (rad) on chain i at hop parameter(s) k."""
+        return self.offset[i] + self.sense * np.asarray(k, float) * self.theta
+
+    def point(self, i: int, k) -> np.ndarray:
+        """(m, 2) π₁ points of chain i at hop parameters k (m,)."""
+        phi = self.angle(i, k)
+        return self.radius[i] * np.column_stack([np.cos(phi), np.sin(phi)])
+
+    @property
+    def known(self) -> np.ndarray:
+        """Indices of the chains with a radius and an offset."""
+        return np.flatnonzero(np.isfinite(self.radius))
+
+
+def image_sense(pixels: np.ndarray) -> float:
+    """σ = +1 when a closed hop chain (n, 2) turns counter-clockwise in (u, v) (positive
+    shoelace area: the polar angle about its centre increases along the hops), else −1."""
+    u, v = pixels[:, 0] - pixels[:, 0].mean(), pixels[:, 1] - pixels[:, 1].mean()
+    return 1.0 if np.sum(u * np.roll(v, -1) - np.roll(u, -1) * v) > 0 else -1.0
+
+
+def chords(circles: list[CurveSpline], lines: list[CurveSpline], theta: float,
+           sense: float) -> np.ndarray:
+    """(m, 4) rows (circle i, line l, chord angle, local mid angle) for every translational
+    curve that crosses a rotation-1 chain exactly twice (local angles: φ − φ_i)."""
+    rows = []
+    for i, c in enumerate(circles):
+        for j, ln in enumerate(lines):
+            st = crossings(c, ln)
+            if len(st) != 2:
+                continue
+            a, b = sense * theta * st[:, 0]
+            half = wrap(b - a) / 2
+            if _CHORD_MIN < 2 * abs(half) < _CHORD_MAX:
+                rows.append((i, j, 2 * abs(half), a + half))
+    return np.array(rows, float).reshape(-1, 4)
+
+
+def _component(rows: np.ndarray, n_c: int, n_l: int) -> tuple[np.ndarray, int]:
+    """(mask of chord rows in the largest connected circle–line component, its
+    reference circle: the one with most chords)."""
+    i, j = rows[:, 0].astype(int), rows[:, 1].astype(int)
+    g = coo_matrix((np.ones(len(rows)), (i, n_c + j)), shape=(n_c + n_l,) * 2)
+    _, lab = connected_components(g, directed=False)
+    counts = np.bincount(lab[:n_c][np.unique(i)], minlength=lab.max() + 1)
+    best = int(np.argmax(counts))
+    keep = lab[i] == best
+    ref = int(np.argmax(np.bincount(i[keep], minlength=n_c)))
+    return keep, ref
+
+
+def _radii(rows: np.ndarray, n_c: int, n_l: int, ref: int) -> tuple[np.ndarray, float]:
+    """log r_i − log δ_l = −log cos(chord/2), log r_ref = 0: (radii (n_c,), NaN if
+    unreached; weighted RMS residual)."""
+    i, j, ch = rows[:, 0].astype(int), rows[:, 1].astype(int), rows[:, 2]
+    w = 1.0 / (np.tan(ch / 2) + 0.1)
+    A = np.zeros((len(rows) + 1, n_c + n_l))
+    A[np.arange(len(rows)), i] = w
+    A[np.arange(len(rows)), n_c + j] = -w
+    A[-1, ref] = 1.0
+    b = np.append(-np.log(np.cos(ch / 2)) * w, 0.0)
+    x = np.linalg.lstsq(A, b, rcond=None)[0]
+    res = (A @ x - b)[:-1]
+    r = np.full(n_c, np.nan)
+    seen = np.unique(i)
+    r[seen] = np.exp(x[seen])
+    return r, float(np.sqrt(np.mean(res ** 2)))
+
+
+def _offsets(rows: np.ndarray, n_c: int, n_l: int, ref: int) -> tuple[np.ndarray, float]:
+    """ν_l − φ_i = mid_il (mod 2π), φ_ref = 0: (offsets (n_c,), NaN if unreached; RMS
+    residual rad). Breadth-first start, then linear least squares on unwrapped residuals."""
+    i, j, mid = rows[:, 0].astype(int), n_c + rows[:, 1].astype(int), rows[:, 3]
+    g = coo_matrix((np.arange(1, len(rows) + 1), (i, j)), shape=(n_c + n_l,) * 2).tocsr()
+    order, pred = breadth_first_order(g + g.T, ref, directed=False)
+    x = np.full(n_c + n_l, np.nan)
+    x[ref] = 0.0
+    edge = {(a, b): m for a, b, m in zip(i, j, mid)}
+    for node in order[1:]:
+        p = pred[node]
+        x[node] = x[p] + edge[(p, node)] if node >= n_c else x[p] - edge[(node, p)]
+    A = np.zeros((len(rows) + 1, n_c + n_l))
+    A[np.arange(len(rows)), j], A[np.arange(len(rows)), i] = 1.0, -1.0
+    A[-1, ref] = 1.0
+    b = np.append(mid + 2 * np.pi * np.round((x[j] - x[i] - mid) / (2 * np.pi)), 0.0)
+    sol = np.linalg.lstsq(A, b, rcond=None)[0]
+    off = np.full(n_c, np.nan)
+    off[np.unique(i)] = sol[np.unique(i)]
+    return off, float(np.sqrt(np.mean(((A @ sol - b)[:-1]) ** 2)))
+
+
+def fit_circles(circles: list[CurveSpline], lines: list[CurveSpline], theta: float,
+                sense: float) -> Circles:
+    """Steps 1–2: radii and offset angles of rotation-1 chains from the chords that the
+    translational curves cut on them (SelfCalibrationError when fewer than 2 chains
+    are reached)."""
+    rows = chords(circles, lines, theta, sense)
+    if len(rows) == 0:
+        raise SelfCalibrationError("no translational flow curve cuts a rotation-1 flow curve twice")
+    keep, ref = _component(rows, len(circles), len(lines))
+    rows = rows[keep]
+    r, r_rms = _radii(rows, len(circles), len(lines), ref)
+    off, o_rms = _offsets(rows, len(circles), len(lines), ref)
+    if np.isfinite(r).sum() < 2:
+        raise SelfCalibrationError("translational chords reach fewer than 2 rotation-1 flow curves")
+    return Circles(tuple(circles), theta, sense, r, off, (r_rms, o_rms))
+
+
+def locate(circ: Circles, pixel) -> np.ndarray:
+    """(2,) π₁ position of an image point between (or on) two rotation-1 circles:
+    the π₁ points of its nearest points on the circles just inside and outside,
+    interpolated linearly in the signed pixel distance (exact on a circle)."""
+    cands = []
+    for i in circ.known:
+        sp = circ.splines[i]
+        k, dist = sp.nearest(pixel)
+        if sp.period is None and not (sp.lo < k < sp.hi):
+            continue
+        cands.append((-circ.sense * dist, i, k))                    # > 0: outside circle i
+    inside = [c for c in cands if c[0] <= 0]
+    outside = [c for c in cands if c[0] >= 0]
+    if not inside or not outside:
+        raise SelfCalibrationError("the centre pixel of rotation 2 is not between two rotation-1 "
+                                   "flow curves with known radii")
+    a, b = max(inside), min(outside)
+    pa, pb = circ.point(a[1], [a[2]])[0], circ.point(b[1], [b[2]])[0]
+    w = 0.0 if b[0] == a[0] else -a[0] / (b[0] - a[0])
+    return pa + w * (pb - pa)
