@@ -17,6 +17,7 @@ method on the splines; nearest points likewise.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.interpolate import BSpline, make_interp_spline
@@ -25,6 +26,8 @@ from scipy.spatial import cKDTree
 from .flow_curves import FlowCurve
 
 _NEWTON_STEPS = 12
+#: curves meeting at a smaller angle (sine) do not cross but overlap or touch
+MIN_SIN = 0.01
 
 
 @dataclass(frozen=True)
@@ -72,7 +75,11 @@ class CurveSpline:
         return self.spline(np.asarray(t, float))
 
     def tangent(self, t) -> np.ndarray:
-        return self.spline.derivative()(np.asarray(t, float))
+        return self._d1(np.asarray(t, float))
+
+    @cached_property
+    def _d1(self) -> BSpline:
+        return self.spline.derivative()
 
     def polyline(self, step: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(parameters (n,), pixels (n, 2)) sampling the curve (a closed one once around
@@ -83,6 +90,14 @@ class CurveSpline:
         n = max(int(np.ceil((hi - lo) / step)) + 1, 2)
         t = np.linspace(lo, hi, n)
         return t, self(t)
+
+    @cached_property
+    def _segments(self) -> tuple[np.ndarray, np.ndarray, cKDTree, float, np.ndarray]:
+        """(parameters, pixels of :meth:`polyline`, KD-tree of its segment midpoints,
+        half the longest segment, bounding box (2, 2))."""
+        t, px = self.polyline()
+        half = float(np.linalg.norm(np.diff(px, axis=0), axis=1).max()) / 2
+        return t, px, cKDTree((px[1:] + px[:-1]) / 2), half, np.array([px.min(0), px.max(0)])
 
     def wrap(self, t: np.ndarray) -> np.ndarray:
         """Parameters folded into [lo, hi) for a closed curve (unchanged otherwise)."""
@@ -99,7 +114,7 @@ class CurveSpline:
         p = np.asarray(point, float)
         t, px = self.polyline()
         s = float(t[np.argmin(np.linalg.norm(px - p, axis=1))])
-        d2 = self.spline.derivative(2)
+        d2 = self._d1.derivative()
         for _ in range(_NEWTON_STEPS):
             r, g, gg = self(s) - p, self.tangent(s), d2(s)
             den = g @ g + r @ gg
@@ -110,13 +125,14 @@ class CurveSpline:
         return s, float(np.sign(g[0] * r[1] - g[1] * r[0]) * np.linalg.norm(r))
 
 
-def _segment_hits(pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
-    """(m, 2) fractional indices (i + a, j + b) where segment i of polyline pa (n, 2)
-    crosses segment j of polyline pb (k, 2)."""
-    ma, mb = (pa[1:] + pa[:-1]) / 2, (pb[1:] + pb[:-1]) / 2
-    ra = np.linalg.norm(np.diff(pa, axis=0), axis=1).max() / 2
-    rb = np.linalg.norm(np.diff(pb, axis=0), axis=1).max() / 2
-    near = cKDTree(ma).query_ball_tree(cKDTree(mb), ra + rb + 1e-9)
+def _segment_hits(a: CurveSpline, b: CurveSpline) -> np.ndarray:
+    """(m, 2) fractional indices (i + a, j + b) where segment i of a's polyline crosses
+    segment j of b's."""
+    _, pa, tree_a, ra, box_a = a._segments
+    _, pb, tree_b, rb, box_b = b._segments
+    if (box_a[0] > box_b[1] + 1e-9).any() or (box_b[0] > box_a[1] + 1e-9).any():
+        return np.zeros((0, 2))
+    near = tree_a.query_ball_tree(tree_b, ra + rb + 1e-9)
     i = np.repeat(np.arange(len(near)), [len(x) for x in near])
     if len(i) == 0:
         return np.zeros((0, 2))
@@ -132,11 +148,11 @@ def _segment_hits(pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
 
 
 def crossings(a: CurveSpline, b: CurveSpline) -> np.ndarray:
-    """(m, 2) parameters (s, t) with a(s) = b(t): every crossing of the two curves,
-    refined by Newton's method; a closed curve's parameter is folded into one turn."""
-    ta, pa = a.polyline()
-    tb, pb = b.polyline()
-    hits = _segment_hits(pa, pb)
+    """(m, 2) parameters (s, t) with a(s) = b(t): every crossing of the two curves at an
+    angle (sine) above ``MIN_SIN``, refined by Newton's method; a closed curve's
+    parameter is folded into one turn."""
+    ta, tb = a._segments[0], b._segments[0]
+    hits = _segment_hits(a, b)
     if len(hits) == 0:
         return np.zeros((0, 2))
     s = np.interp(hits[:, 0], np.arange(len(ta)), ta)
@@ -148,7 +164,10 @@ def crossings(a: CurveSpline, b: CurveSpline) -> np.ndarray:
         det = np.where(np.abs(det) > 1e-300, det, 1e-300)
         s = s - (r[:, 0] * gb[:, 1] - r[:, 1] * gb[:, 0]) / det
         t = t - (ga[:, 0] * r[:, 1] - ga[:, 1] * r[:, 0]) / det
-    ok = a.inside(s) & b.inside(t) & (np.linalg.norm(a(s) - b(t), axis=1) < 1e-6)
+    ga, gb = a.tangent(s), b.tangent(t)
+    sin = np.abs(ga[:, 0] * gb[:, 1] - ga[:, 1] * gb[:, 0]) / np.maximum(
+        np.linalg.norm(ga, axis=1) * np.linalg.norm(gb, axis=1), 1e-300)
+    ok = a.inside(s) & b.inside(t) & (np.linalg.norm(a(s) - b(t), axis=1) < 1e-6) & (sin > MIN_SIN)
     st = np.column_stack([a.wrap(s[ok]), b.wrap(t[ok])])
     return _distinct(st, a, b)
 

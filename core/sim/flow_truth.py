@@ -141,3 +141,56 @@ def translation_flow(camera: CameraModel, direction, through, *, name: str = "tr
     foe = _pixels(camera, t[None])[0]
     foe = _noisy(foe[None], noise_px, rng)[0] if np.isfinite(foe).all() else None
     return MotionFlow(name, "translation", tuple(curves), centre=foe)
+
+
+
+def affine_flows(camera: CameraModel, directions, *, passes: int = 1, max_points: int = 12,
+                 step: float = math.radians(0.5), noise_px: float = 0.0,
+                 seed=None) -> tuple[MotionFlow, ...]:
+    """Translations along ``directions`` (M ≥ 4, 3) with the flow curves the constructive
+    affine algorithm (docs/algorithms.md §8) uses in ``passes`` rounds: the known points
+    start as the M directions; each round adds the curves of every translation through
+    every known point (both signs; a dense flow has a curve of each translation through
+    every pixel, these are the ones the construction uses), then up to ``max_points``
+    intersections of two such planes (imaged with one sign or the other) (the next round's known points).
+    """
+    ts = unit(np.asarray(directions, float).reshape(-1, 3))
+    if len(ts) < 4:
+        raise ModelError("affine flows need at least 4 translation directions")
+    rng = np.random.default_rng(seed)
+    known = [y for t in ts for y in (t, -t)]
+    for _ in range(passes):
+        normals = _planes(ts, known)
+        new = [y for y in _meets(normals) if not any(abs(y @ k) > 1 - 1e-9 for k in known)]
+        new = [y for y in new if np.isfinite(_pixels(camera, np.array([y, -y]))).all(axis=1).any()]
+        pick = rng.permutation(len(new))[:max_points]
+        known += [s * new[i] for i in pick for s in (1.0, -1.0)]
+    flows = []
+    for m, t in enumerate(ts):
+        through = np.array([y for y in known if np.linalg.norm(np.cross(y, t)) > 1e-6])
+        flows.append(translation_flow(camera, t, through, name=f"trans{m + 1}", step=step,
+                                      noise_px=noise_px, seed=rng.integers(1 << 31)))
+    return tuple(flows)
+
+
+def _planes(ts: np.ndarray, points: list) -> np.ndarray:
+    """Unit normals (n, 3) of the distinct planes through a translation direction and a
+    point."""
+    out: list[np.ndarray] = []
+    for t in ts:
+        for y in points:
+            n = np.cross(t, y)
+            if np.linalg.norm(n) > 1e-9 and not any(abs(unit(n) @ o) > 1 - 1e-12 for o in out):
+                out.append(unit(n))
+    return np.asarray(out)
+
+
+def _meets(normals: np.ndarray) -> list:
+    """The distinct directions (up to sign) where two of the planes meet."""
+    out: list[np.ndarray] = []
+    for i in range(len(normals)):
+        for j in range(i + 1, len(normals)):
+            y = unit(np.cross(normals[i], normals[j]))
+            if not any(abs(y @ o) > 1 - 1e-9 for o in out):
+                out.append(y)
+    return out
