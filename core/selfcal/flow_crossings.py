@@ -162,8 +162,8 @@ def crossings(a: CurveSpline, b: CurveSpline) -> np.ndarray:
         ga, gb = a.tangent(s), -b.tangent(t)
         det = ga[:, 0] * gb[:, 1] - ga[:, 1] * gb[:, 0]
         det = np.where(np.abs(det) > 1e-300, det, 1e-300)
-        s = s - (r[:, 0] * gb[:, 1] - r[:, 1] * gb[:, 0]) / det
-        t = t - (ga[:, 0] * r[:, 1] - ga[:, 1] * r[:, 0]) / det
+        s = np.clip(s - (r[:, 0] * gb[:, 1] - r[:, 1] * gb[:, 0]) / det, ta[0], ta[-1])
+        t = np.clip(t - (ga[:, 0] * r[:, 1] - ga[:, 1] * r[:, 0]) / det, tb[0], tb[-1])
     ga, gb = a.tangent(s), b.tangent(t)
     sin = np.abs(ga[:, 0] * gb[:, 1] - ga[:, 1] * gb[:, 0]) / np.maximum(
         np.linalg.norm(ga, axis=1) * np.linalg.norm(gb, axis=1), 1e-300)

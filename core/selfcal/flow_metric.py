@@ -10,7 +10,9 @@ on π₁ (z = h, orthogonal to axis 1), angle Θ₁ per hop; (2) their radii and
 from the chords the translational curves (straight lines on π₁) cut on them; (3) d, the
 π₁ radius at p₂, the centre pixel of rotation 2; (4) the rotation-2 curve through p₁ is
 an ellipse on π₁ with major semi-axis r_a, and tan²α = 1 − d/r_a, h = d / tan α
-(the corrected relation; the thesis's printed one has a spurious factor 2); (5) every
+(the corrected relation; the thesis's printed one has a spurious factor 2), then h is
+refined so that every rotation-2 curve's crossings with the circles lie on one cone about
+axis 2 (1-D bounded search from the ellipse's h: far less sensitive to noise); (5) every
 rotation-1 pixel's ray is the direction to (r cos φ, r sin φ, h); a rotation-2 hop pixel
 outside the rotation-1 curves lies on its axis-2 cone, Θ₂ per hop away from the crossings
 of its chain with the rotation-1 circles, whose rays step 5 gave.
@@ -26,6 +28,7 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
+from scipy.optimize import minimize_scalar
 from scipy.spatial import Delaunay
 
 from ..geometry import rotation_about, unit
@@ -78,7 +81,7 @@ def fit_ellipse(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     a, b, c, d, e, f = np.linalg.svd(M)[2][-1]
     A = np.array([[a, b / 2], [b / 2, c]])
     g = np.array([d, e]) / 2
-    if np.linalg.det(A) <= 0:
+    if np.linalg.det(A) <= 1e-12:
         raise SelfCalibrationError("the rotation-2 flow curve through p₁ is not an ellipse on π₁ "
                                    "(inter-axis angle ≥ 45°?)")
     centre = -np.linalg.solve(A, g)
@@ -90,6 +93,25 @@ def fit_ellipse(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     grad = np.column_stack([2 * a * x + b * y + d, b * x + 2 * c * y + e])
     res = (M @ np.array([a, b, c, d, e, f])) / np.maximum(np.linalg.norm(grad, axis=1), 1e-300)
     return centre * s, np.sort(axes)[::-1] * s, float(np.sqrt(np.mean(res ** 2)) * s)
+
+
+def refine_h(circ: Circles, rot2: MotionFlow, d: float, phi2: float, h0: float) -> float:
+    """h minimising the spread of the angle to axis 2 along every rotation-2 curve (each
+    lies on one cone about axis 2): its crossings with the circles, bounded search on
+    [h0 / 2, 2 h0]."""
+    groups = [p for c in rot2.curves if len(c.pixels) >= 4
+              for p in [_on_circles(circ, CurveSpline.of(c))[1]] if len(p) >= 3]
+
+    def cost(h):
+        a2 = unit(np.array([d * math.cos(phi2), d * math.sin(phi2), h]))
+        out = 0.0
+        for p in groups:
+            g = np.arccos(np.clip(_rays(p, h) @ a2, -1, 1))
+            out += np.sum((g - g.mean()) ** 2)
+        return out
+
+    return float(minimize_scalar(cost, bounds=(h0 / 2, 2 * h0), method="bounded",
+                                 options={"xatol": 1e-12 * h0}).x)
 
 
 def _theta(flow: MotionFlow) -> float | None:
@@ -155,8 +177,10 @@ def _alpha_h(circ: Circles, rot2: MotionFlow, p1, p2) -> tuple[float, float, flo
         raise SelfCalibrationError(f"the rotation-2 flow curve through p₁ crosses the rotation-1 "
                                    f"circles only {len(pts)} times (5 needed for its ellipse)")
     _, axes, rms = fit_ellipse(np.vstack([pts, np.zeros((1, 2))]))
-    alpha, h = alpha_h_from_ellipse(float(axes[0]), d)
-    return alpha, h, d, phi2, {"ellipse_rms": rms, "through_p1_px": gap}, warn
+    alpha0, h0 = alpha_h_from_ellipse(float(axes[0]), d)
+    h = refine_h(circ, rot2, d, phi2, h0)
+    return math.atan(d / h), h, d, phi2, {"ellipse_rms": rms, "through_p1_px": gap,
+                                          "alpha_ellipse_rad": alpha0}, warn
 
 
 def _rays(points: np.ndarray, h: float) -> np.ndarray:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from core.geometry import rotation_about, unit
 from core.models.base import CameraModel, ModelError
@@ -194,3 +195,54 @@ def _meets(normals: np.ndarray) -> list:
             if not any(abs(y @ o) > 1 - 1e-9 for o in out):
                 out.append(y)
     return out
+
+
+def metric_flows(camera: CameraModel, alpha: float, *, theta1: float = math.radians(4),
+                 theta2: float = math.radians(5), max_cone: float = math.radians(34),
+                 cone_step: float = math.radians(2.5), noise_px: float = 0.0,
+                 seed=None) -> tuple[tuple[MotionFlow, MotionFlow, MotionFlow], np.ndarray, np.ndarray]:
+    """Two rotations (axes α apart, symmetric about z in the x–z plane, slightly tilted
+    in y) and a translation orthogonal to axis 1, as the metric algorithm of
+    docs/algorithms.md §8 uses them: rotation-1 chains on cones up to ``max_cone`` about
+    axis 1 plus one through axis 2, rotation-2 chains on cones about axis 2 up to
+    ``max_cone`` + 20° plus one through axis 1, translational curves at angles up to
+    ``max_cone`` across axis 1. Returns ((rot1, rot2, trans), axis 1, axis 2)."""
+    a1 = unit(np.array([math.sin(-alpha / 2), 0.02, math.cos(alpha / 2)]))
+    a2 = unit(np.array([math.sin(alpha / 2), 0.0, math.cos(alpha / 2)]))
+    rng = np.random.default_rng(seed)
+    cones = np.arange(cone_step, max_cone + 1e-9, cone_step)
+    s = rng.integers(1 << 31, size=3)
+    rot1 = rotation_flow(camera, a1, theta1, np.vstack([meridian(a1, cones, a2), a2[None]]),
+                         name="rot1", noise_px=noise_px, seed=s[0])
+    cones2 = np.arange(cone_step, max_cone + math.radians(20), 1.2 * cone_step)
+    rot2 = rotation_flow(camera, a2, theta2, np.vstack([meridian(a2, cones2, -a1), a1[None]]),
+                         name="rot2", noise_px=noise_px, seed=s[1])
+    t = unit(np.cross(a1, (0.0, 1.0, 0.0)))
+    lines = meridian(a1, np.arange(-max_cone, max_cone + 1e-9, 1.2 * cone_step), np.cross(a1, t))
+    trans = translation_flow(camera, t, lines, name="trans", noise_px=noise_px, seed=s[2])
+    return (rot1, rot2, trans), a1, a2
+
+
+def ray_errors(camera: CameraModel, pixels, directions, ambiguity: str = "rotation") -> np.ndarray:
+    """(N,) angles (rad) between recovered directions (N, 3) and the camera's rays at their
+    pixels (N, 2), after the best global rotation (``"rotation"``: scipy's
+    ``Rotation.align_vectors``) or the best 3×3 transform A (``"affine"``: least squares
+    on d_true × (A d) = 0, each ray up to sign)."""
+    true = unit(camera.unproject(np.asarray(pixels, float))[1])
+    est = unit(np.asarray(directions, float))
+    if ambiguity == "rotation":
+        rot = Rotation.align_vectors(true, est)[0]
+        est = rot.apply(est)
+    elif ambiguity == "affine":
+        rows = np.einsum("nij,nk->nijk", _skew(true), est).reshape(-1, 9)
+        est = unit(est @ np.linalg.svd(rows)[2][-1].reshape(3, 3).T)
+        est *= np.sign(np.einsum("ij,ij->i", est, true))[:, None]
+    else:
+        raise ModelError(f"ambiguity must be 'rotation' or 'affine', got {ambiguity!r}")
+    return np.arctan2(np.linalg.norm(np.cross(est, true), axis=1), np.einsum("ij,ij->i", est, true))
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    z = np.zeros(len(v))
+    return np.stack([np.stack([z, -v[:, 2], v[:, 1]], -1), np.stack([v[:, 2], z, -v[:, 0]], -1),
+                     np.stack([-v[:, 1], v[:, 0], z], -1)], 1)
