@@ -13,6 +13,14 @@ so only A·D is recovered (and each direction only up to sign and scale). Steps:
    curve with ≥ 2 known directions; the direction (least-squares intersection) of every
    point lying on ≥ 2 curves with known lines.
 
+[!] With exactly 4 translations in general position the construction closes after the
+first pass: the line through an FOE F_m and a diagonal point (F_i F_j) ∩ (F_k F_l) is always
+one of the 6 lines F_i F_j (the diagonal point lies on two of them and every m is in
+{i, j, k, l}), so only 7 directions are ever fixed, whatever the flow density; the
+thesis's "roughly exponential growth" needs more translations, e.g. a fifth towards a
+diagonal point (then planes through it and the other diagonal points are new). Fewer
+than 8 fixed directions are refused.
+
 "Points" are the FOEs (on every curve of their translation) and the crossings of curves
 of different translations; crossings closer than ``tol_px`` merge into one point lying on
 all their curves (a dense flow has a curve of each translation through every pixel;
@@ -130,8 +138,9 @@ def solve_affine(translations: Sequence[MotionFlow], tol_px: float = 0.25, rep=N
     dirs, normals, rounds = _propagate(mem, len(splines), {m: _BASIS[m] for m in range(4)}, rep)
     idx = np.array(sorted(dirs))
     if len(idx) < 8:
-        raise SelfCalibrationError(f"the translational flow curves fix only {len(idx)} directions; "
-                                   "they need curves through the other translations' FOEs")
+        raise SelfCalibrationError(f"the construction closes after {len(idx)} directions (4 "
+                                   "translations fix only their FOEs and the 3 diagonal points); add "
+                                   "a translation towards a fixed direction, e.g. a diagonal point")
     res = [normals[c] @ dirs[p] for p in idx for c in mem[p] if c in normals]
     out = unit(np.array([dirs[p] for p in idx]))
     return AffineFlowResult(px[idx], out, {"plane_rms": float(np.sqrt(np.mean(np.square(res)))),
