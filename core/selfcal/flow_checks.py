@@ -5,8 +5,8 @@
     plan = plan_motions(motions, image_size)     # Plan(algorithm, rot1, rot2, translations, warnings)
 
 * two rotations about different axes + ≥ 1 translation → ``"metric"`` (rotation 1: the
-  rotation with most closed flow curves; rotation 2: the other one whose centre pixel is
-  farthest from p₁);
+  first rotation given with a closed flow curve; rotation 2: the other one whose centre
+  pixel is farthest from p₁);
 * ≥ 4 translations with FOEs in the image, no 3 with collinear directions → ``"affine"``
   (warned: rays only up to a 3×3 transform);
 * refused: no motion, a single rotation axis, rotations with (nearly) parallel axes, no
@@ -85,7 +85,7 @@ def _metric(rots: list[MotionFlow], trans: list[MotionFlow], image_size) -> Plan
     if not closed:
         raise SelfCalibrationError("no rotation has a closed flow curve: Θ is unknown (the axis "
                                    "must pierce the image and a curve go once around it)")
-    rot1 = max(closed, key=_n_closed)
+    rot1 = closed[0]
     p1 = np.asarray(rot1.centre, float)
     rot2 = max((r for r in centred if r is not rot1),
                key=lambda r: np.linalg.norm(np.asarray(r.centre, float) - p1))
