@@ -39,7 +39,7 @@ def test_the_metric_plan_takes_the_first_rotation_with_a_closed_curve(metric):
     plan = plan_motions([tr, r1, r2], SIZE)
     assert plan.algorithm == "metric" and plan.rot1.name == "rot1" and plan.rot2.name == "rot2"
     assert not plan.warnings
-    no_closed = _replace(r2, curves=tuple(c for c in r2.curves if not c.closed))
+    no_closed = _replace(r2, curves=tuple(type(c)(c.pixels, c.motion) for c in r2.curves))
     assert plan_motions([no_closed, tr, r1], SIZE).rot1.name == "rot1"
 
 
