@@ -1,0 +1,180 @@
+"""Generic self-calibration from flow curves (docs/algorithms.md §8, experiment E9; thesis
+ch. 9): prints markdown tables.
+
+    PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/selfcal.py [--quick] [--seeds N]
+
+1. Metric algorithm (two rotations, axes 20° apart, + one translation) on exact flow
+   curves (core.sim.flow_truth) with Gaussian pixel noise σ = 0…1 px on every curve pixel
+   and centre pixel, per camera type: ray-angle errors after the best global rotation
+   (RMS / median / max, degrees) and the error of α. Θ comes from the (exact) hop counts.
+2. Affine algorithm (five translations, the fifth towards a diagonal point of the first
+   four: with four in general position the construction closes after 7 directions):
+   ray-angle errors after the best 3×3 transform, against σ.
+3. E9 analogue: a pinhole with and without division distortion and an equidistant
+   fisheye, inter-axis angles 10–30°, σ = 0 and 0.3 px: ray RMS after the best rotation,
+   errors in α, Θ₁, Θ₂ (Θ₂ from the crossings' rays when rotation 2 has no closed curve);
+   the thesis's result beside it (qualitative only).
+
+Every number is a mean over ``--seeds`` noise draws (and camera perturbations).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from core.errors import RaycalError
+from core.geometry import unit
+from core.models import DivisionModel
+from core.selfcal import self_calibrate_flow
+from core.sim import make_camera
+from core.sim.flow_truth import affine_flows, metric_flows, ray_errors
+
+SIZE = (640, 480)
+NOISE = (0.0, 0.1, 0.3, 0.5, 1.0)
+#: name → (camera factory(seed), largest cone about axis 1, degrees)
+CAMERAS = {
+    "pinhole": (lambda s: make_camera("pinhole", SIZE, s, fov_deg=90, k1=0.0, k2=0.0), 34),
+    "pinhole + Brown": (lambda s: make_camera("pinhole", SIZE, s, fov_deg=90), 34),
+    "fisheye 200°": (lambda s: make_camera("fisheye", SIZE, s), 70),
+    "parabolic 220°": (lambda s: make_camera("parabolic", SIZE, s), 70),
+    "hyperbolic 220°": (lambda s: make_camera("hyperbolic", SIZE, s), 70),
+}
+E9_CAMERAS = {
+    "pinhole": (lambda s: make_camera("pinhole", SIZE, s, fov_deg=100, k1=0.0, k2=0.0), 40),
+    "pinhole + division": (lambda s: DivisionModel(cx=319.5, cy=239.5, f=280.0, xi_d=-1.2e-6,
+                                                   image_size=SIZE), 40),
+    "equidistant fisheye": (lambda s: make_camera("fisheye", SIZE, s, k1=0.0), 70),
+}
+TS = unit(np.array([[0.1, 0.05, 1], [0.5, 0.1, 1], [-0.2, 0.4, 1], [0.05, -0.35, 1]]))
+
+
+def _deg(x) -> float:
+    return float(np.degrees(x))
+
+
+def _stats(err: np.ndarray) -> tuple[float, float, float]:
+    return _deg(np.sqrt(np.mean(err ** 2))), _deg(np.median(err)), _deg(err.max())
+
+
+def metric_run(cam, cone: float, alpha: float, noise: float, seed: int) -> dict:
+    """One metric self-calibration: ray errors (deg), α, Θ errors (deg), rays, seconds."""
+    (r1, r2, tr), a1, a2 = metric_flows(cam, alpha, max_cone=math.radians(cone), noise_px=noise,
+                                         seed=seed)
+    r1 = type(r1)(r1.name, r1.kind, r1.curves, r1.centre, None)      # Θ from the hop counts
+    r2 = type(r2)(r2.name, r2.kind, r2.curves, r2.centre, None)
+    t0 = time.perf_counter()
+    res = self_calibrate_flow([r1, r2, tr], cam.image_size)
+    sec = time.perf_counter() - t0
+    err = ray_errors(cam, res.pixels, res.directions)
+    true_alpha = math.acos(float(np.clip(a1 @ a2, -1, 1)))
+    th2 = res.thetas["rot2"]
+    return {"stats": _stats(err), "alpha": _deg(abs(res.alpha - true_alpha)),
+            "theta1": _deg(abs(res.thetas["rot1"] - math.radians(4))),
+            "theta2": math.nan if th2 is None else _deg(abs(th2 - math.radians(5))),
+            "rays": len(err), "sec": sec}
+
+
+def _mean_runs(runs: list[dict]) -> dict:
+    out = {k: float(np.mean([r[k] for r in runs])) for k in ("alpha", "theta1", "theta2", "rays", "sec")}
+    out["stats"] = tuple(np.mean([r["stats"] for r in runs], axis=0))
+    return out
+
+
+def _runs(make, cone, alpha, noise, seeds) -> dict | str:
+    try:
+        return _mean_runs([metric_run(make(s), cone, alpha, noise, s) for s in range(seeds)])
+    except RaycalError as e:
+        return f"refused: {e}"
+
+
+def table_metric(seeds: int, noises) -> None:
+    print("## 1. Metric algorithm (two rotations 20° apart + one translation) against pixel noise\n")
+    print("| camera | σ px | rays | RMS ° | median ° | max ° | α error ° | time s |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, (make, cone) in CAMERAS.items():
+        for s in noises:
+            r = _runs(make, cone, math.radians(20), s, seeds)
+            if isinstance(r, str):
+                print(f"| {name} | {s} | {r} | | | | | |")
+                continue
+            rms, med, mx = r["stats"]
+            print(f"| {name} | {s} | {r['rays']:.0f} | {rms:.2g} | {med:.2g} | {mx:.2g} | "
+                  f"{r['alpha']:.2g} | {r['sec']:.1f} |")
+    print()
+
+
+def table_affine(seeds: int, noises) -> None:
+    print("## 2. Affine algorithm (5 translations) against pixel noise, after the best 3×3 transform\n")
+    print("| camera | σ px | rays | RMS ° | median ° | max ° | time s |")
+    print("|---|---|---|---|---|---|---|")
+    y = unit(np.cross(np.cross(TS[0], TS[1]), np.cross(TS[2], TS[3])))
+    ts = np.vstack([TS, y if y[2] > 0 else -y])
+    for name in ("fisheye 200°", "parabolic 220°"):
+        make = CAMERAS[name][0]
+        for s in noises:
+            rows = []
+            for seed in range(seeds):
+                cam = make(seed)
+                flows = affine_flows(cam, ts, passes=3, noise_px=s, seed=seed)
+                t0 = time.perf_counter()
+                try:
+                    res = self_calibrate_flow(flows, cam.image_size)
+                except RaycalError as e:
+                    rows = f"refused: {e}"
+                    break
+                err = ray_errors(cam, res.pixels, res.directions, "affine")
+                rows.append((*_stats(err), len(err), time.perf_counter() - t0))
+            if isinstance(rows, str):
+                print(f"| {name} | {s} | {rows} | | | | |")
+                continue
+            m = np.mean(rows, axis=0)
+            print(f"| {name} | {s} | {m[3]:.0f} | {m[0]:.2g} | {m[1]:.2g} | {m[2]:.2g} | {m[4]:.1f} |")
+    print()
+
+
+def table_e9(seeds: int, noises) -> None:
+    print("## 3. E9: self-calibration from two rotations and a translation (thesis §9.6)\n")
+    print("| camera | α ° | σ px | rays | ray RMS ° | α error ° | Θ₁ error ° | Θ₂ error ° |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, (make, cone) in E9_CAMERAS.items():
+        for a in (10, 20, 30):
+            for s in noises:
+                r = _runs(make, cone, math.radians(a), s, seeds)
+                if isinstance(r, str):
+                    print(f"| {name} | {a} | {s} | {r} | | | | |")
+                    continue
+                print(f"| {name} | {a} | {s} | {r['rays']:.0f} | {r['stats'][0]:.2g} | "
+                      f"{r['alpha']:.2g} | {r['theta1']:.2g} | {r['theta2']:.2g} |")
+    print()
+    print("| | thesis (§9.6) | here |")
+    print("|---|---|---|")
+    print("| cameras | simulated pinhole with/without radial distortion viewing a random surface; "
+          "real Nikon FC-E8 fisheye (183°) | pinhole, pinhole + division distortion, equidistant "
+          "fisheye; exact flow curves with pixel noise |")
+    print("| flow curves | from matches, ellipses fitted | hop chains and sampled curves, "
+          "quintic splines, crossings by Newton |")
+    print("| validation | visual only (perspective synthesis looked right); artifacts blamed on "
+          "imprecise rotations | ray angles after the best rotation, α and Θ against the truth |")
+    print("| result | qualitatively correct | exact without noise (≤ 1e-6 rad); see the table "
+          "with noise |")
+    print()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="σ = 0 and 0.5 px only")
+    ap.add_argument("--seeds", type=int, default=2, help="noise draws per row (default 2)")
+    args = ap.parse_args()
+    noises = (0.0, 0.5) if args.quick else NOISE
+    t0 = time.perf_counter()
+    table_metric(args.seeds, noises)
+    table_affine(args.seeds, (0.0, 0.1) if args.quick else (0.0, 0.1, 0.3))
+    table_e9(args.seeds, (0.0, 0.3))
+    print(f"total {time.perf_counter() - t0:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
