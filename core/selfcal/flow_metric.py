@@ -95,23 +95,29 @@ def fit_ellipse(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     return centre * s, np.sort(axes)[::-1] * s, float(np.sqrt(np.mean(res ** 2)) * s)
 
 
-def refine_h(circ: Circles, rot2: MotionFlow, d: float, phi2: float, h0: float) -> float:
-    """h minimising the spread of the angle to axis 2 along every rotation-2 curve (each
-    lies on one cone about axis 2): its crossings with the circles, bounded search on
-    [h0 / 2, 2 h0]."""
+def refine_h(circ: Circles, rot2: MotionFlow, d: float, phi2: float, lo: float, hi: float) -> float:
+    """h in [lo, hi] minimising the spread of the angle to axis 2 along every rotation-2
+    curve (each lies on one cone about axis 2), over its crossings with the circles,
+    relative to the spread over all curves (else h → ∞ would shrink every angle): the
+    best of 48 log-spaced values, then a bounded search between its neighbours."""
     groups = [p for c in rot2.curves if len(c.pixels) >= 4
               for p in [_on_circles(circ, CurveSpline.of(c))[1]] if len(p) >= 3]
+    if not groups:
+        raise SelfCalibrationError("no rotation-2 flow curve crosses the rotation-1 circles 3 times")
 
     def cost(h):
         a2 = unit(np.array([d * math.cos(phi2), d * math.sin(phi2), h]))
-        out = 0.0
-        for p in groups:
-            g = np.arccos(np.clip(_rays(p, h) @ a2, -1, 1))
-            out += np.sum((g - g.mean()) ** 2)
-        return out
+        g = [np.arctan2(np.linalg.norm(np.cross(_rays(p, h), a2), axis=1), _rays(p, h) @ a2)
+             for p in groups]
+        within = sum(np.sum((x - x.mean()) ** 2) for x in g)
+        allg = np.concatenate(g)
+        return float(within / max(np.sum((allg - allg.mean()) ** 2), 1e-300))
 
-    return float(minimize_scalar(cost, bounds=(h0 / 2, 2 * h0), method="bounded",
-                                 options={"xatol": 1e-12 * h0}).x)
+    grid = np.geomspace(lo, hi, 48)
+    k = int(np.argmin([cost(h) for h in grid]))
+    a, b = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    return float(minimize_scalar(cost, bounds=(a, b), method="bounded",
+                                 options={"xatol": 1e-13 * b}).x)
 
 
 def _theta(flow: MotionFlow) -> float | None:
@@ -177,8 +183,13 @@ def _alpha_h(circ: Circles, rot2: MotionFlow, p1, p2) -> tuple[float, float, flo
         raise SelfCalibrationError(f"the rotation-2 flow curve through p₁ crosses the rotation-1 "
                                    f"circles only {len(pts)} times (5 needed for its ellipse)")
     _, axes, rms = fit_ellipse(np.vstack([pts, np.zeros((1, 2))]))
-    alpha0, h0 = alpha_h_from_ellipse(float(axes[0]), d)
-    h = refine_h(circ, rot2, d, phi2, h0)
+    try:
+        alpha0, h0 = alpha_h_from_ellipse(float(axes[0]), d)
+        lo, hi = h0 / 2, 2 * h0
+    except SelfCalibrationError as e:
+        warn.append(f"{e}: h from the axis-2 cones alone")
+        alpha0, lo, hi = math.nan, d / math.tan(math.radians(70)), d / math.tan(math.radians(0.5))
+    h = refine_h(circ, rot2, d, phi2, lo, hi)
     return math.atan(d / h), h, d, phi2, {"ellipse_rms": rms, "through_p1_px": gap,
                                           "alpha_ellipse_rad": alpha0}, warn
 

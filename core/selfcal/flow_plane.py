@@ -21,6 +21,8 @@ from .flow_crossings import CurveSpline, crossings
 
 # chords closer than this to a diameter (rad) fix no radius ratio; shorter ones are tangent
 _CHORD_MAX, _CHORD_MIN = np.pi - 0.05, 0.02
+#: rounds of rejecting outlying chords (beyond 4 robust σ) and solving again
+_ROUNDS = 4
 
 
 def wrap(a):
@@ -96,9 +98,9 @@ def _component(rows: np.ndarray, n_c: int, n_l: int) -> tuple[np.ndarray, int]:
     return keep, ref
 
 
-def _radii(rows: np.ndarray, n_c: int, n_l: int, ref: int) -> tuple[np.ndarray, float]:
+def _radii(rows: np.ndarray, n_c: int, n_l: int, ref: int) -> tuple[np.ndarray, np.ndarray]:
     """log r_i − log δ_l = −log cos(chord/2), log r_ref = 0: (radii (n_c,), NaN if
-    unreached; weighted RMS residual)."""
+    unreached; weighted residual per row)."""
     i, j, ch = rows[:, 0].astype(int), rows[:, 1].astype(int), rows[:, 2]
     w = 1.0 / (np.tan(ch / 2) + 0.1)
     A = np.zeros((len(rows) + 1, n_c + n_l))
@@ -111,12 +113,13 @@ def _radii(rows: np.ndarray, n_c: int, n_l: int, ref: int) -> tuple[np.ndarray, 
     r = np.full(n_c, np.nan)
     seen = np.unique(i)
     r[seen] = np.exp(x[seen])
-    return r, float(np.sqrt(np.mean(res ** 2)))
+    return r, res
 
 
-def _offsets(rows: np.ndarray, n_c: int, n_l: int, ref: int) -> tuple[np.ndarray, float]:
-    """ν_l − φ_i = mid_il (mod 2π), φ_ref = 0: (offsets (n_c,), NaN if unreached; RMS
-    residual rad). Breadth-first start, then linear least squares on unwrapped residuals."""
+def _offsets(rows: np.ndarray, n_c: int, n_l: int, ref: int) -> tuple[np.ndarray, np.ndarray]:
+    """ν_l − φ_i = mid_il (mod 2π), φ_ref = 0: (offsets (n_c,), NaN if unreached;
+    residual per row, rad). Breadth-first start, then linear least squares on unwrapped
+    residuals."""
     i, j, mid = rows[:, 0].astype(int), n_c + rows[:, 1].astype(int), rows[:, 3]
     g = coo_matrix((np.arange(1, len(rows) + 1), (i, j)), shape=(n_c + n_l,) * 2).tocsr()
     order, pred = breadth_first_order(g + g.T, ref, directed=False)
@@ -133,24 +136,35 @@ def _offsets(rows: np.ndarray, n_c: int, n_l: int, ref: int) -> tuple[np.ndarray
     sol = np.linalg.lstsq(A, b, rcond=None)[0]
     off = np.full(n_c, np.nan)
     off[np.unique(i)] = sol[np.unique(i)]
-    return off, float(np.sqrt(np.mean(((A @ sol - b)[:-1]) ** 2)))
+    return off, (A @ sol - b)[:-1]
 
 
 def fit_circles(circles: list[CurveSpline], lines: list[CurveSpline], theta: float,
                 sense: float) -> Circles:
     """Steps 1–2: radii and offset angles of rotation-1 chains from the chords that the
-    translational curves cut on them (SelfCalibrationError when fewer than 2 chains
-    are reached)."""
+    translational curves cut on them, chords with outlying residuals rejected
+    (SelfCalibrationError when fewer than 2 chains are reached)."""
     rows = chords(circles, lines, theta, sense)
     if len(rows) == 0:
         raise SelfCalibrationError("no translational flow curve cuts a rotation-1 flow curve twice")
-    keep, ref = _component(rows, len(circles), len(lines))
-    rows = rows[keep]
-    r, r_rms = _radii(rows, len(circles), len(lines), ref)
-    off, o_rms = _offsets(rows, len(circles), len(lines), ref)
+    for _ in range(_ROUNDS):
+        keep, ref = _component(rows, len(circles), len(lines))
+        rows = rows[keep]
+        r, r_res = _radii(rows, len(circles), len(lines), ref)
+        off, o_res = _offsets(rows, len(circles), len(lines), ref)
+        bad = _outlying(r_res) | _outlying(o_res)
+        if not bad.any():
+            break
+        rows = rows[~bad]
     if np.isfinite(r).sum() < 2:
         raise SelfCalibrationError("translational chords reach fewer than 2 rotation-1 flow curves")
-    return Circles(tuple(circles), theta, sense, r, off, (r_rms, o_rms))
+    rms = (float(np.sqrt(np.mean(r_res ** 2))), float(np.sqrt(np.mean(o_res ** 2))))
+    return Circles(tuple(circles), theta, sense, r, off, rms)
+
+
+def _outlying(res: np.ndarray) -> np.ndarray:
+    """Residuals beyond 4 robust σ (1.4826 MAD; never below 1e-9)."""
+    return np.abs(res) > 4 * max(1.4826 * float(np.median(np.abs(res))), 1e-9)
 
 
 def locate(circ: Circles, pixel) -> np.ndarray:
