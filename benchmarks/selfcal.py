@@ -2,6 +2,7 @@
 ch. 9): prints markdown tables.
 
     PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/selfcal.py [--quick] [--seeds N]
+        [--images | --only-images]
 
 1. Metric algorithm (two rotations, axes 20° apart, + one translation) on exact flow
    curves (core.sim.flow_truth) with Gaussian pixel noise σ = 0…1 px on every curve pixel
@@ -15,13 +16,28 @@ ch. 9): prints markdown tables.
    errors in α, Θ₁, Θ₂ (Θ₂ from the crossings' rays when rotation 2 has no closed curve);
    the thesis's result beside it (qualitative only).
 
-Every number is a mean over ``--seeds`` noise draws (and camera perturbations).
+4. End to end from rendered images (``--images``): core.sim.textured renders the two
+   rotations and the translation of a textured room through a simulated fisheye;
+   core.selfcal.flow builds the flow curves (DIS matches, hop chains, closed curves, Θ,
+   centre pixels); self_calibrate_flow; ray errors against the true camera.
+5. Semi-real check (``--images``): one real image of ros_fisheye_mono_8x6 and its grid
+   calibration (OpenCV-style fisheye on the chessboard corners of all 24 images), halved;
+   pure rotations re-rendered through the calibrated model (exact) and a translation
+   in front of a plane (core.sim.textured's rotation_resample /
+   plane_translation_resample); self-calibrated from those images only; the ray-angle
+   difference to the grid calibration after the best rotation.
+
+Every number of 1–3 is a mean over ``--seeds`` noise draws (and camera perturbations).
 """
 from __future__ import annotations
 
 import argparse
+import glob
 import math
+import os
 import time
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -33,6 +49,8 @@ from core.sim import make_camera
 from core.sim.flow_truth import affine_flows, metric_flows, ray_errors
 
 SIZE = (640, 480)
+DATA = str(Path(__file__).resolve().parents[2] / "shared" / "data")
+REAL_SET = "ros_fisheye_mono_8x6"
 NOISE = (0.0, 0.1, 0.3, 0.5, 1.0)
 #: name → (camera factory(seed), largest cone about axis 1, degrees)
 CAMERAS = {
@@ -163,16 +181,109 @@ def table_e9(seeds: int, noises) -> None:
     print()
 
 
+def _axes(alpha: float):
+    """Axis 1, axis 2 (α apart about z) and a translation orthogonal to axis 1, as in
+    core.sim.flow_truth.metric_flows."""
+    a1 = unit(np.array([math.sin(-alpha / 2), 0.02, math.cos(alpha / 2)]))
+    a2 = unit(np.array([math.sin(alpha / 2), 0.0, math.cos(alpha / 2)]))
+    return a1, a2, unit(np.cross(a1, (0.0, 1.0, 0.0)))
+
+
+def _flows_from_images(frames: dict, step: float):
+    from core.selfcal.flow import motion_flow
+    return [motion_flow(imgs, "rotation" if name.startswith("rot") else "translation", name, step=step)
+            for name, imgs in frames.items()]
+
+
+def _image_row(label: str, cam, frames: dict, step: float) -> None:
+    t0 = time.perf_counter()
+    try:
+        flows = _flows_from_images(frames, step)
+        t1 = time.perf_counter()
+        res = self_calibrate_flow(flows, cam.image_size)
+    except RaycalError as e:
+        print(f"| {label} | refused: {e} | | | | | |")
+        return
+    err = ray_errors(cam, res.pixels, res.directions)
+    rms, med, mx = _stats(err)
+    th = ", ".join(f"{k} {np.degrees(v):.3f}°" for k, v in res.thetas.items() if v is not None)
+    print(f"| {label} | {len(err)} | {rms:.2g} | {med:.2g} | {mx:.2g} | α {np.degrees(res.alpha):.2f}°, "
+          f"Θ {th} | {t1 - t0:.0f} + {time.perf_counter() - t1:.0f} |")
+    if res.warnings:
+        print(f"|  | warnings: {'; '.join(res.warnings)} | | | | | |")
+
+
+def table_images() -> None:
+    from core.sim.textured import Motion, TexturedScene, render_sequence
+    print("## 4. End to end from rendered images (textured room, DIS flow curves)\n")
+    print("Errors in degrees against the true camera; α true 20°, Θ true 4° and 5°; time: flow "
+          "curves + solver, s.\n")
+    print("| camera | rays | RMS ° | median ° | max ° | α, Θ | time s |")
+    print("|---|---|---|---|---|---|---|")
+    cam = make_camera("fisheye", (320, 240), 0)
+    a1, a2, t = _axes(math.radians(20))
+    scene = TexturedScene(seed=1)
+    motions = {"rot1": Motion.rotation(a1, math.radians(4)), "rot2": Motion.rotation(a2, math.radians(5)),
+               "trans": Motion.translation(t, 0.03)}
+    frames = {k: render_sequence(cam, scene, m, 5).images for k, m in motions.items()}
+    _image_row("fisheye 200°, 320×240", cam, frames, 16.0)
+    print()
+
+
+def _half(model):
+    """The grid-calibrated fisheye at half resolution (pixel centres: (c + ½) / 2 − ½)."""
+    w, h = model.image_size
+    return replace(model, fx=model.fx / 2, fy=model.fy / 2, cx=(model.cx + 0.5) / 2 - 0.5,
+                   cy=(model.cy + 0.5) / 2 - 0.5, image_size=(w // 2, h // 2))
+
+
+def table_semi_real() -> None:
+    import cv2
+
+    from core.calib.compare import calibrate
+    from core.geometry import rotation_about
+    from core.sim.textured import plane_translation_resample, rotation_resample
+    from core.targets import detect_images, parse_target
+    print(f"## 5. Semi-real check: {REAL_SET}\n")
+    paths = sorted(glob.glob(os.path.join(DATA, REAL_SET, "images", "*")))
+    if not paths:
+        print(f"(data set not found under {DATA})\n")
+        return
+    grid = calibrate(detect_images(paths, parse_target("chessboard:8x6:1")), "fisheye")
+    model = _half(grid.model)
+    img = cv2.imread(paths[0], cv2.IMREAD_GRAYSCALE)
+    img = cv2.resize(img, model.image_size, interpolation=cv2.INTER_AREA)
+    a1, a2, t = _axes(math.radians(20))
+    frames = {"rot1": [rotation_resample(model, img, rotation_about(a1, k * math.radians(4))) for k in range(5)],
+              "rot2": [rotation_resample(model, img, rotation_about(a2, k * math.radians(5))) for k in range(5)],
+              "trans": [plane_translation_resample(model, img, ((0.0, 0.0, 1.0), 3.0), k * 0.02 * t)
+                        for k in range(5)]}
+    print(f"Grid calibration (fisheye, 24 images) RMS {grid.rms_px():.3f} px; image {Path(paths[0]).name} "
+          f"at {model.image_size[0]}×{model.image_size[1]}; rotations re-rendered through the model "
+          "(α 20°, Θ 4° and 5°), a translation in front of the plane z = 3. Errors: ray-angle "
+          "difference to the grid calibration after the best rotation.\n")
+    print("| images | rays | RMS ° | median ° | max ° | α, Θ | time s |")
+    print("|---|---|---|---|---|---|---|")
+    _image_row(f"{REAL_SET}, one image", model, frames, 12.0)
+    print()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="σ = 0 and 0.5 px only")
     ap.add_argument("--seeds", type=int, default=2, help="noise draws per row (default 2)")
+    ap.add_argument("--images", action="store_true", help="also 4–5: from images (slow: minutes)")
+    ap.add_argument("--only-images", action="store_true", help="only 4–5")
     args = ap.parse_args()
     noises = (0.0, 0.5) if args.quick else NOISE
     t0 = time.perf_counter()
-    table_metric(args.seeds, noises)
-    table_affine(args.seeds, (0.0, 0.1) if args.quick else (0.0, 0.1, 0.3))
-    table_e9(args.seeds, (0.0, 0.3))
+    if not args.only_images:
+        table_metric(args.seeds, noises)
+        table_affine(args.seeds, (0.0, 0.1) if args.quick else (0.0, 0.1, 0.3))
+        table_e9(args.seeds, (0.0, 0.3))
+    if args.images or args.only_images:
+        table_images()
+        table_semi_real()
     print(f"total {time.perf_counter() - t0:.0f} s")
 
 

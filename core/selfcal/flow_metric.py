@@ -140,22 +140,18 @@ def _rotation1(rot1: MotionFlow, lines: list[CurveSpline]) -> tuple[Circles, lis
     return fit_circles(splines, lines, theta, image_sense(inner.pixels)), idx
 
 
-def _through_p1(rot2: MotionFlow, p1: np.ndarray) -> tuple[CurveSpline, float]:
-    """(the rotation-2 curve passing nearest to p₁, its distance px)."""
-    best = None
+def _through_p1(rot2: MotionFlow, p1: np.ndarray) -> tuple[CurveSpline | None, float]:
+    """(the rotation-2 curve passing nearest to p₁ or None when none passes within
+    ``THROUGH_TOL_PX``, its distance px)."""
+    best = (None, math.inf)
     for c in rot2.curves:
         if len(c.pixels) < 4:
             continue
         sp = CurveSpline.of(c)
         k, dist = sp.nearest(p1)
-        if sp.period is None and not (sp.lo <= k <= sp.hi):
-            continue
-        if best is None or abs(dist) < best[1]:
+        if (sp.period is not None or sp.lo < k < sp.hi) and abs(dist) < best[1]:
             best = (sp, abs(dist))
-    if best is None or best[1] > THROUGH_TOL_PX:
-        raise SelfCalibrationError("no rotation-2 flow curve passes through p₁, the centre pixel "
-                                   "of rotation 1 (needed for α and h)")
-    return best
+    return best if best[1] <= THROUGH_TOL_PX else (None, best[1])
 
 
 def _on_circles(circ: Circles, sp: CurveSpline) -> tuple[np.ndarray, np.ndarray]:
@@ -172,23 +168,33 @@ def _on_circles(circ: Circles, sp: CurveSpline) -> tuple[np.ndarray, np.ndarray]
     return np.concatenate(ts), np.concatenate(pts)
 
 
-def _alpha_h(circ: Circles, rot2: MotionFlow, p1, p2) -> tuple[float, float, float, float, dict, list]:
-    """Steps 3–4: (α, h, d, φ₂, residuals, warnings)."""
-    q2 = locate(circ, p2)
-    d, phi2 = float(np.hypot(*q2)), float(math.atan2(q2[1], q2[0]))
-    sp, gap = _through_p1(rot2, p1)
-    warn = [] if gap < 0.1 else [f"the rotation-2 flow curve nearest to p₁ passes {gap:.2f} px away"]
+def _ellipse_h(circ: Circles, sp: CurveSpline, d: float) -> tuple[float, float, float]:
+    """Step 4: (α, h, ellipse RMS) from the rotation-2 curve through p₁."""
     _, pts = _on_circles(circ, sp)
     if len(pts) < 5:
         raise SelfCalibrationError(f"the rotation-2 flow curve through p₁ crosses the rotation-1 "
                                    f"circles only {len(pts)} times (5 needed for its ellipse)")
     _, axes, rms = fit_ellipse(np.vstack([pts, np.zeros((1, 2))]))
+    return (*alpha_h_from_ellipse(float(axes[0]), d), rms)
+
+
+def _alpha_h(circ: Circles, rot2: MotionFlow, p1, p2) -> tuple[float, float, float, float, dict, list]:
+    """Steps 3–4: (α, h, d, φ₂, residuals, warnings). Without a usable ellipse (no
+    rotation-2 curve through p₁, or one inconsistent with d) h comes from the axis-2 cones
+    alone, searched for α in 0.5°–70° (warned)."""
+    q2 = locate(circ, p2, p1)
+    d, phi2 = float(np.hypot(*q2)), float(math.atan2(q2[1], q2[0]))
+    sp, gap = _through_p1(rot2, p1)
+    warn = [] if gap < 0.1 else [f"the rotation-2 flow curve nearest to p₁ passes {gap:.2f} px away"]
+    alpha0, rms = math.nan, math.nan
     try:
-        alpha0, h0 = alpha_h_from_ellipse(float(axes[0]), d)
+        if sp is None:
+            raise SelfCalibrationError("no rotation-2 flow curve passes through p₁")
+        alpha0, h0, rms = _ellipse_h(circ, sp, d)
         lo, hi = h0 / 2, 2 * h0
     except SelfCalibrationError as e:
         warn.append(f"{e}: h from the axis-2 cones alone")
-        alpha0, lo, hi = math.nan, d / math.tan(math.radians(70)), d / math.tan(math.radians(0.5))
+        lo, hi = d / math.tan(math.radians(70)), d / math.tan(math.radians(0.5))
     h = refine_h(circ, rot2, d, phi2, lo, hi)
     return math.atan(d / h), h, d, phi2, {"ellipse_rms": rms, "through_p1_px": gap,
                                           "alpha_ellipse_rad": alpha0}, warn
@@ -251,7 +257,7 @@ def _rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
 def solve_metric(rot1: MotionFlow, rot2: MotionFlow, translations: Sequence[MotionFlow],
                  rep=None) -> MetricFlowResult:
     """The metric rays from rotation 1 (≥ 1 closed hop chain, centre pixel p₁), rotation 2
-    (centre pixel p₂ inside rotation 1's curves, a flow curve through p₁) and the
+    (centre pixel p₂ inside rotation 1's curves, best a flow curve through p₁) and the
     translational curves (any number of translations). rep: a core.jobs.Reporter or None.
     SelfCalibrationError (one line) when a step cannot proceed."""
     lines = [CurveSpline.of(c) for t in translations for c in t.curves if len(c.pixels) >= 3]

@@ -167,23 +167,23 @@ def _outlying(res: np.ndarray) -> np.ndarray:
     return np.abs(res) > 4 * max(1.4826 * float(np.median(np.abs(res))), 1e-9)
 
 
-def locate(circ: Circles, pixel) -> np.ndarray:
-    """(2,) π₁ position of an image point between (or on) two rotation-1 circles:
-    the π₁ points of its nearest points on the circles just inside and outside,
-    interpolated linearly in the signed pixel distance (exact on a circle)."""
-    cands = []
+def locate(circ: Circles, pixel, p1) -> np.ndarray:
+    """(2,) π₁ position of an image point between two rotation-1 circles (or between p₁,
+    the origin, and the innermost one): the π₁ points of its nearest points on the circle
+    just around it and the one just inside, interpolated linearly in the signed pixel
+    distance (exact on a circle)."""
+    cands = [(float(np.linalg.norm(np.asarray(pixel, float) - p1)), np.zeros(2))]
     for i in circ.known:
         sp = circ.splines[i]
         k, dist = sp.nearest(pixel)
         if sp.period is None and not (sp.lo < k < sp.hi):
             continue
-        cands.append((-circ.sense * dist, i, k))                    # > 0: outside circle i
-    inside = [c for c in cands if c[0] <= 0]
-    outside = [c for c in cands if c[0] >= 0]
-    if not inside or not outside:
-        raise SelfCalibrationError("the centre pixel of rotation 2 is not between two rotation-1 "
-                                   "flow curves with known radii")
-    a, b = max(inside), min(outside)
-    pa, pb = circ.point(a[1], [a[2]])[0], circ.point(b[1], [b[2]])[0]
-    w = 0.0 if b[0] == a[0] else -a[0] / (b[0] - a[0])
+        cands.append((-circ.sense * dist, circ.point(i, [k])[0]))    # > 0: outside circle i
+    around = [c for c in cands if c[0] <= 0]
+    if not around:
+        raise SelfCalibrationError("the centre pixel of rotation 2 is not inside a rotation-1 "
+                                   "flow curve with a known radius")
+    (ra, pa), (rb, pb) = max(around, key=lambda c: c[0]), min((c for c in cands if c[0] >= 0),
+                                                              key=lambda c: c[0])
+    w = 0.0 if rb == ra else -ra / (rb - ra)
     return pa + w * (pb - pa)
