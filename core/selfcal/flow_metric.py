@@ -12,7 +12,9 @@ from the chords the translational curves (straight lines on π₁) cut on them; 
 an ellipse on π₁ with major semi-axis r_a, and tan²α = 1 − d/r_a, h = d / tan α
 (the corrected relation; the thesis's printed one has a spurious factor 2), then h is
 refined so that every rotation-2 curve's crossings with the circles lie on one cone about
-axis 2 (1-D bounded search from the ellipse's h: far less sensitive to noise); (5) every
+axis 2 (1-D bounded search about the ellipse's h: far less sensitive to noise; over
+α ∈ 0.5°–70° when no rotation-2 curve passes through p₁ or its ellipse is inconsistent
+with d, warned); (5) every
 rotation-1 pixel's ray is the direction to (r cos φ, r sin φ, h); a rotation-2 hop pixel
 outside the rotation-1 curves lies on its axis-2 cone, Θ₂ per hop away from the crossings
 of its chain with the rotation-1 circles, whose rays step 5 gave.
