@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import SelfCalibrationError
 from .flow_crossings import CurveSpline
-from .flow_curves import MOTION_KINDS, MotionFlow
+from .flow_curves import MotionFlow
 
 #: centre pixels of two rotations closer than this (px) mean (nearly) parallel axes
 PARALLEL_PX = 3.0
@@ -58,16 +58,9 @@ def _validate(motions: Sequence[MotionFlow]) -> None:
     names = [m.name for m in motions]
     if len(set(names)) != len(names):
         raise SelfCalibrationError(f"motion names must be distinct, got {', '.join(names)}")
-    for m in motions:
-        if m.kind not in MOTION_KINDS:
-            raise SelfCalibrationError(f"motion {m.name!r}: unknown kind {m.kind!r} "
-                                       f"(known: {', '.join(MOTION_KINDS)})")
+    for m in motions:                   # kinds and pixels are checked by the data objects
         if not m.curves:
             raise SelfCalibrationError(f"motion {m.name!r} has no flow curves")
-        for c in m.curves:
-            px = np.asarray(c.pixels, float)
-            if px.ndim != 2 or px.shape[1] != 2 or not np.isfinite(px).all():
-                raise SelfCalibrationError(f"motion {m.name!r}: flow curve pixels must be finite (n, 2)")
 
 
 def _n_closed(m: MotionFlow) -> int:

@@ -82,7 +82,8 @@ def test_too_few_curves_are_refused(metric):
 def test_bad_motions_are_refused(metric):
     r1, r2, tr = metric
     _refused([], "no motions")
-    _refused([r1, _replace(r2, kind="spiral"), tr], "unknown kind")
+    with pytest.raises(SelfCalibrationError, match="unknown motion kind"):
+        _replace(r2, kind="spiral")
     _refused([r1, _replace(r2, name="rot1"), tr], "distinct")
 
 
