@@ -15,9 +15,11 @@ refined so that every rotation-2 curve's crossings with the circles lie on one c
 axis 2 (1-D bounded search about the ellipse's h: far less sensitive to noise; over
 α ∈ 0.5°–70° when no rotation-2 curve passes through p₁ or its ellipse is inconsistent
 with d, warned); (5) every
-rotation-1 pixel's ray is the direction to (r cos φ, r sin φ, h); a rotation-2 hop pixel
-outside the rotation-1 curves lies on its axis-2 cone, Θ₂ per hop away from the crossings
-of its chain with the rotation-1 circles, whose rays step 5 gave.
+rotation-1 pixel's ray is the direction to (r cos φ, r sin φ, h); beyond the rotation-1
+curves (:mod:`.flow_outside`), a rotation-2 hop pixel lies on its axis-2 cone, Θ₂ per hop
+from its chain's crossings with the circles, and where a rotation-2 chain crosses a
+translational curve the ray is the intersection of that curve's line at infinity with
+the chain's axis-2 cone.
 
 Frame: the optical centre at the origin, z along axis 1, x, y following the image axes
 u, v around p₁ (a right-handed camera-like frame); the rays are determined up to a
@@ -33,11 +35,12 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.spatial import Delaunay
 
-from ..geometry import rotation_about, unit
+from ..geometry import unit
 from .errors import SelfCalibrationError
-from .flow_crossings import CurveSpline, crossings
+from .flow_crossings import CurveSpline
 from .flow_curves import MotionFlow
-from .flow_plane import Circles, fit_circles, image_sense, locate, wrap
+from .flow_outside import axis2_chains, cone_line_rays, hop_rays
+from .flow_plane import Circles, fit_circles, image_sense, locate, on_circles, rays
 
 #: farthest (px) the rotation-2 curve used for the ellipse may pass from p₁
 THROUGH_TOL_PX = 2.0
@@ -103,13 +106,13 @@ def refine_h(circ: Circles, rot2: MotionFlow, d: float, phi2: float, lo: float, 
     relative to the spread over all curves (else h → ∞ would shrink every angle): the
     best of 48 log-spaced values, then a bounded search between its neighbours."""
     groups = [p for c in rot2.curves if len(c.pixels) >= 4
-              for p in [_on_circles(circ, CurveSpline.of(c))[1]] if len(p) >= 3]
+              for p in [on_circles(circ, CurveSpline.of(c))[1]] if len(p) >= 3]
     if not groups:
         raise SelfCalibrationError("no rotation-2 flow curve crosses the rotation-1 circles 3 times")
 
     def cost(h):
         a2 = unit(np.array([d * math.cos(phi2), d * math.sin(phi2), h]))
-        g = [np.arctan2(np.linalg.norm(np.cross(_rays(p, h), a2), axis=1), _rays(p, h) @ a2)
+        g = [np.arctan2(np.linalg.norm(np.cross(rays(p, h), a2), axis=1), rays(p, h) @ a2)
              for p in groups]
         within = sum(np.sum((x - x.mean()) ** 2) for x in g)
         allg = np.concatenate(g)
@@ -156,23 +159,9 @@ def _through_p1(rot2: MotionFlow, p1: np.ndarray) -> tuple[CurveSpline | None, f
     return best if best[1] <= THROUGH_TOL_PX else (None, best[1])
 
 
-def _on_circles(circ: Circles, sp: CurveSpline) -> tuple[np.ndarray, np.ndarray]:
-    """Crossings of a curve with the known rotation-1 circles: (its parameters (m,),
-    π₁ points (m, 2))."""
-    ts, pts = [], []
-    for i in circ.known:
-        st = crossings(circ.splines[i], sp)
-        if len(st):
-            ts.append(st[:, 1])
-            pts.append(circ.point(i, st[:, 0]))
-    if not ts:
-        return np.zeros(0), np.zeros((0, 2))
-    return np.concatenate(ts), np.concatenate(pts)
-
-
 def _ellipse_h(circ: Circles, sp: CurveSpline, d: float) -> tuple[float, float, float]:
     """Step 4: (α, h, ellipse RMS) from the rotation-2 curve through p₁."""
-    _, pts = _on_circles(circ, sp)
+    _, pts = on_circles(circ, sp)
     if len(pts) < 5:
         raise SelfCalibrationError(f"the rotation-2 flow curve through p₁ crosses the rotation-1 "
                                    f"circles only {len(pts)} times (5 needed for its ellipse)")
@@ -202,60 +191,6 @@ def _alpha_h(circ: Circles, rot2: MotionFlow, p1, p2) -> tuple[float, float, flo
                                           "alpha_ellipse_rad": alpha0}, warn
 
 
-def _rays(points: np.ndarray, h: float) -> np.ndarray:
-    return unit(np.column_stack([points, np.full(len(points), h)]))
-
-
-def _signed_angle(a: np.ndarray, b: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    return np.arctan2(np.cross(a, b) @ axis, np.einsum("ij,ij->i", a, b) - (a @ axis) * (b @ axis))
-
-
-def _outside(circ: Circles, rot2: MotionFlow, a2: np.ndarray, h: float, hull: Delaunay,
-             theta2: float | None) -> tuple[np.ndarray, np.ndarray, float | None, float]:
-    """Step 5 beyond the rotation-1 circles: rotation-2 hop pixels outside their hull,
-    each ray turned about axis 2 from its chain's crossings with the circles by Θ₂ per
-    hop. (pixels (m, 2), directions (m, 3), signed Θ₂ (None without two crossings on a
-    chain), RMS spread of the turned rays rad)."""
-    chains = []
-    steps = []
-    for c in rot2.curves:
-        if not c.hops or len(c.pixels) < 3:
-            continue
-        sp = CurveSpline.of(c)
-        k, pts = _on_circles(circ, sp)
-        if len(k) == 0:
-            continue
-        o = np.argsort(k)
-        k, rays = k[o], _rays(pts[o], h)
-        if len(k) >= 2:
-            steps.append(_signed_angle(rays[:-1], rays[1:], a2) / np.diff(k))
-        chains.append((c, k, rays))
-    if not steps:
-        return np.zeros((0, 2)), np.zeros((0, 3)), None, 0.0
-    est = float(np.median(np.concatenate(steps)))
-    step = math.copysign(theta2, est) if theta2 is not None else est
-    px_out, d_out, spread = [], [], []
-    for c, k, rays in chains:
-        ks = np.arange(len(c.pixels), dtype=float)
-        out = hull.find_simplex(c.pixels) < 0
-        if not out.any():
-            continue
-        turned = np.stack([np.einsum("mij,j->mi", _rotations(a2, step * (ks[out] - kc)), r)
-                           for kc, r in zip(k, rays)])                        # (c, m, 3)
-        mean = unit(turned.mean(axis=0))
-        spread.append(np.arccos(np.clip(np.einsum("cmi,mi->cm", turned, mean), -1, 1)).ravel())
-        px_out.append(c.pixels[out])
-        d_out.append(mean)
-    if not px_out:
-        return np.zeros((0, 2)), np.zeros((0, 3)), step, 0.0
-    sp_all = np.concatenate(spread)
-    return np.vstack(px_out), np.vstack(d_out), step, float(np.sqrt(np.mean(sp_all ** 2)))
-
-
-def _rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    return np.stack([rotation_about(axis, a) for a in np.atleast_1d(angles)])
-
-
 def solve_metric(rot1: MotionFlow, rot2: MotionFlow, translations: Sequence[MotionFlow],
                  rep=None) -> MetricFlowResult:
     """The metric rays from rotation 1 (≥ 1 closed hop chain, centre pixel p₁), rotation 2
@@ -274,15 +209,24 @@ def solve_metric(rot1: MotionFlow, rot2: MotionFlow, translations: Sequence[Moti
     for i in circ.known:
         pix = np.asarray(rot1.curves[idx[i]].pixels, float)
         px.append(pix)
-        dirs.append(_rays(circ.point(i, np.arange(len(pix))), h))
-    inner_px = np.vstack(px)
+        dirs.append(rays(circ.point(i, np.arange(len(pix))), h))
+    hull = Delaunay(np.vstack(px))
     a2 = unit(np.array([d * math.cos(phi2), d * math.sin(phi2), h]))
-    out_px, out_d, step2, spread = _outside(circ, rot2, a2, h, Delaunay(inner_px), _theta(rot2))
+    chains, step2 = axis2_chains(circ, rot2, a2, h, _theta(rot2))
+    if step2 is not None:
+        hp, hd, spread = hop_rays(chains, a2, step2, hull)
+        res["axis2_spread_rad"] = float(np.sqrt(np.mean(spread ** 2))) if len(spread) else 0.0
+        cp, cd = cone_line_rays(chains, circ, lines, a2, h, step2, hull,
+                                max(3 * res["axis2_spread_rad"], 1e-6))
+        px += [hp, cp]
+        dirs += [hd, cd]
+    else:
+        warn.append("no rotation-2 chain crosses the rotation-1 circles twice: no rays beyond them")
     if rep is not None:
         rep.step("rays outside the rotation-1 curves")
     res.update({"radii_log_rms": circ.chord_rms[0], "offsets_rms_rad": circ.chord_rms[1],
-                "axis2_spread_rad": spread, "theta1_spread_rad": _theta_spread(rot1)})
-    return MetricFlowResult(np.vstack([inner_px, out_px]), np.vstack(dirs + [out_d]), alpha,
+                "theta1_spread_rad": _theta_spread(rot1)})
+    return MetricFlowResult(np.vstack(px), np.vstack(dirs), alpha,
                             circ.theta, None if step2 is None else abs(step2), h, d, res,
                             tuple(warn))
 

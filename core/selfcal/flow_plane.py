@@ -16,6 +16,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
+from ..geometry import unit
 from .errors import SelfCalibrationError
 from .flow_crossings import CurveSpline, crossings
 
@@ -187,3 +188,22 @@ def locate(circ: Circles, pixel, p1) -> np.ndarray:
                                                               key=lambda c: c[0])
     w = 0.0 if rb == ra else -ra / (rb - ra)
     return pa + w * (pb - pa)
+
+
+def on_circles(circ: Circles, sp: CurveSpline) -> tuple[np.ndarray, np.ndarray]:
+    """Crossings of a curve with the known rotation-1 circles: (its parameters (m,),
+    π₁ points (m, 2))."""
+    ts, pts = [], []
+    for i in circ.known:
+        st = crossings(circ.splines[i], sp)
+        if len(st):
+            ts.append(st[:, 1])
+            pts.append(circ.point(i, st[:, 0]))
+    if not ts:
+        return np.zeros(0), np.zeros((0, 2))
+    return np.concatenate(ts), np.concatenate(pts)
+
+
+def rays(points: np.ndarray, h: float) -> np.ndarray:
+    """Unit rays (m, 3) towards π₁ points (m, 2) at height h."""
+    return unit(np.column_stack([points, np.full(len(points), h)]))
