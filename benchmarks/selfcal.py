@@ -74,7 +74,8 @@ def _deg(x) -> float:
 
 
 def _stats(err: np.ndarray) -> tuple[float, float, float]:
-    return _deg(np.sqrt(np.mean(err ** 2))), _deg(np.median(err)), _deg(err.max())
+    """(RMS, median, max) degrees over the pixels the true camera images."""
+    return _deg(np.sqrt(np.nanmean(err ** 2))), _deg(np.nanmedian(err)), _deg(np.nanmax(err))
 
 
 def metric_run(cam, cone: float, alpha: float, noise: float, seed: int) -> dict:
@@ -92,7 +93,7 @@ def metric_run(cam, cone: float, alpha: float, noise: float, seed: int) -> dict:
     return {"stats": _stats(err), "alpha": _deg(abs(res.alpha - true_alpha)),
             "theta1": _deg(abs(res.thetas["rot1"] - math.radians(4))),
             "theta2": math.nan if th2 is None else _deg(abs(th2 - math.radians(5))),
-            "rays": len(err), "sec": sec}
+            "rays": int(np.isfinite(err).sum()), "sec": sec}
 
 
 def _mean_runs(runs: list[dict]) -> dict:
@@ -144,7 +145,7 @@ def table_affine(seeds: int, noises) -> None:
                     rows = f"refused: {e}"
                     break
                 err = ray_errors(cam, res.pixels, res.directions, "affine")
-                rows.append((*_stats(err), len(err), time.perf_counter() - t0))
+                rows.append((*_stats(err), np.isfinite(err).sum(), time.perf_counter() - t0))
             if isinstance(rows, str):
                 print(f"| {name} | {s} | {rows} | | | | |")
                 continue
@@ -207,7 +208,7 @@ def _image_row(label: str, cam, frames: dict, step: float) -> None:
     err = ray_errors(cam, res.pixels, res.directions)
     rms, med, mx = _stats(err)
     th = ", ".join(f"{k} {np.degrees(v):.3f}°" for k, v in res.thetas.items() if v is not None)
-    print(f"| {label} | {len(err)} | {rms:.2g} | {med:.2g} | {mx:.2g} | α {np.degrees(res.alpha):.2f}°, "
+    print(f"| {label} | {np.isfinite(err).sum()} | {rms:.2g} | {med:.2g} | {mx:.2g} | α {np.degrees(res.alpha):.2f}°, "
           f"Θ {th} | {t1 - t0:.0f} + {time.perf_counter() - t1:.0f} |")
     if res.warnings:
         print(f"|  | warnings: {'; '.join(res.warnings)} | | | | | |")

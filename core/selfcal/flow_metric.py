@@ -226,7 +226,9 @@ def solve_metric(rot1: MotionFlow, rot2: MotionFlow, translations: Sequence[Moti
         rep.step("rays outside the rotation-1 curves")
     res.update({"radii_log_rms": circ.chord_rms[0], "offsets_rms_rad": circ.chord_rms[1],
                 "theta1_spread_rad": _theta_spread(rot1)})
-    return MetricFlowResult(np.vstack(px), np.vstack(dirs), alpha,
+    px, dirs = np.vstack(px), np.vstack(dirs)
+    ok = np.isfinite(px).all(axis=1) & np.isfinite(dirs).all(axis=1)
+    return MetricFlowResult(px[ok], dirs[ok], alpha,
                             circ.theta, None if step2 is None else abs(step2), h, d, res,
                             tuple(warn))
 

@@ -227,19 +227,23 @@ def ray_errors(camera: CameraModel, pixels, directions, ambiguity: str = "rotati
     """(N,) angles (rad) between recovered directions (N, 3) and the camera's rays at their
     pixels (N, 2), after the best global rotation (``"rotation"``: scipy's
     ``Rotation.align_vectors``) or the best 3×3 transform A (``"affine"``: least squares
-    on d_true × (A d) = 0, each ray up to sign)."""
+    on d_true × (A d) = 0, each ray up to sign). NaN where the camera does not image the
+    pixel (a noisy pixel beyond a fisheye's image circle) or the direction is not finite."""
     true = unit(camera.unproject(np.asarray(pixels, float))[1])
     est = unit(np.asarray(directions, float))
+    ok = np.isfinite(true).all(axis=1) & np.isfinite(est).all(axis=1)
+    t, e = true[ok], est[ok]
     if ambiguity == "rotation":
-        rot = Rotation.align_vectors(true, est)[0]
-        est = rot.apply(est)
+        e = Rotation.align_vectors(t, e)[0].apply(e)
     elif ambiguity == "affine":
-        rows = np.einsum("nij,nk->nijk", _skew(true), est).reshape(-1, 9)
-        est = unit(est @ np.linalg.svd(rows)[2][-1].reshape(3, 3).T)
-        est *= np.sign(np.einsum("ij,ij->i", est, true))[:, None]
+        rows = np.einsum("nij,nk->nijk", _skew(t), e).reshape(-1, 9)
+        e = unit(e @ np.linalg.svd(rows)[2][-1].reshape(3, 3).T)
+        e *= np.sign(np.einsum("ij,ij->i", e, t))[:, None]
     else:
         raise ModelError(f"ambiguity must be 'rotation' or 'affine', got {ambiguity!r}")
-    return np.arctan2(np.linalg.norm(np.cross(est, true), axis=1), np.einsum("ij,ij->i", est, true))
+    out = np.full(len(true), np.nan)
+    out[ok] = np.arctan2(np.linalg.norm(np.cross(e, t), axis=1), np.einsum("ij,ij->i", e, t))
+    return out
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
