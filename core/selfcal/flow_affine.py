@@ -11,7 +11,8 @@ so only A·D is recovered (and each direction only up to sign and scale). Steps:
 1. the 4 FOE pixels get arbitrary directions (e₁, e₂, e₃, (1, 1, 1)/√3);
 2. repeat until nothing changes: the line (plane normal, least squares) of every flow
    curve with ≥ 2 known directions; the direction (least-squares intersection) of every
-   point lying on ≥ 2 curves with known lines.
+   point lying on ≥ 2 curves with known lines. From ≥ 3 rays (lines) either is kept only
+   when they agree (all within 0.01 of it), else a false merge of crossings would spread.
 
 [!] With exactly 4 translations in general position the construction closes after the
 first pass: the line through an FOE F_m and a diagonal point (F_i F_j) ∩ (F_k F_l) is always
@@ -83,10 +84,18 @@ def _points(splines: list[CurveSpline], owner: np.ndarray, foes: np.ndarray,
     return np.asarray(out_px)[order], [out_mem[i] for i in order]
 
 
+#: a point on ≥ 3 known lines whose least-squares direction misses one of them by more
+#: than this (rad, normalised) is a false merge of crossings and stays unknown
+_INCONSISTENT = 0.01
+
+
 def _null(rows: np.ndarray) -> np.ndarray | None:
-    """Least-squares unit vector orthogonal to the rows (m ≥ 2, 3), None if rank < 2."""
+    """Least-squares unit vector orthogonal to the unit rows (m ≥ 2, 3); None if rank < 2,
+    or if the rows are not consistent with one vector (m ≥ 3)."""
     s, vt = np.linalg.svd(rows)[1:]
-    return vt[-1] if s[1] > 1e-9 * s[0] else None
+    if s[1] <= 1e-9 * s[0] or (len(rows) > 2 and np.abs(rows @ vt[-1]).max() > _INCONSISTENT):
+        return None
+    return vt[-1]
 
 
 def _propagate(mem: list[set], n_curves: int, seeds: dict[int, np.ndarray],
