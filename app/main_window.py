@@ -38,6 +38,7 @@ from app.steps.chaining import ChainingPage
 from app.steps.comparison import ComparisonPage
 from app.steps.diagnostics import DiagnosticsPage
 from app.steps.export import ExportPage
+from app.steps.flowcal import FlowcalPage
 from app.steps.images import ImagesPage
 from app.steps.mixed import MixedPage
 from app.steps.perspective import PerspectivePage
@@ -48,7 +49,8 @@ from core.io.session import SessionError
 
 STEP_ICONS = {"images": "images", "review": "review", "chaining": "chain",
               "comparison": "compare", "perspective": "perspective", "export": "export",
-              "mixed": "mixed", "radial": "radial", "diagnostics": "diagnostics"}
+              "mixed": "mixed", "radial": "radial", "diagnostics": "diagnostics",
+              "flowcal": "flowcal"}
 
 
 def load_style(app: QApplication) -> None:
@@ -79,7 +81,7 @@ class MainWindow(QMainWindow):
         ctx = Context(self.state, self.runner, self.info, self.error, self.go_to)
         self.pages = [ImagesPage(ctx, self.cache), ReviewPage(ctx, self.cache), ChainingPage(ctx),
                       ComparisonPage(ctx, self.cache), DiagnosticsPage(ctx),
-                      RadialPage(ctx), PerspectivePage(ctx, self.cache),
+                      RadialPage(ctx), FlowcalPage(ctx), PerspectivePage(ctx, self.cache),
                       ExportPage(ctx, self.cache), MixedPage(ctx)]
         self.page = {p.key: p for p in self.pages}
         self.page["diagnostics"].presenter.open_image.connect(self.page["review"].show_image)
@@ -504,6 +506,7 @@ class MainWindow(QMainWindow):
         self.autosave_timer.stop()
         paths.clear_recovery()
         self.page["chaining"].view3d.close_view()
+        self.page["flowcal"].view3d.close_view()
         ev.accept()
 
 
