@@ -191,7 +191,7 @@ class FlowEditor(ImageCanvas):
         return float((x1 - x0) / w) if w > 0 else 1.0
 
     def _clicked(self, ev) -> None:
-        if ev.button() != Qt.MouseButton.LeftButton or self.layer.active or ev.isAccepted():
+        if ev.button() != Qt.MouseButton.LeftButton or self.layer.active:
             return
         p = self.vb.mapSceneToView(ev.scenePos())
         self.pick(p.x(), p.y(), merge=bool(ev.modifiers() & Qt.KeyboardModifier.ShiftModifier))

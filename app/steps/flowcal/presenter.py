@@ -17,6 +17,8 @@ the jobs' are those of ``control`` (:class:`app.job_control.JobControl`).
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QUndoCommand, QUndoStack
@@ -60,7 +62,6 @@ def read_gray(path: str) -> np.ndarray:
 
 def expand_paths(paths) -> list[str]:
     """Files as given, folders as their image files (sorted by name)."""
-    from pathlib import Path
     out: list[str] = []
     for p in paths:
         out += image_files(p) if Path(p).is_dir() else [str(p)]
@@ -114,6 +115,9 @@ class FlowcalPresenter(QObject):
                 raise ValueError(f"unknown motion {kind!r}; known: {', '.join(MOTION_KINDS)}")
             if len(files) < 2:
                 raise ValueError(f"a sequence needs at least 2 images, got {len(files)}")
+            gone = [f for f in files if not Path(f).is_file()]
+            if gone:
+                raise ValueError(f"no such image: {gone[0]}")
             first = read_gray(files[0])
             size = (first.shape[1], first.shape[0])
             if self.image_size is not None and size != self.image_size:

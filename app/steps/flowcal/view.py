@@ -32,6 +32,7 @@ class FlowcalPage(StepPage):
         self.presenter = p = FlowcalPresenter(ctx, self)
         self.undo_stack = p.undo_stack   # joins the window's Edit ▸ Undo group
         self.current: str | None = None
+        self._scene_key = None
         lay = QVBoxLayout(self.content)
         lay.addLayout(self._top_bar())
         self.summary = QLabel()
@@ -254,7 +255,14 @@ class FlowcalPage(StepPage):
         self._draw_3d()
 
     def _draw_3d(self) -> None:
-        scene = self.presenter.cone_scene(self.current, self.editor.selected)
+        """Re-render the cones when the model, the flows or the selection changed."""
+        p = self.presenter
+        key = (id(p.model()), self.current, self.editor.selected,
+               tuple(id(f) for f in p.flows.values()))
+        if key == self._scene_key:
+            return
+        self._scene_key = key
+        scene = p.cone_scene(self.current, self.editor.selected)
         self.view3d.set_scene(Scene(**scene) if scene else Scene())
 
     def _draw_difference(self) -> None:

@@ -1,0 +1,269 @@
+"""Step "Self-calibration" (flow curves): reachable without a target; the simulated demo's
+hop chains shown and edited through the widget (real clicks select, shift-click merges,
+the centre is dragged, Delete, mark closed) with every edit undone through the window's
+Edit ▸ Undo; the step's state kept by the session; bad sequences refused with a reason;
+the solver's result handed over as the model in use, compared with a grid calibration
+of the same camera, a refusal shown as a message."""
+from __future__ import annotations
+
+import sys
+import types
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pytestqt")
+
+from PySide6.QtCore import QPoint, QPointF, Qt  # noqa: E402
+
+from app.main_window import MainWindow  # noqa: E402
+from app.steps.flowcal.presenter import MODEL_NAME  # noqa: E402
+from core.selfcal.errors import SelfCalibrationError  # noqa: E402
+
+
+@pytest.fixture
+def page(win):
+    p = win.page["flowcal"]
+    assert not p.showing_content() and "simulated demo" in p.empty_label.text()
+    win.go_to("flowcal")
+    p.empty_button.click()                    # "Load simulated demo": no target, no images
+    assert p.showing_content() and p.current == "rot1"
+    return p
+
+
+def click(qtbot, page, u, v, shift=False):
+    """A real left click at image pixel (u, v), zoomed in around it."""
+    ed = page.editor
+    ed.vb.setRange(xRange=(u - 20, u + 20), yRange=(v - 20, v + 20), padding=0)
+    qtbot.wait(20)
+    p = ed.mapFromScene(ed.vb.mapViewToScene(QPointF(u, v)))
+    mods = Qt.KeyboardModifier.ShiftModifier if shift else Qt.KeyboardModifier.NoModifier
+    qtbot.mouseClick(ed.viewport(), Qt.MouseButton.LeftButton, mods, QPoint(round(p.x()), round(p.y())))
+
+
+def curves(page, name="rot1"):
+    return page.presenter.flows[name].curves
+
+
+def test_the_demo_shows_hop_chains_and_theta(page):
+    assert page.seq_list.count() == 3 and "translation" in page.seq_list.item(2).text()
+    assert "14.000°" in page.thetas.text()               # Θ from the closed chains' hop counts
+    n_closed = sum(c.closed for c in curves(page))
+    assert n_closed > 10
+    x, _y = page.editor.closed.getData()
+    assert len(x) == sum(len(c.pixels) + 1 for c in curves(page) if c.closed)
+    assert page.editor.centre.isVisible()
+    np.testing.assert_allclose(page.editor.centre.pos(), page.presenter.flows["rot1"].centre, atol=1e-9)
+    assert page.badge() == "3/3 flows"
+
+
+def test_delete_merge_and_move_centre_are_undone_through_the_window(page, win, qtbot):
+    original = page.presenter.flows["rot1"]
+    c0, c1 = curves(page)[0], curves(page)[1]
+    click(qtbot, page, *c0.pixels[2])
+    assert page.editor.selected == 0 and page.editor.selected_pixel == 2
+    assert "curve 0" in page.curve_info.text()
+    page.delete_button.click()
+    assert len(curves(page)) == len(original.curves) - 1 and curves(page)[0] is c1
+    click(qtbot, page, *curves(page)[0].pixels[0])        # select (old curve 1)
+    target = curves(page)[1]
+    click(qtbot, page, *target.pixels[1], shift=True)      # shift-click: append that one
+    merged = curves(page)[0]
+    assert len(curves(page)) == len(original.curves) - 2
+    assert len(merged.pixels) == len(c1.pixels) + len(target.pixels) and merged.edited
+    ed = page.editor
+    ed.centre.setPos(250.0, 170.0)
+    ed.centre.sigPositionChangeFinished.emit(ed.centre)   # the end of a drag
+    np.testing.assert_allclose(page.presenter.flows["rot1"].centre, [250.0, 170.0])
+    assert win.act_undo.isEnabled() and "centre" in win.act_undo.text()
+    for _ in range(3):
+        win.act_undo.trigger()
+    assert page.presenter.flows["rot1"] is original
+    win.act_redo.trigger()
+    assert len(curves(page)) == len(original.curves) - 1
+    assert win.state.dirty
+
+
+def test_delete_key_split_closed_and_refit(page, qtbot):
+    n = len(curves(page))
+    page.editor.select(3, 5)
+    page.split_button.click()
+    assert len(curves(page)) == n + 1 and len(curves(page)[3].pixels) == 5
+    page.editor.setFocus()
+    page.editor.select(3)
+    qtbot.keyClick(page.editor, Qt.Key.Key_Delete)
+    assert len(curves(page)) == n
+    k = next(i for i, c in enumerate(curves(page)) if c.closed)
+    page.editor.select(k)
+    page.form.setCurrentText("ellipse")
+    page.refit_button.click()
+    fit = curves(page)[k].fit
+    assert fit.form == "ellipse" and fit.rms < 0.5      # a pinhole's rotation flow curve is a conic
+    assert len(page.editor.fits.getData()[0]) > 100
+    page.closed_box.click()                                # now open: Θ from the others
+    assert not curves(page)[k].closed
+    page.hop_count.setValue(20.0)
+    page.closed_box.click()
+    assert curves(page)[k].closed and curves(page)[k].hop_count == pytest.approx(20.0)
+    n = sum(c.closed for c in curves(page))
+    expected = ((n - 1) * 14.0 + 18.0) / n               # the mean of 360°/N over the chains
+    assert page.presenter.thetas()[0][1] == pytest.approx(expected, abs=1e-9)
+    assert f"Θ rot1: <b>{expected:.3f}°" in page.thetas.text()
+
+
+def test_refused_edits_leave_the_flow_and_say_why(page, win):
+    before = page.presenter.flows["rot1"]
+    page.presenter.split_curve("rot1", 0, 1)
+    assert page.presenter.flows["rot1"] is before and not page.undo_stack.canUndo()
+    assert win.messages[-1][0] == "error" and "splits at" in win.messages[-1][1]
+
+
+def test_the_step_is_kept_by_the_session(page, win, qtbot, tmp_path):
+    page.presenter.delete_curve("rot1", 0)
+    page.presenter.move_centre("rot2", 280.0, 150.0)
+    page.presenter.redraw_curve("tr1", 0, [[10.0, 10.0], [50.0, 30.0], [90.0, 60.0]])
+    assert win.save_to(str(tmp_path / "s.raycal"))
+    other = MainWindow(interactive=False, autosave_ms=3_600_000)
+    qtbot.addWidget(other)
+    assert other.open_session(str(tmp_path / "s.raycal"), ask=False)
+    p2 = other.page["flowcal"].presenter
+    assert [s.name for s in p2.sequences] == ["rot1", "rot2", "tr1"] and p2.image_size == (480, 360)
+    for name, f in page.presenter.flows.items():
+        g = p2.flows[name]
+        assert (g.kind, g.theta is None, len(g.curves)) == (f.kind, f.theta is None, len(f.curves))
+        for a, b in zip(f.curves, g.curves):
+            np.testing.assert_allclose(b.pixels, a.pixels, atol=1e-12)
+            assert (a.hops, a.closed, a.edited, a.hop_count) == (b.hops, b.closed, b.edited, b.hop_count)
+    np.testing.assert_allclose(p2.flows["rot2"].centre, [280.0, 150.0])
+    assert p2.flows["tr1"].curves[0].edited and not p2.flows["tr1"].curves[0].hops
+    assert other.page["flowcal"].showing_content()
+
+
+def test_a_damaged_saved_step_is_refused_whole(ctx):
+    from app.steps.flowcal.presenter import FlowcalPresenter
+    p = FlowcalPresenter(ctx)
+    ctx.state.settings["flowcal"] = {"version": 1, "sequences": [{"name": "rot1", "kind": "spin"}]}
+    ctx.state.reset.emit()
+    assert not p.has_input()
+    assert ctx.messages[-1][0] == "error" and "not restored" in ctx.messages[-1][1]
+
+
+def test_bad_sequences_are_refused_with_the_reason(page, win, tmp_path):
+    import cv2
+    a, b = tmp_path / "a.png", tmp_path / "b.png"
+    cv2.imwrite(str(a), np.zeros((100, 120), np.uint8))
+    cv2.imwrite(str(b), np.zeros((100, 120), np.uint8))
+    p = page.presenter
+    assert p.add_sequence([str(a)], "rotation") is None and "at least 2" in win.messages[-1][1]
+    assert p.add_sequence([str(a), str(b)], "spin") is None and "unknown motion" in win.messages[-1][1]
+    assert p.add_sequence([str(a), str(b)], "rotation") is None and "one camera" in win.messages[-1][1]
+    assert p.add_sequence([str(a), str(tmp_path / "gone.png")], "rotation") is None
+    assert "gone.png" in win.messages[-1][1]
+    win.state.new()
+    assert p.add_sequence([str(tmp_path)], "translation") == "tr1"   # a folder: its images
+    assert p.sequence("tr1").paths == (str(a), str(b)) and p.image_size == (120, 100)
+    assert "not computed" in page.seq_list.item(0).text()
+
+
+class FakeResult:
+    """What self_calibrate_flow returns, as far as the step reads it."""
+
+    def __init__(self, model):
+        self.model, self.warnings = model, ("Θ of rot2 rests on 3 closed chains",)
+
+    def report(self):
+        return {"motions": 3, "ambiguity": "global rotation", "rays": [1, 2]}
+
+
+def _solver(monkeypatch, fn):
+    import core.selfcal
+    monkeypatch.setattr(core.selfcal, "self_calibrate_flow", fn, raising=False)
+
+
+def test_the_solved_model_is_handed_over_and_compared(page, win, qtbot, monkeypatch):
+    from app.steps.flowcal.demo import demo_flows
+    from core.calib import Calibration
+    from scipy.spatial.transform import Rotation
+
+    cam, _ = demo_flows()
+    R = Rotation.from_rotvec([0.1, -0.2, 0.3])
+
+    class Rotated:                       # the true camera up to a global rotation
+        image_size, kind = cam.image_size, "central"
+
+        def unproject(self, px):
+            o, d = cam.unproject(px)
+            return o, R.apply(d)
+
+        def to_dict(self):
+            return cam.to_dict()
+
+    win.state.set_calibration("pinhole", Calibration(cam, "camera", (), np.zeros((0, 3, 3)),
+                                                     np.zeros((0, 3)), {}, {}, {}))
+    seen = {}
+
+    def solve(motions, size, *, progress=None, cancel=None):
+        seen["motions"], seen["size"] = [m.name for m in motions], size
+        return FakeResult(Rotated())
+    _solver(monkeypatch, solve)
+    page.solve_button.click()
+    qtbot.waitUntil(lambda: page.presenter.job is None, timeout=60_000)
+    assert seen == {"motions": ["rot1", "rot2", "tr1"], "size": (480, 360)}
+    assert win.state.chosen == MODEL_NAME and win.state.calibrations[MODEL_NAME].model is not None
+    assert "ambiguity: global rotation" in page.report.toPlainText()
+    assert "⚠ Θ of rot2" in page.report.toPlainText()
+    diff = page.diff_map.values
+    assert np.isfinite(diff).sum() > 100 and np.nanmax(diff) < 1e-6   # exact after the rotation
+    assert "vs pinhole" in page.diff_map.plot.titleLabel.text
+    assert page.badge() == "self-calibrated"
+    scene = page.presenter.cone_scene("rot1", 1)
+    assert scene["axis"] is not None and len(scene["grids"]) == sum(
+        len(f.curves) for f in page.presenter.flows.values())
+    # rotation 1's axis through the model: the rotated optical axis
+    assert abs(abs(scene["axis"][1] @ R.apply([0, 0, 1.0])) - 1) < 1e-6
+
+
+def test_a_refusal_is_a_message(page, win, qtbot, monkeypatch):
+    def refuse(motions, size, **kw):
+        raise SelfCalibrationError("rotations about a single axis: the cone offsets are free")
+    _solver(monkeypatch, refuse)
+    page.solve_button.click()
+    qtbot.waitUntil(lambda: page.presenter.job is None, timeout=60_000)
+    assert page.presenter.refused and MODEL_NAME not in win.state.calibrations
+    assert "single axis" in page.summary.text() and "Traceback" not in page.summary.text()
+    assert win.messages[-1] == ("error", "self-calibration refused: rotations about a single "
+                                         "axis: the cone offsets are free")
+
+
+def test_flow_curves_are_computed_in_the_background_with_cancel(page, win, qtbot, monkeypatch,
+                                                                tmp_path):
+    import threading
+
+    import cv2
+    from app.steps.flowcal.demo import demo_flows
+    flows = {f.kind: f for f in demo_flows()[1]}
+    for k in range(3):
+        cv2.imwrite(str(tmp_path / f"f{k}.png"), np.full((360, 480), 60 * k, np.uint8))
+    gate = threading.Event()
+    calls = []
+
+    def motion_flow(images, kind, name, *, progress=None, cancel=None):
+        calls.append((len(images), kind, name))
+        gate.wait(10)
+        if cancel is not None and cancel.is_set():
+            from core.jobs import Cancelled
+            raise Cancelled()
+        return flows[kind]
+    monkeypatch.setitem(sys.modules, "core.selfcal.flow", types.SimpleNamespace(motion_flow=motion_flow))
+    win.state.new()
+    assert page.presenter.add_sequence([str(tmp_path)], "rotation") == "rot1"
+    page.run_control.run_btn.click()
+    assert page.run_control.cancel_btn.isEnabled()
+    page.run_control.cancel_btn.click()
+    gate.set()
+    qtbot.waitUntil(lambda: page.presenter.job is None, timeout=30_000)
+    assert "rot1" not in page.presenter.flows and page.summary.text() == "Cancelled."
+    page.run_control.run_btn.click()
+    qtbot.waitUntil(lambda: page.presenter.job is None, timeout=30_000)
+    assert calls[-1] == (3, "rotation", "rot1") and page.presenter.flows["rot1"] is flows["rotation"]
+    assert f"{len(flows['rotation'].curves)} curves" in page.seq_list.item(0).text()
