@@ -1,6 +1,10 @@
 """``raycal selfcal IMAGES... --motion planar-radial [--centre U,V] --report r.json -o model.json``:
 self-calibrate a radially symmetric camera from views of an unknown plane
-(docs/algorithms.md §9)."""
+(docs/algorithms.md §9).
+
+``raycal selfcal --sequence rotation:DIR_OR_GLOB --sequence translation:… -o model.json``
+(or ``IMAGES... --motion rotation|translation``): a central camera from sequences of
+pure rotations and translations, through flow curves (§8; :mod:`.selfcal_flow`)."""
 from __future__ import annotations
 
 import json
@@ -8,15 +12,22 @@ import json
 from app.cli import UserError
 from app.commands.common import ProgressBar, write_report
 
-MOTIONS = ("planar-radial",)
+MOTIONS = ("planar-radial", "rotation", "translation", "mixed")
 
 
 def register(sub) -> None:
-    p = sub.add_parser("selfcal", help="self-calibrate from views of an unknown plane (no target)")
-    p.add_argument("images", nargs="+", help="two or more images of one plane, same camera")
-    p.add_argument("--motion", choices=MOTIONS, default="planar-radial",
-                   help="planar-radial: radially symmetric camera, views of a plane "
-                        "(docs/algorithms.md §9)")
+    p = sub.add_parser("selfcal", help="self-calibrate without a target: views of an unknown "
+                       "plane, or sequences of pure rotations and translations")
+    p.add_argument("images", nargs="*", help="planar-radial: two or more images of one plane; "
+                   "rotation / translation: the images of one such motion, in order")
+    p.add_argument("--motion", choices=MOTIONS, default=None,
+                   help="planar-radial (default without --sequence): radially symmetric camera, "
+                        "views of a plane (docs/algorithms.md §9); rotation / translation: IMAGES "
+                        "are one sequence of that motion; mixed: the --sequence options only "
+                        "(flow curves, §8)")
+    p.add_argument("--sequence", action="append", metavar="KIND:DIR_OR_GLOB",
+                   help="one motion's image sequence, KIND rotation or translation (repeatable; "
+                        "quote a glob); flow-curve self-calibration")
     p.add_argument("--kind", choices=("central", "noncentral"), default="central")
     p.add_argument("--centre", help="distortion centre U,V px (default: searched from the image centre)")
     p.add_argument("--focal", type=float, help="central scale: focal length px near the centre "
@@ -48,6 +59,11 @@ def run(args) -> int:
     from core.selfcal import RadialOptions, profile_model, self_calibrate_radial
     from core.selfcal.radial_matching import dense_pair
 
+    if args.sequence and args.motion == "planar-radial":
+        raise UserError("--sequence is for flow-curve self-calibration, not --motion planar-radial")
+    if args.sequence or args.motion in ("rotation", "translation", "mixed"):
+        from app.commands.selfcal_flow import run_flow
+        return run_flow(args)
     if len(args.images) < 2:
         raise UserError("self-calibration needs at least two images")
     imgs = []
@@ -80,7 +96,7 @@ def run(args) -> int:
         print(f"warning: {wmsg}")
     if args.report:
         report = {
-            "model": model.name, "kind": model.kind, "motion": args.motion,
+            "model": model.name, "kind": model.kind, "motion": "planar-radial",
             "images": list(args.images), "centre": fit.centre, "centre_given": centre is not None,
             "focal_px": focal if args.kind == "central" else None,
             "radii_px": fit.profile.radii_px, "r": fit.profile.r, "d": fit.profile.d,

@@ -1,0 +1,122 @@
+"""``raycal selfcal --sequence KIND:DIR_OR_GLOB … -o model.json`` (and ``IMAGES… --motion
+rotation|translation``): the sequences and their motion types reach the matching and the
+solver in order; the model and the report are written; bad or degenerate input exits 2
+with a one-line reason. The matching and the solver are stubbed here (their own tests
+cover them): what is checked is the command."""
+from __future__ import annotations
+
+import json
+import sys
+import types
+
+import cv2
+import numpy as np
+import pytest
+
+from app.cli import main
+from core.selfcal.errors import SelfCalibrationError
+from core.selfcal.flow_curves import FlowCurve, MotionFlow
+from core.sim import make_camera
+
+
+def write_images(folder, n, size=(160, 120)):
+    folder.mkdir(parents=True, exist_ok=True)
+    for k in range(n):
+        cv2.imwrite(str(folder / f"f{k:02d}.png"), np.full(size[::-1], 20 * k, np.uint8))
+    return folder
+
+
+class Result:
+    def __init__(self, model):
+        self.model, self.ambiguity = model, "a global rotation"
+        self.warnings = ("rot2: only 4 closed flow curves",)
+
+    def report(self):
+        return {"alpha_deg": 12.5, "rays": np.arange(3)}
+
+
+@pytest.fixture
+def stubs(monkeypatch):
+    """motion_flow and self_calibrate_flow replaced by recorders; returns the calls."""
+    import core.selfcal
+    calls = {"flow": [], "solve": []}
+    cam = make_camera("pinhole", image_size=(160, 120))
+
+    def motion_flow(images, kind, name, *, progress=None, cancel=None):
+        calls["flow"].append((name, kind, len(images), images[0].shape))
+        curve = FlowCurve(np.array([[10.0, 10], [20, 12], [30, 15]]), name)
+        return MotionFlow(name, kind, (curve,), theta=0.1 if kind == "rotation" else None)
+
+    def solve(motions, size, *, progress=None, cancel=None):
+        calls["solve"].append(([m.name for m in motions], size))
+        if calls.get("refuse"):
+            raise SelfCalibrationError(calls["refuse"])
+        return Result(cam)
+    monkeypatch.setitem(sys.modules, "core.selfcal.flow", types.SimpleNamespace(motion_flow=motion_flow))
+    monkeypatch.setattr(core.selfcal, "self_calibrate_flow", solve, raising=False)
+    return calls
+
+
+def test_sequences_are_matched_and_solved_in_order(stubs, tmp_path, capsys):
+    r1 = write_images(tmp_path / "r1", 3)
+    r2 = write_images(tmp_path / "r2", 4)
+    t1 = write_images(tmp_path / "t1", 2)
+    out, rep = tmp_path / "model.json", tmp_path / "r.json"
+    code = main(["selfcal", "--sequence", f"rotation:{r1}", "--sequence", f"rotation:{r2}/*.png",
+                 "--sequence", f"translation:{t1}", "--report", str(rep), "-o", str(out)])
+    assert code == 0
+    assert stubs["flow"] == [("rot1", "rotation", 3, (120, 160)), ("rot2", "rotation", 4, (120, 160)),
+                             ("tr1", "translation", 2, (120, 160))]
+    assert stubs["solve"] == [(["rot1", "rot2", "tr1"], (160, 120))]
+    assert json.loads(out.read_text())["model"] == "pinhole"
+    r = json.loads(rep.read_text())
+    assert [s["name"] for s in r["sequences"]] == ["rot1", "rot2", "tr1"]
+    assert r["sequences"][0]["theta_deg"] == pytest.approx(np.degrees(0.1))
+    assert r["solver"]["rays"] == [0, 1, 2] and r["warnings"] == ["rot2: only 4 closed flow curves"]
+    text = capsys.readouterr().out
+    assert "rot1 (rotation, 3 images): 1 flow curves" in text and "warning: rot2" in text
+
+
+def test_images_with_a_motion_are_one_sequence(stubs, tmp_path):
+    r1 = write_images(tmp_path / "r1", 3)
+    t1 = write_images(tmp_path / "t1", 2)
+    code = main(["selfcal", *sorted(str(p) for p in r1.iterdir()), "--motion", "rotation",
+                 "--sequence", f"translation:{t1}", "-o", str(tmp_path / "m.json")])
+    assert code == 0 and [c[:2] for c in stubs["flow"]] == [("rot1", "rotation"), ("tr1", "translation")]
+
+
+def run_bad(capsys, argv):
+    code = main(["selfcal", *argv])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "Traceback" not in err and len(err.splitlines()) == 1
+    return err
+
+
+def test_a_refusal_exits_2_with_the_reason(stubs, tmp_path, capsys):
+    stubs["refuse"] = "both rotations share one axis: the cone offsets are undetermined"
+    r1 = write_images(tmp_path / "r1", 3)
+    err = run_bad(capsys, ["--sequence", f"rotation:{r1}", "-o", str(tmp_path / "m.json")])
+    assert "share one axis" in err and not (tmp_path / "m.json").exists()
+
+
+def test_bad_input_exits_2_with_one_line(stubs, tmp_path, capsys):
+    r1 = write_images(tmp_path / "r1", 3)
+    big = write_images(tmp_path / "big", 2, size=(200, 100))
+    one = write_images(tmp_path / "one", 1)
+    o = ["-o", str(tmp_path / "m.json")]
+    assert "KIND:DIR_OR_GLOB" in run_bad(capsys, ["--sequence", f"spin:{r1}", *o])
+    assert "KIND:DIR_OR_GLOB" in run_bad(capsys, ["--sequence", str(r1), *o])
+    assert "found 1" in run_bad(capsys, ["--sequence", f"rotation:{one}", *o])
+    assert "found 0" in run_bad(capsys, ["--sequence", f"rotation:{tmp_path / 'nowhere'}", *o])
+    assert "one camera" in run_bad(capsys, ["--sequence", f"rotation:{r1}",
+                                            "--sequence", f"translation:{big}", *o])
+    assert "--sequence KIND" in run_bad(capsys, [str(r1 / "f00.png"), str(r1 / "f01.png"),
+                                                 "--motion", "mixed", *o])
+    assert "no image sequence" in run_bad(capsys, ["--motion", "mixed", *o])
+    assert "at least 2" in run_bad(capsys, [str(r1 / "f00.png"), "--motion", "rotation", *o])
+    assert "cannot read" in run_bad(capsys, [str(r1 / "f00.png"), str(tmp_path / "x.png"),
+                                             "--motion", "translation", *o])
+    assert "planar-radial" in run_bad(capsys, ["--sequence", f"rotation:{r1}", "--motion",
+                                               "planar-radial", *o])
+    assert "folder" in run_bad(capsys, ["--sequence", f"rotation:{r1}", "--report", str(tmp_path / "no" / "r.json"), *o])
+    assert not stubs["solve"]
