@@ -3,6 +3,9 @@ pinhole with distortion under two rotations about axes through its centre and on
 translation (docs/algorithms.md §8).
 
     cam, flows = demo_flows()      # the simulator's camera, [MotionFlow] rot1, rot2, tr1
+    frame = demo_frame(cam)        # (H, W) uint8: what the camera sees at the start
+
+The frame is a rendering of core.sim.textured's room (all three motions start there).
 """
 from __future__ import annotations
 
@@ -29,3 +32,12 @@ def demo_flows(size=DEMO_SIZE):
     name, direction = TRANSLATION
     flows.append(translation_flow(cam, direction, rays, name=name, step=np.radians(2.0)))
     return cam, flows
+
+
+def demo_frame(cam) -> np.ndarray:
+    """(H, W) uint8: the textured room seen by ``cam`` at the identity pose."""
+    from core.sim.textured import Motion, TexturedScene, render_sequence
+
+    seq = render_sequence(cam, TexturedScene(seed=1), Motion.rotation((0.0, 0.0, 1.0), 0.0), 1,
+                          supersample=1)
+    return seq.images[0]

@@ -97,12 +97,14 @@ class FlowcalPresenter(QObject):
 
     # --- input ------------------------------------------------------------------------
     def load_demo(self) -> None:
-        from app.steps.flowcal.demo import DEMO_SIZE, demo_flows
-        _cam, flows = demo_flows()
+        from app.steps.flowcal.demo import DEMO_SIZE, demo_flows, demo_frame
+        cam, flows = demo_flows()
         self._clear()
         self.image_size = DEMO_SIZE
         self.sequences = [Sequence(f.name, f.kind) for f in flows]
         self.flows = {f.name: f for f in flows}
+        frame = demo_frame(cam)
+        self.frames = {f.name: frame for f in flows}
         self.source = "simulated pinhole: exact hop chains of 2 rotations and 1 translation"
         self._store()
 
