@@ -207,10 +207,29 @@ def radial_selfcal(win) -> None:
     wait_jobs(win)
 
 
+def flow_selfcal(win) -> None:
+    """The simulated flow curves of two rotations and a translation over the textured room:
+    a closed curve of rotation 1 selected and fitted by an ellipse, then (with the solver)
+    self-calibrated: the cones in 3D."""
+    page = win.page["flowcal"]
+    win.go_to("flowcal")
+    p = page.presenter
+    p.load_demo()
+    k = next((i for i, c in enumerate(p.flows["rot1"].curves) if c.closed), 0)
+    page.editor.select(k, 3)
+    p.refit("rot1", k, "ellipse")
+    p.solve()
+    wait_jobs(win)
+    page.editor.select(k, 3)
+
+
 #: (file name, what to do before the screenshot), in pipeline order
 SHOTS = (("images-and-target", detect), ("detection-review", review), ("pose-chaining", chain),
          ("model-comparison", compare), ("perspective-views", look_around), ("export", export),
-         ("mixed-cameras", mixed_pair), ("radial-selfcal", radial_selfcal))
+         ("mixed-cameras", mixed_pair), ("radial-selfcal", radial_selfcal),
+         ("flow-selfcal", flow_selfcal))
+#: the shots that need no earlier step (``--only``), and the page each one shows
+STANDALONE = {"mixed-cameras": "mixed", "radial-selfcal": "radial", "flow-selfcal": "flowcal"}
 
 
 def welcome(win, out: Path) -> Path:
@@ -229,10 +248,11 @@ def welcome(win, out: Path) -> Path:
 
 
 def drive(win, out: Path, demo_key: str | None = None, folder: str | None = None,
-          target: str | None = None) -> list[Path]:
+          target: str | None = None, only: list[str] | None = None) -> list[Path]:
     """Take the screenshots (of the demo, or of the images of ``folder`` with the
     ``target`` spec); returns the PNG paths in pipeline order, then the diagnostics
-    step's (one per tab, not numbered)."""
+    step's (one per tab, not numbered). ``only``: just these STANDALONE shots, numbered
+    as in the full run."""
     if folder is not None:
         win.open_image_folder(folder)
         win.page["images"].presenter.set_target(target)
@@ -240,12 +260,16 @@ def drive(win, out: Path, demo_key: str | None = None, folder: str | None = None
     else:
         win.open_demo(demo_key)
     shots, extra = [], []
+    number = 0
     for name, action in SHOTS:
-        page = {"mixed-cameras": "mixed", "radial-selfcal": "radial"}.get(name)
+        page = STANDALONE.get(name)
         if page is not None and page not in win.page:
             continue
+        number += 1
+        if only and name not in only:
+            continue
         action(win)
-        shots.append(out / f"{len(shots) + 1:02d}-{name}.png")
+        shots.append(out / f"{number:02d}-{name}.png")
         grab(win, shots[-1])
         if name == "model-comparison":
             extra += diagnostics(win, out)
@@ -259,6 +283,8 @@ def main(argv=None) -> int:
     ap.add_argument("--welcome-only", action="store_true", help="only the welcome page")
     ap.add_argument("--folder", help="a folder of images instead of the demo (with --target)")
     ap.add_argument("--target", help="the folder's target spec, e.g. chessboard:8x6:1")
+    ap.add_argument("--only", action="append", choices=sorted(STANDALONE),
+                    help="only this step's screenshot (repeatable; no welcome page)")
     args = ap.parse_args(argv)
     if (args.folder is None) != (args.target is None):
         ap.error("--folder and --target go together")
@@ -274,9 +300,10 @@ def main(argv=None) -> int:
     win.move(0, 0)
     win.show()
     settle(500)
-    welcome(win, out)
+    if not args.only:
+        welcome(win, out)
     if not args.welcome_only:
-        drive(win, out, args.demo, args.folder, args.target)
+        drive(win, out, args.demo, args.folder, args.target, args.only)
     win.state.mark_dirty()
     win.state._mark_clean()
     win.close()

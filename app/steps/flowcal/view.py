@@ -99,10 +99,15 @@ class FlowcalPage(StepPage):
     def _right_tabs(self) -> QTabWidget:
         self.tabs = QTabWidget()
         self.view3d = RayPoseView()
+        self.cones_note = QLabel("The cones of the rotations' flow curves (and the planes of the "
+                                 "translations') are drawn here once the camera is self-calibrated.")
+        self.cones_note.setWordWrap(True)
+        self.cones_note.setObjectName("note")
+        cones, _lay = column(self.cones_note, (self.view3d, 1))
         self.diff_map = ImageMap("ray-angle difference to the grid calibration")
         self.report = QPlainTextEdit()
         self.report.setReadOnly(True)
-        self.tabs.addTab(self.view3d, "Cones (3D)")
+        self.tabs.addTab(cones, "Cones (3D)")
         self.tabs.addTab(self.diff_map, "vs grid calibration")
         self.tabs.addTab(self.report, "Report")
         return self.tabs
@@ -164,9 +169,17 @@ class FlowcalPage(StepPage):
         self._draw_3d()
 
     def _busy(self, on: bool) -> None:
-        for w in (self.demo_button, self.add_button, self.solve_button, self.remove_button):
+        for w in (self.demo_button, self.add_button, self.remove_button):
             w.setEnabled(not on)
         self.editor.centre.movable = not on
+        self._enable_runs()
+
+    def _enable_runs(self) -> None:
+        """Compute: sequences of images without flow curves; Self-calibrate: some flows."""
+        p, idle = self.presenter, self.presenter.job is None
+        self.run_control.run_btn.setEnabled(idle and any(
+            s.paths and s.name not in p.flows for s in p.sequences))
+        self.solve_button.setEnabled(idle and bool(p.flows))
 
     # --- display ----------------------------------------------------------------------------
     def refresh(self) -> None:
@@ -200,6 +213,7 @@ class FlowcalPage(StepPage):
             f"Θ {n}: " + (f"<b>{t:.3f}°</b> per hop ({k} closed hop chains)" if t is not None
                           else "unknown (no closed hop chain)") for n, t, k in p.thetas()))
         self.report.setPlainText(p.report)
+        self._enable_runs()
         self.summary.setText(self._summary_text())
         self._draw_editor(keep_view=True)
         self._draw_3d()
@@ -263,6 +277,7 @@ class FlowcalPage(StepPage):
             return
         self._scene_key = key
         scene = p.cone_scene(self.current, self.editor.selected)
+        self.cones_note.setVisible(scene is None)
         self.view3d.set_scene(Scene(**scene) if scene else Scene())
 
     def _draw_difference(self) -> None:
