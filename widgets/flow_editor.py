@@ -79,9 +79,10 @@ class _DrawLayer(pg.GraphicsObject):
             ev.ignore()
             return
         ev.accept()
-        p = ev.pos()
         if ev.isStart():
-            self._points = []
+            d = ev.buttonDownPos()
+            self._points = [(d.x(), d.y())]
+        p = ev.pos()
         self._points.append((p.x(), p.y()))
         self._on_point(np.array(self._points))
         if ev.isFinish():
