@@ -108,6 +108,14 @@ def run_flow(args) -> int:
         res = self_calibrate_flow(motions, size, progress=ProgressBar("selfcal"))
     except RaycalError as e:
         raise UserError(str(e).strip().splitlines()[0]) from None
+    report = {"motion": "flow", "image_size": list(size), "sequences": summary,
+              "ambiguity": res.ambiguity, "solver": res.report(), "warnings": list(res.warnings)}
+    if res.model is None:
+        if args.report:
+            write_report(args.report, report | {"pixels": res.pixels, "directions": res.directions})
+        raise UserError("the motions give the rays up to an affine transform only (translations): "
+                        "no metric model written" + (f"; the affine rays are in {args.report}"
+                                                     if args.report else "; add two rotations"))
     try:
         atomic_write_text(args.output, json.dumps(res.model.to_dict()) + "\n")
     except WriteError as e:
@@ -116,11 +124,9 @@ def run_flow(args) -> int:
         theta = f", Θ {m['theta_deg']:.3f}° per hop" if m["theta_deg"] is not None else ""
         print(f"{m['name']} ({m['kind']}, {len(m['images'])} images): {m['n_curves']} flow curves, "
               f"{m['n_closed']} closed{theta}")
-    print(f"model written to {args.output} (up to {getattr(res, 'ambiguity', 'a global rotation')})")
+    print(f"model written to {args.output}: {len(res.pixels)} rays, up to a global rotation")
     for wmsg in res.warnings:
         print(f"warning: {wmsg}")
     if args.report:
-        write_report(args.report, {"motion": "flow", "image_size": list(size), "sequences": summary,
-                                   "ambiguity": getattr(res, "ambiguity", None),
-                                   "solver": res.report(), "warnings": list(res.warnings)})
+        write_report(args.report, report)
     return 0

@@ -28,7 +28,8 @@ def write_images(folder, n, size=(160, 120)):
 
 class Result:
     def __init__(self, model):
-        self.model, self.ambiguity = model, "a global rotation"
+        self.model, self.ambiguity = model, "rotation" if model is not None else "affine"
+        self.pixels, self.directions = np.zeros((3, 2)), np.eye(3)
         self.warnings = ("rot2: only 4 closed flow curves",)
 
     def report(self):
@@ -51,7 +52,7 @@ def stubs(monkeypatch):
         calls["solve"].append(([m.name for m in motions], size))
         if calls.get("refuse"):
             raise SelfCalibrationError(calls["refuse"])
-        return Result(cam)
+        return Result(None if calls.get("affine") else cam)
     monkeypatch.setitem(sys.modules, "core.selfcal.flow", types.SimpleNamespace(motion_flow=motion_flow))
     monkeypatch.setattr(core.selfcal, "self_calibrate_flow", solve, raising=False)
     return calls
@@ -97,6 +98,16 @@ def test_a_refusal_exits_2_with_the_reason(stubs, tmp_path, capsys):
     r1 = write_images(tmp_path / "r1", 3)
     err = run_bad(capsys, ["--sequence", f"rotation:{r1}", "-o", str(tmp_path / "m.json")])
     assert "share one axis" in err and not (tmp_path / "m.json").exists()
+
+
+def test_translations_only_write_no_model_but_the_affine_rays(stubs, tmp_path, capsys):
+    stubs["affine"] = True
+    t1 = write_images(tmp_path / "t1", 2)
+    rep, out = tmp_path / "r.json", tmp_path / "m.json"
+    err = run_bad(capsys, ["--sequence", f"translation:{t1}", "--report", str(rep), "-o", str(out)])
+    assert "affine transform" in err and not out.exists()
+    r = json.loads(rep.read_text())
+    assert r["ambiguity"] == "affine" and np.asarray(r["directions"]).shape == (3, 3)
 
 
 def test_bad_input_exits_2_with_one_line(stubs, tmp_path, capsys):

@@ -169,10 +169,11 @@ class FakeResult:
     """What self_calibrate_flow returns, as far as the step reads it."""
 
     def __init__(self, model):
-        self.model, self.warnings = model, ("Θ of rot2 rests on 3 closed chains",)
+        self.model, self.ambiguity = model, "rotation"
+        self.warnings = ("Θ of rot2 rests on 3 closed chains",)
 
     def report(self):
-        return {"motions": 3, "ambiguity": "global rotation", "rays": [1, 2]}
+        return {"motions": 3, "ambiguity": "rotation", "rays": [1, 2]}
 
 
 def _solver(monkeypatch, fn):
@@ -210,7 +211,7 @@ def test_the_solved_model_is_handed_over_and_compared(page, win, qtbot, monkeypa
     qtbot.waitUntil(lambda: page.presenter.job is None, timeout=60_000)
     assert seen == {"motions": ["rot1", "rot2", "tr1"], "size": (480, 360)}
     assert win.state.chosen == MODEL_NAME and win.state.calibrations[MODEL_NAME].model is not None
-    assert "ambiguity: global rotation" in page.report.toPlainText()
+    assert "ambiguity: rotation" in page.report.toPlainText()
     assert "⚠ Θ of rot2" in page.report.toPlainText()
     diff = page.diff_map.values
     assert np.isfinite(diff).sum() > 100 and np.nanmax(diff) < 1e-6   # exact after the rotation

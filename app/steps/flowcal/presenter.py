@@ -212,7 +212,11 @@ class FlowcalPresenter(QObject):
             return
         self.result, self.refused = value, False
         self.report = report_text(value)
-        self._hand_over(value)
+        if value.model is not None:
+            self._hand_over(value)
+        else:
+            self.ctx.info("translations only: the rays are known up to an affine transform, "
+                          "no model to use")
         self.changed.emit()
 
     def _hand_over(self, res) -> None:
@@ -288,7 +292,8 @@ class FlowcalPresenter(QObject):
         return None, None
 
     def model(self):
-        """The self-calibrated model: the last solve's, else the session's MODEL_NAME, or None."""
+        """The self-calibrated model: the last solve's (None if affine only), else the
+        session's MODEL_NAME, or None."""
         if self.result is not None:
             return self.result.model
         cal = self.ctx.state.calibrations.get(MODEL_NAME)

@@ -223,6 +223,9 @@ class FlowcalPage(StepPage):
         p = self.presenter
         if p.refused:
             return f"<span style='color:#ff8a70'>{p.report}</span>"
+        if p.result is not None and p.result.model is None:
+            return ("Translations only: the rays are known up to an affine transform (see the "
+                    "Report); add two rotations for a metric model.")
         if p.result is not None:
             return f"Self-calibrated: the model is <b>{MODEL_NAME}</b>, in use for Perspective views and Export."
         missing = [s.name for s in p.sequences if s.name not in p.flows]
