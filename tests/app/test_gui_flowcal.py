@@ -218,8 +218,10 @@ def test_the_solved_model_is_handed_over_and_compared(page, win, qtbot, monkeypa
     assert "vs pinhole" in page.diff_map.plot.titleLabel.text
     assert page.badge() == "self-calibrated"
     scene = page.presenter.cone_scene("rot1", 1)
-    assert scene["axis"] is not None and len(scene["grids"]) == sum(
-        len(f.curves) for f in page.presenter.flows.values())
+    assert scene["axis"] is not None and 7 <= len(scene["grids"]) <= 8
+    (k,) = scene["highlight"]
+    assert scene["labels"][k].endswith("°") and len(scene["frustum"][1]) == len(curves(page)[1].pixels)
+    assert page.presenter.cone_scene("tr1")["axis"] is None
     # rotation 1's axis through the model: the rotated optical axis
     assert abs(abs(scene["axis"][1] @ R.apply([0, 0, 1.0])) - 1) < 1e-6
 

@@ -34,6 +34,7 @@ from core.selfcal import flow_edits as fe
 from core.selfcal.flow_curves import MOTION_KINDS, MotionFlow
 
 MODEL_NAME = "selfcal-flow"
+SCENE_CONES = 7   # cones drawn in 3D besides the selected one
 SETTINGS_KEY = "flowcal"
 
 
@@ -309,32 +310,35 @@ class FlowcalPresenter(QObject):
         return None if m is None else (name, m)
 
     def cone_scene(self, selected: str | None = None, curve: int = -1) -> dict | None:
-        """The 3D view's scene (widgets.view3d.Scene keywords) of the flow curves' rays
-        through the model, unit length: one rim per curve (the rotations' cones, the
-        translations' planes), the ``selected`` motion highlighted with its axis and the
-        rays of its curve ``curve``; None without a model."""
+        """The 3D view's scene (widgets.view3d.Scene keywords) of motion ``selected``'s flow
+        curves seen through the model, unit rays: the rims of SCENE_CONES curves spread over
+        the half-angles (a rotation's cones with its axis, a translation's planes) and curve
+        ``curve`` highlighted with its rays and its half-angle; None without a model or flow."""
         model = self.model()
-        if model is None:
+        f = self.flows.get(selected) if selected else None
+        if model is None or f is None:
             return None
-        grids, labels, highlight, axis, frustum = [], [], set(), None, None
-        for s in self.sequences:
-            f = self.flows.get(s.name)
-            if f is None:
-                continue
-            ax, cones = motion_cones(model, f)
-            first = len(grids)
-            for c in cones:
-                if c is not None:
-                    highlight |= {len(grids)} if s.name == selected else set()
-                    grids.append(c.rim)
-                    labels.append("" if len(grids) > first + 1 else s.name)
-            if s.name == selected and f.kind == "rotation" and ax is not None:
-                axis = (np.zeros(3), ax)
-                if 0 <= curve < len(cones) and cones[curve] is not None:
-                    rim = cones[curve].rim
-                    frustum = (np.zeros((len(rim), 3)), rim)
+        ax, cones = motion_cones(model, f)
+        grids, labels, highlight, frustum = [], [], set(), None
+        for k in _spread(cones, curve):
+            c = cones[k]
+            label = ""
+            if k == curve:
+                highlight.add(len(grids))
+                frustum = (np.zeros((len(c.rim), 3)), c.rim)
+                label = f"{c.half_angle_deg:.1f}°" if f.kind == "rotation" else f"curve {k}"
+            grids.append(c.rim)
+            labels.append(label)
+        rotation = f.kind == "rotation" and ax is not None
+        look = ax if rotation else np.mean(np.vstack(grids), axis=0) if grids else np.array([0, 0, 1.0])
+        look = look / np.linalg.norm(look)
+        side = np.cross(look, [0.0, 1.0, 0.0] if abs(look[1]) < 0.9 else [1.0, 0.0, 0.0])
+        side /= np.linalg.norm(side)
+        focal = 0.5 * look
+        camera = (focal + 4.0 * side - 1.0 * look, focal, look)
         return {"grids": grids, "labels": labels, "highlight": highlight, "center": np.zeros(3),
-                "axis": axis, "frustum": frustum}
+                "axis": (np.zeros(3), ax) if rotation else None, "frustum": frustum,
+                "camera": camera}
 
     # --- session ---------------------------------------------------------------------------
     def _store(self) -> None:
@@ -355,6 +359,16 @@ class FlowcalPresenter(QObject):
                 self.ctx.error(f"the self-calibration step was not restored: {e}")
                 self._clear()
         self.changed.emit()
+
+
+def _spread(cones, keep: int, n: int = SCENE_CONES) -> list[int]:
+    """Indices of up to ``n`` cones spread evenly over the half-angles, and ``keep``."""
+    ok = [k for k, c in enumerate(cones) if c is not None]
+    ok.sort(key=lambda k: cones[k].half_angle_deg)
+    pick = {ok[i] for i in np.linspace(0, len(ok) - 1, min(n, len(ok))).astype(int)} if ok else set()
+    if 0 <= keep < len(cones) and cones[keep] is not None:
+        pick.add(keep)
+    return sorted(pick)
 
 
 def report_text(res) -> str:
