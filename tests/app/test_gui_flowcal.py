@@ -47,7 +47,8 @@ def curves(page, name="rot1"):
 
 def test_the_demo_shows_hop_chains_and_theta(page):
     assert page.seq_list.count() == 3 and "translation" in page.seq_list.item(2).text()
-    assert "14.000°" in page.thetas.text()               # Θ from the closed chains' hop counts
+    assert "Θ rot1: <b>4.000°" in page.thetas.text()    # Θ from the closed chains' hop counts
+    assert "Θ rot2: <b>5.000°" in page.thetas.text()
     n_closed = sum(c.closed for c in curves(page))
     assert n_closed > 10
     x, _y = page.editor.closed.getData()
@@ -106,7 +107,7 @@ def test_delete_key_split_closed_and_refit(page, qtbot):
     page.closed_box.click()
     assert curves(page)[k].closed and curves(page)[k].hop_count == pytest.approx(20.0)
     n = sum(c.closed for c in curves(page))
-    expected = ((n - 1) * 14.0 + 18.0) / n               # the mean of 360°/N over the chains
+    expected = ((n - 1) * 4.0 + 18.0) / n                # the mean of 360°/N over the chains
     assert page.presenter.thetas()[0][1] == pytest.approx(expected, abs=1e-9)
     assert f"Θ rot1: <b>{expected:.3f}°" in page.thetas.text()
 
@@ -121,13 +122,13 @@ def test_refused_edits_leave_the_flow_and_say_why(page, win):
 def test_the_step_is_kept_by_the_session(page, win, qtbot, tmp_path):
     page.presenter.delete_curve("rot1", 0)
     page.presenter.move_centre("rot2", 280.0, 150.0)
-    page.presenter.redraw_curve("tr1", 0, [[10.0, 10.0], [50.0, 30.0], [90.0, 60.0]])
+    page.presenter.redraw_curve("trans", 0, [[10.0, 10.0], [50.0, 30.0], [90.0, 60.0]])
     assert win.save_to(str(tmp_path / "s.raycal"))
     other = MainWindow(interactive=False, autosave_ms=3_600_000)
     qtbot.addWidget(other)
     assert other.open_session(str(tmp_path / "s.raycal"), ask=False)
     p2 = other.page["flowcal"].presenter
-    assert [s.name for s in p2.sequences] == ["rot1", "rot2", "tr1"] and p2.image_size == (480, 360)
+    assert [s.name for s in p2.sequences] == ["rot1", "rot2", "trans"] and p2.image_size == (480, 360)
     for name, f in page.presenter.flows.items():
         g = p2.flows[name]
         assert (g.kind, g.theta is None, len(g.curves)) == (f.kind, f.theta is None, len(f.curves))
@@ -135,7 +136,7 @@ def test_the_step_is_kept_by_the_session(page, win, qtbot, tmp_path):
             np.testing.assert_allclose(b.pixels, a.pixels, atol=1e-12)
             assert (a.hops, a.closed, a.edited, a.hop_count) == (b.hops, b.closed, b.edited, b.hop_count)
     np.testing.assert_allclose(p2.flows["rot2"].centre, [280.0, 150.0])
-    assert p2.flows["tr1"].curves[0].edited and not p2.flows["tr1"].curves[0].hops
+    assert p2.flows["trans"].curves[0].edited and not p2.flows["trans"].curves[0].hops
     assert other.page["flowcal"].showing_content()
 
 
@@ -209,7 +210,7 @@ def test_the_solved_model_is_handed_over_and_compared(page, win, qtbot, monkeypa
     _solver(monkeypatch, solve)
     page.solve_button.click()
     qtbot.waitUntil(lambda: page.presenter.job is None, timeout=60_000)
-    assert seen == {"motions": ["rot1", "rot2", "tr1"], "size": (480, 360)}
+    assert seen == {"motions": ["rot1", "rot2", "trans"], "size": (480, 360)}
     assert win.state.chosen == MODEL_NAME and win.state.calibrations[MODEL_NAME].model is not None
     assert "ambiguity: rotation" in page.report.toPlainText()
     assert "⚠ Θ of rot2" in page.report.toPlainText()
@@ -221,9 +222,12 @@ def test_the_solved_model_is_handed_over_and_compared(page, win, qtbot, monkeypa
     assert scene["axis"] is not None and 7 <= len(scene["grids"]) <= 8
     (k,) = scene["highlight"]
     assert scene["labels"][k].endswith("°") and len(scene["frustum"][1]) == len(curves(page)[1].pixels)
-    assert page.presenter.cone_scene("tr1")["axis"] is None
-    # rotation 1's axis through the model: the rotated optical axis
-    assert abs(abs(scene["axis"][1] @ R.apply([0, 0, 1.0])) - 1) < 1e-6
+    assert page.presenter.cone_scene("trans")["axis"] is None
+    # rotation 1's axis seen through the model: the true axis, rotated
+    from app.steps.flowcal.demo import ALPHA_DEG, MAX_CONE_DEG
+    from core.sim.flow_truth import metric_flows
+    _flows, a1, _a2 = metric_flows(cam, np.radians(ALPHA_DEG), max_cone=np.radians(MAX_CONE_DEG), seed=0)
+    assert abs(scene["axis"][1] @ R.apply(a1) - 1) < 1e-6
 
 
 def test_a_refusal_is_a_message(page, win, qtbot, monkeypatch):
@@ -270,3 +274,32 @@ def test_flow_curves_are_computed_in_the_background_with_cancel(page, win, qtbot
     qtbot.waitUntil(lambda: page.presenter.job is None, timeout=30_000)
     assert calls[-1] == (3, "rotation", "rot1") and page.presenter.flows["rot1"] is flows["rotation"]
     assert f"{len(flows['rotation'].curves)} curves" in page.seq_list.item(0).text()
+
+
+@pytest.mark.slow
+def test_the_demo_runs_to_a_model_that_agrees_with_a_grid_calibration(page, win, qtbot):
+    """No stub: the demo's flow curves solved in the worker; the model is the one in use
+    (Perspective views gets it); a chessboard calibration of the same simulated camera
+    (pinhole model, 0.1 px noise) is in the session, and the ray-angle map between the two
+    after the best rotation is small everywhere the self-calibration has rays."""
+    from app.steps.flowcal.demo import demo_flows
+    from core.calib.compare import calibrate
+    from core.sim import observe_sparse, planar_grid, random_poses
+
+    cam, _ = demo_flows()
+    ids, pts = planar_grid(9, 6, 25.0)
+    R, t = random_poses(cam, pts, 8, seed=1)
+    scene = observe_sparse(cam, ids, pts, R, t, noise_px=0.1, seed=2, target="chessboard:9x6:25mm")
+    win.state.set_calibration("pinhole", calibrate(scene.matches, "pinhole", image_size=cam.image_size))
+    page.solve_button.click()
+    assert page.run_control.cancel_btn.isEnabled()
+    qtbot.waitUntil(lambda: page.presenter.job is None, timeout=300_000)
+    assert not [m for m in win.messages if m[0] == "error"]
+    assert win.state.chosen == MODEL_NAME
+    assert win.page["perspective"].presenter.model()[0] == MODEL_NAME
+    assert "algorithm: metric" in page.report.toPlainText()
+    name, diff = page.presenter.difference_map()
+    v = diff.values[np.isfinite(diff.values)]
+    assert name == "pinhole" and len(v) > 300
+    assert np.median(v) < 0.05 and np.percentile(v, 95) < 0.2        # degrees
+    assert "median" in page.diff_map.note.text()

@@ -1,37 +1,30 @@
-"""The step's simulated demo: the exact flow curves (core.sim.flow_truth) of a simulated
-pinhole with distortion under two rotations about axes through its centre and one
-translation (docs/algorithms.md §8).
+"""The step's simulated demo: the exact flow curves of a simulated pinhole with distortion
+under two rotations about axes 20° apart through its centre and a translation
+(``core.sim.flow_truth.metric_flows``: what the metric algorithm of docs/algorithms.md §8
+uses), over a rendering of the textured room (``core.sim.textured``).
 
-    cam, flows = demo_flows()      # the simulator's camera, [MotionFlow] rot1, rot2, tr1
+    cam, flows = demo_flows()      # the simulator's camera, [MotionFlow] rot1, rot2, trans
     frame = demo_frame(cam)        # (H, W) uint8: what the camera sees at the start
-
-The frame is a rendering of core.sim.textured's room (all three motions start there).
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 DEMO_SIZE = (480, 360)
-#: (name, axis, Θ per hop deg) of the rotations; the translation's name and direction
-ROTATIONS = (("rot1", (0.0, 0.0, 1.0), 14.0), ("rot2", (0.16, -0.1, 1.0), 14.0))
-TRANSLATION = ("tr1", (1.0, 0.35, 0.25))
+ALPHA_DEG, MAX_CONE_DEG = 20.0, 30.0
 
 
 def demo_flows(size=DEMO_SIZE):
-    """(camera, [MotionFlow]): hop chains of both rotations and the translation's curves
-    through the rays of a 9 × 7 grid of pixels."""
+    """(camera, [MotionFlow]): rotation 1 (4° per hop), rotation 2 (5°), the translation."""
     from core.sim import make_camera
-    from core.sim.flow_truth import rotation_flow, translation_flow
+    from core.sim.flow_truth import metric_flows
 
-    cam = make_camera("pinhole", image_size=size, fov_deg=80.0)
-    w, h = size
-    uu, vv = np.meshgrid(np.linspace(0.08 * w, 0.92 * w, 9), np.linspace(0.1 * h, 0.9 * h, 7))
-    rays = cam.unproject(np.column_stack([uu.ravel(), vv.ravel()]))[1]
-    flows = [rotation_flow(cam, axis, np.radians(deg), rays, name=name)
-             for name, axis, deg in ROTATIONS]
-    name, direction = TRANSLATION
-    flows.append(translation_flow(cam, direction, rays, name=name, step=np.radians(2.0)))
-    return cam, flows
+    cam = make_camera("pinhole", image_size=size, fov_deg=90.0)
+    flows, _a1, _a2 = metric_flows(cam, math.radians(ALPHA_DEG), max_cone=math.radians(MAX_CONE_DEG),
+                                   seed=0)
+    return cam, list(flows)
 
 
 def demo_frame(cam) -> np.ndarray:

@@ -106,7 +106,7 @@ class FlowcalPresenter(QObject):
         self.flows = {f.name: f for f in flows}
         frame = demo_frame(cam)
         self.frames = {f.name: frame for f in flows}
-        self.source = "simulated pinhole: exact hop chains of 2 rotations and 1 translation"
+        self.source = "simulated pinhole: exact flow curves of 2 rotations (axes 20° apart) and a translation"
         self._store()
 
     def add_sequence(self, paths, kind: str, name: str | None = None) -> str | None:
