@@ -209,18 +209,44 @@ def radial_selfcal(win) -> None:
 
 def flow_selfcal(win) -> None:
     """The simulated flow curves of two rotations and a translation over the textured room:
-    a closed curve of rotation 1 selected and fitted by an ellipse, then (with the solver)
-    self-calibrated: the cones in 3D."""
+    a closed curve of rotation 1 selected and fitted by an ellipse, then self-calibrated:
+    the cones in 3D."""
     page = win.page["flowcal"]
     win.go_to("flowcal")
     p = page.presenter
     p.load_demo()
-    k = next((i for i, c in enumerate(p.flows["rot1"].curves) if c.closed), 0)
+    closed = [i for i, c in enumerate(p.flows["rot1"].curves) if c.closed]
+    k = closed[len(closed) // 2] if closed else 0
     page.editor.select(k, 3)
     p.refit("rot1", k, "ellipse")
     p.solve()
     wait_jobs(win)
     page.editor.select(k, 3)
+
+
+def flow_difference(win, out: Path) -> list[Path]:
+    """The Self-calibration step's comparison tab: a chessboard calibration (pinhole model,
+    0.1 px noise) of the demo's simulated camera against the self-calibrated model; then
+    its report."""
+    from app.steps.flowcal.demo import demo_flows
+    from core.calib.compare import calibrate
+    from core.sim import observe_sparse, planar_grid, random_poses
+
+    page = win.page["flowcal"]
+    if page.presenter.model() is None:
+        return []
+    cam, _ = demo_flows()
+    ids, pts = planar_grid(9, 6, 25.0)
+    R, t = random_poses(cam, pts, 8, seed=1)
+    scene = observe_sparse(cam, ids, pts, R, t, noise_px=0.1, seed=2, target="chessboard:9x6:25mm")
+    win.state.set_calibration("pinhole", calibrate(scene.matches, "pinhole", image_size=cam.image_size))
+    shots = []
+    for name, tab in (("flow-selfcal-vs-grid", 1), ("flow-selfcal-report", 2)):
+        page.tabs.setCurrentIndex(tab)
+        shots.append(out / f"{name}.png")
+        grab(win, shots[-1])
+    page.tabs.setCurrentIndex(0)
+    return shots
 
 
 #: (file name, what to do before the screenshot), in pipeline order
@@ -273,6 +299,8 @@ def drive(win, out: Path, demo_key: str | None = None, folder: str | None = None
         grab(win, shots[-1])
         if name == "model-comparison":
             extra += diagnostics(win, out)
+        if name == "flow-selfcal":
+            extra += flow_difference(win, out)
     return shots + extra
 
 

@@ -103,7 +103,7 @@ class FlowEditor(ImageCanvas):
         self.flow: MotionFlow | None = None
         self.selected, self.selected_pixel = -1, -1
         self.chains = pg.PlotCurveItem(pen=pg.mkPen(CHAIN_RGB, width=1.4))
-        self.closed = pg.PlotCurveItem(pen=pg.mkPen(CLOSED_RGB, width=1.6))
+        self.closed_curves = pg.PlotCurveItem(pen=pg.mkPen(CLOSED_RGB, width=1.6))
         self.edited = pg.PlotCurveItem(pen=pg.mkPen(EDITED_RGB, width=1.8))
         self.fits = pg.PlotCurveItem(pen=pg.mkPen(FIT_RGB, width=1.2, style=Qt.PenStyle.DashLine))
         self.hops = pg.ScatterPlotItem(size=4, pen=None, brush=pg.mkBrush(*CHAIN_RGB, 200))
@@ -114,29 +114,41 @@ class FlowEditor(ImageCanvas):
         self.centre = pg.TargetItem(movable=True, size=18, pen=pg.mkPen((255, 210, 60), width=2))
         self.centre.hide()
         self.layer = _DrawLayer(self.stroke_drawn.emit, lambda p: self.stroke.setData(p[:, 0], p[:, 1]))
-        for item in (self.fits, self.chains, self.closed, self.edited, self.hops, self.highlight,
+        for item in (self.fits, self.chains, self.closed_curves, self.edited, self.hops, self.highlight,
                      self.pixel_mark, self.stroke, self.layer, self.centre):
             self.vb.addItem(item)
         self.centre.sigPositionChangeFinished.connect(self._centre_dragged)
         self.scene().sigMouseClicked.connect(self._clicked)
+        self._fitted = True     # the view shows the whole image (until the user zooms or pans)
+        self.vb.sigRangeChangedManually.connect(lambda *_: setattr(self, "_fitted", False))
+        self.vb.sigResized.connect(self._refit)
         self.setFocusPolicy(Qt.FocusPolicy.StrongFocus)
 
     # --- content ----------------------------------------------------------------------
     def set_image(self, img, keep_view: bool = False) -> None:
+        old = self.image_shape
         super().set_image(img, keep_view)
+        if not keep_view or self.image_shape != old:
+            self._fitted = True
         if self.image_shape is not None:
             h, w = self.image_shape
             self.layer.prepareGeometryChange()
             self.layer.rect = QRectF(-0.5, -0.5, w, h)
 
+    def _refit(self, *_args) -> None:
+        """After a resize: the whole image again, unless the user zoomed or panned."""
+        if self._fitted and self.image_shape is not None:
+            h, w = self.image_shape
+            self.vb.setRange(xRange=(-0.5, w - 0.5), yRange=(-0.5, h - 0.5), padding=0.02)
+
     def set_flow(self, flow: MotionFlow | None) -> None:
         """Draw ``flow`` (None: nothing); the selection is kept while it still exists."""
         self.flow = flow
         curves = flow.curves if flow is not None else ()
-        groups = {"chains": [], "closed": [], "edited": []}
+        groups = {"chains": [], "closed_curves": [], "edited": []}
         for c in curves:
             px = np.vstack([c.pixels, c.pixels[:1]]) if c.closed else c.pixels
-            groups["edited" if c.edited else "closed" if c.closed else "chains"].append(px)
+            groups["edited" if c.edited else "closed_curves" if c.closed else "chains"].append(px)
         for name, polys in groups.items():
             xy, connect = _joined(polys)
             getattr(self, name).setData(xy[:, 0], xy[:, 1], connect=connect)

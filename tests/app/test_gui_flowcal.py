@@ -51,7 +51,7 @@ def test_the_demo_shows_hop_chains_and_theta(page):
     assert "Θ rot2: <b>5.000°" in page.thetas.text()
     n_closed = sum(c.closed for c in curves(page))
     assert n_closed > 10
-    x, _y = page.editor.closed.getData()
+    x, _y = page.editor.closed_curves.getData()
     assert len(x) == sum(len(c.pixels) + 1 for c in curves(page) if c.closed)
     assert page.editor.centre.isVisible()
     np.testing.assert_allclose(page.editor.centre.pos(), page.presenter.flows["rot1"].centre, atol=1e-9)

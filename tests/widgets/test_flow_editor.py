@@ -41,7 +41,7 @@ def editor(qtbot):
 
 
 def test_curves_are_drawn_by_kind(editor):
-    x, _ = editor.closed.getData()
+    x, _ = editor.closed_curves.getData()
     assert len(x) == 0                         # curve 0 was re-fitted: edited
     assert len(editor.edited.getData()[0]) == 25 + 6 and len(editor.chains.getData()[0]) == 10
     assert len(editor.hops.data) == 24 + 10    # hop pixels of the hop chains only

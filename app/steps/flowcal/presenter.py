@@ -371,11 +371,22 @@ def _spread(cones, keep: int, n: int = SCENE_CONES) -> list[int]:
     return sorted(pick)
 
 
+def _lines(d: dict, prefix: str = "") -> list[str]:
+    """``key: value`` lines of a report dict, nested dicts flattened, numbers to 5 digits."""
+    out = []
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out += _lines(v, f"{prefix}{k}.")
+        elif isinstance(v, float):
+            out.append(f"{prefix}{k}: {v:.5g}")
+        elif not isinstance(v, (list, tuple, np.ndarray)):
+            out.append(f"{prefix}{k}: {v}")
+    return out
+
+
 def report_text(res) -> str:
     """The solver's report as lines of text (a dict's items, or its own text), then its
     warnings."""
     rep = res.report()
-    lines = ([f"{k}: {v}" for k, v in rep.items() if not isinstance(v, (list, dict, np.ndarray))]
-             if isinstance(rep, dict) else [str(rep)])
-    lines += [f"⚠ {w}" for w in res.warnings]
-    return "\n".join(lines)
+    lines = _lines(rep) if isinstance(rep, dict) else [str(rep)]
+    return "\n".join(lines + [f"⚠ {w}" for w in res.warnings])

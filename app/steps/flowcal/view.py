@@ -41,8 +41,8 @@ class FlowcalPage(StepPage):
         body = QHBoxLayout()
         body.addWidget(self._left_column(), 0)
         self.editor = FlowEditor()
-        body.addWidget(self.editor, 3)
-        body.addWidget(self._right_tabs(), 2)
+        body.addWidget(self.editor, 1)
+        body.addWidget(self._right_tabs(), 1)
         lay.addLayout(body, 1)
         self._connect()
         self.refresh()
@@ -294,7 +294,7 @@ class FlowcalPage(StepPage):
                        else "The two models share no rays.")
             return
         name, diff = out
-        m.set_title(f"ray angle: {MODEL_NAME} vs {name}, after the best global rotation")
+        m.set_title(f"ray angle {MODEL_NAME} vs {name} (best rotation)")
         m.set_sensor(p.image_size)
         m.set_map(diff.values, diff.u_edges, diff.v_edges, "Δ angle (°)")
         m.set_note(diff.summary())
