@@ -21,7 +21,8 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6.QtCore import QRectF, Qt, Signal
 
-from core.selfcal.flow_curves import CurveFit, MotionFlow
+from core.selfcal.flow_curves import MotionFlow
+from core.selfcal.flow_fit import fit_points
 from widgets.colors import SELECTED_RGB
 from widgets.image_view import ImageCanvas
 
@@ -30,21 +31,7 @@ CLOSED_RGB = (110, 235, 120)
 EDITED_RGB = (255, 170, 40)
 FIT_RGB = (255, 230, 90)
 PICK_SCREEN_PX = 10.0
-
-
-def fit_polyline(fit: CurveFit, n: int = 240) -> np.ndarray:
-    """(n, 2) px samples of a fitted form (a line: ±2000 px about its point)."""
-    p = np.asarray(fit.params, float)
-    if fit.form == "ellipse":
-        u, v, a, b, phi = p
-        t = np.linspace(0, 2 * np.pi, n)
-        c, s = np.cos(phi), np.sin(phi)
-        return np.column_stack([u + c * a * np.cos(t) - s * b * np.sin(t),
-                                v + s * a * np.cos(t) + c * b * np.sin(t)])
-    if fit.form == "line":
-        t = np.linspace(-2000.0, 2000.0, 2)
-        return p[:2] + t[:, None] * p[2:4]
-    return p.reshape(-1, 2)     # a spline: its control polygon
+LINE_EXTENT_PX = 2000.0   # a fitted line is drawn this far either side of its point
 
 
 def _joined(polys) -> tuple[np.ndarray, np.ndarray]:
@@ -152,7 +139,8 @@ class FlowEditor(ImageCanvas):
         for name, polys in groups.items():
             xy, connect = _joined(polys)
             getattr(self, name).setData(xy[:, 0], xy[:, 1], connect=connect)
-        xy, connect = _joined([fit_polyline(c.fit) for c in curves if c.fit is not None])
+        xy, connect = _joined([fit_points(c.fit, 240, extent=LINE_EXTENT_PX)
+                               for c in curves if c.fit is not None])
         self.fits.setData(xy[:, 0], xy[:, 1], connect=connect)
         hops = [c.pixels for c in curves if c.hops]
         hp = np.vstack(hops) if hops else np.zeros((0, 2))

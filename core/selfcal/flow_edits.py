@@ -6,28 +6,24 @@
     flow = redraw_curve(flow, 2, points)      # (n, 2) px drawn by the user
     flow = move_centre(flow, (320.0, 241.5))
     flow = set_closed(flow, 0, True, hop_count=17.4)
-    flow = refit(flow, 0)                     # ellipse / line / spline
+    flow = refit(flow, 0)                     # ellipse / line / spline (flow_fit's rule)
 
 Every function returns a new :class:`MotionFlow` (the input is not changed); a changed
 curve has ``edited=True``; bad input raises :class:`FlowEditError` (one line). Θ per
-hop (``MotionFlow.theta``, rad) follows the closed curves' hop counts:
-the mean of 2π / N over the closed hop chains (:func:`hop_theta`).
+hop (``MotionFlow.theta``, rad) follows the closed curves' hop counts when an edit
+touches a closed hop chain (:func:`hop_theta`).
 Pixels are (u, v) px, origin at the centre of the top-left pixel.
 """
 from __future__ import annotations
 
 from dataclasses import replace
 
-import cv2
 import numpy as np
-from scipy.interpolate import splev, splprep
-from scipy.spatial import cKDTree
 
 from .errors import SelfCalibrationError
-from .flow_curves import CURVE_FORMS, CurveFit, FlowCurve, MotionFlow
-
-#: samples of a fitted form when measuring the pixels' distances to it
-FIT_SAMPLES = 2000
+from .flow import theta_from_hop_counts
+from .flow_curves import CURVE_FORMS, FlowCurve, MotionFlow
+from .flow_fit import fit_curve
 
 
 class FlowEditError(SelfCalibrationError):
@@ -50,9 +46,9 @@ def _points(pixels, what: str, at_least: int) -> np.ndarray:
 
 
 def hop_theta(curves) -> float | None:
-    """Θ per hop (rad): mean of 2π / hop_count over the closed hop chains; None if none."""
-    n = [c.hop_count for c in curves if c.closed and c.hops and c.hop_count]
-    return float(np.mean(2 * np.pi / np.asarray(n, float))) if n else None
+    """Θ per hop (rad) from the closed hop chains' hop counts, as the matching computes it
+    (:func:`.flow.theta_from_hop_counts`: robust mean of 2π / N); None if there are none."""
+    return theta_from_hop_counts([c.hop_count for c in curves if _counts(c)])
 
 
 def _counts(c: FlowCurve) -> bool:
@@ -147,69 +143,14 @@ def set_closed(flow: MotionFlow, index: int, closed: bool, hop_count: float | No
                                          edited=True))
 
 
-def _distances(pixels: np.ndarray, samples: np.ndarray) -> np.ndarray:
-    return cKDTree(samples).query(pixels)[0]
-
-
-def fit_ellipse(pixels: np.ndarray) -> CurveFit:
-    """Least-squares ellipse (OpenCV) of ≥ 5 pixels: params (u, v, a, b, angle of a rad)."""
-    (u, v), (w, h), ang = cv2.fitEllipse(pixels.astype(np.float32))
-    a, b, phi = (w / 2, h / 2, np.radians(ang)) if w >= h else (h / 2, w / 2, np.radians(ang + 90))
-    t = np.linspace(0, 2 * np.pi, FIT_SAMPLES, endpoint=False)
-    c, s = np.cos(phi), np.sin(phi)
-    x, y = a * np.cos(t), b * np.sin(t)
-    samples = np.column_stack([u + c * x - s * y, v + s * x + c * y])
-    rms = float(np.sqrt(np.mean(_distances(pixels, samples) ** 2)))
-    return CurveFit("ellipse", np.array([u, v, a, b, phi], float), rms)
-
-
-def fit_line(pixels: np.ndarray) -> CurveFit:
-    """Least-squares line (OpenCV) of ≥ 2 pixels: params (u, v, du, dv), unit direction."""
-    du, dv, u, v = cv2.fitLine(pixels.astype(np.float32), cv2.DIST_L2, 0, 0.01, 0.01).ravel()
-    d = np.array([du, dv], float) / np.hypot(du, dv)
-    off = pixels - [u, v]
-    rms = float(np.sqrt(np.mean((off[:, 0] * d[1] - off[:, 1] * d[0]) ** 2)))
-    return CurveFit("line", np.array([u, v, d[0], d[1]], float), rms)
-
-
-def fit_spline(pixels: np.ndarray, closed: bool, smoothing_px: float = 0.5) -> CurveFit:
-    """Cubic smoothing spline (scipy) of ≥ 4 distinct pixels, periodic when ``closed``:
-    params (m, 2) control points px; residual about ``smoothing_px`` RMS at most."""
-    keep = np.r_[True, np.any(np.diff(pixels, axis=0) != 0, axis=1)]
-    p = pixels[keep]
-    if closed and len(p) > 1 and np.allclose(p[0], p[-1]):
-        p = p[:-1]
-    if len(p) < 4:
-        raise FlowEditError("a spline needs at least 4 distinct pixels")
-    tck, _u = splprep(p.T, s=len(p) * smoothing_px ** 2, per=int(closed), quiet=2)
-    samples = np.column_stack(splev(np.linspace(0, 1, FIT_SAMPLES), tck))
-    rms = float(np.sqrt(np.mean(_distances(p, samples) ** 2)))
-    return CurveFit("spline", np.column_stack(tck[1]), rms)
-
-
-def fit_curve(curve: FlowCurve, form: str) -> CurveFit:
-    """``curve``'s pixels fitted by ``form`` (one of :data:`CURVE_FORMS`)."""
-    if form not in CURVE_FORMS:
-        raise FlowEditError(f"unknown curve form {form!r}; known: {', '.join(CURVE_FORMS)}")
-    need = {"ellipse": 5, "line": 2, "spline": 4}[form]
-    p = _points(curve.pixels, f"an {form} fit" if form == "ellipse" else f"a {form} fit", need)
-    try:
-        if form == "ellipse":
-            return fit_ellipse(p)
-        return fit_line(p) if form == "line" else fit_spline(p, curve.closed)
-    except (cv2.error, ValueError, TypeError) as e:
-        raise FlowEditError(f"the {form} fit failed: {str(e).strip().splitlines()[-1]}") from None
-
-
-def default_form(flow: MotionFlow, curve: FlowCurve) -> str:
-    """The curve's current form, else an ellipse for a rotation and a spline otherwise."""
-    if curve.fit is not None:
-        return curve.fit.form
-    return "ellipse" if flow.kind == "rotation" else "spline"
-
-
 def refit(flow: MotionFlow, index: int, form: str | None = None) -> MotionFlow:
-    """Curve ``index`` re-fitted by ``form`` (default :func:`default_form`)."""
+    """Curve ``index`` re-fitted (:func:`.flow_fit.fit_curve`) by ``form`` (one of
+    CURVE_FORMS), or by the fitting rule of its motion's kind when None."""
     c = _curve(flow, index)
-    fit = fit_curve(c, form or default_form(flow, c))
+    if form is not None and form not in CURVE_FORMS:
+        raise FlowEditError(f"unknown curve form {form!r}; known: {', '.join(CURVE_FORMS)}")
+    try:
+        fit = fit_curve(c.pixels, flow.kind, closed=c.closed, form=form)
+    except SelfCalibrationError as e:
+        raise FlowEditError(str(e)) from None
     return _replace(flow, index, replace(c, fit=fit, edited=True))

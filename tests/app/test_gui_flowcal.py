@@ -96,19 +96,25 @@ def test_delete_key_split_closed_and_refit(page, qtbot):
     assert len(curves(page)) == n
     k = next(i for i, c in enumerate(curves(page)) if c.closed)
     page.editor.select(k)
-    page.form.setCurrentText("ellipse")
+    page.form.setCurrentText("auto")
     page.refit_button.click()
     fit = curves(page)[k].fit
     assert fit.form == "ellipse" and fit.rms < 0.5      # a pinhole's rotation flow curve is a conic
+    page.form.setCurrentText("spline")
+    page.refit_button.click()
+    assert curves(page)[k].fit.form == "spline" and curves(page)[k].fit.knots is not None
     assert len(page.editor.fits.getData()[0]) > 100
     page.closed_box.click()                                # now open: Θ from the others
     assert not curves(page)[k].closed
     page.hop_count.setValue(20.0)
     page.closed_box.click()
     assert curves(page)[k].closed and curves(page)[k].hop_count == pytest.approx(20.0)
-    n = sum(c.closed for c in curves(page))
-    expected = ((n - 1) * 4.0 + 18.0) / n                # the mean of 360°/N over the chains
+    from core.selfcal.flow import theta_from_hop_counts
+    counts = [c.hop_count for c in curves(page) if c.closed]
+    assert sorted(set(counts)) == [20.0, 90.0]
+    expected = np.degrees(theta_from_hop_counts(counts))   # as the matching computes it
     assert page.presenter.thetas()[0][1] == pytest.approx(expected, abs=1e-9)
+    assert abs(expected - 4.0) < 1e-9                     # the lone 20-hop count is an outlier
     assert f"Θ rot1: <b>{expected:.3f}°" in page.thetas.text()
 
 
@@ -121,6 +127,8 @@ def test_refused_edits_leave_the_flow_and_say_why(page, win):
 
 def test_the_step_is_kept_by_the_session(page, win, qtbot, tmp_path):
     page.presenter.delete_curve("rot1", 0)
+    page.presenter.refit("rot1", 1, "spline")
+    page.presenter.refit("rot1", 2, "ellipse")
     page.presenter.move_centre("rot2", 280.0, 150.0)
     page.presenter.redraw_curve("trans", 0, [[10.0, 10.0], [50.0, 30.0], [90.0, 60.0]])
     assert win.save_to(str(tmp_path / "s.raycal"))
@@ -135,6 +143,12 @@ def test_the_step_is_kept_by_the_session(page, win, qtbot, tmp_path):
         for a, b in zip(f.curves, g.curves):
             np.testing.assert_allclose(b.pixels, a.pixels, atol=1e-12)
             assert (a.hops, a.closed, a.edited, a.hop_count) == (b.hops, b.closed, b.edited, b.hop_count)
+            assert (a.fit is None) == (b.fit is None)
+            if a.fit is not None:
+                assert (a.fit.form, a.fit.rms) == (b.fit.form, b.fit.rms)
+                np.testing.assert_allclose(b.fit.params, a.fit.params, atol=1e-12)
+    knots = p2.flows["rot1"].curves[1].fit.knots
+    np.testing.assert_allclose(knots, page.presenter.flows["rot1"].curves[1].fit.knots, atol=1e-12)
     np.testing.assert_allclose(p2.flows["rot2"].centre, [280.0, 150.0])
     assert p2.flows["trans"].curves[0].edited and not p2.flows["trans"].curves[0].hops
     assert other.page["flowcal"].showing_content()

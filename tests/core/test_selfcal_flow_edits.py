@@ -130,4 +130,5 @@ def test_line_and_spline_fits():
     closed = MotionFlow("r", "rotation", (FlowCurve(curve, "r", hops=False, closed=True),))
     s = fe.refit(closed, 0, "spline").curves[0].fit
     assert s.form == "spline" and s.params.shape[1] == 2 and s.rms < 0.6
-    assert fe.default_form(tr, tr.curves[0]) == "spline"
+    assert fe.refit(tr, 0).curves[0].fit.form == "line"       # the fitting rule: a straight one
+    assert fe.refit(closed, 0).curves[0].fit.form == "ellipse"

@@ -15,7 +15,8 @@ from test_point_editing_view import _send  # noqa: E402
 
 from core.selfcal import flow_edits as fe  # noqa: E402
 from core.selfcal.flow_curves import FlowCurve, MotionFlow  # noqa: E402
-from widgets.flow_editor import FlowEditor, fit_polyline  # noqa: E402
+from core.selfcal.flow_fit import fit_points  # noqa: E402
+from widgets.flow_editor import FlowEditor  # noqa: E402
 
 
 def circle(r, n=24, c=(80.0, 50.0)):
@@ -46,7 +47,7 @@ def test_curves_are_drawn_by_kind(editor):
     assert len(editor.edited.getData()[0]) == 25 + 6 and len(editor.chains.getData()[0]) == 10
     assert len(editor.hops.data) == 24 + 10    # hop pixels of the hop chains only
     u, v, a, b, _phi = editor.flow.curves[0].fit.params
-    poly = fit_polyline(editor.flow.curves[0].fit)
+    poly = fit_points(editor.flow.curves[0].fit)
     np.testing.assert_allclose(np.hypot(poly[:, 0] - 80, poly[:, 1] - 50), 40.0, atol=0.05)
     assert editor.centre.isVisible()
     editor.set_flow(None)

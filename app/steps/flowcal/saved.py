@@ -5,7 +5,8 @@
      "flows": {"rot1": {"kind": "rotation", "centre": (2,) | null, "theta": rad | null,
                         "curves": [{"pixels": (n, 2), "hops": b, "closed": b,
                                     "hop_count": x | null, "edited": b,
-                                    "fit": {"form": f, "params": (k,), "rms": px} | null}, …]}}}
+                                    "fit": {"form": f, "params": (k,) | (m, 2), "rms": px,
+                                            "knots": (m + 4,) | null} | null}, …]}}}
 
 Arrays stay numpy arrays (the session writer keeps them in its sidecar). A malformed
 entry (a hand-edited or damaged session, an unknown version) is refused whole:
@@ -18,6 +19,7 @@ from numbers import Real
 
 import numpy as np
 
+from core.selfcal.errors import SelfCalibrationError
 from core.selfcal.flow_curves import CURVE_FORMS, MOTION_KINDS, CurveFit, FlowCurve, MotionFlow
 
 VERSION = 1
@@ -65,8 +67,9 @@ def _flag(d: dict, key: str) -> bool:
 
 
 def curve_dict(c: FlowCurve) -> dict:
-    fit = None if c.fit is None else {"form": c.fit.form, "params": np.asarray(c.fit.params, float),
-                                      "rms": float(c.fit.rms)}
+    fit = None if c.fit is None else {
+        "form": c.fit.form, "params": np.asarray(c.fit.params, float), "rms": float(c.fit.rms),
+        "knots": None if c.fit.knots is None else np.asarray(c.fit.knots, float)}
     return {"pixels": np.asarray(c.pixels, float), "hops": c.hops, "closed": c.closed,
             "hop_count": c.hop_count, "edited": c.edited, "fit": fit}
 
@@ -88,7 +91,9 @@ def _fit(d) -> CurveFit | None:
         return None
     if not isinstance(d, dict) or d.get("form") not in CURVE_FORMS:
         raise Malformed(f"fit: a form among {', '.join(CURVE_FORMS)} expected")
-    return CurveFit(d["form"], _array(d.get("params"), "fit params"), _num(d.get("rms"), "fit rms"))
+    knots = d.get("knots")
+    return CurveFit(d["form"], _array(d.get("params"), "fit params"), _num(d.get("rms"), "fit rms"),
+                    knots=None if knots is None else _array(knots, "fit knots"))
 
 
 def _curve(d, motion: str) -> FlowCurve:
@@ -140,4 +145,7 @@ def read_step(d) -> tuple[tuple[int, int] | None, list[Sequence], dict]:
     names = [s.name for s in sequences]
     if len(set(names)) != len(names) or not set(flows) <= set(names):
         raise Malformed("sequence names must be unique and every flow must have one")
-    return size, sequences, {name: _flow(name, f) for name, f in flows.items()}
+    try:
+        return size, sequences, {name: _flow(name, f) for name, f in flows.items()}
+    except SelfCalibrationError as e:      # the data objects' own checks
+        raise Malformed(str(e)) from None

@@ -84,7 +84,9 @@ class FlowcalPage(StepPage):
         self.hop_count.setRange(2.01, 10_000.0)
         self.hop_count.setDecimals(2)
         self.form = QComboBox()
-        self.form.addItems(CURVE_FORMS)
+        self.form.addItems(("auto", *CURVE_FORMS))
+        self.form.setToolTip("auto: an ellipse for a rotation, a line for a translation, a "
+                             "spline where these do not fit")
         self.refit_button = QPushButton("Re-fit")
         self.undo_button, self.redo_button = QPushButton("Undo"), QPushButton("Redo")
         w, _lay = column(QLabel("Sequences (one per motion)"), self.seq_list, self.remove_button,
@@ -135,7 +137,8 @@ class FlowcalPage(StepPage):
         self.redraw_button.toggled.connect(ed.set_draw_mode)
         self.closed_box.clicked.connect(self._closed_clicked)
         self.refit_button.clicked.connect(
-            lambda: self._on_curve(lambda n, c: p.refit(n, c, self.form.currentText())))
+            lambda: self._on_curve(lambda n, c: p.refit(n, c, None if self.form.currentIndex() == 0
+                                                        else self.form.currentText())))
         self.undo_button.clicked.connect(self.undo_stack.undo)
         self.redo_button.clicked.connect(self.undo_stack.redo)
         self.undo_stack.canUndoChanged.connect(self.undo_button.setEnabled)
