@@ -131,3 +131,30 @@ def test_bad_input_exits_2_with_one_line(stubs, tmp_path, capsys):
                                                "planar-radial", *o])
     assert "folder" in run_bad(capsys, ["--sequence", f"rotation:{r1}", "--report", str(tmp_path / "no" / "r.json"), *o])
     assert not stubs["solve"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene_seed", [1, 2])
+def test_rendered_sequences_are_self_calibrated(tmp_path, capsys, scene_seed):
+    """No stub: the textured room rendered through a simulated pinhole under two rotations
+    (4° and 5° per frame, axes 20° apart, 4 frames) and a translation (3 frames); dense
+    matching, flow curves and the metric solver recover the rays up to a rotation (measured:
+    median 0.14° / 0.17°, 95 % 0.33° / 0.31° for the two scenes)."""
+    from app.steps.flowcal.demo import demo_flows, render_sequences
+    from core.models import model_from_dict
+    from core.sim.flow_truth import ray_errors
+
+    seqs = render_sequences(tmp_path / "seq", size=(320, 240), scene_seed=scene_seed)
+    cam, _ = demo_flows((320, 240))
+    out, rep = tmp_path / "model.json", tmp_path / "r.json"
+    argv = ["selfcal", "--report", str(rep), "-o", str(out)]
+    for name, kind, paths in seqs:
+        argv += ["--sequence", f"{kind}:{tmp_path / 'seq' / name}"]
+    assert main(argv) == 0
+    r = json.loads(rep.read_text())
+    thetas = [s["theta_deg"] for s in r["sequences"]]
+    assert thetas[0] == pytest.approx(4.0, abs=0.02) and thetas[1] == pytest.approx(5.0, abs=0.02)
+    assert all(s["n_closed"] >= 5 for s in r["sequences"][:2]) and r["ambiguity"] == "rotation"
+    model = model_from_dict(json.loads(out.read_text()))
+    err = np.degrees(ray_errors(cam, model.pixels, model.directions))
+    assert len(err) > 500 and np.median(err) < 0.4 and np.percentile(err, 95) < 1.0   # degrees

@@ -5,6 +5,7 @@ uses), over a rendering of the textured room (``core.sim.textured``).
 
     cam, flows = demo_flows()      # the simulator's camera, [MotionFlow] rot1, rot2, trans
     frame = demo_frame(cam)        # (H, W) uint8: what the camera sees at the start
+    seqs = render_sequences(folder)   # the same motions as image sequences (PNG files)
 """
 from __future__ import annotations
 
@@ -19,11 +20,9 @@ ALPHA_DEG, MAX_CONE_DEG = 20.0, 30.0
 def demo_flows(size=DEMO_SIZE):
     """(camera, [MotionFlow]): rotation 1 (4° per hop), rotation 2 (5°), the translation."""
     from core.sim import make_camera
-    from core.sim.flow_truth import metric_flows
 
     cam = make_camera("pinhole", image_size=size, fov_deg=90.0)
-    flows, _a1, _a2 = metric_flows(cam, math.radians(ALPHA_DEG), max_cone=math.radians(MAX_CONE_DEG),
-                                   seed=0)
+    flows, _a1, _a2 = _axes(cam)
     return cam, list(flows)
 
 
@@ -34,3 +33,39 @@ def demo_frame(cam) -> np.ndarray:
     seq = render_sequence(cam, TexturedScene(seed=1), Motion.rotation((0.0, 0.0, 1.0), 0.0), 1,
                           supersample=1)
     return seq.images[0]
+
+
+def render_sequences(folder, size=(320, 240), frames: int = 4, translation_frames: int = 3,
+                     scene_seed: int = 1) -> list[tuple[str, str, list[str]]]:
+    """The demo's three motions rendered as image sequences of the textured room seen by
+    the demo's camera at ``size``: PNG files under ``folder``/rot1, rot2, trans (``frames``
+    per rotation, ``translation_frames`` for the translation: its k-step flows densify the
+    curves, and on this scene 4 frames lead the metric solver astray, 3 do not). Returns
+    (name, kind, paths) per motion; the camera is ``demo_flows(size)[0]``."""
+    from pathlib import Path
+
+    import cv2
+
+    from core.sim.textured import Motion, TexturedScene, render_sequence
+
+    cam, flows = demo_flows(size)
+    (r1, r2, _tr), a1, a2 = _axes(cam)
+    t = np.cross(a1, (0.0, 1.0, 0.0))
+    motions = {"rot1": Motion.rotation(a1, r1.theta), "rot2": Motion.rotation(a2, r2.theta),
+               "trans": Motion.translation(t / np.linalg.norm(t), 0.1)}
+    scene, out = TexturedScene(seed=scene_seed), []
+    for f in flows:
+        n = frames if f.kind == "rotation" else translation_frames
+        seq = render_sequence(cam, scene, motions[f.name], n)
+        d = Path(folder) / f.name
+        d.mkdir(parents=True, exist_ok=True)
+        paths = [str(d / f"{k:02d}.png") for k in range(n)]
+        for p, img in zip(paths, seq.images):
+            cv2.imwrite(p, img)
+        out.append((f.name, f.kind, paths))
+    return out
+
+
+def _axes(cam):
+    from core.sim.flow_truth import metric_flows
+    return metric_flows(cam, math.radians(ALPHA_DEG), max_cone=math.radians(MAX_CONE_DEG), seed=0)
