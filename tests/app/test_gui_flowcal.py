@@ -317,3 +317,32 @@ def test_the_demo_runs_to_a_model_that_agrees_with_a_grid_calibration(page, win,
     assert name == "pinhole" and len(v) > 300
     assert np.median(v) < 0.05 and np.percentile(v, 95) < 0.2        # degrees
     assert "median" in page.diff_map.note.text()
+
+
+@pytest.mark.slow
+def test_image_sequences_run_to_a_model_in_the_background(win, qtbot, tmp_path):
+    """No stub: rendered sequences added per motion with their type, flow curves computed
+    in the worker (progress shown), then solved: the model is the one in use."""
+    from app.steps.flowcal.demo import demo_flows, render_sequences
+    from core.sim.flow_truth import ray_errors
+
+    page = win.page["flowcal"]
+    win.go_to("flowcal")
+    seqs = render_sequences(tmp_path, size=(320, 240))
+    p = page.presenter
+    for name, kind, _paths in seqs:
+        assert p.add_sequence([str(tmp_path / name)], kind) is not None
+    assert [s.name for s in p.sequences] == ["rot1", "rot2", "tr1"]
+    assert page.run_control.run_btn.isEnabled() and not page.solve_button.isEnabled()
+    progress = []
+    p.control.progress.connect(lambda d, t, m: progress.append(m))
+    page.run_control.run_btn.click()
+    qtbot.waitUntil(lambda: p.job is None, timeout=300_000)
+    assert set(p.flows) == {"rot1", "rot2", "tr1"} and any("rot2" in m for m in progress)
+    assert p.thetas()[0][1] == pytest.approx(4.0, abs=0.02) and p.thetas()[1][1] == pytest.approx(5.0, abs=0.02)
+    page.solve_button.click()
+    qtbot.waitUntil(lambda: p.job is None, timeout=300_000)
+    assert win.state.chosen == MODEL_NAME and not [m for m in win.messages if m[0] == "error"]
+    cam, _ = demo_flows((320, 240))
+    err = np.degrees(ray_errors(cam, p.result.pixels, p.result.directions))
+    assert np.median(err) < 0.4
