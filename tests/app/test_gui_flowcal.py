@@ -231,7 +231,10 @@ def test_the_solved_model_is_handed_over_and_compared(page, win, qtbot, monkeypa
     diff = page.diff_map.values
     assert np.isfinite(diff).sum() > 100 and np.nanmax(diff) < 1e-6   # exact after the rotation
     assert "vs pinhole" in page.diff_map.plot.titleLabel.text
-    assert page.badge() == "self-calibrated"
+    assert page.badge() == "self-calibrated" and "edited since" not in page.summary.text()
+    page.presenter.delete_curve("rot1", 0)
+    assert page.presenter.stale and "edited since" in page.summary.text()
+    page.undo_stack.undo()
     scene = page.presenter.cone_scene("rot1", 1)
     assert scene["axis"] is not None and 7 <= len(scene["grids"]) <= 8
     (k,) = scene["highlight"]

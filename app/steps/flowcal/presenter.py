@@ -10,7 +10,7 @@ core calls, background jobs, undoable edits. No widgets.
 
 State: ``sequences`` ([Sequence]), ``flows`` (name → MotionFlow), ``image_size`` (w, h),
 ``result`` (the solver's FlowSelfCalibration or None), ``report`` / ``refused`` (the last
-solve's text and whether it was refused). The step's state lives in the session under
+solve's text and whether it was refused), ``stale`` (curves edited since that solve). The step's state lives in the session under
 ``settings["flowcal"]`` (saved with it, restored on ``state.reset``); the model becomes
 calibration :data:`MODEL_NAME`, the session's model in use. Signals: ``changed``;
 the jobs' are those of ``control`` (:class:`app.job_control.JobControl`).
@@ -88,7 +88,7 @@ class FlowcalPresenter(QObject):
         self.frames: dict[str, np.ndarray] = {}
         self.image_size: tuple[int, int] | None = None
         self.result = None
-        self.report, self.refused = "", False
+        self.report, self.refused, self.stale = "", False, False
         self.source = ""
         self.undo_stack.clear()
 
@@ -211,7 +211,7 @@ class FlowcalPresenter(QObject):
             self.ctx.error(f"self-calibration refused: {value}")
             self.changed.emit()
             return
-        self.result, self.refused = value, False
+        self.result, self.refused, self.stale = value, False, False
         self.report = report_text(value)
         if value.model is not None:
             self._hand_over(value)
@@ -245,6 +245,7 @@ class FlowcalPresenter(QObject):
 
     def _put(self, name: str, flow: MotionFlow) -> None:
         self.flows[name] = flow
+        self.stale = self.result is not None
         self._store()
 
     def delete_curve(self, name, i):

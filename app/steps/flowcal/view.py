@@ -230,7 +230,9 @@ class FlowcalPage(StepPage):
             return ("Translations only: the rays are known up to an affine transform (see the "
                     "Report); add two rotations for a metric model.")
         if p.result is not None:
-            return f"Self-calibrated: the model is <b>{MODEL_NAME}</b>, in use for Perspective views and Export."
+            return (f"Self-calibrated: the model is <b>{MODEL_NAME}</b>, in use for Perspective views "
+                    "and Export." + (" <span style='color:#ffcf70'>⚠ The curves were edited since: "
+                                     "press Self-calibrate again.</span>" if p.stale else ""))
         missing = [s.name for s in p.sequences if s.name not in p.flows]
         if missing:
             return f"Press Compute flow curves ({', '.join(missing)} not computed yet)."
