@@ -32,7 +32,7 @@ class FlowcalPage(StepPage):
         self.presenter = p = FlowcalPresenter(ctx, self)
         self.undo_stack = p.undo_stack   # joins the window's Edit ▸ Undo group
         self.current: str | None = None
-        self._scene_key = None
+        self._scene_key = ()      # what the 3D view shows (never equal to a real key at first)
         lay = QVBoxLayout(self.content)
         lay.addLayout(self._top_bar())
         self.summary = QLabel()
@@ -112,6 +112,7 @@ class FlowcalPage(StepPage):
         self.tabs.addTab(cones, "Cones (3D)")
         self.tabs.addTab(self.diff_map, "vs grid calibration")
         self.tabs.addTab(self.report, "Report")
+        self.tabs.currentChanged.connect(lambda _i: self._draw_3d())
         return self.tabs
 
     def _connect(self) -> None:
@@ -277,11 +278,13 @@ class FlowcalPage(StepPage):
         self._draw_3d()
 
     def _draw_3d(self) -> None:
-        """Re-render the cones when the model, the flows or the selection changed."""
+        """Re-render the cones when they are on show and the model, the flows or the
+        selection changed (an off-screen render takes a while)."""
         p = self.presenter
-        key = (id(p.model()), self.current, self.editor.selected,
-               tuple(id(f) for f in p.flows.values()))
-        if key == self._scene_key:
+        model = p.model()
+        key = None if model is None else (id(model), self.current, self.editor.selected,
+                                          tuple(id(f) for f in p.flows.values()))
+        if key == self._scene_key or (key is not None and self.tabs.currentIndex() != 0):
             return
         self._scene_key = key
         scene = p.cone_scene(self.current, self.editor.selected)
