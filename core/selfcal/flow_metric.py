@@ -12,10 +12,14 @@ from the chords the translational curves (straight lines on π₁) cut on them; 
 an ellipse on π₁ with major semi-axis r_a, and tan²α = 1 − d/r_a, h = d / tan α
 (the corrected relation; the thesis's printed one has a spurious factor 2), then h is
 refined so that every rotation-2 curve's crossings with the circles lie on one cone about
-axis 2 (1-D bounded search from the ellipse's h: far less sensitive to noise); (5) every
-rotation-1 pixel's ray is the direction to (r cos φ, r sin φ, h); a rotation-2 hop pixel
-outside the rotation-1 curves lies on its axis-2 cone, Θ₂ per hop away from the crossings
-of its chain with the rotation-1 circles, whose rays step 5 gave.
+axis 2 (1-D bounded search about the ellipse's h: far less sensitive to noise; over
+α ∈ 0.5°–70° when no rotation-2 curve passes through p₁ or its ellipse is inconsistent
+with d, warned); (5) every
+rotation-1 pixel's ray is the direction to (r cos φ, r sin φ, h); beyond the rotation-1
+curves (:mod:`.flow_outside`), a rotation-2 hop pixel lies on its axis-2 cone, Θ₂ per hop
+from its chain's crossings with the circles, and where a rotation-2 chain crosses a
+translational curve the ray is the intersection of that curve's line at infinity with
+the chain's axis-2 cone.
 
 Frame: the optical centre at the origin, z along axis 1, x, y following the image axes
 u, v around p₁ (a right-handed camera-like frame); the rays are determined up to a
@@ -31,11 +35,12 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.spatial import Delaunay
 
-from ..geometry import rotation_about, unit
+from ..geometry import unit
 from .errors import SelfCalibrationError
-from .flow_crossings import CurveSpline, crossings
+from .flow_crossings import CurveSpline
 from .flow_curves import MotionFlow
-from .flow_plane import Circles, fit_circles, image_sense, locate, wrap
+from .flow_outside import axis2_chains, cone_line_rays, hop_rays
+from .flow_plane import Circles, fit_circles, image_sense, locate, on_circles, rays
 
 #: farthest (px) the rotation-2 curve used for the ellipse may pass from p₁
 THROUGH_TOL_PX = 2.0
@@ -101,13 +106,13 @@ def refine_h(circ: Circles, rot2: MotionFlow, d: float, phi2: float, lo: float, 
     relative to the spread over all curves (else h → ∞ would shrink every angle): the
     best of 48 log-spaced values, then a bounded search between its neighbours."""
     groups = [p for c in rot2.curves if len(c.pixels) >= 4
-              for p in [_on_circles(circ, CurveSpline.of(c))[1]] if len(p) >= 3]
+              for p in [on_circles(circ, CurveSpline.of(c))[1]] if len(p) >= 3]
     if not groups:
         raise SelfCalibrationError("no rotation-2 flow curve crosses the rotation-1 circles 3 times")
 
     def cost(h):
         a2 = unit(np.array([d * math.cos(phi2), d * math.sin(phi2), h]))
-        g = [np.arctan2(np.linalg.norm(np.cross(_rays(p, h), a2), axis=1), _rays(p, h) @ a2)
+        g = [np.arctan2(np.linalg.norm(np.cross(rays(p, h), a2), axis=1), rays(p, h) @ a2)
              for p in groups]
         within = sum(np.sum((x - x.mean()) ** 2) for x in g)
         allg = np.concatenate(g)
@@ -140,118 +145,56 @@ def _rotation1(rot1: MotionFlow, lines: list[CurveSpline]) -> tuple[Circles, lis
     return fit_circles(splines, lines, theta, image_sense(inner.pixels)), idx
 
 
-def _through_p1(rot2: MotionFlow, p1: np.ndarray) -> tuple[CurveSpline, float]:
-    """(the rotation-2 curve passing nearest to p₁, its distance px)."""
-    best = None
+def _through_p1(rot2: MotionFlow, p1: np.ndarray) -> tuple[CurveSpline | None, float]:
+    """(the rotation-2 curve passing nearest to p₁ or None when none passes within
+    ``THROUGH_TOL_PX``, its distance px)."""
+    best = (None, math.inf)
     for c in rot2.curves:
         if len(c.pixels) < 4:
             continue
         sp = CurveSpline.of(c)
         k, dist = sp.nearest(p1)
-        if sp.period is None and not (sp.lo <= k <= sp.hi):
-            continue
-        if best is None or abs(dist) < best[1]:
+        if (sp.period is not None or sp.lo < k < sp.hi) and abs(dist) < best[1]:
             best = (sp, abs(dist))
-    if best is None or best[1] > THROUGH_TOL_PX:
-        raise SelfCalibrationError("no rotation-2 flow curve passes through p₁, the centre pixel "
-                                   "of rotation 1 (needed for α and h)")
-    return best
+    return best if best[1] <= THROUGH_TOL_PX else (None, best[1])
 
 
-def _on_circles(circ: Circles, sp: CurveSpline) -> tuple[np.ndarray, np.ndarray]:
-    """Crossings of a curve with the known rotation-1 circles: (its parameters (m,),
-    π₁ points (m, 2))."""
-    ts, pts = [], []
-    for i in circ.known:
-        st = crossings(circ.splines[i], sp)
-        if len(st):
-            ts.append(st[:, 1])
-            pts.append(circ.point(i, st[:, 0]))
-    if not ts:
-        return np.zeros(0), np.zeros((0, 2))
-    return np.concatenate(ts), np.concatenate(pts)
-
-
-def _alpha_h(circ: Circles, rot2: MotionFlow, p1, p2) -> tuple[float, float, float, float, dict, list]:
-    """Steps 3–4: (α, h, d, φ₂, residuals, warnings)."""
-    q2 = locate(circ, p2)
-    d, phi2 = float(np.hypot(*q2)), float(math.atan2(q2[1], q2[0]))
-    sp, gap = _through_p1(rot2, p1)
-    warn = [] if gap < 0.1 else [f"the rotation-2 flow curve nearest to p₁ passes {gap:.2f} px away"]
-    _, pts = _on_circles(circ, sp)
+def _ellipse_h(circ: Circles, sp: CurveSpline, d: float) -> tuple[float, float, float]:
+    """Step 4: (α, h, ellipse RMS) from the rotation-2 curve through p₁."""
+    _, pts = on_circles(circ, sp)
     if len(pts) < 5:
         raise SelfCalibrationError(f"the rotation-2 flow curve through p₁ crosses the rotation-1 "
                                    f"circles only {len(pts)} times (5 needed for its ellipse)")
     _, axes, rms = fit_ellipse(np.vstack([pts, np.zeros((1, 2))]))
+    return (*alpha_h_from_ellipse(float(axes[0]), d), rms)
+
+
+def _alpha_h(circ: Circles, rot2: MotionFlow, p1, p2) -> tuple[float, float, float, float, dict, list]:
+    """Steps 3–4: (α, h, d, φ₂, residuals, warnings). Without a usable ellipse (no
+    rotation-2 curve through p₁, or one inconsistent with d) h comes from the axis-2 cones
+    alone, searched for α in 0.5°–70° (warned)."""
+    q2 = locate(circ, p2, p1)
+    d, phi2 = float(np.hypot(*q2)), float(math.atan2(q2[1], q2[0]))
+    sp, gap = _through_p1(rot2, p1)
+    warn = [] if gap < 0.1 else [f"the rotation-2 flow curve nearest to p₁ passes {gap:.2f} px away"]
+    alpha0, rms = math.nan, math.nan
     try:
-        alpha0, h0 = alpha_h_from_ellipse(float(axes[0]), d)
+        if sp is None:
+            raise SelfCalibrationError("no rotation-2 flow curve passes through p₁")
+        alpha0, h0, rms = _ellipse_h(circ, sp, d)
         lo, hi = h0 / 2, 2 * h0
     except SelfCalibrationError as e:
         warn.append(f"{e}: h from the axis-2 cones alone")
-        alpha0, lo, hi = math.nan, d / math.tan(math.radians(70)), d / math.tan(math.radians(0.5))
+        lo, hi = d / math.tan(math.radians(70)), d / math.tan(math.radians(0.5))
     h = refine_h(circ, rot2, d, phi2, lo, hi)
     return math.atan(d / h), h, d, phi2, {"ellipse_rms": rms, "through_p1_px": gap,
                                           "alpha_ellipse_rad": alpha0}, warn
 
 
-def _rays(points: np.ndarray, h: float) -> np.ndarray:
-    return unit(np.column_stack([points, np.full(len(points), h)]))
-
-
-def _signed_angle(a: np.ndarray, b: np.ndarray, axis: np.ndarray) -> np.ndarray:
-    return np.arctan2(np.cross(a, b) @ axis, np.einsum("ij,ij->i", a, b) - (a @ axis) * (b @ axis))
-
-
-def _outside(circ: Circles, rot2: MotionFlow, a2: np.ndarray, h: float, hull: Delaunay,
-             theta2: float | None) -> tuple[np.ndarray, np.ndarray, float | None, float]:
-    """Step 5 beyond the rotation-1 circles: rotation-2 hop pixels outside their hull,
-    each ray turned about axis 2 from its chain's crossings with the circles by Θ₂ per
-    hop. (pixels (m, 2), directions (m, 3), signed Θ₂ (None without two crossings on a
-    chain), RMS spread of the turned rays rad)."""
-    chains = []
-    steps = []
-    for c in rot2.curves:
-        if not c.hops or len(c.pixels) < 3:
-            continue
-        sp = CurveSpline.of(c)
-        k, pts = _on_circles(circ, sp)
-        if len(k) == 0:
-            continue
-        o = np.argsort(k)
-        k, rays = k[o], _rays(pts[o], h)
-        if len(k) >= 2:
-            steps.append(_signed_angle(rays[:-1], rays[1:], a2) / np.diff(k))
-        chains.append((c, k, rays))
-    if not steps:
-        return np.zeros((0, 2)), np.zeros((0, 3)), None, 0.0
-    est = float(np.median(np.concatenate(steps)))
-    step = math.copysign(theta2, est) if theta2 is not None else est
-    px_out, d_out, spread = [], [], []
-    for c, k, rays in chains:
-        ks = np.arange(len(c.pixels), dtype=float)
-        out = hull.find_simplex(c.pixels) < 0
-        if not out.any():
-            continue
-        turned = np.stack([np.einsum("mij,j->mi", _rotations(a2, step * (ks[out] - kc)), r)
-                           for kc, r in zip(k, rays)])                        # (c, m, 3)
-        mean = unit(turned.mean(axis=0))
-        spread.append(np.arccos(np.clip(np.einsum("cmi,mi->cm", turned, mean), -1, 1)).ravel())
-        px_out.append(c.pixels[out])
-        d_out.append(mean)
-    if not px_out:
-        return np.zeros((0, 2)), np.zeros((0, 3)), step, 0.0
-    sp_all = np.concatenate(spread)
-    return np.vstack(px_out), np.vstack(d_out), step, float(np.sqrt(np.mean(sp_all ** 2)))
-
-
-def _rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    return np.stack([rotation_about(axis, a) for a in np.atleast_1d(angles)])
-
-
 def solve_metric(rot1: MotionFlow, rot2: MotionFlow, translations: Sequence[MotionFlow],
                  rep=None) -> MetricFlowResult:
     """The metric rays from rotation 1 (≥ 1 closed hop chain, centre pixel p₁), rotation 2
-    (centre pixel p₂ inside rotation 1's curves, a flow curve through p₁) and the
+    (centre pixel p₂ inside rotation 1's curves, best a flow curve through p₁) and the
     translational curves (any number of translations). rep: a core.jobs.Reporter or None.
     SelfCalibrationError (one line) when a step cannot proceed."""
     lines = [CurveSpline.of(c) for t in translations for c in t.curves if len(c.pixels) >= 3]
@@ -266,15 +209,24 @@ def solve_metric(rot1: MotionFlow, rot2: MotionFlow, translations: Sequence[Moti
     for i in circ.known:
         pix = np.asarray(rot1.curves[idx[i]].pixels, float)
         px.append(pix)
-        dirs.append(_rays(circ.point(i, np.arange(len(pix))), h))
-    inner_px = np.vstack(px)
+        dirs.append(rays(circ.point(i, np.arange(len(pix))), h))
+    hull = Delaunay(np.vstack(px))
     a2 = unit(np.array([d * math.cos(phi2), d * math.sin(phi2), h]))
-    out_px, out_d, step2, spread = _outside(circ, rot2, a2, h, Delaunay(inner_px), _theta(rot2))
+    chains, step2 = axis2_chains(circ, rot2, a2, h, _theta(rot2))
+    if step2 is not None:
+        hp, hd, spread = hop_rays(chains, a2, step2, hull)
+        res["axis2_spread_rad"] = float(np.sqrt(np.mean(spread ** 2))) if len(spread) else 0.0
+        cp, cd = cone_line_rays(chains, circ, lines, a2, h, step2, hull,
+                                max(3 * res["axis2_spread_rad"], 1e-6))
+        px += [hp, cp]
+        dirs += [hd, cd]
+    else:
+        warn.append("no rotation-2 chain crosses the rotation-1 circles twice: no rays beyond them")
     if rep is not None:
         rep.step("rays outside the rotation-1 curves")
     res.update({"radii_log_rms": circ.chord_rms[0], "offsets_rms_rad": circ.chord_rms[1],
-                "axis2_spread_rad": spread, "theta1_spread_rad": _theta_spread(rot1)})
-    return MetricFlowResult(np.vstack([inner_px, out_px]), np.vstack(dirs + [out_d]), alpha,
+                "theta1_spread_rad": _theta_spread(rot1)})
+    return MetricFlowResult(np.vstack(px), np.vstack(dirs), alpha,
                             circ.theta, None if step2 is None else abs(step2), h, d, res,
                             tuple(warn))
 
