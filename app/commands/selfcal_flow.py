@@ -86,6 +86,8 @@ def _motion_summary(name, kind, files, flow) -> dict:
 
 
 def run_flow(args) -> int:
+    import numpy as np
+
     from core.errors import RaycalError
     from core.io.atomic import WriteError, atomic_write_text
     from core.selfcal import self_calibrate_flow
@@ -108,6 +110,8 @@ def run_flow(args) -> int:
         res = self_calibrate_flow(motions, size, progress=ProgressBar("selfcal"))
     except RaycalError as e:
         raise UserError(str(e).strip().splitlines()[0]) from None
+    except np.linalg.LinAlgError as e:     # a numerically degenerate set of curves
+        raise UserError(f"the solver failed on these flow curves ({e})") from None
     report = {"motion": "flow", "image_size": list(size), "sequences": summary,
               "ambiguity": res.ambiguity, "solver": res.report(), "warnings": list(res.warnings)}
     if res.model is None:

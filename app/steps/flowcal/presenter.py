@@ -195,6 +195,8 @@ class FlowcalPresenter(QObject):
                 return "solved", self_calibrate_flow(motions, size, progress=progress, cancel=cancel)
             except RaycalError as e:
                 return "refused", str(e).strip().splitlines()[0]
+            except np.linalg.LinAlgError as e:      # a numerically degenerate set of curves
+                return "refused", f"the solver failed on these flow curves ({e})"
         self.control.start("Self-calibrating from flow curves", work)
 
     def cancel(self) -> None:
