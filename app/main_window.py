@@ -38,6 +38,7 @@ from app.steps.chaining import ChainingPage
 from app.steps.comparison import ComparisonPage
 from app.steps.diagnostics import DiagnosticsPage
 from app.steps.export import ExportPage
+from app.steps.flowcal import FlowcalPage
 from app.steps.images import ImagesPage
 from app.steps.mixed import MixedPage
 from app.steps.perspective import PerspectivePage
@@ -49,7 +50,8 @@ from core.io.session import SessionError
 
 STEP_ICONS = {"images": "images", "review": "review", "chaining": "chain",
               "comparison": "compare", "perspective": "perspective", "export": "export",
-              "mixed": "mixed", "radial": "radial", "diagnostics": "diagnostics", "sfm": "sfm"}
+              "mixed": "mixed", "radial": "radial", "diagnostics": "diagnostics",
+              "flowcal": "flowcal", "sfm": "sfm"}
 
 
 def load_style(app: QApplication) -> None:
@@ -80,8 +82,8 @@ class MainWindow(QMainWindow):
         ctx = Context(self.state, self.runner, self.info, self.error, self.go_to)
         self.pages = [ImagesPage(ctx, self.cache), ReviewPage(ctx, self.cache), ChainingPage(ctx),
                       ComparisonPage(ctx, self.cache), DiagnosticsPage(ctx),
-                      RadialPage(ctx), SfmPage(ctx), PerspectivePage(ctx, self.cache),
-                      ExportPage(ctx, self.cache), MixedPage(ctx)]
+                      RadialPage(ctx), FlowcalPage(ctx), SfmPage(ctx),
+                      PerspectivePage(ctx, self.cache), ExportPage(ctx, self.cache), MixedPage(ctx)]
         self.page = {p.key: p for p in self.pages}
         self.page["diagnostics"].presenter.open_image.connect(self.page["review"].show_image)
 
@@ -505,6 +507,7 @@ class MainWindow(QMainWindow):
         self.autosave_timer.stop()
         paths.clear_recovery()
         self.page["chaining"].view3d.close_view()
+        self.page["flowcal"].view3d.close_view()
         ev.accept()
 
 

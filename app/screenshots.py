@@ -17,7 +17,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 from PySide6.QtCore import QEventLoop, QTimer
 from PySide6.QtWidgets import QApplication
 
@@ -251,10 +250,56 @@ def sfm_extras(win, out: Path) -> list[Path]:
 
 
 #: (file name, what to do before the screenshot), in pipeline order
+def flow_selfcal(win) -> None:
+    """The simulated flow curves of two rotations and a translation over the textured room:
+    a closed curve of rotation 1 selected and fitted by an ellipse, then self-calibrated:
+    the cones in 3D."""
+    page = win.page["flowcal"]
+    win.go_to("flowcal")
+    p = page.presenter
+    p.load_demo()
+    closed = [i for i, c in enumerate(p.flows["rot1"].curves) if c.closed]
+    k = closed[len(closed) // 2] if closed else 0
+    page.editor.select(k, 3)
+    p.refit("rot1", k, "ellipse")
+    p.solve()
+    wait_jobs(win)
+    page.editor.select(k, 3)
+
+
+def flow_difference(win, out: Path) -> list[Path]:
+    """The Self-calibration step's comparison tab: a chessboard calibration (pinhole model,
+    0.1 px noise) of the demo's simulated camera against the self-calibrated model; then
+    its report."""
+    from app.steps.flowcal.demo import demo_flows
+    from core.calib.compare import calibrate
+    from core.sim import observe_sparse, planar_grid, random_poses
+
+    page = win.page["flowcal"]
+    if page.presenter.model() is None:
+        return []
+    cam, _ = demo_flows()
+    ids, pts = planar_grid(9, 6, 25.0)
+    R, t = random_poses(cam, pts, 8, seed=1)
+    scene = observe_sparse(cam, ids, pts, R, t, noise_px=0.1, seed=2, target="chessboard:9x6:25mm")
+    win.state.set_calibration("pinhole", calibrate(scene.matches, "pinhole", image_size=cam.image_size))
+    shots = []
+    for name, tab in (("flow-selfcal-vs-grid", 1), ("flow-selfcal-report", 2)):
+        page.tabs.setCurrentIndex(tab)
+        shots.append(out / f"{name}.png")
+        grab(win, shots[-1])
+    page.tabs.setCurrentIndex(0)
+    return shots
+
+
+#: (file name, what to do before the screenshot), in pipeline order
 SHOTS = (("images-and-target", detect), ("detection-review", review), ("pose-chaining", chain),
          ("model-comparison", compare), ("perspective-views", look_around), ("export", export),
          ("mixed-cameras", mixed_pair), ("radial-selfcal", radial_selfcal),
-         ("structure-from-motion", structure_from_motion))
+         ("flow-selfcal", flow_selfcal), ("structure-from-motion", structure_from_motion))
+#: the shots that need no earlier step (``--only``), and the page each one shows
+STANDALONE = {"mixed-cameras": "mixed", "radial-selfcal": "radial", "flow-selfcal": "flowcal",
+              "structure-from-motion": "sfm"}
 
 
 def welcome(win, out: Path) -> Path:
@@ -273,11 +318,11 @@ def welcome(win, out: Path) -> Path:
 
 
 def drive(win, out: Path, demo_key: str | None = None, folder: str | None = None,
-          target: str | None = None, only: str | None = None) -> list[Path]:
+          target: str | None = None, only: list[str] | None = None) -> list[Path]:
     """Take the screenshots (of the demo, or of the images of ``folder`` with the
     ``target`` spec); returns the PNG paths in pipeline order, then the diagnostics
-    step's (one per tab, not numbered). ``only``: the one shot of that name (and its
-    extras), numbered as in the full run."""
+    step's (one per tab, not numbered). ``only``: just these STANDALONE shots, numbered
+    as in the full run."""
     if folder is not None:
         win.open_image_folder(folder)
         win.page["images"].presenter.set_target(target)
@@ -285,16 +330,21 @@ def drive(win, out: Path, demo_key: str | None = None, folder: str | None = None
     else:
         win.open_demo(demo_key)
     shots, extra = [], []
-    for number, (name, action) in enumerate(SHOTS, 1):
-        page = {"mixed-cameras": "mixed", "radial-selfcal": "radial",
-                "structure-from-motion": "sfm"}.get(name)
-        if (page is not None and page not in win.page) or only not in (None, name):
+    number = 0
+    for name, action in SHOTS:
+        page = STANDALONE.get(name)
+        if page is not None and page not in win.page:
+            continue
+        number += 1
+        if only and name not in only:
             continue
         action(win)
         shots.append(out / f"{number:02d}-{name}.png")
         grab(win, shots[-1])
         if name == "model-comparison":
             extra += diagnostics(win, out)
+        if name == "flow-selfcal":
+            extra += flow_difference(win, out)
         if name == "structure-from-motion":
             extra += sfm_extras(win, out)
     return shots + extra
@@ -307,8 +357,8 @@ def main(argv=None) -> int:
     ap.add_argument("--welcome-only", action="store_true", help="only the welcome page")
     ap.add_argument("--folder", help="a folder of images instead of the demo (with --target)")
     ap.add_argument("--target", help="the folder's target spec, e.g. chessboard:8x6:1")
-    ap.add_argument("--only", choices=[name for name, _ in SHOTS],
-                    help="only this step's screenshot(s), e.g. structure-from-motion")
+    ap.add_argument("--only", action="append", choices=sorted(STANDALONE),
+                    help="only this step's screenshot (repeatable; no welcome page)")
     args = ap.parse_args(argv)
     if (args.folder is None) != (args.target is None):
         ap.error("--folder and --target go together")
@@ -324,7 +374,7 @@ def main(argv=None) -> int:
     win.move(0, 0)
     win.show()
     settle(500)
-    if args.only is None:
+    if not args.only:
         welcome(win, out)
     if not args.welcome_only:
         drive(win, out, args.demo, args.folder, args.target, args.only)
