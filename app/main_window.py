@@ -177,9 +177,10 @@ class MainWindow(QMainWindow):
         e.addAction(self.act_redo)
 
         v = mb.addMenu("&Steps")
-        for k, p in enumerate(self.pages):
-            act = QAction(f"&{k + 1} {p.title}", self)
-            act.setShortcut(QKeySequence(f"Ctrl+{k + 1}"))
+        for k, p in enumerate(self.pages):          # Ctrl+1 … Ctrl+9, Ctrl+0 for the tenth
+            act = QAction(f"&{(k + 1) % 10} {p.title}" if k < 10 else p.title, self)
+            if k < 10:
+                act.setShortcut(QKeySequence(f"Ctrl+{(k + 1) % 10}"))
             act.triggered.connect(lambda _c=False, key=p.key: self.go_to(key))
             v.addAction(act)
 
