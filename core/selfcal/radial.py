@@ -15,11 +15,12 @@ both directions (each image once as the reference, whose distortion circles carr
 linear systems); per circle, Σ by RANSAC over 5-match samples
 (:mod:`.radial_circles`); the common scale on (b23, b13); K = [K_pair1→2 K_pair2→1 …]
 over the circles every direction has; its singular values decide the rank; central: the
-radii are K's first left singular vector (one scale); non-central: the refinement of
-:mod:`.radial_factor`. The distortion centre search is :mod:`.radial_centre`.
+ray angles of :func:`~.radial_factor.central_factor` (bounded at and beyond 90°, one
+gauge); non-central: the refinement of :mod:`.radial_factor`. The distortion centre search is :mod:`.radial_centre`.
 
 Units: pixels px; cones (r, d) in the thesis frame of each camera (see
-:mod:`.radial_geometry`), central radii with d = 1 and an arbitrary common scale.
+:mod:`.radial_geometry`); central profiles as ray angles θ ∈ [0, π) (every direction on
+the sphere, :func:`~.radial_factor.central_factor`) up to the central gauge.
 """
 from __future__ import annotations
 
@@ -30,8 +31,9 @@ import numpy as np
 from .errors import SelfCalibrationError
 from .radial_circles import CircleFit, CircleOptions, Polar, bin_circles, circle_residuals, polar, \
     solve_circle, stack_circles
-from .radial_factor import Block, central_radii, check_rank, left_basis, refine_noncentral
-from .radial_pose import fit_homography, motions_from_homography, ray_directions, transfer_px
+from .radial_factor import Block, central_factor, central_radii, check_rank, left_basis, refine_noncentral
+from .radial_pose import fit_homography, motions_from_homography, oriented_homography, ray_directions, \
+    sphere_transfer, unit_rays
 from .radial_profile import Profile
 from .radial_refine import RefinedCentral
 
@@ -199,34 +201,25 @@ def calibrate_at(pairs: list[ViewPair], centre, opts: RadialOptions = RadialOpti
             f"only {len(common)} distortion circles have at least {opts.min_matches} matches in every "
             f"direction of every view pair (per direction: {counts}); need {need} — add matches, "
             "widen ring_width or lower min_matches")
-    blocks_K, tails = [], []
-    for d in dirs:
-        Kb, b, _ = stack_circles([d.fits[r].sigma for r in common])
-        blocks_K.append(Kb)
-        tails.append(b)
-    K = np.hstack(blocks_K)
+    sigmas = [np.array([d.fits[r].sigma for r in common]) for d in dirs]
+    K_tail, sig_hat, rc = _tail_factor(sigmas, 1 if opts.kind == "central" else 2)
+    radii_px = np.array([np.mean(np.concatenate([d.pol.r_ref[d.rings[r]] for d in dirs])) for r in common])
+    profile = Profile.central(radii_px, rc)
+    K = K_tail
+    if opts.kind == "central":
+        cf = central_factor(sigmas)
+        K, sig_hat, profile = cf.K, cf.sigma_hat, Profile.from_angles(radii_px, cf.theta)
     s = np.linalg.svd(K, compute_uv=False)
     warnings = []
     w = check_rank(s, opts.kind, opts.rank_tol, opts.rank_gap)
     if w:
         warnings.append(w)
-    radii_px = np.array([np.mean(np.concatenate([d.pol.r_ref[d.rings[r]] for d in dirs])) for r in common])
-    rc = central_radii(K)
-    # rank-constrained reconstruction of every circle's Σ: the azimuth score
-    u, sv, vt = np.linalg.svd(K, full_matrices=False)
-    rank = 1 if opts.kind == "central" else 2
-    K_hat = (u[:, :rank] * sv[:rank]) @ vt[:rank]
-    az = []
-    for j, d in enumerate(dirs):
-        for i, ring in enumerate(common):
-            sig = np.concatenate([K_hat[i, 4 * j:4 * j + 4], tails[j]])
-            g = d.rings[ring]
-            az.append(circle_residuals(sig, d.pol.alpha[g], d.pol.beta[g], d.pol.r_other[g]))
-    az = np.concatenate(az)
+    az = np.concatenate([circle_residuals(sig_hat[j][i], d.pol.alpha[d.rings[ring]], d.pol.beta[d.rings[ring]],
+                                          d.pol.r_other[d.rings[ring]])
+                         for j, d in enumerate(dirs) for i, ring in enumerate(common)])
     cap = 3.0 * opts.circles.threshold_px
     inl = az <= opts.circles.threshold_px
     rms = float(np.sqrt(np.mean(az[inl] ** 2))) if inl.any() else float("nan")
-    profile = Profile.central(radii_px, rc)
     score = _truncated_rms(az, cap)
     transfer = float("nan")
     if opts.kind == "central":
@@ -234,6 +227,23 @@ def calibrate_at(pairs: list[ViewPair], centre, opts: RadialOptions = RadialOpti
     elif resolve:
         profile = _noncentral(dirs, common, radii_px, K, rc, len(pairs))
     return RadialFit(centre, profile, K, s, tuple(dirs), float(score), rms, transfer, tuple(warnings))
+
+
+def _tail_factor(sigmas: list[np.ndarray], rank: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The thesis's resolution: every circle's Σ scaled to the common (b23, b13) (§9.3
+    step 2), K (n, 4 J), every Σ rebuilt from the rank-``rank`` K (J, n, 6), and the
+    central radii r (n,) (K's first left singular vector; tan θ, unbounded near 90°)."""
+    blocks, tails = [], []
+    for sg in sigmas:
+        Kb, b, _ = stack_circles(list(sg))
+        blocks.append(Kb)
+        tails.append(b)
+    K = np.hstack(blocks)
+    u, sv, vt = np.linalg.svd(K, full_matrices=False)
+    K_hat = (u[:, :rank] * sv[:rank]) @ vt[:rank]
+    n = len(K)
+    sig_hat = np.array([np.hstack([K_hat[:, 4 * j:4 * j + 4], np.tile(b, (n, 1))]) for j, b in enumerate(tails)])
+    return K, sig_hat, central_radii(K)
 
 
 def _block_matches(d: DirectedCircles, common: list[int]) -> tuple[Polar, np.ndarray, np.ndarray]:
@@ -249,20 +259,21 @@ def _block_matches(d: DirectedCircles, common: list[int]) -> tuple[Polar, np.nda
 
 
 def _central_transfer(dirs: list[DirectedCircles], common: list[int], profile: Profile) -> np.ndarray:
-    """Homography transfer errors (px) of every inlier match, per direction
-    (docs/algorithms.md §9.4's second minor, through the plane-induced homography of the central
-    profile)."""
+    """Transfer errors (px, first order) of every inlier match, per direction, through the
+    plane homography of the central profile's rays on the sphere (docs/algorithms.md §9.4's
+    second minor with eq. 10.2)."""
     out = []
     for d in dirs:
         pol, _, _ = _block_matches(d, common)
-        e_ref = ray_directions(profile.r_of(pol.r_ref), pol.beta)
-        e_oth = ray_directions(profile.r_of(pol.r_other), pol.alpha)
-        ok = np.isfinite(e_oth).all(axis=1) & np.isfinite(e_ref).all(axis=1)
+        th_ref, th_oth = profile.theta_of(pol.r_ref), profile.theta_of(pol.r_other)
+        ok = np.isfinite(th_ref) & np.isfinite(th_oth)
         if ok.sum() < 8:
             continue
-        H = fit_homography(e_ref[ok], e_oth[ok])
-        scale = float(np.median(profile.radii_px / np.abs(profile.r)))
-        out.append(transfer_px(H, pol, profile.r_of, scale))
+        e_ref = unit_rays(th_ref[ok], pol.beta[ok])
+        H = oriented_homography(e_ref, unit_rays(th_oth[ok], pol.alpha[ok]))
+        rad, tan = sphere_transfer(e_ref @ H.T, th_oth[ok], pol.alpha[ok], pol.r_other[ok],
+                                   profile.dtheta_of(pol.r_other[ok]))
+        out.append(np.nan_to_num(np.hypot(rad, tan), nan=1e9))          # pointing away: truncated
     return np.concatenate(out) if out else np.zeros(0)
 
 

@@ -6,6 +6,7 @@ are (r_i / d_i, r_i)::
 
     s = np.linalg.svd(K, compute_uv=False)            # rank: k_rank(s, ...)
     r = central_radii(K)                               # (n,) central: rank 1, up to scale
+    cf = central_factor([S_1, S_2, ...])               # central, on the sphere: angles (n,)
     rho, d, motions, rms = refine_noncentral(blocks, U2, motions0, X0)   # rank 2
 
 Non-central resolution (Raycal's, docs/algorithms.md §9.3 step 4). On two views, thesis
@@ -61,6 +62,63 @@ def central_radii(K: np.ndarray) -> np.ndarray:
     if np.sum(u) < 0:
         u = -u
     return u / np.abs(u).max()
+
+
+@dataclass(frozen=True)
+class CentralFactor:
+    """theta (n,) rad in [0, π), up to the central gauge (tan θ ↦ s tan θ), with
+    median |tan θ| = 1; K (n, 4 J): the circles' (k21, k22, k11, k12) scaled consistently
+    across the J directions (rank 1 for central data; rows bounded); sigma_hat (J, n, 6):
+    every Σ rebuilt from the rank-1 model (the centre-search score)."""
+
+    theta: np.ndarray
+    K: np.ndarray
+    sigma_hat: np.ndarray
+
+
+def _principal(x: np.ndarray) -> np.ndarray:
+    """Unit principal direction of the rows of x (m, k)."""
+    return np.linalg.svd(x, full_matrices=False)[2][0]
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(x, axis=-1, keepdims=True)
+    return x / np.where(n > 0, n, 1.0)
+
+
+def central_factor(sigmas: list[np.ndarray]) -> CentralFactor:
+    """The central rank-1 resolution on the sphere (see the module docstring).
+
+    sigmas: per direction j the circles' Σ (n, 6), any scale, rows in a common circle order.
+    """
+    S = np.array([_unit(np.asarray(x, float)) for x in sigmas])               # (J, n, 6)
+    m_hat = np.array([_principal(x[:, :4]) for x in S])                        # (J, 4)
+    b_hat = np.array([_principal(x[:, 4:]) for x in S])                        # (J, 2)
+    lines = _unit(np.stack([np.einsum("jnk,jk->jn", S[:, :, :4], m_hat),
+                            np.einsum("jnk,jk->jn", S[:, :, 4:], b_hat)], -1))   # (J, n, 2): (ρ, w)
+    rho, w = lines[..., 0], lines[..., 1]
+    a, b = rho * w[:1], w * rho[:1]                   # ρ_ij w_i1 = γ_j w_ij ρ_i1
+    gamma = np.einsum("jn,jn->j", a, b) / np.maximum(np.einsum("jn,jn->j", b, b), 1e-300)
+    if np.any(~np.isfinite(gamma) | (np.abs(gamma) < 1e-12)):
+        raise SelfCalibrationError("the circles' cones cannot be brought to one scale: every "
+                                   "circle lies on the axis (θ = 0) in some direction")
+    g = _unit(np.stack([rho / gamma[:, None], w], -1))                        # first direction's gauge
+    psi = 0.5 * np.arctan2(np.sum(2 * g[..., 0] * g[..., 1], 0), np.sum(g[..., 1] ** 2 - g[..., 0] ** 2, 0))
+    psi = np.mod(psi, np.pi)
+    sp, cp = np.sin(psi), np.cos(psi)
+    sigma_hat = np.concatenate([(gamma[:, None] * sp)[..., None] * m_hat[:, None, :],
+                                np.broadcast_to(cp[None, :, None], rho.shape + (1,)) * b_hat[:, None, :]],
+                               axis=-1)
+    model = np.stack([gamma[:, None] * sp, np.broadcast_to(cp, rho.shape)], -1)   # (J, n, 2)
+    lam = np.einsum("jnk,jnk->jn", lines, model) / np.einsum("jnk,jnk->jn", model, model)
+    with np.errstate(divide="ignore"):
+        mu = 1.0 / (lam * gamma[:, None])                                      # k_ij μ_ij ≈ sin θ_i m̂_j
+    mu[~np.isfinite(mu)] = 0.0
+    K = np.hstack(list(mu[..., None] * S[:, :, :4]))
+    if np.sum(np.sign(np.diff(psi))) < 0:                                      # increasing outwards
+        psi = np.pi - psi
+    t = np.abs(np.tan(psi))
+    return CentralFactor(np.arctan2(np.sin(psi), np.cos(psi) * np.median(t)), K, sigma_hat)
 
 
 def left_basis(K: np.ndarray) -> np.ndarray:

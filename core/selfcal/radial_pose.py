@@ -1,29 +1,36 @@
 """The plane-induced homography of a central radially symmetric camera (docs/algorithms.md §9.4).
 
-Once a central profile r(r̆) is known (up to its scale), a match's two pixels have
-ray directions ``e = (r cos θ, r sin θ, -1)`` from the centre (0, 0, 1) of the thesis
-frame, and the plane induces ``e1 ~ H e2``. This is eq. 10.2 *and* the second minor
-(eq. 10.4) of the collinearity matrix at once; it scores candidate distortion centres
-and gives each view pair's motion for the non-central refinement::
+Once a central profile θ(r̆) is known (up to its gauge), a match's two pixels have unit
+ray directions e on the sphere (:func:`unit_rays`, any angle from the axis, 90° and
+beyond included), and the plane induces ``e_other ∝ H e_ref`` with a *positive* factor
+for the oriented rays: a plane point X_ref = λ e_ref (λ > 0) is X_other = (R + t nᵀ) X_ref
+— the ray–plane intersection and the motion in one linear map, no tan θ and no image
+plane. This is eq. 10.2 *and* the second minor (eq. 10.4) of the collinearity matrix at
+once; it gives a diagnostic of candidate centres, the joint refinement's model, and
+each view pair's motion for the non-central refinement::
 
-    H = fit_homography(e_ref, e_other)                 # (3, 3), DLT on unit rays
-    err = transfer_px(H, pol, profile_fn, px_per_unit) # (N,) px, NaN outside the profile
-    motions = motions_from_homography(H, distance)     # [(R, t, plane)] thesis frames
+    e = unit_rays(theta, phi)                          # (N, 3), z along the axis
+    H = oriented_homography(e_ref, e_other)            # (3, 3), DLT, sign: e_other · H e_ref > 0
+    rad, tan = sphere_transfer(e_ref @ H.T, theta2, phi2, radius2, dtheta2)   # (N,) px each
+    motions = motions_from_homography(H, distance)     # thesis frames, (r cos, r sin, -1) rays
 """
 from __future__ import annotations
-
-from typing import Callable
 
 import cv2
 import numpy as np
 
-from .radial_circles import Polar
 
-ProfileFn = Callable[[np.ndarray], np.ndarray]
+
+def unit_rays(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """(N, 3) unit directions (sin θ cos φ, sin θ sin φ, cos θ): ray angle θ from the axis
+    z, azimuth φ (rad)."""
+    st = np.sin(theta)
+    return np.column_stack([st * np.cos(phi), st * np.sin(phi), np.cos(theta)])
 
 
 def ray_directions(r: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """(N, 3) directions ``(r cos θ, r sin θ, -1)`` of central cones (d = 1)."""
+    """(N, 3) directions ``(r cos θ, r sin θ, -1)`` of central cones (d = 1) in the thesis
+    frame (rays below 90°; the non-central starts)."""
     return np.column_stack([r * np.cos(theta), r * np.sin(theta), -np.ones_like(r)])
 
 
@@ -37,15 +44,32 @@ def fit_homography(e_ref: np.ndarray, e_other: np.ndarray) -> np.ndarray:
     return np.linalg.svd(rows, full_matrices=False)[2][-1].reshape(3, 3)
 
 
-def transfer_px(H: np.ndarray, pol: Polar, profile: ProfileFn, px_per_unit: float) -> np.ndarray:
-    """Distances (N,) between each other-image point and the transfer of its reference
-    point by H, on the undistorted plane z = 0 of the thesis frame (points r (cos θ,
-    sin θ)), converted to px by ``px_per_unit``; NaN outside the profile's radii."""
-    e = ray_directions(profile(pol.r_ref), pol.beta) @ H.T
-    with np.errstate(invalid="ignore", divide="ignore"):
-        x, y = -e[:, 0] / e[:, 2], -e[:, 1] / e[:, 2]
-    r1 = profile(pol.r_other)
-    return px_per_unit * np.hypot(x - r1 * np.cos(pol.alpha), y - r1 * np.sin(pol.alpha))
+def oriented_homography(e_ref: np.ndarray, e_other: np.ndarray) -> np.ndarray:
+    """:func:`fit_homography` signed so that most ``H e_ref`` point along ``e_other``."""
+    H = fit_homography(e_ref, e_other)
+    return H if np.mean(np.einsum("ij,ij->i", e_ref @ H.T, e_other) > 0) >= 0.5 else -H
+
+
+def sphere_transfer(h: np.ndarray, theta2, phi2, radius2, dtheta2) -> tuple[np.ndarray, np.ndarray]:
+    """Transfer errors of matches in the other image, px to first order: the transferred
+    directions h (N, 3) (``H e_ref``, any length) against the other pixel's ray (angle θ2, azimuth φ2, at image
+    radius r̆2 px where the profile's slope is dθ/dr̆ = dtheta2 rad/px), split into the
+    radial error (the angle along the meridian over dθ/dr̆) and the tangential one (the
+    azimuth error times r̆2). (N,) each; NaN where the transfer points more than 90° away.
+    """
+    h = h / np.linalg.norm(h, axis=1, keepdims=True)
+    st, ct, sp, cp = np.sin(theta2), np.cos(theta2), np.sin(phi2), np.cos(phi2)
+    front = h[:, 0] * st * cp + h[:, 1] * st * sp + h[:, 2] * ct
+    merid = h[:, 0] * ct * cp + h[:, 1] * ct * sp - h[:, 2] * st          # ≈ Δθ
+    across = -h[:, 0] * sp + h[:, 1] * cp                                 # ≈ sin θ2 Δφ
+    with np.errstate(divide="ignore", invalid="ignore"):
+        radial = merid / dtheta2
+        scale = np.where(np.abs(st) > 1e-6, radius2 / np.abs(st), 1.0 / dtheta2)
+        tangential = across * scale
+    bad = ~(front > 0)
+    radial[bad] = np.nan
+    tangential[bad] = np.nan
+    return radial, tangential
 
 
 def motions_from_homography(H: np.ndarray, distance: float) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:

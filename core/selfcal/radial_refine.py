@@ -10,23 +10,28 @@ radii, one per circle, are noisy. The refinement fits jointly, on the matches of
 view pair:
 
 * the distortion centre c (2,) px;
-* the ray angles θ (cone radius r = tan θ, d = 1) at ``N_KNOTS`` image radii evenly
-  spaced up to the outermost circle or further (``radius_px``; a smooth profile needs
-  no knot per circle, and the angle, unlike tan θ, stays smooth up to 90°),
-  increasing at the knots by construction —
+* the ray angles θ (rad from the axis, any direction on the sphere: 90° and beyond
+  included) at ``N_KNOTS`` image radii evenly spaced up to the outermost circle or
+  further (``radius_px``; a smooth profile needs no knot per circle, and the angle,
+  unlike tan θ, stays smooth through 90°), increasing at the knots by construction —
   log-slopes δ_k with θ_k = θ_{k-1} + e^{δ_k} (r̆_k - r̆_{k-1}), θ_0 = 0 at r̆ = 0 —
   interpolated by a cubic spline (θ'' = 0 at the centre, θ being odd in r̆);
-* one plane homography per view pair, H (3, 3): rays of the first view → rays of the
-  second (``e2 ~ H e1``, ray directions of :func:`~.radial_pose.ray_directions`).
+* one plane homography per view pair, H (3, 3): oriented unit rays of the first view →
+  those of the second (``e2 ∝ H e1``, a positive factor: the ray–plane intersection and
+  the motion, :mod:`.radial_pose`; rays of :func:`~.radial_pose.unit_rays`).
 
-The residual of a match is its transfer error in the second image, px, to first order:
-on the undistorted plane, the radial error divided by the profile's slope r'(r̆₂) and
-the tangential error times r̆₂ / r₂. It is invariant to the profile's free scale (the
-"focal length", §9.3 step 5), which a weak prior on mean(δ) fixes; soft-L1 loss.
+The residual of a match is its transfer error in the second image, px, to first order
+(:func:`~.radial_pose.sphere_transfer`): the angle between ``H e1`` and e2 along the
+meridian divided by the profile's slope θ'(r̆₂), and across it as an azimuth error times
+r̆₂. It is invariant to the profile's free gauge (tan θ ↦ s tan θ, the "focal length"
+of §9.3 step 5, absorbed by H), which a weak prior on mean(δ) fixes; a weaker one on the
+differences of δ keeps knots without matches (a catadioptric image's centre) defined;
+soft-L1 loss.
 
-Starts (the refinement is local): the factorisation's radii made monotone by a weighted
-odd cubic r = a r̆ + b r̆³, and equidistant profiles θ = θ_max r̆ / r̆_n over a range
-of fields of view; each is refined briefly on a subsample, the best on all.
+Starts (the refinement is local): the factorisation's angles made monotone by a weighted
+odd cubic θ = a r̆ + b r̆³, and equidistant profiles θ = θ_max r̆ / r̆_n over a range
+of fields of view (up to catadioptric ones, beyond 90°); each is refined briefly on a
+subsample, the best on all.
 
 Synopsis::
 
@@ -42,11 +47,12 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import least_squares
 
 from .errors import SelfCalibrationError
-from .radial_pose import fit_homography, ray_directions
+from .radial_pose import oriented_homography, sphere_transfer, unit_rays
 from .radial_profile import Profile
 
 #: Fields of view (deg, half-angle at the outermost circle) of the equidistant starts.
-EQUIDISTANT_STARTS_DEG = (20.0, 45.0, 70.0, 85.0)
+EQUIDISTANT_STARTS_DEG = (20.0, 45.0, 70.0, 85.0, 115.0, 150.0)
+SMOOTH_WEIGHT = 0.01        # of the δ-difference prior, relative to the mean(δ) prior
 N_KNOTS = 16
 MAX_MATCHES = 2000          # per view pair and direction in the final fit …
 MAX_TOTAL = 40000           # … and over all of them
@@ -58,7 +64,7 @@ BEHIND_PX = 1e3             # residual of a match whose transferred ray points a
 @dataclass(frozen=True)
 class RefinedCentral:
     """centre (2,) px; profile: central, cone radii at the factorisation's circle radii
-    up to the free scale; homographies (P, 3, 3) first → second view;
+    up to the free gauge; homographies (P, 3, 3) first → second view (unit rays);
     rms_px: RMS transfer error in the second image of the matches within 3 × the loss
     scale; inlier_fraction: their share; n_matches: matches used; start: which start won."""
 
@@ -135,20 +141,14 @@ def _residuals(x, m: _Matches, knots, n_pairs, aspect, delta_ref, prior_w, fixed
     f = _angles(knots, delta)
     r1, t1, r2, t2 = m.polar(c, aspect)
     th2 = f(r2)
-    rho1, rho2 = np.tan(f(r1)), np.tan(th2)
-    slope2 = f(r2, 1) / np.cos(th2) ** 2                             # d tan θ / d r̆
-    h = np.einsum("nij,nj->ni", H[m.pair], ray_directions(rho1, t1))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = -h[:, :2] / h[:, 2:3]
-        c2, s2 = np.cos(t2), np.sin(t2)
-        du, dv = u[:, 0] - rho2 * c2, u[:, 1] - rho2 * s2
-        radial = (du * c2 + dv * s2) / slope2
-        tangential = (-du * s2 + dv * c2) * np.where(rho2 > 0, r2 / rho2, 1.0 / slope2)
-    bad = ~(h[:, 2] < 0) | ~np.isfinite(radial) | ~np.isfinite(tangential)
+    h = np.einsum("nij,nj->ni", H[m.pair], unit_rays(f(r1), t1))
+    radial, tangential = sphere_transfer(h, th2, t2, r2, f(r2, 1))
+    bad = ~np.isfinite(radial) | ~np.isfinite(tangential)
     radial[bad] = BEHIND_PX
     tangential[bad] = BEHIND_PX
     norms = np.linalg.norm(H.reshape(n_pairs, 9), axis=1) - 1.0   # each H's scale is free
-    return np.concatenate([radial, tangential, [prior_w * (delta.mean() - delta_ref)], norms])
+    return np.concatenate([radial, tangential, [prior_w * (delta.mean() - delta_ref)],
+                           SMOOTH_WEIGHT * prior_w * np.diff(delta), norms])
 
 
 def _jacobian(x, m: _Matches, knots, n_pairs, aspect, delta_ref, prior_w, fixed=None) -> np.ndarray:
@@ -163,7 +163,7 @@ def _jacobian(x, m: _Matches, knots, n_pairs, aspect, delta_ref, prior_w, fixed=
         xp = x.copy()
         xp[j] += h[j]
         J[:, j] = (_residuals(xp, *args) - f0) / h[j]
-    row_pair = np.concatenate([m.pair, m.pair, [-1], np.arange(n_pairs)])  # -1: the prior
+    row_pair = np.concatenate([m.pair, m.pair, np.full(len(knots), -1), np.arange(n_pairs)])  # -1: priors
     rows = np.flatnonzero(row_pair >= 0)
     J[:, head:] = 0.0
     for j in range(9):
@@ -196,10 +196,7 @@ def _start_homographies(m: _Matches, c, knots, delta, n_pairs, aspect) -> np.nda
             return None
         r1, t1 = _polar(m.first[sel], c, aspect)
         r2, t2 = _polar(m.second[sel], c, aspect)
-        e1 = ray_directions(np.tan(f(r1)), t1)
-        H = fit_homography(e1, ray_directions(np.tan(f(r2)), t2))
-        e = e1 @ H.T
-        out.append(H if np.mean(e[:, 2] < 0) >= 0.5 else -H)     # rays keep pointing forward
+        out.append(oriented_homography(unit_rays(f(r1), t1), unit_rays(f(r2), t2)))
     return np.array(out)
 
 
@@ -209,10 +206,8 @@ def _starts(fit_profile: Profile, knots: np.ndarray, weights: np.ndarray) -> lis
     seg = np.diff(np.concatenate([[0.0], knots]))
     out = []
     A = np.column_stack([R, R ** 3]) * np.sqrt(weights)[:, None]
-    a, b = np.linalg.lstsq(A, fit_profile.r * np.sqrt(weights), rcond=None)[0]
-    if a < 0:
-        a, b = -a, -b
-    inc = np.diff(np.concatenate([[0.0], np.arctan(a * knots + b * knots ** 3)]))
+    a, b = np.linalg.lstsq(A, fit_profile.theta * np.sqrt(weights), rcond=None)[0]
+    inc = np.diff(np.concatenate([[0.0], a * knots + b * knots ** 3]))
     if np.all(inc > 0):
         out.append(("factorisation (odd cubic)", np.log(inc / seg)))
     for deg in EQUIDISTANT_STARTS_DEG:
@@ -266,6 +261,5 @@ def _result(x, m: _Matches, knots, radii, n_pairs, aspect, start: str) -> Refine
     e = np.hypot(res[:len(m.pair)], res[len(m.pair):])
     inl = e < 3 * LOSS_SCALE_PX
     rms = float(np.sqrt(np.mean(e[inl] ** 2))) if inl.any() else float("nan")
-    r = np.tan(_angles(knots, delta)(radii))
-    return RefinedCentral(c.copy(), Profile.central(radii, r), H.copy(), rms, float(inl.mean()),
-                          len(m.pair), start)
+    return RefinedCentral(c.copy(), Profile.from_angles(radii, _angles(knots, delta)(radii)), H.copy(), rms,
+                          float(inl.mean()), len(m.pair), start)
