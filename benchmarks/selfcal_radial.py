@@ -45,11 +45,13 @@ import numpy as np
 from core.errors import RaycalError
 from scipy.optimize import minimize_scalar
 
-from core.selfcal import Profile, RadialOptions, ViewPair, boundary_centre, calibrate_at, rays_of_pixels, \
+from core.selfcal import RadialOptions, ViewPair, boundary_centre, calibrate_at, rays_of_pixels, \
     self_calibrate_radial
 from core.selfcal.radial_centre import refined
 from core.selfcal.radial_matching import densify_sparse
-from core.sim.plane_views import circle_matches, dense_matches, plane_views, radial_camera, true_cones
+from core.selfcal.radial_profile import gauge
+from core.sim.plane_views import circle_matches, dense_matches, plane_views, radial_camera, true_angles, \
+    true_cones
 
 SIZE = (1024, 768)
 DATA = str(Path(__file__).resolve().parents[2] / "shared" / "data")
@@ -58,11 +60,19 @@ REAL_SETS = (("ros_fisheye_mono_8x6", "chessboard:8x6:1", "fisheye", "image"),
              ("ocamcalib_mei_catadioptric", "chessboard:8x6:1", "unified", "boundary"))
 
 
-def angle_errors_deg(radii_px, r_est, r_true) -> np.ndarray:
-    """Ray-angle differences (deg) after the best scale s on tan θ = r (central profiles)."""
-    ok = np.isfinite(r_true) & np.isfinite(r_est)
-    s = (r_est[ok] @ r_true[ok]) / (r_est[ok] @ r_est[ok])
-    return np.degrees(np.arctan(s * r_est[ok]) - np.arctan(r_true[ok]))
+def fit_gauge(theta_est, theta_true) -> float:
+    """The central gauge s (tan θ ↦ s tan θ) that best fits the angles (rad) in least squares."""
+    ok = np.isfinite(theta_true) & np.isfinite(theta_est)
+    res = minimize_scalar(lambda ls: float(np.mean((gauge(theta_est[ok], np.exp(ls)) - theta_true[ok]) ** 2)),
+                          bounds=(-8.0, 8.0), method="bounded", options={"xatol": 1e-10})
+    return float(np.exp(res.x))
+
+
+def angle_errors_deg(theta_est, theta_true) -> np.ndarray:
+    """Ray-angle differences (deg) of central profiles (angles rad, every direction on
+    the sphere) after the best gauge tan θ ↦ s tan θ (the free scale)."""
+    ok = np.isfinite(theta_true) & np.isfinite(theta_est)
+    return np.degrees(gauge(theta_est[ok], fit_gauge(theta_est, theta_true)) - theta_true[ok])
 
 
 def dense_pair(views, noise=0.0, seed=0, step=5.0):
@@ -90,8 +100,7 @@ def centre_sensitivity() -> dict:
     for off in (0, 2, 5, 10, 15, 25, 35, 50):
         c = fr.centre + off * np.array([0.8, 0.6])
         fit = calibrate_at([pair], c, RadialOptions(kind="central", ring_width=2.0))
-        r_true, _ = true_cones(cam, fr, fit.profile.radii_px)
-        e = angle_errors_deg(fit.profile.radii_px, fit.profile.r, r_true)
+        e = angle_errors_deg(fit.profile.theta, true_angles(cam, fr, fit.profile.radii_px))
         s = fit.singular_values
         rms, mx = float(np.sqrt(np.mean(e ** 2))), float(np.abs(e).max())
         curve[off] = (rms, mx)
@@ -106,8 +115,7 @@ def _central_row(kind, noise, views, cam, fr):
     pair = dense_pair(views, noise)
     res = self_calibrate_radial([pair], SIZE, RadialOptions(kind="central"), steps=(4.0, 2.0, 1.0))
     fit = res.fit
-    r_true, _ = true_cones(cam, fr, fit.profile.radii_px)
-    e = angle_errors_deg(fit.profile.radii_px, fit.profile.r, r_true)
+    e = angle_errors_deg(fit.profile.theta, true_angles(cam, fr, fit.profile.radii_px))
     err = f"ray angle RMS {np.sqrt(np.mean(e ** 2)):.3f}°, max {np.abs(e).max():.3f}°"
     return fit, len(pair.first) + len(pair.back_first), err, None
 
@@ -270,8 +278,7 @@ def _pixel_angles(fit, grid_model, size, step: float = 16.0) -> np.ndarray:
     _, dg = grid_model.unproject(px)
 
     def angles(log_s):
-        prof = Profile.central(fit.profile.radii_px, fit.profile.r * np.exp(log_s))
-        _, ds = rays_of_pixels(prof, fit.centre, px)
+        _, ds = rays_of_pixels(fit.profile.rescaled(np.exp(log_s)), fit.centre, px)
         cos = np.clip(np.einsum("ij,ij->i", ds, dg), -1.0, 1.0)
         a = np.degrees(np.arccos(cos))
         return a[np.isfinite(a)]
@@ -287,8 +294,8 @@ def _report_real(label, fit, grid, model, pairs, c_grid, size) -> None:
     px = fit.centre + np.stack([np.outer(rad, np.cos(th)), np.outer(rad, np.sin(th))], -1).reshape(-1, 2)
     _, d = grid.model.unproject(px)
     ang_grid = np.degrees(np.arccos(np.clip(d[:, 2], -1, 1))).reshape(len(rad), len(th))
-    tan_grid = np.tan(np.radians(np.nanmean(ang_grid, axis=1)))
-    e = angle_errors_deg(rad, fit.profile.r, tan_grid)
+    th_grid = np.radians(np.nanmean(ang_grid, axis=1))
+    e = angle_errors_deg(fit.profile.theta, th_grid)
     spread = np.nanstd(ang_grid, axis=1)
     print(f"#### {label}\n")
     print("| figure | value |")
@@ -312,10 +319,9 @@ def _report_real(label, fit, grid, model, pairs, c_grid, size) -> None:
     print()
     print("| r̆ (px) | grid angle (deg) | self-cal angle (deg) | difference (deg) |")
     print("|---|---|---|---|")
-    s = (fit.profile.r @ tan_grid) / (fit.profile.r @ fit.profile.r)
+    th_self = gauge(fit.profile.theta, fit_gauge(fit.profile.theta, th_grid))
     for k in np.linspace(0, len(rad) - 1, 8).astype(int):
-        a_g = np.degrees(np.arctan(tan_grid[k]))
-        a_s = np.degrees(np.arctan(s * fit.profile.r[k]))
+        a_g, a_s = np.degrees(th_grid[k]), np.degrees(th_self[k])
         print(f"| {rad[k]:.0f} | {a_g:.2f} | {a_s:.2f} | {a_s - a_g:+.3f} |")
     print()
 

@@ -59,6 +59,7 @@ MAX_TOTAL = 40000           # … and over all of them
 START_MATCHES = 300         # per view pair and direction in the brief start fits
 LOSS_SCALE_PX = 1.0         # soft-L1 scale
 BEHIND_PX = 1e3             # residual of a match whose transferred ray points away
+MAX_LOG_SLOPE = 5.0         # log(rad/px): θ' is capped at e^5 inside a trial step
 
 
 @dataclass(frozen=True)
@@ -125,7 +126,8 @@ def _polar(px: np.ndarray, centre: np.ndarray, aspect: float) -> tuple[np.ndarra
 def _angles(knots: np.ndarray, delta: np.ndarray) -> CubicSpline:
     """θ(r̆) rad: the cubic spline through (0, 0) and the knots, θ'' = 0 at the centre
     (θ is odd in r̆)."""
-    th = np.concatenate([[0.0], np.cumsum(np.exp(delta) * np.diff(np.concatenate([[0.0], knots])))])
+    slopes = np.exp(np.minimum(delta, MAX_LOG_SLOPE))              # a wild trial step stays finite
+    th = np.concatenate([[0.0], np.cumsum(slopes * np.diff(np.concatenate([[0.0], knots])))])
     return CubicSpline(np.concatenate([[0.0], knots]), th, bc_type=((2, 0.0), "not-a-knot"))
 
 

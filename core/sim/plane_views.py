@@ -8,6 +8,7 @@ Synopsis::
     ref, other = circle_matches(views, 1, radii, n_per_circle=40)   # exact circles in view 0
     ref, other = dense_matches(views, 1, step=8)                    # a pixel grid in view 0
     r, d = true_cones(cam, frame, radii)                            # (M,), (M,) thesis frame
+    theta = true_angles(cam, frame, radii)                          # (M,) rad from the axis, central
     img = render_plane(views, 0)                                    # (H, W) uint8
     cam, frame, views, pairs = circle_scene("sphere")               # ready-made ViewPairs
 
@@ -17,7 +18,11 @@ Cameras (:data:`RADIAL_TYPES`), all symmetric about their distortion centre:
 * ``pinhole``: Brown k1 = -0.2, k2 = 0.03 (no tangential terms), fx = fy, central;
 * ``sphere``: a spherical mirror (radius 1) seen by a pinhole 3 units away on its axis:
   every reflected ray meets the axis, at a vertex that moves with the image radius
-  (non-central in the sense of §9: a different cone vertex per distortion circle).
+  (non-central in the sense of §9: a different cone vertex per distortion circle);
+* ``parabolic``, ``hyperbolic``: central catadioptric cameras (the unified model, ξ = 1
+  and ξ = 0.8, no distortion) whose rays reach 125° from the axis at 0.48 h px from the
+  centre and beyond it further (146° in a 1024×768 image's corners for ``parabolic``):
+  view their plane with ``plane_views(..., aim_deg=110)``, beside the mirror.
 
 Thesis frame of a camera (:class:`ThesisFrame`): ``X_thesis = G (X_model - P0)`` with G
 orthogonal (a reflection is allowed: lines are unoriented), z along the symmetry axis,
@@ -32,12 +37,14 @@ from functools import lru_cache
 
 import numpy as np
 
-from ..models import FisheyeModel, PinholeModel
+from ..models import FisheyeModel, PinholeModel, UnifiedModel
 from ..models.base import CameraModel
 from ..selfcal import ViewPair
 from .cameras import MirrorCamera, look_at, rotation_about
 
-RADIAL_TYPES = ("fisheye", "pinhole", "sphere")
+RADIAL_TYPES = ("fisheye", "pinhole", "sphere", "parabolic", "hyperbolic")
+#: ξ of the central catadioptric types (the unified model)
+CATADIOPTRIC_XI = {"parabolic": 1.0, "hyperbolic": 0.8}
 MOTIONS = ("general", "lateral-translation", "axial-translation")
 
 
@@ -91,6 +98,11 @@ def radial_camera(type: str, image_size=(1024, 768), centre_offset=(0.0, 0.0)) -
         f = 0.5 * w / math.tan(math.radians(40.0))
         cam = PinholeModel(fx=f, fy=f, cx=cx, cy=cy, k1=-0.2, k2=0.03, image_size=(w, h))
         return cam, ThesisFrame(flip, np.array([0.0, 0.0, 1.0]), np.array([cx, cy]))
+    if type in CATADIOPTRIC_XI:
+        xi, th = CATADIOPTRIC_XI[type], math.radians(125.0)
+        f = 0.48 * h * (math.cos(th) + xi) / math.sin(th)
+        cam = UnifiedModel(xi=xi, fx=f, fy=f, cx=cx, cy=cy, image_size=(w, h))
+        return cam, ThesisFrame(flip, np.array([0.0, 0.0, 1.0]), np.array([cx, cy]))
     if type == "sphere":
         C = np.array([0.0, 0.0, -3.0])
         Rc = look_at(C, np.zeros(3), up=(0.0, -1.0, 0.0))
@@ -109,19 +121,25 @@ def _axis_pose(camera: CameraModel, frame: ThesisFrame) -> tuple[np.ndarray, np.
 
 
 def plane_views(camera: CameraModel, frame: ThesisFrame, n_views: int = 3, seed: int = 0,
-                motion: str = "general", distance: float = 6.0, tilt_deg: float = 30.0) -> PlaneViews:
+                motion: str = "general", distance: float = 6.0, tilt_deg: float = 30.0,
+                aim_deg: float = 0.0) -> PlaneViews:
     """Poses of ``n_views`` views of the plane Z = 0.
 
     motion: ``general`` (each view tilted by up to ``tilt_deg`` about random axes and
     displaced), ``lateral-translation`` (camera axis along the plane normal, translated
     within a plane parallel to it: the fronto-parallel pure translation) or
     ``axial-translation`` (fronto-parallel, translated along the axis only).
-    distance: plane distance along the axis, model units.
+    distance: plane distance along the axis, model units; aim_deg: angle between the
+    symmetry axis and the direction of the plane (its normal at the first view, before
+    the tilts): 0 faces the plane, beyond 90° puts it beside and behind the camera, as a
+    catadioptric camera sees a target around its mirror.
     """
     if motion not in MOTIONS:
         raise ValueError(f"motion must be one of {', '.join(MOTIONS)}, got {motion!r}")
     rng = np.random.default_rng(seed)
     o, a = _axis_pose(camera, frame)
+    side = np.cross(a, [0.0, 1.0, 0.0]) if abs(a[1]) < 0.9 else np.cross(a, [1.0, 0.0, 0.0])
+    a = rotation_about(side / np.linalg.norm(side), math.radians(aim_deg)) @ a
     Rs, ts = [], []
     for j in range(n_views):
         if motion == "general":
@@ -203,6 +221,14 @@ def true_cones(camera: CameraModel, frame: ThesisFrame, radii) -> tuple[np.ndarr
         vertex = o[:, 2] - o[:, 0] * d[:, 2] / d[:, 0]
         r = o[:, 0] - o[:, 2] * d[:, 0] / d[:, 2]
     return r, vertex
+
+
+def true_angles(camera: CameraModel, frame: ThesisFrame, radii) -> np.ndarray:
+    """Ground-truth ray angles θ (M,) rad from the symmetry axis for distortion circles
+    ``radii`` (px) of a central camera (0 … π: rays beyond 90° included)."""
+    radii = np.asarray(radii, float)
+    _, d = camera.unproject(frame.centre + np.column_stack([radii, np.zeros_like(radii)]))
+    return np.arccos(np.clip(d @ _axis_pose(camera, frame)[1], -1.0, 1.0))
 
 
 def _texture(seed: int, size: int = 512) -> np.ndarray:

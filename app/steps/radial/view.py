@@ -2,8 +2,9 @@
 
 Left: the reference image with the distortion circles, each circle's matches (RANSAC
 inliers green, outliers red) and the distortion centre (drag it to re-calibrate there).
-Right: the centre-search heat map, K's singular values (rank verdict) and the radius
-profile r(r̆) (and d(r̆) when non-central).
+Right: the centre-search heat map, K's singular values (rank verdict) and the profile:
+central, the ray angle θ(r̆) from the axis in degrees (any angle, beyond 90° included,
+up to the central gauge); non-central, the cone radius r(r̆) and vertex d(r̆).
 """
 from __future__ import annotations
 
@@ -75,7 +76,7 @@ class RadialPage(StepPage):
         self.spectrum = SpectrumPlot()
         self.spectrum.setTitle("singular values of K", color="#c8ccd4", size="10pt")
         self.verdict = QLabel()
-        self.profile = _plot("radius profile", "r (cone radius)", "r̆ (image radius, px)")
+        self.profile = _plot("ray profile", "θ (ray angle from the axis, deg)", "r̆ (image radius, px)")
         self.profile.addLegend()
         grid.addWidget(self.canvas, 0, 0, 3, 1)
         grid.addWidget(self.heat, 0, 1)
@@ -165,9 +166,14 @@ class RadialPage(StepPage):
         self.verdict.setText(p.rank_verdict())
         self.profile.clear()
         prof = fit.profile
-        self.profile.plot(prof.radii_px, prof.r, pen=pg.mkPen((80, 170, 255), width=2), name="r(r̆)")
-        if prof.kind == "noncentral":
-            self.profile.plot(prof.radii_px, prof.d, pen=pg.mkPen((255, 150, 60), width=2), name="d(r̆)")
+        pen = pg.mkPen((80, 170, 255), width=2)
+        if prof.kind == "central":
+            self.profile.setLabel("left", "θ (ray angle from the axis, deg)")
+            self.profile.plot(prof.radii_px, np.degrees(prof.theta), pen=pen, name="θ(r̆)")
+            return
+        self.profile.setLabel("left", "r (cone radius), d (cone vertex)")
+        self.profile.plot(prof.radii_px, prof.r, pen=pen, name="r(r̆)")
+        self.profile.plot(prof.radii_px, prof.d, pen=pg.mkPen((255, 150, 60), width=2), name="d(r̆)")
 
     def badge(self) -> str:
         f = self.presenter.result
