@@ -55,9 +55,12 @@ from core.sim.plane_views import circle_matches, dense_matches, plane_views, rad
 
 SIZE = (1024, 768)
 DATA = str(Path(__file__).resolve().parents[2] / "shared" / "data")
-#: (data set, target, grid-calibration model): a fisheye and a catadioptric set
-REAL_SETS = (("ros_fisheye_mono_8x6", "chessboard:8x6:1", "fisheye", "image"),
-             ("ocamcalib_mei_catadioptric", "chessboard:8x6:1", "unified", "boundary"))
+#: (data set, target, grid-calibration model, search start, factorisation pairs): a fisheye
+#: set and catadioptric ones, whose rays reach beyond 90° from the axis (the boards sit
+#: around the mirror, so fewer boards share circles with the reference)
+REAL_SETS = (("ros_fisheye_mono_8x6", "chessboard:8x6:1", "fisheye", "image", 8),
+             ("ocamcalib_mei_catadioptric", "chessboard:8x6:1", "unified", "boundary", 3),
+             ("ocamcalib_kaidan_catadioptric", "chessboard:11x7:1", "unified", "boundary", 3))
 
 
 def fit_gauge(theta_est, theta_true) -> float:
@@ -330,18 +333,18 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--only-real", action="store_true")
-    ap.add_argument("--pairs", type=int, default=8, help="real check: image pairs with the reference")
+    ap.add_argument("--pairs", type=int, help="real check: image pairs with the reference (default: per set)")
     ap.add_argument("--set", action="append", help="real check: only this data set (repeatable)")
     args = ap.parse_args()
     if not args.only_real:
         curve = centre_sensitivity()
         thesis_side_by_side(curve, e10())
     if not args.skip_real:
-        for name, spec, model, start_at in REAL_SETS:
+        for name, spec, model, start_at, n_pairs in REAL_SETS:
             if args.set and name not in args.set:
                 continue
             try:
-                real_check(name, spec, model, n_pairs=args.pairs, start_at=start_at)
+                real_check(name, spec, model, n_pairs=args.pairs or n_pairs, start_at=start_at)
             except RaycalError as e:
                 print(f"### Real check: {name}\n\nFailed: {e}\n")
 

@@ -29,8 +29,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import SelfCalibrationError
-from .radial_circles import CircleFit, CircleOptions, Polar, bin_circles, circle_residuals, polar, \
-    solve_circle, stack_circles
+from .radial_circles import CircleFit, CircleOptions, Polar, bin_circles, check_tails, circle_residuals, \
+    polar, solve_circle, stack_circles
 from .radial_factor import Block, central_factor, central_radii, check_rank, left_basis, refine_noncentral
 from .radial_pose import fit_homography, motions_from_homography, oriented_homography, ray_directions, \
     sphere_transfer, unit_rays
@@ -202,13 +202,15 @@ def calibrate_at(pairs: list[ViewPair], centre, opts: RadialOptions = RadialOpti
             f"direction of every view pair (per direction: {counts}); need {need} — add matches, "
             "widen ring_width or lower min_matches")
     sigmas = [np.array([d.fits[r].sigma for r in common]) for d in dirs]
-    K_tail, sig_hat, rc = _tail_factor(sigmas, 1 if opts.kind == "central" else 2)
     radii_px = np.array([np.mean(np.concatenate([d.pol.r_ref[d.rings[r]] for d in dirs])) for r in common])
-    profile = Profile.central(radii_px, rc)
-    K = K_tail
     if opts.kind == "central":
+        for sg in sigmas:
+            check_tails(sg)
         cf = central_factor(sigmas)
         K, sig_hat, profile = cf.K, cf.sigma_hat, Profile.from_angles(radii_px, cf.theta)
+    else:
+        K, sig_hat, rc = _tail_factor(sigmas)
+        profile = Profile.central(radii_px, rc)
     s = np.linalg.svd(K, compute_uv=False)
     warnings = []
     w = check_rank(s, opts.kind, opts.rank_tol, opts.rank_gap)
@@ -229,10 +231,11 @@ def calibrate_at(pairs: list[ViewPair], centre, opts: RadialOptions = RadialOpti
     return RadialFit(centre, profile, K, s, tuple(dirs), float(score), rms, transfer, tuple(warnings))
 
 
-def _tail_factor(sigmas: list[np.ndarray], rank: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The thesis's resolution: every circle's Σ scaled to the common (b23, b13) (§9.3
-    step 2), K (n, 4 J), every Σ rebuilt from the rank-``rank`` K (J, n, 6), and the
-    central radii r (n,) (K's first left singular vector; tan θ, unbounded near 90°)."""
+def _tail_factor(sigmas: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The thesis's resolution (non-central): every circle's Σ scaled to the common
+    (b23, b13) (§9.3 step 2), K (n, 4 J), every Σ rebuilt from the rank-2 K (J, n, 6), and
+    the central radii r (n,) (K's first left singular vector; tan θ, the start of the
+    non-central refinement)."""
     blocks, tails = [], []
     for sg in sigmas:
         Kb, b, _ = stack_circles(list(sg))
@@ -240,7 +243,7 @@ def _tail_factor(sigmas: list[np.ndarray], rank: int) -> tuple[np.ndarray, np.nd
         tails.append(b)
     K = np.hstack(blocks)
     u, sv, vt = np.linalg.svd(K, full_matrices=False)
-    K_hat = (u[:, :rank] * sv[:rank]) @ vt[:rank]
+    K_hat = (u[:, :2] * sv[:2]) @ vt[:2]
     n = len(K)
     sig_hat = np.array([np.hstack([K_hat[:, 4 * j:4 * j + 4], np.tile(b, (n, 1))]) for j, b in enumerate(tails)])
     return K, sig_hat, central_radii(K)

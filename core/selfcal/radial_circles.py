@@ -142,6 +142,17 @@ def solve_circle(alpha, beta, r_other, opts: CircleOptions = CircleOptions()) ->
     return CircleFit(sigma, res <= opts.threshold_px, res, s)
 
 
+def check_tails(sigmas: np.ndarray) -> None:
+    """Raises SelfCalibrationError when (b23, b13) vanish on most circles: the motion keeps
+    the optical axis' image fixed (e.g. a pure translation along the axis); sigmas (n, 6)
+    unit Σ."""
+    if np.median(np.linalg.norm(np.asarray(sigmas, float)[:, 4:6], axis=1)) < 1e-6:
+        raise SelfCalibrationError(
+            "b13 = b23 = 0 on every circle: the motion maps the distortion centre onto "
+            "itself (e.g. a pure translation along the optical axis towards a "
+            "fronto-parallel plane); the circles' scales cannot be made common")
+
+
 def stack_circles(sigmas: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The common scale of §9.3 step 2 by least squares on both b23 and b13.
 
@@ -154,11 +165,7 @@ def stack_circles(sigmas: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.
     """
     S = np.array(sigmas, float)
     tails = S[:, 4:6]
-    if np.median(np.linalg.norm(tails, axis=1)) < 1e-6:
-        raise SelfCalibrationError(
-            "b13 = b23 = 0 on every circle: the motion maps the distortion centre onto "
-            "itself (e.g. a pure translation along the optical axis towards a "
-            "fronto-parallel plane); the circles' scales cannot be made common")
+    check_tails(S)
     _, _, vt = np.linalg.svd(tails)
     b = vt[0]
     if np.sum(tails @ b) < 0:

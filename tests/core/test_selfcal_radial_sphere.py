@@ -102,7 +102,7 @@ def test_model_rays_beyond_90_degrees():
     model = profile_model(Profile.from_angles(fit.profile.radii_px, truth), fit.centre, SIZE, step=6.0)
     rng = np.random.default_rng(3)
     ang = rng.uniform(-np.pi, np.pi, 300)
-    rad = rng.uniform(40, 380, 300)
+    rad = rng.uniform(fit.profile.radii_px[0], 380, 300)              # the calibrated circles
     px = fr.centre + np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
     _, d = model.unproject(px)
     _, d_true = cam.unproject(px)
