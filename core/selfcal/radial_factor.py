@@ -86,39 +86,64 @@ def _unit(x: np.ndarray) -> np.ndarray:
     return x / np.where(n > 0, n, 1.0)
 
 
-def central_factor(sigmas: list[np.ndarray]) -> CentralFactor:
-    """The central rank-1 resolution on the sphere (see the module docstring).
-
-    sigmas: per direction j the circles' Σ (n, 6), any scale, rows in a common circle order.
-    """
-    S = np.array([_unit(np.asarray(x, float)) for x in sigmas])               # (J, n, 6)
+def _closed_form(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The start of :func:`central_factor`: per direction its common (k) direction m̂_j and
+    (b) direction b̂_j, each circle's line (ρ_ij, w_ij) on them, brought to the first
+    direction's gauge by γ_j (least squares on ρ_ij w_i1 = γ_j w_ij ρ_i1) and averaged as
+    unoriented lines. Returns ψ (n,) rad, M (J, 4) = γ_j m̂_j and B (J, 2) = b̂_j."""
     m_hat = np.array([_principal(x[:, :4]) for x in S])                        # (J, 4)
     b_hat = np.array([_principal(x[:, 4:]) for x in S])                        # (J, 2)
     lines = _unit(np.stack([np.einsum("jnk,jk->jn", S[:, :, :4], m_hat),
                             np.einsum("jnk,jk->jn", S[:, :, 4:], b_hat)], -1))   # (J, n, 2): (ρ, w)
     rho, w = lines[..., 0], lines[..., 1]
-    a, b = rho * w[:1], w * rho[:1]                   # ρ_ij w_i1 = γ_j w_ij ρ_i1
+    a, b = rho * w[:1], w * rho[:1]
     gamma = np.einsum("jn,jn->j", a, b) / np.maximum(np.einsum("jn,jn->j", b, b), 1e-300)
     if np.any(~np.isfinite(gamma) | (np.abs(gamma) < 1e-12)):
         raise SelfCalibrationError("the circles' cones cannot be brought to one scale: every "
                                    "circle lies on the axis (θ = 0) in some direction")
-    g = _unit(np.stack([rho / gamma[:, None], w], -1))                        # first direction's gauge
+    g = _unit(np.stack([rho / gamma[:, None], w], -1))
     psi = 0.5 * np.arctan2(np.sum(2 * g[..., 0] * g[..., 1], 0), np.sum(g[..., 1] ** 2 - g[..., 0] ** 2, 0))
-    psi = np.mod(psi, np.pi)
-    sp, cp = np.sin(psi), np.cos(psi)
-    sigma_hat = np.concatenate([(gamma[:, None] * sp)[..., None] * m_hat[:, None, :],
-                                np.broadcast_to(cp[None, :, None], rho.shape + (1,)) * b_hat[:, None, :]],
-                               axis=-1)
-    model = np.stack([gamma[:, None] * sp, np.broadcast_to(cp, rho.shape)], -1)   # (J, n, 2)
-    lam = np.einsum("jnk,jnk->jn", lines, model) / np.einsum("jnk,jnk->jn", model, model)
-    with np.errstate(divide="ignore"):
-        mu = 1.0 / (lam * gamma[:, None])                                      # k_ij μ_ij ≈ sin θ_i m̂_j
-    mu[~np.isfinite(mu)] = 0.0
-    K = np.hstack(list(mu[..., None] * S[:, :, :4]))
+    return psi, gamma[:, None] * m_hat, b_hat
+
+
+def _scales(S: np.ndarray, pq: np.ndarray, M: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The model Σ̂_ij = (p_i M_j, q_i B_j) (J, n, 6) and each data Σ_ij's scale λ_ij (J, n)
+    on it (least squares)."""
+    model = np.concatenate([pq[None, :, :1] * M[:, None, :], pq[None, :, 1:] * B[:, None, :]], -1)
+    lam = np.einsum("jnk,jnk->jn", S, model) / np.maximum(np.einsum("jnk,jnk->jn", model, model), 1e-300)
+    return model, lam
+
+
+def central_factor(sigmas: list[np.ndarray], iterations: int = 20) -> CentralFactor:
+    """The central rank-1 resolution on the sphere (see the module docstring): the closed
+    form of :func:`_closed_form`, then ``iterations`` rounds of alternating least squares
+    on Σ_ij ≈ λ_ij (p_i M_j, q_i B_j) — per-match-set scales λ, per-circle lines (p, q),
+    per-direction M, B — the thesis's rank-1 fit of K without dividing by the tails.
+
+    sigmas: per direction j the circles' Σ (n, 6), any scale, rows in a common circle order.
+    """
+    S = np.array([_unit(np.asarray(x, float)) for x in sigmas])               # (J, n, 6)
+    psi, M, B = _closed_form(S)
+    pq = np.column_stack([np.sin(psi), np.cos(psi)])
+    for _ in range(iterations):
+        _, lam = _scales(S, pq, M, B)
+        p, q = pq[:, 0], pq[:, 1]
+        M = np.einsum("jn,n,jnk->jk", lam, p, S[:, :, :4]) / np.maximum(np.einsum("jn,n->j", lam ** 2, p ** 2),
+                                                                         1e-300)[:, None]
+        B = np.einsum("jn,n,jnk->jk", lam, q, S[:, :, 4:]) / np.maximum(np.einsum("jn,n->j", lam ** 2, q ** 2),
+                                                                         1e-300)[:, None]
+        p = np.einsum("jn,jnk,jk->n", lam, S[:, :, :4], M) / np.maximum(np.einsum("jn,j->n", lam ** 2, (M ** 2).sum(1)), 1e-300)
+        q = np.einsum("jn,jnk,jk->n", lam, S[:, :, 4:], B) / np.maximum(np.einsum("jn,j->n", lam ** 2, (B ** 2).sum(1)), 1e-300)
+        pq = _unit(np.column_stack([p, q]))
+    model, lam = _scales(S, pq, M, B)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        K = np.hstack(list(S[:, :, :4] / lam[..., None]))                     # ≈ p_i M_j: bounded rows
+    K[~np.isfinite(K)] = 0.0
+    psi = np.mod(np.arctan2(pq[:, 0], pq[:, 1]), np.pi)
     if np.sum(np.sign(np.diff(psi))) < 0:                                      # increasing outwards
         psi = np.pi - psi
     t = np.abs(np.tan(psi))
-    return CentralFactor(np.arctan2(np.sin(psi), np.cos(psi) * np.median(t)), K, sigma_hat)
+    return CentralFactor(np.arctan2(np.sin(psi), np.cos(psi) * np.median(t)), K, model)
 
 
 def left_basis(K: np.ndarray) -> np.ndarray:

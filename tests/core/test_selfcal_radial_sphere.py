@@ -69,7 +69,8 @@ def test_the_tail_division_is_unbounded_at_90_degrees():
     fit = calibrate_at(_circle_pairs(views), fr.centre, RadialOptions(kind="central"))
     r = np.tan(true_angles(cam, fr, fit.profile.radii_px))
     assert r.min() < 0 < r.max() and np.abs(r).max() > 20 * np.median(np.abs(r))
-    assert np.all(np.isfinite(fit.profile.theta)) and np.all(np.abs(fit.K) <= 1.0 + 1e-9)
+    rows = np.linalg.norm(fit.K, axis=1)                       # K of central_factor: no circle dominates
+    assert np.all(np.isfinite(fit.profile.theta)) and rows.max() < 5 * np.median(rows)
 
 
 def test_refinement_recovers_centre_and_profile_beyond_90_degrees():
