@@ -114,6 +114,18 @@ def _scales(S: np.ndarray, pq: np.ndarray, M: np.ndarray, B: np.ndarray) -> tupl
     return model, lam
 
 
+def _per_direction(lam: np.ndarray, c: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """V (J, k) minimising Σ_i |X_ij - λ_ij c_i V_j|² (lam (J, n), c (n,), X (J, n, k))."""
+    den = np.maximum(np.einsum("jn,n->j", lam ** 2, c ** 2), 1e-300)
+    return np.einsum("jn,n,jnk->jk", lam, c, X) / den[:, None]
+
+
+def _per_circle(lam: np.ndarray, X: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """c (n,) minimising Σ_j |X_ij - λ_ij c_i V_j|²."""
+    den = np.maximum(np.einsum("jn,j->n", lam ** 2, (V ** 2).sum(1)), 1e-300)
+    return np.einsum("jn,jnk,jk->n", lam, X, V) / den
+
+
 def central_factor(sigmas: list[np.ndarray], iterations: int = 20) -> CentralFactor:
     """The central rank-1 resolution on the sphere (see the module docstring): the closed
     form of :func:`_closed_form`, then ``iterations`` rounds of alternating least squares
@@ -125,16 +137,11 @@ def central_factor(sigmas: list[np.ndarray], iterations: int = 20) -> CentralFac
     S = np.array([_unit(np.asarray(x, float)) for x in sigmas])               # (J, n, 6)
     psi, M, B = _closed_form(S)
     pq = np.column_stack([np.sin(psi), np.cos(psi)])
+    k, tails = S[:, :, :4], S[:, :, 4:]
     for _ in range(iterations):
         _, lam = _scales(S, pq, M, B)
-        p, q = pq[:, 0], pq[:, 1]
-        M = np.einsum("jn,n,jnk->jk", lam, p, S[:, :, :4]) / np.maximum(np.einsum("jn,n->j", lam ** 2, p ** 2),
-                                                                         1e-300)[:, None]
-        B = np.einsum("jn,n,jnk->jk", lam, q, S[:, :, 4:]) / np.maximum(np.einsum("jn,n->j", lam ** 2, q ** 2),
-                                                                         1e-300)[:, None]
-        p = np.einsum("jn,jnk,jk->n", lam, S[:, :, :4], M) / np.maximum(np.einsum("jn,j->n", lam ** 2, (M ** 2).sum(1)), 1e-300)
-        q = np.einsum("jn,jnk,jk->n", lam, S[:, :, 4:], B) / np.maximum(np.einsum("jn,j->n", lam ** 2, (B ** 2).sum(1)), 1e-300)
-        pq = _unit(np.column_stack([p, q]))
+        M, B = _per_direction(lam, pq[:, 0], k), _per_direction(lam, pq[:, 1], tails)
+        pq = _unit(np.column_stack([_per_circle(lam, k, M), _per_circle(lam, tails, B)]))
     model, lam = _scales(S, pq, M, B)
     with np.errstate(divide="ignore", invalid="ignore"):
         K = np.hstack(list(S[:, :, :4] / lam[..., None]))                     # ≈ p_i M_j: bounded rows
