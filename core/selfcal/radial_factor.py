@@ -20,6 +20,17 @@ normalised eq. 10.2 residuals of all blocks over X and every pair's (R, t, plane
 started from the thesis's approximate fix (vertices coincide, radii as the central
 profile: X of rank one, opened by a small second-vector weight) with each pair's motion
 from the central plane homography (:mod:`.radial_pose`).
+
+Central resolution on the sphere (:func:`central_factor`). Dividing every circle's Σ by
+its tail (b23, b13) makes K's rows r_i = tan θ_i, infinite at 90° (the tail vanishes
+there) and of either sign beyond, where catadioptric cameras see. Instead each circle's
+line is kept as a homogeneous pair: a closed form (each direction's lines (ρ_ij, w_ij)
+on its common (k) and (b) directions, brought to the first direction's gauge by least
+squares and averaged as unoriented lines) starts alternating least squares on
+Σ_ij ≈ λ_ij (p_i M_j, q_i B_j) over all circles and directions (the thesis's rank-1 fit
+of K, with the per-circle scales λ free instead of divided out by the tails); θ_i ∈ [0, π)
+is the angle of the line (p_i, q_i), oriented to increase with the image radius. Every
+quantity stays bounded, and 90° is a circle like any other.
 """
 from __future__ import annotations
 
