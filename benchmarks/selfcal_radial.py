@@ -13,12 +13,15 @@ ch. 10): prints markdown tables.
    K for the central fisheye (with and without 0.1 px match noise) and the non-central
    spherical mirror; then the thesis's E10 figures side by side with ours.
 3. Real check, no target geometry used: chessboard corners of a fisheye set
-   (ros_fisheye_mono_8x6) and a catadioptric set (ocamcalib_mei_catadioptric) matched
+   (ros_fisheye_mono_8x6) and catadioptric sets (ocamcalib_mei_catadioptric, rays to
+   ≈ 101° from the axis; ocamcalib_kaidan_catadioptric, to ≈ 133°) matched
    between image pairs *by their ids only*, densified by piecewise-cubic interpolation
    (the thesis's sparse matches → interpolation), self-calibrated (the search starts at
    the image centre, or at the mirror rim's conic for the catadioptric set); compared
    with the grid calibration (OpenCV-style "fisheye", Mei's "unified") of the same
-   images: ray angles from the axis, in degrees, after the scale is fixed, circle by
+   images: ray angles from the axis (0…180°: the profile is angular, so rays at and
+   beyond 90° are compared like any other), in degrees, after the free scale (the gauge
+   tan θ ↦ s tan θ) is fitted, circle by
    circle (the grid model's angle averaged around each circle of the self-calibrated
    centre) and pixel by pixel (the angle between the two rays of each pixel inside the
    outermost circle: it also sees a misplaced centre). Three variants: the thesis's
