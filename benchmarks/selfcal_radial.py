@@ -32,6 +32,11 @@ ch. 10): prints markdown tables.
    are the reference (most corners) with the views whose board covers most of the
    reference board's radius range (a circle is used only where both have matches); the
    densification error is each corner predicted from the others by the interpolant.
+   Measured 2026-12-24, pixel by pixel RMS (factorisation / refined / centre held):
+   ros_fisheye_mono_8x6 8.1° / 1.15° / 0.19° (before the angular profile: 11.3° / 1.17°
+   / 0.20°); ocamcalib_mei_catadioptric 35° / 1.45° / 0.17° (before: refused, no
+   centre gave a calibration); ocamcalib_kaidan_catadioptric 27° / 34° / 0.82° (refined:
+   the outermost knot, past the matches, exceeds 180°).
 """
 from __future__ import annotations
 
