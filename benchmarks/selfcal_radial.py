@@ -13,12 +13,15 @@ ch. 10): prints markdown tables.
    K for the central fisheye (with and without 0.1 px match noise) and the non-central
    spherical mirror; then the thesis's E10 figures side by side with ours.
 3. Real check, no target geometry used: chessboard corners of a fisheye set
-   (ros_fisheye_mono_8x6) and a catadioptric set (ocamcalib_mei_catadioptric) matched
+   (ros_fisheye_mono_8x6) and catadioptric sets (ocamcalib_mei_catadioptric, rays to
+   ≈ 101° from the axis; ocamcalib_kaidan_catadioptric, to ≈ 133°) matched
    between image pairs *by their ids only*, densified by piecewise-cubic interpolation
    (the thesis's sparse matches → interpolation), self-calibrated (the search starts at
    the image centre, or at the mirror rim's conic for the catadioptric set); compared
    with the grid calibration (OpenCV-style "fisheye", Mei's "unified") of the same
-   images: ray angles from the axis, in degrees, after the scale is fixed, circle by
+   images: ray angles from the axis (0…180°: the profile is angular, so rays at and
+   beyond 90° are compared like any other), in degrees, after the free scale (the gauge
+   tan θ ↦ s tan θ) is fitted, circle by
    circle (the grid model's angle averaged around each circle of the self-calibrated
    centre) and pixel by pixel (the angle between the two rays of each pixel inside the
    outermost circle: it also sees a misplaced centre). Three variants: the thesis's
@@ -29,6 +32,11 @@ ch. 10): prints markdown tables.
    are the reference (most corners) with the views whose board covers most of the
    reference board's radius range (a circle is used only where both have matches); the
    densification error is each corner predicted from the others by the interpolant.
+   Measured 2026-12-24, pixel by pixel RMS (factorisation / refined / centre held):
+   ros_fisheye_mono_8x6 8.1° / 1.15° / 0.19° (before the angular profile: 11.3° / 1.17°
+   / 0.20°); ocamcalib_mei_catadioptric 35° / 1.45° / 0.17° (before: refused, no
+   centre gave a calibration); ocamcalib_kaidan_catadioptric 27° / 34° / 0.82° (refined:
+   the outermost knot, past the matches, exceeds 180°).
 """
 from __future__ import annotations
 
@@ -45,24 +53,37 @@ import numpy as np
 from core.errors import RaycalError
 from scipy.optimize import minimize_scalar
 
-from core.selfcal import Profile, RadialOptions, ViewPair, boundary_centre, calibrate_at, rays_of_pixels, \
+from core.selfcal import RadialOptions, ViewPair, boundary_centre, calibrate_at, rays_of_pixels, \
     self_calibrate_radial
 from core.selfcal.radial_centre import refined
 from core.selfcal.radial_matching import densify_sparse
-from core.sim.plane_views import circle_matches, dense_matches, plane_views, radial_camera, true_cones
+from core.selfcal.radial_profile import gauge
+from core.sim.plane_views import circle_matches, dense_matches, plane_views, radial_camera, true_angles, \
+    true_cones
 
 SIZE = (1024, 768)
 DATA = str(Path(__file__).resolve().parents[2] / "shared" / "data")
-#: (data set, target, grid-calibration model): a fisheye and a catadioptric set
-REAL_SETS = (("ros_fisheye_mono_8x6", "chessboard:8x6:1", "fisheye", "image"),
-             ("ocamcalib_mei_catadioptric", "chessboard:8x6:1", "unified", "boundary"))
+#: (data set, target, grid-calibration model, search start, factorisation pairs): a fisheye
+#: set and catadioptric ones, whose rays reach beyond 90° from the axis (the boards sit
+#: around the mirror, so fewer boards share circles with the reference)
+REAL_SETS = (("ros_fisheye_mono_8x6", "chessboard:8x6:1", "fisheye", "image", 8),
+             ("ocamcalib_mei_catadioptric", "chessboard:8x6:1", "unified", "boundary", 3),
+             ("ocamcalib_kaidan_catadioptric", "chessboard:11x7:1", "unified", "boundary", 3))
 
 
-def angle_errors_deg(radii_px, r_est, r_true) -> np.ndarray:
-    """Ray-angle differences (deg) after the best scale s on tan θ = r (central profiles)."""
-    ok = np.isfinite(r_true) & np.isfinite(r_est)
-    s = (r_est[ok] @ r_true[ok]) / (r_est[ok] @ r_est[ok])
-    return np.degrees(np.arctan(s * r_est[ok]) - np.arctan(r_true[ok]))
+def fit_gauge(theta_est, theta_true) -> float:
+    """The central gauge s (tan θ ↦ s tan θ) that best fits the angles (rad) in least squares."""
+    ok = np.isfinite(theta_true) & np.isfinite(theta_est)
+    res = minimize_scalar(lambda ls: float(np.mean((gauge(theta_est[ok], np.exp(ls)) - theta_true[ok]) ** 2)),
+                          bounds=(-8.0, 8.0), method="bounded", options={"xatol": 1e-10})
+    return float(np.exp(res.x))
+
+
+def angle_errors_deg(theta_est, theta_true) -> np.ndarray:
+    """Ray-angle differences (deg) of central profiles (angles rad, every direction on
+    the sphere) after the best gauge tan θ ↦ s tan θ (the free scale)."""
+    ok = np.isfinite(theta_true) & np.isfinite(theta_est)
+    return np.degrees(gauge(theta_est[ok], fit_gauge(theta_est, theta_true)) - theta_true[ok])
 
 
 def dense_pair(views, noise=0.0, seed=0, step=5.0):
@@ -90,8 +111,7 @@ def centre_sensitivity() -> dict:
     for off in (0, 2, 5, 10, 15, 25, 35, 50):
         c = fr.centre + off * np.array([0.8, 0.6])
         fit = calibrate_at([pair], c, RadialOptions(kind="central", ring_width=2.0))
-        r_true, _ = true_cones(cam, fr, fit.profile.radii_px)
-        e = angle_errors_deg(fit.profile.radii_px, fit.profile.r, r_true)
+        e = angle_errors_deg(fit.profile.theta, true_angles(cam, fr, fit.profile.radii_px))
         s = fit.singular_values
         rms, mx = float(np.sqrt(np.mean(e ** 2))), float(np.abs(e).max())
         curve[off] = (rms, mx)
@@ -106,8 +126,7 @@ def _central_row(kind, noise, views, cam, fr):
     pair = dense_pair(views, noise)
     res = self_calibrate_radial([pair], SIZE, RadialOptions(kind="central"), steps=(4.0, 2.0, 1.0))
     fit = res.fit
-    r_true, _ = true_cones(cam, fr, fit.profile.radii_px)
-    e = angle_errors_deg(fit.profile.radii_px, fit.profile.r, r_true)
+    e = angle_errors_deg(fit.profile.theta, true_angles(cam, fr, fit.profile.radii_px))
     err = f"ray angle RMS {np.sqrt(np.mean(e ** 2)):.3f}°, max {np.abs(e).max():.3f}°"
     return fit, len(pair.first) + len(pair.back_first), err, None
 
@@ -270,8 +289,7 @@ def _pixel_angles(fit, grid_model, size, step: float = 16.0) -> np.ndarray:
     _, dg = grid_model.unproject(px)
 
     def angles(log_s):
-        prof = Profile.central(fit.profile.radii_px, fit.profile.r * np.exp(log_s))
-        _, ds = rays_of_pixels(prof, fit.centre, px)
+        _, ds = rays_of_pixels(fit.profile.rescaled(np.exp(log_s)), fit.centre, px)
         cos = np.clip(np.einsum("ij,ij->i", ds, dg), -1.0, 1.0)
         a = np.degrees(np.arccos(cos))
         return a[np.isfinite(a)]
@@ -287,8 +305,8 @@ def _report_real(label, fit, grid, model, pairs, c_grid, size) -> None:
     px = fit.centre + np.stack([np.outer(rad, np.cos(th)), np.outer(rad, np.sin(th))], -1).reshape(-1, 2)
     _, d = grid.model.unproject(px)
     ang_grid = np.degrees(np.arccos(np.clip(d[:, 2], -1, 1))).reshape(len(rad), len(th))
-    tan_grid = np.tan(np.radians(np.nanmean(ang_grid, axis=1)))
-    e = angle_errors_deg(rad, fit.profile.r, tan_grid)
+    th_grid = np.radians(np.nanmean(ang_grid, axis=1))
+    e = angle_errors_deg(fit.profile.theta, th_grid)
     spread = np.nanstd(ang_grid, axis=1)
     print(f"#### {label}\n")
     print("| figure | value |")
@@ -312,10 +330,9 @@ def _report_real(label, fit, grid, model, pairs, c_grid, size) -> None:
     print()
     print("| r̆ (px) | grid angle (deg) | self-cal angle (deg) | difference (deg) |")
     print("|---|---|---|---|")
-    s = (fit.profile.r @ tan_grid) / (fit.profile.r @ fit.profile.r)
+    th_self = gauge(fit.profile.theta, fit_gauge(fit.profile.theta, th_grid))
     for k in np.linspace(0, len(rad) - 1, 8).astype(int):
-        a_g = np.degrees(np.arctan(tan_grid[k]))
-        a_s = np.degrees(np.arctan(s * fit.profile.r[k]))
+        a_g, a_s = np.degrees(th_grid[k]), np.degrees(th_self[k])
         print(f"| {rad[k]:.0f} | {a_g:.2f} | {a_s:.2f} | {a_s - a_g:+.3f} |")
     print()
 
@@ -324,18 +341,18 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--only-real", action="store_true")
-    ap.add_argument("--pairs", type=int, default=8, help="real check: image pairs with the reference")
+    ap.add_argument("--pairs", type=int, help="real check: image pairs with the reference (default: per set)")
     ap.add_argument("--set", action="append", help="real check: only this data set (repeatable)")
     args = ap.parse_args()
     if not args.only_real:
         curve = centre_sensitivity()
         thesis_side_by_side(curve, e10())
     if not args.skip_real:
-        for name, spec, model, start_at in REAL_SETS:
+        for name, spec, model, start_at, n_pairs in REAL_SETS:
             if args.set and name not in args.set:
                 continue
             try:
-                real_check(name, spec, model, n_pairs=args.pairs, start_at=start_at)
+                real_check(name, spec, model, n_pairs=args.pairs or n_pairs, start_at=start_at)
             except RaycalError as e:
                 print(f"### Real check: {name}\n\nFailed: {e}\n")
 

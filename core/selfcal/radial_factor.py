@@ -6,6 +6,7 @@ are (r_i / d_i, r_i)::
 
     s = np.linalg.svd(K, compute_uv=False)            # rank: k_rank(s, ...)
     r = central_radii(K)                               # (n,) central: rank 1, up to scale
+    cf = central_factor([S_1, S_2, ...])               # central, on the sphere: angles (n,)
     rho, d, motions, rms = refine_noncentral(blocks, U2, motions0, X0)   # rank 2
 
 Non-central resolution (Raycal's, docs/algorithms.md §9.3 step 4). On two views, thesis
@@ -19,6 +20,17 @@ normalised eq. 10.2 residuals of all blocks over X and every pair's (R, t, plane
 started from the thesis's approximate fix (vertices coincide, radii as the central
 profile: X of rank one, opened by a small second-vector weight) with each pair's motion
 from the central plane homography (:mod:`.radial_pose`).
+
+Central resolution on the sphere (:func:`central_factor`). Dividing every circle's Σ by
+its tail (b23, b13) makes K's rows r_i = tan θ_i, infinite at 90° (the tail vanishes
+there) and of either sign beyond, where catadioptric cameras see. Instead each circle's
+line is kept as a homogeneous pair: a closed form (each direction's lines (ρ_ij, w_ij)
+on its common (k) and (b) directions, brought to the first direction's gauge by least
+squares and averaged as unoriented lines) starts alternating least squares on
+Σ_ij ≈ λ_ij (p_i M_j, q_i B_j) over all circles and directions (the thesis's rank-1 fit
+of K, with the per-circle scales λ free instead of divided out by the tails); θ_i ∈ [0, π)
+is the angle of the line (p_i, q_i), oriented to increase with the image radius. Every
+quantity stays bounded, and 90° is a circle like any other.
 """
 from __future__ import annotations
 
@@ -61,6 +73,104 @@ def central_radii(K: np.ndarray) -> np.ndarray:
     if np.sum(u) < 0:
         u = -u
     return u / np.abs(u).max()
+
+
+@dataclass(frozen=True)
+class CentralFactor:
+    """theta (n,) rad in [0, π), up to the central gauge (tan θ ↦ s tan θ), with
+    median |tan θ| = 1; K (n, 4 J): the circles' (k21, k22, k11, k12) scaled consistently
+    across the J directions (rank 1 for central data; rows bounded); sigma_hat (J, n, 6):
+    every Σ rebuilt from the rank-1 model (the centre-search score)."""
+
+    theta: np.ndarray
+    K: np.ndarray
+    sigma_hat: np.ndarray
+
+
+def _principal(x: np.ndarray) -> np.ndarray:
+    """Unit principal direction of the rows of x (m, k)."""
+    return np.linalg.svd(x, full_matrices=False)[2][0]
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(x, axis=-1, keepdims=True)
+    return x / np.where(n > 0, n, 1.0)
+
+
+def _closed_form(S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The start of :func:`central_factor`: per direction its common (k) direction m̂_j and
+    (b) direction b̂_j, each circle's line (ρ_ij, w_ij) on them, brought to the first
+    direction's gauge by γ_j (least squares on ρ_ij w_i1 = γ_j w_ij ρ_i1) and averaged as
+    unoriented lines. Returns ψ (n,) rad, M (J, 4) = γ_j m̂_j and B (J, 2) = b̂_j."""
+    m_hat = np.array([_principal(x[:, :4]) for x in S])                        # (J, 4)
+    b_hat = np.array([_principal(x[:, 4:]) for x in S])                        # (J, 2)
+    lines = _unit(np.stack([np.einsum("jnk,jk->jn", S[:, :, :4], m_hat),
+                            np.einsum("jnk,jk->jn", S[:, :, 4:], b_hat)], -1))   # (J, n, 2): (ρ, w)
+    rho, w = lines[..., 0], lines[..., 1]
+    a, b = rho * w[:1], w * rho[:1]
+    gamma = np.einsum("jn,jn->j", a, b) / np.maximum(np.einsum("jn,jn->j", b, b), 1e-300)
+    if np.any(~np.isfinite(gamma) | (np.abs(gamma) < 1e-12)):
+        raise SelfCalibrationError("the circles' cones cannot be brought to one scale: every "
+                                   "circle lies on the axis (θ = 0) in some direction")
+    g = _unit(np.stack([rho / gamma[:, None], w], -1))
+    psi = 0.5 * np.arctan2(np.sum(2 * g[..., 0] * g[..., 1], 0), np.sum(g[..., 1] ** 2 - g[..., 0] ** 2, 0))
+    return psi, gamma[:, None] * m_hat, b_hat
+
+
+def _scales(S: np.ndarray, pq: np.ndarray, M: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The model Σ̂_ij = (p_i M_j, q_i B_j) (J, n, 6) and each data Σ_ij's scale λ_ij (J, n)
+    on it (least squares)."""
+    model = np.concatenate([pq[None, :, :1] * M[:, None, :], pq[None, :, 1:] * B[:, None, :]], -1)
+    lam = np.einsum("jnk,jnk->jn", S, model) / np.maximum(np.einsum("jnk,jnk->jn", model, model), 1e-300)
+    return model, lam
+
+
+def _per_direction(lam: np.ndarray, c: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """V (J, k) minimising Σ_i |X_ij - λ_ij c_i V_j|² (lam (J, n), c (n,), X (J, n, k))."""
+    den = np.maximum(np.einsum("jn,n->j", lam ** 2, c ** 2), 1e-300)
+    return np.einsum("jn,n,jnk->jk", lam, c, X) / den[:, None]
+
+
+def _per_circle(lam: np.ndarray, X: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """c (n,) minimising Σ_j |X_ij - λ_ij c_i V_j|²."""
+    den = np.maximum(np.einsum("jn,j->n", lam ** 2, (V ** 2).sum(1)), 1e-300)
+    return np.einsum("jn,jnk,jk->n", lam, X, V) / den
+
+
+def _oriented(psi: np.ndarray) -> np.ndarray:
+    """Line angles ψ (n,) rad in [0, π) or their reflection π - ψ (the orientation lines
+    do not carry): the one increasing outwards, when most steps between circles agree;
+    else (angles too noisy to show it) the one with most rays below 90° (the thesis's
+    positive radii)."""
+    steps = np.sum(np.sign(np.diff(psi)))
+    if abs(steps) >= 0.5 * (len(psi) - 1) and steps != 0:
+        return psi if steps > 0 else np.pi - psi
+    return psi if np.sum(psi < np.pi / 2) >= 0.5 * len(psi) else np.pi - psi
+
+
+def central_factor(sigmas: list[np.ndarray], iterations: int = 20) -> CentralFactor:
+    """The central rank-1 resolution on the sphere (see the module docstring): the closed
+    form of :func:`_closed_form`, then ``iterations`` rounds of alternating least squares
+    on Σ_ij ≈ λ_ij (p_i M_j, q_i B_j) — per-match-set scales λ, per-circle lines (p, q),
+    per-direction M, B — the thesis's rank-1 fit of K without dividing by the tails.
+
+    sigmas: per direction j the circles' Σ (n, 6), any scale, rows in a common circle order.
+    """
+    S = np.array([_unit(np.asarray(x, float)) for x in sigmas])               # (J, n, 6)
+    psi, M, B = _closed_form(S)
+    pq = np.column_stack([np.sin(psi), np.cos(psi)])
+    k, tails = S[:, :, :4], S[:, :, 4:]
+    for _ in range(iterations):
+        _, lam = _scales(S, pq, M, B)
+        M, B = _per_direction(lam, pq[:, 0], k), _per_direction(lam, pq[:, 1], tails)
+        pq = _unit(np.column_stack([_per_circle(lam, k, M), _per_circle(lam, tails, B)]))
+    model, lam = _scales(S, pq, M, B)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        K = np.hstack(list(S[:, :, :4] / lam[..., None]))                     # ≈ p_i M_j: bounded rows
+    K[~np.isfinite(K)] = 0.0
+    psi = _oriented(np.mod(np.arctan2(pq[:, 0], pq[:, 1]), np.pi))
+    t = np.abs(np.tan(psi))
+    return CentralFactor(np.arctan2(np.sin(psi), np.cos(psi) * np.median(t)), K, model)
 
 
 def left_basis(K: np.ndarray) -> np.ndarray:
