@@ -49,13 +49,16 @@ def fit_axis(origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, n
 
     Among the SVD candidates (:func:`_axis_candidates`), the finite line with the
     smallest algebraic residual per unit direction is kept, projected onto the Klein
-    quadric, then refined by minimising the line–line distances.
+    quadric, then refined by minimising the line–line distances; both in units of the
+    origins' RMS spread, so that the axis does not depend on the length unit.
     origins, directions: (N, 3). Returns (axis_point (3,) nearest to the origin,
     unit axis_dir (3,)). Raises CalibrationError when no finite axis exists.
     """
     d = directions / np.linalg.norm(directions, axis=1, keepdims=True)
     ctr = origins.mean(axis=0)
-    o = origins - ctr
+    spread = float(np.sqrt(np.mean(np.sum((origins - ctr) ** 2, axis=1))))
+    scale = spread if np.isfinite(spread) and spread > 0 else 1.0
+    o = (origins - ctr) / scale        # unit-free: the fit does not depend on the length unit
     m = np.cross(o, d)
     A = np.column_stack([m, d])
     best = None
@@ -91,6 +94,6 @@ def fit_axis(origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, n
 
     x = least_squares(res, np.zeros(4), method="trf").x
     p, ax = line(x)
-    p = p + ctr
+    p = p * scale + ctr
     p = p - (p @ ax) * ax
     return p, ax

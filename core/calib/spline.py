@@ -9,12 +9,18 @@ Pipeline (docs/algorithms.md, "Smooth generic models"):
    the start's rays (:func:`fit_base`); a domain covering the start's rays of the
    image and of every observation out to 1.1 × the widest observed angle (5 % margin)
    (:func:`spline_from_model`);
-3. the knot count across x (ny follows from the domain's aspect): the simplest of
-   ``KNOT_CHOICES`` whose ``INNER_FOLDS``-fold leave-images-out RMS on the training
-   images is within ``KNOT_TOLERANCE`` of the best (each fold refined on its own
-   images from the start, each held-out image posed with the fold's model frozen),
-   unless given; the curve is kept in the record;
-4. the bundle adjustment of :mod:`core.calib.spline_bundle` on every image.
+3. the knot count across x (ny follows from the domain's aspect) and the curvature
+   weight, unless given: the simplest candidate whose ``INNER_FOLDS``-fold
+   leave-images-out RMS on the training images is within ``KNOT_TOLERANCE`` of the best
+   (:func:`cv_grid`), among ``KNOT_CHOICES`` × ``SMOOTHNESS_CHOICES`` and "no
+   correction" (the parametric start itself: when the data support no correction the
+   model predicts as its start does). The folds are the outer comparison's (image i in
+   fold i mod 3); in each, the start is refitted on the fold's training images alone,
+   the spline refined on them, and each held-out image posed with the model frozen as
+   the comparison does; the curve (best RMS per knot count, 0 = no correction) is kept
+   in the record;
+4. the bundle adjustment of :mod:`core.calib.spline_bundle` on every image (none for
+   "no correction": the spline's control points stay zero, a warning says so).
 
 Synopsis::
 
@@ -33,14 +39,17 @@ from core.calib.parametric import (Observations, _per_image, _ray_point, fit_par
 from core.calib.pose import pose_from_model
 from core.calib.record import SplineRecord
 from core.calib.result import Calibration
-from core.calib.spline_bundle import SMOOTHNESS, bundle_spline
+from core.calib.spline_bundle import bundle_spline
 from core.errors import RaycalError
 from core.jobs import Cancelled, Reporter
 from core.models.spline import MIN_KNOTS, SplineModel, base_coordinates
 
 STARTS = ("fisheye", "unified", "pinhole")
 KNOT_CHOICES = (4, 6, 9, 13, 19)
+SMOOTHNESS_CHOICES = (0.1, 1.0, 10.0)
+NO_CORRECTION = 0       # the candidate "no correction": the parametric start itself
 INNER_FOLDS = 3
+INNER_NFEV = 20
 KNOT_TOLERANCE = 0.01
 MARGIN = 0.05
 ANGLE_MARGIN = 1.1
@@ -126,10 +135,11 @@ def fit_start(obs: Observations, size, starts=STARTS, reporter=None):
 
 def held_out_errors(model, obs: Observations, k: int) -> np.ndarray:
     """(n,) reprojection error lengths (px) of image k of ``obs`` posed with ``model``
-    frozen (reprojection-refined); NaN when the image cannot be posed."""
+    frozen — the outer comparison's test-pose fit (Cauchy-robust pose, then refined by
+    reprojection); NaN when the image cannot be posed."""
     px, X = obs.of(k)
     try:
-        R, t = pose_from_model(model, px, X, min_points=4, reproject=True)
+        R, t = pose_from_model(model, px, X, policy="cauchy", reproject=True)
     except (RaycalError, np.linalg.LinAlgError):
         return np.full(len(px), np.nan)
     return np.linalg.norm(model.project(X @ R.T + t) - px, axis=1)
@@ -154,78 +164,137 @@ def subset(obs: Observations, keep: np.ndarray) -> Observations:
                         None if obs.weights is None else obs.weights[m])
 
 
-def knot_curve(start, R, t, obs: Observations, size, choices=KNOT_CHOICES,
-               folds: int = INNER_FOLDS, smoothness: float = SMOOTHNESS, reporter=None):
-    """{nx: leave-images-out RMS px on ``obs``} (step 3): each fold's spline starts from
-    ``start`` and its poses R, t, is refined on the fold's training images, and poses
-    each held-out image with the model frozen. The choices are tried in increasing order
-    and the search stops at the first that does not lower the best RMS by more than
-    ``KNOT_TOLERANCE`` (finer grids then only cost time)."""
+def inner_folds(start: str, obs: Observations, size, folds: int = INNER_FOLDS,
+                reporter=None) -> list[tuple]:
+    """The inner folds (image i in fold i mod ``folds``, as the outer comparison's), each
+    (training image indices, test image indices, training Observations, the parametric
+    ``start`` refitted on the training images alone or None when it fails): nothing
+    computed with a fold's test images reaches its candidates."""
     K = len(obs.image_ids)
-    folds = min(folds, K)
-    curve = {}
+    out = []
+    for f in range(min(folds, K)):
+        test = np.arange(f, K, min(folds, K))
+        train = np.setdiff1d(np.arange(K), test)
+        sub = subset(obs, train)
+        try:
+            fit = fit_parametric(start, sub, size, reporter=reporter)
+        except (RaycalError, np.linalg.LinAlgError):
+            fit = None
+        out.append((train, test, sub, fit))
+    return out
+
+
+def candidate_errors(fold: tuple, obs: Observations, size, nx: int, smoothness: float,
+                     cancel=None) -> np.ndarray:
+    """Pooled held-out error lengths (px) of one candidate on one inner fold: the fold's
+    parametric start itself (``nx`` = ``NO_CORRECTION``), or its spline with ``nx``
+    knots refined on the fold's training images at ``smoothness``."""
+    _, test, sub, fit = fold
+    if fit is None:
+        return np.full(int(np.isin(obs.image_index, test).sum()), np.nan)
+    model = fit.model
+    if nx != NO_CORRECTION:
+        m0 = spline_from_model(fit.model, size, nx, sub.pixels)
+        model = bundle_spline(m0, sub, fit.R, fit.t, smoothness=smoothness,
+                              max_nfev=INNER_NFEV, cancel=cancel)[0]
+    return np.concatenate([held_out_errors(model, obs, k) for k in test])
+
+
+def cv_grid(folds: list, obs: Observations, size, choices=KNOT_CHOICES,
+            smoothness=SMOOTHNESS_CHOICES, fallback: bool = True, reporter=None) -> dict:
+    """{(nx, smoothness): inner leave-images-out RMS px} over ``folds``
+    (:func:`inner_folds`), with ``fallback`` also ``(NO_CORRECTION, inf)``: the
+    parametric start alone (step 3). The knot counts are tried in increasing order, each at every smoothness;
+    the search stops at the first count whose best does not lower the best spline RMS so
+    far by more than ``KNOT_TOLERANCE`` (finer grids then only cost time)."""
+    cancel = reporter and reporter.cancel
+
+    def score(nx, s):
+        return pooled_rms(np.concatenate([candidate_errors(f, obs, size, nx, s, cancel)
+                                          for f in folds]))
+
+    curve = {(NO_CORRECTION, float("inf")): score(NO_CORRECTION, 0.0)} if fallback else {}
+    best = np.inf
     for nx in sorted(choices):
-        errs = []
-        for f in range(folds):
-            test = np.arange(f, K, folds)
-            train = np.setdiff1d(np.arange(K), test)
-            sub = subset(obs, train)
-            m0 = spline_from_model(start, size, nx, sub.pixels)
-            m = bundle_spline(m0, sub, R[train], t[train], smoothness=smoothness, max_nfev=20,
-                              cancel=reporter and reporter.cancel)[0]
-            errs += [held_out_errors(m, obs, k) for k in test]
-        best = min(curve.values(), default=np.inf)
-        curve[int(nx)] = pooled_rms(np.concatenate(errs))
+        level = {(int(nx), float(s)): score(nx, s) for s in sorted(smoothness)}
+        curve.update(level)
         if reporter:
-            reporter.step(f"spline: {nx} knots, inner CV RMS {curve[int(nx)]:.3f} px")
-        if curve[int(nx)] >= best * (1 - KNOT_TOLERANCE):
+            reporter.step(f"spline: {nx} knots, inner CV RMS "
+                          + ", ".join(f"{v:.3f} px (smoothness {k[1]:g})" for k, v in level.items()))
+        if min(level.values()) >= best * (1 - KNOT_TOLERANCE):
             break
+        best = min(best, min(level.values()))
     return curve
 
 
-def pick_knots(curve: dict, tolerance: float = KNOT_TOLERANCE) -> int:
-    """The fewest knots whose CV RMS is within ``tolerance`` of the lowest."""
+def pick_candidate(curve: dict, tolerance: float = KNOT_TOLERANCE) -> tuple[int, float]:
+    """The simplest (nx, smoothness) of ``curve`` whose RMS is within ``tolerance`` of the
+    lowest: no correction first, then fewer knots, then a stiffer penalty."""
     best = min(curve.values())
-    return min(n for n, v in curve.items() if v <= best * (1 + tolerance))
+    ok = [k for k, v in curve.items() if v <= best * (1 + tolerance)]
+    return min(ok, key=lambda k: (k[0] != NO_CORRECTION, k[0], -k[1]))
+
+
+def knot_curve(curve: dict) -> dict:
+    """{nx: the lowest RMS over the smoothness values} of a :func:`cv_grid` curve (the
+    record's ``cv_curve``; key ``NO_CORRECTION``: the parametric start alone)."""
+    out: dict = {}
+    for (nx, _), v in curve.items():
+        out[nx] = min(v, out.get(nx, np.inf))
+    return dict(sorted(out.items()))
 
 
 def calibrate_spline(matches, *, image_size=None, exclude=(), knots: int | None = None,
-                     smoothness: float = SMOOTHNESS, starts=STARTS, progress=None,
+                     smoothness: float | None = None, starts=STARTS, progress=None,
                      cancel=None) -> Calibration:
     """Fit the smooth central model to a match set (module docstring).
 
-    knots: control points across x (None: chosen by cross-validation on the images
-    used, :data:`KNOT_CHOICES`); smoothness: the curvature weight
-    (:mod:`core.calib.spline_bundle`). Returns a Calibration in the camera frame with a
-    :class:`core.calib.record.SplineRecord`. Raises CalibrationError.
+    knots: control points across x; smoothness: the curvature weight
+    (:mod:`core.calib.spline_bundle`); each None is chosen by cross-validation on the
+    images used (:data:`KNOT_CHOICES`, :data:`SMOOTHNESS_CHOICES`; with knots None the
+    start without correction competes too). Returns a Calibration in the camera frame
+    with a :class:`core.calib.record.SplineRecord`. Raises CalibrationError.
     """
     size = tuple(image_size or matches.image_size or ())
     if len(size) != 2:
         raise CalibrationError("the image size is unknown; give image_size")
     if knots is not None and (int(knots) != knots or knots < MIN_KNOTS):
         raise CalibrationError(f"spline knots must be an integer ≥ {MIN_KNOTS}, got {knots!r}")
+    if smoothness is not None and not (np.isfinite(smoothness) and smoothness >= 0):
+        raise CalibrationError(f"spline smoothness must be a finite number ≥ 0, got {smoothness!r}")
     t0 = time.perf_counter()
     obs = Observations.from_matches(matches, exclude)
     if len(obs.image_ids) < 3:
         raise CalibrationError(f"the spline model needs at least 3 images, got {len(obs.image_ids)}")
-    choices = (int(knots),) if knots is not None else KNOT_CHOICES
-    rep = Reporter(progress, cancel, total=len(starts) * 2 + (len(choices) if knots is None else 0) + 1)
+    k_choices = KNOT_CHOICES if knots is None else (int(knots),)
+    s_choices = SMOOTHNESS_CHOICES if smoothness is None else (float(smoothness),)
+    search = knots is None or smoothness is None
+    rep = Reporter(progress, cancel, total=len(starts) * 2 + 2 * INNER_FOLDS * search
+                   + len(k_choices) * search + 1)
     name, start, R, t, start_rms = fit_start(obs, size, starts, rep)
-    curve = (knot_curve(start, R, t, obs, size, choices, smoothness=smoothness, reporter=rep)
-             if knots is None else {})
-    nx = pick_knots(curve) if knots is None else int(knots)
-    m0 = spline_from_model(start, size, nx, obs.pixels)
-    model, R, t, sol = bundle_spline(m0, obs, R, t, smoothness=smoothness, cancel=cancel)
-    rep.step(f"spline: {nx} knots refined")
+    grid = {}
+    if search:
+        grid = cv_grid(inner_folds(name, obs, size, reporter=rep), obs, size, k_choices,
+                       s_choices, fallback=knots is None, reporter=rep)
+    nx, smooth = pick_candidate(grid) if search else (int(knots), float(smoothness))
+    model = spline_from_model(start, size, max(nx, MIN_KNOTS), obs.pixels)
+    if nx != NO_CORRECTION:
+        model, R, t, _ = bundle_spline(model, obs, R, t, smoothness=smooth, cancel=cancel)
+    rep.step(f"spline: {nx} knots, smoothness {smooth:g}" if nx != NO_CORRECTION
+             else f"spline: no correction (the {name} start predicts best)")
     res = reprojection_residuals(model, obs, R, t)
     warnings = []
     n_bad = int((~np.isfinite(res).all(axis=1)).sum())
     if n_bad:
         warnings.append(f"{n_bad} observations fall outside the spline model's domain")
+    if nx == NO_CORRECTION:
+        warnings.append(f"no spline correction: the inner cross-validation found none that "
+                        f"predicts better than the {name} start, which the model equals")
     sizes = {im.image_id: len(im) for im in matches.images.values()}
     record = SplineRecord(start=name, start_rms_px=start_rms, knots=model.knots,
-                          cv_curve=curve, smoothness=float(smoothness),
-                          n_params=int(sol.x.size), n_residuals=int(sol.fun.size))
+                          cv_curve=knot_curve(grid), smoothness=smooth,
+                          n_params=int(model.coeffs.size + 6 * len(obs.image_ids)),
+                          n_residuals=int(2 * len(obs.pixels)))
     return Calibration(
         model=model, frame="camera", image_ids=obs.image_ids, R=R, t=t,
         residuals_px=_per_image(res, obs, sizes),

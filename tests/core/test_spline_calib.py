@@ -6,7 +6,8 @@ from core.calib.compare import MODELS, calibrate, n_params, pose_with_frozen_mod
 from core.calib.errors import CalibrationError
 from core.calib.parametric import Observations, reprojection_residuals
 from core.calib.result import Calibration
-from core.calib.spline import calibrate_spline, knot_curve, pick_knots, spline_from_model
+from core.calib.spline import (NO_CORRECTION, calibrate_spline, cv_grid, inner_folds, knot_curve,
+                               pick_candidate, spline_from_model)
 from core.calib.spline_bundle import SplineProblem, bundle_spline
 from core.geometry import pose_vectors
 from core.sim import make_camera, observe_sparse, planar_grid, random_poses
@@ -43,7 +44,7 @@ def held_out(model, ms, test):
 @pytest.fixture(scope="module")
 def exact():
     cam, ms = scene()
-    return cam, ms, calibrate_spline(ms, knots=13, starts=("unified",))
+    return cam, ms, calibrate_spline(ms, knots=13, smoothness=0.1, starts=("unified",))
 
 
 def test_noise_free_smooth_camera_is_recovered(exact):
@@ -81,7 +82,7 @@ def test_noise_is_handled_gracefully():
     the true family's fit, ray errors at most twice that fit's."""
     cam, ms = scene(noise=0.3, n=16, seed=3)
     test = sorted(im.image_id for im in ms.accepted())[12:]
-    cal = calibrate_spline(ms, knots=9, exclude=test, starts=("fisheye",))
+    cal = calibrate_spline(ms, knots=9, smoothness=0.1, exclude=test, starts=("fisheye",))
     true = calibrate(ms, "fisheye", exclude=test)
     assert 0.3 < cal.rms_px() < 0.45
     assert held_out(cal.model, ms, test) < 1.1 * held_out(true.model, ms, test)
@@ -109,15 +110,42 @@ def test_jacobian_matches_finite_differences():
     assert prob.jacobian(x).nnz <= 2 * len(obs.pixels) * 22 + prob.reg.nnz     # 16 + 6 per row
 
 
-def test_knots_by_cross_validation():
+def test_knots_and_smoothness_by_cross_validation():
+    """The inner CV scores "no correction" and every (knots, smoothness) tried, each fold
+    from its own start refitted on its training images."""
     cam, ms = scene(noise=0.3, n=9, seed=4)
     obs = Observations.from_matches(ms)
-    cal = calibrate(ms, "fisheye")
-    curve = knot_curve(cal.model, cal.R, cal.t, obs, cam.image_size, choices=(4, 7))
-    assert set(curve) <= {4, 7} and 4 in curve
+    folds = inner_folds("fisheye", obs, cam.image_size)
+    assert len(folds) == 3 and all(f[3] is not None for f in folds)
+    assert all(not np.isin(f[0], f[1]).any() for f in folds)
+    curve = cv_grid(folds, obs, cam.image_size, choices=(4, 7), smoothness=(0.1, 10.0))
+    assert (NO_CORRECTION, np.inf) in curve and (4, 0.1) in curve and (4, 10.0) in curve
     assert all(np.isfinite(v) and v > 0.2 for v in curve.values())
-    assert pick_knots({4: 1.0, 7: 0.995, 10: 0.9}) == 10
-    assert pick_knots({4: 1.0, 7: 0.995}) == 4
+    assert set(knot_curve(curve)) <= {NO_CORRECTION, 4, 7}
+
+
+def test_the_simplest_candidate_within_tolerance_is_picked():
+    none = (NO_CORRECTION, np.inf)
+    assert pick_candidate({none: 1.0, (4, 1.0): 0.995, (4, 10.0): 0.9, (7, 1.0): 0.7}) == (7, 1.0)
+    assert pick_candidate({none: 1.0, (4, 1.0): 0.995}) == none
+    assert pick_candidate({none: 1.0, (4, 1.0): 0.9, (4, 10.0): 0.905}) == (4, 10.0)
+    assert knot_curve({none: 1.0, (4, 1.0): 0.9, (4, 10.0): 0.95}) == {0: 1.0, 4: 0.9}
+
+
+@pytest.mark.parametrize("seed", [5, 6])
+def test_the_chosen_spline_predicts_as_well_as_the_true_family(seed):
+    """σ 0.3 px on a Kannala–Brandt camera with its own family as the start: whatever
+    the inner CV picks (often no correction: then exactly the start's predictions), the
+    held-out RMS is within 3 % of the fisheye model's."""
+    cam, ms = scene(noise=0.3, n=14, seed=seed)
+    test = sorted(im.image_id for im in ms.accepted())[10:]
+    cal = calibrate_spline(ms, exclude=test, starts=("fisheye",))
+    true = calibrate(ms, "fisheye", exclude=test)
+    assert held_out(cal.model, ms, test) < 1.03 * held_out(true.model, ms, test)
+    if cal.record.smoothness == np.inf:
+        assert not cal.model.coeffs.any() and any("no spline correction" in w for w in cal.warnings)
+        d = true.model.unproject(ms[cal.image_ids[0]].active()[0])[1]
+        assert np.abs(cal.model.project(d) - true.model.project(d)).max() < 0.05
 
 
 def test_comparison_offers_the_spline_and_its_record_round_trips(exact):
@@ -129,7 +157,9 @@ def test_comparison_offers_the_spline_and_its_record_round_trips(exact):
     assert back.record == cal.record
 
 
-@pytest.mark.parametrize("kw, match", [({"knots": 2}, "knots"), ({"knots": 5.5}, "knots")])
+@pytest.mark.parametrize("kw, match", [({"knots": 2}, "knots"), ({"knots": 5.5}, "knots"),
+                                       ({"smoothness": -1.0}, "smoothness"),
+                                       ({"smoothness": np.nan}, "smoothness")])
 def test_bad_requests_are_refused(exact, kw, match):
     _, ms, _ = exact
     with pytest.raises(CalibrationError, match=match):
