@@ -80,6 +80,11 @@ def _linear_noncentral(o, d, Q, planar):
 
 
 def _linear_central(O, d, Q, planar):
+    """Pose from the homogeneous system, the points in units of their RMS radius (its
+    columns mix Q with 1: unscaled, the null vector would depend on the length unit)."""
+    size = float(np.sqrt(np.mean(np.sum(Q ** 2, axis=1)))) if len(Q) else 0.0
+    size = size if np.isfinite(size) and size > 0 else 1.0
+    Q = Q / size
     A = _design(Q, d, planar)
     s, Vt = null_space_svd(A)
     if numerical_nullity(s)[0] > 1:
@@ -97,7 +102,7 @@ def _linear_central(O, d, Q, planar):
     if not planar and np.linalg.det(np.column_stack([x[0:3], x[3:6], x[6:9]])) < 0:
         raise DegenerateConfiguration(
             "central pose: the points fit the rays only as a mirror image")
-    return R, tO + O
+    return R, tO * size + O
 
 
 def ray_point_residuals(R, t, o, d, Q) -> np.ndarray:
@@ -107,18 +112,23 @@ def ray_point_residuals(R, t, o, d, Q) -> np.ndarray:
 
 
 def refine_pose_rays(R, t, o, d, Q, loss: str = "linear", f_scale: float = 1.0):
-    """Ray–point refinement of one pose (scipy least_squares, rotation-vector increments).
+    """Ray–point refinement of one pose (scipy least_squares, rotation-vector increments;
+    lengths in units of the points' RMS radius, so that the result does not depend on
+    the length unit).
 
     Returns (R, t, cost = RMS ray–point distance in target units).
     """
     from scipy.optimize import least_squares      # loads slowly: only when a pose is refined
 
+    size = float(np.sqrt(np.mean(np.sum((Q - Q.mean(axis=0)) ** 2, axis=1)))) if len(Q) else 0.0
+    size = size if np.isfinite(size) and size > 0 else 1.0     # solved unit-free
+
     def fun(v):
         Rk = rodrigues(v[:3]) @ R
-        return ray_point_residuals(Rk, v[3:] + t, o, d, Q).ravel()
-    sol = least_squares(fun, np.zeros(6), loss=loss, f_scale=f_scale, x_scale="jac")
+        return ray_point_residuals(Rk, v[3:] * size + t, o, d, Q).ravel() / size
+    sol = least_squares(fun, np.zeros(6), loss=loss, f_scale=f_scale / size, x_scale="jac")
     Rn = rodrigues(sol.x[:3]) @ R
-    tn = t + sol.x[3:]
+    tn = t + sol.x[3:] * size
     rms = float(np.sqrt(np.mean(np.sum(ray_point_residuals(Rn, tn, o, d, Q) ** 2, 1))))
     return Rn, tn, rms
 

@@ -7,10 +7,13 @@ touches its 4×4 control points and its own pose):
 * w (project(R_k X + t_k) − q) per observation, px (w: ``obs.weights``);
 * ``√smoothness · (n_x − 3) · D²(C − C₀)``: second differences of the control points'
   departure from the start C₀ along x and y, px (the curvature integral in units of the
-  domain, so the penalty does not depend on the knot count); C₀ = 0 for a fresh spline,
-  so areas no data reaches keep the base's (the parametric fit's) shape;
-* ``ridge · (C − C₀)``, px, tiny: fixes the exact gauge (a rotation about the optical
-  axis absorbed by the spline's linear part).
+  domain, so the penalty does not depend on the knot count);
+* ``(√smoothness + ridge) · (C − C₀)``, px: the departure itself. C₀ = 0 for a fresh
+  spline, so a stiff spline is its base (the parametric fit) and areas no data reaches
+  return to it: penalising the curvature alone would leave the correction's affine part
+  free, and that part, traded against the poses, predicted held-out images worse than
+  the base on real fisheye sets. The tiny ``ridge`` alone (smoothness 0) fixes the exact
+  gauge (a rotation about the optical axis absorbed by the spline's linear part).
 """
 from __future__ import annotations
 
@@ -39,7 +42,7 @@ def second_differences(nx: int, ny: int) -> sparse.csr_matrix:
 def regulariser(nx: int, ny: int, smoothness: float = SMOOTHNESS) -> sparse.csr_matrix:
     """Rows acting on the flattened (ny, nx, 2) control points (module docstring)."""
     curv = np.sqrt(smoothness) * (nx - 3) * second_differences(nx, ny)
-    grid = sparse.vstack([curv, RIDGE * sparse.eye(nx * ny)])
+    grid = sparse.vstack([curv, (np.sqrt(smoothness) + RIDGE) * sparse.eye(nx * ny)])
     return sparse.kron(grid, sparse.eye(2)).tocsr()
 
 
