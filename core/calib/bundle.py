@@ -365,7 +365,9 @@ class _Normal:
         k, nr = self.k, self.nr
         blocks = self.blocks.copy()
         dia = np.einsum("nii->ni", blocks)
-        blocks[:, np.arange(k), np.arange(k)] += lam * dia + 1e-12 * (dia.max() + 1e-300)
+        # the floor per parameter type (its largest diagonal entry over the rays): a floor
+        # shared by lengths and angles would make the steps depend on the length unit
+        blocks[:, np.arange(k), np.arange(k)] += lam * dia + 1e-12 * (dia.max(axis=0) + 1e-300)
         inv = np.linalg.inv(blocks)
         Hgg = self.Hgg.copy()
         Hgg[np.diag_indices_from(Hgg)] *= 1.0 + lam

@@ -14,7 +14,8 @@ Pipeline (docs/algorithms.md, "Smooth generic models"):
    leave-images-out RMS on the training images is within ``KNOT_TOLERANCE`` of the best
    (:func:`cv_grid`), among ``KNOT_CHOICES`` × ``SMOOTHNESS_CHOICES`` and "no
    correction" (the parametric start itself: when the data support no correction the
-   model predicts as its start does). The folds are the outer comparison's (image i in
+   model predicts as its start does); a correction competes only when it beats "no
+   correction" on the held-out images beyond their scatter (:func:`significant`). The folds are the outer comparison's (image i in
    fold i mod 3); in each, the start is refitted on the fold's training images alone,
    the spline refined on them, and each held-out image posed with the model frozen as
    the comparison does; the curve (best RMS per knot count, 0 = no correction) is kept
@@ -51,6 +52,7 @@ NO_CORRECTION = 0       # the candidate "no correction": the parametric start it
 INNER_FOLDS = 3
 INNER_NFEV = 20
 KNOT_TOLERANCE = 0.01
+SIGNIFICANCE = 2.0      # standard errors by which a correction must beat none (pick_candidate)
 MARGIN = 0.05
 ANGLE_MARGIN = 1.1
 XI_GRID = np.linspace(0.0, 3.0, 31)
@@ -185,53 +187,92 @@ def inner_folds(start: str, obs: Observations, size, folds: int = INNER_FOLDS,
 
 
 def candidate_errors(fold: tuple, obs: Observations, size, nx: int, smoothness: float,
-                     cancel=None) -> np.ndarray:
-    """Pooled held-out error lengths (px) of one candidate on one inner fold: the fold's
-    parametric start itself (``nx`` = ``NO_CORRECTION``), or its spline with ``nx``
-    knots refined on the fold's training images at ``smoothness``."""
+                     cancel=None) -> list[np.ndarray]:
+    """Held-out error lengths (px) of one candidate on one inner fold, one array per test
+    image: the fold's parametric start itself (``nx`` = ``NO_CORRECTION``), or its spline
+    with ``nx`` knots refined on the fold's training images at ``smoothness``."""
     _, test, sub, fit = fold
     if fit is None:
-        return np.full(int(np.isin(obs.image_index, test).sum()), np.nan)
+        return [np.full(int((obs.image_index == k).sum()), np.nan) for k in test]
     model = fit.model
     if nx != NO_CORRECTION:
         m0 = spline_from_model(fit.model, size, nx, sub.pixels)
         model = bundle_spline(m0, sub, fit.R, fit.t, smoothness=smoothness,
                               max_nfev=INNER_NFEV, cancel=cancel)[0]
-    return np.concatenate([held_out_errors(model, obs, k) for k in test])
+    return [held_out_errors(model, obs, k) for k in test]
+
+
+def image_scores(folds: list, errors: list[list[np.ndarray]], K: int) -> tuple[float, np.ndarray]:
+    """(pooled RMS px, (K,) sum of squared errors px² per image) of one candidate's
+    held-out ``errors`` (per fold, per test image); unpredicted errors count at
+    ``CV_PENALTY`` × the median."""
+    flat = np.concatenate([e for errs in errors for e in errs])
+    good = np.isfinite(flat)
+    pen = CV_PENALTY * np.median(flat[good]) if good.any() else np.inf
+    sse = np.zeros(K)
+    for fold, errs in zip(folds, errors):
+        for k, e in zip(fold[1], errs):
+            sse[k] = np.sum(np.where(np.isfinite(e), e, pen) ** 2)
+    return pooled_rms(flat), sse
 
 
 def cv_grid(folds: list, obs: Observations, size, choices=KNOT_CHOICES,
-            smoothness=SMOOTHNESS_CHOICES, fallback: bool = True, reporter=None) -> dict:
-    """{(nx, smoothness): inner leave-images-out RMS px} over ``folds``
-    (:func:`inner_folds`), with ``fallback`` also ``(NO_CORRECTION, inf)``: the
-    parametric start alone (step 3). The knot counts are tried in increasing order, each at every smoothness;
-    the search stops at the first count whose best does not lower the best spline RMS so
-    far by more than ``KNOT_TOLERANCE`` (finer grids then only cost time)."""
+            smoothness=SMOOTHNESS_CHOICES, fallback: bool = True, reporter=None):
+    """({(nx, smoothness): inner leave-images-out RMS px}, {same key: (K,) squared error
+    per image}) over ``folds`` (:func:`inner_folds`), with ``fallback`` also
+    ``(NO_CORRECTION, inf)``: the parametric start alone (step 3). The knot counts are
+    tried in increasing order, each at every smoothness; the search stops at the first
+    count whose best does not lower the best spline RMS so far by more than
+    ``KNOT_TOLERANCE`` (finer grids then only cost time)."""
     cancel = reporter and reporter.cancel
+    K = len(obs.image_ids)
+    curve, per_image = {}, {}
 
-    def score(nx, s):
-        return pooled_rms(np.concatenate([candidate_errors(f, obs, size, nx, s, cancel)
-                                          for f in folds]))
+    def score(key):
+        errs = [candidate_errors(f, obs, size, key[0], key[1], cancel) for f in folds]
+        curve[key], per_image[key] = image_scores(folds, errs, K)
 
-    curve = {(NO_CORRECTION, float("inf")): score(NO_CORRECTION, 0.0)} if fallback else {}
+    if fallback:
+        score((NO_CORRECTION, float("inf")))
     best = np.inf
     for nx in sorted(choices):
-        level = {(int(nx), float(s)): score(nx, s) for s in sorted(smoothness)}
-        curve.update(level)
+        level = [(int(nx), float(s)) for s in sorted(smoothness)]
+        for key in level:
+            score(key)
         if reporter:
             reporter.step(f"spline: {nx} knots, inner CV RMS "
-                          + ", ".join(f"{v:.3f} px (smoothness {k[1]:g})" for k, v in level.items()))
-        if min(level.values()) >= best * (1 - KNOT_TOLERANCE):
+                          + ", ".join(f"{curve[k]:.3f} px (smoothness {k[1]:g})" for k in level))
+        low = min(curve[k] for k in level)
+        if low >= best * (1 - KNOT_TOLERANCE):
             break
-        best = min(best, min(level.values()))
-    return curve
+        best = min(best, low)
+    return curve, per_image
 
 
-def pick_candidate(curve: dict, tolerance: float = KNOT_TOLERANCE) -> tuple[int, float]:
+def significant(per_image: dict, key, base) -> bool:
+    """Whether candidate ``key`` predicts the held-out images better than ``base`` beyond
+    their scatter: the mean per-image decrease of the squared error exceeds
+    ``SIGNIFICANCE`` standard errors (a paired comparison over the same images; with a
+    few dozen images the pooled RMS of the candidates differs by noise alone)."""
+    d = per_image[base] - per_image[key]
+    if len(d) < 3:
+        return False
+    se = np.std(d, ddof=1) / np.sqrt(len(d))
+    return bool(np.mean(d) > SIGNIFICANCE * se)
+
+
+def pick_candidate(curve: dict, per_image: dict | None = None,
+                   tolerance: float = KNOT_TOLERANCE) -> tuple[int, float]:
     """The simplest (nx, smoothness) of ``curve`` whose RMS is within ``tolerance`` of the
-    lowest: no correction first, then fewer knots, then a stiffer penalty."""
-    best = min(curve.values())
-    ok = [k for k, v in curve.items() if v <= best * (1 + tolerance)]
+    lowest: no correction first, then fewer knots, then a stiffer penalty. With
+    ``per_image`` (:func:`cv_grid`), a correction competes only when it is
+    :func:`significant` against no correction."""
+    none = (NO_CORRECTION, float("inf"))
+    keys = list(curve)
+    if per_image is not None and none in curve:
+        keys = [k for k in keys if k == none or significant(per_image, k, none)]
+    best = min(curve[k] for k in keys)
+    ok = [k for k in keys if curve[k] <= best * (1 + tolerance)]
     return min(ok, key=lambda k: (k[0] != NO_CORRECTION, k[0], -k[1]))
 
 
@@ -272,11 +313,12 @@ def calibrate_spline(matches, *, image_size=None, exclude=(), knots: int | None 
     rep = Reporter(progress, cancel, total=len(starts) * 2 + 2 * INNER_FOLDS * search
                    + len(k_choices) * search + 1)
     name, start, R, t, start_rms = fit_start(obs, size, starts, rep)
-    grid = {}
+    grid, per_image = {}, None
     if search:
-        grid = cv_grid(inner_folds(name, obs, size, reporter=rep), obs, size, k_choices,
-                       s_choices, fallback=knots is None, reporter=rep)
-    nx, smooth = pick_candidate(grid) if search else (int(knots), float(smoothness))
+        grid, per_image = cv_grid(inner_folds(name, obs, size, reporter=rep), obs, size,
+                                  k_choices, s_choices, fallback=knots is None, reporter=rep)
+    nx, smooth = (pick_candidate(grid, per_image) if search
+                  else (int(knots), float(smoothness)))
     model = spline_from_model(start, size, max(nx, MIN_KNOTS), obs.pixels)
     if nx != NO_CORRECTION:
         model, R, t, _ = bundle_spline(model, obs, R, t, smoothness=smooth, cancel=cancel)

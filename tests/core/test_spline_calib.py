@@ -118,9 +118,13 @@ def test_knots_and_smoothness_by_cross_validation():
     folds = inner_folds("fisheye", obs, cam.image_size)
     assert len(folds) == 3 and all(f[3] is not None for f in folds)
     assert all(not np.isin(f[0], f[1]).any() for f in folds)
-    curve = cv_grid(folds, obs, cam.image_size, choices=(4, 7), smoothness=(0.1, 10.0))
+    curve, per_image = cv_grid(folds, obs, cam.image_size, choices=(4, 7), smoothness=(0.1, 10.0))
     assert (NO_CORRECTION, np.inf) in curve and (4, 0.1) in curve and (4, 10.0) in curve
     assert all(np.isfinite(v) and v > 0.2 for v in curve.values())
+    n = len(obs.pixels)
+    for key, v in curve.items():          # every image held out once: the pooled RMS
+        assert per_image[key].shape == (len(obs.image_ids),)
+        assert abs(np.sqrt(per_image[key].sum() / n) - v) < 1e-9 * v
     assert set(knot_curve(curve)) <= {NO_CORRECTION, 4, 7}
 
 
@@ -130,6 +134,19 @@ def test_the_simplest_candidate_within_tolerance_is_picked():
     assert pick_candidate({none: 1.0, (4, 1.0): 0.995}) == none
     assert pick_candidate({none: 1.0, (4, 1.0): 0.9, (4, 10.0): 0.905}) == (4, 10.0)
     assert knot_curve({none: 1.0, (4, 1.0): 0.9, (4, 10.0): 0.95}) == {0: 1.0, 4: 0.9}
+
+
+def test_a_correction_must_beat_no_correction_beyond_the_scatter():
+    """Per-image squared errors: a lower pooled RMS won by one image only is noise."""
+    none, a = (NO_CORRECTION, np.inf), (4, 1.0)
+    curve = {none: 1.0, a: 0.9}
+    rng = np.random.default_rng(0)
+    base = rng.uniform(5, 15, 20)
+    lucky = base.copy()
+    lucky[3] -= 30.0                                   # one image, large gain
+    steady = base - rng.uniform(0.8, 1.2, 20)          # every image a little better
+    assert pick_candidate(curve, {none: base, a: lucky}) == none
+    assert pick_candidate(curve, {none: base, a: steady}) == a
 
 
 @pytest.mark.parametrize("seed", [5, 6])
