@@ -2,7 +2,8 @@
 
 1. Real sets of ../shared/data (chessboards, the boards of benchmarks/real_data.py):
    ``compare_models`` (5-fold leave-images-out CV, the protocol of core.calib.compare)
-   over the parametric models and spline-central — RMS, CV RMS, coverage, knots — and
+   over the parametric models and spline-central — RMS, CV RMS, coverage, knots, the
+   chosen smoothness and the inner CV curve (knots → RMS, 0 = no correction) — and
    the goal of issue #13: spline CV RMS within 2 % of the best parametric one, ≥ 10 %
    lower on the catadioptric sets.
 2. Simulator (core.sim cameras, 14 training + 6 held-out chessboards, σ 0.3 px): the
@@ -95,7 +96,7 @@ def speed() -> str:
     ids, pts = planar_grid(9, 6, 1.0)
     R, t = random_poses(fish, pts, 14, seed=1)
     ms = observe_sparse(fish, ids, pts, R, t, noise_px=0.3, seed=1).matches
-    sp = calibrate_spline(ms, knots=13).model
+    sp = calibrate_spline(ms, knots=13, smoothness=0.01).model
     w, h = fish.image_size
     rng = np.random.default_rng(0)
     P = fish.unproject(rng.uniform([0, 0], [w - 1, h - 1], (1_000_000, 2)))[1]
@@ -105,6 +106,11 @@ def speed() -> str:
         best = min(_timed(m.project, P) for _ in range(3))
         out.append((name, len(P) / best))
     return "\n".join(f"| {n} | {r / 1e6:.2f} M points/s | {r / out[0][1]:.2f} |" for n, r in out)
+
+
+def _curve(curve: dict) -> str:
+    """The inner CV curve, knots → RMS px (0: no correction, the parametric start)."""
+    return "{" + ", ".join(f"{k}: {v:.3f}" for k, v in curve.items()) + "}"
 
 
 def _timed(f, x) -> float:
@@ -135,7 +141,8 @@ def main():
         rows, goal = real_set(name)
         goals.append(goal)
         for r in rows:
-            knots = (f"{r['params']['knots']} {r['params']['knot_cv_curve']}"
+            knots = (f"{r['params']['knots']} smoothness {r['params'].get('smoothness')} "
+                     f"{_curve(r['params']['knot_cv_curve'])}"
                      if r["model"] == "spline-central" else "")
             print(f"| {name} | {r['model']} | {r['rms_px']:.3f} | {r['cv_rms_px']:.3f} | "
                   f"{r.get('cv_coverage', float('nan')):.1%} | {r.get('cv_failed_folds', '')} | "

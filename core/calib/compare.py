@@ -343,6 +343,7 @@ def model_report(name: str, calib, cv: dict | None = None) -> dict:
     elif name in SMOOTH_MODELS:
         params = {"knots": list(model.knots), "kind": model.kind,
                   "knot_cv_curve": calib.info.get("cv_curve", {}),
+                  "smoothness": calib.info.get("smoothness"),
                   "start": calib.info.get("spline_start")}
     else:
         params = {"n_rays": int(len(model.pixels)), "kind": model.kind}

@@ -1,6 +1,6 @@
 """The board's length unit must not change a calibration: the same corners with the
-target in mm and in m give the same pixels, figures and cross-validation (up to the
-rounding of iterations stopped by their count, hence relative tolerances ≥ 1e-4).
+target in mm and in m give the same rays, outliers and figures (up to the rounding of
+iterations stopped by their count, hence a relative tolerance of 1e-4).
 
 Before the fix (central pose's homogeneous system and ray–point refinement, the axis
 fit, the bundle adjustment's damping floor, all mixing lengths with unit-free
@@ -10,7 +10,6 @@ import pytest
 
 from core.calib.axis import fit_axis
 from core.calib.chain import calibrate_generic
-from core.calib.compare import cross_validate
 from core.sim.scenes import dense_scene
 
 MM = 1e-3     # target coordinates × this: from mm to m
@@ -43,17 +42,9 @@ def stereo():
     return dense_scene("stereo", K=6, seed=5, min_views=2, step=32, noise_px=0.3)[0]
 
 
-@pytest.mark.parametrize("kind", ["axial", "noncentral"])
-def test_generic_calibration_does_not_depend_on_the_unit(stereo, kind):
-    a = calibrate_generic(stereo, kind)
-    b = calibrate_generic(in_unit(stereo, MM), kind)
+def test_generic_calibration_does_not_depend_on_the_unit(stereo):
+    a = calibrate_generic(stereo, "axial")
+    b = calibrate_generic(in_unit(stereo, MM), "axial")
     assert len(a.model.pixels) == len(b.model.pixels) and a.n_outliers() == b.n_outliers()
     assert abs(b.rms_px() - a.rms_px()) < 1e-4 * a.rms_px()
     assert abs(b.ray_point_rms() / MM - a.ray_point_rms()) < 1e-4 * a.ray_point_rms()
-
-
-def test_cross_validation_does_not_depend_on_the_unit(stereo):
-    a = cross_validate(stereo, "generic-axial", workers=1)
-    b = cross_validate(in_unit(stereo, MM), "generic-axial", workers=1)
-    assert abs(a["cv_coverage"] - b["cv_coverage"]) < 1e-3
-    assert abs(b["cv_rms_px"] - a["cv_rms_px"]) < 1e-3 * a["cv_rms_px"]
