@@ -33,8 +33,8 @@ def test_the_axis_fit_is_equivariant_under_a_change_of_unit():
     for s in (MM, 1e3):
         p1, d1 = fit_axis(o, d)
         p2, d2 = fit_axis(o * s, d)
-        assert abs(abs(d1 @ d2) - 1) < 1e-9
-        assert np.linalg.norm(p2 / s - p1) < 1e-6 * np.linalg.norm(p1)
+        assert abs(abs(d1 @ d2) - 1) < 1e-13
+        assert np.linalg.norm(p2 / s - p1) < 1e-8 * np.linalg.norm(p1)   # 1.5e-6 before
 
 
 @pytest.fixture(scope="module")
