@@ -79,11 +79,17 @@ def _linear_noncentral(o, d, Q, planar):
     return R, t, cond
 
 
+def _rms_radius(Q: np.ndarray) -> float:
+    """RMS distance of points Q (N, 3) from their centroid (1 when it is 0 or undefined):
+    the length unit the pose solvers work in, so that they do not depend on the target's."""
+    r = float(np.sqrt(np.mean(np.sum((Q - Q.mean(axis=0)) ** 2, axis=1)))) if len(Q) else 0.0
+    return r if np.isfinite(r) and r > 0 else 1.0
+
+
 def _linear_central(O, d, Q, planar):
-    """Pose from the homogeneous system, the points in units of their RMS radius (its
+    """Pose from the homogeneous system, the points in units of :func:`_rms_radius` (its
     columns mix Q with 1: unscaled, the null vector would depend on the length unit)."""
-    size = float(np.sqrt(np.mean(np.sum(Q ** 2, axis=1)))) if len(Q) else 0.0
-    size = size if np.isfinite(size) and size > 0 else 1.0
+    size = _rms_radius(Q)
     Q = Q / size
     A = _design(Q, d, planar)
     s, Vt = null_space_svd(A)
@@ -120,8 +126,7 @@ def refine_pose_rays(R, t, o, d, Q, loss: str = "linear", f_scale: float = 1.0):
     """
     from scipy.optimize import least_squares      # loads slowly: only when a pose is refined
 
-    size = float(np.sqrt(np.mean(np.sum((Q - Q.mean(axis=0)) ** 2, axis=1)))) if len(Q) else 0.0
-    size = size if np.isfinite(size) and size > 0 else 1.0     # solved unit-free
+    size = _rms_radius(Q)                                      # solved unit-free
 
     def fun(v):
         Rk = rodrigues(v[:3]) @ R
