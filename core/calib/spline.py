@@ -52,6 +52,7 @@ NO_CORRECTION = 0       # the candidate "no correction": the parametric start it
 INNER_FOLDS = 3
 INNER_NFEV = 20
 KNOT_TOLERANCE = 0.01
+PATIENCE = 2           # knot counts in a row without gain that end the search (cv_grid)
 SIGNIFICANCE = 2.0      # standard errors by which a correction must beat none (pick_candidate)
 MARGIN = 0.05
 ANGLE_MARGIN = 1.1
@@ -221,9 +222,10 @@ def cv_grid(folds: list, obs: Observations, size, choices=KNOT_CHOICES,
     """({(nx, smoothness): inner leave-images-out RMS px}, {same key: (K,) squared error
     per image}) over ``folds`` (:func:`inner_folds`), with ``fallback`` also
     ``(NO_CORRECTION, inf)``: the parametric start alone (step 3). The knot counts are
-    tried in increasing order, each at every smoothness; the search stops at the first
-    count whose best does not lower the best spline RMS so far by more than
-    ``KNOT_TOLERANCE`` (finer grids then only cost time)."""
+    tried in increasing order, each at every smoothness; the search stops after
+    ``PATIENCE`` counts in a row whose best does not lower the best spline RMS so far by
+    more than ``KNOT_TOLERANCE`` (a mirror's residual field may need fine knots before
+    the curve falls; finer grids then only cost time)."""
     cancel = reporter and reporter.cancel
     K = len(obs.image_ids)
     curve, per_image = {}, {}
@@ -234,7 +236,7 @@ def cv_grid(folds: list, obs: Observations, size, choices=KNOT_CHOICES,
 
     if fallback:
         score((NO_CORRECTION, float("inf")))
-    best = np.inf
+    best, stale = np.inf, 0
     for nx in sorted(choices):
         level = [(int(nx), float(s)) for s in sorted(smoothness)]
         for key in level:
@@ -243,7 +245,8 @@ def cv_grid(folds: list, obs: Observations, size, choices=KNOT_CHOICES,
             reporter.step(f"spline: {nx} knots, inner CV RMS "
                           + ", ".join(f"{curve[k]:.3f} px (smoothness {k[1]:g})" for k in level))
         low = min(curve[k] for k in level)
-        if low >= best * (1 - KNOT_TOLERANCE):
+        stale = stale + 1 if low >= best * (1 - KNOT_TOLERANCE) else 0
+        if stale >= PATIENCE:
             break
         best = min(best, low)
     return curve, per_image
