@@ -17,8 +17,8 @@ Pipeline (docs/algorithms.md, "Smooth generic models"):
    model predicts as its start does); a correction competes only when it beats "no
    correction" on the held-out images beyond their scatter (:func:`significant`). The folds are the outer comparison's (image i in
    fold i mod 3); in each, the start is refitted on the fold's training images alone,
-   the spline refined on them, and each held-out image posed with the model frozen as
-   the comparison does; the curve (best RMS per knot count, 0 = no correction) is kept
+   the spline refined on them, and each held-out image posed with the model frozen and
+   scored on every active corner as the comparison does; the curve (best RMS per knot count, 0 = no correction) is kept
    in the record;
 4. the bundle adjustment of :mod:`core.calib.spline_bundle` on every image (none for
    "no correction": the spline's control points stay zero, a warning says so).
@@ -187,20 +187,23 @@ def inner_folds(start: str, obs: Observations, size, folds: int = INNER_FOLDS,
     return out
 
 
-def candidate_errors(fold: tuple, obs: Observations, size, nx: int, smoothness: float,
-                     cancel=None) -> list[np.ndarray]:
+def candidate_errors(fold: tuple, scored: Observations, ids, size, nx: int,
+                     smoothness: float, cancel=None) -> list[np.ndarray]:
     """Held-out error lengths (px) of one candidate on one inner fold, one array per test
-    image: the fold's parametric start itself (``nx`` = ``NO_CORRECTION``), or its spline
-    with ``nx`` knots refined on the fold's training images at ``smoothness``."""
+    image (``ids[k]`` for k in the fold's test indices, scored on every observation
+    ``scored`` holds of it): the fold's parametric start itself (``nx`` =
+    ``NO_CORRECTION``), or its spline with ``nx`` knots refined on the fold's training
+    images at ``smoothness``."""
     _, test, sub, fit = fold
+    ks = [scored.image_ids.index(ids[k]) for k in test]
     if fit is None:
-        return [np.full(int((obs.image_index == k).sum()), np.nan) for k in test]
+        return [np.full(int((scored.image_index == k).sum()), np.nan) for k in ks]
     model = fit.model
     if nx != NO_CORRECTION:
         m0 = spline_from_model(fit.model, size, nx, sub.pixels)
         model = bundle_spline(m0, sub, fit.R, fit.t, smoothness=smoothness,
                               max_nfev=INNER_NFEV, cancel=cancel)[0]
-    return [held_out_errors(model, obs, k) for k in test]
+    return [held_out_errors(model, scored, k) for k in ks]
 
 
 def image_scores(folds: list, errors: list[list[np.ndarray]], K: int) -> tuple[float, np.ndarray]:
@@ -218,20 +221,24 @@ def image_scores(folds: list, errors: list[list[np.ndarray]], K: int) -> tuple[f
 
 
 def cv_grid(folds: list, obs: Observations, size, choices=KNOT_CHOICES,
-            smoothness=SMOOTHNESS_CHOICES, fallback: bool = True, reporter=None):
+            smoothness=SMOOTHNESS_CHOICES, fallback: bool = True, scored=None,
+            reporter=None):
     """({(nx, smoothness): inner leave-images-out RMS px}, {same key: (K,) squared error
     per image}) over ``folds`` (:func:`inner_folds`), with ``fallback`` also
     ``(NO_CORRECTION, inf)``: the parametric start alone (step 3). The knot counts are
     tried in increasing order, each at every smoothness; the search stops after
     ``PATIENCE`` counts in a row whose best does not lower the best spline RMS so far by
     more than ``KNOT_TOLERANCE`` (a mirror's residual field may need fine knots before
-    the curve falls; finer grids then only cost time)."""
+    the curve falls; finer grids then only cost time). scored: the Observations the
+    held-out images are scored on (default ``obs``; the comparison scores every active
+    corner, the fits leave out those of weight 0)."""
     cancel = reporter and reporter.cancel
     K = len(obs.image_ids)
     curve, per_image = {}, {}
 
     def score(key):
-        errs = [candidate_errors(f, obs, size, key[0], key[1], cancel) for f in folds]
+        errs = [candidate_errors(f, obs if scored is None else scored, obs.image_ids, size,
+                                 key[0], key[1], cancel) for f in folds]
         curve[key], per_image[key] = image_scores(folds, errs, K)
 
     if fallback:
@@ -319,7 +326,9 @@ def calibrate_spline(matches, *, image_size=None, exclude=(), knots: int | None 
     grid, per_image = {}, None
     if search:
         grid, per_image = cv_grid(inner_folds(name, obs, size, reporter=rep), obs, size,
-                                  k_choices, s_choices, fallback=knots is None, reporter=rep)
+                                  k_choices, s_choices, fallback=knots is None,
+                                  scored=Observations.from_matches(matches, exclude, weighted=False),
+                                  reporter=rep)
     nx, smooth = (pick_candidate(grid, per_image) if search
                   else (int(knots), float(smoothness)))
     model = spline_from_model(start, size, max(nx, MIN_KNOTS), obs.pixels)
