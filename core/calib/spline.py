@@ -15,11 +15,12 @@ Pipeline (docs/algorithms.md, "Smooth generic models"):
    (:func:`cv_grid`), among ``KNOT_CHOICES`` × ``SMOOTHNESS_CHOICES`` and "no
    correction" (the parametric start itself: when the data support no correction the
    model predicts as its start does); a correction competes only when it beats "no
-   correction" on the held-out images beyond their scatter (:func:`significant`). The folds are the outer comparison's (image i in
-   fold i mod 3); in each, the start is refitted on the fold's training images alone,
-   the spline refined on them, and each held-out image posed with the model frozen and
-   scored on every active corner as the comparison does; the curve (best RMS per knot count, 0 = no correction) is kept
-   in the record;
+   correction" on the held-out images beyond their scatter (:func:`significant`). The
+   folds are the outer comparison's (image i in fold i mod 3); in each, the start is
+   refitted on the fold's training images alone, the spline refined on them, and each
+   held-out image posed with the model frozen and scored on every active corner as the
+   comparison does; the curve (best RMS per knot count, 0 = no correction) is kept in
+   the record;
 4. the bundle adjustment of :mod:`core.calib.spline_bundle` on every image (none for
    "no correction": the spline's control points stay zero, a warning says so).
 
