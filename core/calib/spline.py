@@ -48,7 +48,7 @@ from core.models.spline import MIN_KNOTS, SplineModel, base_coordinates
 
 STARTS = ("fisheye", "unified", "pinhole")
 KNOT_CHOICES = (4, 6, 9, 13, 19)
-SMOOTHNESS_CHOICES = (0.001, 0.03, 1.0)
+SMOOTHNESS_CHOICES = (0.01, 0.1, 1.0)
 NO_CORRECTION = 0       # the candidate "no correction": the parametric start itself
 INNER_FOLDS = 3
 INNER_NFEV = 20
