@@ -11,13 +11,10 @@ of rays (``unproject`` of both models); :func:`core.sfm.motion.relative_motion` 
 without RANSAC; a match is kept when
 its rays nearly meet under that motion: its residual (:func:`ray_residuals`, pixels) is
 at most ``threshold_px``. The motion is refitted on the kept matches and the matches
-re-flagged until the kept set no longer changes (at most ``REFITS`` fits). For two
-central cameras the sign of t is the one that puts more matches in front of both. Matches whose
+re-flagged until the kept set no longer changes (at most ``REFITS`` fits). Matches whose
 pixel has no ray are outliers with an infinite residual.
 """
 from __future__ import annotations
-
-from dataclasses import replace
 
 import numpy as np
 
@@ -92,18 +89,6 @@ def ray_residuals(model1, model2, px1, px2, R, t) -> np.ndarray:
     return np.where(np.isnan(res), np.inf, res)
 
 
-def _in_front(motion, residual, c1, c2):
-    """``motion``, or its mirror when its scale is unknown (two central cameras, centres c1,
-    c2 (3,) in their frames: only cheirality fixes the sign of the baseline) and the mirror
-    puts more matches in front of both cameras; residual(R, t) → (N,) px, inf behind."""
-    if motion.scale_known:
-        return motion
-    mirror = 2 * (c1 - motion.R @ c2) - motion.t        # the baseline R c2 + t − c1 reversed
-    if np.isfinite(residual(motion.R, mirror)).sum() > np.isfinite(residual(motion.R, motion.t)).sum():
-        return replace(motion, t=mirror)
-    return motion
-
-
 def filter_matches(model1, model2, px1, px2, *, views=(0, 1), threshold_px: float = THRESHOLD_PX,
                    seed: int = 0):
     """(PairMatches, RelativeMotion): matches px1 (N, 2) ↔ px2 (N, 2) of ``views`` flagged
@@ -119,17 +104,14 @@ def filter_matches(model1, model2, px1, px2, *, views=(0, 1), threshold_px: floa
     ok = np.isfinite(o1).all(1) & np.isfinite(d1).all(1) & np.isfinite(o2).all(1) & np.isfinite(d2).all(1)
     def residual(R, t):
         return ray_residuals(model1, model2, px1[ok], px2[ok], R, t)
-    centres = o1[ok].mean(0), o2[ok].mean(0)
-    motion = _in_front(relative_motion(o1[ok], d1[ok], o2[ok], d2[ok], ransac=True, seed=seed),
-                       residual, *centres)
+    motion = relative_motion(o1[ok], d1[ok], o2[ok], d2[ok], ransac=True, seed=seed)
     keep = np.zeros(len(px1), bool)
     keep[np.flatnonzero(ok)[motion.inliers]] = True
     res = np.full(len(px1), np.inf)
     for _ in range(REFITS):     # the motion of every kept match, until the kept set is stable
         if keep.sum() >= MIN_MATCHES:
             try:
-                motion = _in_front(relative_motion(o1[keep], d1[keep], o2[keep], d2[keep],
-                                                   ransac=False), residual, *centres)
+                motion = relative_motion(o1[keep], d1[keep], o2[keep], d2[keep], ransac=False)
             except SfmError:
                 pass                 # keep the last motion
         res[ok] = residual(motion.R, motion.t)

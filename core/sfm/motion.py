@@ -210,10 +210,18 @@ def _linear(A: np.ndarray, *rays):
     return [refine(R, t, *rays) if rays else (R, t)]
 
 
+def _in_front(R, t, o1, d1, o2, d2):
+    """(R, t) of a central pair (origins at the centres), |t| = 1, its sign the one with more
+    rays of positive depth on both half-rays: the ray–ray residual is blind to it."""
+    t = t / np.linalg.norm(t)
+    front = [np.isfinite(angular_residuals(R, s * t, o1, d1, o2, d2)).sum() for s in (1, -1)]
+    return R, (t if front[0] >= front[1] else -t)
+
+
 def _essential(o1, d1, o2, d2, refined: bool = False):
     """[(R, t)] of the 8-point essential matrix on directions, |t| = 1, the decomposition
     with the most rays of positive depth on both half-rays (origins at the centres);
-    refined: then refined on the ray–ray residual."""
+    refined: then refined on the ray–ray residual, the sign of t chosen again."""
     M = (d1[:, :, None] * d2[:, None, :]).reshape(len(d1), 9)
     E = np.linalg.svd(M)[2][-1].reshape(3, 3)
     Ra, Rb, tc = cv2.decomposeEssentialMat(E)
@@ -221,7 +229,7 @@ def _essential(o1, d1, o2, d2, refined: bool = False):
     front = [np.isfinite(angular_residuals(Rk, tk, o1, d1, o2, d2)).sum() for Rk, tk in cands]
     R, t = cands[int(np.argmax(front))]
     if refined:
-        R, t = refine(R, t, o1, d1, o2, d2)
+        R, t = _in_front(*refine(R, t, o1, d1, o2, d2), o1, d1, o2, d2)
     return [(R, t / np.linalg.norm(t))]
 
 
@@ -348,8 +356,9 @@ def _motion(o1, d1, o2, d2, central, *, ransac, threshold, seed, method, max_ite
     res = lambda m: angular_residuals(*m, p1, d1, p2, d2)     # noqa: E731
 
     def polish(m, i):
-        R, t = refine(*m, p1[i], d1[i], p2[i], d2[i])
-        return (R, t / np.linalg.norm(t)) if name == "essential" else (R, t)
+        rays = (p1[i], d1[i], p2[i], d2[i])
+        R, t = refine(*m, *rays)
+        return _in_front(R, t, *rays) if name == "essential" else (R, t)
     try:
         (R, t), inl, th = _robust(len(p1), size, fit, res, threshold, seed, max_iters, ransac,
                                   polish)

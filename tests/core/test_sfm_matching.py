@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 
 from core.sfm.match_edits import AUTO, MANUAL, OUTLIER, PairMatches
+from core.sfm.motion import angular_residuals, relative_motion
+from core.sfm.reconstruct import Tracks, reconstruct
 from core.sfm.matching import filter_matches, pixel_angle, ray_residuals, tracks_from_pairs
 from core.sim import make_camera
 
@@ -95,3 +97,49 @@ def test_tracks_join_the_matches_of_three_views_and_drop_conflicts():
     clash = PairMatches.from_pixels((2, 0), [[3.0, 3]], [[5.0, 5]], status=[MANUAL])
     view, point, _ = tracks_from_pairs([m01, m12, clash])
     assert len(view) == 0
+
+
+# --- two central cameras under noise: the baseline's sign after refinement ---------------
+SEEDS = range(6)
+
+
+def _noisy_pair(seed, n=200, sigma=0.3):
+    """(cam1, cam2, px1 with σ px of noise, px2) of the pinhole–pinhole pair."""
+    c1, c2, p1, p2 = pair("pinhole", "pinhole", n=n, seed=seed)
+    return c1, c2, p1 + np.random.default_rng(seed + 10).normal(scale=sigma, size=p1.shape), p2
+
+
+@pytest.mark.parametrize("threshold", [None, 0.01])
+def test_noisy_central_pair_keeps_the_baseline_in_front(threshold):
+    u = MOTION_T / np.linalg.norm(MOTION_T)
+    for seed in SEEDS:
+        c1, c2, p1, p2 = _noisy_pair(seed)
+        o1, d1 = c1.unproject(p1)
+        o2, d2 = c2.unproject(p2)
+        m = relative_motion(o1, d1, o2, d2, threshold=threshold, seed=seed)
+        assert m.method == "essential"
+        assert m.t @ u > 0.99, (seed, m.t)
+        d1 /= np.linalg.norm(d1, axis=1, keepdims=True)
+        d2 /= np.linalg.norm(d2, axis=1, keepdims=True)
+        front = np.isfinite(angular_residuals(m.R, m.t, o1, d1, o2, d2)).mean()
+        assert front > 0.95, (seed, front)
+
+
+def test_noisy_central_pair_reconstructs_its_points():
+    for seed in SEEDS:
+        c1, c2, p1, p2 = _noisy_pair(seed, n=120)
+        n = len(p1)
+        tracks = Tracks(np.repeat([0, 1], n), np.tile(np.arange(n), 2), np.vstack([p1, p2]))
+        rec = reconstruct([c1, c2], tracks, ba="ray-point")
+        assert np.isfinite(rec.points).all(1).mean() > 0.9, seed
+        t = rec.t[1] / np.linalg.norm(rec.t[1])
+        assert t @ MOTION_T / np.linalg.norm(MOTION_T) > 0.99, seed
+        assert np.degrees(np.arccos(np.clip((np.trace(rec.R[1].T @ MOTION_R) - 1) / 2, -1, 1))) < 1
+
+
+def test_noisy_central_pair_filter_keeps_the_true_baseline():
+    for seed in SEEDS:
+        c1, c2, p1, p2 = _noisy_pair(seed)
+        m, motion = filter_matches(c1, c2, p1, p2, seed=seed)
+        assert motion.t @ MOTION_T / np.linalg.norm(MOTION_T) > 0.99, seed
+        assert np.mean(m.status == AUTO) > 0.9, seed
