@@ -41,12 +41,13 @@ FRUSTUM_DEPTH = 0.08    # cameras drawn this fraction of the scene size deep
 @dataclass
 class View:
     """One image of the reconstruction: grey image (H, W) uint8, its camera model (or None),
-    the image's name and where the model came from."""
+    the image's name, where the model came from, and its file (None: not from a file)."""
 
     image: np.ndarray
     model: object
     name: str
     source: str
+    path: str | None = None
 
 
 class MatchesEdit(QUndoCommand):
@@ -113,14 +114,17 @@ class SfmPresenter(QObject):
             if img is None:
                 raise RaycalError(f"image {p} cannot be read")
             model = cal.model if cal is not None else None
-            views.append(View(img, model, Path(p).name, f"session: {name}" if cal else "no camera"))
+            views.append(View(img, model, Path(p).name, f"session: {name}" if cal else "no camera",
+                              str(Path(p).absolute())))
         self.set_views(views)
 
     def set_views(self, views: list[View]) -> None:
         """Start over with ``views`` (images with their cameras): no matches, no result."""
-        self.views = list(views)
-        self.pairs = {}
-        self.pair = (0, 1)
+        self._start_over(views)
+        self.ctx.state.mark_dirty()
+
+    def _start_over(self, views: list[View], pairs=None, pair=(0, 1)) -> None:
+        self.views, self.pairs, self.pair = list(views), dict(pairs or {}), pair
         self.undo_stack.clear()
         self._drop_result()
         self.changed.emit()
@@ -146,6 +150,7 @@ class SfmPresenter(QObject):
                               f"{view.name} is {w}×{h}")
         view.model, view.source = model, source
         self._drop_result()
+        self.ctx.state.mark_dirty()
         self.changed.emit()
 
     def ready(self) -> str:
@@ -175,6 +180,7 @@ class SfmPresenter(QObject):
         """Every pair's matches; ``pair``: an edit of that pair only (shown, the rest kept)."""
         self.pairs = dict(pairs)
         self.stale = self.result is not None
+        self.ctx.state.mark_dirty()
         if pair is not None and pair != self.pair:
             self.pair = pair
             self.changed.emit()
@@ -254,7 +260,28 @@ class SfmPresenter(QObject):
     def _session_changed(self) -> None:
         if self.control.busy():
             self.control.cancel()
-        self.set_views([])
+        self._start_over([])
+
+    # --- the saved step ---------------------------------------------------------------------
+    def gui_state(self, subsets: dict) -> dict:
+        """The views, cameras, matches and options as a GUI-state dict (:mod:`.saved`);
+        subsets: name → the subset's text; {} without views."""
+        from app.steps.sfm.saved import step_dict
+        if not self.views:
+            return {}
+        return step_dict(self.views, self.pairs, self.pair, self.ba, self.threshold_px, subsets)
+
+    def restore_gui_state(self, d: dict) -> dict:
+        """Bring back a step saved by :meth:`gui_state` (not dirty, nothing to undo); returns
+        its subset texts. A malformed entry is refused whole, the reason through ctx.error."""
+        from app.steps.sfm.saved import read_step
+        saved, why = read_step(d, BA_CHOICES)
+        if saved is None:
+            self.ctx.error(f"structure from motion: the saved step is not restored ({why})")
+            return {}
+        self.ba, self.threshold_px = saved.ba, saved.threshold_px
+        self._start_over([View(*v) for v in saved.views], saved.pairs, saved.pair)
+        return saved.subsets
 
     # --- results ------------------------------------------------------------------------------
     def report(self) -> dict:

@@ -281,3 +281,13 @@ class SfmPage(StepPage):
             return f"{p.report().get('n_points', 0)} points"
         n = sum(int(m.used().sum()) for m in p.pairs.values())
         return f"{n} matches" if p.pairs else (f"{len(p.views)} images" if p.views else "")
+
+    def gui_state(self) -> dict:
+        """The step saved with the session: views, cameras, matches, options, subset texts."""
+        return self.presenter.gui_state({k: e.text() for k, e in self.subset_edit.items()})
+
+    def restore_gui_state(self, d: dict) -> None:
+        subsets = self.presenter.restore_gui_state(d)
+        self.ba_combo.setCurrentText(self.presenter.ba)
+        for k, e in self.subset_edit.items():
+            e.setText(subsets.get(k, ""))
