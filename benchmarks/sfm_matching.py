@@ -14,7 +14,7 @@ import time
 import cv2
 import numpy as np
 
-from app.steps.sfm.work import match_pair
+from core.sfm.matching import match_images
 from core.sfm.matching import filter_matches, ray_residuals
 from core.sim import make_camera
 
@@ -95,7 +95,7 @@ def rendered() -> None:
 
     (img0, cam0, _, _), (img1, cam1, R, t) = demo_views()
     t0 = time.perf_counter()
-    m, mo = match_pair(img0, img1, cam0, cam1)
+    m, mo = match_images(img0, img1, cam0, cam1)
     secs = time.perf_counter() - t0
     true = ray_residuals(cam0, cam1, m.pixels_a, m.pixels_b, R, t) < 2.5
     kept = m.used()

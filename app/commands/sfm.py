@@ -66,9 +66,9 @@ def run(args) -> int:
     from core.io.atomic import WriteError
     import numpy as np
 
-    from app.steps.sfm.work import match_all, poses_dict, sfm_report
+    from app.steps.sfm.work import poses_dict, sfm_report
     from core.io.ply import write_ply
-    from core.sfm.matching import tracks_from_pairs
+    from core.sfm.matching import match_all, tracks_from_pairs
     from core.sfm.reconstruct import Tracks, reconstruct
 
     out = Path(args.output)

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from core.errors import RaycalError
+from core.features import FeatureError, sift_matches
 from core.jobs import Reporter
 from core.targets import detect_image, parse_target
 
@@ -94,33 +95,16 @@ def detect_board_pairs(image1: np.ndarray, image2: np.ndarray, specs, progress=N
 
 def match_sift(image1: np.ndarray, image2: np.ndarray, ratio: float = 0.75,
                n_features: int = 4000, progress=None, cancel=None) -> np.ndarray:
-    """SIFT matches (M, 4) ``u1,v1,u2,v2`` px: Lowe's ratio test both ways, mutual best only.
+    """SIFT matches (M, 4) ``u1,v1,u2,v2`` px: Lowe's ratio test both ways, mutual best only
+    (:func:`core.features.sift_matches`).
 
     ratio: a match is kept when its descriptor distance is below ``ratio`` times the
     second best's; n_features: SIFT keypoints kept per image. Raises MatchingError when
     an image has fewer than 2 features or no match survives.
     """
-    rep = Reporter(progress, cancel, total=3)
-    sift = cv2.SIFT_create(nfeatures=n_features)
-    (k1, d1), (k2, d2) = (sift.detectAndCompute(gray(x), None) for x in (image1, image2))
-    rep.step(f"{len(k1)} and {len(k2)} SIFT features")
-    if d1 is None or d2 is None or len(k1) < 2 or len(k2) < 2:
-        raise MatchingError("too few SIFT features in one of the images")
-    matcher = cv2.BFMatcher(cv2.NORM_L2)
-    forward = _ratio_matches(matcher, d1, d2, ratio)
-    rep.step(f"{len(forward)} ratio-test matches")
-    backward = _ratio_matches(matcher, d2, d1, ratio)
-    keep = [(i, j) for i, j in forward.items() if backward.get(j) == i]
-    rep.step(f"{len(keep)} mutual matches")
-    if not keep:
-        raise MatchingError("no SIFT feature matches both ways between the two images")
-    return np.array([[*k1[i].pt, *k2[j].pt] for i, j in keep], float)
-
-
-def _ratio_matches(matcher, query: np.ndarray, train: np.ndarray, ratio: float) -> dict[int, int]:
-    """{query index: train index} of the descriptors (n, 128) that pass the ratio test."""
-    out = {}
-    for m in matcher.knnMatch(query, train, k=2):
-        if len(m) == 2 and m[0].distance < ratio * m[1].distance:
-            out[m[0].queryIdx] = m[0].trainIdx
-    return out
+    try:
+        src, dst, _ = sift_matches(gray(image1), gray(image2), ratio=ratio,
+                                   n_features=n_features, progress=progress, cancel=cancel)
+    except FeatureError as e:
+        raise MatchingError(str(e)) from None
+    return np.hstack([src, dst])

@@ -22,9 +22,9 @@ round-trip error ranks good matches (on simulated scenes its rank correlation wi
 true error is 0.35–0.55); the residual, which does not (it follows the local contrast),
 only marks the gross misfits, several times the typical residual.
 
-**Features.** SIFT keypoints of both images, two nearest neighbours each way; a match
-passes Lowe's ratio test (best / second-best descriptor distance < ``ratio``) and the
-forward–backward check (it is also the best match from b back to a). Confidence = 1 −
+**Features.** :func:`core.features.sift_matches`: SIFT keypoints of both images, two
+nearest neighbours each way; a match passes Lowe's ratio test (best / second-best
+descriptor distance < ``ratio``) both ways and is the best match both ways (mutual). Confidence = 1 −
 best / second-best distance.
 
 Pixels follow the project convention (origin at the centre of the top-left pixel).
@@ -35,6 +35,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from core import features
 
 from .errors import SelfCalibrationError
 
@@ -180,28 +182,17 @@ def dis_matches(img_a, img_b, *, step: float = 8.0, fb_tol: float = 0.5, mask: n
 
 def sift_matches(img_a, img_b, *, ratio: float = 0.75, max_features: int = 8000,
                  min_matches: int = 8) -> Matches:
-    """SIFT matches from a to b passing Lowe's ratio test and the mutual (forward–backward)
-    check; confidence = 1 − best / second-best distance. Fewer than ``min_matches`` →
-    SelfCalibrationError."""
+    """SIFT matches from a to b passing Lowe's ratio test both ways and the mutual check
+    (:func:`core.features.sift_matches`); confidence = 1 − best / second-best distance.
+    Fewer than ``min_matches`` → SelfCalibrationError."""
     a, b = check_pair(img_a, img_b)
     if not 0 < ratio < 1:
         raise SelfCalibrationError(f"the ratio-test threshold must be in (0, 1), got {ratio}")
-    sift = cv2.SIFT_create(nfeatures=int(max_features))
-    ka, da = sift.detectAndCompute(a, None)
-    kb, db = sift.detectAndCompute(b, None)
-    if da is None or db is None or len(ka) < 2 or len(kb) < 2:
-        raise SelfCalibrationError("SIFT found too few features: no texture")
-    bf = cv2.BFMatcher(cv2.NORM_L2)
-    fwd = bf.knnMatch(da, db, k=2)
-    back = {m[0].queryIdx: m[0].trainIdx for m in bf.knnMatch(db, da, k=2) if m}
-    src, dst, conf = [], [], []
-    for m in fwd:
-        if len(m) < 2 or m[0].distance >= ratio * m[1].distance or back.get(m[0].trainIdx) != m[0].queryIdx:
-            continue
-        src.append(ka[m[0].queryIdx].pt)
-        dst.append(kb[m[0].trainIdx].pt)
-        conf.append(1.0 - m[0].distance / max(m[1].distance, 1e-12))
+    try:
+        src, dst, conf = features.sift_matches(a, b, ratio=ratio, n_features=max_features)
+    except features.FeatureError as e:
+        raise SelfCalibrationError(f"SIFT: {e}: no texture, or the images do not overlap") from None
     if len(src) < min_matches:
         raise SelfCalibrationError(f"SIFT found too few consistent matches ({len(src)}): no texture, "
                                    "or the images do not overlap")
-    return Matches(np.array(src, float), np.array(dst, float), np.array(conf, float))
+    return Matches(src, dst, conf)

@@ -1,11 +1,13 @@
 """Matches between images of calibrated cameras, filtered by the generic epipolar constraint.
 
+    m, motion = match_images(img1, img2, model1, model2)   # SIFT, then the filter below
+    pairs = match_all(images, models, ratio=0.75, threshold=2.0, seed=0)   # every i < j
     m, motion = filter_matches(model1, model2, px1, px2)   # pixel matches (N, 2) ↔ (N, 2)
     view, point, pixel = tracks_from_pairs([m01, m12, m02])  # arrays of core.sfm Tracks
 
-The pixel matches come from anywhere: SIFT (``app.steps.sfm.work.match_pair``: Lowe's
-ratio test both ways, mutual best only, by ``core.epipolar.matching.match_sift``, a layer
-above this package), board corners by id, or a hand-made list. Each match becomes a pair
+The pixel matches come from anywhere: SIFT (:func:`match_images`: Lowe's ratio test both
+ways, mutual best only, :func:`core.features.sift_matches`), board corners by id, or a
+hand-made list. Each match becomes a pair
 of rays (``unproject`` of both models); :func:`core.sfm.motion.relative_motion` estimates the motion in RANSAC
 (``X1 = R X2 + t``, its own adaptive inlier bound) and is refitted on its inliers
 without RANSAC; a match is kept when
@@ -16,8 +18,11 @@ pixel has no ray are outliers with an infinite residual.
 """
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
+from core.features import FeatureError, sift_matches
+from core.jobs import Reporter
 from core.sfm.errors import SfmError
 from core.sfm.match_edits import AUTO, OUTLIER, PairMatches
 from core.sfm.motion import relative_motion
@@ -120,6 +125,40 @@ def filter_matches(model1, model2, px1, px2, *, views=(0, 1), threshold_px: floa
         keep = res <= threshold_px
     status = np.where(res <= threshold_px, AUTO, OUTLIER).astype(np.int8)
     return PairMatches.from_pixels(views, px1, px2, status, res), motion
+
+
+def match_images(image1, image2, model1, model2, *, views=(0, 1), ratio: float = 0.75,
+                 n_features: int = 4000, threshold_px: float = THRESHOLD_PX, seed: int = 0,
+                 cancel=None):
+    """(PairMatches, RelativeMotion) of two images (H, W) grey or (H, W, 3) RGB uint8 taken
+    by ``model1`` and ``model2``: SIFT matches (ratio test both ways, mutual best), then
+    :func:`filter_matches`. SfmError when SIFT finds no match or no motion is found."""
+    grey = [cv2.cvtColor(x, cv2.COLOR_RGB2GRAY) if x.ndim == 3 else x for x in (image1, image2)]
+    try:
+        src, dst, _ = sift_matches(*grey, ratio=ratio, n_features=n_features, cancel=cancel)
+    except FeatureError as e:
+        raise SfmError(f"SIFT: {e}") from None
+    return filter_matches(model1, model2, src, dst, views=views, threshold_px=threshold_px,
+                          seed=seed)
+
+
+def match_all(images, models, ratio, threshold, seed, progress=None, cancel=None):
+    """PairMatches of every pair of images (i < j): SIFT, then the epipolar filter. A pair
+    that cannot be matched is left out; SfmError (naming why) when none can."""
+    todo = [(i, j) for i in range(len(images)) for j in range(i + 1, len(images))]
+    rep = Reporter(progress, cancel, total=len(todo))
+    pairs, why = [], []
+    for i, j in todo:
+        try:
+            m, _ = match_images(images[i], images[j], models[i], models[j], views=(i, j),
+                                ratio=ratio, threshold_px=threshold, seed=seed, cancel=cancel)
+            pairs.append(m)
+        except SfmError as e:
+            why.append(f"images {i} and {j}: {str(e).splitlines()[0]}")
+        rep.step(f"images {i} and {j}")
+    if not pairs:
+        raise SfmError("no pair of images could be matched (" + "; ".join(why) + ")")
+    return pairs
 
 
 def tracks_from_pairs(pairs, min_views: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

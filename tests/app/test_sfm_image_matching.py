@@ -1,4 +1,4 @@
-"""app.steps.sfm.work.match_pair (SIFT + core.sfm.matching.filter_matches) on rendered images: the step's simulated room corner seen
+"""core.sfm.matching.match_images (SIFT + core.sfm.matching.filter_matches) on rendered images: the step's simulated room corner seen
 by a pinhole and a fisheye (different resolutions): the kept SIFT matches are true, the
 rejected ones are not, and the motion is the true one."""
 from __future__ import annotations
@@ -7,13 +7,13 @@ import numpy as np
 
 from app.steps.sfm.demo import demo_views
 from core.sfm.match_edits import AUTO
-from app.steps.sfm.work import match_pair
+from core.sfm.matching import match_images
 from core.sfm.matching import ray_residuals
 
 
 def test_sift_matches_are_filtered_by_the_true_epipolar_geometry():
     (img0, cam0, _, _), (img1, cam1, R, t) = demo_views()
-    m, motion = match_pair(img0, img1, cam0, cam1, threshold_px=2.0)
+    m, motion = match_images(img0, img1, cam0, cam1, threshold_px=2.0)
     true = ray_residuals(cam0, cam1, m.pixels_a, m.pixels_b, R, t)   # under the true motion
     kept = m.status == AUTO
     assert kept.sum() >= 200

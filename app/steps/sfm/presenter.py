@@ -217,7 +217,7 @@ class SfmPresenter(QObject):
         """Match every pair of views in the background (replaces the matches: one undoable edit)."""
         if self.ready() or self.control.busy():
             return
-        from app.steps.sfm.work import match_all
+        from core.sfm.matching import match_all
         images, models = [v.image for v in self.views], [v.model for v in self.views]
         th = self.threshold_px
 

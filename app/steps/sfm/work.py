@@ -1,9 +1,8 @@
 """The work of structure from motion shared by the step and ``raycal sfm`` (no Qt, no CLI):
-cameras from files, matching every pair of images, the poses and report documents.
+cameras from files, the poses and report documents (the matching is
+:func:`core.sfm.matching.match_all`).
 
     model, what = load_camera("S.raycal")          # or a model JSON / YAML / cameras.txt
-    m, motion = match_pair(img1, img2, model1, model2)   # SIFT, then the epipolar filter
-    pairs = match_all(images, models, ratio=0.75, threshold=2.0, seed=0)
     poses = poses_dict(rec, models); report = sfm_report(rec, models, tracks, pairs)
 """
 from __future__ import annotations
@@ -12,7 +11,6 @@ from pathlib import Path
 
 from app.steps.sfm.figures import reprojection_rms
 from core.errors import RaycalError
-from core.sfm.matching import THRESHOLD_PX, filter_matches
 
 
 class CameraFileError(RaycalError):
@@ -42,41 +40,6 @@ def load_camera(path) -> tuple[object, str]:
             raise CameraFileError(f"calibration {name!r} of {folder} cannot be read: {e}") from None
     model = load_model(p)
     return model, f"{p.name}: {model.name}"
-
-
-def match_pair(image1, image2, model1, model2, *, views=(0, 1), ratio: float = 0.75,
-               n_features: int = 4000, threshold_px: float = THRESHOLD_PX, seed: int = 0,
-               cancel=None):
-    """(PairMatches, RelativeMotion) of two images (H, W) grey or (H, W, 3) uint8 taken by
-    ``model1`` and ``model2``: SIFT matches (ratio test both ways, mutual best), then
-    :func:`core.sfm.matching.filter_matches`. MatchingError when SIFT finds no match."""
-    from core.epipolar.matching import match_sift
-    pairs = match_sift(image1, image2, ratio=ratio, n_features=n_features, cancel=cancel)
-    return filter_matches(model1, model2, pairs[:, :2], pairs[:, 2:], views=views,
-                          threshold_px=threshold_px, seed=seed)
-
-
-def match_all(images, models, ratio, threshold, seed, progress=None, cancel=None):
-    """PairMatches of every pair of images (i < j): SIFT, then the epipolar filter. A pair
-    that cannot be matched is left out; SfmError (naming why) when none can."""
-    from core.epipolar.matching import MatchingError
-    from core.jobs import Reporter
-    from core.sfm.errors import SfmError
-
-    todo = [(i, j) for i in range(len(images)) for j in range(i + 1, len(images))]
-    rep = Reporter(progress, cancel, total=len(todo))
-    pairs, why = [], []
-    for i, j in todo:
-        try:
-            m, _ = match_pair(images[i], images[j], models[i], models[j], views=(i, j),
-                              ratio=ratio, threshold_px=threshold, seed=seed, cancel=cancel)
-            pairs.append(m)
-        except (MatchingError, SfmError) as e:
-            why.append(f"images {i} and {j}: {str(e).splitlines()[0]}")
-        rep.step(f"images {i} and {j}")
-    if not pairs:
-        raise SfmError("no pair of images could be matched (" + "; ".join(why) + ")")
-    return pairs
 
 
 def poses_dict(rec, models) -> dict:
