@@ -2,7 +2,7 @@
 two-view pipeline on the same matches, and a real check on a chessboard set.
 
     .venv/bin/python benchmarks/sfm.py [--sections e8,opencv,real] [--seeds 5]
-        [--noise 0.5] [--set ros_fisheye_mono_8x6] [--model fisheye]
+        [--noise 0.5] [--set ros_fisheye_mono_8x6] [--model fisheye] [--limit N]
 
 Prints markdown tables:
 
@@ -23,7 +23,12 @@ Prints markdown tables:
   the images of each pair (or triple), the board's corners reconstructed from the views'
   corners matched by corner id, against the board's geometry: relative distance error,
   planarity (% of the board's size) and the orthogonality of its rows and columns
-  (degrees).
+  (degrees); then, for each pair, by SIFT: the two images' SIFT matches filtered by the
+  generic epipolar constraint (:func:`core.sfm.matching.match_images`), the motion of
+  their reconstruction (linear start and ray–point BA: the features lie mostly on the
+  board, a plane, so the plane's two motions are tried), and the board's corners
+  triangulated (optimal, on the ray–point cost) with that motion, against the same
+  geometry; "BA it" of those rows: the BA's iterations on the SIFT points.
 
 Errors follow spec §7.5 (:mod:`core.sfm.evaluate`): both point sets scaled to unit sum of
 squared distances to their centroid; relative distance errors over all point pairs.
@@ -237,6 +242,34 @@ def board_orthogonality(P: np.ndarray, Q: np.ndarray) -> float:
     return float(np.mean(np.abs(90.0 - ang)))
 
 
+def sift_corners(model, ims, Q: np.ndarray, common: np.ndarray) -> dict:
+    """The SIFT variant of a pair ``ims`` (two detected images with their files): SIFT
+    matches filtered by the epipolar constraint, their motion, then the common corners
+    (ids ``common``, board coordinates Q (N, 3)) triangulated with it; errors as the rows by
+    corner id, or the reason it failed."""
+    from core.errors import RaycalError
+    from core.sfm.matching import match_images, tracks_from_pairs
+    from core.sfm.triangulate import triangulate
+    grey = [cv2.imread(str(im.path), cv2.IMREAD_GRAYSCALE) for im in ims]
+    try:
+        m, _ = match_images(*grey, model, model)
+        rec = reconstruct([model, model], Tracks(*tracks_from_pairs([m])), ba="ray-point")
+    except RaycalError as e:
+        return {"failed": str(e).splitlines()[0]}
+    rays = []
+    for im, R, t in zip(ims, rec.R, rec.t):
+        o, d = model.unproject(im.pixels[np.searchsorted(im.point_ids, common)])
+        rays.append((o @ R.T + t, d @ R.T))
+    tri = triangulate(np.stack([rays[0][0], rays[1][0]], 1), np.stack([rays[0][1], rays[1][1]], 1))
+    ok = tri.ok
+    P, Qs = tri.points[ok], Q[ok]
+    return {"matches": f"{int(m.used().sum())}/{len(m)}", "n": f"{int(ok.sum())}/{len(Q)}",
+            "method": rec.motion.method + (" (planar ambiguity warned)" if any(
+                "coplanar" in w for w in rec.warnings) else ""),
+            "sift": (relative_distance_error(P, Qs), planarity(P), board_orthogonality(P, Qs),
+                     rec.bundles["ray-point"].iterations)}
+
+
 def real_group(ms, model_name: str, views) -> dict:
     """One pair / triple of images: calibrate without them, reconstruct their common
     corners, compare with the board."""
@@ -266,10 +299,15 @@ def real_group(ms, model_name: str, views) -> dict:
         Pm, Qm = Pm[ok], Q[ok]
         out[m] = (relative_distance_error(Pm, Qm), planarity(Pm), board_orthogonality(Pm, Qm),
                   rec.bundles[m].iterations if m in rec.bundles else 0)
+    if len(ims) == 2 and all(im.path for im in ims):
+        order = np.argsort(common)
+        where0 = {int(p): i for i, p in enumerate(ims[0].point_ids)}
+        Qc = ims[0].points[[where0[int(p)] for p in common[order]]]
+        out["by_sift"] = sift_corners(cal.model, ims, Qc, common[order])
     return out
 
 
-def section_real(set_name: str, model_name: str, step: int = 5) -> None:
+def section_real(set_name: str, model_name: str, step: int = 5, limit: int = 0) -> None:
     from core.targets import detect_images, parse_target
     from core.targets.imageio import IMAGE_SUFFIXES
     cols, rows = BOARDS[set_name]
@@ -279,6 +317,8 @@ def section_real(set_name: str, model_name: str, step: int = 5) -> None:
     n = len(ms.ids())
     groups = [(i, i + step) for i in range(0, n - step, 2)]
     groups += [(i, i + step, i + 2 * step) for i in range(0, n - 2 * step, 4)]
+    if limit:
+        groups = [g for g in groups if len(g) == 2][:limit] + [g for g in groups if len(g) == 3][:limit]
     print(f"\n## Real check: {set_name}, {model_name} calibrated by Raycal without the "
           f"group's images; {n} boards, corners matched by id\n")
     print("| images | motion | corners | method | BA it | distance error % | planarity % board "
@@ -293,15 +333,34 @@ def section_real(set_name: str, model_name: str, step: int = 5) -> None:
             e, pl, orth, it = r[m]
             print(f"| {'+'.join(str(v) for v in g)} | {r['method']}{flag} | {r['n']} | {m} "
                   f"| {it} | {e:.2f} | {pl:.3f} | {orth:.2f} |")
+        _print_sift(g, r.get("by_sift"))
     print("\n| views | method | groups | median distance error % | median planarity % "
           "| median rows ⟂ columns ° | groups under 2 % error |")
     print("|---|---|---|---|---|---|---|")
     for k in (2, 3):
         sel = [r for r in res if len(r["views"]) == k]
-        for m in METHODS:
-            v = np.array([r[m][:3] for r in sel])
-            print(f"| {k} | {m} | {len(sel)} | {np.median(v[:, 0]):.2f} | {np.median(v[:, 1]):.3f} "
-                  f"| {np.median(v[:, 2]):.2f} | {int((v[:, 0] < 2).sum())}/{len(sel)} |")
+        for m in METHODS + (("SIFT motion",) if k == 2 else ()):
+            v = np.array([(r[m] if m in r else r["by_sift"]["sift"])[:3] for r in sel
+                          if m in r or "sift" in r.get("by_sift", {})]).reshape(-1, 3)
+            if not len(v):
+                print(f"| {k} | {m} | 0/{len(sel)} | – | – | – | – |")
+                continue
+            print(f"| {k} | {m} | {len(v)}/{len(sel)} | {np.median(v[:, 0]):.2f} "
+                  f"| {np.median(v[:, 1]):.3f} | {np.median(v[:, 2]):.2f} "
+                  f"| {int((v[:, 0] < 2).sum())}/{len(v)} |")
+
+
+def _print_sift(group, r) -> None:
+    """The table row of a pair's SIFT variant (none for triples)."""
+    if r is None:
+        return
+    name = "+".join(str(v) for v in group)
+    if "failed" in r:
+        print(f"| {name} | SIFT: failed ({r['failed']}) | – | SIFT motion | – | – | – | – |")
+        return
+    e, pl, orth, it = r["sift"]
+    print(f"| {name} | SIFT {r['matches']} matches kept, {r['method']} | {r['n']} "
+          f"| SIFT motion | {it} | {e:.2f} | {pl:.3f} | {orth:.2f} |")
 
 
 def main():
@@ -311,6 +370,7 @@ def main():
     ap.add_argument("--noise", type=float, default=0.5)
     ap.add_argument("--set", default="ros_fisheye_mono_8x6", choices=sorted(BOARDS))
     ap.add_argument("--model", default="fisheye")
+    ap.add_argument("--limit", type=int, default=0, help="real: the first N pairs and triples only")
     a = ap.parse_args()
     sections = a.sections.split(",")
     if "e8" in sections:
@@ -318,7 +378,7 @@ def main():
     if "opencv" in sections:
         section_opencv(a.seeds, a.noise)
     if "real" in sections:
-        section_real(a.set, a.model)
+        section_real(a.set, a.model, limit=a.limit)
 
 
 if __name__ == "__main__":
