@@ -23,8 +23,9 @@ Prints markdown tables:
   the images of each pair (or triple), the board's corners reconstructed from the views'
   corners matched by corner id, against the board's geometry: relative distance error,
   planarity (% of the board's size) and the orthogonality of its rows and columns
-  (degrees); then, for each pair, by SIFT: the two images' SIFT matches filtered by the
-  generic epipolar constraint (:func:`core.sfm.matching.match_images`), the motion of
+  (degrees); then, for each pair, by SIFT: the two images' SIFT matches on the board
+  (the camera is static, the board moves) filtered by the generic epipolar constraint
+  (:func:`core.sfm.matching.filter_matches`), the motion of
   their reconstruction (linear start and ray–point BA: the features lie mostly on the
   board, a plane, so the plane's two motions are tried), and the board's corners
   triangulated (optimal, on the ray–point cost) with that motion, against the same
@@ -242,20 +243,35 @@ def board_orthogonality(P: np.ndarray, Q: np.ndarray) -> float:
     return float(np.mean(np.abs(90.0 - ang)))
 
 
+def _on_board(im, px: np.ndarray, grow: float = 1.15) -> np.ndarray:
+    """(N,) bool: pixels px (N, 2) inside the convex hull of ``im``'s detected corners,
+    grown by ``grow`` about its centre (the board and its border squares)."""
+    hull = cv2.convexHull(np.asarray(im.pixels, np.float32)).reshape(-1, 2)
+    c = hull.mean(0)
+    hull = (c + grow * (hull - c)).astype(np.float32)
+    return np.array([cv2.pointPolygonTest(hull, (float(u), float(v)), False) >= 0 for u, v in px])
+
+
 def sift_corners(model, ims, Q: np.ndarray, common: np.ndarray) -> dict:
     """The SIFT variant of a pair ``ims`` (two detected images with their files): SIFT
-    matches filtered by the epipolar constraint, their motion, then the common corners
-    (ids ``common``, board coordinates Q (N, 3)) triangulated with it; errors as the rows by
-    corner id, or the reason it failed."""
+    matches on the board (the camera is static and the board moves: the background fits
+    no motion of the board), filtered by the generic epipolar constraint, the motion of
+    their reconstruction, then the common corners (ids ``common``, board coordinates Q
+    (N, 3)) triangulated with it; errors as the rows by corner id, or why it failed."""
     from core.errors import RaycalError
-    from core.sfm.matching import match_images, tracks_from_pairs
+    from core.features import sift_matches
+    from core.sfm.matching import filter_matches, tracks_from_pairs
     from core.sfm.triangulate import triangulate
     grey = [cv2.imread(str(im.path), cv2.IMREAD_GRAYSCALE) for im in ims]
+    keep = np.zeros(0, bool)
     try:
-        m, _ = match_images(*grey, model, model)
+        src, dst, _ = sift_matches(*grey)
+        keep = _on_board(ims[0], src) & _on_board(ims[1], dst)
+        m, _ = filter_matches(model, model, src[keep], dst[keep])
         rec = reconstruct([model, model], Tracks(*tracks_from_pairs([m])), ba="ray-point")
     except RaycalError as e:
-        return {"failed": str(e).splitlines()[0]}
+        return {"failed": f"{int(keep.sum())} of {len(keep)} SIFT matches on the board; "
+                          + str(e).splitlines()[0]}
     rays = []
     for im, R, t in zip(ims, rec.R, rec.t):
         o, d = model.unproject(im.pixels[np.searchsorted(im.point_ids, common)])
@@ -263,7 +279,8 @@ def sift_corners(model, ims, Q: np.ndarray, common: np.ndarray) -> dict:
     tri = triangulate(np.stack([rays[0][0], rays[1][0]], 1), np.stack([rays[0][1], rays[1][1]], 1))
     ok = tri.ok
     P, Qs = tri.points[ok], Q[ok]
-    return {"matches": f"{int(m.used().sum())}/{len(m)}", "n": f"{int(ok.sum())}/{len(Q)}",
+    return {"matches": f"{int(m.used().sum())}/{len(m)} on the board of {len(src)}",
+            "n": f"{int(ok.sum())}/{len(Q)}",
             "method": rec.motion.method + (" (planar ambiguity warned)" if any(
                 "coplanar" in w for w in rec.warnings) else ""),
             "sift": (relative_distance_error(P, Qs), planarity(P), board_orthogonality(P, Qs),
