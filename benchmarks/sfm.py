@@ -3,6 +3,7 @@ two-view pipeline on the same matches, and a real check on a chessboard set.
 
     .venv/bin/python benchmarks/sfm.py [--sections e8,opencv,real] [--seeds 5]
         [--noise 0.5] [--set ros_fisheye_mono_8x6] [--model fisheye] [--limit N]
+        [--ba-points 100,300]
 
 Prints markdown tables:
 
@@ -30,6 +31,10 @@ Prints markdown tables:
   board, a plane, so the plane's two motions are tried), and the board's corners
   triangulated (optimal, on the ray–point cost) with that motion, against the same
   geometry; "BA it" of those rows: the BA's iterations on the SIFT points.
+
+* **ba** (``--sections ba``, not in the default): the ray–point BA of a pinhole + fisheye
+  house of ``--ba-points`` points from one linear start, solved with sparse LSMR steps
+  and with dense exact steps: time, iterations, final cost, time as a ratio to LSMR's.
 
 Errors follow spec §7.5 (:mod:`core.sfm.evaluate`): both point sets scaled to unit sum of
 squared distances to their centroid; relative distance errors over all point pairs.
@@ -227,6 +232,41 @@ def section_opencv(seeds: int, noise: float, repeats: int = 5) -> None:
     print(f"\nOpenCV's own time: median {1e3 * np.median(rows['OpenCV']['t']):.2f} ms per pair.")
 
 
+# --- bundle adjustment's scaling -------------------------------------------------------------------
+def ba_start(n_points: int, noise: float):
+    """The ray–point BA's inputs (view, point, A, B, R, t, C) from the linear start of a
+    pinhole + fisheye house of ``n_points`` points, noise σ px."""
+    sc = sfm_scene(("pinhole", "fisheye"), scene="house", n_points=n_points, noise_px=noise, seed=1)
+    tr = tracks_of(sc)
+    rec = reconstruct(sc.models, tr, ba="none")
+    rows = np.searchsorted(rec.point_ids, tr.point)
+    ok = np.isfinite(rec.points[rows]).all(1)
+    A, B = np.full((len(tr.view), 3), np.nan), np.full((len(tr.view), 3), np.nan)
+    for v, m in enumerate(sc.models):
+        sel = tr.view == v
+        A[sel], B[sel] = m.unproject(tr.pixel[sel])
+    ok &= np.isfinite(A).all(1)
+    keep = np.unique(rows[ok])
+    return (tr.view[ok], np.searchsorted(keep, rows[ok]), A[ok], B[ok], rec.R, rec.t,
+            rec.points[keep])
+
+
+def section_ba(sizes, noise: float) -> None:
+    print("\n## Ray–point BA: sparse LSMR steps against the dense (exact) steps, same start\n")
+    print("| points | observations | solver | time s | iterations | final ½Σ‖r‖² | time / sparse |")
+    print("|---|---|---|---|---|---|---|")
+    for n in sizes:
+        args = ba_start(n, noise)
+        out = {}
+        for solver in ("lsmr", "exact"):      # "auto" picks lsmr beyond DENSE_LIMIT unknowns
+            t0 = time.perf_counter()
+            res = ray_point_ba(*args, fix_scale=True, tr_solver=solver)
+            out[solver] = (time.perf_counter() - t0, res)
+        for solver, (dt, res) in out.items():
+            print(f"| {len(args[6])} | {len(args[0])} | {solver} | {dt:.2f} | {res.iterations} "
+                  f"| {res.history[-1]:.8g} | {dt / out['lsmr'][0]:.1f} |")
+
+
 # --- real check -------------------------------------------------------------------------------------
 def board_orthogonality(P: np.ndarray, Q: np.ndarray) -> float:
     """Mean |angle − 90°| (degrees) between the board's fitted rows and columns: P (N, 3)
@@ -382,7 +422,8 @@ def _print_sift(group, r) -> None:
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--sections", default="e8,opencv,real")
+    ap.add_argument("--sections", default="e8,opencv,real", help="e8,opencv,real,ba")
+    ap.add_argument("--ba-points", default="100,300", help="ba: scene sizes (points)")
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--noise", type=float, default=0.5)
     ap.add_argument("--set", default="ros_fisheye_mono_8x6", choices=sorted(BOARDS))
@@ -396,6 +437,8 @@ def main():
         section_opencv(a.seeds, a.noise)
     if "real" in sections:
         section_real(a.set, a.model, limit=a.limit)
+    if "ba" in sections:
+        section_ba([int(x) for x in a.ba_points.split(",")], a.noise)
 
 
 if __name__ == "__main__":

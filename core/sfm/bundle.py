@@ -16,8 +16,11 @@ at its start value, ``t_1 = ‖t_1⁰‖ · unit(u⁰ + P δ)`` with 2 unknowns 
 plane of the unit start direction ``u⁰`` (P (3, 2) its basis).
 
 The Jacobian is analytic and sparse (per observation: the 6 pose columns of its view and
-the 3 of its point); scipy ``least_squares`` (TRF) solves with it, dense when the problem
-is small and by LSMR on the sparse matrix otherwise. The cost history is recorded
+the 3 of its point); scipy ``least_squares`` (TRF) solves with it: dense SVD steps up to
+``DENSE_LIMIT`` unknowns (small problems, robust when the scale is barely observable),
+beyond by LSMR on the sparse matrix with tight tolerances (``LSMR_TOL``), whose steps are
+then as accurate as the dense ones: the same iterations and optimum, while the dense
+step's cost grows with the cube of the unknowns (``benchmarks/sfm.py --sections ba``). The cost history is recorded
 without callbacks: TRF evaluates the Jacobian once at the start and once after every
 accepted step, so the Jacobian function records ½Σ‖r‖² at each of its calls;
 ``history[k]`` is the cost after k accepted steps and ``iterations = len(history) − 1``.
@@ -42,7 +45,10 @@ from core.jobs import Cancelled, is_cancelled
 from .errors import SfmError
 
 LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
-DENSE_LIMIT = 3000          # parameters up to which the TRF step is solved densely
+TR_SOLVERS = ("auto", "lsmr", "exact")
+DENSE_LIMIT = 500           # "auto": unknowns up to which the steps are dense (ill-conditioned
+                            # small problems: a nearly unobservable scale) ...
+LSMR_TOL = 1e-12            # ... beyond, LSMR with atol = btol = this
 
 # residual(y (M, 3), extra unknowns (k,)) -> (r (M, 2), dr/dy (M, 2, 3), None or (dr/d extra
 # (M, 2, q), their indices (M, q) into the extra unknowns, -1 for none)): the per-observation
@@ -226,10 +232,16 @@ def check_observations(view, point, R, t, points) -> tuple[np.ndarray, np.ndarra
 
 def solve(layout: PoseLayout, view, point, points, residual: ResidualFn, method: str, *,
           loss: str = "linear", f_scale: float = 1.0, max_iter: int = 200,
-          tol: float = 1e-12, cancel=None) -> BundleResult:
-    """Minimise Σ ρ(‖residual(y_m)‖²) over poses and points (see the module docstring)."""
+          tol: float = 1e-12, tr_solver: str = "auto", cancel=None) -> BundleResult:
+    """Minimise Σ ρ(‖residual(y_m)‖²) over poses and points (see the module docstring);
+    tr_solver: "lsmr" (sparse), "exact" (the dense Jacobian, SVD steps) or "auto" (exact
+    up to ``DENSE_LIMIT`` unknowns)."""
     if loss not in LOSSES:
         raise SfmError(f"unknown loss {loss!r}; known: {', '.join(LOSSES)}")
+    if tr_solver not in TR_SOLVERS:
+        raise SfmError(f"unknown trust-region solver {tr_solver!r}; known: {', '.join(TR_SOLVERS)}")
+    if tr_solver == "auto":
+        tr_solver = "exact" if layout.n <= DENSE_LIMIT else "lsmr"
     cache: dict = {}
     history: list[float] = []
 
@@ -250,15 +262,16 @@ def solve(layout: PoseLayout, view, point, points, residual: ResidualFn, method:
         r, parts = evaluate(x)
         history.append(0.5 * float(np.sum(r ** 2)))
         J = layout.jacobian(view, point, *parts)
-        return J.toarray() if layout.n <= DENSE_LIMIT else J
+        return J.toarray() if tr_solver == "exact" else J
 
     x0 = layout.x0(points)
     r0 = evaluate(x0)[0]
     if not np.isfinite(r0).all():
         raise SfmError(f"{method} bundle adjustment: the start has non-finite residuals")
     sol = least_squares(fun, x0, jac=jac, method="trf", loss=loss, f_scale=f_scale,
-                        x_scale=1.0, ftol=tol, xtol=tol, gtol=tol, max_nfev=max_iter,
-                        tr_solver="exact" if layout.n <= DENSE_LIMIT else "lsmr")
+                        ftol=tol, xtol=tol, gtol=tol, max_nfev=max_iter,
+                        x_scale=1.0, tr_solver=tr_solver,
+                        tr_options={"atol": LSMR_TOL, "btol": LSMR_TOL} if tr_solver == "lsmr" else {})
     r = evaluate(sol.x)[0]
     R, t, C, _, _ = layout.unpack(sol.x)
     rms = lambda e: float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))  # noqa: E731
@@ -336,7 +349,8 @@ def refined_ray_residual(origins, directions, ray, view) -> tuple[ResidualFn, in
 
 def ray_point_ba(view, point, origins, directions, R, t, points, *, fix_scale: bool = False,
                  ray=None, refine_rays: bool = False, loss: str = "linear",
-                 f_scale: float = 1.0, max_iter: int = 200, cancel=None) -> BundleResult:
+                 f_scale: float = 1.0, max_iter: int = 200, tr_solver: str = "auto",
+                 cancel=None) -> BundleResult:
     """Ray–point bundle adjustment (spec §7.4), the calibration fixed or refined.
 
     view, point: (M,) int observation indices; origins, directions: (M, 3) the observed
@@ -345,7 +359,8 @@ def ray_point_ba(view, point, origins, directions, R, t, points, *, fix_scale: b
     fix_scale: hold ‖t_1‖ (two central cameras); ray (M,) int and refine_rays: refine
     each ray seen from ≥ 2 views (:func:`refined_ray_residual`; the result's
     ray_origins / ray_directions); loss, f_scale: scipy's robust loss and its scale
-    (target units); max_iter: residual evaluations at most.
+    (target units); max_iter: residual evaluations at most; tr_solver: "auto", "lsmr" or
+    "exact" (:func:`solve`).
     """
     view, point = check_observations(view, point, R, t, points)
     A, B = np.asarray(origins, float), np.asarray(directions, float)
@@ -358,5 +373,5 @@ def ray_point_ba(view, point, origins, directions, R, t, points, *, fix_scale: b
             raise SfmError("refine_rays needs the ray id of every observation")
         residual, n_extra = refined_ray_residual(A, B, ray, view)
     layout = PoseLayout(R, t, len(points), fix_scale, n_extra)
-    return solve(layout, view, point, points, residual, "ray-point",
-                 loss=loss, f_scale=f_scale, max_iter=max_iter, cancel=cancel)
+    return solve(layout, view, point, points, residual, "ray-point", loss=loss,
+                 f_scale=f_scale, max_iter=max_iter, tr_solver=tr_solver, cancel=cancel)

@@ -158,3 +158,18 @@ def test_refined_rays_jacobian_and_exact_recovery_of_perturbed_rays():
     assert np.linalg.norm(w - np.sum(w * b, axis=1, keepdims=True) * b, axis=1).max() < 1e-6
     with pytest.raises(SfmError, match="ray id"):
         ray_point_ba(view, point, A, B, R0, t0, C0, refine_rays=True)
+
+
+@pytest.mark.parametrize("cams", [("central", "central"), ("stereo", "central")])
+def test_sparse_steps_reach_the_dense_optimum(cams):
+    sc = ray_scene(cams, n_points=150, noise=1e-3, seed=4)
+    R, t, C = perturbed(sc, seed=9)
+    fix = cams == ("central", "central")
+    out = {s: ray_point_ba(sc.view, sc.point, sc.origins, sc.directions, R, t, C, fix_scale=fix,
+                           tr_solver=s) for s in ("lsmr", "exact")}
+    lsmr, exact = out["lsmr"], out["exact"]
+    assert lsmr.success and lsmr.history[-1] == pytest.approx(exact.history[-1], rel=1e-6)
+    assert np.abs(lsmr.points - exact.points).max() < 1e-5
+    assert lsmr.iterations <= exact.iterations + 3
+    with pytest.raises(SfmError, match="trust-region solver"):
+        ray_point_ba(sc.view, sc.point, sc.origins, sc.directions, R, t, C, tr_solver="qr")
