@@ -20,7 +20,8 @@ the 3 of its point); scipy ``least_squares`` (TRF) solves with it: dense SVD ste
 ``DENSE_LIMIT`` unknowns (small problems, robust when the scale is barely observable),
 beyond by LSMR on the sparse matrix with tight tolerances (``LSMR_TOL``), whose steps are
 then as accurate as the dense ones: the same iterations and optimum, while the dense
-step's cost grows with the cube of the unknowns (``benchmarks/sfm.py --sections ba``). The cost history is recorded
+step's cost grows with the cube of the unknowns (``benchmarks/sfm.py --sections ba``, one
+run each: 304 points dense 44× the sparse time, 943 points 280 s, 820×). The cost history is recorded
 without callbacks: TRF evaluates the Jacobian once at the start and once after every
 accepted step, so the Jacobian function records ½Σ‖r‖² at each of its calls;
 ``history[k]`` is the cost after k accepted steps and ``iterations = len(history) − 1``.
