@@ -1,26 +1,28 @@
 """Matches between images of calibrated cameras, filtered by the generic epipolar constraint.
 
+    m, motion = match_images(img1, img2, model1, model2)   # SIFT, then the filter below
+    pairs = match_all(images, models, ratio=0.75, threshold=2.0, seed=0)   # every i < j
     m, motion = filter_matches(model1, model2, px1, px2)   # pixel matches (N, 2) ↔ (N, 2)
     view, point, pixel = tracks_from_pairs([m01, m12, m02])  # arrays of core.sfm Tracks
 
-The pixel matches come from anywhere: SIFT (``app.steps.sfm.work.match_pair``: Lowe's
-ratio test both ways, mutual best only, by ``core.epipolar.matching.match_sift``, a layer
-above this package), board corners by id, or a hand-made list. Each match becomes a pair
+The pixel matches come from anywhere: SIFT (:func:`match_images`: Lowe's ratio test both
+ways, mutual best only, :func:`core.features.sift_matches`), board corners by id, or a
+hand-made list. Each match becomes a pair
 of rays (``unproject`` of both models); :func:`core.sfm.motion.relative_motion` estimates the motion in RANSAC
 (``X1 = R X2 + t``, its own adaptive inlier bound) and is refitted on its inliers
 without RANSAC; a match is kept when
 its rays nearly meet under that motion: its residual (:func:`ray_residuals`, pixels) is
 at most ``threshold_px``. The motion is refitted on the kept matches and the matches
-re-flagged until the kept set no longer changes (at most ``REFITS`` fits). For two
-central cameras the sign of t is the one that puts more matches in front of both. Matches whose
+re-flagged until the kept set no longer changes (at most ``REFITS`` fits). Matches whose
 pixel has no ray are outliers with an infinite residual.
 """
 from __future__ import annotations
 
-from dataclasses import replace
-
+import cv2
 import numpy as np
 
+from core.features import FeatureError, sift_matches
+from core.jobs import Reporter
 from core.sfm.errors import SfmError
 from core.sfm.match_edits import AUTO, OUTLIER, PairMatches
 from core.sfm.motion import relative_motion
@@ -92,18 +94,6 @@ def ray_residuals(model1, model2, px1, px2, R, t) -> np.ndarray:
     return np.where(np.isnan(res), np.inf, res)
 
 
-def _in_front(motion, residual, c1, c2):
-    """``motion``, or its mirror when its scale is unknown (two central cameras, centres c1,
-    c2 (3,) in their frames: only cheirality fixes the sign of the baseline) and the mirror
-    puts more matches in front of both cameras; residual(R, t) → (N,) px, inf behind."""
-    if motion.scale_known:
-        return motion
-    mirror = 2 * (c1 - motion.R @ c2) - motion.t        # the baseline R c2 + t − c1 reversed
-    if np.isfinite(residual(motion.R, mirror)).sum() > np.isfinite(residual(motion.R, motion.t)).sum():
-        return replace(motion, t=mirror)
-    return motion
-
-
 def filter_matches(model1, model2, px1, px2, *, views=(0, 1), threshold_px: float = THRESHOLD_PX,
                    seed: int = 0):
     """(PairMatches, RelativeMotion): matches px1 (N, 2) ↔ px2 (N, 2) of ``views`` flagged
@@ -119,17 +109,14 @@ def filter_matches(model1, model2, px1, px2, *, views=(0, 1), threshold_px: floa
     ok = np.isfinite(o1).all(1) & np.isfinite(d1).all(1) & np.isfinite(o2).all(1) & np.isfinite(d2).all(1)
     def residual(R, t):
         return ray_residuals(model1, model2, px1[ok], px2[ok], R, t)
-    centres = o1[ok].mean(0), o2[ok].mean(0)
-    motion = _in_front(relative_motion(o1[ok], d1[ok], o2[ok], d2[ok], ransac=True, seed=seed),
-                       residual, *centres)
+    motion = relative_motion(o1[ok], d1[ok], o2[ok], d2[ok], ransac=True, seed=seed)
     keep = np.zeros(len(px1), bool)
     keep[np.flatnonzero(ok)[motion.inliers]] = True
     res = np.full(len(px1), np.inf)
     for _ in range(REFITS):     # the motion of every kept match, until the kept set is stable
         if keep.sum() >= MIN_MATCHES:
             try:
-                motion = _in_front(relative_motion(o1[keep], d1[keep], o2[keep], d2[keep],
-                                                   ransac=False), residual, *centres)
+                motion = relative_motion(o1[keep], d1[keep], o2[keep], d2[keep], ransac=False)
             except SfmError:
                 pass                 # keep the last motion
         res[ok] = residual(motion.R, motion.t)
@@ -138,6 +125,40 @@ def filter_matches(model1, model2, px1, px2, *, views=(0, 1), threshold_px: floa
         keep = res <= threshold_px
     status = np.where(res <= threshold_px, AUTO, OUTLIER).astype(np.int8)
     return PairMatches.from_pixels(views, px1, px2, status, res), motion
+
+
+def match_images(image1, image2, model1, model2, *, views=(0, 1), ratio: float = 0.75,
+                 n_features: int = 4000, threshold_px: float = THRESHOLD_PX, seed: int = 0,
+                 cancel=None):
+    """(PairMatches, RelativeMotion) of two images (H, W) grey or (H, W, 3) RGB uint8 taken
+    by ``model1`` and ``model2``: SIFT matches (ratio test both ways, mutual best), then
+    :func:`filter_matches`. SfmError when SIFT finds no match or no motion is found."""
+    grey = [cv2.cvtColor(x, cv2.COLOR_RGB2GRAY) if x.ndim == 3 else x for x in (image1, image2)]
+    try:
+        src, dst, _ = sift_matches(*grey, ratio=ratio, n_features=n_features, cancel=cancel)
+    except FeatureError as e:
+        raise SfmError(f"SIFT: {e}") from None
+    return filter_matches(model1, model2, src, dst, views=views, threshold_px=threshold_px,
+                          seed=seed)
+
+
+def match_all(images, models, ratio, threshold, seed, progress=None, cancel=None):
+    """PairMatches of every pair of images (i < j): SIFT, then the epipolar filter. A pair
+    that cannot be matched is left out; SfmError (naming why) when none can."""
+    todo = [(i, j) for i in range(len(images)) for j in range(i + 1, len(images))]
+    rep = Reporter(progress, cancel, total=len(todo))
+    pairs, why = [], []
+    for i, j in todo:
+        try:
+            m, _ = match_images(images[i], images[j], models[i], models[j], views=(i, j),
+                                ratio=ratio, threshold_px=threshold, seed=seed, cancel=cancel)
+            pairs.append(m)
+        except SfmError as e:
+            why.append(f"images {i} and {j}: {str(e).splitlines()[0]}")
+        rep.step(f"images {i} and {j}")
+    if not pairs:
+        raise SfmError("no pair of images could be matched (" + "; ".join(why) + ")")
+    return pairs
 
 
 def tracks_from_pairs(pairs, min_views: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
