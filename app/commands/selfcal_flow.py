@@ -91,11 +91,11 @@ def run_flow(args) -> int:
     from core.errors import RaycalError
     from core.io.atomic import WriteError, atomic_write_text
     from core.selfcal import self_calibrate_flow
-    from core.selfcal.flow import motion_flow
+    from core.selfcal.flow import motion_flows
 
     check_report_path(args.report)
     seqs = sequences(args)
-    motions, summary, size = [], [], None
+    read, size = [], None
     try:
         for name, kind, files in seqs:
             imgs = read_sequence(files)
@@ -104,9 +104,9 @@ def run_flow(args) -> int:
                 raise UserError(f"sequence {name} is {w}×{h} px, the first {size[0]}×{size[1]}: "
                                 "one camera, one size")
             size = (w, h)
-            flow = motion_flow(imgs, kind, name, progress=ProgressBar(f"{name} flow"))
-            motions.append(flow)
-            summary.append(_motion_summary(name, kind, files, flow))
+            read.append((imgs, kind, name))
+        motions = motion_flows(read, progress=ProgressBar("flow curves"))
+        summary = [_motion_summary(n, k, f, m) for (n, k, f), m in zip(seqs, motions)]
         res = self_calibrate_flow(motions, size, progress=ProgressBar("selfcal"))
     except RaycalError as e:
         raise UserError(str(e).strip().splitlines()[0]) from None

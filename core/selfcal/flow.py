@@ -2,8 +2,11 @@
 
 Synopsis::
 
-    from core.selfcal.flow import motion_flow
+    from core.selfcal.flow import motion_flow, motion_flows
     rot1 = motion_flow(images, "rotation", "rot1")       # MotionFlow: curves, centre, theta
+    rot2 = motion_flow(images2, "rotation", "rot2", seeds=[rot1.centre])   # a chain through p₁
+    rot1, rot2, tr = motion_flows([(im1, "rotation", "rot1"), (im2, "rotation", "rot2"),
+                                   (im3, "translation", "tr")])  # each rotation seeded by the other's centre
     flows = step_flows(images)                            # checked dense flows of pairs (0, k)
     chains = hop_chains(starts, [f.forward for f in flows], close=True)
 
@@ -250,27 +253,29 @@ def _densify(pixels: np.ndarray, flows) -> np.ndarray:
     return pts[np.argsort(_arc_param(pixels, pts), kind="stable")]
 
 
-def _assemble(name: str, fwd: list[Chain], bwd: dict) -> list[tuple[FlowCurve, np.ndarray]]:
-    """(curve, its start pixel) per start: a closed chain, or backward + forward chains."""
+def _assemble(name: str, fwd: list[Chain], bwd: dict) -> list[tuple[FlowCurve, np.ndarray, int]]:
+    """(curve, its start pixel, start index) per start: a closed chain, or backward + forward chains."""
     out = []
     for i, f in enumerate(fwd):
         if f.hop_count is not None:
-            out.append((FlowCurve(f.pixels[:-1], name, closed=True, hop_count=f.hop_count), f.pixels[0]))
+            out.append((FlowCurve(f.pixels[:-1], name, closed=True, hop_count=f.hop_count), f.pixels[0], i))
             continue
         px = np.vstack([bwd[i].pixels[:0:-1], f.pixels])
         if len(px) >= MIN_PIXELS:
-            out.append((FlowCurve(px, name), f.pixels[0]))
+            out.append((FlowCurve(px, name), f.pixels[0], i))
     return out
 
 
-def _distinct(curves: list[tuple[FlowCurve, np.ndarray]], min_sep: float) -> list[FlowCurve]:
-    """The curves without duplicates: closed and long curves first, a curve whose start
-    pixel lies within min_sep px of a kept curve's polyline is dropped."""
-    order = sorted(range(len(curves)), key=lambda i: (not curves[i][0].closed, -len(curves[i][0].pixels)))
+def _distinct(curves: list[tuple[FlowCurve, np.ndarray, int]], min_sep: float, n_seeds: int = 0) -> list[FlowCurve]:
+    """The curves without duplicates: the seeds' curves (start index < n_seeds), then closed
+    and long curves first; a curve whose start pixel lies within min_sep px of a kept
+    curve's polyline is dropped."""
+    order = sorted(range(len(curves)), key=lambda i: (curves[i][2] >= n_seeds, not curves[i][0].closed,
+                                                      -len(curves[i][0].pixels)))
     kept: list[FlowCurve] = []
     a = d = np.zeros((0, 2))                       # the kept polylines' segments: starts, vectors
     for i in order:
-        curve, p = curves[i]
+        curve, p, _ = curves[i]
         t = np.clip(np.einsum("nk,nk->n", p - a, d) / np.maximum(np.einsum("nk,nk->n", d, d), 1e-18), 0, 1)
         if len(a) and np.min(np.linalg.norm(a + t[:, None] * d - p, axis=1)) <= min_sep:
             continue
@@ -287,40 +292,42 @@ def _fitted(curve: FlowCurve, kind: str, form, tol: float) -> FlowCurve:
     return FlowCurve(curve.pixels, curve.motion, curve.hops, curve.closed, curve.hop_count, fit, curve.edited)
 
 
-def motion_flow(images, kind: str, name: str, *, step: float = 24.0, fb_tol: float = 0.5, max_fused: int = 4,
-                fill_px: float | None = None, max_hops: int = 2000, form: str | None = None,
-                fit_tol: float = 0.5, progress=None, cancel=None) -> MotionFlow:
-    """The flow curves of one motion from its frames (module docstring).
-
-    kind: "rotation" or "translation"; name: the motion's name (each curve's ``motion``).
-    step: pitch, px, of the start pixels' grid. fb_tol: forward–backward tolerance, px.
-    max_fused: k-step flows used (pairs (0, 1) … (0, max_fused)). fill_px: flow gaps
-    bridged (:func:`fill_gaps`; default 16 px for rotations, whose flow is smooth, 0 for
-    translations, whose flow jumps at depth edges). form: force one fitted
-    form (else the rule of :mod:`.flow_fit`, with its ``tol`` = fit_tol px).
-    progress(done, total, message) and cancel as in :mod:`core.jobs`.
-    """
+def _check_kind(kind: str, name: str) -> None:
     if kind not in MOTION_KINDS:
         raise SelfCalibrationError(f"unknown motion kind {kind!r}; known: {', '.join(MOTION_KINDS)}")
     if not isinstance(name, str) or not name:
         raise SelfCalibrationError("a motion needs a non-empty name")
-    frames = check_images(images)
-    rep = Reporter(progress, cancel, total=min(len(frames) - 1, max(int(max_fused), 1)) + 2)
+
+
+def _seed_pixels(seeds, shape) -> np.ndarray:
+    """Extra start pixels (M, 2) inside the image; SelfCalibrationError unless finite (M, 2)."""
+    if seeds is None:
+        return np.zeros((0, 2))
+    s = np.asarray(seeds, float).reshape(-1, 2) if np.size(seeds) else np.zeros((0, 2))
+    if not np.isfinite(s).all():
+        raise SelfCalibrationError("seed pixels must be finite (u, v) pairs")
+    h, w = shape
+    return s[(s >= -0.5).all(axis=1) & (s[:, 0] <= w - 0.5) & (s[:, 1] <= h - 0.5)]
+
+
+def _build(flows: list[StepFlow], shape, kind: str, name: str, seeds: np.ndarray, step: float,
+           max_hops: int, form, fit_tol: float, rep: Reporter) -> MotionFlow:
+    """The MotionFlow of one motion from its checked step flows (module docstring); chains
+    also start at the seed pixels (M, 2), whose curves are kept first."""
     rot = kind == "rotation"
-    flows = step_flows(frames, fb_tol, max_fused, (16.0 if rot else 0.0) if fill_px is None else fill_px, rep)
     fwd_f, bwd_f = [f.forward for f in flows], [f.backward for f in flows]
-    starts = grid_pixels(frames[0].shape, step, np.isfinite(fwd_f[0]).all(axis=2))
+    starts = np.vstack([seeds, grid_pixels(shape, step, np.isfinite(fwd_f[0]).all(axis=2))])
     min_hop = MIN_HOP if rot else MIN_HOP_TRANSLATION
     fwd = hop_chains(starts, fwd_f, max_hops, close=rot, fuse=rot, min_hop=min_hop)
     open_ = [i for i, c in enumerate(fwd) if c.hop_count is None]
     bwd = dict(zip(open_, hop_chains(starts[open_], bwd_f, max_hops, close=rot, fuse=rot, min_hop=min_hop)))
-    curves = _distinct(_assemble(name, fwd, bwd), step / 4)
+    curves = _distinct(_assemble(name, fwd, bwd), step / 4, len(seeds))
     if not rot and len(fwd_f) > 1:
         curves = [FlowCurve(_densify(c.pixels, fwd_f), name, hops=False) for c in curves]
     if not curves:
         raise SelfCalibrationError("no flow curves: the flow is unknown almost everywhere (no texture?)")
     rep.step("hop chains")
-    h, w = frames[0].shape
+    h, w = shape
     centre = flow_fixed_point(np.where(flows[0].measured[..., None], fwd_f[0], np.nan),
                               expanding=None if rot else True)
     if centre is None:
@@ -331,3 +338,54 @@ def motion_flow(images, kind: str, name: str, *, step: float = 24.0, fb_tol: flo
     rep.step("curve fits")
     theta = theta_from_hop_counts([c.hop_count for c in fwd]) if rot else None
     return MotionFlow(name, kind, tuple(curves), centre, theta)
+
+
+def motion_flow(images, kind: str, name: str, *, seeds=None, step: float = 24.0, fb_tol: float = 0.5,
+                max_fused: int = 4, fill_px: float | None = None, max_hops: int = 2000, form: str | None = None,
+                fit_tol: float = 0.5, progress=None, cancel=None) -> MotionFlow:
+    """The flow curves of one motion from its frames (module docstring).
+
+    kind: "rotation" or "translation"; name: the motion's name (each curve's ``motion``).
+    seeds: extra start pixels (M, 2) px, e.g. another rotation's centre pixel (the
+    metric solver wants a rotation-2 curve through p₁); their curves are kept first.
+    step: pitch, px, of the start pixels' grid. fb_tol: forward–backward tolerance, px.
+    max_fused: k-step flows used (pairs (0, 1) … (0, max_fused)). fill_px: flow gaps
+    bridged (:func:`fill_gaps`; default 16 px for rotations, whose flow is smooth, 0 for
+    translations, whose flow jumps at depth edges). form: force one fitted
+    form (else the rule of :mod:`.flow_fit`, with its ``tol`` = fit_tol px).
+    progress(done, total, message) and cancel as in :mod:`core.jobs`.
+    """
+    _check_kind(kind, name)
+    frames = check_images(images)
+    seeds = _seed_pixels(seeds, frames[0].shape)
+    rep = Reporter(progress, cancel, total=min(len(frames) - 1, max(int(max_fused), 1)) + 2)
+    flows = _step_flows_of(frames, kind, fb_tol, max_fused, fill_px, rep)
+    return _build(flows, frames[0].shape, kind, name, seeds, step, max_hops, form, fit_tol, rep)
+
+
+def _step_flows_of(frames, kind, fb_tol, max_fused, fill_px, rep) -> list[StepFlow]:
+    fill = (16.0 if kind == "rotation" else 0.0) if fill_px is None else fill_px
+    return step_flows(frames, fb_tol, max_fused, fill, rep)
+
+
+def motion_flows(sequences, *, step: float = 24.0, fb_tol: float = 0.5, max_fused: int = 4,
+                 fill_px: float | None = None, max_hops: int = 2000, form: str | None = None,
+                 fit_tol: float = 0.5, progress=None, cancel=None) -> list[MotionFlow]:
+    """The flow curves of several motions: sequences [(images, kind, name)], options as
+    :func:`motion_flow`'s. Each rotation's chains also start at the other rotations'
+    centre pixels (so a rotation-2 curve passes through p₁ and a rotation-1 one through
+    p₂): the dense flows are computed once, the rotations' curves twice."""
+    seqs = [(check_images(images), kind, name) for images, kind, name in sequences]
+    for _, kind, name in seqs:
+        _check_kind(kind, name)
+    rep = Reporter(progress, cancel, total=sum(min(len(f) - 1, max(int(max_fused), 1)) + 2 + 2 * (k == "rotation")
+                                               for f, k, _ in seqs))
+    flows = [_step_flows_of(f, k, fb_tol, max_fused, fill_px, rep) for f, k, _ in seqs]
+    opts = {"step": step, "max_hops": max_hops, "form": form, "fit_tol": fit_tol, "rep": rep}
+    out = [_build(fl, f[0].shape, k, n, np.zeros((0, 2)), **opts) for fl, (f, k, n) in zip(flows, seqs)]
+    centres = [m.centre if m.kind == "rotation" else None for m in out]
+    for i, ((f, k, n), fl) in enumerate(zip(seqs, flows)):
+        others = [c for j, c in enumerate(centres) if j != i and c is not None]
+        if k == "rotation" and others:
+            out[i] = _build(fl, f[0].shape, k, n, _seed_pixels(others, f[0].shape), **opts)
+    return out

@@ -22,6 +22,7 @@ from ..jobs import Reporter
 from ..models.generic import GenericModel
 from .flow_affine import solve_affine
 from .flow_checks import metric_warnings, plan_motions
+from .errors import SelfCalibrationError
 from .flow_curves import MotionFlow
 from .flow_metric import solve_metric
 
@@ -80,6 +81,13 @@ def self_calibrate_flow(motions: Sequence[MotionFlow], image_size, *, progress=N
     message) and cancel as in core.jobs. SelfCalibrationError (one line) on degenerate
     or insufficient motions.
     """
+    try:
+        return _solve(motions, image_size, progress, cancel)
+    except np.linalg.LinAlgError as e:
+        raise SelfCalibrationError(f"the solver failed on these flow curves (numerically degenerate: {e})") from None
+
+
+def _solve(motions, image_size, progress, cancel) -> FlowSelfCalibration:
     plan = plan_motions(motions, image_size)
     rep = Reporter(progress, cancel, total=3 if plan.algorithm == "metric" else 1)
     rep.check()

@@ -38,7 +38,7 @@ class Result:
 
 @pytest.fixture
 def stubs(monkeypatch):
-    """motion_flow and self_calibrate_flow replaced by recorders; returns the calls."""
+    """motion_flow(s) and self_calibrate_flow replaced by recorders; returns the calls."""
     import core.selfcal
     calls = {"flow": [], "solve": []}
     cam = make_camera("pinhole", image_size=(160, 120))
@@ -48,6 +48,9 @@ def stubs(monkeypatch):
         curve = FlowCurve(np.array([[10.0, 10], [20, 12], [30, 15]]), name)
         return MotionFlow(name, kind, (curve,), theta=0.1 if kind == "rotation" else None)
 
+    def motion_flows(sequences, *, progress=None, cancel=None):
+        return [motion_flow(images, kind, name) for images, kind, name in sequences]
+
     def solve(motions, size, *, progress=None, cancel=None):
         calls["solve"].append(([m.name for m in motions], size))
         if calls.get("refuse"):
@@ -55,7 +58,8 @@ def stubs(monkeypatch):
         if calls.get("singular"):
             raise np.linalg.LinAlgError("SVD did not converge")
         return Result(None if calls.get("affine") else cam)
-    monkeypatch.setitem(sys.modules, "core.selfcal.flow", types.SimpleNamespace(motion_flow=motion_flow))
+    monkeypatch.setitem(sys.modules, "core.selfcal.flow", types.SimpleNamespace(motion_flow=motion_flow,
+                                                                                motion_flows=motion_flows))
     monkeypatch.setattr(core.selfcal, "self_calibrate_flow", solve, raising=False)
     return calls
 
