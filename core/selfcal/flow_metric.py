@@ -44,6 +44,8 @@ from .flow_plane import Circles, fit_circles, image_sense, locate, on_circles, r
 
 #: farthest (px) the rotation-2 curve used for the ellipse may pass from p₁
 THROUGH_TOL_PX = 2.0
+#: rotation-2 curves spread more than this many robust σ about their cone are rejected, for up to this many rounds
+CONE_REJECT, CONE_ROUNDS = 3.0, 4
 
 
 @dataclass(frozen=True)
@@ -100,29 +102,46 @@ def fit_ellipse(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     return centre * s, np.sort(axes)[::-1] * s, float(np.sqrt(np.mean(res ** 2)) * s)
 
 
-def refine_h(circ: Circles, rot2: MotionFlow, d: float, phi2: float, lo: float, hi: float) -> float:
-    """h in [lo, hi] minimising the spread of the angle to axis 2 along every rotation-2
-    curve (each lies on one cone about axis 2), over its crossings with the circles,
-    relative to the spread over all curves (else h → ∞ would shrink every angle): the
-    best of 48 log-spaced values, then a bounded search between its neighbours."""
-    groups = [p for c in rot2.curves if len(c.pixels) >= 4
-              for p in [on_circles(circ, CurveSpline.of(c))[1]] if len(p) >= 3]
-    if not groups:
-        raise SelfCalibrationError("no rotation-2 flow curve crosses the rotation-1 circles 3 times")
+def _cone_angles(groups: list[np.ndarray], h: float, d: float, phi2: float) -> list[np.ndarray]:
+    """Angles (rad) to axis 2 of each group of π₁ points (m, 2) for π₁ distance h."""
+    a2 = unit(np.array([d * math.cos(phi2), d * math.sin(phi2), h]))
+    return [np.arctan2(np.linalg.norm(np.cross(rays(p, h), a2), axis=1), rays(p, h) @ a2) for p in groups]
 
+
+def _search_h(groups: list[np.ndarray], d: float, phi2: float, lo: float, hi: float) -> float:
+    """h in [lo, hi] minimising the median over curves of the variance of their angles to
+    axis 2 (robust to a few drifted curves) relative to the variance over all curves (else
+    h → ∞ would shrink every angle): the best of 48 log-spaced values, then a bounded search."""
     def cost(h):
-        a2 = unit(np.array([d * math.cos(phi2), d * math.sin(phi2), h]))
-        g = [np.arctan2(np.linalg.norm(np.cross(rays(p, h), a2), axis=1), rays(p, h) @ a2)
-             for p in groups]
-        within = sum(np.sum((x - x.mean()) ** 2) for x in g)
-        allg = np.concatenate(g)
-        return float(within / max(np.sum((allg - allg.mean()) ** 2), 1e-300))
+        g = _cone_angles(groups, h, d, phi2)
+        return float(np.median([np.var(x) for x in g]) / max(np.var(np.concatenate(g)), 1e-300))
 
     grid = np.geomspace(lo, hi, 48)
     k = int(np.argmin([cost(h) for h in grid]))
     a, b = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
     return float(minimize_scalar(cost, bounds=(a, b), method="bounded",
                                  options={"xatol": 1e-13 * b}).x)
+
+
+def refine_h(circ: Circles, rot2: MotionFlow, d: float, phi2: float, lo: float, hi: float) -> float:
+    """h in [lo, hi] such that every rotation-2 curve's crossings with the circles lie on
+    one cone about axis 2 (:func:`_search_h`), robustly: curves whose spread of angles is
+    more than ``CONE_REJECT`` robust σ above the curves' median spread (drifted chains,
+    wrong crossings) are dropped and h searched again, up to ``CONE_ROUNDS`` times."""
+    groups = [p for c in rot2.curves if len(c.pixels) >= 4
+              for p in [on_circles(circ, CurveSpline.of(c))[1]] if len(p) >= 3]
+    if not groups:
+        raise SelfCalibrationError("no rotation-2 flow curve crosses the rotation-1 circles 3 times")
+    h = _search_h(groups, d, phi2, lo, hi)
+    for _ in range(CONE_ROUNDS):
+        spread = np.array([np.std(x) for x in _cone_angles(groups, h, d, phi2)])
+        med = np.median(spread)
+        keep = spread <= med + CONE_REJECT * 1.4826 * np.median(np.abs(spread - med)) + 1e-12
+        if keep.all():
+            break
+        groups = [p for p, k in zip(groups, keep) if k]
+        h = _search_h(groups, d, phi2, lo, hi)
+    return h
 
 
 def _theta(flow: MotionFlow) -> float | None:

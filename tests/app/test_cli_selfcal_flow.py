@@ -147,9 +147,7 @@ def test_bad_input_exits_2_with_one_line(stubs, tmp_path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scene_seed", [1, pytest.param(2, marks=pytest.mark.xfail(
-    reason="after flowsim 8d93db2–279cb00 / flowsolve ded37c0 the second scene gives a median "
-           "ray error of 2.5° (0.17° before): reported to the solver's and matching's owners"))])
+@pytest.mark.parametrize("scene_seed", [1, 2])
 def test_rendered_sequences_are_self_calibrated(tmp_path, capsys, scene_seed):
     """No stub: the textured room rendered through a simulated pinhole under two rotations
     (4° and 5° per frame, axes 20° apart, 4 frames) and a translation (3 frames); dense
