@@ -12,7 +12,8 @@ from the chords the translational curves (straight lines on π₁) cut on them; 
 an ellipse on π₁ with major semi-axis r_a, and tan²α = 1 − d/r_a, h = d / tan α
 (the corrected relation; the thesis's printed one has a spurious factor 2), then h is
 refined so that every rotation-2 curve's crossings with the circles lie on one cone about
-axis 2 (1-D bounded search about the ellipse's h: far less sensitive to noise; over
+axis 2 (1-D bounded search about the ellipse's h of the median within-curve spread,
+curves spread far more than the others rejected: far less sensitive to noise; over
 α ∈ 0.5°–70° when no rotation-2 curve passes through p₁ or its ellipse is inconsistent
 with d, warned); (5) every
 rotation-1 pixel's ray is the direction to (r cos φ, r sin φ, h); beyond the rotation-1

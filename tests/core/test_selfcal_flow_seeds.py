@@ -1,0 +1,74 @@
+"""Chains through the other rotation's centre pixel (seeds), robust h, and numerical
+failures of the solver turned into one-line refusals: rendered two-rotation scenes
+against the simulator's ground truth."""
+import math
+
+import numpy as np
+import pytest
+
+import core.selfcal.flow_selfcal as flow_selfcal
+from core.selfcal import self_calibrate_flow
+from core.selfcal.errors import SelfCalibrationError
+from core.selfcal.flow import motion_flow, motion_flows
+from core.selfcal.flow_metric import _through_p1
+from core.sim import make_camera
+from core.sim.flow_truth import metric_flows
+from core.sim.textured import Motion, TexturedScene, render_sequence
+
+SIZE = (240, 180)
+
+
+@pytest.fixture(scope="module")
+def two_rotations():
+    """(rot1 frames, rot2 frames, true centre pixels p₁, p₂) of a pinhole, axes 20° apart."""
+    cam = make_camera("pinhole", image_size=SIZE, fov_deg=90.0)
+    (r1, r2, _), a1, a2 = metric_flows(cam, math.radians(20.0), seed=0)
+    scene = TexturedScene(seed=3)
+    seqs = [render_sequence(cam, scene, Motion.rotation(a, r.theta), 4).images for a, r in ((a1, r1), (a2, r2))]
+    return seqs[0], seqs[1], r1.centre, r2.centre
+
+
+def _nearest_px(flow, pixel) -> float:
+    """Distance (px) from pixel to the nearest point of any of the flow's hop chains."""
+    return min(float(np.min(np.linalg.norm(c.pixels - pixel, axis=1))) for c in flow.curves)
+
+
+def test_each_rotation_has_a_chain_through_the_other_centre(two_rotations):
+    im1, im2, p1, p2 = two_rotations
+    rot1, rot2 = motion_flows([(im1, "rotation", "rot1"), (im2, "rotation", "rot2")])
+    assert np.linalg.norm(rot1.centre - p1) < 0.5 and np.linalg.norm(rot2.centre - p2) < 0.5
+    assert _nearest_px(rot2, rot1.centre) < 1e-9 and _nearest_px(rot1, rot2.centre) < 1e-9
+    sp, gap = _through_p1(rot2, np.asarray(rot1.centre))
+    assert sp is not None and gap < 0.05
+    through = [c for c in rot2.curves if np.min(np.linalg.norm(c.pixels - rot1.centre, axis=1)) < 1e-9]
+    assert len(through) == 1 and through[0].hops and len(through[0].pixels) > 20
+
+
+def test_grid_starts_alone_miss_the_other_centre(two_rotations):
+    """Without seeds the grid's chains pass p₁ at an arbitrary distance; with seeds=[p₁] one
+    starts there, and the other chains are unchanged in number (± the seed's)."""
+    im1, im2, p1, _ = two_rotations
+    plain = motion_flow(im2, "rotation", "rot2")
+    seeded = motion_flow(im2, "rotation", "rot2", seeds=[p1])
+    assert _nearest_px(seeded, p1) < 1e-9 < _nearest_px(plain, p1)
+    assert abs(len(seeded.curves) - len(plain.curves)) <= 1
+
+
+def test_bad_seeds_are_refused_or_ignored(two_rotations):
+    im1 = two_rotations[0]
+    with pytest.raises(SelfCalibrationError, match="seed"):
+        motion_flow(im1[:2], "rotation", "r", seeds=[[np.nan, 3.0]])
+    outside = motion_flow(im1[:2], "rotation", "r", seeds=[[-50.0, 10.0]])
+    assert all((c.pixels >= -0.5).all() for c in outside.curves)
+
+
+def test_numerical_failure_is_a_refusal(monkeypatch):
+    """A LinAlgError deep in the solver leaves self_calibrate_flow as a SelfCalibrationError."""
+    cam = make_camera("pinhole", image_size=(320, 240), fov_deg=90.0)
+    flows, _, _ = metric_flows(cam, math.radians(20.0), seed=1)
+
+    def broken(*args, **kwargs):
+        raise np.linalg.LinAlgError("SVD did not converge")
+    monkeypatch.setattr(flow_selfcal, "solve_metric", broken)
+    with pytest.raises(SelfCalibrationError, match="SVD did not converge"):
+        self_calibrate_flow(list(flows), (320, 240))
