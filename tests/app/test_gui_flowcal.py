@@ -278,7 +278,10 @@ def test_flow_curves_are_computed_in_the_background_with_cancel(page, win, qtbot
             from core.jobs import Cancelled
             raise Cancelled()
         return flows[kind]
-    monkeypatch.setitem(sys.modules, "core.selfcal.flow", types.SimpleNamespace(motion_flow=motion_flow))
+
+    def motion_flows(sequences, *, progress=None, cancel=None):
+        return [motion_flow(im, kind, name, progress=progress, cancel=cancel) for im, kind, name in sequences]
+    monkeypatch.setitem(sys.modules, "core.selfcal.flow", types.SimpleNamespace(motion_flows=motion_flows))
     win.state.new()
     assert page.presenter.add_sequence([str(tmp_path)], "rotation") == "rot1"
     page.run_control.run_btn.click()

@@ -174,13 +174,13 @@ class FlowcalPresenter(QObject):
             return
 
         def work(progress, cancel):
-            from core.selfcal.flow import motion_flow
-            out = {}
+            from core.selfcal.flow import motion_flows
+            seqs = []
             for k, s in enumerate(todo):
                 progress(k, len(todo), f"{s.name}: reading {len(s.paths)} images")
-                imgs = [read_gray(p) for p in s.paths]
-                out[s.name] = motion_flow(imgs, s.kind, s.name, progress=progress, cancel=cancel)
-            return "flows", out
+                seqs.append(([read_gray(p) for p in s.paths], s.kind, s.name))
+            flows = motion_flows(seqs, progress=progress, cancel=cancel)   # rotations seeded at each other's centre
+            return "flows", {s.name: f for s, f in zip(todo, flows)}
         self.control.start("Computing flow curves", work)
 
     def solve(self) -> None:
