@@ -191,9 +191,9 @@ def _axes(alpha: float):
 
 
 def _flows_from_images(frames: dict, step: float):
-    from core.selfcal.flow import motion_flow
-    return [motion_flow(imgs, "rotation" if name.startswith("rot") else "translation", name, step=step)
-            for name, imgs in frames.items()]
+    from core.selfcal.flow import motion_flows
+    return motion_flows([(imgs, "rotation" if name.startswith("rot") else "translation", name)
+                         for name, imgs in frames.items()], step=step)
 
 
 def _image_row(label: str, cam, frames: dict, step: float) -> None:
