@@ -27,6 +27,9 @@ which cuts the drift of long chains and rejects single bad hops. Translations: t
 depth changes from hop to hop, so the k-step flows do not predict hops; they *densify*
 the curve instead (the points p_n + F_k(p_n), ordered along the chain; the curve is then
 no longer a hop chain, ``hops=False``).
+With the focus of expansion in the image, chains also start in pairs on both sides of
+it (:func:`_foe_starts`) and each pair is joined into one whole curve through the FOE
+(a half-line would cut a circle about a nearby rotation centre only once: no chord).
 Gaps of the flow (untextured or inconsistent areas) up to ``fill_px`` across are
 bridged by interpolation (rotations; :func:`fill_gaps`). A chain stops where the flow
 is unknown (untextured, inconsistent), where it leaves the image,
@@ -253,10 +256,16 @@ def _densify(pixels: np.ndarray, flows) -> np.ndarray:
     return pts[np.argsort(_arc_param(pixels, pts), kind="stable")]
 
 
-def _assemble(name: str, fwd: list[Chain], bwd: dict) -> list[tuple[FlowCurve, np.ndarray, int]]:
-    """(curve, its start pixel, start index) per start: a closed chain, or backward + forward chains."""
+def _assemble(name: str, fwd: list[Chain], bwd: dict, pairs: int = 0) -> list[tuple[FlowCurve, np.ndarray, int]]:
+    """(curve, its start pixel, start index) per start: a closed chain, or backward + forward
+    chains; the first 2 · pairs starts are FOE ± ε u (:func:`_foe_starts`), whose forward
+    chains i and i + pairs are joined into one whole line through the FOE."""
     out = []
-    for i, f in enumerate(fwd):
+    for i in range(pairs):
+        px = np.vstack([fwd[i + pairs].pixels[::-1], fwd[i].pixels])
+        if min(len(fwd[i].pixels), len(fwd[i + pairs].pixels)) >= 2 and len(px) >= MIN_PIXELS:
+            out.append((FlowCurve(px, name), fwd[i].pixels[0], i))
+    for i, f in enumerate(fwd[2 * pairs:], 2 * pairs):
         if f.hop_count is not None:
             out.append((FlowCurve(f.pixels[:-1], name, closed=True, hop_count=f.hop_count), f.pixels[0], i))
             continue
@@ -264,6 +273,24 @@ def _assemble(name: str, fwd: list[Chain], bwd: dict) -> list[tuple[FlowCurve, n
         if len(px) >= MIN_PIXELS:
             out.append((FlowCurve(px, name), f.pixels[0], i))
     return out
+
+
+def _foe_starts(foe: np.ndarray, flow: np.ndarray, step: float) -> np.ndarray:
+    """(2n, 2) start pixels FOE + r_j u_j, then FOE − r_j u_j (NaN where none fits): u_j n
+    unit directions over half a turn (n ≈ π min(H, W) / (4 step) ≥ 6), r_j the first of
+    step / 2 · 1.5^m px where the flow (H, W, 2) is known and ≥ 2 ``MIN_HOP_TRANSLATION``
+    on both sides (near the FOE hops are too short to follow). Each pair's chains are the
+    two halves of one translational flow curve through the FOE (its tangents there: ±u)."""
+    n = max(6, int(round(np.pi * min(flow.shape[:2]) / (4 * step))))
+    a = np.arange(n) * np.pi / n
+    u = np.column_stack([np.cos(a), np.sin(a)])
+    r = np.full(n, np.nan)
+    for m in range(10):
+        rm = 0.5 * step * 1.5 ** m
+        fast = [np.linalg.norm(flow_at(flow, foe + sg * rm * u), axis=1) >= 2 * MIN_HOP_TRANSLATION
+                for sg in (1, -1)]
+        r = np.where(np.isnan(r) & fast[0] & fast[1], rm, r)
+    return np.vstack([foe + r[:, None] * u, foe - r[:, None] * u])
 
 
 def _distinct(curves: list[tuple[FlowCurve, np.ndarray, int]], min_sep: float, n_seeds: int = 0) -> list[FlowCurve]:
@@ -315,21 +342,25 @@ def _build(flows: list[StepFlow], shape, kind: str, name: str, seeds: np.ndarray
     """The MotionFlow of one motion from its checked step flows (module docstring); chains
     also start at the seed pixels (M, 2), whose curves are kept first."""
     rot = kind == "rotation"
+    h, w = shape
     fwd_f, bwd_f = [f.forward for f in flows], [f.backward for f in flows]
+    centre = flow_fixed_point(np.where(flows[0].measured[..., None], fwd_f[0], np.nan),
+                              expanding=None if rot else True)
+    pairs = 0
+    if not rot and centre is not None and (-0.5 <= centre[0] <= w - 0.5 and -0.5 <= centre[1] <= h - 0.5):
+        foe = _foe_starts(centre, fwd_f[0], step)         # whole lines through the FOE, not half-lines
+        seeds, pairs = np.vstack([foe, seeds]), len(foe) // 2
     starts = np.vstack([seeds, grid_pixels(shape, step, np.isfinite(fwd_f[0]).all(axis=2))])
     min_hop = MIN_HOP if rot else MIN_HOP_TRANSLATION
     fwd = hop_chains(starts, fwd_f, max_hops, close=rot, fuse=rot, min_hop=min_hop)
-    open_ = [i for i, c in enumerate(fwd) if c.hop_count is None]
+    open_ = [i for i, c in enumerate(fwd) if c.hop_count is None and i >= 2 * pairs]
     bwd = dict(zip(open_, hop_chains(starts[open_], bwd_f, max_hops, close=rot, fuse=rot, min_hop=min_hop)))
-    curves = _distinct(_assemble(name, fwd, bwd), step / 4, len(seeds))
+    curves = _distinct(_assemble(name, fwd, bwd, pairs), step / 4, len(seeds))
     if not rot and len(fwd_f) > 1:
         curves = [FlowCurve(_densify(c.pixels, fwd_f), name, hops=False) for c in curves]
     if not curves:
         raise SelfCalibrationError("no flow curves: the flow is unknown almost everywhere (no texture?)")
     rep.step("hop chains")
-    h, w = shape
-    centre = flow_fixed_point(np.where(flows[0].measured[..., None], fwd_f[0], np.nan),
-                              expanding=None if rot else True)
     if centre is None:
         centre = rotation_centre(curves) if rot else translation_centre(curves, (w, h))
     if centre is not None and not (-0.5 <= centre[0] <= w - 0.5 and -0.5 <= centre[1] <= h - 0.5):

@@ -72,3 +72,30 @@ def test_numerical_failure_is_a_refusal(monkeypatch):
     monkeypatch.setattr(flow_selfcal, "solve_metric", broken)
     with pytest.raises(SelfCalibrationError, match="SVD did not converge"):
         self_calibrate_flow(list(flows), (320, 240))
+
+
+@pytest.mark.parametrize("kind", ["pinhole", "fisheye"])
+def test_translation_curves_are_whole_lines_through_an_inner_foe(kind):
+    """With the FOE in the image, curves run through it from one side to the other (so a
+    circle about a nearby p₁ is cut twice: a chord), and each lies in one plane through the
+    translation direction t (ground truth: its pixels' rays are coplanar with t; checked for
+    the pinhole, whose FOE is found to ~0.1 px)."""
+    cam = make_camera(kind, (320, 240), seed=1)
+    t = np.array([0.25, -0.15, 1.0]) / np.linalg.norm([0.25, -0.15, 1.0])
+    seq = render_sequence(cam, TexturedScene(seed=5), Motion.translation(t, 0.12), 3)
+    mf = motion_flow(seq.images, "translation", "tr1", step=20.0)
+    foe = cam.project(t[None])[0]
+    whole = []
+    for c in mf.curves:
+        r = c.pixels - foe
+        far = np.linalg.norm(r, axis=1) > 30
+        if far.sum() > 4 and (r[far] @ r[far][0] < 0).any():       # far points on both sides
+            whole.append(c)
+    assert len(whole) >= 5
+    if kind == "fisheye":       # its FOE is found to ~1 px only: the halves' planes differ by a few degrees
+        return
+    for c in whole:
+        d = cam.unproject(c.pixels)[1]
+        d = d / np.linalg.norm(d, axis=1, keepdims=True)
+        n = np.linalg.svd(np.vstack([d, t]))[2][-1]                 # the best plane's normal
+        assert abs(n @ t) < 0.01 and np.percentile(np.abs(d @ n), 90) < 0.005   # within ~0.3°
