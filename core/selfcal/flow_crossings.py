@@ -28,6 +28,8 @@ from .flow_curves import FlowCurve
 _NEWTON_STEPS = 12
 #: curves meeting at a smaller angle (sine) do not cross but overlap or touch
 MIN_SIN = 0.01
+#: px: points of a non-hop curve closer together along it are averaged (:func:`_thinned`)
+MIN_SPACING = 1.0
 
 
 @dataclass(frozen=True)
@@ -52,6 +54,7 @@ class CurveSpline:
         if curve.hops:
             t = np.arange(len(px), dtype=float)
         else:
+            px = _thinned(px)
             t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(px, axis=0), axis=1))])
         period = None
         if curve.closed and curve.hops and curve.hop_count:
@@ -123,6 +126,18 @@ class CurveSpline:
             s = float(np.clip(s - (r @ g) / den, *(t[0], t[-1])))
         r, g = p - self(s), self.tangent(s)
         return s, float(np.sign(g[0] * r[1] - g[1] * r[0]) * np.linalg.norm(r))
+
+
+def _thinned(px: np.ndarray) -> np.ndarray:
+    """An ordered curve's pixels (n, 2) with the runs of points closer together than
+    ``MIN_SPACING`` px along it replaced by their mean (densified curves hold near-duplicate
+    matches whose jitter would make an interpolating spline oscillate)."""
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(px, axis=0), axis=1))])
+    run = np.floor(s / MIN_SPACING).astype(int)
+    _, first, count = np.unique(run, return_index=True, return_counts=True)
+    if len(first) == len(px) or len(first) < 2:
+        return px
+    return np.add.reduceat(px, first, axis=0) / count[:, None]
 
 
 def _segment_hits(a: CurveSpline, b: CurveSpline) -> np.ndarray:

@@ -147,8 +147,8 @@ def test_bad_input_exits_2_with_one_line(stubs, tmp_path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scene_seed", [1, 2])
-def test_rendered_sequences_are_self_calibrated(tmp_path, capsys, scene_seed):
+@pytest.mark.parametrize("scene_seed, translation_frames", [(1, 3), (2, 3), (1, 4)])
+def test_rendered_sequences_are_self_calibrated(tmp_path, capsys, scene_seed, translation_frames):
     """No stub: the textured room rendered through a simulated pinhole under two rotations
     (4° and 5° per frame, axes 20° apart, 4 frames) and a translation (3 frames); dense
     matching, flow curves (each rotation seeded at the other's centre pixel) and the metric
@@ -158,7 +158,8 @@ def test_rendered_sequences_are_self_calibrated(tmp_path, capsys, scene_seed):
     from core.models import model_from_dict
     from core.sim.flow_truth import ray_errors
 
-    seqs = render_sequences(tmp_path / "seq", size=(320, 240), scene_seed=scene_seed)
+    seqs = render_sequences(tmp_path / "seq", size=(320, 240), scene_seed=scene_seed,
+                            translation_frames=translation_frames)
     cam, _ = demo_flows((320, 240))
     out, rep = tmp_path / "model.json", tmp_path / "r.json"
     argv = ["selfcal", "--report", str(rep), "-o", str(out)]
