@@ -99,3 +99,19 @@ def test_translation_curves_are_whole_lines_through_an_inner_foe(kind):
         d = d / np.linalg.norm(d, axis=1, keepdims=True)
         n = np.linalg.svd(np.vstack([d, t]))[2][-1]                 # the best plane's normal
         assert abs(n @ t) < 0.01 and np.percentile(np.abs(d @ n), 90) < 0.005   # within ~0.3°
+
+
+def test_a_densified_noisy_curve_gives_a_smooth_spline():
+    """A translation curve densified by k-step matches: points 0.04 px apart along a line,
+    jittered 0.02 px (both ways; so slightly out of order). Its spline stays within 0.05 px
+    of the line (an interpolating spline through the raw points oscillates far more)."""
+    from core.selfcal.flow_crossings import CurveSpline
+    from core.selfcal.flow_curves import FlowCurve
+    rng = np.random.default_rng(7)
+    s = np.sort(rng.uniform(0, 120, 3000))
+    direction, normal = np.array([0.8, 0.6]), np.array([-0.6, 0.8])
+    px = 20 + s[:, None] * direction + rng.normal(0, 0.02, (len(s), 2))
+    sp = CurveSpline.of(FlowCurve(px, "tr", hops=False))
+    _, pts = sp.polyline(0.1)
+    assert np.max(np.abs((pts - 20) @ normal)) < 0.05
+    assert abs((pts[-1] - pts[0]) @ direction - 120) < 1.0
