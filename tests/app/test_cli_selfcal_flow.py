@@ -150,10 +150,10 @@ def test_bad_input_exits_2_with_one_line(stubs, tmp_path, capsys):
 @pytest.mark.parametrize("scene_seed, translation_frames", [(1, 3), (2, 3), (1, 4)])
 def test_rendered_sequences_are_self_calibrated(tmp_path, capsys, scene_seed, translation_frames):
     """No stub: the textured room rendered through a simulated pinhole under two rotations
-    (4° and 5° per frame, axes 20° apart, 4 frames) and a translation (3 frames); dense
+    (4° and 5° per frame, axes 20° apart, 4 frames) and a translation (3 or 4 frames); dense
     matching, flow curves (each rotation seeded at the other's centre pixel) and the metric
-    solver recover the rays up to a rotation (measured: median 0.20° / 0.27°, 95 % 0.32° /
-    0.47° for the two scenes)."""
+    solver recover the rays up to a rotation (measured: median 0.08° / 0.08° / 0.07°, 95 %
+    0.23° / 0.56° / 0.24° for the three cases)."""
     from app.steps.flowcal.demo import demo_flows, render_sequences
     from core.models import model_from_dict
     from core.sim.flow_truth import ray_errors

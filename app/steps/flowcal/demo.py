@@ -40,7 +40,7 @@ def render_sequences(folder, size=(320, 240), frames: int = 4, translation_frame
     """The demo's three motions rendered as image sequences of the textured room seen by
     the demo's camera at ``size``: PNG files under ``folder``/rot1, rot2, trans (``frames``
     per rotation, ``translation_frames`` for the translation: its k-step flows densify the
-    curves, and on this scene 4 frames lead the metric solver astray, 3 do not). Returns
+    curves). Returns
     (name, kind, paths) per motion; the camera is ``demo_flows(size)[0]``."""
     from pathlib import Path
 
