@@ -129,15 +129,15 @@ class CurveSpline:
 
 
 def _thinned(px: np.ndarray) -> np.ndarray:
-    """An ordered curve's pixels (n, 2) with the runs of points closer together than
-    ``MIN_SPACING`` px along it replaced by their mean (densified curves hold near-duplicate
-    matches whose jitter would make an interpolating spline oscillate)."""
+    """An ordered curve's pixels (n, 2) with each run of points closer together than
+    ``MIN_SPACING`` px along it replaced by its middle point (densified curves hold
+    near-duplicate matches whose jitter would make an interpolating spline oscillate; a
+    kept point is a measured one, so exact curves stay exact)."""
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(px, axis=0), axis=1))])
-    run = np.floor(s / MIN_SPACING).astype(int)
-    _, first, count = np.unique(run, return_index=True, return_counts=True)
+    _, first, count = np.unique(np.floor(s / MIN_SPACING).astype(int), return_index=True, return_counts=True)
     if len(first) == len(px) or len(first) < 2:
         return px
-    return np.add.reduceat(px, first, axis=0) / count[:, None]
+    return px[first + count // 2]
 
 
 def _segment_hits(a: CurveSpline, b: CurveSpline) -> np.ndarray:
