@@ -164,8 +164,13 @@ def fit_circles(circles: list[CurveSpline], lines: list[CurveSpline], theta: flo
 
 
 def _outlying(res: np.ndarray) -> np.ndarray:
-    """Residuals beyond 4 robust σ (1.4826 MAD; never below 1e-9)."""
-    return np.abs(res) > 4 * max(1.4826 * float(np.median(np.abs(res))), 1e-9)
+    """Residuals beyond 4 robust σ (1.4826 MAD; never below 1e-9). The MAD is over the
+    nonzero residuals: a chord that alone links its circle or line (a bridge of the
+    chord graph) has residual 0 whatever its error, and many such would make σ ≈ 0 and
+    reject every chord of a loop, splitting the circles apart."""
+    a = np.abs(res)
+    loop = a > 1e-12 * max(float(a.max(initial=0.0)), 1e-300)
+    return a > 4 * max(1.4826 * float(np.median(a[loop])) if loop.any() else 0.0, 1e-9)
 
 
 def locate(circ: Circles, pixel, p1) -> np.ndarray:
