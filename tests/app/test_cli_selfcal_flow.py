@@ -152,8 +152,8 @@ def test_rendered_sequences_are_self_calibrated(tmp_path, capsys, scene_seed, tr
     """No stub: the textured room rendered through a simulated pinhole under two rotations
     (4° and 5° per frame, axes 20° apart, 4 frames) and a translation (3 or 4 frames); dense
     matching, flow curves (each rotation seeded at the other's centre pixel) and the metric
-    solver recover the rays up to a rotation (measured: median 0.08° / 0.08° / 0.07°, 95 %
-    0.23° / 0.56° / 0.24° for the three cases)."""
+    solver recover the rays up to a rotation (measured: median 0.10° / 0.08° / 0.08°, 95 %
+    0.23° / 0.54° / 0.25° for the three cases)."""
     from app.steps.flowcal.demo import demo_flows, render_sequences
     from core.models import model_from_dict
     from core.sim.flow_truth import ray_errors
