@@ -38,7 +38,7 @@ class Result:
 
 @pytest.fixture
 def stubs(monkeypatch):
-    """motion_flow and self_calibrate_flow replaced by recorders; returns the calls."""
+    """motion_flow(s) and self_calibrate_flow replaced by recorders; returns the calls."""
     import core.selfcal
     calls = {"flow": [], "solve": []}
     cam = make_camera("pinhole", image_size=(160, 120))
@@ -48,6 +48,9 @@ def stubs(monkeypatch):
         curve = FlowCurve(np.array([[10.0, 10], [20, 12], [30, 15]]), name)
         return MotionFlow(name, kind, (curve,), theta=0.1 if kind == "rotation" else None)
 
+    def motion_flows(sequences, *, progress=None, cancel=None):
+        return [motion_flow(images, kind, name) for images, kind, name in sequences]
+
     def solve(motions, size, *, progress=None, cancel=None):
         calls["solve"].append(([m.name for m in motions], size))
         if calls.get("refuse"):
@@ -55,7 +58,8 @@ def stubs(monkeypatch):
         if calls.get("singular"):
             raise np.linalg.LinAlgError("SVD did not converge")
         return Result(None if calls.get("affine") else cam)
-    monkeypatch.setitem(sys.modules, "core.selfcal.flow", types.SimpleNamespace(motion_flow=motion_flow))
+    monkeypatch.setitem(sys.modules, "core.selfcal.flow", types.SimpleNamespace(motion_flow=motion_flow,
+                                                                                motion_flows=motion_flows))
     monkeypatch.setattr(core.selfcal, "self_calibrate_flow", solve, raising=False)
     return calls
 
@@ -143,19 +147,19 @@ def test_bad_input_exits_2_with_one_line(stubs, tmp_path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scene_seed", [1, pytest.param(2, marks=pytest.mark.xfail(
-    reason="after flowsim 8d93db2–279cb00 / flowsolve ded37c0 the second scene gives a median "
-           "ray error of 2.5° (0.17° before): reported to the solver's and matching's owners"))])
-def test_rendered_sequences_are_self_calibrated(tmp_path, capsys, scene_seed):
+@pytest.mark.parametrize("scene_seed, translation_frames", [(1, 3), (2, 3), (1, 4)])
+def test_rendered_sequences_are_self_calibrated(tmp_path, capsys, scene_seed, translation_frames):
     """No stub: the textured room rendered through a simulated pinhole under two rotations
-    (4° and 5° per frame, axes 20° apart, 4 frames) and a translation (3 frames); dense
-    matching, flow curves and the metric solver recover the rays up to a rotation (measured:
-    median 0.14° / 0.17°, 95 % 0.33° / 0.31° for the two scenes)."""
+    (4° and 5° per frame, axes 20° apart, 4 frames) and a translation (3 or 4 frames); dense
+    matching, flow curves (each rotation seeded at the other's centre pixel) and the metric
+    solver recover the rays up to a rotation (measured: median 0.10° / 0.08° / 0.08°, 95 %
+    0.23° / 0.54° / 0.25° for the three cases)."""
     from app.steps.flowcal.demo import demo_flows, render_sequences
     from core.models import model_from_dict
     from core.sim.flow_truth import ray_errors
 
-    seqs = render_sequences(tmp_path / "seq", size=(320, 240), scene_seed=scene_seed)
+    seqs = render_sequences(tmp_path / "seq", size=(320, 240), scene_seed=scene_seed,
+                            translation_frames=translation_frames)
     cam, _ = demo_flows((320, 240))
     out, rep = tmp_path / "model.json", tmp_path / "r.json"
     argv = ["selfcal", "--report", str(rep), "-o", str(out)]
