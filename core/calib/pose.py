@@ -45,7 +45,6 @@ from core.errors import RaycalError
 from core.geometry import mad_sigma, pose_vectors, poses_from_vectors
 from core.sfm import pose as _sfm_pose
 from core.sfm.errors import SfmError
-from core.sfm.pose import linear_noncentral as _linear_noncentral  # noqa: F401  (tests)
 from core.sfm.pose import ray_point_residuals, refine_pose_rays  # noqa: F401  (public here too)
 
 POLICIES = ("plain", "ransac", "cauchy")

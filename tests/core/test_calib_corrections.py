@@ -8,7 +8,7 @@ from core.calib.degeneracy import solve_null_vector
 from core.calib.linear_central import RV, dlt_homography, virtual_K
 from core.calib.linear_noncentral import extract_planar, noncentral_planar_design
 from core.calib.normalize import Normalization
-from core.calib.pose import _linear_noncentral
+from core.sfm.pose import linear_noncentral
 from core.sim.truth import make_truth, pose_errors
 
 
@@ -64,7 +64,7 @@ def test_homogeneous_pose_system_for_central_rays():
     in (r1, r2, t-O); solving it as inhomogeneous is meaningless, the null vector is exact."""
     tr = make_truth("central", K=3, n=80, seed=2)
     o = np.broadcast_to(tr.center, tr.d.shape)
-    R_bad, t_bad, cond = _linear_noncentral(o, tr.d, tr.Q[2], planar=True)
+    R_bad, t_bad, cond = linear_noncentral(o, tr.d, tr.Q[2], planar=True)
     assert np.abs(R_bad - tr.R[2]).max() > 1e-2 or np.abs(t_bad - tr.t[2]).max() > 1e-2
     R, t = pose_from_rays(o, tr.d, tr.Q[2], kind="central", refine=False)
     np.testing.assert_allclose(R, tr.R[2], atol=1e-10)

@@ -9,7 +9,6 @@ camera, and the solver's report.
 from __future__ import annotations
 
 import numpy as np
-from PySide6.QtCore import Qt
 from PySide6.QtWidgets import (QCheckBox, QComboBox, QDoubleSpinBox, QFileDialog, QHBoxLayout,
                                QLabel, QListWidget, QPlainTextEdit, QPushButton, QTabWidget,
                                QVBoxLayout)
