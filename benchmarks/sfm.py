@@ -52,6 +52,7 @@ from core.sfm.bundle import ray_point_ba
 from core.sfm.evaluate import orthogonality, planarity, relative_distance_error, scene_size
 from core.sfm.reconstruct import Tracks, reconstruct
 from core.sfm.reprojection_ba import reprojection_ba
+from core.sfm.start import observation_rays
 from core.sim.sfm_scenes import sfm_scene
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -68,6 +69,9 @@ THESIS_83 = {("Stereo", "Omni"): ("house", (0.37, 0.27), (5.1, 3.5)),
              ("Pinhole", "Omni"): ("objects; outdoor", (0.38, 0.42, 0.59, 0.63),
                                    (3.8, 4.14, 4.2, 5.4))}
 METHODS = ("linear", "ray-point", "reprojection")
+# the spec's metric ray-point cost from the same linear start, ‖t_1‖ held at its linear value
+# (Raycal's ray-point BA until it weighed by the pixel scale and freed the scale)
+DISTANCE = "ray-point, metric cost, ‖t₁‖ held"
 OPTIMA = ("ray-point from truth", "reprojection from truth")
 
 
@@ -97,7 +101,7 @@ def tracks_of(sc) -> Tracks:
 # --- E8 -------------------------------------------------------------------------------------------
 def e8_case(cams, seeds: int, noise: float) -> dict:
     """Per method: lists of iterations, error, Δ planarity, Δ orthogonality; failures."""
-    out = {m: {"it": [], "err": [], "plan": [], "orth": []} for m in METHODS + OPTIMA}
+    out = {m: {"it": [], "err": [], "plan": [], "orth": []} for m in METHODS + (DISTANCE,) + OPTIMA}
     out["failed"], out["methods"] = [], []
     for seed in range(seeds):
         sc = sfm_scene(cams, scene="house", n_points=60, noise_px=noise, seed=seed)
@@ -110,8 +114,16 @@ def e8_case(cams, seeds: int, noise: float) -> dict:
         T = sc.points[rec.point_ids]
         labels = sc.planes[rec.point_ids]
         optimum = optima(sc)
-        for m in METHODS + OPTIMA:
-            P = optimum[m].points if m in OPTIMA else rec.points_of(m)
+        keep = np.isfinite(rec.linear_points).all(1)
+        optimum[DISTANCE] = ray_point_ba(*ba_inputs(sc, rec.linear_R, rec.linear_t,
+                                                    rec.linear_points, rec.point_ids)[:7],
+                                         cost="distance", fix_scale=True)
+        for m in METHODS + (DISTANCE,) + OPTIMA:
+            if m in optimum:
+                P = np.full((len(T), 3), np.nan)
+                P[keep if m == DISTANCE else slice(None)] = optimum[m].points
+            else:
+                P = rec.points_of(m)
             ok = np.isfinite(P).all(1)
             b = optimum.get(m) or rec.bundles.get(m)
             out[m]["it"].append(b.iterations if b is not None else 0)
@@ -123,19 +135,28 @@ def e8_case(cams, seeds: int, noise: float) -> dict:
     return out
 
 
+def ba_inputs(sc, R, t, X, ids):
+    """The BAs' inputs (view, point, A, B, R, t, points, pixel_scale) of the scene's
+    observations from poses R, t and points X (P, 3) of the point ids (P,); the points
+    that are NaN and their observations are left out."""
+    tr = tracks_of(sc)
+    obs = observation_rays(sc.models, tr.view, tr.point, tr.pixel)
+    keep = np.isfinite(X).all(1)
+    row = np.full(len(sc.points), -1)
+    row[ids[keep]] = np.arange(keep.sum())
+    ok = obs.ok & (row[tr.point] >= 0)
+    return (tr.view[ok], row[tr.point[ok]], obs.A[ok], obs.B[ok], R, t, X[keep],
+            obs.scale[ok])
+
+
 def optima(sc) -> dict:
     """Both BAs started at the ground truth on the scene's observations: the optimum each
-    cost reaches (the noise floor of the figures above)."""
-    tr = tracks_of(sc)
-    A, B = np.zeros((len(tr.view), 3)), np.zeros((len(tr.view), 3))
-    for v, m in enumerate(sc.models):
-        sel = tr.view == v
-        A[sel], B[sel] = m.unproject(tr.pixel[sel])
-    ok = np.isfinite(A).all(1) & np.isfinite(B).all(1)
-    args = (tr.view[ok], tr.point[ok], A[ok], B[ok], sc.R, sc.t, sc.points)
-    return {"ray-point from truth": ray_point_ba(*args, fix_scale=True),
-            "reprojection from truth": reprojection_ba(*args, fix_scale=not any(
-                m.kind != "central" for m in sc.models))}
+    cost reaches (the noise floor of the figures above); the scale held for two central
+    cameras only."""
+    *args, k = ba_inputs(sc, sc.R, sc.t, sc.points, np.arange(len(sc.points)))
+    central = all(m.kind == "central" for m in sc.models)
+    return {"ray-point from truth": ray_point_ba(*args, pixel_scale=k, fix_scale=central),
+            "reprojection from truth": reprojection_ba(*args, pixel_scale=k, fix_scale=central)}
 
 
 def _thesis_cells(c1, c2, m):
@@ -157,7 +178,7 @@ def section_e8(seeds: int, noise: float) -> None:
     notes = []
     for c1, c2, cams in E8_CASES:
         r = e8_case(cams, seeds, noise)
-        for m in METHODS + OPTIMA:
+        for m in METHODS + (DISTANCE,) + OPTIMA:
             d = r[m]
             if not d["err"]:
                 continue

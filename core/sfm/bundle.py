@@ -2,9 +2,22 @@
 
 Observation m says that point ``C[point[m]]`` (world frame) lies on the ray
 ``(A[m], B[m])`` of view ``view[m]`` (that view's model frame). With the view's pose
-``X_world = R_v X_v + t_v`` the point in the view's frame is ``y = R_vᵀ (C − t_v)`` and the
-residual is its offset from the ray across the ray, ``Eᵀ (y − A)`` (2,), ``E`` two unit
-vectors orthogonal to ``B``: its norm is ``‖(I − R B Bᵀ Rᵀ)(C − R A − t)‖`` of the spec.
+``X_world = R_v X_v + t_v`` the point in the view's frame is ``y = R_vᵀ (C − t_v)``; its
+offset from the ray across the ray is ``q = Eᵀ (y − A)`` (2,), ``E`` two unit vectors
+orthogonal to ``B``: ``‖q‖ = ‖(I − R B Bᵀ Rᵀ)(C − R A − t)‖``, the spec's distance.
+The residual (``cost``) is
+
+* ``"angle"`` (default): ``k q / ‖y − A‖``, the sine of the angle between the ray and
+  the point seen from the ray's origin, times the ray's pixel scale ``k`` (px/rad, from
+  its camera model: the residual is then ≈ an image offset in px, the pixels' noise
+  model). It does not change when the scene and the central cameras' positions are
+  scaled together, so the scale is free wherever a non-central camera observes it;
+* ``"distance"``: the spec's ``q``, in scene units. It weighs a point by its depth (an
+  angular pixel error is a distance growing with depth), and falls with the square of
+  the scene's scale: with the scale free it shrinks the scene towards the cameras where
+  the rig observes the scale weakly (E8's stereo + fisheye: 88 % distance error), so it
+  is only meaningful with ``fix_scale`` (``benchmarks/sfm.py`` compares both).
+
 The calibration is fixed, or (``refine_rays``) every ray seen from two views or more
 is refined as a line (4 unknowns, :func:`refined_ray_residual`).
 
@@ -28,7 +41,7 @@ accepted step, so the Jacobian function records ½Σ‖r‖² at each of its cal
 
 Synopsis::
 
-    res = ray_point_ba(view, point, A, B, R, t, C, fix_scale=True, loss="huber", f_scale=0.05)
+    res = ray_point_ba(view, point, A, B, R, t, C, pixel_scale=k, loss="huber", f_scale=2.0)
     res.R, res.t, res.points, res.history, res.iterations, res.rms
 """
 from __future__ import annotations
@@ -64,7 +77,7 @@ class BundleResult:
     R (V, 3, 3), t (V, 3): view poses (view frame → world); points (P, 3) world;
     history (iterations + 1,): ½Σ‖r‖² at the start and after each accepted step;
     iterations: accepted steps; rms, rms_start: √(Σ‖r_m‖²/M) at the end and start
-    (target units for ray–point, synthetic-image units for re-projection); residuals (M, 2);
+    (the residuals' units: px with pixel scales); residuals (M, 2);
     nfev: residual evaluations; method: "ray-point" or "reprojection"; success, message:
     from least_squares; ray_origins, ray_directions (K, 3): the rays per ray id after their
     refinement (``refine_rays``), else None.
@@ -285,19 +298,50 @@ def solve(layout: PoseLayout, view, point, points, residual: ResidualFn, method:
         ("ray_origins", "ray_directions"), rays(layout.extra(sol.x)))))
 
 
-def ray_point_residual(origins: np.ndarray, directions: np.ndarray) -> ResidualFn:
-    """The ray–point residual Eᵀ(y − A) (M, 2) of rays A, B (M, 3) in the view frames."""
+COSTS = ("angle", "distance")
+
+
+def _as_angles(q, G, w, k, Je=None, dn_extra=None):
+    """The metric offsets q (M, 2) of points from rays, with ∂q/∂y G (M, 2, 3), turned into
+    angles ``k q / ‖w‖`` (w (M, 3) the point from the ray's origin, k (M,) the rays' pixel
+    scales) and their derivatives; Je (M, 2, q), dn_extra (M, q): ∂q and ∂‖w‖ with respect
+    to extra unknowns, or None."""
+    n = np.linalg.norm(w, axis=1)[:, None]
+    kn = (k[:, None] / n)[:, :, None]
+    qn = (q / n)[:, :, None]                                 # ∂(1/‖w‖) = −∂‖w‖ / ‖w‖²
+    Ga = kn * (G - qn * (w / n)[:, None, :])
+    if Je is None:
+        return kn[:, :, 0] * q, Ga, None
+    return kn[:, :, 0] * q, Ga, kn * (Je - qn * dn_extra[:, None, :])
+
+
+def pixel_scales(weights, M: int) -> np.ndarray:
+    """(M,) validated pixel scales (px/rad) of M rays, ones for None; SfmError if bad."""
+    k = np.ones(M) if weights is None else np.asarray(weights, float)
+    if k.shape != (M,) or not (np.isfinite(k).all() and (k > 0).all()):
+        raise SfmError("pixel_scale must give a positive finite scale per observation (M,)")
+    return k
+
+
+def ray_point_residual(origins: np.ndarray, directions: np.ndarray, cost: str = "angle",
+                       pixel_scale=None) -> ResidualFn:
+    """The ray–point residual of rays A, B (M, 3) in the view frames: "distance", the
+    spec's metric offset Eᵀ(y − A) (M, 2); "angle", that offset over the distance ‖y − A‖
+    from the ray's origin, times the rays' pixel scale (M,) px/rad (default 1: radians)."""
     E = frame_of(directions)[:, :, :2]
     Et = np.transpose(E, (0, 2, 1))
     A = np.asarray(origins, float)
+    k = pixel_scales(pixel_scale, len(A))
 
     def residual(y, _extra=None):
-        return np.einsum("mij,mj->mi", Et, y - A), Et, None
+        q = np.einsum("mij,mj->mi", Et, y - A)
+        return (q, Et, None) if cost == "distance" else _as_angles(q, Et, y - A, k)
 
     return residual
 
 
-def refined_ray_residual(origins, directions, ray, view) -> tuple[ResidualFn, int]:
+def refined_ray_residual(origins, directions, ray, view, cost: str = "angle",
+                         pixel_scale=None) -> tuple[ResidualFn, int]:
     """The ray–point residual with the rays seen from ≥ 2 views refined, and its number of
     extra unknowns.
 
@@ -306,9 +350,11 @@ def refined_ray_residual(origins, directions, ray, view) -> tuple[ResidualFn, in
     unknowns, as a line has 4 degrees of freedom (spec §5.5): with U = (e1, e2, B) its
     start frame, ``U ← U Rx(a) Ry(b)`` and its origin shifted across it,
     ``A ← A + s1 e1 + s2 e2``. The residual's ``rays(extra)`` gives the rays (origins
-    (K, 3), unit directions (K, 3)) per distinct ray id in increasing order.
+    (K, 3), unit directions (K, 3)) per distinct ray id in increasing order. cost,
+    pixel_scale: as :func:`ray_point_residual`.
     """
     A, B, ray = np.asarray(origins, float), np.asarray(directions, float), np.asarray(ray)
+    k = pixel_scales(pixel_scale, len(A))
     if ray.shape != (len(A),) or not np.issubdtype(ray.dtype, np.integer):
         raise SfmError("ray must give an integer ray id per observation (M,)")
     ids, inv = np.unique(ray, return_inverse=True)
@@ -320,8 +366,8 @@ def refined_ray_residual(origins, directions, ray, view) -> tuple[ResidualFn, in
     refined = np.bincount(pairs[:, 0], minlength=len(ids)) >= 2
     slot = np.full(len(ids), -1)
     slot[refined] = np.arange(refined.sum())
-    k = slot[inv]
-    cols = np.where(k[:, None] >= 0, 4 * k[:, None] + np.arange(4), -1)
+    sl = slot[inv]
+    cols = np.where(sl[:, None] >= 0, 4 * sl[:, None] + np.arange(4), -1)
 
     def lines(xe):
         p = np.zeros((len(ids), 4))
@@ -338,7 +384,14 @@ def refined_ray_residual(origins, directions, ray, view) -> tuple[ResidualFn, in
         for j, D in enumerate(dF):
             Je[:, :, j] = np.einsum("mji,mj->mi", D[inv][:, :, :2], w)
         Je[:, :, 2:] = -Et @ U[inv][:, :, :2]
-        return np.einsum("mij,mj->mi", Et, w), Et, (Je, cols)
+        q = np.einsum("mij,mj->mi", Et, w)
+        if cost == "distance":
+            return q, Et, (Je, cols)
+        dn = np.zeros((len(y), 4))
+        dn[:, 2:] = -np.einsum("mi,mij->mj", w / np.linalg.norm(w, axis=1)[:, None],
+                               U[inv][:, :, :2])
+        r, G, Je = _as_angles(q, Et, w, k, Je, dn)
+        return r, G, (Je, cols)
 
     def rays(xe):
         _, F, Ao = lines(xe)
@@ -348,31 +401,36 @@ def refined_ray_residual(origins, directions, ray, view) -> tuple[ResidualFn, in
     return residual, 4 * int(refined.sum())
 
 
-def ray_point_ba(view, point, origins, directions, R, t, points, *, fix_scale: bool = False,
-                 ray=None, refine_rays: bool = False, loss: str = "linear",
-                 f_scale: float = 1.0, max_iter: int = 200, tr_solver: str = "auto",
-                 cancel=None) -> BundleResult:
+def ray_point_ba(view, point, origins, directions, R, t, points, *, cost: str = "angle",
+                 pixel_scale=None, fix_scale: bool = False, ray=None, refine_rays: bool = False,
+                 loss: str = "linear", f_scale: float = 1.0, max_iter: int = 200,
+                 tr_solver: str = "auto", cancel=None) -> BundleResult:
     """Ray–point bundle adjustment (spec §7.4), the calibration fixed or refined.
 
     view, point: (M,) int observation indices; origins, directions: (M, 3) the observed
     rays in their view's model frame (unit directions); R (V, 3, 3), t (V, 3): start poses
     (view frame → world, view 0 is kept); points (P, 3): start points, world frame;
-    fix_scale: hold ‖t_1‖ (two central cameras); ray (M,) int and refine_rays: refine
-    each ray seen from ≥ 2 views (:func:`refined_ray_residual`; the result's
-    ray_origins / ray_directions); loss, f_scale: scipy's robust loss and its scale
-    (target units); max_iter: residual evaluations at most; tr_solver: "auto", "lsmr" or
-    "exact" (:func:`solve`).
+    cost: "angle" (default: the point's offset from the ray as seen from the ray's origin,
+    times pixel_scale (M,) px/rad, default 1) or "distance" (the spec's metric offset: it
+    falls with the square of the scene's scale, so only with ``fix_scale``; module
+    docstring); fix_scale: hold ‖t_1‖ (two central cameras); ray (M,) int and
+    refine_rays: refine each ray seen from ≥ 2 views (:func:`refined_ray_residual`; the
+    result's ray_origins / ray_directions); loss, f_scale: scipy's robust loss and its
+    scale (residual units: px with pixel scales); max_iter: residual evaluations at most;
+    tr_solver: "auto", "lsmr" or "exact" (:func:`solve`).
     """
     view, point = check_observations(view, point, R, t, points)
     A, B = np.asarray(origins, float), np.asarray(directions, float)
     if A.shape != (len(view), 3) or B.shape != A.shape or not (np.isfinite(A).all()
                                                                 and np.isfinite(B).all()):
         raise SfmError("origins and directions must be finite (M, 3) arrays")
-    residual, n_extra = ray_point_residual(A, B), 0
+    if cost not in COSTS:
+        raise SfmError(f"unknown ray-point cost {cost!r}; known: {', '.join(COSTS)}")
+    residual, n_extra = ray_point_residual(A, B, cost, pixel_scale), 0
     if refine_rays:
         if ray is None:
             raise SfmError("refine_rays needs the ray id of every observation")
-        residual, n_extra = refined_ray_residual(A, B, ray, view)
+        residual, n_extra = refined_ray_residual(A, B, ray, view, cost, pixel_scale)
     layout = PoseLayout(R, t, len(points), fix_scale, n_extra)
     return solve(layout, view, point, points, residual, "ray-point", loss=loss,
                  f_scale=f_scale, max_iter=max_iter, tr_solver=tr_solver, cancel=cancel)

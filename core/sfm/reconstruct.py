@@ -21,11 +21,9 @@ Frames: the world is view 0's model frame; ``R[v], t[v]`` map view v's model fra
 it (``X = R X_v + t``). When both cameras of the first pair are central the scale is
 unknown: ``‖t_1‖ = 1`` and the BAs hold it (``scale_known`` False) unless a further view
 is non-central: its pose is then a similarity (pose and scale, refined on its rays) and
-the world is rescaled to metric. The ray–point BA holds ``‖t_1‖`` at its linear value in every case: its cost is a sum of metric distances, which
-falls with the square of the scene's scale, so where a rig observes the scale only
-weakly (a stereo rig's point seen by one of its cameras) it shrinks the scene towards the
-cameras (seen on E8's stereo + fisheye pair: ‖t_1‖ 12.7 → 0.11). The re-projection BA's
-residuals are image offsets and refine the scale where the cameras observe it.
+the world is rescaled to metric. Both BAs' residuals are ≈ px of the original images
+(each ray's pixel scale, :func:`core.sfm.start.pixel_scale`), so they refine the scale
+wherever a camera observes it.
 
 Synopsis::
 
@@ -173,15 +171,16 @@ def _adjust(models, obs, R, t, X, used, mode, scale_free, loss, f_scale, cancel,
     rows = np.flatnonzero(used)
     v, p = vmap[obs.view[rows]], pmap[obs.point[rows]]
     args = (v, p, obs.A[rows], obs.B[rows], R[views], t[views], X[keep])
-    opts = dict(loss=loss, f_scale=f_scale, cancel=cancel)
+    opts = dict(loss=loss, f_scale=f_scale, cancel=cancel, pixel_scale=obs.scale[rows],
+                fix_scale=scale_free)
     out = {}
     if mode in ("ray-point", "both"):
-        out["ray-point"] = ray_point_ba(*args, fix_scale=True, refine_rays=ray is not None,
+        out["ray-point"] = ray_point_ba(*args, refine_rays=ray is not None,
                                         ray=None if ray is None else ray[rows], **opts)
         rep.step("ray-point bundle adjustment")
     if mode in ("reprojection", "both"):
         oc = cluster_views(v, obs.A[rows], obs.B[rows], camera_groups(models)[views])
-        out["reprojection"] = reprojection_ba(*args, clusters=oc, fix_scale=scale_free, **opts)
+        out["reprojection"] = reprojection_ba(*args, clusters=oc, **opts)
         rep.step("re-projection bundle adjustment")
     return out, views, keep
 

@@ -6,14 +6,15 @@ its centre for all clusters, with the corrected normal (the mean viewing directi
 An observation of point C by view v through a ray of cluster c is its synthetic pixel
 ``p = f (e1·l, e2·l)/(m·l)`` (l the ray's direction); the residual is the projection of
 the point, ``f (e1·Y, e2·Y)/(m·Y) − p`` with ``Y = R_vᵀ(C − t_v) − O_c``, in synthetic
-image units (≈ the lateral offset at distance f). Observations of single-ray clusters,
-and of rays more than ``MAX_ANGLE_DEG`` from their cluster's normal (a fisheye's rays
-beyond the plane), keep the ray–point residual: a plane perpendicular to the ray with
-its centre at infinity. Poses, points, gauge, scale, Jacobian and history are those of
-:mod:`.bundle`.
+image units, mapped to px of the original image to first order (by the ray's pixel
+scale ``k``, px/rad, and the synthetic image's local derivative: the thesis's suggested
+improvement, keep the image noise model). Observations of single-ray clusters, and of rays more than
+``MAX_ANGLE_DEG`` from their cluster's normal (a fisheye's rays beyond the plane), keep
+the ray–point residual (its "angle" cost, in the same px): a plane perpendicular to the
+ray. Poses, points, gauge, scale, Jacobian and history are those of :mod:`.bundle`.
 
-``f`` defaults to the median depth of the start points along their clusters' normals,
-so both kinds of residual are in comparable units.
+``f`` defaults to the median depth of the start points along their clusters' normals
+(it only conditions the synthetic images: the residuals are in px).
 
 Synopsis::
 
@@ -27,7 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bundle import (BundleResult, PoseLayout, ResidualFn, check_observations,
+from core.geometry import frame_of
+
+from .bundle import (BundleResult, PoseLayout, ResidualFn, check_observations, pixel_scales,
                      ray_point_residual, solve)
 from .clusters import cluster_rays, image_frame, plane_normal
 from .errors import SfmError
@@ -93,26 +96,39 @@ def _plane_distance(y: np.ndarray, oc: ObservationClusters) -> float:
     return f if f > 0 else 1.0
 
 
-def reprojection_residual(origins, directions, oc: ObservationClusters, f: float) -> ResidualFn:
-    """Residual (M, 2) on the synthetic images (ray–point for cluster −1) and its
-    derivative (M, 2, 3) with respect to the point in the view frame."""
+def reprojection_residual(origins, directions, oc: ObservationClusters, f: float,
+                          pixel_scale=None) -> ResidualFn:
+    """Residual (M, 2) on the synthetic images mapped to px (ray–point for cluster −1)
+    and its derivative (M, 2, 3) with respect to the point in the view frame.
+
+    pixel_scale (M,): the rays' px/rad (default 1: radians). A synthetic offset is mapped
+    by ``k J⁻¹``, J (2, 2) the synthetic image's derivative with respect to the ray's
+    direction at the observed ray (on its tangent plane): the offset as an angle at the
+    ray, times k, as the original image would see it to first order.
+    """
     c = oc.cluster
     on = c >= 0
     O, F = oc.centres[c[on]], oc.frames[c[on]]
-    L = np.einsum("mij,mj->mi", F, np.asarray(directions, float)[on])
+    D = np.asarray(directions, float)
+    L = np.einsum("mij,mj->mi", F, D[on])
     p = f * L[:, :2] / L[:, 2:]
-    ray_point = ray_point_residual(origins, directions)
+    k = pixel_scales(pixel_scale, len(c))
+    dp = (f / L[:, 2])[:, None, None] * (np.eye(3)[None, :2] - (p / f)[:, :, None]
+                                          * np.array([0.0, 0.0, 1.0]))
+    J = dp @ np.einsum("mij,mjk->mik", F, frame_of(D[on])[:, :, :2])      # (M, 2, 2)
+    W = k[on, None, None] * np.linalg.inv(J)
+    ray_point = ray_point_residual(origins, directions, "angle", k)
 
     def residual(y, _extra=None):
         r, G, _ = ray_point(y)
         r, G = r.copy(), G.copy()
         Y = np.einsum("mij,mj->mi", F, y[on] - O)
         z = Y[:, 2:]
-        r[on] = f * Y[:, :2] / z - p
+        r[on] = np.einsum("mij,mj->mi", W, f * Y[:, :2] / z - p)
         dq = np.zeros((len(Y), 2, 3))
         dq[:, 0, 0] = dq[:, 1, 1] = 1.0
         dq[:, :, 2] = -Y[:, :2] / z
-        G[on] = (f / z)[:, :, None] * dq @ F
+        G[on] = W @ ((f / z)[:, :, None] * dq @ F)
         return r, G, None
 
     return residual
@@ -120,11 +136,12 @@ def reprojection_residual(origins, directions, oc: ObservationClusters, f: float
 
 def reprojection_ba(view, point, origins, directions, R, t, points, *,
                     clusters: ObservationClusters | None = None, distance: float | None = None,
-                    fix_scale: bool = False, loss: str = "linear", f_scale: float = 1.0,
-                    max_iter: int = 200, cancel=None) -> BundleResult:
+                    pixel_scale=None, fix_scale: bool = False, loss: str = "linear",
+                    f_scale: float = 1.0, max_iter: int = 200, cancel=None) -> BundleResult:
     """Re-projection bundle adjustment (module docstring); arguments as
     :func:`core.sfm.bundle.ray_point_ba`, plus clusters (default: :func:`cluster_views`,
-    a camera per view) and distance, the synthetic planes' distance f (target units).
+    a camera per view), distance: the synthetic planes' distance f (target units), and
+    pixel_scale (M,): the rays' px/rad (default 1: residuals in radians).
     """
     view, point = check_observations(view, point, R, t, points)
     A, B = np.asarray(origins, float), np.asarray(directions, float)
@@ -139,5 +156,6 @@ def reprojection_ba(view, point, origins, directions, R, t, points, *,
         distance = _plane_distance(layout.view_points(layout.x0(points), view, point)[0], oc)
     if not (np.isfinite(distance) and distance > 0):
         raise SfmError(f"the synthetic image distance must be positive, got {distance!r}")
-    return solve(layout, view, point, points, reprojection_residual(A, B, oc, float(distance)),
-                 "reprojection", loss=loss, f_scale=f_scale, max_iter=max_iter, cancel=cancel)
+    residual = reprojection_residual(A, B, oc, float(distance), pixel_scale)
+    return solve(layout, view, point, points, residual, "reprojection", loss=loss,
+                 f_scale=f_scale, max_iter=max_iter, cancel=cancel)

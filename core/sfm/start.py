@@ -23,6 +23,7 @@ Synopsis::
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -48,7 +49,8 @@ MAX_CANDIDATES = 4          # first-pair motions tried with three views or more
 @dataclass
 class Observations:
     """Observations as rays: view (M,), point (M,) dense 0..P-1, A, B (M, 3) the rays in
-    their views' model frames, ok (M,) bool: the pixel has a ray; ids (P,) the point ids."""
+    their views' model frames, ok (M,) bool: the pixel has a ray; ids (P,) the point ids;
+    scale (M,): px per radian of each ray (:func:`pixel_scale`, NaN without a ray)."""
 
     view: np.ndarray
     point: np.ndarray
@@ -56,6 +58,7 @@ class Observations:
     B: np.ndarray
     ok: np.ndarray
     ids: np.ndarray
+    scale: np.ndarray
 
 
 def observation_rays(models: Sequence[CameraModel], view: np.ndarray, point: np.ndarray,
@@ -70,14 +73,35 @@ def observation_rays(models: Sequence[CameraModel], view: np.ndarray, point: np.
     V, M = len(models), len(view)
     if M == 0 or view.min() < 0 or view.max() >= V:
         raise SfmError(f"tracks: no observations, or a view index outside 0..{V - 1}")
-    A, B = np.full((M, 3), np.nan), np.full((M, 3), np.nan)
+    A, B, k = np.full((M, 3), np.nan), np.full((M, 3), np.nan), np.full(M, np.nan)
     for v in range(V):
         sel = view == v
         if sel.any():
             A[sel], B[sel] = models[v].unproject(pixel[sel])
+            k[sel] = pixel_scale(models[v], pixel[sel], B[sel])
     ok = np.isfinite(A).all(1) & np.isfinite(B).all(1)
     ids, dense = np.unique(point, return_inverse=True)
-    return Observations(view, dense, A, B, ok, ids)
+    return Observations(view, dense, A, B, ok, ids, k)
+
+
+def pixel_scale(model: CameraModel, pixel: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """(N,) px per radian of the rays B (N, 3) of pixels (N, 2): the inverse of the median
+    angle between a ray and those of its pixel shifted by 1 px to its 4 neighbours (the
+    median: a shift across a rig's tile border or off the image does not count; the
+    median of the other rays where none has a ray, 1 if none: the bundle adjustments'
+    residuals are then ≈ px, the pixels' noise model)."""
+    ang = []
+    for du in ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)):
+        _, B2 = model.unproject(pixel + du)
+        ang.append(np.arccos(np.clip(np.sum(B * B2, axis=1), -1.0, 1.0)))
+    ang = np.array(ang).reshape(4, -1)
+    ang[~(ang > 0)] = np.nan
+    with warnings.catch_warnings():            # all-NaN columns: handled below
+        warnings.simplefilter("ignore", RuntimeWarning)
+        k = 1.0 / np.nanmedian(ang, axis=0) if len(pixel) else np.zeros(0)
+    good = np.isfinite(k)
+    k[~good] = np.median(k[good]) if good.any() else 1.0
+    return k
 
 
 def pair_rays(obs: Observations, a: int, b: int):

@@ -21,15 +21,17 @@ def _fd_jacobian(layout, view, point, residual, x, h=1e-6):
     return J
 
 
-@pytest.mark.parametrize("fix_scale", [False, True])
-def test_analytic_jacobian_matches_finite_differences(fix_scale):
+@pytest.mark.parametrize("fix_scale,cost", [(False, "angle"), (True, "angle"),
+                                            (False, "distance")])
+def test_analytic_jacobian_matches_finite_differences(fix_scale, cost):
     sc = ray_scene(("stereo", "central", "oblique"), n_points=6, seed=3)
     R, t, C = perturbed(sc)
     layout = PoseLayout(R, t, len(C), fix_scale)
     rng = np.random.default_rng(0)
     x = layout.x0(C) + np.concatenate([rng.normal(0, 0.2, layout.n_pose),
                                        np.zeros(3 * len(C))])
-    res = ray_point_residual(sc.origins, sc.directions)
+    k = rng.uniform(100, 500, len(sc.view))
+    res = ray_point_residual(sc.origins, sc.directions, cost, k)
     y, d_pose, d_point = layout.view_points(x, sc.view, sc.point)
     J = layout.jacobian(sc.view, sc.point, res(y)[1], d_pose, d_point).toarray()
     Jn = _fd_jacobian(layout, sc.view, sc.point, res, x)
@@ -137,16 +139,18 @@ def test_refined_rays_jacobian_and_exact_recovery_of_perturbed_rays():
                                                       keepdims=True)
     R0, t0, _ = perturbed(sc, rot=0.01, trans=0.1, seed=4)
     C0 = C + rng.normal(0, 0.1, C.shape)
-    res, n_extra = refined_ray_residual(A, B, ray, view)
-    assert n_extra == 4 * len(a)
-    layout = PoseLayout(R0, t0, len(C), False, n_extra)
-    x = layout.x0(C0) + rng.normal(0, 0.01, layout.n)
-    y, d_pose, d_point = layout.view_points(x, view, point)
-    r, G, extra = res(y, layout.extra(x))
-    J = layout.jacobian(view, point, G, d_pose, d_point, extra).toarray()
-    f = lambda z: res(layout.view_points(z, view, point)[0], layout.extra(z))[0].ravel()  # noqa: E731
-    Jn = np.column_stack([(f(x + e) - f(x - e)) / 2e-6 for e in np.eye(layout.n) * 1e-6])
-    assert np.abs(J - Jn).max() < 1e-6 * np.abs(Jn).max()
+    layout = None
+    for cost in ("angle", "distance"):
+        res, n_extra = refined_ray_residual(A, B, ray, view, cost, np.full(len(A), 300.0))
+        assert n_extra == 4 * len(a)
+        layout = PoseLayout(R0, t0, len(C), False, n_extra)
+        x = layout.x0(C0) + rng.normal(0, 0.01, layout.n)
+        y, d_pose, d_point = layout.view_points(x, view, point)
+        r, G, extra = res(y, layout.extra(x))
+        J = layout.jacobian(view, point, G, d_pose, d_point, extra).toarray()
+        f = lambda z: res(layout.view_points(z, view, point)[0], layout.extra(z))[0].ravel()  # noqa: E731
+        Jn = np.column_stack([(f(x + e) - f(x - e)) / 2e-6 for e in np.eye(layout.n) * 1e-6])
+        assert np.abs(J - Jn).max() < 1e-6 * np.abs(Jn).max()
     fixed = ray_point_ba(view, point, A, B, R0, t0, C0)
     assert fixed.rms > 1e-3 and fixed.ray_origins is None
     out = ray_point_ba(view, point, A, B, R0, t0, C0, ray=ray, refine_rays=True)
@@ -173,3 +177,24 @@ def test_sparse_steps_reach_the_dense_optimum(cams):
     assert lsmr.iterations <= exact.iterations + 3
     with pytest.raises(SfmError, match="trust-region solver"):
         ray_point_ba(sc.view, sc.point, sc.origins, sc.directions, R, t, C, tr_solver="qr")
+
+
+def test_angle_cost_observes_the_scale_the_distance_cost_shrinks():
+    """A rig + a central camera, noisy rays, the scale free: the angle cost keeps the
+    scene's scale (the rig observes it); the spec's metric distance falls with the
+    square of the scale and shrinks the scene (why it needs the scale held)."""
+    scales = []
+    for seed in range(3):
+        sc = ray_scene(("stereo", "central"), n_points=40, noise=2e-3, seed=seed)
+        R, t, C = perturbed(sc, seed=seed + 5)
+        scales.append([np.linalg.norm(ray_point_ba(sc.view, sc.point, sc.origins, sc.directions,
+                                                   R, t, C, cost=c).t[1]) / np.linalg.norm(sc.t[1])
+                       for c in ("angle", "distance")])
+    angle, distance = np.array(scales).T
+    assert np.abs(angle - 1).max() < 0.2
+    assert distance.mean() < angle.mean() - 0.15
+    with pytest.raises(SfmError, match="cost"):
+        ray_point_ba(sc.view, sc.point, sc.origins, sc.directions, R, t, C, cost="l2")
+    with pytest.raises(SfmError, match="pixel_scale"):
+        ray_point_ba(sc.view, sc.point, sc.origins, sc.directions, R, t, C,
+                     pixel_scale=np.zeros(len(sc.view)))

@@ -150,3 +150,13 @@ def test_refine_rays_in_the_pipeline():
     assert len(b.ray_origins) == len(np.unique(np.column_stack([cams, tr.pixel[rec.used]]),
                                                axis=0))
     assert b.rms < 1e-8 and np.abs(rec.points - plain.points).max() < 1e-9
+
+
+def test_pixel_scale_is_the_focal_length_of_a_pinhole_and_survives_missing_rays():
+    from core.sfm.start import pixel_scale
+    sc = sfm_scene(("pinhole", "fisheye"), noise_px=0.0, seed=0)
+    m = sc.models[0]
+    px = np.array([[m.cx, m.cy], [m.cx + 1e6, m.cy]])       # the second has no ray
+    _, B = m.unproject(px)
+    k = pixel_scale(m, px, B)
+    assert k[0] == pytest.approx((m.fx + m.fy) / 2, rel=1e-3) and k[1] == k[0]

@@ -29,10 +29,9 @@ def report_html(report: dict, views, rms_px: float | None = None) -> str:
             f"system <b>{mo['nullity']}</b>, {mo['inliers']} RANSAC inliers",
             "scale: " + ("metric (a non-central camera)" if report["scale_known"]
                          else "unknown (two central cameras: the baseline is 1)")]
-    units = {"ray-point": "scene units", "reprojection": "synthetic-image units"}
     for name, b in report.get("bundles", {}).items():
         rows.append(f"{escape(name)} BA: {b['iterations']} iterations, RMS {b['rms_start']:.4g} → "
-                    f"{b['rms']:.4g} {units.get(name, '')}")
+                    f"{b['rms']:.4g} px (to first order)")
     if rms_px is not None:
         rows.append(f"re-projection error of the final points: RMS {rms_px:.3f} px")
     for k, v in enumerate(views):
