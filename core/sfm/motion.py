@@ -17,8 +17,8 @@ Rays L = (d; m), m = o × d, meet iff d1ᵀ E d2 + d1ᵀ R m2 + m1ᵀ R d2 = 0, 
   central approximation (each camera's point nearest to all its rays), then t linearly with
   its scale from the full constraint, d1ᵀ[t]×R d2 = −(d1ᵀ R m2 + m1ᵀ R d2), and (R, t)
   refined on the ray–ray residual.
-  When noise swamps the 17-point solver (under half the rays consistent) the central
-  approximation is tried too and the better consensus kept; when no consensus forms for
+  Under RANSAC the central approximation is tried too (noise can swamp the 17-point
+  solver) and the larger consensus at the smaller of their inlier bounds kept; when no consensus forms for
   non-central cameras (nearly central ones under noise), they are solved as central (the
   direction of t only), with a warning.
 * Everything runs inside LO-RANSAC (:mod:`.ransac`): samples of 17 / 26 / 8 rays, local
@@ -54,6 +54,7 @@ DEFAULT_THRESHOLD = 0.02    # first-pass inlier bound (rad) when none is given .
 WIDENED = (DEFAULT_THRESHOLD, 0.05, 0.125)  # ... widened while no consensus forms
 SCALE_WARN = 0.1            # relative standard error of |t| above which a warning is given
 PURE_ROTATION = 0.9         # share of inliers that a pure rotation explains → degenerate
+SAMPLE_NFEV = 10            # refinement evaluations of a minimal central-approximation sample
 
 
 @dataclass(frozen=True)
@@ -252,11 +253,14 @@ def translation_with_scale(R, o1, d1, o2, d2) -> np.ndarray:
 
 def _central_approx(o1, d1, o2, d2):
     """[(R, t)]: R from the essential matrix of the directions (each camera taken as central
-    at its conditioned origin), t linearly with scale from the full constraint; beyond a
-    minimal sample both are refined on the ray–ray residual."""
+    at its conditioned origin), t linearly with scale from the full constraint, both
+    refined on the ray–ray residual — a minimal sample too (``SAMPLE_NFEV`` evaluations):
+    the central approximation errs by about the camera's size over the depth (a rig's
+    spacing: 0.1 rad), more than the inlier bound, and an unrefined sample's consensus
+    would only form at a wide bound, where a wrong motion can win."""
     (R, _), = _essential(np.zeros_like(o1), d1, np.zeros_like(o2), d2)
     t = translation_with_scale(R, o1, d1, o2, d2)
-    return [refine(R, t, o1, d1, o2, d2) if len(o1) > 8 else (R, t)]
+    return [refine(R, t, o1, d1, o2, d2, max_nfev=50 if len(o1) > 8 else SAMPLE_NFEV)]
 
 
 # --- conditioning and the decision ------------------------------------------------------------
@@ -366,7 +370,7 @@ def _motion(o1, d1, o2, d2, central, *, ransac, threshold, seed, method, max_ite
         if name not in ("17", "26"):
             raise
         inl, th = np.zeros(len(p1), bool), np.inf
-    if name in ("17", "26") and inl.mean() < 0.5:     # noise swamps the linear solver?
+    if name in ("17", "26") and ransac:     # noise may swamp the linear solver: compare
         fit = lambda i: _central_approx(p1[i], d1[i], p2[i], d2[i])      # noqa: E731
         try:
             (R2, t2), inl2, th2 = _robust(len(p1), 8, fit, res, threshold, seed, max_iters,
@@ -375,7 +379,8 @@ def _motion(o1, d1, o2, d2, central, *, ransac, threshold, seed, method, max_ite
             if not inl.any():
                 raise
         else:
-            if inl2.sum() > inl.sum():
+            common = min(th, th2)         # the consensus at one bound (each adapts its own)
+            if not inl.any() or np.sum(res((R2, t2)) < common) > np.sum(res((R, t)) < common):
                 (R, t), inl, th, name = (R2, t2), inl2, th2, "central-approx"
     (R, t), inl = _grow((R, t), inl, th, res, polish)
     exact = bool(np.median(res((R, t))[inl]) <= 1e-8)

@@ -115,6 +115,25 @@ def test_ransac_rejects_outliers(cameras):
     assert m.inliers.sum() >= 0.9 * np.sum(~wrong & np.isfinite(o1).all(1) & np.isfinite(o2).all(1))
 
 
+@pytest.mark.parametrize("cameras", [("rig", "pinhole"), ("rig", "fisheye")])
+def test_noise_and_a_fifth_of_outliers_on_a_rig(cameras):
+    """Pixel noise and 20 % wrong matches: the 17-point solver is swamped and the central
+    approximation errs by the rig's spacing over the depth; its samples are refined, so
+    the consensus forms at the first bound (before: 54–72° off for 3 of 12 seeds)."""
+    for seed in range(6):
+        sc, o1, d1, o2, d2 = _pair(cameras, noise_px=0.3, seed=seed, n_points=150)
+        rng = np.random.default_rng(seed + 100)
+        good = np.flatnonzero(np.isfinite(o1).all(1) & np.isfinite(o2).all(1))
+        bad = rng.choice(good, len(good) // 5, replace=False)
+        o2, d2 = o2.copy(), d2.copy()
+        perm = rng.permutation(bad)
+        o2[bad], d2[bad] = o2[perm], d2[perm]
+        m = relative_motion(o1, d1, o2, d2, seed=seed)
+        eR, et = _errors(sc, m)
+        assert m.scale_known and eR < 2.0 and et < 0.1, (seed, eR, et)
+        assert m.inliers[bad].mean() < 0.2
+
+
 def test_pure_rotation_between_central_cameras_is_refused():
     rng = np.random.default_rng(0)
     d2 = rng.normal(size=(40, 3)) + [0, 0, 4]
