@@ -99,3 +99,49 @@ def test_a_damaged_entry_is_refused_whole(make_window, qtbot, tmp_path):
     assert win3.open_session(str(session))
     assert win3.page["sfm"].presenter.views == []
     assert any("unknown version 99" in t for k, t in win3.messages if k == "error")
+
+
+def test_the_reconstruction_is_saved_and_shown_again(make_window, qtbot, tmp_path):
+    win = make_window()
+    page = win.page["sfm"]
+    p, _ = _edited_step(win, tmp_path)
+    page.ba_combo.setCurrentText("both")
+    page.run_control.run_btn.click()
+    qtbot.waitUntil(lambda: not p.control.busy(), timeout=300_000)
+    assert p.result is not None and not [m for m in win.messages if m[0] == "error"]
+    rec, tracks = p.result
+    session = tmp_path / "s.raycal"
+    assert win.save_to(str(session))
+
+    win2 = make_window()
+    assert win2.open_session(str(session))
+    p2, page2 = win2.page["sfm"].presenter, win2.page["sfm"]
+    assert p2.result is not None and not p2.stale and not win2.state.dirty
+    rec2, tracks2 = p2.result
+    np.testing.assert_array_equal(rec2.points, rec.points)
+    np.testing.assert_array_equal(rec2.R, rec.R)
+    np.testing.assert_array_equal(tracks2.pixel, tracks.pixel)
+    assert rec2.report() == rec.report() and set(rec2.bundles) == {"ray-point", "reprojection"}
+    np.testing.assert_array_equal(rec2.points_of("ray-point"), rec.points_of("ray-point"))
+    assert page2.export_ply.isEnabled() and "points" in page2.badge()
+    assert p2.rms_px() == pytest.approx(p.rms_px())
+    assert "RMS" in page2.report.text()
+    p2.add_match(10.0, 20.0, 30.0, 40.0)                    # an edit after the result: stale
+    assert p2.stale and win2.save_to(str(session))
+    win3 = make_window()
+    assert win3.open_session(str(session)) and win3.page["sfm"].presenter.stale
+
+    doc = json.loads((session / "session.json").read_text())
+    doc["settings"]["gui"]["sfm"]["result"]["version"] = 7      # a newer reconstruction
+    (session / "session.json").write_text(json.dumps(doc))
+    win4 = make_window()
+    assert win4.open_session(str(session))
+    assert win4.page["sfm"].presenter.result is None
+    errors = [t for k, t in win4.messages if k == "error"]
+    assert any("newer Raycal" in t for t in errors) and all("\n" not in t for t in errors)
+    doc["settings"]["gui"]["sfm"]["result"]["version"] = 1
+    doc["settings"]["gui"]["sfm"]["result"]["points"] = [1, 2]   # corrupt: not an array
+    (session / "session.json").write_text(json.dumps(doc))
+    win5 = make_window()
+    assert win5.open_session(str(session)) and win5.page["sfm"].presenter.views == []
+    assert any("points is not an array" in t for k, t in win5.messages if k == "error")

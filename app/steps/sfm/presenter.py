@@ -264,16 +264,19 @@ class SfmPresenter(QObject):
 
     # --- the saved step ---------------------------------------------------------------------
     def gui_state(self, subsets: dict) -> dict:
-        """The views, cameras, matches and options as a GUI-state dict (:mod:`.saved`);
+        """The views, cameras, matches, options and the last reconstruction as a GUI-state
+        dict (:mod:`.saved`);
         subsets: name → the subset's text; {} without views."""
         from app.steps.sfm.saved import step_dict
         if not self.views:
             return {}
-        return step_dict(self.views, self.pairs, self.pair, self.ba, self.threshold_px, subsets)
+        return step_dict(self.views, self.pairs, self.pair, self.ba, self.threshold_px, subsets,
+                         self.result, self.stale)
 
     def restore_gui_state(self, d: dict) -> dict:
-        """Bring back a step saved by :meth:`gui_state` (not dirty, nothing to undo); returns
-        its subset texts. A malformed entry is refused whole, the reason through ctx.error."""
+        """Bring back a step saved by :meth:`gui_state`, its reconstruction shown again (not
+        dirty, nothing to undo); returns its subset texts. A malformed entry is refused
+        whole, the reason through ctx.error."""
         from app.steps.sfm.saved import read_step
         saved, why = read_step(d, BA_CHOICES)
         if saved is None:
@@ -281,6 +284,9 @@ class SfmPresenter(QObject):
             return {}
         self.ba, self.threshold_px = saved.ba, saved.threshold_px
         self._start_over([View(*v) for v in saved.views], saved.pairs, saved.pair)
+        if saved.result is not None:
+            self.result, self.stale = saved.result, saved.stale
+            self.changed.emit()
         return saved.subsets
 
     # --- results ------------------------------------------------------------------------------

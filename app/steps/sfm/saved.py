@@ -1,17 +1,20 @@
 """The "Structure from motion" step as saved in a session's GUI state, read back with checks.
 
-    {"version": 1, "pair": [a, b], "ba": "ray-point", "threshold_px": 2.0,
+    {"version": 2, "pair": [a, b], "ba": "ray-point", "threshold_px": 2.0,
      "views": [{"name": …, "source": …, "path": image file | null,
                 "image": (H, W) uint8 array when path is null, "model": model dict | null}, …],
      "matches": [{"views": [a, b], "pixels_a": (N, 2), "pixels_b": (N, 2),
                   "status": (N,) int8, "residual": (N,)}, …],
-     "subsets": {"A": "0-20, 25", "B": ""}}
+     "subsets": {"A": "0-20, 25", "B": ""},
+     "result": reconstruction tree (:mod:`core.sfm.saved`) | absent, "stale": bool}
 
 Arrays stay numpy arrays: the session stores them in its array sidecar (written before
-``session.json`` is replaced atomically, :mod:`core.io.session`). The reconstruction is not
-saved (it is re-run from the matches). A malformed entry (an unknown version, an image
-that no longer reads, a damaged model or match array) is refused as a whole rather than
-half-loaded: :func:`read_step` returns None and the reason.
+``session.json`` is replaced atomically, :mod:`core.io.session`). The last reconstruction
+is saved with its tracks ("stale": the matches changed since), so it is shown again when
+the session opens; version 1 (no result) still reads. A malformed entry (a newer or
+unknown version, an image that no longer reads, a damaged model, match array or
+reconstruction) is refused as a whole rather than half-loaded: :func:`read_step` returns
+None and the reason.
 """
 from __future__ import annotations
 
@@ -23,13 +26,15 @@ import numpy as np
 from core.errors import RaycalError
 from core.sfm.match_edits import STATUS_NAMES, PairMatches
 
-VERSION = 1
+VERSION = 2
+READS = (1, 2)              # versions read: 1 had no reconstruction
 
 
 @dataclass(frozen=True)
 class SavedStep:
     """views: (image (H, W) uint8, model or None, name, source, path or None) per view;
-    pairs: PairMatches by (a, b); the shown pair; BA mode; threshold (px); subset texts."""
+    pairs: PairMatches by (a, b); the shown pair; BA mode; threshold (px); subset texts;
+    result: (Reconstruction, Tracks) or None; stale: the matches changed since it."""
 
     views: list
     pairs: dict
@@ -37,16 +42,23 @@ class SavedStep:
     ba: str
     threshold_px: float
     subsets: dict = field(default_factory=dict)
+    result: tuple | None = None
+    stale: bool = False
 
 
 class Malformed(ValueError):
     """A saved entry that does not read back (the reason)."""
 
 
-def step_dict(views, pairs: dict, pair, ba: str, threshold_px: float, subsets: dict) -> dict:
+def step_dict(views, pairs: dict, pair, ba: str, threshold_px: float, subsets: dict,
+              result=None, stale: bool = False) -> dict:
     """The step as a GUI-state dict (module docstring). views: objects with image, model,
-    name, source and path; pairs: PairMatches by (a, b); subsets: name → text."""
-    return {"version": VERSION, "pair": [int(pair[0]), int(pair[1])], "ba": ba,
+    name, source and path; pairs: PairMatches by (a, b); subsets: name → text; result:
+    (Reconstruction, Tracks) or None; stale: the matches changed since the result."""
+    from core.sfm.saved import reconstruction_dict
+    extra = {} if result is None else {"result": reconstruction_dict(*result),
+                                       "stale": bool(stale)}
+    return {"version": VERSION, **extra, "pair": [int(pair[0]), int(pair[1])], "ba": ba,
             "threshold_px": float(threshold_px),
             "views": [{"name": v.name, "source": v.source, "path": v.path,
                        **({} if v.path else {"image": np.asarray(v.image, np.uint8)}),
@@ -124,14 +136,37 @@ def read_step(d, ba_choices) -> tuple[SavedStep | None, str]:
     """(the saved step of a GUI-state dict, "") or (None, the reason) when it is malformed;
     ba_choices: the BA modes the step offers."""
     try:
-        if not isinstance(d, dict) or d.get("version") != VERSION:
-            raise Malformed(f"unknown version {d.get('version') if isinstance(d, dict) else d!r}")
+        version = d.get("version") if isinstance(d, dict) else d
+        if version not in READS:
+            newer = isinstance(version, int) and not isinstance(version, bool) and version > VERSION
+            raise Malformed(f"unknown version {version!r}"
+                            + (": saved by a newer Raycal" if newer else ""))
         rows, matches = d.get("views", []), d.get("matches", [])
         if not (isinstance(rows, list) and isinstance(matches, list)):
             raise Malformed("views and matches must be lists")
         views = [_view(v, k) for k, v in enumerate(rows)]
         pairs = {m.views: m for m in (_matches(x, len(views)) for x in matches)}
         pair, ba, th, subsets = _options(d, len(views), ba_choices)
+        result, stale = _result(d, views)
     except Malformed as e:
         return None, str(e)
-    return SavedStep(views, pairs, pair, ba, th, subsets), ""
+    return SavedStep(views, pairs, pair, ba, th, subsets, result, stale), ""
+
+
+def _result(d: dict, views) -> tuple:
+    """(Reconstruction, Tracks) or None, and the stale flag; Malformed when the saved
+    reconstruction does not read or does not fit the views."""
+    if "result" not in d:
+        return None, False
+    from core.sfm.errors import SfmError
+    from core.sfm.saved import reconstruction_from_dict
+    try:
+        rec, tracks = reconstruction_from_dict(d["result"])
+    except SfmError as e:
+        raise Malformed(str(e)) from None
+    if len(rec.R) != len(views):
+        raise Malformed(f"the saved reconstruction has {len(rec.R)} views, the step {len(views)}")
+    stale = d.get("stale", False)
+    if not isinstance(stale, bool):
+        raise Malformed("stale: true or false expected")
+    return (rec, tracks), stale

@@ -283,7 +283,8 @@ class SfmPage(StepPage):
         return f"{n} matches" if p.pairs else (f"{len(p.views)} images" if p.views else "")
 
     def gui_state(self) -> dict:
-        """The step saved with the session: views, cameras, matches, options, subset texts."""
+        """The step saved with the session: views, cameras, matches, options, subset texts,
+        the last reconstruction."""
         return self.presenter.gui_state({k: e.text() for k, e in self.subset_edit.items()})
 
     def restore_gui_state(self, d: dict) -> None:
