@@ -52,7 +52,7 @@ from core.sfm.bundle import ray_point_ba
 from core.sfm.evaluate import orthogonality, planarity, relative_distance_error, scene_size
 from core.sfm.reconstruct import Tracks, reconstruct
 from core.sfm.reprojection_ba import reprojection_ba
-from core.sfm.start import observation_rays
+from core.sfm.start import observation_rays, observation_scales
 from core.sim.sfm_scenes import sfm_scene
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -146,7 +146,7 @@ def ba_inputs(sc, R, t, X, ids):
     row[ids[keep]] = np.arange(keep.sum())
     ok = obs.ok & (row[tr.point] >= 0)
     return (tr.view[ok], row[tr.point[ok]], obs.A[ok], obs.B[ok], R, t, X[keep],
-            obs.scale[ok])
+            observation_scales(sc.models, obs, tr.pixel, np.flatnonzero(ok)))
 
 
 def optima(sc) -> dict:

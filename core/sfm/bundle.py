@@ -30,12 +30,15 @@ plane of the unit start direction ``u⁰`` (P (3, 2) its basis).
 
 The Jacobian is analytic and sparse (per observation: the 6 pose columns of its view and
 the 3 of its point); scipy ``least_squares`` (TRF) solves with it: dense SVD steps up to
-``DENSE_LIMIT`` unknowns (small problems, robust when the scale is barely observable),
-beyond by LSMR on the sparse matrix with tight tolerances (``LSMR_TOL``), whose steps are
-then as accurate as the dense ones: the same iterations and optimum, while the dense
-step's cost grows with the cube of the unknowns (``benchmarks/sfm.py --sections ba``, one
-run each: 304 points dense 44× the sparse time, 943 points 280 s, 820×). The cost history is recorded
-without callbacks: TRF evaluates the Jacobian once at the start and once after every
+``DENSE_LIMIT`` unknowns, beyond by LSMR on the sparse matrix with tight tolerances
+(``LSMR_TOL``) and the unknowns scaled by the Jacobian's column norms (``x_scale="jac"``:
+a Jacobi preconditioning of LSMR; without it LSMR stalled on refined rays), whose steps
+are then as accurate as the dense ones: the same optimum in about as many iterations
+(noise-free refined rays converge linearly: 42 instead of 4), while the dense step's
+cost grows with the cube of the unknowns (``benchmarks/sfm.py --sections ba``, one run
+each: 304 points dense 44× the sparse time, 943 points 280 s, 820×; E8's 60-point
+houses, ~210 unknowns: the same optimum in a third to half the time). The cost history
+is recorded without callbacks: TRF evaluates the Jacobian once at the start and once after every
 accepted step, so the Jacobian function records ½Σ‖r‖² at each of its calls;
 ``history[k]`` is the cost after k accepted steps and ``iterations = len(history) − 1``.
 
@@ -60,8 +63,8 @@ from .errors import SfmError
 
 LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
 TR_SOLVERS = ("auto", "lsmr", "exact")
-DENSE_LIMIT = 500           # "auto": unknowns up to which the steps are dense (ill-conditioned
-                            # small problems: a nearly unobservable scale) ...
+DENSE_LIMIT = 100           # "auto": unknowns up to which the steps are dense (tiny problems,
+                            # where the SVD costs less than LSMR's iterations) ...
 LSMR_TOL = 1e-12            # ... beyond, LSMR with atol = btol = this
 
 # residual(y (M, 3), extra unknowns (k,)) -> (r (M, 2), dr/dy (M, 2, 3), None or (dr/d extra
@@ -284,7 +287,7 @@ def solve(layout: PoseLayout, view, point, points, residual: ResidualFn, method:
         raise SfmError(f"{method} bundle adjustment: the start has non-finite residuals")
     sol = least_squares(fun, x0, jac=jac, method="trf", loss=loss, f_scale=f_scale,
                         ftol=tol, xtol=tol, gtol=tol, max_nfev=max_iter,
-                        x_scale=1.0, tr_solver=tr_solver,
+                        x_scale="jac" if tr_solver == "lsmr" else 1.0, tr_solver=tr_solver,
                         tr_options={"atol": LSMR_TOL, "btol": LSMR_TOL} if tr_solver == "lsmr" else {})
     r = evaluate(sol.x)[0]
     R, t, C, _, _ = layout.unpack(sol.x)

@@ -18,14 +18,15 @@ Rays L = (d; m), m = o × d, meet iff d1ᵀ E d2 + d1ᵀ R m2 + m1ᵀ R d2 = 0, 
   its scale from the full constraint, d1ᵀ[t]×R d2 = −(d1ᵀ R m2 + m1ᵀ R d2), and (R, t)
   refined on the ray–ray residual.
   Under RANSAC the central approximation is tried too (noise can swamp the 17-point
-  solver) and the larger consensus at the smaller of their inlier bounds kept; when no consensus forms for
-  non-central cameras (nearly central ones under noise), they are solved as central (the
-  direction of t only), with a warning.
+  solver) and the larger consensus at the smaller of their inlier bounds kept; when no
+  consensus forms for non-central cameras (nearly central ones under noise), they are
+  solved as central (the direction of t only), with a warning.
 * Everything runs inside LO-RANSAC (:mod:`.ransac`): samples of 17 / 26 / 8 rays, local
-  optimisation by the refinement; the residual is angular: the distance between the two
-  rays at their closest points divided by the mean depth of those points (rad; infinite
-  behind either camera or for parallel rays). Without a threshold: 0.02 rad, widened to
-  0.05 and 0.125 while no consensus forms, then 3 robust σ of the inliers' residuals.
+  optimisation by the refinement; the residual is angular: the distance
+  between the two rays at their closest points divided by the mean depth of those points
+  (rad; infinite behind either camera or for parallel rays). Without a threshold: 0.02
+  rad, widened to 0.05 and 0.125 while no consensus forms, then 3 robust σ of the
+  inliers' residuals.
 * Warnings: the fallback taken, an unknown scale (two central cameras), a poorly
   determined scale (relative standard error of |t| from the refinement's Jacobian above
   ``SCALE_WARN``), few inliers. Errors (SfmError): fewer than 8 rays, a pure rotation
@@ -41,7 +42,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from core.geometry import rodrigues
+from core.geometry import frame_of, rodrigues
 
 from .errors import SfmError
 from .ransac import ransac
@@ -174,17 +175,37 @@ def _jacobian(R, t, v, *rays) -> tuple[np.ndarray, np.ndarray]:
     return r[0], ((r[1:] - r[0]) / _STEP[1, 0]).T
 
 
-def refine(R, t, o1, d1, o2, d2, max_nfev: int = 50, tol: float = 1e-10):
+def refine(R, t, o1, d1, o2, d2, max_nfev: int = 50, tol: float = 1e-10,
+           central: bool = False):
     """(R, t) refined by Levenberg–Marquardt on the signed ray–ray residual (increments: a
-    rotation vector and a translation). For central pairs the cost does not depend on |t|,
-    which the caller normalises."""
-    from scipy.optimize import least_squares      # loads slowly: only when refining
-
+    rotation vector and a translation; Jacobian by batched forward differences). central:
+    the cost does not depend on |t| (two central cameras), which is then held: t moves on
+    its sphere (2 increments on the tangent plane), so the normal equations are not
+    singular along |t| (where LM would crawl: 20–27 Jacobians per call, 4–6 held)."""
+    from scipy.optimize import leastsq      # loads slowly: only when refining; MINPACK's LM
+                                            # without least_squares' wrapping (~1.5 ms a call)
     rays = (o1, d1, o2, d2)
-    sol = least_squares(lambda v: _increments(R, t, v[None], *rays)[0], np.zeros(6),
-                        jac=lambda v: _jacobian(R, t, v, *rays)[1], method="lm", xtol=tol,
-                        ftol=tol, gtol=tol, max_nfev=max_nfev)
-    return rodrigues(sol.x[:3]) @ R, t + sol.x[3:]
+    if central:
+        s = float(np.linalg.norm(t))
+        u0 = t / s
+        P = frame_of(u0[None])[0][:, :2]
+
+        def pose(V):
+            q = u0 + V[:, 3:] @ P.T
+            return rodrigues(V[:, :3]) @ R, s * q / np.linalg.norm(q, axis=1, keepdims=True)
+    else:
+        def pose(V):
+            return rodrigues(V[:, :3]) @ R, t + V[:, 3:]
+    n = 5 if central else 6
+    step = 1e-7 * np.vstack([np.zeros(n), np.eye(n)])
+
+    def jac(v):
+        r = _signed_batch(*pose(v + step), *rays)
+        return ((r[1:] - r[0]) / step[1, 0]).T
+    x = leastsq(lambda v: _signed_batch(*pose(v[None]), *rays)[0], np.zeros(n), Dfun=jac,
+                xtol=tol, ftol=tol, gtol=tol, maxfev=max_nfev, full_output=True)[0]
+    Rn, tn = pose(x[None])
+    return Rn[0], tn[0]
 
 
 def scale_uncertainty(R, t, o1, d1, o2, d2) -> float:
@@ -230,7 +251,7 @@ def _essential(o1, d1, o2, d2, refined: bool = False):
     front = [np.isfinite(angular_residuals(Rk, tk, o1, d1, o2, d2)).sum() for Rk, tk in cands]
     R, t = cands[int(np.argmax(front))]
     if refined:
-        R, t = _in_front(*refine(R, t, o1, d1, o2, d2), o1, d1, o2, d2)
+        R, t = _in_front(*refine(R, t, o1, d1, o2, d2, central=True), o1, d1, o2, d2)
     return [(R, t / np.linalg.norm(t))]
 
 
@@ -361,7 +382,7 @@ def _motion(o1, d1, o2, d2, central, *, ransac, threshold, seed, method, max_ite
 
     def polish(m, i):
         rays = (p1[i], d1[i], p2[i], d2[i])
-        R, t = refine(*m, *rays)
+        R, t = refine(*m, *rays, central=name == "essential")
         return _in_front(R, t, *rays) if name == "essential" else (R, t)
     try:
         (R, t), inl, th = _robust(len(p1), size, fit, res, threshold, seed, max_iters, ransac,
@@ -382,7 +403,7 @@ def _motion(o1, d1, o2, d2, central, *, ransac, threshold, seed, method, max_ite
             common = min(th, th2)         # the consensus at one bound (each adapts its own)
             if not inl.any() or np.sum(res((R2, t2)) < common) > np.sum(res((R, t)) < common):
                 (R, t), inl, th, name = (R2, t2), inl2, th2, "central-approx"
-    (R, t), inl = _grow((R, t), inl, th, res, polish)
+    (R, t), inl = _grow((R, t), inl, th, res, polish, widen=name != "essential")
     exact = bool(np.median(res((R, t))[inl]) <= 1e-8)
     base = scale * t if name != "essential" else t / np.linalg.norm(t)
     k = nullity(generalized_system(p1[inl], d1[inl], p2[inl], d2[inl], "17"))[0]
@@ -426,18 +447,24 @@ def _robust(n, size, fit, res, threshold, seed, max_iters, robust, polish):
     return model, inl, th
 
 
-def _grow(model, inl, th, res, polish):
+def _grow(model, inl, th, res, polish, widen: bool = True):
     """(model, inliers) after a final polish on the inliers and, if that leaves rows within
-    a wider bound unexplained, a polish on those: a consensus of one sub-camera only (a
-    central pair, which any scale fits) grows there into the whole camera's."""
+    a wider bound unexplained (``widen``: a non-central camera), a polish on those: a
+    consensus of one sub-camera only (a central pair, which any scale fits) grows there
+    into the whole camera's."""
     model = polish(model, np.flatnonzero(inl))
     final = res(model) < th
     if final.sum() >= inl.sum():
         inl = final
+    if not widen:
+        return model, inl
+    tried = inl
+    r = res(model)
     for bound in (WIDENED[-1], 0.5, np.inf):
-        wide = res(model) < bound
-        if wide.sum() <= inl.sum():
+        wide = r < bound
+        if wide.sum() <= inl.sum() or np.array_equal(wide, tried):     # nothing new to try
             continue
+        tried = wide
         m2 = polish(model, np.flatnonzero(wide))
         inl2 = res(m2) < th
         if inl2.sum() > inl.sum():

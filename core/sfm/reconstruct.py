@@ -46,7 +46,8 @@ from .bundle import ray_point_ba
 from .errors import SfmError
 from .motion import RelativeMotion
 from .reprojection_ba import cluster_views, reprojection_ba
-from .start import MIN_POSE_POINTS, flatness, linear_start, observation_rays
+from .start import (MIN_POSE_POINTS, flatness, linear_start, observation_rays,
+                    observation_scales)
 
 BA_MODES = ("ray-point", "reprojection", "both", "none")
 PLANAR = 0.05               # flatness below which two central views of the points are ambiguous
@@ -158,10 +159,10 @@ def _ray_ids(models, view: np.ndarray, pixel: np.ndarray) -> np.ndarray:
     return np.unique(np.column_stack([cam, pixel]), axis=0, return_inverse=True)[1].ravel()
 
 
-def _adjust(models, obs, R, t, X, used, mode, scale_free, loss, f_scale, cancel, rep,
+def _adjust(models, obs, pixel, R, t, X, used, mode, scale_free, loss, f_scale, cancel, rep,
             ray=None):
     """Bundle adjustments of ``mode`` from the linear start: name → BundleResult; ray (M,)
-    ray ids to refine the rays in the ray–point BA, or None."""
+    ray ids to refine the rays in the ray–point BA, or None; pixel (M, 2): the tracks'."""
     views = np.flatnonzero(np.isfinite(R).all((1, 2)))
     vmap = np.full(len(R), -1)
     vmap[views] = np.arange(len(views))
@@ -171,7 +172,7 @@ def _adjust(models, obs, R, t, X, used, mode, scale_free, loss, f_scale, cancel,
     rows = np.flatnonzero(used)
     v, p = vmap[obs.view[rows]], pmap[obs.point[rows]]
     args = (v, p, obs.A[rows], obs.B[rows], R[views], t[views], X[keep])
-    opts = dict(loss=loss, f_scale=f_scale, cancel=cancel, pixel_scale=obs.scale[rows],
+    opts = dict(loss=loss, f_scale=f_scale, cancel=cancel, pixel_scale=observation_scales(models, obs, pixel, rows),
                 fix_scale=scale_free)
     out = {}
     if mode in ("ray-point", "both"):
@@ -216,8 +217,8 @@ def reconstruct(models: Sequence[CameraModel], tracks: Tracks, *, ba: str = "ray
     bundles, Rf, tf, Xf, adjusted = {}, R.copy(), t.copy(), X.copy(), None
     if n_ba:
         ray = _ray_ids(models, tracks.view, tracks.pixel) if refine_rays else None
-        bundles, views, keep = _adjust(models, obs, R, t, X, used, ba, not scale_known,
-                                       loss, f_scale, cancel, rep, ray)
+        bundles, views, keep = _adjust(models, obs, tracks.pixel, R, t, X, used, ba,
+                                       not scale_known, loss, f_scale, cancel, rep, ray)
         final = bundles["reprojection" if ba != "ray-point" else "ray-point"]
         Rf[views], tf[views], Xf[keep] = final.R, final.t, final.points
         adjusted = np.isin(np.arange(len(X)), keep)

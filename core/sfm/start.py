@@ -49,8 +49,7 @@ MAX_CANDIDATES = 4          # first-pair motions tried with three views or more
 @dataclass
 class Observations:
     """Observations as rays: view (M,), point (M,) dense 0..P-1, A, B (M, 3) the rays in
-    their views' model frames, ok (M,) bool: the pixel has a ray; ids (P,) the point ids;
-    scale (M,): px per radian of each ray (:func:`pixel_scale`, NaN without a ray)."""
+    their views' model frames, ok (M,) bool: the pixel has a ray; ids (P,) the point ids."""
 
     view: np.ndarray
     point: np.ndarray
@@ -58,7 +57,6 @@ class Observations:
     B: np.ndarray
     ok: np.ndarray
     ids: np.ndarray
-    scale: np.ndarray
 
 
 def observation_rays(models: Sequence[CameraModel], view: np.ndarray, point: np.ndarray,
@@ -73,15 +71,24 @@ def observation_rays(models: Sequence[CameraModel], view: np.ndarray, point: np.
     V, M = len(models), len(view)
     if M == 0 or view.min() < 0 or view.max() >= V:
         raise SfmError(f"tracks: no observations, or a view index outside 0..{V - 1}")
-    A, B, k = np.full((M, 3), np.nan), np.full((M, 3), np.nan), np.full(M, np.nan)
+    A, B = np.full((M, 3), np.nan), np.full((M, 3), np.nan)
     for v in range(V):
         sel = view == v
         if sel.any():
             A[sel], B[sel] = models[v].unproject(pixel[sel])
-            k[sel] = pixel_scale(models[v], pixel[sel], B[sel])
     ok = np.isfinite(A).all(1) & np.isfinite(B).all(1)
     ids, dense = np.unique(point, return_inverse=True)
-    return Observations(view, dense, A, B, ok, ids, k)
+    return Observations(view, dense, A, B, ok, ids)
+
+
+def observation_scales(models, obs: Observations, pixel: np.ndarray, rows: np.ndarray):
+    """(len(rows),) px per radian (:func:`pixel_scale`) of the observations ``rows`` (with
+    rays) of pixels (M, 2)."""
+    k = np.ones(len(rows))
+    for v in np.unique(obs.view[rows]):
+        sel = obs.view[rows] == v
+        k[sel] = pixel_scale(models[v], pixel[rows[sel]], obs.B[rows[sel]])
+    return k
 
 
 def pixel_scale(model: CameraModel, pixel: np.ndarray, B: np.ndarray) -> np.ndarray:
