@@ -15,7 +15,11 @@ Prints markdown tables:
   re-projection bundle adjustment, each from the same linear start: BA iterations, mean
   relative distance error (%), Δ planarity (% scene) and Δ orthogonality (degrees) of the
   walls, beside the thesis's figures (real images and manual matches, so indicative);
-  and, as the noise floor, both BAs started at the ground truth.
+  the spec's metric ray–point cost with ‖t_1‖ held from the same start (the cost Raycal
+  used before); and, as the noise floor, both BAs started at the ground truth. The
+  simulator's stereo rig images each point in one of its cameras (the scale is then
+  seen only weakly: the floor is ~4 %); "Stereo, both images" has every point in both
+  cameras that see it, as a stereo pair matched in both its images.
 * **opencv**: two pinholes, the same matches: ``cv2.undistortPoints`` +
   ``findEssentialMat`` (RANSAC) + ``recoverPose`` + ``triangulatePoints`` against
   Raycal's pipeline: the relative distance error and the time (median of repeats, as a
@@ -24,13 +28,9 @@ Prints markdown tables:
   the images of each pair (or triple), the board's corners reconstructed from the views'
   corners matched by corner id, against the board's geometry: relative distance error,
   planarity (% of the board's size) and the orthogonality of its rows and columns
-  (degrees); then, for each pair, by SIFT: the two images' SIFT matches on the board
-  (the camera is static, the board moves) filtered by the generic epipolar constraint
-  (:func:`core.sfm.matching.filter_matches`), the motion of
-  their reconstruction (linear start and ray–point BA: the features lie mostly on the
-  board, a plane, so the plane's two motions are tried), and the board's corners
-  triangulated (optimal, on the ray–point cost) with that motion, against the same
-  geometry; "BA it" of those rows: the BA's iterations on the SIFT points.
+  (degrees). SIFT finds too few matches on a chessboard (0–12 on the board per pair),
+  so the real check with SIFT matches is ``benchmarks/sfm_randompattern.py`` (a random
+  pattern).
 
 * **ba** (``--sections ba``, not in the default): the ray–point BA of a pinhole + fisheye
   house of ``--ba-points`` points from one linear start, solved with sparse LSMR steps
@@ -57,7 +57,9 @@ from core.sim.sfm_scenes import sfm_scene
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 BOARDS = {"ros_fisheye_mono_8x6": (8, 6), "ocamcalib_fisheye190": (7, 6)}
-E8_CASES = (("Stereo", "Omni", ("stereo", "fisheye")), ("Pinhole", "Omni", ("pinhole", "fisheye")),
+E8_CASES = (("Stereo", "Omni", ("stereo", "fisheye")),
+            ("Stereo, both images", "Omni", ("stereo", "fisheye")),
+            ("Pinhole", "Omni", ("pinhole", "fisheye")),
             ("Pinhole", "Pinhole", ("pinhole", "pinhole")))
 # thesis Table 8.1 (it, error %) per BA, "–" where not given; Table 8.3 (Δ planarity %,
 # Δ orthogonality °) as (ray-point, re-projection): house for stereo + omni, the objects
@@ -98,25 +100,45 @@ def tracks_of(sc) -> Tracks:
     return Tracks(v, p, sc.pixels[v, p])
 
 
+def both_images_tracks(sc, seed: int) -> Tracks:
+    """The scene's tracks with every point a rig view sees imaged by each of its
+    sub-cameras that sees it (the simulator keeps one at random): a stereo pair matched
+    in both its images, as the thesis's house presumably was; the same pixel noise."""
+    rng = np.random.default_rng(1000 + seed)
+    V, P, X = [], [], []
+    for v, m in enumerate(sc.models):
+        if not hasattr(m, "project_all"):
+            p = np.flatnonzero(sc.seen[v])
+            V.append(np.full(len(p), v)), P.append(p), X.append(sc.pixels[v, p])
+            continue
+        allp = m.project_all(sc.points_in(v))
+        allp = allp + sc.noise_px * rng.standard_normal(allp.shape)
+        seen = m.in_image(allp.reshape(-1, 2)).reshape(allp.shape[:2]) & np.isfinite(allp).all(2)
+        p, _ = np.nonzero(seen)
+        V.append(np.full(len(p), v)), P.append(p), X.append(allp[seen])
+    return Tracks(np.concatenate(V), np.concatenate(P), np.concatenate(X))
+
+
 # --- E8 -------------------------------------------------------------------------------------------
-def e8_case(cams, seeds: int, noise: float) -> dict:
+def e8_case(cams, seeds: int, noise: float, both: bool = False) -> dict:
     """Per method: lists of iterations, error, Δ planarity, Δ orthogonality; failures."""
     out = {m: {"it": [], "err": [], "plan": [], "orth": []} for m in METHODS + (DISTANCE,) + OPTIMA}
     out["failed"], out["methods"] = [], []
     for seed in range(seeds):
         sc = sfm_scene(cams, scene="house", n_points=60, noise_px=noise, seed=seed)
         try:
-            rec = reconstruct(sc.models, tracks_of(sc), ba="both", seed=seed)
+            tr = both_images_tracks(sc, seed) if both else tracks_of(sc)
+            rec = reconstruct(sc.models, tr, ba="both", seed=seed)
         except Exception as e:                              # noqa: BLE001 (reported)
             out["failed"].append(f"seed {seed}: {e}")
             continue
         out["methods"].append(rec.motion.method)
         T = sc.points[rec.point_ids]
         labels = sc.planes[rec.point_ids]
-        optimum = optima(sc)
+        optimum = optima(sc, tr)
         keep = np.isfinite(rec.linear_points).all(1)
         optimum[DISTANCE] = ray_point_ba(*ba_inputs(sc, rec.linear_R, rec.linear_t,
-                                                    rec.linear_points, rec.point_ids)[:7],
+                                                    rec.linear_points, rec.point_ids, tr)[:7],
                                          cost="distance", fix_scale=True)
         for m in METHODS + (DISTANCE,) + OPTIMA:
             if m in optimum:
@@ -135,11 +157,11 @@ def e8_case(cams, seeds: int, noise: float) -> dict:
     return out
 
 
-def ba_inputs(sc, R, t, X, ids):
+def ba_inputs(sc, R, t, X, ids, tr=None):
     """The BAs' inputs (view, point, A, B, R, t, points, pixel_scale) of the scene's
     observations from poses R, t and points X (P, 3) of the point ids (P,); the points
     that are NaN and their observations are left out."""
-    tr = tracks_of(sc)
+    tr = tracks_of(sc) if tr is None else tr
     obs = observation_rays(sc.models, tr.view, tr.point, tr.pixel)
     keep = np.isfinite(X).all(1)
     row = np.full(len(sc.points), -1)
@@ -149,11 +171,11 @@ def ba_inputs(sc, R, t, X, ids):
             observation_scales(sc.models, obs, tr.pixel, np.flatnonzero(ok)))
 
 
-def optima(sc) -> dict:
+def optima(sc, tr=None) -> dict:
     """Both BAs started at the ground truth on the scene's observations: the optimum each
     cost reaches (the noise floor of the figures above); the scale held for two central
     cameras only."""
-    *args, k = ba_inputs(sc, sc.R, sc.t, sc.points, np.arange(len(sc.points)))
+    *args, k = ba_inputs(sc, sc.R, sc.t, sc.points, np.arange(len(sc.points)), tr)
     central = all(m.kind == "central" for m in sc.models)
     return {"ray-point from truth": ray_point_ba(*args, pixel_scale=k, fix_scale=central),
             "reprojection from truth": reprojection_ba(*args, pixel_scale=k, fix_scale=central)}
@@ -177,7 +199,7 @@ def section_e8(seeds: int, noise: float) -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     notes = []
     for c1, c2, cams in E8_CASES:
-        r = e8_case(cams, seeds, noise)
+        r = e8_case(cams, seeds, noise, both=c1.endswith("both images"))
         for m in METHODS + (DISTANCE,) + OPTIMA:
             d = r[m]
             if not d["err"]:
@@ -304,50 +326,6 @@ def board_orthogonality(P: np.ndarray, Q: np.ndarray) -> float:
     return float(np.mean(np.abs(90.0 - ang)))
 
 
-def _on_board(im, px: np.ndarray, grow: float = 1.15) -> np.ndarray:
-    """(N,) bool: pixels px (N, 2) inside the convex hull of ``im``'s detected corners,
-    grown by ``grow`` about its centre (the board and its border squares)."""
-    hull = cv2.convexHull(np.asarray(im.pixels, np.float32)).reshape(-1, 2)
-    c = hull.mean(0)
-    hull = (c + grow * (hull - c)).astype(np.float32)
-    return np.array([cv2.pointPolygonTest(hull, (float(u), float(v)), False) >= 0 for u, v in px])
-
-
-def sift_corners(model, ims, Q: np.ndarray, common: np.ndarray) -> dict:
-    """The SIFT variant of a pair ``ims`` (two detected images with their files): SIFT
-    matches on the board (the camera is static and the board moves: the background fits
-    no motion of the board), filtered by the generic epipolar constraint, the motion of
-    their reconstruction, then the common corners (ids ``common``, board coordinates Q
-    (N, 3)) triangulated with it; errors as the rows by corner id, or why it failed."""
-    from core.errors import RaycalError
-    from core.features import sift_matches
-    from core.sfm.matching import filter_matches, tracks_from_pairs
-    from core.sfm.triangulate import triangulate
-    grey = [cv2.imread(str(im.path), cv2.IMREAD_GRAYSCALE) for im in ims]
-    keep = np.zeros(0, bool)
-    try:
-        src, dst, _ = sift_matches(*grey)
-        keep = _on_board(ims[0], src) & _on_board(ims[1], dst)
-        m, _ = filter_matches(model, model, src[keep], dst[keep])
-        rec = reconstruct([model, model], Tracks(*tracks_from_pairs([m])), ba="ray-point")
-    except RaycalError as e:
-        return {"failed": f"{int(keep.sum())} of {len(keep)} SIFT matches on the board; "
-                          + str(e).splitlines()[0]}
-    rays = []
-    for im, R, t in zip(ims, rec.R, rec.t):
-        o, d = model.unproject(im.pixels[np.searchsorted(im.point_ids, common)])
-        rays.append((o @ R.T + t, d @ R.T))
-    tri = triangulate(np.stack([rays[0][0], rays[1][0]], 1), np.stack([rays[0][1], rays[1][1]], 1))
-    ok = tri.ok
-    P, Qs = tri.points[ok], Q[ok]
-    return {"matches": f"{int(m.used().sum())}/{len(m)} on the board of {len(src)}",
-            "n": f"{int(ok.sum())}/{len(Q)}",
-            "method": rec.motion.method + (" (planar ambiguity warned)" if any(
-                "coplanar" in w for w in rec.warnings) else ""),
-            "sift": (relative_distance_error(P, Qs), planarity(P), board_orthogonality(P, Qs),
-                     rec.bundles["ray-point"].iterations)}
-
-
 def real_group(ms, model_name: str, views) -> dict:
     """One pair / triple of images: calibrate without them, reconstruct their common
     corners, compare with the board."""
@@ -377,11 +355,6 @@ def real_group(ms, model_name: str, views) -> dict:
         Pm, Qm = Pm[ok], Q[ok]
         out[m] = (relative_distance_error(Pm, Qm), planarity(Pm), board_orthogonality(Pm, Qm),
                   rec.bundles[m].iterations if m in rec.bundles else 0)
-    if len(ims) == 2 and all(im.path for im in ims):
-        order = np.argsort(common)
-        where0 = {int(p): i for i, p in enumerate(ims[0].point_ids)}
-        Qc = ims[0].points[[where0[int(p)] for p in common[order]]]
-        out["by_sift"] = sift_corners(cal.model, ims, Qc, common[order])
     return out
 
 
@@ -411,34 +384,19 @@ def section_real(set_name: str, model_name: str, step: int = 5, limit: int = 0) 
             e, pl, orth, it = r[m]
             print(f"| {'+'.join(str(v) for v in g)} | {r['method']}{flag} | {r['n']} | {m} "
                   f"| {it} | {e:.2f} | {pl:.3f} | {orth:.2f} |")
-        _print_sift(g, r.get("by_sift"))
     print("\n| views | method | groups | median distance error % | median planarity % "
           "| median rows ⟂ columns ° | groups under 2 % error |")
     print("|---|---|---|---|---|---|---|")
     for k in (2, 3):
         sel = [r for r in res if len(r["views"]) == k]
-        for m in METHODS + (("SIFT motion",) if k == 2 else ()):
-            v = np.array([(r[m] if m in r else r["by_sift"]["sift"])[:3] for r in sel
-                          if m in r or "sift" in r.get("by_sift", {})]).reshape(-1, 3)
+        for m in METHODS:
+            v = np.array([r[m][:3] for r in sel]).reshape(-1, 3)
             if not len(v):
                 print(f"| {k} | {m} | 0/{len(sel)} | – | – | – | – |")
                 continue
             print(f"| {k} | {m} | {len(v)}/{len(sel)} | {np.median(v[:, 0]):.2f} "
                   f"| {np.median(v[:, 1]):.3f} | {np.median(v[:, 2]):.2f} "
                   f"| {int((v[:, 0] < 2).sum())}/{len(v)} |")
-
-
-def _print_sift(group, r) -> None:
-    """The table row of a pair's SIFT variant (none for triples)."""
-    if r is None:
-        return
-    name = "+".join(str(v) for v in group)
-    if "failed" in r:
-        print(f"| {name} | SIFT: failed ({r['failed']}) | – | SIFT motion | – | – | – | – |")
-        return
-    e, pl, orth, it = r["sift"]
-    print(f"| {name} | SIFT {r['matches']} matches kept, {r['method']} | {r['n']} "
-          f"| SIFT motion | {it} | {e:.2f} | {pl:.3f} | {orth:.2f} |")
 
 
 def main():
