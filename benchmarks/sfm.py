@@ -3,7 +3,7 @@ two-view pipeline on the same matches, and a real check on a chessboard set.
 
     .venv/bin/python benchmarks/sfm.py [--sections e8,opencv,real] [--seeds 5]
         [--noise 0.5] [--set ros_fisheye_mono_8x6] [--model fisheye] [--limit N]
-        [--ba-points 100,300]
+        [--ba-points 100,300] [--data ../shared/data]
 
 Prints markdown tables:
 
@@ -358,11 +358,12 @@ def real_group(ms, model_name: str, views) -> dict:
     return out
 
 
-def section_real(set_name: str, model_name: str, step: int = 5, limit: int = 0) -> None:
+def section_real(set_name: str, model_name: str, step: int = 5, limit: int = 0,
+                 data: Path = DATA) -> None:
     from core.targets import detect_images, parse_target
     from core.targets.imageio import IMAGE_SUFFIXES
     cols, rows = BOARDS[set_name]
-    folder = DATA / set_name / "images"
+    folder = data / set_name / "images"
     paths = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
     ms = detect_images(paths, parse_target(f"chessboard:{cols}x{rows}:1"))
     n = len(ms.ids())
@@ -408,6 +409,7 @@ def main():
     ap.add_argument("--set", default="ros_fisheye_mono_8x6", choices=sorted(BOARDS))
     ap.add_argument("--model", default="fisheye")
     ap.add_argument("--limit", type=int, default=0, help="real: the first N pairs and triples only")
+    ap.add_argument("--data", type=Path, default=DATA, help="real: the data sets' folder")
     a = ap.parse_args()
     sections = a.sections.split(",")
     if "e8" in sections:
@@ -415,7 +417,7 @@ def main():
     if "opencv" in sections:
         section_opencv(a.seeds, a.noise)
     if "real" in sections:
-        section_real(a.set, a.model, limit=a.limit)
+        section_real(a.set, a.model, limit=a.limit, data=a.data)
     if "ba" in sections:
         section_ba([int(x) for x in a.ba_points.split(",")], a.noise)
 
