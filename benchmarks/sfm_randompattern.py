@@ -113,7 +113,7 @@ def by_pattern_id(models, a, b, ids):
     """Tracks of the keypoints both views matched to the pattern, and their pattern points."""
     from core.sfm.reconstruct import Tracks
     rows = []
-    for k, (_, src, dst) in enumerate((a, b)):
+    for _, src, dst in (a, b):
         pid = np.array([ids[tuple(np.round(q, 3))] for q in src])
         u, first = np.unique(pid, return_index=True)
         rows.append(dict(zip(u, dst[first])))
