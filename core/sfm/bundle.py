@@ -36,8 +36,8 @@ a Jacobi preconditioning of LSMR; without it LSMR stalled on refined rays), whos
 are then as accurate as the dense ones: the same optimum in about as many iterations
 (noise-free refined rays converge linearly: 42 instead of 4), while the dense step's
 cost grows with the cube of the unknowns (``benchmarks/sfm.py --sections ba``, one run
-each: 304 points dense 44× the sparse time, 943 points 280 s, 820×; E8's 60-point
-houses, ~210 unknowns: the same optimum in a third to half the time). The cost history
+each: 107 points dense 6× the sparse time, 304 points 78×, same iterations and cost;
+earlier, without the scaling, 943 points 280 s, 820×). The cost history
 is recorded without callbacks: TRF evaluates the Jacobian once at the start and once after every
 accepted step, so the Jacobian function records ½Σ‖r‖² at each of its calls;
 ``history[k]`` is the cost after k accepted steps and ``iterations = len(history) − 1``.
