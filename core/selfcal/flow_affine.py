@@ -12,15 +12,20 @@ so only A·D is recovered (and each direction only up to sign and scale). Steps:
 2. repeat until nothing changes: the line (plane normal, least squares) of every flow
    curve with ≥ 2 known directions; the direction (least-squares intersection) of every
    point lying on ≥ 2 curves with known lines. From ≥ 3 rays (lines) either is kept only
-   when they agree (all within 0.01 of it), else a false merge of crossings would spread.
+   when they agree (all within 0.01 of it), else a false merge of crossings would spread;
+3. when step 2 stalls, close a cycle (:func:`cycle_point`) and go back to step 2.
 
-[!] With exactly 4 translations in general position the construction closes after the
-first pass: the line through an FOE F_m and a diagonal point (F_i F_j) ∩ (F_k F_l) is always
-one of the 6 lines F_i F_j (the diagonal point lies on two of them and every m is in
-{i, j, k, l}), so only 7 directions are ever fixed, whatever the flow density; the
-thesis's "roughly exponential growth" needs more translations, e.g. a fifth towards a
-diagonal point (then planes through it and the other diagonal points are new). Fewer
-than 8 fixed directions are refused.
+[!] Step 2 alone closes after the first pass with exactly 4 translations: the line
+through an FOE F_m and a diagonal point (F_i F_j) ∩ (F_k F_l) is always one of the 6
+lines F_i F_j, so only the 4 FOEs and 3 diagonal points are fixed (7 directions), whatever
+the flow density. The 4 translations still determine the rays (3 pencils of lines are
+kept by the non-projective maps (x, y, z) ↦ (xᵏ, yᵏ, zᵏ) too, the 4th pencil forces
+k = 1): the missing step is a cycle. A pixel P on a known line L₁ = F_i F_j, followed
+along its curve of translation k to the line L₂ = F_i F_l, from there along translation
+j's curve to L₃ = F_i F_k, and back along translation l's curve, returns to P only where
+the composed perspectivities L₁ → L₂ → L₃ → L₁ (a projectivity of L₁ fixing F_i) have
+their second fixed point. The pixels where the flow curves close such a triangle thus
+get known directions (2 per side line, 12 in all), and step 2 grows from them.
 
 "Points" are the FOEs (on every curve of their translation) and the crossings of curves
 of different translations; crossings closer than ``tol_px`` merge into one point lying on
@@ -98,20 +103,17 @@ def _null(rows: np.ndarray) -> np.ndarray | None:
     return vt[-1]
 
 
-def _propagate(mem: list[set], n_curves: int, seeds: dict[int, np.ndarray],
+def _propagate(on: list[list[int]], mem: list[set], seeds: dict[int, np.ndarray],
                rep=None) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray], int]:
-    """Step 2 until nothing changes: (point directions, curve normals, rounds)."""
+    """Step 2 until nothing changes: (point directions, curve normals, rounds).
+    on: the points of each curve; mem: the curves of each point."""
     dirs = dict(seeds)
-    on = [[] for _ in range(n_curves)]
-    for p, cs in enumerate(mem):
-        for c in cs:
-            on[c].append(p)
     rounds = 0
     while True:
         rounds += 1
         normals = {}
-        for c in range(n_curves):
-            known = [dirs[p] for p in on[c] if p in dirs]
+        for c, pts in enumerate(on):
+            known = [dirs[p] for p in pts if p in dirs]
             if len(known) >= 2 and (n := _null(np.asarray(known))) is not None:
                 normals[c] = n
         new = {}
@@ -126,6 +128,85 @@ def _propagate(mem: list[set], n_curves: int, seeds: dict[int, np.ndarray],
         if not new:
             return dirs, normals, rounds
         dirs.update(new)
+
+
+def cycle_point(x: np.ndarray, lines: np.ndarray, centres: np.ndarray) -> np.ndarray | None:
+    """The second fixed point on line L₁ of the projectivity L₁ → L₂ → L₃ → L₁ made of
+    the perspectivities from centres[0], centres[1], centres[2] (step 3).
+
+    x (3,): the common point of the three lines, a fixed point; lines (3, 3): their unit
+    normals L₁, L₂, L₃; centres (3, 3): unit directions of the FOEs of the curves followed
+    (P → Q along centres[0], Q → R along centres[1], R → P along centres[2]). The closure
+    (c₂ × P) · R(P) = 0 is a quadratic form in P on L₁ that vanishes at x; its other root
+    is returned (unit), or None if the form is degenerate (a centre on a line: the
+    perspectivity is not defined; or the root is x itself).
+    """
+    def r_of(p):
+        q = np.cross(np.cross(centres[0], p), lines[1])
+        return np.cross(np.cross(centres[1], q), lines[2])
+
+    def form(a, b):
+        return 0.5 * (np.cross(centres[2], a) @ r_of(b) + np.cross(centres[2], b) @ r_of(a))
+
+    u = unit(x)
+    v = unit(np.cross(lines[0], u))
+    fv, buv = form(v, v), form(u, v)
+    if max(abs(fv), abs(buv)) < 1e-9:
+        return None
+    d = unit(fv * u - 2 * buv * v)           # roots of f(cos·u + sin·v) with f(u) = 0
+    return None if abs(d @ u) > 1 - 1e-9 else d
+
+
+def _closures(on, mem, owner, dirs, normals) -> dict[int, np.ndarray]:
+    """Step 3: directions of the unknown points P closing a cycle P → Q → R → P of flow
+    curves of three different translations (a from P to Q on known line L₂, c from Q to R
+    on known line L₃, b from R back to P on known line L₁), L₁, L₂, L₃ through one known
+    point X. Several cycles through one P are averaged (signs aligned)."""
+    found: dict[int, list] = {}
+    foe = lambda c: dirs.get(owner[c])             # the FOE point m is translation m's
+    for p, cs in enumerate(mem):
+        if p in dirs:
+            continue
+        l1s = [c for c in cs if c in normals]
+        opens = [c for c in cs if c not in normals and foe(c) is not None]
+        for a in opens:
+            for q in on[a]:
+                if q == p or q in dirs or not any(c in normals for c in mem[q]):
+                    continue
+                for c in mem[q]:
+                    if c in normals or foe(c) is None or owner[c] == owner[a]:
+                        continue
+                    for r in on[c]:
+                        if r in (p, q) or r in dirs or not any(o in normals for o in mem[r]):
+                            continue
+                        for b in set(opens) & mem[r]:
+                            if len({owner[a], owner[b], owner[c]}) == 3:
+                                found.setdefault(p, []).extend(
+                                    _cycle(p, q, r, (a, c, b), l1s, mem, on, dirs, normals, foe))
+    out = {}
+    for p, ds in found.items():
+        if not ds:
+            continue
+        ds = np.asarray(ds)
+        out[p] = unit((ds * np.sign(ds @ ds[0])[:, None]).mean(axis=0))
+    return out
+
+
+def _cycle(p, q, r, curves, l1s, mem, on, dirs, normals, foe) -> list:
+    """The cycle directions of P for every choice of the known lines at P, Q, R that
+    meet in a known point."""
+    out = []
+    for l1 in l1s:
+        for l2 in (c for c in mem[q] if c in normals):
+            for l3 in (c for c in mem[r] if c in normals):
+                ns = np.array([normals[l1], normals[l2], normals[l3]])
+                xs = set(on[l1]) & set(on[l2]) & set(on[l3]) & dirs.keys()
+                if not xs or np.abs(ns @ ns.T)[np.triu_indices(3, 1)].max() > 1 - 1e-9:
+                    continue                        # not concurrent in a known point, or not 3 lines
+                d = cycle_point(dirs[min(xs)], ns, np.array([foe(c) for c in curves]))
+                if d is not None:
+                    out.append(d)
+    return out
 
 
 def solve_affine(translations: Sequence[MotionFlow], tol_px: float = 0.25, rep=None) -> AffineFlowResult:
@@ -144,13 +225,23 @@ def solve_affine(translations: Sequence[MotionFlow], tol_px: float = 0.25, rep=N
     px, mem = _points(splines, np.asarray(owner), foes, tol_px)
     if rep is not None:
         rep.step("crossings of the translational flow curves")
-    dirs, normals, rounds = _propagate(mem, len(splines), {m: _BASIS[m] for m in range(4)}, rep)
+    on = [[] for _ in splines]
+    for p, cs in enumerate(mem):
+        for c in cs:
+            on[c].append(p)
+    dirs, normals, rounds = _propagate(on, mem, {m: _BASIS[m] for m in range(4)}, rep)
+    closed = 0
+    while new := _closures(on, mem, owner, dirs, normals):
+        closed += len(new)
+        dirs, normals, more = _propagate(on, mem, {**dirs, **new}, rep)
+        rounds += more
     idx = np.array(sorted(dirs))
     if len(idx) < 8:
-        raise SelfCalibrationError(f"the construction closes after {len(idx)} directions (4 "
-                                   "translations fix only their FOEs and the 3 diagonal points); add "
-                                   "a translation towards a fixed direction, e.g. a diagonal point")
+        raise SelfCalibrationError(f"the construction closes after {len(idx)} directions (the FOEs "
+                                   "and the diagonal points of 4 translations) and no flow curves "
+                                   "close a cycle through a side line; trace more flow curves")
     res = [normals[c] @ dirs[p] for p in idx for c in mem[p] if c in normals]
     out = unit(np.array([dirs[p] for p in idx]))
     return AffineFlowResult(px[idx], out, {"plane_rms": float(np.sqrt(np.mean(np.square(res)))),
-                                           "rounds": rounds, "curves_with_lines": len(normals)})
+                                           "rounds": rounds, "cycle_points": closed,
+                                           "curves_with_lines": len(normals)})

@@ -20,6 +20,7 @@ start direction is kept. Pixel noise σ (px, Gaussian, per coordinate) is option
 """
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -27,6 +28,7 @@ from scipy.spatial.transform import Rotation
 
 from core.geometry import rotation_about, unit
 from core.models.base import CameraModel, ModelError
+from core.selfcal.flow_affine import cycle_point
 from core.selfcal.flow_curves import FlowCurve, MotionFlow
 
 
@@ -113,10 +115,12 @@ def rotation_flow(camera: CameraModel, axis, theta: float, starts, *, name: str 
 
 def translation_flow(camera: CameraModel, direction, through, *, name: str = "trans",
                      step: float = math.radians(0.5), noise_px: float = 0.0, seed=None,
-                     min_pixels: int = 3) -> MotionFlow:
+                     min_pixels: int = 3, whole: bool = False) -> MotionFlow:
     """The flow curves of a translation along ``direction`` (3,): for each direction of
     ``through`` (M, 3), the half great circle from t to −t through it, sampled every
     ``step`` rad (plus the through direction itself), ordered from the FOE outwards.
+    whole: the whole great circle instead, through the FOE (−t … t … −t), as curves traced
+    on both sides of an FOE in the image are joined (:mod:`core.selfcal.flow`).
 
     The curves are sampled, not hop chains (``hops=False``). centre: the focus of
     expansion, the image of t (None when not imaged).
@@ -126,7 +130,7 @@ def translation_flow(camera: CameraModel, direction, through, *, name: str = "tr
         raise ModelError(f"sampling step must be in (0, 0.5) rad, got {step!r}")
     rng = np.random.default_rng(seed)
     t = unit(np.asarray(direction, float))
-    grid = np.arange(step, math.pi, step)
+    grid = np.arange(step - math.pi if whole else step, math.pi, step)
     curves = []
     for y in unit(np.asarray(through, float).reshape(-1, 3)):
         e = y - (y @ t) * t
@@ -146,20 +150,22 @@ def translation_flow(camera: CameraModel, direction, through, *, name: str = "tr
 
 
 def affine_flows(camera: CameraModel, directions, *, passes: int = 1, max_points: int = 12,
-                 step: float = math.radians(0.5), noise_px: float = 0.0,
-                 seed=None) -> tuple[MotionFlow, ...]:
+                 step: float = math.radians(0.5), noise_px: float = 0.0, seed=None,
+                 cycles: bool = True) -> tuple[MotionFlow, ...]:
     """Translations along ``directions`` (M ≥ 4, 3) with the flow curves the constructive
     affine algorithm (docs/algorithms.md §8) uses in ``passes`` rounds: the known points
-    start as the M directions; each round adds the curves of every translation through
-    every known point (both signs; a dense flow has a curve of each translation through
-    every pixel, these are the ones the construction uses), then up to ``max_points``
-    intersections of two such planes (imaged with one sign or the other) (the next round's known points).
+    start as the M directions and (``cycles``) the cycle points P, Q, R of step 3; each round adds the
+    planes of every translation and every known point, then up to ``max_points``
+    intersections of two such planes (imaged with one sign or the other) as the next
+    round's known points. Each translation's flow curves are the whole lines of its
+    planes (one curve a plane; a dense flow has a curve of each translation through every
+    pixel, these are the ones the construction uses).
     """
     ts = unit(np.asarray(directions, float).reshape(-1, 3))
     if len(ts) < 4:
         raise ModelError("affine flows need at least 4 translation directions")
     rng = np.random.default_rng(seed)
-    known = [y for t in ts for y in (t, -t)]
+    known = [y for t in list(ts) + (_cycles(ts[:4]) if cycles else []) for y in (t, -t)]
     for _ in range(passes):
         normals = _planes(ts, known)
         new = [y for y in _meets(normals) if not any(abs(y @ k) > 1 - 1e-9 for k in known)]
@@ -168,10 +174,33 @@ def affine_flows(camera: CameraModel, directions, *, passes: int = 1, max_points
         known += [s * new[i] for i in pick for s in (1.0, -1.0)]
     flows = []
     for m, t in enumerate(ts):
-        through = np.array([y for y in known if np.linalg.norm(np.cross(y, t)) > 1e-6])
+        through = [_imaged_on(camera, n, t, known) for n in _planes(t[None], known)]
         flows.append(translation_flow(camera, t, through, name=f"trans{m + 1}", step=step,
-                                      noise_px=noise_px, seed=rng.integers(1 << 31)))
+                                      noise_px=noise_px, seed=rng.integers(1 << 31), whole=True))
     return tuple(flows)
+
+
+def _cycles(ts: np.ndarray) -> list:
+    """The points P, Q, R (unit) of the 12 cycles of step 3 of the affine algorithm on the
+    quadrangle of 4 translation directions ts (4, 3): P on t_i t_j, Q on t_i t_l, R on
+    t_i t_k, with PQ through t_k, QR through t_j, RP through t_l."""
+    out = []
+    for i, j in itertools.permutations(range(4), 2):
+        k, l = sorted(set(range(4)) - {i, j})
+        lines = unit(np.cross(ts[i], ts[[j, l, k]]))
+        p = cycle_point(ts[i], lines, ts[[k, j, l]])
+        if p is not None:
+            q = unit(np.cross(np.cross(ts[k], p), lines[1]))
+            out += [p, q, unit(np.cross(np.cross(ts[j], q), lines[2]))]
+    return out
+
+
+def _imaged_on(camera: CameraModel, n: np.ndarray, t: np.ndarray, known: list) -> np.ndarray:
+    """A direction of the plane (unit normal n) of translation t that the camera images:
+    a known point of it, else one next to t (the whole line passes through the FOE)."""
+    on = [y for y in known if abs(y @ n) < 1e-9 and np.linalg.norm(np.cross(y, t)) > 1e-6]
+    on.append(unit(t + 0.01 * np.cross(n, t)))
+    return next((y for y in on if np.isfinite(_pixels(camera, y[None])).all()), on[-1])
 
 
 def _planes(ts: np.ndarray, points: list) -> np.ndarray:

@@ -1,15 +1,17 @@
 """Affine self-calibration from translations only (docs/algorithms.md §8): the
-constructive algorithm is exact up to a 3×3 transform on noise-free flow curves."""
+constructive algorithm is exact up to a 3×3 transform on noise-free flow curves, from
+exactly 4 translations once the cycles of step 3 are closed."""
 import numpy as np
 import pytest
 
 from core.geometry import unit
 from core.selfcal import SelfCalibrationError, self_calibrate_flow
-from core.selfcal.flow_affine import solve_affine
+from core.selfcal.flow_affine import cycle_point, solve_affine
 from core.sim import make_camera
 from core.sim.flow_truth import affine_flows, ray_errors
 
 TS = unit(np.array([[0.1, 0.05, 1], [0.5, 0.1, 1], [-0.2, 0.4, 1], [0.05, -0.35, 1]]))
+BASIS = unit(np.array([[1.0, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]]))
 
 
 def _with_diagonal(ts):
@@ -18,32 +20,70 @@ def _with_diagonal(ts):
     return np.vstack([ts, y if y[2] > 0 else -y])
 
 
-@pytest.mark.parametrize("typ", ["pinhole", "fisheye", "parabolic"])
-def test_four_general_translations_close_on_their_quadrangle(typ):
-    """4 FOEs + 3 diagonal points, then no flow curve has 2 known directions that is new."""
+@pytest.mark.parametrize("typ", ["pinhole", "fisheye", "parabolic", "hyperbolic"])
+def test_four_translations_suffice_and_are_exact(typ):
+    """The thesis's claim: 4 translations, no 3 collinear, FOEs in the image."""
     cam = make_camera(typ, seed=1)
-    with pytest.raises(SelfCalibrationError, match="closes after 7 directions"):
-        solve_affine(affine_flows(cam, TS, passes=2, seed=0))
-
-
-@pytest.mark.parametrize("typ", ["fisheye", "parabolic"])
-def test_the_construction_grows_with_a_fifth_translation_and_stays_exact(typ):
-    cam = make_camera(typ, seed=2)
-    flows = affine_flows(cam, _with_diagonal(TS), passes=3, seed=0)
-    res = self_calibrate_flow(flows, cam.image_size)
+    res = self_calibrate_flow(affine_flows(cam, TS, seed=0), cam.image_size)
     assert res.ambiguity == "affine" and res.model is None
-    assert any("3×3" in w for w in res.warnings)
-    assert len(res.pixels) > 100
+    assert len(res.pixels) > 150                       # far beyond the 7 of the quadrangle
     err = ray_errors(cam, res.pixels, res.directions, "affine")
     assert err.max() < 1e-6
     # a 3×3 transform is needed: the best rotation alone does not fit
     assert np.median(ray_errors(cam, res.pixels, res.directions, "rotation")) > 1e-2
-    assert res.report()["ambiguity"] == "affine"
+
+
+def test_the_cycles_start_the_growth():
+    """Without the flow curves of the cycles, step 2 closes on the quadrangle: the line of
+    an FOE and a diagonal point is always one of its 6 sides (4 FOEs + 3 diagonal points)."""
+    cam = make_camera("fisheye", seed=1)
+    with pytest.raises(SelfCalibrationError, match="closes after 7 directions"):
+        solve_affine(affine_flows(cam, TS, passes=2, seed=0, cycles=False))
+    res = solve_affine(affine_flows(cam, TS, seed=0))
+    assert res.residuals["cycle_points"] == 12         # 2 on each of the 6 sides
+
+
+def test_cycle_point_closes_the_triangle():
+    """On F1F2 of the basis quadrangle: the pixel followed along translation 3 to F1F4,
+    translation 2 to F1F3 and translation 4 comes back to itself only at (1, 2, 0)."""
+    f1, f2, f3, f4 = BASIS
+    lines = unit(np.cross(f1, np.array([f2, f4, f3])))
+    p = cycle_point(f1, lines, np.array([f3, f2, f4]))
+    assert abs(abs(p @ unit(np.array([1.0, 2, 0]))) - 1) < 1e-12
+    q = np.cross(np.cross(f3, p), lines[1])
+    r = np.cross(np.cross(f2, q), lines[2])
+    assert abs(unit(np.cross(f4, r)) @ p) < 1e-12          # R P passes through F4
+    other = unit(np.array([1.0, 3, 0]))                     # any other point does not close
+    q = np.cross(np.cross(f3, other), lines[1])
+    assert abs(unit(np.cross(f4, np.cross(np.cross(f2, q), lines[2]))) @ other) > 0.01
+
+
+def test_three_pencils_do_not_fix_the_rays():
+    """The counting argument: (x, y, z) ↦ (x², y², z²) keeps every line through e₁, e₂, e₃
+    (3 translations' pencils) but bends the lines through (1, 1, 1): the 4th pencil is what
+    forces a projective map."""
+    rng = np.random.default_rng(0)
+    for centre in np.eye(3):
+        other = unit(rng.normal(size=3))
+        pts = unit(centre + rng.uniform(-2, 2, (6, 1)) * other)
+        sq = unit(pts ** 2 * np.sign(pts))
+        assert np.linalg.svd(np.vstack([sq, centre]))[1][-1] < 1e-12      # still one plane
+    pts = unit(BASIS[3] + np.linspace(-0.5, 0.5, 6)[:, None] * unit(np.array([1.0, -0.5, 0.2])))
+    assert np.linalg.svd(pts ** 2)[1][-1] > 1e-3                           # no longer a line
+
+
+@pytest.mark.parametrize("typ", ["fisheye", "parabolic"])
+def test_a_fifth_translation_keeps_it_exact(typ):
+    cam = make_camera(typ, seed=2)
+    flows = affine_flows(cam, _with_diagonal(TS), passes=2, seed=0)
+    res = solve_affine(flows, tol_px=0.05)
+    err = ray_errors(cam, res.pixels, res.directions, "affine")
+    assert len(res.pixels) > 200 and err.max() < 1e-6
 
 
 def test_noise_degrades_gracefully():
     cam = make_camera("fisheye", seed=3)
-    flows = affine_flows(cam, _with_diagonal(TS), passes=3, noise_px=0.1, seed=1)
+    flows = affine_flows(cam, TS, noise_px=0.1, seed=1)
     res = solve_affine(flows, tol_px=0.5)
     err = ray_errors(cam, res.pixels, res.directions, "affine")
     assert len(err) > 50 and np.median(err) < np.radians(1.0)
