@@ -352,3 +352,54 @@ def test_image_sequences_run_to_a_model_in_the_background(win, qtbot, tmp_path):
     cam, _ = demo_flows((320, 240))
     err = np.degrees(ray_errors(cam, p.result.pixels, p.result.directions))
     assert np.median(err) < 0.4
+
+
+def _reopen(win, qtbot, path):
+    assert win.save_to(str(path))
+    other = MainWindow(interactive=False, autosave_ms=3_600_000)
+    qtbot.addWidget(other)
+    assert other.open_session(str(path), ask=False)
+    other.go_to("flowcal")
+    return other.page["flowcal"]
+
+
+def test_the_last_solve_is_kept_by_the_session(page, win, qtbot, monkeypatch, tmp_path):
+    from app.steps.flowcal.demo import demo_flows
+    cam, _ = demo_flows()
+    _solver(monkeypatch, lambda motions, size, **kw: FakeResult(cam))
+    page.solve_button.click()
+    qtbot.waitUntil(lambda: page.presenter.job is None, timeout=60_000)
+    text = page.report.toPlainText()
+    assert "ambiguity: rotation" in text
+    p2 = _reopen(win, qtbot, tmp_path / "s.raycal")
+    assert p2.presenter.result is None and p2.report.toPlainText() == text     # shown again
+    assert p2.badge() == "self-calibrated" and "Self-calibrated" in p2.summary.text()
+    assert p2.presenter.model() is not None                 # the session's selfcal-flow model
+    p2.presenter.delete_curve("rot1", 0)
+    assert "edited since" in p2.summary.text()
+    p3 = _reopen(p2.window(), qtbot, tmp_path / "t.raycal")
+    assert p3.presenter.stale and "edited since" in p3.summary.text()
+    assert p3.report.toPlainText() == text
+
+
+def test_a_refused_solve_is_kept_and_a_damaged_one_refused(page, win, qtbot, monkeypatch, tmp_path):
+    from app.steps.flowcal import saved
+
+    def refuse(motions, size, **kw):
+        raise SelfCalibrationError("two rotations without a translation")
+    _solver(monkeypatch, refuse)
+    page.solve_button.click()
+    qtbot.waitUntil(lambda: page.presenter.job is None, timeout=60_000)
+    p2 = _reopen(win, qtbot, tmp_path / "s.raycal")
+    assert p2.presenter.refused and "without a translation" in p2.summary.text()
+    assert p2.badge() != "self-calibrated"
+    d = dict(win.state.settings["flowcal"])
+    for bad in ({"report": 3}, {"report": "x", "refused": False, "ambiguity": None},
+                {"report": "x", "refused": True, "ambiguity": "affine"}, {"report": "x", "stale": 1,
+                                                                          "ambiguity": "rotation"}):
+        with pytest.raises(saved.Malformed):
+            saved.read_solve({**d, "solve": bad})
+    assert saved.read_solve({k: v for k, v in d.items() if k != "solve"}) is None   # older sessions
+    win.state.settings["flowcal"] = {**d, "solve": {"report": "x", "ambiguity": "metric"}}
+    win.state.reset.emit()
+    assert not page.presenter.has_input() and "not restored" in win.messages[-1][1]

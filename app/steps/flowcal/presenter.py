@@ -9,8 +9,10 @@ core calls, background jobs, undoable edits. No widgets.
     p.solve()                                     # background: self_calibrate_flow → the model
 
 State: ``sequences`` ([Sequence]), ``flows`` (name → MotionFlow), ``image_size`` (w, h),
-``result`` (the solver's FlowSelfCalibration or None), ``report`` / ``refused`` (the last
-solve's text and whether it was refused), ``stale`` (curves edited since that solve). The step's state lives in the session under
+``result`` (the solver's FlowSelfCalibration, None before a solve, after a refusal and
+after a reopen), ``report`` / ``refused`` / ``ambiguity`` (the last solve's text, whether
+it was refused, "rotation" / "affine" / None), ``stale`` (curves edited since that
+solve). The step's state, the last solve's outcome included, lives in the session under
 ``settings["flowcal"]`` (saved with it, restored on ``state.reset``); the model becomes
 calibration :data:`MODEL_NAME`, the session's model in use. Signals: ``changed``;
 the jobs' are those of ``control`` (:class:`app.job_control.JobControl`).
@@ -89,6 +91,7 @@ class FlowcalPresenter(QObject):
         self.image_size: tuple[int, int] | None = None
         self.result = None
         self.report, self.refused, self.stale = "", False, False
+        self.ambiguity: str | None = None
         self.source = ""
         self.undo_stack.clear()
 
@@ -209,18 +212,23 @@ class FlowcalPresenter(QObject):
             self._store()
             return
         if what == "refused":
-            self.result, self.report, self.refused = None, f"Refused: {value}", True
+            self.result, self.report, self.refused, self.ambiguity = None, f"Refused: {value}", True, None
+            self.stale = False
             self.ctx.error(f"self-calibration refused: {value}")
-            self.changed.emit()
+            self._store()
             return
-        self.result, self.refused, self.stale = value, False, False
+        self.result, self.refused, self.stale, self.ambiguity = value, False, False, value.ambiguity
         self.report = report_text(value)
         if value.model is not None:
             self._hand_over(value)
         else:
             self.ctx.info("translations only: the rays are known up to an affine transform, "
                           "no model to use")
-        self.changed.emit()
+        self._store()
+
+    def solved(self) -> bool:
+        """A solve gave rays (this session or a reopened one), refused ones aside."""
+        return self.ambiguity is not None
 
     def _hand_over(self, res) -> None:
         """The model becomes calibration MODEL_NAME, the session's model in use."""
@@ -247,7 +255,7 @@ class FlowcalPresenter(QObject):
 
     def _put(self, name: str, flow: MotionFlow) -> None:
         self.flows[name] = flow
-        self.stale = self.result is not None
+        self.stale = self.solved()
         self._store()
 
     def delete_curve(self, name, i):
@@ -346,7 +354,9 @@ class FlowcalPresenter(QObject):
     # --- session ---------------------------------------------------------------------------
     def _store(self) -> None:
         st = self.ctx.state
-        st.settings[SETTINGS_KEY] = saved.step_dict(self.image_size, self.sequences, self.flows)
+        solve = (saved.Solve(self.report, self.refused, self.stale, self.ambiguity)
+                 if self.report else None)
+        st.settings[SETTINGS_KEY] = saved.step_dict(self.image_size, self.sequences, self.flows, solve)
         st.mark_dirty()
         self.changed.emit()
 
@@ -357,6 +367,10 @@ class FlowcalPresenter(QObject):
         if d is not None:
             try:
                 self.image_size, self.sequences, self.flows = saved.read_step(d)
+                solve = saved.read_solve(d)
+                if solve is not None:
+                    self.report, self.refused = solve.report, solve.refused
+                    self.stale, self.ambiguity = solve.stale, solve.ambiguity
                 self.source = f"{len(self.sequences)} sequences from the session"
             except Malformed as e:
                 self.ctx.error(f"the self-calibration step was not restored: {e}")

@@ -6,7 +6,13 @@
                         "curves": [{"pixels": (n, 2), "hops": b, "closed": b,
                                     "hop_count": x | null, "edited": b,
                                     "fit": {"form": f, "params": (k,) | (m, 2), "rms": px,
-                                            "knots": (m + 4,) | null} | null}, …]}}}
+                                            "knots": (m + 4,) | null} | null}, …]}},
+     "solve": {"report": text, "refused": b, "stale": b,
+               "ambiguity": "rotation" | "affine" | null} | absent}
+
+"solve" is the last solve's outcome (its report as shown, whether it was refused, whether
+the curves were edited since, the ambiguity of its rays); absent before any solve, and in
+sessions saved before it was kept (still version 1).
 
 Arrays stay numpy arrays (the session writer keeps them in its sidecar). A malformed
 entry (a hand-edited or damaged session, an unknown version) is refused whole:
@@ -79,11 +85,45 @@ def flow_dict(f: MotionFlow) -> dict:
             "theta": f.theta, "curves": [curve_dict(c) for c in f.curves]}
 
 
-def step_dict(image_size, sequences, flows: dict) -> dict:
-    """The step's state (image size (w, h) or None, [Sequence], name → MotionFlow)."""
-    return {"version": VERSION, "image_size": None if image_size is None else list(image_size),
-            "sequences": [{"name": s.name, "kind": s.kind, "paths": list(s.paths)} for s in sequences],
-            "flows": {name: flow_dict(f) for name, f in flows.items()}}
+@dataclass(frozen=True)
+class Solve:
+    """The last solve's outcome: report text, refused, stale (curves edited since),
+    ambiguity (``"rotation"``, ``"affine"``, None when refused)."""
+
+    report: str
+    refused: bool = False
+    stale: bool = False
+    ambiguity: str | None = None
+
+
+AMBIGUITIES = ("rotation", "affine")
+
+
+def step_dict(image_size, sequences, flows: dict, solve: Solve | None = None) -> dict:
+    """The step's state (image size (w, h) or None, [Sequence], name → MotionFlow, the
+    last solve or None)."""
+    out = {"version": VERSION, "image_size": None if image_size is None else list(image_size),
+           "sequences": [{"name": s.name, "kind": s.kind, "paths": list(s.paths)} for s in sequences],
+           "flows": {name: flow_dict(f) for name, f in flows.items()}}
+    if solve is not None:
+        out["solve"] = {"report": solve.report, "refused": solve.refused, "stale": solve.stale,
+                        "ambiguity": solve.ambiguity}
+    return out
+
+
+def read_solve(d: dict) -> Solve | None:
+    """The last solve of a saved step dict (read by :func:`read_step` first), None if it
+    has none; Malformed if its entry is bad."""
+    e = d.get("solve")
+    if e is None:
+        return None
+    if not (isinstance(e, dict) and isinstance(e.get("report"), str)):
+        raise Malformed("solve: a dict with the report text expected")
+    amb = e.get("ambiguity")
+    refused = _flag(e, "refused")
+    if amb not in AMBIGUITIES + (None,) or (amb is None) != refused:
+        raise Malformed(f"solve: ambiguity {amb!r} does not fit refused = {refused}")
+    return Solve(e["report"], refused, _flag(e, "stale"), amb)
 
 
 def _fit(d) -> CurveFit | None:

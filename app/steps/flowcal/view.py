@@ -226,10 +226,10 @@ class FlowcalPage(StepPage):
         p = self.presenter
         if p.refused:
             return f"<span style='color:#ff8a70'>{p.report}</span>"
-        if p.result is not None and p.result.model is None:
+        if p.ambiguity == "affine":
             return ("Translations only: the rays are known up to an affine transform (see the "
                     "Report); add two rotations for a metric model.")
-        if p.result is not None:
+        if p.solved():
             return (f"Self-calibrated: the model is <b>{MODEL_NAME}</b>, in use for Perspective views "
                     "and Export." + (" <span style='color:#ffcf70'>⚠ The curves were edited since: "
                                      "press Self-calibrate again.</span>" if p.stale else ""))
@@ -308,7 +308,7 @@ class FlowcalPage(StepPage):
 
     def badge(self) -> str:
         p = self.presenter
-        if p.result is not None:
+        if p.solved():
             return "self-calibrated"
         if not p.has_input():
             return "no target needed"
