@@ -34,6 +34,7 @@ here these are the curves that pass through the same point).
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -44,7 +45,7 @@ from scipy.spatial import cKDTree
 
 from ..geometry import unit
 from .errors import SelfCalibrationError
-from .flow_crossings import CurveSpline, crossings
+from .flow_crossings import MIN_SIN, CurveSpline, crossings
 from .flow_curves import MotionFlow
 
 _BASIS = np.vstack([np.eye(3), np.full((1, 3), 1 / np.sqrt(3))])
@@ -76,17 +77,73 @@ def _points(splines: list[CurveSpline], owner: np.ndarray, foes: np.ndarray,
     allpx = np.vstack([foes, np.asarray(px).reshape(-1, 2)])
     mem = [{c for c, sp in enumerate(splines) if owner[c] == m or abs(sp.nearest(f)[1]) < tol_px}
            for m, f in enumerate(foes)] + mem
-    pairs = np.array(sorted(cKDTree(allpx).query_pairs(tol_px)), int).reshape(-1, 2)
-    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(allpx),) * 2)
-    _, lab = connected_components(g, directed=False)
+    groups = _clusters(allpx, mem, (splines, owner), np.arange(len(allpx)), len(foes), tol_px)
     out_px, out_mem = [], []
-    for k in np.unique(lab):
-        idx = np.flatnonzero(lab == k)
+    for idx in sorted(groups, key=min):
         foe = idx[idx < len(foes)]
         out_px.append(allpx[foe[0]] if len(foe) else allpx[idx].mean(axis=0))
         out_mem.append(set().union(*(mem[i] for i in idx)))
-    order = np.argsort([min(np.flatnonzero(lab == k)) for k in np.unique(lab)], kind="stable")
-    return np.asarray(out_px)[order], [out_mem[i] for i in order]
+    return np.asarray(out_px), out_mem
+
+
+def _clusters(px: np.ndarray, mem: list[set], curves, idx: np.ndarray, n_foes: int,
+              tol: float) -> list[np.ndarray]:
+    """The crossings idx of px (P, 2) grouped by chains of distances < tol; a group (not an
+    FOE's) whose curves are not one point (:func:`_linked`) is split into the largest
+    such subsets (:func:`_split`)."""
+    pairs = np.array(sorted(cKDTree(px[idx]).query_pairs(tol)), int).reshape(-1, 2)
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(idx),) * 2)
+    _, lab = connected_components(g, directed=False)
+    out = []
+    for k in np.unique(lab):
+        sub = idx[lab == k]
+        if len(sub) == 1 or (sub < n_foes).any():
+            out.append(sub)
+            continue
+        link = _linked(px[sub].mean(axis=0), [mem[i] for i in sub], curves)
+        out += _split(sub, mem, curves[1], link)
+    return out
+
+
+def _linked(at: np.ndarray, mems: list[set], curves) -> set:
+    """Pairs of the curves of crossings ``mems`` near pixel ``at`` that meet there: they
+    cross there, or they overlap (parallel there: two translations' curves along the line
+    of their FOEs). curves: (splines, owner)."""
+    splines, owner = curves
+    cs = sorted(set().union(*mems))
+    have = {frozenset(m) for m in mems}
+    for k, a in enumerate(cs):
+        for b in cs[k + 1:]:
+            if owner[a] != owner[b] and frozenset((a, b)) not in have:
+                ta, tb = (unit(splines[c].tangent(splines[c].nearest(at)[0])) for c in (a, b))
+                if abs(ta[0] * tb[1] - ta[1] * tb[0]) < MIN_SIN:
+                    have.add(frozenset((a, b)))
+    return have
+
+
+def _split(sub: np.ndarray, mem: list[set], owner, link: set) -> list[np.ndarray]:
+    """A group of crossings as points: a pixel lies on one flow curve of each translation
+    and every two of its curves meet there (``link``), so the largest set of curves with
+    one a translation, all linked, is one point (its crossings); again on the rest; a
+    crossing left over is a point of its own."""
+    left, out = list(sub), []
+    while len(left) > 1:
+        cs = sorted(set().union(*(mem[i] for i in left)))
+        by = {}
+        for c in cs:
+            by.setdefault(owner[c], []).append(c)
+        best: tuple = ()
+        for pick in itertools.product(*[v + [None] for v in by.values()]):
+            pick = tuple(c for c in pick if c is not None)
+            if len(pick) > len(best) and all(frozenset((a, b)) in link
+                                             for k, a in enumerate(pick) for b in pick[k + 1:]):
+                best = pick
+        take = [i for i in left if mem[i] <= set(best)]
+        if len(take) < 2:
+            break
+        out.append(np.array(take))
+        left = [i for i in left if i not in take]
+    return out + [np.array([i]) for i in left]
 
 
 #: a point on ≥ 3 known lines whose least-squares direction misses one of them by more
