@@ -33,8 +33,9 @@ it (:func:`_foe_starts`) and each pair is joined into one whole curve through th
 Gaps of the flow (untextured or inconsistent areas) up to ``fill_px`` across are
 bridged by interpolation (rotations; :func:`fill_gaps`). A chain stops where the flow
 is unknown (untextured, inconsistent), where it leaves the image,
-where hops shrink below ``MIN_HOP`` px (``MIN_HOP_TRANSLATION`` for translations), or
-after ``max_hops``. Open chains are extended
+where hops shrink below ``MIN_HOP`` px (``MIN_HOP_TRANSLATION`` for translations), at a
+rotation hop that does not follow the previous one (more than ``HOP_RATIO`` times longer
+or shorter, or turning back: a mismatch, :func:`_smooth_hop`), or after ``max_hops``. Open chains are extended
 backwards with the backward flows.
 
 **Closed curves.** A rotation chain closes when, having turned by 1.5π–2.5π, its hop
@@ -74,6 +75,7 @@ MIN_HOP = 0.02            # px: a chain whose hops are shorter has converged (a 
 MIN_HOP_TRANSLATION = 0.25  # px: the same for translations (hops shrink slowly towards the FOE)
 FUSE_AGREE = 1.0          # px: a k-step estimate further from the one-step one is a mismatch
 MIN_PIXELS = 6            # pixels of the shortest curve kept (enough for every fit)
+HOP_RATIO = 2.0           # consecutive rotation hops differing more in length are a mismatch
 
 
 @dataclass(frozen=True)
@@ -182,12 +184,24 @@ def _closing(p0, d0, a, b, turned, hop0):
     return cross & near & (np.abs(turned) >= 1.5 * np.pi), t
 
 
+def _smooth_hop(d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
+    """(M,) bool: hop d1 (M, 2) follows hop d0 (M, 2) of a rotation chain. Both are images
+    of the same rotation at neighbouring pixels, so their lengths and directions differ by
+    O(Θ) for a smooth camera; a hop more than ``HOP_RATIO`` times longer or shorter than
+    the previous one, or turning back (negative dot product), is a mismatch (seen as jumps
+    of ±3 hops where DIS fails near a fisheye's image circle)."""
+    l0, l1 = np.linalg.norm(d0, axis=1), np.linalg.norm(d1, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (l1 <= HOP_RATIO * l0) & (l0 <= HOP_RATIO * l1) & (np.einsum("ij,ij->i", d0, d1) > 0)
+
+
 def hop_chains(starts, flows, max_hops: int = 2000, close: bool = False, fuse: bool = True,
                min_hop: float = MIN_HOP) -> list[Chain]:
     """Hop chains from start pixels (M, 2) through k-step flows ``flows`` [F₁, F₂, …]
     (each (H, W, 2)); fused (the consensus of the k-step estimates, module docstring)
     when ``fuse``, else F₁ only. close: detect closed chains (rotations) and stop them
-    there. A chain also stops at a hop shorter than min_hop px."""
+    there. A chain also stops at a hop shorter than min_hop px, and (rotations, ``close``)
+    at a hop that does not follow the previous one (:func:`_smooth_hop`)."""
     if not 1 <= int(max_hops) <= 100000:
         raise SelfCalibrationError(f"max_hops must be in 1 … 100000, got {max_hops}")
     flows = list(flows) if fuse else list(flows)[:1]
@@ -207,6 +221,8 @@ def hop_chains(starts, flows, max_hops: int = 2000, close: bool = False, fuse: b
         nxt = _fused_step(P[idx, max(0, j - len(flows)):j], flows)
         hop = np.linalg.norm(nxt - P[idx, j - 1], axis=1)
         ok = np.isfinite(hop) & (hop >= min_hop) & (nxt >= -0.5).all(axis=1) & (nxt <= size - 0.5).all(axis=1)
+        if close and j >= 2:
+            ok &= _smooth_hop(P[idx, j - 1] - P[idx, j - 2], nxt - P[idx, j - 1])
         P[idx[ok], j] = nxt[ok]
         last[idx[ok]] = j
         alive[idx[~ok]] = False

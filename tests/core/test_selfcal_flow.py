@@ -182,3 +182,33 @@ def test_a_sideways_translation_seen_beyond_180_degrees_gives_its_focus_of_expan
     assert np.isfinite([foe, foc]).all()
     mf = motion_flow(seq.images, "translation", "side", step=20.0)
     assert np.linalg.norm(mf.centre - foe) < 3.0
+
+
+def _rotation_flows(shape, centre, theta, k_max):
+    """Exact k-step flows (H, W, 2) of an image rotation by k·theta about centre, k = 1 … k_max."""
+    h, w = shape
+    uv = np.stack(np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float)), axis=-1) - centre
+    out = []
+    for k in range(1, k_max + 1):
+        c, s = np.cos(k * theta), np.sin(k * theta)
+        out.append(np.stack([c * uv[..., 0] - s * uv[..., 1], s * uv[..., 0] + c * uv[..., 1]], -1) - uv)
+    return out
+
+
+def test_a_chain_stops_at_a_mismatched_hop_instead_of_jumping():
+    """Where every k-step flow sends a pixel 3 hops back (DIS failing consistently near a
+    fisheye's image circle), the chain stops there: no hop turns back."""
+    centre, theta = np.array([100.0, 100.0]), np.radians(5)
+    F = _rotation_flows((200, 200), centre, theta, 4)
+    bad = (slice(95, 115), slice(55, 75))                  # about (65, 105): 35 px left of the centre
+    back = _rotation_flows((200, 200), centre, -3 * theta, 1)[0]
+    for f in F:
+        f[bad] = back[bad]
+    (good,) = hop_chains([[140.0, 100.0]], [f.copy() for f in _rotation_flows((200, 200), centre, theta, 4)],
+                         200, close=True)
+    assert good.hop_count is not None and abs(good.hop_count - 72) < 0.1
+    (c,) = hop_chains([[140.0, 100.0]], F, 200, close=True)
+    d = np.diff(c.pixels, axis=0)
+    assert c.hop_count is None and len(c.pixels) < 72
+    assert (np.einsum("ij,ij->i", d[:-1], d[1:]) > 0).all()
+    assert np.linalg.norm(c.pixels[-1] - [65.0, 100.0]) < 15     # it got to the bad patch
