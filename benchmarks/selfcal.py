@@ -8,8 +8,8 @@ ch. 9): prints markdown tables.
    curves (core.sim.flow_truth) with Gaussian pixel noise σ = 0…1 px on every curve pixel
    and centre pixel, per camera type: ray-angle errors after the best global rotation
    (RMS / median / max, degrees) and the error of α. Θ comes from the (exact) hop counts.
-2. Affine algorithm (five translations, the fifth towards a diagonal point of the first
-   four: with four in general position the construction closes after 7 directions):
+2. Affine algorithm from exactly four translations (the thesis's; the cycles of step 3
+   of core.selfcal.flow_affine start the growth), two rounds of flow curves:
    ray-angle errors after the best 3×3 transform, against σ.
 3. E9 analogue: a pinhole with and without division distortion and an equidistant
    fisheye, inter-axis angles 10–30°, σ = 0 and 0.3 px: ray RMS after the best rotation,
@@ -126,18 +126,16 @@ def table_metric(seeds: int, noises) -> None:
 
 
 def table_affine(seeds: int, noises) -> None:
-    print("## 2. Affine algorithm (5 translations) against pixel noise, after the best 3×3 transform\n")
+    print("## 2. Affine algorithm (4 translations) against pixel noise, after the best 3×3 transform\n")
     print("| camera | σ px | rays | RMS ° | median ° | max ° | time s |")
     print("|---|---|---|---|---|---|---|")
-    y = unit(np.cross(np.cross(TS[0], TS[1]), np.cross(TS[2], TS[3])))
-    ts = np.vstack([TS, y if y[2] > 0 else -y])
     for name in ("fisheye 200°", "parabolic 220°"):
         make = CAMERAS[name][0]
         for s in noises:
             rows = []
             for seed in range(seeds):
                 cam = make(seed)
-                flows = affine_flows(cam, ts, passes=3, noise_px=s, seed=seed)
+                flows = affine_flows(cam, TS, passes=2, noise_px=s, seed=seed)
                 t0 = time.perf_counter()
                 try:
                     res = self_calibrate_flow(flows, cam.image_size)

@@ -20,7 +20,8 @@ rotation-1 pixel's ray is the direction to (r cos φ, r sin φ, h); beyond the r
 curves (:mod:`.flow_outside`), a rotation-2 hop pixel lies on its axis-2 cone, Θ₂ per hop
 from its chain's crossings with the circles, and where a rotation-2 chain crosses a
 translational curve the ray is the intersection of that curve's line at infinity with
-the chain's axis-2 cone.
+the chain's axis-2 cone. Open hop chains are first cut to less than one turn
+(:func:`one_turn`).
 
 Frame: the optical centre at the origin, z along axis 1, x, y following the image axes
 u, v around p₁ (a right-handed camera-like frame); the rays are determined up to a
@@ -29,7 +30,7 @@ rotation about z, i.e. up to a global rotation.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
@@ -153,6 +154,26 @@ def _theta(flow: MotionFlow) -> float | None:
     return float(np.mean(2 * np.pi / np.asarray(n))) if n else None
 
 
+def one_turn(flow: MotionFlow) -> MotionFlow:
+    """The rotation with every open hop chain cut to its middle part spanning less than
+    one turn (n pixels, (n − 1) Θ < 2π). A chain that missed its closure and ran on (both
+    ways from its start, up to 1.25 turns each) overlaps itself: hop k and hop k + N are
+    one point of its circle, so a line crossing the two layers there gives a false chord
+    of nearly zero angle, and a rotation-2 chain's long runs add up Θ's error. Unchanged
+    when Θ is unknown."""
+    theta = _theta(flow)
+    if theta is None:
+        return flow
+    n_max = int(math.ceil(2 * math.pi / theta))
+    curves = []
+    for c in flow.curves:
+        if c.hops and not c.closed and len(c.pixels) > n_max:
+            lo = (len(c.pixels) - n_max) // 2
+            c = replace(c, pixels=c.pixels[lo:lo + n_max], fit=None)
+        curves.append(c)
+    return replace(flow, curves=tuple(curves))
+
+
 def _rotation1(rot1: MotionFlow, lines: list[CurveSpline]) -> tuple[Circles, list[int]]:
     """Steps 1–2: (circles of rotation 1's hop chains, indices of those chains)."""
     idx = [i for i, c in enumerate(rot1.curves) if c.hops and len(c.pixels) >= 3]
@@ -218,6 +239,7 @@ def solve_metric(rot1: MotionFlow, rot2: MotionFlow, translations: Sequence[Moti
     translational curves (any number of translations). rep: a core.jobs.Reporter or None.
     SelfCalibrationError (one line) when a step cannot proceed."""
     lines = [CurveSpline.of(c) for t in translations for c in t.curves if len(c.pixels) >= 3]
+    rot1, rot2 = one_turn(rot1), one_turn(rot2)
     circ, idx = _rotation1(rot1, lines)
     if rep is not None:
         rep.step("rotation 1: circles, radii and offsets")

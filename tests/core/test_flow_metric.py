@@ -98,3 +98,24 @@ def test_ellipse_fit_reads_the_semi_axes():
 def test_inconsistent_ellipse_is_refused():
     with pytest.raises(SelfCalibrationError, match="inconsistent"):
         alpha_h_from_ellipse(0.5, 0.8)
+
+
+def test_open_chains_longer_than_a_turn_are_cut_to_their_middle():
+    """A chain that missed its closure and ran on past one turn overlaps itself (false
+    chords of ~0°): cut to its middle (n − 1) Θ < 2π; closed chains and rotations of
+    unknown Θ unchanged."""
+    from dataclasses import replace
+
+    from core.selfcal.flow_curves import FlowCurve
+    from core.selfcal.flow_metric import one_turn
+    cam = make_camera("fisheye", seed=4)
+    (r1, _, _), _, _ = metric_flows(cam, math.radians(20), seed=0)      # Θ₁ = 4°: N = 90
+    closed = next(c for c in r1.curves if c.closed)
+    long_open = FlowCurve(np.vstack([closed.pixels] * 2 + [closed.pixels[:20]]), "rot1")
+    flow = replace(r1, curves=(closed, long_open))
+    cut = one_turn(flow)
+    assert cut.curves[0] is closed
+    got = cut.curves[1].pixels
+    assert len(got) == 90 and (len(got) - 1) * r1.theta < 2 * math.pi
+    np.testing.assert_array_equal(got, long_open.pixels[55:145])          # the middle of 200
+    assert one_turn(replace(flow, theta=None, curves=(long_open,))).curves[0] is long_open
