@@ -220,7 +220,9 @@ def _closures(on, mem, owner, dirs, normals) -> dict[int, np.ndarray]:
     on known line L₃, b from R back to P on known line L₁), L₁, L₂, L₃ through one known
     point X. Several cycles through one P are averaged (signs aligned)."""
     found: dict[int, list] = {}
-    foe = lambda c: dirs.get(owner[c])             # the FOE point m is translation m's
+
+    def foe(c):                                    # the FOE point m is translation m's
+        return dirs.get(owner[c])
     for p, cs in enumerate(mem):
         if p in dirs:
             continue
@@ -239,7 +241,7 @@ def _closures(on, mem, owner, dirs, normals) -> dict[int, np.ndarray]:
                         for b in set(opens) & mem[r]:
                             if len({owner[a], owner[b], owner[c]}) == 3:
                                 found.setdefault(p, []).extend(
-                                    _cycle(p, q, r, (a, c, b), l1s, mem, on, dirs, normals, foe))
+                                    _cycle(q, r, (a, c, b), l1s, mem, on, dirs, normals, foe))
     out = {}
     for p, ds in found.items():
         if not ds:
@@ -249,9 +251,9 @@ def _closures(on, mem, owner, dirs, normals) -> dict[int, np.ndarray]:
     return out
 
 
-def _cycle(p, q, r, curves, l1s, mem, on, dirs, normals, foe) -> list:
-    """The cycle directions of P for every choice of the known lines at P, Q, R that
-    meet in a known point."""
+def _cycle(q, r, curves, l1s, mem, on, dirs, normals, foe) -> list:
+    """The cycle directions of P (curves a, c, b followed from P through Q and R) for
+    every choice of the known lines at P (l1s), Q and R that meet in a known point."""
     out = []
     for l1 in l1s:
         for l2 in (c for c in mem[q] if c in normals):
