@@ -296,9 +296,9 @@ def solve_affine(translations: Sequence[MotionFlow], tol_px: float = 0.25, rep=N
         rounds += more
     idx = np.array(sorted(dirs))
     if len(idx) < 8:
-        raise SelfCalibrationError(f"the construction closes after {len(idx)} directions (the FOEs "
-                                   "and the diagonal points of 4 translations) and no flow curves "
-                                   "close a cycle through a side line; trace more flow curves")
+        raise SelfCalibrationError(f"the construction closes after {len(idx)} directions (4 translations "
+                                   "alone fix their FOEs and diagonal points) and no flow curves close a "
+                                   "cycle through a side line; trace more flow curves")
     res = [normals[c] @ dirs[p] for p in idx for c in mem[p] if c in normals]
     out = unit(np.array([dirs[p] for p in idx]))
     return AffineFlowResult(px[idx], out, {"plane_rms": float(np.sqrt(np.mean(np.square(res)))),
