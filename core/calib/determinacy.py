@@ -34,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from core.calib.degeneracy import (NULLITY_TOL, PARALLEL_DEG, PURE_ROTATION_DEG,
-                                   numerical_nullity, rotation_angle_deg)
+                                   numerical_nullity)
 
 REL_SE_MAX = 0.1            # relative standard error above which a parameter is undetermined
 NULL_LOADING = 1e-3         # null-space loading above which a parameter is free (exact: ~1e-8)

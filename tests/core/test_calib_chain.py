@@ -15,7 +15,6 @@ import pytest
 from core.calib.bundle import covariance, residuals
 from core.calib.chain import (CalibrationError, bundle_problem, calibrate_generic,
                               fit_axis)
-from core.calib.degeneracy import DegenerateConfiguration
 from core.calib.result import Calibration
 from core.jobs import Cancelled
 from core.sim.scenes import dense_scene, errors, sparse_scene, to_model_frame

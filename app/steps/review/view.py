@@ -61,7 +61,7 @@ class ReviewPage(StepPage):
     def __init__(self, ctx, cache: ImageCache, parent=None):
         super().__init__(ctx, parent)
         self.cache = cache
-        self.presenter = p = ReviewPresenter(ctx, self)
+        self.presenter = ReviewPresenter(ctx, self)
         split = QSplitter()
         fill(QHBoxLayout(self.content), split, margins=False)
         self.filter = QComboBox()
