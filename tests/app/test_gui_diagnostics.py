@@ -206,3 +206,31 @@ def test_coverage_in_images_and_review_follows_the_edits(page, win, data):
     review.reject_image()
     after = np.nan_to_num(review.coverage.map.values)
     assert np.allclose(after, want()) and after.sum() == before - len(st.matches[BAD])
+
+
+def test_spline_uncertainty_map_and_the_ray_table_note(page, data, qtbot):
+    """spline-central gets the bundle covariance's map (core.calib.bundle_uncertainty) at
+    the boards' median distance; a per-pixel ray table a note saying why it has none."""
+    from app.steps.diagnostics.presenter import NO_COVARIANCE_TABLE, uncertainty_job
+    from core.calib.spline import calibrate_spline
+
+    ms, cam, _ = data
+    cal = calibrate_spline(ms, knots=6, smoothness=0.1, starts=("pinhole",))
+    page.ctx.state.set_calibration("spline-central", cal)
+    page.model.setCurrentIndex(page.model.findData("spline-central"))
+    with qtbot.waitSignal(page.presenter.control.finished, timeout=60_000):
+        page.compute_maps()
+    want = uncertainty_job(cal, ms)()["uncertainty"].std_px
+    got = page.uncmap.values
+    assert np.isfinite(want).mean() > 0.9 and np.array_equal(np.isnan(got), np.isnan(want))
+    assert np.allclose(got[np.isfinite(got)], want[np.isfinite(want)])
+    assert "fixed to the boards" in page.uncmap.plot.titleLabel.text and page.uncmap.note.isHidden()
+    uu, vv = np.meshgrid(np.arange(4, 640, 8.0), np.arange(4, 480, 8.0))
+    pix = np.column_stack([uu.ravel(), vv.ravel()])
+    g = GenericModel(pix, *cam.unproject(pix), cam.image_size, kind="central", center=np.zeros(3))
+    page.ctx.state.set_calibration("generic-central", Calibration(
+        g, "camera", (), np.zeros((0, 3, 3)), np.zeros((0, 3)), {}, {}, {}))
+    page.model.setCurrentIndex(page.model.findData("generic-central"))
+    with qtbot.waitSignal(page.presenter.control.finished, timeout=60_000):
+        page.compute_maps()
+    assert not page.uncmap.note.isHidden() and page.uncmap.note.text() == NO_COVARIANCE_TABLE

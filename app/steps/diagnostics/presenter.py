@@ -12,6 +12,8 @@ coverage, the uncertainty and difference maps (computed in the background), and 
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 
@@ -23,12 +25,19 @@ from core.calib.frustum import centre_ray, frustum, into_frame
 from core.calib.errors import CalibrationError
 from core.calib.imagemaps import binned_residuals, projection_difference
 from core.calib.intrinsics import generic_summary, parameter_table, per_image_rms, worst_images
-from core.calib.record import ParametricRecord
+from core.calib.bundle_uncertainty import bundle_covariance, frames_uncertainty, spline_covariance
+from core.calib.parametric import Observations
+from core.calib.record import ParametricRecord, SplineRecord
 from core.calib.uncertainty import projection_uncertainty
 from core.edits import EditError, RejectImage
 from core.matches import REJECTED
 from core.synth.maps import camera_frame
 
+NO_COVARIANCE_TABLE = ("a per-pixel ray table has no projection uncertainty: each pixel's ray is "
+                       "fitted to its own grid points alone, with no parameters shared between "
+                       "pixels to propagate noise through. See the Residual map for the fit and "
+                       "Coverage for the pixels with rays; spline-central gives a smooth model "
+                       "with an uncertainty map.")
 PX_PARAMS = {"fx", "fy", "cx", "cy", "f", "x0", "y0", "r"}
 MAP_STEP_PX = 16
 
@@ -172,19 +181,18 @@ class DiagnosticsPresenter(QObject):
         return detections_coverage(self.ctx.state.matches, self.calibration()[1], cell_px)
 
     def compute_maps(self, other: str | None):
-        """In the background: the shown model's projection uncertainty (a parametric model
-        with a covariance) and its difference from model ``other`` (None: none)."""
+        """In the background: the shown model's projection uncertainty (:func:`uncertainty_job`)
+        and its difference from model ``other`` (None: none)."""
         name, cal = self.calibration()
         if cal is None:
             return None
         cal_b = self.ctx.state.calibrations.get(other) if other and other != name else None
+        uncertainty = uncertainty_job(cal, self.ctx.state.matches)   # reads the state here
 
         def work(progress, cancel):
             out = {"model": name, "other": other if cal_b is not None else None}
             progress(0, 2, "projection uncertainty")
-            if isinstance(cal.record, ParametricRecord):
-                out["uncertainty"] = projection_uncertainty(cal.model, cal.record.covariance,
-                                                            step=MAP_STEP_PX)
+            out.update(uncertainty())
             if cal_b is not None and not cancel.is_set():
                 progress(1, 2, f"difference {name} − {other}")
                 out["difference"] = projection_difference(cal.model, cal_b.model, step=MAP_STEP_PX)
@@ -233,3 +241,48 @@ class DiagnosticsPresenter(QObject):
         if image_id in self.ctx.state.matches.images:
             self.open_image.emit(image_id)
             self.ctx.go_to("review")
+
+
+def uncertainty_job(cal, matches):
+    """A call returning {"uncertainty": UncertaintyMap, "how": what it shows} or {"note":
+    why there is none}: a parametric model's recorded covariance at camera-frame points
+    (poses marginalised); a spline-central model's bundle covariance
+    (:mod:`core.calib.bundle_uncertainty`: its parametric start's noise included, the point
+    fixed to the boards as mrcal does) at the boards' median distance; none for a
+    per-pixel ray table. The observations are read now (the call runs in a worker)."""
+    if isinstance(cal.record, ParametricRecord):
+        return lambda: {"uncertainty": projection_uncertainty(cal.model, cal.record.covariance,
+                                                              step=MAP_STEP_PX),
+                        "how": "camera-frame point, poses marginalised"}
+    if not isinstance(cal.record, SplineRecord):
+        return lambda: {"note": NO_COVARIANCE_TABLE if hasattr(cal.model, "directions")
+                        else "no parameter covariance for this model (old sessions record none: "
+                             "calibrate again)"}
+    ids = set(cal.image_ids)
+    obs = Observations.from_matches(matches, exclude=[i for i in matches.ids() if i not in ids])
+    if obs.image_ids != tuple(cal.image_ids):
+        return lambda: {"note": "the detections changed since this model was calibrated: "
+                                "calibrate again for its uncertainty"}
+    centres = [cal.R[k] @ obs.points[obs.image_index == k].mean(axis=0) + cal.t[k]
+               for k in range(len(obs.image_ids))]
+    distance = float(np.median(np.linalg.norm(centres, axis=1)))
+
+    def run():
+        model, smooth = cal.model, cal.record.smoothness
+        if np.isfinite(smooth):
+            cov = spline_covariance(model, obs, cal.R, cal.t, smooth)
+            u = frames_uncertainty(model, cov, cal.R, cal.t, MAP_STEP_PX, distance)
+        else:                    # no correction: the model is its start
+            cov = bundle_covariance(model.base, obs, cal.R, cal.t)
+            u = frames_uncertainty(model.base, cov, cal.R, cal.t, MAP_STEP_PX, distance)
+            u = dataclasses.replace(u, std_px=np.where(np.isfinite(_spline_mask(model, u)), u.std_px, np.nan))
+        return {"uncertainty": u, "how": f"point at {distance:.3g} target units fixed to the "
+                                         "boards (mrcal), the start's noise included"}
+
+    return run
+
+
+def _spline_mask(model, u) -> np.ndarray:
+    """(H', W') NaN where the spline has no ray at the map's sample pixels."""
+    uu, vv = np.meshgrid(u.u, u.v)
+    return model.unproject(np.column_stack([uu.ravel(), vv.ravel()]))[1][:, 2].reshape(uu.shape)

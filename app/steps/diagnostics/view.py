@@ -23,8 +23,10 @@ from widgets.run_control import RunControl
 from widgets.view3d import RayPoseView, Scene
 
 MAPS_HINT = ("Left: the RMS displacement √trace Σ of where the model projects the ray of each "
-             "pixel, from its parameter covariance (poses marginalised; mrcal's "
-             "show-projection-uncertainty). Right: how far the other model projects the same "
+             "pixel under the observation noise (mrcal's show-projection-uncertainty): a "
+             "parametric model's from its parameter covariance, poses marginalised; "
+             "spline-central's from its whole bundle and its parametric start, the point at "
+             "the boards' distance fixed to the boards (mrcal's method). Right: how far the other model projects the same "
              "ray, after the rotation (or reflection) that best aligns the two models' frames, "
              "rays compared at infinity (mrcal's show-projection-diff).")
 
@@ -218,12 +220,10 @@ class DiagnosticsPage(StepPage):
         if u is not None:
             self.uncmap.set_map(u.std_px, *_edges(u.u, u.v), "σ of the projection (px)")
             self.uncmap.set_title(f"{name}: projection uncertainty, median "
-                                  f"{np.nanmedian(u.std_px):.3f} px")
+                                  f"{np.nanmedian(u.std_px):.3f} px ({maps.get('how', '')})")
         else:
             self.uncmap.set_title(f"{name}: projection uncertainty")
-            self.uncmap.set_note("press Compute maps" if not maps else
-                                 "no parameter covariance for this model (generic ray tables "
-                                 "and old sessions record none)")
+            self.uncmap.set_note(maps.get("note", "press Compute maps"))
         d = maps.get("difference")
         if d is not None:
             self.diffmap.set_map(d.diff_px, *_edges(d.u, d.v), "projection difference (px)")
