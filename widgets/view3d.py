@@ -194,7 +194,8 @@ class RayPoseView(QWidget):
     """Interactive 3D view when OpenGL is there, an off-screen still with a note otherwise.
 
     Signal ``grid_clicked(index)``: a click landed nearest to that grid's centre (within
-    ``PICK_PX`` window pixels), in either mode."""
+    ``PICK_PX`` window pixels): a click on the still, a double click in the interactive
+    view (there a left press starts a rotation)."""
 
     grid_clicked = Signal(int)
     PICK_PX = 40
@@ -234,7 +235,7 @@ class RayPoseView(QWidget):
         self.last_image: np.ndarray | None = None
         self.grid_px = np.zeros((0, 2))   # still mode: the grids' centres in the image
         if self.plotter is not None:
-            self.plotter.track_click_position(self._picked, side="left")
+            self.plotter.track_click_position(self._picked, side="left", double=True)
 
     def set_scene(self, scene: Scene) -> None:
         self.scene = scene

@@ -234,3 +234,43 @@ def test_spline_uncertainty_map_and_the_ray_table_note(page, data, qtbot):
     with qtbot.waitSignal(page.presenter.control.finished, timeout=60_000):
         page.compute_maps()
     assert not page.uncmap.note.isHidden() and page.uncmap.note.text() == NO_COVARIANCE_TABLE
+
+
+def test_3d_view_double_click_a_board_in_the_interactive_view(page, win, qtbot):
+    """The interactive (OpenGL) mode: a left double click's VTK events on a board, picked
+    by pyvista and handed to the view's callback, open that board's image in Review; a
+    single press (the start of a rotation) does not. An off-screen plotter stands in for
+    the GL window (the test has no display); the clicks go through VTK's own events and
+    picker."""
+    pv = pytest.importorskip("pyvista")
+    from widgets.view3d import display_points
+
+    view = page.view3d
+    plotter = pv.Plotter(off_screen=True, window_size=[720, 480])
+    view.plotter = plotter
+    plotter.track_click_position(view._picked, side="left", double=True)
+    iren = plotter.iren.interactor
+
+    def click(x, y):
+        iren.SetEventInformation(int(round(x)), int(round(plotter.window_size[1] - y)))
+        iren.InvokeEvent("LeftButtonPressEvent")
+        iren.InvokeEvent("LeftButtonReleaseEvent")
+
+    try:
+        page.tabs.setCurrentIndex(page.tabs.count() - 1)
+        page._draw_3d()
+        centres = display_points(plotter, view.scene.grid_centres())
+        gap = [np.min(np.delete(np.linalg.norm(centres - centres[k], axis=1), k))
+               for k in range(len(centres))]
+        for k in np.argsort(gap)[::-1][:2]:                 # the two most isolated boards
+            assert gap[k] > 2 * view.PICK_PX / 3
+            win.go_to("diagnostics")
+            plotter.iren._click_time = 0                     # the next press is a single one
+            click(*centres[k])
+            qtbot.wait(50)
+            assert win.current_step() == "diagnostics"
+            click(*centres[k])
+            qtbot.waitUntil(lambda: win.current_step() == "review", timeout=3_000)
+            assert win.page["review"].presenter.current == page.grid_ids[k]
+    finally:
+        view.close_view()

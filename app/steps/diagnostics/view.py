@@ -129,7 +129,8 @@ class DiagnosticsPage(StepPage):
         self.centred.addItem("board-centred (the first board at the origin)", "board")
         self.view3d = RayPoseView()
         self.grid_ids: list[str] = []
-        hint = QLabel("click a board to open its image in Detection review · red: the frustum "
+        hint = QLabel("click a board (double-click in the rotatable view) to open its image in "
+                      "Detection review · red: the frustum "
                       "(rays through the edge of the calibrated area)")
         hint.setObjectName("hint")
         self.centred.currentIndexChanged.connect(lambda _i: self._draw_3d())
