@@ -130,6 +130,16 @@ def diagnostics(win, out: Path) -> list[Path]:
         page.tabs.setCurrentIndex(tab)
         shots.append(out / f"{name}.png")
         grab(win, shots[-1])
+    if "spline-central" in names and len(names) > 1:    # the smooth model's map
+        page.model.setCurrentIndex(page.model.findData("spline-central"))
+        vs = shown if shown != "spline-central" else next(n for n in names if n != shown)
+        page.other.setCurrentIndex(page.other.findData(vs))
+        page.compute_maps()
+        wait_jobs(win)
+        page.tabs.setCurrentIndex(4)
+        shots.append(out / "diagnostics-uncertainty-spline.png")
+        grab(win, shots[-1])
+        page.model.setCurrentIndex(page.model.findData(shown))
     generic = next((n for n in names if n.startswith("generic")), None)
     if generic is not None:   # a generic model's summary and its ray bundle, board-centred
         page.model.setCurrentIndex(page.model.findData(generic))
