@@ -95,6 +95,7 @@ def compare(win) -> None:
     page = win.page["comparison"]
     win.go_to("comparison")
     if page.showing_content() and page.run_control.run_btn.isEnabled():
+        page.set_models(tuple(dict.fromkeys(page.selected_models() + ("spline-central",))))
         page.run()
         wait_jobs(win)
     st = win.state

@@ -225,6 +225,11 @@ def test_spline_uncertainty_map_and_the_ray_table_note(page, data, qtbot):
     assert np.isfinite(want).mean() > 0.9 and np.array_equal(np.isnan(got), np.isnan(want))
     assert np.allclose(got[np.isfinite(got)], want[np.isfinite(want)])
     assert "fixed to the boards" in page.uncmap.plot.titleLabel.text and page.uncmap.note.isHidden()
+    page.tabs.setCurrentIndex(0)
+    cells = {page.params.cell_text(k, 0): page.params.cell_text(k, 1) for k in range(page.params.rowCount())}
+    assert cells["start (base) model"] == "pinhole" and int(cells["knots across x"]) == 6
+    assert float(cells["base fx"]) == pytest.approx(cal.model.base.fx, rel=1e-5)
+    assert "6×" in page.summary.text() and "B-spline correction" in page.summary.text()
     uu, vv = np.meshgrid(np.arange(4, 640, 8.0), np.arange(4, 480, 8.0))
     pix = np.column_stack([uu.ravel(), vv.ravel()])
     g = GenericModel(pix, *cam.unproject(pix), cam.image_size, kind="central", center=np.zeros(3))

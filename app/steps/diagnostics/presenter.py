@@ -93,6 +93,8 @@ class DiagnosticsPresenter(QObject):
                 rows += [(f"centre {a}", float(x), nan, "target units") for a, x in zip("xyz", s.center)]
             return rows + [("field of view", s.fov_deg, nan, "°"),
                            ("calibrated area", 100 * s.area_fraction, nan, "% of the image")]
+        if isinstance(cal.record, SplineRecord):
+            return spline_rows(cal)
         if not getattr(cal.model, "param_names", ()):
             return []
         return [(r.name, r.value, r.std, unit_of(r.name)) for r in parameter_table(cal)]
@@ -107,6 +109,12 @@ class DiagnosticsPresenter(QObject):
         if isinstance(cal.record, ParametricRecord):
             lines.append(f"noise σ {cal.record.sigma_px:.3f} px (from the residuals); standard "
                          "errors are √diag σ²(JᵀJ)⁻¹, poses marginalised")
+        elif isinstance(cal.record, SplineRecord):
+            r = cal.record
+            lines.append(f"smooth generic model: the {r.start} start (RMS {r.start_rms_px:.3f} px) "
+                         f"plus a {r.knots[0]}×{r.knots[1]}-knot cubic B-spline correction, "
+                         f"smoothness {r.smoothness:g}; its uncertainty is mapped in "
+                         "Uncertainty / difference (the control points are too many to list)")
         elif getattr(cal.model, "param_names", ()):
             lines.append("no covariance recorded: standard errors unknown (calibrate again)")
         if hasattr(cal.model, "directions"):
@@ -241,6 +249,18 @@ class DiagnosticsPresenter(QObject):
         if image_id in self.ctx.state.matches.images:
             self.open_image.emit(image_id)
             self.ctx.go_to("review")
+
+
+def spline_rows(cal) -> list[tuple]:
+    """(name, value, std NaN, unit) of a spline-central model: its start, knots, penalty
+    and the base's parameters (the spline's control points are too many for a table)."""
+    rec, base, nan = cal.record, cal.model.base, float("nan")
+    rows = [("start (base) model", rec.start, nan, ""), ("start RMS", rec.start_rms_px, nan, "px"),
+            ("knots across x", float(rec.knots[0]), nan, ""),
+            ("knots across y", float(rec.knots[1]), nan, ""),
+            ("smoothness", rec.smoothness, nan, ""), ("spline ξ", float(cal.model.xi), nan, "")]
+    return rows + [(f"base {n}", float(v), nan, unit_of(n))
+                   for n, v in zip(base.param_names, base.params())]
 
 
 def uncertainty_job(cal, matches):

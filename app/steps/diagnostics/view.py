@@ -22,6 +22,7 @@ from widgets.parameter_table import ParameterTable
 from widgets.run_control import RunControl
 from widgets.view3d import RayPoseView, Scene
 
+UNC_TOP = 4
 MAPS_HINT = ("Left: the RMS displacement √trace Σ of where the model projects the ray of each "
              "pixel under the observation noise (mrcal's show-projection-uncertainty): a "
              "parametric model's from its parameter covariance, poses marginalised; "
@@ -219,9 +220,11 @@ class DiagnosticsPage(StepPage):
             m.set_sensor(size)
         u = maps.get("uncertainty")
         if u is not None:
-            self.uncmap.set_map(u.std_px, *_edges(u.u, u.v), "σ of the projection (px)")
-            self.uncmap.set_title(f"{name}: projection uncertainty, median "
-                                  f"{np.nanmedian(u.std_px):.3f} px ({maps.get('how', '')})")
+            med = float(np.nanmedian(u.std_px))
+            self.uncmap.set_map(u.std_px, *_edges(u.u, u.v), "σ of the projection (px)",
+                                vmax=uncertainty_top(u.std_px))
+            self.uncmap.set_title(f"{name}: projection uncertainty, median {med:.3f} px<br>"
+                                  f"{maps.get('how', '')}; top colour ≥ {UNC_TOP}× the median")
         else:
             self.uncmap.set_title(f"{name}: projection uncertainty")
             self.uncmap.set_note(maps.get("note", "press Compute maps"))
@@ -257,6 +260,16 @@ class DiagnosticsPage(StepPage):
             self.tabs.setCurrentIndex(d["tab"])
         if isinstance(d.get("threshold"), (int, float)):
             self.threshold.setValue(float(d["threshold"]))
+
+
+def uncertainty_top(std_px: np.ndarray) -> float:
+    """The uncertainty legend's top: UNC_TOP × the median, or the 98th percentile when
+    lower. Extrapolated edges are many times less certain than the observed middle: scaled
+    to them, the middle, where a calibration is judged, would be one colour."""
+    fin = std_px[np.isfinite(std_px)]
+    if not fin.size:
+        return 1.0
+    return float(min(UNC_TOP * np.median(fin), np.percentile(fin, 98)))
 
 
 def _edges(u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
