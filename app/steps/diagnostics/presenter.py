@@ -273,7 +273,7 @@ def uncertainty_job(cal, matches):
     if isinstance(cal.record, ParametricRecord):
         return lambda: {"uncertainty": projection_uncertainty(cal.model, cal.record.covariance,
                                                               step=MAP_STEP_PX),
-                        "how": "camera-frame point, poses marginalised"}
+                        "how": "a camera-frame point, poses marginalised"}
     if not isinstance(cal.record, SplineRecord):
         return lambda: {"note": NO_COVARIANCE_TABLE if hasattr(cal.model, "directions")
                         else "no parameter covariance for this model (old sessions record none: "
@@ -296,8 +296,7 @@ def uncertainty_job(cal, matches):
             cov = bundle_covariance(model.base, obs, cal.R, cal.t)
             u = frames_uncertainty(model.base, cov, cal.R, cal.t, MAP_STEP_PX, distance)
             u = dataclasses.replace(u, std_px=np.where(np.isfinite(_spline_mask(model, u)), u.std_px, np.nan))
-        return {"uncertainty": u, "how": f"point at {distance:.3g} target units fixed to the "
-                                         "boards (mrcal), the start's noise included"}
+        return {"uncertainty": u, "how": f"at {distance:.3g} target units, fixed to the boards"}
 
     return run
 

@@ -23,11 +23,14 @@ from widgets.run_control import RunControl
 from widgets.view3d import RayPoseView, Scene
 
 UNC_TOP = 4
+#: a projection difference below this is rounding (far below any corner's precision)
+SAME_PX = 1e-6
 MAPS_HINT = ("Left: the RMS displacement √trace Σ of where the model projects the ray of each "
              "pixel under the observation noise (mrcal's show-projection-uncertainty): a "
              "parametric model's from its parameter covariance, poses marginalised; "
              "spline-central's from its whole bundle and its parametric start, the point at "
-             "the boards' distance fixed to the boards (mrcal's method). Right: how far the other model projects the same "
+             "the boards' distance fixed to the boards (mrcal's method); the legend tops at "
+             f"{UNC_TOP}× the median. Right: how far the other model projects the same "
              "ray, after the rotation (or reflection) that best aligns the two models' frames, "
              "rays compared at infinity (mrcal's show-projection-diff).")
 
@@ -224,15 +227,21 @@ class DiagnosticsPage(StepPage):
             self.uncmap.set_map(u.std_px, *_edges(u.u, u.v), "σ of the projection (px)",
                                 vmax=uncertainty_top(u.std_px))
             self.uncmap.set_title(f"{name}: projection uncertainty, median {med:.3f} px<br>"
-                                  f"{maps.get('how', '')}; top colour ≥ {UNC_TOP}× the median")
+                                  f"{maps.get('how', '')}")
         else:
             self.uncmap.set_title(f"{name}: projection uncertainty")
             self.uncmap.set_note(maps.get("note", "press Compute maps"))
         d = maps.get("difference")
         if d is not None:
-            self.diffmap.set_map(d.diff_px, *_edges(d.u, d.v), "projection difference (px)")
+            top = float(np.nanmax(d.diff_px))
+            same = top < SAME_PX
+            self.diffmap.set_map(d.diff_px, *_edges(d.u, d.v), "projection difference (px)",
+                                 vmax=SAME_PX if same else None)
             self.diffmap.set_title(f"{name} − {maps['other']}: projection difference, median "
                                    f"{np.nanmedian(d.diff_px):.3f} px")
+            if same:
+                self.diffmap.set_note(f"the two models project alike: the largest difference is "
+                                      f"{top:.1g} px (rounding)")
         else:
             self.diffmap.set_title("projection difference")
             self.diffmap.set_note("choose another calibrated model and press Compute maps")
