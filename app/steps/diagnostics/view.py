@@ -23,6 +23,9 @@ from widgets.run_control import RunControl
 from widgets.view3d import RayPoseView, Scene
 
 UNC_TOP = 4
+#: the residual map's arrows: cyan stands out on every colour of "inferno" (white
+#: vanished on its bright, most biased cells)
+ARROW_RGB = (60, 230, 255)
 #: a projection difference below this is rounding (far below any corner's precision)
 SAME_PX = 1e-6
 MAPS_HINT = ("Left: the RMS displacement √trace Σ of where the model projects the ray of each "
@@ -207,7 +210,7 @@ class DiagnosticsPage(StepPage):
         uu, vv = np.meshgrid(uc, vc)
         bar = nice_length(top)
         m.add_arrows(np.column_stack([uu.ravel(), vv.ravel()]), b.mean.reshape(-1, 2), scale,
-                     f"{bar:g} px mean residual", bar)
+                     f"{bar:g} px mean residual", bar, rgb=ARROW_RGB)
         m.set_title(f"{name}: mean residual vector per {self.res_cell.value():g} px cell "
                     f"(cells with ≥ {b.min_count} observations; projected − observed)")
 
