@@ -3,27 +3,34 @@
 
 The unknowns x = [θ (p): a :class:`core.models.SplineModel`'s control points
 (flattened (ny, nx, 2), px) or a parametric model's ``params()``; per image k a rotation
-perturbation δ_k (3, rad: R_k → exp([δ_k]×) R_k) and a translation t_k (3)]. With the
-observations' weighted Jacobian J_o (2N, p + 6K) and the regulariser's rows J_r (the
-spline's penalty, :func:`core.calib.spline_bundle.regulariser`; noise-free), the
-optimum moves with the observation noise as
+perturbation δ_k (3, rad: R_k → exp([δ_k]×) R_k) and a translation t_k (3); for a
+spline also its parametric base's θ_b]. J_o (2N, ·) is the observations' weighted
+Jacobian, n the weighted observation noise (σ² each, σ from the residuals).
 
-    Σ_x = σ² A⁻¹ B A⁻¹,   A = J_oᵀJ_o + J_rᵀJ_r,   B = J_oᵀJ_o,
+* parametric: Σ_x = σ² (J_oᵀJ_o)⁺, σ² = RSS / (2N − p − 6K) (:func:`bundle_covariance`);
+* spline (:func:`spline_covariance`): its calibration has two stages on the same data,
+  the parametric start (δθ_b = M n, its bundle linearised) and the spline's bundle
+  with the base fixed and a noise-free penalty J_r (:func:`core.calib.spline_bundle.
+  regulariser`), δx = A⁻¹J_oᵀ(n − J_b δθ_b), A = J_oᵀJ_o + J_rᵀJ_r; Σ = σ² G Gᵀ of that
+  linear response G, σ² = RSS / (2N − tr(A⁻¹J_oᵀJ_o)) (the penalised fit's effective
+  parameter count). The penalty pulls the correction to the base where the data are
+  thin: there the model's uncertainty is its start's, which a fixed base would miss.
 
-σ² = RSS / (2N − tr(A⁻¹B)) (the regularised fit's effective parameter count). The
-spline's control points and the poses share a freedom the data hardly fix (a rotation
-absorbed by the correction's linear part and undone by every pose): a point fixed in
-the camera frame would show that freedom as uncertainty. As mrcal does, the query
-point X (the ray of a pixel at ``distance``, camera frame) is fixed to the boards
+The spline's control points and the poses share a freedom the data hardly fix (a
+rotation absorbed by the correction's linear part and undone by every pose): a point
+fixed in the camera frame would show that freedom as uncertainty. As mrcal does, the
+query point X (the ray of a pixel at ``distance``, camera frame) is fixed to the boards
 instead: x_k = R_kᵀ(X − t_k) in each board's frame, and the perturbed solution sees it
 at X' = mean_k(R_k' x_k + t_k'), projected by the perturbed model; the covariance of
 that pixel is J_q Σ_x J_qᵀ, J_q = d project'(X') / dx. A rotation of the camera against
-all the boards leaves it unchanged.
+all the boards leaves it unchanged. ξ and the spline's domain, refitted with the start,
+are taken as fixed (second order).
 
 Synopsis::
 
-    cov = bundle_covariance(cal.model, obs, cal.R, cal.t, smoothness=cal.record.smoothness)
+    cov = spline_covariance(cal.model, obs, cal.R, cal.t, cal.record.smoothness)
     umap = frames_uncertainty(cal.model, cov, cal.R, cal.t, step=16, distance=2.0)
+    umap.std_px   # (H', W') px, NaN where the model has no ray
 """
 from __future__ import annotations
 
