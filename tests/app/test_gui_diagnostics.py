@@ -206,3 +206,76 @@ def test_coverage_in_images_and_review_follows_the_edits(page, win, data):
     review.reject_image()
     after = np.nan_to_num(review.coverage.map.values)
     assert np.allclose(after, want()) and after.sum() == before - len(st.matches[BAD])
+
+
+def test_spline_uncertainty_map_and_the_ray_table_note(page, data, qtbot):
+    """spline-central gets the bundle covariance's map (core.calib.bundle_uncertainty) at
+    the boards' median distance; a per-pixel ray table a note saying why it has none."""
+    from app.steps.diagnostics.presenter import NO_COVARIANCE_TABLE, uncertainty_job
+    from core.calib.spline import calibrate_spline
+
+    ms, cam, _ = data
+    cal = calibrate_spline(ms, knots=6, smoothness=0.1, starts=("pinhole",))
+    page.ctx.state.set_calibration("spline-central", cal)
+    page.model.setCurrentIndex(page.model.findData("spline-central"))
+    with qtbot.waitSignal(page.presenter.control.finished, timeout=60_000):
+        page.compute_maps()
+    want = uncertainty_job(cal, ms)()["uncertainty"].std_px
+    got = page.uncmap.values
+    assert np.isfinite(want).mean() > 0.9 and np.array_equal(np.isnan(got), np.isnan(want))
+    assert np.allclose(got[np.isfinite(got)], want[np.isfinite(want)])
+    assert "fixed to the boards" in page.uncmap.plot.titleLabel.text and page.uncmap.note.isHidden()
+    page.tabs.setCurrentIndex(0)
+    cells = {page.params.cell_text(k, 0): page.params.cell_text(k, 1) for k in range(page.params.rowCount())}
+    assert cells["start (base) model"] == "pinhole" and int(cells["knots across x"]) == 6
+    assert float(cells["base fx"]) == pytest.approx(cal.model.base.fx, rel=1e-5)
+    assert "6×" in page.summary.text() and "B-spline correction" in page.summary.text()
+    uu, vv = np.meshgrid(np.arange(4, 640, 8.0), np.arange(4, 480, 8.0))
+    pix = np.column_stack([uu.ravel(), vv.ravel()])
+    g = GenericModel(pix, *cam.unproject(pix), cam.image_size, kind="central", center=np.zeros(3))
+    page.ctx.state.set_calibration("generic-central", Calibration(
+        g, "camera", (), np.zeros((0, 3, 3)), np.zeros((0, 3)), {}, {}, {}))
+    page.model.setCurrentIndex(page.model.findData("generic-central"))
+    with qtbot.waitSignal(page.presenter.control.finished, timeout=60_000):
+        page.compute_maps()
+    assert not page.uncmap.note.isHidden() and page.uncmap.note.text() == NO_COVARIANCE_TABLE
+
+
+def test_3d_view_double_click_a_board_in_the_interactive_view(page, win, qtbot):
+    """The interactive (OpenGL) mode: a left double click's VTK events on a board, picked
+    by pyvista and handed to the view's callback, open that board's image in Review; a
+    single press (the start of a rotation) does not. An off-screen plotter stands in for
+    the GL window (the test has no display); the clicks go through VTK's own events and
+    picker."""
+    pv = pytest.importorskip("pyvista")
+    from widgets.view3d import display_points
+
+    view = page.view3d
+    plotter = pv.Plotter(off_screen=True, window_size=[720, 480])
+    view.plotter = plotter
+    plotter.track_click_position(view._picked, side="left", double=True)
+    iren = plotter.iren.interactor
+
+    def click(x, y):
+        iren.SetEventInformation(int(round(x)), int(round(plotter.window_size[1] - y)))
+        iren.InvokeEvent("LeftButtonPressEvent")
+        iren.InvokeEvent("LeftButtonReleaseEvent")
+
+    try:
+        page.tabs.setCurrentIndex(page.tabs.count() - 1)
+        page._draw_3d()
+        centres = display_points(plotter, view.scene.grid_centres())
+        gap = [np.min(np.delete(np.linalg.norm(centres - centres[k], axis=1), k))
+               for k in range(len(centres))]
+        for k in np.argsort(gap)[::-1][:2]:                 # the two most isolated boards
+            assert gap[k] > 2 * view.PICK_PX / 3
+            win.go_to("diagnostics")
+            plotter.iren._click_time = 0                     # the next press is a single one
+            click(*centres[k])
+            qtbot.wait(50)
+            assert win.current_step() == "diagnostics"
+            click(*centres[k])
+            qtbot.waitUntil(lambda: win.current_step() == "review", timeout=3_000)
+            assert win.page["review"].presenter.current == page.grid_ids[k]
+    finally:
+        view.close_view()

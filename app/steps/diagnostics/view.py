@@ -22,9 +22,18 @@ from widgets.parameter_table import ParameterTable
 from widgets.run_control import RunControl
 from widgets.view3d import RayPoseView, Scene
 
+UNC_TOP = 4
+#: the residual map's arrows: cyan stands out on every colour of "inferno" (white
+#: vanished on its bright, most biased cells)
+ARROW_RGB = (60, 230, 255)
+#: a projection difference below this is rounding (far below any corner's precision)
+SAME_PX = 1e-6
 MAPS_HINT = ("Left: the RMS displacement √trace Σ of where the model projects the ray of each "
-             "pixel, from its parameter covariance (poses marginalised; mrcal's "
-             "show-projection-uncertainty). Right: how far the other model projects the same "
+             "pixel under the observation noise (mrcal's show-projection-uncertainty): a "
+             "parametric model's from its parameter covariance, poses marginalised; "
+             "spline-central's from its whole bundle and its parametric start, the point at "
+             "the boards' distance fixed to the boards (mrcal's method); the legend tops at "
+             f"{UNC_TOP}× the median. Right: how far the other model projects the same "
              "ray, after the rotation (or reflection) that best aligns the two models' frames, "
              "rays compared at infinity (mrcal's show-projection-diff).")
 
@@ -127,7 +136,8 @@ class DiagnosticsPage(StepPage):
         self.centred.addItem("board-centred (the first board at the origin)", "board")
         self.view3d = RayPoseView()
         self.grid_ids: list[str] = []
-        hint = QLabel("click a board to open its image in Detection review · red: the frustum "
+        hint = QLabel("click a board (double-click in the rotatable view) to open its image in "
+                      "Detection review · red: the frustum "
                       "(rays through the edge of the calibrated area)")
         hint.setObjectName("hint")
         self.centred.currentIndexChanged.connect(lambda _i: self._draw_3d())
@@ -200,7 +210,7 @@ class DiagnosticsPage(StepPage):
         uu, vv = np.meshgrid(uc, vc)
         bar = nice_length(top)
         m.add_arrows(np.column_stack([uu.ravel(), vv.ravel()]), b.mean.reshape(-1, 2), scale,
-                     f"{bar:g} px mean residual", bar)
+                     f"{bar:g} px mean residual", bar, rgb=ARROW_RGB)
         m.set_title(f"{name}: mean residual vector per {self.res_cell.value():g} px cell "
                     f"(cells with ≥ {b.min_count} observations; projected − observed)")
 
@@ -216,19 +226,25 @@ class DiagnosticsPage(StepPage):
             m.set_sensor(size)
         u = maps.get("uncertainty")
         if u is not None:
-            self.uncmap.set_map(u.std_px, *_edges(u.u, u.v), "σ of the projection (px)")
-            self.uncmap.set_title(f"{name}: projection uncertainty, median "
-                                  f"{np.nanmedian(u.std_px):.3f} px")
+            med = float(np.nanmedian(u.std_px))
+            self.uncmap.set_map(u.std_px, *_edges(u.u, u.v), "σ of the projection (px)",
+                                vmax=uncertainty_top(u.std_px))
+            self.uncmap.set_title(f"{name}: projection uncertainty, median {med:.3f} px<br>"
+                                  f"{maps.get('how', '')}")
         else:
             self.uncmap.set_title(f"{name}: projection uncertainty")
-            self.uncmap.set_note("press Compute maps" if not maps else
-                                 "no parameter covariance for this model (generic ray tables "
-                                 "and old sessions record none)")
+            self.uncmap.set_note(maps.get("note", "press Compute maps"))
         d = maps.get("difference")
         if d is not None:
-            self.diffmap.set_map(d.diff_px, *_edges(d.u, d.v), "projection difference (px)")
+            top = float(np.nanmax(d.diff_px))
+            same = top < SAME_PX
+            self.diffmap.set_map(d.diff_px, *_edges(d.u, d.v), "projection difference (px)",
+                                 vmax=SAME_PX if same else None)
             self.diffmap.set_title(f"{name} − {maps['other']}: projection difference, median "
                                    f"{np.nanmedian(d.diff_px):.3f} px")
+            if same:
+                self.diffmap.set_note(f"the two models project alike: the largest difference is "
+                                      f"{top:.1g} px (rounding)")
         else:
             self.diffmap.set_title("projection difference")
             self.diffmap.set_note("choose another calibrated model and press Compute maps")
@@ -256,6 +272,16 @@ class DiagnosticsPage(StepPage):
             self.tabs.setCurrentIndex(d["tab"])
         if isinstance(d.get("threshold"), (int, float)):
             self.threshold.setValue(float(d["threshold"]))
+
+
+def uncertainty_top(std_px: np.ndarray) -> float:
+    """The uncertainty legend's top: UNC_TOP × the median, or the 98th percentile when
+    lower. Extrapolated edges are many times less certain than the observed middle: scaled
+    to them, the middle, where a calibration is judged, would be one colour."""
+    fin = std_px[np.isfinite(std_px)]
+    if not fin.size:
+        return 1.0
+    return float(min(UNC_TOP * np.median(fin), np.percentile(fin, 98)))
 
 
 def _edges(u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
