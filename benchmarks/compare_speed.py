@@ -31,6 +31,8 @@ from core.targets import detect_images, parse_target
 from core.targets.imageio import IMAGE_SUFFIXES
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+if not DATA.is_dir():                  # a worktree elsewhere
+    DATA = Path("/work/shared/data")
 REAL = "ros_fisheye_mono_8x6"
 
 

@@ -5,11 +5,13 @@ inverse is built by scattering it: the rays of a dense pixel lattice of the area
 (plus points along the area's border) are placed on a
 stereographic chart of the unit sphere about a central direction (so fields of
 view beyond 180° stay in one chart), triangulated there, and resampled onto a
-regular grid of the chart. A point is looked up in that grid (bilinear), refined by
-Gauss–Newton on the model's own Clough–Tocher interpolant with its analytic
-gradient, and accepted when its ray passes within the model's ``project_tol``;
-a direction whose grid cell has no node in or near the triangulated area is
-rejected at once::
+regular grid of the chart, twice as fine as the lattice; each node is then refined to
+the exact pixel of its direction. A point is looked up in that grid (Catmull–Rom:
+~1e-4 px from the exact pixel, so one Gauss–Newton step on the model's own
+Clough–Tocher interpolant with its analytic gradient usually ends the search; bilinear
+or from the nearest node near the area's border) and accepted when its ray passes
+within the model's ``project_tol``; a direction whose grid cell has no node in or
+near the triangulated area is rejected at once::
 
     inv = CentralInverse(model)        # built lazily, cached on the model
     px, start = inv.project(X)         # (N, 3) -> (N, 2) NaN where not imaged, (N, 2) starts
@@ -25,6 +27,9 @@ from ._search import solve_2x2
 
 LATTICE_POINTS = 12000   # pixels of the forward lattice (the pixel step follows from it)
 GRID_NODES = 250000      # cap of the chart grid's size
+# grid nodes per lattice edge along each chart axis: the nodes are exact, so a finer
+# grid makes the Catmull–Rom start more accurate (error ~ spacing³)
+NODES_PER_EDGE = 2
 NEAR_NODES = 2.0         # a start is taken from a valid node at most this many nodes away
 ITERATIONS = 8           # Gauss–Newton iterations at most
 # px: a Gauss–Newton step this small is the last (the next would be ~ its square / the
@@ -56,6 +61,16 @@ def stereographic(d: np.ndarray, R: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.where(e[:, 2] > -1 + 1e-12, 1.0 / (1.0 + e[:, 2]), np.nan)
     return e[:, :2] * s[:, None]
+
+
+def unstereographic(q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """(N, 3) unit directions of chart points q (N, 2): the inverse of :func:`stereographic`."""
+    r2 = np.einsum("ij,ij->i", q, q)[:, None]
+    return np.column_stack([2 * q, 1 - r2]) / (1 + r2) @ R.T
+
+
+#: Catmull–Rom: the coefficients of t⁰..t³ (rows) of the weights of nodes -1, 0, 1, 2
+CATMULL_ROM = 0.5 * np.array([[0, 2, 0, 0], [-1, 0, 1, 0], [2, -5, 4, -1], [-1, 3, -3, 1]], float)
 
 
 def _border_points(model, step: float) -> np.ndarray:
@@ -95,6 +110,7 @@ class CentralInverse:
         qt = Delaunay(q)
         good = self._good_triangles(model, px, q, qt.simplices)
         self._grid(q, px, s, qt.simplices[good])
+        self._refine_nodes()
 
     @staticmethod
     def _samples(model) -> np.ndarray:
@@ -125,7 +141,8 @@ class CentralInverse:
         Q = q[tris]
         edge = np.median(np.linalg.norm(Q[:, 1] - Q[:, 0], axis=1)) if len(Q) else 1.0
         lo, hi = q.min(axis=0), q.max(axis=0)
-        h = max(float(edge), float(np.sqrt(np.prod(hi - lo + 1e-12) / GRID_NODES)), 1e-12)
+        h = max(float(edge) / NODES_PER_EDGE, float(np.sqrt(np.prod(hi - lo + 1e-12) / GRID_NODES)),
+                1e-12)
         self.q0, self.h = lo - 2 * h, h
         gu, gv = (np.ceil((hi - lo) / h).astype(int) + 5)
         self.pix = np.full((gv, gu, 2), np.nan)
@@ -153,6 +170,31 @@ class CentralInverse:
         dist, (jv, ju) = ndimage.distance_transform_edt(invalid, return_indices=True)
         self.near = np.where(dist <= NEAR_NODES, jv * gu + ju, -1)
 
+    def _refine_nodes(self) -> None:
+        """Each valid node's pixel (linear in its lattice triangle, ~1e-2 px off) replaced by
+        the exact pixel of its direction (:meth:`project`) where that converges."""
+        gu = self.pix.shape[1]
+        k = np.flatnonzero(np.isfinite(self.pix[:, :, 0]).ravel())
+        q = self.q0 + self.h * np.column_stack([k % gu, k // gu])
+        self._cubic_cells()
+        exact, _ = self.project(self.model.center + unstereographic(q, self.R))
+        ok = np.isfinite(exact[:, 0])
+        self.pix.reshape(-1, 2)[k[ok]] = exact[ok]
+        self._cubic_cells()
+
+    def _cubic_cells(self) -> None:
+        """``coef`` (K, 2, 4, 4): the Catmull–Rom polynomial of each cell whose 4 × 4 nodes
+        are all valid, in powers of (fv, fu) per pixel coordinate; ``cell`` (Gv, Gu): its
+        row in ``coef`` for the cell of lower-left node (iu, iv), -1 if none."""
+        gv, gu = self.pix.shape[:2]
+        win = np.lib.stride_tricks.sliding_window_view(self.pix, (4, 4), axis=(0, 1))
+        ok = np.isfinite(win).all(axis=(2, 3, 4))                   # (Gv - 3, Gu - 3)
+        jv, ju = np.nonzero(ok)
+        B = CATMULL_ROM
+        self.coef = np.ascontiguousarray(np.einsum("ia,mcab,jb->mcij", B, win[jv, ju], B))
+        self.cell = np.full((gv, gu), -1, np.intp)
+        self.cell[jv + 1, ju + 1] = np.arange(len(jv))
+
     def _cells(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(grid coordinates (N, 2), (N,) bool: inside the grid) of unit directions (N, 3)."""
         g = (stereographic(dirs, self.R) - self.q0) / self.h
@@ -177,22 +219,38 @@ class CentralInverse:
         return px, np.where(near >= 0, self.tri_id.ravel()[k], -1)
 
     def start(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(start pixels (N, 2), triangle guesses (N,)) of unit directions (N, 3): bilinear
-        in the grid where the cell's 4 nodes are valid, else extrapolated from the nearest
-        valid node; NaN (and -1) where no valid node is near: not imaged."""
+        """(start pixels (N, 2), triangle guesses (N,)) of unit directions (N, 3):
+        Catmull–Rom in the grid where the 4 × 4 nodes about the cell are valid, else
+        bilinear where its 4 nodes are, else extrapolated from the nearest valid node;
+        NaN (and -1) where no valid node is near: not imaged."""
         g, ok = self._cells(dirs)
         out = np.full((len(dirs), 2), np.nan)
         tid = np.full(len(dirs), -1, np.intp)
         idx = np.flatnonzero(ok)
         iu, iv = np.floor(g[idx, 0]).astype(int), np.floor(g[idx, 1]).astype(int)
-        fu, fv = (g[idx, 0] - iu)[:, None], (g[idx, 1] - iv)[:, None]
-        P = self.pix
-        out[idx] = ((1 - fv) * ((1 - fu) * P[iv, iu] + fu * P[iv, iu + 1])
-                    + fv * ((1 - fu) * P[iv + 1, iu] + fu * P[iv + 1, iu + 1]))
+        fu, fv = g[idx, 0] - iu, g[idx, 1] - iv
+        out[idx] = self._catmull_rom(iu, iv, fu, fv)
         tid[idx] = self.tri_id[iv, iu]
+        b = np.flatnonzero(~np.isfinite(out[idx, 0]))
+        if len(b):
+            iu, iv, fu, fv = iu[b], iv[b], fu[b, None], fv[b, None]
+            P = self.pix
+            out[idx[b]] = ((1 - fv) * ((1 - fu) * P[iv, iu] + fu * P[iv, iu + 1])
+                           + fv * ((1 - fu) * P[iv + 1, iu] + fu * P[iv + 1, iu + 1]))
         gap = np.flatnonzero(~np.isfinite(out[:, 0]) | (tid < 0))
         out[gap], tid[gap] = self.node_start(dirs[gap], extrapolate=True)
         return out, tid
+
+    def _catmull_rom(self, iu, iv, fu, fv) -> np.ndarray:
+        """(M, 2) Catmull–Rom interpolation of the node pixels in cells (iu, iv) (M,) at
+        fractions (fu, fv) (M,); NaN where one of the cell's 4 × 4 nodes is invalid."""
+        k = self.cell[iv, iu]
+        out = np.full((len(k), 2), np.nan)
+        c = np.flatnonzero(k >= 0)
+        pu, pv = (np.column_stack([np.ones(len(c)), f, f * f, f * f * f]) for f in (fu[c], fv[c]))
+        t = np.einsum("mcij,mj->mci", self.coef[k[c]], pu)
+        out[c] = np.einsum("mci,mi->mc", t, pv)
+        return out
 
     def project(self, points: np.ndarray, step_done: float = STEP_DONE):
         """(pixels (N, 2), starts (N, 2)) of model-frame points (N, 3).

@@ -8,6 +8,7 @@ import pytest
 
 from core.models import GenericModel
 from core.models._ct import CTPatches
+from core.models._inverse import unstereographic
 from core.models.generic import search_project
 from core.sim import camera_geometry, make_camera
 
@@ -95,6 +96,27 @@ def test_central_projection_agrees_with_the_old_search(kind):
     fn, fo = np.isfinite(new[:, 0]), np.isfinite(old[:, 0])
     assert (fn == fo).mean() > 0.995
     assert np.abs(new[fn & fo] - old[fn & fo]).max() < 1e-6
+
+
+@pytest.mark.parametrize("kind", ["fisheye", "hyperbolic"])
+def test_inverse_table_nodes_are_exact_and_its_start_nearly_so(kind):
+    """The table's nodes are the exact pixels of their directions; its Catmull–Rom start
+    is within ~1e-4 px of the projection (so that one Gauss–Newton step usually ends it),
+    and the points whose start is far still project to the right pixel."""
+    model = fit(make_camera(kind, seed=2))
+    q, X = in_area_points(model, 3000, seed=4)
+    inv = model._inverse
+    gu = inv.pix.shape[1]
+    k = np.flatnonzero(np.isfinite(inv.pix[:, :, 0]).ravel())
+    node_dirs = unstereographic(inv.q0 + inv.h * np.column_stack([k % gu, k // gu]), inv.R)
+    _, d = model.unproject(inv.pix.reshape(-1, 2)[k])
+    angle = np.nan_to_num(np.linalg.norm(d - node_dirs, axis=1), nan=np.inf)  # NaN: off the area
+    assert np.median(angle) < 1e-10 and (angle < 1e-8).mean() > 0.99
+    start, _ = inv.start((X - model.center) / np.linalg.norm(X - model.center, axis=1)[:, None])
+    err = np.linalg.norm(start - q, axis=1)
+    assert np.isfinite(err).all()
+    assert np.median(err) < 3e-4 and np.percentile(err, 90) < 3e-3
+    assert np.abs(model.project(X) - q).max() < 1e-6
 
 
 def test_nan_outside_the_calibrated_area():
