@@ -24,7 +24,9 @@ class UserError(Exception):
     """Bad input from the user: a one-line reason, exit code 2."""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every command, or of command ``only`` alone (a command's run does not
+    pay for importing the others)."""
     parser = argparse.ArgumentParser(
         prog="raycal", description="Calibrate any camera with generic imaging models.")
     parser.add_argument("--version", action="version", version=f"raycal {__version__}")
@@ -32,7 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="check this installation (offscreen window, a simulated "
                              "calibration, a perspective view) and exit 0, or 1 naming the failure")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMANDS:
+    one = (only or "").replace("-", "_")            # import-matches: app.commands.import_matches
+    for name in COMMANDS if one not in COMMANDS else (one,):
         try:
             mod = importlib.import_module(f"app.commands.{name}")
         except ModuleNotFoundError as e:
@@ -45,7 +48,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    parser = build_parser()
+    # the command named (the first word that is not an option), or every one: for the
+    # list in --help, a bare ``raycal`` (gui) and the error naming the choices
+    named = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(named)
     args = parser.parse_args(argv)
     if args.self_test:
         from app.selftest import run

@@ -11,7 +11,11 @@ RMS over the observations each fit used (omnidir may leave images out: its count
 printed). Times: best of ``--repeat`` after a warm-up call, in-process, and as one
 command-line process (``raycal calibrate S --no-cv`` against a one-process OpenCV
 script; ``raycal calibrate --help`` measured apart as the start cost), idle and
-beside one busy process (``python -c "while 1: pass"``).
+beside one busy process (``python -c "while 1: pass"``). Command lines run with their
+bytecode cached (in ``--work``/pycache), as an installed Raycal's is: with
+PYTHONDONTWRITEBYTECODE set, every run would compile each Raycal module anew. Their
+CPU time (user + system of the process) is printed beside the wall time: on a shared
+machine the wall clock measures the load as much as the command.
 
     python benchmarks/parametric_speed.py [--sets a,b] [--work DIR] [--repeat 3]
         [--omnidir-python PATH] [--no-cli] [--no-busy]
@@ -22,6 +26,7 @@ import argparse
 import contextlib
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -36,7 +41,9 @@ from core.io.session import Session, load_session, save_session
 from core.matches import ImageMatches, MatchSet
 from core.sim import make_camera, planar_grid, random_poses
 
-DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+if not DATA.is_dir():                  # a worktree elsewhere
+    DATA = Path("/work/shared/data")
 SETS = {"sim_pinhole_13": ("pinhole", None), "ros_fisheye_mono_8x6": ("fisheye", "8x6"),
         "ccalib_omnidir_catadioptric": ("unified", "9x6"),
         "ocamcalib_kaidan_catadioptric": ("unified", "11x7"),
@@ -138,10 +145,22 @@ def best_of(fn, repeat: int) -> float:
 def wall(cmd, env=None) -> float:
     """Wall time (s) of a command run outside the repository (``-m`` would otherwise
     import the current folder's code, not PYTHONPATH's)."""
-    t0 = time.perf_counter()
+    return timed_run(cmd, env)[0]
+
+
+def timed_run(cmd, env=None) -> tuple[float, float]:
+    """(wall, CPU) seconds of a command run as :func:`wall` does."""
+    r0, t0 = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
                    cwd=tempfile.gettempdir())
-    return time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.perf_counter() - t0, r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime
+
+
+def best_run(cmd, env, repeat: int) -> tuple[float, float]:
+    """(best wall, best CPU) seconds of ``repeat`` runs."""
+    runs = [timed_run(cmd, env) for _ in range(repeat)]
+    return min(w for w, _ in runs), min(c for _, c in runs)
 
 
 @contextlib.contextmanager
@@ -169,10 +188,10 @@ def measure(name, kind, ms, spath, npz, py, a, env) -> dict:
         row.update(cv_rms=got["rms"], cv_s=min(got["times"]), cv_n=got["n_used"])
     if not a.no_cli:
         cli = [sys.executable, "-m", "app.cli", "calibrate", str(spath), "--model", kind, "--no-cv"]
-        row["cli_s"] = min(wall(cli, env) for _ in range(a.repeat))
+        row["cli_s"], row["cli_cpu"] = best_run(cli, env, a.repeat)
         if py:
-            row["cv_cli_s"] = min(wall([py, "-c", OPENCV_SCRIPT, str(npz), kind, "0"])
-                                  for _ in range(a.repeat))
+            row["cv_cli_s"], row["cv_cli_cpu"] = best_run(
+                [py, "-c", OPENCV_SCRIPT, str(npz), kind, "0"], env, a.repeat)
     return row
 
 
@@ -183,15 +202,18 @@ def fmt(v, spec):
 def table(rows, title):
     print(f"\n### {title}\n")
     print("| set | model | Raycal RMS px | OpenCV RMS px | images Raycal / OpenCV | Raycal s "
-          "| OpenCV s | ratio | CLI Raycal s | CLI OpenCV s | CLI ratio |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "| OpenCV s | ratio | CLI Raycal s | CLI OpenCV s | CLI ratio | CLI CPU s Raycal / "
+          "OpenCV | CLI CPU ratio |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         ratio = r["rc_s"] / r["cv_s"] if "cv_s" in r else None
         cli = r["cli_s"] / r["cv_cli_s"] if "cv_cli_s" in r else None
+        cpu = r["cli_cpu"] / r["cv_cli_cpu"] if "cv_cli_cpu" in r else None
         print(f"| {r['set']} | {r['model']} | {r['rc_rms']:.4f} | {fmt(r.get('cv_rms'), '.4f')} | "
               f"{r['rc_n']} / {r.get('cv_n', 'n/a')} | {r['rc_s']:.3f} | {fmt(r.get('cv_s'), '.3f')} | "
               f"{fmt(ratio, '.2f')} | {fmt(r.get('cli_s'), '.2f')} | {fmt(r.get('cv_cli_s'), '.2f')} | "
-              f"{fmt(cli, '.2f')} |")
+              f"{fmt(cli, '.2f')} | {fmt(r.get('cli_cpu'), '.3f')} / {fmt(r.get('cv_cli_cpu'), '.3f')} | "
+              f"{fmt(cpu, '.2f')} |")
 
 
 def main():
@@ -205,7 +227,9 @@ def main():
     a = ap.parse_args()
     work = Path(a.work or tempfile.mkdtemp(prefix="raycal-paramspeed-")).resolve()
     work.mkdir(parents=True, exist_ok=True)
-    env = {"PYTHONPATH": str(Path(__file__).resolve().parents[1]), **os.environ}
+    env = {"PYTHONPATH": str(Path(__file__).resolve().parents[1]), **os.environ,
+           "PYTHONPYCACHEPREFIX": str(work / "pycache")}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     data = []
     for name in a.sets.split(","):
         kind = SETS[name][0]
@@ -213,11 +237,10 @@ def main():
         ms = load_session(spath).matches
         data.append((name, kind, ms, spath, corners_npz(ms, work / f"{name}.npz"),
                      opencv_python(kind, a.omnidir_python)))
-    start = min(wall([sys.executable, "-m", "app.cli", "calibrate", "--help"], env)
-                for _ in range(a.repeat))
-    cv_start = min(wall([sys.executable, "-c", "import cv2, numpy"]) for _ in range(a.repeat))
-    print(f"process start: `raycal calibrate --help` {start:.2f} s; "
-          f"`python -c 'import cv2, numpy'` {cv_start:.2f} s")
+    start = best_run([sys.executable, "-m", "app.cli", "calibrate", "--help"], env, a.repeat)
+    cv_start = best_run([sys.executable, "-c", "import cv2, numpy"], env, a.repeat)
+    print(f"process start: `raycal calibrate --help` {start[0]:.2f} s ({start[1]:.3f} s CPU); "
+          f"`python -c 'import cv2, numpy'` {cv_start[0]:.2f} s ({cv_start[1]:.3f} s CPU)")
     for load in ([False] if a.no_busy else [False, True]):
         with busy(load):
             table([measure(*d, a, env) for d in data],

@@ -45,7 +45,6 @@ from core.calib.parametric import calibrate_parametric
 from core.calib.pose import pose_from_model
 from core.errors import RaycalError
 from core.matches import MatchSet
-from core.pool import run_jobs
 
 FOLDS = 5
 MIN_SUPPORT = 3   # training images that must have seen a test observation's pixel
@@ -282,6 +281,8 @@ def cross_validate(matches: MatchSet, model: str, *, image_size=None, folds: int
     ``"errors"`` (image id → (N,) error px of each active observation, NaN where none)
     and ``"fold_times_s"`` (per fold: calibration and test-pose CPU seconds).
     """
+    from core.pool import run_jobs                   # multiprocessing: on demand
+
     jobs = _fold_jobs(matches, model, image_size, folds)
     res = run_jobs(_job, jobs, workers=workers, progress=progress, cancel=cancel,
                    describe=_describe)
@@ -464,6 +465,8 @@ def compare_models(matches: MatchSet, models=None, *, image_size=None, cv: bool 
     {"fit_s": CPU seconds, "folds_s": [(calibration, test-pose CPU s) per fold]} (CPU
     time: the cost of an item, whatever else the machine runs).
     """
+    from core.pool import run_jobs                   # multiprocessing: on demand
+
     models = tuple(models or applicable_models(matches))
     jobs = []
     for name in sorted(models, key=lambda m: COST_ORDER.index(m) if m in COST_ORDER else -1):
