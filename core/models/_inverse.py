@@ -18,6 +18,8 @@ near the triangulated area is rejected at once::
 """
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 from scipy import ndimage
 from scipy.spatial import Delaunay
@@ -172,11 +174,13 @@ class CentralInverse:
 
     def _refine_nodes(self) -> None:
         """Each valid node's pixel (linear in its lattice triangle, ~1e-2 px off) replaced by
-        the exact pixel of its direction (:meth:`project`) where that converges."""
+        the exact pixel of its direction (:meth:`project`) where that converges; then
+        the cubic cells (:meth:`_cubic_cells`)."""
         gu = self.pix.shape[1]
         k = np.flatnonzero(np.isfinite(self.pix[:, :, 0]).ravel())
         q = self.q0 + self.h * np.column_stack([k % gu, k // gu])
-        self._cubic_cells()
+        self.cell = np.full(self.pix.shape[:2], -1, np.intp)     # bilinear starts until then
+        self.coef = np.zeros((0, 2, 4, 4))
         exact, _ = self.project(self.model.center + unstereographic(q, self.R))
         ok = np.isfinite(exact[:, 0])
         self.pix.reshape(-1, 2)[k[ok]] = exact[ok]
@@ -191,9 +195,26 @@ class CentralInverse:
         ok = np.isfinite(win).all(axis=(2, 3, 4))                   # (Gv - 3, Gu - 3)
         jv, ju = np.nonzero(ok)
         B = CATMULL_ROM
-        self.coef = np.ascontiguousarray(np.einsum("ia,mcab,jb->mcij", B, win[jv, ju], B))
+        self.coef = np.ascontiguousarray(B @ win[jv, ju] @ B.T)
         self.cell = np.full((gv, gu), -1, np.intp)
         self.cell[jv + 1, ju + 1] = np.arange(len(jv))
+        self._cell_nodes = (ju + 1, jv + 1)
+
+    @cached_property
+    def cell_err(self) -> np.ndarray:
+        """(K,) the largest distance (px) of the Catmull–Rom value at the
+        centre of each cubic cell and of its neighbours from the exact pixel there (inf
+        where one is not imaged or not a cubic cell); measured on first use."""
+        iu, iv = self._cell_nodes
+        half = np.full(len(iu), 0.5)
+        dirs = unstereographic(self.q0 + self.h * np.column_stack([iu + 0.5, iv + 0.5]), self.R)
+        exact, _ = self._refine(dirs, STEP_DONE)
+        err = np.linalg.norm(self._catmull_rom(iu, iv, half, half) - exact, axis=1)
+        grid = np.full(self.cell.shape, np.inf)
+        grid[iv, iu] = np.nan_to_num(err, nan=np.inf)
+        # the largest over the cell and its 8 neighbours: the error varies smoothly from
+        # cell to cell, but may pass near zero at one centre
+        return ndimage.maximum_filter(grid, size=3, mode="nearest")[iv, iu]
 
     def _cells(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(grid coordinates (N, 2), (N,) bool: inside the grid) of unit directions (N, 3)."""
@@ -252,7 +273,8 @@ class CentralInverse:
         out[c] = np.einsum("mci,mi->mc", t, pv)
         return out
 
-    def project(self, points: np.ndarray, step_done: float = STEP_DONE):
+    def project(self, points: np.ndarray, step_done: float = STEP_DONE,
+                table_tol: float = 0.0):
         """(pixels (N, 2), starts (N, 2)) of model-frame points (N, 3).
 
         Pixels: NaN where not imaged; a Gauss–Newton step shorter than ``step_done`` px
@@ -261,11 +283,37 @@ class CentralInverse:
         area: NaN where the point was rejected: no table node near; or a step, halved
         ``HALVINGS`` times, still left the calibrated area; or two steps had to be cut
         short at the area's border (or one, and it did not converge): its pixel lies
-        beyond the border."""
-        m = self.model
-        w = points - m.center
+        beyond the border. table_tol > 0 (px): the table's own value where it is known
+        to be that close (:meth:`table_value`), without refinement."""
+        w = points - self.model.center
         with np.errstate(invalid="ignore", divide="ignore"):
             dirs = w / np.linalg.norm(w, axis=1, keepdims=True)         # NaN at the centre
+        if table_tol <= 0:
+            return self._refine(dirs, step_done)
+        out = self.table_value(dirs, table_tol)
+        start = out.copy()
+        todo = np.flatnonzero(np.isnan(out[:, 0]))
+        out[todo], start[todo] = self._refine(dirs[todo], step_done)
+        return out, start
+
+    def table_value(self, dirs: np.ndarray, tol: float) -> np.ndarray:
+        """(N, 2) the table's Catmull–Rom pixels of unit directions (N, 3) in the cells
+        whose value at the centre (where the interpolation error peaks), and at their
+        neighbours', is within tol / 2 px of the exact pixel; NaN elsewhere."""
+        g, ok = self._cells(dirs)
+        out = np.full((len(dirs), 2), np.nan)
+        idx = np.flatnonzero(ok)
+        iu, iv = np.floor(g[idx, 0]).astype(int), np.floor(g[idx, 1]).astype(int)
+        k = self.cell[iv, iu]
+        sure = np.flatnonzero(k >= 0)
+        sure = sure[self.cell_err[k[sure]] <= tol / 2]
+        idx, iu, iv = idx[sure], iu[sure], iv[sure]
+        out[idx] = self._catmull_rom(iu, iv, g[idx, 0] - iu, g[idx, 1] - iv)
+        return out
+
+    def _refine(self, dirs: np.ndarray, step_done: float):
+        """:meth:`project` of unit directions (N, 3) from the table's start, refined."""
+        m = self.model
         start, s = self.start(dirs)
         p, out = start.copy(), np.full(start.shape, np.nan)
         act = np.flatnonzero(np.isfinite(p).all(axis=1))

@@ -382,7 +382,7 @@ class GenericModel(CameraModel):
         return o, d
 
     def project(self, points: np.ndarray, step_done: float = STEP_DONE,
-                fallback: bool = True) -> np.ndarray:
+                fallback: bool = True, table_tol: float = 0.0) -> np.ndarray:
         """Pixels (N, 2) of points (N, 3); NaN for points not imaged in the area.
 
         Central: looked up in the inverse table (:class:`._inverse.CentralInverse`)
@@ -395,6 +395,8 @@ class GenericModel(CameraModel):
         leaves ~1e-10 px; remap tables take 0.05 (< 1e-3 px) and fewer iterations.
         fallback (central models): search the rare points whose Gauss–Newton did not
         converge inside the area (False: leave them NaN; for remap tables).
+        table_tol (px, central models): > 0: the inverse table's own value, unrefined,
+        where it is known to be within table_tol of the pixel (remap tables: 1e-3).
         """
         X = as_points(points, 3, "points")
         out = np.full((len(X), 2), np.nan)
@@ -402,7 +404,7 @@ class GenericModel(CameraModel):
         if len(todo) == 0:
             return out
         if self.kind == "central":
-            px, start = self._inverse.project(X[todo], step_done)
+            px, start = self._inverse.project(X[todo], step_done, table_tol)
             out[todo] = px
             retry = np.isnan(px[:, 0]) & np.isfinite(start).all(axis=1) & fallback
             if retry.any():

@@ -40,6 +40,8 @@ from .maps import (DEFAULT_CACHE, DEFAULT_STEP, DEFAULT_TOL, MapCache, RemapTabl
 # (the next would be ~ its square over the map's scale of variation: < 1e-3 px even on
 # a 200° fisheye's rim, typically ~1e-5 px; the maps' DEFAULT_TOL is 1e-2 px)
 VIEW_STEP_DONE = 0.05
+# px: where a generic model's inverse table is known to be this close, its value is taken
+VIEW_TABLE_TOL = 1e-3
 
 
 def rotation_ypr(yaw: float, pitch: float, roll: float) -> np.ndarray:
@@ -167,7 +169,8 @@ def direction_map(model: CameraModel, size, directions_fn, step: int | None = No
     center, Rc = model_frame(model)
     step = DEFAULT_STEP if step is None else int(step)
     if isinstance(model, GenericModel):
-        project = partial(model.project, step_done=VIEW_STEP_DONE, fallback=False)
+        project = partial(model.project, step_done=VIEW_STEP_DONE, fallback=False,
+                          table_tol=VIEW_TABLE_TOL)
     else:
         project = None if isinstance(model, ParametricModel) else direction_table(model).project
     return map_from_points(model, size, lambda u, v: center + directions_fn(u, v) @ Rc.T,

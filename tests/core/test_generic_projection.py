@@ -119,6 +119,20 @@ def test_inverse_table_nodes_are_exact_and_its_start_nearly_so(kind):
     assert np.abs(model.project(X) - q).max() < 1e-6
 
 
+@pytest.mark.parametrize("kind", CENTRAL)
+def test_table_values_for_remap_tables_stay_within_their_tolerance(kind):
+    """project(table_tol=1e-3) takes the table's value where its cells were measured that
+    close: every pixel within 1e-3 px of the exact one, the same points imaged (in and
+    far outside the field of view) as the refined projection."""
+    model = fit(make_camera(kind, seed=2))
+    q, X = in_area_points(model, 6000, seed=9)
+    fast = model.project(X, table_tol=1e-3)
+    assert np.isfinite(fast).all() and np.abs(fast - q).max() < 1e-3
+    away = np.random.default_rng(3).normal(size=(2000, 3)) * 10
+    assert (np.isfinite(model.project(away, table_tol=1e-3)[:, 0])
+            == np.isfinite(model.project(away)[:, 0])).mean() > 0.995
+
+
 def test_nan_outside_the_calibrated_area():
     """A model calibrated on the left 60 % of a pinhole's image: points the camera
     images in the right part project to NaN, the others to their pixels (up to the
