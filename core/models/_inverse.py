@@ -6,12 +6,15 @@ inverse is built by scattering it: the rays of a dense pixel lattice of the area
 stereographic chart of the unit sphere about a central direction (so fields of
 view beyond 180° stay in one chart), triangulated there, and resampled onto a
 regular grid of the chart, twice as fine as the lattice; each node is then refined to
-the exact pixel of its direction. A point is looked up in that grid (Catmull–Rom:
-~1e-4 px from the exact pixel, so one Gauss–Newton step on the model's own
-Clough–Tocher interpolant with its analytic gradient usually ends the search; bilinear
-or from the nearest node near the area's border) and accepted when its ray passes
-within the model's ``project_tol``; a direction whose grid cell has no node in or
-near the triangulated area is rejected at once::
+the exact pixel of its direction. A point is looked up in that grid (Catmull–Rom;
+bilinear or from the nearest node near the area's border), refined by Gauss–Newton on
+the model's own Clough–Tocher interpolant with its analytic gradient, and accepted when
+its ray passes within the model's ``project_tol``; a direction whose grid cell has no
+node in or near the triangulated area is rejected at once. On a smooth dense model the
+start is ~4e-5 px from the pixel and one step ends the search; on a model of sparse
+corners the interpolant's seams (C1 only) leave ~1e-3 px and it takes two. Remap
+tables may take the table's own value where its cells were measured close enough
+(``table_tol``)::
 
     inv = CentralInverse(model)        # built lazily, cached on the model
     px, start = inv.project(X)         # (N, 3) -> (N, 2) NaN where not imaged, (N, 2) starts
@@ -96,7 +99,8 @@ class CentralInverse:
     R (3, 3): chart frame; q0 (2,), h: the grid's origin and node spacing in chart
     units; pix (Gv, Gu, 2): source pixel of each node (NaN off the triangulated
     area); tri_id (Gv, Gu): a pixel triangle near it (walk start); near (Gv, Gu):
-    flat index of the nearest valid node within ``NEAR_NODES``, -1 if none.
+    flat index of the nearest valid node within ``NEAR_NODES``, -1 if none; coef, cell,
+    cell_err: the Catmull–Rom cells (:meth:`_cubic_cells`, :attr:`cell_err`).
     """
 
     def __init__(self, model):
