@@ -5,16 +5,23 @@ inverse is built by scattering it: the rays of a dense pixel lattice of the area
 (plus points along the area's border) are placed on a
 stereographic chart of the unit sphere about a central direction (so fields of
 view beyond 180° stay in one chart), triangulated there, and resampled onto a
-regular grid of the chart. A point is looked up in that grid (bilinear), refined by
-Gauss–Newton on the model's own Clough–Tocher interpolant with its analytic
-gradient, and accepted when its ray passes within the model's ``project_tol``;
-a direction whose grid cell has no node in or near the triangulated area is
-rejected at once::
+regular grid of the chart, twice as fine as the lattice; each node is then refined to
+the exact pixel of its direction. A point is looked up in that grid (Catmull–Rom;
+bilinear or from the nearest node near the area's border), refined by Gauss–Newton on
+the model's own Clough–Tocher interpolant with its analytic gradient, and accepted when
+its ray passes within the model's ``project_tol``; a direction whose grid cell has no
+node in or near the triangulated area is rejected at once. On a smooth dense model the
+start is ~4e-5 px from the pixel and one step ends the search; on a model of sparse
+corners the interpolant's seams (C1 only) leave ~1e-3 px and it takes two. Remap
+tables may take the table's own value where its cells were measured close enough
+(``table_tol``)::
 
     inv = CentralInverse(model)        # built lazily, cached on the model
     px, start = inv.project(X)         # (N, 3) -> (N, 2) NaN where not imaged, (N, 2) starts
 """
 from __future__ import annotations
+
+from functools import cached_property
 
 import numpy as np
 from scipy import ndimage
@@ -25,6 +32,9 @@ from ._search import solve_2x2
 
 LATTICE_POINTS = 12000   # pixels of the forward lattice (the pixel step follows from it)
 GRID_NODES = 250000      # cap of the chart grid's size
+# grid nodes per lattice edge along each chart axis: the nodes are exact, so a finer
+# grid makes the Catmull–Rom start more accurate (error ~ spacing³)
+NODES_PER_EDGE = 2
 NEAR_NODES = 2.0         # a start is taken from a valid node at most this many nodes away
 ITERATIONS = 8           # Gauss–Newton iterations at most
 # px: a Gauss–Newton step this small is the last (the next would be ~ its square / the
@@ -58,6 +68,16 @@ def stereographic(d: np.ndarray, R: np.ndarray) -> np.ndarray:
     return e[:, :2] * s[:, None]
 
 
+def unstereographic(q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """(N, 3) unit directions of chart points q (N, 2): the inverse of :func:`stereographic`."""
+    r2 = np.einsum("ij,ij->i", q, q)[:, None]
+    return np.column_stack([2 * q, 1 - r2]) / (1 + r2) @ R.T
+
+
+#: Catmull–Rom: the coefficients of t⁰..t³ (rows) of the weights of nodes -1, 0, 1, 2
+CATMULL_ROM = 0.5 * np.array([[0, 2, 0, 0], [-1, 0, 1, 0], [2, -5, 4, -1], [-1, 3, -3, 1]], float)
+
+
 def _border_points(model, step: float) -> np.ndarray:
     """(K, 2) pixels every ``step`` px along the edges of the calibrated area's border."""
     tri, ok = model._tri, model._simplex_ok
@@ -79,7 +99,8 @@ class CentralInverse:
     R (3, 3): chart frame; q0 (2,), h: the grid's origin and node spacing in chart
     units; pix (Gv, Gu, 2): source pixel of each node (NaN off the triangulated
     area); tri_id (Gv, Gu): a pixel triangle near it (walk start); near (Gv, Gu):
-    flat index of the nearest valid node within ``NEAR_NODES``, -1 if none.
+    flat index of the nearest valid node within ``NEAR_NODES``, -1 if none; coef, cell,
+    cell_err: the Catmull–Rom cells (:meth:`_cubic_cells`, :attr:`cell_err`).
     """
 
     def __init__(self, model):
@@ -95,6 +116,7 @@ class CentralInverse:
         qt = Delaunay(q)
         good = self._good_triangles(model, px, q, qt.simplices)
         self._grid(q, px, s, qt.simplices[good])
+        self._refine_nodes()
 
     @staticmethod
     def _samples(model) -> np.ndarray:
@@ -125,7 +147,8 @@ class CentralInverse:
         Q = q[tris]
         edge = np.median(np.linalg.norm(Q[:, 1] - Q[:, 0], axis=1)) if len(Q) else 1.0
         lo, hi = q.min(axis=0), q.max(axis=0)
-        h = max(float(edge), float(np.sqrt(np.prod(hi - lo + 1e-12) / GRID_NODES)), 1e-12)
+        h = max(float(edge) / NODES_PER_EDGE, float(np.sqrt(np.prod(hi - lo + 1e-12) / GRID_NODES)),
+                1e-12)
         self.q0, self.h = lo - 2 * h, h
         gu, gv = (np.ceil((hi - lo) / h).astype(int) + 5)
         self.pix = np.full((gv, gu, 2), np.nan)
@@ -153,6 +176,50 @@ class CentralInverse:
         dist, (jv, ju) = ndimage.distance_transform_edt(invalid, return_indices=True)
         self.near = np.where(dist <= NEAR_NODES, jv * gu + ju, -1)
 
+    def _refine_nodes(self) -> None:
+        """Each valid node's pixel (linear in its lattice triangle, ~1e-2 px off) replaced by
+        the exact pixel of its direction (:meth:`project`) where that converges; then
+        the cubic cells (:meth:`_cubic_cells`)."""
+        gu = self.pix.shape[1]
+        k = np.flatnonzero(np.isfinite(self.pix[:, :, 0]).ravel())
+        q = self.q0 + self.h * np.column_stack([k % gu, k // gu])
+        self.cell = np.full(self.pix.shape[:2], -1, np.intp)     # bilinear starts until then
+        self.coef = np.zeros((0, 2, 4, 4))
+        exact, _ = self.project(self.model.center + unstereographic(q, self.R))
+        ok = np.isfinite(exact[:, 0])
+        self.pix.reshape(-1, 2)[k[ok]] = exact[ok]
+        self._cubic_cells()
+
+    def _cubic_cells(self) -> None:
+        """``coef`` (K, 2, 4, 4): the Catmull–Rom polynomial of each cell whose 4 × 4 nodes
+        are all valid, in powers of (fv, fu) per pixel coordinate; ``cell`` (Gv, Gu): its
+        row in ``coef`` for the cell of lower-left node (iu, iv), -1 if none."""
+        gv, gu = self.pix.shape[:2]
+        win = np.lib.stride_tricks.sliding_window_view(self.pix, (4, 4), axis=(0, 1))
+        ok = np.isfinite(win).all(axis=(2, 3, 4))                   # (Gv - 3, Gu - 3)
+        jv, ju = np.nonzero(ok)
+        B = CATMULL_ROM
+        self.coef = np.ascontiguousarray(B @ win[jv, ju] @ B.T)
+        self.cell = np.full((gv, gu), -1, np.intp)
+        self.cell[jv + 1, ju + 1] = np.arange(len(jv))
+        self._cell_nodes = (ju + 1, jv + 1)
+
+    @cached_property
+    def cell_err(self) -> np.ndarray:
+        """(K,) the largest distance (px) of the Catmull–Rom value at the
+        centre of each cubic cell and of its neighbours from the exact pixel there (inf
+        where one is not imaged or not a cubic cell); measured on first use."""
+        iu, iv = self._cell_nodes
+        half = np.full(len(iu), 0.5)
+        dirs = unstereographic(self.q0 + self.h * np.column_stack([iu + 0.5, iv + 0.5]), self.R)
+        exact, _ = self._refine(dirs, STEP_DONE)
+        err = np.linalg.norm(self._catmull_rom(iu, iv, half, half) - exact, axis=1)
+        grid = np.full(self.cell.shape, np.inf)
+        grid[iv, iu] = np.nan_to_num(err, nan=np.inf)
+        # the largest over the cell and its 8 neighbours: the error varies smoothly from
+        # cell to cell, but may pass near zero at one centre
+        return ndimage.maximum_filter(grid, size=3, mode="nearest")[iv, iu]
+
     def _cells(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(grid coordinates (N, 2), (N,) bool: inside the grid) of unit directions (N, 3)."""
         g = (stereographic(dirs, self.R) - self.q0) / self.h
@@ -177,24 +244,41 @@ class CentralInverse:
         return px, np.where(near >= 0, self.tri_id.ravel()[k], -1)
 
     def start(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(start pixels (N, 2), triangle guesses (N,)) of unit directions (N, 3): bilinear
-        in the grid where the cell's 4 nodes are valid, else extrapolated from the nearest
-        valid node; NaN (and -1) where no valid node is near: not imaged."""
+        """(start pixels (N, 2), triangle guesses (N,)) of unit directions (N, 3):
+        Catmull–Rom in the grid where the 4 × 4 nodes about the cell are valid, else
+        bilinear where its 4 nodes are, else extrapolated from the nearest valid node;
+        NaN (and -1) where no valid node is near: not imaged."""
         g, ok = self._cells(dirs)
         out = np.full((len(dirs), 2), np.nan)
         tid = np.full(len(dirs), -1, np.intp)
         idx = np.flatnonzero(ok)
         iu, iv = np.floor(g[idx, 0]).astype(int), np.floor(g[idx, 1]).astype(int)
-        fu, fv = (g[idx, 0] - iu)[:, None], (g[idx, 1] - iv)[:, None]
-        P = self.pix
-        out[idx] = ((1 - fv) * ((1 - fu) * P[iv, iu] + fu * P[iv, iu + 1])
-                    + fv * ((1 - fu) * P[iv + 1, iu] + fu * P[iv + 1, iu + 1]))
+        fu, fv = g[idx, 0] - iu, g[idx, 1] - iv
+        out[idx] = self._catmull_rom(iu, iv, fu, fv)
         tid[idx] = self.tri_id[iv, iu]
+        b = np.flatnonzero(~np.isfinite(out[idx, 0]))
+        if len(b):
+            iu, iv, fu, fv = iu[b], iv[b], fu[b, None], fv[b, None]
+            P = self.pix
+            out[idx[b]] = ((1 - fv) * ((1 - fu) * P[iv, iu] + fu * P[iv, iu + 1])
+                           + fv * ((1 - fu) * P[iv + 1, iu] + fu * P[iv + 1, iu + 1]))
         gap = np.flatnonzero(~np.isfinite(out[:, 0]) | (tid < 0))
         out[gap], tid[gap] = self.node_start(dirs[gap], extrapolate=True)
         return out, tid
 
-    def project(self, points: np.ndarray, step_done: float = STEP_DONE):
+    def _catmull_rom(self, iu, iv, fu, fv) -> np.ndarray:
+        """(M, 2) Catmull–Rom interpolation of the node pixels in cells (iu, iv) (M,) at
+        fractions (fu, fv) (M,); NaN where one of the cell's 4 × 4 nodes is invalid."""
+        k = self.cell[iv, iu]
+        out = np.full((len(k), 2), np.nan)
+        c = np.flatnonzero(k >= 0)
+        pu, pv = (np.column_stack([np.ones(len(c)), f, f * f, f * f * f]) for f in (fu[c], fv[c]))
+        t = np.einsum("mcij,mj->mci", self.coef[k[c]], pu)
+        out[c] = np.einsum("mci,mi->mc", t, pv)
+        return out
+
+    def project(self, points: np.ndarray, step_done: float = STEP_DONE,
+                table_tol: float = 0.0):
         """(pixels (N, 2), starts (N, 2)) of model-frame points (N, 3).
 
         Pixels: NaN where not imaged; a Gauss–Newton step shorter than ``step_done`` px
@@ -203,11 +287,37 @@ class CentralInverse:
         area: NaN where the point was rejected: no table node near; or a step, halved
         ``HALVINGS`` times, still left the calibrated area; or two steps had to be cut
         short at the area's border (or one, and it did not converge): its pixel lies
-        beyond the border."""
-        m = self.model
-        w = points - m.center
+        beyond the border. table_tol > 0 (px): the table's own value where it is known
+        to be that close (:meth:`table_value`), without refinement."""
+        w = points - self.model.center
         with np.errstate(invalid="ignore", divide="ignore"):
             dirs = w / np.linalg.norm(w, axis=1, keepdims=True)         # NaN at the centre
+        if table_tol <= 0:
+            return self._refine(dirs, step_done)
+        out = self.table_value(dirs, table_tol)
+        start = out.copy()
+        todo = np.flatnonzero(np.isnan(out[:, 0]))
+        out[todo], start[todo] = self._refine(dirs[todo], step_done)
+        return out, start
+
+    def table_value(self, dirs: np.ndarray, tol: float) -> np.ndarray:
+        """(N, 2) the table's Catmull–Rom pixels of unit directions (N, 3) in the cells
+        whose value at the centre (where the interpolation error peaks), and at their
+        neighbours', is within tol / 2 px of the exact pixel; NaN elsewhere."""
+        g, ok = self._cells(dirs)
+        out = np.full((len(dirs), 2), np.nan)
+        idx = np.flatnonzero(ok)
+        iu, iv = np.floor(g[idx, 0]).astype(int), np.floor(g[idx, 1]).astype(int)
+        k = self.cell[iv, iu]
+        sure = np.flatnonzero(k >= 0)
+        sure = sure[self.cell_err[k[sure]] <= tol / 2]
+        idx, iu, iv = idx[sure], iu[sure], iv[sure]
+        out[idx] = self._catmull_rom(iu, iv, g[idx, 0] - iu, g[idx, 1] - iv)
+        return out
+
+    def _refine(self, dirs: np.ndarray, step_done: float):
+        """:meth:`project` of unit directions (N, 3) from the table's start, refined."""
+        m = self.model
         start, s = self.start(dirs)
         p, out = start.copy(), np.full(start.shape, np.nan)
         act = np.flatnonzero(np.isfinite(p).all(axis=1))
