@@ -50,6 +50,9 @@ MIN_ISOTROPY = 0.05  # min/max eigenvalue of Σ w g gᵀ below this: an edge, no
 WEIGHT_SIGMA = 0.7   # Gaussian pixel weight: sigma as a fraction of the half-window
 SIGMA_FLOOR = 0.03   # px: the refinement's own error on noise-free renders, added in quadrature
 S_RANGE = (12, 40)   # samples per square (patch px per square), from the image's scale
+NB = 2               # neighbourhood half-size (grid steps) of the local map fits
+INVERT_ITERS = 4     # Newton steps inverting a local map (quadratic convergence from ~0.1)
+RESTARTS = 2         # further passes over the runaways only, each from its neighbours' prediction
 
 
 @dataclass(frozen=True)
@@ -67,9 +70,9 @@ class Refined:
 
 
 def _neighbour_offsets(rows: int, cols: int):
-    """For each corner: (N, 9) indices of its 3×3 neighbours (−1 where off the grid)
-    and (9, 2) their board offsets (dx = column step, dy = row step)."""
-    dy, dx = np.mgrid[-1:2, -1:2]
+    """For each corner: (N, K) indices of its (2·NB+1)² grid neighbours (−1 where off the
+    grid) and (K, 2) their board offsets (dx = column step, dy = row step)."""
+    dy, dx = np.mgrid[-NB:NB + 1, -NB:NB + 1]
     off = np.stack([dx.ravel(), dy.ravel()], 1).astype(float)
     r, c = np.mgrid[0:rows, 0:cols]
     rr = r.ravel()[:, None] + dy.ravel()[None, :]
@@ -78,61 +81,90 @@ def _neighbour_offsets(rows: int, cols: int):
     return np.where(ok, rr * cols + cc, -1), off
 
 
-def local_homographies(px: np.ndarray, rows: int, cols: int) -> np.ndarray:
-    """(N, 3, 3) homographies board-local coordinates → image px, one per corner.
+def _monomials(x, y):
+    """(..., 6) terms x, y, 1, x², x y, y² of board-local coordinates (the map's basis)."""
+    return np.stack([x, y, np.ones_like(x), x * x, x * y, y * y], -1)
 
-    px: (R*C, 2) corners, row-major. Each is the least-squares DLT fit (h₃₃ = 1) to the corner
-    and its grid neighbours (4 to 9 points), in coordinates centred on the corner and
-    scaled by the local spacing for conditioning."""
+
+def local_maps(px: np.ndarray, rows: int, cols: int, skip=None) -> np.ndarray:
+    """(N, 3, 6) local maps board-local coordinates → image px, one per corner.
+
+    A map is ``(u, v) = (M₀·m, M₁·m) / M₂·m`` over the monomials m = (x, y, 1, x², xy, y²)
+    (:func:`_monomials`; the denominator has no quadratic terms): a homography (the
+    first three columns) plus quadratic terms in the numerator, so the curvature that a
+    lens's distortion gives the square edges through a corner is undone to second order
+    (a homography maps lines to lines: it leaves a curved edge curved, and the
+    gradient-orthogonality corner of a patch with curved edges is biased along the
+    curvature — outwards on a fisheye, growing with the square size). Fitted by linear
+    least squares (the DLT form, M₂·(0, 0, 1) = 1) to the corner's neighbours within
+    :data:`NB` grid steps (at least 3 × 3 points, enough for the 14 unknowns); a grid
+    with fewer than 3 rows or columns gets plain homographies.
+
+    px: (R*C, 2) corners, row-major; skip: (R*C,) bool, corners left out of every fit
+    (a skipped corner's own map is then its neighbours' prediction of it). The fit is
+    done in coordinates centred on the corner and scaled by the local spacing for
+    conditioning."""
     nb, off = _neighbour_offsets(rows, cols)
     n = len(px)
     valid = nb >= 0
-    p = px[np.where(valid, nb, 0)] - px[:, None, :]                  # (N, 9, 2)
+    if skip is not None:
+        valid &= ~np.asarray(skip, bool)[np.where(valid, nb, 0)]
+    p = px[np.where(valid, nb, 0)] - px[:, None, :]                  # (N, K, 2)
     scale = np.sqrt(np.sum(np.where(valid[..., None], p ** 2, 0), (1, 2))
                     / np.maximum(valid.sum(1) - 1, 1))               # (N,) ≈ spacing
     p = p / scale[:, None, None]
-    x, y = off[None, :, 0].repeat(n, 0), off[None, :, 1].repeat(n, 0)
-    u, v = p[..., 0], p[..., 1]
-    one, zero = np.ones_like(x), np.zeros_like(x)
-    r1 = np.stack([x, y, one, zero, zero, zero, -u * x, -u * y, -u], -1)
-    r2 = np.stack([zero, zero, zero, x, y, one, -v * x, -v * y, -v], -1)
-    M = np.concatenate([r1, r2], 1) * np.concatenate([valid, valid], 1)[..., None]
-    # h₃₃ = 1 (the corner maps to the origin of the centred coordinates, so h₃₃ ≠ 0):
-    # the normal equations of the other 8 (N, 8, 8), 10× faster than an SVD of M
-    MtM = M.transpose(0, 2, 1) @ M
+    m = np.broadcast_to(_monomials(off[:, 0], off[:, 1]), (n,) + off.shape[:1] + (6,))
+    nq = 6 if min(rows, cols) >= 3 else 3                          # numerator terms
+    zero = np.zeros(m.shape[:2] + (nq,))
+    u, v = p[..., 0:1], p[..., 1:2]
+    r1 = np.concatenate([m[..., :nq], zero, -u * m[..., :2], -u], -1)
+    r2 = np.concatenate([zero, m[..., :nq], -v * m[..., :2], -v], -1)
+    A = np.concatenate([r1, r2], 1) * np.concatenate([valid, valid], 1)[..., None]
+    # the denominator's constant is 1 (the corner maps to the origin of the centred
+    # coordinates, so it is not 0): the normal equations of the other unknowns
+    AtA = A.transpose(0, 2, 1) @ A
+    k = 2 * nq + 2
     try:
-        h8 = np.linalg.solve(MtM[:, :8, :8], -MtM[:, :8, 8:])[..., 0]
+        sol = np.linalg.solve(AtA[:, :k, :k], -AtA[:, :k, k:])[..., 0]
     except np.linalg.LinAlgError:   # a degenerate neighbourhood (coincident corners)
-        h8 = (np.linalg.pinv(MtM[:, :8, :8]) @ -MtM[:, :8, 8:])[..., 0]
-    Hn = np.concatenate([h8, np.ones((n, 1))], 1).reshape(n, 3, 3)
-    T = np.zeros((n, 3, 3))
-    T[:, 0, 0] = T[:, 1, 1] = scale
-    T[:, :2, 2] = px
-    T[:, 2, 2] = 1.0
-    H = T @ Hn
-    return H / H[:, 2:3, 2:3]
+        sol = (np.linalg.pinv(AtA[:, :k, :k]) @ -AtA[:, :k, k:])[..., 0]
+    Mn = np.zeros((n, 3, 6))
+    Mn[:, 0, :nq], Mn[:, 1, :nq] = sol[:, :nq], sol[:, nq:2 * nq]
+    Mn[:, 2, :2], Mn[:, 2, 2] = sol[:, 2 * nq:], 1.0
+    # back to image px: (u, v) = corner + scale · (u', v')
+    M = np.empty_like(Mn)
+    M[:, :2] = scale[:, None, None] * Mn[:, :2] + px[:, :, None] * Mn[:, 2:3]
+    M[:, 2] = Mn[:, 2]
+    return M
 
 
-def _apply(H: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """Board-local (N, ..., 2) → image px (N, ..., 2) through per-corner H (N, 3, 3)."""
+def _apply(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Board-local (N, ..., 2) → image px (N, ..., 2) through per-corner maps M (N, 3, 6)."""
     sh = xy.shape
-    q = xy.reshape(len(H), -1, 2)
-    w = H[:, None, 2, 0] * q[..., 0] + H[:, None, 2, 1] * q[..., 1] + H[:, None, 2, 2]
-    u = (H[:, None, 0, 0] * q[..., 0] + H[:, None, 0, 1] * q[..., 1] + H[:, None, 0, 2]) / w
-    v = (H[:, None, 1, 0] * q[..., 0] + H[:, None, 1, 1] * q[..., 1] + H[:, None, 1, 2]) / w
-    return np.stack([u, v], -1).reshape(sh)
+    q = xy.reshape(len(M), -1, 2)
+    h = np.einsum("nij,nkj->nki", M, _monomials(q[..., 0], q[..., 1]))
+    return (h[..., :2] / h[..., 2:]).reshape(sh)
 
 
-def _jacobian(H: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """(N, 2, 2) d(image px)/d(board-local) of H (N, 3, 3) at xy (N, 2)."""
+def _jacobian(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(N, 2, 2) d(image px)/d(board-local) of the maps M (N, 3, 6) at xy (N, 2)."""
     x, y = xy[:, 0], xy[:, 1]
-    w = H[:, 2, 0] * x + H[:, 2, 1] * y + H[:, 2, 2]
-    uv = _apply(H, xy)
-    J = np.empty((len(H), 2, 2))
-    for i in range(2):
-        J[:, i, 0] = (H[:, i, 0] - uv[:, i] * H[:, 2, 0]) / w
-        J[:, i, 1] = (H[:, i, 1] - uv[:, i] * H[:, 2, 1]) / w
-    return J
+    one, zero = np.ones_like(x), np.zeros_like(x)
+    h = np.einsum("nij,nj->ni", M, _monomials(x, y))                         # (N, 3)
+    dm = np.stack([np.stack([one, zero, zero, 2 * x, y, zero], -1),
+                   np.stack([zero, one, zero, zero, x, 2 * y], -1)], -1)    # (N, 6, 2)
+    dh = M @ dm                                                            # (N, 3, 2)
+    return (dh[:, :2] - (h[:, :2] / h[:, 2:])[..., None] * dh[:, 2:3]) / h[:, 2, None, None]
+
+
+def _invert(M: np.ndarray, px: np.ndarray) -> np.ndarray:
+    """(N, 2) board-local points that the maps M (N, 3, 6) take to px (N, 2): Newton's
+    method from the corner (the origin); the maps are near-affine over a square."""
+    c = np.zeros((len(M), 2))
+    for _ in range(INVERT_ITERS):
+        r = _apply(M, c[:, None, :])[:, 0] - px
+        c -= np.linalg.solve(_jacobian(M, c), r[..., None])[..., 0]
+    return c
 
 
 def _spacing(H: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -148,25 +180,26 @@ def _scale(px: np.ndarray, rows: int, cols: int) -> int:
     return int(np.clip(np.median(d), *S_RANGE))
 
 
-def _patch_map(H, c, off, s):
-    """Image px (x, y), each (n·M, M) float32, of the samples c + off / s (board-local)
-    through H (n, 3, 3), c (n, 2).
+def _patch_map(M, c, off, s):
+    """Image px (x, y), each (n·P, P) float32, of the samples c + off / s (board-local)
+    through the local maps M (n, 3, 6) (:func:`local_maps`), c (n, 2).
 
-    off: (M, M, 2) offsets on a square lattice (x varies along columns, y along rows),
-    so each of H's rows is a per-corner constant (float64) plus a column term plus a
-    row term, summed by broadcasting in float32 (cv2.remap's map type)."""
-    n, m1 = len(H), off.shape[0]
-    ox = (off[0, :, 0] / s).astype(np.float64)                     # (M,) column offsets
-    oy = (off[:, 0, 1] / s).astype(np.float64)                     # (M,) row offsets
-    base = H[:, :, 0] * c[:, None, 0] + H[:, :, 1] * c[:, None, 1] + H[:, :, 2]   # (n, 3)
-    col = (base[:, :, None] + H[:, :, 0, None] * ox).astype(np.float32)           # (n, 3, M)
-    row = (H[:, :, 1, None] * oy).astype(np.float32)                              # (n, 3, M)
-    w = col[:, 2, None, :] + row[:, 2, :, None]                                   # (n, M, M)
-    x = col[:, 0, None, :] + row[:, 0, :, None]
-    x /= w
-    y = col[:, 1, None, :] + row[:, 1, :, None]
-    y /= w
-    return x.reshape(-1, m1), y.reshape(-1, m1)
+    off: (P, P, 2) offsets on a square lattice (x varies along columns, y along rows),
+    so each of the map's three rows is a column term (x, x², the constant) plus a row
+    term (y, y²) plus the x y term, summed by broadcasting in float32 (cv2.remap's map
+    type); the denominator has no x y term."""
+    n, m1 = len(M), off.shape[0]
+    x = c[:, 0, None] + off[0, :, 0] / s                            # (n, P) along columns
+    y = c[:, 1, None] + off[:, 0, 1] / s                            # (n, P) along rows
+    col = (M[:, :, 0, None] * x[:, None] + M[:, :, 2, None]
+           + M[:, :, 3, None] * x[:, None] ** 2).astype(np.float32)          # (n, 3, P)
+    row = (M[:, :, 1, None] * y[:, None] + M[:, :, 5, None] * y[:, None] ** 2
+           ).astype(np.float32)                                              # (n, 3, P)
+    h = col[:, :, None, :] + row[:, :, :, None]                              # (n, 3, P, P)
+    xy = (y[:, :, None] * x[:, None, :]).astype(np.float32)                   # (n, P, P)
+    h[:, :2] += M[:, :2, 4, None, None].astype(np.float32) * xy[:, None]
+    h[:, :2] /= h[:, 2:]
+    return h[:, 0].reshape(-1, m1), h[:, 1].reshape(-1, m1)
 
 
 def _weights(off, k):
@@ -274,20 +307,33 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     start = grid.reshape(-1, 2).astype(float)
     img = np.ascontiguousarray(gray, dtype=np.float32)
     s = _scale(start, rows, cols)
-    H = local_homographies(start, rows, cols)
-    limit = MAX_MOVE * _spacing(H, np.zeros((len(H), 2)))   # px, from the finder's grid
-    px, fit = start.copy(), start
-    for it in range(OUTER):
-        if it:
-            H = local_homographies(fit, rows, cols)
-        c0 = _apply(np.linalg.inv(H), px[:, None, :])[:, 0]    # the estimate, board-local
-        c, cov, conv, iso = _solve(img, H, s, c0)
-        px = _apply(H, c[:, None, :])[:, 0]
-        moved = np.linalg.norm(px - start, axis=1)
-        ran = ~(moved <= limit)                    # a runaway (or NaN): not a neighbour to fit
-        fit = np.where(ran[:, None], start, px)
-    J = _jacobian(H, c) / s
+    M = local_maps(start, rows, cols)
+    limit = MAX_MOVE * _spacing(M, np.zeros((len(M), 2)))   # px, from the finder's grid
+    n = len(start)
+    px, ref, ran, ever = start.copy(), start.copy(), np.zeros(n, bool), np.zeros(n, bool)
+    c, cov = np.zeros((n, 2)), np.zeros((n, 2, 2))
+    conv, iso = np.zeros(n, bool), np.zeros(n)
+    for it in range(OUTER + RESTARTS):
+        todo = np.ones(n, bool) if it < OUTER else ran.copy()
+        if not todo.any():
+            break
+        if it:  # refit on the refined corners without the runaways
+            M = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran)
+        # a runaway restarts at its neighbours' prediction (its map's origin), judged from there
+        c0 = np.where(ran[:, None], 0.0, _invert(M, px))[todo]
+        c[todo], cov[todo], conv[todo], iso[todo] = _solve(img, M[todo], s, c0)
+        px[todo] = _apply(M[todo], c[todo, None, :])[:, 0]
+        ref[todo] = np.where(ran[todo, None], _apply(M[todo], np.zeros((todo.sum(), 1, 2)))[:, 0],
+                             start[todo])
+        ran[todo] = ~(np.linalg.norm(px[todo] - ref[todo], axis=1) <= limit[todo])
+        ever |= ran
+        Mc = M if it == 0 else np.where(todo[:, None, None], M, Mc)
+    J = _jacobian(Mc, c) / s
     cov_px = (0.5 * image_noise(gray) ** 2) * (J @ cov @ J.transpose(0, 2, 1))
     sigma = np.sqrt(np.maximum(0.5 * np.trace(cov_px, axis1=1, axis2=2), 0.0) + SIGMA_FLOOR ** 2)
-    unstable = (~conv) | ran | (iso < MIN_ISOTROPY)
-    return Refined(np.where(np.isfinite(px), px, start), sigma, unstable, moved)
+    # a runaway from a start its neighbours agreed with was pulled off by its own patch
+    # (another saddle or edge within reach): flagged even when its restart converged
+    pulled = ever & (np.linalg.norm(start - ref, axis=1) <= limit)
+    unstable = (~conv) | ran | pulled | (iso < MIN_ISOTROPY)
+    px = np.where(ran[:, None] | ~np.isfinite(px), ref, px)
+    return Refined(px, sigma, unstable, np.linalg.norm(px - start, axis=1))

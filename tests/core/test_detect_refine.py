@@ -10,7 +10,7 @@ from core.matches import FLAG_UNSTABLE
 from core.sim import make_camera
 from core.sim.render import board_corners, direction, facing_pose, render_board
 from core.targets import detect_image, parse_target
-from core.targets.refine import local_homographies, refine_grid
+from core.targets.refine import local_maps, refine_grid
 
 BOARD = parse_target("chessboard:9x6:0.25")
 CAMERAS = {
@@ -29,18 +29,31 @@ def render(camera, noise=0.0, blur=0.0, seed=3):
     return img, tc.reshape(BOARD.rows, BOARD.cols, 2)
 
 
-def test_local_homographies_are_exact_on_a_projective_grid():
-    H_true = np.array([[30.0, 4.0, 100.0], [-3.0, 25.0, 80.0], [1e-3, 2e-3, 1.0]])
+def _map_points(num, den, x, y):
+    """Image points of a rational map: numerators num (2, 6), denominator den (3,) over
+    the terms x, y, 1, x², xy, y² (den: x, y, 1)."""
+    m = np.stack([x, y, np.ones_like(x), x * x, x * y, y * y], -1)
+    return (m @ num.T) / (m[:, :3] @ den)[:, None]
+
+
+@pytest.mark.parametrize("curved", [False, True])
+def test_local_maps_are_exact_on_a_projective_and_a_curved_grid(curved):
+    """A homography (and, with ``curved``, quadratic numerator terms, as a lens's
+    distortion bends the square edges) is reproduced exactly by every corner's map."""
+    num = np.array([[30.0, 4.0, 100.0, 0.0, 0.0, 0.0], [-3.0, 25.0, 80.0, 0.0, 0.0, 0.0]])
+    if curved:
+        num[:, 3:] = [[0.4, -0.2, 0.3], [-0.3, 0.25, 0.5]]
+    den = np.array([1e-3, 2e-3, 1.0])
     r, c = np.mgrid[0:5, 0:7]
-    xy = np.stack([c.ravel(), r.ravel(), np.ones(35)], 1) @ H_true.T
-    px = xy[:, :2] / xy[:, 2:]
-    H = local_homographies(px, 5, 7)
+    px = _map_points(num, den, c.ravel().astype(float), r.ravel().astype(float))
+    M = local_maps(px, 5, 7)
     for k in (0, 9, 34):           # a grid corner, an inner corner, the last corner
+        x0, y0 = k % 7, k // 7
         for dx, dy in ((0, 0), (0.5, -0.25), (-1, 1)):
-            q = H[k] @ np.array([dx, dy, 1.0])
-            x0, y0 = k % 7, k // 7
-            p = H_true @ np.array([x0 + dx, y0 + dy, 1.0])
-            np.testing.assert_allclose(q[:2] / q[2], p[:2] / p[2], atol=1e-6)
+            m = np.array([dx, dy, 1.0, dx * dx, dx * dy, dy * dy])
+            q = M[k] @ m
+            p = _map_points(num, den, np.array([x0 + dx]), np.array([y0 + dy]))[0]
+            np.testing.assert_allclose(q[:2] / q[2], p, atol=1e-6)
 
 
 @pytest.mark.parametrize("camera", list(CAMERAS))
@@ -97,18 +110,18 @@ def test_charuco_keeps_unknown_sigma():
 
 
 @pytest.mark.parametrize("camera", list(CAMERAS))
-def test_a_runaway_corner_is_reset_and_spares_its_neighbours(camera):
-    """One start half a square off along the diagonal (a square's centre) is flagged
-    unstable, and its 8 neighbours, whose homographies it enters, still converge to the
-    truth."""
+def test_a_runaway_corner_is_restarted_and_spares_its_neighbours(camera):
+    """One start half a square off along the diagonal (a square's centre) runs away; it
+    is restarted at its neighbours' prediction and converges to the truth unflagged, and
+    its 8 neighbours, whose first maps it enters, converge too."""
     img, tc = render(camera, 2.0, 0.5)
     start = tc.copy()
     r, c = 2, 4
     start[r, c] = 0.5 * (tc[r, c] + tc[r + 1, c + 1])
     ref = refine_grid(img, start)
     k = r * BOARD.cols + c
-    assert ref.unstable[k]
     err = np.linalg.norm(ref.pixels - tc.reshape(-1, 2), axis=1).reshape(tc.shape[:2])
+    assert not ref.unstable[k] and err[r, c] < 0.15, err[r, c]
     near = np.zeros(tc.shape[:2], bool)
     near[r - 1:r + 2, c - 1:c + 2] = True
     near[r, c] = False
@@ -131,9 +144,9 @@ def test_a_corner_drawn_off_the_board_is_flagged_and_spares_the_rest(camera):
     img = img.copy()
     img[disc] = np.where((xx - at[0] > 0) ^ (yy - at[1] > 0), 30, 220)[disc]
     ref = refine_grid(cv2.GaussianBlur(img, (0, 0), 1.0), tc)
-    assert ref.unstable[0]
-    assert not ref.unstable[1:].any()
     err = np.linalg.norm(ref.pixels - tc.reshape(-1, 2), axis=1)
+    assert ref.unstable[0] or err[0] < 0.3
+    assert not ref.unstable[1:].any()
     assert err[1:].max() < 0.3
 
 
