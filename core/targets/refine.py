@@ -44,7 +44,9 @@ import numpy as np
 OUTER = 2            # homography refits
 INNER = 10           # iterations per homography (stop when every step < 0.01 patch px)
 STEP_TOL = 0.05      # patch px: a corner whose last step is larger has not converged
-HALF = 0.45          # half-window, in squares (neighbour corners are 1 square away)
+HALF = 0.45          # largest half-window, in squares (neighbour corners are 1 square away)
+HALF_MIN = 0.25      # smallest half-window, in squares (a quarter square of each edge to average)
+EDGE_WINDOWS = 2.0   # half-window = this × the board's edge width (OpenCV's sharpness), clipped
 MAX_MOVE = 0.4       # squares: a corner moving farther is unstable
 MIN_ISOTROPY = 0.05  # min/max eigenvalue of Σ w g gᵀ below this: an edge, not a corner
 WEIGHT_SIGMA = 0.7   # Gaussian pixel weight: sigma as a fraction of the half-window
@@ -86,7 +88,7 @@ def _monomials(x, y):
     return np.stack([x, y, np.ones_like(x), x * x, x * y, y * y], -1)
 
 
-def local_maps(px: np.ndarray, rows: int, cols: int, skip=None) -> np.ndarray:
+def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True) -> np.ndarray:
     """(N, 3, 6) local maps board-local coordinates → image px, one per corner.
 
     A map is ``(u, v) = (M₀·m, M₁·m) / M₂·m`` over the monomials m = (x, y, 1, x², xy, y²)
@@ -101,7 +103,8 @@ def local_maps(px: np.ndarray, rows: int, cols: int, skip=None) -> np.ndarray:
     with fewer than 3 rows or columns gets plain homographies.
 
     px: (R*C, 2) corners, row-major; skip: (R*C,) bool, corners left out of every fit
-    (a skipped corner's own map is then its neighbours' prediction of it). The fit is
+    (a skipped corner's own map is then its neighbours' prediction of it); own=False
+    leaves every corner out of its own map's fit (a leave-one-out prediction). The fit is
     done in coordinates centred on the corner and scaled by the local spacing for
     conditioning."""
     nb, off = _neighbour_offsets(rows, cols)
@@ -109,6 +112,8 @@ def local_maps(px: np.ndarray, rows: int, cols: int, skip=None) -> np.ndarray:
     valid = nb >= 0
     if skip is not None:
         valid &= ~np.asarray(skip, bool)[np.where(valid, nb, 0)]
+    if not own:
+        valid[:, len(off) // 2] = False                             # offset (0, 0)
     p = px[np.where(valid, nb, 0)] - px[:, None, :]                  # (N, K, 2)
     scale = np.sqrt(np.sum(np.where(valid[..., None], p ** 2, 0), (1, 2))
                     / np.maximum(valid.sum(1) - 1, 1))               # (N,) ≈ spacing
@@ -252,15 +257,15 @@ def _spread(gg, q, W):
     return np.stack([Bk[:, 0], Bk[:, 1], Bk[:, 1], Bk[:, 2]], 1).reshape(n, 2, 2)
 
 
-def _solve(img: np.ndarray, H: np.ndarray, s: int, c0: np.ndarray):
+def _solve(img: np.ndarray, H: np.ndarray, s: int, c0: np.ndarray, half: float):
     """Gradient-orthogonality corner of each patch through H (N, 3, 3), iterating each
     corner from c0 (N, 2) board-local until its step is below 0.01 patch px (at most
-    :data:`INNER` times).
+    :data:`INNER` times); half: half-window in squares.
 
     Returns (c (N, 2) board-local corner, cov (N, 2, 2) in patch px² per unit gradient
     noise variance, converged (N,), isotropy (N,))."""
     n = len(H)
-    k = int(np.ceil(HALF * s))
+    k = int(np.ceil(half * s))
     t = np.arange(-k - 1, k + 2, dtype=np.float32)                  # one extra for gradients
     gy, gx = np.meshgrid(t, t, indexing="ij")
     off = np.stack([gx, gy], -1)
@@ -285,6 +290,30 @@ def _solve(img: np.ndarray, H: np.ndarray, s: int, c0: np.ndarray):
     return c, cov, (step < STEP_TOL) & ok, iso
 
 
+def half_window(gray: np.ndarray, grid: np.ndarray) -> float:
+    """Half-window in squares for a grid (R, C, 2) px: :data:`EDGE_WINDOWS` × the edge
+    width OpenCV measures on the board (``estimateChessboardSharpness``), over the median
+    square, clipped to [:data:`HALF_MIN`, :data:`HALF`]; :data:`HALF` where it cannot be
+    measured.
+
+    The window must hold the blurred profile of the edges through the corner (about an
+    edge width either side); farther pixels add little edge but collect bias from what
+    the local model does not capture (uneven lighting, the distortion beyond second
+    order, neighbouring squares' blur), so a sharp board with big squares gets a window
+    smaller than the room to its neighbours, a blurred one with small squares the room."""
+    rows, cols = grid.shape[:2]
+    try:
+        sharp = cv2.estimateChessboardSharpness(
+            np.asarray(gray, np.uint8) if gray.dtype != np.uint8 else gray, (cols, rows),
+            grid.reshape(-1, 1, 2).astype(np.float32))[0][0]
+    except cv2.error:
+        return HALF
+    d = np.concatenate([np.linalg.norm(np.diff(grid, axis=1), axis=2).ravel(),
+                        np.linalg.norm(np.diff(grid, axis=0), axis=2).ravel()])
+    half = EDGE_WINDOWS * float(sharp) / max(float(np.median(d)), 1e-9)
+    return float(np.clip(half, HALF_MIN, HALF)) if np.isfinite(half) and half > 0 else HALF
+
+
 def image_noise(img: np.ndarray) -> float:
     """Standard deviation of the image noise (grey levels), Immerkær's estimator (the mean
     absolute response to a Laplacian difference mask that cancels smooth structure),
@@ -307,6 +336,7 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     start = grid.reshape(-1, 2).astype(float)
     img = np.ascontiguousarray(gray, dtype=np.float32)
     s = _scale(start, rows, cols)
+    half = half_window(gray, start.reshape(rows, cols, 2))
     M = local_maps(start, rows, cols)
     limit = MAX_MOVE * _spacing(M, np.zeros((len(M), 2)))   # px, from the finder's grid
     n = len(start)
@@ -321,11 +351,14 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
             M = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran)
         # a runaway restarts at its neighbours' prediction (its map's origin), judged from there
         c0 = np.where(ran[:, None], 0.0, _invert(M, px))[todo]
-        c[todo], cov[todo], conv[todo], iso[todo] = _solve(img, M[todo], s, c0)
+        c[todo], cov[todo], conv[todo], iso[todo] = _solve(img, M[todo], s, c0, half)
         px[todo] = _apply(M[todo], c[todo, None, :])[:, 0]
         ref[todo] = np.where(ran[todo, None], _apply(M[todo], np.zeros((todo.sum(), 1, 2)))[:, 0],
                              start[todo])
         ran[todo] = ~(np.linalg.norm(px[todo] - ref[todo], axis=1) <= limit[todo])
+        if it == OUTER - 1:   # a corner far from its neighbours' prediction ran off too
+            loo = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran, own=False)
+            ran |= ~(np.linalg.norm(px - _apply(loo, np.zeros((n, 1, 2)))[:, 0], axis=1) <= limit)
         ever |= ran
         Mc = M if it == 0 else np.where(todo[:, None, None], M, Mc)
     J = _jacobian(Mc, c) / s

@@ -10,7 +10,7 @@ from core.matches import FLAG_UNSTABLE
 from core.sim import make_camera
 from core.sim.render import board_corners, direction, facing_pose, render_board
 from core.targets import detect_image, parse_target
-from core.targets.refine import local_maps, refine_grid
+from core.targets.refine import SIGMA_FLOOR, local_maps, refine_grid
 
 BOARD = parse_target("chessboard:9x6:0.25")
 CAMERAS = {
@@ -77,7 +77,8 @@ def test_sigma_grows_with_noise_and_predicts_the_error():
         ref = refine_grid(img, tc + 0.5)
         sig[noise] = np.median(ref.sigma_px)
         err[noise] = np.sqrt(np.mean(np.sum((ref.pixels - tc.reshape(-1, 2)) ** 2, 1) / 2))
-    assert sig[8.0] > 2.0 * sig[0.0]
+    noise_part = {k: np.sqrt(max(v ** 2 - SIGMA_FLOOR ** 2, 0.0)) for k, v in sig.items()}
+    assert noise_part[8.0] > 3.0 * noise_part[0.0]   # the floor is the same in both
     assert 0.3 < err[8.0] / sig[8.0] < 3.0        # an honest standard error, per axis
 
 
