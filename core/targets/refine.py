@@ -3,36 +3,47 @@
     ref = refine_grid(gray, grid)       # grid (R, C, 2) px, as a finder returns it
     ref.pixels (R*C, 2) px, ref.sigma_px (R*C,) px, ref.unstable (R*C,) bool
 
-Each corner is refined in the frame of the board around it: the homography
-``H`` from board-local coordinates (the corner at (0, 0), its grid neighbours at
-integer offsets, 1 = one square) to image pixels is fitted to the corner and its
-up to 8 neighbours, so the local perspective and most of the lens distortion are
-undone and the square edges through the corner are straight in the patch. The
-patch (``S`` samples per square, S ≈ the image's square size in px) is resampled
-from the image through ``H``, and the corner ``q`` is the point every edge pixel's
+Each corner is refined in the frame of the board around it: a local map ``M`` from
+board-local coordinates (the corner at (0, 0), its grid neighbours at integer
+offsets, 1 = one square) to image pixels — a homography plus quadratic terms in its
+numerator (:func:`local_maps`) — is fitted to the corner and its neighbours up to
+:data:`NB` steps away, so the local perspective and the lens distortion up to second
+order are undone and the square edges through the corner are straight in the patch.
+(A plain homography leaves a distorted edge curved, and the corner of a patch with
+curved edges is biased along the curvature: on fisheye renders with 25-40 px squares,
++0.1 px outwards, on a real fisheye with 60 px squares +0.25 px, growing to the rim.)
+The patch (``S`` samples per square, S ≈ the image's square size in px) is resampled
+from the image through ``M``, and the corner ``q`` is the point every edge pixel's
 gradient is orthogonal to — the condition ``cornerSubPix`` solves,
 ``Σ w g gᵀ (p − q) = 0`` over patch pixels ``p`` with gradients ``g`` and a
-Gaussian weight ``w`` — solved by iterating from the current estimate and
-resampling. The refined corners give new homographies and the refinement is
-repeated (:data:`OUTER`). ``q`` maps back to the image through ``H``.
+Gaussian weight ``w`` in a window of :func:`half_window` squares — solved by
+iterating from the current estimate and resampling. The refined corners give new maps
+and the refinement is repeated (:data:`OUTER`). ``q`` maps back to the image through
+``M``.
 
 Uncertainty: the image noise σₙ (:func:`image_noise`) propagated through that
 solution: a gradient error δ moves the condition by ``Σ w g (p − q)ᵀ δ``, so
 ``cov(q) = σ_g² A⁻¹ (Σ w² |p − q|² g gᵀ) A⁻¹`` with ``A = Σ w g gᵀ`` and σ_g² = σₙ²/2
-(central differences), mapped to image pixels by the Jacobian of ``H``;
+(central differences), mapped to image pixels by the Jacobian of ``M``;
 ``sigma_px`` is its RMS per axis, with :data:`SIGMA_FLOOR` added in quadrature.
 Low contrast, blur and noise raise it.
-A corner is ``unstable`` when the solve did not converge, moved more than
-:data:`MAX_MOVE` of a square from where it started, or the patch is an edge rather
-than a corner (``A``'s eigenvalue ratio below :data:`MIN_ISOTROPY`). The square is
-measured on the finder's grid (the shorter side of the unit steps of the homography
-fitted to the starting points at the corner), not on the refined one: a corner that
-ran into a neighbouring corner or edge drags its own and its neighbours' refitted
-homographies with it, which can make the refined squares as large as the run. A
-corner that ran away keeps its refined position in ``pixels`` (flagged: the fits leave
-it out, Review shows it; a run can also be a correction of a finder's corner half a
-square off), and its starting point, not the run, enters its neighbours' refitted
-homographies.
+
+Runaways. A corner *runs away* when its solve ends more than :data:`MAX_MOVE` of a
+square from its start, or (after the last refit) from its neighbours' leave-one-out
+prediction (its map fitted without it, evaluated at its board position: a finder's
+corner a square off on a compressed rim converges where it started, and only its
+neighbours show it). The square is measured on the finder's grid (the shorter unit
+step of the map fitted to the starting points), not on the refined one: a runaway
+drags its own and its neighbours' refitted maps with it. A runaway is left out of every
+map fit and restarted, up to :data:`RESTARTS` times, from its neighbours' prediction,
+and judged from there. Rule for ``unstable``: the solve did not converge; or the corner
+still ran away after its restarts (it is then placed at its neighbours' prediction);
+or it ran away from a start its neighbours agreed with (within the same limit: its own
+patch pulled it — another saddle or an edge within reach — so its restarted solution
+is kept but not trusted); or the patch is an edge rather than a corner (``A``'s
+eigenvalue ratio below :data:`MIN_ISOTROPY`). A runaway from a start its neighbours
+did not agree with was the finder's error: its restart, converged near the prediction,
+is a good corner. Flagged corners are left out of the fits and shown in Review.
 """
 from __future__ import annotations
 
@@ -41,19 +52,17 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-OUTER = 2            # homography refits
-INNER = 10           # iterations per homography (stop when every step < 0.01 patch px)
+OUTER = 2            # local map fits (the second on the refined corners)
+INNER = 10           # iterations per map (stop when every step < 0.01 patch px)
 STEP_TOL = 0.05      # patch px: a corner whose last step is larger has not converged
-HALF = 0.45          # largest half-window, in squares (neighbour corners are 1 square away)
-HALF_MIN = 0.25      # smallest half-window, in squares (a quarter square of each edge to average)
-EDGE_WINDOWS = 2.0   # half-window = this × the board's edge width (OpenCV's sharpness), clipped
+HALF = 0.45          # half-window, in squares (neighbour corners are 1 square away)
 MAX_MOVE = 0.4       # squares: a corner moving farther is unstable
 MIN_ISOTROPY = 0.05  # min/max eigenvalue of Σ w g gᵀ below this: an edge, not a corner
 WEIGHT_SIGMA = 0.7   # Gaussian pixel weight: sigma as a fraction of the half-window
 SIGMA_FLOOR = 0.03   # px: the refinement's own error on noise-free renders, added in quadrature
 S_RANGE = (12, 40)   # samples per square (patch px per square), from the image's scale
 NB = 2               # neighbourhood half-size (grid steps) of the local map fits
-INVERT_ITERS = 4     # Newton steps inverting a local map (quadratic convergence from ~0.1)
+INVERT_ITERS = 3     # Newton steps inverting a local map (quadratic convergence from ~0.1)
 RESTARTS = 2         # further passes over the runaways only, each from its neighbours' prediction
 
 
@@ -147,7 +156,7 @@ def _apply(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
     """Board-local (N, ..., 2) → image px (N, ..., 2) through per-corner maps M (N, 3, 6)."""
     sh = xy.shape
     q = xy.reshape(len(M), -1, 2)
-    h = np.einsum("nij,nkj->nki", M, _monomials(q[..., 0], q[..., 1]))
+    h = _monomials(q[..., 0], q[..., 1]) @ M.transpose(0, 2, 1)            # (N, K, 3)
     return (h[..., :2] / h[..., 2:]).reshape(sh)
 
 
@@ -155,7 +164,7 @@ def _jacobian(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
     """(N, 2, 2) d(image px)/d(board-local) of the maps M (N, 3, 6) at xy (N, 2)."""
     x, y = xy[:, 0], xy[:, 1]
     one, zero = np.ones_like(x), np.zeros_like(x)
-    h = np.einsum("nij,nj->ni", M, _monomials(x, y))                         # (N, 3)
+    h = (M @ _monomials(x, y)[..., None])[..., 0]                           # (N, 3)
     dm = np.stack([np.stack([one, zero, zero, 2 * x, y, zero], -1),
                    np.stack([zero, one, zero, zero, x, 2 * y], -1)], -1)    # (N, 6, 2)
     dh = M @ dm                                                            # (N, 3, 2)
@@ -172,9 +181,9 @@ def _invert(M: np.ndarray, px: np.ndarray) -> np.ndarray:
     return c
 
 
-def _spacing(H: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """(N,) px per square at board-local xy (N, 2): the shorter of H's two unit steps."""
-    return np.linalg.norm(_jacobian(H, xy), axis=1).min(1)
+def _spacing(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(N,) px per square at board-local xy (N, 2): the shorter of M's two unit steps."""
+    return np.linalg.norm(_jacobian(M, xy), axis=1).min(1)
 
 
 def _scale(px: np.ndarray, rows: int, cols: int) -> int:
@@ -208,64 +217,57 @@ def _patch_map(M, c, off, s):
 
 
 def _weights(off, k):
-    """(P², 7) columns w, w x, w y, w²|p|², w² x, w² y, w² over the inner patch pixels p."""
+    """(P², 2) columns w, w² over the inner P×P patch pixels p: a Gaussian of |p|."""
     x, y = off[1:-1, 1:-1, 0].ravel(), off[1:-1, 1:-1, 1].ravel()
     w = np.exp(-0.5 * (x ** 2 + y ** 2) / (WEIGHT_SIGMA * k) ** 2)
-    w2 = w ** 2
-    return np.stack([w, w * x, w * y, w2 * (x ** 2 + y ** 2), w2 * x, w2 * y, w2], 1)
+    return np.stack([w, w ** 2], 1)
 
 
-def _gradient_products(img, H, c, off, s):
-    """(n, 3, P²) products g_x², g_x g_y, g_y² (4 × the gradients' products: the gradients
-    are doubled central differences) over the inner P×P pixels of the patches through
-    H (n, 3, 3) centred on c (n, 2); off: (M, M, 2) sample offsets (patch px, one ring
-    more than the inner pixels)."""
-    n, m1 = len(H), off.shape[0]
-    patch = cv2.remap(img, *_patch_map(H, c, off, s), cv2.INTER_LINEAR,
+def _symmetry_sums(img, M, c, off, s, W):
+    """Weighted sums over the inner P×P pixels of the patches through M (n, 3, 6)
+    centred on c (n, 2) (off: (P+2, P+2, 2) sample offsets, patch px; W from
+    :func:`_weights`): (n, 5, 2), rows Gx², Gx Gy, Gy², Gx D, Gy D of the point-symmetry
+    residual D(p) = I(p) − I(−p) and its derivative G(p) = ∇I(p) − ∇I(−p) with respect
+    to a shift of the centre (central differences), columns Σ w ·, Σ w² ·."""
+    n, m1 = len(M), off.shape[0]
+    patch = cv2.remap(img, *_patch_map(M, c, off, s), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(n, m1, m1)
-    ix = (patch[:, 1:-1, 2:] - patch[:, 1:-1, :-2]).reshape(n, -1)
-    iy = (patch[:, 2:, 1:-1] - patch[:, :-2, 1:-1]).reshape(n, -1)
-    gg = np.empty((n, 3, ix.shape[1]))
-    for j, (a, b) in enumerate(((ix, ix), (ix, iy), (iy, iy))):
-        np.multiply(a, b, out=gg[:, j], dtype=np.float32, casting="unsafe")
-    return gg
+    inner = patch[:, 1:-1, 1:-1]
+    ix = 0.5 * (patch[:, 1:-1, 2:] - patch[:, 1:-1, :-2])
+    iy = 0.5 * (patch[:, 2:, 1:-1] - patch[:, :-2, 1:-1])
+    d = (inner - inner[:, ::-1, ::-1]).reshape(n, -1)
+    gx = (ix - ix[:, ::-1, ::-1]).reshape(n, -1)
+    gy = (iy - iy[:, ::-1, ::-1]).reshape(n, -1)
+    prod = np.stack([gx * gx, gx * gy, gy * gy, gx * d, gy * d], 1)      # (n, 5, P²)
+    return (prod.reshape(5 * n, -1) @ W.astype(np.float32)).reshape(n, 5, 2).astype(float)
 
 
-def _step(gg, W):
-    """One gradient-orthogonality step from :func:`_gradient_products` gg (n, 3, P²) and
-    :func:`_weights` W: (step q (n, 2) patch px, A = Σ w g gᵀ (n, 2, 2), solvable (n,))."""
-    n = len(gg)
-    G = (gg.reshape(3 * n, gg.shape[2]) @ W[:, :3]).reshape(n, 3, 3) * 0.25  # one GEMM
-    a11, a12, a22 = G[:, 0, 0], G[:, 1, 0], G[:, 2, 0]
-    b1 = G[:, 0, 1] + G[:, 1, 2]
-    b2 = G[:, 1, 1] + G[:, 2, 2]
+def _step(S):
+    """Gauss-Newton step of the point-symmetry fit from :func:`_symmetry_sums` S (n, 5, 2):
+    (shift q (n, 2) patch px minimising Σ w (D + G·q)², A = Σ w G Gᵀ (n, 2, 2),
+    B = Σ w² G Gᵀ (n, 2, 2), solvable (n,))."""
+    n = len(S)
+    a11, a12, a22, b1, b2 = (S[:, j, 0] for j in range(5))
     det = a11 * a22 - a12 ** 2
     ok = det > 1e-9 * np.maximum(a11 + a22, 1e-12) ** 2
     safe = np.where(ok, det, 1.0)
-    q = np.where(ok[:, None], np.stack([(a22 * b1 - a12 * b2) / safe,
-                                        (a11 * b2 - a12 * b1) / safe], 1), 0.0)
-    return q, np.stack([a11, a12, a12, a22], 1).reshape(n, 2, 2), ok
+    q = np.where(ok[:, None], -np.stack([(a22 * b1 - a12 * b2) / safe,
+                                         (a11 * b2 - a12 * b1) / safe], 1), 0.0)
+    A = np.stack([a11, a12, a12, a22], 1).reshape(n, 2, 2)
+    B = S[:, [0, 1, 1, 2], 1].reshape(n, 2, 2)
+    return q, A, B, ok
 
 
-def _spread(gg, q, W):
-    """B = Σ w² |p − q|² g gᵀ (n, 2, 2) of the patches of gg (n, 3, P²) for corners q (n, 2)
-    patch px (the noise term of the covariance; only for a corner's last step)."""
-    n = len(gg)
-    G = (gg.reshape(3 * n, gg.shape[2]) @ W[:, 3:]).reshape(n, 3, 4) * 0.25
-    Bk = (G[..., 0] - 2 * q[:, 0, None] * G[..., 1] - 2 * q[:, 1, None] * G[..., 2]
-          + np.sum(q ** 2, 1)[:, None] * G[..., 3])                   # (n, 3)
-    return np.stack([Bk[:, 0], Bk[:, 1], Bk[:, 1], Bk[:, 2]], 1).reshape(n, 2, 2)
+def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
+    """Point-symmetry corner of each patch through M (N, 3, 6): the centre about which
+    the patch is most nearly symmetric under a half turn, iterating each corner from
+    c0 (N, 2) board-local until its step is below 0.01 patch px (at most
+    :data:`INNER` times), in a window of :data:`HALF` squares.
 
-
-def _solve(img: np.ndarray, H: np.ndarray, s: int, c0: np.ndarray, half: float):
-    """Gradient-orthogonality corner of each patch through H (N, 3, 3), iterating each
-    corner from c0 (N, 2) board-local until its step is below 0.01 patch px (at most
-    :data:`INNER` times); half: half-window in squares.
-
-    Returns (c (N, 2) board-local corner, cov (N, 2, 2) in patch px² per unit gradient
+    Returns (c (N, 2) board-local corner, cov (N, 2, 2) in patch px² per unit pixel
     noise variance, converged (N,), isotropy (N,))."""
-    n = len(H)
-    k = int(np.ceil(half * s))
+    n = len(M)
+    k = int(np.ceil(HALF * s))
     t = np.arange(-k - 1, k + 2, dtype=np.float32)                  # one extra for gradients
     gy, gx = np.meshgrid(t, t, indexing="ij")
     off = np.stack([gx, gy], -1)
@@ -274,44 +276,22 @@ def _solve(img: np.ndarray, H: np.ndarray, s: int, c0: np.ndarray, half: float):
     A, B, ok = np.tile(np.eye(2), (n, 1, 1)), np.zeros((n, 2, 2)), np.zeros(n, bool)
     active = np.arange(n)
     for it in range(INNER):
-        gg = _gradient_products(img, H[active], c[active], off, s)
-        q, A[active], ok[active] = _step(gg, W)
+        q, A[active], B[active], ok[active] = _step(_symmetry_sums(img, M[active], c[active],
+                                                                   off, s, W))
+        # a trust region of half the half-window: the linearisation holds within the
+        # edges' blur, and a far start must not jump to another saddle
+        q *= np.minimum(1.0, 0.5 * k / np.maximum(np.linalg.norm(q, axis=1), 1e-12))[:, None]
         c[active] += q / s
         step[active] = np.linalg.norm(q, axis=1)
-        last = ~(step[active] >= 0.01) | (it == INNER - 1)       # converged, NaN or the last
-        B[active[last]] = _spread(gg[last], q[last], W)
-        active = active[~last]
+        active = active[step[active] >= 0.01]          # converged (or NaN) corners stop
         if not len(active):
             break
     Ainv = np.linalg.inv(np.where(ok[:, None, None], A, np.eye(2)))
-    cov = Ainv @ B @ Ainv
+    # the pairs p, −p give the same term twice and D(p) has twice the pixel variance
+    cov = 4.0 * (Ainv @ B @ Ainv)
     ev = np.linalg.eigvalsh(A)
     iso = np.where(ok, ev[:, 0] / np.maximum(ev[:, 1], 1e-12), 0.0)
     return c, cov, (step < STEP_TOL) & ok, iso
-
-
-def half_window(gray: np.ndarray, grid: np.ndarray) -> float:
-    """Half-window in squares for a grid (R, C, 2) px: :data:`EDGE_WINDOWS` × the edge
-    width OpenCV measures on the board (``estimateChessboardSharpness``), over the median
-    square, clipped to [:data:`HALF_MIN`, :data:`HALF`]; :data:`HALF` where it cannot be
-    measured.
-
-    The window must hold the blurred profile of the edges through the corner (about an
-    edge width either side); farther pixels add little edge but collect bias from what
-    the local model does not capture (uneven lighting, the distortion beyond second
-    order, neighbouring squares' blur), so a sharp board with big squares gets a window
-    smaller than the room to its neighbours, a blurred one with small squares the room."""
-    rows, cols = grid.shape[:2]
-    try:
-        sharp = cv2.estimateChessboardSharpness(
-            np.asarray(gray, np.uint8) if gray.dtype != np.uint8 else gray, (cols, rows),
-            grid.reshape(-1, 1, 2).astype(np.float32))[0][0]
-    except cv2.error:
-        return HALF
-    d = np.concatenate([np.linalg.norm(np.diff(grid, axis=1), axis=2).ravel(),
-                        np.linalg.norm(np.diff(grid, axis=0), axis=2).ravel()])
-    half = EDGE_WINDOWS * float(sharp) / max(float(np.median(d)), 1e-9)
-    return float(np.clip(half, HALF_MIN, HALF)) if np.isfinite(half) and half > 0 else HALF
 
 
 def image_noise(img: np.ndarray) -> float:
@@ -336,7 +316,6 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     start = grid.reshape(-1, 2).astype(float)
     img = np.ascontiguousarray(gray, dtype=np.float32)
     s = _scale(start, rows, cols)
-    half = half_window(gray, start.reshape(rows, cols, 2))
     M = local_maps(start, rows, cols)
     limit = MAX_MOVE * _spacing(M, np.zeros((len(M), 2)))   # px, from the finder's grid
     n = len(start)
@@ -351,7 +330,7 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
             M = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran)
         # a runaway restarts at its neighbours' prediction (its map's origin), judged from there
         c0 = np.where(ran[:, None], 0.0, _invert(M, px))[todo]
-        c[todo], cov[todo], conv[todo], iso[todo] = _solve(img, M[todo], s, c0, half)
+        c[todo], cov[todo], conv[todo], iso[todo] = _solve(img, M[todo], s, c0)
         px[todo] = _apply(M[todo], c[todo, None, :])[:, 0]
         ref[todo] = np.where(ran[todo, None], _apply(M[todo], np.zeros((todo.sum(), 1, 2)))[:, 0],
                              start[todo])
@@ -362,7 +341,7 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
         ever |= ran
         Mc = M if it == 0 else np.where(todo[:, None, None], M, Mc)
     J = _jacobian(Mc, c) / s
-    cov_px = (0.5 * image_noise(gray) ** 2) * (J @ cov @ J.transpose(0, 2, 1))
+    cov_px = image_noise(gray) ** 2 * (J @ cov @ J.transpose(0, 2, 1))
     sigma = np.sqrt(np.maximum(0.5 * np.trace(cov_px, axis1=1, axis2=2), 0.0) + SIGMA_FLOOR ** 2)
     # a runaway from a start its neighbours agreed with was pulled off by its own patch
     # (another saddle or edge within reach): flagged even when its restart converged
