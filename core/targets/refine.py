@@ -12,21 +12,28 @@ order are undone and the square edges through the corner are straight in the pat
 (A plain homography leaves a distorted edge curved, and the corner of a patch with
 curved edges is biased along the curvature: on fisheye renders with 25-40 px squares,
 +0.1 px outwards, on a real fisheye with 60 px squares +0.25 px, growing to the rim.)
-The patch (``S`` samples per square, S ≈ the image's square size in px) is resampled
-from the image through ``M``, and the corner ``q`` is the point every edge pixel's
-gradient is orthogonal to — the condition ``cornerSubPix`` solves,
-``Σ w g gᵀ (p − q) = 0`` over patch pixels ``p`` with gradients ``g`` and a
-Gaussian weight ``w`` in a window of :func:`half_window` squares — solved by
-iterating from the current estimate and resampling. The refined corners give new maps
-and the refinement is repeated (:data:`OUTER`). ``q`` maps back to the image through
-``M``.
+The patch (``S`` samples per square, S ≈ the image's square size in px, a window of
+:data:`HALF` squares either side) is resampled from the image through ``M``, and the
+corner ``q`` is the centre about which the patch is most nearly symmetric under a half
+turn — an X-junction blurred by any point-symmetric blur is, whatever its angles and
+contrast: ``q`` minimises ``Σ w (I(q + p) − I(q − p))²`` over patch offsets ``p``, with a
+Gaussian weight ``w`` — solved by Gauss-Newton steps from the current estimate,
+resampling each time (a trust region of half the window per step). ``q`` maps back to
+the image through ``M``. The maps are fitted once, to the finder's corners: refitting
+them to the refined corners and solving again changed the real sets' RMS by < 0.002 px
+and cost 40 % of the time.
+(``cornerSubPix``'s gradient-orthogonality condition, solved in the same patches, was
+worse on every real set tried: Raycal's fisheye model's in-sample RMS on
+ocamcalib_mei_catadioptric 0.401 px with it, 0.320 px with this, 0.379 px on SB's
+corners; it weighs only the gradients' directions, so weak structure far in the window
+pulls the corner, and it needed windows smaller than the renders' noise allows.)
 
-Uncertainty: the image noise σₙ (:func:`image_noise`) propagated through that
-solution: a gradient error δ moves the condition by ``Σ w g (p − q)ᵀ δ``, so
-``cov(q) = σ_g² A⁻¹ (Σ w² |p − q|² g gᵀ) A⁻¹`` with ``A = Σ w g gᵀ`` and σ_g² = σₙ²/2
-(central differences), mapped to image pixels by the Jacobian of ``M``;
-``sigma_px`` is its RMS per axis, with :data:`SIGMA_FLOOR` added in quadrature.
-Low contrast, blur and noise raise it.
+Uncertainty: the image noise σₙ (:func:`image_noise`) propagated through that fit:
+with ``D(p) = I(q + p) − I(q − p)`` and ``G(p) = ∇I(q + p) − ∇I(q − p)``, the step is
+``−A⁻¹ Σ w G D`` with ``A = Σ w G Gᵀ``; each pair ``p, −p`` enters twice and ``D`` has
+twice the pixel variance, so ``cov(q) = 4 σₙ² A⁻¹ (Σ w² G Gᵀ) A⁻¹`` (patch px), mapped to
+image pixels by the Jacobian of ``M``; ``sigma_px`` is its RMS per axis, with
+:data:`SIGMA_FLOOR` added in quadrature. Low contrast, blur and noise raise it.
 
 Runaways. A corner *runs away* when its solve ends more than :data:`MAX_MOVE` of a
 square from its start, or (after the last refit) from its neighbours' leave-one-out
@@ -48,21 +55,21 @@ is a good corner. Flagged corners are left out of the fits and shown in Review.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
 
-OUTER = 2            # local map fits (the second on the refined corners)
-INNER = 10           # iterations per map (stop when every step < 0.01 patch px)
+INNER = 10           # Gauss-Newton steps at most (stop when every step < 0.01 patch px)
 STEP_TOL = 0.05      # patch px: a corner whose last step is larger has not converged
 HALF = 0.45          # half-window, in squares (neighbour corners are 1 square away)
 MAX_MOVE = 0.4       # squares: a corner moving farther is unstable
-MIN_ISOTROPY = 0.05  # min/max eigenvalue of Σ w g gᵀ below this: an edge, not a corner
+MIN_ISOTROPY = 0.05  # min/max eigenvalue of the fit's A = Σ w G Gᵀ below this: an edge
 WEIGHT_SIGMA = 0.7   # Gaussian pixel weight: sigma as a fraction of the half-window
 SIGMA_FLOOR = 0.03   # px: the refinement's own error on noise-free renders, added in quadrature
 S_RANGE = (12, 40)   # samples per square (patch px per square), from the image's scale
 NB = 2               # neighbourhood half-size (grid steps) of the local map fits
-INVERT_ITERS = 3     # Newton steps inverting a local map (quadratic convergence from ~0.1)
+INVERT_ITERS = 2     # Newton steps inverting a map (a start for the solve: error < 1e-4 sq)
 RESTARTS = 2         # further passes over the runaways only, each from its neighbours' prediction
 
 
@@ -80,9 +87,11 @@ class Refined:
     moved_px: np.ndarray
 
 
+@lru_cache(maxsize=16)
 def _neighbour_offsets(rows: int, cols: int):
     """For each corner: (N, K) indices of its (2·NB+1)² grid neighbours (−1 where off the
-    grid) and (K, 2) their board offsets (dx = column step, dy = row step)."""
+    grid) and (K, 2) their board offsets (dx = column step, dy = row step); cached, not
+    to be modified."""
     dy, dx = np.mgrid[-NB:NB + 1, -NB:NB + 1]
     off = np.stack([dx.ravel(), dy.ravel()], 1).astype(float)
     r, c = np.mgrid[0:rows, 0:cols]
@@ -94,7 +103,10 @@ def _neighbour_offsets(rows: int, cols: int):
 
 def _monomials(x, y):
     """(..., 6) terms x, y, 1, x², x y, y² of board-local coordinates (the map's basis)."""
-    return np.stack([x, y, np.ones_like(x), x * x, x * y, y * y], -1)
+    m = np.empty(np.shape(x) + (6,))
+    m[..., 0], m[..., 1], m[..., 2] = x, y, 1.0
+    m[..., 3], m[..., 4], m[..., 5] = x * x, x * y, y * y
+    return m
 
 
 def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True) -> np.ndarray:
@@ -104,9 +116,9 @@ def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True
     (:func:`_monomials`; the denominator has no quadratic terms): a homography (the
     first three columns) plus quadratic terms in the numerator, so the curvature that a
     lens's distortion gives the square edges through a corner is undone to second order
-    (a homography maps lines to lines: it leaves a curved edge curved, and the
-    gradient-orthogonality corner of a patch with curved edges is biased along the
-    curvature — outwards on a fisheye, growing with the square size). Fitted by linear
+    (a homography maps lines to lines: it leaves a curved edge curved, and the corner
+    of a patch with curved edges is biased along the curvature — outwards on a
+    fisheye, growing with the square size). Fitted by linear
     least squares (the DLT form, M₂·(0, 0, 1) = 1) to the corner's neighbours within
     :data:`NB` grid steps (at least 3 × 3 points, enough for the 14 unknowns); a grid
     with fewer than 3 rows or columns gets plain homographies.
@@ -162,12 +174,11 @@ def _apply(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
 
 def _jacobian(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
     """(N, 2, 2) d(image px)/d(board-local) of the maps M (N, 3, 6) at xy (N, 2)."""
-    x, y = xy[:, 0], xy[:, 1]
-    one, zero = np.ones_like(x), np.zeros_like(x)
-    h = (M @ _monomials(x, y)[..., None])[..., 0]                           # (N, 3)
-    dm = np.stack([np.stack([one, zero, zero, 2 * x, y, zero], -1),
-                   np.stack([zero, one, zero, zero, x, 2 * y], -1)], -1)    # (N, 6, 2)
-    dh = M @ dm                                                            # (N, 3, 2)
+    x, y = xy[:, 0, None], xy[:, 1, None]
+    h = (M @ _monomials(xy[:, 0], xy[:, 1])[..., None])[..., 0]             # (N, 3)
+    dh = np.empty((len(M), 3, 2))                                          # dh / d(x, y)
+    dh[..., 0] = M[..., 0] + 2 * x * M[..., 3] + y * M[..., 4]
+    dh[..., 1] = M[..., 1] + x * M[..., 4] + 2 * y * M[..., 5]
     return (dh[:, :2] - (h[:, :2] / h[:, 2:])[..., None] * dh[:, 2:3]) / h[:, 2, None, None]
 
 
@@ -217,10 +228,12 @@ def _patch_map(M, c, off, s):
 
 
 def _weights(off, k):
-    """(P², 2) columns w, w² over the inner P×P patch pixels p: a Gaussian of |p|."""
+    """(H, 2) columns 2w, 2w² over the first H = ⌈P²/2⌉ of the inner P×P patch pixels p
+    (row-major; the others are their mirror images −p): w a Gaussian of |p|, doubled
+    because each pixel stands for its mirror image too."""
     x, y = off[1:-1, 1:-1, 0].ravel(), off[1:-1, 1:-1, 1].ravel()
-    w = np.exp(-0.5 * (x ** 2 + y ** 2) / (WEIGHT_SIGMA * k) ** 2)
-    return np.stack([w, w ** 2], 1)
+    w = np.exp(-0.5 * (x ** 2 + y ** 2) / (WEIGHT_SIGMA * k) ** 2)[:(len(x) + 1) // 2]
+    return 2.0 * np.stack([w, w ** 2], 1)
 
 
 def _symmetry_sums(img, M, c, off, s, W):
@@ -228,18 +241,23 @@ def _symmetry_sums(img, M, c, off, s, W):
     centred on c (n, 2) (off: (P+2, P+2, 2) sample offsets, patch px; W from
     :func:`_weights`): (n, 5, 2), rows Gx², Gx Gy, Gy², Gx D, Gy D of the point-symmetry
     residual D(p) = I(p) − I(−p) and its derivative G(p) = ∇I(p) − ∇I(−p) with respect
-    to a shift of the centre (central differences), columns Σ w ·, Σ w² ·."""
+    to a shift of the centre (central differences), columns Σ w ·, Σ w² ·. The terms of
+    p and −p are equal (D and G change sign), so half the pixels are summed (row-major,
+    −p is the reversed order)."""
     n, m1 = len(M), off.shape[0]
     patch = cv2.remap(img, *_patch_map(M, c, off, s), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(n, m1, m1)
-    inner = patch[:, 1:-1, 1:-1]
-    ix = 0.5 * (patch[:, 1:-1, 2:] - patch[:, 1:-1, :-2])
-    iy = 0.5 * (patch[:, 2:, 1:-1] - patch[:, :-2, 1:-1])
-    d = (inner - inner[:, ::-1, ::-1]).reshape(n, -1)
-    gx = (ix - ix[:, ::-1, ::-1]).reshape(n, -1)
-    gy = (iy - iy[:, ::-1, ::-1]).reshape(n, -1)
-    prod = np.stack([gx * gx, gx * gy, gy * gy, gx * d, gy * d], 1)      # (n, 5, P²)
-    return (prod.reshape(5 * n, -1) @ W.astype(np.float32)).reshape(n, 5, 2).astype(float)
+    h = len(W)
+    inner = patch[:, 1:-1, 1:-1].reshape(n, -1)
+    ix = (patch[:, 1:-1, 2:] - patch[:, 1:-1, :-2]).reshape(n, -1)
+    iy = (patch[:, 2:, 1:-1] - patch[:, :-2, 1:-1]).reshape(n, -1)
+    d = inner[:, :h] - inner[:, ::-1][:, :h]
+    gx = 0.5 * (ix[:, :h] - ix[:, ::-1][:, :h])
+    gy = 0.5 * (iy[:, :h] - iy[:, ::-1][:, :h])
+    prod = np.empty((n, 5, h), np.float32)
+    for j, (a, b) in enumerate(((gx, gx), (gx, gy), (gy, gy), (gx, d), (gy, d))):
+        np.multiply(a, b, out=prod[:, j])
+    return (prod.reshape(5 * n, h) @ W.astype(np.float32)).reshape(n, 5, 2).astype(float)
 
 
 def _step(S):
@@ -319,28 +337,28 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     M = local_maps(start, rows, cols)
     limit = MAX_MOVE * _spacing(M, np.zeros((len(M), 2)))   # px, from the finder's grid
     n = len(start)
-    px, ref, ran, ever = start.copy(), start.copy(), np.zeros(n, bool), np.zeros(n, bool)
-    c, cov = np.zeros((n, 2)), np.zeros((n, 2, 2))
-    conv, iso = np.zeros(n, bool), np.zeros(n)
-    for it in range(OUTER + RESTARTS):
-        todo = np.ones(n, bool) if it < OUTER else ran.copy()
+    c, cov, conv, iso = _solve(img, M, s, _invert(M, start))
+    px = _apply(M, c[:, None, :])[:, 0]
+    ref = start.copy()                                       # where a corner is judged from
+    ran = ~(np.linalg.norm(px - start, axis=1) <= limit)     # a runaway (or NaN)
+    # a corner far from its neighbours' leave-one-out prediction ran off too
+    loo = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran, own=False)
+    ran |= ~(np.linalg.norm(px - _apply(loo, np.zeros((n, 1, 2)))[:, 0], axis=1) <= limit)
+    ever = ran.copy()
+    for _ in range(RESTARTS):
+        todo = ran.copy()
         if not todo.any():
             break
-        if it:  # refit on the refined corners without the runaways
-            M = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran)
-        # a runaway restarts at its neighbours' prediction (its map's origin), judged from there
-        c0 = np.where(ran[:, None], 0.0, _invert(M, px))[todo]
-        c[todo], cov[todo], conv[todo], iso[todo] = _solve(img, M[todo], s, c0)
-        px[todo] = _apply(M[todo], c[todo, None, :])[:, 0]
-        ref[todo] = np.where(ran[todo, None], _apply(M[todo], np.zeros((todo.sum(), 1, 2)))[:, 0],
-                             start[todo])
+        # maps refitted without the runaways; each restarts at its neighbours'
+        # prediction (its map's origin) and is judged from there
+        Mr = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran)[todo]
+        c[todo], cov[todo], conv[todo], iso[todo] = _solve(img, Mr, s, np.zeros((len(Mr), 2)))
+        M[todo] = Mr
+        px[todo] = _apply(Mr, c[todo, None, :])[:, 0]
+        ref[todo] = _apply(Mr, np.zeros((len(Mr), 1, 2)))[:, 0]
         ran[todo] = ~(np.linalg.norm(px[todo] - ref[todo], axis=1) <= limit[todo])
-        if it == OUTER - 1:   # a corner far from its neighbours' prediction ran off too
-            loo = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran, own=False)
-            ran |= ~(np.linalg.norm(px - _apply(loo, np.zeros((n, 1, 2)))[:, 0], axis=1) <= limit)
         ever |= ran
-        Mc = M if it == 0 else np.where(todo[:, None, None], M, Mc)
-    J = _jacobian(Mc, c) / s
+    J = _jacobian(M, c) / s
     cov_px = image_noise(gray) ** 2 * (J @ cov @ J.transpose(0, 2, 1))
     sigma = np.sqrt(np.maximum(0.5 * np.trace(cov_px, axis1=1, axis2=2), 0.0) + SIGMA_FLOOR ** 2)
     # a runaway from a start its neighbours agreed with was pulled off by its own patch
