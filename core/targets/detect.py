@@ -27,12 +27,13 @@ that grid's refinement leaves unstable corners, the search is repeated at full
 resolution and the grid with fewer unstable corners kept.
 
 Whichever finds the board, its corners are then refined in the original image in
-locally rectified patches (:mod:`core.targets.refine`), each with a standard error
-``sigma_px``; corners whose refinement is unstable are flagged
+locally rectified patches by a point-symmetry fit (:mod:`core.targets.refine`), each
+with a standard error ``sigma_px``; corners whose refinement is unstable are flagged
 :data:`core.matches.FLAG_UNSTABLE` (weight 0 in :func:`core.matches.observation_weights`).
-On the real sets where OpenCV's model fits, this brings the calibration RMS to or
-below that of OpenCV's ``findChessboardCornersSB`` corners; the refinement costs
-about 10-30 ms per image (``benchmarks/detection.py``).
+On every real chessboard set the same model's RMS and cross-validated RMS are lower on
+these corners than on OpenCV's ``findChessboardCornersSB`` corners, and on renders
+their error is 0.06-0.3 × SB's (``benchmarks/detection.py``); the refinement costs
+about 3 ms of CPU per image of 48 corners.
 
 ChArUco boards use ``cv2.aruco.CharucoDetector`` (partial views allowed, status
 ``partial``), circle grids ``findCirclesGrid``. The first strategy that succeeds

@@ -66,7 +66,7 @@ HALF = 0.45          # half-window, in squares (neighbour corners are 1 square a
 MAX_MOVE = 0.4       # squares: a corner moving farther is unstable
 MIN_ISOTROPY = 0.05  # min/max eigenvalue of the fit's A = Σ w G Gᵀ below this: an edge
 WEIGHT_SIGMA = 0.7   # Gaussian pixel weight: sigma as a fraction of the half-window
-SIGMA_FLOOR = 0.03   # px: the refinement's own error on noise-free renders, added in quadrature
+SIGMA_FLOOR = 0.03   # px, added in quadrature: above the error per axis on noise-free renders (≤ 0.025)
 S_RANGE = (12, 40)   # samples per square (patch px per square), from the image's scale
 NB = 2               # neighbourhood half-size (grid steps) of the local map fits
 INVERT_ITERS = 2     # Newton steps inverting a map (a start for the solve: error < 1e-4 sq)

@@ -105,3 +105,33 @@ def test_corners_calibrate_at_least_as_well_as_opencv_sb():
     assert len(ours) >= 15
     size = ms.image_size
     assert fisheye_rms(ours, board.points, size) <= fisheye_rms(sb, board.points, size)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not DATA.is_dir(), reason="shared real data not present")
+def test_catadioptric_corners_calibrate_better_than_sb():
+    """On the catadioptric set where gradient-orthogonality corners lost to SB's (0.401
+    against 0.379 px), Raycal's fisheye model fits Raycal's corners better than SB's, on
+    the images both find (measured 0.320 against 0.379 px)."""
+    from core.calib.compare import calibrate
+    from core.matches import ImageMatches, MatchSet
+
+    folder = "ocamcalib_mei_catadioptric"
+    (c, r), _, _ = SETS[folder]
+    paths = subset(folder, 10)
+    board = parse_target(f"chessboard:{c}x{r}:1")
+    ms = detect_images(paths, board, workers=1)
+    ours, sb = MatchSet(target=board.spec, image_size=ms.image_size), \
+        MatchSet(target=board.spec, image_size=ms.image_size)
+    for p in paths:
+        g = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        ok, corners = cv2.findChessboardCornersSB(
+            g, (c, r), flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY)
+        im = ms[p.name]
+        if ok and im.detection == "ok":
+            ours.add_image(im.copy())
+            px = canonical_grid(g, corners.reshape(r, c, 2).astype(float)).reshape(-1, 2)
+            sb.add_image(ImageMatches.new(p.name, px, board.ids.copy(), board.points))
+    assert len(ours.images) >= 8
+    rms = {k: calibrate(m, "fisheye").rms_px() for k, m in (("ours", ours), ("sb", sb))}
+    assert rms["ours"] < 0.95 * rms["sb"], rms
