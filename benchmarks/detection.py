@@ -268,8 +268,11 @@ def opencv_rms_cv(objs, imgs, wh, model):
                             full)
         if fit is None or np.isnan(rms):
             return rms, float("nan")
-        errs += [opencv_test_residuals(model, fit, objs[k], imgs[k])
-                 for k in range(len(objs)) if k % FOLDS == f]
+        try:   # a degenerate fold fit (OpenCV's fisheye on a mirror) cannot pose an image
+            errs += [opencv_test_residuals(model, fit, objs[k], imgs[k])
+                     for k in range(len(objs)) if k % FOLDS == f]
+        except cv2.error:
+            return rms, float("nan")
     e = np.concatenate(errs)
     return rms, float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))
 

@@ -341,23 +341,24 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     px = _apply(M, c[:, None, :])[:, 0]
     ref = start.copy()                                       # where a corner is judged from
     ran = ~(np.linalg.norm(px - start, axis=1) <= limit)     # a runaway (or NaN)
-    # a corner far from its neighbours' leave-one-out prediction ran off too
-    loo = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran, own=False)
-    ran |= ~(np.linalg.norm(px - _apply(loo, np.zeros((n, 1, 2)))[:, 0], axis=1) <= limit)
     ever = ran.copy()
-    for _ in range(RESTARTS):
-        todo = ran.copy()
-        if not todo.any():
-            break
-        # maps refitted without the runaways; each restarts at its neighbours'
-        # prediction (its map's origin) and is judged from there
-        Mr = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran)[todo]
-        c[todo], cov[todo], conv[todo], iso[todo] = _solve(img, Mr, s, np.zeros((len(Mr), 2)))
-        M[todo] = Mr
-        px[todo] = _apply(Mr, c[todo, None, :])[:, 0]
-        ref[todo] = _apply(Mr, np.zeros((len(Mr), 1, 2)))[:, 0]
-        ran[todo] = ~(np.linalg.norm(px[todo] - ref[todo], axis=1) <= limit[todo])
+    for it in range(RESTARTS + 1):
+        # each corner's leave-one-out map, fitted without the runaways: a corner far from
+        # its neighbours' prediction (its map's origin) ran off too
+        loo = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran, own=False)
+        pred = _apply(loo, np.zeros((n, 1, 2)))[:, 0]
+        ran |= ~(np.linalg.norm(px - pred, axis=1) <= limit)
         ever |= ran
+        ref[ran] = pred[ran]
+        if it == RESTARTS or not ran.any():
+            break
+        # each runaway restarts at its neighbours' prediction and is judged from there
+        todo = ran.copy()
+        c[todo], cov[todo], conv[todo], iso[todo] = _solve(img, loo[todo], s,
+                                                           np.zeros((todo.sum(), 2)))
+        M[todo] = loo[todo]
+        px[todo] = _apply(loo[todo], c[todo, None, :])[:, 0]
+        ran[todo] = ~(np.linalg.norm(px[todo] - ref[todo], axis=1) <= limit[todo])
     J = _jacobian(M, c) / s
     cov_px = image_noise(gray) ** 2 * (J @ cov @ J.transpose(0, 2, 1))
     sigma = np.sqrt(np.maximum(0.5 * np.trace(cov_px, axis1=1, axis2=2), 0.0) + SIGMA_FLOOR ** 2)

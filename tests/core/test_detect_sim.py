@@ -9,6 +9,7 @@ partial views, and the rectified-view fallback on a board near a 220° fisheye r
 import numpy as np
 import pytest
 
+from core.matches import FLAG_UNSTABLE
 from core.models import FisheyeModel
 from core.sim import make_camera
 from core.sim.render import board_corners, direction, facing_pose, render_board
@@ -24,8 +25,9 @@ CAMERAS = {
 BOARD = "chessboard:9x6:0.25"
 
 
-def visible_views(cam, angles, dists, board, n, seed, margin=6):
-    """n renders (image, true corners) with the whole board inside the image."""
+def visible_views(cam, angles, dists, board, n, seed, margin=6, blur=0.0, noise=0.0):
+    """n renders (image, true corners) with the whole board inside the image, blurred by
+    a Gaussian of ``blur`` px and with noise of ``noise`` grey levels."""
     rng = np.random.default_rng(seed)
     w, h = cam.image_size
     out = []
@@ -36,7 +38,8 @@ def visible_views(cam, angles, dists, board, n, seed, margin=6):
         if (np.isnan(tc).any() or tc.min() < margin or tc[:, 0].max() > w - 1 - margin
                 or tc[:, 1].max() > h - 1 - margin):
             continue
-        img, tc, _ = render_board(cam, R, t, board)
+        img, tc, _ = render_board(cam, R, t, board, blur_sigma=blur, noise_sigma=noise,
+                                  seed=1000 * seed + len(out))
         out.append((img, tc))
     return out
 
@@ -171,3 +174,40 @@ def test_one_and_two_workers_give_identical_results():
         assert qa.keys() == qb.keys()
         np.testing.assert_array_equal([qa[k] for k in qa if k != "method"],
                                       [qb[k] for k in qa if k != "method"])
+
+
+def test_big_squares_on_a_fisheye_have_no_radial_bias():
+    """Squares of 25-40 px near the rim of a 190° fisheye: the edges through a corner
+    curve, which a homography cannot undo (it biased the corners ~0.1 px outwards);
+    the local maps' quadratic terms do."""
+    cam = make_camera("fisheye", (1032, 778), seed=1, fov_deg=190)
+    board = parse_target(BOARD)
+    centre = np.array([(1032 - 1) / 2, (778 - 1) / 2])
+    radial, err = [], []
+    for img, tc in visible_views(cam, (20, 80), (1.3, 2.2), board, 3, 5, blur=1.5, noise=2.0):
+        im = detect_image(img, board)
+        assert im.detection == "ok" and not (im.point_flags & FLAG_UNSTABLE).any()
+        d = im.pixels - tc
+        r = (tc - centre) / np.linalg.norm(tc - centre, axis=1, keepdims=True)
+        radial.append(np.sum(d * r, 1))
+        err.append(np.linalg.norm(d, axis=1))
+    assert abs(np.mean(np.concatenate(radial))) < 0.03
+    assert np.sqrt(np.mean(np.concatenate(err) ** 2)) < 0.08
+
+
+def test_blurred_catadioptric_corners_are_right_or_flagged():
+    """Small, strongly curved squares on a blurred catadioptric render (a corner used to
+    run 30 px unflagged): every corner left unflagged is within 1 px of the truth, and
+    few are flagged."""
+    cam, angles, dists = CAMERAS["catadioptric"]
+    board = parse_target(BOARD)
+    n_flag, n = 0, 0
+    for img, tc in visible_views(cam, angles, dists, board, 6, 21, blur=1.5):
+        im = detect_image(img, board)
+        if im.detection != "ok":
+            continue
+        bad = (im.point_flags & FLAG_UNSTABLE) != 0
+        err = np.linalg.norm(im.pixels - tc, axis=1)
+        assert err[~bad].max() < 1.0, err[~bad].max()
+        n_flag, n = n_flag + bad.sum(), n + len(bad)
+    assert n >= 4 * len(board) and n_flag <= 0.02 * n
