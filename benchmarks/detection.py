@@ -303,10 +303,22 @@ def _raycal_rows(corners, X, wh, models):
     return cmp.recommended, {r["model"]: (r["rms_px"], r["cv_rms_px"]) for r in cmp.rows}
 
 
+DIVERGED_PX = 10.0   # an in-sample RMS above this: the model does not fit (corners err < 1 px)
+
+
+def _fit_cell(rms, cv_rms):
+    if np.isnan(rms):
+        return "failed"
+    if rms > DIVERGED_PX:
+        return f"diverged ({rms:.0f})"
+    return f"{rms:.3f} / {cv_rms:.3f}"
+
+
 def accuracy_table(sets, raycal_models):
     print("### Accuracy on the real sets: the same model fitted on each corner set "
           "(images both detectors find; in brackets Raycal's corners flagged unstable), "
-          "RMS / 5-fold CV RMS px. OpenCV's fits use every corner; Raycal's model on "
+          f"RMS / 5-fold CV RMS px ('diverged': in-sample RMS > {DIVERGED_PX:g} px, "
+          "'failed': OpenCV threw). OpenCV's fits use every corner; Raycal's model on "
           "Raycal's corners uses their weights (unstable ones left out of the fit, still "
           "scored in CV)\n")
     print("| set | images | OpenCV model | on SB's corners | on Raycal's | Raycal's model "
@@ -321,7 +333,7 @@ def accuracy_table(sets, raycal_models):
         for corners in (sb, {k: im.pixels for k, im in rc.items()}):
             cols.append(opencv_rms_cv([X] * len(common), [corners[k] for k in common], wh, model))
         line = f"| {folder} | {len(common)} ({n_unstable}) | {model} | " + " | ".join(
-            "failed" if np.isnan(a) else f"{a:.3f} / {b:.3f}" for a, b in cols)
+            _fit_cell(a, b) for a, b in cols)
         if raycal_models:
             models = raycal_models if model != "pinhole" else ("pinhole", "fisheye")
             rec, rows_rc = _raycal_rows({k: rc[k] for k in common}, X, wh, models)

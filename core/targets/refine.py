@@ -228,7 +228,7 @@ def _patch_map(M, c, off, s):
 
 
 def _weights(off, k):
-    """(H, 2) columns 2w, 2w² over the first H = ⌈P²/2⌉ of the inner P×P patch pixels p
+    """(Q, 2) columns 2w, 2w² over the first Q = ⌈P²/2⌉ of the inner P×P patch pixels p
     (row-major; the others are their mirror images −p): w a Gaussian of |p|, doubled
     because each pixel stands for its mirror image too."""
     x, y = off[1:-1, 1:-1, 0].ravel(), off[1:-1, 1:-1, 1].ravel()
