@@ -36,21 +36,22 @@ image pixels by the Jacobian of ``M``; ``sigma_px`` is its RMS per axis, with
 :data:`SIGMA_FLOOR` added in quadrature. Low contrast, blur and noise raise it.
 
 Runaways. A corner *runs away* when its solve ends more than :data:`MAX_MOVE` of a
-square from its start, or (after the last refit) from its neighbours' leave-one-out
-prediction (its map fitted without it, evaluated at its board position: a finder's
-corner a square off on a compressed rim converges where it started, and only its
-neighbours show it). The square is measured on the finder's grid (the shorter unit
-step of the map fitted to the starting points), not on the refined one: a runaway
-drags its own and its neighbours' refitted maps with it. A runaway is left out of every
-map fit and restarted, up to :data:`RESTARTS` times, from its neighbours' prediction,
-and judged from there. Rule for ``unstable``: the solve did not converge; or the corner
-still ran away after its restarts (it is then placed at its neighbours' prediction);
-or it ran away from a start its neighbours agreed with (within the same limit: its own
-patch pulled it — another saddle or an edge within reach — so its restarted solution
-is kept but not trusted); or the patch is an edge rather than a corner (``A``'s
-eigenvalue ratio below :data:`MIN_ISOTROPY`). A runaway from a start its neighbours
-did not agree with was the finder's error: its restart, converged near the prediction,
-is a good corner. Flagged corners are left out of the fits and shown in Review.
+square from its start, or from its neighbours' leave-one-out prediction (its map
+fitted without it and without the other runaways, evaluated at its board position: a
+finder's corner a square off on a compressed rim converges where it started, and only
+its neighbours show it). The square is measured on the finder's grid (the shorter unit
+step of the map fitted to the starting points), not on the refined one. A runaway is
+restarted from its neighbours' prediction and judged from there; the check is repeated
+after each of the :data:`RESTARTS` rounds (a corner whose neighbours were wrong at the
+first check is caught once they are fixed). Rule for ``unstable``: the solve did not
+converge; or the corner still runs away after the restarts (it is then placed at its
+neighbours' prediction); or it ran away from a start its neighbours agreed with
+(within the same limit: its own patch pulled it — another saddle or an edge within
+reach — so its restarted solution is kept but not trusted); or the patch is an edge
+rather than a corner (``A``'s eigenvalue ratio below :data:`MIN_ISOTROPY`). A runaway
+from a start its neighbours did not agree with was the finder's error: its restart,
+converged near the prediction, is a good corner. Flagged corners are left out of the
+fits and shown in Review.
 """
 from __future__ import annotations
 
