@@ -294,7 +294,7 @@ def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
     c, step = c0.copy(), np.full(n, np.inf)
     A, B, ok = np.tile(np.eye(2), (n, 1, 1)), np.zeros((n, 2, 2)), np.zeros(n, bool)
     active = np.arange(n)
-    for it in range(INNER):
+    for _ in range(INNER):
         q, A[active], B[active], ok[active] = _step(_symmetry_sums(img, M[active], c[active],
                                                                    off, s, W))
         # a trust region of half the half-window: the linearisation holds within the
