@@ -17,7 +17,8 @@ Prints markdown tables:
    in-sample and 5-fold cross-validated RMS of the same OpenCV model
    (``cv2.fisheye.calibrate`` with RECOMPUTE_EXTRINSIC | FIX_SKEW, or
    ``cv2.calibrateCamera`` for the narrow lens) and of Raycal's recommended model
-   (``compare_models`` on Raycal's corners), fitted on each corner set;
+   (``compare_models`` on Raycal's corners), fitted on each corner set ("diverged"
+   where OpenCV's fit ends above :data:`DIVERGED_PX`: its model does not fit the lens);
 3. simulator renders with known corners (pinhole, fisheye beyond 180°, catadioptric;
    clean, blurred, noisy), board fully visible: boards found, corner error RMS and
    p99 of each detector (Raycal also on its stable corners: calibration leaves the
