@@ -3,53 +3,75 @@
     ref = refine_grid(gray, grid)       # grid (R, C, 2) px, as a finder returns it
     ref.pixels (R*C, 2) px, ref.sigma_px (R*C,) px, ref.unstable (R*C,) bool
 
-Each corner is refined in the frame of the board around it: the homography
-``H`` from board-local coordinates (the corner at (0, 0), its grid neighbours at
-integer offsets, 1 = one square) to image pixels is fitted to the corner and its
-up to 8 neighbours, so the local perspective and most of the lens distortion are
-undone and the square edges through the corner are straight in the patch. The
-patch (``S`` samples per square, S ≈ the image's square size in px) is resampled
-from the image through ``H``, and the corner ``q`` is the point every edge pixel's
-gradient is orthogonal to — the condition ``cornerSubPix`` solves,
-``Σ w g gᵀ (p − q) = 0`` over patch pixels ``p`` with gradients ``g`` and a
-Gaussian weight ``w`` — solved by iterating from the current estimate and
-resampling. The refined corners give new homographies and the refinement is
-repeated (:data:`OUTER`). ``q`` maps back to the image through ``H``.
+Each corner is refined in the frame of the board around it: a local map ``M`` from
+board-local coordinates (the corner at (0, 0), its grid neighbours at integer
+offsets, 1 = one square) to image pixels — a homography plus quadratic terms in its
+numerator (:func:`local_maps`) — is fitted to the corner and its neighbours up to
+:data:`NB` steps away, so the local perspective and the lens distortion up to second
+order are undone and the square edges through the corner are straight in the patch.
+(A plain homography leaves a distorted edge curved, and the corner of a patch with
+curved edges is biased along the curvature: on fisheye renders with 25-40 px squares,
++0.1 px outwards, on a real fisheye with 60 px squares +0.25 px, growing to the rim.)
+The patch (``S`` samples per square, S ≈ the image's square size in px, a window of
+:data:`HALF` squares either side) is resampled from the image through ``M``, and the
+corner ``q`` is the centre about which the patch is most nearly symmetric under a half
+turn — an X-junction blurred by any point-symmetric blur is, whatever its angles and
+contrast: ``q`` minimises ``Σ w (I(q + p) − I(q − p))²`` over patch offsets ``p``, with a
+Gaussian weight ``w`` — solved by Gauss-Newton steps from the current estimate,
+resampling each time (a trust region of half the window per step). ``q`` maps back to
+the image through ``M``. The maps are fitted once, to the finder's corners: refitting
+them to the refined corners and solving again changed the real sets' RMS by < 0.002 px
+and cost 40 % of the time.
+(``cornerSubPix``'s gradient-orthogonality condition, solved in the same patches, was
+worse on every real set tried: Raycal's fisheye model's in-sample RMS on
+ocamcalib_mei_catadioptric 0.401 px with it, 0.320 px with this, 0.379 px on SB's
+corners; it weighs only the gradients' directions, so weak structure far in the window
+pulls the corner, and it needed windows smaller than the renders' noise allows.)
 
-Uncertainty: the image noise σₙ (:func:`image_noise`) propagated through that
-solution: a gradient error δ moves the condition by ``Σ w g (p − q)ᵀ δ``, so
-``cov(q) = σ_g² A⁻¹ (Σ w² |p − q|² g gᵀ) A⁻¹`` with ``A = Σ w g gᵀ`` and σ_g² = σₙ²/2
-(central differences), mapped to image pixels by the Jacobian of ``H``;
-``sigma_px`` is its RMS per axis, with :data:`SIGMA_FLOOR` added in quadrature.
-Low contrast, blur and noise raise it.
-A corner is ``unstable`` when the solve did not converge, moved more than
-:data:`MAX_MOVE` of a square from where it started, or the patch is an edge rather
-than a corner (``A``'s eigenvalue ratio below :data:`MIN_ISOTROPY`). The square is
-measured on the finder's grid (the shorter side of the unit steps of the homography
-fitted to the starting points at the corner), not on the refined one: a corner that
-ran into a neighbouring corner or edge drags its own and its neighbours' refitted
-homographies with it, which can make the refined squares as large as the run. A
-corner that ran away keeps its refined position in ``pixels`` (flagged: the fits leave
-it out, Review shows it; a run can also be a correction of a finder's corner half a
-square off), and its starting point, not the run, enters its neighbours' refitted
-homographies.
+Uncertainty: the image noise σₙ (:func:`image_noise`) propagated through that fit:
+with ``D(p) = I(q + p) − I(q − p)`` and ``G(p) = ∇I(q + p) − ∇I(q − p)``, the step is
+``−A⁻¹ Σ w G D`` with ``A = Σ w G Gᵀ``; each pair ``p, −p`` enters twice and ``D`` has
+twice the pixel variance, so ``cov(q) = 4 σₙ² A⁻¹ (Σ w² G Gᵀ) A⁻¹`` (patch px), mapped to
+image pixels by the Jacobian of ``M``; ``sigma_px`` is its RMS per axis, with
+:data:`SIGMA_FLOOR` added in quadrature. Low contrast, blur and noise raise it.
+
+Runaways. A corner *runs away* when its solve ends more than :data:`MAX_MOVE` of a
+square from its start, or from its neighbours' leave-one-out prediction (its map
+fitted without it and without the other runaways, evaluated at its board position: a
+finder's corner a square off on a compressed rim converges where it started, and only
+its neighbours show it). The square is measured on the finder's grid (the shorter unit
+step of the map fitted to the starting points), not on the refined one. A runaway is
+restarted from its neighbours' prediction and judged from there; the check is repeated
+after each of the :data:`RESTARTS` rounds (a corner whose neighbours were wrong at the
+first check is caught once they are fixed). Rule for ``unstable``: the solve did not
+converge; or the corner still runs away after the restarts (it is then placed at its
+neighbours' prediction); or it ran away from a start its neighbours agreed with
+(within the same limit: its own patch pulled it — another saddle or an edge within
+reach — so its restarted solution is kept but not trusted); or the patch is an edge
+rather than a corner (``A``'s eigenvalue ratio below :data:`MIN_ISOTROPY`). A runaway
+from a start its neighbours did not agree with was the finder's error: its restart,
+converged near the prediction, is a good corner. Flagged corners are left out of the
+fits and shown in Review.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
 
-OUTER = 2            # homography refits
-INNER = 10           # iterations per homography (stop when every step < 0.01 patch px)
+INNER = 10           # Gauss-Newton steps at most (stop when every step < 0.01 patch px)
 STEP_TOL = 0.05      # patch px: a corner whose last step is larger has not converged
 HALF = 0.45          # half-window, in squares (neighbour corners are 1 square away)
 MAX_MOVE = 0.4       # squares: a corner moving farther is unstable
-MIN_ISOTROPY = 0.05  # min/max eigenvalue of Σ w g gᵀ below this: an edge, not a corner
+MIN_ISOTROPY = 0.05  # min/max eigenvalue of the fit's A = Σ w G Gᵀ below this: an edge
 WEIGHT_SIGMA = 0.7   # Gaussian pixel weight: sigma as a fraction of the half-window
-SIGMA_FLOOR = 0.03   # px: the refinement's own error on noise-free renders, added in quadrature
+SIGMA_FLOOR = 0.03   # px, added in quadrature: above the error per axis on noise-free renders (≤ 0.025)
 S_RANGE = (12, 40)   # samples per square (patch px per square), from the image's scale
+NB = 2               # neighbourhood half-size (grid steps) of the local map fits
+INVERT_ITERS = 2     # Newton steps inverting a map (a start for the solve: error < 1e-4 sq)
+RESTARTS = 2         # further passes over the runaways only, each from its neighbours' prediction
 
 
 @dataclass(frozen=True)
@@ -66,10 +88,12 @@ class Refined:
     moved_px: np.ndarray
 
 
+@lru_cache(maxsize=16)
 def _neighbour_offsets(rows: int, cols: int):
-    """For each corner: (N, 9) indices of its 3×3 neighbours (−1 where off the grid)
-    and (9, 2) their board offsets (dx = column step, dy = row step)."""
-    dy, dx = np.mgrid[-1:2, -1:2]
+    """For each corner: (N, K) indices of its (2·NB+1)² grid neighbours (−1 where off the
+    grid) and (K, 2) their board offsets (dx = column step, dy = row step); cached, not
+    to be modified."""
+    dy, dx = np.mgrid[-NB:NB + 1, -NB:NB + 1]
     off = np.stack([dx.ravel(), dy.ravel()], 1).astype(float)
     r, c = np.mgrid[0:rows, 0:cols]
     rr = r.ravel()[:, None] + dy.ravel()[None, :]
@@ -78,66 +102,100 @@ def _neighbour_offsets(rows: int, cols: int):
     return np.where(ok, rr * cols + cc, -1), off
 
 
-def local_homographies(px: np.ndarray, rows: int, cols: int) -> np.ndarray:
-    """(N, 3, 3) homographies board-local coordinates → image px, one per corner.
+def _monomials(x, y):
+    """(..., 6) terms x, y, 1, x², x y, y² of board-local coordinates (the map's basis)."""
+    m = np.empty(np.shape(x) + (6,))
+    m[..., 0], m[..., 1], m[..., 2] = x, y, 1.0
+    m[..., 3], m[..., 4], m[..., 5] = x * x, x * y, y * y
+    return m
 
-    px: (R*C, 2) corners, row-major. Each is the least-squares DLT fit (h₃₃ = 1) to the corner
-    and its grid neighbours (4 to 9 points), in coordinates centred on the corner and
-    scaled by the local spacing for conditioning."""
+
+def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True) -> np.ndarray:
+    """(N, 3, 6) local maps board-local coordinates → image px, one per corner.
+
+    A map is ``(u, v) = (M₀·m, M₁·m) / M₂·m`` over the monomials m = (x, y, 1, x², xy, y²)
+    (:func:`_monomials`; the denominator has no quadratic terms): a homography (the
+    first three columns) plus quadratic terms in the numerator, so the curvature that a
+    lens's distortion gives the square edges through a corner is undone to second order
+    (a homography maps lines to lines: it leaves a curved edge curved, and the corner
+    of a patch with curved edges is biased along the curvature — outwards on a
+    fisheye, growing with the square size). Fitted by linear
+    least squares (the DLT form, M₂·(0, 0, 1) = 1) to the corner's neighbours within
+    :data:`NB` grid steps (at least 3 × 3 points, enough for the 14 unknowns); a grid
+    with fewer than 3 rows or columns gets plain homographies.
+
+    px: (R*C, 2) corners, row-major; skip: (R*C,) bool, corners left out of every fit
+    (a skipped corner's own map is then its neighbours' prediction of it); own=False
+    leaves every corner out of its own map's fit (a leave-one-out prediction). The fit is
+    done in coordinates centred on the corner and scaled by the local spacing for
+    conditioning."""
     nb, off = _neighbour_offsets(rows, cols)
     n = len(px)
     valid = nb >= 0
-    p = px[np.where(valid, nb, 0)] - px[:, None, :]                  # (N, 9, 2)
+    if skip is not None:
+        valid &= ~np.asarray(skip, bool)[np.where(valid, nb, 0)]
+    if not own:
+        valid[:, len(off) // 2] = False                             # offset (0, 0)
+    p = px[np.where(valid, nb, 0)] - px[:, None, :]                  # (N, K, 2)
     scale = np.sqrt(np.sum(np.where(valid[..., None], p ** 2, 0), (1, 2))
                     / np.maximum(valid.sum(1) - 1, 1))               # (N,) ≈ spacing
     p = p / scale[:, None, None]
-    x, y = off[None, :, 0].repeat(n, 0), off[None, :, 1].repeat(n, 0)
-    u, v = p[..., 0], p[..., 1]
-    one, zero = np.ones_like(x), np.zeros_like(x)
-    r1 = np.stack([x, y, one, zero, zero, zero, -u * x, -u * y, -u], -1)
-    r2 = np.stack([zero, zero, zero, x, y, one, -v * x, -v * y, -v], -1)
-    M = np.concatenate([r1, r2], 1) * np.concatenate([valid, valid], 1)[..., None]
-    # h₃₃ = 1 (the corner maps to the origin of the centred coordinates, so h₃₃ ≠ 0):
-    # the normal equations of the other 8 (N, 8, 8), 10× faster than an SVD of M
-    MtM = M.transpose(0, 2, 1) @ M
+    m = np.broadcast_to(_monomials(off[:, 0], off[:, 1]), (n,) + off.shape[:1] + (6,))
+    nq = 6 if min(rows, cols) >= 3 else 3                          # numerator terms
+    zero = np.zeros(m.shape[:2] + (nq,))
+    u, v = p[..., 0:1], p[..., 1:2]
+    r1 = np.concatenate([m[..., :nq], zero, -u * m[..., :2], -u], -1)
+    r2 = np.concatenate([zero, m[..., :nq], -v * m[..., :2], -v], -1)
+    A = np.concatenate([r1, r2], 1) * np.concatenate([valid, valid], 1)[..., None]
+    # the denominator's constant is 1 (the corner maps to the origin of the centred
+    # coordinates, so it is not 0): the normal equations of the other unknowns
+    AtA = A.transpose(0, 2, 1) @ A
+    k = 2 * nq + 2
     try:
-        h8 = np.linalg.solve(MtM[:, :8, :8], -MtM[:, :8, 8:])[..., 0]
+        sol = np.linalg.solve(AtA[:, :k, :k], -AtA[:, :k, k:])[..., 0]
     except np.linalg.LinAlgError:   # a degenerate neighbourhood (coincident corners)
-        h8 = (np.linalg.pinv(MtM[:, :8, :8]) @ -MtM[:, :8, 8:])[..., 0]
-    Hn = np.concatenate([h8, np.ones((n, 1))], 1).reshape(n, 3, 3)
-    T = np.zeros((n, 3, 3))
-    T[:, 0, 0] = T[:, 1, 1] = scale
-    T[:, :2, 2] = px
-    T[:, 2, 2] = 1.0
-    H = T @ Hn
-    return H / H[:, 2:3, 2:3]
+        sol = (np.linalg.pinv(AtA[:, :k, :k]) @ -AtA[:, :k, k:])[..., 0]
+    Mn = np.zeros((n, 3, 6))
+    Mn[:, 0, :nq], Mn[:, 1, :nq] = sol[:, :nq], sol[:, nq:2 * nq]
+    Mn[:, 2, :2], Mn[:, 2, 2] = sol[:, 2 * nq:], 1.0
+    # back to image px: (u, v) = corner + scale · (u', v')
+    M = np.empty_like(Mn)
+    M[:, :2] = scale[:, None, None] * Mn[:, :2] + px[:, :, None] * Mn[:, 2:3]
+    M[:, 2] = Mn[:, 2]
+    return M
 
 
-def _apply(H: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """Board-local (N, ..., 2) → image px (N, ..., 2) through per-corner H (N, 3, 3)."""
+def _apply(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Board-local (N, ..., 2) → image px (N, ..., 2) through per-corner maps M (N, 3, 6)."""
     sh = xy.shape
-    q = xy.reshape(len(H), -1, 2)
-    w = H[:, None, 2, 0] * q[..., 0] + H[:, None, 2, 1] * q[..., 1] + H[:, None, 2, 2]
-    u = (H[:, None, 0, 0] * q[..., 0] + H[:, None, 0, 1] * q[..., 1] + H[:, None, 0, 2]) / w
-    v = (H[:, None, 1, 0] * q[..., 0] + H[:, None, 1, 1] * q[..., 1] + H[:, None, 1, 2]) / w
-    return np.stack([u, v], -1).reshape(sh)
+    q = xy.reshape(len(M), -1, 2)
+    h = _monomials(q[..., 0], q[..., 1]) @ M.transpose(0, 2, 1)            # (N, K, 3)
+    return (h[..., :2] / h[..., 2:]).reshape(sh)
 
 
-def _jacobian(H: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """(N, 2, 2) d(image px)/d(board-local) of H (N, 3, 3) at xy (N, 2)."""
-    x, y = xy[:, 0], xy[:, 1]
-    w = H[:, 2, 0] * x + H[:, 2, 1] * y + H[:, 2, 2]
-    uv = _apply(H, xy)
-    J = np.empty((len(H), 2, 2))
-    for i in range(2):
-        J[:, i, 0] = (H[:, i, 0] - uv[:, i] * H[:, 2, 0]) / w
-        J[:, i, 1] = (H[:, i, 1] - uv[:, i] * H[:, 2, 1]) / w
-    return J
+def _jacobian(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(N, 2, 2) d(image px)/d(board-local) of the maps M (N, 3, 6) at xy (N, 2)."""
+    x, y = xy[:, 0, None], xy[:, 1, None]
+    h = (M @ _monomials(xy[:, 0], xy[:, 1])[..., None])[..., 0]             # (N, 3)
+    dh = np.empty((len(M), 3, 2))                                          # dh / d(x, y)
+    dh[..., 0] = M[..., 0] + 2 * x * M[..., 3] + y * M[..., 4]
+    dh[..., 1] = M[..., 1] + x * M[..., 4] + 2 * y * M[..., 5]
+    return (dh[:, :2] - (h[:, :2] / h[:, 2:])[..., None] * dh[:, 2:3]) / h[:, 2, None, None]
 
 
-def _spacing(H: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """(N,) px per square at board-local xy (N, 2): the shorter of H's two unit steps."""
-    return np.linalg.norm(_jacobian(H, xy), axis=1).min(1)
+def _invert(M: np.ndarray, px: np.ndarray) -> np.ndarray:
+    """(N, 2) board-local points that the maps M (N, 3, 6) take to px (N, 2): Newton's
+    method from the corner (the origin); the maps are near-affine over a square."""
+    c = np.zeros((len(M), 2))
+    for _ in range(INVERT_ITERS):
+        r = _apply(M, c[:, None, :])[:, 0] - px
+        c -= np.linalg.solve(_jacobian(M, c), r[..., None])[..., 0]
+    return c
+
+
+def _spacing(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """(N,) px per square at board-local xy (N, 2): the shorter of M's two unit steps."""
+    return np.linalg.norm(_jacobian(M, xy), axis=1).min(1)
 
 
 def _scale(px: np.ndarray, rows: int, cols: int) -> int:
@@ -148,85 +206,86 @@ def _scale(px: np.ndarray, rows: int, cols: int) -> int:
     return int(np.clip(np.median(d), *S_RANGE))
 
 
-def _patch_map(H, c, off, s):
-    """Image px (x, y), each (n·M, M) float32, of the samples c + off / s (board-local)
-    through H (n, 3, 3), c (n, 2).
+def _patch_map(M, c, off, s):
+    """Image px (x, y), each (n·P, P) float32, of the samples c + off / s (board-local)
+    through the local maps M (n, 3, 6) (:func:`local_maps`), c (n, 2).
 
-    off: (M, M, 2) offsets on a square lattice (x varies along columns, y along rows),
-    so each of H's rows is a per-corner constant (float64) plus a column term plus a
-    row term, summed by broadcasting in float32 (cv2.remap's map type)."""
-    n, m1 = len(H), off.shape[0]
-    ox = (off[0, :, 0] / s).astype(np.float64)                     # (M,) column offsets
-    oy = (off[:, 0, 1] / s).astype(np.float64)                     # (M,) row offsets
-    base = H[:, :, 0] * c[:, None, 0] + H[:, :, 1] * c[:, None, 1] + H[:, :, 2]   # (n, 3)
-    col = (base[:, :, None] + H[:, :, 0, None] * ox).astype(np.float32)           # (n, 3, M)
-    row = (H[:, :, 1, None] * oy).astype(np.float32)                              # (n, 3, M)
-    w = col[:, 2, None, :] + row[:, 2, :, None]                                   # (n, M, M)
-    x = col[:, 0, None, :] + row[:, 0, :, None]
-    x /= w
-    y = col[:, 1, None, :] + row[:, 1, :, None]
-    y /= w
-    return x.reshape(-1, m1), y.reshape(-1, m1)
+    off: (P, P, 2) offsets on a square lattice (x varies along columns, y along rows),
+    so each of the map's three rows is a column term (x, x², the constant) plus a row
+    term (y, y²) plus the x y term, summed by broadcasting in float32 (cv2.remap's map
+    type); the denominator has no x y term."""
+    n, m1 = len(M), off.shape[0]
+    x = c[:, 0, None] + off[0, :, 0] / s                            # (n, P) along columns
+    y = c[:, 1, None] + off[:, 0, 1] / s                            # (n, P) along rows
+    col = (M[:, :, 0, None] * x[:, None] + M[:, :, 2, None]
+           + M[:, :, 3, None] * x[:, None] ** 2).astype(np.float32)          # (n, 3, P)
+    row = (M[:, :, 1, None] * y[:, None] + M[:, :, 5, None] * y[:, None] ** 2
+           ).astype(np.float32)                                              # (n, 3, P)
+    h = col[:, :, None, :] + row[:, :, :, None]                              # (n, 3, P, P)
+    xy = (y[:, :, None] * x[:, None, :]).astype(np.float32)                   # (n, P, P)
+    h[:, :2] += M[:, :2, 4, None, None].astype(np.float32) * xy[:, None]
+    h[:, :2] /= h[:, 2:]
+    return h[:, 0].reshape(-1, m1), h[:, 1].reshape(-1, m1)
 
 
 def _weights(off, k):
-    """(P², 7) columns w, w x, w y, w²|p|², w² x, w² y, w² over the inner patch pixels p."""
+    """(Q, 2) columns 2w, 2w² over the first Q = ⌈P²/2⌉ of the inner P×P patch pixels p
+    (row-major; the others are their mirror images −p): w a Gaussian of |p|, doubled
+    because each pixel stands for its mirror image too."""
     x, y = off[1:-1, 1:-1, 0].ravel(), off[1:-1, 1:-1, 1].ravel()
-    w = np.exp(-0.5 * (x ** 2 + y ** 2) / (WEIGHT_SIGMA * k) ** 2)
-    w2 = w ** 2
-    return np.stack([w, w * x, w * y, w2 * (x ** 2 + y ** 2), w2 * x, w2 * y, w2], 1)
+    w = np.exp(-0.5 * (x ** 2 + y ** 2) / (WEIGHT_SIGMA * k) ** 2)[:(len(x) + 1) // 2]
+    return 2.0 * np.stack([w, w ** 2], 1)
 
 
-def _gradient_products(img, H, c, off, s):
-    """(n, 3, P²) products g_x², g_x g_y, g_y² (4 × the gradients' products: the gradients
-    are doubled central differences) over the inner P×P pixels of the patches through
-    H (n, 3, 3) centred on c (n, 2); off: (M, M, 2) sample offsets (patch px, one ring
-    more than the inner pixels)."""
-    n, m1 = len(H), off.shape[0]
-    patch = cv2.remap(img, *_patch_map(H, c, off, s), cv2.INTER_LINEAR,
+def _symmetry_sums(img, M, c, off, s, W):
+    """Weighted sums over the inner P×P pixels of the patches through M (n, 3, 6)
+    centred on c (n, 2) (off: (P+2, P+2, 2) sample offsets, patch px; W from
+    :func:`_weights`): (n, 5, 2), rows Gx², Gx Gy, Gy², Gx D, Gy D of the point-symmetry
+    residual D(p) = I(p) − I(−p) and its derivative G(p) = ∇I(p) − ∇I(−p) with respect
+    to a shift of the centre (central differences), columns Σ w ·, Σ w² ·. The terms of
+    p and −p are equal (D and G change sign), so half the pixels are summed (row-major,
+    −p is the reversed order)."""
+    n, m1 = len(M), off.shape[0]
+    patch = cv2.remap(img, *_patch_map(M, c, off, s), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(n, m1, m1)
+    h = len(W)
+    inner = patch[:, 1:-1, 1:-1].reshape(n, -1)
     ix = (patch[:, 1:-1, 2:] - patch[:, 1:-1, :-2]).reshape(n, -1)
     iy = (patch[:, 2:, 1:-1] - patch[:, :-2, 1:-1]).reshape(n, -1)
-    gg = np.empty((n, 3, ix.shape[1]))
-    for j, (a, b) in enumerate(((ix, ix), (ix, iy), (iy, iy))):
-        np.multiply(a, b, out=gg[:, j], dtype=np.float32, casting="unsafe")
-    return gg
+    d = inner[:, :h] - inner[:, ::-1][:, :h]
+    gx = 0.5 * (ix[:, :h] - ix[:, ::-1][:, :h])
+    gy = 0.5 * (iy[:, :h] - iy[:, ::-1][:, :h])
+    prod = np.empty((n, 5, h), np.float32)
+    for j, (a, b) in enumerate(((gx, gx), (gx, gy), (gy, gy), (gx, d), (gy, d))):
+        np.multiply(a, b, out=prod[:, j])
+    return (prod.reshape(5 * n, h) @ W.astype(np.float32)).reshape(n, 5, 2).astype(float)
 
 
-def _step(gg, W):
-    """One gradient-orthogonality step from :func:`_gradient_products` gg (n, 3, P²) and
-    :func:`_weights` W: (step q (n, 2) patch px, A = Σ w g gᵀ (n, 2, 2), solvable (n,))."""
-    n = len(gg)
-    G = (gg.reshape(3 * n, gg.shape[2]) @ W[:, :3]).reshape(n, 3, 3) * 0.25  # one GEMM
-    a11, a12, a22 = G[:, 0, 0], G[:, 1, 0], G[:, 2, 0]
-    b1 = G[:, 0, 1] + G[:, 1, 2]
-    b2 = G[:, 1, 1] + G[:, 2, 2]
+def _step(S):
+    """Gauss-Newton step of the point-symmetry fit from :func:`_symmetry_sums` S (n, 5, 2):
+    (shift q (n, 2) patch px minimising Σ w (D + G·q)², A = Σ w G Gᵀ (n, 2, 2),
+    B = Σ w² G Gᵀ (n, 2, 2), solvable (n,))."""
+    n = len(S)
+    a11, a12, a22, b1, b2 = (S[:, j, 0] for j in range(5))
     det = a11 * a22 - a12 ** 2
     ok = det > 1e-9 * np.maximum(a11 + a22, 1e-12) ** 2
     safe = np.where(ok, det, 1.0)
-    q = np.where(ok[:, None], np.stack([(a22 * b1 - a12 * b2) / safe,
-                                        (a11 * b2 - a12 * b1) / safe], 1), 0.0)
-    return q, np.stack([a11, a12, a12, a22], 1).reshape(n, 2, 2), ok
+    q = np.where(ok[:, None], -np.stack([(a22 * b1 - a12 * b2) / safe,
+                                         (a11 * b2 - a12 * b1) / safe], 1), 0.0)
+    A = np.stack([a11, a12, a12, a22], 1).reshape(n, 2, 2)
+    B = S[:, [0, 1, 1, 2], 1].reshape(n, 2, 2)
+    return q, A, B, ok
 
 
-def _spread(gg, q, W):
-    """B = Σ w² |p − q|² g gᵀ (n, 2, 2) of the patches of gg (n, 3, P²) for corners q (n, 2)
-    patch px (the noise term of the covariance; only for a corner's last step)."""
-    n = len(gg)
-    G = (gg.reshape(3 * n, gg.shape[2]) @ W[:, 3:]).reshape(n, 3, 4) * 0.25
-    Bk = (G[..., 0] - 2 * q[:, 0, None] * G[..., 1] - 2 * q[:, 1, None] * G[..., 2]
-          + np.sum(q ** 2, 1)[:, None] * G[..., 3])                   # (n, 3)
-    return np.stack([Bk[:, 0], Bk[:, 1], Bk[:, 1], Bk[:, 2]], 1).reshape(n, 2, 2)
+def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
+    """Point-symmetry corner of each patch through M (N, 3, 6): the centre about which
+    the patch is most nearly symmetric under a half turn, iterating each corner from
+    c0 (N, 2) board-local until its step is below 0.01 patch px (at most
+    :data:`INNER` times), in a window of :data:`HALF` squares.
 
-
-def _solve(img: np.ndarray, H: np.ndarray, s: int, c0: np.ndarray):
-    """Gradient-orthogonality corner of each patch through H (N, 3, 3), iterating each
-    corner from c0 (N, 2) board-local until its step is below 0.01 patch px (at most
-    :data:`INNER` times).
-
-    Returns (c (N, 2) board-local corner, cov (N, 2, 2) in patch px² per unit gradient
+    Returns (c (N, 2) board-local corner, cov (N, 2, 2) in patch px² per unit pixel
     noise variance, converged (N,), isotropy (N,))."""
-    n = len(H)
+    n = len(M)
     k = int(np.ceil(HALF * s))
     t = np.arange(-k - 1, k + 2, dtype=np.float32)                  # one extra for gradients
     gy, gx = np.meshgrid(t, t, indexing="ij")
@@ -235,18 +294,20 @@ def _solve(img: np.ndarray, H: np.ndarray, s: int, c0: np.ndarray):
     c, step = c0.copy(), np.full(n, np.inf)
     A, B, ok = np.tile(np.eye(2), (n, 1, 1)), np.zeros((n, 2, 2)), np.zeros(n, bool)
     active = np.arange(n)
-    for it in range(INNER):
-        gg = _gradient_products(img, H[active], c[active], off, s)
-        q, A[active], ok[active] = _step(gg, W)
+    for _ in range(INNER):
+        q, A[active], B[active], ok[active] = _step(_symmetry_sums(img, M[active], c[active],
+                                                                   off, s, W))
+        # a trust region of half the half-window: the linearisation holds within the
+        # edges' blur, and a far start must not jump to another saddle
+        q *= np.minimum(1.0, 0.5 * k / np.maximum(np.linalg.norm(q, axis=1), 1e-12))[:, None]
         c[active] += q / s
         step[active] = np.linalg.norm(q, axis=1)
-        last = ~(step[active] >= 0.01) | (it == INNER - 1)       # converged, NaN or the last
-        B[active[last]] = _spread(gg[last], q[last], W)
-        active = active[~last]
+        active = active[step[active] >= 0.01]          # converged (or NaN) corners stop
         if not len(active):
             break
     Ainv = np.linalg.inv(np.where(ok[:, None, None], A, np.eye(2)))
-    cov = Ainv @ B @ Ainv
+    # the pairs p, −p give the same term twice and D(p) has twice the pixel variance
+    cov = 4.0 * (Ainv @ B @ Ainv)
     ev = np.linalg.eigvalsh(A)
     iso = np.where(ok, ev[:, 0] / np.maximum(ev[:, 1], 1e-12), 0.0)
     return c, cov, (step < STEP_TOL) & ok, iso
@@ -274,20 +335,37 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     start = grid.reshape(-1, 2).astype(float)
     img = np.ascontiguousarray(gray, dtype=np.float32)
     s = _scale(start, rows, cols)
-    H = local_homographies(start, rows, cols)
-    limit = MAX_MOVE * _spacing(H, np.zeros((len(H), 2)))   # px, from the finder's grid
-    px, fit = start.copy(), start
-    for it in range(OUTER):
-        if it:
-            H = local_homographies(fit, rows, cols)
-        c0 = _apply(np.linalg.inv(H), px[:, None, :])[:, 0]    # the estimate, board-local
-        c, cov, conv, iso = _solve(img, H, s, c0)
-        px = _apply(H, c[:, None, :])[:, 0]
-        moved = np.linalg.norm(px - start, axis=1)
-        ran = ~(moved <= limit)                    # a runaway (or NaN): not a neighbour to fit
-        fit = np.where(ran[:, None], start, px)
-    J = _jacobian(H, c) / s
-    cov_px = (0.5 * image_noise(gray) ** 2) * (J @ cov @ J.transpose(0, 2, 1))
+    M = local_maps(start, rows, cols)
+    limit = MAX_MOVE * _spacing(M, np.zeros((len(M), 2)))   # px, from the finder's grid
+    n = len(start)
+    c, cov, conv, iso = _solve(img, M, s, _invert(M, start))
+    px = _apply(M, c[:, None, :])[:, 0]
+    ref = start.copy()                                       # where a corner is judged from
+    ran = ~(np.linalg.norm(px - start, axis=1) <= limit)     # a runaway (or NaN)
+    ever = ran.copy()
+    for it in range(RESTARTS + 1):
+        # each corner's leave-one-out map, fitted without the runaways: a corner far from
+        # its neighbours' prediction (its map's origin) ran off too
+        loo = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran, own=False)
+        pred = _apply(loo, np.zeros((n, 1, 2)))[:, 0]
+        ran |= ~(np.linalg.norm(px - pred, axis=1) <= limit)
+        ever |= ran
+        ref[ran] = pred[ran]
+        if it == RESTARTS or not ran.any():
+            break
+        # each runaway restarts at its neighbours' prediction and is judged from there
+        todo = ran.copy()
+        c[todo], cov[todo], conv[todo], iso[todo] = _solve(img, loo[todo], s,
+                                                           np.zeros((todo.sum(), 2)))
+        M[todo] = loo[todo]
+        px[todo] = _apply(loo[todo], c[todo, None, :])[:, 0]
+        ran[todo] = ~(np.linalg.norm(px[todo] - ref[todo], axis=1) <= limit[todo])
+    J = _jacobian(M, c) / s
+    cov_px = image_noise(gray) ** 2 * (J @ cov @ J.transpose(0, 2, 1))
     sigma = np.sqrt(np.maximum(0.5 * np.trace(cov_px, axis1=1, axis2=2), 0.0) + SIGMA_FLOOR ** 2)
-    unstable = (~conv) | ran | (iso < MIN_ISOTROPY)
-    return Refined(np.where(np.isfinite(px), px, start), sigma, unstable, moved)
+    # a runaway from a start its neighbours agreed with was pulled off by its own patch
+    # (another saddle or edge within reach): flagged even when its restart converged
+    pulled = ever & (np.linalg.norm(start - ref, axis=1) <= limit)
+    unstable = (~conv) | ran | pulled | (iso < MIN_ISOTROPY)
+    px = np.where(ran[:, None] | ~np.isfinite(px), ref, px)
+    return Refined(px, sigma, unstable, np.linalg.norm(px - start, axis=1))
