@@ -12,12 +12,14 @@
    corner (the calibrated area), after the best aligning rotation.
 3. project speed: points/s of the spline and of the fisheye model in the same run.
 
-    python benchmarks/smooth_models.py [--sets a,b] [--sim fisheye,pinhole] [--no-real]
+    python benchmarks/smooth_models.py [--sets a,b] [--sim fisheye,pinhole] [--no-real] [--data DIR]
 """
 from __future__ import annotations
 
 import argparse
 import time
+
+from pathlib import Path
 
 import numpy as np
 
@@ -35,9 +37,9 @@ SIM_FAMILY = {"pinhole": "pinhole", "fisheye": "fisheye", "hyperbolic": "unified
               "parabolic": "unified"}
 
 
-def real_set(name: str) -> tuple[list[dict], str]:
-    """Rows of compare_models on one set and its goal line."""
-    folder = DATA / name / "images"
+def real_set(name: str, data=DATA) -> tuple[list[dict], str]:
+    """Rows of compare_models on one set (under the folder ``data``) and its goal line."""
+    folder = Path(data) / name / "images"
     paths = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
     ms = detect_images(paths, parse_target(SETS[name]))
     cmp = compare_models(ms, PARAMETRIC_MODELS + ("spline-central",))
@@ -124,6 +126,8 @@ def main():
     ap.add_argument("--sets", default=",".join(SETS))
     ap.add_argument("--sim", default="fisheye,pinhole,hyperbolic")
     ap.add_argument("--no-real", action="store_true")
+    ap.add_argument("--data", default=str(DATA), help="folder of the real sets "
+                    "(default: ../shared/data beside the repository)")
     a = ap.parse_args()
     print("## project speed (1 M points, best of 3)\n\n| model | rate | × fisheye |\n|---|---|---|")
     print(speed(), flush=True)
@@ -138,7 +142,7 @@ def main():
     print("\n## real sets\n\n| set | model | RMS px | CV RMS px | coverage | failed folds | "
           "knots (CV curve) |\n|---|---|---|---|---|---|---|")
     for name in a.sets.split(","):
-        rows, goal = real_set(name)
+        rows, goal = real_set(name, a.data)
         goals.append(goal)
         for r in rows:
             knots = (f"{r['params']['knots']} smoothness {r['params'].get('smoothness')} "

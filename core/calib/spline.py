@@ -99,12 +99,27 @@ def fit_base(px: np.ndarray, d: np.ndarray, c: np.ndarray) -> tuple[float, np.nd
     return best[1], best[2]
 
 
-def spline_from_model(start, size, nx: int, obs_pixels=np.zeros((0, 2))) -> SplineModel:
+def radial_range(start, xi: float, obs_pixels: np.ndarray) -> tuple[float, float]:
+    """(ρ₀, ρ₁): the radii of spline coordinates q(ξ) the observed pixels (N, 2) reach
+    through the ``start`` model, widened by ``MARGIN`` of their span each side (the
+    profile is held constant beyond: there no data shapes it)."""
+    rho = np.linalg.norm(base_coordinates(start.unproject(obs_pixels)[1], xi), axis=1)
+    rho = rho[np.isfinite(rho)]
+    if len(rho) < 2 or np.ptp(rho) <= 0:
+        raise CalibrationError("the observations span no range of ray angles for a radial profile")
+    pad = MARGIN * np.ptp(rho)
+    return max(0.0, rho.min() - pad), rho.max() + pad
+
+
+def spline_from_model(start, size, nx: int, obs_pixels=np.zeros((0, 2)),
+                      radial: int = 0) -> SplineModel:
     """The SplineModel equal to central model ``start`` (zero correction) with ``nx``
-    control points across x, over the image of ``size`` (w, h) px (step 2)."""
+    control points across x, over the image of ``size`` (w, h) px, and a radial profile
+    of ``radial`` control points (0: none) over the observed radii (step 2)."""
     if int(nx) < MIN_KNOTS:
         raise CalibrationError(f"the spline needs at least {MIN_KNOTS} knots across, got {nx}")
-    px, d = _start_samples(start, size, np.asarray(obs_pixels, float).reshape(-1, 2))
+    obs_pixels = np.asarray(obs_pixels, float).reshape(-1, 2)
+    px, d = _start_samples(start, size, obs_pixels)
     c = np.array([getattr(start, "cx", (size[0] - 1) / 2), getattr(start, "cy", (size[1] - 1) / 2)])
     xi, f = fit_base(px, d, c)
     q = base_coordinates(d, xi)
@@ -113,7 +128,14 @@ def spline_from_model(start, size, nx: int, obs_pixels=np.zeros((0, 2))) -> Spli
     lo, hi = lo - pad, hi + pad
     ny = max(MIN_KNOTS, int(round(3 + (nx - 3) * (hi[1] - lo[1]) * f[1]
                                   / ((hi[0] - lo[0]) * f[0]))))
-    return SplineModel(start, xi, (lo[0], hi[0], lo[1], hi[1]), np.zeros((ny, int(nx), 2)), size)
+    rr = radial_range(start, xi, obs_pixels) if radial else (0.0, 1.0)
+    return SplineModel(start, xi, (lo[0], hi[0], lo[1], hi[1]), np.zeros((ny, int(nx), 2)),
+                       size, np.zeros(int(radial)), rr)
+
+
+def radial_knots(nx: int) -> int:
+    """Control points of the radial profile that goes with ``nx`` across x."""
+    return int(nx)
 
 
 def fit_start(obs: Observations, size, starts=STARTS, reporter=None):
@@ -201,7 +223,7 @@ def candidate_errors(fold: tuple, scored: Observations, ids, size, nx: int,
         return [np.full(int((scored.image_index == k).sum()), np.nan) for k in ks]
     model = fit.model
     if nx != NO_CORRECTION:
-        m0 = spline_from_model(fit.model, size, nx, sub.pixels)
+        m0 = spline_from_model(fit.model, size, nx, sub.pixels, radial_knots(nx))
         model = bundle_spline(m0, sub, fit.R, fit.t, smoothness=smoothness,
                               max_nfev=INNER_NFEV, cancel=cancel)[0]
     return [held_out_errors(model, scored, k) for k in ks]
@@ -332,7 +354,8 @@ def calibrate_spline(matches, *, image_size=None, exclude=(), knots: int | None 
                                   reporter=rep)
     nx, smooth = (pick_candidate(grid, per_image) if search
                   else (int(knots), float(smoothness)))
-    model = spline_from_model(start, size, max(nx, MIN_KNOTS), obs.pixels)
+    model = spline_from_model(start, size, max(nx, MIN_KNOTS), obs.pixels,
+                              radial_knots(nx) if nx != NO_CORRECTION else 0)
     if nx != NO_CORRECTION:
         model, R, t, _ = bundle_spline(model, obs, R, t, smoothness=smooth, cancel=cancel)
     rep.step(f"spline: {nx} knots, smoothness {smooth:g}" if nx != NO_CORRECTION

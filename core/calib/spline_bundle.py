@@ -1,8 +1,10 @@
 """Reprojection bundle adjustment of a :class:`core.models.SplineModel`.
 
-Unknowns: the spline's control points (ny, nx, 2) px and one pose (rotation vector,
-translation) per image; the parametric base, ξ and the domain stay fixed. Residuals (scipy ``least_squares``, sparse analytic Jacobian: each observation
-touches its 4×4 control points and its own pose):
+Unknowns: the spline's control points (ny, nx, 2) px, its radial profile's (nr,) px
+(when it has one) and one pose (rotation vector, translation) per image; the parametric
+base, ξ, the domain and the radial range stay fixed. Residuals (scipy ``least_squares``,
+sparse analytic Jacobian: each observation touches its 4×4 control points, 4 of the
+profile and its own pose):
 
 * w (project(R_k X + t_k) − q) per observation, px (w: ``obs.weights``);
 * ``√smoothness · (n_x − 3) · D²(C − C₀)``: second differences of the control points'
@@ -13,7 +15,8 @@ touches its 4×4 control points and its own pose):
   return to it: penalising the curvature alone would leave the correction's affine part
   free, and that part, traded against the poses, predicted held-out images worse than
   the base on real fisheye sets. The tiny ``ridge`` alone (smoothness 0) fixes the exact
-  gauge (a rotation about the optical axis absorbed by the spline's linear part).
+  gauge (a rotation about the optical axis absorbed by the spline's linear part);
+* the same two terms on the radial profile (second differences along ρ, times nr − 3).
 """
 from __future__ import annotations
 
@@ -24,6 +27,7 @@ from scipy.optimize import least_squares
 from core.calib.pose import INVISIBLE_PX
 from core.geometry import pose_vectors, poses_from_vectors, skew
 from core.jobs import Cancelled, is_cancelled
+from core.models.spline import base_coordinates
 
 SMOOTHNESS = 0.1
 RIDGE = 1e-3
@@ -39,11 +43,19 @@ def second_differences(nx: int, ny: int) -> sparse.csr_matrix:
                           sparse.kron(d2(ny), sparse.eye(nx))]).tocsr()
 
 
-def regulariser(nx: int, ny: int, smoothness: float = SMOOTHNESS) -> sparse.csr_matrix:
-    """Rows acting on the flattened (ny, nx, 2) control points (module docstring)."""
+def regulariser(nx: int, ny: int, smoothness: float = SMOOTHNESS,
+                nr: int = 0) -> sparse.csr_matrix:
+    """Rows acting on the flattened (ny, nx, 2) control points followed by the (nr,)
+    radial ones (module docstring)."""
     curv = np.sqrt(smoothness) * (nx - 3) * second_differences(nx, ny)
     grid = sparse.vstack([curv, (np.sqrt(smoothness) + RIDGE) * sparse.eye(nx * ny)])
-    return sparse.kron(grid, sparse.eye(2)).tocsr()
+    grid = sparse.kron(grid, sparse.eye(2))
+    if not nr:
+        return grid.tocsr()
+    d2 = sparse.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(nr - 2, nr))
+    rad = sparse.vstack([np.sqrt(smoothness) * (nr - 3) * d2,
+                         (np.sqrt(smoothness) + RIDGE) * sparse.eye(nr)])
+    return sparse.block_diag([grid, rad]).tocsr()
 
 
 def left_jacobian(w: np.ndarray) -> np.ndarray:
@@ -67,15 +79,20 @@ class SplineProblem:
 
     def __init__(self, model, obs, smoothness: float = SMOOTHNESS, cancel=None):
         self.model, self.obs, self.cancel = model, obs, cancel
-        self.c0 = model.coeffs.ravel().copy()
+        self.ng = model.coeffs.size
+        self.c0 = np.concatenate([model.coeffs.ravel(), model.radial])
         self.nc = self.c0.size
-        self.reg = regulariser(*model.knots, smoothness)
+        self.reg = regulariser(*model.knots, smoothness, nr=model.radial.size)
         self.w = (np.ones(len(obs.pixels)) if obs.weights is None
                   else np.asarray(obs.weights, float))
 
+    def spline(self, x):
+        """The SplineModel of unknowns x."""
+        return self.model.with_coeffs(x[:self.ng], x[self.ng:self.nc])
+
     def unpack(self, x):
         Rk, tk = poses_from_vectors(x[self.nc:])
-        return self.model.with_coeffs(x[:self.nc]), Rk, tk
+        return self.spline(x), Rk, tk
 
     def _points(self, x):
         Rk, tk = poses_from_vectors(x[self.nc:])
@@ -86,16 +103,17 @@ class SplineProblem:
     def residual(self, x) -> np.ndarray:
         if is_cancelled(self.cancel):
             raise Cancelled("cancelled")
-        m = self.model.with_coeffs(x[:self.nc])
+        m = self.spline(x)
         r = m.project(self._points(x)[1]) - self.obs.pixels
         r[~np.isfinite(r)] = INVISIBLE_PX
         return np.concatenate([(r * self.w[:, None]).ravel(), self.reg @ (x[:self.nc] - self.c0)])
 
     def jacobian(self, x) -> sparse.csr_matrix:
-        m = self.model.with_coeffs(x[:self.nc])
+        m = self.spline(x)
         RX, P = self._points(x)
         _, Jp, index, wts = m.project_jacobian(P)
         n, k = len(P), self.obs.image_index
+        rr, rc, rv = self._radial_entries(m, P, wts)
         Jl = left_jacobian(x[self.nc:].reshape(-1, 6)[:, :3])
         dP = np.concatenate([-skew(RX) @ Jl[k], np.broadcast_to(np.eye(3), (n, 3, 3))], axis=2)
         Jpose = (Jp @ dP) * self.w[:, None, None]                          # (n, 2, 6)
@@ -106,11 +124,26 @@ class SplineProblem:
         pr = np.repeat(rows[:, :, None], 6, axis=2)
         pc = np.broadcast_to((self.nc + 6 * k)[:, None, None] + np.arange(6), (n, 2, 6))
         data = sparse.csr_matrix(
-            (np.concatenate([cv.ravel(), Jpose.ravel()]),
-             (np.concatenate([cr.ravel(), pr.ravel()]), np.concatenate([cc.ravel(), pc.ravel()]))),
+            (np.concatenate([cv.ravel(), Jpose.ravel(), rv]),
+             (np.concatenate([cr.ravel(), pr.ravel(), rr]),
+              np.concatenate([cc.ravel(), pc.ravel(), rc]))),
             shape=(2 * n, x.size))
         reg = sparse.hstack([self.reg, sparse.csr_matrix((self.reg.shape[0], x.size - self.nc))])
         return sparse.vstack([data, reg]).tocsr()
+
+
+    def _radial_entries(self, m, P, wts):
+        """(rows, columns, values) of d residual / d radial control points (empty
+        without a profile); rows the model cannot image (weights 0) get none."""
+        if not m.radial.size:
+            return np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0)
+        q = base_coordinates(P, m.xi)
+        _, _, index, B = m.radial_correction(np.nan_to_num(q), jacobian=True)
+        B = B * (self.w * (wts.sum(axis=1) > 0))[:, None, None]      # (n, 2, 4)
+        n = len(P)
+        rows = np.broadcast_to(np.arange(2 * n).reshape(n, 2)[:, :, None], B.shape)
+        cols = np.broadcast_to(self.ng + index[:, None, :], B.shape)
+        return rows.ravel(), cols.ravel(), B.ravel()
 
 
 def bundle_spline(model, obs, R, t, *, smoothness: float = SMOOTHNESS, max_nfev: int = 100,

@@ -6,7 +6,8 @@ a smooth field of ray directions over the image, with analytic derivatives.
 Synopsis::
 
     m = SplineModel(base=FisheyeModel(...), xi=1.5, domain=(-1, 1, -0.8, 0.8),
-                    coeffs=np.zeros((12, 16, 2)), image_size=(1280, 960))
+                    coeffs=np.zeros((12, 16, 2)), image_size=(1280, 960),
+                    radial=np.zeros(16), radial_range=(0.2, 1.1))    # radial: optional
     pixels = m.project(points)                      # (N, 3) -> (N, 2), closed form
     origins, directions = m.unproject(pixels)       # (N, 2) -> (N, 3), (N, 3), Newton
 
@@ -16,12 +17,17 @@ Model (camera frame: centre at the origin, z forward, x right, y down). A direct
 stereographic, ξ > 1 closer to an equidistant fisheye; one-to-one for cos θ > −ξ,
 or > −1/ξ when ξ > 1; ξ is chosen so that q grows like the pixel radius). Its pixel is
 
-    (u, v) = base.project(P) + Δ(q)
+    (u, v) = base.project(P) + Δ(q) + (q / ρ₁) g(|q|)
 
-where ``base`` is a central parametric model (the fit the calibration started from) and
+where ``base`` is a central parametric model (the fit the calibration started from),
 Δ (px) a uniform tensor-product cubic B-spline with control points ``coeffs``
 (ny, nx, 2) over the rectangle ``domain = (x0, x1, y0, y1)`` of q (nx − 3 intervals
-across x, ny − 3 across y): zero control points are the base itself. ``project``
+across x, ny − 3 across y), and g (px) an optional radial profile: a uniform cubic
+B-spline in ρ = |q| with control points ``radial`` (nr,) over ``radial_range`` =
+(ρ₀, ρ₁), held at its end values outside it (a rotationally symmetric displacement
+along q: the profile of a mirror or lens about the base's axis, which the 2-D grid
+could only follow with fine knots in both directions). Zero control points are the
+base itself. ``project``
 returns NaN outside the domain and where the base does; ``unproject`` returns NaN
 outside the image and solves the 2×2 system in q by Newton's method, from the base's
 ray, with the Jacobian of the spline analytic and the base's by central differences,
@@ -94,7 +100,9 @@ class SplineModel(CameraModel):
 
     base: a central CameraModel; xi ≥ 0: the spline coordinates' ξ; domain:
     (x0, x1, y0, y1), the rectangle of q the spline covers (x0 < x1, y0 < y1); coeffs:
-    (ny, nx, 2) control points in px, nx, ny ≥ 4; image_size: (width, height) px.
+    (ny, nx, 2) control points in px, nx, ny ≥ 4; image_size: (width, height) px;
+    radial: (nr,) control points of the radial profile in px, nr = 0 (none) or ≥ 4;
+    radial_range: (ρ₀, ρ₁), 0 ≤ ρ₀ < ρ₁, the radii of q it spans.
     """
 
     base: CameraModel
@@ -102,6 +110,8 @@ class SplineModel(CameraModel):
     domain: tuple
     coeffs: np.ndarray
     image_size: tuple
+    radial: np.ndarray | None = None
+    radial_range: tuple = (0.0, 1.0)
 
     name: ClassVar[str] = "spline-central"
     kind: ClassVar[str] = "central"
@@ -121,8 +131,18 @@ class SplineModel(CameraModel):
             raise ModelError(f"spline coeffs must have shape (ny, nx, 2) with nx, ny ≥ "
                              f"{MIN_KNOTS}, got {np.shape(self.coeffs)}")
         c.setflags(write=False)
+        r = np.zeros(0) if self.radial is None else np.array(self.radial, float).ravel()
+        rr = tuple(float(x) for x in np.asarray(self.radial_range, float).ravel())
+        check_finite(radial=r, radial_range=rr)
+        if r.size and r.size < MIN_KNOTS:
+            raise ModelError(f"spline radial profile needs 0 or ≥ {MIN_KNOTS} control points, got {r.size}")
+        if len(rr) != 2 or not 0 <= rr[0] < rr[1]:
+            raise ModelError(f"spline radial_range must be (ρ0, ρ1) with 0 ≤ ρ0 < ρ1, got {self.radial_range!r}")
+        r.setflags(write=False)
         object.__setattr__(self, "domain", dom)
         object.__setattr__(self, "coeffs", c)
+        object.__setattr__(self, "radial", r)
+        object.__setattr__(self, "radial_range", rr)
 
     # --- the spline -----------------------------------------------------------------
     @property
@@ -175,12 +195,41 @@ class SplineModel(CameraModel):
                                                    prefilter=False, mode="nearest")
                                    for c in range(2)])
             out[~inside] = np.nan
-            return out
+            return out + self.radial_correction(q) if self.radial.size else out
         index, w, dw, inside = self.patch(q)
         C = self.coeffs.reshape(-1, 2)[index]                        # (N, 16, 2)
         out = np.einsum("nk,nkc->nc", w, C)
         out[~inside] = np.nan
-        return out, np.einsum("nkc,nkd->ncd", C, dw), index, w
+        J = np.einsum("nkc,nkd->ncd", C, dw)
+        if self.radial.size:
+            dr, Jr, _, _ = self.radial_correction(q, jacobian=True)
+            out, J = out + dr, J + Jr
+        return out, J, index, w
+
+    def radial_correction(self, q: np.ndarray, jacobian: bool = False):
+        """(q / ρ₁) g(|q|) (N, 2) px of q (N, 2) (zero without a profile); with
+        ``jacobian`` also its d / dq (N, 2, 2), the profile's control points it uses
+        (N, 4) and d correction / d radial[those] (N, 2, 4)."""
+        n, (r0, r1) = self.radial.size, self.radial_range
+        if not n:
+            z = np.zeros_like(q)
+            return (z, np.zeros((len(q), 2, 2)), np.zeros((len(q), 4), np.intp),
+                    np.zeros((len(q), 2, 4))) if jacobian else z
+        rho = np.hypot(q[:, 0], q[:, 1])
+        s = (rho - r0) * ((n - 3) / (r1 - r0))
+        inside = (s > 0) & (s < n - 3)                     # held at the end values outside
+        k, w, dw = bspline_basis(np.clip(np.nan_to_num(s), 0.0, n - 3), n)
+        index = k[:, None] + np.arange(4)
+        h = self.radial[index]
+        g = np.einsum("nk,nk->n", w, h)
+        out = q * (g / r1)[:, None]
+        if not jacobian:
+            return out
+        dg = np.where(inside, np.einsum("nk,nk->n", dw, h) * ((n - 3) / (r1 - r0)), 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.where(rho[:, None] > 0, q / rho[:, None], 0.0)
+        J = (g[:, None, None] * np.eye(2) + q[:, :, None] * (dg[:, None] * u)[:, None, :]) / r1
+        return out, J, index, q[:, :, None] * w[:, None, :] / r1
 
     def _base_jacobian(self, P: np.ndarray) -> np.ndarray:
         """d base.project / dP (N, 2, 3) by central differences (the base is fixed)."""
@@ -251,21 +300,29 @@ class SplineModel(CameraModel):
         return np.where(np.isfinite(d), 0.0, np.nan), d
 
     # --- parameters ----------------------------------------------------------------
-    def with_coeffs(self, coeffs: np.ndarray) -> "SplineModel":
-        """Copy with control points ``coeffs`` (ny, nx, 2) px."""
+    def with_coeffs(self, coeffs: np.ndarray, radial: np.ndarray | None = None) -> "SplineModel":
+        """Copy with control points ``coeffs`` (ny, nx, 2) px and, if given, ``radial``
+        (nr,) px."""
+        r = self.radial if radial is None else np.asarray(radial, float).reshape(self.radial.shape)
         return SplineModel(self.base, self.xi, self.domain,
-                           np.asarray(coeffs, float).reshape(self.coeffs.shape), self.image_size)
+                           np.asarray(coeffs, float).reshape(self.coeffs.shape), self.image_size,
+                           r, self.radial_range)
 
     def to_dict(self) -> dict:
-        return {"model": self.name, "image_size": list(self.image_size),
-                "base": self.base.to_dict(), "xi": float(self.xi),
-                "domain": list(self.domain), "coeffs": self.coeffs.tolist()}
+        d = {"model": self.name, "image_size": list(self.image_size),
+             "base": self.base.to_dict(), "xi": float(self.xi),
+             "domain": list(self.domain), "coeffs": self.coeffs.tolist()}
+        if self.radial.size:
+            d.update(radial=self.radial.tolist(), radial_range=list(self.radial_range))
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "SplineModel":
         try:
             return cls(model_from_dict(d["base"]), float(d["xi"]), tuple(d["domain"]),
-                       np.asarray(d["coeffs"], float), tuple(d["image_size"]))
+                       np.asarray(d["coeffs"], float), tuple(d["image_size"]),
+                       np.asarray(d.get("radial", []), float),
+                       tuple(d.get("radial_range", (0.0, 1.0))))
         except ModelError:
             raise
         except (KeyError, TypeError, ValueError) as e:
