@@ -128,3 +128,67 @@ def test_bad_descriptions_are_refused():
     with pytest.raises(ModelError, match="points"):
         smooth_model().project(np.zeros((4, 2)))
 
+
+
+def radial_model(seed=0, amplitude=3.0) -> SplineModel:
+    """:func:`smooth_model` plus a random radial profile of 10 control points over the
+    radii 0.15 … 0.9 of q."""
+    m = smooth_model(seed, amplitude)
+    r = amplitude * np.random.default_rng(seed + 10).normal(size=10)
+    return SplineModel(m.base, m.xi, m.domain, m.coeffs, m.image_size, r, (0.15, 0.9))
+
+
+def test_radial_profile_round_trips_and_its_jacobian_matches_finite_differences():
+    m = radial_model()
+    px = image_points(m, 500)
+    d = m.unproject(px)[1]
+    ok = np.isfinite(d).all(axis=1)
+    assert ok.mean() > 0.99 and np.abs(m.project(2.0 * d[ok]) - px[ok]).max() < 1e-6
+    P = 4.0 * d[ok][:60]
+    pix, J, _, _ = m.project_jacobian(P)
+    h = 1e-6
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = h
+        fd = (m.project(P + e) - m.project(P - e)) / (2 * h)
+        assert np.abs(fd - J[:, :, k]).max() < 1e-5 * max(1.0, np.abs(J).max())
+    # d pixel / d radial control point: the profile is linear in them
+    q = base_coordinates(P, m.xi)
+    _, _, index, B = m.radial_correction(q, jacobian=True)
+    r = m.radial.copy()
+    r[index[0, 1]] += 1.0
+    assert np.allclose(m.with_coeffs(m.coeffs, r).project(P[:1]) - pix[:1], B[0, :, 1], atol=1e-9)
+
+
+def test_radial_profile_is_rotationally_symmetric_and_held_beyond_its_range():
+    """Constant control points g: a displacement (ρ / ρ₁) g along q at every angle; beyond
+    the range the end values hold."""
+    m = smooth_model(amplitude=0.0)
+    m = SplineModel(m.base, m.xi, m.domain, m.coeffs, m.image_size, np.full(6, 2.0), (0.2, 0.8))
+    phi = np.linspace(-np.pi, np.pi, 13)
+    for rho in (0.1, 0.5, 0.85):
+        q = rho * np.column_stack([np.cos(phi), np.sin(phi)])
+        assert np.allclose(m.radial_correction(q), q * 2.0 / 0.8, atol=1e-12)
+
+
+def test_radial_profile_file_round_trip(tmp_path):
+    m = radial_model()
+    back = load_model(save_model(tmp_path / "cam.json", m))
+    assert back.to_dict() == m.to_dict() and back.radial.size == 10
+    px = image_points(m, 100)
+    assert np.array_equal(back.unproject(px)[1], m.unproject(px)[1], equal_nan=True)
+    assert "radial" not in smooth_model().to_dict()        # files without one stay as they were
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"radial": np.zeros(3)}, "radial profile"),
+    ({"radial": np.zeros(6), "radial_range": (0.5, 0.5)}, "radial_range"),
+    ({"radial": np.zeros(6), "radial_range": (-0.1, 0.5)}, "radial_range"),
+    ({"radial": np.full(6, np.nan)}, "radial"),
+])
+def test_bad_radial_profiles_are_refused(change, match):
+    d = dict(base=BASE, xi=1.0, domain=(-1, 1, -1, 1),
+             coeffs=np.zeros((9, 11, 2)), image_size=(640, 480))
+    d.update(change)
+    with pytest.raises(ModelError, match=match):
+        SplineModel(**d)
