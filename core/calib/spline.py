@@ -7,8 +7,10 @@ Pipeline (docs/algorithms.md, "Smooth generic models"):
    (the thesis's linear pipeline is not used: it cannot start on several real sets);
 2. the spline: the start as its base, zero correction; its coordinates' ξ fitted to
    the start's rays (:func:`fit_base`); a domain covering the start's rays of the
-   image and of every observation out to 1.1 × the widest observed angle (5 % margin)
-   (:func:`spline_from_model`);
+   image and of every observation out to 1.1 × the widest observed angle (5 % margin),
+   and a radial profile over the observations' radii with as many control points as
+   across x (:func:`spline_from_model`, :func:`radial_knots`: a mirror's rotationally
+   symmetric residual ripple, which the 2-D grid follows only with fine knots both ways);
 3. the knot count across x (ny follows from the domain's aspect) and the curvature
    weight, unless given: the simplest candidate whose ``INNER_FOLDS``-fold
    leave-images-out RMS on the training images is within ``KNOT_TOLERANCE`` of the best
@@ -134,7 +136,9 @@ def spline_from_model(start, size, nx: int, obs_pixels=np.zeros((0, 2)),
 
 
 def radial_knots(nx: int) -> int:
-    """Control points of the radial profile that goes with ``nx`` across x."""
+    """Control points of the radial profile that goes with ``nx`` across x: as many (over
+    the observed radii, a finer spacing than the grid's: the profile is 1-D, every
+    observation informs it, and the ξ fit makes |q| grow like the pixel radius)."""
     return int(nx)
 
 
