@@ -13,6 +13,7 @@
 3. project speed: points/s of the spline and of the fisheye model in the same run.
 
     python benchmarks/smooth_models.py [--sets a,b] [--sim fisheye,pinhole] [--no-real] [--data DIR]
+        [--models all|a,b]
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.real_data import DATA, SETS
-from core.calib.compare import PARAMETRIC_MODELS, compare_models, pose_with_frozen_model
+from core.calib.compare import MODELS, PARAMETRIC_MODELS, compare_models, pose_with_frozen_model
 from core.calib.parametric import calibrate_parametric
 from core.calib.spline import calibrate_spline
 from core.sim import make_camera, observe_sparse, planar_grid, random_poses
@@ -37,21 +38,27 @@ SIM_FAMILY = {"pinhole": "pinhole", "fisheye": "fisheye", "hyperbolic": "unified
               "parabolic": "unified"}
 
 
-def real_set(name: str, data=DATA) -> tuple[list[dict], str]:
-    """Rows of compare_models on one set (under the folder ``data``) and its goal line."""
+def real_set(name: str, data=DATA, models=None) -> tuple[list[dict], str]:
+    """Rows of compare_models on one set (under the folder ``data``; ``models``, default
+    the parametric ones and spline-central), each with ``boards`` "posed / detected"
+    and ``recommended``, and the set's goal line."""
     folder = Path(data) / name / "images"
     paths = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
     ms = detect_images(paths, parse_target(SETS[name]))
-    cmp = compare_models(ms, PARAMETRIC_MODELS + ("spline-central",))
+    cmp = compare_models(ms, models or PARAMETRIC_MODELS + ("spline-central",))
+    for r in cmp.rows:
+        r.update(boards=f"{r['n_images']}/{len(ms.accepted())}",
+                 recommended=r["model"] == cmp.recommended)
     rows = {r["model"]: r for r in cmp.rows}
+    failed = [{"model": m, "failed": why} for m, why in cmp.failed.items()]
     par = [r for m, r in rows.items() if m in PARAMETRIC_MODELS and np.isfinite(r["cv_rms_px"])]
     best = min(par, key=lambda r: r["cv_rms_px"]) if par else None
     sp = rows.get("spline-central")
     if best is None or sp is None:
-        return cmp.rows, f"| {name} | – | – | – | not measured ({cmp.failed}) |"
+        return cmp.rows + failed, f"| {name} | – | – | – | not measured ({cmp.failed}) |"
     ratio = sp["cv_rms_px"] / best["cv_rms_px"]
     goal = 0.90 if name in CATADIOPTRIC else 1.02
-    return cmp.rows, (f"| {name} | {best['model']} {best['cv_rms_px']:.3f} | "
+    return cmp.rows + failed, (f"| {name} | {best['model']} {best['cv_rms_px']:.3f} | "
                       f"{sp['cv_rms_px']:.3f} | {ratio:.3f} | "
                       f"{'met' if ratio <= goal else 'NOT met'} (≤ {goal:.2f}) |")
 
@@ -128,6 +135,8 @@ def main():
     ap.add_argument("--no-real", action="store_true")
     ap.add_argument("--data", default=str(DATA), help="folder of the real sets "
                     "(default: ../shared/data beside the repository)")
+    ap.add_argument("--models", help="comma-separated, or 'all' (every default model); "
+                    "default: the parametric models and spline-central")
     a = ap.parse_args()
     print("## project speed (1 M points, best of 3)\n\n| model | rate | × fisheye |\n|---|---|---|")
     print(speed(), flush=True)
@@ -139,18 +148,23 @@ def main():
     if a.no_real:
         return
     goals = []
-    print("\n## real sets\n\n| set | model | RMS px | CV RMS px | coverage | failed folds | "
-          "knots (CV curve) |\n|---|---|---|---|---|---|---|")
+    models = MODELS if a.models == "all" else a.models and tuple(a.models.split(","))
+    print("\n## real sets (★ recommended)\n\n| set | model | RMS px | CV RMS px | coverage | "
+          "failed folds | boards posed | knots (CV curve) |\n|---|---|---|---|---|---|---|---|")
     for name in a.sets.split(","):
-        rows, goal = real_set(name, a.data)
+        rows, goal = real_set(name, a.data, models)
         goals.append(goal)
         for r in rows:
+            if "failed" in r:
+                print(f"| {name} | {r['model']} | failed: {r['failed']} | | | | | |")
+                continue
             knots = (f"{r['params']['knots']} smoothness {r['params'].get('smoothness')} "
                      f"{_curve(r['params']['knot_cv_curve'])}"
                      if r["model"] == "spline-central" else "")
-            print(f"| {name} | {r['model']} | {r['rms_px']:.3f} | {r['cv_rms_px']:.3f} | "
+            print(f"| {name} | {r['model']}{' ★' if r['recommended'] else ''} | "
+                  f"{r['rms_px']:.3f} | {r['cv_rms_px']:.3f} | "
                   f"{r.get('cv_coverage', float('nan')):.1%} | {r.get('cv_failed_folds', '')} | "
-                  f"{knots} |", flush=True)
+                  f"{r['boards']} | {knots} |", flush=True)
     print("\n| set | best parametric CV px | spline CV px | ratio | goal |\n|---|---|---|---|---|")
     print("\n".join(goals))
 
