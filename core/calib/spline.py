@@ -3,10 +3,8 @@
 Pipeline (docs/algorithms.md, "Smooth generic models"):
 
 1. start: the parametric models of ``STARTS`` fitted by reprojection bundle adjustment
-   (:func:`core.calib.parametric.fit_parametric`); the one that predicts the inner
-   held-out images best uncorrected is kept (:func:`pick_start`; the lowest RMS when the
-   knots and smoothness are given) (the thesis's linear pipeline is not used: it cannot
-   start on several real sets);
+   (:func:`core.calib.parametric.fit_parametric`); the one with the lowest RMS is kept
+   (the thesis's linear pipeline is not used: it cannot start on several real sets);
 2. the spline: the start as its base, zero correction; its coordinates' ξ fitted to
    the start's rays (:func:`fit_base`); a domain covering the start's rays of the
    image and of every observation out to 1.1 × the widest observed angle (5 % margin),
@@ -144,10 +142,9 @@ def radial_knots(nx: int) -> int:
     return int(nx)
 
 
-def fit_starts(obs: Observations, size, starts=STARTS, reporter=None) -> list[tuple]:
-    """[(name, model, R, t, RMS px)] of every parametric start that fits, lowest RMS
-    first (step 1)."""
-    fits, errors = [], []
+def fit_start(obs: Observations, size, starts=STARTS, reporter=None):
+    """(name, model, R, t, RMS px) of the best parametric start (step 1)."""
+    best, errors = None, []
     for name in starts:
         try:
             fit = fit_parametric(name, obs, size, reporter=reporter)
@@ -158,32 +155,12 @@ def fit_starts(obs: Observations, size, starts=STARTS, reporter=None) -> list[tu
             errors.append(f"{name}: {str(e).splitlines()[0] if str(e) else type(e).__name__}")
             continue
         r = reprojection_residuals(model, obs, R, t)
-        fits.append((name, model, R, t,
-                     float(np.sqrt(np.mean(np.where(np.isfinite(r), r, 1e3) ** 2) * 2))))
-    if not fits:
+        rms = float(np.sqrt(np.mean(np.where(np.isfinite(r), r, 1e3) ** 2) * 2))
+        if best is None or rms < best[4]:
+            best = (name, model, R, t, rms)
+    if best is None:
         raise CalibrationError("no parametric start for the spline model: " + "; ".join(errors))
-    return sorted(fits, key=lambda f: f[4])
-
-
-def pick_start(fits: list[tuple], obs: Observations, size, scored=None, reporter=None):
-    """(start (name, model, R, t, RMS px) of ``fits``, its inner folds): the one that
-    predicts the inner held-out images best uncorrected (:func:`inner_folds`; ties to the
-    lower training RMS). The start is the base the correction departs from and the
-    "no correction" candidate: parametric families that fit the training images about
-    equally well (fisheye and unified on a catadioptric set) can predict held-out ones
-    differently, and the training RMS cannot tell which."""
-    scored = obs if scored is None else scored
-    best = None
-    for fit in fits:
-        folds = inner_folds(fit[0], obs, size, reporter=reporter)
-        errs = [candidate_errors(f, scored, obs.image_ids, size, NO_CORRECTION, np.inf)
-                for f in folds]
-        rms = image_scores(folds, errs, len(obs.image_ids))[0]
-        if reporter:
-            reporter.step(f"spline start {fit[0]}: inner CV RMS {rms:.3f} px uncorrected")
-        if best is None or rms < best[0]:
-            best = (rms, fit, folds)
-    return best[1], best[2]
+    return best
 
 
 def held_out_errors(model, obs: Observations, k: int) -> np.ndarray:
@@ -370,16 +347,15 @@ def calibrate_spline(matches, *, image_size=None, exclude=(), knots: int | None 
     k_choices = KNOT_CHOICES if knots is None else (int(knots),)
     s_choices = SMOOTHNESS_CHOICES if smoothness is None else (float(smoothness),)
     search = knots is None or smoothness is None
-    rep = Reporter(progress, cancel, total=len(starts) * (2 + (2 * INNER_FOLDS + 1) * search)
+    rep = Reporter(progress, cancel, total=len(starts) * 2 + 2 * INNER_FOLDS * search
                    + len(k_choices) * search + 1)
-    fits = fit_starts(obs, size, starts, rep)
-    name, start, R, t, start_rms = fits[0]
+    name, start, R, t, start_rms = fit_start(obs, size, starts, rep)
     grid, per_image = {}, None
     if search:
-        scored = Observations.from_matches(matches, exclude, weighted=False)
-        (name, start, R, t, start_rms), folds = pick_start(fits, obs, size, scored, rep)
-        grid, per_image = cv_grid(folds, obs, size, k_choices, s_choices,
-                                  fallback=knots is None, scored=scored, reporter=rep)
+        grid, per_image = cv_grid(inner_folds(name, obs, size, reporter=rep), obs, size,
+                                  k_choices, s_choices, fallback=knots is None,
+                                  scored=Observations.from_matches(matches, exclude, weighted=False),
+                                  reporter=rep)
     nx, smooth = (pick_candidate(grid, per_image) if search
                   else (int(knots), float(smoothness)))
     model = spline_from_model(start, size, max(nx, MIN_KNOTS), obs.pixels,
