@@ -362,7 +362,8 @@ def calibrate_spline(matches, *, image_size=None, exclude=(), knots: int | None 
                               radial_knots(nx) if nx != NO_CORRECTION else 0)
     if nx != NO_CORRECTION:
         model, R, t, _ = bundle_spline(model, obs, R, t, smoothness=smooth, cancel=cancel)
-    rep.step(f"spline: {nx} knots, smoothness {smooth:g}" if nx != NO_CORRECTION
+    rep.step(f"spline: {nx} knots and {model.radial.size} radial, smoothness {smooth:g}"
+             if nx != NO_CORRECTION
              else f"spline: no correction (the {name} start predicts best)")
     res = reprojection_residuals(model, obs, R, t)
     warnings = []
