@@ -218,13 +218,16 @@ class SplineModel(CameraModel):
         rho = np.hypot(q[:, 0], q[:, 1])
         s = (rho - r0) * ((n - 3) / (r1 - r0))
         inside = (s > 0) & (s < n - 3)                     # held at the end values outside
-        k, w, dw = bspline_basis(np.clip(np.nan_to_num(s), 0.0, n - 3), n)
+        s = np.clip(np.nan_to_num(s), 0.0, n - 3)
+        if not jacobian:                                   # as in correction()
+            g = map_coordinates(self.radial, (s + 1.0)[None], order=3, prefilter=False,
+                                mode="nearest")
+            return q * (g / r1)[:, None]
+        k, w, dw = bspline_basis(s, n)
         index = k[:, None] + np.arange(4)
         h = self.radial[index]
         g = np.einsum("nk,nk->n", w, h)
         out = q * (g / r1)[:, None]
-        if not jacobian:
-            return out
         dg = np.where(inside, np.einsum("nk,nk->n", dw, h) * ((n - 3) / (r1 - r0)), 0.0)
         with np.errstate(invalid="ignore", divide="ignore"):
             u = np.where(rho[:, None] > 0, q / rho[:, None], 0.0)

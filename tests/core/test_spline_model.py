@@ -146,6 +146,9 @@ def test_radial_profile_round_trips_and_its_jacobian_matches_finite_differences(
     assert ok.mean() > 0.99 and np.abs(m.project(2.0 * d[ok]) - px[ok]).max() < 1e-6
     P = 4.0 * d[ok][:60]
     pix, J, _, _ = m.project_jacobian(P)
+    assert np.abs(pix - m.project(P)).max() < 1e-9          # both evaluation paths agree
+    ends = np.array([[0.05, 0.0], [0.15, 0.0], [0.9, 0.0], [0.0, 0.95]])  # at and beyond the range
+    assert np.abs(m.radial_correction(ends) - m.radial_correction(ends, jacobian=True)[0]).max() < 1e-12
     h = 1e-6
     for k in range(3):
         e = np.zeros(3)
