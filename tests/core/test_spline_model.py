@@ -50,6 +50,17 @@ def test_zero_correction_is_the_base():
     assert np.abs(d - BASE.unproject(image_points(m, 200))[1]).max() < 1e-9
 
 
+def assert_point_jacobian(m, P, J):
+    """d pixel / d point J (N, 2, 3) of ``m`` at points P (N, 3) against central
+    differences."""
+    h = 1e-6
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = h
+        fd = (m.project(P + e) - m.project(P - e)) / (2 * h)
+        assert np.abs(fd - J[:, :, k]).max() < 1e-5 * max(1.0, np.abs(J).max())
+
+
 def test_projection_jacobian_matches_finite_differences():
     m = smooth_model()
     d = m.unproject(image_points(m, 50))[1]
@@ -57,12 +68,7 @@ def test_projection_jacobian_matches_finite_differences():
     px, J, index, w = m.project_jacobian(P)
     assert np.abs(px - m.project(P)).max() < 1e-9          # both evaluation paths agree
     assert np.allclose(w.sum(axis=1), 1.0)
-    h = 1e-6
-    for k in range(3):
-        e = np.zeros(3)
-        e[k] = h
-        fd = (m.project(P + e) - m.project(P - e)) / (2 * h)
-        assert np.abs(fd - J[:, :, k]).max() < 1e-5 * max(1.0, np.abs(J).max())
+    assert_point_jacobian(m, P, J)
     # the control-point derivative: moving one control point moves the pixel by its weight
     c = m.coeffs.copy()
     c.reshape(-1, 2)[index[0, 5], 1] += 1.0
@@ -149,12 +155,7 @@ def test_radial_profile_round_trips_and_its_jacobian_matches_finite_differences(
     assert np.abs(pix - m.project(P)).max() < 1e-9          # both evaluation paths agree
     ends = np.array([[0.05, 0.0], [0.15, 0.0], [0.9, 0.0], [0.0, 0.95]])  # at and beyond the range
     assert np.abs(m.radial_correction(ends) - m.radial_correction(ends, jacobian=True)[0]).max() < 1e-12
-    h = 1e-6
-    for k in range(3):
-        e = np.zeros(3)
-        e[k] = h
-        fd = (m.project(P + e) - m.project(P - e)) / (2 * h)
-        assert np.abs(fd - J[:, :, k]).max() < 1e-5 * max(1.0, np.abs(J).max())
+    assert_point_jacobian(m, P, J)
     # d pixel / d radial control point: the profile is linear in them
     q = base_coordinates(P, m.xi)
     _, _, index, B = m.radial_correction(q, jacobian=True)
