@@ -318,7 +318,7 @@ def n_params(calib) -> int:
     if hasattr(model, "params") and model.name in PARAMETRIC_MODELS:
         return len(model.params()) + 6 * k
     if model.name in SMOOTH_MODELS:
-        return int(model.coeffs.size) + 6 * k
+        return int(model.coeffs.size + model.radial.size) + 6 * k
     per_ray = {"central": 2, "axial": 3, "noncentral": 4}[model.kind]
     gauge = {"central": 3, "axial": 4, "noncentral": 0}[model.kind]
     return per_ray * len(model.pixels) + gauge + 6 * (k - 1)

@@ -376,7 +376,8 @@ def calibrate_spline(matches, *, image_size=None, exclude=(), knots: int | None 
     sizes = {im.image_id: len(im) for im in matches.images.values()}
     record = SplineRecord(start=name, start_rms_px=start_rms, knots=model.knots,
                           cv_curve=knot_curve(grid), smoothness=smooth,
-                          n_params=int(model.coeffs.size + 6 * len(obs.image_ids)),
+                          n_params=int(model.coeffs.size + model.radial.size
+                                       + 6 * len(obs.image_ids)),
                           n_residuals=int(2 * len(obs.pixels)))
     return Calibration(
         model=model, frame="camera", image_ids=obs.image_ids, R=R, t=t,

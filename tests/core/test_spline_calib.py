@@ -56,6 +56,9 @@ def test_noise_free_smooth_camera_is_recovered(exact):
     assert cal.rms_px() < 0.05              # 1 px ≈ 7.6 mrad here
     assert np.median(aligned_angles(cal.model, cam, ms)) < 3e-4
     assert len(cal.image_ids) == len(ms.accepted())
+    m = cal.model                 # the radial profile (13, as many as across x) counts too
+    assert m.radial.size == 13
+    assert n_params(cal) == cal.record.n_params == m.coeffs.size + 13 + 6 * len(cal.image_ids)
 
 
 @pytest.mark.parametrize("radial", [0, 8])
