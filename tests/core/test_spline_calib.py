@@ -149,3 +149,83 @@ def test_a_radial_ripple_is_followed_by_the_profile_not_by_a_coarse_grid(monkeyp
     floor, with_profile = held_out(truth, ms, test), held_out(fits[14], ms, test)
     assert with_profile < 1.1 * floor
     assert held_out(fits[0], ms, test) > 1.1 * with_profile
+
+
+def test_knots_and_smoothness_by_cross_validation():
+    """The inner CV scores "no correction" and every (knots, smoothness) tried, each fold
+    from its own start refitted on its training images."""
+    cam, ms = scene(noise=0.3, n=9, seed=4)
+    obs = Observations.from_matches(ms)
+    folds = inner_folds("fisheye", obs, cam.image_size)
+    assert len(folds) == 3 and all(f[3] is not None for f in folds)
+    assert all(not np.isin(f[0], f[1]).any() for f in folds)
+    curve, per_image = cv_grid(folds, obs, cam.image_size, choices=(4, 7), smoothness=(0.1, 10.0))
+    assert (NO_CORRECTION, np.inf) in curve and (4, 0.1) in curve and (4, 10.0) in curve
+    assert all(np.isfinite(v) and v > 0.2 for v in curve.values())
+    n = len(obs.pixels)
+    for key, v in curve.items():          # every image held out once: the pooled RMS
+        assert per_image[key].shape == (len(obs.image_ids),)
+        assert abs(np.sqrt(per_image[key].sum() / n) - v) < 1e-9 * v
+    assert set(knot_curve(curve)) <= {NO_CORRECTION, 4, 7}
+
+
+def test_the_simplest_candidate_within_tolerance_is_picked():
+    none = (NO_CORRECTION, np.inf)
+    assert pick_candidate({none: 1.0, (4, 1.0): 0.995, (4, 10.0): 0.9, (7, 1.0): 0.7}) == (7, 1.0)
+    assert pick_candidate({none: 1.0, (4, 1.0): 0.995}) == none
+    assert pick_candidate({none: 1.0, (4, 1.0): 0.9, (4, 10.0): 0.905}) == (4, 10.0)
+    assert knot_curve({none: 1.0, (4, 1.0): 0.9, (4, 10.0): 0.95}) == {0: 1.0, 4: 0.9}
+
+
+def test_a_correction_must_beat_no_correction_beyond_the_scatter():
+    """Per-image squared errors: a lower pooled RMS won by one image only is noise."""
+    none, a = (NO_CORRECTION, np.inf), (4, 1.0)
+    curve = {none: 1.0, a: 0.9}
+    rng = np.random.default_rng(0)
+    base = rng.uniform(5, 15, 20)
+    lucky = base.copy()
+    lucky[3] -= 30.0                                   # one image, large gain
+    steady = base - rng.uniform(0.8, 1.2, 20)          # every image a little better
+    assert pick_candidate(curve, {none: base, a: lucky}) == none
+    assert pick_candidate(curve, {none: base, a: steady}) == a
+
+
+@pytest.mark.parametrize("seed", [5, 6])
+def test_the_chosen_spline_predicts_as_well_as_the_true_family(seed):
+    """σ 0.3 px on a Kannala–Brandt camera with its own family as the start: whatever
+    the inner CV picks (often no correction: then exactly the start's predictions), the
+    held-out RMS is within 3 % of the fisheye model's."""
+    cam, ms = scene(noise=0.3, n=14, seed=seed)
+    test = sorted(im.image_id for im in ms.accepted())[10:]
+    cal = calibrate_spline(ms, exclude=test, starts=("fisheye",))
+    true = calibrate(ms, "fisheye", exclude=test)
+    assert held_out(cal.model, ms, test) < 1.03 * held_out(true.model, ms, test)
+    if cal.record.smoothness == np.inf:
+        assert not cal.model.coeffs.any() and any("no spline correction" in w for w in cal.warnings)
+        d = true.model.unproject(ms[cal.image_ids[0]].active()[0])[1]
+        assert np.abs(cal.model.project(d) - true.model.project(d)).max() < 0.05
+
+
+def test_comparison_offers_the_spline_and_its_record_round_trips(exact):
+    _, ms, cal = exact
+    assert "spline-central" in MODELS
+    assert n_params(cal) == cal.model.coeffs.size + cal.model.radial.size + 6 * len(cal.image_ids)
+    back = Calibration.from_dict(cal.to_dict())
+    assert back.model.to_dict() == cal.model.to_dict()
+    assert back.record == cal.record
+
+
+@pytest.mark.parametrize("kw, match", [({"knots": 2}, "knots"), ({"knots": 5.5}, "knots"),
+                                       ({"smoothness": -1.0}, "smoothness"),
+                                       ({"smoothness": np.nan}, "smoothness")])
+def test_bad_requests_are_refused(exact, kw, match):
+    _, ms, _ = exact
+    with pytest.raises(CalibrationError, match=match):
+        calibrate_spline(ms, **kw)
+
+
+def test_too_few_images_are_refused():
+    _, ms = scene(n=4)
+    keep = sorted(im.image_id for im in ms.accepted())[:2]
+    with pytest.raises(CalibrationError, match="at least 3 images"):
+        calibrate_spline(ms, knots=5, exclude=set(ms.ids()) - set(keep))
