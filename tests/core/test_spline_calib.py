@@ -5,6 +5,7 @@ import pytest
 from core.calib.compare import MODELS, calibrate, n_params, pose_with_frozen_model
 from core.calib.errors import CalibrationError
 from core.calib.parametric import Observations, reprojection_residuals
+from core.calib import spline
 from core.calib.result import Calibration
 from core.calib.spline import (NO_CORRECTION, calibrate_spline, cv_grid, inner_folds, knot_curve,
                                pick_candidate, spline_from_model)
@@ -55,20 +56,27 @@ def test_noise_free_smooth_camera_is_recovered(exact):
     assert cal.rms_px() < 0.05              # 1 px ≈ 7.6 mrad here
     assert np.median(aligned_angles(cal.model, cam, ms)) < 3e-4
     assert len(cal.image_ids) == len(ms.accepted())
+    m = cal.model                 # the radial profile (13, as many as across x) counts too
+    assert m.radial.size == 13
+    assert n_params(cal) == cal.record.n_params == m.coeffs.size + 13 + 6 * len(cal.image_ids)
 
 
-def test_spline_data_is_recovered_exactly():
-    """Data from a spline model itself: the bundle adjustment started from perturbed
-    control points and poses returns to the truth."""
-    fish, _ = scene()
+@pytest.mark.parametrize("radial", [0, 8])
+def test_spline_data_is_recovered_exactly(radial):
+    """Data from a spline model itself (with or without a radial profile): the bundle
+    adjustment started from perturbed control points and poses returns to the truth."""
+    fish, ms0 = scene()
     rng = np.random.default_rng(0)
-    truth = spline_from_model(fish, fish.image_size, 7)
-    truth = truth.with_coeffs(rng.normal(0, 2.0, truth.coeffs.shape))
+    truth = spline_from_model(fish, fish.image_size, 7, Observations.from_matches(ms0).pixels,
+                              radial)
+    truth = truth.with_coeffs(rng.normal(0, 2.0, truth.coeffs.shape),
+                              rng.normal(0, 2.0, radial))
     ids, pts = planar_grid(9, 6, 1.0)
     R, t = random_poses(fish, pts, 12, seed=2)
     ms = observe_sparse(truth, ids, pts, R, t, seed=2).matches
     obs = Observations.from_matches(ms)
-    start = truth.with_coeffs(truth.coeffs + rng.normal(0, 0.5, truth.coeffs.shape))
+    start = truth.with_coeffs(truth.coeffs + rng.normal(0, 0.5, truth.coeffs.shape),
+                              truth.radial + rng.normal(0, 0.5, radial))
     k = [int(i[4:]) for i in obs.image_ids]
     m, R1, t1, _ = bundle_spline(start, obs, R[k], t[k] + rng.normal(0, 0.01, (len(k), 3)),
                                  smoothness=0.0)
@@ -90,10 +98,11 @@ def test_noise_is_handled_gracefully():
     assert np.median(aligned_angles(cal.model, cam, ms)) < 2 * own + 1e-3
 
 
-def test_jacobian_matches_finite_differences():
+@pytest.mark.parametrize("radial", [0, 6])
+def test_jacobian_matches_finite_differences(radial):
     cam, ms = scene(noise=0.3, n=4)
     obs = Observations.from_matches(ms)
-    m = spline_from_model(cam, cam.image_size, 6, obs.pixels)
+    m = spline_from_model(cam, cam.image_size, 6, obs.pixels, radial)
     cal = calibrate(ms, "fisheye")
     prob = SplineProblem(m, obs)
     rng = np.random.default_rng(0)
@@ -107,7 +116,39 @@ def test_jacobian_matches_finite_differences():
         e[j] = h
         fd[:, j] = (prob.residual(x + e) - prob.residual(x - e)) / (2 * h)
     assert np.abs(J - fd).max() < 1e-4 * np.abs(fd).max()
-    assert prob.jacobian(x).nnz <= 2 * len(obs.pixels) * 22 + prob.reg.nnz     # 16 + 6 per row
+    assert prob.jacobian(x).nnz <= 2 * len(obs.pixels) * 26 + prob.reg.nnz  # 16 + 4 + 6 per row
+
+
+def rippled(cam, amplitude=3.0, n=14):
+    """``cam`` with a radial ripple (a mirror's profile error, about ``amplitude`` px): a
+    spline over it whose radial profile is a sine of period 4 of its 14 control points,
+    no 2-D part."""
+    _, ms = scene(n=n)
+    m = spline_from_model(cam, cam.image_size, 4, Observations.from_matches(ms).pixels, 14)
+    return m.with_coeffs(m.coeffs, amplitude * np.sin(np.pi / 2 * np.arange(14)))
+
+
+@pytest.mark.parametrize("seed", [5, 6, 7])
+def test_a_radial_ripple_is_followed_by_the_profile_not_by_a_coarse_grid(monkeypatch, seed):
+    """A rotationally symmetric ripple (period 4 of 14 control points over the observed
+    radii), σ 0.3 px, a weak penalty: with its radial profile a coarse 6-knot spline
+    predicts held-out boards within 10 % of the truth's own error; the 2-D grid alone
+    does clearly worse."""
+    cam, _ = scene()
+    truth = rippled(cam)
+    ids, pts = planar_grid(9, 6, 1.0)
+    R, t = random_poses(cam, pts, 20, seed=seed)
+    ms = observe_sparse(truth, ids, pts, R, t, noise_px=0.3, seed=seed).matches
+    test = sorted(im.image_id for im in ms.accepted())[14:]
+    fits = {}
+    for nr in (14, 0):
+        monkeypatch.setattr(spline, "radial_knots", lambda nx: nr)
+        fits[nr] = calibrate_spline(ms, knots=6, smoothness=1e-4, exclude=test,
+                                    starts=("fisheye",)).model
+        assert fits[nr].radial.size == nr
+    floor, with_profile = held_out(truth, ms, test), held_out(fits[14], ms, test)
+    assert with_profile < 1.1 * floor
+    assert held_out(fits[0], ms, test) > 1.1 * with_profile
 
 
 def test_knots_and_smoothness_by_cross_validation():
@@ -168,7 +209,7 @@ def test_the_chosen_spline_predicts_as_well_as_the_true_family(seed):
 def test_comparison_offers_the_spline_and_its_record_round_trips(exact):
     _, ms, cal = exact
     assert "spline-central" in MODELS
-    assert n_params(cal) == cal.model.coeffs.size + 6 * len(cal.image_ids)
+    assert n_params(cal) == cal.model.coeffs.size + cal.model.radial.size + 6 * len(cal.image_ids)
     back = Calibration.from_dict(cal.to_dict())
     assert back.model.to_dict() == cal.model.to_dict()
     assert back.record == cal.record
