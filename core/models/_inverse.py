@@ -25,9 +25,10 @@ from functools import cached_property
 
 import numpy as np
 from scipy import ndimage
-from scipy.spatial import Delaunay
+from scipy.spatial import Delaunay, QhullError
 
 from ._ct import barycentric_transforms
+from .base import ModelError
 from ._search import solve_2x2
 
 LATTICE_POINTS = 12000   # pixels of the forward lattice (the pixel step follows from it)
@@ -113,7 +114,11 @@ class CentralInverse:
         q = stereographic(d, self.R)
         fin = np.isfinite(q).all(axis=1)
         px, s, q = px[fin], s[fin], q[fin]
-        qt = Delaunay(q)
+        try:
+            qt = Delaunay(q)
+        except QhullError:   # a flat or wildly spread set of directions (a bad fit)
+            raise ModelError("generic model: its ray directions cannot be charted "
+                             "(degenerate or folded directions)") from None
         good = self._good_triangles(model, px, q, qt.simplices)
         self._grid(q, px, s, qt.simplices[good])
         self._refine_nodes()

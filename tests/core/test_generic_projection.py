@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from core.models import GenericModel
+from core.models.base import ModelError
 from core.models._ct import CTPatches
 from core.models._inverse import unstereographic
 from core.models.generic import search_project
@@ -216,3 +217,15 @@ def test_clough_tocher_patches_equal_scipy_with_exact_gradients(kind):
         step = np.eye(2)[k] * e
         fd = (ct.evaluate(q + step, s)[0] - ct.evaluate(q - step, s)[0]) / (2 * e)
         assert np.abs(fd - df[:, :, k]).max() < 1e-7 * np.abs(df).max() + 1e-9
+
+
+def test_directions_that_cannot_be_charted_are_a_model_error():
+    # rays all in one plane (a folded, degenerate fit): the chart of the inverse table is a
+    # line, which Qhull cannot triangulate; projecting must say so, not raise QhullError
+    uu, vv = np.meshgrid(np.linspace(0, 639, 12), np.linspace(0, 479, 9))
+    px = np.column_stack([uu.ravel(), vv.ravel()])
+    a = 0.002 * (px[:, 0] - 320) + 0.0001 * (px[:, 1] - 240)
+    d = np.column_stack([np.sin(a), np.zeros_like(a), np.cos(a)])
+    model = GenericModel(px, np.zeros_like(d), d, (640, 480), kind="central", center=np.zeros(3))
+    with pytest.raises(ModelError, match="cannot be charted"):
+        model.project(np.array([[0.0, 0.0, 1.0]]))
