@@ -62,13 +62,14 @@ from core.sim.plane_views import circle_matches, dense_matches, plane_views, rad
     true_cones
 
 SIZE = (1024, 768)
-DATA = str(Path(__file__).resolve().parents[2] / "shared" / "data")
+DATA = os.environ.get("RAYCAL_DATA", str(Path(__file__).resolve().parents[2] / "shared" / "data"))
 #: (data set, target, grid-calibration model, search start, factorisation pairs): a fisheye
 #: set and catadioptric ones, whose rays reach beyond 90° from the axis (the boards sit
 #: around the mirror, so fewer boards share circles with the reference)
 REAL_SETS = (("ros_fisheye_mono_8x6", "chessboard:8x6:1", "fisheye", "image", 8),
              ("ocamcalib_mei_catadioptric", "chessboard:8x6:1", "unified", "boundary", 3),
-             ("ocamcalib_kaidan_catadioptric", "chessboard:11x7:1", "unified", "boundary", 3))
+             ("ocamcalib_kaidan_catadioptric", "chessboard:11x7:1", "unified", "boundary", 3),
+             ("ccalib_omnidir_catadioptric", "chessboard:9x6:1", "unified", "boundary", 3))
 
 
 def fit_gauge(theta_est, theta_true) -> float:
@@ -217,7 +218,7 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
             pairs.append(densify_sparse(a.pixels[ia], b.pixels[ib], step=3.0))
             loo.append(_leave_one_out(a.pixels[ia], b.pixels[ib]))
     t0 = time.perf_counter()
-    opts = RadialOptions(kind="central", ring_width=4.0, min_matches=12, refine=False)
+    opts = RadialOptions(kind="central", ring_width=1.0, min_matches=12, refine=False)
     res = self_calibrate_radial(pairs, size, opts, start=c0, steps=(8.0, 2.0))
     t_search = time.perf_counter() - t0
     chain = _consecutive_pairs(ms, ids)

@@ -34,7 +34,8 @@ from .radial_circles import CircleFit, CircleOptions, Polar, bin_circles, check_
 from .radial_factor import Block, central_factor, central_radii, check_rank, left_basis, refine_noncentral
 from .radial_pose import fit_homography, motions_from_homography, oriented_homography, ray_directions, \
     sphere_transfer, unit_rays
-from .radial_profile import Profile
+from .radial_central import central_fit, direction_rows, equidistant_starts
+from .radial_profile import Profile, gauge
 from .radial_refine import RefinedCentral
 
 KIND_CHOICES = ("central", "noncentral")
@@ -155,20 +156,27 @@ class RadialFit:
     refinement: "RefinedCentral | None" = None
 
 
-def _directed(pairs: list[ViewPair], centre, opts: RadialOptions) -> list[DirectedCircles]:
-    out = []
+def _directed(pairs: list[ViewPair], centre, opts: RadialOptions) -> tuple[list[DirectedCircles], list[int]]:
+    """Every direction's circles; only the rings with ``min_matches`` in every direction
+    are solved (the others cannot enter K). Also returns the per-direction count of rings
+    with enough matches (for the refusal's reason)."""
+    binned = []
     for k, pr in enumerate(pairs):
         for reverse, (ref, oth) in zip((False, True), pr.directions()):
             pol = polar(ref, oth, centre, opts.aspect)
             groups = bin_circles(pol.r_ref, opts.ring_width, opts.min_matches)
-            rings, fits = {}, {}
-            for g in groups:
-                ring = int(np.floor(pol.r_ref[g[0]] / opts.ring_width))
-                fit = solve_circle(pol.alpha[g], pol.beta[g], pol.r_other[g], opts.circles)
-                if fit.inliers.sum() >= 5:
-                    rings[ring], fits[ring] = g, fit
-            out.append(DirectedCircles(k, reverse, pol, rings, fits))
-    return out
+            binned.append((k, reverse, pol, {int(np.floor(pol.r_ref[g[0]] / opts.ring_width)): g for g in groups}))
+    keep = set.intersection(*(set(b[3]) for b in binned))
+    out = []
+    for k, reverse, pol, groups in binned:
+        rings, fits = {}, {}
+        for ring in sorted(keep):
+            g = groups[ring]
+            fit = solve_circle(pol.alpha[g], pol.beta[g], pol.r_other[g], opts.circles)
+            if fit.inliers.sum() >= 5:
+                rings[ring], fits[ring] = g, fit
+        out.append(DirectedCircles(k, reverse, pol, rings, fits))
+    return out, [len(b[3]) for b in binned]
 
 
 def _truncated_rms(e: np.ndarray, cap: float) -> float:
@@ -192,11 +200,10 @@ def calibrate_at(pairs: list[ViewPair], centre, opts: RadialOptions = RadialOpti
     if not pairs:
         raise SelfCalibrationError("radially symmetric self-calibration needs at least one view pair")
     centre = np.asarray(centre, float).reshape(2)
-    dirs = _directed(pairs, centre, opts)
+    dirs, counts = _directed(pairs, centre, opts)
     common = sorted(set.intersection(*(set(d.rings) for d in dirs)))
     need = 3 if opts.kind == "central" else 6
     if len(common) < need:
-        counts = [len(d.rings) for d in dirs]
         raise SelfCalibrationError(
             f"only {len(common)} distortion circles have at least {opts.min_matches} matches in every "
             f"direction of every view pair (per direction: {counts}); need {need} — add matches, "
@@ -207,7 +214,11 @@ def calibrate_at(pairs: list[ViewPair], centre, opts: RadialOptions = RadialOpti
         for sg in sigmas:
             check_tails(sg)
         cf = central_factor(sigmas)
-        K, sig_hat, profile = cf.K, cf.sigma_hat, Profile.from_angles(radii_px, cf.theta)
+        rows = [direction_rows(*_block_matches(d, common)[:2]) for d in dirs]
+        mf = central_fit(rows, len(common), [("per-circle factorisation", cf.theta)] + equidistant_starts(radii_px),
+                         3.0 * opts.circles.threshold_px)
+        theta = gauge(mf.theta, 1.0 / np.median(np.abs(np.tan(mf.theta))))
+        K, sig_hat, profile = cf.K, mf.sigma_hat, Profile.from_angles(radii_px, theta)
     else:
         K, sig_hat, rc = _tail_factor(sigmas)
         profile = Profile.central(radii_px, rc)

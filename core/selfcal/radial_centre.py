@@ -80,41 +80,62 @@ def _score(pairs, centre, opts) -> float:
         return float("inf")
 
 
+#: Moves of a level's grid onto a best candidate on its border, at most (see search_centre).
+MAX_MOVES = 6
+
+
+def _level(pairs, opts, centre, step: float, half_width: int, seen: dict, rep: Reporter, label: str):
+    """Score the (2 half_width + 1)² grid spaced ``step`` about ``centre``; returns its
+    centres (M, 2), scores (M,) and whether the best lies on the grid's border."""
+    offs = np.arange(-half_width, half_width + 1) * step
+    cs, sc = [], []
+    for dv in offs:
+        for du in offs:
+            rep.check()
+            c = centre + (du, dv)
+            key = (round(c[0], 6), round(c[1], 6))
+            if key not in seen:
+                seen[key] = _score(pairs, c, opts)
+                rep.step(label)
+            cs.append(c)
+            sc.append(seen[key])
+    cs, sc = np.array(cs), np.array(sc)
+    k = int(np.argmin(sc))
+    return cs, sc, bool(np.any(np.abs(cs[k] - centre) > (half_width - 0.5) * step))
+
+
 def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOptions(),
                   steps=(16.0, 4.0, 1.0), half_width: int = 2, progress=None, cancel=None) -> CentreSearch:
     """Coarse-to-fine grid search of the distortion centre around ``start`` (u, v) px.
 
     Each level scores (2 half_width + 1)² candidates spaced ``step`` px about the current
-    best, then moves to the best; levels use ``steps`` in order.
-    progress(done, total, message) and cancel (an Event-like with ``is_set``) as in core.jobs.
+    best, then moves to the best; levels use ``steps`` in order. A best candidate on the
+    border of its grid does not bracket the minimum (the score is still falling towards
+    the outside), so the level's grid is re-centred on it and scored again (candidates
+    already scored are reused), at most :data:`MAX_MOVES` times per level; ``converged``
+    is False when the finest level's best is still on its border after that.
+    progress(done, total, message) and cancel (an Event-like with ``is_set``) as in core.jobs;
+    the total counts the grids without moves.
     """
     rep = Reporter(progress, cancel, total=len(steps) * (2 * half_width + 1) ** 2)
     best = np.asarray(start, float)
     centres, scores, levels = [], [], []
     seen: dict[tuple[float, float], float] = {}
-    grid_centre = best
+    border = True
     for lev, step in enumerate(steps):
-        grid_centre = best
-        offs = np.arange(-half_width, half_width + 1) * step
-        for dv in offs:
-            for du in offs:
-                rep.check()
-                c = best + (du, dv)
-                key = (round(c[0], 6), round(c[1], 6))
-                if key not in seen:
-                    seen[key] = _score(pairs, c, opts)
-                centres.append(c)
-                scores.append(seen[key])
-                levels.append(lev)
-                rep.step(f"distortion centre: level {lev + 1}/{len(steps)}")
-        lv = np.array(levels) == lev
-        k = int(np.argmin(np.where(lv, scores, np.inf)))
-        if not np.isfinite(scores[k]):
-            raise SelfCalibrationError("no candidate distortion centre gives a calibration: "
-                                       "too few matches per circle anywhere")
-        best = centres[k]
-    converged = bool(np.all(np.abs(best - grid_centre) < half_width * steps[-1] - 1e-9))
-    return CentreSearch(np.array(centres), np.array(scores), np.array(levels), converged)
+        for move in range(MAX_MOVES + 1):
+            cs, sc, border = _level(pairs, opts, best, step, half_width, seen, rep,
+                                    f"distortion centre: level {lev + 1}/{len(steps)}")
+            centres.append(cs)
+            scores.append(sc)
+            levels.append(np.full(len(sc), lev))
+            if not np.isfinite(sc.min()):
+                raise SelfCalibrationError("no candidate distortion centre gives a calibration: "
+                                           "too few matches per circle anywhere")
+            best = cs[int(np.argmin(sc))]
+            if not border:
+                break
+    return CentreSearch(np.vstack(centres), np.concatenate(scores), np.concatenate(levels), not border)
 
 
 def refined(pairs: list[ViewPair], fit: RadialFit, opts: RadialOptions, fix_centre: bool = False) -> RadialFit:

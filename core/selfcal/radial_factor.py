@@ -137,7 +137,7 @@ def _per_circle(lam: np.ndarray, X: np.ndarray, V: np.ndarray) -> np.ndarray:
     return np.einsum("jn,jnk,jk->n", lam, X, V) / den
 
 
-def _oriented(psi: np.ndarray) -> np.ndarray:
+def oriented_angles(psi: np.ndarray) -> np.ndarray:
     """Line angles ψ (n,) rad in [0, π) or their reflection π - ψ (the orientation lines
     do not carry): the one increasing outwards, when most steps between circles agree;
     else (angles too noisy to show it) the one with most rays below 90° (the thesis's
@@ -168,7 +168,7 @@ def central_factor(sigmas: list[np.ndarray], iterations: int = 20) -> CentralFac
     with np.errstate(divide="ignore", invalid="ignore"):
         K = np.hstack(list(S[:, :, :4] / lam[..., None]))                     # ≈ p_i M_j: bounded rows
     K[~np.isfinite(K)] = 0.0
-    psi = _oriented(np.mod(np.arctan2(pq[:, 0], pq[:, 1]), np.pi))
+    psi = oriented_angles(np.mod(np.arctan2(pq[:, 0], pq[:, 1]), np.pi))
     t = np.abs(np.tan(psi))
     return CentralFactor(np.arctan2(np.sin(psi), np.cos(psi) * np.median(t)), K, model)
 

@@ -13,9 +13,11 @@ view pair:
 * the ray angles θ (rad from the axis, any direction on the sphere: 90° and beyond
   included) at ``N_KNOTS`` image radii evenly spaced up to the outermost circle or
   further (``radius_px``; a smooth profile needs no knot per circle, and the angle,
-  unlike tan θ, stays smooth through 90°), increasing at the knots by construction —
-  log-slopes δ_k with θ_k = θ_{k-1} + e^{δ_k} (r̆_k - r̆_{k-1}), θ_0 = 0 at r̆ = 0 —
-  interpolated by a cubic spline (θ'' = 0 at the centre, θ being odd in r̆);
+  unlike tan θ, stays smooth through 90°), physical by construction: θ = 2 atan(u / 2)
+  increases with u, which increases at the knots — log-slopes δ_k with
+  u_k = u_{k-1} + e^{δ_k} (r̆_k - r̆_{k-1}), u_0 = 0 at r̆ = 0 — and stays below π
+  (180°, the axis' far end) however far the outer knots run; u is interpolated by a
+  cubic spline (u'' = 0 at the centre, θ being odd in r̆);
 * one plane homography per view pair, H (3, 3): oriented unit rays of the first view →
   those of the second (``e2 ∝ H e1``, a positive factor: the ray–plane intersection and
   the motion, :mod:`.radial_pose`; rays of :func:`~.radial_pose.unit_rays`).
@@ -123,12 +125,33 @@ def _polar(px: np.ndarray, centre: np.ndarray, aspect: float) -> tuple[np.ndarra
     return np.hypot(d[:, 0], d[:, 1]), np.arctan2(d[:, 1], d[:, 0])
 
 
-def _angles(knots: np.ndarray, delta: np.ndarray) -> CubicSpline:
-    """θ(r̆) rad: the cubic spline through (0, 0) and the knots, θ'' = 0 at the centre
-    (θ is odd in r̆)."""
+@dataclass(frozen=True)
+class _Angles:
+    """θ(r̆) rad = 2 atan(u(r̆) / 2): u the cubic spline through (0, 0) and the knots'
+    cumulative angles (u'' = 0 at the centre, u odd in r̆). The map keeps θ ≈ u near the
+    axis (θ - u = O(u³), θ stays odd) and bounds θ below π however far u runs: a ray
+    cannot turn past the axis' far end (θ = 180°), where knots beyond the matches
+    would otherwise drift."""
+
+    u: CubicSpline
+
+    def __call__(self, r, nu: int = 0) -> np.ndarray:
+        u = self.u(r)
+        return 2.0 * np.arctan(0.5 * u) if nu == 0 else self.u(r, 1) / (1.0 + 0.25 * u * u)
+
+
+def _angles(knots: np.ndarray, delta: np.ndarray) -> _Angles:
+    """The profile of log-slopes δ at the knots: u_k = u_{k-1} + e^{δ_k} (r̆_k - r̆_{k-1})."""
     slopes = np.exp(np.minimum(delta, MAX_LOG_SLOPE))              # a wild trial step stays finite
-    th = np.concatenate([[0.0], np.cumsum(slopes * np.diff(np.concatenate([[0.0], knots])))])
-    return CubicSpline(np.concatenate([[0.0], knots]), th, bc_type=((2, 0.0), "not-a-knot"))
+    u = np.concatenate([[0.0], np.cumsum(slopes * np.diff(np.concatenate([[0.0], knots])))])
+    return _Angles(CubicSpline(np.concatenate([[0.0], knots]), u, bc_type=((2, 0.0), "not-a-knot")))
+
+
+def _log_slopes(knots: np.ndarray, theta: np.ndarray) -> np.ndarray | None:
+    """δ (knots,) of a profile with angles θ (rad, increasing, < π) at the knots; None
+    when it does not increase."""
+    inc = np.diff(np.concatenate([[0.0], 2.0 * np.tan(0.5 * np.asarray(theta, float))]))
+    return np.log(inc / np.diff(np.concatenate([[0.0], knots]))) if np.all(inc > 0) else None
 
 
 def _unpack(x: np.ndarray, n_knots: int, n_pairs: int, centre=None):
@@ -205,15 +228,15 @@ def _start_homographies(m: _Matches, c, knots, delta, n_pairs, aspect) -> np.nda
 def _starts(fit_profile: Profile, knots: np.ndarray, weights: np.ndarray) -> list[tuple[str, np.ndarray]]:
     """(name, log-slopes δ at the knots) of every start (see the module docstring)."""
     R = fit_profile.radii_px                        # the factorisation's circles
-    seg = np.diff(np.concatenate([[0.0], knots]))
     out = []
     A = np.column_stack([R, R ** 3]) * np.sqrt(weights)[:, None]
     a, b = np.linalg.lstsq(A, fit_profile.theta * np.sqrt(weights), rcond=None)[0]
-    inc = np.diff(np.concatenate([[0.0], a * knots + b * knots ** 3]))
-    if np.all(inc > 0):
-        out.append(("factorisation (odd cubic)", np.log(inc / seg)))
+    th = a * knots + b * knots ** 3
+    delta = _log_slopes(knots, th) if th[-1] < np.pi else None
+    if delta is not None:
+        out.append(("factorisation (odd cubic)", delta))
     for deg in EQUIDISTANT_STARTS_DEG:
-        out.append((f"equidistant {deg:.0f}°", np.full(len(knots), np.log(np.radians(deg) / knots[-1]))))
+        out.append((f"equidistant {deg:.0f}°", _log_slopes(knots, np.radians(deg) * knots / knots[-1])))
     return out
 
 
