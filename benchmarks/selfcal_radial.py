@@ -232,8 +232,10 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
           f"predicted from the others by the interpolant, px): median {np.nanmedian(e):.2f}, "
           f"90 % {np.nanpercentile(e, 90):.2f}.\n")
     where = "the mirror rim's conic" if start_at == "boundary" else "the image centre"
-    held = refined(chain, calibrate_at(pairs, c_grid, opts), replace(opts, refine=True), fix_centre=True)
+    at_grid = calibrate_at(pairs, c_grid, opts)
+    held = refined(chain, at_grid, replace(opts, refine=True), fix_centre=True)
     for label, fit in ((f"factorisation, centre searched from {where}", res.fit),
+                       ("factorisation, centre held at the grid calibration's principal point", at_grid),
                        (f"factorisation + joint refinement on {len(chain)} consecutive pairs (centre "
                         "refined)", fit_ref),
                        ("factorisation + joint refinement, centre held at the grid calibration's "
