@@ -34,7 +34,7 @@ from .radial_circles import CircleFit, CircleOptions, Polar, bin_circles, check_
 from .radial_factor import Block, central_factor, central_radii, check_rank, left_basis, refine_noncentral
 from .radial_pose import fit_homography, motions_from_homography, oriented_homography, ray_directions, \
     sphere_transfer, unit_rays
-from .radial_central import central_fit, direction_rows, equidistant_starts, match_errors
+from .radial_central import central_fit, direction_rows, equidistant_starts
 from .radial_profile import Profile, gauge
 from .radial_refine import RefinedCentral
 
@@ -219,7 +219,6 @@ def calibrate_at(pairs: list[ViewPair], centre, opts: RadialOptions = RadialOpti
                          3.0 * opts.circles.threshold_px)
         theta = gauge(mf.theta, 1.0 / np.median(np.abs(np.tan(mf.theta))))
         K, sig_hat, profile = cf.K, mf.sigma_hat, Profile.from_angles(radii_px, theta)
-        score = _central_score(dirs, radii_px, mf, 3.0 * opts.circles.threshold_px)
     else:
         K, sig_hat, rc = _tail_factor(sigmas)
         profile = Profile.central(radii_px, rc)
@@ -234,30 +233,13 @@ def calibrate_at(pairs: list[ViewPair], centre, opts: RadialOptions = RadialOpti
     cap = 3.0 * opts.circles.threshold_px
     inl = az <= opts.circles.threshold_px
     rms = float(np.sqrt(np.mean(az[inl] ** 2))) if inl.any() else float("nan")
-    if opts.kind != "central":
-        score = _truncated_rms(az, cap)
+    score = _truncated_rms(az, cap)
     transfer = float("nan")
     if opts.kind == "central":
         transfer = _truncated_rms(_central_transfer(dirs, common, profile), cap)
     elif resolve:
         profile = _noncentral(dirs, common, radii_px, K, rc, len(pairs))
     return RadialFit(centre, profile, K, s, tuple(dirs), float(score), rms, transfer, tuple(warnings))
-
-
-def _central_score(dirs: list[DirectedCircles], radii_px: np.ndarray, mf, cap: float) -> float:
-    """Truncated RMS (px, at ``cap``) azimuth error of *every* match of every direction
-    under the rank-1 fit, its angles interpolated between the circles; matches outside
-    the circles' radius range count as ``cap``. The set scored is the same at every
-    candidate centre (the circles' own inliers are not: scoring them alone favours
-    centres whose few common circles fit anything)."""
-    prof = Profile.from_angles(radii_px, mf.theta)
-    errs = []
-    for j, d in enumerate(dirs):
-        th = prof.theta_of(d.pol.r_ref)
-        th[d.pol.r_ref < radii_px[0]] = np.nan
-        e = match_errors(d.pol, th, mf, j)
-        errs.append(e[np.isfinite(th)])
-    return _truncated_rms(np.minimum(np.concatenate(errs), cap), cap)
 
 
 def _tail_factor(sigmas: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -65,13 +65,11 @@ def direction_rows(pol: Polar, label: np.ndarray) -> DirectionRows:
 @dataclass(frozen=True)
 class MatchFactor:
     """theta (n,) rad in [0, π) oriented outwards, before any gauge; pq (n, 2) the cones'
-    lines, ±(sin θ, q_sign cos θ) (q_sign = -1 when the orientation reflected them); M (J, 4),
-    B (J, 2) per direction; sigma_hat (J, n, 6) = (p_i M_j, q_i B_j);
+    lines; M (J, 4), B (J, 2) per direction; sigma_hat (J, n, 6) = (p_i M_j, q_i B_j);
     rms_px: truncated RMS (at ``cap``) azimuth error of the fitted matches; start: the
     winning start."""
 
     theta: np.ndarray
-    q_sign: float
     pq: np.ndarray
     M: np.ndarray
     B: np.ndarray
@@ -166,19 +164,9 @@ def central_fit(D: list[DirectionRows], n: int, starts: list[tuple[str, np.ndarr
     pq, M, B, rms = alternate(D, n, best[0], cap, ROUNDS)
     name = best[2]
     sig = np.concatenate([pq[None, :, :1] * M[:, None, :], pq[None, :, 1:] * B[:, None, :]], -1)
-    psi = np.mod(np.arctan2(pq[:, 0], pq[:, 1]), np.pi)
-    theta = oriented_angles(psi)
-    return MatchFactor(theta, 1.0 if np.allclose(theta, psi) else -1.0, pq, M, B, sig, rms, name)
+    theta = oriented_angles(np.mod(np.arctan2(pq[:, 0], pq[:, 1]), np.pi))
+    return MatchFactor(theta, pq, M, B, sig, rms, name)
 
-
-def match_errors(pol: Polar, theta: np.ndarray, fit: MatchFactor, j: int) -> np.ndarray:
-    """Azimuth errors px (m,) of any matches of direction j (polar ``pol``) whose reference
-    pixels see ray angles ``theta`` (m,) rad (the fit's orientation, e.g. interpolated
-    between its circles); inf where θ is NaN."""
-    m = len(theta)
-    pq = np.column_stack([np.sin(theta), fit.q_sign * np.cos(theta)])
-    e = _errors_weights([direction_rows(pol, np.arange(m))], pq, fit.M[j:j + 1], fit.B[j:j + 1], np.inf)[0][0]
-    return np.where(np.isfinite(theta), e, np.inf)
 
 
 def equidistant_starts(radii_px: np.ndarray) -> list[tuple[str, np.ndarray]]:

@@ -45,7 +45,8 @@ def test_demo_is_self_calibrated_in_the_background(page, qtbot, win):
     assert len(page.canvas.lines) >= 4                          # distortion circles drawn
     assert len(page.scatter_in.data) > 50                       # their RANSAC inliers
     assert page.centre.isVisible()
-    assert page.heat_img.image is not None and page.heat_img.image.shape == (5, 5)
+    assert page.heat_img.image is not None and min(page.heat_img.image.shape) >= 5   # moved grids: more
+    assert not any("did not converge" in w for w in res.warnings)
     assert "rank 1" in page.verdict.text()
     assert len(page.profile.getPlotItem().listDataItems()) == 1
     assert "circles" in page.badge()
