@@ -15,8 +15,10 @@ both directions (each image once as the reference, whose distortion circles carr
 linear systems); per circle, Σ by RANSAC over 5-match samples
 (:mod:`.radial_circles`); the common scale on (b23, b13); K = [K_pair1→2 K_pair2→1 …]
 over the circles every direction has; its singular values decide the rank; central: the
-ray angles of :func:`~.radial_factor.central_factor` (bounded at and beyond 90°, one
-gauge); non-central: the refinement of :mod:`.radial_factor`. The distortion centre search is :mod:`.radial_centre`.
+rank-1 model fitted on the circles' inlier matches (:mod:`.radial_central`; per-circle Σ
+on short arcs are ill-conditioned), started from the ray angles of
+:func:`~.radial_factor.central_factor` (bounded at and beyond 90°, one gauge) and from
+equidistant profiles; non-central: the refinement of :mod:`.radial_factor`. The distortion centre search is :mod:`.radial_centre`.
 
 Units: pixels px; cones (r, d) in the thesis frame of each camera (see
 :mod:`.radial_geometry`); central profiles as ray angles θ ∈ [0, π) (every direction on
