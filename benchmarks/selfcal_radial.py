@@ -24,19 +24,25 @@ ch. 10): prints markdown tables.
    tan θ ↦ s tan θ) is fitted, circle by
    circle (the grid model's angle averaged around each circle of the self-calibrated
    centre) and pixel by pixel (the angle between the two rays of each pixel inside the
-   outermost circle: it also sees a misplaced centre). Three variants: the thesis's
-   factorisation at the searched centre; the same refined jointly
+   outermost circle: it also sees a misplaced centre). Four variants: the thesis's
+   factorisation (the rank-1 model fitted on the circles' matches,
+   core/selfcal/radial_central.py; rings 1 px wide) at the searched centre, and at the grid
+   calibration's principal point; the searched one refined jointly
    (core/selfcal/radial_refine.py, the centre refined too) on the matches of every
    image with the next; that refinement with the centre held at the grid calibration's
    principal point. The factorisation's pairs
    are the reference (most corners) with the views whose board covers most of the
    reference board's radius range (a circle is used only where both have matches); the
    densification error is each corner predicted from the others by the interpolant.
-   Measured 2026-12-24, pixel by pixel RMS (factorisation / refined / centre held):
-   ros_fisheye_mono_8x6 8.1° / 1.15° / 0.19° (before the angular profile: 11.3° / 1.17°
-   / 0.20°); ocamcalib_mei_catadioptric 35° / 1.45° / 0.17° (before: refused, no
-   centre gave a calibration); ocamcalib_kaidan_catadioptric 27° / 34° / 0.82° (refined:
-   the outermost knot, past the matches, exceeds 180°).
+   Measured 2026-12-24, pixel by pixel RMS, before (per-circle Σ factorised, 4 px rings,
+   no grid moves) → after:
+   ros_fisheye_mono_8x6: searched 8.1° → 11.5° (the search wanders to (447.5, 307.0),
+   57 px from the principal point: on one reference board's short arcs the azimuth score
+   keeps falling away from it), at the principal point 5.9° → 0.12°, refined 1.15° →
+   1.25°, centre held 0.19° → 0.19°;
+   ocamcalib_mei_catadioptric: searched 35° → 2.4°, at the principal point 0.49°,
+   refined 1.45° → 1.83°, held 0.17° → 0.18°;
+KAIDAN_OMNIDIR
 """
 from __future__ import annotations
 
