@@ -42,7 +42,12 @@ ch. 10): prints markdown tables.
    1.25°, centre held 0.19° → 0.19°;
    ocamcalib_mei_catadioptric: searched 35° → 2.4°, at the principal point 0.49°,
    refined 1.45° → 1.83°, held 0.17° → 0.18°;
-KAIDAN_OMNIDIR
+   ocamcalib_kaidan_catadioptric: searched 27° → 29°, at the principal point 5.6°,
+   refined 34° (profile past 180°) → 6.6° (bounded: 118° at the outermost circle
+   against the grid's 124°), held 0.82° → 0.89°;
+   ccalib_omnidir_catadioptric: searched 19° → 3.9°, at the principal point 18° → 3.7°,
+   refined 3.3° → 3.3°, held 2.3° → 2.3° (its grid model has tangential terms,
+   p1 = 0.019, which no radially symmetric model follows).
 """
 from __future__ import annotations
 
