@@ -24,19 +24,30 @@ ch. 10): prints markdown tables.
    tan θ ↦ s tan θ) is fitted, circle by
    circle (the grid model's angle averaged around each circle of the self-calibrated
    centre) and pixel by pixel (the angle between the two rays of each pixel inside the
-   outermost circle: it also sees a misplaced centre). Three variants: the thesis's
-   factorisation at the searched centre; the same refined jointly
+   outermost circle: it also sees a misplaced centre). Four variants: the thesis's
+   factorisation (the rank-1 model fitted on the circles' matches,
+   core/selfcal/radial_central.py; rings 1 px wide) at the searched centre, and at the grid
+   calibration's principal point; the searched one refined jointly
    (core/selfcal/radial_refine.py, the centre refined too) on the matches of every
    image with the next; that refinement with the centre held at the grid calibration's
    principal point. The factorisation's pairs
    are the reference (most corners) with the views whose board covers most of the
    reference board's radius range (a circle is used only where both have matches); the
    densification error is each corner predicted from the others by the interpolant.
-   Measured 2026-12-24, pixel by pixel RMS (factorisation / refined / centre held):
-   ros_fisheye_mono_8x6 8.1° / 1.15° / 0.19° (before the angular profile: 11.3° / 1.17°
-   / 0.20°); ocamcalib_mei_catadioptric 35° / 1.45° / 0.17° (before: refused, no
-   centre gave a calibration); ocamcalib_kaidan_catadioptric 27° / 34° / 0.82° (refined:
-   the outermost knot, past the matches, exceeds 180°).
+   Measured 2026-12-24, pixel by pixel RMS, before (per-circle Σ factorised, 4 px rings,
+   no grid moves) → after:
+   ros_fisheye_mono_8x6: searched 8.1° → 11.5° (the search wanders to (447.5, 307.0),
+   57 px from the principal point: on one reference board's short arcs the azimuth score
+   keeps falling away from it), at the principal point 5.9° → 0.12°, refined 1.15° →
+   1.25°, centre held 0.19° → 0.19°;
+   ocamcalib_mei_catadioptric: searched 35° → 2.4°, at the principal point 0.49°,
+   refined 1.45° → 1.83°, held 0.17° → 0.18°;
+   ocamcalib_kaidan_catadioptric: searched 27° → 29°, at the principal point 5.6°,
+   refined 34° (profile past 180°) → 6.6° (bounded: 118° at the outermost circle
+   against the grid's 124°), held 0.82° → 0.89°;
+   ccalib_omnidir_catadioptric: searched 19° → 3.9°, at the principal point 18° → 3.7°,
+   refined 3.3° → 3.3°, held 2.3° → 2.3° (its grid model has tangential terms,
+   p1 = 0.019, which no radially symmetric model follows).
 """
 from __future__ import annotations
 
@@ -62,13 +73,14 @@ from core.sim.plane_views import circle_matches, dense_matches, plane_views, rad
     true_cones
 
 SIZE = (1024, 768)
-DATA = str(Path(__file__).resolve().parents[2] / "shared" / "data")
+DATA = os.environ.get("RAYCAL_DATA", str(Path(__file__).resolve().parents[2] / "shared" / "data"))
 #: (data set, target, grid-calibration model, search start, factorisation pairs): a fisheye
 #: set and catadioptric ones, whose rays reach beyond 90° from the axis (the boards sit
 #: around the mirror, so fewer boards share circles with the reference)
 REAL_SETS = (("ros_fisheye_mono_8x6", "chessboard:8x6:1", "fisheye", "image", 8),
              ("ocamcalib_mei_catadioptric", "chessboard:8x6:1", "unified", "boundary", 3),
-             ("ocamcalib_kaidan_catadioptric", "chessboard:11x7:1", "unified", "boundary", 3))
+             ("ocamcalib_kaidan_catadioptric", "chessboard:11x7:1", "unified", "boundary", 3),
+             ("ccalib_omnidir_catadioptric", "chessboard:9x6:1", "unified", "boundary", 3))
 
 
 def fit_gauge(theta_est, theta_true) -> float:
@@ -217,7 +229,7 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
             pairs.append(densify_sparse(a.pixels[ia], b.pixels[ib], step=3.0))
             loo.append(_leave_one_out(a.pixels[ia], b.pixels[ib]))
     t0 = time.perf_counter()
-    opts = RadialOptions(kind="central", ring_width=4.0, min_matches=12, refine=False)
+    opts = RadialOptions(kind="central", ring_width=1.0, min_matches=12, refine=False)
     res = self_calibrate_radial(pairs, size, opts, start=c0, steps=(8.0, 2.0))
     t_search = time.perf_counter() - t0
     chain = _consecutive_pairs(ms, ids)
@@ -231,8 +243,10 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
           f"predicted from the others by the interpolant, px): median {np.nanmedian(e):.2f}, "
           f"90 % {np.nanpercentile(e, 90):.2f}.\n")
     where = "the mirror rim's conic" if start_at == "boundary" else "the image centre"
-    held = refined(chain, calibrate_at(pairs, c_grid, opts), replace(opts, refine=True), fix_centre=True)
+    at_grid = calibrate_at(pairs, c_grid, opts)
+    held = refined(chain, at_grid, replace(opts, refine=True), fix_centre=True)
     for label, fit in ((f"factorisation, centre searched from {where}", res.fit),
+                       ("factorisation, centre held at the grid calibration's principal point", at_grid),
                        (f"factorisation + joint refinement on {len(chain)} consecutive pairs (centre "
                         "refined)", fit_ref),
                        ("factorisation + joint refinement, centre held at the grid calibration's "
