@@ -110,6 +110,15 @@ def _monomials(x, y):
     return m
 
 
+@lru_cache(maxsize=16)
+def _monomial_products(rows: int, cols: int) -> np.ndarray:
+    """(K, 36) products m mᵀ of the monomials of the K neighbour offsets (flattened);
+    cached, not to be modified."""
+    off = _neighbour_offsets(rows, cols)[1]
+    m = _monomials(off[:, 0], off[:, 1])
+    return (m[:, :, None] * m[:, None, :]).reshape(len(off), 36)
+
+
 def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True) -> np.ndarray:
     """(N, 3, 6) local maps board-local coordinates → image px, one per corner.
 
@@ -137,24 +146,31 @@ def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True
     if not own:
         valid[:, len(off) // 2] = False                             # offset (0, 0)
     p = px[np.where(valid, nb, 0)] - px[:, None, :]                  # (N, K, 2)
-    scale = np.sqrt(np.sum(np.where(valid[..., None], p ** 2, 0), (1, 2))
-                    / np.maximum(valid.sum(1) - 1, 1))               # (N,) ≈ spacing
-    p = p / scale[:, None, None]
-    m = np.broadcast_to(_monomials(off[:, 0], off[:, 1]), (n,) + off.shape[:1] + (6,))
+    w = valid.astype(float)
+    r2 = np.einsum("nki,nki->nk", p, p)                              # (N, K) |p|²
+    scale = np.sqrt((w * r2).sum(1) / np.maximum(w.sum(1) - 1, 1))   # (N,) ≈ spacing
+    u, v = p[..., 0] / scale[:, None], p[..., 1] / scale[:, None]
+    # normal equations of the DLT rows (m, 0, −u m_xy, −u), (0, m, −v m_xy, −v) summed
+    # over the valid neighbours: every block is a weighted sum of the products m mᵀ
+    # (the monomials are the same for every corner), one matrix product for all
+    wts = np.stack([w, w * u, w * v, w * (u * u + v * v)], 1)        # (N, 4, K)
+    S = (wts @ _monomial_products(rows, cols)).reshape(n, 4, 6, 6)
+    Sw, Su, Sv, Sr = S[:, 0], S[:, 1], S[:, 2], S[:, 3]
     nq = 6 if min(rows, cols) >= 3 else 3                          # numerator terms
-    zero = np.zeros(m.shape[:2] + (nq,))
-    u, v = p[..., 0:1], p[..., 1:2]
-    r1 = np.concatenate([m[..., :nq], zero, -u * m[..., :2], -u], -1)
-    r2 = np.concatenate([zero, m[..., :nq], -v * m[..., :2], -v], -1)
-    A = np.concatenate([r1, r2], 1) * np.concatenate([valid, valid], 1)[..., None]
-    # the denominator's constant is 1 (the corner maps to the origin of the centred
-    # coordinates, so it is not 0): the normal equations of the other unknowns
-    AtA = A.transpose(0, 2, 1) @ A
     k = 2 * nq + 2
+    AtA = np.zeros((n, k, k))
+    AtA[:, :nq, :nq] = AtA[:, nq:2 * nq, nq:2 * nq] = Sw[:, :nq, :nq]
+    AtA[:, :nq, 2 * nq:] = -Su[:, :nq, :2]
+    AtA[:, nq:2 * nq, 2 * nq:] = -Sv[:, :nq, :2]
+    AtA[:, 2 * nq:, :2 * nq] = AtA[:, :2 * nq, 2 * nq:].transpose(0, 2, 1)
+    AtA[:, 2 * nq:, 2 * nq:] = Sr[:, :2, :2]
+    # the denominator's constant is 1 (the corner maps to the origin of the centred
+    # coordinates, so it is not 0): its column goes to the right-hand side (m₂ = 1)
+    rhs = np.concatenate([Su[:, :nq, 2], Sv[:, :nq, 2], -Sr[:, :2, 2]], 1)[..., None]
     try:
-        sol = np.linalg.solve(AtA[:, :k, :k], -AtA[:, :k, k:])[..., 0]
+        sol = np.linalg.solve(AtA, rhs)[..., 0]
     except np.linalg.LinAlgError:   # a degenerate neighbourhood (coincident corners)
-        sol = (np.linalg.pinv(AtA[:, :k, :k]) @ -AtA[:, :k, k:])[..., 0]
+        sol = (np.linalg.pinv(AtA) @ rhs)[..., 0]
     Mn = np.zeros((n, 3, 6))
     Mn[:, 0, :nq], Mn[:, 1, :nq] = sol[:, :nq], sol[:, nq:2 * nq]
     Mn[:, 2, :2], Mn[:, 2, 2] = sol[:, 2 * nq:], 1.0
@@ -221,11 +237,12 @@ def _patch_map(M, c, off, s):
            + M[:, :, 3, None] * x[:, None] ** 2).astype(np.float32)          # (n, 3, P)
     row = (M[:, :, 1, None] * y[:, None] + M[:, :, 5, None] * y[:, None] ** 2
            ).astype(np.float32)                                              # (n, 3, P)
-    h = col[:, :, None, :] + row[:, :, :, None]                              # (n, 3, P, P)
+    # (3, n, P, P): each map row contiguous, so the maps need no copy
+    h = np.add(col.transpose(1, 0, 2)[:, :, None, :], row.transpose(1, 0, 2)[:, :, :, None])
     xy = (y[:, :, None] * x[:, None, :]).astype(np.float32)                   # (n, P, P)
-    h[:, :2] += M[:, :2, 4, None, None].astype(np.float32) * xy[:, None]
-    h[:, :2] /= h[:, 2:]
-    return h[:, 0].reshape(-1, m1), h[:, 1].reshape(-1, m1)
+    h[:2] += M[:, :2, 4].T[:, :, None, None].astype(np.float32) * xy
+    h[:2] /= h[2]
+    return h[0].reshape(-1, m1), h[1].reshape(-1, m1)
 
 
 def _weights(off, k):
@@ -317,12 +334,12 @@ def image_noise(img: np.ndarray) -> float:
     """Standard deviation of the image noise (grey levels), Immerkær's estimator (the mean
     absolute response to a Laplacian difference mask that cancels smooth structure),
     at least the quantisation noise 1/√12."""
-    m = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+    k = np.array([1, -2, 1], np.float32)        # the mask is k kᵀ: separable
     img = np.asarray(img)
     if img.dtype == np.uint8:   # exact in int16 (|response| ≤ 16·255), 8× faster than float
-        r = cv2.filter2D(img, cv2.CV_16S, m)[1:-1, 1:-1]
+        r = cv2.sepFilter2D(img, cv2.CV_16S, k, k)[1:-1, 1:-1]
     else:
-        r = cv2.filter2D(img.astype(np.float32), -1, m)[1:-1, 1:-1]
+        r = cv2.sepFilter2D(img.astype(np.float32), -1, k, k)[1:-1, 1:-1]
     mean_abs = cv2.norm(r, cv2.NORM_L1) / r.size
     return max(float(np.sqrt(np.pi / 2) / 6 * mean_abs), 12 ** -0.5)
 
