@@ -222,60 +222,61 @@ def _scale(px: np.ndarray, rows: int, cols: int) -> int:
     return int(np.clip(np.median(d), *S_RANGE))
 
 
-def _patch_map(M, c, off, s):
-    """Image px (x, y), each (n·P, P) float32, of the samples c + off / s (board-local)
-    through the local maps M (n, 3, 6) (:func:`local_maps`), c (n, 2).
+def _patch_basis(off: np.ndarray, s: float) -> np.ndarray:
+    """(P·P, 6) float32 monomials (:func:`_monomials`) of the board-local patch offsets
+    off / s, off (P, P, 2) patch px (x varies along columns, y along rows), row-major."""
+    return _monomials(off[..., 0].ravel() / s, off[..., 1].ravel() / s).astype(np.float32)
 
-    off: (P, P, 2) offsets on a square lattice (x varies along columns, y along rows),
-    so each of the map's three rows is a column term (x, x², the constant) plus a row
-    term (y, y²) plus the x y term, summed by broadcasting in float32 (cv2.remap's map
-    type); the denominator has no x y term."""
-    n, m1 = len(M), off.shape[0]
-    x = c[:, 0, None] + off[0, :, 0] / s                            # (n, P) along columns
-    y = c[:, 1, None] + off[:, 0, 1] / s                            # (n, P) along rows
-    col = (M[:, :, 0, None] * x[:, None] + M[:, :, 2, None]
-           + M[:, :, 3, None] * x[:, None] ** 2).astype(np.float32)          # (n, 3, P)
-    row = (M[:, :, 1, None] * y[:, None] + M[:, :, 5, None] * y[:, None] ** 2
-           ).astype(np.float32)                                              # (n, 3, P)
-    # (3, n, P, P): each map row contiguous, so the maps need no copy
-    h = np.add(col.transpose(1, 0, 2)[:, :, None, :], row.transpose(1, 0, 2)[:, :, :, None])
-    xy = (y[:, :, None] * x[:, None, :]).astype(np.float32)                   # (n, P, P)
-    h[:2] += M[:, :2, 4].T[:, :, None, None].astype(np.float32) * xy
-    h[:2] /= h[2]
-    return h[0].reshape(-1, m1), h[1].reshape(-1, m1)
+
+def _patch_map(M: np.ndarray, c: np.ndarray, basis: np.ndarray):
+    """Image px (x, y), each (P·P, n) float32 (cv2.remap's maps; sample-major, one column
+    per corner), of the samples c + δ through the local maps M (n, 3, 6)
+    (:func:`local_maps`), c (n, 2) board-local, δ the patch offsets whose monomials are
+    ``basis`` (P·P, 6) (:func:`_patch_basis`).
+
+    Each row of M, a quadratic in (x, y), is re-expanded about c as a quadratic in δ
+    (the same second-order terms; first-order and constant terms from M's derivatives
+    and value at c), so all samples of all corners are one matrix product."""
+    cx, cy = c[:, 0, None], c[:, 1, None]                               # (n, 1)
+    Mc = M.copy()
+    Mc[..., 0] += 2 * M[..., 3] * cx + M[..., 4] * cy
+    Mc[..., 1] += M[..., 4] * cx + 2 * M[..., 5] * cy
+    Mc[..., 2] = (M @ _monomials(c[:, 0], c[:, 1])[..., None])[..., 0]
+    h = (basis @ Mc.transpose(2, 0, 1).reshape(6, -1).astype(np.float32)
+         ).reshape(len(basis), len(M), 3)                               # (P·P, n, 3)
+    return h[..., 0] / h[..., 2], h[..., 1] / h[..., 2]
 
 
 def _weights(off, k):
-    """(Q, 2) columns 2w, 2w² over the first Q = ⌈P²/2⌉ of the inner P×P patch pixels p
+    """(2, Q) rows 2w, 2w² over the first Q = ⌈P²/2⌉ of the inner P×P patch pixels p
     (row-major; the others are their mirror images −p): w a Gaussian of |p|, doubled
     because each pixel stands for its mirror image too."""
     x, y = off[1:-1, 1:-1, 0].ravel(), off[1:-1, 1:-1, 1].ravel()
     w = np.exp(-0.5 * (x ** 2 + y ** 2) / (WEIGHT_SIGMA * k) ** 2)[:(len(x) + 1) // 2]
-    return 2.0 * np.stack([w, w ** 2], 1)
+    return (2.0 * np.stack([w, w ** 2])).astype(np.float32)
 
 
-def _symmetry_sums(img, M, c, off, s, W):
+def _symmetry_sums(img, M, c, basis, W):
     """Weighted sums over the inner P×P pixels of the patches through M (n, 3, 6)
-    centred on c (n, 2) (off: (P+2, P+2, 2) sample offsets, patch px; W from
-    :func:`_weights`): (n, 5, 2), rows Gx², Gx Gy, Gy², Gx D, Gy D of the point-symmetry
-    residual D(p) = I(p) − I(−p) and its derivative G(p) = ∇I(p) − ∇I(−p) with respect
-    to a shift of the centre (central differences), columns Σ w ·, Σ w² ·. The terms of
-    p and −p are equal (D and G change sign), so half the pixels are summed (row-major,
-    −p is the reversed order)."""
-    n, m1 = len(M), off.shape[0]
-    patch = cv2.remap(img, *_patch_map(M, c, off, s), cv2.INTER_LINEAR,
-                      borderMode=cv2.BORDER_REPLICATE).reshape(n, m1, m1)
-    h = len(W)
-    inner = patch[:, 1:-1, 1:-1].reshape(n, -1)
-    ix = (patch[:, 1:-1, 2:] - patch[:, 1:-1, :-2]).reshape(n, -1)
-    iy = (patch[:, 2:, 1:-1] - patch[:, :-2, 1:-1]).reshape(n, -1)
-    d = inner[:, :h] - inner[:, ::-1][:, :h]
-    gx = 0.5 * (ix[:, :h] - ix[:, ::-1][:, :h])
-    gy = 0.5 * (iy[:, :h] - iy[:, ::-1][:, :h])
-    prod = np.empty((n, 5, h), np.float32)
+    centred on c (n, 2) (basis: :func:`_patch_basis` of the (P+2, P+2) sample offsets;
+    W from :func:`_weights`): (n, 5, 2), rows Gx², Gx Gy, Gy², Gx D, Gy D of the
+    point-symmetry residual D(p) = I(p) − I(−p) and its derivative G(p) = ∇I(p) − ∇I(−p)
+    with respect to a shift of the centre (central differences), columns Σ w ·, Σ w² ·.
+    The terms of p and −p are equal (D and G change sign), so half the pixels are summed
+    (row-major, −p is the reversed order)."""
+    n, m1, h = len(M), int(round(np.sqrt(len(basis)))), W.shape[1]
+    patch = cv2.remap(img, *_patch_map(M, c, basis), cv2.INTER_LINEAR,
+                      borderMode=cv2.BORDER_REPLICATE).reshape(m1, m1, n)
+    inner = patch[1:-1, 1:-1].reshape(-1, n)
+    ix = (patch[1:-1, 2:] - patch[1:-1, :-2]).reshape(-1, n)
+    iy = (patch[2:, 1:-1] - patch[:-2, 1:-1]).reshape(-1, n)
+    d = inner[:h] - inner[::-1][:h]
+    gx = 0.5 * (ix[:h] - ix[::-1][:h])
+    gy = 0.5 * (iy[:h] - iy[::-1][:h])
+    prod = np.empty((h, 5, n), np.float32)
     for j, (a, b) in enumerate(((gx, gx), (gx, gy), (gy, gy), (gx, d), (gy, d))):
         np.multiply(a, b, out=prod[:, j])
-    return (prod.reshape(5 * n, h) @ W.astype(np.float32)).reshape(n, 5, 2).astype(float)
+    return (W @ prod.reshape(h, 5 * n)).reshape(2, 5, n).transpose(2, 1, 0).astype(float)
 
 
 def _step(S):
@@ -308,12 +309,13 @@ def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
     gy, gx = np.meshgrid(t, t, indexing="ij")
     off = np.stack([gx, gy], -1)
     W = _weights(off.astype(np.float64), k)
+    basis = _patch_basis(off.astype(np.float64), s)
     c, step = c0.copy(), np.full(n, np.inf)
     A, B, ok = np.tile(np.eye(2), (n, 1, 1)), np.zeros((n, 2, 2)), np.zeros(n, bool)
     active = np.arange(n)
     for _ in range(INNER):
         q, A[active], B[active], ok[active] = _step(_symmetry_sums(img, M[active], c[active],
-                                                                   off, s, W))
+                                                                   basis, W))
         # a trust region of half the half-window: the linearisation holds within the
         # edges' blur, and a far start must not jump to another saddle
         q *= np.minimum(1.0, 0.5 * k / np.maximum(np.linalg.norm(q, axis=1), 1e-12))[:, None]
