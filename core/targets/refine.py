@@ -205,7 +205,10 @@ def _invert(M: np.ndarray, px: np.ndarray) -> np.ndarray:
     c = np.zeros((len(M), 2))
     for _ in range(INVERT_ITERS):
         r = _apply(M, c[:, None, :])[:, 0] - px
-        c -= np.linalg.solve(_jacobian(M, c), r[..., None])[..., 0]
+        J = _jacobian(M, c)
+        det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+        c[:, 0] -= (J[:, 1, 1] * r[:, 0] - J[:, 0, 1] * r[:, 1]) / det
+        c[:, 1] -= (J[:, 0, 0] * r[:, 1] - J[:, 1, 0] * r[:, 0]) / det
     return c
 
 
@@ -279,20 +282,40 @@ def _symmetry_sums(img, M, c, basis, W):
     return (W @ prod.reshape(h, 5 * n)).reshape(2, 5, n).transpose(2, 1, 0).astype(float)
 
 
-def _step(S):
-    """Gauss-Newton step of the point-symmetry fit from :func:`_symmetry_sums` S (n, 5, 2):
-    (shift q (n, 2) patch px minimising Σ w (D + G·q)², A = Σ w G Gᵀ (n, 2, 2),
-    B = Σ w² G Gᵀ (n, 2, 2), solvable (n,))."""
-    n = len(S)
-    a11, a12, a22, b1, b2 = (S[:, j, 0] for j in range(5))
+def _gram(S):
+    """The entries a11, a12, a22 of A = Σ w G Gᵀ from :func:`_symmetry_sums` S (n, 5, 2),
+    its determinant and whether A is invertible (its determinant not negligible)."""
+    a11, a12, a22 = S[:, 0, 0], S[:, 1, 0], S[:, 2, 0]
     det = a11 * a22 - a12 ** 2
-    ok = det > 1e-9 * np.maximum(a11 + a22, 1e-12) ** 2
+    return a11, a12, a22, det, det > 1e-9 * np.maximum(a11 + a22, 1e-12) ** 2
+
+
+def _step(S):
+    """Gauss-Newton step (n, 2) patch px of the point-symmetry fit from
+    :func:`_symmetry_sums` S (n, 5, 2): the shift q minimising Σ w (D + G·q)², i.e.
+    −A⁻¹ Σ w G D (0 where A is singular)."""
+    a11, a12, a22, det, ok = _gram(S)
+    b1, b2 = S[:, 3, 0], S[:, 4, 0]
     safe = np.where(ok, det, 1.0)
-    q = np.where(ok[:, None], -np.stack([(a22 * b1 - a12 * b2) / safe,
-                                         (a11 * b2 - a12 * b1) / safe], 1), 0.0)
-    A = np.stack([a11, a12, a12, a22], 1).reshape(n, 2, 2)
-    B = S[:, [0, 1, 1, 2], 1].reshape(n, 2, 2)
-    return q, A, B, ok
+    q = np.empty((len(S), 2))
+    q[:, 0] = (a12 * b2 - a22 * b1) / safe
+    q[:, 1] = (a12 * b1 - a11 * b2) / safe
+    q[~ok] = 0.0
+    return q
+
+
+def _covariance(S):
+    """From the last :func:`_symmetry_sums` S (n, 5, 2) of each corner: (cov (n, 2, 2)
+    patch px² per unit pixel noise variance, 4 A⁻¹ B A⁻¹ with B = Σ w² G Gᵀ (the pairs
+    p, −p give the same term twice and D(p) has twice the pixel variance), A
+    invertible (n,), isotropy (n,) = A's eigenvalue ratio (0 where singular))."""
+    a11, a12, a22, det, ok = _gram(S)
+    inv = np.stack([a22, -a12, -a12, a11], 1).reshape(-1, 2, 2) / np.where(ok, det, 1.0)[:, None, None]
+    inv[~ok] = np.eye(2)
+    B = S[:, [0, 1, 1, 2], 1].reshape(-1, 2, 2)
+    mid, rad = 0.5 * (a11 + a22), np.hypot(0.5 * (a11 - a22), a12)    # eigenvalues mid ∓ rad
+    iso = np.where(ok, (mid - rad) / np.maximum(mid + rad, 1e-12), 0.0)
+    return 4.0 * (inv @ B @ inv), ok, iso
 
 
 def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
@@ -305,30 +328,25 @@ def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
     noise variance, converged (N,), isotropy (N,))."""
     n = len(M)
     k = int(np.ceil(HALF * s))
-    t = np.arange(-k - 1, k + 2, dtype=np.float32)                  # one extra for gradients
+    t = np.arange(-k - 1, k + 2, dtype=np.float64)                  # one extra for gradients
     gy, gx = np.meshgrid(t, t, indexing="ij")
     off = np.stack([gx, gy], -1)
-    W = _weights(off.astype(np.float64), k)
-    basis = _patch_basis(off.astype(np.float64), s)
-    c, step = c0.copy(), np.full(n, np.inf)
-    A, B, ok = np.tile(np.eye(2), (n, 1, 1)), np.zeros((n, 2, 2)), np.zeros(n, bool)
+    W, basis = _weights(off, k), _patch_basis(off, s)
+    c, step, S = c0.copy(), np.full(n, np.inf), np.zeros((n, 5, 2))
     active = np.arange(n)
     for _ in range(INNER):
-        q, A[active], B[active], ok[active] = _step(_symmetry_sums(img, M[active], c[active],
-                                                                   basis, W))
+        S[active] = _symmetry_sums(img, M[active], c[active], basis, W)
+        q = _step(S[active])
         # a trust region of half the half-window: the linearisation holds within the
         # edges' blur, and a far start must not jump to another saddle
-        q *= np.minimum(1.0, 0.5 * k / np.maximum(np.linalg.norm(q, axis=1), 1e-12))[:, None]
+        norm = np.hypot(q[:, 0], q[:, 1])
+        q *= np.minimum(1.0, 0.5 * k / np.maximum(norm, 1e-12))[:, None]
         c[active] += q / s
-        step[active] = np.linalg.norm(q, axis=1)
+        step[active] = np.minimum(norm, 0.5 * k)
         active = active[step[active] >= 0.01]          # converged (or NaN) corners stop
         if not len(active):
             break
-    Ainv = np.linalg.inv(np.where(ok[:, None, None], A, np.eye(2)))
-    # the pairs p, −p give the same term twice and D(p) has twice the pixel variance
-    cov = 4.0 * (Ainv @ B @ Ainv)
-    ev = np.linalg.eigvalsh(A)
-    iso = np.where(ok, ev[:, 0] / np.maximum(ev[:, 1], 1e-12), 0.0)
+    cov, ok, iso = _covariance(S)
     return c, cov, (step < STEP_TOL) & ok, iso
 
 
