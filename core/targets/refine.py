@@ -259,15 +259,15 @@ def _weights(off, k):
     return (2.0 * np.stack([w, w ** 2])).astype(np.float32)
 
 
-def _symmetry_sums(img, M, c, basis, W):
+def _symmetry_sums(img, M, c, basis, m1, W):
     """Weighted sums over the inner P×P pixels of the patches through M (n, 3, 6)
-    centred on c (n, 2) (basis: :func:`_patch_basis` of the (P+2, P+2) sample offsets;
-    W from :func:`_weights`): (n, 5, 2), rows Gx², Gx Gy, Gy², Gx D, Gy D of the
-    point-symmetry residual D(p) = I(p) − I(−p) and its derivative G(p) = ∇I(p) − ∇I(−p)
-    with respect to a shift of the centre (central differences), columns Σ w ·, Σ w² ·.
-    The terms of p and −p are equal (D and G change sign), so half the pixels are summed
-    (row-major, −p is the reversed order)."""
-    n, m1, h = len(M), int(round(np.sqrt(len(basis)))), W.shape[1]
+    centred on c (n, 2) (basis: :func:`_patch_basis` of the m1 × m1 sample offsets,
+    m1 = P + 2; W from :func:`_weights`): (n, 5, 2), rows Gx², Gx Gy, Gy², Gx D, Gy D
+    of the point-symmetry residual D(p) = I(p) − I(−p) and its derivative
+    G(p) = ∇I(p) − ∇I(−p) with respect to a shift of the centre (central differences),
+    columns Σ w ·, Σ w² ·. The terms of p and −p are equal (D and G change sign), so
+    half the pixels are summed (row-major, −p is the reversed order)."""
+    n, h = len(M), W.shape[1]
     patch = cv2.remap(img, *_patch_map(M, c, basis), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(m1, m1, n)
     inner = patch[1:-1, 1:-1].reshape(-1, n)
@@ -310,7 +310,8 @@ def _covariance(S):
     p, −p give the same term twice and D(p) has twice the pixel variance), A
     invertible (n,), isotropy (n,) = A's eigenvalue ratio (0 where singular))."""
     a11, a12, a22, det, ok = _gram(S)
-    inv = np.stack([a22, -a12, -a12, a11], 1).reshape(-1, 2, 2) / np.where(ok, det, 1.0)[:, None, None]
+    safe = np.where(ok, det, 1.0)[:, None, None]
+    inv = np.stack([a22, -a12, -a12, a11], 1).reshape(-1, 2, 2) / safe
     inv[~ok] = np.eye(2)
     B = S[:, [0, 1, 1, 2], 1].reshape(-1, 2, 2)
     mid, rad = 0.5 * (a11 + a22), np.hypot(0.5 * (a11 - a22), a12)    # eigenvalues mid ∓ rad
@@ -335,7 +336,7 @@ def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
     c, step, S = c0.copy(), np.full(n, np.inf), np.zeros((n, 5, 2))
     active = np.arange(n)
     for _ in range(INNER):
-        S[active] = _symmetry_sums(img, M[active], c[active], basis, W)
+        S[active] = _symmetry_sums(img, M[active], c[active], basis, len(t), W)
         q = _step(S[active])
         # a trust region of half the half-window: the linearisation holds within the
         # edges' blur, and a far start must not jump to another saddle
