@@ -259,6 +259,10 @@ def _weights(off, k):
     return (2.0 * np.stack([w, w ** 2])).astype(np.float32)
 
 
+# the sums of (2 G)(2 G) and (2 G) D: the exact factors back to G G and G D
+_HALVES = np.array([0.25, 0.25, 0.25, 0.5, 0.5])[:, None]
+
+
 def _symmetry_sums(img, M, c, basis, m1, W):
     """Weighted sums over the inner P×P pixels of the patches through M (n, 3, 6)
     centred on c (n, 2) (basis: :func:`_patch_basis` of the m1 × m1 sample offsets,
@@ -274,12 +278,13 @@ def _symmetry_sums(img, M, c, basis, m1, W):
     ix = (patch[1:-1, 2:] - patch[1:-1, :-2]).reshape(-1, n)
     iy = (patch[2:, 1:-1] - patch[:-2, 1:-1]).reshape(-1, n)
     d = inner[:h] - inner[::-1][:h]
-    gx = 0.5 * (ix[:h] - ix[::-1][:h])
-    gy = 0.5 * (iy[:h] - iy[::-1][:h])
+    gx2, gy2 = ix[:h] - ix[::-1][:h], iy[:h] - iy[::-1][:h]          # 2 Gx, 2 Gy
     prod = np.empty((h, 5, n), np.float32)
-    for j, (a, b) in enumerate(((gx, gx), (gx, gy), (gy, gy), (gx, d), (gy, d))):
+    for j, (a, b) in enumerate(((gx2, gx2), (gx2, gy2), (gy2, gy2), (gx2, d), (gy2, d))):
         np.multiply(a, b, out=prod[:, j])
-    return (W @ prod.reshape(h, 5 * n)).reshape(2, 5, n).transpose(2, 1, 0).astype(float)
+    sums = (W @ prod.reshape(h, 5 * n)).reshape(2, 5, n).transpose(2, 1, 0).astype(float)
+    return sums * _HALVES
+
 
 
 def _gram(S):
