@@ -286,7 +286,6 @@ def _symmetry_sums(img, M, c, basis, m1, W):
     return sums * _HALVES
 
 
-
 def _gram(S):
     """The entries a11, a12, a22 of A = Σ w G Gᵀ from :func:`_symmetry_sums` S (n, 5, 2),
     its determinant and whether A is invertible (its determinant not negligible)."""
