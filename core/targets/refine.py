@@ -154,7 +154,7 @@ def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True
     # over the valid neighbours: every block is a weighted sum of the products m mᵀ
     # (the monomials are the same for every corner), one matrix product for all
     wts = np.stack([w, w * u, w * v, w * (u * u + v * v)], 1)        # (N, 4, K)
-    S = (wts @ _monomial_products(rows, cols)).reshape(n, 4, 6, 6)
+    S = (wts.reshape(4 * n, -1) @ _monomial_products(rows, cols)).reshape(n, 4, 6, 6)
     Sw, Su, Sv, Sr = S[:, 0], S[:, 1], S[:, 2], S[:, 3]
     nq = 6 if min(rows, cols) >= 3 else 3                          # numerator terms
     k = 2 * nq + 2
