@@ -207,6 +207,8 @@ def _invert(M: np.ndarray, px: np.ndarray) -> np.ndarray:
         r = _apply(M, c[:, None, :])[:, 0] - px
         J = _jacobian(M, c)
         det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+        if np.any(det == 0):     # a degenerate map (coincident corners): as LAPACK would
+            raise np.linalg.LinAlgError("Singular matrix")
         c[:, 0] -= (J[:, 1, 1] * r[:, 0] - J[:, 0, 1] * r[:, 1]) / det
         c[:, 1] -= (J[:, 0, 0] * r[:, 1] - J[:, 1, 0] * r[:, 0]) / det
     return c
