@@ -1,0 +1,73 @@
+"""Internals of the corner refinement (core.targets.refine) that its speed rests on: the
+patch sampling map (one product of a fixed monomial basis with each local map
+re-expanded about its corner) equals the local map evaluated at every sample; the local
+maps' normal equations (built from cached monomial products) give the least-squares fit
+of a direct solve; the closed-form 2×2 covariance and isotropy match numpy's."""
+import numpy as np
+
+from core.targets.refine import (_apply, _covariance, _monomials, _neighbour_offsets,
+                                 _patch_basis, _patch_map, local_maps)
+
+
+def curved_grid(rows=6, cols=8, seed=0):
+    """(R*C, 2) px: a grid with perspective-like and quadratic distortion, plus jitter."""
+    c, r = np.meshgrid(np.arange(cols, dtype=float), np.arange(rows, dtype=float))
+    x, y = 40.0 * c + 90.0, 36.0 * r + 70.0
+    d = 1.0 + 0.002 * c + 0.003 * r
+    px = np.stack([x / d + 0.001 * (y - 150) ** 2, y / d - 0.0004 * (x - 200) ** 2], -1)
+    return px.reshape(-1, 2) + np.random.default_rng(seed).normal(0, 0.2, (rows * cols, 2))
+
+
+def test_patch_map_is_the_local_map_at_every_sample():
+    px = curved_grid()
+    M = local_maps(px, 6, 8)
+    c = np.random.default_rng(1).uniform(-0.2, 0.2, (len(M), 2))       # board-local centres
+    s, k = 30.0, 14
+    t = np.arange(-k - 1, k + 2, dtype=float)
+    gy, gx = np.meshgrid(t, t, indexing="ij")
+    off = np.stack([gx, gy], -1)
+    mx, my = _patch_map(M, c, _patch_basis(off, s))                      # (P·P, N) each
+    samples = c[:, None, :] + off.reshape(-1, 2)[None] / s              # (N, P·P, 2)
+    truth = _apply(M, samples)                                          # (N, P·P, 2)
+    err = np.maximum(np.abs(mx - truth[..., 0].T), np.abs(my - truth[..., 1].T))
+    assert err.max() < 2e-3            # px; float32 maps of ~300 px coordinates
+
+
+def test_local_maps_are_the_least_squares_fit_of_their_neighbours():
+    px = curved_grid(seed=2)
+    rows, cols = 6, 8
+    M = local_maps(px, rows, cols)
+    nb, off = _neighbour_offsets(rows, cols)
+    for i in (0, 13, 27, 47):                    # a grid corner, interior and edge corners
+        idx = nb[i] >= 0
+        m = _monomials(off[idx, 0], off[idx, 1])                        # (K, 6)
+        u, v = px[nb[i][idx]].T
+        # DLT rows with the denominator's constant fixed to 1, solved directly (lstsq)
+        zero = np.zeros_like(m)
+        A = np.block([[m, zero, -u[:, None] * m[:, :2]], [zero, m, -v[:, None] * m[:, :2]]])
+        sol = np.linalg.lstsq(A, np.concatenate([u, v]), rcond=None)[0]
+        pred = _apply(M[i:i + 1], off[idx][None])[0]                   # (K, 2)
+        Ms = np.concatenate([sol[:6], sol[6:12], [sol[12], sol[13], 1, 0, 0, 0]]).reshape(3, 6)
+        h = m @ Ms.T
+        np.testing.assert_allclose(pred, h[:, :2] / h[:, 2:], atol=1e-6)
+
+
+def test_closed_form_covariance_and_isotropy_match_numpy():
+    rng = np.random.default_rng(3)
+    G = rng.normal(size=(20, 50, 2))
+    w = rng.uniform(0.1, 1.0, 50)
+    S = np.zeros((20, 5, 2))
+    for j, (a, b) in enumerate(((0, 0), (0, 1), (1, 1))):
+        S[:, j, 0] = (w * G[..., a] * G[..., b]).sum(1)
+        S[:, j, 1] = (w ** 2 * G[..., a] * G[..., b]).sum(1)
+    S[5] = 0.0                                                          # a singular patch
+    cov, ok, iso = _covariance(S)
+    A = np.stack([S[:, 0, 0], S[:, 1, 0], S[:, 1, 0], S[:, 2, 0]], 1).reshape(-1, 2, 2)
+    B = np.stack([S[:, 0, 1], S[:, 1, 1], S[:, 1, 1], S[:, 2, 1]], 1).reshape(-1, 2, 2)
+    good = np.arange(20) != 5
+    assert ok.tolist() == good.tolist()
+    Ainv = np.linalg.inv(A[good])
+    np.testing.assert_allclose(cov[good], 4 * Ainv @ B[good] @ Ainv, rtol=1e-9)
+    ev = np.linalg.eigvalsh(A[good])
+    np.testing.assert_allclose(iso[good], ev[:, 0] / ev[:, 1], rtol=1e-9)
+    assert iso[5] == 0.0
