@@ -110,6 +110,15 @@ def _monomials(x, y):
     return m
 
 
+@lru_cache(maxsize=16)
+def _monomial_products(rows: int, cols: int) -> np.ndarray:
+    """(K, 36) products m mᵀ of the monomials of the K neighbour offsets (flattened);
+    cached, not to be modified."""
+    off = _neighbour_offsets(rows, cols)[1]
+    m = _monomials(off[:, 0], off[:, 1])
+    return (m[:, :, None] * m[:, None, :]).reshape(len(off), 36)
+
+
 def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True) -> np.ndarray:
     """(N, 3, 6) local maps board-local coordinates → image px, one per corner.
 
@@ -137,24 +146,31 @@ def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True
     if not own:
         valid[:, len(off) // 2] = False                             # offset (0, 0)
     p = px[np.where(valid, nb, 0)] - px[:, None, :]                  # (N, K, 2)
-    scale = np.sqrt(np.sum(np.where(valid[..., None], p ** 2, 0), (1, 2))
-                    / np.maximum(valid.sum(1) - 1, 1))               # (N,) ≈ spacing
-    p = p / scale[:, None, None]
-    m = np.broadcast_to(_monomials(off[:, 0], off[:, 1]), (n,) + off.shape[:1] + (6,))
+    w = valid.astype(float)
+    r2 = np.einsum("nki,nki->nk", p, p)                              # (N, K) |p|²
+    scale = np.sqrt((w * r2).sum(1) / np.maximum(w.sum(1) - 1, 1))   # (N,) ≈ spacing
+    u, v = p[..., 0] / scale[:, None], p[..., 1] / scale[:, None]
+    # normal equations of the DLT rows (m, 0, −u m_xy, −u), (0, m, −v m_xy, −v) summed
+    # over the valid neighbours: every block is a weighted sum of the products m mᵀ
+    # (the monomials are the same for every corner), one matrix product for all
+    wts = np.stack([w, w * u, w * v, w * (u * u + v * v)], 1)        # (N, 4, K)
+    S = (wts.reshape(4 * n, -1) @ _monomial_products(rows, cols)).reshape(n, 4, 6, 6)
+    Sw, Su, Sv, Sr = S[:, 0], S[:, 1], S[:, 2], S[:, 3]
     nq = 6 if min(rows, cols) >= 3 else 3                          # numerator terms
-    zero = np.zeros(m.shape[:2] + (nq,))
-    u, v = p[..., 0:1], p[..., 1:2]
-    r1 = np.concatenate([m[..., :nq], zero, -u * m[..., :2], -u], -1)
-    r2 = np.concatenate([zero, m[..., :nq], -v * m[..., :2], -v], -1)
-    A = np.concatenate([r1, r2], 1) * np.concatenate([valid, valid], 1)[..., None]
-    # the denominator's constant is 1 (the corner maps to the origin of the centred
-    # coordinates, so it is not 0): the normal equations of the other unknowns
-    AtA = A.transpose(0, 2, 1) @ A
     k = 2 * nq + 2
+    AtA = np.zeros((n, k, k))
+    AtA[:, :nq, :nq] = AtA[:, nq:2 * nq, nq:2 * nq] = Sw[:, :nq, :nq]
+    AtA[:, :nq, 2 * nq:] = -Su[:, :nq, :2]
+    AtA[:, nq:2 * nq, 2 * nq:] = -Sv[:, :nq, :2]
+    AtA[:, 2 * nq:, :2 * nq] = AtA[:, :2 * nq, 2 * nq:].transpose(0, 2, 1)
+    AtA[:, 2 * nq:, 2 * nq:] = Sr[:, :2, :2]
+    # the denominator's constant is 1 (the corner maps to the origin of the centred
+    # coordinates, so it is not 0): its column goes to the right-hand side (m₂ = 1)
+    rhs = np.concatenate([Su[:, :nq, 2], Sv[:, :nq, 2], -Sr[:, :2, 2]], 1)[..., None]
     try:
-        sol = np.linalg.solve(AtA[:, :k, :k], -AtA[:, :k, k:])[..., 0]
+        sol = np.linalg.solve(AtA, rhs)[..., 0]
     except np.linalg.LinAlgError:   # a degenerate neighbourhood (coincident corners)
-        sol = (np.linalg.pinv(AtA[:, :k, :k]) @ -AtA[:, :k, k:])[..., 0]
+        sol = (np.linalg.pinv(AtA) @ rhs)[..., 0]
     Mn = np.zeros((n, 3, 6))
     Mn[:, 0, :nq], Mn[:, 1, :nq] = sol[:, :nq], sol[:, nq:2 * nq]
     Mn[:, 2, :2], Mn[:, 2, 2] = sol[:, 2 * nq:], 1.0
@@ -189,7 +205,12 @@ def _invert(M: np.ndarray, px: np.ndarray) -> np.ndarray:
     c = np.zeros((len(M), 2))
     for _ in range(INVERT_ITERS):
         r = _apply(M, c[:, None, :])[:, 0] - px
-        c -= np.linalg.solve(_jacobian(M, c), r[..., None])[..., 0]
+        J = _jacobian(M, c)
+        det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+        if np.any(det == 0):     # a degenerate map (coincident corners): as LAPACK would
+            raise np.linalg.LinAlgError("Singular matrix")
+        c[:, 0] -= (J[:, 1, 1] * r[:, 0] - J[:, 0, 1] * r[:, 1]) / det
+        c[:, 1] -= (J[:, 0, 0] * r[:, 1] - J[:, 1, 0] * r[:, 0]) / det
     return c
 
 
@@ -206,75 +227,102 @@ def _scale(px: np.ndarray, rows: int, cols: int) -> int:
     return int(np.clip(np.median(d), *S_RANGE))
 
 
-def _patch_map(M, c, off, s):
-    """Image px (x, y), each (n·P, P) float32, of the samples c + off / s (board-local)
-    through the local maps M (n, 3, 6) (:func:`local_maps`), c (n, 2).
+def _patch_basis(off: np.ndarray, s: float) -> np.ndarray:
+    """(P·P, 6) float32 monomials (:func:`_monomials`) of the board-local patch offsets
+    off / s, off (P, P, 2) patch px (x varies along columns, y along rows), row-major."""
+    return _monomials(off[..., 0].ravel() / s, off[..., 1].ravel() / s).astype(np.float32)
 
-    off: (P, P, 2) offsets on a square lattice (x varies along columns, y along rows),
-    so each of the map's three rows is a column term (x, x², the constant) plus a row
-    term (y, y²) plus the x y term, summed by broadcasting in float32 (cv2.remap's map
-    type); the denominator has no x y term."""
-    n, m1 = len(M), off.shape[0]
-    x = c[:, 0, None] + off[0, :, 0] / s                            # (n, P) along columns
-    y = c[:, 1, None] + off[:, 0, 1] / s                            # (n, P) along rows
-    col = (M[:, :, 0, None] * x[:, None] + M[:, :, 2, None]
-           + M[:, :, 3, None] * x[:, None] ** 2).astype(np.float32)          # (n, 3, P)
-    row = (M[:, :, 1, None] * y[:, None] + M[:, :, 5, None] * y[:, None] ** 2
-           ).astype(np.float32)                                              # (n, 3, P)
-    h = col[:, :, None, :] + row[:, :, :, None]                              # (n, 3, P, P)
-    xy = (y[:, :, None] * x[:, None, :]).astype(np.float32)                   # (n, P, P)
-    h[:, :2] += M[:, :2, 4, None, None].astype(np.float32) * xy[:, None]
-    h[:, :2] /= h[:, 2:]
-    return h[:, 0].reshape(-1, m1), h[:, 1].reshape(-1, m1)
+
+def _patch_map(M: np.ndarray, c: np.ndarray, basis: np.ndarray):
+    """Image px (x, y), each (P·P, n) float32 (cv2.remap's maps; sample-major, one column
+    per corner), of the samples c + δ through the local maps M (n, 3, 6)
+    (:func:`local_maps`), c (n, 2) board-local, δ the patch offsets whose monomials are
+    ``basis`` (P·P, 6) (:func:`_patch_basis`).
+
+    Each row of M, a quadratic in (x, y), is re-expanded about c as a quadratic in δ
+    (the same second-order terms; first-order and constant terms from M's derivatives
+    and value at c), so all samples of all corners are one matrix product."""
+    cx, cy = c[:, 0, None], c[:, 1, None]                               # (n, 1)
+    Mc = M.copy()
+    Mc[..., 0] += 2 * M[..., 3] * cx + M[..., 4] * cy
+    Mc[..., 1] += M[..., 4] * cx + 2 * M[..., 5] * cy
+    Mc[..., 2] = (M @ _monomials(c[:, 0], c[:, 1])[..., None])[..., 0]
+    h = (basis @ Mc.transpose(2, 0, 1).reshape(6, -1).astype(np.float32)
+         ).reshape(len(basis), len(M), 3)                               # (P·P, n, 3)
+    return h[..., 0] / h[..., 2], h[..., 1] / h[..., 2]
 
 
 def _weights(off, k):
-    """(Q, 2) columns 2w, 2w² over the first Q = ⌈P²/2⌉ of the inner P×P patch pixels p
+    """(2, Q) rows 2w, 2w² over the first Q = ⌈P²/2⌉ of the inner P×P patch pixels p
     (row-major; the others are their mirror images −p): w a Gaussian of |p|, doubled
     because each pixel stands for its mirror image too."""
     x, y = off[1:-1, 1:-1, 0].ravel(), off[1:-1, 1:-1, 1].ravel()
     w = np.exp(-0.5 * (x ** 2 + y ** 2) / (WEIGHT_SIGMA * k) ** 2)[:(len(x) + 1) // 2]
-    return 2.0 * np.stack([w, w ** 2], 1)
+    return (2.0 * np.stack([w, w ** 2])).astype(np.float32)
 
 
-def _symmetry_sums(img, M, c, off, s, W):
+# the sums of (2 G)(2 G) and (2 G) D: the exact factors back to G G and G D
+_HALVES = np.array([0.25, 0.25, 0.25, 0.5, 0.5])[:, None]
+
+
+def _symmetry_sums(img, M, c, basis, m1, W):
     """Weighted sums over the inner P×P pixels of the patches through M (n, 3, 6)
-    centred on c (n, 2) (off: (P+2, P+2, 2) sample offsets, patch px; W from
-    :func:`_weights`): (n, 5, 2), rows Gx², Gx Gy, Gy², Gx D, Gy D of the point-symmetry
-    residual D(p) = I(p) − I(−p) and its derivative G(p) = ∇I(p) − ∇I(−p) with respect
-    to a shift of the centre (central differences), columns Σ w ·, Σ w² ·. The terms of
-    p and −p are equal (D and G change sign), so half the pixels are summed (row-major,
-    −p is the reversed order)."""
-    n, m1 = len(M), off.shape[0]
-    patch = cv2.remap(img, *_patch_map(M, c, off, s), cv2.INTER_LINEAR,
-                      borderMode=cv2.BORDER_REPLICATE).reshape(n, m1, m1)
-    h = len(W)
-    inner = patch[:, 1:-1, 1:-1].reshape(n, -1)
-    ix = (patch[:, 1:-1, 2:] - patch[:, 1:-1, :-2]).reshape(n, -1)
-    iy = (patch[:, 2:, 1:-1] - patch[:, :-2, 1:-1]).reshape(n, -1)
-    d = inner[:, :h] - inner[:, ::-1][:, :h]
-    gx = 0.5 * (ix[:, :h] - ix[:, ::-1][:, :h])
-    gy = 0.5 * (iy[:, :h] - iy[:, ::-1][:, :h])
-    prod = np.empty((n, 5, h), np.float32)
-    for j, (a, b) in enumerate(((gx, gx), (gx, gy), (gy, gy), (gx, d), (gy, d))):
+    centred on c (n, 2) (basis: :func:`_patch_basis` of the m1 × m1 sample offsets,
+    m1 = P + 2; W from :func:`_weights`): (n, 5, 2), rows Gx², Gx Gy, Gy², Gx D, Gy D
+    of the point-symmetry residual D(p) = I(p) − I(−p) and its derivative
+    G(p) = ∇I(p) − ∇I(−p) with respect to a shift of the centre (central differences),
+    columns Σ w ·, Σ w² ·. The terms of p and −p are equal (D and G change sign), so
+    half the pixels are summed (row-major, −p is the reversed order)."""
+    n, h = len(M), W.shape[1]
+    patch = cv2.remap(img, *_patch_map(M, c, basis), cv2.INTER_LINEAR,
+                      borderMode=cv2.BORDER_REPLICATE).reshape(m1, m1, n)
+    inner = patch[1:-1, 1:-1].reshape(-1, n)
+    ix = (patch[1:-1, 2:] - patch[1:-1, :-2]).reshape(-1, n)
+    iy = (patch[2:, 1:-1] - patch[:-2, 1:-1]).reshape(-1, n)
+    d = inner[:h] - inner[::-1][:h]
+    gx2, gy2 = ix[:h] - ix[::-1][:h], iy[:h] - iy[::-1][:h]          # 2 Gx, 2 Gy
+    prod = np.empty((h, 5, n), np.float32)
+    for j, (a, b) in enumerate(((gx2, gx2), (gx2, gy2), (gy2, gy2), (gx2, d), (gy2, d))):
         np.multiply(a, b, out=prod[:, j])
-    return (prod.reshape(5 * n, h) @ W.astype(np.float32)).reshape(n, 5, 2).astype(float)
+    sums = (W @ prod.reshape(h, 5 * n)).reshape(2, 5, n).transpose(2, 1, 0).astype(float)
+    return sums * _HALVES
+
+
+def _gram(S):
+    """The entries a11, a12, a22 of A = Σ w G Gᵀ from :func:`_symmetry_sums` S (n, 5, 2),
+    its determinant and whether A is invertible (its determinant not negligible)."""
+    a11, a12, a22 = S[:, 0, 0], S[:, 1, 0], S[:, 2, 0]
+    det = a11 * a22 - a12 ** 2
+    return a11, a12, a22, det, det > 1e-9 * np.maximum(a11 + a22, 1e-12) ** 2
 
 
 def _step(S):
-    """Gauss-Newton step of the point-symmetry fit from :func:`_symmetry_sums` S (n, 5, 2):
-    (shift q (n, 2) patch px minimising Σ w (D + G·q)², A = Σ w G Gᵀ (n, 2, 2),
-    B = Σ w² G Gᵀ (n, 2, 2), solvable (n,))."""
-    n = len(S)
-    a11, a12, a22, b1, b2 = (S[:, j, 0] for j in range(5))
-    det = a11 * a22 - a12 ** 2
-    ok = det > 1e-9 * np.maximum(a11 + a22, 1e-12) ** 2
+    """Gauss-Newton step (n, 2) patch px of the point-symmetry fit from
+    :func:`_symmetry_sums` S (n, 5, 2): the shift q minimising Σ w (D + G·q)², i.e.
+    −A⁻¹ Σ w G D (0 where A is singular)."""
+    a11, a12, a22, det, ok = _gram(S)
+    b1, b2 = S[:, 3, 0], S[:, 4, 0]
     safe = np.where(ok, det, 1.0)
-    q = np.where(ok[:, None], -np.stack([(a22 * b1 - a12 * b2) / safe,
-                                         (a11 * b2 - a12 * b1) / safe], 1), 0.0)
-    A = np.stack([a11, a12, a12, a22], 1).reshape(n, 2, 2)
-    B = S[:, [0, 1, 1, 2], 1].reshape(n, 2, 2)
-    return q, A, B, ok
+    q = np.empty((len(S), 2))
+    q[:, 0] = (a12 * b2 - a22 * b1) / safe
+    q[:, 1] = (a12 * b1 - a11 * b2) / safe
+    q[~ok] = 0.0
+    return q
+
+
+def _covariance(S):
+    """From the last :func:`_symmetry_sums` S (n, 5, 2) of each corner: (cov (n, 2, 2)
+    patch px² per unit pixel noise variance, 4 A⁻¹ B A⁻¹ with B = Σ w² G Gᵀ (the pairs
+    p, −p give the same term twice and D(p) has twice the pixel variance), A
+    invertible (n,), isotropy (n,) = A's eigenvalue ratio (0 where singular))."""
+    a11, a12, a22, det, ok = _gram(S)
+    safe = np.where(ok, det, 1.0)[:, None, None]
+    inv = np.stack([a22, -a12, -a12, a11], 1).reshape(-1, 2, 2) / safe
+    inv[~ok] = np.eye(2)
+    B = S[:, [0, 1, 1, 2], 1].reshape(-1, 2, 2)
+    mid, rad = 0.5 * (a11 + a22), np.hypot(0.5 * (a11 - a22), a12)    # eigenvalues mid ∓ rad
+    iso = np.where(ok, (mid - rad) / np.maximum(mid + rad, 1e-12), 0.0)
+    return 4.0 * (inv @ B @ inv), ok, iso
 
 
 def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
@@ -287,29 +335,25 @@ def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
     noise variance, converged (N,), isotropy (N,))."""
     n = len(M)
     k = int(np.ceil(HALF * s))
-    t = np.arange(-k - 1, k + 2, dtype=np.float32)                  # one extra for gradients
+    t = np.arange(-k - 1, k + 2, dtype=np.float64)                  # one extra for gradients
     gy, gx = np.meshgrid(t, t, indexing="ij")
     off = np.stack([gx, gy], -1)
-    W = _weights(off.astype(np.float64), k)
-    c, step = c0.copy(), np.full(n, np.inf)
-    A, B, ok = np.tile(np.eye(2), (n, 1, 1)), np.zeros((n, 2, 2)), np.zeros(n, bool)
+    W, basis = _weights(off, k), _patch_basis(off, s)
+    c, step, S = c0.copy(), np.full(n, np.inf), np.zeros((n, 5, 2))
     active = np.arange(n)
     for _ in range(INNER):
-        q, A[active], B[active], ok[active] = _step(_symmetry_sums(img, M[active], c[active],
-                                                                   off, s, W))
+        S[active] = _symmetry_sums(img, M[active], c[active], basis, len(t), W)
+        q = _step(S[active])
         # a trust region of half the half-window: the linearisation holds within the
         # edges' blur, and a far start must not jump to another saddle
-        q *= np.minimum(1.0, 0.5 * k / np.maximum(np.linalg.norm(q, axis=1), 1e-12))[:, None]
+        norm = np.hypot(q[:, 0], q[:, 1])
+        q *= np.minimum(1.0, 0.5 * k / np.maximum(norm, 1e-12))[:, None]
         c[active] += q / s
-        step[active] = np.linalg.norm(q, axis=1)
+        step[active] = np.minimum(norm, 0.5 * k)
         active = active[step[active] >= 0.01]          # converged (or NaN) corners stop
         if not len(active):
             break
-    Ainv = np.linalg.inv(np.where(ok[:, None, None], A, np.eye(2)))
-    # the pairs p, −p give the same term twice and D(p) has twice the pixel variance
-    cov = 4.0 * (Ainv @ B @ Ainv)
-    ev = np.linalg.eigvalsh(A)
-    iso = np.where(ok, ev[:, 0] / np.maximum(ev[:, 1], 1e-12), 0.0)
+    cov, ok, iso = _covariance(S)
     return c, cov, (step < STEP_TOL) & ok, iso
 
 
@@ -317,12 +361,12 @@ def image_noise(img: np.ndarray) -> float:
     """Standard deviation of the image noise (grey levels), Immerkær's estimator (the mean
     absolute response to a Laplacian difference mask that cancels smooth structure),
     at least the quantisation noise 1/√12."""
-    m = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+    k = np.array([1, -2, 1], np.float32)        # the mask is k kᵀ: separable
     img = np.asarray(img)
     if img.dtype == np.uint8:   # exact in int16 (|response| ≤ 16·255), 8× faster than float
-        r = cv2.filter2D(img, cv2.CV_16S, m)[1:-1, 1:-1]
+        r = cv2.sepFilter2D(img, cv2.CV_16S, k, k)[1:-1, 1:-1]
     else:
-        r = cv2.filter2D(img.astype(np.float32), -1, m)[1:-1, 1:-1]
+        r = cv2.sepFilter2D(img.astype(np.float32), -1, k, k)[1:-1, 1:-1]
     mean_abs = cv2.norm(r, cv2.NORM_L1) / r.size
     return max(float(np.sqrt(np.pi / 2) / 6 * mean_abs), 12 ** -0.5)
 
