@@ -10,12 +10,14 @@ from .unified import UnifiedModel
 from .division import DivisionModel
 from .paracata import ParaCatadioptricModel
 
-_LAZY_CLASSES = {"GenericModel": ".generic", "SplineModel": ".spline"}
+_LAZY_CLASSES = {"GenericModel": ".generic", "SplineModel": ".spline",
+                 "SplineAxialModel": ".spline_lines", "SplineNoncentralModel": ".spline_lines"}
 
 __all__ = [
     "KINDS", "CameraModel", "ModelError", "ParametricModel", "model_from_dict", "register",
     "registered_models", "PinholeModel", "FisheyeModel", "UnifiedModel", "DivisionModel",
-    "ParaCatadioptricModel", "GenericModel", "SplineModel",
+    "ParaCatadioptricModel", "GenericModel", "SplineModel", "SplineAxialModel",
+    "SplineNoncentralModel",
 ]
 
 

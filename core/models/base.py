@@ -150,7 +150,8 @@ def check_finite(**values) -> None:
 _REGISTRY: dict[str, type[CameraModel]] = {}
 #: models whose module is imported on first use (they need scipy's spatial and
 #: interpolation code, which a parametric-only script or command never loads)
-_LAZY = {"generic": "core.models.generic", "spline-central": "core.models.spline"}
+_LAZY = {"generic": "core.models.generic", "spline-central": "core.models.spline",
+         "spline-axial": "core.models.spline_lines", "spline-noncentral": "core.models.spline_lines"}
 
 
 def register(cls: type[CameraModel]) -> type[CameraModel]:

@@ -1,0 +1,253 @@
+"""Calibration of the smooth axial and non-central models (``spline-axial``,
+``spline-noncentral``: :mod:`core.models.spline_lines`).
+
+Pipeline (docs/algorithms.md, "Smooth generic models"):
+
+1. start: the best parametric fit (:func:`core.calib.spline.fit_start`, as the central
+   spline's); it becomes the base, with zero direction corrections and origin field
+   (the central start: an axial or non-central camera whose lines pass near one point);
+2. non-central: the bundle adjustment of :mod:`core.calib.spline_axial_bundle` on the
+   fields and poses; axial: the same non-central fit, then the axis meeting its lines
+   (:func:`core.calib.axis.fit_axis`, over a grid of the image and the observed pixels),
+   the frame moved onto it, the origins' coordinates along it fitted to the control
+   points (:func:`to_axial`), and the axial bundle adjustment;
+3. the knot count across x (ny from the image's aspect) and the smoothness, unless
+   given: the central spline's inner cross-validation (:mod:`core.calib.spline`: the
+   outer comparison's folds, the start refitted on each fold's training images, each
+   held-out image posed with the model frozen and scored on every active corner), over
+   ``KNOT_CHOICES`` × ``SMOOTHNESS_CHOICES`` and "no correction" (the parametric start
+   itself), the same choice rule (:func:`core.calib.spline.pick_candidate`).
+
+Every quantity is in px or unit-free (the bundle's penalties scale origins by the depth),
+so the board's length unit does not change the result.
+
+Synopsis::
+
+    calib = calibrate_spline_lines(matches, "axial", image_size=(w, h))
+    calib.model.axis, calib.record.cv_curve
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from core.calib.errors import CalibrationError
+from core.calib.parametric import (Observations, _per_image, _ray_point, reprojection_residuals)
+from core.calib.record import SplineRecord
+from core.calib.result import Calibration
+from core.calib.spline import (INNER_FOLDS, KNOT_TOLERANCE, NO_CORRECTION, PATIENCE, STARTS,
+                               fit_start, held_out_errors, image_scores, inner_folds,
+                               knot_curve, pick_candidate)
+from core.calib.spline_axial_bundle import SMOOTHNESS, bundle_lines
+from core.calib.spline_axial_start import from_rays, lines_from_start, linear_rays, to_axial
+from core.errors import RaycalError
+from core.jobs import Cancelled, Reporter
+from core.models.spline import MIN_KNOTS
+
+KINDS = ("axial", "noncentral")
+KNOT_CHOICES = (4, 6, 9, 13)
+SMOOTHNESS_CHOICES = (0.01, 0.1)
+INNER_NFEV = 20
+
+
+def refine(model, obs, R, t, kind: str, smoothness: float = SMOOTHNESS, max_nfev: int = 100,
+           cancel=None):
+    """(model, R, t): the bundle adjustment of ``model`` and the poses; a non-central
+    start of an axial ``kind`` is refined, moved onto its axis (:func:`to_axial`) and
+    refined again as axial (step 2)."""
+    if model.kind != kind:
+        model, R, t, _ = bundle_lines(model, obs, R, t, smoothness=smoothness,
+                                      max_nfev=max_nfev, cancel=cancel)
+        model, R, t = to_axial(model, R, t, obs.pixels)
+    model, R, t, _ = bundle_lines(model, obs, R, t, smoothness=smoothness, max_nfev=max_nfev,
+                                  cancel=cancel)
+    return model, R, t
+
+
+def fit_candidate(start, obs, size, nx: int, kind: str, smoothness: float,
+                  max_nfev: int = 100, cancel=None):
+    """(model, R, t) of the line model with ``nx`` knots refined from ``start`` =
+    (method, (base, R, t), rays | None): "central" (zero fields) or "linear"
+    (:func:`core.calib.spline_axial_start.from_rays`)."""
+    _, (base, R, t), rays = start
+    if rays is None:
+        model = lines_from_start(base, size, nx, "noncentral")
+    else:
+        model, R, t = from_rays(base, size, nx, kind, rays, obs, smoothness)
+    return refine(model, obs, R, t, kind, smoothness, max_nfev, cancel)
+
+
+def rms_of(model, obs, R, t) -> float:
+    """Reprojection RMS px (per coordinate), an observation without one at 1000 px."""
+    r = reprojection_residuals(model, obs, R, t)
+    return float(np.sqrt(np.mean(np.where(np.isfinite(r), r, 1e3) ** 2)))
+
+
+def choose_start(matches, obs, size, kind, base_fit, nx, smoothness, exclude, cancel=None):
+    """(start, warnings): the central start and, when the per-pixel pipeline calibrates,
+    the linear one; the one whose refined line model (``nx`` knots, ``INNER_NFEV``
+    evaluations) has the lower RMS."""
+    central = ("central", base_fit, None)
+    try:
+        rays = linear_rays(matches, kind, size, exclude, cancel)
+    except Cancelled:
+        raise
+    except (RaycalError, np.linalg.LinAlgError) as e:
+        return central, [f"the per-pixel {kind} start failed ({str(e).splitlines()[0]}); "
+                         "started from the central fit"]
+    best = None
+    for st in (central, ("linear", base_fit, rays)):
+        try:
+            m, R, t = fit_candidate(st, obs, size, nx, kind, smoothness, INNER_NFEV, cancel)
+            rms = rms_of(m, obs, R, t)
+        except Cancelled:
+            raise
+        except (RaycalError, np.linalg.LinAlgError):
+            continue
+        if best is None or rms < best[0]:
+            best = (rms, st)
+    if best is None:
+        raise CalibrationError(f"spline-{kind}: neither the central nor the linear start refines")
+    return best[1], []
+
+
+def line_folds(start, matches, obs, size, kind, name, exclude, reporter=None) -> list[tuple]:
+    """The inner folds of :func:`core.calib.spline.inner_folds`, each (train, test,
+    training Observations, its start of the method of ``start`` computed on its training
+    images alone, or None when its parametric fit fails; a failed per-pixel start falls
+    back to the central one)."""
+    out = []
+    for train, test, sub, fit in inner_folds(name, obs, size, reporter=reporter):
+        st = None
+        if fit is not None:
+            st = (start[0], (fit.model, fit.R, fit.t), None)
+            if start[2] is not None:
+                skip = set(exclude) | {obs.image_ids[k] for k in test}
+                try:
+                    st = (st[0], st[1], linear_rays(matches, kind, size, skip))
+                except (RaycalError, np.linalg.LinAlgError):
+                    st = ("central", st[1], None)
+        out.append((train, test, sub, st))
+    return out
+
+
+def candidate_errors(fold, scored, ids, size, kind, nx, smoothness, cancel=None):
+    """Held-out error lengths (px), one array per test image of the inner ``fold``
+    (:func:`line_folds`), of the candidate (nx, smoothness); nx = ``NO_CORRECTION``: the
+    fold's parametric start itself."""
+    _, test, sub, start = fold
+    ks = [scored.image_ids.index(ids[k]) for k in test]
+    if start is None:
+        return [np.full(int((scored.image_index == k).sum()), np.nan) for k in ks]
+    model = start[1][0]
+    if nx != NO_CORRECTION:
+        try:
+            model = fit_candidate(start, sub, size, nx, kind, smoothness, INNER_NFEV, cancel)[0]
+        except Cancelled:
+            raise
+        except (RaycalError, np.linalg.LinAlgError):
+            return [np.full(int((scored.image_index == k).sum()), np.nan) for k in ks]
+    return [held_out_errors(model, scored, k) for k in ks]
+
+
+def cv_grid(folds, obs, scored, size, kind, choices=KNOT_CHOICES,
+            smoothness=SMOOTHNESS_CHOICES, reporter=None):
+    """({(nx, smoothness): inner CV RMS px}, {key: (K,) squared error per image}), with
+    the candidate "no correction"; knot counts in increasing order, stopping after
+    ``PATIENCE`` in a row that do not lower the best by ``KNOT_TOLERANCE`` (as
+    :func:`core.calib.spline.cv_grid`)."""
+    cancel = reporter and reporter.cancel
+    K = len(obs.image_ids)
+    curve, per_image = {}, {}
+
+    def score(key):
+        errs = [candidate_errors(f, scored, obs.image_ids, size, kind, key[0], key[1], cancel)
+                for f in folds]
+        curve[key], per_image[key] = image_scores(folds, errs, K)
+
+    score((NO_CORRECTION, float("inf")))
+    best, stale = np.inf, 0
+    for nx in sorted(choices):
+        level = [(int(nx), float(s)) for s in sorted(smoothness)]
+        for key in level:
+            score(key)
+        if reporter:
+            reporter.step(f"spline-{kind}: {nx} knots, inner CV RMS "
+                          + ", ".join(f"{curve[k]:.3f} px (smoothness {k[1]:g})" for k in level))
+        low = min(curve[k] for k in level)
+        stale = stale + 1 if low >= best * (1 - KNOT_TOLERANCE) else 0
+        if stale >= PATIENCE:
+            break
+        best = min(best, low)
+    return curve, per_image
+
+
+def _check_args(kind, size, knots, smoothness):
+    if kind not in KINDS:
+        raise CalibrationError(f"unknown smooth line model kind {kind!r}; choose one of {', '.join(KINDS)}")
+    if len(size) != 2:
+        raise CalibrationError("the image size is unknown; give image_size")
+    if knots is not None and (int(knots) != knots or knots < MIN_KNOTS):
+        raise CalibrationError(f"spline knots must be an integer ≥ {MIN_KNOTS}, got {knots!r}")
+    if smoothness is not None and not (np.isfinite(smoothness) and smoothness >= 0):
+        raise CalibrationError(f"spline smoothness must be a finite number ≥ 0, got {smoothness!r}")
+
+
+def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
+                           knots: int | None = None, smoothness: float | None = None,
+                           starts=STARTS, progress=None, cancel=None) -> Calibration:
+    """Fit ``spline-axial`` (kind "axial") or ``spline-noncentral`` (module docstring).
+
+    knots, smoothness: as :func:`core.calib.spline.calibrate_spline` (None: chosen by
+    the inner cross-validation). Returns a Calibration in the base camera's frame with
+    a :class:`core.calib.record.SplineRecord`. Raises CalibrationError.
+    """
+    size = tuple(image_size or matches.image_size or ())
+    _check_args(kind, size, knots, smoothness)
+    t0 = time.perf_counter()
+    obs = Observations.from_matches(matches, exclude)
+    if len(obs.image_ids) < 3:
+        raise CalibrationError(f"the spline-{kind} model needs at least 3 images, got {len(obs.image_ids)}")
+    k_choices = KNOT_CHOICES if knots is None else (int(knots),)
+    s_choices = SMOOTHNESS_CHOICES if smoothness is None else (float(smoothness),)
+    search = knots is None or smoothness is None
+    rep = Reporter(progress, cancel, total=len(starts) * 2 + 2 * INNER_FOLDS * search
+                   + len(k_choices) * search + 2)
+    name, base, R, t, start_rms = fit_start(obs, size, starts, rep)
+    start, warnings = choose_start(matches, obs, size, kind, (base, R, t),
+                                   min(k_choices), min(s_choices), exclude, cancel)
+    rep.step(f"spline-{kind}: {start[0]} start")
+    grid = {}
+    if search:
+        scored = Observations.from_matches(matches, exclude, weighted=False)
+        folds = line_folds(start, matches, obs, size, kind, name, exclude, reporter=rep)
+        grid, per_image = cv_grid(folds, obs, scored, size, kind, k_choices, s_choices,
+                                  reporter=rep)
+        nx, smooth = pick_candidate(grid, per_image)
+    else:
+        nx, smooth = int(knots), float(smoothness)
+    if nx != NO_CORRECTION:
+        model, R, t = fit_candidate(start, obs, size, nx, kind, smooth, cancel=cancel)
+        rep.step(f"spline-{kind}: {nx} knots, smoothness {smooth:g}")
+    else:
+        model = lines_from_start(base, size, MIN_KNOTS, kind)
+        warnings.append(f"no spline correction: the inner cross-validation found no line field "
+                        f"that predicts better than the {name} start, which the model equals")
+    res = reprojection_residuals(model, obs, R, t)
+    n_bad = int((~np.isfinite(res).all(axis=1)).sum())
+    if n_bad:
+        warnings.append(f"{n_bad} observations have no reprojection under the spline-{kind} model")
+    sizes = {im.image_id: len(im) for im in matches.images.values()}
+    n_model = model.dcoeffs.size + model.ocoeffs.size + 2 * (kind == "axial")
+    record = SplineRecord(start=name if start[0] == "central" else f"linear {kind}", start_rms_px=start_rms, knots=model.knots,
+                          cv_curve=knot_curve(grid), smoothness=smooth,
+                          n_params=int(n_model + 6 * len(obs.image_ids)),
+                          n_residuals=int(2 * len(obs.pixels)))
+    return Calibration(
+        model=model, frame="camera", image_ids=obs.image_ids, R=R, t=t,
+        residuals_px=_per_image(res, obs, sizes),
+        ray_point=_per_image(_ray_point(model, obs, R, t), obs, sizes),
+        outliers={i: np.zeros(sizes[i], bool) for i in obs.image_ids},
+        used=_per_image(np.ones(len(obs.pixels), bool), obs, sizes),
+        warnings=tuple(warnings), time_s=time.perf_counter() - t0, record=record)

@@ -1,0 +1,147 @@
+"""Starts of the smooth line models (:mod:`core.calib.spline_axial`).
+
+* central: a central parametric fit as the base, zero fields (:func:`lines_from_start`);
+  an axial model then comes from the non-central fit by :func:`to_axial`;
+* linear: the rays of the thesis's per-pixel pipeline (:func:`core.calib.chain.calibrate_generic`
+  of the same kind) at the observed pixels, rotated into the base's frame (the rotation
+  that best aligns their directions with the base's, the base without its distortion
+  terms), moved so that the axis (axial) or
+  the point nearest all rays (non-central) is the frame's origin, and fitted by linear
+  least squares with the bundle's penalty to the fields (:func:`from_rays`).
+
+Shapes: pixels (M, 2) px; origins, directions (M, 3) in the model frame, target units.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from core.calib.axis import fit_axis
+from core.calib.errors import CalibrationError
+from core.calib.pose import pose_from_model
+from core.calib.spline_axial_bundle import SMOOTHNESS, grid_regulariser, sample_rays
+from core.errors import RaycalError
+from core.models.base import normalize
+from core.models.generic import closest_point_to_rays
+from core.models.spline import MIN_KNOTS
+from core.models.spline_lines import SplineAxialModel, SplineNoncentralModel
+
+
+def lines_from_start(start, size, nx: int, kind: str = "noncentral"):
+    """The line model of ``kind`` equal to central model ``start`` (zero fields) with
+    ``nx`` control points across the image of ``size`` (w, h) px (ny from its aspect)."""
+    if int(nx) < MIN_KNOTS:
+        raise CalibrationError(f"the spline needs at least {MIN_KNOTS} knots across, got {nx}")
+    w, h = size
+    ny = max(MIN_KNOTS, int(round(3 + (nx - 3) * h / w)))
+    D = np.zeros((ny, int(nx), 3))
+    if kind == "axial":
+        return SplineAxialModel(start, D, np.zeros((ny, int(nx), 1)), size, (0.0, 0.0, 1.0))
+    return SplineNoncentralModel(start, D, np.zeros((ny, int(nx), 3)), size)
+
+
+def axis_coordinates(P0, a, o, d) -> np.ndarray:
+    """(M,) coordinate s along the axis P0 + s a of its point nearest each line o + λ d
+    (o, d (M, 3), d unit); a line parallel to the axis gets its origin's."""
+    w0 = P0 - o
+    b = d @ a
+    den = 1.0 - b * b
+    par = den < 1e-12
+    s = (b * (w0 * d).sum(axis=1) - w0 @ a) / np.where(par, 1.0, den)
+    return np.where(par, -(w0 @ a), s)
+
+
+def fit_grid(model, px, values, smoothness: float = SMOOTHNESS) -> np.ndarray:
+    """Control points (ny, nx, C) of the B-spline of ``model``'s grid nearest ``values``
+    (M, C) at pixels px (M, 2), with the bundle's penalty (unit-free: the values' unit
+    carries over to the result)."""
+    nx, ny = model.knots
+    index, w, _, _ = model.patch(px)
+    W = np.zeros((len(px), nx * ny))
+    np.add.at(W, (np.repeat(np.arange(len(px)), 16), index.ravel()), w.ravel())
+    reg = grid_regulariser(nx, ny, 1, smoothness).toarray()
+    A = np.vstack([W, reg])
+    b = np.vstack([values, np.zeros((len(reg), values.shape[1]))])
+    return np.linalg.lstsq(A, b, rcond=None)[0].reshape(ny, nx, -1)
+
+
+def to_axial(model, R, t, obs_pixels):
+    """(axial model, R, t) nearest a non-central fit: the axis meeting its lines, the
+    frame moved so the axis passes through its origin (t − P0), the origins'
+    coordinates along the axis fitted to the control points."""
+    px, o, d = sample_rays(model, model.image_size, obs_pixels)
+    P0, a = fit_axis(o, d)
+    s = fit_grid(model, px, axis_coordinates(P0, a, o, d)[:, None])
+    ax = SplineAxialModel(model.base, model.dcoeffs, s, model.image_size, tuple(a))
+    return ax, R, t - P0
+
+
+def _kabsch(d: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotation Q (3, 3) minimising Σ |Q d − b|² over rows of d, b (M, 3)."""
+    U, _, Vt = np.linalg.svd(d.T @ b)
+    S = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+    return Vt.T @ S @ U.T
+
+
+#: lens distortion terms of the parametric models: dropped from a linear start's base
+DISTORTION = ("k1", "k2", "k3", "k4", "p1", "p2")
+
+
+def undistorted(model):
+    """``model`` without its distortion terms: the base of a linear start (a central fit
+    to a strongly non-central camera can bend its distortion wildly; the line field then
+    carries the shape, over a base that stays smooth)."""
+    names = getattr(model, "param_names", ())
+    if not names:
+        return model
+    return model.with_params(np.array([0.0 if n in DISTORTION else v
+                                       for n, v in zip(names, model.params())]))
+
+
+def from_rays(base, size, nx: int, kind: str, rays, obs, smoothness: float = SMOOTHNESS):
+    """(model, R (K, 3, 3), t (K, 3)) of the line model of ``kind`` with ``nx`` knots
+    fitted to the per-pixel pipeline's ``rays`` = (pixels, origins, directions,
+    image ids, R, t) (module docstring) with the bundle's penalty at ``smoothness``. An image of ``obs`` the pipeline did not pose
+    is posed with the fitted model frozen. Raises CalibrationError."""
+    px, o, d, ids, Rg, tg = rays
+    tmpl = lines_from_start(undistorted(base), size, nx, kind)
+    b = tmpl.base_directions(px)
+    ok = np.isfinite(b).all(axis=1)
+    if ok.sum() < 16:
+        raise CalibrationError("too few of the per-pixel rays lie where the base has rays")
+    Q = _kabsch(d[ok], b[ok])
+    o, d = o @ Q.T, normalize(d @ Q.T)
+    if kind == "axial":
+        P0, a = fit_axis(o, d)
+        field = axis_coordinates(np.zeros(3), a, o - P0, d)[:, None]
+    else:
+        P0 = closest_point_to_rays(o, d)
+        P0 = o.mean(axis=0) if P0 is None else P0
+        oc = o - P0
+        field, a = oc - (oc * d).sum(axis=1, keepdims=True) * d, None
+    D = fit_grid(tmpl, px[ok], d[ok] - b[ok], smoothness)
+    model = tmpl.with_coeffs(D, fit_grid(tmpl, px, field, smoothness), a)
+    where = {i: k for k, i in enumerate(ids)}
+    R, t = np.zeros((len(obs.image_ids), 3, 3)), np.zeros((len(obs.image_ids), 3))
+    for k, i in enumerate(obs.image_ids):
+        if i in where:
+            R[k], t[k] = Q @ Rg[where[i]], Q @ tg[where[i]] - P0
+            continue
+        try:
+            R[k], t[k] = pose_from_model(model, *obs.of(k), policy="cauchy")
+        except (RaycalError, np.linalg.LinAlgError):
+            raise CalibrationError(f"image {i}: not posed by the per-pixel start nor by its "
+                                   "line field") from None
+    return model, R, t
+
+
+def linear_rays(matches, kind: str, size, exclude=(), cancel=None):
+    """The per-pixel pipeline's rays = (pixels, origins, directions, image ids, R, t) on
+    the images not in ``exclude`` (the start ``from_rays`` fits). Raises RaycalError
+    when the pipeline fails."""
+    from core.calib.chain import calibrate_generic      # the generic pipeline, on demand
+
+    cal = calibrate_generic(matches, kind, image_size=size, exclude=exclude, cancel=cancel)
+    m = cal.model
+    o, d = m.unproject(m.pixels)
+    ok = np.isfinite(o).all(axis=1) & np.isfinite(d).all(axis=1)
+    return m.pixels[ok], o[ok], normalize(d[ok]), tuple(cal.image_ids), cal.R, cal.t

@@ -1,0 +1,301 @@
+"""Smooth axial and non-central generic models: a B-spline field of lines over the image.
+
+The non-central generic model of Schöps et al. (CVPR 2020) in origin + direction form:
+each pixel's ray is a line whose direction and origin are smooth functions of the pixel.
+
+Synopsis::
+
+    m = SplineNoncentralModel(base=FisheyeModel(...), dcoeffs=np.zeros((9, 12, 3)),
+                              ocoeffs=np.zeros((9, 12, 3)), image_size=(1280, 960))
+    origins, directions = m.unproject(pixels)      # (N, 2) -> (N, 3), (N, 3), closed form
+    pixels = m.project(points)                     # (N, 3) -> (N, 2), Newton
+
+Model (model frame: the base camera's frame, z forward, x right, y down; lengths in
+target units). The control points cover the image rectangle ``[-0.5, w − 0.5] ×
+[-0.5, h − 0.5]`` uniformly (nx − 3 intervals across, ny − 3 down); W(p) are the 16
+cubic B-spline weights of pixel p. The ray of p is ``o(p) + λ d(p)``, λ > 0, with
+
+* ``d(p) = normalize(b(p) + Σ W D)``: b the unit direction of the central ``base`` model
+  (the parametric fit the calibration started from), D (ny, nx, 3) unit-free corrections;
+* non-central (``SplineNoncentralModel``): ``o(p) = Σ W O``, O (ny, nx, 3) target units;
+* axial (``SplineAxialModel``): ``o(p) = (Σ W s) a``, s (ny, nx, 1) target units along
+  the unit ``axis`` a through the frame's origin.
+
+Zero corrections are the base itself. ``unproject`` is NaN outside the image and where
+the base is. ``project`` solves ``X ∈ line(p)`` for p by Newton's method on the 2D
+tangent-plane residual of X − o(p) about d(p), with analytic derivatives of the spline
+fields (the base's by central differences), kept inside the image, from the sample ray
+of a 41 × 31 pixel grid nearest in angle (or from ``near``); NaN where it does not
+converge, the ray found misses the point by more than ``ANGLE_TOL`` or the point lies
+behind it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from .base import (CameraModel, ModelError, as_points, check_finite, check_image_size,
+                   model_from_dict, normalize, register)
+from .spline import MIN_KNOTS, bspline_basis
+
+NEWTON_ITERATIONS = 30
+NEWTON_TOL_PX = 1e-7
+ANGLE_TOL = 1e-6            # rad: a converged pixel whose ray still misses the point by more is NaN
+START_GRID = (41, 31)
+BASE_STEP_PX = 1e-3         # central-difference step of the base's directions
+CHUNK = 4096
+
+
+def tangent_frames(g: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rows t1, t2, n: an orthonormal frame with n = g / |g| (g (N, 3))."""
+    n = normalize(g)
+    helper = np.where((np.abs(n[:, 0]) < 0.9)[:, None], [1.0, 0, 0], [0, 1.0, 0])
+    t1 = normalize(np.cross(helper, n))
+    return np.stack([t1, np.cross(n, t1), n], axis=1)
+
+
+class SplineLinesModel(CameraModel):
+    """Common part of :class:`SplineAxialModel` and :class:`SplineNoncentralModel`
+    (module docstring): base, dcoeffs (ny, nx, 3), ocoeffs (ny, nx, 3 or 1), image_size.
+    Subclasses add ``with_coeffs(dcoeffs, ocoeffs, axis=None)``: a copy with new control
+    points (and, axial, axis)."""
+
+    base: CameraModel
+    dcoeffs: np.ndarray
+    ocoeffs: np.ndarray
+    image_size: tuple
+    n_origin: ClassVar[int] = 3
+
+    def _check(self):
+        if not isinstance(self.base, CameraModel) or self.base.kind != "central":
+            raise ModelError(f"{self.name} base must be a central camera model, got "
+                             f"{type(self.base).__name__}")
+        check_finite(dcoeffs=self.dcoeffs, ocoeffs=self.ocoeffs)
+        object.__setattr__(self, "image_size", check_image_size(self.image_size))
+        d, o = np.array(self.dcoeffs, float), np.array(self.ocoeffs, float)
+        if d.ndim != 3 or d.shape[2] != 3 or min(d.shape[:2]) < MIN_KNOTS:
+            raise ModelError(f"{self.name} dcoeffs must have shape (ny, nx, 3) with nx, ny ≥ "
+                             f"{MIN_KNOTS}, got {np.shape(self.dcoeffs)}")
+        if o.shape != d.shape[:2] + (self.n_origin,):
+            raise ModelError(f"{self.name} ocoeffs must have shape {d.shape[:2] + (self.n_origin,)}, "
+                             f"got {np.shape(self.ocoeffs)}")
+        for a in (d, o):
+            a.setflags(write=False)
+        object.__setattr__(self, "dcoeffs", d)
+        object.__setattr__(self, "ocoeffs", o)
+
+    # --- the spline grid ------------------------------------------------------------
+    @property
+    def knots(self) -> tuple[int, int]:
+        """(nx, ny): control points across x and y."""
+        return self.dcoeffs.shape[1], self.dcoeffs.shape[0]
+
+    def patch(self, p: np.ndarray):
+        """(index (N, 16) into the flattened (ny·nx) grid, weights (N, 16), d weights / dp
+        (N, 16, 2) per px, inside (N,)) of pixels p (N, 2)."""
+        nx, ny = self.knots
+        w, h = self.image_size
+        hx, hy = w / (nx - 3), h / (ny - 3)
+        sx, sy = (p[:, 0] + 0.5) / hx, (p[:, 1] + 0.5) / hy
+        with np.errstate(invalid="ignore"):
+            inside = (sx >= 0) & (sx <= nx - 3) & (sy >= 0) & (sy <= ny - 3)
+        kx, wx, dwx = bspline_basis(np.where(inside, sx, 0.0), nx)
+        ky, wy, dwy = bspline_basis(np.where(inside, sy, 0.0), ny)
+        ar = np.arange(4)
+        index = (ky[:, None] + ar)[:, :, None] * nx + (kx[:, None] + ar)[:, None, :]
+        wt = wy[:, :, None] * wx[:, None, :]
+        dw = np.stack([wy[:, :, None] * dwx[:, None, :] / hx,
+                       dwy[:, :, None] * wx[:, None, :] / hy], axis=-1)
+        n = len(p)
+        return index.reshape(n, 16), wt.reshape(n, 16), dw.reshape(n, 16, 2), inside
+
+    def base_directions(self, p: np.ndarray, jacobian: bool = False):
+        """Unit base directions b (N, 3) of pixels p (N, 2); with ``jacobian`` also
+        db/dp (N, 3, 2) by central differences."""
+        b = self.base.unproject(p)[1]
+        if not jacobian:
+            return b
+        h = BASE_STEP_PX
+        J = np.stack([(self.base.unproject(p + h * e)[1] - self.base.unproject(p - h * e)[1])
+                      / (2 * h) for e in np.eye(2)], axis=-1)
+        return b, J
+
+    def origin_values(self, index, w, dw=None):
+        """Origins (N, 3) of the patches (and d origin / dp (N, 3, 2) with ``dw``)."""
+        O = self.ocoeffs.reshape(-1, self.n_origin)[index]                 # (N, 16, c)
+        o = np.einsum("nk,nkc->nc", w, O)
+        J = None if dw is None else np.einsum("nkc,nkd->ncd", O, dw)
+        if self.n_origin == 1:
+            a = np.asarray(self.axis)
+            o = o * a
+            J = None if J is None else a[None, :, None] * J
+        return o, J
+
+    def fields(self, p: np.ndarray, jacobian: bool = False):
+        """(g (N, 3) unnormalised directions, o (N, 3) origins, inside (N,)) of pixels p;
+        with ``jacobian`` also dg/dp, do/dp (N, 3, 2)."""
+        index, w, dw, inside = self.patch(p)
+        D = self.dcoeffs.reshape(-1, 3)[index]
+        if jacobian:
+            b, Jb = self.base_directions(p, jacobian=True)
+            o, Jo = self.origin_values(index, w, dw)
+            return (b + np.einsum("nk,nkc->nc", w, D), o, inside,
+                    Jb + np.einsum("nkc,nkd->ncd", D, dw), Jo)
+        return (self.base_directions(p) + np.einsum("nk,nkc->nc", w, D),
+                self.origin_values(index, w)[0], inside)
+
+    # --- geometry -----------------------------------------------------------------
+    def unproject(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = as_points(pixels, 2, "pixels")
+        g, o, inside = self.fields(np.where(np.isfinite(p), p, 0.0))
+        bad = ~(self.in_image(p) & inside) | ~np.isfinite(g).all(axis=1)
+        d = normalize(g)
+        o[bad], d[bad] = np.nan, np.nan
+        return o, d
+
+    def _start(self, X: np.ndarray) -> np.ndarray:
+        """(N, 2) start pixels: the grid sample whose ray passes X at the smallest angle."""
+        w, h = self.image_size
+        gu, gv = np.meshgrid(np.linspace(0, w - 1, START_GRID[0]), np.linspace(0, h - 1, START_GRID[1]))
+        px = np.column_stack([gu.ravel(), gv.ravel()])
+        o, d = self.unproject(px)
+        ok = np.isfinite(d).all(axis=1)
+        px, o, d = px[ok], o[ok], d[ok]
+        if not len(px):
+            return np.full((len(X), 2), np.nan)
+        ud = X @ d.T - (o * d).sum(axis=1)                                 # (N, G): (X − o)·d
+        uu = (X * X).sum(axis=1)[:, None] - 2 * X @ o.T + (o * o).sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cos = ud / np.sqrt(np.maximum(uu, 1e-300))
+        return px[np.argmax(np.nan_to_num(cos, nan=-2.0), axis=1)]
+
+    def _newton(self, X: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Pixels (N, 2) whose line passes through X (N, 3), from p (N, 2) (module docstring)."""
+        p = p.copy()
+        done = ~np.isfinite(p).all(axis=1)
+        for _ in range(NEWTON_ITERATIONS):
+            act = np.flatnonzero(~done)
+            if not len(act):
+                break
+            g, o, inside, Jg, Jo = self.fields(p[act], jacobian=True)
+            F = tangent_frames(g)
+            e = X[act] - o
+            ez = np.einsum("nc,nc->n", F[:, 2], e)
+            rho = np.einsum("nkc,nc->nk", F[:, :2], e) / ez[:, None]
+            Te = -np.einsum("nkc,ncd->nkd", F[:, :2], Jo) + rho[:, :, None] * np.einsum(
+                "nc,ncd->nd", F[:, 2], Jo)[:, None, :]
+            J = Te / ez[:, None, None] - np.einsum("nkc,ncd->nkd", F[:, :2], Jg) / np.linalg.norm(
+                g, axis=1)[:, None, None]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                step = np.linalg.solve(J, rho[:, :, None])[:, :, 0] if len(act) else rho
+            lost = ~np.isfinite(step).all(axis=1) | ~(ez > 0) | ~inside
+            conv = ~lost & (np.abs(step).max(axis=1) < NEWTON_TOL_PX)
+            p[act[~lost]] = np.clip(p[act[~lost]] - step[~lost], -0.5, np.array(self.image_size) - 0.5)
+            p[act[lost]] = np.nan
+            done[act[conv | lost]] = True
+        p[~done] = np.nan
+        return p
+
+    def project(self, points: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
+        """Pixels (N, 2) of points (N, 3), NaN where not imaged; near (N, 2): start pixels
+        (the image of X nearest to them, for a camera that images a point twice)."""
+        X = as_points(points, 3, "points")
+        out = np.full((len(X), 2), np.nan)
+        for a in range(0, len(X), CHUNK):
+            Xa = X[a:a + CHUNK]
+            ok = np.isfinite(Xa).all(axis=1)
+            if not ok.any():
+                continue
+            start = (self._start(Xa[ok]) if near is None
+                     else as_points(near, 2, "near")[a:a + CHUNK][ok])
+            q = self._newton(Xa[ok], start)
+            o, d = self.unproject(q)
+            u = Xa[ok] - o
+            miss = np.linalg.norm(np.cross(normalize(u), d), axis=1)
+            q[~(miss <= ANGLE_TOL) | ~((u * d).sum(axis=1) > 0)] = np.nan
+            out[a:a + CHUNK][ok] = q
+        return out
+
+    # --- parameters ----------------------------------------------------------------
+    def _dict(self) -> dict:
+        return {"model": self.name, "image_size": list(self.image_size),
+                "base": self.base.to_dict(), "dcoeffs": self.dcoeffs.tolist(),
+                "ocoeffs": self.ocoeffs.tolist()}
+
+
+def _read(cls, d: dict, **extra):
+    try:
+        kw = {k: f(d[k]) for k, f in extra.items()}
+        return cls(model_from_dict(d["base"]), np.asarray(d["dcoeffs"], float),
+                   np.asarray(d["ocoeffs"], float), tuple(d["image_size"]), **kw)
+    except ModelError:
+        raise
+    except (KeyError, TypeError, ValueError) as e:
+        raise ModelError(f"bad {cls.name} model description: {type(e).__name__} {e}") from None
+
+
+@register
+@dataclass(frozen=True, eq=False)
+class SplineNoncentralModel(SplineLinesModel):
+    """Non-central smooth line field: origins ``Σ W O`` (module docstring)."""
+
+    base: CameraModel
+    dcoeffs: np.ndarray
+    ocoeffs: np.ndarray
+    image_size: tuple
+
+    name: ClassVar[str] = "spline-noncentral"
+    kind: ClassVar[str] = "noncentral"
+
+    def __post_init__(self):
+        self._check()
+
+    def with_coeffs(self, dcoeffs, ocoeffs, axis=None) -> "SplineNoncentralModel":
+        return SplineNoncentralModel(self.base, np.reshape(dcoeffs, self.dcoeffs.shape),
+                                     np.reshape(ocoeffs, self.ocoeffs.shape), self.image_size)
+
+    def to_dict(self) -> dict:
+        return self._dict()
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SplineNoncentralModel":
+        return _read(cls, d)
+
+
+@register
+@dataclass(frozen=True, eq=False)
+class SplineAxialModel(SplineLinesModel):
+    """Axial smooth line field: origins ``(Σ W s) a`` on the unit ``axis`` a (3,)
+    through the model frame's origin (module docstring)."""
+
+    base: CameraModel
+    dcoeffs: np.ndarray
+    ocoeffs: np.ndarray
+    image_size: tuple
+    axis: tuple = (1.0, 0.0, 0.0)
+
+    name: ClassVar[str] = "spline-axial"
+    kind: ClassVar[str] = "axial"
+    n_origin: ClassVar[int] = 1
+
+    def __post_init__(self):
+        check_finite(axis=self.axis)
+        a = np.asarray(self.axis, float).ravel()
+        if a.shape != (3,) or np.linalg.norm(a) < 1e-12:
+            raise ModelError(f"spline-axial axis must be a non-zero 3-vector, got {self.axis!r}")
+        object.__setattr__(self, "axis", tuple(float(x) for x in a / np.linalg.norm(a)))
+        self._check()
+
+    def with_coeffs(self, dcoeffs, ocoeffs, axis=None) -> "SplineAxialModel":
+        return SplineAxialModel(self.base, np.reshape(dcoeffs, self.dcoeffs.shape),
+                                np.reshape(ocoeffs, self.ocoeffs.shape), self.image_size,
+                                self.axis if axis is None else tuple(axis))
+
+    def to_dict(self) -> dict:
+        return {**self._dict(), "axis": list(self.axis)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SplineAxialModel":
+        return _read(cls, d, axis=lambda a: tuple(float(x) for x in a))
