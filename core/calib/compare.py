@@ -40,7 +40,8 @@ import numpy as np
 
 
 from core.calib.errors import CalibrationError
-from core.calib.names import GENERIC_MODELS, MODELS, PARAMETRIC_MODELS, SMOOTH_MODELS
+from core.calib.names import (GENERIC_MODELS, MODELS, PARAMETRIC_MODELS, SMOOTH_LINE_MODELS,
+                              SMOOTH_MODELS)
 from core.calib.parametric import calibrate_parametric
 from core.calib.pose import pose_from_model
 from core.errors import RaycalError
@@ -76,6 +77,11 @@ def calibrate(matches: MatchSet, model: str, *, image_size=None, exclude=(), rob
 
         return calibrate_spline(matches, image_size=size, exclude=exclude, progress=progress,
                                 cancel=cancel)
+    if model in SMOOTH_LINE_MODELS:
+        from core.calib.spline_axial import calibrate_spline_lines   # on demand
+
+        return calibrate_spline_lines(matches, model.split("-", 1)[1], image_size=size,
+                                      exclude=exclude, progress=progress, cancel=cancel)
     if model in GENERIC_MODELS:
         from core.calib.chain import calibrate_generic     # the generic pipeline, on demand
 
@@ -98,7 +104,8 @@ def pose_with_frozen_model(model, pixels: np.ndarray, points: np.ndarray,
     fewer than 6 points have rays.
     """
     return pose_from_model(model, pixels, points, policy="cauchy", threshold=threshold,
-                           reproject=model.name in PARAMETRIC_MODELS + SMOOTH_MODELS)
+                           reproject=model.name in PARAMETRIC_MODELS + SMOOTH_MODELS
+                           + SMOOTH_LINE_MODELS)
 
 
 def training_support(matches: MatchSet, train_ids, pixels: np.ndarray) -> np.ndarray:
@@ -319,6 +326,8 @@ def n_params(calib) -> int:
         return len(model.params()) + 6 * k
     if model.name in SMOOTH_MODELS:
         return int(model.coeffs.size) + 6 * k
+    if model.name in SMOOTH_LINE_MODELS:        # fields, the axis' two angles, poses
+        return int(model.dcoeffs.size + model.ocoeffs.size) + 2 * (model.kind == "axial") + 6 * k
     per_ray = {"central": 2, "axial": 3, "noncentral": 4}[model.kind]
     gauge = {"central": 3, "axial": 4, "noncentral": 0}[model.kind]
     return per_ray * len(model.pixels) + gauge + 6 * (k - 1)
@@ -340,11 +349,13 @@ def model_report(name: str, calib, cv: dict | None = None) -> dict:
     model = calib.model
     if name in PARAMETRIC_MODELS:
         params = dict(zip(model.param_names, map(float, model.params())))
-    elif name in SMOOTH_MODELS:
+    elif name in SMOOTH_MODELS + SMOOTH_LINE_MODELS:
         params = {"knots": list(model.knots), "kind": model.kind,
                   "knot_cv_curve": calib.info.get("cv_curve", {}),
                   "smoothness": calib.info.get("smoothness"),
                   "start": calib.info.get("spline_start")}
+        if model.kind == "axial":
+            params["axis"] = list(model.axis)
     else:
         params = {"n_rays": int(len(model.pixels)), "kind": model.kind}
     rep = {"model": name, **calib.summary()}

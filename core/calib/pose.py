@@ -124,9 +124,21 @@ def pose_from_model(model, pixels: np.ndarray, points: np.ndarray, *, policy: st
     if ok.sum() < min_points:
         raise CalibrationError("too few of the image's points lie where the model has rays")
     R, t = pose_grid(o[ok], d[ok], points[ok], model.kind, policy=policy, threshold=threshold)
+    R, t = in_front(R, t, o[ok], d[ok], points[ok])
     if reproject:
         R, t = refine_pose_pixels(model, pixels, points, R, t)
     return R, t
+
+
+def in_front(R, t, o, d, X):
+    """The pose (R, t) of a planar target, or, when it puts most of the target behind its
+    rays (a line fits a point on either side of its origin, so the axial and non-central
+    linear poses may return the target reflected through the rays' origins), that
+    reflection undone (R diag(−1, −1, 1), −t) and refined on the rays."""
+    depth = np.einsum("ij,ij->i", X @ R.T + t - o, d)
+    if not np.median(depth) < 0 or not np.allclose(X[:, 2], 0.0):
+        return R, t
+    return refine_pose_rays(R @ np.diag([-1.0, -1.0, 1.0]), -t, o, d, X)[:2]
 
 
 def refine_pose_pixels(model, pixels, points, R, t):

@@ -86,8 +86,8 @@ def rms_of(model, obs, R, t) -> float:
 
 def choose_start(matches, obs, size, kind, base_fit, nx, smoothness, exclude, cancel=None):
     """(start, warnings): the central start and, when the per-pixel pipeline calibrates,
-    the linear one; the one whose refined line model (``nx`` knots, ``INNER_NFEV``
-    evaluations) has the lower RMS."""
+    the linear one; the one whose refined line model (``nx`` knots: the middle of the
+    knot choices, ``INNER_NFEV`` evaluations) has the lower RMS."""
     central = ("central", base_fit, None)
     try:
         rays = linear_rays(matches, kind, size, exclude, cancel)
@@ -216,7 +216,8 @@ def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
                    + len(k_choices) * search + 2)
     name, base, R, t, start_rms = fit_start(obs, size, starts, rep)
     start, warnings = choose_start(matches, obs, size, kind, (base, R, t),
-                                   min(k_choices), min(s_choices), exclude, cancel)
+                                   sorted(k_choices)[len(k_choices) // 2], min(s_choices),
+                                   exclude, cancel)
     rep.step(f"spline-{kind}: {start[0]} start")
     grid = {}
     if search:

@@ -24,7 +24,8 @@ cubic B-spline weights of pixel p. The ray of p is ``o(p) + λ d(p)``, λ > 0, w
 Zero corrections are the base itself. ``unproject`` is NaN outside the image and where
 the base is. ``project`` solves ``X ∈ line(p)`` for p by Newton's method on the 2D
 tangent-plane residual of X − o(p) about d(p), with analytic derivatives of the spline
-fields (the base's by central differences), kept inside the image, from the sample ray
+fields (the base's by central differences), kept inside the image (a point whose solution lies outside stops at its border and is
+NaN), from the sample ray
 of a 41 × 31 pixel grid nearest in angle (or from ``near``); NaN where it does not
 converge, the ray found misses the point by more than ``ANGLE_TOL`` or the point lies
 behind it.
@@ -32,6 +33,7 @@ behind it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import ClassVar
 
 import numpy as np
@@ -155,14 +157,19 @@ class SplineLinesModel(CameraModel):
         o[bad], d[bad] = np.nan, np.nan
         return o, d
 
-    def _start(self, X: np.ndarray) -> np.ndarray:
-        """(N, 2) start pixels: the grid sample whose ray passes X at the smallest angle."""
+    @cached_property
+    def _samples(self):
+        """(pixels (G, 2), origins, directions (G, 3)) of the start grid, where it has rays."""
         w, h = self.image_size
         gu, gv = np.meshgrid(np.linspace(0, w - 1, START_GRID[0]), np.linspace(0, h - 1, START_GRID[1]))
         px = np.column_stack([gu.ravel(), gv.ravel()])
         o, d = self.unproject(px)
         ok = np.isfinite(d).all(axis=1)
-        px, o, d = px[ok], o[ok], d[ok]
+        return px[ok], o[ok], d[ok]
+
+    def _start(self, X: np.ndarray) -> np.ndarray:
+        """(N, 2) start pixels: the grid sample whose ray passes X at the smallest angle."""
+        px, o, d = self._samples
         if not len(px):
             return np.full((len(X), 2), np.nan)
         ud = X @ d.T - (o * d).sum(axis=1)                                 # (N, G): (X − o)·d
@@ -192,8 +199,9 @@ class SplineLinesModel(CameraModel):
                 step = np.linalg.solve(J, rho[:, :, None])[:, :, 0] if len(act) else rho
             lost = ~np.isfinite(step).all(axis=1) | ~(ez > 0) | ~inside
             conv = ~lost & (np.abs(step).max(axis=1) < NEWTON_TOL_PX)
-            p[act[~lost]] = np.clip(p[act[~lost]] - step[~lost], -0.5, np.array(self.image_size) - 0.5)
-            p[act[lost]] = np.nan
+            new = np.clip(p[act] - np.nan_to_num(step), -0.5, np.array(self.image_size) - 0.5)
+            lost |= ~conv & (np.abs(new - p[act]).max(axis=1) < NEWTON_TOL_PX)   # held at the border
+            p[act] = np.where(lost[:, None], np.nan, new)
             done[act[conv | lost]] = True
         p[~done] = np.nan
         return p
