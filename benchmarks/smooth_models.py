@@ -11,8 +11,15 @@
    model frozen), and the spline's ray angle errors against the truth at every board
    corner (the calibrated area), after the best aligning rotation.
 3. project speed: points/s of the spline and of the fisheye model in the same run.
+4. The smooth line models (spline-axial, spline-noncentral, core.calib.spline_axial) on
+   the simulator's axial and non-central cameras (same protocol as 2, the true camera
+   itself as the reference, each held-out board at its true pose), noise-free and at
+   σ 0.3 px: in-sample and held-out RMS and the distances of the fitted rays to the true
+   ones at the working depths (:func:`ray_to_truth`); with ``--lines`` also on the real
+   sets (compare_models over the two line models: RMS, CV RMS, coverage, failed folds).
 
     python benchmarks/smooth_models.py [--sets a,b] [--sim fisheye,pinhole] [--no-real]
+                                       [--line-sim spherical:axial,...] [--lines]
 """
 from __future__ import annotations
 
@@ -25,21 +32,44 @@ from benchmarks.real_data import DATA, SETS
 from core.calib.compare import PARAMETRIC_MODELS, compare_models, pose_with_frozen_model
 from core.calib.parametric import calibrate_parametric
 from core.calib.spline import calibrate_spline
+from core.calib.spline_axial import calibrate_spline_lines
+from core.sfm.pose import pose_from_rays, refine_pose_rays
+from core.errors import RaycalError
 from core.sim import make_camera, observe_sparse, planar_grid, random_poses
 from core.targets import detect_images, parse_target
 from core.targets.imageio import IMAGE_SUFFIXES
 
 CATADIOPTRIC = ("ccalib_omnidir_catadioptric", "ocamcalib_kaidan_catadioptric",
                 "ocamcalib_mei_catadioptric")
+LINE_MODELS = ("spline-axial", "spline-noncentral")
+LINE_SIMS = "spherical:axial,pushbroom:axial,stereo:axial,hyperbolic-offaxis:noncentral"
 SIM_FAMILY = {"pinhole": "pinhole", "fisheye": "fisheye", "hyperbolic": "unified",
               "parabolic": "unified"}
 
 
-def real_set(name: str) -> tuple[list[dict], str]:
-    """Rows of compare_models on one set and its goal line."""
+def real_matches(name: str):
     folder = DATA / name / "images"
     paths = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-    ms = detect_images(paths, parse_target(SETS[name]))
+    return detect_images(paths, parse_target(SETS[name]))
+
+
+def line_real_rows(name: str) -> list[str]:
+    """Section 4 on a real set: compare_models over the line models (5-fold CV)."""
+    ms = real_matches(name)
+    cmp = compare_models(ms, LINE_MODELS)
+    n = len(ms.accepted())
+    out = [f"| {name} | {m} | failed: {why} ||||||" for m, why in cmp.failed.items()]
+    for r in cmp.rows:
+        posed = len(cmp.calibrations[r["model"]].image_ids)
+        out.append(f"| {name} | {r['model']} | {r['rms_px']:.3f} | {r['cv_rms_px']:.3f} | "
+                   f"{r.get('cv_coverage', float('nan')):.1%} | {r.get('cv_failed_folds', '')} | "
+                   f"{posed}/{n} | {r['params']['knots']} {r['params'].get('start')} |")
+    return out
+
+
+def real_set(name: str) -> tuple[list[dict], str]:
+    """Rows of compare_models on one set and its goal line."""
+    ms = real_matches(name)
     cmp = compare_models(ms, PARAMETRIC_MODELS + ("spline-central",))
     rows = {r["model"]: r for r in cmp.rows}
     par = [r for m, r in rows.items() if m in PARAMETRIC_MODELS and np.isfinite(r["cv_rms_px"])]
@@ -91,6 +121,54 @@ def sim_row(kind: str, seed: int = 1) -> str:
             f"{np.percentile(ang, 95):.3f} | {ang.max():.3f} |")
 
 
+def ray_to_truth(model, truth, pixels, depths=(10.0, 25.0)) -> np.ndarray:
+    """(M,) distances (target units) from the true rays' points at ``depths`` along the
+    rays of ``pixels`` (M, 2) to the model's rays of the same pixels, after the rigid
+    motion that best aligns them (the model's frame is its own); NaN-free pixels only."""
+    o0, d0 = truth.unproject(pixels)
+    o1, d1 = model.unproject(pixels)
+    ok = np.isfinite(o0).all(1) & np.isfinite(d0).all(1) & np.isfinite(o1).all(1) & np.isfinite(d1).all(1)
+    X = np.concatenate([o0[ok] + z * d0[ok] for z in depths])
+    o, d = np.tile(o1[ok], (len(depths), 1)), np.tile(d1[ok], (len(depths), 1))
+    R, t = pose_from_rays(o, d, X, kind="noncentral", planar=False)
+    R, t, _ = refine_pose_rays(R, t, o, d, X)
+    Y = X @ R.T + t - o
+    return np.linalg.norm(Y - (Y * d).sum(1, keepdims=True) * d, axis=1)
+
+
+def true_held_out(cam, scene, test) -> float:
+    """RMS (px) of the held-out boards' error lengths under the true camera at their true
+    poses: the noise floor."""
+    ids = list(scene.image_ids())
+    e = []
+    for i in test:
+        px, X = scene.matches[i].active()
+        k = ids.index(i)
+        e.append(np.linalg.norm(cam.project(X @ scene.R[k].T + scene.t[k]) - px, axis=1))
+    return float(np.sqrt(np.mean(np.concatenate(e) ** 2)))
+
+
+def line_sim_row(camera: str, kind: str, noise: float, seed: int = 1) -> str:
+    """One row of section 4: 14 training + 6 held-out chessboards of ``camera``."""
+    cam = make_camera(camera, image_size=(640, 480), seed=seed)
+    ids, pts = planar_grid(9, 6, 1.0)
+    R, t = random_poses(cam, pts, 20, seed=seed)
+    sc = observe_sparse(cam, ids, pts, R, t, noise_px=noise, seed=seed)
+    ms = sc.matches
+    test = sorted(im.image_id for im in ms.accepted())[14:]
+    t0 = time.perf_counter()
+    try:
+        cal = calibrate_spline_lines(ms, kind, exclude=test)
+    except RaycalError as e:
+        return f"| {camera} | spline-{kind} | {noise:g} | failed: {str(e).splitlines()[0]} |||||||"
+    dt = time.perf_counter() - t0
+    a, b = held_out_rms(cal.model, ms, test), true_held_out(cam, sc, test)
+    dist = ray_to_truth(cal.model, cam, np.concatenate([ms[i].active()[0] for i in ms.ids()]))
+    return (f"| {camera} | spline-{kind} | {noise:g} | {cal.record.start} | "
+            f"{cal.model.knots[0]}×{cal.model.knots[1]} | {cal.rms_px():.4f} | {a:.3f} | "
+            f"{b:.3f} | {a / b:.3f} | {np.median(dist):.2e} | {dist.max():.2e} | {dt:.0f} |")
+
+
 def speed() -> str:
     fish = make_camera("fisheye", image_size=(640, 480), seed=1)
     ids, pts = planar_grid(9, 6, 1.0)
@@ -124,7 +202,24 @@ def main():
     ap.add_argument("--sets", default=",".join(SETS))
     ap.add_argument("--sim", default="fisheye,pinhole,hyperbolic")
     ap.add_argument("--no-real", action="store_true")
+    ap.add_argument("--line-sim", default=LINE_SIMS)
+    ap.add_argument("--lines", action="store_true", help="the line models on the real sets")
+    ap.add_argument("--only-lines", action="store_true", help="section 4 alone")
     a = ap.parse_args()
+    print("## smooth line models, simulator: 14 training + 6 held-out boards\n")
+    print("| camera | model | σ px | start | knots | RMS px | held-out px | truth held-out px | "
+          "ratio | ray–truth median | max | time s |\n|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for item in filter(None, a.line_sim.split(",")):
+        camera, kind = item.split(":")
+        for noise in (0.0, 0.3):
+            print(line_sim_row(camera, kind, noise), flush=True)
+    if a.lines:
+        print("\n## smooth line models, real sets (5-fold CV)\n\n| set | model | RMS px | CV RMS px | "
+              "coverage | failed folds | boards posed | knots, start |\n|---|---|---|---|---|---|---|---|")
+        for name in a.sets.split(","):
+            print("\n".join(line_real_rows(name)), flush=True)
+    if a.only_lines:
+        return
     print("## project speed (1 M points, best of 3)\n\n| model | rate | × fisheye |\n|---|---|---|")
     print(speed(), flush=True)
     print("\n## simulator, 14 training + 6 held-out boards, σ 0.3 px\n")

@@ -115,13 +115,16 @@ class SplineLinesModel(CameraModel):
 
     def base_directions(self, p: np.ndarray, jacobian: bool = False):
         """Unit base directions b (N, 3) of pixels p (N, 2); with ``jacobian`` also
-        db/dp (N, 3, 2) by central differences."""
+        db/dp (N, 3, 2) by differences over 2 × ``BASE_STEP_PX`` (central, shifted inside
+        the image at its border)."""
         b = self.base.unproject(p)[1]
         if not jacobian:
             return b
         h = BASE_STEP_PX
-        J = np.stack([(self.base.unproject(p + h * e)[1] - self.base.unproject(p - h * e)[1])
-                      / (2 * h) for e in np.eye(2)], axis=-1)
+        lo = np.clip(p - h, -0.5, np.array(self.image_size) - 0.5 - 2 * h)   # inside the image
+        J = np.stack([(self.base.unproject(lo + 2 * h * e + (1 - e) * (p - lo))[1]
+                       - self.base.unproject(lo + (1 - e) * (p - lo))[1]) / (2 * h)
+                      for e in np.eye(2)], axis=-1)
         return b, J
 
     def origin_values(self, index, w, dw=None):
@@ -180,7 +183,7 @@ class SplineLinesModel(CameraModel):
 
     def _newton(self, X: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Pixels (N, 2) whose line passes through X (N, 3), from p (N, 2) (module docstring)."""
-        p = p.copy()
+        p = np.clip(p, -0.5, np.array(self.image_size) - 0.5)
         done = ~np.isfinite(p).all(axis=1)
         for _ in range(NEWTON_ITERATIONS):
             act = np.flatnonzero(~done)
@@ -293,7 +296,10 @@ class SplineAxialModel(SplineLinesModel):
         a = np.asarray(self.axis, float).ravel()
         if a.shape != (3,) or np.linalg.norm(a) < 1e-12:
             raise ModelError(f"spline-axial axis must be a non-zero 3-vector, got {self.axis!r}")
-        object.__setattr__(self, "axis", tuple(float(x) for x in a / np.linalg.norm(a)))
+        n = np.linalg.norm(a)
+        if abs(n - 1.0) > 1e-12:       # a unit axis is kept as given: exact round trips
+            a = a / n
+        object.__setattr__(self, "axis", tuple(float(x) for x in a))
         self._check()
 
     def with_coeffs(self, dcoeffs, ocoeffs, axis=None) -> "SplineAxialModel":
