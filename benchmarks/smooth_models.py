@@ -24,16 +24,19 @@
 from __future__ import annotations
 
 import argparse
+import os
 import time
+from pathlib import Path
 
 import numpy as np
 
 from benchmarks.real_data import DATA, SETS
+DATA = Path(os.environ.get("RAYCAL_DATA", DATA))      # a worktree is not beside shared/
 from core.calib.compare import PARAMETRIC_MODELS, compare_models, pose_with_frozen_model
 from core.calib.parametric import calibrate_parametric
 from core.calib.spline import calibrate_spline
 from core.calib.spline_axial import calibrate_spline_lines
-from core.sfm.pose import pose_from_rays, refine_pose_rays
+from core.sfm.pose import refine_pose_rays
 from core.errors import RaycalError
 from core.sim import make_camera, observe_sparse, planar_grid, random_poses
 from core.targets import detect_images, parse_target
@@ -124,16 +127,25 @@ def sim_row(kind: str, seed: int = 1) -> str:
 def ray_to_truth(model, truth, pixels, depths=(10.0, 25.0)) -> np.ndarray:
     """(M,) distances (target units) from the true rays' points at ``depths`` along the
     rays of ``pixels`` (M, 2) to the model's rays of the same pixels, after the rigid
-    motion that best aligns them (the model's frame is its own); NaN-free pixels only."""
+    motion (or, for a mirror's reflected image fitted with planar boards, the motion
+    and reflection) that best aligns them: the model's frame is its own."""
     o0, d0 = truth.unproject(pixels)
     o1, d1 = model.unproject(pixels)
     ok = np.isfinite(o0).all(1) & np.isfinite(d0).all(1) & np.isfinite(o1).all(1) & np.isfinite(d1).all(1)
-    X = np.concatenate([o0[ok] + z * d0[ok] for z in depths])
     o, d = np.tile(o1[ok], (len(depths), 1)), np.tile(d1[ok], (len(depths), 1))
-    R, t = pose_from_rays(o, d, X, kind="noncentral", planar=False)
-    R, t, _ = refine_pose_rays(R, t, o, d, X)
-    Y = X @ R.T + t - o
-    return np.linalg.norm(Y - (Y * d).sum(1, keepdims=True) * d, axis=1)
+    best = None
+    for S in (np.eye(3), np.diag([1.0, 1.0, -1.0])):
+        X = np.concatenate([(o0[ok] + z * d0[ok]) @ S for z in depths])
+        U, _, Vt = np.linalg.svd((d0[ok] @ S).T @ d1[ok])      # start: the rotation of the
+        R = Vt.T @ np.diag([1, 1, np.linalg.det(Vt.T @ U.T)]) @ U.T   # directions, then the
+        P = np.eye(3) - d[:, :, None] * d[:, None, :]           # translation, linear
+        t = np.linalg.solve(P.sum(0), -np.einsum("nij,nj->i", P, X @ R.T - o))
+        R, t, _ = refine_pose_rays(R, t, o, d, X)
+        Y = X @ R.T + t - o
+        dist = np.linalg.norm(Y - (Y * d).sum(1, keepdims=True) * d, axis=1)
+        if best is None or np.median(dist) < np.median(best):
+            best = dist
+    return best
 
 
 def true_held_out(cam, scene, test) -> float:
