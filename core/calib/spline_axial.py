@@ -3,14 +3,16 @@
 
 Pipeline (docs/algorithms.md, "Smooth generic models"):
 
-1. start: the best parametric fit (:func:`core.calib.spline.fit_start`, as the central
-   spline's); it becomes the base, with zero direction corrections and origin field
-   (the central start: an axial or non-central camera whose lines pass near one point);
-2. non-central: the bundle adjustment of :mod:`core.calib.spline_axial_bundle` on the
-   fields and poses; axial: the same non-central fit, then the axis meeting its lines
-   (:func:`core.calib.axis.fit_axis`, over a grid of the image and the observed pixels),
-   the frame moved onto it, the origins' coordinates along it fitted to the control
-   points (:func:`to_axial`), and the axial bundle adjustment;
+1. starts (:mod:`core.calib.spline_axial_start`): the central one — the best parametric
+   fit (:func:`core.calib.spline.fit_start`, as the central spline's) as the base, zero
+   direction corrections and origin field — and, when the per-pixel pipeline of the same
+   kind calibrates, the linear one (its rays fitted to the fields); the one whose refined
+   model (the middle knot count) has the lower RMS is kept, and the folds of step 3
+   recompute it on their own training images (:func:`choose_start`, :func:`line_folds`);
+2. the bundle adjustment of :mod:`core.calib.spline_axial_bundle` on the fields and poses;
+   from the central start an axial model is first fitted as non-central, then moved onto
+   the axis meeting its lines (:func:`core.calib.spline_axial_start.to_axial`) and refined
+   as axial;
 3. the knot count across x (ny from the image's aspect) and the smoothness, unless
    given: the central spline's inner cross-validation (:mod:`core.calib.spline`: the
    outer comparison's folds, the start refitted on each fold's training images, each
