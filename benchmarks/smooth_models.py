@@ -178,7 +178,8 @@ def line_sim_row(camera: str, kind: str, noise: float, seed: int = 1) -> str:
     dist = ray_to_truth(cal.model, cam, np.concatenate([ms[i].active()[0] for i in ms.ids()]))
     return (f"| {camera} | spline-{kind} | {noise:g} | {cal.record.start} | "
             f"{cal.model.knots[0]}×{cal.model.knots[1]} | {cal.rms_px():.4f} | {a:.3f} | "
-            f"{b:.3f} | {a / b:.3f} | {np.median(dist):.2e} | {dist.max():.2e} | {dt:.0f} |")
+            f"{b:.3f} | {f'{a / b:.3f}' if b > 0 else '–'} | {np.median(dist):.2e} | "
+            f"{dist.max():.2e} | {dt:.0f} |")
 
 
 def speed() -> str:
