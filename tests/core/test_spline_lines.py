@@ -3,7 +3,7 @@ calibration (core.calib.spline_axial) against the simulator's ground truth."""
 import numpy as np
 import pytest
 
-from benchmarks.smooth_models import ray_to_truth, true_held_out
+from benchmarks.smooth_line_models import ray_to_truth, true_held_out
 from core.calib.compare import MODELS, calibrate, n_params, pose_with_frozen_model
 from core.calib.errors import CalibrationError
 from core.calib.parametric import Observations
