@@ -260,13 +260,24 @@ def cv_grid(folds: list, obs: Observations, size, choices=KNOT_CHOICES,
     held-out images are scored on (default ``obs``; the comparison scores every active
     corner, the fits leave out those of weight 0)."""
     cancel = reporter and reporter.cancel
-    K = len(obs.image_ids)
+    scored = obs if scored is None else scored
+
+    def errors(fold, nx, s):
+        return candidate_errors(fold, scored, obs.image_ids, size, nx, s, cancel)
+
+    return knot_search(errors, folds, len(obs.image_ids), choices, smoothness, fallback,
+                       reporter, "spline")
+
+
+def knot_search(errors, folds: list, K: int, choices, smoothness, fallback: bool, reporter,
+                label: str):
+    """The search of :func:`cv_grid` for any smooth model: ``errors(fold, nx, s)`` → the
+    fold's held-out errors of candidate (nx knots, smoothness s); K images. Returns
+    (curve, per_image) as :func:`cv_grid`."""
     curve, per_image = {}, {}
 
     def score(key):
-        errs = [candidate_errors(f, obs if scored is None else scored, obs.image_ids, size,
-                                 key[0], key[1], cancel) for f in folds]
-        curve[key], per_image[key] = image_scores(folds, errs, K)
+        curve[key], per_image[key] = image_scores(folds, [errors(f, *key) for f in folds], K)
 
     if fallback:
         score((NO_CORRECTION, float("inf")))
@@ -276,7 +287,7 @@ def cv_grid(folds: list, obs: Observations, size, choices=KNOT_CHOICES,
         for key in level:
             score(key)
         if reporter:
-            reporter.step(f"spline: {nx} knots, inner CV RMS "
+            reporter.step(f"{label}: {nx} knots, inner CV RMS "
                           + ", ".join(f"{curve[k]:.3f} px (smoothness {k[1]:g})" for k in level))
         low = min(curve[k] for k in level)
         stale = stale + 1 if low >= best * (1 - KNOT_TOLERANCE) else 0

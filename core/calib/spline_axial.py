@@ -38,9 +38,8 @@ from core.calib.errors import CalibrationError
 from core.calib.parametric import (Observations, _per_image, _ray_point, reprojection_residuals)
 from core.calib.record import SplineRecord
 from core.calib.result import Calibration
-from core.calib.spline import (INNER_FOLDS, KNOT_TOLERANCE, NO_CORRECTION, PATIENCE, STARTS,
-                               fit_start, held_out_errors, image_scores, inner_folds,
-                               knot_curve, pick_candidate)
+from core.calib.spline import (INNER_FOLDS, NO_CORRECTION, STARTS, fit_start, held_out_errors,
+                               inner_folds, knot_curve, knot_search, pick_candidate)
 from core.calib.spline_axial_bundle import SMOOTHNESS, bundle_lines
 from core.calib.spline_axial_start import from_rays, lines_from_start, linear_rays, to_axial
 from core.errors import RaycalError
@@ -160,29 +159,12 @@ def cv_grid(folds, obs, scored, size, kind, choices=KNOT_CHOICES,
     ``PATIENCE`` in a row that do not lower the best by ``KNOT_TOLERANCE`` (as
     :func:`core.calib.spline.cv_grid`)."""
     cancel = reporter and reporter.cancel
-    K = len(obs.image_ids)
-    curve, per_image = {}, {}
 
-    def score(key):
-        errs = [candidate_errors(f, scored, obs.image_ids, size, kind, key[0], key[1], cancel)
-                for f in folds]
-        curve[key], per_image[key] = image_scores(folds, errs, K)
+    def errors(fold, nx, s):
+        return candidate_errors(fold, scored, obs.image_ids, size, kind, nx, s, cancel)
 
-    score((NO_CORRECTION, float("inf")))
-    best, stale = np.inf, 0
-    for nx in sorted(choices):
-        level = [(int(nx), float(s)) for s in sorted(smoothness)]
-        for key in level:
-            score(key)
-        if reporter:
-            reporter.step(f"spline-{kind}: {nx} knots, inner CV RMS "
-                          + ", ".join(f"{curve[k]:.3f} px (smoothness {k[1]:g})" for k in level))
-        low = min(curve[k] for k in level)
-        stale = stale + 1 if low >= best * (1 - KNOT_TOLERANCE) else 0
-        if stale >= PATIENCE:
-            break
-        best = min(best, low)
-    return curve, per_image
+    return knot_search(errors, folds, len(obs.image_ids), choices, smoothness, True,
+                       reporter, f"spline-{kind}")
 
 
 def _check_args(kind, size, knots, smoothness):
