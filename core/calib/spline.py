@@ -333,6 +333,17 @@ def knot_curve(curve: dict) -> dict:
     return dict(sorted(out.items()))
 
 
+def check_spline_args(size, knots, smoothness) -> None:
+    """Raise CalibrationError unless the image size (w, h) is known, ``knots`` is None or
+    an integer ≥ MIN_KNOTS and ``smoothness`` None or a finite number ≥ 0."""
+    if len(size) != 2:
+        raise CalibrationError("the image size is unknown; give image_size")
+    if knots is not None and (int(knots) != knots or knots < MIN_KNOTS):
+        raise CalibrationError(f"spline knots must be an integer ≥ {MIN_KNOTS}, got {knots!r}")
+    if smoothness is not None and not (np.isfinite(smoothness) and smoothness >= 0):
+        raise CalibrationError(f"spline smoothness must be a finite number ≥ 0, got {smoothness!r}")
+
+
 def calibrate_spline(matches, *, image_size=None, exclude=(), knots: int | None = None,
                      smoothness: float | None = None, starts=STARTS, progress=None,
                      cancel=None) -> Calibration:
@@ -345,12 +356,7 @@ def calibrate_spline(matches, *, image_size=None, exclude=(), knots: int | None 
     with a :class:`core.calib.record.SplineRecord`. Raises CalibrationError.
     """
     size = tuple(image_size or matches.image_size or ())
-    if len(size) != 2:
-        raise CalibrationError("the image size is unknown; give image_size")
-    if knots is not None and (int(knots) != knots or knots < MIN_KNOTS):
-        raise CalibrationError(f"spline knots must be an integer ≥ {MIN_KNOTS}, got {knots!r}")
-    if smoothness is not None and not (np.isfinite(smoothness) and smoothness >= 0):
-        raise CalibrationError(f"spline smoothness must be a finite number ≥ 0, got {smoothness!r}")
+    check_spline_args(size, knots, smoothness)
     t0 = time.perf_counter()
     obs = Observations.from_matches(matches, exclude)
     if len(obs.image_ids) < 3:

@@ -39,7 +39,8 @@ from core.calib.parametric import (Observations, _per_image, _ray_point, reproje
 from core.calib.record import SplineRecord
 from core.calib.result import Calibration
 from core.calib.spline import (INNER_FOLDS, NO_CORRECTION, STARTS, fit_start, held_out_errors,
-                               inner_folds, knot_curve, knot_search, pick_candidate)
+                               check_spline_args, inner_folds, knot_curve, knot_search,
+                               pick_candidate)
 from core.calib.spline_axial_bundle import SMOOTHNESS, bundle_lines
 from core.calib.spline_axial_start import from_rays, lines_from_start, linear_rays, to_axial
 from core.errors import RaycalError
@@ -170,12 +171,7 @@ def cv_grid(folds, obs, scored, size, kind, choices=KNOT_CHOICES,
 def _check_args(kind, size, knots, smoothness):
     if kind not in KINDS:
         raise CalibrationError(f"unknown smooth line model kind {kind!r}; choose one of {', '.join(KINDS)}")
-    if len(size) != 2:
-        raise CalibrationError("the image size is unknown; give image_size")
-    if knots is not None and (int(knots) != knots or knots < MIN_KNOTS):
-        raise CalibrationError(f"spline knots must be an integer ≥ {MIN_KNOTS}, got {knots!r}")
-    if smoothness is not None and not (np.isfinite(smoothness) and smoothness >= 0):
-        raise CalibrationError(f"spline smoothness must be a finite number ≥ 0, got {smoothness!r}")
+    check_spline_args(size, knots, smoothness)
 
 
 def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
