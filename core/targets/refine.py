@@ -119,6 +119,30 @@ def _monomial_products(rows: int, cols: int) -> np.ndarray:
     return (m[:, :, None] * m[:, None, :]).reshape(len(off), 36)
 
 
+@lru_cache(maxsize=16)
+def _fit_pattern(rows: int, cols: int, own: bool):
+    """The neighbourhoods of :func:`local_maps` without skipped corners: (N, K) indices
+    (0 where off the grid or, with own=False, the corner itself), (N, K) weights 1/0, and
+    (N, nq, nq) the inverses of the numerators' normal matrices Σ m mᵀ (they depend only
+    on which neighbours there are; None where one is singular); cached, read-only."""
+    nb, off = _neighbour_offsets(rows, cols)
+    valid = nb >= 0
+    if not own:
+        valid[:, len(off) // 2] = False                             # offset (0, 0)
+    w = valid.astype(float)
+    nq = 6 if min(rows, cols) >= 3 else 3
+    Sw = (w @ _monomial_products(rows, cols)).reshape(-1, 6, 6)[:, :nq, :nq]
+    try:
+        Sw_inv = np.linalg.inv(Sw)
+        Sw_inv.setflags(write=False)
+    except np.linalg.LinAlgError:
+        Sw_inv = None
+    idx = np.where(valid, nb, 0)
+    idx.setflags(write=False)
+    w.setflags(write=False)
+    return idx, w, Sw_inv
+
+
 def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True) -> np.ndarray:
     """(N, 3, 6) local maps board-local coordinates → image px, one per corner.
 
@@ -138,15 +162,13 @@ def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True
     leaves every corner out of its own map's fit (a leave-one-out prediction). The fit is
     done in coordinates centred on the corner and scaled by the local spacing for
     conditioning."""
-    nb, off = _neighbour_offsets(rows, cols)
     n = len(px)
-    valid = nb >= 0
-    if skip is not None:
-        valid &= ~np.asarray(skip, bool)[np.where(valid, nb, 0)]
-    if not own:
-        valid[:, len(off) // 2] = False                             # offset (0, 0)
-    p = px[np.where(valid, nb, 0)] - px[:, None, :]                  # (N, K, 2)
-    w = valid.astype(float)
+    nq = 6 if min(rows, cols) >= 3 else 3                          # numerator terms
+    idx, w, Sw_inv = _fit_pattern(rows, cols, own)
+    if skip is not None and np.any(skip):
+        valid = (w > 0) & ~np.asarray(skip, bool)[idx]
+        idx, w, Sw_inv = np.where(valid, idx, 0), valid.astype(float), None
+    p = px[idx] - px[:, None, :]                                     # (N, K, 2)
     r2 = np.einsum("nki,nki->nk", p, p)                              # (N, K) |p|²
     scale = np.sqrt((w * r2).sum(1) / np.maximum(w.sum(1) - 1, 1))   # (N,) ≈ spacing
     u, v = p[..., 0] / scale[:, None], p[..., 1] / scale[:, None]
@@ -155,25 +177,31 @@ def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True
     # (the monomials are the same for every corner), one matrix product for all
     wts = np.stack([w, w * u, w * v, w * (u * u + v * v)], 1)        # (N, 4, K)
     S = (wts.reshape(4 * n, -1) @ _monomial_products(rows, cols)).reshape(n, 4, 6, 6)
-    Sw, Su, Sv, Sr = S[:, 0], S[:, 1], S[:, 2], S[:, 3]
-    nq = 6 if min(rows, cols) >= 3 else 3                          # numerator terms
-    k = 2 * nq + 2
-    AtA = np.zeros((n, k, k))
-    AtA[:, :nq, :nq] = AtA[:, nq:2 * nq, nq:2 * nq] = Sw[:, :nq, :nq]
-    AtA[:, :nq, 2 * nq:] = -Su[:, :nq, :2]
-    AtA[:, nq:2 * nq, 2 * nq:] = -Sv[:, :nq, :2]
-    AtA[:, 2 * nq:, :2 * nq] = AtA[:, :2 * nq, 2 * nq:].transpose(0, 2, 1)
-    AtA[:, 2 * nq:, 2 * nq:] = Sr[:, :2, :2]
-    # the denominator's constant is 1 (the corner maps to the origin of the centred
-    # coordinates, so it is not 0): its column goes to the right-hand side (m₂ = 1)
-    rhs = np.concatenate([Su[:, :nq, 2], Sv[:, :nq, 2], -Sr[:, :2, 2]], 1)[..., None]
-    try:
-        sol = np.linalg.solve(AtA, rhs)[..., 0]
-    except np.linalg.LinAlgError:   # a degenerate neighbourhood (coincident corners)
-        sol = (np.linalg.pinv(AtA) @ rhs)[..., 0]
+    # unknowns: the numerators a, b (nq each) and the denominator's x, y terms d (its
+    # constant is 1: the corner maps to the origin of the centred coordinates, not 0).
+    # The equations Sw a = Su d + su, Sw b = Sv d + sv (one matrix Sw for both) and
+    # Sr d − Suᵀ a − Svᵀ b = −sr are solved by eliminating a and b (the Schur complement:
+    # one nq × nq solve with 6 right-hand sides, then 2 × 2)
+    rhs = np.concatenate([S[:, 1, :nq, :3], S[:, 2, :nq, :3]], 2)   # Su d-cols, su; Sv …
+    if Sw_inv is not None:
+        X = Sw_inv @ rhs                                             # (N, nq, 6)
+    else:
+        try:
+            X = np.linalg.solve(S[:, 0, :nq, :nq], rhs)
+        except np.linalg.LinAlgError:   # too few neighbours left
+            X = np.linalg.pinv(S[:, 0, :nq, :nq]) @ rhs
+    Su, Sv = S[:, 1, :nq, :2], S[:, 2, :nq, :2]
+    T = Su.transpose(0, 2, 1) @ X[..., :3] + Sv.transpose(0, 2, 1) @ X[..., 3:]   # (N, 2, 3)
+    C = S[:, 3, :2, :2] - T[..., :2]
+    r = -S[:, 3, :2, 2] + T[..., 2]
+    det = C[:, 0, 0] * C[:, 1, 1] - C[:, 0, 1] * C[:, 1, 0]
+    det = np.where(det != 0, det, np.inf)           # a singular system: no perspective term
+    d = np.stack([C[:, 1, 1] * r[:, 0] - C[:, 0, 1] * r[:, 1],
+                  C[:, 0, 0] * r[:, 1] - C[:, 1, 0] * r[:, 0]], 1) / det[:, None]
     Mn = np.zeros((n, 3, 6))
-    Mn[:, 0, :nq], Mn[:, 1, :nq] = sol[:, :nq], sol[:, nq:2 * nq]
-    Mn[:, 2, :2], Mn[:, 2, 2] = sol[:, 2 * nq:], 1.0
+    Mn[:, 0, :nq] = (X[..., :2] @ d[..., None])[..., 0] + X[..., 2]
+    Mn[:, 1, :nq] = (X[..., 3:5] @ d[..., None])[..., 0] + X[..., 5]
+    Mn[:, 2, :2], Mn[:, 2, 2] = d, 1.0
     # back to image px: (u, v) = corner + scale · (u', v')
     M = np.empty_like(Mn)
     M[:, :2] = scale[:, None, None] * Mn[:, :2] + px[:, :, None] * Mn[:, 2:3]
@@ -222,9 +250,13 @@ def _spacing(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
 def _scale(px: np.ndarray, rows: int, cols: int) -> int:
     """Samples per square: the median distance between grid neighbours, clipped."""
     g = px.reshape(rows, cols, 2)
-    d = np.concatenate([np.linalg.norm(np.diff(g, axis=1), axis=2).ravel(),
-                        np.linalg.norm(np.diff(g, axis=0), axis=2).ravel()])
-    return int(np.clip(np.median(d), *S_RANGE))
+    dx, dy = g[:, 1:] - g[:, :-1], g[1:] - g[:-1]
+    d = np.concatenate([np.hypot(dx[..., 0], dx[..., 1]).ravel(),
+                        np.hypot(dy[..., 0], dy[..., 1]).ravel()])
+    m = len(d) // 2
+    part = np.partition(d, [m - 1, m])
+    median = part[m] if len(d) % 2 else 0.5 * (part[m - 1] + part[m])
+    return int(np.clip(median, *S_RANGE))
 
 
 def _patch_basis(off: np.ndarray, s: float) -> np.ndarray:
@@ -247,9 +279,9 @@ def _patch_map(M: np.ndarray, c: np.ndarray, basis: np.ndarray):
     Mc[..., 0] += 2 * M[..., 3] * cx + M[..., 4] * cy
     Mc[..., 1] += M[..., 4] * cx + 2 * M[..., 5] * cy
     Mc[..., 2] = (M @ _monomials(c[:, 0], c[:, 1])[..., None])[..., 0]
-    h = (basis @ Mc.transpose(2, 0, 1).reshape(6, -1).astype(np.float32)
-         ).reshape(len(basis), len(M), 3)                               # (P·P, n, 3)
-    return h[..., 0] / h[..., 2], h[..., 1] / h[..., 2]
+    h = (basis @ Mc.transpose(2, 1, 0).reshape(6, -1).astype(np.float32)
+         ).reshape(len(basis), 3, len(M))                               # (P·P, 3, n)
+    return h[:, 0] / h[:, 2], h[:, 1] / h[:, 2]
 
 
 def _weights(off, k):
@@ -325,6 +357,19 @@ def _covariance(S):
     return 4.0 * (inv @ B @ inv), ok, iso
 
 
+@lru_cache(maxsize=8)
+def _patch_setup(s: int):
+    """For ``s`` samples per square: the half-window k (patch px), the sampled patch's
+    side m1 = 2k + 3 (one extra sample each side for the gradients), the weights
+    (:func:`_weights`) and the monomial basis (:func:`_patch_basis`); cached, not to be
+    modified."""
+    k = int(np.ceil(HALF * s))
+    t = np.arange(-k - 1, k + 2, dtype=np.float64)
+    gy, gx = np.meshgrid(t, t, indexing="ij")
+    off = np.stack([gx, gy], -1)
+    return k, len(t), _weights(off, k), _patch_basis(off, s)
+
+
 def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
     """Point-symmetry corner of each patch through M (N, 3, 6): the centre about which
     the patch is most nearly symmetric under a half turn, iterating each corner from
@@ -334,15 +379,11 @@ def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
     Returns (c (N, 2) board-local corner, cov (N, 2, 2) in patch px² per unit pixel
     noise variance, converged (N,), isotropy (N,))."""
     n = len(M)
-    k = int(np.ceil(HALF * s))
-    t = np.arange(-k - 1, k + 2, dtype=np.float64)                  # one extra for gradients
-    gy, gx = np.meshgrid(t, t, indexing="ij")
-    off = np.stack([gx, gy], -1)
-    W, basis = _weights(off, k), _patch_basis(off, s)
+    k, m1, W, basis = _patch_setup(s)
     c, step, S = c0.copy(), np.full(n, np.inf), np.zeros((n, 5, 2))
     active = np.arange(n)
     for _ in range(INNER):
-        S[active] = _symmetry_sums(img, M[active], c[active], basis, len(t), W)
+        S[active] = _symmetry_sums(img, M[active], c[active], basis, m1, W)
         q = _step(S[active])
         # a trust region of half the half-window: the linearisation holds within the
         # edges' blur, and a far start must not jump to another saddle
