@@ -6,6 +6,8 @@
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import cv2
 import numpy as np
 
@@ -80,17 +82,20 @@ def canonical_grid(gray, grid: np.ndarray, mirrored: bool = False,
     """
     r, c = grid.shape[:2]
     # square (j, i) of a relabelled grid is a square of the grid flipped alike: the
-    # squares' grey levels are sampled once and flipped with the corners
+    # squares' grey levels are sampled once and flipped with the corners; a flip or a
+    # transpose reverses the handedness, so it too is measured once
     lum = _square_means(gray, grid) if colours else np.zeros((r - 1, c - 1))
+    hand = _handedness(grid)
     whole, back = slice(None), slice(None, None, -1)
-    cands = [(grid[f], lum[f]) for f in ((whole, whole), (whole, back), (back, whole),
-                                         (back, back))]
+    cands = [(grid[f], lum[f], sign * hand) for f, sign in (
+        ((whole, whole), 1), ((whole, back), -1), ((back, whole), -1), ((back, back), 1))]
     if r == c:
-        cands += [(g.transpose(1, 0, 2), v.T) for g, v in cands]
+        cands += [(g.transpose(1, 0, 2), v.T, -h) for g, v, h in cands]
+    even = _even_squares(r - 1, c - 1)
     best, best_key = grid, None
-    for g, v in cands:
-        colour_bad = bool(colours) and not _even_dark(v)
-        hand_bad = (_handedness(g) < 0) != bool(mirrored)
+    for g, v, h in cands:
+        colour_bad = bool(colours) and not v[even].mean() < v[~even].mean()
+        hand_bad = (h < 0) != bool(mirrored)
         # ties (a board symmetric under a half turn): corner 0 nearest the image's top left
         key = (colour_bad, hand_bad, float(g[0, 0, 0] + g[0, 0, 1]))
         if best_key is None or key < best_key:
@@ -113,8 +118,10 @@ def _square_means(gray, g: np.ndarray) -> np.ndarray:
                      cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(float)
 
 
-def _even_dark(lum: np.ndarray) -> bool:
-    """True when squares (i + j) even of the (R-1, C-1) square grey levels are the darker."""
-    j, i = np.mgrid[0:lum.shape[0], 0:lum.shape[1]]
+@lru_cache(maxsize=16)
+def _even_squares(rows: int, cols: int) -> np.ndarray:
+    """(rows, cols) bool: the squares (i + j) even; cached, read-only."""
+    j, i = np.mgrid[0:rows, 0:cols]
     even = (i + j) % 2 == 0
-    return bool(lum[even].mean() < lum[~even].mean())
+    even.setflags(write=False)
+    return even

@@ -215,12 +215,16 @@ def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True):
     # cornerSubPix at full resolution brings them into the basin of the patch refinement
     # (core.targets.refine). (Full-resolution corners are refined as found: a cornerSubPix
     # start there raised ros_fisheye_mono_8x6's RMS from 0.470 to 0.487 px.)
+    # Every other pixel, not an area average: averaging greys the points where squares
+    # of a colour touch, and the finder, which must cut them apart by thresholding and
+    # dilation, then fails more often or only after more attempts (on the four real sets
+    # of ≥ 1000 px, subsampling failed 2 of 52 images and cost 0.6-0.9× the averaged
+    # image's search time, which failed 5)
     if half_res and max(h, w) >= HALF_RES_MIN:   # find at half resolution
-        small = cv2.resize(gray, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+        small = np.ascontiguousarray(gray[::2, ::2])
         q, _ = find_chessboard(small, size, sb=False, refine=False)
         if q is not None:
-            px = (q + 0.5) * np.array([w / (w // 2), h / (h // 2)]) - 0.5
-            px, method = subpix(gray, px, size), "classic"
+            px, method = subpix(gray, 2.0 * q, size), "classic"
     if px is None:
         px, method = find_chessboard(gray, size, flags, sb=opts.fallbacks, refine=False)
     if px is None and opts.fallbacks:

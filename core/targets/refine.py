@@ -381,15 +381,27 @@ def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
     n = len(M)
     k, m1, W, basis = _patch_setup(s)
     c, step, S = c0.copy(), np.full(n, np.inf), np.zeros((n, 5, 2))
+    last, gain = np.zeros((n, 2)), np.ones(n)          # last raw step, step scale applied
     active = np.arange(n)
-    for _ in range(INNER):
+    for it in range(INNER):
         S[active] = _symmetry_sums(img, M[active], c[active], basis, m1, W)
         q = _step(S[active])
+        norm = np.hypot(q[:, 0], q[:, 1])
+        scale = np.ones(len(active))
+        if it:
+            # the step's length, not its fixed point (q = 0), is off: the central
+            # differences of a sharp resampled edge underestimate its slope, so steps
+            # overshoot and alternate. From the ratio ρ of this raw step to the last, the
+            # scale that would have made the last step exact is gain / (1 − ρ)
+            p = last[active]
+            rho = np.einsum("ij,ij->i", q, p) / np.maximum(np.einsum("ij,ij->i", p, p), 1e-12)
+            scale = np.clip(gain[active] / (1.0 - np.clip(rho, -0.9, 0.5)), 0.3, 1.5)
+        last[active] = q
         # a trust region of half the half-window: the linearisation holds within the
         # edges' blur, and a far start must not jump to another saddle
-        norm = np.hypot(q[:, 0], q[:, 1])
-        q *= np.minimum(1.0, 0.5 * k / np.maximum(norm, 1e-12))[:, None]
-        c[active] += q / s
+        scale *= np.minimum(1.0, 0.5 * k / np.maximum(scale * norm, 1e-12))
+        gain[active] = scale
+        c[active] += q * (scale / s)[:, None]
         step[active] = np.minimum(norm, 0.5 * k)
         active = active[step[active] >= 0.01]          # converged (or NaN) corners stop
         if not len(active):
