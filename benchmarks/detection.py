@@ -173,16 +173,18 @@ def speed_table(sets, workers, repeats=1):
     print(f"### Speed on the real sets: images per second (decoding included), best of "
           f"{repeats}; reference = the plain one-process OpenCV loop (classic + cornerSubPix, "
           "or findChessboardCornersSB, whichever finds more boards, the faster on a tie; "
-          "default OpenCV threads); ratio = Raycal's img/s / the reference's. CPU ms/img: "
+          "default OpenCV threads); ratio = Raycal's img/s / the reference's. wall ms/img: "
+          "Raycal's time per image (with 1 worker: in-process detect_images, the figure to "
+          "compare between versions of the detector); CPU ms/img: "
           "all processes' CPU time per image; 'CPU-bound ratio' = min(workers, cores) × "
           "reference CPU / Raycal CPU: the ratio on free cores if the loop's wall time is its "
           "CPU time, the figure a loaded shared machine's wall clock cannot show\n")
     print(f"Raycal's worker processes started in {start_pool(workers):.2f} s (once; kept "
           "between runs, not in the figures)\n")
     print("| set | images | reference: found | img/s | CPU ms/img | " + " | ".join(
-        f"Raycal {w}: found | img/s | ratio | CPU ms/img" for w in ws)
+        f"Raycal {w}: found | img/s | ratio | wall ms/img | CPU ms/img" for w in ws)
         + f" | CPU-bound ratio, {workers} workers |")
-    print("|---|---|---|---|---|" + "---|---|---|---|" * len(ws) + "---|")
+    print("|---|---|---|---|---|" + "---|---|---|---|---|" * len(ws) + "---|")
     tot = collections.defaultdict(float)
     for folder in sets:
         n, ref, best = speed_row(folder, workers, repeats)
@@ -204,7 +206,7 @@ def _speed_line(name, n, ref_name, figs, ws, workers):
     for w in ws:
         f = figs[w]
         cells += [f"{int(f[0])}", f"{n / f[1]:.1f}", f"{ref[1] / f[1]:.2f}",
-                  f"{1e3 * f[2] / n:.0f}"]
+                  f"{1e3 * f[1] / n:.1f}", f"{1e3 * f[2] / n:.1f}"]
     cores = min(workers, os.cpu_count() or 1)
     cells.append(f"{cores * ref[2] / figs[workers][2]:.2f}")
     print(f"| {name} | {n} | " + " | ".join(cells) + " |", flush=True)

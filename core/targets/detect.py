@@ -22,7 +22,8 @@ OpenCV does the work. A chessboard is tried, in order, with
    corners found there are mapped back to the original image.
 
 Images of at least :data:`HALF_RES_MIN` px are searched by the classic finder at half
-resolution first (its corners then get ``cornerSubPix`` at full resolution); where
+resolution first, on every other pixel (its corners then get ``cornerSubPix`` at full
+resolution); where
 that grid's refinement leaves unstable corners, the search is repeated at full
 resolution and the grid with fewer unstable corners kept.
 

@@ -18,7 +18,10 @@ corner ``q`` is the centre about which the patch is most nearly symmetric under 
 turn — an X-junction blurred by any point-symmetric blur is, whatever its angles and
 contrast: ``q`` minimises ``Σ w (I(q + p) − I(q − p))²`` over patch offsets ``p``, with a
 Gaussian weight ``w`` — solved by Gauss-Newton steps from the current estimate,
-resampling each time (a trust region of half the window per step). ``q`` maps back to
+resampling each time (a trust region of half the window per step; from the second step
+on, each corner's step is scaled by what the ratio of its last two steps shows: the
+central differences of a sharp resampled edge underestimate its slope, so plain steps
+overshoot and alternate, which the scaling removes without moving the solution). ``q`` maps back to
 the image through ``M``. The maps are fitted once, to the finder's corners: refitting
 them to the refined corners and solving again changed the real sets' RMS by < 0.002 px
 and cost 40 % of the time.

@@ -156,3 +156,52 @@ def test_a_clean_board_has_no_flags():
         img, tc = render(camera)
         assert not refine_grid(img, tc + 0.3).unstable.any()
 
+
+
+def test_leave_one_out_maps_with_skipped_corners_are_least_squares_fits():
+    """local_maps with some corners skipped and every corner left out of its own map (the
+    runaway check's prediction; no cached normal matrices there) equals the direct
+    least-squares fit of the remaining neighbours: on an exactly projective grid, every
+    map reproduces the grid, skipped corners and the left-out corner included."""
+    num = np.array([[30.0, 4.0, 100.0, 0.4, -0.2, 0.3], [-3.0, 25.0, 80.0, -0.3, 0.25, 0.5]])
+    den = np.array([1e-3, 2e-3, 1.0])
+    r, c = np.mgrid[0:6, 0:8]
+    px = _map_points(num, den, c.ravel().astype(float), r.ravel().astype(float))
+    skip = np.zeros(48, bool)
+    skip[[9, 20, 21]] = True
+    noisy = px.copy()
+    noisy[skip] += 7.0                                 # skipped corners must not matter
+    M = local_maps(noisy, 6, 8, skip=skip, own=False)
+    for k in (0, 9, 20, 27, 47):
+        x0, y0 = k % 8, k // 8
+        for dx, dy in ((0, 0), (1, 0), (-0.5, 0.5)):
+            q = M[k] @ np.array([dx, dy, 1.0, dx * dx, dx * dy, dy * dy])
+            p = _map_points(num, den, np.array([x0 + dx]), np.array([y0 + dy]))[0]
+            np.testing.assert_allclose(q[:2] / q[2], p, atol=1e-6)
+
+
+def test_a_large_image_is_searched_at_half_resolution_and_refined_at_full(monkeypatch):
+    """An image of at least HALF_RES_MIN px is first searched on every other pixel; the
+    corners found there, mapped to the full image (pixel i of the half image is pixel
+    2i), land on the true corners after cornerSubPix and the patch refinement."""
+    from core.targets import detect as det
+
+    cam = make_camera("pinhole", (1280, 960), seed=1)
+    R, t = facing_pose(BOARD, direction(10.0, 30.0), 4.0, (20.0, -15.0, 10.0))
+    img = render_board(cam, R, t, BOARD, blur_sigma=1.0, noise_sigma=2.0, seed=3)[0]
+    tc = board_corners(cam, R, t, BOARD)
+    sizes = []
+    find = det.find_chessboard
+
+    def spy(gray, *a, **k):
+        sizes.append(gray.shape)
+        return find(gray, *a, **k)
+
+    monkeypatch.setattr(det, "find_chessboard", spy)
+    ids, px, method = det._detect_chessboard(img, BOARD, det.DetectOptions())
+    assert sizes == [(480, 640)] and method == "classic"
+    start_err = np.linalg.norm(px - tc[ids], axis=1)
+    assert np.median(start_err) < 0.3, start_err        # cornerSubPix of the mapped corners
+    im = detect_image(img, BOARD)
+    err = np.linalg.norm(im.pixels - tc[im.point_ids], axis=1)
+    assert im.detection == "ok" and np.sqrt(np.mean(err ** 2)) < 0.1, err.max()
