@@ -230,13 +230,24 @@ def _jacobian(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
     return (dh[:, :2] - (h[:, :2] / h[:, 2:])[..., None] * dh[:, 2:3]) / h[:, 2, None, None]
 
 
+def _at_origin(M: np.ndarray):
+    """The maps M (N, 3, 6) at the board-local origin (each map's corner): image px (N, 2)
+    and the Jacobian (N, 2, 2) (:func:`_apply`, :func:`_jacobian` at 0, in closed form)."""
+    w = M[:, 2, 2, None]
+    xy = M[:, :2, 2] / w
+    return xy, (M[:, :2, :2] - xy[..., None] * M[:, 2, None, :2]) / w[..., None]
+
+
 def _invert(M: np.ndarray, px: np.ndarray) -> np.ndarray:
     """(N, 2) board-local points that the maps M (N, 3, 6) take to px (N, 2): Newton's
     method from the corner (the origin); the maps are near-affine over a square."""
     c = np.zeros((len(M), 2))
-    for _ in range(INVERT_ITERS):
-        r = _apply(M, c[:, None, :])[:, 0] - px
-        J = _jacobian(M, c)
+    for it in range(INVERT_ITERS):
+        if it:
+            r, J = _apply(M, c[:, None, :])[:, 0] - px, _jacobian(M, c)
+        else:
+            r, J = _at_origin(M)
+            r = r - px
         det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
         if np.any(det == 0):     # a degenerate map (coincident corners): as LAPACK would
             raise np.linalg.LinAlgError("Singular matrix")
@@ -245,9 +256,10 @@ def _invert(M: np.ndarray, px: np.ndarray) -> np.ndarray:
     return c
 
 
-def _spacing(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """(N,) px per square at board-local xy (N, 2): the shorter of M's two unit steps."""
-    return np.linalg.norm(_jacobian(M, xy), axis=1).min(1)
+def _spacing(M: np.ndarray) -> np.ndarray:
+    """(N,) px per square at each map's corner: the shorter of M's two unit steps."""
+    J = _at_origin(M)[1]
+    return np.sqrt(np.minimum(J[:, 0, 0] ** 2 + J[:, 1, 0] ** 2, J[:, 0, 1] ** 2 + J[:, 1, 1] ** 2))
 
 
 def _scale(px: np.ndarray, rows: int, cols: int) -> int:
@@ -387,26 +399,30 @@ def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
     last, gain = np.zeros((n, 2)), np.ones(n)          # last raw step, step scale applied
     active = np.arange(n)
     for it in range(INNER):
-        S[active] = _symmetry_sums(img, M[active], c[active], basis, m1, W)
-        q = _step(S[active])
+        every = len(active) == n                       # no copies while all are active
+        Sa = _symmetry_sums(img, M if every else M[active], c if every else c[active],
+                            basis, m1, W)
+        S[active] = Sa
+        q = _step(Sa)
         norm = np.hypot(q[:, 0], q[:, 1])
-        scale = np.ones(len(active))
         if it:
             # the step's length, not its fixed point (q = 0), is off: the central
             # differences of a sharp resampled edge underestimate its slope, so steps
             # overshoot and alternate. From the ratio ρ of this raw step to the last, the
             # scale that would have made the last step exact is gain / (1 − ρ)
             p = last[active]
-            rho = np.einsum("ij,ij->i", q, p) / np.maximum(np.einsum("ij,ij->i", p, p), 1e-12)
+            rho = (q * p).sum(1) / np.maximum((p * p).sum(1), 1e-12)
             scale = np.clip(gain[active] / (1.0 - np.clip(rho, -0.9, 0.5)), 0.3, 1.5)
+        else:
+            scale = np.ones(n)
         last[active] = q
         # a trust region of half the half-window: the linearisation holds within the
         # edges' blur, and a far start must not jump to another saddle
-        scale *= np.minimum(1.0, 0.5 * k / np.maximum(scale * norm, 1e-12))
+        scale = np.minimum(scale, 0.5 * k / np.maximum(norm, 1e-12))
         gain[active] = scale
         c[active] += q * (scale / s)[:, None]
-        step[active] = np.minimum(norm, 0.5 * k)
-        active = active[step[active] >= 0.01]          # converged (or NaN) corners stop
+        step[active] = now = np.minimum(norm, 0.5 * k)
+        active = active[now >= 0.01]                   # converged (or NaN) corners stop
         if not len(active):
             break
     cov, ok, iso = _covariance(S)
@@ -436,7 +452,7 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     img = np.ascontiguousarray(gray, dtype=np.float32)
     s = _scale(start, rows, cols)
     M = local_maps(start, rows, cols)
-    limit = MAX_MOVE * _spacing(M, np.zeros((len(M), 2)))   # px, from the finder's grid
+    limit = MAX_MOVE * _spacing(M)                          # px, from the finder's grid
     n = len(start)
     c, cov, conv, iso = _solve(img, M, s, _invert(M, start))
     px = _apply(M, c[:, None, :])[:, 0]
@@ -447,7 +463,7 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
         # each corner's leave-one-out map, fitted without the runaways: a corner far from
         # its neighbours' prediction (its map's origin) ran off too
         loo = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran, own=False)
-        pred = _apply(loo, np.zeros((n, 1, 2)))[:, 0]
+        pred = _at_origin(loo)[0]
         ran |= ~(np.linalg.norm(px - pred, axis=1) <= limit)
         ever |= ran
         ref[ran] = pred[ran]
