@@ -64,7 +64,8 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-INNER = 10           # Gauss-Newton steps at most (stop when every step < 0.01 patch px)
+INNER = 10           # Gauss-Newton steps at most (a corner stops at a step < STOP)
+STOP = 0.02          # patch px: the scaled steps' ratio is ≈ 0.1-0.2, so the step left is ≤ 0.004
 STEP_TOL = 0.05      # patch px: a corner whose last step is larger has not converged
 HALF = 0.45          # half-window, in squares (neighbour corners are 1 square away)
 MAX_MOVE = 0.4       # squares: a corner moving farther is unstable
@@ -388,7 +389,7 @@ def _patch_setup(s: int):
 def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
     """Point-symmetry corner of each patch through M (N, 3, 6): the centre about which
     the patch is most nearly symmetric under a half turn, iterating each corner from
-    c0 (N, 2) board-local until its step is below 0.01 patch px (at most
+    c0 (N, 2) board-local until its step is below :data:`STOP` (at most
     :data:`INNER` times), in a window of :data:`HALF` squares.
 
     Returns (c (N, 2) board-local corner, cov (N, 2, 2) in patch px² per unit pixel
@@ -422,7 +423,7 @@ def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
         gain[active] = scale
         c[active] += q * (scale / s)[:, None]
         step[active] = now = np.minimum(norm, 0.5 * k)
-        active = active[now >= 0.01]                   # converged (or NaN) corners stop
+        active = active[now >= STOP]                   # converged (or NaN) corners stop
         if not len(active):
             break
     cov, ok, iso = _covariance(S)
