@@ -34,7 +34,8 @@ with a standard error ``sigma_px``; corners whose refinement is unstable are fla
 On every real chessboard set the same model's RMS and cross-validated RMS are lower on
 these corners than on OpenCV's ``findChessboardCornersSB`` corners, and on renders
 their error is 0.06-0.3 × SB's (``benchmarks/detection.py``); the refinement costs
-about 1.6 ms of CPU per image of 48 corners.
+about 1.2-1.9 ms of CPU per image of 48-77 corners (``cornerSubPix``, which it
+replaced, 0.15-0.4 ms).
 
 ChArUco boards use ``cv2.aruco.CharucoDetector`` (partial views allowed, status
 ``partial``), circle grids ``findCirclesGrid``. The first strategy that succeeds
@@ -204,7 +205,7 @@ def _detect(gray, target, opts):
 
 # --- chessboard -----------------------------------------------------------------------------
 UPSCALE_MAX = 1280  # px: larger images are not upscaled (cost grows with the area)
-HALF_RES_MIN = 1000  # px: larger images are searched at half resolution first (4× faster)
+HALF_RES_MIN = 1000  # px: larger images are searched at half resolution first (up to 4× faster)
 
 
 def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True):
@@ -219,7 +220,7 @@ def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True):
     # Every other pixel, not an area average: averaging greys the points where squares
     # of a colour touch, and the finder, which must cut them apart by thresholding and
     # dilation, then fails more often or only after more attempts (on the four real sets
-    # of ≥ 1000 px, subsampling failed 2 of 52 images and cost 0.6-0.9× the averaged
+    # of ≥ 1000 px, subsampling failed 2 of 52 images and cost 0.6-1.0× the averaged
     # image's search time, which failed 5)
     if half_res and max(h, w) >= HALF_RES_MIN:   # find at half resolution
         small = np.ascontiguousarray(gray[::2, ::2])

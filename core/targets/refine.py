@@ -454,7 +454,6 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     s = _scale(start, rows, cols)
     M = local_maps(start, rows, cols)
     limit = MAX_MOVE * _spacing(M)                          # px, from the finder's grid
-    n = len(start)
     c, cov, conv, iso = _solve(img, M, s, _invert(M, start))
     px = _apply(M, c[:, None, :])[:, 0]
     ref = start.copy()                                       # where a corner is judged from
