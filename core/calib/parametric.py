@@ -192,23 +192,27 @@ class GammaUnified:
     """A unified model seen by the optimiser through γ = f / (1 + ξ) instead of f.
 
     Along Mei's ξ–focal valley the image near the axis keeps f / (1 + ξ): with γ in
-    place of (fx, fy) a step in ξ no longer drags the focal lengths, so the valley's
-    main direction becomes a coordinate axis. params(): (ξ, γx, γy, cx, cy, k1, k2,
-    p1, p2); project / project_jacobian as the wrapped model's, the Jacobian mapped
-    by the chain rule.
+    place of (fx, fy) — and of the skew, a length in px like them — a step in ξ no
+    longer drags the focal lengths, so the valley's main direction becomes a
+    coordinate axis. params(): (ξ, γx, γy, cx, cy, k1, k2, p1, p2, skew / (1 + ξ));
+    project / project_jacobian as the wrapped model's, the Jacobian mapped by the
+    chain rule.
     """
+
+    #: the entries of UnifiedModel.param_names that scale with 1 + ξ (fx, fy, skew)
+    SCALED = [1, 2, 9]
 
     def __init__(self, model: UnifiedModel):
         self.model = model
 
     def params(self) -> np.ndarray:
         p = self.model.params().copy()
-        p[1:3] /= 1.0 + p[0]
+        p[self.SCALED] /= 1.0 + p[0]
         return p
 
     def with_params(self, v) -> "GammaUnified":
         p = np.array(v, dtype=float)
-        p[1:3] *= 1.0 + p[0]
+        p[self.SCALED] *= 1.0 + p[0]
         return GammaUnified(self.model.with_params(p))
 
     def project(self, points):
@@ -216,11 +220,10 @@ class GammaUnified:
 
     def project_jacobian(self, points):
         uv, JX, Jp = self.model.project_jacobian(points)
-        xi = self.model.xi
-        g = np.array([self.model.fx, self.model.fy]) / (1.0 + xi)
+        p = self.model.params()
         Jq = Jp.copy()
-        Jq[:, :, 0] += Jp[:, :, 1:3] @ g             # ∂f/∂ξ = γ at fixed γ
-        Jq[:, :, 1:3] *= 1.0 + xi
+        Jq[:, :, 0] += Jp[:, :, self.SCALED] @ (p[self.SCALED] / (1.0 + p[0]))  # ∂f/∂ξ = γ
+        Jq[:, :, self.SCALED] *= 1.0 + p[0]
         return uv, JX, Jq
 
 

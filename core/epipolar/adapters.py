@@ -48,11 +48,12 @@ def camera_from_model(model, R: np.ndarray | None = None, center: np.ndarray | N
         return Perspective(K=K, **pose)
     if name == "unified":
         _no_brown(model, ("k1", "k2", "p1", "p2"))
-        K = np.array([[model.fx, 0.0, model.cx], [0.0, model.fy, model.cy], [0.0, 0.0, 1.0]])
+        K = model.camera_matrix()
         if model.xi == 0:
             return Perspective(K=K, **pose)
         if model.xi == 1:
-            return Para(r=model.fx, x0=model.cx, y0=model.cy, aspect=model.fy / model.fx, **pose)
+            return Para(r=model.fx, x0=model.cx, y0=model.cy, skew=model.skew,
+                        aspect=model.fy / model.fx, **pose)
         if 0 < model.xi < 1:
             return Unified(xi=model.xi, Hc=K, **pose)
         raise EpipolarError(f"unified model with xi = {model.xi} > 1 (fisheye fit) has no "

@@ -3,18 +3,19 @@
 Synopsis::
 
     m = UnifiedModel(xi=0.9, fx=400, fy=400, cx=511.5, cy=383.5, k1=-0.05,
-                     image_size=(1024, 768))
+                     skew=0.3, image_size=(1024, 768))
     pixels = m.project(points)                  # (N, 3) -> (N, 2)
     origins, directions = m.unproject(pixels)   # (N, 2) -> (N, 3), (N, 3)
 
 Model (camera frame: centre at the origin, z forward, x right, y down), as OpenCV's
-``cv2.omnidir`` with zero skew: the point is put on the unit sphere, ``Xs = X/|X|``,
+``cv2.omnidir`` and Mei's: the point is put on the unit sphere, ``Xs = X/|X|``,
 then projected from ``(0, 0, -ξ)`` onto the normalised plane,
 
     (x, y) = (Xs_x, Xs_y) / (Xs_z + ξ)
 
 then distorted by Brown's k1, k2, p1, p2 (:func:`core.models.pinhole.brown_distort`,
-k3 = 0) and mapped by ``(u, v) = (fx x_d + cx, fy y_d + cy)``. Equivalently
+k3 = 0) and mapped by ``(u, v) = (fx x_d + s y_d + cx, fy y_d + cy)`` with the skew
+``s`` (px; ``cv2.omnidir``'s K[0, 1], which it fits unless CALIB_FIX_SKEW). Equivalently
 (Barreto's form) ``(x, y)`` is the perspective image of ``(X, Y, Z + ξ|X|)``.
 
 ξ = 0 is a pinhole, 0 < ξ < 1 a hyperbolic (or elliptic) mirror, ξ = 1 a parabolic
@@ -51,9 +52,9 @@ COS_MARGIN = 1e-9
 @register
 @dataclass(frozen=True)
 class UnifiedModel(FieldModel):
-    """Mei's unified sphere model: ξ, pinhole intrinsics, Brown k1, k2, p1, p2.
+    """Mei's unified sphere model: ξ, pinhole intrinsics, Brown k1, k2, p1, p2, skew.
 
-    Fields: xi (0 ≤ ξ < 2), fx, fy (px, > 0), cx, cy (px), k1, k2, p1, p2,
+    Fields: xi (0 ≤ ξ < 2), fx, fy (px, > 0), cx, cy (px), k1, k2, p1, p2, skew (px),
     image_size (width, height) px.
     """
 
@@ -66,11 +67,13 @@ class UnifiedModel(FieldModel):
     k2: float = 0.0
     p1: float = 0.0
     p2: float = 0.0
+    skew: float = 0.0
     image_size: tuple[int, int] = None
 
     name: ClassVar[str] = "unified"
     kind: ClassVar[str] = "central"
-    param_names: ClassVar[tuple[str, ...]] = ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")
+    param_names: ClassVar[tuple[str, ...]] = ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2",
+                                              "skew")
 
     def __post_init__(self):
         self._init_fields()
@@ -93,7 +96,7 @@ class UnifiedModel(FieldModel):
     @quiet
     def project_jacobian(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pixels (N, 2) of finite points (N, 3) (as :meth:`project`, NaN outside the
-        domain), ∂pixels/∂points (N, 2, 3) px per unit and ∂pixels/∂params (N, 2, 9) in
+        domain), ∂pixels/∂points (N, 2, 3) px per unit and ∂pixels/∂params (N, 2, 10) in
         :attr:`param_names` order. Uses (x, y) = (X, Y) / (Z + ξ|X|)."""
         P = np.asarray(points, dtype=float)
         uv = self.project(P)
@@ -109,14 +112,15 @@ class UnifiedModel(FieldModel):
         dxy[:, 1, 1] += 1.0 / D
         xd, yd, a, b, c, d = brown_point_jacobian(x, y, self.k1, self.k2, 0.0, self.p1, self.p2)
         A = np.stack([a, b, c, d], axis=1).reshape(-1, 2, 2)
-        f = np.array([self.fx, self.fy])[None, :, None]
-        JX = f * (A @ dxy)
+        F = np.array([[self.fx, self.skew], [0.0, self.fy]])
+        FA = F @ A                                      # ∂pixels/∂(x, y)
+        JX = FA @ dxy
         dkx, dky = brown_param_jacobian(x, y)
-        Jp = np.zeros((len(P), 2, 9))
-        Jp[:, :, 0] = f[:, :, 0] * (A @ (-np.stack([x, y], axis=1) * (n / D)[:, None])[:, :, None])[:, :, 0]
-        Jp[:, 0, 1], Jp[:, 1, 2], Jp[:, 0, 3], Jp[:, 1, 4] = xd, yd, 1.0, 1.0
-        Jp[:, 0, 5:] = self.fx * dkx[:, [0, 1, 3, 4]]
-        Jp[:, 1, 5:] = self.fy * dky[:, [0, 1, 3, 4]]
+        dk = np.stack([dkx[:, [0, 1, 3, 4]], dky[:, [0, 1, 3, 4]]], axis=1)   # ∂(x_d, y_d)/∂k
+        Jp = np.zeros((len(P), 2, 10))
+        Jp[:, :, 0] = (FA @ (-np.stack([x, y], axis=1) * (n / D)[:, None])[:, :, None])[:, :, 0]
+        Jp[:, 0, 1], Jp[:, 1, 2], Jp[:, 0, 3], Jp[:, 1, 4], Jp[:, 0, 9] = xd, yd, 1.0, 1.0, yd
+        Jp[:, :, 5:9] = F @ dk
         return uv, JX, Jp
 
     @quiet
@@ -151,10 +155,19 @@ class UnifiedModel(FieldModel):
         o = np.where(np.isfinite(d), 0.0, np.nan)
         return o, d
 
+    def _to_pixels(self, xd, yd, ok):
+        uv = super()._to_pixels(xd, yd, ok)
+        uv[:, 0] += self.skew * yd
+        return uv
+
+    def _from_pixels(self, pixels):
+        xd, yd = super()._from_pixels(pixels)
+        return xd - self.skew / self.fx * yd, yd
+
     # --- OpenCV interop (cv2.omnidir conventions) ---------------------------------------
     def camera_matrix(self) -> np.ndarray:
-        """(3, 3) camera matrix K (zero skew), as ``cv2.omnidir``'s K."""
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+        """(3, 3) camera matrix K, as ``cv2.omnidir``'s K (skew in K[0, 1])."""
+        return np.array([[self.fx, self.skew, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
     def dist_coeffs(self) -> np.ndarray:
         """(4,) ``cv2.omnidir`` distortion coefficients (k1, k2, p1, p2)."""

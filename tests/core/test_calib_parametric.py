@@ -70,7 +70,7 @@ def test_lm_jacobians_match_finite_differences():
     cams = [make_camera("pinhole", seed=2, k3=0.001, p1=0.001, p2=-0.002),
             make_camera("fisheye", seed=2, fov_deg=170.0),
             make_camera("hyperbolic", seed=2).with_params(
-                [0.8, 300, 305, 320, 240, -0.05, 0.01, 0.001, -0.001])]
+                [0.8, 300, 305, 320, 240, -0.05, 0.01, 0.001, -0.001, 0.7])]
     for cam in cams:
         uv, JX, Jp = cam.project_jacobian(P)
         assert np.allclose(uv, cam.project(P), equal_nan=True)
