@@ -194,7 +194,8 @@ class GammaUnified:
     Along Mei's ξ–focal valley the image near the axis keeps f / (1 + ξ): with γ in
     place of (fx, fy) — and of the skew, a length in px like them — a step in ξ no
     longer drags the focal lengths, so the valley's main direction becomes a
-    coordinate axis. params(): (ξ, γx, γy, cx, cy, k1, k2, p1, p2, skew / (1 + ξ));
+    coordinate axis. params(): (ξ, γx, γy, cx, cy, k1, k2, p1, p2, skew / (1 + ξ)),
+    without the last when ``fit_skew`` is False (the skew then stays at the model's, px);
     project / project_jacobian as the wrapped model's, the Jacobian mapped by the
     chain rule.
     """
@@ -202,46 +203,66 @@ class GammaUnified:
     #: the entries of UnifiedModel.param_names that scale with 1 + ξ (fx, fy, skew)
     SCALED = [1, 2, 9]
 
-    def __init__(self, model: UnifiedModel):
-        self.model = model
+    def __init__(self, model: UnifiedModel, fit_skew: bool = True):
+        self.model, self.fit_skew = model, fit_skew
+        self.n = len(model.param_names) - (0 if fit_skew else 1)
+        self.scaled = self.SCALED if fit_skew else self.SCALED[:2]
 
     def params(self) -> np.ndarray:
         p = self.model.params().copy()
-        p[self.SCALED] /= 1.0 + p[0]
-        return p
+        p[self.scaled] /= 1.0 + p[0]
+        return p[:self.n]
 
     def with_params(self, v) -> "GammaUnified":
-        p = np.array(v, dtype=float)
-        p[self.SCALED] *= 1.0 + p[0]
-        return GammaUnified(self.model.with_params(p))
+        p = np.r_[np.asarray(v, dtype=float), self.model.params()[self.n:]]
+        p[self.scaled] *= 1.0 + p[0]
+        return GammaUnified(self.model.with_params(p), self.fit_skew)
 
     def project(self, points):
         return self.model.project(points)
 
     def project_jacobian(self, points):
         uv, JX, Jp = self.model.project_jacobian(points)
-        p = self.model.params()
+        p, k = self.model.params(), self.scaled
         Jq = Jp.copy()
-        Jq[:, :, 0] += Jp[:, :, self.SCALED] @ (p[self.SCALED] / (1.0 + p[0]))  # ∂f/∂ξ = γ
-        Jq[:, :, self.SCALED] *= 1.0 + p[0]
-        return uv, JX, Jq
+        Jq[:, :, 0] += Jp[:, :, k] @ (p[k] / (1.0 + p[0]))      # ∂f/∂ξ = γ at fixed γ
+        Jq[:, :, k] *= 1.0 + p[0]
+        return uv, JX, Jq[:, :, :self.n]
+
+    def model_schur(self, S: np.ndarray) -> np.ndarray:
+        """The reduced normal matrix S (10, 10) of these parameters (skew fitted) in the
+        wrapped model's ``param_names`` coordinates: Aᵀ S A, A = ∂params()/∂model.params()."""
+        p = self.model.params()
+        A = np.eye(len(p))
+        A[self.SCALED, self.SCALED] = 1.0 / (1.0 + p[0])
+        A[self.SCALED, 0] = -p[self.SCALED] / (1.0 + p[0]) ** 2
+        return A.T @ S @ A
 
 
 # --- bundle adjustment -------------------------------------------------------------------
 def bundle_reprojection(model, obs: Observations, R, t, *, loss="linear", f_scale=1.0,
-                        fix_model=False, max_iter=300, cancel=None) -> LMFit:
+                        fix_model=False, max_iter=300, fit_skew=True, cancel=None) -> LMFit:
     """Minimise Σ w²‖project(R_k X + t_k) − q‖² over model parameters and poses
     (w: ``obs.weights``, 1 when None) by :func:`core.calib.lm.levenberg_marquardt`
-    (analytic Jacobians, Schur complement on the model parameters). ``fix_model``
-    refines the poses only. Tolerances are tight (noise-free data converge to ~1e-12
-    px); ``max_iter`` bounds the work in flat valleys such as the unified model's
-    ξ–focal–k1 trade-off."""
-    wrap = isinstance(model, UnifiedModel)
-    fit = levenberg_marquardt(GammaUnified(model) if wrap else model, obs.pixels, obs.points,
-                              obs.image_index, R, t, weights=obs.weights, loss=loss,
-                              f_scale=f_scale, fix_model=fix_model, max_iter=max_iter,
-                              cancel=cancel)
-    return dataclasses.replace(fit, model=fit.model.model) if wrap else fit
+    (analytic Jacobians, Schur complement on the model parameters, returned in the
+    model's ``param_names`` coordinates). ``fix_model`` refines the poses only;
+    ``fit_skew`` False keeps a unified model's skew (its Schur complement is still over
+    every parameter, skew included, at the optimum). Tolerances are tight (noise-free
+    data converge to ~1e-12 px); ``max_iter`` bounds the work in flat valleys such as
+    the unified model's ξ–focal–k1 trade-off."""
+    kw = dict(weights=obs.weights, loss=loss, f_scale=f_scale, cancel=cancel)
+    if not isinstance(model, UnifiedModel):
+        return levenberg_marquardt(model, obs.pixels, obs.points, obs.image_index, R, t,
+                                   fix_model=fix_model, max_iter=max_iter, **kw)
+    fit = levenberg_marquardt(GammaUnified(model, fit_skew), obs.pixels, obs.points,
+                              obs.image_index, R, t, fix_model=fix_model, max_iter=max_iter, **kw)
+    if fix_model:
+        return dataclasses.replace(fit, model=fit.model.model)
+    if not fit_skew:                   # the normal equations over every parameter, no step
+        fit = dataclasses.replace(fit, schur=levenberg_marquardt(
+            GammaUnified(fit.model.model), obs.pixels, obs.points, obs.image_index, fit.R,
+            fit.t, max_iter=0, **kw).schur, model=GammaUnified(fit.model.model))
+    return dataclasses.replace(fit, model=fit.model.model, schur=fit.model.model_schur(fit.schur))
 
 
 def reprojection_residuals(model, obs: Observations, R, t) -> np.ndarray:
@@ -275,6 +296,16 @@ def initialise(name: str, obs: Observations, size) -> tuple[list, bool]:
     return picked, False
 
 
+def skew_supported(fit: LMFit) -> bool:
+    """Whether a unified fit's skew earns its parameter (BIC): fitting it must lower χ²
+    by at least ln n (n: residual entries), which near the optimum is (s / σ_s)² ≥ ln n,
+    σ_s its standard error. False too when the data leave the skew undetermined."""
+    i = UnifiedModel.param_names.index("skew")
+    dof = fit.n_res - len(fit.model.params()) - 6 * len(fit.R)
+    var = schur_covariance(fit.schur, 2.0 * fit.cost, dof).matrix[i, i]
+    return bool(var > 0 and fit.model.skew ** 2 >= np.log(fit.n_res) * var)
+
+
 #: iterations each start of a multi-start fit gets before the best one is finished
 RESTART_ITERS = 100
 #: iterations of the poses-only refinement that precedes the full one
@@ -286,7 +317,9 @@ def fit_parametric(name: str, obs: Observations, size, *, init=None, loss="linea
     """Initialise (``init``: one start (model, R, t), else :func:`initialise`) and refine:
     the poses alone first unless the start's are reprojection poses (:data:`POSE_ITERS`
     iterations, cheap, robust), then everything; with several starts each is
-    refined for :data:`RESTART_ITERS` iterations and the lowest cost finished."""
+    refined for :data:`RESTART_ITERS` iterations and the lowest cost finished. A unified
+    fit whose skew the data do not support (:func:`skew_supported`) is refitted with
+    zero skew."""
     starts, posed = ([init], False) if init is not None else initialise(name, obs, size)
     if reporter:
         reporter.step(f"{name}: initialised")
@@ -301,6 +334,9 @@ def fit_parametric(name: str, obs: Observations, size, *, init=None, loss="linea
     fit = min(fits, key=lambda f: f.cost)
     if len(starts) > 1:
         fit = bundle_reprojection(fit.model, obs, fit.R, fit.t, **kw)
+    if isinstance(fit.model, UnifiedModel) and not skew_supported(fit):
+        fit = bundle_reprojection(dataclasses.replace(fit.model, skew=0.0), obs, fit.R, fit.t,
+                                  fit_skew=False, **kw)
     if reporter:
         reporter.step(f"{name}: bundle adjustment done")
     return fit
