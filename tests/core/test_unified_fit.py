@@ -6,6 +6,7 @@ import pytest
 
 from core.calib.lm import levenberg_marquardt
 from core.calib.parametric import GammaUnified, Observations, calibrate_parametric
+from core.models import UnifiedModel
 from core.sim import make_camera
 from core.sim.scenes import random_board_scene
 
@@ -105,3 +106,17 @@ def test_recorded_covariance_is_in_the_model_parameters():
     want = cal.record.sigma_px ** 2 * np.linalg.inv(S)
     got = np.asarray(cal.record.covariance)
     assert np.allclose(np.sqrt(np.diag(got)), np.sqrt(np.diag(want)), rtol=1e-4)
+
+
+@pytest.mark.parametrize("xi", [0.8, 1.0])
+def test_epipolar_camera_of_a_skewed_unified_model_projects_alike(xi):
+    """camera_from_model keeps the skew (Unified's H_c = K, Para's skew)."""
+    from core.epipolar.adapters import camera_from_model
+
+    m = UnifiedModel(xi=xi, fx=300.0, fy=310.0, cx=320.0, cy=240.0, skew=2.0,
+                     image_size=(640, 480))
+    P = _points(seed=3)
+    q, q_ep = m.project(P), camera_from_model(m).project(P)
+    ok = np.isfinite(q).all(axis=1)
+    assert ok.sum() > 40
+    assert np.allclose(q_ep[ok], q[ok], atol=1e-9)
