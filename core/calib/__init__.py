@@ -19,9 +19,8 @@ Synopsis::
     o, d, n = fit_rays(table, R_all, t_all, "noncentral")
     cal = calibrate_generic(matches, "axial", image_size=(w, h))
 """
-# ``ransac`` names a submodule too: importing that submodule would bind the module to the
-# package attribute and hide the function from __getattr__, so the function is bound now
-from core.calib.ransac import ransac  # light: numpy and the linear solvers
+import sys
+import types
 
 #: public name → the submodule that defines it (imported on first use, PEP 562, so
 #: that ``import core.calib.parametric`` does not load the generic pipeline)
@@ -40,7 +39,7 @@ _WHERE = {
     "fit_rays": "rays", "fit_rays_central": "rays", "flag_outliers": "outliers",
     "jacobian": "bundle", "noncentral_3d": "linear_noncentral",
     "noncentral_planar": "linear_noncentral", "nullity_report": "nullity",
-    "pose_from_rays": "pose", "pose_from_rays_ransac": "pose",
+    "pose_from_rays": "pose", "pose_from_rays_ransac": "pose", "ransac": "ransac",
     "reprojection_weights": "reprojection", "robust_sigma": "outliers",
 }
 
@@ -69,3 +68,16 @@ def __getattr__(name: str):
 
 def __dir__():
     return sorted(set(globals()) | set(_WHERE))
+
+
+class _Package(types.ModuleType):
+    """``ransac`` names a submodule and the function it defines: importing the submodule
+    would bind the module to the package attribute, hiding the function, so that binding
+    is skipped (the submodule stays in ``sys.modules``)."""
+
+    def __setattr__(self, name, value):
+        if not (name == "ransac" and isinstance(value, types.ModuleType)):
+            super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

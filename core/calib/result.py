@@ -173,11 +173,11 @@ class Calibration:
 
     def median_px(self, **kw) -> float:
         e = self.pixel_errors(**kw)
-        return float(np.median(e)) if e.size else float("nan")
+        return _quantile(e, 0.5) if e.size else float("nan")
 
     def p95_px(self, **kw) -> float:
         e = self.pixel_errors(**kw)
-        return float(np.percentile(e, 95)) if e.size else float("nan")
+        return _quantile(e, 0.95) if e.size else float("nan")
 
     def max_px(self, **kw) -> float:
         e = self.pixel_errors(**kw)
@@ -248,3 +248,10 @@ class Calibration:
             time_s=float(d.get("time_s", 0.0)),
             record=record_from_dict(d.get("info", {})),
         )
+
+
+def _quantile(e: np.ndarray, q: float) -> float:
+    """np.quantile(e, q) of a non-empty 1-D array (its linear method), without its first
+    call importing numpy.ma (5 ms of a command-line calibration); NaN if one is NaN."""
+    s = np.sort(e)
+    return float("nan") if np.isnan(s[-1]) else float(np.interp(q * (s.size - 1), np.arange(s.size), s))

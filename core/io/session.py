@@ -526,9 +526,36 @@ def _why(e: Exception) -> str:
     return text.splitlines()[0] if text else type(e).__name__
 
 
+#: (key, arrays) of the sidecar read last, kept for one more read: a read-modify-write
+#: (:func:`update_session`) right after a load reads the same sidecar again. A sidecar
+#: is written once under a fresh name and never rewritten; the key holds its path,
+#: inode, size and mtime too. Only sidecars up to CACHE_BYTES are kept (a copy in memory).
+_last_read: tuple | None = None
+CACHE_BYTES = 16 << 20
+
+
 def _read_arrays(folder: Path, name) -> dict:
+    """The arrays of sidecar ``name`` in ``folder`` (read from the file, or the copy kept
+    at the previous read of the same file)."""
+    global _last_read
     if not isinstance(name, str) or not _SIDECAR.fullmatch(name):
         raise _Corrupt("its array sidecar name is not valid")
+    path = folder / name
+    try:
+        st = path.stat()
+        key = (os.path.abspath(path), st.st_ino, st.st_size, st.st_mtime_ns)
+    except OSError:
+        key = None
+    last, _last_read = _last_read, None
+    if key is not None and last is not None and last[0] == key:
+        return last[1]
+    arrays = _read_npz(folder, name)
+    if key is not None and st.st_size <= CACHE_BYTES:
+        _last_read = (key, {k: v.copy() for k, v in arrays.items()})
+    return arrays
+
+
+def _read_npz(folder: Path, name: str) -> dict:
     try:
         z = np.load(folder / name, allow_pickle=False)
     except FileNotFoundError:

@@ -152,7 +152,8 @@ def smallest_positive_root(coeffs: list[float], scale: float = 1e4) -> float:
                 z = np.polynomial.Polynomial(z).roots()
                 z = z[np.isfinite(z) & (np.abs(np.imag(z)) <= 1e-9 * (1 + np.abs(z)))].real
                 cands.extend(z[z > 0])
-        grid = np.unique(np.concatenate([_base_grid(scale), np.asarray(cands, dtype=float)]))
+        # sorted (repeats are harmless below; np.unique would import numpy.ma on first use)
+        grid = np.sort(np.concatenate([_base_grid(scale), np.asarray(cands, dtype=float)]))
         vals = poly(grid)
 
         def p(s):

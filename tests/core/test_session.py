@@ -116,3 +116,21 @@ def test_failed_write_keeps_old_file(tmp_path, monkeypatch):
         atomic_write_text(target, "new")
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["f.txt"]
+
+
+def test_update_after_load_reads_the_sidecar_once_and_shares_no_array(tmp_path, monkeypatch):
+    import core.io.session as S
+
+    folder = save_session(tmp_path / "c", Session(_matchset(tmp_path)))
+    reads = []
+    real = S._read_npz
+    monkeypatch.setattr(S, "_read_npz", lambda f, n: reads.append(n) or real(f, n))
+    s1 = load_session(folder)
+    s1.matches["img0"].pixels[0] = -7.0          # the caller's arrays are its own
+    seen = []
+    S.update_session(folder, lambda s: seen.append(s.matches["img0"].pixels[0].copy()))
+    assert len(reads) == 1 and seen[0][0] != -7.0
+    # the update wrote a new sidecar: the next load reads that one from the file
+    s3 = load_session(folder)
+    assert len(reads) == 2 and reads[1] != reads[0]
+    assert np.array_equal(s3.matches["img0"].pixels, load_session(folder).matches["img0"].pixels)
