@@ -361,6 +361,34 @@ class GenericModel(CameraModel):
             np.maximum.at(gap, e[:, a], np.linalg.norm(o[e[:, a]] - o[e[:, b]], axis=1))
         return chord, gap
 
+    @cached_property
+    def _area_zones(self) -> np.ndarray:
+        """(H, W) uint8 over the image's pixels: 2 where every pixel within 2 px is touched
+        by a triangle of the calibrated area, 0 where none is, 1 between (the border)."""
+        import cv2
+
+        w, h = self.image_size
+        tris = self.pixels[self._tri.simplices[self._simplex_ok]]
+        touched = np.zeros((h, w), np.uint8)
+        # vertices in 1/16 px; fillPoly also sets the pixels its edges pass through
+        cv2.fillPoly(touched, list(np.round(tris * 16).astype(np.int32)), 1, cv2.LINE_8, shift=4)
+        k = np.ones((5, 5), np.uint8)
+        return cv2.dilate(touched, k) + cv2.erode(touched, k, borderValue=0)
+
+    def in_area_fast(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """:meth:`in_area` of pixels (u, v) (N,), (N,), read off a raster of the area
+        where it is clear and decided by :meth:`in_area` within 2 px of its border."""
+        w, h = self.image_size
+        iu, iv = np.rint(u), np.rint(v)
+        with np.errstate(invalid="ignore"):
+            inside = (iu >= 0) & (iu < w) & (iv >= 0) & (iv < h)
+        zone = np.zeros(len(iu), np.uint8)
+        zone[inside] = self._area_zones[iv[inside].astype(np.intp), iu[inside].astype(np.intp)]
+        out = zone == 2
+        edge = np.flatnonzero(zone == 1)
+        out[edge] = self.in_area(np.column_stack([u[edge], v[edge]]))
+        return out
+
     # --- the CameraModel interface -----------------------------------------------------
     def in_area(self, pixels: np.ndarray) -> np.ndarray:
         """(N,) bool: pixel lies in the calibrated area (where the model is defined)."""

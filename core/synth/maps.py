@@ -42,6 +42,7 @@ from core.models.base import CameraModel, ParametricModel
 DEFAULT_STEP = 8
 DEFAULT_TOL = 0.01  # px: estimated interpolation error above which nodes are refined
 JUMP_PX = 1.0     # estimated interpolation error (px) taken as a discontinuity of the map
+DENSER_SHARE = 0.02  # pixels to redo, as a share of the image, from which denser nodes are used
 
 INTERPOLATIONS = {"nearest": cv2.INTER_NEAREST, "bilinear": cv2.INTER_LINEAR,
                   "bicubic": cv2.INTER_CUBIC, "lanczos": cv2.INTER_LANCZOS4}
@@ -141,7 +142,9 @@ def _scalar(value: float, img: np.ndarray):
 def map_from_points(model: CameraModel, size: tuple[int, int], points_fn: PointsFn,
                     step: int = 1, tol: float = DEFAULT_TOL,
                     project: Callable[[np.ndarray], np.ndarray] | None = None,
-                    edge: bool = True) -> RemapTable:
+                    edge: bool = True,
+                    inside: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+                    ) -> RemapTable:
     """Remap table of an output image of ``size = (W, H)``.
 
     points_fn(u, v): output pixel coordinates (N,), (N,) -> (N, 3) scene points in
@@ -150,7 +153,12 @@ def map_from_points(model: CameraModel, size: tuple[int, int], points_fn: Points
     tol: where the estimated interpolation error exceeds it (px), denser nodes;
     project: points (N, 3) -> source pixels (N, 2), default ``model.project``;
     edge: redo the pixels near the edge of the field of view from denser nodes (else
-    they stay invalid, up to 2 ``step`` px wide).
+    they stay invalid, up to 2 ``step`` px wide);
+    inside(u, v) -> (N,) bool: source pixels (N,), (N,) where ``project`` is defined
+    (a generic model's calibrated area). Given, the nodes beyond the edge of the field
+    of view are extrapolated (:func:`_extend`) and a pixel whose interpolation reads one
+    is valid where its interpolated source pixel is ``inside``: the edge costs no
+    denser nodes, and the valid area's border is off by the map's interpolation error.
     """
     project = model.project if project is None else project
     w, h = int(size[0]), int(size[1])
@@ -162,7 +170,8 @@ def map_from_points(model: CameraModel, size: tuple[int, int], points_fn: Points
         src = project(points_fn(uu.ravel(), vv.ravel())).astype(np.float32)
         map_x, map_y = src[:, 0].reshape(h, w), src[:, 1].reshape(h, w)
     else:
-        map_x, map_y = _coarse_map(project, w, h, points_fn, step, float(tol), edge)
+        map_x, map_y = _coarse_map(project, w, h, points_fn, step, float(tol), edge,
+                                   inside=inside)
     sw, sh = model.image_size
     # NaN compares False: undefined rays are invalid too
     ok = (map_x >= -0.5) & (map_x <= sw - 0.5) & (map_y >= -0.5) & (map_y <= sh - 0.5)
@@ -204,8 +213,56 @@ def _cubic_error(coarse: np.ndarray) -> np.ndarray:
     return e / 32.0
 
 
+#: node layers beyond the field of view's edge that :func:`_extend` fills: a pixel's
+#: Catmull–Rom stencil reaches 2 nodes past its cell, and the cell past the last valid
+#: node may still hold valid pixels
+EXTEND_LAYERS = 5
+
+
+#: weights of the 3 (quadratic) or 4 (cubic) nodes in line that extrapolate the next
+EXTRAPOLATE = {2: (3.0, -3.0, 1.0), 3: (4.0, -6.0, 4.0, -1.0)}
+
+
+def _extend(coarse: np.ndarray, computed: np.ndarray | None = None, order: int = 2) -> np.ndarray:
+    """A copy of node values (gh, gw, 2) with the NaN nodes up to :data:`EXTEND_LAYERS`
+    nodes beyond finite ones (among the ``computed`` ones, (gh, gw) bool, None: all)
+    filled, layer by layer, by polynomial extrapolation of ``order`` 2 or 3 along the
+    grid's rows and columns (``3 a - 3 b + c`` from the 3 nodes in line, or the cubic
+    from 4; the mean over the directions that have them): the continuation that
+    Catmull–Rom, exact for quadratics, reads as it would the map itself. Where the
+    quadratic and the cubic continuations differ, the map is not quadratic at the
+    nodes' scale there (the difference estimates the quadratic's error)."""
+    wts = EXTRAPOLATE[order]
+    out = coarse.copy()
+    gh, gw = out.shape[:2]
+    fin = np.isfinite(out[:, :, 0])
+    r = 2 * EXTEND_LAYERS + 1
+    cand = (cv2.dilate(fin.astype(np.uint8), np.ones((r, r), np.uint8)) > 0) & ~fin
+    if computed is not None:
+        cand &= computed
+    cv, cu = np.nonzero(cand)
+    m = len(wts)
+    pad = np.pad(out, ((m, m), (m, m), (0, 0)), constant_values=np.nan)
+    cv, cu = cv + m, cu + m
+    todo = np.ones(len(cv), bool)
+    for _ in range(EXTEND_LAYERS):
+        acc, n = np.zeros((len(cv), 2)), np.zeros(len(cv))
+        for dv, du in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            e = sum(wk * pad[cv + k * dv, cu + k * du] for k, wk in enumerate(wts, start=1))
+            ok = np.isfinite(e[:, 0]) & todo
+            acc[ok] += e[ok]
+            n[ok] += 1
+        new = n > 0
+        if not new.any():
+            break
+        pad[cv[new], cu[new]] = acc[new] / n[new, None]
+        todo &= ~new
+    out[cv - m, cu - m] = pad[cv, cu]
+    return out
+
+
 def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
-                need=None) -> tuple[np.ndarray, np.ndarray]:
+                need=None, inside=None) -> tuple[np.ndarray, np.ndarray]:
     """(map_x, map_y) (h, w) float32 from nodes every ``step`` px, Catmull–Rom between.
 
     need: (h, w) bool, the pixels wanted (None: all, the first level); others may stay
@@ -227,33 +284,79 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
         nodes = cv2.dilate(nodes, np.ones((5, 5), np.uint8)) > 0
         coarse[nodes] = project(points_fn(cu[nodes], cv[nodes]))
     Wu, Wv = _catmull_rom(w, step, pad), _catmull_rom(h, step, pad)
-    # along u on the node rows (small), then along v to every pixel; float32 like the maps
-    c32 = coarse.astype(np.float32)
-    out = [Wv @ np.ascontiguousarray((Wu @ c32[:, :, c].T).T) for c in range(2)]
     fin = np.isfinite(coarse).all(axis=2)
+    computed = None if need is None else nodes
+    grid = _extend(coarse, computed) if inside is not None and not fin.all() else coarse
+    # along u on the node rows (small), then along v to every pixel; float32 like the maps
+    c32 = grid.astype(np.float32)
+    out = [Wv @ np.ascontiguousarray((Wu @ c32[:, :, c].T).T) for c in range(2)]
     iv = np.floor(np.arange(h) / step).astype(int) + pad
     iu = np.floor(np.arange(w) / step).astype(int) + pad
     redo = None
     if edge and not fin.all():
-        near = cv2.dilate(fin.astype(np.uint8), np.ones((5, 5), np.uint8))
+        # with extrapolated nodes, only where there were too few in line (a sliver)
+        k = 5 if grid is coarse else 3
+        near = cv2.dilate(fin.astype(np.uint8), np.ones((k, k), np.uint8))
         redo = np.isnan(out[0]) & (near[iv][:, iu] > 0)
+    off = None
+    if grid is not coarse:
+        # pixels reading an extrapolated node: valid where their source pixel is inside
+        added = (np.isfinite(grid[:, :, 0]) & ~fin).astype(np.uint8)
+        # the cells whose 4 × 4 stencil (nodes -1..+2) holds one
+        bv, bu = np.nonzero(cv2.dilate(added, np.ones((4, 4), np.uint8), anchor=(1, 1)))
+        vv, uu = _cell_pixels(bv - pad, bu - pad, step, w, h)
+        keep = np.isfinite(out[0][vv, uu])
+        if need is not None:
+            keep &= need[vv, uu]
+        vv, uu = vv[keep], uu[keep]
+        off = ~inside(out[0][vv, uu], out[1][vv, uu])
+        # the valid ones whose continuation is uncertain (quadratic vs cubic) are redone
+        cubic = _extend(coarse, computed, order=3)
+        diff = grid - cubic
+        diff[np.isnan(cubic) & np.isfinite(grid)] = np.inf   # too few nodes for the cubic
+        d32 = np.nan_to_num(diff, nan=0.0, posinf=np.inf).astype(np.float32)
+        rows, at = np.unique(vv, return_inverse=True)
+        err = np.hypot(*[(Wv[rows] @ np.ascontiguousarray((Wu @ d32[:, :, c].T).T))[at, uu]
+                         for c in range(2)])
+        unsure = ~off & ~(err <= tol)
+        if unsure.any():
+            more = np.zeros((h, w), bool)
+            more[vv[unsure], uu[unsure]] = True
+            redo = more if redo is None else redo | more
+        vv, uu = vv[off], uu[off]
+        out[0][vv, uu], out[1][vv, uu] = np.nan, np.nan
     # refine where the map is rough (at the first level; below it only where the map
     # jumps, e.g. across the seam between two cameras of a rig)
-    rough = _cubic_error(coarse) > (tol if need is None else JUMP_PX)
+    rough = _cubic_error(grid) > (tol if need is None else JUMP_PX)
     if rough.any():
         rough = cv2.dilate(rough.astype(np.uint8), np.ones((3, 3), np.uint8))[iv][:, iu] > 0
+        if off is not None:
+            rough[vv, uu] = False
         redo = rough if redo is None else redo | rough
     if redo is not None and need is not None:
         redo &= need
-    if redo is not None and redo.any():
-        if step >= 4:
-            fx, fy = _coarse_map(project, w, h, points_fn, step // 4, tol, edge, redo)
+    n_redo = 0 if redo is None else int(np.count_nonzero(redo))
+    if n_redo:
+        # a denser level costs ~10 ns a pixel of the whole image plus a projection a node;
+        # a pixel projected alone ~1 µs: the level pays off above ~1 % of the pixels
+        if step >= 4 and n_redo > DENSER_SHARE * w * h:
+            fx, fy = _coarse_map(project, w, h, points_fn, step // 4, tol, edge, redo, inside)
             out[0][redo], out[1][redo] = fx[redo], fy[redo]
         else:
             vv, uu = np.nonzero(redo)
             q = project(points_fn(uu.astype(float), vv.astype(float)))
             out[0][vv, uu], out[1][vv, uu] = q[:, 0], q[:, 1]
     return out[0], out[1]
+
+
+def _cell_pixels(cv: np.ndarray, cu: np.ndarray, step: int, w: int, h: int):
+    """(rows, cols) of the output pixels (in the w × h image) of the grid cells whose
+    lower-left nodes are at node indices (cv, cu) (K,), nodes ``step`` px apart."""
+    o = np.arange(step)
+    v = (cv[:, None, None] * step + o[None, :, None]).repeat(step, axis=2).ravel()
+    u = (cu[:, None, None] * step + o[None, None, :]).repeat(step, axis=1).ravel()
+    ok = (v >= 0) & (v < h) & (u >= 0) & (u < w)
+    return v[ok], u[ok]
 
 
 # --- camera frame of a model -----------------------------------------------------------

@@ -168,13 +168,15 @@ def direction_map(model: CameraModel, size, directions_fn, step: int | None = No
     require_central(model)
     center, Rc = model_frame(model)
     step = DEFAULT_STEP if step is None else int(step)
+    inside = None
     if isinstance(model, GenericModel):
         project = partial(model.project, step_done=VIEW_STEP_DONE, fallback=False,
                           table_tol=VIEW_TABLE_TOL)
+        inside = model.in_area_fast
     else:
         project = None if isinstance(model, ParametricModel) else direction_table(model).project
     return map_from_points(model, size, lambda u, v: center + directions_fn(u, v) @ Rc.T,
-                           step, tol, project)
+                           step, tol, project, inside=inside)
 
 
 def perspective_map(model: CameraModel, view: PinholeView, step: int | None = None,
