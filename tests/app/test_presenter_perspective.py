@@ -59,3 +59,55 @@ def test_central_generic_models_render_the_full_view_at_once():
     assert renders_at_once(make_camera("fisheye")) and renders_at_once(generic("fisheye"))
     assert not renders_at_once(generic("spherical-axial"))
     assert not renders_at_once(generic("hyperbolic-offaxis"))
+
+
+def _sparse_generic():
+    """A central generic model from a fisheye's rays at scattered pixels ~25 px apart,
+    their directions off by ~3 mrad (~1 px), like a calibration from chessboard corners:
+    its interpolated ray field bends at every corner, smooth only in C1."""
+    from core.models import GenericModel
+    from core.sim import make_camera
+
+    cam = make_camera("fisheye")
+    rng = np.random.default_rng(2)
+    uu, vv = np.meshgrid(np.arange(30, 610, 25.0), np.arange(30, 450, 25.0))
+    px = np.column_stack([uu.ravel(), vv.ravel()]) + rng.uniform(-6, 6, (uu.size, 2))
+    o, d = cam.unproject(px)
+    ok = np.isfinite(d).all(axis=1)
+    d = d[ok] + 3e-3 * rng.standard_normal((ok.sum(), 3))
+    return GenericModel(px[ok], o[ok], d, cam.image_size, kind="central", center=np.zeros(3))
+
+
+@pytest.mark.parametrize("yaw", [0.0, 40.0])
+def test_the_interactive_map_of_a_generic_model_is_within_its_stated_error(yaw):
+    from app.steps.perspective.presenter import INTERACTIVE_TOL
+    from core.synth import PinholeView, perspective_map
+
+    model = _sparse_generic()
+    view = PinholeView.make(LIVE_SIZE, fov=120, yaw=yaw)
+    quick = perspective_map(model, view, tol=INTERACTIVE_TOL, cache=None)
+    exact = perspective_map(model, view, step=1, cache=None)
+    both = quick.valid & exact.valid
+    assert both.sum() > 0.99 * exact.valid.sum() > 0.2 * exact.valid.size
+    err = np.hypot(quick.map_x - exact.map_x, quick.map_y - exact.map_y)[both]
+    assert np.percentile(err, 99) < 0.3 and np.median(err) < 0.05
+
+
+def test_a_generic_model_shows_the_interactive_view_then_the_full_one(qtbot, ctx, sim_matches):
+    from app.steps.perspective.presenter import INTERACTIVE_TOL
+    from core.calib.result import Calibration
+
+    ms, _cam = sim_matches
+    ctx.state.set_matches(ms)
+    cal = calibrate(ms, "pinhole")
+    ctx.state.set_calibration("generic-central", Calibration(**{**cal.__dict__, "model": _sparse_generic()}))
+    ctx.state.choose("generic-central")
+    p = PerspectivePresenter(ctx)
+    img = np.tile(np.arange(640, dtype=np.uint8)[None, :, None] % 251, (480, 1, 3))
+    shown = []
+    p.rendered.connect(lambda req, res: shown.append((req, p.up_to_date())))
+    p.request(img, ANGLES, "plane", 0.0)
+    qtbot.waitUntil(p.up_to_date, timeout=30_000)
+    (first, fresh), (last, done) = shown[0], shown[-1]
+    assert first.tol == INTERACTIVE_TOL and first.size == LIVE_SIZE and not fresh
+    assert last.tol is None and last.size == LIVE_SIZE and done

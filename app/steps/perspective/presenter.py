@@ -2,8 +2,12 @@
 view, rendered in a worker through ``core.synth`` (only the newest request runs, so a
 dragged slider never queues up); a model that projects by search (an axial or
 non-central generic model) first gets a coarse preview, then the full view once the
-sliders rest. Parametric models and central generic models (an inverse table) render
-the full view at once.
+sliders rest. A central generic model (an inverse table) first gets the full-size view
+from a map interpolated to ``INTERACTIVE_TOL`` px, then the map refined to
+``core.synth``'s default tolerance once the sliders rest: its ray field, interpolated
+between sparse corners, is smooth only in C1, and refining the map where the
+interpolant bends is most of a view's cost. Parametric models render the full view
+at once.
 
 An axial or non-central model has no single viewpoint: its view is synthesised from
 an approximate centre for a scene on a chosen plane or sphere at a chosen distance
@@ -29,6 +33,10 @@ from core.synth.perspective import require_central
 
 LIVE_SIZE = (640, 480)
 PREVIEW_SIZE, PREVIEW_STEP = (160, 120), 16
+# px: estimated interpolation error of a central generic model's map while the sliders
+# move (measured on a 24-image fisheye calibration: 99 % of the pixels within 0.2 px
+# of the exact map; tests/app/test_presenter_perspective.py holds it to 0.3 px)
+INTERACTIVE_TOL = 0.1
 KIND_NAMES = {"axial": "Axial", "noncentral": "Non-central"}
 
 
@@ -46,15 +54,28 @@ class ViewRequest(NamedTuple):
     size: tuple
     step: int | None
     scene: tuple | None = None
+    tol: float | None = None   # the map's interpolation tolerance (px), None: the default
 
     def is_preview(self) -> bool:
-        return self.size == PREVIEW_SIZE and self.step == PREVIEW_STEP
+        """A quick view that a full-quality one follows."""
+        return self.tol is not None
 
 
 def renders_at_once(model) -> bool:
     """The model's full view is quick (closed-form or inverse-table projection)."""
     return isinstance(model, ParametricModel) or (isinstance(model, GenericModel)
                                                   and model.kind == "central")
+
+
+def quick_request(full: ViewRequest) -> ViewRequest | None:
+    """The quick view shown before ``full`` while the sliders move (None: ``full`` at
+    once): a coarse preview for a model that projects by search, the full size to
+    ``INTERACTIVE_TOL`` for a central generic model."""
+    if isinstance(full.model, ParametricModel):
+        return None
+    if renders_at_once(full.model):
+        return full._replace(tol=INTERACTIVE_TOL)
+    return full._replace(size=PREVIEW_SIZE, step=PREVIEW_STEP, tol=math.inf)
 
 
 def target_centres(calibration, matches) -> np.ndarray:
@@ -102,7 +123,7 @@ def render(request: ViewRequest):
     scene is None for a central model, else the (surface, depth) the view is exact for."""
     r = request
     view = PinholeView.make(r.size, fov=r.fov, yaw=r.yaw, pitch=r.pitch, roll=r.roll)
-    tol = {"tol": math.inf} if r.is_preview() else {}
+    tol = {} if r.tol is None else {"tol": r.tol}
     if r.scene is None:
         table, scene = perspective_map(r.model, view, r.step, **tol), None
     else:
@@ -194,12 +215,9 @@ class PerspectivePresenter(QObject):
                            angles["roll"], LIVE_SIZE, None, self.scene(surface, depth))
         self.last_request = full
         self.ctx.state.set_setting("perspective", dict(angles), dirty=False)
-        if renders_at_once(model):
-            self._refine = None
-            self.renderer.submit(full)
-        else:
-            self._refine = full
-            self.renderer.submit(full._replace(size=PREVIEW_SIZE, step=PREVIEW_STEP))
+        quick = quick_request(full)
+        self._refine = None if quick is None else full
+        self.renderer.submit(full if quick is None else quick)
 
     def _rendered(self, request: ViewRequest, result) -> None:
         if request.is_preview():
