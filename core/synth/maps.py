@@ -181,15 +181,21 @@ def map_from_points(model: CameraModel, size: tuple[int, int], points_fn: Points
 
 
 @lru_cache(maxsize=16)
-def _catmull_rom(n: int, step: int, pad: int) -> sparse.csr_matrix:
-    """(n, n_nodes) sparse matrix interpolating pixels 0..n-1 from nodes at pixels
-    ``(k - pad) * step`` (Catmull–Rom: exact for quadratics, C1)."""
+def _catmull_rom_weights(n: int, step: int, pad: int) -> tuple[np.ndarray, np.ndarray]:
+    """(cols (n, 4) node indices, weights (n, 4)) interpolating pixels 0..n-1 from nodes
+    at pixels ``(k - pad) * step`` (Catmull–Rom: exact for quadratics, C1)."""
     s = np.arange(n) / step + pad
     i0 = np.floor(s).astype(int)
     t = (s - i0)[:, None]
     wts = np.hstack([(-t ** 3 + 2 * t ** 2 - t) / 2, (3 * t ** 3 - 5 * t ** 2 + 2) / 2,
                      (-3 * t ** 3 + 4 * t ** 2 + t) / 2, (t ** 3 - t ** 2) / 2])
-    cols = i0[:, None] + np.arange(-1, 3)[None, :]
+    return i0[:, None] + np.arange(-1, 3)[None, :], wts
+
+
+@lru_cache(maxsize=16)
+def _catmull_rom(n: int, step: int, pad: int) -> sparse.csr_matrix:
+    """(n, n_nodes) sparse matrix of :func:`_catmull_rom_weights`."""
+    cols, wts = _catmull_rom_weights(n, step, pad)
     rows = np.repeat(np.arange(n), 4)
     n_nodes = -(-(n - 1) // step) + 1 + 2 * pad
     m = sparse.csr_matrix((wts.ravel().astype(np.float32), (rows, cols.ravel())),
@@ -293,35 +299,40 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
     iv = np.floor(np.arange(h) / step).astype(int) + pad
     iu = np.floor(np.arange(w) / step).astype(int) + pad
     redo = None
-    if edge and not fin.all():
-        # with extrapolated nodes, only where there were too few in line (a sliver)
-        k = 5 if grid is coarse else 3
-        near = cv2.dilate(fin.astype(np.uint8), np.ones((k, k), np.uint8))
+    if edge and not fin.all() and grid is coarse:
+        near = cv2.dilate(fin.astype(np.uint8), np.ones((5, 5), np.uint8))
         redo = np.isnan(out[0]) & (near[iv][:, iu] > 0)
+    elif edge and grid is not coarse:
+        # where too few nodes were in line to extrapolate (a sliver): the cells next to a
+        # valid node whose stencil still reads a NaN node
+        gap = _stencil_cells(~np.isfinite(grid[:, :, 0]))
+        gap &= cv2.dilate(fin.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        if gap.any():
+            redo = np.zeros((h, w), bool)
+            redo[_cell_pixels(*np.nonzero(gap), step, w, h, pad)] = True
     off = None
     if grid is not coarse:
         # pixels reading an extrapolated node: valid where their source pixel is inside
-        added = (np.isfinite(grid[:, :, 0]) & ~fin).astype(np.uint8)
-        # the cells whose 4 × 4 stencil (nodes -1..+2) holds one
-        bv, bu = np.nonzero(cv2.dilate(added, np.ones((4, 4), np.uint8), anchor=(1, 1)))
-        vv, uu = _cell_pixels(bv - pad, bu - pad, step, w, h)
+        added = np.isfinite(grid[:, :, 0]) & ~fin
+        vv, uu = _cell_pixels(*np.nonzero(_stencil_cells(added)), step, w, h, pad)
         keep = np.isfinite(out[0][vv, uu])
         if need is not None:
             keep &= need[vv, uu]
         vv, uu = vv[keep], uu[keep]
         off = ~inside(out[0][vv, uu], out[1][vv, uu])
-        # the valid ones whose continuation is uncertain (quadratic vs cubic) are redone
+        # the valid ones whose continuation is uncertain are redone: the quadratic's
+        # error is about its difference from the cubic; a pixel's, at most the largest
+        # over its stencil times the sum of its weights (≤ 1.25)
         cubic = _extend(coarse, computed, order=3)
         diff = grid - cubic
-        diff[np.isnan(cubic) & np.isfinite(grid)] = np.inf   # too few nodes for the cubic
-        d32 = np.nan_to_num(diff, nan=0.0, posinf=np.inf).astype(np.float32)
-        rows, at = np.unique(vv, return_inverse=True)
-        err = np.hypot(*[(Wv[rows] @ np.ascontiguousarray((Wu @ d32[:, :, c].T).T))[at, uu]
-                         for c in range(2)])
-        unsure = ~off & ~(err <= tol)
+        diff[np.isnan(cubic) & np.isfinite(grid)] = np.inf     # too few nodes in line
+        on = ~off
+        err = np.hypot(*[_interpolate_at(np.nan_to_num(diff[:, :, c], nan=0.0, posinf=np.inf),
+                                         vv[on], uu[on], Wu, (h, step, pad)) for c in range(2)])
+        unsure = ~(err <= tol)
         if unsure.any():
             more = np.zeros((h, w), bool)
-            more[vv[unsure], uu[unsure]] = True
+            more[vv[on][unsure], uu[on][unsure]] = True
             redo = more if redo is None else redo | more
         vv, uu = vv[off], uu[off]
         out[0][vv, uu], out[1][vv, uu] = np.nan, np.nan
@@ -349,9 +360,30 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
     return out[0], out[1]
 
 
-def _cell_pixels(cv: np.ndarray, cu: np.ndarray, step: int, w: int, h: int):
+def _interpolate_at(nodes: np.ndarray, vv: np.ndarray, uu: np.ndarray, Wu, rows) -> np.ndarray:
+    """(K,) Catmull–Rom interpolation of node values (gh, gw) at output pixels (vv, uu)
+    (K,): along u on every node row (``Wu``), then along v at those pixels only (``rows``
+    = (h, step, pad) of the v weights); a node of zero weight is not read."""
+    T = np.ascontiguousarray((Wu @ nodes.T).T).ravel()           # (gh × w)
+    cols, wts = _catmull_rom_weights(*rows)
+    c, wv = cols[vv], wts[vv]
+    w = Wu.shape[0]
+    vals = T[np.clip(c, 0, len(T) // w - 1) * w + uu[:, None]]
+    with np.errstate(invalid="ignore"):
+        return np.where(wv != 0, wv * vals, 0.0).sum(axis=1)
+
+
+def _stencil_cells(nodes: np.ndarray) -> np.ndarray:
+    """(gh, gw) bool: the cells (by lower-left node) whose Catmull–Rom stencil (nodes
+    -1..+2 along each axis) holds one of ``nodes`` (gh, gw) bool."""
+    return cv2.dilate(nodes.astype(np.uint8), np.ones((4, 4), np.uint8), anchor=(1, 1)) > 0
+
+
+def _cell_pixels(cv: np.ndarray, cu: np.ndarray, step: int, w: int, h: int, pad: int):
     """(rows, cols) of the output pixels (in the w × h image) of the grid cells whose
-    lower-left nodes are at node indices (cv, cu) (K,), nodes ``step`` px apart."""
+    lower-left nodes are at node indices (cv, cu) (K,) of a grid with ``pad`` nodes
+    before pixel 0, nodes ``step`` px apart."""
+    cv, cu = cv - pad, cu - pad
     o = np.arange(step)
     v = (cv[:, None, None] * step + o[None, :, None]).repeat(step, axis=2).ravel()
     u = (cu[:, None, None] * step + o[None, None, :]).repeat(step, axis=1).ravel()
