@@ -321,7 +321,16 @@ class CentralInverse:
         return out
 
     def _refine(self, dirs: np.ndarray, step_done: float):
-        """:meth:`project` of unit directions (N, 3) from the table's start, refined."""
+        """:meth:`project` of unit directions (N, 3) from the table's start, refined;
+        those with no table node near are rejected first (most of a wide view's)."""
+        g, ok = self._cells(dirs)
+        ok[ok] = self.near[np.rint(g[ok, 1]).astype(int), np.rint(g[ok, 0]).astype(int)] >= 0
+        if not ok.all():
+            out, start = np.full((len(dirs), 2), np.nan), np.full((len(dirs), 2), np.nan)
+            k = np.flatnonzero(ok)
+            if len(k):
+                out[k], start[k] = self._refine(dirs[k], step_done)
+            return out, start
         m = self.model
         start, s = self.start(dirs)
         p, out = start.copy(), np.full(start.shape, np.nan)

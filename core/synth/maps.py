@@ -249,21 +249,22 @@ def _extend(coarse: np.ndarray, computed: np.ndarray | None = None, order: int =
     cv, cu = np.nonzero(cand)
     m = len(wts)
     pad = np.pad(out, ((m, m), (m, m), (0, 0)), constant_values=np.nan)
-    cv, cu = cv + m, cu + m
-    todo = np.ones(len(cv), bool)
+    flat = pad.reshape(-1, 2)                          # a view: writes reach pad
+    at = (cv + m) * pad.shape[1] + cu + m              # flat index of each candidate
+    w = pad.shape[1]
+    offsets = np.outer([w, -w, 1, -1], np.arange(1, m + 1)).ravel()   # 4 directions × m in line
+    todo = at
     for _ in range(EXTEND_LAYERS):
-        acc, n = np.zeros((len(cv), 2)), np.zeros(len(cv))
-        for dv, du in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-            e = sum(wk * pad[cv + k * dv, cu + k * du] for k, wk in enumerate(wts, start=1))
-            ok = np.isfinite(e[:, 0]) & todo
-            acc[ok] += e[ok]
-            n[ok] += 1
+        g = flat[todo[:, None] + offsets].reshape(len(todo), 4, m, 2)
+        e = np.einsum("kdmc,m->kdc", g, np.asarray(wts))
+        ok = np.isfinite(e[:, :, 0])
+        n = ok.sum(axis=1)
         new = n > 0
         if not new.any():
             break
-        pad[cv[new], cu[new]] = acc[new] / n[new, None]
-        todo &= ~new
-    out[cv - m, cu - m] = pad[cv, cu]
+        flat[todo[new]] = np.einsum("kdc,kd->kc", np.nan_to_num(e[new]), ok[new]) / n[new, None]
+        todo = todo[~new]
+    out[cv, cu] = flat[at]
     return out
 
 
@@ -298,7 +299,7 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
     out = [Wv @ np.ascontiguousarray((Wu @ c32[:, :, c].T).T) for c in range(2)]
     iv = np.floor(np.arange(h) / step).astype(int) + pad
     iu = np.floor(np.arange(w) / step).astype(int) + pad
-    redo = None
+    redo, extra = None, []      # a (h, w) mask and (rows, cols) lists of pixels to redo
     if edge and not fin.all() and grid is coarse:
         near = cv2.dilate(fin.astype(np.uint8), np.ones((5, 5), np.uint8))
         redo = np.isnan(out[0]) & (near[iv][:, iu] > 0)
@@ -307,9 +308,7 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
         # valid node whose stencil still reads a NaN node
         gap = _stencil_cells(~np.isfinite(grid[:, :, 0]))
         gap &= cv2.dilate(fin.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-        if gap.any():
-            redo = np.zeros((h, w), bool)
-            redo[_cell_pixels(*np.nonzero(gap), step, w, h, pad)] = True
+        extra.append(_cell_pixels(*np.nonzero(gap), step, w, h, pad))
     off = None
     if grid is not coarse:
         # pixels reading an extrapolated node: valid where their source pixel is inside
@@ -330,10 +329,7 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
         err = np.hypot(*[_interpolate_at(np.nan_to_num(diff[:, :, c], nan=0.0, posinf=np.inf),
                                          vv[on], uu[on], Wu, (h, step, pad)) for c in range(2)])
         unsure = ~(err <= tol)
-        if unsure.any():
-            more = np.zeros((h, w), bool)
-            more[vv[on][unsure], uu[on][unsure]] = True
-            redo = more if redo is None else redo | more
+        extra.append((vv[on][unsure], uu[on][unsure]))
         vv, uu = vv[off], uu[off]
         out[0][vv, uu], out[1][vv, uu] = np.nan, np.nan
     # refine where the map is rough (at the first level; below it only where the map
@@ -344,17 +340,28 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
         if off is not None:
             rough[vv, uu] = False
         redo = rough if redo is None else redo | rough
-    if redo is not None and need is not None:
-        redo &= need
-    n_redo = 0 if redo is None else int(np.count_nonzero(redo))
-    if n_redo:
+    if redo is None:
+        # few pixels, as lists (a mask of the whole image costs more than they do)
+        idx = np.unique(np.concatenate([v * w + u for v, u in extra] or [np.zeros(0, int)]))
+        vv, uu = np.divmod(idx, w)
+        if need is not None:
+            vv, uu = vv[need[vv, uu]], uu[need[vv, uu]]
+    else:
+        for v, u in extra:
+            redo[v, u] = True
+        if need is not None:
+            redo &= need
+        vv, uu = np.nonzero(redo)
+    if len(vv):
         # a denser level costs ~10 ns a pixel of the whole image plus a projection a node;
         # a pixel projected alone ~1 µs: the level pays off above ~1 % of the pixels
-        if step >= 4 and n_redo > DENSER_SHARE * w * h:
+        if step >= 4 and len(vv) > DENSER_SHARE * w * h:
+            if redo is None:
+                redo = np.zeros((h, w), bool)
+                redo[vv, uu] = True
             fx, fy = _coarse_map(project, w, h, points_fn, step // 4, tol, edge, redo, inside)
-            out[0][redo], out[1][redo] = fx[redo], fy[redo]
+            out[0][vv, uu], out[1][vv, uu] = fx[vv, uu], fy[vv, uu]
         else:
-            vv, uu = np.nonzero(redo)
             q = project(points_fn(uu.astype(float), vv.astype(float)))
             out[0][vv, uu], out[1][vv, uu] = q[:, 0], q[:, 1]
     return out[0], out[1]
