@@ -6,10 +6,10 @@ Launch is timed from starting a fresh Python process until the main window, with
 the bundled demo loaded, has been painted (the child reports it), so interpreter
 start and imports count. The slider latency is timed in one process on the ROS
 fisheye demo (detected and calibrated first): ``setValue`` on the yaw slider until
-the view widget has painted the new image — for the parametric fisheye model
-and the generic central model (each one full-quality render; a model that projects by
-search would get a coarse preview first: the first paint and the full view are both
-reported). Runs offscreen unless a display is set.
+the view widget has painted the new image — for the parametric fisheye model (one
+render) and the generic central model (first the full-size view from a map interpolated
+to 0.1 px, then the full-quality one: both paints are reported; a model that projects by
+search gets a coarse preview first). Runs offscreen unless a display is set.
 Prints a markdown table.
 
 Then, on the diagnostics step: choosing the model in use (fisheye ↔ generic central)
@@ -188,7 +188,7 @@ def main(argv=None) -> int:
         if name == "fisheye":
             print(row("yaw slider → new view painted", name, full))
         else:
-            print(row("yaw slider → first paint (a coarse preview if any)", name, first))
+            print(row("yaw slider → first paint (the interactive view)", name, first))
             print(row("yaw slider → full view painted", name, full))
     ratio = statistics.median(sliders["generic-central"][1]) / statistics.median(sliders["fisheye"][1])
     print(f"\ngeneric-central / fisheye full view (median, same run): {ratio:.2f}×; "
