@@ -313,21 +313,30 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
     if grid is not coarse:
         # pixels reading an extrapolated node: valid where their source pixel is inside
         added = np.isfinite(grid[:, :, 0]) & ~fin
-        vv, uu = _cell_pixels(*np.nonzero(_stencil_cells(added)), step, w, h, pad)
+        band = _stencil_cells(added)
+        # beyond 2 nodes from a valid one nothing is imaged (as the edge refinement
+        # assumes): not tested
+        near = cv2.dilate(fin.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+        vv, uu = _cell_pixels(*np.nonzero(band & ~near), step, w, h, pad)
+        out[0][vv, uu], out[1][vv, uu] = np.nan, np.nan
+        vv, uu = _cell_pixels(*np.nonzero(band & near), step, w, h, pad)
         keep = np.isfinite(out[0][vv, uu])
         if need is not None:
             keep &= need[vv, uu]
         vv, uu = vv[keep], uu[keep]
         off = ~inside(out[0][vv, uu], out[1][vv, uu])
-        # the valid ones whose continuation is uncertain are redone: the quadratic's
-        # error is about its difference from the cubic; a pixel's, at most the largest
-        # over its stencil times the sum of its weights (≤ 1.25)
+        # the valid ones whose continuation is uncertain are redone: a node's error is
+        # about the quadratic's difference from the cubic (where too few nodes are in line
+        # for the cubic, its neighbours' largest), a pixel's at most Σ |weight| × error
         cubic = _extend(coarse, computed, order=3)
-        diff = grid - cubic
-        diff[np.isnan(cubic) & np.isfinite(grid)] = np.inf     # too few nodes in line
+        d = np.hypot(*(grid - cubic).transpose(2, 0, 1)).astype(np.float32)
+        known = np.isfinite(d)
+        k3 = np.ones((3, 3), np.uint8)
+        near_d = cv2.dilate(np.where(known, d, 0.0).astype(np.float32), k3)
+        d = np.where(known, d, np.where(cv2.dilate(known.astype(np.uint8), k3) > 0, near_d, np.inf))
+        d[~np.isfinite(grid[:, :, 0])] = 0.0                    # not read by a finite pixel
         on = ~off
-        err = np.hypot(*[_interpolate_at(np.nan_to_num(diff[:, :, c], nan=0.0, posinf=np.inf),
-                                         vv[on], uu[on], Wu, (h, step, pad)) for c in range(2)])
+        err = _interpolate_at(d, vv[on], uu[on], abs(Wu), (h, step, pad), absolute=True)
         unsure = ~(err <= tol)
         extra.append((vv[on][unsure], uu[on][unsure]))
         vv, uu = vv[off], uu[off]
@@ -367,13 +376,15 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
     return out[0], out[1]
 
 
-def _interpolate_at(nodes: np.ndarray, vv: np.ndarray, uu: np.ndarray, Wu, rows) -> np.ndarray:
+def _interpolate_at(nodes: np.ndarray, vv: np.ndarray, uu: np.ndarray, Wu, rows,
+                    absolute: bool = False) -> np.ndarray:
     """(K,) Catmull–Rom interpolation of node values (gh, gw) at output pixels (vv, uu)
     (K,): along u on every node row (``Wu``), then along v at those pixels only (``rows``
-    = (h, step, pad) of the v weights); a node of zero weight is not read."""
+    = (h, step, pad) of the v weights; ``absolute``: their absolute values); a node of
+    zero weight is not read."""
     T = np.ascontiguousarray((Wu @ nodes.T).T).ravel()           # (gh × w)
     cols, wts = _catmull_rom_weights(*rows)
-    c, wv = cols[vv], wts[vv]
+    c, wv = cols[vv], (np.abs(wts) if absolute else wts)[vv]
     w = Wu.shape[0]
     vals = T[np.clip(c, 0, len(T) // w - 1) * w + uu[:, None]]
     with np.errstate(invalid="ignore"):
