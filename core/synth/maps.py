@@ -42,6 +42,7 @@ from core.models.base import CameraModel, ParametricModel
 DEFAULT_STEP = 8
 DEFAULT_TOL = 0.01  # px: estimated interpolation error above which nodes are refined
 JUMP_PX = 1.0     # estimated interpolation error (px) taken as a discontinuity of the map
+DENSER_SHARE = 0.02  # pixels to redo, as a share of the image, from which denser nodes are used
 
 INTERPOLATIONS = {"nearest": cv2.INTER_NEAREST, "bilinear": cv2.INTER_LINEAR,
                   "bicubic": cv2.INTER_CUBIC, "lanczos": cv2.INTER_LANCZOS4}
@@ -141,7 +142,9 @@ def _scalar(value: float, img: np.ndarray):
 def map_from_points(model: CameraModel, size: tuple[int, int], points_fn: PointsFn,
                     step: int = 1, tol: float = DEFAULT_TOL,
                     project: Callable[[np.ndarray], np.ndarray] | None = None,
-                    edge: bool = True) -> RemapTable:
+                    edge: bool = True,
+                    inside: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+                    ) -> RemapTable:
     """Remap table of an output image of ``size = (W, H)``.
 
     points_fn(u, v): output pixel coordinates (N,), (N,) -> (N, 3) scene points in
@@ -150,7 +153,12 @@ def map_from_points(model: CameraModel, size: tuple[int, int], points_fn: Points
     tol: where the estimated interpolation error exceeds it (px), denser nodes;
     project: points (N, 3) -> source pixels (N, 2), default ``model.project``;
     edge: redo the pixels near the edge of the field of view from denser nodes (else
-    they stay invalid, up to 2 ``step`` px wide).
+    they stay invalid, up to 2 ``step`` px wide);
+    inside(u, v) -> (N,) bool: source pixels (N,), (N,) where ``project`` is defined
+    (a generic model's calibrated area). Given, the nodes beyond the edge of the field
+    of view are extrapolated (:func:`_extend`) and a pixel whose interpolation reads one
+    is valid where its interpolated source pixel is ``inside``: the edge costs no
+    denser nodes, and the valid area's border is off by the map's interpolation error.
     """
     project = model.project if project is None else project
     w, h = int(size[0]), int(size[1])
@@ -162,7 +170,8 @@ def map_from_points(model: CameraModel, size: tuple[int, int], points_fn: Points
         src = project(points_fn(uu.ravel(), vv.ravel())).astype(np.float32)
         map_x, map_y = src[:, 0].reshape(h, w), src[:, 1].reshape(h, w)
     else:
-        map_x, map_y = _coarse_map(project, w, h, points_fn, step, float(tol), edge)
+        map_x, map_y = _coarse_map(project, w, h, points_fn, step, float(tol), edge,
+                                   inside=inside)
     sw, sh = model.image_size
     # NaN compares False: undefined rays are invalid too
     ok = (map_x >= -0.5) & (map_x <= sw - 0.5) & (map_y >= -0.5) & (map_y <= sh - 0.5)
@@ -172,15 +181,21 @@ def map_from_points(model: CameraModel, size: tuple[int, int], points_fn: Points
 
 
 @lru_cache(maxsize=16)
-def _catmull_rom(n: int, step: int, pad: int) -> sparse.csr_matrix:
-    """(n, n_nodes) sparse matrix interpolating pixels 0..n-1 from nodes at pixels
-    ``(k - pad) * step`` (Catmull–Rom: exact for quadratics, C1)."""
+def _catmull_rom_weights(n: int, step: int, pad: int) -> tuple[np.ndarray, np.ndarray]:
+    """(cols (n, 4) node indices, weights (n, 4)) interpolating pixels 0..n-1 from nodes
+    at pixels ``(k - pad) * step`` (Catmull–Rom: exact for quadratics, C1)."""
     s = np.arange(n) / step + pad
     i0 = np.floor(s).astype(int)
     t = (s - i0)[:, None]
     wts = np.hstack([(-t ** 3 + 2 * t ** 2 - t) / 2, (3 * t ** 3 - 5 * t ** 2 + 2) / 2,
                      (-3 * t ** 3 + 4 * t ** 2 + t) / 2, (t ** 3 - t ** 2) / 2])
-    cols = i0[:, None] + np.arange(-1, 3)[None, :]
+    return i0[:, None] + np.arange(-1, 3)[None, :], wts
+
+
+@lru_cache(maxsize=16)
+def _catmull_rom(n: int, step: int, pad: int) -> sparse.csr_matrix:
+    """(n, n_nodes) sparse matrix of :func:`_catmull_rom_weights`."""
+    cols, wts = _catmull_rom_weights(n, step, pad)
     rows = np.repeat(np.arange(n), 4)
     n_nodes = -(-(n - 1) // step) + 1 + 2 * pad
     m = sparse.csr_matrix((wts.ravel().astype(np.float32), (rows, cols.ravel())),
@@ -204,8 +219,57 @@ def _cubic_error(coarse: np.ndarray) -> np.ndarray:
     return e / 32.0
 
 
+#: node layers beyond the field of view's edge that :func:`_extend` fills: a pixel's
+#: Catmull–Rom stencil reaches 2 nodes past its cell, and the cell past the last valid
+#: node may still hold valid pixels
+EXTEND_LAYERS = 5
+
+
+#: weights of the 3 (quadratic) or 4 (cubic) nodes in line that extrapolate the next
+EXTRAPOLATE = {2: (3.0, -3.0, 1.0), 3: (4.0, -6.0, 4.0, -1.0)}
+
+
+def _extend(coarse: np.ndarray, computed: np.ndarray | None = None, order: int = 2) -> np.ndarray:
+    """A copy of node values (gh, gw, 2) with the NaN nodes up to :data:`EXTEND_LAYERS`
+    nodes beyond finite ones (among the ``computed`` ones, (gh, gw) bool, None: all)
+    filled, layer by layer, by polynomial extrapolation of ``order`` 2 or 3 along the
+    grid's rows and columns (``3 a - 3 b + c`` from the 3 nodes in line, or the cubic
+    from 4; the mean over the directions that have them): the continuation that
+    Catmull–Rom, exact for quadratics, reads as it would the map itself. Where the
+    quadratic and the cubic continuations differ, the map is not quadratic at the
+    nodes' scale there (the difference estimates the quadratic's error)."""
+    wts = EXTRAPOLATE[order]
+    out = coarse.copy()
+    gh, gw = out.shape[:2]
+    fin = np.isfinite(out[:, :, 0])
+    r = 2 * EXTEND_LAYERS + 1
+    cand = (cv2.dilate(fin.astype(np.uint8), np.ones((r, r), np.uint8)) > 0) & ~fin
+    if computed is not None:
+        cand &= computed
+    cv, cu = np.nonzero(cand)
+    m = len(wts)
+    pad = np.pad(out, ((m, m), (m, m), (0, 0)), constant_values=np.nan)
+    flat = pad.reshape(-1, 2)                          # a view: writes reach pad
+    at = (cv + m) * pad.shape[1] + cu + m              # flat index of each candidate
+    w = pad.shape[1]
+    offsets = np.outer([w, -w, 1, -1], np.arange(1, m + 1)).ravel()   # 4 directions × m in line
+    todo = at
+    for _ in range(EXTEND_LAYERS):
+        g = flat[todo[:, None] + offsets].reshape(len(todo), 4, m, 2)
+        e = np.einsum("kdmc,m->kdc", g, np.asarray(wts))
+        ok = np.isfinite(e[:, :, 0])
+        n = ok.sum(axis=1)
+        new = n > 0
+        if not new.any():
+            break
+        flat[todo[new]] = np.einsum("kdc,kd->kc", np.nan_to_num(e[new]), ok[new]) / n[new, None]
+        todo = todo[~new]
+    out[cv, cu] = flat[at]
+    return out
+
+
 def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
-                need=None) -> tuple[np.ndarray, np.ndarray]:
+                need=None, inside=None) -> tuple[np.ndarray, np.ndarray]:
     """(map_x, map_y) (h, w) float32 from nodes every ``step`` px, Catmull–Rom between.
 
     need: (h, w) bool, the pixels wanted (None: all, the first level); others may stay
@@ -227,33 +291,122 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
         nodes = cv2.dilate(nodes, np.ones((5, 5), np.uint8)) > 0
         coarse[nodes] = project(points_fn(cu[nodes], cv[nodes]))
     Wu, Wv = _catmull_rom(w, step, pad), _catmull_rom(h, step, pad)
-    # along u on the node rows (small), then along v to every pixel; float32 like the maps
-    c32 = coarse.astype(np.float32)
-    out = [Wv @ np.ascontiguousarray((Wu @ c32[:, :, c].T).T) for c in range(2)]
     fin = np.isfinite(coarse).all(axis=2)
+    computed = None if need is None else nodes
+    grid = _extend(coarse, computed) if inside is not None and not fin.all() else coarse
+    # along u on the node rows (small), then along v to every pixel; float32 like the maps
+    c32 = grid.astype(np.float32)
+    out = [Wv @ np.ascontiguousarray((Wu @ c32[:, :, c].T).T) for c in range(2)]
     iv = np.floor(np.arange(h) / step).astype(int) + pad
     iu = np.floor(np.arange(w) / step).astype(int) + pad
-    redo = None
-    if edge and not fin.all():
+    redo, extra = None, []      # a (h, w) mask and (rows, cols) lists of pixels to redo
+    if edge and not fin.all() and grid is coarse:
         near = cv2.dilate(fin.astype(np.uint8), np.ones((5, 5), np.uint8))
         redo = np.isnan(out[0]) & (near[iv][:, iu] > 0)
+    elif edge and grid is not coarse:
+        # where too few nodes were in line to extrapolate (a sliver): the cells next to a
+        # valid node whose stencil still reads a NaN node
+        gap = _stencil_cells(~np.isfinite(grid[:, :, 0]))
+        gap &= cv2.dilate(fin.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        extra.append(_cell_pixels(*np.nonzero(gap), step, w, h, pad))
+    off = None
+    if grid is not coarse:
+        # pixels reading an extrapolated node: valid where their source pixel is inside
+        added = np.isfinite(grid[:, :, 0]) & ~fin
+        band = _stencil_cells(added)
+        # beyond 2 nodes from a valid one nothing is imaged (as the edge refinement
+        # assumes): not tested
+        near = cv2.dilate(fin.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+        vv, uu = _cell_pixels(*np.nonzero(band & ~near), step, w, h, pad)
+        out[0][vv, uu], out[1][vv, uu] = np.nan, np.nan
+        vv, uu = _cell_pixels(*np.nonzero(band & near), step, w, h, pad)
+        keep = np.isfinite(out[0][vv, uu])
+        if need is not None:
+            keep &= need[vv, uu]
+        vv, uu = vv[keep], uu[keep]
+        off = ~inside(out[0][vv, uu], out[1][vv, uu])
+        # the valid ones whose continuation is uncertain are redone: a node's error is
+        # about the quadratic's difference from the cubic (where too few nodes are in line
+        # for the cubic, its neighbours' largest), a pixel's at most Σ |weight| × error
+        cubic = _extend(coarse, computed, order=3)
+        d = np.hypot(*(grid - cubic).transpose(2, 0, 1)).astype(np.float32)
+        known = np.isfinite(d)
+        k3 = np.ones((3, 3), np.uint8)
+        near_d = cv2.dilate(np.where(known, d, 0.0).astype(np.float32), k3)
+        d = np.where(known, d, np.where(cv2.dilate(known.astype(np.uint8), k3) > 0, near_d, np.inf))
+        d[~np.isfinite(grid[:, :, 0])] = 0.0                    # not read by a finite pixel
+        on = ~off
+        err = _interpolate_at(d, vv[on], uu[on], abs(Wu), (h, step, pad), absolute=True)
+        unsure = ~(err <= tol)
+        extra.append((vv[on][unsure], uu[on][unsure]))
+        vv, uu = vv[off], uu[off]
+        out[0][vv, uu], out[1][vv, uu] = np.nan, np.nan
     # refine where the map is rough (at the first level; below it only where the map
     # jumps, e.g. across the seam between two cameras of a rig)
-    rough = _cubic_error(coarse) > (tol if need is None else JUMP_PX)
+    rough = _cubic_error(grid) > (tol if need is None else JUMP_PX)
     if rough.any():
         rough = cv2.dilate(rough.astype(np.uint8), np.ones((3, 3), np.uint8))[iv][:, iu] > 0
+        if off is not None:
+            rough[vv, uu] = False
         redo = rough if redo is None else redo | rough
-    if redo is not None and need is not None:
-        redo &= need
-    if redo is not None and redo.any():
-        if step >= 4:
-            fx, fy = _coarse_map(project, w, h, points_fn, step // 4, tol, edge, redo)
-            out[0][redo], out[1][redo] = fx[redo], fy[redo]
+    if redo is None:
+        # few pixels, as lists (a mask of the whole image costs more than they do)
+        idx = np.unique(np.concatenate([v * w + u for v, u in extra] or [np.zeros(0, int)]))
+        vv, uu = np.divmod(idx, w)
+        if need is not None:
+            vv, uu = vv[need[vv, uu]], uu[need[vv, uu]]
+    else:
+        for v, u in extra:
+            redo[v, u] = True
+        if need is not None:
+            redo &= need
+        vv, uu = np.nonzero(redo)
+    if len(vv):
+        # a denser level costs ~10 ns a pixel of the whole image plus a projection a node;
+        # a pixel projected alone ~1 µs: the level pays off above ~1 % of the pixels
+        if step >= 4 and len(vv) > DENSER_SHARE * w * h:
+            if redo is None:
+                redo = np.zeros((h, w), bool)
+                redo[vv, uu] = True
+            fx, fy = _coarse_map(project, w, h, points_fn, step // 4, tol, edge, redo, inside)
+            out[0][vv, uu], out[1][vv, uu] = fx[vv, uu], fy[vv, uu]
         else:
-            vv, uu = np.nonzero(redo)
             q = project(points_fn(uu.astype(float), vv.astype(float)))
             out[0][vv, uu], out[1][vv, uu] = q[:, 0], q[:, 1]
     return out[0], out[1]
+
+
+def _interpolate_at(nodes: np.ndarray, vv: np.ndarray, uu: np.ndarray, Wu, rows,
+                    absolute: bool = False) -> np.ndarray:
+    """(K,) Catmull–Rom interpolation of node values (gh, gw) at output pixels (vv, uu)
+    (K,): along u on every node row (``Wu``), then along v at those pixels only (``rows``
+    = (h, step, pad) of the v weights; ``absolute``: their absolute values); a node of
+    zero weight is not read."""
+    T = np.ascontiguousarray((Wu @ nodes.T).T).ravel()           # (gh × w)
+    cols, wts = _catmull_rom_weights(*rows)
+    c, wv = cols[vv], (np.abs(wts) if absolute else wts)[vv]
+    w = Wu.shape[0]
+    vals = T[np.clip(c, 0, len(T) // w - 1) * w + uu[:, None]]
+    with np.errstate(invalid="ignore"):
+        return np.where(wv != 0, wv * vals, 0.0).sum(axis=1)
+
+
+def _stencil_cells(nodes: np.ndarray) -> np.ndarray:
+    """(gh, gw) bool: the cells (by lower-left node) whose Catmull–Rom stencil (nodes
+    -1..+2 along each axis) holds one of ``nodes`` (gh, gw) bool."""
+    return cv2.dilate(nodes.astype(np.uint8), np.ones((4, 4), np.uint8), anchor=(1, 1)) > 0
+
+
+def _cell_pixels(cv: np.ndarray, cu: np.ndarray, step: int, w: int, h: int, pad: int):
+    """(rows, cols) of the output pixels (in the w × h image) of the grid cells whose
+    lower-left nodes are at node indices (cv, cu) (K,) of a grid with ``pad`` nodes
+    before pixel 0, nodes ``step`` px apart."""
+    cv, cu = cv - pad, cu - pad
+    o = np.arange(step)
+    v = (cv[:, None, None] * step + o[None, :, None]).repeat(step, axis=2).ravel()
+    u = (cu[:, None, None] * step + o[None, None, :]).repeat(step, axis=1).ravel()
+    ok = (v >= 0) & (v < h) & (u >= 0) & (u < w)
+    return v[ok], u[ok]
 
 
 # --- camera frame of a model -----------------------------------------------------------
