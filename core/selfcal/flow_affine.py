@@ -34,18 +34,15 @@ here these are the curves that pass through the same point).
 """
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..geometry import unit
 from .errors import SelfCalibrationError
-from .flow_crossings import MIN_SIN, CurveSpline, crossings
+from .flow_crossings import MIN_SIN, NOISE_FLOOR, CurveSpline, crossings
 from .flow_curves import MotionFlow
 
 _BASIS = np.vstack([np.eye(3), np.full((1, 3), 1 / np.sqrt(3))])
@@ -62,11 +59,60 @@ class AffineFlowResult:
     warnings: tuple[str, ...] = ()
 
 
-def _points(splines: list[CurveSpline], owner: np.ndarray, foes: np.ndarray,
-            tol_px: float) -> tuple[np.ndarray, list[set]]:
+#: χ² quantiles (probability 0.999) of 1 and 2 degrees of freedom: two estimates of one
+#: quantity are merged (one point, a point on a curve) when their difference is within
+#: these of its covariance; 1 in 1000 true coincidences is missed
+CHI2_1 = 10.83
+CHI2_2 = 13.82
+
+
+def _normal(sp: CurveSpline, t) -> np.ndarray:
+    """Unit normals (…, 2) of curve sp at parameters t."""
+    return unit(sp.tangent(t) @ np.array([[0.0, 1.0], [-1.0, 0.0]]))
+
+
+def _foe(own: list[CurveSpline], start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(pixel (2,), covariance (2, 2) px²) of a translation's FOE: the common point of all
+    its curves (they all pass through it), weighted least squares on their tangent lines
+    near it (weights 1 / sigma²; Gauss–Newton from ``start``, the given FOE); ``start``
+    with the curves' largest variance if fewer than 2 curves meet at an angle."""
+    x = np.asarray(start, float)
+    fallback = (x, max((sp.sigma for sp in own), default=NOISE_FLOOR) ** 2 * np.eye(2))
+    for _ in range(4):
+        ts = [sp.nearest(x)[0] for sp in own]
+        n = np.array([_normal(sp, t) for sp, t in zip(own, ts)]).reshape(-1, 2)
+        w = 1 / np.array([sp.sigma for sp in own]) ** 2
+        info = np.einsum("n,ni,nj->ij", w, n, n)
+        if len(own) < 2 or np.linalg.cond(info) > 1 / MIN_SIN ** 2:
+            return fallback
+        rhs = np.einsum("n,ni,n->i", w, n, np.einsum("ni,ni->n", n, [sp(t) for sp, t in zip(own, ts)]))
+        x = np.linalg.solve(info, rhs)
+    return x, np.linalg.inv(info)
+
+
+def _on(sp: CurveSpline, x: np.ndarray, cov: np.ndarray) -> bool:
+    """Whether pixel x (2,) with covariance cov (2, 2) lies on curve sp: its distance is
+    within χ² (``CHI2_1``) of its variance across the curve plus the curve's."""
+    t, d = sp.nearest(x)
+    n = _normal(sp, t)
+    return d ** 2 < CHI2_1 * (n @ cov @ n + sp.sigma ** 2)
+
+
+def _crossing_cov(a: CurveSpline, b: CurveSpline, st: np.ndarray) -> np.ndarray:
+    """(m, 2, 2) px² covariances of the crossings st (m, 2) of curves a and b: each curve
+    moves across itself with std ``sigma``; the crossing is x = N⁻¹ c for the unit
+    normals N (2 × 2) and offsets c."""
+    na, nb = _normal(a, st[:, 0]), _normal(b, st[:, 1])
+    inv = np.linalg.inv(np.stack([na, nb], axis=1))
+    return np.einsum("nij,j,nkj->nik", inv, np.array([a.sigma, b.sigma]) ** 2, inv)
+
+
+def _points(splines: list[CurveSpline], owner: np.ndarray, foes: np.ndarray) -> tuple[np.ndarray, list[set]]:
     """(pixels (P, 2), curve memberships): the FOEs first (in order), then the merged
-    crossings of curves of different translations."""
-    px, mem = [], []
+    crossings of curves of different translations. The FOEs are refined from their
+    curves (:func:`_foe`) and lie on the other translations' curves that pass through
+    them (:func:`_on`)."""
+    px, mem, cov = [], [], []
     for a in range(len(splines)):
         for b in range(a + 1, len(splines)):
             if owner[a] == owner[b]:
@@ -74,76 +120,58 @@ def _points(splines: list[CurveSpline], owner: np.ndarray, foes: np.ndarray,
             st = crossings(splines[a], splines[b])
             px.extend(splines[a](st[:, 0]))
             mem.extend({a, b} for _ in range(len(st)))
+            cov.extend(_crossing_cov(splines[a], splines[b], st))
+    fits = [_foe([sp for sp, o in zip(splines, owner) if o == m], f) for m, f in enumerate(foes)]
+    foes, fcov = np.array([f for f, _ in fits]), np.array([c for _, c in fits])
     allpx = np.vstack([foes, np.asarray(px).reshape(-1, 2)])
-    mem = [{c for c, sp in enumerate(splines) if owner[c] == m or abs(sp.nearest(f)[1]) < tol_px}
+    allcov = np.concatenate([fcov, np.asarray(cov).reshape(-1, 2, 2)])
+    mem = [{c for c, sp in enumerate(splines) if owner[c] == m or _on(sp, f, fcov[m])}
            for m, f in enumerate(foes)] + mem
-    groups = _clusters(allpx, mem, (splines, owner), np.arange(len(allpx)), len(foes), tol_px)
-    out_px, out_mem = [], []
-    for idx in sorted(groups, key=min):
-        foe = idx[idx < len(foes)]
-        out_px.append(allpx[foe[0]] if len(foe) else allpx[idx].mean(axis=0))
-        out_mem.append(set().union(*(mem[i] for i in idx)))
-    return np.asarray(out_px), out_mem
+    return _merge(allpx, allcov, mem, splines, len(foes))
 
 
-def _clusters(px: np.ndarray, mem: list[set], curves, idx: np.ndarray, n_foes: int,
-              tol: float) -> list[np.ndarray]:
-    """The crossings idx of px (P, 2) grouped by chains of distances < tol; a group (not an
-    FOE's) whose curves are not one point (:func:`_linked`) is split into the largest
-    such subsets (:func:`_split`)."""
-    pairs = np.array(sorted(cKDTree(px[idx]).query_pairs(tol)), int).reshape(-1, 2)
-    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(idx),) * 2)
-    _, lab = connected_components(g, directed=False)
-    out = []
-    for k in np.unique(lab):
-        sub = idx[lab == k]
-        if len(sub) == 1 or (sub < n_foes).any():
-            out.append(sub)
+def _merge(px: np.ndarray, cov: np.ndarray, mem: list[set], splines: list[CurveSpline],
+           n_foes: int) -> tuple[np.ndarray, list[set]]:
+    """Points (pixels (Q, 2), curve memberships) from the FOEs and crossings px (P, 2)
+    (the first n_foes the FOEs) with covariances cov (P, 2, 2) and curves mem. The
+    crossings, most precise first, each join the point nearest in Mahalanobis distance
+    that is within χ² (``CHI2_2``) of their summed covariances and that each of its curves
+    passes through (:func:`_on`), else start a point; a point's pixel is the
+    inverse-covariance weighted mean of its crossings (an FOE's stays). Testing against
+    the point, not the previous crossing, keeps chains of near ones from drifting, and
+    the curves' test keeps a crossing at a grazing angle (long covariance) from joining
+    a point its curves miss."""
+    info = np.linalg.inv(cov)
+    sd = np.sqrt(np.linalg.eigvalsh(cov)[:, -1])
+    order = np.concatenate([np.arange(n_foes), n_foes + np.argsort(sd[n_foes:], kind="stable")])
+    pts: list[dict] = []
+    owner_of = np.full(len(px), -1)
+    tree = cKDTree(px)
+    for i in order:
+        best, best_m2 = None, CHI2_2
+        for j in tree.query_ball_point(px[i], np.sqrt(CHI2_2) * 2 * sd[i] + 3 * sd.min()):
+            k = owner_of[j]
+            if k < 0 or (i < n_foes and k < n_foes):
+                continue
+            q = pts[k]
+            d = px[i] - q["px"]
+            m2 = d @ np.linalg.solve(cov[i] + q["cov"], d)
+            if m2 < best_m2 and all(_on(splines[c], q["px"], q["cov"]) for c in mem[i] - q["mem"]):
+                best, best_m2 = k, m2
+        if best is None:
+            owner_of[i] = len(pts)
+            pts.append({"px": px[i], "cov": cov[i], "info": info[i], "sum": info[i] @ px[i],
+                        "mem": set(mem[i]), "foe": i < n_foes})
             continue
-        link = _linked(px[sub].mean(axis=0), [mem[i] for i in sub], curves)
-        out += _split(sub, mem, curves[1], link)
-    return out
-
-
-def _linked(at: np.ndarray, mems: list[set], curves) -> set:
-    """Pairs of the curves of crossings ``mems`` near pixel ``at`` that meet there: they
-    cross there, or they overlap (parallel there: two translations' curves along the line
-    of their FOEs). curves: (splines, owner)."""
-    splines, owner = curves
-    cs = sorted(set().union(*mems))
-    have = {frozenset(m) for m in mems}
-    for k, a in enumerate(cs):
-        for b in cs[k + 1:]:
-            if owner[a] != owner[b] and frozenset((a, b)) not in have:
-                ta, tb = (unit(splines[c].tangent(splines[c].nearest(at)[0])) for c in (a, b))
-                if abs(ta[0] * tb[1] - ta[1] * tb[0]) < MIN_SIN:
-                    have.add(frozenset((a, b)))
-    return have
-
-
-def _split(sub: np.ndarray, mem: list[set], owner, link: set) -> list[np.ndarray]:
-    """A group of crossings as points: a pixel lies on one flow curve of each translation
-    and every two of its curves meet there (``link``), so the largest set of curves with
-    one a translation, all linked, is one point (its crossings); again on the rest; a
-    crossing left over is a point of its own."""
-    left, out = list(sub), []
-    while len(left) > 1:
-        cs = sorted(set().union(*(mem[i] for i in left)))
-        by = {}
-        for c in cs:
-            by.setdefault(owner[c], []).append(c)
-        best: tuple = ()
-        for pick in itertools.product(*[v + [None] for v in by.values()]):
-            pick = tuple(c for c in pick if c is not None)
-            if len(pick) > len(best) and all(frozenset((a, b)) in link
-                                             for k, a in enumerate(pick) for b in pick[k + 1:]):
-                best = pick
-        take = [i for i in left if mem[i] <= set(best)]
-        if len(take) < 2:
-            break
-        out.append(np.array(take))
-        left = [i for i in left if i not in take]
-    return out + [np.array([i]) for i in left]
+        owner_of[i] = best
+        q = pts[best]
+        q["mem"] |= mem[i]
+        if not q["foe"]:
+            q["info"] = q["info"] + info[i]
+            q["sum"] = q["sum"] + info[i] @ px[i]
+            q["cov"] = np.linalg.inv(q["info"])
+            q["px"] = q["cov"] @ q["sum"]
+    return np.array([q["px"] for q in pts]), [q["mem"] for q in pts]
 
 
 #: a point on ≥ 3 known lines whose least-squares direction misses one of them by more
@@ -268,7 +296,7 @@ def _cycle(q, r, curves, l1s, mem, on, dirs, normals, foe) -> list:
     return out
 
 
-def solve_affine(translations: Sequence[MotionFlow], tol_px: float = 0.25, rep=None) -> AffineFlowResult:
+def solve_affine(translations: Sequence[MotionFlow], rep=None) -> AffineFlowResult:
     """Rays up to a 3×3 transform from ≥ 4 translations whose FOEs (``centre``) are in
     the image, no 3 with collinear directions (the first 4 are the basis; checked by
     :mod:`.flow_checks`). tol_px: crossings this close are one point."""
@@ -278,10 +306,10 @@ def solve_affine(translations: Sequence[MotionFlow], tol_px: float = 0.25, rep=N
     for m, t in enumerate(translations):
         for c in t.curves:
             if len(c.pixels) >= 3:
-                splines.append(CurveSpline.of(c))
+                splines.append(CurveSpline.smoothed(c))
                 owner.append(m)
     foes = np.array([t.centre for t in translations], float)
-    px, mem = _points(splines, np.asarray(owner), foes, tol_px)
+    px, mem = _points(splines, np.asarray(owner), foes)
     if rep is not None:
         rep.step("crossings of the translational flow curves")
     on = [[] for _ in splines]

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.interpolate import BSpline, make_interp_spline
+from scipy.interpolate import BSpline, make_interp_spline, splprep
 from scipy.spatial import cKDTree
 
 from .flow_curves import FlowCurve
@@ -30,6 +30,10 @@ _NEWTON_STEPS = 12
 MIN_SIN = 0.01
 #: px: points of a non-hop curve closer together along it are averaged (:func:`_thinned`)
 MIN_SPACING = 1.0
+#: px: pixel noise below this is taken as none (an interpolating spline's own error on
+#: smooth curves sampled every pixel or two is far below it; FITPACK's smoothing fit
+#: needs a noise level well above round-off)
+NOISE_FLOOR = 1e-4
 
 
 @dataclass(frozen=True)
@@ -39,6 +43,8 @@ class CurveSpline:
     t: hop index for hop chains (``hops``), else cumulative chord length in px.
     period: the hop count of a closed hop chain (C(t + period) = C(t)), else None.
     step: parameter step of :meth:`polyline` (1/4 hop, or 2 px of chord).
+    sigma: std (px) of the curve's offset across itself (:meth:`smoothed`; 0 for an
+    interpolating spline, which takes its pixels as exact).
     """
 
     spline: BSpline
@@ -46,6 +52,29 @@ class CurveSpline:
     hi: float
     period: float | None
     step: float
+    sigma: float = 0.0
+
+    @classmethod
+    def smoothed(cls, curve: FlowCurve) -> "CurveSpline":
+        """The spline of a sampled (non-hop, open) flow curve with noisy pixels: a cubic
+        smoothing spline (FITPACK ``splprep``) whose residual sum of squares is the
+        expected one, 2 n σ̂², with σ̂ the pixel noise (:func:`pixel_noise`); ``sigma`` is
+        the fitted curve's std, σ̂ √(m / n) for m spline coefficients. Curves with σ̂
+        below ``NOISE_FLOOR`` (and hop chains, closed curves) are interpolated
+        (:meth:`of`) with ``sigma`` = ``NOISE_FLOOR``."""
+        px = _thinned(np.asarray(curve.pixels, float))
+        noise = pixel_noise(px)
+        if curve.hops or curve.closed or noise < NOISE_FLOOR or len(px) < 8:
+            sp = cls.of(curve)
+            return cls(sp.spline, sp.lo, sp.hi, sp.period, sp.step, max(noise, NOISE_FLOOR))
+        t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(px, axis=0), axis=1))])
+        full, halves = (_smoothing(px[i::j], t[i::j], noise) for i, j in ((0, 1), (0, 2)))
+        other = _smoothing(px[1::2], t[1::2], noise)
+        tt = t[2:-2]
+        half_rms = float(np.sqrt(np.mean(np.sum((halves(tt) - other(tt)) ** 2, axis=1))))
+        m = len(full.t) - full.k - 1
+        return cls(full, float(t[0]), float(t[-1]), None, 2.0,
+                   max(noise * np.sqrt(m / len(px)), half_rms / 2))
 
     @classmethod
     def of(cls, curve: FlowCurve) -> "CurveSpline":
@@ -126,6 +155,26 @@ class CurveSpline:
             s = float(np.clip(s - (r @ g) / den, *(t[0], t[-1])))
         r, g = p - self(s), self.tangent(s)
         return s, float(np.sign(g[0] * r[1] - g[1] * r[0]) * np.linalg.norm(r))
+
+
+def _smoothing(px: np.ndarray, t: np.ndarray, noise: float) -> BSpline:
+    """Cubic FITPACK smoothing spline of pixels (n, 2) over parameters t (n,) whose
+    residual sum of squares is at the low end of the expected (N ± √(2N)) σ², N = 2n
+    (the high end lets the fit stray from the curve as far as the noise)."""
+    n2 = 2 * len(px)
+    (knots, coef, k), _ = splprep(px.T, u=t, k=3, s=(n2 - np.sqrt(2 * n2)) * noise ** 2)
+    return BSpline(knots, np.column_stack(coef), k)
+
+
+def pixel_noise(px: np.ndarray) -> float:
+    """Robust std (px) of the independent noise of a smooth curve's pixels (n, 2) sampled
+    densely: from the 4th differences (variance 70 σ² per coordinate; a smooth curve's
+    own 4th differences are of order h⁴ / R³ for spacing h and radius of curvature R,
+    negligible), their median absolute value / 0.6745. 0 for fewer than 5 pixels."""
+    if len(px) < 5:
+        return 0.0
+    d4 = np.diff(np.asarray(px, float), n=4, axis=0)
+    return float(np.median(np.abs(d4)) / 0.6745 / np.sqrt(70.0))
 
 
 def _thinned(px: np.ndarray) -> np.ndarray:

@@ -76,7 +76,7 @@ def test_three_pencils_do_not_fix_the_rays():
 def test_a_fifth_translation_keeps_it_exact(typ):
     cam = make_camera(typ, seed=2)
     flows = affine_flows(cam, _with_diagonal(TS), passes=2, seed=0)
-    res = solve_affine(flows, tol_px=0.05)
+    res = solve_affine(flows)
     err = ray_errors(cam, res.pixels, res.directions, "affine")
     assert len(res.pixels) > 200 and err.max() < 1e-6
 
@@ -84,7 +84,7 @@ def test_a_fifth_translation_keeps_it_exact(typ):
 def test_noise_degrades_gracefully():
     cam = make_camera("fisheye", seed=3)
     flows = affine_flows(cam, TS, noise_px=0.1, seed=1)
-    res = solve_affine(flows, tol_px=0.5)
+    res = solve_affine(flows)
     err = ray_errors(cam, res.pixels, res.directions, "affine")
     assert len(err) > 50 and np.median(err) < np.radians(1.0)
 
