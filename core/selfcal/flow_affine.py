@@ -107,8 +107,9 @@ def _crossing_cov(a: CurveSpline, b: CurveSpline, st: np.ndarray) -> np.ndarray:
     return np.einsum("nij,j,nkj->nik", inv, np.array([a.sigma, b.sigma]) ** 2, inv)
 
 
-def _points(splines: list[CurveSpline], owner: np.ndarray, foes: np.ndarray) -> tuple[np.ndarray, list[set]]:
-    """(pixels (P, 2), curve memberships): the FOEs first (in order), then the merged
+def _points(splines: list[CurveSpline], owner: np.ndarray, foes: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, list[set]]:
+    """(pixels (P, 2), covariances (P, 2, 2) px², curve memberships): the FOEs first (in order), then the merged
     crossings of curves of different translations. The FOEs are refined from their
     curves (:func:`_foe`) and lie on the other translations' curves that pass through
     them (:func:`_on`)."""
@@ -131,8 +132,8 @@ def _points(splines: list[CurveSpline], owner: np.ndarray, foes: np.ndarray) -> 
 
 
 def _merge(px: np.ndarray, cov: np.ndarray, mem: list[set], splines: list[CurveSpline],
-           n_foes: int) -> tuple[np.ndarray, list[set]]:
-    """Points (pixels (Q, 2), curve memberships) from the FOEs and crossings px (P, 2)
+           n_foes: int) -> tuple[np.ndarray, np.ndarray, list[set]]:
+    """Points (pixels (Q, 2), covariances (Q, 2, 2), curve memberships) from the FOEs and crossings px (P, 2)
     (the first n_foes the FOEs) with covariances cov (P, 2, 2) and curves mem. The
     crossings, most precise first, each join the point nearest in Mahalanobis distance
     that is within χ² (``CHI2_2``) of their summed covariances and that each of its curves
@@ -171,47 +172,66 @@ def _merge(px: np.ndarray, cov: np.ndarray, mem: list[set], splines: list[CurveS
             q["sum"] = q["sum"] + info[i] @ px[i]
             q["cov"] = np.linalg.inv(q["info"])
             q["px"] = q["cov"] @ q["sum"]
-    return np.array([q["px"] for q in pts]), [q["mem"] for q in pts]
+    return np.array([q["px"] for q in pts]), np.array([q["cov"] for q in pts]), [q["mem"] for q in pts]
 
 
-#: a point on ≥ 3 known lines whose least-squares direction misses one of them by more
-#: than this (rad, normalised) is a false merge of crossings and stays unknown
-_INCONSISTENT = 0.01
+#: residuals |n · d| below this are round-off (the floor of the consistency scale)
+_ROUND_OFF = 1e-9
 
 
-def _null(rows: np.ndarray) -> np.ndarray | None:
-    """Least-squares unit vector orthogonal to the unit rows (m ≥ 2, 3); None if rank < 2,
-    or if the rows are not consistent with one vector (m ≥ 3)."""
+def _fit(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(least-squares unit vector orthogonal to the unit rows (m ≥ 2, 3), its residuals
+    rows · v), or None if rank < 2."""
     s, vt = np.linalg.svd(rows)[1:]
-    if s[1] <= 1e-9 * s[0] or (len(rows) > 2 and np.abs(rows @ vt[-1]).max() > _INCONSISTENT):
-        return None
-    return vt[-1]
+    return None if s[1] <= 1e-9 * s[0] else (vt[-1], rows @ vt[-1])
+
+
+def _consistent(fits: dict, rows: dict) -> dict:
+    """The fits (key → (vector, residuals)) that agree with their rows: every residual
+    within √``CHI2_1`` σ, σ the robust scale (1.4826 × median |residual|) of all the
+    overdetermined fits (≥ 3 rows) of this round, at least ``_ROUND_OFF``. A fit of
+    ≥ 4 rows with one beyond it is refit without its worst row (a false membership, e.g.
+    crossings merged that are distinct points) if it then agrees (with 3 rows the
+    outlier cannot be told); else it is left out. Returns key → vector."""
+    over = [np.abs(r) for _, r in fits.values() if len(r) > 2]
+    sigma = max(1.4826 * float(np.median(np.concatenate(over))), _ROUND_OFF) if over else _ROUND_OFF
+    lim = np.sqrt(CHI2_1) * sigma
+    out = {}
+    for k, (v, r) in fits.items():
+        if len(r) > 2 and np.abs(r).max() > lim:
+            keep = np.arange(len(r)) != np.argmax(np.abs(r))
+            refit = _fit(rows[k][keep]) if keep.sum() >= 3 else None
+            if refit is None or np.abs(refit[1]).max() > lim:
+                continue
+            v = refit[0]
+        out[k] = v
+    return out
 
 
 def _propagate(on: list[list[int]], mem: list[set], seeds: dict[int, np.ndarray],
                rep=None) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray], int]:
     """Step 2 until nothing changes: (point directions, curve normals, rounds).
-    on: the points of each curve; mem: the curves of each point."""
+    on: the points of each curve; mem: the curves of each point. Each round's lines and
+    directions are kept where consistent (:func:`_consistent`). Points on ≥ 3 known
+    lines (checked) go first: those on just 2 (which no residual can check) wait for a
+    round where no checked point is left, so that a false membership has the most
+    chances to show before its errors spread."""
     dirs = dict(seeds)
-    rounds = 0
+    rounds, least = 0, 3
     while True:
         rounds += 1
-        normals = {}
-        for c, pts in enumerate(on):
-            known = [dirs[p] for p in pts if p in dirs]
-            if len(known) >= 2 and (n := _null(np.asarray(known))) is not None:
-                normals[c] = n
-        new = {}
-        for p, cs in enumerate(mem):
-            if p in dirs:
-                continue
-            ns = [normals[c] for c in cs if c in normals]
-            if len(ns) >= 2 and (d := _null(np.asarray(ns))) is not None:
-                new[p] = d
+        rows = {c: np.asarray([dirs[p] for p in pts if p in dirs]) for c, pts in enumerate(on)}
+        rows = {c: r for c, r in rows.items() if len(r) >= 2}
+        normals = _consistent({c: f for c, r in rows.items() if (f := _fit(r)) is not None}, rows)
+        rows = {p: np.asarray([normals[c] for c in cs if c in normals])
+                for p, cs in enumerate(mem) if p not in dirs}
+        rows = {p: r for p, r in rows.items() if len(r) >= least}
+        new = _consistent({p: f for p, r in rows.items() if (f := _fit(r)) is not None}, rows)
         if rep is not None:
             rep.check()
-        if not new:
+        if not new and least == 2:
             return dirs, normals, rounds
+        least = 3 if new else 2
         dirs.update(new)
 
 
@@ -309,7 +329,7 @@ def solve_affine(translations: Sequence[MotionFlow], rep=None) -> AffineFlowResu
                 splines.append(CurveSpline.smoothed(c))
                 owner.append(m)
     foes = np.array([t.centre for t in translations], float)
-    px, mem = _points(splines, np.asarray(owner), foes)
+    px, cov, mem = _points(splines, np.asarray(owner), foes)
     if rep is not None:
         rep.step("crossings of the translational flow curves")
     on = [[] for _ in splines]
