@@ -42,7 +42,7 @@ from scipy.spatial import cKDTree
 
 from ..geometry import unit
 from .errors import SelfCalibrationError
-from .flow_crossings import MIN_SIN, NOISE_FLOOR, CurveSpline, crossings
+from .flow_crossings import MIN_SIN, NOISE_FLOOR, CurveSpline, crossings, pixel_noise
 from .flow_curves import MotionFlow
 
 _BASIS = np.vstack([np.eye(3), np.full((1, 3), 1 / np.sqrt(3))])
@@ -51,7 +51,8 @@ _BASIS = np.vstack([np.eye(3), np.full((1, 3), 1 / np.sqrt(3))])
 @dataclass(frozen=True)
 class AffineFlowResult:
     """pixels (N, 2) and unit directions (N, 3) up to one 3×3 transform (and per-ray sign);
-    residuals: RMS of n·d over curve memberships, rounds; warnings."""
+    residuals: RMS of n·d over curve memberships, rounds, cycle points, curves with
+    lines, the median estimated pixel noise of the curves (px); warnings."""
 
     pixels: np.ndarray
     directions: np.ndarray
@@ -71,7 +72,7 @@ def _normal(sp: CurveSpline, t) -> np.ndarray:
     return unit(sp.tangent(t) @ np.array([[0.0, 1.0], [-1.0, 0.0]]))
 
 
-def _foe(own: list[CurveSpline], start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def foe_fit(own: list[CurveSpline], start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(pixel (2,), covariance (2, 2) px²) of a translation's FOE: the common point of all
     its curves (they all pass through it), weighted least squares on their tangent lines
     near it (weights 1 / sigma²; Gauss–Newton from ``start``, the given FOE); ``start``
@@ -90,7 +91,7 @@ def _foe(own: list[CurveSpline], start: np.ndarray) -> tuple[np.ndarray, np.ndar
     return x, np.linalg.inv(info)
 
 
-def _on(sp: CurveSpline, x: np.ndarray, cov: np.ndarray) -> bool:
+def on_curve(sp: CurveSpline, x: np.ndarray, cov: np.ndarray) -> bool:
     """Whether pixel x (2,) with covariance cov (2, 2) lies on curve sp: its distance is
     within χ² (``CHI2_1``) of its variance across the curve plus the curve's."""
     t, d = sp.nearest(x)
@@ -111,8 +112,8 @@ def _points(splines: list[CurveSpline], owner: np.ndarray, foes: np.ndarray
             ) -> tuple[np.ndarray, np.ndarray, list[set]]:
     """(pixels (P, 2), covariances (P, 2, 2) px², curve memberships): the FOEs first (in order), then the merged
     crossings of curves of different translations. The FOEs are refined from their
-    curves (:func:`_foe`) and lie on the other translations' curves that pass through
-    them (:func:`_on`)."""
+    curves (:func:`foe_fit`) and lie on the other translations' curves that pass through
+    them (:func:`on_curve`)."""
     px, mem, cov = [], [], []
     for a in range(len(splines)):
         for b in range(a + 1, len(splines)):
@@ -122,11 +123,11 @@ def _points(splines: list[CurveSpline], owner: np.ndarray, foes: np.ndarray
             px.extend(splines[a](st[:, 0]))
             mem.extend({a, b} for _ in range(len(st)))
             cov.extend(_crossing_cov(splines[a], splines[b], st))
-    fits = [_foe([sp for sp, o in zip(splines, owner) if o == m], f) for m, f in enumerate(foes)]
+    fits = [foe_fit([sp for sp, o in zip(splines, owner) if o == m], f) for m, f in enumerate(foes)]
     foes, fcov = np.array([f for f, _ in fits]), np.array([c for _, c in fits])
     allpx = np.vstack([foes, np.asarray(px).reshape(-1, 2)])
     allcov = np.concatenate([fcov, np.asarray(cov).reshape(-1, 2, 2)])
-    mem = [{c for c, sp in enumerate(splines) if owner[c] == m or _on(sp, f, fcov[m])}
+    mem = [{c for c, sp in enumerate(splines) if owner[c] == m or on_curve(sp, f, fcov[m])}
            for m, f in enumerate(foes)] + mem
     return _merge(allpx, allcov, mem, splines, len(foes))
 
@@ -137,7 +138,7 @@ def _merge(px: np.ndarray, cov: np.ndarray, mem: list[set], splines: list[CurveS
     (the first n_foes the FOEs) with covariances cov (P, 2, 2) and curves mem. The
     crossings, most precise first, each join the point nearest in Mahalanobis distance
     that is within χ² (``CHI2_2``) of their summed covariances and that each of its curves
-    passes through (:func:`_on`), else start a point; a point's pixel is the
+    passes through (:func:`on_curve`), else start a point; a point's pixel is the
     inverse-covariance weighted mean of its crossings (an FOE's stays). Testing against
     the point, not the previous crossing, keeps chains of near ones from drifting, and
     the curves' test keeps a crossing at a grazing angle (long covariance) from joining
@@ -157,7 +158,7 @@ def _merge(px: np.ndarray, cov: np.ndarray, mem: list[set], splines: list[CurveS
             q = pts[k]
             d = px[i] - q["px"]
             m2 = d @ np.linalg.solve(cov[i] + q["cov"], d)
-            if m2 < best_m2 and all(_on(splines[c], q["px"], q["cov"]) for c in mem[i] - q["mem"]):
+            if m2 < best_m2 and all(on_curve(splines[c], q["px"], q["cov"]) for c in mem[i] - q["mem"]):
                 best, best_m2 = k, m2
         if best is None:
             owner_of[i] = len(pts)
@@ -212,12 +213,9 @@ def _propagate(on: list[list[int]], mem: list[set], seeds: dict[int, np.ndarray]
                rep=None) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray], int]:
     """Step 2 until nothing changes: (point directions, curve normals, rounds).
     on: the points of each curve; mem: the curves of each point. Each round's lines and
-    directions are kept where consistent (:func:`_consistent`). Points on ≥ 3 known
-    lines (checked) go first: those on just 2 (which no residual can check) wait for a
-    round where no checked point is left, so that a false membership has the most
-    chances to show before its errors spread."""
+    directions are kept where consistent (:func:`_consistent`)."""
     dirs = dict(seeds)
-    rounds, least = 0, 3
+    rounds = 0
     while True:
         rounds += 1
         rows = {c: np.asarray([dirs[p] for p in pts if p in dirs]) for c, pts in enumerate(on)}
@@ -225,14 +223,69 @@ def _propagate(on: list[list[int]], mem: list[set], seeds: dict[int, np.ndarray]
         normals = _consistent({c: f for c, r in rows.items() if (f := _fit(r)) is not None}, rows)
         rows = {p: np.asarray([normals[c] for c in cs if c in normals])
                 for p, cs in enumerate(mem) if p not in dirs}
-        rows = {p: r for p, r in rows.items() if len(r) >= least}
+        rows = {p: r for p, r in rows.items() if len(r) >= 2}
         new = _consistent({p: f for p, r in rows.items() if (f := _fit(r)) is not None}, rows)
         if rep is not None:
             rep.check()
-        if not new and least == 2:
+        if not new:
             return dirs, normals, rounds
-        least = 3 if new else 2
         dirs.update(new)
+
+
+def _smallest(m: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(unit vectors (K, 3) minimising vᵀ M v for the stacked 3×3 scatter matrices m of
+    ``count`` unit rows each, whether each is defined: ≥ 2 rows of rank 2)."""
+    w, v = np.linalg.eigh(m)
+    return v[:, :, 0], (count >= 2) & (w[:, 1] > 1e-9 * np.maximum(w[:, 2], 1e-300))
+
+
+#: sweeps of the alternating least squares of :func:`_refine` (converged well before on the
+#: simulator's 4- and 5-translation sets at σ ≤ 1 px)
+_SWEEPS = 200
+
+
+def _refine(mem: list[set], n_curves: int, dirs: dict[int, np.ndarray], fixed: int,
+            weights: dict[tuple[int, int], float]) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
+    """All known directions refit together with the curve normals on every membership:
+    minimise Σ w (n_c · d_p)² over points p on curves c, w = 1 / (the variance (px²) of
+    p's distance across c: p's pixel covariance there plus the curve's), by alternating
+    least squares (``_SWEEPS`` sweeps of all normals then all directions), the first
+    ``fixed`` points (the basis FOEs) held as the gauge of the 3×3 ambiguity. The growth
+    fixes each direction from the first lines that reach it and passes its error on
+    (lines nearly coincident at σ ~ 1 px put a wrong curve through a point, and the
+    error compounds over the growth's generations); the refit spreads it over every
+    constraint. Returns (the refined directions of the same points, curve normals)."""
+    pts = np.array(sorted(dirs))
+    pi = np.array([p for p in pts for c in sorted(mem[p])], int)
+    ci = np.array([c for p in pts for c in sorted(mem[p])], int)
+    w = np.array([weights[p, c] for p, c in zip(pi, ci)])
+    d = np.zeros((len(mem), 3))
+    d[pts] = [dirs[p] for p in pts]
+    free = np.zeros(len(mem), bool)
+    free[pts] = True
+    free[:fixed] = False
+    for _ in range(_SWEEPS):
+        mc = np.zeros((n_curves, 3, 3))
+        np.add.at(mc, ci, np.einsum("n,ni,nj->nij", w, d[pi], d[pi]))
+        n, ok_c = _smallest(mc, np.bincount(ci, minlength=n_curves))
+        b = ok_c[ci]
+        mp = np.zeros((len(mem), 3, 3))
+        np.add.at(mp, pi[b], np.einsum("n,ni,nj->nij", w[b], n[ci[b]], n[ci[b]]))
+        nd, ok_p = _smallest(mp, np.bincount(pi[b], minlength=len(mem)))
+        upd = free & ok_p
+        d[upd] = nd[upd] * np.sign(np.einsum("ij,ij->i", nd[upd], d[upd]))[:, None]
+    return {p: d[p] for p in pts}, {c: n[c] for c in np.flatnonzero(ok_c)}
+
+
+def _membership_weights(px: np.ndarray, cov: np.ndarray, mem: list[set], splines: list[CurveSpline],
+                        pts) -> dict[tuple[int, int], float]:
+    """(point, curve) → 1 / variance (px⁻²) of the point's distance across the curve."""
+    out = {}
+    for p in pts:
+        for c in mem[p]:
+            n = _normal(splines[c], splines[c].nearest(px[p])[0])
+            out[p, c] = 1.0 / (n @ cov[p] @ n + splines[c].sigma ** 2)
+    return out
 
 
 def cycle_point(x: np.ndarray, lines: np.ndarray, centres: np.ndarray) -> np.ndarray | None:
@@ -319,7 +372,8 @@ def _cycle(q, r, curves, l1s, mem, on, dirs, normals, foe) -> list:
 def solve_affine(translations: Sequence[MotionFlow], rep=None) -> AffineFlowResult:
     """Rays up to a 3×3 transform from ≥ 4 translations whose FOEs (``centre``) are in
     the image, no 3 with collinear directions (the first 4 are the basis; checked by
-    :mod:`.flow_checks`). tol_px: crossings this close are one point."""
+    :mod:`.flow_checks`). Every tolerance comes from the curves' estimated pixel noise
+    (:meth:`.CurveSpline.smoothed`)."""
     if len(translations) < 4:
         raise SelfCalibrationError(f"the affine calibration needs 4 translations, got {len(translations)}")
     splines, owner = [], []
@@ -342,13 +396,21 @@ def solve_affine(translations: Sequence[MotionFlow], rep=None) -> AffineFlowResu
         closed += len(new)
         dirs, normals, more = _propagate(on, mem, {**dirs, **new}, rep)
         rounds += more
-    idx = np.array(sorted(dirs))
-    if len(idx) < 8:
-        raise SelfCalibrationError(f"the construction closes after {len(idx)} directions (4 translations "
+    if len(dirs) < 8:
+        raise SelfCalibrationError(f"the construction closes after {len(dirs)} directions (4 translations "
                                    "alone fix their FOEs and diagonal points) and no flow curves close a "
                                    "cycle through a side line; trace more flow curves")
+    dirs, normals = _refine(mem, len(splines), dirs, 4, _membership_weights(px, cov, mem, splines, dirs))
+    idx = np.array(sorted(dirs))
+    warnings = []
+    left = sum(1 for p, cs in enumerate(mem) if p not in dirs and sum(c in normals for c in cs) >= 2)
+    if left:
+        warnings.append(f"{left} crossings on ≥ 2 known lines got no direction: their lines disagree "
+                        "beyond the noise (crossings merged that are distinct points)")
     res = [normals[c] @ dirs[p] for p in idx for c in mem[p] if c in normals]
     out = unit(np.array([dirs[p] for p in idx]))
+    noise = float(np.median([pixel_noise(c.pixels) for t in translations for c in t.curves]))
     return AffineFlowResult(px[idx], out, {"plane_rms": float(np.sqrt(np.mean(np.square(res)))),
                                            "rounds": rounds, "cycle_points": closed,
-                                           "curves_with_lines": len(normals)})
+                                           "curves_with_lines": len(normals), "pixel_noise": noise},
+                            tuple(warnings))

@@ -22,6 +22,7 @@ from typing import Sequence
 import numpy as np
 
 from .errors import SelfCalibrationError
+from .flow_affine import foe_fit, on_curve
 from .flow_crossings import CurveSpline
 from .flow_curves import MotionFlow
 
@@ -29,8 +30,6 @@ from .flow_curves import MotionFlow
 PARALLEL_PX = 3.0
 #: an inter-axis angle below this (rad) is warned about (h and d ill-conditioned)
 SMALL_ALPHA = np.radians(3.0)
-#: an FOE this close (px) to a curve of another translation lies on it
-ON_CURVE_PX = 0.5
 
 
 @dataclass(frozen=True)
@@ -95,17 +94,16 @@ def _metric(rots: list[MotionFlow], trans: list[MotionFlow], image_size) -> Plan
     return Plan("metric", rot1, rot2, tuple(trans), tuple(warn))
 
 
-def collinear(translations: Sequence[MotionFlow], tol_px: float = ON_CURVE_PX) -> list[tuple[str, str, str]]:
+def collinear(translations: Sequence[MotionFlow]) -> list[tuple[str, str, str]]:
     """Triples of translations whose directions are coplanar ("collinear" FOEs at
-    infinity): a flow curve of one passes (within tol_px) through the FOEs of two others."""
+    infinity): a flow curve of one passes through the FOEs of two others, within the
+    noise (:func:`.flow_affine.on_curve`, the FOEs refit from their curves)."""
+    splines = [[CurveSpline.smoothed(c) for c in t.curves if len(c.pixels) >= 3] for t in translations]
+    foes = [foe_fit(sp, t.centre) for sp, t in zip(splines, translations)]
     out = set()
-    for i, t in enumerate(translations):
-        others = [(j, np.asarray(u.centre, float)) for j, u in enumerate(translations) if j != i]
-        for c in t.curves:
-            if len(c.pixels) < 3:
-                continue
-            sp = CurveSpline.of(c)
-            on = [j for j, f in others if abs(sp.nearest(f)[1]) < tol_px]
+    for i, own in enumerate(splines):
+        for sp in own:
+            on = [j for j, (f, cov) in enumerate(foes) if j != i and on_curve(sp, f, cov)]
             for j, k in combinations(on, 2):
                 out.add(tuple(sorted((i, j, k))))
     return [tuple(translations[a].name for a in trip) for trip in sorted(out)]
