@@ -12,8 +12,11 @@ so only A·D is recovered (and each direction only up to sign and scale). Steps:
 2. repeat until nothing changes: the line (plane normal, least squares) of every flow
    curve with ≥ 2 known directions; the direction (least-squares intersection) of every
    point lying on ≥ 2 curves with known lines. From ≥ 3 rays (lines) either is kept only
-   when they agree (all within 0.01 of it), else a false merge of crossings would spread;
-3. when step 2 stalls, close a cycle (:func:`cycle_point`) and go back to step 2.
+   when they agree within χ² of the round's robust residual scale (:func:`_consistent`),
+   else a false merge of crossings would spread;
+3. when step 2 stalls, close a cycle (:func:`cycle_point`) and go back to step 2;
+4. after the growth, every direction and line is refit on all memberships together
+   (:func:`_refine`, weighted by the inverse pixel variance across each curve).
 
 [!] Step 2 alone closes after the first pass with exactly 4 translations: the line
 through an FOE F_m and a diagonal point (F_i F_j) ∩ (F_k F_l) is always one of the 6
@@ -28,9 +31,13 @@ their second fixed point. The pixels where the flow curves close such a triangle
 get known directions (2 per side line, 12 in all), and step 2 grows from them.
 
 "Points" are the FOEs (on every curve of their translation) and the crossings of curves
-of different translations; crossings closer than ``tol_px`` merge into one point lying on
-all their curves (a dense flow has a curve of each translation through every pixel;
-here these are the curves that pass through the same point).
+of different translations; crossings that agree within χ² of their covariances, and
+whose curves all pass through the merged point, are one point lying on all their curves
+(a dense flow has a curve of each translation through every pixel; here these are the
+curves that pass through the same point). Noise: each curve is a smoothing spline fitted
+to its estimated pixel noise (:meth:`.CurveSpline.smoothed`), each FOE the weighted
+common point of its curves (:func:`foe_fit`), each crossing's covariance follows from
+its curves' and their angle; no tolerance is in pixels.
 """
 from __future__ import annotations
 

@@ -81,12 +81,24 @@ def test_a_fifth_translation_keeps_it_exact(typ):
     assert len(res.pixels) > 200 and err.max() < 1e-6
 
 
-def test_noise_degrades_gracefully():
-    cam = make_camera("fisheye", seed=3)
-    flows = affine_flows(cam, TS, noise_px=0.1, seed=1)
-    res = solve_affine(flows)
-    err = ray_errors(cam, res.pixels, res.directions, "affine")
-    assert len(err) > 50 and np.median(err) < np.radians(1.0)
+@pytest.mark.parametrize("typ", ["pinhole", "fisheye"])
+def test_matching_noise_degrades_gracefully(typ):
+    """σ = 0.3 px on every curve pixel and FOE, 4 camera/noise seeds, 4 translations:
+    every seed gives hundreds of rays (the tolerances follow the estimated noise, no
+    refusal), each seed's median error stays below 0.2° and the median of the seeds'
+    RMS below 0.5° (measured ~0.03° and ~0.1°; benchmarks/selfcal_flow_affine.py)."""
+    medians, rms = [], []
+    for seed in range(4):
+        cam = make_camera(typ, (640, 480), seed)
+        res = solve_affine(affine_flows(cam, TS, passes=2, noise_px=0.3, seed=seed))
+        err = ray_errors(cam, res.pixels, res.directions, "affine")
+        err = err[np.isfinite(err)]
+        assert len(err) > 300
+        assert abs(res.residuals["pixel_noise"] - 0.3) < 0.05          # the noise it adapted to
+        medians.append(np.median(err))
+        rms.append(np.sqrt(np.mean(err ** 2)))
+    assert max(medians) < np.radians(0.2)
+    assert np.median(rms) < np.radians(0.5)
 
 
 def test_fewer_than_four_translations_are_refused():
