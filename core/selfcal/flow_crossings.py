@@ -43,8 +43,8 @@ class CurveSpline:
     t: hop index for hop chains (``hops``), else cumulative chord length in px.
     period: the hop count of a closed hop chain (C(t + period) = C(t)), else None.
     step: parameter step of :meth:`polyline` (1/4 hop, or 2 px of chord).
-    sigma: std (px) of the curve's offset across itself (:meth:`smoothed`; 0 for an
-    interpolating spline, which takes its pixels as exact).
+    sigma: std (px) of the curve's offset across itself (:meth:`smoothed`; 0 from
+    :meth:`of`, which takes the pixels as exact).
     """
 
     spline: BSpline
@@ -57,11 +57,12 @@ class CurveSpline:
     @classmethod
     def smoothed(cls, curve: FlowCurve) -> "CurveSpline":
         """The spline of a sampled (non-hop, open) flow curve with noisy pixels: a cubic
-        smoothing spline (FITPACK ``splprep``) whose residual sum of squares is the
-        expected one, 2 n σ̂², with σ̂ the pixel noise (:func:`pixel_noise`); ``sigma`` is
-        the fitted curve's std, σ̂ √(m / n) for m spline coefficients. Curves with σ̂
-        below ``NOISE_FLOOR`` (and hop chains, closed curves) are interpolated
-        (:meth:`of`) with ``sigma`` = ``NOISE_FLOOR``."""
+        smoothing spline (:func:`_smoothing`) for σ̂, the pixel noise (:func:`pixel_noise`);
+        ``sigma``, the fitted curve's std: σ̂ √(m / n) for m spline coefficients, or half
+        the RMS difference between the fits to the even and to the odd pixels if larger
+        (that sees the fit's wander, which the knot count does not). Curves with σ̂ below
+        ``NOISE_FLOOR``, hop chains and closed curves are interpolated (:meth:`of`) with
+        ``sigma`` = max(σ̂, ``NOISE_FLOOR``)."""
         px = _thinned(np.asarray(curve.pixels, float))
         noise = pixel_noise(px)
         if curve.hops or curve.closed or noise < NOISE_FLOOR or len(px) < 8:
