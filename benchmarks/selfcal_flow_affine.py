@@ -9,6 +9,34 @@ the worst per-seed RMS and the refusals.
 
     PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/selfcal_flow_affine.py [--seeds 8]
         [--noise 0.1 0.3 1]
+
+Measured (8 seeds; per row: median over seeds of rays / median / RMS / max °, worst RMS °,
+refusals), before (fixed 0.25 px merge radius, 0.01 consistency) → after (the noise-derived
+tolerances and the weighted refit of core.selfcal.flow_affine):
+
+| camera | n | σ | before | after |
+|---|---|---|---|---|
+| pinhole | 4 | 0.1 | 342 / 0.017 / 0.030 / 0.23, 0.06 | 630 / 0.002 / 0.004 / 0.03, 0.01 |
+| pinhole | 4 | 0.3 | 12 / 0.040 / 0.057 / 0.10, 0.10, 1 refused | 628 / 0.007 / 0.011 / 0.10, 0.02 |
+| pinhole | 4 | 1 | 10 / 0.13 / 0.16 / 0.31, 0.19, 6 refused | 590 / 0.031 / 0.078 / 0.63, 0.13 |
+| pinhole | 5 | 0.3 | 35 / 0.051 / 0.079 / 0.21, 0.12, 1 refused | 1244 / 0.007 / 0.014 / 0.19, 0.02 |
+| pinhole | 5 | 1 | 12 / 0.096 / 0.16 / 0.27, 0.20, 5 refused | 983 / 0.029 / 0.079 / 0.78, 0.12 |
+| fisheye | 4 | 0.1 | 941 / 0.077 / 0.30 / 3.8, 1.7 | 772 / 0.030 / 0.072 / 0.55, 0.10 |
+| fisheye | 4 | 0.3 | 24 / 0.23 / 0.36 / 0.72, 21.4, 1 refused | 728 / 0.036 / 0.17 / 2.1, 0.40 |
+| fisheye | 4 | 1 | 29 / 0.60 / 0.70 / 1.8, 1.6, 1 refused | 449 / 0.51 / 2.3 / 15, 42 |
+| fisheye | 5 | 0.1 | 1976 / 0.084 / 0.43 / 7.2, 32.5 | 1818 / 0.036 / 0.098 / 1.0, 0.20 |
+| fisheye | 5 | 0.3 | 66 / 0.29 / 0.53 / 2.6, 7.0 | 1266 / 0.037 / 0.15 / 2.1, 0.21 |
+| fisheye | 5 | 1 | 126 / 0.86 / 1.2 / 2.9, 38.2, 3 refused | 564 / 0.42 / 1.7 / 17.5, 2.1 |
+| parabolic | 4 | 0.1 | 984 / 0.15 / 0.69 / 10.1, 14.3 | 862 / 0.019 / 0.041 / 0.22, 0.05 |
+| parabolic | 4 | 0.3 | 18 / 0.25 / 0.35 / 0.75, 0.53, 1 refused | 618 / 0.069 / 0.33 / 2.9, 0.88 |
+| parabolic | 4 | 1 | 2944 / 8.9 / 31.7 / 90, 46.1 | 395 / 0.96 / 3.5 / 31, 11.9 |
+| parabolic | 5 | 0.1 | 1928 / 0.30 / 4.4 / 60, 37.6 | 1705 / 0.017 / 0.046 / 0.46, 0.07 |
+| parabolic | 5 | 0.3 | 24 / 0.34 / 0.43 / 1.1, 22.6 | 1164 / 0.076 / 0.45 / 5.3, 0.72 |
+| parabolic | 5 | 1 | 5450 / 13.2 / 36.0 / 90, 41.8 | 586 / 0.76 / 2.5 / 16.5, 4.3 |
+
+At σ = 1 px a few rays per seed are still off by 10–30° (false memberships of nearly
+coincident curves that the refit spreads but does not remove; fisheye, 4 translations: one
+seed of 8 at 42° RMS).
 """
 from __future__ import annotations
 
