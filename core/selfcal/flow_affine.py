@@ -12,8 +12,11 @@ so only A·D is recovered (and each direction only up to sign and scale). Steps:
 2. repeat until nothing changes: the line (plane normal, least squares) of every flow
    curve with ≥ 2 known directions; the direction (least-squares intersection) of every
    point lying on ≥ 2 curves with known lines. From ≥ 3 rays (lines) either is kept only
-   when they agree (all within 0.01 of it), else a false merge of crossings would spread;
-3. when step 2 stalls, close a cycle (:func:`cycle_point`) and go back to step 2.
+   when they agree within χ² of the round's robust residual scale (:func:`_consistent`),
+   else a false merge of crossings would spread;
+3. when step 2 stalls, close a cycle (:func:`cycle_point`) and go back to step 2;
+4. after the growth, every direction and line is refit on all memberships together
+   (:func:`_refine`, weighted by the inverse pixel variance across each curve).
 
 [!] Step 2 alone closes after the first pass with exactly 4 translations: the line
 through an FOE F_m and a diagonal point (F_i F_j) ∩ (F_k F_l) is always one of the 6
@@ -28,24 +31,25 @@ their second fixed point. The pixels where the flow curves close such a triangle
 get known directions (2 per side line, 12 in all), and step 2 grows from them.
 
 "Points" are the FOEs (on every curve of their translation) and the crossings of curves
-of different translations; crossings closer than ``tol_px`` merge into one point lying on
-all their curves (a dense flow has a curve of each translation through every pixel;
-here these are the curves that pass through the same point).
+of different translations; crossings that agree within χ² of their covariances, and
+whose curves all pass through the merged point, are one point lying on all their curves
+(a dense flow has a curve of each translation through every pixel; here these are the
+curves that pass through the same point). Noise: each curve is a smoothing spline fitted
+to its estimated pixel noise (:meth:`.CurveSpline.smoothed`), each FOE the weighted
+common point of its curves (:func:`foe_fit`), each crossing's covariance follows from
+its curves' and their angle; no tolerance is in pixels.
 """
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..geometry import unit
 from .errors import SelfCalibrationError
-from .flow_crossings import MIN_SIN, CurveSpline, crossings
+from .flow_crossings import MIN_SIN, NOISE_FLOOR, CurveSpline, crossings, pixel_noise
 from .flow_curves import MotionFlow
 
 _BASIS = np.vstack([np.eye(3), np.full((1, 3), 1 / np.sqrt(3))])
@@ -54,7 +58,8 @@ _BASIS = np.vstack([np.eye(3), np.full((1, 3), 1 / np.sqrt(3))])
 @dataclass(frozen=True)
 class AffineFlowResult:
     """pixels (N, 2) and unit directions (N, 3) up to one 3×3 transform (and per-ray sign);
-    residuals: RMS of n·d over curve memberships, rounds; warnings."""
+    residuals: RMS of n·d over curve memberships, rounds, cycle points, curves with
+    lines, the median estimated pixel noise of the curves (px); warnings."""
 
     pixels: np.ndarray
     directions: np.ndarray
@@ -62,11 +67,61 @@ class AffineFlowResult:
     warnings: tuple[str, ...] = ()
 
 
-def _points(splines: list[CurveSpline], owner: np.ndarray, foes: np.ndarray,
-            tol_px: float) -> tuple[np.ndarray, list[set]]:
-    """(pixels (P, 2), curve memberships): the FOEs first (in order), then the merged
-    crossings of curves of different translations."""
-    px, mem = [], []
+#: χ² quantiles (probability 0.999) of 1 and 2 degrees of freedom: two estimates of one
+#: quantity are merged (one point, a point on a curve) when their difference is within
+#: these of its covariance; 1 in 1000 true coincidences is missed
+CHI2_1 = 10.83
+CHI2_2 = 13.82
+
+
+def _normal(sp: CurveSpline, t) -> np.ndarray:
+    """Unit normals (…, 2) of curve sp at parameters t."""
+    return unit(sp.tangent(t) @ np.array([[0.0, 1.0], [-1.0, 0.0]]))
+
+
+def foe_fit(own: list[CurveSpline], start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(pixel (2,), covariance (2, 2) px²) of a translation's FOE: the common point of all
+    its curves (they all pass through it), weighted least squares on their tangent lines
+    near it (weights 1 / sigma²; Gauss–Newton from ``start``, the given FOE); ``start``
+    with the curves' largest variance if fewer than 2 curves meet at an angle."""
+    x = np.asarray(start, float)
+    fallback = (x, max((sp.sigma for sp in own), default=NOISE_FLOOR) ** 2 * np.eye(2))
+    for _ in range(4):
+        ts = [sp.nearest(x)[0] for sp in own]
+        n = np.array([_normal(sp, t) for sp, t in zip(own, ts)]).reshape(-1, 2)
+        w = 1 / np.array([sp.sigma for sp in own]) ** 2
+        info = np.einsum("n,ni,nj->ij", w, n, n)
+        if len(own) < 2 or np.linalg.cond(info) > 1 / MIN_SIN ** 2:
+            return fallback
+        rhs = np.einsum("n,ni,n->i", w, n, np.einsum("ni,ni->n", n, [sp(t) for sp, t in zip(own, ts)]))
+        x = np.linalg.solve(info, rhs)
+    return x, np.linalg.inv(info)
+
+
+def on_curve(sp: CurveSpline, x: np.ndarray, cov: np.ndarray) -> bool:
+    """Whether pixel x (2,) with covariance cov (2, 2) lies on curve sp: its distance is
+    within χ² (``CHI2_1``) of its variance across the curve plus the curve's."""
+    t, d = sp.nearest(x)
+    n = _normal(sp, t)
+    return d ** 2 < CHI2_1 * (n @ cov @ n + sp.sigma ** 2)
+
+
+def _crossing_cov(a: CurveSpline, b: CurveSpline, st: np.ndarray) -> np.ndarray:
+    """(m, 2, 2) px² covariances of the crossings st (m, 2) of curves a and b: each curve
+    moves across itself with std ``sigma``; the crossing is x = N⁻¹ c for the unit
+    normals N (2 × 2) and offsets c."""
+    na, nb = _normal(a, st[:, 0]), _normal(b, st[:, 1])
+    inv = np.linalg.inv(np.stack([na, nb], axis=1))
+    return np.einsum("nij,j,nkj->nik", inv, np.array([a.sigma, b.sigma]) ** 2, inv)
+
+
+def _points(splines: list[CurveSpline], owner: np.ndarray, foes: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, list[set]]:
+    """(pixels (P, 2), covariances (P, 2, 2) px², curve memberships): the FOEs first (in order), then the merged
+    crossings of curves of different translations. The FOEs are refined from their
+    curves (:func:`foe_fit`) and lie on the other translations' curves that pass through
+    them (:func:`on_curve`)."""
+    px, mem, cov = [], [], []
     for a in range(len(splines)):
         for b in range(a + 1, len(splines)):
             if owner[a] == owner[b]:
@@ -74,117 +129,170 @@ def _points(splines: list[CurveSpline], owner: np.ndarray, foes: np.ndarray,
             st = crossings(splines[a], splines[b])
             px.extend(splines[a](st[:, 0]))
             mem.extend({a, b} for _ in range(len(st)))
+            cov.extend(_crossing_cov(splines[a], splines[b], st))
+    fits = [foe_fit([sp for sp, o in zip(splines, owner) if o == m], f) for m, f in enumerate(foes)]
+    foes, fcov = np.array([f for f, _ in fits]), np.array([c for _, c in fits])
     allpx = np.vstack([foes, np.asarray(px).reshape(-1, 2)])
-    mem = [{c for c, sp in enumerate(splines) if owner[c] == m or abs(sp.nearest(f)[1]) < tol_px}
+    allcov = np.concatenate([fcov, np.asarray(cov).reshape(-1, 2, 2)])
+    mem = [{c for c, sp in enumerate(splines) if owner[c] == m or on_curve(sp, f, fcov[m])}
            for m, f in enumerate(foes)] + mem
-    groups = _clusters(allpx, mem, (splines, owner), np.arange(len(allpx)), len(foes), tol_px)
-    out_px, out_mem = [], []
-    for idx in sorted(groups, key=min):
-        foe = idx[idx < len(foes)]
-        out_px.append(allpx[foe[0]] if len(foe) else allpx[idx].mean(axis=0))
-        out_mem.append(set().union(*(mem[i] for i in idx)))
-    return np.asarray(out_px), out_mem
+    return _merge(allpx, allcov, mem, splines, len(foes))
 
 
-def _clusters(px: np.ndarray, mem: list[set], curves, idx: np.ndarray, n_foes: int,
-              tol: float) -> list[np.ndarray]:
-    """The crossings idx of px (P, 2) grouped by chains of distances < tol; a group (not an
-    FOE's) whose curves are not one point (:func:`_linked`) is split into the largest
-    such subsets (:func:`_split`)."""
-    pairs = np.array(sorted(cKDTree(px[idx]).query_pairs(tol)), int).reshape(-1, 2)
-    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(idx),) * 2)
-    _, lab = connected_components(g, directed=False)
-    out = []
-    for k in np.unique(lab):
-        sub = idx[lab == k]
-        if len(sub) == 1 or (sub < n_foes).any():
-            out.append(sub)
+def _merge(px: np.ndarray, cov: np.ndarray, mem: list[set], splines: list[CurveSpline],
+           n_foes: int) -> tuple[np.ndarray, np.ndarray, list[set]]:
+    """Points (pixels (Q, 2), covariances (Q, 2, 2), curve memberships) from the FOEs and crossings px (P, 2)
+    (the first n_foes the FOEs) with covariances cov (P, 2, 2) and curves mem. The
+    crossings, most precise first, each join the point nearest in Mahalanobis distance
+    that is within χ² (``CHI2_2``) of their summed covariances and that each of its curves
+    passes through (:func:`on_curve`), else start a point; a point's pixel is the
+    inverse-covariance weighted mean of its crossings (an FOE's stays). Testing against
+    the point, not the previous crossing, keeps chains of near ones from drifting, and
+    the curves' test keeps a crossing at a grazing angle (long covariance) from joining
+    a point its curves miss."""
+    info = np.linalg.inv(cov)
+    sd = np.sqrt(np.linalg.eigvalsh(cov)[:, -1])
+    order = np.concatenate([np.arange(n_foes), n_foes + np.argsort(sd[n_foes:], kind="stable")])
+    pts: list[dict] = []
+    owner_of = np.full(len(px), -1)
+    tree = cKDTree(px)
+    for i in order:
+        best, best_m2 = None, CHI2_2
+        for j in tree.query_ball_point(px[i], np.sqrt(CHI2_2) * 2 * sd[i] + 3 * sd.min()):
+            k = owner_of[j]
+            if k < 0 or (i < n_foes and k < n_foes):
+                continue
+            q = pts[k]
+            d = px[i] - q["px"]
+            m2 = d @ np.linalg.solve(cov[i] + q["cov"], d)
+            if m2 < best_m2 and all(on_curve(splines[c], q["px"], q["cov"]) for c in mem[i] - q["mem"]):
+                best, best_m2 = k, m2
+        if best is None:
+            owner_of[i] = len(pts)
+            pts.append({"px": px[i], "cov": cov[i], "info": info[i], "sum": info[i] @ px[i],
+                        "mem": set(mem[i]), "foe": i < n_foes})
             continue
-        link = _linked(px[sub].mean(axis=0), [mem[i] for i in sub], curves)
-        out += _split(sub, mem, curves[1], link)
-    return out
+        owner_of[i] = best
+        q = pts[best]
+        q["mem"] |= mem[i]
+        if not q["foe"]:
+            q["info"] = q["info"] + info[i]
+            q["sum"] = q["sum"] + info[i] @ px[i]
+            q["cov"] = np.linalg.inv(q["info"])
+            q["px"] = q["cov"] @ q["sum"]
+    return np.array([q["px"] for q in pts]), np.array([q["cov"] for q in pts]), [q["mem"] for q in pts]
 
 
-def _linked(at: np.ndarray, mems: list[set], curves) -> set:
-    """Pairs of the curves of crossings ``mems`` near pixel ``at`` that meet there: they
-    cross there, or they overlap (parallel there: two translations' curves along the line
-    of their FOEs). curves: (splines, owner)."""
-    splines, owner = curves
-    cs = sorted(set().union(*mems))
-    have = {frozenset(m) for m in mems}
-    for k, a in enumerate(cs):
-        for b in cs[k + 1:]:
-            if owner[a] != owner[b] and frozenset((a, b)) not in have:
-                ta, tb = (unit(splines[c].tangent(splines[c].nearest(at)[0])) for c in (a, b))
-                if abs(ta[0] * tb[1] - ta[1] * tb[0]) < MIN_SIN:
-                    have.add(frozenset((a, b)))
-    return have
+#: residuals |n · d| below this are round-off (the floor of the consistency scale)
+_ROUND_OFF = 1e-9
 
 
-def _split(sub: np.ndarray, mem: list[set], owner, link: set) -> list[np.ndarray]:
-    """A group of crossings as points: a pixel lies on one flow curve of each translation
-    and every two of its curves meet there (``link``), so the largest set of curves with
-    one a translation, all linked, is one point (its crossings); again on the rest; a
-    crossing left over is a point of its own."""
-    left, out = list(sub), []
-    while len(left) > 1:
-        cs = sorted(set().union(*(mem[i] for i in left)))
-        by = {}
-        for c in cs:
-            by.setdefault(owner[c], []).append(c)
-        best: tuple = ()
-        for pick in itertools.product(*[v + [None] for v in by.values()]):
-            pick = tuple(c for c in pick if c is not None)
-            if len(pick) > len(best) and all(frozenset((a, b)) in link
-                                             for k, a in enumerate(pick) for b in pick[k + 1:]):
-                best = pick
-        take = [i for i in left if mem[i] <= set(best)]
-        if len(take) < 2:
-            break
-        out.append(np.array(take))
-        left = [i for i in left if i not in take]
-    return out + [np.array([i]) for i in left]
-
-
-#: a point on ≥ 3 known lines whose least-squares direction misses one of them by more
-#: than this (rad, normalised) is a false merge of crossings and stays unknown
-_INCONSISTENT = 0.01
-
-
-def _null(rows: np.ndarray) -> np.ndarray | None:
-    """Least-squares unit vector orthogonal to the unit rows (m ≥ 2, 3); None if rank < 2,
-    or if the rows are not consistent with one vector (m ≥ 3)."""
+def _fit(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(least-squares unit vector orthogonal to the unit rows (m ≥ 2, 3), its residuals
+    rows · v), or None if rank < 2."""
     s, vt = np.linalg.svd(rows)[1:]
-    if s[1] <= 1e-9 * s[0] or (len(rows) > 2 and np.abs(rows @ vt[-1]).max() > _INCONSISTENT):
-        return None
-    return vt[-1]
+    return None if s[1] <= 1e-9 * s[0] else (vt[-1], rows @ vt[-1])
+
+
+def _consistent(fits: dict, rows: dict) -> dict:
+    """The fits (key → (vector, residuals)) that agree with their rows: every residual
+    within √``CHI2_1`` σ, σ the robust scale (1.4826 × median |residual|) of all the
+    overdetermined fits (≥ 3 rows) of this round, at least ``_ROUND_OFF``. A fit of
+    ≥ 4 rows with one beyond it is refit without its worst row (a false membership, e.g.
+    crossings merged that are distinct points) if it then agrees (with 3 rows the
+    outlier cannot be told); else it is left out. Returns key → vector."""
+    over = [np.abs(r) for _, r in fits.values() if len(r) > 2]
+    sigma = max(1.4826 * float(np.median(np.concatenate(over))), _ROUND_OFF) if over else _ROUND_OFF
+    lim = np.sqrt(CHI2_1) * sigma
+    out = {}
+    for k, (v, r) in fits.items():
+        if len(r) > 2 and np.abs(r).max() > lim:
+            keep = np.arange(len(r)) != np.argmax(np.abs(r))
+            refit = _fit(rows[k][keep]) if keep.sum() >= 3 else None
+            if refit is None or np.abs(refit[1]).max() > lim:
+                continue
+            v = refit[0]
+        out[k] = v
+    return out
 
 
 def _propagate(on: list[list[int]], mem: list[set], seeds: dict[int, np.ndarray],
                rep=None) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray], int]:
     """Step 2 until nothing changes: (point directions, curve normals, rounds).
-    on: the points of each curve; mem: the curves of each point."""
+    on: the points of each curve; mem: the curves of each point. Each round's lines and
+    directions are kept where consistent (:func:`_consistent`)."""
     dirs = dict(seeds)
     rounds = 0
     while True:
         rounds += 1
-        normals = {}
-        for c, pts in enumerate(on):
-            known = [dirs[p] for p in pts if p in dirs]
-            if len(known) >= 2 and (n := _null(np.asarray(known))) is not None:
-                normals[c] = n
-        new = {}
-        for p, cs in enumerate(mem):
-            if p in dirs:
-                continue
-            ns = [normals[c] for c in cs if c in normals]
-            if len(ns) >= 2 and (d := _null(np.asarray(ns))) is not None:
-                new[p] = d
+        rows = {c: np.asarray([dirs[p] for p in pts if p in dirs]) for c, pts in enumerate(on)}
+        rows = {c: r for c, r in rows.items() if len(r) >= 2}
+        normals = _consistent({c: f for c, r in rows.items() if (f := _fit(r)) is not None}, rows)
+        rows = {p: np.asarray([normals[c] for c in cs if c in normals])
+                for p, cs in enumerate(mem) if p not in dirs}
+        rows = {p: r for p, r in rows.items() if len(r) >= 2}
+        new = _consistent({p: f for p, r in rows.items() if (f := _fit(r)) is not None}, rows)
         if rep is not None:
             rep.check()
         if not new:
             return dirs, normals, rounds
         dirs.update(new)
+
+
+def _smallest(m: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(unit vectors (K, 3) minimising vᵀ M v for the stacked 3×3 scatter matrices m of
+    ``count`` unit rows each, whether each is defined: ≥ 2 rows of rank 2)."""
+    w, v = np.linalg.eigh(m)
+    return v[:, :, 0], (count >= 2) & (w[:, 1] > 1e-9 * np.maximum(w[:, 2], 1e-300))
+
+
+#: sweeps of the alternating least squares of :func:`_refine` (converged well before on the
+#: simulator's 4- and 5-translation sets at σ ≤ 1 px)
+_SWEEPS = 200
+
+
+def _refine(mem: list[set], n_curves: int, dirs: dict[int, np.ndarray], fixed: int,
+            weights: dict[tuple[int, int], float]) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
+    """All known directions refit together with the curve normals on every membership:
+    minimise Σ w (n_c · d_p)² over points p on curves c, w = 1 / (the variance (px²) of
+    p's distance across c: p's pixel covariance there plus the curve's), by alternating
+    least squares (``_SWEEPS`` sweeps of all normals then all directions), the first
+    ``fixed`` points (the basis FOEs) held as the gauge of the 3×3 ambiguity. The growth
+    fixes each direction from the first lines that reach it and passes its error on
+    (lines nearly coincident at σ ~ 1 px put a wrong curve through a point, and the
+    error compounds over the growth's generations); the refit spreads it over every
+    constraint. Returns (the refined directions of the same points, curve normals)."""
+    pts = np.array(sorted(dirs))
+    pi = np.array([p for p in pts for c in sorted(mem[p])], int)
+    ci = np.array([c for p in pts for c in sorted(mem[p])], int)
+    w = np.array([weights[p, c] for p, c in zip(pi, ci)])
+    d = np.zeros((len(mem), 3))
+    d[pts] = [dirs[p] for p in pts]
+    free = np.zeros(len(mem), bool)
+    free[pts] = True
+    free[:fixed] = False
+    for _ in range(_SWEEPS):
+        mc = np.zeros((n_curves, 3, 3))
+        np.add.at(mc, ci, np.einsum("n,ni,nj->nij", w, d[pi], d[pi]))
+        n, ok_c = _smallest(mc, np.bincount(ci, minlength=n_curves))
+        b = ok_c[ci]
+        mp = np.zeros((len(mem), 3, 3))
+        np.add.at(mp, pi[b], np.einsum("n,ni,nj->nij", w[b], n[ci[b]], n[ci[b]]))
+        nd, ok_p = _smallest(mp, np.bincount(pi[b], minlength=len(mem)))
+        upd = free & ok_p
+        d[upd] = nd[upd] * np.sign(np.einsum("ij,ij->i", nd[upd], d[upd]))[:, None]
+    return {p: d[p] for p in pts}, {c: n[c] for c in np.flatnonzero(ok_c)}
+
+
+def _membership_weights(px: np.ndarray, cov: np.ndarray, mem: list[set], splines: list[CurveSpline],
+                        pts) -> dict[tuple[int, int], float]:
+    """(point, curve) → 1 / variance (px⁻²) of the point's distance across the curve."""
+    out = {}
+    for p in pts:
+        for c in mem[p]:
+            n = _normal(splines[c], splines[c].nearest(px[p])[0])
+            out[p, c] = 1.0 / (n @ cov[p] @ n + splines[c].sigma ** 2)
+    return out
 
 
 def cycle_point(x: np.ndarray, lines: np.ndarray, centres: np.ndarray) -> np.ndarray | None:
@@ -268,20 +376,21 @@ def _cycle(q, r, curves, l1s, mem, on, dirs, normals, foe) -> list:
     return out
 
 
-def solve_affine(translations: Sequence[MotionFlow], tol_px: float = 0.25, rep=None) -> AffineFlowResult:
+def solve_affine(translations: Sequence[MotionFlow], rep=None) -> AffineFlowResult:
     """Rays up to a 3×3 transform from ≥ 4 translations whose FOEs (``centre``) are in
     the image, no 3 with collinear directions (the first 4 are the basis; checked by
-    :mod:`.flow_checks`). tol_px: crossings this close are one point."""
+    :mod:`.flow_checks`). Every tolerance comes from the curves' estimated pixel noise
+    (:meth:`.CurveSpline.smoothed`)."""
     if len(translations) < 4:
         raise SelfCalibrationError(f"the affine calibration needs 4 translations, got {len(translations)}")
     splines, owner = [], []
     for m, t in enumerate(translations):
         for c in t.curves:
             if len(c.pixels) >= 3:
-                splines.append(CurveSpline.of(c))
+                splines.append(CurveSpline.smoothed(c))
                 owner.append(m)
     foes = np.array([t.centre for t in translations], float)
-    px, mem = _points(splines, np.asarray(owner), foes, tol_px)
+    px, cov, mem = _points(splines, np.asarray(owner), foes)
     if rep is not None:
         rep.step("crossings of the translational flow curves")
     on = [[] for _ in splines]
@@ -294,13 +403,21 @@ def solve_affine(translations: Sequence[MotionFlow], tol_px: float = 0.25, rep=N
         closed += len(new)
         dirs, normals, more = _propagate(on, mem, {**dirs, **new}, rep)
         rounds += more
-    idx = np.array(sorted(dirs))
-    if len(idx) < 8:
-        raise SelfCalibrationError(f"the construction closes after {len(idx)} directions (4 translations "
+    if len(dirs) < 8:
+        raise SelfCalibrationError(f"the construction closes after {len(dirs)} directions (4 translations "
                                    "alone fix their FOEs and diagonal points) and no flow curves close a "
                                    "cycle through a side line; trace more flow curves")
+    dirs, normals = _refine(mem, len(splines), dirs, 4, _membership_weights(px, cov, mem, splines, dirs))
+    idx = np.array(sorted(dirs))
+    warnings = []
+    left = sum(1 for p, cs in enumerate(mem) if p not in dirs and sum(c in normals for c in cs) >= 2)
+    if left:
+        warnings.append(f"{left} crossings on ≥ 2 known lines got no direction: their lines disagree "
+                        "beyond the noise (crossings merged that are distinct points)")
     res = [normals[c] @ dirs[p] for p in idx for c in mem[p] if c in normals]
     out = unit(np.array([dirs[p] for p in idx]))
+    noise = float(np.median([pixel_noise(c.pixels) for t in translations for c in t.curves]))
     return AffineFlowResult(px[idx], out, {"plane_rms": float(np.sqrt(np.mean(np.square(res)))),
                                            "rounds": rounds, "cycle_points": closed,
-                                           "curves_with_lines": len(normals)})
+                                           "curves_with_lines": len(normals), "pixel_noise": noise},
+                            tuple(warnings))
