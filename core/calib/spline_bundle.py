@@ -2,9 +2,9 @@
 
 Unknowns: the spline's control points (ny, nx, 2) px, its radial profile's (nr,) px
 (when it has one) and one pose (rotation vector, translation) per image; the parametric
-base, ξ, the domain and the radial range stay fixed. Residuals (scipy ``least_squares``,
-sparse analytic Jacobian: each observation touches its 4×4 control points, 4 of the
-profile and its own pose):
+base, ξ, the domain and the radial range stay fixed. Residuals (:func:`levenberg_marquardt`
+on the normal equations of the sparse analytic Jacobian: each observation touches its
+4×4 control points, 4 of the profile and its own pose):
 
 * w (project(R_k X + t_k) − q) per observation, px (w: ``obs.weights``);
 * ``√smoothness · (n_x − 3) · D²(C − C₀)``: second differences of the control points'
@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import sparse
-from scipy.optimize import least_squares
+from scipy.linalg import cho_factor, cho_solve
+from scipy.optimize import OptimizeResult
+from scipy.sparse.linalg import spsolve
 
 from core.calib.pose import INVISIBLE_PX
 from core.geometry import pose_vectors, poses_from_vectors, skew
@@ -31,8 +33,8 @@ from core.models.spline import base_coordinates
 
 SMOOTHNESS = 0.1
 RIDGE = 1e-3
-#: Jacobians up to this many entries are solved densely (exact trust-region steps).
-DENSE_ENTRIES = 4e6
+#: normal equations up to this many unknowns are solved densely (Cholesky)
+DENSE_PARAMS = 3000
 
 
 def second_differences(nx: int, ny: int) -> sparse.csr_matrix:
@@ -149,16 +151,66 @@ class SplineProblem:
 def bundle_spline(model, obs, R, t, *, smoothness: float = SMOOTHNESS, max_nfev: int = 100,
                   cancel=None):
     """Refine the control points and poses (module docstring) from the start ``model``
-    (C₀) and poses R (K, 3, 3), t (K, 3). Returns (model, R, t, scipy result). The
-    sparse Jacobian is solved exactly when it is small (``DENSE_ENTRIES``), else by
-    LSMR."""
+    (C₀) and poses R (K, 3, 3), t (K, 3) by :func:`levenberg_marquardt` on the sparse
+    analytic Jacobian. Returns (model, R, t, result: x, cost, fun, nfev, njev, message)."""
     prob = SplineProblem(model, obs, smoothness, cancel)
     x0 = np.concatenate([prob.c0, pose_vectors(R, t).ravel()])
-    n_rows = 2 * len(obs.pixels) + prob.reg.shape[0]
-    dense = n_rows * x0.size <= DENSE_ENTRIES
-    jac = (lambda x: prob.jacobian(x).toarray()) if dense else prob.jacobian
-    sol = least_squares(prob.residual, x0, jac=jac, method="trf", x_scale="jac",
-                        tr_solver="exact" if dense else "lsmr", max_nfev=max_nfev,
-                        ftol=1e-10, xtol=1e-10, gtol=1e-10)
+    sol = levenberg_marquardt(prob.residual, prob.jacobian, x0, max_nfev=max_nfev)
     m, Rk, tk = prob.unpack(sol.x)
     return m, Rk, tk, sol
+
+
+def _damped_solve(A, g: np.ndarray, lam: float) -> np.ndarray:
+    """δ of (A + λ diag A) δ = −g, A = JᵀJ (n, n) sparse: dense Cholesky up to
+    ``DENSE_PARAMS`` unknowns, else a sparse LU; a least-squares solve when singular."""
+    d = A.diagonal()
+    D = lam * d + 1e-12 * (d.max() + 1e-300)
+    if A.shape[0] <= DENSE_PARAMS:
+        M = A.toarray()
+        M[np.diag_indices_from(M)] += D
+        try:
+            return cho_solve(cho_factor(M, check_finite=False), -g, check_finite=False)
+        except np.linalg.LinAlgError:
+            return np.linalg.lstsq(M, -g, rcond=None)[0]
+    return spsolve((A + sparse.diags(D)).tocsc(), -g)
+
+
+def levenberg_marquardt(fun, jac, x0: np.ndarray, *, max_nfev: int = 100,
+                        ftol: float = 1e-10, xtol: float = 1e-10) -> OptimizeResult:
+    """Minimise ½‖fun(x)‖² (fun (m,), jac sparse (m, n)) by Levenberg–Marquardt on the
+    normal equations JᵀJ (Marquardt's scaling by their diagonal, as scipy's
+    ``x_scale="jac"``; Nielsen's damping update). Stops when a step lowers the cost by
+    less than ``ftol`` of it, moves x by less than ``xtol`` (relative), or after
+    ``max_nfev`` evaluations of fun. Returns x, cost, fun, nfev, njev, message."""
+    x, r = x0.astype(float), fun(x0)
+    cost = cost2 = 0.5 * float(r @ r)
+    nfev, njev, lam, nu = 1, 0, 1e-3, 2.0
+    message = "maximum number of evaluations reached"
+    while nfev < max_nfev:
+        J = jac(x)
+        njev += 1
+        A, g = (J.T @ J).tocsr(), J.T @ r
+        while nfev < max_nfev:
+            dx = _damped_solve(A, g, lam)
+            x2 = x + dx
+            r2 = fun(x2)
+            nfev += 1
+            cost2 = 0.5 * float(r2 @ r2)
+            if cost2 < cost:
+                break
+            lam, nu = lam * nu, 2 * nu
+            if lam > 1e12:
+                message = "no further decrease of the cost"
+                break
+        if not cost2 < cost:           # nfev spent or λ at its cap: x stays
+            break
+        pred = 0.5 * float(dx @ (lam * (A.diagonal() * dx) - g))
+        gain = (cost - cost2) / pred if pred > 0 else 1.0
+        lam, nu = max(lam * max(1 / 3, 1 - (2 * gain - 1) ** 3), 1e-15), 2.0
+        done = (cost - cost2 <= ftol * cost
+                or np.linalg.norm(dx) <= xtol * (xtol + np.linalg.norm(x)))
+        x, r, cost = x2, r2, cost2
+        if done:
+            message = "converged"
+            break
+    return OptimizeResult(x=x, cost=cost, fun=r, nfev=nfev, njev=njev, message=message)
