@@ -42,7 +42,7 @@ import numpy as np
 from core.calib.degeneracy import DegenerateConfiguration
 from core.calib.errors import CalibrationError
 from core.errors import RaycalError
-from core.geometry import mad_sigma, pose_vectors, poses_from_vectors
+from core.geometry import left_jacobian, mad_sigma, pose_vectors, poses_from_vectors, skew
 from core.sfm import pose as _sfm_pose
 from core.sfm.errors import SfmError
 from core.sfm.pose import ray_point_residuals, refine_pose_rays  # noqa: F401  (public here too)
@@ -143,17 +143,31 @@ def in_front(R, t, o, d, X):
 
 def refine_pose_pixels(model, pixels, points, R, t):
     """Reprojection-error refinement of one pose (R (3,3), t (3,)) with the model fixed
-    (Levenberg–Marquardt on the pose vector); an unimageable point's residual is
-    ``INVISIBLE_PX``. Returns (R, t)."""
+    (Levenberg–Marquardt on the pose vector; the analytic Jacobian of the model's
+    ``project_jacobian`` when it has one, else finite differences); an unimageable
+    point's residual is ``INVISIBLE_PX``. Returns (R, t)."""
     from scipy.optimize import least_squares
 
-    def res(v):
+    def mapped(v):
         Rk, tk = poses_from_vectors(v)
-        q = model.project(points @ Rk[0].T + tk[0])
-        r = q - pixels
+        RX = points @ Rk[0].T
+        return RX, RX + tk[0]
+
+    def res(v):
+        r = model.project(mapped(v)[1]) - pixels
         r[~np.isfinite(r)] = INVISIBLE_PX
         return r.ravel()
 
-    sol = least_squares(res, pose_vectors(R[None], t[None]).ravel(), method="lm")
+    def jac(v):
+        RX, P = mapped(v)
+        uv, JX = model.project_jacobian(P)[:2]
+        dP = np.concatenate([-skew(RX) @ left_jacobian(v[None, :3])[0],
+                             np.broadcast_to(np.eye(3), (len(P), 3, 3))], axis=2)
+        J = JX @ dP                                                        # (N, 2, 6)
+        J[~np.isfinite(uv).all(axis=1) | ~np.isfinite(J).all(axis=(1, 2))] = 0.0
+        return J.reshape(-1, 6)
+
+    sol = least_squares(res, pose_vectors(R[None], t[None]).ravel(), method="lm",
+                        jac=jac if hasattr(model, "project_jacobian") else "2-point")
     Rk, tk = poses_from_vectors(sol.x)
     return Rk[0], tk[0]

@@ -27,7 +27,7 @@ from scipy.optimize import OptimizeResult
 from scipy.sparse.linalg import spsolve
 
 from core.calib.pose import INVISIBLE_PX
-from core.geometry import pose_vectors, poses_from_vectors, skew
+from core.geometry import left_jacobian, pose_vectors, poses_from_vectors, skew
 from core.jobs import Cancelled, is_cancelled
 from core.models.spline import base_coordinates
 
@@ -58,18 +58,6 @@ def regulariser(nx: int, ny: int, smoothness: float = SMOOTHNESS,
     rad = sparse.vstack([np.sqrt(smoothness) * (nr - 3) * d2,
                          (np.sqrt(smoothness) + RIDGE) * sparse.eye(nr)])
     return sparse.block_diag([grid, rad]).tocsr()
-
-
-def left_jacobian(w: np.ndarray) -> np.ndarray:
-    """(K, 3, 3) left Jacobians of SO(3) at rotation vectors w (K, 3):
-    d(R(w) X)/dw = −[R X]× J_l(w)."""
-    th = np.linalg.norm(w, axis=1)
-    S = skew(w)
-    small = th < 1e-8
-    ths = np.where(small, 1.0, th)
-    a = np.where(small, 0.5, (1 - np.cos(ths)) / ths ** 2)
-    b = np.where(small, 1.0 / 6.0, (ths - np.sin(ths)) / ths ** 3)
-    return np.eye(3) + a[:, None, None] * S + b[:, None, None] * (S @ S)
 
 
 class SplineProblem:
