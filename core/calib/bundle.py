@@ -191,9 +191,15 @@ class _Param:
         o = A + lam[:, None] * Da
         return RayState("axial", o, D, R, t, axis_point=A, axis_dir=Da)
 
-    def residuals_and_jac(self, x, want_jac: bool):
+    def _terms(self, x):
+        """(state, Ra, Rb, y, Mi, weighted residuals (M, 2)) at increment x, kept for
+        x = 0: a solver re-based at each accepted step evaluates its base twice (the
+        cost of the trial, then the Jacobian)."""
+        zero = not np.any(x)
+        if zero and getattr(self, "_zero", None) is not None:
+            return self._zero
         p = self.prob
-        shared, rays, _ = self.split(x)
+        _, rays, _ = self.split(x)
         st = self.state(x)
         ri, gi = p.ray_index, p.grid_index
         Ra, Rb = rot_x(rays[:, 0]), rot_y(rays[:, 1])
@@ -205,6 +211,19 @@ class _Param:
         W = p.weights
         if W is not None:
             r = r * W[:, None] if W.ndim == 1 else np.einsum("mab,mb->ma", W, r)
+        out = (st, Ra, Rb, y, Mi, r)
+        if zero:
+            self._zero = out
+        return out
+
+    def residuals_and_jac(self, x, want_jac: bool, scale=None):
+        """(M, 2) weighted residuals at increment x and, with want_jac, the sparse
+        Jacobian (2M, n), each observation's two rows times ``scale`` (M,) when given."""
+        p = self.prob
+        shared, rays, _ = self.split(x)
+        st, Ra, Rb, y, Mi, r = self._terms(x)
+        ri, gi = p.ray_index, p.grid_index
+        W = p.weights
         if not want_jac:
             return r, None
         m = p.n_obs
@@ -258,6 +277,8 @@ class _Param:
         vals = np.stack(blocks, axis=2)                            # (M,2,C)
         if W is not None:
             vals = vals * W[:, None, None] if W.ndim == 1 else np.einsum("mab,mbc->mac", W, vals)
+        if scale is not None:
+            vals = vals * scale[:, None, None]
         colm = np.stack(cols, axis=1)                              # (M,C)
         rows = np.arange(2 * m).reshape(m, 2)
         R_ = np.broadcast_to(rows[:, :, None], vals.shape)
@@ -404,7 +425,7 @@ def _lm(prob, state, loss, f_scale, max_iter, ftol, xtol, progress, cancel):
     (so each increment starts at 0 and the Jacobian is exact), IRLS for robust losses."""
     lam, nfev = 1e-4, 1
     par = _Param(prob, state)
-    r, J = par.residuals_and_jac(np.zeros(par.n), True)
+    r = par.residuals_and_jac(np.zeros(par.n), False)[0]
     w, cost = _loss_weights(np.sum(r ** 2, axis=1), loss, f_scale)
     message, success = "maximum number of iterations reached", False
     for it in range(max_iter):
@@ -412,8 +433,9 @@ def _lm(prob, state, loss, f_scale, max_iter, ftol, xtol, progress, cancel):
             raise Cancelled("cancelled")
         if progress is not None:
             progress(it, max_iter, "bundle adjustment")
-        sw = np.repeat(np.sqrt(w), 2)
-        normal = _Normal(par, sp.diags(sw) @ J, r.ravel() * sw)
+        sw = np.sqrt(w)
+        J = par.residuals_and_jac(np.zeros(par.n), True, scale=sw)[1]
+        normal = _Normal(par, J, (r * sw[:, None]).ravel())
         improved = False
         while lam < 1e12:
             x = normal.step(lam)
@@ -431,8 +453,7 @@ def _lm(prob, state, loss, f_scale, max_iter, ftol, xtol, progress, cancel):
             break
         rel = (cost - cost2) / max(cost, 1e-300)
         step = float(np.max(np.abs(x)))
-        state, par, cost, w = cand, par2, cost2, w2
-        r, J = par.residuals_and_jac(np.zeros(par.n), True)
+        state, par, cost, w, r = cand, par2, cost2, w2, r2
         lam = max(lam / 4.0, 1e-10)
         if rel < ftol or step < xtol:
             message, success = "converged", True
