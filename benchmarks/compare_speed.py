@@ -10,10 +10,15 @@ CPU seconds of the 1-worker run (the cost of each item, whatever else the shared
 machine runs); and OpenCV's own 5-fold loop on the same corners and folds
 (cv2.calibrateCamera / cv2.fisheye.calibrate on the training images, solvePnP on each
 test image; OpenCV and BLAS on one thread, as in each Raycal worker), the reference of
-the same run. Markdown on stdout.
+the same run. On a busy machine the multi-worker wall says little: the last table also
+gives the wall an idle machine would take, the pool's schedule of the items' CPU seconds
+(:func:`idle_wall`). Markdown on stdout.
 
     python benchmarks/compare_speed.py [--sets ros24,ros13,sim46] [--models pinhole,...]
                                        [--workers 1,2]
+
+--models defaults to the models ``raycal compare`` fits by default
+(:func:`core.calib.compare.applicable_models`: not the smooth line models).
 """
 from __future__ import annotations
 
@@ -24,7 +29,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from core.calib.compare import FOLDS, MODELS, compare_models, fold_split
+from core.calib.compare import (COST_ORDER, FOLDS, applicable_models, compare_models,
+                                fold_split)
 from core.pool import default_workers, one_thread
 from core.sim.scenes import sparse_scene
 from core.targets import detect_images, parse_target
@@ -104,6 +110,22 @@ def opencv_cv(ms, model: str) -> tuple[float, float, float]:
     return t_cal, t_test, float(np.sqrt(sq / max(n, 1)))
 
 
+def idle_wall(cmp, models, n: int) -> float:
+    """The wall time of the comparison on ``n`` idle cores if each item took its CPU
+    seconds (1-worker run): the pool's list schedule of the items in compare_models'
+    submission order (each item to the first free worker)."""
+    items = []
+    for m in sorted(models, key=lambda m: COST_ORDER.index(m) if m in COST_ORDER else -1):
+        tm = cmp.timings.get(m)
+        if tm is not None:
+            items += [tm["fit_s"]] + [c + t for c, t in tm["folds_s"]]
+    free = [0.0] * n
+    for c in items:
+        k = int(np.argmin(free))
+        free[k] += c
+    return max(free)
+
+
 def timed_compare(ms, models, workers):
     t0 = time.perf_counter()
     cmp = compare_models(ms, models, workers=workers)
@@ -117,39 +139,41 @@ def report(name, ms, models, workers):
           f"{default_workers()} cores\n")
     print("| model | fit CPU s | " + " | ".join(f"fold {f + 1} cal / test CPU s"
                                                 for f in range(FOLDS))
-          + " | CV total CPU s | CV RMS px |")
-    print("|---|---|" + "---|" * FOLDS + "---|---|")
+          + " | CV total CPU s | CV RMS px | coverage |")
+    print("|---|---|" + "---|" * FOLDS + "---|---|---|")
     rows = {r["model"]: r for r in cmp.rows}
     for m in models:
         tm = cmp.timings.get(m)
         if tm is None:
-            print(f"| {m} | failed: {cmp.failed.get(m, '?')} |" + " |" * (FOLDS + 2))
+            print(f"| {m} | failed: {cmp.failed.get(m, '?')} |" + " |" * (FOLDS + 3))
             continue
         folds = " | ".join(f"{c:.2f} / {t:.2f}" for c, t in tm["folds_s"])
         total = sum(c + t for c, t in tm["folds_s"])
         print(f"| {m} | {tm['fit_s']:.2f} | {folds} | {total:.1f} | "
-              f"{rows[m]['cv_rms_px']:.3f} |")
+              f"{rows[m]['cv_rms_px']:.4f} | {rows[m]['cv_coverage']:.4f} |")
     ref = {m: opencv_cv(ms, m) for m in ("pinhole", "fisheye")}
     for m, (c, t, rms) in ref.items():
         print(f"| OpenCV {m} (5-fold loop) | – | " + " | ".join("" for _ in range(FOLDS))
               + f" | {c + t:.2f} (cal {c:.2f}, test {t:.2f}) | "
-              + (f"{rms:.3f} |" if np.isfinite(rms) else "failed (cv2.error) |"))
+              + (f"{rms:.4f} | |" if np.isfinite(rms) else "failed (cv2.error) | |"))
     opencv = sum(c + t for c, t, _ in ref.values())
     cpu = sum(tm["fit_s"] + sum(c + t for c, t in tm["folds_s"]) for tm in cmp.timings.values())
     print(f"\nCPU: every item {cpu:.1f} s, OpenCV's two 5-fold loops {opencv:.2f} s "
           f"(× {cpu / opencv:.0f})\n")
-    print("| workers | wall s | × the 1-worker wall |\n|---|---|---|")
+    print("| workers | wall s | × the 1-worker wall | idle-machine wall from the items' CPU s |"
+          "\n|---|---|---|---|")
     for w, (_, wall) in runs.items():
-        print(f"| {w} | {wall:.1f} | {wall / runs[min(workers)][1]:.2f} |")
+        print(f"| {w} | {wall:.1f} | {wall / runs[min(workers)][1]:.2f} | "
+              f"{idle_wall(cmp, models, w):.1f} |")
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sets", default="ros13,ros24,sim46")
-    ap.add_argument("--models", default=",".join(MODELS))
+    ap.add_argument("--models", default="", help="default: raycal compare's")
     ap.add_argument("--workers", default=f"1,{default_workers()}")
     a = ap.parse_args()
-    models = tuple(a.models.split(","))
+    named = tuple(m for m in a.models.split(",") if m)
     workers = sorted({int(w) for w in a.workers.split(",")})
     cache: dict = {}
     cv2.setNumThreads(1)               # OpenCV's loop on one core, as each Raycal worker
@@ -159,7 +183,8 @@ def main():
         ms = {"ros13": lambda: real_set(13, cache), "ros24": lambda: real_set(None, cache),
               "sim46": sim_set}[s]()
         report({"ros13": f"{REAL}, first 13 images", "ros24": REAL,
-                "sim46": "simulated fisheye, 46 images 8×6 (σ 0.3 px)"}[s], ms, models, workers)
+                "sim46": "simulated fisheye, 46 images 8×6 (σ 0.3 px)"}[s], ms,
+               named or applicable_models(ms), workers)
 
 
 if __name__ == "__main__":

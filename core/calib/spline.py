@@ -40,7 +40,7 @@ import numpy as np
 from core.calib.errors import CalibrationError
 from core.calib.parametric import (Observations, _per_image, _ray_point, fit_parametric,
                                    reprojection_residuals)
-from core.calib.pose import pose_from_model
+from core.calib.pose import pose_from_model, refine_pose_pixels
 from core.calib.record import SplineRecord
 from core.calib.result import Calibration
 from core.calib.spline_bundle import bundle_spline
@@ -163,16 +163,25 @@ def fit_start(obs: Observations, size, starts=STARTS, reporter=None):
     return best
 
 
-def held_out_errors(model, obs: Observations, k: int) -> np.ndarray:
+def held_out_errors(model, obs: Observations, k: int, poses: dict | None = None) -> np.ndarray:
     """(n,) reprojection error lengths (px) of image k of ``obs`` posed with ``model``
     frozen — the outer comparison's test-pose fit (Cauchy-robust pose, then refined by
-    reprojection); NaN when the image cannot be posed."""
+    reprojection); NaN when the image cannot be posed. poses: image index → (R, t) of
+    this image under another candidate of the same fold (trained without it too): the
+    reprojection refinement then starts there instead of from the robust pose (the same
+    least-squares pose, found faster); updated with this pose."""
     px, X = obs.of(k)
     try:
-        R, t = pose_from_model(model, px, X, policy="cauchy", reproject=True)
+        if poses is not None and k in poses:
+            R, t = refine_pose_pixels(model, px, X, *poses[k])
+        else:
+            R, t = pose_from_model(model, px, X, policy="cauchy", reproject=True)
     except (RaycalError, np.linalg.LinAlgError):
         return np.full(len(px), np.nan)
-    return np.linalg.norm(model.project(X @ R.T + t) - px, axis=1)
+    e = np.linalg.norm(model.project(X @ R.T + t) - px, axis=1)
+    if poses is not None and np.isfinite(e).all():
+        poses[k] = (R, t)
+    return e
 
 
 def pooled_rms(errors: np.ndarray) -> float:
@@ -215,22 +224,27 @@ def inner_folds(start: str, obs: Observations, size, folds: int = INNER_FOLDS,
 
 
 def candidate_errors(fold: tuple, scored: Observations, ids, size, nx: int,
-                     smoothness: float, cancel=None) -> list[np.ndarray]:
+                     smoothness: float, cancel=None, cache=None,
+                     poses=None) -> list[np.ndarray]:
     """Held-out error lengths (px) of one candidate on one inner fold, one array per test
     image (``ids[k]`` for k in the fold's test indices, scored on every observation
     ``scored`` holds of it): the fold's parametric start itself (``nx`` =
     ``NO_CORRECTION``), or its spline with ``nx`` knots refined on the fold's training
-    images at ``smoothness``."""
+    images at ``smoothness``. cache: a dict kept for this fold and ``nx`` (the
+    zero-correction spline does not depend on the smoothness); poses: the fold's test
+    poses of the previous candidate (:func:`held_out_errors`)."""
     _, test, sub, fit = fold
     ks = [scored.image_ids.index(ids[k]) for k in test]
     if fit is None:
         return [np.full(int((scored.image_index == k).sum()), np.nan) for k in ks]
     model = fit.model
     if nx != NO_CORRECTION:
-        m0 = spline_from_model(fit.model, size, nx, sub.pixels, radial_knots(nx))
-        model = bundle_spline(m0, sub, fit.R, fit.t, smoothness=smoothness,
+        cache = {} if cache is None else cache
+        if "m0" not in cache:
+            cache["m0"] = spline_from_model(fit.model, size, nx, sub.pixels, radial_knots(nx))
+        model = bundle_spline(cache["m0"], sub, fit.R, fit.t, smoothness=smoothness,
                               max_nfev=INNER_NFEV, cancel=cancel)[0]
-    return [held_out_errors(model, scored, k) for k in ks]
+    return [held_out_errors(model, scored, k, poses) for k in ks]
 
 
 def image_scores(folds: list, errors: list[list[np.ndarray]], K: int) -> tuple[float, np.ndarray]:
@@ -261,9 +275,13 @@ def cv_grid(folds: list, obs: Observations, size, choices=KNOT_CHOICES,
     corner, the fits leave out those of weight 0)."""
     cancel = reporter and reporter.cancel
     scored = obs if scored is None else scored
+    starts: dict = {}                  # (fold, nx) → its zero-correction spline
+    poses: dict = {}                   # fold → its test images' last poses
 
     def errors(fold, nx, s):
-        return candidate_errors(fold, scored, obs.image_ids, size, nx, s, cancel)
+        return candidate_errors(fold, scored, obs.image_ids, size, nx, s, cancel,
+                                starts.setdefault((id(fold), nx), {}),
+                                poses.setdefault(id(fold), {}))
 
     return knot_search(errors, folds, len(obs.image_ids), choices, smoothness, fallback,
                        reporter, "spline")

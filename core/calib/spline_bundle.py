@@ -20,6 +20,8 @@ on the normal equations of the sparse analytic Jacobian: each observation touche
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy import sparse
 from scipy.linalg import cho_factor, cho_solve
@@ -45,10 +47,11 @@ def second_differences(nx: int, ny: int) -> sparse.csr_matrix:
                           sparse.kron(d2(ny), sparse.eye(nx))]).tocsr()
 
 
+@lru_cache(maxsize=64)
 def regulariser(nx: int, ny: int, smoothness: float = SMOOTHNESS,
                 nr: int = 0) -> sparse.csr_matrix:
     """Rows acting on the flattened (ny, nx, 2) control points followed by the (nr,)
-    radial ones (module docstring)."""
+    radial ones (module docstring); kept per size and smoothness (read only)."""
     curv = np.sqrt(smoothness) * (nx - 3) * second_differences(nx, ny)
     grid = sparse.vstack([curv, (np.sqrt(smoothness) + RIDGE) * sparse.eye(nx * ny)])
     grid = sparse.kron(grid, sparse.eye(2))
