@@ -229,3 +229,46 @@ def test_too_few_images_are_refused():
     keep = sorted(im.image_id for im in ms.accepted())[:2]
     with pytest.raises(CalibrationError, match="at least 3 images"):
         calibrate_spline(ms, knots=5, exclude=set(ms.ids()) - set(keep))
+
+
+@pytest.mark.parametrize("smoothness", [0.0, 0.1])
+def test_bundle_reaches_the_least_squares_optimum(smoothness):
+    """The normal-equation Levenberg–Marquardt of bundle_spline ends at least as low as
+    MINPACK on the same residuals (σ 0.3 px, 6 knots), at its optimum when the penalty
+    makes the problem well posed (with the ridge alone MINPACK stops early)."""
+    from scipy.optimize import least_squares
+
+    cam, ms = scene(noise=0.3, n=6, seed=5)
+    obs = Observations.from_matches(ms)
+    cal = calibrate(ms, "fisheye")
+    m0 = spline_from_model(cal.model, cam.image_size, 6, obs.pixels, 6)
+    m, R, t, sol = bundle_spline(m0, obs, cal.R, cal.t, smoothness=smoothness)
+    prob = SplineProblem(m0, obs, smoothness)
+    x0 = np.concatenate([prob.c0, pose_vectors(cal.R, cal.t).ravel()])
+    ref = least_squares(prob.residual, x0, jac=lambda x: prob.jacobian(x).toarray(),
+                        method="lm", x_scale="jac", ftol=1e-12, xtol=1e-12, gtol=1e-12)
+    assert sol.message == "converged"
+    assert sol.cost <= ref.cost * (1 + 1e-7)
+    if smoothness > 0:
+        assert sol.cost >= ref.cost * (1 - 1e-7)
+        P = np.einsum("nij,nj->ni", R[obs.image_index], obs.points) + t[obs.image_index]
+        e = np.linalg.norm(m.project(P) - prob.spline(ref.x).project(P), axis=1)
+        assert np.nanmax(e) < 1e-3                      # px, at the observed points
+
+
+def test_carried_pose_gives_the_same_held_out_errors():
+    """A held-out image posed from another candidate's pose (the knot search's shortcut)
+    scores as it does posed afresh (the same reprojection least-squares pose)."""
+    cam, ms = scene(noise=0.3, n=8, seed=6)
+    obs = Observations.from_matches(ms)
+    fit = calibrate(ms, "fisheye", exclude=[obs.image_ids[0]])
+    m0 = spline_from_model(fit.model, cam.image_size, 6, obs.pixels, 6)
+    sub = spline.subset(obs, np.arange(1, len(obs.image_ids)))
+    model = bundle_spline(m0, sub, fit.R, fit.t, smoothness=0.1)[0]
+    poses: dict = {}
+    first = spline.held_out_errors(fit.model, obs, 0, poses)         # the start: robust pose
+    assert 0 in poses and np.isfinite(first).all()
+    carried = spline.held_out_errors(model, obs, 0, poses)
+    fresh = spline.held_out_errors(model, obs, 0)
+    assert np.abs(carried - fresh).max() < 1e-6
+    assert not np.allclose(first, fresh, atol=1e-3)                # the candidates differ
