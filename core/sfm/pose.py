@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.geometry import left_jacobian, rodrigues, skew
+from core.geometry import rodrigues, skew
 
 from .errors import SfmError
 from .motion import nullity, project_so3
@@ -134,15 +134,7 @@ def refine_pose_rays(R, t, o, d, Q, loss: str = "linear", f_scale: float = 1.0):
     def fun(v):
         Rk = rodrigues(v[:3]) @ R
         return ray_point_residuals(Rk, v[3:] * size + t, o, d, Q).ravel() / size
-
-    proj = np.eye(3) - d[:, :, None] * d[:, None, :]           # (N, 3, 3) across each ray
-
-    def jac(v):                                                # d(R(w) X)/dw = −[R X]× J_l(w)
-        RQ = Q @ (rodrigues(v[:3]) @ R).T
-        Jw = -proj @ skew(RQ) @ left_jacobian(v[None, :3])[0] / size
-        return np.concatenate([Jw, proj], axis=2).reshape(-1, 6)
-    sol = least_squares(fun, np.zeros(6), jac=jac, loss=loss, f_scale=f_scale / size,
-                        x_scale="jac")
+    sol = least_squares(fun, np.zeros(6), loss=loss, f_scale=f_scale / size, x_scale="jac")
     Rn = rodrigues(sol.x[:3]) @ R
     tn = t + sol.x[3:] * size
     rms = float(np.sqrt(np.mean(np.sum(ray_point_residuals(Rn, tn, o, d, Q) ** 2, 1))))
