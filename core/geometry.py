@@ -8,7 +8,6 @@ Synopsis::
 
     S = skew(v)                   # (..., 3, 3), S @ x = v × x
     R = rodrigues(w)              # (..., 3, 3) from rotation vectors (..., 3)
-    J = left_jacobian(w)          # (K, 3, 3): d(R(w) X)/dw = −[R X]× J
     w = rotation_vector(R)        # (..., 3) its inverse, angle in [0, π]
     R = rotation_about(axis, a)   # (3, 3) by angle a (rad) about axis (3,)
     d = unit(v)                   # (..., 3) unit rows
@@ -45,19 +44,6 @@ def rodrigues(w: np.ndarray) -> np.ndarray:
         sa = np.where(th > 1e-12, np.sin(th) / th, 1.0)
         ca = np.where(th > 1e-12, (1 - np.cos(th)) / th ** 2, 0.5)
     return np.eye(3) + sa * K + ca * (K @ K)
-
-
-def left_jacobian(w: np.ndarray) -> np.ndarray:
-    """(K, 3, 3) left Jacobians of SO(3) at rotation vectors w (K, 3):
-    d(R(w) X)/dw = −[R X]× J_l(w)."""
-    w = np.asarray(w, float)
-    th = np.linalg.norm(w, axis=1)
-    S = skew(w)
-    small = th < 1e-8
-    ths = np.where(small, 1.0, th)
-    a = np.where(small, 0.5, (1 - np.cos(ths)) / ths ** 2)
-    b = np.where(small, 1.0 / 6.0, (ths - np.sin(ths)) / ths ** 3)
-    return np.eye(3) + a[:, None, None] * S + b[:, None, None] * (S @ S)
 
 
 def rotation_vector(R: np.ndarray) -> np.ndarray:

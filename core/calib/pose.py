@@ -42,7 +42,7 @@ import numpy as np
 from core.calib.degeneracy import DegenerateConfiguration
 from core.calib.errors import CalibrationError
 from core.errors import RaycalError
-from core.geometry import left_jacobian, mad_sigma, pose_vectors, poses_from_vectors, skew
+from core.geometry import mad_sigma, pose_vectors, poses_from_vectors, skew
 from core.sfm import pose as _sfm_pose
 from core.sfm.errors import SfmError
 from core.sfm.pose import ray_point_residuals, refine_pose_rays  # noqa: F401  (public here too)
@@ -139,6 +139,19 @@ def in_front(R, t, o, d, X):
     if not np.median(depth) < 0 or not np.allclose(X[:, 2], 0.0):
         return R, t
     return refine_pose_rays(R @ np.diag([-1.0, -1.0, 1.0]), -t, o, d, X)[:2]
+
+
+def left_jacobian(w: np.ndarray) -> np.ndarray:
+    """(K, 3, 3) left Jacobians of SO(3) at rotation vectors w (K, 3):
+    d(R(w) X)/dw = −[R X]× J_l(w)."""
+    w = np.asarray(w, float)
+    th = np.linalg.norm(w, axis=1)
+    S = skew(w)
+    small = th < 1e-8
+    ths = np.where(small, 1.0, th)
+    a = np.where(small, 0.5, (1 - np.cos(ths)) / ths ** 2)
+    b = np.where(small, 1.0 / 6.0, (ths - np.sin(ths)) / ths ** 3)
+    return np.eye(3) + a[:, None, None] * S + b[:, None, None] * (S @ S)
 
 
 def refine_pose_pixels(model, pixels, points, R, t):

@@ -28,8 +28,8 @@ from scipy.linalg import cho_factor, cho_solve
 from scipy.optimize import OptimizeResult
 from scipy.sparse.linalg import spsolve
 
-from core.calib.pose import INVISIBLE_PX
-from core.geometry import left_jacobian, pose_vectors, poses_from_vectors, skew
+from core.calib.pose import INVISIBLE_PX, left_jacobian
+from core.geometry import pose_vectors, poses_from_vectors, skew
 from core.jobs import Cancelled, is_cancelled
 from core.models.spline import base_coordinates
 
