@@ -228,14 +228,15 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
         if len(common) >= 12:
             pairs.append(densify_sparse(a.pixels[ia], b.pixels[ib], step=3.0))
             loo.append(_leave_one_out(a.pixels[ia], b.pixels[ib]))
-    t0 = time.perf_counter()
-    opts = RadialOptions(kind="central", ring_width=1.0, min_matches=12, refine=False)
-    res = self_calibrate_radial(pairs, size, opts, start=c0, steps=(8.0, 2.0))
-    t_search = time.perf_counter() - t0
-    chain = _consecutive_pairs(ms, ids)
-    t0 = time.perf_counter()
-    fit_ref = refined(chain, res.fit, replace(opts, refine=True))
-    t_refine = time.perf_counter() - t0
+    opts = RadialOptions(kind="central", ring_width=1.0, min_matches=12)
+    corners = _consecutive_pairs(ms, ids)
+    t0 = time.process_time()
+    az = self_calibrate_radial(pairs, size, opts, start=c0, steps=(8.0, 2.0))
+    t_az = time.process_time() - t0
+    t0 = time.process_time()
+    res = self_calibrate_radial(pairs, size, replace(opts, refine=True, centre_score="transfer"), start=c0,
+                                steps=(16.0,), matches=corners)
+    t_search = time.process_time() - t0
     c_grid = np.array([grid.model.cx, grid.model.cy])
     print(f"### Real check: {name} ({len(ids)} images, {len(pairs)} pairs with image {ref}, target geometry unused)\n")
     e = np.concatenate(loo)
@@ -244,25 +245,31 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
           f"90 % {np.nanpercentile(e, 90):.2f}.\n")
     where = "the mirror rim's conic" if start_at == "boundary" else "the image centre"
     at_grid = calibrate_at(pairs, c_grid, opts)
-    held = refined(chain, at_grid, replace(opts, refine=True), fix_centre=True)
-    for label, fit in ((f"factorisation, centre searched from {where}", res.fit),
+    held = refined(corners, at_grid, replace(opts, refine=True), fix_centre=True)
+    rows = []
+    for label, fit in ((f"factorisation, centre searched by the azimuth score (eq. 10.2) from {where}", az.fit),
+                       (f"factorisation, centre searched by the transfer score from {where}",
+                        calibrate_at(pairs, res.fit.centre, opts)),
                        ("factorisation, centre held at the grid calibration's principal point", at_grid),
-                       (f"factorisation + joint refinement on {len(chain)} consecutive pairs (centre "
-                        "refined)", fit_ref),
-                       ("factorisation + joint refinement, centre held at the grid calibration's "
-                        "principal point", held)):
-        _report_real(label, fit, grid, model, pairs, c_grid, size)
-    print(f"Centre search and factorisation: {t_search:.0f} s; joint refinement: {t_refine:.0f} s.\n")
+                       (f"joint refinement on the corners of {len(corners)} consecutive pairs (the transfer "
+                        "search's, centre free)", res.fit),
+                       ("joint refinement, centre held at the grid calibration's principal point", held)):
+        rows.append(_report_real(label, fit, grid, model, pairs, c_grid, size))
+    print(f"CPU time: azimuth search and factorisation {t_az:.0f} s; transfer search, refinement and "
+          f"factorisation {t_search:.0f} s.\n")
+    return rows
 
 
 def _consecutive_pairs(ms, ids) -> list[ViewPair]:
-    """Every image with the next one (ids in order), matched by corner ids and densified:
-    the refinement, unlike the factorisation, needs no circles common to all pairs."""
+    """Every image with the next one (ids in order), matched by corner ids, not
+    densified: the refinement and the transfer score, unlike the factorisation, need no
+    circles, and the interpolant's error (systematic, ≈ the densification error above)
+    would bias the centre."""
     out = []
     for i, j in zip(ids[:-1], ids[1:]):
         common, ia, ib = np.intersect1d(ms[i].point_ids, ms[j].point_ids, return_indices=True)
         if len(common) >= 12:
-            out.append(densify_sparse(ms[i].pixels[ia], ms[j].pixels[ib], step=4.0))
+            out.append(ViewPair(ms[i].pixels[ia], ms[j].pixels[ib]))
     return out
 
 
@@ -328,19 +335,23 @@ def _report_real(label, fit, grid, model, pairs, c_grid, size) -> None:
     print(f"| dense matches (all pairs, both directions) | {sum(len(p.first) + len(p.back_first) for p in pairs)} |")
     print(f"| self-calibrated distortion centre (px) | ({fit.centre[0]:.1f}, {fit.centre[1]:.1f}) |")
     print(f"| grid calibration ({model}) principal point (px) | ({c_grid[0]:.1f}, {c_grid[1]:.1f}) |")
+    print(f"| centre error vs the principal point (px) | {np.linalg.norm(fit.centre - c_grid):.1f} |")
     print(f"| circles | {len(rad)} (r̆ {rad[0]:.0f}–{rad[-1]:.0f} px) |")
     print(f"| K: s2/s1 | {fit.singular_values[1] / fit.singular_values[0]:.3g} |")
     print(f"| azimuth RMS of the inliers (px) | {fit.rms_px:.3f} |")
     print(f"| ray angle vs grid calibration, RMS / max (deg) | {np.sqrt(np.nanmean(e ** 2)):.3f} / {np.nanmax(np.abs(e)):.3f} |")
     print(f"| grid model's own angle spread around a circle, median (deg) | {np.nanmedian(spread):.3f} |")
-    if fit.profile.kind == "central":
-        a = _pixel_angles(fit, grid.model, size)
-        print(f"| ray angle vs grid calibration pixel by pixel, RMS / max (deg) | "
-              f"{np.sqrt(np.mean(a ** 2)):.3f} / {a.max():.3f} ({len(a)} pixels) |")
+    a = _pixel_angles(fit, grid.model, size)
+    pix = float(np.sqrt(np.mean(a ** 2)))
+    print(f"| ray angle vs grid calibration pixel by pixel, RMS / max (deg) | "
+          f"{pix:.3f} / {a.max():.3f} ({len(a)} pixels) |")
     if fit.refinement is not None:
         r = fit.refinement
         print(f"| joint refinement: transfer RMS (px), matches within 3 px, start | "
               f"{r.rms_px:.3f}, {100 * r.inlier_fraction:.1f} % of {r.n_matches}, {r.start} |")
+        if np.isfinite(r.centre_std_px).all():
+            print(f"| joint refinement: the centre's standard error (u, v) px | "
+                  f"({r.centre_std_px[0]:.2f}, {r.centre_std_px[1]:.2f}) |")
     print()
     print("| r̆ (px) | grid angle (deg) | self-cal angle (deg) | difference (deg) |")
     print("|---|---|---|---|")
@@ -349,6 +360,7 @@ def _report_real(label, fit, grid, model, pairs, c_grid, size) -> None:
         a_g, a_s = np.degrees(th_grid[k]), np.degrees(th_self[k])
         print(f"| {rad[k]:.0f} | {a_g:.2f} | {a_s:.2f} | {a_s - a_g:+.3f} |")
     print()
+    return pix, float(np.linalg.norm(fit.centre - c_grid))
 
 
 def main() -> None:
@@ -362,13 +374,27 @@ def main() -> None:
         curve = centre_sensitivity()
         thesis_side_by_side(curve, e10())
     if not args.skip_real:
+        summary = []
         for name, spec, model, start_at, n_pairs in REAL_SETS:
             if args.set and name not in args.set:
                 continue
             try:
-                real_check(name, spec, model, n_pairs=args.pairs or n_pairs, start_at=start_at)
+                summary.append((name, real_check(name, spec, model, n_pairs=args.pairs or n_pairs,
+                                                 start_at=start_at)))
             except RaycalError as e:
                 print(f"### Real check: {name}\n\nFailed: {e}\n")
+        _summary(summary)
+
+
+def _summary(summary) -> None:
+    print("### Real check: summary (ray angle vs the grid calibration pixel by pixel, RMS deg; "
+          "centre error vs its principal point, px)\n")
+    print("| set | searched, azimuth score | searched, transfer score | centre at the principal point "
+          "| refined (transfer search) | refined, centre held |")
+    print("|---|---|---|---|---|---|")
+    for name, rows in summary:
+        print(f"| {name} | " + " | ".join(f"{p:.2f}° ({c:.1f} px)" for p, c in rows) + " |")
+    print()
 
 
 if __name__ == "__main__":

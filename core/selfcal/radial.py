@@ -41,6 +41,7 @@ from .radial_profile import Profile, gauge
 from .radial_refine import RefinedCentral
 
 KIND_CHOICES = ("central", "noncentral")
+SCORE_CHOICES = ("azimuth", "transfer")
 
 
 def _clean_matches(a, b) -> tuple[np.ndarray, np.ndarray]:
@@ -98,7 +99,9 @@ class RadialOptions:
     factorisation (:mod:`.radial_refine`; done by :func:`~.radial_centre.self_calibrate_radial`).
     Off by default: on sparse chessboard matches it is far better than the factorisation
     alone (benchmarks/selfcal_radial.py), on one pair of dense DIS matches of a rendered
-    plane it is worse (their radial errors, which eq. 10.2 ignores, bias it)."""
+    plane it is worse (their radial errors, which eq. 10.2 ignores, bias it);
+    centre_score: the centre search's score, ``azimuth`` (eq. 10.2, the thesis's) or
+    ``transfer`` (central: the whole model's transfer error, :mod:`.radial_centre`)."""
 
     kind: str = "central"
     ring_width: float = 2.0
@@ -108,10 +111,14 @@ class RadialOptions:
     rank_gap: float = 10.0
     circles: CircleOptions = field(default_factory=CircleOptions)
     refine: bool = False
+    centre_score: str = "azimuth"
 
     def __post_init__(self):
         if self.kind not in KIND_CHOICES:
             raise SelfCalibrationError(f"kind must be one of {', '.join(KIND_CHOICES)}, got {self.kind!r}")
+        if self.centre_score not in SCORE_CHOICES:
+            raise SelfCalibrationError(f"centre_score must be one of {', '.join(SCORE_CHOICES)}, "
+                                       f"got {self.centre_score!r}")
         if self.min_matches < 5:
             raise SelfCalibrationError(f"a circle needs at least 5 matches, got min_matches={self.min_matches}")
         if not (self.ring_width > 0 and self.aspect > 0):

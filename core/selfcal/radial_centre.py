@@ -7,15 +7,27 @@ Synopsis::
     res.search.centres, res.search.scores      # every candidate scored: a heat map
     initial_centre((1024, 768))                # image centre; or a mirror-boundary conic's
 
-Search (docs/algorithms.md §9.4): start at the image centre (fisheye, pinhole) or at the centre of
-the mirror-boundary conic (catadioptric: :func:`boundary_centre`); score a square grid of
-candidates by :attr:`RadialFit.score` (eq. 10.2 on the rank-constrained K; the second
-minor, eq. 10.4, is reported as ``transfer_px``, see :class:`RadialFit`); move to the
-best one and refine the grid step (``steps``, px) until the finest step. A candidate
-where the calibration fails (too few circles) scores +inf. The non-central model is
-searched with its K scores only and resolved once, at the chosen centre. The central
-model is then refined from the chosen centre on every match, the centre with it
-(:func:`refined`, :mod:`.radial_refine`); a centre given by the user is held.
+Search (docs/algorithms.md §9.4): start at the image centre (fisheye, pinhole) or at the
+centre of the mirror-boundary conic (catadioptric: :func:`boundary_centre`); score a
+square grid of candidates, move to the best one (re-centring the grid while the best
+lies on its border). Two scores (``RadialOptions.centre_score``):
+
+* ``azimuth``, the thesis's: :attr:`RadialFit.score` (eq. 10.2 of the rank-1 model
+  fitted at the candidate), refined level by level (``steps``, px). Biased on partial
+  views (docs/algorithms.md §9.4): the per-ring cones are free, so a misplaced centre's
+  radial errors are absorbed by the ring angles and only second-order azimuth errors
+  remain, while the matches it averages (those on rings every direction shares) change
+  with the candidate.
+* ``transfer`` (central only): :func:`transfer_score`, the profile likelihood of the
+  centre under the whole central model — a smooth profile and one plane homography per
+  view pair fitted with the centre held at the candidate, scored by the transfer error
+  (radial and tangential) of the same matches at every candidate. Only the coarsest
+  step is gridded; the joint refinement with the centre free (:mod:`.radial_refine`,
+  the centre one of its parameters) then finds the minimum from the grid's best.
+
+A candidate where the calibration fails scores +inf. The non-central model is searched
+with the azimuth score and resolved once, at the chosen centre; the central model may
+then be refined on every match (:func:`refined`); a centre given by the user is held.
 """
 from __future__ import annotations
 
@@ -27,19 +39,22 @@ import numpy as np
 from ..jobs import Reporter
 from .errors import SelfCalibrationError
 from .radial import RadialFit, RadialOptions, ViewPair, calibrate_at
-from .radial_refine import refine_central
+from .radial_refine import RefinedCentral, refine_central
 
 
 @dataclass(frozen=True)
 class CentreSearch:
     """Every scored candidate: centres (M, 2) px, scores (M,) px (inf: failed), level
     (M,) the grid level (0 = coarsest); ``converged``: the best centre is not on the
-    border of the finest grid."""
+    border of the finest grid (transfer score: of the coarse grid, and the refinement
+    ended inside it); refinement: the transfer score's free-centre refinement (its
+    centre and score are the last candidate, one level above the grid's), else None."""
 
     centres: np.ndarray
     scores: np.ndarray
     level: np.ndarray
     converged: bool
+    refinement: RefinedCentral | None = None
 
 
 @dataclass(frozen=True)
@@ -73,9 +88,37 @@ def boundary_centre(image: np.ndarray, threshold: int = 10) -> np.ndarray:
 
 
 def _score(pairs, centre, opts) -> float:
-    """The score of one candidate centre; +inf where the calibration is refused."""
+    """The azimuth score of one candidate centre; +inf where the calibration is refused."""
     try:
         return calibrate_at(pairs, centre, opts, resolve=False).score
+    except SelfCalibrationError:
+        return float("inf")
+
+
+def _points(pairs: list[ViewPair]) -> np.ndarray:
+    return np.vstack([x for p in pairs for x in (p.first, p.second, p.back_first, p.back_second)])
+
+
+def _reach(pairs: list[ViewPair], centre) -> float:
+    """px: just beyond the farthest match from ``centre`` (the profile's outermost knot,
+    so that every match enters the fit)."""
+    return float(np.linalg.norm(_points(pairs) - np.asarray(centre, float), axis=1).max()) * (1 + 1e-6) + 1e-6
+
+
+#: Evaluations of the final fit of a candidate's transfer score (the free refinement: 200).
+SCORE_NFEV = 60
+
+
+def transfer_score(pairs: list[ViewPair], centre, aspect: float = 1.0) -> float:
+    """The transfer score of a candidate centre (u, v) px: the truncated RMS transfer
+    error (px, each match capped at 3 px) of the joint central model refined with the
+    centre held there (:func:`~.radial_refine.refine_central` from its equidistant
+    starts, no factorisation), on every match of ``pairs`` (the profile reaches the
+    farthest one, so that all candidates are scored on the same matches); +inf where
+    the refinement is refused."""
+    try:
+        return refine_central(pairs, None, centre, aspect=aspect, fix_centre=True,
+                              radius_px=_reach(pairs, centre), max_nfev=SCORE_NFEV).truncated_px
     except SelfCalibrationError:
         return float("inf")
 
@@ -84,7 +127,7 @@ def _score(pairs, centre, opts) -> float:
 MAX_MOVES = 6
 
 
-def _level(pairs, opts, centre, step: float, half_width: int, seen: dict, rep: Reporter, label: str):
+def _level(score, centre, step: float, half_width: int, seen: dict, rep: Reporter, label: str):
     """Score the (2 half_width + 1)² grid spaced ``step`` about ``centre``; returns its
     centres (M, 2), scores (M,) and whether the best lies on the grid's border."""
     offs = np.arange(-half_width, half_width + 1) * step
@@ -95,7 +138,7 @@ def _level(pairs, opts, centre, step: float, half_width: int, seen: dict, rep: R
             c = centre + (du, dv)
             key = (round(c[0], 6), round(c[1], 6))
             if key not in seen:
-                seen[key] = _score(pairs, c, opts)
+                seen[key] = score(c)
                 rep.step(label)
             cs.append(c)
             sc.append(seen[key])
@@ -105,7 +148,8 @@ def _level(pairs, opts, centre, step: float, half_width: int, seen: dict, rep: R
 
 
 def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOptions(),
-                  steps=(16.0, 4.0, 1.0), half_width: int = 2, progress=None, cancel=None) -> CentreSearch:
+                  steps=(16.0, 4.0, 1.0), half_width: int = 2, progress=None, cancel=None,
+                  matches: list[ViewPair] | None = None) -> CentreSearch:
     """Coarse-to-fine grid search of the distortion centre around ``start`` (u, v) px.
 
     Each level scores (2 half_width + 1)² candidates spaced ``step`` px about the current
@@ -114,28 +158,44 @@ def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOpti
     the outside), so the level's grid is re-centred on it and scored again (candidates
     already scored are reused), at most :data:`MAX_MOVES` times per level; ``converged``
     is False when the finest level's best is still on its border after that.
-    progress(done, total, message) and cancel (an Event-like with ``is_set``) as in core.jobs;
-    the total counts the grids without moves.
+    ``opts.centre_score`` ``transfer``: only ``steps[0]`` is gridded, scored by
+    :func:`transfer_score` on ``matches`` (default ``pairs``: any matches, they need no
+    circles), then the free-centre refinement from the best candidate (see the module
+    docstring). progress(done, total, message) and cancel (an Event-like with
+    ``is_set``) as in core.jobs; the total counts the grids without moves.
     """
-    rep = Reporter(progress, cancel, total=len(steps) * (2 * half_width + 1) ** 2)
+    transfer = opts.centre_score == "transfer"
+    if transfer and opts.kind != "central":
+        raise SelfCalibrationError("the transfer score of the centre search is for the central model; "
+                                   "use centre_score='azimuth'")
+    matches = pairs if matches is None else matches
+    levels_steps = tuple(steps[:1]) if transfer else tuple(steps)
+    rep = Reporter(progress, cancel, total=len(levels_steps) * (2 * half_width + 1) ** 2 + transfer)
+    score = (lambda c: transfer_score(matches, c, opts.aspect)) if transfer else (lambda c: _score(pairs, c, opts))
     best = np.asarray(start, float)
     centres, scores, levels = [], [], []
     seen: dict[tuple[float, float], float] = {}
     border = True
-    for lev, step in enumerate(steps):
+    for lev, step in enumerate(levels_steps):
         for move in range(MAX_MOVES + 1):
-            cs, sc, border = _level(pairs, opts, best, step, half_width, seen, rep,
-                                    f"distortion centre: level {lev + 1}/{len(steps)}")
+            cs, sc, border = _level(score, best, step, half_width, seen, rep,
+                                    f"distortion centre: level {lev + 1}/{len(levels_steps)}")
             centres.append(cs)
             scores.append(sc)
             levels.append(np.full(len(sc), lev))
             if not np.isfinite(sc.min()):
-                raise SelfCalibrationError("no candidate distortion centre gives a calibration: "
-                                           "too few matches per circle anywhere")
+                why = "a view pair has too few matches" if transfer else "too few matches per circle anywhere"
+                raise SelfCalibrationError(f"no candidate distortion centre gives a calibration: {why}")
             best = cs[int(np.argmin(sc))]
             if not border:
                 break
-    return CentreSearch(np.vstack(centres), np.concatenate(scores), np.concatenate(levels), not border)
+    if not transfer:
+        return CentreSearch(np.vstack(centres), np.concatenate(scores), np.concatenate(levels), not border)
+    ref = refine_central(matches, None, best, aspect=opts.aspect, radius_px=_reach(matches, best))
+    rep.step("distortion centre: refinement")
+    inside = bool(np.all(np.abs(ref.centre - best) <= half_width * levels_steps[0]))
+    return CentreSearch(np.vstack(centres + [ref.centre[None]]), np.concatenate(scores + [[ref.truncated_px]]),
+                        np.concatenate(levels + [[1]]), not border and inside, ref)
 
 
 def refined(pairs: list[ViewPair], fit: RadialFit, opts: RadialOptions, fix_centre: bool = False) -> RadialFit:
@@ -157,22 +217,35 @@ def refined(pairs: list[ViewPair], fit: RadialFit, opts: RadialOptions, fix_cent
 
 def self_calibrate_radial(pairs: list[ViewPair], image_size, opts: RadialOptions = RadialOptions(),
                           centre=None, start=None, steps=(16.0, 4.0, 1.0), progress=None,
-                          cancel=None) -> RadialResult:
+                          cancel=None, matches: list[ViewPair] | None = None) -> RadialResult:
     """Self-calibrate: search the distortion centre (unless ``centre`` is given) from
-    ``start`` (default: the image centre), then calibrate there.
+    ``start`` (default: the image centre), then calibrate there (the factorisation on
+    ``pairs``).
+
+    matches: the matches of the transfer score and of the refinement (default
+    ``pairs``); they need no circles, so measured sparse matches (e.g. chessboard
+    corners matched by id) can serve where ``pairs`` are densified from them — the
+    interpolant's error is systematic and biases the centre. With the transfer score
+    and ``opts.refine``, the fit carries the search's free-centre refinement.
 
     Raises SelfCalibrationError on degenerate input (see :func:`calibrate_at`).
     """
+    matches = pairs if matches is None else matches
     if centre is not None:
-        fit = refined(pairs, calibrate_at(pairs, centre, opts), opts, fix_centre=True)
+        fit = refined(matches, calibrate_at(pairs, centre, opts), opts, fix_centre=True)
         return RadialResult(fit, None, fit.warnings)
     start = initial_centre(image_size) if start is None else np.asarray(start, float)
-    search = search_centre(pairs, start, opts, steps, progress=progress, cancel=cancel)
-    k = int(np.argmin(np.where(search.level == search.level.max(), search.scores, np.inf)))
-    fit = refined(pairs, calibrate_at(pairs, search.centres[k], opts), opts)
+    search = search_centre(pairs, start, opts, steps, progress=progress, cancel=cancel, matches=matches)
+    if search.refinement is not None:
+        ref = search.refinement
+        fit = calibrate_at(pairs, ref.centre, opts)
+        if opts.refine:
+            fit = replace(fit, profile=ref.profile, transfer_px=ref.rms_px, refinement=ref)
+    else:
+        k = int(np.argmin(np.where(search.level == search.level.max(), search.scores, np.inf)))
+        fit = refined(matches, calibrate_at(pairs, search.centres[k], opts), opts)
     warnings = list(fit.warnings)
     if not search.converged:
         warnings.append("the distortion-centre search did not converge (best centre on the "
                         "border of the finest grid)")
     return RadialResult(fit, search, tuple(warnings))
-

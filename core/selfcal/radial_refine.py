@@ -69,7 +69,11 @@ class RefinedCentral:
     """centre (2,) px; profile: central, cone radii at the factorisation's circle radii
     up to the free gauge; homographies (P, 3, 3) first → second view (unit rays);
     rms_px: RMS transfer error in the second image of the matches within 3 × the loss
-    scale; inlier_fraction: their share; n_matches: matches used; start: which start won."""
+    scale; inlier_fraction: their share; n_matches: matches used; start: which start won;
+    truncated_px: the RMS of every used match's transfer error capped at 3 × the loss
+    scale (the centre search's score, :func:`~.radial_centre.transfer_score`);
+    centre_std_px (2,): the centre's standard errors (u, v) px from the fit's covariance
+    (NaN when the centre was held) — how well the matches determine the centre."""
 
     centre: np.ndarray
     profile: Profile
@@ -78,6 +82,8 @@ class RefinedCentral:
     inlier_fraction: float
     n_matches: int
     start: str
+    truncated_px: float
+    centre_std_px: np.ndarray
 
 
 @dataclass
@@ -200,16 +206,23 @@ def _jacobian(x, m: _Matches, knots, n_pairs, aspect, delta_ref, prior_w, fixed=
     return J
 
 
-def _fit(x0, m: _Matches, knots, n_pairs, aspect, max_nfev, fix_centre: bool) -> tuple[np.ndarray, float]:
+def _fit(x0, m: _Matches, knots, n_pairs, aspect, max_nfev, fix_centre: bool) -> tuple[np.ndarray, float, np.ndarray]:
     """Least squares from the full parameter vector x0 (centre first); returns the full
-    solution and its cost."""
+    solution, its cost and the centre's standard errors (2,) px (NaN when held): the
+    Gauss–Newton covariance s² (JᵀJ)⁻¹ of the robust fit, s² its cost per degree of
+    freedom."""
     delta_ref = float(_unpack(x0, len(knots), n_pairs)[1].mean())
     fixed = x0[:2] if fix_centre else None
     args = (m, knots, n_pairs, aspect, delta_ref, float(np.sqrt(len(m.pair))), fixed)
     sol = least_squares(_residuals, x0[2:] if fix_centre else x0, args=args, loss="soft_l1",
                         f_scale=LOSS_SCALE_PX, max_nfev=max_nfev, x_scale="jac", method="trf",
                         jac=_jacobian, ftol=1e-12, xtol=1e-12)
-    return (np.concatenate([x0[:2], sol.x]) if fix_centre else sol.x), float(sol.cost)
+    std = np.full(2, np.nan)
+    dof = len(sol.fun) - len(sol.x)
+    if not fix_centre and dof > 0:
+        cov = np.linalg.pinv(sol.jac.T @ sol.jac)[:2, :2] * (2.0 * sol.cost / dof)
+        std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    return (np.concatenate([x0[:2], sol.x]) if fix_centre else sol.x), float(sol.cost), std
 
 
 def _start_homographies(m: _Matches, c, knots, delta, n_pairs, aspect) -> np.ndarray | None:
@@ -225,44 +238,54 @@ def _start_homographies(m: _Matches, c, knots, delta, n_pairs, aspect) -> np.nda
     return np.array(out)
 
 
-def _starts(fit_profile: Profile, knots: np.ndarray, weights: np.ndarray) -> list[tuple[str, np.ndarray]]:
+def _starts(fit_profile: Profile | None, knots: np.ndarray, weights: np.ndarray) -> list[tuple[str, np.ndarray]]:
     """(name, log-slopes δ at the knots) of every start (see the module docstring)."""
-    R = fit_profile.radii_px                        # the factorisation's circles
     out = []
-    A = np.column_stack([R, R ** 3]) * np.sqrt(weights)[:, None]
-    a, b = np.linalg.lstsq(A, fit_profile.theta * np.sqrt(weights), rcond=None)[0]
-    th = a * knots + b * knots ** 3
-    delta = _log_slopes(knots, th) if th[-1] < np.pi else None
-    if delta is not None:
-        out.append(("factorisation (odd cubic)", delta))
+    if fit_profile is not None:
+        R = fit_profile.radii_px                        # the factorisation's circles
+        A = np.column_stack([R, R ** 3]) * np.sqrt(weights)[:, None]
+        a, b = np.linalg.lstsq(A, fit_profile.theta * np.sqrt(weights), rcond=None)[0]
+        th = a * knots + b * knots ** 3
+        delta = _log_slopes(knots, th) if th[-1] < np.pi else None
+        if delta is not None:
+            out.append(("factorisation (odd cubic)", delta))
     for deg in EQUIDISTANT_STARTS_DEG:
         out.append((f"equidistant {deg:.0f}°", _log_slopes(knots, np.radians(deg) * knots / knots[-1])))
     return out
 
 
-def refine_central(pairs, profile: Profile, centre, circle_counts=None, aspect: float = 1.0,
-                   fix_centre: bool = False, radius_px: float | None = None, seed: int = 0) -> RefinedCentral:
+def refine_central(pairs, profile: Profile | None, centre, circle_counts=None, aspect: float = 1.0,
+                   fix_centre: bool = False, radius_px: float | None = None, seed: int = 0,
+                   max_nfev: int = 200) -> RefinedCentral:
     """Refine a central factorisation (``profile`` at ``centre``) on every match of
     ``pairs`` (list of :class:`~.radial.ViewPair`, not only those the factorisation
-    used); circle_counts (n,): matches per circle, the weights of the odd-cubic start
-    (default equal); fix_centre: hold the distortion centre (a centre the user chose);
-    radius_px: the outermost knot (default: the factorisation's outermost circle) —
-    matches beyond it are not used, and the profile is returned at the factorisation's
-    radii and at the knots beyond them.
+    used); profile None: from the equidistant starts alone (no factorisation), knots up
+    to ``radius_px`` (then required); circle_counts (n,): matches per circle, the weights
+    of the odd-cubic start (default equal); fix_centre: hold the distortion centre (a
+    centre the user chose, or a candidate of the centre search); radius_px: the
+    outermost knot (default: the factorisation's outermost circle) — matches beyond it
+    are not used, and the profile is returned at the factorisation's radii and at the
+    knots beyond them; max_nfev: evaluations of the final fit on all matches.
 
     Raises SelfCalibrationError when no start gives a finite fit or a pair has fewer
     than 8 matches inside the outermost circle.
     """
-    if profile.kind != "central":
-        raise SelfCalibrationError("the refinement is for a central profile")
-    radii = np.asarray(profile.radii_px, float)
-    if len(radii) < 3:
-        raise SelfCalibrationError("the refinement needs at least 3 circles")
-    outer = radii[-1] if radius_px is None else max(float(radius_px), radii[-1])
+    if profile is None:
+        if radius_px is None or not radius_px > 0:
+            raise SelfCalibrationError("a refinement without a factorisation needs its outermost radius")
+        radii, outer = np.zeros(0), float(radius_px)
+    else:
+        if profile.kind != "central":
+            raise SelfCalibrationError("the refinement is for a central profile")
+        radii = np.asarray(profile.radii_px, float)
+        if len(radii) < 3:
+            raise SelfCalibrationError("the refinement needs at least 3 circles")
+        outer = radii[-1] if radius_px is None else max(float(radius_px), radii[-1])
     knots = outer * np.arange(1, N_KNOTS + 1) / N_KNOTS
-    radii = np.concatenate([radii, knots[knots > radii[-1]]])
+    radii = np.concatenate([radii, knots[knots > radii[-1]]]) if len(radii) else knots
     c0 = np.asarray(centre, float)
-    w = np.ones(len(profile.radii_px)) if circle_counts is None else np.asarray(circle_counts, float)
+    w = None if profile is None else \
+        (np.ones(len(profile.radii_px)) if circle_counts is None else np.asarray(circle_counts, float))
     n = len(pairs)
     small = _gather(pairs, knots[-1], c0, START_MATCHES, seed)
     best = None
@@ -270,21 +293,22 @@ def refine_central(pairs, profile: Profile, centre, circle_counts=None, aspect: 
         H = _start_homographies(small, c0, knots, delta, n, aspect)
         if H is None:
             raise SelfCalibrationError("a view pair has fewer than 8 matches inside the outermost circle")
-        x, cost = _fit(np.concatenate([c0, delta, H.ravel()]), small, knots, n, aspect, 20, fix_centre)
+        x, cost, _ = _fit(np.concatenate([c0, delta, H.ravel()]), small, knots, n, aspect, 20, fix_centre)
         if np.isfinite(cost) and (best is None or cost < best[1]):
             best = (x, cost, name)
     if best is None:
         raise SelfCalibrationError("the central refinement found no start")
     full = _gather(pairs, knots[-1], c0, max(START_MATCHES, min(MAX_MATCHES, MAX_TOTAL // (2 * n))), seed)
-    x, _ = _fit(best[0], full, knots, n, aspect, 200, fix_centre)
-    return _result(x, full, knots, radii, n, aspect, best[2])
+    x, _, std = _fit(best[0], full, knots, n, aspect, max_nfev, fix_centre)
+    return _result(x, full, knots, radii, n, aspect, best[2], std)
 
 
-def _result(x, m: _Matches, knots, radii, n_pairs, aspect, start: str) -> RefinedCentral:
+def _result(x, m: _Matches, knots, radii, n_pairs, aspect, start: str, std: np.ndarray) -> RefinedCentral:
     c, delta, H = _unpack(x, len(knots), n_pairs)
     res = _residuals(x, m, knots, n_pairs, aspect, 0.0, 0.0)[:2 * len(m.pair)]
     e = np.hypot(res[:len(m.pair)], res[len(m.pair):])
     inl = e < 3 * LOSS_SCALE_PX
     rms = float(np.sqrt(np.mean(e[inl] ** 2))) if inl.any() else float("nan")
+    trunc = float(np.sqrt(np.mean(np.minimum(e, 3 * LOSS_SCALE_PX) ** 2)))
     return RefinedCentral(c.copy(), Profile.from_angles(radii, _angles(knots, delta)(radii)), H.copy(), rms,
-                          float(inl.mean()), len(m.pair), start)
+                          float(inl.mean()), len(m.pair), start, trunc, std)
