@@ -349,9 +349,6 @@ def _report_real(label, fit, grid, model, pairs, c_grid, size) -> None:
         r = fit.refinement
         print(f"| joint refinement: transfer RMS (px), matches within 3 px, start | "
               f"{r.rms_px:.3f}, {100 * r.inlier_fraction:.1f} % of {r.n_matches}, {r.start} |")
-        if np.isfinite(r.centre_std_px).all():
-            print(f"| joint refinement: the centre's standard error (u, v) px | "
-                  f"({r.centre_std_px[0]:.2f}, {r.centre_std_px[1]:.2f}) |")
     print()
     print("| r̆ (px) | grid angle (deg) | self-cal angle (deg) | difference (deg) |")
     print("|---|---|---|---|")

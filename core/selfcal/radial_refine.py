@@ -71,9 +71,7 @@ class RefinedCentral:
     rms_px: RMS transfer error in the second image of the matches within 3 × the loss
     scale; inlier_fraction: their share; n_matches: matches used; start: which start won;
     truncated_px: the RMS of every used match's transfer error capped at 3 × the loss
-    scale (the centre search's score, :func:`~.radial_centre.transfer_score`);
-    centre_std_px (2,): the centre's standard errors (u, v) px from the fit's covariance
-    (NaN when the centre was held) — how well the matches determine the centre."""
+    scale (the centre search's score, :func:`~.radial_centre.transfer_score`)."""
 
     centre: np.ndarray
     profile: Profile
@@ -83,7 +81,6 @@ class RefinedCentral:
     n_matches: int
     start: str
     truncated_px: float
-    centre_std_px: np.ndarray
 
 
 @dataclass
@@ -206,23 +203,16 @@ def _jacobian(x, m: _Matches, knots, n_pairs, aspect, delta_ref, prior_w, fixed=
     return J
 
 
-def _fit(x0, m: _Matches, knots, n_pairs, aspect, max_nfev, fix_centre: bool) -> tuple[np.ndarray, float, np.ndarray]:
+def _fit(x0, m: _Matches, knots, n_pairs, aspect, max_nfev, fix_centre: bool) -> tuple[np.ndarray, float]:
     """Least squares from the full parameter vector x0 (centre first); returns the full
-    solution, its cost and the centre's standard errors (2,) px (NaN when held): the
-    Gauss–Newton covariance s² (JᵀJ)⁻¹ of the robust fit, s² its cost per degree of
-    freedom."""
+    solution and its cost."""
     delta_ref = float(_unpack(x0, len(knots), n_pairs)[1].mean())
     fixed = x0[:2] if fix_centre else None
     args = (m, knots, n_pairs, aspect, delta_ref, float(np.sqrt(len(m.pair))), fixed)
     sol = least_squares(_residuals, x0[2:] if fix_centre else x0, args=args, loss="soft_l1",
                         f_scale=LOSS_SCALE_PX, max_nfev=max_nfev, x_scale="jac", method="trf",
                         jac=_jacobian, ftol=1e-12, xtol=1e-12)
-    std = np.full(2, np.nan)
-    dof = len(sol.fun) - len(sol.x)
-    if not fix_centre and dof > 0:
-        cov = np.linalg.pinv(sol.jac.T @ sol.jac)[:2, :2] * (2.0 * sol.cost / dof)
-        std = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    return (np.concatenate([x0[:2], sol.x]) if fix_centre else sol.x), float(sol.cost), std
+    return (np.concatenate([x0[:2], sol.x]) if fix_centre else sol.x), float(sol.cost)
 
 
 def _start_homographies(m: _Matches, c, knots, delta, n_pairs, aspect) -> np.ndarray | None:
@@ -293,17 +283,17 @@ def refine_central(pairs, profile: Profile | None, centre, circle_counts=None, a
         H = _start_homographies(small, c0, knots, delta, n, aspect)
         if H is None:
             raise SelfCalibrationError("a view pair has fewer than 8 matches inside the outermost circle")
-        x, cost, _ = _fit(np.concatenate([c0, delta, H.ravel()]), small, knots, n, aspect, 20, fix_centre)
+        x, cost = _fit(np.concatenate([c0, delta, H.ravel()]), small, knots, n, aspect, 20, fix_centre)
         if np.isfinite(cost) and (best is None or cost < best[1]):
             best = (x, cost, name)
     if best is None:
         raise SelfCalibrationError("the central refinement found no start")
     full = _gather(pairs, knots[-1], c0, max(START_MATCHES, min(MAX_MATCHES, MAX_TOTAL // (2 * n))), seed)
-    x, _, std = _fit(best[0], full, knots, n, aspect, max_nfev, fix_centre)
-    return _result(x, full, knots, radii, n, aspect, best[2], std)
+    x, _ = _fit(best[0], full, knots, n, aspect, max_nfev, fix_centre)
+    return _result(x, full, knots, radii, n, aspect, best[2])
 
 
-def _result(x, m: _Matches, knots, radii, n_pairs, aspect, start: str, std: np.ndarray) -> RefinedCentral:
+def _result(x, m: _Matches, knots, radii, n_pairs, aspect, start: str) -> RefinedCentral:
     c, delta, H = _unpack(x, len(knots), n_pairs)
     res = _residuals(x, m, knots, n_pairs, aspect, 0.0, 0.0)[:2 * len(m.pair)]
     e = np.hypot(res[:len(m.pair)], res[len(m.pair):])
@@ -311,4 +301,4 @@ def _result(x, m: _Matches, knots, radii, n_pairs, aspect, start: str, std: np.n
     rms = float(np.sqrt(np.mean(e[inl] ** 2))) if inl.any() else float("nan")
     trunc = float(np.sqrt(np.mean(np.minimum(e, 3 * LOSS_SCALE_PX) ** 2)))
     return RefinedCentral(c.copy(), Profile.from_angles(radii, _angles(knots, delta)(radii)), H.copy(), rms,
-                          float(inl.mean()), len(m.pair), start, trunc, std)
+                          float(inl.mean()), len(m.pair), start, trunc)

@@ -1,0 +1,53 @@
+"""The distortion-centre search by the transfer score (core/selfcal/radial_centre.py) on
+board-like views (core/sim/plane_boards.py): sparse corners on short arcs, noisy, the
+search started 40 px from the centre."""
+import numpy as np
+import pytest
+
+from core.selfcal import RadialOptions, SelfCalibrationError, search_centre
+from core.selfcal.radial_centre import transfer_score
+from core.sim.plane_boards import arc_spans_deg, board_corners, consecutive_pairs
+from core.sim.plane_views import radial_camera
+
+SIZE = (1024, 768)
+OPTS = RadialOptions(kind="central", centre_score="transfer")
+
+
+def _boards(seed, noise, n_views=12):
+    cam, fr = radial_camera("fisheye", SIZE, (3.0, -2.0))
+    corners = board_corners(cam, fr, n_views, seed=seed, noise_px=noise)
+    return fr, corners, consecutive_pairs(corners)
+
+
+def test_transfer_score_is_zero_at_the_centre_without_noise():
+    fr, _, pairs = _boards(0, 0.0, n_views=6)
+    at = transfer_score(pairs, fr.centre)
+    assert at < 1e-3
+    for off in ((10.0, 0.0), (0.0, -10.0)):
+        assert transfer_score(pairs, fr.centre + off) > 10 * at + 0.01
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, noise", [(0, 0.2), (1, 0.35), (2, 0.5)])
+def test_search_from_40_px_off_on_short_noisy_arcs(seed, noise):
+    """12 views of a 9 × 6 board (arcs of 30–250°), noise 0.2–0.5 px per corner: the
+    centre is determined to a few px by such data (the score's minimum moves with the
+    noise: ≈ 5 px at 0.35 px on 10 views, measured), so the search must end within
+    12 px of it from a start 40 px away — where the grid alone (24 px steps) cannot."""
+    fr, corners, pairs = _boards(seed, noise)
+    spans = arc_spans_deg(corners, fr.centre)
+    assert spans.min() >= 25 and np.median(spans) <= 180          # short arcs, as real boards
+    ang = np.random.default_rng(seed).uniform(0, 2 * np.pi)
+    start = fr.centre + 40.0 * np.array([np.cos(ang), np.sin(ang)])
+    s = search_centre(pairs, start, OPTS, steps=(24.0,), half_width=1)
+    assert s.refinement is not None and s.converged
+    assert np.linalg.norm(s.refinement.centre - fr.centre) < 12.0
+    assert s.scores[-1] <= s.scores[:-1].min()                     # the refinement improves on the grid
+
+
+def test_transfer_score_needs_the_central_model():
+    fr, _, pairs = _boards(0, 0.0, n_views=4)
+    with pytest.raises(SelfCalibrationError, match="central"):
+        search_centre(pairs, fr.centre, RadialOptions(kind="noncentral", centre_score="transfer"))
+    with pytest.raises(SelfCalibrationError, match="centre_score"):
+        RadialOptions(centre_score="ring")
