@@ -207,6 +207,32 @@ def thesis_side_by_side(curve: dict, rows: dict) -> None:
     print()
 
 
+def board_search(n_views: int = 12, seeds=(0, 1)) -> None:
+    """The transfer-score centre search on board-like views (core/sim/plane_boards.py:
+    a 9 × 6 board's corners, short arcs, noise per corner), started 25 and 50 px off."""
+    from core.selfcal import search_centre
+    from core.sim.plane_boards import arc_spans_deg, board_corners, consecutive_pairs
+
+    print(f"### Centre search on simulated boards (fisheye 1024×768, {n_views} views, transfer score)\n")
+    print("| start offset (px) | noise (px) | seed | arcs (deg, min–max) | centre error (px) | score (px) | CPU (s) |")
+    print("|---|---|---|---|---|---|---|")
+    cam, fr = radial_camera("fisheye", SIZE, (3.0, -2.0))
+    for off in (25.0, 50.0):
+        for noise in (0.2, 0.5):
+            for seed in seeds:
+                corners = board_corners(cam, fr, n_views, seed=seed, noise_px=noise)
+                spans = arc_spans_deg(corners, fr.centre)
+                ang = np.random.default_rng(seed).uniform(0, 2 * np.pi)
+                t0 = time.process_time()
+                s = search_centre(consecutive_pairs(corners), fr.centre + off * np.array([np.cos(ang), np.sin(ang)]),
+                                  RadialOptions(kind="central", centre_score="transfer"), steps=(16.0,))
+                r = s.refinement
+                print(f"| {off:.0f} | {noise} | {seed} | {spans.min():.0f}–{spans.max():.0f} | "
+                      f"{np.linalg.norm(r.centre - fr.centre):.1f} | {r.truncated_px:.3f} | "
+                      f"{time.process_time() - t0:.0f} |")
+    print()
+
+
 def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str = "image") -> None:
     from core.calib.compare import calibrate
     from core.targets import detect_images, parse_target
@@ -364,9 +390,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--only-real", action="store_true")
+    ap.add_argument("--boards", action="store_true", help="only the centre search on simulated boards")
     ap.add_argument("--pairs", type=int, help="real check: image pairs with the reference (default: per set)")
     ap.add_argument("--set", action="append", help="real check: only this data set (repeatable)")
     args = ap.parse_args()
+    if args.boards:
+        board_search()
+        return
     if not args.only_real:
         curve = centre_sensitivity()
         thesis_side_by_side(curve, e10())

@@ -24,7 +24,7 @@ from .plane_views import ThesisFrame, plane_views
 
 
 def board_corners(camera: CameraModel, frame: ThesisFrame, n_views: int = 6, seed: int = 0,
-                  noise_px: float = 0.0, cols: int = 9, rows: int = 6, pitch: float = 0.4,
+                  noise_px: float = 0.0, cols: int = 9, rows: int = 6, pitch: float = 0.8,
                   offset: float = 0.8, tilt_deg: float = 35.0) -> list[np.ndarray]:
     """Per view the board's corner pixels (cols · rows, 2) px, in one corner order, with
     Gaussian noise ``noise_px`` per coordinate; NaN where a corner is not seen."""

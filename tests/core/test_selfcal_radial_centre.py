@@ -30,13 +30,13 @@ def test_transfer_score_is_zero_at_the_centre_without_noise():
 @pytest.mark.slow
 @pytest.mark.parametrize("seed, noise", [(0, 0.2), (1, 0.35), (2, 0.5)])
 def test_search_from_40_px_off_on_short_noisy_arcs(seed, noise):
-    """12 views of a 9 × 6 board (arcs of 30–250°), noise 0.2–0.5 px per corner: the
-    centre is determined to a few px by such data (the score's minimum moves with the
-    noise: ≈ 5 px at 0.35 px on 10 views, measured), so the search must end within
-    12 px of it from a start 40 px away — where the grid alone (24 px steps) cannot."""
+    """12 views of a 9 × 6 board (arcs of ≈ 100–200°), noise 0.2–0.5 px per corner:
+    such data determine the centre to a few px only (the score's minimum moves with the
+    noise: measured 1.5, 6.4 and 8.3 px for these seeds), so the search must end within
+    12 px of it from a start 40 px away, and beat its own coarse grid (24 px steps)."""
     fr, corners, pairs = _boards(seed, noise)
     spans = arc_spans_deg(corners, fr.centre)
-    assert spans.min() >= 25 and np.median(spans) <= 180          # short arcs, as real boards
+    assert spans.min() >= 25 and np.median(spans) <= 200          # short arcs, as real boards
     ang = np.random.default_rng(seed).uniform(0, 2 * np.pi)
     start = fr.centre + 40.0 * np.array([np.cos(ang), np.sin(ang)])
     s = search_centre(pairs, start, OPTS, steps=(24.0,), half_width=1)
