@@ -2,7 +2,7 @@
 ch. 10): prints markdown tables.
 
     PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/selfcal_radial.py
-        [--skip-real | --only-real] [--set NAME] [--pairs N]
+        [--skip-real | --only-real | --boards] [--set NAME] [--pairs N]
 
 1. Distortion-centre sensitivity (thesis §10.5: centres misplaced by 25 and 50 px on a
    1024×768 image fail visibly), as a curve: a simulated fisheye, two views of a plane,
@@ -24,30 +24,40 @@ ch. 10): prints markdown tables.
    tan θ ↦ s tan θ) is fitted, circle by
    circle (the grid model's angle averaged around each circle of the self-calibrated
    centre) and pixel by pixel (the angle between the two rays of each pixel inside the
-   outermost circle: it also sees a misplaced centre). Four variants: the thesis's
-   factorisation (the rank-1 model fitted on the circles' matches,
-   core/selfcal/radial_central.py; rings 1 px wide) at the searched centre, and at the grid
-   calibration's principal point; the searched one refined jointly
-   (core/selfcal/radial_refine.py, the centre refined too) on the matches of every
-   image with the next; that refinement with the centre held at the grid calibration's
-   principal point. The factorisation's pairs
-   are the reference (most corners) with the views whose board covers most of the
-   reference board's radius range (a circle is used only where both have matches); the
-   densification error is each corner predicted from the others by the interpolant.
-   Measured 2026-12-24, pixel by pixel RMS, before (per-circle Σ factorised, 4 px rings,
-   no grid moves) → after:
-   ros_fisheye_mono_8x6: searched 8.1° → 11.5° (the search wanders to (447.5, 307.0),
-   57 px from the principal point: on one reference board's short arcs the azimuth score
-   keeps falling away from it), at the principal point 5.9° → 0.12°, refined 1.15° →
-   1.25°, centre held 0.19° → 0.19°;
-   ocamcalib_mei_catadioptric: searched 35° → 2.4°, at the principal point 0.49°,
-   refined 1.45° → 1.83°, held 0.17° → 0.18°;
-   ocamcalib_kaidan_catadioptric: searched 27° → 29°, at the principal point 5.6°,
-   refined 34° (profile past 180°) → 6.6° (bounded: 118° at the outermost circle
-   against the grid's 124°), held 0.82° → 0.89°;
-   ccalib_omnidir_catadioptric: searched 19° → 3.9°, at the principal point 18° → 3.7°,
-   refined 3.3° → 3.3°, held 2.3° → 2.3° (its grid model has tangential terms,
-   p1 = 0.019, which no radially symmetric model follows).
+   outermost circle: it also sees a misplaced centre), and the centre's distance from
+   the grid calibration's principal point. Five variants: the thesis's factorisation
+   (the rank-1 model fitted on the circles' matches, core/selfcal/radial_central.py;
+   rings 1 px wide) at the centre searched by the azimuth score (eq. 10.2, the
+   thesis's), at the centre searched by the transfer score (core/selfcal/radial_centre.py:
+   the joint model's transfer error on the corners of every image with the next, the
+   measured corners, not densified), and at the grid calibration's principal point; the
+   joint refinement (core/selfcal/radial_refine.py) on those corners that ends the
+   transfer search (centre free); that refinement with the centre held at the principal
+   point. The factorisation's pairs are the reference (most corners) with the views
+   whose board covers most of the reference board's radius range (a circle is used only
+   where both have matches); the densification error is each corner predicted from the
+   others by the interpolant.
+   Measured 2026-12-24 (CPU time, one run, pixel by pixel RMS and centre error), the
+   previous version (refinement on densified matches from the azimuth search's centre)
+   in brackets from its own run:
+   ros_fisheye_mono_8x6: azimuth search 13.1° at 66 px (11.5°, 57 px: it falls towards
+   candidates that keep only 3 circles), transfer search 0.34° at 1.6 px, at the
+   principal point 0.10° (0.12°), refined 0.34° at 1.6 px (1.25°), held 0.073°
+   (0.19°); 27 s and 153 s;
+   ocamcalib_mei_catadioptric: azimuth 2.5° at 7.8 px (2.4°), transfer 1.4° at 4.2 px,
+   at the principal point 0.48° (0.49°), refined 1.15° at 4.2 px (1.83°), held 0.15°
+   (0.18°); 12 s and 41 s;
+   ocamcalib_kaidan_catadioptric: azimuth 29° at 48 px (29°), transfer 4.1° at 1.1 px,
+   at the principal point 4.8° (5.6°), refined 1.08° at 1.1 px (6.6°), held 0.70°
+   (0.89°); 15 s and 200 s;
+   ccalib_omnidir_catadioptric: OMNI
+   The pixel-by-pixel figure is dominated by the centre near the axis (1 px there is
+   ≈ 0.2° on ros); the refined centre's distance from the principal point is of the
+   size that simulated boards with the same noise show (``--boards``), i.e. what such
+   data determine.
+4. ``--boards``: the transfer-score search on simulated boards (core/sim/plane_boards.py,
+   a 9 × 6 board's corners on arcs of ≈ 100–200°, 12 views, noise 0.2 and 0.5 px),
+   started 25 and 50 px off.
 """
 from __future__ import annotations
 
