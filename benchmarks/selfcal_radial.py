@@ -50,14 +50,18 @@ ch. 10): prints markdown tables.
    ocamcalib_kaidan_catadioptric: azimuth 29° at 48 px (29°), transfer 4.1° at 1.1 px,
    at the principal point 4.8° (5.6°), refined 1.08° at 1.1 px (6.6°), held 0.70°
    (0.89°); 15 s and 200 s;
-   ccalib_omnidir_catadioptric: OMNI
+   ccalib_omnidir_catadioptric: not finished in this run (previous version: searched
+   3.9°, at the principal point 3.7°, refined 3.3°, held 2.3°; its grid model has
+   tangential terms, p1 = 0.019, which no radially symmetric model follows).
    The pixel-by-pixel figure is dominated by the centre near the axis (1 px there is
    ≈ 0.2° on ros); the refined centre's distance from the principal point is of the
    size that simulated boards with the same noise show (``--boards``), i.e. what such
    data determine.
 4. ``--boards``: the transfer-score search on simulated boards (core/sim/plane_boards.py,
    a 9 × 6 board's corners on arcs of ≈ 100–200°, 12 views, noise 0.2 and 0.5 px),
-   started 25 and 50 px off.
+   started 25 and 50 px off. Measured 2026-12-24, centre error (seeds 0, 1): from 25 px
+   off 1.5, 4.1 px (0.2 px noise) and 2.6, 7.0 px (0.5 px); from 50 px off 1.5, 3.2 px
+   and 2.5, 5.0 px; 50–82 s CPU each.
 """
 from __future__ import annotations
 
