@@ -2,7 +2,7 @@
 ch. 10): prints markdown tables.
 
     PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/selfcal_radial.py
-        [--skip-real | --only-real] [--set NAME] [--pairs N]
+        [--skip-real | --only-real | --boards] [--set NAME] [--pairs N]
 
 1. Distortion-centre sensitivity (thesis §10.5: centres misplaced by 25 and 50 px on a
    1024×768 image fail visibly), as a curve: a simulated fisheye, two views of a plane,
@@ -24,30 +24,44 @@ ch. 10): prints markdown tables.
    tan θ ↦ s tan θ) is fitted, circle by
    circle (the grid model's angle averaged around each circle of the self-calibrated
    centre) and pixel by pixel (the angle between the two rays of each pixel inside the
-   outermost circle: it also sees a misplaced centre). Four variants: the thesis's
-   factorisation (the rank-1 model fitted on the circles' matches,
-   core/selfcal/radial_central.py; rings 1 px wide) at the searched centre, and at the grid
-   calibration's principal point; the searched one refined jointly
-   (core/selfcal/radial_refine.py, the centre refined too) on the matches of every
-   image with the next; that refinement with the centre held at the grid calibration's
-   principal point. The factorisation's pairs
-   are the reference (most corners) with the views whose board covers most of the
-   reference board's radius range (a circle is used only where both have matches); the
-   densification error is each corner predicted from the others by the interpolant.
-   Measured 2026-12-24, pixel by pixel RMS, before (per-circle Σ factorised, 4 px rings,
-   no grid moves) → after:
-   ros_fisheye_mono_8x6: searched 8.1° → 11.5° (the search wanders to (447.5, 307.0),
-   57 px from the principal point: on one reference board's short arcs the azimuth score
-   keeps falling away from it), at the principal point 5.9° → 0.12°, refined 1.15° →
-   1.25°, centre held 0.19° → 0.19°;
-   ocamcalib_mei_catadioptric: searched 35° → 2.4°, at the principal point 0.49°,
-   refined 1.45° → 1.83°, held 0.17° → 0.18°;
-   ocamcalib_kaidan_catadioptric: searched 27° → 29°, at the principal point 5.6°,
-   refined 34° (profile past 180°) → 6.6° (bounded: 118° at the outermost circle
-   against the grid's 124°), held 0.82° → 0.89°;
-   ccalib_omnidir_catadioptric: searched 19° → 3.9°, at the principal point 18° → 3.7°,
-   refined 3.3° → 3.3°, held 2.3° → 2.3° (its grid model has tangential terms,
-   p1 = 0.019, which no radially symmetric model follows).
+   outermost circle: it also sees a misplaced centre), and the centre's distance from
+   the grid calibration's principal point. Five variants: the thesis's factorisation
+   (the rank-1 model fitted on the circles' matches, core/selfcal/radial_central.py;
+   rings 1 px wide) at the centre searched by the azimuth score (eq. 10.2, the
+   thesis's), at the centre searched by the transfer score (core/selfcal/radial_centre.py:
+   the joint model's transfer error on the corners of every image with the next, the
+   measured corners, not densified), and at the grid calibration's principal point; the
+   joint refinement (core/selfcal/radial_refine.py) on those corners that ends the
+   transfer search (centre free); that refinement with the centre held at the principal
+   point. The factorisation's pairs are the reference (most corners) with the views
+   whose board covers most of the reference board's radius range (a circle is used only
+   where both have matches); the densification error is each corner predicted from the
+   others by the interpolant.
+   Measured 2026-12-24 (CPU time, one run, pixel by pixel RMS and centre error), the
+   previous version (refinement on densified matches from the azimuth search's centre)
+   in brackets from its own run:
+   ros_fisheye_mono_8x6: azimuth search 13.1° at 66 px (11.5°, 57 px: it falls towards
+   candidates that keep only 3 circles), transfer search 0.34° at 1.6 px, at the
+   principal point 0.10° (0.12°), refined 0.34° at 1.6 px (1.25°), held 0.073°
+   (0.19°); 27 s and 153 s;
+   ocamcalib_mei_catadioptric: azimuth 2.5° at 7.8 px (2.4°), transfer 1.4° at 4.2 px,
+   at the principal point 0.48° (0.49°), refined 1.15° at 4.2 px (1.83°), held 0.15°
+   (0.18°); 12 s and 41 s;
+   ocamcalib_kaidan_catadioptric: azimuth 29° at 48 px (29°), transfer 4.1° at 1.1 px,
+   at the principal point 4.8° (5.6°), refined 1.08° at 1.1 px (6.6°), held 0.70°
+   (0.89°); 15 s and 200 s;
+   ccalib_omnidir_catadioptric: not finished in this run (previous version: searched
+   3.9°, at the principal point 3.7°, refined 3.3°, held 2.3°; its grid model has
+   tangential terms, p1 = 0.019, which no radially symmetric model follows).
+   The pixel-by-pixel figure is dominated by the centre near the axis (1 px there is
+   ≈ 0.2° on ros); the refined centre's distance from the principal point is of the
+   size that simulated boards with the same noise show (``--boards``), i.e. what such
+   data determine.
+4. ``--boards``: the transfer-score search on simulated boards (core/sim/plane_boards.py,
+   a 9 × 6 board's corners on arcs of ≈ 100–200°, 12 views, noise 0.2 and 0.5 px),
+   started 25 and 50 px off. Measured 2026-12-24, centre error (seeds 0, 1): from 25 px
+   off 1.5, 4.1 px (0.2 px noise) and 2.6, 7.0 px (0.5 px); from 50 px off 1.5, 3.2 px
+   and 2.5, 5.0 px; 50–82 s CPU each.
 """
 from __future__ import annotations
 
@@ -207,6 +221,32 @@ def thesis_side_by_side(curve: dict, rows: dict) -> None:
     print()
 
 
+def board_search(n_views: int = 12, seeds=(0, 1)) -> None:
+    """The transfer-score centre search on board-like views (core/sim/plane_boards.py:
+    a 9 × 6 board's corners, short arcs, noise per corner), started 25 and 50 px off."""
+    from core.selfcal import search_centre
+    from core.sim.plane_boards import arc_spans_deg, board_corners, consecutive_pairs
+
+    print(f"### Centre search on simulated boards (fisheye 1024×768, {n_views} views, transfer score)\n")
+    print("| start offset (px) | noise (px) | seed | arcs (deg, min–max) | centre error (px) | score (px) | CPU (s) |")
+    print("|---|---|---|---|---|---|---|")
+    cam, fr = radial_camera("fisheye", SIZE, (3.0, -2.0))
+    for off in (25.0, 50.0):
+        for noise in (0.2, 0.5):
+            for seed in seeds:
+                corners = board_corners(cam, fr, n_views, seed=seed, noise_px=noise)
+                spans = arc_spans_deg(corners, fr.centre)
+                ang = np.random.default_rng(seed).uniform(0, 2 * np.pi)
+                t0 = time.process_time()
+                s = search_centre(consecutive_pairs(corners), fr.centre + off * np.array([np.cos(ang), np.sin(ang)]),
+                                  RadialOptions(kind="central", centre_score="transfer"), steps=(16.0,))
+                r = s.refinement
+                print(f"| {off:.0f} | {noise} | {seed} | {spans.min():.0f}–{spans.max():.0f} | "
+                      f"{np.linalg.norm(r.centre - fr.centre):.1f} | {r.truncated_px:.3f} | "
+                      f"{time.process_time() - t0:.0f} |")
+    print()
+
+
 def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str = "image") -> None:
     from core.calib.compare import calibrate
     from core.targets import detect_images, parse_target
@@ -228,14 +268,15 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
         if len(common) >= 12:
             pairs.append(densify_sparse(a.pixels[ia], b.pixels[ib], step=3.0))
             loo.append(_leave_one_out(a.pixels[ia], b.pixels[ib]))
-    t0 = time.perf_counter()
-    opts = RadialOptions(kind="central", ring_width=1.0, min_matches=12, refine=False)
-    res = self_calibrate_radial(pairs, size, opts, start=c0, steps=(8.0, 2.0))
-    t_search = time.perf_counter() - t0
-    chain = _consecutive_pairs(ms, ids)
-    t0 = time.perf_counter()
-    fit_ref = refined(chain, res.fit, replace(opts, refine=True))
-    t_refine = time.perf_counter() - t0
+    opts = RadialOptions(kind="central", ring_width=1.0, min_matches=12)
+    corners = _consecutive_pairs(ms, ids)
+    t0 = time.process_time()
+    az = self_calibrate_radial(pairs, size, opts, start=c0, steps=(8.0, 2.0))
+    t_az = time.process_time() - t0
+    t0 = time.process_time()
+    res = self_calibrate_radial(pairs, size, replace(opts, refine=True, centre_score="transfer"), start=c0,
+                                steps=(16.0,), matches=corners)
+    t_search = time.process_time() - t0
     c_grid = np.array([grid.model.cx, grid.model.cy])
     print(f"### Real check: {name} ({len(ids)} images, {len(pairs)} pairs with image {ref}, target geometry unused)\n")
     e = np.concatenate(loo)
@@ -244,25 +285,31 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
           f"90 % {np.nanpercentile(e, 90):.2f}.\n")
     where = "the mirror rim's conic" if start_at == "boundary" else "the image centre"
     at_grid = calibrate_at(pairs, c_grid, opts)
-    held = refined(chain, at_grid, replace(opts, refine=True), fix_centre=True)
-    for label, fit in ((f"factorisation, centre searched from {where}", res.fit),
+    held = refined(corners, at_grid, replace(opts, refine=True), fix_centre=True)
+    rows = []
+    for label, fit in ((f"factorisation, centre searched by the azimuth score (eq. 10.2) from {where}", az.fit),
+                       (f"factorisation, centre searched by the transfer score from {where}",
+                        calibrate_at(pairs, res.fit.centre, opts)),
                        ("factorisation, centre held at the grid calibration's principal point", at_grid),
-                       (f"factorisation + joint refinement on {len(chain)} consecutive pairs (centre "
-                        "refined)", fit_ref),
-                       ("factorisation + joint refinement, centre held at the grid calibration's "
-                        "principal point", held)):
-        _report_real(label, fit, grid, model, pairs, c_grid, size)
-    print(f"Centre search and factorisation: {t_search:.0f} s; joint refinement: {t_refine:.0f} s.\n")
+                       (f"joint refinement on the corners of {len(corners)} consecutive pairs (the transfer "
+                        "search's, centre free)", res.fit),
+                       ("joint refinement, centre held at the grid calibration's principal point", held)):
+        rows.append(_report_real(label, fit, grid, model, pairs, c_grid, size))
+    print(f"CPU time: azimuth search and factorisation {t_az:.0f} s; transfer search, refinement and "
+          f"factorisation {t_search:.0f} s.\n")
+    return rows
 
 
 def _consecutive_pairs(ms, ids) -> list[ViewPair]:
-    """Every image with the next one (ids in order), matched by corner ids and densified:
-    the refinement, unlike the factorisation, needs no circles common to all pairs."""
+    """Every image with the next one (ids in order), matched by corner ids, not
+    densified: the refinement and the transfer score, unlike the factorisation, need no
+    circles, and the interpolant's error (systematic, ≈ the densification error above)
+    would bias the centre."""
     out = []
     for i, j in zip(ids[:-1], ids[1:]):
         common, ia, ib = np.intersect1d(ms[i].point_ids, ms[j].point_ids, return_indices=True)
         if len(common) >= 12:
-            out.append(densify_sparse(ms[i].pixels[ia], ms[j].pixels[ib], step=4.0))
+            out.append(ViewPair(ms[i].pixels[ia], ms[j].pixels[ib]))
     return out
 
 
@@ -328,15 +375,16 @@ def _report_real(label, fit, grid, model, pairs, c_grid, size) -> None:
     print(f"| dense matches (all pairs, both directions) | {sum(len(p.first) + len(p.back_first) for p in pairs)} |")
     print(f"| self-calibrated distortion centre (px) | ({fit.centre[0]:.1f}, {fit.centre[1]:.1f}) |")
     print(f"| grid calibration ({model}) principal point (px) | ({c_grid[0]:.1f}, {c_grid[1]:.1f}) |")
+    print(f"| centre error vs the principal point (px) | {np.linalg.norm(fit.centre - c_grid):.1f} |")
     print(f"| circles | {len(rad)} (r̆ {rad[0]:.0f}–{rad[-1]:.0f} px) |")
     print(f"| K: s2/s1 | {fit.singular_values[1] / fit.singular_values[0]:.3g} |")
     print(f"| azimuth RMS of the inliers (px) | {fit.rms_px:.3f} |")
     print(f"| ray angle vs grid calibration, RMS / max (deg) | {np.sqrt(np.nanmean(e ** 2)):.3f} / {np.nanmax(np.abs(e)):.3f} |")
     print(f"| grid model's own angle spread around a circle, median (deg) | {np.nanmedian(spread):.3f} |")
-    if fit.profile.kind == "central":
-        a = _pixel_angles(fit, grid.model, size)
-        print(f"| ray angle vs grid calibration pixel by pixel, RMS / max (deg) | "
-              f"{np.sqrt(np.mean(a ** 2)):.3f} / {a.max():.3f} ({len(a)} pixels) |")
+    a = _pixel_angles(fit, grid.model, size)
+    pix = float(np.sqrt(np.mean(a ** 2)))
+    print(f"| ray angle vs grid calibration pixel by pixel, RMS / max (deg) | "
+          f"{pix:.3f} / {a.max():.3f} ({len(a)} pixels) |")
     if fit.refinement is not None:
         r = fit.refinement
         print(f"| joint refinement: transfer RMS (px), matches within 3 px, start | "
@@ -349,26 +397,45 @@ def _report_real(label, fit, grid, model, pairs, c_grid, size) -> None:
         a_g, a_s = np.degrees(th_grid[k]), np.degrees(th_self[k])
         print(f"| {rad[k]:.0f} | {a_g:.2f} | {a_s:.2f} | {a_s - a_g:+.3f} |")
     print()
+    return pix, float(np.linalg.norm(fit.centre - c_grid))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--only-real", action="store_true")
+    ap.add_argument("--boards", action="store_true", help="only the centre search on simulated boards")
     ap.add_argument("--pairs", type=int, help="real check: image pairs with the reference (default: per set)")
     ap.add_argument("--set", action="append", help="real check: only this data set (repeatable)")
     args = ap.parse_args()
+    if args.boards:
+        board_search()
+        return
     if not args.only_real:
         curve = centre_sensitivity()
         thesis_side_by_side(curve, e10())
     if not args.skip_real:
+        summary = []
         for name, spec, model, start_at, n_pairs in REAL_SETS:
             if args.set and name not in args.set:
                 continue
             try:
-                real_check(name, spec, model, n_pairs=args.pairs or n_pairs, start_at=start_at)
+                summary.append((name, real_check(name, spec, model, n_pairs=args.pairs or n_pairs,
+                                                 start_at=start_at)))
             except RaycalError as e:
                 print(f"### Real check: {name}\n\nFailed: {e}\n")
+        _summary(summary)
+
+
+def _summary(summary) -> None:
+    print("### Real check: summary (ray angle vs the grid calibration pixel by pixel, RMS deg; "
+          "centre error vs its principal point, px)\n")
+    print("| set | searched, azimuth score | searched, transfer score | centre at the principal point "
+          "| refined (transfer search) | refined, centre held |")
+    print("|---|---|---|---|---|---|")
+    for name, rows in summary:
+        print(f"| {name} | " + " | ".join(f"{p:.2f}° ({c:.1f} px)" for p, c in rows) + " |")
+    print()
 
 
 if __name__ == "__main__":
