@@ -34,6 +34,10 @@ def register(sub) -> None:
                    "(default: half the image width)")
     p.add_argument("--step", type=float, default=6.0, help="dense-match grid pitch, px")
     p.add_argument("--ring-width", type=float, default=2.0, help="distortion-circle width, px")
+    p.add_argument("--centre-score", choices=("azimuth", "transfer"), default="azimuth",
+                   help="central: the distortion-centre search's score, azimuth (eq. 10.2, the "
+                        "thesis's; biased on partial views) or transfer (the whole model's transfer "
+                        "error per candidate: unbiased, ~5-10x slower; docs/algorithms.md §9.4)")
     p.add_argument("--refine", action="store_true",
                    help="central: refine the centre and the profile jointly on every match after the "
                         "factorisation (best on sparse, interpolated matches such as chessboard corners)")
@@ -76,7 +80,8 @@ def run(args) -> int:
     centre = _centre(args.centre) if args.centre else None
     try:
         pairs = [dense_pair(imgs[0], im, step=args.step) for im in imgs[1:]]
-        opts = RadialOptions(kind=args.kind, ring_width=args.ring_width, refine=args.refine)
+        opts = RadialOptions(kind=args.kind, ring_width=args.ring_width, refine=args.refine,
+                             centre_score=args.centre_score)
         res = self_calibrate_radial(pairs, (w, h), opts, centre=centre, progress=ProgressBar("selfcal"))
         focal = args.focal if args.focal else w / 2.0
         model = profile_model(res.fit.profile, res.fit.centre, (w, h),
@@ -98,6 +103,7 @@ def run(args) -> int:
         report = {
             "model": model.name, "kind": model.kind, "motion": "planar-radial",
             "images": list(args.images), "centre": fit.centre, "centre_given": centre is not None,
+            "centre_score": args.centre_score,
             "focal_px": focal if args.kind == "central" else None,
             "radii_px": fit.profile.radii_px, "theta_rad": fit.profile.theta, "r": fit.profile.r,
             "d": fit.profile.d,

@@ -79,3 +79,24 @@ def test_bad_input_is_one_line(views_on_disk, tmp_path, capsys, argv, reason):
     err = capsys.readouterr().err.strip()
     assert rc == 2 and reason in err and "\n" not in err and "Traceback" not in err
     assert not (tmp_path / "m.json").exists()
+
+
+def test_centre_score_reaches_the_search(views_on_disk, tmp_path, capsys, monkeypatch):
+    """``--centre-score transfer`` is the option the search runs with; a bad one is refused."""
+    import core.selfcal
+    from core.errors import RaycalError
+
+    seen = {}
+
+    def fake(pairs, size, opts, **kw):
+        seen["score"] = opts.centre_score
+        raise RaycalError("stopped here")
+
+    monkeypatch.setattr(core.selfcal, "self_calibrate_radial", fake)
+    paths, _, _ = views_on_disk
+    out = tmp_path / "m.json"
+    assert main(["selfcal", *paths, "--centre-score", "transfer", "-o", str(out)]) == 2
+    assert seen["score"] == "transfer" and "stopped here" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        main(["selfcal", *paths, "--centre-score", "median", "-o", str(out)])
+    assert e.value.code == 2 and not out.exists()
