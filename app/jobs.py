@@ -4,7 +4,9 @@ A job is a plain function ``fn(progress, cancel) -> result`` (the ``core``
 conventions of :mod:`core.jobs`: ``progress(done, total, message)``, ``cancel`` a
 ``threading.Event``). :class:`JobRunner` runs it off the UI thread and delivers
 ``progress`` / ``finished(result)`` / ``failed(message)`` / ``cancelled`` back on the
-UI thread through Qt signals. The UI thread never runs the function itself.
+UI thread through Qt signals. The UI thread never runs the function itself. While
+any job runs, Python's cyclic garbage collection happens on the UI thread only
+(:mod:`app.gc_guard`: a collection in a worker thread that frees a Qt object deadlocks).
 
     runner = JobRunner()
     job = runner.start("Detecting", lambda progress, cancel: detect(..., progress, cancel),
@@ -21,6 +23,7 @@ import traceback
 
 from PySide6.QtCore import QObject, QRunnable, QThreadPool, Signal
 
+from app import gc_guard
 from core.jobs import Cancelled
 
 
@@ -110,12 +113,14 @@ class JobRunner(QObject):
         job.signals.ended.connect(lambda j=job: self._ended(j))
         self.active.append(job)
         self.started.emit(job)
+        gc_guard.job_started()
         self.pool.start(job)
         return job
 
     def _ended(self, job: Job) -> None:
         if job in self.active:
             self.active.remove(job)
+            gc_guard.job_ended()
         self.ended.emit(job)
 
     def busy(self) -> bool:
@@ -164,9 +169,15 @@ class LatestOnly(QObject):
         job.signals.failed.connect(self._failed)
         # keep the runnable alive until its thread has left run()
         self._alive.add(job)
-        job.signals.ended.connect(lambda j=job: self._alive.discard(j))
+        job.signals.ended.connect(lambda j=job: self._release(j))
         self._running = job
+        gc_guard.job_started()
         self.pool.start(job)
+
+    def _release(self, job: Job) -> None:
+        if job in self._alive:
+            self._alive.discard(job)
+            gc_guard.job_ended()
 
     def _next(self) -> None:
         """The run ended: start the newest waiting request, if any."""

@@ -78,3 +78,40 @@ def test_latest_only_runs_the_newest_pending_request(qtbot):
     gate.set()
     qtbot.waitUntil(lambda: not lo.busy(), timeout=5000)
     assert ran == [0, 4] and results == [(0, 0), (4, 40)]
+
+
+def test_garbage_is_collected_on_the_ui_thread_while_a_job_runs(qtbot):
+    """A job allocating many reference cycles never triggers a collection in its own
+    thread (where freeing a Qt object deadlocks): the collections of its run happen on
+    the UI thread, and automatic collection is back on once the job has ended."""
+    import gc
+
+    from app import gc_guard
+
+    runner = JobRunner()
+    ui = threading.get_ident()
+    threads = []
+
+    def record(phase, info):
+        if phase == "start":
+            threads.append(threading.get_ident())
+
+    def work(progress, cancel):
+        for _ in range(20):
+            for _ in range(5000):       # 100 k cycles: far above gc's threshold of 700
+                a = []
+                a.append(a)
+            time.sleep(0.02)            # let the UI thread's timer run meanwhile
+        return gc.isenabled()
+
+    done = []
+    was = gc.isenabled()
+    gc.callbacks.append(record)
+    try:
+        runner.start("cycles", work, on_done=done.append)
+        qtbot.waitUntil(lambda: not runner.busy(), timeout=20000)
+    finally:
+        gc.callbacks.remove(record)
+    assert done == [False]                       # off while the job ran
+    assert threads and set(threads) == {ui}      # every collection of the run on the UI thread
+    assert gc.isenabled() == was and gc_guard.jobs_running() == 0
