@@ -58,7 +58,9 @@ def _exit_with_parent(parent: int) -> None:
     os._exit(1)
 
 
-def _init_worker(parent: int) -> None:
+def init_worker(parent: int) -> None:
+    """A spawn worker's set-up: one BLAS and one OpenCV thread (the workers are the
+    parallelism), and exit when the parent ``parent`` (pid) dies."""
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"          # a BLAS loaded later in this worker
     one_thread()
@@ -71,7 +73,7 @@ def _pool(n_workers: int) -> cf.ProcessPoolExecutor:
     if ex is None or _POOL.get("n") != n_workers:
         drop_pool()
         ex = cf.ProcessPoolExecutor(n_workers, mp_context=mp.get_context("spawn"),
-                                    initializer=_init_worker, initargs=(os.getpid(),))
+                                    initializer=init_worker, initargs=(os.getpid(),))
         _POOL.update(ex=ex, n=n_workers)
     return ex
 

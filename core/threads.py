@@ -4,13 +4,12 @@ A small problem (a parametric calibration: tens to hundreds of unknowns) runs fa
 on one BLAS thread — with the default of one thread per core its tiny matrix products
 spend their time waking and synchronising threads, and beside another busy process
 they oversubscribe the cores. One large solve uses every core; a worker process of a
-pool takes one thread, the pool supplying the parallelism.
+pool takes one thread (:func:`core.pool.init_worker`), the pool supplying the parallelism.
 
 Synopsis::
 
     with blas_threads(n_unknowns):      # 1 thread below LARGE_PROBLEM unknowns, else all
         ...
-    one_thread_per_worker()             # in a worker process's initializer
 """
 from __future__ import annotations
 
@@ -34,8 +33,3 @@ def blas_threads(n_unknowns: int):
     unknowns: 1 below :data:`LARGE_PROBLEM`, else the machine's cores."""
     n = 1 if n_unknowns < LARGE_PROBLEM else (os.cpu_count() or 1)
     return _controller().limit(limits=n, user_api="blas")
-
-
-def one_thread_per_worker() -> None:
-    """Set one BLAS thread for the rest of this (worker) process's life."""
-    _controller().limit(limits=1, user_api="blas")

@@ -79,13 +79,13 @@ from core.errors import RaycalError
 from core.jobs import Cancelled, Reporter, is_cancelled
 from core.matches import (AUTO, FLAG_REFINE_MOVED, FLAG_UNSTABLE, REJECTED, ImageMatches,
                           MatchSet)
+from core.pool import init_worker
 from core.targets.chessboard import (SB_FLAGS, SUBPIX_CRITERIA, canonical_grid, find_chessboard,
                                      subpix)
 from core.targets.imageio import load_gray
 from core.targets.rectify import find_chessboard_rectified
 from core.targets.refine import refine_grid
 from core.targets.targets import Charuco, Chessboard, CircleGrid, Target, TargetError
-from core.threads import one_thread_per_worker
 
 STATUSES = ("ok", "partial", "no target", "unreadable", "too small", "error")
 USABLE = ("ok", "partial")
@@ -381,13 +381,6 @@ def _charuco_window(px, ids, target: Charuco) -> int:
 
 
 # --- many images ------------------------------------------------------------------------------
-def _init_worker() -> None:
-    """One OpenCV and one BLAS thread per worker: the workers are the parallelism (more
-    threads per worker only oversubscribe the cores on these small problems)."""
-    cv2.setNumThreads(1)
-    one_thread_per_worker()
-
-
 _POOL: dict = {}
 
 
@@ -398,7 +391,7 @@ def _pool(n_workers: int) -> cf.ProcessPoolExecutor:
     if ex is None or _POOL.get("n") != n_workers:
         _drop_pool()
         ex = cf.ProcessPoolExecutor(n_workers, mp_context=mp.get_context("spawn"),
-                                    initializer=_init_worker)
+                                    initializer=init_worker, initargs=(os.getpid(),))
         _POOL.update(ex=ex, n=n_workers)
     return ex
 
