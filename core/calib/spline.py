@@ -3,8 +3,10 @@
 Pipeline (docs/algorithms.md, "Smooth generic models"):
 
 1. start: the parametric models of ``STARTS`` fitted by reprojection bundle adjustment
-   (:func:`core.calib.parametric.fit_parametric`); the one with the lowest RMS is kept
-   (the thesis's linear pipeline is not used: it cannot start on several real sets);
+   (:func:`core.calib.parametric.fit_parametric`); when the knots are searched, the one
+   that predicts the inner folds' held-out images best is kept (:func:`pick_start`),
+   else the one with the lowest RMS (the thesis's linear pipeline is not used: it cannot
+   start on several real sets);
 2. the spline: the start as its base, zero correction; its coordinates' ξ fitted to
    the start's rays (:func:`fit_base`); a domain covering the start's rays of the
    image and of every observation out to 1.1 × the widest observed angle (5 % margin),
@@ -161,6 +163,32 @@ def fit_start(obs: Observations, size, starts=STARTS, reporter=None):
     if best is None:
         raise CalibrationError("no parametric start for the spline model: " + "; ".join(errors))
     return best
+
+
+def pick_start(obs: Observations, scored: Observations, size, starts=STARTS, reporter=None):
+    """(name, its :func:`inner_folds`) of the parametric start of ``starts`` whose inner
+    leave-images-out RMS (uncorrected, scored on ``scored``) is lowest. Chosen by held-out
+    images, not by the in-sample RMS: the model with more parameters wins in sample and
+    may predict worse (on ros_fisheye_mono_8x6 the unified model with a skew fits the
+    images more closely than the fisheye model and predicts held-out images 8 % worse).
+    Raises CalibrationError when no start fits any fold."""
+    K = len(obs.image_ids)
+    best = None
+    for name in starts:
+        if reporter is not None:
+            reporter.check()
+        folds = inner_folds(name, obs, size)
+        if all(f[3] is None for f in folds):
+            continue
+        errs = [candidate_errors(f, scored, obs.image_ids, size, NO_CORRECTION, 0.0)
+                for f in folds]
+        rms = image_scores(folds, errs, K)[0]
+        if best is None or rms < best[0]:
+            best = (rms, name, folds)
+    if best is None:
+        raise CalibrationError("no parametric start for the spline model fits the training "
+                               "images of any inner fold")
+    return best[1], best[2]
 
 
 def held_out_errors(model, obs: Observations, k: int, poses: dict | None = None) -> np.ndarray:
@@ -384,13 +412,17 @@ def calibrate_spline(matches, *, image_size=None, exclude=(), knots: int | None 
     search = knots is None or smoothness is None
     rep = Reporter(progress, cancel, total=len(starts) * 2 + 2 * INNER_FOLDS * search
                    + len(k_choices) * search + 1)
+    scored = Observations.from_matches(matches, exclude, weighted=False)
+    folds = None
+    if search and len(starts) > 1:
+        name, folds = pick_start(obs, scored, size, starts, rep)
+        starts = (name,)
     name, start, R, t, start_rms = fit_start(obs, size, starts, rep)
     grid, per_image = {}, None
     if search:
-        grid, per_image = cv_grid(inner_folds(name, obs, size, reporter=rep), obs, size,
-                                  k_choices, s_choices, fallback=knots is None,
-                                  scored=Observations.from_matches(matches, exclude, weighted=False),
-                                  reporter=rep)
+        grid, per_image = cv_grid(folds or inner_folds(name, obs, size, reporter=rep), obs,
+                                  size, k_choices, s_choices, fallback=knots is None,
+                                  scored=scored, reporter=rep)
     nx, smooth = (pick_candidate(grid, per_image) if search
                   else (int(knots), float(smoothness)))
     model = spline_from_model(start, size, max(nx, MIN_KNOTS), obs.pixels,

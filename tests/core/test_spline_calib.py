@@ -272,3 +272,18 @@ def test_carried_pose_gives_the_same_held_out_errors():
     fresh = spline.held_out_errors(model, obs, 0)
     assert np.abs(carried - fresh).max() < 1e-6
     assert not np.allclose(first, fresh, atol=1e-3)                # the candidates differ
+
+
+def test_the_start_is_the_one_that_predicts_held_out_images_best():
+    """pick_start scores each start by its inner folds' held-out images: on a wide fisheye
+    the pinhole start predicts far worse and is never kept; the folds it returns are the
+    kept start's (refitted on each fold's training images alone)."""
+    _, ms = scene("fisheye", noise=0.3, seed=2)
+    obs = Observations.from_matches(ms, ())
+    scored = Observations.from_matches(ms, (), weighted=False)
+    name, folds = spline.pick_start(obs, scored, ms.image_size, ("pinhole", "fisheye"))
+    assert name == "fisheye"
+    assert len(folds) == spline.INNER_FOLDS
+    assert all(f[3] is not None and f[3].model.name == "fisheye" for f in folds)
+    with pytest.raises(CalibrationError, match="no parametric start"):
+        spline.pick_start(obs, scored, ms.image_size, ("no-such-model",))
