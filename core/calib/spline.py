@@ -3,8 +3,8 @@
 Pipeline (docs/algorithms.md, "Smooth generic models"):
 
 1. start: the parametric models of ``STARTS`` fitted by reprojection bundle adjustment
-   (:func:`core.calib.parametric.fit_parametric`); when the knots are searched, the one
-   that predicts the inner folds' held-out images best is kept (:func:`pick_start`),
+   (:func:`core.calib.parametric.fit_parametric`); when the knots or the smoothness are
+   searched, the one that predicts the inner folds' held-out images best is kept (:func:`pick_start`),
    else the one with the lowest RMS (the thesis's linear pipeline is not used: it cannot
    start on several real sets);
 2. the spline: the start as its base, zero correction; its coordinates' ξ fitted to
