@@ -4,9 +4,9 @@ Pipeline (docs/algorithms.md, "Smooth generic models"):
 
 1. start: the parametric models of ``STARTS`` fitted by reprojection bundle adjustment
    (:func:`core.calib.parametric.fit_parametric`); when the knots or the smoothness are
-   searched, the one that predicts the inner folds' held-out images best is kept (:func:`pick_start`),
-   else the one with the lowest RMS (the thesis's linear pipeline is not used: it cannot
-   start on several real sets);
+   searched, the one that predicts the inner folds' held-out images best is kept
+   (:func:`pick_start`), else the one with the lowest RMS (the thesis's linear pipeline
+   is not used: it cannot start on several real sets);
 2. the spline: the start as its base, zero correction; its coordinates' ξ fitted to
    the start's rays (:func:`fit_base`); a domain covering the start's rays of the
    image and of every observation out to 1.1 × the widest observed angle (5 % margin),
