@@ -115,18 +115,24 @@ compare_models(ms, ("generic-noncentral", "generic-axial"), workers=2)
 """
 
 
-def test_workers_exit_when_their_parent_is_killed(tmp_path):
-    """A killed comparison (no shutdown, no cancel) leaves no orphan worker behind."""
+def assert_orphans_exit(script: str, cwd, n_workers: int = 2) -> None:
+    """Run ``script`` in a new Python process; it prints its worker pids and kills itself
+    (no shutdown, no cancel): every one of those workers must exit soon after."""
     import subprocess
     import sys
     import time
 
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    out = subprocess.run([sys.executable, "-c", KILLED_PARENT], capture_output=True,
-                         text=True, env=env, cwd=tmp_path, timeout=300).stdout
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True,
+                         text=True, env=env, cwd=cwd, timeout=300).stdout
     pids = [int(p) for p in out.split()]
-    assert len(pids) == 2
+    assert len(pids) == n_workers
     deadline = time.monotonic() + 60           # generous: a loaded machine
     while any(alive(p) for p in pids) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not any(alive(p) for p in pids)
+
+
+def test_workers_exit_when_their_parent_is_killed(tmp_path):
+    """A killed comparison (no shutdown, no cancel) leaves no orphan worker behind."""
+    assert_orphans_exit(KILLED_PARENT, tmp_path)
