@@ -390,6 +390,23 @@ def check_spline_args(size, knots, smoothness) -> None:
         raise CalibrationError(f"spline smoothness must be a finite number ≥ 0, got {smoothness!r}")
 
 
+def fit_inputs(matches, image_size, exclude, knots, smoothness, name: str,
+               knot_choices=KNOT_CHOICES, smooth_choices=SMOOTHNESS_CHOICES):
+    """The inputs of a smooth model's fit (model ``name``, for the messages): (image size
+    (w, h), the Observations of the images not in ``exclude``, the knot and smoothness
+    candidates — the given value alone, else all of ``knot_choices`` /
+    ``smooth_choices`` — and whether either is searched). Raises
+    CalibrationError on bad arguments (:func:`check_spline_args`) or below 3 images."""
+    size = tuple(image_size or matches.image_size or ())
+    check_spline_args(size, knots, smoothness)
+    obs = Observations.from_matches(matches, exclude)
+    if len(obs.image_ids) < 3:
+        raise CalibrationError(f"the {name} model needs at least 3 images, got {len(obs.image_ids)}")
+    k_choices = tuple(knot_choices) if knots is None else (int(knots),)
+    s_choices = tuple(smooth_choices) if smoothness is None else (float(smoothness),)
+    return size, obs, k_choices, s_choices, knots is None or smoothness is None
+
+
 def calibrate_spline(matches, *, image_size=None, exclude=(), knots: int | None = None,
                      smoothness: float | None = None, starts=STARTS, progress=None,
                      cancel=None) -> Calibration:
@@ -401,15 +418,9 @@ def calibrate_spline(matches, *, image_size=None, exclude=(), knots: int | None 
     start without correction competes too). Returns a Calibration in the camera frame
     with a :class:`core.calib.record.SplineRecord`. Raises CalibrationError.
     """
-    size = tuple(image_size or matches.image_size or ())
-    check_spline_args(size, knots, smoothness)
     t0 = time.perf_counter()
-    obs = Observations.from_matches(matches, exclude)
-    if len(obs.image_ids) < 3:
-        raise CalibrationError(f"the spline model needs at least 3 images, got {len(obs.image_ids)}")
-    k_choices = KNOT_CHOICES if knots is None else (int(knots),)
-    s_choices = SMOOTHNESS_CHOICES if smoothness is None else (float(smoothness),)
-    search = knots is None or smoothness is None
+    size, obs, k_choices, s_choices, search = fit_inputs(matches, image_size, exclude, knots,
+                                                         smoothness, "spline")
     rep = Reporter(progress, cancel, total=len(starts) * 2 + 2 * INNER_FOLDS * search
                    + len(k_choices) * search + 1)
     scored = Observations.from_matches(matches, exclude, weighted=False)

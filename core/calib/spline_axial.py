@@ -39,7 +39,7 @@ from core.calib.parametric import (Observations, _per_image, _ray_point, reproje
 from core.calib.record import SplineRecord
 from core.calib.result import Calibration
 from core.calib.spline import (INNER_FOLDS, NO_CORRECTION, STARTS, fit_start, held_out_errors,
-                               check_spline_args, inner_folds, knot_curve, knot_search,
+                               fit_inputs, inner_folds, knot_curve, knot_search,
                                pick_candidate)
 from core.calib.spline_axial_bundle import SMOOTHNESS, bundle_lines
 from core.calib.spline_axial_start import from_rays, lines_from_start, linear_rays, to_axial
@@ -168,12 +168,6 @@ def cv_grid(folds, obs, scored, size, kind, choices=KNOT_CHOICES,
                        reporter, f"spline-{kind}")
 
 
-def _check_args(kind, size, knots, smoothness):
-    if kind not in KINDS:
-        raise CalibrationError(f"unknown smooth line model kind {kind!r}; choose one of {', '.join(KINDS)}")
-    check_spline_args(size, knots, smoothness)
-
-
 def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
                            knots: int | None = None, smoothness: float | None = None,
                            starts=STARTS, progress=None, cancel=None) -> Calibration:
@@ -183,15 +177,12 @@ def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
     the inner cross-validation). Returns a Calibration in the base camera's frame with
     a :class:`core.calib.record.SplineRecord`. Raises CalibrationError.
     """
-    size = tuple(image_size or matches.image_size or ())
-    _check_args(kind, size, knots, smoothness)
+    if kind not in KINDS:
+        raise CalibrationError(f"unknown smooth line model kind {kind!r}; choose one of {', '.join(KINDS)}")
     t0 = time.perf_counter()
-    obs = Observations.from_matches(matches, exclude)
-    if len(obs.image_ids) < 3:
-        raise CalibrationError(f"the spline-{kind} model needs at least 3 images, got {len(obs.image_ids)}")
-    k_choices = KNOT_CHOICES if knots is None else (int(knots),)
-    s_choices = SMOOTHNESS_CHOICES if smoothness is None else (float(smoothness),)
-    search = knots is None or smoothness is None
+    size, obs, k_choices, s_choices, search = fit_inputs(
+        matches, image_size, exclude, knots, smoothness, f"spline-{kind}",
+        KNOT_CHOICES, SMOOTHNESS_CHOICES)
     rep = Reporter(progress, cancel, total=len(starts) * 2 + 2 * INNER_FOLDS * search
                    + len(k_choices) * search + 2)
     name, base, R, t, start_rms = fit_start(obs, size, starts, rep)
