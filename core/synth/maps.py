@@ -143,8 +143,8 @@ def map_from_points(model: CameraModel, size: tuple[int, int], points_fn: Points
                     step: int = 1, tol: float = DEFAULT_TOL,
                     project: Callable[[np.ndarray], np.ndarray] | None = None,
                     edge: bool = True,
-                    inside: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
-                    ) -> RemapTable:
+                    inside: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+                    nodes: dict | None = None) -> RemapTable:
     """Remap table of an output image of ``size = (W, H)``.
 
     points_fn(u, v): output pixel coordinates (N,), (N,) -> (N, 3) scene points in
@@ -159,6 +159,10 @@ def map_from_points(model: CameraModel, size: tuple[int, int], points_fn: Points
     of view are extrapolated (:func:`_extend`) and a pixel whose interpolation reads one
     is valid where its interpolated source pixel is ``inside``: the edge costs no
     denser nodes, and the valid area's border is off by the map's interpolation error.
+    nodes: a dict kept between calls with the same ``size``, ``points_fn`` and
+    ``project`` (maps of one view at several ``tol``): the projected nodes of every
+    level, so that a finer map only projects the nodes a coarser one did not (the map
+    is the same as without it).
     """
     project = model.project if project is None else project
     w, h = int(size[0]), int(size[1])
@@ -171,7 +175,7 @@ def map_from_points(model: CameraModel, size: tuple[int, int], points_fn: Points
         map_x, map_y = src[:, 0].reshape(h, w), src[:, 1].reshape(h, w)
     else:
         map_x, map_y = _coarse_map(project, w, h, points_fn, step, float(tol), edge,
-                                   inside=inside)
+                                   inside=inside, nodes=nodes)
     sw, sh = model.image_size
     # NaN compares False: undefined rays are invalid too
     ok = (map_x >= -0.5) & (map_x <= sw - 0.5) & (map_y >= -0.5) & (map_y <= sh - 0.5)
@@ -229,71 +233,103 @@ EXTEND_LAYERS = 5
 EXTRAPOLATE = {2: (3.0, -3.0, 1.0), 3: (4.0, -6.0, 4.0, -1.0)}
 
 
-def _extend(coarse: np.ndarray, computed: np.ndarray | None = None, order: int = 2) -> np.ndarray:
-    """A copy of node values (gh, gw, 2) with the NaN nodes up to :data:`EXTEND_LAYERS`
-    nodes beyond finite ones (among the ``computed`` ones, (gh, gw) bool, None: all)
-    filled, layer by layer, by polynomial extrapolation of ``order`` 2 or 3 along the
-    grid's rows and columns (``3 a - 3 b + c`` from the 3 nodes in line, or the cubic
-    from 4; the mean over the directions that have them): the continuation that
-    Catmull–Rom, exact for quadratics, reads as it would the map itself. Where the
-    quadratic and the cubic continuations differ, the map is not quadratic at the
-    nodes' scale there (the difference estimates the quadratic's error)."""
-    wts = EXTRAPOLATE[order]
-    out = coarse.copy()
-    gh, gw = out.shape[:2]
-    fin = np.isfinite(out[:, :, 0])
+def _extend(coarse: np.ndarray, computed: np.ndarray | None = None,
+            orders: tuple[int, ...] = (2,)) -> list[np.ndarray]:
+    """Copies of node values (gh, gw, 2), one per extrapolation order (2 or 3), with the
+    NaN nodes up to :data:`EXTEND_LAYERS` nodes beyond finite ones (among the
+    ``computed`` ones, (gh, gw) bool, None: all) filled, layer by layer, by polynomial
+    extrapolation along the grid's rows and columns (``3 a - 3 b + c`` from the 3 nodes
+    in line, or the cubic from 4; the mean over the directions that have them): the
+    continuation that Catmull–Rom, exact for quadratics, reads as it would the map
+    itself. Where the quadratic and the cubic continuations differ, the map is not
+    quadratic at the nodes' scale there (the difference estimates the quadratic's
+    error). The orders share one pass over the candidate nodes."""
+    fin = np.isfinite(coarse[:, :, 0])
     r = 2 * EXTEND_LAYERS + 1
     cand = (cv2.dilate(fin.astype(np.uint8), np.ones((r, r), np.uint8)) > 0) & ~fin
     if computed is not None:
         cand &= computed
     cv, cu = np.nonzero(cand)
-    m = len(wts)
-    pad = np.pad(out, ((m, m), (m, m), (0, 0)), constant_values=np.nan)
-    flat = pad.reshape(-1, 2)                          # a view: writes reach pad
-    at = (cv + m) * pad.shape[1] + cu + m              # flat index of each candidate
+    m = max(len(EXTRAPOLATE[o]) for o in orders)
+    n = len(orders)
+    # channels 2j, 2j + 1: the values extended to order orders[j]
+    pad = np.pad(np.tile(coarse, (1, 1, n)), ((m, m), (m, m), (0, 0)), constant_values=np.nan)
     w = pad.shape[1]
+    flat = pad.reshape(-1, 2 * n)                      # a view: writes reach pad
+    at = (cv + m) * w + cu + m                         # flat index of each candidate
     offsets = np.outer([w, -w, 1, -1], np.arange(1, m + 1)).ravel()   # 4 directions × m in line
-    todo = at
+    todo, open_ = at, np.ones((len(at), n), bool)      # candidates, orders still unfilled
     for _ in range(EXTEND_LAYERS):
-        g = flat[todo[:, None] + offsets].reshape(len(todo), 4, m, 2)
-        e = np.einsum("kdmc,m->kdc", g, np.asarray(wts))
-        ok = np.isfinite(e[:, :, 0])
-        n = ok.sum(axis=1)
-        new = n > 0
-        if not new.any():
+        g = flat[todo[:, None] + offsets].reshape(len(todo), 4, m, 2 * n)
+        filled = False
+        for j, order in enumerate(orders):
+            wts = np.asarray(EXTRAPOLATE[order])
+            e = np.einsum("kdmc,m->kdc", g[:, :, :len(wts), 2 * j:2 * j + 2], wts)
+            ok = np.isfinite(e[:, :, 0])
+            cnt = ok.sum(axis=1)
+            new = (cnt > 0) & open_[:, j]
+            flat[todo[new], 2 * j:2 * j + 2] = (np.einsum("kdc,kd->kc", np.nan_to_num(e[new]), ok[new])
+                                                / cnt[new, None])
+            open_[new, j] = False
+            filled |= bool(new.any())
+        left = open_.any(axis=1)
+        todo, open_ = todo[left], open_[left]
+        if not filled or len(todo) == 0:
             break
-        flat[todo[new]] = np.einsum("kdc,kd->kc", np.nan_to_num(e[new]), ok[new]) / n[new, None]
-        todo = todo[~new]
-    out[cv, cu] = flat[at]
+    out = []
+    for j in range(n):
+        o = coarse.copy()
+        o[cv, cu] = flat[at, 2 * j:2 * j + 2]
+        out.append(o)
     return out
 
 
+def _nodes(project, points_fn, cu, cv, want, store) -> np.ndarray:
+    """(gh, gw, 2) source pixels of the nodes at pixels (cu, cv) (gh, gw) where ``want``
+    (gh, gw) bool, NaN elsewhere; ``store`` (values (gh, gw, 2), known (gh, gw) bool) or
+    None: nodes projected before are read from it, the new ones are added to it."""
+    coarse = np.full(cu.shape + (2,), np.nan)
+    if store is None:
+        coarse[want] = project(points_fn(cu[want], cv[want]))
+        return coarse
+    values, known = store
+    new = want & ~known
+    if new.any():
+        values[new] = project(points_fn(cu[new], cv[new]))
+        known |= new                      # after the values: a reader never sees it early
+    coarse[want] = values[want]
+    return coarse
+
+
 def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
-                need=None, inside=None) -> tuple[np.ndarray, np.ndarray]:
+                need=None, inside=None, nodes=None) -> tuple[np.ndarray, np.ndarray]:
     """(map_x, map_y) (h, w) float32 from nodes every ``step`` px, Catmull–Rom between.
 
     need: (h, w) bool, the pixels wanted (None: all, the first level); others may stay
     NaN. Pixels whose interpolation error is estimated above ``tol`` px (at the first
     level; above ``JUMP_PX`` below it), and if ``edge`` pixels that read a NaN node
     near the edge of the field of view, are redone from nodes 4 times denser; below
-    step 4 they are projected exactly.
+    step 4 they are projected exactly. nodes: None, or a dict {step: (values, known)}
+    of the nodes projected so far (:func:`_nodes`), shared by maps of the same
+    ``points_fn`` and ``project`` (of one view at other tolerances), filled in place.
     """
     pad = 2
     gw, gh = -(-(w - 1) // step) + 1 + 2 * pad, -(-(h - 1) // step) + 1 + 2 * pad
     cu, cv = np.meshgrid((np.arange(gw) - pad) * float(step), (np.arange(gh) - pad) * float(step))
-    coarse = np.full((gh, gw, 2), np.nan)
     if need is None:
-        coarse[:] = project(points_fn(cu.ravel(), cv.ravel())).reshape(gh, gw, 2)
+        want = np.ones((gh, gw), bool)
     else:
-        nodes = np.zeros((gh, gw), np.uint8)
+        want = np.zeros((gh, gw), np.uint8)
         vv, uu = np.nonzero(need)
-        nodes[np.round(vv / step).astype(int) + pad, np.round(uu / step).astype(int) + pad] = 1
-        nodes = cv2.dilate(nodes, np.ones((5, 5), np.uint8)) > 0
-        coarse[nodes] = project(points_fn(cu[nodes], cv[nodes]))
+        want[np.round(vv / step).astype(int) + pad, np.round(uu / step).astype(int) + pad] = 1
+        want = cv2.dilate(want, np.ones((5, 5), np.uint8)) > 0
+    coarse = _nodes(project, points_fn, cu, cv, want, None if nodes is None else
+                    nodes.setdefault(step, (np.full((gh, gw, 2), np.nan), np.zeros((gh, gw), bool))))
     Wu, Wv = _catmull_rom(w, step, pad), _catmull_rom(h, step, pad)
-    fin = np.isfinite(coarse).all(axis=2)
-    computed = None if need is None else nodes
-    grid = _extend(coarse, computed) if inside is not None and not fin.all() else coarse
+    fin = np.isfinite(coarse[:, :, 0]) & np.isfinite(coarse[:, :, 1])
+    computed = None if need is None else want
+    grid, cubic = (_extend(coarse, computed, (2, 3)) if inside is not None and not fin.all()
+                   else (coarse, None))
     # along u on the node rows (small), then along v to every pixel; float32 like the maps
     c32 = grid.astype(np.float32)
     out = [Wv @ np.ascontiguousarray((Wu @ c32[:, :, c].T).T) for c in range(2)]
@@ -328,7 +364,6 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
         # the valid ones whose continuation is uncertain are redone: a node's error is
         # about the quadratic's difference from the cubic (where too few nodes are in line
         # for the cubic, its neighbours' largest), a pixel's at most Σ |weight| × error
-        cubic = _extend(coarse, computed, order=3)
         d = np.hypot(*(grid - cubic).transpose(2, 0, 1)).astype(np.float32)
         known = np.isfinite(d)
         k3 = np.ones((3, 3), np.uint8)
@@ -368,7 +403,8 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
             if redo is None:
                 redo = np.zeros((h, w), bool)
                 redo[vv, uu] = True
-            fx, fy = _coarse_map(project, w, h, points_fn, step // 4, tol, edge, redo, inside)
+            fx, fy = _coarse_map(project, w, h, points_fn, step // 4, tol, edge, redo, inside,
+                                 nodes)
             out[0][vv, uu], out[1][vv, uu] = fx[vv, uu], fy[vv, uu]
         else:
             q = project(points_fn(uu.astype(float), vv.astype(float)))

@@ -159,12 +159,13 @@ def require_central(model: CameraModel) -> None:
 
 
 def direction_map(model: CameraModel, size, directions_fn, step: int | None = None,
-                  tol: float = DEFAULT_TOL) -> RemapTable:
+                  tol: float = DEFAULT_TOL, nodes: dict | None = None) -> RemapTable:
     """Remap table of any central view given by ``directions_fn(u, v) -> (N, 3)``
     (directions in the model's camera frame, any length) of output pixels. Parametric
     models project in closed form and generic models by their inverse table
     (:mod:`core.models._inverse`); other models are looked up in their (cached)
-    :class:`~core.synth.directions.DirectionTable`."""
+    :class:`~core.synth.directions.DirectionTable`. nodes: the projected nodes of
+    this view's earlier maps (:func:`core.synth.maps.map_from_points`)."""
     require_central(model)
     center, Rc = model_frame(model)
     step = DEFAULT_STEP if step is None else int(step)
@@ -176,7 +177,7 @@ def direction_map(model: CameraModel, size, directions_fn, step: int | None = No
     else:
         project = None if isinstance(model, ParametricModel) else direction_table(model).project
     return map_from_points(model, size, lambda u, v: center + directions_fn(u, v) @ Rc.T,
-                           step, tol, project, inside=inside)
+                           step, tol, project, inside=inside, nodes=nodes)
 
 
 def perspective_map(model: CameraModel, view: PinholeView, step: int | None = None,
@@ -186,12 +187,18 @@ def perspective_map(model: CameraModel, view: PinholeView, step: int | None = No
     :func:`core.synth.maps.map_from_points` (step None: ``DEFAULT_STEP``).
 
     For a quicker preview while a slider moves on a large output:
-    ``step=32, tol=math.inf``, then the default on release.
+    ``step=32, tol=math.inf``, then the default on release. With a cache, the maps of
+    one view at several tolerances share their projected nodes (a finer map after a
+    coarser one projects only the nodes it adds).
     """
     if cache is None:
         return direction_map(model, view.size, view.rays, step, tol)
+    if isinstance(model, ParametricModel):
+        nodes = None          # closed-form projection: nodes cost less than keeping them
+    else:
+        nodes = cache.get(model, ("pinhole nodes", view, step), dict)
     return cache.get(model, ("pinhole", view, step, tol),
-                     lambda: direction_map(model, view.size, view.rays, step, tol))
+                     lambda: direction_map(model, view.size, view.rays, step, tol, nodes))
 
 
 def undistort_image(model: CameraModel, image: np.ndarray, view: PinholeView,

@@ -67,10 +67,43 @@ def test_extension_continues_quadratics_and_cubics_exactly():
         grid = np.stack([z, -z], axis=2)
         cut = grid.copy()
         cut[(u - 20) ** 2 + (v - 15) ** 2 > 100] = np.nan
-        out = _extend(cut, order=order)
+        out, = _extend(cut, orders=(order,))
         filled = np.isfinite(out[:, :, 0]) & np.isnan(cut[:, :, 0])
         assert filled.sum() > 100
         assert np.abs(out - grid)[filled].max() < 1e-6 * np.abs(grid).max()
         # nothing filled farther than EXTEND_LAYERS nodes (in rows and columns) out
         r = np.hypot(u - 20, v - 15)
         assert r[filled].max() <= 10 + EXTEND_LAYERS * np.sqrt(2) + 1e-9
+
+
+def test_maps_of_one_view_share_their_projected_nodes(generic):
+    """A finer map of a view after a coarser one projects only the nodes it adds, and is
+    the map it would be alone."""
+    from core.synth.maps import map_from_points, model_frame
+
+    view = PinholeView.make((400, 300), fov=100, yaw=35, pitch=-20)
+    center, Rc = model_frame(generic)
+    counted = []
+
+    def project(X):
+        counted.append(len(X))
+        return generic.project(X, step_done=0.05, fallback=False, table_tol=1e-3)
+
+    def points(u, v):
+        return center + view.rays(u, v) @ Rc.T
+
+    def build(tol, nodes=None):
+        counted.clear()
+        table = map_from_points(generic, view.size, points, 8, tol, project,
+                                inside=generic.in_area_fast, nodes=nodes)
+        return table, sum(counted)
+
+    alone, n_alone = build(DEFAULT_TOL / 20)
+    nodes = {}
+    _coarse, n_coarse = build(0.5, nodes)
+    fine, n_fine = build(DEFAULT_TOL / 20, nodes)
+    assert n_coarse > 1000 and n_fine < n_alone and n_coarse + n_fine < 1.05 * n_alone
+    assert (fine.valid != alone.valid).sum() <= 2
+    both = fine.valid & alone.valid
+    assert np.abs(fine.map_x - alone.map_x)[both].max() < 1e-6
+    assert np.abs(fine.map_y - alone.map_y)[both].max() < 1e-6
