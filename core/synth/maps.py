@@ -112,24 +112,27 @@ def mark_unimaged(image: np.ndarray, valid: np.ndarray, period: int = 8) -> np.n
     bad = ~np.asarray(valid, bool)
     if not bad.any():
         return img
-    stripe = _stripes(*bad.shape, period)
-    scale = (np.iinfo(img.dtype).max / 255.0 if np.issubdtype(img.dtype, np.integer) else 1 / 255.0)
-    for tone, where in zip(UNIMAGED_RGB, (stripe, ~stripe)):
-        m = bad & where
-        rgb = np.asarray(tone, float) * scale
-        if img.ndim == 3 and img.shape[2] >= 3:
-            img[m, :3] = rgb.astype(img.dtype)
-            img[m, 3:] = np.asarray(255 * scale).astype(img.dtype)  # opaque alpha, if any
-        else:
-            img[m] = np.asarray(rgb @ [0.299, 0.587, 0.114]).astype(img.dtype)
-    return img
+    channels = img.shape[2] if img.ndim == 3 else 0
+    hatch = _hatch(*bad.shape, channels, img.dtype.str, period)
+    return cv2.copyTo(hatch, bad.view(np.uint8), img)
 
 
 @lru_cache(maxsize=4)
-def _stripes(h: int, w: int, period: int) -> np.ndarray:
-    """(h, w) bool: the first tone's diagonal stripes of the hatch (read only)."""
+def _hatch(h: int, w: int, channels: int, dtype: str, period: int) -> np.ndarray:
+    """(h, w[, channels]) the hatch of :func:`mark_unimaged` in ``dtype`` (read only):
+    diagonal stripes of the two tones, RGB in the first 3 channels and opaque alpha in
+    any after them, or the tones' grey levels (0 channels: an (h, w) image)."""
+    dt = np.dtype(dtype)
+    scale = np.iinfo(dt).max / 255.0 if np.issubdtype(dt, np.integer) else 1 / 255.0
     vv, uu = np.mgrid[0:h, 0:w]
-    out = ((uu + vv) // max(1, period // 2)) % 2 == 0
+    first = ((uu + vv) // max(1, period // 2)) % 2 == 0
+    tones = np.asarray(UNIMAGED_RGB, float) * scale                  # (2, 3)
+    if channels >= 3:
+        px = np.concatenate([tones, np.full((2, channels - 3), 255 * scale)], axis=1)
+    else:
+        px = np.repeat((tones @ [0.299, 0.587, 0.114])[:, None], max(channels, 1), axis=1)
+    out = px.astype(dt)[np.where(first, 0, 1)]                      # (h, w, C)
+    out = out if channels else out[:, :, 0]
     out.flags.writeable = False
     return out
 
