@@ -4,10 +4,11 @@ dragged slider never queues up); a model that projects by search (an axial or
 non-central generic model) first gets a coarse preview, then the full view once the
 sliders rest. A central generic model (an inverse table) first gets the full-size view
 from a map interpolated to ``INTERACTIVE_TOL`` px, then the map refined to
-``core.synth``'s default tolerance once the sliders rest: its ray field, interpolated
-between sparse corners, is smooth only in C1, and refining the map where the
-interpolant bends is most of a view's cost. Parametric models render the full view
-at once.
+``core.synth``'s default tolerance once the sliders rest, projecting only the nodes the
+first map did not (the maps of a view share them in ``core.synth``'s cache): its ray
+field, interpolated between sparse corners, is smooth only in C1, and refining the map
+where the interpolant bends is most of a view's cost. Parametric models render the
+full view at once.
 
 An axial or non-central model has no single viewpoint: its view is synthesised from
 an approximate centre for a scene on a chosen plane or sphere at a chosen distance
@@ -34,9 +35,12 @@ from core.synth.perspective import require_central
 LIVE_SIZE = (640, 480)
 PREVIEW_SIZE, PREVIEW_STEP = (160, 120), 16
 # px: estimated interpolation error of a central generic model's map while the sliders
-# move (measured on a 24-image fisheye calibration: 99 % of the pixels within 0.2 px
-# of the exact map; tests/app/test_presenter_perspective.py holds it to 0.3 px)
-INTERACTIVE_TOL = 0.1
+# move: 1 px refines only where the map jumps and at the edge of the field of view, at
+# half the cost of 0.1 px (measured on the fisheye demo's 10- and 24-image generic-central
+# calibrations: 99 % of the pixels within 0.2 px of the exact map, as at 0.1 px: the
+# interpolation error is mostly below 0.2 px already; tests/app/test_presenter_perspective.py
+# holds it to 0.3 px); the full-quality map that follows reuses its projected nodes
+INTERACTIVE_TOL = 1.0
 KIND_NAMES = {"axial": "Axial", "noncentral": "Non-central"}
 
 
