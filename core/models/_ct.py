@@ -152,14 +152,13 @@ class CTPatches:
         (leaving through a hull edge proves it outside: the hull is convex), then
         scipy's search for the points not reached."""
         s = np.where(guess >= 0, guess, 0).astype(np.intp)
-        todo = np.flatnonzero(np.isfinite(px).all(axis=1))
+        todo = np.flatnonzero(np.isfinite(px[:, 0]) & np.isfinite(px[:, 1]))
         out = np.full(len(px), -1, np.intp)
         for _ in range(walk):
             if len(todo) == 0:
                 return out
-            b = self.barycentric(px[todo], s[todo])
-            worst = np.argmin(b, axis=1)
-            inside = b[np.arange(len(todo)), worst] >= -eps
+            worst, least = _argmin3(self.barycentric(px[todo], s[todo]))
+            inside = least >= -eps
             out[todo[inside]] = s[todo[inside]]
             todo, worst = todo[~inside], worst[~inside]
             nxt = self._nb[s[todo], worst]
@@ -182,9 +181,7 @@ class CTPatches:
     def _evaluate(self, px, s):
         n = len(px)
         b = self.barycentric(px, s)
-        m = np.argmin(b, axis=1)
-        i = np.arange(n)
-        bm = b[i, m]
+        m, bm = _argmin3(b)
         x = np.empty((n, 3))
         x[:, 0] = np.where(m == 0, b[:, 1], b[:, 0]) - bm
         x[:, 1] = np.where(m == 2, b[:, 1], b[:, 2]) - bm
@@ -195,5 +192,14 @@ class CTPatches:
         G = np.einsum("mq,mqk->mk", Q, self.D[k]).reshape(n, 3, -1)  # (M, 3, C) df/dx
         dx = self.dx[k]                                              # (M, 3, 2)
         f = (x[:, 0, None] * G[:, 0] + x[:, 1, None] * G[:, 1] + x[:, 2, None] * G[:, 2]) / 3
-        df = sum(G[:, a, :, None] * dx[:, a, None, :] for a in range(3))
-        return f, df
+        return f, np.matmul(G.transpose(0, 2, 1), dx)                # Σ_a G[:, a, :, None] dx[:, a]
+
+
+def _argmin3(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(index (M,), value (M,)) of the smallest of each row of b (M, 3), the first of
+    equal ones (``argmin`` and ``min`` along an axis of 3 are slow in numpy)."""
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    m = (b1 < b0).astype(np.intp)
+    low = np.minimum(b0, b1)
+    m[b2 < low] = 2
+    return m, np.minimum(low, b2)

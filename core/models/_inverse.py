@@ -29,7 +29,6 @@ from scipy.spatial import Delaunay, QhullError
 
 from ._ct import barycentric_transforms
 from .base import ModelError
-from ._search import solve_2x2
 
 LATTICE_POINTS = 12000   # pixels of the forward lattice (the pixel step follows from it)
 GRID_NODES = 250000      # cap of the chart grid's size
@@ -296,7 +295,7 @@ class CentralInverse:
         to be that close (:meth:`table_value`), without refinement."""
         w = points - self.model.center
         with np.errstate(invalid="ignore", divide="ignore"):
-            dirs = w / np.linalg.norm(w, axis=1, keepdims=True)         # NaN at the centre
+            dirs = w / np.sqrt(np.einsum("ij,ij->i", w, w))[:, None]   # NaN at the centre
         if table_tol <= 0:
             return self._refine(dirs, step_done)
         out = self.table_value(dirs, table_tol)
@@ -334,7 +333,7 @@ class CentralInverse:
         m = self.model
         start, s = self.start(dirs)
         p, out = start.copy(), np.full(start.shape, np.nan)
-        act = np.flatnonzero(np.isfinite(p).all(axis=1))
+        act = np.flatnonzero(np.isfinite(p[:, 0]) & np.isfinite(p[:, 1]))
         s[act] = m._ct.locate(p[act], s[act])
         out_start = act[~self._inside(s[act])]   # bilinear across the area's border
         p[out_start], s[out_start] = self.node_start(dirs[out_start])
@@ -348,10 +347,10 @@ class CentralInverse:
             r, J = m._direction_residual(p[act], s[act], dirs[act])
             step = gauss_newton_step(J, r)
             left = r + np.einsum("mij,mj->mi", J, step)              # predicted residual
-            done = ((np.abs(step).max(axis=1) < step_done)
+            done = ((np.maximum(np.abs(step[:, 0]), np.abs(step[:, 1])) < step_done)
                     & (np.einsum("ij,ij->i", left, left) < m.project_tol ** 2))
             out[act[done]] = p[act[done]] + step[done]
-            keep = ~done & np.isfinite(step).all(axis=1)
+            keep = ~done & np.isfinite(step[:, 0]) & np.isfinite(step[:, 1])
             act, step = act[keep], step[keep]
             moved, halved = self._advance(p, s, act, step)
             pressed[act[halved]] += 1              # a step cut short at the area's border
@@ -387,5 +386,12 @@ class CentralInverse:
 
 
 def gauss_newton_step(J: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """(M, 2) steps minimising |r + J δ|: J (M, 3, 2), r (M, 3); NaN where singular."""
-    return solve_2x2(np.einsum("nki,nkj->nij", J, J), -np.einsum("nki,nk->ni", J, r))
+    """(M, 2) steps minimising |r + J δ|: J (M, 3, 2), r (M, 3); NaN where singular.
+    The normal equations entry by entry (a batched ``Jᵀ J`` over axes of 2 and 3 is
+    slow in numpy), solved by Cramer's rule."""
+    Ju, Jv = J[:, :, 0], J[:, :, 1]
+    a, b, c = (np.einsum("nk,nk->n", x, y) for x, y in ((Ju, Ju), (Ju, Jv), (Jv, Jv)))
+    gu, gv = np.einsum("nk,nk->n", Ju, r), np.einsum("nk,nk->n", Jv, r)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        det = a * c - b * b
+        return np.column_stack([(b * gv - c * gu) / det, (b * gu - a * gv) / det])

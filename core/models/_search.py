@@ -37,7 +37,7 @@ def _fd_jacobian(resid, pa: np.ndarray, Xa: np.ndarray, ra: np.ndarray, step: fl
 
 def normalized_with_jacobian(v: np.ndarray, dv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(v / |v| (M, 3), its derivative (M, 3, 2)) from vectors v (M, 3) and dv (M, 3, 2)."""
-    n = np.linalg.norm(v, axis=1)
+    n = np.sqrt(np.einsum("ij,ij->i", v, v))
     d = v / n[:, None]
     return d, (dv - d[:, :, None] * np.einsum("mk,mkj->mj", d, dv)[:, None, :]) / n[:, None, None]
 
