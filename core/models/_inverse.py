@@ -232,11 +232,12 @@ class CentralInverse:
             ok = (g[:, 0] >= 0) & (g[:, 0] < gu - 1) & (g[:, 1] >= 0) & (g[:, 1] < gv - 1)
         return g, ok
 
-    def node_start(self, dirs: np.ndarray, extrapolate: bool = False):
+    def node_start(self, dirs: np.ndarray, extrapolate: bool = False, cells=None):
         """(pixels (N, 2), triangle guesses (N,)) of the valid node nearest to each unit
         direction (N, 3), within ``NEAR_NODES`` nodes, NaN (and -1) where there is none;
-        ``extrapolate``: moved to first order (the node's chart triangle) to the direction."""
-        g, ok = self._cells(dirs)
+        ``extrapolate``: moved to first order (the node's chart triangle) to the direction.
+        cells: :meth:`_cells` of dirs, if known."""
+        g, ok = self._cells(dirs) if cells is None else cells
         near = np.full(len(dirs), -1, np.intp)
         near[ok] = self.near[np.rint(g[ok, 1]).astype(int), np.rint(g[ok, 0]).astype(int)]
         k = np.maximum(near, 0)
@@ -247,12 +248,13 @@ class CentralInverse:
             px = px + np.einsum("nij,nj->ni", self.jac.reshape(-1, 2, 2)[k], dg)
         return px, np.where(near >= 0, self.tri_id.ravel()[k], -1)
 
-    def start(self, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def start(self, dirs: np.ndarray, cells=None) -> tuple[np.ndarray, np.ndarray]:
         """(start pixels (N, 2), triangle guesses (N,)) of unit directions (N, 3):
         Catmull–Rom in the grid where the 4 × 4 nodes about the cell are valid, else
         bilinear where its 4 nodes are, else extrapolated from the nearest valid node;
-        NaN (and -1) where no valid node is near: not imaged."""
-        g, ok = self._cells(dirs)
+        NaN (and -1) where no valid node is near: not imaged. cells: :meth:`_cells` of
+        dirs, if known."""
+        g, ok = self._cells(dirs) if cells is None else cells
         out = np.full((len(dirs), 2), np.nan)
         tid = np.full(len(dirs), -1, np.intp)
         idx = np.flatnonzero(ok)
@@ -267,7 +269,7 @@ class CentralInverse:
             out[idx[b]] = ((1 - fv) * ((1 - fu) * P[iv, iu] + fu * P[iv, iu + 1])
                            + fv * ((1 - fu) * P[iv + 1, iu] + fu * P[iv + 1, iu + 1]))
         gap = np.flatnonzero(~np.isfinite(out[:, 0]) | (tid < 0))
-        out[gap], tid[gap] = self.node_start(dirs[gap], extrapolate=True)
+        out[gap], tid[gap] = self.node_start(dirs[gap], True, (g[gap], ok[gap]))
         return out, tid
 
     def _catmull_rom(self, iu, iv, fu, fv) -> np.ndarray:
@@ -296,19 +298,22 @@ class CentralInverse:
         w = points - self.model.center
         with np.errstate(invalid="ignore", divide="ignore"):
             dirs = w / np.sqrt(np.einsum("ij,ij->i", w, w))[:, None]   # NaN at the centre
+        cells = self._cells(dirs)
         if table_tol <= 0:
-            return self._refine(dirs, step_done)
-        out = self.table_value(dirs, table_tol)
+            return self._refine(dirs, step_done, cells)
+        out = self.table_value(dirs, table_tol, cells)
         start = out.copy()
         todo = np.flatnonzero(np.isnan(out[:, 0]))
-        out[todo], start[todo] = self._refine(dirs[todo], step_done)
+        out[todo], start[todo] = self._refine(dirs[todo], step_done,
+                                              (cells[0][todo], cells[1][todo]))
         return out, start
 
-    def table_value(self, dirs: np.ndarray, tol: float) -> np.ndarray:
+    def table_value(self, dirs: np.ndarray, tol: float, cells=None) -> np.ndarray:
         """(N, 2) the table's Catmull–Rom pixels of unit directions (N, 3) in the cells
         whose value at the centre (where the interpolation error peaks), and at their
-        neighbours', is within tol / 2 px of the exact pixel; NaN elsewhere."""
-        g, ok = self._cells(dirs)
+        neighbours', is within tol / 2 px of the exact pixel; NaN elsewhere. cells:
+        :meth:`_cells` of dirs, if known."""
+        g, ok = self._cells(dirs) if cells is None else cells
         out = np.full((len(dirs), 2), np.nan)
         idx = np.flatnonzero(ok)
         iu, iv = np.floor(g[idx, 0]).astype(int), np.floor(g[idx, 1]).astype(int)
@@ -319,24 +324,27 @@ class CentralInverse:
         out[idx] = self._catmull_rom(iu, iv, g[idx, 0] - iu, g[idx, 1] - iv)
         return out
 
-    def _refine(self, dirs: np.ndarray, step_done: float):
+    def _refine(self, dirs: np.ndarray, step_done: float, cells=None):
         """:meth:`project` of unit directions (N, 3) from the table's start, refined;
-        those with no table node near are rejected first (most of a wide view's)."""
-        g, ok = self._cells(dirs)
+        those with no table node near are rejected first (most of a wide view's).
+        cells: :meth:`_cells` of dirs, if known."""
+        g, ok = self._cells(dirs) if cells is None else cells
+        ok = ok.copy()
         ok[ok] = self.near[np.rint(g[ok, 1]).astype(int), np.rint(g[ok, 0]).astype(int)] >= 0
         if not ok.all():
             out, start = np.full((len(dirs), 2), np.nan), np.full((len(dirs), 2), np.nan)
             k = np.flatnonzero(ok)
             if len(k):
-                out[k], start[k] = self._refine(dirs[k], step_done)
+                out[k], start[k] = self._refine(dirs[k], step_done, (g[k], ok[k]))
             return out, start
         m = self.model
-        start, s = self.start(dirs)
+        start, s = self.start(dirs, (g, ok))
         p, out = start.copy(), np.full(start.shape, np.nan)
         act = np.flatnonzero(np.isfinite(p[:, 0]) & np.isfinite(p[:, 1]))
         s[act] = m._ct.locate(p[act], s[act])
         out_start = act[~self._inside(s[act])]   # bilinear across the area's border
-        p[out_start], s[out_start] = self.node_start(dirs[out_start])
+        p[out_start], s[out_start] = self.node_start(dirs[out_start],
+                                                     cells=(g[out_start], ok[out_start]))
         start[out_start] = p[out_start]
         s[out_start] = m._ct.locate(p[out_start], s[out_start])
         act = act[self._inside(s[act])]          # a node outside (a concave area): searched

@@ -427,17 +427,21 @@ class GenericModel(CameraModel):
         where it is known to be within table_tol of the pixel (remap tables: 1e-3).
         """
         X = as_points(points, 3, "points")
+        fin = np.isfinite(X[:, 0]) & np.isfinite(X[:, 1]) & np.isfinite(X[:, 2])
         out = np.full((len(X), 2), np.nan)
-        todo = np.flatnonzero(np.isfinite(X).all(axis=1))
-        if len(todo) == 0:
+        if not fin.any():
             return out
         if self.kind == "central":
+            todo = slice(None) if fin.all() else np.flatnonzero(fin)   # the usual case: a view
             px, start = self._inverse.project(X[todo], step_done, table_tol)
+            if fallback:
+                retry = np.flatnonzero(np.isnan(px[:, 0]) & np.isfinite(start[:, 0])
+                                       & np.isfinite(start[:, 1]))
+                if len(retry):
+                    px[retry] = self._search(X[todo][retry], start[retry])
             out[todo] = px
-            retry = np.isnan(px[:, 0]) & np.isfinite(start).all(axis=1) & fallback
-            if retry.any():
-                out[todo[retry]] = self._search(X[todo[retry]], start[retry])
             return out
+        todo = np.flatnonzero(fin)
         starts = self._nearest_pixels(X[todo])                       # (M, 3, 2)
         for j in range(starts.shape[1]):
             res = self._search(X[todo], starts[:, j])

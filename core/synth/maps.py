@@ -180,11 +180,15 @@ def map_from_points(model: CameraModel, size: tuple[int, int], points_fn: Points
         map_x, map_y = _coarse_map(project, w, h, points_fn, step, float(tol), edge,
                                    inside=inside, nodes=nodes)
     sw, sh = model.image_size
-    # NaN compares False: undefined rays are invalid too
-    ok = (map_x >= -0.5) & (map_x <= sw - 0.5) & (map_y >= -0.5) & (map_y <= sh - 0.5)
-    map_x[~ok] = -1e6
-    map_y[~ok] = -1e6
-    return RemapTable(np.ascontiguousarray(map_x), np.ascontiguousarray(map_y), ok)
+    map_x, map_y = np.ascontiguousarray(map_x), np.ascontiguousarray(map_y)
+    # inside the source image (bounds included; NaN is outside: undefined rays are
+    # invalid too), in OpenCV: numpy's comparisons and masked writes cost ~10× more
+    ok = cv2.inRange(map_x, -0.5, sw - 0.5)
+    cv2.bitwise_and(ok, cv2.inRange(map_y, -0.5, sh - 0.5), dst=ok)
+    off, far = cv2.bitwise_not(ok), np.full(map_x.shape, -1e6, np.float32)
+    cv2.copyTo(far, off, map_x)
+    cv2.copyTo(far, off, map_y)
+    return RemapTable(map_x, map_y, ok > 0)
 
 
 @lru_cache(maxsize=16)
