@@ -7,10 +7,14 @@ the bundled demo loaded, has been painted (the child reports it), so interpreter
 start and imports count. The slider latency is timed in one process on the ROS
 fisheye demo (detected and calibrated first): ``setValue`` on the yaw slider until
 the view widget has painted the new image — for the parametric fisheye model (one
-render) and the generic central model (first the full-size view from a map interpolated
-to 0.1 px, then the full-quality one: both paints are reported; a model that projects by
-search gets a coarse preview first). Runs offscreen unless a display is set.
+render) and the generic central model (first the full-size view from a map refined only
+where it jumps and at the edge, INTERACTIVE_TOL = 1 px, then the full-quality one: both
+paints are reported; a model that projects by search gets a coarse preview first). Runs offscreen unless a display is set.
 Prints a markdown table.
+
+Then the CPU time of the generic central model's renders in this process (the
+interactive view of a new yaw, then its full-quality view): the part of the latency the
+load of a shared machine does not inflate.
 
 Then, on the diagnostics step: choosing the model in use (fisheye ↔ generic central)
 until every page has redrawn, and a click on a per-image error bar until Review shows
@@ -111,10 +115,30 @@ def slider_times(moves: int) -> dict:
             first.append(painted[0] - t0)
             full.append(painted[-1] - t0)
         results[name] = (first, full)
+        if name == "generic-central":
+            results["cpu"] = render_cpu(pres.last_request, moves)
     extra = diagnostics_times(app, win, moves)
     win.state._mark_clean()
     win.close()
     return results, extra
+
+
+def render_cpu(request, moves: int) -> tuple[list, list]:
+    """In-process CPU seconds (this thread) of the interactive render of new views like
+    ``request`` and of the full-quality one after it (yaw off the slider's whole degrees:
+    not cached)."""
+    from app.steps.perspective.presenter import quick_request, render
+
+    quick, full = [], []
+    for k in range(moves):
+        req = request._replace(yaw=5.5 * (k + 1) * (-1) ** k)
+        t0 = time.thread_time()
+        render(quick_request(req))
+        t1 = time.thread_time()
+        render(req)
+        quick.append(t1 - t0)
+        full.append(time.thread_time() - t1)
+    return quick, full
 
 
 def diagnostics_times(app, win, moves: int) -> dict:
@@ -184,12 +208,16 @@ def main(argv=None) -> int:
     print(row("choose the model in use → every page redrawn", "fisheye ↔ generic-central",
               extra["switch"]))
     print(row("per-image error bar click → its image in Review", "—", extra["click"]))
+    cpu = sliders.pop("cpu")
     for name, (first, full) in sliders.items():
         if name == "fisheye":
             print(row("yaw slider → new view painted", name, full))
         else:
             print(row("yaw slider → first paint (the interactive view)", name, first))
             print(row("yaw slider → full view painted", name, full))
+    print(row("render CPU: interactive view (in-process)", "generic-central", cpu[0]))
+    print(row("render CPU: full view after it (in-process)", "generic-central", cpu[1]))
+    print(row("render CPU: both (in-process)", "generic-central", [a + b for a, b in zip(*cpu)]))
     ratio = statistics.median(sliders["generic-central"][1]) / statistics.median(sliders["fisheye"][1])
     print(f"\ngeneric-central / fisheye full view (median, same run): {ratio:.2f}×; "
           f"load average {os.getloadavg()[0]:.1f}")
