@@ -84,6 +84,11 @@ def test_fisheye_beyond_180_degrees_and_behind_the_camera():
     outside = np.column_stack([np.sin(ang) * np.cos(phi), np.sin(ang) * np.sin(phi), np.cos(ang)])
     bad = np.vstack([outside * 7.0, [[0.0, 0.0, 0.0], [np.nan, 1.0, 1.0]]])
     assert np.isnan(model.project(bad)).all()
+    # NaN and infinite rows among imaged points leave the others' pixels where they are
+    mixed = np.insert(X[:50], [3, 20, 20], [[np.nan, 0, 1], [0, np.inf, 1], [1, 1, -np.inf]], axis=0)
+    px = model.project(mixed)
+    assert np.isnan(px[[3, 21, 22]]).all()
+    assert np.abs(np.delete(px, [3, 21, 22], axis=0) - q[:50]).max() < 1e-6
 
 
 @pytest.mark.parametrize("kind", ["fisheye", "hyperbolic"])
