@@ -9,12 +9,11 @@ fisheye demo (detected and calibrated first): ``setValue`` on the yaw slider unt
 the view widget has painted the new image — for the parametric fisheye model (one
 render) and the generic central model (first the full-size view from a map refined only
 where it jumps and at the edge, INTERACTIVE_TOL = 1 px, then the full-quality one: both
-paints are reported; a model that projects by search gets a coarse preview first). Runs offscreen unless a display is set.
-Prints a markdown table.
-
+paints are reported; a model that projects by search gets a coarse preview first).
 Then the CPU time of the generic central model's renders in this process (the
 interactive view of a new yaw, then its full-quality view): the part of the latency the
-load of a shared machine does not inflate.
+load of a shared machine does not inflate. Runs offscreen unless a display is set.
+Prints a markdown table.
 
 Then, on the diagnostics step: choosing the model in use (fisheye ↔ generic central)
 until every page has redrawn, and a click on a per-image error bar until Review shows

@@ -192,7 +192,7 @@ class CTPatches:
         G = np.einsum("mq,mqk->mk", Q, self.D[k]).reshape(n, 3, -1)  # (M, 3, C) df/dx
         dx = self.dx[k]                                              # (M, 3, 2)
         f = (x[:, 0, None] * G[:, 0] + x[:, 1, None] * G[:, 1] + x[:, 2, None] * G[:, 2]) / 3
-        return f, np.matmul(G.transpose(0, 2, 1), dx)                # Σ_a G[:, a, :, None] dx[:, a]
+        return f, np.matmul(G.transpose(0, 2, 1), dx)   # Σ_a G[:, a, :, None] dx[:, a]
 
 
 def _argmin3(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

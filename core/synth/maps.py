@@ -275,8 +275,8 @@ def _extend(coarse: np.ndarray, computed: np.ndarray | None = None,
             ok = np.isfinite(e[:, :, 0])
             cnt = ok.sum(axis=1)
             new = (cnt > 0) & open_[:, j]
-            flat[todo[new], 2 * j:2 * j + 2] = (np.einsum("kdc,kd->kc", np.nan_to_num(e[new]), ok[new])
-                                                / cnt[new, None])
+            mean = np.einsum("kdc,kd->kc", np.nan_to_num(e[new]), ok[new]) / cnt[new, None]
+            flat[todo[new], 2 * j:2 * j + 2] = mean
             open_[new, j] = False
             filled |= bool(new.any())
         left = open_.any(axis=1)
@@ -330,8 +330,9 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
         vv, uu = np.nonzero(need)
         want[np.round(vv / step).astype(int) + pad, np.round(uu / step).astype(int) + pad] = 1
         want = cv2.dilate(want, np.ones((5, 5), np.uint8)) > 0
-    coarse = _nodes(project, points_fn, cu, cv, want, None if nodes is None else
-                    nodes.setdefault(step, (np.full((gh, gw, 2), np.nan), np.zeros((gh, gw), bool))))
+    store = None if nodes is None else nodes.setdefault(
+        step, (np.full((gh, gw, 2), np.nan), np.zeros((gh, gw), bool)))
+    coarse = _nodes(project, points_fn, cu, cv, want, store)
     Wu, Wv = _catmull_rom(w, step, pad), _catmull_rom(h, step, pad)
     fin = np.isfinite(coarse[:, :, 0]) & np.isfinite(coarse[:, :, 1])
     computed = None if need is None else want

@@ -85,7 +85,8 @@ def test_fisheye_beyond_180_degrees_and_behind_the_camera():
     bad = np.vstack([outside * 7.0, [[0.0, 0.0, 0.0], [np.nan, 1.0, 1.0]]])
     assert np.isnan(model.project(bad)).all()
     # NaN and infinite rows among imaged points leave the others' pixels where they are
-    mixed = np.insert(X[:50], [3, 20, 20], [[np.nan, 0, 1], [0, np.inf, 1], [1, 1, -np.inf]], axis=0)
+    odd = [[np.nan, 0, 1], [0, np.inf, 1], [1, 1, -np.inf]]
+    mixed = np.insert(X[:50], [3, 20, 20], odd, axis=0)
     px = model.project(mixed)
     assert np.isnan(px[[3, 21, 22]]).all()
     assert np.abs(np.delete(px, [3, 21, 22], axis=0) - q[:50]).max() < 1e-6
