@@ -114,7 +114,11 @@ def mark_unimaged(image: np.ndarray, valid: np.ndarray, period: int = 8) -> np.n
         return img
     channels = img.shape[2] if img.ndim == 3 else 0
     hatch = _hatch(*bad.shape, channels, img.dtype.str, period)
-    return cv2.copyTo(hatch, bad.view(np.uint8), img)
+    try:
+        return cv2.copyTo(hatch, bad.view(np.uint8), img)         # ~50× numpy's masked copy
+    except cv2.error:                                           # a dtype OpenCV lacks (int64)
+        np.copyto(img, hatch, where=bad[:, :, None] if img.ndim == 3 else bad)
+        return img
 
 
 @lru_cache(maxsize=4)

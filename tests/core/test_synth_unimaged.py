@@ -19,3 +19,14 @@ def test_rgb_grey_and_uint16_views_are_hatched_where_not_imaged():
     deep = mark_unimaged(np.zeros((20, 30, 3), np.uint16), valid)
     assert deep[~valid].min() > 40 * 256
     assert mark_unimaged(rgb, np.ones((20, 30), bool)).tolist() == rgb.tolist()
+
+
+def test_alpha_and_dtypes_opencv_lacks_are_hatched_too():
+    valid = np.zeros((20, 30), bool)
+    valid[5:15, 10:25] = True
+    rgba = mark_unimaged(np.zeros((20, 30, 4), np.uint8), valid)
+    assert (rgba[~valid, 3] == 255).all() and (rgba[valid] == 0).all()     # opaque alpha
+    wide = mark_unimaged(np.zeros((20, 30, 3), np.int64), valid)            # no cv2 int64
+    assert wide.dtype == np.int64 and (wide[valid] == 0).all()
+    tones = {tuple(np.round(c / (np.iinfo(np.int64).max / 255.0))) for c in wide[~valid]}
+    assert tones == {tuple(t) for t in UNIMAGED_RGB}      # the tones on the dtype's scale
