@@ -37,9 +37,9 @@ PREVIEW_SIZE, PREVIEW_STEP = (160, 120), 16
 # px: estimated interpolation error of a central generic model's map while the sliders
 # move: 1 px refines only where the map jumps and at the edge of the field of view, at
 # half the cost of 0.1 px (measured on the fisheye demo's 10- and 24-image generic-central
-# calibrations: 99 % of the pixels within 0.2 px of the exact map, as at 0.1 px: the
-# interpolation error is mostly below 0.2 px already; tests/app/test_presenter_perspective.py
-# holds it to 0.3 px); the full-quality map that follows reuses its projected nodes
+# calibrations: p99 0.14–0.20 px from the exact map, 0.09–0.15 px at 0.1 px: most of the
+# error is below what 0.1 px refines; tests/app/test_presenter_perspective.py holds it to
+# 0.3 px); the full-quality map that follows reuses its projected nodes
 INTERACTIVE_TOL = 1.0
 KIND_NAMES = {"axial": "Axial", "noncentral": "Non-central"}
 
