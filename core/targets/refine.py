@@ -76,6 +76,11 @@ S_RANGE = (12, 40)   # samples per square (patch px per square), from the image'
 NB = 2               # neighbourhood half-size (grid steps) of the local map fits
 INVERT_ITERS = 2     # Newton steps inverting a map (a start for the solve: error < 1e-4 sq)
 RESTARTS = 2         # further passes over the runaways only, each from its neighbours' prediction
+# squares of the largest grid step around the corners that the patches are sampled from: a
+# solve moves a corner by at most INNER trust-region steps of HALF / 2 (2.25 squares) and
+# samples HALF·√2 (0.64) around it, so within 3 squares of its start; 4 allows the
+# squares beyond the board to be a third larger than the largest on it
+ROI_MARGIN = 4.0
 
 
 @dataclass(frozen=True)
@@ -263,16 +268,38 @@ def _spacing(M: np.ndarray) -> np.ndarray:
     return np.sqrt(np.minimum(J[:, 0, 0] ** 2 + J[:, 1, 0] ** 2, J[:, 0, 1] ** 2 + J[:, 1, 1] ** 2))
 
 
-def _scale(px: np.ndarray, rows: int, cols: int) -> int:
-    """Samples per square: the median distance between grid neighbours, clipped."""
+def _grid_steps(px: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """(K,) px distances between the row and column neighbours of the grid px (R*C, 2)."""
     g = px.reshape(rows, cols, 2)
     dx, dy = g[:, 1:] - g[:, :-1], g[1:] - g[:-1]
-    d = np.concatenate([np.hypot(dx[..., 0], dx[..., 1]).ravel(),
-                        np.hypot(dy[..., 0], dy[..., 1]).ravel()])
+    return np.concatenate([np.hypot(dx[..., 0], dx[..., 1]).ravel(),
+                           np.hypot(dy[..., 0], dy[..., 1]).ravel()])
+
+
+def _scale(d: np.ndarray) -> int:
+    """Samples per square: the median of the grid steps d (:func:`_grid_steps`), clipped."""
     m = len(d) // 2
     part = np.partition(d, [m - 1, m])
     median = part[m] if len(d) % 2 else 0.5 * (part[m - 1] + part[m])
     return int(np.clip(median, *S_RANGE))
+
+
+def _roi(gray: np.ndarray, px: np.ndarray, step: float):
+    """The part of ``gray`` (H, W) every patch sample can reach, as float32 (the image
+    remap samples), and its top-left pixel (x0, y0): the corners px (N, 2) and
+    :data:`ROI_MARGIN` squares of ``step`` px around them, within the image."""
+    h, w = gray.shape
+    m = ROI_MARGIN * step + 2.0
+    x0, y0 = np.clip(np.floor(px.min(0) - m), 0, (w - 1, h - 1)).astype(int)
+    x1, y1 = np.clip(np.ceil(px.max(0) + m) + 1, (x0 + 1, y0 + 1), (w, h)).astype(int)
+    return np.ascontiguousarray(gray[y0:y1, x0:x1], dtype=np.float32), np.array([x0, y0])
+
+
+def _shifted(M: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """The maps M (N, 3, 6) with image px measured from ``origin`` (x0, y0)."""
+    out = M.copy()
+    out[:, :2] -= origin[None, :, None] * M[:, 2:3]
+    return out
 
 
 def _patch_basis(off: np.ndarray, s: float) -> np.ndarray:
@@ -295,9 +322,9 @@ def _patch_map(M: np.ndarray, c: np.ndarray, basis: np.ndarray):
     Mc[..., 0] += 2 * M[..., 3] * cx + M[..., 4] * cy
     Mc[..., 1] += M[..., 4] * cx + 2 * M[..., 5] * cy
     Mc[..., 2] = (M @ _monomials(c[:, 0], c[:, 1])[..., None])[..., 0]
-    h = (basis @ Mc.transpose(2, 1, 0).reshape(6, -1).astype(np.float32)
-         ).reshape(len(basis), 3, len(M))                               # (P·P, 3, n)
-    return h[:, 0] / h[:, 2], h[:, 1] / h[:, 2]
+    n = len(M)
+    h = basis @ Mc.transpose(2, 1, 0).reshape(6, -1).astype(np.float32)   # (P·P, 3n)
+    return cv2.divide(h[:, :n], h[:, 2 * n:]), cv2.divide(h[:, n:2 * n], h[:, 2 * n:])
 
 
 def _weights(off, k):
@@ -313,23 +340,25 @@ def _weights(off, k):
 _HALVES = np.array([0.25, 0.25, 0.25, 0.5, 0.5])[:, None]
 
 
-def _symmetry_sums(img, M, c, basis, m1, W):
-    """Weighted sums over the inner P×P pixels of the patches through M (n, 3, 6)
-    centred on c (n, 2) (basis: :func:`_patch_basis` of the m1 × m1 sample offsets,
-    m1 = P + 2; W from :func:`_weights`): (n, 5, 2), rows Gx², Gx Gy, Gy², Gx D, Gy D
-    of the point-symmetry residual D(p) = I(p) − I(−p) and its derivative
+def _symmetry_sums(img, M, c, basis, k, W):
+    """Weighted sums over the inner P×P pixels (P = 2k + 1) of the patches through M
+    (n, 3, 6) centred on c (n, 2) (basis: :func:`_patch_basis` of the m1 × m1 sample
+    offsets, m1 = P + 2; W from :func:`_weights`): (n, 5, 2), rows Gx², Gx Gy, Gy², Gx D,
+    Gy D of the point-symmetry residual D(p) = I(p) − I(−p) and its derivative
     G(p) = ∇I(p) − ∇I(−p) with respect to a shift of the centre (central differences),
     columns Σ w ·, Σ w² ·. The terms of p and −p are equal (D and G change sign), so
-    half the pixels are summed (row-major, −p is the reversed order)."""
+    half the pixels are summed (the first rows, row-major). 2 G is the central
+    difference of the symmetric sum I(p) + I(−p), so only those rows are differenced."""
     n, h = len(M), W.shape[1]
+    m1, top = 2 * k + 3, k + 3                                       # sampled side, rows used
     patch = cv2.remap(img, *_patch_map(M, c, basis), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(m1, m1, n)
-    inner = patch[1:-1, 1:-1].reshape(-1, n)
-    ix = (patch[1:-1, 2:] - patch[1:-1, :-2]).reshape(-1, n)
-    iy = (patch[2:, 1:-1] - patch[:-2, 1:-1]).reshape(-1, n)
-    d = inner[:h] - inner[::-1][:h]
-    gx2, gy2 = ix[:h] - ix[::-1][:h], iy[:h] - iy[::-1][:h]          # 2 Gx, 2 Gy
+    rev = patch[::-1, ::-1]                                          # I(−p)
+    both = patch[:top] + rev[:top]                                   # I(p) + I(−p)
     prod = np.empty((h, 5, n), np.float32)
+    gx2 = (both[1:-1, 2:] - both[1:-1, :-2]).reshape(-1, n)[:h]      # 2 Gx
+    gy2 = (both[2:, 1:-1] - both[:-2, 1:-1]).reshape(-1, n)[:h]      # 2 Gy
+    d = (patch[1:top - 1, 1:-1] - rev[1:top - 1, 1:-1]).reshape(-1, n)[:h]
     for j, (a, b) in enumerate(((gx2, gx2), (gx2, gy2), (gy2, gy2), (gx2, d), (gy2, d))):
         np.multiply(a, b, out=prod[:, j])
     sums = (W @ prod.reshape(h, 5 * n)).reshape(2, 5, n).transpose(2, 1, 0).astype(float)
@@ -373,17 +402,17 @@ def _covariance(S):
     return 4.0 * (inv @ B @ inv), ok, iso
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=S_RANGE[1] - S_RANGE[0] + 1)
 def _patch_setup(s: int):
-    """For ``s`` samples per square: the half-window k (patch px), the sampled patch's
-    side m1 = 2k + 3 (one extra sample each side for the gradients), the weights
-    (:func:`_weights`) and the monomial basis (:func:`_patch_basis`); cached, not to be
-    modified."""
+    """For ``s`` samples per square: the half-window k (patch px), the weights
+    (:func:`_weights`) and the monomial basis (:func:`_patch_basis`) of the sampled
+    patch, side 2k + 3 (one extra sample each side for the gradients); cached (every
+    ``s`` of :data:`S_RANGE`), not to be modified."""
     k = int(np.ceil(HALF * s))
     t = np.arange(-k - 1, k + 2, dtype=np.float64)
     gy, gx = np.meshgrid(t, t, indexing="ij")
     off = np.stack([gx, gy], -1)
-    return k, len(t), _weights(off, k), _patch_basis(off, s)
+    return k, _weights(off, k), _patch_basis(off, s)
 
 
 def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
@@ -395,14 +424,14 @@ def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
     Returns (c (N, 2) board-local corner, cov (N, 2, 2) in patch px² per unit pixel
     noise variance, converged (N,), isotropy (N,))."""
     n = len(M)
-    k, m1, W, basis = _patch_setup(s)
+    k, W, basis = _patch_setup(s)
     c, step, S = c0.copy(), np.full(n, np.inf), np.zeros((n, 5, 2))
     last, gain = np.zeros((n, 2)), np.ones(n)          # last raw step, step scale applied
     active = np.arange(n)
     for it in range(INNER):
         every = len(active) == n                       # no copies while all are active
         Sa = _symmetry_sums(img, M if every else M[active], c if every else c[active],
-                            basis, m1, W)
+                            basis, k, W)
         S[active] = Sa
         q = _step(Sa)
         norm = np.hypot(q[:, 0], q[:, 1])
@@ -450,11 +479,12 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     See the module docstring for the method, the uncertainty and the unstable rule."""
     rows, cols = grid.shape[:2]
     start = grid.reshape(-1, 2).astype(float)
-    img = np.ascontiguousarray(gray, dtype=np.float32)
-    s = _scale(start, rows, cols)
+    d = _grid_steps(start, rows, cols)
+    s = _scale(d)
+    img, origin = _roi(gray, start, float(d.max()))
     M = local_maps(start, rows, cols)
     limit = MAX_MOVE * _spacing(M)                          # px, from the finder's grid
-    c, cov, conv, iso = _solve(img, M, s, _invert(M, start))
+    c, cov, conv, iso = _solve(img, _shifted(M, origin), s, _invert(M, start))
     px = _apply(M, c[:, None, :])[:, 0]
     ref = start.copy()                                       # where a corner is judged from
     ran = ~(np.linalg.norm(px - start, axis=1) <= limit)     # a runaway (or NaN)
@@ -471,7 +501,7 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
             break
         # each runaway restarts at its neighbours' prediction and is judged from there
         todo = ran.copy()
-        c[todo], cov[todo], conv[todo], iso[todo] = _solve(img, loo[todo], s,
+        c[todo], cov[todo], conv[todo], iso[todo] = _solve(img, _shifted(loo[todo], origin), s,
                                                            np.zeros((todo.sum(), 2)))
         M[todo] = loo[todo]
         px[todo] = _apply(loo[todo], c[todo, None, :])[:, 0]
