@@ -63,6 +63,7 @@ is labelled alike.
 """
 from __future__ import annotations
 
+import collections
 import concurrent.futures as cf
 import multiprocessing as mp
 import os
@@ -73,13 +74,13 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from core.errors import RaycalError
 from core.jobs import Cancelled, Reporter, is_cancelled
 from core.matches import (AUTO, FLAG_REFINE_MOVED, FLAG_UNSTABLE, REJECTED, ImageMatches,
                           MatchSet)
 from core.pool import init_worker
+from core.threads import blas_threads
 from core.targets.chessboard import (SB_FLAGS, SUBPIX_CRITERIA, canonical_grid, find_chessboard,
                                      subpix)
 from core.targets.imageio import load_gray
@@ -124,10 +125,18 @@ def detect_image(source, target: Target, options: DetectOptions | None = None,
     target units, ``detection``/``reason``, ``quality`` and ``point_flags``.
     Never raises for a bad image: the failure is its status.
     """
-    opts = options or DetectOptions()
+    return _detect_staged(source, target, options or DetectOptions(), image_id, "all")
+
+
+def _detect_staged(source, target: Target, opts: DetectOptions, image_id, stage: str,
+                   spent: float = 0.0):
+    """:func:`detect_image` for one stage of a chessboard's search (``stage``: see
+    :func:`_detect_chessboard`; other targets are searched whole). ``spent``: seconds of
+    the earlier stage, counted in ``time_s``. Returns the ImageMatches, or — stage
+    "first" finding no board where fallbacks remain — the seconds spent (a float)."""
     path = None if isinstance(source, np.ndarray) else str(source)
     iid = image_id if image_id is not None else (Path(path).name if path else "image")
-    t0 = time.perf_counter()
+    t0 = time.perf_counter() - spent
     try:
         gray, why = load_gray(source)
         if gray is None:
@@ -137,9 +146,11 @@ def detect_image(source, target: Target, options: DetectOptions | None = None,
         small = _too_small(gray.shape, target)
         if small:
             return _failed(iid, path, "too small", small, quality)
-        found = _detect(gray, target, opts)
+        found = _detect(gray, target, opts, stage)
         quality["time_s"] = time.perf_counter() - t0
         if found is None:
+            if stage == "first" and isinstance(target, Chessboard) and opts.fallbacks:
+                return quality["time_s"]
             return _failed(iid, path, "no target", _not_found(target), quality)
         ids, px, method = found
         base = dict(quality)
@@ -191,10 +202,10 @@ def _too_small(shape, target: Target) -> str:
     return ""
 
 
-def _detect(gray, target, opts):
+def _detect(gray, target, opts, stage="all"):
     """(ids (N,), pixels (N, 2), method) or None."""
     if isinstance(target, Chessboard):
-        return _detect_chessboard(gray, target, opts)
+        return _detect_chessboard(gray, target, opts, stage=stage)
     if isinstance(target, Charuco):
         return _detect_charuco(gray, target, opts)
     if isinstance(target, CircleGrid):
@@ -208,7 +219,12 @@ UPSCALE_MAX = 1280  # px: larger images are not upscaled (cost grows with the ar
 HALF_RES_MIN = 1000  # px: larger images are searched at half resolution first (up to 4× faster)
 
 
-def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True):
+def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True,
+                       stage: str = "all"):
+    """The chessboard strategies in order (module docstring); stage "first": the
+    classic finder only (at half, then full resolution), "rest": the others (SB,
+    upscaled, rectified views), "all": both — a pool runs the first stage of every
+    image before any image's slow rest."""
     size = target.pattern_size
     flags = SB_FLAGS if opts.sb_flags is None else opts.sb_flags
     px, method = None, ""
@@ -222,14 +238,16 @@ def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True):
     # dilation, then fails more often or only after more attempts (on the four real sets
     # of ≥ 1000 px, subsampling failed 2 of 52 images and cost 0.6-1.0× the averaged
     # image's search time, which failed 5)
-    if half_res and max(h, w) >= HALF_RES_MIN:   # find at half resolution
+    first, rest = stage != "rest", stage != "first"
+    if first and half_res and max(h, w) >= HALF_RES_MIN:   # find at half resolution
         small = np.ascontiguousarray(gray[::2, ::2])
         q, _ = find_chessboard(small, size, sb=False, refine=False)
         if q is not None:
             px, method = subpix(gray, 2.0 * q, size), "classic"
     if px is None:
-        px, method = find_chessboard(gray, size, flags, sb=opts.fallbacks, refine=False)
-    if px is None and opts.fallbacks:
+        px, method = find_chessboard(gray, size, flags, classic=first,
+                                     sb=rest and opts.fallbacks, refine=False)
+    if px is None and rest and opts.fallbacks:
         if max(h, w) <= UPSCALE_MAX:
             big = cv2.resize(gray, (2 * w, 2 * h), interpolation=cv2.INTER_CUBIC)
             px, m = find_chessboard(big, size, sb=False)
@@ -415,8 +433,7 @@ def _drop_pool() -> None:
 
 
 def _task(args):
-    source, target, options, image_id = args
-    return detect_image(source, target, options, image_id)
+    return _detect_staged(*args)
 
 
 def image_ids_for(sources) -> list[str]:
@@ -454,35 +471,14 @@ def detect_images(sources, target: Target, options: DetectOptions | None = None,
     n_workers = max(1, min(workers or os.cpu_count() or 1, len(sources)))
     results: dict[int, ImageMatches] = {}
     if n_workers == 1:
-        with threadpool_limits(1):   # small BLAS problems: threads only add overhead
+        # small BLAS problems: threads only add overhead (a kept controller: threadpoolctl's
+        # own search of the loaded libraries costs ~3 ms a run)
+        with blas_threads(0):
             for k, (s, iid) in enumerate(zip(sources, ids)):
                 results[k] = detect_image(s, target, opts, iid)
                 rep.step(f"{iid}: {results[k].detection}")
     else:
-        ex = _pool(n_workers)
-        futs = {ex.submit(_task, (s, target, opts, iid)): k
-                for k, (s, iid) in enumerate(zip(sources, ids))}
-        try:
-            pending = set(futs)
-            while pending:
-                done, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
-                for f in done:
-                    k = futs[f]
-                    try:
-                        results[k] = f.result()
-                    except Exception as e:  # a crashed worker: that image only
-                        results[k] = _failed(ids[k], None if isinstance(
-                            sources[k], np.ndarray) else str(sources[k]), "error",
-                            f"detector failed: {type(e).__name__}: {e}")
-                        if isinstance(e, BrokenProcessPool):
-                            _drop_pool()
-                    rep.step(f"{ids[k]}: {results[k].detection}")
-                if is_cancelled(cancel):
-                    raise Cancelled("cancelled")
-        except BaseException:
-            for f in futs:
-                f.cancel()
-            raise
+        _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel)
     ms = MatchSet(target=target.spec)
     sizes: dict[tuple[int, int], int] = {}
     for k in range(len(sources)):
@@ -494,6 +490,58 @@ def detect_images(sources, target: Target, options: DetectOptions | None = None,
     if sizes:
         ms.image_size = max(sizes, key=sizes.get)
     return ms
+
+
+def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> None:
+    """Detect in the pool's ``n_workers`` processes into ``results`` {index: ImageMatches}.
+
+    A chessboard image's search is split in two stages (:func:`_detect_chessboard`):
+    every image's classic finder first, and an image it fails on goes to the front of
+    the queue with its slow rest (SB, upscaling, rectified views, up to 100× the classic
+    finder's time), so the few slow images start as early as they are known and run
+    beside the quick ones instead of last. Only ``n_workers + 1`` tasks are handed to the
+    pool at a time (one queued behind the running ones), so the front of the queue is
+    the next task started."""
+    ex = _pool(n_workers)
+    stage = "first" if isinstance(target, Chessboard) and opts.fallbacks else "all"
+    todo = collections.deque((k, stage, 0.0) for k in range(len(sources)))
+    running: dict = {}
+
+    def fail(k, e):
+        results[k] = _failed(ids[k], None if isinstance(sources[k], np.ndarray) else str(
+            sources[k]), "error", f"detector failed: {type(e).__name__}: {e}")
+        rep.step(f"{ids[k]}: {results[k].detection}")
+
+    try:
+        while todo or running:
+            while todo and len(running) <= n_workers:
+                k, st, spent = todo.popleft()
+                try:
+                    running[ex.submit(_task, (sources[k], target, opts, ids[k], st, spent))] = k
+                except (BrokenProcessPool, RuntimeError) as e:   # the pool died or was shut: fail alike
+                    fail(k, e)
+                    _drop_pool()
+            done, _ = cf.wait(running, timeout=0.2, return_when=cf.FIRST_COMPLETED)
+            for f in done:
+                k = running.pop(f)
+                try:
+                    out = f.result()
+                except Exception as e:  # a crashed worker: that image only
+                    fail(k, e)
+                    if isinstance(e, BrokenProcessPool):
+                        _drop_pool()
+                    continue
+                if isinstance(out, float):          # the classic finder failed: the rest next
+                    todo.appendleft((k, "rest", out))
+                    continue
+                results[k] = out
+                rep.step(f"{ids[k]}: {out.detection}")
+            if is_cancelled(cancel):
+                raise Cancelled("cancelled")
+    except BaseException:
+        for f in running:
+            f.cancel()
+        raise
 
 
 def summary(ms: MatchSet) -> dict[str, int]:

@@ -343,10 +343,10 @@ _HALVES = np.array([0.25, 0.25, 0.25, 0.5, 0.5])[:, None]
 def _symmetry_sums(img, M, c, basis, k, W):
     """Weighted sums over the inner P×P pixels (P = 2k + 1) of the patches through M
     (n, 3, 6) centred on c (n, 2) (basis: :func:`_patch_basis` of the m1 × m1 sample
-    offsets, m1 = P + 2; W from :func:`_weights`): (n, 5, 2), rows Gx², Gx Gy, Gy², Gx D,
-    Gy D of the point-symmetry residual D(p) = I(p) − I(−p) and its derivative
-    G(p) = ∇I(p) − ∇I(−p) with respect to a shift of the centre (central differences),
-    columns Σ w ·, Σ w² ·. The terms of p and −p are equal (D and G change sign), so
+    offsets, m1 = P + 2; W from :func:`_weights`): (2, 5, n), Σ w · and Σ w² · of the
+    rows Gx², Gx Gy, Gy², Gx D, Gy D of the point-symmetry residual D(p) = I(p) − I(−p)
+    and its derivative G(p) = ∇I(p) − ∇I(−p) with respect to a shift of the centre
+    (central differences). The terms of p and −p are equal (D and G change sign), so
     half the pixels are summed (the first rows, row-major). 2 G is the central
     difference of the symmetric sum I(p) + I(−p), so only those rows are differenced."""
     n, h = len(M), W.shape[1]
@@ -361,42 +361,38 @@ def _symmetry_sums(img, M, c, basis, k, W):
     d = (patch[1:top - 1, 1:-1] - rev[1:top - 1, 1:-1]).reshape(-1, n)[:h]
     for j, (a, b) in enumerate(((gx2, gx2), (gx2, gy2), (gy2, gy2), (gx2, d), (gy2, d))):
         np.multiply(a, b, out=prod[:, j])
-    sums = (W @ prod.reshape(h, 5 * n)).reshape(2, 5, n).transpose(2, 1, 0).astype(float)
-    return sums * _HALVES
+    return (W @ prod.reshape(h, 5 * n)).reshape(2, 5, n).astype(float) * _HALVES
 
 
-def _gram(S):
-    """The entries a11, a12, a22 of A = Σ w G Gᵀ from :func:`_symmetry_sums` S (n, 5, 2),
-    its determinant and whether A is invertible (its determinant not negligible)."""
-    a11, a12, a22 = S[:, 0, 0], S[:, 1, 0], S[:, 2, 0]
-    det = a11 * a22 - a12 ** 2
-    return a11, a12, a22, det, det > 1e-9 * np.maximum(a11 + a22, 1e-12) ** 2
+def _gram(a11, a12, a22):
+    """The determinant of A = [[a11, a12], [a12, a22]] (each (n,)) and whether A is
+    invertible (its determinant not negligible)."""
+    det = a11 * a22 - a12 * a12
+    return det, det > 1e-9 * np.maximum(a11 + a22, 1e-12) ** 2
 
 
-def _step(S):
-    """Gauss-Newton step (n, 2) patch px of the point-symmetry fit from
-    :func:`_symmetry_sums` S (n, 5, 2): the shift q minimising Σ w (D + G·q)², i.e.
+def _step(A):
+    """Gauss-Newton step (n, 2) patch px of the point-symmetry fit from the Σ w sums
+    A (5, n) of :func:`_symmetry_sums`: the shift q minimising Σ w (D + G·q)², i.e.
     −A⁻¹ Σ w G D (0 where A is singular)."""
-    a11, a12, a22, det, ok = _gram(S)
-    b1, b2 = S[:, 3, 0], S[:, 4, 0]
-    safe = np.where(ok, det, 1.0)
-    q = np.empty((len(S), 2))
-    q[:, 0] = (a12 * b2 - a22 * b1) / safe
-    q[:, 1] = (a12 * b1 - a11 * b2) / safe
+    a11, a12, a22, b1, b2 = A
+    det, ok = _gram(a11, a12, a22)
+    q = np.stack([a12 * b2 - a22 * b1, a12 * b1 - a11 * b2], 1) / np.where(ok, det, 1.0)[:, None]
     q[~ok] = 0.0
     return q
 
 
 def _covariance(S):
-    """From the last :func:`_symmetry_sums` S (n, 5, 2) of each corner: (cov (n, 2, 2)
+    """From the last :func:`_symmetry_sums` S (2, 5, n) of each corner: (cov (n, 2, 2)
     patch px² per unit pixel noise variance, 4 A⁻¹ B A⁻¹ with B = Σ w² G Gᵀ (the pairs
     p, −p give the same term twice and D(p) has twice the pixel variance), A
     invertible (n,), isotropy (n,) = A's eigenvalue ratio (0 where singular))."""
-    a11, a12, a22, det, ok = _gram(S)
+    a11, a12, a22 = S[0, :3]
+    det, ok = _gram(a11, a12, a22)
     safe = np.where(ok, det, 1.0)[:, None, None]
     inv = np.stack([a22, -a12, -a12, a11], 1).reshape(-1, 2, 2) / safe
     inv[~ok] = np.eye(2)
-    B = S[:, [0, 1, 1, 2], 1].reshape(-1, 2, 2)
+    B = S[1, [0, 1, 1, 2]].T.reshape(-1, 2, 2)
     mid, rad = 0.5 * (a11 + a22), np.hypot(0.5 * (a11 - a22), a12)    # eigenvalues mid ∓ rad
     iso = np.where(ok, (mid - rad) / np.maximum(mid + rad, 1e-12), 0.0)
     return 4.0 * (inv @ B @ inv), ok, iso
@@ -425,36 +421,38 @@ def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
     noise variance, converged (N,), isotropy (N,))."""
     n = len(M)
     k, W, basis = _patch_setup(s)
-    c, step, S = c0.copy(), np.full(n, np.inf), np.zeros((n, 5, 2))
-    last, gain = np.zeros((n, 2)), np.ones(n)          # last raw step, step scale applied
-    active = np.arange(n)
+    c, step, S = c0.copy(), np.full(n, np.inf), np.zeros((2, 5, n))
+    idx, Ma, ca = np.arange(n), M, c0             # the corners still iterating, their maps, c
+    last = gain = None                             # the last raw step, the step scale applied
     for it in range(INNER):
-        every = len(active) == n                       # no copies while all are active
-        Sa = _symmetry_sums(img, M if every else M[active], c if every else c[active],
-                            basis, k, W)
-        S[active] = Sa
-        q = _step(Sa)
+        Sa = _symmetry_sums(img, Ma, ca, basis, k, W)
+        q = _step(Sa[0])
         norm = np.hypot(q[:, 0], q[:, 1])
+        # a trust region of half the half-window: the linearisation holds within the
+        # edges' blur, and a far start must not jump to another saddle
+        scale = 0.5 * k / np.maximum(norm, 1e-12)
         if it:
             # the step's length, not its fixed point (q = 0), is off: the central
             # differences of a sharp resampled edge underestimate its slope, so steps
             # overshoot and alternate. From the ratio ρ of this raw step to the last, the
             # scale that would have made the last step exact is gain / (1 − ρ)
-            p = last[active]
-            rho = (q * p).sum(1) / np.maximum((p * p).sum(1), 1e-12)
-            scale = np.clip(gain[active] / (1.0 - np.clip(rho, -0.9, 0.5)), 0.3, 1.5)
+            rho = np.einsum("ij,ij->i", q, last) / np.maximum(np.einsum("ij,ij->i", last, last),
+                                                              1e-12)
+            scale = np.minimum(np.clip(gain / (1.0 - np.clip(rho, -0.9, 0.5)), 0.3, 1.5), scale)
         else:
-            scale = np.ones(n)
-        last[active] = q
-        # a trust region of half the half-window: the linearisation holds within the
-        # edges' blur, and a far start must not jump to another saddle
-        scale = np.minimum(scale, 0.5 * k / np.maximum(norm, 1e-12))
-        gain[active] = scale
-        c[active] += q * (scale / s)[:, None]
-        step[active] = now = np.minimum(norm, 0.5 * k)
-        active = active[now >= STOP]                   # converged (or NaN) corners stop
-        if not len(active):
-            break
+            scale = np.minimum(scale, 1.0)
+        ca = ca + q * (scale / s)[:, None]
+        now = np.minimum(norm, 0.5 * k)
+        go = now >= STOP                               # converged (or NaN) corners stop
+        if it == INNER - 1:
+            go[:] = False
+        if not go.all():
+            j = idx[~go]
+            c[j], S[..., j], step[j] = ca[~go], Sa[..., ~go], now[~go]
+            if not go.any():
+                break
+            idx, Ma, ca, q, scale = idx[go], Ma[go], ca[go], q[go], scale[go]
+        last, gain = q, scale
     cov, ok, iso = _covariance(S)
     return c, cov, (step < STEP_TOL) & ok, iso
 

@@ -56,14 +56,14 @@ def test_closed_form_covariance_and_isotropy_match_numpy():
     rng = np.random.default_rng(3)
     G = rng.normal(size=(20, 50, 2))
     w = rng.uniform(0.1, 1.0, 50)
-    S = np.zeros((20, 5, 2))
+    S = np.zeros((2, 5, 20))
     for j, (a, b) in enumerate(((0, 0), (0, 1), (1, 1))):
-        S[:, j, 0] = (w * G[..., a] * G[..., b]).sum(1)
-        S[:, j, 1] = (w ** 2 * G[..., a] * G[..., b]).sum(1)
-    S[5] = 0.0                                                          # a singular patch
+        S[0, j] = (w * G[..., a] * G[..., b]).sum(1)
+        S[1, j] = (w ** 2 * G[..., a] * G[..., b]).sum(1)
+    S[..., 5] = 0.0                                                     # a singular patch
     cov, ok, iso = _covariance(S)
-    A = np.stack([S[:, 0, 0], S[:, 1, 0], S[:, 1, 0], S[:, 2, 0]], 1).reshape(-1, 2, 2)
-    B = np.stack([S[:, 0, 1], S[:, 1, 1], S[:, 1, 1], S[:, 2, 1]], 1).reshape(-1, 2, 2)
+    A = np.stack([S[0, 0], S[0, 1], S[0, 1], S[0, 2]], 1).reshape(-1, 2, 2)
+    B = np.stack([S[1, 0], S[1, 1], S[1, 1], S[1, 2]], 1).reshape(-1, 2, 2)
     good = np.arange(20) != 5
     assert ok.tolist() == good.tolist()
     Ainv = np.linalg.inv(A[good])
