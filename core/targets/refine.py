@@ -177,14 +177,18 @@ def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True
     if skip is not None and np.any(skip):
         valid = (w > 0) & ~np.asarray(skip, bool)[idx]
         idx, w, Sw_inv = np.where(valid, idx, 0), valid.astype(float), None
-    p = px[idx] - px[:, None, :]                                     # (N, K, 2)
+    p = np.take(px, idx, axis=0) - px[:, None, :]                    # (N, K, 2)
     r2 = np.einsum("nki,nki->nk", p, p)                              # (N, K) |p|²
-    scale = np.sqrt((w * r2).sum(1) / np.maximum(w.sum(1) - 1, 1))   # (N,) ≈ spacing
-    u, v = p[..., 0] / scale[:, None], p[..., 1] / scale[:, None]
+    inv = 1.0 / np.sqrt(np.einsum("nk,nk->n", w, r2) / np.maximum(w.sum(1) - 1, 1))
+    scale = 1.0 / inv                                                # (N,) ≈ spacing
     # normal equations of the DLT rows (m, 0, −u m_xy, −u), (0, m, −v m_xy, −v) summed
     # over the valid neighbours: every block is a weighted sum of the products m mᵀ
-    # (the monomials are the same for every corner), one matrix product for all
-    wts = np.stack([w, w * u, w * v, w * (u * u + v * v)], 1)        # (N, 4, K)
+    # (the monomials are the same for every corner), one matrix product for all;
+    # (u, v) = p / scale
+    wts = np.empty((n, 4, idx.shape[1]))                             # (N, 4, K)
+    wts[:, 0] = w
+    np.multiply(w[..., None] * inv[:, None, None], p, out=wts[:, 1:3].transpose(0, 2, 1))
+    np.multiply(w * r2, (inv * inv)[:, None], out=wts[:, 3])
     S = (wts.reshape(4 * n, -1) @ _monomial_products(rows, cols)).reshape(n, 4, 6, 6)
     # unknowns: the numerators a, b (nq each) and the denominator's x, y terms d (its
     # constant is 1: the corner maps to the origin of the centred coordinates, not 0).
@@ -226,19 +230,21 @@ def _apply(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
     return (h[..., :2] / h[..., 2:]).reshape(sh)
 
 
-def _jacobian(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """(N, 2, 2) d(image px)/d(board-local) of the maps M (N, 3, 6) at xy (N, 2)."""
+def _map_and_jacobian(M: np.ndarray, xy: np.ndarray):
+    """The maps M (N, 3, 6) at board-local xy (N, 2): image px (N, 2) (as :func:`_apply`)
+    and the Jacobian (N, 2, 2) d(image px)/d(board-local)."""
     x, y = xy[:, 0, None], xy[:, 1, None]
     h = (M @ _monomials(xy[:, 0], xy[:, 1])[..., None])[..., 0]             # (N, 3)
     dh = np.empty((len(M), 3, 2))                                          # dh / d(x, y)
     dh[..., 0] = M[..., 0] + 2 * x * M[..., 3] + y * M[..., 4]
     dh[..., 1] = M[..., 1] + x * M[..., 4] + 2 * y * M[..., 5]
-    return (dh[:, :2] - (h[:, :2] / h[:, 2:])[..., None] * dh[:, 2:3]) / h[:, 2, None, None]
+    uv = h[:, :2] / h[:, 2:]
+    return uv, (dh[:, :2] - uv[..., None] * dh[:, 2:3]) / h[:, 2, None, None]
 
 
 def _at_origin(M: np.ndarray):
     """The maps M (N, 3, 6) at the board-local origin (each map's corner): image px (N, 2)
-    and the Jacobian (N, 2, 2) (:func:`_apply`, :func:`_jacobian` at 0, in closed form)."""
+    and the Jacobian (N, 2, 2) (:func:`_map_and_jacobian` at 0, in closed form)."""
     w = M[:, 2, 2, None]
     xy = M[:, :2, 2] / w
     return xy, (M[:, :2, :2] - xy[..., None] * M[:, 2, None, :2]) / w[..., None]
@@ -250,7 +256,8 @@ def _invert(M: np.ndarray, px: np.ndarray) -> np.ndarray:
     c = np.zeros((len(M), 2))
     for it in range(INVERT_ITERS):
         if it:
-            r, J = _apply(M, c[:, None, :])[:, 0] - px, _jacobian(M, c)
+            r, J = _map_and_jacobian(M, c)
+            r = r - px
         else:
             r, J = _at_origin(M)
             r = r - px
@@ -483,7 +490,7 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     M = local_maps(start, rows, cols)
     limit = MAX_MOVE * _spacing(M)                          # px, from the finder's grid
     c, cov, conv, iso = _solve(img, _shifted(M, origin), s, _invert(M, start))
-    px = _apply(M, c[:, None, :])[:, 0]
+    px, J = _map_and_jacobian(M, c)
     ref = start.copy()                                       # where a corner is judged from
     ran = ~(np.linalg.norm(px - start, axis=1) <= limit)     # a runaway (or NaN)
     ever = ran.copy()
@@ -502,9 +509,9 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
         c[todo], cov[todo], conv[todo], iso[todo] = _solve(img, _shifted(loo[todo], origin), s,
                                                            np.zeros((todo.sum(), 2)))
         M[todo] = loo[todo]
-        px[todo] = _apply(loo[todo], c[todo, None, :])[:, 0]
+        px[todo], J[todo] = _map_and_jacobian(loo[todo], c[todo])
         ran[todo] = ~(np.linalg.norm(px[todo] - ref[todo], axis=1) <= limit[todo])
-    J = _jacobian(M, c) / s
+    J = J / s
     cov_px = image_noise(gray) ** 2 * (J @ cov @ J.transpose(0, 2, 1))
     sigma = np.sqrt(np.maximum(0.5 * np.trace(cov_px, axis1=1, axis2=2), 0.0) + SIGMA_FLOOR ** 2)
     # a runaway from a start its neighbours agreed with was pulled off by its own patch
