@@ -90,6 +90,27 @@ def test_parallel_run_mixed_inputs_in_order(files):
         assert (a.detection, a.reason) == (b.detection, b.reason)
 
 
+def test_the_pools_two_stages_give_the_whole_search(files):
+    """A pool runs a chessboard's classic finder first and its fallbacks as a second task:
+    the first stage answers where the classic finder finds the board, else hands over
+    its time spent, and the second stage then gives what the whole search gives."""
+    from core.targets.detect import _detect_staged
+    d, _ = files
+    opts = DetectOptions(rectify=False)
+    good = _detect_staged(d / "good.png", BOARD, opts, None, "first")
+    np.testing.assert_array_equal(good.pixels, detect_image(d / "good.png", BOARD, opts).pixels)
+    spent = _detect_staged(d / "blank.png", BOARD, opts, None, "first")
+    assert isinstance(spent, float) and spent > 0
+    rest = _detect_staged(d / "blank.png", BOARD, opts, None, "rest", spent)
+    whole = detect_image(d / "blank.png", BOARD, opts)
+    assert (rest.detection, rest.reason) == (whole.detection, whole.reason) == (
+        "no target", "no 9x6 chessboard found")
+    assert rest.quality["time_s"] >= spent
+    # without fallbacks the first stage is the whole search
+    plain = _detect_staged(d / "blank.png", BOARD, DetectOptions(fallbacks=False), None, "first")
+    assert plain.detection == "no target"
+
+
 @pytest.mark.parametrize("workers", [1, 2])
 def test_cancel_stops_the_run(files, workers):
     d, _ = files
