@@ -454,7 +454,9 @@ def detect_images(sources, target: Target, options: DetectOptions | None = None,
     sources: paths (or arrays); image_ids: their ids (default :func:`image_ids_for`).
     Progress ``(done, total, "name: status")`` per finished image; ``cancel`` stops
     the run (:class:`core.jobs.Cancelled`; images not started are dropped). The
-    worker processes are kept for the next run. Returns a MatchSet in input order with
+    worker processes are kept for the next run; a chessboard's slow fallbacks run as a
+    second task, started as soon as the classic finder fails (:func:`_run_pool`), with
+    the same results as one process. Returns a MatchSet in input order with
     ``target = target.spec`` and ``image_size`` = the most common size of the
     readable images.
     """

@@ -222,17 +222,9 @@ def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True
     return M
 
 
-def _apply(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """Board-local (N, ..., 2) → image px (N, ..., 2) through per-corner maps M (N, 3, 6)."""
-    sh = xy.shape
-    q = xy.reshape(len(M), -1, 2)
-    h = _monomials(q[..., 0], q[..., 1]) @ M.transpose(0, 2, 1)            # (N, K, 3)
-    return (h[..., :2] / h[..., 2:]).reshape(sh)
-
-
 def _map_and_jacobian(M: np.ndarray, xy: np.ndarray):
-    """The maps M (N, 3, 6) at board-local xy (N, 2): image px (N, 2) (as :func:`_apply`)
-    and the Jacobian (N, 2, 2) d(image px)/d(board-local)."""
+    """The maps M (N, 3, 6) at board-local xy (N, 2): image px (N, 2) and the
+    Jacobian (N, 2, 2) d(image px)/d(board-local)."""
     x, y = xy[:, 0, None], xy[:, 1, None]
     h = (M @ _monomials(xy[:, 0], xy[:, 1])[..., None])[..., 0]             # (N, 3)
     dh = np.empty((len(M), 3, 2))                                          # dh / d(x, y)

@@ -5,8 +5,15 @@ maps' normal equations (built from cached monomial products) give the least-squa
 of a direct solve; the closed-form 2×2 covariance and isotropy match numpy's."""
 import numpy as np
 
-from core.targets.refine import (_apply, _covariance, _monomials, _neighbour_offsets,
-                                 _patch_basis, _patch_map, local_maps)
+from core.targets.refine import (_covariance, _grid_steps, _map_and_jacobian, _monomials,
+                                 _neighbour_offsets, _patch_basis, _patch_map, _patch_setup,
+                                 _roi, _shifted, _symmetry_sums, local_maps)
+
+
+def evaluate(M, xy):
+    """Image px (N, K, 2) of the maps M (N, 3, 6) at board-local points xy (N, K, 2)."""
+    n, k = xy.shape[:2]
+    return _map_and_jacobian(np.repeat(M, k, axis=0), xy.reshape(-1, 2))[0].reshape(n, k, 2)
 
 
 def curved_grid(rows=6, cols=8, seed=0):
@@ -28,7 +35,7 @@ def test_patch_map_is_the_local_map_at_every_sample():
     off = np.stack([gx, gy], -1)
     mx, my = _patch_map(M, c, _patch_basis(off, s))                      # (P·P, N) each
     samples = c[:, None, :] + off.reshape(-1, 2)[None] / s              # (N, P·P, 2)
-    truth = _apply(M, samples)                                          # (N, P·P, 2)
+    truth = evaluate(M, samples)                                        # (N, P·P, 2)
     err = np.maximum(np.abs(mx - truth[..., 0].T), np.abs(my - truth[..., 1].T))
     assert err.max() < 2e-3            # px; float32 maps of ~300 px coordinates
 
@@ -46,7 +53,7 @@ def test_local_maps_are_the_least_squares_fit_of_their_neighbours():
         zero = np.zeros_like(m)
         A = np.block([[m, zero, -u[:, None] * m[:, :2]], [zero, m, -v[:, None] * m[:, :2]]])
         sol = np.linalg.lstsq(A, np.concatenate([u, v]), rcond=None)[0]
-        pred = _apply(M[i:i + 1], off[idx][None])[0]                   # (K, 2)
+        pred = evaluate(M[i:i + 1], off[idx][None])[0]                 # (K, 2)
         Ms = np.concatenate([sol[:6], sol[6:12], [sol[12], sol[13], 1, 0, 0, 0]]).reshape(3, 6)
         h = m @ Ms.T
         np.testing.assert_allclose(pred, h[:, :2] / h[:, 2:], atol=1e-6)
@@ -71,3 +78,19 @@ def test_closed_form_covariance_and_isotropy_match_numpy():
     ev = np.linalg.eigvalsh(A[good])
     np.testing.assert_allclose(iso[good], ev[:, 0] / ev[:, 1], rtol=1e-9)
     assert iso[5] == 0.0
+
+
+def test_patches_from_the_crop_around_the_board_are_the_whole_images():
+    """The patches are sampled from a float32 crop around the corners (_roi), through maps
+    shifted to its origin: the same sums as from the whole image."""
+    px = curved_grid(seed=4) + [300.0, 250.0]
+    y, x = np.mgrid[0:800, 0:1000]
+    gray = (127 + 60 * np.sin(x / 7.0) * np.cos(y / 5.0) + 0.05 * x).astype(np.uint8)
+    M = local_maps(px, 6, 8)
+    c = np.random.default_rng(5).uniform(-0.3, 0.3, (len(M), 2))
+    k, W, basis = _patch_setup(30)
+    crop, origin = _roi(gray, px, float(_grid_steps(px, 6, 8).max()))
+    assert crop.shape[0] < gray.shape[0] and crop.shape[1] < gray.shape[1] and origin.min() > 0
+    whole = _symmetry_sums(gray.astype(np.float32), M, c, basis, k, W)
+    part = _symmetry_sums(crop, _shifted(M, origin), c, basis, k, W)
+    np.testing.assert_allclose(part, whole, rtol=1e-3, atol=1e-3 * np.abs(whole).max())
