@@ -473,8 +473,8 @@ def detect_images(sources, target: Target, options: DetectOptions | None = None,
     n_workers = max(1, min(workers or os.cpu_count() or 1, len(sources)))
     results: dict[int, ImageMatches] = {}
     if n_workers == 1:
-        # small BLAS problems: threads only add overhead (a kept controller: threadpoolctl's
-        # own search of the loaded libraries costs ~3 ms a run)
+        # small BLAS problems: threads only add overhead (core.threads keeps the
+        # controller: threadpoolctl's search of the loaded libraries, 0.4-3 ms, done once)
         with blas_threads(0):
             for k, (s, iid) in enumerate(zip(sources, ids)):
                 results[k] = detect_image(s, target, opts, iid)
@@ -520,7 +520,7 @@ def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> No
                 k, st, spent = todo.popleft()
                 try:
                     running[ex.submit(_task, (sources[k], target, opts, ids[k], st, spent))] = k
-                except (BrokenProcessPool, RuntimeError) as e:   # the pool died or was shut: fail alike
+                except (BrokenProcessPool, RuntimeError) as e:   # the pool died or is shut
                     fail(k, e)
                     _drop_pool()
             done, _ = cf.wait(running, timeout=0.2, return_when=cf.FIRST_COMPLETED)
