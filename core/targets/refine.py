@@ -76,6 +76,11 @@ S_RANGE = (12, 40)   # samples per square (patch px per square), from the image'
 NB = 2               # neighbourhood half-size (grid steps) of the local map fits
 INVERT_ITERS = 2     # Newton steps inverting a map (a start for the solve: error < 1e-4 sq)
 RESTARTS = 2         # further passes over the runaways only, each from its neighbours' prediction
+# squares of the largest grid step around the corners that the patches are sampled from: a
+# solve moves a corner by at most INNER trust-region steps of HALF / 2 (2.25 squares) and
+# samples HALF·√2 (0.64) around it, so within 3 squares of its start; 4 allows the
+# squares beyond the board to be a third larger than the largest on it
+ROI_MARGIN = 4.0
 
 
 @dataclass(frozen=True)
@@ -172,14 +177,18 @@ def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True
     if skip is not None and np.any(skip):
         valid = (w > 0) & ~np.asarray(skip, bool)[idx]
         idx, w, Sw_inv = np.where(valid, idx, 0), valid.astype(float), None
-    p = px[idx] - px[:, None, :]                                     # (N, K, 2)
+    p = np.take(px, idx, axis=0) - px[:, None, :]                    # (N, K, 2)
     r2 = np.einsum("nki,nki->nk", p, p)                              # (N, K) |p|²
-    scale = np.sqrt((w * r2).sum(1) / np.maximum(w.sum(1) - 1, 1))   # (N,) ≈ spacing
-    u, v = p[..., 0] / scale[:, None], p[..., 1] / scale[:, None]
+    inv = 1.0 / np.sqrt(np.einsum("nk,nk->n", w, r2) / np.maximum(w.sum(1) - 1, 1))
+    scale = 1.0 / inv                                                # (N,) ≈ spacing
     # normal equations of the DLT rows (m, 0, −u m_xy, −u), (0, m, −v m_xy, −v) summed
     # over the valid neighbours: every block is a weighted sum of the products m mᵀ
-    # (the monomials are the same for every corner), one matrix product for all
-    wts = np.stack([w, w * u, w * v, w * (u * u + v * v)], 1)        # (N, 4, K)
+    # (the monomials are the same for every corner), one matrix product for all;
+    # (u, v) = p / scale
+    wts = np.empty((n, 4, idx.shape[1]))                             # (N, 4, K)
+    wts[:, 0] = w
+    np.multiply(w[..., None] * inv[:, None, None], p, out=wts[:, 1:3].transpose(0, 2, 1))
+    np.multiply(w * r2, (inv * inv)[:, None], out=wts[:, 3])
     S = (wts.reshape(4 * n, -1) @ _monomial_products(rows, cols)).reshape(n, 4, 6, 6)
     # unknowns: the numerators a, b (nq each) and the denominator's x, y terms d (its
     # constant is 1: the corner maps to the origin of the centred coordinates, not 0).
@@ -213,27 +222,21 @@ def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True
     return M
 
 
-def _apply(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """Board-local (N, ..., 2) → image px (N, ..., 2) through per-corner maps M (N, 3, 6)."""
-    sh = xy.shape
-    q = xy.reshape(len(M), -1, 2)
-    h = _monomials(q[..., 0], q[..., 1]) @ M.transpose(0, 2, 1)            # (N, K, 3)
-    return (h[..., :2] / h[..., 2:]).reshape(sh)
-
-
-def _jacobian(M: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """(N, 2, 2) d(image px)/d(board-local) of the maps M (N, 3, 6) at xy (N, 2)."""
+def _map_and_jacobian(M: np.ndarray, xy: np.ndarray):
+    """The maps M (N, 3, 6) at board-local xy (N, 2): image px (N, 2) and the
+    Jacobian (N, 2, 2) d(image px)/d(board-local)."""
     x, y = xy[:, 0, None], xy[:, 1, None]
     h = (M @ _monomials(xy[:, 0], xy[:, 1])[..., None])[..., 0]             # (N, 3)
     dh = np.empty((len(M), 3, 2))                                          # dh / d(x, y)
     dh[..., 0] = M[..., 0] + 2 * x * M[..., 3] + y * M[..., 4]
     dh[..., 1] = M[..., 1] + x * M[..., 4] + 2 * y * M[..., 5]
-    return (dh[:, :2] - (h[:, :2] / h[:, 2:])[..., None] * dh[:, 2:3]) / h[:, 2, None, None]
+    uv = h[:, :2] / h[:, 2:]
+    return uv, (dh[:, :2] - uv[..., None] * dh[:, 2:3]) / h[:, 2, None, None]
 
 
 def _at_origin(M: np.ndarray):
     """The maps M (N, 3, 6) at the board-local origin (each map's corner): image px (N, 2)
-    and the Jacobian (N, 2, 2) (:func:`_apply`, :func:`_jacobian` at 0, in closed form)."""
+    and the Jacobian (N, 2, 2) (:func:`_map_and_jacobian` at 0, in closed form)."""
     w = M[:, 2, 2, None]
     xy = M[:, :2, 2] / w
     return xy, (M[:, :2, :2] - xy[..., None] * M[:, 2, None, :2]) / w[..., None]
@@ -245,7 +248,8 @@ def _invert(M: np.ndarray, px: np.ndarray) -> np.ndarray:
     c = np.zeros((len(M), 2))
     for it in range(INVERT_ITERS):
         if it:
-            r, J = _apply(M, c[:, None, :])[:, 0] - px, _jacobian(M, c)
+            r, J = _map_and_jacobian(M, c)
+            r = r - px
         else:
             r, J = _at_origin(M)
             r = r - px
@@ -263,16 +267,38 @@ def _spacing(M: np.ndarray) -> np.ndarray:
     return np.sqrt(np.minimum(J[:, 0, 0] ** 2 + J[:, 1, 0] ** 2, J[:, 0, 1] ** 2 + J[:, 1, 1] ** 2))
 
 
-def _scale(px: np.ndarray, rows: int, cols: int) -> int:
-    """Samples per square: the median distance between grid neighbours, clipped."""
+def _grid_steps(px: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """(K,) px distances between the row and column neighbours of the grid px (R*C, 2)."""
     g = px.reshape(rows, cols, 2)
     dx, dy = g[:, 1:] - g[:, :-1], g[1:] - g[:-1]
-    d = np.concatenate([np.hypot(dx[..., 0], dx[..., 1]).ravel(),
-                        np.hypot(dy[..., 0], dy[..., 1]).ravel()])
+    return np.concatenate([np.hypot(dx[..., 0], dx[..., 1]).ravel(),
+                           np.hypot(dy[..., 0], dy[..., 1]).ravel()])
+
+
+def _scale(d: np.ndarray) -> int:
+    """Samples per square: the median of the grid steps d (:func:`_grid_steps`), clipped."""
     m = len(d) // 2
     part = np.partition(d, [m - 1, m])
     median = part[m] if len(d) % 2 else 0.5 * (part[m - 1] + part[m])
     return int(np.clip(median, *S_RANGE))
+
+
+def _roi(gray: np.ndarray, px: np.ndarray, step: float):
+    """The part of ``gray`` (H, W) every patch sample can reach, as float32 (the image
+    remap samples), and its top-left pixel (x0, y0): the corners px (N, 2) and
+    :data:`ROI_MARGIN` squares of ``step`` px around them, within the image."""
+    h, w = gray.shape
+    m = ROI_MARGIN * step + 2.0
+    x0, y0 = np.clip(np.floor(px.min(0) - m), 0, (w - 1, h - 1)).astype(int)
+    x1, y1 = np.clip(np.ceil(px.max(0) + m) + 1, (x0 + 1, y0 + 1), (w, h)).astype(int)
+    return np.ascontiguousarray(gray[y0:y1, x0:x1], dtype=np.float32), np.array([x0, y0])
+
+
+def _shifted(M: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """The maps M (N, 3, 6) with image px measured from ``origin`` (x0, y0)."""
+    out = M.copy()
+    out[:, :2] -= origin[None, :, None] * M[:, 2:3]
+    return out
 
 
 def _patch_basis(off: np.ndarray, s: float) -> np.ndarray:
@@ -295,9 +321,9 @@ def _patch_map(M: np.ndarray, c: np.ndarray, basis: np.ndarray):
     Mc[..., 0] += 2 * M[..., 3] * cx + M[..., 4] * cy
     Mc[..., 1] += M[..., 4] * cx + 2 * M[..., 5] * cy
     Mc[..., 2] = (M @ _monomials(c[:, 0], c[:, 1])[..., None])[..., 0]
-    h = (basis @ Mc.transpose(2, 1, 0).reshape(6, -1).astype(np.float32)
-         ).reshape(len(basis), 3, len(M))                               # (P·P, 3, n)
-    return h[:, 0] / h[:, 2], h[:, 1] / h[:, 2]
+    n = len(M)
+    h = basis @ Mc.transpose(2, 1, 0).reshape(6, -1).astype(np.float32)   # (P·P, 3n)
+    return cv2.divide(h[:, :n], h[:, 2 * n:]), cv2.divide(h[:, n:2 * n], h[:, 2 * n:])
 
 
 def _weights(off, k):
@@ -313,77 +339,75 @@ def _weights(off, k):
 _HALVES = np.array([0.25, 0.25, 0.25, 0.5, 0.5])[:, None]
 
 
-def _symmetry_sums(img, M, c, basis, m1, W):
-    """Weighted sums over the inner P×P pixels of the patches through M (n, 3, 6)
-    centred on c (n, 2) (basis: :func:`_patch_basis` of the m1 × m1 sample offsets,
-    m1 = P + 2; W from :func:`_weights`): (n, 5, 2), rows Gx², Gx Gy, Gy², Gx D, Gy D
-    of the point-symmetry residual D(p) = I(p) − I(−p) and its derivative
-    G(p) = ∇I(p) − ∇I(−p) with respect to a shift of the centre (central differences),
-    columns Σ w ·, Σ w² ·. The terms of p and −p are equal (D and G change sign), so
-    half the pixels are summed (row-major, −p is the reversed order)."""
+def _symmetry_sums(img, M, c, basis, k, W):
+    """Weighted sums over the inner P×P pixels (P = 2k + 1) of the patches through M
+    (n, 3, 6) centred on c (n, 2) (basis: :func:`_patch_basis` of the m1 × m1 sample
+    offsets, m1 = P + 2; W from :func:`_weights`): (2, 5, n), Σ w · and Σ w² · of the
+    rows Gx², Gx Gy, Gy², Gx D, Gy D of the point-symmetry residual D(p) = I(p) − I(−p)
+    and its derivative G(p) = ∇I(p) − ∇I(−p) with respect to a shift of the centre
+    (central differences). The terms of p and −p are equal (D and G change sign), so
+    half the pixels are summed (the first rows, row-major). 2 G is the central
+    difference of the symmetric sum I(p) + I(−p), so only those rows are differenced."""
     n, h = len(M), W.shape[1]
+    m1, top = 2 * k + 3, k + 3                                       # sampled side, rows used
     patch = cv2.remap(img, *_patch_map(M, c, basis), cv2.INTER_LINEAR,
                       borderMode=cv2.BORDER_REPLICATE).reshape(m1, m1, n)
-    inner = patch[1:-1, 1:-1].reshape(-1, n)
-    ix = (patch[1:-1, 2:] - patch[1:-1, :-2]).reshape(-1, n)
-    iy = (patch[2:, 1:-1] - patch[:-2, 1:-1]).reshape(-1, n)
-    d = inner[:h] - inner[::-1][:h]
-    gx2, gy2 = ix[:h] - ix[::-1][:h], iy[:h] - iy[::-1][:h]          # 2 Gx, 2 Gy
+    rev = patch[::-1, ::-1]                                          # I(−p)
+    both = patch[:top] + rev[:top]                                   # I(p) + I(−p)
     prod = np.empty((h, 5, n), np.float32)
+    gx2 = (both[1:-1, 2:] - both[1:-1, :-2]).reshape(-1, n)[:h]      # 2 Gx
+    gy2 = (both[2:, 1:-1] - both[:-2, 1:-1]).reshape(-1, n)[:h]      # 2 Gy
+    d = (patch[1:top - 1, 1:-1] - rev[1:top - 1, 1:-1]).reshape(-1, n)[:h]
     for j, (a, b) in enumerate(((gx2, gx2), (gx2, gy2), (gy2, gy2), (gx2, d), (gy2, d))):
         np.multiply(a, b, out=prod[:, j])
-    sums = (W @ prod.reshape(h, 5 * n)).reshape(2, 5, n).transpose(2, 1, 0).astype(float)
-    return sums * _HALVES
+    return (W @ prod.reshape(h, 5 * n)).reshape(2, 5, n).astype(float) * _HALVES
 
 
-def _gram(S):
-    """The entries a11, a12, a22 of A = Σ w G Gᵀ from :func:`_symmetry_sums` S (n, 5, 2),
-    its determinant and whether A is invertible (its determinant not negligible)."""
-    a11, a12, a22 = S[:, 0, 0], S[:, 1, 0], S[:, 2, 0]
-    det = a11 * a22 - a12 ** 2
-    return a11, a12, a22, det, det > 1e-9 * np.maximum(a11 + a22, 1e-12) ** 2
+def _gram(a11, a12, a22):
+    """The determinant of A = [[a11, a12], [a12, a22]] (each (n,)) and whether A is
+    invertible (its determinant not negligible)."""
+    det = a11 * a22 - a12 * a12
+    return det, det > 1e-9 * np.maximum(a11 + a22, 1e-12) ** 2
 
 
-def _step(S):
-    """Gauss-Newton step (n, 2) patch px of the point-symmetry fit from
-    :func:`_symmetry_sums` S (n, 5, 2): the shift q minimising Σ w (D + G·q)², i.e.
+def _step(A):
+    """Gauss-Newton step (n, 2) patch px of the point-symmetry fit from the Σ w sums
+    A (5, n) of :func:`_symmetry_sums`: the shift q minimising Σ w (D + G·q)², i.e.
     −A⁻¹ Σ w G D (0 where A is singular)."""
-    a11, a12, a22, det, ok = _gram(S)
-    b1, b2 = S[:, 3, 0], S[:, 4, 0]
-    safe = np.where(ok, det, 1.0)
-    q = np.empty((len(S), 2))
-    q[:, 0] = (a12 * b2 - a22 * b1) / safe
-    q[:, 1] = (a12 * b1 - a11 * b2) / safe
+    a11, a12, a22, b1, b2 = A
+    det, ok = _gram(a11, a12, a22)
+    q = np.stack([a12 * b2 - a22 * b1, a12 * b1 - a11 * b2], 1) / np.where(ok, det, 1.0)[:, None]
     q[~ok] = 0.0
     return q
 
 
 def _covariance(S):
-    """From the last :func:`_symmetry_sums` S (n, 5, 2) of each corner: (cov (n, 2, 2)
+    """From the last :func:`_symmetry_sums` S (2, 5, n) of each corner: (cov (n, 2, 2)
     patch px² per unit pixel noise variance, 4 A⁻¹ B A⁻¹ with B = Σ w² G Gᵀ (the pairs
     p, −p give the same term twice and D(p) has twice the pixel variance), A
     invertible (n,), isotropy (n,) = A's eigenvalue ratio (0 where singular))."""
-    a11, a12, a22, det, ok = _gram(S)
+    a11, a12, a22 = S[0, :3]
+    det, ok = _gram(a11, a12, a22)
     safe = np.where(ok, det, 1.0)[:, None, None]
     inv = np.stack([a22, -a12, -a12, a11], 1).reshape(-1, 2, 2) / safe
     inv[~ok] = np.eye(2)
-    B = S[:, [0, 1, 1, 2], 1].reshape(-1, 2, 2)
+    B = S[1, [0, 1, 1, 2]].T.reshape(-1, 2, 2)
     mid, rad = 0.5 * (a11 + a22), np.hypot(0.5 * (a11 - a22), a12)    # eigenvalues mid ∓ rad
     iso = np.where(ok, (mid - rad) / np.maximum(mid + rad, 1e-12), 0.0)
     return 4.0 * (inv @ B @ inv), ok, iso
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=S_RANGE[1] - S_RANGE[0] + 1)
 def _patch_setup(s: int):
-    """For ``s`` samples per square: the half-window k (patch px), the sampled patch's
-    side m1 = 2k + 3 (one extra sample each side for the gradients), the weights
-    (:func:`_weights`) and the monomial basis (:func:`_patch_basis`); cached, not to be
-    modified."""
+    """For ``s`` samples per square: the half-window k (patch px), the weights
+    (:func:`_weights`) and the monomial basis (:func:`_patch_basis`) of the sampled
+    patch, side 2k + 3 (one extra sample each side for the gradients); cached (every
+    ``s`` of :data:`S_RANGE`), not to be modified."""
     k = int(np.ceil(HALF * s))
     t = np.arange(-k - 1, k + 2, dtype=np.float64)
     gy, gx = np.meshgrid(t, t, indexing="ij")
     off = np.stack([gx, gy], -1)
-    return k, len(t), _weights(off, k), _patch_basis(off, s)
+    return k, _weights(off, k), _patch_basis(off, s)
 
 
 def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
@@ -395,37 +419,39 @@ def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
     Returns (c (N, 2) board-local corner, cov (N, 2, 2) in patch px² per unit pixel
     noise variance, converged (N,), isotropy (N,))."""
     n = len(M)
-    k, m1, W, basis = _patch_setup(s)
-    c, step, S = c0.copy(), np.full(n, np.inf), np.zeros((n, 5, 2))
-    last, gain = np.zeros((n, 2)), np.ones(n)          # last raw step, step scale applied
-    active = np.arange(n)
+    k, W, basis = _patch_setup(s)
+    c, step, S = c0.copy(), np.full(n, np.inf), np.zeros((2, 5, n))
+    idx, Ma, ca = np.arange(n), M, c0             # the corners still iterating, their maps, c
+    last = gain = None                             # the last raw step, the step scale applied
     for it in range(INNER):
-        every = len(active) == n                       # no copies while all are active
-        Sa = _symmetry_sums(img, M if every else M[active], c if every else c[active],
-                            basis, m1, W)
-        S[active] = Sa
-        q = _step(Sa)
+        Sa = _symmetry_sums(img, Ma, ca, basis, k, W)
+        q = _step(Sa[0])
         norm = np.hypot(q[:, 0], q[:, 1])
+        # a trust region of half the half-window: the linearisation holds within the
+        # edges' blur, and a far start must not jump to another saddle
+        scale = 0.5 * k / np.maximum(norm, 1e-12)
         if it:
             # the step's length, not its fixed point (q = 0), is off: the central
             # differences of a sharp resampled edge underestimate its slope, so steps
             # overshoot and alternate. From the ratio ρ of this raw step to the last, the
             # scale that would have made the last step exact is gain / (1 − ρ)
-            p = last[active]
-            rho = (q * p).sum(1) / np.maximum((p * p).sum(1), 1e-12)
-            scale = np.clip(gain[active] / (1.0 - np.clip(rho, -0.9, 0.5)), 0.3, 1.5)
+            rho = np.einsum("ij,ij->i", q, last) / np.maximum(np.einsum("ij,ij->i", last, last),
+                                                              1e-12)
+            scale = np.minimum(np.clip(gain / (1.0 - np.clip(rho, -0.9, 0.5)), 0.3, 1.5), scale)
         else:
-            scale = np.ones(n)
-        last[active] = q
-        # a trust region of half the half-window: the linearisation holds within the
-        # edges' blur, and a far start must not jump to another saddle
-        scale = np.minimum(scale, 0.5 * k / np.maximum(norm, 1e-12))
-        gain[active] = scale
-        c[active] += q * (scale / s)[:, None]
-        step[active] = now = np.minimum(norm, 0.5 * k)
-        active = active[now >= STOP]                   # converged (or NaN) corners stop
-        if not len(active):
-            break
+            scale = np.minimum(scale, 1.0)
+        ca = ca + q * (scale / s)[:, None]
+        now = np.minimum(norm, 0.5 * k)
+        go = now >= STOP                               # converged (or NaN) corners stop
+        if it == INNER - 1:
+            go[:] = False
+        if not go.all():
+            j = idx[~go]
+            c[j], S[..., j], step[j] = ca[~go], Sa[..., ~go], now[~go]
+            if not go.any():
+                break
+            idx, Ma, ca, q, scale = idx[go], Ma[go], ca[go], q[go], scale[go]
+        last, gain = q, scale
     cov, ok, iso = _covariance(S)
     return c, cov, (step < STEP_TOL) & ok, iso
 
@@ -450,12 +476,13 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     See the module docstring for the method, the uncertainty and the unstable rule."""
     rows, cols = grid.shape[:2]
     start = grid.reshape(-1, 2).astype(float)
-    img = np.ascontiguousarray(gray, dtype=np.float32)
-    s = _scale(start, rows, cols)
+    d = _grid_steps(start, rows, cols)
+    s = _scale(d)
+    img, origin = _roi(gray, start, float(d.max()))
     M = local_maps(start, rows, cols)
     limit = MAX_MOVE * _spacing(M)                          # px, from the finder's grid
-    c, cov, conv, iso = _solve(img, M, s, _invert(M, start))
-    px = _apply(M, c[:, None, :])[:, 0]
+    c, cov, conv, iso = _solve(img, _shifted(M, origin), s, _invert(M, start))
+    px, J = _map_and_jacobian(M, c)
     ref = start.copy()                                       # where a corner is judged from
     ran = ~(np.linalg.norm(px - start, axis=1) <= limit)     # a runaway (or NaN)
     ever = ran.copy()
@@ -471,12 +498,12 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
             break
         # each runaway restarts at its neighbours' prediction and is judged from there
         todo = ran.copy()
-        c[todo], cov[todo], conv[todo], iso[todo] = _solve(img, loo[todo], s,
+        c[todo], cov[todo], conv[todo], iso[todo] = _solve(img, _shifted(loo[todo], origin), s,
                                                            np.zeros((todo.sum(), 2)))
         M[todo] = loo[todo]
-        px[todo] = _apply(loo[todo], c[todo, None, :])[:, 0]
+        px[todo], J[todo] = _map_and_jacobian(loo[todo], c[todo])
         ran[todo] = ~(np.linalg.norm(px[todo] - ref[todo], axis=1) <= limit[todo])
-    J = _jacobian(M, c) / s
+    J = J / s
     cov_px = image_noise(gray) ** 2 * (J @ cov @ J.transpose(0, 2, 1))
     sigma = np.sqrt(np.maximum(0.5 * np.trace(cov_px, axis1=1, axis2=2), 0.0) + SIGMA_FLOOR ** 2)
     # a runaway from a start its neighbours agreed with was pulled off by its own patch
