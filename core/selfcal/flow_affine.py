@@ -136,7 +136,17 @@ def _points(splines: list[CurveSpline], owner: np.ndarray, foes: np.ndarray
     allcov = np.concatenate([fcov, np.asarray(cov).reshape(-1, 2, 2)])
     mem = [{c for c, sp in enumerate(splines) if owner[c] == m or on_curve(sp, f, fcov[m])}
            for m, f in enumerate(foes)] + mem
-    return _merge(allpx, allcov, mem, splines, len(foes))
+    px, cov, mem = _merge(allpx, allcov, mem, splines, len(foes))
+    return px, cov, [_unambiguous(cs, owner) if p >= len(foes) else cs for p, cs in enumerate(mem)]
+
+
+def _unambiguous(cs: set, owner: np.ndarray) -> set:
+    """The curves cs of a point (not an FOE) less those of every translation with
+    several of them: one flow curve of each translation passes through a pixel, so a
+    point within the noise of two is where they are not told apart (near their FOE,
+    where all of a translation's curves meet) and fixes neither's line."""
+    count = np.bincount(owner[sorted(cs)], minlength=owner.max() + 1)
+    return {c for c in cs if count[owner[c]] == 1}
 
 
 def _merge(px: np.ndarray, cov: np.ndarray, mem: list[set], splines: list[CurveSpline],
