@@ -256,9 +256,11 @@ def _smallest(m: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return v[:, :, 0], (count >= 2) & (w[:, 1] > 1e-9 * np.maximum(w[:, 2], 1e-300))
 
 
-#: sweeps of the alternating least squares of :func:`_refine` (converged well before on the
-#: simulator's 4- and 5-translation sets at σ ≤ 1 px)
-_SWEEPS = 200
+#: the alternating least squares of :func:`_refine` stops when no direction moves by more
+#: than this (rad) in a sweep (it converges linearly, slowly where few constraints tie a
+#: ray to the rest: 200 sweeps left rays 10° off at σ = 1 px), or after ``_SWEEPS`` sweeps
+_CONVERGED = 1e-9
+_SWEEPS = 5000
 
 
 def _refine(mem: list[set], n_curves: int, dirs: dict[int, np.ndarray], fixed: int,
@@ -266,7 +268,7 @@ def _refine(mem: list[set], n_curves: int, dirs: dict[int, np.ndarray], fixed: i
     """All known directions refit together with the curve normals on every membership:
     minimise Σ w (n_c · d_p)² over points p on curves c, w = 1 / (the variance (px²) of
     p's distance across c: p's pixel covariance there plus the curve's), by alternating
-    least squares (``_SWEEPS`` sweeps of all normals then all directions), the first
+    least squares (sweeps of all normals then all directions until converged), the first
     ``fixed`` points (the basis FOEs) held as the gauge of the 3×3 ambiguity. The growth
     fixes each direction from the first lines that reach it and passes its error on
     (lines nearly coincident at σ ~ 1 px put a wrong curve through a point, and the
@@ -290,8 +292,29 @@ def _refine(mem: list[set], n_curves: int, dirs: dict[int, np.ndarray], fixed: i
         np.add.at(mp, pi[b], np.einsum("n,ni,nj->nij", w[b], n[ci[b]], n[ci[b]]))
         nd, ok_p = _smallest(mp, np.bincount(pi[b], minlength=len(mem)))
         upd = free & ok_p
-        d[upd] = nd[upd] * np.sign(np.einsum("ij,ij->i", nd[upd], d[upd]))[:, None]
+        nd = nd[upd] * np.sign(np.einsum("ij,ij->i", nd[upd], d[upd]))[:, None]
+        step = np.linalg.norm(nd - d[upd], axis=1).max(initial=0.0)
+        d[upd] = nd
+        if step < _CONVERGED:
+            break
     return {p: d[p] for p in pts}, {c: n[c] for c in np.flatnonzero(ok_c)}
+
+
+#: rays are output only where their flow curves cross at an effective angle (sine) at
+#: least this: a ray fixed by two planes at angle φ takes their errors 1/sin φ-fold (its
+#: crossing moves that much along the curves); 1/2 caps it at twice an orthogonal crossing's
+#: (at σ = 1 px the planes of the late, short-spanned curves are ~2° off, and crossings
+#: at 5° put rays 20° off). The growth and the refit still use every crossing.
+MIN_CROSSING_SINE = 0.5
+
+
+def _crossing_sine(splines: list[CurveSpline], x: np.ndarray, cs: set) -> float:
+    """Effective crossing sine of the curves cs at pixel x (2,): √(λ₁λ₂) / mean(λ) of
+    the scatter Σ n nᵀ of their unit normals there (sin φ for two curves at angle φ; 1
+    for normals spread evenly; 0 if all parallel)."""
+    n = np.array([_normal(splines[c], splines[c].nearest(x)[0]) for c in cs]).reshape(-1, 2)
+    lam = np.clip(np.linalg.eigvalsh(n.T @ n), 0.0, None)
+    return float(np.sqrt(lam[0] * lam[1]) / max(lam.mean(), 1e-300))
 
 
 def _membership_weights(px: np.ndarray, cov: np.ndarray, mem: list[set], splines: list[CurveSpline],
@@ -419,7 +442,13 @@ def solve_affine(translations: Sequence[MotionFlow], rep=None) -> AffineFlowResu
                                    "cycle through a side line; trace more flow curves")
     dirs, normals = _refine(mem, len(splines), dirs, 4, _membership_weights(px, cov, mem, splines, dirs))
     idx = np.array(sorted(dirs))
+    sharp = np.array([_crossing_sine(splines, px[p], mem[p]) >= MIN_CROSSING_SINE for p in idx])
     warnings = []
+    if not sharp.all():
+        warnings.append(f"{int((~sharp).sum())} rays left out: their flow curves cross at less than "
+                        f"{np.degrees(np.arcsin(MIN_CROSSING_SINE)):.0f}° (their lines' errors grow more than "
+                        f"{1 / MIN_CROSSING_SINE:.0f}-fold)")
+    idx = idx[sharp]
     left = sum(1 for p, cs in enumerate(mem) if p not in dirs and sum(c in normals for c in cs) >= 2)
     if left:
         warnings.append(f"{left} crossings on ≥ 2 known lines got no direction: their lines disagree "
