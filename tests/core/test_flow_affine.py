@@ -6,7 +6,7 @@ import pytest
 
 from core.geometry import unit
 from core.selfcal import SelfCalibrationError, self_calibrate_flow
-from core.selfcal.flow_affine import cycle_point, solve_affine
+from core.selfcal.flow_affine import MIN_CROSSING_SINE, _unambiguous, cycle_point, solve_affine
 from core.sim import make_camera
 from core.sim.flow_truth import affine_flows, ray_errors
 
@@ -99,6 +99,32 @@ def test_matching_noise_degrades_gracefully(typ):
         rms.append(np.sqrt(np.mean(err ** 2)))
     assert max(medians) < np.radians(0.2)
     assert np.median(rms) < np.radians(0.5)
+
+
+@pytest.mark.parametrize("typ", ["fisheye", "parabolic"])
+def test_one_pixel_noise_has_no_wild_rays(typ):
+    """σ = 1 px, 4 translations, 4 camera/noise seeds: no ray is more than 10° off and no
+    seed's RMS exceeds 2.5° (measured ≤ 7° and ≤ 1.3° over 8 seeds; before the ambiguity
+    rule, the converged refit and the crossing-angle cut: up to 90° and 42° RMS on
+    fisheye seed 2). Every ray kept is where its curves cross at a sine ≥ 1/2."""
+    for seed in range(4):
+        cam = make_camera(typ, (640, 480), seed)
+        res = solve_affine(affine_flows(cam, TS, passes=2, noise_px=1.0, seed=seed))
+        err = np.degrees(ray_errors(cam, res.pixels, res.directions, "affine"))
+        err = err[np.isfinite(err)]
+        assert len(err) > 150
+        assert err.max() < 10 and np.sqrt(np.mean(err ** 2)) < 2.5, (seed, err.max())
+        assert any("cross at less than 30°" in w for w in res.warnings)
+
+
+def test_a_point_on_two_curves_of_one_translation_fixes_neither():
+    """Through a pixel passes one flow curve of each translation: a point within the noise
+    of curves 0 and 1 (both of translation 0) is where they are not told apart (their
+    FOE), so it keeps only its curves 2 (translation 1) and 3 (translation 2)."""
+    owner = np.array([0, 0, 1, 2])
+    assert _unambiguous({0, 1, 2, 3}, owner) == {2, 3}
+    assert _unambiguous({0, 2}, owner) == {0, 2}
+    assert 0 < MIN_CROSSING_SINE < 1
 
 
 def test_fewer_than_four_translations_are_refused():
