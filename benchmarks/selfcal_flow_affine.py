@@ -10,33 +10,36 @@ the worst per-seed RMS and the refusals.
     PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/selfcal_flow_affine.py [--seeds 8]
         [--noise 0.1 0.3 1]
 
-Measured (8 seeds; per row: median over seeds of rays / median / RMS / max °, worst RMS °,
-refusals), before (fixed 0.25 px merge radius, 0.01 consistency) → after (the noise-derived
-tolerances and the weighted refit of core.selfcal.flow_affine):
+Measured (8 seeds; per row: median over seeds of rays / median / RMS / max °, worst
+per-seed RMS °), before (main at 48aeff5) → after (a point within the noise of two curves of
+one translation keeps neither, the refit run to convergence, rays output only where their
+curves cross at ≥ 30°; core.selfcal.flow_affine):
 
 | camera | n | σ | before | after |
 |---|---|---|---|---|
-| pinhole | 4 | 0.1 | 342 / 0.017 / 0.030 / 0.23, 0.06 | 630 / 0.002 / 0.004 / 0.03, 0.01 |
-| pinhole | 4 | 0.3 | 12 / 0.040 / 0.057 / 0.10, 0.10, 1 refused | 628 / 0.007 / 0.011 / 0.10, 0.02 |
-| pinhole | 4 | 1 | 10 / 0.13 / 0.16 / 0.31, 0.19, 6 refused | 590 / 0.031 / 0.078 / 0.63, 0.13 |
-| pinhole | 5 | 0.3 | 35 / 0.051 / 0.079 / 0.21, 0.12, 1 refused | 1244 / 0.007 / 0.014 / 0.19, 0.02 |
-| pinhole | 5 | 1 | 12 / 0.096 / 0.16 / 0.27, 0.20, 5 refused | 983 / 0.029 / 0.079 / 0.78, 0.12 |
-| fisheye | 4 | 0.1 | 941 / 0.077 / 0.30 / 3.8, 1.7 | 772 / 0.030 / 0.072 / 0.55, 0.10 |
-| fisheye | 4 | 0.3 | 24 / 0.23 / 0.36 / 0.72, 21.4, 1 refused | 728 / 0.036 / 0.17 / 2.1, 0.40 |
-| fisheye | 4 | 1 | 29 / 0.60 / 0.70 / 1.8, 1.6, 1 refused | 449 / 0.51 / 2.3 / 15, 42 |
-| fisheye | 5 | 0.1 | 1976 / 0.084 / 0.43 / 7.2, 32.5 | 1818 / 0.036 / 0.098 / 1.0, 0.20 |
-| fisheye | 5 | 0.3 | 66 / 0.29 / 0.53 / 2.6, 7.0 | 1266 / 0.037 / 0.15 / 2.1, 0.21 |
-| fisheye | 5 | 1 | 126 / 0.86 / 1.2 / 2.9, 38.2, 3 refused | 564 / 0.42 / 1.7 / 17.5, 2.1 |
-| parabolic | 4 | 0.1 | 984 / 0.15 / 0.69 / 10.1, 14.3 | 862 / 0.019 / 0.041 / 0.22, 0.05 |
-| parabolic | 4 | 0.3 | 18 / 0.25 / 0.35 / 0.75, 0.53, 1 refused | 618 / 0.069 / 0.33 / 2.9, 0.88 |
-| parabolic | 4 | 1 | 2944 / 8.9 / 31.7 / 90, 46.1 | 395 / 0.96 / 3.5 / 31, 11.9 |
-| parabolic | 5 | 0.1 | 1928 / 0.30 / 4.4 / 60, 37.6 | 1705 / 0.017 / 0.046 / 0.46, 0.07 |
-| parabolic | 5 | 0.3 | 24 / 0.34 / 0.43 / 1.1, 22.6 | 1164 / 0.076 / 0.45 / 5.3, 0.72 |
-| parabolic | 5 | 1 | 5450 / 13.2 / 36.0 / 90, 41.8 | 586 / 0.76 / 2.5 / 16.5, 4.3 |
+| pinhole | 4 | 0.1 | 630 / 0.002 / 0.004 / 0.03, 0.01 | 580 / 0.002 / 0.003 / 0.01, 0.00 |
+| pinhole | 4 | 0.3 | 628 / 0.007 / 0.011 / 0.10, 0.02 | 578 / 0.006 / 0.009 / 0.04, 0.01 |
+| pinhole | 4 | 1 | 590 / 0.031 / 0.078 / 0.63, 0.13 | 540 / 0.027 / 0.052 / 0.27, 0.12 |
+| pinhole | 5 | 0.1 | 1275 / 0.002 / 0.005 / 0.07, 0.01 | 1150 / 0.002 / 0.003 / 0.01, 0.00 |
+| pinhole | 5 | 0.3 | 1244 / 0.007 / 0.014 / 0.19, 0.02 | 1124 / 0.006 / 0.009 / 0.05, 0.01 |
+| pinhole | 5 | 1 | 983 / 0.029 / 0.079 / 0.78, 0.12 | 912 / 0.026 / 0.048 / 0.32, 0.07 |
+| fisheye | 4 | 0.1 | 772 / 0.030 / 0.072 / 0.55, 0.10 | 633 / 0.024 / 0.042 / 0.22, 0.05 |
+| fisheye | 4 | 0.3 | 728 / 0.036 / 0.167 / 2.06, 0.40 | 620 / 0.030 / 0.064 / 0.47, 0.08 |
+| fisheye | 4 | 1 | 449 / 0.511 / 2.315 / 15.38, 41.99 | 339 / 0.306 / 0.684 / 4.36, 1.29 |
+| fisheye | 5 | 0.1 | 1818 / 0.036 / 0.098 / 1.00, 0.20 | 1368 / 0.031 / 0.050 / 0.38, 0.05 |
+| fisheye | 5 | 0.3 | 1266 / 0.037 / 0.151 / 2.14, 0.21 | 1094 / 0.029 / 0.059 / 0.45, 0.08 |
+| fisheye | 5 | 1 | 564 / 0.417 / 1.710 / 17.52, 2.11 | 488 / 0.259 / 0.571 / 3.56, 0.68 |
+| parabolic | 4 | 0.1 | 862 / 0.019 / 0.041 / 0.22, 0.05 | 647 / 0.016 / 0.030 / 0.12, 0.04 |
+| parabolic | 4 | 0.3 | 618 / 0.069 / 0.325 / 2.94, 0.88 | 502 / 0.054 / 0.109 / 0.69, 0.18 |
+| parabolic | 4 | 1 | 395 / 0.958 / 3.486 / 31.41, 11.94 | 263 / 0.463 / 0.840 / 4.17, 1.26 |
+| parabolic | 5 | 0.1 | 1705 / 0.017 / 0.046 / 0.46, 0.07 | 1246 / 0.014 / 0.029 / 0.16, 0.03 |
+| parabolic | 5 | 0.3 | 1164 / 0.076 / 0.450 / 5.32, 0.72 | 862 / 0.055 / 0.094 / 0.58, 0.11 |
+| parabolic | 5 | 1 | 586 / 0.758 / 2.536 / 16.45, 4.33 | 375 / 0.367 / 0.662 / 3.26, 0.96 |
 
-At σ = 1 px a few rays per seed are still off by 10–30° (false memberships of nearly
-coincident curves that the refit spreads but does not remove; fisheye, 4 translations: one
-seed of 8 at 42° RMS).
+At σ = 1 px the worst ray of the median seed is now 3–4° (was 15–31°) and the worst
+seed's RMS ≤ 1.3° (was 42° fisheye, 12° parabolic, 4 translations), for 10–40 % fewer rays
+(the grazing crossings left out). Cost: ~1.4× the CPU time of before (the converged refit).
+Real DIS-traced sequences with exactly 4 translations still refuse (docs/algorithms.md §8).
 """
 from __future__ import annotations
 
