@@ -16,7 +16,9 @@ so only A·D is recovered (and each direction only up to sign and scale). Steps:
    else a false merge of crossings would spread;
 3. when step 2 stalls, close a cycle (:func:`cycle_point`) and go back to step 2;
 4. after the growth, every direction and line is refit on all memberships together
-   (:func:`_refine`, weighted by the inverse pixel variance across each curve).
+   (:func:`_refine`, weighted by the inverse pixel variance across each curve), and only
+   the rays whose curves cross at an effective angle of ≥ 30° are output
+   (``MIN_CROSSING_SINE``).
 
 [!] Step 2 alone closes after the first pass with exactly 4 translations: the line
 through an FOE F_m and a diagonal point (F_i F_j) ∩ (F_k F_l) is always one of the 6
@@ -34,7 +36,8 @@ get known directions (2 per side line, 12 in all), and step 2 grows from them.
 of different translations; crossings that agree within χ² of their covariances, and
 whose curves all pass through the merged point, are one point lying on all their curves
 (a dense flow has a curve of each translation through every pixel; here these are the
-curves that pass through the same point). Noise: each curve is a smoothing spline fitted
+curves that pass through the same point). A point within χ² of two curves of one
+translation keeps neither (:func:`_unambiguous`). Noise: each curve is a smoothing spline fitted
 to its estimated pixel noise (:meth:`.CurveSpline.smoothed`), each FOE the weighted
 common point of its curves (:func:`foe_fit`), each crossing's covariance follows from
 its curves' and their angle; no tolerance is in pixels.
