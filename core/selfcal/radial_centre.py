@@ -105,8 +105,10 @@ def _reach(pairs: list[ViewPair], centre) -> float:
     return float(np.linalg.norm(_points(pairs) - np.asarray(centre, float), axis=1).max()) * (1 + 1e-6) + 1e-6
 
 
-#: Evaluations of the final fit of a candidate's transfer score (the free refinement: 200).
-SCORE_NFEV = 60
+#: Evaluations of a candidate's transfer-score fit (warm-started from its neighbour's) and
+#: of the free refinement that ends the search.
+SCORE_NFEV = 40
+REFINE_NFEV = 200
 
 
 def transfer_score(pairs: list[ViewPair], centre, aspect: float = 1.0) -> float:
@@ -116,11 +118,42 @@ def transfer_score(pairs: list[ViewPair], centre, aspect: float = 1.0) -> float:
     starts, no factorisation), on every match of ``pairs`` (the profile reaches the
     farthest one, so that all candidates are scored on the same matches); +inf where
     the refinement is refused."""
+    fit = _transfer_fit(pairs, centre, aspect, None, 4 * SCORE_NFEV)
+    return float("inf") if fit is None else fit.truncated_px
+
+
+def _transfer_fit(pairs, centre, aspect, warm: RefinedCentral | None, nfev: int) -> RefinedCentral | None:
+    """The centre-held fit of a candidate (from ``warm``, else from the multi-start), or
+    None where it is refused."""
     try:
         return refine_central(pairs, None, centre, aspect=aspect, fix_centre=True,
-                              radius_px=_reach(pairs, centre), max_nfev=SCORE_NFEV).truncated_px
+                              radius_px=_reach(pairs, centre), max_nfev=nfev, warm=warm)
     except SelfCalibrationError:
-        return float("inf")
+        return None
+
+
+class _TransferScore:
+    """The transfer score as the search calls it: each candidate's fit is warm-started
+    from the fit of the nearest candidate already scored (the profile and homographies
+    change little over a grid step; a cold multi-start per candidate cost 5–10× more),
+    the first one from the multi-start; ``fits`` keeps every candidate's fit."""
+
+    def __init__(self, pairs, aspect: float):
+        self.pairs, self.aspect, self.fits = pairs, aspect, {}
+
+    def nearest(self, centre) -> RefinedCentral | None:
+        if not self.fits:
+            return None
+        c = np.asarray(centre, float)
+        return min(self.fits.values(), key=lambda f: float(np.linalg.norm(f.centre - c)))
+
+    def __call__(self, centre) -> float:
+        warm = self.nearest(centre)
+        fit = _transfer_fit(self.pairs, centre, self.aspect, warm, SCORE_NFEV if warm else 4 * SCORE_NFEV)
+        if fit is None:
+            return float("inf")
+        self.fits[(round(centre[0], 6), round(centre[1], 6))] = fit
+        return fit.truncated_px
 
 
 #: Moves of a level's grid onto a best candidate on its border, at most (see search_centre).
@@ -131,17 +164,17 @@ def _level(score, centre, step: float, half_width: int, seen: dict, rep: Reporte
     """Score the (2 half_width + 1)² grid spaced ``step`` about ``centre``; returns its
     centres (M, 2), scores (M,) and whether the best lies on the grid's border."""
     offs = np.arange(-half_width, half_width + 1) * step
+    grid = [(du, dv) for dv in offs for du in offs]
     cs, sc = [], []
-    for dv in offs:
-        for du in offs:
-            rep.check()
-            c = centre + (du, dv)
-            key = (round(c[0], 6), round(c[1], 6))
-            if key not in seen:
-                seen[key] = score(c)
-                rep.step(label)
-            cs.append(c)
-            sc.append(seen[key])
+    for du, dv in sorted(grid, key=lambda o: np.hypot(*o)):      # from the centre out (warm starts)
+        rep.check()
+        c = centre + (du, dv)
+        key = (round(c[0], 6), round(c[1], 6))
+        if key not in seen:
+            seen[key] = score(c)
+            rep.step(label)
+        cs.append(c)
+        sc.append(seen[key])
     cs, sc = np.array(cs), np.array(sc)
     k = int(np.argmin(sc))
     return cs, sc, bool(np.any(np.abs(cs[k] - centre) > (half_width - 0.5) * step))
@@ -171,7 +204,7 @@ def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOpti
     matches = pairs if matches is None else matches
     levels_steps = tuple(steps[:1]) if transfer else tuple(steps)
     rep = Reporter(progress, cancel, total=len(levels_steps) * (2 * half_width + 1) ** 2 + transfer)
-    score = (lambda c: transfer_score(matches, c, opts.aspect)) if transfer else (lambda c: _score(pairs, c, opts))
+    score = _TransferScore(matches, opts.aspect) if transfer else (lambda c: _score(pairs, c, opts))
     best = np.asarray(start, float)
     centres, scores, levels = [], [], []
     seen: dict[tuple[float, float], float] = {}
@@ -191,7 +224,8 @@ def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOpti
                 break
     if not transfer:
         return CentreSearch(np.vstack(centres), np.concatenate(scores), np.concatenate(levels), not border)
-    ref = refine_central(matches, None, best, aspect=opts.aspect, radius_px=_reach(matches, best))
+    ref = refine_central(matches, None, best, aspect=opts.aspect, radius_px=_reach(matches, best),
+                         max_nfev=REFINE_NFEV, warm=score.nearest(best))
     rep.step("distortion centre: refinement")
     inside = bool(np.all(np.abs(ref.centre - best) <= half_width * levels_steps[0]))
     return CentreSearch(np.vstack(centres + [ref.centre[None]]), np.concatenate(scores + [[ref.truncated_px]]),

@@ -47,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.optimize import least_squares
+from scipy.sparse import coo_matrix, csr_matrix, hstack
 
 from .errors import SelfCalibrationError
 from .radial_pose import oriented_homography, sphere_transfer, unit_rays
@@ -71,7 +72,10 @@ class RefinedCentral:
     rms_px: RMS transfer error in the second image of the matches within 3 × the loss
     scale; inlier_fraction: their share; n_matches: matches used; start: which start won;
     truncated_px: the RMS of every used match's transfer error capped at 3 × the loss
-    scale (the centre search's score, :func:`~.radial_centre.transfer_score`)."""
+    scale (the centre search's score, :func:`~.radial_centre.transfer_score`); knots
+    (K,) px and log_slopes (K,): the fitted profile's parameters (a warm start of
+    another fit); centre_cov: (2, 2) px², the centre's covariance (the sandwich
+    estimate of :func:`centre_covariance`), None when the centre was held."""
 
     centre: np.ndarray
     profile: Profile
@@ -81,6 +85,14 @@ class RefinedCentral:
     n_matches: int
     start: str
     truncated_px: float
+    knots: np.ndarray
+    log_slopes: np.ndarray
+    centre_cov: np.ndarray | None = None
+
+    @property
+    def centre_sigma(self) -> np.ndarray | None:
+        """(σ_u, σ_v) px, the centre's standard errors, or None when it was held."""
+        return None if self.centre_cov is None else np.sqrt(np.diag(self.centre_cov))
 
 
 @dataclass
@@ -105,13 +117,15 @@ class _Matches:
 
 
 def _gather(pairs, radii_max: float, centre, cap: int, seed: int) -> _Matches:
-    """Both directions of every pair as first → second matches within ``radii_max`` of
-    the centre in both views, at most ``cap`` per pair and direction."""
+    """Both directions of every pair (one when the pair has no second direction) as
+    first → second matches within ``radii_max`` of the centre in both views, at most
+    ``cap`` per pair and direction."""
     rng = np.random.default_rng(seed)
     c = np.asarray(centre, float)
     a_all, b_all, k_all = [], [], []
     for k, pr in enumerate(pairs):
-        for a, b in ((pr.first, pr.second), (pr.back_first, pr.back_second)):
+        same = pr.back_first is pr.first                    # no second direction given
+        for a, b in ((pr.first, pr.second),) if same else ((pr.first, pr.second), (pr.back_first, pr.back_second)):
             ok = (np.linalg.norm(a - c, axis=1) < radii_max) & (np.linalg.norm(b - c, axis=1) < radii_max)
             idx = np.flatnonzero(ok)
             if len(idx) > cap:
@@ -179,28 +193,32 @@ def _residuals(x, m: _Matches, knots, n_pairs, aspect, delta_ref, prior_w, fixed
                            SMOOTH_WEIGHT * prior_w * np.diff(delta), norms])
 
 
-def _jacobian(x, m: _Matches, knots, n_pairs, aspect, delta_ref, prior_w, fixed=None) -> np.ndarray:
-    """Forward differences, dense; each data residual depends on its own pair's H only,
-    so the 9 entries of every pair's H are stepped together (9 evaluations, not 9 P)."""
+def _jacobian(x, m: _Matches, knots, n_pairs, aspect, delta_ref, prior_w, fixed=None) -> csr_matrix:
+    """Forward differences, sparse: each data residual depends on the centre, the
+    profile and its own pair's H only, so the 9 entries of every pair's H are stepped
+    together (9 evaluations, not 9 P) and the trust-region steps are solved by LSMR on
+    the sparse matrix (a dense SVD of it dominated the cost with many pairs)."""
     args = (m, knots, n_pairs, aspect, delta_ref, prior_w, fixed)
     f0 = _residuals(x, *args)
-    J = np.empty((len(f0), len(x)))
     h = np.sqrt(np.finfo(float).eps) * np.maximum(1.0, np.abs(x))
     head = len(x) - 9 * n_pairs
+    dense = np.empty((len(f0), head))
     for j in range(head):
         xp = x.copy()
         xp[j] += h[j]
-        J[:, j] = (_residuals(xp, *args) - f0) / h[j]
+        dense[:, j] = (_residuals(xp, *args) - f0) / h[j]
     row_pair = np.concatenate([m.pair, m.pair, np.full(len(knots), -1), np.arange(n_pairs)])  # -1: priors
     rows = np.flatnonzero(row_pair >= 0)
-    J[:, head:] = 0.0
+    vals, cols = [], []
     for j in range(9):
-        cols = head + 9 * np.arange(n_pairs) + j
+        hc = head + 9 * np.arange(n_pairs) + j
         xp = x.copy()
-        xp[cols] += h[cols]
-        c = cols[row_pair[rows]]
-        J[rows, c] = (_residuals(xp, *args) - f0)[rows] / h[c]
-    return J
+        xp[hc] += h[hc]
+        c = hc[row_pair[rows]]
+        vals.append((_residuals(xp, *args) - f0)[rows] / h[c])
+        cols.append(c)
+    J = coo_matrix((np.concatenate(vals), (np.tile(rows, 9), np.concatenate(cols))), shape=(len(f0), len(x)))
+    return hstack([csr_matrix(dense), J.tocsc()[:, head:]], format="csr")
 
 
 def _fit(x0, m: _Matches, knots, n_pairs, aspect, max_nfev, fix_centre: bool) -> tuple[np.ndarray, float]:
@@ -211,7 +229,7 @@ def _fit(x0, m: _Matches, knots, n_pairs, aspect, max_nfev, fix_centre: bool) ->
     args = (m, knots, n_pairs, aspect, delta_ref, float(np.sqrt(len(m.pair))), fixed)
     sol = least_squares(_residuals, x0[2:] if fix_centre else x0, args=args, loss="soft_l1",
                         f_scale=LOSS_SCALE_PX, max_nfev=max_nfev, x_scale="jac", method="trf",
-                        jac=_jacobian, ftol=1e-12, xtol=1e-12)
+                        jac=_jacobian, tr_solver="lsmr", ftol=1e-12, xtol=1e-12)
     return (np.concatenate([x0[:2], sol.x]) if fix_centre else sol.x), float(sol.cost)
 
 
@@ -246,7 +264,8 @@ def _starts(fit_profile: Profile | None, knots: np.ndarray, weights: np.ndarray)
 
 def refine_central(pairs, profile: Profile | None, centre, circle_counts=None, aspect: float = 1.0,
                    fix_centre: bool = False, radius_px: float | None = None, seed: int = 0,
-                   max_nfev: int = 200) -> RefinedCentral:
+                   max_nfev: int = 200, warm: RefinedCentral | None = None,
+                   max_matches: int = MAX_MATCHES) -> RefinedCentral:
     """Refine a central factorisation (``profile`` at ``centre``) on every match of
     ``pairs`` (list of :class:`~.radial.ViewPair`, not only those the factorisation
     used); profile None: from the equidistant starts alone (no factorisation), knots up
@@ -255,7 +274,10 @@ def refine_central(pairs, profile: Profile | None, centre, circle_counts=None, a
     centre the user chose, or a candidate of the centre search); radius_px: the
     outermost knot (default: the factorisation's outermost circle) — matches beyond it
     are not used, and the profile is returned at the factorisation's radii and at the
-    knots beyond them; max_nfev: evaluations of the final fit on all matches.
+    knots beyond them; max_nfev: evaluations of the final fit on all matches; warm: a
+    fit at a nearby centre (the centre search's neighbouring candidate) whose profile
+    (resampled at the knots) and homographies are the only start — no multi-start;
+    max_matches: per pair and direction (a subsample for a cheap fit).
 
     Raises SelfCalibrationError when no start gives a finite fit or a pair has fewer
     than 8 matches inside the outermost circle.
@@ -277,7 +299,10 @@ def refine_central(pairs, profile: Profile | None, centre, circle_counts=None, a
     w = None if profile is None else \
         (np.ones(len(profile.radii_px)) if circle_counts is None else np.asarray(circle_counts, float))
     n = len(pairs)
-    small = _gather(pairs, knots[-1], c0, START_MATCHES, seed)
+    cap = max(START_MATCHES, min(max_matches, MAX_TOTAL // (2 * n)))
+    if warm is not None:
+        return _warm_fit(pairs, warm, c0, knots, radii, n, aspect, cap, seed, max_nfev, fix_centre)
+    small = _gather(pairs, knots[-1], c0, min(START_MATCHES, cap), seed)
     best = None
     for name, delta in _starts(profile, knots, w):
         H = _start_homographies(small, c0, knots, delta, n, aspect)
@@ -288,17 +313,60 @@ def refine_central(pairs, profile: Profile | None, centre, circle_counts=None, a
             best = (x, cost, name)
     if best is None:
         raise SelfCalibrationError("the central refinement found no start")
-    full = _gather(pairs, knots[-1], c0, max(START_MATCHES, min(MAX_MATCHES, MAX_TOTAL // (2 * n))), seed)
+    full = _gather(pairs, knots[-1], c0, cap, seed)
     x, _ = _fit(best[0], full, knots, n, aspect, max_nfev, fix_centre)
-    return _result(x, full, knots, radii, n, aspect, best[2])
+    return _result(x, full, knots, radii, n, aspect, best[2], fix_centre)
 
 
-def _result(x, m: _Matches, knots, radii, n_pairs, aspect, start: str) -> RefinedCentral:
+def _warm_fit(pairs, warm: RefinedCentral, c0, knots, radii, n_pairs, aspect, cap, seed, max_nfev,
+              fix_centre) -> RefinedCentral:
+    """The fit started from ``warm``'s profile (its angles at ``knots``) and homographies."""
+    if len(warm.homographies) != n_pairs:
+        raise SelfCalibrationError("a warm start must come from the same view pairs")
+    delta = _log_slopes(knots, _angles(warm.knots, warm.log_slopes)(knots))
+    if delta is None:
+        raise SelfCalibrationError("the warm start's profile does not increase at these knots")
+    full = _gather(pairs, knots[-1], c0, cap, seed)
+    x, _ = _fit(np.concatenate([c0, delta, warm.homographies.ravel()]), full, knots, n_pairs, aspect,
+                max_nfev, fix_centre)
+    return _result(x, full, knots, radii, n_pairs, aspect, f"warm ({warm.start})", fix_centre)
+
+
+def _result(x, m: _Matches, knots, radii, n_pairs, aspect, start: str, fix_centre: bool) -> RefinedCentral:
     c, delta, H = _unpack(x, len(knots), n_pairs)
     res = _residuals(x, m, knots, n_pairs, aspect, 0.0, 0.0)[:2 * len(m.pair)]
     e = np.hypot(res[:len(m.pair)], res[len(m.pair):])
     inl = e < 3 * LOSS_SCALE_PX
     rms = float(np.sqrt(np.mean(e[inl] ** 2))) if inl.any() else float("nan")
     trunc = float(np.sqrt(np.mean(np.minimum(e, 3 * LOSS_SCALE_PX) ** 2)))
+    cov = None if fix_centre else centre_covariance(x, m, knots, n_pairs, aspect)
     return RefinedCentral(c.copy(), Profile.from_angles(radii, _angles(knots, delta)(radii)), H.copy(), rms,
-                          float(inl.mean()), len(m.pair), start, trunc)
+                          float(inl.mean()), len(m.pair), start, trunc, knots.copy(), delta.copy(), cov)
+
+
+def centre_covariance(x, m: _Matches, knots, n_pairs, aspect) -> np.ndarray:
+    """(2, 2) px²: the covariance of the fitted centre (x, the full parameters at the
+    optimum), a cluster-robust sandwich A⁻¹ B A⁻¹ with clusters the view pairs.
+
+    Why not the Hessian's inverse σ² A⁻¹ alone: the errors of one pair's matches are
+    correlated (shared corners and images, the interpolant's and the model's systematic
+    errors, the pair's own homography), so counting every match as independent makes
+    the centre look far better determined than it is. A = Jᵀ W J (W the soft-L1 weights
+    ρ'; the priors included), B = G/(G - 1) Σ_g s_g s_gᵀ with s_g = Σ_{i ∈ g} w_i r_i J_i
+    the score of pair g's residuals (G pairs; the small-sample factor); the marginal of
+    the centre is the top-left block."""
+    delta_ref = float(_unpack(x, len(knots), n_pairs)[1].mean())
+    args = (m, knots, n_pairs, aspect, delta_ref, float(np.sqrt(len(m.pair))))
+    r = _residuals(x, *args)
+    J = _jacobian(x, *args).toarray()
+    n_data = 2 * len(m.pair)
+    z = (r[:n_data] / LOSS_SCALE_PX) ** 2
+    w = np.concatenate([1.0 / np.sqrt(1.0 + z), np.ones(len(r) - n_data)])   # soft-L1 ρ'(z)
+    A = J.T @ (J * w[:, None])
+    grp = np.concatenate([m.pair, m.pair])
+    s = np.zeros((n_pairs, J.shape[1]))
+    np.add.at(s, grp, (w[:n_data] * r[:n_data])[:, None] * J[:n_data])
+    G = len(np.unique(m.pair))
+    B = s.T @ s * (G / max(G - 1, 1))
+    Ai = np.linalg.pinv(A)
+    return (Ai @ B @ Ai)[:2, :2]
