@@ -247,6 +247,41 @@ def board_search(n_views: int = 12, seeds=(0, 1)) -> None:
     print()
 
 
+def coverage(seeds, noise: float = 0.3, n_views: int = 12, offset: float = 40.0) -> None:
+    """The centre's standard error against the truth on simulated boards: the default
+    search (RadialOptions(), default grid) started ``offset`` px off in a random
+    direction, one row per seed, then the coverage (the fraction of runs whose true
+    centre lies within 2 σ per axis, and inside the 95 % ellipse, χ²₂ < 5.99)."""
+    from core.selfcal import search_centre
+    from core.sim.plane_boards import board_corners, consecutive_pairs
+
+    print(f"### Centre standard error: coverage on simulated boards (fisheye 1024×768, {n_views} views, "
+          f"noise {noise} px, start {offset:.0f} px off)\n")
+    print("| seed | error u, v (px) | σ_u, σ_v (px) | Mahalanobis² | CPU (s) |")
+    print("|---|---|---|---|---|")
+    cam, fr = radial_camera("fisheye", SIZE, (3.0, -2.0))
+    rows = []
+    for seed in seeds:
+        pairs = consecutive_pairs(board_corners(cam, fr, n_views, seed=seed, noise_px=noise))
+        ang = np.random.default_rng(seed).uniform(0, 2 * np.pi)
+        t0 = time.process_time()
+        s = search_centre(pairs, fr.centre + offset * np.array([np.cos(ang), np.sin(ang)]))
+        e = s.refinement.centre - fr.centre
+        if s.centre_cov is None:
+            print(f"| {seed} | {e[0]:+.2f}, {e[1]:+.2f} | none | – | {time.process_time() - t0:.0f} |")
+            continue
+        m2 = float(e @ np.linalg.solve(s.centre_cov, e))
+        rows.append((np.abs(e) < 2 * s.centre_sigma, m2))
+        print(f"| {seed} | {e[0]:+.2f}, {e[1]:+.2f} | {s.centre_sigma[0]:.2f}, {s.centre_sigma[1]:.2f} | "
+              f"{m2:.2f} | {time.process_time() - t0:.0f} |", flush=True)
+    if rows:
+        inside = np.array([r[0] for r in rows])
+        m2 = np.array([r[1] for r in rows])
+        print(f"\nCoverage over {len(rows)} runs: within 2σ in u {100 * inside[:, 0].mean():.0f} %, in v "
+              f"{100 * inside[:, 1].mean():.0f} % (nominal 95 %); inside the 95 % ellipse "
+              f"{100 * np.mean(m2 < 5.991):.0f} %; mean Mahalanobis² {m2.mean():.2f} (nominal 2).\n")
+
+
 def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str = "image") -> None:
     from core.calib.compare import calibrate
     from core.targets import detect_images, parse_target
@@ -271,11 +306,10 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
     opts = RadialOptions(kind="central", ring_width=1.0, min_matches=12)
     corners = _consecutive_pairs(ms, ids)
     t0 = time.process_time()
-    az = self_calibrate_radial(pairs, size, opts, start=c0, steps=(8.0, 2.0))
+    az = self_calibrate_radial(pairs, size, replace(opts, centre_score="azimuth"), start=c0, steps=(8.0, 2.0))
     t_az = time.process_time() - t0
     t0 = time.process_time()
-    res = self_calibrate_radial(pairs, size, replace(opts, refine=True, centre_score="transfer"), start=c0,
-                                steps=(16.0,), matches=corners)
+    res = self_calibrate_radial(pairs, size, replace(opts, refine=True), start=c0, matches=corners)
     t_search = time.process_time() - t0
     c_grid = np.array([grid.model.cx, grid.model.cy])
     print(f"### Real check: {name} ({len(ids)} images, {len(pairs)} pairs with image {ref}, target geometry unused)\n")
@@ -405,11 +439,18 @@ def main() -> None:
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--only-real", action="store_true")
     ap.add_argument("--boards", action="store_true", help="only the centre search on simulated boards")
+    ap.add_argument("--coverage", type=str, metavar="FIRST:LAST",
+                    help="only the centre's standard error on simulated boards, seeds FIRST..LAST-1")
+    ap.add_argument("--noise", type=float, default=0.3, help="--coverage: corner noise, px")
     ap.add_argument("--pairs", type=int, help="real check: image pairs with the reference (default: per set)")
     ap.add_argument("--set", action="append", help="real check: only this data set (repeatable)")
     args = ap.parse_args()
     if args.boards:
         board_search()
+        return
+    if args.coverage:
+        first, last = (int(x) for x in args.coverage.split(":"))
+        coverage(range(first, last), args.noise)
         return
     if not args.only_real:
         curve = centre_sensitivity()

@@ -34,10 +34,11 @@ def register(sub) -> None:
                    "(default: half the image width)")
     p.add_argument("--step", type=float, default=6.0, help="dense-match grid pitch, px")
     p.add_argument("--ring-width", type=float, default=2.0, help="distortion-circle width, px")
-    p.add_argument("--centre-score", choices=("azimuth", "transfer"), default="azimuth",
-                   help="central: the distortion-centre search's score, azimuth (eq. 10.2, the "
-                        "thesis's; biased on partial views) or transfer (the whole model's transfer "
-                        "error per candidate: unbiased, ~5-10x slower; docs/algorithms.md §9.4)")
+    p.add_argument("--centre-score", choices=("auto", "transfer", "azimuth"), default="auto",
+                   help="the distortion-centre search's score: transfer (central: the whole model's "
+                        "transfer error per candidate), azimuth (eq. 10.2, the thesis's; biased on "
+                        "partial views) or auto (transfer for --kind central, azimuth for "
+                        "noncentral; docs/algorithms.md §9.4)")
     p.add_argument("--refine", action="store_true",
                    help="central: refine the centre and the profile jointly on every match after the "
                         "factorisation (best on sparse, interpolated matches such as chessboard corners)")
@@ -94,7 +95,9 @@ def run(args) -> int:
         raise UserError(str(e)) from None
     fit = res.fit
     s = fit.singular_values
-    print(f"distortion centre: ({fit.centre[0]:.2f}, {fit.centre[1]:.2f}) px; "
+    sg = res.centre_sigma
+    pm = f" ± ({sg[0]:.2f}, {sg[1]:.2f})" if sg is not None else ""
+    print(f"distortion centre: ({fit.centre[0]:.2f}, {fit.centre[1]:.2f}){pm} px; "
           f"{len(fit.profile.radii_px)} circles; K singular values s2/s1 = {s[1] / s[0]:.3g}; "
           f"azimuth RMS {fit.rms_px:.3f} px")
     for wmsg in res.warnings:
@@ -103,7 +106,8 @@ def run(args) -> int:
         report = {
             "model": model.name, "kind": model.kind, "motion": "planar-radial",
             "images": list(args.images), "centre": fit.centre, "centre_given": centre is not None,
-            "centre_score": args.centre_score,
+            "centre_sigma_px": res.centre_sigma,
+            "centre_score": opts.search_score,
             "focal_px": focal if args.kind == "central" else None,
             "radii_px": fit.profile.radii_px, "theta_rad": fit.profile.theta, "r": fit.profile.r,
             "d": fit.profile.d,

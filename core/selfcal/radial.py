@@ -41,7 +41,7 @@ from .radial_profile import Profile, gauge
 from .radial_refine import RefinedCentral
 
 KIND_CHOICES = ("central", "noncentral")
-SCORE_CHOICES = ("azimuth", "transfer")
+SCORE_CHOICES = ("auto", "transfer", "azimuth")
 
 
 def _clean_matches(a, b) -> tuple[np.ndarray, np.ndarray]:
@@ -100,8 +100,10 @@ class RadialOptions:
     Off by default: on sparse chessboard matches it is far better than the factorisation
     alone (benchmarks/selfcal_radial.py), on one pair of dense DIS matches of a rendered
     plane it is worse (their radial errors, which eq. 10.2 ignores, bias it);
-    centre_score: the centre search's score, ``azimuth`` (eq. 10.2, the thesis's) or
-    ``transfer`` (central: the whole model's transfer error, :mod:`.radial_centre`)."""
+    centre_score: the centre search's score, ``transfer`` (central: the whole model's
+    transfer error, :mod:`.radial_centre`), ``azimuth`` (eq. 10.2, the thesis's; biased
+    on partial views) or ``auto`` (the default: ``transfer`` for the central model,
+    ``azimuth`` for the non-central one, which the transfer score does not model)."""
 
     kind: str = "central"
     ring_width: float = 2.0
@@ -111,7 +113,14 @@ class RadialOptions:
     rank_gap: float = 10.0
     circles: CircleOptions = field(default_factory=CircleOptions)
     refine: bool = False
-    centre_score: str = "azimuth"
+    centre_score: str = "auto"
+
+    @property
+    def search_score(self) -> str:
+        """The centre search's score, ``auto`` resolved: ``transfer`` or ``azimuth``."""
+        if self.centre_score != "auto":
+            return self.centre_score
+        return "transfer" if self.kind == "central" else "azimuth"
 
     def __post_init__(self):
         if self.kind not in KIND_CHOICES:

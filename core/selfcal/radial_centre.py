@@ -10,20 +10,25 @@ Synopsis::
 Search (docs/algorithms.md §9.4): start at the image centre (fisheye, pinhole) or at the
 centre of the mirror-boundary conic (catadioptric: :func:`boundary_centre`); score a
 square grid of candidates, move to the best one (re-centring the grid while the best
-lies on its border). Two scores (``RadialOptions.centre_score``):
+lies on its border). Two scores (``RadialOptions.centre_score``; ``auto``, the default,
+is ``transfer`` for the central model and ``azimuth`` for the non-central one):
 
+* ``transfer`` (central only): :func:`transfer_score`, the profile likelihood of the
+  centre under the whole central model — a smooth profile and one plane homography per
+  view pair fitted with the centre held at the candidate, scored by the transfer error
+  (radial and tangential) of the same matches (a subsample of at most
+  :data:`SCORE_MATCHES` per pair and direction) at every candidate. Only the coarsest
+  step is gridded, from the centre out, each candidate's fit warm-started from the
+  nearest scored one's; the joint refinement with the centre free (:mod:`.radial_refine`,
+  the centre one of its parameters, on all matches) then finds the minimum from the
+  grid's best; the grid's scores give the centre's standard error
+  (:func:`profile_covariance`).
 * ``azimuth``, the thesis's: :attr:`RadialFit.score` (eq. 10.2 of the rank-1 model
   fitted at the candidate), refined level by level (``steps``, px). Biased on partial
   views (docs/algorithms.md §9.4): the per-ring cones are free, so a misplaced centre's
   radial errors are absorbed by the ring angles and only second-order azimuth errors
   remain, while the matches it averages (those on rings every direction shares) change
   with the candidate.
-* ``transfer`` (central only): :func:`transfer_score`, the profile likelihood of the
-  centre under the whole central model — a smooth profile and one plane homography per
-  view pair fitted with the centre held at the candidate, scored by the transfer error
-  (radial and tangential) of the same matches at every candidate. Only the coarsest
-  step is gridded; the joint refinement with the centre free (:mod:`.radial_refine`,
-  the centre one of its parameters) then finds the minimum from the grid's best.
 
 A candidate where the calibration fails scores +inf. The non-central model is searched
 with the azimuth score and resolved once, at the chosen centre; the central model may
@@ -48,13 +53,21 @@ class CentreSearch:
     (M,) the grid level (0 = coarsest); ``converged``: the best centre is not on the
     border of the finest grid (transfer score: of the coarse grid, and the refinement
     ended inside it); refinement: the transfer score's free-centre refinement (its
-    centre and score are the last candidate, one level above the grid's), else None."""
+    centre and score are the last candidate, one level above the grid's), else None;
+    centre_cov: (2, 2) px², the centre's covariance (:func:`profile_covariance`), None
+    for the azimuth score or where the grid's scores are not convex."""
 
     centres: np.ndarray
     scores: np.ndarray
     level: np.ndarray
     converged: bool
     refinement: RefinedCentral | None = None
+    centre_cov: np.ndarray | None = None
+
+    @property
+    def centre_sigma(self) -> np.ndarray | None:
+        """(σ_u, σ_v) px: the centre's standard errors (transfer score), or None."""
+        return None if self.centre_cov is None else np.sqrt(np.diag(self.centre_cov))
 
 
 @dataclass(frozen=True)
@@ -65,6 +78,12 @@ class RadialResult:
     fit: RadialFit
     search: CentreSearch | None
     warnings: tuple[str, ...]
+
+    @property
+    def centre_sigma(self) -> np.ndarray | None:
+        """(σ_u, σ_v) px, the searched centre's standard errors (the transfer search's
+        refinement), or None (azimuth search, or the centre given)."""
+        return None if self.search is None else self.search.centre_sigma
 
 
 def initial_centre(image_size) -> np.ndarray:
@@ -109,6 +128,9 @@ def _reach(pairs: list[ViewPair], centre) -> float:
 #: of the free refinement that ends the search.
 SCORE_NFEV = 40
 REFINE_NFEV = 200
+#: Matches per pair and direction of a candidate's score (the refinement uses all, up to
+#: :data:`~.radial_refine.MAX_MATCHES`): the grid only has to bracket the minimum.
+SCORE_MATCHES = 300
 
 
 def transfer_score(pairs: list[ViewPair], centre, aspect: float = 1.0) -> float:
@@ -127,7 +149,8 @@ def _transfer_fit(pairs, centre, aspect, warm: RefinedCentral | None, nfev: int)
     None where it is refused."""
     try:
         return refine_central(pairs, None, centre, aspect=aspect, fix_centre=True,
-                              radius_px=_reach(pairs, centre), max_nfev=nfev, warm=warm)
+                              radius_px=_reach(pairs, centre), max_nfev=nfev, warm=warm,
+                              max_matches=SCORE_MATCHES)
     except SelfCalibrationError:
         return None
 
@@ -154,6 +177,38 @@ class _TransferScore:
             return float("inf")
         self.fits[(round(centre[0], 6), round(centre[1], 6))] = fit
         return fit.truncated_px
+
+
+def profile_covariance(centres: np.ndarray, scores: np.ndarray, n_matches: int) -> np.ndarray | None:
+    """(2, 2) px²: the centre's covariance from the transfer scores (M,) px of the
+    candidates (M, 2) px within two grid steps of the best (a 5 × 5 block), each the
+    truncated RMS transfer error of ``n_matches`` matches with the centre held there.
+
+    The profile likelihood of the centre: with σ̂² = s_min² / 2 per residual component
+    (radial, tangential), χ²(c) = 2 N s(c)² / s_min²; a quadratic fitted to it,
+    χ² ≈ χ²_min + (c - ĉ)ᵀ A (c - ĉ), gives the covariance A⁻¹ (Δχ² = 1 at 1 σ). Why not
+    the free refinement's Hessian (or its sandwich): with noisy matches the cost is
+    rugged at the pixel scale (the refinement ends in one of several local minima ≈ 1 px
+    apart, each steeper than the likelihood's envelope); on simulated boards that
+    curvature gave standard errors ≈ 2× too small (the true centre outside 2σ in most
+    runs), the envelope over the grid does not. None when A is not positive definite
+    (the score does not rise away from the best) or fewer than 6 candidates score."""
+    c, s = np.asarray(centres, float), np.asarray(scores, float)
+    ok = np.isfinite(s)
+    if ok.sum() < 6:
+        return None
+    k = int(np.argmin(np.where(ok, s, np.inf)))
+    steps = np.diff(np.unique(np.round(c[ok, 0], 6)))
+    step = float(steps.min()) if len(steps) else 0.0
+    near = ok & (np.abs(c - c[k]).max(axis=1) <= 2 * step + 1e-6)
+    if near.sum() < 6 or not s[k] > 0:
+        return None
+    d = c[near] - c[k]
+    chi2 = 2.0 * n_matches * (s[near] / s[k]) ** 2
+    X = np.column_stack([np.ones(len(d)), d, d[:, 0] ** 2, 2 * d[:, 0] * d[:, 1], d[:, 1] ** 2])
+    p = np.linalg.lstsq(X, chi2, rcond=None)[0]
+    A = np.array([[p[3], p[4]], [p[4], p[5]]])
+    return np.linalg.inv(A) if np.all(np.linalg.eigvalsh(A) > 0) else None
 
 
 #: Moves of a level's grid onto a best candidate on its border, at most (see search_centre).
@@ -191,13 +246,14 @@ def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOpti
     the outside), so the level's grid is re-centred on it and scored again (candidates
     already scored are reused), at most :data:`MAX_MOVES` times per level; ``converged``
     is False when the finest level's best is still on its border after that.
-    ``opts.centre_score`` ``transfer``: only ``steps[0]`` is gridded, scored by
+    ``opts.search_score`` ``transfer``: only ``steps[0]`` is gridded, scored by
     :func:`transfer_score` on ``matches`` (default ``pairs``: any matches, they need no
     circles), then the free-centre refinement from the best candidate (see the module
-    docstring). progress(done, total, message) and cancel (an Event-like with
+    docstring; ``centre_sigma``: the centre's standard error). progress(done, total,
+    message) and cancel (an Event-like with
     ``is_set``) as in core.jobs; the total counts the grids without moves.
     """
-    transfer = opts.centre_score == "transfer"
+    transfer = opts.search_score == "transfer"
     if transfer and opts.kind != "central":
         raise SelfCalibrationError("the transfer score of the centre search is for the central model; "
                                    "use centre_score='azimuth'")
@@ -228,8 +284,11 @@ def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOpti
                          max_nfev=REFINE_NFEV, warm=score.nearest(best))
     rep.step("distortion centre: refinement")
     inside = bool(np.all(np.abs(ref.centre - best) <= half_width * levels_steps[0]))
-    return CentreSearch(np.vstack(centres + [ref.centre[None]]), np.concatenate(scores + [[ref.truncated_px]]),
-                        np.concatenate(levels + [[1]]), not border and inside, ref)
+    grid_c, grid_s = np.vstack(centres), np.concatenate(scores)
+    n = score.nearest(best).n_matches
+    return CentreSearch(np.vstack([grid_c, ref.centre[None]]), np.concatenate([grid_s, [ref.truncated_px]]),
+                        np.concatenate(levels + [[1]]), not border and inside, ref,
+                        profile_covariance(grid_c, grid_s, n))
 
 
 def refined(pairs: list[ViewPair], fit: RadialFit, opts: RadialOptions, fix_centre: bool = False) -> RadialFit:

@@ -74,8 +74,7 @@ class RefinedCentral:
     truncated_px: the RMS of every used match's transfer error capped at 3 × the loss
     scale (the centre search's score, :func:`~.radial_centre.transfer_score`); knots
     (K,) px and log_slopes (K,): the fitted profile's parameters (a warm start of
-    another fit); centre_cov: (2, 2) px², the centre's covariance (the sandwich
-    estimate of :func:`centre_covariance`), None when the centre was held."""
+    another fit)."""
 
     centre: np.ndarray
     profile: Profile
@@ -87,12 +86,6 @@ class RefinedCentral:
     truncated_px: float
     knots: np.ndarray
     log_slopes: np.ndarray
-    centre_cov: np.ndarray | None = None
-
-    @property
-    def centre_sigma(self) -> np.ndarray | None:
-        """(σ_u, σ_v) px, the centre's standard errors, or None when it was held."""
-        return None if self.centre_cov is None else np.sqrt(np.diag(self.centre_cov))
 
 
 @dataclass
@@ -315,7 +308,7 @@ def refine_central(pairs, profile: Profile | None, centre, circle_counts=None, a
         raise SelfCalibrationError("the central refinement found no start")
     full = _gather(pairs, knots[-1], c0, cap, seed)
     x, _ = _fit(best[0], full, knots, n, aspect, max_nfev, fix_centre)
-    return _result(x, full, knots, radii, n, aspect, best[2], fix_centre)
+    return _result(x, full, knots, radii, n, aspect, best[2])
 
 
 def _warm_fit(pairs, warm: RefinedCentral, c0, knots, radii, n_pairs, aspect, cap, seed, max_nfev,
@@ -329,44 +322,15 @@ def _warm_fit(pairs, warm: RefinedCentral, c0, knots, radii, n_pairs, aspect, ca
     full = _gather(pairs, knots[-1], c0, cap, seed)
     x, _ = _fit(np.concatenate([c0, delta, warm.homographies.ravel()]), full, knots, n_pairs, aspect,
                 max_nfev, fix_centre)
-    return _result(x, full, knots, radii, n_pairs, aspect, f"warm ({warm.start})", fix_centre)
+    return _result(x, full, knots, radii, n_pairs, aspect, f"warm ({warm.start})")
 
 
-def _result(x, m: _Matches, knots, radii, n_pairs, aspect, start: str, fix_centre: bool) -> RefinedCentral:
+def _result(x, m: _Matches, knots, radii, n_pairs, aspect, start: str) -> RefinedCentral:
     c, delta, H = _unpack(x, len(knots), n_pairs)
     res = _residuals(x, m, knots, n_pairs, aspect, 0.0, 0.0)[:2 * len(m.pair)]
     e = np.hypot(res[:len(m.pair)], res[len(m.pair):])
     inl = e < 3 * LOSS_SCALE_PX
     rms = float(np.sqrt(np.mean(e[inl] ** 2))) if inl.any() else float("nan")
     trunc = float(np.sqrt(np.mean(np.minimum(e, 3 * LOSS_SCALE_PX) ** 2)))
-    cov = None if fix_centre else centre_covariance(x, m, knots, n_pairs, aspect)
     return RefinedCentral(c.copy(), Profile.from_angles(radii, _angles(knots, delta)(radii)), H.copy(), rms,
-                          float(inl.mean()), len(m.pair), start, trunc, knots.copy(), delta.copy(), cov)
-
-
-def centre_covariance(x, m: _Matches, knots, n_pairs, aspect) -> np.ndarray:
-    """(2, 2) px²: the covariance of the fitted centre (x, the full parameters at the
-    optimum), a cluster-robust sandwich A⁻¹ B A⁻¹ with clusters the view pairs.
-
-    Why not the Hessian's inverse σ² A⁻¹ alone: the errors of one pair's matches are
-    correlated (shared corners and images, the interpolant's and the model's systematic
-    errors, the pair's own homography), so counting every match as independent makes
-    the centre look far better determined than it is. A = Jᵀ W J (W the soft-L1 weights
-    ρ'; the priors included), B = G/(G - 1) Σ_g s_g s_gᵀ with s_g = Σ_{i ∈ g} w_i r_i J_i
-    the score of pair g's residuals (G pairs; the small-sample factor); the marginal of
-    the centre is the top-left block."""
-    delta_ref = float(_unpack(x, len(knots), n_pairs)[1].mean())
-    args = (m, knots, n_pairs, aspect, delta_ref, float(np.sqrt(len(m.pair))))
-    r = _residuals(x, *args)
-    J = _jacobian(x, *args).toarray()
-    n_data = 2 * len(m.pair)
-    z = (r[:n_data] / LOSS_SCALE_PX) ** 2
-    w = np.concatenate([1.0 / np.sqrt(1.0 + z), np.ones(len(r) - n_data)])   # soft-L1 ρ'(z)
-    A = J.T @ (J * w[:, None])
-    grp = np.concatenate([m.pair, m.pair])
-    s = np.zeros((n_pairs, J.shape[1]))
-    np.add.at(s, grp, (w[:n_data] * r[:n_data])[:, None] * J[:n_data])
-    G = len(np.unique(m.pair))
-    B = s.T @ s * (G / max(G - 1, 1))
-    Ai = np.linalg.pinv(A)
-    return (Ai @ B @ Ai)[:2, :2]
+                          float(inl.mean()), len(m.pair), start, trunc, knots.copy(), delta.copy())

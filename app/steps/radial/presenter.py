@@ -22,6 +22,9 @@ from core.selfcal import RadialOptions, RadialResult, ViewPair, self_calibrate_r
 from core.selfcal.radial_factor import k_rank
 
 DEMO_SIZE = (640, 480)
+#: The centre search's grid steps (px) per score: the transfer score grids the first only
+#: (then refines the centre freely), the azimuth one refines level by level.
+STEPS = {"transfer": (16.0,), "azimuth": (2.0, 1.0)}
 
 
 def _demo():
@@ -106,7 +109,7 @@ class RadialPresenter(QObject):
 
         def work(progress, cancel):
             pairs = self._matches(progress, cancel)
-            return pairs, self_calibrate_radial(pairs, size, opts, steps=(2.0, 1.0),
+            return pairs, self_calibrate_radial(pairs, size, opts, steps=STEPS[opts.search_score],
                                                 progress=progress, cancel=cancel)
         self._start("Radial self-calibration", work)
 
@@ -181,7 +184,9 @@ class RadialPresenter(QObject):
         r = f.refinement
         refined = (f" · refined on {r.n_matches} matches: transfer RMS {r.rms_px:.3f} px "
                    f"({100 * r.inlier_fraction:.0f} % within 3 px)" if r is not None else "")
-        return (f"centre ({f.centre[0]:.1f}, {f.centre[1]:.1f}) px · {len(f.profile.radii_px)} circles, "
+        sg = self.result.centre_sigma
+        pm = f" ± ({sg[0]:.1f}, {sg[1]:.1f})" if sg is not None else ""
+        return (f"centre ({f.centre[0]:.1f}, {f.centre[1]:.1f}){pm} px · {len(f.profile.radii_px)} circles, "
                 f"{per.min()}–{int(np.median(per))}–{per.max()} matches per circle (min–median–max) · "
                 f"RANSAC inliers {n}/{per.sum()} · azimuth RMS {f.rms_px:.3f} px (factorisation)"
                 + refined + (f" · ⚠ {w}" if w else ""))
