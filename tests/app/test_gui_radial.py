@@ -36,12 +36,16 @@ def test_demo_is_self_calibrated_in_the_background(page, qtbot, win):
     res = page.presenter.result
     assert res is not None and not win.messages
     cam, fr = radial_camera("fisheye", (640, 480), (3.0, -2.0))
-    assert np.abs(res.fit.centre - fr.centre).max() < 1e-9
+    # the default (transfer) search ends in a free refinement with a smooth 16-knot
+    # profile: exact matches, so the centre is off by its interpolation error only
+    # (measured 2e-4 px; the thesis's azimuth grid lands on the lattice point exactly)
+    assert np.abs(res.fit.centre - fr.centre).max() < 0.01
     r_true, _ = true_cones(cam, fr, res.fit.profile.radii_px)
     est = res.fit.profile.r
     s = (est @ r_true) / (est @ est)
     err = np.degrees(np.arctan(s * est) - np.arctan(r_true))
-    assert np.abs(err).max() < 1e-6
+    assert np.abs(err).max() < 1e-3                             # measured 7e-5°
+    assert "±" in page.summary.text()                           # the centre's standard error
     assert len(page.canvas.lines) >= 4                          # distortion circles drawn
     assert len(page.scatter_in.data) > 50                       # their RANSAC inliers
     assert page.centre.isVisible()
