@@ -2,7 +2,8 @@
 ch. 10): prints markdown tables.
 
     PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/selfcal_radial.py
-        [--skip-real | --only-real | --boards] [--set NAME] [--pairs N]
+        [--skip-real | --only-real | --boards | --coverage FIRST:LAST [--noise PX]]
+        [--set NAME] [--pairs N]
 
 1. Distortion-centre sensitivity (thesis §10.5: centres misplaced by 25 and 50 px on a
    1024×768 image fail visibly), as a curve: a simulated fisheye, two views of a plane,
