@@ -38,22 +38,20 @@ ch. 10): prints markdown tables.
    whose board covers most of the reference board's radius range (a circle is used only
    where both have matches); the densification error is each corner predicted from the
    others by the interpolant.
-   Measured 2026-12-24 (CPU time, one run, pixel by pixel RMS and centre error), the
-   previous version (refinement on densified matches from the azimuth search's centre)
-   in brackets from its own run:
-   ros_fisheye_mono_8x6: azimuth search 13.1° at 66 px (11.5°, 57 px: it falls towards
-   candidates that keep only 3 circles), transfer search 0.34° at 1.6 px, at the
-   principal point 0.10° (0.12°), refined 0.34° at 1.6 px (1.25°), held 0.073°
-   (0.19°); 27 s and 153 s;
-   ocamcalib_mei_catadioptric: azimuth 2.5° at 7.8 px (2.4°), transfer 1.4° at 4.2 px,
-   at the principal point 0.48° (0.49°), refined 1.15° at 4.2 px (1.83°), held 0.15°
-   (0.18°); 12 s and 41 s;
-   ocamcalib_kaidan_catadioptric: azimuth 29° at 48 px (29°), transfer 4.1° at 1.1 px,
-   at the principal point 4.8° (5.6°), refined 1.08° at 1.1 px (6.6°), held 0.70°
-   (0.89°); 15 s and 200 s;
-   ccalib_omnidir_catadioptric: not finished in this run (previous version: searched
-   3.9°, at the principal point 3.7°, refined 3.3°, held 2.3°; its grid model has
-   tangential terms, p1 = 0.019, which no radially symmetric model follows).
+   Measured 2026-12-24 (CPU time, one run on a loaded machine, pixel by pixel RMS and
+   centre error; the transfer search is the default since then, warm-started; the
+   previous version's figures in brackets from its own run):
+   ros_fisheye_mono_8x6: azimuth search 13.1° at 66 px (it falls towards candidates
+   that keep only 3 circles), transfer search 0.34° at 1.6 px (σ 0.9 px), at the
+   principal point 0.10°, refined 0.34° at 1.6 px, held 0.073°; 27 s and 24 s (153 s);
+   ocamcalib_mei_catadioptric: azimuth 2.5° at 7.8 px, transfer 1.34° at 4.1 px (σ 0.9
+   px), at the principal point 0.51°, refined 1.10° at 4.1 px, held 0.21° (0.15°);
+   14 s and 15 s (41 s);
+   ocamcalib_kaidan_catadioptric: azimuth 29° at 48 px, transfer 4.2° at 1.1 px (σ 0.23
+   px), at the principal point 4.9°, refined 1.04° at 1.1 px, held 0.70°; 19 s and 29 s
+   (200 s);
+   ccalib_omnidir_catadioptric: CCALIB_DOC; its grid model has tangential terms,
+   p1 = 0.019, which no radially symmetric model follows.
    The pixel-by-pixel figure is dominated by the centre near the axis (1 px there is
    ≈ 0.2° on ros); the refined centre's distance from the principal point is of the
    size that simulated boards with the same noise show (``--boards``), i.e. what such
@@ -62,7 +60,11 @@ ch. 10): prints markdown tables.
    a 9 × 6 board's corners on arcs of ≈ 100–200°, 12 views, noise 0.2 and 0.5 px),
    started 25 and 50 px off. Measured 2026-12-24, centre error (seeds 0, 1): from 25 px
    off 1.5, 4.1 px (0.2 px noise) and 2.6, 7.0 px (0.5 px); from 50 px off 1.5, 3.2 px
-   and 2.5, 5.0 px; 50–82 s CPU each.
+   and 2.5, 5.0 px; 50–82 s CPU each (before the warm starts).
+5. ``--coverage FIRST:LAST``: the centre's standard error against the truth on simulated
+   boards (12 views, ``--noise`` px, the default search from 40 px off), per seed, and
+   the coverage (within 2σ per axis; inside the 95 % ellipse). Measured 2026-12-24:
+   COVERAGE_DOC.
 """
 from __future__ import annotations
 
