@@ -43,7 +43,9 @@ def test_default_search_from_40_px_off_on_short_noisy_arcs(seed, noise):
     s = search_centre(pairs, start)
     assert s.refinement is not None and s.converged
     assert np.linalg.norm(s.refinement.centre - fr.centre) < 12.0
-    assert s.scores[-1] <= s.scores[:-1].min()                     # the refinement improves on the grid
+    # the refinement is no worse than the grid's best (to 1e-4: it minimises the soft-L1
+    # cost, the score is the truncated RMS)
+    assert s.scores[-1] <= s.scores[:-1].min() * (1 + 1e-4)
     assert np.all((0.3 < s.centre_sigma) & (s.centre_sigma < 10.0))
 
 
