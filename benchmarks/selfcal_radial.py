@@ -50,7 +50,9 @@ ch. 10): prints markdown tables.
    ocamcalib_kaidan_catadioptric: azimuth 29° at 48 px, transfer 4.2° at 1.1 px (σ 0.23
    px), at the principal point 4.9°, refined 1.04° at 1.1 px, held 0.70°; 19 s and 29 s
    (200 s);
-   ccalib_omnidir_catadioptric: CCALIB_DOC; its grid model has tangential terms,
+   ccalib_omnidir_catadioptric: azimuth 3.9° at 12.9 px, transfer 4.4° at 8.0 px (σ 0.8
+   px), at the principal point 3.6°, refined 3.6° at 8.0 px, held 2.3°; 117 s and 35 s;
+   its grid model has tangential terms,
    p1 = 0.019, which no radially symmetric model follows.
    The pixel-by-pixel figure is dominated by the centre near the axis (1 px there is
    ≈ 0.2° on ros); the refined centre's distance from the principal point is of the
@@ -64,7 +66,9 @@ ch. 10): prints markdown tables.
 5. ``--coverage FIRST:LAST``: the centre's standard error against the truth on simulated
    boards (12 views, ``--noise`` px, the default search from 40 px off), per seed, and
    the coverage (within 2σ per axis; inside the 95 % ellipse). Measured 2026-12-24:
-   COVERAGE_DOC.
+   seeds 0–29, noise 0.3 px: within 2σ 87 % per axis, inside the 95 % ellipse 80 %, mean
+   Mahalanobis² 3.5 (nominal 2); error RMS (3.9, 1.9) px against mean σ (2.8, 1.5) px;
+   18–24 s CPU per run.
 """
 from __future__ import annotations
 
