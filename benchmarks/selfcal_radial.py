@@ -2,7 +2,8 @@
 ch. 10): prints markdown tables.
 
     PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/selfcal_radial.py
-        [--skip-real | --only-real | --boards] [--set NAME] [--pairs N]
+        [--skip-real | --only-real | --boards | --coverage FIRST:LAST [--noise PX]]
+        [--set NAME] [--pairs N]
 
 1. Distortion-centre sensitivity (thesis §10.5: centres misplaced by 25 and 50 px on a
    1024×768 image fail visibly), as a curve: a simulated fisheye, two views of a plane,
@@ -37,22 +38,22 @@ ch. 10): prints markdown tables.
    whose board covers most of the reference board's radius range (a circle is used only
    where both have matches); the densification error is each corner predicted from the
    others by the interpolant.
-   Measured 2026-12-24 (CPU time, one run, pixel by pixel RMS and centre error), the
-   previous version (refinement on densified matches from the azimuth search's centre)
-   in brackets from its own run:
-   ros_fisheye_mono_8x6: azimuth search 13.1° at 66 px (11.5°, 57 px: it falls towards
-   candidates that keep only 3 circles), transfer search 0.34° at 1.6 px, at the
-   principal point 0.10° (0.12°), refined 0.34° at 1.6 px (1.25°), held 0.073°
-   (0.19°); 27 s and 153 s;
-   ocamcalib_mei_catadioptric: azimuth 2.5° at 7.8 px (2.4°), transfer 1.4° at 4.2 px,
-   at the principal point 0.48° (0.49°), refined 1.15° at 4.2 px (1.83°), held 0.15°
-   (0.18°); 12 s and 41 s;
-   ocamcalib_kaidan_catadioptric: azimuth 29° at 48 px (29°), transfer 4.1° at 1.1 px,
-   at the principal point 4.8° (5.6°), refined 1.08° at 1.1 px (6.6°), held 0.70°
-   (0.89°); 15 s and 200 s;
-   ccalib_omnidir_catadioptric: not finished in this run (previous version: searched
-   3.9°, at the principal point 3.7°, refined 3.3°, held 2.3°; its grid model has
-   tangential terms, p1 = 0.019, which no radially symmetric model follows).
+   Measured 2026-12-24 (CPU time, one run on a loaded machine, pixel by pixel RMS and
+   centre error; the transfer search is the default since then, warm-started; the
+   previous version's figures in brackets from its own run):
+   ros_fisheye_mono_8x6: azimuth search 13.1° at 66 px (it falls towards candidates
+   that keep only 3 circles), transfer search 0.34° at 1.6 px (σ 0.9 px), at the
+   principal point 0.10°, refined 0.34° at 1.6 px, held 0.073°; 27 s and 24 s (153 s);
+   ocamcalib_mei_catadioptric: azimuth 2.5° at 7.8 px, transfer 1.34° at 4.1 px (σ 0.9
+   px), at the principal point 0.51°, refined 1.10° at 4.1 px, held 0.21° (0.15°);
+   14 s and 15 s (41 s);
+   ocamcalib_kaidan_catadioptric: azimuth 29° at 48 px, transfer 4.2° at 1.1 px (σ 0.23
+   px), at the principal point 4.9°, refined 1.04° at 1.1 px, held 0.70°; 19 s and 29 s
+   (200 s);
+   ccalib_omnidir_catadioptric: azimuth 3.9° at 12.9 px, transfer 4.4° at 8.0 px (σ 0.8
+   px), at the principal point 3.6°, refined 3.6° at 8.0 px, held 2.3°; 117 s and 35 s;
+   its grid model has tangential terms,
+   p1 = 0.019, which no radially symmetric model follows.
    The pixel-by-pixel figure is dominated by the centre near the axis (1 px there is
    ≈ 0.2° on ros); the refined centre's distance from the principal point is of the
    size that simulated boards with the same noise show (``--boards``), i.e. what such
@@ -61,7 +62,13 @@ ch. 10): prints markdown tables.
    a 9 × 6 board's corners on arcs of ≈ 100–200°, 12 views, noise 0.2 and 0.5 px),
    started 25 and 50 px off. Measured 2026-12-24, centre error (seeds 0, 1): from 25 px
    off 1.5, 4.1 px (0.2 px noise) and 2.6, 7.0 px (0.5 px); from 50 px off 1.5, 3.2 px
-   and 2.5, 5.0 px; 50–82 s CPU each.
+   and 2.5, 5.0 px; 50–82 s CPU each (before the warm starts).
+5. ``--coverage FIRST:LAST``: the centre's standard error against the truth on simulated
+   boards (12 views, ``--noise`` px, the default search from 40 px off), per seed, and
+   the coverage (within 2σ per axis; inside the 95 % ellipse). Measured 2026-12-24:
+   seeds 0–29, noise 0.3 px: within 2σ 87 % per axis, inside the 95 % ellipse 80 %, mean
+   Mahalanobis² 3.5 (nominal 2); error RMS (3.9, 1.9) px against mean σ (2.8, 1.5) px;
+   18–24 s CPU per run.
 """
 from __future__ import annotations
 
@@ -247,6 +254,41 @@ def board_search(n_views: int = 12, seeds=(0, 1)) -> None:
     print()
 
 
+def coverage(seeds, noise: float = 0.3, n_views: int = 12, offset: float = 40.0) -> None:
+    """The centre's standard error against the truth on simulated boards: the default
+    search (RadialOptions(), default grid) started ``offset`` px off in a random
+    direction, one row per seed, then the coverage (the fraction of runs whose true
+    centre lies within 2 σ per axis, and inside the 95 % ellipse, χ²₂ < 5.99)."""
+    from core.selfcal import search_centre
+    from core.sim.plane_boards import board_corners, consecutive_pairs
+
+    print(f"### Centre standard error: coverage on simulated boards (fisheye 1024×768, {n_views} views, "
+          f"noise {noise} px, start {offset:.0f} px off)\n")
+    print("| seed | error u, v (px) | σ_u, σ_v (px) | Mahalanobis² | CPU (s) |")
+    print("|---|---|---|---|---|")
+    cam, fr = radial_camera("fisheye", SIZE, (3.0, -2.0))
+    rows = []
+    for seed in seeds:
+        pairs = consecutive_pairs(board_corners(cam, fr, n_views, seed=seed, noise_px=noise))
+        ang = np.random.default_rng(seed).uniform(0, 2 * np.pi)
+        t0 = time.process_time()
+        s = search_centre(pairs, fr.centre + offset * np.array([np.cos(ang), np.sin(ang)]))
+        e = s.refinement.centre - fr.centre
+        if s.centre_cov is None:
+            print(f"| {seed} | {e[0]:+.2f}, {e[1]:+.2f} | none | – | {time.process_time() - t0:.0f} |")
+            continue
+        m2 = float(e @ np.linalg.solve(s.centre_cov, e))
+        rows.append((np.abs(e) < 2 * s.centre_sigma, m2))
+        print(f"| {seed} | {e[0]:+.2f}, {e[1]:+.2f} | {s.centre_sigma[0]:.2f}, {s.centre_sigma[1]:.2f} | "
+              f"{m2:.2f} | {time.process_time() - t0:.0f} |", flush=True)
+    if rows:
+        inside = np.array([r[0] for r in rows])
+        m2 = np.array([r[1] for r in rows])
+        print(f"\nCoverage over {len(rows)} runs: within 2σ in u {100 * inside[:, 0].mean():.0f} %, in v "
+              f"{100 * inside[:, 1].mean():.0f} % (nominal 95 %); inside the 95 % ellipse "
+              f"{100 * np.mean(m2 < 5.991):.0f} %; mean Mahalanobis² {m2.mean():.2f} (nominal 2).\n")
+
+
 def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str = "image") -> None:
     from core.calib.compare import calibrate
     from core.targets import detect_images, parse_target
@@ -271,11 +313,10 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
     opts = RadialOptions(kind="central", ring_width=1.0, min_matches=12)
     corners = _consecutive_pairs(ms, ids)
     t0 = time.process_time()
-    az = self_calibrate_radial(pairs, size, opts, start=c0, steps=(8.0, 2.0))
+    az = self_calibrate_radial(pairs, size, replace(opts, centre_score="azimuth"), start=c0, steps=(8.0, 2.0))
     t_az = time.process_time() - t0
     t0 = time.process_time()
-    res = self_calibrate_radial(pairs, size, replace(opts, refine=True, centre_score="transfer"), start=c0,
-                                steps=(16.0,), matches=corners)
+    res = self_calibrate_radial(pairs, size, replace(opts, refine=True), start=c0, matches=corners)
     t_search = time.process_time() - t0
     c_grid = np.array([grid.model.cx, grid.model.cy])
     print(f"### Real check: {name} ({len(ids)} images, {len(pairs)} pairs with image {ref}, target geometry unused)\n")
@@ -405,11 +446,18 @@ def main() -> None:
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--only-real", action="store_true")
     ap.add_argument("--boards", action="store_true", help="only the centre search on simulated boards")
+    ap.add_argument("--coverage", type=str, metavar="FIRST:LAST",
+                    help="only the centre's standard error on simulated boards, seeds FIRST..LAST-1")
+    ap.add_argument("--noise", type=float, default=0.3, help="--coverage: corner noise, px")
     ap.add_argument("--pairs", type=int, help="real check: image pairs with the reference (default: per set)")
     ap.add_argument("--set", action="append", help="real check: only this data set (repeatable)")
     args = ap.parse_args()
     if args.boards:
         board_search()
+        return
+    if args.coverage:
+        first, last = (int(x) for x in args.coverage.split(":"))
+        coverage(range(first, last), args.noise)
         return
     if not args.only_real:
         curve = centre_sensitivity()
