@@ -26,7 +26,9 @@ the inliers; "cauchy" — a few poor rays must not tilt or flip the pose: with
 ``threshold``, LO-RANSAC, then a Cauchy-loss refinement on every point at that scale;
 without (or with no consensus), three Cauchy rounds at twice the robust spread of the
 distances. A pose from a frozen model (pixels → the model's rays) may then be refined
-by reprojection (:func:`refine_pose_pixels`), the model fixed.
+by reprojection (:func:`refine_pose_pixels`), the model fixed — for a non-central or
+axial model from its pose and from the central pose of the same rays, the one with the
+lower reprojection error kept.
 
 Synopsis::
 
@@ -125,9 +127,29 @@ def pose_from_model(model, pixels: np.ndarray, points: np.ndarray, *, policy: st
         raise CalibrationError("too few of the image's points lie where the model has rays")
     R, t = pose_grid(o[ok], d[ok], points[ok], model.kind, policy=policy, threshold=threshold)
     R, t = in_front(R, t, o[ok], d[ok], points[ok])
-    if reproject:
-        R, t = refine_pose_pixels(model, pixels, points, R, t)
-    return R, t
+    if not reproject:
+        return R, t
+    starts = [(R, t)]
+    if model.kind != "central":
+        # rays that nearly meet at a point (a smooth line model near its central base):
+        # the ray–point cost, in target units, favours a wrong pose nearer the rays'
+        # origins, from which the reprojection refinement may not return; the central
+        # pose of the same rays is a second start, the reprojection error decides
+        try:
+            starts.append(in_front(*pose_grid(o[ok], d[ok], points[ok], "central",
+                                              policy=policy, threshold=threshold),
+                                   o[ok], d[ok], points[ok]))
+        except RaycalError:
+            pass
+    return min((refine_pose_pixels(model, pixels, points, *s) for s in starts),
+               key=lambda p: pixel_cost(model, pixels, points, *p))
+
+
+def pixel_cost(model, pixels, points, R, t) -> float:
+    """Sum of squared reprojection errors (px²) of points (N, 3) at pose (R, t) against
+    pixels (N, 2), an unimageable point at ``INVISIBLE_PX``."""
+    r = model.project(points @ R.T + t) - pixels
+    return float(np.sum(np.where(np.isfinite(r), r, INVISIBLE_PX) ** 2))
 
 
 def in_front(R, t, o, d, X):

@@ -40,7 +40,7 @@ from core.calib.record import SplineRecord
 from core.calib.result import Calibration
 from core.calib.spline import (INNER_FOLDS, NO_CORRECTION, STARTS, fit_start, held_out_errors,
                                fit_inputs, inner_folds, knot_curve, knot_search,
-                               pick_candidate)
+                               pick_candidate, pick_start)
 from core.calib.spline_axial_bundle import SMOOTHNESS, bundle_lines
 from core.calib.spline_axial_start import from_rays, lines_from_start, linear_rays, to_axial
 from core.errors import RaycalError
@@ -114,13 +114,15 @@ def choose_start(matches, obs, size, kind, base_fit, nx, smoothness, exclude, ca
     return best[1], []
 
 
-def line_folds(start, matches, obs, size, kind, name, exclude, reporter=None) -> list[tuple]:
-    """The inner folds of :func:`core.calib.spline.inner_folds`, each (train, test,
-    training Observations, its start of the method of ``start`` computed on its training
-    images alone, or None when its parametric fit fails; a failed per-pixel start falls
-    back to the central one)."""
+def line_folds(start, matches, obs, size, kind, name, exclude, reporter=None,
+               folds=None) -> list[tuple]:
+    """The inner folds of :func:`core.calib.spline.inner_folds` (``folds``: those already
+    computed for the parametric start ``name``), each (train, test, training
+    Observations, its start of the method of ``start`` computed on its training images
+    alone, or None when its parametric fit fails; a failed per-pixel start falls back to
+    the central one)."""
     out = []
-    for train, test, sub, fit in inner_folds(name, obs, size, reporter=reporter):
+    for train, test, sub, fit in folds or inner_folds(name, obs, size, reporter=reporter):
         st = None
         if fit is not None:
             st = (start[0], (fit.model, fit.R, fit.t), None)
@@ -185,6 +187,11 @@ def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
         KNOT_CHOICES, SMOOTHNESS_CHOICES)
     rep = Reporter(progress, cancel, total=len(starts) * 2 + 2 * INNER_FOLDS * search
                    + len(k_choices) * search + 2)
+    scored = Observations.from_matches(matches, exclude, weighted=False)
+    pfolds = None
+    if search and len(starts) > 1:
+        name, pfolds = pick_start(obs, scored, size, starts, rep)
+        starts = (name,)
     name, base, R, t, start_rms = fit_start(obs, size, starts, rep)
     start, warnings = choose_start(matches, obs, size, kind, (base, R, t),
                                    sorted(k_choices)[len(k_choices) // 2], min(s_choices),
@@ -192,8 +199,8 @@ def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
     rep.step(f"spline-{kind}: {start[0]} start")
     grid = {}
     if search:
-        scored = Observations.from_matches(matches, exclude, weighted=False)
-        folds = line_folds(start, matches, obs, size, kind, name, exclude, reporter=rep)
+        folds = line_folds(start, matches, obs, size, kind, name, exclude, reporter=rep,
+                           folds=pfolds)
         grid, per_image = cv_grid(folds, obs, scored, size, kind, k_choices, s_choices,
                                   reporter=rep)
         nx, smooth = pick_candidate(grid, per_image)
