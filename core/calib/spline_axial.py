@@ -54,16 +54,17 @@ INNER_NFEV = 20
 
 
 def refine(model, obs, R, t, kind: str, smoothness: float = SMOOTHNESS, max_nfev: int = 100,
-           cancel=None):
-    """(model, R, t): the bundle adjustment of ``model`` and the poses; a non-central
-    start of an axial ``kind`` is refined, moved onto its axis (:func:`to_axial`) and
-    refined again as axial (step 2)."""
+           cancel=None, prior=None):
+    """(model, R, t): the bundle adjustment of ``model`` and the poses, the fields pulled
+    to ``prior``'s (None: zero); a non-central start of an axial ``kind`` is refined,
+    moved onto its axis (:func:`to_axial`) and refined again as axial (step 2)."""
     if model.kind != kind:
         model, R, t, _ = bundle_lines(model, obs, R, t, smoothness=smoothness,
-                                      max_nfev=max_nfev, cancel=cancel)
+                                      max_nfev=max_nfev, cancel=cancel, prior=prior)
         model, R, t = to_axial(model, R, t, obs.pixels)
+        prior = None
     model, R, t, _ = bundle_lines(model, obs, R, t, smoothness=smoothness, max_nfev=max_nfev,
-                                  cancel=cancel)
+                                  cancel=cancel, prior=prior)
     return model, R, t
 
 
@@ -74,10 +75,11 @@ def fit_candidate(start, obs, size, nx: int, kind: str, smoothness: float,
     (:func:`core.calib.spline_axial_start.from_rays`)."""
     _, (base, R, t), rays = start
     if rays is None:
-        model = lines_from_start(base, size, nx, "noncentral")
+        model, prior = lines_from_start(base, size, nx, "noncentral"), None
     else:
         model, R, t = from_rays(base, size, nx, kind, rays, obs, smoothness)
-    return refine(model, obs, R, t, kind, smoothness, max_nfev, cancel)
+        prior = model
+    return refine(model, obs, R, t, kind, smoothness, max_nfev, cancel, prior)
 
 
 def rms_of(model, obs, R, t) -> float:

@@ -15,8 +15,10 @@ round (a linearisation of the reprojection error about p),
 zero exactly when X lies on the ray of p, and to first order the reprojection error.
 The solve is repeated ``ROUNDS`` times, each from a model re-linearised at the last
 solution. Penalties (px, as :mod:`core.calib.spline_bundle`'s): ``f · reg(D)`` and
-``f / L · reg(O)``, reg = √smoothness · (n_x − 3) · second differences and
-(√smoothness + ridge) · the values themselves, f the median √|det A| (px per radian) and
+``f / L · reg(O)``, reg = √smoothness · (n_x − 3) · second differences,
+√smoothness · (the values − the start's: zero from a central start, the fields fitted
+to the per-pixel rays from a linear one; a pull to the start, as the central spline's)
+and ridge · the values themselves, f the median √|det A| (px per radian) and
 L the median depth of the points along their rays (target units): an origin offset δ
 weighs as the pixel shift f δ / L it causes, so the problem, and its solution in px, is
 the same whatever the length unit. The ridge fixes the gauge (origins slide along their
@@ -42,10 +44,12 @@ DENSE_ENTRIES = 5e5
 INVISIBLE = 1e3      # px: the residual of an observation behind its ray or off the image
 
 
-def grid_regulariser(nx: int, ny: int, components: int, smoothness: float) -> sparse.csr_matrix:
-    """Penalty rows on a flattened (ny, nx, components) grid (module docstring)."""
+def grid_regulariser(nx: int, ny: int, components: int, smoothness: float,
+                     pull: bool = True) -> sparse.csr_matrix:
+    """Penalty rows on a flattened (ny, nx, components) grid (module docstring); without
+    ``pull`` the values' rows carry the ridge alone."""
     curv = np.sqrt(smoothness) * (nx - 3) * second_differences(nx, ny)
-    grid = sparse.vstack([curv, (np.sqrt(smoothness) + RIDGE) * sparse.eye(nx * ny)])
+    grid = sparse.vstack([curv, (np.sqrt(smoothness) * pull + RIDGE) * sparse.eye(nx * ny)])
     return sparse.kron(grid, sparse.eye(components)).tocsr()
 
 
@@ -62,10 +66,12 @@ class LinesProblem:
     """Residuals and sparse Jacobian over x = [D, O (or s, α), poses (K·6)] of one round.
 
     model: the SplineAxialModel / SplineNoncentralModel to linearise about; obs:
-    Observations; R (K, 3, 3), t (K, 3): poses used for the depth scale L.
+    Observations; R (K, 3, 3), t (K, 3): poses used for the depth scale L; prior: the
+    line model of the same grid the values are pulled to (None: zero fields).
     """
 
-    def __init__(self, model, obs, R, t, smoothness: float = SMOOTHNESS, cancel=None):
+    def __init__(self, model, obs, R, t, smoothness: float = SMOOTHNESS, cancel=None,
+                 prior=None):
         self.model, self.obs, self.cancel = model, obs, cancel
         p = obs.pixels
         self.index, self.wt, _, _ = model.patch(p)
@@ -102,6 +108,16 @@ class LinesProblem:
         reg_d = self.f * grid_regulariser(nx, ny, 3, smoothness)
         reg_o = self.f / self.L * grid_regulariser(nx, ny, model.n_origin, smoothness)
         self.reg = sparse.block_diag([reg_d, reg_o]).tocsr()
+        # the pull's targets: the penalty rows of the values times the prior's values
+        ref = np.zeros(self.nd + self.no) if prior is None else np.concatenate(
+            [prior.dcoeffs.ravel(), prior.ocoeffs.ravel()])
+        pull = sparse.block_diag([
+            self.f * (grid_regulariser(nx, ny, 3, smoothness)
+                      - grid_regulariser(nx, ny, 3, smoothness, pull=False)),
+            self.f / self.L * (grid_regulariser(nx, ny, model.n_origin, smoothness)
+                               - grid_regulariser(nx, ny, model.n_origin, smoothness,
+                                                  pull=False))])
+        self.reg_ref = pull @ ref
         self.w = (np.ones(len(p)) if obs.weights is None else np.asarray(obs.weights, float))
 
     def x0(self, R, t) -> np.ndarray:
@@ -148,7 +164,8 @@ class LinesProblem:
         if is_cancelled(self.cancel):
             raise Cancelled("cancelled")
         _, eF, gF, _, _ = self._state(x)
-        return np.concatenate([self._data(eF, gF).ravel(), self.reg @ x[:self.nd + self.no]])
+        return np.concatenate([self._data(eF, gF).ravel(),
+                               self.reg @ x[:self.nd + self.no] - self.reg_ref])
 
     def jacobian(self, x) -> sparse.csr_matrix:
         RX, eF, gF, a, da = self._state(x)
@@ -187,12 +204,13 @@ class LinesProblem:
 
 
 def bundle_lines(model, obs, R, t, *, smoothness: float = SMOOTHNESS, max_nfev: int = 100,
-                 rounds: int = ROUNDS, cancel=None):
+                 rounds: int = ROUNDS, cancel=None, prior=None):
     """Refine a line model's fields (and axis) and the poses R (K, 3, 3), t (K, 3)
-    (module docstring). Returns (model, R, t, scipy result of the last round)."""
+    (module docstring), the values pulled to those of ``prior`` (None: zero). Returns
+    (model, R, t, scipy result of the last round)."""
     sol = None
     for _ in range(rounds):
-        prob = LinesProblem(model, obs, R, t, smoothness, cancel)
+        prob = LinesProblem(model, obs, R, t, smoothness, cancel, prior)
         x0 = prob.x0(R, t)
         n_rows = 2 * len(obs.pixels) + prob.reg.shape[0]
         dense = n_rows * x0.size <= DENSE_ENTRIES

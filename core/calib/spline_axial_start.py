@@ -50,15 +50,16 @@ def axis_coordinates(P0, a, o, d) -> np.ndarray:
     return np.where(par, -(w0 @ a), s)
 
 
-def fit_grid(model, px, values, smoothness: float = SMOOTHNESS) -> np.ndarray:
+def fit_grid(model, px, values, smoothness: float = SMOOTHNESS,
+             pull: bool = True) -> np.ndarray:
     """Control points (ny, nx, C) of the B-spline of ``model``'s grid nearest ``values``
-    (M, C) at pixels px (M, 2), with the bundle's penalty (unit-free: the values' unit
-    carries over to the result)."""
+    (M, C) at pixels px (M, 2), with the bundle's penalty (``pull``: its pull to zero
+    values too; unit-free: the values' unit carries over to the result)."""
     nx, ny = model.knots
     index, w, _, _ = model.patch(px)
     W = np.zeros((len(px), nx * ny))
     np.add.at(W, (np.repeat(np.arange(len(px)), 16), index.ravel()), w.ravel())
-    reg = grid_regulariser(nx, ny, 1, smoothness).toarray()
+    reg = grid_regulariser(nx, ny, 1, smoothness, pull).toarray()
     A = np.vstack([W, reg])
     b = np.vstack([values, np.zeros((len(reg), values.shape[1]))])
     return np.linalg.lstsq(A, b, rcond=None)[0].reshape(ny, nx, -1)
@@ -100,8 +101,10 @@ def undistorted(model):
 def from_rays(base, size, nx: int, kind: str, rays, obs, smoothness: float = SMOOTHNESS):
     """(model, R (K, 3, 3), t (K, 3)) of the line model of ``kind`` with ``nx`` knots
     fitted to the per-pixel pipeline's ``rays`` = (pixels, origins, directions,
-    image ids, R, t) (module docstring) with the bundle's penalty at ``smoothness``. An image of ``obs`` the pipeline did not pose
-    is posed with the fitted model frozen. Raises CalibrationError."""
+    image ids, R, t) (module docstring) with the bundle's curvature penalty at
+    ``smoothness`` (not its pull to zero: these fields are the start the bundle pulls
+    to). An image of ``obs`` the pipeline did not pose is posed with the fitted model
+    frozen. Raises CalibrationError."""
     px, o, d, ids, Rg, tg = rays
     tmpl = lines_from_start(undistorted(base), size, nx, kind)
     b = tmpl.base_directions(px)
@@ -118,8 +121,8 @@ def from_rays(base, size, nx: int, kind: str, rays, obs, smoothness: float = SMO
         P0 = o.mean(axis=0) if P0 is None else P0
         oc = o - P0
         field, a = oc - (oc * d).sum(axis=1, keepdims=True) * d, None
-    D = fit_grid(tmpl, px[ok], d[ok] - b[ok], smoothness)
-    model = tmpl.with_coeffs(D, fit_grid(tmpl, px, field, smoothness), a)
+    D = fit_grid(tmpl, px[ok], d[ok] - b[ok], smoothness, pull=False)
+    model = tmpl.with_coeffs(D, fit_grid(tmpl, px, field, smoothness, pull=False), a)
     where = {i: k for k, i in enumerate(ids)}
     R, t = np.zeros((len(obs.image_ids), 3, 3)), np.zeros((len(obs.image_ids), 3))
     for k, i in enumerate(obs.image_ids):
