@@ -3,12 +3,13 @@
 1. Simulator: the axial and non-central cameras of core.sim, 14 training + 6 held-out
    chessboards, noise-free and at σ 0.3 px: in-sample and held-out RMS (each held-out
    board posed with the model frozen), the true camera at the true poses as the
-   reference (the noise floor), and the distances of the fitted rays to the true ones at
-   the working depths (:func:`ray_to_truth`).
+   reference (the noise floor), and the distances and angles of the fitted rays to the
+   true ones at the working depths (:func:`ray_to_truth`).
 2. With ``--lines``, the real sets of ../shared/data: compare_models over the two line
    models (5-fold CV): RMS, CV RMS, coverage, failed folds, boards posed.
 
-    python benchmarks/smooth_line_models.py [--line-sim spherical:axial,...] [--lines] [--sets a,b]
+    python benchmarks/smooth_line_models.py [--line-sim spherical:axial,...] [--seeds 1,2,3]
+        [--noise 0,0.3] [--lines] [--sets a,b]
 """
 from __future__ import annotations
 
@@ -52,11 +53,13 @@ def line_real_rows(name: str) -> list[str]:
     return out
 
 
-def ray_to_truth(model, truth, pixels, depths=(10.0, 25.0)) -> np.ndarray:
+def ray_to_truth(model, truth, pixels, depths=(10.0, 25.0), angles: bool = False):
     """(M,) distances (target units) from the true rays' points at ``depths`` along the
     rays of ``pixels`` (M, 2) to the model's rays of the same pixels, after the rigid
     motion (or, for a mirror's reflected image fitted with planar boards, the motion
-    and reflection) that best aligns them: the model's frame is its own."""
+    and reflection) that best aligns them: the model's frame is its own. With
+    ``angles`` also the (M',) angles (mrad) between the aligned true and the model's
+    directions (M' the pixels where both have rays)."""
     o0, d0 = truth.unproject(pixels)
     o1, d1 = model.unproject(pixels)
     ok = np.isfinite(o0).all(1) & np.isfinite(d0).all(1) & np.isfinite(o1).all(1) & np.isfinite(d1).all(1)
@@ -71,25 +74,32 @@ def ray_to_truth(model, truth, pixels, depths=(10.0, 25.0)) -> np.ndarray:
         R, t, _ = refine_pose_rays(R, t, o, d, X)
         Y = X @ R.T + t - o
         dist = np.linalg.norm(Y - (Y * d).sum(1, keepdims=True) * d, axis=1)
-        if best is None or np.median(dist) < np.median(best):
-            best = dist
-    return best
+        if best is None or np.median(best[0]) > np.median(dist):
+            d0r = d0[ok] @ S @ R.T
+            ang = 1e3 * np.arctan2(np.linalg.norm(np.cross(d0r, d1[ok]), axis=1),
+                                   (d0r * d1[ok]).sum(1))
+            best = (dist, ang)
+    return best if angles else best[0]
 
 
 def true_held_out(cam, scene, test) -> float:
     """RMS (px) of the held-out boards' error lengths under the true camera at their true
-    poses: the noise floor."""
+    poses: the noise floor (a camera imaging a point several times, a stereo pair: the
+    image nearest the observed pixel)."""
     ids = list(scene.image_ids())
     e = []
     for i in test:
         px, X = scene.matches[i].active()
         k = ids.index(i)
-        e.append(np.linalg.norm(cam.project(X @ scene.R[k].T + scene.t[k]) - px, axis=1))
+        P = X @ scene.R[k].T + scene.t[k]
+        q = cam.project_all(P) if hasattr(cam, "project_all") else cam.project(P)[:, None]
+        e.append(np.nanmin(np.linalg.norm(q - px[:, None], axis=2), axis=1))
     return float(np.sqrt(np.mean(np.concatenate(e) ** 2)))
 
 
 def line_sim_row(camera: str, kind: str, noise: float, seed: int = 1) -> str:
-    """One row of section 4: 14 training + 6 held-out chessboards of ``camera``."""
+    """One row of section 1: 14 training + 6 held-out chessboards of ``camera`` (and
+    the simulator's ``seed``)."""
     cam = make_camera(camera, image_size=(640, 480), seed=seed)
     ids, pts = planar_grid(9, 6, 1.0)
     R, t = random_poses(cam, pts, 20, seed=seed)
@@ -100,29 +110,35 @@ def line_sim_row(camera: str, kind: str, noise: float, seed: int = 1) -> str:
     try:
         cal = calibrate_spline_lines(ms, kind, exclude=test)
     except RaycalError as e:
-        return f"| {camera} | spline-{kind} | {noise:g} | failed: {str(e).splitlines()[0]} |||||||"
+        return (f"| {camera} | spline-{kind} | {noise:g} | {seed} | "
+                f"failed: {str(e).splitlines()[0]} |||||||||")
     dt = time.perf_counter() - t0
     a, b = held_out_rms(cal.model, ms, test), true_held_out(cam, sc, test)
-    dist = ray_to_truth(cal.model, cam, np.concatenate([ms[i].active()[0] for i in ms.ids()]))
-    return (f"| {camera} | spline-{kind} | {noise:g} | {cal.record.start} | "
+    dist, ang = ray_to_truth(cal.model, cam, np.concatenate([ms[i].active()[0] for i in ms.ids()]),
+                             angles=True)
+    return (f"| {camera} | spline-{kind} | {noise:g} | {seed} | {cal.record.start} | "
             f"{cal.model.knots[0]}×{cal.model.knots[1]} | {cal.rms_px():.4f} | {a:.3f} | "
             f"{b:.3f} | {f'{a / b:.3f}' if b > 0 else '–'} | {np.median(dist):.2e} | "
-            f"{dist.max():.2e} | {dt:.0f} |")
+            f"{dist.max():.2e} | {np.median(ang):.3f} | {np.max(ang):.2f} | {dt:.0f} |")
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--sets", default=",".join(SETS))
     ap.add_argument("--line-sim", default=LINE_SIMS)
+    ap.add_argument("--seeds", default="1", help="simulator seeds, e.g. 1,2,3")
+    ap.add_argument("--noise", default="0,0.3", help="corner noise σ px, e.g. 0.3")
     ap.add_argument("--lines", action="store_true", help="the line models on the real sets")
     a = ap.parse_args()
     print("## smooth line models, simulator: 14 training + 6 held-out boards\n")
-    print("| camera | model | σ px | start | knots | RMS px | held-out px | truth held-out px | "
-          "ratio | ray–truth median | max | time s |\n|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| camera | model | σ px | seed | start | knots | RMS px | held-out px | "
+          "truth held-out px | ratio | ray–truth median | max | angle median mrad | max | "
+          "time s |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for item in filter(None, a.line_sim.split(",")):
         camera, kind = item.split(":")
-        for noise in (0.0, 0.3):
-            print(line_sim_row(camera, kind, noise), flush=True)
+        for noise in map(float, a.noise.split(",")):
+            for seed in map(int, a.seeds.split(",")):
+                print(line_sim_row(camera, kind, noise, seed), flush=True)
     if a.lines:
         print("\n## smooth line models, real sets (5-fold CV)\n\n| set | model | RMS px | CV RMS px | "
               "coverage | failed folds | boards posed | knots, start |\n|---|---|---|---|---|---|---|---|")
