@@ -54,17 +54,17 @@ INNER_NFEV = 20
 
 
 def refine(model, obs, R, t, kind: str, smoothness: float = SMOOTHNESS, max_nfev: int = 100,
-           cancel=None, prior=None):
-    """(model, R, t): the bundle adjustment of ``model`` and the poses, the fields pulled
-    to ``prior``'s (None: zero); a non-central start of an axial ``kind`` is refined,
-    moved onto its axis (:func:`to_axial`) and refined again as axial (step 2)."""
+           cancel=None, pull: bool = True):
+    """(model, R, t): the bundle adjustment of ``model`` and the poses (``pull``: the
+    fields pulled to zero, :mod:`core.calib.spline_axial_bundle`); a non-central start
+    of an axial ``kind`` is refined, moved onto its axis (:func:`to_axial`) and refined
+    again as axial (step 2)."""
     if model.kind != kind:
         model, R, t, _ = bundle_lines(model, obs, R, t, smoothness=smoothness,
-                                      max_nfev=max_nfev, cancel=cancel, prior=prior)
+                                      max_nfev=max_nfev, cancel=cancel, pull=pull)
         model, R, t = to_axial(model, R, t, obs.pixels)
-        prior = None
     model, R, t, _ = bundle_lines(model, obs, R, t, smoothness=smoothness, max_nfev=max_nfev,
-                                  cancel=cancel, prior=prior)
+                                  cancel=cancel, pull=pull)
     return model, R, t
 
 
@@ -75,11 +75,10 @@ def fit_candidate(start, obs, size, nx: int, kind: str, smoothness: float,
     (:func:`core.calib.spline_axial_start.from_rays`)."""
     _, (base, R, t), rays = start
     if rays is None:
-        model, prior = lines_from_start(base, size, nx, "noncentral"), None
+        model = lines_from_start(base, size, nx, "noncentral")
     else:
         model, R, t = from_rays(base, size, nx, kind, rays, obs, smoothness)
-        prior = model
-    return refine(model, obs, R, t, kind, smoothness, max_nfev, cancel, prior)
+    return refine(model, obs, R, t, kind, smoothness, max_nfev, cancel, pull=rays is None)
 
 
 def rms_of(model, obs, R, t) -> float:

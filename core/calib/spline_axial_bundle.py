@@ -15,10 +15,10 @@ round (a linearisation of the reprojection error about p),
 zero exactly when X lies on the ray of p, and to first order the reprojection error.
 The solve is repeated ``ROUNDS`` times, each from a model re-linearised at the last
 solution. Penalties (px, as :mod:`core.calib.spline_bundle`'s): ``f · reg(D)`` and
-``f / L · reg(O)``, reg = √smoothness · (n_x − 3) · second differences,
-√smoothness · (the values − the start's: zero from a central start, the fields fitted
-to the per-pixel rays from a linear one; a pull to the start, as the central spline's)
-and ridge · the values themselves, f the median √|det A| (px per radian) and
+``f / L · reg(O)``, reg = √smoothness · (n_x − 3) · second differences and
+(√smoothness + ridge) · the values themselves (a pull to the central start, as the
+central spline's; from a linear start, whose fields carry the camera's departure from
+any central base — a pushbroom's origins span its track —, the ridge alone), f the median √|det A| (px per radian) and
 L the median depth of the points along their rays (target units): an origin offset δ
 weighs as the pixel shift f δ / L it causes, so the problem, and its solution in px, is
 the same whatever the length unit. The ridge fixes the gauge (origins slide along their
@@ -66,12 +66,12 @@ class LinesProblem:
     """Residuals and sparse Jacobian over x = [D, O (or s, α), poses (K·6)] of one round.
 
     model: the SplineAxialModel / SplineNoncentralModel to linearise about; obs:
-    Observations; R (K, 3, 3), t (K, 3): poses used for the depth scale L; prior: the
-    line model of the same grid the values are pulled to (None: zero fields).
+    Observations; R (K, 3, 3), t (K, 3): poses used for the depth scale L; pull: the
+    values' pull to zero (module docstring).
     """
 
     def __init__(self, model, obs, R, t, smoothness: float = SMOOTHNESS, cancel=None,
-                 prior=None):
+                 pull: bool = True):
         self.model, self.obs, self.cancel = model, obs, cancel
         p = obs.pixels
         self.index, self.wt, _, _ = model.patch(p)
@@ -105,19 +105,9 @@ class LinesProblem:
         self.n_model = self.nd + self.no + self.na
         self.a0 = np.asarray(model.axis) if self.axial else None
         self.E = tangent_frames(self.a0[None])[0, :2].T if self.axial else None       # (3, 2)
-        reg_d = self.f * grid_regulariser(nx, ny, 3, smoothness)
-        reg_o = self.f / self.L * grid_regulariser(nx, ny, model.n_origin, smoothness)
+        reg_d = self.f * grid_regulariser(nx, ny, 3, smoothness, pull)
+        reg_o = self.f / self.L * grid_regulariser(nx, ny, model.n_origin, smoothness, pull)
         self.reg = sparse.block_diag([reg_d, reg_o]).tocsr()
-        # the pull's targets: the penalty rows of the values times the prior's values
-        ref = np.zeros(self.nd + self.no) if prior is None else np.concatenate(
-            [prior.dcoeffs.ravel(), prior.ocoeffs.ravel()])
-        pull = sparse.block_diag([
-            self.f * (grid_regulariser(nx, ny, 3, smoothness)
-                      - grid_regulariser(nx, ny, 3, smoothness, pull=False)),
-            self.f / self.L * (grid_regulariser(nx, ny, model.n_origin, smoothness)
-                               - grid_regulariser(nx, ny, model.n_origin, smoothness,
-                                                  pull=False))])
-        self.reg_ref = pull @ ref
         self.w = (np.ones(len(p)) if obs.weights is None else np.asarray(obs.weights, float))
 
     def x0(self, R, t) -> np.ndarray:
@@ -164,8 +154,7 @@ class LinesProblem:
         if is_cancelled(self.cancel):
             raise Cancelled("cancelled")
         _, eF, gF, _, _ = self._state(x)
-        return np.concatenate([self._data(eF, gF).ravel(),
-                               self.reg @ x[:self.nd + self.no] - self.reg_ref])
+        return np.concatenate([self._data(eF, gF).ravel(), self.reg @ x[:self.nd + self.no]])
 
     def jacobian(self, x) -> sparse.csr_matrix:
         RX, eF, gF, a, da = self._state(x)
@@ -204,13 +193,13 @@ class LinesProblem:
 
 
 def bundle_lines(model, obs, R, t, *, smoothness: float = SMOOTHNESS, max_nfev: int = 100,
-                 rounds: int = ROUNDS, cancel=None, prior=None):
+                 rounds: int = ROUNDS, cancel=None, pull: bool = True):
     """Refine a line model's fields (and axis) and the poses R (K, 3, 3), t (K, 3)
-    (module docstring), the values pulled to those of ``prior`` (None: zero). Returns
-    (model, R, t, scipy result of the last round)."""
+    (module docstring; ``pull``: the values pulled to zero). Returns (model, R, t,
+    scipy result of the last round)."""
     sol = None
     for _ in range(rounds):
-        prob = LinesProblem(model, obs, R, t, smoothness, cancel, prior)
+        prob = LinesProblem(model, obs, R, t, smoothness, cancel, pull)
         x0 = prob.x0(R, t)
         n_rows = 2 * len(obs.pixels) + prob.reg.shape[0]
         dense = n_rows * x0.size <= DENSE_ENTRIES

@@ -102,8 +102,8 @@ def from_rays(base, size, nx: int, kind: str, rays, obs, smoothness: float = SMO
     """(model, R (K, 3, 3), t (K, 3)) of the line model of ``kind`` with ``nx`` knots
     fitted to the per-pixel pipeline's ``rays`` = (pixels, origins, directions,
     image ids, R, t) (module docstring) with the bundle's curvature penalty at
-    ``smoothness`` (not its pull to zero: these fields are the start the bundle pulls
-    to). An image of ``obs`` the pipeline did not pose is posed with the fitted model
+    ``smoothness`` (not its pull to zero, which the bundle of a linear start leaves out
+    too: :mod:`core.calib.spline_axial_bundle`). An image of ``obs`` the pipeline did not pose is posed with the fitted model
     frozen. Raises CalibrationError."""
     px, o, d, ids, Rg, tg = rays
     tmpl = lines_from_start(undistorted(base), size, nx, kind)
