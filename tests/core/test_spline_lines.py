@@ -166,3 +166,39 @@ def test_bad_requests_are_refused(kw, match):
     args = {"kind": "axial", **kw}
     with pytest.raises(CalibrationError, match=match):
         calibrate_spline_lines(sc.matches, args.pop("kind"), **args)
+
+
+@pytest.mark.parametrize("kind", ["axial", "noncentral"])
+def test_a_line_model_at_its_base_predicts_held_out_boards_as_the_base(kind):
+    """Zero fields: the line model's rays are its central base's; a held-out board posed
+    with it frozen gets the base's errors. Nearly central rays made the non-central pose
+    ill-conditioned: on this scene one far board was posed 4 units off, 3.8 px RMS."""
+    _, sc, test = scene("spherical")
+    obs = Observations.from_matches(sc.matches, test)
+    _, base, _, _, _ = fit_start(obs, SIZE)
+    m = lines_from_start(base, SIZE, 4, kind)
+    scored = Observations.from_matches(sc.matches, (), weighted=False)
+    for i in test:
+        k = scored.image_ids.index(i)
+        e_base, e_lines = held_out_errors(base, scored, k), held_out_errors(m, scored, k)
+        assert np.sqrt(np.mean(e_base ** 2)) < 0.2
+        assert np.abs(e_lines - e_base).max() < 1e-3
+
+
+def test_the_parametric_start_is_chosen_by_held_out_images(monkeypatch):
+    """The line models take the parametric start that core.calib.spline.pick_start keeps
+    (the inner folds' held-out images), not the lowest in-sample RMS."""
+    import core.calib.spline_axial as sa
+
+    _, sc, test = scene("hyperbolic-offaxis", noise=0.3, n=10)
+    picked = []
+
+    def spy(*args, **kw):
+        picked.append(spline_pick_start(*args, **kw))
+        return picked[-1]
+
+    spline_pick_start = sa.pick_start
+    monkeypatch.setattr(sa, "pick_start", spy)
+    cal = calibrate_spline_lines(sc.matches, "noncentral", knots=5)
+    assert len(picked) == 1 and cal.record.start in (picked[0][0], "linear noncentral")
+    assert cal.model.base.name == picked[0][0]
