@@ -3,13 +3,17 @@
 
 Pipeline (docs/algorithms.md, "Smooth generic models"):
 
-1. starts (:mod:`core.calib.spline_axial_start`): the central one — the best parametric
-   fit (:func:`core.calib.spline.fit_start`, as the central spline's) as the base, zero
-   direction corrections and origin field — and, when the per-pixel pipeline of the same
-   kind calibrates, the linear one (its rays fitted to the fields); the one whose refined
-   model (the middle knot count) has the lower RMS is kept, and the folds of step 3
-   recompute it on their own training images (:func:`choose_start`, :func:`line_folds`);
-2. the bundle adjustment of :mod:`core.calib.spline_axial_bundle` on the fields and poses;
+1. starts (:mod:`core.calib.spline_axial_start`): the central one — the parametric fit
+   whose inner folds' held-out images are predicted best (:func:`core.calib.spline.pick_start`,
+   as the central spline's; the lowest RMS when knots and smoothness are given) as the
+   base, zero direction corrections and origin field — and, when the per-pixel pipeline
+   of the same kind calibrates, the linear one (its rays fitted to the fields); the one
+   whose refined model (the middle knot count) has the lower RMS is kept, and the folds
+   of step 3 recompute it on their own training images (:func:`choose_start`,
+   :func:`line_folds`);
+2. the bundle adjustment of :mod:`core.calib.spline_axial_bundle` on the fields and poses
+   (from the central start the fields pulled to zero, the base; from the linear one
+   not: its fields carry the camera's departure from any central base);
    from the central start an axial model is first fitted as non-central, then moved onto
    the axis meeting its lines (:func:`core.calib.spline_axial_start.to_axial`) and refined
    as axial;
