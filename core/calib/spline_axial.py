@@ -124,8 +124,10 @@ def line_folds(start, matches, obs, size, kind, name, exclude, reporter=None,
     """The inner folds of :func:`core.calib.spline.inner_folds` (``folds``: those already
     computed for the parametric start ``name``), each (train, test, training
     Observations, its start of the method of ``start`` computed on its training images
-    alone, or None when its parametric fit fails; a failed per-pixel start falls back to
-    the central one)."""
+    alone, or None when that fails: a fold whose per-pixel pipeline fails on its fewer
+    images says nothing of how the kept start's refinements predict (scored from the
+    central start instead, its candidates all failed alike, 2.9 px on a pushbroom, and
+    hid the other folds' curve))."""
     out = []
     for train, test, sub, fit in folds or inner_folds(name, obs, size, reporter=reporter):
         st = None
@@ -136,7 +138,7 @@ def line_folds(start, matches, obs, size, kind, name, exclude, reporter=None,
                 try:
                     st = (st[0], st[1], linear_rays(matches, kind, size, skip))
                 except (RaycalError, np.linalg.LinAlgError):
-                    st = ("central", st[1], None)
+                    st = None
         out.append((train, test, sub, st))
     return out
 
@@ -198,17 +200,23 @@ def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
         name, pfolds = pick_start(obs, scored, size, starts, rep)
         starts = (name,)
     name, base, R, t, start_rms = fit_start(obs, size, starts, rep)
-    start, warnings = choose_start(matches, obs, size, kind, (base, R, t),
-                                   sorted(k_choices)[len(k_choices) // 2], min(s_choices),
-                                   exclude, cancel)
+    middle = (sorted(k_choices)[len(k_choices) // 2], min(s_choices))
+    start, warnings = choose_start(matches, obs, size, kind, (base, R, t), *middle, exclude,
+                                   cancel)
     rep.step(f"spline-{kind}: {start[0]} start")
     grid = {}
     if search:
         folds = line_folds(start, matches, obs, size, kind, name, exclude, reporter=rep,
                            folds=pfolds)
-        grid, per_image = cv_grid(folds, obs, scored, size, kind, k_choices, s_choices,
-                                  reporter=rep)
-        nx, smooth = pick_candidate(grid, per_image)
+        if any(f[3] is not None for f in folds):
+            grid, per_image = cv_grid(folds, obs, scored, size, kind, k_choices, s_choices,
+                                      reporter=rep)
+            nx, smooth = pick_candidate(grid, per_image)
+        else:
+            nx, smooth = middle
+            warnings.append(f"no inner fold reproduces the {start[0]} start on its training "
+                            f"images: {nx} knots, smoothness {smooth:g}, not chosen by "
+                            "cross-validation")
     else:
         nx, smooth = int(knots), float(smoothness)
     if nx != NO_CORRECTION:
