@@ -111,11 +111,13 @@ def test_a_pushbroom_is_recovered_from_the_linear_start():
 
 
 @pytest.mark.slow
-def test_the_chosen_noncentral_model_predicts_as_well_as_the_truth():
+@pytest.mark.parametrize("camera, kind", [("hyperbolic-offaxis", "noncentral"),
+                                          ("spherical", "axial")])
+def test_the_chosen_model_predicts_as_well_as_the_truth(camera, kind):
     """σ 0.3 px: the knots chosen by the inner CV predict the held-out boards within 10 %
     of the true camera at the true poses."""
-    cam, sc, test = scene("hyperbolic-offaxis", noise=0.3)
-    cal = calibrate_spline_lines(sc.matches, "noncentral", exclude=test)
+    cam, sc, test = scene(camera, noise=0.3)
+    cal = calibrate_spline_lines(sc.matches, kind, exclude=test)
     e = []
     for i in test:
         px, X = sc.matches[i].active()
