@@ -3,13 +3,17 @@
 
 Pipeline (docs/algorithms.md, "Smooth generic models"):
 
-1. starts (:mod:`core.calib.spline_axial_start`): the central one — the best parametric
-   fit (:func:`core.calib.spline.fit_start`, as the central spline's) as the base, zero
-   direction corrections and origin field — and, when the per-pixel pipeline of the same
-   kind calibrates, the linear one (its rays fitted to the fields); the one whose refined
-   model (the middle knot count) has the lower RMS is kept, and the folds of step 3
-   recompute it on their own training images (:func:`choose_start`, :func:`line_folds`);
-2. the bundle adjustment of :mod:`core.calib.spline_axial_bundle` on the fields and poses;
+1. starts (:mod:`core.calib.spline_axial_start`): the central one — the parametric fit
+   whose inner folds' held-out images are predicted best (:func:`core.calib.spline.pick_start`,
+   as the central spline's; the lowest RMS when knots and smoothness are given) as the
+   base, zero direction corrections and origin field — and, when the per-pixel pipeline
+   of the same kind calibrates, the linear one (its rays fitted to the fields); the one
+   whose refined model (the middle knot count) has the lower RMS is kept, and the folds
+   of step 3 recompute it on their own training images (:func:`choose_start`,
+   :func:`line_folds`);
+2. the bundle adjustment of :mod:`core.calib.spline_axial_bundle` on the fields and poses
+   (from the central start the fields pulled to zero, the base; from the linear one
+   not: its fields carry the camera's departure from any central base);
    from the central start an axial model is first fitted as non-central, then moved onto
    the axis meeting its lines (:func:`core.calib.spline_axial_start.to_axial`) and refined
    as axial;
@@ -40,7 +44,7 @@ from core.calib.record import SplineRecord
 from core.calib.result import Calibration
 from core.calib.spline import (INNER_FOLDS, NO_CORRECTION, STARTS, fit_start, held_out_errors,
                                fit_inputs, inner_folds, knot_curve, knot_search,
-                               pick_candidate)
+                               pick_candidate, pick_start)
 from core.calib.spline_axial_bundle import SMOOTHNESS, bundle_lines
 from core.calib.spline_axial_start import from_rays, lines_from_start, linear_rays, to_axial
 from core.errors import RaycalError
@@ -54,16 +58,17 @@ INNER_NFEV = 20
 
 
 def refine(model, obs, R, t, kind: str, smoothness: float = SMOOTHNESS, max_nfev: int = 100,
-           cancel=None):
-    """(model, R, t): the bundle adjustment of ``model`` and the poses; a non-central
-    start of an axial ``kind`` is refined, moved onto its axis (:func:`to_axial`) and
-    refined again as axial (step 2)."""
+           cancel=None, pull: bool = True):
+    """(model, R, t): the bundle adjustment of ``model`` and the poses (``pull``: the
+    fields pulled to zero, :mod:`core.calib.spline_axial_bundle`); a non-central start
+    of an axial ``kind`` is refined, moved onto its axis (:func:`to_axial`) and refined
+    again as axial (step 2)."""
     if model.kind != kind:
         model, R, t, _ = bundle_lines(model, obs, R, t, smoothness=smoothness,
-                                      max_nfev=max_nfev, cancel=cancel)
+                                      max_nfev=max_nfev, cancel=cancel, pull=pull)
         model, R, t = to_axial(model, R, t, obs.pixels)
     model, R, t, _ = bundle_lines(model, obs, R, t, smoothness=smoothness, max_nfev=max_nfev,
-                                  cancel=cancel)
+                                  cancel=cancel, pull=pull)
     return model, R, t
 
 
@@ -77,7 +82,7 @@ def fit_candidate(start, obs, size, nx: int, kind: str, smoothness: float,
         model = lines_from_start(base, size, nx, "noncentral")
     else:
         model, R, t = from_rays(base, size, nx, kind, rays, obs, smoothness)
-    return refine(model, obs, R, t, kind, smoothness, max_nfev, cancel)
+    return refine(model, obs, R, t, kind, smoothness, max_nfev, cancel, pull=rays is None)
 
 
 def rms_of(model, obs, R, t) -> float:
@@ -114,13 +119,17 @@ def choose_start(matches, obs, size, kind, base_fit, nx, smoothness, exclude, ca
     return best[1], []
 
 
-def line_folds(start, matches, obs, size, kind, name, exclude, reporter=None) -> list[tuple]:
-    """The inner folds of :func:`core.calib.spline.inner_folds`, each (train, test,
-    training Observations, its start of the method of ``start`` computed on its training
-    images alone, or None when its parametric fit fails; a failed per-pixel start falls
-    back to the central one)."""
+def line_folds(start, matches, obs, size, kind, name, exclude, reporter=None,
+               folds=None) -> list[tuple]:
+    """The inner folds of :func:`core.calib.spline.inner_folds` (``folds``: those already
+    computed for the parametric start ``name``), each (train, test, training
+    Observations, its start of the method of ``start`` computed on its training images
+    alone, or None when that fails: a fold whose per-pixel pipeline fails on its fewer
+    images says nothing of how the kept start's refinements predict (scored from the
+    central start instead, its candidates all failed alike, 2.9 px on a pushbroom, and
+    hid the other folds' curve))."""
     out = []
-    for train, test, sub, fit in inner_folds(name, obs, size, reporter=reporter):
+    for train, test, sub, fit in folds or inner_folds(name, obs, size, reporter=reporter):
         st = None
         if fit is not None:
             st = (start[0], (fit.model, fit.R, fit.t), None)
@@ -129,7 +138,7 @@ def line_folds(start, matches, obs, size, kind, name, exclude, reporter=None) ->
                 try:
                     st = (st[0], st[1], linear_rays(matches, kind, size, skip))
                 except (RaycalError, np.linalg.LinAlgError):
-                    st = ("central", st[1], None)
+                    st = None
         out.append((train, test, sub, st))
     return out
 
@@ -185,18 +194,29 @@ def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
         KNOT_CHOICES, SMOOTHNESS_CHOICES)
     rep = Reporter(progress, cancel, total=len(starts) * 2 + 2 * INNER_FOLDS * search
                    + len(k_choices) * search + 2)
+    scored = Observations.from_matches(matches, exclude, weighted=False)
+    pfolds = None
+    if search and len(starts) > 1:
+        name, pfolds = pick_start(obs, scored, size, starts, rep)
+        starts = (name,)
     name, base, R, t, start_rms = fit_start(obs, size, starts, rep)
-    start, warnings = choose_start(matches, obs, size, kind, (base, R, t),
-                                   sorted(k_choices)[len(k_choices) // 2], min(s_choices),
-                                   exclude, cancel)
+    middle = (sorted(k_choices)[len(k_choices) // 2], min(s_choices))
+    start, warnings = choose_start(matches, obs, size, kind, (base, R, t), *middle, exclude,
+                                   cancel)
     rep.step(f"spline-{kind}: {start[0]} start")
     grid = {}
     if search:
-        scored = Observations.from_matches(matches, exclude, weighted=False)
-        folds = line_folds(start, matches, obs, size, kind, name, exclude, reporter=rep)
-        grid, per_image = cv_grid(folds, obs, scored, size, kind, k_choices, s_choices,
-                                  reporter=rep)
-        nx, smooth = pick_candidate(grid, per_image)
+        folds = line_folds(start, matches, obs, size, kind, name, exclude, reporter=rep,
+                           folds=pfolds)
+        if any(f[3] is not None for f in folds):
+            grid, per_image = cv_grid(folds, obs, scored, size, kind, k_choices, s_choices,
+                                      reporter=rep)
+            nx, smooth = pick_candidate(grid, per_image)
+        else:
+            nx, smooth = middle
+            warnings.append(f"no inner fold reproduces the {start[0]} start on its training "
+                            f"images: {nx} knots, smoothness {smooth:g}, not chosen by "
+                            "cross-validation")
     else:
         nx, smooth = int(knots), float(smoothness)
     if nx != NO_CORRECTION:
