@@ -41,7 +41,7 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from core.errors import RaycalError
-from core.geometry import d_rot_x, d_rot_y, frame_of, rot_x, rot_y, skew
+from core.geometry import d_rot_x, d_rot_y, frame_of, rot_x, rot_y
 from core.jobs import Cancelled, is_cancelled
 
 KIND_RAY_PARAMS = {"central": 2, "axial": 3, "noncentral": 4}
@@ -192,9 +192,11 @@ class _Param:
         return RayState("axial", o, D, R, t, axis_point=A, axis_dir=Da)
 
     def _terms(self, x):
-        """(state, Ra, Rb, y, Mi, weighted residuals (M, 2)) at increment x, kept for
-        x = 0: a solver re-based at each accepted step evaluates its base twice (the
-        cost of the trial, then the Jacobian)."""
+        """(state, sin and cos of the rays' angle b (M,) or None at x = 0, mapped points
+        less their origins y (M, 3), the rotated grid points R Q (M, 3), the rays' frames
+        U Ra Rb (M, 3, 3), w = (U Ra)ᵀ y (M, 3), weighted residuals (M, 2)) at increment
+        x, kept for x = 0: a solver re-based at each accepted step evaluates its base twice
+        (the cost of the trial, then the Jacobian)."""
         zero = not np.any(x)
         if zero and getattr(self, "_zero", None) is not None:
             return self._zero
@@ -202,90 +204,95 @@ class _Param:
         _, rays, _ = self.split(x)
         st = self.state(x)
         ri, gi = p.ray_index, p.grid_index
-        Ra, Rb = rot_x(rays[:, 0]), rot_y(rays[:, 1])
-        M = self.U @ Ra @ Rb                                      # (n_rays,3,3)
-        X = np.einsum("mij,mj->mi", st.R[gi], p.points) + st.t[gi]
-        y = X - st.origins[ri]
+        RQ = np.einsum("mij,mj->mi", st.R[gi], p.points)
+        y = RQ + st.t[gi] - st.origins[ri]
+        if zero:                                 # Ra = Rb = I
+            sb, UA, M = None, self.U, self.U
+        else:
+            Rb = rot_y(rays[:, 1])
+            sb = (np.sin(rays[ri, 1]), np.cos(rays[ri, 1]))
+            UA = self.U @ rot_x(rays[:, 0])
+            M = UA @ Rb                                           # (n_rays,3,3)
         Mi = M[ri]
-        r = np.einsum("mik,mi->mk", Mi[:, :, :2], y)             # (M,2)
+        w = np.einsum("mij,mi->mj", UA[ri], y)
+        r = w[:, :2] if zero else np.einsum("mik,mi->mk", Mi[:, :, :2], y)      # (M,2)
         W = p.weights
         if W is not None:
             r = r * W[:, None] if W.ndim == 1 else np.einsum("mab,mb->ma", W, r)
-        out = (st, Ra, Rb, y, Mi, r)
+        out = (st, sb, y, RQ, Mi, w, r)
         if zero:
             self._zero = out
         return out
 
-    def residuals_and_jac(self, x, want_jac: bool, scale=None):
-        """(M, 2) weighted residuals at increment x and, with want_jac, the sparse
-        Jacobian (2M, n), each observation's two rows times ``scale`` (M,) when given."""
+    def blocks(self, x, scale=None):
+        """The Jacobian of the weighted residuals at increment x by observation: (r (M, 2),
+        V (M, 2, k + ns + 6)): each observation's two rows on its ray's k parameters, the
+        ns shared ones and its grid's pose (zero for the reference grid), times ``scale``
+        (M,) when given (r is not scaled)."""
         p = self.prob
         shared, rays, _ = self.split(x)
-        st, Ra, Rb, y, Mi, r = self._terms(x)
-        ri, gi = p.ray_index, p.grid_index
-        W = p.weights
-        if not want_jac:
-            return r, None
-        m = p.n_obs
+        st, sc, y, RQ, Mi, w, r = self._terms(x)
+        ri, m, k = p.ray_index, p.n_obs, self.k
         B = Mi[:, :, :2].transpose(0, 2, 1)                       # (M,2,3) dr/dy
-        blocks, cols = [], []
-        # ray angles: r = (Rb^T Ra^T U^T y)[:2]
-        z = np.einsum("mji,mj->mi", self.U[ri], y)                # U^T y
-        Ra_i, Rb_i = Ra[ri], Rb[ri]
-        dA = d_rot_x(rays[ri, 0])
-        dB = d_rot_y(rays[ri, 1])
-        da = np.einsum("mji,mkj,mk->mi", Rb_i, dA, z)[:, :2]    # Rb^T dRa^T z
-        db = np.einsum("mji,mkj,mk->mi", dB, Ra_i, z)[:, :2]    # dRb^T Ra^T z
-        blocks += [da, db]
-        cols += [self.o_ray + ri * self.k, self.o_ray + ri * self.k + 1]
-        if self.kind == "central":
-            for c in range(3):
-                blocks.append(-B[:, :, c])
-                cols.append(np.full(m, c))
-        elif self.kind == "noncentral":
-            blocks.append(-np.einsum("mij,mj->mi", B, self.U[ri, :, 0]))
-            blocks.append(-np.einsum("mij,mj->mi", B, self.U[ri, :, 1]))
-            cols += [self.o_ray + ri * self.k + 2, self.o_ray + ri * self.k + 3]
+        V = np.zeros((m, 2, k + self.ns + 6))
+        # ray angles a, b: r = (Rb(b)ᵀ Ra(a)ᵀ Uᵀ y)[:2], w = Ra(a)ᵀ Uᵀ y
+        if sc is None:
+            V[:, 1, 0], V[:, 0, 1] = w[:, 2], -w[:, 2]
         else:
-            Da = st.axis_dir
+            sb, cb = sc
+            V[:, 0, 0], V[:, 1, 0] = sb * w[:, 1], w[:, 2]
+            V[:, 0, 1] = -sb * w[:, 0] - cb * w[:, 2]
+        if self.kind == "central":
+            V[:, :, k:k + 3] = -B
+        elif self.kind == "noncentral":
+            V[:, :, 2:4] = -np.matmul(B, self.U[ri, :, :2])
+        else:
             lam = self.lam0 + rays[:, 2]
             Rsa, Rsb = rot_x(shared[2:3])[0], rot_y(shared[3:4])[0]
             dDa_a = self.Ua @ d_rot_x(shared[2:3])[0] @ Rsb[:, 2]
             dDa_b = self.Ua @ Rsa @ d_rot_y(shared[3:4])[0][:, 2]
-            blocks.append(-B @ Da)
-            cols.append(self.o_ray + ri * self.k + 2)
-            for c, v in enumerate((self.Ua[:, 0], self.Ua[:, 1])):
-                blocks.append(-B @ v)
-                cols.append(np.full(m, c))
-            for c, v in ((2, dDa_a), (3, dDa_b)):
-                blocks.append(-(B @ v) * lam[ri][:, None])
-                cols.append(np.full(m, c))
-        slot = self.pose_slot[gi]
-        fr = slot >= 0
-        if fr.any():
-            RQ = np.einsum("mij,mj->mi", st.R[gi[fr]], p.points[fr])
-            dw = -B[fr] @ skew(RQ)                                # (F,2,3)
-            for c in range(3):
-                blk = np.zeros((m, 2))
-                blk[fr] = dw[:, :, c]
-                blocks.append(blk)
-                cols.append(np.where(fr, self.o_pose + 6 * slot + c, -1))
-                blk = np.zeros((m, 2))
-                blk[fr] = B[fr][:, :, c]
-                blocks.append(blk)
-                cols.append(np.where(fr, self.o_pose + 6 * slot + 3 + c, -1))
-        vals = np.stack(blocks, axis=2)                            # (M,2,C)
+            Bf = B.reshape(-1, 3)
+            V[:, :, 2] = -(Bf @ st.axis_dir).reshape(m, 2)
+            V[:, :, k:k + 4] = -(Bf @ np.column_stack([self.Ua[:, 0], self.Ua[:, 1], dDa_a,
+                                                       dDa_b])).reshape(m, 2, 4)
+            V[:, :, k + 2:k + 4] *= lam[ri][:, None, None]
+        o = k + self.ns
+        q = RQ[:, None, :]
+        V[:, :, o] = q[:, :, 1] * B[:, :, 2] - q[:, :, 2] * B[:, :, 1]   # −B [RQ]× = RQ × B
+        V[:, :, o + 1] = q[:, :, 2] * B[:, :, 0] - q[:, :, 0] * B[:, :, 2]
+        V[:, :, o + 2] = q[:, :, 0] * B[:, :, 1] - q[:, :, 1] * B[:, :, 0]
+        V[:, :, o + 3:] = B
+        free = self.pose_slot[p.grid_index] >= 0
+        if not free.all():
+            V[~free, :, o:] = 0.0
+        W = p.weights
         if W is not None:
-            vals = vals * W[:, None, None] if W.ndim == 1 else np.einsum("mab,mbc->mac", W, vals)
+            V = V * W[:, None, None] if W.ndim == 1 else np.matmul(W, V)
         if scale is not None:
-            vals = vals * scale[:, None, None]
-        colm = np.stack(cols, axis=1)                              # (M,C)
-        rows = np.arange(2 * m).reshape(m, 2)
-        R_ = np.broadcast_to(rows[:, :, None], vals.shape)
-        C_ = np.broadcast_to(colm[:, None, :], vals.shape)
+            V = V * scale[:, None, None]
+        return r, V
+
+    def columns(self) -> np.ndarray:
+        """(M, k + ns + 6) parameter index of each column of :meth:`blocks`, −1 for the
+        reference grid's pose."""
+        p = self.prob
+        slot = self.pose_slot[p.grid_index][:, None]
+        return np.concatenate([
+            self.o_ray + p.ray_index[:, None] * self.k + np.arange(self.k),
+            np.broadcast_to(np.arange(self.ns), (p.n_obs, self.ns)),
+            np.where(slot >= 0, self.o_pose + 6 * slot + np.arange(6), -1)], axis=1)
+
+    def residuals_and_jac(self, x, want_jac: bool, scale=None):
+        """(M, 2) weighted residuals at increment x and, with want_jac, the sparse
+        Jacobian (2M, n), each observation's two rows times ``scale`` (M,) when given."""
+        if not want_jac:
+            return self._terms(x)[-1], None
+        r, V = self.blocks(x, scale)
+        m = self.prob.n_obs
+        C_ = np.broadcast_to(self.columns()[:, None, :], V.shape)
+        R_ = np.broadcast_to(np.arange(2 * m).reshape(m, 2)[:, :, None], V.shape)
         keep = C_ >= 0
-        J = sp.csr_matrix((vals[keep], (R_[keep], C_[keep])), shape=(2 * m, self.n))
-        return r, J
+        return r, sp.csr_matrix((V[keep], (R_[keep], C_[keep])), shape=(2 * m, self.n))
 
     def sparsity(self) -> sp.csr_matrix:
         """Structure of the Jacobian (for ``least_squares(jac_sparsity=...)``)."""
@@ -351,35 +358,88 @@ def _loss_weights(sq: np.ndarray, loss: str, f_scale: float) -> tuple[np.ndarray
     return w, 0.5 * f_scale ** 2 * float(np.sum(rho))
 
 
+class _Layout:
+    """Where each observation's products go in the normal equations of a problem (the
+    same for every linearisation): flat indices into the ray blocks (rr), the ray
+    gradient (rk) and the dense ray × global block (rg, column g = the fixed reference
+    pose, dropped), and the observations grid by grid for the global block."""
+
+    def __init__(self, par: "_Param"):
+        p, k, ns = par.prob, par.k, par.ns
+        m, nr = p.n_obs, p.n_rays
+        g = self.g = ns + 6 * len(par.free)
+        self.ns = ns
+        self.gidx = np.concatenate([np.arange(ns), np.arange(par.o_pose, par.n)]
+                                   ).astype(np.int64)
+        slot = par.pose_slot[p.grid_index][:, None]
+        gcol = np.concatenate([np.broadcast_to(np.arange(ns), (m, ns)),
+                               np.where(slot >= 0, ns + 6 * slot + np.arange(6), g)], axis=1)
+        rk = p.ray_index[:, None] * k + np.arange(k)                        # (M, k)
+        self.rk = rk.ravel()
+        self.rr = ((rk * k)[:, :, None] + np.arange(k)).ravel()
+        self.dense = nr * k * g <= 3e7
+        if self.dense:
+            self.rg = ((rk * (g + 1))[:, :, None] + gcol[:, None, :]).ravel()
+        else:
+            cols = np.broadcast_to(gcol[:, None, :], (m, k, gcol.shape[1]))
+            self.rg_keep = cols < g
+            self.rg_rows = np.broadcast_to(rk[:, :, None], cols.shape)[self.rg_keep]
+            self.rg_cols = cols[self.rg_keep]
+        order = np.argsort(p.grid_index, kind="stable")
+        cuts = np.flatnonzero(np.diff(p.grid_index[order])) + 1
+        self.grids = []                          # (observations, global columns) per grid
+        for seg in np.split(order, cuts):
+            s = par.pose_slot[p.grid_index[seg[0]]]
+            cols = np.r_[np.arange(ns), ns + 6 * s + np.arange(6)] if s >= 0 else np.arange(ns)
+            self.grids.append((seg, cols))
+
+    def global_sums(self, Vg: np.ndarray, r: np.ndarray):
+        """(Hgg (g, g), g_g (g,)) from the global columns Vg (M, 2, ns + 6) and residuals
+        r (M, 2), summed grid by grid: a grid's observations touch only the shared
+        parameters and its own pose (none for the reference grid)."""
+        Hgg, g_g = np.zeros((self.g, self.g)), np.zeros(self.g)
+        for seg, cols in self.grids:
+            if not len(cols):                    # the reference grid, no shared parameters
+                continue
+            J = Vg[seg][:, :, :len(cols)].reshape(-1, len(cols))
+            Hgg[np.ix_(cols, cols)] += J.T @ J
+            g_g[cols] += J.T @ r[seg].ravel()
+        return Hgg, g_g
+
+
 class _Normal:
     """Normal equations of one Gauss–Newton linearisation, split into ray blocks and the
     global (shared + pose) parameters, for damped solves by the Schur complement.
 
     Each ray's k parameters couple only to the global ones, so the (k × k) ray blocks
     are inverted independently and the reduced system on the g = shared + 6(K−1) global
-    parameters is solved densely. Products are formed once per linearisation; each
-    damping λ only re-inverts the blocks and re-forms the reduced matrix.
+    parameters is solved densely. The products are summed once per linearisation from
+    each observation's own Jacobian rows (:meth:`_Param.blocks`: one ray, the shared
+    parameters, one pose); each damping λ only re-inverts the blocks and re-forms the
+    reduced matrix.
     """
 
-    def __init__(self, par: "_Param", J: sp.csr_matrix, r: np.ndarray):
-        k, nr = par.k, par.prob.n_rays
+    def __init__(self, par: "_Param", r: np.ndarray, V: np.ndarray, layout: "_Layout"):
+        """r (M, 2) residuals and V (M, 2, k + ns + 6) Jacobian rows, both scaled;
+        layout: where each product goes (the same for every linearisation of a problem)."""
+        k, nr, g = par.k, par.prob.n_rays, layout.g
         self.k, self.nr, self.n = k, nr, par.n
         self.ridx = par.o_ray + np.arange(nr * k)
-        self.gidx = np.concatenate([np.arange(par.ns), np.arange(par.o_pose, par.n)]
-                                   ).astype(np.int64)
-        Jc = J.tocsc()
-        Jr, Jg = Jc[:, self.ridx].tocsr(), Jc[:, self.gidx].tocsr()
-        self.g_r, self.g_g = Jr.T @ r, Jg.T @ r
-        Hr = (Jr.T @ Jr).tocoo()
-        blocks = np.zeros((nr, k, k))
-        same = (Hr.row // k) == (Hr.col // k)
-        np.add.at(blocks, (Hr.row[same] // k, Hr.row[same] % k, Hr.col[same] % k),
-                  Hr.data[same])
-        self.blocks = blocks
-        self.Hgg = (Jg.T @ Jg).toarray()
-        Hrg = (Jr.T @ Jg).tocsr()
-        self.dense = nr * k * len(self.gidx) <= 3e7
-        self.Hrg = Hrg.toarray().reshape(nr, k, len(self.gidx)) if self.dense else Hrg
+        self.gidx = layout.gidx
+        Vr = V[:, :, :k]
+        H = np.matmul(Vr.transpose(0, 2, 1), V)                           # (M, k, k + ns + 6)
+        self.blocks = np.bincount(layout.rr, H[:, :, :k].ravel(), nr * k * k).reshape(nr, k, k)
+        self.g_r = np.bincount(layout.rk, np.matmul(Vr.transpose(0, 2, 1), r[:, :, None]
+                                                    ).ravel(), nr * k)
+        self.Hgg, self.g_g = layout.global_sums(V[:, :, k:], r)
+        self.dense = layout.dense
+        if self.dense:
+            self.Hrg = np.bincount(layout.rg, H[:, :, k:].ravel(), nr * k * (g + 1)
+                                   ).reshape(nr, k, g + 1)[:, :, :g]
+        else:
+            keep = layout.rg_keep
+            self.Hrg = sp.csr_matrix((H[:, :, k:][keep], (layout.rg_rows, layout.rg_cols)),
+                                     shape=(nr * k, g))
 
     def step(self, lam: float) -> np.ndarray:
         """Solution δ (n,) of (H + λ diag H) δ = −Jᵀr (global part by dense solve)."""
@@ -389,16 +449,23 @@ class _Normal:
         # the floor per parameter type (its largest diagonal entry over the rays): a floor
         # shared by lengths and angles would make the steps depend on the length unit
         blocks[:, np.arange(k), np.arange(k)] += lam * dia + 1e-12 * (dia.max(axis=0) + 1e-300)
-        inv = np.linalg.inv(blocks)
         Hgg = self.Hgg.copy()
         Hgg[np.diag_indices_from(Hgg)] *= 1.0 + lam
         g_r = self.g_r.reshape(nr, k)
-        if self.dense:
-            Y = np.einsum("nij,njg->nig", inv, self.Hrg)                 # B⁻¹ Hrg
-            S = Hgg - self.Hrg.reshape(nr * k, -1).T @ Y.reshape(nr * k, -1)
-            rhs = -(self.g_g - np.einsum("nig,ni->g", Y, g_r))
+        if self.dense:                  # B = C Cᵀ, Z = C⁻¹ Hrg: S = Hgg − Zᵀ Z (a symmetric product)
+            g = self.Hrg.shape[2]
+            try:
+                Ci = np.linalg.inv(np.linalg.cholesky(blocks))
+            except np.linalg.LinAlgError:   # a block not numerically positive definite
+                ev, E = np.linalg.eigh(blocks)
+                ev = np.maximum(ev, 1e-15 * np.abs(ev).max(axis=1, keepdims=True) + 1e-300)
+                Ci = E.transpose(0, 2, 1) / np.sqrt(ev)[:, :, None]
+            Z = np.matmul(Ci, self.Hrg).reshape(nr * k, g)
+            c = np.matmul(Ci, g_r[:, :, None]).ravel()                   # C⁻¹ g_r
+            S = Hgg - Z.T @ Z
+            rhs = -(self.g_g - Z.T @ c)
         else:
-            Binv = sp.bsr_matrix((inv, np.arange(nr), np.arange(nr + 1)),
+            Binv = sp.bsr_matrix((np.linalg.inv(blocks), np.arange(nr), np.arange(nr + 1)),
                                  shape=(nr * k, nr * k)).tocsr()
             Y = Binv @ self.Hrg
             S = Hgg - (self.Hrg.T @ Y).toarray()
@@ -410,8 +477,9 @@ class _Normal:
                 dg = np.linalg.lstsq(S, rhs, rcond=None)[0]
         else:
             dg = np.zeros(0)
-        if self.dense:
-            dr = -np.einsum("nij,nj->ni", inv, g_r + np.einsum("nig,g->ni", self.Hrg, dg))
+        if self.dense:                  # −B⁻¹ (g_r + Hrg dg) = −C⁻ᵀ (C⁻¹ g_r + Z dg)
+            u = (c + Z @ dg).reshape(nr, k, 1)
+            dr = -np.matmul(Ci.transpose(0, 2, 1), u)[:, :, 0]
         else:
             dr = -(Binv @ (self.g_r + self.Hrg @ dg)).reshape(nr, k)
         x = np.zeros(self.n)
@@ -425,6 +493,7 @@ def _lm(prob, state, loss, f_scale, max_iter, ftol, xtol, progress, cancel):
     (so each increment starts at 0 and the Jacobian is exact), IRLS for robust losses."""
     lam, nfev = 1e-4, 1
     par = _Param(prob, state)
+    layout = _Layout(par)
     r = par.residuals_and_jac(np.zeros(par.n), False)[0]
     w, cost = _loss_weights(np.sum(r ** 2, axis=1), loss, f_scale)
     message, success = "maximum number of iterations reached", False
@@ -434,8 +503,8 @@ def _lm(prob, state, loss, f_scale, max_iter, ftol, xtol, progress, cancel):
         if progress is not None:
             progress(it, max_iter, "bundle adjustment")
         sw = np.sqrt(w)
-        J = par.residuals_and_jac(np.zeros(par.n), True, scale=sw)[1]
-        normal = _Normal(par, J, (r * sw[:, None]).ravel())
+        V = par.blocks(np.zeros(par.n), scale=sw)[1]
+        normal = _Normal(par, r * sw[:, None], V, layout)
         improved = False
         while lam < 1e12:
             x = normal.step(lam)
