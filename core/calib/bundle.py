@@ -207,14 +207,13 @@ class _Param:
         RQ = np.einsum("mij,mj->mi", st.R[gi], p.points)
         y = RQ + st.t[gi] - st.origins[ri]
         if zero:                                 # Ra = Rb = I
-            sb, UA, M = None, self.U, self.U
+            sb, Mi = None, self.U[ri]
+            w = np.einsum("mij,mi->mj", Mi, y)
         else:
-            Rb = rot_y(rays[:, 1])
             sb = (np.sin(rays[ri, 1]), np.cos(rays[ri, 1]))
             UA = self.U @ rot_x(rays[:, 0])
-            M = UA @ Rb                                           # (n_rays,3,3)
-        Mi = M[ri]
-        w = np.einsum("mij,mi->mj", UA[ri], y)
+            Mi = (UA @ rot_y(rays[:, 1]))[ri]                     # (M,3,3)
+            w = np.einsum("mij,mi->mj", UA[ri], y)
         r = w[:, :2] if zero else np.einsum("mik,mi->mk", Mi[:, :, :2], y)      # (M,2)
         W = p.weights
         if W is not None:
@@ -253,9 +252,10 @@ class _Param:
             dDa_b = self.Ua @ Rsa @ d_rot_y(shared[3:4])[0][:, 2]
             Bf = B.reshape(-1, 3)
             V[:, :, 2] = -(Bf @ st.axis_dir).reshape(m, 2)
-            V[:, :, k:k + 4] = -(Bf @ np.column_stack([self.Ua[:, 0], self.Ua[:, 1], dDa_a,
-                                                       dDa_b])).reshape(m, 2, 4)
-            V[:, :, k + 2:k + 4] *= lam[ri][:, None, None]
+            sh = -(Bf @ np.column_stack([self.Ua[:, 0], self.Ua[:, 1], dDa_a, dDa_b])
+                   ).reshape(m, 2, 4)
+            sh[:, :, 2:] *= lam[ri][:, None, None]
+            V[:, :, k:k + 4] = sh
         o = k + self.ns
         q = RQ[:, None, :]
         V[:, :, o] = q[:, :, 1] * B[:, :, 2] - q[:, :, 2] * B[:, :, 1]   # −B [RQ]× = RQ × B
@@ -266,11 +266,12 @@ class _Param:
         if not free.all():
             V[~free, :, o:] = 0.0
         W = p.weights
+        if W is not None and W.ndim == 1:
+            W = W if scale is None else W * scale
+            return r, V * W[:, None, None]
         if W is not None:
-            V = V * W[:, None, None] if W.ndim == 1 else np.matmul(W, V)
-        if scale is not None:
-            V = V * scale[:, None, None]
-        return r, V
+            return r, np.matmul(W if scale is None else W * scale[:, None, None], V)
+        return r, V if scale is None else V * scale[:, None, None]
 
     def columns(self) -> np.ndarray:
         """(M, k + ns + 6) parameter index of each column of :meth:`blocks`, −1 for the
@@ -434,8 +435,8 @@ class _Normal:
         self.Hgg, self.g_g = layout.global_sums(V[:, :, k:], r)
         self.dense = layout.dense
         if self.dense:
-            self.Hrg = np.bincount(layout.rg, H[:, :, k:].ravel(), nr * k * (g + 1)
-                                   ).reshape(nr, k, g + 1)[:, :, :g]
+            self.Hrg = np.ascontiguousarray(np.bincount(
+                layout.rg, H[:, :, k:].ravel(), nr * k * (g + 1)).reshape(nr, k, g + 1)[:, :, :g])
         else:
             keep = layout.rg_keep
             self.Hrg = sp.csr_matrix((H[:, :, k:][keep], (layout.rg_rows, layout.rg_cols)),

@@ -123,11 +123,12 @@ def _choose_start(matches: MatchSet, kind: str, opts: ChainOptions, progress, ca
     starts = ((["pushbroom"] if _looks_pushbroom(matches, opts.exclude) else [])
               + ["linear", "central-init", "central"])
     tried, notes, error, fell_back = [], [], None, False
+    memo: dict = {}                               # _inputs, the same for every start
     for start in starts:
         if start == "central" and (fell_back or any(not bad for _, _, bad in tried)):
             continue                   # the linear start fell back to it, or one is sound
         try:
-            cal = _run(matches, kind, start, opts, progress, cancel)
+            cal = _run(matches, kind, start, opts, progress, cancel, memo=memo)
         except (CalibrationError, DegenerateConfiguration) as e:
             notes.append((start, f"the {kind} {start} start failed ({e})"))
             error = e
@@ -218,23 +219,36 @@ def _median_error(cal: Calibration) -> float:
 
 
 # --- one run of the pipeline ------------------------------------------------------------------
-def _prepare(matches: MatchSet, kind: str, opts: ChainOptions, progress, cancel):
+def _inputs(matches: MatchSet, opts: ChainOptions) -> tuple:
+    """What every start of a run computes alike from the grids: (grids, pixel table,
+    overlap (K, K), hull areas, suggested reference, table weights, suspects (K, P) or
+    None). Read-only: each run copies what it changes."""
+    grids = _grids_of(matches, opts.exclude)
+    if len(grids) < 3:
+        raise CalibrationError(f"generic calibration needs at least 3 grids, got {len(grids)}")
+    table = build_pixel_table(grids, mode=opts.pixel_mode)
+    overlap = overlap_matrix(table.seen)
+    areas = hull_areas(grids)
+    return (grids, table, overlap, areas, suggest_reference(overlap, areas),
+            _table_weights(table, matches), suspects(table, grids) if opts.robust else None)
+
+
+def _prepare(matches: MatchSet, kind: str, opts: ChainOptions, progress, cancel,
+             memo: dict | None = None):
     """Steps 1–2 and the checks of the options → (ChainState, grids, reference index,
-    overlap (K, K), flip set (grid indices), image size)."""
+    overlap (K, K), flip set (grid indices), image size); memo: keeps :func:`_inputs`
+    for the next start of the same calibration."""
     if kind not in KINDS:
         raise CalibrationError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
     size = opts.image_size if opts.image_size is not None else matches.image_size
     if size is None:
         raise CalibrationError("image_size is unknown: give it or set it on the match set")
-    grids = _grids_of(matches, opts.exclude)
-    if len(grids) < 3:
-        raise CalibrationError(f"generic calibration needs at least 3 grids, got {len(grids)}")
+    memo = {} if memo is None else memo
+    if "inputs" not in memo:
+        memo["inputs"] = _inputs(matches, opts)
+    grids, table, overlap, areas, suggested, weights, suspect = memo["inputs"]
     rep = Reporter(progress, cancel, total=len(grids) + 4)
-    table = build_pixel_table(grids, mode=opts.pixel_mode)
     rep.step("pixel table")
-    overlap = overlap_matrix(table.seen)
-    areas = hull_areas(grids)
-    suggested = suggest_reference(overlap, areas)
     ids = [str(i) for i in table.image_ids]
     if opts.reference is None:
         ref = suggested
@@ -244,14 +258,14 @@ def _prepare(matches: MatchSet, kind: str, opts: ChainOptions, progress, cancel)
     else:
         ref = ids.index(str(opts.reference))
     ch = ChainState(table, kind, table.planar, opts.robust, rep)
-    ch.obs_weight = _table_weights(table, matches)
+    ch.obs_weight = weights.copy()
     ch.notes.update(reference=ids[ref], suggested_reference=ids[suggested], overlap=overlap,
                     overlap_ids=tuple(ids), areas_px2=areas, planar=table.planar,
                     requested_kind=kind, mirror=bool(opts.mirror),
                     pixel_mode="interpolate" if table.interpolated.any() else "exact")
     flip_set = side_flip_set(ch, ref, opts.flips, opts.mirror, matches.ids())
     if opts.robust:            # wrong matches kept out of the linear start (judged again later)
-        ch.drop = suspects(table, grids)
+        ch.drop = suspect.copy()
         ch.notes["n_suspects"] = int(ch.drop.sum())
     excluded = tuple(sorted(set(opts.exclude)))
     if excluded:
@@ -260,13 +274,15 @@ def _prepare(matches: MatchSet, kind: str, opts: ChainOptions, progress, cancel)
 
 
 def _run(matches: MatchSet, kind: str, start: str, opts: ChainOptions, progress, cancel,
-         warm: Calibration | None = None) -> Calibration:
+         warm: Calibration | None = None, memo: dict | None = None) -> Calibration:
     """One run of the pipeline from ``start``: "linear" (the kind's own linear solution,
     with the §5.6 fallback when it is ill-conditioned), "central" (the §5.6 pipeline),
     "central-init" (central initialisation, then the chaining with ``kind`` rays),
-    "pushbroom" (every grid posed at once) or "warm" (the poses of ``warm``)."""
+    "pushbroom" (every grid posed at once) or "warm" (the poses of ``warm``); memo: see
+    :func:`_prepare`."""
     t_start = time.perf_counter()
-    ch, grids, ref, overlap, flip_set, size = _prepare(matches, kind, opts, progress, cancel)
+    ch, grids, ref, overlap, flip_set, size = _prepare(matches, kind, opts, progress, cancel,
+                                                       memo)
     rep, K = ch.rep, len(grids)
     if start == "warm":             # a fold of a cross-validation: start from the full fit
         chain_kind = warm_start(ch, warm, ref, kind)
