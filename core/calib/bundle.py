@@ -362,8 +362,9 @@ def _loss_weights(sq: np.ndarray, loss: str, f_scale: float) -> tuple[np.ndarray
 class _Layout:
     """Where each observation's products go in the normal equations of a problem (the
     same for every linearisation): flat indices into the ray blocks (rr), the ray
-    gradient (rk) and the dense ray × global block (rg, column g = the fixed reference
-    pose, dropped), and the observations grid by grid for the global block."""
+    gradient (rk) and the ray × global block (rg; the reference grid's pose columns,
+    zero in :meth:`_Param.blocks`, are added to column 0), and the observations grid by
+    grid for the global block."""
 
     def __init__(self, par: "_Param"):
         p, k, ns = par.prob, par.k, par.ns
@@ -374,37 +375,42 @@ class _Layout:
                                    ).astype(np.int64)
         slot = par.pose_slot[p.grid_index][:, None]
         gcol = np.concatenate([np.broadcast_to(np.arange(ns), (m, ns)),
-                               np.where(slot >= 0, ns + 6 * slot + np.arange(6), g)], axis=1)
+                               np.where(slot >= 0, ns + 6 * slot + np.arange(6), 0)], axis=1)
         rk = p.ray_index[:, None] * k + np.arange(k)                        # (M, k)
         self.rk = rk.ravel()
         self.rr = ((rk * k)[:, :, None] + np.arange(k)).ravel()
         self.dense = nr * k * g <= 3e7
-        if self.dense:
-            self.rg = ((rk * (g + 1))[:, :, None] + gcol[:, None, :]).ravel()
-        else:
-            cols = np.broadcast_to(gcol[:, None, :], (m, k, gcol.shape[1]))
-            self.rg_keep = cols < g
-            self.rg_rows = np.broadcast_to(rk[:, :, None], cols.shape)[self.rg_keep]
-            self.rg_cols = cols[self.rg_keep]
+        if not g:                                # no global parameter
+            gcol = gcol[:, :0]
+        self.ncols = gcol.shape[1]
+        self.rg = ((rk * g)[:, :, None] + gcol[:, None, :]).ravel()
         order = np.argsort(p.grid_index, kind="stable")
         cuts = np.flatnonzero(np.diff(p.grid_index[order])) + 1
-        self.grids = []                          # (observations, global columns) per grid
+        self.grids = []              # (observations (a slice when contiguous), pose column)
         for seg in np.split(order, cuts):
             s = par.pose_slot[p.grid_index[seg[0]]]
-            cols = np.r_[np.arange(ns), ns + 6 * s + np.arange(6)] if s >= 0 else np.arange(ns)
-            self.grids.append((seg, cols))
+            if np.all(np.diff(seg) == 1):
+                seg = slice(int(seg[0]), int(seg[-1]) + 1)
+            self.grids.append((seg, ns + 6 * s if s >= 0 else -1))
 
     def global_sums(self, Vg: np.ndarray, r: np.ndarray):
         """(Hgg (g, g), g_g (g,)) from the global columns Vg (M, 2, ns + 6) and residuals
         r (M, 2), summed grid by grid: a grid's observations touch only the shared
         parameters and its own pose (none for the reference grid)."""
+        ns = self.ns
         Hgg, g_g = np.zeros((self.g, self.g)), np.zeros(self.g)
-        for seg, cols in self.grids:
-            if not len(cols):                    # the reference grid, no shared parameters
-                continue
-            J = Vg[seg][:, :, :len(cols)].reshape(-1, len(cols))
-            Hgg[np.ix_(cols, cols)] += J.T @ J
-            g_g[cols] += J.T @ r[seg].ravel()
+        for seg, c in self.grids:
+            J = Vg[seg].reshape(-1, Vg.shape[2])
+            if c < 0:                            # the reference grid: shared parameters only
+                J = J[:, :ns]
+            H, gr = J.T @ J, J.T @ r[seg].ravel()
+            Hgg[:ns, :ns] += H[:ns, :ns]
+            g_g[:ns] += gr[:ns]
+            if c >= 0:
+                Hgg[:ns, c:c + 6] += H[:ns, ns:]
+                Hgg[c:c + 6, :ns] += H[ns:, :ns]
+                Hgg[c:c + 6, c:c + 6] += H[ns:, ns:]
+                g_g[c:c + 6] += gr[ns:]
         return Hgg, g_g
 
 
@@ -434,13 +440,11 @@ class _Normal:
                                                     ).ravel(), nr * k)
         self.Hgg, self.g_g = layout.global_sums(V[:, :, k:], r)
         self.dense = layout.dense
+        Hrg = H[:, :, k:k + layout.ncols].ravel()
         if self.dense:
-            self.Hrg = np.ascontiguousarray(np.bincount(
-                layout.rg, H[:, :, k:].ravel(), nr * k * (g + 1)).reshape(nr, k, g + 1)[:, :, :g])
+            self.Hrg = np.bincount(layout.rg, Hrg, nr * k * g).reshape(nr, k, g)
         else:
-            keep = layout.rg_keep
-            self.Hrg = sp.csr_matrix((H[:, :, k:][keep], (layout.rg_rows, layout.rg_cols)),
-                                     shape=(nr * k, g))
+            self.Hrg = sp.csr_matrix((Hrg, divmod(layout.rg, g)), shape=(nr * k, g))
 
     def step(self, lam: float) -> np.ndarray:
         """Solution δ (n,) of (H + λ diag H) δ = −Jᵀr (global part by dense solve)."""

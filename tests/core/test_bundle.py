@@ -93,6 +93,50 @@ def test_jacobian_matches_finite_differences(kind):
 
 
 @pytest.mark.parametrize("kind", KINDS)
+def test_jacobian_away_from_the_base_matches_finite_differences(kind):
+    # scipy's solver evaluates the Jacobian at x ≠ 0: rotated ray frames, a moved axis,
+    # 2×2 weights (the pose columns are those of the so(3) increment at zero rotation)
+    prob, st, _, _ = scene(kind, K=4, P=25)
+    rng = np.random.default_rng(4)
+    prob = prob.with_weights(rng.normal(0, 1, (prob.n_obs, 2, 2)) + 2 * np.eye(2))
+    par = B._Param(prob, st)
+    x0 = rng.normal(0, 0.05, par.n)
+    x0[par.o_pose:] = 0.0
+    J = par.residuals_and_jac(x0, True)[1].toarray()
+    h = 1e-6
+    Jn = np.empty_like(J)
+    for c in range(par.n):
+        e = np.zeros(par.n)
+        e[c] = h
+        Jn[:, c] = (par.residuals_and_jac(x0 + e, False)[0].ravel()
+                    - par.residuals_and_jac(x0 - e, False)[0].ravel()) / (2 * h)
+    assert np.abs(J - Jn).max() < 1e-6 * max(1.0, np.abs(Jn).max())
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("dense", [True, False])
+def test_schur_step_solves_the_damped_normal_equations(kind, dense):
+    # the normal equations summed per observation (dense or sparse ray × global block)
+    # against JᵀJ of the sparse Jacobian, solved in full
+    prob, st, _, _ = scene(kind, K=5, P=30)
+    rng = np.random.default_rng(6)
+    st = perturbed(prob, st, 1e-2)
+    prob = prob.with_weights(rng.normal(0, 1, (prob.n_obs, 2, 2)) + 2 * np.eye(2))
+    par = B._Param(prob, st)
+    sw = rng.uniform(0.5, 1.5, prob.n_obs)
+    r, V = par.blocks(np.zeros(par.n), scale=sw)
+    layout = B._Layout(par)
+    layout.dense = dense
+    lam = 1e-2
+    x = B._Normal(par, r * sw[:, None], V, layout).step(lam)
+    J = jacobian(prob, st).toarray() * np.repeat(sw, 2)[:, None]
+    H = J.T @ J
+    H[np.diag_indices_from(H)] *= 1.0 + lam
+    ref = np.linalg.solve(H, -J.T @ (r * sw[:, None]).ravel())
+    assert np.abs(x - ref).max() < 1e-7 * np.abs(ref).max()
+
+
+@pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("solver", ["schur", "scipy"])
 def test_converges_to_the_exact_solution(kind, solver):
     prob, truth, _, _ = scene(kind)
