@@ -462,8 +462,10 @@ def applicable_models(matches: MatchSet) -> tuple[str, ...]:
                  or (n >= 3 and m not in SMOOTH_LINE_MODELS))
 
 
-#: Submission order of the work items, slowest models first (the cores stay busy).
-COST_ORDER = GENERIC_MODELS[::-1] + PARAMETRIC_MODELS[::-1]
+#: Submission order of the work items, slowest models first so that the cores end together
+#: (the smooth models, not listed, go first); per item, benchmarks/compare_speed.py: an
+#: axial item costs about twice a non-central one, which costs twice a central one.
+COST_ORDER = ("generic-axial", "generic-noncentral", "generic-central") + PARAMETRIC_MODELS[::-1]
 
 
 def compare_models(matches: MatchSet, models=None, *, image_size=None, cv: bool = True,
