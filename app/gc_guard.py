@@ -8,8 +8,12 @@ the same mutex to delete another object — the window freezes for good (seen in
 ``tests/app/test_gui_session.py``: a pool thread in ``QObject::~QObject`` waiting for the
 GIL, the UI thread in ``QObject::~QObject`` waiting for the mutex).
 
-So while any job runs, automatic collection is off and a UI-thread timer collects every
-:data:`INTERVAL_MS`; when the last job has ended, automatic collection is on again.
+So while any job runs, automatic collection is off and a UI-thread timer collects the young
+generations every :data:`INTERVAL_MS` (and all of them every :data:`FULL_EVERY` ticks of jobs
+running without a break); when the last job has ended, automatic collection is on again,
+without a collection then: a full one costs 0.15 s of UI-thread CPU on a calibrated session
+(265 k objects) and would delay the paint of every short job's result (a perspective view), and
+the ticks leave only young garbage, which Python's own schedule collects.
 :func:`job_started` / :func:`job_ended` are called on the UI thread by
 :mod:`app.jobs` around every job.
 """
@@ -20,7 +24,7 @@ import gc
 from PySide6.QtCore import QTimer
 
 INTERVAL_MS = 200   # a collection of the young generations costs well under 1 ms
-FULL_EVERY = 25     # ticks: a full collection every 5 s while jobs run
+FULL_EVERY = 25     # ticks: a full collection after each 5 s of jobs running without a break
 
 _state = {"jobs": 0, "was_enabled": True, "ticks": 0}
 _timer: list[QTimer] = []
@@ -44,19 +48,19 @@ def job_started() -> None:
     """A job is about to start (UI thread): the first one turns automatic collection off."""
     if _state["jobs"] == 0:
         _state["was_enabled"] = gc.isenabled()
+        _state["ticks"] = 0
         gc.disable()
         _the_timer().start()
     _state["jobs"] += 1
 
 
 def job_ended() -> None:
-    """A job has ended (UI thread): after the last one, collect here and turn it back on."""
+    """A job has ended (UI thread): after the last one, automatic collection is back on."""
     if _state["jobs"] == 0:
         return
     _state["jobs"] -= 1
     if _state["jobs"] == 0:
         _the_timer().stop()
-        gc.collect()
         if _state["was_enabled"]:
             gc.enable()
 
