@@ -10,6 +10,10 @@ the view widget has painted the new image — for the parametric fisheye model (
 render) and the generic central model (first the full-size view from a map refined only
 where it jumps and at the edge, INTERACTIVE_TOL = 1 px, then the full-quality one: both
 paints are reported; a model that projects by search gets a coarse preview first).
+Each time is taken at the end of the view widget's ``paintEvent`` for the new image (its
+``painted`` signal, stamped as it is emitted): the event loop's polling of the wait does
+not round it. Beside it the process CPU (every thread) of the move until that paint:
+what the move costs the machine, which a shared machine's load does not inflate.
 Then the CPU time of the generic central model's renders in this process (the
 interactive view of a new yaw, then its full-quality view): the part of the latency the
 load of a shared machine does not inflate. Runs offscreen unless a display is set.
@@ -101,19 +105,25 @@ def slider_times(moves: int) -> dict:
         win.state.choose(name)
         win.go_to("perspective")
         wait_until(app, pres.up_to_date, 120)
-        first, full = [], []
+        first, full, cpu = [], [], []
         for k in range(moves):
             yaw = 5 * (k + 1) * (-1) ** k
+            # (wall, process CPU, the full view of this move is the one painted) at the end
+            # of each paint of a new image: the full view is done once it is painted, not
+            # once its result has arrived (the quick view's paint may be the last one then)
             painted = []
-            conn = persp.look.painted.connect(lambda: painted.append(time.perf_counter()))
-            t0 = time.perf_counter()
+            conn = persp.look.painted.connect(lambda: painted.append(
+                (time.perf_counter(), time.process_time(),
+                 pres.up_to_date() and pres.shown_request[3] == float(yaw))))
+            t0, c0 = time.perf_counter(), time.process_time()
             persp.sliders["yaw"].setValue(yaw)
-            wait_until(app, lambda: pres.up_to_date() and pres.shown_request[3] == float(yaw)
-                       and painted and painted[-1] >= t0, 120)
+            wait_until(app, lambda: any(p[2] for p in painted), 120)
             persp.look.painted.disconnect(conn)
-            first.append(painted[0] - t0)
-            full.append(painted[-1] - t0)
-        results[name] = (first, full)
+            done = next(p for p in painted if p[2])
+            first.append(painted[0][0] - t0)
+            full.append(done[0] - t0)
+            cpu.append(done[1] - c0)
+        results[name] = (first, full, cpu)
         if name == "generic-central":
             results["cpu"] = render_cpu(pres.last_request, moves)
     extra = diagnostics_times(app, win, moves)
@@ -208,12 +218,13 @@ def main(argv=None) -> int:
               extra["switch"]))
     print(row("per-image error bar click → its image in Review", "—", extra["click"]))
     cpu = sliders.pop("cpu")
-    for name, (first, full) in sliders.items():
+    for name, (first, full, cpu_move) in sliders.items():
         if name == "fisheye":
             print(row("yaw slider → new view painted", name, full))
         else:
             print(row("yaw slider → first paint (the interactive view)", name, first))
             print(row("yaw slider → full view painted", name, full))
+        print(row("process CPU, yaw slider → full view painted (all threads)", name, cpu_move))
     print(row("render CPU: interactive view (in-process)", "generic-central", cpu[0]))
     print(row("render CPU: full view after it (in-process)", "generic-central", cpu[1]))
     print(row("render CPU: both (in-process)", "generic-central", [a + b for a, b in zip(*cpu)]))

@@ -27,7 +27,7 @@ import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import cv2
 import numpy as np
@@ -312,6 +312,27 @@ def _nodes(project, points_fn, cu, cv, want, store) -> np.ndarray:
     return coarse
 
 
+class _Level(NamedTuple):
+    """What one level of :func:`_coarse_map` finds before the tolerance is applied.
+
+    out: the two (h, w) float32 interpolated maps (NaN where not imaged or not wanted);
+    redo: (h, w) bool pixels to redo near the edge of the field of view, or None;
+    extra: (rows, cols) lists of pixels to redo; unsure: (rows, cols, estimated error px)
+    of the pixels reading an extrapolated node, or None; off: (rows, cols) of those found
+    outside the calibrated area, or None; error: (gh, gw) estimated interpolation error
+    (px) about each node; iv, iu: the node row / column of each pixel row / column.
+    """
+
+    out: list
+    redo: np.ndarray | None
+    extra: list
+    unsure: tuple | None
+    off: tuple | None
+    error: np.ndarray
+    iv: np.ndarray
+    iu: np.ndarray
+
+
 def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
                 need=None, inside=None, nodes=None) -> tuple[np.ndarray, np.ndarray]:
     """(map_x, map_y) (h, w) float32 from nodes every ``step`` px, Catmull–Rom between.
@@ -322,8 +343,61 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
     near the edge of the field of view, are redone from nodes 4 times denser; below
     step 4 they are projected exactly. nodes: None, or a dict {step: (values, known)}
     of the nodes projected so far (:func:`_nodes`), shared by maps of the same
-    ``points_fn`` and ``project`` (of one view at other tolerances), filled in place.
+    ``points_fn`` and ``project`` (of one view at other tolerances), filled in place;
+    it keeps the first level's :class:`_Level` too (under ``("level", step)``: it does
+    not depend on ``tol``), so that a map at another tolerance starts from it.
     """
+    key = ("level", step)
+    lv = nodes.get(key) if nodes is not None and need is None else None
+    if lv is None:
+        lv = _level(project, w, h, points_fn, step, edge, need, inside, nodes)
+        if nodes is not None and need is None:
+            nodes[key] = lv
+    out = [lv.out[0].copy(), lv.out[1].copy()]
+    extra = list(lv.extra)
+    if lv.unsure is not None:
+        vv, uu, err = lv.unsure
+        unsure = ~(err <= tol)
+        extra.append((vv[unsure], uu[unsure]))
+    redo = None if lv.redo is None else lv.redo.copy()
+    # refine where the map is rough (at the first level; below it only where the map
+    # jumps, e.g. across the seam between two cameras of a rig)
+    rough = lv.error > (tol if need is None else JUMP_PX)
+    if rough.any():
+        rough = cv2.dilate(rough.astype(np.uint8), np.ones((3, 3), np.uint8))[lv.iv][:, lv.iu] > 0
+        if lv.off is not None:
+            rough[lv.off] = False
+        redo = rough if redo is None else redo | rough
+    if redo is None:
+        # few pixels, as lists (a mask of the whole image costs more than they do)
+        idx = np.unique(np.concatenate([v * w + u for v, u in extra] or [np.zeros(0, int)]))
+        vv, uu = np.divmod(idx, w)
+        if need is not None:
+            vv, uu = vv[need[vv, uu]], uu[need[vv, uu]]
+    else:
+        for v, u in extra:
+            redo[v, u] = True
+        if need is not None:
+            redo &= need
+        vv, uu = np.nonzero(redo)
+    if len(vv):
+        # a denser level costs ~10 ns a pixel of the whole image plus a projection a node;
+        # a pixel projected alone ~1 µs: the level pays off above ~1 % of the pixels
+        if step >= 4 and len(vv) > DENSER_SHARE * w * h:
+            if redo is None:
+                redo = np.zeros((h, w), bool)
+                redo[vv, uu] = True
+            fx, fy = _coarse_map(project, w, h, points_fn, step // 4, tol, edge, redo, inside,
+                                 nodes)
+            out[0][vv, uu], out[1][vv, uu] = fx[vv, uu], fy[vv, uu]
+        else:
+            q = project(points_fn(uu.astype(float), vv.astype(float)))
+            out[0][vv, uu], out[1][vv, uu] = q[:, 0], q[:, 1]
+    return out[0], out[1]
+
+
+def _level(project, w, h, points_fn, step, edge, need, inside, nodes) -> _Level:
+    """One level of :func:`_coarse_map` up to its tolerance (same arguments)."""
     pad = 2
     gw, gh = -(-(w - 1) // step) + 1 + 2 * pad, -(-(h - 1) // step) + 1 + 2 * pad
     cu, cv = np.meshgrid((np.arange(gw) - pad) * float(step), (np.arange(gh) - pad) * float(step))
@@ -357,7 +431,7 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
         gap = _stencil_cells(~np.isfinite(grid[:, :, 0]))
         gap &= cv2.dilate(fin.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
         extra.append(_cell_pixels(*np.nonzero(gap), step, w, h, pad))
-    off = None
+    unsure = off = None
     if grid is not coarse:
         # pixels reading an extrapolated node: valid where their source pixel is inside
         added = np.isfinite(grid[:, :, 0]) & ~fin
@@ -372,7 +446,7 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
         if need is not None:
             keep &= need[vv, uu]
         vv, uu = vv[keep], uu[keep]
-        off = ~inside(out[0][vv, uu], out[1][vv, uu])
+        out_ = ~inside(out[0][vv, uu], out[1][vv, uu])
         # the valid ones whose continuation is uncertain are redone: a node's error is
         # about the quadratic's difference from the cubic (where too few nodes are in line
         # for the cubic, its neighbours' largest), a pixel's at most Σ |weight| × error
@@ -382,46 +456,12 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
         near_d = cv2.dilate(np.where(known, d, 0.0).astype(np.float32), k3)
         d = np.where(known, d, np.where(cv2.dilate(known.astype(np.uint8), k3) > 0, near_d, np.inf))
         d[~np.isfinite(grid[:, :, 0])] = 0.0                    # not read by a finite pixel
-        on = ~off
+        on = ~out_
         err = _interpolate_at(d, vv[on], uu[on], abs(Wu), (h, step, pad), absolute=True)
-        unsure = ~(err <= tol)
-        extra.append((vv[on][unsure], uu[on][unsure]))
-        vv, uu = vv[off], uu[off]
-        out[0][vv, uu], out[1][vv, uu] = np.nan, np.nan
-    # refine where the map is rough (at the first level; below it only where the map
-    # jumps, e.g. across the seam between two cameras of a rig)
-    rough = _cubic_error(grid) > (tol if need is None else JUMP_PX)
-    if rough.any():
-        rough = cv2.dilate(rough.astype(np.uint8), np.ones((3, 3), np.uint8))[iv][:, iu] > 0
-        if off is not None:
-            rough[vv, uu] = False
-        redo = rough if redo is None else redo | rough
-    if redo is None:
-        # few pixels, as lists (a mask of the whole image costs more than they do)
-        idx = np.unique(np.concatenate([v * w + u for v, u in extra] or [np.zeros(0, int)]))
-        vv, uu = np.divmod(idx, w)
-        if need is not None:
-            vv, uu = vv[need[vv, uu]], uu[need[vv, uu]]
-    else:
-        for v, u in extra:
-            redo[v, u] = True
-        if need is not None:
-            redo &= need
-        vv, uu = np.nonzero(redo)
-    if len(vv):
-        # a denser level costs ~10 ns a pixel of the whole image plus a projection a node;
-        # a pixel projected alone ~1 µs: the level pays off above ~1 % of the pixels
-        if step >= 4 and len(vv) > DENSER_SHARE * w * h:
-            if redo is None:
-                redo = np.zeros((h, w), bool)
-                redo[vv, uu] = True
-            fx, fy = _coarse_map(project, w, h, points_fn, step // 4, tol, edge, redo, inside,
-                                 nodes)
-            out[0][vv, uu], out[1][vv, uu] = fx[vv, uu], fy[vv, uu]
-        else:
-            q = project(points_fn(uu.astype(float), vv.astype(float)))
-            out[0][vv, uu], out[1][vv, uu] = q[:, 0], q[:, 1]
-    return out[0], out[1]
+        unsure = (vv[on], uu[on], err)
+        off = (vv[out_], uu[out_])
+        out[0][off], out[1][off] = np.nan, np.nan
+    return _Level(out, redo, extra, unsure, off, _cubic_error(grid), iv, iu)
 
 
 def _interpolate_at(nodes: np.ndarray, vv: np.ndarray, uu: np.ndarray, Wu, rows,
