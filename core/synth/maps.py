@@ -318,8 +318,10 @@ class _Level(NamedTuple):
     out: the two (h, w) float32 interpolated maps (NaN where not imaged or not wanted);
     redo: (h, w) bool pixels to redo near the edge of the field of view, or None;
     extra: (rows, cols) lists of pixels to redo; unsure: (rows, cols, estimated error px)
-    of the pixels reading an extrapolated node, or None; off: (rows, cols) of those found
-    outside the calibrated area, or None; error: (gh, gw) estimated interpolation error
+    of the pixels reading an extrapolated node, or None; imaged: (h, w) bool, where nodes
+    beyond the edge of the field of view were extrapolated, the pixels not yet found
+    outside it (the others are not refined: a finer level finds them outside too), else
+    None; error: (gh, gw) estimated interpolation error
     (px) about each node; iv, iu: the node row / column of each pixel row / column.
     """
 
@@ -327,7 +329,7 @@ class _Level(NamedTuple):
     redo: np.ndarray | None
     extra: list
     unsure: tuple | None
-    off: tuple | None
+    imaged: np.ndarray | None
     error: np.ndarray
     iv: np.ndarray
     iu: np.ndarray
@@ -365,8 +367,8 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
     rough = lv.error > (tol if need is None else JUMP_PX)
     if rough.any():
         rough = cv2.dilate(rough.astype(np.uint8), np.ones((3, 3), np.uint8))[lv.iv][:, lv.iu] > 0
-        if lv.off is not None:
-            rough[lv.off] = False
+        if lv.imaged is not None:
+            rough &= lv.imaged
         redo = rough if redo is None else redo | rough
     if redo is None:
         # few pixels, as lists (a mask of the whole image costs more than they do)
@@ -431,7 +433,7 @@ def _level(project, w, h, points_fn, step, edge, need, inside, nodes) -> _Level:
         gap = _stencil_cells(~np.isfinite(grid[:, :, 0]))
         gap &= cv2.dilate(fin.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
         extra.append(_cell_pixels(*np.nonzero(gap), step, w, h, pad))
-    unsure = off = None
+    unsure = imaged = None
     if grid is not coarse:
         # pixels reading an extrapolated node: valid where their source pixel is inside
         added = np.isfinite(grid[:, :, 0]) & ~fin
@@ -459,9 +461,10 @@ def _level(project, w, h, points_fn, step, edge, need, inside, nodes) -> _Level:
         on = ~out_
         err = _interpolate_at(d, vv[on], uu[on], abs(Wu), (h, step, pad), absolute=True)
         unsure = (vv[on], uu[on], err)
-        off = (vv[out_], uu[out_])
-        out[0][off], out[1][off] = np.nan, np.nan
-    return _Level(out, redo, extra, unsure, off, _cubic_error(grid), iv, iu)
+        vv, uu = vv[out_], uu[out_]
+        out[0][vv, uu], out[1][vv, uu] = np.nan, np.nan
+        imaged = np.isfinite(out[0])
+    return _Level(out, redo, extra, unsure, imaged, _cubic_error(grid), iv, iu)
 
 
 def _interpolate_at(nodes: np.ndarray, vv: np.ndarray, uu: np.ndarray, Wu, rows,
