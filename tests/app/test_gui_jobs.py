@@ -115,3 +115,22 @@ def test_garbage_is_collected_on_the_ui_thread_while_a_job_runs(qtbot):
     assert done == [False]                       # off while the job ran
     assert threads and set(threads) == {ui}      # every collection of the run on the UI thread
     assert gc.isenabled() == was and gc_guard.jobs_running() == 0
+
+
+def test_the_end_of_a_short_job_costs_no_full_collection(qtbot, monkeypatch):
+    """The last job's end turns automatic collection back on without collecting every
+    generation on the UI thread (a full collection of a calibrated session's heap costs
+    a tenth of a second, before the job's result is painted)."""
+    import gc
+
+    from app import gc_guard
+
+    calls = []
+    real = gc.collect
+    monkeypatch.setattr(gc, "collect", lambda generation=2: calls.append(generation) or real(0))
+    runner, done = JobRunner(), []
+    for _ in range(3):
+        runner.start("short", lambda progress, cancel: 1, on_done=done.append)
+        qtbot.waitUntil(lambda: not runner.busy(), timeout=5000)
+    assert done == [1, 1, 1] and gc_guard.jobs_running() == 0
+    assert 2 not in calls

@@ -107,3 +107,12 @@ def test_maps_of_one_view_share_their_projected_nodes(generic):
     both = fine.valid & alone.valid
     assert np.abs(fine.map_x - alone.map_x)[both].max() < 1e-6
     assert np.abs(fine.map_y - alone.map_y)[both].max() < 1e-6
+    # the first level kept with the nodes is read, never changed, by the maps built on
+    # it: a coarser map after the finer one is the coarse map built alone
+    again, n_again = build(0.5, nodes)
+    coarse_alone, _n = build(0.5)
+    assert n_again == 0
+    assert np.array_equal(again.valid, coarse_alone.valid)
+    v = again.valid
+    assert np.abs(again.map_x - coarse_alone.map_x)[v].max() < 1e-6
+    assert np.abs(again.map_y - coarse_alone.map_y)[v].max() < 1e-6
