@@ -104,7 +104,8 @@ def slider_times(moves: int) -> dict:
     for name in ("fisheye", "generic-central"):
         win.state.choose(name)
         win.go_to("perspective")
-        wait_until(app, pres.up_to_date, 120)
+        persp.sliders["yaw"].setValue(0)   # no move below goes back to it: none is cached
+        wait_until(app, lambda: pres.up_to_date() and pres.shown_request[3] == 0.0, 120)
         first, full, cpu = [], [], []
         for k in range(moves):
             yaw = 5 * (k + 1) * (-1) ** k
