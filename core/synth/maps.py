@@ -408,8 +408,9 @@ def _level(project, w, h, points_fn, step, edge, need, inside, nodes) -> _Level:
     else:
         want = np.zeros((gh, gw), np.uint8)
         vv, uu = np.nonzero(need)
-        want[np.round(vv / step).astype(int) + pad, np.round(uu / step).astype(int) + pad] = 1
-        want = cv2.dilate(want, np.ones((5, 5), np.uint8)) > 0
+        want[vv // step + pad, uu // step + pad] = 1          # the cells of the wanted pixels
+        # and their Catmull–Rom stencils: nodes -1..+2 of each cell along each axis
+        want = cv2.dilate(want, np.ones((4, 4), np.uint8), anchor=(2, 2)) > 0
     store = None if nodes is None else nodes.setdefault(
         step, (np.full((gh, gw, 2), np.nan), np.zeros((gh, gw), bool)))
     coarse = _nodes(project, points_fn, cu, cv, want, store)
