@@ -349,19 +349,20 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
     it keeps the first level's :class:`_Level` too (under ``("level", step)``: it does
     not depend on ``tol``), so that a map at another tolerance starts from it.
     """
-    key = ("level", step)
-    lv = nodes.get(key) if nodes is not None and need is None else None
+    key, keep = ("level", step), nodes is not None and need is None
+    lv = nodes.get(key) if keep else None
     if lv is None:
         lv = _level(project, w, h, points_fn, step, edge, need, inside, nodes)
-        if nodes is not None and need is None:
+        if keep:
             nodes[key] = lv
-    out = [lv.out[0].copy(), lv.out[1].copy()]
+    # a kept level is only read
+    out = [lv.out[0].copy(), lv.out[1].copy()] if keep else lv.out
     extra = list(lv.extra)
     if lv.unsure is not None:
         vv, uu, err = lv.unsure
         unsure = ~(err <= tol)
         extra.append((vv[unsure], uu[unsure]))
-    redo = None if lv.redo is None else lv.redo.copy()
+    redo = lv.redo.copy() if keep and lv.redo is not None else lv.redo
     # refine where the map is rough (at the first level; below it only where the map
     # jumps, e.g. across the seam between two cameras of a rig)
     rough = lv.error > (tol if need is None else JUMP_PX)
