@@ -27,7 +27,7 @@ import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import cv2
 import numpy as np
@@ -312,6 +312,29 @@ def _nodes(project, points_fn, cu, cv, want, store) -> np.ndarray:
     return coarse
 
 
+class _Level(NamedTuple):
+    """What one level of :func:`_coarse_map` finds before the tolerance is applied.
+
+    out: the two (h, w) float32 interpolated maps (NaN where not imaged or not wanted);
+    redo: (h, w) bool pixels to redo near the edge of the field of view, or None;
+    extra: (rows, cols) lists of pixels to redo; unsure: (rows, cols, estimated error px)
+    of the pixels reading an extrapolated node, or None; imaged: (h, w) bool, where nodes
+    beyond the edge of the field of view were extrapolated, the pixels not yet found
+    outside it (the others are not refined: a finer level finds them outside too), else
+    None; error: (gh, gw) estimated interpolation error
+    (px) about each node; iv, iu: the node row / column of each pixel row / column.
+    """
+
+    out: list
+    redo: np.ndarray | None
+    extra: list
+    unsure: tuple | None
+    imaged: np.ndarray | None
+    error: np.ndarray
+    iv: np.ndarray
+    iu: np.ndarray
+
+
 def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
                 need=None, inside=None, nodes=None) -> tuple[np.ndarray, np.ndarray]:
     """(map_x, map_y) (h, w) float32 from nodes every ``step`` px, Catmull–Rom between.
@@ -322,79 +345,31 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
     near the edge of the field of view, are redone from nodes 4 times denser; below
     step 4 they are projected exactly. nodes: None, or a dict {step: (values, known)}
     of the nodes projected so far (:func:`_nodes`), shared by maps of the same
-    ``points_fn`` and ``project`` (of one view at other tolerances), filled in place.
+    ``points_fn`` and ``project`` (of one view at other tolerances), filled in place;
+    it keeps the first level's :class:`_Level` too (under ``("level", step)``: it does
+    not depend on ``tol``), so that a map at another tolerance starts from it.
     """
-    pad = 2
-    gw, gh = -(-(w - 1) // step) + 1 + 2 * pad, -(-(h - 1) // step) + 1 + 2 * pad
-    cu, cv = np.meshgrid((np.arange(gw) - pad) * float(step), (np.arange(gh) - pad) * float(step))
-    if need is None:
-        want = np.ones((gh, gw), bool)
-    else:
-        want = np.zeros((gh, gw), np.uint8)
-        vv, uu = np.nonzero(need)
-        want[np.round(vv / step).astype(int) + pad, np.round(uu / step).astype(int) + pad] = 1
-        want = cv2.dilate(want, np.ones((5, 5), np.uint8)) > 0
-    store = None if nodes is None else nodes.setdefault(
-        step, (np.full((gh, gw, 2), np.nan), np.zeros((gh, gw), bool)))
-    coarse = _nodes(project, points_fn, cu, cv, want, store)
-    Wu, Wv = _catmull_rom(w, step, pad), _catmull_rom(h, step, pad)
-    fin = np.isfinite(coarse[:, :, 0]) & np.isfinite(coarse[:, :, 1])
-    computed = None if need is None else want
-    grid, cubic = (_extend(coarse, computed, (2, 3)) if inside is not None and not fin.all()
-                   else (coarse, None))
-    # along u on the node rows (small), then along v to every pixel; float32 like the maps
-    c32 = grid.astype(np.float32)
-    out = [Wv @ np.ascontiguousarray((Wu @ c32[:, :, c].T).T) for c in range(2)]
-    iv = np.floor(np.arange(h) / step).astype(int) + pad
-    iu = np.floor(np.arange(w) / step).astype(int) + pad
-    redo, extra = None, []      # a (h, w) mask and (rows, cols) lists of pixels to redo
-    if edge and not fin.all() and grid is coarse:
-        near = cv2.dilate(fin.astype(np.uint8), np.ones((5, 5), np.uint8))
-        redo = np.isnan(out[0]) & (near[iv][:, iu] > 0)
-    elif edge and grid is not coarse:
-        # where too few nodes were in line to extrapolate (a sliver): the cells next to a
-        # valid node whose stencil still reads a NaN node
-        gap = _stencil_cells(~np.isfinite(grid[:, :, 0]))
-        gap &= cv2.dilate(fin.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-        extra.append(_cell_pixels(*np.nonzero(gap), step, w, h, pad))
-    off = None
-    if grid is not coarse:
-        # pixels reading an extrapolated node: valid where their source pixel is inside
-        added = np.isfinite(grid[:, :, 0]) & ~fin
-        band = _stencil_cells(added)
-        # beyond 2 nodes from a valid one nothing is imaged (as the edge refinement
-        # assumes): not tested
-        near = cv2.dilate(fin.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-        vv, uu = _cell_pixels(*np.nonzero(band & ~near), step, w, h, pad)
-        out[0][vv, uu], out[1][vv, uu] = np.nan, np.nan
-        vv, uu = _cell_pixels(*np.nonzero(band & near), step, w, h, pad)
-        keep = np.isfinite(out[0][vv, uu])
-        if need is not None:
-            keep &= need[vv, uu]
-        vv, uu = vv[keep], uu[keep]
-        off = ~inside(out[0][vv, uu], out[1][vv, uu])
-        # the valid ones whose continuation is uncertain are redone: a node's error is
-        # about the quadratic's difference from the cubic (where too few nodes are in line
-        # for the cubic, its neighbours' largest), a pixel's at most Σ |weight| × error
-        d = np.hypot(*(grid - cubic).transpose(2, 0, 1)).astype(np.float32)
-        known = np.isfinite(d)
-        k3 = np.ones((3, 3), np.uint8)
-        near_d = cv2.dilate(np.where(known, d, 0.0).astype(np.float32), k3)
-        d = np.where(known, d, np.where(cv2.dilate(known.astype(np.uint8), k3) > 0, near_d, np.inf))
-        d[~np.isfinite(grid[:, :, 0])] = 0.0                    # not read by a finite pixel
-        on = ~off
-        err = _interpolate_at(d, vv[on], uu[on], abs(Wu), (h, step, pad), absolute=True)
+    key, keep = ("level", step), nodes is not None and need is None
+    lv = nodes.get(key) if keep else None
+    if lv is None:
+        lv = _level(project, w, h, points_fn, step, edge, need, inside, nodes)
+        if keep:
+            nodes[key] = lv
+    # a kept level is only read
+    out = [lv.out[0].copy(), lv.out[1].copy()] if keep else lv.out
+    extra = list(lv.extra)
+    if lv.unsure is not None:
+        vv, uu, err = lv.unsure
         unsure = ~(err <= tol)
-        extra.append((vv[on][unsure], uu[on][unsure]))
-        vv, uu = vv[off], uu[off]
-        out[0][vv, uu], out[1][vv, uu] = np.nan, np.nan
+        extra.append((vv[unsure], uu[unsure]))
+    redo = lv.redo.copy() if keep and lv.redo is not None else lv.redo
     # refine where the map is rough (at the first level; below it only where the map
     # jumps, e.g. across the seam between two cameras of a rig)
-    rough = _cubic_error(grid) > (tol if need is None else JUMP_PX)
+    rough = lv.error > (tol if need is None else JUMP_PX)
     if rough.any():
-        rough = cv2.dilate(rough.astype(np.uint8), np.ones((3, 3), np.uint8))[iv][:, iu] > 0
-        if off is not None:
-            rough[vv, uu] = False
+        rough = cv2.dilate(rough.astype(np.uint8), np.ones((3, 3), np.uint8))[lv.iv][:, lv.iu] > 0
+        if lv.imaged is not None:
+            rough &= lv.imaged
         redo = rough if redo is None else redo | rough
     if redo is None:
         # few pixels, as lists (a mask of the whole image costs more than they do)
@@ -422,6 +397,76 @@ def _coarse_map(project, w, h, points_fn, step, tol, edge=True,
             q = project(points_fn(uu.astype(float), vv.astype(float)))
             out[0][vv, uu], out[1][vv, uu] = q[:, 0], q[:, 1]
     return out[0], out[1]
+
+
+def _level(project, w, h, points_fn, step, edge, need, inside, nodes) -> _Level:
+    """One level of :func:`_coarse_map` up to its tolerance (same arguments)."""
+    pad = 2
+    gw, gh = -(-(w - 1) // step) + 1 + 2 * pad, -(-(h - 1) // step) + 1 + 2 * pad
+    cu, cv = np.meshgrid((np.arange(gw) - pad) * float(step), (np.arange(gh) - pad) * float(step))
+    if need is None:
+        want = np.ones((gh, gw), bool)
+    else:
+        want = np.zeros((gh, gw), np.uint8)
+        vv, uu = np.nonzero(need)
+        want[vv // step + pad, uu // step + pad] = 1          # the cells of the wanted pixels
+        # and their Catmull–Rom stencils: nodes -1..+2 of each cell along each axis
+        want = cv2.dilate(want, np.ones((4, 4), np.uint8), anchor=(2, 2)) > 0
+    store = None if nodes is None else nodes.setdefault(
+        step, (np.full((gh, gw, 2), np.nan), np.zeros((gh, gw), bool)))
+    coarse = _nodes(project, points_fn, cu, cv, want, store)
+    Wu, Wv = _catmull_rom(w, step, pad), _catmull_rom(h, step, pad)
+    fin = np.isfinite(coarse[:, :, 0]) & np.isfinite(coarse[:, :, 1])
+    computed = None if need is None else want
+    grid, cubic = (_extend(coarse, computed, (2, 3)) if inside is not None and not fin.all()
+                   else (coarse, None))
+    # along u on the node rows (small), then along v to every pixel; float32 like the maps
+    c32 = grid.astype(np.float32)
+    out = [Wv @ np.ascontiguousarray((Wu @ c32[:, :, c].T).T) for c in range(2)]
+    iv = np.floor(np.arange(h) / step).astype(int) + pad
+    iu = np.floor(np.arange(w) / step).astype(int) + pad
+    redo, extra = None, []      # a (h, w) mask and (rows, cols) lists of pixels to redo
+    if edge and not fin.all() and grid is coarse:
+        near = cv2.dilate(fin.astype(np.uint8), np.ones((5, 5), np.uint8))
+        redo = np.isnan(out[0]) & (near[iv][:, iu] > 0)
+    elif edge and grid is not coarse:
+        # where too few nodes were in line to extrapolate (a sliver): the cells next to a
+        # valid node whose stencil still reads a NaN node
+        gap = _stencil_cells(~np.isfinite(grid[:, :, 0]))
+        gap &= cv2.dilate(fin.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        extra.append(_cell_pixels(*np.nonzero(gap), step, w, h, pad))
+    unsure = imaged = None
+    if grid is not coarse:
+        # pixels reading an extrapolated node: valid where their source pixel is inside
+        added = np.isfinite(grid[:, :, 0]) & ~fin
+        band = _stencil_cells(added)
+        # beyond 2 nodes from a valid one nothing is imaged (as the edge refinement
+        # assumes): not tested
+        near = cv2.dilate(fin.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+        vv, uu = _cell_pixels(*np.nonzero(band & ~near), step, w, h, pad)
+        out[0][vv, uu], out[1][vv, uu] = np.nan, np.nan
+        vv, uu = _cell_pixels(*np.nonzero(band & near), step, w, h, pad)
+        keep = np.isfinite(out[0][vv, uu])
+        if need is not None:
+            keep &= need[vv, uu]
+        vv, uu = vv[keep], uu[keep]
+        out_ = ~inside(out[0][vv, uu], out[1][vv, uu])
+        # the valid ones whose continuation is uncertain are redone: a node's error is
+        # about the quadratic's difference from the cubic (where too few nodes are in line
+        # for the cubic, its neighbours' largest), a pixel's at most Σ |weight| × error
+        d = np.hypot(*(grid - cubic).transpose(2, 0, 1)).astype(np.float32)
+        known = np.isfinite(d)
+        k3 = np.ones((3, 3), np.uint8)
+        near_d = cv2.dilate(np.where(known, d, 0.0).astype(np.float32), k3)
+        d = np.where(known, d, np.where(cv2.dilate(known.astype(np.uint8), k3) > 0, near_d, np.inf))
+        d[~np.isfinite(grid[:, :, 0])] = 0.0                    # not read by a finite pixel
+        on = ~out_
+        err = _interpolate_at(d, vv[on], uu[on], abs(Wu), (h, step, pad), absolute=True)
+        unsure = (vv[on], uu[on], err)
+        vv, uu = vv[out_], uu[out_]
+        out[0][vv, uu], out[1][vv, uu] = np.nan, np.nan
+        imaged = np.isfinite(out[0])
+    return _Level(out, redo, extra, unsure, imaged, _cubic_error(grid), iv, iu)
 
 
 def _interpolate_at(nodes: np.ndarray, vv: np.ndarray, uu: np.ndarray, Wu, rows,
