@@ -65,7 +65,7 @@ import cv2
 import numpy as np
 
 INNER = 10           # Gauss-Newton steps at most (a corner stops at a step < STOP)
-STOP = 0.02          # patch px: the scaled steps' ratio is ≈ 0.1-0.2, so the step left is ≤ 0.004
+STOP = 0.035        # patch px: the scaled steps' ratio is ≈ 0.1-0.2, so the step left is ≤ 0.007
 STEP_TOL = 0.05      # patch px: a corner whose last step is larger has not converged
 HALF = 0.45          # half-window, in squares (neighbour corners are 1 square away)
 MAX_MOVE = 0.4       # squares: a corner moving farther is unstable
@@ -74,7 +74,7 @@ WEIGHT_SIGMA = 0.7   # Gaussian pixel weight: sigma as a fraction of the half-wi
 SIGMA_FLOOR = 0.03   # px, added in quadrature: above the error per axis on noise-free renders (≤ 0.025)
 S_RANGE = (12, 40)   # samples per square (patch px per square), from the image's scale
 NB = 2               # neighbourhood half-size (grid steps) of the local map fits
-INVERT_ITERS = 2     # Newton steps inverting a map (a start for the solve: error < 1e-4 sq)
+INVERT_ITERS = 1     # Newton steps inverting a map (a start for the solve: error ~1e-4 sq)
 RESTARTS = 2         # further passes over the runaways only, each from its neighbours' prediction
 # squares of the largest grid step around the corners that the patches are sampled from: a
 # solve moves a corner by at most INNER trust-region steps of HALF / 2 (2.25 squares) and
@@ -150,6 +150,27 @@ def _fit_pattern(rows: int, cols: int, own: bool):
     idx.setflags(write=False)
     w.setflags(write=False)
     return idx, w, Sw_inv
+
+
+@lru_cache(maxsize=16)
+def _loo_predictor(rows: int, cols: int):
+    """(N, N) matrix P: ``P @ px`` (px (N, 2) row-major) is each corner's prediction by
+    the polynomial of :func:`local_maps`' numerators (quadratic; affine for fewer than 3
+    rows or columns) in board offsets, fitted by least squares to its neighbours within
+    :data:`NB` steps, itself left out: the leave-one-out maps without their perspective
+    denominator, one matrix product for all corners. None where a fit is singular;
+    cached, read-only."""
+    idx, w, Sw_inv = _fit_pattern(rows, cols, False)
+    if Sw_inv is None:
+        return None
+    nq = Sw_inv.shape[1]
+    off = _neighbour_offsets(rows, cols)[1]
+    m = _monomials(off[:, 0], off[:, 1])[:, :nq]                    # (K, nq)
+    wk = w * (Sw_inv[:, 2, :] @ m.T)                                # (N, K): the fit's value at 0
+    P = np.zeros((len(idx), len(idx)))
+    np.add.at(P, (np.arange(len(idx))[:, None].repeat(idx.shape[1], 1), idx), wk)
+    P.setflags(write=False)
+    return P
 
 
 def local_maps(px: np.ndarray, rows: int, cols: int, skip=None, own: bool = True) -> np.ndarray:
@@ -486,7 +507,14 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     ref = start.copy()                                       # where a corner is judged from
     ran = ~(np.linalg.norm(px - start, axis=1) <= limit)     # a runaway (or NaN)
     ever = ran.copy()
-    for it in range(RESTARTS + 1):
+    # the leave-one-out check below, screened first by the cheaper polynomial prediction
+    # (:func:`_loo_predictor`): where no corner ran off and every corner is within half the
+    # limit of it, the rational maps' prediction (which differs from it by far less on a
+    # smooth grid) finds no runaway either, and the check is skipped
+    P = _loo_predictor(rows, cols)
+    quick = (P is not None and not ran.any()
+             and bool(np.all(np.linalg.norm(px - P @ px, axis=1) <= 0.5 * limit)))
+    for it in range(0 if quick else RESTARTS + 1):
         # each corner's leave-one-out map, fitted without the runaways: a corner far from
         # its neighbours' prediction (its map's origin) ran off too
         loo = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran, own=False)
