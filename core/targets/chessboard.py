@@ -60,11 +60,11 @@ def _subpix_window(px: np.ndarray, size) -> int:
     return int(np.clip(s / 2.0, 2, 15))
 
 
-def subpix(gray, px: np.ndarray, size) -> np.ndarray:
+def subpix(gray, px: np.ndarray, size, criteria=SUBPIX_CRITERIA) -> np.ndarray:
     """``cornerSubPix`` of corners (C*R, 2) of a C×R grid, window :func:`_subpix_window`."""
     win = _subpix_window(px, size)
     c = cv2.cornerSubPix(gray, px.astype(np.float32).reshape(-1, 1, 2), (win, win), (-1, -1),
-                         SUBPIX_CRITERIA)
+                         criteria)
     return c.reshape(-1, 2).astype(float)
 
 

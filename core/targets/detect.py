@@ -217,6 +217,10 @@ def _detect(gray, target, opts, stage="all"):
 # --- chessboard -----------------------------------------------------------------------------
 UPSCALE_MAX = 1280  # px: larger images are not upscaled (cost grows with the area)
 HALF_RES_MIN = 1000  # px: larger images are searched at half resolution first (up to 4× faster)
+# cornerSubPix of the half-resolution finder's corners only has to bring them into the basin
+# of the patch refinement, which moves them on: 10 iterations to 0.01 px instead of 40 to
+# 0.001 cost 20-30 % less and moved the refined corners of the real sets by 0.003 px RMS
+START_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 10, 0.01)
 
 
 def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True,
@@ -243,7 +247,7 @@ def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True,
         small = np.ascontiguousarray(gray[::2, ::2])
         q, _ = find_chessboard(small, size, sb=False, refine=False)
         if q is not None:
-            px, method = subpix(gray, 2.0 * q, size), "classic"
+            px, method = subpix(gray, 2.0 * q, size, START_CRITERIA), "classic"
     if px is None:
         px, method = find_chessboard(gray, size, flags, classic=first,
                                      sb=rest and opts.fallbacks, refine=False)
