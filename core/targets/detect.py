@@ -132,8 +132,8 @@ def _detect_staged(source, target: Target, opts: DetectOptions, image_id, stage:
                    spent: float = 0.0):
     """:func:`detect_image` for one stage of a chessboard's search (``stage``: see
     :func:`_detect_chessboard`; other targets are searched whole). ``spent``: seconds of
-    the earlier stage, counted in ``time_s``. Returns the ImageMatches, or — stage
-    "first" finding no board where fallbacks remain — the seconds spent (a float)."""
+    the earlier stage, counted in ``time_s``. Returns the ImageMatches (after stage
+    "first", "no target" means: go on with stage "rest", ``spent`` = its ``time_s``)."""
     path = None if isinstance(source, np.ndarray) else str(source)
     iid = image_id if image_id is not None else (Path(path).name if path else "image")
     t0 = time.perf_counter() - spent
@@ -149,8 +149,6 @@ def _detect_staged(source, target: Target, opts: DetectOptions, image_id, stage:
         found = _detect(gray, target, opts, stage)
         quality["time_s"] = time.perf_counter() - t0
         if found is None:
-            if stage == "first" and isinstance(target, Chessboard) and opts.fallbacks:
-                return quality["time_s"]
             return _failed(iid, path, "no target", _not_found(target), quality)
         ids, px, method = found
         base = dict(quality)
@@ -523,13 +521,13 @@ def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> No
             while todo and len(running) <= n_workers:
                 k, st, spent = todo.popleft()
                 try:
-                    running[ex.submit(_task, (sources[k], target, opts, ids[k], st, spent))] = k
+                    running[ex.submit(_task, (sources[k], target, opts, ids[k], st, spent))] = k, st
                 except (BrokenProcessPool, RuntimeError) as e:   # the pool died or is shut
                     fail(k, e)
                     _drop_pool()
             done, _ = cf.wait(running, timeout=0.2, return_when=cf.FIRST_COMPLETED)
             for f in done:
-                k = running.pop(f)
+                k, st = running.pop(f)
                 try:
                     out = f.result()
                 except Exception as e:  # a crashed worker: that image only
@@ -537,8 +535,8 @@ def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> No
                     if isinstance(e, BrokenProcessPool):
                         _drop_pool()
                     continue
-                if isinstance(out, float):          # the classic finder failed: the rest next
-                    todo.appendleft((k, "rest", out))
+                if st == "first" and out.detection == "no target":   # the rest next
+                    todo.appendleft((k, "rest", out.quality["time_s"]))
                     continue
                 results[k] = out
                 rep.step(f"{ids[k]}: {out.detection}")

@@ -46,7 +46,13 @@ its neighbours show it). The square is measured on the finder's grid (the shorte
 step of the map fitted to the starting points), not on the refined one. A runaway is
 restarted from its neighbours' prediction and judged from there; the check is repeated
 after each of the :data:`RESTARTS` rounds (a corner whose neighbours were wrong at the
-first check is caught once they are fixed). Rule for ``unstable``: the solve did not
+first check is caught once they are fixed). The check is screened by a cheaper
+leave-one-out prediction, the quadratic polynomial in board offsets fitted to the same
+neighbours (:func:`_loo_predictor`, one product with a cached matrix): where no corner
+ran from its start and every corner is within half the limit of that prediction, the
+maps' check is skipped (a runaway is about a square, 2.5 limits, off; on the real sets
+the two predictions differ by up to 0.66 of the limit, the polynomial's from the
+refined corners by up to 0.75). Rule for ``unstable``: the solve did not
 converge; or the corner still runs away after the restarts (it is then placed at its
 neighbours' prediction); or it ran away from a start its neighbours agreed with
 (within the same limit: its own patch pulled it — another saddle or an edge within

@@ -92,15 +92,17 @@ def test_parallel_run_mixed_inputs_in_order(files):
 
 def test_the_pools_two_stages_give_the_whole_search(files):
     """A pool runs a chessboard's classic finder first and its fallbacks as a second task:
-    the first stage answers where the classic finder finds the board, else hands over
-    its time spent, and the second stage then gives what the whole search gives."""
+    the first stage answers where the classic finder finds the board, else answers "no
+    target" with its time spent, and the second stage then gives what the whole search
+    gives."""
     from core.targets.detect import _detect_staged
     d, _ = files
     opts = DetectOptions(rectify=False)
     good = _detect_staged(d / "good.png", BOARD, opts, None, "first")
     np.testing.assert_array_equal(good.pixels, detect_image(d / "good.png", BOARD, opts).pixels)
-    spent = _detect_staged(d / "blank.png", BOARD, opts, None, "first")
-    assert isinstance(spent, float) and spent > 0
+    first = _detect_staged(d / "blank.png", BOARD, opts, None, "first")
+    spent = first.quality["time_s"]
+    assert first.detection == "no target" and spent > 0
     rest = _detect_staged(d / "blank.png", BOARD, opts, None, "rest", spent)
     whole = detect_image(d / "blank.png", BOARD, opts)
     assert (rest.detection, rest.reason) == (whole.detection, whole.reason) == (

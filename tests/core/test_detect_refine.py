@@ -151,6 +151,27 @@ def test_a_corner_drawn_off_the_board_is_flagged_and_spares_the_rest(camera):
     assert err[1:].max() < 0.3
 
 
+@pytest.mark.parametrize("camera", list(CAMERAS))
+def test_the_screened_runaway_check_gives_the_full_checks_result(camera, monkeypatch):
+    """The leave-one-out check skipped where the polynomial prediction clears every corner
+    (refine._loo_predictor) gives the same corners and flags as the check always run: far
+    starts, a corner started on a square's centre, and one started a square off."""
+    from core.targets import refine
+    img, tc = render(camera, 2.0, 0.5)
+    rng = np.random.default_rng(7)
+    starts = [tc + rng.uniform(-2.0, 2.0, tc.shape), tc.copy(), tc.copy()]
+    starts[1][2, 4] = 0.5 * (tc[2, 4] + tc[3, 5])
+    starts[2][3, 0] = tc[3, 1]                    # the finder's corner a square off
+    screened = [refine_grid(img, s) for s in starts]
+    monkeypatch.setattr(refine, "_loo_predictor", lambda rows, cols: None)
+    for s, a in zip(starts, screened):
+        b = refine_grid(img, s)
+        np.testing.assert_array_equal(a.pixels, b.pixels)
+        np.testing.assert_array_equal(a.unstable, b.unstable)
+    err = np.linalg.norm(screened[2].pixels - tc.reshape(-1, 2), axis=1)
+    assert err[3 * BOARD.cols] < 0.3 or screened[2].unstable[3 * BOARD.cols]
+
+
 def test_a_clean_board_has_no_flags():
     for camera in CAMERAS:
         img, tc = render(camera)

@@ -2,11 +2,13 @@
 patch sampling map (one product of a fixed monomial basis with each local map
 re-expanded about its corner) equals the local map evaluated at every sample; the local
 maps' normal equations (built from cached monomial products) give the least-squares fit
-of a direct solve; the closed-form 2×2 covariance and isotropy match numpy's."""
+of a direct solve, and so does the cached leave-one-out polynomial prediction that screens
+the runaway check; the closed-form 2×2 covariance and isotropy match numpy's."""
 import numpy as np
+import pytest
 
-from core.targets.refine import (_covariance, _grid_steps, _map_and_jacobian, _monomials,
-                                 _neighbour_offsets, _patch_basis, _patch_map, _patch_setup,
+from core.targets.refine import (_covariance, _grid_steps, _loo_predictor, _map_and_jacobian,
+                                 _monomials, _neighbour_offsets, _patch_basis, _patch_map, _patch_setup,
                                  _roi, _shifted, _symmetry_sums, local_maps)
 
 
@@ -57,6 +59,22 @@ def test_local_maps_are_the_least_squares_fit_of_their_neighbours():
         Ms = np.concatenate([sol[:6], sol[6:12], [sol[12], sol[13], 1, 0, 0, 0]]).reshape(3, 6)
         h = m @ Ms.T
         np.testing.assert_allclose(pred, h[:, :2] / h[:, 2:], atol=1e-6)
+
+
+@pytest.mark.parametrize("rows,cols", [(6, 8), (2, 5)])
+def test_loo_predictor_is_the_least_squares_polynomial_of_the_neighbours(rows, cols):
+    """P @ px: each corner's value at its own board position of the polynomial (quadratic;
+    affine for 2 rows) fitted by lstsq to its neighbours within NB steps, itself left out."""
+    px = curved_grid(rows, cols, seed=6)
+    pred = _loo_predictor(rows, cols) @ px
+    nb, off = _neighbour_offsets(rows, cols)
+    nq = 6 if min(rows, cols) >= 3 else 3
+    for i in range(rows * cols):
+        idx = nb[i] >= 0
+        idx[len(off) // 2] = False
+        m = _monomials(off[idx, 0], off[idx, 1])[:, :nq]
+        coef = np.linalg.lstsq(m, px[nb[i][idx]], rcond=None)[0]       # (nq, 2)
+        np.testing.assert_allclose(pred[i], coef[2], atol=1e-8)      # the value at (0, 0)
 
 
 def test_closed_form_covariance_and_isotropy_match_numpy():
