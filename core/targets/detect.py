@@ -34,7 +34,7 @@ with a standard error ``sigma_px``; corners whose refinement is unstable are fla
 On every real chessboard set the same model's RMS and cross-validated RMS are lower on
 these corners than on OpenCV's ``findChessboardCornersSB`` corners, and on renders
 their error is 0.06-0.3 × SB's (``benchmarks/detection.py``); the refinement costs
-about 1.1-1.8 ms of CPU per image of 48-77 corners (``cornerSubPix``, which it
+about 0.9-1.6 ms of CPU per image of 48-77 corners (``cornerSubPix``, which it
 replaced, 0.1-0.3 ms).
 
 ChArUco boards use ``cv2.aruco.CharucoDetector`` (partial views allowed, status
