@@ -34,7 +34,7 @@ with a standard error ``sigma_px``; corners whose refinement is unstable are fla
 On every real chessboard set the same model's RMS and cross-validated RMS are lower on
 these corners than on OpenCV's ``findChessboardCornersSB`` corners, and on renders
 their error is 0.06-0.3 × SB's (``benchmarks/detection.py``); the refinement costs
-about 1.1-1.8 ms of CPU per image of 48-77 corners (``cornerSubPix``, which it
+about 0.9-1.6 ms of CPU per image of 48-77 corners (``cornerSubPix``, which it
 replaced, 0.1-0.3 ms).
 
 ChArUco boards use ``cv2.aruco.CharucoDetector`` (partial views allowed, status
@@ -132,8 +132,8 @@ def _detect_staged(source, target: Target, opts: DetectOptions, image_id, stage:
                    spent: float = 0.0):
     """:func:`detect_image` for one stage of a chessboard's search (``stage``: see
     :func:`_detect_chessboard`; other targets are searched whole). ``spent``: seconds of
-    the earlier stage, counted in ``time_s``. Returns the ImageMatches, or — stage
-    "first" finding no board where fallbacks remain — the seconds spent (a float)."""
+    the earlier stage, counted in ``time_s``. Returns the ImageMatches (after stage
+    "first", "no target" means: go on with stage "rest", ``spent`` = its ``time_s``)."""
     path = None if isinstance(source, np.ndarray) else str(source)
     iid = image_id if image_id is not None else (Path(path).name if path else "image")
     t0 = time.perf_counter() - spent
@@ -149,8 +149,6 @@ def _detect_staged(source, target: Target, opts: DetectOptions, image_id, stage:
         found = _detect(gray, target, opts, stage)
         quality["time_s"] = time.perf_counter() - t0
         if found is None:
-            if stage == "first" and isinstance(target, Chessboard) and opts.fallbacks:
-                return quality["time_s"]
             return _failed(iid, path, "no target", _not_found(target), quality)
         ids, px, method = found
         base = dict(quality)
@@ -217,6 +215,10 @@ def _detect(gray, target, opts, stage="all"):
 # --- chessboard -----------------------------------------------------------------------------
 UPSCALE_MAX = 1280  # px: larger images are not upscaled (cost grows with the area)
 HALF_RES_MIN = 1000  # px: larger images are searched at half resolution first (up to 4× faster)
+# cornerSubPix of the half-resolution finder's corners only has to bring them into the basin
+# of the patch refinement, which moves them on: 10 iterations to 0.01 px instead of 40 to
+# 0.001 cost 20-30 % less and moved the refined corners of the real sets by 0.003 px RMS
+START_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 10, 0.01)
 
 
 def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True,
@@ -243,7 +245,7 @@ def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True,
         small = np.ascontiguousarray(gray[::2, ::2])
         q, _ = find_chessboard(small, size, sb=False, refine=False)
         if q is not None:
-            px, method = subpix(gray, 2.0 * q, size), "classic"
+            px, method = subpix(gray, 2.0 * q, size, START_CRITERIA), "classic"
     if px is None:
         px, method = find_chessboard(gray, size, flags, classic=first,
                                      sb=rest and opts.fallbacks, refine=False)
@@ -519,13 +521,13 @@ def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> No
             while todo and len(running) <= n_workers:
                 k, st, spent = todo.popleft()
                 try:
-                    running[ex.submit(_task, (sources[k], target, opts, ids[k], st, spent))] = k
+                    running[ex.submit(_task, (sources[k], target, opts, ids[k], st, spent))] = k, st
                 except (BrokenProcessPool, RuntimeError) as e:   # the pool died or is shut
                     fail(k, e)
                     _drop_pool()
             done, _ = cf.wait(running, timeout=0.2, return_when=cf.FIRST_COMPLETED)
             for f in done:
-                k = running.pop(f)
+                k, st = running.pop(f)
                 try:
                     out = f.result()
                 except Exception as e:  # a crashed worker: that image only
@@ -533,8 +535,8 @@ def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> No
                     if isinstance(e, BrokenProcessPool):
                         _drop_pool()
                     continue
-                if isinstance(out, float):          # the classic finder failed: the rest next
-                    todo.appendleft((k, "rest", out))
+                if st == "first" and out.detection == "no target":   # the rest next
+                    todo.appendleft((k, "rest", out.quality["time_s"]))
                     continue
                 results[k] = out
                 rep.step(f"{ids[k]}: {out.detection}")
