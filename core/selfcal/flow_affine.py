@@ -429,6 +429,17 @@ def solve_affine(translations: Sequence[MotionFlow], rep=None) -> AffineFlowResu
     px, cov, mem = _points(splines, np.asarray(owner), foes)
     if rep is not None:
         rep.step("crossings of the translational flow curves")
+    noise = float(np.median([pixel_noise(c.pixels) for t in translations for c in t.curves]))
+    return solve_points(splines, np.asarray(owner), px, cov, mem, noise, rep)
+
+
+def solve_points(splines: list[CurveSpline], owner: np.ndarray, px: np.ndarray, cov: np.ndarray,
+                 mem: list[set], noise: float, rep=None) -> AffineFlowResult:
+    """Steps 2–4 on given points: pixels px (P, 2) with covariances cov (P, 2, 2) px² and
+    curve memberships mem (sets of indices into ``splines``, whose translations are
+    ``owner`` (C,)); the first 4 points are the basis FOEs. noise: the curves' pixel
+    noise reported (px). :func:`solve_affine` finds the points as the curves' merged
+    crossings; :mod:`.flow_traced` knows them from the construction."""
     on = [[] for _ in splines]
     for p, cs in enumerate(mem):
         for c in cs:
@@ -458,7 +469,6 @@ def solve_affine(translations: Sequence[MotionFlow], rep=None) -> AffineFlowResu
                         "beyond the noise (crossings merged that are distinct points)")
     res = [normals[c] @ dirs[p] for p in idx for c in mem[p] if c in normals]
     out = unit(np.array([dirs[p] for p in idx]))
-    noise = float(np.median([pixel_noise(c.pixels) for t in translations for c in t.curves]))
     return AffineFlowResult(px[idx], out, {"plane_rms": float(np.sqrt(np.mean(np.square(res)))),
                                            "rounds": rounds, "cycle_points": closed,
                                            "curves_with_lines": len(normals), "pixel_noise": noise},
