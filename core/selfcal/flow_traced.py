@@ -43,9 +43,10 @@ from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .errors import SelfCalibrationError
-from .flow import MIN_HOP_TRANSLATION, MIN_PIXELS, StepFlow, hop_chains
+from .flow import MIN_HOP_TRANSLATION, MIN_PIXELS, StepFlow, hop_chains, motion_flow, step_flows
 from .flow_affine import CHI2_1, MIN_CROSSING_SINE, AffineFlowResult, solve_points
 from .flow_crossings import NOISE_FLOOR, CurveSpline, crossings, pixel_noise
 from .flow_curves import FlowCurve, MotionFlow
@@ -231,10 +232,10 @@ class Construction:
         return len(self.pixels) - 1
 
 
-def _new_points(flows, con: Construction, fresh: range, max_points: int) -> list[int]:
-    """Up to max_points new points: crossings of the curves ``fresh`` with all the others of
-    other translations, where they cross at a sine ≥ ``MIN_CROSSING_SINE`` and every flow
-    is usable (:func:`_usable`), farthest first from the points so far."""
+def _crossings(flows, con: Construction, fresh) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """(pixels (K, 2), curve pairs) of the crossings of the curves ``fresh`` with all the
+    earlier ones of other translations, where they cross at a sine ≥ ``MIN_CROSSING_SINE``
+    and every flow is usable (:func:`_usable`)."""
     spl = [CurveSpline.of(c) for _, c in con.curves]
     cand, pairs = [], []
     for ia in fresh:
@@ -252,7 +253,13 @@ def _new_points(flows, con: Construction, fresh: range, max_points: int) -> list
                 pairs.append((ia, ib))
     cand = np.asarray(cand).reshape(-1, 2)
     ok = _usable(flows, cand)
-    cand, pairs = cand[ok], [pr for pr, k in zip(pairs, ok) if k]
+    return cand[ok], [pr for pr, k in zip(pairs, ok) if k]
+
+
+def _new_points(flows, con: Construction, fresh: range, max_points: int) -> list[int]:
+    """Up to max_points new points among the crossings of the curves ``fresh``
+    (:func:`_crossings`), farthest first from the points so far."""
+    cand, pairs = _crossings(flows, con, fresh)
     ref = np.asarray(con.pixels)
     out = []
     for _ in range(min(max_points, len(cand))):
@@ -266,7 +273,7 @@ def _new_points(flows, con: Construction, fresh: range, max_points: int) -> list
 
 
 def construct(translations: Sequence[MotionFlow], flows: Sequence[Sequence[StepFlow]], *,
-              passes: int = 1, max_points: int = 12) -> Construction:
+              passes: int = 0, max_points: int = 12) -> Construction:
     """The traced construction (module docstring) from 4 translations with their FOEs
     (``centre``) in the image and each one's checked step flows
     (:func:`.flow.step_flows`)."""
@@ -306,23 +313,29 @@ def construct(translations: Sequence[MotionFlow], flows: Sequence[Sequence[StepF
         con.curve(mj, cc, q, r)                     # Q → R along j
         con.curve(ml, cb, r, p)                     # R → P along l
         fresh += [p, q, r]
+    since = len(con.sides)                          # curves whose crossings are not yet candidates
     for rnd in range(int(passes) + 1):
-        n0 = len(con.curves)
         for m, fl in enumerate(flows):
             todo = [p for p in fresh if not any(con.curves[c][0] == m for c in con.members[p])]
             for p, c in zip(todo, trace(fl, np.array([con.pixels[p] for p in todo]), names[m], foes[m])):
                 if c is not None:
                     con.curve(m, c, p)
-        if rnd == int(passes) or len(con.curves) == n0:
+        if rnd == int(passes) or since == len(con.curves):
             break
-        fresh = _new_points(flows, con, range(n0, len(con.curves)), max_points)
+        fresh = _new_points(flows, con, range(since, len(con.curves)), max_points)
+        since = len(con.curves)
+    cand, pairs = _crossings(flows, con, range(len(con.curves)))
+    ref = cKDTree(np.asarray(con.pixels))
+    for x, pr in zip(cand, pairs):                  # the other crossings: rays once their lines are known
+        if not ref.query_ball_point(x, 1.0):
+            con.point(x, pr)
     for p in range(4):                              # an FOE lies on every curve of its translation
         con.members[p] |= {c for c, (m, _) in enumerate(con.curves) if m == p}
     return con
 
 
 def traced_affine(translations: Sequence[MotionFlow], flows: Sequence[Sequence[StepFlow]], *,
-                  passes: int = 1, max_points: int = 12, rep=None) -> AffineFlowResult:
+                  passes: int = 0, max_points: int = 12, rep=None) -> AffineFlowResult:
     """Rays up to a 3×3 transform from exactly 4 translations traced in their images
     (:func:`construct`, then steps 2–4 of :mod:`.flow_affine` on its points,
     :func:`.flow_affine.solve_points`, every curve's std across itself at least the
@@ -340,3 +353,17 @@ def traced_affine(translations: Sequence[MotionFlow], flows: Sequence[Sequence[S
     res = solve_points(splines, np.array([m for m, _ in con.curves]), px, cov, con.members, noise, rep)
     return AffineFlowResult(res.pixels, res.directions,
                             {**res.residuals, "tracing_px": drift, "cycles": len(con.cycles)}, res.warnings)
+
+
+def calibrate_translations(sequences, *, passes: int = 0, max_points: int = 12,
+                           rep=None) -> AffineFlowResult:
+    """Rays up to a 3×3 transform from the images of exactly 4 pure translations
+    (``sequences``: 4 lists of ≥ 2 frames at a constant step, FOEs in the image): their
+    checked step flows (:func:`.flow.step_flows`), FOEs (:func:`.flow.motion_flow`: the
+    flow's fixed point, else its curves' common point), then :func:`traced_affine`."""
+    seqs = list(sequences)
+    if len(seqs) != 4:
+        raise SelfCalibrationError(f"the traced affine calibration takes exactly 4 translations, got {len(seqs)}")
+    flows = [step_flows(s) for s in seqs]
+    mfs = [motion_flow(s, "translation", f"trans{m + 1}") for m, s in enumerate(seqs)]
+    return traced_affine(mfs, flows, passes=passes, max_points=max_points, rep=rep)

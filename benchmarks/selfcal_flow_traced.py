@@ -1,0 +1,116 @@
+"""The affine self-calibration from exactly 4 translations traced in rendered images
+(issue #15; core.selfcal.flow_traced): core.sim.textured renders 4 pure translations (5
+frames each) of a textured room through simulated 320×240 cameras, and a real fisheye
+image of ros_fisheye_mono_8x6 is re-rendered through its grid calibration translating in
+front of a plane (the semi-real check); the rays are calibrated from those images only,
+up to a 3×3 transform. Prints a markdown table: per case the rays, the ray-angle error
+after the best 3×3 transform (median / RMS / max, degrees; core.sim.flow_truth.ray_errors),
+the FOE pixel errors, the tracing error, the cycles closed, or the refusal, and the CPU
+time.
+
+    PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/selfcal_flow_traced.py [--seeds 0 1 2]
+        [--passes 0] [--data ../shared/data]
+
+The translation directions (camera frame) are chosen so that a cycle triangle of the
+FOEs' quadrangle lies in the image ≥ 35 px from every FOE and the border (the cycle
+points are fixed by the 4 directions: the harmonic conjugate of F_i with respect to F_j
+and the diagonal point on F_i F_j; the thesis's quadrangle of FOEs 25 px apart puts them
+5–16 px from an FOE, where the flow vanishes).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from core.errors import RaycalError
+from core.geometry import unit
+from core.selfcal.flow import motion_flow, step_flows
+from core.selfcal.flow_traced import traced_affine
+from core.sim import make_camera
+from core.sim.flow_truth import ray_errors
+from core.sim.textured import Motion, TexturedScene, plane_translation_resample, render_sequence
+
+DATA = str(Path(__file__).resolve().parents[2] / "shared" / "data")
+#: camera → 4 translation directions (camera frame)
+DIRECTIONS = {
+    "fisheye": unit(np.array([[0.908, 0.265, 0.324], [0.501, -0.076, 0.862], [-0.672, 0.196, 0.714],
+                              [0.55, -0.764, 0.338]])),
+    "pinhole": unit(np.array([[0.217, -0.024, 0.976], [0.235, 0.24, 0.942], [0.019, -0.157, 0.987],
+                              [0.162, 0.014, 0.987]])),
+    "semi-real": unit(np.array([[-0.413, -0.62, 0.667], [-0.68, -0.301, 0.669], [0.218, -0.358, 0.908],
+                                [-0.02, 0.153, 0.988]])),
+}
+STEP = 0.08                 # scene units per frame (the room is ~10 across)
+
+
+def solve(model, sequences, truth_dirs, passes: int):
+    """(row cells, CPU s) of one case: sequences 4 lists of frames, model the true camera."""
+    t0 = time.process_time()
+    try:
+        flows = [step_flows(s) for s in sequences]
+        mfs = [motion_flow(s, "translation", f"trans{m + 1}") for m, s in enumerate(sequences)]
+        foes = [np.full(2, np.nan) if m.centre is None else m.centre for m in mfs]
+        res = traced_affine(mfs, flows, passes=passes)
+    except RaycalError as e:
+        return f"refused: {e} | | | | | |", time.process_time() - t0
+    t = time.process_time() - t0
+    err = np.degrees(ray_errors(model, res.pixels, res.directions, "affine"))
+    err = err[np.isfinite(err)]
+    foe_err = np.linalg.norm(np.array(foes) - model.project(truth_dirs), axis=1)
+    return (f"{len(err)} | {np.median(err):.2f} / {np.sqrt(np.mean(err ** 2)):.2f} / {err.max():.1f} | "
+            f"{foe_err.max():.2f} | {res.residuals['tracing_px']:.2f} | {res.residuals['cycles']} |"), t
+
+
+def rendered(kind: str, seed: int, passes: int):
+    cam = make_camera(kind, (320, 240), seed)
+    scene = TexturedScene(seed=seed + 1)
+    seqs = [render_sequence(cam, scene, Motion.translation(t, STEP), 5).images for t in DIRECTIONS[kind]]
+    return solve(cam, seqs, DIRECTIONS[kind], passes)
+
+
+def ros_model():
+    """The reference calibration of ros_fisheye_mono_8x6 (reference/ost.yaml, as in
+    benchmarks/selfcal_flow.py) at half resolution (pixel centres (c + ½) / 2 − ½)."""
+    from core.models import FisheyeModel
+    return FisheyeModel(fx=290.050152 / 2, fy=289.392837 / 2, cx=(399.938345 + 0.5) / 2 - 0.5,
+                        cy=(273.885669 + 0.5) / 2 - 0.5, k1=-0.030464, k2=-0.019695, k3=0.002098,
+                        k4=0.001030, image_size=(400, 251), theta_max=np.radians(95))
+
+
+def semi_real(passes: int, data: str = DATA):
+    """The ros fisheye's left-0003 at half size re-rendered through its calibration under
+    4 translations of 0.1 per frame in front of the plane z = 2."""
+    import cv2
+    img = cv2.imread(os.path.join(data, "ros_fisheye_mono_8x6", "images", "left-0003.png"), cv2.IMREAD_GRAYSCALE)
+    if img is None:
+        return "data set not found | | | | | |", 0.0
+    model = ros_model()
+    img = cv2.resize(img, model.image_size, interpolation=cv2.INTER_AREA)
+    ts = DIRECTIONS["semi-real"]
+    seqs = [[plane_translation_resample(model, img, ((0.0, 0.0, 1.0), 2.0), k * 0.1 * t) for k in range(5)]
+            for t in ts]
+    return solve(model, seqs, ts, passes)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--passes", type=int, default=0)
+    ap.add_argument("--data", default=DATA, help="the shared data folder (default: ../shared/data)")
+    args = ap.parse_args()
+    print("| case | rays | error ° median / RMS / max | worst FOE error px | tracing px | cycles | CPU s |")
+    print("|---|---|---|---|---|---|---|")
+    for kind in ("fisheye", "pinhole"):
+        for seed in args.seeds:
+            row, t = rendered(kind, seed, args.passes)
+            print(f"| {kind} 320×240, seed {seed} | {row} {t:.0f} |", flush=True)
+    row, t = semi_real(args.passes, args.data)
+    print(f"| semi-real {'ros_fisheye_mono_8x6'} | {row} {t:.0f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
