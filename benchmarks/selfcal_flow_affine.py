@@ -39,7 +39,7 @@ curves cross at ≥ 30°; core.selfcal.flow_affine):
 At σ = 1 px the worst ray of the median seed is now 3–4° (was 15–31°) and the worst
 seed's RMS ≤ 1.3° (was 42° fisheye, 12° parabolic, 4 translations), for 10–40 % fewer rays
 (the grazing crossings left out). Cost: ~1.4× the CPU time of before (the converged refit).
-Real DIS-traced sequences with exactly 4 translations still refuse (docs/algorithms.md §8).
+Curves traced from images: benchmarks/selfcal_flow_traced.py.
 """
 from __future__ import annotations
 

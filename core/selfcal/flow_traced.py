@@ -2,39 +2,47 @@
 (docs/algorithms.md §8): the curves the construction of :mod:`.flow_affine` needs,
 traced through requested pixels from each translation's checked DIS flows.
 
-    flows = [step_flows(images) for images in sequences]          # one list per translation
-    mfs = [motion_flow(images, "translation", f"t{m}") for …]      # the FOEs (``centre``)
-    res = traced_affine(mfs, flows)                                 # AffineFlowResult
+    res = calibrate_translations([frames1, frames2, frames3, frames4])   # AffineFlowResult
+    res = traced_affine(mfs, flows)      # the same from MotionFlow's (FOEs) and step flows
 
 Curves traced from a grid of start pixels do not pass through the points the growth
 needs (a point is known where two known lines cross, and a third curve passes there only
 by chance), so this module traces them, as :func:`core.sim.flow_truth.affine_flows` draws
-them from the truth:
+them from the truth (:func:`construct`):
 
 1. the sides: the curve of translation a through the FOE F_b, for all a ≠ b (each side
    F_a F_b is traced twice, once by each translation's flow);
-2. the cycles (step 3 of :mod:`.flow_affine`): P sampled along the side L₁ = F_i F_j,
-   followed along translation k's curve to L₂ = F_i F_l, translation j's to L₃ = F_i F_k
-   and translation l's back to L₁ in P′; the closure P′ = P (other than at F_i) is the
-   root of P′ − P along L₁, interpolated between samples of opposite sign, and the
-   triangle P, Q, R is retraced through it;
-3. ``passes`` rounds: the curve of every translation through every new known pixel, then
-   up to ``max_points`` crossings of those curves (with the previous ones) as the next
-   round's pixels: where the curves cross at a sine ≥ ``MIN_CROSSING_SINE`` and every
-   translation's flow is known, spread out (farthest first from the pixels already used).
+2. the cycles (step 3 of :mod:`.flow_affine`): P sampled along the side L₁ = F_i F_j
+   (both tracings joined through F_i, :func:`whole_side`), followed along translation k's
+   curve to L₂ = F_i F_l, translation j's to L₃ = F_i F_k and translation l's back to L₁
+   in P′; the closure P′ = P (other than at F_i) is the root of P′ − P along L₁,
+   bracketed by samples of opposite sign and refined by regula falsi; it is kept when it
+   closes within the tracing error and P, Q, R lie where every flow is usable;
+3. ``passes`` rounds (default 0): the curve of every translation through every new
+   point, then up to ``max_points`` crossings of those curves as the next round's points;
+4. every crossing of two traced curves of different translations at a sine ≥
+   ``MIN_CROSSING_SINE``, where every flow is usable, is a point on both.
+
+The points' curves are known from the construction (a curve traced through a point, the
+two curves of a crossing, an FOE on all its translation's curves), so no χ² merge of
+crossings decides them; steps 2–4 of :mod:`.flow_affine` run on them
+(:func:`.flow_affine.solve_points`).
 
 Tracing: a pixel's curve is its backward chain (reversed) and forward chain through the
 flow of the largest frame step K (:func:`.flow.hop_chains`; a hop p → p + F_K(p) stays on
 p's flow curve whatever the depth, and K-fold hops accumulate the flow's error over K
 times fewer hops: on a 320×240 fisheye the sides' median off-plane error fell from 0.5°
-with F₁ to 0.28° with F₄). A chain stops where its hops shrink near its FOE.
+with F₁ to 0.28° with F₄). A chain stops where its hops shrink near its FOE; a curve
+through a requested pixel is continued beyond its FOE from a parabola fitted to its
+pixels near it (:func:`_beyond`), so that it is the whole line (both halves of the
+plane's great circle: a cycle's Q or R may lie on the half beyond the FOE).
 
-Noise: a traced curve's error is smooth (the flow's bias, the chain's drift) and passes
-through its start pixel, which the pixel noise of its 4th differences does not see
-(~0.01 px against ~0.5 px). The two tracings of each side are two independent
-measurements of one curve: their RMS distance over their common part, / √2, is the
-tracing error, and every traced curve's std across itself is raised to it
-(``sigma_floor`` of :func:`.flow_affine.solve_affine`).
+Noise: a traced curve's error is smooth (the flow's bias, the chain's drift) and zero at
+its start pixel, which the pixel noise of its 4th differences does not see (~0.005 px
+against ~0.25 px). The two tracings of each side are two independent measurements of one
+curve: their RMS distance over their common part, / √2, is the tracing error
+(:func:`_side_drift`); every curve's std across itself is at least that, and every
+point's pixel std is that.
 """
 from __future__ import annotations
 
