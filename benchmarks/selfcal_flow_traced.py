@@ -16,6 +16,24 @@ FOEs' quadrangle lies in the image ≥ 35 px from every FOE and the border (the 
 points are fixed by the 4 directions: the harmonic conjugate of F_i with respect to F_j
 and the diagonal point on F_i F_j; the thesis's quadrangle of FOEs 25 px apart puts them
 5–16 px from an FOE, where the flow vanishes).
+
+Measured (passes 0; before: main at d747753, the grid-traced curves of
+core.selfcal.flow.motion_flow into self_calibrate_flow, run alongside):
+
+| case | before | rays | error ° median / RMS / max | worst FOE px | tracing px | cycles |
+|---|---|---|---|---|---|---|
+| fisheye seed 0 | refused (4 directions) | 109 | 2.03 / 4.24 / 20.3 | 1.31 | 0.27 | 5 |
+| fisheye seed 1 | refused (4 directions) | 128 | 2.62 / 3.80 / 15.9 | 1.00 | 0.25 | 5 |
+| fisheye seed 2 | | 75 | 2.90 / 3.59 / 10.1 | 0.91 | 0.25 | 4 |
+| pinhole seed 0 | refused (4 directions) | 15 | 3.57 / 17.83 / 62.0 | 0.26 | 0.24 | 2 |
+| pinhole seed 1 | refused (4 directions) | 18 | 0.31 / 0.39 / 0.8 | 0.35 | 0.19 | 2 |
+| pinhole seed 2 | | 11 | 0.31 / 0.30 / 0.5 | 0.17 | 0.17 | 1 |
+| semi-real ros | | refused: no cycle closes | | | | |
+
+~8–10 s CPU a case. The semi-real image is a chessboard in an untextured room: the
+largest-step flow is unknown at 2 of the true triangle's 3 points, only 2 of the 12 side
+tracings reach 6 pixels, and 2 of the 4 FOEs are no fixed point of the flow (the curves'
+common point is 7–23 px off).
 """
 from __future__ import annotations
 

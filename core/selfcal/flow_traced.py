@@ -55,6 +55,7 @@ from scipy.spatial import cKDTree
 
 from .errors import SelfCalibrationError
 from .flow import MIN_HOP_TRANSLATION, MIN_PIXELS, StepFlow, hop_chains, motion_flow, step_flows
+from .flow_centre import flow_fixed_point
 from .flow_affine import CHI2_1, MIN_CROSSING_SINE, AffineFlowResult, solve_points
 from .flow_crossings import NOISE_FLOOR, CurveSpline, crossings, pixel_noise
 from .flow_curves import FlowCurve, MotionFlow
@@ -367,11 +368,17 @@ def calibrate_translations(sequences, *, passes: int = 0, max_points: int = 12,
                            rep=None) -> AffineFlowResult:
     """Rays up to a 3×3 transform from the images of exactly 4 pure translations
     (``sequences``: 4 lists of ≥ 2 frames at a constant step, FOEs in the image): their
-    checked step flows (:func:`.flow.step_flows`), FOEs (:func:`.flow.motion_flow`: the
-    flow's fixed point, else its curves' common point), then :func:`traced_affine`."""
+    checked step flows (:func:`.flow.step_flows`), FOEs (the fixed point of the measured
+    one-step flow, else the common point of :func:`.flow.motion_flow`'s curves), then
+    :func:`traced_affine`."""
     seqs = list(sequences)
     if len(seqs) != 4:
         raise SelfCalibrationError(f"the traced affine calibration takes exactly 4 translations, got {len(seqs)}")
     flows = [step_flows(s) for s in seqs]
-    mfs = [motion_flow(s, "translation", f"trans{m + 1}") for m, s in enumerate(seqs)]
+    mfs = []
+    for m, (s, fl) in enumerate(zip(seqs, flows)):
+        f = fl[0]
+        foe = flow_fixed_point(np.where(f.measured[..., None], f.forward, np.nan), expanding=True)
+        mfs.append(MotionFlow(f"trans{m + 1}", "translation", (), foe) if foe is not None
+                   else motion_flow(s, "translation", f"trans{m + 1}"))
     return traced_affine(mfs, flows, passes=passes, max_points=max_points, rep=rep)
