@@ -30,7 +30,9 @@ core.selfcal.flow.motion_flow into self_calibrate_flow, run alongside):
 | pinhole seed 2 | | 11 | 0.31 / 0.30 / 0.5 | 0.17 | 0.17 | 1 |
 | semi-real ros | | refused: no cycle closes | | | | |
 
-~8–10 s CPU a case. The semi-real image is a chessboard in an untextured room: the
+~8–10 s CPU a case. With ``--passes 1``: fisheye seeds 0 / 1 549 / 462 rays, median 4.65 /
+2.98°, RMS 8.3 / 5.4°; pinhole 46 / 36 rays, RMS 20.1 / 0.51° (more rays, larger errors:
+each round's points inherit the errors of the lines that fix them). The semi-real image is a chessboard in an untextured room: the
 largest-step flow is unknown at 2 of the true triangle's 3 points, only 2 of the 12 side
 tracings reach 6 pixels, and 2 of the 4 FOEs are no fixed point of the flow (the curves'
 common point is 7–23 px off).
