@@ -276,13 +276,13 @@ def candidate_errors(fold: tuple, scored: Observations, ids, size, nx: int,
 
 
 def image_scores(folds: list, errors: list[list[np.ndarray]], K: int) -> tuple[float, np.ndarray]:
-    """(pooled RMS px, (K,) sum of squared errors px² per image) of one candidate's
-    held-out ``errors`` (per fold, per test image); unpredicted errors count at
-    ``CV_PENALTY`` × the median."""
+    """(pooled RMS px, (K,) sum of squared errors px² per image, NaN for an image no fold
+    tests) of one candidate's held-out ``errors`` (per fold, per test image); unpredicted
+    errors count at ``CV_PENALTY`` × the median."""
     flat = np.concatenate([e for errs in errors for e in errs])
     good = np.isfinite(flat)
     pen = CV_PENALTY * np.median(flat[good]) if good.any() else np.inf
-    sse = np.zeros(K)
+    sse = np.full(K, np.nan)
     for fold, errs in zip(folds, errors):
         for k, e in zip(fold[1], errs):
             sse[k] = np.sum(np.where(np.isfinite(e), e, pen) ** 2)
@@ -347,8 +347,10 @@ def significant(per_image: dict, key, base) -> bool:
     """Whether candidate ``key`` predicts the held-out images better than ``base`` beyond
     their scatter: the mean per-image decrease of the squared error exceeds
     ``SIGNIFICANCE`` standard errors (a paired comparison over the same images; with a
-    few dozen images the pooled RMS of the candidates differs by noise alone)."""
+    few dozen images the pooled RMS of the candidates differs by noise alone); over the
+    images the folds test (:func:`image_scores`)."""
     d = per_image[base] - per_image[key]
+    d = d[np.isfinite(d)]
     if len(d) < 3:
         return False
     se = np.std(d, ddof=1) / np.sqrt(len(d))

@@ -53,7 +53,11 @@ from core.models.spline import MIN_KNOTS
 
 KINDS = ("axial", "noncentral")
 KNOT_CHOICES = (4, 6, 9, 13)
-SMOOTHNESS_CHOICES = (0.01, 0.1)
+#: from the linear start the direction field carries the camera's whole departure from
+#: the base, not a small correction, and the curvature penalty's bias grows with it: a
+#: weight a decade below the central spline's lowest is offered (a pushbroom, σ 0.3 px,
+#: 6 knots: held out at 1.16 × the true camera at 0.01, 1.04 × at 0.001, 1.28 × at 0)
+SMOOTHNESS_CHOICES = (0.001, 0.01, 0.1)
 INNER_NFEV = 20
 
 
@@ -127,7 +131,9 @@ def line_folds(start, matches, obs, size, kind, name, exclude, reporter=None,
     alone, or None when that fails: a fold whose per-pixel pipeline fails on its fewer
     images says nothing of how the kept start's refinements predict (scored from the
     central start instead, its candidates all failed alike, 2.9 px on a pushbroom, and
-    hid the other folds' curve))."""
+    hid the other folds' curve; scored as unpredicted, its penalty, 5 × each candidate's
+    median error, flattened the curve), so the knot search leaves it out, every
+    candidate alike."""
     out = []
     for train, test, sub, fit in folds or inner_folds(name, obs, size, reporter=reporter):
         st = None
@@ -208,8 +214,13 @@ def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
     if search:
         folds = line_folds(start, matches, obs, size, kind, name, exclude, reporter=rep,
                            folds=pfolds)
-        if any(f[3] is not None for f in folds):
-            grid, per_image = cv_grid(folds, obs, scored, size, kind, k_choices, s_choices,
+        started = [f for f in folds if f[3] is not None]
+        if started:
+            if len(started) < len(folds):
+                warnings.append(f"{len(folds) - len(started)} of {len(folds)} inner folds do not "
+                                f"reproduce the {start[0]} start on their training images: "
+                                "the knots are chosen on the others' held-out images")
+            grid, per_image = cv_grid(started, obs, scored, size, kind, k_choices, s_choices,
                                       reporter=rep)
             nx, smooth = pick_candidate(grid, per_image)
         else:

@@ -190,6 +190,21 @@ def test_a_correction_must_beat_no_correction_beyond_the_scatter():
     assert pick_candidate(curve, {none: base, a: steady}) == a
 
 
+def test_images_no_fold_tests_stay_out_of_the_paired_comparison():
+    """A fold left out of the search (a line model's inner fold without a start) leaves
+    its images NaN, not zero gain, in every candidate's per-image errors."""
+    folds = [(None, np.array([0, 2, 4]), None, None)]
+    rms, sse = spline.image_scores(folds, [[np.ones(3), np.full(3, 2.0), np.full(3, 3.0)]], 6)
+    assert np.isnan(sse[[1, 3, 5]]).all() and np.allclose(sse[[0, 2, 4]], [3, 12, 27])
+    assert rms == pytest.approx(np.sqrt(14 / 3))
+    none, a = (NO_CORRECTION, np.inf), (4, 1.0)
+    gap = np.full(6, np.nan)
+    gain = np.array([1.0, 1.1, 0.9, 1.0])
+    worse, better = gap.copy(), gap.copy()
+    worse[:4], better[:4] = 10.0, 10.0 - gain
+    assert pick_candidate({none: 1.0, a: 0.9}, {none: worse, a: better}) == a
+
+
 @pytest.mark.parametrize("seed", [5, 6])
 def test_the_chosen_spline_predicts_as_well_as_the_true_family(seed):
     """σ 0.3 px on a Kannala–Brandt camera with its own family as the start: whatever

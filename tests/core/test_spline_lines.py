@@ -150,10 +150,32 @@ def test_the_length_unit_does_not_change_the_fit_nor_the_inner_cv():
     assert np.allclose(figures[0], figures[1], rtol=1e-4)
 
 
-def test_the_comparison_offers_both_and_the_calibration_round_trips():
-    _, sc, test = scene("spherical", n=8)
+@pytest.fixture(scope="module")
+def compared():
+    """(calibration, [pick_start's results]): spline-noncentral through the comparison's
+    ``calibrate`` on 10 boards of the off-axis hyperbolic mirror at σ 0.3 px, its knots
+    searched over the one count 5 (both smoothness values and "no correction"), with a spy
+    on the parametric start's choice: one fit shared by the tests below."""
+    import core.calib.spline_axial as sa
+
+    _, sc, _ = scene("hyperbolic-offaxis", noise=0.3, n=10)
+    picked = []
+
+    def spy(*args, **kw):
+        picked.append(pick_start(*args, **kw))
+        return picked[-1]
+
+    pick_start = sa.pick_start
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(sa, "pick_start", spy)
+        mp.setattr(sa, "KNOT_CHOICES", (5,))
+        cal = calibrate(sc.matches, "spline-noncentral")
+    return cal, picked
+
+
+def test_the_comparison_offers_both_and_the_calibration_round_trips(compared):
     assert {"spline-axial", "spline-noncentral"} <= set(MODELS)
-    cal = calibrate(sc.matches, "spline-noncentral", exclude=test[:1])
+    cal = compared[0]
     m = cal.model
     assert m.name == "spline-noncentral" and m.kind == "noncentral"
     assert n_params(cal) == m.dcoeffs.size + m.ocoeffs.size + 6 * len(cal.image_ids)
@@ -188,20 +210,9 @@ def test_a_line_model_at_its_base_predicts_held_out_boards_as_the_base(kind):
         assert np.abs(e_lines - e_base).max() < 1e-3
 
 
-def test_the_parametric_start_is_chosen_by_held_out_images(monkeypatch):
+def test_the_parametric_start_is_chosen_by_held_out_images(compared):
     """The line models take the parametric start that core.calib.spline.pick_start keeps
     (the inner folds' held-out images), not the lowest in-sample RMS."""
-    import core.calib.spline_axial as sa
-
-    _, sc, test = scene("hyperbolic-offaxis", noise=0.3, n=10)
-    picked = []
-
-    def spy(*args, **kw):
-        picked.append(spline_pick_start(*args, **kw))
-        return picked[-1]
-
-    spline_pick_start = sa.pick_start
-    monkeypatch.setattr(sa, "pick_start", spy)
-    cal = calibrate_spline_lines(sc.matches, "noncentral", knots=5)
+    cal, picked = compared
     assert len(picked) == 1 and cal.record.start in (picked[0][0], "linear noncentral")
     assert cal.model.base.name == picked[0][0]
