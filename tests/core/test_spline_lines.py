@@ -111,14 +111,19 @@ def test_a_pushbroom_is_recovered_from_the_linear_start():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("camera, kind", [("hyperbolic-offaxis", "noncentral")])
-def test_the_chosen_model_predicts_as_well_as_the_truth(camera, kind):
-    """σ 0.3 px: the knots chosen by the inner CV predict the held-out boards within 10 %
-    of the true camera at the true poses. (The spherical mirror's row, 66 s, is in
-    benchmarks/smooth_line_models.py; its held-out pose fault is guarded by
-    test_a_line_model_at_its_base_predicts_held_out_boards_as_the_base.)"""
-    cam, sc, test = scene(camera, noise=0.3)
-    cal = calibrate_spline_lines(sc.matches, kind, exclude=test)
+def test_the_chosen_model_predicts_as_well_as_the_truth(monkeypatch):
+    """σ 0.3 px, 14 boards of the off-axis hyperbolic mirror: the candidate the inner CV
+    chooses predicts the held-out boards within 10 % of the true camera at the true poses.
+    The candidates are kept few here (no correction, 4 and 6 knots, smoothness 0.01); the
+    full search, and the spherical mirror's and the pushbroom's rows, are
+    benchmarks/smooth_line_models.py's (the spherical mirror's held-out pose fault is
+    guarded by test_a_line_model_at_its_base_predicts_held_out_boards_as_the_base)."""
+    import core.calib.spline_axial as sa
+
+    cam, sc, test = scene("hyperbolic-offaxis", noise=0.3)
+    monkeypatch.setattr(sa, "KNOT_CHOICES", (4, 6))
+    cal = calibrate_spline_lines(sc.matches, "noncentral", exclude=test, smoothness=0.01)
+    assert set(cal.record.cv_curve) == {0, 4, 6}
     e = []
     for i in test:
         px, X = sc.matches[i].active()
@@ -141,9 +146,9 @@ def test_the_length_unit_does_not_change_the_fit_nor_the_inner_cv():
     figures = []
     for scale in (1.0, 1e-3):
         ms = in_unit(sc.matches, scale)
-        cal = calibrate_spline_lines(ms, "axial", knots=5, smoothness=0.1)
+        cal = calibrate_spline_lines(ms, "axial", knots=5, smoothness=0.1, starts=("unified",))
         obs = Observations.from_matches(ms)
-        name, start, R, t, _ = fit_start(obs, SIZE)
+        name, start, R, t, _ = fit_start(obs, SIZE, ("unified",))
         folds = line_folds(("central", (start, R, t), None), ms, obs, SIZE, "axial", name, ())
         curve, _ = cv_grid(folds, obs, obs, SIZE, "axial", choices=(5,), smoothness=(0.1,))
         figures.append([cal.rms_px(), *curve.values()])
@@ -154,8 +159,8 @@ def test_the_length_unit_does_not_change_the_fit_nor_the_inner_cv():
 def compared():
     """(calibration, [pick_start's results]): spline-noncentral through the comparison's
     ``calibrate`` on 10 boards of the off-axis hyperbolic mirror at σ 0.3 px, its knots
-    searched over the one count 5 (both smoothness values and "no correction"), with a spy
-    on the parametric start's choice: one fit shared by the tests below."""
+    searched over the one count 5 at smoothness 0.01 (and "no correction"), with a spy on
+    the parametric start's choice: one fit shared by the tests below."""
     import core.calib.spline_axial as sa
 
     _, sc, _ = scene("hyperbolic-offaxis", noise=0.3, n=10)
@@ -169,6 +174,7 @@ def compared():
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(sa, "pick_start", spy)
         mp.setattr(sa, "KNOT_CHOICES", (5,))
+        mp.setattr(sa, "SMOOTHNESS_CHOICES", (0.01,))
         cal = calibrate(sc.matches, "spline-noncentral")
     return cal, picked
 
@@ -193,14 +199,20 @@ def test_bad_requests_are_refused(kw, match):
         calibrate_spline_lines(sc.matches, args.pop("kind"), **args)
 
 
+@pytest.fixture(scope="module")
+def spherical_base():
+    """(scene, held-out ids, the parametric start fitted on the training boards): the
+    spherical mirror, noise-free, 14 + 6 boards."""
+    _, sc, test = scene("spherical")
+    return sc, test, fit_start(Observations.from_matches(sc.matches, test), SIZE)[1]
+
+
 @pytest.mark.parametrize("kind", ["axial", "noncentral"])
-def test_a_line_model_at_its_base_predicts_held_out_boards_as_the_base(kind):
+def test_a_line_model_at_its_base_predicts_held_out_boards_as_the_base(kind, spherical_base):
     """Zero fields: the line model's rays are its central base's; a held-out board posed
     with it frozen gets the base's errors. Nearly central rays made the non-central pose
     ill-conditioned: on this scene one far board was posed 4 units off, 3.8 px RMS."""
-    _, sc, test = scene("spherical")
-    obs = Observations.from_matches(sc.matches, test)
-    _, base, _, _, _ = fit_start(obs, SIZE)
+    sc, test, base = spherical_base
     m = lines_from_start(base, SIZE, 4, kind)
     scored = Observations.from_matches(sc.matches, (), weighted=False)
     for i in test:
