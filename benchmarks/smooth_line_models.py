@@ -117,7 +117,8 @@ def line_sim_row(camera: str, kind: str, noise: float, seed: int = 1) -> str:
     dist, ang = ray_to_truth(cal.model, cam, np.concatenate([ms[i].active()[0] for i in ms.ids()]),
                              angles=True)
     return (f"| {camera} | spline-{kind} | {noise:g} | {seed} | {cal.record.start} | "
-            f"{cal.model.knots[0]}×{cal.model.knots[1]} | {cal.rms_px():.4f} | {a:.3f} | "
+            f"{cal.model.knots[0]}×{cal.model.knots[1]}, {cal.record.smoothness:g} | "
+            f"{cal.rms_px():.4f} | {a:.3f} | "
             f"{b:.3f} | {f'{a / b:.3f}' if b > 0 else '–'} | {np.median(dist):.2e} | "
             f"{dist.max():.2e} | {np.median(ang):.3f} | {np.max(ang):.2f} | {dt:.0f} |")
 
@@ -131,7 +132,7 @@ def main():
     ap.add_argument("--lines", action="store_true", help="the line models on the real sets")
     a = ap.parse_args()
     print("## smooth line models, simulator: 14 training + 6 held-out boards\n")
-    print("| camera | model | σ px | seed | start | knots | RMS px | held-out px | "
+    print("| camera | model | σ px | seed | start | knots, smoothness | RMS px | held-out px | "
           "truth held-out px | ratio | ray–truth median | max | angle median mrad | max | "
           "time s |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for item in filter(None, a.line_sim.split(",")):
