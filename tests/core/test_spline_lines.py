@@ -114,15 +114,17 @@ def test_a_pushbroom_is_recovered_from_the_linear_start():
 def test_the_chosen_model_predicts_as_well_as_the_truth(monkeypatch):
     """σ 0.3 px, 14 boards of the off-axis hyperbolic mirror: the candidate the inner CV
     chooses predicts the held-out boards within 10 % of the true camera at the true poses.
-    The candidates are kept few here (no correction, 4 and 6 knots, smoothness 0.01); the
-    full search, and the spherical mirror's and the pushbroom's rows, are
+    The candidates are kept few here (no correction, 4 and 6 knots, smoothness 0.01, the
+    start pick_start keeps on this scene given: the ``compared`` fixture's tests check that
+    choice); the full search, and the spherical mirror's and the pushbroom's rows, are
     benchmarks/smooth_line_models.py's (the spherical mirror's held-out pose fault is
     guarded by test_a_line_model_at_its_base_predicts_held_out_boards_as_the_base)."""
     import core.calib.spline_axial as sa
 
     cam, sc, test = scene("hyperbolic-offaxis", noise=0.3)
     monkeypatch.setattr(sa, "KNOT_CHOICES", (4, 6))
-    cal = calibrate_spline_lines(sc.matches, "noncentral", exclude=test, smoothness=0.01)
+    cal = calibrate_spline_lines(sc.matches, "noncentral", exclude=test, smoothness=0.01,
+                                 starts=("unified",))
     assert set(cal.record.cv_curve) == {0, 4, 6}
     e = []
     for i in test:
@@ -146,9 +148,9 @@ def test_the_length_unit_does_not_change_the_fit_nor_the_inner_cv():
     figures = []
     for scale in (1.0, 1e-3):
         ms = in_unit(sc.matches, scale)
-        cal = calibrate_spline_lines(ms, "axial", knots=5, smoothness=0.1, starts=("unified",))
+        cal = calibrate_spline_lines(ms, "axial", knots=5, smoothness=0.1, starts=("fisheye",))
         obs = Observations.from_matches(ms)
-        name, start, R, t, _ = fit_start(obs, SIZE, ("unified",))
+        name, start, R, t, _ = fit_start(obs, SIZE, ("fisheye",))
         folds = line_folds(("central", (start, R, t), None), ms, obs, SIZE, "axial", name, ())
         curve, _ = cv_grid(folds, obs, obs, SIZE, "axial", choices=(5,), smoothness=(0.1,))
         figures.append([cal.rms_px(), *curve.values()])
