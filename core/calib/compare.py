@@ -155,7 +155,9 @@ def fold_errors(matches: MatchSet, model: str, calib, train, image_id) -> tuple[
     The pose is fitted with the model frozen (:func:`pose_with_frozen_model`, LO-RANSAC
     at 3 × the training fit's ray–point RMS) to the observations whose pixel at least
     ``MIN_SUPPORT`` training images saw (generic models; all of them when fewer than 6
-    are); every observation is then scored. All NaN when the image cannot be posed.
+    are); every observation is then scored. All NaN when the image cannot be posed or
+    the model cannot project (a per-pixel central model fitted to a rig may fold its
+    directions so that no inverse exists).
     """
     px, X = matches[image_id].active()
     e = np.full(len(px), np.nan)
@@ -168,9 +170,9 @@ def fold_errors(matches: MatchSet, model: str, calib, train, image_id) -> tuple[
         use = np.ones(len(px), bool)
     try:
         R, t = pose_with_frozen_model(calib.model, px[use], X[use], threshold)
-    except (RaycalError, np.linalg.LinAlgError):
+        q = project_near(calib.model, X @ R.T + t, px)
+    except (RaycalError, np.linalg.LinAlgError):    # no pose, or a model that cannot project
         return e, thin
-    q = project_near(calib.model, X @ R.T + t, px)
     ok = np.isfinite(q).all(axis=1)
     e[ok] = np.linalg.norm(q[ok] - px[ok], axis=1)
     return e, thin

@@ -9,6 +9,7 @@ from core.calib import compare
 from core.calib.compare import FOLDS, MIN_COVERAGE, compare_models, cv_score, recommend
 from core.calib.errors import CalibrationError
 from core.matches import ImageMatches, MatchSet
+from core.models.base import ModelError
 from core.sim import make_camera, planar_grid, random_poses
 
 
@@ -76,6 +77,27 @@ def test_a_model_that_predicts_only_the_centre_is_not_recommended(ms, monkeypatc
     assert by["pinhole"]["cv_coverage"] < MIN_COVERAGE <= by["fisheye"]["cv_coverage"]
     assert "pinhole" in cmp.ineligible and "%" in cmp.ineligible["pinhole"]
     assert by["pinhole"]["cv_rms_px"] > by["fisheye"]["cv_rms_px"]
+
+
+def test_a_fold_model_that_cannot_project_counts_as_unpredicted(ms, monkeypatch):
+    """A fold's model whose inverse does not exist (e.g. a per-pixel central model fitted
+    to a rig, its directions folded) is not an error of the whole comparison: its test
+    observations are unpredicted, counted at the penalty, and the model not recommended."""
+    real = compare.project_near
+    broken = fold_of(ms, 1)
+    test_pixels = {tuple(np.round(ms[i].active()[0][0], 6)) for i in broken}
+
+    def project_near(model, points, near):
+        if model.name == "pinhole" and tuple(np.round(near[0], 6)) in test_pixels:
+            raise ModelError("generic model: its ray directions cannot be charted")
+        return real(model, points, near)
+
+    monkeypatch.setattr(compare, "project_near", project_near)
+    cmp = compare_models(ms, ("pinhole", "fisheye"), workers=1)   # patched here
+    by = {r["model"]: r for r in cmp.rows}
+    assert not cmp.failed and by["pinhole"]["cv_failed_folds"] == 0
+    assert by["pinhole"]["cv_coverage"] < 1 - 0.5 / FOLDS <= by["fisheye"]["cv_coverage"]
+    assert cmp.recommended == "fisheye", cmp.reason
 
 
 def test_folds_are_independent_of_their_test_images(ms, monkeypatch):
