@@ -254,39 +254,77 @@ def board_search(n_views: int = 12, seeds=(0, 1)) -> None:
     print()
 
 
-def coverage(seeds, noise: float = 0.3, n_views: int = 12, offset: float = 40.0) -> None:
+def grid_profile_covariance(centres: np.ndarray, scores: np.ndarray, n_matches: int) -> np.ndarray | None:
+    """(2, 2) px²: the previous estimate of the centre's covariance (to 2026-12-24), for
+    comparison: χ²(c) = 2 N s(c)² / s_min² over the coarse grid's transfer scores s of
+    the 5 × 5 block about the best candidate, a quadratic fitted to it (Δχ² = 1 at 1σ).
+    It treats the residuals as independent and equally noisy, which they are not
+    (core/selfcal/radial_covariance.py)."""
+    c, s = np.asarray(centres, float), np.asarray(scores, float)
+    ok = np.isfinite(s)
+    k = int(np.argmin(np.where(ok, s, np.inf)))
+    steps = np.diff(np.unique(np.round(c[ok, 0], 6)))
+    near = ok & (np.abs(c - c[k]).max(axis=1) <= 2 * float(steps.min()) + 1e-6)
+    d = c[near] - c[k]
+    chi2 = 2.0 * n_matches * (s[near] / s[k]) ** 2
+    X = np.column_stack([np.ones(len(d)), d, d[:, 0] ** 2, 2 * d[:, 0] * d[:, 1], d[:, 1] ** 2])
+    p = np.linalg.lstsq(X, chi2, rcond=None)[0]
+    A = np.array([[p[3], p[4]], [p[4], p[5]]])
+    return np.linalg.inv(A) if np.all(np.linalg.eigvalsh(A) > 0) else None
+
+
+def coverage(seeds, noise: float = 0.3, n_views: int = 12, offset: float = 40.0, camera: str = "fisheye") -> None:
     """The centre's standard error against the truth on simulated boards: the default
     search (RadialOptions(), default grid) started ``offset`` px off in a random
     direction, one row per seed, then the coverage (the fraction of runs whose true
-    centre lies within 2 σ per axis, and inside the 95 % ellipse, χ²₂ < 5.99)."""
+    centre lies within 2 σ per axis, and inside the 95 % ellipse, χ²₂ < 5.99) of the
+    search's σ (core/selfcal/radial_covariance.py) and, from the same search, of the
+    previous estimate (:func:`grid_profile_covariance`)."""
     from core.selfcal import search_centre
     from core.sim.plane_boards import board_corners, consecutive_pairs
 
-    print(f"### Centre standard error: coverage on simulated boards (fisheye 1024×768, {n_views} views, "
+    print(f"### Centre standard error: coverage on simulated boards ({camera} 1024×768, {n_views} views, "
           f"noise {noise} px, start {offset:.0f} px off)\n")
-    print("| seed | error u, v (px) | σ_u, σ_v (px) | Mahalanobis² | CPU (s) |")
-    print("|---|---|---|---|---|")
-    cam, fr = radial_camera("fisheye", SIZE, (3.0, -2.0))
-    rows = []
+    print("| seed | error u, v (px) | σ_u, σ_v (px) | Mahalanobis² | previous σ_u, σ_v (px) | previous M² | CPU (s) |")
+    print("|---|---|---|---|---|---|---|")
+    cam, fr = radial_camera(camera, SIZE, (3.0, -2.0))
+    rows = {"propagated": [], "grid quadratic": []}
+    cpu = []
     for seed in seeds:
         pairs = consecutive_pairs(board_corners(cam, fr, n_views, seed=seed, noise_px=noise))
         ang = np.random.default_rng(seed).uniform(0, 2 * np.pi)
         t0 = time.process_time()
         s = search_centre(pairs, fr.centre + offset * np.array([np.cos(ang), np.sin(ang)]))
+        cpu.append(time.process_time() - t0)
         e = s.refinement.centre - fr.centre
-        if s.centre_cov is None:
-            print(f"| {seed} | {e[0]:+.2f}, {e[1]:+.2f} | none | – | {time.process_time() - t0:.0f} |")
+        grid = s.level == 0
+        old = grid_profile_covariance(s.centres[grid], s.scores[grid], sum(len(p.first) for p in pairs))
+        cells = []
+        for key, cov in (("propagated", s.centre_cov), ("grid quadratic", old)):
+            if cov is None:
+                cells += ["none", "–"]
+                continue
+            sg = np.sqrt(np.diag(cov))
+            m2 = float(e @ np.linalg.solve(cov, e))
+            rows[key].append((np.abs(e) < 2 * sg, m2, sg, e))
+            cells += [f"{sg[0]:.2f}, {sg[1]:.2f}", f"{m2:.2f}"]
+        print(f"| {seed} | {e[0]:+.2f}, {e[1]:+.2f} | " + " | ".join(cells) + f" | {cpu[-1]:.0f} |", flush=True)
+    print()
+    print("| σ | runs | within 2σ, u | within 2σ, v | inside the 95 % ellipse | mean Mahalanobis² (nominal 2) "
+          "| error RMS u, v (px) | mean σ u, v (px) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for key, rs in rows.items():
+        if not rs:
             continue
-        m2 = float(e @ np.linalg.solve(s.centre_cov, e))
-        rows.append((np.abs(e) < 2 * s.centre_sigma, m2))
-        print(f"| {seed} | {e[0]:+.2f}, {e[1]:+.2f} | {s.centre_sigma[0]:.2f}, {s.centre_sigma[1]:.2f} | "
-              f"{m2:.2f} | {time.process_time() - t0:.0f} |", flush=True)
-    if rows:
-        inside = np.array([r[0] for r in rows])
-        m2 = np.array([r[1] for r in rows])
-        print(f"\nCoverage over {len(rows)} runs: within 2σ in u {100 * inside[:, 0].mean():.0f} %, in v "
-              f"{100 * inside[:, 1].mean():.0f} % (nominal 95 %); inside the 95 % ellipse "
-              f"{100 * np.mean(m2 < 5.991):.0f} %; mean Mahalanobis² {m2.mean():.2f} (nominal 2).\n")
+        inside = np.array([r[0] for r in rs])
+        m2 = np.array([r[1] for r in rs])
+        sg = np.array([r[2] for r in rs])
+        e = np.array([r[3] for r in rs])
+        rms = np.sqrt(np.mean(e ** 2, axis=0))
+        print(f"| {key} | {len(rs)} | {100 * inside[:, 0].mean():.0f} % | {100 * inside[:, 1].mean():.0f} % | "
+              f"{100 * np.mean(m2 < 5.991):.0f} % | {m2.mean():.2f} | {rms[0]:.2f}, {rms[1]:.2f} | "
+              f"{sg[:, 0].mean():.2f}, {sg[:, 1].mean():.2f} |")
+    print(f"\nCPU of the search per run: median {np.median(cpu):.1f} s.\n")
 
 
 def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str = "image") -> None:
@@ -449,6 +487,7 @@ def main() -> None:
     ap.add_argument("--coverage", type=str, metavar="FIRST:LAST",
                     help="only the centre's standard error on simulated boards, seeds FIRST..LAST-1")
     ap.add_argument("--noise", type=float, default=0.3, help="--coverage: corner noise, px")
+    ap.add_argument("--camera", default="fisheye", help="--coverage: simulated camera (core/sim/plane_views.py)")
     ap.add_argument("--pairs", type=int, help="real check: image pairs with the reference (default: per set)")
     ap.add_argument("--set", action="append", help="real check: only this data set (repeatable)")
     args = ap.parse_args()
@@ -457,7 +496,7 @@ def main() -> None:
         return
     if args.coverage:
         first, last = (int(x) for x in args.coverage.split(":"))
-        coverage(range(first, last), args.noise)
+        coverage(range(first, last), args.noise, camera=args.camera)
         return
     if not args.only_real:
         curve = centre_sensitivity()

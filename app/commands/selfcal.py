@@ -7,6 +7,7 @@ self-calibrate a radially symmetric camera from views of an unknown plane
 pure rotations and translations, through flow curves (§8; :mod:`.selfcal_flow`)."""
 from __future__ import annotations
 
+import argparse
 import json
 
 from app.cli import UserError
@@ -39,9 +40,10 @@ def register(sub) -> None:
                         "transfer error per candidate), azimuth (eq. 10.2, the thesis's; biased on "
                         "partial views) or auto (transfer for --kind central, azimuth for "
                         "noncentral; docs/algorithms.md §9.4)")
-    p.add_argument("--refine", action="store_true",
-                   help="central: refine the centre and the profile jointly on every match after the "
-                        "factorisation (best on sparse, interpolated matches such as chessboard corners)")
+    p.add_argument("--refine", action=argparse.BooleanOptionalAction, default=True,
+                   help="central: the output is the joint refinement of the centre and the profile on "
+                        "every match after the factorisation (default; --no-refine: the factorisation's "
+                        "profile)")
     p.add_argument("--report", help="write the JSON report here")
     p.add_argument("-o", "--output", required=True, help="the model JSON")
     p.set_defaults(func=run)

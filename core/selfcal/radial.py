@@ -97,9 +97,11 @@ class RadialOptions:
     rank 2 when s2/s1 > rank_tol and s2 > rank_gap · s3; circles: the per-circle RANSAC
     options; refine: central, refine the centre and the profile on every match after the
     factorisation (:mod:`.radial_refine`; done by :func:`~.radial_centre.self_calibrate_radial`).
-    Off by default: on sparse chessboard matches it is far better than the factorisation
-    alone (benchmarks/selfcal_radial.py), on one pair of dense DIS matches of a rendered
-    plane it is worse (their radial errors, which eq. 10.2 ignores, bias it);
+    On by default, the best result the pipeline has: on the real chessboard sets it is
+    far better than the factorisation alone (benchmarks/selfcal_radial.py), and on two
+    rendered views matched densely by DIS too (ray angles within 0.02° RMS against the
+    factorisation's 0.14°, at the searched centre); with the transfer search it costs
+    nothing more (the search ends in it);
     centre_score: the centre search's score, ``transfer`` (central: the whole model's
     transfer error, :mod:`.radial_centre`), ``azimuth`` (eq. 10.2, the thesis's; biased
     on partial views) or ``auto`` (the default: ``transfer`` for the central model,
@@ -112,7 +114,7 @@ class RadialOptions:
     rank_tol: float = 1e-6
     rank_gap: float = 10.0
     circles: CircleOptions = field(default_factory=CircleOptions)
-    refine: bool = False
+    refine: bool = True
     centre_score: str = "auto"
 
     @property

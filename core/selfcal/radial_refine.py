@@ -50,6 +50,7 @@ from scipy.optimize import least_squares
 from scipy.sparse import coo_matrix, csr_matrix, hstack
 
 from .errors import SelfCalibrationError
+from .radial_covariance import centre_covariance
 from .radial_pose import oriented_homography, sphere_transfer, unit_rays
 from .radial_profile import Profile
 
@@ -86,6 +87,7 @@ class RefinedCentral:
     truncated_px: float
     knots: np.ndarray
     log_slopes: np.ndarray
+    centre_cov: np.ndarray | None = None
 
 
 @dataclass
@@ -308,7 +310,7 @@ def refine_central(pairs, profile: Profile | None, centre, circle_counts=None, a
         raise SelfCalibrationError("the central refinement found no start")
     full = _gather(pairs, knots[-1], c0, cap, seed)
     x, _ = _fit(best[0], full, knots, n, aspect, max_nfev, fix_centre)
-    return _result(x, full, knots, radii, n, aspect, best[2])
+    return _result(x, full, knots, radii, n, aspect, best[2], fix_centre)
 
 
 def _warm_fit(pairs, warm: RefinedCentral, c0, knots, radii, n_pairs, aspect, cap, seed, max_nfev,
@@ -322,15 +324,37 @@ def _warm_fit(pairs, warm: RefinedCentral, c0, knots, radii, n_pairs, aspect, ca
     full = _gather(pairs, knots[-1], c0, cap, seed)
     x, _ = _fit(np.concatenate([c0, delta, warm.homographies.ravel()]), full, knots, n_pairs, aspect,
                 max_nfev, fix_centre)
-    return _result(x, full, knots, radii, n_pairs, aspect, f"warm ({warm.start})")
+    return _result(x, full, knots, radii, n_pairs, aspect, f"warm ({warm.start})", fix_centre)
 
 
-def _result(x, m: _Matches, knots, radii, n_pairs, aspect, start: str) -> RefinedCentral:
+def _centre_cov(x, m: _Matches, knots, n_pairs, aspect) -> np.ndarray | None:
+    """The centre's covariance (:func:`~.radial_covariance.centre_covariance`) of the
+    free-centre fit x on the matches m: the Jacobian of the fit's residuals (priors
+    included) and each data residual's derivatives by its two points (forward
+    differences)."""
+    delta = _unpack(x, len(knots), n_pairs)[1]
+    args = (knots, n_pairs, aspect, float(delta.mean()), float(np.sqrt(len(m.pair))))
+    f0 = _residuals(x, m, *args)
+    n2 = 2 * len(m.pair)
+    h = 1e-4                                                        # px
+    D = []
+    for which in (0, 1):
+        for ax in (0, 1):
+            pts = [m.first.copy(), m.second.copy()]
+            pts[which][:, ax] += h
+            D.append((_residuals(x, _Matches(pts[0], pts[1], m.pair), *args)[:n2] - f0[:n2]) / h)
+    pts = np.stack([np.vstack([m.first, m.first]), np.vstack([m.second, m.second])], axis=1)
+    return centre_covariance(f0, _jacobian(x, m, *args), n2, len(x) - n_pairs - 1, np.column_stack(D),
+                             pts, LOSS_SCALE_PX)
+
+
+def _result(x, m: _Matches, knots, radii, n_pairs, aspect, start: str, fix_centre: bool) -> RefinedCentral:
     c, delta, H = _unpack(x, len(knots), n_pairs)
     res = _residuals(x, m, knots, n_pairs, aspect, 0.0, 0.0)[:2 * len(m.pair)]
     e = np.hypot(res[:len(m.pair)], res[len(m.pair):])
     inl = e < 3 * LOSS_SCALE_PX
     rms = float(np.sqrt(np.mean(e[inl] ** 2))) if inl.any() else float("nan")
     trunc = float(np.sqrt(np.mean(np.minimum(e, 3 * LOSS_SCALE_PX) ** 2)))
+    cov = None if fix_centre else _centre_cov(x, m, knots, n_pairs, aspect)
     return RefinedCentral(c.copy(), Profile.from_angles(radii, _angles(knots, delta)(radii)), H.copy(), rms,
-                          float(inl.mean()), len(m.pair), start, trunc, knots.copy(), delta.copy())
+                          float(inl.mean()), len(m.pair), start, trunc, knots.copy(), delta.copy(), cov)

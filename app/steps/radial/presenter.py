@@ -47,7 +47,7 @@ class RadialPresenter(QObject):
         super().__init__(parent)
         self.ctx = ctx
         self.kind = "central"
-        self.refine = False     # central: the joint refinement after the factorisation
+        self.refine = True      # central: the joint refinement after the factorisation (the default)
         self.image: np.ndarray | None = None
         self.pairs: list[ViewPair] = []
         self.paths: list[str] = []

@@ -43,6 +43,7 @@ class RadialPage(StepPage):
         self.kind = QComboBox()
         self.kind.addItems(["central", "noncentral"])
         self.refine = QCheckBox("refine jointly")
+        self.refine.setChecked(self.presenter.refine)
         self.refine.setToolTip("Central: after the factorisation, fit the distortion centre, a smooth "
                                "profile and each pair's plane homography on every match (best on "
                                "sparse, interpolated matches such as chessboard corners)")
