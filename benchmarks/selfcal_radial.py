@@ -374,8 +374,10 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
                         "search's, centre free)", res.fit),
                        ("joint refinement, centre held at the grid calibration's principal point", held)):
         rows.append(_report_real(label, fit, grid, model, pairs, c_grid, size))
+    sg = res.centre_sigma
     print(f"CPU time: azimuth search and factorisation {t_az:.0f} s; transfer search, refinement and "
-          f"factorisation {t_search:.0f} s.\n")
+          f"factorisation {t_search:.0f} s. The searched centre's standard error: "
+          f"{'none' if sg is None else f'({sg[0]:.2f}, {sg[1]:.2f}) px'}.\n")
     return rows
 
 

@@ -4,9 +4,12 @@ First-order propagation of the measurement noise through the free-centre joint
 refinement (:mod:`.radial_refine`): every matched point is a measurement with isotropic
 noise of one unknown variance σ² per coordinate, and the fitted parameters move by
 δx = -(Jᵀ W J)⁻¹ Jᵀ W δf for a change δf of the residuals (J their Jacobian, W the
-soft-L1 loss's curvature weights (1 + f²)^-3/2 at the solution), δf = D δp for a change
-δp of the points. Hence cov(centre) = σ² (A D)(A D)ᵀ with A the centre rows of
-(Jᵀ W J)⁻¹ Jᵀ W.
+soft-L1 loss's curvature ψ'(f) = (1 + f²)^-3/2 at the solution, f in units of the loss
+scale), for a change δψ = V δf of the loss's influence ψ(f) = f (1 + f²)^-1/2, δf = D δp
+for a change δp of the points. V: the influence's secant ψ(f) / f = (1 + f²)^-1/2 (as
+Huber's sandwich, whose meat is E ψ² and bread E ψ': where the residuals reach the
+loss's scale, the slope ψ' understates how much of their noise passes through ψ).
+Hence cov(centre) = σ² (A D)(A D)ᵀ with A the centre rows of (Jᵀ W J)⁻¹ Jᵀ V.
 
 Why not σ² (Jᵀ J)⁻¹ (the least-squares Hessian): the transfer residual of a match carries
 the noise of both its points (its first point's through the transfer), so residuals
@@ -44,13 +47,13 @@ def centre_covariance(residuals, jacobian, n_data: int, dof_params: int, point_d
     or too few data rows remain."""
     f = np.asarray(residuals, float)
     J = jacobian.toarray() if hasattr(jacobian, "toarray") else np.asarray(jacobian, float)
-    w = (1.0 + (f / loss_scale) ** 2) ** -1.5
-    N = J.T @ (w[:, None] * J)
+    z = 1.0 + (f / loss_scale) ** 2
+    N = J.T @ (z[:, None] ** -1.5 * J)
     try:
         Y = np.linalg.solve(N, np.eye(len(N))[:, :2])                        # (P, 2)
     except np.linalg.LinAlgError:
         return None
-    A = (J[:n_data] @ Y).T * w[:n_data]                                        # (2, n_data)
+    A = (J[:n_data] @ Y).T * z[:n_data] ** -0.5                                # (2, n_data)
     Dv = np.asarray(point_derivatives, float)
     pts = np.asarray(points, float).reshape(n_data * (Dv.shape[1] // 2), 2)
     _, ids = np.unique(pts, axis=0, return_inverse=True)
