@@ -115,6 +115,7 @@ def run(args) -> int:
             "d": fit.profile.d,
             "singular_values": s, "score_px": fit.score, "rms_px": fit.rms_px,
             "transfer_px": fit.transfer_px,
+            "refined": fit.refinement is not None,
             "n_matches": [len(p.first) + len(p.back_first) for p in pairs],
             "search": None if res.search is None else {
                 "centres": res.search.centres, "scores": res.search.scores,

@@ -44,6 +44,7 @@ def test_rendered_plane_views_are_self_calibrated(views_on_disk, tmp_path, capsy
     assert "distortion centre" in capsys.readouterr().out
     r = json.loads(rep.read_text())
     assert r["centre_given"] and np.allclose(r["centre"], c)
+    assert r["refined"]                         # the default output is the joint refinement
     radii, est = np.array(r["radii_px"]), np.array(r["r"])
     assert len(radii) > 20 and radii.max() > 150
     inner = radii < 0.8 * radii.max()           # the outer rim: few matches near the plane's edge

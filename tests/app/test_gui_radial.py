@@ -56,8 +56,8 @@ def test_demo_is_self_calibrated_in_the_background(page, qtbot, win):
     assert "circles" in page.badge()
 
 
-def test_joint_refinement_is_offered_and_reported(page, qtbot):
-    page.refine.setChecked(True)
+def test_joint_refinement_is_the_default_and_reported(page, qtbot):
+    assert page.refine.isChecked() and page.presenter.refine      # the default output: refined
     run(page, qtbot)
     fit = page.presenter.result.fit
     cam, fr = radial_camera("fisheye", (640, 480), (3.0, -2.0))
