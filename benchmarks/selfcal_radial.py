@@ -157,7 +157,7 @@ def centre_sensitivity() -> dict:
 
 def _central_row(kind, noise, views, cam, fr):
     pair = dense_pair(views, noise)
-    res = self_calibrate_radial([pair], SIZE, RadialOptions(kind="central"), steps=(4.0, 2.0, 1.0))
+    res = self_calibrate_radial([pair], SIZE, RadialOptions(kind="central", refine=False), steps=(4.0, 2.0, 1.0))
     fit = res.fit
     e = angle_errors_deg(fit.profile.theta, true_angles(cam, fr, fit.profile.radii_px))
     err = f"ray angle RMS {np.sqrt(np.mean(e ** 2)):.3f}°, max {np.abs(e).max():.3f}°"
@@ -348,10 +348,11 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
         if len(common) >= 12:
             pairs.append(densify_sparse(a.pixels[ia], b.pixels[ib], step=3.0))
             loo.append(_leave_one_out(a.pixels[ia], b.pixels[ib]))
-    opts = RadialOptions(kind="central", ring_width=1.0, min_matches=12)
+    opts = RadialOptions(kind="central", ring_width=1.0, min_matches=12, refine=False)   # the factorisation
     corners = _consecutive_pairs(ms, ids)
     t0 = time.process_time()
-    az = self_calibrate_radial(pairs, size, replace(opts, centre_score="azimuth"), start=c0, steps=(8.0, 2.0))
+    az = self_calibrate_radial(pairs, size, replace(opts, centre_score="azimuth", refine=False), start=c0,
+                               steps=(8.0, 2.0))
     t_az = time.process_time() - t0
     t0 = time.process_time()
     res = self_calibrate_radial(pairs, size, replace(opts, refine=True), start=c0, matches=corners)
