@@ -40,11 +40,16 @@ def test_demo_is_self_calibrated_in_the_background(page, qtbot, win):
     # profile: exact matches, so the centre is off by its interpolation error only
     # (measured 2e-4 px; the thesis's azimuth grid lands on the lattice point exactly)
     assert np.abs(res.fit.centre - fr.centre).max() < 0.01
+    # the default output is the refinement's profile: its knots may run past the camera's
+    # field (85°), where there is no true cone
+    assert res.fit.refinement is not None
     r_true, _ = true_cones(cam, fr, res.fit.profile.radii_px)
-    est = res.fit.profile.r
+    seen = np.isfinite(r_true)
+    assert seen.sum() >= 10
+    est, r_true = res.fit.profile.r[seen], r_true[seen]
     s = (est @ r_true) / (est @ est)
     err = np.degrees(np.arctan(s * est) - np.arctan(r_true))
-    assert np.abs(err).max() < 1e-3                             # measured 7e-5°
+    assert np.abs(err).max() < 1e-3                             # measured 6e-5°
     assert "±" in page.summary.text()                           # the centre's standard error
     assert len(page.canvas.lines) >= 4                          # distortion circles drawn
     assert len(page.scatter_in.data) > 50                       # their RANSAC inliers
