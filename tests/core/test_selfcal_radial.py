@@ -49,7 +49,7 @@ def test_central_model_on_noncentral_data_warns_about_rank():
 
 def test_centre_search_finds_the_distortion_centre_exactly():
     _, fr, _, pairs = scene("fisheye", offset=(3.0, -2.0), step=24.0, per_circle=12)
-    res = self_calibrate_radial(list(pairs), SIZE, RadialOptions(kind="central", centre_score="azimuth"),
+    res = self_calibrate_radial(list(pairs), SIZE, RadialOptions(kind="central", centre_score="azimuth", refine=False),
                                 steps=(2.0, 1.0))
     assert np.abs(res.fit.centre - fr.centre).max() < 1e-9
     assert res.search.converged and res.fit.rms_px < 1e-8

@@ -73,7 +73,7 @@ def test_search_moves_its_grid_to_a_centre_beyond_its_reach():
     views = plane_views(cam, fr, 2, seed=1)
     p, q = dense_matches(views, 1, step=7.0)
     p2, q2 = dense_matches(views, 0, step=7.0, ref=1)
-    res = self_calibrate_radial([ViewPair(p, q, q2, p2)], SIZE, RadialOptions(kind="central", centre_score="azimuth"),
+    res = self_calibrate_radial([ViewPair(p, q, q2, p2)], SIZE, RadialOptions(kind="central", centre_score="azimuth", refine=False),
                                 start=fr.centre + (9.0, -8.0), steps=(2.0, 1.0))
     assert res.search.converged and not res.warnings
     assert np.abs(res.fit.centre - fr.centre).max() <= 1.0
