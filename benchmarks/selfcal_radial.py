@@ -254,41 +254,24 @@ def board_search(n_views: int = 12, seeds=(0, 1)) -> None:
     print()
 
 
-def grid_profile_covariance(centres: np.ndarray, scores: np.ndarray, n_matches: int) -> np.ndarray | None:
-    """(2, 2) px²: the previous estimate of the centre's covariance (to 2026-12-24), for
-    comparison: χ²(c) = 2 N s(c)² / s_min² over the coarse grid's transfer scores s of
-    the 5 × 5 block about the best candidate, a quadratic fitted to it (Δχ² = 1 at 1σ).
-    It treats the residuals as independent and equally noisy, which they are not
-    (core/selfcal/radial_covariance.py)."""
-    c, s = np.asarray(centres, float), np.asarray(scores, float)
-    ok = np.isfinite(s)
-    k = int(np.argmin(np.where(ok, s, np.inf)))
-    steps = np.diff(np.unique(np.round(c[ok, 0], 6)))
-    near = ok & (np.abs(c - c[k]).max(axis=1) <= 2 * float(steps.min()) + 1e-6)
-    d = c[near] - c[k]
-    chi2 = 2.0 * n_matches * (s[near] / s[k]) ** 2
-    X = np.column_stack([np.ones(len(d)), d, d[:, 0] ** 2, 2 * d[:, 0] * d[:, 1], d[:, 1] ** 2])
-    p = np.linalg.lstsq(X, chi2, rcond=None)[0]
-    A = np.array([[p[3], p[4]], [p[4], p[5]]])
-    return np.linalg.inv(A) if np.all(np.linalg.eigvalsh(A) > 0) else None
-
-
 def coverage(seeds, noise: float = 0.3, n_views: int = 12, offset: float = 40.0, camera: str = "fisheye") -> None:
     """The centre's standard error against the truth on simulated boards: the default
     search (RadialOptions(), default grid) started ``offset`` px off in a random
     direction, one row per seed, then the coverage (the fraction of runs whose true
     centre lies within 2 σ per axis, and inside the 95 % ellipse, χ²₂ < 5.99) of the
-    search's σ (core/selfcal/radial_covariance.py) and, from the same search, of the
-    previous estimate (:func:`grid_profile_covariance`)."""
+    search's σ (the grid's profile likelihood, core/selfcal/radial_centre.py) and, from
+    the same search, of the refinement's first-order σ (the matched points' noise
+    propagated, core/selfcal/radial_covariance.py)."""
     from core.selfcal import search_centre
     from core.sim.plane_boards import board_corners, consecutive_pairs
 
     print(f"### Centre standard error: coverage on simulated boards ({camera} 1024×768, {n_views} views, "
           f"noise {noise} px, start {offset:.0f} px off)\n")
-    print("| seed | error u, v (px) | σ_u, σ_v (px) | Mahalanobis² | previous σ_u, σ_v (px) | previous M² | CPU (s) |")
+    print("| seed | error u, v (px) | search σ_u, σ_v (px) | Mahalanobis² | propagated σ_u, σ_v (px) | propagated M² "
+          "| CPU (s) |")
     print("|---|---|---|---|---|---|---|")
     cam, fr = radial_camera(camera, SIZE, (3.0, -2.0))
-    rows = {"propagated": [], "grid quadratic": []}
+    rows = {"search (grid quadratic)": [], "propagated (refinement)": []}
     cpu = []
     for seed in seeds:
         pairs = consecutive_pairs(board_corners(cam, fr, n_views, seed=seed, noise_px=noise))
@@ -297,10 +280,8 @@ def coverage(seeds, noise: float = 0.3, n_views: int = 12, offset: float = 40.0,
         s = search_centre(pairs, fr.centre + offset * np.array([np.cos(ang), np.sin(ang)]))
         cpu.append(time.process_time() - t0)
         e = s.refinement.centre - fr.centre
-        grid = s.level == 0
-        old = grid_profile_covariance(s.centres[grid], s.scores[grid], sum(len(p.first) for p in pairs))
         cells = []
-        for key, cov in (("propagated", s.centre_cov), ("grid quadratic", old)):
+        for key, cov in (("search (grid quadratic)", s.centre_cov), ("propagated (refinement)", s.refinement.centre_cov)):
             if cov is None:
                 cells += ["none", "–"]
                 continue

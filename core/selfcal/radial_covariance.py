@@ -24,6 +24,10 @@ coincide.
 σ is estimated from the residuals, each standardised by its predicted standard deviation
 (the norm of its row of D), by the median absolute deviation (robust to the outliers the
 loss discounts) corrected for the fitted parameters.
+
+It is first order: where the fit is not linear over the centre's uncertainty (noisy
+short arcs) it is too small, so the centre search reports the grid's profile likelihood
+instead (:func:`~.radial_centre.profile_covariance`); measured in docs/algorithms.md §9.4.
 """
 from __future__ import annotations
 
