@@ -68,7 +68,10 @@ ch. 10): prints markdown tables.
    the coverage (within 2σ per axis; inside the 95 % ellipse). Measured 2026-12-24:
    seeds 0–29, noise 0.3 px: within 2σ 87 % per axis, inside the 95 % ellipse 80 %, mean
    Mahalanobis² 3.5 (nominal 2); error RMS (3.9, 1.9) px against mean σ (2.8, 1.5) px;
-   18–24 s CPU per run.
+   18–24 s CPU per run. The table also gives the refinement's first-order σ (the points'
+   noise propagated, core/selfcal/radial_covariance.py) of the same search; ``--camera``
+   picks the simulated camera. Both σ, seeds 0–5 at 0.3 px and 0–4 at 1 px
+   (2026-12-24): see docs/algorithms.md §9.4.
 """
 from __future__ import annotations
 
