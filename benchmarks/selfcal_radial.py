@@ -70,8 +70,9 @@ ch. 10): prints markdown tables.
    Mahalanobis² 3.5 (nominal 2); error RMS (3.9, 1.9) px against mean σ (2.8, 1.5) px;
    18–24 s CPU per run. The table also gives the refinement's first-order σ (the points'
    noise propagated, core/selfcal/radial_covariance.py) of the same search; ``--camera``
-   picks the simulated camera. Both σ, seeds 0–5 at 0.3 px and 0–4 at 1 px
-   (2026-12-24): see docs/algorithms.md §9.4.
+   picks the simulated camera. Both σ, seeds 0–29 at 0.3 and 1 px (2026-12-24): search σ
+   87 / 87 % and 80 % at 0.3 px, 90 / 83 % and 73 % at 1 px; the propagation 83 / 87 % and
+   83 %, 40 / 70 % and 30 % (docs/algorithms.md §9.4).
 """
 from __future__ import annotations
 
