@@ -68,7 +68,11 @@ ch. 10): prints markdown tables.
    the coverage (within 2σ per axis; inside the 95 % ellipse). Measured 2026-12-24:
    seeds 0–29, noise 0.3 px: within 2σ 87 % per axis, inside the 95 % ellipse 80 %, mean
    Mahalanobis² 3.5 (nominal 2); error RMS (3.9, 1.9) px against mean σ (2.8, 1.5) px;
-   18–24 s CPU per run.
+   18–24 s CPU per run. The table also gives the refinement's first-order σ (the points'
+   noise propagated, core/selfcal/radial_covariance.py) of the same search; ``--camera``
+   picks the simulated camera. Both σ, seeds 0–29 at 0.3 and 1 px (2026-12-24): search σ
+   87 / 87 % and 80 % at 0.3 px, 90 / 83 % and 73 % at 1 px; the propagation 83 / 87 % and
+   83 %, 40 / 70 % and 30 % (docs/algorithms.md §9.4).
 """
 from __future__ import annotations
 
@@ -157,7 +161,7 @@ def centre_sensitivity() -> dict:
 
 def _central_row(kind, noise, views, cam, fr):
     pair = dense_pair(views, noise)
-    res = self_calibrate_radial([pair], SIZE, RadialOptions(kind="central"), steps=(4.0, 2.0, 1.0))
+    res = self_calibrate_radial([pair], SIZE, RadialOptions(kind="central", refine=False), steps=(4.0, 2.0, 1.0))
     fit = res.fit
     e = angle_errors_deg(fit.profile.theta, true_angles(cam, fr, fit.profile.radii_px))
     err = f"ray angle RMS {np.sqrt(np.mean(e ** 2)):.3f}°, max {np.abs(e).max():.3f}°"
@@ -254,39 +258,58 @@ def board_search(n_views: int = 12, seeds=(0, 1)) -> None:
     print()
 
 
-def coverage(seeds, noise: float = 0.3, n_views: int = 12, offset: float = 40.0) -> None:
+def coverage(seeds, noise: float = 0.3, n_views: int = 12, offset: float = 40.0, camera: str = "fisheye") -> None:
     """The centre's standard error against the truth on simulated boards: the default
     search (RadialOptions(), default grid) started ``offset`` px off in a random
     direction, one row per seed, then the coverage (the fraction of runs whose true
-    centre lies within 2 σ per axis, and inside the 95 % ellipse, χ²₂ < 5.99)."""
+    centre lies within 2 σ per axis, and inside the 95 % ellipse, χ²₂ < 5.99) of the
+    search's σ (the grid's profile likelihood, core/selfcal/radial_centre.py) and, from
+    the same search, of the refinement's first-order σ (the matched points' noise
+    propagated, core/selfcal/radial_covariance.py)."""
     from core.selfcal import search_centre
     from core.sim.plane_boards import board_corners, consecutive_pairs
 
-    print(f"### Centre standard error: coverage on simulated boards (fisheye 1024×768, {n_views} views, "
+    print(f"### Centre standard error: coverage on simulated boards ({camera} 1024×768, {n_views} views, "
           f"noise {noise} px, start {offset:.0f} px off)\n")
-    print("| seed | error u, v (px) | σ_u, σ_v (px) | Mahalanobis² | CPU (s) |")
-    print("|---|---|---|---|---|")
-    cam, fr = radial_camera("fisheye", SIZE, (3.0, -2.0))
-    rows = []
+    print("| seed | error u, v (px) | search σ_u, σ_v (px) | Mahalanobis² | propagated σ_u, σ_v (px) | propagated M² "
+          "| CPU (s) |")
+    print("|---|---|---|---|---|---|---|")
+    cam, fr = radial_camera(camera, SIZE, (3.0, -2.0))
+    rows = {"search (grid quadratic)": [], "propagated (refinement)": []}
+    cpu = []
     for seed in seeds:
         pairs = consecutive_pairs(board_corners(cam, fr, n_views, seed=seed, noise_px=noise))
         ang = np.random.default_rng(seed).uniform(0, 2 * np.pi)
         t0 = time.process_time()
         s = search_centre(pairs, fr.centre + offset * np.array([np.cos(ang), np.sin(ang)]))
+        cpu.append(time.process_time() - t0)
         e = s.refinement.centre - fr.centre
-        if s.centre_cov is None:
-            print(f"| {seed} | {e[0]:+.2f}, {e[1]:+.2f} | none | – | {time.process_time() - t0:.0f} |")
+        cells = []
+        for key, cov in (("search (grid quadratic)", s.centre_cov), ("propagated (refinement)", s.refinement.centre_cov)):
+            if cov is None:
+                cells += ["none", "–"]
+                continue
+            sg = np.sqrt(np.diag(cov))
+            m2 = float(e @ np.linalg.solve(cov, e))
+            rows[key].append((np.abs(e) < 2 * sg, m2, sg, e))
+            cells += [f"{sg[0]:.2f}, {sg[1]:.2f}", f"{m2:.2f}"]
+        print(f"| {seed} | {e[0]:+.2f}, {e[1]:+.2f} | " + " | ".join(cells) + f" | {cpu[-1]:.0f} |", flush=True)
+    print()
+    print("| σ | runs | within 2σ, u | within 2σ, v | inside the 95 % ellipse | mean Mahalanobis² (nominal 2) "
+          "| error RMS u, v (px) | mean σ u, v (px) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for key, rs in rows.items():
+        if not rs:
             continue
-        m2 = float(e @ np.linalg.solve(s.centre_cov, e))
-        rows.append((np.abs(e) < 2 * s.centre_sigma, m2))
-        print(f"| {seed} | {e[0]:+.2f}, {e[1]:+.2f} | {s.centre_sigma[0]:.2f}, {s.centre_sigma[1]:.2f} | "
-              f"{m2:.2f} | {time.process_time() - t0:.0f} |", flush=True)
-    if rows:
-        inside = np.array([r[0] for r in rows])
-        m2 = np.array([r[1] for r in rows])
-        print(f"\nCoverage over {len(rows)} runs: within 2σ in u {100 * inside[:, 0].mean():.0f} %, in v "
-              f"{100 * inside[:, 1].mean():.0f} % (nominal 95 %); inside the 95 % ellipse "
-              f"{100 * np.mean(m2 < 5.991):.0f} %; mean Mahalanobis² {m2.mean():.2f} (nominal 2).\n")
+        inside = np.array([r[0] for r in rs])
+        m2 = np.array([r[1] for r in rs])
+        sg = np.array([r[2] for r in rs])
+        e = np.array([r[3] for r in rs])
+        rms = np.sqrt(np.mean(e ** 2, axis=0))
+        print(f"| {key} | {len(rs)} | {100 * inside[:, 0].mean():.0f} % | {100 * inside[:, 1].mean():.0f} % | "
+              f"{100 * np.mean(m2 < 5.991):.0f} % | {m2.mean():.2f} | {rms[0]:.2f}, {rms[1]:.2f} | "
+              f"{sg[:, 0].mean():.2f}, {sg[:, 1].mean():.2f} |")
+    print(f"\nCPU of the search per run: median {np.median(cpu):.1f} s.\n")
 
 
 def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str = "image") -> None:
@@ -310,10 +333,11 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
         if len(common) >= 12:
             pairs.append(densify_sparse(a.pixels[ia], b.pixels[ib], step=3.0))
             loo.append(_leave_one_out(a.pixels[ia], b.pixels[ib]))
-    opts = RadialOptions(kind="central", ring_width=1.0, min_matches=12)
+    opts = RadialOptions(kind="central", ring_width=1.0, min_matches=12, refine=False)   # the factorisation
     corners = _consecutive_pairs(ms, ids)
     t0 = time.process_time()
-    az = self_calibrate_radial(pairs, size, replace(opts, centre_score="azimuth"), start=c0, steps=(8.0, 2.0))
+    az = self_calibrate_radial(pairs, size, replace(opts, centre_score="azimuth", refine=False), start=c0,
+                               steps=(8.0, 2.0))
     t_az = time.process_time() - t0
     t0 = time.process_time()
     res = self_calibrate_radial(pairs, size, replace(opts, refine=True), start=c0, matches=corners)
@@ -336,8 +360,10 @@ def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str
                         "search's, centre free)", res.fit),
                        ("joint refinement, centre held at the grid calibration's principal point", held)):
         rows.append(_report_real(label, fit, grid, model, pairs, c_grid, size))
+    sg = res.centre_sigma
     print(f"CPU time: azimuth search and factorisation {t_az:.0f} s; transfer search, refinement and "
-          f"factorisation {t_search:.0f} s.\n")
+          f"factorisation {t_search:.0f} s. The searched centre's standard error: "
+          f"{'none' if sg is None else f'({sg[0]:.2f}, {sg[1]:.2f}) px'}.\n")
     return rows
 
 
@@ -449,6 +475,7 @@ def main() -> None:
     ap.add_argument("--coverage", type=str, metavar="FIRST:LAST",
                     help="only the centre's standard error on simulated boards, seeds FIRST..LAST-1")
     ap.add_argument("--noise", type=float, default=0.3, help="--coverage: corner noise, px")
+    ap.add_argument("--camera", default="fisheye", help="--coverage: simulated camera (core/sim/plane_views.py)")
     ap.add_argument("--pairs", type=int, help="real check: image pairs with the reference (default: per set)")
     ap.add_argument("--set", action="append", help="real check: only this data set (repeatable)")
     args = ap.parse_args()
@@ -457,7 +484,7 @@ def main() -> None:
         return
     if args.coverage:
         first, last = (int(x) for x in args.coverage.split(":"))
-        coverage(range(first, last), args.noise)
+        coverage(range(first, last), args.noise, camera=args.camera)
         return
     if not args.only_real:
         curve = centre_sensitivity()
