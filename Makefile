@@ -37,7 +37,7 @@ sysdeps:
 run: sysdeps $(STAMP)
 	@if [ -n "$$DISPLAY$$WAYLAND_DISPLAY" ]; then $(VENV)/bin/raycal; \
 	else echo "no display found: running the workbench on a virtual screen (xvfb-run)"; \
-	  xvfb-run -a -s "-screen 0 1600x1000x24" $(VENV)/bin/raycal; fi
+	  xvfb-run -a -s "-screen 0 1920x1080x24" $(VENV)/bin/raycal; fi
 
 # the import contracts, the wheel installed outside the source tree and its self-test,
 # then pytest (tests/installer checks that wheel's contents against resources/)
@@ -65,7 +65,7 @@ installer: sysdeps $(STAMP)
 	QT_QPA_PLATFORM=offscreen dist/raycal/raycal --self-test
 
 screenshots: sysdeps $(STAMP)
-	xvfb-run -a -s "-screen 0 1600x1000x24" $(PY) -m app.screenshots docs/screenshots
+	xvfb-run -a -s "-screen 0 1920x1080x24" $(PY) -m app.screenshots docs/screenshots
 
 bench: $(STAMP)
 	@for b in benchmarks/*.py; do echo "## $$b"; $(PY) $$b || exit 1; done

@@ -3,7 +3,7 @@
 instead of the demo: ``--folder DIR --target chessboard:8x6:1``.
 
 Runs the real window (under Xvfb on a headless machine:
-``xvfb-run -a -s "-screen 0 1600x1000x24" python -m app.screenshots docs/screenshots``),
+``xvfb-run -a -s "-screen 0 1920x1080x24" python -m app.screenshots docs/screenshots``),
 drives the demo through the pipeline — detect, review, calibrate, compare, choose,
 look around, export — and saves one PNG per step, grabbed from the screen so that
 the OpenGL 3D view is in the picture.
