@@ -64,6 +64,7 @@ fits and shown in Review.
 """
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -318,7 +319,26 @@ def _roi(gray: np.ndarray, px: np.ndarray, step: float):
     m = ROI_MARGIN * step + 2.0
     x0, y0 = np.clip(np.floor(px.min(0) - m), 0, (w - 1, h - 1)).astype(int)
     x1, y1 = np.clip(np.ceil(px.max(0) + m) + 1, (x0 + 1, y0 + 1), (w, h)).astype(int)
-    return np.ascontiguousarray(gray[y0:y1, x0:x1], dtype=np.float32), np.array([x0, y0])
+    out = _scratch("roi", (y1 - y0, x1 - x0), np.float32)
+    np.copyto(out, gray[y0:y1, x0:x1])
+    return out, np.array([x0, y0])
+
+
+_SCRATCH = threading.local()
+
+
+def _scratch(name: str, shape: tuple[int, int], dtype) -> np.ndarray:
+    """This thread's reusable C-contiguous array ``shape`` of ``dtype`` for the temporary
+    ``name`` (valid until the next call with that name in this thread): an image-sized
+    temporary allocated afresh for every image is mapped from the system each time, and
+    its page faults cost several times the work (the float32 board crop of a 1032 × 778
+    image: about 1.1 ms, against 0.07 ms for the conversion into reused memory)."""
+    n = int(shape[0]) * int(shape[1])
+    buf = getattr(_SCRATCH, name, None)
+    if buf is None or buf.dtype != dtype or buf.size < n:
+        buf = np.empty(n, dtype)
+        setattr(_SCRATCH, name, buf)
+    return buf[:n].reshape(shape)
 
 
 def _shifted(M: np.ndarray, origin: np.ndarray) -> np.ndarray:
@@ -490,7 +510,8 @@ def image_noise(img: np.ndarray) -> float:
     k = np.array([1, -2, 1], np.float32)        # the mask is k kᵀ: separable
     img = np.asarray(img)
     if img.dtype == np.uint8:   # exact in int16 (|response| ≤ 16·255), 8× faster than float
-        r = cv2.sepFilter2D(img, cv2.CV_16S, k, k)[1:-1, 1:-1]
+        out = _scratch("noise", img.shape, np.int16)
+        r = cv2.sepFilter2D(img, cv2.CV_16S, k, k, dst=out)[1:-1, 1:-1]
     else:
         r = cv2.sepFilter2D(img.astype(np.float32), -1, k, k)[1:-1, 1:-1]
     mean_abs = cv2.norm(r, cv2.NORM_L1) / r.size

@@ -112,3 +112,24 @@ def test_patches_from_the_crop_around_the_board_are_the_whole_images():
     whole = _symmetry_sums(gray.astype(np.float32), M, c, basis, k, W)
     part = _symmetry_sums(crop, _shifted(M, origin), c, basis, k, W)
     np.testing.assert_allclose(part, whole, rtol=1e-3, atol=1e-3 * np.abs(whole).max())
+
+
+def test_the_reused_crop_buffer_gives_each_image_its_own_corners():
+    """The float32 crop and the noise filter's output reuse one buffer per thread
+    (_scratch): refining a large image, then a smaller one, then the first again gives the
+    first image's corners and σ exactly, and the second's are those of a fresh run."""
+    from core.targets import refine
+
+    y, x = np.mgrid[0:900, 0:1100]
+    big = (127 + 60 * np.sin(x / 7.0) * np.cos(y / 5.0)).astype(np.uint8)
+    small = np.ascontiguousarray(big[:400, :500][::-1])
+    grid_big = (curved_grid(seed=1) + [400.0, 300.0]).reshape(6, 8, 2)
+    grid_small = (curved_grid(seed=2) + [20.0, 20.0]).reshape(6, 8, 2)
+    first = refine.refine_grid(big, grid_big)
+    second = refine.refine_grid(small, grid_small)
+    again = refine.refine_grid(big, grid_big)
+    refine._SCRATCH.__dict__.clear()                  # a fresh thread's state
+    fresh = refine.refine_grid(small, grid_small)
+    for a, b in ((first, again), (second, fresh)):
+        np.testing.assert_array_equal(a.pixels, b.pixels)
+        np.testing.assert_array_equal(a.sigma_px, b.sigma_px)
