@@ -450,7 +450,7 @@ def _level(project, w, h, points_fn, step, edge, need, inside, nodes) -> _Level:
         if need is not None:
             keep &= need[vv, uu]
         vv, uu = vv[keep], uu[keep]
-        out_ = ~inside(out[0][vv, uu], out[1][vv, uu])
+        outside = ~inside(out[0][vv, uu], out[1][vv, uu])
         # the valid ones whose continuation is uncertain are redone: a node's error is
         # about the quadratic's difference from the cubic (where too few nodes are in line
         # for the cubic, its neighbours' largest), a pixel's at most Σ |weight| × error
@@ -460,10 +460,10 @@ def _level(project, w, h, points_fn, step, edge, need, inside, nodes) -> _Level:
         near_d = cv2.dilate(np.where(known, d, 0.0).astype(np.float32), k3)
         d = np.where(known, d, np.where(cv2.dilate(known.astype(np.uint8), k3) > 0, near_d, np.inf))
         d[~np.isfinite(grid[:, :, 0])] = 0.0                    # not read by a finite pixel
-        on = ~out_
+        on = ~outside
         err = _interpolate_at(d, vv[on], uu[on], abs(Wu), (h, step, pad), absolute=True)
         unsure = (vv[on], uu[on], err)
-        vv, uu = vv[out_], uu[out_]
+        vv, uu = vv[outside], uu[outside]
         out[0][vv, uu], out[1][vv, uu] = np.nan, np.nan
         imaged = np.isfinite(out[0])
     return _Level(out, redo, extra, unsure, imaged, _cubic_error(grid), iv, iu)
