@@ -92,6 +92,7 @@ def run_flow(args) -> int:
     from core.io.atomic import WriteError, atomic_write_text
     from core.selfcal import self_calibrate_flow
     from core.selfcal.flow import motion_flows
+    from core.selfcal.flow_advice import motion_advice
 
     check_report_path(args.report)
     seqs = sequences(args)
@@ -107,6 +108,9 @@ def run_flow(args) -> int:
             read.append((imgs, kind, name))
         motions = motion_flows(read, progress=ProgressBar("flow curves"))
         summary = [_motion_summary(n, k, f, m) for (n, k, f), m in zip(seqs, motions)]
+        advice = motion_advice(motions, size)
+        if advice is not None:
+            print(f"{'note' if advice.suits else 'warning'}: {advice.message}")
         res = self_calibrate_flow(motions, size, progress=ProgressBar("selfcal"))
     except RaycalError as e:
         raise UserError(str(e).strip().splitlines()[0]) from None
@@ -114,12 +118,15 @@ def run_flow(args) -> int:
         raise UserError(f"the solver failed on these flow curves ({e})") from None
     report = {"motion": "flow", "image_size": list(size), "sequences": summary,
               "ambiguity": res.ambiguity, "solver": res.report(), "warnings": list(res.warnings)}
+    if advice is not None:
+        report["advice"] = {"suits": advice.suits, "message": advice.message}
     if res.model is None:
         if args.report:
             write_report(args.report, report | {"pixels": res.pixels, "directions": res.directions})
-        raise UserError("the motions give the rays up to an affine transform only (translations): "
-                        "no metric model written" + (f"; the affine rays are in {args.report}"
-                                                     if args.report else "; add two rotations"))
+        raise UserError(f"the motions give the rays up to an affine transform only (translations; "
+                        f"{len(res.pixels)} rays, {res.report().get('path', 'curves')} path): no metric model "
+                        "written" + (f"; the affine rays are in {args.report}" if args.report
+                                     else "; add two rotations"))
     try:
         atomic_write_text(args.output, json.dumps(res.model.to_dict()) + "\n")
     except WriteError as e:

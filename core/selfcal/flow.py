@@ -28,7 +28,7 @@ depth changes from hop to hop, so the k-step flows do not predict hops; they *de
 the curve instead (the points p_n + F_k(p_n), ordered along the chain; the curve is then
 no longer a hop chain, ``hops=False``).
 With the focus of expansion in the image, chains also start in pairs on both sides of
-it (:func:`_foe_starts`) and each pair is joined into one whole curve through the FOE
+it (:func:`foe_starts`) and each pair is joined into one whole curve through the FOE
 (a half-line would cut a circle about a nearby rotation centre only once: no chord).
 Gaps of the flow (untextured or inconsistent areas) up to ``fill_px`` across are
 bridged by interpolation (rotations; :func:`fill_gaps`). A chain stops where the flow
@@ -274,7 +274,7 @@ def _densify(pixels: np.ndarray, flows) -> np.ndarray:
 
 def _assemble(name: str, fwd: list[Chain], bwd: dict, pairs: int = 0) -> list[tuple[FlowCurve, np.ndarray, int]]:
     """(curve, its start pixel, start index) per start: a closed chain, or backward + forward
-    chains; the first 2 · pairs starts are FOE ± ε u (:func:`_foe_starts`), whose forward
+    chains; the first 2 · pairs starts are FOE ± ε u (:func:`foe_starts`), whose forward
     chains i and i + pairs are joined into one whole line through the FOE."""
     out = []
     for i in range(pairs):
@@ -291,7 +291,7 @@ def _assemble(name: str, fwd: list[Chain], bwd: dict, pairs: int = 0) -> list[tu
     return out
 
 
-def _foe_starts(foe: np.ndarray, flow: np.ndarray, step: float) -> np.ndarray:
+def foe_starts(foe: np.ndarray, flow: np.ndarray, step: float) -> np.ndarray:
     """(2n, 2) start pixels FOE + r_j u_j, then FOE − r_j u_j (NaN where none fits): u_j n
     unit directions over half a turn (n ≈ π min(H, W) / (4 step) ≥ 6), r_j the first of
     step / 2 · 1.5^m px where the flow (H, W, 2) is known and ≥ 2 ``MIN_HOP_TRANSLATION``
@@ -364,7 +364,7 @@ def _build(flows: list[StepFlow], shape, kind: str, name: str, seeds: np.ndarray
                               expanding=None if rot else True)
     pairs = 0
     if not rot and centre is not None and (-0.5 <= centre[0] <= w - 0.5 and -0.5 <= centre[1] <= h - 0.5):
-        foe = _foe_starts(centre, fwd_f[0], step)         # whole lines through the FOE, not half-lines
+        foe = foe_starts(centre, fwd_f[0], step)         # whole lines through the FOE, not half-lines
         seeds, pairs = np.vstack([foe, seeds]), len(foe) // 2
     starts = np.vstack([seeds, grid_pixels(shape, step, np.isfinite(fwd_f[0]).all(axis=2))])
     min_hop = MIN_HOP if rot else MIN_HOP_TRANSLATION
@@ -384,7 +384,7 @@ def _build(flows: list[StepFlow], shape, kind: str, name: str, seeds: np.ndarray
     curves = [_fitted(c, kind, form, fit_tol) for c in curves]
     rep.step("curve fits")
     theta = theta_from_hop_counts([c.hop_count for c in fwd]) if rot else None
-    return MotionFlow(name, kind, tuple(curves), centre, theta)
+    return MotionFlow(name, kind, tuple(curves), centre, theta, tracing=None if rot else flows[-1])
 
 
 def motion_flow(images, kind: str, name: str, *, seeds=None, step: float = 24.0, fb_tol: float = 0.5,

@@ -15,7 +15,7 @@ pixel, u right, v down.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -99,6 +99,9 @@ class MotionFlow:
         image or unknown.
     theta: rotation angle per hop in radians (from the closed curves' hop counts), or
         None (unknown, or a translation).
+    tracing: a translation's checked flows of its largest frame step (a
+        :class:`.flow.StepFlow`, what :mod:`.flow_traced` traces curves through), or None
+        (curves only: simulated, read from a session, a rotation); not compared.
     """
 
     name: str
@@ -106,6 +109,7 @@ class MotionFlow:
     curves: tuple[FlowCurve, ...]
     centre: np.ndarray | None = None
     theta: float | None = None
+    tracing: object = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         if self.kind not in MOTION_KINDS:

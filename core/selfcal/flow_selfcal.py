@@ -9,7 +9,12 @@ the entry point of the GUI step and of ``raycal selfcal``.
 
 The motion kinds choose the algorithm (:func:`.flow_checks.plan_motions`): two rotations
 and a translation → the metric algorithm (:mod:`.flow_metric`); translations only → the
-affine one (:mod:`.flow_affine`); anything else is refused with the reason.
+affine one; anything else is refused with the reason. The affine path (``res.path``):
+exactly 4 translations that carry their flows (``MotionFlow.tracing``, as
+:func:`.flow.motion_flows` gives them) → "traced", the curves traced through the points
+the construction needs (:mod:`.flow_traced`: the FOEs, which the user may move, and the
+flows; not the hop-chain curves); otherwise → "curves", the given curves
+(:func:`.flow_affine.solve_affine`).
 """
 from __future__ import annotations
 
@@ -25,6 +30,7 @@ from .flow_checks import metric_warnings, plan_motions
 from .errors import SelfCalibrationError
 from .flow_curves import MotionFlow
 from .flow_metric import solve_metric
+from .flow_traced import traced_affine
 
 
 @dataclass(frozen=True)
@@ -36,7 +42,8 @@ class FlowSelfCalibration:
     frame of :mod:`.flow_metric`; affine: true rays ~ A @ d for one 3×3 A);
     alpha: angle between the rotation axes (rad) or None; thetas: {rotation name: Θ per hop
     rad}; h, d: π₁ distance and inter-axis distance (reference-circle units) or None;
-    residuals: per step; warnings: reasons the result may be poor.
+    residuals: per step; warnings: reasons the result may be poor; path: "metric",
+    "traced" or "curves" (module docstring).
     """
 
     model: GenericModel | None
@@ -49,6 +56,7 @@ class FlowSelfCalibration:
     d: float | None = None
     warnings: tuple[str, ...] = ()
     residuals: dict = field(default_factory=dict)
+    path: str = "metric"
 
     def report(self) -> dict:
         """A JSON-safe summary (angles in degrees)."""
@@ -56,7 +64,7 @@ class FlowSelfCalibration:
             return None if x is None or not np.isfinite(x) else float(x)
 
         return {"algorithm": "metric" if self.ambiguity == "rotation" else "affine",
-                "ambiguity": self.ambiguity, "rays": int(len(self.pixels)),
+                "path": self.path, "ambiguity": self.ambiguity, "rays": int(len(self.pixels)),
                 "alpha_deg": num(None if self.alpha is None else np.degrees(self.alpha)),
                 "theta_deg": {k: num(np.degrees(v)) for k, v in self.thetas.items() if v is not None},
                 "h": num(self.h), "d": num(self.d), "warnings": list(self.warnings),
@@ -92,9 +100,12 @@ def _solve(motions, image_size, progress, cancel) -> FlowSelfCalibration:
     rep = Reporter(progress, cancel, total=3 if plan.algorithm == "metric" else 1)
     rep.check()
     if plan.algorithm == "affine":
-        res = solve_affine(plan.translations, rep=rep)
+        tr = plan.translations
+        traced = len(tr) == 4 and all(t.tracing is not None for t in tr)
+        res = traced_affine(tr, [[t.tracing] for t in tr], rep=rep) if traced else solve_affine(tr, rep=rep)
         return FlowSelfCalibration(None, "affine", res.pixels, res.directions,
-                                   warnings=plan.warnings + res.warnings, residuals=res.residuals)
+                                   warnings=plan.warnings + res.warnings, residuals=res.residuals,
+                                   path="traced" if traced else "curves")
     res = solve_metric(plan.rot1, plan.rot2, plan.translations, rep=rep)
     model, px, d = _model(res.pixels, res.directions, image_size)
     warn = plan.warnings + res.warnings + tuple(metric_warnings(res.alpha))

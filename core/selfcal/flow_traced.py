@@ -37,6 +37,12 @@ through a requested pixel is continued beyond its FOE from a parabola fitted to 
 pixels near it (:func:`_beyond`), so that it is the whole line (both halves of the
 plane's great circle: a cycle's Q or R may lie on the half beyond the FOE).
 
+FOEs: the fixed point of a translation's measured one-step flow is 0.2–1.3 px off on
+rendered 320×240 fisheyes (DIS's flow is least accurate where it vanishes), and every
+side is traced through it, so :func:`refine_foe` moves it to where the translation's own
+curves, traced from pixels around it through the largest-step flow, meet (worst of 4 FOEs
+1.31 / 1.00 / 0.91 → 0.41 / 0.78 / 0.51 px on seeds 0 / 1 / 2).
+
 Noise: a traced curve's error is smooth (the flow's bias, the chain's drift) and zero at
 its start pixel, which the pixel noise of its 4th differences does not see (~0.005 px
 against ~0.25 px). The two tracings of each side are two independent measurements of one
@@ -54,8 +60,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .errors import SelfCalibrationError
-from .flow import MIN_HOP_TRANSLATION, MIN_PIXELS, StepFlow, hop_chains, motion_flow, step_flows
+from .flow import MIN_HOP_TRANSLATION, MIN_PIXELS, StepFlow, foe_starts, hop_chains, motion_flow, step_flows
 from .flow_centre import flow_fixed_point
+from .flow_advice import cycle_advice
 from .flow_affine import CHI2_1, MIN_CROSSING_SINE, AffineFlowResult, solve_points
 from .flow_crossings import NOISE_FLOOR, CurveSpline, crossings, pixel_noise
 from .flow_curves import FlowCurve, MotionFlow
@@ -67,6 +74,14 @@ from .matching import flow_at
 GROWTH = 1.1
 #: regula falsi steps refining a closure between its two samples (each traces one loop)
 SECANT_STEPS = 3
+#: px: pitch of the start pixels around an FOE refined by :func:`refine_foe` (2 × π min(H, W)
+#: / (4 pitch) curves through it: 32 on a 320×240 image)
+FOE_PITCH = 12.0
+#: a curve's pixels used to refine an FOE lie within this many times its start radius:
+#: nearer than the start, where a traced curve has drifted least (the FOE errors grew with
+#: the radius used: worst of 4 on a 320×240 fisheye 0.41 / 0.46 / 0.49 / 0.69 px within
+#: 10 / 16 / 24 / 32 px, start radii 9–14 px)
+FOE_NEAR = 0.75
 
 
 def _beyond(chain: np.ndarray, foe: np.ndarray) -> np.ndarray:
@@ -116,6 +131,43 @@ def trace(flows: Sequence[StepFlow], pixels: np.ndarray, name: str, foe: np.ndar
         ok = len(px) >= MIN_PIXELS and np.isfinite(px).all()
         out.append(FlowCurve(px, name, hops=False) if ok else None)
     return out
+
+
+def refine_foe(flows: Sequence[StepFlow], foe: np.ndarray, name: str, iters: int = 3) -> np.ndarray:
+    """The FOE (2,) px of a translation refined from its curves (module docstring, FOE):
+    from ``foe`` (2,), the curves traced through the pairs of pixels FOE ± r u of
+    :func:`.flow.foe_starts` (pitch ``FOE_PITCH``) meet there. Each pair's pixels within
+    ``FOE_NEAR`` r of the FOE, as offsets w(u) = a + b u + c u² from the line along their
+    principal direction t (normal n), put the FOE F on the curve: (n − b t)·(F − F₀) = a to
+    first order; F is the least-squares solution, ``iters`` times. ``foe`` is kept when
+    fewer than 3 pairs fit, the system is ill-conditioned, or F moves farther than the
+    smallest r."""
+    c = np.asarray(foe, float)
+    for _ in range(int(iters)):
+        starts = foe_starts(c, flows[-1].forward, FOE_PITCH)
+        n = len(starts) // 2
+        curves = trace(flows, starts, name)
+        rows, rhs, radii = [], [], []
+        for r, a, b in zip(np.linalg.norm(starts[:n] - c, axis=1), curves[:n], curves[n:]):
+            if a is None or b is None:
+                continue
+            px = np.vstack([a.pixels, b.pixels]) - c
+            px = px[np.linalg.norm(px, axis=1) <= FOE_NEAR * r]
+            if len(px) < MIN_PIXELS + 2:
+                continue
+            t = np.linalg.svd(px - px.mean(axis=0))[2][0]
+            nrm = np.array([-t[1], t[0]])
+            _, b1, a0 = np.polyfit(px @ t, px @ nrm, 2)
+            rows.append(nrm - b1 * t)
+            rhs.append(a0)
+            radii.append(r)
+        A = np.asarray(rows).reshape(-1, 2)
+        if len(A) < 3 or np.linalg.cond(A) > 1e3:
+            return np.asarray(foe, float)
+        c = c + np.linalg.lstsq(A, np.asarray(rhs), rcond=None)[0]
+        if np.linalg.norm(c - foe) > min(radii):
+            return np.asarray(foe, float)
+    return c
 
 
 def _meet(a: FlowCurve | None, b: CurveSpline) -> np.ndarray | None:
@@ -282,15 +334,16 @@ def _new_points(flows, con: Construction, fresh: range, max_points: int) -> list
 
 
 def construct(translations: Sequence[MotionFlow], flows: Sequence[Sequence[StepFlow]], *,
-              passes: int = 0, max_points: int = 12) -> Construction:
+              passes: int = 0, max_points: int = 12, refine: bool = True) -> Construction:
     """The traced construction (module docstring) from 4 translations with their FOEs
-    (``centre``) in the image and each one's checked step flows
-    (:func:`.flow.step_flows`)."""
+    (``centre``) in the image, each refined by :func:`refine_foe` when ``refine``, and
+    each one's checked step flows (:func:`.flow.step_flows`)."""
     if len(translations) != 4 or len(flows) != 4:
         raise SelfCalibrationError(f"the traced affine calibration takes exactly 4 translations, got {len(translations)}")
     if any(t.centre is None for t in translations):
         raise SelfCalibrationError("every translation needs its focus of expansion in the image")
-    foes = [np.asarray(t.centre, float) for t in translations]
+    foes = [refine_foe(fl, t.centre, t.name) if refine else np.asarray(t.centre, float)
+            for t, fl in zip(translations, flows)]
     names = [t.name for t in translations]
     con = Construction()
     for f in foes:
@@ -344,27 +397,32 @@ def construct(translations: Sequence[MotionFlow], flows: Sequence[Sequence[StepF
 
 
 def traced_affine(translations: Sequence[MotionFlow], flows: Sequence[Sequence[StepFlow]], *,
-                  passes: int = 0, max_points: int = 12, rep=None) -> AffineFlowResult:
+                  passes: int = 0, max_points: int = 12, refine: bool = True, rep=None) -> AffineFlowResult:
     """Rays up to a 3×3 transform from exactly 4 translations traced in their images
     (:func:`construct`, then steps 2–4 of :mod:`.flow_affine` on its points,
     :func:`.flow_affine.solve_points`, every curve's std across itself at least the
-    tracing error); ``residuals`` gain "tracing_px" and "cycles" (the triangles closed)."""
-    con = construct(translations, flows, passes=passes, max_points=max_points)
+    tracing error); ``residuals`` gain "tracing_px", "cycles" (the triangles closed) and
+    "foe_shift_px" (the largest FOE refinement, :func:`refine_foe`)."""
+    con = construct(translations, flows, passes=passes, max_points=max_points, refine=refine)
     if not con.cycles:
-        raise SelfCalibrationError("no flow curves of 3 translations close a cycle on a side of the FOEs' "
-                                   "quadrangle (the cycle points lie outside the image or where the flow "
-                                   "vanishes): choose translations whose FOEs are further apart")
+        tr = [replace(t, tracing=f[-1]) for t, f in zip(translations, flows)]
+        adv = cycle_advice(tr, flows[0][-1].forward.shape[1::-1])
+        why = ("the predicted cycle points lie where the flow is usable, but the traced curves did not close "
+               "there (the flow is unknown along the way: no texture?)" if adv.suits else adv.message)
+        raise SelfCalibrationError(f"no cycle of the 4-translation construction closes: {why}")
     drift = max(_side_drift(con.sides), NOISE_FLOOR)
     splines = [replace(sp, sigma=max(sp.sigma, drift)) for sp in (CurveSpline.smoothed(c) for _, c in con.curves)]
     px = np.asarray(con.pixels)
     cov = np.repeat(drift ** 2 * np.eye(2)[None], len(px), axis=0)
     noise = float(np.median([pixel_noise(c.pixels) for _, c in con.curves]))
     res = solve_points(splines, np.array([m for m, _ in con.curves]), px, cov, con.members, noise, rep)
+    shift = max(float(np.linalg.norm(con.pixels[m] - t.centre)) for m, t in enumerate(translations))
     return AffineFlowResult(res.pixels, res.directions,
-                            {**res.residuals, "tracing_px": drift, "cycles": len(con.cycles)}, res.warnings)
+                            {**res.residuals, "tracing_px": drift, "cycles": len(con.cycles),
+                             "foe_shift_px": shift}, res.warnings)
 
 
-def calibrate_translations(sequences, *, passes: int = 0, max_points: int = 12,
+def calibrate_translations(sequences, *, passes: int = 0, max_points: int = 12, refine: bool = True,
                            rep=None) -> AffineFlowResult:
     """Rays up to a 3×3 transform from the images of exactly 4 pure translations
     (``sequences``: 4 lists of ≥ 2 frames at a constant step, FOEs in the image): their
@@ -381,4 +439,4 @@ def calibrate_translations(sequences, *, passes: int = 0, max_points: int = 12,
         foe = flow_fixed_point(np.where(f.measured[..., None], f.forward, np.nan), expanding=True)
         mfs.append(MotionFlow(f"trans{m + 1}", "translation", (), foe) if foe is not None
                    else motion_flow(s, "translation", f"trans{m + 1}"))
-    return traced_affine(mfs, flows, passes=passes, max_points=max_points, rep=rep)
+    return traced_affine(mfs, flows, passes=passes, max_points=max_points, refine=refine, rep=rep)

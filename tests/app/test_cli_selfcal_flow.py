@@ -173,3 +173,27 @@ def test_rendered_sequences_are_self_calibrated(tmp_path, capsys, scene_seed, tr
     model = model_from_dict(json.loads(out.read_text()))
     err = np.degrees(ray_errors(cam, model.pixels, model.directions))
     assert len(err) > 500 and np.median(err) < 0.4 and np.percentile(err, 95) < 1.0   # degrees
+
+
+def test_four_rendered_translations_take_the_traced_path(tmp_path, capsys):
+    """No stub: 4 translations of a rendered 320×240 fisheye (5 frames each); the advice,
+    predicted from the FOEs before the solve, says the directions suit the construction;
+    the solve takes the traced path to affine rays (exit 2: no metric model), reported
+    with the rays (measured: 109 rays, median 2.0°, after the best 3×3 transform)."""
+    from app.steps.flowcal.demo import render_translations
+    from core.sim.flow_truth import ray_errors
+
+    cam, seqs = render_translations(tmp_path / "seq")
+    rep, out = tmp_path / "r.json", tmp_path / "m.json"
+    argv = ["selfcal", "--report", str(rep), "-o", str(out)]
+    for name, kind, _paths in seqs:
+        argv += ["--sequence", f"{kind}:{tmp_path / 'seq' / name}"]
+    assert main(argv) == 2 and not out.exists()
+    cap = capsys.readouterr()
+    assert "note: the FOEs suit the 4-translation construction" in cap.out
+    assert "traced path" in cap.err and "affine" in cap.err
+    r = json.loads(rep.read_text())
+    assert r["solver"]["path"] == "traced" and r["advice"]["suits"] and r["ambiguity"] == "affine"
+    err = np.degrees(ray_errors(cam, np.asarray(r["pixels"]), np.asarray(r["directions"]), "affine"))
+    err = err[np.isfinite(err)]
+    assert len(err) > 60 and np.median(err) < 4.0

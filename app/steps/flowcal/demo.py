@@ -6,15 +6,22 @@ uses), over a rendering of the textured room (``core.sim.textured``).
     cam, flows = demo_flows()      # the simulator's camera, [MotionFlow] rot1, rot2, trans
     frame = demo_frame(cam)        # (H, W) uint8: what the camera sees at the start
     seqs = render_sequences(folder)   # the same motions as image sequences (PNG files)
+    cam, seqs = render_translations(folder)   # 4 translations of a fisheye (the affine path)
 """
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
 DEMO_SIZE = (480, 360)
 ALPHA_DEG, MAX_CONE_DEG = 20.0, 30.0
+#: 4 translation directions (camera frame) whose cycle triangle lies ≥ 35 px from every FOE
+#: and the border of the 320×240 fisheyes of ``make_camera("fisheye", …)``
+#: (benchmarks/selfcal_flow_traced.py)
+FOUR_TRANSLATIONS = ((0.908, 0.265, 0.324), (0.501, -0.076, 0.862), (-0.672, 0.196, 0.714),
+                     (0.55, -0.764, 0.338))
 
 
 def demo_flows(size=DEMO_SIZE):
@@ -69,3 +76,35 @@ def render_sequences(folder, size=(320, 240), frames: int = 4, translation_frame
 def _axes(cam):
     from core.sim.flow_truth import metric_flows
     return metric_flows(cam, math.radians(ALPHA_DEG), max_cone=math.radians(MAX_CONE_DEG), seed=0)
+
+
+@lru_cache(maxsize=2)
+def _translation_frames(size: tuple[int, int], frames: int, seed: int):
+    from core.sim import make_camera
+    from core.sim.textured import Motion, TexturedScene, render_sequence
+
+    cam = make_camera("fisheye", size, seed)
+    scene = TexturedScene(seed=seed + 1)
+    return cam, [render_sequence(cam, scene, Motion.translation(np.array(t) / np.linalg.norm(t), 0.08),
+                                 frames).images for t in FOUR_TRANSLATIONS]
+
+
+def render_translations(folder, size=(320, 240), frames: int = 5, seed: int = 0):
+    """(camera, [(name, "translation", paths)]): the textured room seen by the fisheye
+    ``make_camera("fisheye", size, seed)`` under the 4 translations ``FOUR_TRANSLATIONS``
+    (0.08 scene units per frame, ``frames`` each), PNG files under ``folder``/tr1 … tr4
+    (rendered once per process and arguments)."""
+    from pathlib import Path
+
+    import cv2
+
+    cam, seqs = _translation_frames(tuple(size), int(frames), int(seed))
+    out = []
+    for m, images in enumerate(seqs, 1):
+        d = Path(folder) / f"tr{m}"
+        d.mkdir(parents=True, exist_ok=True)
+        paths = [str(d / f"{k:02d}.png") for k in range(len(images))]
+        for p, img in zip(paths, images):
+            cv2.imwrite(p, img)
+        out.append((f"tr{m}", "translation", paths))
+    return cam, out

@@ -33,6 +33,7 @@ from app.steps.flowcal.saved import Malformed, Sequence
 from core.calib import Calibration
 from core.errors import RaycalError
 from core.selfcal import flow_edits as fe
+from core.selfcal.flow_advice import motion_advice
 from core.selfcal.flow_curves import MOTION_KINDS, MotionFlow
 
 MODEL_NAME = "selfcal-flow"
@@ -290,6 +291,13 @@ class FlowcalPresenter(QObject):
                 n = sum(1 for c in f.curves if c.closed and c.hops and c.hop_count)
                 out.append((s.name, None if f.theta is None else float(np.degrees(f.theta)), n))
         return out
+
+    def advice(self):
+        """Whether the computed flows, exactly 4 translations and no two rotations, suit the
+        traced 4-translation construction, predicted from the FOEs before the solve
+        (:func:`core.selfcal.flow_advice.motion_advice`: a CycleAdvice), or None."""
+        flows = [self.flows[s.name] for s in self.sequences if s.name in self.flows]
+        return motion_advice(flows, self.image_size) if self.image_size else None
 
     def grid_calibration(self):
         """(name, Calibration) of a central calibration of the same camera (same image size)

@@ -236,6 +236,11 @@ class FlowcalPage(StepPage):
         missing = [s.name for s in p.sequences if s.name not in p.flows]
         if missing:
             return f"Press Compute flow curves ({', '.join(missing)} not computed yet)."
+        adv = p.advice()
+        if adv is not None:
+            line = (f"Four translations: {adv.message}." if adv.suits else
+                    f"<span style='color:#ffcf70'>⚠ Four translations: {adv.message}.</span>")
+            return line + " Then press Self-calibrate (rays up to an affine transform)."
         return "Edit the curves if needed, then press Self-calibrate (two rotations and one translation)."
 
     def _draw_editor(self, keep_view: bool) -> None:
