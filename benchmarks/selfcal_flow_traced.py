@@ -48,11 +48,12 @@ import numpy as np
 
 from core.errors import RaycalError
 from core.geometry import unit
-from core.selfcal.flow import motion_flow, step_flows
-from core.selfcal.flow_traced import traced_affine
+from core.selfcal.flow import motion_flows
+from core.selfcal.flow_advice import motion_advice
+from core.selfcal.flow_traced import refine_foe, traced_affine
 from core.sim import make_camera
 from core.sim.flow_truth import ray_errors
-from core.sim.textured import Motion, TexturedScene, plane_translation_resample, render_sequence
+from core.sim.textured import Motion, TexturedScene, plane_translation_resample, render_sequence, textured_plane_view
 
 DATA = str(Path(__file__).resolve().parents[2] / "shared" / "data")
 #: camera → 4 translation directions (camera frame)
@@ -67,22 +68,41 @@ DIRECTIONS = {
 STEP = 0.08                 # scene units per frame (the room is ~10 across)
 
 
-def solve(model, sequences, truth_dirs, passes: int):
-    """(row cells, CPU s) of one case: sequences 4 lists of frames, model the true camera."""
+def solve(model, sequences, truth_dirs, passes: int) -> list[str]:
+    """Rows of one case (sequences: 4 lists of frames, model the true camera): the flows
+    and FOEs once (core.selfcal.flow.motion_flows), the advice predicted from the FOEs,
+    then the traced solve with the FOEs as measured and refined (refine_foe), each
+    ``| advice | FOEs | rays | error | worst FOE px | tracing px | cycles | CPU s |``."""
     t0 = time.process_time()
     try:
-        flows = [step_flows(s) for s in sequences]
-        mfs = [motion_flow(s, "translation", f"trans{m + 1}") for m, s in enumerate(sequences)]
-        foes = [np.full(2, np.nan) if m.centre is None else m.centre for m in mfs]
-        res = traced_affine(mfs, flows, passes=passes)
+        mfs = motion_flows([(s, "translation", f"tr{m + 1}") for m, s in enumerate(sequences)])
     except RaycalError as e:
-        return f"refused: {e} | | | | | |", time.process_time() - t0
-    t = time.process_time() - t0
-    err = np.degrees(ray_errors(model, res.pixels, res.directions, "affine"))
-    err = err[np.isfinite(err)]
-    foe_err = np.linalg.norm(np.array(foes) - model.project(truth_dirs), axis=1)
-    return (f"{len(err)} | {np.median(err):.2f} / {np.sqrt(np.mean(err ** 2)):.2f} / {err.max():.1f} | "
-            f"{foe_err.max():.2f} | {res.residuals['tracing_px']:.2f} | {res.residuals['cycles']} |"), t
+        return [f"| | | refused: {e} | | | | | |"]
+    base = time.process_time() - t0
+    missing = [m.name for m in mfs if m.centre is None]
+    if missing:
+        return [f"| | | refused: no FOE found for {', '.join(missing)} | | | | | {base:.0f} |"]
+    adv = motion_advice(mfs, model.image_size)
+    advice = "suits" if adv.suits else "does not suit"
+    truth = model.project(truth_dirs)
+    rows = []
+    for refine in (False, True):
+        t0 = time.process_time()
+        name = "refined" if refine else "measured"
+        try:
+            foes = np.array([refine_foe([m.tracing], m.centre, m.name) if refine else m.centre for m in mfs])
+            res = traced_affine(mfs, [[m.tracing] for m in mfs], passes=passes, refine=refine)
+        except RaycalError as e:
+            rows.append(f"| {advice} | {name} | refused: {e} | | | | | {base + time.process_time() - t0:.0f} |")
+            continue
+        t = base + time.process_time() - t0
+        err = np.degrees(ray_errors(model, res.pixels, res.directions, "affine"))
+        err = err[np.isfinite(err)]
+        foe_err = np.linalg.norm(foes - truth, axis=1)
+        rows.append(f"| {advice} | {name} | {len(err)} | {np.median(err):.2f} / {np.sqrt(np.mean(err ** 2)):.2f} / "
+                    f"{err.max():.1f} | {foe_err.max():.2f} | {res.residuals['tracing_px']:.2f} | "
+                    f"{res.residuals['cycles']} | {t:.0f} |")
+    return rows
 
 
 def rendered(kind: str, seed: int, passes: int):
@@ -101,19 +121,29 @@ def ros_model():
                         k4=0.001030, image_size=(400, 251), theta_max=np.radians(95))
 
 
-def semi_real(passes: int, data: str = DATA):
-    """The ros fisheye's left-0003 at half size re-rendered through its calibration under
-    4 translations of 0.1 per frame in front of the plane z = 2."""
+def semi_real(passes: int, data: str = DATA) -> list[tuple[str, list[str]]]:
+    """(case, rows) of the semi-real checks through the ros fisheye's calibration at half
+    size, 4 translations of 0.1 per frame in front of the plane z = 2: the chessboard
+    image left-0003 re-rendered as that plane (untextured where the white squares are),
+    then the plane textured with real photos of ccalib_multicam_randompattern (a photo of
+    a lab with a random-pattern board, 0-129.jpg; the printed pattern itself,
+    pattern_small.jpg) 7 units wide, imaged through the calibration."""
     import cv2
+    model, ts, out = ros_model(), DIRECTIONS["semi-real"], []
     img = cv2.imread(os.path.join(data, "ros_fisheye_mono_8x6", "images", "left-0003.png"), cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        return "data set not found | | | | | |", 0.0
-    model = ros_model()
-    img = cv2.resize(img, model.image_size, interpolation=cv2.INTER_AREA)
-    ts = DIRECTIONS["semi-real"]
-    seqs = [[plane_translation_resample(model, img, ((0.0, 0.0, 1.0), 2.0), k * 0.1 * t) for k in range(5)]
-            for t in ts]
-    return solve(model, seqs, ts, passes)
+    if img is not None:
+        img = cv2.resize(img, model.image_size, interpolation=cv2.INTER_AREA)
+        seqs = [[plane_translation_resample(model, img, ((0.0, 0.0, 1.0), 2.0), k * 0.1 * t) for k in range(5)]
+                for t in ts]
+        out.append(("ros chessboard left-0003 as the plane", solve(model, seqs, ts, passes)))
+    for name in ("0-129.jpg", "pattern_small.jpg"):
+        tex = cv2.imread(os.path.join(data, "ccalib_multicam_randompattern", "images", name), cv2.IMREAD_GRAYSCALE)
+        if tex is None:
+            continue
+        seqs = [[textured_plane_view(model, tex, 2.0, 7.0 / tex.shape[1], k * 0.1 * t) for k in range(5)]
+                for t in ts]
+        out.append((f"ros calibration, plane textured by ccalib {name}", solve(model, seqs, ts, passes)))
+    return out or [("semi-real", ["| | | data set not found | | | | | |"])]
 
 
 def main() -> None:
@@ -122,14 +152,17 @@ def main() -> None:
     ap.add_argument("--passes", type=int, default=0)
     ap.add_argument("--data", default=DATA, help="the shared data folder (default: ../shared/data)")
     args = ap.parse_args()
-    print("| case | rays | error ° median / RMS / max | worst FOE error px | tracing px | cycles | CPU s |")
-    print("|---|---|---|---|---|---|---|")
-    for kind in ("fisheye", "pinhole"):
-        for seed in args.seeds:
-            row, t = rendered(kind, seed, args.passes)
-            print(f"| {kind} 320×240, seed {seed} | {row} {t:.0f} |", flush=True)
-    row, t = semi_real(args.passes, args.data)
-    print(f"| semi-real {'ros_fisheye_mono_8x6'} | {row} {t:.0f} |", flush=True)
+    print("| case | advice | FOEs | rays | error ° median / RMS / max | worst FOE error px | tracing px | cycles "
+          "| CPU s |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    cases = [(f"{kind} 320×240, seed {seed}", lambda kind=kind, seed=seed: rendered(kind, seed, args.passes))
+             for kind in ("fisheye", "pinhole") for seed in args.seeds]
+    for case, run in cases:
+        for row in run():
+            print(f"| {case} {row}", flush=True)
+    for case, rows in semi_real(args.passes, args.data):
+        for row in rows:
+            print(f"| {case} {row}", flush=True)
 
 
 if __name__ == "__main__":

@@ -127,8 +127,8 @@ def _cause(foes: np.ndarray, names: Sequence[str], tri: np.ndarray) -> str:
     a = int(np.unravel_index(np.argmin(d), d.shape)[1])
     others = [b for b in range(4) if b != a]
     sep = min(np.linalg.norm(foes[a] - foes[b]) for b in others)
-    line = min(abs(np.cross(foes[c] - foes[b], foes[a] - foes[b])) / max(np.linalg.norm(foes[c] - foes[b]), 1e-9)
-               for b, c in itertools.combinations(others, 2))
+    line = min(abs(np.linalg.det(np.array([foes[c] - foes[b], foes[a] - foes[b]])))
+               / max(np.linalg.norm(foes[c] - foes[b]), 1e-9) for b, c in itertools.combinations(others, 2))
     return (f"the predicted cycle points lie within {d.min():.0f} px of the FOE of {names[a]}, where the flow "
             f"vanishes (it is {sep:.0f} px from the nearest FOE and {line:.0f} px from the line through two "
             "others): choose translation directions whose FOEs lie further apart, none near the line "

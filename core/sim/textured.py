@@ -470,3 +470,41 @@ def plane_translation_resample(model: CameraModel, image: np.ndarray, plane, t) 
     X = o + lam[:, None] * d
     X[~(lam > 0)] = np.nan
     return _remap(img, model.project(X), img.shape[:2])
+
+
+def textured_plane_view(model: CameraModel, texture: np.ndarray, dist: float, texel: float, t,
+                        supersample: int = 2) -> np.ndarray:
+    """(H, W) uint8: a calibrated central camera, translated by t (3,) (model frame, same
+    orientation), looking at the plane z = ``dist`` (model frame) that carries the grey
+    image ``texture`` (H_t, W_t) at ``texel`` scene units per texture pixel, centred on the
+    z axis (texture u along x, v along y). Each of ``supersample``² sub-pixels per pixel
+    samples the texture (bilinear) where its ray meets the plane in front; off the texture,
+    or a ray that misses the plane, is 0 (black, untextured). A real photo as the texture
+    makes a scene a user could film; the flow's truth is the plane's homography."""
+    _check_camera(model)
+    tex = np.asarray(texture)
+    t = np.asarray(t, float).ravel()
+    if tex.ndim != 2 or min(tex.shape) < 2 or not (np.isfinite(dist) and np.isfinite(texel) and texel > 0) \
+            or t.shape != (3,) or not np.isfinite(t).all() or not 1 <= int(supersample) <= 4:
+        raise SceneError("textured_plane_view needs a grey (H, W) texture, finite dist, texel > 0, "
+                         "t a finite 3-vector and supersample 1 … 4")
+    c = np.asarray(getattr(model, "center", np.zeros(3)), float) + t
+    if (dist - c[2]) * (dist - c[2] + t[2]) <= 0:
+        raise SceneError("the translation moves the camera onto or across the plane")
+    ss = int(supersample)
+    o, d, _ = _subpixel_rays(model, ss)
+    o = o + t
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = (dist - o[:, 2]) / d[:, 2]
+    X = o + lam[:, None] * d
+    hit = lam > 0
+    x = np.where(hit, X[:, 0] / texel + (tex.shape[1] - 1) / 2, -1e4)
+    y = np.where(hit, X[:, 1] / texel + (tex.shape[0] - 1) / 2, -1e4)
+    n, cols = len(x), 1024
+    rows = -(-n // cols)
+    mx, my = np.full(rows * cols, -1e4, np.float32), np.full(rows * cols, -1e4, np.float32)
+    mx[:n], my[:n] = x, y
+    g = cv2.remap(tex.astype(np.float32), mx.reshape(rows, cols), my.reshape(rows, cols), cv2.INTER_LINEAR,
+                  borderMode=cv2.BORDER_CONSTANT, borderValue=0).ravel()[:n]
+    w, h = model.image_size
+    return np.clip(np.rint(g.reshape(h, ss, w, ss).mean(axis=(1, 3))), 0, 255).astype(np.uint8)
