@@ -66,6 +66,9 @@ DIRECTIONS = {
                                 [-0.02, 0.153, 0.988]])),
 }
 STEP = 0.08                 # scene units per frame (the room is ~10 across)
+#: per frame in front of the plane at distance 2: the 4-frame step is 5 % of the depth, as
+#: 4 STEP is of the room's ~5 (at 0.1 per frame DIS loses the 25 % scale change)
+SEMI_STEP = 0.025
 
 
 def solve(model, sequences, truth_dirs, passes: int) -> list[str]:
@@ -123,24 +126,29 @@ def ros_model():
 
 def semi_real(passes: int, data: str = DATA) -> list[tuple[str, list[str]]]:
     """(case, rows) of the semi-real checks through the ros fisheye's calibration at half
-    size, 4 translations of 0.1 per frame in front of the plane z = 2: the chessboard
-    image left-0003 re-rendered as that plane (untextured where the white squares are),
-    then the plane textured with real photos of ccalib_multicam_randompattern (a photo of
-    a lab with a random-pattern board, 0-129.jpg; the printed pattern itself,
-    pattern_small.jpg) 7 units wide, imaged through the calibration."""
+    size, 4 translations of ``SEMI_STEP`` per frame in front of the plane z = 2: the
+    chessboard image left-0003 re-rendered as that plane (untextured where the white
+    squares are), then the plane textured with real images of ccalib_multicam_randompattern
+    7 units wide (θ ≤ 60°), imaged through the calibration: a photo of a lab with a
+    random-pattern board (0-129.jpg: the board textured, the white table and wall not),
+    and the printed pattern itself (pattern_small.jpg) at the grey levels a camera sees a
+    print at, 24 + 0.85 v (its file's pure black, < 8, is what the matching takes for the
+    dark outside of a lens's image circle)."""
     import cv2
     model, ts, out = ros_model(), DIRECTIONS["semi-real"], []
+    plane = ((0.0, 0.0, 1.0), 2.0)
     img = cv2.imread(os.path.join(data, "ros_fisheye_mono_8x6", "images", "left-0003.png"), cv2.IMREAD_GRAYSCALE)
     if img is not None:
         img = cv2.resize(img, model.image_size, interpolation=cv2.INTER_AREA)
-        seqs = [[plane_translation_resample(model, img, ((0.0, 0.0, 1.0), 2.0), k * 0.1 * t) for k in range(5)]
-                for t in ts]
+        seqs = [[plane_translation_resample(model, img, plane, k * SEMI_STEP * t) for k in range(5)] for t in ts]
         out.append(("ros chessboard left-0003 as the plane", solve(model, seqs, ts, passes)))
-    for name in ("0-129.jpg", "pattern_small.jpg"):
+    for name, print_levels in (("0-129.jpg", False), ("pattern_small.jpg", True)):
         tex = cv2.imread(os.path.join(data, "ccalib_multicam_randompattern", "images", name), cv2.IMREAD_GRAYSCALE)
         if tex is None:
             continue
-        seqs = [[textured_plane_view(model, tex, 2.0, 7.0 / tex.shape[1], k * 0.1 * t) for k in range(5)]
+        if print_levels:
+            tex = (24 + 0.85 * tex).astype(np.uint8)
+        seqs = [[textured_plane_view(model, tex, 2.0, 7.0 / tex.shape[1], k * SEMI_STEP * t) for k in range(5)]
                 for t in ts]
         out.append((f"ros calibration, plane textured by ccalib {name}", solve(model, seqs, ts, passes)))
     return out or [("semi-real", ["| | | data set not found | | | | | |"])]

@@ -155,8 +155,9 @@ def cycle_advice(translations: Sequence[MotionFlow], image_size) -> CycleAdvice:
         msg = (f"the FOEs suit the 4-translation construction: {int(ok.sum())} of {len(tri)} predicted cycle "
                f"triangles lie where the flow is usable, the best {near[best]:.0f} px from the nearest FOE")
     elif not inside.any():
-        msg = ("every predicted cycle triangle leaves the image: choose translation directions whose FOEs "
-               "lie closer to the image centre")
+        msg = ("every predicted cycle triangle leaves the image (predicted for straight flow curves: a "
+               "fisheye's bend and move them): choose translation directions whose FOEs lie closer to the "
+               "image centre")
     elif near[inside].max() >= NEAR_FOE_PX:
         msg = (f"the predicted cycle triangles inside the image lie where a translation's flow is unknown or "
                f"shorter than {2 * MIN_HOP_TRANSLATION} px (no texture there?): film a scene textured all "

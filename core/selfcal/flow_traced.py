@@ -409,7 +409,8 @@ def traced_affine(translations: Sequence[MotionFlow], flows: Sequence[Sequence[S
         adv = cycle_advice(tr, flows[0][-1].forward.shape[1::-1])
         why = ("the predicted cycle points lie where the flow is usable, but the traced curves did not close "
                "there (the flow is unknown along the way: no texture?)" if adv.suits else adv.message)
-        raise SelfCalibrationError(f"no cycle of the 4-translation construction closes: {why}")
+        raise SelfCalibrationError(f"no cycle of the 4-translation construction closes ({len(con.sides)} of the "
+                                   f"12 sides traced): {why}")
     drift = max(_side_drift(con.sides), NOISE_FLOOR)
     splines = [replace(sp, sigma=max(sp.sigma, drift)) for sp in (CurveSpline.smoothed(c) for _, c in con.curves)]
     px = np.asarray(con.pixels)

@@ -65,3 +65,21 @@ def test_an_foe_is_refined_onto_the_meeting_point_of_its_curves():
     flow = _radial(truth)
     for start in ([163.0, 117.5], [159.8, 120.4]):
         assert np.linalg.norm(refine_foe([flow], np.array(start), "t") - truth) < 0.05
+
+
+def test_a_refusal_of_the_tracer_says_what_to_change():
+    """Four translations whose FOEs lie 10 px apart (a small quadrangle, as the thesis's
+    25 px one at its scale): the cycle points fall within 5 px of an FOE, where the flow is
+    shorter than the tracer follows (0.5 px at 8 px here), no cycle closes, and the
+    refusal names the FOE and what to change."""
+    from core.selfcal import SelfCalibrationError
+    from core.selfcal.flow_traced import traced_affine
+
+    foes = [(60.0, 45.0), (70.0, 45.8), (68.8, 55.0), (59.6, 54.2)]
+    flows = [[_radial(f, (90, 120), c=0.06)] for f in foes]
+    mfs = [MotionFlow(f"t{m}", "translation", (), centre=f) for m, f in enumerate(foes)]
+    assert not cycle_advice([MotionFlow(m.name, m.kind, (), m.centre, tracing=fl[0])
+                             for m, fl in zip(mfs, flows)], (120, 90)).suits
+    with pytest.raises(SelfCalibrationError, match=r"no cycle .* closes \(12 of the 12 sides traced\): the predicted cycle points lie within "
+                                                   r"\d+ px of the FOE of t\d.*further apart"):
+        traced_affine(mfs, flows)
