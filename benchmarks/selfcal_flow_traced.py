@@ -1,12 +1,17 @@
 """The affine self-calibration from exactly 4 translations traced in rendered images
 (issue #15; core.selfcal.flow_traced): core.sim.textured renders 4 pure translations (5
-frames each) of a textured room through simulated 320×240 cameras, and a real fisheye
-image of ros_fisheye_mono_8x6 is re-rendered through its grid calibration translating in
-front of a plane (the semi-real check); the rays are calibrated from those images only,
-up to a 3×3 transform. Prints a markdown table: per case the rays, the ray-angle error
-after the best 3×3 transform (median / RMS / max, degrees; core.sim.flow_truth.ray_errors),
-the FOE pixel errors, the tracing error, the cycles closed, or the refusal, and the CPU
-time.
+frames each) of a textured room through simulated 320×240 cameras, and semi-real
+sequences are imaged through the grid calibration of ros_fisheye_mono_8x6 translating in
+front of a plane (its chessboard image as the plane; real images of
+ccalib_multicam_randompattern as the plane's texture, :func:`semi_real`); the rays are
+calibrated from those images only, up to a 3×3 transform. Per case: the flows and FOEs
+once (core.selfcal.flow.motion_flows, as the GUI and the CLI), the advice predicted from
+the FOEs before the solve (core.selfcal.flow_advice), then the traced solve with the
+FOEs as measured (the flow's fixed point) and refined (flow_traced.refine_foe), in one
+run. Prints a markdown table: the rays, the ray-angle error after the best 3×3 transform
+(median / RMS / max, degrees; core.sim.flow_truth.ray_errors: for the semi-real cases the
+difference to the grid calibration), the worst FOE pixel error, the tracing error, the
+cycles closed, or the refusal, and the CPU time.
 
     PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/selfcal_flow_traced.py [--seeds 0 1 2]
         [--passes 0] [--data ../shared/data]
@@ -17,25 +22,40 @@ points are fixed by the 4 directions: the harmonic conjugate of F_i with respect
 and the diagonal point on F_i F_j; the thesis's quadrangle of FOEs 25 px apart puts them
 5–16 px from an FOE, where the flow vanishes).
 
-Measured (passes 0; before: main at d747753, the grid-traced curves of
-core.selfcal.flow.motion_flow into self_calibrate_flow, run alongside):
+Measured (passes 0, one run; "measured" is the code before the FOE refinement):
 
-| case | before | rays | error ° median / RMS / max | worst FOE px | tracing px | cycles |
-|---|---|---|---|---|---|---|
-| fisheye seed 0 | refused (4 directions) | 109 | 2.03 / 4.24 / 20.3 | 1.31 | 0.27 | 5 |
-| fisheye seed 1 | refused (4 directions) | 128 | 2.62 / 3.80 / 15.9 | 1.00 | 0.25 | 5 |
-| fisheye seed 2 | | 75 | 2.90 / 3.59 / 10.1 | 0.91 | 0.25 | 4 |
-| pinhole seed 0 | refused (4 directions) | 15 | 3.57 / 17.83 / 62.0 | 0.26 | 0.24 | 2 |
-| pinhole seed 1 | refused (4 directions) | 18 | 0.31 / 0.39 / 0.8 | 0.35 | 0.19 | 2 |
-| pinhole seed 2 | | 11 | 0.31 / 0.30 / 0.5 | 0.17 | 0.17 | 1 |
-| semi-real ros | | refused: no cycle closes | | | | |
+| case | advice | FOEs | rays | error ° median / RMS / max | worst FOE px | tracing px | cycles | CPU s |
+|---|---|---|---|---|---|---|---|---|
+| fisheye seed 0 | suits | measured | 109 | 2.03 / 4.24 / 20.3 | 1.31 | 0.27 | 5 | 11 |
+| fisheye seed 0 | suits | refined | 152 | 2.86 / 4.36 / 14.6 | 0.41 | 0.19 | 6 | 11 |
+| fisheye seed 1 | suits | measured | 128 | 2.62 / 3.80 / 15.9 | 1.00 | 0.25 | 5 | 10 |
+| fisheye seed 1 | suits | refined | 116 | 2.42 / 3.24 / 11.5 | 0.78 | 0.15 | 5 | 9 |
+| fisheye seed 2 | suits | measured | 75 | 2.90 / 3.59 / 10.1 | 0.91 | 0.25 | 4 | 10 |
+| fisheye seed 2 | suits | refined | 49 | 1.50 / 2.31 / 6.7 | 0.51 | 0.21 | 3 | 10 |
+| pinhole seed 0 | suits | measured | 15 | 3.57 / 17.83 / 62.0 | 0.26 | 0.24 | 2 | 11 |
+| pinhole seed 0 | suits | refined | 14 | 2.91 / 12.88 / 42.9 | 0.51 | 0.25 | 2 | 10 |
+| pinhole seed 1 | suits | measured | 18 | 0.31 / 0.39 / 0.8 | 0.35 | 0.19 | 2 | 10 |
+| pinhole seed 1 | suits | refined | 27 | 0.54 / 0.82 / 2.2 | 0.28 | 0.20 | 3 | 10 |
+| pinhole seed 2 | suits | measured | 11 | 0.31 / 0.30 / 0.5 | 0.17 | 0.17 | 1 | 9 |
+| pinhole seed 2 | suits | refined | 12 | 0.29 / 0.33 / 0.5 | 0.41 | 0.19 | 1 | 9 |
+| ros chessboard as the plane | does not suit | both | refused: no cycle closes | | | | | 3 |
+| ros calibration, plane: photo 0-129.jpg | does not suit | both | refused: no cycle closes | | | | | 3 |
+| ros calibration, plane: print pattern_small.jpg | does not suit | measured | 18 | 4.14 / 7.07 / 13.0 | 1.37 | 0.47 | 1 | 10 |
+| ros calibration, plane: print pattern_small.jpg | does not suit | refined | 16 | 3.32 / 6.75 / 21.2 | 0.48 | 0.24 | 1 | 10 |
 
-~8–10 s CPU a case. With ``--passes 1``: fisheye seeds 0 / 1 549 / 462 rays, median 4.65 /
-2.98°, RMS 8.3 / 5.4°; pinhole 46 / 36 rays, RMS 20.1 / 0.51° (more rays, larger errors:
-each round's points inherit the errors of the lines that fix them). The semi-real image is a chessboard in an untextured room: the
-largest-step flow is unknown at 2 of the true triangle's 3 points, only 2 of the 12 side
-tracings reach 6 pixels, and 2 of the 4 FOEs are no fixed point of the flow (the curves'
-common point is 7–23 px off).
+The refinement moves the worst FOE of the fisheyes, whose flow is not affine about the
+FOE, 0.2–0.9 px nearer the truth and their worst ray 3–6° nearer (the median and RMS
+improve on 2 of the 3 seeds); on the pinholes, whose flow is affine there, the fixed
+point was as good or better. With ``--passes 1`` (before the
+refinement): fisheye seeds 0 / 1 549 / 462 rays, median 4.65 / 2.98°, RMS 8.3 / 5.4°;
+pinhole 46 / 36 rays, RMS 20.1 / 0.51° (more rays, larger errors: each round's points
+inherit the errors of the lines that fix them). The advice is a pinhole prediction: on
+the 190° ros fisheye it calls every triangle outside the image, yet the printed pattern
+closes one (the prediction is tens of px off there; the solve runs whatever it says).
+The chessboard is untextured where the white squares and the room are; the lab photo
+0-129.jpg is textured only on its random-pattern board, not on the white table and wall
+where 2 of the FOEs and the cycles lie. The printed pattern, textured over the plane,
+calibrates (18 rays within 4° median of the grid calibration).
 """
 from __future__ import annotations
 

@@ -52,6 +52,10 @@ ellipses extrapolated to zero size (ellipse centres drift ∝ size² from the ax
 for a pinhole), for a translation the least-squares intersection of the curves' lines
 near it (the focus of expansion); None outside the image.
 
+**Tracing.** A translation's MotionFlow carries its checked flows of the largest frame
+step (``tracing``), through which :mod:`.flow_traced` traces the curves the
+4-translation construction needs.
+
 **Fits.** :func:`.flow_fit.fit_curve` (ellipse / line / spline by its rule). Curves
 shorter than ``MIN_PIXELS`` are dropped, and so is a curve whose start pixel lies within
 ``step / 4`` px of a longer curve (two starts on one flow curve).

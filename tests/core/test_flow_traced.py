@@ -23,9 +23,9 @@ FISHEYE_TS = unit(np.array([[0.908, 0.265, 0.324], [0.501, -0.076, 0.862], [-0.6
 def test_four_rendered_translations_calibrate(seed):
     """A 320×240 fisheye (200°), 4 translations of 5 frames in a textured room, per camera
     and scene seed: the cycles close, and the rays are within a few degrees of the truth
-    after the best 3×3 transform (measured, seeds 0 and 1: 109 and 128 rays, median 2.0°
-    and 2.6°, RMS 4.2° and 3.8°; the FOEs' pixel errors, up to 1.3 px, and the traced
-    curves' ~0.25 px drift bound it)."""
+    after the best 3×3 transform (measured, seeds 0 and 1: 152 and 116 rays, median 2.9°
+    and 2.4°, RMS 4.4° and 3.2°; the refined FOEs' pixel errors, up to 0.8 px, and the
+    traced curves' ~0.2 px drift bound it)."""
     cam = make_camera("fisheye", (320, 240), seed)
     scene = TexturedScene(seed=seed + 1)
     seqs = [render_sequence(cam, scene, Motion.translation(t, 0.08), 5).images for t in FISHEYE_TS]
