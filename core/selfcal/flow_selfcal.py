@@ -12,8 +12,8 @@ and a translation → the metric algorithm (:mod:`.flow_metric`); translations o
 affine one; anything else is refused with the reason. The affine path (``res.path``):
 exactly 4 translations that carry their flows (``MotionFlow.tracing``, as
 :func:`.flow.motion_flows` gives them) → "traced", the curves traced through the points
-the construction needs (:mod:`.flow_traced`: the FOEs, which the user may move, and the
-flows; not the hop-chain curves); otherwise → "curves", the given curves
+the construction needs (:mod:`.flow_traced`: the flows and the FOEs, each refined from where
+it is, e.g. where the user moved it; not the hop-chain curves); otherwise → "curves", the given curves
 (:func:`.flow_affine.solve_affine`).
 """
 from __future__ import annotations
@@ -102,7 +102,13 @@ def _solve(motions, image_size, progress, cancel) -> FlowSelfCalibration:
     if plan.algorithm == "affine":
         tr = plan.translations
         traced = len(tr) == 4 and all(t.tracing is not None for t in tr)
-        res = traced_affine(tr, [[t.tracing] for t in tr], rep=rep) if traced else solve_affine(tr, rep=rep)
+        try:
+            res = traced_affine(tr, [[t.tracing] for t in tr], rep=rep) if traced else solve_affine(tr, rep=rep)
+        except SelfCalibrationError as e:
+            if traced or len(tr) != 4:
+                raise
+            raise SelfCalibrationError(f"{e}; 4 translations calibrate on the traced path, which needs their "
+                                       "image flows: compute the flow curves from the images") from None
         return FlowSelfCalibration(None, "affine", res.pixels, res.directions,
                                    warnings=plan.warnings + res.warnings, residuals=res.residuals,
                                    path="traced" if traced else "curves")

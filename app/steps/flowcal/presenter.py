@@ -171,9 +171,18 @@ class FlowcalPresenter(QObject):
         return self.frames.get(name)
 
     # --- work -------------------------------------------------------------------------
+    def to_compute(self) -> list[Sequence]:
+        """The sequences of images whose flow curves Compute makes: those without, and with
+        exactly 4 translations (and no two rotations) a translation's whose flows are not
+        kept (a reopened session keeps the curves only; the traced path needs the flows)."""
+        kinds = [s.kind for s in self.sequences]
+        four = kinds.count("translation") == 4 and kinds.count("rotation") < 2
+        return [s for s in self.sequences if s.paths and (
+            s.name not in self.flows or (four and s.kind == "translation" and self.flows[s.name].tracing is None))]
+
     def compute(self) -> None:
-        """Dense matches → flow curves, in the background, for the sequences without flow."""
-        todo = [s for s in self.sequences if s.name not in self.flows and s.paths]
+        """Dense matches → flow curves, in the background, for :meth:`to_compute`."""
+        todo = self.to_compute()
         if not todo or self.job is not None:
             return
 

@@ -178,10 +178,9 @@ class FlowcalPage(StepPage):
         self._enable_runs()
 
     def _enable_runs(self) -> None:
-        """Compute: sequences of images without flow curves; Self-calibrate: some flows."""
+        """Compute: sequences of images to compute (presenter.to_compute); Self-calibrate: some flows."""
         p, idle = self.presenter, self.presenter.job is None
-        self.run_control.run_btn.setEnabled(idle and any(
-            s.paths and s.name not in p.flows for s in p.sequences))
+        self.run_control.run_btn.setEnabled(idle and bool(p.to_compute()))
         self.solve_button.setEnabled(idle and bool(p.flows))
 
     # --- display ----------------------------------------------------------------------------
