@@ -178,10 +178,9 @@ class FlowcalPage(StepPage):
         self._enable_runs()
 
     def _enable_runs(self) -> None:
-        """Compute: sequences of images without flow curves; Self-calibrate: some flows."""
+        """Compute: sequences of images to compute (presenter.to_compute); Self-calibrate: some flows."""
         p, idle = self.presenter, self.presenter.job is None
-        self.run_control.run_btn.setEnabled(idle and any(
-            s.paths and s.name not in p.flows for s in p.sequences))
+        self.run_control.run_btn.setEnabled(idle and bool(p.to_compute()))
         self.solve_button.setEnabled(idle and bool(p.flows))
 
     # --- display ----------------------------------------------------------------------------
@@ -236,6 +235,11 @@ class FlowcalPage(StepPage):
         missing = [s.name for s in p.sequences if s.name not in p.flows]
         if missing:
             return f"Press Compute flow curves ({', '.join(missing)} not computed yet)."
+        adv = p.advice()
+        if adv is not None:
+            line = (f"Four translations: {adv.message}." if adv.suits else
+                    f"<span style='color:#ffcf70'>⚠ Four translations: {adv.message}.</span>")
+            return line + " Then press Self-calibrate (rays up to an affine transform)."
         return "Edit the curves if needed, then press Self-calibrate (two rotations and one translation)."
 
     def _draw_editor(self, keep_view: bool) -> None:
