@@ -3,6 +3,7 @@
 
     px, method = find_chessboard(gray, (9, 6))              # (54, 2) px or None, "classic"/"sb"
     grid = canonical_grid(gray, px.reshape(6, 9, 2))        # (6, 9, 2), the target's labelling
+    w = edge_width(gray, (9, 6), grid.reshape(-1, 2))       # px, OpenCV's edge sharpness figure
 """
 from __future__ import annotations
 
@@ -66,6 +67,20 @@ def subpix(gray, px: np.ndarray, size, criteria=SUBPIX_CRITERIA) -> np.ndarray:
     c = cv2.cornerSubPix(gray, px.astype(np.float32).reshape(-1, 1, 2), (win, win), (-1, -1),
                          criteria)
     return c.reshape(-1, 2).astype(float)
+
+
+def edge_width(gray, size, px: np.ndarray) -> float:
+    """OpenCV's chessboard edge width (``estimateChessboardSharpness``: the mean width in
+    px of the black-to-white transitions across the square edges; smaller is sharper) of
+    the C×R grid ``px`` (C*R, 2) in ``gray`` (H, W); NaN where OpenCV cannot measure it.
+    Not part of detection (it costs as much as the corner refinement): asked for by
+    Review for the image on show."""
+    try:
+        s, _ = cv2.estimateChessboardSharpness(gray, tuple(size),
+                                               np.asarray(px, np.float32).reshape(-1, 1, 2))
+    except cv2.error:
+        return float("nan")
+    return float(s[0])
 
 
 def canonical_grid(gray, grid: np.ndarray, mirrored: bool = False,

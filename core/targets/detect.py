@@ -48,10 +48,11 @@ empty, truncated or undecodable file), ``too small`` (cannot hold the target),
 detection are ``REJECTED`` and have no points.
 
 Quality (``ImageMatches.quality``, plain floats): ``n_points``; ``coverage`` (area of
-the points' convex hull / image area); ``sharpness_px`` (OpenCV's chessboard edge
-width, smaller is sharper; NaN for other targets); ``refine_rms_px`` and
+the points' convex hull / image area); ``refine_rms_px`` and
 ``refine_max_px`` (how far the refinement moved the detected points); ``n_unstable``;
-``width``, ``height``, ``time_s``, ``method``. ChArUco corners are ``cornerSubPix``'s,
+``width``, ``height``, ``time_s``, ``method``. (A chessboard's edge width, OpenCV's
+sharpness figure, is not measured here: :func:`core.targets.chessboard.edge_width`, on
+request.) ChArUco corners are ``cornerSubPix``'s,
 except where it moved a point more than ``options.max_refine_shift``: that point keeps
 the detector's position and ``point_flags`` has :data:`core.matches.FLAG_REFINE_MOVED`.
 
@@ -337,14 +338,6 @@ def _result(iid, path, gray, target, ids, px, method, opts, quality) -> ImageMat
     hull = cv2.convexHull(px.astype(np.float32).reshape(-1, 1, 2))
     quality["coverage"] = float(cv2.contourArea(hull) / (w * h))
     quality["n_points"] = float(n)
-    quality["sharpness_px"] = float("nan")
-    if isinstance(target, Chessboard):
-        try:
-            s, _ = cv2.estimateChessboardSharpness(gray, target.pattern_size,
-                                                   px.astype(np.float32).reshape(-1, 1, 2))
-            quality["sharpness_px"] = float(s[0])
-        except cv2.error:
-            pass
     quality["method"] = method
     status, reason = "ok", f"{n} points ({method})"
     if isinstance(target, Charuco) and n < len(target):

@@ -61,3 +61,34 @@ def test_residuals_follow_the_model_in_use(ctx, presenter):
     lines = p.describe(2)
     assert lines[0] == f"<b>{p.current}</b>" and any(x.startswith("this image: RMS") for x in lines)
     assert any(x.startswith("<br><b>point 2</b>") for x in lines)
+
+
+def test_edge_width_measured_for_the_image_on_show(ctx):
+    """Detection leaves OpenCV's edge width out (its cost); Review measures it on the image
+    it shows (RGB, as the image cache holds it), wider for a blurred view, and drops it
+    once the image no longer holds the whole board."""
+    import cv2
+
+    from core.matches import MatchSet
+    from core.models import PinholeModel
+    from core.sim.render import direction, facing_pose, render_board
+    from core.targets import detect_image, parse_target
+
+    board = parse_target("chessboard:9x6:25mm")
+    cam = PinholeModel(fx=500, fy=500, cx=319.5, cy=239.5, image_size=(640, 480))
+    img = render_board(cam, *facing_pose(board, direction(0, 0), 450, (15, -10, 0)), board)[0]
+    ms = MatchSet(target=board.spec, image_size=(640, 480))
+    widths = []
+    for name, gray in (("sharp", img), ("blurred", cv2.GaussianBlur(img, (0, 0), 2.5))):
+        im = detect_image(gray, board, image_id=name)
+        assert "sharpness_px" not in im.quality
+        ms.add_image(im)
+        ctx.state.set_matches(ms)
+        p = ReviewPresenter(ctx)
+        p.set_current(name)
+        rgb = cv2.cvtColor(gray, cv2.COLOR_GRAY2RGB)
+        line = [x for x in p.describe(None, rgb) if x.startswith("edge width px: ")]
+        assert len(line) == 1 and not any("edge width" in x for x in p.describe(None))
+        widths.append(float(line[0].split(": ")[1]))
+    assert 0 < widths[0] < 4 and widths[1] > widths[0] + 1
+    assert p.delete_point(0) and not any("edge width" in x for x in p.describe(None, rgb))

@@ -11,6 +11,7 @@ from core.matches import REJECTED
 from core.models import PinholeModel
 from core.sim.render import direction, facing_pose, render_board
 from core.targets import DetectOptions, detect_image, detect_images, parse_target, summary
+from core.targets.chessboard import edge_width
 
 BOARD = parse_target("chessboard:9x6:25mm")
 CAM = PinholeModel(fx=500, fy=500, cx=319.5, cy=239.5, image_size=(640, 480))
@@ -61,18 +62,21 @@ def test_good_image_quality_figures(files):
     assert im.detection == "ok" and q["n_points"] == 54 and q["method"] == "classic"
     hull = cv2.contourArea(cv2.convexHull(tc.astype(np.float32)))
     assert q["coverage"] == pytest.approx(hull / (640 * 480), rel=0.01)
-    assert 0 < q["sharpness_px"] < 4 and q["refine_rms_px"] < 0.3
+    assert q["refine_rms_px"] < 0.3
     assert q["width"] == 640 and q["height"] == 480
     assert im.point_flags.dtype == np.uint8 and not im.point_flags.any()
     assert np.median(np.linalg.norm(im.pixels - tc, axis=1)) < 0.1
 
 
-def test_blur_shows_in_sharpness(files):
+def test_blur_shows_in_edge_width(files):
     d, _ = files
     sharp = cv2.imread(str(d / "good.png"), cv2.IMREAD_GRAYSCALE)
     blurred = cv2.GaussianBlur(sharp, (0, 0), 2.5)
     a, b = detect_image(sharp, BOARD), detect_image(blurred, BOARD)
-    assert b.detection == "ok" and b.quality["sharpness_px"] > a.quality["sharpness_px"] + 1
+    assert b.detection == "ok"
+    wa, wb = (edge_width(g, BOARD.pattern_size, im.pixels) for g, im in ((sharp, a), (blurred, b)))
+    assert 0 < wa < 4 and wb > wa + 1
+    assert np.isnan(edge_width(sharp, BOARD.pattern_size, a.pixels[:-1]))   # not the whole grid
 
 
 def test_parallel_run_mixed_inputs_in_order(files):

@@ -9,6 +9,7 @@ re-detect) as an undoable ``core.edits`` command on the session's undo stack.
 """
 from __future__ import annotations
 
+import cv2
 import numpy as np
 from PySide6.QtCore import QObject, Signal
 
@@ -21,13 +22,13 @@ from core.edits import (AddPoint, DeletePoint, EditError, MovePoint, RedetectIma
 from core.matches import (AUTO, EDITED, FLAG_RESIDUAL_OUTLIER, FLAG_UNSTABLE, REJECTED,
                           STATUS_NAMES)
 from core.models import ParametricModel
-from core.targets import DetectOptions, TargetError, detect_image, parse_target
+from core.targets import Chessboard, DetectOptions, TargetError, detect_image, parse_target
+from core.targets.chessboard import edge_width
 
 USABLE = ("ok", "partial")
 PREVIEW_FOV, PREVIEW_SIZE = 100.0, (400, 300)   # the undistorted preview: deg, (w, h) px
 PREVIEW_STEP = 8                                 # px: a model that projects by search
-QUALITY = (("coverage", "coverage"), ("sharpness_px", "edge width px"),
-           ("refine_rms_px", "refinement RMS px"), ("method", "method"))
+QUALITY = (("coverage", "coverage"), ("refine_rms_px", "refinement RMS px"), ("method", "method"))
 
 
 def image_status(im) -> str:
@@ -56,6 +57,7 @@ class ReviewPresenter(QObject):
         self.previewer.done.connect(self._previewed)
         self.previewer.failed.connect(lambda m: self.ctx.info(f"no undistorted preview: {m}"))
         self._preview: tuple | None = None   # (request, image id) last asked for
+        self._edge: tuple | None = None      # (image id, its pixels' bytes, edge width px)
         self.current: str | None = None
         self.control.failed.connect(lambda m: self.ctx.error(f"re-detection failed: {m}"))
 
@@ -148,14 +150,40 @@ class ReviewPresenter(QObject):
             return None
         return np.linalg.norm(r, axis=1)
 
-    def describe(self, selected: int | None) -> list[str]:
-        """HTML lines on the image on show and its point ``selected``."""
+    def edge_width(self, image) -> float:
+        """OpenCV's edge width (px; :func:`core.targets.chessboard.edge_width`) of the
+        chessboard on show in ``image`` (its (H, W) grey or (H, W, 3) RGB uint8 pixels, as
+        the image cache holds them), measured when asked (it is not part of detection) and
+        kept until its corners change; NaN without ``image`` or the whole board."""
+        im = self.image()
+        if image is None:
+            return float("nan")
+        key = (im.image_id, im.pixels.tobytes())
+        if self._edge is None or self._edge[:2] != key:
+            width = float("nan")
+            try:
+                target = parse_target(self.ctx.state.matches.target)
+            except TargetError:
+                target = None
+            if (isinstance(target, Chessboard) and len(im) == len(target)
+                    and np.array_equal(im.point_ids, target.ids)):
+                gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+                width = edge_width(gray, target.pattern_size, im.pixels)
+            self._edge = (*key, width)
+        return self._edge[2]
+
+    def describe(self, selected: int | None, image=None) -> list[str]:
+        """HTML lines on the image on show (``image``: its pixels, for the edge width) and
+        its point ``selected``."""
         im = self.image()
         q = im.quality or {}
         lines = [f"<b>{im.image_id}</b>",
                  f"detection: {im.detection}" + (f" — {im.reason}" if im.reason else ""),
                  f"status: {STATUS_NAMES.get(im.status, im.status)}",
                  f"points: {int(im.active_mask.sum())} active of {len(im)}"]
+        width = self.edge_width(image)
+        if np.isfinite(width):
+            lines.append(f"edge width px: {width:.3f}")
         for key, label in QUALITY:
             if key in q:
                 v = q[key]

@@ -273,7 +273,8 @@ class ReviewPage(StepPage):
 
     def _update_info(self) -> None:
         if self.presenter.image() is not None:
-            self.info.setText("<br>".join(self.presenter.describe(self.view.selected_point())))
+            img = self.cache.get(self.presenter.image().path)
+            self.info.setText("<br>".join(self.presenter.describe(self.view.selected_point(), img)))
 
     # --- input -----------------------------------------------------------------------------
     def step_flagged(self, step: int = 1) -> int | None:
