@@ -374,11 +374,17 @@ def _patch_map(M: np.ndarray, c: np.ndarray, basis: np.ndarray):
 
 
 def _weights(off, k):
-    """(2, Q) rows 2w, 2w² over the first Q = ⌈P²/2⌉ of the inner P×P patch pixels p
-    (row-major; the others are their mirror images −p): w a Gaussian of |p|, doubled
-    because each pixel stands for its mirror image too."""
-    x, y = off[1:-1, 1:-1, 0].ravel(), off[1:-1, 1:-1, 1].ravel()
-    w = np.exp(-0.5 * (x ** 2 + y ** 2) / (WEIGHT_SIGMA * k) ** 2)[:(len(x) + 1) // 2]
+    """(2, F) float32 rows 2w, 2w² over the flat sample indices f = m1 + 0 … m1 + F − 1
+    of the row-major m1 × m1 patch (m1 = 2k + 3; off (m1, m1, 2) its offsets p): w a
+    Gaussian of |p| on the first ⌈P²/2⌉ of the inner P × P pixels (P = 2k + 1; the
+    others are their mirror images −p), doubled because each pixel stands for its
+    mirror image too; 0 on the border columns and past the centre, whose differences
+    are not central. F = k·m1 + k + 2 ends at the centre."""
+    m1 = 2 * k + 3
+    p = off.reshape(-1, 2)[m1:m1 * (k + 1) + k + 2]
+    w = np.exp(-0.5 * (p[:, 0] ** 2 + p[:, 1] ** 2) / (WEIGHT_SIGMA * k) ** 2)
+    col = np.arange(m1, m1 + len(p)) % m1
+    w[(col == 0) | (col == m1 - 1)] = 0.0
     return (2.0 * np.stack([w, w ** 2])).astype(np.float32)
 
 
@@ -394,20 +400,23 @@ def _symmetry_sums(img, M, c, basis, k, W):
     and its derivative G(p) = ∇I(p) − ∇I(−p) with respect to a shift of the centre
     (central differences). The terms of p and −p are equal (D and G change sign), so
     half the pixels are summed (the first rows, row-major). 2 G is the central
-    difference of the symmetric sum I(p) + I(−p), so only those rows are differenced."""
-    n, h = len(M), W.shape[1]
-    m1, top = 2 * k + 3, k + 3                                       # sampled side, rows used
+    difference of the symmetric sum I(p) + I(−p), so only those rows are differenced.
+    All on the flat sample index f (row-major): −p is the reversed index, the x and y
+    neighbours are f ± 1 and f ± m1 (contiguous slices: no copies; a border column's
+    wrapped neighbour has weight 0)."""
+    n, F = len(M), W.shape[1]
+    m1 = 2 * k + 3
     patch = cv2.remap(img, *_patch_map(M, c, basis), cv2.INTER_LINEAR,
-                      borderMode=cv2.BORDER_REPLICATE).reshape(m1, m1, n)
-    rev = patch[::-1, ::-1]                                          # I(−p)
-    both = patch[:top] + rev[:top]                                   # I(p) + I(−p)
-    prod = np.empty((h, 5, n), np.float32)
-    gx2 = (both[1:-1, 2:] - both[1:-1, :-2]).reshape(-1, n)[:h]      # 2 Gx
-    gy2 = (both[2:, 1:-1] - both[:-2, 1:-1]).reshape(-1, n)[:h]      # 2 Gy
-    d = (patch[1:top - 1, 1:-1] - rev[1:top - 1, 1:-1]).reshape(-1, n)[:h]
+                      borderMode=cv2.BORDER_REPLICATE)               # (m1², n)
+    rev = patch[::-1]                                                # I(−p)
+    both = patch[:F + 2 * m1] + rev[:F + 2 * m1]                     # I(p) + I(−p)
+    prod = np.empty((F, 5, n), np.float32)
+    gx2 = both[m1 + 1:m1 + F + 1] - both[m1 - 1:m1 + F - 1]          # 2 Gx
+    gy2 = both[2 * m1:] - both[:F]                                   # 2 Gy
+    d = patch[m1:m1 + F] - rev[m1:m1 + F]
     for j, (a, b) in enumerate(((gx2, gx2), (gx2, gy2), (gy2, gy2), (gx2, d), (gy2, d))):
         np.multiply(a, b, out=prod[:, j])
-    return (W @ prod.reshape(h, 5 * n)).reshape(2, 5, n).astype(float) * _HALVES
+    return (W @ prod.reshape(F, 5 * n)).reshape(2, 5, n).astype(float) * _HALVES
 
 
 def _gram(a11, a12, a22):
