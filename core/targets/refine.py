@@ -390,6 +390,8 @@ def _weights(off, k):
 
 # the sums of (2 G)(2 G) and (2 G) D: the exact factors back to G G and G D
 _HALVES = np.array([0.25, 0.25, 0.25, 0.5, 0.5])[:, None]
+# the products formed as Gx·(Gx, Gy, D), Gy·(Gy, D), in the order Gx², Gx Gy, Gy², Gx D, Gy D
+_ORDER = np.array([0, 1, 3, 2, 4])
 
 
 def _symmetry_sums(img, M, c, basis, k, W):
@@ -410,20 +412,22 @@ def _symmetry_sums(img, M, c, basis, k, W):
                       borderMode=cv2.BORDER_REPLICATE)               # (m1², n)
     rev = patch[::-1]                                                # I(−p)
     both = patch[:F + 2 * m1] + rev[:F + 2 * m1]                     # I(p) + I(−p)
-    prod = np.empty((F, 5, n), np.float32)
-    gx2 = both[m1 + 1:m1 + F + 1] - both[m1 - 1:m1 + F - 1]          # 2 Gx
-    gy2 = both[2 * m1:] - both[:F]                                   # 2 Gy
-    d = patch[m1:m1 + F] - rev[m1:m1 + F]
-    for j, (a, b) in enumerate(((gx2, gx2), (gx2, gy2), (gy2, gy2), (gx2, d), (gy2, d))):
-        np.multiply(a, b, out=prod[:, j])
-    return (W @ prod.reshape(F, 5 * n)).reshape(2, 5, n).astype(float) * _HALVES
+    v = np.empty((3, F, n), np.float32)                              # 2 Gx, 2 Gy, D
+    np.subtract(both[m1 + 1:m1 + F + 1], both[m1 - 1:m1 + F - 1], out=v[0])
+    np.subtract(both[2 * m1:], both[:F], out=v[1])
+    np.subtract(patch[m1:m1 + F], rev[m1:m1 + F], out=v[2])
+    prod = np.empty((5, F, n), np.float32)                           # in the order of _ORDER
+    np.multiply(v[0], v, out=prod[:3])
+    np.multiply(v[1], v[1:], out=prod[3:])
+    return (W @ prod)[_ORDER].transpose(1, 0, 2).astype(float) * _HALVES
 
 
 def _gram(a11, a12, a22):
     """The determinant of A = [[a11, a12], [a12, a22]] (each (n,)) and whether A is
     invertible (its determinant not negligible)."""
     det = a11 * a22 - a12 * a12
-    return det, det > 1e-9 * np.maximum(a11 + a22, 1e-12) ** 2
+    tr = np.maximum(a11 + a22, 1e-12)
+    return det, det > 1e-9 * tr * tr
 
 
 def _step(A):
@@ -432,8 +436,10 @@ def _step(A):
     −A⁻¹ Σ w G D (0 where A is singular)."""
     a11, a12, a22, b1, b2 = A
     det, ok = _gram(a11, a12, a22)
-    q = np.stack([a12 * b2 - a22 * b1, a12 * b1 - a11 * b2], 1) / np.where(ok, det, 1.0)[:, None]
-    q[~ok] = 0.0
+    r = np.divide(1.0, det, out=np.zeros_like(det), where=ok)
+    q = np.empty((len(det), 2))
+    np.multiply(a12 * b2 - a22 * b1, r, out=q[:, 0])
+    np.multiply(a12 * b1 - a11 * b2, r, out=q[:, 1])
     return q
 
 
@@ -444,9 +450,11 @@ def _covariance(S):
     invertible (n,), isotropy (n,) = A's eigenvalue ratio (0 where singular))."""
     a11, a12, a22 = S[0, :3]
     det, ok = _gram(a11, a12, a22)
-    safe = np.where(ok, det, 1.0)[:, None, None]
-    inv = np.stack([a22, -a12, -a12, a11], 1).reshape(-1, 2, 2) / safe
+    r = np.divide(1.0, det, out=np.zeros_like(det), where=ok)
+    inv = np.empty((len(det), 2, 2))                                  # A⁻¹ (identity if singular)
+    inv[:, 0, 0], inv[:, 0, 1], inv[:, 1, 1] = a22 * r, -a12 * r, a11 * r
     inv[~ok] = np.eye(2)
+    inv[:, 1, 0] = inv[:, 0, 1]
     B = S[1, [0, 1, 1, 2]].T.reshape(-1, 2, 2)
     mid, rad = 0.5 * (a11 + a22), np.hypot(0.5 * (a11 - a22), a12)    # eigenvalues mid ∓ rad
     iso = np.where(ok, (mid - rad) / np.maximum(mid + rad, 1e-12), 0.0)
@@ -491,9 +499,10 @@ def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
             # differences of a sharp resampled edge underestimate its slope, so steps
             # overshoot and alternate. From the ratio ρ of this raw step to the last, the
             # scale that would have made the last step exact is gain / (1 − ρ)
-            rho = np.einsum("ij,ij->i", q, last) / np.maximum(np.einsum("ij,ij->i", last, last),
-                                                              1e-12)
-            scale = np.minimum(np.clip(gain / (1.0 - np.clip(rho, -0.9, 0.5)), 0.3, 1.5), scale)
+            qx, qy, lx, ly = q[:, 0], q[:, 1], last[:, 0], last[:, 1]
+            rho = (qx * lx + qy * ly) / np.maximum(lx * lx + ly * ly, 1e-12)
+            g = gain / (1.0 - np.minimum(np.maximum(rho, -0.9), 0.5))
+            scale = np.minimum(np.minimum(np.maximum(g, 0.3), 1.5), scale)
         else:
             scale = np.minimum(scale, 1.0)
         ca = ca + q * (scale / s)[:, None]
