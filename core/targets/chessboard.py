@@ -96,20 +96,26 @@ def canonical_grid(gray, grid: np.ndarray, mirrored: bool = False,
     every choice is geometrically valid; the rule only makes the labels consistent.
     """
     r, c = grid.shape[:2]
-    # square (j, i) of a relabelled grid is a square of the grid flipped alike: the
-    # squares' grey levels are sampled once and flipped with the corners; a flip or a
-    # transpose reverses the handedness, so it too is measured once
-    lum = _square_means(gray, grid) if colours else np.zeros((r - 1, c - 1))
+    # the squares' grey levels are sampled once: reversing the columns (rows) of the
+    # grid keeps the parity i + j of every square iff there is an odd number of columns
+    # (rows) of squares, so a relabelling's even squares are the grid's even or odd
+    # ones, and a transpose keeps them; a flip or a transpose reverses the handedness,
+    # so it too is measured once
+    if colours:
+        lum, even = _square_means(gray, grid), _even_squares(r - 1, c - 1)
+        m_even, m_odd = lum[even].mean(), lum[~even].mean()
+        dark = {True: bool(m_even < m_odd), False: bool(m_odd < m_even)}   # by `same`
+    keep_c, keep_r = (c - 1) % 2 == 1, (r - 1) % 2 == 1
     hand = _handedness(grid)
     whole, back = slice(None), slice(None, None, -1)
-    cands = [(grid[f], lum[f], sign * hand) for f, sign in (
-        ((whole, whole), 1), ((whole, back), -1), ((back, whole), -1), ((back, back), 1))]
+    cands = [(grid[f], same, sign * hand) for f, same, sign in (
+        ((whole, whole), True, 1), ((whole, back), keep_c, -1), ((back, whole), keep_r, -1),
+        ((back, back), keep_c == keep_r, 1))]
     if r == c:
-        cands += [(g.transpose(1, 0, 2), v.T, -h) for g, v, h in cands]
-    even = _even_squares(r - 1, c - 1)
+        cands += [(g.transpose(1, 0, 2), same, -h) for g, same, h in cands]
     best, best_key = grid, None
-    for g, v, h in cands:
-        colour_bad = bool(colours) and not v[even].mean() < v[~even].mean()
+    for g, same, h in cands:
+        colour_bad = bool(colours) and not dark[same]
         hand_bad = (h < 0) != bool(mirrored)
         # ties (a board symmetric under a half turn): corner 0 nearest the image's top left
         key = (colour_bad, hand_bad, float(g[0, 0, 0] + g[0, 0, 1]))

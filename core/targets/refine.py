@@ -295,6 +295,12 @@ def _spacing(M: np.ndarray) -> np.ndarray:
     return np.sqrt(np.minimum(J[:, 0, 0] ** 2 + J[:, 1, 0] ** 2, J[:, 0, 1] ** 2 + J[:, 1, 1] ** 2))
 
 
+def _dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) distances between the points a and b (N, 2)."""
+    d = a - b
+    return np.hypot(d[:, 0], d[:, 1])
+
+
 def _grid_steps(px: np.ndarray, rows: int, cols: int) -> np.ndarray:
     """(K,) px distances between the row and column neighbours of the grid px (R*C, 2)."""
     g = px.reshape(rows, cols, 2)
@@ -550,7 +556,7 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     c, cov, conv, iso = _solve(img, _shifted(M, origin), s, _invert(M, start))
     px, J = _map_and_jacobian(M, c)
     ref = start.copy()                                       # where a corner is judged from
-    ran = ~(np.linalg.norm(px - start, axis=1) <= limit)     # a runaway (or NaN)
+    ran = ~(_dist(px, start) <= limit)     # a runaway (or NaN)
     ever = ran.copy()
     # the leave-one-out check below, screened first by the cheaper polynomial prediction
     # (:func:`_loo_predictor`): where no corner ran off and every corner is within half the
@@ -558,13 +564,13 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     # smooth grid) finds no runaway either, and the check is skipped
     P = _loo_predictor(rows, cols)
     quick = (P is not None and not ran.any()
-             and bool(np.all(np.linalg.norm(px - P @ px, axis=1) <= 0.5 * limit)))
+             and bool(np.all(_dist(px, P @ px) <= 0.5 * limit)))
     for it in range(0 if quick else RESTARTS + 1):
         # each corner's leave-one-out map, fitted without the runaways: a corner far from
         # its neighbours' prediction (its map's origin) ran off too
         loo = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran, own=False)
         pred = _at_origin(loo)[0]
-        ran |= ~(np.linalg.norm(px - pred, axis=1) <= limit)
+        ran |= ~(_dist(px, pred) <= limit)
         ever |= ran
         ref[ran] = pred[ran]
         if it == RESTARTS or not ran.any():
@@ -575,13 +581,13 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
                                                            np.zeros((todo.sum(), 2)))
         M[todo] = loo[todo]
         px[todo], J[todo] = _map_and_jacobian(loo[todo], c[todo])
-        ran[todo] = ~(np.linalg.norm(px[todo] - ref[todo], axis=1) <= limit[todo])
-    J = J / s
-    cov_px = image_noise(gray) ** 2 * (J @ cov @ J.transpose(0, 2, 1))
-    sigma = np.sqrt(np.maximum(0.5 * np.trace(cov_px, axis1=1, axis2=2), 0.0) + SIGMA_FLOOR ** 2)
+        ran[todo] = ~(_dist(px[todo], ref[todo]) <= limit[todo])
+    # the trace of J cov Jᵀ (image px² per unit noise variance; J per patch px)
+    tr = ((J @ cov) * J).sum((1, 2)) * (image_noise(gray) / s) ** 2
+    sigma = np.sqrt(np.maximum(0.5 * tr, 0.0) + SIGMA_FLOOR ** 2)
     # a runaway from a start its neighbours agreed with was pulled off by its own patch
     # (another saddle or edge within reach): flagged even when its restart converged
-    pulled = ever & (np.linalg.norm(start - ref, axis=1) <= limit)
+    pulled = ever & (_dist(start, ref) <= limit)
     unstable = (~conv) | ran | pulled | (iso < MIN_ISOTROPY)
     px = np.where(ran[:, None] | ~np.isfinite(px), ref, px)
-    return Refined(px, sigma, unstable, np.linalg.norm(px - start, axis=1))
+    return Refined(px, sigma, unstable, _dist(px, start))

@@ -70,6 +70,8 @@ class Target:
     def points_of(self, point_ids) -> np.ndarray:
         """(M, 3) coordinates of the given ids (M,); KeyError naming an unknown id."""
         ids = np.asarray(point_ids, np.int64).reshape(-1)
+        if np.array_equal(ids, self.ids):        # every point in order (a whole board)
+            return self.points.copy()
         index = {int(i): k for k, i in enumerate(self.ids)}
         try:
             return self.points[[index[int(i)] for i in ids]].reshape(-1, 3)
