@@ -295,6 +295,12 @@ def _spacing(M: np.ndarray) -> np.ndarray:
     return np.sqrt(np.minimum(J[:, 0, 0] ** 2 + J[:, 1, 0] ** 2, J[:, 0, 1] ** 2 + J[:, 1, 1] ** 2))
 
 
+def _dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) distances between the points a and b (N, 2)."""
+    d = a - b
+    return np.hypot(d[:, 0], d[:, 1])
+
+
 def _grid_steps(px: np.ndarray, rows: int, cols: int) -> np.ndarray:
     """(K,) px distances between the row and column neighbours of the grid px (R*C, 2)."""
     g = px.reshape(rows, cols, 2)
@@ -374,16 +380,24 @@ def _patch_map(M: np.ndarray, c: np.ndarray, basis: np.ndarray):
 
 
 def _weights(off, k):
-    """(2, Q) rows 2w, 2w² over the first Q = ⌈P²/2⌉ of the inner P×P patch pixels p
-    (row-major; the others are their mirror images −p): w a Gaussian of |p|, doubled
-    because each pixel stands for its mirror image too."""
-    x, y = off[1:-1, 1:-1, 0].ravel(), off[1:-1, 1:-1, 1].ravel()
-    w = np.exp(-0.5 * (x ** 2 + y ** 2) / (WEIGHT_SIGMA * k) ** 2)[:(len(x) + 1) // 2]
+    """(2, F) float32 rows 2w, 2w² over the flat sample indices f = m1 + 0 … m1 + F − 1
+    of the row-major m1 × m1 patch (m1 = 2k + 3; off (m1, m1, 2) its offsets p): w a
+    Gaussian of |p| on the first ⌈P²/2⌉ of the inner P × P pixels (P = 2k + 1; the
+    others are their mirror images −p), doubled because each pixel stands for its
+    mirror image too; 0 on the border columns and past the centre, whose differences
+    are not central. F = k·m1 + k + 2 ends at the centre."""
+    m1 = 2 * k + 3
+    p = off.reshape(-1, 2)[m1:m1 * (k + 1) + k + 2]
+    w = np.exp(-0.5 * (p[:, 0] ** 2 + p[:, 1] ** 2) / (WEIGHT_SIGMA * k) ** 2)
+    col = np.arange(m1, m1 + len(p)) % m1
+    w[(col == 0) | (col == m1 - 1)] = 0.0
     return (2.0 * np.stack([w, w ** 2])).astype(np.float32)
 
 
 # the sums of (2 G)(2 G) and (2 G) D: the exact factors back to G G and G D
 _HALVES = np.array([0.25, 0.25, 0.25, 0.5, 0.5])[:, None]
+# the products formed as Gx·(Gx, Gy, D), Gy·(Gy, D), in the order Gx², Gx Gy, Gy², Gx D, Gy D
+_ORDER = np.array([0, 1, 3, 2, 4])
 
 
 def _symmetry_sums(img, M, c, basis, k, W):
@@ -394,27 +408,32 @@ def _symmetry_sums(img, M, c, basis, k, W):
     and its derivative G(p) = ∇I(p) − ∇I(−p) with respect to a shift of the centre
     (central differences). The terms of p and −p are equal (D and G change sign), so
     half the pixels are summed (the first rows, row-major). 2 G is the central
-    difference of the symmetric sum I(p) + I(−p), so only those rows are differenced."""
-    n, h = len(M), W.shape[1]
-    m1, top = 2 * k + 3, k + 3                                       # sampled side, rows used
+    difference of the symmetric sum I(p) + I(−p), so only those rows are differenced.
+    All on the flat sample index f (row-major): −p is the reversed index, the x and y
+    neighbours are f ± 1 and f ± m1 (contiguous slices: no copies; a border column's
+    wrapped neighbour has weight 0)."""
+    n, F = len(M), W.shape[1]
+    m1 = 2 * k + 3
     patch = cv2.remap(img, *_patch_map(M, c, basis), cv2.INTER_LINEAR,
-                      borderMode=cv2.BORDER_REPLICATE).reshape(m1, m1, n)
-    rev = patch[::-1, ::-1]                                          # I(−p)
-    both = patch[:top] + rev[:top]                                   # I(p) + I(−p)
-    prod = np.empty((h, 5, n), np.float32)
-    gx2 = (both[1:-1, 2:] - both[1:-1, :-2]).reshape(-1, n)[:h]      # 2 Gx
-    gy2 = (both[2:, 1:-1] - both[:-2, 1:-1]).reshape(-1, n)[:h]      # 2 Gy
-    d = (patch[1:top - 1, 1:-1] - rev[1:top - 1, 1:-1]).reshape(-1, n)[:h]
-    for j, (a, b) in enumerate(((gx2, gx2), (gx2, gy2), (gy2, gy2), (gx2, d), (gy2, d))):
-        np.multiply(a, b, out=prod[:, j])
-    return (W @ prod.reshape(h, 5 * n)).reshape(2, 5, n).astype(float) * _HALVES
+                      borderMode=cv2.BORDER_REPLICATE)               # (m1², n)
+    rev = patch[::-1]                                                # I(−p)
+    both = patch[:F + 2 * m1] + rev[:F + 2 * m1]                     # I(p) + I(−p)
+    v = np.empty((3, F, n), np.float32)                              # 2 Gx, 2 Gy, D
+    np.subtract(both[m1 + 1:m1 + F + 1], both[m1 - 1:m1 + F - 1], out=v[0])
+    np.subtract(both[2 * m1:], both[:F], out=v[1])
+    np.subtract(patch[m1:m1 + F], rev[m1:m1 + F], out=v[2])
+    prod = np.empty((5, F, n), np.float32)                           # in the order of _ORDER
+    np.multiply(v[0], v, out=prod[:3])
+    np.multiply(v[1], v[1:], out=prod[3:])
+    return (W @ prod)[_ORDER].transpose(1, 0, 2).astype(float) * _HALVES
 
 
 def _gram(a11, a12, a22):
     """The determinant of A = [[a11, a12], [a12, a22]] (each (n,)) and whether A is
     invertible (its determinant not negligible)."""
     det = a11 * a22 - a12 * a12
-    return det, det > 1e-9 * np.maximum(a11 + a22, 1e-12) ** 2
+    tr = np.maximum(a11 + a22, 1e-12)
+    return det, det > 1e-9 * tr * tr
 
 
 def _step(A):
@@ -423,8 +442,10 @@ def _step(A):
     −A⁻¹ Σ w G D (0 where A is singular)."""
     a11, a12, a22, b1, b2 = A
     det, ok = _gram(a11, a12, a22)
-    q = np.stack([a12 * b2 - a22 * b1, a12 * b1 - a11 * b2], 1) / np.where(ok, det, 1.0)[:, None]
-    q[~ok] = 0.0
+    r = np.divide(1.0, det, out=np.zeros_like(det), where=ok)
+    q = np.empty((len(det), 2))
+    np.multiply(a12 * b2 - a22 * b1, r, out=q[:, 0])
+    np.multiply(a12 * b1 - a11 * b2, r, out=q[:, 1])
     return q
 
 
@@ -435,9 +456,11 @@ def _covariance(S):
     invertible (n,), isotropy (n,) = A's eigenvalue ratio (0 where singular))."""
     a11, a12, a22 = S[0, :3]
     det, ok = _gram(a11, a12, a22)
-    safe = np.where(ok, det, 1.0)[:, None, None]
-    inv = np.stack([a22, -a12, -a12, a11], 1).reshape(-1, 2, 2) / safe
+    r = np.divide(1.0, det, out=np.zeros_like(det), where=ok)
+    inv = np.empty((len(det), 2, 2))                                  # A⁻¹ (identity if singular)
+    inv[:, 0, 0], inv[:, 0, 1], inv[:, 1, 1] = a22 * r, -a12 * r, a11 * r
     inv[~ok] = np.eye(2)
+    inv[:, 1, 0] = inv[:, 0, 1]
     B = S[1, [0, 1, 1, 2]].T.reshape(-1, 2, 2)
     mid, rad = 0.5 * (a11 + a22), np.hypot(0.5 * (a11 - a22), a12)    # eigenvalues mid ∓ rad
     iso = np.where(ok, (mid - rad) / np.maximum(mid + rad, 1e-12), 0.0)
@@ -482,9 +505,10 @@ def _solve(img: np.ndarray, M: np.ndarray, s: int, c0: np.ndarray):
             # differences of a sharp resampled edge underestimate its slope, so steps
             # overshoot and alternate. From the ratio ρ of this raw step to the last, the
             # scale that would have made the last step exact is gain / (1 − ρ)
-            rho = np.einsum("ij,ij->i", q, last) / np.maximum(np.einsum("ij,ij->i", last, last),
-                                                              1e-12)
-            scale = np.minimum(np.clip(gain / (1.0 - np.clip(rho, -0.9, 0.5)), 0.3, 1.5), scale)
+            qx, qy, lx, ly = q[:, 0], q[:, 1], last[:, 0], last[:, 1]
+            rho = (qx * lx + qy * ly) / np.maximum(lx * lx + ly * ly, 1e-12)
+            g = gain / (1.0 - np.minimum(np.maximum(rho, -0.9), 0.5))
+            scale = np.minimum(np.minimum(np.maximum(g, 0.3), 1.5), scale)
         else:
             scale = np.minimum(scale, 1.0)
         ca = ca + q * (scale / s)[:, None]
@@ -532,7 +556,7 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     c, cov, conv, iso = _solve(img, _shifted(M, origin), s, _invert(M, start))
     px, J = _map_and_jacobian(M, c)
     ref = start.copy()                                       # where a corner is judged from
-    ran = ~(np.linalg.norm(px - start, axis=1) <= limit)     # a runaway (or NaN)
+    ran = ~(_dist(px, start) <= limit)     # a runaway (or NaN)
     ever = ran.copy()
     # the leave-one-out check below, screened first by the cheaper polynomial prediction
     # (:func:`_loo_predictor`): where no corner ran off and every corner is within half the
@@ -540,13 +564,13 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
     # smooth grid) finds no runaway either, and the check is skipped
     P = _loo_predictor(rows, cols)
     quick = (P is not None and not ran.any()
-             and bool(np.all(np.linalg.norm(px - P @ px, axis=1) <= 0.5 * limit)))
+             and bool(np.all(_dist(px, P @ px) <= 0.5 * limit)))
     for it in range(0 if quick else RESTARTS + 1):
         # each corner's leave-one-out map, fitted without the runaways: a corner far from
         # its neighbours' prediction (its map's origin) ran off too
         loo = local_maps(np.where(ran[:, None], start, px), rows, cols, skip=ran, own=False)
         pred = _at_origin(loo)[0]
-        ran |= ~(np.linalg.norm(px - pred, axis=1) <= limit)
+        ran |= ~(_dist(px, pred) <= limit)
         ever |= ran
         ref[ran] = pred[ran]
         if it == RESTARTS or not ran.any():
@@ -557,13 +581,13 @@ def refine_grid(gray: np.ndarray, grid: np.ndarray) -> Refined:
                                                            np.zeros((todo.sum(), 2)))
         M[todo] = loo[todo]
         px[todo], J[todo] = _map_and_jacobian(loo[todo], c[todo])
-        ran[todo] = ~(np.linalg.norm(px[todo] - ref[todo], axis=1) <= limit[todo])
-    J = J / s
-    cov_px = image_noise(gray) ** 2 * (J @ cov @ J.transpose(0, 2, 1))
-    sigma = np.sqrt(np.maximum(0.5 * np.trace(cov_px, axis1=1, axis2=2), 0.0) + SIGMA_FLOOR ** 2)
+        ran[todo] = ~(_dist(px[todo], ref[todo]) <= limit[todo])
+    # the trace of J cov Jᵀ (image px² per unit noise variance; J per patch px)
+    tr = ((J @ cov) * J).sum((1, 2)) * (image_noise(gray) / s) ** 2
+    sigma = np.sqrt(np.maximum(0.5 * tr, 0.0) + SIGMA_FLOOR ** 2)
     # a runaway from a start its neighbours agreed with was pulled off by its own patch
     # (another saddle or edge within reach): flagged even when its restart converged
-    pulled = ever & (np.linalg.norm(start - ref, axis=1) <= limit)
+    pulled = ever & (_dist(start, ref) <= limit)
     unstable = (~conv) | ran | pulled | (iso < MIN_ISOTROPY)
     px = np.where(ran[:, None] | ~np.isfinite(px), ref, px)
-    return Refined(px, sigma, unstable, np.linalg.norm(px - start, axis=1))
+    return Refined(px, sigma, unstable, _dist(px, start))
