@@ -96,7 +96,7 @@ def generalized_system(o1, d1, o2, d2, method: str = "17") -> np.ndarray:
 def nullity(A: np.ndarray, tol: float = NULL_TOL) -> tuple[int, np.ndarray, np.ndarray]:
     """(null-space dimension, singular values (n,) descending, padded with zeros; Vt (n, n))."""
     n = A.shape[1]
-    _, s, Vt = np.linalg.svd(A, full_matrices=True)
+    _, s, Vt = np.linalg.svd(A, full_matrices=A.shape[0] < n)   # Vt (n, n); no (N, N) U
     s = np.concatenate([s, np.zeros(n - s.size)])
     return int(np.sum(s <= tol * max(s[0], 1e-300))), s, Vt
 
