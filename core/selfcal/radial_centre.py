@@ -44,6 +44,7 @@ import numpy as np
 from ..jobs import Reporter
 from .errors import SelfCalibrationError
 from .radial import RadialFit, RadialOptions, ViewPair, calibrate_at
+from .radial_covariance import DRAWS, centre_covariance
 from .radial_refine import RefinedCentral, refine_central
 
 
@@ -179,38 +180,6 @@ class _TransferScore:
         return fit.truncated_px
 
 
-def profile_covariance(centres: np.ndarray, scores: np.ndarray, n_matches: int) -> np.ndarray | None:
-    """(2, 2) px²: the centre's covariance from the transfer scores (M,) px of the
-    candidates (M, 2) px within two grid steps of the best (a 5 × 5 block), each the
-    truncated RMS transfer error of ``n_matches`` matches with the centre held there.
-
-    The profile likelihood of the centre: with σ̂² = s_min² / 2 per residual component
-    (radial, tangential), χ²(c) = 2 N s(c)² / s_min²; a quadratic fitted to it,
-    χ² ≈ χ²_min + (c - ĉ)ᵀ A (c - ĉ), gives the covariance A⁻¹ (Δχ² = 1 at 1 σ). Why not
-    the free refinement's Hessian (or its sandwich): with noisy matches the cost is
-    rugged at the pixel scale (the refinement ends in one of several local minima ≈ 1 px
-    apart, each steeper than the likelihood's envelope); on simulated boards that
-    curvature gave standard errors ≈ 2× too small (the true centre outside 2σ in most
-    runs), the envelope over the grid does not. None when A is not positive definite
-    (the score does not rise away from the best) or fewer than 6 candidates score."""
-    c, s = np.asarray(centres, float), np.asarray(scores, float)
-    ok = np.isfinite(s)
-    if ok.sum() < 6:
-        return None
-    k = int(np.argmin(np.where(ok, s, np.inf)))
-    steps = np.diff(np.unique(np.round(c[ok, 0], 6)))
-    step = float(steps.min()) if len(steps) else 0.0
-    near = ok & (np.abs(c - c[k]).max(axis=1) <= 2 * step + 1e-6)
-    if near.sum() < 6 or not s[k] > 0:
-        return None
-    d = c[near] - c[k]
-    chi2 = 2.0 * n_matches * (s[near] / s[k]) ** 2
-    X = np.column_stack([np.ones(len(d)), d, d[:, 0] ** 2, 2 * d[:, 0] * d[:, 1], d[:, 1] ** 2])
-    p = np.linalg.lstsq(X, chi2, rcond=None)[0]
-    A = np.array([[p[3], p[4]], [p[4], p[5]]])
-    return np.linalg.inv(A) if np.all(np.linalg.eigvalsh(A) > 0) else None
-
-
 #: Moves of a level's grid onto a best candidate on its border, at most (see search_centre).
 MAX_MOVES = 6
 
@@ -259,7 +228,7 @@ def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOpti
                                    "use centre_score='azimuth'")
     matches = pairs if matches is None else matches
     levels_steps = tuple(steps[:1]) if transfer else tuple(steps)
-    rep = Reporter(progress, cancel, total=len(levels_steps) * (2 * half_width + 1) ** 2 + transfer)
+    rep = Reporter(progress, cancel, total=len(levels_steps) * (2 * half_width + 1) ** 2 + transfer * (1 + DRAWS))
     score = _TransferScore(matches, opts.aspect) if transfer else (lambda c: _score(pairs, c, opts))
     best = np.asarray(start, float)
     centres, scores, levels = [], [], []
@@ -284,11 +253,9 @@ def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOpti
                          max_nfev=REFINE_NFEV, warm=score.nearest(best))
     rep.step("distortion centre: refinement")
     inside = bool(np.all(np.abs(ref.centre - best) <= half_width * levels_steps[0]))
-    grid_c, grid_s = np.vstack(centres), np.concatenate(scores)
-    n = score.nearest(best).n_matches
-    return CentreSearch(np.vstack([grid_c, ref.centre[None]]), np.concatenate([grid_s, [ref.truncated_px]]),
-                        np.concatenate(levels + [[1]]), not border and inside, ref,
-                        profile_covariance(grid_c, grid_s, n))
+    cov = centre_covariance(ref, opts.aspect, step=lambda: (rep.check(), rep.step("distortion centre: standard error")))
+    return CentreSearch(np.vstack(centres + [ref.centre[None]]), np.concatenate(scores + [[ref.truncated_px]]),
+                        np.concatenate(levels + [[1]]), not border and inside, ref, cov)
 
 
 def refined(pairs: list[ViewPair], fit: RadialFit, opts: RadialOptions, fix_centre: bool = False) -> RadialFit:

@@ -42,7 +42,7 @@ Synopsis::
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -50,7 +50,6 @@ from scipy.optimize import least_squares
 from scipy.sparse import coo_matrix, csr_matrix, hstack
 
 from .errors import SelfCalibrationError
-from .radial_covariance import centre_covariance
 from .radial_pose import oriented_homography, sphere_transfer, unit_rays
 from .radial_profile import Profile
 
@@ -64,6 +63,7 @@ START_MATCHES = 300         # per view pair and direction in the brief start fit
 LOSS_SCALE_PX = 1.0         # soft-L1 scale
 BEHIND_PX = 1e3             # residual of a match whose transferred ray points away
 MAX_LOG_SLOPE = 5.0         # log(rad/px): θ' is capped at e^5 inside a trial step
+MAD_TO_SIGMA = 1.4826       # median |N(0, 1)| → σ
 
 
 @dataclass(frozen=True)
@@ -75,7 +75,7 @@ class RefinedCentral:
     truncated_px: the RMS of every used match's transfer error capped at 3 × the loss
     scale (the centre search's score, :func:`~.radial_centre.transfer_score`); knots
     (K,) px and log_slopes (K,): the fitted profile's parameters (a warm start of
-    another fit)."""
+    another fit); data: the matches it was fitted on (:func:`refit_displaced`)."""
 
     centre: np.ndarray
     profile: Profile
@@ -87,28 +87,33 @@ class RefinedCentral:
     truncated_px: float
     knots: np.ndarray
     log_slopes: np.ndarray
-    centre_cov: np.ndarray | None = None
+    data: "_Matches | None" = field(default=None, repr=False, compare=False)
 
 
 @dataclass
 class _Matches:
     """Matches of all pairs, (N, 2) px in the first and second view of their pair; the
-    polar coordinates of both about the last centre asked for (the finite differences
-    of the profile and homography parameters reuse them)."""
+    polar coordinates of both about the last few centres asked for, with the profile's
+    spline basis there (the finite differences of the profile and homography
+    parameters reuse them)."""
 
     first: np.ndarray
     second: np.ndarray
     pair: np.ndarray
-    _polar_at: tuple = ()
-    _polar: tuple = ()
+    _cache: dict = field(default_factory=dict)
 
-    def polar(self, centre: np.ndarray, aspect: float) -> tuple[np.ndarray, ...]:
-        """(r̆1, θ1, r̆2, θ2) (N,) each, px and rad, about ``centre``."""
-        key = (float(centre[0]), float(centre[1]), aspect)
-        if key != self._polar_at:
-            self._polar = _polar(self.first, centre, aspect) + _polar(self.second, centre, aspect)
-            self._polar_at = key
-        return self._polar
+    def polar(self, centre: np.ndarray, aspect: float, knots: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(r̆1, θ1, r̆2, θ2) (N,) each, px and rad, about ``centre``, and the basis of
+        u (:func:`_basis`) at r̆1, r̆2 and of u' at r̆2, (N, K + 1) each."""
+        key = (float(centre[0]), float(centre[1]), aspect, len(knots), float(knots[-1]))
+        if key not in self._cache:
+            if len(self._cache) >= 4:                        # the centre's two steps, the point
+                self._cache.pop(next(iter(self._cache)))
+            r1, t1 = _polar(self.first, centre, aspect)
+            r2, t2 = _polar(self.second, centre, aspect)
+            b = _basis(knots)
+            self._cache[key] = (r1, t1, r2, t2, b(r1), b(r2), b(r2, 1))
+        return self._cache[key]
 
 
 def _gather(pairs, radii_max: float, centre, cap: int, seed: int) -> _Matches:
@@ -152,11 +157,23 @@ class _Angles:
         return 2.0 * np.arctan(0.5 * u) if nu == 0 else self.u(r, 1) / (1.0 + 0.25 * u * u)
 
 
-def _angles(knots: np.ndarray, delta: np.ndarray) -> _Angles:
-    """The profile of log-slopes δ at the knots: u_k = u_{k-1} + e^{δ_k} (r̆_k - r̆_{k-1})."""
+def _nodes(delta: np.ndarray, knots: np.ndarray) -> np.ndarray:
+    """u at 0 and at the knots (K + 1,): u_k = u_{k-1} + e^{δ_k} (r̆_k - r̆_{k-1})."""
     slopes = np.exp(np.minimum(delta, MAX_LOG_SLOPE))              # a wild trial step stays finite
-    u = np.concatenate([[0.0], np.cumsum(slopes * np.diff(np.concatenate([[0.0], knots])))])
-    return _Angles(CubicSpline(np.concatenate([[0.0], knots]), u, bc_type=((2, 0.0), "not-a-knot")))
+    return np.concatenate([[0.0], np.cumsum(slopes * np.diff(np.concatenate([[0.0], knots])))])
+
+
+def _basis(knots: np.ndarray) -> CubicSpline:
+    """The spline of u as a linear map of its node values (K + 1,): evaluated at r̆ (N,)
+    it gives (N, K + 1), u(r̆) = basis(r̆) @ nodes (a cubic spline is linear in its data;
+    building one per evaluation of the residuals cost most of the fit)."""
+    x = np.concatenate([[0.0], knots])
+    return CubicSpline(x, np.eye(len(x)), bc_type=((2, np.zeros(len(x))), "not-a-knot"))
+
+
+def _angles(knots: np.ndarray, delta: np.ndarray) -> _Angles:
+    """The profile of log-slopes δ at the knots (see :func:`_nodes`)."""
+    return _Angles(CubicSpline(np.concatenate([[0.0], knots]), _nodes(delta, knots), bc_type=((2, 0.0), "not-a-knot")))
 
 
 def _log_slopes(knots: np.ndarray, theta: np.ndarray) -> np.ndarray | None:
@@ -175,11 +192,11 @@ def _unpack(x: np.ndarray, n_knots: int, n_pairs: int, centre=None):
 
 def _residuals(x, m: _Matches, knots, n_pairs, aspect, delta_ref, prior_w, fixed=None) -> np.ndarray:
     c, delta, H = _unpack(x, len(knots), n_pairs, fixed)
-    f = _angles(knots, delta)
-    r1, t1, r2, t2 = m.polar(c, aspect)
-    th2 = f(r2)
-    h = np.einsum("nij,nj->ni", H[m.pair], unit_rays(f(r1), t1))
-    radial, tangential = sphere_transfer(h, th2, t2, r2, f(r2, 1))
+    r1, t1, r2, t2, B1, B2, dB2 = m.polar(c, aspect, knots)
+    nodes = _nodes(delta, knots)
+    u2 = B2 @ nodes
+    h = np.einsum("nij,nj->ni", H[m.pair], unit_rays(2.0 * np.arctan(0.5 * (B1 @ nodes)), t1))
+    radial, tangential = sphere_transfer(h, 2.0 * np.arctan(0.5 * u2), t2, r2, (dB2 @ nodes) / (1.0 + 0.25 * u2 * u2))
     bad = ~np.isfinite(radial) | ~np.isfinite(tangential)
     radial[bad] = BEHIND_PX
     tangential[bad] = BEHIND_PX
@@ -214,6 +231,46 @@ def _jacobian(x, m: _Matches, knots, n_pairs, aspect, delta_ref, prior_w, fixed=
         cols.append(c)
     J = coo_matrix((np.concatenate(vals), (np.tile(rows, 9), np.concatenate(cols))), shape=(len(f0), len(x)))
     return hstack([csr_matrix(dense), J.tocsc()[:, head:]], format="csr")
+
+
+def _params(ref: RefinedCentral) -> np.ndarray:
+    return np.concatenate([ref.centre, ref.log_slopes, ref.homographies.ravel()])
+
+
+def point_noise(ref: RefinedCentral, aspect: float = 1.0) -> float:
+    """px: the noise σ per coordinate of the matched points, from the residuals of the
+    free-centre fit ``ref``: each residual standardised by its predicted standard
+    deviation per unit noise (the norm of its derivatives by its two points'
+    coordinates: a transfer residual carries the noise of both points, amplified by the
+    transfer), then the median absolute deviation (robust to the outliers the loss
+    discounts) corrected for the parameters the data determine (all but each
+    homography's scale and the profile's gauge)."""
+    m, knots, n_pairs = ref.data, ref.knots, len(ref.homographies)
+    x = _params(ref)
+    args = (knots, n_pairs, aspect, 0.0, 0.0)
+    n2 = 2 * len(m.pair)
+    f0 = _residuals(x, m, *args)[:n2]
+    h = 1e-4                                                        # px
+    var = np.zeros(n2)
+    for which in (0, 1):
+        for ax in (0, 1):
+            pts = [m.first.copy(), m.second.copy()]
+            pts[which][:, ax] += h
+            var += ((_residuals(x, _Matches(pts[0], pts[1], m.pair), *args)[:n2] - f0) / h) ** 2
+    ok = var > 0
+    free = n2 - (len(x) - n_pairs - 1)
+    if ok.sum() < 2 or free <= 0:
+        return float("nan")
+    return float(MAD_TO_SIGMA * np.median(np.abs(f0[ok]) / np.sqrt(var[ok])) / np.sqrt(free / n2))
+
+
+def refit_displaced(ref: RefinedCentral, first: np.ndarray, second: np.ndarray, aspect: float = 1.0,
+                    max_nfev: int = 30) -> np.ndarray:
+    """(2,) px: the free-centre fit's centre on ``ref``'s matches with their points moved
+    to ``first``, ``second`` (N, 2) px (the rows of ``ref.data``), started from ``ref``'s
+    solution (a local search: the points move by their noise)."""
+    m = _Matches(first, second, ref.data.pair)
+    return _fit(_params(ref), m, ref.knots, len(ref.homographies), aspect, max_nfev, False)[0][:2]
 
 
 def _fit(x0, m: _Matches, knots, n_pairs, aspect, max_nfev, fix_centre: bool) -> tuple[np.ndarray, float]:
@@ -327,27 +384,6 @@ def _warm_fit(pairs, warm: RefinedCentral, c0, knots, radii, n_pairs, aspect, ca
     return _result(x, full, knots, radii, n_pairs, aspect, f"warm ({warm.start})", fix_centre)
 
 
-def _centre_cov(x, m: _Matches, knots, n_pairs, aspect) -> np.ndarray | None:
-    """The centre's covariance (:func:`~.radial_covariance.centre_covariance`) of the
-    free-centre fit x on the matches m: the Jacobian of the fit's residuals (priors
-    included) and each data residual's derivatives by its two points (forward
-    differences)."""
-    delta = _unpack(x, len(knots), n_pairs)[1]
-    args = (knots, n_pairs, aspect, float(delta.mean()), float(np.sqrt(len(m.pair))))
-    f0 = _residuals(x, m, *args)
-    n2 = 2 * len(m.pair)
-    h = 1e-4                                                        # px
-    D = []
-    for which in (0, 1):
-        for ax in (0, 1):
-            pts = [m.first.copy(), m.second.copy()]
-            pts[which][:, ax] += h
-            D.append((_residuals(x, _Matches(pts[0], pts[1], m.pair), *args)[:n2] - f0[:n2]) / h)
-    pts = np.stack([np.vstack([m.first, m.first]), np.vstack([m.second, m.second])], axis=1)
-    return centre_covariance(f0, _jacobian(x, m, *args), n2, len(x) - n_pairs - 1, np.column_stack(D),
-                             pts, LOSS_SCALE_PX)
-
-
 def _result(x, m: _Matches, knots, radii, n_pairs, aspect, start: str, fix_centre: bool) -> RefinedCentral:
     c, delta, H = _unpack(x, len(knots), n_pairs)
     res = _residuals(x, m, knots, n_pairs, aspect, 0.0, 0.0)[:2 * len(m.pair)]
@@ -355,6 +391,5 @@ def _result(x, m: _Matches, knots, radii, n_pairs, aspect, start: str, fix_centr
     inl = e < 3 * LOSS_SCALE_PX
     rms = float(np.sqrt(np.mean(e[inl] ** 2))) if inl.any() else float("nan")
     trunc = float(np.sqrt(np.mean(np.minimum(e, 3 * LOSS_SCALE_PX) ** 2)))
-    cov = None if fix_centre else _centre_cov(x, m, knots, n_pairs, aspect)
     return RefinedCentral(c.copy(), Profile.from_angles(radii, _angles(knots, delta)(radii)), H.copy(), rms,
-                          float(inl.mean()), len(m.pair), start, trunc, knots.copy(), delta.copy(), cov)
+                          float(inl.mean()), len(m.pair), start, trunc, knots.copy(), delta.copy(), m)
