@@ -295,11 +295,11 @@ def coverage(seeds, noise: float = 0.3, n_views: int = 12, offset: float = 40.0,
 
     print(f"### Centre standard error: coverage on simulated boards ({camera} 1024×768, {n_views} views, "
           f"noise {noise} px, start {offset:.0f} px off)\n")
-    print("| seed | error u, v (px) | bootstrap σ_u, σ_v (px) | Mahalanobis² | grid quadratic σ_u, σ_v (px) "
+    print("| seed | error u, v (px) | search σ_u, σ_v (px) | Mahalanobis² | grid quadratic σ_u, σ_v (px) "
           "| grid M² | CPU (s) |")
     print("|---|---|---|---|---|---|---|")
     cam, fr = radial_camera(camera, SIZE, (3.0, -2.0))
-    rows = {"bootstrap (search)": [], "grid quadratic (before)": []}
+    rows = {"profile × design effect (search)": [], "grid quadratic (before)": []}
     cpu = []
     for seed in seeds:
         pairs = consecutive_pairs(board_corners(cam, fr, n_views, seed=seed, noise_px=noise))
@@ -312,7 +312,7 @@ def coverage(seeds, noise: float = 0.3, n_views: int = 12, offset: float = 40.0,
         quad = grid_quadratic_covariance(s.centres[grid], s.scores[grid],
                                          sum(min(len(p.first), SCORE_MATCHES) for p in pairs))
         cells = []
-        for key, cov in (("bootstrap (search)", s.centre_cov), ("grid quadratic (before)", quad)):
+        for key, cov in (("profile × design effect (search)", s.centre_cov), ("grid quadratic (before)", quad)):
             if cov is None:
                 cells += ["none", "–"]
                 continue

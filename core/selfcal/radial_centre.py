@@ -44,7 +44,7 @@ import numpy as np
 from ..jobs import Reporter
 from .errors import SelfCalibrationError
 from .radial import RadialFit, RadialOptions, ViewPair, calibrate_at
-from .radial_covariance import DRAWS, centre_covariance
+from .radial_covariance import DRAWS, bootstrap_covariance, design_effect
 from .radial_refine import RefinedCentral, refine_central
 
 
@@ -180,6 +180,57 @@ class _TransferScore:
         return fit.truncated_px
 
 
+def profile_covariance(centres: np.ndarray, scores: np.ndarray, n_matches: int) -> np.ndarray | None:
+    """(2, 2) px²: the centre's covariance from the transfer scores (M,) px of the
+    candidates (M, 2) px within two grid steps of the best (a 5 × 5 block), each the
+    truncated RMS transfer error of ``n_matches`` matches with the centre held there.
+
+    The profile likelihood of the centre: with σ̂² = s_min² / 2 per residual component
+    (radial, tangential), χ²(c) = 2 N s(c)² / s_min²; a quadratic fitted to it,
+    χ² ≈ χ²_min + (c - ĉ)ᵀ A (c - ĉ), gives the covariance A⁻¹ (Δχ² = 1 at 1 σ). Why not
+    the free refinement's Hessian (or its sandwich): with noisy matches the cost is
+    rugged at the pixel scale (the refinement ends in one of several local minima ≈ 1 px
+    apart, each steeper than the likelihood's envelope); on simulated boards that
+    curvature gave standard errors ≈ 2× too small (the true centre outside 2σ in most
+    runs), the envelope over the grid does not. None when A is not positive definite
+    (the score does not rise away from the best) or fewer than 6 candidates score."""
+    c, s = np.asarray(centres, float), np.asarray(scores, float)
+    ok = np.isfinite(s)
+    if ok.sum() < 6:
+        return None
+    k = int(np.argmin(np.where(ok, s, np.inf)))
+    steps = np.diff(np.unique(np.round(c[ok, 0], 6)))
+    step = float(steps.min()) if len(steps) else 0.0
+    near = ok & (np.abs(c - c[k]).max(axis=1) <= 2 * step + 1e-6)
+    if near.sum() < 6 or not s[k] > 0:
+        return None
+    d = c[near] - c[k]
+    chi2 = 2.0 * n_matches * (s[near] / s[k]) ** 2
+    X = np.column_stack([np.ones(len(d)), d, d[:, 0] ** 2, 2 * d[:, 0] * d[:, 1], d[:, 1] ** 2])
+    p = np.linalg.lstsq(X, chi2, rcond=None)[0]
+    A = np.array([[p[3], p[4]], [p[4], p[5]]])
+    return np.linalg.inv(A) if np.all(np.linalg.eigvalsh(A) > 0) else None
+
+
+def centre_covariance(ref: RefinedCentral, centres: np.ndarray, scores: np.ndarray, aspect: float = 1.0,
+                      step=None) -> np.ndarray | None:
+    """(2, 2) px²: the searched centre's covariance. The grid's profile likelihood
+    (:func:`profile_covariance`, on the refinement's ``n_matches``) divided by the
+    effective number of independent observations: times the design effect
+    (:func:`~.radial_covariance.design_effect`) of the perturbation bootstrap
+    (:func:`~.radial_covariance.bootstrap_covariance`) against independent residuals.
+    The grid's envelope (16 px steps over ±32 px) follows the score's non-quadratic,
+    multimodal shape, which a local refit cannot see at high noise; the bootstrap
+    measures what the correlated, unequally noisy residuals are worth. The bootstrap's
+    covariance alone where the grid's is not positive definite; None without either."""
+    boot = bootstrap_covariance(ref, aspect, step=step)
+    grid = profile_covariance(centres, scores, ref.n_matches)
+    if grid is None or boot is None:
+        return boot
+    k = design_effect(ref, boot, aspect)
+    return boot if k is None else k * grid
+
+
 #: Moves of a level's grid onto a best candidate on its border, at most (see search_centre).
 MAX_MOVES = 6
 
@@ -253,7 +304,8 @@ def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOpti
                          max_nfev=REFINE_NFEV, warm=score.nearest(best))
     rep.step("distortion centre: refinement")
     inside = bool(np.all(np.abs(ref.centre - best) <= half_width * levels_steps[0]))
-    cov = centre_covariance(ref, opts.aspect, step=lambda: (rep.check(), rep.step("distortion centre: standard error")))
+    cov = centre_covariance(ref, np.vstack(centres), np.concatenate(scores), opts.aspect,
+                            lambda: (rep.check(), rep.step("distortion centre: standard error")))
     return CentreSearch(np.vstack(centres + [ref.centre[None]]), np.concatenate(scores + [[ref.truncated_px]]),
                         np.concatenate(levels + [[1]]), not border and inside, ref, cov)
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .radial_refine import RefinedCentral, point_noise, refit_displaced
+from .radial_refine import RefinedCentral, independent_covariance, point_noise, refit_displaced
 
 #: Draws of the bootstrap: its σ has a relative standard error of 1/√(2 · 24) ≈ 14 %, and a
 #: ±2σ interval with σ from 24 draws covers 94.3 % (Student's t, 23 dof) against 95.4 %.
@@ -34,7 +34,7 @@ DRAWS = 24
 DRAW_NFEV = 25
 
 
-def centre_covariance(ref: RefinedCentral, aspect: float = 1.0, draws: int = DRAWS, max_nfev: int = DRAW_NFEV,
+def bootstrap_covariance(ref: RefinedCentral, aspect: float = 1.0, draws: int = DRAWS, max_nfev: int = DRAW_NFEV,
                       seed: int = 0, step=None) -> np.ndarray | None:
     """(2, 2) px²: the covariance of the free-centre refinement ``ref``'s centre (see the
     module docstring); ``step()`` is called after each refit (progress and cancel).
@@ -57,3 +57,17 @@ def centre_covariance(ref: RefinedCentral, aspect: float = 1.0, draws: int = DRA
         dev.append(refit_displaced(ref, m.first + move[:n], m.second + move[n:], aspect, max_nfev) - control)
     dev = np.array(dev)
     return dev.T @ dev / draws
+
+
+def design_effect(ref: RefinedCentral, boot: np.ndarray, aspect: float = 1.0) -> float | None:
+    """The design effect of the centre: √(det boot / det naive), the area of the
+    bootstrap's covariance ``boot`` (2, 2) px² over that of
+    :func:`~.radial_refine.independent_covariance` (the residuals taken as independent
+    and equally noisy), both local at ``ref``'s solution: how much less the matches
+    inform the centre than as many independent residuals would. None when either is
+    singular."""
+    naive = independent_covariance(ref, aspect)
+    if naive is None:
+        return None
+    dn, db = np.linalg.det(naive), np.linalg.det(boot)
+    return float(np.sqrt(db / dn)) if dn > 0 and db > 0 else None

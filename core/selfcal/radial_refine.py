@@ -206,30 +206,75 @@ def _residuals(x, m: _Matches, knots, n_pairs, aspect, delta_ref, prior_w, fixed
 
 
 def _jacobian(x, m: _Matches, knots, n_pairs, aspect, delta_ref, prior_w, fixed=None) -> csr_matrix:
-    """Forward differences, sparse: each data residual depends on the centre, the
-    profile and its own pair's H only, so the 9 entries of every pair's H are stepped
-    together (9 evaluations, not 9 P) and the trust-region steps are solved by LSMR on
-    the sparse matrix (a dense SVD of it dominated the cost with many pairs)."""
+    """Sparse. The centre's columns by forward differences (it moves every polar
+    coordinate); the profile's and the homographies' by the chain rule through the
+    transfer, whose derivatives by h = H e1 and by θ2, θ'2 are forward differences of
+    :func:`~.radial_pose.sphere_transfer` alone (stepping every parameter through the
+    whole residual cost 25 evaluations per Jacobian). Each data residual depends on the
+    centre, the profile and its own pair's H only; the trust-region steps are solved by
+    LSMR on the sparse matrix (a dense SVD of it dominated the cost with many pairs)."""
     args = (m, knots, n_pairs, aspect, delta_ref, prior_w, fixed)
     f0 = _residuals(x, *args)
-    h = np.sqrt(np.finfo(float).eps) * np.maximum(1.0, np.abs(x))
-    head = len(x) - 9 * n_pairs
-    dense = np.empty((len(f0), head))
-    for j in range(head):
+    step = np.sqrt(np.finfo(float).eps)
+    nc = 0 if fixed is not None else 2
+    K, N = len(knots), len(m.pair)
+    c, delta, H = _unpack(x, K, n_pairs, fixed)
+    centre_cols = np.empty((len(f0), nc))
+    for j in range(nc):
         xp = x.copy()
-        xp[j] += h[j]
-        dense[:, j] = (_residuals(xp, *args) - f0) / h[j]
-    row_pair = np.concatenate([m.pair, m.pair, np.full(len(knots), -1), np.arange(n_pairs)])  # -1: priors
-    rows = np.flatnonzero(row_pair >= 0)
+        xp[j] += step * max(1.0, abs(x[j]))
+        centre_cols[:, j] = (_residuals(xp, *args) - f0) / (xp[j] - x[j])
+    r1, t1, r2, t2, B1, B2, dB2 = m.polar(c, aspect, knots)
+    nodes = _nodes(delta, knots)
+    u1, u2, du2 = B1 @ nodes, B2 @ nodes, dB2 @ nodes
+    w1, w2 = 1.0 / (1.0 + 0.25 * u1 * u1), 1.0 / (1.0 + 0.25 * u2 * u2)
+    th1, th2, dth2 = 2.0 * np.arctan(0.5 * u1), 2.0 * np.arctan(0.5 * u2), du2 * w2
+    e1 = unit_rays(th1, t1)
+    Hm = H[m.pair]
+    h = np.einsum("nij,nj->ni", Hm, e1)
+
+    def transfer(hh, a, da):
+        return np.concatenate(sphere_transfer(hh, a, t2, r2, da))
+
+    base = transfer(h, th2, dth2)
+    d_h = []
+    for i in range(3):
+        hp = h.copy()
+        hp[:, i] += step
+        d_h.append((transfer(hp, th2, dth2) - base) / step)
+    d_th2 = (transfer(h, th2 + step, dth2) - base) / step
+    d_dth2 = (transfer(h, th2, dth2 * (1.0 + step)) - base) / (step * np.concatenate([dth2, dth2]))
+    two = lambda v: np.concatenate([v, v])                                   # per match → both rows
+    de1 = np.column_stack([np.cos(th1) * np.cos(t1), np.cos(th1) * np.sin(t1), -np.sin(th1)])
+    Hde = np.einsum("nij,nj->ni", Hm, de1)
+    d_th1 = sum(d_h[i] * two(Hde[:, i]) for i in range(3))
+    d_nodes = (d_th1 * two(w1))[:, None] * np.vstack([B1, B1]) \
+        + (d_th2 * two(w2) - d_dth2 * two(du2 * 0.5 * u2 * w2 * w2))[:, None] * np.vstack([B2, B2]) \
+        + (d_dth2 * two(w2))[:, None] * np.vstack([dB2, dB2])
+    grow = np.exp(np.minimum(delta, MAX_LOG_SLOPE)) * np.diff(np.concatenate([[0.0], knots])) * (delta < MAX_LOG_SLOPE)
+    d_delta = d_nodes @ (np.tril(np.ones((K + 1, K)), -1) * grow)            # nodes_k = Σ_{i<k} grow_i
+    bad = ~np.isfinite(base) | ~np.isfinite(d_delta).all(axis=1)
+    d_delta[bad] = 0.0
+    priors = np.zeros((K + n_pairs, K))
+    priors[0] = prior_w / K
+    priors[np.arange(1, K), np.arange(K - 1)] = -SMOOTH_WEIGHT * prior_w
+    priors[np.arange(1, K), np.arange(1, K)] = SMOOTH_WEIGHT * prior_w
+    dense = np.hstack([centre_cols, np.vstack([d_delta, priors])])
+    head = nc + K
+    rows = np.arange(2 * N)
     vals, cols = [], []
-    for j in range(9):
-        hc = head + 9 * np.arange(n_pairs) + j
-        xp = x.copy()
-        xp[hc] += h[hc]
-        c = hc[row_pair[rows]]
-        vals.append((_residuals(xp, *args) - f0)[rows] / h[c])
-        cols.append(c)
-    J = coo_matrix((np.concatenate(vals), (np.tile(rows, 9), np.concatenate(cols))), shape=(len(f0), len(x)))
+    for i in range(3):
+        for j in range(3):
+            v = d_h[i] * two(e1[:, j])
+            v[bad] = 0.0
+            vals.append(v)
+            cols.append(head + 9 * two(m.pair) + 3 * i + j)
+    Hf = H.reshape(n_pairs, 9)
+    vals.append((Hf / np.linalg.norm(Hf, axis=1, keepdims=True)).ravel())      # the norm rows
+    cols.append(head + np.arange(9 * n_pairs))
+    prow = 2 * N + K + np.repeat(np.arange(n_pairs), 9)
+    J = coo_matrix((np.concatenate(vals), (np.concatenate([np.tile(rows, 9), prow]), np.concatenate(cols))),
+                   shape=(len(f0), len(x)))
     return hstack([csr_matrix(dense), J.tocsc()[:, head:]], format="csr")
 
 
@@ -262,6 +307,23 @@ def point_noise(ref: RefinedCentral, aspect: float = 1.0) -> float:
     if ok.sum() < 2 or free <= 0:
         return float("nan")
     return float(MAD_TO_SIGMA * np.median(np.abs(f0[ok]) / np.sqrt(var[ok])) / np.sqrt(free / n2))
+
+
+def independent_covariance(ref: RefinedCentral, aspect: float = 1.0) -> np.ndarray | None:
+    """(2, 2) px²: the centre's covariance of the free-centre fit ``ref`` as if its
+    residual components were independent with one variance, ``truncated_px``² / 2 (the
+    assumption of a χ² built from the transfer score, :func:`~.radial_centre.transfer_score`):
+    σ² (JᵀJ)⁻¹, J the fit's Jacobian (priors included). None when JᵀJ is singular."""
+    x = _params(ref)
+    n_pairs = len(ref.homographies)
+    delta = ref.log_slopes
+    J = _jacobian(x, ref.data, ref.knots, n_pairs, aspect, float(delta.mean()),
+                  float(np.sqrt(len(ref.data.pair)))).toarray()
+    try:
+        Y = np.linalg.solve(J.T @ J, np.eye(len(x))[:, :2])
+    except np.linalg.LinAlgError:
+        return None
+    return 0.5 * ref.truncated_px ** 2 * Y[:2]
 
 
 def refit_displaced(ref: RefinedCentral, first: np.ndarray, second: np.ndarray, aspect: float = 1.0,
