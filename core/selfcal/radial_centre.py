@@ -44,7 +44,7 @@ import numpy as np
 from ..jobs import Reporter
 from .errors import SelfCalibrationError
 from .radial import RadialFit, RadialOptions, ViewPair, calibrate_at
-from .radial_covariance import DRAWS, bootstrap_covariance, design_effect
+from .radial_covariance import design_effect
 from .radial_refine import RefinedCentral, refine_central
 
 
@@ -212,23 +212,15 @@ def profile_covariance(centres: np.ndarray, scores: np.ndarray, n_matches: int) 
     return np.linalg.inv(A) if np.all(np.linalg.eigvalsh(A) > 0) else None
 
 
-def centre_covariance(ref: RefinedCentral, centres: np.ndarray, scores: np.ndarray, aspect: float = 1.0,
-                      step=None) -> np.ndarray | None:
-    """(2, 2) px²: the searched centre's covariance. The grid's profile likelihood
-    (:func:`profile_covariance`, on the refinement's ``n_matches``) divided by the
-    effective number of independent observations: times the design effect
-    (:func:`~.radial_covariance.design_effect`) of the perturbation bootstrap
-    (:func:`~.radial_covariance.bootstrap_covariance`) against independent residuals.
-    The grid's envelope (16 px steps over ±32 px) follows the score's non-quadratic,
-    multimodal shape, which a local refit cannot see at high noise; the bootstrap
-    measures what the correlated, unequally noisy residuals are worth. The bootstrap's
-    covariance alone where the grid's is not positive definite; None without either."""
-    boot = bootstrap_covariance(ref, aspect, step=step)
+def centre_covariance(ref: RefinedCentral, centres: np.ndarray, scores: np.ndarray,
+                      aspect: float = 1.0) -> np.ndarray | None:
+    """(2, 2) px²: the searched centre's covariance, the grid's profile likelihood
+    (:func:`profile_covariance`, on the refinement's ``n_matches``) times the design
+    effect of its correlated, unequally noisy residuals
+    (:func:`~.radial_covariance.design_effect`). None when either is undefined."""
     grid = profile_covariance(centres, scores, ref.n_matches)
-    if grid is None or boot is None:
-        return boot
-    k = design_effect(ref, boot, aspect)
-    return boot if k is None else k * grid
+    k = None if grid is None else design_effect(ref, aspect)
+    return None if k is None else k * grid
 
 
 #: Moves of a level's grid onto a best candidate on its border, at most (see search_centre).
@@ -279,7 +271,7 @@ def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOpti
                                    "use centre_score='azimuth'")
     matches = pairs if matches is None else matches
     levels_steps = tuple(steps[:1]) if transfer else tuple(steps)
-    rep = Reporter(progress, cancel, total=len(levels_steps) * (2 * half_width + 1) ** 2 + transfer * (1 + DRAWS))
+    rep = Reporter(progress, cancel, total=len(levels_steps) * (2 * half_width + 1) ** 2 + transfer)
     score = _TransferScore(matches, opts.aspect) if transfer else (lambda c: _score(pairs, c, opts))
     best = np.asarray(start, float)
     centres, scores, levels = [], [], []
@@ -304,8 +296,7 @@ def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOpti
                          max_nfev=REFINE_NFEV, warm=score.nearest(best))
     rep.step("distortion centre: refinement")
     inside = bool(np.all(np.abs(ref.centre - best) <= half_width * levels_steps[0]))
-    cov = centre_covariance(ref, np.vstack(centres), np.concatenate(scores), opts.aspect,
-                            lambda: (rep.check(), rep.step("distortion centre: standard error")))
+    cov = centre_covariance(ref, np.vstack(centres), np.concatenate(scores), opts.aspect)
     return CentreSearch(np.vstack(centres + [ref.centre[None]]), np.concatenate(scores + [[ref.truncated_px]]),
                         np.concatenate(levels + [[1]]), not border and inside, ref, cov)
 

@@ -75,7 +75,7 @@ class RefinedCentral:
     truncated_px: the RMS of every used match's transfer error capped at 3 × the loss
     scale (the centre search's score, :func:`~.radial_centre.transfer_score`); knots
     (K,) px and log_slopes (K,): the fitted profile's parameters (a warm start of
-    another fit); data: the matches it was fitted on (:func:`refit_displaced`)."""
+    another fit); data: the matches it was fitted on (:func:`centre_response`)."""
 
     centre: np.ndarray
     profile: Profile
@@ -309,30 +309,28 @@ def point_noise(ref: RefinedCentral, aspect: float = 1.0) -> float:
     return float(MAD_TO_SIGMA * np.median(np.abs(f0[ok]) / np.sqrt(var[ok])) / np.sqrt(free / n2))
 
 
-def independent_covariance(ref: RefinedCentral, aspect: float = 1.0) -> np.ndarray | None:
-    """(2, 2) px²: the centre's covariance of the free-centre fit ``ref`` as if its
-    residual components were independent with one variance, ``truncated_px``² / 2 (the
-    assumption of a χ² built from the transfer score, :func:`~.radial_centre.transfer_score`):
-    σ² (JᵀJ)⁻¹, J the fit's Jacobian (priors included). None when JᵀJ is singular."""
-    x = _params(ref)
-    n_pairs = len(ref.homographies)
-    delta = ref.log_slopes
-    J = _jacobian(x, ref.data, ref.knots, n_pairs, aspect, float(delta.mean()),
-                  float(np.sqrt(len(ref.data.pair)))).toarray()
+def centre_response(ref: RefinedCentral, moves: list[tuple[np.ndarray, np.ndarray]],
+                    aspect: float = 1.0) -> tuple[np.ndarray, np.ndarray] | None:
+    """The free-centre fit ``ref``'s centre, linearised at its solution (Gauss–Newton).
+
+    moves: displacements (first, second) (N, 2) px of the rows of ``ref.data``. Returns
+    (shifts (M, 2) px: the centre's first-order response to each move, δx = -(JᵀJ)⁻¹ Jᵀ δf
+    with δf the residuals' exact change at the solution; naive (2, 2) px²: the centre's
+    covariance were the residual components independent with one variance
+    ``truncated_px``² / 2, as the transfer score's χ² takes them, σ² (JᵀJ)⁻¹). J: the
+    fit's Jacobian, priors included. None when JᵀJ is singular."""
+    m, x, n_pairs = ref.data, _params(ref), len(ref.homographies)
+    args = (ref.knots, n_pairs, aspect, float(ref.log_slopes.mean()), float(np.sqrt(len(m.pair))))
+    J = _jacobian(x, m, *args)
     try:
-        Y = np.linalg.solve(J.T @ J, np.eye(len(x))[:, :2])
+        Y = np.linalg.solve((J.T @ J).toarray(), np.eye(len(x))[:, :2])          # (P, 2)
     except np.linalg.LinAlgError:
         return None
-    return 0.5 * ref.truncated_px ** 2 * Y[:2]
-
-
-def refit_displaced(ref: RefinedCentral, first: np.ndarray, second: np.ndarray, aspect: float = 1.0,
-                    max_nfev: int = 30) -> np.ndarray:
-    """(2,) px: the free-centre fit's centre on ``ref``'s matches with their points moved
-    to ``first``, ``second`` (N, 2) px (the rows of ``ref.data``), started from ``ref``'s
-    solution (a local search: the points move by their noise)."""
-    m = _Matches(first, second, ref.data.pair)
-    return _fit(_params(ref), m, ref.knots, len(ref.homographies), aspect, max_nfev, False)[0][:2]
+    f0 = _residuals(x, m, *args)
+    A = (J @ Y).T                                                                  # (2, R)
+    shifts = np.array([-A @ (_residuals(x, _Matches(m.first + a, m.second + b, m.pair), *args) - f0)
+                       for a, b in moves])
+    return shifts.reshape(len(moves), 2), 0.5 * ref.truncated_px ** 2 * Y[:2]
 
 
 def _fit(x0, m: _Matches, knots, n_pairs, aspect, max_nfev, fix_centre: bool) -> tuple[np.ndarray, float]:

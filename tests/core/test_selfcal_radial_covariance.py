@@ -1,51 +1,55 @@
-"""The centre's covariance propagated from the matched points' noise
-(core/selfcal/radial_covariance.py), on a least-squares problem whose covariance is
-known: the centre as the mean of points that all measure it, some points used by
-several matches."""
+"""The distortion centre's covariance pieces (core/selfcal/radial_covariance.py and the
+refinement's helpers): the points' noise estimated from the residuals, the perturbation
+bootstrap, the design effect of shared corners; on simulated boards (6 views, consecutive
+pairs: every inner corner is in two matches)."""
+from functools import lru_cache
+
 import numpy as np
 
-from core.selfcal.radial_covariance import centre_covariance
+from core.selfcal.radial_covariance import bootstrap_covariance, design_effect
+from core.selfcal.radial_refine import independent_covariance, point_noise, refine_central
+from core.sim.plane_boards import board_corners, consecutive_pairs
+from core.sim.plane_views import radial_camera
+
+SIZE = (1024, 768)
 
 
-def _mean_fit(points, uses):
-    """The residuals, Jacobian and point derivatives of c = mean of points[uses] (2-D):
-    rows (u, v) per use, f = point - c."""
-    p = points[uses]
-    c = p.mean(axis=0)
-    n = len(uses)
-    f = np.concatenate([p[:, 0] - c[0], p[:, 1] - c[1]])
-    J = np.zeros((2 * n, 2))
-    J[:n, 0] = J[n:, 1] = -1.0
-    D = np.zeros((2 * n, 2))
-    D[:n, 0] = D[n:, 1] = 1.0
-    pts = np.concatenate([p, p])[:, None, :]
-    return c, f, J, D, pts
+@lru_cache(maxsize=None)
+def _fit(seed, noise, views=6):
+    cam, fr = radial_camera("fisheye", SIZE, (3.0, -2.0))
+    pairs = consecutive_pairs(board_corners(cam, fr, views, seed=seed, noise_px=noise))
+    return refine_central(pairs, None, fr.centre, radius_px=700.0, max_nfev=100)
 
 
-def test_shared_points_enter_the_covariance_and_it_matches_the_scatter():
-    rng = np.random.default_rng(5)
-    truth = np.tile([30.0, 40.0], (60, 1))                                # 60 measurements of c
-    uses = np.concatenate([np.arange(60), np.repeat(np.arange(20), 3)])   # 20 points used 4 times
-    sigma = 0.5
-    est, cov = [], []
-    for _ in range(400):
-        pts = truth + sigma * rng.standard_normal(truth.shape)
-        c, f, J, D, p = _mean_fit(pts, uses)
-        est.append(c)
-        cov.append(centre_covariance(f, J, len(f), 2, D, p, loss_scale=1e6))
-    est, cov = np.array(est), np.array(cov)
-    # each point's weight is its number of uses: var = σ² Σ n_m² / N² per axis
-    n_m = np.bincount(uses)
-    exact = sigma ** 2 * np.sum(n_m ** 2) / len(uses) ** 2
-    independent = sigma ** 2 / len(uses)             # what treating every match as independent gives
-    assert exact > 1.8 * independent
-    mean_cov = cov.mean(axis=0)
-    assert np.allclose(np.diag(mean_cov), exact, rtol=0.15)
-    assert abs(mean_cov[0, 1]) < 0.1 * exact
-    assert np.allclose(est.var(axis=0, ddof=1) / exact, 1.0, atol=0.25)    # 400 draws: ±7 % sampling
+def test_point_noise_recovers_the_simulated_noise():
+    """Residuals standardised by each one's predicted deviation (both points, through
+    the transfer) give the points' σ per coordinate, not the residuals' RMS (which mixes
+    both points' noise): within 20 % for three seeds and two noise levels (≈ 250
+    residual pairs each: the MAD's sampling error is ≈ 7 %)."""
+    for seed in (0, 1, 2):
+        for noise in (0.2, 0.6):
+            ref = _fit(seed, noise)
+            est = point_noise(ref)
+            assert abs(est / noise - 1.0) < 0.2, (seed, noise, est)
+            assert ref.rms_px > 1.2 * est              # a residual carries more than one point's noise
 
 
-def test_noise_free_points_give_zero_and_singular_systems_none():
-    _, f, J, D, p = _mean_fit(np.tile([30.0, 40.0], (10, 1)), np.arange(10))
-    assert np.allclose(centre_covariance(f + 0.0, J, len(f), 2, D, p, 1.0), 0.0)   # residuals as fitted
-    assert centre_covariance(f, np.zeros_like(J), len(f), 2, D, p, 1.0) is None
+def test_bootstrap_is_zero_without_noise_and_scales_with_it():
+    sd = {n: np.sqrt(np.diag(bootstrap_covariance(_fit(3, n), draws=12))) for n in (0.1, 0.4)}
+    zero = np.sqrt(np.diag(bootstrap_covariance(_fit(3, 0.0), draws=4)))
+    assert np.all(zero < 0.02 * sd[0.1])
+    ratio = sd[0.4] / sd[0.1]
+    assert np.all((2.5 < ratio) & (ratio < 6.0)), ratio      # 4 nominal, 12 draws: ±20 % each
+
+
+def test_shared_corners_make_the_design_effect_exceed_one():
+    """Each inner corner enters two matches and a residual carries two points' noise:
+    the bootstrap's centre covariance exceeds that of as many independent residuals,
+    averaged over seeds (one seed's 16 draws scatter ±25 %)."""
+    ks = []
+    for seed in (0, 1, 2):
+        ref = _fit(seed, 0.3)
+        boot = bootstrap_covariance(ref, draws=16, seed=seed)
+        assert independent_covariance(ref) is not None
+        ks.append(design_effect(ref, boot))
+    assert 1.1 < np.mean(ks) < 6.0, ks

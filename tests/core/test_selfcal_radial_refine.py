@@ -74,3 +74,28 @@ def test_refusals():
     far = [ViewPair(p.first[:3], p.second[:3]) for p in pairs]
     with pytest.raises(SelfCalibrationError, match="8 matches"):
         refine_central(far, Profile.central([100.0, 200.0, 300.0], [0.1, 0.2, 0.3]), fr.centre)
+
+
+def test_jacobian_matches_forward_differences_of_the_residuals():
+    """The chain-rule Jacobian (profile and homography columns) against forward
+    differences of the whole residual vector, centre free and held, away from the
+    solution (the priors' rows included)."""
+    from core.selfcal.radial_refine import _jacobian, _params, _residuals
+    from core.sim.plane_boards import board_corners, consecutive_pairs
+
+    cam, fr = radial_camera("fisheye", SIZE, (3.0, -2.0))
+    pairs = consecutive_pairs(board_corners(cam, fr, 5, seed=2, noise_px=0.3))
+    ref = refine_central(pairs, None, fr.centre + 5.0, radius_px=700.0, max_nfev=20)
+    x = _params(ref) + 1e-3 * np.random.default_rng(0).standard_normal(len(_params(ref)))
+    P = len(ref.homographies)
+    for fixed in (None, x[:2]):
+        xx = x if fixed is None else x[2:]
+        args = (ref.data, ref.knots, P, 1.0, 0.1, 3.0, fixed)
+        J = _jacobian(xx, *args).toarray()
+        f0 = _residuals(xx, *args)
+        fd = np.empty_like(J)
+        for j in range(len(xx)):
+            xp = xx.copy()
+            xp[j] += 1e-7 * max(1.0, abs(xx[j]))
+            fd[:, j] = (_residuals(xp, *args) - f0) / (xp[j] - xx[j])
+        assert np.all(np.abs(J - fd).max(axis=0) <= 1e-4 * np.abs(fd).max(axis=0) + 1e-6)
