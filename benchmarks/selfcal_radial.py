@@ -91,7 +91,7 @@ from scipy.optimize import minimize_scalar
 
 from core.selfcal import RadialOptions, ViewPair, boundary_centre, calibrate_at, rays_of_pixels, \
     self_calibrate_radial
-from core.selfcal.radial_centre import SCORE_MATCHES, refined
+from core.selfcal.radial_centre import SCORE_MATCHES, profile_covariance, refined
 from core.selfcal.radial_matching import densify_sparse
 from core.selfcal.radial_profile import gauge
 from core.sim.plane_views import circle_matches, dense_matches, plane_views, radial_camera, true_angles, \
@@ -258,38 +258,14 @@ def board_search(n_views: int = 12, seeds=(0, 1)) -> None:
     print()
 
 
-def grid_quadratic_covariance(centres: np.ndarray, scores: np.ndarray, n_matches: int) -> np.ndarray | None:
-    """(2, 2) px²: the centre's covariance the search reported before the bootstrap (for
-    the comparison of ``--coverage``): a quadratic fitted to χ²(c) = 2 N s(c)² / s_min²
-    over the 5 × 5 block of grid candidates (M, 2) px around the best, their transfer
-    scores s (M,) px on ``n_matches`` matches; A⁻¹ of its quadratic part, None when it
-    is not positive definite."""
-    c, s = np.asarray(centres, float), np.asarray(scores, float)
-    ok = np.isfinite(s)
-    if ok.sum() < 6:
-        return None
-    k = int(np.argmin(np.where(ok, s, np.inf)))
-    steps = np.diff(np.unique(np.round(c[ok, 0], 6)))
-    step = float(steps.min()) if len(steps) else 0.0
-    near = ok & (np.abs(c - c[k]).max(axis=1) <= 2 * step + 1e-6)
-    if near.sum() < 6 or not s[k] > 0:
-        return None
-    d = c[near] - c[k]
-    chi2 = 2.0 * n_matches * (s[near] / s[k]) ** 2
-    X = np.column_stack([np.ones(len(d)), d, d[:, 0] ** 2, 2 * d[:, 0] * d[:, 1], d[:, 1] ** 2])
-    p = np.linalg.lstsq(X, chi2, rcond=None)[0]
-    A = np.array([[p[3], p[4]], [p[4], p[5]]])
-    return np.linalg.inv(A) if np.all(np.linalg.eigvalsh(A) > 0) else None
-
-
 def coverage(seeds, noise: float = 0.3, n_views: int = 12, offset: float = 40.0, camera: str = "fisheye") -> None:
     """The centre's standard error against the truth on simulated boards: the default
     search (RadialOptions(), default grid) started ``offset`` px off in a random
     direction, one row per seed, then the coverage (the fraction of runs whose true
     centre lies within 2 σ per axis, and inside the 95 % ellipse, χ²₂ < 5.99) of the
-    search's σ (the perturbation bootstrap, core/selfcal/radial_covariance.py) and, from
-    the same search, of the σ it reported before (:func:`grid_quadratic_covariance`, the
-    grid's scores)."""
+    search's σ (the grid's profile likelihood times the design effect,
+    core/selfcal/radial_covariance.py) and, from the same search, of the σ it reported
+    before (the grid's profile likelihood alone, on the score's matches)."""
     from core.selfcal import search_centre
     from core.sim.plane_boards import board_corners, consecutive_pairs
 
@@ -309,8 +285,8 @@ def coverage(seeds, noise: float = 0.3, n_views: int = 12, offset: float = 40.0,
         cpu.append(time.process_time() - t0)
         e = s.refinement.centre - fr.centre
         grid = s.level == 0
-        quad = grid_quadratic_covariance(s.centres[grid], s.scores[grid],
-                                         sum(min(len(p.first), SCORE_MATCHES) for p in pairs))
+        quad = profile_covariance(s.centres[grid], s.scores[grid],            # as before: on the score's matches
+                                  sum(min(len(p.first), SCORE_MATCHES) for p in pairs))
         cells = []
         for key, cov in (("profile × design effect (search)", s.centre_cov), ("grid quadratic (before)", quad)):
             if cov is None:

@@ -1,13 +1,13 @@
 """The distortion centre's covariance pieces (core/selfcal/radial_covariance.py and the
-refinement's helpers): the points' noise estimated from the residuals, the perturbation
-bootstrap, the design effect of shared corners; on simulated boards (6 views, consecutive
+refinement's helpers): the points' noise estimated from the residuals, its first-order
+propagation to the centre, the design effect of shared corners; on simulated boards (6 views, consecutive
 pairs: every inner corner is in two matches)."""
 from functools import lru_cache
 
 import numpy as np
 
-from core.selfcal.radial_covariance import bootstrap_covariance, design_effect
-from core.selfcal.radial_refine import independent_covariance, point_noise, refine_central
+from core.selfcal.radial_covariance import design_effect, noise_covariance
+from core.selfcal.radial_refine import point_noise, refine_central
 from core.sim.plane_boards import board_corners, consecutive_pairs
 from core.sim.plane_views import radial_camera
 
@@ -34,22 +34,23 @@ def test_point_noise_recovers_the_simulated_noise():
             assert ref.rms_px > 1.2 * est              # a residual carries more than one point's noise
 
 
-def test_bootstrap_is_zero_without_noise_and_scales_with_it():
-    sd = {n: np.sqrt(np.diag(bootstrap_covariance(_fit(3, n), draws=12))) for n in (0.1, 0.4)}
-    zero = np.sqrt(np.diag(bootstrap_covariance(_fit(3, 0.0), draws=4)))
-    assert np.all(zero < 0.02 * sd[0.1])
+def test_noise_covariance_is_zero_without_noise_and_scales_with_it():
+    """First order: the centre's covariance under the points' noise is ∝ σ̂² (the same
+    draws, the same geometry), zero without noise; its naive counterpart ∝ the score²."""
+    cov = {n: noise_covariance(_fit(3, n)) for n in (0.0, 0.1, 0.4)}
+    sd = {n: np.sqrt(np.diag(c[0])) for n, c in cov.items()}
+    assert np.all(sd[0.0] < 0.02 * sd[0.1])
     ratio = sd[0.4] / sd[0.1]
-    assert np.all((2.5 < ratio) & (ratio < 6.0)), ratio      # 4 nominal, 12 draws: ±20 % each
+    assert np.all((3.0 < ratio) & (ratio < 5.3)), ratio      # 4 nominal; σ̂ within 20 % each
+    assert np.all(np.linalg.eigvalsh(cov[0.4][1]) > 0)
 
 
-def test_shared_corners_make_the_design_effect_exceed_one():
-    """Each inner corner enters two matches and a residual carries two points' noise:
-    the bootstrap's centre covariance exceeds that of as many independent residuals,
-    averaged over seeds (one seed's 16 draws scatter ±25 %)."""
-    ks = []
-    for seed in (0, 1, 2):
-        ref = _fit(seed, 0.3)
-        boot = bootstrap_covariance(ref, draws=16, seed=seed)
-        assert independent_covariance(ref) is not None
-        ks.append(design_effect(ref, boot))
-    assert 1.1 < np.mean(ks) < 6.0, ks
+def test_design_effect_is_of_order_one_and_follows_the_noise_model():
+    """κ compares two covariances of the same local fit: it does not depend on the noise
+    level (both scale with it; the geometry fixed), and a shared corner enters its two
+    matches with opposite signs (+ in the match where it is the second point, through
+    the transfer in the other), so κ may fall either side of 1 — but not far."""
+    for seed in (0, 1):
+        k = [design_effect(_fit(seed, n)) for n in (0.1, 0.3)]
+        assert all(x is not None and 0.3 < x < 3.0 for x in k), (seed, k)
+        assert abs(k[0] / k[1] - 1.0) < 0.25, (seed, k)
