@@ -65,14 +65,11 @@ ch. 10): prints markdown tables.
    and 2.5, 5.0 px; 50–82 s CPU each (before the warm starts).
 5. ``--coverage FIRST:LAST``: the centre's standard error against the truth on simulated
    boards (12 views, ``--noise`` px, the default search from 40 px off), per seed, and
-   the coverage (within 2σ per axis; inside the 95 % ellipse). Measured 2026-12-24:
-   seeds 0–29, noise 0.3 px: within 2σ 87 % per axis, inside the 95 % ellipse 80 %, mean
-   Mahalanobis² 3.5 (nominal 2); error RMS (3.9, 1.9) px against mean σ (2.8, 1.5) px;
-   18–24 s CPU per run. The table also gives the refinement's first-order σ (the points'
-   noise propagated, core/selfcal/radial_covariance.py) of the same search; ``--camera``
-   picks the simulated camera. Both σ, seeds 0–29 at 0.3 and 1 px (2026-12-24): search σ
-   87 / 87 % and 80 % at 0.3 px, 90 / 83 % and 73 % at 1 px; the propagation 83 / 87 % and
-   83 %, 40 / 70 % and 30 % (docs/algorithms.md §9.4).
+   the coverage (within 2σ per axis; inside the 95 % ellipse) of the search's σ (the
+   grid's profile likelihood times the design effect, core/selfcal/radial_covariance.py)
+   and, from the same search, of the σ it reported before (the profile likelihood
+   alone); ``--camera`` picks the simulated camera. Measured 2026-12-24, seeds 0–29 at
+   0.3 and 1 px: see docs/algorithms.md §9.4 (COVERAGE_SHORT).
 """
 from __future__ import annotations
 

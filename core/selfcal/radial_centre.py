@@ -21,8 +21,8 @@ is ``transfer`` for the central model and ``azimuth`` for the non-central one):
   step is gridded, from the centre out, each candidate's fit warm-started from the
   nearest scored one's; the joint refinement with the centre free (:mod:`.radial_refine`,
   the centre one of its parameters, on all matches) then finds the minimum from the
-  grid's best; the grid's scores give the centre's standard error
-  (:func:`profile_covariance`).
+  grid's best; the grid's scores, with the design effect of the residuals
+  (:mod:`.radial_covariance`), give the centre's standard error (:func:`centre_covariance`).
 * ``azimuth``, the thesis's: :attr:`RadialFit.score` (eq. 10.2 of the rank-1 model
   fitted at the candidate), refined level by level (``steps``, px). Biased on partial
   views (docs/algorithms.md §9.4): the per-ring cones are free, so a misplaced centre's
@@ -55,7 +55,7 @@ class CentreSearch:
     border of the finest grid (transfer score: of the coarse grid, and the refinement
     ended inside it); refinement: the transfer score's free-centre refinement (its
     centre and score are the last candidate, one level above the grid's), else None;
-    centre_cov: (2, 2) px², the centre's covariance (:func:`profile_covariance`), None
+    centre_cov: (2, 2) px², the centre's covariance (:func:`centre_covariance`), None
     for the azimuth score or where the grid's scores are not convex."""
 
     centres: np.ndarray
@@ -185,8 +185,8 @@ def profile_covariance(centres: np.ndarray, scores: np.ndarray, n_matches: int) 
     candidates (M, 2) px within two grid steps of the best (a 5 × 5 block), each the
     truncated RMS transfer error of ``n_matches`` matches with the centre held there.
 
-    The profile likelihood of the centre: with σ̂² = s_min² / 2 per residual component
-    (radial, tangential), χ²(c) = 2 N s(c)² / s_min²; a quadratic fitted to it,
+    The profile likelihood of the centre were the residuals independent: with
+    σ̂² = s_min² / 2 per residual component (radial, tangential), χ²(c) = 2 N s(c)² / s_min²; a quadratic fitted to it,
     χ² ≈ χ²_min + (c - ĉ)ᵀ A (c - ĉ), gives the covariance A⁻¹ (Δχ² = 1 at 1 σ). Why not
     the free refinement's Hessian (or its sandwich): with noisy matches the cost is
     rugged at the pixel scale (the refinement ends in one of several local minima ≈ 1 px
@@ -215,9 +215,10 @@ def profile_covariance(centres: np.ndarray, scores: np.ndarray, n_matches: int) 
 def centre_covariance(ref: RefinedCentral, centres: np.ndarray, scores: np.ndarray,
                       aspect: float = 1.0) -> np.ndarray | None:
     """(2, 2) px²: the searched centre's covariance, the grid's profile likelihood
-    (:func:`profile_covariance`, on the refinement's ``n_matches``) times the design
-    effect of its correlated, unequally noisy residuals
-    (:func:`~.radial_covariance.design_effect`). None when either is undefined."""
+    (:func:`profile_covariance`, on the refinement's ``n_matches``: the envelope over the
+    grid follows the score's non-quadratic shape) times the design effect of its
+    correlated, unequally noisy residuals (:func:`~.radial_covariance.design_effect`:
+    N / κ effective independent observations). None when either is undefined."""
     grid = profile_covariance(centres, scores, ref.n_matches)
     k = None if grid is None else design_effect(ref, aspect)
     return None if k is None else k * grid

@@ -107,7 +107,7 @@ class _Matches:
         u (:func:`_basis`) at r̆1, r̆2 and of u' at r̆2, (N, K + 1) each."""
         key = (float(centre[0]), float(centre[1]), aspect, len(knots), float(knots[-1]))
         if key not in self._cache:
-            if len(self._cache) >= 4:                        # the centre's two steps, the point
+            if len(self._cache) >= 3:                        # the point and the centre's two steps
                 self._cache.pop(next(iter(self._cache)))
             r1, t1 = _polar(self.first, centre, aspect)
             r2, t2 = _polar(self.second, centre, aspect)
