@@ -69,7 +69,9 @@ ch. 10): prints markdown tables.
    grid's profile likelihood times the design effect, core/selfcal/radial_covariance.py)
    and, from the same search, of the σ it reported before (the profile likelihood
    alone); ``--camera`` picks the simulated camera. Measured 2026-12-24, seeds 0–29 at
-   0.3 and 1 px: see docs/algorithms.md §9.4 (COVERAGE_SHORT).
+   0.3 and 1 px, within 2σ u / v and inside the 95 % ellipse: 93 / 97 % and 97 % at
+   0.3 px, 90 / 90 % and 87 % at 1 px (the σ before: 87 / 87 % and 80 %, 90 / 83 % and
+   73 %); table in docs/algorithms.md §9.4.
 """
 from __future__ import annotations
 
