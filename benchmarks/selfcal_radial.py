@@ -58,6 +58,10 @@ ch. 10): prints markdown tables.
    ≈ 0.2° on ros); the refined centre's distance from the principal point is of the
    size that simulated boards with the same noise show (``--boards``), i.e. what such
    data determine.
+   Rerun after the chain-rule Jacobian and the new centre σ (2026-12-24, loaded machine):
+   every column as above to the digits given (but mei's principal-point factorisation, 0.27°); transfer
+   search CPU 23, 7, 14, 12 s (ros, mei, kaidan, ccalib); centre σ (0.74, 0.80),
+   (1.03, 0.89), (0.20, 0.19), (0.84, 0.91) px.
 4. ``--boards``: the transfer-score search on simulated boards (core/sim/plane_boards.py,
    a 9 × 6 board's corners on arcs of ≈ 100–200°, 12 views, noise 0.2 and 0.5 px),
    started 25 and 50 px off. Measured 2026-12-24, centre error (seeds 0, 1): from 25 px
