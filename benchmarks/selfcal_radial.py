@@ -58,6 +58,10 @@ ch. 10): prints markdown tables.
    ≈ 0.2° on ros); the refined centre's distance from the principal point is of the
    size that simulated boards with the same noise show (``--boards``), i.e. what such
    data determine.
+   Rerun after the chain-rule Jacobian and the new centre σ (2026-12-24, loaded machine):
+   every column as above to the digits given (but mei's principal-point factorisation, 0.27°); transfer
+   search CPU 23, 7, 14, 12 s (ros, mei, kaidan, ccalib); centre σ (0.74, 0.80),
+   (1.03, 0.89), (0.20, 0.19), (0.84, 0.91) px.
 4. ``--boards``: the transfer-score search on simulated boards (core/sim/plane_boards.py,
    a 9 × 6 board's corners on arcs of ≈ 100–200°, 12 views, noise 0.2 and 0.5 px),
    started 25 and 50 px off. Measured 2026-12-24, centre error (seeds 0, 1): from 25 px
@@ -65,14 +69,13 @@ ch. 10): prints markdown tables.
    and 2.5, 5.0 px; 50–82 s CPU each (before the warm starts).
 5. ``--coverage FIRST:LAST``: the centre's standard error against the truth on simulated
    boards (12 views, ``--noise`` px, the default search from 40 px off), per seed, and
-   the coverage (within 2σ per axis; inside the 95 % ellipse). Measured 2026-12-24:
-   seeds 0–29, noise 0.3 px: within 2σ 87 % per axis, inside the 95 % ellipse 80 %, mean
-   Mahalanobis² 3.5 (nominal 2); error RMS (3.9, 1.9) px against mean σ (2.8, 1.5) px;
-   18–24 s CPU per run. The table also gives the refinement's first-order σ (the points'
-   noise propagated, core/selfcal/radial_covariance.py) of the same search; ``--camera``
-   picks the simulated camera. Both σ, seeds 0–29 at 0.3 and 1 px (2026-12-24): search σ
-   87 / 87 % and 80 % at 0.3 px, 90 / 83 % and 73 % at 1 px; the propagation 83 / 87 % and
-   83 %, 40 / 70 % and 30 % (docs/algorithms.md §9.4).
+   the coverage (within 2σ per axis; inside the 95 % ellipse) of the search's σ (the
+   grid's profile likelihood times the design effect, core/selfcal/radial_covariance.py)
+   and, from the same search, of the σ it reported before (the profile likelihood
+   alone); ``--camera`` picks the simulated camera. Measured 2026-12-24, seeds 0–29 at
+   0.3 and 1 px, within 2σ u / v and inside the 95 % ellipse: 93 / 97 % and 97 % at
+   0.3 px, 90 / 90 % and 87 % at 1 px (the σ before: 87 / 87 % and 80 %, 90 / 83 % and
+   73 %); table in docs/algorithms.md §9.4.
 """
 from __future__ import annotations
 
@@ -91,7 +94,7 @@ from scipy.optimize import minimize_scalar
 
 from core.selfcal import RadialOptions, ViewPair, boundary_centre, calibrate_at, rays_of_pixels, \
     self_calibrate_radial
-from core.selfcal.radial_centre import refined
+from core.selfcal.radial_centre import SCORE_MATCHES, profile_covariance, refined
 from core.selfcal.radial_matching import densify_sparse
 from core.selfcal.radial_profile import gauge
 from core.sim.plane_views import circle_matches, dense_matches, plane_views, radial_camera, true_angles, \
@@ -263,19 +266,19 @@ def coverage(seeds, noise: float = 0.3, n_views: int = 12, offset: float = 40.0,
     search (RadialOptions(), default grid) started ``offset`` px off in a random
     direction, one row per seed, then the coverage (the fraction of runs whose true
     centre lies within 2 σ per axis, and inside the 95 % ellipse, χ²₂ < 5.99) of the
-    search's σ (the grid's profile likelihood, core/selfcal/radial_centre.py) and, from
-    the same search, of the refinement's first-order σ (the matched points' noise
-    propagated, core/selfcal/radial_covariance.py)."""
+    search's σ (the grid's profile likelihood times the design effect,
+    core/selfcal/radial_covariance.py) and, from the same search, of the σ it reported
+    before (the grid's profile likelihood alone, on the score's matches)."""
     from core.selfcal import search_centre
     from core.sim.plane_boards import board_corners, consecutive_pairs
 
     print(f"### Centre standard error: coverage on simulated boards ({camera} 1024×768, {n_views} views, "
           f"noise {noise} px, start {offset:.0f} px off)\n")
-    print("| seed | error u, v (px) | search σ_u, σ_v (px) | Mahalanobis² | propagated σ_u, σ_v (px) | propagated M² "
-          "| CPU (s) |")
+    print("| seed | error u, v (px) | search σ_u, σ_v (px) | Mahalanobis² | grid quadratic σ_u, σ_v (px) "
+          "| grid M² | CPU (s) |")
     print("|---|---|---|---|---|---|---|")
     cam, fr = radial_camera(camera, SIZE, (3.0, -2.0))
-    rows = {"search (grid quadratic)": [], "propagated (refinement)": []}
+    rows = {"profile × design effect (search)": [], "grid quadratic (before)": []}
     cpu = []
     for seed in seeds:
         pairs = consecutive_pairs(board_corners(cam, fr, n_views, seed=seed, noise_px=noise))
@@ -284,8 +287,11 @@ def coverage(seeds, noise: float = 0.3, n_views: int = 12, offset: float = 40.0,
         s = search_centre(pairs, fr.centre + offset * np.array([np.cos(ang), np.sin(ang)]))
         cpu.append(time.process_time() - t0)
         e = s.refinement.centre - fr.centre
+        grid = s.level == 0
+        quad = profile_covariance(s.centres[grid], s.scores[grid],            # as before: on the score's matches
+                                  sum(min(len(p.first), SCORE_MATCHES) for p in pairs))
         cells = []
-        for key, cov in (("search (grid quadratic)", s.centre_cov), ("propagated (refinement)", s.refinement.centre_cov)):
+        for key, cov in (("profile × design effect (search)", s.centre_cov), ("grid quadratic (before)", quad)):
             if cov is None:
                 cells += ["none", "–"]
                 continue
@@ -309,7 +315,7 @@ def coverage(seeds, noise: float = 0.3, n_views: int = 12, offset: float = 40.0,
         print(f"| {key} | {len(rs)} | {100 * inside[:, 0].mean():.0f} % | {100 * inside[:, 1].mean():.0f} % | "
               f"{100 * np.mean(m2 < 5.991):.0f} % | {m2.mean():.2f} | {rms[0]:.2f}, {rms[1]:.2f} | "
               f"{sg[:, 0].mean():.2f}, {sg[:, 1].mean():.2f} |")
-    print(f"\nCPU of the search per run: median {np.median(cpu):.1f} s.\n")
+    print(f"\nCPU of the search per run (σ included): median {np.median(cpu):.1f} s.\n")
 
 
 def real_check(name: str, spec: str, model: str, n_pairs: int = 6, start_at: str = "image") -> None:

@@ -21,8 +21,8 @@ is ``transfer`` for the central model and ``azimuth`` for the non-central one):
   step is gridded, from the centre out, each candidate's fit warm-started from the
   nearest scored one's; the joint refinement with the centre free (:mod:`.radial_refine`,
   the centre one of its parameters, on all matches) then finds the minimum from the
-  grid's best; the grid's scores give the centre's standard error
-  (:func:`profile_covariance`).
+  grid's best; the grid's scores, with the design effect of the residuals
+  (:mod:`.radial_covariance`), give the centre's standard error (:func:`centre_covariance`).
 * ``azimuth``, the thesis's: :attr:`RadialFit.score` (eq. 10.2 of the rank-1 model
   fitted at the candidate), refined level by level (``steps``, px). Biased on partial
   views (docs/algorithms.md §9.4): the per-ring cones are free, so a misplaced centre's
@@ -44,6 +44,7 @@ import numpy as np
 from ..jobs import Reporter
 from .errors import SelfCalibrationError
 from .radial import RadialFit, RadialOptions, ViewPair, calibrate_at
+from .radial_covariance import design_effect
 from .radial_refine import RefinedCentral, refine_central
 
 
@@ -54,7 +55,7 @@ class CentreSearch:
     border of the finest grid (transfer score: of the coarse grid, and the refinement
     ended inside it); refinement: the transfer score's free-centre refinement (its
     centre and score are the last candidate, one level above the grid's), else None;
-    centre_cov: (2, 2) px², the centre's covariance (:func:`profile_covariance`), None
+    centre_cov: (2, 2) px², the centre's covariance (:func:`centre_covariance`), None
     for the azimuth score or where the grid's scores are not convex."""
 
     centres: np.ndarray
@@ -184,8 +185,8 @@ def profile_covariance(centres: np.ndarray, scores: np.ndarray, n_matches: int) 
     candidates (M, 2) px within two grid steps of the best (a 5 × 5 block), each the
     truncated RMS transfer error of ``n_matches`` matches with the centre held there.
 
-    The profile likelihood of the centre: with σ̂² = s_min² / 2 per residual component
-    (radial, tangential), χ²(c) = 2 N s(c)² / s_min²; a quadratic fitted to it,
+    The profile likelihood of the centre were the residuals independent: with
+    σ̂² = s_min² / 2 per residual component (radial, tangential), χ²(c) = 2 N s(c)² / s_min²; a quadratic fitted to it,
     χ² ≈ χ²_min + (c - ĉ)ᵀ A (c - ĉ), gives the covariance A⁻¹ (Δχ² = 1 at 1 σ). Why not
     the free refinement's Hessian (or its sandwich): with noisy matches the cost is
     rugged at the pixel scale (the refinement ends in one of several local minima ≈ 1 px
@@ -209,6 +210,18 @@ def profile_covariance(centres: np.ndarray, scores: np.ndarray, n_matches: int) 
     p = np.linalg.lstsq(X, chi2, rcond=None)[0]
     A = np.array([[p[3], p[4]], [p[4], p[5]]])
     return np.linalg.inv(A) if np.all(np.linalg.eigvalsh(A) > 0) else None
+
+
+def centre_covariance(ref: RefinedCentral, centres: np.ndarray, scores: np.ndarray,
+                      aspect: float = 1.0) -> np.ndarray | None:
+    """(2, 2) px²: the searched centre's covariance, the grid's profile likelihood
+    (:func:`profile_covariance`, on the refinement's ``n_matches``: the envelope over the
+    grid follows the score's non-quadratic shape) times the design effect of its
+    correlated, unequally noisy residuals (:func:`~.radial_covariance.design_effect`:
+    N / κ effective independent observations). None when either is undefined."""
+    grid = profile_covariance(centres, scores, ref.n_matches)
+    k = None if grid is None else design_effect(ref, aspect)
+    return None if k is None else k * grid
 
 
 #: Moves of a level's grid onto a best candidate on its border, at most (see search_centre).
@@ -284,11 +297,9 @@ def search_centre(pairs: list[ViewPair], start, opts: RadialOptions = RadialOpti
                          max_nfev=REFINE_NFEV, warm=score.nearest(best))
     rep.step("distortion centre: refinement")
     inside = bool(np.all(np.abs(ref.centre - best) <= half_width * levels_steps[0]))
-    grid_c, grid_s = np.vstack(centres), np.concatenate(scores)
-    n = score.nearest(best).n_matches
-    return CentreSearch(np.vstack([grid_c, ref.centre[None]]), np.concatenate([grid_s, [ref.truncated_px]]),
-                        np.concatenate(levels + [[1]]), not border and inside, ref,
-                        profile_covariance(grid_c, grid_s, n))
+    cov = centre_covariance(ref, np.vstack(centres), np.concatenate(scores), opts.aspect)
+    return CentreSearch(np.vstack(centres + [ref.centre[None]]), np.concatenate(scores + [[ref.truncated_px]]),
+                        np.concatenate(levels + [[1]]), not border and inside, ref, cov)
 
 
 def refined(pairs: list[ViewPair], fit: RadialFit, opts: RadialOptions, fix_centre: bool = False) -> RadialFit:

@@ -1,75 +1,65 @@
-"""The distortion centre's covariance from the noise of the matched points (docs/algorithms.md §9.4).
+"""The distortion centre's covariance (docs/algorithms.md §9.4): the centre search's
+profile likelihood with the effective number of independent observations.
 
-First-order propagation of the measurement noise through the free-centre joint
-refinement (:mod:`.radial_refine`): every matched point is a measurement with isotropic
-noise of one unknown variance σ² per coordinate, and the fitted parameters move by
-δx = -(Jᵀ W J)⁻¹ Jᵀ W δf for a change δf of the residuals (J their Jacobian, W the
-soft-L1 loss's curvature ψ'(f) = (1 + f²)^-3/2 at the solution, f in units of the loss
-scale), for a change δψ = V δf of the loss's influence ψ(f) = f (1 + f²)^-1/2, δf = D δp
-for a change δp of the points. V: the influence's secant ψ(f) / f = (1 + f²)^-1/2 (as
-Huber's sandwich, whose meat is E ψ² and bread E ψ': where the residuals reach the
-loss's scale, the slope ψ' understates how much of their noise passes through ψ).
-Hence cov(centre) = σ² (A D)(A D)ᵀ with A the centre rows of (Jᵀ W J)⁻¹ Jᵀ V.
-
-Why not σ² (Jᵀ J)⁻¹ (the least-squares Hessian): the transfer residual of a match carries
-the noise of both its points (its first point's through the transfer), so residuals
-differ in variance, and a point used by two matches — a corner of view j matched into
-view j - 1 and into view j + 1 — puts the same noise into both, correlating them. On
-simulated boards (12 views, consecutive pairs) both together make the true covariance
-1.3–1.5× the Hessian's in σ. Points with identical coordinates are taken as one
-measurement (that is how a corner shared by two pairs arrives); distinct matches of a
-dense pixel lattice of two images would be merged the same way where their coordinates
-coincide.
-
-σ is estimated from the residuals, each standardised by its predicted standard deviation
-(the norm of its row of D), by the median absolute deviation (robust to the outliers the
-loss discounts) corrected for the fitted parameters.
-
-It is first order: where the fit is not linear over the centre's uncertainty (noisy
-short arcs) it is too small, so the centre search reports the grid's profile likelihood
-instead (:func:`~.radial_centre.profile_covariance`); measured in docs/algorithms.md §9.4.
+The transfer score's χ²(c) = 2 N s(c)² / s_min² (:func:`~.radial_centre.profile_covariance`)
+treats the N matches' residual components as independent with one variance. They are
+not: every matched point is a measurement with isotropic noise σ per coordinate
+(:func:`~.radial_refine.point_noise` estimates it from the residuals), a transfer
+residual carries the noise of both its points (amplified by the transfer), and a point
+used by several matches — a corner of view j matched into view j − 1 and into view
+j + 1, which arrive with identical coordinates — puts the same noise into all of them.
+The design effect κ measures what that costs the centre, locally and to first order
+(where both covariances are exact for their noise models): the centre's covariance
+under that noise, by a Monte-Carlo propagation — every distinct point moved by fresh
+noise of σ̂, shared points once, the centre's Gauss–Newton response at the solution
+(:func:`~.radial_refine.centre_response`) — against its covariance under the score's
+independent-residual model; κ = √(det / det), the ratio of their areas. The centre's
+covariance is the grid's profile-likelihood covariance times κ (N / κ effective
+observations): the grid's envelope (16 px steps over ±32 px) keeps the score's actual,
+non-quadratic and, with noisy short arcs, multimodal shape (local minima ≈ 1 px apart;
+at 1 px noise the score is nearly flat over 30 px), which no local propagation or local
+refit sees.
 """
 from __future__ import annotations
 
 import numpy as np
 
-#: Median |N(0, 1)| → σ.
-MAD_TO_SIGMA = 1.4826
+from .radial_refine import RefinedCentral, centre_response, point_noise
+
+#: Draws of the propagation: κ's Monte-Carlo error is ≈ 1 / √(2 · 64) ≈ 9 % per axis' variance.
+DRAWS = 64
 
 
-def centre_covariance(residuals, jacobian, n_data: int, dof_params: int, point_derivatives,
-                      points, loss_scale: float) -> np.ndarray | None:
-    """(2, 2) px²: the covariance of the parameters 0 and 1 (the centre) of a robust
-    least-squares fit.
-
-    residuals (R,) at the solution, its first ``n_data`` rows the data (the others
-    noise-free priors); jacobian (R, P), dense or sparse; dof_params: parameters the
-    data determine (P less the gauges the priors fix); point_derivatives
-    (n_data, Q): each data residual's derivative by each coordinate of the points it
-    depends on, points (n_data, Q // 2, 2) px those points (identical coordinates are
-    one measurement); loss_scale px: soft-L1's. None when the normal matrix is singular
-    or too few data rows remain."""
-    f = np.asarray(residuals, float)
-    J = jacobian.toarray() if hasattr(jacobian, "toarray") else np.asarray(jacobian, float)
-    z = 1.0 + (f / loss_scale) ** 2
-    N = J.T @ (z[:, None] ** -1.5 * J)
-    try:
-        Y = np.linalg.solve(N, np.eye(len(N))[:, :2])                        # (P, 2)
-    except np.linalg.LinAlgError:
+def noise_covariance(ref: RefinedCentral, aspect: float = 1.0, draws: int = DRAWS,
+                     seed: int = 0) -> tuple[np.ndarray, np.ndarray] | None:
+    """((2, 2) px²: the first-order covariance of the free-centre fit ``ref``'s centre
+    under the points' noise (see the module docstring), (2, 2) px²: that of independent
+    residuals of one variance, :func:`~.radial_refine.centre_response`). None when the
+    noise cannot be estimated or the fit's normal matrix is singular."""
+    sigma = point_noise(ref, aspect)
+    if not np.isfinite(sigma):
         return None
-    A = (J[:n_data] @ Y).T * z[:n_data] ** -0.5                                # (2, n_data)
-    Dv = np.asarray(point_derivatives, float)
-    pts = np.asarray(points, float).reshape(n_data * (Dv.shape[1] // 2), 2)
-    _, ids = np.unique(pts, axis=0, return_inverse=True)
-    ids = ids.reshape(n_data, -1)
-    AD = np.zeros((2, 2 * (ids.max() + 1)))
-    for k in range(ids.shape[1]):                                              # point k of each row
-        for ax in range(2):
-            np.add.at(AD, (slice(None), 2 * ids[:, k] + ax), A * Dv[:, 2 * k + ax])
-    sd = np.linalg.norm(Dv, axis=1)
-    ok = sd > 0
-    free = n_data - dof_params
-    if ok.sum() < 2 or free <= 0:
+    m = ref.data
+    n = len(m.pair)
+    _, ids = np.unique(np.vstack([m.first, m.second]), axis=0, return_inverse=True)
+    ids = ids.ravel()
+    rng = np.random.default_rng(seed)
+    moves = []
+    for _ in range(draws):
+        move = sigma * rng.standard_normal((ids.max() + 1, 2))[ids]
+        moves.append((move[:n], move[n:]))
+    out = centre_response(ref, moves, aspect)
+    if out is None:
         return None
-    sigma = MAD_TO_SIGMA * np.median(np.abs(f[:n_data][ok] / sd[ok])) / np.sqrt(free / n_data)
-    return sigma ** 2 * (AD @ AD.T)
+    shifts, naive = out
+    return shifts.T @ shifts / draws, naive
+
+
+def design_effect(ref: RefinedCentral, aspect: float = 1.0) -> float | None:
+    """κ = √(det C_noise / det C_independent) (:func:`noise_covariance`): how many
+    independent residuals one is worth, inverted. None when either is singular."""
+    out = noise_covariance(ref, aspect)
+    if out is None:
+        return None
+    dp, dn = (float(np.linalg.det(c)) for c in out)
+    return float(np.sqrt(dp / dn)) if dp > 0 and dn > 0 else None
