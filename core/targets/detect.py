@@ -125,46 +125,86 @@ def detect_image(source, target: Target, options: DetectOptions | None = None,
     target units, ``detection``/``reason``, ``quality`` and ``point_flags``.
     Never raises for a bad image: the failure is its status.
     """
-    return _detect_staged(source, target, options or DetectOptions(), image_id, "all")
+    opts = options or DetectOptions()
+    iid, path = _ident(source, image_id)
+    r = _detect_staged(source, target, opts, iid)
+    return r.image if r.image is not None else _no_target(iid, path, target, r.gray.shape,
+                                                          r.seconds)
 
 
-def _detect_staged(source, target: Target, opts: DetectOptions, image_id, stage: str,
-                   spent: float = 0.0):
-    """:func:`detect_image` for one stage of a chessboard's search (``stage``: see
-    :func:`_detect_chessboard`; other targets are searched whole). ``spent``: seconds of
-    the earlier stage, counted in ``time_s``. Returns the ImageMatches (after stage
-    "first", "no target" means: go on with stage "rest", ``spent`` = its ``time_s``)."""
+#: a chessboard's search strategies, in order (module docstring); each can run as a pool task
+CHESSBOARD_STAGES = ("classic", "sb", "upscaled", "rectified")
+
+
+@dataclass(frozen=True)
+class StageResult:
+    """What stages of one image's search give (:func:`_detect_staged`).
+
+    image: the image's answer — the target found, or "unreadable", "too small",
+        "error" — or None: these stages did not find the target (the later ones decide);
+    seconds: wall time spent (decoding included);
+    gray: (H, W) uint8, the image decoded here when ``image`` is None (handed to the
+        later stages), else None.
+    """
+
+    image: ImageMatches | None
+    seconds: float
+    gray: np.ndarray | None = None
+
+
+def _ident(source, image_id) -> tuple[str, str | None]:
+    """(image id, path or None for an array)."""
     path = None if isinstance(source, np.ndarray) else str(source)
-    iid = image_id if image_id is not None else (Path(path).name if path else "image")
-    t0 = time.perf_counter() - spent
+    return (image_id if image_id is not None else (Path(path).name if path else "image")), path
+
+
+def _detect_staged(source, target: Target, opts: DetectOptions, image_id,
+                   stages=CHESSBOARD_STAGES, gray=None) -> StageResult:
+    """:func:`detect_image` by the chessboard strategies ``stages`` only (a subset of
+    :data:`CHESSBOARD_STAGES`, in order; other targets are searched whole). ``gray``:
+    the image already decoded (an earlier stage's), else ``source`` is decoded."""
+    iid, path = _ident(source, image_id)
+    t0 = time.perf_counter()
+    decoded = gray is None
     try:
-        gray, why = load_gray(source)
-        if gray is None:
-            return _failed(iid, path, "unreadable", why)
+        if decoded:
+            gray, why = load_gray(source)
+            if gray is None:
+                return StageResult(_failed(iid, path, "unreadable", why), time.perf_counter() - t0)
         h, w = gray.shape
         quality = {"width": float(w), "height": float(h)}
         small = _too_small(gray.shape, target)
         if small:
-            return _failed(iid, path, "too small", small, quality)
-        found = _detect(gray, target, opts, stage)
+            return StageResult(_failed(iid, path, "too small", small, quality),
+                               time.perf_counter() - t0)
+        found = _detect(gray, target, opts, stages)
         quality["time_s"] = time.perf_counter() - t0
         if found is None:
-            return _failed(iid, path, "no target", _not_found(target), quality)
+            return StageResult(None, quality["time_s"], gray if decoded else None)
         ids, px, method = found
         base = dict(quality)
         im = _result(iid, path, gray, target, ids, px, method, opts, quality)
-        if (isinstance(target, Chessboard) and im.quality["n_unstable"]
+        if (isinstance(target, Chessboard) and im.quality["n_unstable"] and method == "classic"
                 and max(h, w) >= HALF_RES_MIN):
             # unstable corners after the half-resolution shortcut: search at full resolution
+            # (a board another strategy found would only be found again: that search failed)
             again = _detect_chessboard(gray, target, opts, half_res=False)
             if again is not None:
                 im2 = _result(iid, path, gray, target, *again, opts, base)
                 if im2.quality["n_unstable"] < im.quality["n_unstable"]:
                     im = im2
-        return im
+        return StageResult(im, quality["time_s"])
     except (cv2.error, RaycalError, MemoryError, np.linalg.LinAlgError) as e:
         msg = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
-        return _failed(iid, path, "error", f"detector failed: {msg}")
+        return StageResult(_failed(iid, path, "error", f"detector failed: {msg}"),
+                           time.perf_counter() - t0)
+
+
+def _no_target(iid, path, target, shape, seconds) -> ImageMatches:
+    """The answer for an image of ``shape`` (H, W) where every strategy failed."""
+    h, w = shape
+    return _failed(iid, path, "no target", _not_found(target),
+                   {"width": float(w), "height": float(h), "time_s": seconds})
 
 
 def _failed(iid, path, status, reason, quality=None) -> ImageMatches:
@@ -200,10 +240,10 @@ def _too_small(shape, target: Target) -> str:
     return ""
 
 
-def _detect(gray, target, opts, stage="all"):
+def _detect(gray, target, opts, stages=CHESSBOARD_STAGES):
     """(ids (N,), pixels (N, 2), method) or None."""
     if isinstance(target, Chessboard):
-        return _detect_chessboard(gray, target, opts, stage=stage)
+        return _detect_chessboard(gray, target, opts, stages=stages)
     if isinstance(target, Charuco):
         return _detect_charuco(gray, target, opts)
     if isinstance(target, CircleGrid):
@@ -222,11 +262,10 @@ START_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 10, 0.01)
 
 
 def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True,
-                       stage: str = "all"):
-    """The chessboard strategies in order (module docstring); stage "first": the
-    classic finder only (at half, then full resolution), "rest": the others (SB,
-    upscaled, rectified views), "all": both — a pool runs the first stage of every
-    image before any image's slow rest."""
+                       stages=CHESSBOARD_STAGES):
+    """The chessboard strategies of :data:`CHESSBOARD_STAGES` in order (module
+    docstring), those in ``stages`` only ("classic": at half, then full resolution; the
+    others only with ``opts.fallbacks``): a pool runs them as separate tasks."""
     size = target.pattern_size
     flags = SB_FLAGS if opts.sb_flags is None else opts.sb_flags
     px, method = None, ""
@@ -240,22 +279,22 @@ def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True,
     # dilation, then fails more often or only after more attempts (on the four real sets
     # of ≥ 1000 px, subsampling failed 2 of 52 images and cost 0.6-1.0× the averaged
     # image's search time, which failed 5)
-    first, rest = stage != "rest", stage != "first"
-    if first and half_res and max(h, w) >= HALF_RES_MIN:   # find at half resolution
+    classic = "classic" in stages
+    if classic and half_res and max(h, w) >= HALF_RES_MIN:   # find at half resolution
         small = np.ascontiguousarray(gray[::2, ::2])
         q, _ = find_chessboard(small, size, sb=False, refine=False)
         if q is not None:
             px, method = subpix(gray, 2.0 * q, size, START_CRITERIA), "classic"
     if px is None:
-        px, method = find_chessboard(gray, size, flags, classic=first,
-                                     sb=rest and opts.fallbacks, refine=False)
-    if px is None and rest and opts.fallbacks:
-        if max(h, w) <= UPSCALE_MAX:
+        px, method = find_chessboard(gray, size, flags, classic=classic,
+                                     sb="sb" in stages and opts.fallbacks, refine=False)
+    if px is None and opts.fallbacks:
+        if "upscaled" in stages and max(h, w) <= UPSCALE_MAX:
             big = cv2.resize(gray, (2 * w, 2 * h), interpolation=cv2.INTER_CUBIC)
             px, m = find_chessboard(big, size, sb=False)
             if px is not None:
                 px, method = (px + 0.5) / 2.0 - 0.5, f"upscaled-{m}"
-        if px is None and opts.rectify:
+        if px is None and "rectified" in stages and opts.rectify:
             px, method = find_chessboard_rectified(gray, size)
     if px is None:
         return None
@@ -402,6 +441,7 @@ def _charuco_window(px, ids, target: Charuco) -> int:
 
 # --- many images ------------------------------------------------------------------------------
 _POOL: dict = {}
+_BUSY: set = set()   # tasks still running whose answers are no longer wanted (see _run_pool)
 
 
 def _pool(n_workers: int) -> cf.ProcessPoolExecutor:
@@ -416,6 +456,10 @@ def _pool(n_workers: int) -> cf.ProcessPoolExecutor:
     return ex
 
 
+def _ready() -> None:
+    """A worker's first task: importing this module (the detectors) is its work."""
+
+
 def start_workers(workers: int | None = None) -> None:
     """Start :func:`detect_images`' worker processes now (``workers``, default all cores):
     they import in the background, so the next run with that many workers does not wait
@@ -424,17 +468,32 @@ def start_workers(workers: int | None = None) -> None:
     if n > 1:
         ex = _pool(n)
         for _ in range(n):     # workers are spawned on demand: one trivial task each
-            ex.submit(int)
+            ex.submit(_ready)
 
 
-def _drop_pool() -> None:
+def stop_workers() -> None:
+    """End the worker processes now, killing any still at work (a process about to exit
+    need not wait for a search whose answer is no longer wanted)."""
+    _drop_pool(terminate=True)
+
+
+def wait_for_workers(timeout: float | None = None) -> None:
+    """Wait until the workers have finished the tasks left running by earlier runs."""
+    cf.wait(list(_BUSY), timeout=timeout)
+
+
+def _drop_pool(terminate: bool = False) -> None:
     ex = _POOL.pop("ex", None)
     _POOL.pop("n", None)
+    _BUSY.clear()
     if ex is not None:
-        ex.shutdown(wait=False, cancel_futures=True)
+        if terminate:
+            for p in list((getattr(ex, "_processes", None) or {}).values()):
+                p.terminate()
+        ex.shutdown(wait=terminate, cancel_futures=True)
 
 
-def _task(args):
+def _task(args) -> StageResult:
     return _detect_staged(*args)
 
 
@@ -456,11 +515,10 @@ def detect_images(sources, target: Target, options: DetectOptions | None = None,
     sources: paths (or arrays); image_ids: their ids (default :func:`image_ids_for`).
     Progress ``(done, total, "name: status")`` per finished image; ``cancel`` stops
     the run (:class:`core.jobs.Cancelled`; images not started are dropped). The
-    worker processes are kept for the next run; a chessboard's slow fallbacks run as a
-    second task, started as soon as the classic finder fails (:func:`_run_pool`), with
-    the same results as one process. Returns a MatchSet in input order with
-    ``target = target.spec`` and ``image_size`` = the most common size of the
-    readable images.
+    worker processes are kept for the next run; a chessboard's strategies run as
+    separate tasks (:func:`_run_pool`), with the same results as one process. Returns
+    a MatchSet in input order with ``target = target.spec`` and ``image_size`` = the
+    most common size of the readable images.
     """
     sources = list(sources)
     opts = options or DetectOptions()
@@ -496,55 +554,119 @@ def detect_images(sources, target: Target, options: DetectOptions | None = None,
     return ms
 
 
+def settle(stages: list) -> tuple[bool, ImageMatches | None, float]:
+    """An image's answer from its stages' results (``stages[j]``: the
+    :class:`StageResult` of stage j, or None while it is not back): (settled, answer,
+    seconds of the stages up to the answer). The answer is that of the first stage that
+    gives one, once every earlier stage has reported "not found" — what one process
+    running the stages in order returns; (True, None, s): every stage failed."""
+    spent = 0.0
+    for r in stages:
+        if r is None:
+            return False, None, spent
+        spent += r.seconds
+        if r.image is not None:
+            return True, r.image, spent
+    return True, None, spent
+
+
 def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> None:
     """Detect in the pool's ``n_workers`` processes into ``results`` {index: ImageMatches}.
 
-    A chessboard image's search is split in two stages (:func:`_detect_chessboard`):
-    every image's classic finder first, and an image it fails on goes to the front of
-    the queue with its slow rest (SB, upscaling, rectified views, up to 100× the classic
-    finder's time), so the few slow images start as early as they are known and run
-    beside the quick ones instead of last. Only ``n_workers + 1`` tasks are handed to the
-    pool at a time (one queued behind the running ones), so the front of the queue is
-    the next task started."""
+    A chessboard image's strategies (:data:`CHESSBOARD_STAGES`) are separate tasks, the
+    answer taken by :func:`settle`. Tasks that are needed — the next strategy of an
+    image whose earlier ones all failed, then the classic finder of the next image —
+    run first: a failing image's slow fallbacks (up to 100× the classic finder's time)
+    start as soon as they are known to be needed and run beside the quick images instead
+    of last. When no task is needed and a worker would be idle (the end of a run), it
+    runs an image's next strategy ahead, in case the running ones fail: the whole chain
+    of a failing image shared by both cores. A task whose answer is no longer wanted is
+    left to finish (an OpenCV call cannot be interrupted) and counted as busy by the next
+    run. Only ``n_workers + 1`` tasks are handed to the pool at a time (one queued behind
+    the running ones), so a needed task is never queued behind an early one."""
     ex = _pool(n_workers)
-    stage = "first" if isinstance(target, Chessboard) and opts.fallbacks else "all"
-    todo = collections.deque((k, stage, 0.0) for k in range(len(sources)))
+    staged = isinstance(target, Chessboard) and opts.fallbacks
+    stages = [(s,) for s in CHESSBOARD_STAGES] if staged else [CHESSBOARD_STAGES]
+    got = [[None] * len(stages) for _ in sources]   # StageResult per image and stage
+    sent = [0] * len(sources)                        # stages handed to the pool per image
+    gray: dict[int, np.ndarray] = {}                 # decoded images of failing ones
+    fresh = collections.deque(range(len(sources)))   # images not started
+    open_ = set()                                    # started, not settled
     running: dict = {}
 
+    def finish(k, im):
+        results[k] = im
+        open_.discard(k)
+        gray.pop(k, None)
+        rep.step(f"{ids[k]}: {im.detection}")
+
     def fail(k, e):
-        results[k] = _failed(ids[k], None if isinstance(sources[k], np.ndarray) else str(
-            sources[k]), "error", f"detector failed: {type(e).__name__}: {e}")
-        rep.step(f"{ids[k]}: {results[k].detection}")
+        finish(k, _failed(ids[k], None if isinstance(sources[k], np.ndarray) else str(
+            sources[k]), "error", f"detector failed: {type(e).__name__}: {e}"))
+
+    def next_task(speculate):
+        for k in sorted(open_):        # an image's next stage, needed: the earlier failed
+            if sent[k] < len(stages) and all(r is not None for r in got[k][:sent[k]]):
+                return k
+        if fresh:
+            k = fresh.popleft()
+            open_.add(k)
+            return k
+        if speculate:   # images a strategy has failed on, fewest strategies still running
+            ahead = [k for k in open_ if sent[k] < len(stages) and got[k][0] is not None]
+            if ahead:
+                return min(ahead, key=lambda k: (sum(r is None for r in got[k][:sent[k]]), k))
+        return None
 
     try:
-        while todo or running:
-            while todo and len(running) <= n_workers:
-                k, st, spent = todo.popleft()
+        while fresh or open_:
+            while True:
+                busy = len(running) + len(_BUSY)
+                k = next_task(speculate=busy < n_workers) if busy <= n_workers else None
+                if k is None:
+                    break
+                j = sent[k]
+                sent[k] += 1
                 try:
-                    running[ex.submit(_task, (sources[k], target, opts, ids[k], st, spent))] = k, st
+                    running[ex.submit(_task, (sources[k], target, opts, ids[k], stages[j],
+                                              gray.get(k)))] = k, j
                 except (BrokenProcessPool, RuntimeError) as e:   # the pool died or is shut
                     fail(k, e)
                     _drop_pool()
             done, _ = cf.wait(running, timeout=0.2, return_when=cf.FIRST_COMPLETED)
             for f in done:
-                k, st = running.pop(f)
+                k, j = running.pop(f)
+                if k not in open_:       # settled meanwhile: a strategy run ahead in vain
+                    continue
                 try:
-                    out = f.result()
+                    got[k][j] = r = f.result()
                 except Exception as e:  # a crashed worker: that image only
                     fail(k, e)
                     if isinstance(e, BrokenProcessPool):
                         _drop_pool()
                     continue
-                if st == "first" and out.detection == "no target":   # the rest next
-                    todo.appendleft((k, "rest", out.quality["time_s"]))
-                    continue
-                results[k] = out
-                rep.step(f"{ids[k]}: {out.detection}")
+                if r.gray is not None:
+                    gray.setdefault(k, r.gray)
+                ok, im, spent = settle(got[k])
+                if ok:
+                    if im is None:
+                        im = _no_target(*_ident(sources[k], ids[k]), target,
+                                        gray[k].shape, spent)
+                    elif "time_s" in im.quality:   # the earlier stages' time too
+                        im.quality["time_s"] = spent
+                    finish(k, im)
+            for f in [f for f, (k, _) in running.items() if k not in open_]:
+                del running[f]           # answered: not waited for
+                if not f.cancel():
+                    _BUSY.add(f)
+                    f.add_done_callback(_BUSY.discard)
             if is_cancelled(cancel):
                 raise Cancelled("cancelled")
     except BaseException:
         for f in running:
-            f.cancel()
+            if not f.cancel():
+                _BUSY.add(f)
+                f.add_done_callback(_BUSY.discard)
         raise
 
 

@@ -90,27 +90,26 @@ def test_parallel_run_mixed_inputs_in_order(files):
         assert (a.detection, a.reason) == (b.detection, b.reason)
 
 
-def test_the_pools_two_stages_give_the_whole_search(files):
-    """A pool runs a chessboard's classic finder first and its fallbacks as a second task:
-    the first stage answers where the classic finder finds the board, else answers "no
-    target" with its time spent, and the second stage then gives what the whole search
-    gives."""
-    from core.targets.detect import _detect_staged
+def test_the_strategies_one_at_a_time_give_the_whole_search(files):
+    """A pool runs a chessboard's strategies as separate tasks: a stage that finds the
+    board answers as the whole search does; one that does not answers None with the
+    decoded image and its time, and the later stages on that image answer alike."""
+    from core.targets.detect import CHESSBOARD_STAGES, _detect_staged
     d, _ = files
     opts = DetectOptions(rectify=False)
-    good = _detect_staged(d / "good.png", BOARD, opts, None, "first")
-    np.testing.assert_array_equal(good.pixels, detect_image(d / "good.png", BOARD, opts).pixels)
-    first = _detect_staged(d / "blank.png", BOARD, opts, None, "first")
-    spent = first.quality["time_s"]
-    assert first.detection == "no target" and spent > 0
-    rest = _detect_staged(d / "blank.png", BOARD, opts, None, "rest", spent)
+    good = _detect_staged(d / "good.png", BOARD, opts, None, ("classic",))
+    np.testing.assert_array_equal(good.image.pixels,
+                                  detect_image(d / "good.png", BOARD, opts).pixels)
+    assert good.gray is None and good.seconds > 0
+    first = _detect_staged(d / "blank.png", BOARD, opts, None, ("classic",))
+    assert first.image is None and first.gray.shape == (480, 640) and first.seconds > 0
+    for stage in CHESSBOARD_STAGES[1:]:
+        later = _detect_staged(d / "blank.png", BOARD, opts, None, (stage,), first.gray)
+        assert later.image is None and later.gray is None      # not decoded again
     whole = detect_image(d / "blank.png", BOARD, opts)
-    assert (rest.detection, rest.reason) == (whole.detection, whole.reason) == (
-        "no target", "no 9x6 chessboard found")
-    assert rest.quality["time_s"] >= spent
-    # without fallbacks the first stage is the whole search
-    plain = _detect_staged(d / "blank.png", BOARD, DetectOptions(fallbacks=False), None, "first")
-    assert plain.detection == "no target"
+    assert (whole.detection, whole.reason) == ("no target", "no 9x6 chessboard found")
+    bad = _detect_staged(d / "text.png", BOARD, opts, None, ("sb",))
+    assert bad.image.detection == "unreadable"
 
 
 @pytest.mark.parametrize("workers", [1, 2])
