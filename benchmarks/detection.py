@@ -41,6 +41,7 @@ from core.matches import FLAG_UNSTABLE, ImageMatches, MatchSet
 from core.sim import make_camera
 from core.sim.render import board_corners, direction, facing_pose, render_board
 from core.targets import detect_image, detect_images, parse_target
+from core.targets.detect import wait_for_workers
 from core.targets.chessboard import canonical_grid
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -134,14 +135,21 @@ def sb_only(gray, size):
 
 
 def raycal_run(paths, size, workers):
-    """(boards found, wall s, CPU s) of ``detect_images`` with ``workers`` processes."""
+    """(boards found, wall s, CPU s) of ``detect_images`` with ``workers`` processes: wall
+    time until it returns (what a user waits for); CPU time also of the strategies its
+    workers ran ahead in vain and finish after it returns (waited for before the next run)."""
     target = parse_target(f"chessboard:{size[0]}x{size[1]}:1")
-    return _timed(lambda: sum(im.detection == "ok" for im in detect_images(
-        paths, target, workers=workers).images.values()))
+    t0, c0 = time.perf_counter(), _cpu_s()
+    found = sum(im.detection == "ok" for im in detect_images(
+        paths, target, workers=workers).images.values())
+    wall = time.perf_counter() - t0
+    wait_for_workers()
+    return found, wall, _cpu_s() - c0
 
 
 def start_pool(workers) -> float:
-    """Seconds to start Raycal's worker processes (kept between runs, as in the GUI)."""
+    """Seconds to start Raycal's worker processes and run a first task in each (kept
+    between runs; the GUI starts them ahead of a run, ``raycal detect`` at its start)."""
     if workers < 2:
         return 0.0
     t0 = time.perf_counter()
@@ -176,11 +184,12 @@ def speed_table(sets, workers, repeats=1):
           "default OpenCV threads); ratio = Raycal's img/s / the reference's. wall ms/img: "
           "Raycal's time per image (with 1 worker: in-process detect_images, the figure to "
           "compare between versions of the detector); CPU ms/img: "
-          "all processes' CPU time per image; 'CPU-bound ratio' = min(workers, cores) × "
+          "all processes' CPU time per image (Raycal's: strategies run ahead in vain "
+          "included); 'CPU-bound ratio' = min(workers, cores) × "
           "reference CPU / Raycal CPU: the ratio on free cores if the loop's wall time is its "
           "CPU time, the figure a loaded shared machine's wall clock cannot show\n")
     print(f"Raycal's worker processes started in {start_pool(workers):.2f} s (once; kept "
-          "between runs, not in the figures)\n")
+          "between runs; not in the figures, nor is the loop's process start or import)\n")
     print("| set | images | reference: found | img/s | CPU ms/img | " + " | ".join(
         f"Raycal {w}: found | img/s | ratio | wall ms/img | CPU ms/img" for w in ws)
         + f" | CPU-bound ratio, {workers} workers |")

@@ -81,7 +81,7 @@ class ProgressBar:
 def run(args) -> int:
     from core.io.session import Session, SessionError, save_session
     from core.targets import (USABLE, DetectOptions, TargetError, detect_images,
-                              parse_target, summary)
+                              parse_target, stop_workers, summary)
 
     try:
         target = parse_target(args.target)
@@ -96,8 +96,11 @@ def run(args) -> int:
     paths = expand_images(args.images)
     opts = DetectOptions(fallbacks=not args.no_fallbacks, mirrored=args.mirrored)
     t0 = time.monotonic()
-    ms = detect_images([str(p) for p in paths], target, opts, progress=ProgressBar(),
-                       workers=args.workers)
+    try:
+        ms = detect_images([str(p) for p in paths], target, opts, progress=ProgressBar(),
+                           workers=args.workers)
+    finally:    # the command ends: no wait for a strategy run ahead in vain
+        stop_workers()
     dt = time.monotonic() - t0
     counts = summary(ms)
     print(f"{len(ms)} images in {dt:.1f} s: "

@@ -12,7 +12,7 @@ flags after calibration are set by :mod:`core.calib.outliers`.
 """
 from core.targets.chessboard import canonical_grid
 from core.targets.detect import (STATUSES, USABLE, DetectOptions, detect_image, detect_images,
-                                 image_ids_for, start_workers, summary)
+                                 image_ids_for, start_workers, stop_workers, summary)
 from core.targets.imageio import IMAGE_SUFFIXES, ImageError, load_gray
 from core.targets.refine import Refined, refine_grid
 from core.targets.targets import (Charuco, Chessboard, CircleGrid, PointTarget, Target,
@@ -21,8 +21,8 @@ from core.targets.targets import (Charuco, Chessboard, CircleGrid, PointTarget, 
 
 __all__ = [
     "STATUSES", "USABLE", "DetectOptions", "canonical_grid", "detect_image", "detect_images",
-    "image_ids_for", "start_workers", "summary", "IMAGE_SUFFIXES", "ImageError", "load_gray",
-    "Refined",
+    "image_ids_for", "start_workers", "stop_workers", "summary", "IMAGE_SUFFIXES", "ImageError",
+    "load_gray", "Refined",
     "refine_grid", "Charuco", "Chessboard",
     "CircleGrid", "PointTarget", "Target", "TargetError", "charuco", "chessboard",
     "circle_grid", "parse_target", "point_target", "read_point_target",
