@@ -127,21 +127,49 @@ def detect_image(source, target: Target, options: DetectOptions | None = None,
     """
     opts = options or DetectOptions()
     iid, path = _ident(source, image_id)
-    r = _detect_staged(source, target, opts, iid)
-    return r.image if r.image is not None else _no_target(iid, path, target, r.gray.shape,
-                                                          r.seconds)
+    r = _detect_staged(source, target, opts, iid, _first_stage(target))
+    spent, gray = r.seconds, r.gray
+    if r.image is None:
+        for stage in stages_for(target, opts, gray.shape)[1:]:
+            r = _detect_staged(source, target, opts, iid, stage, gray)
+            spent += r.seconds
+            if r.image is not None:
+                break
+    if r.image is None:
+        return _no_target(iid, path, target, gray.shape, spent)
+    if "time_s" in r.image.quality:
+        r.image.quality["time_s"] = spent
+    return r.image
 
 
-#: a chessboard's search strategies, in order (module docstring); each can run as a pool task
-CHESSBOARD_STAGES = ("classic", "sb", "upscaled", "rectified")
+#: a chessboard's search strategies in order (module docstring), each one task in a pool:
+#: "classic" (at half resolution on images of at least HALF_RES_MIN px), "full" (the classic
+#: finder at full resolution on those), then the fallbacks
+CHESSBOARD_STAGES = ("classic", "full", "sb", "upscaled", "rectified")
+
+
+def _first_stage(target: Target) -> str:
+    return "classic" if isinstance(target, Chessboard) else "whole"
+
+
+def stages_for(target: Target, opts: DetectOptions, shape) -> tuple[str, ...]:
+    """The strategies that apply to an image of ``shape`` (H, W), in order
+    (:data:`CHESSBOARD_STAGES`; other targets: ("whole",), one search)."""
+    if not isinstance(target, Chessboard):
+        return ("whole",)
+    side = max(shape)
+    apply = {"classic": True, "full": side >= HALF_RES_MIN, "sb": opts.fallbacks,
+             "upscaled": opts.fallbacks and side <= UPSCALE_MAX,
+             "rectified": opts.fallbacks and opts.rectify}
+    return tuple(s for s in CHESSBOARD_STAGES if apply[s])
 
 
 @dataclass(frozen=True)
 class StageResult:
-    """What stages of one image's search give (:func:`_detect_staged`).
+    """What one stage of an image's search gives (:func:`_detect_staged`).
 
     image: the image's answer — the target found, or "unreadable", "too small",
-        "error" — or None: these stages did not find the target (the later ones decide);
+        "error" — or None: this stage did not find the target (the later ones decide);
     seconds: wall time spent (decoding included);
     gray: (H, W) uint8, the image decoded here when ``image`` is None (handed to the
         later stages), else None.
@@ -158,11 +186,11 @@ def _ident(source, image_id) -> tuple[str, str | None]:
     return (image_id if image_id is not None else (Path(path).name if path else "image")), path
 
 
-def _detect_staged(source, target: Target, opts: DetectOptions, image_id,
-                   stages=CHESSBOARD_STAGES, gray=None) -> StageResult:
-    """:func:`detect_image` by the chessboard strategies ``stages`` only (a subset of
-    :data:`CHESSBOARD_STAGES`, in order; other targets are searched whole). ``gray``:
-    the image already decoded (an earlier stage's), else ``source`` is decoded."""
+def _detect_staged(source, target: Target, opts: DetectOptions, image_id, stage: str,
+                   gray=None) -> StageResult:
+    """One strategy of :func:`detect_image`'s search (``stage``: one of
+    :func:`stages_for`). ``gray``: the image already decoded (by an earlier stage), else
+    ``source`` is decoded."""
     iid, path = _ident(source, image_id)
     t0 = time.perf_counter()
     decoded = gray is None
@@ -177,17 +205,15 @@ def _detect_staged(source, target: Target, opts: DetectOptions, image_id,
         if small:
             return StageResult(_failed(iid, path, "too small", small, quality),
                                time.perf_counter() - t0)
-        found = _detect(gray, target, opts, stages)
+        found = _detect(gray, target, opts, stage)
         quality["time_s"] = time.perf_counter() - t0
         if found is None:
             return StageResult(None, quality["time_s"], gray if decoded else None)
         ids, px, method = found
         base = dict(quality)
         im = _result(iid, path, gray, target, ids, px, method, opts, quality)
-        if (isinstance(target, Chessboard) and im.quality["n_unstable"] and method == "classic"
-                and max(h, w) >= HALF_RES_MIN):
+        if stage == "classic" and im.quality["n_unstable"] and max(h, w) >= HALF_RES_MIN:
             # unstable corners after the half-resolution shortcut: search at full resolution
-            # (a board another strategy found would only be found again: that search failed)
             again = _detect_chessboard(gray, target, opts, half_res=False)
             if again is not None:
                 im2 = _result(iid, path, gray, target, *again, opts, base)
@@ -240,10 +266,10 @@ def _too_small(shape, target: Target) -> str:
     return ""
 
 
-def _detect(gray, target, opts, stages=CHESSBOARD_STAGES):
-    """(ids (N,), pixels (N, 2), method) or None."""
+def _detect(gray, target, opts, stage):
+    """(ids (N,), pixels (N, 2), method) or None; ``stage``: see :func:`stages_for`."""
     if isinstance(target, Chessboard):
-        return _detect_chessboard(gray, target, opts, stages=stages)
+        return _detect_chessboard(gray, target, opts, stages=(stage,))
     if isinstance(target, Charuco):
         return _detect_charuco(gray, target, opts)
     if isinstance(target, CircleGrid):
@@ -264,8 +290,8 @@ START_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 10, 0.01)
 def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True,
                        stages=CHESSBOARD_STAGES):
     """The chessboard strategies of :data:`CHESSBOARD_STAGES` in order (module
-    docstring), those in ``stages`` only ("classic": at half, then full resolution; the
-    others only with ``opts.fallbacks``): a pool runs them as separate tasks."""
+    docstring), those in ``stages`` only (the fallbacks only with ``opts.fallbacks``;
+    without ``half_res`` "classic" is the full-resolution search)."""
     size = target.pattern_size
     flags = SB_FLAGS if opts.sb_flags is None else opts.sb_flags
     px, method = None, ""
@@ -280,13 +306,15 @@ def _detect_chessboard(gray, target: Chessboard, opts, half_res: bool = True,
     # of ≥ 1000 px, subsampling failed 2 of 52 images and cost 0.6-1.0× the averaged
     # image's search time, which failed 5)
     classic = "classic" in stages
-    if classic and half_res and max(h, w) >= HALF_RES_MIN:   # find at half resolution
+    half = half_res and max(h, w) >= HALF_RES_MIN
+    if classic and half:   # find at half resolution
         small = np.ascontiguousarray(gray[::2, ::2])
         q, _ = find_chessboard(small, size, sb=False, refine=False)
         if q is not None:
             px, method = subpix(gray, 2.0 * q, size, START_CRITERIA), "classic"
     if px is None:
-        px, method = find_chessboard(gray, size, flags, classic=classic,
+        full = "full" in stages if half else classic
+        px, method = find_chessboard(gray, size, flags, classic=full,
                                      sb="sb" in stages and opts.fallbacks, refine=False)
     if px is None and opts.fallbacks:
         if "upscaled" in stages and max(h, w) <= UPSCALE_MAX:
@@ -573,8 +601,8 @@ def settle(stages: list) -> tuple[bool, ImageMatches | None, float]:
 def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> None:
     """Detect in the pool's ``n_workers`` processes into ``results`` {index: ImageMatches}.
 
-    A chessboard image's strategies (:data:`CHESSBOARD_STAGES`) are separate tasks, the
-    answer taken by :func:`settle`. Tasks that are needed — the next strategy of an
+    A chessboard image's strategies (:func:`stages_for`) are separate tasks, the answer
+    taken by :func:`settle`. Tasks that are needed — the next strategy of an
     image whose earlier ones all failed, then the classic finder of the next image —
     run first: a failing image's slow fallbacks (up to 100× the classic finder's time)
     start as soon as they are known to be needed and run beside the quick images instead
@@ -585,10 +613,9 @@ def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> No
     run. Only ``n_workers + 1`` tasks are handed to the pool at a time (one queued behind
     the running ones), so a needed task is never queued behind an early one."""
     ex = _pool(n_workers)
-    staged = isinstance(target, Chessboard) and opts.fallbacks
-    stages = [(s,) for s in CHESSBOARD_STAGES] if staged else [CHESSBOARD_STAGES]
-    got = [[None] * len(stages) for _ in sources]   # StageResult per image and stage
-    sent = [0] * len(sources)                        # stages handed to the pool per image
+    plan = [[_first_stage(target)] for _ in sources]  # stages per image (all once it is read)
+    got = [[None] for _ in sources]                   # StageResult per image and stage
+    sent = [0] * len(sources)                         # stages handed to the pool per image
     gray: dict[int, np.ndarray] = {}                 # decoded images of failing ones
     fresh = collections.deque(range(len(sources)))   # images not started
     open_ = set()                                    # started, not settled
@@ -606,14 +633,16 @@ def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> No
 
     def next_task(speculate):
         for k in sorted(open_):        # an image's next stage, needed: the earlier failed
-            if sent[k] < len(stages) and all(r is not None for r in got[k][:sent[k]]):
+            if sent[k] < len(plan[k]) and all(r is not None for r in got[k][:sent[k]]):
                 return k
         if fresh:
             k = fresh.popleft()
             open_.add(k)
             return k
-        if speculate:   # images a strategy has failed on, fewest strategies still running
-            ahead = [k for k in open_ if sent[k] < len(stages) and got[k][0] is not None]
+        if speculate:   # images a strategy has failed on and none found the board yet,
+            # fewest strategies still running
+            ahead = [k for k in open_ if sent[k] < len(plan[k]) and got[k][0] is not None
+                     and all(r is None or r.image is None for r in got[k])]
             if ahead:
                 return min(ahead, key=lambda k: (sum(r is None for r in got[k][:sent[k]]), k))
         return None
@@ -628,7 +657,7 @@ def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> No
                 j = sent[k]
                 sent[k] += 1
                 try:
-                    running[ex.submit(_task, (sources[k], target, opts, ids[k], stages[j],
+                    running[ex.submit(_task, (sources[k], target, opts, ids[k], plan[k][j],
                                               gray.get(k)))] = k, j
                 except (BrokenProcessPool, RuntimeError) as e:   # the pool died or is shut
                     fail(k, e)
@@ -645,8 +674,10 @@ def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> No
                     if isinstance(e, BrokenProcessPool):
                         _drop_pool()
                     continue
-                if r.gray is not None:
-                    gray.setdefault(k, r.gray)
+                if r.gray is not None:            # the first stage failed: the others
+                    gray[k] = r.gray
+                    plan[k] = list(stages_for(target, opts, r.gray.shape))
+                    got[k] += [None] * (len(plan[k]) - 1)
                 ok, im, spent = settle(got[k])
                 if ok:
                     if im is None:

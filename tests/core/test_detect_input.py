@@ -94,21 +94,25 @@ def test_the_strategies_one_at_a_time_give_the_whole_search(files):
     """A pool runs a chessboard's strategies as separate tasks: a stage that finds the
     board answers as the whole search does; one that does not answers None with the
     decoded image and its time, and the later stages on that image answer alike."""
-    from core.targets.detect import CHESSBOARD_STAGES, _detect_staged
+    from core.targets.detect import _detect_staged, stages_for
     d, _ = files
     opts = DetectOptions(rectify=False)
-    good = _detect_staged(d / "good.png", BOARD, opts, None, ("classic",))
+    assert stages_for(BOARD, opts, (480, 640)) == ("classic", "sb", "upscaled")
+    assert stages_for(BOARD, DetectOptions(), (1024, 1280)) == (
+        "classic", "full", "sb", "upscaled", "rectified")
+    assert stages_for(BOARD, DetectOptions(fallbacks=False), (480, 640)) == ("classic",)
+    good = _detect_staged(d / "good.png", BOARD, opts, None, "classic")
     np.testing.assert_array_equal(good.image.pixels,
                                   detect_image(d / "good.png", BOARD, opts).pixels)
     assert good.gray is None and good.seconds > 0
-    first = _detect_staged(d / "blank.png", BOARD, opts, None, ("classic",))
+    first = _detect_staged(d / "blank.png", BOARD, opts, None, "classic")
     assert first.image is None and first.gray.shape == (480, 640) and first.seconds > 0
-    for stage in CHESSBOARD_STAGES[1:]:
-        later = _detect_staged(d / "blank.png", BOARD, opts, None, (stage,), first.gray)
+    for stage in ("sb", "upscaled", "rectified"):
+        later = _detect_staged(d / "blank.png", BOARD, opts, None, stage, first.gray)
         assert later.image is None and later.gray is None      # not decoded again
     whole = detect_image(d / "blank.png", BOARD, opts)
     assert (whole.detection, whole.reason) == ("no target", "no 9x6 chessboard found")
-    bad = _detect_staged(d / "text.png", BOARD, opts, None, ("sb",))
+    bad = _detect_staged(d / "text.png", BOARD, opts, None, "sb")
     assert bad.image.detection == "unreadable"
 
 

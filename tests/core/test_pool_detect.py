@@ -18,12 +18,10 @@ from core.targets.detect import StageResult, _failed, settle, wait_for_workers
 DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 if not DATA.is_dir():
     DATA = Path("/work/shared/data")
-# boards only a fallback finds (benchmarks/detection.py): SB, a rectified view; one the
-# classic finder finds. (Fisheye190deg5.jpg, found by 2× upscaling after SB fails, is not
-# used: OpenCV 5.1's findChessboardCornersSB finds its board or not depending on the
-# calls made before in the same process — its answer is not a function of the image.)
-KAIDAN = DATA / "ocamcalib_kaidan_catadioptric" / "images"
-HARD = ["KaidanOmni12.jpg", "KaidanOmni8.jpg", "KaidanOmni1.jpg"]
+# Images whose board only a later strategy finds (benchmarks/detection.py). Not used:
+# Fisheye190deg5.jpg, found by 2× upscaling after SB fails — OpenCV 5.1's
+# findChessboardCornersSB finds its board or not depending on the calls made before in
+# the same process: its answer there is not a function of the image.
 STAGES = ("classic", "sb", "upscaled", "rectified")
 
 
@@ -61,12 +59,19 @@ def _same(a, b):
 
 @pytest.mark.slow
 @pytest.mark.skipif(not DATA.is_dir(), reason="shared real data not present")
-def test_two_workers_give_one_process_results_on_images_only_fallbacks_find():
-    board = parse_target("chessboard:11x7:1")
-    srcs = [KAIDAN / n for n in HARD] + [np.full((480, 640), 128, np.uint8)]  # + no board
+@pytest.mark.parametrize("folder, names, board, methods", [
+    ("ocamcalib_kaidan_catadioptric", ["KaidanOmni12.jpg", "KaidanOmni8.jpg", "KaidanOmni1.jpg"],
+     "11x7", ["sb", "rectified-sb", "classic"]),
+    # 1280 px: the classic finder fails at half resolution, then finds at full / SB finds
+    ("ocamcalib_mei_catadioptric", ["imgMei_005.jpg"], "8x6", ["classic"]),
+    ("ccalib_omnidir_catadioptric", ["9.jpg"], "9x6", ["sb"])])
+def test_two_workers_give_one_process_results_on_images_only_fallbacks_find(
+        folder, names, board, methods):
+    board = parse_target(f"chessboard:{board}:1")
+    srcs = [DATA / folder / "images" / n for n in names]
+    srcs.append(np.full((480, 640), 128, np.uint8))          # + one without a board
     one = detect_images(srcs, board, workers=1)
-    assert [im.quality.get("method") for im in one.images.values()] == [
-        "sb", "rectified-sb", "classic", None]
+    assert [im.quality.get("method") for im in one.images.values()] == methods + [None]
     for _ in range(2):        # the second run starts with the first's tasks run ahead
         two = detect_images(srcs, board, workers=2)
         assert two.ids() == one.ids() and two.image_size == one.image_size
@@ -81,8 +86,7 @@ SCRIPT = ["classic", "sb", None, "rectified", "upscaled", "classic", "sb", "rect
 
 
 def _scripted(args):
-    source, target, opts, iid, stages, gray = args
-    stage = stages[0]
+    source, target, opts, iid, stage, gray = args
     time.sleep(random.uniform(0.0, 0.02) * (1 + STAGES.index(stage)))
     first = SCRIPT[source]
     seconds = 0.1 * (1 + STAGES.index(stage))
