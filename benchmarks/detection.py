@@ -12,7 +12,10 @@ Prints markdown tables:
    OpenCV loop — ``findChessboardCorners`` + ``cornerSubPix`` or
    ``findChessboardCornersSB``, whichever finds more boards (the faster on a tie),
    OpenCV's default threads — and of Raycal (``detect_images``) with 1 and ``--workers``
-   processes, with the ratio of Raycal's images per second to the loop's;
+   processes, with the ratio of Raycal's images per second to the loop's. Not counted:
+   process start and imports (either side) and the start of Raycal's worker processes,
+   started once before and kept (the GUI starts them ahead of a run; ``raycal detect``
+   pays for them, about a second, at its start — the figure is printed);
 2. accuracy on the real sets, on the images both Raycal and :func:`sb_loop` find:
    in-sample and 5-fold cross-validated RMS of the same OpenCV model
    (``cv2.fisheye.calibrate`` with RECOMPUTE_EXTRINSIC | FIX_SKEW, or
