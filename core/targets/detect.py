@@ -688,17 +688,21 @@ def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> No
                     finish(k, im)
             for f in [f for f, (k, _) in running.items() if k not in open_]:
                 del running[f]           # answered: not waited for
-                if not f.cancel():
-                    _BUSY.add(f)
-                    f.add_done_callback(_BUSY.discard)
+                _abandon(f)
             if is_cancelled(cancel):
                 raise Cancelled("cancelled")
     except BaseException:
         for f in running:
-            if not f.cancel():
-                _BUSY.add(f)
-                f.add_done_callback(_BUSY.discard)
+            _abandon(f)
         raise
+
+
+def _abandon(f: cf.Future) -> None:
+    """A task whose answer is no longer wanted: dropped if not started, else counted in
+    :data:`_BUSY` until its worker is done with it."""
+    if not f.cancel():
+        _BUSY.add(f)
+        f.add_done_callback(_BUSY.discard)
 
 
 def summary(ms: MatchSet) -> dict[str, int]:
