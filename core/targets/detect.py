@@ -79,7 +79,7 @@ from core.errors import RaycalError
 from core.jobs import Cancelled, Reporter, is_cancelled
 from core.matches import (AUTO, FLAG_REFINE_MOVED, FLAG_UNSTABLE, REJECTED, ImageMatches,
                           MatchSet)
-from core.pool import init_worker
+from core.pool import default_workers, init_worker
 from core.threads import blas_threads
 from core.targets.chessboard import (SB_FLAGS, SUBPIX_CRITERIA, canonical_grid, find_chessboard,
                                      subpix)
@@ -606,9 +606,10 @@ def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> No
     image whose earlier ones all failed, then the classic finder of the next image —
     run first: a failing image's slow fallbacks (up to 100× the classic finder's time)
     start as soon as they are known to be needed and run beside the quick images instead
-    of last. When no task is needed and a worker would be idle (the end of a run), it
-    runs an image's next strategy ahead, in case the running ones fail: the whole chain
-    of a failing image shared by both cores. A task whose answer is no longer wanted is
+    of last. When no task is needed and a worker would be idle (the end of a run) on a
+    core no other process wants (:func:`_free_core`), it runs the next strategy of an
+    image a strategy failed on ahead, in case the running ones fail: the chain of a
+    failing image shared by the cores. A task whose answer is no longer wanted is
     left to finish (an OpenCV call cannot be interrupted) and counted as busy by the next
     run. Only ``n_workers + 1`` tasks are handed to the pool at a time (one queued behind
     the running ones), so a needed task is never queued behind an early one."""
@@ -651,7 +652,8 @@ def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> No
         while fresh or open_:
             while True:
                 busy = len(running) + len(_BUSY)
-                k = next_task(speculate=busy < n_workers) if busy <= n_workers else None
+                k = (next_task(speculate=busy < n_workers and _free_core(busy))
+                     if busy <= n_workers else None)
                 if k is None:
                     break
                 j = sent[k]
@@ -695,6 +697,17 @@ def _run_pool(sources, target, opts, ids, n_workers, results, rep, cancel) -> No
         for f in running:
             _abandon(f)
         raise
+
+
+def _free_core(busy: int) -> bool:
+    """Whether the other processes leave a core free: the 1-minute load average less
+    this pool's ``busy`` workers below the cores less one half (Unix; elsewhere True). On a
+    loaded machine work run ahead in vain would take CPU from the others."""
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return True
+    return load - busy < default_workers() - 0.5
 
 
 def _abandon(f: cf.Future) -> None:

@@ -66,7 +66,8 @@ def _same(a, b):
     ("ocamcalib_mei_catadioptric", ["imgMei_005.jpg"], "8x6", ["classic"]),
     ("ccalib_omnidir_catadioptric", ["9.jpg"], "9x6", ["sb"])])
 def test_two_workers_give_one_process_results_on_images_only_fallbacks_find(
-        folder, names, board, methods):
+        monkeypatch, folder, names, board, methods):
+    monkeypatch.setattr(det, "_free_core", lambda busy: True)   # run ahead even if loaded
     board = parse_target(f"chessboard:{board}:1")
     srcs = [DATA / folder / "images" / n for n in names]
     srcs.append(np.full((480, 640), 128, np.uint8))          # + one without a board
@@ -98,9 +99,10 @@ def _scripted(args):
     return StageResult(im, seconds)
 
 
-@pytest.mark.parametrize("seed", range(5))
-def test_any_order_of_finishing_tasks_gives_the_in_order_answers(monkeypatch, seed):
+@pytest.mark.parametrize("seed, ahead", [(0, True), (1, True), (2, True), (3, True), (4, False)])
+def test_any_order_of_finishing_tasks_gives_the_in_order_answers(monkeypatch, seed, ahead):
     random.seed(seed)
+    monkeypatch.setattr(det, "_free_core", lambda busy: ahead)
     monkeypatch.setattr(det, "_task", _scripted)
     ex = cf.ThreadPoolExecutor(2)
     monkeypatch.setattr(det, "_pool", lambda n: ex)
@@ -121,3 +123,11 @@ def test_any_order_of_finishing_tasks_gives_the_in_order_answers(monkeypatch, se
             assert im.quality["time_s"] == pytest.approx(0.1 * (j + 1) * (j + 2) / 2)
     ex.shutdown(wait=True)
     assert not det._BUSY
+
+
+def test_work_is_run_ahead_only_on_a_core_no_other_process_wants(monkeypatch):
+    cores = det.default_workers()
+    monkeypatch.setattr(det.os, "getloadavg", lambda: (cores - 1.0, 0.0, 0.0))
+    assert det._free_core(1)                  # the load is mostly this pool's own workers
+    monkeypatch.setattr(det.os, "getloadavg", lambda: (cores + 3.0, 0.0, 0.0))
+    assert not det._free_core(1)              # other processes want every core
