@@ -21,14 +21,22 @@ cubic B-spline weights of pixel p. The ray of p is ``o(p) + λ d(p)``, λ > 0, w
 * axial (``SplineAxialModel``): ``o(p) = (Σ W s) a``, s (ny, nx, 1) target units along
   the unit ``axis`` a through the frame's origin.
 
+Regions (``regions``, e.g. the tiles of a stereo pair recorded side by side): rectangles
+(u0, v0, u1, v1) px, pixel-edge coordinates, that do not overlap; each carries its own
+grid of nx × ny control points over its rectangle (dcoeffs (R, ny, nx, 3), ocoeffs
+(R, ny, nx, c)), so the line field may jump between regions; a pixel in none has no
+ray. Without regions (the default) one grid covers the image (dcoeffs (ny, nx, 3)).
+
 Zero corrections are the base itself. ``unproject`` is NaN outside the image and where
 the base is. ``project`` solves ``X ∈ line(p)`` for p by Newton's method on the 2D
 tangent-plane residual of X − o(p) about d(p), with analytic derivatives of the spline
-fields (the base's by central differences), kept inside the image (a point whose solution lies outside stops at its border and is
-NaN), from the sample ray
+fields (the base's by central differences), kept inside the start's region (a point whose
+solution lies outside stops at its border and is NaN), from the sample ray
 of a 41 × 31 pixel grid nearest in angle (or from ``near``); NaN where it does not
 converge, the ray found misses the point by more than ``ANGLE_TOL`` or the point lies
-behind it.
+behind it. A point that several regions image (both cameras of a stereo pair) has an
+image in each: ``project`` returns the one of the nearest sample ray, or, with ``near``,
+the one in the region of ``near`` (:func:`project_observed`: nearest the observed pixel).
 """
 from __future__ import annotations
 
@@ -50,6 +58,38 @@ BASE_STEP_PX = 1e-3         # central-difference step of the base's directions
 CHUNK = 4096
 
 
+def check_regions(regions, image_size, name: str) -> tuple:
+    """``regions`` as a tuple of float 4-tuples (u0, v0, u1, v1), each inside the image
+    [−0.5, w − 0.5] × [−0.5, h − 0.5] with u0 < u1, v0 < v1, no two overlapping; ()
+    for none. Raises ModelError."""
+    try:
+        rects = np.asarray(regions, float).reshape(-1, 4) if len(regions) else np.zeros((0, 4))
+    except (TypeError, ValueError):
+        raise ModelError(f"{name} regions must be rectangles (u0, v0, u1, v1), got {regions!r}") from None
+    w, h = image_size
+    lo, hi = np.array([-0.5, -0.5]), np.array([w - 0.5, h - 0.5])
+    for i, (u0, v0, u1, v1) in enumerate(rects):
+        if not (np.isfinite([u0, v0, u1, v1]).all() and u0 < u1 and v0 < v1
+                and np.all([u0, v0] >= lo - 1e-9) and np.all([u1, v1] <= hi + 1e-9)):
+            raise ModelError(f"{name} region {i} must be a rectangle u0 < u1, v0 < v1 inside "
+                             f"the image, got {tuple(rects[i])}")
+        for j in range(i):
+            a = rects[j]
+            if u0 < a[2] and a[0] < u1 and v0 < a[3] and a[1] < v1:
+                raise ModelError(f"{name} regions {j} and {i} overlap")
+    return tuple(tuple(float(x) for x in r) for r in rects)
+
+
+def project_observed(model, points: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """(N, 2) images of points (N, 3), each nearest its observed pixel (N, 2): for a
+    line model with regions, the image in the observed pixel's region (a point that
+    both cameras of a stereo pair see has an image in each); for any other model its
+    ``project``."""
+    if isinstance(model, SplineLinesModel) and model.regions:
+        return model.project(points, near=pixels)
+    return model.project(points)
+
+
 def tangent_frames(g: np.ndarray) -> np.ndarray:
     """(N, 3, 3) rows t1, t2, n: an orthonormal frame with n = g / |g| (g (N, 3))."""
     n = normalize(g)
@@ -60,14 +100,15 @@ def tangent_frames(g: np.ndarray) -> np.ndarray:
 
 class SplineLinesModel(CameraModel):
     """Common part of :class:`SplineAxialModel` and :class:`SplineNoncentralModel`
-    (module docstring): base, dcoeffs (ny, nx, 3), ocoeffs (ny, nx, 3 or 1), image_size.
-    Subclasses add ``with_coeffs(dcoeffs, ocoeffs, axis=None)``: a copy with new control
-    points (and, axial, axis)."""
+    (module docstring): base, dcoeffs ((R,) ny, nx, 3), ocoeffs ((R,) ny, nx, 3 or 1),
+    image_size, regions (R rectangles or none). Subclasses add ``with_coeffs(dcoeffs,
+    ocoeffs, axis=None)``: a copy with new control points (and, axial, axis)."""
 
     base: CameraModel
     dcoeffs: np.ndarray
     ocoeffs: np.ndarray
     image_size: tuple
+    regions: tuple = ()
     n_origin: ClassVar[int] = 3
 
     def _check(self):
@@ -76,12 +117,17 @@ class SplineLinesModel(CameraModel):
                              f"{type(self.base).__name__}")
         check_finite(dcoeffs=self.dcoeffs, ocoeffs=self.ocoeffs)
         object.__setattr__(self, "image_size", check_image_size(self.image_size))
+        regions = check_regions(self.regions, self.image_size, self.name)
+        object.__setattr__(self, "regions", regions)
         d, o = np.array(self.dcoeffs, float), np.array(self.ocoeffs, float)
-        if d.ndim != 3 or d.shape[2] != 3 or min(d.shape[:2]) < MIN_KNOTS:
-            raise ModelError(f"{self.name} dcoeffs must have shape (ny, nx, 3) with nx, ny ≥ "
+        lead = (len(regions),) if regions else ()
+        if (d.ndim != 3 + len(lead) or d.shape[:len(lead)] != lead or d.shape[-1] != 3
+                or min(d.shape[-3:-1]) < MIN_KNOTS):
+            want = "(R, ny, nx, 3) for R regions" if regions else "(ny, nx, 3)"
+            raise ModelError(f"{self.name} dcoeffs must have shape {want} with nx, ny ≥ "
                              f"{MIN_KNOTS}, got {np.shape(self.dcoeffs)}")
-        if o.shape != d.shape[:2] + (self.n_origin,):
-            raise ModelError(f"{self.name} ocoeffs must have shape {d.shape[:2] + (self.n_origin,)}, "
+        if o.shape != d.shape[:-1] + (self.n_origin,):
+            raise ModelError(f"{self.name} ocoeffs must have shape {d.shape[:-1] + (self.n_origin,)}, "
                              f"got {np.shape(self.ocoeffs)}")
         for a in (d, o):
             a.setflags(write=False)
@@ -91,25 +137,44 @@ class SplineLinesModel(CameraModel):
     # --- the spline grid ------------------------------------------------------------
     @property
     def knots(self) -> tuple[int, int]:
-        """(nx, ny): control points across x and y."""
-        return self.dcoeffs.shape[1], self.dcoeffs.shape[0]
+        """(nx, ny): control points across x and y (of each region)."""
+        return self.dcoeffs.shape[-2], self.dcoeffs.shape[-3]
+
+    @property
+    def rects(self) -> np.ndarray:
+        """(R, 4) the regions' rectangles (u0, v0, u1, v1) px; without regions the image."""
+        if self.regions:
+            return np.array(self.regions, float)
+        w, h = self.image_size
+        return np.array([[-0.5, -0.5, w - 0.5, h - 0.5]])
+
+    def region_of(self, p: np.ndarray) -> np.ndarray:
+        """(N,) index of the region holding each pixel p (N, 2) (the first, on a shared
+        border), −1 for none."""
+        out = np.full(len(p), -1)
+        with np.errstate(invalid="ignore"):
+            for r, (u0, v0, u1, v1) in reversed(list(enumerate(self.rects))):
+                out[(p[:, 0] >= u0) & (p[:, 0] <= u1) & (p[:, 1] >= v0) & (p[:, 1] <= v1)] = r
+        return out
 
     def patch(self, p: np.ndarray):
-        """(index (N, 16) into the flattened (ny·nx) grid, weights (N, 16), d weights / dp
-        (N, 16, 2) per px, inside (N,)) of pixels p (N, 2)."""
+        """(index (N, 16) into the flattened ((R·)ny·nx) grid, weights (N, 16), d weights /
+        dp (N, 16, 2) per px, inside (N,)) of pixels p (N, 2)."""
         nx, ny = self.knots
-        w, h = self.image_size
-        hx, hy = w / (nx - 3), h / (ny - 3)
-        sx, sy = (p[:, 0] + 0.5) / hx, (p[:, 1] + 0.5) / hy
-        with np.errstate(invalid="ignore"):
-            inside = (sx >= 0) & (sx <= nx - 3) & (sy >= 0) & (sy <= ny - 3)
-        kx, wx, dwx = bspline_basis(np.where(inside, sx, 0.0), nx)
-        ky, wy, dwy = bspline_basis(np.where(inside, sy, 0.0), ny)
+        reg = self.region_of(p)
+        inside = reg >= 0
+        u0, v0, u1, v1 = self.rects[np.maximum(reg, 0)].T
+        hx, hy = (u1 - u0) / (nx - 3), (v1 - v0) / (ny - 3)
+        sx = np.where(inside, (p[:, 0] - u0) / hx, 0.0)
+        sy = np.where(inside, (p[:, 1] - v0) / hy, 0.0)
+        kx, wx, dwx = bspline_basis(np.clip(sx, 0, nx - 3), nx)
+        ky, wy, dwy = bspline_basis(np.clip(sy, 0, ny - 3), ny)
         ar = np.arange(4)
         index = (ky[:, None] + ar)[:, :, None] * nx + (kx[:, None] + ar)[:, None, :]
+        index = index + (np.maximum(reg, 0) * nx * ny)[:, None, None]
         wt = wy[:, :, None] * wx[:, None, :]
-        dw = np.stack([wy[:, :, None] * dwx[:, None, :] / hx,
-                       dwy[:, :, None] * wx[:, None, :] / hy], axis=-1)
+        dw = np.stack([wy[:, :, None] * dwx[:, None, :] / hx[:, None, None],
+                       dwy[:, :, None] * wx[:, None, :] / hy[:, None, None]], axis=-1)
         n = len(p)
         return index.reshape(n, 16), wt.reshape(n, 16), dw.reshape(n, 16, 2), inside
 
@@ -162,10 +227,14 @@ class SplineLinesModel(CameraModel):
 
     @cached_property
     def _samples(self):
-        """(pixels (G, 2), origins, directions (G, 3)) of the start grid, where it has rays."""
-        w, h = self.image_size
-        gu, gv = np.meshgrid(np.linspace(0, w - 1, START_GRID[0]), np.linspace(0, h - 1, START_GRID[1]))
-        px = np.column_stack([gu.ravel(), gv.ravel()])
+        """(pixels (G, 2), origins, directions (G, 3)) of the start grid (over each
+        region), where it has rays."""
+        px = []
+        for u0, v0, u1, v1 in self.rects:
+            gu, gv = np.meshgrid(np.linspace(max(u0, 0), min(u1, self.image_size[0] - 1), START_GRID[0]),
+                                 np.linspace(max(v0, 0), min(v1, self.image_size[1] - 1), START_GRID[1]))
+            px.append(np.column_stack([gu.ravel(), gv.ravel()]))
+        px = np.concatenate(px)
         o, d = self.unproject(px)
         ok = np.isfinite(d).all(axis=1)
         return px[ok], o[ok], d[ok]
@@ -182,8 +251,13 @@ class SplineLinesModel(CameraModel):
         return px[np.argmax(np.nan_to_num(cos, nan=-2.0), axis=1)]
 
     def _newton(self, X: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """Pixels (N, 2) whose line passes through X (N, 3), from p (N, 2) (module docstring)."""
-        p = np.clip(p, -0.5, np.array(self.image_size) - 0.5)
+        """Pixels (N, 2) whose line passes through X (N, 3), from p (N, 2), kept in the
+        region of p (module docstring)."""
+        reg = self.region_of(p)
+        box = self.rects[np.maximum(reg, 0)]
+        lo_all, hi_all = box[:, :2], box[:, 2:]
+        p = np.clip(p, lo_all, hi_all)
+        p[reg < 0] = np.nan
         done = ~np.isfinite(p).all(axis=1)
         for _ in range(NEWTON_ITERATIONS):
             act = np.flatnonzero(~done)
@@ -202,7 +276,7 @@ class SplineLinesModel(CameraModel):
                 step = np.linalg.solve(J, rho[:, :, None])[:, :, 0] if len(act) else rho
             lost = ~np.isfinite(step).all(axis=1) | ~(ez > 0) | ~inside
             conv = ~lost & (np.abs(step).max(axis=1) < NEWTON_TOL_PX)
-            new = np.clip(p[act] - np.nan_to_num(step), -0.5, np.array(self.image_size) - 0.5)
+            new = np.clip(p[act] - np.nan_to_num(step), lo_all[act], hi_all[act])
             lost |= ~conv & (np.abs(new - p[act]).max(axis=1) < NEWTON_TOL_PX)   # held at the border
             p[act] = np.where(lost[:, None], np.nan, new)
             done[act[conv | lost]] = True
@@ -231,16 +305,24 @@ class SplineLinesModel(CameraModel):
 
     # --- parameters ----------------------------------------------------------------
     def _dict(self) -> dict:
-        return {"model": self.name, "image_size": list(self.image_size),
-                "base": self.base.to_dict(), "dcoeffs": self.dcoeffs.tolist(),
-                "ocoeffs": self.ocoeffs.tolist()}
+        """The description; ``regions`` only when there are some (a file without them,
+        as every file before regions existed, is one grid over the image; a file with
+        them has (R, ny, nx, 3) coefficients, which a reader without regions refuses)."""
+        out = {"model": self.name, "image_size": list(self.image_size),
+               "base": self.base.to_dict(), "dcoeffs": self.dcoeffs.tolist(),
+               "ocoeffs": self.ocoeffs.tolist()}
+        if self.regions:
+            out["regions"] = [list(r) for r in self.regions]
+        return out
 
 
 def _read(cls, d: dict, **extra):
     try:
         kw = {k: f(d[k]) for k, f in extra.items()}
+        regions = tuple(tuple(float(x) for x in r) for r in d.get("regions", ()))
         return cls(model_from_dict(d["base"]), np.asarray(d["dcoeffs"], float),
-                   np.asarray(d["ocoeffs"], float), tuple(d["image_size"]), **kw)
+                   np.asarray(d["ocoeffs"], float), tuple(d["image_size"]), regions=regions,
+                   **kw)
     except ModelError:
         raise
     except (KeyError, TypeError, ValueError) as e:
@@ -256,6 +338,7 @@ class SplineNoncentralModel(SplineLinesModel):
     dcoeffs: np.ndarray
     ocoeffs: np.ndarray
     image_size: tuple
+    regions: tuple = ()
 
     name: ClassVar[str] = "spline-noncentral"
     kind: ClassVar[str] = "noncentral"
@@ -265,7 +348,8 @@ class SplineNoncentralModel(SplineLinesModel):
 
     def with_coeffs(self, dcoeffs, ocoeffs, axis=None) -> "SplineNoncentralModel":
         return SplineNoncentralModel(self.base, np.reshape(dcoeffs, self.dcoeffs.shape),
-                                     np.reshape(ocoeffs, self.ocoeffs.shape), self.image_size)
+                                     np.reshape(ocoeffs, self.ocoeffs.shape), self.image_size,
+                                     self.regions)
 
     def to_dict(self) -> dict:
         return self._dict()
@@ -286,6 +370,7 @@ class SplineAxialModel(SplineLinesModel):
     ocoeffs: np.ndarray
     image_size: tuple
     axis: tuple = (1.0, 0.0, 0.0)
+    regions: tuple = ()
 
     name: ClassVar[str] = "spline-axial"
     kind: ClassVar[str] = "axial"
@@ -305,7 +390,7 @@ class SplineAxialModel(SplineLinesModel):
     def with_coeffs(self, dcoeffs, ocoeffs, axis=None) -> "SplineAxialModel":
         return SplineAxialModel(self.base, np.reshape(dcoeffs, self.dcoeffs.shape),
                                 np.reshape(ocoeffs, self.ocoeffs.shape), self.image_size,
-                                self.axis if axis is None else tuple(axis))
+                                self.axis if axis is None else tuple(axis), self.regions)
 
     def to_dict(self) -> dict:
         return {**self._dict(), "axis": list(self.axis)}
