@@ -46,7 +46,10 @@ from core.calib.spline import (INNER_FOLDS, NO_CORRECTION, STARTS, fit_start, he
                                fit_inputs, inner_folds, knot_curve, knot_search,
                                pick_candidate, pick_start)
 from core.calib.spline_axial_bundle import SMOOTHNESS, bundle_lines
-from core.calib.spline_axial_start import from_rays, lines_from_start, linear_rays, to_axial
+from core.calib.image_regions import find_regions, parse_regions
+from core.calib.spline import subset
+from core.calib.spline_axial_start import (from_rays, lines_from_start, linear_rays,
+                                           regional_fits, regional_rays, to_axial)
 from core.errors import RaycalError
 from core.jobs import Cancelled, Reporter
 from core.models.spline import MIN_KNOTS
@@ -77,15 +80,15 @@ def refine(model, obs, R, t, kind: str, smoothness: float = SMOOTHNESS, max_nfev
 
 
 def fit_candidate(start, obs, size, nx: int, kind: str, smoothness: float,
-                  max_nfev: int = 100, cancel=None):
-    """(model, R, t) of the line model with ``nx`` knots refined from ``start`` =
-    (method, (base, R, t), rays | None): "central" (zero fields) or "linear"
-    (:func:`core.calib.spline_axial_start.from_rays`)."""
+                  max_nfev: int = 100, cancel=None, regions=()):
+    """(model, R, t) of the line model with ``nx`` knots (across each of ``regions``)
+    refined from ``start`` = (method, (base, R, t), rays | None): "central" (zero
+    fields) or "linear" / "regional" (:func:`core.calib.spline_axial_start.from_rays`)."""
     _, (base, R, t), rays = start
     if rays is None:
         model = lines_from_start(base, size, nx, "noncentral")
     else:
-        model, R, t = from_rays(base, size, nx, kind, rays, obs, smoothness)
+        model, R, t = from_rays(base, size, nx, kind, rays, obs, smoothness, regions)
     return refine(model, obs, R, t, kind, smoothness, max_nfev, cancel, pull=rays is None)
 
 
@@ -149,7 +152,7 @@ def line_folds(start, matches, obs, size, kind, name, exclude, reporter=None,
     return out
 
 
-def candidate_errors(fold, scored, ids, size, kind, nx, smoothness, cancel=None):
+def candidate_errors(fold, scored, ids, size, kind, nx, smoothness, cancel=None, regions=()):
     """Held-out error lengths (px), one array per test image of the inner ``fold``
     (:func:`line_folds`), of the candidate (nx, smoothness); nx = ``NO_CORRECTION``: the
     fold's parametric start itself."""
@@ -160,7 +163,8 @@ def candidate_errors(fold, scored, ids, size, kind, nx, smoothness, cancel=None)
     model = start[1][0]
     if nx != NO_CORRECTION:
         try:
-            model = fit_candidate(start, sub, size, nx, kind, smoothness, INNER_NFEV, cancel)[0]
+            model = fit_candidate(start, sub, size, nx, kind, smoothness, INNER_NFEV, cancel,
+                                  regions)[0]
         except Cancelled:
             raise
         except (RaycalError, np.linalg.LinAlgError):
@@ -169,28 +173,63 @@ def candidate_errors(fold, scored, ids, size, kind, nx, smoothness, cancel=None)
 
 
 def cv_grid(folds, obs, scored, size, kind, choices=KNOT_CHOICES,
-            smoothness=SMOOTHNESS_CHOICES, reporter=None):
+            smoothness=SMOOTHNESS_CHOICES, reporter=None, regions=()):
     """({(nx, smoothness): inner CV RMS px}, {key: (K,) squared error per image}), with
-    the candidate "no correction"; knot counts in increasing order, stopping after
+    the candidate "no correction" (not with ``regions``: the one base of the image is
+    no camera of the rig); knot counts in increasing order, stopping after
     ``PATIENCE`` in a row that do not lower the best by ``KNOT_TOLERANCE`` (as
     :func:`core.calib.spline.cv_grid`)."""
     cancel = reporter and reporter.cancel
 
     def errors(fold, nx, s):
-        return candidate_errors(fold, scored, obs.image_ids, size, kind, nx, s, cancel)
+        return candidate_errors(fold, scored, obs.image_ids, size, kind, nx, s, cancel, regions)
 
-    return knot_search(errors, folds, len(obs.image_ids), choices, smoothness, True,
+    return knot_search(errors, folds, len(obs.image_ids), choices, smoothness, not regions,
                        reporter, f"spline-{kind}")
+
+
+def regional_start(obs, size, regions, starts, reporter=None):
+    """(("regional", (base, None, None), rays), the per-region fits): the start of a
+    line model with ``regions`` (:func:`core.calib.spline_axial_start.regional_rays`),
+    its base region 0's parametric fit."""
+    fits = regional_fits(obs, size, regions, starts, reporter)
+    return ("regional", (fits[0][2], None, None), regional_rays(fits, size, regions)), fits
+
+
+def regional_folds(obs, size, regions, fits, reporter=None) -> list[tuple]:
+    """The inner folds of :func:`line_folds` for a regional start: each fold's regions
+    refitted on its training images alone with the parametric families ``fits`` chose
+    (None when that fails). The regions themselves are those of every training image."""
+    K = len(obs.image_ids)
+    n = min(INNER_FOLDS, K)
+    out = []
+    for f in range(n):
+        test = np.arange(f, K, n)
+        train = np.setdiff1d(np.arange(K), test)
+        sub = subset(obs, train)
+        try:
+            fs = [regional_fits(sub, size, (rect,), (fit[1],), reporter)[0]
+                  for rect, fit in zip(regions, fits)]
+            st = ("regional", (fs[0][2], None, None), regional_rays(fs, size, regions))
+        except (RaycalError, np.linalg.LinAlgError):
+            st = None
+        out.append((train, test, sub, st))
+    return out
 
 
 def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
                            knots: int | None = None, smoothness: float | None = None,
-                           starts=STARTS, progress=None, cancel=None) -> Calibration:
+                           starts=STARTS, regions=None, progress=None,
+                           cancel=None) -> Calibration:
     """Fit ``spline-axial`` (kind "axial") or ``spline-noncentral`` (module docstring).
 
     knots, smoothness: as :func:`core.calib.spline.calibrate_spline` (None: chosen by
-    the inner cross-validation). Returns a Calibration in the base camera's frame with
-    a :class:`core.calib.record.SplineRecord`. Raises CalibrationError.
+    the inner cross-validation); regions: the image regions with a field each
+    (:func:`core.calib.image_regions.parse_regions`: None / "auto" found from the data
+    by :func:`core.calib.image_regions.find_regions`, "none", tiles "2x1", or
+    rectangles). Returns a Calibration in the base camera's frame (region 0's camera,
+    with regions) with a :class:`core.calib.record.SplineRecord`. Raises
+    CalibrationError.
     """
     if kind not in KINDS:
         raise CalibrationError(f"unknown smooth line model kind {kind!r}; choose one of {', '.join(KINDS)}")
@@ -201,19 +240,32 @@ def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
     rep = Reporter(progress, cancel, total=len(starts) * 2 + 2 * INNER_FOLDS * search
                    + len(k_choices) * search + 2)
     scored = Observations.from_matches(matches, exclude, weighted=False)
-    pfolds = None
-    if search and len(starts) > 1:
-        name, pfolds = pick_start(obs, scored, size, starts, rep)
-        starts = (name,)
-    name, base, R, t, start_rms = fit_start(obs, size, starts, rep)
+    regions = parse_regions(regions, size)
+    if regions is None:
+        regions = find_regions(obs.pixels, obs.points, obs.image_index, size)
     middle = (sorted(k_choices)[len(k_choices) // 2], min(s_choices))
-    start, warnings = choose_start(matches, obs, size, kind, (base, R, t), *middle, exclude,
-                                   cancel)
+    if regions:
+        start, fits = regional_start(obs, size, regions, starts, rep)
+        name, base = "regional " + "/".join(f[1] for f in fits), start[1][0]
+        n = np.array([len(f[0].pixels) for f in fits])
+        start_rms = float(np.sqrt(np.sum(n * np.array([f[5] for f in fits]) ** 2) / n.sum()))
+        warnings = [f"{len(regions)} image regions, a line field each: "
+                    + ", ".join(f"({u0:g}, {v0:g})–({u1:g}, {v1:g}) px"
+                                for u0, v0, u1, v1 in regions)]
+    else:
+        pfolds = None
+        if search and len(starts) > 1:
+            name, pfolds = pick_start(obs, scored, size, starts, rep)
+            starts = (name,)
+        name, base, R, t, start_rms = fit_start(obs, size, starts, rep)
+        start, warnings = choose_start(matches, obs, size, kind, (base, R, t), *middle,
+                                       exclude, cancel)
     rep.step(f"spline-{kind}: {start[0]} start")
     grid = {}
     if search:
-        folds = line_folds(start, matches, obs, size, kind, name, exclude, reporter=rep,
-                           folds=pfolds)
+        folds = (regional_folds(obs, size, regions, fits, rep) if regions else
+                 line_folds(start, matches, obs, size, kind, name, exclude, reporter=rep,
+                            folds=pfolds))
         started = [f for f in folds if f[3] is not None]
         if started:
             if len(started) < len(folds):
@@ -221,7 +273,7 @@ def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
                                 f"reproduce the {start[0]} start on their training images: "
                                 "the knots are chosen on the others' held-out images")
             grid, per_image = cv_grid(started, obs, scored, size, kind, k_choices, s_choices,
-                                      reporter=rep)
+                                      reporter=rep, regions=regions)
             nx, smooth = pick_candidate(grid, per_image)
         else:
             nx, smooth = middle
@@ -231,7 +283,8 @@ def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
     else:
         nx, smooth = int(knots), float(smoothness)
     if nx != NO_CORRECTION:
-        model, R, t = fit_candidate(start, obs, size, nx, kind, smooth, cancel=cancel)
+        model, R, t = fit_candidate(start, obs, size, nx, kind, smooth, cancel=cancel,
+                                    regions=regions)
         rep.step(f"spline-{kind}: {nx} knots, smoothness {smooth:g}")
     else:
         model = lines_from_start(base, size, MIN_KNOTS, kind)
@@ -243,7 +296,8 @@ def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
         warnings.append(f"{n_bad} observations have no reprojection under the spline-{kind} model")
     sizes = {im.image_id: len(im) for im in matches.images.values()}
     n_model = model.dcoeffs.size + model.ocoeffs.size + 2 * (kind == "axial")
-    record = SplineRecord(start=name if start[0] == "central" else f"linear {kind}", start_rms_px=start_rms, knots=model.knots,
+    record = SplineRecord(start=name if start[0] != "linear" else f"linear {kind}",
+                          start_rms_px=start_rms, knots=model.knots,
                           cv_curve=knot_curve(grid), smoothness=smooth,
                           n_params=int(n_model + 6 * len(obs.image_ids)),
                           n_residuals=int(2 * len(obs.pixels)))

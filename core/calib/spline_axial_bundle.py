@@ -1,7 +1,7 @@
 """Bundle adjustment of the smooth line models (:mod:`core.models.spline_lines`).
 
-Unknowns: the direction corrections D (ny, nx, 3), the origin field O (ny, nx, 3) or,
-axial, s (ny, nx, 1) and the axis a (2 tangent angles α: a = normalize(a₀ + E α)),
+Unknowns: the direction corrections D ((R,) ny, nx, 3), the origin field O ((R,) ny,
+nx, 3) or, axial, s ((R,) ny, nx, 1) (R regions: one grid each, penalised alike) and the axis a (2 tangent angles α: a = normalize(a₀ + E α)),
 and one pose (rotation vector, translation) per image; the base stays fixed. The
 observed pixels are fixed, so each observation's 16 B-spline weights are constant.
 
@@ -45,12 +45,13 @@ INVISIBLE = 1e3      # px: the residual of an observation behind its ray or off 
 
 
 def grid_regulariser(nx: int, ny: int, components: int, smoothness: float,
-                     pull: bool = True) -> sparse.csr_matrix:
-    """Penalty rows on a flattened (ny, nx, components) grid (module docstring); without
-    ``pull`` the values' rows carry the ridge alone."""
+                     pull: bool = True, regions: int = 1) -> sparse.csr_matrix:
+    """Penalty rows on a flattened ((regions,) ny, nx, components) grid (module
+    docstring; each region's grid on its own); without ``pull`` the values' rows carry
+    the ridge alone."""
     curv = np.sqrt(smoothness) * (nx - 3) * second_differences(nx, ny)
     grid = sparse.vstack([curv, (np.sqrt(smoothness) * pull + RIDGE) * sparse.eye(nx * ny)])
-    return sparse.kron(grid, sparse.eye(components)).tocsr()
+    return sparse.kron(sparse.kron(sparse.eye(regions), grid), sparse.eye(components)).tocsr()
 
 
 def _pi_jacobian(v: np.ndarray) -> np.ndarray:
@@ -105,8 +106,9 @@ class LinesProblem:
         self.n_model = self.nd + self.no + self.na
         self.a0 = np.asarray(model.axis) if self.axial else None
         self.E = tangent_frames(self.a0[None])[0, :2].T if self.axial else None       # (3, 2)
-        reg_d = self.f * grid_regulariser(nx, ny, 3, smoothness, pull)
-        reg_o = self.f / self.L * grid_regulariser(nx, ny, model.n_origin, smoothness, pull)
+        nr = len(model.rects)
+        reg_d = self.f * grid_regulariser(nx, ny, 3, smoothness, pull, nr)
+        reg_o = self.f / self.L * grid_regulariser(nx, ny, model.n_origin, smoothness, pull, nr)
         self.reg = sparse.block_diag([reg_d, reg_o]).tocsr()
         self.w = (np.ones(len(p)) if obs.weights is None else np.asarray(obs.weights, float))
 
