@@ -19,10 +19,10 @@ import time
 import numpy as np
 
 from benchmarks.real_data import DATA, SETS
-from benchmarks.smooth_models import held_out_rms
-from core.calib.compare import compare_models
+from core.calib.compare import compare_models, pose_with_frozen_model
 from core.calib.spline_axial import calibrate_spline_lines
 from core.errors import RaycalError
+from core.models.spline_lines import project_observed
 from core.sfm.pose import refine_pose_rays
 from core.sim import make_camera, observe_sparse, planar_grid, random_poses
 from core.targets import detect_images, parse_target
@@ -30,6 +30,20 @@ from core.targets.imageio import IMAGE_SUFFIXES
 
 LINE_MODELS = ("spline-axial", "spline-noncentral")
 LINE_SIMS = "spherical:axial,pushbroom:axial,stereo:axial,hyperbolic-offaxis:noncentral"
+
+
+def held_out_rms(model, ms, test) -> float:
+    """RMS (px) of the held-out boards' error lengths, each board posed with the model
+    frozen, each corner's error to its image nearest the observed pixel (a stereo
+    pair images a point twice: :func:`core.models.spline_lines.project_observed`), an
+    unpredicted corner at 1000 px."""
+    e = []
+    for i in test:
+        px, X = ms[i].active()
+        R, t = pose_with_frozen_model(model, px, X)
+        e.append(np.linalg.norm(project_observed(model, X @ R.T + t, px) - px, axis=1))
+    e = np.concatenate(e)
+    return float(np.sqrt(np.mean(np.where(np.isfinite(e), e, 1e3) ** 2)))
 
 
 def real_matches(name: str):
@@ -106,13 +120,13 @@ def line_sim_row(camera: str, kind: str, noise: float, seed: int = 1) -> str:
     sc = observe_sparse(cam, ids, pts, R, t, noise_px=noise, seed=seed)
     ms = sc.matches
     test = sorted(im.image_id for im in ms.accepted())[14:]
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     try:
         cal = calibrate_spline_lines(ms, kind, exclude=test)
     except RaycalError as e:
         return (f"| {camera} | spline-{kind} | {noise:g} | {seed} | "
                 f"failed: {str(e).splitlines()[0]} |||||||||")
-    dt = time.perf_counter() - t0
+    dt = time.process_time() - t0
     a, b = held_out_rms(cal.model, ms, test), true_held_out(cam, sc, test)
     dist, ang = ray_to_truth(cal.model, cam, np.concatenate([ms[i].active()[0] for i in ms.ids()]),
                              angles=True)
@@ -120,7 +134,7 @@ def line_sim_row(camera: str, kind: str, noise: float, seed: int = 1) -> str:
             f"{cal.model.knots[0]}×{cal.model.knots[1]}, {cal.record.smoothness:g} | "
             f"{cal.rms_px():.4f} | {a:.3f} | "
             f"{b:.3f} | {f'{a / b:.3f}' if b > 0 else '–'} | {np.median(dist):.2e} | "
-            f"{dist.max():.2e} | {np.median(ang):.3f} | {np.max(ang):.2f} | {dt:.0f} |")
+            f"{dist.max():.2e} | {np.median(ang):.3f} | {np.max(ang):.2f} | {dt:.0f} | {len(cal.model.rects)} |")
 
 
 def main():
@@ -134,7 +148,7 @@ def main():
     print("## smooth line models, simulator: 14 training + 6 held-out boards\n")
     print("| camera | model | σ px | seed | start | knots, smoothness | RMS px | held-out px | "
           "truth held-out px | ratio | ray–truth median | max | angle median mrad | max | "
-          "time s |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "CPU s | regions |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for item in filter(None, a.line_sim.split(",")):
         camera, kind = item.split(":")
         for noise in map(float, a.noise.split(",")):

@@ -58,7 +58,7 @@ def duplicate_pairs(pixels: np.ndarray, points: np.ndarray, image_index: np.ndar
 
 
 def short_links(pixels: np.ndarray, points: np.ndarray, image_index: np.ndarray) -> np.ndarray:
-    """(L, 2, 2) pixel pairs of neighbouring target points (their distance within 1 % of
+    """(L, 2) index pairs of the observations of neighbouring target points (their distance within 1 % of
     the image's target spacing, the median nearest-neighbour distance) in one image —
     each observation linked to the nearest observation of each neighbour (a point seen
     twice links to the image beside it) — at most ``LINK_RATIO`` × the image's median
@@ -86,9 +86,8 @@ def short_links(pixels: np.ndarray, points: np.ndarray, image_index: np.ndarray)
         pairs, idx = np.unique(pairs, axis=0, return_index=True)
         length = length[idx]
         if len(length):
-            keep = pairs[length <= LINK_RATIO * np.median(length)]
-            out.append(np.stack([px[keep[:, 0]], px[keep[:, 1]]], axis=1))
-    return np.concatenate(out) if out else np.zeros((0, 2, 2))
+            out.append(m[pairs[length <= LINK_RATIO * np.median(length)]])
+    return np.concatenate(out) if out else np.zeros((0, 2), int)
 
 
 def _inside(pairs: np.ndarray, rect) -> np.ndarray:
@@ -158,7 +157,7 @@ def find_regions(pixels: np.ndarray, points: np.ndarray, image_index: np.ndarray
     dups = duplicate_pairs(pixels, points, image_index)
     if len(dups) < MIN_PAIRS:
         return ()
-    links = short_links(pixels, points, image_index)
+    links = pixels[short_links(pixels, points, image_index)]
     rects = split_regions((-0.5, -0.5, w - 0.5, h - 0.5), pixels, dups, links)
     return tuple(rects) if len(rects) > 1 else ()
 
@@ -190,3 +189,22 @@ def parse_regions(spec, size) -> tuple | None:
     except (TypeError, ValueError):
         raise CalibrationError(f"regions must be rectangles (u0, v0, u1, v1), got {spec!r}") from None
     return tuple(tuple(float(x) for x in r) for r in rects)
+
+
+def stray_observations(pixels: np.ndarray, points: np.ndarray, image_index: np.ndarray,
+                       regions) -> np.ndarray:
+    """(N,) bool: observations in another region than most of their short links lead to
+    (a corner within the noise of a seam, found on its far side: the region's field
+    cannot fit it); none without regions."""
+    stray = np.zeros(len(pixels), bool)
+    if not regions:
+        return stray
+    reg = np.full(len(pixels), -1)
+    for r, rect in reversed(list(enumerate(regions))):
+        reg[_inside(np.repeat(pixels, 2, axis=0).reshape(-1, 2, 2), rect)] = r
+    links = short_links(pixels, points, image_index)
+    both = np.concatenate([links, links[:, ::-1]])
+    across = reg[both[:, 0]] != reg[both[:, 1]]
+    n_all = np.bincount(both[:, 0], minlength=len(pixels))
+    n_across = np.bincount(both[:, 0], across.astype(int), minlength=len(pixels))
+    return 2 * n_across > n_all

@@ -34,6 +34,7 @@ Synopsis::
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -46,7 +47,7 @@ from core.calib.spline import (INNER_FOLDS, NO_CORRECTION, STARTS, fit_start, he
                                fit_inputs, inner_folds, knot_curve, knot_search,
                                pick_candidate, pick_start)
 from core.calib.spline_axial_bundle import SMOOTHNESS, bundle_lines
-from core.calib.image_regions import find_regions, parse_regions
+from core.calib.image_regions import find_regions, parse_regions, stray_observations
 from core.calib.spline import subset
 from core.calib.spline_axial_start import (from_rays, lines_from_start, linear_rays,
                                            regional_fits, regional_rays, to_axial)
@@ -245,13 +246,19 @@ def calibrate_spline_lines(matches, kind: str, *, image_size=None, exclude=(),
         regions = find_regions(obs.pixels, obs.points, obs.image_index, size)
     middle = (sorted(k_choices)[len(k_choices) // 2], min(s_choices))
     if regions:
+        stray = stray_observations(obs.pixels, obs.points, obs.image_index, regions)
+        if stray.any():
+            w = np.ones(len(stray)) if obs.weights is None else np.array(obs.weights, float)
+            obs = dataclasses.replace(obs, weights=np.where(stray, 0.0, w))
         start, fits = regional_start(obs, size, regions, starts, rep)
         name, base = "regional " + "/".join(f[1] for f in fits), start[1][0]
         n = np.array([len(f[0].pixels) for f in fits])
         start_rms = float(np.sqrt(np.sum(n * np.array([f[5] for f in fits]) ** 2) / n.sum()))
         warnings = [f"{len(regions)} image regions, a line field each: "
                     + ", ".join(f"({u0:g}, {v0:g})–({u1:g}, {v1:g}) px"
-                                for u0, v0, u1, v1 in regions)]
+                                for u0, v0, u1, v1 in regions)
+                    + (f"; {int(stray.sum())} observations beside a region border, linked to "
+                       "the board across it, left out of the fit" if stray.any() else "")]
     else:
         pfolds = None
         if search and len(starts) > 1:

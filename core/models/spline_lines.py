@@ -36,7 +36,7 @@ of a 41 × 31 pixel grid nearest in angle (or from ``near``); NaN where it does 
 converge, the ray found misses the point by more than ``ANGLE_TOL`` or the point lies
 behind it. A point that several regions image (both cameras of a stereo pair) has an
 image in each: ``project`` returns the one of the nearest sample ray, or, with ``near``,
-the one in the region of ``near`` (:func:`project_observed`: nearest the observed pixel).
+the one nearest ``near`` (:func:`project_observed`: nearest the observed pixel).
 """
 from __future__ import annotations
 
@@ -82,9 +82,8 @@ def check_regions(regions, image_size, name: str) -> tuple:
 
 def project_observed(model, points: np.ndarray, pixels: np.ndarray) -> np.ndarray:
     """(N, 2) images of points (N, 3), each nearest its observed pixel (N, 2): for a
-    line model with regions, the image in the observed pixel's region (a point that
-    both cameras of a stereo pair see has an image in each); for any other model its
-    ``project``."""
+    line model with regions, ``project(points, near=pixels)`` (a point that both cameras
+    of a stereo pair see has an image in each); for any other model its ``project``."""
     if isinstance(model, SplineLinesModel) and model.regions:
         return model.project(points, near=pixels)
     return model.project(points)
@@ -157,11 +156,18 @@ class SplineLinesModel(CameraModel):
                 out[(p[:, 0] >= u0) & (p[:, 0] <= u1) & (p[:, 1] >= v0) & (p[:, 1] <= v1)] = r
         return out
 
-    def patch(self, p: np.ndarray):
+    def patch(self, p: np.ndarray, reg: np.ndarray | None = None):
         """(index (N, 16) into the flattened ((R·)ny·nx) grid, weights (N, 16), d weights /
-        dp (N, 16, 2) per px, inside (N,)) of pixels p (N, 2)."""
+        dp (N, 16, 2) per px, inside (N,)) of pixels p (N, 2), in the regions ``reg``
+        (N,) (default :meth:`region_of`; a pixel outside its given region is not inside)."""
         nx, ny = self.knots
-        reg = self.region_of(p)
+        if reg is None:
+            reg = self.region_of(p)
+        else:
+            box = self.rects[np.maximum(reg, 0)]
+            with np.errstate(invalid="ignore"):
+                reg = np.where((p >= box[:, :2]).all(axis=1) & (p <= box[:, 2:]).all(axis=1),
+                               reg, -1)
         inside = reg >= 0
         u0, v0, u1, v1 = self.rects[np.maximum(reg, 0)].T
         hx, hy = (u1 - u0) / (nx - 3), (v1 - v0) / (ny - 3)
@@ -203,10 +209,10 @@ class SplineLinesModel(CameraModel):
             J = None if J is None else a[None, :, None] * J
         return o, J
 
-    def fields(self, p: np.ndarray, jacobian: bool = False):
-        """(g (N, 3) unnormalised directions, o (N, 3) origins, inside (N,)) of pixels p;
-        with ``jacobian`` also dg/dp, do/dp (N, 3, 2)."""
-        index, w, dw, inside = self.patch(p)
+    def fields(self, p: np.ndarray, jacobian: bool = False, reg: np.ndarray | None = None):
+        """(g (N, 3) unnormalised directions, o (N, 3) origins, inside (N,)) of pixels p
+        (in regions ``reg``, :meth:`patch`); with ``jacobian`` also dg/dp, do/dp (N, 3, 2)."""
+        index, w, dw, inside = self.patch(p, reg)
         D = self.dcoeffs.reshape(-1, 3)[index]
         if jacobian:
             b, Jb = self.base_directions(p, jacobian=True)
@@ -250,10 +256,9 @@ class SplineLinesModel(CameraModel):
             cos = ud / np.sqrt(np.maximum(uu, 1e-300))
         return px[np.argmax(np.nan_to_num(cos, nan=-2.0), axis=1)]
 
-    def _newton(self, X: np.ndarray, p: np.ndarray) -> np.ndarray:
+    def _newton(self, X: np.ndarray, p: np.ndarray, reg: np.ndarray) -> np.ndarray:
         """Pixels (N, 2) whose line passes through X (N, 3), from p (N, 2), kept in the
-        region of p (module docstring)."""
-        reg = self.region_of(p)
+        regions ``reg`` (N,) (module docstring)."""
         box = self.rects[np.maximum(reg, 0)]
         lo_all, hi_all = box[:, :2], box[:, 2:]
         p = np.clip(p, lo_all, hi_all)
@@ -263,7 +268,7 @@ class SplineLinesModel(CameraModel):
             act = np.flatnonzero(~done)
             if not len(act):
                 break
-            g, o, inside, Jg, Jo = self.fields(p[act], jacobian=True)
+            g, o, inside, Jg, Jo = self.fields(p[act], jacobian=True, reg=reg[act])
             F = tangent_frames(g)
             e = X[act] - o
             ez = np.einsum("nc,nc->n", F[:, 2], e)
@@ -283,24 +288,42 @@ class SplineLinesModel(CameraModel):
         p[~done] = np.nan
         return p
 
+    def _project(self, X: np.ndarray, start: np.ndarray, reg: np.ndarray) -> np.ndarray:
+        """Pixels (N, 2) of finite points X (N, 3) found in regions ``reg`` from ``start``."""
+        q = self._newton(X, start, reg)
+        g, o, inside = self.fields(np.where(np.isfinite(q), q, 0.0), reg=reg)
+        d = normalize(g)
+        u = X - o
+        miss = np.linalg.norm(np.cross(normalize(u), d), axis=1)
+        q[~(miss <= ANGLE_TOL) | ~((u * d).sum(axis=1) > 0) | ~inside] = np.nan
+        return q
+
     def project(self, points: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
-        """Pixels (N, 2) of points (N, 3), NaN where not imaged; near (N, 2): start pixels
-        (the image of X nearest to them, for a camera that images a point twice)."""
+        """Pixels (N, 2) of points (N, 3), NaN where not imaged; near (N, 2): the image of
+        X nearest to it (for a camera that images a point twice; with regions, the
+        nearest of the images found in each region from its pixel nearest ``near``)."""
         X = as_points(points, 3, "points")
+        if near is not None:
+            near = as_points(near, 2, "near")
         out = np.full((len(X), 2), np.nan)
+        rects = self.rects
         for a in range(0, len(X), CHUNK):
             Xa = X[a:a + CHUNK]
             ok = np.isfinite(Xa).all(axis=1)
             if not ok.any():
                 continue
-            start = (self._start(Xa[ok]) if near is None
-                     else as_points(near, 2, "near")[a:a + CHUNK][ok])
-            q = self._newton(Xa[ok], start)
-            o, d = self.unproject(q)
-            u = Xa[ok] - o
-            miss = np.linalg.norm(np.cross(normalize(u), d), axis=1)
-            q[~(miss <= ANGLE_TOL) | ~((u * d).sum(axis=1) > 0)] = np.nan
-            out[a:a + CHUNK][ok] = q
+            if near is None:
+                start = self._start(Xa[ok])
+                out[a:a + CHUNK][ok] = self._project(Xa[ok], start, self.region_of(start))
+                continue
+            na = near[a:a + CHUNK][ok]
+            best, dist = np.full((len(na), 2), np.nan), np.full(len(na), np.inf)
+            for r, box in enumerate(rects):
+                q = self._project(Xa[ok], np.clip(na, box[:2], box[2:]), np.full(len(na), r))
+                e = np.linalg.norm(q - na, axis=1)
+                better = np.isfinite(e) & (e < dist)
+                best[better], dist[better] = q[better], e[better]
+            out[a:a + CHUNK][ok] = best
         return out
 
     # --- parameters ----------------------------------------------------------------
