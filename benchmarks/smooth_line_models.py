@@ -4,7 +4,10 @@
    chessboards, noise-free and at σ 0.3 px: in-sample and held-out RMS (each held-out
    board posed with the model frozen), the true camera at the true poses as the
    reference (the noise floor), and the distances and angles of the fitted rays to the
-   true ones at the working depths (:func:`ray_to_truth`).
+   true ones at the working depths (:func:`ray_to_truth`); a stereo pair (or rig) seen
+   as one camera gets one field per image region, found from the data
+   (:mod:`core.calib.image_regions`; column "regions"), and each held-out corner is
+   scored to its image nearest the observed pixel. Time: CPU seconds.
 2. With ``--lines``, the real sets of ../shared/data: compare_models over the two line
    models (5-fold CV): RMS, CV RMS, coverage, failed folds, boards posed.
 
