@@ -79,9 +79,10 @@ def test_the_region_rule_finds_no_seam_in_a_single_camera(camera):
 
 def test_the_stereo_pair_predicts_held_out_boards_as_the_true_camera():
     """The simulated stereo pair seen as one axial camera (14 + 6 chessboards, σ 0.3 px):
-    its regions found from the data, each a line field, the held-out boards predicted
-    within 15 % of the true cameras at the true poses (benchmarks/smooth_line_models.py's
-    full search: within 10 %; one field over both tiles: 175 px)."""
+    its regions found from the data, each a line field started from a pinhole fit (6
+    knots, smoothness 0.001), the held-out boards predicted within 15 % of the true
+    cameras at the true poses (measured 1.099 ×, seed 2 1.087 ×; one field over both
+    tiles: 175 px)."""
     cam, sc, test = scene("stereo", noise=0.3)
     cal = calibrate_spline_lines(sc.matches, "axial", exclude=test, knots=6, smoothness=0.001,
                                  starts=("pinhole",))
