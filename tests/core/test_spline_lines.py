@@ -230,4 +230,3 @@ def test_the_parametric_start_is_chosen_by_held_out_images(compared):
     cal, picked = compared
     assert len(picked) == 1 and cal.record.start in (picked[0][0], "linear noncentral")
     assert cal.model.base.name == picked[0][0]
-
