@@ -25,7 +25,6 @@ from benchmarks.real_data import DATA, SETS
 from core.calib.compare import compare_models, pose_with_frozen_model
 from core.calib.spline_axial import calibrate_spline_lines
 from core.errors import RaycalError
-from core.models.spline_lines import project_observed
 from core.sfm.pose import refine_pose_rays
 from core.sim import make_camera, observe_sparse, planar_grid, random_poses
 from core.targets import detect_images, parse_target
@@ -38,13 +37,13 @@ LINE_SIMS = "spherical:axial,pushbroom:axial,stereo:axial,hyperbolic-offaxis:non
 def held_out_rms(model, ms, test) -> float:
     """RMS (px) of the held-out boards' error lengths, each board posed with the model
     frozen, each corner's error to its image nearest the observed pixel (a stereo
-    pair images a point twice: :func:`core.models.spline_lines.project_observed`), an
+    pair images a point twice: `CameraModel.project_observed`), an
     unpredicted corner at 1000 px."""
     e = []
     for i in test:
         px, X = ms[i].active()
         R, t = pose_with_frozen_model(model, px, X)
-        e.append(np.linalg.norm(project_observed(model, X @ R.T + t, px) - px, axis=1))
+        e.append(np.linalg.norm(model.project_observed(X @ R.T + t, px) - px, axis=1))
     e = np.concatenate(e)
     return float(np.sqrt(np.mean(np.where(np.isfinite(e), e, 1e3) ** 2)))
 

@@ -46,7 +46,6 @@ from core.calib.parametric import calibrate_parametric
 from core.calib.pose import pose_from_model
 from core.errors import RaycalError
 from core.matches import MatchSet
-from core.models.spline_lines import project_observed
 
 FOLDS = 5
 MIN_SUPPORT = 3   # training images that must have seen a test observation's pixel
@@ -138,7 +137,7 @@ def project_near(model, points: np.ndarray, near: np.ndarray) -> np.ndarray:
     another camera's image of the point.
     """
     if model.name != "generic":
-        return project_observed(model, points, near)
+        return model.project_observed(points, near)
     from core.models.generic import search_project
 
     q = search_project(model.unproject, points, near, tol=model.project_tol)

@@ -35,7 +35,6 @@ from core.calib.record import ParametricRecord
 from core.calib.result import Calibration
 from core.calib.uncertainty import schur_covariance
 from core.errors import RaycalError
-from core.models.spline_lines import project_observed
 from core.jobs import Reporter
 from core.matches import MatchSet, observation_weights
 from core.models import FisheyeModel, PinholeModel, UnifiedModel
@@ -269,7 +268,7 @@ def bundle_reprojection(model, obs: Observations, R, t, *, loss="linear", f_scal
 def reprojection_residuals(model, obs: Observations, R, t) -> np.ndarray:
     """(N, 2) px, projected minus observed (the image nearest the observed pixel, for a
     model imaging a point several times); NaN where the model cannot image the point."""
-    return project_observed(model, transform(R, t, obs.image_index, obs.points),
+    return model.project_observed(transform(R, t, obs.image_index, obs.points),
                             obs.pixels) - obs.pixels
 
 

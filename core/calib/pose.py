@@ -45,7 +45,6 @@ from core.calib.degeneracy import DegenerateConfiguration
 from core.calib.errors import CalibrationError
 from core.errors import RaycalError
 from core.geometry import mad_sigma, pose_vectors, poses_from_vectors, skew
-from core.models.spline_lines import project_observed
 from core.sfm import pose as _sfm_pose
 from core.sfm.errors import SfmError
 from core.sfm.pose import ray_point_residuals, refine_pose_rays  # noqa: F401  (public here too)
@@ -149,7 +148,7 @@ def pose_from_model(model, pixels: np.ndarray, points: np.ndarray, *, policy: st
 def pixel_cost(model, pixels, points, R, t) -> float:
     """Sum of squared reprojection errors (px²) of points (N, 3) at pose (R, t) against
     pixels (N, 2), an unimageable point at ``INVISIBLE_PX``."""
-    r = project_observed(model, points @ R.T + t, pixels) - pixels
+    r = model.project_observed(points @ R.T + t, pixels) - pixels
     return float(np.sum(np.where(np.isfinite(r), r, INVISIBLE_PX) ** 2))
 
 
@@ -190,7 +189,7 @@ def refine_pose_pixels(model, pixels, points, R, t):
         return RX, RX + tk[0]
 
     def res(v):
-        r = project_observed(model, mapped(v)[1], pixels) - pixels
+        r = model.project_observed(mapped(v)[1], pixels) - pixels
         r[~np.isfinite(r)] = INVISIBLE_PX
         return r.ravel()
 

@@ -49,7 +49,6 @@ from core.calib.spline_bundle import bundle_spline
 from core.errors import RaycalError
 from core.jobs import Cancelled, Reporter
 from core.models.spline import MIN_KNOTS, SplineModel, base_coordinates
-from core.models.spline_lines import project_observed
 
 STARTS = ("fisheye", "unified", "pinhole")
 KNOT_CHOICES = (4, 6, 9, 13, 19)
@@ -207,7 +206,7 @@ def held_out_errors(model, obs: Observations, k: int, poses: dict | None = None)
             R, t = pose_from_model(model, px, X, policy="cauchy", reproject=True)
     except (RaycalError, np.linalg.LinAlgError):
         return np.full(len(px), np.nan)
-    e = np.linalg.norm(project_observed(model, X @ R.T + t, px) - px, axis=1)
+    e = np.linalg.norm(model.project_observed(X @ R.T + t, px) - px, axis=1)
     if poses is not None and np.isfinite(e).all():
         poses[k] = (R, t)
     return e

@@ -66,6 +66,12 @@ class CameraModel(ABC):
         camera does not image (behind it, outside its field of view).
         """
 
+    def project_observed(self, points: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+        """(N, 2) images of points (N, 3), each the one nearest its observed pixel (N, 2).
+        A model that images a point more than once (a line model with regions: both
+        cameras of a stereo pair) overrides this; any other gives ``project(points)``."""
+        return self.project(points)
+
     # --- parameters -----------------------------------------------------------------
     @abstractmethod
     def to_dict(self) -> dict:

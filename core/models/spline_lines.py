@@ -36,7 +36,7 @@ of a 41 × 31 pixel grid nearest in angle (or from ``near``); NaN where it does 
 converge, the ray found misses the point by more than ``ANGLE_TOL`` or the point lies
 behind it. A point that several regions image (both cameras of a stereo pair) has an
 image in each: ``project`` returns the one of the nearest sample ray, or, with ``near``,
-the one nearest ``near`` (:func:`project_observed`: nearest the observed pixel).
+the one nearest ``near`` (:meth:`project_observed`: nearest the observed pixel).
 """
 from __future__ import annotations
 
@@ -79,14 +79,6 @@ def check_regions(regions, image_size, name: str) -> tuple:
                 raise ModelError(f"{name} regions {j} and {i} overlap")
     return tuple(tuple(float(x) for x in r) for r in rects)
 
-
-def project_observed(model, points: np.ndarray, pixels: np.ndarray) -> np.ndarray:
-    """(N, 2) images of points (N, 3), each nearest its observed pixel (N, 2): for a
-    line model with regions, ``project(points, near=pixels)`` (a point that both cameras
-    of a stereo pair see has an image in each); for any other model its ``project``."""
-    if isinstance(model, SplineLinesModel) and model.regions:
-        return model.project(points, near=pixels)
-    return model.project(points)
 
 
 def tangent_frames(g: np.ndarray) -> np.ndarray:
@@ -297,6 +289,9 @@ class SplineLinesModel(CameraModel):
         miss = np.linalg.norm(np.cross(normalize(u), d), axis=1)
         q[~(miss <= ANGLE_TOL) | ~((u * d).sum(axis=1) > 0) | ~inside] = np.nan
         return q
+
+    def project_observed(self, points: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+        return self.project(points, near=pixels) if self.regions else self.project(points)
 
     def project(self, points: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
         """Pixels (N, 2) of points (N, 3), NaN where not imaged; near (N, 2): the image of

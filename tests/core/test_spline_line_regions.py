@@ -11,7 +11,7 @@ from core.calib.parametric import Observations
 from core.calib.result import Calibration
 from core.calib.spline_axial import calibrate_spline_lines
 from core.models import ModelError, model_from_dict
-from core.models.spline_lines import SplineAxialModel, SplineNoncentralModel, project_observed
+from core.models.spline_lines import SplineAxialModel, SplineNoncentralModel
 from test_spline_lines import FISH, SIZE, random_model, scene
 def regional_model(kind, seed=0):
     """A line model of two regions (the image's halves) whose fields differ."""
@@ -36,7 +36,7 @@ def test_a_regional_model_projects_to_the_image_nearest_the_observed_pixel(kind,
     o, d = m.unproject(px)
     X = o + rng.uniform(2, 30, (len(px), 1)) * d
     assert np.abs(m.project(X, near=px + 2) - px).max() < 1e-6
-    assert np.abs(project_observed(m, X, px) - px).max() < 1e-6
+    assert np.abs(m.project_observed(X, px) - px).max() < 1e-6
     back = load_model(save_model(tmp_path / "m.json", m))
     assert type(back) is type(m) and back.to_dict() == m.to_dict()
     old = {k: v for k, v in random_model(kind).to_dict().items()}
