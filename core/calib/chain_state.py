@@ -96,6 +96,25 @@ class ChainState:
                            axis=self.axis, grids=self.posed)
         self.origins, self.directions = o, d
 
+    def leave_out_thin_grids(self) -> None:
+        """Unpose every grid but the reference left with fewer than 3 observations on
+        calibrated rays (the outlier rounds can leave one so: the bundle cannot pose it),
+        with a warning; the rays are refitted without it."""
+        while True:
+            has, seen = self.has_ray(), self.seen()
+            thin = {k: int((seen[k] & has).sum()) for k in self.posed[1:]}
+            thin = {k: n for k, n in thin.items() if n < 3}
+            if not thin:
+                return
+            for k, n in thin.items():
+                self.posed.remove(k)
+                self.R[k], self.t[k] = np.nan, np.nan
+                why = (f"grid {self.ids[k]} left out: only {n} of its points remain on "
+                       "calibrated rays after the outlier rounds (at least 3 needed)")
+                self.log_note("remove", (self.ids[k],), why)
+                self.warnings.append(why)
+            self.refit_rays()
+
     def table_view(self):
         """The pixel table without the dropped observations."""
         if not self.drop.any():

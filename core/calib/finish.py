@@ -79,6 +79,7 @@ def _judge_outliers(ch: ChainState) -> bool:
     n_in, n_out = int((~new & ch.drop).sum()), int((new & ~ch.drop).sum())
     ch.drop = new
     ch.refit_rays()
+    ch.leave_out_thin_grids()
     ch.log_step("outliers", [], f"{int(bad.sum())} observations beyond "
                 f"{THRESHOLD_K:.2f}·σ̂ (σ̂ = {s:.3g} px): {n_out} removed, {n_in} restored")
     return False

@@ -288,3 +288,34 @@ def test_warm_start_from_a_calibration_on_more_grids(ctype, kind, K):
     assert warm.rms_px() == pytest.approx(cold.rms_px(), rel=0.002)
     with pytest.raises(CalibrationError, match="no flips or mirror"):
         calibrate_generic(ms, kind, exclude=out, init=full, mirror=True)
+
+
+def test_a_grid_the_outlier_rounds_leave_with_too_few_points_is_left_out_with_a_warning():
+    """Issue 13: the outlier rounds of the final bundle can leave a grid with fewer than 3
+    observations on calibrated rays; the bundle cannot pose it, so it is unposed with a
+    warning naming it (the calibration once ended: "a grid has fewer than 3 observations
+    on calibrated rays")."""
+    from core.calib.chain_state import ChainState
+    from core.calib.pixels import PixelTable
+    from core.jobs import Reporter
+
+    rng = np.random.default_rng(3)
+    P = 30
+    Q0 = np.column_stack([rng.uniform(-1, 1, (P, 2)), np.ones(P)])
+    Q = np.stack([Q0, 2.0 * Q0, 3.0 * Q0])        # three grids on the same central rays
+    px = Q0[:, :2] * 100.0 + 320.0
+    table = PixelTable(px, Q, np.zeros((3, P), bool), np.array(["a", "b", "c"]))
+    ch = ChainState(table, "central", planar=True, robust=True, rep=Reporter(None))
+    ch.posed = [0, 1, 2]
+    ch.R[:] = np.eye(3)
+    ch.t[:] = 0.0
+    ch.center = np.zeros(3)
+    ch.refit_rays()
+    ch.leave_out_thin_grids()
+    assert ch.posed == [0, 1, 2] and not ch.warnings       # nothing thin: nothing changes
+    ch.drop[2, 2:] = True                                  # grid c keeps 2 observations
+    ch.leave_out_thin_grids()
+    assert ch.posed == [0, 1]
+    assert np.isnan(ch.R[2]).all() and np.isnan(ch.t[2]).all()
+    assert len(ch.warnings) == 1 and "grid c left out: only 2 of its points" in ch.warnings[0]
+    ch.bundle()                                            # the bundle runs on the rest
