@@ -32,6 +32,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from core.calib.errors import CalibrationError
+from core.models.base import ModelError
+from core.models.spline_lines import check_regions
 
 #: a link longer than this × the image's median link is a jump between sub-cameras
 #: (a smooth camera's lattice varies slowly: neighbouring squares differ by far less)
@@ -165,7 +167,8 @@ def find_regions(pixels: np.ndarray, points: np.ndarray, image_index: np.ndarray
 def parse_regions(spec, size) -> tuple | None:
     """The user's regions: None or "auto" → None (found from the data); "none" or "1x1"
     → () (one region); "CxR" → C × R equal tiles (C across, R down, boundaries on pixel
-    edges); a sequence of rectangles (u0, v0, u1, v1) px as given. Raises
+    edges); a sequence of rectangles (u0, v0, u1, v1) px, checked as the model checks
+    them (:func:`core.models.spline_lines.check_regions`). Raises
     CalibrationError on anything else."""
     if spec is None or (isinstance(spec, str) and spec.strip().lower() == "auto"):
         return None
@@ -185,10 +188,9 @@ def parse_regions(spec, size) -> tuple | None:
         ev = [round(j * h / nr) - 0.5 for j in range(nr + 1)]
         return tuple((eu[i], ev[j], eu[i + 1], ev[j + 1]) for j in range(nr) for i in range(nc))
     try:
-        rects = np.asarray(spec, float).reshape(-1, 4)
-    except (TypeError, ValueError):
-        raise CalibrationError(f"regions must be rectangles (u0, v0, u1, v1), got {spec!r}") from None
-    return tuple(tuple(float(x) for x in r) for r in rects)
+        return check_regions(spec, size, "the")
+    except ModelError as e:
+        raise CalibrationError(str(e)) from None
 
 
 def stray_observations(pixels: np.ndarray, points: np.ndarray, image_index: np.ndarray,

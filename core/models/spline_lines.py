@@ -72,7 +72,7 @@ def check_regions(regions, image_size, name: str) -> tuple:
         if not (np.isfinite([u0, v0, u1, v1]).all() and u0 < u1 and v0 < v1
                 and np.all([u0, v0] >= lo - 1e-9) and np.all([u1, v1] <= hi + 1e-9)):
             raise ModelError(f"{name} region {i} must be a rectangle u0 < u1, v0 < v1 inside "
-                             f"the image, got {tuple(rects[i])}")
+                             f"the image, got {tuple(float(x) for x in rects[i])}")
         for j in range(i):
             a = rects[j]
             if u0 < a[2] and a[0] < u1 and v0 < a[3] and a[1] < v1:
